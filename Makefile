@@ -1,0 +1,44 @@
+# tubebench: `make test` and `make bench` set everything up themselves.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+# BLAS/OpenMP threads pinned to 1 (SPEC 5); bench/__init__ sets them too.
+export OMP_NUM_THREADS := 1
+export OPENBLAS_NUM_THREADS := 1
+export MKL_NUM_THREADS := 1
+
+.PHONY: all setup test lint pytest bench bench-quick perf-check perf-baseline clean
+
+all: test
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,dask]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check tube controllers bench tests
+	$(BIN)/ruff format --check tube controllers bench tests
+	$(BIN)/mypy
+
+# pytest exits 5 when it collects nothing; that is a failure here, as every non-zero code is.
+pytest: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+test: lint pytest
+
+bench: $(STAMP)
+	$(BIN)/tubebench bench --out results/latest
+
+perf-check: $(STAMP)
+	$(BIN)/tubebench perf-check --quick
+
+perf-baseline: $(STAMP)
+	$(BIN)/tubebench perf-check --write-baseline results/baseline/perf.json
+
+clean:
+	rm -rf $(VENV) results/latest .pytest_cache .mypy_cache .ruff_cache

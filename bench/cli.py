@@ -1,0 +1,66 @@
+"""The ``tubebench`` command line (also ``python -m bench``)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+# Subcommands in the order ``--help`` lists them; each is bench/commands/<module>.py.
+COMMANDS = ["list", "simulate", "timing", "safety", "report", "bench", "perf_check"]
+
+DESCRIPTION = """\
+tubebench: compare swarm controllers in curve virtual tubes (Quan, Gao, Bai).
+
+The paper's APF controller, a centralized CBF-QP and a distributed CBF-QP run in
+the same tube model and runner; timing and safety sweeps write tidy CSV files,
+figures and a REPORT.md under results/.
+"""
+
+EPILOG = """\
+examples:
+  tubebench list
+  tubebench simulate --scenario paper-sine --controller apf --out results/sim
+  tubebench timing --scenario dense --robots 5,10,20,50 --controllers apf,cbf-central
+  tubebench bench --out results/latest      (what `make bench` runs)
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tubebench",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"bench.commands.{name}")
+        except ModuleNotFoundError as exc:  # a command not yet built stays out of --help
+            if exc.name == f"bench.commands.{name}":
+                continue
+            raise
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print(
+            "interrupted; finished cells are saved, run the same command to resume", file=sys.stderr
+        )
+        return 130
+    except ValueError as exc:  # our input errors (TubeError, ScenarioError, ...) are ValueErrors
+        print(f"tubebench: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

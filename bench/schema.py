@@ -1,0 +1,191 @@
+"""Tidy result tables: their columns, types and keys, checked when read back.
+
+Two tables, one row per measured unit (qpbenchmark style):
+
+- ``timing.csv``: one row per (cell, mode, unit, view). A *cell* is one
+  (scenario, density, controller, solver, warm, relax, gamma_m, gamma_t, tol,
+  robots, states) configuration; it yields rows for each call mode it has
+  (centralized, distributed), each unit (step, robot) and each view (replay on
+  the shared recorded states, closed_loop on the controller's own run).
+- ``safety.csv``: one row per (scenario, controller, solver, relax, gamma_m,
+  gamma_t, seed) closed-loop run.
+
+Columns that do not apply to a controller (the APF has no solver) hold ``-``
+for strings and NaN for numbers. Times are microseconds (``*_us``), distances
+metres (``*_m``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+NA = "-"  # string placeholder for a column that does not apply
+
+
+@dataclass(frozen=True)
+class Table:
+    """A result table: its cell key, row key, measurements, metadata, and dtypes."""
+
+    name: str
+    cell_key: tuple[str, ...]  # identifies one unit of work (resume granularity)
+    row_key: tuple[str, ...]  # identifies one row within the table
+    columns: dict[str, str]  # column -> dtype ("str", "float", "int", "bool"), in order
+
+    def empty(self) -> pd.DataFrame:
+        return normalize(pd.DataFrame({c: [] for c in self.columns}), self)
+
+
+def _cols(spec: str) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in spec.split():
+        name, _, dtype = item.partition(":")
+        out[name] = dtype
+    return out
+
+
+TIMING = Table(
+    name="timing",
+    cell_key=(
+        "scenario",
+        "density",
+        "controller",
+        "solver",
+        "warm",
+        "relax",
+        "gamma_m",
+        "gamma_t",
+        "tol",
+        "robots",
+        "states",
+    ),
+    row_key=(
+        "scenario",
+        "density",
+        "controller",
+        "solver",
+        "warm",
+        "relax",
+        "gamma_m",
+        "gamma_t",
+        "tol",
+        "robots",
+        "states",
+        "mode",
+        "unit",
+        "view",
+    ),
+    columns=_cols(
+        "scenario:str density:float controller:str mode:str unit:str view:str "
+        "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float "
+        "robots:int states:int calls:int "
+        "median_us:float mean_us:float p5_us:float p95_us:float max_us:float "
+        "geometry_median_us:float build_median_us:float solve_median_us:float "
+        "overhead_median_us:float sense_median_us:float "
+        "iterations_median:float setups:int infeasible:int budget_hit:bool "
+        "commit:str host:str timestamp:str"
+    ),
+)
+
+SAFETY = Table(
+    name="safety",
+    cell_key=("scenario", "controller", "solver", "relax", "gamma_m", "gamma_t", "seed"),
+    row_key=("scenario", "controller", "solver", "relax", "gamma_m", "gamma_t", "seed"),
+    columns=_cols(
+        "scenario:str controller:str solver:str relax:str gamma_m:float gamma_t:float "
+        "seed:int arrived:int total:int last_arrival_s:float "
+        "min_pair_margin_m:float min_boundary_margin_m:float violation_steps:int "
+        "max_penetration_m:float infeasible:int recoveries:int brakes:int max_slack:float "
+        "chatter_mps:float throughput_robots_per_s:float stalled:bool timeout:bool "
+        "mean_speed_mps:float "
+        "commit:str host:str timestamp:str"
+    ),
+)
+
+TABLES = {t.name: t for t in (TIMING, SAFETY)}
+
+# warm is a string ("warm", "cold" or NA) so the APF, which has no solver, fits the same key.
+MODES = ("centralized", "distributed")
+UNITS = ("step", "robot")
+VIEWS = ("replay", "closed_loop")
+
+
+class SchemaError(ValueError):
+    """A results file does not match its table's schema."""
+
+
+def normalize(df: pd.DataFrame, table: Table) -> pd.DataFrame:
+    """Columns in schema order with schema dtypes; missing strings become ``-``."""
+    missing = [c for c in table.columns if c not in df.columns]
+    if missing:
+        raise SchemaError(f"{table.name} table lacks columns: {', '.join(missing)}")
+    extra = [c for c in df.columns if c not in table.columns]
+    if extra:
+        raise SchemaError(f"{table.name} table has unknown columns: {', '.join(extra)}")
+    out = pd.DataFrame(index=df.index)
+    for col, dtype in table.columns.items():
+        s = df[col]
+        try:
+            if dtype == "str":
+                out[col] = s.astype(object).where(s.notna(), NA).astype(str)
+            elif dtype == "float":
+                out[col] = pd.to_numeric(s, errors="raise").astype(float)
+            elif dtype == "int":
+                out[col] = pd.to_numeric(s, errors="raise").astype(np.int64)
+            elif dtype == "bool":
+                out[col] = s.map(_to_bool).astype(bool)
+        except (ValueError, TypeError) as exc:
+            raise SchemaError(f"{table.name} column {col!r} is not {dtype}: {exc}") from exc
+    return out.reset_index(drop=True)
+
+
+def _to_bool(value: object) -> bool:
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    text = str(value).strip().lower()
+    if text in ("true", "1"):
+        return True
+    if text in ("false", "0"):
+        return False
+    raise ValueError(f"not a boolean: {value!r}")
+
+
+def sort(df: pd.DataFrame, table: Table) -> pd.DataFrame:
+    """Rows sorted by the row key (files are written sorted)."""
+    return df.sort_values(list(table.row_key), kind="stable").reset_index(drop=True)
+
+
+def key_strings(df: pd.DataFrame, columns: tuple[str, ...]) -> list[str]:
+    """Stable text form of each row's key (floats by repr, so 5.0 and 5 match)."""
+    parts = []
+    for col in columns:
+        s = df[col]
+        if pd.api.types.is_float_dtype(s):
+            parts.append(s.map(lambda x: "nan" if pd.isna(x) else repr(float(x))))
+        else:
+            parts.append(s.astype(str))
+    if not parts:
+        return []
+    joined = parts[0]
+    for p in parts[1:]:
+        joined = joined + "|" + p
+    return list(joined)
+
+
+def read(path: str | Path, table: Table) -> pd.DataFrame:
+    """Read and schema-check a results CSV; a clear error names the file and column."""
+    path = Path(path)
+    try:
+        df = pd.read_csv(path, dtype=str, keep_default_na=False)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise SchemaError(f"cannot read {table.name} table {path}: {exc}") from exc
+    for col, dtype in table.columns.items():
+        if dtype != "str" and col in df.columns:
+            df[col] = df[col].replace({"": "nan"})
+    try:
+        return normalize(df, table)
+    except SchemaError as exc:
+        raise SchemaError(f"{path}: {exc}") from exc

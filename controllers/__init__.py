@@ -1,0 +1,98 @@
+"""Controllers, registered by name (SPEC section 4).
+
+>>> import controllers
+>>> controllers.available()
+['apf', 'cbf-central', 'cbf-distributed']
+>>> ctrl = controllers.create("apf", tube=tube, r_s=0.4, r_a=0.8)
+
+Built-in controllers are listed in ``_BUILTIN`` as "module:Class" and imported
+on first use. External packages add theirs through the ``tubebench.controllers``
+entry-point group (``name = "package.module:Class"``); tests and scripts may
+call :func:`register` directly.
+"""
+
+from __future__ import annotations
+
+import importlib
+from importlib.metadata import entry_points
+from typing import TYPE_CHECKING, Any
+
+from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
+from controllers.neighbours import Neighbours, find_neighbours
+
+if TYPE_CHECKING:
+    from tube import Tube
+
+__all__ = [
+    "CENTRALIZED",
+    "DISTRIBUTED",
+    "CallInfo",
+    "Controller",
+    "ControllerError",
+    "Neighbours",
+    "available",
+    "create",
+    "find_neighbours",
+    "get_class",
+    "register",
+    "unregister",
+]
+
+ENTRY_POINT_GROUP = "tubebench.controllers"
+
+_BUILTIN: dict[str, str] = {
+    "apf": "controllers.apf:APF",
+    "cbf-central": "controllers.cbf_central:CBFCentral",
+    "cbf-distributed": "controllers.cbf_distributed:CBFDistributed",
+}
+_registered: dict[str, type[Controller] | str] = {}
+
+
+def _entry_points() -> dict[str, str]:
+    return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def _table() -> dict[str, type[Controller] | str]:
+    return {**_BUILTIN, **_entry_points(), **_registered}
+
+
+def available() -> list[str]:
+    """Names of all controllers: built-in, from entry points, and registered."""
+    return sorted(_table())
+
+
+def register(name: str, cls: type[Controller] | str) -> None:
+    """Register a controller class (or a "module:Class" path) under ``name``."""
+    _registered[name] = cls
+
+
+def unregister(name: str) -> None:
+    """Remove a controller added with :func:`register`."""
+    _registered.pop(name, None)
+
+
+def get_class(name: str) -> type[Controller]:
+    """The class registered under ``name``; an unknown name lists the known ones."""
+    table = _table()
+    if name not in table:
+        raise ControllerError(f"unknown controller {name!r}; available: {', '.join(sorted(table))}")
+    target = table[name]
+    if isinstance(target, str):
+        module_name, _, attr = target.partition(":")
+        try:
+            target = getattr(importlib.import_module(module_name), attr)
+        except (ImportError, AttributeError) as exc:
+            raise ControllerError(
+                f"controller {name!r} is registered as {table[name]!r} but cannot be loaded: {exc}"
+            ) from exc
+    if not (isinstance(target, type) and issubclass(target, Controller)):
+        raise ControllerError(f"controller {name!r} ({target!r}) is not a Controller subclass")
+    return target
+
+
+def create(name: str, *, tube: Tube, r_s: float, r_a: float, **params: Any) -> Controller:
+    """Build controller ``name`` for ``tube`` with safety radius r_s and avoidance radius r_a [m].
+
+    Other parameters default to ``controllers.defaults``; an unknown one is an error.
+    """
+    return get_class(name)(tube=tube, r_s=r_s, r_a=r_a, **params)

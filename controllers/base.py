@@ -1,0 +1,177 @@
+"""The controller contract every method implements (SPEC section 4).
+
+A controller maps the positions of the active robots to velocity commands.
+It has up to two calls:
+
+- ``velocities(positions, v_max, neighbours=None)``: all robots at once, the
+  *centralized* call; returns an (M, 2) array [m/s].
+- ``velocity_one(position, v_max, neighbour_positions)``: one robot from its own
+  position, its neighbours' positions and the tube only, the *distributed*
+  call; returns a (2,) array [m/s]. It must not use work done for other robots.
+
+After each call ``last`` holds a :class:`CallInfo` with the split of its time
+(geometry, build, solve) and its QP diagnostics, so that timing harnesses and the
+runner read the same numbers.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers.neighbours import Neighbours, find_neighbours
+
+if TYPE_CHECKING:
+    from tube import Tube
+
+CENTRALIZED = "centralized"
+DISTRIBUTED = "distributed"
+
+
+class ControllerError(ValueError):
+    """Bad controller input or parameters; the message names what and where."""
+
+
+@dataclass
+class CallInfo:
+    """What one controller call spent and how its solver fared.
+
+    Times are integer nanoseconds from ``time.perf_counter_ns`` except
+    ``solve_ns``, which is the solver's own reported time. The caller measures the
+    call's total; overhead = total - geometry - build - solve.
+    """
+
+    geometry_ns: int = 0  # tube queries (projection, d_t, grad d_t)
+    build_ns: int = 0  # rows, matrices, APF terms
+    solve_ns: int = 0  # the solver's own reported time (0 for APF)
+    iterations: int = 0  # solver iterations (summed over robots for a batch)
+    setup: bool = False  # solver workspace set up anew in this call
+    solves: int = 0  # QP solves attempted (robots for distributed)
+    infeasible: int = 0  # solves that failed, were infeasible or returned NaN
+    recoveries: int = 0  # failed solves recovered by the l1 relaxation
+    brakes: int = 0  # robots commanded v = 0 after recovery failed too
+    max_slack: float = 0.0  # largest relaxation variable used [m/s-ish units of the row]
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def add(self, other: CallInfo) -> None:
+        """Accumulate another call's figures into this one (for batched distributed calls)."""
+        self.geometry_ns += other.geometry_ns
+        self.build_ns += other.build_ns
+        self.solve_ns += other.solve_ns
+        self.iterations += other.iterations
+        self.setup = self.setup or other.setup
+        self.solves += other.solves
+        self.infeasible += other.infeasible
+        self.recoveries += other.recoveries
+        self.brakes += other.brakes
+        self.max_slack = max(self.max_slack, other.max_slack)
+
+
+class Controller(abc.ABC):
+    """Base class: validated inputs, neighbour sets, and the two calls.
+
+    Subclasses set ``name`` and ``modes`` and implement ``_velocities`` and/or
+    ``_velocity_one``; the public methods validate the input once so error
+    messages name the robot at fault.
+    """
+
+    name: ClassVar[str] = ""
+    modes: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, tube: Tube, r_s: float, r_a: float) -> None:
+        if not (np.isfinite(r_s) and r_s > 0):
+            raise ControllerError(f"r_s must be a positive number of metres, got {r_s!r}")
+        if not (np.isfinite(r_a) and r_a > r_s):
+            raise ControllerError(
+                f"r_a must exceed r_s (paper section II-C), got r_a={r_a!r}, r_s={r_s!r}"
+            )
+        self.tube = tube
+        self.r_s = float(r_s)
+        self.r_a = float(r_a)
+        self.last = CallInfo()
+
+    @property
+    def sense_radius(self) -> float:
+        """Neighbour radius r_a + r_s [m]: N_i = {j : |p_i - p_j| <= r_a + r_s} (section II-C)."""
+        return self.r_a + self.r_s
+
+    # -- public calls -------------------------------------------------------
+    def velocities(
+        self,
+        positions: NDArray[np.float64],
+        v_max: NDArray[np.float64],
+        neighbours: Neighbours | None = None,
+    ) -> NDArray[np.float64]:
+        """Velocities of all robots [m/s], shape (M, 2); the centralized call."""
+        positions, v_max = check_swarm(positions, v_max)
+        if neighbours is None:
+            neighbours = find_neighbours(positions, self.sense_radius)
+        elif neighbours.robots != len(positions):
+            raise ControllerError(
+                f"neighbours were found for {neighbours.robots} robots but {len(positions)} "
+                "positions were given"
+            )
+        return self._velocities(positions, v_max, neighbours)
+
+    def velocity_one(
+        self,
+        position: NDArray[np.float64],
+        v_max: float,
+        neighbour_positions: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """Velocity of one robot [m/s], shape (2,); the distributed call.
+
+        Inputs are not re-validated here (the call is timed per robot); the runner
+        and ``velocities`` validate the whole swarm once.
+        """
+        if DISTRIBUTED not in self.modes:
+            raise ControllerError(
+                f"controller {self.name!r} has no distributed call; its modes: {self.modes}"
+            )
+        return self._velocity_one(position, float(v_max), neighbour_positions)
+
+    def reset(self) -> None:
+        """Forget state carried between steps (solver workspaces); call before a new run."""
+        self.last = CallInfo()
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters that identify this controller in result tables."""
+        return {"controller": self.name}
+
+    # -- to implement ---------------------------------------------------------
+    @abc.abstractmethod
+    def _velocities(
+        self,
+        positions: NDArray[np.float64],
+        v_max: NDArray[np.float64],
+        neighbours: Neighbours,
+    ) -> NDArray[np.float64]: ...
+
+    def _velocity_one(
+        self,
+        position: NDArray[np.float64],
+        v_max: float,
+        neighbour_positions: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        raise NotImplementedError
+
+
+def check_swarm(positions: Any, v_max: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Validate and convert a swarm state; errors name the robot at fault."""
+    p = np.asarray(positions, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ControllerError(f"positions must have shape (M, 2), got {p.shape}")
+    if len(p) == 0:
+        raise ControllerError("the swarm is empty: positions has no rows")
+    bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
+    if bad.size:
+        raise ControllerError(f"position of robot {bad[0]} is not finite: {p[bad[0]].tolist()}")
+    v = np.broadcast_to(np.asarray(v_max, dtype=float), (len(p),))
+    bad = np.flatnonzero(~(np.isfinite(v) & (v > 0)))
+    if bad.size:
+        raise ControllerError(f"v_max of robot {bad[0]} must be a positive speed, got {v[bad[0]]}")
+    return p, np.ascontiguousarray(v)

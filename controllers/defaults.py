@@ -1,0 +1,28 @@
+"""Default controller parameters, in one place (SPEC sections 4.1-4.5).
+
+Scenario definitions may override any of these; code paths never hard-code them.
+"""
+
+from __future__ import annotations
+
+# APF, eq. modifiedcontroller with eqs. Vmij and Vti (paper section V-A values).
+APF = {
+    "k2": 1.0,  # gain of the robot-avoidance barrier V_m,ij [m^2/s]
+    "k3": 1.0,  # gain of the tube-keeping barrier V_t,i [m^2/s]
+    "eps_m": 1e-6,  # epsilon_m of eq. Vmij [-]
+    "eps_t": 1e-6,  # epsilon_t of eq. Vti [-]
+    "eps_s": 1e-6,  # epsilon_s of the smooth saturation s(x, eps_s) (eq. sat) [-]
+}
+
+# CBF-QP (Wang, Ames, Egerstedt 2017), SPEC 4.3-4.4.
+CBF = {
+    "gamma_m": 5.0,  # class-K gain of the pair barriers [1/s]
+    "gamma_t": 5.0,  # class-K gain of the tube barrier [1/s]
+    "speed_sides": 8,  # sides of the speed polygon inscribed in |v| <= v_m
+    "w": 1e3,  # quadratic slack weight
+    "w1": 1e4,  # linear (exact-penalty) slack weight of relax=l1
+    "tol": 1e-6,  # absolute and relative solver tolerance
+    "row_check_tol": 1e-5,  # a returned velocity must satisfy its rows to this
+}
+CBF_CENTRAL = {**CBF, "relax": "none", "solver": "osqp", "warm": True}
+CBF_DISTRIBUTED = {**CBF, "relax": "quadratic", "solver": "daqp"}
