@@ -184,7 +184,8 @@ def read(path: str | Path, table: Table) -> pd.DataFrame:
         raise SchemaError(f"cannot read {table.name} table {path}: {exc}") from exc
     for col, dtype in table.columns.items():
         if dtype != "str" and col in df.columns:
-            df[col] = df[col].replace({"": "nan"})
+            # pandas 3's to_numeric rejects the string "nan"; missing values go in as NaN
+            df[col] = df[col].replace({"": np.nan, "nan": np.nan, "NaN": np.nan})
     try:
         return normalize(df, table)
     except SchemaError as exc:

@@ -122,15 +122,25 @@ class Controller(abc.ABC):
         position: NDArray[np.float64],
         v_max: float,
         neighbour_positions: NDArray[np.float64],
+        *,
+        index: int | None = None,
+        neighbour_indices: NDArray[np.intp] | None = None,
     ) -> NDArray[np.float64]:
         """Velocity of one robot [m/s], shape (2,); the distributed call.
 
         Inputs are not re-validated here (the call is timed per robot); the runner
-        and ``velocities`` validate the whole swarm once.
+        and ``velocities`` validate the whole swarm once. ``index`` and
+        ``neighbour_indices`` (optional, row by row with ``neighbour_positions``)
+        are the robot ids a real robot knows; they only break exact ties, for
+        controllers that override ``_velocity_one_ids`` (apf: coincident robots).
         """
         if DISTRIBUTED not in self.modes:
             raise ControllerError(
                 f"controller {self.name!r} has no distributed call; its modes: {self.modes}"
+            )
+        if index is not None and neighbour_indices is not None:
+            return self._velocity_one_ids(
+                position, float(v_max), neighbour_positions, index, neighbour_indices
             )
         return self._velocity_one(position, float(v_max), neighbour_positions)
 
@@ -158,6 +168,17 @@ class Controller(abc.ABC):
         neighbour_positions: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         raise NotImplementedError
+
+    def _velocity_one_ids(
+        self,
+        position: NDArray[np.float64],
+        v_max: float,
+        neighbour_positions: NDArray[np.float64],
+        index: int,
+        neighbour_indices: NDArray[np.intp],
+    ) -> NDArray[np.float64]:
+        """The distributed call given robot ids; by default the ids are not used."""
+        return self._velocity_one(position, v_max, neighbour_positions)
 
 
 def check_swarm(positions: Any, v_max: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

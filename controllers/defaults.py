@@ -7,8 +7,8 @@ from __future__ import annotations
 
 # APF, eq. modifiedcontroller with eqs. Vmij and Vti (paper section V-A values).
 APF = {
-    "k2": 1.0,  # gain of the robot-avoidance barrier V_m,ij [m^2/s]
-    "k3": 1.0,  # gain of the tube-keeping barrier V_t,i [m^2/s]
+    "k2": 1.0,  # gain of the robot-avoidance barrier V_m,ij [m^3/s]
+    "k3": 1.0,  # gain of the tube-keeping barrier V_t,i [m^3/s]
     "eps_m": 1e-6,  # epsilon_m of eq. Vmij [-]
     "eps_t": 1e-6,  # epsilon_t of eq. Vti [-]
     "eps_s": 1e-6,  # epsilon_s of the smooth saturation s(x, eps_s) (eq. sat) [-]
@@ -24,5 +24,14 @@ CBF = {
     "tol": 1e-6,  # absolute and relative solver tolerance
     "row_check_tol": 1e-5,  # a returned velocity must satisfy its rows to this
 }
-CBF_CENTRAL = {**CBF, "relax": "none", "solver": "osqp", "warm": True}
-CBF_DISTRIBUTED = {**CBF, "relax": "quadratic", "solver": "daqp"}
+# recovery_solver re-solves a failed QP with relax=l1 (SPEC 4.3). Clarabel for the
+# centralized QP: OSQP needs thousands of ADMM iterations on the l1 QP at tol 1e-6
+# (w1 = 1e4 dominates its residuals), an interior-point method about 20.
+CBF_CENTRAL = {
+    **CBF,
+    "relax": "none",
+    "solver": "osqp",
+    "warm": True,
+    "recovery_solver": "clarabel",
+}
+CBF_DISTRIBUTED = {**CBF, "relax": "quadratic", "solver": "daqp", "recovery_solver": "daqp"}

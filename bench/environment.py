@@ -1,0 +1,198 @@
+"""Machine and package fingerprint for reports and the perf check (SPEC sections 5 and 7).
+
+``fingerprint()`` records what a timing or safety figure depends on: CPU model,
+cores (total and available to this process), OS, Python, the versions of the
+numerical and solver packages, the BLAS/OpenMP thread settings actually in
+force, the git commit, the host and the date. ``comparable_key()`` keeps the
+fields that must match for two machines to give bit-identical closed-loop
+results (the perf check compares safety metrics exactly only then).
+``pin_threads()`` limits BLAS/OpenMP to one thread in a timing process.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import functools
+import os
+import platform
+import socket
+import subprocess
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+# Distributions whose versions a result depends on (names as pip knows them).
+PACKAGES = (
+    "numpy",
+    "scipy",
+    "pandas",
+    "osqp",
+    "qpsolvers",
+    "clarabel",
+    "daqp",
+    "proxsuite",
+    "quadprog",
+    "piqp",
+    "cvxpy",
+    "joblib",
+    "dask",
+    "distributed",
+    "threadpoolctl",
+)
+# Solver packages whose version changes QP results bit for bit.
+SOLVER_PACKAGES = ("osqp", "qpsolvers", "clarabel", "daqp", "proxsuite", "quadprog", "piqp")
+THREAD_ENV_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+MISSING = "missing"
+UNKNOWN = "unknown"
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+_thread_limiter: Any = None  # keeps threadpoolctl's limits alive for the process
+
+
+def package_versions(names: tuple[str, ...] = PACKAGES) -> dict[str, str]:
+    """Installed version of each distribution, ``"missing"`` when it is not installed."""
+    out: dict[str, str] = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = MISSING
+    return out
+
+
+def cpu_model() -> str:
+    """CPU model name (from /proc/cpuinfo on Linux, else ``platform.processor()``)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8").splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() in ("model name", "Hardware", "Processor") and value.strip():
+                return value.strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or UNKNOWN
+
+
+def cores_available() -> int:
+    """Cores this process may run on (CPU affinity), falling back to ``os.cpu_count()``."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def thread_settings() -> dict[str, Any]:
+    """BLAS/OpenMP thread environment variables and the thread pools actually loaded.
+
+    Imports numpy and scipy.linalg first so their BLAS libraries are loaded and seen.
+    """
+    import numpy  # noqa: F401  (loads BLAS)
+    import scipy.linalg  # noqa: F401
+    from threadpoolctl import threadpool_info
+
+    pools = [
+        {
+            "user_api": info.get("user_api"),
+            "internal_api": info.get("internal_api"),
+            "num_threads": info.get("num_threads"),
+            "version": info.get("version"),
+            "library": Path(str(info.get("filepath", ""))).name,
+        }
+        for info in threadpool_info()
+    ]
+    return {
+        "env": {var: os.environ.get(var, "unset") for var in THREAD_ENV_VARS},
+        "threadpools": pools,
+    }
+
+
+@functools.lru_cache(maxsize=1)
+def git_commit(root: str = str(REPO_ROOT)) -> str:
+    """HEAD commit of the repository holding this file, ``-dirty`` if it has changes.
+
+    Read-only: ``--no-optional-locks`` keeps ``git status`` from rewriting the index.
+    Returns ``"unknown"`` outside a git work tree or without git.
+    """
+    try:
+        head = subprocess.run(
+            ["git", "-C", root, "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "--no-optional-locks", "-C", root, "status", "--porcelain"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            check=True,
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return UNKNOWN
+    if not head:
+        return UNKNOWN
+    return head + ("-dirty" if status.strip() else "")
+
+
+def hostname() -> str:
+    return socket.gethostname() or UNKNOWN
+
+
+def utc_timestamp() -> str:
+    """Now, UTC, ISO 8601 to the second (``2025-01-31T12:00:00Z``)."""
+    now = _dt.datetime.now(_dt.UTC).replace(microsecond=0)
+    return now.isoformat().replace("+00:00", "Z")
+
+
+def fingerprint() -> dict[str, Any]:
+    """Everything a report states about the machine and software (SPEC section 5)."""
+    uname = platform.uname()
+    return {
+        "cpu": cpu_model(),
+        "cores": os.cpu_count() or 1,
+        "cores_available": cores_available(),
+        "platform": platform.platform(),
+        "system": uname.system,
+        "release": uname.release,
+        "machine": uname.machine,
+        "libc": "".join(platform.libc_ver()) or UNKNOWN,
+        "python": platform.python_version(),
+        "python_implementation": platform.python_implementation(),
+        "packages": package_versions(),
+        "threads": thread_settings(),
+        "commit": git_commit(),
+        "hostname": hostname(),
+        "timestamp": utc_timestamp(),
+    }
+
+
+def comparable_key(fp: dict[str, Any]) -> dict[str, str]:
+    """Fields that must be equal for exact (1e-9) comparison of seeded safety results.
+
+    The closed loop is chaotic, so any change of floating-point behaviour (platform,
+    CPU architecture, Python, numpy, scipy, a QP solver) moves the figures by ~0.01 m.
+    ``platform`` here is the OS and C library (``Linux-glibc2.36``), not the full
+    ``platform.platform()`` string: a kernel update does not change libm results.
+    """
+    packages = fp.get("packages", {})
+    key = {
+        "platform": f"{fp.get('system', UNKNOWN)}-{fp.get('libc', UNKNOWN)}",
+        "machine": str(fp.get("machine", UNKNOWN)),
+        "python": str(fp.get("python", UNKNOWN)),
+    }
+    for name in ("numpy", "scipy", *SOLVER_PACKAGES):
+        key[name] = str(packages.get(name, MISSING))
+    return key
+
+
+def pin_threads(limit: int = 1) -> None:
+    """Limit BLAS/OpenMP pools to ``limit`` threads for the rest of this process.
+
+    ``bench/__init__`` already sets the environment variables before numpy loads;
+    this also covers libraries loaded earlier or that ignore them (threadpoolctl).
+    """
+    global _thread_limiter
+    from threadpoolctl import threadpool_limits
+
+    _thread_limiter = threadpool_limits(limits=limit)

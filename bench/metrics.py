@@ -1,0 +1,178 @@
+"""Safety metrics of a closed-loop run (SPEC section 3): per step and per run.
+
+Per step, over the robots in the tube at that time (``active``; a robot that
+crosses the finishing line at a step is counted in that step's row and removed
+after it, so row k > 0 describes the robots commanded at step k):
+
+- ``min_pair_distance_m``: the smallest distance between two robots, from a
+  KD-tree nearest-neighbour query (``cKDTree.query(k=2)``, O(M log M)); NaN when
+  fewer than two robots are in the tube. Coincident robots give 0.
+- ``min_boundary_distance_m``: the smallest true Euclidean distance of a robot to
+  the tube walls (``Tube.boundary_distance``; negative outside the tube).
+
+A step is a *violation* when a pair is closer than 2 r_s - ``PAIR_TOL_M`` or a
+robot is nearer the walls than r_s - ``BOUNDARY_TOL_M`` (Assumption 3 and the
+tube-keeping goal; CBF controllers ride exactly on the limit, hence the
+tolerance). Its *penetration* is max(2 r_s - pair distance, r_s - boundary
+distance) [m].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+if TYPE_CHECKING:
+    from tube import Tube
+
+PAIR_TOL_M = 1e-6  # SPEC 3: a pair closer than 2 r_s - 1e-6 is a violation
+BOUNDARY_TOL_M = 1e-6  # SPEC 3: a robot nearer the walls than r_s - 1e-6 is a violation
+
+STEP_COLUMNS = ("time_s", "active", "min_pair_distance_m", "min_boundary_distance_m")
+
+
+def min_pair_distance(points: NDArray[np.float64]) -> float:
+    """Smallest distance between two of the points [m]; NaN for fewer than two points."""
+    if len(points) < 2:
+        return float("nan")
+    dist, _ = cKDTree(points).query(points, k=2)
+    return float(dist[:, 1].min())
+
+
+def min_boundary_distance(tube: Tube, points: NDArray[np.float64]) -> float:
+    """Smallest true distance of the points to the tube walls [m]; NaN for no points."""
+    if len(points) == 0:
+        return float("nan")
+    return float(np.min(tube.boundary_distance(points)))
+
+
+def penetration(
+    pair_m: NDArray[np.float64], boundary_m: NDArray[np.float64], r_s: float
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Violation flag and penetration depth [m] of each step (NaN distances never violate)."""
+    pair_pen = np.where(np.isnan(pair_m), -np.inf, 2.0 * r_s - pair_m)
+    bound_pen = np.where(np.isnan(boundary_m), -np.inf, r_s - boundary_m)
+    violated = (pair_pen > PAIR_TOL_M) | (bound_pen > BOUNDARY_TOL_M)
+    depth = np.where(violated, np.maximum(pair_pen, bound_pen), 0.0)
+    return violated, depth
+
+
+def _nanmin(values: NDArray[np.float64]) -> float:
+    finite = values[~np.isnan(values)]
+    return float(finite.min()) if finite.size else float("nan")
+
+
+@dataclass
+class StepLog:
+    """Per-step rows, appended by the runner: one row per recorded state (t = 0 first)."""
+
+    time_s: list[float]
+    active: list[int]
+    min_pair_distance_m: list[float]
+    min_boundary_distance_m: list[float]
+
+    @classmethod
+    def empty(cls) -> StepLog:
+        return cls([], [], [], [])
+
+    def record(self, time_s: float, tube: Tube, points: NDArray[np.float64]) -> None:
+        """Append the row of the state ``points`` (the robots in the tube) at ``time_s``."""
+        self.time_s.append(time_s)
+        self.active.append(len(points))
+        self.min_pair_distance_m.append(min_pair_distance(points))
+        self.min_boundary_distance_m.append(min_boundary_distance(tube, points))
+
+    def arrays(self) -> dict[str, NDArray[np.generic]]:
+        return {
+            "time_s": np.asarray(self.time_s, dtype=float),
+            "active": np.asarray(self.active, dtype=np.int64),
+            "min_pair_distance_m": np.asarray(self.min_pair_distance_m, dtype=float),
+            "min_boundary_distance_m": np.asarray(self.min_boundary_distance_m, dtype=float),
+        }
+
+
+def safety_summary(
+    pair_m: NDArray[np.float64], boundary_m: NDArray[np.float64], r_s: float
+) -> dict[str, float | int]:
+    """Per-run safety figures from the per-step minima.
+
+    Margins are distance minus limit (positive = safe): pair margin
+    min pair distance - 2 r_s, boundary margin min boundary distance - r_s [m].
+    """
+    violated, depth = penetration(pair_m, boundary_m, r_s)
+    pair_min = _nanmin(pair_m)
+    bound_min = _nanmin(boundary_m)
+    return {
+        "min_pair_distance_m": pair_min,
+        "min_boundary_distance_m": bound_min,
+        "min_pair_margin_m": pair_min - 2.0 * r_s,
+        "min_boundary_margin_m": bound_min - r_s,
+        "violation_steps": int(violated.sum()),
+        "max_penetration_m": float(depth.max()) if depth.size else 0.0,
+    }
+
+
+def arrival_summary(arrival_s: NDArray[np.float64], duration_s: float) -> dict[str, float | int]:
+    """Arrival figures [s] and throughput [robots/s].
+
+    ``throughput_robots_per_s`` = arrived robots / duration of the run, from t = 0 to
+    the end of the run (the last arrival when every robot arrives, else the time the
+    run stopped at timeout or stall). It is defined for any number of arrivals and
+    never rewards a run that leaves robots behind. NaN when the run has no duration.
+    """
+    done = arrival_s[~np.isnan(arrival_s)]
+    arrived = int(done.size)
+    return {
+        "arrived": arrived,
+        "first_arrival_s": float(done.min()) if arrived else float("nan"),
+        "last_arrival_s": float(done.max()) if arrived else float("nan"),
+        "mean_arrival_s": float(done.mean()) if arrived else float("nan"),
+        "duration_s": float(duration_s),
+        "throughput_robots_per_s": arrived / duration_s if duration_s > 0 else float("nan"),
+    }
+
+
+def median_us(ns: NDArray[np.int64]) -> float:
+    """Median of nanosecond timings in microseconds; NaN for none."""
+    return float(np.median(ns)) / 1e3 if len(ns) else float("nan")
+
+
+class MotionLog:
+    """Path length, speed and chatter of the commanded velocities, accumulated per step.
+
+    chatter = mean over robots and steps of |v_i(t) - v_i(t - dt)| [m/s] (SPEC 3), over
+    the steps where robot i was commanded at both times.
+    """
+
+    def __init__(self, robots: int) -> None:
+        self.path_m = np.zeros(robots)
+        self._prev = np.full((robots, 2), np.nan)
+        self._speed = [0.0, 0]
+        self._chatter = [0.0, 0]
+
+    def record(self, idx: NDArray[np.intp], v: NDArray[np.float64], dt: float) -> None:
+        """Add the velocities ``v`` [m/s] commanded to robots ``idx`` for one step of ``dt`` [s]."""
+        speed = np.hypot(v[:, 0], v[:, 1])
+        self.path_m[idx] += speed * dt
+        self._speed[0] += float(speed.sum())
+        self._speed[1] += len(idx)
+        prev = self._prev[idx]
+        seen = ~np.isnan(prev[:, 0])
+        dv = v[seen] - prev[seen]
+        self._chatter[0] += float(np.hypot(dv[:, 0], dv[:, 1]).sum())
+        self._chatter[1] += int(seen.sum())
+        self._prev[idx] = v
+
+    def summary(self) -> dict[str, float]:
+        """``path_length_m`` (mean over all robots), ``mean_speed_mps``, ``chatter_mps``."""
+        return {
+            "path_length_m": float(self.path_m.mean()) if self.path_m.size else float("nan"),
+            "mean_speed_mps": self._speed[0] / self._speed[1] if self._speed[1] else float("nan"),
+            "chatter_mps": (
+                self._chatter[0] / self._chatter[1] if self._chatter[1] else float("nan")
+            ),
+        }

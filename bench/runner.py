@@ -1,0 +1,244 @@
+"""The closed loop of SPEC section 3: sense, control, integrate, measure.
+
+Single integrators p_dot = v, forward Euler with step dt. Each step, for the
+robots still in the tube (the *active* ones):
+
+1. sense: neighbour sets within ``controller.sense_radius`` by KD-tree
+   (``controllers.find_neighbours``), timed -> ``sense_ns``;
+2. control: ``controller.velocities(...)`` for all active robots, timed ->
+   ``call_ns``; its ``CallInfo`` is kept -> ``call_infos``. Every velocity must be
+   finite with |v_i| <= v_m,i (relative tolerance ``SPEED_RTOL``): a controller that
+   breaks this is a bug, reported as :class:`VelocityBoundError`;
+3. integrate: p += v dt;
+4. measure the new state (``bench.metrics``); then a robot with
+   l(p_i) = s - L >= -eps_0 has arrived and is removed (Assumption 4, eq.
+   arrivialairway).
+
+The run ends when every robot has arrived, at t_max (``timeout``), or when no
+active robot advanced ``STALL_PROGRESS_M`` of arc length within
+``STALL_WINDOW_S`` (``stalled``; measured from the last time one did).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+import controllers
+from bench import metrics
+
+if TYPE_CHECKING:
+    from bench.scenarios import Scenario
+
+SPEED_RTOL = 1e-9  # |v_i| <= v_m,i (1 + SPEED_RTOL)
+STALL_WINDOW_S = 5.0  # SPEC 3: no active robot advanced 1 cm of s in 5 s -> stalled
+STALL_PROGRESS_M = 0.01
+
+# Wall-clock entries of metrics.json; every other entry is deterministic.
+TIMING_KEYS = ("call_median_us", "sense_median_us", "wall_s")
+
+
+class VelocityBoundError(RuntimeError):
+    """A controller returned a non-finite velocity or one above v_m,i (a controller bug)."""
+
+
+@dataclass
+class RunResult:
+    """One closed-loop run. Times in seconds, positions in metres.
+
+    metrics: the metrics.json content (see :func:`run`); steps: one row per
+    recorded state (``bench.metrics.STEP_COLUMNS``), t = 0 first; arrival_s: (M,)
+    arrival times, NaN where not arrived; times_s: (T+1,); trajectory: (T+1, M, 2)
+    with NaN after a robot arrived, or None; call_ns, sense_ns: (T,) wall time of
+    each controller call and neighbour search [ns]; call_infos: the controller's
+    ``CallInfo`` of each step.
+    """
+
+    metrics: dict[str, Any]
+    steps: pd.DataFrame
+    arrival_s: NDArray[np.float64]
+    times_s: NDArray[np.float64]
+    trajectory: NDArray[np.float64] | None
+    call_ns: NDArray[np.int64]
+    sense_ns: NDArray[np.int64]
+    call_infos: list[controllers.CallInfo]
+
+
+def _check_velocities(
+    ctrl: controllers.Controller,
+    v: Any,
+    vmax: NDArray[np.float64],
+    idx: NDArray[np.intp],
+    step: int,
+) -> NDArray[np.float64]:
+    v = np.asarray(v, dtype=float)
+    where = f"controller {ctrl.name!r} at step {step}"
+    if v.shape != (len(idx), 2):
+        raise VelocityBoundError(f"{where} returned shape {v.shape}, expected ({len(idx)}, 2)")
+    speed = np.hypot(v[:, 0], v[:, 1])
+    bad = np.flatnonzero(~np.isfinite(speed) | (speed > vmax * (1.0 + SPEED_RTOL)))
+    if bad.size:
+        k = bad[0]
+        raise VelocityBoundError(
+            f"{where} commanded robot {idx[k]} v = {v[k].tolist()} (|v| = {speed[k]:.12g} m/s) "
+            f"beyond its v_m = {vmax[k]:.12g} m/s; every velocity must satisfy |v_i| <= v_m,i "
+            f"({len(bad)} robot(s) at fault)"
+        )
+    return v
+
+
+def run(
+    scenario: Scenario,
+    controller: controllers.Controller | str,
+    *,
+    dt: float | None = None,
+    t_max: float | None = None,
+    record_trajectory: bool = False,
+    progress: bool = False,
+) -> RunResult:
+    """Run ``controller`` (an instance, or a name built by ``scenario.controller``) on ``scenario``.
+
+    dt, t_max: step and horizon [s], the scenario's by default. metrics (the
+    metrics.json content): scenario and controller identity (with
+    ``controller.describe()``), robots, arrivals (``bench.metrics.arrival_summary``),
+    ``status`` ("arrived", "timeout" or "stalled") and its flags ``timeout`` and
+    ``stalled``, steps, dt_s, t_max_s, safety figures
+    (``bench.metrics.safety_summary``), motion (``MotionLog.summary``), CallInfo
+    totals (solves, infeasible, recoveries, brakes summed; max_slack maxed) and the
+    wall-clock medians ``TIMING_KEYS``, the only entries that differ between
+    identical runs.
+    """
+    ctrl = scenario.controller(controller) if isinstance(controller, str) else controller
+    dt = float(scenario.dt if dt is None else dt)
+    t_max = float(scenario.t_max if t_max is None else t_max)
+    if not (math.isfinite(dt) and dt > 0 and math.isfinite(t_max) and t_max > 0):
+        raise ValueError(f"dt and t_max must be positive seconds, got dt={dt!r}, t_max={t_max!r}")
+    tube, m = scenario.tube, scenario.robots
+    n_max = max(1, math.ceil(t_max / dt - 1e-9))
+
+    p = np.array(scenario.positions, dtype=float)
+    vmax_all = scenario.v_max
+    idx = np.arange(m)
+    arrival = np.full(m, np.nan)
+    log = metrics.StepLog.empty()
+    motion = metrics.MotionLog(m)
+    log.record(0.0, tube, p)
+    traj = [p.copy()] if record_trajectory else None
+    call_ns: list[int] = []
+    sense_ns: list[int] = []
+    infos: list[controllers.CallInfo] = []
+    s_ref = np.asarray(tube.length_to_finish(p), dtype=float).copy()
+    t_ref = 0.0
+    stalled = False
+    bar = _progress_bar(t_max) if progress else None
+    wall0 = time.perf_counter()
+
+    ctrl.reset()
+    k = 0
+    for k in range(1, n_max + 1):
+        pos, vmax = p[idx], vmax_all[idx]
+        t0 = time.perf_counter_ns()
+        nb = controllers.find_neighbours(pos, ctrl.sense_radius)
+        t1 = time.perf_counter_ns()
+        v = ctrl.velocities(pos, vmax, nb)
+        t2 = time.perf_counter_ns()
+        sense_ns.append(t1 - t0)
+        call_ns.append(t2 - t1)
+        infos.append(copy.copy(ctrl.last))
+        v = _check_velocities(ctrl, v, vmax, idx, k)
+        p[idx] = pos + v * dt
+        motion.record(idx, v, dt)
+        t = k * dt
+        log.record(t, tube, p[idx])
+        if traj is not None:
+            traj.append(np.where(np.isnan(arrival)[:, None], p, np.nan))
+
+        ell = np.asarray(tube.length_to_finish(p[idx]), dtype=float)
+        if np.any(ell - s_ref[idx] >= STALL_PROGRESS_M):
+            s_ref[idx], t_ref = ell, t
+        done = ell >= -scenario.eps_0
+        if done.any():
+            arrival[idx[done]] = t
+            idx = idx[~done]
+            t_ref = t  # an arrival is progress
+        if bar is not None and (k % 50 == 0 or not idx.size):
+            bar.set_postfix(active=idx.size, refresh=False)
+            bar.update(min(t, t_max) - bar.n)
+        if not idx.size:
+            break
+        if t - t_ref >= STALL_WINDOW_S - 1e-9:
+            stalled = True
+            break
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - wall0
+
+    steps = pd.DataFrame(log.arrays(), columns=list(metrics.STEP_COLUMNS))
+    c_ns = np.asarray(call_ns, dtype=np.int64)
+    s_ns = np.asarray(sense_ns, dtype=np.int64)
+    out: dict[str, Any] = {
+        "scenario": scenario.name,
+        **ctrl.describe(),
+        "seed": scenario.seed,
+        **{f"scenario_{key}": val for key, val in scenario.options.items()},
+        "robots": m,
+        "r_s_m": scenario.r_s,
+        "r_a_m": scenario.r_a,
+        **metrics.arrival_summary(arrival, k * dt),
+        "status": "stalled" if stalled else "timeout" if idx.size else "arrived",
+        "timeout": bool(idx.size and not stalled),
+        "stalled": stalled,
+        "steps": k,
+        "dt_s": dt,
+        "t_max_s": t_max,
+        **metrics.safety_summary(
+            steps["min_pair_distance_m"].to_numpy(),
+            steps["min_boundary_distance_m"].to_numpy(),
+            scenario.r_s,
+        ),
+        **motion.summary(),
+        **_call_totals(infos),
+        "call_median_us": metrics.median_us(c_ns),
+        "sense_median_us": metrics.median_us(s_ns),
+        "wall_s": wall,
+    }
+    return RunResult(
+        metrics=out,
+        steps=steps,
+        arrival_s=arrival,
+        times_s=steps["time_s"].to_numpy(),
+        trajectory=np.stack(traj) if traj is not None else None,
+        call_ns=c_ns,
+        sense_ns=s_ns,
+        call_infos=infos,
+    )
+
+
+def _call_totals(infos: list[controllers.CallInfo]) -> dict[str, Any]:
+    """Solver diagnostics over the run: counts summed, max_slack maxed."""
+    return {
+        "solves": sum(i.solves for i in infos),
+        "infeasible": sum(i.infeasible for i in infos),
+        "recoveries": sum(i.recoveries for i in infos),
+        "brakes": sum(i.brakes for i in infos),
+        "max_slack": max((i.max_slack for i in infos), default=0.0),
+    }
+
+
+def _progress_bar(t_max: float) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(
+        total=t_max,
+        unit="s",
+        desc="simulated",
+        leave=False,
+        bar_format="{desc}: {n:.1f}/{total:.1f} s |{bar}| {elapsed} {postfix}",
+    )

@@ -1,0 +1,213 @@
+"""The seeded safety sweep: closed-loop runs per (scenario, controller, seed) -> ``safety.csv``.
+
+The closed loop is chaotic (a 1e-12 m change of a start moves minimum distances
+by about 0.01 m), so one run's minimum distance is one sample. Each cell runs
+one seed: seed 0 is the unperturbed preset (the paper's start), seed n > 0 is
+``scenario.perturbed(n)``: every start jittered uniformly in a disc of 5 cm
+(``numpy.random.default_rng(n)``), redrawn where it would break Assumption 2
+(inside with its safety disc, behind the finishing line) or 3 (pairs farther
+apart than 2 r_s). :func:`summarize_safety` gives the mean and a 95 % interval
+over seeds.
+
+Margins are distance minus limit (positive = safe): min pair distance - 2 r_s and
+min boundary distance - r_s [m], over the whole run (``bench.metrics``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from bench.environment import git_commit, hostname, utc_timestamp
+from bench.schema import NA, SAFETY
+from bench.timing import controller_key
+
+if TYPE_CHECKING:
+    from bench.scenarios import Scenario
+
+SAFETY_KEY_COLUMNS = ("solver", "relax", "gamma_m", "gamma_t")  # from controller.describe()
+GROUP_COLUMNS = tuple(c for c in SAFETY.cell_key if c != "seed")
+META_COLUMNS = ("commit", "host", "timestamp")
+MEASURES = tuple(c for c in SAFETY.columns if c not in SAFETY.cell_key and c not in META_COLUMNS)
+# metrics.json entry of each safety column (runner.run); "total" is the swarm size.
+METRIC_OF = {"total": "robots"}
+CONFIDENCE = 0.95
+
+
+def seed_scenario(name: str, seed: int) -> Scenario:
+    """Scenario ``name`` for ``seed``: 0 the preset itself, n > 0 ``perturbed(n)``."""
+    from bench import scenarios
+
+    sc = scenarios.get(name)
+    return sc if int(seed) == 0 else sc.perturbed(int(seed))
+
+
+@dataclass
+class SafetyCell:
+    """One closed-loop run: scenario, controller (with solver, relax, gammas), seed.
+
+    None means the controller's default (resolved by :meth:`key` from
+    ``controller.describe()``); params: further controller parameters (not in the
+    key). t_max: horizon [s], default the scenario's.
+    """
+
+    scenario: str
+    controller: str
+    seed: int = 0
+    solver: str | None = None
+    relax: str | None = None
+    gamma_m: float | None = None
+    gamma_t: float | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+    t_max: float | None = None
+    _key: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
+
+    def controller_params(self) -> dict[str, Any]:
+        out = {c: getattr(self, c) for c in SAFETY_KEY_COLUMNS if getattr(self, c) is not None}
+        return {**out, **self.params}
+
+    def key(self) -> dict[str, Any]:
+        if self._key is None:
+            from bench import scenarios
+
+            desc = (
+                scenarios.get(self.scenario)
+                .controller(self.controller, **self.controller_params())
+                .describe()
+            )
+            key = {
+                "scenario": self.scenario,
+                "controller": self.controller,
+                **controller_key(desc, SAFETY_KEY_COLUMNS),
+                "seed": int(self.seed),
+            }
+            self._key = {c: key[c] for c in SAFETY.cell_key}
+        return dict(self._key)
+
+    def run(self) -> list[dict[str, Any]]:
+        return run_safety_cell(self)
+
+
+def run_safety_cell(cell: SafetyCell) -> list[dict[str, Any]]:
+    """One ``safety.csv`` row: ``runner.run`` on the seeded scenario."""
+    from bench import runner
+
+    key = cell.key()
+    sc = seed_scenario(cell.scenario, cell.seed)
+    ctrl = sc.controller(cell.controller, **cell.controller_params())
+    res = runner.run(sc, ctrl, t_max=cell.t_max)
+    m = res.metrics
+    row: dict[str, Any] = dict(key)
+    for col in MEASURES:
+        row[col] = m[METRIC_OF.get(col, col)]
+    row.update(commit=git_commit(), host=hostname(), timestamp=utc_timestamp())
+    return [row]
+
+
+def safety_cells(
+    *,
+    scenarios_: list[str],
+    controllers_: list[str],
+    seeds: int = 10,
+    solvers: list[str] | None = None,
+    relax: list[str] | None = None,
+    gamma_m: list[float] | None = None,
+    gamma_t: list[float] | None = None,
+    t_max: float | None = None,
+    params: dict[str, dict[str, Any]] | None = None,
+) -> list[SafetyCell]:
+    """The cells of ``tubebench safety``: scenarios x controllers x variants x seeds 0..N-1.
+
+    solvers, relax, gamma_m, gamma_t apply to the controllers whose describe() has
+    that parameter (the CBF-QPs); None keeps each controller's default.
+    """
+    from bench import scenarios
+
+    params = params or {}
+    probe = scenarios.get(scenarios_[0])
+    cells: list[SafetyCell] = []
+    for name in controllers_:
+        extra = dict(params.get(name, {}))
+        desc = probe.controller(name, **extra).describe()
+        axes: dict[str, list[Any]] = {}
+        for col, values in (
+            ("solver", solvers),
+            ("relax", relax),
+            ("gamma_m", gamma_m),
+            ("gamma_t", gamma_t),
+        ):
+            axes[col] = list(values) if (values and col in desc) else [None]
+        for sc_name in scenarios_:
+            for sv in axes["solver"]:
+                for rx in axes["relax"]:
+                    for gm in axes["gamma_m"]:
+                        for gt in axes["gamma_t"]:
+                            for seed in range(int(seeds)):
+                                cells.append(
+                                    SafetyCell(
+                                        scenario=sc_name,
+                                        controller=name,
+                                        seed=seed,
+                                        solver=sv,
+                                        relax=rx,
+                                        gamma_m=gm,
+                                        gamma_t=gt,
+                                        params=extra,
+                                        t_max=t_max,
+                                    )
+                                )
+    return cells
+
+
+def t_interval(values: Any, confidence: float = CONFIDENCE) -> tuple[float, float, float, int]:
+    """Mean and two-sided t interval of the mean: (mean, low, high, n), NaNs ignored.
+
+    low = mean - t_{(1+c)/2, n-1} s / sqrt(n) with s the sample standard deviation
+    (ddof 1): the interval for the mean over seeds if the per-seed figures are
+    independent draws. NaN bounds for fewer than two values.
+    """
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float)
+    x = x[~np.isnan(x)]
+    n = int(x.size)
+    if n == 0:
+        return math.nan, math.nan, math.nan, 0
+    mean = float(x.mean())
+    if n < 2:
+        return mean, math.nan, math.nan, n
+    half = float(stats.t.ppf(0.5 + confidence / 2, n - 1)) * float(x.std(ddof=1)) / math.sqrt(n)
+    return mean, mean - half, mean + half, n
+
+
+def summarize_safety(df: pd.DataFrame, confidence: float = CONFIDENCE) -> pd.DataFrame:
+    """Mean and 95 % t interval over seeds per (scenario, controller, solver, relax, gammas).
+
+    One row per group: the group columns, ``seeds`` (runs in the group) and, for each
+    measure M of ``safety.csv`` (booleans as fractions of runs), ``M_mean``,
+    ``M_ci_low`` and ``M_ci_high`` (NaN bounds with one seed; NaN values, e.g. the
+    last arrival of a run where none arrived, are left out of that measure). Sorted
+    by the group columns.
+    """
+    out_cols = [*GROUP_COLUMNS, "seeds"]
+    for m in MEASURES:
+        out_cols += [f"{m}_mean", f"{m}_ci_low", f"{m}_ci_high"]
+    if df.empty:
+        return pd.DataFrame(columns=out_cols)
+    records = []
+    for group, part in df.groupby(list(GROUP_COLUMNS), dropna=False, sort=True):
+        rec: dict[str, Any] = dict(zip(GROUP_COLUMNS, group, strict=True))
+        rec["seeds"] = int(len(part))
+        for m in MEASURES:
+            mean, lo, hi, _ = t_interval(part[m].astype(float), confidence)
+            rec[f"{m}_mean"], rec[f"{m}_ci_low"], rec[f"{m}_ci_high"] = mean, lo, hi
+        records.append(rec)
+    out = pd.DataFrame.from_records(records, columns=out_cols)
+    for col in GROUP_COLUMNS:
+        if SAFETY.columns[col] == "str":
+            out[col] = out[col].fillna(NA)
+    return out.reset_index(drop=True)

@@ -1,0 +1,456 @@
+"""Scenarios: a tube, a swarm start and the controller parameters (SPEC section 2).
+
+>>> from bench import scenarios
+>>> sc = scenarios.get("paper-sine")           # scenarios.names()
+>>> sc = scenarios.get("dense", robots=500)    # the scaling family
+>>> sc = scenarios.get("examples/scenario.toml")
+>>> ctrl = sc.controller("apf")
+
+Every scenario is checked when it is built: robots start inside the tube with
+their safety disc and behind the finishing line (Assumption 2) and pairwise
+farther apart than 2 r_s (Assumption 3); errors name the robots.
+
+Robot order: lattices list columns from the back (smallest s) to the front and,
+within a column, rows by increasing lam. For ``paper-sine`` this follows the
+paper's numbering (section V-A): robots 0-4 (the paper's i = 1..5) are the
+back column with v_m = 3.0 m/s, robots 15-19 the front column with 0.9 m/s.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import tomllib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+import controllers
+import tube as tube_pkg
+
+if TYPE_CHECKING:
+    from tube import Tube
+
+# The paper's APF parameters (section V-A, V-B, V-D): k2 = k3 = 1, eps = 1e-6.
+PAPER_APF = {"k2": 1.0, "k3": 1.0, "eps_m": 1e-6, "eps_t": 1e-6, "eps_s": 1e-6}
+PAPER_SPEEDS = (0.9, 1.6, 2.3, 3.0)  # v_m of paper-sine's columns, front to back [m/s]
+
+# The dense family (see dense()).
+DENSE_SPACING_M = 1.25  # lattice spacing at density 1, as paper-sine [m]
+DENSE_BACK_S_M = 1.0  # arc length of the back column, as paper-sine [m]
+DENSE_AHEAD_M = 30.0  # tube length beyond the lattice length [m]
+DENSE_PROBE_M = 30.0  # length of the probe tube read for r_t, mu, kappa_max (a period) [m]
+DENSE_CLEARANCE_M = 0.1  # start clearance kept beyond r_s from the walls [m]
+DENSE_R_S, DENSE_R_A = 0.4, 0.8  # as paper-sine [m]
+
+PERTURB_ROUNDS = 100  # redraw rounds of perturbed() before giving up
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be built; the message names the robots or parameter at fault."""
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A tube, the robots' start and the controller parameters.
+
+    positions: start positions, (M, 2) [m]; v_max: maximum speeds v_m,i, (M,) [m/s];
+    r_s, r_a: safety and avoidance radii [m]; params: per-controller parameter
+    overrides, ``{"apf": {"k2": 1.0, ...}}``; dt: integration step [s]; t_max:
+    horizon [s]; eps_0: arrival tolerance of eq. arrivialairway [m]; options: the
+    parameters the scenario was built with (``robots``, ``density``); seed: the
+    perturbation seed, None for the nominal start.
+    """
+
+    name: str
+    tube: Tube
+    positions: NDArray[np.float64]
+    v_max: NDArray[np.float64]
+    r_s: float
+    r_a: float
+    params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    dt: float = 0.01
+    t_max: float = 120.0
+    eps_0: float = 1e-3
+    description: str = ""
+    options: dict[str, Any] = field(default_factory=dict)
+    seed: int | None = None
+
+    def __post_init__(self) -> None:
+        p, v = _check_swarm(self.positions, self.v_max)
+        for key in ("r_s", "dt", "t_max", "eps_0"):
+            value = getattr(self, key)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ScenarioError(
+                    f"scenario {self.name!r}: {key} must be positive, got {value!r}"
+                )
+        if not (
+            isinstance(self.r_a, int | float) and math.isfinite(self.r_a) and self.r_a > self.r_s
+        ):
+            raise ScenarioError(
+                f"scenario {self.name!r}: r_a must exceed r_s (section II-C), "
+                f"got r_a={self.r_a!r}, r_s={self.r_s!r}"
+            )
+        p.flags.writeable = False
+        v.flags.writeable = False
+        object.__setattr__(self, "positions", p)
+        object.__setattr__(self, "v_max", v)
+        object.__setattr__(self, "params", {k: dict(d) for k, d in self.params.items()})
+        check_assumptions(self.tube, p, self.r_s, name=self.name)
+
+    @property
+    def robots(self) -> int:
+        """Number of robots M."""
+        return len(self.positions)
+
+    def controller(self, name: str, **overrides: Any) -> controllers.Controller:
+        """Controller ``name`` for this tube and radii, with this scenario's parameters."""
+        params = {**self.params.get(name, {}), **overrides}
+        return controllers.create(name, tube=self.tube, r_s=self.r_s, r_a=self.r_a, **params)
+
+    def perturbed(self, seed: int, amplitude_m: float = 0.05) -> Scenario:
+        """The same scenario with each start jittered uniformly in a disc of ``amplitude_m`` [m].
+
+        Jitters come from ``numpy.random.default_rng(seed)``. A robot whose jittered
+        start would break Assumption 2 (outside with its safety disc, or past the
+        finishing line) or Assumption 3 (within 2 r_s of a lower-indexed robot) draws
+        a new jitter; after ``PERTURB_ROUNDS`` rounds a ScenarioError is raised.
+        """
+        if not (math.isfinite(amplitude_m) and amplitude_m >= 0):
+            raise ScenarioError(f"amplitude_m must be >= 0, got {amplitude_m!r}")
+        rng = np.random.default_rng(seed)
+        jitter = _disc(rng, self.robots, amplitude_m)
+        for _ in range(PERTURB_ROUNDS):
+            cand = self.positions + jitter
+            bad = _tube_faults(self.tube, cand, self.r_s)
+            bad[_close_pairs(cand, self.r_s)[:, 1]] = True  # the higher index redraws
+            if not bad.any():
+                return replace(self, positions=cand, seed=int(seed))
+            jitter[bad] = _disc(rng, int(bad.sum()), amplitude_m)
+        raise ScenarioError(
+            f"scenario {self.name!r}: no jitter of amplitude {amplitude_m} m keeps "
+            f"Assumptions 2-3 after {PERTURB_ROUNDS} rounds (seed {seed})"
+        )
+
+
+# -- checks --------------------------------------------------------------------
+def _check_swarm(positions: Any, v_max: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    try:
+        p = np.array(positions, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"positions must be an (M, 2) array of numbers: {exc}") from exc
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ScenarioError(f"positions must have shape (M, 2), got {p.shape}")
+    if len(p) == 0:
+        raise ScenarioError("the swarm is empty: positions has no rows")
+    bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
+    if bad.size:
+        raise ScenarioError(f"start positions are not finite: {_name_robots(bad, p)}")
+    try:
+        v = np.array(np.broadcast_to(np.asarray(v_max, dtype=float), (len(p),)))
+    except ValueError as exc:
+        raise ScenarioError(f"v_max must be a number or one per robot ({len(p)}): {exc}") from exc
+    bad = np.flatnonzero(~(np.isfinite(v) & (v > 0)))
+    if bad.size:
+        raise ScenarioError(f"v_max must be a positive speed [m/s]: robot {bad[0]} has {v[bad[0]]}")
+    return p, v
+
+
+def _name_robots(idx: NDArray[np.intp], p: NDArray[np.float64], limit: int = 5) -> str:
+    parts = [f"robot {i} at ({p[i, 0]:.4g}, {p[i, 1]:.4g})" for i in idx[:limit]]
+    more = f" and {len(idx) - limit} more" if len(idx) > limit else ""
+    return ", ".join(parts) + more
+
+
+def _tube_faults(t: Tube, p: NDArray[np.float64], r_s: float) -> NDArray[np.bool_]:
+    """Robots breaking Assumption 2: not inside with margin r_s, or l(p) >= 0."""
+    return ~np.asarray(t.contains(p, margin=r_s), dtype=bool) | (
+        np.asarray(t.length_to_finish(p)) >= 0
+    )
+
+
+def _close_pairs(p: NDArray[np.float64], r_s: float) -> NDArray[np.intp]:
+    """Pairs (i < j) with |p_i - p_j| <= 2 r_s, by KD-tree (Assumption 3 broken)."""
+    pairs = cKDTree(p).query_pairs(2.0 * r_s, output_type="ndarray")
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if len(pairs) else pairs
+
+
+def check_assumptions(t: Tube, p: NDArray[np.float64], r_s: float, name: str = "") -> None:
+    """Raise ScenarioError naming the robots if a start breaks Assumption 2 or 3.
+
+    Assumption 2: every robot inside the tube with its safety disc
+    (``t.contains(p, margin=r_s)``) and behind the finishing line (l(p) = s - L < 0,
+    eq. arrivialairway). Assumption 3: every pair farther apart than 2 r_s.
+    """
+    where = f"scenario {name!r}: " if name else ""
+    inside = np.asarray(t.contains(p, margin=r_s), dtype=bool)
+    bad = np.flatnonzero(~inside)
+    if bad.size:
+        dist = np.asarray(t.boundary_distance(p[bad]))
+        raise ScenarioError(
+            f"{where}robots not inside the tube with their safety disc r_s = {r_s} m "
+            f"(Assumption 2): {_name_robots(bad, p)}; boundary distances "
+            f"{np.round(dist[:5], 4).tolist()} m"
+        )
+    ell = np.asarray(t.length_to_finish(p))
+    bad = np.flatnonzero(ell >= 0)
+    if bad.size:
+        raise ScenarioError(
+            f"{where}robots on or beyond the finishing line (l = s - L >= 0, Assumption 2): "
+            f"{_name_robots(bad, p)}; l = {np.round(ell[bad[:5]], 4).tolist()} m"
+        )
+    pairs = _close_pairs(p, r_s)
+    if len(pairs):
+        d = np.hypot(*(p[pairs[:, 0]] - p[pairs[:, 1]]).T)
+        listed = ", ".join(
+            f"robots {i} and {j} at {d_ij:.4g} m"
+            for (i, j), d_ij in zip(pairs[:5], d, strict=False)
+        )
+        more = f" and {len(pairs) - 5} more pairs" if len(pairs) > 5 else ""
+        raise ScenarioError(
+            f"{where}robots not farther apart than 2 r_s = {2 * r_s} m (Assumption 3): "
+            f"{listed}{more}"
+        )
+
+
+def _disc(rng: np.random.Generator, n: int, radius: float) -> NDArray[np.float64]:
+    """n points uniform in a disc of ``radius`` [m], (n, 2)."""
+    rho = radius * np.sqrt(rng.random(n))
+    theta = 2.0 * np.pi * rng.random(n)
+    return np.column_stack([rho * np.cos(theta), rho * np.sin(theta)])
+
+
+def lattice(t: Tube, s: ArrayLike, lam: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+    """Points c(s_k) + lam_r n_c(s_k), columns in the order of ``s``, rows by ``lam``.
+
+    Returns the (len(s) len(lam), 2) positions [m] and each point's column index.
+    """
+    s_arr, lam_arr = np.asarray(s, dtype=float), np.asarray(lam, dtype=float)
+    ss, ll = np.repeat(s_arr, len(lam_arr)), np.tile(lam_arr, len(s_arr))
+    points = np.asarray(t.point_at(ss, ll), dtype=float)
+    return points, np.repeat(np.arange(len(s_arr)), len(lam_arr))
+
+
+# -- presets (SPEC section 2, exact) ----------------------------------------------
+def paper_sine() -> Scenario:
+    """Section V-A: M = 20 in 4 columns x 5 rows, four maximum speeds (fastest at the back)."""
+    t = tube_pkg.presets.get("paper-sine")
+    s_back_to_front = (1.0, 2.25, 3.5, 4.75)
+    p, col = lattice(t, s_back_to_front, (-2.5, -1.25, 0.0, 1.25, 2.5))
+    v = np.asarray(PAPER_SPEEDS[::-1])[col]  # 3.0 m/s at s = 1.0 ... 0.9 m/s at s = 4.75
+    return Scenario(
+        "paper-sine",
+        t,
+        p,
+        v,
+        r_s=0.4,
+        r_a=0.8,
+        params={"apf": dict(PAPER_APF)},
+        description="section V-A: 20 robots, 4 speeds 0.9-3.0 m/s, sine tube of varying width",
+    )
+
+
+def gazebo_waypoints() -> Scenario:
+    """Section V-B: the paper's eight multicopters p_2(0) .. p_9(0), v_m = 3 m/s."""
+    t = tube_pkg.presets.get("gazebo-waypoints")
+    p = [(18, 0.5), (18, -0.5), (19, 0.2), (19, -0.8), (20, -0.5), (20, -1.5), (21, -1), (21, -2)]
+    return Scenario(
+        "gazebo-waypoints",
+        t,
+        np.asarray(p, dtype=float),
+        np.full(8, 3.0),
+        r_s=0.4,
+        r_a=0.8,
+        params={"apf": dict(PAPER_APF)},
+        description="section V-B: 8 robots at 3 m/s along a spline through the paper's waypoints",
+    )
+
+
+def tello_lab() -> Scenario:
+    """Section V-D: six Tello quadcopters, 2 columns x 3 rows, v_m = 0.5 m/s."""
+    t = tube_pkg.presets.get("tello-lab")
+    p, _ = lattice(t, (0.5, 1.15), (-0.65, 0.0, 0.65))
+    return Scenario(
+        "tello-lab",
+        t,
+        p,
+        np.full(6, 0.5),
+        r_s=0.2,
+        r_a=0.4,
+        params={"apf": dict(PAPER_APF)},
+        description="section V-D: 6 quadcopters at 0.5 m/s in an 8 m lab tube",
+    )
+
+
+def dense(robots: int = 100, density: float = 1.0) -> Scenario:
+    """The scaling family: paper-sine's crowding at any M (SPEC 2, preset 4).
+
+    Construction. The tube is ``tube.presets.dense_tube(L)``: paper-sine's centre
+    line continued, with a fixed cross section (its width does not grow with M, so
+    Assumption 1 holds at any M). The start is a lattice of spacing
+    a = 1.25 m / sqrt(density) (paper-sine's 1.25 m at density 1, clear of the
+    sensing radius r_a + r_s = 1.2 m):
+
+    - rows: as many as fit across the tube with |lam - mu| <= r_t - r_s - 0.1 m,
+      a apart and centred on the midline (4 rows at density 1: the tube's constant
+      half width of 2.5 m leaves no room for paper-sine's 5 rows at |lam| <= 2.5 m);
+    - columns: ceil(M / rows), from s = 1 m forward, a * f apart in s, with
+      f = 1 / (1 - kappa_max lam_max) so that on the inside of the tightest bend
+      neighbouring columns are still a apart (kappa_max, r_t and mu are read from
+      the first 30 m, a period of the centre line); every robot's nearest neighbour is thus a away;
+    - the back column holds the remainder, in the rows nearest the midline;
+    - v_m cycles 0.9, 1.6, 2.3, 3.0 m/s by column counted from the front, so each
+      group of four columns has its fastest robots at the back, as paper-sine;
+    - L = lattice length + 30 m; r_s, r_a and the APF parameters are paper-sine's.
+
+    Local density and neighbours per robot therefore do not depend on M.
+    ``density`` scales robots per square metre at fixed M: the spacing shrinks by
+    sqrt(density) and more rows fit. Densities whose spacing is not above 2 r_s
+    (Assumption 3), or where no row fits, are rejected.
+    """
+    if isinstance(robots, bool) or not isinstance(robots, int | np.integer) or robots < 1:
+        raise ScenarioError(f"dense: robots must be a positive integer, got {robots!r}")
+    if not (isinstance(density, int | float) and math.isfinite(density) and density > 0):
+        raise ScenarioError(f"dense: density must be a positive number, got {density!r}")
+    a = DENSE_SPACING_M / math.sqrt(density)
+    if a <= 2 * DENSE_R_S:
+        max_density = (DENSE_SPACING_M / (2 * DENSE_R_S)) ** 2
+        raise ScenarioError(
+            f"dense: density {density} gives a lattice spacing of {a:.4g} m, not above "
+            f"2 r_s = {2 * DENSE_R_S} m (Assumption 3); use density < {max_density:.4g}"
+        )
+    probe = tube_pkg.presets.dense_tube(DENSE_PROBE_M)  # cached; a period of the centre line
+    s_probe = np.arange(0.0, probe.length, 0.05)
+    fp = probe.project(probe.point_at(s_probe, np.zeros_like(s_probe)))
+    r_t, mu, kappa_max = float(fp.r_t.min()), float(fp.mu[0]), float(np.abs(fp.kappa).max())
+    reach = r_t - DENSE_R_S - DENSE_CLEARANCE_M
+    rows = int(math.floor(2 * reach / a + 1e-9)) + 1 if reach >= 0 else 0
+    if rows < 1:
+        raise ScenarioError(f"dense: no lattice row fits in the tube (half width {r_t:.4g} m)")
+    lam = mu + (np.arange(rows) - (rows - 1) / 2) * a
+    ds = a / (1.0 - kappa_max * float(np.abs(lam).max()))
+    cols = -(-int(robots) // rows)
+    length = (cols - 1) * ds + DENSE_AHEAD_M
+    t = tube_pkg.presets.dense_tube(length)
+    p, col = lattice(t, DENSE_BACK_S_M + np.arange(cols) * ds, lam)  # back to front
+    keep = np.ones(len(p), dtype=bool)
+    extra = cols * rows - int(robots)
+    if extra:  # drop the outermost rows of the back column (column 0)
+        keep[np.argsort(np.abs(lam - mu), kind="stable")[::-1][:extra]] = False
+    v = np.asarray(PAPER_SPEEDS)[(cols - 1 - col[keep]) % len(PAPER_SPEEDS)]
+    return Scenario(
+        "dense",
+        t,
+        p[keep],
+        v,
+        r_s=DENSE_R_S,
+        r_a=DENSE_R_A,
+        params={"apf": dict(PAPER_APF)},
+        description=f"{robots} robots in {rows} rows, spacing {a:.3g} m, tube {t.length:.4g} m",
+        options={"robots": int(robots), "density": float(density)},
+    )
+
+
+_PRESETS: dict[str, Callable[..., Scenario]] = {
+    "paper-sine": paper_sine,
+    "gazebo-waypoints": gazebo_waypoints,
+    "tello-lab": tello_lab,
+    "dense": dense,
+}
+
+
+def names() -> list[str]:
+    """Names of the preset scenarios (``get`` also takes a path to a .toml file)."""
+    return list(_PRESETS)
+
+
+def get(name: str, **params: Any) -> Scenario:
+    """Scenario ``name`` (a preset, or a path to a ``.toml`` file) built with ``params``."""
+    if str(name).endswith(".toml"):
+        if params:
+            raise ScenarioError(f"a TOML scenario takes no parameters, got {sorted(params)}")
+        return load(name)
+    if name not in _PRESETS:
+        raise ScenarioError(
+            f"unknown scenario {name!r}; known: {', '.join(_PRESETS)} (or a path to a .toml file)"
+        )
+    builder = _PRESETS[name]
+    accepted = list(inspect.signature(builder).parameters)
+    unknown = sorted(set(params) - set(accepted))
+    if unknown:
+        takes = f"accepted: {', '.join(accepted)}" if accepted else "it accepts none"
+        raise ScenarioError(f"scenario {name!r} has no parameter {', '.join(unknown)}; {takes}")
+    return builder(**params)
+
+
+# -- TOML ----------------------------------------------------------------------------
+_TOML_TOP = ("name", "description", "dt", "t_max", "eps_0", "tube", "swarm", "params")
+_TOML_SWARM = ("positions", "s", "lam", "v_max", "r_s", "r_a")
+
+
+def _only(table: dict[str, Any], accepted: Sequence[str], where: str) -> None:
+    unknown = sorted(set(table) - set(accepted))
+    if unknown:
+        raise ScenarioError(
+            f"{where}: unknown key {', '.join(unknown)}; accepted: {', '.join(accepted)}"
+        )
+
+
+def load(path: str | Path) -> Scenario:
+    """A scenario from a TOML file (see ``examples/scenario.toml``).
+
+    Top level: ``name`` (default: the file stem), ``description``, ``dt``, ``t_max``,
+    ``eps_0``. ``[tube]`` is read by ``tube.load_tube``. ``[swarm]``: ``r_s``,
+    ``r_a`` [m]; either ``positions = [[x, y], ...]`` [m] or a lattice ``s = [...]``
+    (column arc lengths, back to front) and ``lam = [...]`` (row offsets along n_c)
+    [m]; ``v_max`` [m/s], a number, one per robot, or for a lattice one per column.
+    ``[params.<controller>]``: controller parameters, e.g. ``[params.apf] k2 = 1.0``.
+    """
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ScenarioError(f"cannot read scenario file {path}: {exc}") from exc
+    where = str(path)
+    _only(doc, _TOML_TOP, where)
+    for key in ("tube", "swarm"):
+        if not isinstance(doc.get(key), dict):
+            raise ScenarioError(f"{where}: missing [{key}] table")
+    t = tube_pkg.load_tube(doc["tube"])
+    swarm = doc["swarm"]
+    _only(swarm, _TOML_SWARM, f"{where} [swarm]")
+    for key in ("r_s", "r_a", "v_max"):
+        if key not in swarm:
+            raise ScenarioError(f"{where} [swarm]: missing {key}")
+    v_max: Any = swarm["v_max"]
+    if "positions" in swarm:
+        if "s" in swarm or "lam" in swarm:
+            raise ScenarioError(f"{where} [swarm]: give positions or a lattice (s, lam), not both")
+        positions: Any = swarm["positions"]
+    elif "s" in swarm and "lam" in swarm:
+        positions, col = lattice(t, swarm["s"], swarm["lam"])
+        if isinstance(v_max, list) and len(v_max) == len(swarm["s"]):
+            v_max = np.asarray(v_max, dtype=float)[col]
+    else:
+        raise ScenarioError(f"{where} [swarm]: give positions = [[x, y], ...] or both s and lam")
+    params = doc.get("params", {})
+    if not (isinstance(params, dict) and all(isinstance(v, dict) for v in params.values())):
+        raise ScenarioError(f"{where}: [params] must hold one table per controller")
+    extra = {k: doc[k] for k in ("dt", "t_max", "eps_0") if k in doc}
+    return Scenario(
+        str(doc.get("name", path.stem)),
+        t,
+        positions,
+        v_max,
+        r_s=swarm["r_s"],
+        r_a=swarm["r_a"],
+        params=params,
+        description=str(doc.get("description", "")),
+        options={"file": str(path)},
+        **extra,
+    )

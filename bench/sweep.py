@@ -1,0 +1,384 @@
+"""Sweeps: lists of cells run serially, on local processes (joblib) or on Dask; resumable.
+
+A *cell* is one unit of work of a result table (``bench.schema.Table.cell_key``):
+any object with a ``key() -> dict`` giving the table's cell-key columns. A
+*worker* maps a cell to its result rows (``list[dict]`` with the table's
+columns); the default worker calls ``cell.run()`` (``TimingCell``,
+``SafetyCell``).
+
+After each finished cell, :func:`run_sweep` merges its rows into the CSV and
+rewrites the whole file atomically (temp file + ``os.replace``, sorted by the
+row key; a row key already present is replaced, never duplicated). An
+interrupt therefore loses at most the cells in flight, and running the same
+sweep again skips every cell whose key is already in the file (resume).
+
+A cell that raises is not dropped silently: its key, message and traceback go
+to a sidecar ``<table>.errors.json`` next to the CSV (rewritten atomically;
+removed once every cell has succeeded), and :class:`SweepResult` lists it so
+the CLI exits non-zero.
+
+Execution: ``jobs=1`` (default) runs in this process, in order; ``jobs > 1``
+uses joblib's loky process pool; ``dask=ADDRESS`` submits the cells to a
+running ``dask.distributed`` scheduler and ``dask="local"`` starts a
+``LocalCluster`` with ``jobs`` worker processes of one thread each. Timing
+sweeps should keep ``jobs=1``: concurrent cells share cores, caches and memory
+bandwidth, and distort each other's timings.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import pandas as pd
+
+from bench import io, schema
+from bench.environment import cores_available, utc_timestamp
+from bench.schema import NA, Table
+
+
+class Cell(Protocol):
+    """What a sweep needs of a cell: its key in the result table."""
+
+    def key(self) -> dict[str, Any]: ...
+
+
+Worker = Callable[[Any], list[dict[str, Any]]]
+
+
+def run_cell(cell: Any) -> list[dict[str, Any]]:
+    """Default worker: ``cell.run()``."""
+    return list(cell.run())
+
+
+@dataclass
+class CellFailure:
+    """A cell that raised: its key, the exception's message and traceback."""
+
+    key: dict[str, Any]
+    error: str
+    traceback: str = ""
+    timestamp: str = field(default_factory=utc_timestamp)
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did: cells in total, skipped (already in the CSV), run, and failed."""
+
+    out_csv: Path
+    total: int
+    skipped: int
+    done: int
+    failed: list[CellFailure]
+    errors_path: Path
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+    def summary(self) -> str:
+        text = (
+            f"{self.out_csv}: {self.done} cells run, {self.skipped} already there, "
+            f"{len(self.failed)} failed (of {self.total})"
+        )
+        if self.failed:
+            text += f"; failures in {self.errors_path}:"
+            for f in self.failed:
+                text += f"\n  {_key_text(f.key)}: {f.error}"
+        return text
+
+
+# -- keys ----------------------------------------------------------------------
+
+
+def _cast_value(value: Any, dtype: str) -> Any:
+    if dtype == "str":
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            return NA
+        return str(value)
+    if dtype == "float":
+        return float("nan") if value is None else float(value)
+    if dtype == "int":
+        return int(value)
+    if dtype == "bool":
+        return bool(value)
+    raise ValueError(f"unknown dtype {dtype!r}")
+
+
+def key_frame(keys: Sequence[dict[str, Any]], table: Table) -> pd.DataFrame:
+    """Cell keys as a DataFrame with the table's cell-key columns and dtypes."""
+    data: dict[str, list[Any]] = {}
+    for col in table.cell_key:
+        dtype = table.columns[col]
+        try:
+            data[col] = [_cast_value(k[col], dtype) for k in keys]
+        except KeyError as exc:
+            raise schema.SchemaError(f"{table.name} cell key lacks column {col!r}") from exc
+    df = pd.DataFrame(data, columns=list(table.cell_key))
+    for col in table.cell_key:
+        if table.columns[col] == "float":
+            df[col] = df[col].astype(float)
+    return df
+
+
+def key_strings(keys: Sequence[dict[str, Any]], table: Table) -> list[str]:
+    """Stable text of each cell key, comparable with ``schema.key_strings`` of the CSV."""
+    if not keys:
+        return []
+    return schema.key_strings(key_frame(keys, table), table.cell_key)
+
+
+def _key_text(key: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={v}" for k, v in key.items() if v not in (NA, None))
+
+
+def done_keys(out_csv: Path, table: Table) -> set[str]:
+    """Cell keys already in ``out_csv`` (empty if the file does not exist)."""
+    if not out_csv.exists():
+        return set()
+    df = schema.read(out_csv, table)
+    return set(schema.key_strings(df, table.cell_key)) if len(df) else set()
+
+
+# -- files -----------------------------------------------------------------------
+
+
+def errors_path_for(out_csv: Path) -> Path:
+    """Sidecar file of failed cells: ``timing.csv`` -> ``timing.errors.json``."""
+    return out_csv.with_name(out_csv.stem + ".errors.json")
+
+
+def append_rows(out_csv: Path, table: Table, rows: Sequence[dict[str, Any]]) -> pd.DataFrame:
+    """Merge ``rows`` into ``out_csv`` and rewrite it atomically, sorted by the row key.
+
+    A row whose row key is already in the file replaces the old row (no duplicates).
+    Returns the table as written.
+    """
+    new = schema.normalize(pd.DataFrame(list(rows)), table)
+    if out_csv.exists():
+        old = schema.read(out_csv, table)
+        new_keys = set(schema.key_strings(new, table.row_key))
+        keep = [k not in new_keys for k in schema.key_strings(old, table.row_key)]
+        parts = [df for df in (old[keep], new) if len(df)]
+        merged = pd.concat(parts, ignore_index=True) if parts else table.empty()
+    else:
+        merged = new
+    dup = pd.Series(schema.key_strings(merged, table.row_key)).duplicated(keep="last")
+    merged = schema.sort(merged[~dup.to_numpy()], table)
+    io.write_csv(out_csv, merged)
+    return merged
+
+
+def remove_stale_temps(out_csv: Path) -> list[Path]:
+    """Delete temp files that a killed writer of ``out_csv`` left (``.timing.csv.*.tmp``).
+
+    ``bench.io`` writes ``.<name>.<random>.tmp`` beside the target and moves it into
+    place; a process killed in between leaves it behind. One sweep writes a file at a
+    time, so any such file at the start of a sweep is stale.
+    """
+    stale = list(out_csv.parent.glob(f".{out_csv.name}.*.tmp")) if out_csv.parent.exists() else []
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale
+
+
+def _read_errors(path: Path) -> dict[str, dict[str, Any]]:
+    if not path.exists():
+        return {}
+    try:
+        items = io.read_json(path)
+    except (OSError, ValueError):
+        return {}
+    return {str(item.get("key_text", "")): item for item in items if isinstance(item, dict)}
+
+
+def _write_errors(path: Path, errors: dict[str, dict[str, Any]]) -> None:
+    if errors:
+        io.write_json(path, [errors[k] for k in sorted(errors)])
+    else:
+        path.unlink(missing_ok=True)
+
+
+# -- execution ---------------------------------------------------------------------
+
+
+def _guarded(worker: Worker, index: int, cell: Any) -> tuple[int, bool, Any]:
+    """Run ``worker(cell)`` and return (index, ok, rows | (message, traceback))."""
+    try:
+        return index, True, list(worker(cell))
+    except Exception as exc:  # a failed cell is reported, never lost; interrupts propagate
+        return index, False, (f"{type(exc).__name__}: {exc}", traceback.format_exc())
+
+
+def _serial(worker: Worker, todo: list[tuple[int, Any]]) -> Iterator[tuple[int, bool, Any]]:
+    for index, cell in todo:
+        yield _guarded(worker, index, cell)
+
+
+def _joblib(
+    worker: Worker, todo: list[tuple[int, Any]], jobs: int
+) -> Iterator[tuple[int, bool, Any]]:
+    from joblib import Parallel, delayed
+
+    parallel = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
+    yield from parallel(delayed(_guarded)(worker, index, cell) for index, cell in todo)
+
+
+def _dask(
+    worker: Worker, todo: list[tuple[int, Any]], address: str, jobs: int
+) -> Iterator[tuple[int, bool, Any]]:
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ValueError(
+            "--dask needs the dask extra: pip install 'tubebench[dask]' (dask, distributed)"
+        ) from exc
+
+    cluster = None
+    if address == "local":
+        cluster = LocalCluster(
+            n_workers=max(1, jobs),
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=40,  # logging.ERROR
+        )
+        client = Client(cluster)
+    else:
+        client = Client(address)
+    try:
+        futures = {
+            client.submit(_guarded, worker, index, cell, pure=False): index for index, cell in todo
+        }
+        for future in as_completed(list(futures)):
+            try:
+                yield future.result()
+            except Exception as exc:  # the worker process died (KilledWorker, ...)
+                yield futures[future], False, (f"{type(exc).__name__}: {exc}", "")
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(
+    cells: Iterable[Any],
+    table: Table,
+    out_csv: str | Path,
+    *,
+    jobs: int = 1,
+    dask: str | None = None,
+    progress: bool = True,
+    worker: Worker | None = None,
+    desc: str | None = None,
+) -> SweepResult:
+    """Run the cells not yet in ``out_csv``, merging each one's rows into it as it finishes.
+
+    cells: objects with ``key()`` (the table's cell-key columns); duplicates run once.
+    jobs: worker processes (1: in this process, in order; > 1: joblib loky;
+        with ``dask="local"``: LocalCluster workers). ``jobs <= 0`` means all cores.
+    dask: a scheduler address, or ``"local"`` for a LocalCluster.
+    worker: cell -> rows; default ``cell.run()``. It must be picklable for jobs > 1
+        or dask (a module-level function).
+    Returns a :class:`SweepResult`; failed cells are also in ``<table>.errors.json``.
+    """
+    out_csv = Path(out_csv)
+    remove_stale_temps(out_csv)
+    worker = worker or run_cell
+    if jobs <= 0:
+        jobs = cores_available()
+    cells = list(cells)
+    keys = [c.key() for c in cells]
+    texts = key_strings(keys, table)
+    seen: set[str] = set()
+    unique: list[tuple[int, Any]] = []
+    for i, text in enumerate(texts):
+        if text not in seen:
+            seen.add(text)
+            unique.append((i, cells[i]))
+    done = done_keys(out_csv, table)
+    todo = [(i, c) for i, c in unique if texts[i] not in done]
+    skipped = len(unique) - len(todo)
+
+    errors_path = errors_path_for(out_csv)
+    errors = _read_errors(errors_path)
+    for text in done & seen:  # an earlier failure that has since succeeded
+        errors.pop(text, None)
+    if errors_path.exists() or errors:
+        _write_errors(errors_path, errors)
+
+    failures: list[CellFailure] = []
+    finished = 0
+    if dask:
+        results = _dask(worker, todo, dask, jobs)
+    elif jobs > 1 and len(todo) > 1:
+        results = _joblib(worker, todo, jobs)
+    else:
+        results = _serial(worker, todo)
+
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=len(unique),
+        initial=skipped,
+        desc=desc or table.name,
+        unit="cell",
+        disable=not progress,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+    try:
+        for index, ok, payload in results:
+            text = texts[index]
+            if ok:
+                try:
+                    _check_rows(payload, keys[index], texts[index], table)
+                    append_rows(out_csv, table, payload)
+                except (schema.SchemaError, ValueError) as exc:
+                    ok, payload = False, (f"{type(exc).__name__}: {exc}", traceback.format_exc())
+            if ok:
+                finished += 1
+                if errors.pop(text, None) is not None:
+                    _write_errors(errors_path, errors)
+            else:
+                message, tb = payload
+                failure = CellFailure(key=keys[index], error=message, traceback=tb)
+                failures.append(failure)
+                errors[text] = {
+                    "key_text": text,
+                    "key": failure.key,
+                    "error": failure.error,
+                    "traceback": failure.traceback,
+                    "timestamp": failure.timestamp,
+                }
+                _write_errors(errors_path, errors)
+                bar.write(f"cell failed: {_key_text(failure.key)}: {message}", file=sys.stderr)
+            bar.update(1)
+    finally:
+        bar.close()
+        close = getattr(results, "close", None)
+        if close is not None:
+            close()
+    return SweepResult(
+        out_csv=out_csv,
+        total=len(unique),
+        skipped=skipped,
+        done=finished,
+        failed=failures,
+        errors_path=errors_path,
+    )
+
+
+def _check_rows(rows: list[dict[str, Any]], key: dict[str, Any], text: str, table: Table) -> None:
+    """Every row of a cell must carry the cell's key, or resume would redo it forever."""
+    if not rows:
+        raise ValueError("the worker returned no rows for the cell")
+    df = schema.normalize(pd.DataFrame(rows), table)
+    bad = [k for k in schema.key_strings(df, table.cell_key) if k != text]
+    if bad:
+        raise ValueError(f"the worker returned rows of another cell: {bad[0]} (cell: {text})")

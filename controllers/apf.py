@@ -1,0 +1,246 @@
+"""``apf``: the paper's modified swarm controller, eq. modifiedcontroller (SPEC 4.1).
+
+    v_i = sat( v_m,i t_c(p_i) + sum_{j in N_i} b_ij (p_i - p_j) + dV_t/dd(d_t,i) u_i , v_m,i )
+
+with b_ij = -(dV_m,ij/dx) / x at x = |p_i - p_j| (eq. Vmij), V_t,i of eq. Vti,
+u_i = (p_i - m) / |p_i - m| (0 when p_i = m) and sat the vector saturation of
+section II-A (scale to length v_m,i when longer).
+
+The tube term is the paper's -(I - t t^T) c_i written out. With
+p = c(s) + lam n_c and m = c(s) + mu n_c on the same cross section, r_t and m
+depend on p only through the foot-point arc length s, and ds/dp is parallel to
+t_c^T, so c_i^T = dV_t/dd ( [r_t'(s) - u^T m'(s)] ds/dp - u^T ) and the first
+part is parallel to t_c^T. (I - t t^T) removes it, and leaves u since
+u = sign(lam - mu) n_c is normal to t_c: -(I - t t^T) c_i = dV_t/dd u_i.
+
+Singular cases (SPEC 2), the same in both calls. |dV/dx| grows like k / (eps x^2)
+as x -> 0 (and d_t -> 0). Below the distance x_cap where a pair term reaches
+``PAIR_MAX`` its magnitude continues as PAIR_MAX (1 + 2 ln(x_cap / x)): finite
+(below 1500 PAIR_MAX down to the smallest float), continuous and still
+decreasing, so a nearer neighbour still pushes harder (a plain cap would make two
+near-contact neighbours cancel to rounding noise). The tube term is clamped at
+``WALL_MAX`` = 1e30 PAIR_MAX, above any sum of pair terms. The saturation then
+gives full speed along the resulting direction.
+
+- d_t,i <= 0 (on or outside the wall of its cross section): V_t is not defined
+  there; the tube term keeps its value at d_t -> 0+, -WALL_MAX u_i, and the other
+  terms add (at most a few PAIR_MAX), so v_i = -v_m,i u_i, full speed toward the
+  midpoint, to ~1e-30 relative (Remark 6: the tube term dominates). Unlike
+  overriding v_i at d_t <= 0, this is continuous across d_t = 0, so the two calls,
+  whose projections agree to 1e-12, agree there too.
+- x = 0 (coincident robots): the direction of p_i - p_j is undefined. The pair
+  pushes with p_0 = ``APF.push_0``, the magnitude at the smallest float (so the
+  largest), the lower-index robot along +n_c(p), the other along -n_c(p), p the
+  common position (both robots evaluate the same n_c). A robot adds
+  net p_0 n_c after its other pair terms, net = (coincident neighbours with a
+  higher index) - (those with a lower one): an integer count, so a robot between
+  two coincident ones (net = 0) keeps its finite terms in both calls. The
+  distributed call cannot tell two coincident robots apart by positions (their
+  inputs are identical), so it needs the robot ids: ``velocity_one(..., index=i,
+  neighbour_indices=ids)``. Without ids it counts every coincident neighbour
+  as +1, as if it had the lower index.
+"""
+
+from __future__ import annotations
+
+import math
+from numbers import Real
+from time import perf_counter_ns
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers import defaults
+from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
+from controllers.neighbours import Neighbours
+from controllers.smooth import EPS_S_MAX, dbarrier, dbarrier_one, sat_knots
+
+if TYPE_CHECKING:
+    from tube import Tube
+
+PAIR_MAX = 1e20
+"""Cap of a pair term's magnitude |dV_m/dx| [m/s] ("full strength"), far above any v_m."""
+WALL_MAX = 1e50
+"""Cap of the tube term's magnitude |dV_t/dd| [m/s]; above any sum of pair terms."""
+
+_TINIEST = 5e-324  # the smallest positive float [m]
+_PARAM_RANGE = (1e-12, 1e12)  # k2, k3, eps_m, eps_t; eps_s in [1e-12, EPS_S_MAX) (x1 > 0)
+
+
+class APF(Controller):
+    """The modified APF controller of eq. modifiedcontroller; centralized and distributed.
+
+    tube: the virtual tube; r_s, r_a: safety and avoidance radii [m];
+    params: k2, k3 [m^3/s], eps_m, eps_t, eps_s [-] (defaults: ``controllers.defaults.APF``).
+    r_s' = tube.modified_safety_radius(r_s) (eq. rvs1) is computed once here.
+    """
+
+    name: ClassVar[str] = "apf"
+    modes: ClassVar[tuple[str, ...]] = (CENTRALIZED, DISTRIBUTED)
+
+    def __init__(self, tube: Tube, r_s: float, r_a: float, **params: Any) -> None:
+        super().__init__(tube, r_s, r_a)
+        unknown = sorted(set(params) - set(defaults.APF))
+        if unknown:
+            raise ControllerError(
+                f"unknown apf parameter(s) {', '.join(unknown)}; accepted: "
+                f"{', '.join(defaults.APF)}"
+            )
+        p = {**defaults.APF, **params}
+        for key, value in p.items():
+            lo, hi = (_PARAM_RANGE[0], EPS_S_MAX) if key == "eps_s" else _PARAM_RANGE
+            ok = isinstance(value, Real) and not isinstance(value, bool)
+            if not (ok and lo <= float(value) < hi):
+                raise ControllerError(
+                    f"apf parameter {key} must be a number in [{lo:g}, {hi:g}), got {value!r}"
+                )
+        self.k2, self.k3 = float(p["k2"]), float(p["k3"])
+        self.eps_m, self.eps_t, self.eps_s = float(p["eps_m"]), float(p["eps_t"]), float(p["eps_s"])
+        r_s_mod = float(tube.modified_safety_radius(self.r_s))
+        if not (0.0 < r_s_mod < self.r_a):
+            raise ControllerError(
+                f"the modified safety radius r_s' = {r_s_mod!r} m of this tube (eq. rvs1, "
+                f"r_s = {self.r_s} m) must lie in (0, r_a = {self.r_a} m): sigma_t is undefined"
+            )
+        self.r_s_mod = r_s_mod
+        self._r_m = 2.0 * self.r_s  # d1 of sigma_m and the scale of s in eq. Vmij
+        self._d2_m = self.r_a + self.r_s
+        # Where k / (eps x^2) reaches the caps; both lie in the k / (eps x) piece (x < r x1).
+        self._x_cap = math.sqrt(self.k2 / (self.eps_m * PAIR_MAX))
+        self._log_x_cap = math.log(self._x_cap)
+        self.push_0 = self._near_push_one(_TINIEST)  # coincident robots [m/s]
+        self._d_cap = math.sqrt(self.k3 / (self.eps_t * WALL_MAX))
+        x1 = sat_knots(self.eps_s)[0]
+        if not (self._x_cap < self._r_m * x1 and self._d_cap < r_s_mod * x1):
+            raise ControllerError("apf: r_s or r_s' is too small for these k2, k3, eps_m, eps_t")
+
+    def describe(self) -> dict[str, Any]:
+        """Controller name and its five parameters."""
+        return {
+            "controller": self.name,
+            "k2": self.k2,
+            "k3": self.k3,
+            "eps_m": self.eps_m,
+            "eps_t": self.eps_t,
+            "eps_s": self.eps_s,
+        }
+
+    # -- centralized: numpy over robots and pairs ----------------------------------------
+    def _velocities(
+        self,
+        positions: NDArray[np.float64],
+        v_max: NDArray[np.float64],
+        neighbours: Neighbours,
+    ) -> NDArray[np.float64]:
+        """All robots [m/s], (M, 2): one ``tube.project``, then numpy over robots and pairs."""
+        t0 = perf_counter_ns()
+        f = self.tube.project(positions)
+        t1 = perf_counter_ns()
+        m = len(positions)
+        vx = v_max * f.t[:, 0]
+        vy = v_max * f.t[:, 1]
+        pairs = neighbours.pairs
+        if len(pairs):
+            i, j = pairs[:, 0], pairs[:, 1]
+            dx = positions[i, 0] - positions[j, 0]
+            dy = positions[i, 1] - positions[j, 1]
+            x = np.hypot(dx, dy)
+            push = -dbarrier(
+                np.maximum(x, self._x_cap), self._r_m, self._d2_m, self.k2, self.eps_m, self.eps_s
+            )
+            near = x < self._x_cap
+            with np.errstate(divide="ignore", invalid="ignore"):
+                if near.any():  # PAIR_MAX (1 + 2 ln(x_cap / x)), see the module docstring
+                    push[near] = PAIR_MAX * (1.0 + 2.0 * (self._log_x_cap - np.log(x[near])))
+                fx, fy = push * (dx / x), push * (dy / x)
+            same = x == 0.0
+            coincident = bool(same.any())
+            if coincident:  # counted apart, after the other pairs (module docstring)
+                fx[same] = fy[same] = 0.0
+            vx += np.bincount(i, fx, m) - np.bincount(j, fx, m)
+            vy += np.bincount(i, fy, m) - np.bincount(j, fy, m)
+            if coincident:  # +1 for the lower index i, -1 for j
+                net = np.bincount(i[same], minlength=m) - np.bincount(j[same], minlength=m)
+                vx += (net * self.push_0) * f.n[:, 0]
+                vy += (net * self.push_0) * f.n[:, 1]
+        d = f.d_t
+        w = dbarrier(
+            np.maximum(d, self._d_cap), self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s
+        )
+        vx += w * f.u[:, 0]  # d_t <= 0: w = -WALL_MAX, full speed to the midpoint
+        vy += w * f.u[:, 1]
+        n = np.hypot(vx, vy)
+        scale = v_max / np.where(n > v_max, n, v_max)
+        v = np.column_stack((vx * scale, vy * scale))
+        self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
+        return v
+
+    # -- distributed: one robot, plain floats --------------------------------------------
+    def _velocity_one(
+        self,
+        position: NDArray[np.float64],
+        v_max: float,
+        neighbour_positions: NDArray[np.float64],
+        index: int | None = None,
+        neighbour_indices: NDArray[np.intp] | None = None,
+    ) -> NDArray[np.float64]:
+        """One robot [m/s], (2,): one ``tube.project_one``, then floats over its neighbours."""
+        t0 = perf_counter_ns()
+        px, py = position.tolist()
+        fp = self.tube.project_one(px, py)
+        t1 = perf_counter_ns()
+        r, d2, k2, eps_m, eps_s = self._r_m, self._d2_m, self.k2, self.eps_m, self.eps_s
+        x_cap = self._x_cap
+        sx = sy = 0.0  # the pair sum apart, as the centralized call: exact cancellations agree
+        net = 0  # coincident neighbours: +1 for each higher id, -1 for each lower one
+        for q, (qx, qy) in enumerate(neighbour_positions.tolist()):
+            dx, dy = px - qx, py - qy
+            x = math.hypot(dx, dy)
+            if x >= d2:
+                continue
+            if x == 0.0:
+                net += 1 if _lower(index, neighbour_indices, q) else -1
+                continue
+            if x < x_cap:
+                push = self._near_push_one(x)
+            else:
+                push = -dbarrier_one(x, r, d2, k2, eps_m, eps_s)
+            sx += push * (dx / x)
+            sy += push * (dy / x)
+        vx, vy = v_max * fp.tx + sx, v_max * fp.ty + sy
+        if net:
+            vx += (net * self.push_0) * fp.nx
+            vy += (net * self.push_0) * fp.ny
+        d = fp.d_t
+        if d < self.r_a:  # d_t <= 0: w = -WALL_MAX, full speed to the midpoint
+            d = d if d > self._d_cap else self._d_cap
+            w = dbarrier_one(d, self.r_s_mod, self.r_a, self.k3, self.eps_t, eps_s)
+            vx += w * fp.ux
+            vy += w * fp.uy
+        n = math.hypot(vx, vy)
+        if n > v_max:
+            vx, vy = vx * (v_max / n), vy * (v_max / n)
+        v = np.array((vx, vy))
+        self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
+        return v
+
+    def _near_push_one(self, x: float) -> float:
+        """Pair-term magnitude below x_cap [m/s]: PAIR_MAX (1 + 2 ln(x_cap / x)), 0 < x."""
+        return PAIR_MAX * (1.0 + 2.0 * (self._log_x_cap - math.log(x)))
+
+    def _velocity_one_ids(
+        self,
+        position: NDArray[np.float64],
+        v_max: float,
+        neighbour_positions: NDArray[np.float64],
+        index: int,
+        neighbour_indices: NDArray[np.intp],
+    ) -> NDArray[np.float64]:
+        """One robot given robot ids, which settle coincident pairs as the centralized call."""
+        return self._velocity_one(position, v_max, neighbour_positions, index, neighbour_indices)
+
+
+def _lower(index: int | None, neighbour_indices: NDArray[np.intp] | None, q: int) -> bool:
+    """Coincident-pair tie-break: is this robot's id below neighbour q's? True without ids."""
+    return index is None or neighbour_indices is None or index < int(neighbour_indices[q])

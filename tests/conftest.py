@@ -1,0 +1,64 @@
+"""Shared fixtures: a straight-channel test double of ``tube.Tube`` and a tiny scenario."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+
+from bench.scenarios import Scenario
+
+
+class StraightTube:
+    """The channel 0 <= x <= length, |y| <= half_width [m]: closed-form tube queries.
+
+    Only the queries the runner, metrics and scenario checks use. The finishing
+    line is x = length; boundary distance is to the two walls y = +-half_width.
+    """
+
+    def __init__(self, length: float = 6.0, half_width: float = 1.5) -> None:
+        self.length = float(length)
+        self.half_width = float(half_width)
+
+    def length_to_finish(self, points: Any) -> np.ndarray:
+        return np.asarray(points, dtype=float)[:, 0] - self.length
+
+    def boundary_distance(self, points: Any) -> np.ndarray:
+        return self.half_width - np.abs(np.asarray(points, dtype=float)[:, 1])
+
+    def contains(self, points: Any, margin: float = 0.0) -> np.ndarray:
+        p = np.asarray(points, dtype=float)
+        return (p[:, 0] >= 0) & (self.boundary_distance(p) >= margin)
+
+    def point_at(self, s: Any, lam: Any) -> np.ndarray:
+        return np.column_stack([np.asarray(s, dtype=float), np.asarray(lam, dtype=float)])
+
+    def outline(self, ds: float = 0.05) -> dict[str, np.ndarray]:
+        s = np.linspace(0.0, self.length, max(2, int(self.length / ds) + 1))
+        zero, w = np.zeros_like(s), np.full_like(s, self.half_width)
+        return {
+            "s": s,
+            "center": np.column_stack([s, zero]),
+            "wall_min": np.column_stack([s, -w]),
+            "wall_max": np.column_stack([s, w]),
+        }
+
+
+@pytest.fixture
+def straight_tube() -> StraightTube:
+    return StraightTube()
+
+
+@pytest.fixture
+def tiny() -> Callable[..., Scenario]:
+    """Factory: a scenario in a 6 m x 3 m straight channel; positions default to 3 robots."""
+
+    def make(positions: Any = ((1.0, -0.6), (1.0, 0.6), (2.0, 0.0)), **kw: Any) -> Scenario:
+        kw.setdefault("v_max", 1.0)
+        kw.setdefault("r_s", 0.2)
+        kw.setdefault("r_a", 0.4)
+        return Scenario("tiny", StraightTube(), np.asarray(positions, dtype=float), **kw)  # type: ignore[arg-type]
+
+    return make

@@ -1,0 +1,52 @@
+"""Machine and package fingerprint (bench.environment)."""
+
+from __future__ import annotations
+
+import json
+import os
+
+from bench import environment
+
+
+def test_fingerprint_has_what_a_report_states():
+    fp = environment.fingerprint()
+    for key in (
+        "cpu", "cores", "cores_available", "platform", "system", "machine", "python",
+        "packages", "threads", "commit", "hostname", "timestamp",
+    ):  # fmt: skip
+        assert key in fp, key
+    assert fp["cores"] >= 1 and 1 <= fp["cores_available"] <= fp["cores"]
+    assert set(environment.PACKAGES) <= set(fp["packages"])
+    assert fp["packages"]["numpy"] != environment.MISSING
+    assert set(fp["threads"]["env"]) == set(environment.THREAD_ENV_VARS)
+    assert fp["timestamp"].endswith("Z")
+    json.dumps(fp)  # plain JSON
+
+
+def test_missing_package_and_comparable_key():
+    assert environment.package_versions(("no-such-package-xyz",)) == {
+        "no-such-package-xyz": environment.MISSING
+    }
+    fp = environment.fingerprint()
+    key = environment.comparable_key(fp)
+    assert set(key) == {"platform", "machine", "python", "numpy", "scipy",
+                        *environment.SOLVER_PACKAGES}  # fmt: skip
+    assert key["numpy"] == fp["packages"]["numpy"]
+    other = json.loads(json.dumps(fp))
+    other["timestamp"], other["hostname"], other["release"] = "later", "elsewhere", "6.99"
+    assert environment.comparable_key(other) == key  # date, host, kernel do not matter
+    other["packages"]["osqp"] = "0.0.1"
+    assert environment.comparable_key(other) != key
+
+
+def test_git_commit_outside_a_work_tree_is_unknown(tmp_path):
+    assert environment.git_commit(str(tmp_path)) == environment.UNKNOWN
+    commit = environment.git_commit()
+    assert commit == environment.UNKNOWN or len(commit.split("-")[0]) == 40
+
+
+def test_threads_are_pinned():
+    assert "OMP_NUM_THREADS" in os.environ  # bench/__init__ sets 1 unless set before
+    environment.pin_threads()
+    pools = environment.thread_settings()["threadpools"]
+    assert all(p["num_threads"] == 1 for p in pools)

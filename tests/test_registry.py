@@ -1,0 +1,126 @@
+"""controllers registry: built-in names, unknown names, entry points, register()."""
+
+from __future__ import annotations
+
+from importlib.metadata import EntryPoint, EntryPoints
+
+import numpy as np
+import pytest
+
+import controllers
+from controllers.apf import APF
+
+
+class OnlyRadius:
+    """The one tube query APF construction needs (r_s' = r_s, a straight tube)."""
+
+    def modified_safety_radius(self, r_s):
+        return r_s
+
+
+class Dummy(controllers.Controller):
+    """An external controller: stands still."""
+
+    name = "dummy"
+    modes = (controllers.CENTRALIZED,)
+
+    def _velocities(self, positions, v_max, neighbours):
+        return np.zeros_like(positions)
+
+
+class NotAController:
+    def __init__(self, **kwargs):
+        pass
+
+
+def make(name, **params):
+    return controllers.create(name, tube=OnlyRadius(), r_s=0.4, r_a=0.8, **params)
+
+
+@pytest.fixture
+def fake_entry_points(monkeypatch):
+    """Install entry points of the ``tubebench.controllers`` group, as a package would."""
+
+    def install(**named):
+        eps = EntryPoints(
+            EntryPoint(name, value, controllers.ENTRY_POINT_GROUP) for name, value in named.items()
+        )
+
+        def entry_points(group=None):
+            return eps.select(group=group) if group else eps
+
+        monkeypatch.setattr(controllers, "entry_points", entry_points)
+
+    return install
+
+
+def test_builtins_listed():
+    names = controllers.available()
+    assert {"apf", "cbf-central", "cbf-distributed"} <= set(names)
+    assert names == sorted(names)
+    assert isinstance(make("apf"), APF)
+    assert controllers.get_class("apf") is APF
+
+
+def test_unknown_name_lists_known_ones():
+    with pytest.raises(controllers.ControllerError) as err:
+        make("nope")
+    msg = str(err.value)
+    assert "'nope'" in msg
+    for name in ("apf", "cbf-central", "cbf-distributed"):
+        assert name in msg
+
+
+def test_entry_point_controller_listed_and_created(fake_entry_points):
+    fake_entry_points(**{"ext-dummy": f"{__name__}:Dummy", "ext-apf": "controllers.apf:APF"})
+    assert {"ext-dummy", "ext-apf", "apf"} <= set(controllers.available())
+    ctrl = make("ext-dummy")
+    assert type(ctrl).__name__ == "Dummy"
+    np.testing.assert_array_equal(ctrl.velocities(np.ones((3, 2)), 1.0), np.zeros((3, 2)))
+    assert isinstance(make("ext-apf", k2=2.0), APF)
+
+
+def test_broken_entry_point_errors_clearly(fake_entry_points):
+    fake_entry_points(
+        **{"ghost": "no_such_module_xyz:Thing", "plain": f"{__name__}:NotAController"}
+    )
+    with pytest.raises(controllers.ControllerError, match="'ghost'.*cannot be loaded"):
+        make("ghost")
+    with pytest.raises(controllers.ControllerError, match="'plain'.*not a Controller subclass"):
+        make("plain")
+
+
+def test_register_and_unregister():
+    controllers.register("reg-dummy", Dummy)
+    try:
+        assert "reg-dummy" in controllers.available()
+        assert isinstance(make("reg-dummy"), Dummy)
+    finally:
+        controllers.unregister("reg-dummy")
+    assert "reg-dummy" not in controllers.available()
+
+
+def test_registered_non_controller_errors():
+    controllers.register("bad", NotAController)  # type: ignore[arg-type]
+    try:
+        with pytest.raises(controllers.ControllerError, match="'bad'.*not a Controller subclass"):
+            make("bad")
+    finally:
+        controllers.unregister("bad")
+
+
+def test_ids_of_the_distributed_call_are_optional_for_every_controller():
+    """controllers.base: ``index``/``neighbour_indices`` reach only ``_velocity_one_ids``."""
+
+    class OneByOne(Dummy):
+        modes = (controllers.DISTRIBUTED,)
+
+        def _velocity_one(self, position, v_max, neighbour_positions):
+            return np.array([v_max, float(len(neighbour_positions))])
+
+    ctrl = OneByOne(tube=OnlyRadius(), r_s=0.4, r_a=0.8)
+    nb = np.zeros((2, 2))
+    plain = ctrl.velocity_one(np.zeros(2), 1.5, nb)
+    with_ids = ctrl.velocity_one(np.zeros(2), 1.5, nb, index=3, neighbour_indices=np.array([1, 4]))
+    np.testing.assert_array_equal(plain, [1.5, 2.0])
+    np.testing.assert_array_equal(with_ids, plain)

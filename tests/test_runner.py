@@ -1,0 +1,194 @@
+"""The closed loop (bench.runner) and its metrics (bench.metrics), on test doubles and presets."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import controllers
+from bench import io, metrics, runner, scenarios
+from bench.scenarios import Scenario
+
+
+class Forward(controllers.Controller):
+    """v_i = v_m,i along +x: straight to the finishing line of the test channel."""
+
+    name = "test-forward"
+    modes = (controllers.CENTRALIZED,)
+
+    def _velocities(self, positions, v_max, neighbours):
+        self.last = controllers.CallInfo(solves=len(positions))
+        return np.column_stack([v_max, np.zeros_like(v_max)])
+
+
+class Zero(Forward):
+    name = "test-zero"
+
+    def _velocities(self, positions, v_max, neighbours):
+        return np.zeros_like(positions)
+
+
+class Collide(Forward):
+    """Robots 0 and 1 (of the active set) head for each other at full speed, then stop."""
+
+    name = "test-collide"
+
+    def _velocities(self, positions, v_max, neighbours):
+        v = np.zeros_like(positions)
+        gap = positions[1] - positions[0]
+        d = float(np.hypot(*gap))
+        if d > 1e-12:
+            step = min(v_max[0], 0.5 * d / 0.01)  # never overshoot within a step of 0.01 s
+            v[0], v[1] = step * gap / d, -step * gap / d
+        return v
+
+
+class Overspeed(Forward):
+    name = "test-overspeed"
+
+    def _velocities(self, positions, v_max, neighbours):
+        v = super()._velocities(positions, v_max, neighbours)
+        v[-1] *= 1.0 + 1e-6
+        return v
+
+
+def make(cls, sc: Scenario) -> controllers.Controller:
+    return cls(sc.tube, sc.r_s, sc.r_a)
+
+
+# -- tiny cases in a straight 6 m channel -------------------------------------
+def test_arrival_removes_robots_at_the_finishing_line(tiny):
+    sc = tiny(v_max=[1.0, 2.0, 0.5])  # x0 = 1, 1, 2 -> 5, 2.5, 8 s to x = 6
+    res = runner.run(sc, make(Forward, sc), record_trajectory=True)
+    m = res.metrics
+    assert m["arrived"] == 3 and not m["timeout"] and not m["stalled"]
+    # l(p) >= -eps_0 first holds at the step where x >= 6 - 1e-3 (dt = 0.01 s; tolerance 1e-9 s)
+    assert res.arrival_s == pytest.approx([5.0, 2.5, 8.0], abs=1e-9)
+    assert m["last_arrival_s"] == pytest.approx(8.0) and m["steps"] == 800
+    assert m["throughput_robots_per_s"] == pytest.approx(3 / 8.0)
+    assert m["solves"] == sum(i.solves for i in res.call_infos) == 250 + 500 + 800
+    traj = res.trajectory
+    assert traj.shape == (801, 3, 2)
+    k = 250  # robot 1 arrives at 2.5 s: recorded at arrival, NaN after it
+    assert not np.isnan(traj[k, 1]).any() and np.isnan(traj[k + 1 :, 1]).all()
+    assert list(res.steps["active"][[0, 250, 251, 500, 501]]) == [3, 3, 2, 2, 1]
+    assert m["path_length_m"] == pytest.approx(np.mean([5.0, 5.0, 4.0]), abs=1e-9)
+    assert m["chatter_mps"] == 0.0 and m["mean_speed_mps"] > 0
+    assert len(res.call_ns) == len(res.sense_ns) == len(res.call_infos) == 800
+
+
+def test_single_robot_has_no_pair_distance(tiny):
+    sc = tiny(positions=[(5.5, 0.0)])
+    res = runner.run(sc, make(Forward, sc))
+    assert np.isnan(res.steps["min_pair_distance_m"]).all()
+    assert res.metrics["violation_steps"] == 0
+    assert json.loads(io.dumps_json(res.metrics))["min_pair_distance_m"] is None
+
+
+def test_timeout(tiny):
+    sc = tiny(v_max=0.1)
+    res = runner.run(sc, make(Forward, sc), t_max=2.0)
+    m = res.metrics
+    assert m["timeout"] and not m["stalled"] and m["arrived"] == 0
+    assert m["steps"] == 200 and len(res.steps) == 201
+    assert math.isnan(m["last_arrival_s"])
+    assert m["throughput_robots_per_s"] == 0.0
+
+
+def test_stall_detected_after_five_seconds(tiny):
+    sc = tiny()
+    res = runner.run(sc, make(Zero, sc), t_max=60.0)
+    m = res.metrics
+    assert m["stalled"] and not m["timeout"] and m["arrived"] == 0
+    assert m["steps"] == round(runner.STALL_WINDOW_S / sc.dt)
+
+
+def test_violation_counting(tiny):
+    # Two robots 1.2 m apart (2 r_s = 0.4 m) driven together until they meet.
+    sc = tiny(positions=[(1.0, -0.6), (1.0, 0.6)], v_max=1.0)
+    res = runner.run(sc, make(Collide, sc), t_max=1.5)
+    d = res.steps["min_pair_distance_m"].to_numpy()
+    expected = int(np.sum(d < 2 * sc.r_s - metrics.PAIR_TOL_M))
+    m = res.metrics
+    assert expected > 0 and m["violation_steps"] == expected
+    assert m["min_pair_distance_m"] == pytest.approx(0.0, abs=1e-9)  # they meet
+    assert m["max_penetration_m"] == pytest.approx(2 * sc.r_s, abs=1e-9)
+
+
+def test_coincident_robots_count_as_a_violation(tiny):
+    pair = np.array([0.0])
+    bound = np.array([1.0])
+    violated, depth = metrics.penetration(pair, bound, r_s=0.2)
+    assert violated.tolist() == [True] and depth.tolist() == [0.4]
+    assert metrics.min_pair_distance(np.array([[1.0, 1.0], [1.0, 1.0], [3.0, 0.0]])) == 0.0
+
+
+def test_boundary_violation_and_tolerance(tiny):
+    r_s = 0.2
+    bound = np.array([r_s - 0.5e-6, r_s - 2e-6, 1.0])  # inside the 1e-6 tolerance, beyond, clear
+    violated, depth = metrics.penetration(np.full(3, 1.0), bound, r_s)
+    assert violated.tolist() == [False, True, False]
+    assert depth[1] == pytest.approx(2e-6)
+
+
+def test_velocity_bound_violation_names_controller_step_and_robot(tiny):
+    sc = tiny()
+    with pytest.raises(runner.VelocityBoundError, match=r"'test-overspeed' at step 1 .*robot 2"):
+        runner.run(sc, make(Overspeed, sc))
+
+
+def test_min_pair_distance_matches_brute_force():
+    rng = np.random.default_rng(0)
+    p = rng.uniform(0, 10, size=(300, 2))
+    brute = min(np.hypot(*(p[i] - p[j])) for i in range(300) for j in range(i))
+    assert metrics.min_pair_distance(p) == pytest.approx(brute, rel=1e-15)
+
+
+def test_progress_bar_runs(tiny, capsys):
+    sc = tiny()
+    res = runner.run(sc, make(Forward, sc), progress=True)
+    assert res.metrics["arrived"] == 3
+
+
+# -- the paper's scenarios with the APF (MUST HOLD) ---------------------------
+PAPER = ["paper-sine", "gazebo-waypoints", "tello-lab"]
+
+
+@pytest.fixture(scope="module")
+def apf_runs():
+    return {name: runner.run(scenarios.get(name), "apf") for name in PAPER}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", PAPER)
+def test_paper_scenarios_with_apf_are_safe(apf_runs, name):
+    """Every robot arrives; at every step min pair distance > 2 r_s and boundary distance > r_s.
+
+    Strict inequalities, no tolerance: these are the paper's claims (Figs.
+    simulation_diff2, Gazebocurve, experiment3) for the APF controller.
+    """
+    res = apf_runs[name]
+    sc = scenarios.get(name)
+    m = res.metrics
+    assert m["arrived"] == sc.robots and not m["timeout"] and not m["stalled"]
+    assert (res.steps["min_pair_distance_m"].dropna() > 2 * sc.r_s).all()
+    assert (res.steps["min_boundary_distance_m"] > sc.r_s).all()
+    assert m["violation_steps"] == 0 and m["max_penetration_m"] == 0.0
+
+
+@pytest.mark.slow
+def test_runs_are_deterministic(tmp_path):
+    """Same scenario, controller and seed: identical metrics.json apart from wall-clock keys."""
+    sc = scenarios.get("tello-lab").perturbed(seed=7)
+    a = runner.run(sc, "apf", t_max=6.0)
+    b = runner.run(scenarios.get("tello-lab").perturbed(seed=7), "apf", t_max=6.0)
+    for res, name in ((a, "a.json"), (b, "b.json")):
+        for key in runner.TIMING_KEYS:
+            res.metrics.pop(key)
+        io.write_json(tmp_path / name, res.metrics)
+    assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
+    assert a.steps.equals(b.steps)
+    assert a.metrics["seed"] == 7

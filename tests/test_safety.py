@@ -1,0 +1,119 @@
+"""The seeded safety sweep (bench.safety): intervals over seeds, cells, rows, the CLI."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from bench import safety, schema
+from bench.schema import NA, SAFETY
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _rows(values: dict[str, list[float]]) -> pd.DataFrame:
+    """A safety table: per (controller -> per-seed min_pair_margin_m), other measures fixed."""
+    rows = []
+    for ctrl, margins in values.items():
+        for seed, margin in enumerate(margins):
+            row = {c: 0 for c in SAFETY.columns}
+            row.update(
+                scenario="paper-sine", controller=ctrl, solver=NA if ctrl == "apf" else "osqp",
+                relax=NA if ctrl == "apf" else "none", gamma_m=math.nan if ctrl == "apf" else 5.0,
+                gamma_t=math.nan if ctrl == "apf" else 5.0, seed=seed, min_pair_margin_m=margin,
+                stalled=seed == 0, timeout=False, last_arrival_s=math.nan if seed == 1 else 10.0,
+                commit="c", host="h", timestamp="t",
+            )  # fmt: skip
+            rows.append(row)
+    return schema.normalize(pd.DataFrame(rows), SAFETY)
+
+
+def test_t_interval_closed_form():
+    x = [0.1, 0.3, 0.2, 0.5]
+    mean, lo, hi, n = safety.t_interval(x)
+    half = stats.t.ppf(0.975, 3) * np.std(x, ddof=1) / 2.0
+    assert n == 4 and mean == pytest.approx(0.275)
+    assert (lo, hi) == (pytest.approx(0.275 - half), pytest.approx(0.275 + half))
+    assert safety.t_interval([2.0, 2.0, 2.0])[1:3] == (2.0, 2.0)
+    one = safety.t_interval([1.0, math.nan])
+    assert one[0] == 1.0 and math.isnan(one[1]) and one[3] == 1
+    assert math.isnan(safety.t_interval([])[0])
+
+
+def test_summarize_safety_groups_over_seeds_with_nan_keys():
+    df = _rows({"apf": [0.1, 0.3, 0.2, 0.5], "cbf-central": [0.0, 0.0]})
+    out = safety.summarize_safety(df)
+    assert list(out["controller"]) == ["apf", "cbf-central"]
+    apf = out.iloc[0]
+    assert apf["seeds"] == 4 and apf["solver"] == NA and math.isnan(apf["gamma_m"])
+    mean, lo, hi, _ = safety.t_interval([0.1, 0.3, 0.2, 0.5])
+    assert apf["min_pair_margin_m_mean"] == pytest.approx(mean)
+    assert apf["min_pair_margin_m_ci_low"] == pytest.approx(lo)
+    assert apf["min_pair_margin_m_ci_high"] == pytest.approx(hi)
+    assert apf["stalled_mean"] == pytest.approx(0.25)  # a fraction of runs
+    assert apf["last_arrival_s_mean"] == pytest.approx(10.0)  # the NaN run left out
+    cbf = out.iloc[1]
+    assert cbf["min_pair_margin_m_ci_low"] == cbf["min_pair_margin_m_ci_high"] == 0.0
+    for m in safety.MEASURES:
+        assert f"{m}_mean" in out.columns
+    assert safety.summarize_safety(SAFETY.empty()).empty
+
+
+def _real_available() -> bool:
+    try:
+        import tube
+
+        return importlib.util.find_spec("controllers.apf") is not None and hasattr(tube, "presets")
+    except ImportError:
+        return False
+
+
+real = pytest.mark.skipif(not _real_available(), reason="tube presets / apf not built yet")
+
+
+@real
+def test_seed_zero_is_the_preset_and_others_are_perturbed():
+    from bench import scenarios
+
+    preset = scenarios.get("tello-lab")
+    np.testing.assert_array_equal(safety.seed_scenario("tello-lab", 0).positions, preset.positions)
+    moved = safety.seed_scenario("tello-lab", 3).positions
+    shift = np.hypot(*(moved - preset.positions).T)
+    assert (shift > 0).any() and (shift <= 0.05 + 1e-12).all()
+    np.testing.assert_array_equal(moved, safety.seed_scenario("tello-lab", 3).positions)
+
+
+@real
+def test_safety_cells_and_one_row():
+    cells = safety.safety_cells(scenarios_=["tello-lab"], controllers_=["apf"], seeds=3)
+    assert [c.seed for c in cells] == [0, 1, 2]
+    key = cells[1].key()
+    assert key["solver"] == NA and key["seed"] == 1 and math.isnan(key["gamma_m"])
+    rows = safety.run_safety_cell(cells[1])
+    df = schema.normalize(pd.DataFrame(rows), SAFETY)
+    assert len(df) == 1 and df["total"].iloc[0] == 6
+    row = df.iloc[0]
+    assert row["arrived"] == 6 and not row["timeout"] and not row["stalled"]
+    assert row["min_pair_margin_m"] > -0.05 and row["min_boundary_margin_m"] > -0.05
+
+
+@real
+def test_safety_cli_tiny(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "bench", "safety", "--scenarios", "tello-lab", "--controllers",
+         "apf", "--seeds", "2", "--t-max", "4", "--jobs", "1", "--no-progress", "--out", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    df = schema.read(out / "safety.csv", SAFETY)
+    assert df["seed"].tolist() == [0, 1] and (df["controller"] == "apf").all()
+    assert (out / "environment.json").exists()

@@ -1,0 +1,432 @@
+"""The timing protocol (bench.timing): summaries, replay, recorded states, cells.
+
+No assertion here depends on how fast anything runs: fake controllers report known
+CallInfo splits, and the only clocks compared are orders of magnitude apart.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import controllers
+from bench import schema, timing
+from bench.schema import TIMING, normalize
+from controllers import CENTRALIZED, DISTRIBUTED, CallInfo
+
+FAKE = "fake-timing"
+
+
+def _busy(seconds: float) -> None:
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+
+
+class FakeController(controllers.Controller):
+    """Both calls; CallInfo split proportional to the robots in the call; logs its calls."""
+
+    name = FAKE
+    modes = (CENTRALIZED, DISTRIBUTED)
+
+    def __init__(
+        self,
+        tube: Any,
+        r_s: float,
+        r_a: float,
+        delay_s: float = 0.0,
+        slow_robot: int = -1,
+        slow_s: float = 0.0,
+    ) -> None:
+        super().__init__(tube, r_s, r_a)
+        self.delay_s, self.slow_robot, self.slow_s = delay_s, slow_robot, slow_s
+        self.fresh = True
+        self.log: list[tuple[str, int, float]] = []  # since the last reset
+        self.total_calls = 0
+        self.resets = 0
+
+    def reset(self) -> None:
+        super().reset()
+        self.fresh = True
+        self.log = []
+        self.resets += 1
+
+    def _info(self, n: int) -> CallInfo:
+        info = CallInfo(
+            geometry_ns=100 * n, build_ns=200 * n, solve_ns=300 * n, iterations=n, setup=self.fresh
+        )
+        self.fresh = False
+        self.total_calls += 1
+        return info
+
+    def _velocities(self, positions: Any, v_max: Any, neighbours: Any) -> Any:
+        _busy(self.delay_s)
+        self.log.append(("c", len(positions), float(positions[0, 0])))
+        self.last = self._info(len(positions))
+        return np.zeros((len(positions), 2))
+
+    def _velocity_one(self, position: Any, v_max: float, neighbour_positions: Any) -> Any:
+        index = int(round(position[1] / 10.0))  # states put robot i at y = 10 i
+        if index == self.slow_robot:
+            _busy(self.slow_s)
+        self.log.append(("d", len(neighbour_positions), float(position[0])))
+        self.last = self._info(1)
+        return np.zeros(2)
+
+
+@pytest.fixture
+def fake():
+    controllers.register(FAKE, FakeController)
+    yield lambda **kw: controllers.create(FAKE, tube=None, r_s=0.4, r_a=0.8, **kw)
+    controllers.unregister(FAKE)
+
+
+def _states(n: int, m: int) -> list[timing.State]:
+    """n states of m robots, robot i at (x_k, 10 i): no neighbours; x_k = k identifies state k."""
+    return [
+        timing.State(
+            positions=np.column_stack([np.full(m, float(k)), 10.0 * np.arange(m)]),
+            v_max=np.ones(m),
+            step=10 * k,
+            time_s=0.1 * k,
+        )
+        for k in range(n)
+    ]
+
+
+# -- summarize ---------------------------------------------------------------------
+
+
+def _central_samples(totals_ns: list[int], robots: list[int]) -> timing.Samples:
+    n = len(totals_ns)
+    return timing.Samples(
+        mode=CENTRALIZED,
+        per="step",
+        total_ns=totals_ns,
+        geometry_ns=[t // 10 for t in totals_ns],
+        build_ns=[t // 5 for t in totals_ns],
+        solve_ns=[t // 2 for t in totals_ns],
+        iterations=list(range(n)),
+        setup=[True] + [False] * (n - 1),
+        infeasible=[0, 1] + [0] * (n - 2),
+        robots=robots,
+        step=list(range(n)),
+        sense_ns=[500] * n,
+        state_robots=robots,
+    )
+
+
+def test_summarize_step_unit_percentiles_and_split():
+    totals = [1000 * (k + 1) for k in range(20)]  # 1 .. 20 us
+    s = _central_samples(totals, [10] * 20)
+    out = timing.summarize(s, "step")
+    x = np.asarray(totals, dtype=float)
+    assert out["calls"] == 20
+    assert out["median_us"] == pytest.approx(np.median(x) / 1e3)
+    assert out["mean_us"] == pytest.approx(x.mean() / 1e3)
+    assert out["p5_us"] == pytest.approx(np.percentile(x, 5) / 1e3)
+    assert out["p95_us"] == pytest.approx(np.percentile(x, 95) / 1e3)
+    assert out["max_us"] == pytest.approx(20.0)
+    assert out["geometry_median_us"] == pytest.approx(np.median(x // 10) / 1e3)
+    assert out["solve_median_us"] == pytest.approx(np.median(x // 2) / 1e3)
+    overhead = x - x // 10 - x // 5 - x // 2
+    assert out["overhead_median_us"] == pytest.approx(np.median(overhead) / 1e3)
+    assert out["sense_median_us"] == pytest.approx(0.5)
+    assert out["iterations_median"] == pytest.approx(9.5)
+    assert out["setups"] == 1 and out["infeasible"] == 1
+    assert set(out) == set(timing.SUMMARY_KEYS)
+
+
+def test_summarize_robot_unit_divides_centralized_calls_by_their_m():
+    s = _central_samples([4000, 9000, 30000], [4, 3, 10])
+    out = timing.summarize(s, "robot")
+    per_robot = np.array([1000.0, 3000.0, 3000.0])
+    assert out["calls"] == 3
+    assert out["median_us"] == pytest.approx(np.median(per_robot) / 1e3)
+    assert out["max_us"] == pytest.approx(3.0)
+    assert out["sense_median_us"] == pytest.approx(np.median([500 / 4, 500 / 3, 500 / 10]) / 1e3)
+
+
+def _distributed_samples() -> timing.Samples:
+    # step 0: robots with 1, 5, 2 us; step 1: 7, 3 us
+    totals = [1000, 5000, 2000, 7000, 3000]
+    return timing.Samples(
+        mode=DISTRIBUTED,
+        per="robot",
+        total_ns=totals,
+        geometry_ns=[100, 400, 200, 700, 300],
+        build_ns=[100, 500, 200, 600, 300],
+        solve_ns=[100, 600, 200, 500, 300],
+        iterations=[1, 2, 3, 4, 5],
+        setup=[False] * 5,
+        infeasible=[0, 0, 1, 0, 0],
+        robots=[3, 3, 3, 2, 2],
+        step=[0, 0, 0, 1, 1],
+        sense_ns=[3000, 4000],
+        state_robots=[3, 2],
+    )
+
+
+def test_summarize_distributed_step_is_max_over_robots_with_its_split():
+    s = _distributed_samples()
+    step = timing.summarize(s, "step")
+    assert step["calls"] == 2
+    assert step["median_us"] == pytest.approx(6.0)  # max 5 and 7 us
+    assert step["max_us"] == pytest.approx(7.0)
+    assert step["geometry_median_us"] == pytest.approx((0.4 + 0.7) / 2)
+    # overhead of the slowest robots: 5000 - 1500 = 3500, 7000 - 1800 = 5200
+    assert step["overhead_median_us"] == pytest.approx((3.5 + 5.2) / 2)
+    assert step["sense_median_us"] == pytest.approx(3.5)
+    np.testing.assert_array_equal(s.step_total_ns, [5000, 7000])
+    robot = timing.summarize(s, "robot")
+    assert robot["calls"] == 5
+    assert robot["median_us"] == pytest.approx(3.0)
+    assert robot["sense_median_us"] == pytest.approx(np.median([1000, 2000]) / 1e3)
+    assert robot["infeasible"] == step["infeasible"] == 1
+
+
+def test_summarize_empty_and_bad_unit():
+    empty = timing.Samples(mode=CENTRALIZED, per="step", view="closed_loop", budget_hit=True)
+    out = timing.summarize(empty, "robot")
+    assert out["calls"] == 0 and math.isnan(out["median_us"]) and math.isnan(out["max_us"])
+    with pytest.raises(ValueError, match="unit"):
+        timing.summarize(empty, "second")
+
+
+# -- time_replay --------------------------------------------------------------------
+
+
+def test_replay_centralized_reads_callinfo_and_excludes_warmup(fake):
+    ctrl = fake()
+    states = _states(5, 4)
+    s = timing.time_replay(ctrl, states, CENTRALIZED, warmup=2)
+    assert s.per == "step" and s.mode == CENTRALIZED and s.view == "replay"
+    assert s.calls == 5 and not s.budget_hit
+    np.testing.assert_array_equal(s.geometry_ns, [400] * 5)
+    np.testing.assert_array_equal(s.solve_ns, [1200] * 5)
+    np.testing.assert_array_equal(s.robots, [4] * 5)
+    np.testing.assert_array_equal(s.step, range(5))
+    assert ctrl.total_calls == 2 + 5  # warm-up calls ran but are not samples
+    assert ctrl.resets >= 2  # before the warm-up and before the timed pass
+    assert s.setup.tolist() == [True, False, False, False, False]  # reset after warm-up
+    assert [x for _, _, x in ctrl.log] == [0.0, 1.0, 2.0, 3.0, 4.0]  # in recorded order
+    assert (s.total_ns > 0).all()
+
+
+def test_replay_distributed_per_robot_calls_and_max_per_step(fake):
+    ctrl = fake(slow_robot=2, slow_s=0.003)
+    states = _states(3, 4)
+    s = timing.time_replay(ctrl, states, DISTRIBUTED, warmup=1)
+    assert s.per == "robot" and s.calls == 3 * 4
+    np.testing.assert_array_equal(s.step, np.repeat(np.arange(3), 4))
+    np.testing.assert_array_equal(s.geometry_ns, [100] * 12)
+    per_step = s.total_ns.reshape(3, 4)
+    np.testing.assert_array_equal(s.step_total_ns, per_step.max(axis=1))
+    assert (per_step[:, 2] >= 3_000_000).all()  # robot 2 busy-waits 3 ms
+    assert timing.summarize(s, "step")["calls"] == 3
+    assert timing.summarize(s, "robot")["calls"] == 12
+    assert s.setup.sum() == 1
+
+
+def test_replay_times_sensing_apart(fake, monkeypatch):
+    real = controllers.find_neighbours
+
+    def slow_find(positions: Any, radius: float) -> Any:
+        _busy(0.04)
+        return real(positions, radius)
+
+    monkeypatch.setattr(controllers, "find_neighbours", slow_find)
+    s = timing.time_replay(fake(), _states(3, 3), CENTRALIZED, warmup=0)
+    assert len(s.sense_ns) == 3 and (s.sense_ns >= 40_000_000).all()
+    assert np.median(s.total_ns) < 20_000_000  # the call's clock excludes the search
+
+
+def test_replay_budget_stops_early_and_marks(fake):
+    s = timing.time_replay(fake(delay_s=0.03), _states(10, 3), CENTRALIZED, warmup=0, budget_s=0.05)
+    assert s.budget_hit and "budget" in s.note
+    assert 1 <= s.calls < 10
+    assert len(s.sense_ns) == s.calls
+
+
+def test_replay_rejects_a_mode_the_controller_lacks(fake):
+    class CentralOnly(FakeController):
+        modes = (CENTRALIZED,)
+
+    with pytest.raises(ValueError, match="distributed"):
+        timing.time_replay(CentralOnly(None, 0.4, 0.8), _states(2, 2), DISTRIBUTED)
+
+
+# -- record_states ------------------------------------------------------------------
+
+
+def _fake_run(calls: int, m: int, arrive_at: dict[int, int]):
+    """A RunResult-like object: robot j at (step, j); robot j arrives after step arrive_at[j]."""
+    dt = 0.01
+    traj = np.zeros((calls + 1, m, 2))
+    traj[:, :, 0] = np.arange(calls + 1)[:, None]
+    traj[:, :, 1] = np.arange(m)[None, :]
+    arrival = np.full(m, np.nan)
+    for j, k in arrive_at.items():
+        arrival[j] = k * dt
+        traj[k + 1 :, j] = np.nan
+    return SimpleNamespace(
+        trajectory=traj,
+        arrival_s=arrival,
+        times_s=np.arange(calls + 1) * dt,
+        call_ns=np.zeros(calls, dtype=np.int64),
+    )
+
+
+def test_record_states_even_spacing_active_robots(monkeypatch):
+    from bench import runner
+
+    # robot 0 is last commanded at call 29 (step 30), robot 1 at call 59: from call 60 on,
+    # a single robot remains, so the states are spread over calls 0..59
+    fake_res = _fake_run(100, 3, {0: 30, 1: 60})
+    monkeypatch.setattr(runner, "run", lambda *a, **kw: fake_res)
+    sc = SimpleNamespace(t_max=5.0, dt=0.01, v_max=np.array([1.0, 2.0, 3.0]))
+    sc.controller = lambda name, **kw: name
+    states = timing.record_states(sc, k=5)
+    steps = [st.step for st in states]
+    assert steps == [0, 15, 30, 44, 59]  # round(linspace(0, 59, 5))
+    assert [st.robots for st in states] == [3, 3, 2, 2, 2]
+    np.testing.assert_array_equal(states[2].v_max, [2.0, 3.0])
+    np.testing.assert_array_equal(states[2].positions[:, 1], [1.0, 2.0])
+    np.testing.assert_array_equal(states[2].positions[:, 0], [30.0, 30.0])
+    assert states[2].time_s == pytest.approx(0.30)
+    assert timing.record_states(sc, k=5)[1].positions.tolist() == states[1].positions.tolist()
+    # more states asked than steps: all of them
+    assert len(timing.record_states(sc, k=500)) == 60
+
+
+def test_states_npz_round_trip(tmp_path):
+    states = _states(3, 2) + [
+        timing.State(np.array([[1.5, 2.5]]), np.array([0.9]), step=99, time_s=0.99)
+    ]
+    path = timing.save_states(tmp_path / "s.npz", states, {"a": 1})
+    back, meta = timing.load_states(path)
+    assert meta == {"a": 1} and len(back) == 4
+    for a, b in zip(states, back, strict=True):
+        np.testing.assert_array_equal(a.positions, b.positions)
+        np.testing.assert_array_equal(a.v_max, b.v_max)
+        assert (a.step, a.time_s) == (b.step, b.time_s)
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+# -- with the real scenarios and apf ----------------------------------------------------
+
+
+def _real_available() -> bool:
+    try:
+        import tube
+
+        return (
+            importlib.util.find_spec("controllers.apf") is not None
+            and hasattr(tube, "presets")
+            and hasattr(tube, "Tube")
+        )
+    except ImportError:
+        return False
+
+
+real = pytest.mark.skipif(not _real_available(), reason="tube presets / apf not built yet")
+
+
+@real
+def test_record_states_real_run_is_deterministic():
+    from bench import scenarios
+
+    sc = scenarios.get("paper-sine")
+    a = timing.record_states(sc, k=6, horizon_s=1.0)
+    b = timing.record_states(sc, k=6, horizon_s=1.0)
+    assert [s.step for s in a] == [0, 20, 40, 59, 79, 99]  # round(linspace(0, 99, 6))
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x.positions, y.positions)
+    np.testing.assert_array_equal(a[0].positions, sc.positions)
+
+
+@real
+def test_run_timing_cell_apf_rows_and_shared_states(tmp_path):
+    cell = timing.TimingCell(
+        scenario="dense",
+        controller="apf",
+        robots=5,
+        states=3,
+        warmup=1,
+        horizon_s=0.3,
+        states_dir=str(tmp_path / "states"),
+    )
+    key = cell.key()
+    assert key["robots"] == 5 and key["solver"] == "-" and key["density"] == 1.0
+    rows = timing.run_timing_cell(cell)
+    df = normalize(pd.DataFrame(rows), TIMING)
+    combos = set(zip(df["mode"], df["unit"], df["view"], strict=True))
+    assert combos == {
+        (mode, unit, view)
+        for mode, view in (
+            (CENTRALIZED, "replay"),
+            (DISTRIBUTED, "replay"),
+            (CENTRALIZED, "closed_loop"),
+        )
+        for unit in ("step", "robot")
+    }
+    replay = df[(df["view"] == "replay") & (df["unit"] == "step")]
+    assert (replay["calls"] == 3).all()
+    dist_robot = df[(df["mode"] == DISTRIBUTED) & (df["unit"] == "robot")]
+    assert int(dist_robot["calls"].iloc[0]) == 15
+    assert not df["budget_hit"].any()
+    assert len(list((tmp_path / "states").glob("*.npz"))) == 1
+
+
+# -- the CLI ----------------------------------------------------------------------------
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "bench", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def test_timing_cli_help_reads_like_the_readme():
+    proc = _cli("timing", "--help")
+    assert proc.returncode == 0, proc.stderr
+    for option in ("--robots", "--solver", "--cold", "--steps", "--budget-s", "--dask"):
+        assert option in proc.stdout
+    assert "parallel jobs" in proc.stdout
+
+
+@real
+def test_timing_cli_tiny_end_to_end(tmp_path):
+    out = tmp_path / "run"
+    args = ("timing", "--scenario", "dense", "--robots", "5,10", "--controllers", "apf",
+            "--steps", "3", "--out", str(out))  # fmt: skip
+    proc = _cli(*args)
+    assert proc.returncode == 0, proc.stderr
+    df = schema.read(out / "timing.csv", TIMING)
+    assert sorted(set(df["robots"])) == [5, 10]
+    assert len(df) == 2 * 3 * 2  # robots x (replay c, replay d, closed_loop c) x units
+    replay_step = df[(df["view"] == "replay") & (df["unit"] == "step")]
+    assert (replay_step["calls"] == 3).all()
+    assert (df["median_us"] > 0).all() and not df["budget_hit"].any()
+    assert (df["controller"] == "apf").all() and (df["solver"] == "-").all()
+    assert (out / "environment.json").exists()
+    assert len(list((out / "states").glob("*.npz"))) == 2
+    again = _cli(*args)  # resume: nothing left to do, the file is unchanged
+    assert again.returncode == 0, again.stderr
+    pd.testing.assert_frame_equal(schema.read(out / "timing.csv", TIMING), df)
