@@ -1,0 +1,106 @@
+"""``cbf-distributed``: one small CBF-QP per robot (SPEC 4.4; Wang, Ames, Egerstedt 2017).
+
+Robot i, from its own position, its neighbours' positions and the tube only:
+
+    minimize  |v_i - v_hat_i|^2 + w delta^2      over (v_i, delta), delta >= 0
+    s.t.      -2 p_ij^T v_i <= (gamma_m / 2) h_ij + delta    j in N_i (each robot takes half)
+              -grad d_t(p_i)^T v_i <= gamma_t h_t + delta    when d_t,i < r_a
+              n_k^T v_i <= v_m,i cos(pi/K)                   speed polygon, not relaxed
+
+``relax=quadratic`` is the default (w = 1e3): the slack is used at every active
+row (delta* ~ multiplier / 2w), not only when the hard QP is infeasible; this is
+the "decline of safety" of the paper's section V-C. ``l1`` adds w1 delta (an exact
+penalty); ``none`` drops delta. Half-split soundness (both robots' halves imply
+the centralized row) holds for the hard rows only.
+
+The default solver is DAQP called directly (``daqp.solve``, dense, ~3 us per
+call). A failed solve is counted, re-solved with the l1 relaxation, and only if
+that fails too does the robot brake (v = 0).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers import defaults
+from controllers.base import DISTRIBUTED, CallInfo
+from controllers.cbf_central import CBFBase
+from controllers.neighbours import Neighbours
+from controllers.qp_rows import OneBuilder
+
+FloatArray = NDArray[np.float64]
+
+
+class CBFDistributed(CBFBase):
+    """``cbf-distributed``: each robot's QP; the all-robots call runs each robot's call."""
+
+    name = "cbf-distributed"
+    modes = (DISTRIBUTED,)
+    defaults = defaults.CBF_DISTRIBUTED
+
+    def __init__(self, tube: Any, r_s: float, r_a: float, **params: Any) -> None:
+        super().__init__(tube, r_s, r_a, **params)
+        self.builder = OneBuilder(self.rows)
+        self.recovery_builder = OneBuilder(self.rows.with_relax("l1"))
+        self.qp: Any = None  # the last robot's QP and its solution, for inspection
+        self.x: FloatArray | None = None
+
+    def _velocity_one(
+        self, position: FloatArray, v_max: float, neighbour_positions: FloatArray
+    ) -> FloatArray:
+        """Robot velocity [m/s] (2,) from its position (2,) [m] and neighbours (k, 2) [m]."""
+        clock = time.perf_counter_ns
+        info = CallInfo()
+        t0 = clock()
+        fp = self.tube.project_one(float(position[0]), float(position[1]))
+        t1 = clock()
+        args = (position, fp, v_max, neighbour_positions)
+        qp = self.builder.build(*args)
+        t2 = clock()
+        info.geometry_ns, info.build_ns = t1 - t0, t2 - t1
+        x = self._attempt(self.backend, qp, info)
+        if x is None:
+            info.infeasible = 1
+            t3 = clock()
+            qp = self.recovery_builder.build(*args)
+            info.build_ns += clock() - t3
+            x = self._attempt(self.recovery_backend, qp, info)
+            if x is None:
+                info.brakes = 1
+                self.qp, self.x, self.last = qp, None, info
+                return np.zeros(2)
+            info.recoveries = 1
+        self.qp, self.x = qp, x
+        vx, vy, *slack = x.tolist()
+        if slack:
+            info.max_slack = max(slack[0], 0.0)
+        speed = math.hypot(vx, vy)
+        if speed > v_max:  # solver tolerance only: see cbf_central.clip_speeds
+            vx, vy = vx * v_max / speed, vy * v_max / speed
+        self.last = info
+        return np.array((vx, vy))
+
+    def _velocities(
+        self, positions: FloatArray, v_max: FloatArray, neighbours: Neighbours
+    ) -> FloatArray:
+        """Each robot's own call in turn; ``last`` sums them, ``extra["robot_ns"]`` has
+        each call's wall time [ns] (the per-step figure of SPEC 5 is their max)."""
+        m = len(positions)
+        out = np.empty((m, 2))
+        total = CallInfo()
+        robot_ns = np.empty(m, dtype=np.int64)
+        clock = time.perf_counter_ns
+        for i in range(m):
+            nb = positions[neighbours.of(i)]
+            t0 = clock()
+            out[i] = self._velocity_one(positions[i], float(v_max[i]), nb)
+            robot_ns[i] = clock() - t0
+            total.add(self.last)
+        total.extra["robot_ns"] = robot_ns
+        self.last = total
+        return out

@@ -1,0 +1,181 @@
+"""Solver back ends by name against the cvxpy + Clarabel reference (SPEC 4.5, issue 3).
+
+For every installed solver, on seeded random swarm states (no tube needed: the
+rows take synthetic frames), hard and relaxed, centralized and per-robot QPs:
+the solution satisfies every row and its objective matches the reference.
+Objective error is measured on the QP as the solver sees it,
+|f - f*| <= 1e-5 max(1, |f*|) with f = 0.5 x'Px + q'x.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from controllers import ControllerError, solvers
+from controllers.neighbours import find_neighbours
+from controllers.qp_rows import CentralBuilder, OneBuilder, RowParams, row_violation
+from tube.frame import FramePoint
+
+SOLVERS = [s for s in solvers.installed() if s != "cvxpy"]
+# rows must hold to this per back end: ProxQP's primal residual is measured on the
+# Ruiz-equilibrated problem, so its 1e-6 becomes a few 1e-6 unscaled (SPEC row check 1e-5)
+ROW_TOL = {name: 1e-6 for name in SOLVERS} | {"proxqp": 1e-5}
+OBJ_RTOL = 1e-5
+RELAX = ["none", "quadratic", "l1"]
+
+
+def random_state(seed: int, m: int = 12, box: float = 3.5, min_dist: float = 0.82):
+    """M robots with pairwise distance > 2 r_s (all h >= 0), random frames."""
+    rng = np.random.default_rng(seed)
+    pts: list[np.ndarray] = []
+    while len(pts) < m:
+        c = rng.uniform(0.0, box, 2)
+        if all(np.hypot(*(c - q)) > min_dist for q in pts):
+            pts.append(c)
+    p = np.array(pts)
+    ang = rng.uniform(-0.6, 0.6, m)
+    t = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    g = rng.normal(size=(m, 2))
+    g /= np.linalg.norm(g, axis=1)[:, None]
+    d_t = rng.uniform(0.41, 1.0, m)
+    v_max = rng.uniform(0.5, 3.0, m)
+    return p, v_max, t, d_t, g
+
+
+def central_qp(seed: int, relax: str):
+    p, v_max, t, d_t, g = random_state(seed)
+    rows = RowParams(r_s=0.4, r_s_prime=0.4, r_a=0.8, relax=relax)
+    return CentralBuilder(rows).build(p, v_max, t, d_t, g, find_neighbours(p, 1.2).pairs)
+
+
+def one_qps(seed: int, relax: str):
+    p, v_max, t, d_t, g = random_state(seed)
+    b = OneBuilder(RowParams(r_s=0.4, r_s_prime=0.4, r_a=0.8, relax=relax))
+    nb = find_neighbours(p, 1.2)
+    out = []
+    for i in range(len(p)):
+        fp = FramePoint(0, t[i, 0], t[i, 1], 0, 0, 0, 0, 1, 0, 0, 0, d_t[i], g[i, 0], g[i, 1], 0, 0)
+        qp = b.build(p[i], fp, v_max[i], p[nb.of(i)])
+        out.append(replace(qp, q=qp.q.copy(), G=qp.G.copy(), h=qp.h.copy()))  # own buffers
+    return out
+
+
+def solver_objective(qp, x) -> float:
+    return float(0.5 * x @ (qp.P @ x) + qp.q @ x)
+
+
+def check_against_reference(name: str, qp) -> None:
+    ref = solvers.create("cvxpy").solve(qp)
+    assert ref.found, ref.status
+    res = solvers.create(name).solve(qp)
+    assert res.found, f"{name}: {res.status}"
+    assert res.x is not None
+    assert row_violation(qp.G, qp.h, res.x) <= ROW_TOL[name]
+    f, f_ref = solver_objective(qp, res.x), solver_objective(qp, ref.x)
+    assert abs(f - f_ref) <= OBJ_RTOL * max(1.0, abs(f_ref)), (name, f, f_ref)
+    assert res.solve_ns > 0
+
+
+@pytest.mark.solver
+@pytest.mark.parametrize("relax", RELAX)
+@pytest.mark.parametrize("name", SOLVERS)
+def test_central_qp_matches_reference(name: str, relax: str) -> None:
+    for seed in range(3):
+        check_against_reference(name, central_qp(seed, relax))
+
+
+@pytest.mark.solver
+@pytest.mark.parametrize("relax", RELAX)
+@pytest.mark.parametrize("name", SOLVERS)
+def test_per_robot_qp_matches_reference(name: str, relax: str) -> None:
+    for qp in one_qps(7, relax)[:6]:
+        check_against_reference(name, qp)
+
+
+def test_all_required_solvers_installed() -> None:
+    assert set(solvers.PIP_PACKAGE) <= set(solvers.installed())
+
+
+def test_unknown_solver_lists_installed() -> None:
+    with pytest.raises(ControllerError, match="unknown solver 'gurobo'.*installed: osqp"):
+        solvers.create("gurobo")
+
+
+def test_missing_solver_names_pip_package(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(solvers, "installed", lambda: ["osqp", "daqp"])
+    with pytest.raises(ControllerError, match=r"pip install proxsuite.*installed: osqp, daqp"):
+        solvers.create("proxqp")
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_tolerances_recorded(name: str) -> None:
+    b = solvers.create(name, tol=1e-6)
+    assert b.tol == 1e-6
+    if name != "quadprog":  # quadprog takes no tolerance
+        assert 1e-6 in b.settings.values()
+
+
+def test_osqp_defaults_tight_and_polished() -> None:
+    s = solvers.create("osqp").settings
+    assert s["eps_abs"] == s["eps_rel"] == 1e-6 and s["polishing"] is True
+
+
+def test_osqp_workspace_update_equals_cold_setup() -> None:
+    """Same pattern, new values: the updated, warm-started workspace gives the cold answer."""
+    p, v_max, t, d_t, g = random_state(3)
+    rows = RowParams(r_s=0.4, r_s_prime=0.4, r_a=0.8)
+    builder = CentralBuilder(rows)
+    pairs = find_neighbours(p, 1.2).pairs
+    warm = solvers.create("osqp")
+    first = warm.solve(builder.build(p, v_max, t, d_t, g, pairs))
+    assert first.setup
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        p = p + rng.uniform(-0.005, 0.005, p.shape)
+        qp = builder.build(p, v_max, t, d_t, g, pairs)
+        assert not qp.pattern_changed
+        res = warm.solve(qp, reuse=True)
+        cold = solvers.create("osqp").solve(qp)
+        assert not res.setup and cold.setup
+        assert res.x is not None and cold.x is not None
+        np.testing.assert_allclose(res.x, cold.x, atol=1e-6)
+
+
+def test_osqp_shape_change_sets_up_anew() -> None:
+    osqp_b = solvers.create("osqp")
+    osqp_b.solve(central_qp(0, "none"))
+    res = osqp_b.solve(central_qp(0, "quadratic"), reuse=True)  # other shape: reuse refused
+    assert res.setup and res.found
+
+
+def test_infeasible_qp_reported_not_raised() -> None:
+    """Two coincident robots: 0 <= gamma h < 0 cannot hold."""
+    p = np.array([[0.0, 0.0], [0.0, 0.0]])
+    t = np.array([[1.0, 0.0], [1.0, 0.0]])
+    rows = RowParams(r_s=0.4, r_s_prime=0.4, r_a=0.8)
+    qp = CentralBuilder(rows).build(
+        p, np.ones(2), t, np.ones(2), np.zeros((2, 2)), np.array([[0, 1]])
+    )
+    for name in SOLVERS:
+        res = solvers.create(name).solve(qp)
+        assert not res.found, name
+
+
+def test_osqp_silent_without_active_set(capfd: pytest.CaptureFixture[str]) -> None:
+    """A lone robot in free flight has no active row: OSQP must still print nothing."""
+    rows = RowParams(r_s=0.4, r_s_prime=0.4, r_a=0.8)
+    qp = CentralBuilder(rows).build(
+        np.array([[0.0, 0.0]]),
+        np.ones(1),
+        np.array([[1.0, 0.0]]),
+        np.ones(1),
+        np.zeros((1, 2)),
+        np.empty((0, 2), dtype=np.intp),
+    )
+    res = solvers.create("osqp").solve(qp)
+    assert res.found and res.x is not None
+    np.testing.assert_allclose(res.x, [1.0, 0.0], atol=1e-9)
+    assert capfd.readouterr().out == ""
