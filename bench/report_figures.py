@@ -1,0 +1,262 @@
+"""Figures of the calculation-speed report (SPEC sections 5-6, the paper's Fig. TimeCompare).
+
+- :func:`timing_figure` (``figures/timing.png``): median time vs M, log-log, the
+  four methods (APF centralized, APF distributed, CBF centralized, CBF
+  distributed) with p5-p95 bands, in two panels: per step and per robot (SPEC
+  5); replay view, default solver configuration (``bench.claims.series``).
+  Cells that stopped at their time budget are drawn hollow.
+- :func:`breakdown_figure` (``figures/timing_breakdown.png``): where one call's
+  time goes (geometry, build, solve, overhead), per method, at M = 100 and at the
+  largest M measured for all four. A call is the centralized call for all robots
+  or one robot's distributed call; bars show shares of the sum of the part
+  medians, and the label gives the median of the whole call.
+
+Figures use the object-oriented matplotlib API on the Agg canvas (no pyplot).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import LogLocator, NullFormatter
+
+from bench import claims, io
+
+COLORS = {
+    "apf-central": "#1f77b4",
+    "apf-distributed": "#17becf",
+    "cbf-central": "#d62728",
+    "cbf-distributed": "#ff7f0e",
+}
+MARKERS = {"apf-central": "o", "apf-distributed": "s", "cbf-central": "^", "cbf-distributed": "D"}
+LINESTYLES = {
+    "apf-central": "-",
+    "apf-distributed": "--",
+    "cbf-central": "-",
+    "cbf-distributed": "--",
+}
+PARTS = (
+    ("geometry_median_us", "geometry", "#4c72b0"),
+    ("build_median_us", "build", "#55a868"),
+    ("solve_median_us", "solve", "#c44e52"),
+    ("overhead_median_us", "overhead", "#bbbbbb"),
+)
+RC: Any = {  # rcParams for every figure here (Any: mypy wants rcParams literals)
+    "font.size": 11,
+    "axes.titlesize": 12,
+    "axes.labelsize": 11,
+    "legend.fontsize": 10,
+    "xtick.labelsize": 10,
+    "ytick.labelsize": 10,
+}
+
+
+def _figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=130, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def machine_line(env: dict[str, Any] | None, timing: pd.DataFrame | None = None) -> str:
+    """'CPU, N cores, date' for figure titles, from environment.json or the table's metadata."""
+    env = env or {}
+    cpu = str(env.get("cpu") or "")
+    cpu = " ".join(cpu.replace("(R)", "").replace("(TM)", "").replace(" CPU", "").split())
+    cores = env.get("cores_available") or env.get("cores")
+    date = str(env.get("timestamp") or "")[:10]
+    if timing is not None and not timing.empty:
+        if not date:
+            date = str(timing["timestamp"].max())[:10]
+        if not cpu:
+            cpu = str(timing["host"].iloc[0])
+    parts = [p for p in (cpu, f"{cores} cores" if cores else "", date) if p]
+    return ", ".join(parts)
+
+
+def _format_us(value: float, _pos: int | None = None) -> str:
+    """Tick label for a time in microseconds: 10 us, 1 ms, 2 s."""
+    if value <= 0 or not math.isfinite(value):
+        return ""
+    for scale, unit in ((1e6, "s"), (1e3, "ms"), (1.0, "µs")):
+        if value >= scale:
+            v = value / scale
+            return f"{v:.3g} {unit}"
+    return f"{value:.2g} µs"
+
+
+def _style_loglog(ax: Any) -> None:
+    from matplotlib.ticker import FuncFormatter
+
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _p: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.yaxis.set_major_locator(LogLocator(base=10, numticks=12))
+    ax.yaxis.set_minor_locator(LogLocator(base=10, subs=(2.0, 5.0), numticks=12))
+    ax.yaxis.set_major_formatter(FuncFormatter(_format_us))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.grid(True, which="major", alpha=0.35)
+    ax.grid(True, which="minor", alpha=0.12)
+
+
+def timing_figure(timing: pd.DataFrame, env: dict[str, Any] | None = None) -> Figure:
+    """Median time vs M with p5-p95 bands; left per step, right per robot."""
+    import matplotlib
+
+    with matplotlib.rc_context(RC):
+        fig = _figure(12.0, 5.2)
+        axes = fig.subplots(1, 2)
+        robots: set[int] = set()
+        for ax, unit, title in (
+            (axes[0], "step", "(a) per step: one control step of the whole swarm"),
+            (axes[1], "robot", "(b) per robot: one robot's share or own call"),
+        ):
+            for method in claims.METHODS:
+                s = claims.series(timing, method, unit)
+                s = s[s["median_us"] > 0]
+                if s.empty:
+                    continue
+                m = s["robots"].to_numpy(dtype=float)
+                robots.update(int(v) for v in m)
+                color = COLORS[method.key]
+                ax.fill_between(
+                    m, s["p5_us"].to_numpy(), s["p95_us"].to_numpy(), color=color, alpha=0.15,
+                    lw=0,
+                )  # fmt: skip
+                ax.plot(
+                    m, s["median_us"].to_numpy(), color=color, ls=LINESTYLES[method.key],
+                    marker=MARKERS[method.key], ms=5, lw=1.8, label=method.label,
+                )  # fmt: skip
+                hit = s["budget_hit"].to_numpy(dtype=bool)
+                if hit.any():
+                    ax.plot(
+                        m[hit], s["median_us"].to_numpy()[hit], ls="none",
+                        marker=MARKERS[method.key], ms=9, mfc="white", mec=color, mew=1.5,
+                    )  # fmt: skip
+            _style_loglog(ax)
+            ax.set_title(title, loc="left")
+            ax.set_xlabel("robots M")
+            ax.set_ylabel(f"median time per {unit} (band: p5-p95)")
+        if robots:
+            ticks = sorted(robots)
+            for ax in axes:
+                ax.set_xticks(ticks)
+                ax.set_xlim(min(ticks) / 1.25, max(ticks) * 1.25)
+        handles, labels = axes[0].get_legend_handles_labels()
+        if not handles:
+            handles, labels = axes[1].get_legend_handles_labels()
+        notes = [
+            "distributed per step = the slowest robot's call at a state (a max over M calls: "
+            "it catches every preemption on a busy machine)"
+        ]
+        if any(s["budget_hit"].any() for s in _all_series(timing)):
+            notes.append("hollow marker: the pass stopped at its time budget")
+        if handles:
+            leg = fig.legend(
+                handles, labels, loc="outside lower center", ncol=4, frameon=False,
+                title="; ".join(notes), title_fontsize=8.5,
+            )  # fmt: skip
+            leg.get_title().set_color("0.35")
+        where = machine_line(env, timing)
+        fig.suptitle(
+            "Calculation speed, dense scenario, same recorded states (replay), default solvers"
+            + (f"\n{where}" if where else ""),
+            fontsize=12,
+        )
+    return fig
+
+
+def _all_series(timing: pd.DataFrame) -> list[pd.DataFrame]:
+    return [claims.series(timing, m, u) for m in claims.METHODS for u in ("step", "robot")]
+
+
+def _call_rows(timing: pd.DataFrame, method: claims.Method) -> pd.DataFrame:
+    unit = "step" if method.mode == "centralized" else "robot"
+    return claims.series(timing, method, unit).set_index("robots")
+
+
+def breakdown_robots(timing: pd.DataFrame) -> list[int]:
+    """M = 100 (if measured for every method present) and the largest M common to them."""
+    present = [s for s in (_call_rows(timing, m) for m in claims.METHODS) if not s.empty]
+    if not present:
+        return []
+    common = sorted(set.intersection(*(set(s.index) for s in present)))
+    if not common:
+        return []
+    out = [100] if 100 in common else []
+    if common[-1] not in out:
+        out.append(int(common[-1]))
+    return out
+
+
+def breakdown_figure(timing: pd.DataFrame, env: dict[str, Any] | None = None) -> Figure:
+    """Shares of geometry, build, solve and overhead in one call, per method, at 1-2 M values."""
+    import matplotlib
+
+    ms = breakdown_robots(timing)
+    rows = {m.key: _call_rows(timing, m) for m in claims.METHODS}
+    methods = [m for m in claims.METHODS if not rows[m.key].empty]
+    with matplotlib.rc_context(RC):
+        n = max(len(ms), 1)
+        fig = _figure(6.2 * n, 1.0 + 0.75 * max(len(methods), 1) + 1.2)
+        axes = np.atleast_1d(fig.subplots(1, n, squeeze=False)).ravel()
+        if not ms:
+            axes[0].text(0.5, 0.5, "no common robot count", ha="center", va="center")
+            axes[0].set_axis_off()
+        for ax, m in zip(axes, ms, strict=False):
+            y = np.arange(len(methods))[::-1]
+            for yi, method in zip(y, methods, strict=True):
+                r = rows[method.key]
+                if m not in r.index:
+                    continue
+                parts = np.array([r.at[m, col] for col, _, _ in PARTS], dtype=float)
+                parts = np.nan_to_num(parts, nan=0.0).clip(min=0.0)
+                total = parts.sum()
+                left = 0.0
+                for value, (_, label, color) in zip(parts, PARTS, strict=True):
+                    share = 100.0 * value / total if total > 0 else 0.0
+                    ax.barh(yi, share, left=left, color=color, height=0.62, label=label,
+                            edgecolor="white", lw=0.6)  # fmt: skip
+                    if share >= 9:
+                        ax.text(left + share / 2, yi, f"{share:.0f}%", ha="center",
+                                va="center", fontsize=9, color="white")  # fmt: skip
+                    left += share
+                call = "step" if method.mode == "centralized" else "robot call"
+                ax.text(101.5, yi, f"{_format_us(float(r.at[m, 'median_us']))}\nper {call}",
+                        va="center", fontsize=9)  # fmt: skip
+            ax.set_yticks(y, [m_.label for m_ in methods] if ax is axes[0] else [])
+            ax.set_xlim(0, 100)
+            ax.set_xlabel("share of the call's time [%]")
+            ax.set_title(f"M = {m}", loc="left")
+            ax.spines[["top", "right"]].set_visible(False)
+        handles, labels = axes[0].get_legend_handles_labels()
+        uniq = dict(zip(labels, handles, strict=False))
+        if uniq:
+            fig.legend(uniq.values(), uniq.keys(), loc="outside lower center", ncol=4,
+                       frameon=False)  # fmt: skip
+        where = machine_line(env, timing)
+        fig.suptitle(
+            "Where one controller call spends its time (medians of each part, replay view)"
+            + (f"\n{where}" if where else ""),
+            fontsize=12,
+        )
+    return fig
+
+
+def write_timing_figures(
+    timing: pd.DataFrame | None, folder: str | Path, env: dict[str, Any] | None = None
+) -> list[Path]:
+    """Write ``timing.png`` and ``timing_breakdown.png`` into ``folder`` (none without data)."""
+    folder = Path(folder)
+    if timing is None or timing.empty:
+        return []
+    out = [io.savefig(timing_figure(timing, env), folder / "timing.png")]
+    if breakdown_robots(timing):
+        out.append(io.savefig(breakdown_figure(timing, env), folder / "timing_breakdown.png"))
+    return out

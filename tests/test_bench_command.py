@@ -1,0 +1,142 @@
+"""``tubebench bench``: the planning rules, the reference copy, and --quick end to end."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bench import io, schema
+from bench.cli import build_parser
+from bench.commands import bench as bench_cmd
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def test_help_lists_options() -> None:
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    text = sub.choices["bench"].format_help()  # type: ignore[attr-defined]
+    for opt in ("--out", "--quick", "--jobs", "--no-reference", "--reference"):
+        assert opt in text
+
+
+def test_qp_scaling_rule() -> None:
+    plan = bench_cmd.DEFAULT
+    # below qp_min_robots: always on, whatever the cost
+    assert bench_cmd.should_continue([(100, 100.0, True)], 200, plan) == (True, "")
+    # beyond: stop after a budget hit
+    ok, why = bench_cmd.should_continue([(200, 3.9, True)], 500, plan)
+    assert not ok and "hit its" in why
+    # beyond: extrapolate with the last slope (at least 1)
+    ok, why = bench_cmd.should_continue([(100, 0.5, False), (200, 1.0, False)], 500, plan)
+    assert ok  # 1.0 x 2.5 = 2.5 s < 4 s
+    ok, why = bench_cmd.should_continue([(100, 0.25, False), (200, 1.0, False)], 500, plan)
+    assert not ok and "predicted" in why  # slope 2: 1.0 x 6.25 s > 4 s
+
+
+def test_safety_plan_has_defaults_and_variants() -> None:
+    if importlib.util.find_spec("tube.presets") is None:
+        pytest.skip("needs tube.presets (built by the tube engineer)")
+    cells = bench_cmd.safety_plan_cells(bench_cmd.QUICK)
+    keys = [c.key() for c in cells]
+    plan = bench_cmd.QUICK
+    default = {(k["scenario"], k["controller"]) for k in keys}
+    assert len(default) == len(plan.scenarios) * 3
+    relax = {k["relax"] for k in keys if k["controller"] == "cbf-central"}
+    assert relax == {"none", "quadratic", "l1"}
+
+
+def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
+    out, ref = tmp_path / "latest", tmp_path / "reference"
+    io.write_text(
+        out / "REPORT.md",
+        "![speed](figures/timing.png)\n![apf](figures/sim/apf/distances.png)\n",
+    )
+    io.write_bytes(out / "figures" / "timing.png", b"png")
+    io.write_bytes(out / "figures" / "sim" / "apf" / "distances.png", b"png")
+    io.write_text(out / "timing.csv", "x\n")
+    copied = bench_cmd.copy_reference(out, ref)
+    assert {p.relative_to(ref).as_posix() for p in copied} == {
+        "REPORT.md",
+        "timing.csv",
+        "figures/timing.png",
+    }
+    text = (ref / "REPORT.md").read_text(encoding="utf-8")
+    assert "![speed](figures/timing.png)" in text
+    assert "![apf]" not in text and "figures/sim/apf/distances.png" in text
+
+
+@pytest.mark.slow
+def test_bench_quick_end_to_end(tmp_path: Path) -> None:
+    missing = [m for m in ("tube.presets", "bench.runner") if importlib.util.find_spec(m) is None]
+    if missing:
+        pytest.skip(f"needs {', '.join(missing)} (other engineers' modules, not yet built)")
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "bench",
+            "bench",
+            "--quick",
+            "--out",
+            str(out),
+            "--no-reference",
+            "--no-progress",
+        ],  # fmt: skip
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert not (tmp_path / "results").exists()  # no reference copy
+
+    timing = schema.read(out / "timing.csv", schema.TIMING)
+    assert set(timing["controller"]) == {"apf", "cbf-central", "cbf-distributed"}
+    assert set(timing["mode"]) == {"centralized", "distributed"}
+    assert set(timing["unit"]) == {"step", "robot"}
+    assert set(timing["view"]) == {"replay", "closed_loop"}
+    apf = timing[(timing["controller"] == "apf") & (timing["density"] == 1.0)]
+    assert sorted(apf["robots"].unique()) == list(bench_cmd.QUICK.robots)
+    assert (timing["density"] == bench_cmd.QUICK.densities[0]).any()  # density variation
+    assert (timing["median_us"].dropna() > 0).all()
+
+    safety = schema.read(out / "safety.csv", schema.SAFETY)
+    assert set(safety["scenario"]) == set(bench_cmd.QUICK.scenarios)
+    assert set(safety["controller"]) == {"apf", "cbf-central", "cbf-distributed"}
+    assert set(safety.loc[safety["controller"] == "cbf-distributed", "relax"]) == {
+        "none",
+        "quadratic",
+        "l1",
+    }
+
+    text = (out / "REPORT.md").read_text(encoding="utf-8")
+    for title in (
+        "## 1. Calculation speed",
+        "### Per step [µs]",
+        "## 2. Solver comparison",
+        "## 3. Safety margins",
+        "## 4. The paper's claims",
+        "always feasible",
+        "## 5. Tolerances",
+        "## 6. Safety figures",
+        "## 7. Environment",
+        "## 8. Benchmark run",
+    ):
+        assert title in text, title
+    assert "_Not run" not in text
+    for name in ("timing.png", "timing_breakdown.png"):
+        assert (out / "figures" / name).stat().st_size > 10_000
+    for ctrl in ("apf", "cbf-central", "cbf-distributed"):
+        assert (out / "figures" / "sim" / ctrl / "distances.png").exists()
+        assert f"figures/sim/{ctrl}/distances.png" in text
+    record = io.read_json(out / "bench.json")
+    assert set(record["phases_s"]) == {"timing", "safety", "figures", "report"}

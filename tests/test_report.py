@@ -1,0 +1,227 @@
+"""REPORT.md and its figures (bench.report, bench.report_figures) from synthetic tables.
+
+No timing is measured: the tables come from closed-form models (tests/test_claims.py).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from bench import io, report, report_figures
+from bench.cli import main
+
+try:
+    from test_claims import synthetic_safety, synthetic_timing
+except ImportError:  # tests collected as a package
+    from tests.test_claims import synthetic_safety, synthetic_timing
+
+PNG = b"\x89PNG\r\n\x1a\n"
+ENV = {
+    "cpu": "Intel(R) Xeon(R) CPU E5-2680 v4 @ 2.40GHz",
+    "cores": 2,
+    "cores_available": 2,
+    "platform": "Linux-6.1-x86_64-with-glibc2.36",
+    "python": "3.11.7",
+    "python_implementation": "CPython",
+    "packages": {"numpy": "2.0.0", "osqp": "1.0.0"},
+    "threads": {"env": {"OMP_NUM_THREADS": "1"}, "threadpools": []},
+    "commit": "abc1234",
+    "hostname": "testhost",
+    "timestamp": "2025-03-01T10:00:00Z",
+}
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A run folder with every input, and its report written once."""
+    run = tmp_path_factory.mktemp("run")
+    timing = synthetic_timing(
+        extra_solvers={"cbf-central": ["clarabel"], "cbf-distributed": ["quadprog"]}
+    )
+    io.write_csv(run / "timing.csv", timing)
+    io.write_csv(run / "safety.csv", synthetic_safety(infeasible_runs=1, seeds=4))
+    io.write_json(run / "environment.json", ENV)
+    for ctrl in ("apf", "cbf-central"):
+        io.write_bytes(run / "figures" / "sim" / ctrl / "distances.png", PNG)
+    report.write_report(run)
+    return run
+
+
+def _section(text: str, title: str) -> str:
+    start = text.index(title)
+    nxt = text.find("\n## ", start + 1)
+    return text[start : nxt if nxt > 0 else None]
+
+
+def _row(table_text: str, first_cells: list[str]) -> list[str]:
+    """Cells of the markdown row whose leading cells are ``first_cells``."""
+    for line in table_text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if cells[: len(first_cells)] == first_cells:
+            return cells
+    raise AssertionError(f"no row {first_cells} in:\n{table_text}")
+
+
+def test_report_has_every_section(full_run: Path) -> None:
+    text = (full_run / "REPORT.md").read_text(encoding="utf-8")
+    for title in (
+        "# tubebench report",
+        "## 1. Calculation speed",
+        "### Per step [µs]",
+        "### Per robot [µs]",
+        "### Closed-loop view",
+        "## 2. Solver comparison",
+        "## 3. Safety margins",
+        "## 4. The paper's claims",
+        "### Feasibility of the hard CBF-QP",
+        "## 5. Tolerances",
+        "## 6. Safety figures",
+        "## 7. Environment",
+    ):
+        assert title in text, title
+    assert "Not run" not in text
+    assert "always feasible" in text and "v = 0 satisfies every row" in text
+
+
+def test_speed_tables_numbers(full_run: Path) -> None:
+    text = (full_run / "REPORT.md").read_text(encoding="utf-8")
+    step = _section(text, "### Per step [µs]")
+    # APF centralized at M = 100: 80 + 0.5 M = 130 us, p95 1.3x = 169; CBF central 2,400 (3,120)
+    row = _row(step, ["100"])
+    assert row[1] == "130 (169)"
+    assert row[3] == "2,400 (3,120)"
+    assert row[4] == "180 (234)"  # distributed per step: 1.2 x 150
+    # the QPs stop at M = 200 in the synthetic table; APF goes on to 500
+    assert _row(step, ["500"])[3] == report.DASH
+    robot = _section(text, "### Per robot [µs]")
+    assert _row(robot, ["100"])[1] == "1.3 (1.69)"
+    assert _row(robot, ["100"])[2] == "30 (39)"
+
+
+def test_markdown_tables_are_aligned(full_run: Path) -> None:
+    text = (full_run / "REPORT.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"((?:^\|.*\|\n)+)", text, flags=re.M)
+    assert len(blocks) >= 8
+    for block in blocks:
+        lines = block.splitlines()
+        assert len({len(line) for line in lines}) == 1, block  # padded to equal width
+        assert re.fullmatch(r"\|( :?-+:? \|)+", lines[1]), lines[1]
+        n = lines[0].count("|")
+        assert all(line.count("|") == n for line in lines), block
+
+
+def test_solver_comparison(full_run: Path) -> None:
+    text = _section((full_run / "REPORT.md").read_text(encoding="utf-8"), "## 2. Solver")
+    # clarabel warm at M = 20: 1.7 x (400 + 2 x 20^1.5) = 984 us per step
+    row = _row(text, ["cbf-central", "none", "clarabel", "warm", "20"])
+    assert row[5] == "984"
+    assert _row(text, ["cbf-central", "none", "clarabel", "cold", "100"])
+    row = _row(text, ["cbf-distributed", "quadratic", "quadprog", "warm", "100"])
+    assert row[7] == "255"  # per robot call: 1.7 x 150
+    # the default solver comes first at each M (fastest)
+    lines = [ln for ln in text.splitlines() if ln.startswith("| cbf-central ")]
+    assert "osqp" in lines[0]
+
+
+def test_safety_table(full_run: Path) -> None:
+    text = _section((full_run / "REPORT.md").read_text(encoding="utf-8"), "## 3. Safety")
+    row = _row(text, ["paper-sine", "apf", "-", "4", "20/20"])
+    # last arrival 20, 21, 22, 23 s: mean 21.5, t(0.975, 3) x s / 2 = 3.182 x 1.291 / 2 = 2.05
+    assert row[5] == "21.5 ± 2.1"
+    # min pair margin 0.05..0.08: mean 0.065, worst 0.05
+    assert row[6].startswith("0.065 ± ") and row[6].endswith("(0.05)")
+    diag = _row(text, ["paper-sine", "cbf-central", "osqp", "none"])
+    assert diag[4] == "1 (max 1)"  # one infeasible solve over the seeds
+    assert _row(text, ["paper-sine", "cbf-distributed", "daqp", "quadratic"])[7] == "0.02"
+
+
+def test_claims_section(full_run: Path) -> None:
+    text = _section((full_run / "REPORT.md").read_text(encoding="utf-8"), "## 4. The paper")
+    assert "### (a) APF is faster than CBF, both centralized and distributed: holds" in text
+    assert "### (b) Centralized CBF time grows much faster" in text
+    assert "### (c) Distributed per-robot times are nearly flat in M: holds" in text
+    assert ": does not hold" in text  # (d): no timed solve was infeasible
+    row = _row(text, ["100"])  # claim (a): CBF/APF centralized at M = 100
+    assert row[3] == "18.5"  # 2400 / 130
+
+
+def test_environment_and_tolerances(full_run: Path) -> None:
+    text = (full_run / "REPORT.md").read_text(encoding="utf-8")
+    env = _section(text, "## 7. Environment")
+    for needle in ("E5-2680", "3.11.7", "abc1234", "2025-03-01", "OMP_NUM_THREADS=1", "osqp"):
+        assert needle in env, needle
+    tol = _section(text, "## 5. Tolerances")
+    assert "cbf-central / osqp" in tol and "1e-6" in tol
+
+
+def test_figures_written_and_embedded(full_run: Path) -> None:
+    text = (full_run / "REPORT.md").read_text(encoding="utf-8")
+    for name in ("timing.png", "timing_breakdown.png"):
+        path = full_run / "figures" / name
+        assert path.read_bytes()[:8] == PNG
+        assert path.stat().st_size > 20_000
+        assert f"](figures/{name})" in text
+    sim = _section(text, "## 6. Safety figures")
+    assert "](figures/sim/apf/distances.png)" in sim
+    assert "](figures/sim/cbf-central/distances.png)" in sim
+
+
+def test_missing_tables_give_notes(tmp_path: Path) -> None:
+    path = report.write_report(tmp_path)
+    text = path.read_text(encoding="utf-8")
+    assert text.count("_Not run") >= 5
+    assert "insufficient data" in text
+    assert not (tmp_path / "figures").exists()
+
+
+def test_only_safety(tmp_path: Path) -> None:
+    io.write_csv(tmp_path / "safety.csv", synthetic_safety(seeds=2))
+    text = report.write_report(tmp_path).read_text(encoding="utf-8")
+    assert "_Not run: no `timing.csv`" in text
+    assert "| paper-sine | cbf-central" in text.replace("  ", " ").replace("  ", " ")
+
+
+def test_unreadable_table_is_a_warning(tmp_path: Path) -> None:
+    (tmp_path / "timing.csv").write_text("scenario,robots\ndense,5\n", encoding="utf-8")
+    text = report.write_report(tmp_path).read_text(encoding="utf-8")
+    assert "**Warning**: timing.csv could not be read" in text
+
+
+def test_report_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    io.write_csv(tmp_path / "timing.csv", synthetic_timing(robots=(5, 10, 20, 50)))
+    assert main(["report", str(tmp_path)]) == 0
+    assert (tmp_path / "REPORT.md").exists()
+    assert (tmp_path / "figures" / "timing.png").exists()
+    assert "REPORT.md" in capsys.readouterr().out
+    assert main(["report", str(tmp_path / "nope")]) == 2
+
+
+def test_fmt_and_md_table() -> None:
+    assert [report.fmt(v) for v in (22761.0, 999.9, 0.66, 2e-6, float("nan"), 12345)] == [
+        "22,800",
+        "1,000",
+        "0.66",
+        "2e-6",
+        report.DASH,
+        "12,345",
+    ]
+    text = report.md_table(["a", "bb"], [["x", "1"], ["yyyy", "22"]])
+    assert text.splitlines() == [
+        "| a    |  bb |",
+        "| :--- | --: |",
+        "| x    |   1 |",
+        "| yyyy |  22 |",
+    ]
+
+
+def test_machine_line() -> None:
+    assert (
+        report_figures.machine_line(ENV) == "Intel Xeon E5-2680 v4 @ 2.40GHz, 2 cores, 2025-03-01"
+    )
+    df = synthetic_timing(robots=(5, 10))
+    assert report_figures.machine_line(None, df) == "testhost, 2025-01-01"
+    assert report_figures.machine_line(None, pd.DataFrame()) == ""
