@@ -34,8 +34,10 @@ test: lint pytest
 bench: $(STAMP)
 	$(BIN)/tubebench bench --out results/latest
 
+# PERF_FACTOR: allowed slowdown of a normalized timing metric (see bench/perf_check.py).
+PERF_FACTOR ?= 1.5
 perf-check: $(STAMP)
-	$(BIN)/tubebench perf-check --quick
+	$(BIN)/tubebench perf-check --quick --factor $(PERF_FACTOR) --save results/perf-check.json
 
 perf-baseline: $(STAMP)
 	$(BIN)/tubebench perf-check --write-baseline results/baseline/perf.json

@@ -37,19 +37,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"bench.commands.{name}")
-        except ModuleNotFoundError as exc:  # a command not yet built stays out of --help
-            if exc.name == f"bench.commands.{name}":
-                continue
-            raise
-        module.add_parser(sub)
+        importlib.import_module(f"bench.commands.{name}").add_parser(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    input_errors = _input_errors()
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
@@ -57,9 +52,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             "interrupted; finished cells are saved, run the same command to resume", file=sys.stderr
         )
         return 130
-    except ValueError as exc:  # our input errors (TubeError, ScenarioError, ...) are ValueErrors
+    except input_errors as exc:
         print(f"tubebench: error: {exc}", file=sys.stderr)
         return 2
+
+
+def _input_errors() -> tuple[type[Exception], ...]:
+    """The errors that mean bad input (printed as one line, exit 2); anything else is a bug."""
+    from bench.errors import UsageError
+    from bench.perf_check import BaselineError
+    from bench.scenarios import ScenarioError
+    from bench.schema import SchemaError
+    from controllers import ControllerError
+    from tube import TubeError
+
+    return (TubeError, ControllerError, ScenarioError, SchemaError, UsageError, BaselineError)
 
 
 if __name__ == "__main__":

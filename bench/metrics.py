@@ -5,10 +5,12 @@ crosses the finishing line at a step is counted in that step's row and removed
 after it, so row k > 0 describes the robots commanded at step k):
 
 - ``min_pair_distance_m``: the smallest distance between two robots, from a
-  KD-tree nearest-neighbour query (``cKDTree.query(k=2)``, O(M log M)); NaN when
-  fewer than two robots are in the tube. Coincident robots give 0.
+  KD-tree nearest-neighbour query (``cKDTree.query(k=2)``, O(M log M)), or for at
+  most ``PAIR_BRUTE_MAX`` robots from all pairs (the same sqrt(dx^2 + dy^2), bit for
+  bit); NaN when fewer than two robots are in the tube. Coincident robots give 0.
 - ``min_boundary_distance_m``: the smallest true Euclidean distance of a robot to
-  the tube walls (``Tube.boundary_distance``; negative outside the tube).
+  the tube walls (``Tube.boundary_distance``; negative outside the tube), seeded by
+  the step's ``Tube.project`` frame when the runner has one.
 
 A step is a *violation* when a pair is closer than 2 r_s - ``PAIR_TOL_M`` or a
 robot is nearer the walls than r_s - ``BOUNDARY_TOL_M`` (Assumption 3 and the
@@ -27,27 +29,39 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 if TYPE_CHECKING:
-    from tube import Tube
+    from tube import Frame, Tube
 
 PAIR_TOL_M = 1e-6  # SPEC 3: a pair closer than 2 r_s - 1e-6 is a violation
 BOUNDARY_TOL_M = 1e-6  # SPEC 3: a robot nearer the walls than r_s - 1e-6 is a violation
 
 STEP_COLUMNS = ("time_s", "active", "min_pair_distance_m", "min_boundary_distance_m")
+PAIR_BRUTE_MAX = 64  # up to this many points, all pairs beat building a KD-tree
 
 
 def min_pair_distance(points: NDArray[np.float64]) -> float:
     """Smallest distance between two of the points [m]; NaN for fewer than two points."""
     if len(points) < 2:
         return float("nan")
+    if len(points) <= PAIR_BRUTE_MAX:
+        dx = points[:, 0, None] - points[None, :, 0]
+        dy = points[:, 1, None] - points[None, :, 1]
+        d2 = dx * dx + dy * dy
+        np.fill_diagonal(d2, np.inf)
+        return float(np.sqrt(d2.min()))
     dist, _ = cKDTree(points).query(points, k=2)
     return float(dist[:, 1].min())
 
 
-def min_boundary_distance(tube: Tube, points: NDArray[np.float64]) -> float:
-    """Smallest true distance of the points to the tube walls [m]; NaN for no points."""
+def min_boundary_distance(
+    tube: Tube, points: NDArray[np.float64], frame: Frame | None = None
+) -> float:
+    """Smallest true distance of the points to the tube walls [m]; NaN for no points.
+
+    frame: ``tube.project(points)``, if at hand (``Tube.boundary_distance``).
+    """
     if len(points) == 0:
         return float("nan")
-    return float(np.min(tube.boundary_distance(points)))
+    return float(np.min(tube.boundary_distance(points, frame=frame)))
 
 
 def penetration(
@@ -79,12 +93,15 @@ class StepLog:
     def empty(cls) -> StepLog:
         return cls([], [], [], [])
 
-    def record(self, time_s: float, tube: Tube, points: NDArray[np.float64]) -> None:
-        """Append the row of the state ``points`` (the robots in the tube) at ``time_s``."""
+    def record(
+        self, time_s: float, tube: Tube, points: NDArray[np.float64], frame: Frame | None = None
+    ) -> None:
+        """Append the row of the state ``points`` (the robots in the tube) at ``time_s``;
+        frame: ``tube.project(points)``, if at hand."""
         self.time_s.append(time_s)
         self.active.append(len(points))
         self.min_pair_distance_m.append(min_pair_distance(points))
-        self.min_boundary_distance_m.append(min_boundary_distance(tube, points))
+        self.min_boundary_distance_m.append(min_boundary_distance(tube, points, frame))
 
     def arrays(self) -> dict[str, NDArray[np.generic]]:
         return {

@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 from bench import claims, io, schema
+from bench.errors import UsageError
 from bench.schema import NA
 
 DASH = "–"
@@ -755,5 +756,5 @@ def write_report(run_dir: str | Path) -> Path:
     """Write ``run_dir/REPORT.md`` (and the timing figures) from the files there."""
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
-        raise ValueError(f"results folder {run_dir} does not exist")
+        raise UsageError(f"results folder {run_dir} does not exist")
     return io.write_text(run_dir / "REPORT.md", build_report(run_dir))

@@ -10,7 +10,8 @@ robots still in the tube (the *active* ones):
    finite with |v_i| <= v_m,i (relative tolerance ``SPEED_RTOL``): a controller that
    breaks this is a bug, reported as :class:`VelocityBoundError`;
 3. integrate: p += v dt;
-4. measure the new state (``bench.metrics``); then a robot with
+4. measure the new state: one ``tube.project`` of the active robots, whose frame
+   serves both the metrics (``bench.metrics``) and the arrival test: a robot with
    l(p_i) = s - L >= -eps_0 has arrived and is removed (Assumption 4, eq.
    arrivialairway).
 
@@ -129,12 +130,13 @@ def run(
     arrival = np.full(m, np.nan)
     log = metrics.StepLog.empty()
     motion = metrics.MotionLog(m)
-    log.record(0.0, tube, p)
+    frame = tube.project(p)
+    log.record(0.0, tube, p, frame)
     traj = [p.copy()] if record_trajectory else None
     call_ns: list[int] = []
     sense_ns: list[int] = []
     infos: list[controllers.CallInfo] = []
-    s_ref = np.asarray(tube.length_to_finish(p), dtype=float).copy()
+    s_ref = np.array(tube.length_to_finish(p, frame), dtype=float)
     t_ref = 0.0
     stalled = False
     bar = _progress_bar(t_max) if progress else None
@@ -153,14 +155,16 @@ def run(
         call_ns.append(t2 - t1)
         infos.append(copy.copy(ctrl.last))
         v = _check_velocities(ctrl, v, vmax, idx, k)
-        p[idx] = pos + v * dt
+        pos = pos + v * dt
+        p[idx] = pos
         motion.record(idx, v, dt)
         t = k * dt
-        log.record(t, tube, p[idx])
+        frame = tube.project(pos)  # once per step: metrics and arrivals
+        log.record(t, tube, pos, frame)
         if traj is not None:
             traj.append(np.where(np.isnan(arrival)[:, None], p, np.nan))
 
-        ell = np.asarray(tube.length_to_finish(p[idx]), dtype=float)
+        ell = np.asarray(tube.length_to_finish(pos, frame), dtype=float)
         if np.any(ell - s_ref[idx] >= STALL_PROGRESS_M):
             s_ref[idx], t_ref = ell, t
         done = ell >= -scenario.eps_0

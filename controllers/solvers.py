@@ -133,6 +133,10 @@ class OSQPBackend(Backend):
             "eps_rel": tol,
             "polishing": True,
             "max_iter": 20000,
+            # OSQP's default interval 0 picks the rho-update interval from the measured
+            # setup time, so iterates (and closed-loop runs) would depend on machine load;
+            # a fixed interval keeps runs bit-for-bit repeatable.
+            "adaptive_rho_interval": 25,
             "verbose": False,
         }
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from bench.scenarios import Scenario
+from tube import Frame
 
 
 class StraightTube:
@@ -22,10 +23,28 @@ class StraightTube:
         self.length = float(length)
         self.half_width = float(half_width)
 
-    def length_to_finish(self, points: Any) -> np.ndarray:
+    def project(self, points: Any) -> Frame:
+        p = np.asarray(points, dtype=float)
+        one, zero = np.ones(len(p)), np.zeros(len(p))
+        sig = np.where(p[:, 1] >= 0.0, 1.0, -1.0)
+        return Frame(
+            s=p[:, 0].copy(),
+            t=np.stack([one, zero], 1),
+            n=np.stack([zero, one], 1),
+            lam=p[:, 1].copy(),
+            kappa=zero,
+            r_t=self.half_width * one,
+            mu=zero,
+            m=np.stack([p[:, 0], zero], 1),
+            d_t=self.half_width - np.abs(p[:, 1]),
+            grad_d_t=np.stack([zero, -sig], 1),
+            u=np.stack([zero, np.where(p[:, 1] == 0.0, 0.0, sig)], 1),
+        )
+
+    def length_to_finish(self, points: Any, frame: Frame | None = None) -> np.ndarray:
         return np.asarray(points, dtype=float)[:, 0] - self.length
 
-    def boundary_distance(self, points: Any) -> np.ndarray:
+    def boundary_distance(self, points: Any, frame: Frame | None = None) -> np.ndarray:
         return self.half_width - np.abs(np.asarray(points, dtype=float)[:, 1])
 
     def contains(self, points: Any, margin: float = 0.0) -> np.ndarray:

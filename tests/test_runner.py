@@ -140,11 +140,47 @@ def test_velocity_bound_violation_names_controller_step_and_robot(tiny):
         runner.run(sc, make(Overspeed, sc))
 
 
-def test_min_pair_distance_matches_brute_force():
+@pytest.mark.parametrize("m", [2, 20, metrics.PAIR_BRUTE_MAX, 300])  # all pairs, KD-tree
+def test_min_pair_distance_matches_brute_force(m):
     rng = np.random.default_rng(0)
-    p = rng.uniform(0, 10, size=(300, 2))
-    brute = min(np.hypot(*(p[i] - p[j])) for i in range(300) for j in range(i))
+    p = rng.uniform(0, 10, size=(m, 2))
+    brute = min(np.hypot(*(p[i] - p[j])) for i in range(m) for j in range(i))
     assert metrics.min_pair_distance(p) == pytest.approx(brute, rel=1e-15)
+
+
+def test_one_projection_per_step_serves_metrics_and_arrivals(tiny, monkeypatch):
+    sc = tiny(v_max=[1.0, 2.0, 0.5])
+    tube = sc.tube
+    calls: list[int] = []
+    seen: list[bool] = []
+    project, distance = tube.project, tube.boundary_distance
+
+    def counting_project(points):
+        calls.append(len(points))
+        return project(points)
+
+    def checked_distance(points, frame=None):
+        seen.append(frame is not None and len(frame.s) == len(points))
+        return distance(points, frame)
+
+    monkeypatch.setattr(tube, "project", counting_project)
+    monkeypatch.setattr(tube, "boundary_distance", checked_distance)
+    res = runner.run(sc, make(Forward, sc))
+    assert len(calls) == res.metrics["steps"] + 1 == len(seen)  # t = 0, then once per step
+    assert all(seen)
+    assert res.arrival_s == pytest.approx([5.0, 2.5, 8.0], abs=1e-9)
+
+
+def test_step_metrics_match_the_tube_on_the_trajectory():
+    """The frame-seeded per-step minima are the tube's own queries on the recorded states."""
+    sc = scenarios.get("paper-sine")
+    res = runner.run(sc, "apf", t_max=1.0, record_trajectory=True)
+    steps = res.steps
+    for k, pos in enumerate(res.trajectory):
+        q = pos[~np.isnan(pos[:, 0])]
+        bd = steps["min_boundary_distance_m"].iloc[k]
+        assert abs(bd - float(sc.tube.boundary_distance(q).min())) < 1e-12
+        assert steps["min_pair_distance_m"].iloc[k] == metrics.min_pair_distance(q)
 
 
 def test_progress_bar_runs(tiny, capsys):

@@ -14,7 +14,16 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize_scalar
 from test_tube_curve import gazebo_spline, sine_arc_length, spline_arc_length
 
-from tube import ConstantWidth, CosineWidth, Curve, Frame, Tube, TubeError, presets
+from tube import (
+    ConstantWidth,
+    CosineWidth,
+    Curve,
+    Frame,
+    SampledWidth,
+    Tube,
+    TubeError,
+    presets,
+)
 
 SINES = {"paper-sine": (2.0, 30.0, 30.0, 2.5, 1.0), "tello-lab": (0.6, 8.0, 8.0, 1.0, 0.3)}
 FIELDS = ("s", "t", "n", "lam", "kappa", "r_t", "mu", "m", "d_t", "grad_d_t", "u")
@@ -215,6 +224,18 @@ def test_project_and_project_one_agree(name: str, hairpin: Tube) -> None:
         assert np.abs(getattr(f, key) - np.asarray(scalar[key])).max() <= 1e-12, key
 
 
+@pytest.mark.parametrize("name", ["paper-sine", "gazebo-waypoints", "hairpin"])
+def test_project_in_small_batches_is_project_one_bit_for_bit(name: str, hairpin: Tube) -> None:
+    """Batches below SPLIT_MIN hold points that stop early in place (no split)."""
+    t = hairpin if name == "hairpin" else presets.get(name)
+    p = _random_points(t, 300, seed=17)
+    for k in range(0, len(p), 7):
+        f = t.project(p[k : k + 7])
+        one = np.array([t.project_one(x, y) for x, y in p[k : k + 7].tolist()])
+        vec = np.column_stack([getattr(f, key) for key in FIELDS])
+        assert np.array_equal(vec, one), k
+
+
 def test_hairpin_foot_points_are_the_sections(hairpin: Tube) -> None:
     """Near the narrow gap two arcs are close; the foot point is still the point's section."""
     rng = np.random.default_rng(8)
@@ -299,6 +320,42 @@ def test_boundary_distance_paper_sine_against_the_sine_walls() -> None:
         assert (bd[i] > 0) == inside[i]
 
 
+@pytest.fixture(scope="module")
+def wild() -> Tube:
+    """A sine with a strongly varying sampled width: the seeded search is rarely certified."""
+    curve = Curve.sine(1.0, 12.0, 24.0)
+    rng = np.random.default_rng(0)
+    s = np.linspace(0.0, curve.length, 13)
+    lam_min, lam_max = -1.0 - rng.uniform(0, 1.5, 13), 1.0 + rng.uniform(0, 1.5, 13)
+    return Tube(curve, SampledWidth(s, lam_min, lam_max))
+
+
+@pytest.mark.parametrize("name", [*presets.names(), "hairpin", "wild"])
+def test_boundary_distance_from_a_frame_is_the_general_search(
+    name: str, hairpin: Tube, wild: Tube
+) -> None:
+    """The foot-point-seeded search (certified rows) agrees with the KD-tree search."""
+    t = {"hairpin": hairpin, "wild": wild}.get(name) or presets.get(name)
+    p = _random_points(t, 2000, seed=21)
+    f = t.project(p)
+    far, side = t.walls.distance(p)
+    side[f.d_t >= 0.0] = 1.0
+    bd = t.boundary_distance(p, frame=f)
+    assert np.abs(bd - far * side).max() < 1e-12
+    assert np.array_equal(bd, t.boundary_distance(p))
+    near, ok = t.walls.distance_near(p, f.s)
+    inside = f.d_t >= 0.0
+    assert np.abs(near - far)[ok & inside].max() < 1e-12
+    if name in ("paper-sine", "gazebo-waypoints", "dense"):  # the fast path is the rule
+        assert ok[inside & (f.s >= 0.0) & (f.s <= t.length)].all()
+
+
+def test_boundary_distance_frame_must_match_the_points(straight: Tube) -> None:
+    f = straight.project([[1.0, 0.0], [2.0, 0.0]])
+    with pytest.raises(TubeError, match="2 rows for 1 points"):
+        straight.boundary_distance([[1.0, 0.0]], frame=f)
+
+
 def test_contains_with_margin(straight: Tube) -> None:
     p = np.array([[5.0, 1.5], [5.0, 1.6], [5.0, -0.6], [-0.1, 0.0], [10.1, 0.0], [5.0, 3.0]])
     assert straight.contains(p).tolist() == [True, True, True, False, False, False]
@@ -344,3 +401,4 @@ def test_empty_query(straight: Tube) -> None:
     f = straight.project(np.zeros((0, 2)))
     assert isinstance(f, Frame) and f.s.shape == (0,) and f.t.shape == (0, 2)
     assert straight.boundary_distance(np.zeros((0, 2))).shape == (0,)
+    assert straight.boundary_distance(np.zeros((0, 2)), frame=f).shape == (0,)

@@ -1,7 +1,9 @@
 """Foot points of Proposition 1 and the frames built on them (``Frame``, ``FramePoint``).
 
 One algorithm, written twice side by side: ``frames`` (numpy, M points) and ``frame_one``
-(plain floats and ``math``, the per-robot path). Tests hold them together to 1e-12.
+(plain floats and ``math``, the per-robot path). They agree bit for bit (the same operations
+in the same order; tests hold them to 1e-12). ``frames`` is written for a small fixed cost:
+one gather of a fused Horner table per Newton step, (2, M) arrays, few numpy calls.
 
 1. Seed: a uniform grid over the tube's bounding box (plus a margin) stores per cell a linear
    model s ~ a + b_x x + b_y y of the foot-point arc length (grad s = t_c / (1 - kappa lam) at
@@ -34,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from tube.curve import Curve, horner
+from tube.curve import Curve
 from tube.frame import Frame, FramePoint
 from tube.width import Width
 
@@ -50,6 +52,32 @@ SAMPLE_DS = 0.05  # spacing of the curve samples of the fallback KD-tree [m]
 SEED_STRIDE = 5  # the grid build seeds from every 5th sample
 CELL_MIN, CELL_MAX, MAX_CELLS = 0.05, 0.25, 1 << 16  # seed-grid cell size [m] and count
 BLOCK = 1.0  # size of the blocks over which cells are flagged single [m]
+SPLIT_MIN = 64  # from this many points on, Newton's few stragglers go on on their own
+_ROTATE = np.array([[-1.0], [1.0]])  # (t_y, t_x) -> n_c = (-t_y, t_x)
+
+
+def _horner_table(curve: Curve) -> FloatArray:
+    """(37, N + 2): per curve piece, 6 Horner levels x (c_x, c_y, c'_x, c'_y, c''_x, c''_y)
+    (tau^5 first; zeros above each degree), then the piece's origin s_k [m].
+
+    Horner over a zero leading coefficient is exact, so this evaluates bit for bit as the
+    scalar rows (``Curve.rows_py``).
+    """
+    cols = curve.columns(np.arange(len(curve.origin)))  # (30, N + 2), ``_quintic_rows`` order
+    table = np.zeros((6, 6, cols.shape[1]))
+    table[:, 0:2] = cols[0:12].reshape(6, 2, -1)  # c: tau^5 .. tau^0
+    table[1:, 2:4] = cols[12:22].reshape(5, 2, -1)  # c': tau^4 .. tau^0
+    table[2:, 4:6] = cols[22:30].reshape(4, 2, -1)  # c'': tau^3 .. tau^0
+    return np.vstack([table.reshape(36, -1), curve.origin[None, :]])
+
+
+def _taylor(
+    done: NDArray[np.bool_], s: FloatArray, h: FloatArray, e: FloatArray, d: FloatArray,
+    dd: FloatArray,
+) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """Newton's result after its last step h from s: c - p and c' updated by Taylor."""
+    half = 0.5 * h
+    return done.copy(), s + h, e + (d + half * dd) * h, d + dd * h, dd
 
 
 class Projector:
@@ -66,6 +94,8 @@ class Projector:
         self._tree = cKDTree(self._samples)
         self._rows, self._breaks = curve.rows_py, curve.breaks_py
         self._section_one = width.section_one
+        self._knots = curve.knots()  # piece k + 1 holds s_k <= s < s_(k+1) (searchsorted)
+        self._table = _horner_table(curve)
         self._build_grid()
 
     # -- seed grid -----------------------------------------------------------------------
@@ -92,12 +122,21 @@ class Projector:
         den = 1.0 - kappa * lam
         grad = np.where((den > 0.2)[:, None], t / np.maximum(den, 0.2)[:, None], 0.0)
         a = s_c - np.sum(grad * centres, axis=1)
-        self._seed_np = (a, grad[:, 0].copy(), grad[:, 1].copy())
-        self._seed_py = tuple(array("d", v.tolist()) for v in self._seed_np)
+        self._seed_py = tuple(array("d", v.tolist()) for v in (a, grad[:, 0], grad[:, 1]))
         single = self._single_blocks(x0, y0, cell * block, nx // block, ny // block)
-        cells = np.repeat(np.repeat(single, block, axis=0), block, axis=1)
-        self._single_np = cells.ravel()
-        self._single_py = bytes(self._single_np.astype(np.uint8))
+        cells = np.repeat(np.repeat(single, block, axis=0), block, axis=1).ravel()
+        self._single_py = bytes(cells.astype(np.uint8))
+        # The same cells for the vectorized path, framed by a ring of off-grid cells (seed 0,
+        # never kept): rows a, b_x, b_y, and the step-3 limits d_t >= d_min, |lam| <= lam_max.
+        table = np.zeros((5, ny + 2, nx + 2))
+        table[3], table[4] = np.inf, -1.0
+        inner = (slice(None), slice(1, -1), slice(1, -1))
+        table[inner] = np.array(
+            [a, grad[:, 0], grad[:, 1], np.zeros_like(a), np.where(cells, self.reach, -1.0)]
+        ).reshape(5, ny, nx)
+        self._seed_table = table.reshape(5, -1)
+        self._grid_origin = np.array([[x0], [y0]])
+        self._grid_last = np.array([[nx], [ny]], dtype=float)  # floor(g) clipped to [-1, n]
 
     def _single_blocks(self, x0: float, y0: float, size: float, bx: int, by: int) -> NDArray:
         """(by, bx) bool: the samples near each block form one run with max|kappa| reach < 1."""
@@ -124,97 +163,98 @@ class Projector:
         """Foot-point s of the grid's cell centres: Newton from the nearest coarse sample."""
         coarse = slice(None, None, SEED_STRIDE)
         seed = self._sample_s[coarse][cKDTree(self._samples[coarse]).query(pts)[1]]
-        return self._newton(pts[:, 0], pts[:, 1], seed, FALLBACK_ITER)[1]
+        return self._newton(np.ascontiguousarray(pts.T), seed, FALLBACK_ITER)[1]
 
     # -- vectorized path -----------------------------------------------------------------
     def _newton(
-        self, x: FloatArray, y: FloatArray, s: FloatArray, iters: int
+        self, xy: FloatArray, s: FloatArray, iters: int
     ) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Step 2 over arrays: converged, s, and c - p, c', c'' at the root ((2, M) each).
+        """Step 2 for points xy (2, M) from seeds s (M,): converged, s, and c - p, c', c''
+        at the root ((2, M) each), bit for bit as ``_solve_one``.
 
-        A point stops (its s frozen, its values kept) at the step where the scalar path
-        stops; the others go on, by masks, then on their own once few are left.
+        A point that stops keeps its last iterate and step h (so it is re-evaluated to the
+        same values) and gets the scalar path's Taylor update at the end; when few points
+        are left in a large set, they go on on their own.
         """
-        curve = self.curve
-        xy = np.vstack((x, y))
-        active = np.ones(len(s), dtype=bool)
-        rows = curve.rows(s)
-        cols = curve.columns(rows)
-        e_out = d_out = dd_out = xy  # replaced at the first step
+        knots, table = self._knots, self._table
+        m = len(s)
+        held: tuple[NDArray[np.bool_], FloatArray] | None = None  # stopped earlier; their h
         for it in range(iters):
-            if it:
-                new_rows = curve.rows(s)
-                if not np.array_equal(new_rows, rows):  # the same pieces: reuse the columns
-                    rows, cols = new_rows, curve.columns(new_rows)
-            p, d, dd = horner(cols, s - curve.origin[rows])
-            e = p - xy
-            fp = d[0] * d[0] + d[1] * d[1] + (e[0] * dd[0] + e[1] * dd[1])
-            step = -(e[0] * d[0] + e[1] * d[1]) / np.maximum(fp, FPRIME_MIN)
-            bound = STEP_MAX + np.abs(e[0]) + np.abs(e[1])
-            step = np.maximum(np.minimum(step, bound), -bound)
-            if it:
-                step[~active] = 0.0
-            s = s + step
-            e_new, d_new = e + (d + 0.5 * step * dd) * step, d + dd * step  # Taylor, as scalar
-            done = np.abs(step) < STEP_TOL
-            if it == 0:
-                e_out, d_out, dd_out = e_new, d_new, dd
-            else:
-                newly = active & done
-                e_out = np.where(newly, e_new, e_out)
-                d_out = np.where(newly, d_new, d_out)
-                dd_out = np.where(newly, dd, dd_out)
-            active &= ~done
-            n_active = int(np.count_nonzero(active))
-            if not n_active:
+            c = np.take(table, np.searchsorted(knots, s, "right"), axis=1)
+            tau = s - c[36]
+            coef = c[:36].reshape(6, 6, m)  # Horner levels x (c_x, c_y, c'_x, c'_y, c''_x, c''_y)
+            acc = coef[0] * tau
+            for level in range(1, 6):
+                acc += coef[level]
+                if level < 5:
+                    acc *= tau
+            e, d, dd = acc[0:2] - xy, acc[2:4], acc[4:6]
+            d2, edd, ed = d * d, e * dd, e * d
+            fp = (d2[0] + d2[1]) + (edd[0] + edd[1])
+            h = -(ed[0] + ed[1]) / np.maximum(fp, FPRIME_MIN)
+            size = np.abs(h)
+            if size.max(initial=0.0) > STEP_MAX:  # the trust region, >= STEP_MAX
+                ae = np.abs(e)
+                bound = (STEP_MAX + ae[0]) + ae[1]
+                h = np.maximum(np.minimum(h, bound), -bound)
+                size = np.abs(h)
+            if held is not None:
+                h = np.where(held[0], held[1], h)
+                size = np.abs(h)
+            done = size < STEP_TOL
+            if it + 1 == iters or done.all():
                 break
-            if 4 * n_active <= len(s) and it + 1 < iters:  # a few stragglers: go on without
-                idx = np.flatnonzero(active)  # the rest, the same steps on a smaller set
-                conv, s[idx], e_out[:, idx], d_out[:, idx], dd_out[:, idx] = self._newton(
-                    x[idx], y[idx], s[idx], iters - it - 1
+            if held is None and not done.any():
+                s = s + h
+                continue
+            n_active = m - int(np.count_nonzero(done))
+            if m >= SPLIT_MIN and 4 * n_active <= m:  # a few stragglers: go on without the rest
+                idx = np.flatnonzero(~done)
+                conv, s_out, e_out, d_out, dd_out = _taylor(done, s, h, e, d, dd)
+                conv[idx], s_out[idx], e_out[:, idx], d_out[:, idx], dd_out[:, idx] = self._newton(
+                    xy[:, idx], s[idx] + h[idx], iters - it - 1
                 )
-                active[idx] = ~conv
-                break
-        return ~active, s, e_out, d_out, dd_out
+                return conv, s_out, e_out, d_out, dd_out
+            held = done, h
+            s = s + np.where(done, 0.0, h)
+        return _taylor(done, s, h, e, d, dd)
 
     def frames(self, pts: FloatArray) -> Frame:
         """Frames of M checked points (M, 2) (steps 1-4 of the module docstring)."""
-        x, y = pts[:, 0], pts[:, 1]
+        xy = np.ascontiguousarray(pts.T)
         x0, y0, inv, nx, ny = self._grid
-        gu, gv = (x - x0) * inv, (y - y0) * inv
-        on = (gu >= 0) & (gu < nx) & (gv >= 0) & (gv < ny)
-        cell = np.where(on, np.floor(gv) * nx + np.floor(gu), 0).astype(np.intp)
-        a, bx, by = self._seed_np
-        seed = np.where(on, a[cell] + bx[cell] * x + by[cell] * y, 0.0)
-        conv, s, e, d, dd = self._newton(x, y, seed, FAST_ITER)
-        f = self._assemble(x, y, s, e, d, dd)
-        ok = on & conv & ((f.d_t >= 0) | (self._single_np[cell] & (np.abs(f.lam) <= self.reach)))
+        g = np.floor((xy - self._grid_origin) * inv)
+        g = np.minimum(np.maximum(g, -1.0), self._grid_last)
+        cell = (g[1] * (nx + 2) + g[0] + (nx + 3)).astype(np.intp)
+        a, bx, by, d_min, lam_max = np.take(self._seed_table, cell, axis=1)
+        seed = (a + bx * xy[0]) + by * xy[1]
+        conv, s, e, d, dd = self._newton(xy, seed, FAST_ITER)
+        f = self._assemble(xy, s, e, d, dd)
+        ok = conv & ((f.d_t >= d_min) | (np.abs(f.lam) <= lam_max))
         for i in np.flatnonzero(~ok).tolist():  # step 4, by the scalar code itself
-            fp = self.fallback_one(float(x[i]), float(y[i]))
+            fp = self.fallback_one(float(xy[0, i]), float(xy[1, i]))
             f.s[i], f.lam[i], f.kappa[i], f.r_t[i], f.mu[i], f.d_t[i] = fp[0], *fp[5:9], fp[11]
             f.t[i], f.n[i], f.m[i] = fp[1:3], fp[3:5], fp[9:11]
             f.grad_d_t[i], f.u[i] = fp[12:14], fp[14:16]
         return f
 
     def _assemble(
-        self, x: FloatArray, y: FloatArray, s: FloatArray, e: FloatArray, d: FloatArray,
-        dd: FloatArray,
-    ) -> Frame:  # fmt: skip
+        self, xy: FloatArray, s: FloatArray, e: FloatArray, d: FloatArray, dd: FloatArray
+    ) -> Frame:
         """The Frame from the foot points s and c - p, c', c'' there ((2, M) each)."""
-        dx, dy = d
-        sp = np.sqrt(dx * dx + dy * dy)
+        d2 = d * d
+        sp = np.sqrt(d2[0] + d2[1])
         t = d / sp
         tx, ty = t
-        n = np.stack((-ty, tx))
+        n = t[::-1] * _ROTATE  # (-t_y, t_x)
         lam = e[0] * ty - e[1] * tx
-        kappa = (dx * dd[1] - dy * dd[0]) / (sp * sp * sp)
+        kappa = (d[0] * dd[1] - d[1] * dd[0]) / (sp * sp * sp)
         mu, r, dmu, dr = self.width.section(s)
         off = lam - mu
         sig = np.where(off >= 0.0, 1.0, -1.0)
         w = (dr + sig * dmu) / np.maximum(1.0 - kappa * lam, DENOM_MIN)
-        c = np.stack((x, y)) + e
         return Frame(
-            s=s, t=t.T, n=n.T, lam=lam, kappa=kappa, r_t=r, mu=mu, m=(c + mu * n).T,
+            s=s, t=t.T, n=n.T, lam=lam, kappa=kappa, r_t=r, mu=mu, m=((xy + e) + mu * n).T,
             d_t=r - np.abs(off), grad_d_t=(w * t - sig * n).T,
             u=(np.where(off == 0.0, 0.0, sig) * n).T,
         )  # fmt: skip

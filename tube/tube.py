@@ -84,9 +84,12 @@ class Tube:
             raise TubeError(f"point must be two finite numbers, got ({x!r}, {y!r})")
         return self._projector.frame_one(x, y)
 
-    def length_to_finish(self, points: ArrayLike) -> FloatArray:
-        """l(p) = s - L [m], < 0 before the finishing line (eq. arrivialairway), (M,)."""
-        return self.project(points).s - self.length
+    def length_to_finish(self, points: ArrayLike, frame: Frame | None = None) -> FloatArray:
+        """l(p) = s - L [m], < 0 before the finishing line (eq. arrivialairway), (M,).
+
+        frame: ``project(points)``, if already at hand (it is not checked).
+        """
+        return (self.project(points) if frame is None else frame).s - self.length
 
     def d_t(self, points: ArrayLike) -> FloatArray:
         """d_t = r_t - |p - m|, the in-section margin of eq. Vti [m], (M,)."""
@@ -97,24 +100,33 @@ class Tube:
         return self.project(points).grad_d_t
 
     # -- the boundary ---------------------------------------------------------------------
-    def boundary_distance(self, points: ArrayLike) -> FloatArray:
+    def boundary_distance(self, points: ArrayLike, frame: Frame | None = None) -> FloatArray:
         """Signed Euclidean distance to the walls [m], (M,): > 0 inside, < 0 outside.
 
         The walls c(s) + lam_min/max(s) n_c(s) include their straight extensions beyond
-        the ends (``tube.walls``), so "inside" means inside the extended tube.
+        the ends (``tube.walls``), so "inside" means inside the extended tube. frame:
+        ``project(points)``, if already at hand (it is not recomputed, nor checked beyond
+        its length); its foot points seed the search along the walls.
         """
         pts = _check_points(points)
-        dist, side = self.walls.distance(pts)
-        out = np.flatnonzero(side < 0)
-        if out.size:  # outside the nearest wall; inside another part of the tube?
-            side[out[self._projector.frames(pts[out]).d_t >= 0.0]] = 1.0
-        return dist * side
+        f = self._projector.frames(pts) if frame is None else frame
+        if len(f.s) != len(pts):
+            raise TubeError(f"frame has {len(f.s)} rows for {len(pts)} points")
+        inside = f.d_t >= 0.0
+        dist, ok = self.walls.distance_near(pts, f.s)
+        rest = np.flatnonzero(~(ok & inside))
+        if rest.size:  # outside, or not certified: the general search (tube.walls)
+            far, side = self.walls.distance(pts[rest])
+            side[inside[rest]] = 1.0  # outside the nearest wall, inside another part
+            dist[rest] = far * side
+        return dist
 
     def contains(self, points: ArrayLike, margin: float = 0.0) -> NDArray[np.bool_]:
         """Inside with at least ``margin`` [m] of true clearance, and 0 <= s <= L; (M,)."""
         pts = _check_points(points)
-        s = self._projector.frames(pts).s
-        return (self.boundary_distance(pts) >= margin) & (s >= 0.0) & (s <= self.length)
+        f = self._projector.frames(pts)
+        s = f.s
+        return (self.boundary_distance(pts, f) >= margin) & (s >= 0.0) & (s <= self.length)
 
     # -- the modified safety radius (eq. rvs1) ------------------------------------------
     def modified_safety_radius(self, r_s: float) -> float:

@@ -7,9 +7,34 @@ with exact w and w' = (1 - kappa lam) t_c + lam' n_c; between samples it is the 
 through them (error ~ WALL_DS^4 |w''''| / 384, < 1e-9 m on the presets), and its outermost
 pieces, straight, extend without end.
 
-Distance: the WALL_K nearest samples (KD-tree) each give their two adjacent pieces; clamped
-Newton minimizes |p - w| on each; the smallest is the true Euclidean distance. Its sign
-says on which side of that wall point p lies (+ toward the tube's interior).
+Distance (``distance``, any point): the WALL_K nearest samples (KD-tree) each give their
+two adjacent pieces; clamped Newton minimizes |p - w| on each; the smallest is the true
+Euclidean distance. Its sign says on which side of that wall point p lies (+ toward the
+tube's interior).
+
+Distance from a foot point (``distance_near``, a point p in its cross section s): Newton on
+each wall's parameter from s, across pieces, stopping below NEAR_TOL (the last step applied
+by Taylor). The result is *certified* when it must be the global minimum:
+
+- The ball around p of radius d* (the true distance) lies inside the tube, so the segment
+  from p to the nearest wall point w(s*) crosses sections continuously, with
+  |ds/dl| <= (G + kappa_max |s - s*|) / c_min along it (G = max |lam'| / |w'|, the wall's
+  tilt against the section; c_min = min 1 - kappa lam). Hence |s* - s| <= window =
+  (G / kappa_max) (exp(kappa_max d / c_min) - 1) for any d >= d*, plus NEAR_SLACK for the
+  cubic pieces. For a constant width (G = 0) the nearest wall point is the section's end.
+- Per wall, Newton's minimum is the only one in the window if its distance function is
+  convex there: |w - p| K < 1, with |w - p| <= dist + 2 max|w'| window and K the max of
+  |w''| / |w'|^2 over the wall's pieces in the window (infinite at a corner, where w'
+  turns between pieces); or that wall is too far: its distance at s minus
+  max|w'| window is not below the best. (G = 0 needs no convexity: the minimum is at s
+  up to the pieces' error.)
+- Where a straight end extension comes back near another part of the tube, a point may
+  lie in two cross sections: pieces within 3 reach of such places, and the outermost
+  pieces, are never certified.
+
+On the presets, all inside points within [0, L] are certified except about a third of
+tello-lab's (central points of its tight bends, where the bound is loose); the others take
+``distance``. ``Tube.boundary_distance`` does the dispatch.
 """
 
 from __future__ import annotations
@@ -26,6 +51,41 @@ FloatArray = NDArray[np.float64]
 WALL_DS = 0.025  # sample spacing along the curve [m]
 WALL_K = 2  # nearest samples whose pieces are searched
 _NEWTON_ITER = 12
+NEAR_ITER = 8  # Newton iterations of distance_near
+NEAR_TOL = 1e-7  # ... which stops below this step [m] (the last one applied by Taylor)
+NEAR_STEP = 1.0  # largest step [m]
+NEAR_SLACK = WALL_DS  # room for the cubic pieces' error in the certificate's window [m]
+NEAR_LEVELS = 16  # window radii NEAR_SLACK 2^j of the local convexity bound, to ~800 m
+_FAR = 1e30  # the distance of a wall whose search did not converge [m]
+
+
+def _range_max(values: FloatArray, first: NDArray[np.intp], last: NDArray[np.intp]) -> FloatArray:
+    """max(values[first : last + 1]) for each pair (first <= last), by a sparse table."""
+    table = [values]
+    while 2 ** len(table) <= len(values):
+        prev, half = table[-1], 2 ** (len(table) - 1)
+        table.append(np.concatenate([np.maximum(prev[:-half], prev[half:]), prev[-half:]]))
+    span = last - first + 1
+    q = np.frexp(span)[1] - 1  # floor(log2(span))
+    rows = np.array(table)
+    return np.maximum(rows[q, first], rows[q, last - (1 << q) + 1])
+
+
+def _bends(a3: FloatArray, a2: FloatArray, a1: FloatArray, h: FloatArray, n: int) -> FloatArray:
+    """K >= |w''| / |w'|^2 [1/m] over each cubic piece (2, 2K coefficients, lengths h [m]);
+    inf on both sides of a corner (w' turns between pieces: at 0 or L if lam' != 0 there).
+    The first n pieces are one wall, the others the other."""
+    acc = np.maximum(np.hypot(*(2.0 * a2)), np.hypot(*(6.0 * a3 + 2.0 * a2))) / (h * h)
+    slow = np.minimum(np.hypot(*a1), np.hypot(*(3.0 * a3 + 2.0 * a2 + a1))) / h
+    slow -= 0.5 * h * acc  # |w'| >= this over the piece
+    bend = np.where(slow > 0.0, acc / np.maximum(slow, 1e-300) ** 2, np.inf)
+    u, v = (3.0 * a3 + 2.0 * a2 + a1)[:, :-1], a1[:, 1:]  # w' at a piece's end, the next start
+    cross, dot = u[0] * v[1] - u[1] * v[0], u[0] * v[0] + u[1] * v[1]
+    turn = (np.abs(cross) > 1e-9 * np.hypot(*u) * np.hypot(*v)) | (dot <= 0.0)
+    turn[n - 1] = False  # the two walls' tables meet there
+    corner = np.flatnonzero(turn)
+    bend[corner] = bend[corner + 1] = np.inf
+    return bend
 
 
 class Walls:
@@ -75,6 +135,141 @@ class Walls:
         self._lo[[0, m]] = -np.inf
         self._hi[[m - 2, 2 * m - 2]] = np.inf
         self._tree = cKDTree(self.points)
+        self._build_near(p, h[:, 0], kappa, dw, lo, hi, dlo, dhi, length)
+
+    def _build_near(
+        self, p: FloatArray, h: FloatArray, kappa: FloatArray, dw: FloatArray, lo: FloatArray,
+        hi: FloatArray, dlo: FloatArray, dhi: FloatArray, length: float,
+    ) -> None:  # fmt: skip
+        """Tables of ``distance_near``: the non-empty pieces of both walls in Horner form,
+        which of them are clean, and the constants of its certificate (module docstring)."""
+        m = len(p)
+        full = np.flatnonzero(h[: m - 1] >= 1e-12)  # non-empty pieces of the lam_min wall
+        both = np.concatenate([full, full + m])  # ... and the same pieces of the lam_max wall
+        self._near_start = self.s[full[1:]]  # piece k: start_k <= s < start_(k+1), ends open
+        self._near_wall = np.array([[0], [len(full)]])  # column offset of each wall
+        a3, a2, a1, a0 = (self._pieces[both, 2 * i : 2 * i + 2].T for i in range(4))
+        zero, hb = np.zeros_like(a3), h[both]
+        b3, b2, b1 = a3 / hb**3, a2 / hb**2, a1 / hb  # in u = s - s_j [m] instead of tau
+        horner = [(b3, zero, zero), (b2, 3.0 * b3, zero), (b1, 2.0 * b2, 6.0 * b3),
+                  (a0, b1, 2.0 * b2)]  # fmt: skip
+        # (25, 2K): per piece, 4 levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y),
+        # then the piece's start s_j [m].
+        rows = [*(np.vstack(level) for level in horner), self.s[both]]
+        self._near_table = np.ascontiguousarray(np.vstack(rows))  # C order: fast gathers
+        s, reach = self.s[:m], float(np.abs(np.concatenate([lo, hi])).max())
+        self._near_clean = ~self._end_conflicts(p, s, s[full], s[full + 1], reach, length)
+        # Certificate constants: G = max |lam'| / |w'| (sin of the wall's tilt against the
+        # section), the largest |kappa|, the smallest 1 - kappa lam, the largest |w'|, and
+        # K = |w''| / |w'|^2 per piece, maxed over the pieces within NEAR_SLACK 2^j of each
+        # piece (the last level: the whole wall), so that a point reads it for its window.
+        speed = np.hypot(dw[:, 0], dw[:, 1])
+        self._tilt = float(np.max(np.abs(np.concatenate([dlo, dhi])) / speed))
+        self._kappa_max = float(np.max(np.abs(kappa)))
+        self._stretch_min = float(min(np.min(1.0 - kappa * lo), np.min(1.0 - kappa * hi)))
+        self._speed_max = float(speed.max()) * (1.0 + 1e-6)
+        self._bend_radii = NEAR_SLACK * 2.0 ** np.arange(NEAR_LEVELS)
+        if self._tilt == 0.0:  # constant width: no convexity bound needed
+            self._bend_levels = np.zeros(0)
+            return
+        bend, n = _bends(a3, a2, a1, hb, len(full)), len(full)
+        lo_s, hi_s = s[full], s[full + 1]
+        table = np.empty((NEAR_LEVELS + 1, 2 * n))
+        for j, r in enumerate(self._bend_radii):
+            first = np.searchsorted(hi_s, lo_s - r, "left")
+            last = np.searchsorted(lo_s, hi_s + r, "right") - 1
+            for wall in (slice(0, n), slice(n, 2 * n)):
+                table[j, wall] = _range_max(bend[wall], first, last)
+        table[-1] = np.repeat([bend[:n].max(), bend[n:].max()], n)
+        self._bend_levels = table.ravel()  # level j, column c at j 2K + c
+
+    @staticmethod
+    def _end_conflicts(
+        p: FloatArray, s: FloatArray, start: FloatArray, end: FloatArray, reach: float,
+        length: float,
+    ) -> NDArray[np.bool_]:  # fmt: skip
+        """Pieces [start, end) (K,) near a place where a straight end extension comes back
+        to another part of the tube (there a point may lie in two cross sections). The
+        outermost pieces, extended without end, count too. p: curve samples at s (m, 2)."""
+        near = 3.0 * reach + 2.0 * WALL_DS  # a wall point within reach of a point within reach
+        dirty = []
+        for k, ext_s in ((0, -1.0), (-1, 1.0)):  # the start (outward -t_c) and the end (+t_c)
+            origin = p[np.searchsorted(s, 0.0 if k == 0 else length)]
+            ahead = np.flatnonzero(s < 0.0) if k == 0 else np.flatnonzero(s > length)
+            if not ahead.size:
+                continue
+            direction = p[ahead[k]] - origin
+            ext = float(np.hypot(*direction))
+            u_dir = direction / ext
+            rel = p - origin
+            u = rel @ u_dir
+            v = rel @ np.array([-u_dir[1], u_dir[0]])
+            uc = np.clip(u, 0.0, ext)
+            s_ext = (0.0 if k == 0 else length) + ext_s * uc
+            bad = (np.hypot(u - uc, v) <= near) & (np.abs(s - s_ext) > 2.0 * near)
+            dirty.extend([s[bad], s_ext[bad]])
+        flagged = np.sort(np.concatenate(dirty)) if dirty else np.zeros(0)
+        hit = np.searchsorted(flagged, end + near, "right") > np.searchsorted(
+            flagged, start - near, "left"
+        )
+        hit[[0, -1]] = True
+        return hit
+
+    def distance_near(self, pts: FloatArray, s: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Distance of points (M, 2) lying in their cross sections s (M,) to the walls [m],
+        and whether it is certified (bool, (M,)); uncertified rows need ``distance``.
+
+        Newton on each wall's arc-length parameter from the section's s (module docstring).
+        """
+        xy = np.ascontiguousarray(pts.T)[:, None, :]  # (2, 1, M)
+        start, table, wall = self._near_start, self._near_table, self._near_wall
+        m = len(s)
+        sw = s[None, :]  # (wall, point): both walls from s, then apart
+        for it in range(NEAR_ITER):
+            cols = np.searchsorted(start, sw, "right") + wall  # (wall, point) pieces
+            c = np.take(table, cols, axis=1)
+            u = sw - c[24]
+            coef = c[:24].reshape(4, 6, 2, m)
+            acc = coef[0] * u
+            for level in (1, 2, 3):
+                acc += coef[level]
+                if level < 3:
+                    acc *= u
+            e, d, dd = acc[0:2] - xy, acc[2:4], acc[4:6]  # w - p, w', w'' (d/ds)
+            if it == 0:
+                cols0, e0 = cols, e
+            de, d2, edd = d * e, d * d, e * dd
+            sp2 = d2[0] + d2[1]
+            gp = sp2 + (edd[0] + edd[1])
+            ds = -(de[0] + de[1]) / np.maximum(gp, 0.05 * sp2)
+            ds = np.maximum(np.minimum(ds, NEAR_STEP), -NEAR_STEP)
+            sw = sw + ds
+            size = np.abs(ds)
+            if size.max(initial=0.0) < NEAR_TOL:
+                break
+        e = e + (d + 0.5 * ds * dd) * ds  # the last step by Taylor
+        conv = size < NEAR_TOL
+        dist = np.where(conv, np.hypot(e[0], e[1]), _FAR)  # (wall, point); attained only
+        best = np.minimum(dist[0], dist[1])
+        # The certificate (module docstring): the nearest wall point lies within `window`
+        # of s; per wall, Newton's minimum is the only one there, or none is nearer there.
+        if self._tilt == 0.0:  # constant width: the foot points are the section's
+            window: FloatArray | float = NEAR_SLACK
+            ok = conv & (np.abs(sw - s) <= window)
+        else:
+            k, c_min = self._kappa_max, self._stretch_min
+            grow = best * (k / c_min)
+            if k:
+                window = (self._tilt / k) * np.expm1(np.minimum(grow, 50.0)) + NEAR_SLACK
+            else:
+                window = best * (self._tilt / c_min) + NEAR_SLACK
+            ok = conv & (np.abs(sw - s) <= window) & (grow < 50.0)
+            radius = np.searchsorted(self._bend_radii, window)  # the first radius >= window
+            bend = self._bend_levels[radius * table.shape[1] + cols0]
+            ok &= (dist + (2.0 * self._speed_max) * window) * bend < 1.0
+        if not ok.all():  # a wall with no certified minimum: is it too far anyway?
+            ok |= np.hypot(e0[0], e0[1]) - self._speed_max * window >= best
+        return best, ok[0] & ok[1] & self._near_clean[cols0[0]]
 
     def distance(self, pts: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Distance of each point (M, 2) to the nearest wall [m], and +-1: + on its inner side."""

@@ -65,6 +65,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from bench.errors import UsageError
+
 HELP = "the whole benchmark: timing + safety sweeps, figures, REPORT.md (make bench)"
 
 DESCRIPTION = """\
@@ -574,7 +576,7 @@ def run(args: argparse.Namespace) -> int:
 
     plan = QUICK if args.quick else DEFAULT
     if args.jobs < 0:
-        raise ValueError(f"--jobs must be 0 (all cores) or more, got {args.jobs}")
+        raise UsageError(f"--jobs must be 0 (all cores) or more, got {args.jobs}")
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     progress = not args.no_progress

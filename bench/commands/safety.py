@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from bench.commands.timing import _floats, _names, add_common_sweep_options
+from bench.errors import UsageError
 
 DEFAULT_SCENARIOS = "paper-sine,gazebo-waypoints,tello-lab"
 DEFAULT_CONTROLLERS = "apf,cbf-central,cbf-distributed"
@@ -93,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     from bench.timing import split_list
 
     if args.seeds < 1:
-        raise ValueError(f"--seeds must be at least 1, got {args.seeds}")
+        raise UsageError(f"--seeds must be at least 1, got {args.seeds}")
     cells = safety.safety_cells(
         scenarios_=args.scenarios,
         controllers_=args.controllers,

@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from bench.errors import UsageError
+
 HELP = "run one controller on one scenario and write its metrics and figures"
 
 DESCRIPTION = """\
@@ -61,7 +63,7 @@ def parse_params(items: list[str]) -> dict[str, Any]:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
-            raise ValueError(f"--param expects KEY=VALUE, got {item!r}")
+            raise UsageError(f"--param expects KEY=VALUE, got {item!r}")
         out[key.strip()] = parse_value(value)
     return out
 

@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from bench.errors import UsageError
+
 DEFAULT_ROBOTS = "5,10,20,50,100,200,500,1000"
 DEFAULT_CONTROLLERS = "apf,cbf-central,cbf-distributed"
 DEFAULT_OUT = Path("results/latest")
@@ -205,9 +207,9 @@ def parse_controller_params(items: list[str], names: list[str]) -> dict[str, dic
         ctrl, sep, rest = item.partition(":")
         key, eq, value = rest.partition("=")
         if not sep or not eq or not key.strip():
-            raise ValueError(f"--param expects CONTROLLER:KEY=VALUE, got {item!r}")
+            raise UsageError(f"--param expects CONTROLLER:KEY=VALUE, got {item!r}")
         if ctrl not in names:
-            raise ValueError(f"--param {item!r}: {ctrl!r} is not among the controllers {names}")
+            raise UsageError(f"--param {item!r}: {ctrl!r} is not among the controllers {names}")
         out.setdefault(ctrl, {})[key.strip()] = parse_value(value)
     return out
 

@@ -1,0 +1,115 @@
+"""``tubebench perf-check``: the performance-regression check of CI (SPEC section 7)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+DEFAULT_BASELINE = "results/baseline/perf.json"  # = bench.perf_check.DEFAULT_BASELINE
+DEFAULT_FACTOR = 1.5  # = bench.perf_check.DEFAULT_FACTOR
+
+HELP = "compare a short fixed benchmark with the committed baseline (CI)"
+
+DESCRIPTION = """\
+Time a short fixed benchmark (apf centralized on dense M = 200 and 1000, apf
+distributed per robot at M = 200, cbf-central with warm OSQP at M = 50 and 100,
+cbf-distributed with DAQP per robot at M = 100) on recorded states, divide each
+median call time by a calibration workload timed next to it in the same process
+(a fixed pure-Python loop and a fixed numpy workload), and compare these
+machine-independent ratios with the baseline. Seeded paper-sine runs of each
+controller check that safety figures did not change: exactly (1e-9) on the
+baseline's environment, with tolerances elsewhere (distances 0.05 m, last
+arrival 0.5 s, arrived exact, violation steps 10 %, zero stays zero).
+
+Exit status: 0 pass; 1 a timing metric is slower than FACTOR x the baseline, a
+safety figure changed or a baseline metric was not measured (metrics the
+baseline lacks are reported as "new" and pass); 2 a missing or corrupt
+baseline file or bad arguments.
+"""
+
+EPILOG = """\
+examples:
+  tubebench perf-check --quick                    (what `make perf-check` and CI run)
+  tubebench perf-check --write-baseline results/baseline/perf.json   (`make perf-baseline`)
+  tubebench perf-check --quick --controller-override apf=my-apf
+"""
+
+
+def _override(text: str) -> tuple[str, str]:
+    name, sep, target = text.partition("=")
+    if not sep or not name or not target:
+        raise argparse.ArgumentTypeError(f"expected NAME=REGISTERED_NAME, got {text!r}")
+    return name.strip(), target.strip()
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "perf-check",
+        help=HELP,
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--baseline",
+        metavar="FILE",
+        default=DEFAULT_BASELINE,
+        help=f"baseline to compare with (default {DEFAULT_BASELINE})",
+    )
+    p.add_argument(
+        "--factor",
+        metavar="X",
+        type=float,
+        default=DEFAULT_FACTOR,
+        help="fail when a timing metric is more than X times the baseline's "
+        f"(default {DEFAULT_FACTOR})",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="fewer repeats (same metrics and states); what CI runs, ~20 s",
+    )
+    p.add_argument(
+        "--repeats",
+        metavar="N",
+        type=int,
+        default=None,
+        help="interleaved repeats of every timing metric (default 25, --quick 11)",
+    )
+    p.add_argument(
+        "--write-baseline",
+        metavar="FILE",
+        default=None,
+        help="measure and write a new baseline to FILE instead of comparing",
+    )
+    p.add_argument(
+        "--save",
+        metavar="FILE",
+        default=None,
+        help="also write this run's measurement (baseline format) to FILE",
+    )
+    p.add_argument(
+        "--controller-override",
+        metavar="NAME=REGISTERED_NAME",
+        type=_override,
+        action="append",
+        default=[],
+        help="measure the controller registered as REGISTERED_NAME wherever the "
+        "benchmark uses NAME (metric names keep NAME); repeatable",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from bench import perf_check
+
+    plan = perf_check.default_plan(quick=args.quick, repeats=args.repeats)
+    overrides = dict(args.controller_override)
+
+    def log(msg: str) -> None:
+        print(f"perf-check: {msg}", file=sys.stderr, flush=True)
+
+    if args.write_baseline:
+        perf_check.write_baseline(plan, args.write_baseline, overrides, log=log)
+        return 0
+    return perf_check.run(plan, args.baseline, args.factor, overrides, save=args.save, log=log)
