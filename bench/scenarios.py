@@ -20,8 +20,7 @@ from __future__ import annotations
 
 import inspect
 import math
-import tomllib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -374,7 +373,9 @@ def get(name: str, **params: Any) -> Scenario:
     if str(name).endswith(".toml"):
         if params:
             raise ScenarioError(f"a TOML scenario takes no parameters, got {sorted(params)}")
-        return load(name)
+        from bench import scenario_toml
+
+        return scenario_toml.load(name)
     if name not in _PRESETS:
         raise ScenarioError(
             f"unknown scenario {name!r}; known: {', '.join(_PRESETS)} (or a path to a .toml file)"
@@ -388,69 +389,8 @@ def get(name: str, **params: Any) -> Scenario:
     return builder(**params)
 
 
-# -- TOML ----------------------------------------------------------------------------
-_TOML_TOP = ("name", "description", "dt", "t_max", "eps_0", "tube", "swarm", "params")
-_TOML_SWARM = ("positions", "s", "lam", "v_max", "r_s", "r_a")
-
-
-def _only(table: dict[str, Any], accepted: Sequence[str], where: str) -> None:
-    unknown = sorted(set(table) - set(accepted))
-    if unknown:
-        raise ScenarioError(
-            f"{where}: unknown key {', '.join(unknown)}; accepted: {', '.join(accepted)}"
-        )
-
-
 def load(path: str | Path) -> Scenario:
-    """A scenario from a TOML file (see ``examples/scenario.toml``).
+    """A scenario from a TOML file: :func:`bench.scenario_toml.load` (kept here for callers)."""
+    from bench import scenario_toml
 
-    Top level: ``name`` (default: the file stem), ``description``, ``dt``, ``t_max``,
-    ``eps_0``. ``[tube]`` is read by ``tube.load_tube``. ``[swarm]``: ``r_s``,
-    ``r_a`` [m]; either ``positions = [[x, y], ...]`` [m] or a lattice ``s = [...]``
-    (column arc lengths, back to front) and ``lam = [...]`` (row offsets along n_c)
-    [m]; ``v_max`` [m/s], a number, one per robot, or for a lattice one per column.
-    ``[params.<controller>]``: controller parameters, e.g. ``[params.apf] k2 = 1.0``.
-    """
-    path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ScenarioError(f"cannot read scenario file {path}: {exc}") from exc
-    where = str(path)
-    _only(doc, _TOML_TOP, where)
-    for key in ("tube", "swarm"):
-        if not isinstance(doc.get(key), dict):
-            raise ScenarioError(f"{where}: missing [{key}] table")
-    t = tube_pkg.load_tube(doc["tube"])
-    swarm = doc["swarm"]
-    _only(swarm, _TOML_SWARM, f"{where} [swarm]")
-    for key in ("r_s", "r_a", "v_max"):
-        if key not in swarm:
-            raise ScenarioError(f"{where} [swarm]: missing {key}")
-    v_max: Any = swarm["v_max"]
-    if "positions" in swarm:
-        if "s" in swarm or "lam" in swarm:
-            raise ScenarioError(f"{where} [swarm]: give positions or a lattice (s, lam), not both")
-        positions: Any = swarm["positions"]
-    elif "s" in swarm and "lam" in swarm:
-        positions, col = lattice(t, swarm["s"], swarm["lam"])
-        if isinstance(v_max, list) and len(v_max) == len(swarm["s"]):
-            v_max = np.asarray(v_max, dtype=float)[col]
-    else:
-        raise ScenarioError(f"{where} [swarm]: give positions = [[x, y], ...] or both s and lam")
-    params = doc.get("params", {})
-    if not (isinstance(params, dict) and all(isinstance(v, dict) for v in params.values())):
-        raise ScenarioError(f"{where}: [params] must hold one table per controller")
-    extra = {k: doc[k] for k in ("dt", "t_max", "eps_0") if k in doc}
-    return Scenario(
-        str(doc.get("name", path.stem)),
-        t,
-        positions,
-        v_max,
-        r_s=swarm["r_s"],
-        r_a=swarm["r_a"],
-        params=params,
-        description=str(doc.get("description", "")),
-        options={"file": str(path)},
-        **extra,
-    )
+    return scenario_toml.load(path)

@@ -41,7 +41,8 @@ class CBFBase(Controller):
     ``controllers.solvers`` name); recovery_solver (the one that re-solves a failed
     QP with relax=l1, in its own workspace); tol (solver tolerance); row_check_tol (a solution
     must satisfy its rows to this, else the solve counts as failed); cbf_sense
-    (neighbour radius [m], default r_a + r_s); warm (centralized only).
+    (neighbour radius [m], default r_a + r_s); warm (centralized only; effective with a
+    back end that keeps a workspace, i.e. OSQP; describe() reports whether it is).
     """
 
     defaults: ClassVar[dict[str, Any]] = {}
@@ -75,7 +76,6 @@ class CBFBase(Controller):
                     f"got {o['cbf_sense']}"
                 )
         self.options = o
-        self.warm = bool(o.get("warm", False))
         self.rows = RowParams(
             r_s=self.r_s,
             r_s_prime=float(tube.modified_safety_radius(self.r_s)),
@@ -89,6 +89,9 @@ class CBFBase(Controller):
         )
         self.backend = solvers.create(str(o["solver"]), o["tol"])
         self.recovery_backend = solvers.create(str(o["recovery_solver"]), o["tol"])
+        # warm start only where the back end keeps a workspace (OSQP); elsewhere every
+        # solve is cold whatever was asked, and describe() says so
+        self.warm = bool(o.get("warm", False)) and self.backend.reuses_workspace
 
     @property
     def sense_radius(self) -> float:

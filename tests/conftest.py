@@ -10,13 +10,18 @@ import pytest
 
 from bench.scenarios import Scenario
 from tube import Frame
+from tube.frame import FramePoint
 
 
 class StraightTube:
     """The channel 0 <= x <= length, |y| <= half_width [m]: closed-form tube queries.
 
-    Only the queries the runner, metrics and scenario checks use. The finishing
-    line is x = length; boundary distance is to the two walls y = +-half_width.
+    Only the queries the runner, metrics, scenario checks and the controllers use
+    (``project_one`` and ``modified_safety_radius`` for the APF and CBF ones). The
+    finishing line is x = length; boundary distance is to the two walls
+    y = +-half_width: d_t = W - |y|, grad d_t = (0, -sign y) (SPEC 2 with kappa = 0,
+    constant width), r_s' = r_s. On the centre line y = 0, where |y| has no gradient,
+    grad d_t is the y >= 0 side's, (0, -1), and u = (0, sign y) is 0.
     """
 
     def __init__(self, length: float = 6.0, half_width: float = 1.5) -> None:
@@ -40,6 +45,18 @@ class StraightTube:
             grad_d_t=np.stack([zero, -sig], 1),
             u=np.stack([zero, np.where(p[:, 1] == 0.0, 0.0, sig)], 1),
         )
+
+    def project_one(self, x: float, y: float) -> FramePoint:
+        """``project`` of the one point (x, y) as floats, with the same signs."""
+        sig = 1.0 if y >= 0.0 else -1.0
+        u = float((y > 0) - (y < 0))
+        w = self.half_width
+        return FramePoint(
+            x, 1.0, 0.0, 0.0, 1.0, y, 0.0, w, 0.0, x, 0.0, w - abs(y), 0.0, -sig, 0.0, u
+        )
+
+    def modified_safety_radius(self, r_s: float) -> float:
+        return r_s
 
     def length_to_finish(self, points: Any, frame: Frame | None = None) -> np.ndarray:
         return np.asarray(points, dtype=float)[:, 0] - self.length

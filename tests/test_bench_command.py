@@ -1,4 +1,5 @@
-"""``tubebench bench``: the planning rules, the reference copy, and --quick end to end."""
+"""``tubebench bench`` (bench.main_job): the planning rules, the reference copy, and --quick
+end to end."""
 
 from __future__ import annotations
 
@@ -10,9 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from bench import io, schema
+from bench import io, main_job, schema
 from bench.cli import build_parser
-from bench.commands import bench as bench_cmd
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -26,25 +26,25 @@ def test_help_lists_options() -> None:
 
 
 def test_qp_scaling_rule() -> None:
-    plan = bench_cmd.DEFAULT
+    plan = main_job.DEFAULT
     # below qp_min_robots: always on, whatever the cost
-    assert bench_cmd.should_continue([(100, 100.0, True)], 200, plan) == (True, "")
+    assert main_job.should_continue([(100, 100.0, True)], 200, plan) == (True, "")
     # beyond: stop after a budget hit
-    ok, why = bench_cmd.should_continue([(200, 3.9, True)], 500, plan)
+    ok, why = main_job.should_continue([(200, 3.9, True)], 500, plan)
     assert not ok and "hit its" in why
     # beyond: extrapolate with the last slope (at least 1)
-    ok, why = bench_cmd.should_continue([(100, 0.5, False), (200, 1.0, False)], 500, plan)
+    ok, why = main_job.should_continue([(100, 0.5, False), (200, 1.0, False)], 500, plan)
     assert ok  # 1.0 x 2.5 = 2.5 s < 4 s
-    ok, why = bench_cmd.should_continue([(100, 0.25, False), (200, 1.0, False)], 500, plan)
+    ok, why = main_job.should_continue([(100, 0.25, False), (200, 1.0, False)], 500, plan)
     assert not ok and "predicted" in why  # slope 2: 1.0 x 6.25 s > 4 s
 
 
 def test_safety_plan_has_defaults_and_variants() -> None:
     if importlib.util.find_spec("tube.presets") is None:
         pytest.skip("needs tube.presets (built by the tube engineer)")
-    cells = bench_cmd.safety_plan_cells(bench_cmd.QUICK)
+    cells = main_job.safety_plan_cells(main_job.QUICK)
     keys = [c.key() for c in cells]
-    plan = bench_cmd.QUICK
+    plan = main_job.QUICK
     default = {(k["scenario"], k["controller"]) for k in keys}
     assert len(default) == len(plan.scenarios) * 3
     relax = {k["relax"] for k in keys if k["controller"] == "cbf-central"}
@@ -60,7 +60,7 @@ def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
     io.write_bytes(out / "figures" / "timing.png", b"png")
     io.write_bytes(out / "figures" / "sim" / "apf" / "distances.png", b"png")
     io.write_text(out / "timing.csv", "x\n")
-    copied = bench_cmd.copy_reference(out, ref)
+    copied = main_job.copy_reference(out, ref)
     assert {p.relative_to(ref).as_posix() for p in copied} == {
         "REPORT.md",
         "timing.csv",
@@ -105,12 +105,12 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
     assert set(timing["unit"]) == {"step", "robot"}
     assert set(timing["view"]) == {"replay", "closed_loop"}
     apf = timing[(timing["controller"] == "apf") & (timing["density"] == 1.0)]
-    assert sorted(apf["robots"].unique()) == list(bench_cmd.QUICK.robots)
-    assert (timing["density"] == bench_cmd.QUICK.densities[0]).any()  # density variation
+    assert sorted(apf["robots"].unique()) == list(main_job.QUICK.robots)
+    assert (timing["density"] == main_job.QUICK.densities[0]).any()  # density variation
     assert (timing["median_us"].dropna() > 0).all()
 
     safety = schema.read(out / "safety.csv", schema.SAFETY)
-    assert set(safety["scenario"]) == set(bench_cmd.QUICK.scenarios)
+    assert set(safety["scenario"]) == set(main_job.QUICK.scenarios)
     assert set(safety["controller"]) == {"apf", "cbf-central", "cbf-distributed"}
     assert set(safety.loc[safety["controller"] == "cbf-distributed", "relax"]) == {
         "none",

@@ -1,5 +1,6 @@
 """``cbf-central`` and ``cbf-distributed`` (SPEC 4.3-4.5, issue 3), on a straight-channel
-test double of the tube, with every installed solver; the real presets at the end."""
+test double of the tube (``conftest.StraightTube``, 8 m x 4 m), with every installed solver;
+the real presets at the end."""
 
 from __future__ import annotations
 
@@ -8,13 +9,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import StraightTube
 
 import controllers
 from controllers import CallInfo, ControllerError, solvers
 from controllers.neighbours import find_neighbours
 from controllers.qp_rows import row_violation
 from controllers.solvers import SolveResult
-from tube.frame import Frame, FramePoint
 
 SOLVERS = [s for s in solvers.installed() if s != "cvxpy"]
 ROW_TOL = {name: 1e-6 for name in SOLVERS} | {"proxqp": 1e-5}  # as in test_solvers
@@ -22,55 +23,8 @@ RELAX = ["none", "quadratic", "l1"]
 R_S, R_A = 0.4, 0.8
 
 
-class Channel:
-    """Straight tube 0 <= x <= length, |y| <= half_width [m] with closed-form queries.
-
-    d_t = W - |y|, grad d_t = (0, -sign y) (SPEC 2 with kappa = 0, constant width),
-    r_s' = r_s (straight, constant width).
-    """
-
-    def __init__(self, length: float = 8.0, half_width: float = 2.0) -> None:
-        self.length, self.half_width = float(length), float(half_width)
-
-    def project(self, points: Any) -> Frame:
-        p = np.asarray(points, dtype=float)
-        one, zero, sig = np.ones(len(p)), np.zeros(len(p)), np.sign(p[:, 1])
-        return Frame(
-            s=p[:, 0].copy(),
-            t=np.stack([one, zero], 1),
-            n=np.stack([zero, one], 1),
-            lam=p[:, 1].copy(),
-            kappa=zero,
-            r_t=self.half_width * one,
-            mu=zero,
-            m=np.stack([p[:, 0], zero], 1),
-            d_t=self.half_width - np.abs(p[:, 1]),
-            grad_d_t=np.stack([zero, -sig], 1),
-            u=np.stack([zero, sig], 1),
-        )
-
-    def project_one(self, x: float, y: float) -> FramePoint:
-        sig = float((y > 0) - (y < 0))
-        w = self.half_width
-        return FramePoint(
-            x, 1.0, 0.0, 0.0, 1.0, y, 0.0, w, 0.0, x, 0.0, w - abs(y), 0.0, -sig, 0.0, sig
-        )
-
-    def modified_safety_radius(self, r_s: float) -> float:
-        return r_s
-
-    def length_to_finish(self, points: Any) -> np.ndarray:
-        return np.asarray(points, dtype=float)[:, 0] - self.length
-
-    def boundary_distance(self, points: Any) -> np.ndarray:
-        return self.half_width - np.abs(np.asarray(points, dtype=float)[:, 1])
-
-    def contains(self, points: Any, margin: float = 0.0) -> np.ndarray:
-        p = np.asarray(points, dtype=float)
-        return (p[:, 0] >= 0) & (self.boundary_distance(p) >= margin)
-
-
-TUBE = Channel()
+# The channel 0 <= x <= 8, |y| <= 2 [m]: swarm() keeps every robot inside with d_t > r_s.
+TUBE = StraightTube(length=8.0, half_width=2.0)
 
 
 def make(name: str, **kw: Any) -> controllers.Controller:

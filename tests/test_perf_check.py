@@ -1,5 +1,8 @@
 """The performance-regression check: comparison logic, baseline file, CLI, and a proof it fails.
 
+Comparison and baseline file: :mod:`bench.perf_compare`; plan, measurement and the
+whole check: :mod:`bench.perf_check`.
+
 The comparison is tested on synthetic baselines (no clock). The end-to-end test
 times real controllers, but asserts only on a 3x injected slowdown against a
 2x limit and on unchanged code staying under it: no timing target is checked.
@@ -19,8 +22,9 @@ import numpy as np
 import pytest
 
 import controllers
-from bench import calibration, cli, perf_check
-from bench.perf_check import BaselineError, Plan, SafetyRun, TimingBench, compare
+from bench import calibration, cli, perf_check, perf_compare
+from bench.perf_check import Plan, SafetyRun, TimingBench
+from bench.perf_compare import BaselineError, compare
 
 ENV = {"platform": "Linux-glibc2.36", "machine": "x86_64", "python": "3.11.9", "numpy": "2.4.6"}
 FIGURES = {
@@ -35,7 +39,7 @@ FIGURES = {
 def synthetic(**timing: float) -> dict[str, Any]:
     """A measurement in the baseline format with the given timing metrics."""
     return {
-        "version": perf_check.VERSION,
+        "version": perf_compare.VERSION,
         "environment": {"cpu": "test"},
         "comparable": dict(ENV),
         "calibration": {"python_ns": 2e6, "numpy_ns": 3e6, "mixed_ns": 2.4e6},
@@ -51,7 +55,7 @@ def scaled(m: dict[str, Any], metric: str, factor: float) -> dict[str, Any]:
     return out
 
 
-def verdicts(cmp: perf_check.Comparison) -> dict[str, str]:
+def verdicts(cmp: perf_compare.Comparison) -> dict[str, str]:
     return {r.metric: r.verdict for r in cmp.rows}
 
 
@@ -72,7 +76,7 @@ def test_faster_passes_and_is_reported() -> None:
     cmp = compare(base, scaled(base, METRIC, 0.5), 1.5)
     assert cmp.passed
     assert verdicts(cmp)[METRIC] == "faster"
-    assert "faster than the baseline" in perf_check.format_report(cmp)
+    assert "faster than the baseline" in perf_compare.format_report(cmp)
 
 
 def test_slower_within_factor_passes() -> None:
@@ -86,7 +90,7 @@ def test_slower_fails_naming_the_metric() -> None:
     assert not cmp.passed
     assert [r.metric for r in cmp.failures] == [METRIC]
     assert verdicts(cmp)[METRIC] == "SLOWER"
-    report = perf_check.format_report(cmp)
+    report = perf_compare.format_report(cmp)
     assert "perf-check FAILED" in report
     assert f"timing metric {METRIC} is 1.60x the baseline" in report
 
@@ -100,7 +104,7 @@ def test_missing_metrics_fail() -> None:
     assert {r.metric for r in cmp.failures} == {METRIC, "paper-sine/apf arrived"}
     assert all(r.verdict == "MISSING" for r in cmp.failures)
     assert f"timing metric {METRIC} is in the baseline but was not measured" in (
-        perf_check.format_report(cmp)
+        perf_compare.format_report(cmp)
     )
 
 
@@ -139,7 +143,7 @@ def test_safety_tolerances_on_another_environment() -> None:
     cmp = compare(base, now, 1.5)
     assert cmp.passed and not cmp.exact
     assert cmp.differences == {"numpy": ("2.4.6", "2.3.0")}
-    assert "environment differs" in perf_check.format_report(cmp)
+    assert "environment differs" in perf_compare.format_report(cmp)
     for figure, delta in [
         ("min_pair_distance_m", 0.02),  # 0.06 in all
         ("last_arrival_s", 0.2),
@@ -180,7 +184,7 @@ def test_factor_must_exceed_one() -> None:
 
 def test_report_table_columns() -> None:
     base = synthetic()
-    report = perf_check.format_report(compare(base, scaled(base, METRIC, 1.1), 1.5), "b.json")
+    report = perf_compare.format_report(compare(base, scaled(base, METRIC, 1.1), 1.5), "b.json")
     header = next(line for line in report.splitlines() if line.startswith("metric"))
     assert header.split() == ["metric", "baseline", "now", "ratio", "verdict"]
     row = next(line for line in report.splitlines() if line.startswith(METRIC))
@@ -192,8 +196,8 @@ def test_report_table_columns() -> None:
 def test_baseline_round_trip(tmp_path: Path) -> None:
     base = synthetic()
     base["safety"]["paper-sine/apf"]["last_arrival_s"] = math.nan
-    path = perf_check.write_measurement(tmp_path / "perf.json", base)
-    loaded = perf_check.load_baseline(path)
+    path = perf_compare.write_measurement(tmp_path / "perf.json", base)
+    loaded = perf_compare.load_baseline(path)
     assert loaded["safety"]["paper-sine/apf"]["last_arrival_s"] is None
     assert compare(loaded, base, 1.5).passed
 
@@ -210,7 +214,7 @@ def test_corrupt_baseline_is_a_clear_error(tmp_path: Path, text: str, match: str
     path = tmp_path / "perf.json"
     path.write_text(text)
     with pytest.raises(BaselineError, match=match) as info:
-        perf_check.load_baseline(path)
+        perf_compare.load_baseline(path)
     assert str(path) in str(info.value)
 
 
@@ -230,14 +234,14 @@ def test_malformed_baseline_is_a_clear_error(tmp_path: Path, edit: Any, match: s
     path = tmp_path / "perf.json"
     path.write_text(json.dumps(base))
     with pytest.raises(BaselineError, match=match) as info:
-        perf_check.load_baseline(path)
+        perf_compare.load_baseline(path)
     assert str(path) in str(info.value)
 
 
 def test_missing_baseline_is_a_clear_error(tmp_path: Path) -> None:
     path = tmp_path / "none.json"
     with pytest.raises(BaselineError, match="does not exist") as info:
-        perf_check.load_baseline(path)
+        perf_compare.load_baseline(path)
     assert str(path) in str(info.value) and "make perf-baseline" in str(info.value)
 
 
@@ -285,7 +289,7 @@ def test_default_plan() -> None:
 
 def test_run_to_run_spread() -> None:
     runs = [synthetic(), scaled(synthetic(), METRIC, 1.2), scaled(synthetic(), METRIC, 0.9)]
-    table = perf_check.run_to_run_spread(runs)
+    table = perf_compare.run_to_run_spread(runs)
     row = next(line for line in table.splitlines() if line.startswith(METRIC))
     assert row.split() == [METRIC, "0.45", "0.5", "0.6", "1.333"]
     assert "worst max/min: 1.333" in table
@@ -377,5 +381,5 @@ def test_check_fails_on_an_injected_slowdown(tmp_path: Path) -> None:
     assert "note: controllers overridden: apf -> slow-apf" in report
     # the wrapper changed no result: the safety figures are the same, exactly
     safety = [line for line in report.splitlines() if line.startswith("paper-sine/")]
-    assert len(safety) == len(perf_check.SAFETY_METRICS)
+    assert len(safety) == len(perf_compare.SAFETY_METRICS)
     assert all(line.split()[-1] == "same" for line in safety), report

@@ -1,4 +1,5 @@
-"""The timing protocol (bench.timing): summaries, replay, recorded states, cells.
+"""The timing protocol (bench.timing) and its cells (bench.timing_cells): summaries, replay,
+recorded states, cells.
 
 No assertion here depends on how fast anything runs: fake controllers report known
 CallInfo splits, and the only clocks compared are orders of magnitude apart.
@@ -20,7 +21,7 @@ import pandas as pd
 import pytest
 
 import controllers
-from bench import schema, timing
+from bench import schema, timing, timing_cells
 from bench.schema import TIMING, normalize
 from controllers import CENTRALIZED, DISTRIBUTED, CallInfo
 
@@ -357,7 +358,7 @@ def test_record_states_real_run_is_deterministic():
 
 @real
 def test_run_timing_cell_apf_rows_and_shared_states(tmp_path):
-    cell = timing.TimingCell(
+    cell = timing_cells.TimingCell(
         scenario="dense",
         controller="apf",
         robots=5,
@@ -368,7 +369,7 @@ def test_run_timing_cell_apf_rows_and_shared_states(tmp_path):
     )
     key = cell.key()
     assert key["robots"] == 5 and key["solver"] == "-" and key["density"] == 1.0
-    rows = timing.run_timing_cell(cell)
+    rows = timing_cells.run_timing_cell(cell)
     df = normalize(pd.DataFrame(rows), TIMING)
     combos = set(zip(df["mode"], df["unit"], df["view"], strict=True))
     assert combos == {

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 DEFAULT_BASELINE = "results/baseline/perf.json"  # = bench.perf_check.DEFAULT_BASELINE
-DEFAULT_FACTOR = 1.5  # = bench.perf_check.DEFAULT_FACTOR
+DEFAULT_FACTOR = 1.5  # = bench.perf_compare.DEFAULT_FACTOR
 
 HELP = "compare a short fixed benchmark with the committed baseline (CI)"
 

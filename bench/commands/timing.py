@@ -221,15 +221,15 @@ def finish(result: Any) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import environment, io, schema, sweep, timing
+    from bench import environment, io, schema, sweep, timing_cells
 
     robots = args.robots
     if robots is None and args.scenario == "dense":
         robots = _ints(DEFAULT_ROBOTS)
     densities = [d for ds in args.density for d in ds] if args.density else None
-    solvers = timing.split_list(args.solver) or None
+    solvers = timing_cells.split_list(args.solver) or None
     out: Path = args.out
-    cells = timing.timing_cells(
+    cells = timing_cells.timing_cells(
         scenario=args.scenario,
         robots=robots,
         controllers_=args.controllers,

@@ -1,0 +1,148 @@
+"""``REPORT.md`` section 3: safety margins and QP diagnostics over seeds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from bench import claims, schema
+from bench.markdown import DASH, fmt, fmt_floor, md_table, not_run
+from bench.schema import NA
+
+MARGIN_FLOOR_M = 1e-6  # margins below the violation tolerance (bench.metrics) print as 0
+
+SAFETY_METRICS = (
+    "arrived", "total", "last_arrival_s", "min_pair_margin_m", "min_boundary_margin_m",
+    "violation_steps", "max_penetration_m", "infeasible", "recoveries", "brakes", "max_slack",
+    "chatter_mps", "throughput_robots_per_s", "stalled", "timeout", "mean_speed_mps",
+)  # fmt: skip
+
+
+def summarize(df: pd.DataFrame) -> pd.DataFrame:
+    """``bench.safety.summarize_safety`` plus, per measure, ``_ci`` (half width) and the
+    worst and best seed (``_min``, ``_max``).
+
+    One row per (scenario, controller, solver, relax, gamma_m, gamma_t); ``seeds`` runs.
+    """
+    from bench.safety import GROUP_COLUMNS, summarize_safety
+
+    summ = summarize_safety(df)
+    groups = list(GROUP_COLUMNS)
+    ext = df.groupby(groups, dropna=False, sort=True)[list(SAFETY_METRICS)].agg(["min", "max"])
+    ext.columns = [f"{m}_{stat}" for m, stat in ext.columns]
+    ext = ext.reset_index()
+    pos = dict(zip(schema.key_strings(ext, GROUP_COLUMNS), range(len(ext)), strict=True))
+    order = [pos[k] for k in schema.key_strings(summ, GROUP_COLUMNS)]
+    ext = ext.iloc[order].reset_index(drop=True)
+    for m in SAFETY_METRICS:
+        summ[f"{m}_ci"] = (summ[f"{m}_ci_high"] - summ[f"{m}_ci_low"]) / 2.0
+        summ[f"{m}_min"] = ext[f"{m}_min"].astype(float).to_numpy()
+        summ[f"{m}_max"] = ext[f"{m}_max"].astype(float).to_numpy()
+    return summ
+
+
+def _mean_ci(
+    row: pd.Series, col: str, sig: int = 3, worst: str | None = None, floor: float | None = None
+) -> str:
+    """'mean ± half width (worst)'; values below ``floor`` in magnitude print as 0."""
+    mean, ci = row.get(f"{col}_mean", np.nan), row.get(f"{col}_ci", np.nan)
+    text = fmt_floor(mean, floor, sig)
+    if text == DASH:
+        return DASH
+    if isinstance(ci, float) and math.isfinite(ci) and ci > 0 and fmt_floor(ci, floor) != "0":
+        text += f" ± {fmt(ci, 2)}"
+    if worst is not None:
+        w = row.get(f"{col}_{worst}", np.nan)
+        text += f" ({fmt_floor(w, floor, sig)})"
+    return text
+
+
+def _counts(row: pd.Series, col: str) -> str:
+    """A count over seeds: the total over seeds, and the largest of one run if not 0."""
+    mean, n = row.get(f"{col}_mean", np.nan), int(row["seeds"])
+    if not (isinstance(mean, float) and math.isfinite(mean)):
+        return DASH
+    total = int(round(mean * n))
+    if total == 0:
+        return "0"
+    return f"{fmt(total)} (max {fmt(int(row.get(f'{col}_max', 0)))})"
+
+
+def _arrived(row: pd.Series) -> str:
+    """Mean arrived / total robots per run ('20/20' when every seed arrived fully)."""
+    return f"{fmt(row['arrived_mean'])}/{fmt(row['total_mean'])}"
+
+
+def safety_section(safety: pd.DataFrame | None) -> str:
+    out = ["## 3. Safety margins\n"]
+    if safety is None:
+        out.append(not_run("safety.csv", "tubebench safety"))
+        return "\n".join(out)
+    if safety.empty:
+        out.append("_safety.csv has no rows._\n")
+        return "\n".join(out)
+    summ = summarize(safety)
+    seeds = sorted({int(s) for s in summ["seeds"]})
+    out.append(
+        f"Closed-loop runs, {'/'.join(map(str, seeds))} seeds per configuration (seed 0: "
+        "the preset's start; seed n > 0: every start jittered, see `tubebench safety -h`). "
+        "Cells: mean ± half width of the 95 % t-interval over seeds; margins also give the "
+        "worst seed in parentheses. Margins: min pair distance - 2 r_s and min "
+        "boundary distance - r_s [m]; negative is a violation; magnitudes below the 1e-6 m "
+        "violation tolerance print as 0 (a CBF riding exactly on its limit).\n"
+    )
+    gammas = summ.loc[summ["controller"] != "apf", ["gamma_m", "gamma_t"]].drop_duplicates()
+    vary_gamma = len(gammas) > 1
+
+    def variant(r: pd.Series) -> str:
+        if vary_gamma and r["relax"] != NA:
+            return f"{r['relax']}, gamma {fmt(r['gamma_m'])}/{fmt(r['gamma_t'])}"
+        return str(r["relax"])
+
+    out.append("### Arrival and margins\n")
+    rows = []
+    for _, r in summ.iterrows():
+        arrived = _arrived(r)
+        rows.append(
+            [
+                r["scenario"], r["controller"], variant(r), str(int(r["seeds"])), arrived,
+                _mean_ci(r, "last_arrival_s"),
+                _mean_ci(r, "min_pair_margin_m", worst="min", floor=MARGIN_FLOOR_M),
+                _mean_ci(r, "min_boundary_margin_m", worst="min", floor=MARGIN_FLOOR_M),
+                _counts(r, "violation_steps"),
+                fmt_floor(r["max_penetration_m_max"], MARGIN_FLOOR_M),
+                f"{round(r['stalled_mean'] * r['seeds'])}/{round(r['timeout_mean'] * r['seeds'])}",
+            ]
+        )  # fmt: skip
+    headers = [
+        "scenario", "controller", "relax", "seeds", "arrived", "last arrival [s]",
+        "min pair margin [m]", "min boundary margin [m]", "violation steps",
+        "max penetration [m]", "stalled/timeout",
+    ]  # fmt: skip
+    out.append(md_table(headers, rows, align="lll" + "r" * 8) + "\n")
+    out.append(
+        "`arrived`: mean over seeds / robots; `violation steps`: total over seeds (largest "
+        "of one run); `stalled/timeout`: runs that ended so.\n"
+    )
+    out.append("### QP diagnostics and flow\n")
+    rows = []
+    for _, r in summ.iterrows():
+        rows.append(
+            [
+                r["scenario"], r["controller"], r["solver"], variant(r),
+                _counts(r, "infeasible"), _counts(r, "recoveries"), _counts(r, "brakes"),
+                fmt_floor(r["max_slack_max"], claims.SLACK_USED), _mean_ci(r, "chatter_mps"),
+                _mean_ci(r, "throughput_robots_per_s"), _mean_ci(r, "mean_speed_mps"),
+            ]
+        )  # fmt: skip
+    headers = [
+        "scenario", "controller", "solver", "relax", "infeasible", "recoveries", "brakes",
+        "max slack", "chatter [m/s]", "throughput [robots/s]", "mean speed [m/s]",
+    ]  # fmt: skip
+    out.append(md_table(headers, rows, align="llll" + "r" * 7) + "\n")
+    out.append(
+        "Counts are totals over seeds (largest of one run); max slack is the largest over seeds.\n"
+    )
+    return "\n".join(out)

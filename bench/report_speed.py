@@ -1,0 +1,155 @@
+"""``REPORT.md`` sections 1-2: calculation speed per method and M, and the solver comparison."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from bench import claims
+from bench.markdown import DASH, fmt, md_table, not_run
+
+SOLVER_ROBOTS = (20, 100)
+
+
+def speed_table(timing: pd.DataFrame, unit: str, view: str = claims.VIEW) -> str:
+    """Median (p95) [µs] per method and M for one unit and view; † marks a budget stop."""
+    data = {m.key: claims.series(timing, m, unit, view=view).set_index("robots")
+            for m in claims.METHODS}  # fmt: skip
+    robots = sorted(set().union(*(set(s.index) for s in data.values())))
+    if not robots:
+        return "_No rows for this view._\n"
+    headers = ["M"] + [m.label for m in claims.METHODS]
+    sense = claims.series(timing, claims.APF_CENTRAL, "step", view=view).set_index("robots")
+    with_sense = unit == "step" and not sense.empty and sense["sense_median_us"].notna().any()
+    if with_sense:
+        headers.append("sensing")
+    rows = []
+    for m in robots:
+        row: list[str] = [str(m)]
+        for method in claims.METHODS:
+            s = data[method.key]
+            if m not in s.index:
+                row.append(DASH)
+                continue
+            r = s.loc[m]
+            mark = " †" if bool(r["budget_hit"]) else ""
+            if int(r["calls"]) == 0 or not math.isfinite(float(r["median_us"])):
+                row.append(f"not timed{mark}")
+            else:
+                row.append(f"{fmt(r['median_us'])} ({fmt(r['p95_us'])}){mark}")
+        if with_sense:
+            row.append(fmt(sense.at[m, "sense_median_us"]) if m in sense.index else DASH)
+        rows.append(row)
+    return md_table(headers, rows) + "\n"
+
+
+def _config_caption(timing: pd.DataFrame) -> str:
+    parts = []
+    base = timing[timing["scenario"] == claims.main_scenario(timing)]
+    for ctrl in ("cbf-central", "cbf-distributed"):
+        cfg = claims.config_of(claims.default_rows(base, ctrl))
+        if cfg:
+            parts.append(
+                f"`{ctrl}`: solver {cfg['solver']}, {cfg['warm']} start, relax {cfg['relax']}, "
+                f"gamma_m = gamma_t = {fmt(cfg['gamma_m'])} 1/s, tol {fmt(cfg['tol'])}"
+            )
+    return "; ".join(parts)
+
+
+def speed_section(timing: pd.DataFrame | None, figures: Sequence[str]) -> str:
+    out = ["## 1. Calculation speed\n"]
+    if timing is None:
+        out.append(not_run("timing.csv", "tubebench timing"))
+        return "\n".join(out)
+    scen = claims.main_scenario(timing)
+    base = timing[timing["scenario"] == scen] if scen else timing
+    dens = claims.main_density(base)
+    states = sorted({int(s) for s in base["states"]}) if not base.empty else []
+    out.append(
+        f"Scenario `{scen}` at density {fmt(dens)}; every controller is timed on the same "
+        f"{', '.join(map(str, states)) or '?'} recorded states of an APF reference run "
+        "(replay view, SPEC 5), warm-up calls excluded, BLAS threads pinned to 1. "
+        "**Per step**: centralized, the call for all robots; distributed, the slowest robot's "
+        "call (each robot on its own processor). **Per robot**: centralized, per-step time / M; "
+        "distributed, one robot's call. Cells: median (p95) in microseconds; † = the pass "
+        "stopped at its time budget (fewer calls timed) or, if `not timed`, was skipped to "
+        "keep within it. Sensing (neighbour search, per step) "
+        "is timed apart and not included."
+    )
+    cap = _config_caption(timing)
+    if cap:
+        out.append(f"\nConfigurations: {cap}.\n")
+    out.append("### Per step [µs]\n")
+    out.append(speed_table(timing, "step"))
+    out.append("### Per robot [µs]\n")
+    out.append(speed_table(timing, "robot"))
+    if (timing["view"] == "closed_loop").any():
+        out.append("### Closed-loop view: each controller on its own run, per step [µs]\n")
+        out.append(speed_table(timing, "step", view="closed_loop"))
+    for name, caption in (
+        ("timing.png", "Calculation speed vs M (log-log), p5-p95 bands"),
+        ("timing_breakdown.png", "Geometry, build, solve and overhead per call"),
+    ):
+        if name in figures:
+            out.append(f"![{caption}](figures/{name})\n")
+    return "\n".join(out)
+
+
+def solver_section(timing: pd.DataFrame | None) -> str:
+    out = ["## 2. Solver comparison\n"]
+    if timing is None:
+        out.append(not_run("timing.csv", "tubebench timing"))
+        return "\n".join(out)
+    scen = claims.main_scenario(timing)
+    base = timing[(timing["scenario"] == scen) & (timing["view"] == claims.VIEW)]
+    dens = claims.main_density(base)
+    if dens is not None and not math.isnan(dens):
+        base = base[np.isclose(base["density"].to_numpy(dtype=float), dens)]
+    sub = base[base["controller"].isin(["cbf-central", "cbf-distributed"])]
+    sub = sub[sub["robots"].isin(SOLVER_ROBOTS)]
+    if sub.empty:
+        out.append(
+            "_No CBF timing cells at M = 20 or 100 (`tubebench timing --solver NAME` adds them)._\n"
+        )
+        return "\n".join(out)
+    out.append(
+        "Replay view, median and p95 per step and median per robot call [µs]; every solver "
+        "installed and measured, warm and cold starts separately.\n"
+    )
+    key = ["controller", "relax", "solver", "warm", "robots"]
+    rows = []
+    for _, grp in sub.groupby(key, sort=True):
+        step = grp[grp["unit"] == "step"]
+        robot = grp[grp["unit"] == "robot"]
+        first = grp.iloc[0]
+        s = step.iloc[0] if len(step) else None
+        r = robot.iloc[0] if len(robot) else None
+        median = float(s["median_us"]) if s is not None else math.inf
+        rows.append(
+            [
+                (first["controller"], first["relax"], int(first["robots"]), median),
+                first["controller"],
+                first["relax"],
+                first["solver"],
+                first["warm"],
+                str(int(first["robots"])),
+                fmt(s["median_us"]) if s is not None else DASH,
+                fmt(s["p95_us"]) if s is not None else DASH,
+                fmt(r["median_us"]) if r is not None else DASH,
+                fmt(s["solve_median_us"]) if s is not None else DASH,
+                fmt(s["iterations_median"]) if s is not None else DASH,
+                fmt(int(grp["infeasible"].max())),
+                "yes" if bool(grp["budget_hit"].any()) else "no",
+            ]
+        )
+    rows.sort(key=lambda r: r[0])  # fastest solver first within (controller, relax, M)
+    rows = [r[1:] for r in rows]
+    headers = [
+        "controller", "relax", "solver", "start", "M", "median/step", "p95/step",
+        "median/robot", "solve/step", "iterations", "infeasible", "budget hit",
+    ]  # fmt: skip
+    out.append(md_table(headers, rows, align="lllll" + "r" * 7) + "\n")
+    return "\n".join(out)

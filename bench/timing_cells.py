@@ -1,0 +1,382 @@
+"""Timing cells: one swarm x controller of the calculation-speed sweep (SPEC section 5).
+
+A :class:`TimingCell` names a swarm (scenario, robots, density), a controller
+(with its solver / warm start / relaxation / gains) and the protocol settings;
+:meth:`TimingCell.key` resolves its ``timing.csv`` cell key from the scenario and
+``controller.describe()``. :func:`run_timing_cell` times it with the protocol of
+:mod:`bench.timing` on the swarm's reference states, which
+:func:`reference_states` records once and caches (per process, and as ``.npz``
+in the cell's ``states_dir`` so that every controller and a resumed sweep share
+them). :func:`timing_cells` builds the cell list of a sweep (what
+``tubebench timing`` and ``tubebench bench`` run).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+import controllers
+from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
+from bench.schema import NA, TIMING, UNITS
+from bench.timing import (
+    CENTRALIZED,
+    DEFAULT_STATES,
+    DEFAULT_WARMUP,
+    DISTRIBUTED,
+    REFERENCE_CONTROLLER,
+    Samples,
+    State,
+    load_states,
+    record_states,
+    save_states,
+    summarize,
+    time_closed_loop,
+    time_replay,
+)
+
+if TYPE_CHECKING:
+    from bench.scenarios import Scenario
+
+
+# Default simulated horizon [s] of the reference run and the closed-loop view, per
+# scenario (others: the scenario's own t_max, i.e. the whole run). A full pass of a
+# 1000-robot dense tube takes thousands of steps, while interactions start almost at
+# once: the lattice spacing 1.25 m exceeds the sensing radius r_a + r_s = 1.2 m only
+# barely, so robots of different speeds are within range after about 0.1 s. Ten
+# seconds (1000 steps) cover the crowded phase at every M.
+DEFAULT_HORIZON_S: dict[str, float] = {"dense": 10.0}
+
+
+def default_horizon_s(scenario_name: str) -> float | None:
+    """The default horizon [s] of a scenario's timing cells (None: its whole run)."""
+    return DEFAULT_HORIZON_S.get(scenario_name)
+
+
+# -- cells -----------------------------------------------------------------------
+
+# Key columns a controller's describe() fills (others come from the scenario / cell).
+CONTROLLER_KEY_COLUMNS = ("solver", "warm", "relax", "gamma_m", "gamma_t", "tol")
+
+
+def key_value(column: str, value: Any) -> Any:
+    """A describe() value in its result-table form (warm: "warm"/"cold"; missing: NA/NaN)."""
+    if column == "warm" and isinstance(value, bool | np.bool_):
+        return "warm" if value else "cold"
+    if value is None:
+        return math.nan if TIMING.columns.get(column) == "float" else NA
+    return value
+
+
+def controller_key(describe: dict[str, Any], columns: tuple[str, ...]) -> dict[str, Any]:
+    """The key columns a controller's ``describe()`` gives (NA / NaN where it has none)."""
+    return {c: key_value(c, describe.get(c)) for c in columns}
+
+
+@functools.lru_cache(maxsize=32)
+def _scenario_cached(name: str, params: tuple[tuple[str, Any], ...]) -> Scenario:
+    from bench import scenarios
+
+    return scenarios.get(name, **dict(params))
+
+
+def build_scenario(name: str, robots: int | None = None, density: float | None = None) -> Scenario:
+    """``scenarios.get(name, robots=..., density=...)`` (only the given ones), cached."""
+    params: dict[str, Any] = {}
+    if robots is not None:
+        params["robots"] = int(robots)
+    if density is not None and not (isinstance(density, float) and math.isnan(density)):
+        params["density"] = float(density)
+    return _scenario_cached(name, tuple(sorted(params.items())))
+
+
+@dataclass
+class TimingCell:
+    """One timing cell: a swarm (scenario, robots, density), a controller, K states.
+
+    Key fields (the ``timing.csv`` cell key): scenario, density, controller, solver,
+    warm, relax, gamma_m, gamma_t, tol, robots, states. None means "the default":
+    robots and density the scenario's (``dense`` takes both), solver ... tol the
+    controller's; :meth:`key` resolves them from the scenario and
+    ``controller.describe()``. params: any further controller parameters (given to
+    ``scenario.controller``; they do not enter the key, so cells that differ only
+    there overwrite each other's rows).
+
+    Protocol fields: warmup (untimed states), budget_s (wall time of each timed pass,
+    None: unlimited), horizon_s (simulated time of the reference run and the closed
+    loop; None: ``DEFAULT_HORIZON_S`` of the scenario, else its whole run),
+    closed_loop (time the closed-loop view), closed_loop_max_robots (QP controllers,
+    those whose describe() names a solver, skip the closed-loop view above this M;
+    such rows have calls = 0 and budget_hit), states_dir (folder caching the
+    reference states as .npz, shared by every controller and by a resumed sweep).
+    """
+
+    scenario: str = "dense"
+    controller: str = REFERENCE_CONTROLLER
+    robots: int | None = None
+    density: float | None = None
+    solver: str | None = None
+    warm: bool | None = None
+    relax: str | None = None
+    gamma_m: float | None = None
+    gamma_t: float | None = None
+    tol: float | None = None
+    states: int = DEFAULT_STATES
+    params: dict[str, Any] = field(default_factory=dict)
+    warmup: int = DEFAULT_WARMUP
+    budget_s: float | None = None
+    horizon_s: float | None = None
+    closed_loop: bool = True
+    closed_loop_max_robots: int | None = None
+    states_dir: str | None = None
+    _key: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
+
+    def controller_params(self) -> dict[str, Any]:
+        """Parameters for ``scenario.controller``: the given key fields, then ``params``."""
+        out: dict[str, Any] = {}
+        for name in CONTROLLER_KEY_COLUMNS:
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = value
+        return {**out, **self.params}
+
+    def build_scenario(self) -> Scenario:
+        return build_scenario(self.scenario, self.robots, self.density)
+
+    def make_controller(self, sc: Scenario | None = None) -> controllers.Controller:
+        sc = sc or self.build_scenario()
+        return sc.controller(self.controller, **self.controller_params())
+
+    def horizon(self) -> float | None:
+        return self.horizon_s if self.horizon_s is not None else default_horizon_s(self.scenario)
+
+    def key(self) -> dict[str, Any]:
+        """The cell key, resolved from the scenario and the controller's ``describe()``."""
+        if self._key is None:
+            sc = self.build_scenario()
+            desc = self.make_controller(sc).describe()
+            density = sc.options.get("density", self.density)
+            key = {
+                "scenario": self.scenario,
+                "density": math.nan if density is None else float(density),
+                "controller": self.controller,
+                **controller_key(desc, CONTROLLER_KEY_COLUMNS),
+                "robots": sc.robots,
+                "states": int(self.states),
+            }
+            self._key = {c: key[c] for c in TIMING.cell_key}
+        return dict(self._key)
+
+    def run(self) -> list[dict[str, Any]]:
+        return run_timing_cell(self)
+
+
+_STATES_CACHE: dict[str, list[State]] = {}
+
+
+def _states_meta(cell: TimingCell, sc: Scenario) -> dict[str, Any]:
+    return {
+        "scenario": cell.scenario,
+        "robots": sc.robots,
+        "density": sc.options.get("density"),
+        "states": int(cell.states),
+        "horizon_s": cell.horizon(),
+        "dt": sc.dt,
+        "reference": REFERENCE_CONTROLLER,
+    }
+
+
+def reference_states(cell: TimingCell, sc: Scenario | None = None) -> list[State]:
+    """The K reference states of the cell's swarm: from this process's cache, the cell's
+    ``states_dir`` (``.npz``), or a new reference run (then saved to both)."""
+    sc = sc or cell.build_scenario()
+    meta = _states_meta(cell, sc)
+    text = json.dumps(meta, sort_keys=True)
+    if text in _STATES_CACHE:
+        return _STATES_CACHE[text]
+    path = None
+    if cell.states_dir:
+        digest = hashlib.sha1(text.encode()).hexdigest()[:12]
+        stem = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in cell.scenario)[-40:]
+        path = Path(cell.states_dir) / f"{stem}-M{sc.robots}-K{cell.states}-{digest}.npz"
+        if path.exists():
+            try:
+                states, saved = load_states(path)
+                if json.dumps(saved, sort_keys=True) == text:
+                    _STATES_CACHE[text] = states
+                    return states
+            except (OSError, ValueError, KeyError):
+                pass  # unreadable: record anew
+    states = record_states(sc, cell.states, cell.horizon())
+    if path is not None:
+        save_states(path, states, meta)
+    _STATES_CACHE[text] = states
+    return states
+
+
+def _rows(key: dict[str, Any], samples: Samples, meta: dict[str, Any]) -> list[dict[str, Any]]:
+    return [
+        {
+            **key,
+            "mode": samples.mode,
+            "unit": unit,
+            "view": samples.view,
+            **summarize(samples, unit),
+            "budget_hit": bool(samples.budget_hit),
+            **meta,
+        }
+        for unit in UNITS
+    ]
+
+
+def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
+    """Time one cell; ``timing.csv`` rows for each mode x unit x view it has.
+
+    Replay rows for every call mode of the controller (apf: centralized and
+    distributed), closed-loop rows for the runner's all-robots call (mode
+    centralized if the controller has that call, else distributed). A closed-loop
+    view that is skipped (a replay pass hit its budget, or a QP cell above
+    ``closed_loop_max_robots``) gives rows with calls = 0, NaN times and budget_hit.
+    """
+    pin_threads()
+    key = cell.key()
+    sc = cell.build_scenario()
+    states = reference_states(cell, sc)
+    ctrl = cell.make_controller(sc)
+    is_qp = key.get("solver", NA) != NA
+    meta = {"commit": git_commit(), "host": hostname(), "timestamp": utc_timestamp()}
+    rows: list[dict[str, Any]] = []
+    replays = []
+    for mode in (CENTRALIZED, DISTRIBUTED):
+        if mode in ctrl.modes:
+            s = time_replay(ctrl, states, mode, warmup=cell.warmup, budget_s=cell.budget_s)
+            replays.append(s)
+            rows += _rows(key, s, meta)
+    if cell.closed_loop:
+        cl_mode = CENTRALIZED if CENTRALIZED in ctrl.modes else DISTRIBUTED
+        skip = ""
+        if any(s.budget_hit for s in replays):
+            skip = "replay hit its budget"
+        elif (
+            is_qp
+            and cell.closed_loop_max_robots is not None
+            and key["robots"] > cell.closed_loop_max_robots
+        ):
+            skip = f"QP cell above closed_loop_max_robots = {cell.closed_loop_max_robots}"
+        if skip:
+            cl = Samples(mode=cl_mode, per="step", view="closed_loop", budget_hit=True, note=skip)
+        else:
+            ref = next((s for s in replays if s.mode == cl_mode), replays[0])
+            est = _step_estimate_s(ref)
+            cl = time_closed_loop(
+                sc,
+                ctrl,
+                horizon_s=cell.horizon(),
+                budget_s=cell.budget_s,
+                warmup=cell.warmup,
+                step_estimate_s=est,
+            )
+        rows += _rows(key, cl, meta)
+    return rows
+
+
+def _step_estimate_s(replay: Samples) -> float | None:
+    """Wall time of one closed-loop step [s] estimated from a replay pass.
+
+    The runner's step = sensing + the all-robots call (for per-robot samples, the sum
+    over robots at a state); median over the states.
+    """
+    if replay.calls == 0:
+        return None
+    per_state = np.bincount(replay.step, weights=replay.total_ns.astype(float))
+    n = min(len(per_state), len(replay.sense_ns))
+    if n == 0:
+        return None
+    return float(np.median(per_state[:n] + replay.sense_ns[:n])) / 1e9
+
+
+# -- sweeps ----------------------------------------------------------------------
+
+
+def split_list(values: list[str] | None) -> list[str]:
+    """``["a,b", "c"]`` -> ``["a", "b", "c"]`` (repeated and comma-separated options)."""
+    out: list[str] = []
+    for v in values or []:
+        out += [x.strip() for x in str(v).split(",") if x.strip()]
+    return out
+
+
+def timing_cells(
+    *,
+    scenario: str = "dense",
+    robots: list[int] | None = None,
+    controllers_: list[str] | None = None,
+    solvers: list[str] | None = None,
+    cold: bool = False,
+    states: int = DEFAULT_STATES,
+    densities: list[float] | None = None,
+    warmup: int = DEFAULT_WARMUP,
+    budget_s: float | None = None,
+    horizon_s: float | None = None,
+    closed_loop: bool = True,
+    closed_loop_max_robots: int | None = None,
+    states_dir: str | None = None,
+    params: dict[str, dict[str, Any]] | None = None,
+) -> list[TimingCell]:
+    """The cells of a timing sweep, what ``tubebench timing`` runs.
+
+    For each density x robots x controller: one cell per solver in ``solvers`` for
+    controllers that have a solver (describe() names one; default: the controller's
+    own), and for controllers that warm-start by default, with ``cold`` a cold-start
+    cell (warm=False) next to each warm one. ``params`` gives extra parameters per
+    controller name. Controllers are inspected on the smallest swarm, so a
+    controller registered later runs without changes here.
+    """
+    names = controllers_ or ["apf", "cbf-central", "cbf-distributed"]
+    sizes: list[int | None] = list(robots) if robots else [None]
+    dens: list[float | None] = list(densities) if densities else [None]
+    params = params or {}
+    probe_robots = min((r for r in sizes if r is not None), default=None)
+    probe = build_scenario(scenario, probe_robots, dens[0])
+    common = dict(
+        states=states,
+        warmup=warmup,
+        budget_s=budget_s,
+        horizon_s=horizon_s,
+        closed_loop=closed_loop,
+        closed_loop_max_robots=closed_loop_max_robots,
+        states_dir=states_dir,
+    )
+    cells: list[TimingCell] = []
+    for density in dens:
+        for m in sizes:
+            for name in names:
+                extra = dict(params.get(name, {}))
+                desc = probe.controller(name, **extra).describe()
+                has_solver = "solver" in desc
+                variants: list[dict[str, Any]] = []
+                choices: list[str | None] = list(solvers) if (solvers and has_solver) else [None]
+                for solver in choices:
+                    variants.append({"solver": solver})
+                    if cold and desc.get("warm") is True:
+                        variants.append({"solver": solver, "warm": False})
+                for v in variants:
+                    cells.append(
+                        TimingCell(
+                            scenario=scenario,
+                            controller=name,
+                            robots=m,
+                            density=density,
+                            params=extra,
+                            **v,
+                            **common,  # type: ignore[arg-type]
+                        )
+                    )
+    return cells
