@@ -183,7 +183,10 @@ class Controller(abc.ABC):
 
 def check_swarm(positions: Any, v_max: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Validate and convert a swarm state; errors name the robot at fault."""
-    p = np.asarray(positions, dtype=float)
+    try:
+        p = np.asarray(positions, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ControllerError(f"positions must be an (M, 2) array of numbers: {exc}") from exc
     if p.ndim != 2 or p.shape[1] != 2:
         raise ControllerError(f"positions must have shape (M, 2), got {p.shape}")
     if len(p) == 0:

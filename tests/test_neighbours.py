@@ -43,6 +43,7 @@ def test_single_robot_has_no_pairs() -> None:
     ("positions", "v_max", "message"),
     [
         (np.zeros((3,)), 1.0, "shape"),
+        ([[0.0, 0.0], [1.0]], 1.0, "array of numbers"),
         (np.zeros((0, 2)), 1.0, "empty"),
         (np.array([[0.0, 0.0], [np.nan, 1.0]]), 1.0, "robot 1"),
         (np.array([[0.0, 0.0], [1.0, 1.0]]), [1.0, -2.0], "robot 1"),
