@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 import controllers
 from bench import metrics
+from bench.errors import UsageError
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario
@@ -120,7 +121,7 @@ def run(
     dt = float(scenario.dt if dt is None else dt)
     t_max = float(scenario.t_max if t_max is None else t_max)
     if not (math.isfinite(dt) and dt > 0 and math.isfinite(t_max) and t_max > 0):
-        raise ValueError(f"dt and t_max must be positive seconds, got dt={dt!r}, t_max={t_max!r}")
+        raise UsageError(f"dt and t_max must be positive seconds, got dt={dt!r}, t_max={t_max!r}")
     tube, m = scenario.tube, scenario.robots
     n_max = max(1, math.ceil(t_max / dt - 1e-9))
 

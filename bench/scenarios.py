@@ -31,6 +31,7 @@ from scipy.spatial import cKDTree
 
 import controllers
 import tube as tube_pkg
+from controllers.base import check_swarm, name_robots
 
 if TYPE_CHECKING:
     from tube import Tube
@@ -81,7 +82,8 @@ class Scenario:
     seed: int | None = None
 
     def __post_init__(self) -> None:
-        p, v = _check_swarm(self.positions, self.v_max)
+        p, v = check_swarm(self.positions, self.v_max, ScenarioError)
+        p, v = p.copy(), v.copy()  # the scenario owns its start state
         for key in ("r_s", "dt", "t_max", "eps_0"):
             value = getattr(self, key)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
@@ -138,34 +140,6 @@ class Scenario:
 
 
 # -- checks --------------------------------------------------------------------
-def _check_swarm(positions: Any, v_max: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    try:
-        p = np.array(positions, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ScenarioError(f"positions must be an (M, 2) array of numbers: {exc}") from exc
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise ScenarioError(f"positions must have shape (M, 2), got {p.shape}")
-    if len(p) == 0:
-        raise ScenarioError("the swarm is empty: positions has no rows")
-    bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
-    if bad.size:
-        raise ScenarioError(f"start positions are not finite: {_name_robots(bad, p)}")
-    try:
-        v = np.array(np.broadcast_to(np.asarray(v_max, dtype=float), (len(p),)))
-    except ValueError as exc:
-        raise ScenarioError(f"v_max must be a number or one per robot ({len(p)}): {exc}") from exc
-    bad = np.flatnonzero(~(np.isfinite(v) & (v > 0)))
-    if bad.size:
-        raise ScenarioError(f"v_max must be a positive speed [m/s]: robot {bad[0]} has {v[bad[0]]}")
-    return p, v
-
-
-def _name_robots(idx: NDArray[np.intp], p: NDArray[np.float64], limit: int = 5) -> str:
-    parts = [f"robot {i} at ({p[i, 0]:.4g}, {p[i, 1]:.4g})" for i in idx[:limit]]
-    more = f" and {len(idx) - limit} more" if len(idx) > limit else ""
-    return ", ".join(parts) + more
-
-
 def _tube_faults(t: Tube, p: NDArray[np.float64], r_s: float) -> NDArray[np.bool_]:
     """Robots breaking Assumption 2: not inside with margin r_s, or l(p) >= 0."""
     return ~np.asarray(t.contains(p, margin=r_s), dtype=bool) | (
@@ -193,7 +167,7 @@ def check_assumptions(t: Tube, p: NDArray[np.float64], r_s: float, name: str = "
         dist = np.asarray(t.boundary_distance(p[bad]))
         raise ScenarioError(
             f"{where}robots not inside the tube with their safety disc r_s = {r_s} m "
-            f"(Assumption 2): {_name_robots(bad, p)}; boundary distances "
+            f"(Assumption 2): {name_robots(bad, p)}; boundary distances "
             f"{np.round(dist[:5], 4).tolist()} m"
         )
     ell = np.asarray(t.length_to_finish(p))
@@ -201,7 +175,7 @@ def check_assumptions(t: Tube, p: NDArray[np.float64], r_s: float, name: str = "
     if bad.size:
         raise ScenarioError(
             f"{where}robots on or beyond the finishing line (l = s - L >= 0, Assumption 2): "
-            f"{_name_robots(bad, p)}; l = {np.round(ell[bad[:5]], 4).tolist()} m"
+            f"{name_robots(bad, p)}; l = {np.round(ell[bad[:5]], 4).tolist()} m"
         )
     pairs = _close_pairs(p, r_s)
     if len(pairs):

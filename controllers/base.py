@@ -181,21 +181,33 @@ class Controller(abc.ABC):
         return self._velocity_one(position, v_max, neighbour_positions)
 
 
-def check_swarm(positions: Any, v_max: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Validate and convert a swarm state; errors name the robot at fault."""
+def check_swarm(
+    positions: Any, v_max: Any, error: type[ValueError] = ControllerError
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Validate and convert a swarm state; errors (of class ``error``) name the robots at fault."""
     try:
         p = np.asarray(positions, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ControllerError(f"positions must be an (M, 2) array of numbers: {exc}") from exc
+        raise error(f"positions must be an (M, 2) array of numbers: {exc}") from exc
     if p.ndim != 2 or p.shape[1] != 2:
-        raise ControllerError(f"positions must have shape (M, 2), got {p.shape}")
+        raise error(f"positions must have shape (M, 2), got {p.shape}")
     if len(p) == 0:
-        raise ControllerError("the swarm is empty: positions has no rows")
+        raise error("the swarm is empty: positions has no rows")
     bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
     if bad.size:
-        raise ControllerError(f"position of robot {bad[0]} is not finite: {p[bad[0]].tolist()}")
-    v = np.broadcast_to(np.asarray(v_max, dtype=float), (len(p),))
+        raise error(f"positions are not finite: {name_robots(bad, p)}")
+    try:
+        v = np.broadcast_to(np.asarray(v_max, dtype=float), (len(p),))
+    except ValueError as exc:
+        raise error(f"v_max must be a number or one per robot ({len(p)}): {exc}") from exc
     bad = np.flatnonzero(~(np.isfinite(v) & (v > 0)))
     if bad.size:
-        raise ControllerError(f"v_max of robot {bad[0]} must be a positive speed, got {v[bad[0]]}")
+        raise error(f"v_max must be a positive speed [m/s]: robot {bad[0]} has {v[bad[0]]}")
     return p, np.ascontiguousarray(v)
+
+
+def name_robots(idx: NDArray[np.intp], p: NDArray[np.float64], limit: int = 5) -> str:
+    """'robot 3 at (1.2, 0.5), ...' for robots ``idx`` of positions ``p`` (at most ``limit``)."""
+    parts = [f"robot {i} at ({p[i, 0]:.4g}, {p[i, 1]:.4g})" for i in idx[:limit]]
+    more = f" and {len(idx) - limit} more" if len(idx) > limit else ""
+    return ", ".join(parts) + more

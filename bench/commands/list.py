@@ -40,11 +40,8 @@ def run(args: argparse.Namespace) -> int:
 
     rows = []
     for name in scenarios.names():
-        try:
-            sc = scenarios.get(name)
-            size, text = str(sc.robots), sc.description
-        except (ValueError, ImportError, AttributeError) as exc:  # a tube not yet available
-            size, text = "?", f"(cannot be built: {exc})"
+        sc = scenarios.get(name)
+        size, text = str(sc.robots), sc.description
         if name == "dense":
             size, text = "any", f"scaling family (--robots M, --density X); default {text}"
         rows.append((name, size, text))
