@@ -24,7 +24,7 @@ import pandas as pd
 
 from bench.environment import git_commit, hostname, utc_timestamp
 from bench.schema import NA, SAFETY
-from bench.timing_cells import controller_key
+from bench.timing.cells import controller_key
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario

@@ -1,4 +1,4 @@
-"""``tubebench bench`` (bench.main_job): the planning rules, the reference copy, and --quick
+"""``tubebench bench`` (bench.job.run): the planning rules, the reference copy, and --quick
 end to end."""
 
 from __future__ import annotations
@@ -11,8 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from bench import io, main_job, schema
+from bench import io, schema
 from bench.cli import build_parser
+from bench.job import run as main_job
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -1,7 +1,7 @@
 """The performance-regression check: comparison logic, baseline file, CLI, and a proof it fails.
 
-Comparison and baseline file: :mod:`bench.perf_compare`; plan, measurement and the
-whole check: :mod:`bench.perf_check`.
+Comparison and baseline file: :mod:`bench.perf.compare`; plan, measurement and the
+whole check: :mod:`bench.perf.check`.
 
 The comparison is tested on synthetic baselines (no clock). The end-to-end test
 times real controllers, but asserts only on a 3x injected slowdown against a
@@ -22,9 +22,12 @@ import numpy as np
 import pytest
 
 import controllers
-from bench import calibration, cli, perf_check, perf_compare
-from bench.perf_check import Plan, SafetyRun, TimingBench
-from bench.perf_compare import BaselineError, compare
+from bench import cli
+from bench.perf import calibration
+from bench.perf import check as perf_check
+from bench.perf import compare as perf_compare
+from bench.perf.check import Plan, SafetyRun, TimingBench
+from bench.perf.compare import BaselineError, compare
 
 ENV = {"platform": "Linux-glibc2.36", "machine": "x86_64", "python": "3.11.9", "numpy": "2.4.6"}
 FIGURES = {

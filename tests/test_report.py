@@ -1,4 +1,4 @@
-"""REPORT.md and its figures (bench.report, bench.report_figures) from synthetic tables.
+"""REPORT.md and its figures (bench.report.document, bench.report.figures) from synthetic tables.
 
 No timing is measured: the tables come from closed-form models (tests/test_claims.py).
 """
@@ -11,8 +11,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from bench import io, report, report_figures
+from bench import io
 from bench.cli import main
+from bench.report import document as report
+from bench.report import figures as report_figures
 
 try:
     from test_claims import synthetic_safety, synthetic_timing

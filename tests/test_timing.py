@@ -1,5 +1,5 @@
-"""The timing protocol (bench.timing) and its cells (bench.timing_cells): summaries, replay,
-recorded states, cells.
+"""The timing protocol (bench.timing.protocol) and its cells (bench.timing.cells):
+summaries, replay, recorded states, cells.
 
 No assertion here depends on how fast anything runs: fake controllers report known
 CallInfo splits, and the only clocks compared are orders of magnitude apart.
@@ -21,8 +21,10 @@ import pandas as pd
 import pytest
 
 import controllers
-from bench import schema, timing, timing_cells
+from bench import schema
 from bench.schema import TIMING, normalize
+from bench.timing import cells as timing_cells
+from bench.timing import protocol as timing
 from controllers import CENTRALIZED, DISTRIBUTED, CallInfo
 
 FAKE = "fake-timing"

@@ -2,7 +2,7 @@
 
 The command line only: options, help text, and their checks. The job itself (the
 plans, the timing / figures / safety / report phases, ``bench.json``, the reference
-copy, the budget plan) is :func:`bench.main_job.run_bench`.
+copy, the budget plan) is :func:`bench.job.run.run_bench`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.errors import UsageError
-from bench.main_job import DEFAULT_BUDGET_MIN
+from bench.job.run import DEFAULT_BUDGET_MIN
 
 HELP = "the whole benchmark: timing + safety sweeps, figures, REPORT.md (make bench)"
 
@@ -110,7 +110,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench.main_job import run_bench
+    from bench.job.run import run_bench
 
     if args.jobs < 0:
         raise UsageError(f"--jobs must be 0 (all cores) or more, got {args.jobs}")

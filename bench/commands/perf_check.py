@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-DEFAULT_BASELINE = "results/baseline/perf.json"  # = bench.perf_check.DEFAULT_BASELINE
-DEFAULT_FACTOR = 1.5  # = bench.perf_compare.DEFAULT_FACTOR
+DEFAULT_BASELINE = "results/baseline/perf.json"  # = bench.perf.check.DEFAULT_BASELINE
+DEFAULT_FACTOR = 1.5  # = bench.perf.compare.DEFAULT_FACTOR
 
 HELP = "compare a short fixed benchmark with the committed baseline (CI)"
 
@@ -101,7 +101,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import perf_check
+    from bench.perf import check as perf_check
 
     plan = perf_check.default_plan(quick=args.quick, repeats=args.repeats)
     overrides = dict(args.controller_override)

@@ -44,7 +44,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench.report import write_report
+    from bench.report.document import write_report
 
     path = write_report(args.dir)
     print(path)

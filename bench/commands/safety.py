@@ -91,7 +91,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from bench import environment, io, safety, schema, sweep
     from bench.commands.timing import finish, parse_controller_params
-    from bench.timing_cells import split_list
+    from bench.timing.cells import split_list
 
     if args.seeds < 1:
         raise UsageError(f"--seeds must be at least 1, got {args.seeds}")

@@ -146,7 +146,8 @@ def controller_params(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import io, runner, scenarios, sim_figures
+    from bench import io, runner, scenarios
+    from bench.report import sim_figures
 
     options = {
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None

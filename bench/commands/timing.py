@@ -221,7 +221,8 @@ def finish(result: Any) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import environment, io, schema, sweep, timing_cells
+    from bench import environment, io, schema, sweep
+    from bench.timing import cells as timing_cells
 
     robots = args.robots
     if robots is None and args.scenario == "dense":

@@ -4,26 +4,26 @@ A short fixed benchmark, normalized by a calibration workload and compared with
 a committed baseline (``results/baseline/perf.json``). This module holds the plan,
 the measurement and the whole check (:func:`run`, :func:`write_baseline`); the pure
 comparison, its verdicts and tolerances, the baseline file and the printed table are
-:mod:`bench.perf_compare`.
+:mod:`bench.perf.compare`.
 
 Timing metrics
     Each metric times one controller call on states recorded once per run
-    (``bench.timing.record_states``: the reference APF run on ``dense`` with M
+    (``bench.timing.protocol.record_states``: the reference APF run on ``dense`` with M
     robots, K states over a short horizon; every controller sees the same states,
     warm-started QPs in recorded order). Per repeat the check measures the
-    calibration workloads (:mod:`bench.calibration`) just before and just after
+    calibration workloads (:mod:`bench.perf.calibration`) just before and just after
     the metric and divides the metric's median call time by the mean of the two
     yardsticks of its kind, giving a dimensionless ratio; the figure is the median
     of these per-repeat ratios.
     Repeats are interleaved (round r times every metric once, starting at metric
     r mod n), so a drift in machine load hits all metrics alike and is cancelled
     by the calibration taken next to each measurement. A metric fails when
-    now / baseline exceeds ``factor`` (:func:`bench.perf_compare.compare`).
+    now / baseline exceeds ``factor`` (:func:`bench.perf.compare.compare`).
 
 Safety metrics
     Seeded closed-loop runs of ``paper-sine`` with each controller; the figures of
-    :data:`~bench.perf_compare.SAFETY_METRICS` must not change (exactly on the
-    baseline's environment, else within :data:`~bench.perf_compare.SAFETY_TOLERANCE`).
+    :data:`~bench.perf.compare.SAFETY_METRICS` must not change (exactly on the
+    baseline's environment, else within :data:`~bench.perf.compare.SAFETY_TOLERANCE`).
 
 Factor
     On the 2-core development machine, 17 runs of ``--quick`` (7 quiet, 5 with one
@@ -31,8 +31,8 @@ Factor
     normalized figures of 1.06-1.18 and now/baseline ratios of 0.94-1.14, while the
     raw microsecond medians varied by 1.44-1.60x. The default factor 1.5 leaves a
     margin of ~1.3 over that noise; CI uses it (``make perf-check PERF_FACTOR=...``
-    changes it). :func:`~bench.perf_compare.run_to_run_spread` prints such a table for
-    saved runs: ``python -m bench.perf_check spread FILE...``.
+    changes it). :func:`~bench.perf.compare.run_to_run_spread` prints such a table for
+    saved runs: ``python -m bench.perf.check spread FILE...``.
 
 Runtime
     ``--quick`` takes about 20 s on that machine (30 s with both cores contended):
@@ -41,7 +41,7 @@ Runtime
 Failures
     A slower, changed or missing metric fails the check (exit 1); a metric only this
     run produced is *new* and passes. A missing, unreadable or malformed baseline
-    file is an error naming the file (:class:`~bench.perf_compare.BaselineError`,
+    file is an error naming the file (:class:`~bench.perf.compare.BaselineError`,
     exit 2), raised before anything is measured.
 """
 
@@ -56,9 +56,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
-from bench import calibration
 from bench.errors import UsageError
-from bench.perf_compare import (
+from bench.perf import calibration
+from bench.perf.compare import (
     DEFAULT_FACTOR,
     SAFETY_METRICS,
     VERSION,
@@ -85,7 +85,7 @@ class TimingBench:
 
     ``unit`` is "step" (centralized: one call for all robots) or "robot" (distributed:
     one robot's call); ``kind`` chooses the calibration yardstick
-    (:data:`bench.calibration.KINDS`).
+    (:data:`bench.perf.calibration.KINDS`).
     """
 
     controller: str
@@ -234,7 +234,8 @@ def measure_timing(
     plan: Plan, overrides: Mapping[str, str] | None = None, log: Log = _quiet
 ) -> dict[str, Any]:
     """Run the timing benches of ``plan``: normalized medians, their spread, calibration."""
-    from bench import environment, scenarios, timing
+    from bench import environment, scenarios
+    from bench.timing import protocol as timing
 
     environment.pin_threads()
     overrides = dict(overrides or {})
@@ -366,10 +367,10 @@ def write_baseline(
     return current
 
 
-# -- python -m bench.perf_check spread FILE... (choosing the factor) ---------------
+# -- python -m bench.perf.check spread FILE... (choosing the factor) ---------------
 def _main(argv: list[str]) -> int:
     if len(argv) < 2 or argv[0] != "spread":
-        print("usage: python -m bench.perf_check spread FILE FILE...", file=sys.stderr)
+        print("usage: python -m bench.perf.check spread FILE FILE...", file=sys.stderr)
         return 2
     sys.stdout.write(run_to_run_spread([load_baseline(p) for p in argv[1:]]))
     return 0

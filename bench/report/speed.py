@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from bench import claims
-from bench.markdown import DASH, fmt, md_table, not_run
+from bench.report.markdown import DASH, fmt, md_table, not_run
 
 SOLVER_ROBOTS = (20, 100)
 

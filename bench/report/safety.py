@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 
 from bench import claims, schema
-from bench.markdown import DASH, fmt, fmt_floor, md_table, not_run
+from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
 from bench.schema import NA
 
 MARGIN_FLOOR_M = 1e-6  # margins below the violation tolerance (bench.metrics) print as 0

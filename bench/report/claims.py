@@ -9,7 +9,7 @@ from typing import Any
 import pandas as pd
 
 from bench import claims
-from bench.markdown import DASH, fmt, fmt_floor, is_nan, md_table
+from bench.report.markdown import DASH, fmt, fmt_floor, is_nan, md_table
 
 
 def _text(v: Any) -> str:

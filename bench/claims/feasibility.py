@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from bench.claims_common import (
+from bench.claims.common import (
     FAILS,
     HOLDS,
     INFEASIBLE_SHARE,

@@ -17,9 +17,9 @@ regenerates ``figures/timing.png`` and ``figures/timing_breakdown.png`` and writ
    the environment (CPU, cores, OS, Python, packages, threads, commit, date).
 
 Numbers are rounded to three significant digits (times in microseconds keep all
-their integer digits); a dash marks a value that does not apply (``bench.markdown``).
-The sections live in ``bench.report_speed`` (1-2), ``bench.report_safety`` (3),
-``bench.report_claims`` (4) and here (5-8, and the assembly).
+their integer digits); a dash marks a value that does not apply (``bench.report.markdown``).
+The sections live in ``bench.report.speed`` (1-2), ``bench.report.safety`` (3),
+``bench.report.claims`` (4) and here (5-8, and the assembly).
 """
 
 from __future__ import annotations
@@ -33,10 +33,10 @@ import pandas as pd
 
 from bench import claims, io, schema
 from bench.errors import UsageError
-from bench.markdown import DASH, fmt, md_table, not_run
-from bench.report_claims import claims_section
-from bench.report_safety import safety_section
-from bench.report_speed import solver_section, speed_section
+from bench.report.claims import claims_section
+from bench.report.markdown import DASH, fmt, md_table, not_run
+from bench.report.safety import safety_section
+from bench.report.speed import solver_section, speed_section
 from bench.schema import NA
 
 SIM_FOLDER = "sim"  # figures/sim/<controller>/{distances,snapshots}.png
@@ -241,7 +241,7 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
     safety, s_err = _read_table(run_dir / "safety.csv", schema.SAFETY)
     env, e_err = _read_env(run_dir / "environment.json")
     bench, _ = _read_env(run_dir / "bench.json")
-    from bench import report_figures
+    from bench.report import figures as report_figures
 
     written: list[str] = []
     if figures and timing is not None and not timing.empty:

@@ -43,7 +43,7 @@ shortened beforehand from the replay's step time. Such a pass is marked
 
 This module is the measurement itself (states, samples, the two timed views,
 summaries); the cells that apply it to a swarm and a controller, their key, the
-cache of reference states and the sweep's cell list are in :mod:`bench.timing_cells`.
+cache of reference states and the sweep's cell list are in :mod:`bench.timing.cells`.
 """
 
 from __future__ import annotations

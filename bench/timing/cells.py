@@ -4,7 +4,7 @@ A :class:`TimingCell` names a swarm (scenario, robots, density), a controller
 (with its solver / warm start / relaxation / gains) and the protocol settings;
 :meth:`TimingCell.key` resolves its ``timing.csv`` cell key from the scenario and
 ``controller.describe()``. :func:`run_timing_cell` times it with the protocol of
-:mod:`bench.timing` on the swarm's reference states, which
+:mod:`bench.timing.protocol` on the swarm's reference states, which
 :func:`reference_states` records once and caches (per process, and as ``.npz``
 in the cell's ``states_dir`` so that every controller and a resumed sweep share
 them). :func:`timing_cells` builds the cell list of a sweep (what
@@ -26,7 +26,7 @@ import numpy as np
 import controllers
 from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
 from bench.schema import NA, TIMING, UNITS
-from bench.timing import (
+from bench.timing.protocol import (
     CENTRALIZED,
     DEFAULT_STATES,
     DEFAULT_WARMUP,

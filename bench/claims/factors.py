@@ -9,7 +9,7 @@ from typing import Any
 
 import pandas as pd
 
-from bench.claims_common import (
+from bench.claims.common import (
     APF_CENTRAL,
     APF_DISTRIBUTED,
     CBF_CENTRAL,

@@ -16,7 +16,7 @@ Phases, into ``out`` (``tubebench bench --out``, default ``results/latest``):
      ``cvxpy`` reference) for both QP controllers, warm and cold starts, replay
      view only.
 2. simulation figures: one ``paper-sine`` run (seed 0, the preset start) per
-   controller with its trajectory, drawn by ``bench.sim_figures`` into
+   controller with its trajectory, drawn by ``bench.report.sim_figures`` into
    ``figures/sim/<controller>/``.
 3. safety (``safety.csv``), all cores: ``paper-sine``, ``gazebo-waypoints`` and
    ``tello-lab`` for ``apf``, ``cbf-central`` and ``cbf-distributed`` with each
@@ -25,7 +25,7 @@ Phases, into ``out`` (``tubebench bench --out``, default ``results/latest``):
    batches of two seeds (0-1, 2-3, ...), and a batch predicted to end after the
    deadline (``budget_min``, ``--budget-min``: default 10 min from the start,
    minus 15 s for the report) is left out (the first batch always runs).
-4. the report (``bench.report.write_report``), and unless ``reference`` is None
+4. the report (``bench.report.document.write_report``), and unless ``reference`` is None
    (``--no-reference``; and never for ``quick``) a copy of REPORT.md,
    timing.csv, safety.csv, environment.json, bench.json and the two timing
    figures into ``reference`` (default ``results/reference/``).
@@ -208,7 +208,8 @@ def run_timing(plan: Plan, out: Path, progress: bool) -> dict[str, Any]:
     """Phase 1; returns what ``bench.json`` records of it."""
     from tqdm import tqdm
 
-    from bench import schema, sweep, timing_cells
+    from bench import schema, sweep
+    from bench.timing import cells as timing_cells
 
     csv = out / "timing.csv"
     common: dict[str, Any] = dict(
@@ -396,7 +397,8 @@ def run_safety(
 
 def sim_figure(controller: str, folder: str, t_max: float | None) -> list[str]:
     """One paper-sine run of ``controller`` (seed 0) and its figures in ``folder``."""
-    from bench import environment, runner, scenarios, sim_figures
+    from bench import environment, runner, scenarios
+    from bench.report import sim_figures
 
     environment.pin_threads()
     sc = scenarios.get(SIM_SCENARIO)
@@ -409,7 +411,7 @@ def run_sim_figures(plan: Plan, out: Path, jobs: int, progress: bool) -> dict[st
     from tqdm import tqdm
 
     from bench.environment import cores_available
-    from bench.report import SIM_FOLDER
+    from bench.report.document import SIM_FOLDER
 
     todo = []
     for ctrl in CONTROLLERS:
@@ -505,7 +507,7 @@ def run_bench(
     any timing, figure or safety cell failed (see ``*.errors.json``), else 0.
     """
     from bench import environment, io
-    from bench.report import write_report
+    from bench.report.document import write_report
 
     plan = QUICK if quick else DEFAULT
     out.mkdir(parents=True, exist_ok=True)

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from bench.claims_common import (
+from bench.claims.common import (
     APF_CENTRAL,
     APF_DISTRIBUTED,
     CBF_CENTRAL,

@@ -51,9 +51,9 @@ Thresholds (module constants, stated in the report):
   account for the CBF's cost only if at least 10 % of its timed solves were
   infeasible (each one costs a second, relaxed solve).
 
-Layout: :mod:`bench.claims_common` (verdicts, thresholds, methods, :class:`ClaimResult`,
-row selection), :mod:`bench.claims_factors` (a), :mod:`bench.claims_slopes` (b, c) and
-:mod:`bench.claims_feasibility` (d); this module re-exports their public names and
+Layout: :mod:`bench.claims.common` (verdicts, thresholds, methods, :class:`ClaimResult`,
+row selection), :mod:`bench.claims.factors` (a), :mod:`bench.claims.slopes` (b, c) and
+:mod:`bench.claims.feasibility` (d); this module re-exports their public names and
 runs all four (:func:`evaluate`).
 """
 
@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from bench.claims_common import (
+from bench.claims.common import (
     ALGORITHMIC_COLUMNS,
     APF_CENTRAL,
     APF_DISTRIBUTED,
@@ -91,9 +91,9 @@ from bench.claims_common import (
     main_scenario,
     series,
 )
-from bench.claims_factors import PRIMARY_UNIT, claim_apf_faster
-from bench.claims_feasibility import FEASIBILITY_NOTE, claim_infeasibility
-from bench.claims_slopes import (
+from bench.claims.factors import PRIMARY_UNIT, claim_apf_faster
+from bench.claims.feasibility import FEASIBILITY_NOTE, claim_infeasibility
+from bench.claims.slopes import (
     claim_central_growth,
     claim_distributed_flat,
     density_effect,

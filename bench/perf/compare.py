@@ -2,7 +2,7 @@
 
 :func:`compare` takes two measurements in the baseline format (:func:`validate`)
 and gives one :class:`Row` per metric; :func:`format_report` prints the table.
-No clock and no measuring here: :mod:`bench.perf_check` measures.
+No clock and no measuring here: :mod:`bench.perf.check` measures.
 
 Timing metrics
     A metric is *slower* when now / baseline > ``factor`` (default 1.5) and the
@@ -473,7 +473,7 @@ def run_to_run_spread(measurements: list[Mapping[str, Any]]) -> str:
 
     What the CI factor is chosen from: ``--factor`` must exceed the worst max/min of
     repeated runs of the unchanged code on the CI machine, with a margin.
-    ``python -m bench.perf_check spread FILE...`` prints it for files written with
+    ``python -m bench.perf.check spread FILE...`` prints it for files written with
     ``--save`` (or ``--write-baseline``).
     """
     metrics: list[str] = []

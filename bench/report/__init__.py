@@ -1,0 +1,7 @@
+"""REPORT.md and its figures, from the CSV files of a result folder.
+
+:mod:`.document` assembles the report (:func:`~bench.report.document.build_report`,
+:func:`~bench.report.document.write_report`); one module per section (:mod:`.speed`,
+:mod:`.safety`, :mod:`.claims`); :mod:`.markdown` formats tables and numbers;
+:mod:`.figures` draws the timing figures and :mod:`.sim_figures` the figures of one run.
+"""
