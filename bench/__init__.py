@@ -1,7 +1,7 @@
 """tubebench harness: scenarios, runner, timing, sweeps, reports and the CLI.
 
 Importing this package pins BLAS/OpenMP threads to 1 before numpy loads
-(SPEC section 5), unless the caller has set them already; the settings in force
+(METHODS.md section 5), unless the caller has set them already; the settings in force
 are recorded in every report (``bench.environment``).
 """
 

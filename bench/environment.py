@@ -1,4 +1,4 @@
-"""Machine and package fingerprint for reports and the perf check (SPEC sections 5 and 7).
+"""Machine and package fingerprint for reports and the perf check (METHODS.md sections 5 and 7).
 
 ``fingerprint()`` records what a timing or safety figure depends on: CPU model,
 cores (total and available to this process), OS, Python, the versions of the
@@ -146,7 +146,7 @@ def utc_timestamp() -> str:
 
 
 def fingerprint() -> dict[str, Any]:
-    """Everything a report states about the machine and software (SPEC section 5)."""
+    """Everything a report states about the machine and software (METHODS.md section 5)."""
     uname = platform.uname()
     return {
         "cpu": cpu_model(),

@@ -1,4 +1,4 @@
-"""Atomic file writes (SPEC section 6: "writes are atomic") and JSON/CSV helpers.
+"""Atomic file writes (METHODS.md section 6: "writes are atomic") and JSON/CSV helpers.
 
 Every writer renders the whole file in memory, writes it to a temporary file in
 the target's directory and moves it into place with ``os.replace``, so a reader

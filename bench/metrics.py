@@ -1,4 +1,4 @@
-"""Safety metrics of a closed-loop run (SPEC section 3): per step and per run.
+"""Safety metrics of a closed-loop run (METHODS.md section 3): per step and per run.
 
 Per step, over the robots in the tube at that time (``active``; a robot that
 crosses the finishing line at a step is counted in that step's row and removed
@@ -31,8 +31,8 @@ from scipy.spatial import cKDTree
 if TYPE_CHECKING:
     from tube import Frame, Tube
 
-PAIR_TOL_M = 1e-6  # SPEC 3: a pair closer than 2 r_s - 1e-6 is a violation
-BOUNDARY_TOL_M = 1e-6  # SPEC 3: a robot nearer the walls than r_s - 1e-6 is a violation
+PAIR_TOL_M = 1e-6  # METHODS.md 3: a pair closer than 2 r_s - 1e-6 is a violation
+BOUNDARY_TOL_M = 1e-6  # METHODS.md 3: a robot nearer the walls than r_s - 1e-6 is a violation
 
 STEP_COLUMNS = ("time_s", "active", "min_pair_distance_m", "min_boundary_distance_m")
 PAIR_BRUTE_MAX = 64  # up to this many points, all pairs beat building a KD-tree
@@ -161,7 +161,7 @@ def median_us(ns: NDArray[np.int64]) -> float:
 class MotionLog:
     """Path length, speed and chatter of the commanded velocities, accumulated per step.
 
-    chatter = mean over robots and steps of |v_i(t) - v_i(t - dt)| [m/s] (SPEC 3), over
+    chatter = mean over robots and steps of |v_i(t) - v_i(t - dt)| [m/s] (METHODS.md 3), over
     the steps where robot i was commanded at both times.
     """
 

@@ -1,4 +1,4 @@
-"""The closed loop of SPEC section 3: sense, control, integrate, measure.
+"""The closed loop of METHODS.md section 3: sense, control, integrate, measure.
 
 Single integrators p_dot = v, forward Euler with step dt. Each step, for the
 robots still in the tube (the *active* ones):
@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from bench.scenarios import Scenario
 
 SPEED_RTOL = 1e-9  # |v_i| <= v_m,i (1 + SPEED_RTOL)
-STALL_WINDOW_S = 5.0  # SPEC 3: no active robot advanced 1 cm of s in 5 s -> stalled
+STALL_WINDOW_S = 5.0  # METHODS.md 3: no active robot advanced 1 cm of s in 5 s -> stalled
 STALL_PROGRESS_M = 0.01
 
 # Wall-clock entries of metrics.json; every other entry is deterministic.

@@ -1,4 +1,4 @@
-"""Scenarios: a tube, a swarm start and the controller parameters (SPEC section 2).
+"""Scenarios: a tube, a swarm start and the controller parameters (METHODS.md section 2).
 
 >>> from bench import scenarios
 >>> sc = scenarios.get("paper-sine")           # scenarios.names()
@@ -209,7 +209,7 @@ def lattice(t: Tube, s: ArrayLike, lam: ArrayLike) -> tuple[NDArray[np.float64],
     return points, np.repeat(np.arange(len(s_arr)), len(lam_arr))
 
 
-# -- presets (SPEC section 2, exact) ----------------------------------------------
+# -- presets (METHODS.md section 2, exact) ----------------------------------------------
 def paper_sine() -> Scenario:
     """Section V-A: M = 20 in 4 columns x 5 rows, four maximum speeds (fastest at the back)."""
     t = tube_pkg.presets.get("paper-sine")
@@ -261,7 +261,7 @@ def tello_lab() -> Scenario:
 
 
 def dense(robots: int = 100, density: float = 1.0) -> Scenario:
-    """The scaling family: paper-sine's crowding at any M (SPEC 2, preset 4).
+    """The scaling family: paper-sine's crowding at any M (METHODS.md 2, preset 4).
 
     Construction. The tube is ``tube.presets.dense_tube(L)``: paper-sine's centre
     line continued, with a fixed cross section (its width does not grow with M, so

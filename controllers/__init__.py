@@ -1,4 +1,4 @@
-"""Controllers, registered by name (SPEC section 4).
+"""Controllers, registered by name (METHODS.md section 4).
 
 >>> import controllers
 >>> controllers.available()

@@ -1,4 +1,4 @@
-"""The controller contract every method implements (SPEC section 4).
+"""The controller contract every method implements (METHODS.md section 4).
 
 A controller maps the positions of the active robots to velocity commands.
 It has up to two calls:

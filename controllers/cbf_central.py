@@ -1,4 +1,4 @@
-"""``cbf-central``: one CBF-QP over all robots (SPEC 4.3; Wang, Ames, Egerstedt 2017).
+"""``cbf-central``: one CBF-QP over all robots (METHODS.md 4.3; Wang, Ames, Egerstedt 2017).
 
     minimize  sum_i |v_i - v_hat_i|^2,   v_hat_i = v_m,i t_c(p_i)
     s.t.      -2 p_ij^T (v_i - v_j) <= gamma_m h_ij      each pair i < j in N

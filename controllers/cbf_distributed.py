@@ -1,4 +1,4 @@
-"""``cbf-distributed``: one small CBF-QP per robot (SPEC 4.4; Wang, Ames, Egerstedt 2017).
+"""``cbf-distributed``: one small CBF-QP per robot (METHODS.md 4.4; Wang, Ames, Egerstedt 2017).
 
 Robot i, from its own position, its neighbours' positions and the tube only:
 
@@ -89,7 +89,7 @@ class CBFDistributed(CBFBase):
         self, positions: FloatArray, v_max: FloatArray, neighbours: Neighbours
     ) -> FloatArray:
         """Each robot's own call in turn; ``last`` sums them, ``extra["robot_ns"]`` has
-        each call's wall time [ns] (the per-step figure of SPEC 5 is their max)."""
+        each call's wall time [ns] (the per-step figure of METHODS.md 5 is their max)."""
         m = len(positions)
         out = np.empty((m, 2))
         total = CallInfo()

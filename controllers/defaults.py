@@ -1,4 +1,4 @@
-"""Default controller parameters, in one place (SPEC sections 4.1-4.5).
+"""Default controller parameters, in one place (METHODS.md sections 4.1-4.5).
 
 Scenario definitions may override any of these; code paths never hard-code them.
 """
@@ -14,7 +14,7 @@ APF = {
     "eps_s": 1e-6,  # epsilon_s of the smooth saturation s(x, eps_s) (eq. sat) [-]
 }
 
-# CBF-QP (Wang, Ames, Egerstedt 2017), SPEC 4.3-4.4.
+# CBF-QP (Wang, Ames, Egerstedt 2017), METHODS.md 4.3-4.4.
 CBF = {
     "gamma_m": 5.0,  # class-K gain of the pair barriers [1/s]
     "gamma_t": 5.0,  # class-K gain of the tube barrier [1/s]
@@ -24,7 +24,7 @@ CBF = {
     "tol": 1e-6,  # absolute and relative solver tolerance
     "row_check_tol": 1e-5,  # a returned velocity must satisfy its rows to this
 }
-# recovery_solver re-solves a failed QP with relax=l1 (SPEC 4.3). Clarabel for the
+# recovery_solver re-solves a failed QP with relax=l1 (METHODS.md 4.3). Clarabel for the
 # centralized QP: OSQP needs thousands of ADMM iterations on the l1 QP at tol 1e-6
 # (w1 = 1e4 dominates its residuals), an interior-point method about 20.
 CBF_CENTRAL = {

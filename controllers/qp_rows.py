@@ -1,4 +1,4 @@
-"""CBF-QP rows (SPEC 4.3-4.4; Wang, Ames, Egerstedt 2017), built vectorized; no solver here.
+"""CBF-QP rows (METHODS.md 4.3-4.4; Wang, Ames, Egerstedt 2017), built vectorized; no solver here.
 
 Every QP here has the qpsolvers form
 
@@ -71,7 +71,7 @@ def pair_rows(
     """Pair rows a^T (v_i - v_j) <= b: a = -2 p_ij (P, 2) [m], b = gamma h_ij (P,) [m^2/s].
 
     ``p_i`` broadcasts against ``p_j`` ((2,) against (k, 2) for one robot's neighbours).
-    The distributed QP passes gamma_m / 2 (each robot takes half, SPEC 4.4).
+    The distributed QP passes gamma_m / 2 (each robot takes half, METHODS.md 4.4).
     """
     d = p_i - p_j
     return -2.0 * d, gamma * ((d * d).sum(axis=-1) - 4.0 * r_s * r_s)
@@ -180,7 +180,7 @@ class _Pattern:
 
 
 class CentralBuilder:
-    """Builds the centralized QP of SPEC 4.3, vectorized (no Python loop over pairs).
+    """Builds the centralized QP of METHODS.md 4.3, vectorized (no Python loop over pairs).
 
     The sparsity pattern (COO coordinates, their CSC permutation, P) is cached and
     reused while M, the pairs, the tube set and ``relax`` are unchanged; each build
@@ -355,7 +355,7 @@ class DenseQP:
 
 
 class OneBuilder:
-    """Builds robot i's QP of SPEC 4.4 from its own frame and its neighbours' positions.
+    """Builds robot i's QP of METHODS.md 4.4 from its own frame and its neighbours' positions.
 
     Pair rows take half the gain, -2 p_ij^T v_i <= (gamma_m / 2) h_ij (+ delta): if
     both robots of a pair satisfy their hard halves, the centralized row holds.

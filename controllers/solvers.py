@@ -1,4 +1,4 @@
-"""QP solver back ends by name (SPEC 4.5), for  min 0.5 x^T P x + q^T x  s.t.  G x <= h.
+"""QP solver back ends by name (METHODS.md 4.5), for  min 0.5 x^T P x + q^T x  s.t.  G x <= h.
 
 A back end takes a built QP (anything with ``P, q, G, h``: ``qp_rows.CentralQP``
 or ``qp_rows.DenseQP``) and returns a :class:`SolveResult`; it never raises for a

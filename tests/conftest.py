@@ -19,7 +19,7 @@ class StraightTube:
     Only the queries the runner, metrics, scenario checks and the controllers use
     (``project_one`` and ``modified_safety_radius`` for the APF and CBF ones). The
     finishing line is x = length; boundary distance is to the two walls
-    y = +-half_width: d_t = W - |y|, grad d_t = (0, -sign y) (SPEC 2 with kappa = 0,
+    y = +-half_width: d_t = W - |y|, grad d_t = (0, -sign y) (METHODS.md 2 with kappa = 0,
     constant width), r_s' = r_s. On the centre line y = 0, where |y| has no gradient,
     grad d_t is the y >= 0 side's, (0, -1), and u = (0, sign y) is 0.
     """

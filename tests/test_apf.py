@@ -23,7 +23,7 @@ class RotatedStraightTube:
     """Test double of ``tube.Tube``: a straight tube of constant section, closed form.
 
     Curve c(s) = origin + s t, t = (cos a, sin a), n = t rotated +90 deg; the
-    section spans lam_min <= lam <= lam_max; kappa = 0 and r_s' = r_s (SPEC 2),
+    section spans lam_min <= lam <= lam_max; kappa = 0 and r_s' = r_s (METHODS.md 2),
     unless ``r_s_mod`` overrides it.
     """
 

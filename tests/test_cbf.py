@@ -1,4 +1,4 @@
-"""``cbf-central`` and ``cbf-distributed`` (SPEC 4.3-4.5, issue 3), on a straight-channel
+"""``cbf-central`` and ``cbf-distributed`` (METHODS.md 4.3-4.5), on a straight-channel
 test double of the tube (``conftest.StraightTube``, 8 m x 4 m), with every installed solver;
 the real presets at the end."""
 

@@ -271,7 +271,7 @@ def test_claim_b_fails_when_the_apf_is_only_hidden_by_its_floor() -> None:
     assert res.numbers["floor_apf"] == 500
     assert res.numbers["robots"] == [200, 500, 1000]
     assert res.numbers["slope_cbf_all"] - res.numbers["slope_apf_all"] > 0.3
-    assert "fixed-overhead floor, as SPEC 5 asks" in res.explanation
+    assert "fixed-overhead floor, as METHODS.md 5 asks" in res.explanation
 
 
 def test_claim_b_flags_a_verdict_within_noise() -> None:

@@ -1,4 +1,4 @@
-"""CBF-QP rows against hand-computed rows, without a solver (SPEC 4.3-4.4)."""
+"""CBF-QP rows against hand-computed rows, without a solver (METHODS.md 4.3-4.4)."""
 
 from __future__ import annotations
 
@@ -258,7 +258,7 @@ def test_pattern_cached_while_unchanged() -> None:
 
 @pytest.mark.parametrize("relax", ["none", "quadratic", "l1"])
 def test_zero_velocity_feasible_when_every_h_nonnegative(relax: str) -> None:
-    """SPEC 4.3: with every h >= 0, v = 0 (and delta = 0) satisfies every row."""
+    """METHODS.md 4.3: with every h >= 0, v = 0 (and delta = 0) satisfies every row."""
     pr = params(relax, sides=8)
     rng = np.random.default_rng(11)
     for _ in range(20):

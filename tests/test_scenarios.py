@@ -1,4 +1,4 @@
-"""Scenarios: presets (exact numbers of SPEC 2), Assumption 2-3 checks, dense family, TOML."""
+"""Scenarios: presets (exact numbers of METHODS.md 2), Assumption 2-3 checks, dense family, TOML."""
 
 from __future__ import annotations
 
@@ -139,7 +139,7 @@ def test_paper_sine_preset():
     np.testing.assert_array_equal(sc.positions, t.point_at(s, lam))
     assert sc.v_max.tolist() == [3.0] * 5 + [2.3] * 5 + [1.6] * 5 + [0.9] * 5
     f = t.project(sc.positions)
-    np.testing.assert_allclose(f.s, s, atol=1e-6)  # SPEC 2 projection accuracy
+    np.testing.assert_allclose(f.s, s, atol=1e-6)  # METHODS.md 2 projection accuracy
     np.testing.assert_allclose(f.lam, lam, atol=1e-6)
 
 

@@ -57,7 +57,7 @@ def test_dsigma_matches_finite_differences():
 
 @pytest.mark.parametrize(("d1", "d2"), [(0.8, 1.2), (0.4, 0.8)])
 def test_sigma_is_c1_not_c2(d1, d2):
-    """SPEC 8: sigma' is continuous at d1 and d2, sigma'' jumps there by -+6 / (d2 - d1)^2."""
+    """METHODS.md 8: sigma' is continuous at d1 and d2, sigma'' jumps there by -+6 / (d2 - d1)^2."""
     h, w = 1e-6, d2 - d1
     for knot in (d1, d2):
         assert abs(dsigma(knot - 1e-10, d1, d2) - dsigma(knot + 1e-10, d1, d2)) < 1e-8
@@ -134,7 +134,7 @@ def test_V_m_properties(kw):
     d2 = R_A + R_S
     # (i) nonincreasing
     assert np.all(dv <= 0) and np.all(np.diff(v) <= 0)
-    # (ii) the true statement: V_m = 0 exactly when x >= r_a + r_s, equality included (SPEC 8)
+    # (ii) the true statement: V_m = 0 exactly when x >= r_a + r_s, equality included (METHODS.md 8)
     assert V_m(d2, **kw) == 0.0 and dV_m(d2, **kw) == 0.0
     assert np.all(v[x >= d2] == 0) and np.all(dv[x >= d2] == 0) and np.all(v[x < d2] > 0)
     # (iii) V_m = k2 / (eps_m x) for x < 2 r_s x1 only, not on all of (0, 2 r_s)

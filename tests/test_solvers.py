@@ -1,4 +1,4 @@
-"""Solver back ends by name against the cvxpy + Clarabel reference (SPEC 4.5, issue 3).
+"""Solver back ends by name against the cvxpy + Clarabel reference (METHODS.md 4.5).
 
 For every installed solver, on seeded random swarm states (no tube needed: the
 rows take synthetic frames), hard and relaxed, centralized and per-robot QPs:
@@ -21,7 +21,8 @@ from tube.frame import FramePoint
 
 SOLVERS = [s for s in solvers.installed() if s != "cvxpy"]
 # rows must hold to this per back end: ProxQP's primal residual is measured on the
-# Ruiz-equilibrated problem, so its 1e-6 becomes a few 1e-6 unscaled (SPEC row check 1e-5)
+# Ruiz-equilibrated problem, so its 1e-6 becomes a few 1e-6 unscaled
+# (solution rows are checked at 1e-5, METHODS.md 4.5)
 ROW_TOL = {name: 1e-6 for name in SOLVERS} | {"proxqp": 1e-5}
 OBJ_RTOL = 1e-5
 RELAX = ["none", "quadratic", "l1"]

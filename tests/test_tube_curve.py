@@ -12,7 +12,7 @@ from scipy.interpolate import CubicSpline
 
 from tube import ConstantWidth, CosineWidth, Curve, SampledWidth, TubeError
 
-GAZEBO = [(17.0, 0.0), (20.0, 0.0), (32.0, -8.0), (41.0, 0.0), (31.0, 7.0)]  # SPEC 2
+GAZEBO = [(17.0, 0.0), (20.0, 0.0), (32.0, -8.0), (41.0, 0.0), (31.0, 7.0)]  # METHODS.md 2
 
 
 def sine_arc_length(a: float, period: float, x: float) -> float:

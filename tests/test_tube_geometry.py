@@ -1,6 +1,6 @@
-"""Tube queries (SPEC 2) against closed forms and independent Newton solutions.
+"""Tube queries (METHODS.md 2) against closed forms and independent Newton solutions.
 
-Accuracy targets (SPEC 2): foot point and s 1e-6 m, t_c 1e-6 rad, d_t 1e-6 m,
+Accuracy targets (METHODS.md 2): foot point and s 1e-6 m, t_c 1e-6 rad, d_t 1e-6 m,
 grad d_t 1e-5; project and project_one agree to 1e-12.
 """
 

@@ -1,4 +1,4 @@
-"""tube.presets (SPEC 2's exact numbers) and tube.toml_io."""
+"""tube.presets (METHODS.md 2's exact numbers) and tube.toml_io."""
 
 from __future__ import annotations
 

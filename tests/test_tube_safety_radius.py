@@ -9,7 +9,7 @@ import pytest
 
 from tube import ConstantWidth, Curve, Tube, TubeError, presets
 
-SPEC_R_S = {"paper-sine": 0.4, "gazebo-waypoints": 0.4, "tello-lab": 0.2}
+PRESET_R_S = {"paper-sine": 0.4, "gazebo-waypoints": 0.4, "tello-lab": 0.2}
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +40,7 @@ def test_circular_arc_gives_r_s() -> None:
 
 
 def _scan(t: Tube, r_s: float, s: np.ndarray, side: float) -> np.ndarray:
-    """SPEC 2's method, independently: grid scan of each section, last crossing, bisection.
+    """METHODS.md 2's method, independently: grid scan of each section, last crossing, bisection.
 
     Grid: d = d_t from 0 (wall) to 1.2 m in steps of 1 cm, through the public queries only.
     """
@@ -71,10 +71,10 @@ def _brute_force(t: Tube, r_s: float) -> float:
     return best
 
 
-@pytest.mark.parametrize("name", list(SPEC_R_S))
+@pytest.mark.parametrize("name", list(PRESET_R_S))
 def test_presets_against_a_brute_force_scan(name: str) -> None:
     t = presets.get(name)
-    r_s = SPEC_R_S[name]
+    r_s = PRESET_R_S[name]
     r_sp = t.modified_safety_radius(r_s)
     brute = _brute_force(t, r_s)
     assert r_s <= brute <= r_sp + 2e-9  # r_s' bounds every scanned section from above

@@ -4,7 +4,7 @@
 >>> t = tube.presets.get("paper-sine")
 >>> f = t.project([[3.0, 1.0]])          # Frame: s, t, n, lam, r_t, mu, m, d_t, grad_d_t, u
 
-See docs/ARCHITECTURE.md for the API and SPEC 2 for its meaning.
+See docs/ARCHITECTURE.md for the API and METHODS.md 2 for its meaning.
 """
 
 from tube import presets

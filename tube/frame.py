@@ -2,7 +2,7 @@
 
 For a point p with foot point c(s) on the generating curve:
 p = c(s) + lam n_c(s), and the cross section there spans
-lam_min(s) <= lam <= lam_max(s) along n_c (SPEC section 2).
+lam_min(s) <= lam <= lam_max(s) along n_c (METHODS.md section 2).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The preset tubes of SPEC 2, with their exact numbers.
+"""The preset tubes of METHODS.md 2, with their exact numbers.
 
 - ``paper-sine`` (section V-A): y = 2 sin(2 pi x / 30), x in [0, 30] m; symmetric
   r_t(s) = 2.5 + cos(2 pi s / L) m.

@@ -21,7 +21,7 @@ one gather of a fused Horner table per Newton step, (2, M) arrays, few numpy cal
 
 Beyond [0, L] the curve is straight (``tube.curve``) and the widths are held, so s < 0 or
 s > L is returned there with kappa = 0. sigma = sign(lam - mu) is +1 at lam = mu, where
-u = 0. d_t is r_t - |lam - mu| (= r_t - |p - m|, eq. Vti) and its gradient (SPEC 2)
+u = 0. d_t is r_t - |lam - mu| (= r_t - |p - m|, eq. Vti) and its gradient (METHODS.md 2)
 grad d_t = (r_t' + sigma mu') / (1 - kappa lam) t_c - sigma n_c, with 1 - kappa lam
 clipped below at DENOM_MIN (reached only far outside the tube, past a centre of curvature).
 """

@@ -1,6 +1,6 @@
 """The modified safety radius r_s' of eq. rvs1 (Proposition 2), computed numerically.
 
-As typeset, eq. rvs1 always equals r_s. Its intent (SPEC 2) is
+As typeset, eq. rvs1 always equals r_s. Its intent (METHODS.md 2) is
 
     r_s' = sup { d_t(p) : p in the tube, boundary_distance(p) < r_s },
 
@@ -9,13 +9,13 @@ the smallest value such that d_t(p) > r_s' implies boundary_distance(p) >= r_s (
 Method, per cross section s and side sigma = +-1: along the section, points
 q(d) = m(s) + sigma (r_t - d) n_c have d_t = d, from d = r_t (the midpoint) down to d = 0
 (the wall). The LAST crossing of boundary_distance = r_s counted from the wall is the first
-one met walking from the midpoint. SPEC 2 suggests a grid scan refined by bisection; a grid
+one met walking from the midpoint. METHODS.md 2 suggests a grid scan refined by bisection; a grid
 can step over a thin excursion, so the walk uses Lipschitz steps instead: the distance is
 1-Lipschitz in p and |q(d) - q(d')| = |d - d'|, so d <- d - (dist(q(d)) - r_s) never jumps
 over a crossing. It stops within TRACE_TOL of boundary_distance = r_s from the safe side,
 so each value is an upper bound of its section's sup (also if TRACE_ITER runs out). If the
 midpoint is already closer than r_s, the section's sup is its r_t. (The tests check the
-result against SPEC's grid scan with bisection.)
+result against the grid scan of METHODS.md 2 with bisection.)
 
 Sections are taken every min(5 cm, max(1 cm, L / 1000)) over [0, L] on both sides; the best
 REFINE_PEAKS local maxima per side are refined by zooming in on s. The maximum, rounded up

@@ -1,4 +1,4 @@
-"""``Tube``: a curve virtual tube (paper section II-B) and the queries of SPEC 2.
+"""``Tube``: a curve virtual tube (paper section II-B) and the queries of METHODS.md 2.
 
 T_V is the union of the cross sections c(s) + lam n_c(s), lam_min(s) <= lam <= lam_max(s),
 s in [0, L] (eq. infinitecrosssection); queries beyond [0, L] see the end cross sections
@@ -96,7 +96,7 @@ class Tube:
         return self.project(points).d_t
 
     def grad_d_t(self, points: ArrayLike) -> FloatArray:
-        """Gradient of d_t with respect to p (SPEC 2), (M, 2) [-]."""
+        """Gradient of d_t with respect to p (METHODS.md 2), (M, 2) [-]."""
         return self.project(points).grad_d_t
 
     # -- the boundary ---------------------------------------------------------------------

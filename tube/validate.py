@@ -5,7 +5,7 @@ A tube is rejected with a TubeError naming the place (arc length s and coordinat
 1. the generating curve self-intersects;
 2. r_t <= 0 somewhere;
 3. cross sections intersect locally: the offset on the concave side reaches the radius of
-   curvature, i.e. kappa lam >= 1 for lam = lam_min or lam_max. This refines SPEC 2's
+   curvature, i.e. kappa lam >= 1 for lam = lam_min or lam_max. This refines METHODS.md 2's
    max(|lam_min|, |lam_max|) >= 1/|kappa| to the side where sections meet (the two agree
    for a tube centred on its curve); on the convex side offsets never collide;
 4. cross sections intersect globally: a wall crosses itself, the other wall or the curve,

@@ -1,7 +1,7 @@
 """Cross-section profiles: lam_min(s) <= lam <= lam_max(s) along the left normal n_c.
 
 The paper writes lam_l <= lam <= lam_r with n_c pointing left, so its "l" wall is on the
-right (SPEC 2); here the bounds are the signed offsets ``lam_min`` and ``lam_max``. Derived:
+right (METHODS.md 2); here the bounds are the signed offsets ``lam_min`` and ``lam_max``. Derived:
 half width r_t = (lam_max - lam_min) / 2 and midpoint offset mu = (lam_min + lam_max) / 2.
 
 A profile is defined on [0, L] (derivatives at 0 and L are the one-sided ones from inside);

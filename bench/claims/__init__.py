@@ -20,7 +20,7 @@ that does not hold on the data is reported as not holding.
 
 Which rows are compared (:func:`series`)
     The ``replay`` view (every controller timed on the same recorded states,
-    SPEC 5) of the ``dense`` scenario at its *main density* (the density value
+    METHODS.md 5) of the ``dense`` scenario at its *main density* (the density value
     measured at the most robot counts; the other densities at a fixed M are the
     density variation of claim (c)). Per controller, one configuration: the
     default solver, relaxation, gains and tolerance of ``controllers.defaults``,
@@ -29,7 +29,7 @@ Which rows are compared (:func:`series`)
 
 The four methods are APF centralized (``apf``, mode centralized), APF
 distributed (``apf``, mode distributed), CBF centralized (``cbf-central``) and
-CBF distributed (``cbf-distributed``). Units follow SPEC 5: *per step* is the
+CBF distributed (``cbf-distributed``). Units follow METHODS.md 5: *per step* is the
 time one control step takes (centralized: the call for all robots;
 distributed: the slowest robot's call, each robot on its own processor), *per
 robot* is the per-step time / M (centralized) or one robot's call

@@ -187,7 +187,7 @@ def claim_central_growth(df: pd.DataFrame) -> ClaimResult:
             f"{context}"
             + (
                 f" (difference {_slope(sc_all - sa_all)}): the verdict rests on leaving out "
-                "the fixed-overhead floor, as SPEC 5 asks, since below it a method's time "
+                "the fixed-overhead floor, as METHODS.md 5 asks, since below it a method's time "
                 "hardly depends on M."
                 if sc_all - sa_all > MUCH_FASTER_SLOPE
                 else "; the CBF does not grow much faster there either."

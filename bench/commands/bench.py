@@ -1,4 +1,4 @@
-"""``tubebench bench``: the whole benchmark, what ``make bench`` runs (issue 4 item 5).
+"""``tubebench bench``: the whole benchmark, what ``make bench`` runs.
 
 The command line only: options, help text, and their checks. The job itself (the
 plans, the timing / figures / safety / report phases, ``bench.json``, the reference
@@ -17,7 +17,7 @@ from bench.job.run import DEFAULT_BUDGET_MIN
 HELP = "the whole benchmark: timing + safety sweeps, figures, REPORT.md (make bench)"
 
 DESCRIPTION = """\
-Run the benchmark of issue 4 into --out and write its report:
+Run the whole benchmark into --out and write its report:
 
   1. timing   dense family: apf at M = 5..1000; cbf-central and cbf-distributed
               up to M = 200 and beyond while a cell fits its time budget;

@@ -1,4 +1,4 @@
-"""``tubebench perf-check``: the performance-regression check of CI (SPEC section 7)."""
+"""``tubebench perf-check``: the performance-regression check of CI (METHODS.md section 7)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``tubebench timing``: the calculation-speed sweep (SPEC section 5) -> DIR/timing.csv."""
+"""``tubebench timing``: the calculation-speed sweep (METHODS.md section 5) -> DIR/timing.csv."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ DEFAULT_OUT = Path("results/latest")
 HELP = "time controller calls vs swarm size on shared recorded states (timing.csv)"
 
 DESCRIPTION = """\
-Time every controller on the same swarm states (SPEC section 5). For each
+Time every controller on the same swarm states (METHODS.md section 5). For each
 (density, M) a reference closed-loop run of apf is recorded and K states
 evenly spaced over it are kept (saved under DIR/states/ and shared by every
 controller of that M, also when a sweep resumes). Each cell (M, controller,

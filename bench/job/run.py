@@ -1,4 +1,4 @@
-"""The main job of ``tubebench bench`` (``make bench``, issue 4 item 5): :func:`run_bench`.
+"""The main job of ``tubebench bench`` (``make bench``): :func:`run_bench`.
 
 Phases, into ``out`` (``tubebench bench --out``, default ``results/latest``):
 

@@ -1,7 +1,7 @@
 """Calibration workloads: the yardstick that makes perf-check figures machine-independent.
 
 A timing figure in nanoseconds says as much about the machine as about the code.
-The perf check (SPEC section 7) divides each figure by the time of a *fixed*
+The perf check (METHODS.md section 7) divides each figure by the time of a *fixed*
 workload measured in the same process, right next to it, so the result is a
 dimensionless ratio that a uniformly faster or slower machine (or a machine
 that is busier for a while) leaves unchanged.
@@ -148,7 +148,7 @@ def measure(repeats: int = 15) -> Calibration:
 
     Each run is short (~0.25 ms each workload, like a controller call), so the median
     over runs ignores the runs that the scheduler interrupted, as the median over
-    calls does for the metric. BLAS is pinned to one thread (SPEC section 5) and the
+    calls does for the metric. BLAS is pinned to one thread (METHODS.md section 5) and the
     garbage collector is off while timing.
     """
     global _numpy_workload

@@ -1,4 +1,4 @@
-"""The CI performance-regression check (SPEC section 7): ``tubebench perf-check``.
+"""The CI performance-regression check (METHODS.md section 7): ``tubebench perf-check``.
 
 A short fixed benchmark, normalized by a calibration workload and compared with
 a committed baseline (``results/baseline/perf.json``). This module holds the plan,

@@ -1,4 +1,4 @@
-"""The pure comparison of the perf check (SPEC section 7): verdicts, tolerances, baseline file.
+"""The pure comparison of the perf check (METHODS.md 7): verdicts, tolerances, baseline file.
 
 :func:`compare` takes two measurements in the baseline format (:func:`validate`)
 and gives one :class:`Row` per metric; :func:`format_report` prints the table.

@@ -1,4 +1,4 @@
-"""``REPORT.md`` of a results folder (SPEC section 6, issue 4 items 3-4).
+"""``REPORT.md`` of a results folder (METHODS.md section 6).
 
 :func:`write_report` reads ``timing.csv``, ``safety.csv`` and ``environment.json``
 from a run folder (each optional: a missing one gives a short "not run" note),

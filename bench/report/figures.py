@@ -1,9 +1,9 @@
-"""Figures of the calculation-speed report (SPEC sections 5-6, the paper's Fig. TimeCompare).
+"""Figures of the calculation-speed report (METHODS.md sections 5-6, the paper's Fig. TimeCompare).
 
 - :func:`timing_figure` (``figures/timing.png``): median time vs M, log-log, the
   four methods (APF centralized, APF distributed, CBF centralized, CBF
-  distributed) with p5-p95 bands, in two panels: per step and per robot (SPEC
-  5); replay view, default solver configuration (``bench.claims.series``).
+  distributed) with p5-p95 bands, in two panels: per step and per robot
+  (METHODS.md 5); replay view, default solver configuration (``bench.claims.series``).
   Cells that stopped at their time budget are drawn hollow.
 - :func:`breakdown_figure` (``figures/timing_breakdown.png``): where one call's
   time goes (geometry, build, solve, overhead), per method, at M = 100 and at the

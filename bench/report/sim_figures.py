@@ -1,4 +1,4 @@
-"""Figures of one closed-loop run (SPEC section 6).
+"""Figures of one closed-loop run (METHODS.md section 6).
 
 - :func:`distances_figure`: minimum distance between robots and minimum distance
   to the tube boundary over time, with the 2 r_s and r_s limits (the paper's Fig.

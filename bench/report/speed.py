@@ -71,7 +71,7 @@ def speed_section(timing: pd.DataFrame | None, figures: Sequence[str]) -> str:
     out.append(
         f"Scenario `{scen}` at density {fmt(dens)}; every controller is timed on the same "
         f"{', '.join(map(str, states)) or '?'} recorded states of an APF reference run "
-        "(replay view, SPEC 5), warm-up calls excluded, BLAS threads pinned to 1. "
+        "(replay view, METHODS.md 5), warm-up calls excluded, BLAS threads pinned to 1. "
         "**Per step**: centralized, the call for all robots; distributed, the slowest robot's "
         "call (each robot on its own processor). **Per robot**: centralized, per-step time / M; "
         "distributed, one robot's call. Cells: median (p95) in microseconds; † = the pass "

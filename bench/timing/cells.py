@@ -1,4 +1,4 @@
-"""Timing cells: one swarm x controller of the calculation-speed sweep (SPEC section 5).
+"""Timing cells: one swarm x controller of the calculation-speed sweep (METHODS.md section 5).
 
 A :class:`TimingCell` names a swarm (scenario, robots, density), a controller
 (with its solver / warm start / relaxation / gains) and the protocol settings;

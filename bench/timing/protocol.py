@@ -1,4 +1,4 @@
-"""The timing protocol of SPEC section 5 (the calculation-speed figure, paper section V-C).
+"""The timing protocol of METHODS.md section 5 (the calculation-speed figure, paper section V-C).
 
 Same states for everyone. A timing cell first records a reference closed-loop
 run of the ``apf`` controller on the scenario and keeps K states (default 40)
@@ -27,7 +27,7 @@ the first step of a real run does. In the replay the states are about
 (run steps / K) steps apart, so a warm start helps less than in a real run; the
 closed-loop view shows the warm-start benefit of consecutive steps.
 
-Units (SPEC 5), see :func:`summarize`:
+Units (METHODS.md 5), see :func:`summarize`:
 
 - ``step``: centralized, one call for all robots; distributed, the maximum over
   the robots of their calls at a state (the time a step takes when each robot
