@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from controllers import defaults, solvers
 from controllers.base import CENTRALIZED, CallInfo, Controller, ControllerError
 from controllers.neighbours import Neighbours
-from controllers.qp_rows import RELAX_MODES, CentralBuilder, RowParams, row_violation
+from controllers.qp_rows import CentralBuilder, RowParams, row_violation
 
 FloatArray = NDArray[np.float64]
 
@@ -64,9 +64,10 @@ class CBFBase(Controller):
             raise ControllerError(
                 f"{self.name}: speed_sides must be an integer >= 3, got {sides!r}"
             )
-        if o["relax"] not in RELAX_MODES:
+        if o["relax"] not in defaults.RELAX_MODES:
             raise ControllerError(
-                f"{self.name}: relax must be one of {', '.join(RELAX_MODES)}, got {o['relax']!r}"
+                f"{self.name}: relax must be one of {', '.join(defaults.RELAX_MODES)}, "
+                f"got {o['relax']!r}"
             )
         if o["cbf_sense"] is not None:
             o["cbf_sense"] = _positive(self.name, "cbf_sense", o["cbf_sense"])

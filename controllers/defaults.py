@@ -5,6 +5,8 @@ Scenario definitions may override any of these; code paths never hard-code them.
 
 from __future__ import annotations
 
+RELAX_MODES = ("none", "quadratic", "l1")  # CBF slack forms, METHODS.md 4.3
+
 # APF, eq. modifiedcontroller with eqs. Vmij and Vti (paper section V-A values).
 APF = {
     "k2": 1.0,  # gain of the robot-avoidance barrier V_m,ij [m^3/s]

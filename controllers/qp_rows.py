@@ -35,8 +35,6 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-RELAX_MODES = ("none", "quadratic", "l1")
-
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 

@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from bench import defaults
 from bench.errors import UsageError
 from bench.job.run import DEFAULT_BUDGET_MIN
 
@@ -52,7 +53,7 @@ examples:
   tubebench report results/latest          (rewrite the report only)
 """
 
-DEFAULT_OUT = Path("results/latest")
+DEFAULT_OUT = defaults.OUT
 DEFAULT_REFERENCE = Path("results/reference")
 
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from bench import defaults
 from bench.commands.timing import _floats, _names, add_common_sweep_options
 from bench.errors import UsageError
 
 DEFAULT_SCENARIOS = "paper-sine,gazebo-waypoints,tello-lab"
-DEFAULT_CONTROLLERS = "apf,cbf-central,cbf-distributed"
+DEFAULT_CONTROLLERS = ",".join(defaults.CONTROLLERS)
 
 HELP = "closed-loop safety margins over seeded starts (safety.csv)"
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.errors import UsageError
+from controllers.defaults import RELAX_MODES
 
 HELP = "run one controller on one scenario and write its metrics and figures"
 
@@ -122,7 +123,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="any controller parameter, e.g. k2=2 or warm=false; repeatable",
     )
     g.add_argument("--solver", help="QP solver of the CBF controllers (osqp, daqp, clarabel, ...)")
-    g.add_argument("--relax", choices=["none", "quadratic", "l1"], help="CBF relaxation")
+    g.add_argument("--relax", choices=RELAX_MODES, help="CBF relaxation")
     g.add_argument("--gamma-m", type=float, help="class-K gain of the pair barriers [1/s]")
     g.add_argument("--gamma-t", type=float, help="class-K gain of the tube barrier [1/s]")
     g.add_argument(

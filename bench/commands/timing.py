@@ -7,11 +7,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from bench import defaults
 from bench.errors import UsageError
 
 DEFAULT_ROBOTS = "5,10,20,50,100,200,500,1000"
-DEFAULT_CONTROLLERS = "apf,cbf-central,cbf-distributed"
-DEFAULT_OUT = Path("results/latest")
+DEFAULT_CONTROLLERS = ",".join(defaults.CONTROLLERS)
+DEFAULT_OUT = defaults.OUT
 
 HELP = "time controller calls vs swarm size on shared recorded states (timing.csv)"
 
@@ -153,16 +154,17 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--steps",
         type=int,
-        default=40,
+        default=defaults.STATES,
         metavar="K",
-        help="recorded states per swarm, evenly spaced over the reference run (default 40)",
+        help="recorded states per swarm, evenly spaced over the reference run "
+        f"(default {defaults.STATES})",
     )
     p.add_argument(
         "--warmup",
         type=int,
-        default=2,
+        default=defaults.WARMUP,
         metavar="N",
-        help="untimed warm-up states before each timed pass (default 2)",
+        help=f"untimed warm-up states before each timed pass (default {defaults.WARMUP})",
     )
     p.add_argument(
         "--budget-s",

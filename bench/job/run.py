@@ -68,12 +68,15 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from bench import defaults
+from controllers.defaults import RELAX_MODES
+
 DEFAULT_BUDGET_MIN = 10.0
 REPORT_RESERVE_S = 15.0  # kept back from the deadline for the report
-QP_CONTROLLERS = ("cbf-central", "cbf-distributed")
-CONTROLLERS = ("apf", *QP_CONTROLLERS)
-RELAXATIONS = ("none", "quadratic", "l1")
-SIM_SCENARIO = "paper-sine"
+QP_CONTROLLERS = defaults.QP_CONTROLLERS
+CONTROLLERS = defaults.CONTROLLERS
+RELAXATIONS = RELAX_MODES
+SIM_SCENARIO = defaults.SIM_SCENARIO
 REFERENCE_FILES = (
     "REPORT.md",
     "timing.csv",

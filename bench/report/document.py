@@ -31,7 +31,7 @@ from typing import Any
 
 import pandas as pd
 
-from bench import claims, io, schema
+from bench import claims, defaults, io, schema
 from bench.errors import UsageError
 from bench.report.claims import claims_section
 from bench.report.markdown import DASH, fmt, md_table, not_run
@@ -40,7 +40,7 @@ from bench.report.speed import solver_section, speed_section
 from bench.schema import NA
 
 SIM_FOLDER = "sim"  # figures/sim/<controller>/{distances,snapshots}.png
-SIM_SCENARIO = "paper-sine"
+SIM_SCENARIO = defaults.SIM_SCENARIO
 
 
 # -- inputs --------------------------------------------------------------------------

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 import controllers
+from bench import defaults
 from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
 from bench.schema import NA, TIMING, UNITS
 from bench.timing.protocol import (
@@ -339,7 +340,7 @@ def timing_cells(
     controller name. Controllers are inspected on the smallest swarm, so a
     controller registered later runs without changes here.
     """
-    names = controllers_ or ["apf", "cbf-central", "cbf-distributed"]
+    names = controllers_ or list(defaults.CONTROLLERS)
     sizes: list[int | None] = list(robots) if robots else [None]
     dens: list[float | None] = list(densities) if densities else [None]
     params = params or {}

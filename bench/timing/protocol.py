@@ -59,7 +59,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import controllers
-from bench import io
+from bench import defaults, io
 from bench.schema import UNITS
 
 if TYPE_CHECKING:
@@ -67,9 +67,9 @@ if TYPE_CHECKING:
 
 CENTRALIZED = controllers.CENTRALIZED
 DISTRIBUTED = controllers.DISTRIBUTED
-REFERENCE_CONTROLLER = "apf"  # the reference run whose states everyone is timed on
-DEFAULT_STATES = 40
-DEFAULT_WARMUP = 2
+REFERENCE_CONTROLLER = defaults.REFERENCE_CONTROLLER
+DEFAULT_STATES = defaults.STATES
+DEFAULT_WARMUP = defaults.WARMUP
 
 
 # -- states ----------------------------------------------------------------------
