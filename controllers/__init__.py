@@ -9,6 +9,10 @@ Built-in controllers are listed in ``_BUILTIN`` as "module:Class" and imported
 on first use. External packages add theirs through the ``tubebench.controllers``
 entry-point group (``name = "package.module:Class"``); tests and scripts may
 call :func:`register` directly.
+
+The classes (``Controller``, ``ControllerError``, ``Neighbours``, ...) load on first
+access, so that ``import controllers.defaults`` stays light (``tubebench --help``
+reads it without importing numpy or scipy).
 """
 
 from __future__ import annotations
@@ -17,10 +21,9 @@ import importlib
 from importlib.metadata import entry_points
 from typing import TYPE_CHECKING, Any
 
-from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
-from controllers.neighbours import Neighbours, find_neighbours
-
 if TYPE_CHECKING:
+    from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
+    from controllers.neighbours import Neighbours, find_neighbours
     from tube import Tube
 
 __all__ = [
@@ -46,6 +49,21 @@ _BUILTIN: dict[str, str] = {
     "cbf-distributed": "controllers.cbf_distributed:CBFDistributed",
 }
 _registered: dict[str, type[Controller] | str] = {}
+
+# name -> module of the classes loaded on first access (module __getattr__, PEP 562)
+_LAZY = {
+    **dict.fromkeys(
+        ("CENTRALIZED", "DISTRIBUTED", "CallInfo", "Controller", "ControllerError"),
+        "controllers.base",
+    ),
+    **dict.fromkeys(("Neighbours", "find_neighbours"), "controllers.neighbours"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'controllers' has no attribute {name!r}")
 
 
 def _entry_points() -> dict[str, str]:
@@ -73,6 +91,8 @@ def unregister(name: str) -> None:
 
 def get_class(name: str) -> type[Controller]:
     """The class registered under ``name``; an unknown name lists the known ones."""
+    from controllers.base import Controller, ControllerError
+
     table = _table()
     if name not in table:
         raise ControllerError(f"unknown controller {name!r}; available: {', '.join(sorted(table))}")
