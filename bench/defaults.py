@@ -13,7 +13,15 @@ CONTROLLERS = ("apf", "cbf-central", "cbf-distributed")
 QP_CONTROLLERS = ("cbf-central", "cbf-distributed")
 
 SIM_SCENARIO = "paper-sine"  # the scenario of the report's simulation figures
+SCALING_SCENARIO = "dense"  # the scaling family (any M and density): what timing sweeps run
+SAFETY_SCENARIOS = ("paper-sine", "gazebo-waypoints", "tello-lab")  # the paper's three
+SAFETY_SEEDS = 10  # seeds 0..N-1 of each safety cell
+TIMING_ROBOTS = (5, 10, 20, 50, 100, 200, 500, 1000)  # swarm sizes of a timing sweep
+
 OUT = Path("results/latest")  # where commands write when --out is not given
+SIM_OUT = Path("results/sim")  # tubebench simulate: SIM_OUT/<scenario>-<controller>
+REFERENCE = Path("results/reference")  # the committed copy of a bench run's report
+PERF_BASELINE = Path("results/baseline/perf.json")  # the committed perf-check baseline
 
 # Timing protocol (docs/METHODS.md section 5).
 REFERENCE_CONTROLLER = "apf"  # the reference run whose states everyone is timed on

@@ -56,6 +56,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
+from bench import defaults
 from bench.errors import UsageError
 from bench.perf import calibration
 from bench.perf.compare import (
@@ -75,7 +76,7 @@ if TYPE_CHECKING:
     from bench.scenarios import Scenario
     from controllers import Controller
 
-DEFAULT_BASELINE = Path("results/baseline/perf.json")
+DEFAULT_BASELINE = defaults.PERF_BASELINE
 
 
 # -- the plan -------------------------------------------------------------------
