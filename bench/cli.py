@@ -8,6 +8,8 @@ import os
 import sys
 from collections.abc import Sequence
 
+from bench.commands.common_args import HelpFormatter
+
 # Subcommands in the order ``--help`` lists them; each is bench/commands/<module>.py.
 COMMANDS = ["list", "simulate", "timing", "safety", "report", "bench", "perf_check"]
 
@@ -33,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="tubebench",
         description=DESCRIPTION,
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True

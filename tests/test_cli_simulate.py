@@ -14,6 +14,7 @@ import pytest
 
 from bench import cli, io, metrics
 from bench.commands import simulate
+from bench.commands.parsers import controller_params, param
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -29,14 +30,15 @@ def tubebench(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
 
 
 def test_param_values_are_parsed():
-    assert simulate.parse_params(["k2=2", "gamma_m=0.5", "warm=false", "solver=osqp"]) == {
+    items = ["k2=2", "gamma_m=0.5", "warm=false", "solver=osqp"]
+    assert controller_params([param(i) for i in items], ["apf"])["apf"] == {
         "k2": 2,
         "gamma_m": 0.5,
         "warm": False,
         "solver": "osqp",
     }
-    with pytest.raises(ValueError, match="KEY=VALUE"):
-        simulate.parse_params(["k2"])
+    with pytest.raises(argparse.ArgumentTypeError, match="KEY=VALUE"):
+        param("k2")
 
 
 def test_named_options_are_passed_only_when_given():

@@ -8,42 +8,81 @@ copy, the budget plan) is :func:`bench.job.run.run_bench`.
 from __future__ import annotations
 
 import argparse
+import textwrap
 from pathlib import Path
 from typing import Any
 
 from bench import defaults
-from bench.errors import UsageError
-from bench.job.run import DEFAULT_BUDGET_MIN
+from bench.commands import common_args as ca
+from bench.commands.parsers import non_negative_float
+from bench.job.run import DEFAULT, DEFAULT_BUDGET_MIN, QUICK
+from controllers.defaults import RELAX_MODES
 
 HELP = "the whole benchmark: timing + safety sweeps, figures, REPORT.md (make bench)"
 
-DESCRIPTION = """\
-Run the whole benchmark into --out and write its report:
 
-  1. timing   dense family: apf at M = 5..1000; cbf-central and cbf-distributed
-              up to M = 200 and beyond while a cell fits its time budget;
-              density 0.5 and 2 at M = 100 (apf, cbf-distributed); every
-              installed solver at M = 20 and 100, warm and cold. Serial: one
-              cell at a time, so timings are not distorted.
-  2. figures  one paper-sine run per controller: distances over time and
-              swarm snapshots (figures/sim/<controller>/).
-  3. safety   paper-sine, gazebo-waypoints, tello-lab x apf, cbf-central,
-              cbf-distributed (default relaxation, 10 seeds; the other
-              relaxations none/quadratic/l1 of the CBFs, 3 seeds). Parallel
-              over --jobs processes (safety is not timing), in batches of two
-              seeds; batches that would overrun --budget-min are left out
-              (seeds 0-1 always run; running again adds the rest).
-  4. report   REPORT.md with the speed and safety tables, the solver
-              comparison, the paper's claims checked on the data, the
-              environment; then a copy of REPORT.md, the CSV files and the
-              timing figures into results/reference/ (not with --no-reference
-              or --quick).
+def _and(items: Any) -> str:
+    words = [f"{x:g}" if isinstance(x, float) else str(x) for x in items]
+    return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} and {words[-1]}"
 
-Finished cells are saved as they complete; running the command again resumes.
-The whole default run keeps within 10 minutes on 2 cores (--budget-min);
---quick takes well under a minute (tiny swarms, 2 seeds, 1 s horizons: a
-smoke test, not a benchmark).
-"""
+
+def _phase(label: str, text: str) -> str:
+    return textwrap.fill(
+        text, width=78, initial_indent=f"  {label:<12}", subsequent_indent=" " * 14
+    )
+
+
+def _description() -> str:
+    """What the bench runs, from its plan (``bench.job.run.DEFAULT``) and the defaults."""
+    qp = _and(defaults.QP_CONTROLLERS)
+    phases = [
+        _phase(
+            "1. timing",
+            f"{defaults.SCALING_SCENARIO} family: {defaults.REFERENCE_CONTROLLER} at M = "
+            f"{DEFAULT.robots[0]}..{DEFAULT.robots[-1]}; {qp} up to M = "
+            f"{DEFAULT.qp_min_robots} and beyond while a cell fits its time budget; density "
+            f"{_and(DEFAULT.densities)} at M = {DEFAULT.density_robots}; every installed "
+            f"solver at M = {_and(DEFAULT.solver_robots)}, warm and cold. Serial: one cell "
+            "at a time, so timings are not distorted.",
+        ),
+        _phase(
+            "2. figures",
+            f"one {defaults.SIM_SCENARIO} run per controller: distances over time and swarm "
+            "snapshots (figures/sim/<controller>/).",
+        ),
+        _phase(
+            "3. safety",
+            f"{_and(DEFAULT.scenarios)} x {_and(defaults.CONTROLLERS)} (default relaxation, "
+            f"{DEFAULT.seeds} seeds; the relaxations {'/'.join(RELAX_MODES)} of {qp}, "
+            f"{DEFAULT.variant_seeds} seeds). Parallel over --jobs processes (safety is "
+            "not timing), in batches of two seeds; batches that would overrun --budget-min "
+            "are left out (seeds 0-1 always run; running again adds the rest).",
+        ),
+        _phase(
+            "4. report",
+            "REPORT.md with the speed and safety tables, the solver comparison, the "
+            "paper's claims checked on the data, the environment; then a copy of "
+            "REPORT.md, the CSV files and the timing figures into --reference (not with "
+            "--no-reference or --quick).",
+        ),
+    ]
+    return (
+        "Run the whole benchmark into --out and write its report:\n\n"
+        + "\n".join(phases)
+        + "\n\n"
+        + textwrap.fill(
+            "Finished cells are saved as they complete; running the command again "
+            f"resumes. The whole default run keeps within {DEFAULT_BUDGET_MIN:g} minutes "
+            f"on 2 cores (--budget-min); --quick takes well under a minute (M = "
+            f"{_and(QUICK.robots)}; {QUICK.seeds} seeds; {QUICK.t_max:g} s horizons: a "
+            "smoke test, not a benchmark).",
+            width=78,
+        )
+        + "\n"
+    )
+
+
+DESCRIPTION = _description()
 
 EPILOG = """\
 examples:
@@ -53,9 +92,6 @@ examples:
   tubebench report results/latest          (rewrite the report only)
 """
 
-DEFAULT_OUT = defaults.OUT
-DEFAULT_REFERENCE = Path("results/reference")
-
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     p = sub.add_parser(
@@ -63,49 +99,41 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help=HELP,
         description=DESCRIPTION,
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=ca.HelpFormatter,
     )
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=DEFAULT_OUT,
-        metavar="DIR",
-        help=f"results folder (default {DEFAULT_OUT})",
-    )
+    ca.add_out(p, defaults.OUT)
     p.add_argument(
         "--quick",
         action="store_true",
-        help="a tiny version (M = 5, 10, 20; 2 seeds; 1 s horizons) to check the pipeline",
+        help="a tiny version to check the pipeline (see above)",
     )
-    p.add_argument(
-        "--jobs",
-        type=int,
-        default=0,
-        metavar="N",
-        help="processes for the safety runs and figures, 0 = all cores (default); the timing "
-        "sweep always runs one cell at a time",
+    ca.add_jobs(
+        p,
+        0,
+        "processes for the safety runs and figures; the timing sweep always runs one cell "
+        "at a time",
     )
     p.add_argument(
         "--no-reference",
         action="store_true",
-        help=f"do not copy the report, tables and timing figure into {DEFAULT_REFERENCE}/",
+        help="do not copy the report, tables and timing figures into --reference",
     )
     p.add_argument(
         "--reference",
         type=Path,
-        default=DEFAULT_REFERENCE,
+        default=defaults.REFERENCE,
         metavar="DIR",
-        help=f"where the reference copy goes (default {DEFAULT_REFERENCE})",
+        help=f"where the reference copy goes (default {defaults.REFERENCE})",
     )
     p.add_argument(
         "--budget-min",
-        type=float,
+        type=non_negative_float,
         default=None,
         metavar="MIN",
         help=f"wall-time target of the whole run [min] (default {DEFAULT_BUDGET_MIN:g}; "
         "--quick: none): safety seeds beyond the first two are run while they fit",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    ca.add_progress(p, True)
     p.set_defaults(func=run)
     return p
 
@@ -113,13 +141,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from bench.job.run import run_bench
 
-    if args.jobs < 0:
-        raise UsageError(f"--jobs must be 0 (all cores) or more, got {args.jobs}")
     return run_bench(
         args.out,
         quick=args.quick,
         jobs=args.jobs,
         reference=None if args.no_reference else args.reference,
         budget_min=args.budget_min,
-        progress=not args.no_progress,
+        progress=args.progress,
     )

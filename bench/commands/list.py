@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from bench.commands import common_args as ca
+
 HELP = "list the scenarios (with swarm size) and the controllers (with call modes)"
 
 DESCRIPTION = """\
@@ -21,7 +23,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "list",
         help=HELP,
         description=DESCRIPTION,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=ca.HelpFormatter,
     )
     p.set_defaults(func=run)
     return p
@@ -36,13 +38,13 @@ def _table(rows: list[tuple[str, str, str]], header: tuple[str, str, str]) -> st
 
 def run(args: argparse.Namespace) -> int:
     import controllers
-    from bench import scenarios
+    from bench import defaults, scenarios
 
     rows = []
     for name in scenarios.names():
         sc = scenarios.get(name)
         size, text = str(sc.robots), sc.description
-        if name == "dense":
+        if name == defaults.SCALING_SCENARIO:
             size, text = "any", f"scaling family (--robots M, --density X); default {text}"
         rows.append((name, size, text))
     print(_table(rows, ("scenario", "M", "description")))

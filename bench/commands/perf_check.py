@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
-DEFAULT_BASELINE = "results/baseline/perf.json"  # = bench.perf.check.DEFAULT_BASELINE
-DEFAULT_FACTOR = 1.5  # = bench.perf.compare.DEFAULT_FACTOR
+from bench.commands import common_args as ca
+from bench.commands.parsers import integer, name, positive_float
+from bench.defaults import PERF_BASELINE
+from bench.perf.compare import DEFAULT_FACTOR
 
 HELP = "compare a short fixed benchmark with the committed baseline (CI)"
 
@@ -36,10 +39,11 @@ examples:
 
 
 def _override(text: str) -> tuple[str, str]:
-    name, sep, target = text.partition("=")
-    if not sep or not name or not target:
+    """``NAME=REGISTERED_NAME`` -> the pair of names."""
+    used, sep, target = text.partition("=")
+    if not sep:
         raise argparse.ArgumentTypeError(f"expected NAME=REGISTERED_NAME, got {text!r}")
-    return name.strip(), target.strip()
+    return name(used), name(target)
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -48,18 +52,19 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help=HELP,
         description=DESCRIPTION,
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=ca.HelpFormatter,
     )
     p.add_argument(
         "--baseline",
+        type=Path,
         metavar="FILE",
-        default=DEFAULT_BASELINE,
-        help=f"baseline to compare with (default {DEFAULT_BASELINE})",
+        default=PERF_BASELINE,
+        help=f"baseline to compare with (default {PERF_BASELINE})",
     )
     p.add_argument(
         "--factor",
         metavar="X",
-        type=float,
+        type=positive_float,
         default=DEFAULT_FACTOR,
         help="fail when a timing metric is more than X times the baseline's "
         f"(default {DEFAULT_FACTOR})",
@@ -72,18 +77,20 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument(
         "--repeats",
         metavar="N",
-        type=int,
+        type=integer,
         default=None,
         help="interleaved repeats of every timing metric (default 25, --quick 11)",
     )
     p.add_argument(
         "--write-baseline",
+        type=Path,
         metavar="FILE",
         default=None,
         help="measure and write a new baseline to FILE instead of comparing",
     )
     p.add_argument(
         "--save",
+        type=Path,
         metavar="FILE",
         default=None,
         help="also write this run's measurement (baseline format) to FILE",

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from bench.commands import common_args as ca
+
 HELP = "write DIR/REPORT.md and DIR/figures/timing*.png from the results in DIR"
 
 DESCRIPTION = """\
@@ -36,7 +38,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help=HELP,
         description=DESCRIPTION,
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=ca.HelpFormatter,
     )
     p.add_argument("dir", type=Path, metavar="DIR", help="results folder (e.g. results/latest)")
     p.set_defaults(func=run)

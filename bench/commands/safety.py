@@ -6,11 +6,10 @@ import argparse
 from typing import Any
 
 from bench import defaults
-from bench.commands.timing import _floats, _names, add_common_sweep_options
-from bench.errors import UsageError
+from bench.commands import common_args as ca
+from bench.commands.parsers import controller_params, names, positive_int
 
-DEFAULT_SCENARIOS = "paper-sine,gazebo-waypoints,tello-lab"
-DEFAULT_CONTROLLERS = ",".join(defaults.CONTROLLERS)
+SCENARIOS = ",".join(defaults.SAFETY_SCENARIOS)
 
 HELP = "closed-loop safety margins over seeded starts (safety.csv)"
 
@@ -39,6 +38,7 @@ examples:
   tubebench safety --scenarios paper-sine --controllers cbf-central,cbf-distributed \\
       --relax none,quadratic,l1 --seeds 20
   tubebench safety --controllers cbf-central --gamma-m 1,5,20 --jobs 2
+  tubebench safety --controllers apf,cbf-central --param apf.k2=2 --param cbf-central.warm=off
   tubebench safety --dask local --jobs 2
 """
 
@@ -49,72 +49,43 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help=HELP,
         description=DESCRIPTION,
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=ca.HelpFormatter,
     )
     p.add_argument(
         "--scenarios",
-        type=_names,
-        default=_names(DEFAULT_SCENARIOS),
-        metavar="NAME,...",
-        help=f"scenarios (default {DEFAULT_SCENARIOS})",
+        type=names,
+        action="extend",
+        metavar="NAME[,NAME...]",
+        help=f"presets or scenario TOML files (default {SCENARIOS}); comma-listed or repeatable",
     )
+    ca.add_controllers(p, "controllers")
     p.add_argument(
-        "--controllers",
-        type=_names,
-        default=_names(DEFAULT_CONTROLLERS),
-        metavar="NAME,...",
-        help=f"controllers (default {DEFAULT_CONTROLLERS})",
+        "--seeds",
+        type=positive_int,
+        default=defaults.SAFETY_SEEDS,
+        metavar="N",
+        help=f"seeds 0..N-1 per cell (default {defaults.SAFETY_SEEDS})",
     )
-    p.add_argument(
-        "--seeds", type=int, default=10, metavar="N", help="seeds 0..N-1 per cell (default 10)"
-    )
-    p.add_argument(
-        "--relax",
-        type=_names,
-        metavar="MODE,...",
-        help="CBF relaxations to compare: none, quadratic, l1 (default: each controller's own)",
-    )
-    p.add_argument(
-        "--solver",
-        action="append",
-        default=[],
-        metavar="NAME[,NAME]",
-        help="QP solver(s) for the controllers that have one; repeatable or comma-listed",
-    )
-    p.add_argument("--gamma-m", type=_floats, metavar="G,...", help="pair-barrier gains [1/s]")
-    p.add_argument("--gamma-t", type=_floats, metavar="G,...", help="tube-barrier gains [1/s]")
-    p.add_argument("--t-max", type=float, metavar="S", help="horizon [s] (default the scenario's)")
-    add_common_sweep_options(p, default_jobs="all cores")
+    ca.add_t_max(p, "the scenario's")
+    ca.add_controller_options(p, sweep=True, options=("solver", "relax", "gamma_m", "gamma_t"))
+    ca.add_sweep_options(p, jobs=0)
     p.set_defaults(func=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import environment, io, safety, schema, sweep
-    from bench.commands.timing import finish, parse_controller_params
-    from bench.timing.cells import split_list
+    from bench import safety, schema
 
-    if args.seeds < 1:
-        raise UsageError(f"--seeds must be at least 1, got {args.seeds}")
+    controllers = args.controllers or list(defaults.CONTROLLERS)
     cells = safety.safety_cells(
-        scenarios_=args.scenarios,
-        controllers_=args.controllers,
+        scenarios_=args.scenarios or list(defaults.SAFETY_SCENARIOS),
+        controllers_=controllers,
         seeds=args.seeds,
-        solvers=split_list(args.solver) or None,
+        solvers=args.solver,
         relax=args.relax,
         gamma_m=args.gamma_m,
         gamma_t=args.gamma_t,
         t_max=args.t_max,
-        params=parse_controller_params(args.param, args.controllers),
+        params=controller_params(args.param, controllers, ca.named_given(args)),
     )
-    io.write_json(args.out / "environment.json", environment.fingerprint())
-    result = sweep.run_sweep(
-        cells,
-        schema.SAFETY,
-        args.out / "safety.csv",
-        jobs=0 if args.jobs is None else args.jobs,
-        dask=args.dask,
-        progress=not args.no_progress,
-        desc="safety",
-    )
-    return finish(result)
+    return ca.run_sweep(args, cells, schema.SAFETY, "safety")

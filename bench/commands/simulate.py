@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
-from bench.errors import UsageError
-from controllers.defaults import RELAX_MODES
+from bench import defaults
+from bench.commands import common_args as ca
+from bench.commands import parsers
+from bench.commands.parsers import count, name, positive_float
 
 HELP = "run one controller on one scenario and write its metrics and figures"
 
@@ -35,39 +36,6 @@ examples:
   tubebench simulate --scenario paper-sine --controller apf --param k2=2 --param k3=0.5
 """
 
-# Named controller options -> controller parameter; passed only when given.
-NAMED_PARAMS = {
-    "solver": "solver",
-    "relax": "relax",
-    "gamma_m": "gamma_m",
-    "gamma_t": "gamma_t",
-    "cbf_sense": "cbf_sense",
-}
-
-
-def parse_value(text: str) -> Any:
-    """A --param value: an int, a float, true/false, or else the string itself."""
-    lowered = text.strip().lower()
-    if lowered in ("true", "false"):
-        return lowered == "true"
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
-
-
-def parse_params(items: list[str]) -> dict[str, Any]:
-    """``["k2=1.5", "solver=osqp"]`` -> ``{"k2": 1.5, "solver": "osqp"}``."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise UsageError(f"--param expects KEY=VALUE, got {item!r}")
-        out[key.strip()] = parse_value(value)
-    return out
-
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     p = sub.add_parser(
@@ -75,75 +43,48 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help=HELP,
         description=DESCRIPTION,
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=ca.HelpFormatter,
     )
+    ca.add_scenario_options(p, sweep=False, default=None, robots="the scenario's")
     p.add_argument(
-        "--scenario",
+        "--controller",
+        type=name,
         required=True,
-        metavar="NAME|FILE.toml",
-        help="a preset (see `tubebench list`) or a scenario TOML file",
+        metavar="NAME",
+        help="controller name (see `tubebench list`)",
     )
     p.add_argument(
-        "--controller", required=True, metavar="NAME", help="controller name (see `tubebench list`)"
+        "--dt",
+        type=positive_float,
+        metavar="S",
+        help="integration step [s] (default the scenario's)",
     )
-    p.add_argument("--robots", type=int, metavar="M", help="swarm size of the dense scenario")
-    p.add_argument(
-        "--density",
-        type=float,
-        metavar="X",
-        help="robots per square metre relative to paper-sine (dense only)",
-    )
-    p.add_argument("--dt", type=float, metavar="S", help="integration step [s] (default 0.01)")
-    p.add_argument("--t-max", type=float, metavar="S", help="horizon [s] (default 120)")
+    ca.add_t_max(p, "the scenario's")
     p.add_argument(
         "--seed",
-        type=int,
+        type=count,
         metavar="N",
-        help="jitter the start positions by up to 5 cm with this seed",
+        help="seeded start: 0 the preset's own (default), N > 0 every start jittered by up "
+        "to 5 cm, as in `tubebench safety`",
     )
-    p.add_argument(
-        "--out",
-        type=Path,
-        metavar="DIR",
-        help="output folder (default results/sim/<scenario>-<controller>)",
-    )
+    ca.add_out(p, None, f"{defaults.SIM_OUT}/<scenario>-<controller>")
     p.add_argument(
         "--save-trajectory",
         action="store_true",
         help="also write trajectory.npz (times_s, positions, arrival_s, v_max)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the two PNG figures")
-    p.add_argument("--progress", action="store_true", help="show a progress bar")
-    g = p.add_argument_group("controller parameters (passed only when given)")
-    g.add_argument(
-        "--param",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="any controller parameter, e.g. k2=2 or warm=false; repeatable",
-    )
-    g.add_argument("--solver", help="QP solver of the CBF controllers (osqp, daqp, clarabel, ...)")
-    g.add_argument("--relax", choices=RELAX_MODES, help="CBF relaxation")
-    g.add_argument("--gamma-m", type=float, help="class-K gain of the pair barriers [1/s]")
-    g.add_argument("--gamma-t", type=float, help="class-K gain of the tube barrier [1/s]")
-    g.add_argument(
-        "--cbf-sense",
-        type=float,
-        metavar="R",
-        help="neighbour radius of the CBF rows [m] (default r_a + r_s)",
-    )
+    ca.add_progress(p, False)
+    ca.add_controller_options(p, sweep=False)
     p.set_defaults(func=run)
     return p
 
 
 def controller_params(args: argparse.Namespace) -> dict[str, Any]:
-    """--param entries, then the named options that were given (named ones win)."""
-    params = parse_params(args.param)
-    for attr, key in NAMED_PARAMS.items():
-        value = getattr(args, attr, None)
-        if value is not None:
-            params[key] = value
-    return params
+    """The --param settings and the named controller options given, for ``args.controller``."""
+    named = ca.named_given(args)
+    params = parsers.controller_params(args.param, [args.controller], named)[args.controller]
+    return {**params, **{key: getattr(args, key) for key in named}}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -154,10 +95,10 @@ def run(args: argparse.Namespace) -> int:
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
     }
     sc = scenarios.get(args.scenario, **options)
-    if args.seed is not None:
+    if args.seed:
         sc = sc.perturbed(args.seed)
     ctrl = sc.controller(args.controller, **controller_params(args))
-    out = args.out or Path("results") / "sim" / f"{sc.name}-{args.controller}"
+    out = args.out or defaults.SIM_OUT / f"{sc.name}-{args.controller}"
     figures = not args.no_figures
     try:
         res = runner.run(
