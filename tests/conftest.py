@@ -1,14 +1,22 @@
-"""Shared fixtures: a straight-channel test double of ``tube.Tube`` and a tiny scenario."""
+"""Shared fixtures: a straight-channel test double of ``tube.Tube``, a tiny scenario,
+reference curves (sine and gazebo spline arc lengths by quadrature) and synthetic result
+tables from closed-form time models (no timing is measured)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+import warnings
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import pytest
+from scipy.integrate import IntegrationWarning, quad
+from scipy.interpolate import CubicSpline
 
 from bench.scenarios import Scenario
+from bench.schema import NA, SAFETY, TIMING, normalize
 from tube import Frame
 from tube.frame import FramePoint
 
@@ -88,6 +96,12 @@ def straight_tube() -> StraightTube:
 
 
 @pytest.fixture
+def make_straight_tube() -> Callable[..., StraightTube]:
+    """Factory: ``StraightTube(length, half_width)`` of another size [m]."""
+    return StraightTube
+
+
+@pytest.fixture
 def tiny() -> Callable[..., Scenario]:
     """Factory: a scenario in a 6 m x 3 m straight channel; positions default to 3 robots."""
 
@@ -98,3 +112,207 @@ def tiny() -> Callable[..., Scenario]:
         return Scenario("tiny", StraightTube(), np.asarray(positions, dtype=float), **kw)  # type: ignore[arg-type]
 
     return make
+
+
+# -- reference curves (tests/test_tube_curve.py, tests/test_tube_geometry.py) -------------
+GAZEBO = [(17.0, 0.0), (20.0, 0.0), (32.0, -8.0), (41.0, 0.0), (31.0, 7.0)]  # METHODS.md 2
+
+
+def _sine_arc_length(a: float, period: float, x: float) -> float:
+    w = 2 * math.pi / period
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IntegrationWarning)
+        return quad(lambda u: math.hypot(1.0, a * w * math.cos(w * u)), 0.0, x, epsabs=1e-13)[0]
+
+
+def _spline_arc_length(spline: CubicSpline, knots: np.ndarray, v: float) -> float:
+    ends = np.append(knots[knots < v], v)
+    speed = lambda w: float(np.hypot(*spline(w, 1)))  # noqa: E731
+    return sum(quad(speed, a, b, epsabs=1e-13)[0] for a, b in zip(ends, ends[1:], strict=False))
+
+
+@pytest.fixture
+def sine_arc_length() -> Callable[[float, float, float], float]:
+    """(a, period, x) -> arc length of y = a sin(2 pi x / period) from 0 to x, by quad [m]."""
+    return _sine_arc_length
+
+
+@pytest.fixture
+def gazebo_waypoints() -> np.ndarray:
+    """The gazebo-waypoints preset's waypoints, written out independently [m]."""
+    return np.array(GAZEBO)
+
+
+@pytest.fixture
+def gazebo_spline(gazebo_waypoints: np.ndarray) -> tuple[CubicSpline, np.ndarray]:
+    """scipy's natural cubic spline through the gazebo waypoints, chord-length parameter."""
+    pts = gazebo_waypoints
+    u = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))))
+    return CubicSpline(u, pts, bc_type="natural"), u
+
+
+@pytest.fixture
+def spline_arc_length() -> Callable[[CubicSpline, np.ndarray, float], float]:
+    """(spline, knots, v) -> arc length from 0 to parameter v, by quad piece by piece
+    (never across a knot) [m]."""
+    return _spline_arc_length
+
+
+# -- synthetic result tables (tests/test_claims.py, tests/test_report.py) -----------------
+Model = Callable[[float, float], float]  # (M, density) -> median per robot call or per step [us]
+
+# Defaults: APF cheap and nearly constant, CBF central growing like M^1.5, both distributed flat.
+MODELS: dict[str, Model] = {
+    "apf-central": lambda m, d: 80.0 + 0.5 * m,  # per step
+    "apf-distributed": lambda m, d: 30.0 * d,  # per robot call
+    "cbf-central": lambda m, d: 400.0 + 2.0 * m**1.5,  # per step
+    "cbf-distributed": lambda m, d: 150.0 * d,  # per robot call
+}
+SPLIT = {  # geometry, build, solve, overhead fractions of the median
+    "apf": (0.3, 0.5, math.nan, 0.2),
+    "cbf": (0.1, 0.3, 0.5, 0.1),
+}
+SOLVER = {"apf": NA, "cbf-central": "osqp", "cbf-distributed": "daqp"}
+RELAX = {"apf": NA, "cbf-central": "none", "cbf-distributed": "quadratic"}
+
+
+def _row(
+    method: str, unit: str, view: str, m: int, d: float, t: float, **over: object
+) -> dict[str, object]:
+    controller = "apf" if method.startswith("apf") else method
+    mode = "centralized" if method.endswith("central") else "distributed"
+    geo, build, solve, over_ = SPLIT["apf" if controller == "apf" else "cbf"]
+    row: dict[str, object] = {
+        "scenario": "dense",
+        "density": d,
+        "controller": controller,
+        "mode": mode,
+        "unit": unit,
+        "view": view,
+        "solver": SOLVER[controller],
+        "warm": NA if controller == "apf" else "warm",
+        "relax": RELAX[controller],
+        "gamma_m": math.nan if controller == "apf" else 5.0,
+        "gamma_t": math.nan if controller == "apf" else 5.0,
+        "tol": math.nan if controller == "apf" else 1e-6,
+        "robots": m,
+        "states": 40,
+        "calls": 40 if unit == "step" else 40 * m,
+        "median_us": t,
+        "mean_us": 1.1 * t,
+        "p5_us": 0.9 * t,
+        "p95_us": 1.3 * t,
+        "max_us": 2.0 * t,
+        "geometry_median_us": geo * t,
+        "build_median_us": build * t,
+        "solve_median_us": solve * t,
+        "overhead_median_us": over_ * t,
+        "sense_median_us": 0.01 * m,
+        "iterations_median": math.nan if controller == "apf" else 12.0,
+        "setups": 0 if controller == "apf" else 1,
+        "infeasible": 0,
+        "budget_hit": False,
+        "commit": "abc1234",
+        "host": "testhost",
+        "timestamp": "2025-01-01T00:00:00",
+    }
+    row.update(over)
+    return row
+
+
+def _synthetic_timing(
+    robots: Sequence[int] = (5, 10, 20, 50, 100, 200, 500),
+    models: dict[str, Model] | None = None,
+    methods: Sequence[str] = tuple(MODELS),
+    density: float = 1.0,
+    density_variation: Sequence[float] = (0.5, 2.0),
+    density_m: int = 100,
+    qp_max_robots: int | None = 200,
+    extra_solvers: dict[str, Sequence[str]] | None = None,
+    infeasible: int = 0,
+) -> pd.DataFrame:
+    """A TIMING table from closed-form models (see ``MODELS``), schema-normalized.
+
+    Per method and M: units step and robot, views replay and closed_loop (1.05x).
+    QP controllers stop at ``qp_max_robots``; the density variation adds rows at
+    ``density_m``; ``extra_solvers`` adds solver-comparison cells at M = 20 and 100.
+    """
+    models = {**MODELS, **(models or {})}
+    rows: list[dict[str, object]] = []
+
+    def add(method: str, m: int, d: float, scale: float = 1.0, **over: object) -> None:
+        t = models[method](float(m), d) * scale
+        central = method.endswith("central")
+        per_step = t if central else 1.2 * t
+        per_robot = t / m if central else t
+        for view, f in (("replay", 1.0), ("closed_loop", 1.05)):
+            inf = infeasible if method.startswith("cbf") else 0
+            rows.append(_row(method, "step", view, m, d, per_step * f, infeasible=inf, **over))
+            rows.append(_row(method, "robot", view, m, d, per_robot * f, infeasible=inf, **over))
+
+    for method in methods:
+        for m in robots:
+            if method.startswith("cbf") and qp_max_robots is not None and m > qp_max_robots:
+                continue
+            add(method, m, density)
+        if method.endswith("distributed"):
+            for d in density_variation:
+                add(method, density_m, d)
+    for ctrl, solvers in (extra_solvers or {}).items():
+        for solver in solvers:
+            for m in (20, 100):
+                add(ctrl, m, density, scale=1.7, solver=solver)
+                add(ctrl, m, density, scale=2.0, solver=solver, warm="cold")
+    return normalize(pd.DataFrame(rows), TIMING)
+
+
+def _synthetic_safety(infeasible_runs: int = 0, seeds: int = 3) -> pd.DataFrame:
+    """A SAFETY table: three controllers on paper-sine; the first runs of cbf-central infeasible."""
+    rows = []
+    rng = np.random.default_rng(0)
+    for ctrl, relax in (("apf", NA), ("cbf-central", "none"), ("cbf-distributed", "quadratic")):
+        for seed in range(seeds):
+            inf = 1 if (ctrl == "cbf-central" and seed < infeasible_runs) else 0
+            rows.append(
+                {
+                    "scenario": "paper-sine",
+                    "controller": ctrl,
+                    "solver": SOLVER[ctrl],
+                    "relax": relax,
+                    "gamma_m": math.nan if ctrl == "apf" else 5.0,
+                    "gamma_t": math.nan if ctrl == "apf" else 5.0,
+                    "seed": seed,
+                    "arrived": 20,
+                    "total": 20,
+                    "last_arrival_s": 20.0 + seed,
+                    "min_pair_margin_m": 0.05 + 0.01 * seed,
+                    "min_boundary_margin_m": 0.1 + 0.02 * rng.random(),
+                    "violation_steps": 0,
+                    "max_penetration_m": 0.0,
+                    "infeasible": inf,
+                    "recoveries": inf,
+                    "brakes": 0,
+                    "max_slack": 0.02 if relax == "quadratic" else 0.0,
+                    "chatter_mps": 0.01,
+                    "throughput_robots_per_s": 1.0,
+                    "stalled": False,
+                    "timeout": False,
+                    "mean_speed_mps": 1.5,
+                    "commit": "abc1234",
+                    "host": "testhost",
+                    "timestamp": "2025-01-01T00:00:00",
+                }
+            )
+    return normalize(pd.DataFrame(rows), SAFETY)
+
+
+@pytest.fixture(scope="session")
+def synthetic_timing() -> Callable[..., pd.DataFrame]:
+    """Factory: a TIMING table from closed-form models (``_synthetic_timing``)."""
+    return _synthetic_timing
+
+
+@pytest.fixture(scope="session")
+def synthetic_safety() -> Callable[..., pd.DataFrame]:
+    """Factory: a SAFETY table (``_synthetic_safety``)."""
+    return _synthetic_safety

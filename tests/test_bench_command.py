@@ -3,7 +3,6 @@ end to end."""
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
 import sys
@@ -41,8 +40,6 @@ def test_qp_scaling_rule() -> None:
 
 
 def test_safety_plan_has_defaults_and_variants() -> None:
-    if importlib.util.find_spec("tube.presets") is None:
-        pytest.skip("needs tube.presets (built by the tube engineer)")
     cells = main_job.safety_plan_cells(main_job.QUICK)
     keys = [c.key() for c in cells]
     plan = main_job.QUICK
@@ -74,9 +71,6 @@ def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_bench_quick_end_to_end(tmp_path: Path) -> None:
-    missing = [m for m in ("tube.presets", "bench.runner") if importlib.util.find_spec(m) is None]
-    if missing:
-        pytest.skip(f"needs {', '.join(missing)} (other engineers' modules, not yet built)")
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.run(

@@ -5,13 +5,14 @@ the real presets at the end."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pytest
-from conftest import StraightTube
 
 import controllers
+from bench import runner, scenarios
 from controllers import CallInfo, ControllerError, solvers
 from controllers.neighbours import find_neighbours
 from controllers.qp_rows import row_violation
@@ -23,12 +24,15 @@ RELAX = ["none", "quadratic", "l1"]
 R_S, R_A = 0.4, 0.8
 
 
-# The channel 0 <= x <= 8, |y| <= 2 [m]: swarm() keeps every robot inside with d_t > r_s.
-TUBE = StraightTube(length=8.0, half_width=2.0)
+Make = Callable[..., controllers.Controller]  # the make fixture: (name, **params) -> controller
 
 
-def make(name: str, **kw: Any) -> controllers.Controller:
-    return controllers.create(name, tube=TUBE, r_s=R_S, r_a=R_A, **kw)
+@pytest.fixture
+def make(make_straight_tube: Callable[..., Any]) -> Make:
+    """Controllers by name in the channel 0 <= x <= 8, |y| <= 2 [m] (conftest.StraightTube):
+    swarm() keeps every robot inside with d_t > r_s."""
+    tube = make_straight_tube(length=8.0, half_width=2.0)
+    return lambda name, **kw: controllers.create(name, tube=tube, r_s=R_S, r_a=R_A, **kw)
 
 
 def swarm(seed: int, m: int = 10) -> tuple[np.ndarray, np.ndarray]:
@@ -57,13 +61,13 @@ def check_solution(ctrl: Any, qp: Any, x: Any, v: np.ndarray, v_max: Any, name: 
 
 
 # -- construction ----------------------------------------------------------------------
-def test_registered_with_modes() -> None:
+def test_registered_with_modes(make: Make) -> None:
     assert {"cbf-central", "cbf-distributed"} <= set(controllers.available())
     assert make("cbf-central").modes == (controllers.CENTRALIZED,)
     assert make("cbf-distributed").modes == (controllers.DISTRIBUTED,)
 
 
-def test_describe() -> None:
+def test_describe(make: Make) -> None:
     d = make("cbf-central").describe()
     assert d == {
         "controller": "cbf-central",
@@ -98,13 +102,13 @@ def test_describe() -> None:
         ({"solver": "nope"}, "unknown solver 'nope'"),
     ],
 )
-def test_bad_parameters(kw: dict[str, Any], match: str) -> None:
+def test_bad_parameters(make: Make, kw: dict[str, Any], match: str) -> None:
     for name in ("cbf-central", "cbf-distributed"):
         with pytest.raises(ControllerError, match=match):
             make(name, **kw)
 
 
-def test_cbf_sense_widens_neighbour_sets() -> None:
+def test_cbf_sense_widens_neighbour_sets(make: Make) -> None:
     assert make("cbf-central").sense_radius == pytest.approx(1.2)
     assert make("cbf-central", cbf_sense=2.0).sense_radius == 2.0
 
@@ -113,7 +117,7 @@ def test_cbf_sense_widens_neighbour_sets() -> None:
 @pytest.mark.solver
 @pytest.mark.parametrize("relax", RELAX)
 @pytest.mark.parametrize("name", SOLVERS)
-def test_central_matches_reference(name: str, relax: str) -> None:
+def test_central_matches_reference(make: Make, name: str, relax: str) -> None:
     ctrl = make("cbf-central", solver=name, relax=relax)
     for seed in range(2):
         p, vm = swarm(seed)
@@ -126,7 +130,7 @@ def test_central_matches_reference(name: str, relax: str) -> None:
 @pytest.mark.solver
 @pytest.mark.parametrize("relax", RELAX)
 @pytest.mark.parametrize("name", SOLVERS)
-def test_distributed_matches_reference(name: str, relax: str) -> None:
+def test_distributed_matches_reference(make: Make, name: str, relax: str) -> None:
     ctrl = make("cbf-distributed", solver=name, relax=relax)
     p, vm = swarm(3)
     nb = find_neighbours(p, ctrl.sense_radius)
@@ -136,7 +140,7 @@ def test_distributed_matches_reference(name: str, relax: str) -> None:
         check_solution(ctrl, ctrl.qp, ctrl.x, v, vm[i], name)
 
 
-def test_distributed_all_robots_call_is_each_robots_call() -> None:
+def test_distributed_all_robots_call_is_each_robots_call(make: Make) -> None:
     ctrl = make("cbf-distributed")
     p, vm = swarm(4, m=14)
     nb = find_neighbours(p, ctrl.sense_radius)
@@ -146,14 +150,14 @@ def test_distributed_all_robots_call_is_each_robots_call() -> None:
         np.testing.assert_array_equal(v[i], ctrl.velocity_one(p[i], vm[i], p[nb.of(i)]))
 
 
-def test_free_flight_reaches_full_speed() -> None:
+def test_free_flight_reaches_full_speed(make: Make) -> None:
     """The rotated polygon has a vertex on v_hat: a lone robot flies at v_m t_c."""
     for name in ("cbf-central", "cbf-distributed"):
         v = make(name).velocities(np.array([[1.0, 0.0]]), np.array([2.5]))
         np.testing.assert_allclose(v, [[2.5, 0.0]], atol=1e-6)
 
 
-def test_hard_qps_feasible_when_every_h_nonnegative() -> None:
+def test_hard_qps_feasible_when_every_h_nonnegative(make: Make) -> None:
     """With every h >= 0, v = 0 is feasible: no hard solve fails, for any solver."""
     for name in SOLVERS:
         central = make("cbf-central", solver=name, relax="none")
@@ -165,7 +169,7 @@ def test_hard_qps_feasible_when_every_h_nonnegative() -> None:
             assert central.last.infeasible == 0 and dist.last.infeasible == 0, name
 
 
-def test_half_split_soundness_on_solved_velocities() -> None:
+def test_half_split_soundness_on_solved_velocities(make: Make) -> None:
     """Hard distributed velocities satisfy every centralized pair row."""
     ctrl = make("cbf-distributed", relax="none")
     for seed in range(5):
@@ -184,7 +188,7 @@ OVERLAP = np.array([[1.0, 0.0], [1.05, 0.02], [3.0, 1.0]])  # robots 0 and 1 aft
 OVERLAP_VM = np.array([1.0, 1.0, 1.0])
 
 
-def test_infeasible_state_recovered_by_l1() -> None:
+def test_infeasible_state_recovered_by_l1(make: Make) -> None:
     central = make("cbf-central", relax="none")
     v = central.velocities(OVERLAP, OVERLAP_VM)
     info = central.last
@@ -211,7 +215,9 @@ def _nan(qp: Any, **_: Any) -> SolveResult:
 
 @pytest.mark.parametrize("name", ["cbf-central", "cbf-distributed"])
 @pytest.mark.parametrize("failure", [_raise, _nan])
-def test_failing_solver_recovered(name: str, failure: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_failing_solver_recovered(
+    make: Make, name: str, failure: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
     ctrl: Any = make(name)
     p, vm = swarm(1, m=6)
     monkeypatch.setattr(ctrl.backend, "solve", failure)
@@ -222,7 +228,9 @@ def test_failing_solver_recovered(name: str, failure: Any, monkeypatch: pytest.M
 
 
 @pytest.mark.parametrize("name", ["cbf-central", "cbf-distributed"])
-def test_brake_when_recovery_fails_too(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_brake_when_recovery_fails_too(
+    make: Make, name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     ctrl: Any = make(name)
     p, vm = swarm(2, m=5)
     monkeypatch.setattr(ctrl.backend, "solve", _raise)
@@ -237,7 +245,7 @@ def test_brake_when_recovery_fails_too(name: str, monkeypatch: pytest.MonkeyPatc
     assert ctrl.last.infeasible == 0
 
 
-def test_call_info_split_filled() -> None:
+def test_call_info_split_filled(make: Make) -> None:
     for name in ("cbf-central", "cbf-distributed"):
         ctrl = make(name)
         p, vm = swarm(5)
@@ -260,7 +268,7 @@ def roll_out(ctrl: controllers.Controller, steps: int = 80, dt: float = 0.02) ->
 
 
 @pytest.mark.parametrize("relax", ["none", "quadratic"])
-def test_warm_equals_cold(relax: str) -> None:
+def test_warm_equals_cold(make: Make, relax: str) -> None:
     warm = roll_out(make("cbf-central", relax=relax, warm=True))
     cold = roll_out(make("cbf-central", relax=relax, warm=False))
     for (vw, _, iw), (vc, sc, ic) in zip(warm, cold, strict=True):
@@ -270,14 +278,10 @@ def test_warm_equals_cold(relax: str) -> None:
     assert reused > len(warm) // 2  # the workspace was updated, not set up, on most steps
 
 
-# -- the real presets (closed loop), once tube/presets.py exists --------------------------
+# -- the real presets (closed loop) -------------------------------------------------------
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["cbf-central", "cbf-distributed"])
 def test_tello_lab_closed_loop(name: str) -> None:
-    scenarios = pytest.importorskip("bench.scenarios")
-    pytest.importorskip("tube.presets")
-    from bench import runner
-
     sc = scenarios.get("tello-lab")
     res = runner.run(sc, sc.controller(name))
     m = res.metrics

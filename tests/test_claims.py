@@ -1,172 +1,27 @@
 """The paper's calculation-speed claims (bench.claims) on synthetic timing tables.
 
-The tables are generated from closed-form time models, so every slope and factor
-is known; no timing is measured here.
+The tables are generated from closed-form time models (the ``synthetic_timing`` and
+``synthetic_safety`` fixtures of tests/conftest.py), so every slope and factor is known;
+no timing is measured here.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from bench import claims
-from bench.schema import NA, SAFETY, TIMING, normalize
+from bench.schema import TIMING
 
-Model = Callable[[float, float], float]  # (M, density) -> median per robot call or per step [us]
-
-# Defaults: APF cheap and nearly constant, CBF central growing like M^1.5, both distributed flat.
-MODELS: dict[str, Model] = {
-    "apf-central": lambda m, d: 80.0 + 0.5 * m,  # per step
-    "apf-distributed": lambda m, d: 30.0 * d,  # per robot call
-    "cbf-central": lambda m, d: 400.0 + 2.0 * m**1.5,  # per step
-    "cbf-distributed": lambda m, d: 150.0 * d,  # per robot call
-}
-SPLIT = {  # geometry, build, solve, overhead fractions of the median
-    "apf": (0.3, 0.5, math.nan, 0.2),
-    "cbf": (0.1, 0.3, 0.5, 0.1),
-}
-SOLVER = {"apf": NA, "cbf-central": "osqp", "cbf-distributed": "daqp"}
-RELAX = {"apf": NA, "cbf-central": "none", "cbf-distributed": "quadratic"}
-
-
-def _row(
-    method: str, unit: str, view: str, m: int, d: float, t: float, **over: object
-) -> dict[str, object]:
-    controller = "apf" if method.startswith("apf") else method
-    mode = "centralized" if method.endswith("central") else "distributed"
-    geo, build, solve, over_ = SPLIT["apf" if controller == "apf" else "cbf"]
-    row: dict[str, object] = {
-        "scenario": "dense",
-        "density": d,
-        "controller": controller,
-        "mode": mode,
-        "unit": unit,
-        "view": view,
-        "solver": SOLVER[controller],
-        "warm": NA if controller == "apf" else "warm",
-        "relax": RELAX[controller],
-        "gamma_m": math.nan if controller == "apf" else 5.0,
-        "gamma_t": math.nan if controller == "apf" else 5.0,
-        "tol": math.nan if controller == "apf" else 1e-6,
-        "robots": m,
-        "states": 40,
-        "calls": 40 if unit == "step" else 40 * m,
-        "median_us": t,
-        "mean_us": 1.1 * t,
-        "p5_us": 0.9 * t,
-        "p95_us": 1.3 * t,
-        "max_us": 2.0 * t,
-        "geometry_median_us": geo * t,
-        "build_median_us": build * t,
-        "solve_median_us": solve * t,
-        "overhead_median_us": over_ * t,
-        "sense_median_us": 0.01 * m,
-        "iterations_median": math.nan if controller == "apf" else 12.0,
-        "setups": 0 if controller == "apf" else 1,
-        "infeasible": 0,
-        "budget_hit": False,
-        "commit": "abc1234",
-        "host": "testhost",
-        "timestamp": "2025-01-01T00:00:00",
-    }
-    row.update(over)
-    return row
-
-
-def synthetic_timing(
-    robots: Sequence[int] = (5, 10, 20, 50, 100, 200, 500),
-    models: dict[str, Model] | None = None,
-    methods: Sequence[str] = tuple(MODELS),
-    density: float = 1.0,
-    density_variation: Sequence[float] = (0.5, 2.0),
-    density_m: int = 100,
-    qp_max_robots: int | None = 200,
-    extra_solvers: dict[str, Sequence[str]] | None = None,
-    infeasible: int = 0,
-) -> pd.DataFrame:
-    """A TIMING table from closed-form models (see ``MODELS``), schema-normalized.
-
-    Per method and M: units step and robot, views replay and closed_loop (1.05x).
-    QP controllers stop at ``qp_max_robots``; the density variation adds rows at
-    ``density_m``; ``extra_solvers`` adds solver-comparison cells at M = 20 and 100.
-    """
-    models = {**MODELS, **(models or {})}
-    rows: list[dict[str, object]] = []
-
-    def add(method: str, m: int, d: float, scale: float = 1.0, **over: object) -> None:
-        t = models[method](float(m), d) * scale
-        central = method.endswith("central")
-        per_step = t if central else 1.2 * t
-        per_robot = t / m if central else t
-        for view, f in (("replay", 1.0), ("closed_loop", 1.05)):
-            inf = infeasible if method.startswith("cbf") else 0
-            rows.append(_row(method, "step", view, m, d, per_step * f, infeasible=inf, **over))
-            rows.append(_row(method, "robot", view, m, d, per_robot * f, infeasible=inf, **over))
-
-    for method in methods:
-        for m in robots:
-            if method.startswith("cbf") and qp_max_robots is not None and m > qp_max_robots:
-                continue
-            add(method, m, density)
-        if method.endswith("distributed"):
-            for d in density_variation:
-                add(method, density_m, d)
-    for ctrl, solvers in (extra_solvers or {}).items():
-        for solver in solvers:
-            for m in (20, 100):
-                add(ctrl, m, density, scale=1.7, solver=solver)
-                add(ctrl, m, density, scale=2.0, solver=solver, warm="cold")
-    return normalize(pd.DataFrame(rows), TIMING)
-
-
-def synthetic_safety(infeasible_runs: int = 0, seeds: int = 3) -> pd.DataFrame:
-    """A SAFETY table: three controllers on paper-sine; the first runs of cbf-central infeasible."""
-    rows = []
-    rng = np.random.default_rng(0)
-    for ctrl, relax in (("apf", NA), ("cbf-central", "none"), ("cbf-distributed", "quadratic")):
-        for seed in range(seeds):
-            inf = 1 if (ctrl == "cbf-central" and seed < infeasible_runs) else 0
-            rows.append(
-                {
-                    "scenario": "paper-sine",
-                    "controller": ctrl,
-                    "solver": SOLVER[ctrl],
-                    "relax": relax,
-                    "gamma_m": math.nan if ctrl == "apf" else 5.0,
-                    "gamma_t": math.nan if ctrl == "apf" else 5.0,
-                    "seed": seed,
-                    "arrived": 20,
-                    "total": 20,
-                    "last_arrival_s": 20.0 + seed,
-                    "min_pair_margin_m": 0.05 + 0.01 * seed,
-                    "min_boundary_margin_m": 0.1 + 0.02 * rng.random(),
-                    "violation_steps": 0,
-                    "max_penetration_m": 0.0,
-                    "infeasible": inf,
-                    "recoveries": inf,
-                    "brakes": 0,
-                    "max_slack": 0.02 if relax == "quadratic" else 0.0,
-                    "chatter_mps": 0.01,
-                    "throughput_robots_per_s": 1.0,
-                    "stalled": False,
-                    "timeout": False,
-                    "mean_speed_mps": 1.5,
-                    "commit": "abc1234",
-                    "host": "testhost",
-                    "timestamp": "2025-01-01T00:00:00",
-                }
-            )
-    return normalize(pd.DataFrame(rows), SAFETY)
-
+Factory = Callable[..., pd.DataFrame]  # a synthetic table factory fixture (tests/conftest.py)
 
 # -- selection -----------------------------------------------------------------------
 
 
-def test_series_picks_default_configuration_and_main_density() -> None:
+def test_series_picks_default_configuration_and_main_density(synthetic_timing: Factory) -> None:
     df = synthetic_timing(extra_solvers={"cbf-central": ["clarabel"]})
     s = claims.series(df, claims.CBF_CENTRAL, "step")
     assert set(s["solver"]) == {"osqp"}
@@ -203,7 +58,7 @@ def test_fit_range_floor_rule() -> None:
 # -- claim (a) -----------------------------------------------------------------------
 
 
-def test_claim_a_holds() -> None:
+def test_claim_a_holds(synthetic_timing: Factory) -> None:
     res = claims.claim_apf_faster(synthetic_timing())
     assert res.verdict == claims.HOLDS
     t = res.table
@@ -218,7 +73,7 @@ def test_claim_a_holds() -> None:
     assert res.numbers["distributed_factor_min"] == pytest.approx(5.0)
 
 
-def test_claim_a_fails_when_cbf_faster_somewhere() -> None:
+def test_claim_a_fails_when_cbf_faster_somewhere(synthetic_timing: Factory) -> None:
     # the distributed CBF is faster than the APF at small M
     df = synthetic_timing(models={"cbf-distributed": lambda m, d: 10.0 + 0.5 * m})
     res = claims.claim_apf_faster(df)
@@ -226,7 +81,7 @@ def test_claim_a_fails_when_cbf_faster_somewhere() -> None:
     assert "distributed" in res.explanation and "M = 5" in res.explanation
 
 
-def test_claim_a_insufficient_without_a_mode() -> None:
+def test_claim_a_insufficient_without_a_mode(synthetic_timing: Factory) -> None:
     df = synthetic_timing(methods=("apf-central", "apf-distributed", "cbf-central"))
     res = claims.claim_apf_faster(df)
     assert res.verdict == claims.INSUFFICIENT
@@ -236,7 +91,7 @@ def test_claim_a_insufficient_without_a_mode() -> None:
 # -- claim (b) -----------------------------------------------------------------------
 
 
-def test_claim_b_holds() -> None:
+def test_claim_b_holds(synthetic_timing: Factory) -> None:
     res = claims.claim_central_growth(synthetic_timing())
     assert res.verdict == claims.HOLDS
     n = res.numbers
@@ -249,14 +104,14 @@ def test_claim_b_holds() -> None:
     assert n["slope_difference"] > claims.MUCH_FASTER_SLOPE
 
 
-def test_claim_b_fails_when_growth_is_similar() -> None:
+def test_claim_b_fails_when_growth_is_similar(synthetic_timing: Factory) -> None:
     df = synthetic_timing(models={"cbf-central": lambda m, d: 5.0 * (80.0 + 0.5 * m)})
     res = claims.claim_central_growth(df)
     assert res.verdict == claims.FAILS
     assert abs(res.numbers["slope_difference"]) < 1e-9
 
 
-def test_claim_b_fails_when_the_apf_is_only_hidden_by_its_floor() -> None:
+def test_claim_b_fails_when_the_apf_is_only_hidden_by_its_floor(synthetic_timing: Factory) -> None:
     # APF: a 300 us floor, then linear; CBF: a power law of the same local slope
     df = synthetic_timing(
         robots=(5, 10, 20, 50, 100, 200, 500, 1000),
@@ -274,7 +129,7 @@ def test_claim_b_fails_when_the_apf_is_only_hidden_by_its_floor() -> None:
     assert "fixed-overhead floor, as METHODS.md 5 asks" in res.explanation
 
 
-def test_claim_b_flags_a_verdict_within_noise() -> None:
+def test_claim_b_flags_a_verdict_within_noise(synthetic_timing: Factory) -> None:
     rng = np.random.default_rng(0)  # slope difference 0.34 +- 0.19 against 0.3
     noise = {m: float(np.exp(rng.normal(0.0, 0.3))) for m in (5, 10, 20, 50, 100, 200)}
     df = synthetic_timing(
@@ -288,7 +143,7 @@ def test_claim_b_flags_a_verdict_within_noise() -> None:
     assert "could flip with measurement noise" in res.explanation
 
 
-def test_claim_b_insufficient_with_two_robot_counts() -> None:
+def test_claim_b_insufficient_with_two_robot_counts(synthetic_timing: Factory) -> None:
     res = claims.claim_central_growth(synthetic_timing(robots=(5, 10)))
     assert res.verdict == claims.INSUFFICIENT
 
@@ -296,7 +151,7 @@ def test_claim_b_insufficient_with_two_robot_counts() -> None:
 # -- claim (c) -----------------------------------------------------------------------
 
 
-def test_claim_c_holds_and_reports_density() -> None:
+def test_claim_c_holds_and_reports_density(synthetic_timing: Factory) -> None:
     res = claims.claim_distributed_flat(synthetic_timing())
     assert res.verdict == claims.HOLDS
     assert res.numbers["slope_apf"] == pytest.approx(0.0, abs=1e-12)
@@ -307,7 +162,7 @@ def test_claim_c_holds_and_reports_density() -> None:
     assert "x4 from density 0.5 to 2" in res.explanation
 
 
-def test_claim_c_fails_when_per_robot_time_grows() -> None:
+def test_claim_c_fails_when_per_robot_time_grows(synthetic_timing: Factory) -> None:
     df = synthetic_timing(models={"cbf-distributed": lambda m, d: 20.0 * m**0.5})
     res = claims.claim_distributed_flat(df)
     assert res.verdict == claims.FAILS
@@ -315,7 +170,7 @@ def test_claim_c_fails_when_per_robot_time_grows() -> None:
     assert "CBF" in res.explanation
 
 
-def test_claim_c_insufficient_without_distributed_cbf() -> None:
+def test_claim_c_insufficient_without_distributed_cbf(synthetic_timing: Factory) -> None:
     df = synthetic_timing(methods=("apf-central", "apf-distributed", "cbf-central"))
     assert claims.claim_distributed_flat(df).verdict == claims.INSUFFICIENT
 
@@ -323,7 +178,9 @@ def test_claim_c_insufficient_without_distributed_cbf() -> None:
 # -- claim (d) -----------------------------------------------------------------------
 
 
-def test_claim_d_fails_without_infeasibility() -> None:
+def test_claim_d_fails_without_infeasibility(
+    synthetic_timing: Factory, synthetic_safety: Factory
+) -> None:
     res = claims.claim_infeasibility(synthetic_timing(), synthetic_safety())
     assert res.verdict == claims.FAILS
     assert res.numbers["timed_infeasible"] == 0
@@ -333,7 +190,9 @@ def test_claim_d_fails_without_infeasibility() -> None:
     assert res.numbers["timed_solves"] == expected
 
 
-def test_claim_d_holds_with_many_infeasible_solves() -> None:
+def test_claim_d_holds_with_many_infeasible_solves(
+    synthetic_timing: Factory, synthetic_safety: Factory
+) -> None:
     df = synthetic_timing(methods=("apf-central", "cbf-central"), infeasible=10)
     res = claims.claim_infeasibility(df, synthetic_safety(infeasible_runs=2))
     assert res.verdict == claims.HOLDS
@@ -343,7 +202,9 @@ def test_claim_d_holds_with_many_infeasible_solves() -> None:
     assert "2 stayed clear of both limits (solver failures" in res.explanation
 
 
-def test_claim_d_classifies_infeasible_runs() -> None:
+def test_claim_d_classifies_infeasible_runs(
+    synthetic_timing: Factory, synthetic_safety: Factory
+) -> None:
     safety = synthetic_safety(infeasible_runs=3)
     central = safety["controller"] == "cbf-central"
     safety.loc[central & (safety["seed"] == 0), "violation_steps"] = 4
@@ -355,7 +216,7 @@ def test_claim_d_classifies_infeasible_runs() -> None:
     assert row["infeasible_runs"] == "3 (1/1/1)"
 
 
-def test_claim_d_insufficient_without_cbf() -> None:
+def test_claim_d_insufficient_without_cbf(synthetic_timing: Factory) -> None:
     df = synthetic_timing(methods=("apf-central", "apf-distributed"))
     assert claims.claim_infeasibility(df, None).verdict == claims.INSUFFICIENT
     assert claims.claim_infeasibility(None, None).verdict == claims.INSUFFICIENT

@@ -1,11 +1,12 @@
 """REPORT.md and its figures (bench.report.document, bench.report.figures) from synthetic tables.
 
-No timing is measured: the tables come from closed-form models (tests/test_claims.py).
+No timing is measured: the tables come from closed-form models (fixtures in tests/conftest.py).
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -16,10 +17,7 @@ from bench.cli import main
 from bench.report import document as report
 from bench.report import figures as report_figures
 
-try:
-    from test_claims import synthetic_safety, synthetic_timing
-except ImportError:  # tests collected as a package
-    from tests.test_claims import synthetic_safety, synthetic_timing
+Factory = Callable[..., pd.DataFrame]  # a synthetic table factory fixture (tests/conftest.py)
 
 PNG = b"\x89PNG\r\n\x1a\n"
 ENV = {
@@ -38,7 +36,9 @@ ENV = {
 
 
 @pytest.fixture(scope="module")
-def full_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def full_run(
+    tmp_path_factory: pytest.TempPathFactory, synthetic_timing: Factory, synthetic_safety: Factory
+) -> Path:
     """A run folder with every input, and its report written once."""
     run = tmp_path_factory.mktemp("run")
     timing = synthetic_timing(
@@ -180,7 +180,7 @@ def test_missing_tables_give_notes(tmp_path: Path) -> None:
     assert not (tmp_path / "figures").exists()
 
 
-def test_only_safety(tmp_path: Path) -> None:
+def test_only_safety(tmp_path: Path, synthetic_safety: Factory) -> None:
     io.write_csv(tmp_path / "safety.csv", synthetic_safety(seeds=2))
     text = report.write_report(tmp_path).read_text(encoding="utf-8")
     assert "_Not run: no `timing.csv`" in text
@@ -193,7 +193,9 @@ def test_unreadable_table_is_a_warning(tmp_path: Path) -> None:
     assert "**Warning**: timing.csv could not be read" in text
 
 
-def test_report_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_report_command(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], synthetic_timing: Factory
+) -> None:
     io.write_csv(tmp_path / "timing.csv", synthetic_timing(robots=(5, 10, 20, 50)))
     assert main(["report", str(tmp_path)]) == 0
     assert (tmp_path / "REPORT.md").exists()
@@ -220,7 +222,7 @@ def test_fmt_and_md_table() -> None:
     ]
 
 
-def test_machine_line() -> None:
+def test_machine_line(synthetic_timing: Factory) -> None:
     assert (
         report_figures.machine_line(ENV) == "Intel Xeon E5-2680 v4 @ 2.40GHz, 2 cores, 2025-03-01"
     )

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import subprocess
 import sys
@@ -67,19 +66,6 @@ def test_summarize_safety_groups_over_seeds_with_nan_keys():
     assert safety.summarize_safety(SAFETY.empty()).empty
 
 
-def _real_available() -> bool:
-    try:
-        import tube
-
-        return importlib.util.find_spec("controllers.apf") is not None and hasattr(tube, "presets")
-    except ImportError:
-        return False
-
-
-real = pytest.mark.skipif(not _real_available(), reason="tube presets / apf not built yet")
-
-
-@real
 def test_seed_zero_is_the_preset_and_others_are_perturbed():
     from bench import scenarios
 
@@ -91,7 +77,6 @@ def test_seed_zero_is_the_preset_and_others_are_perturbed():
     np.testing.assert_array_equal(moved, safety.seed_scenario("tello-lab", 3).positions)
 
 
-@real
 def test_safety_cells_and_one_row():
     cells = safety.safety_cells(scenarios_=["tello-lab"], controllers_=["apf"], seeds=3)
     assert [c.seed for c in cells] == [0, 1, 2]
@@ -105,7 +90,6 @@ def test_safety_cells_and_one_row():
     assert row["min_pair_margin_m"] > -0.05 and row["min_boundary_margin_m"] > -0.05
 
 
-@real
 def test_safety_cli_tiny(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run(

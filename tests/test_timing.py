@@ -7,7 +7,6 @@ CallInfo splits, and the only clocks compared are orders of magnitude apart.
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import subprocess
 import sys
@@ -329,23 +328,6 @@ def test_states_npz_round_trip(tmp_path):
 # -- with the real scenarios and apf ----------------------------------------------------
 
 
-def _real_available() -> bool:
-    try:
-        import tube
-
-        return (
-            importlib.util.find_spec("controllers.apf") is not None
-            and hasattr(tube, "presets")
-            and hasattr(tube, "Tube")
-        )
-    except ImportError:
-        return False
-
-
-real = pytest.mark.skipif(not _real_available(), reason="tube presets / apf not built yet")
-
-
-@real
 def test_record_states_real_run_is_deterministic():
     from bench import scenarios
 
@@ -358,7 +340,6 @@ def test_record_states_real_run_is_deterministic():
     np.testing.assert_array_equal(a[0].positions, sc.positions)
 
 
-@real
 def test_run_timing_cell_apf_rows_and_shared_states(tmp_path):
     cell = timing_cells.TimingCell(
         scenario="dense",
@@ -414,7 +395,6 @@ def test_timing_cli_help_reads_like_the_readme():
     assert "parallel jobs" in proc.stdout
 
 
-@real
 def test_timing_cli_tiny_end_to_end(tmp_path):
     out = tmp_path / "run"
     args = ("timing", "--scenario", "dense", "--robots", "5,10", "--controllers", "apf",

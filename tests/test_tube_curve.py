@@ -3,42 +3,21 @@
 from __future__ import annotations
 
 import math
-import warnings
+from collections.abc import Callable
 
 import numpy as np
 import pytest
-from scipy.integrate import IntegrationWarning, quad
 from scipy.interpolate import CubicSpline
 
 from tube import ConstantWidth, CosineWidth, Curve, SampledWidth, TubeError
 
-GAZEBO = [(17.0, 0.0), (20.0, 0.0), (32.0, -8.0), (41.0, 0.0), (31.0, 7.0)]  # METHODS.md 2
-
-
-def sine_arc_length(a: float, period: float, x: float) -> float:
-    """Arc length of y = a sin(2 pi x / period) from 0 to x, by quad [m]."""
-    w = 2 * math.pi / period
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IntegrationWarning)
-        return quad(lambda u: math.hypot(1.0, a * w * math.cos(w * u)), 0.0, x, epsabs=1e-13)[0]
-
-
-def gazebo_spline() -> tuple[CubicSpline, np.ndarray]:
-    """scipy's natural cubic spline through the gazebo waypoints, chord-length parameter."""
-    pts = np.array(GAZEBO)
-    u = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))))
-    return CubicSpline(u, pts, bc_type="natural"), u
-
-
-def spline_arc_length(spline: CubicSpline, knots: np.ndarray, v: float) -> float:
-    """Arc length from 0 to parameter v, by quad piece by piece (never across a knot) [m]."""
-    ends = np.append(knots[knots < v], v)
-    speed = lambda w: float(np.hypot(*spline(w, 1)))  # noqa: E731
-    return sum(quad(speed, a, b, epsabs=1e-13)[0] for a, b in zip(ends, ends[1:], strict=False))
+Spline = tuple[CubicSpline, np.ndarray]  # the gazebo_spline fixture (tests/conftest.py)
 
 
 @pytest.mark.parametrize(("a", "period", "x_end"), [(2.0, 30.0, 30.0), (0.6, 8.0, 8.0)])
-def test_sine_matches_closed_form(a: float, period: float, x_end: float) -> None:
+def test_sine_matches_closed_form(
+    a: float, period: float, x_end: float, sine_arc_length: Callable[..., float]
+) -> None:
     curve = Curve.sine(a, period, x_end)
     w = 2 * math.pi / period
     assert curve.length == pytest.approx(sine_arc_length(a, period, x_end), abs=1e-10)
@@ -53,14 +32,18 @@ def test_sine_matches_closed_form(a: float, period: float, x_end: float) -> None
     assert np.abs(kappa - (-a * w * w * np.sin(w * x)) / speed**3).max() < 1e-6
 
 
-def test_waypoints_are_the_natural_chord_length_spline() -> None:
-    curve = Curve.from_waypoints(GAZEBO)
-    spline, u = gazebo_spline()
+def test_waypoints_are_the_natural_chord_length_spline(
+    gazebo_waypoints: np.ndarray, gazebo_spline: Spline, spline_arc_length: Callable[..., float]
+) -> None:
+    curve = Curve.from_waypoints(gazebo_waypoints)
+    spline, u = gazebo_spline
     assert curve.length == pytest.approx(spline_arc_length(spline, u, u[-1]), abs=1e-10)
     for v in np.random.default_rng(1).uniform(0, u[-1], 20):
         s = spline_arc_length(spline, u, v)
         assert np.abs(curve.point([s])[0] - spline(v)).max() < 1e-9
-    assert np.abs(curve.point(curve.breaks()) - GAZEBO).max() < 1e-9  # through the waypoints
+    assert (
+        np.abs(curve.point(curve.breaks()) - gazebo_waypoints).max() < 1e-9
+    )  # through the waypoints
 
 
 def test_samples_interpolate_or_smooth() -> None:
@@ -88,8 +71,8 @@ def test_extension_beyond_the_ends_is_straight() -> None:
         assert np.all(kappa == 0.0)
 
 
-def test_eval_one_equals_eval() -> None:
-    curve = Curve.from_waypoints(GAZEBO)
+def test_eval_one_equals_eval(gazebo_waypoints: np.ndarray) -> None:
+    curve = Curve.from_waypoints(gazebo_waypoints)
     s = np.concatenate((np.random.default_rng(3).uniform(-2, curve.length + 2, 300), curve.knots()))
     p, d, dd = curve.eval(s)
     one = np.array([curve.eval_one(float(v)) for v in s])

@@ -7,12 +7,12 @@ grad d_t 1e-5; project and project_one agree to 1e-12.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize_scalar
-from test_tube_curve import gazebo_spline, sine_arc_length, spline_arc_length
 
 from tube import (
     ConstantWidth,
@@ -26,6 +26,7 @@ from tube import (
 )
 
 SINES = {"paper-sine": (2.0, 30.0, 30.0, 2.5, 1.0), "tello-lab": (0.6, 8.0, 8.0, 1.0, 0.3)}
+Spline = tuple[CubicSpline, np.ndarray]  # the gazebo_spline fixture (tests/conftest.py)
 FIELDS = ("s", "t", "n", "lam", "kappa", "r_t", "mu", "m", "d_t", "grad_d_t", "u")
 
 
@@ -126,7 +127,9 @@ def test_circular_arc_closed_form(arc: Tube) -> None:
 
 
 # -- the presets against independent solutions -----------------------------------------------
-def _true_sine_frame(a: float, period: float, width: tuple, p: np.ndarray) -> dict:
+def _true_sine_frame(
+    a: float, period: float, width: tuple, p: np.ndarray, sine_arc_length: Callable[..., float]
+) -> dict:
     """Newton on the true sine (not the tube's spline) and quad arc length."""
     w = 2 * math.pi / period
     xs = np.linspace(0.0, period * 2, 40001)
@@ -151,14 +154,16 @@ def _true_sine_frame(a: float, period: float, width: tuple, p: np.ndarray) -> di
 
 
 @pytest.mark.parametrize("name", list(SINES))
-def test_sine_presets_match_newton_on_the_true_sine(name: str) -> None:
+def test_sine_presets_match_newton_on_the_true_sine(
+    name: str, sine_arc_length: Callable[..., float]
+) -> None:
     a, period, _, r0, r1 = SINES[name]
     t = presets.get(name)
     p = _inside(t, 60, seed=3, ends=0.2)
     p += np.random.default_rng(4).normal(0.0, 0.02, p.shape)  # some just outside
     f = t.project(p)
     for i, q in enumerate(p):
-        true = _true_sine_frame(a, period, (r0, r1), q)
+        true = _true_sine_frame(a, period, (r0, r1), q, sine_arc_length)
         foot = f.m[i] - f.mu[i] * f.n[i]
         assert abs(f.s[i] - true["s"]) < 1e-6
         assert np.hypot(*(foot - true["foot"])) < 1e-6
@@ -167,9 +172,11 @@ def test_sine_presets_match_newton_on_the_true_sine(name: str) -> None:
         assert np.abs(f.grad_d_t[i] - true["grad"]).max() < 1e-5
 
 
-def test_gazebo_matches_newton_on_the_spline() -> None:
+def test_gazebo_matches_newton_on_the_spline(
+    gazebo_spline: Spline, spline_arc_length: Callable[..., float]
+) -> None:
     t = presets.get("gazebo-waypoints")
-    spline, u = gazebo_spline()
+    spline, u = gazebo_spline
     p = _inside(t, 40, seed=5, ends=0.2)
     f = t.project(p)
     for i, q in enumerate(p):
@@ -271,9 +278,9 @@ def _true_wall_distance(wall, lo: float, hi: float, q: np.ndarray) -> float:
     return float(res.fun)
 
 
-def test_boundary_distance_gazebo_against_the_spline_walls() -> None:
+def test_boundary_distance_gazebo_against_the_spline_walls(gazebo_spline: Spline) -> None:
     t = presets.get("gazebo-waypoints")
-    spline, u = gazebo_spline()
+    spline, u = gazebo_spline
 
     def wall(side: float):
         def w(v: np.ndarray) -> np.ndarray:
