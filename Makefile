@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-# BLAS/OpenMP threads pinned to 1 (SPEC 5); bench/__init__ sets them too.
+# BLAS/OpenMP threads pinned to 1 (METHODS.md 5); bench/__init__ sets them too.
 export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
