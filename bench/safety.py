@@ -6,8 +6,8 @@ one seed: seed 0 is the unperturbed preset (the paper's start), seed n > 0 is
 ``scenario.perturbed(n)``: every start jittered uniformly in a disc of 5 cm
 (``numpy.random.default_rng(n)``), redrawn where it would break Assumption 2
 (inside with its safety disc, behind the finishing line) or 3 (pairs farther
-apart than 2 r_s). :func:`summarize_safety` gives the mean and a 95 % interval
-over seeds.
+apart than 2 r_s). :func:`summarize_safety` gives the mean, a 95 % interval and the
+worst and best seed.
 
 Margins are distance minus limit (positive = safe): min pair distance - 2 r_s and
 min boundary distance - r_s [m], over the whole run (``bench.metrics``).
@@ -23,16 +23,13 @@ import numpy as np
 import pandas as pd
 
 from bench.environment import git_commit, hostname, utc_timestamp
-from bench.schema import NA, SAFETY
-from bench.timing.cells import controller_key
+from bench.schema import NA, SAFETY, controller_key
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario
 
-SAFETY_KEY_COLUMNS = ("solver", "relax", "gamma_m", "gamma_t")  # from controller.describe()
 GROUP_COLUMNS = tuple(c for c in SAFETY.cell_key if c != "seed")
-META_COLUMNS = ("commit", "host", "timestamp")
-MEASURES = tuple(c for c in SAFETY.columns if c not in SAFETY.cell_key and c not in META_COLUMNS)
+MEASURES = SAFETY.measures
 # metrics.json entry of each safety column (runner.run); "total" is the swarm size.
 METRIC_OF = {"total": "robots"}
 CONFIDENCE = 0.95
@@ -67,7 +64,7 @@ class SafetyCell:
     _key: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
 
     def controller_params(self) -> dict[str, Any]:
-        out = {c: getattr(self, c) for c in SAFETY_KEY_COLUMNS if getattr(self, c) is not None}
+        out = {c: getattr(self, c) for c in SAFETY.config if getattr(self, c) is not None}
         return {**out, **self.params}
 
     def key(self) -> dict[str, Any]:
@@ -82,7 +79,7 @@ class SafetyCell:
             key = {
                 "scenario": self.scenario,
                 "controller": self.controller,
-                **controller_key(desc, SAFETY_KEY_COLUMNS),
+                **controller_key(desc, SAFETY),
                 "seed": int(self.seed),
             }
             self._key = {c: key[c] for c in SAFETY.cell_key}
@@ -185,17 +182,17 @@ def t_interval(values: Any, confidence: float = CONFIDENCE) -> tuple[float, floa
 
 
 def summarize_safety(df: pd.DataFrame, confidence: float = CONFIDENCE) -> pd.DataFrame:
-    """Mean and 95 % t interval over seeds per (scenario, controller, solver, relax, gammas).
+    """Statistics over seeds per (scenario, controller, solver, relax, gammas).
 
     One row per group: the group columns, ``seeds`` (runs in the group) and, for each
-    measure M of ``safety.csv`` (booleans as fractions of runs), ``M_mean``,
-    ``M_ci_low`` and ``M_ci_high`` (NaN bounds with one seed; NaN values, e.g. the
-    last arrival of a run where none arrived, are left out of that measure). Sorted
-    by the group columns.
+    measure M of ``safety.csv`` (booleans as fractions of runs): ``M_mean``,
+    ``M_ci_low`` and ``M_ci_high`` (the 95 % t interval of :func:`t_interval`, NaN
+    bounds with one seed), ``M_ci`` (its half width) and ``M_min``, ``M_max`` (the
+    worst and best seed). NaN values, e.g. the last arrival of a run where none
+    arrived, are left out of that measure. Sorted by the group columns.
     """
-    out_cols = [*GROUP_COLUMNS, "seeds"]
-    for m in MEASURES:
-        out_cols += [f"{m}_mean", f"{m}_ci_low", f"{m}_ci_high"]
+    stats = ("mean", "ci_low", "ci_high", "ci", "min", "max")
+    out_cols = [*GROUP_COLUMNS, "seeds", *(f"{m}_{s}" for m in MEASURES for s in stats)]
     if df.empty:
         return pd.DataFrame(columns=out_cols)
     records = []
@@ -203,8 +200,11 @@ def summarize_safety(df: pd.DataFrame, confidence: float = CONFIDENCE) -> pd.Dat
         rec: dict[str, Any] = dict(zip(GROUP_COLUMNS, group, strict=True))
         rec["seeds"] = int(len(part))
         for m in MEASURES:
-            mean, lo, hi, _ = t_interval(part[m].astype(float), confidence)
+            values = part[m].astype(float)
+            mean, lo, hi, _ = t_interval(values, confidence)
             rec[f"{m}_mean"], rec[f"{m}_ci_low"], rec[f"{m}_ci_high"] = mean, lo, hi
+            rec[f"{m}_ci"] = (hi - lo) / 2.0
+            rec[f"{m}_min"], rec[f"{m}_max"] = float(values.min()), float(values.max())
         records.append(rec)
     out = pd.DataFrame.from_records(records, columns=out_cols)
     for col in GROUP_COLUMNS:

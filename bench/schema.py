@@ -17,8 +17,10 @@ metres (``*_m``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -26,14 +28,29 @@ import pandas as pd
 NA = "-"  # string placeholder for a column that does not apply
 
 
+META_COLUMNS = ("commit", "host", "timestamp")  # where and when a row was measured
+
+
 @dataclass(frozen=True)
 class Table:
-    """A result table: its cell key, row key, measurements, metadata, and dtypes."""
+    """A result table: its cell key, row key, the controller's key columns, and dtypes.
+
+    cell_key: identifies one unit of work (the resume granularity); row_key: one row;
+    config: the cell-key columns a controller's ``describe()`` fills (solver, relax,
+    ...); columns: column -> dtype ("str", "float", "int", "bool"), in file order.
+    The rest are :attr:`measures`, then the :data:`META_COLUMNS`.
+    """
 
     name: str
-    cell_key: tuple[str, ...]  # identifies one unit of work (resume granularity)
-    row_key: tuple[str, ...]  # identifies one row within the table
-    columns: dict[str, str]  # column -> dtype ("str", "float", "int", "bool"), in order
+    cell_key: tuple[str, ...]
+    row_key: tuple[str, ...]
+    config: tuple[str, ...]
+    columns: dict[str, str]
+
+    @property
+    def measures(self) -> tuple[str, ...]:
+        """The measured columns: neither row key nor metadata, in file order."""
+        return tuple(c for c in self.columns if c not in self.row_key + META_COLUMNS)
 
     def empty(self) -> pd.DataFrame:
         return normalize(pd.DataFrame({c: [] for c in self.columns}), self)
@@ -47,37 +64,13 @@ def _cols(spec: str) -> dict[str, str]:
     return out
 
 
+_TIMING_CONFIG = ("solver", "warm", "relax", "gamma_m", "gamma_t", "tol")
+_TIMING_CELL = ("scenario", "density", "controller", *_TIMING_CONFIG, "robots", "states")
 TIMING = Table(
     name="timing",
-    cell_key=(
-        "scenario",
-        "density",
-        "controller",
-        "solver",
-        "warm",
-        "relax",
-        "gamma_m",
-        "gamma_t",
-        "tol",
-        "robots",
-        "states",
-    ),
-    row_key=(
-        "scenario",
-        "density",
-        "controller",
-        "solver",
-        "warm",
-        "relax",
-        "gamma_m",
-        "gamma_t",
-        "tol",
-        "robots",
-        "states",
-        "mode",
-        "unit",
-        "view",
-    ),
+    cell_key=_TIMING_CELL,
+    row_key=(*_TIMING_CELL, "mode", "unit", "view"),
+    config=_TIMING_CONFIG,
     columns=_cols(
         "scenario:str density:float controller:str mode:str unit:str view:str "
         "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float "
@@ -90,10 +83,13 @@ TIMING = Table(
     ),
 )
 
+_SAFETY_CONFIG = ("solver", "relax", "gamma_m", "gamma_t")
+_SAFETY_CELL = ("scenario", "controller", *_SAFETY_CONFIG, "seed")
 SAFETY = Table(
     name="safety",
-    cell_key=("scenario", "controller", "solver", "relax", "gamma_m", "gamma_t", "seed"),
-    row_key=("scenario", "controller", "solver", "relax", "gamma_m", "gamma_t", "seed"),
+    cell_key=_SAFETY_CELL,
+    row_key=_SAFETY_CELL,
+    config=_SAFETY_CONFIG,
     columns=_cols(
         "scenario:str controller:str solver:str relax:str gamma_m:float gamma_t:float "
         "seed:int arrived:int total:int last_arrival_s:float "
@@ -111,6 +107,23 @@ TABLES = {t.name: t for t in (TIMING, SAFETY)}
 MODES = ("centralized", "distributed")
 UNITS = ("step", "robot")
 VIEWS = ("replay", "closed_loop")
+
+
+def controller_key(describe: dict[str, Any], table: Table) -> dict[str, Any]:
+    """The ``table.config`` columns of a controller's ``describe()``, in their table form.
+
+    warm: ``"warm"`` / ``"cold"``; a parameter the controller lacks (the APF has no
+    solver): NA for a string column, NaN for a number.
+    """
+    out: dict[str, Any] = {}
+    for col in table.config:
+        value = describe.get(col)
+        if col == "warm" and isinstance(value, bool | np.bool_):
+            value = "warm" if value else "cold"
+        elif value is None:
+            value = math.nan if table.columns[col] == "float" else NA
+        out[col] = value
+    return out
 
 
 class SchemaError(ValueError):

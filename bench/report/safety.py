@@ -7,40 +7,12 @@ import math
 import numpy as np
 import pandas as pd
 
-from bench import claims, schema
+from bench import claims
 from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
+from bench.safety import summarize_safety
 from bench.schema import NA
 
 MARGIN_FLOOR_M = 1e-6  # margins below the violation tolerance (bench.metrics) print as 0
-
-SAFETY_METRICS = (
-    "arrived", "total", "last_arrival_s", "min_pair_margin_m", "min_boundary_margin_m",
-    "violation_steps", "max_penetration_m", "infeasible", "recoveries", "brakes", "max_slack",
-    "chatter_mps", "throughput_robots_per_s", "stalled", "timeout", "mean_speed_mps",
-)  # fmt: skip
-
-
-def summarize(df: pd.DataFrame) -> pd.DataFrame:
-    """``bench.safety.summarize_safety`` plus, per measure, ``_ci`` (half width) and the
-    worst and best seed (``_min``, ``_max``).
-
-    One row per (scenario, controller, solver, relax, gamma_m, gamma_t); ``seeds`` runs.
-    """
-    from bench.safety import GROUP_COLUMNS, summarize_safety
-
-    summ = summarize_safety(df)
-    groups = list(GROUP_COLUMNS)
-    ext = df.groupby(groups, dropna=False, sort=True)[list(SAFETY_METRICS)].agg(["min", "max"])
-    ext.columns = [f"{m}_{stat}" for m, stat in ext.columns]
-    ext = ext.reset_index()
-    pos = dict(zip(schema.key_strings(ext, GROUP_COLUMNS), range(len(ext)), strict=True))
-    order = [pos[k] for k in schema.key_strings(summ, GROUP_COLUMNS)]
-    ext = ext.iloc[order].reset_index(drop=True)
-    for m in SAFETY_METRICS:
-        summ[f"{m}_ci"] = (summ[f"{m}_ci_high"] - summ[f"{m}_ci_low"]) / 2.0
-        summ[f"{m}_min"] = ext[f"{m}_min"].astype(float).to_numpy()
-        summ[f"{m}_max"] = ext[f"{m}_max"].astype(float).to_numpy()
-    return summ
 
 
 def _mean_ci(
@@ -83,7 +55,7 @@ def safety_section(safety: pd.DataFrame | None) -> str:
     if safety.empty:
         out.append("_safety.csv has no rows._\n")
         return "\n".join(out)
-    summ = summarize(safety)
+    summ = summarize_safety(safety)
     seeds = sorted({int(s) for s in summ["seeds"]})
     out.append(
         f"Closed-loop runs, {'/'.join(map(str, seeds))} seeds per configuration (seed 0: "
