@@ -22,7 +22,7 @@ distance) [m].
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -153,7 +153,7 @@ def arrival_summary(arrival_s: NDArray[np.float64], duration_s: float) -> dict[s
     }
 
 
-def median_us(ns: NDArray[np.int64]) -> float:
+def median_us(ns: NDArray[Any]) -> float:
     """Median of nanosecond timings in microseconds; NaN for none."""
     return float(np.median(ns)) / 1e3 if len(ns) else float("nan")
 

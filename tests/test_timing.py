@@ -1,5 +1,5 @@
-"""The timing protocol (bench.timing.protocol) and its cells (bench.timing.cells):
-summaries, replay, recorded states, cells.
+"""The timing protocol (bench.timing: protocol, states, samples, summary) and its cells
+(bench.timing.cells): summaries, replay, recorded states, cells.
 
 No assertion here depends on how fast anything runs: fake controllers report known
 CallInfo splits, and the only clocks compared are orders of magnitude apart.
@@ -23,7 +23,10 @@ import controllers
 from bench import schema
 from bench.schema import TIMING, normalize
 from bench.timing import cells as timing_cells
-from bench.timing import protocol as timing
+from bench.timing import protocol
+from bench.timing.samples import Samples
+from bench.timing.states import State, load_states, record_states, save_states
+from bench.timing.summary import SUMMARY_KEYS, summarize_pass
 from controllers import CENTRALIZED, DISTRIBUTED, CallInfo
 
 FAKE = "fake-timing"
@@ -93,10 +96,10 @@ def fake():
     controllers.unregister(FAKE)
 
 
-def _states(n: int, m: int) -> list[timing.State]:
+def _states(n: int, m: int) -> list[State]:
     """n states of m robots, robot i at (x_k, 10 i): no neighbours; x_k = k identifies state k."""
     return [
-        timing.State(
+        State(
             positions=np.column_stack([np.full(m, float(k)), 10.0 * np.arange(m)]),
             v_max=np.ones(m),
             step=10 * k,
@@ -106,12 +109,12 @@ def _states(n: int, m: int) -> list[timing.State]:
     ]
 
 
-# -- summarize ---------------------------------------------------------------------
+# -- summarize_pass -----------------------------------------------------------------
 
 
-def _central_samples(totals_ns: list[int], robots: list[int]) -> timing.Samples:
+def _central_samples(totals_ns: list[int], robots: list[int]) -> Samples:
     n = len(totals_ns)
-    return timing.Samples(
+    return Samples(
         mode=CENTRALIZED,
         per="step",
         total_ns=totals_ns,
@@ -131,7 +134,7 @@ def _central_samples(totals_ns: list[int], robots: list[int]) -> timing.Samples:
 def test_summarize_step_unit_percentiles_and_split():
     totals = [1000 * (k + 1) for k in range(20)]  # 1 .. 20 us
     s = _central_samples(totals, [10] * 20)
-    out = timing.summarize(s, "step")
+    out = summarize_pass(s, "step")
     x = np.asarray(totals, dtype=float)
     assert out["calls"] == 20
     assert out["median_us"] == pytest.approx(np.median(x) / 1e3)
@@ -146,12 +149,12 @@ def test_summarize_step_unit_percentiles_and_split():
     assert out["sense_median_us"] == pytest.approx(0.5)
     assert out["iterations_median"] == pytest.approx(9.5)
     assert out["setups"] == 1 and out["infeasible"] == 1
-    assert set(out) == set(timing.SUMMARY_KEYS)
+    assert set(out) == set(SUMMARY_KEYS)
 
 
 def test_summarize_robot_unit_divides_centralized_calls_by_their_m():
     s = _central_samples([4000, 9000, 30000], [4, 3, 10])
-    out = timing.summarize(s, "robot")
+    out = summarize_pass(s, "robot")
     per_robot = np.array([1000.0, 3000.0, 3000.0])
     assert out["calls"] == 3
     assert out["median_us"] == pytest.approx(np.median(per_robot) / 1e3)
@@ -159,10 +162,10 @@ def test_summarize_robot_unit_divides_centralized_calls_by_their_m():
     assert out["sense_median_us"] == pytest.approx(np.median([500 / 4, 500 / 3, 500 / 10]) / 1e3)
 
 
-def _distributed_samples() -> timing.Samples:
+def _distributed_samples() -> Samples:
     # step 0: robots with 1, 5, 2 us; step 1: 7, 3 us
     totals = [1000, 5000, 2000, 7000, 3000]
-    return timing.Samples(
+    return Samples(
         mode=DISTRIBUTED,
         per="robot",
         total_ns=totals,
@@ -181,7 +184,7 @@ def _distributed_samples() -> timing.Samples:
 
 def test_summarize_distributed_step_is_max_over_robots_with_its_split():
     s = _distributed_samples()
-    step = timing.summarize(s, "step")
+    step = summarize_pass(s, "step")
     assert step["calls"] == 2
     assert step["median_us"] == pytest.approx(6.0)  # max 5 and 7 us
     assert step["max_us"] == pytest.approx(7.0)
@@ -190,7 +193,7 @@ def test_summarize_distributed_step_is_max_over_robots_with_its_split():
     assert step["overhead_median_us"] == pytest.approx((3.5 + 5.2) / 2)
     assert step["sense_median_us"] == pytest.approx(3.5)
     np.testing.assert_array_equal(s.step_total_ns, [5000, 7000])
-    robot = timing.summarize(s, "robot")
+    robot = summarize_pass(s, "robot")
     assert robot["calls"] == 5
     assert robot["median_us"] == pytest.approx(3.0)
     assert robot["sense_median_us"] == pytest.approx(np.median([1000, 2000]) / 1e3)
@@ -198,11 +201,11 @@ def test_summarize_distributed_step_is_max_over_robots_with_its_split():
 
 
 def test_summarize_empty_and_bad_unit():
-    empty = timing.Samples(mode=CENTRALIZED, per="step", view="closed_loop", budget_hit=True)
-    out = timing.summarize(empty, "robot")
+    empty = Samples(mode=CENTRALIZED, per="step", view="closed_loop", budget_hit=True)
+    out = summarize_pass(empty, "robot")
     assert out["calls"] == 0 and math.isnan(out["median_us"]) and math.isnan(out["max_us"])
     with pytest.raises(ValueError, match="unit"):
-        timing.summarize(empty, "second")
+        summarize_pass(empty, "second")
 
 
 # -- time_replay --------------------------------------------------------------------
@@ -211,7 +214,7 @@ def test_summarize_empty_and_bad_unit():
 def test_replay_centralized_reads_callinfo_and_excludes_warmup(fake):
     ctrl = fake()
     states = _states(5, 4)
-    s = timing.time_replay(ctrl, states, CENTRALIZED, warmup=2)
+    s = protocol.time_replay(ctrl, states, CENTRALIZED, warmup=2)
     assert s.per == "step" and s.mode == CENTRALIZED and s.view == "replay"
     assert s.calls == 5 and not s.budget_hit
     np.testing.assert_array_equal(s.geometry_ns, [400] * 5)
@@ -228,15 +231,15 @@ def test_replay_centralized_reads_callinfo_and_excludes_warmup(fake):
 def test_replay_distributed_per_robot_calls_and_max_per_step(fake):
     ctrl = fake(slow_robot=2, slow_s=0.003)
     states = _states(3, 4)
-    s = timing.time_replay(ctrl, states, DISTRIBUTED, warmup=1)
+    s = protocol.time_replay(ctrl, states, DISTRIBUTED, warmup=1)
     assert s.per == "robot" and s.calls == 3 * 4
     np.testing.assert_array_equal(s.step, np.repeat(np.arange(3), 4))
     np.testing.assert_array_equal(s.geometry_ns, [100] * 12)
     per_step = s.total_ns.reshape(3, 4)
     np.testing.assert_array_equal(s.step_total_ns, per_step.max(axis=1))
     assert (per_step[:, 2] >= 3_000_000).all()  # robot 2 busy-waits 3 ms
-    assert timing.summarize(s, "step")["calls"] == 3
-    assert timing.summarize(s, "robot")["calls"] == 12
+    assert summarize_pass(s, "step")["calls"] == 3
+    assert summarize_pass(s, "robot")["calls"] == 12
     assert s.setup.sum() == 1
 
 
@@ -248,13 +251,14 @@ def test_replay_times_sensing_apart(fake, monkeypatch):
         return real(positions, radius)
 
     monkeypatch.setattr(controllers, "find_neighbours", slow_find)
-    s = timing.time_replay(fake(), _states(3, 3), CENTRALIZED, warmup=0)
+    s = protocol.time_replay(fake(), _states(3, 3), CENTRALIZED, warmup=0)
     assert len(s.sense_ns) == 3 and (s.sense_ns >= 40_000_000).all()
     assert np.median(s.total_ns) < 20_000_000  # the call's clock excludes the search
 
 
 def test_replay_budget_stops_early_and_marks(fake):
-    s = timing.time_replay(fake(delay_s=0.03), _states(10, 3), CENTRALIZED, warmup=0, budget_s=0.05)
+    ctrl = fake(delay_s=0.03)
+    s = protocol.time_replay(ctrl, _states(10, 3), CENTRALIZED, warmup=0, budget_s=0.05)
     assert s.budget_hit and "budget" in s.note
     assert 1 <= s.calls < 10
     assert len(s.sense_ns) == s.calls
@@ -265,7 +269,7 @@ def test_replay_rejects_a_mode_the_controller_lacks(fake):
         modes = (CENTRALIZED,)
 
     with pytest.raises(ValueError, match="distributed"):
-        timing.time_replay(CentralOnly(None, 0.4, 0.8), _states(2, 2), DISTRIBUTED)
+        protocol.time_replay(CentralOnly(None, 0.4, 0.8), _states(2, 2), DISTRIBUTED)
 
 
 # -- record_states ------------------------------------------------------------------
@@ -298,7 +302,7 @@ def test_record_states_even_spacing_active_robots(monkeypatch):
     monkeypatch.setattr(runner, "run", lambda *a, **kw: fake_res)
     sc = SimpleNamespace(t_max=5.0, dt=0.01, v_max=np.array([1.0, 2.0, 3.0]))
     sc.controller = lambda name, **kw: name
-    states = timing.record_states(sc, k=5)
+    states = record_states(sc, k=5)
     steps = [st.step for st in states]
     assert steps == [0, 15, 30, 44, 59]  # round(linspace(0, 59, 5))
     assert [st.robots for st in states] == [3, 3, 2, 2, 2]
@@ -306,17 +310,15 @@ def test_record_states_even_spacing_active_robots(monkeypatch):
     np.testing.assert_array_equal(states[2].positions[:, 1], [1.0, 2.0])
     np.testing.assert_array_equal(states[2].positions[:, 0], [30.0, 30.0])
     assert states[2].time_s == pytest.approx(0.30)
-    assert timing.record_states(sc, k=5)[1].positions.tolist() == states[1].positions.tolist()
+    assert record_states(sc, k=5)[1].positions.tolist() == states[1].positions.tolist()
     # more states asked than steps: all of them
-    assert len(timing.record_states(sc, k=500)) == 60
+    assert len(record_states(sc, k=500)) == 60
 
 
 def test_states_npz_round_trip(tmp_path):
-    states = _states(3, 2) + [
-        timing.State(np.array([[1.5, 2.5]]), np.array([0.9]), step=99, time_s=0.99)
-    ]
-    path = timing.save_states(tmp_path / "s.npz", states, {"a": 1})
-    back, meta = timing.load_states(path)
+    states = _states(3, 2) + [State(np.array([[1.5, 2.5]]), np.array([0.9]), step=99, time_s=0.99)]
+    path = save_states(tmp_path / "s.npz", states, {"a": 1})
+    back, meta = load_states(path)
     assert meta == {"a": 1} and len(back) == 4
     for a, b in zip(states, back, strict=True):
         np.testing.assert_array_equal(a.positions, b.positions)
@@ -332,8 +334,8 @@ def test_record_states_real_run_is_deterministic():
     from bench import scenarios
 
     sc = scenarios.get("paper-sine")
-    a = timing.record_states(sc, k=6, horizon_s=1.0)
-    b = timing.record_states(sc, k=6, horizon_s=1.0)
+    a = record_states(sc, k=6, horizon_s=1.0)
+    b = record_states(sc, k=6, horizon_s=1.0)
     assert [s.step for s in a] == [0, 20, 40, 59, 79, 99]  # round(linspace(0, 99, 6))
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x.positions, y.positions)

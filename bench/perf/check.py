@@ -237,6 +237,7 @@ def measure_timing(
     """Run the timing benches of ``plan``: normalized medians, their spread, calibration."""
     from bench import environment, scenarios
     from bench.timing import protocol as timing
+    from bench.timing.summary import summarize_pass
 
     environment.pin_threads()
     overrides = dict(overrides or {})
@@ -262,7 +263,7 @@ def measure_timing(
             samples = timing.time_replay(
                 ctrl, recorded[(b.scenario, b.robots)][1], b.mode, warmup=plan.warmup
             )
-            median_us = float(timing.summarize(samples, b.unit)["median_us"])
+            median_us = float(summarize_pass(samples, b.unit)["median_us"])
             cals.append(calibration.measure(plan.calibration_repeats))
             # the yardstick of this pass: the calibrations just before and just after it
             yardstick = calibration.median_of(cals[-2:]).normalizer(b.kind)

@@ -26,22 +26,24 @@ import numpy as np
 import controllers
 from bench import defaults
 from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
-from bench.schema import NA, TIMING, UNITS
+from bench.schema import NA, TIMING, UNITS, controller_key
 from bench.timing.protocol import (
     CENTRALIZED,
-    DEFAULT_STATES,
     DEFAULT_WARMUP,
     DISTRIBUTED,
+    time_closed_loop,
+    time_replay,
+)
+from bench.timing.samples import Samples
+from bench.timing.states import (
+    DEFAULT_STATES,
     REFERENCE_CONTROLLER,
-    Samples,
     State,
     load_states,
     record_states,
     save_states,
-    summarize,
-    time_closed_loop,
-    time_replay,
 )
+from bench.timing.summary import summarize_pass
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario
@@ -62,23 +64,6 @@ def default_horizon_s(scenario_name: str) -> float | None:
 
 
 # -- cells -----------------------------------------------------------------------
-
-# Key columns a controller's describe() fills (others come from the scenario / cell).
-CONTROLLER_KEY_COLUMNS = ("solver", "warm", "relax", "gamma_m", "gamma_t", "tol")
-
-
-def key_value(column: str, value: Any) -> Any:
-    """A describe() value in its result-table form (warm: "warm"/"cold"; missing: NA/NaN)."""
-    if column == "warm" and isinstance(value, bool | np.bool_):
-        return "warm" if value else "cold"
-    if value is None:
-        return math.nan if TIMING.columns.get(column) == "float" else NA
-    return value
-
-
-def controller_key(describe: dict[str, Any], columns: tuple[str, ...]) -> dict[str, Any]:
-    """The key columns a controller's ``describe()`` gives (NA / NaN where it has none)."""
-    return {c: key_value(c, describe.get(c)) for c in columns}
 
 
 @functools.lru_cache(maxsize=32)
@@ -142,7 +127,7 @@ class TimingCell:
     def controller_params(self) -> dict[str, Any]:
         """Parameters for ``scenario.controller``: the given key fields, then ``params``."""
         out: dict[str, Any] = {}
-        for name in CONTROLLER_KEY_COLUMNS:
+        for name in TIMING.config:
             value = getattr(self, name)
             if value is not None:
                 out[name] = value
@@ -168,7 +153,7 @@ class TimingCell:
                 "scenario": self.scenario,
                 "density": math.nan if density is None else float(density),
                 "controller": self.controller,
-                **controller_key(desc, CONTROLLER_KEY_COLUMNS),
+                **controller_key(desc, TIMING),
                 "robots": sc.robots,
                 "states": int(self.states),
             }
@@ -229,7 +214,7 @@ def _rows(key: dict[str, Any], samples: Samples, meta: dict[str, Any]) -> list[d
             "mode": samples.mode,
             "unit": unit,
             "view": samples.view,
-            **summarize(samples, unit),
+            **summarize_pass(samples, unit),
             "budget_hit": bool(samples.budget_hit),
             **meta,
         }

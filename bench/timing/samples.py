@@ -1,0 +1,154 @@
+"""The timed calls of one pass, in nanoseconds: :class:`Samples` and its recorder.
+
+A pass is one call mode (centralized or distributed) of one view (replay of the
+recorded states, or the controller's own closed loop) of the timing protocol
+(METHODS.md 5, :mod:`bench.timing.protocol`). Per call the samples keep the wall time
+and the controller's own split (``CallInfo``: geometry, build, solve, iterations,
+setup, infeasible); per state the neighbour search (sensing), timed apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import controllers
+
+# The per-call arrays (one entry per timed call), and the controller's CallInfo fields among them.
+CALL_FIELDS = (
+    "total_ns",
+    "geometry_ns",
+    "build_ns",
+    "solve_ns",
+    "iterations",
+    "setup",
+    "infeasible",
+    "robots",
+    "step",
+)
+CALL_INFO_FIELDS = ("geometry_ns", "build_ns", "solve_ns", "iterations", "setup", "infeasible")
+
+
+def _i64(values: Any) -> NDArray[np.int64]:
+    return np.asarray(values, dtype=np.int64).reshape(-1)
+
+
+def _array(name: str, values: Any) -> NDArray[Any]:
+    """A per-call or per-state column as a flat array: ``setup`` bool, the others int64."""
+    if name == "setup":
+        return np.asarray(values, dtype=bool).reshape(-1)
+    return _i64(values)
+
+
+@dataclass
+class Samples:
+    """The timed calls of one pass (one mode of one view), in nanoseconds.
+
+    per: ``"step"`` when each sample is one call for all robots (centralized
+    calls, and the runner's all-robots call of a distributed controller) or
+    ``"robot"`` when each is one robot's distributed call. Per call
+    (:data:`CALL_FIELDS`): total_ns, geometry_ns, build_ns, solve_ns, iterations,
+    setup, infeasible, robots (robots in the swarm at that state), step (index of
+    the state / step the call belongs to, 0-based in the pass). Per state / step:
+    sense_ns (the neighbour search) and state_robots. budget_hit: the pass stopped
+    early or was skipped to keep within its budget; note says why a pass was cut or
+    skipped.
+    """
+
+    mode: str
+    per: str
+    view: str = "replay"
+    total_ns: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    geometry_ns: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    build_ns: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    solve_ns: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    iterations: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    setup: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    infeasible: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    robots: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    step: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    sense_ns: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    state_robots: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    budget_hit: bool = False
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        if self.per not in ("step", "robot"):
+            raise ValueError(f"per must be 'step' or 'robot', got {self.per!r}")
+        for name in (*CALL_FIELDS, "sense_ns", "state_robots"):
+            setattr(self, name, _array(name, getattr(self, name)))
+        n = len(self.total_ns)
+        for name in CALL_FIELDS:
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"Samples.{name} has {len(getattr(self, name))} entries, not {n}")
+        if len(self.state_robots) != len(self.sense_ns):
+            raise ValueError("Samples.state_robots must have one entry per sense_ns entry")
+
+    @property
+    def calls(self) -> int:
+        return len(self.total_ns)
+
+    @property
+    def overhead_ns(self) -> NDArray[np.int64]:
+        """total - geometry - build - solve per call [ns]."""
+        return self.total_ns - self.geometry_ns - self.build_ns - self.solve_ns
+
+    def per_step(self) -> Samples:
+        """One sample per step. For per-robot calls: the slowest robot's call at each step.
+
+        The slowest robot's split (geometry, build, solve) is kept with its total so
+        that the parts still add up; iterations, setup and infeasible are those of the
+        same call.
+        """
+        if self.per == "step":
+            return self
+        if self.calls == 0:
+            return replace(self, per="step")
+        order = np.lexsort((-self.total_ns, self.step))  # by step, slowest first
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = self.step[order][1:] != self.step[order][:-1]
+        pick = order[first]
+        return replace(self, per="step", **{f: getattr(self, f)[pick] for f in CALL_FIELDS})
+
+    @property
+    def step_total_ns(self) -> NDArray[np.int64]:
+        """Per-step time [ns]: the call (centralized) or the max over robots (distributed)."""
+        return self.per_step().total_ns
+
+
+class SampleRecorder:
+    """Collects the calls and states of a pass as they are timed; :meth:`samples` ends it."""
+
+    def __init__(self) -> None:
+        self.calls: dict[str, list[Any]] = {k: [] for k in CALL_FIELDS}
+        self.sense_ns: list[int] = []
+        self.state_robots: list[int] = []
+
+    def call(self, total: int, info: controllers.CallInfo, robots: int, step: int) -> None:
+        """One timed call: its wall time [ns], the controller's ``last`` and where it was."""
+        c = self.calls
+        c["total_ns"].append(total)
+        for name in CALL_INFO_FIELDS:
+            c[name].append(getattr(info, name))
+        c["robots"].append(robots)
+        c["step"].append(step)
+
+    def state(self, sense_ns: int, robots: int) -> None:
+        """One state (step): its neighbour search [ns] and its robots."""
+        self.sense_ns.append(sense_ns)
+        self.state_robots.append(robots)
+
+    def samples(self, mode: str, per: str, view: str, budget_hit: bool, note: str) -> Samples:
+        return Samples(
+            mode=mode,
+            per=per,
+            view=view,
+            **{k: _array(k, v) for k, v in self.calls.items()},
+            sense_ns=_i64(self.sense_ns),
+            state_robots=_i64(self.state_robots),
+            budget_hit=budget_hit,
+            note=note,
+        )

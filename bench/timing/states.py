@@ -1,0 +1,131 @@
+"""Recorded swarm states: what every controller of a swarm size is timed on (METHODS.md 5).
+
+:func:`record_states` runs the reference controller (``bench.defaults.REFERENCE_CONTROLLER``,
+the APF) in closed loop on the scenario and keeps K states evenly spaced over the run,
+so the easy early steps, when the swarm has not met yet, do not dominate. A
+:class:`State` is the active robots at one step. :func:`save_states` and
+:func:`load_states` keep them in an ``.npz`` file, so that every controller and a
+resumed sweep share them.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bench import defaults, io
+
+if TYPE_CHECKING:
+    from bench.scenarios import Scenario
+
+REFERENCE_CONTROLLER = defaults.REFERENCE_CONTROLLER
+DEFAULT_STATES = defaults.STATES
+
+
+@dataclass
+class State:
+    """One recorded swarm state: the active robots at a step of the reference run.
+
+    positions: (m, 2) [m]; v_max: (m,) [m/s]; step: index of the controller call in
+    the reference run (0 = the start); time_s: its time [s].
+    """
+
+    positions: NDArray[np.float64]
+    v_max: NDArray[np.float64]
+    step: int
+    time_s: float
+
+    @property
+    def robots(self) -> int:
+        return len(self.positions)
+
+
+def _pick_even(n: int, k: int) -> NDArray[np.intp]:
+    """k indices evenly spaced over range(n), first and last included (all if n <= k)."""
+    if n <= k:
+        return np.arange(n, dtype=np.intp)
+    if k == 1:
+        return np.array([0], dtype=np.intp)
+    idx = np.unique(np.round(np.linspace(0, n - 1, k)).astype(np.intp))
+    return idx
+
+
+def record_states(
+    scenario: Scenario, k: int = DEFAULT_STATES, horizon_s: float | None = None
+) -> list[State]:
+    """K states evenly spaced over a reference closed-loop run of ``apf`` on ``scenario``.
+
+    The run lasts t_max = min(scenario.t_max, horizon_s) [s] (or until every robot
+    has arrived). A state is a step at which the controller was called, with the
+    robots active then (arrived ones removed). Steps with fewer than two robots are
+    skipped unless no step has two. Deterministic: the runner is.
+    """
+    from bench import runner
+
+    if k < 1:
+        raise ValueError(f"the number of states must be at least 1, got {k}")
+    t_max = scenario.t_max if horizon_s is None else min(scenario.t_max, float(horizon_s))
+    ctrl = scenario.controller(REFERENCE_CONTROLLER)
+    res = runner.run(scenario, ctrl, t_max=t_max, record_trajectory=True)
+    assert res.trajectory is not None
+    dt = float(res.times_s[1] - res.times_s[0]) if len(res.times_s) > 1 else scenario.dt
+    calls = len(res.call_ns)
+    # robot j is active at call c (state trajectory[c]) iff it arrived after step c
+    arrived_step = np.where(
+        np.isnan(res.arrival_s), np.inf, np.round(np.nan_to_num(res.arrival_s) / dt)
+    )
+    done_sorted = np.sort(arrived_step)
+    counts = len(done_sorted) - np.searchsorted(done_sorted, np.arange(calls), side="right")
+    candidates = np.flatnonzero(counts >= 2)
+    if candidates.size == 0:
+        candidates = np.arange(calls)
+    chosen = candidates[_pick_even(len(candidates), k)]
+    v_all = np.asarray(scenario.v_max, dtype=float)
+    states = []
+    for c in chosen:
+        mask = arrived_step > c
+        states.append(
+            State(
+                positions=np.ascontiguousarray(res.trajectory[c][mask], dtype=float),
+                v_max=np.ascontiguousarray(v_all[mask]),
+                step=int(c),
+                time_s=float(res.times_s[c]),
+            )
+        )
+    return states
+
+
+def save_states(path: str | Path, states: list[State], meta: dict[str, Any]) -> Path:
+    """Write states to an ``.npz`` atomically (positions concatenated, with offsets)."""
+    offsets = np.cumsum([0] + [s.robots for s in states]).astype(np.int64)
+    return io.write_npz(
+        path,
+        positions=np.concatenate([s.positions for s in states]) if states else np.empty((0, 2)),
+        v_max=np.concatenate([s.v_max for s in states]) if states else np.empty(0),
+        offsets=offsets,
+        step=np.asarray([s.step for s in states], dtype=np.int64),
+        time_s=np.asarray([s.time_s for s in states], dtype=float),
+        meta=np.asarray(json.dumps(meta, sort_keys=True)),
+    )
+
+
+def load_states(path: str | Path) -> tuple[list[State], dict[str, Any]]:
+    """States and metadata written by :func:`save_states`."""
+    with np.load(path, allow_pickle=False) as z:
+        off = z["offsets"]
+        states = [
+            State(
+                positions=np.ascontiguousarray(z["positions"][off[i] : off[i + 1]]),
+                v_max=np.ascontiguousarray(z["v_max"][off[i] : off[i + 1]]),
+                step=int(z["step"][i]),
+                time_s=float(z["time_s"][i]),
+            )
+            for i in range(len(off) - 1)
+        ]
+        meta = json.loads(str(z["meta"]))
+    return states, meta
