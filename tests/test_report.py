@@ -16,6 +16,7 @@ from bench import io
 from bench.cli import main
 from bench.report import document as report
 from bench.report import figures as report_figures
+from bench.report import speed
 
 Factory = Callable[..., pd.DataFrame]  # a synthetic table factory fixture (tests/conftest.py)
 
@@ -127,6 +128,25 @@ def test_solver_comparison(full_run: Path) -> None:
     # the default solver comes first at each M (fastest)
     lines = [ln for ln in text.splitlines() if ln.startswith("| cbf-central ")]
     assert "osqp" in lines[0]
+
+
+def test_solver_comparison_at_the_m_it_was_run_at(synthetic_timing: Factory) -> None:
+    """A solver sweep at M = 50 is reported at M = 50 (it used to be dropped: only
+    M = 20 and 100 were shown), and an M with one configuration only is not a comparison."""
+    timing = synthetic_timing(extra_solvers={"cbf-central": ["clarabel"]})
+    moved = (timing["solver"] == "clarabel") & (timing["robots"] == 20)
+    timing.loc[moved, "robots"] = 50
+    text = speed.solver_section(timing)
+    cells = [[c.strip() for c in ln.strip("|").split("|")] for ln in text.splitlines()]
+    shown = {(r[2], r[3], r[4]) for r in cells if r[0] in ("cbf-central", "cbf-distributed")}
+    # M = 20: osqp alone (not a comparison); cbf-distributed: its default solver alone
+    assert shown == {
+        (solver, start, m)
+        for m in ("50", "100")
+        for solver, start in (("osqp", "warm"), ("clarabel", "warm"), ("clarabel", "cold"))
+    }
+    single = synthetic_timing()  # no solver sweep at all
+    assert "_No solver comparison" in speed.solver_section(single)
 
 
 def test_safety_table(full_run: Path) -> None:

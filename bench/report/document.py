@@ -7,8 +7,8 @@ regenerates ``figures/timing.png`` and ``figures/timing_breakdown.png`` and writ
 
 1. the calculation-speed tables (median and p95, per step and per robot, per
    method and M, replay view; the closed-loop view beside it) and figures;
-2. the solver comparison (every solver measured for cbf-central and
-   cbf-distributed at M = 20 and 100);
+2. the solver comparison (every solver configuration measured, at each M where a
+   controller was timed in more than one: ``bench.report.speed.solver_rows``);
 3. the safety tables (mean and 95 % interval over seeds, ``summarize_safety``);
 4. the paper's claims with verdicts and numbers (``bench.claims``), and the note
    that the hard QP is always feasible when every h >= 0;

@@ -10,8 +10,10 @@ import pandas as pd
 
 from bench import claims
 from bench.report.markdown import DASH, fmt, md_table, not_run
+from bench.schema import NA
 
-SOLVER_ROBOTS = (20, 100)
+# The configuration columns the solver comparison tells apart.
+COMPARED = ("solver", "warm", "relax")
 
 
 def speed_table(timing: pd.DataFrame, unit: str, view: str = claims.VIEW) -> str:
@@ -98,21 +100,37 @@ def speed_section(timing: pd.DataFrame | None, figures: Sequence[str]) -> str:
     return "\n".join(out)
 
 
-def solver_section(timing: pd.DataFrame | None) -> str:
-    out = ["## 2. Solver comparison\n"]
-    if timing is None:
-        out.append(not_run("timing.csv", "tubebench timing"))
-        return "\n".join(out)
+def solver_rows(timing: pd.DataFrame) -> pd.DataFrame:
+    """The rows the solver comparison shows: replay view, main scenario and density, the
+    controllers with a solver, at every (controller, M) that was timed in more than one
+    configuration (solver, warm or cold start, relaxation) -- wherever a solver sweep ran.
+
+    A (controller, M) with one configuration only is a point of the scaling series of
+    section 1, not a comparison.
+    """
     scen = claims.main_scenario(timing)
     base = timing[(timing["scenario"] == scen) & (timing["view"] == claims.VIEW)]
     dens = claims.main_density(base)
     if dens is not None and not math.isnan(dens):
         base = base[np.isclose(base["density"].to_numpy(dtype=float), dens)]
-    sub = base[base["controller"].isin(["cbf-central", "cbf-distributed"])]
-    sub = sub[sub["robots"].isin(SOLVER_ROBOTS)]
+    qp = base[base["solver"] != NA]
+    where = ["controller", "robots"]
+    configs = qp.drop_duplicates([*where, *COMPARED]).groupby(where).size()
+    compared = set(configs[configs > 1].index)
+    keep = [(c, m) in compared for c, m in zip(qp["controller"], qp["robots"], strict=True)]
+    return qp[keep]
+
+
+def solver_section(timing: pd.DataFrame | None) -> str:
+    out = ["## 2. Solver comparison\n"]
+    if timing is None:
+        out.append(not_run("timing.csv", "tubebench timing"))
+        return "\n".join(out)
+    sub = solver_rows(timing)
     if sub.empty:
         out.append(
-            "_No CBF timing cells at M = 20 or 100 (`tubebench timing --solver NAME` adds them)._\n"
+            "_No solver comparison: no controller was timed in more than one solver "
+            "configuration at the same M (`tubebench timing --solver A,B --cold` adds them)._\n"
         )
         return "\n".join(out)
     out.append(
