@@ -66,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _input_errors() -> tuple[type[Exception], ...]:
     """The errors that mean bad input (printed as one line, exit 2); anything else is a bug."""
     from bench.errors import UsageError
-    from bench.perf.compare import BaselineError
+    from bench.perf.baseline import BaselineError
     from bench.scenarios import ScenarioError
     from bench.schema import SchemaError
     from controllers import ControllerError

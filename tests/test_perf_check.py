@@ -1,7 +1,8 @@
 """The performance-regression check: comparison logic, baseline file, CLI, and a proof it fails.
 
-Comparison and baseline file: :mod:`bench.perf.compare`; plan, measurement and the
-whole check: :mod:`bench.perf.check`.
+Comparison: :mod:`bench.perf.compare`; baseline file: :mod:`bench.perf.baseline`; printed
+tables: :mod:`bench.perf.table`; plan, measurement and the whole check:
+:mod:`bench.perf.check`.
 
 The comparison is tested on synthetic baselines (no clock). The end-to-end test
 times real controllers, but asserts only on a 3x injected slowdown against a
@@ -23,11 +24,14 @@ import pytest
 
 import controllers
 from bench import cli
+from bench.perf import baseline as perf_baseline
 from bench.perf import calibration
 from bench.perf import check as perf_check
 from bench.perf import compare as perf_compare
-from bench.perf.check import Plan, SafetyRun, TimingBench
-from bench.perf.compare import BaselineError, compare
+from bench.perf import table as perf_table
+from bench.perf.baseline import BaselineError
+from bench.perf.check import PerfPlan, SafetyRun, TimingBench
+from bench.perf.compare import compare
 
 ENV = {"platform": "Linux-glibc2.36", "machine": "x86_64", "python": "3.11.9", "numpy": "2.4.6"}
 FIGURES = {
@@ -42,7 +46,7 @@ FIGURES = {
 def synthetic(**timing: float) -> dict[str, Any]:
     """A measurement in the baseline format with the given timing metrics."""
     return {
-        "version": perf_compare.VERSION,
+        "version": perf_baseline.VERSION,
         "environment": {"cpu": "test"},
         "comparable": dict(ENV),
         "calibration": {"python_ns": 2e6, "numpy_ns": 3e6, "mixed_ns": 2.4e6},
@@ -79,7 +83,7 @@ def test_faster_passes_and_is_reported() -> None:
     cmp = compare(base, scaled(base, METRIC, 0.5), 1.5)
     assert cmp.passed
     assert verdicts(cmp)[METRIC] == "faster"
-    assert "faster than the baseline" in perf_compare.format_report(cmp)
+    assert "faster than the baseline" in perf_table.format_report(cmp)
 
 
 def test_slower_within_factor_passes() -> None:
@@ -93,7 +97,7 @@ def test_slower_fails_naming_the_metric() -> None:
     assert not cmp.passed
     assert [r.metric for r in cmp.failures] == [METRIC]
     assert verdicts(cmp)[METRIC] == "SLOWER"
-    report = perf_compare.format_report(cmp)
+    report = perf_table.format_report(cmp)
     assert "perf-check FAILED" in report
     assert f"timing metric {METRIC} is 1.60x the baseline" in report
 
@@ -107,7 +111,7 @@ def test_missing_metrics_fail() -> None:
     assert {r.metric for r in cmp.failures} == {METRIC, "paper-sine/apf arrived"}
     assert all(r.verdict == "MISSING" for r in cmp.failures)
     assert f"timing metric {METRIC} is in the baseline but was not measured" in (
-        perf_compare.format_report(cmp)
+        perf_table.format_report(cmp)
     )
 
 
@@ -146,7 +150,7 @@ def test_safety_tolerances_on_another_environment() -> None:
     cmp = compare(base, now, 1.5)
     assert cmp.passed and not cmp.exact
     assert cmp.differences == {"numpy": ("2.4.6", "2.3.0")}
-    assert "environment differs" in perf_compare.format_report(cmp)
+    assert "environment differs" in perf_table.format_report(cmp)
     for figure, delta in [
         ("min_pair_distance_m", 0.02),  # 0.06 in all
         ("last_arrival_s", 0.2),
@@ -187,7 +191,7 @@ def test_factor_must_exceed_one() -> None:
 
 def test_report_table_columns() -> None:
     base = synthetic()
-    report = perf_compare.format_report(compare(base, scaled(base, METRIC, 1.1), 1.5), "b.json")
+    report = perf_table.format_report(compare(base, scaled(base, METRIC, 1.1), 1.5), "b.json")
     header = next(line for line in report.splitlines() if line.startswith("metric"))
     assert header.split() == ["metric", "baseline", "now", "ratio", "verdict"]
     row = next(line for line in report.splitlines() if line.startswith(METRIC))
@@ -199,8 +203,8 @@ def test_report_table_columns() -> None:
 def test_baseline_round_trip(tmp_path: Path) -> None:
     base = synthetic()
     base["safety"]["paper-sine/apf"]["last_arrival_s"] = math.nan
-    path = perf_compare.write_measurement(tmp_path / "perf.json", base)
-    loaded = perf_compare.load_baseline(path)
+    path = perf_baseline.write_measurement(tmp_path / "perf.json", base)
+    loaded = perf_baseline.load_baseline(path)
     assert loaded["safety"]["paper-sine/apf"]["last_arrival_s"] is None
     assert compare(loaded, base, 1.5).passed
 
@@ -217,7 +221,7 @@ def test_corrupt_baseline_is_a_clear_error(tmp_path: Path, text: str, match: str
     path = tmp_path / "perf.json"
     path.write_text(text)
     with pytest.raises(BaselineError, match=match) as info:
-        perf_compare.load_baseline(path)
+        perf_baseline.load_baseline(path)
     assert str(path) in str(info.value)
 
 
@@ -237,14 +241,14 @@ def test_malformed_baseline_is_a_clear_error(tmp_path: Path, edit: Any, match: s
     path = tmp_path / "perf.json"
     path.write_text(json.dumps(base))
     with pytest.raises(BaselineError, match=match) as info:
-        perf_compare.load_baseline(path)
+        perf_baseline.load_baseline(path)
     assert str(path) in str(info.value)
 
 
 def test_missing_baseline_is_a_clear_error(tmp_path: Path) -> None:
     path = tmp_path / "none.json"
     with pytest.raises(BaselineError, match="does not exist") as info:
-        perf_compare.load_baseline(path)
+        perf_baseline.load_baseline(path)
     assert str(path) in str(info.value) and "make perf-baseline" in str(info.value)
 
 
@@ -292,7 +296,7 @@ def test_default_plan() -> None:
 
 def test_run_to_run_spread() -> None:
     runs = [synthetic(), scaled(synthetic(), METRIC, 1.2), scaled(synthetic(), METRIC, 0.9)]
-    table = perf_compare.run_to_run_spread(runs)
+    table = perf_table.run_to_run_spread(runs)
     row = next(line for line in table.splitlines() if line.startswith(METRIC))
     assert row.split() == [METRIC, "0.45", "0.5", "0.6", "1.333"]
     assert "worst max/min: 1.333" in table
@@ -347,7 +351,7 @@ def slowed(base_name: str) -> type[controllers.Controller]:
     return Slowed
 
 
-TINY = Plan(
+TINY = PerfPlan(
     timing=(
         TimingBench("apf", "centralized", 40, "step", "mixed"),
         TimingBench("apf", "distributed", 40, "robot", "python"),

@@ -3,8 +3,8 @@
 A short fixed benchmark, normalized by a calibration workload and compared with
 a committed baseline (``results/baseline/perf.json``). This module holds the plan,
 the measurement and the whole check (:func:`run`, :func:`write_baseline`); the pure
-comparison, its verdicts and tolerances, the baseline file and the printed table are
-:mod:`bench.perf.compare`.
+comparison, its verdicts and tolerances are :mod:`bench.perf.compare`, the baseline
+file :mod:`bench.perf.baseline` and the printed tables :mod:`bench.perf.table`.
 
 Timing metrics
     Each metric times one controller call on states recorded once per run
@@ -26,29 +26,30 @@ Safety metrics
     baseline's environment, else within :data:`~bench.perf.compare.SAFETY_TOLERANCE`).
 
 Factor
-    On the 2-core development machine, 17 runs of ``--quick`` (7 quiet, 5 with one
-    and 5 with two CPU-bound processes competing) gave per-metric max/min of the
-    normalized figures of 1.06-1.18 and now/baseline ratios of 0.94-1.14, while the
-    raw microsecond medians varied by 1.44-1.60x. The default factor 1.5 leaves a
-    margin of ~1.3 over that noise; CI uses it (``make perf-check PERF_FACTOR=...``
-    changes it). :func:`~bench.perf.compare.run_to_run_spread` prints such a table for
-    saved runs: ``python -m bench.perf.check spread FILE...``.
+    When it was chosen, 17 runs of ``--quick`` on the 2-core development machine (7
+    quiet, 5 with one and 5 with two CPU-bound processes competing) gave per-metric
+    max/min of the normalized figures of 1.06-1.18 and now/baseline ratios of
+    0.94-1.14, while the raw microsecond medians varied by 1.44-1.60x. The default
+    factor 1.5 leaves a margin of ~1.3 over that noise; CI uses it (``make
+    perf-check PERF_FACTOR=...`` changes it).
+    :func:`~bench.perf.table.run_to_run_spread` prints such a table for saved runs:
+    ``python -m bench.perf.check spread FILE...``.
 
-Runtime
-    ``--quick`` takes about 20 s on that machine (30 s with both cores contended):
-    four reference runs for the states, 11 timing rounds, three paper-sine runs.
+Work
+    One reference run per (scenario, M) of the timing metrics for the states, then
+    ``repeats`` timing rounds (``--quick``: ``QUICK_REPEATS``), then the safety runs;
+    ``--quick`` measures the same metrics as the full check, only fewer rounds.
 
 Failures
     A slower, changed or missing metric fails the check (exit 1); a metric only this
     run produced is *new* and passes. A missing, unreadable or malformed baseline
-    file is an error naming the file (:class:`~bench.perf.compare.BaselineError`,
+    file is an error naming the file (:class:`~bench.perf.baseline.BaselineError`,
     exit 2), raised before anything is measured.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import math
 import statistics
 import sys
 from collections.abc import Callable, Mapping
@@ -59,18 +60,15 @@ from typing import IO, TYPE_CHECKING, Any
 from bench import defaults
 from bench.errors import UsageError
 from bench.perf import calibration
-from bench.perf.compare import (
-    DEFAULT_FACTOR,
-    SAFETY_METRICS,
+from bench.perf.baseline import (
     VERSION,
-    compare,
-    format_measurement,
-    format_report,
+    as_number,
     load_baseline,
-    run_to_run_spread,
     spread_stats,
     write_measurement,
 )
+from bench.perf.compare import DEFAULT_FACTOR, SAFETY_METRICS, compare
+from bench.perf.table import format_measurement, format_report, run_to_run_spread
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario
@@ -121,7 +119,7 @@ class SafetyRun:
 
 
 @dataclass(frozen=True)
-class Plan:
+class PerfPlan:
     """What one perf check measures, and how often."""
 
     timing: tuple[TimingBench, ...]
@@ -173,7 +171,7 @@ _DAQP = (("solver", "daqp"),)
 # The default benchmark. Centralized calls are normalized by the mixed yardstick
 # (numpy kernels + Python glue + scipy.sparse + C solver), per-robot calls by the
 # Python one (interpreter-bound: plain floats, small rows, one solver call).
-PLAN = Plan(
+PLAN = PerfPlan(
     timing=(
         TimingBench("apf", "centralized", 200, "step", "mixed"),
         TimingBench("apf", "centralized", 1000, "step", "mixed"),
@@ -191,7 +189,7 @@ PLAN = Plan(
 QUICK_REPEATS = 11
 
 
-def default_plan(quick: bool = False, repeats: int | None = None) -> Plan:
+def default_plan(quick: bool = False, repeats: int | None = None) -> PerfPlan:
     """The benchmark of ``tubebench perf-check``; ``quick`` only takes fewer repeats.
 
     Quick and full runs measure the same metrics on the same states, so either
@@ -232,7 +230,7 @@ def build_controller(
 
 
 def measure_timing(
-    plan: Plan, overrides: Mapping[str, str] | None = None, log: Log = _quiet
+    plan: PerfPlan, overrides: Mapping[str, str] | None = None, log: Log = _quiet
 ) -> dict[str, Any]:
     """Run the timing benches of ``plan``: normalized medians, their spread, calibration."""
     from bench import environment, scenarios
@@ -278,7 +276,7 @@ def measure_timing(
 
 
 def measure_safety(
-    plan: Plan, overrides: Mapping[str, str] | None = None, log: Log = _quiet
+    plan: PerfPlan, overrides: Mapping[str, str] | None = None, log: Log = _quiet
 ) -> dict[str, dict[str, float]]:
     """Run the seeded closed loops of ``plan``; their :data:`SAFETY_METRICS`."""
     from bench import runner, scenarios
@@ -295,18 +293,14 @@ def measure_safety(
         missing = [m for m in SAFETY_METRICS if m not in res.metrics]
         if missing:
             raise KeyError(f"runner metrics of {run.name} lack {', '.join(missing)}")
-        out[run.name] = {m: _number(res.metrics[m]) for m in SAFETY_METRICS}
+        out[run.name] = {m: as_number(res.metrics[m]) for m in SAFETY_METRICS}
     return out
 
 
-def _number(value: Any) -> float:
-    return math.nan if value is None else float(value)
-
-
 def measure(
-    plan: Plan, overrides: Mapping[str, str] | None = None, log: Log = _quiet
+    plan: PerfPlan, overrides: Mapping[str, str] | None = None, log: Log = _quiet
 ) -> dict[str, Any]:
-    """One complete measurement, in the baseline's format (see :func:`validate`)."""
+    """One complete measurement, in the baseline's format (``bench.perf.baseline.validate``)."""
     from bench import environment
 
     fp = environment.fingerprint()
@@ -326,7 +320,7 @@ def measure(
 
 # -- the whole check -------------------------------------------------------------
 def run(
-    plan: Plan,
+    plan: PerfPlan,
     baseline: str | Path = DEFAULT_BASELINE,
     factor: float = DEFAULT_FACTOR,
     overrides: Mapping[str, str] | None = None,
@@ -353,7 +347,7 @@ def run(
 
 
 def write_baseline(
-    plan: Plan,
+    plan: PerfPlan,
     path: str | Path,
     overrides: Mapping[str, str] | None = None,
     *,
