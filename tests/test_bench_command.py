@@ -1,5 +1,5 @@
-"""``tubebench bench`` (bench.job.run): the planning rules, the reference copy, and --quick
-end to end."""
+"""``tubebench bench`` (bench.job): the planning rules, the reference copy, and --quick end
+to end."""
 
 from __future__ import annotations
 
@@ -12,7 +12,10 @@ import pytest
 
 from bench import io, schema
 from bench.cli import build_parser
-from bench.job import run as main_job
+from bench.job.plan import DEFAULT, QUICK
+from bench.job.reference import copy_reference
+from bench.job.safety_phase import safety_plan_cells
+from bench.job.timing_phase import should_continue
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -26,23 +29,23 @@ def test_help_lists_options() -> None:
 
 
 def test_qp_scaling_rule() -> None:
-    plan = main_job.DEFAULT
+    plan = DEFAULT
     # below qp_min_robots: always on, whatever the cost
-    assert main_job.should_continue([(100, 100.0, True)], 200, plan) == (True, "")
+    assert should_continue([(100, 100.0, True)], 200, plan) == (True, "")
     # beyond: stop after a budget hit
-    ok, why = main_job.should_continue([(200, 3.9, True)], 500, plan)
+    ok, why = should_continue([(200, 3.9, True)], 500, plan)
     assert not ok and "hit its" in why
     # beyond: extrapolate with the last slope (at least 1)
-    ok, why = main_job.should_continue([(100, 0.5, False), (200, 1.0, False)], 500, plan)
+    ok, why = should_continue([(100, 0.5, False), (200, 1.0, False)], 500, plan)
     assert ok  # 1.0 x 2.5 = 2.5 s < 4 s
-    ok, why = main_job.should_continue([(100, 0.25, False), (200, 1.0, False)], 500, plan)
+    ok, why = should_continue([(100, 0.25, False), (200, 1.0, False)], 500, plan)
     assert not ok and "predicted" in why  # slope 2: 1.0 x 6.25 s > 4 s
 
 
 def test_safety_plan_has_defaults_and_variants() -> None:
-    cells = main_job.safety_plan_cells(main_job.QUICK)
+    cells = safety_plan_cells(QUICK)
     keys = [c.key() for c in cells]
-    plan = main_job.QUICK
+    plan = QUICK
     default = {(k["scenario"], k["controller"]) for k in keys}
     assert len(default) == len(plan.scenarios) * 3
     relax = {k["relax"] for k in keys if k["controller"] == "cbf-central"}
@@ -58,7 +61,7 @@ def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
     io.write_bytes(out / "figures" / "timing.png", b"png")
     io.write_bytes(out / "figures" / "sim" / "apf" / "distances.png", b"png")
     io.write_text(out / "timing.csv", "x\n")
-    copied = main_job.copy_reference(out, ref)
+    copied = copy_reference(out, ref)
     assert {p.relative_to(ref).as_posix() for p in copied} == {
         "REPORT.md",
         "timing.csv",
@@ -100,12 +103,12 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
     assert set(timing["unit"]) == {"step", "robot"}
     assert set(timing["view"]) == {"replay", "closed_loop"}
     apf = timing[(timing["controller"] == "apf") & (timing["density"] == 1.0)]
-    assert sorted(apf["robots"].unique()) == list(main_job.QUICK.robots)
-    assert (timing["density"] == main_job.QUICK.densities[0]).any()  # density variation
+    assert sorted(apf["robots"].unique()) == list(QUICK.robots)
+    assert (timing["density"] == QUICK.densities[0]).any()  # density variation
     assert (timing["median_us"].dropna() > 0).all()
 
     safety = schema.read(out / "safety.csv", schema.SAFETY)
-    assert set(safety["scenario"]) == set(main_job.QUICK.scenarios)
+    assert set(safety["scenario"]) == set(QUICK.scenarios)
     assert set(safety["controller"]) == {"apf", "cbf-central", "cbf-distributed"}
     assert set(safety.loc[safety["controller"] == "cbf-distributed", "relax"]) == {
         "none",

@@ -17,15 +17,15 @@ Two workloads, because controller code is bound by two different things:
   which dominates centralized calls at a few hundred robots) and a 64 x 64
   matmul with BLAS pinned to one thread.
 
-Each is timed as the median of 15 short interleaved repeats
-(``time.perf_counter_ns``, garbage collector off), short so that a repeat the
-scheduler interrupts on a shared machine is an outlier the median drops, just
-as for the timed controller calls. A metric is normalized by the workload that matches
-its nature (see :data:`KINDS`): distributed per-robot calls by ``python``;
-centralized calls, which mix numpy kernels, Python glue, scipy.sparse builds
-and a C solver, by ``mixed`` = the geometric mean of the two, so neither a
-faster interpreter nor a faster BLAS alone moves the figure by more than the
-square root of its gain.
+Each is timed as the median of short interleaved repeats (:func:`measure`; the perf
+check's ``calibration_repeats``; ``time.perf_counter_ns``, garbage collector off),
+short so that a repeat the scheduler interrupts on a shared machine is an outlier the
+median drops, just as for the timed controller calls. A metric is normalized by the
+workload that matches its nature (see :data:`KINDS`): distributed per-robot calls by
+``python``; centralized calls, which mix numpy kernels, Python glue, scipy.sparse
+builds and a C solver, by ``mixed`` = the geometric mean of the two, so neither a
+faster interpreter nor a faster BLAS alone moves the figure by more than the square
+root of its gain.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from numpy.typing import NDArray
 
 KINDS = ("python", "numpy", "mixed")
 
-_PY_ITERATIONS = 500  # ~0.25 ms on a 2020s CPU core
+_PY_ITERATIONS = 500  # loop iterations: a short workload, as long as a controller call
 _NP_LARGE = 10_000  # floats in the vectorized part (80 kB arrays: cache-resident, no mmap)
 _NP_SMALL = 200  # floats in the dispatch-bound part (a centralized call at M = 200)
 _NP_SMALL_OPS = 20  # repetitions of the small-array block
@@ -146,7 +146,7 @@ _numpy_workload: NumpyWorkload | None = None
 def measure(repeats: int = 15) -> Calibration:
     """Time both workloads: one warm-up each, then ``repeats`` interleaved runs; medians.
 
-    Each run is short (~0.25 ms each workload, like a controller call), so the median
+    Each run is short (each workload about as long as a controller call), so the median
     over runs ignores the runs that the scheduler interrupted, as the median over
     calls does for the metric. BLAS is pinned to one thread (METHODS.md section 5) and the
     garbage collector is off while timing.

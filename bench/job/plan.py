@@ -1,0 +1,99 @@
+"""What ``tubebench bench`` runs: :class:`BenchPlan`, the ``DEFAULT`` plan (``make bench``)
+and the ``QUICK`` smoke test (``--quick``).
+
+How the default plan keeps within its wall-time target (``bench.job.run.DEFAULT_BUDGET_MIN``
+on 2 cores). The wall time and load average of each phase of a run are in its
+``bench.json`` and REPORT.md section 8 (the reference run's in
+``results/reference/bench.json``); they depend on the machine, so none is stated here.
+
+- timing (serial): each timed pass (a replay mode or the closed-loop view) stops
+  after ``budget_s`` and is marked ``budget_hit``; a cell's fixed cost is its
+  reference run and closed-loop view over the scenario's timing horizon
+  (``bench.timing.cells.DEFAULT_HORIZON_S``); QP cells time the closed-loop view
+  only up to ``closed_loop_max_robots``, as beyond it one pass costs a QP solve per
+  robot at every step of the horizon; the QP controllers go beyond
+  ``qp_min_robots`` only while the next cell is predicted to fit its budget
+  (:func:`bench.job.timing_phase.should_continue`); the solver-comparison cells
+  time the replay view only, with ``solver_budget_s``.
+- figures: one run per controller (horizon ``sim_t_max``), in parallel.
+- safety (all cores): the costliest runs start first; the seeds beyond the first
+  two run only while they are predicted to end before the deadline
+  (:func:`bench.job.safety_phase.run_safety`), so a slower machine leaves seeds
+  out instead of overrunning, and running the command again adds them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class BenchPlan:
+    """What the bench runs; ``DEFAULT`` and ``QUICK`` below."""
+
+    robots: tuple[int, ...]  # apf, and the candidate M of the QP controllers
+    qp_min_robots: int  # QP controllers are always timed up to this M
+    states: int  # K recorded states per swarm
+    budget_s: float  # wall-time budget of each timed pass [s]
+    horizon_s: float | None  # reference run and closed-loop view [s] (None: timing's default)
+    closed_loop_max_robots: int  # QP cells above this M skip the closed-loop view
+    density_robots: int  # M of the density variation
+    densities: tuple[float, ...]  # densities besides the main one (1)
+    solver_robots: tuple[int, ...]  # M of the solver comparison
+    solver_budget_s: float  # per-pass budget of a solver-comparison cell [s]
+    scenarios: tuple[str, ...]  # safety scenarios
+    seeds: int  # seeds of the default configurations
+    variant_seeds: int  # seeds of the relaxation variants
+    t_max: float | None  # safety horizon [s] (None: the scenario's)
+    sim_t_max: float | None  # horizon of the figure runs [s] (None: the scenario's)
+    solvers: tuple[str, ...] | None = None  # None: every installed one but cvxpy
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+DEFAULT = BenchPlan(
+    robots=(5, 10, 20, 50, 100, 200, 500, 1000),
+    qp_min_robots=200,
+    states=40,
+    budget_s=4.0,
+    horizon_s=None,
+    closed_loop_max_robots=50,
+    density_robots=100,
+    densities=(0.5, 2.0),
+    solver_robots=(20, 100),
+    solver_budget_s=2.0,
+    scenarios=("paper-sine", "gazebo-waypoints", "tello-lab"),
+    seeds=10,
+    variant_seeds=3,
+    t_max=None,
+    sim_t_max=None,
+)
+
+QUICK = BenchPlan(
+    robots=(5, 10, 20),
+    qp_min_robots=10,
+    states=5,
+    budget_s=1.0,
+    horizon_s=1.0,
+    closed_loop_max_robots=10,
+    density_robots=10,
+    densities=(2.0,),
+    solver_robots=(20,),
+    solver_budget_s=0.5,
+    scenarios=("paper-sine", "tello-lab"),
+    seeds=2,
+    variant_seeds=1,
+    t_max=1.0,
+    sim_t_max=1.0,
+    solvers=("osqp", "daqp"),
+    extra={"figure_jobs": 1},  # three runs of 1 simulated s: no worker processes
+)
+
+
+def plan_solvers(plan: BenchPlan) -> list[str]:
+    """The solvers of the solver comparison: the plan's, or every installed one but cvxpy."""
+    if plan.solvers is not None:
+        return list(plan.solvers)
+    from controllers import solvers
+
+    return [s for s in solvers.installed() if s != "cvxpy"]

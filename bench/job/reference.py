@@ -1,0 +1,44 @@
+"""The reference copy of ``tubebench bench``: the report, tables and timing figures of a
+default run, copied into ``results/reference/`` (committed), :func:`copy_reference`."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+REFERENCE_FILES = (
+    "REPORT.md",
+    "timing.csv",
+    "safety.csv",
+    "environment.json",
+    "bench.json",
+    "figures/timing.png",
+    "figures/timing_breakdown.png",
+)
+
+
+def copy_reference(out: Path, reference: Path) -> list[Path]:
+    """Copy the report, tables and timing figures into ``reference``.
+
+    Images the report embeds that are not copied (the simulation figures) become
+    a pointer to the full results folder, so the copy has no broken links.
+    """
+    from bench import io
+
+    copied = []
+    for name in REFERENCE_FILES:
+        src = out / name
+        if src.exists():
+            io.write_bytes(reference / name, src.read_bytes())
+            copied.append(reference / name)
+    report = reference / "REPORT.md"
+    if report.exists():
+        text = report.read_text(encoding="utf-8")
+
+        def relink(m: re.Match[str]) -> str:
+            if (reference / m.group(2)).exists():
+                return m.group(0)
+            return f"_Figure `{m.group(2)}`: in the full results folder (`{out}`)._"
+
+        io.write_text(report, re.sub(r"!\[([^\]]*)\]\(([^)]+)\)", relink, text))
+    return copied
