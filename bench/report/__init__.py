@@ -3,5 +3,6 @@
 :mod:`.document` assembles the report (:func:`~bench.report.document.build_report`,
 :func:`~bench.report.document.write_report`); one module per section (:mod:`.speed`,
 :mod:`.safety`, :mod:`.claims`); :mod:`.markdown` formats tables and numbers;
-:mod:`.figures` draws the timing figures and :mod:`.sim_figures` the figures of one run.
+:mod:`.figures` draws the timing figures and :mod:`.sim_figures` the figures of one run,
+both in the one figure style of :mod:`.style` (resolution, fonts, colours).
 """

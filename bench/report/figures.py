@@ -11,7 +11,7 @@
   or one robot's distributed call; bars show shares of the sum of the part
   medians, and the label gives the median of the whole call.
 
-Figures use the object-oriented matplotlib API on the Agg canvas (no pyplot).
+Styles, fonts and resolution: :mod:`bench.report.style`.
 """
 
 from __future__ import annotations
@@ -22,45 +22,18 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import LogLocator, NullFormatter
 
 from bench import claims, io
+from bench.report.style import METHOD_STYLES, NOTE_FONTSIZE, PART_COLORS, new_figure, styled
 
-COLORS = {
-    "apf-central": "#1f77b4",
-    "apf-distributed": "#17becf",
-    "cbf-central": "#d62728",
-    "cbf-distributed": "#ff7f0e",
-}
-MARKERS = {"apf-central": "o", "apf-distributed": "s", "cbf-central": "^", "cbf-distributed": "D"}
-LINESTYLES = {
-    "apf-central": "-",
-    "apf-distributed": "--",
-    "cbf-central": "-",
-    "cbf-distributed": "--",
-}
-PARTS = (
-    ("geometry_median_us", "geometry", "#4c72b0"),
-    ("build_median_us", "build", "#55a868"),
-    ("solve_median_us", "solve", "#c44e52"),
-    ("overhead_median_us", "overhead", "#bbbbbb"),
+PARTS = (  # (column, part of a call)
+    ("geometry_median_us", "geometry"),
+    ("build_median_us", "build"),
+    ("solve_median_us", "solve"),
+    ("overhead_median_us", "overhead"),
 )
-RC: Any = {  # rcParams for every figure here (Any: mypy wants rcParams literals)
-    "font.size": 11,
-    "axes.titlesize": 12,
-    "axes.labelsize": 11,
-    "legend.fontsize": 10,
-    "xtick.labelsize": 10,
-    "ytick.labelsize": 10,
-}
-
-
-def _figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), dpi=130, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
 
 
 def machine_line(env: dict[str, Any] | None, timing: pd.DataFrame | None = None) -> str:
@@ -105,70 +78,89 @@ def _style_loglog(ax: Any) -> None:
     ax.grid(True, which="minor", alpha=0.12)
 
 
+def _draw_method(ax: Any, s: pd.DataFrame, key: str, label: str) -> None:
+    """One method's median curve vs M with its p5-p95 band; budget stops drawn hollow."""
+    style = METHOD_STYLES[key]
+    m = s["robots"].to_numpy(dtype=float)
+    median = s["median_us"].to_numpy()
+    ax.fill_between(
+        m, s["p5_us"].to_numpy(), s["p95_us"].to_numpy(), color=style.color, alpha=0.15, lw=0
+    )
+    ax.plot(
+        m,
+        median,
+        color=style.color,
+        ls=style.linestyle,
+        marker=style.marker,
+        ms=5,
+        lw=1.8,
+        label=label,
+    )
+    hit = s["budget_hit"].to_numpy(dtype=bool)
+    if hit.any():
+        ax.plot(
+            m[hit],
+            median[hit],
+            ls="none",
+            marker=style.marker,
+            ms=9,
+            mfc="white",
+            mec=style.color,
+            mew=1.5,
+        )
+
+
+@styled
 def timing_figure(timing: pd.DataFrame, env: dict[str, Any] | None = None) -> Figure:
     """Median time vs M with p5-p95 bands; left per step, right per robot."""
-    import matplotlib
-
-    with matplotlib.rc_context(RC):
-        fig = _figure(12.0, 5.2)
-        axes = fig.subplots(1, 2)
-        robots: set[int] = set()
-        for ax, unit, title in (
-            (axes[0], "step", "(a) per step: one control step of the whole swarm"),
-            (axes[1], "robot", "(b) per robot: one robot's share or own call"),
-        ):
-            for method in claims.METHODS:
-                s = claims.series(timing, method, unit)
-                s = s[s["median_us"] > 0]
-                if s.empty:
-                    continue
-                m = s["robots"].to_numpy(dtype=float)
-                robots.update(int(v) for v in m)
-                color = COLORS[method.key]
-                ax.fill_between(
-                    m, s["p5_us"].to_numpy(), s["p95_us"].to_numpy(), color=color, alpha=0.15,
-                    lw=0,
-                )  # fmt: skip
-                ax.plot(
-                    m, s["median_us"].to_numpy(), color=color, ls=LINESTYLES[method.key],
-                    marker=MARKERS[method.key], ms=5, lw=1.8, label=method.label,
-                )  # fmt: skip
-                hit = s["budget_hit"].to_numpy(dtype=bool)
-                if hit.any():
-                    ax.plot(
-                        m[hit], s["median_us"].to_numpy()[hit], ls="none",
-                        marker=MARKERS[method.key], ms=9, mfc="white", mec=color, mew=1.5,
-                    )  # fmt: skip
-            _style_loglog(ax)
-            ax.set_title(title, loc="left")
-            ax.set_xlabel("robots M")
-            ax.set_ylabel(f"median time per {unit} (band: p5-p95)")
-        if robots:
-            ticks = sorted(robots)
-            for ax in axes:
-                ax.set_xticks(ticks)
-                ax.set_xlim(min(ticks) / 1.25, max(ticks) * 1.25)
-        handles, labels = axes[0].get_legend_handles_labels()
-        if not handles:
-            handles, labels = axes[1].get_legend_handles_labels()
-        notes = [
-            "distributed per step = the slowest robot's call at a state (a max over M calls: "
-            "it catches every preemption on a busy machine)"
-        ]
-        if any(s["budget_hit"].any() for s in _all_series(timing)):
-            notes.append("hollow marker: the pass stopped at its time budget")
-        if handles:
-            leg = fig.legend(
-                handles, labels, loc="outside lower center", ncol=4, frameon=False,
-                title="; ".join(notes), title_fontsize=8.5,
-            )  # fmt: skip
-            leg.get_title().set_color("0.35")
-        where = machine_line(env, timing)
-        fig.suptitle(
-            "Calculation speed, dense scenario, same recorded states (replay), default solvers"
-            + (f"\n{where}" if where else ""),
-            fontsize=12,
+    fig = new_figure(12.0, 5.2)
+    axes = fig.subplots(1, 2)
+    robots: set[int] = set()
+    for ax, unit, title in (
+        (axes[0], "step", "(a) per step: one control step of the whole swarm"),
+        (axes[1], "robot", "(b) per robot: one robot's share or own call"),
+    ):
+        for method in claims.METHODS:
+            s = claims.series(timing, method, unit)
+            s = s[s["median_us"] > 0]
+            if s.empty:
+                continue
+            robots.update(int(v) for v in s["robots"])
+            _draw_method(ax, s, method.key, method.label)
+        _style_loglog(ax)
+        ax.set_title(title, loc="left")
+        ax.set_xlabel("robots M")
+        ax.set_ylabel(f"median time per {unit} (band: p5-p95)")
+    if robots:
+        ticks = sorted(robots)
+        for ax in axes:
+            ax.set_xticks(ticks)
+            ax.set_xlim(min(ticks) / 1.25, max(ticks) * 1.25)
+    handles, labels = axes[0].get_legend_handles_labels()
+    if not handles:
+        handles, labels = axes[1].get_legend_handles_labels()
+    notes = [
+        "distributed per step = the slowest robot's call at a state (a max over M calls: "
+        "it catches every preemption on a busy machine)"
+    ]
+    if any(s["budget_hit"].any() for s in _all_series(timing)):
+        notes.append("hollow marker: the pass stopped at its time budget")
+    if handles:
+        leg = fig.legend(
+            handles,
+            labels,
+            loc="outside lower center",
+            ncol=4,
+            frameon=False,
+            title="; ".join(notes),
+            title_fontsize=NOTE_FONTSIZE,
         )
+        leg.get_title().set_color("0.35")
+    where = machine_line(env, timing)
+    fig.suptitle(
+        "Calculation speed, dense scenario, same recorded states (replay), default solvers"
+        + (f"\n{where}" if where else "")
+    )
     return fig
 
 
@@ -195,57 +187,71 @@ def breakdown_robots(timing: pd.DataFrame) -> list[int]:
     return out
 
 
+def _draw_call_shares(ax: Any, y: float, r: pd.DataFrame, m: int, call: str) -> None:
+    """One bar: the shares [%] of the parts of a call at M = m, and the call's median."""
+    parts = np.array([r.at[m, col] for col, _ in PARTS], dtype=float)
+    parts = np.nan_to_num(parts, nan=0.0).clip(min=0.0)
+    total = parts.sum()
+    left = 0.0
+    for value, (_, label) in zip(parts, PARTS, strict=True):
+        share = 100.0 * value / total if total > 0 else 0.0
+        ax.barh(
+            y,
+            share,
+            left=left,
+            color=PART_COLORS[label],
+            height=0.62,
+            label=label,
+            edgecolor="white",
+            lw=0.6,
+        )
+        if share >= 9:
+            ax.text(
+                left + share / 2,
+                y,
+                f"{share:.0f}%",
+                ha="center",
+                va="center",
+                fontsize=9,
+                color="white",
+            )
+        left += share
+    median = _format_us(float(r.at[m, "median_us"]))
+    ax.text(101.5, y, f"{median}\nper {call}", va="center", fontsize=9)
+
+
+@styled
 def breakdown_figure(timing: pd.DataFrame, env: dict[str, Any] | None = None) -> Figure:
     """Shares of geometry, build, solve and overhead in one call, per method, at 1-2 M values."""
-    import matplotlib
-
     ms = breakdown_robots(timing)
     rows = {m.key: _call_rows(timing, m) for m in claims.METHODS}
     methods = [m for m in claims.METHODS if not rows[m.key].empty]
-    with matplotlib.rc_context(RC):
-        n = max(len(ms), 1)
-        fig = _figure(6.2 * n, 1.0 + 0.75 * max(len(methods), 1) + 1.2)
-        axes = np.atleast_1d(fig.subplots(1, n, squeeze=False)).ravel()
-        if not ms:
-            axes[0].text(0.5, 0.5, "no common robot count", ha="center", va="center")
-            axes[0].set_axis_off()
-        for ax, m in zip(axes, ms, strict=False):
-            y = np.arange(len(methods))[::-1]
-            for yi, method in zip(y, methods, strict=True):
-                r = rows[method.key]
-                if m not in r.index:
-                    continue
-                parts = np.array([r.at[m, col] for col, _, _ in PARTS], dtype=float)
-                parts = np.nan_to_num(parts, nan=0.0).clip(min=0.0)
-                total = parts.sum()
-                left = 0.0
-                for value, (_, label, color) in zip(parts, PARTS, strict=True):
-                    share = 100.0 * value / total if total > 0 else 0.0
-                    ax.barh(yi, share, left=left, color=color, height=0.62, label=label,
-                            edgecolor="white", lw=0.6)  # fmt: skip
-                    if share >= 9:
-                        ax.text(left + share / 2, yi, f"{share:.0f}%", ha="center",
-                                va="center", fontsize=9, color="white")  # fmt: skip
-                    left += share
+    n = max(len(ms), 1)
+    fig = new_figure(6.2 * n, 1.0 + 0.75 * max(len(methods), 1) + 1.2)
+    axes = np.atleast_1d(fig.subplots(1, n, squeeze=False)).ravel()
+    if not ms:
+        axes[0].text(0.5, 0.5, "no common robot count", ha="center", va="center")
+        axes[0].set_axis_off()
+    for ax, m in zip(axes, ms, strict=False):
+        y = np.arange(len(methods))[::-1]
+        for yi, method in zip(y, methods, strict=True):
+            if m in rows[method.key].index:
                 call = "step" if method.mode == "centralized" else "robot call"
-                ax.text(101.5, yi, f"{_format_us(float(r.at[m, 'median_us']))}\nper {call}",
-                        va="center", fontsize=9)  # fmt: skip
-            ax.set_yticks(y, [m_.label for m_ in methods] if ax is axes[0] else [])
-            ax.set_xlim(0, 100)
-            ax.set_xlabel("share of the call's time [%]")
-            ax.set_title(f"M = {m}", loc="left")
-            ax.spines[["top", "right"]].set_visible(False)
-        handles, labels = axes[0].get_legend_handles_labels()
-        uniq = dict(zip(labels, handles, strict=False))
-        if uniq:
-            fig.legend(uniq.values(), uniq.keys(), loc="outside lower center", ncol=4,
-                       frameon=False)  # fmt: skip
-        where = machine_line(env, timing)
-        fig.suptitle(
-            "Where one controller call spends its time (medians of each part, replay view)"
-            + (f"\n{where}" if where else ""),
-            fontsize=12,
-        )
+                _draw_call_shares(ax, yi, rows[method.key], m, call)
+        ax.set_yticks(y, [m_.label for m_ in methods] if ax is axes[0] else [])
+        ax.set_xlim(0, 100)
+        ax.set_xlabel("share of the call's time [%]")
+        ax.set_title(f"M = {m}", loc="left")
+        ax.spines[["top", "right"]].set_visible(False)
+    handles, labels = axes[0].get_legend_handles_labels()
+    uniq = dict(zip(labels, handles, strict=False))
+    if uniq:
+        fig.legend(uniq.values(), uniq.keys(), loc="outside lower center", ncol=4, frameon=False)
+    where = machine_line(env, timing)
+    fig.suptitle(
+        "Where one controller call spends its time (medians of each part, replay view)"
+        + (f"\n{where}" if where else "")
+    )
     return fig
 
 

@@ -6,26 +6,30 @@
 - :func:`snapshots_figure`: the swarm in the tube at a few times, safety discs of
   radius r_s to scale coloured by v_m (Fig. simulation_diff1).
 
-Figures are built with the object-oriented matplotlib API (``Figure`` on the Agg
-canvas), never pyplot, so no global state or display is involved.
+Styles, fonts and resolution: :mod:`bench.report.style`.
 """
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib import colors, rc_context
-from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib import colors
 from matplotlib.cm import ScalarMappable
 from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from bench import io
+from bench.report.style import (
+    LIMIT_COLOR,
+    LINE_COLOR,
+    SPEED_CMAP,
+    new_figure,
+    styled,
+)
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -33,40 +37,12 @@ if TYPE_CHECKING:
     from bench.runner import RunResult
     from bench.scenarios import Scenario
 
-LIMIT_COLOR = "#c0392b"
-LINE_COLOR = "#1f4e79"
-CMAP = "viridis"
 
-
-def _styled(build: Callable[..., Figure]) -> Callable[..., Figure]:
-    """Build the figure with readable fonts (fixed when its artists are created)."""
-
-    @functools.wraps(build)
-    def wrapper(*args: object, **kwargs: object) -> Figure:
-        with rc_context(
-            {
-                "font.size": 11,
-                "axes.titlesize": 11,
-                "axes.labelsize": 11,
-                "legend.fontsize": 10,
-            }
-        ):
-            return build(*args, **kwargs)
-
-    return wrapper
-
-
-def _figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), dpi=120, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-@_styled
+@styled
 def distances_figure(result: RunResult, scenario: Scenario) -> Figure:
     """Two panels over time [s]: min pair distance (limit 2 r_s), min boundary distance (r_s)."""
     steps = result.steps
-    fig = _figure(8.0, 5.6)
+    fig = new_figure(8.0, 5.6)
     ax_pair, ax_wall = fig.subplots(2, 1, sharex=True)
     panels = (
         (ax_pair, "min_pair_distance_m", 2 * scenario.r_s, "$2r_s$", "(a) between robots"),
@@ -115,7 +91,7 @@ def _draw_tube(ax: Axes, out: dict[str, NDArray[np.float64]]) -> None:
         ax.plot(ends[:, 0], ends[:, 1], color="0.15", lw=1.0, ls=":")
 
 
-@_styled
+@styled
 def snapshots_figure(
     result: RunResult, scenario: Scenario, times: Sequence[float] | None = None
 ) -> Figure:
@@ -136,7 +112,7 @@ def snapshots_figure(
     nrow = -(-len(times) // ncol)
     width = 10.0
     panel_h = ((width - 1.2) / ncol - 0.7) / aspect + 0.6
-    fig = _figure(width, nrow * panel_h + 0.9)
+    fig = new_figure(width, nrow * panel_h + 0.9)
     axes = fig.subplots(nrow, ncol, squeeze=False, sharex=True, sharey=True).ravel()
     speeds = np.unique(scenario.v_max)
     norm = colors.Normalize(float(speeds[0]), float(speeds[-1]))
@@ -161,7 +137,7 @@ def snapshots_figure(
         if single:
             discs.set_facecolor(LINE_COLOR)
         else:
-            discs.set_cmap(CMAP)
+            discs.set_cmap(SPEED_CMAP)
             discs.set_norm(norm)
             discs.set_array(scenario.v_max[here])
         ax.add_collection(discs)
@@ -178,7 +154,7 @@ def snapshots_figure(
         ax.set_visible(False)
     speed_text = f", all $v_m$ = {speeds[0]:g} m/s" if single else ""
     if not single:
-        mappable = ScalarMappable(norm=norm, cmap=CMAP)
+        mappable = ScalarMappable(norm=norm, cmap=SPEED_CMAP)
         bar = fig.colorbar(mappable, ax=list(axes[: len(times)]), shrink=0.6, pad=0.02)
         bar.set_label("maximum speed $v_{m,i}$ [m/s]")
         bar.set_ticks(speeds.tolist())
