@@ -96,6 +96,63 @@ def _check_velocities(
     return v
 
 
+class _ClosedLoop:
+    """A run in progress: positions, the active robots, the logs; :meth:`step` advances it."""
+
+    def __init__(self, scenario: Scenario, ctrl: controllers.Controller, record: bool) -> None:
+        self.scenario, self.ctrl, self.tube = scenario, ctrl, scenario.tube
+        m = scenario.robots
+        self.p = np.array(scenario.positions, dtype=float)
+        self.idx = np.arange(m)  # the active robots
+        self.arrival = np.full(m, np.nan)
+        self.log = metrics.StepLog.empty()
+        self.motion = metrics.MotionLog(m)
+        frame = self.tube.project(self.p)
+        self.log.record(0.0, self.tube, self.p, frame)
+        self.traj = [self.p.copy()] if record else None
+        self.call_ns: list[int] = []
+        self.sense_ns: list[int] = []
+        self.infos: list[controllers.CallInfo] = []
+        # stall detection: arc length to go at the last progress, and its time
+        self.s_ref = np.array(self.tube.length_to_finish(self.p, frame), dtype=float)
+        self.t_ref = 0.0
+
+    def step(self, k: int, dt: float) -> None:
+        """Step k (time k dt): sense, control, integrate, measure, remove the arrived."""
+        ctrl, tube, idx = self.ctrl, self.tube, self.idx
+        pos, vmax = self.p[idx], self.scenario.v_max[idx]
+        t0 = time.perf_counter_ns()
+        nb = controllers.find_neighbours(pos, ctrl.sense_radius)
+        t1 = time.perf_counter_ns()
+        v = ctrl.velocities(pos, vmax, nb)
+        t2 = time.perf_counter_ns()
+        self.sense_ns.append(t1 - t0)
+        self.call_ns.append(t2 - t1)
+        self.infos.append(copy.copy(ctrl.last))
+        v = _check_velocities(ctrl, v, vmax, idx, k)
+        pos = pos + v * dt
+        self.p[idx] = pos
+        self.motion.record(idx, v, dt)
+        t = k * dt
+        frame = tube.project(pos)  # once per step: metrics and arrivals
+        self.log.record(t, tube, pos, frame)
+        if self.traj is not None:
+            self.traj.append(np.where(np.isnan(self.arrival)[:, None], self.p, np.nan))
+
+        ell = np.asarray(tube.length_to_finish(pos, frame), dtype=float)
+        if np.any(ell - self.s_ref[idx] >= STALL_PROGRESS_M):
+            self.s_ref[idx], self.t_ref = ell, t
+        done = ell >= -self.scenario.eps_0
+        if done.any():
+            self.arrival[idx[done]] = t
+            self.idx = idx[~done]
+            self.t_ref = t  # an arrival is progress
+
+    def stalled(self, t: float) -> bool:
+        """No active robot advanced ``STALL_PROGRESS_M`` within ``STALL_WINDOW_S`` up to t."""
+        return t - self.t_ref >= STALL_WINDOW_S - 1e-9
+
+
 def run(
     scenario: Scenario,
     controller: controllers.Controller | str,
@@ -122,23 +179,8 @@ def run(
     t_max = float(scenario.t_max if t_max is None else t_max)
     if not (math.isfinite(dt) and dt > 0 and math.isfinite(t_max) and t_max > 0):
         raise UsageError(f"dt and t_max must be positive seconds, got dt={dt!r}, t_max={t_max!r}")
-    tube, m = scenario.tube, scenario.robots
     n_max = max(1, math.ceil(t_max / dt - 1e-9))
-
-    p = np.array(scenario.positions, dtype=float)
-    vmax_all = scenario.v_max
-    idx = np.arange(m)
-    arrival = np.full(m, np.nan)
-    log = metrics.StepLog.empty()
-    motion = metrics.MotionLog(m)
-    frame = tube.project(p)
-    log.record(0.0, tube, p, frame)
-    traj = [p.copy()] if record_trajectory else None
-    call_ns: list[int] = []
-    sense_ns: list[int] = []
-    infos: list[controllers.CallInfo] = []
-    s_ref = np.array(tube.length_to_finish(p, frame), dtype=float)
-    t_ref = 0.0
+    loop = _ClosedLoop(scenario, ctrl, record_trajectory)
     stalled = False
     bar = _progress_bar(t_max) if progress else None
     wall0 = time.perf_counter()
@@ -146,59 +188,35 @@ def run(
     ctrl.reset()
     k = 0
     for k in range(1, n_max + 1):
-        pos, vmax = p[idx], vmax_all[idx]
-        t0 = time.perf_counter_ns()
-        nb = controllers.find_neighbours(pos, ctrl.sense_radius)
-        t1 = time.perf_counter_ns()
-        v = ctrl.velocities(pos, vmax, nb)
-        t2 = time.perf_counter_ns()
-        sense_ns.append(t1 - t0)
-        call_ns.append(t2 - t1)
-        infos.append(copy.copy(ctrl.last))
-        v = _check_velocities(ctrl, v, vmax, idx, k)
-        pos = pos + v * dt
-        p[idx] = pos
-        motion.record(idx, v, dt)
+        loop.step(k, dt)
         t = k * dt
-        frame = tube.project(pos)  # once per step: metrics and arrivals
-        log.record(t, tube, pos, frame)
-        if traj is not None:
-            traj.append(np.where(np.isnan(arrival)[:, None], p, np.nan))
-
-        ell = np.asarray(tube.length_to_finish(pos, frame), dtype=float)
-        if np.any(ell - s_ref[idx] >= STALL_PROGRESS_M):
-            s_ref[idx], t_ref = ell, t
-        done = ell >= -scenario.eps_0
-        if done.any():
-            arrival[idx[done]] = t
-            idx = idx[~done]
-            t_ref = t  # an arrival is progress
-        if bar is not None and (k % 50 == 0 or not idx.size):
-            bar.set_postfix(active=idx.size, refresh=False)
+        if bar is not None and (k % 50 == 0 or not loop.idx.size):
+            bar.set_postfix(active=loop.idx.size, refresh=False)
             bar.update(min(t, t_max) - bar.n)
-        if not idx.size:
+        if not loop.idx.size:
             break
-        if t - t_ref >= STALL_WINDOW_S - 1e-9:
+        if loop.stalled(t):
             stalled = True
             break
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - wall0
 
-    steps = pd.DataFrame(log.arrays(), columns=list(metrics.STEP_COLUMNS))
-    c_ns = np.asarray(call_ns, dtype=np.int64)
-    s_ns = np.asarray(sense_ns, dtype=np.int64)
+    steps = pd.DataFrame(loop.log.arrays(), columns=list(metrics.STEP_COLUMNS))
+    c_ns = np.asarray(loop.call_ns, dtype=np.int64)
+    s_ns = np.asarray(loop.sense_ns, dtype=np.int64)
+    active = int(loop.idx.size)
     out: dict[str, Any] = {
         "scenario": scenario.name,
         **ctrl.describe(),
         "seed": scenario.seed,
         **{f"scenario_{key}": val for key, val in scenario.options.items()},
-        "robots": m,
+        "robots": scenario.robots,
         "r_s_m": scenario.r_s,
         "r_a_m": scenario.r_a,
-        **metrics.arrival_summary(arrival, k * dt),
-        "status": "stalled" if stalled else "timeout" if idx.size else "arrived",
-        "timeout": bool(idx.size and not stalled),
+        **metrics.arrival_summary(loop.arrival, k * dt),
+        "status": "stalled" if stalled else "timeout" if active else "arrived",
+        "timeout": bool(active and not stalled),
         "stalled": stalled,
         "steps": k,
         "dt_s": dt,
@@ -208,8 +226,8 @@ def run(
             steps["min_boundary_distance_m"].to_numpy(),
             scenario.r_s,
         ),
-        **motion.summary(),
-        **_call_totals(infos),
+        **loop.motion.summary(),
+        **_call_totals(loop.infos),
         "call_median_us": metrics.median_us(c_ns),
         "sense_median_us": metrics.median_us(s_ns),
         "wall_s": wall,
@@ -217,12 +235,12 @@ def run(
     return RunResult(
         metrics=out,
         steps=steps,
-        arrival_s=arrival,
+        arrival_s=loop.arrival,
         times_s=steps["time_s"].to_numpy(),
-        trajectory=np.stack(traj) if traj is not None else None,
+        trajectory=np.stack(loop.traj) if loop.traj is not None else None,
         call_ns=c_ns,
         sense_ns=s_ns,
-        call_infos=infos,
+        call_infos=loop.infos,
     )
 
 
