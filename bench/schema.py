@@ -18,6 +18,7 @@ metres (``*_m``).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -186,6 +187,43 @@ def key_strings(df: pd.DataFrame, columns: tuple[str, ...]) -> list[str]:
     for p in parts[1:]:
         joined = joined + "|" + p
     return list(joined)
+
+
+def _cast_value(value: Any, dtype: str) -> Any:
+    if dtype == "str":
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            return NA
+        return str(value)
+    if dtype == "float":
+        return float("nan") if value is None else float(value)
+    if dtype == "int":
+        return int(value)
+    if dtype == "bool":
+        return bool(value)
+    raise ValueError(f"unknown dtype {dtype!r}")
+
+
+def cell_key_frame(keys: Sequence[dict[str, Any]], table: Table) -> pd.DataFrame:
+    """Cell keys (``cell.key()`` dicts) as a DataFrame with the table's cell-key dtypes."""
+    data: dict[str, list[Any]] = {}
+    for col in table.cell_key:
+        dtype = table.columns[col]
+        try:
+            data[col] = [_cast_value(k[col], dtype) for k in keys]
+        except KeyError as exc:
+            raise SchemaError(f"{table.name} cell key lacks column {col!r}") from exc
+    df = pd.DataFrame(data, columns=list(table.cell_key))
+    for col in table.cell_key:
+        if table.columns[col] == "float":
+            df[col] = df[col].astype(float)
+    return df
+
+
+def cell_key_strings(keys: Sequence[dict[str, Any]], table: Table) -> list[str]:
+    """Stable text of each cell key, comparable with :func:`key_strings` of the CSV's rows."""
+    if not keys:
+        return []
+    return key_strings(cell_key_frame(keys, table), table.cell_key)
 
 
 def read(path: str | Path, table: Table) -> pd.DataFrame:

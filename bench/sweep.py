@@ -27,7 +27,6 @@ bandwidth, and distort each other's timings.
 
 from __future__ import annotations
 
-import math
 import sys
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -96,43 +95,6 @@ class SweepResult:
 # -- keys ----------------------------------------------------------------------
 
 
-def _cast_value(value: Any, dtype: str) -> Any:
-    if dtype == "str":
-        if value is None or (isinstance(value, float) and math.isnan(value)):
-            return NA
-        return str(value)
-    if dtype == "float":
-        return float("nan") if value is None else float(value)
-    if dtype == "int":
-        return int(value)
-    if dtype == "bool":
-        return bool(value)
-    raise ValueError(f"unknown dtype {dtype!r}")
-
-
-def key_frame(keys: Sequence[dict[str, Any]], table: Table) -> pd.DataFrame:
-    """Cell keys as a DataFrame with the table's cell-key columns and dtypes."""
-    data: dict[str, list[Any]] = {}
-    for col in table.cell_key:
-        dtype = table.columns[col]
-        try:
-            data[col] = [_cast_value(k[col], dtype) for k in keys]
-        except KeyError as exc:
-            raise schema.SchemaError(f"{table.name} cell key lacks column {col!r}") from exc
-    df = pd.DataFrame(data, columns=list(table.cell_key))
-    for col in table.cell_key:
-        if table.columns[col] == "float":
-            df[col] = df[col].astype(float)
-    return df
-
-
-def key_strings(keys: Sequence[dict[str, Any]], table: Table) -> list[str]:
-    """Stable text of each cell key, comparable with ``schema.key_strings`` of the CSV."""
-    if not keys:
-        return []
-    return schema.key_strings(key_frame(keys, table), table.cell_key)
-
-
 def _key_text(key: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v}" for k, v in key.items() if v not in (NA, None))
 
@@ -187,21 +149,48 @@ def remove_stale_temps(out_csv: Path) -> list[Path]:
     return stale
 
 
-def _read_errors(path: Path) -> dict[str, dict[str, Any]]:
-    if not path.exists():
-        return {}
-    try:
-        items = io.read_json(path)
-    except (OSError, ValueError):
-        return {}
-    return {str(item.get("key_text", "")): item for item in items if isinstance(item, dict)}
+class ErrorLog:
+    """The sidecar ``<table>.errors.json`` of failed cells, by cell-key text; rewritten
+    atomically on every change and removed once it is empty."""
 
+    def __init__(self, out_csv: Path) -> None:
+        self.path = errors_path_for(out_csv)
+        self.errors: dict[str, dict[str, Any]] = {}
+        if self.path.exists():
+            try:
+                items = io.read_json(self.path)
+            except (OSError, ValueError):
+                items = []
+            self.errors = {
+                str(item.get("key_text", "")): item for item in items if isinstance(item, dict)
+            }
 
-def _write_errors(path: Path, errors: dict[str, dict[str, Any]]) -> None:
-    if errors:
-        io.write_json(path, [errors[k] for k in sorted(errors)])
-    else:
-        path.unlink(missing_ok=True)
+    def save(self) -> None:
+        if self.errors:
+            io.write_json(self.path, [self.errors[k] for k in sorted(self.errors)])
+        else:
+            self.path.unlink(missing_ok=True)
+
+    def forget(self, texts: Iterable[str]) -> None:
+        """Earlier failures of cells that have since succeeded (their key is in the CSV)."""
+        for text in texts:
+            self.errors.pop(text, None)
+        if self.path.exists() or self.errors:
+            self.save()
+
+    def succeeded(self, text: str) -> None:
+        if self.errors.pop(text, None) is not None:
+            self.save()
+
+    def failed(self, text: str, failure: CellFailure) -> None:
+        self.errors[text] = {
+            "key_text": text,
+            "key": failure.key,
+            "error": failure.error,
+            "traceback": failure.traceback,
+            "timestamp": failure.timestamp,
+        }
+        self.save()
 
 
 # -- execution ---------------------------------------------------------------------
@@ -266,6 +255,28 @@ def _dask(
             cluster.close()
 
 
+def _results(
+    worker: Worker, todo: list[tuple[int, Any]], jobs: int, dask: str | None
+) -> Iterator[tuple[int, bool, Any]]:
+    """(index, ok, rows | (message, traceback)) of each cell as it finishes."""
+    if dask:
+        return _dask(worker, todo, dask, jobs)
+    if jobs > 1 and len(todo) > 1:
+        return _joblib(worker, todo, jobs)
+    return _serial(worker, todo)
+
+
+def _first_of_each(texts: list[str]) -> list[int]:
+    """Indices of the first cell of each key (a duplicate runs once)."""
+    seen: set[str] = set()
+    first = []
+    for i, text in enumerate(texts):
+        if text not in seen:
+            seen.add(text)
+            first.append(i)
+    return first
+
+
 def run_sweep(
     cells: Iterable[Any],
     table: Table,
@@ -287,6 +298,8 @@ def run_sweep(
         or dask (a module-level function).
     Returns a :class:`SweepResult`; failed cells are also in ``<table>.errors.json``.
     """
+    from tqdm import tqdm
+
     out_csv = Path(out_csv)
     remove_stale_temps(out_csv)
     worker = worker or run_cell
@@ -294,35 +307,17 @@ def run_sweep(
         jobs = cores_available()
     cells = list(cells)
     keys = [c.key() for c in cells]
-    texts = key_strings(keys, table)
-    seen: set[str] = set()
-    unique: list[tuple[int, Any]] = []
-    for i, text in enumerate(texts):
-        if text not in seen:
-            seen.add(text)
-            unique.append((i, cells[i]))
+    texts = schema.cell_key_strings(keys, table)
+    unique = _first_of_each(texts)
     done = done_keys(out_csv, table)
-    todo = [(i, c) for i, c in unique if texts[i] not in done]
+    todo = [(i, cells[i]) for i in unique if texts[i] not in done]
     skipped = len(unique) - len(todo)
-
-    errors_path = errors_path_for(out_csv)
-    errors = _read_errors(errors_path)
-    for text in done & seen:  # an earlier failure that has since succeeded
-        errors.pop(text, None)
-    if errors_path.exists() or errors:
-        _write_errors(errors_path, errors)
+    errors = ErrorLog(out_csv)
+    errors.forget(done & set(texts))
 
     failures: list[CellFailure] = []
     finished = 0
-    if dask:
-        results = _dask(worker, todo, dask, jobs)
-    elif jobs > 1 and len(todo) > 1:
-        results = _joblib(worker, todo, jobs)
-    else:
-        results = _serial(worker, todo)
-
-    from tqdm import tqdm
-
+    results = _results(worker, todo, jobs, dask)
     bar = tqdm(
         total=len(unique),
         initial=skipped,
@@ -334,30 +329,18 @@ def run_sweep(
     )
     try:
         for index, ok, payload in results:
-            text = texts[index]
             if ok:
-                try:
-                    _check_rows(payload, keys[index], texts[index], table)
-                    append_rows(out_csv, table, payload)
-                except (schema.SchemaError, ValueError) as exc:
-                    ok, payload = False, (f"{type(exc).__name__}: {exc}", traceback.format_exc())
+                ok, payload = _merge(out_csv, table, payload, keys[index], texts[index])
             if ok:
                 finished += 1
-                if errors.pop(text, None) is not None:
-                    _write_errors(errors_path, errors)
+                errors.succeeded(texts[index])
             else:
-                message, tb = payload
-                failure = CellFailure(key=keys[index], error=message, traceback=tb)
+                failure = CellFailure(key=keys[index], error=payload[0], traceback=payload[1])
                 failures.append(failure)
-                errors[text] = {
-                    "key_text": text,
-                    "key": failure.key,
-                    "error": failure.error,
-                    "traceback": failure.traceback,
-                    "timestamp": failure.timestamp,
-                }
-                _write_errors(errors_path, errors)
-                bar.write(f"cell failed: {_key_text(failure.key)}: {message}", file=sys.stderr)
+                errors.failed(texts[index], failure)
+                bar.write(
+                    f"cell failed: {_key_text(failure.key)}: {failure.error}", file=sys.stderr
+                )
             bar.update(1)
     finally:
         bar.close()
@@ -370,8 +353,20 @@ def run_sweep(
         skipped=skipped,
         done=finished,
         failed=failures,
-        errors_path=errors_path,
+        errors_path=errors.path,
     )
+
+
+def _merge(
+    out_csv: Path, table: Table, rows: list[dict[str, Any]], key: dict[str, Any], text: str
+) -> tuple[bool, Any]:
+    """Check a finished cell's rows and merge them into ``out_csv``; (ok, rows or error)."""
+    try:
+        _check_rows(rows, key, text, table)
+        append_rows(out_csv, table, rows)
+    except (schema.SchemaError, ValueError) as exc:
+        return False, (f"{type(exc).__name__}: {exc}", traceback.format_exc())
+    return True, rows
 
 
 def _check_rows(rows: list[dict[str, Any]], key: dict[str, Any], text: str, table: Table) -> None:

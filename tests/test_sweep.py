@@ -192,7 +192,9 @@ def test_key_strings_match_the_csv_for_floats_and_missing_values(tmp_path):
     cells = _cells(3)
     out = tmp_path / "safety.csv"
     sweep.run_sweep(cells, SAFETY, out, worker=demo_worker, progress=False)
-    assert sweep.done_keys(out, SAFETY) == set(sweep.key_strings([c.key() for c in cells], SAFETY))
+    assert sweep.done_keys(out, SAFETY) == set(
+        schema.cell_key_strings([c.key() for c in cells], SAFETY)
+    )
 
 
 def test_joblib_two_jobs_gives_the_serial_table(tmp_path):

@@ -62,7 +62,7 @@ def _cells_to_run(batch: list[Any], csv: Path) -> int:
     """Cells of ``batch`` not yet in ``csv``."""
     from bench import schema, sweep
 
-    keys = set(sweep.key_strings([c.key() for c in batch], schema.SAFETY))
+    keys = set(schema.cell_key_strings([c.key() for c in batch], schema.SAFETY))
     return len(batch) - len(sweep.done_keys(csv, schema.SAFETY) & keys)
 
 
@@ -92,7 +92,7 @@ def run_safety(
 
     csv = out / "safety.csv"
     batches = seed_batches(safety_plan_cells(plan))
-    total = len(set(sweep.key_strings([c.key() for b in batches for c in b], schema.SAFETY)))
+    total = len(set(schema.cell_key_strings([c.key() for b in batches for c in b], schema.SAFETY)))
     done = skipped = 0
     failed: list[str] = []
     left_out: list[str] = []

@@ -146,17 +146,17 @@ class TimingSweep:
 
     def rows_of(self, cell: Any) -> Any:
         """The rows of ``cell`` in ``timing.csv`` (None before the file exists)."""
-        from bench import schema, sweep
+        from bench import schema
 
         if not self.csv.exists():
             return None
         df = schema.read(self.csv, schema.TIMING)
-        text = sweep.key_strings([cell.key()], schema.TIMING)[0]
+        text = schema.cell_key_strings([cell.key()], schema.TIMING)[0]
         return df[[k == text for k in schema.key_strings(df, schema.TIMING.cell_key)]]
 
 
 def scale_qp(
-    controller: str, cells: list[Any], plan: BenchPlan, sweep: TimingSweep
+    controller: str, cells: list[Any], plan: BenchPlan, phase: TimingSweep
 ) -> dict[str, Any]:
     """Time ``controller`` at increasing M while :func:`should_continue`; where it stopped."""
     history: list[tuple[int, float, bool]] = []
@@ -166,13 +166,13 @@ def scale_qp(
         if history:
             ok, reason = should_continue(history, m, plan)
             if not ok:
-                sweep.unplan(len(cells) - i)
+                phase.unplan(len(cells) - i)
                 break
-        sweep.run([cell], f"{controller} M={m}")
-        rows = sweep.rows_of(cell)
+        phase.run([cell], f"{controller} M={m}")
+        rows = phase.rows_of(cell)
         if rows is None or rows.empty:
             reason = f"the cell at M = {m} failed"
-            sweep.unplan(len(cells) - i - 1)
+            phase.unplan(len(cells) - i - 1)
             break
         hit = bool(rows[rows["view"] == "replay"]["budget_hit"].any())
         history.append((m, replay_pass_s(rows), hit))
@@ -196,19 +196,19 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
         file=sys.stderr,
         dynamic_ncols=True,
     )
-    sweep = TimingSweep(out / "timing.csv", bar)
+    phase = TimingSweep(out / "timing.csv", bar)
     try:
         for cell in cells.apf:
-            sweep.run([cell], f"apf M={cell.robots}")
-        stops = {ctrl: scale_qp(ctrl, qp, plan, sweep) for ctrl, qp in cells.qp.items()}
-        sweep.run(cells.density, "density")
-        sweep.run(cells.solver, "solvers")
+            phase.run([cell], f"apf M={cell.robots}")
+        stops = {ctrl: scale_qp(ctrl, qp, plan, phase) for ctrl, qp in cells.qp.items()}
+        phase.run(cells.density, "density")
+        phase.run(cells.solver, "solvers")
     finally:
         bar.close()
     return {
-        "cells_run": sweep.done,
-        "cells_skipped": sweep.skipped,
-        "failed": sweep.failed,
+        "cells_run": phase.done,
+        "cells_skipped": phase.skipped,
+        "failed": phase.failed,
         "qp_scaling": stops,
         "solvers": cells.solver_names,
     }
