@@ -87,7 +87,7 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
             str(out),
             "--no-reference",
             "--no-progress",
-        ],  # fmt: skip
+        ],
         cwd=tmp_path,
         env=env,
         capture_output=True,

@@ -10,10 +10,8 @@ from bench import environment
 
 def test_fingerprint_has_what_a_report_states():
     fp = environment.fingerprint()
-    for key in (
-        "cpu", "cores", "cores_available", "platform", "system", "machine", "python",
-        "packages", "threads", "commit", "hostname", "timestamp",
-    ):  # fmt: skip
+    fields = "cpu cores cores_available platform system machine python packages threads commit"
+    for key in (*fields.split(), "hostname", "timestamp"):
         assert key in fp, key
     assert fp["cores"] >= 1 and 1 <= fp["cores_available"] <= fp["cores"]
     assert set(environment.PACKAGES) <= set(fp["packages"])
@@ -29,8 +27,8 @@ def test_missing_package_and_comparable_key():
     }
     fp = environment.fingerprint()
     key = environment.comparable_key(fp)
-    assert set(key) == {"platform", "machine", "python", "numpy", "scipy",
-                        *environment.SOLVER_PACKAGES}  # fmt: skip
+    versions = {"numpy", "scipy", *environment.SOLVER_PACKAGES}
+    assert set(key) == {"platform", "machine", "python", *versions}
     assert key["numpy"] == fp["packages"]["numpy"]
     other = json.loads(json.dumps(fp))
     other["timestamp"], other["hostname"], other["release"] = "later", "elsewhere", "6.99"

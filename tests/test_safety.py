@@ -25,12 +25,21 @@ def _rows(values: dict[str, list[float]]) -> pd.DataFrame:
         for seed, margin in enumerate(margins):
             row = {c: 0 for c in SAFETY.columns}
             row.update(
-                scenario="paper-sine", controller=ctrl, solver=NA if ctrl == "apf" else "osqp",
-                relax=NA if ctrl == "apf" else "none", gamma_m=math.nan if ctrl == "apf" else 5.0,
-                gamma_t=math.nan if ctrl == "apf" else 5.0, seed=seed, min_pair_margin_m=margin,
-                stalled=seed == 0, timeout=False, last_arrival_s=math.nan if seed == 1 else 10.0,
-                commit="c", host="h", timestamp="t",
-            )  # fmt: skip
+                scenario="paper-sine",
+                controller=ctrl,
+                solver=NA if ctrl == "apf" else "osqp",
+                relax=NA if ctrl == "apf" else "none",
+                gamma_m=math.nan if ctrl == "apf" else 5.0,
+                gamma_t=math.nan if ctrl == "apf" else 5.0,
+                seed=seed,
+                min_pair_margin_m=margin,
+                stalled=seed == 0,
+                timeout=False,
+                last_arrival_s=math.nan if seed == 1 else 10.0,
+                commit="c",
+                host="h",
+                timestamp="t",
+            )
             rows.append(row)
     return schema.normalize(pd.DataFrame(rows), SAFETY)
 
@@ -92,11 +101,14 @@ def test_safety_cells_and_one_row():
 
 def test_safety_cli_tiny(tmp_path):
     out = tmp_path / "run"
+    args = "--scenarios tello-lab --controllers apf --seeds 2 --t-max 4 --jobs 1 --no-progress"
     proc = subprocess.run(
-        [sys.executable, "-m", "bench", "safety", "--scenarios", "tello-lab", "--controllers",
-         "apf", "--seeds", "2", "--t-max", "4", "--jobs", "1", "--no-progress", "--out", str(out)],
-        cwd=ROOT, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+        [sys.executable, "-m", "bench", "safety", *args.split(), "--out", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     df = schema.read(out / "safety.csv", SAFETY)
     assert df["seed"].tolist() == [0, 1] and (df["controller"] == "apf").all()

@@ -399,8 +399,8 @@ def test_timing_cli_help_reads_like_the_readme():
 
 def test_timing_cli_tiny_end_to_end(tmp_path):
     out = tmp_path / "run"
-    args = ("timing", "--scenario", "dense", "--robots", "5,10", "--controllers", "apf",
-            "--steps", "3", "--out", str(out))  # fmt: skip
+    options = "--scenario dense --robots 5,10 --controllers apf --steps 3"
+    args = ("timing", *options.split(), "--out", str(out))
     proc = _cli(*args)
     assert proc.returncode == 0, proc.stderr
     df = schema.read(out / "timing.csv", TIMING)

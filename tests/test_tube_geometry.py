@@ -222,11 +222,18 @@ def test_project_and_project_one_agree(name: str, hairpin: Tube) -> None:
     f = t.project(p)
     one = [t.project_one(x, y) for x, y in p.tolist()]
     scalar = {
-        "s": [o.s for o in one], "t": [(o.tx, o.ty) for o in one], "n": [(o.nx, o.ny) for o in one],
-        "lam": [o.lam for o in one], "kappa": [o.kappa for o in one], "r_t": [o.r_t for o in one],
-        "mu": [o.mu for o in one], "m": [(o.mx, o.my) for o in one], "d_t": [o.d_t for o in one],
-        "grad_d_t": [(o.gx, o.gy) for o in one], "u": [(o.ux, o.uy) for o in one],
-    }  # fmt: skip
+        "s": [o.s for o in one],
+        "t": [(o.tx, o.ty) for o in one],
+        "n": [(o.nx, o.ny) for o in one],
+        "lam": [o.lam for o in one],
+        "kappa": [o.kappa for o in one],
+        "r_t": [o.r_t for o in one],
+        "mu": [o.mu for o in one],
+        "m": [(o.mx, o.my) for o in one],
+        "d_t": [o.d_t for o in one],
+        "grad_d_t": [(o.gx, o.gy) for o in one],
+        "u": [(o.ux, o.uy) for o in one],
+    }
     for key in FIELDS:
         assert np.abs(getattr(f, key) - np.asarray(scalar[key])).max() <= 1e-12, key
 
@@ -304,8 +311,9 @@ def test_boundary_distance_paper_sine_against_the_sine_walls() -> None:
     w = 2 * math.pi / period
     xs = np.linspace(0.0, 30.0, 300001)
     speed = np.hypot(1.0, a * w * np.cos(w * xs))
-    s_of_x = CubicSpline(xs, np.concatenate(([0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1])
-                                                          * np.diff(xs)))))  # fmt: skip
+    s_of_x = CubicSpline(
+        xs, np.concatenate(([0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(xs))))
+    )
     length = float(s_of_x(30.0))
 
     def wall(side: float):

@@ -18,22 +18,38 @@ def _text(v: Any) -> str:
 
 _CLAIM_COLUMNS: dict[str, list[tuple[str, str, Callable[[Any], str]]]] = {
     "a": [
-        ("mode", "mode", str), ("unit", "per", str), ("robots", "M", lambda v: str(int(v))),
-        ("apf_us", "APF [µs]", fmt), ("cbf_us", "CBF [µs]", fmt), ("factor", "CBF/APF", fmt),
-        ("apf_alg_us", "APF alg. [µs]", fmt), ("cbf_alg_us", "CBF alg. [µs]", fmt),
+        ("mode", "mode", str),
+        ("unit", "per", str),
+        ("robots", "M", lambda v: str(int(v))),
+        ("apf_us", "APF [µs]", fmt),
+        ("cbf_us", "CBF [µs]", fmt),
+        ("factor", "CBF/APF", fmt),
+        ("apf_alg_us", "APF alg. [µs]", fmt),
+        ("cbf_alg_us", "CBF alg. [µs]", fmt),
         ("factor_alg", "CBF/APF alg.", fmt),
     ],
-    "b": [("robots", "M", lambda v: str(int(v))), ("apf_us", "APF per step [µs]", fmt),
-          ("cbf_us", "CBF per step [µs]", fmt)],
-    "c": [("robots", "M", lambda v: str(int(v))), ("apf_us", "APF per robot [µs]", fmt),
-          ("cbf_us", "CBF per robot [µs]", fmt)],
-    "d": [("source", "source", str), ("controller", "controller", str),
-          ("cells_or_runs", "cells/runs", fmt), ("solves", "timed solves", fmt),
-          ("infeasible", "infeasible", fmt), ("recoveries", "recoveries", fmt),
-          ("runs_with_violation", "runs with violation", fmt),
-          ("infeasible_runs", "runs with infeasible (viol./limit/clear)", _text),
-          ("max_slack", "max slack", lambda v: fmt_floor(v, claims.SLACK_USED))],
-}  # fmt: skip
+    "b": [
+        ("robots", "M", lambda v: str(int(v))),
+        ("apf_us", "APF per step [µs]", fmt),
+        ("cbf_us", "CBF per step [µs]", fmt),
+    ],
+    "c": [
+        ("robots", "M", lambda v: str(int(v))),
+        ("apf_us", "APF per robot [µs]", fmt),
+        ("cbf_us", "CBF per robot [µs]", fmt),
+    ],
+    "d": [
+        ("source", "source", str),
+        ("controller", "controller", str),
+        ("cells_or_runs", "cells/runs", fmt),
+        ("solves", "timed solves", fmt),
+        ("infeasible", "infeasible", fmt),
+        ("recoveries", "recoveries", fmt),
+        ("runs_with_violation", "runs with violation", fmt),
+        ("infeasible_runs", "runs with infeasible (viol./limit/clear)", _text),
+        ("max_slack", "max slack", lambda v: fmt_floor(v, claims.SLACK_USED)),
+    ],
+}
 
 
 def _claim_a_table(t: pd.DataFrame) -> str:
@@ -56,10 +72,18 @@ def _claim_a_table(t: pd.DataFrame) -> str:
                 row += [fmt(r["apf_us"]), fmt(r["cbf_us"]), fmt(r["factor"]), fmt(r["factor_alg"])]
         rows.append(row)
     headers = [
-        "M", "centr. APF [µs/step]", "centr. CBF [µs/step]", "CBF/APF", "alg.",
-        "distr. APF [µs/robot]", "distr. CBF [µs/robot]", "CBF/APF", "alg.",
-        "distr. per step CBF/APF", "alg.",
-    ]  # fmt: skip
+        "M",
+        "centr. APF [µs/step]",
+        "centr. CBF [µs/step]",
+        "CBF/APF",
+        "alg.",
+        "distr. APF [µs/robot]",
+        "distr. CBF [µs/robot]",
+        "CBF/APF",
+        "alg.",
+        "distr. per step CBF/APF",
+        "alg.",
+    ]
     return (
         md_table(headers, rows)
         + "\n\n`alg.`: the same factor on the algorithmic part (geometry + build + solve "
@@ -96,8 +120,11 @@ def _slope_line(c: claims.ClaimResult) -> str:
     return ""
 
 
-BADGE = {claims.HOLDS: "✅ holds", claims.FAILS: "❌ does not hold",
-         claims.INSUFFICIENT: "⚠️ insufficient data"}  # fmt: skip
+BADGE = {
+    claims.HOLDS: "✅ holds",
+    claims.FAILS: "❌ does not hold",
+    claims.INSUFFICIENT: "⚠️ insufficient data",
+}
 
 
 def claims_section(results: list[claims.ClaimResult]) -> str:

@@ -68,6 +68,9 @@ def _read_env(path: Path) -> tuple[dict[str, Any] | None, str | None]:
 # -- tolerances, figures, environment ------------------------------------------------
 
 
+SOLVER_TOL = "absolute and relative, where the solver takes them"
+
+
 def tolerances_section(timing: pd.DataFrame | None, safety: pd.DataFrame | None) -> str:
     from bench import metrics
     from controllers import defaults
@@ -77,19 +80,17 @@ def tolerances_section(timing: pd.DataFrame | None, safety: pd.DataFrame | None)
         qp = timing[timing["solver"] != NA]
         for (ctrl, solver), grp in qp.groupby(["controller", "solver"], sort=True):
             tols = sorted({float(t) for t in grp["tol"] if math.isfinite(t)})
-            rows.append([f"solver tolerance, {ctrl} / {solver}",
-                         ", ".join(fmt(t) for t in tols) or DASH,
-                         "absolute and relative, where the solver takes them"])  # fmt: skip
+            values = ", ".join(fmt(t) for t in tols) or DASH
+            rows.append([f"solver tolerance, {ctrl} / {solver}", values, SOLVER_TOL])
     if not rows:
-        rows.append(["solver tolerance (default)", fmt(defaults.CBF["tol"]),
-                     "absolute and relative, where the solver takes them"])  # fmt: skip
+        rows.append(["solver tolerance (default)", fmt(defaults.CBF["tol"]), SOLVER_TOL])
+    row_check = fmt(defaults.CBF["row_check_tol"])
     rows += [
-        ["QP row check", fmt(defaults.CBF["row_check_tol"]),
-         "a returned velocity must satisfy its rows to this"],
+        ["QP row check", row_check, "a returned velocity must satisfy its rows to this"],
         ["pair violation", f"{fmt(metrics.PAIR_TOL_M)} m", "closer than 2 r_s - this"],
         ["boundary violation", f"{fmt(metrics.BOUNDARY_TOL_M)} m", "nearer than r_s - this"],
         ["arrival eps_0", "1e-3 m", "l(p) >= -eps_0 (eq. arrivialairway), per scenario"],
-    ]  # fmt: skip
+    ]
     return "## 5. Tolerances\n\n" + md_table(["what", "value", "meaning"], rows, align="lrl") + "\n"
 
 
@@ -143,8 +144,10 @@ def _threads_text(threads: Any) -> str:
 def environment_section(env: dict[str, Any] | None, error: str | None) -> str:
     out = ["## 7. Environment\n"]
     if env is None:
-        out.append(f"_Not recorded: {error}._\n" if error else not_run(
-            "environment.json", "tubebench timing"))  # fmt: skip
+        if error:
+            out.append(f"_Not recorded: {error}._\n")
+        else:
+            out.append(not_run("environment.json", "tubebench timing"))
         return "\n".join(out)
     known = [
         ("CPU", env.get("cpu")),
@@ -157,8 +160,19 @@ def environment_section(env: dict[str, Any] | None, error: str | None) -> str:
         ("date", env.get("timestamp")),
     ]
     rows = [[k, str(v) if v is not None else DASH] for k, v in known]
-    shown = {"cpu", "cores", "cores_available", "platform", "python", "python_implementation",
-             "threads", "commit", "hostname", "timestamp", "packages"}  # fmt: skip
+    shown = {
+        "cpu",
+        "cores",
+        "cores_available",
+        "platform",
+        "python",
+        "python_implementation",
+        "threads",
+        "commit",
+        "hostname",
+        "timestamp",
+        "packages",
+    }
     for k, v in env.items():
         if k not in shown:
             rows.append([k, json.dumps(v) if isinstance(v, dict | list) else str(v)])
@@ -218,15 +232,28 @@ def run_section(bench: dict[str, Any] | None) -> str:
         )
     plan = bench.get("plan") or {}
     if plan:
-        keys = ("robots", "states", "budget_s", "closed_loop_max_robots", "densities",
-                "solver_robots", "seeds", "variant_seeds", "t_max")  # fmt: skip
+        keys = [
+            "robots",
+            "states",
+            "budget_s",
+            "closed_loop_max_robots",
+            "densities",
+            "solver_robots",
+            "seeds",
+            "variant_seeds",
+            "t_max",
+        ]
         prow = [[k, json.dumps(plan[k])] for k in keys if k in plan]
         out.append(md_table(["plan", "value"], prow, "ll") + "\n")
-    failed = [f for ph in ("timing", "safety", "figures")
-              for f in ((bench.get(ph) or {}).get("failed") or [])]  # fmt: skip
+    failed = [
+        f
+        for ph in ("timing", "safety", "figures")
+        for f in ((bench.get(ph) or {}).get("failed") or [])
+    ]
     if failed:
-        out.append(f"**{len(failed)} failed cell(s)**; see `timing.errors.json` / "
-                   "`safety.errors.json`:\n")  # fmt: skip
+        out.append(
+            f"**{len(failed)} failed cell(s)**; see `timing.errors.json` / `safety.errors.json`:\n"
+        )
         out += [f"- {f}" for f in failed[:20]]
     return "\n".join(out)
 

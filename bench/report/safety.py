@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pandas as pd
@@ -47,6 +48,59 @@ def _arrived(row: pd.Series) -> str:
     return f"{fmt(row['arrived_mean'])}/{fmt(row['total_mean'])}"
 
 
+# A table column: header, alignment ("l" or "r"), and the cell of a summary row.
+Column = tuple[str, str, Callable[[pd.Series], str]]
+
+
+def _table(summ: pd.DataFrame, columns: list[Column]) -> str:
+    rows = [[cell(r) for _, _, cell in columns] for _, r in summ.iterrows()]
+    headers = [header for header, _, _ in columns]
+    return md_table(headers, rows, align="".join(a for _, a, _ in columns)) + "\n"
+
+
+def _margin_columns(variant: Callable[[pd.Series], str]) -> list[Column]:
+    def margin(col: str) -> Callable[[pd.Series], str]:
+        return lambda r: _mean_ci(r, col, worst="min", floor=MARGIN_FLOOR_M)
+
+    def ended(r: pd.Series) -> str:
+        n = r["seeds"]
+        return f"{round(r['stalled_mean'] * n)}/{round(r['timeout_mean'] * n)}"
+
+    return [
+        ("scenario", "l", lambda r: r["scenario"]),
+        ("controller", "l", lambda r: r["controller"]),
+        ("relax", "l", variant),
+        ("seeds", "r", lambda r: str(int(r["seeds"]))),
+        ("arrived", "r", _arrived),
+        ("last arrival [s]", "r", lambda r: _mean_ci(r, "last_arrival_s")),
+        ("min pair margin [m]", "r", margin("min_pair_margin_m")),
+        ("min boundary margin [m]", "r", margin("min_boundary_margin_m")),
+        ("violation steps", "r", lambda r: _counts(r, "violation_steps")),
+        (
+            "max penetration [m]",
+            "r",
+            lambda r: fmt_floor(r["max_penetration_m_max"], MARGIN_FLOOR_M),
+        ),
+        ("stalled/timeout", "r", ended),
+    ]
+
+
+def _diagnostics_columns(variant: Callable[[pd.Series], str]) -> list[Column]:
+    return [
+        ("scenario", "l", lambda r: r["scenario"]),
+        ("controller", "l", lambda r: r["controller"]),
+        ("solver", "l", lambda r: r["solver"]),
+        ("relax", "l", variant),
+        ("infeasible", "r", lambda r: _counts(r, "infeasible")),
+        ("recoveries", "r", lambda r: _counts(r, "recoveries")),
+        ("brakes", "r", lambda r: _counts(r, "brakes")),
+        ("max slack", "r", lambda r: fmt_floor(r["max_slack_max"], claims.SLACK_USED)),
+        ("chatter [m/s]", "r", lambda r: _mean_ci(r, "chatter_mps")),
+        ("throughput [robots/s]", "r", lambda r: _mean_ci(r, "throughput_robots_per_s")),
+        ("mean speed [m/s]", "r", lambda r: _mean_ci(r, "mean_speed_mps")),
+    ]
+
+
 def safety_section(safety: pd.DataFrame | None) -> str:
     out = ["## 3. Safety margins\n"]
     if safety is None:
@@ -74,46 +128,13 @@ def safety_section(safety: pd.DataFrame | None) -> str:
         return str(r["relax"])
 
     out.append("### Arrival and margins\n")
-    rows = []
-    for _, r in summ.iterrows():
-        arrived = _arrived(r)
-        rows.append(
-            [
-                r["scenario"], r["controller"], variant(r), str(int(r["seeds"])), arrived,
-                _mean_ci(r, "last_arrival_s"),
-                _mean_ci(r, "min_pair_margin_m", worst="min", floor=MARGIN_FLOOR_M),
-                _mean_ci(r, "min_boundary_margin_m", worst="min", floor=MARGIN_FLOOR_M),
-                _counts(r, "violation_steps"),
-                fmt_floor(r["max_penetration_m_max"], MARGIN_FLOOR_M),
-                f"{round(r['stalled_mean'] * r['seeds'])}/{round(r['timeout_mean'] * r['seeds'])}",
-            ]
-        )  # fmt: skip
-    headers = [
-        "scenario", "controller", "relax", "seeds", "arrived", "last arrival [s]",
-        "min pair margin [m]", "min boundary margin [m]", "violation steps",
-        "max penetration [m]", "stalled/timeout",
-    ]  # fmt: skip
-    out.append(md_table(headers, rows, align="lll" + "r" * 8) + "\n")
+    out.append(_table(summ, _margin_columns(variant)))
     out.append(
         "`arrived`: mean over seeds / robots; `violation steps`: total over seeds (largest "
         "of one run); `stalled/timeout`: runs that ended so.\n"
     )
     out.append("### QP diagnostics and flow\n")
-    rows = []
-    for _, r in summ.iterrows():
-        rows.append(
-            [
-                r["scenario"], r["controller"], r["solver"], variant(r),
-                _counts(r, "infeasible"), _counts(r, "recoveries"), _counts(r, "brakes"),
-                fmt_floor(r["max_slack_max"], claims.SLACK_USED), _mean_ci(r, "chatter_mps"),
-                _mean_ci(r, "throughput_robots_per_s"), _mean_ci(r, "mean_speed_mps"),
-            ]
-        )  # fmt: skip
-    headers = [
-        "scenario", "controller", "solver", "relax", "infeasible", "recoveries", "brakes",
-        "max slack", "chatter [m/s]", "throughput [robots/s]", "mean speed [m/s]",
-    ]  # fmt: skip
-    out.append(md_table(headers, rows, align="llll" + "r" * 7) + "\n")
+    out.append(_table(summ, _diagnostics_columns(variant)))
     out.append(
         "Counts are totals over seeds (largest of one run); max slack is the largest over seeds.\n"
     )

@@ -18,8 +18,9 @@ COMPARED = ("solver", "warm", "relax")
 
 def speed_table(timing: pd.DataFrame, unit: str, view: str = claims.VIEW) -> str:
     """Median (p95) [µs] per method and M for one unit and view; † marks a budget stop."""
-    data = {m.key: claims.series(timing, m, unit, view=view).set_index("robots")
-            for m in claims.METHODS}  # fmt: skip
+    data = {
+        m.key: claims.series(timing, m, unit, view=view).set_index("robots") for m in claims.METHODS
+    }
     robots = sorted(set().union(*(set(s.index) for s in data.values())))
     if not robots:
         return "_No rows for this view._\n"
@@ -166,8 +167,18 @@ def solver_section(timing: pd.DataFrame | None) -> str:
     rows.sort(key=lambda r: r[0])  # fastest solver first within (controller, relax, M)
     rows = [r[1:] for r in rows]
     headers = [
-        "controller", "relax", "solver", "start", "M", "median/step", "p95/step",
-        "median/robot", "solve/step", "iterations", "infeasible", "budget hit",
-    ]  # fmt: skip
+        "controller",
+        "relax",
+        "solver",
+        "start",
+        "M",
+        "median/step",
+        "p95/step",
+        "median/robot",
+        "solve/step",
+        "iterations",
+        "infeasible",
+        "budget hit",
+    ]
     out.append(md_table(headers, rows, align="lllll" + "r" * 7) + "\n")
     return "\n".join(out)
