@@ -21,26 +21,20 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+# Solver packages whose version changes QP results bit for bit.
+SOLVER_PACKAGES = ("osqp", "qpsolvers", "clarabel", "daqp", "proxsuite", "quadprog", "piqp")
 # Distributions whose versions a result depends on (names as pip knows them).
 PACKAGES = (
     "numpy",
     "scipy",
     "pandas",
-    "osqp",
-    "qpsolvers",
-    "clarabel",
-    "daqp",
-    "proxsuite",
-    "quadprog",
-    "piqp",
+    *SOLVER_PACKAGES,
     "cvxpy",
     "joblib",
     "dask",
     "distributed",
     "threadpoolctl",
 )
-# Solver packages whose version changes QP results bit for bit.
-SOLVER_PACKAGES = ("osqp", "qpsolvers", "clarabel", "daqp", "proxsuite", "quadprog", "piqp")
 THREAD_ENV_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 MISSING = "missing"
 UNKNOWN = "unknown"

@@ -104,11 +104,10 @@ class StepLog:
         self.min_boundary_distance_m.append(min_boundary_distance(tube, points, frame))
 
     def arrays(self) -> dict[str, NDArray[np.generic]]:
+        """The rows as arrays, one per :data:`STEP_COLUMNS` entry (``active`` int64)."""
         return {
-            "time_s": np.asarray(self.time_s, dtype=float),
-            "active": np.asarray(self.active, dtype=np.int64),
-            "min_pair_distance_m": np.asarray(self.min_pair_distance_m, dtype=float),
-            "min_boundary_distance_m": np.asarray(self.min_boundary_distance_m, dtype=float),
+            c: np.asarray(getattr(self, c), dtype=np.int64 if c == "active" else float)
+            for c in STEP_COLUMNS
         }
 
 

@@ -15,6 +15,7 @@ min boundary distance - r_s [m], over the whole run (``bench.metrics``).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -130,33 +131,15 @@ def safety_cells(
     for name in controllers_:
         extra = dict(params.get(name, {}))
         desc = probe.controller(name, **extra).describe()
-        axes: dict[str, list[Any]] = {}
-        for col, values in (
-            ("solver", solvers),
-            ("relax", relax),
-            ("gamma_m", gamma_m),
-            ("gamma_t", gamma_t),
-        ):
-            axes[col] = list(values) if (values and col in desc) else [None]
+        given = dict(zip(SAFETY.config, (solvers, relax, gamma_m, gamma_t), strict=True))
+        axes = [list(v) if (v and col in desc) else [None] for col, v in given.items()]
         for sc_name in scenarios_:
-            for sv in axes["solver"]:
-                for rx in axes["relax"]:
-                    for gm in axes["gamma_m"]:
-                        for gt in axes["gamma_t"]:
-                            for seed in range(int(seeds)):
-                                cells.append(
-                                    SafetyCell(
-                                        scenario=sc_name,
-                                        controller=name,
-                                        seed=seed,
-                                        solver=sv,
-                                        relax=rx,
-                                        gamma_m=gm,
-                                        gamma_t=gt,
-                                        params=extra,
-                                        t_max=t_max,
-                                    )
-                                )
+            for variant in itertools.product(*axes):
+                config: dict[str, Any] = dict(zip(SAFETY.config, variant, strict=True))
+                cells += [
+                    SafetyCell(sc_name, name, seed, params=extra, t_max=t_max, **config)
+                    for seed in range(int(seeds))
+                ]
     return cells
 
 
