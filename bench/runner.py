@@ -205,18 +205,12 @@ def run(
     steps = pd.DataFrame(loop.log.arrays(), columns=list(metrics.STEP_COLUMNS))
     c_ns = np.asarray(loop.call_ns, dtype=np.int64)
     s_ns = np.asarray(loop.sense_ns, dtype=np.int64)
-    active = int(loop.idx.size)
+    status = "stalled" if stalled else "timeout" if loop.idx.size else "arrived"
     out: dict[str, Any] = {
-        "scenario": scenario.name,
-        **ctrl.describe(),
-        "seed": scenario.seed,
-        **{f"scenario_{key}": val for key, val in scenario.options.items()},
-        "robots": scenario.robots,
-        "r_s_m": scenario.r_s,
-        "r_a_m": scenario.r_a,
+        **_identity(scenario, ctrl),
         **metrics.arrival_summary(loop.arrival, k * dt),
-        "status": "stalled" if stalled else "timeout" if active else "arrived",
-        "timeout": bool(active and not stalled),
+        "status": status,
+        "timeout": status == "timeout",
         "stalled": stalled,
         "steps": k,
         "dt_s": dt,
@@ -242,6 +236,19 @@ def run(
         sense_ns=s_ns,
         call_infos=loop.infos,
     )
+
+
+def _identity(scenario: Scenario, ctrl: controllers.Controller) -> dict[str, Any]:
+    """What was run: the scenario (name, seed, options, robots, radii) and ``describe()``."""
+    return {
+        "scenario": scenario.name,
+        **ctrl.describe(),
+        "seed": scenario.seed,
+        **{f"scenario_{key}": val for key, val in scenario.options.items()},
+        "robots": scenario.robots,
+        "r_s_m": scenario.r_s,
+        "r_a_m": scenario.r_a,
+    }
 
 
 def _call_totals(infos: list[controllers.CallInfo]) -> dict[str, Any]:

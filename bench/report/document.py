@@ -184,22 +184,33 @@ def environment_section(env: dict[str, Any] | None, error: str | None) -> str:
     return "\n".join(out)
 
 
-def run_section(bench: dict[str, Any] | None) -> str:
-    """What ``tubebench bench`` ran (``bench.json``): plan, wall time per phase, QP scaling."""
-    if not bench:
-        return ""
-    out = ["## 8. Benchmark run (`tubebench bench`)\n"]
-    phases = bench.get("phases_s", {}) or {}
-    total = bench.get("total_s")
+# The plan entries section 8 shows.
+PLAN_SHOWN = (
+    "robots",
+    "states",
+    "budget_s",
+    "closed_loop_max_robots",
+    "densities",
+    "solver_robots",
+    "seeds",
+    "variant_seeds",
+    "t_max",
+)
+
+
+def _phases_text(bench: dict[str, Any]) -> list[str]:
+    """The wall time and load average of each phase, and the invocations resumed."""
+    out = []
     load = bench.get("load", {}) or {}
 
     def load_text(name: str) -> str:
         pair = load.get(name) or [None, None]
         return " → ".join(fmt(v) for v in pair) if any(v is not None for v in pair) else DASH
 
+    phases = bench.get("phases_s", {}) or {}
     rows = [[name, fmt(float(sec)), load_text(name)] for name, sec in phases.items()]
-    if total is not None:
-        rows.append(["total (to the report)", fmt(float(total)), ""])
+    if bench.get("total_s") is not None:
+        rows.append(["total (to the report)", fmt(float(bench["total_s"])), ""])
     if rows:
         kind = "quick (smoke test)" if bench.get("quick") else "default"
         out.append(
@@ -217,6 +228,14 @@ def run_section(bench: dict[str, Any] | None) -> str:
             f"This run resumed earlier invocation(s) into the same folder: {earlier}; cells "
             "they finished were not rerun, so the wall times above cover only the rest.\n"
         )
+    return out
+
+
+def run_section(bench: dict[str, Any] | None) -> str:
+    """What ``tubebench bench`` ran (``bench.json``): plan, wall time per phase, QP scaling."""
+    if not bench:
+        return ""
+    out = ["## 8. Benchmark run (`tubebench bench`)\n", *_phases_text(bench)]
     scaling = (bench.get("timing") or {}).get("qp_scaling") or {}
     if scaling:
         out.append("QP scaling (timing phase):\n")
@@ -232,24 +251,10 @@ def run_section(bench: dict[str, Any] | None) -> str:
         )
     plan = bench.get("plan") or {}
     if plan:
-        keys = [
-            "robots",
-            "states",
-            "budget_s",
-            "closed_loop_max_robots",
-            "densities",
-            "solver_robots",
-            "seeds",
-            "variant_seeds",
-            "t_max",
-        ]
-        prow = [[k, json.dumps(plan[k])] for k in keys if k in plan]
+        prow = [[k, json.dumps(plan[k])] for k in PLAN_SHOWN if k in plan]
         out.append(md_table(["plan", "value"], prow, "ll") + "\n")
-    failed = [
-        f
-        for ph in ("timing", "safety", "figures")
-        for f in ((bench.get(ph) or {}).get("failed") or [])
-    ]
+    phases = ("timing", "safety", "figures")
+    failed = [f for ph in phases for f in ((bench.get(ph) or {}).get("failed") or [])]
     if failed:
         out.append(
             f"**{len(failed)} failed cell(s)**; see `timing.errors.json` / `safety.errors.json`:\n"
