@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
+from bench import defaults
 from bench.environment import git_commit, hostname, utc_timestamp
 from bench.schema import NA, SAFETY, controller_key
 
@@ -110,7 +111,7 @@ def safety_cells(
     *,
     scenarios_: list[str],
     controllers_: list[str],
-    seeds: int = 10,
+    seeds: int = defaults.SAFETY_SEEDS,
     solvers: list[str] | None = None,
     relax: list[str] | None = None,
     gamma_m: list[float] | None = None,

@@ -392,14 +392,14 @@ def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
 def test_timing_cli_help_reads_like_the_readme():
     proc = _cli("timing", "--help")
     assert proc.returncode == 0, proc.stderr
-    for option in ("--robots", "--solver", "--cold", "--steps", "--budget-s", "--dask"):
+    for option in ("--robots", "--solver", "--cold", "--states", "--budget-s", "--dask"):
         assert option in proc.stdout
     assert "parallel jobs" in proc.stdout
 
 
 def test_timing_cli_tiny_end_to_end(tmp_path):
     out = tmp_path / "run"
-    options = "--scenario dense --robots 5,10 --controllers apf --steps 3"
+    options = "--scenario dense --robots 5,10 --controllers apf --states 3"
     args = ("timing", *options.split(), "--out", str(out))
     proc = _cli(*args)
     assert proc.returncode == 0, proc.stderr

@@ -15,7 +15,8 @@ from typing import Any
 from bench import defaults
 from bench.commands import common_args as ca
 from bench.commands.parsers import non_negative_float
-from bench.job.run import DEFAULT, DEFAULT_BUDGET_MIN, QUICK
+from bench.job.plan import DEFAULT, QUICK
+from bench.job.run import DEFAULT_BUDGET_MIN
 from controllers.defaults import RELAX_MODES
 
 HELP = "the whole benchmark: timing + safety sweeps, figures, REPORT.md (make bench)"

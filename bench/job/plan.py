@@ -27,6 +27,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from bench import defaults
+
 
 @dataclass(frozen=True)
 class BenchPlan:
@@ -52,9 +54,9 @@ class BenchPlan:
 
 
 DEFAULT = BenchPlan(
-    robots=(5, 10, 20, 50, 100, 200, 500, 1000),
+    robots=defaults.TIMING_ROBOTS,
     qp_min_robots=200,
-    states=40,
+    states=defaults.STATES,
     budget_s=4.0,
     horizon_s=None,
     closed_loop_max_robots=50,
@@ -62,8 +64,8 @@ DEFAULT = BenchPlan(
     densities=(0.5, 2.0),
     solver_robots=(20, 100),
     solver_budget_s=2.0,
-    scenarios=("paper-sine", "gazebo-waypoints", "tello-lab"),
-    seeds=10,
+    scenarios=defaults.SAFETY_SCENARIOS,
+    seeds=defaults.SAFETY_SEEDS,
     variant_seeds=3,
     t_max=None,
     sim_t_max=None,

@@ -55,7 +55,7 @@ if TYPE_CHECKING:
 # once: the lattice spacing 1.25 m exceeds the sensing radius r_a + r_s = 1.2 m only
 # barely, so robots of different speeds are within range after about 0.1 s. Ten
 # seconds (1000 steps) cover the crowded phase at every M.
-DEFAULT_HORIZON_S: dict[str, float] = {"dense": 10.0}
+DEFAULT_HORIZON_S: dict[str, float] = {defaults.SCALING_SCENARIO: 10.0}
 
 
 def default_horizon_s(scenario_name: str) -> float | None:
@@ -104,7 +104,7 @@ class TimingCell:
     reference states as .npz, shared by every controller and by a resumed sweep).
     """
 
-    scenario: str = "dense"
+    scenario: str = defaults.SCALING_SCENARIO
     controller: str = REFERENCE_CONTROLLER
     robots: int | None = None
     density: float | None = None
@@ -301,7 +301,7 @@ def split_list(values: list[str] | None) -> list[str]:
 
 def timing_cells(
     *,
-    scenario: str = "dense",
+    scenario: str = defaults.SCALING_SCENARIO,
     robots: list[int] | None = None,
     controllers_: list[str] | None = None,
     solvers: list[str] | None = None,
