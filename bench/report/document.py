@@ -94,7 +94,7 @@ def tolerances_section(timing: pd.DataFrame | None, safety: pd.DataFrame | None)
     return "## 5. Tolerances\n\n" + md_table(["what", "value", "meaning"], rows, align="lrl") + "\n"
 
 
-def sim_figures(run_dir: Path) -> list[tuple[str, list[Path]]]:
+def sim_figure_files(run_dir: Path) -> list[tuple[str, list[Path]]]:
     """Per-controller simulation figures under ``figures/sim/<controller>/``, sorted."""
     folder = run_dir / "figures" / SIM_FOLDER
     if not folder.is_dir():
@@ -109,7 +109,7 @@ def sim_figures(run_dir: Path) -> list[tuple[str, list[Path]]]:
 
 def sim_section(run_dir: Path) -> str:
     out = [f"## 6. Safety figures ({SIM_SCENARIO}, nominal start, one run per controller)\n"]
-    figs = sim_figures(run_dir)
+    figs = sim_figure_files(run_dir)
     if not figs:
         out.append(
             "_Not run: no figures under `figures/sim/` (`tubebench bench` runs one "
