@@ -47,6 +47,7 @@ _NP_LARGE = 10_000  # floats in the vectorized part (80 kB arrays: cache-residen
 _NP_SMALL = 200  # floats in the dispatch-bound part (a centralized call at M = 200)
 _NP_SMALL_OPS = 20  # repetitions of the small-array block
 _NP_MATMUL = 64  # matrix size of the BLAS part
+REPEATS = 15  # short runs of each workload per calibration (their median is the figure)
 
 
 # -- the workloads ------------------------------------------------------------
@@ -143,7 +144,7 @@ class Calibration:
 _numpy_workload: NumpyWorkload | None = None
 
 
-def measure(repeats: int = 15) -> Calibration:
+def measure(repeats: int = REPEATS) -> Calibration:
     """Time both workloads: one warm-up each, then ``repeats`` interleaved runs; medians.
 
     Each run is short (each workload about as long as a controller call), so the median

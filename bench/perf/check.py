@@ -128,7 +128,7 @@ class PerfPlan:
     horizon_s: float | None = 4.0  # of the reference run the states are taken from [s]
     warmup: int = 2  # untimed calls before each replay
     repeats: int = 25  # interleaved rounds; the figure is the median over them
-    calibration_repeats: int = 15  # short runs of each workload per calibration
+    calibration_repeats: int = calibration.REPEATS  # short runs of each workload
 
     def describe(self) -> dict[str, Any]:
         return {
