@@ -45,6 +45,7 @@ ENTRY_POINT_GROUP = "tubebench.controllers"
 
 _BUILTIN: dict[str, str] = {
     "apf": "controllers.apf:APF",
+    "apf-panel": "controllers.apf_panel:APFPanel",
     "cbf-central": "controllers.cbf_central:CBFCentral",
     "cbf-distributed": "controllers.cbf_distributed:CBFDistributed",
 }

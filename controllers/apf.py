@@ -54,17 +54,15 @@ from numpy.typing import NDArray
 from controllers import defaults
 from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
 from controllers.neighbours import Neighbours
+from controllers.pair_term import PairTerm
 from controllers.smooth import EPS_S_MAX, dbarrier, dbarrier_one, sat_knots
 
 if TYPE_CHECKING:
     from tube import Tube
 
-PAIR_MAX = 1e20
-"""Cap of a pair term's magnitude |dV_m/dx| [m/s] ("full strength"), far above any v_m."""
 WALL_MAX = 1e50
 """Cap of the tube term's magnitude |dV_t/dd| [m/s]; above any sum of pair terms."""
 
-_TINIEST = 5e-324  # the smallest positive float [m]
 _PARAM_RANGE = (1e-12, 1e12)  # k2, k3, eps_m, eps_t; eps_s in [1e-12, EPS_S_MAX) (x1 > 0)
 
 
@@ -104,15 +102,14 @@ class APF(Controller):
                 f"r_s = {self.r_s} m) must lie in (0, r_a = {self.r_a} m): sigma_t is undefined"
             )
         self.r_s_mod = r_s_mod
-        self._r_m = 2.0 * self.r_s  # d1 of sigma_m and the scale of s in eq. Vmij
-        self._d2_m = self.r_a + self.r_s
+        self.pairs = PairTerm(self.r_s, self.r_a, self.k2, self.eps_m, self.eps_s)
         # Where k / (eps x^2) reaches the caps; both lie in the k / (eps x) piece (x < r x1).
-        self._x_cap = math.sqrt(self.k2 / (self.eps_m * PAIR_MAX))
-        self._log_x_cap = math.log(self._x_cap)
-        self.push_0 = self._near_push_one(_TINIEST)  # coincident robots [m/s]
+        self._x_cap = self.pairs.x_cap
+        self._near_push_one = self.pairs.near_push_one
+        self.push_0 = self.pairs.push_0  # coincident robots [m/s]
         self._d_cap = math.sqrt(self.k3 / (self.eps_t * WALL_MAX))
         x1 = sat_knots(self.eps_s)[0]
-        if not (self._x_cap < self._r_m * x1 and self._d_cap < r_s_mod * x1):
+        if not (self._x_cap < self.pairs.r_m * x1 and self._d_cap < r_s_mod * x1):
             raise ControllerError("apf: r_s or r_s' is too small for these k2, k3, eps_m, eps_t")
 
     def describe(self) -> dict[str, Any]:
@@ -137,33 +134,14 @@ class APF(Controller):
         t0 = perf_counter_ns()
         f = self.tube.project(positions)
         t1 = perf_counter_ns()
-        m = len(positions)
         vx = v_max * f.t[:, 0]
         vy = v_max * f.t[:, 1]
-        pairs = neighbours.pairs
-        if len(pairs):
-            i, j = pairs[:, 0], pairs[:, 1]
-            dx = positions[i, 0] - positions[j, 0]
-            dy = positions[i, 1] - positions[j, 1]
-            x = np.hypot(dx, dy)
-            push = -dbarrier(
-                np.maximum(x, self._x_cap), self._r_m, self._d2_m, self.k2, self.eps_m, self.eps_s
-            )
-            near = x < self._x_cap
-            with np.errstate(divide="ignore", invalid="ignore"):
-                if near.any():  # PAIR_MAX (1 + 2 ln(x_cap / x)), see the module docstring
-                    push[near] = PAIR_MAX * (1.0 + 2.0 * (self._log_x_cap - np.log(x[near])))
-                fx, fy = push * (dx / x), push * (dy / x)
-            same = x == 0.0
-            coincident = bool(same.any())
-            if coincident:  # counted apart, after the other pairs (module docstring)
-                fx[same] = fy[same] = 0.0
-            vx += np.bincount(i, fx, m) - np.bincount(j, fx, m)
-            vy += np.bincount(i, fy, m) - np.bincount(j, fy, m)
-            if coincident:  # +1 for the lower index i, -1 for j
-                net = np.bincount(i[same], minlength=m) - np.bincount(j[same], minlength=m)
-                vx += (net * self.push_0) * f.n[:, 0]
-                vy += (net * self.push_0) * f.n[:, 1]
+        sx, sy, net = self.pairs.sums(positions, neighbours)
+        vx += sx
+        vy += sy
+        if net is not None:  # coincident robots: +1 for the lower index, -1 for the higher
+            vx += (net * self.push_0) * f.n[:, 0]
+            vy += (net * self.push_0) * f.n[:, 1]
         d = f.d_t
         w = dbarrier(
             np.maximum(d, self._d_cap), self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s
@@ -190,24 +168,7 @@ class APF(Controller):
         px, py = position.tolist()
         fp = self.tube.project_one(px, py)
         t1 = perf_counter_ns()
-        r, d2, k2, eps_m, eps_s = self._r_m, self._d2_m, self.k2, self.eps_m, self.eps_s
-        x_cap = self._x_cap
-        sx = sy = 0.0  # the pair sum apart, as the centralized call: exact cancellations agree
-        net = 0  # coincident neighbours: +1 for each higher id, -1 for each lower one
-        for q, (qx, qy) in enumerate(neighbour_positions.tolist()):
-            dx, dy = px - qx, py - qy
-            x = math.hypot(dx, dy)
-            if x >= d2:
-                continue
-            if x == 0.0:
-                net += 1 if _lower(index, neighbour_indices, q) else -1
-                continue
-            if x < x_cap:
-                push = self._near_push_one(x)
-            else:
-                push = -dbarrier_one(x, r, d2, k2, eps_m, eps_s)
-            sx += push * (dx / x)
-            sy += push * (dy / x)
+        sx, sy, net = self.pairs.sums_one(px, py, neighbour_positions, index, neighbour_indices)
         vx, vy = v_max * fp.tx + sx, v_max * fp.ty + sy
         if net:
             vx += (net * self.push_0) * fp.nx
@@ -215,7 +176,7 @@ class APF(Controller):
         d = fp.d_t
         if d < self.r_a:  # d_t <= 0: w = -WALL_MAX, full speed to the midpoint
             d = d if d > self._d_cap else self._d_cap
-            w = dbarrier_one(d, self.r_s_mod, self.r_a, self.k3, self.eps_t, eps_s)
+            w = dbarrier_one(d, self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s)
             vx += w * fp.ux
             vy += w * fp.uy
         n = math.hypot(vx, vy)
@@ -224,10 +185,6 @@ class APF(Controller):
         v = np.array((vx, vy))
         self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
         return v
-
-    def _near_push_one(self, x: float) -> float:
-        """Pair-term magnitude below x_cap [m/s]: PAIR_MAX (1 + 2 ln(x_cap / x)), 0 < x."""
-        return PAIR_MAX * (1.0 + 2.0 * (self._log_x_cap - math.log(x)))
 
     def _velocity_one_ids(
         self,
@@ -239,8 +196,3 @@ class APF(Controller):
     ) -> NDArray[np.float64]:
         """One robot given robot ids, which settle coincident pairs as the centralized call."""
         return self._velocity_one(position, v_max, neighbour_positions, index, neighbour_indices)
-
-
-def _lower(index: int | None, neighbour_indices: NDArray[np.intp] | None, q: int) -> bool:
-    """Coincident-pair tie-break: is this robot's id below neighbour q's? True without ids."""
-    return index is None or neighbour_indices is None or index < int(neighbour_indices[q])

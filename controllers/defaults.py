@@ -16,6 +16,16 @@ APF = {
     "eps_s": 1e-6,  # epsilon_s of the smooth saturation s(x, eps_s) (eq. sat) [-]
 }
 
+# apf-panel, eq. control_highway_dis with eqs. Vli, Vmij, PanelPF, Vtli, Vtri (METHODS.md 4.2).
+APF_PANEL = {
+    "k1": 1.0,  # gain of the line approaching term of eq. Vli [1/s] (the paper gives none)
+    "k2": 1.0,  # gain of the robot-avoidance barrier V_m,ij [m^3/s]
+    "k3": 1.0,  # gain of the panel barriers V_tl, V_tr [1/s]
+    "eps_m": 1e-6,  # epsilon_m of eq. Vmij [-]
+    "eps_s": 1e-6,  # epsilon_s of the smooth saturation (eq. sat) [-]
+    "ds": 0.05,  # Riemann spacing of the sums over V_a,i [m]
+}
+
 # CBF-QP (Wang, Ames, Egerstedt 2017), METHODS.md 4.3-4.4.
 CBF = {
     "gamma_m": 5.0,  # class-K gain of the pair barriers [1/s]

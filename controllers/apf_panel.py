@@ -1,0 +1,216 @@
+"""``apf-panel``: the paper's original controller, eq. control_highway_dis (METHODS.md 4.2).
+
+    v_i = -sat( sat(k1 l(p_i) eta(p_i) t_c(p_i), v_m,i) - sum_{j in N_i} b_ij (p_i - p_j)
+                + (dV_tl,i/dp_i)^T + (dV_tr,i/dp_i)^T , v_m,i )
+
+- Line approaching term of eq. Vli: l = s - L < 0 (eq. arrivialairway), eta = 1 / (1 -
+  kappa lam) (eq. dl: ds/dx = eta t_c^T). It slows a robot to zero at the finishing line
+  (the paper's problem (i), section IV-E): arrivals come later by design.
+- Robot avoidance of eq. Vmij, b_ij as ``apf`` (``controllers.pair_term``).
+- Tube keeping of eqs. Vtli and Vtri: V_tl,i = k3 sum_{p in V_a,i} phi_l(p_i, p), a
+  Riemann sum over the nodes of ``tube.panels`` with weights (cell lengths) [m], phi the
+  single-panel barrier of eq. PanelPF read as in ``controllers.panel_barrier``, panels
+  along each wall's tangent with the extents of ``controllers.panel_extents``. The term is
+  sum of weight x dphi/dp_i with V_a,i held fixed (the paper's gradient of the sum).
+
+Both calls: ``_velocities`` (numpy over robots and nodes) and ``_velocity_one`` (plain
+floats); they agree to 1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+from numbers import Real
+from time import perf_counter_ns
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers import defaults, panel_extents
+from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
+from controllers.neighbours import Neighbours
+from controllers.pair_term import PairTerm
+from controllers.panel_barrier import panel_push, panel_push_one
+from controllers.smooth import EPS_S_MAX, sat_knots
+from tube.panels import SIDES
+
+if TYPE_CHECKING:
+    from tube import Tube
+
+DENOM_MIN = 1e-9  # lower clip of 1 - kappa lam in eta (as tube.projection) [-]
+_RANGES = {  # accepted parameter ranges [lo, hi)
+    "k1": (1e-6, 1e6),
+    "k2": (1e-12, 1e12),
+    "k3": (1e-12, 1e12),
+    "eps_m": (1e-12, 1e12),
+    "eps_s": (1e-12, EPS_S_MAX),
+    "ds": (1e-4, 1e3),
+}
+
+
+class APFPanel(Controller):
+    """The original APF controller of eq. control_highway_dis; centralized and distributed.
+
+    tube: the virtual tube; r_s, r_a: safety and avoidance radii [m]; params: k1 [1/s],
+    k2 [m^3/s], k3 [1/s], eps_m, eps_s [-], ds: Riemann spacing of the sums over V_a,i [m]
+    (defaults: ``controllers.defaults.APF_PANEL``; ds at most r_a / 2).
+    """
+
+    name: ClassVar[str] = "apf-panel"
+    modes: ClassVar[tuple[str, ...]] = (CENTRALIZED, DISTRIBUTED)
+
+    def __init__(self, tube: Tube, r_s: float, r_a: float, **params: Any) -> None:
+        super().__init__(tube, r_s, r_a)
+        unknown = sorted(set(params) - set(defaults.APF_PANEL))
+        if unknown:
+            raise ControllerError(
+                f"unknown apf-panel parameter(s) {', '.join(unknown)}; accepted: "
+                f"{', '.join(defaults.APF_PANEL)}"
+            )
+        p = {**defaults.APF_PANEL, **params}
+        for key, value in p.items():
+            lo, hi = _RANGES[key]
+            ok = isinstance(value, Real) and not isinstance(value, bool)
+            if not (ok and lo <= float(value) < hi):
+                raise ControllerError(
+                    f"apf-panel parameter {key} must be a number in [{lo:g}, {hi:g}), got {value!r}"
+                )
+        self.k1, self.k2, self.k3 = float(p["k1"]), float(p["k2"]), float(p["k3"])
+        self.eps_m, self.eps_s, self.ds = float(p["eps_m"]), float(p["eps_s"]), float(p["ds"])
+        if self.ds > self.r_a / 2:
+            raise ControllerError(
+                f"apf-panel parameter ds = {self.ds} m must be at most r_a / 2 = {self.r_a / 2} m "
+                "(the sum over V_a,i needs nodes inside it)"
+            )
+        self.pairs = PairTerm(self.r_s, self.r_a, self.k2, self.eps_m, self.eps_s)
+        if not self.pairs.x_cap < 2.0 * self.r_s * sat_knots(self.eps_s)[0]:
+            raise ControllerError("apf-panel: r_s is too small for these k2, eps_m")
+        self.grid = panel_extents.panel_grid(tube, self.ds)
+        extents = panel_extents.choose(tube, self.r_s, self.r_a, self.ds)
+        back_max = max(float(b.max()) for b, _ in extents.values())
+        self.log_d = panel_extents.log_bound(tube, self.r_s, self.r_a, back_max)
+        self._reach = math.ceil(1.25 * self.r_a / self.grid.h) + 1
+        self._panels = {}  # side -> (N, 8): w, t_w, n_in, back, front
+        for side in SIDES:
+            w, tw, n_in = self.grid.walls[side]
+            back, front = extents[side]
+            cols = np.column_stack((w, tw, n_in, back, np.full(len(back), front)))
+            self._panels[side] = np.ascontiguousarray(cols.T)  # (8, N) for gathers
+        self._panels_py = [list(zip(*(self._panels[side].tolist()), strict=True)) for side in SIDES]
+
+    def describe(self) -> dict[str, Any]:
+        """Controller name and its parameters."""
+        return {
+            "controller": self.name,
+            "k1": self.k1,
+            "k2": self.k2,
+            "k3": self.k3,
+            "eps_m": self.eps_m,
+            "eps_s": self.eps_s,
+            "ds": self.ds,
+        }
+
+    # -- centralized: numpy over robots, pairs and nodes ------------------------------------
+    def tube_push(
+        self, positions: NDArray[np.float64], s: NDArray[np.float64], d_t: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """-(dV_tl/dp_i + dV_tr/dp_i)^T per robot [m/s] (M, 2), eqs. Vtli and Vtri."""
+        tau = self.r_a + np.maximum(-d_t, 0.0)
+        kk, weight = self.grid.window(positions, s, tau, self._reach)
+        px, py = positions[:, :1], positions[:, 1:]
+        out = np.zeros((len(positions), 2))
+        for side in SIDES:
+            panel = tuple(self._panels[side][:, kk])
+            gx, gy = panel_push(px, py, panel, self.r_s, self.log_d)
+            out[:, 0] += (weight * gx).sum(axis=1)
+            out[:, 1] += (weight * gy).sum(axis=1)
+        return self.k3 * out
+
+    def _velocities(
+        self,
+        positions: NDArray[np.float64],
+        v_max: NDArray[np.float64],
+        neighbours: Neighbours,
+    ) -> NDArray[np.float64]:
+        """All robots [m/s], (M, 2): one ``tube.project``, then numpy."""
+        t0 = perf_counter_ns()
+        f = self.tube.project(positions)
+        t1 = perf_counter_ns()
+        eta = 1.0 / np.maximum(1.0 - f.kappa * f.lam, DENOM_MIN)
+        g = np.clip(-self.k1 * (f.s - self.tube.length) * eta, -v_max, v_max)
+        vx, vy = g * f.t[:, 0], g * f.t[:, 1]
+        sx, sy, net = self.pairs.sums(positions, neighbours)
+        vx += sx
+        vy += sy
+        if net is not None:  # coincident robots, as apf
+            vx += (net * self.pairs.push_0) * f.n[:, 0]
+            vy += (net * self.pairs.push_0) * f.n[:, 1]
+        push = self.tube_push(positions, f.s, f.d_t)
+        vx += push[:, 0]
+        vy += push[:, 1]
+        n = np.hypot(vx, vy)
+        scale = v_max / np.where(n > v_max, n, v_max)
+        self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
+        return np.column_stack((vx * scale, vy * scale))
+
+    # -- distributed: one robot, plain floats ----------------------------------------------
+    def tube_push_one(self, px: float, py: float, s: float, d_t: float) -> tuple[float, float]:
+        """:meth:`tube_push` of one robot, plain floats."""
+        tau = self.r_a + (-d_t if d_t < 0.0 else 0.0)
+        r_s, log_d = self.r_s, self.log_d
+        sx = sy = 0.0
+        nodes = self.grid.window_one(px, py, s, tau)
+        for panels in self._panels_py:
+            ax = ay = 0.0
+            for k, weight in nodes:
+                gx, gy = panel_push_one(px, py, panels[k], r_s, log_d)
+                ax += weight * gx
+                ay += weight * gy
+            sx += ax
+            sy += ay
+        return self.k3 * sx, self.k3 * sy
+
+    def _velocity_one(
+        self,
+        position: NDArray[np.float64],
+        v_max: float,
+        neighbour_positions: NDArray[np.float64],
+        index: int | None = None,
+        neighbour_indices: NDArray[np.intp] | None = None,
+    ) -> NDArray[np.float64]:
+        """One robot [m/s], (2,): one ``tube.project_one``, then floats."""
+        t0 = perf_counter_ns()
+        px, py = position.tolist()
+        fp = self.tube.project_one(px, py)
+        t1 = perf_counter_ns()
+        denom = 1.0 - fp.kappa * fp.lam
+        eta = 1.0 / (denom if denom > DENOM_MIN else DENOM_MIN)
+        g = -self.k1 * (fp.s - self.tube.length) * eta
+        g = min(max(g, -v_max), v_max)
+        vx, vy = g * fp.tx, g * fp.ty
+        sx, sy, net = self.pairs.sums_one(px, py, neighbour_positions, index, neighbour_indices)
+        vx += sx
+        vy += sy
+        if net:
+            vx += (net * self.pairs.push_0) * fp.nx
+            vy += (net * self.pairs.push_0) * fp.ny
+        tx, ty = self.tube_push_one(px, py, fp.s, fp.d_t)
+        vx += tx
+        vy += ty
+        n = math.hypot(vx, vy)
+        if n > v_max:
+            vx, vy = vx * (v_max / n), vy * (v_max / n)
+        self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
+        return np.array((vx, vy))
+
+    def _velocity_one_ids(
+        self,
+        position: NDArray[np.float64],
+        v_max: float,
+        neighbour_positions: NDArray[np.float64],
+        index: int,
+        neighbour_indices: NDArray[np.intp],
+    ) -> NDArray[np.float64]:
+        """One robot given robot ids, which settle coincident pairs as the centralized call."""
+        return self._velocity_one(position, v_max, neighbour_positions, index, neighbour_indices)
