@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from bench.commands.common_args import HelpFormatter
 
 # Subcommands in the order ``--help`` lists them; each is bench/commands/<module>.py.
-COMMANDS = ["list", "simulate", "timing", "safety", "report", "bench", "perf_check"]
+COMMANDS = ["list", "simulate", "animate", "timing", "safety", "report", "bench", "perf_check"]
 
 DESCRIPTION = """\
 tubebench: compare swarm controllers in curve virtual tubes (Quan, Gao, Bai).

@@ -179,9 +179,14 @@ def test_registered_and_described():
     c = controllers.create("apf-panel", tube=straight(), r_s=R_S, r_a=R_A, k1=2.0)
     assert isinstance(c, APFPanel) and "apf-panel" in controllers.available()
     assert c.describe() == {
-        "controller": "apf-panel", "k1": 2.0, "k2": 1.0, "k3": 1.0, "eps_m": 1e-6,
-        "eps_s": 1e-6, "ds": 0.05,
-    }  # fmt: skip
+        "controller": "apf-panel",
+        "k1": 2.0,
+        "k2": 1.0,
+        "k3": 1.0,
+        "eps_m": 1e-6,
+        "eps_s": 1e-6,
+        "ds": 0.05,
+    }
 
 
 # -- DirL / DirR ----------------------------------------------------------------------------

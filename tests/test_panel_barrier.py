@@ -43,7 +43,7 @@ def by_quadrature(pan, xi, eta):
     a, b = -back - xi, front - xi
     h = abs(eta)
     cuts = [0.0]
-    if (D + pb.GAP * D) ** 2 > h * h:
+    if h * h < (D + pb.GAP * D) ** 2:
         xs = math.sqrt((D + pb.GAP * D) ** 2 - h * h)
         cuts += [-xs, xs]
     pts = [a, *sorted(c for c in cuts if a < c < b), b]
@@ -63,10 +63,20 @@ def push(pan, px, py):
 
 
 CASES = [  # (xi, eta) [m]: regular, near the wall, on the cap, on and across the line
-    (-1.0, 2.0), (0.1, 0.9), (-2.9, 0.41), (-1.5, D * (1 + 1e-4)), (-0.2, D * (1 + 1e-8)),
-    (-1.0, D * 0.5), (0.5, 1e-3), (-4.0, 0.3), (1.2, -0.7), (-1.0, 1e-12), (2.0, 0.0),
-    (-1.0, D * (1 + 2e-6)), (-3.2, 0.39),
-]  # fmt: skip
+    (-1.0, 2.0),
+    (0.1, 0.9),
+    (-2.9, 0.41),
+    (-1.5, D * (1 + 1e-4)),
+    (-0.2, D * (1 + 1e-8)),
+    (-1.0, D * 0.5),
+    (0.5, 1e-3),
+    (-4.0, 0.3),
+    (1.2, -0.7),
+    (-1.0, 1e-12),
+    (2.0, 0.0),
+    (-1.0, D * (1 + 2e-6)),
+    (-3.2, 0.39),
+]
 
 
 @pytest.mark.parametrize(("xi", "eta"), CASES)

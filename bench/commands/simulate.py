@@ -25,6 +25,7 @@ is reached, or the swarm stalls. Writes into --out:
   figures/distances.png  minimum distances over time with the 2 r_s and r_s limits
   figures/snapshots.png  the swarm in the tube at four times
   trajectory.npz         positions (T+1, M, 2) [m], with --save-trajectory
+  animation.mp4          the run as a video (animation.gif without an encoder), with --animate
 """
 
 EPILOG = """\
@@ -73,6 +74,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="also write trajectory.npz (times_s, positions, arrival_s, v_max)",
     )
+    p.add_argument(
+        "--animate",
+        action="store_true",
+        help="also write animation.mp4 (10 frames per simulated second; see `tubebench animate`)",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the two PNG figures")
     ca.add_progress(p, False)
     ca.add_controller_options(p, sweep=False)
@@ -88,8 +94,8 @@ def controller_params(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import io, runner, scenarios
-    from bench.report import sim_figures
+    from bench import io, runner, scenarios, trajectories
+    from bench.report import animation, sim_figures
 
     options = {
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
@@ -107,24 +113,22 @@ def run(args: argparse.Namespace) -> int:
             dt=args.dt,
             t_max=args.t_max,
             progress=args.progress,
-            record_trajectory=figures or args.save_trajectory,
+            record_trajectory=figures or args.save_trajectory or args.animate,
         )
     except runner.VelocityBoundError as exc:
         print(f"tubebench: controller error: {exc}", file=sys.stderr)
         return 1
     io.write_json(out / "metrics.json", res.metrics)
     io.write_csv(out / "steps.csv", res.steps)
-    if args.save_trajectory and res.trajectory is not None:
-        io.write_npz(
-            out / "trajectory.npz",
-            times_s=res.times_s,
-            positions=res.trajectory,
-            arrival_s=res.arrival_s,
-            v_max=sc.v_max,
-        )
+    if args.save_trajectory:
+        trajectories.save(out / trajectories.FILE, res, sc, args.controller)
     if figures:
         sim_figures.save_figures(res, sc, out / "figures")
     print(summary(res.metrics))
+    if args.animate:
+        track = trajectories.track(res, args.controller)
+        anim = animation.render(sc, [track], out / "animation.mp4")
+        print(f"animation: {anim.path.name}, {anim.frames} frames in {anim.render_s:.1f} s")
     print(f"wrote {out}/")
     return 0
 
