@@ -13,7 +13,8 @@ t_c^T, so c_i^T = dV_t/dd ( [r_t'(s) - u^T m'(s)] ds/dp - u^T ) and the first
 part is parallel to t_c^T. (I - t t^T) removes it, and leaves u since
 u = sign(lam - mu) n_c is normal to t_c: -(I - t t^T) c_i = dV_t/dd u_i.
 
-Singular cases (METHODS.md 2), the same in both calls. |dV/dx| grows like k / (eps x^2)
+Singular cases (METHODS.md 2), the same in both calls; the pair sums are
+``controllers.pair_term`` (shared with ``apf-panel``). |dV/dx| grows like k / (eps x^2)
 as x -> 0 (and d_t -> 0). Below the distance x_cap where a pair term reaches
 ``PAIR_MAX`` its magnitude continues as PAIR_MAX (1 + 2 ln(x_cap / x)): finite
 (below 1500 PAIR_MAX down to the smallest float), continuous and still
