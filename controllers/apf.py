@@ -45,7 +45,6 @@ gives full speed along the resulting direction.
 from __future__ import annotations
 
 import math
-from numbers import Real
 from time import perf_counter_ns
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -56,6 +55,7 @@ from controllers import defaults
 from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
 from controllers.neighbours import Neighbours
 from controllers.pair_term import PairTerm
+from controllers.params import numbers
 from controllers.smooth import EPS_S_MAX, dbarrier, dbarrier_one, sat_knots
 
 if TYPE_CHECKING:
@@ -64,7 +64,10 @@ if TYPE_CHECKING:
 WALL_MAX = 1e50
 """Cap of the tube term's magnitude |dV_t/dd| [m/s]; above any sum of pair terms."""
 
-_PARAM_RANGE = (1e-12, 1e12)  # k2, k3, eps_m, eps_t; eps_s in [1e-12, EPS_S_MAX) (x1 > 0)
+_RANGES = {  # accepted [lo, hi); eps_s below EPS_S_MAX keeps x1 > 0 in eq. sat
+    **{key: (1e-12, 1e12) for key in ("k2", "k3", "eps_m", "eps_t")},
+    "eps_s": (1e-12, EPS_S_MAX),
+}
 
 
 class APF(Controller):
@@ -80,20 +83,7 @@ class APF(Controller):
 
     def __init__(self, tube: Tube, r_s: float, r_a: float, **params: Any) -> None:
         super().__init__(tube, r_s, r_a)
-        unknown = sorted(set(params) - set(defaults.APF))
-        if unknown:
-            raise ControllerError(
-                f"unknown apf parameter(s) {', '.join(unknown)}; accepted: "
-                f"{', '.join(defaults.APF)}"
-            )
-        p = {**defaults.APF, **params}
-        for key, value in p.items():
-            lo, hi = (_PARAM_RANGE[0], EPS_S_MAX) if key == "eps_s" else _PARAM_RANGE
-            ok = isinstance(value, Real) and not isinstance(value, bool)
-            if not (ok and lo <= float(value) < hi):
-                raise ControllerError(
-                    f"apf parameter {key} must be a number in [{lo:g}, {hi:g}), got {value!r}"
-                )
+        p = numbers(self.name, params, defaults.APF, _RANGES)
         self.k2, self.k3 = float(p["k2"]), float(p["k3"])
         self.eps_m, self.eps_t, self.eps_s = float(p["eps_m"]), float(p["eps_t"]), float(p["eps_s"])
         r_s_mod = float(tube.modified_safety_radius(self.r_s))

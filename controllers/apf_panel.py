@@ -20,7 +20,6 @@ floats); they agree to 1e-12.
 from __future__ import annotations
 
 import math
-from numbers import Real
 from time import perf_counter_ns
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -32,6 +31,7 @@ from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, Con
 from controllers.neighbours import Neighbours
 from controllers.pair_term import PairTerm
 from controllers.panel_barrier import panel_push, panel_push_one
+from controllers.params import numbers
 from controllers.smooth import EPS_S_MAX, sat_knots
 from tube.panels import SIDES
 
@@ -62,26 +62,17 @@ class APFPanel(Controller):
 
     def __init__(self, tube: Tube, r_s: float, r_a: float, **params: Any) -> None:
         super().__init__(tube, r_s, r_a)
-        unknown = sorted(set(params) - set(defaults.APF_PANEL))
-        if unknown:
-            raise ControllerError(
-                f"unknown apf-panel parameter(s) {', '.join(unknown)}; accepted: "
-                f"{', '.join(defaults.APF_PANEL)}"
-            )
-        p = {**defaults.APF_PANEL, **params}
-        for key, value in p.items():
-            lo, hi = _RANGES[key]
-            ok = isinstance(value, Real) and not isinstance(value, bool)
-            if not (ok and lo <= float(value) < hi):
-                raise ControllerError(
-                    f"apf-panel parameter {key} must be a number in [{lo:g}, {hi:g}), got {value!r}"
-                )
+        p = numbers(self.name, params, defaults.APF_PANEL, _RANGES)
         self.k1, self.k2, self.k3 = float(p["k1"]), float(p["k2"]), float(p["k3"])
         self.eps_m, self.eps_s, self.ds = float(p["eps_m"]), float(p["eps_s"]), float(p["ds"])
         if self.ds > self.r_a / 2:
             raise ControllerError(
                 f"apf-panel parameter ds = {self.ds} m must be at most r_a / 2 = {self.r_a / 2} m "
                 "(the sum over V_a,i needs nodes inside it)"
+            )
+        if not (hasattr(tube, "curve") and hasattr(tube, "width")):
+            raise ControllerError(
+                f"apf-panel needs a tube.Tube (its curve and cross sections), got {tube!r}"
             )
         self.pairs = PairTerm(self.r_s, self.r_a, self.k2, self.eps_m, self.eps_s)
         if not self.pairs.x_cap < 2.0 * self.r_s * sat_knots(self.eps_s)[0]:
@@ -91,7 +82,7 @@ class APFPanel(Controller):
         back_max = max(float(b.max()) for b, _ in extents.values())
         self.log_d = panel_extents.log_bound(tube, self.r_s, self.r_a, back_max)
         self._reach = math.ceil(1.25 * self.r_a / self.grid.h) + 1
-        self._panels = {}  # side -> (N, 8): w, t_w, n_in, back, front
+        self._panels = {}  # side -> (8, N): w, t_w, n_in, back, front per node
         for side in SIDES:
             w, tw, n_in = self.grid.walls[side]
             back, front = extents[side]
