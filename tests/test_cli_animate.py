@@ -42,9 +42,9 @@ def test_simulate_animate_then_animate_saved_runs(tmp_path, capsys):
     assert frame_count(runs / "tello-lab-apf" / "animation.mp4") == 13  # 10/s over 1.2 s
     with np.load(runs / "tello-lab-apf-panel" / "trajectory.npz") as z:
         assert str(z["controller"]) == "apf-panel" and z["positions"].shape[1:] == (6, 2)
-    movie = tmp_path / "both.mp4"
     argv = ["animate", "--scenario", "tello-lab", "--controllers", "apf,apf-panel"]
-    assert cli.main([*argv, "--runs", str(runs), "--out", str(movie), "--no-simulate"]) == 0
+    assert cli.main([*argv, "--runs", str(runs), "--out", str(tmp_path), "--no-simulate"]) == 0
+    movie = tmp_path / "tello-lab-animation.mp4"
     assert "13 frames" in capsys.readouterr().out and frame_count(movie) == 13
 
 

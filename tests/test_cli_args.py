@@ -20,7 +20,7 @@ from bench.commands import parsers, simulate
 from bench.commands.parsers import Param, controller_params, list_of, param
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMANDS = ("list", "simulate", "timing", "safety", "report", "bench", "perf-check")
+COMMANDS = ("list", "simulate", "animate", "timing", "safety", "report", "bench", "perf-check")
 SIM = ["simulate", "--scenario", "tello-lab", "--controller", "cbf-central"]
 
 

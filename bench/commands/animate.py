@@ -6,6 +6,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from bench import defaults
+from bench.commands import common_args as ca
+from bench.commands.parsers import count, positive_float, positive_int
 from bench.errors import UsageError
 
 HELP = "animate saved runs of one scenario side by side (mp4, or gif without an encoder)"
@@ -28,7 +31,7 @@ is available.
 EPILOG = """\
 examples:
   tubebench animate --scenario paper-sine --controllers apf,apf-panel,cbf-central,cbf-distributed
-  tubebench animate --scenario tello-lab --controllers apf,apf-panel --out /tmp/tello.gif
+  tubebench animate --scenario tello-lab --controllers apf,apf-panel --gif --out /tmp
   tubebench animate --scenario paper-sine --controllers apf --seed 3 --speed 2
 """
 
@@ -39,34 +42,47 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help=HELP,
         description=DESCRIPTION,
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=ca.HelpFormatter,
     )
-    p.add_argument("--scenario", required=True, metavar="NAME|FILE.toml", help="the scenario")
+    ca.add_scenario_options(p, sweep=False, default=None, robots="the scenario's")
+    ca.add_controllers(p, "controllers to draw, one panel each")
     p.add_argument(
-        "--controllers", required=True, metavar="A,B,...", help="comma-separated controller names"
+        "--seed",
+        type=count,
+        metavar="N",
+        help="seeded start: 0 the preset's own (default), N > 0 every start jittered by up "
+        "to 5 cm, as in `tubebench simulate`",
     )
-    p.add_argument("--robots", type=int, metavar="M", help="swarm size of the dense scenario")
-    p.add_argument("--density", type=float, metavar="X", help="density of the dense scenario")
-    p.add_argument("--seed", type=int, metavar="N", help="the perturbed start of this seed")
     p.add_argument(
         "--runs",
         type=Path,
-        default=Path("results") / "sim",
+        default=defaults.SIM_OUT,
         metavar="DIR",
-        help="folder of the saved runs (default results/sim)",
+        help=f"folder of the saved runs, DIR/<scenario>-<controller> (default {defaults.SIM_OUT})",
     )
-    p.add_argument("--out", type=Path, metavar="FILE", help="default RUNS/<scenario>-animation.mp4")
+    ca.add_out(p, None, "RUNS; the file is <scenario>-animation.mp4")
     p.add_argument(
-        "--fps", type=float, default=10.0, help="frames per simulated second (default 10)"
+        "--fps",
+        type=positive_float,
+        default=10.0,
+        metavar="F",
+        help="frames per simulated second (default 10)",
     )
     p.add_argument(
-        "--speed", type=float, default=1.0, help="playback speed over real time (default 1)"
+        "--speed",
+        type=positive_float,
+        default=1.0,
+        metavar="X",
+        help="playback speed over real time (default 1)",
     )
-    p.add_argument("--width", type=int, default=1024, metavar="PX", help="frame width [px]")
+    p.add_argument(
+        "--width", type=positive_int, default=1024, metavar="PX", help="frame width (default 1024)"
+    )
+    p.add_argument("--gif", action="store_true", help="write an animated GIF instead of MP4")
     p.add_argument(
         "--no-simulate", action="store_true", help="fail instead of simulating a missing run"
     )
-    p.add_argument("--progress", action="store_true", help="progress bars while simulating")
+    ca.add_progress(p, False)
     p.set_defaults(func=run)
     return p
 
@@ -75,23 +91,21 @@ def run(args: argparse.Namespace) -> int:
     from bench import scenarios, trajectories
     from bench.report import animation
 
-    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
-    if not names:
-        raise UsageError("--controllers: give at least one controller name")
+    names = list(args.controllers or defaults.CONTROLLERS)
     if len(set(names)) != len(names):
-        raise UsageError(f"--controllers lists a controller twice: {args.controllers}")
-    if not (args.fps >= 1.0 and args.speed > 0 and args.width >= 160):
-        raise UsageError("need --fps >= 1, --speed > 0 and --width >= 160")
+        raise UsageError(f"--controllers lists a controller twice: {','.join(names)}")
+    if args.fps < 1.0 or args.width < 160:
+        raise UsageError("need --fps >= 1 and --width >= 160")
     options = {
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
     }
     sc = scenarios.get(args.scenario, **options)
-    if args.seed is not None:
+    if args.seed:
         sc = sc.perturbed(args.seed)
     tracks = trajectories.collect(
         sc, names, args.runs, simulate_missing=not args.no_simulate, progress=args.progress
     )
-    out = args.out or args.runs / f"{sc.name}-animation.mp4"
+    out = (args.out or args.runs) / f"{sc.name}-animation.{'gif' if args.gif else 'mp4'}"
     anim = animation.render(sc, tracks, out, fps=args.fps, speed=args.speed, width_px=args.width)
     print(
         f"wrote {anim.path} ({anim.frames} frames, {anim.size[0]}x{anim.size[1]} px, "

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from bench import metrics
-from bench.report.sim_figures import CMAP, LIMIT_COLOR
+from bench.report.style import LIMIT_COLOR, SPEED_CMAP
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario
@@ -147,7 +147,7 @@ def _frames(
     norm = colors.Normalize(
         float(speeds[0]), float(speeds[-1]) if len(speeds) > 1 else float(speeds[0]) + 1.0
     )
-    face = matplotlib.colormaps[CMAP](norm(scenario.v_max))
+    face = matplotlib.colormaps[SPEED_CMAP](norm(scenario.v_max))
     sense = scenario.r_a + scenario.r_s
     trail_n = int(round(TRAIL_S * fps))
     per_track = []
@@ -189,7 +189,7 @@ def _frames(
     fill = (
         f"v_m = {speeds[0]:g} m/s"
         if len(speeds) == 1
-        else f"colour v_m {speeds[0]:g}-{speeds[-1]:g} m/s ({CMAP})"
+        else f"colour v_m {speeds[0]:g}-{speeds[-1]:g} m/s ({SPEED_CMAP})"
     )
     legend = (
         f"discs: r_s = {scenario.r_s:g} m to scale, {fill}; red edge: violation; "
