@@ -88,6 +88,7 @@ class APFPanel(Controller):
             back, front = extents[side]
             cols = np.column_stack((w, tw, n_in, back, np.full(len(back), front)))
             self._panels[side] = np.ascontiguousarray(cols.T)  # (8, N) for gathers
+        self._both = np.ascontiguousarray(np.stack([self._panels[side] for side in SIDES], axis=1))
         self._panels_py = [list(zip(*(self._panels[side].tolist()), strict=True)) for side in SIDES]
 
     def describe(self) -> dict[str, Any]:
@@ -109,14 +110,11 @@ class APFPanel(Controller):
         """-(dV_tl/dp_i + dV_tr/dp_i)^T per robot [m/s] (M, 2), eqs. Vtli and Vtri."""
         tau = self.r_a + np.maximum(-d_t, 0.0)
         kk, weight = self.grid.window(positions, s, tau, self._reach)
-        px, py = positions[:, :1], positions[:, 1:]
-        out = np.zeros((len(positions), 2))
-        for side in SIDES:
-            panel = tuple(self._panels[side][:, kk])
-            gx, gy = panel_push(px, py, panel, self.r_s, self.log_d)
-            out[:, 0] += (weight * gx).sum(axis=1)
-            out[:, 1] += (weight * gy).sum(axis=1)
-        return self.k3 * out
+        px, py = positions[None, :, :1], positions[None, :, 1:]
+        panel = tuple(self._both[:, :, kk])  # (2 walls, M, W) each
+        gx, gy = panel_push(px, py, panel, self.r_s, self.log_d)
+        w = weight[None]
+        return self.k3 * np.column_stack(((w * gx).sum(axis=(0, 2)), (w * gy).sum(axis=(0, 2))))
 
     def _velocities(
         self,
