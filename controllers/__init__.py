@@ -8,7 +8,8 @@
 Built-in controllers are listed in ``_BUILTIN`` as "module:Class" and imported
 on first use. External packages add theirs through the ``tubebench.controllers``
 entry-point group (``name = "package.module:Class"``); tests and scripts may
-call :func:`register` directly.
+call :func:`register` directly. A controller's tube is any :class:`TubeLike`
+(``tube.Tube``, or a test double with the same queries).
 
 The classes (``Controller``, ``ControllerError``, ``Neighbours``, ...) load on first
 access, so that ``import controllers.defaults`` stays light (``tubebench --help``
@@ -24,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
     from controllers.neighbours import Neighbours, find_neighbours
-    from tube import Tube
+    from controllers.tube_protocol import TubeLike
 
 __all__ = [
     "CENTRALIZED",
@@ -33,6 +34,7 @@ __all__ = [
     "Controller",
     "ControllerError",
     "Neighbours",
+    "TubeLike",
     "available",
     "create",
     "find_neighbours",
@@ -57,6 +59,7 @@ _LAZY = {
         "controllers.base",
     ),
     **dict.fromkeys(("Neighbours", "find_neighbours"), "controllers.neighbours"),
+    "TubeLike": "controllers.tube_protocol",
 }
 
 
@@ -110,7 +113,7 @@ def get_class(name: str) -> type[Controller]:
     return target
 
 
-def create(name: str, *, tube: Tube, r_s: float, r_a: float, **params: Any) -> Controller:
+def create(name: str, *, tube: TubeLike, r_s: float, r_a: float, **params: Any) -> Controller:
     """Build controller ``name`` for ``tube`` with safety radius r_s and avoidance radius r_a [m].
 
     Other parameters default to ``controllers.defaults``; an unknown one is an error.

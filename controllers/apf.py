@@ -57,7 +57,7 @@ from controllers.neighbours import Neighbours
 from controllers.smooth import EPS_S_MAX, dbarrier, dbarrier_one, sat_knots
 
 if TYPE_CHECKING:
-    from tube import Tube
+    from controllers.tube_protocol import TubeLike
 
 PAIR_MAX = 1e20
 """Cap of a pair term's magnitude |dV_m/dx| [m/s] ("full strength"), far above any v_m."""
@@ -79,7 +79,7 @@ class APF(Controller):
     name: ClassVar[str] = "apf"
     modes: ClassVar[tuple[str, ...]] = (CENTRALIZED, DISTRIBUTED)
 
-    def __init__(self, tube: Tube, r_s: float, r_a: float, **params: Any) -> None:
+    def __init__(self, tube: TubeLike, r_s: float, r_a: float, **params: Any) -> None:
         super().__init__(tube, r_s, r_a)
         unknown = sorted(set(params) - set(defaults.APF))
         if unknown:

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from controllers.neighbours import Neighbours, find_neighbours
 
 if TYPE_CHECKING:
-    from tube import Tube
+    from controllers.tube_protocol import TubeLike
 
 CENTRALIZED = "centralized"
 DISTRIBUTED = "distributed"
@@ -82,7 +82,7 @@ class Controller(abc.ABC):
     name: ClassVar[str] = ""
     modes: ClassVar[tuple[str, ...]] = ()
 
-    def __init__(self, tube: Tube, r_s: float, r_a: float) -> None:
+    def __init__(self, tube: TubeLike, r_s: float, r_a: float) -> None:
         if not (np.isfinite(r_s) and r_s > 0):
             raise ControllerError(f"r_s must be a positive number of metres, got {r_s!r}")
         if not (np.isfinite(r_a) and r_a > r_s):

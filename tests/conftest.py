@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from numpy.typing import ArrayLike
 from scipy.integrate import IntegrationWarning, quad
 from scipy.interpolate import CubicSpline
 
@@ -25,7 +26,7 @@ class StraightTube:
     """The channel 0 <= x <= length, |y| <= half_width [m]: closed-form tube queries.
 
     Only the queries the runner, metrics, scenario checks and the controllers use
-    (``project_one`` and ``modified_safety_radius`` for the APF and CBF ones). The
+    (those of ``controllers.TubeLike`` for the APF and CBF ones). The
     finishing line is x = length; boundary distance is to the two walls
     y = +-half_width: d_t = W - |y|, grad d_t = (0, -sign y) (METHODS.md 2 with kappa = 0,
     constant width), r_s' = r_s. On the centre line y = 0, where |y| has no gradient,
@@ -36,7 +37,7 @@ class StraightTube:
         self.length = float(length)
         self.half_width = float(half_width)
 
-    def project(self, points: Any) -> Frame:
+    def project(self, points: ArrayLike) -> Frame:
         p = np.asarray(points, dtype=float)
         one, zero = np.ones(len(p)), np.zeros(len(p))
         sig = np.where(p[:, 1] >= 0.0, 1.0, -1.0)

@@ -123,6 +123,10 @@ def random_swarm(tube, rng, m=40, length=12.0, special=True):
 
 
 # -- the formula ------------------------------------------------------------------------
+def test_double_is_tube_like(tube):
+    assert isinstance(tube, controllers.TubeLike)
+
+
 def test_matches_reference_formula(apf, tube):
     rng = np.random.default_rng(1)
     p, v = random_swarm(tube, rng, m=60, special=False)

@@ -9,13 +9,7 @@ import pytest
 
 import controllers
 from controllers.apf import APF
-
-
-class OnlyRadius:
-    """The one tube query APF construction needs (r_s' = r_s, a straight tube)."""
-
-    def modified_safety_radius(self, r_s):
-        return r_s
+from tube import presets
 
 
 class Dummy(controllers.Controller):
@@ -33,8 +27,14 @@ class NotAController:
         pass
 
 
-def make(name, **params):
-    return controllers.create(name, tube=OnlyRadius(), r_s=0.4, r_a=0.8, **params)
+@pytest.fixture
+def make(straight_tube):
+    """Controller ``name`` on the straight-channel double of ``conftest``."""
+
+    def build(name, **params):
+        return controllers.create(name, tube=straight_tube, r_s=0.4, r_a=0.8, **params)
+
+    return build
 
 
 @pytest.fixture
@@ -54,7 +54,7 @@ def fake_entry_points(monkeypatch):
     return install
 
 
-def test_builtins_listed():
+def test_builtins_listed(make):
     names = controllers.available()
     assert {"apf", "cbf-central", "cbf-distributed"} <= set(names)
     assert names == sorted(names)
@@ -62,7 +62,7 @@ def test_builtins_listed():
     assert controllers.get_class("apf") is APF
 
 
-def test_unknown_name_lists_known_ones():
+def test_unknown_name_lists_known_ones(make):
     with pytest.raises(controllers.ControllerError) as err:
         make("nope")
     msg = str(err.value)
@@ -71,7 +71,7 @@ def test_unknown_name_lists_known_ones():
         assert name in msg
 
 
-def test_entry_point_controller_listed_and_created(fake_entry_points):
+def test_entry_point_controller_listed_and_created(fake_entry_points, make):
     fake_entry_points(**{"ext-dummy": f"{__name__}:Dummy", "ext-apf": "controllers.apf:APF"})
     assert {"ext-dummy", "ext-apf", "apf"} <= set(controllers.available())
     ctrl = make("ext-dummy")
@@ -80,7 +80,7 @@ def test_entry_point_controller_listed_and_created(fake_entry_points):
     assert isinstance(make("ext-apf", k2=2.0), APF)
 
 
-def test_broken_entry_point_errors_clearly(fake_entry_points):
+def test_broken_entry_point_errors_clearly(fake_entry_points, make):
     fake_entry_points(
         **{"ghost": "no_such_module_xyz:Thing", "plain": f"{__name__}:NotAController"}
     )
@@ -90,7 +90,7 @@ def test_broken_entry_point_errors_clearly(fake_entry_points):
         make("plain")
 
 
-def test_register_and_unregister():
+def test_register_and_unregister(make):
     controllers.register("reg-dummy", Dummy)
     try:
         assert "reg-dummy" in controllers.available()
@@ -100,7 +100,7 @@ def test_register_and_unregister():
     assert "reg-dummy" not in controllers.available()
 
 
-def test_registered_non_controller_errors():
+def test_registered_non_controller_errors(make):
     controllers.register("bad", NotAController)  # type: ignore[arg-type]
     try:
         with pytest.raises(controllers.ControllerError, match="'bad'.*not a Controller subclass"):
@@ -109,7 +109,7 @@ def test_registered_non_controller_errors():
         controllers.unregister("bad")
 
 
-def test_ids_of_the_distributed_call_are_optional_for_every_controller():
+def test_ids_of_the_distributed_call_are_optional_for_every_controller(straight_tube):
     """controllers.base: ``index``/``neighbour_indices`` reach only ``_velocity_one_ids``."""
 
     class OneByOne(Dummy):
@@ -118,9 +118,16 @@ def test_ids_of_the_distributed_call_are_optional_for_every_controller():
         def _velocity_one(self, position, v_max, neighbour_positions):
             return np.array([v_max, float(len(neighbour_positions))])
 
-    ctrl = OneByOne(tube=OnlyRadius(), r_s=0.4, r_a=0.8)
+    ctrl = OneByOne(tube=straight_tube, r_s=0.4, r_a=0.8)
     nb = np.zeros((2, 2))
     plain = ctrl.velocity_one(np.zeros(2), 1.5, nb)
     with_ids = ctrl.velocity_one(np.zeros(2), 1.5, nb, index=3, neighbour_indices=np.array([1, 4]))
     np.testing.assert_array_equal(plain, [1.5, 2.0])
     np.testing.assert_array_equal(with_ids, plain)
+
+
+def test_tubes_and_test_doubles_are_tube_like(straight_tube):
+    """What controllers need of a tube (``controllers.TubeLike``): the real one and the double."""
+    assert isinstance(presets.get("tello-lab"), controllers.TubeLike)
+    assert isinstance(straight_tube, controllers.TubeLike)
+    assert not isinstance(object(), controllers.TubeLike)
