@@ -17,6 +17,8 @@ import pytest
 from controllers import ControllerError, solvers
 from controllers.neighbours import find_neighbours
 from controllers.qp_rows import CentralBuilder, OneBuilder, RowParams, row_violation
+from controllers.solvers import Solver
+from controllers.solvers.via_qpsolvers import QpsolversBackend
 from tube.frame import FramePoint
 
 SOLVERS = [s for s in solvers.installed() if s != "cvxpy"]
@@ -97,7 +99,46 @@ def test_per_robot_qp_matches_reference(name: str, relax: str) -> None:
 
 
 def test_all_required_solvers_installed() -> None:
-    assert set(solvers.PIP_PACKAGE) <= set(solvers.installed())
+    assert list(solvers.REGISTRY) == solvers.installed()
+
+
+def test_registry_entries_complete() -> None:
+    for name, entry in solvers.REGISTRY.items():
+        assert entry.name == name and entry.package and entry.solve_time, name
+        backend = solvers.create(name, tol=1e-7)
+        assert isinstance(backend, entry.backend) and backend.settings == entry.settings(1e-7)
+
+
+@pytest.fixture
+def fresh_installed():
+    """``installed()`` is cached: forget it around a test that edits the registry."""
+    solvers._installed.cache_clear()
+    yield
+    solvers._installed.cache_clear()
+
+
+def test_solver_added_by_one_registry_entry(
+    monkeypatch: pytest.MonkeyPatch, fresh_installed: None
+) -> None:
+    """HiGHS (a cvxpy dependency, known to qpsolvers): one entry makes it a solver here."""
+    entry = Solver(
+        name="highs",
+        package="highspy",
+        backend=QpsolversBackend,
+        settings=lambda tol: {"primal_feasibility_tolerance": tol},
+        solve_time="qpsolvers wall clock around highspy",
+    )
+    monkeypatch.setitem(solvers.REGISTRY, "highs", entry)
+    assert "highs" in solvers.installed()
+    backend = solvers.create("highs", tol=1e-8)
+    assert backend.settings == {"primal_feasibility_tolerance": 1e-8}
+    for relax in RELAX:
+        qp = central_qp(0, relax)
+        res, ref = backend.solve(qp), solvers.create("cvxpy").solve(qp)
+        assert res.found and res.x is not None and ref.x is not None
+        assert row_violation(qp.G, qp.h, res.x) <= 1e-6 and res.solve_ns > 0
+        f, f_ref = solver_objective(qp, res.x), solver_objective(qp, ref.x)
+        assert abs(f - f_ref) <= OBJ_RTOL * max(1.0, abs(f_ref))
 
 
 def test_unknown_solver_lists_installed() -> None:
@@ -109,6 +150,19 @@ def test_missing_solver_names_pip_package(monkeypatch: pytest.MonkeyPatch) -> No
     monkeypatch.setattr(solvers, "installed", lambda: ["osqp", "daqp"])
     with pytest.raises(ControllerError, match=r"pip install proxsuite.*installed: osqp, daqp"):
         solvers.create("proxqp")
+
+
+def test_solver_missing_here_is_not_installed(
+    monkeypatch: pytest.MonkeyPatch, fresh_installed: None
+) -> None:
+    """A registered solver whose back end does not find it is known but not installed."""
+    entry = Solver("nosuch", "nosuch-pkg", QpsolversBackend, lambda tol: {}, "none")
+    monkeypatch.setitem(solvers.REGISTRY, "nosuch", entry)
+    assert "nosuch" not in solvers.installed()
+    with pytest.raises(
+        ControllerError, match=r"'nosuch' is not installed \(pip install nosuch-pkg"
+    ):
+        solvers.create("nosuch")
 
 
 @pytest.mark.parametrize("name", SOLVERS)
