@@ -15,21 +15,20 @@ the centralized row) holds for the hard rows only.
 
 The default solver is DAQP called directly (``daqp.solve``, dense, ~3 us per
 call). A failed solve is counted, re-solved with the l1 relaxation, and only if
-that fails too does the robot brake (v = 0).
+that fails too does the robot brake (v = 0): ``controllers.cbf_base``.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from controllers import defaults
 from controllers.base import DISTRIBUTED, CallInfo
-from controllers.cbf_central import CBFBase
+from controllers.cbf_base import CBFBase
 from controllers.neighbours import Neighbours
 from controllers.qp_rows import OneBuilder
 
@@ -42,47 +41,26 @@ class CBFDistributed(CBFBase):
     name = "cbf-distributed"
     modes = (DISTRIBUTED,)
     defaults = defaults.CBF_DISTRIBUTED
-
-    def __init__(self, tube: Any, r_s: float, r_a: float, **params: Any) -> None:
-        super().__init__(tube, r_s, r_a, **params)
-        self.builder = OneBuilder(self.rows)
-        self.recovery_builder = OneBuilder(self.rows.with_relax("l1"))
-        self.qp: Any = None  # the last robot's QP and its solution, for inspection
-        self.x: FloatArray | None = None
+    builder_class = OneBuilder
 
     def _velocity_one(
         self, position: FloatArray, v_max: float, neighbour_positions: FloatArray
     ) -> FloatArray:
         """Robot velocity [m/s] (2,) from its position (2,) [m] and neighbours (k, 2) [m]."""
-        clock = time.perf_counter_ns
         info = CallInfo()
-        t0 = clock()
+        t0 = time.perf_counter_ns()
         fp = self.tube.project_one(float(position[0]), float(position[1]))
-        t1 = clock()
-        args = (position, fp, v_max, neighbour_positions)
-        qp = self.builder.build(*args)
-        t2 = clock()
-        info.geometry_ns, info.build_ns = t1 - t0, t2 - t1
-        x = self._attempt(self.backend, qp, info)
+        info.geometry_ns = time.perf_counter_ns() - t0
+        x = self._solve((position, fp, v_max, neighbour_positions), info, 1)
+        self.last = info
         if x is None:
-            info.infeasible = 1
-            t3 = clock()
-            qp = self.recovery_builder.build(*args)
-            info.build_ns += clock() - t3
-            x = self._attempt(self.recovery_backend, qp, info)
-            if x is None:
-                info.brakes = 1
-                self.qp, self.x, self.last = qp, None, info
-                return np.zeros(2)
-            info.recoveries = 1
-        self.qp, self.x = qp, x
+            return np.zeros(2)
         vx, vy, *slack = x.tolist()
         if slack:
             info.max_slack = max(slack[0], 0.0)
         speed = math.hypot(vx, vy)
         if speed > v_max:  # solver tolerance only: see cbf_central.clip_speeds
             vx, vy = vx * v_max / speed, vy * v_max / speed
-        self.last = info
         return np.array((vx, vy))
 
     def _velocities(

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import scipy.sparse as sp
@@ -336,6 +336,7 @@ class DenseQP:
     relax: str
     tube_row: int  # index of the tube row (absent when the pair rows start there)
     n_tube: int
+    pattern_changed: ClassVar[bool] = True  # dense: no workspace to update between builds
 
     @property
     def rows(self) -> dict[str, slice]:
@@ -375,6 +376,9 @@ class OneBuilder:
         if params.relax == "l1":
             self._q[2] = params.w1
         self._grow(8)
+
+    def reset(self) -> None:
+        """Nothing to forget: every build writes all of its values anew."""
 
     def _grow(self, neighbours: int) -> None:
         cap = self._r_tube + 1 + neighbours

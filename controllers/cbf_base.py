@@ -1,0 +1,206 @@
+"""What ``cbf-central`` and ``cbf-distributed`` share (METHODS.md 4.3-4.4): :class:`CBFBase`.
+
+Options and their checks, the rows' parameters, the solver back ends, and the one
+path every call of both takes (:meth:`CBFBase._solve`):
+
+1. solve: the QP of this call's rows with ``solver``;
+2. recover: if that failed (infeasible, solver error, NaN, or rows violated beyond
+   ``row_check_tol``), count it and re-solve the same rows with the l1 exact-penalty
+   relaxation (relax=l1) with ``recovery_solver``, in its own workspace;
+3. brake: if that failed too, the call's robots are commanded v = 0.
+
+A failed solve never raises: the closed loop goes on, and ``CallInfo`` counts
+infeasible solves, recoveries and brakes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers import defaults, solvers
+from controllers.base import CallInfo, Controller, ControllerError
+from controllers.qp_rows import CentralBuilder, OneBuilder, RowParams, row_violation
+
+if TYPE_CHECKING:
+    from controllers.tube_protocol import TubeLike
+
+FloatArray = NDArray[np.float64]
+
+
+class CBFBase(Controller):
+    """Options, rows, solver back ends and the solve -> recover -> brake path of the CBF-QPs.
+
+    Parameters (defaults in ``controllers.defaults``): gamma_m, gamma_t [1/s];
+    speed_sides; relax (none | quadratic | l1); w, w1 (slack weights); solver (a
+    ``controllers.solvers`` name); recovery_solver (the one that re-solves a failed
+    QP with relax=l1, in its own workspace); tol (solver tolerance); row_check_tol (a solution
+    must satisfy its rows to this, else the solve counts as failed); cbf_sense
+    (neighbour radius [m], default r_a + r_s); warm (centralized only; effective with a
+    back end that keeps a workspace, i.e. OSQP; describe() reports whether it is).
+
+    Subclasses set ``defaults`` and ``builder_class`` (the rows' builder of
+    ``controllers.qp_rows``) and call :meth:`_solve` with their builder's inputs.
+    """
+
+    defaults: ClassVar[dict[str, Any]] = {}
+    builder_class: ClassVar[type[CentralBuilder] | type[OneBuilder]]
+
+    def __init__(self, tube: TubeLike, r_s: float, r_a: float, **params: Any) -> None:
+        super().__init__(tube, r_s, r_a)
+        known = {**self.defaults, "cbf_sense": None}
+        unknown = sorted(set(params) - set(known))
+        if unknown:
+            raise ControllerError(
+                f"unknown parameter(s) {', '.join(unknown)} for {self.name!r}; "
+                f"known: {', '.join(sorted(known))}"
+            )
+        o = {**known, **params}
+        for key in ("gamma_m", "gamma_t", "w", "w1", "tol", "row_check_tol"):
+            o[key] = _positive(self.name, key, o[key])
+        sides = o["speed_sides"]
+        if isinstance(sides, bool) or not isinstance(sides, int | np.integer) or sides < 3:
+            raise ControllerError(
+                f"{self.name}: speed_sides must be an integer >= 3, got {sides!r}"
+            )
+        if o["relax"] not in defaults.RELAX_MODES:
+            raise ControllerError(
+                f"{self.name}: relax must be one of {', '.join(defaults.RELAX_MODES)}, "
+                f"got {o['relax']!r}"
+            )
+        if o["cbf_sense"] is not None:
+            o["cbf_sense"] = _positive(self.name, "cbf_sense", o["cbf_sense"])
+            if o["cbf_sense"] <= 2 * self.r_s:
+                raise ControllerError(
+                    f"{self.name}: cbf_sense must exceed 2 r_s = {2 * self.r_s} m, "
+                    f"got {o['cbf_sense']}"
+                )
+        self.options = o
+        self.rows = RowParams(
+            r_s=self.r_s,
+            r_s_prime=float(tube.modified_safety_radius(self.r_s)),
+            r_a=self.r_a,
+            gamma_m=o["gamma_m"],
+            gamma_t=o["gamma_t"],
+            speed_sides=int(sides),
+            relax=o["relax"],
+            w=o["w"],
+            w1=o["w1"],
+        )
+        self.builder = self.builder_class(self.rows)
+        self.recovery_builder = self.builder_class(self.rows.with_relax("l1"))
+        self.backend = solvers.create(str(o["solver"]), o["tol"])
+        self.recovery_backend = solvers.create(str(o["recovery_solver"]), o["tol"])
+        # warm start only where the back end keeps a workspace (OSQP); elsewhere every
+        # solve is cold whatever was asked, and describe() says so
+        self.warm = bool(o.get("warm", False)) and self.backend.reuses_workspace
+        self._warm_x: FloatArray | None = None  # the last first-attempt solution (warm)
+        self.qp: Any = None  # the last QP tried and its solution (None: braked), to inspect
+        self.x: FloatArray | None = None
+
+    @property
+    def sense_radius(self) -> float:
+        """Neighbour radius [m]: ``cbf_sense`` if given, else r_a + r_s (section II-C)."""
+        sense = self.options["cbf_sense"]
+        return float(sense) if sense is not None else self.r_a + self.r_s
+
+    def describe(self) -> dict[str, Any]:
+        o = self.options
+        return {
+            "controller": self.name,
+            "solver": self.backend.name,
+            "warm": self.warm,
+            "relax": self.rows.relax,
+            "gamma_m": self.rows.gamma_m,
+            "gamma_t": self.rows.gamma_t,
+            "tol": o["tol"],
+            "cbf_sense": self.sense_radius,
+            "speed_sides": self.rows.speed_sides,
+            "recovery_solver": self.recovery_backend.name,
+        }
+
+    def reset(self) -> None:
+        super().reset()
+        self.backend.reset()
+        self.recovery_backend.reset()
+        self.builder.reset()
+        self.recovery_builder.reset()
+        self._warm_x = None
+
+    def _solve(self, rows: tuple[Any, ...], info: CallInfo, robots: int) -> FloatArray | None:
+        """Solve -> recover -> brake (module docstring) for the rows built from ``rows``.
+
+        rows: the builder's inputs; robots: how many robots this call commands. Returns
+        the solution x, or None when both solves failed: the caller commands v = 0, and
+        ``info.brakes`` counts ``robots``. Build and solver times accumulate into ``info``;
+        ``self.qp`` and ``self.x`` keep the last QP tried and its solution.
+        """
+        clock = time.perf_counter_ns
+        t0 = clock()
+        qp = self.builder.build(*rows)
+        info.build_ns += clock() - t0
+        if self.warm:  # from the last solution; in the same workspace while the pattern holds
+            x = self._attempt(
+                self.backend, qp, info, reuse=not qp.pattern_changed, warm_x=self._warm_x
+            )
+            self._warm_x = x
+        else:
+            x = self._attempt(self.backend, qp, info)
+            if self.backend.reuses_workspace:
+                self.backend.reset()
+        if x is None:
+            info.infeasible += 1
+            t0 = clock()
+            qp = self.recovery_builder.build(*rows)
+            info.build_ns += clock() - t0
+            x = self._attempt(self.recovery_backend, qp, info)
+            self.recovery_backend.reset()
+            if x is None:
+                info.brakes += robots
+            else:
+                info.recoveries += 1
+        self.qp, self.x = qp, x
+        return x
+
+    def _attempt(
+        self, backend: solvers.Backend, qp: Any, info: CallInfo, **kw: Any
+    ) -> FloatArray | None:
+        """Solve ``qp``; x if it is usable (found, finite, rows hold to row_check_tol), else None.
+
+        Any exception from the solver is caught (the closed loop must go on) and the
+        back end's workspace dropped. Solver time and iterations accumulate into ``info``.
+        """
+        info.solves += 1
+        try:
+            res = backend.solve(qp, **kw)
+        except Exception as exc:  # noqa: BLE001 - a solver error is a failed solve, counted
+            backend.reset()
+            info.extra.setdefault("errors", []).append(f"{type(exc).__name__}: {exc}")
+            return None
+        info.solve_ns += res.solve_ns
+        info.iterations += res.iterations
+        info.setup = info.setup or res.setup
+        if res.x is None or not res.found:
+            backend.reset()
+            info.extra["status"] = res.status
+            return None
+        excess = row_violation(qp.G, qp.h, res.x)
+        if excess > self.options["row_check_tol"]:
+            backend.reset()
+            info.extra["status"] = f"{res.status}; rows violated by {excess:.3g}"
+            return None
+        return res.x
+
+
+def _positive(name: str, key: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise ControllerError(f"{name}: {key} must be a positive number, got {value!r}")
+    return v
