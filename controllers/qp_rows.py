@@ -35,23 +35,28 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from controllers.defaults import CBF
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 
 @dataclass(frozen=True)
 class RowParams:
-    """The numbers that define the rows: radii [m], gains [1/s], polygon, relaxation."""
+    """The numbers that define the rows: radii [m], gains [1/s], polygon, relaxation.
+
+    Gains, polygon and weights default to ``controllers.defaults.CBF``; relax to hard rows.
+    """
 
     r_s: float  # safety radius [m]
     r_s_prime: float  # modified safety radius r_s' of eq. rvs1 [m]
     r_a: float  # avoidance radius [m]; tube rows switch on where d_t < r_a
-    gamma_m: float = 5.0  # pair class-K gain [1/s]
-    gamma_t: float = 5.0  # tube class-K gain [1/s]
-    speed_sides: int = 8  # K, sides of the speed polygon
+    gamma_m: float = float(CBF["gamma_m"])  # pair class-K gain [1/s]
+    gamma_t: float = float(CBF["gamma_t"])  # tube class-K gain [1/s]
+    speed_sides: int = int(CBF["speed_sides"])  # K, sides of the speed polygon
     relax: str = "none"  # none | quadratic | l1
-    w: float = 1e3  # quadratic slack weight
-    w1: float = 1e4  # linear slack weight (relax=l1)
+    w: float = float(CBF["w"])  # quadratic slack weight
+    w1: float = float(CBF["w1"])  # linear slack weight (relax=l1)
 
     @property
     def relaxed(self) -> bool:
