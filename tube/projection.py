@@ -72,9 +72,13 @@ def _horner_table(curve: Curve) -> FloatArray:
 
 
 def _taylor(
-    done: NDArray[np.bool_], s: FloatArray, h: FloatArray, e: FloatArray, d: FloatArray,
+    done: NDArray[np.bool_],
+    s: FloatArray,
+    h: FloatArray,
+    e: FloatArray,
+    d: FloatArray,
     dd: FloatArray,
-) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, FloatArray]:  # fmt: skip
+) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, FloatArray]:
     """Newton's result after its last step h from s: c - p and c' updated by Taylor."""
     half = 0.5 * h
     return done.copy(), s + h, e + (d + half * dd) * h, d + dd * h, dd
@@ -254,10 +258,18 @@ class Projector:
         sig = np.where(off >= 0.0, 1.0, -1.0)
         w = (dr + sig * dmu) / np.maximum(1.0 - kappa * lam, DENOM_MIN)
         return Frame(
-            s=s, t=t.T, n=n.T, lam=lam, kappa=kappa, r_t=r, mu=mu, m=((xy + e) + mu * n).T,
-            d_t=r - np.abs(off), grad_d_t=(w * t - sig * n).T,
+            s=s,
+            t=t.T,
+            n=n.T,
+            lam=lam,
+            kappa=kappa,
+            r_t=r,
+            mu=mu,
+            m=((xy + e) + mu * n).T,
+            d_t=r - np.abs(off),
+            grad_d_t=(w * t - sig * n).T,
             u=(np.where(off == 0.0, 0.0, sig) * n).T,
-        )  # fmt: skip
+        )
 
     # -- scalar path (the same steps in plain floats) ----------------------------------------
     def frame_one(self, x: float, y: float) -> FramePoint:
@@ -277,7 +289,9 @@ class Projector:
         rows, breaks = self._rows, self._breaks
         lo = hi = 0.0
         for _ in range(iters):
-            if not lo <= s < hi:  # another piece: fetch its coefficients
+            if not lo <= s < hi:  # another piece: fetch its coefficients (Curve.rows_py)
+                # One unpacking of the 33 fields, packed as a table: formatted one name a
+                # line it takes 35; slicing it into shorter statements costs ~0.14 us a call.
                 (lo, hi, o, x5, y5, x4, y4, x3, y3, x2, y2, x1, y1, x0, y0, dx4, dy4, dx3, dy3,
                  dx2, dy2, dx1, dy1, dx0, dy0, ddx3, ddy3, ddx2, ddy2, ddx1, ddy1, ddx0,
                  ddy0) = rows[bisect_right(breaks, s)]  # fmt: skip
@@ -314,11 +328,11 @@ class Projector:
         den = 1.0 - kappa * lam
         w = (dr + sig * dmu) / (den if den > DENOM_MIN else DENOM_MIN)
         us = 0.0 if off == 0.0 else sig
-        return converged, _new_tuple(
-            FramePoint,
-            (s, tx, ty, -ty, tx, lam, kappa, r, mu, (x + ex) + mu * -ty, (y + ey) + mu * tx,
-             r - abs(off), w * tx - sig * -ty, w * ty - sig * tx, us * -ty, us * tx),
-        )  # fmt: skip
+        nx, ny = -ty, tx
+        mx, my = (x + ex) + mu * nx, (y + ey) + mu * ny
+        gx, gy = w * tx - sig * nx, w * ty - sig * ny
+        row = (s, tx, ty, nx, ny, lam, kappa, r, mu, mx, my, r - abs(off), gx, gy, us * nx, us * ny)
+        return converged, _new_tuple(FramePoint, row)
 
     def fallback_one(self, x: float, y: float) -> FramePoint:
         """Step 4: Newton from every arc of samples within reach; the largest d_t wins."""

@@ -138,9 +138,17 @@ class Walls:
         self._build_near(p, h[:, 0], kappa, dw, lo, hi, dlo, dhi, length)
 
     def _build_near(
-        self, p: FloatArray, h: FloatArray, kappa: FloatArray, dw: FloatArray, lo: FloatArray,
-        hi: FloatArray, dlo: FloatArray, dhi: FloatArray, length: float,
-    ) -> None:  # fmt: skip
+        self,
+        p: FloatArray,
+        h: FloatArray,
+        kappa: FloatArray,
+        dw: FloatArray,
+        lo: FloatArray,
+        hi: FloatArray,
+        dlo: FloatArray,
+        dhi: FloatArray,
+        length: float,
+    ) -> None:
         """Tables of ``distance_near``: the non-empty pieces of both walls in Horner form,
         which of them are clean, and the constants of its certificate (module docstring)."""
         m = len(p)
@@ -151,8 +159,12 @@ class Walls:
         a3, a2, a1, a0 = (self._pieces[both, 2 * i : 2 * i + 2].T for i in range(4))
         zero, hb = np.zeros_like(a3), h[both]
         b3, b2, b1 = a3 / hb**3, a2 / hb**2, a1 / hb  # in u = s - s_j [m] instead of tau
-        horner = [(b3, zero, zero), (b2, 3.0 * b3, zero), (b1, 2.0 * b2, 6.0 * b3),
-                  (a0, b1, 2.0 * b2)]  # fmt: skip
+        horner = [  # (w, w', w'') per Horner level, u^3 first
+            (b3, zero, zero),
+            (b2, 3.0 * b3, zero),
+            (b1, 2.0 * b2, 6.0 * b3),
+            (a0, b1, 2.0 * b2),
+        ]
         # (25, 2K): per piece, 4 levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y),
         # then the piece's start s_j [m].
         rows = [*(np.vstack(level) for level in horner), self.s[both]]
@@ -185,9 +197,13 @@ class Walls:
 
     @staticmethod
     def _end_conflicts(
-        p: FloatArray, s: FloatArray, start: FloatArray, end: FloatArray, reach: float,
+        p: FloatArray,
+        s: FloatArray,
+        start: FloatArray,
+        end: FloatArray,
+        reach: float,
         length: float,
-    ) -> NDArray[np.bool_]:  # fmt: skip
+    ) -> NDArray[np.bool_]:
         """Pieces [start, end) (K,) near a place where a straight end extension comes back
         to another part of the tube (there a point may lie in two cross sections). The
         outermost pieces, extended without end, count too. p: curve samples at s (m, 2)."""
