@@ -59,7 +59,7 @@ from controllers.params import numbers
 from controllers.smooth import EPS_S_MAX, dbarrier, dbarrier_one, sat_knots
 
 if TYPE_CHECKING:
-    from tube import Tube
+    from controllers.tube_protocol import TubeLike
 
 WALL_MAX = 1e50
 """Cap of the tube term's magnitude |dV_t/dd| [m/s]; above any sum of pair terms."""
@@ -81,7 +81,7 @@ class APF(Controller):
     name: ClassVar[str] = "apf"
     modes: ClassVar[tuple[str, ...]] = (CENTRALIZED, DISTRIBUTED)
 
-    def __init__(self, tube: Tube, r_s: float, r_a: float, **params: Any) -> None:
+    def __init__(self, tube: TubeLike, r_s: float, r_a: float, **params: Any) -> None:
         super().__init__(tube, r_s, r_a)
         p = numbers(self.name, params, defaults.APF, _RANGES)
         self.k2, self.k3 = float(p["k2"]), float(p["k3"])

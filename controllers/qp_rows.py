@@ -29,11 +29,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+
+from controllers.defaults import CBF
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -41,17 +43,20 @@ IntArray = NDArray[np.intp]
 
 @dataclass(frozen=True)
 class RowParams:
-    """The numbers that define the rows: radii [m], gains [1/s], polygon, relaxation."""
+    """The numbers that define the rows: radii [m], gains [1/s], polygon, relaxation.
+
+    Gains, polygon and weights default to ``controllers.defaults.CBF``; relax to hard rows.
+    """
 
     r_s: float  # safety radius [m]
     r_s_prime: float  # modified safety radius r_s' of eq. rvs1 [m]
     r_a: float  # avoidance radius [m]; tube rows switch on where d_t < r_a
-    gamma_m: float = 5.0  # pair class-K gain [1/s]
-    gamma_t: float = 5.0  # tube class-K gain [1/s]
-    speed_sides: int = 8  # K, sides of the speed polygon
+    gamma_m: float = float(CBF["gamma_m"])  # pair class-K gain [1/s]
+    gamma_t: float = float(CBF["gamma_t"])  # tube class-K gain [1/s]
+    speed_sides: int = int(CBF["speed_sides"])  # K, sides of the speed polygon
     relax: str = "none"  # none | quadratic | l1
-    w: float = 1e3  # quadratic slack weight
-    w1: float = 1e4  # linear slack weight (relax=l1)
+    w: float = float(CBF["w"])  # quadratic slack weight
+    w1: float = float(CBF["w1"])  # linear slack weight (relax=l1)
 
     @property
     def relaxed(self) -> bool:
@@ -336,6 +341,7 @@ class DenseQP:
     relax: str
     tube_row: int  # index of the tube row (absent when the pair rows start there)
     n_tube: int
+    pattern_changed: ClassVar[bool] = True  # dense: no workspace to update between builds
 
     @property
     def rows(self) -> dict[str, slice]:
@@ -375,6 +381,9 @@ class OneBuilder:
         if params.relax == "l1":
             self._q[2] = params.w1
         self._grow(8)
+
+    def reset(self) -> None:
+        """Nothing to forget: every build writes all of its values anew."""
 
     def _grow(self, neighbours: int) -> None:
         cap = self._r_tube + 1 + neighbours
