@@ -62,6 +62,7 @@ class APFPanel(Controller):
 
     def __init__(self, tube: Tube, r_s: float, r_a: float, **params: Any) -> None:
         super().__init__(tube, r_s, r_a)
+        self.tube: Tube = tube  # the whole tube.Tube, not only the queries of TubeLike
         p = numbers(self.name, params, defaults.APF_PANEL, _RANGES)
         self.k1, self.k2, self.k3 = float(p["k1"]), float(p["k2"]), float(p["k3"])
         self.eps_m, self.eps_s, self.ds = float(p["eps_m"]), float(p["eps_s"]), float(p["ds"])
