@@ -13,6 +13,11 @@ CONTROLLERS = ("apf", "cbf-central", "cbf-distributed")
 QP_CONTROLLERS = ("cbf-central", "cbf-distributed")
 
 SIM_SCENARIO = "paper-sine"  # the scenario of the report's simulation figures
+# The paper's two APF forms, compared on the safety scenarios (METHODS.md 4.2), and the
+# controllers of the simulation figures and of the side-by-side animation.
+APF_FORMS = ("apf", "apf-panel")
+FIGURE_CONTROLLERS = (*CONTROLLERS, "apf-panel")
+ANIMATION = "animation.mp4"  # under figures/; .gif beside it when no H.264 encoder is found
 SCALING_SCENARIO = "dense"  # the scaling family (any M and density): what timing sweeps run
 SAFETY_SCENARIOS = ("paper-sine", "gazebo-waypoints", "tello-lab")  # the paper's three
 SAFETY_SEEDS = 10  # seeds 0..N-1 of each safety cell

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from bench import io, schema
@@ -56,7 +57,8 @@ def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
     out, ref = tmp_path / "latest", tmp_path / "reference"
     io.write_text(
         out / "REPORT.md",
-        "![speed](figures/timing.png)\n![apf](figures/sim/apf/distances.png)\n",
+        "![speed](figures/timing.png)\n![apf](figures/sim/apf/distances.png)\n"
+        "[animation.mp4](figures/animation.mp4) and [a page](https://example.org/x.png)\n",
     )
     io.write_bytes(out / "figures" / "timing.png", b"png")
     io.write_bytes(out / "figures" / "sim" / "apf" / "distances.png", b"png")
@@ -70,6 +72,8 @@ def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
     text = (ref / "REPORT.md").read_text(encoding="utf-8")
     assert "![speed](figures/timing.png)" in text
     assert "![apf]" not in text and "figures/sim/apf/distances.png" in text
+    assert "[animation.mp4]" not in text and "`figures/animation.mp4` (in the full" in text
+    assert "[a page](https://example.org/x.png)" in text
 
 
 @pytest.mark.slow
@@ -133,8 +137,16 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
     assert "_Not run" not in text
     for name in ("timing.png", "timing_breakdown.png"):
         assert (out / "figures" / name).stat().st_size > 10_000
-    for ctrl in ("apf", "cbf-central", "cbf-distributed"):
+    for ctrl in ("apf", "apf-panel", "cbf-central", "cbf-distributed"):
         assert (out / "figures" / "sim" / ctrl / "distances.png").exists()
         assert f"figures/sim/{ctrl}/distances.png" in text
+    assert (out / "figures" / "animation.mp4").stat().st_size > 10_000
+    assert "(figures/animation.mp4)" in text
+    forms = pd.read_csv(out / "apf_forms.csv")
+    assert list(zip(forms["scenario"], forms["controller"], strict=True)) == [
+        (s, c) for s in QUICK.scenarios for c in ("apf", "apf-panel")
+    ]
+    assert "### The paper's two APF forms" in text
     record = io.read_json(out / "bench.json")
-    assert set(record["phases_s"]) == {"timing", "safety", "figures", "report"}
+    assert set(record["phases_s"]) == {"timing", "figures", "apf_forms", "safety", "report"}
+    assert record["figures"]["animation"]["frames"] >= 10

@@ -1,9 +1,10 @@
 """Phase 2 of ``tubebench bench``: the simulation figures, :func:`run_sim_figures`.
 
 One run of ``bench.defaults.SIM_SCENARIO`` (seed 0, the preset start) per controller
-of ``bench.defaults.CONTROLLERS`` with its trajectory, drawn by
-``bench.report.sim_figures`` into ``figures/sim/<controller>/``; in parallel, and
-figures already drawn are kept (a resumed run skips them).
+of ``bench.defaults.FIGURE_CONTROLLERS`` with its trajectory (``trajectory.npz``), drawn by
+``bench.report.sim_figures`` into ``figures/sim/<controller>/``, in parallel; then the
+runs side by side in one animation (``figures/animation.mp4``, ``bench.report.animation``).
+Figures already drawn are kept (a resumed run skips them).
 """
 
 from __future__ import annotations
@@ -15,15 +16,18 @@ from typing import Any
 from bench import defaults
 from bench.job.plan import BenchPlan
 
+TRAJECTORY = "trajectory.npz"  # each figure run's trajectory, beside its figures
+
 
 def sim_figure(controller: str, folder: str, t_max: float | None) -> list[str]:
     """One run of ``controller`` on the simulation scenario and its figures in ``folder``."""
-    from bench import environment, runner, scenarios
+    from bench import environment, runner, scenarios, trajectories
     from bench.report import sim_figures
 
     environment.pin_threads()
     sc = scenarios.get(defaults.SIM_SCENARIO)
     res = runner.run(sc, sc.controller(controller), t_max=t_max, record_trajectory=True)
+    trajectories.save(Path(folder) / TRAJECTORY, res, sc, controller)
     return [str(p) for p in sim_figures.save_figures(res, sc, folder)]
 
 
@@ -40,9 +44,10 @@ def figures_to_draw(out: Path) -> list[tuple[str, str]]:
     from bench.report.document import SIM_FOLDER
 
     todo = []
-    for ctrl in defaults.CONTROLLERS:
+    for ctrl in defaults.FIGURE_CONTROLLERS:
         folder = out / "figures" / SIM_FOLDER / ctrl
-        if not ((folder / "distances.png").exists() and (folder / "snapshots.png").exists()):
+        names = ("distances.png", "snapshots.png", TRAJECTORY)
+        if not all((folder / name).exists() for name in names):
             todo.append((ctrl, str(folder)))
     return todo
 
@@ -58,8 +63,8 @@ def run_sim_figures(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> di
     failed: list[str] = []
     n = min(len(todo), int(plan.extra.get("figure_jobs", jobs)) or cores_available()) or 1
     bar = tqdm(
-        total=len(defaults.CONTROLLERS),
-        initial=len(defaults.CONTROLLERS) - len(todo),
+        total=len(defaults.FIGURE_CONTROLLERS),
+        initial=len(defaults.FIGURE_CONTROLLERS) - len(todo),
         desc="figures",
         unit="run",
         disable=not progress,
@@ -75,4 +80,41 @@ def run_sim_figures(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> di
             bar.update(1)
     finally:
         bar.close()
-    return {"runs": len(todo), "failed": failed}
+    record: dict[str, Any] = {"runs": len(todo), "failed": failed}
+    if not failed:
+        try:
+            record["animation"] = render_animation(out, redraw=bool(todo))
+        except Exception as exc:  # reported, and the bench goes on to the report
+            failed.append(f"animation: {type(exc).__name__}: {exc}")
+    return record
+
+
+def animation_path(out: Path) -> Path | None:
+    """The side-by-side animation under ``out/figures`` (.mp4, or its .gif fallback), if any."""
+    mp4 = out / "figures" / defaults.ANIMATION
+    for path in (mp4, mp4.with_suffix(".gif")):
+        if path.exists():
+            return path
+    return None
+
+
+def render_animation(out: Path, redraw: bool) -> dict[str, Any]:
+    """The figure runs of every controller side by side, one clock (``bench.report.animation``).
+
+    Kept when already there, unless ``redraw`` (a figure run was redone); returns what
+    ``bench.json`` records: the file, its frames and the render time [s].
+    """
+    from bench import scenarios, trajectories
+    from bench.report import animation
+    from bench.report.document import SIM_FOLDER
+
+    existing = animation_path(out)
+    if existing is not None and not redraw:
+        return {"path": existing.name, "kept": True}
+    sc = scenarios.get(defaults.SIM_SCENARIO)
+    folder = out / "figures" / SIM_FOLDER
+    tracks = [
+        trajectories.load(folder / c / TRAJECTORY, sc, label=c) for c in defaults.FIGURE_CONTROLLERS
+    ]
+    anim = animation.render(sc, tracks, out / "figures" / defaults.ANIMATION)
+    return {"path": anim.path.name, "frames": anim.frames, "render_s": round(anim.render_s, 1)}

@@ -12,6 +12,7 @@ REFERENCE_FILES = (
     "safety.csv",
     "environment.json",
     "bench.json",
+    "apf_forms.csv",
     "figures/timing.png",
     "figures/timing_breakdown.png",
 )
@@ -20,8 +21,9 @@ REFERENCE_FILES = (
 def copy_reference(out: Path, reference: Path) -> list[Path]:
     """Copy the report, tables and timing figures into ``reference``.
 
-    Images the report embeds that are not copied (the simulation figures) become
-    a pointer to the full results folder, so the copy has no broken links.
+    Images and files the report links to that are not copied (the simulation figures,
+    the animation) become a pointer to the full results folder, so the copy has no
+    broken links.
     """
     from bench import io
 
@@ -36,9 +38,12 @@ def copy_reference(out: Path, reference: Path) -> list[Path]:
         text = report.read_text(encoding="utf-8")
 
         def relink(m: re.Match[str]) -> str:
-            if (reference / m.group(2)).exists():
+            target = m.group(3)
+            if "://" in target or (reference / target).exists():
                 return m.group(0)
-            return f"_Figure `{m.group(2)}`: in the full results folder (`{out}`)._"
+            if m.group(1):
+                return f"_Figure `{target}`: in the full results folder (`{out}`)._"
+            return f"`{target}` (in the full results folder, `{out}`)"
 
-        io.write_text(report, re.sub(r"!\[([^\]]*)\]\(([^)]+)\)", relink, text))
+        io.write_text(report, re.sub(r"(!?)\[([^\]]*)\]\(([^)]+)\)", relink, text))
     return copied

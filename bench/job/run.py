@@ -4,11 +4,13 @@ Phases, into ``out`` (``tubebench bench --out``, default ``bench.defaults.OUT``)
 in its own module:
 
 1. timing (``timing.csv``), serial: :mod:`bench.job.timing_phase`;
-2. simulation figures (``figures/sim/<controller>/``): :mod:`bench.job.figures_phase`;
-3. safety (``safety.csv``), all cores, against a deadline (``budget_min``,
+2. simulation figures (``figures/sim/<controller>/``) and the side-by-side animation
+   (``figures/animation.mp4``): :mod:`bench.job.figures_phase`;
+3. the two APF forms compared (``apf_forms.csv``): :mod:`bench.job.apf_forms_phase`;
+4. safety (``safety.csv``), all cores, against a deadline (``budget_min``,
    ``--budget-min``: default ``DEFAULT_BUDGET_MIN`` from the start, minus
    ``REPORT_RESERVE_S`` for the report): :mod:`bench.job.safety_phase`;
-4. the report (``bench.report.document.write_report``), and unless ``reference`` is
+5. the report (``bench.report.document.write_report``), and unless ``reference`` is
    None (``--no-reference``; and never for ``quick``) a copy of the report, tables and
    timing figures into ``reference`` (:mod:`bench.job.reference`).
 
@@ -32,6 +34,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
+from bench.job.apf_forms_phase import run_apf_forms
 from bench.job.figures_phase import run_sim_figures
 from bench.job.plan import DEFAULT, QUICK, BenchPlan
 from bench.job.reference import copy_reference
@@ -100,7 +103,8 @@ class BenchRecord:
 
     @property
     def failures(self) -> list[str]:
-        return [f for ph in ("timing", "safety", "figures") for f in self.data[ph]["failed"]]
+        phases = ("timing", "figures", "apf_forms", "safety")
+        return [f for ph in phases for f in self.data.get(ph, {}).get("failed", [])]
 
 
 def run_bench(
@@ -140,6 +144,7 @@ def run_bench(
     deadline = None if budget_min is None else start + 60.0 * budget_min - REPORT_RESERVE_S
     record.phase("timing", run_timing, plan, out, progress)
     record.phase("figures", run_sim_figures, plan, out, jobs, progress)
+    record.phase("apf_forms", run_apf_forms, plan, out)
     record.phase("safety", run_safety, plan, out, jobs, progress, deadline)
     record.data["total_s"] = round(time.perf_counter() - start, 1)  # before the report
     record.data["finished"] = environment.utc_timestamp()

@@ -1,4 +1,4 @@
-"""Phase 3 of ``tubebench bench``: the safety sweep (``safety.csv``), :func:`run_safety`.
+"""Phase 4 of ``tubebench bench``: the safety sweep (``safety.csv``), :func:`run_safety`.
 
 All cores: the plan's scenarios for every controller of ``bench.defaults.CONTROLLERS``
 with each one's default relaxation (``plan.seeds`` seeds), plus every relaxation

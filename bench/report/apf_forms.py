@@ -21,11 +21,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 import controllers
-from bench import runner, scenarios, trajectories
+from bench import defaults, runner, scenarios, trajectories
 from bench.report.markdown import fmt, md_table
 
-PAPER_SCENARIOS = ("paper-sine", "gazebo-waypoints", "tello-lab")
-FORMS = ("apf", "apf-panel")
+PAPER_SCENARIOS = defaults.SAFETY_SCENARIOS
+FORMS = defaults.APF_FORMS
 REPLAY_STATES = 20
 
 
@@ -51,11 +51,14 @@ def distributed_call_us(
     return float(np.median(times)) / 1e3 if times else float("nan")
 
 
-def measure(scenario_name: str, controller: str) -> dict[str, Any]:
-    """One closed-loop run of ``controller`` on the scenario, and its timing (module doc)."""
+def measure(scenario_name: str, controller: str, t_max: float | None = None) -> dict[str, Any]:
+    """One closed-loop run of ``controller`` on the scenario, and its timing (module doc).
+
+    t_max: horizon [s] (None: the scenario's).
+    """
     sc = scenarios.get(scenario_name)
     ctrl = sc.controller(controller)
-    res = runner.run(sc, ctrl, record_trajectory=True)
+    res = runner.run(sc, ctrl, t_max=t_max, record_trajectory=True)
     m = res.metrics
     positions = trajectories.track(res, controller).positions
     row = {
@@ -83,10 +86,12 @@ def measure(scenario_name: str, controller: str) -> dict[str, Any]:
 
 
 def compare(
-    scenario_names: Sequence[str] = PAPER_SCENARIOS, forms: Sequence[str] = FORMS
+    scenario_names: Sequence[str] = PAPER_SCENARIOS,
+    forms: Sequence[str] = FORMS,
+    t_max: float | None = None,
 ) -> list[dict[str, Any]]:
-    """:func:`measure` for every scenario and form, in that order."""
-    return [measure(s, c) for s in scenario_names for c in forms]
+    """:func:`measure` for every scenario and form, in that order (horizon ``t_max`` [s])."""
+    return [measure(s, c, t_max) for s in scenario_names for c in forms]
 
 
 HEADERS = (

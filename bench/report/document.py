@@ -120,11 +120,43 @@ def sim_section(run_dir: Path) -> str:
         "Minimum distance between robots and to the tube boundary over time (the paper's Fig. "
         "simulation_diff2) and swarm snapshots (Fig. simulation_diff1).\n"
     )
+    from bench.job.figures_phase import animation_path
+
+    movie = animation_path(run_dir)
+    if movie is not None:
+        out.append(
+            f"Every controller's run side by side, one clock: [{movie.name}]"
+            f"({movie.relative_to(run_dir).as_posix()}) (safety discs to scale, coloured by "
+            "v_m; links between neighbours; a red edge marks a violation).\n"
+        )
+    out.append(apf_forms_section(run_dir))
     for ctrl, pngs in figs:
         out.append(f"### {ctrl}\n")
         for p in pngs:
             rel = p.relative_to(run_dir).as_posix()
             out.append(f"![{ctrl}: {p.stem}]({rel})\n")
+    return "\n".join(out)
+
+
+def apf_forms_section(run_dir: Path) -> str:
+    """The paper's two APF forms (``apf_forms.csv``), as a subsection of section 6."""
+    from bench.job.apf_forms_phase import APF_FORMS_CSV
+    from bench.report import apf_forms
+
+    out = ["### The paper's two APF forms: `apf-panel` (eq. control_highway_dis) and `apf`\n"]
+    path = run_dir / APF_FORMS_CSV
+    if not path.exists():
+        out.append(f"_Not run: no `{APF_FORMS_CSV}` (`tubebench bench` writes it)._\n")
+        return "\n".join(out)
+    rows = pd.read_csv(path).to_dict("records")
+    out.append(
+        "One run of each form per scenario from the preset start (METHODS.md 4.2). Lemma 2 "
+        "and Theorem 1 promise, for `apf-panel`, that every robot arrives with no collision "
+        "and stays inside; the last column says whether the run shows it. The centralized "
+        "call is timed in the closed loop (median over steps), the distributed call on "
+        f"{apf_forms.REPLAY_STATES} states of the same run (median over robot calls).\n"
+    )
+    out.append(apf_forms.table(rows))
     return "\n".join(out)
 
 

@@ -1,0 +1,35 @@
+"""Phase 3 of ``tubebench bench``: the paper's two APF forms compared, :func:`run_apf_forms`.
+
+``apf-panel`` (eq. control_highway_dis) against ``apf`` (eq. modifiedcontroller) on the
+safety scenarios, one run each from the preset start (``bench.report.apf_forms``), into
+``apf_forms.csv``; REPORT.md section 6 shows the table. A finished file is kept (a
+resumed run skips the phase).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from bench.job.plan import BenchPlan
+
+APF_FORMS_CSV = "apf_forms.csv"
+
+
+def run_apf_forms(plan: BenchPlan, out: Path) -> dict[str, Any]:
+    """Phase 3; returns what ``bench.json`` records of it (runs, failures)."""
+    import pandas as pd
+
+    from bench import environment, io
+    from bench.report import apf_forms
+
+    path = out / APF_FORMS_CSV
+    if path.exists():
+        return {"runs": 0, "kept": True, "failed": []}
+    environment.pin_threads()
+    try:
+        rows = apf_forms.compare(plan.scenarios, t_max=plan.sim_t_max)
+    except Exception as exc:  # reported, and the bench goes on to the safety phase
+        return {"runs": 0, "failed": [f"apf forms: {type(exc).__name__}: {exc}"]}
+    io.write_csv(path, pd.DataFrame(rows))
+    return {"runs": len(rows), "failed": []}
