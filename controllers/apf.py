@@ -52,7 +52,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers import defaults
-from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
+from controllers.base import (
+    CENTRALIZED,
+    DISTRIBUTED,
+    CallInfo,
+    Controller,
+    ControllerError,
+    checked_r_s_prime,
+)
 from controllers.neighbours import Neighbours
 from controllers.pair_term import PairTerm
 from controllers.params import numbers
@@ -86,13 +93,7 @@ class APF(Controller):
         p = numbers(self.name, params, defaults.APF, _RANGES)
         self.k2, self.k3 = float(p["k2"]), float(p["k3"])
         self.eps_m, self.eps_t, self.eps_s = float(p["eps_m"]), float(p["eps_t"]), float(p["eps_s"])
-        r_s_mod = float(tube.modified_safety_radius(self.r_s))
-        if not (0.0 < r_s_mod < self.r_a):
-            raise ControllerError(
-                f"the modified safety radius r_s' = {r_s_mod!r} m of this tube (eq. rvs1, "
-                f"r_s = {self.r_s} m) must lie in (0, r_a = {self.r_a} m): sigma_t is undefined"
-            )
-        self.r_s_mod = r_s_mod
+        self.r_s_mod = checked_r_s_prime(self.name, tube, self.r_s, self.r_a)
         self.pairs = PairTerm(self.r_s, self.r_a, self.k2, self.eps_m, self.eps_s)
         # Where k / (eps x^2) reaches the caps; both lie in the k / (eps x) piece (x < r x1).
         self._x_cap = self.pairs.x_cap
@@ -100,7 +101,7 @@ class APF(Controller):
         self.push_0 = self.pairs.push_0  # coincident robots [m/s]
         self._d_cap = math.sqrt(self.k3 / (self.eps_t * WALL_MAX))
         x1 = sat_knots(self.eps_s)[0]
-        if not (self._x_cap < self.pairs.r_m * x1 and self._d_cap < r_s_mod * x1):
+        if not (self._x_cap < self.pairs.r_m * x1 and self._d_cap < self.r_s_mod * x1):
             raise ControllerError("apf: r_s or r_s' is too small for these k2, k3, eps_m, eps_t")
 
     def describe(self) -> dict[str, Any]:

@@ -181,6 +181,28 @@ class Controller(abc.ABC):
         return self._velocity_one(position, v_max, neighbour_positions)
 
 
+def checked_r_s_prime(name: str, tube: Any, r_s: float, r_a: float) -> float:
+    """r_s' of eq. rvs1 for ``tube`` [m]; ControllerError unless 0 < r_s' < r_a.
+
+    sigma_t of eq. Vti is undefined otherwise, and every CBF tube row would start with
+    h_t = d_t - r_s' < 0 (METHODS.md 2.6).
+    """
+    r_s_prime = float(tube.modified_safety_radius(r_s))
+    if not (0.0 < r_s_prime < r_a):
+        raise ControllerError(
+            f"{name}: the modified safety radius r_s' = {r_s_prime!r} m of this tube (eq. rvs1, "
+            f"r_s = {r_s} m) must lie in (0, r_a = {r_a} m)"
+        )
+    return r_s_prime
+
+
+def strict_bool(name: str, key: str, value: Any) -> bool:
+    """``value`` as a bool; ControllerError for anything but a bool (or numpy bool)."""
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise ControllerError(f"{name}: {key} must be true or false, got {value!r}")
+
+
 def check_swarm(
     positions: Any, v_max: Any, error: type[ValueError] = ControllerError
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

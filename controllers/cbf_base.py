@@ -23,7 +23,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers import defaults, solvers
-from controllers.base import CallInfo, Controller, ControllerError
+from controllers.base import (
+    CallInfo,
+    Controller,
+    ControllerError,
+    checked_r_s_prime,
+    strict_bool,
+)
 from controllers.qp_rows import CentralBuilder, OneBuilder, RowParams, row_violation
 
 if TYPE_CHECKING:
@@ -82,7 +88,7 @@ class CBFBase(Controller):
         self.options = o
         self.rows = RowParams(
             r_s=self.r_s,
-            r_s_prime=float(tube.modified_safety_radius(self.r_s)),
+            r_s_prime=checked_r_s_prime(self.name, tube, self.r_s, self.r_a),
             r_a=self.r_a,
             gamma_m=o["gamma_m"],
             gamma_t=o["gamma_t"],
@@ -97,7 +103,8 @@ class CBFBase(Controller):
         self.recovery_backend = solvers.create(str(o["recovery_solver"]), o["tol"])
         # warm start only where the back end keeps a workspace (OSQP); elsewhere every
         # solve is cold whatever was asked, and describe() says so
-        self.warm = bool(o.get("warm", False)) and self.backend.reuses_workspace
+        warm = strict_bool(self.name, "warm", o.get("warm", False))
+        self.warm = warm and self.backend.reuses_workspace
         self._warm_x: FloatArray | None = None  # the last first-attempt solution (warm)
         self.qp: Any = None  # the last QP tried and its solution (None: braked), to inspect
         self.x: FloatArray | None = None

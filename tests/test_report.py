@@ -50,6 +50,8 @@ def full_run(
     io.write_json(run / "environment.json", ENV)
     for ctrl in ("apf", "cbf-central"):
         io.write_bytes(run / "figures" / "sim" / ctrl / "distances.png", PNG)
+    io.write_bytes(run / "figures" / "animation.mp4", b"mp4")
+    io.write_csv(run / "apf_forms.csv", pd.DataFrame([APF_FORMS_ROW]))
     report.write_report(run)
     return run
 
@@ -67,6 +69,34 @@ def _row(table_text: str, first_cells: list[str]) -> list[str]:
         if cells[: len(first_cells)] == first_cells:
             return cells
     raise AssertionError(f"no row {first_cells} in:\n{table_text}")
+
+
+APF_FORMS_ROW = {
+    "scenario": "paper-sine",
+    "controller": "apf-panel",
+    "robots": 20,
+    "arrived": 19,
+    "status": "timeout",
+    "first_arrival_s": 10.0,
+    "mean_arrival_s": 20.0,
+    "last_arrival_s": float("nan"),
+    "min_pair_margin_m": 0.15,
+    "min_boundary_margin_m": -0.0098,
+    "violation_steps": 231,
+    "max_penetration_m": 0.0098,
+    "chatter_mps": 2.06,
+    "call_median_us": 1190.0,
+    "distributed_call_us": 310.0,
+    "promise": False,
+}
+
+
+def test_report_shows_the_animation_and_the_apf_forms(full_run: Path) -> None:
+    text = _section((full_run / "REPORT.md").read_text(encoding="utf-8"), "## 6. Safety figures")
+    assert "[animation.mp4](figures/animation.mp4)" in text
+    row = _row(text, ["paper-sine", "apf-panel"])
+    assert row[2] == "19/20" and row[-1] == "no"
+    assert "231" in row[6]
 
 
 def test_report_has_every_section(full_run: Path) -> None:
