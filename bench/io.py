@@ -3,11 +3,13 @@
 Every writer renders the whole file in memory, writes it to a temporary file in
 the target's directory and moves it into place with ``os.replace``, so a reader
 (or an interrupted run) sees either the old file or the new one, never a part.
-Parent directories are created as needed.
+Parent directories are created as needed. A new file gets the mode an ordinary
+``open`` would give it (0o666 less the process umask), a replaced file keeps its mode.
 """
 
 from __future__ import annotations
 
+import datetime as _dt
 import io
 import json
 import math
@@ -24,12 +26,29 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 
+def _umask() -> int:
+    """The process umask (read by setting it, then restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _mode_for(path: Path) -> int:
+    """Permission bits for ``path``: those of the file it replaces, else 0o666 & ~umask
+    (``mkstemp`` creates its temp file 0o600, whatever the umask)."""
+    try:
+        return path.stat().st_mode & 0o7777
+    except OSError:
+        return 0o666 & ~_umask()
+
+
 def write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (temp file + ``os.replace``); returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, _mode_for(path))
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -104,3 +123,20 @@ def savefig(fig: Figure, path: str | os.PathLike[str], **kwargs: Any) -> Path:
     kwargs.setdefault("format", path.suffix.lstrip(".") or "png")
     fig.savefig(buf, **kwargs)
     return write_bytes(path, buf.getvalue())
+
+
+def file_stamp() -> str:
+    """The UTC time for a file name: ``20250131T120000Z``."""
+    return _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+
+
+def backup(path: str | os.PathLike[str]) -> Path:
+    """Copy ``path`` to ``<name>.bak-<UTC time>`` beside it (a free name), atomically;
+    returns the copy. What ``--force`` and repairs do before they change a file."""
+    path = Path(path)
+    target = path.with_name(f"{path.name}.bak-{file_stamp()}")
+    n = 1
+    while target.exists():
+        target = path.with_name(f"{path.name}.bak-{file_stamp()}-{n}")
+        n += 1
+    return write_bytes(target, path.read_bytes())

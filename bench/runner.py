@@ -13,7 +13,9 @@ robots still in the tube (the *active* ones):
 4. measure the new state: one ``tube.project`` of the active robots, whose frame
    serves both the metrics (``bench.metrics``) and the arrival test: a robot with
    l(p_i) = s - L >= -eps_0 has arrived and is removed (Assumption 4, eq.
-   arrivialairway).
+   arrivialairway). A robot outside the walls (true boundary distance < 0) has
+   *left the tube*: it is removed too, counted in ``left_tube`` and never as arrived
+   (a coarse step can carry a robot far outside, where l(p) means nothing).
 
 The run ends when every robot has arrived, at t_max (``timeout``), or when no
 active robot advanced ``STALL_PROGRESS_M`` of arc length within
@@ -105,6 +107,7 @@ class _ClosedLoop:
         self.p = np.array(scenario.positions, dtype=float)
         self.idx = np.arange(m)  # the active robots
         self.arrival = np.full(m, np.nan)
+        self.left = np.full(m, np.nan)  # time a robot left the tube
         self.log = metrics.StepLog.empty()
         self.motion = metrics.MotionLog(m)
         frame = self.tube.project(self.p)
@@ -137,16 +140,21 @@ class _ClosedLoop:
         frame = tube.project(pos)  # once per step: metrics and arrivals
         self.log.record(t, tube, pos, frame)
         if self.traj is not None:
-            self.traj.append(np.where(np.isnan(self.arrival)[:, None], self.p, np.nan))
+            here = np.isnan(self.arrival) & np.isnan(self.left)
+            self.traj.append(np.where(here[:, None], self.p, np.nan))
 
         ell = np.asarray(tube.length_to_finish(pos, frame), dtype=float)
         if np.any(ell - self.s_ref[idx] >= STALL_PROGRESS_M):
             self.s_ref[idx], self.t_ref = ell, t
-        done = ell >= -self.scenario.eps_0
+        left = _outside(tube, pos, frame)
+        done = (ell >= -self.scenario.eps_0) & ~left
         if done.any():
             self.arrival[idx[done]] = t
-            self.idx = idx[~done]
             self.t_ref = t  # an arrival is progress
+        if left.any():
+            self.left[idx[left]] = t
+        if done.any() or left.any():
+            self.idx = idx[~(done | left)]
 
     def stalled(self, t: float) -> bool:
         """No active robot advanced ``STALL_PROGRESS_M`` within ``STALL_WINDOW_S`` up to t."""
@@ -167,8 +175,9 @@ def run(
     dt, t_max: step and horizon [s], the scenario's by default. metrics (the
     metrics.json content): scenario and controller identity (with
     ``controller.describe()``), robots, arrivals (``bench.metrics.arrival_summary``),
-    ``status`` ("arrived", "timeout" or "stalled") and its flags ``timeout`` and
-    ``stalled``, steps, dt_s, t_max_s, safety figures
+    ``left_tube`` (robots that left the tube), ``status`` ("arrived", "timeout",
+    "stalled" or "left_tube": the run ended with robots outside) and its flags
+    ``timeout`` and ``stalled``, steps, dt_s, t_max_s, safety figures
     (``bench.metrics.safety_summary``), motion (``MotionLog.summary``), CallInfo
     totals (solves, infeasible, recoveries, brakes summed; max_slack maxed) and the
     wall-clock medians ``TIMING_KEYS``, the only entries that differ between
@@ -205,10 +214,14 @@ def run(
     steps = pd.DataFrame(loop.log.arrays(), columns=list(metrics.STEP_COLUMNS))
     c_ns = np.asarray(loop.call_ns, dtype=np.int64)
     s_ns = np.asarray(loop.sense_ns, dtype=np.int64)
+    left = int(np.count_nonzero(~np.isnan(loop.left)))
     status = "stalled" if stalled else "timeout" if loop.idx.size else "arrived"
+    if status == "arrived" and left:
+        status = "left_tube"  # the run ended because no robot is left in the tube
     out: dict[str, Any] = {
         **_identity(scenario, ctrl),
         **metrics.arrival_summary(loop.arrival, k * dt),
+        "left_tube": left,
         "status": status,
         "timeout": status == "timeout",
         "stalled": stalled,
@@ -236,6 +249,16 @@ def run(
         sense_ns=s_ns,
         call_infos=loop.infos,
     )
+
+
+def _outside(tube: Any, pos: NDArray[np.float64], frame: Any) -> NDArray[np.bool_]:
+    """Robots outside the walls (true boundary distance < 0). Only those with a negative
+    in-section margin d_t can be (Assumption 1), so the distance is computed for them."""
+    out = np.asarray(frame.d_t) < 0
+    if out.any():
+        cand = np.flatnonzero(out)
+        out[cand] = np.asarray(tube.boundary_distance(pos[cand])) < 0
+    return out
 
 
 def _identity(scenario: Scenario, ctrl: controllers.Controller) -> dict[str, Any]:

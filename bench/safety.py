@@ -26,6 +26,13 @@ import pandas as pd
 from bench import defaults
 from bench.environment import git_commit, hostname, utc_timestamp
 from bench.schema import NA, SAFETY, controller_key
+from bench.settings import (
+    NOT_A_SETTING,
+    controller_settings,
+    field_settings,
+    scenario_hash,
+    to_columns,
+)
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario
@@ -41,8 +48,7 @@ def seed_scenario(name: str, seed: int) -> Scenario:
     """Scenario ``name`` for ``seed``: 0 the preset itself, n > 0 ``perturbed(n)``."""
     from bench import scenarios
 
-    sc = scenarios.get(name)
-    return sc if int(seed) == 0 else sc.perturbed(int(seed))
+    return scenarios.get(name).perturbed(int(seed))
 
 
 @dataclass
@@ -50,8 +56,9 @@ class SafetyCell:
     """One closed-loop run: scenario, controller (with solver, relax, gammas), seed.
 
     None means the controller's default (resolved by :meth:`key` from
-    ``controller.describe()``); params: further controller parameters (not in the
-    key). t_max: horizon [s], default the scenario's.
+    ``controller.describe()``); params: further controller parameters. t_max:
+    horizon [s], default the scenario's. :meth:`settings` is everything that changes
+    the row (``bench.settings``): a field added here joins it by itself.
     """
 
     scenario: str
@@ -61,31 +68,53 @@ class SafetyCell:
     relax: str | None = None
     gamma_m: float | None = None
     gamma_t: float | None = None
-    params: dict[str, Any] = field(default_factory=dict)
+    # recorded one by one through the controller's settings (bench.settings)
+    params: dict[str, Any] = field(default_factory=dict, metadata=NOT_A_SETTING)
     t_max: float | None = None
     _key: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
+    _settings: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
 
     def controller_params(self) -> dict[str, Any]:
         out = {c: getattr(self, c) for c in SAFETY.config if getattr(self, c) is not None}
         return {**out, **self.params}
 
+    def _resolve(self) -> None:
+        from bench import scenarios
+
+        sc = scenarios.get(self.scenario)
+        ctrl = sc.controller(self.controller, **self.controller_params())
+        desc = ctrl.describe()
+        key = {
+            "scenario": self.scenario,
+            "controller": self.controller,
+            **controller_key(desc, SAFETY),
+            "seed": int(self.seed),
+        }
+        self._key = {c: key[c] for c in SAFETY.cell_key}
+        resolved = {
+            **self._key,
+            "dt": float(sc.dt),
+            "t_max": float(sc.t_max if self.t_max is None else self.t_max),
+            "scenario_hash": scenario_hash(sc),
+        }
+        resolved |= {
+            k: v
+            for k, v in controller_settings(ctrl, self.controller_params()).items()
+            if k not in resolved
+        }
+        self._settings = {**resolved, **field_settings(self, resolved)}
+
     def key(self) -> dict[str, Any]:
         if self._key is None:
-            from bench import scenarios
+            self._resolve()
+        return dict(self._key or {})
 
-            desc = (
-                scenarios.get(self.scenario)
-                .controller(self.controller, **self.controller_params())
-                .describe()
-            )
-            key = {
-                "scenario": self.scenario,
-                "controller": self.controller,
-                **controller_key(desc, SAFETY),
-                "seed": int(self.seed),
-            }
-            self._key = {c: key[c] for c in SAFETY.cell_key}
-        return dict(self._key)
+    def settings(self) -> dict[str, Any]:
+        """Every setting of the run (``bench.settings``): key, dt, t_max, scenario hash,
+        the controller's settings and any other field."""
+        if self._settings is None:
+            self._resolve()
+        return dict(self._settings or {})
 
     def run(self) -> list[dict[str, Any]]:
         return run_safety_cell(self)
@@ -100,7 +129,7 @@ def run_safety_cell(cell: SafetyCell) -> list[dict[str, Any]]:
     ctrl = sc.controller(cell.controller, **cell.controller_params())
     res = runner.run(sc, ctrl, t_max=cell.t_max)
     m = res.metrics
-    row: dict[str, Any] = dict(key)
+    row: dict[str, Any] = {**key, **to_columns(cell.settings(), SAFETY)}
     for col in MEASURES:
         row[col] = m[METRIC_OF.get(col, col)]
     row.update(commit=git_commit(), host=hostname(), timestamp=utc_timestamp())

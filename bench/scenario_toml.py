@@ -4,12 +4,17 @@
 gives the tube (read by ``tube.load_tube``), the swarm's start (positions, or a
 lattice built by :func:`bench.scenarios.lattice`) and the controller parameters. The
 result is an ordinary :class:`~bench.scenarios.Scenario`, checked as every scenario
-is; a file that cannot be read or holds unknown or missing keys is a
-:class:`~bench.scenarios.ScenarioError` naming the file.
+is; a file that cannot be read, holds unknown or missing keys, a number that is not
+finite, or a ``[params.X]`` table that controller X does not accept (or no
+controller X) is a :class:`~bench.scenarios.ScenarioError` naming the file and key.
+The scenario's ``options["content_hash"]`` is the hash of the parsed document
+(comments and layout aside), so that results made from an edited file are not
+taken for the old file's (``bench.settings``).
 """
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
@@ -19,6 +24,7 @@ import numpy as np
 
 import tube as tube_pkg
 from bench.scenarios import Scenario, ScenarioError, lattice
+from bench.settings import content_hash
 
 _TOML_TOP = ("name", "description", "dt", "t_max", "eps_0", "tube", "swarm", "params")
 _TOML_SWARM = ("positions", "s", "lam", "v_max", "r_s", "r_a")
@@ -30,6 +36,43 @@ def _only(table: dict[str, Any], accepted: Sequence[str], where: str) -> None:
         raise ScenarioError(
             f"{where}: unknown key {', '.join(unknown)}; accepted: {', '.join(accepted)}"
         )
+
+
+def _non_finite(value: Any, where: str) -> str | None:
+    """The key path of the first number in ``value`` that is not finite (None: none)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return where
+    items = (
+        value.items()
+        if isinstance(value, dict)
+        else enumerate(value)
+        if isinstance(value, list)
+        else ()
+    )
+    for key, item in items:
+        inner = f"{where}.{key}" if isinstance(key, str) else f"{where}[{key}]"
+        found = _non_finite(item, inner.lstrip("."))
+        if found:
+            return found
+    return None
+
+
+def _check_params(params: dict[str, Any], where: str) -> None:
+    """Every ``[params.X]`` names a registered controller that takes its keys."""
+    import controllers
+    from bench.scenarios import check_controller_params
+
+    known = controllers.available()
+    for name, table in params.items():
+        if name not in known:
+            raise ScenarioError(
+                f"{where} [params.{name}]: unknown controller {name!r}; available: "
+                f"{', '.join(known)}"
+            )
+        try:
+            check_controller_params(name, dict(table))
+        except controllers.ControllerError as exc:
+            raise ScenarioError(f"{where} [params.{name}]: {exc}") from None
 
 
 def load(path: str | Path) -> Scenario:
@@ -48,6 +91,9 @@ def load(path: str | Path) -> Scenario:
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ScenarioError(f"cannot read scenario file {path}: {exc}") from exc
     where = str(path)
+    bad = _non_finite(doc, "")
+    if bad:
+        raise ScenarioError(f"{where}: {bad} is not a finite number; every number must be")
     _only(doc, _TOML_TOP, where)
     for key in ("tube", "swarm"):
         if not isinstance(doc.get(key), dict):
@@ -72,6 +118,7 @@ def load(path: str | Path) -> Scenario:
     params = doc.get("params", {})
     if not (isinstance(params, dict) and all(isinstance(v, dict) for v in params.values())):
         raise ScenarioError(f"{where}: [params] must hold one table per controller")
+    _check_params(params, where)
     extra = {k: doc[k] for k in ("dt", "t_max", "eps_0") if k in doc}
     return Scenario(
         str(doc.get("name", path.stem)),
@@ -82,6 +129,6 @@ def load(path: str | Path) -> Scenario:
         r_a=swarm["r_a"],
         params=params,
         description=str(doc.get("description", "")),
-        options={"file": str(path)},
+        options={"file": str(path), "content_hash": content_hash(doc)},
         **extra,
     )

@@ -23,7 +23,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -110,18 +110,29 @@ class Scenario:
         return len(self.positions)
 
     def controller(self, name: str, **overrides: Any) -> controllers.Controller:
-        """Controller ``name`` for this tube and radii, with this scenario's parameters."""
+        """Controller ``name`` for this tube and radii, with this scenario's parameters.
+
+        A parameter the controller's class does not take is a ControllerError naming it
+        (a plug-in whose ``__init__`` has no ``**params`` would raise a TypeError).
+        """
         params = {**self.params.get(name, {}), **overrides}
+        check_controller_params(name, params)
         return controllers.create(name, tube=self.tube, r_s=self.r_s, r_a=self.r_a, **params)
 
     def perturbed(self, seed: int, amplitude_m: float = 0.05) -> Scenario:
         """The same scenario with each start jittered uniformly in a disc of ``amplitude_m`` [m].
 
-        Jitters come from ``numpy.random.default_rng(seed)``. A robot whose jittered
-        start would break Assumption 2 (outside with its safety disc, or past the
-        finishing line) or Assumption 3 (within 2 r_s of a lower-indexed robot) draws
-        a new jitter; after ``PERTURB_ROUNDS`` rounds a ScenarioError is raised.
+        Seed 0 is the scenario's own start (returned unchanged), everywhere: safety
+        sweeps, ``simulate --seed``, the perf check. For seed n > 0 jitters come from
+        ``numpy.random.default_rng(n)``. A robot whose jittered start would break
+        Assumption 2 (outside with its safety disc, or past the finishing line) or
+        Assumption 3 (within 2 r_s of a lower-indexed robot) draws a new jitter; after
+        ``PERTURB_ROUNDS`` rounds a ScenarioError is raised.
         """
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ScenarioError(f"a seed must be an integer >= 0, got {seed!r}")
+        if seed == 0:
+            return self
         if not (math.isfinite(amplitude_m) and amplitude_m >= 0):
             raise ScenarioError(f"amplitude_m must be >= 0, got {amplitude_m!r}")
         rng = np.random.default_rng(seed)
@@ -140,6 +151,52 @@ class Scenario:
 
 
 # -- checks --------------------------------------------------------------------
+def check_controller_params(name: str, params: dict[str, Any]) -> None:
+    """ControllerError naming the parameters that controller ``name``'s class cannot take.
+
+    A class whose ``__init__`` takes ``**params`` checks them itself (the built-ins
+    list the accepted ones); otherwise its signature says what it accepts.
+    """
+    cls = controllers.get_class(name)
+    try:
+        sig = inspect.signature(cls.__init__)
+    except (TypeError, ValueError):  # pragma: no cover - a C-level __init__
+        return
+    kinds = {p.kind for p in sig.parameters.values()}
+    if inspect.Parameter.VAR_KEYWORD in kinds:
+        return
+    accepted = [
+        p
+        for p, spec in sig.parameters.items()
+        if p not in ("self", "tube", "r_s", "r_a")
+        and spec.kind in (spec.POSITIONAL_OR_KEYWORD, spec.KEYWORD_ONLY)
+    ]
+    unknown = sorted(set(params) - set(accepted))
+    if unknown:
+        takes = f"accepted: {', '.join(accepted)}" if accepted else "it takes none"
+        raise controllers.ControllerError(
+            f"controller {name!r} has no parameter {', '.join(unknown)}; {takes}"
+        )
+
+
+def check_step(sc: Scenario, dt: float | None = None) -> str | None:
+    """Why the integration step is too coarse for ``sc`` (None: it is not).
+
+    In one step of ``dt`` [s] (default the scenario's) the fastest robot moves
+    v_m dt; beyond r_s it can cross another robot's safety disc or the wall between
+    two recorded states, unseen by the metrics (METHODS.md 3).
+    """
+    dt = float(sc.dt if dt is None else dt)
+    step = float(np.max(sc.v_max)) * dt
+    if step <= sc.r_s:
+        return None
+    return (
+        f"dt = {dt:g} s lets the fastest robot (v_m = {float(np.max(sc.v_max)):g} m/s) move "
+        f"{step:.4g} m per step, more than r_s = {sc.r_s:g} m, so collisions and exits "
+        f"between steps go unseen; use dt <= {sc.r_s / float(np.max(sc.v_max)):.4g} s"
+    )
+
+
 def _tube_faults(t: Tube, p: NDArray[np.float64], r_s: float) -> NDArray[np.bool_]:
     """Robots breaking Assumption 2: not inside with margin r_s, or l(p) >= 0."""
     return ~np.asarray(t.contains(p, margin=r_s), dtype=bool) | (
@@ -161,6 +218,14 @@ def check_assumptions(t: Tube, p: NDArray[np.float64], r_s: float, name: str = "
     eq. arrivialairway). Assumption 3: every pair farther apart than 2 r_s.
     """
     where = f"scenario {name!r}: " if name else ""
+    frame = t.project(p)
+    behind = np.flatnonzero(np.asarray(frame.s) < 0)
+    if behind.size:
+        raise ScenarioError(
+            f"{where}robots behind the start of the tube (Assumption 2): "
+            f"{name_robots(behind, p)}; {np.round(-np.asarray(frame.s)[behind[:5]], 4).tolist()} m "
+            "before its first cross section"
+        )
     inside = np.asarray(t.contains(p, margin=r_s), dtype=bool)
     bad = np.flatnonzero(~inside)
     if bad.size:
@@ -260,6 +325,45 @@ def tello_lab() -> Scenario:
     )
 
 
+class DenseLayout(NamedTuple):
+    """The lattice of :func:`dense`: spacing a, row offsets lam, their centre mu, column
+    spacing ds [m]; columns; tube length [m]."""
+
+    a: float
+    lam: NDArray[np.float64]
+    mu: float
+    ds: float
+    cols: int
+    length: float
+
+
+def dense_layout(robots: int, density: float = 1.0) -> DenseLayout:
+    """The lattice of :func:`dense`, without building its tube; ScenarioError if none fits."""
+    if isinstance(robots, bool) or not isinstance(robots, int | np.integer) or robots < 1:
+        raise ScenarioError(f"dense: robots must be a positive integer, got {robots!r}")
+    if not (isinstance(density, int | float) and math.isfinite(density) and density > 0):
+        raise ScenarioError(f"dense: density must be a positive number, got {density!r}")
+    a = DENSE_SPACING_M / math.sqrt(density)
+    if a <= 2 * DENSE_R_S:
+        max_density = (DENSE_SPACING_M / (2 * DENSE_R_S)) ** 2
+        raise ScenarioError(
+            f"dense: density {density} gives a lattice spacing of {a:.4g} m, not above "
+            f"2 r_s = {2 * DENSE_R_S} m (Assumption 3); use density < {max_density:.4g}"
+        )
+    probe = tube_pkg.presets.dense_tube(DENSE_PROBE_M)  # cached; a period of the centre line
+    s_probe = np.arange(0.0, probe.length, 0.05)
+    fp = probe.project(probe.point_at(s_probe, np.zeros_like(s_probe)))
+    r_t, mu, kappa_max = float(fp.r_t.min()), float(fp.mu[0]), float(np.abs(fp.kappa).max())
+    reach = r_t - DENSE_R_S - DENSE_CLEARANCE_M
+    rows = int(math.floor(2 * reach / a + 1e-9)) + 1 if reach >= 0 else 0
+    if rows < 1:
+        raise ScenarioError(f"dense: no lattice row fits in the tube (half width {r_t:.4g} m)")
+    lam = mu + (np.arange(rows, dtype=float) - (rows - 1) / 2) * a
+    ds = a / (1.0 - kappa_max * float(np.abs(lam).max()))
+    cols = -(-int(robots) // rows)
+    return DenseLayout(a, lam, mu, ds, cols, (cols - 1) * ds + DENSE_AHEAD_M)
+
+
 def dense(robots: int = 100, density: float = 1.0) -> Scenario:
     """The scaling family: paper-sine's crowding at any M (METHODS.md 2, preset 4).
 
@@ -286,29 +390,8 @@ def dense(robots: int = 100, density: float = 1.0) -> Scenario:
     sqrt(density) and more rows fit. Densities whose spacing is not above 2 r_s
     (Assumption 3), or where no row fits, are rejected.
     """
-    if isinstance(robots, bool) or not isinstance(robots, int | np.integer) or robots < 1:
-        raise ScenarioError(f"dense: robots must be a positive integer, got {robots!r}")
-    if not (isinstance(density, int | float) and math.isfinite(density) and density > 0):
-        raise ScenarioError(f"dense: density must be a positive number, got {density!r}")
-    a = DENSE_SPACING_M / math.sqrt(density)
-    if a <= 2 * DENSE_R_S:
-        max_density = (DENSE_SPACING_M / (2 * DENSE_R_S)) ** 2
-        raise ScenarioError(
-            f"dense: density {density} gives a lattice spacing of {a:.4g} m, not above "
-            f"2 r_s = {2 * DENSE_R_S} m (Assumption 3); use density < {max_density:.4g}"
-        )
-    probe = tube_pkg.presets.dense_tube(DENSE_PROBE_M)  # cached; a period of the centre line
-    s_probe = np.arange(0.0, probe.length, 0.05)
-    fp = probe.project(probe.point_at(s_probe, np.zeros_like(s_probe)))
-    r_t, mu, kappa_max = float(fp.r_t.min()), float(fp.mu[0]), float(np.abs(fp.kappa).max())
-    reach = r_t - DENSE_R_S - DENSE_CLEARANCE_M
-    rows = int(math.floor(2 * reach / a + 1e-9)) + 1 if reach >= 0 else 0
-    if rows < 1:
-        raise ScenarioError(f"dense: no lattice row fits in the tube (half width {r_t:.4g} m)")
-    lam = mu + (np.arange(rows) - (rows - 1) / 2) * a
-    ds = a / (1.0 - kappa_max * float(np.abs(lam).max()))
-    cols = -(-int(robots) // rows)
-    length = (cols - 1) * ds + DENSE_AHEAD_M
+    a, lam, mu, ds, cols, length = dense_layout(robots, density)
+    rows = len(lam)
     t = tube_pkg.presets.dense_tube(length)
     p, col = lattice(t, DENSE_BACK_S_M + np.arange(cols) * ds, lam)  # back to front
     keep = np.ones(len(p), dtype=bool)

@@ -13,6 +13,13 @@ Two tables, one row per measured unit (qpbenchmark style):
 Columns that do not apply to a controller (the APF has no solver) hold ``-``
 for strings and NaN for numbers. Times are microseconds (``*_us``), distances
 metres (``*_m``).
+
+Every row also records the *settings* of its cell (METHODS.md section 6, "Resume"):
+the table's :attr:`Table.settings` columns (dt, horizons, budgets, the scenario's
+content hash) and, in the ``settings`` column, every other setting as JSON
+(``bench.settings``); resume compares them. ``schema_version`` is
+:data:`VERSION`; older files are migrated when read (:data:`MIGRATIONS`, by
+``bench.table_file``) or refused with a message that says how to regenerate them.
 """
 
 from __future__ import annotations
@@ -30,6 +37,10 @@ NA = "-"  # string placeholder for a column that does not apply
 
 
 META_COLUMNS = ("commit", "host", "timestamp")  # where and when a row was measured
+SETTINGS_COLUMN = "settings"  # the cell's settings not in a column of their own, as JSON
+VERSION_COLUMN = "schema_version"
+# 1: no settings recorded (timing cells keyed on states); 2: settings columns, states a setting.
+VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -39,6 +50,10 @@ class Table:
     cell_key: identifies one unit of work (the resume granularity); row_key: one row;
     config: the cell-key columns a controller's ``describe()`` fills (solver, relax,
     ...); columns: column -> dtype ("str", "float", "int", "bool"), in file order.
+    settings: the columns holding a setting of the cell besides its key (the rest of
+    its settings go to the ``settings`` column as JSON); axes: the cell-key columns a
+    sweep varies along one series (robots, seeds). Resume requires the rows of one
+    *series* (same cell key but for the axes) to share every other setting.
     The rest are :attr:`measures`, then the :data:`META_COLUMNS`.
     """
 
@@ -47,11 +62,19 @@ class Table:
     row_key: tuple[str, ...]
     config: tuple[str, ...]
     columns: dict[str, str]
+    settings: tuple[str, ...] = ()
+    axes: tuple[str, ...] = ()
 
     @property
     def measures(self) -> tuple[str, ...]:
-        """The measured columns: neither row key nor metadata, in file order."""
-        return tuple(c for c in self.columns if c not in self.row_key + META_COLUMNS)
+        """The measured columns: neither row key, settings nor metadata, in file order."""
+        other = (*self.row_key, *self.settings, *META_COLUMNS, SETTINGS_COLUMN, VERSION_COLUMN)
+        return tuple(c for c in self.columns if c not in other)
+
+    @property
+    def series_key(self) -> tuple[str, ...]:
+        """The cell-key columns that name a series: all but the :attr:`axes`."""
+        return tuple(c for c in self.cell_key if c not in self.axes)
 
     def empty(self) -> pd.DataFrame:
         return normalize(pd.DataFrame({c: [] for c in self.columns}), self)
@@ -65,13 +88,22 @@ def _cols(spec: str) -> dict[str, str]:
     return out
 
 
+# The settings columns of each table (METHODS.md 6); schema_version closes every row.
+_SETTINGS_END = f"{SETTINGS_COLUMN}:str {VERSION_COLUMN}:int"
+_TIMING_SETTINGS = _cols(
+    f"dt:float horizon_s:float budget_s:float scenario_hash:str {_SETTINGS_END}"
+)
+_SAFETY_SETTINGS = _cols(f"dt:float t_max:float scenario_hash:str {_SETTINGS_END}")
+
 _TIMING_CONFIG = ("solver", "warm", "relax", "gamma_m", "gamma_t", "tol")
-_TIMING_CELL = ("scenario", "density", "controller", *_TIMING_CONFIG, "robots", "states")
+_TIMING_CELL = ("scenario", "density", "controller", *_TIMING_CONFIG, "robots")
 TIMING = Table(
     name="timing",
     cell_key=_TIMING_CELL,
     row_key=(*_TIMING_CELL, "mode", "unit", "view"),
     config=_TIMING_CONFIG,
+    settings=("states", *list(_TIMING_SETTINGS)[:-2]),
+    axes=("density", "robots"),
     columns=_cols(
         "scenario:str density:float controller:str mode:str unit:str view:str "
         "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float "
@@ -81,7 +113,8 @@ TIMING = Table(
         "overhead_median_us:float sense_median_us:float "
         "iterations_median:float setups:int infeasible:int budget_hit:bool "
         "commit:str host:str timestamp:str"
-    ),
+    )
+    | _TIMING_SETTINGS,
 )
 
 _SAFETY_CONFIG = ("solver", "relax", "gamma_m", "gamma_t")
@@ -91,6 +124,8 @@ SAFETY = Table(
     cell_key=_SAFETY_CELL,
     row_key=_SAFETY_CELL,
     config=_SAFETY_CONFIG,
+    settings=tuple(_SAFETY_SETTINGS)[:-2],
+    axes=("seed",),
     columns=_cols(
         "scenario:str controller:str solver:str relax:str gamma_m:float gamma_t:float "
         "seed:int arrived:int total:int last_arrival_s:float "
@@ -99,7 +134,8 @@ SAFETY = Table(
         "chatter_mps:float throughput_robots_per_s:float stalled:bool timeout:bool "
         "mean_speed_mps:float "
         "commit:str host:str timestamp:str"
-    ),
+    )
+    | _SAFETY_SETTINGS,
 )
 
 TABLES = {t.name: t for t in (TIMING, SAFETY)}
@@ -131,8 +167,25 @@ class SchemaError(ValueError):
     """A results file does not match its table's schema."""
 
 
+def unknown_settings(table: Table) -> dict[str, Any]:
+    """The settings columns that a frame may lack, with their "not recorded" value: NaN,
+    ``-``, and the current :data:`VERSION` (a frame built in code, not read from a file)."""
+    out: dict[str, Any] = {VERSION_COLUMN: VERSION}
+    for col in (*table.settings, SETTINGS_COLUMN):
+        dtype = table.columns[col]
+        if dtype in ("str", "float"):
+            out[col] = NA if dtype == "str" else math.nan
+    return out
+
+
 def normalize(df: pd.DataFrame, table: Table) -> pd.DataFrame:
-    """Columns in schema order with schema dtypes; missing strings become ``-``."""
+    """Columns in schema order with schema dtypes; missing strings become ``-``.
+
+    Settings columns that ``df`` lacks are filled with :func:`unknown_settings`.
+    """
+    fill = {c: v for c, v in unknown_settings(table).items() if c not in df.columns}
+    if fill:
+        df = df.assign(**fill)
     missing = [c for c in table.columns if c not in df.columns]
     if missing:
         raise SchemaError(f"{table.name} table lacks columns: {', '.join(missing)}")
@@ -227,17 +280,12 @@ def cell_key_strings(keys: Sequence[dict[str, Any]], table: Table) -> list[str]:
 
 
 def read(path: str | Path, table: Table) -> pd.DataFrame:
-    """Read and schema-check a results CSV; a clear error names the file and column."""
-    path = Path(path)
-    try:
-        df = pd.read_csv(path, dtype=str, keep_default_na=False)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise SchemaError(f"cannot read {table.name} table {path}: {exc}") from exc
-    for col, dtype in table.columns.items():
-        if dtype != "str" and col in df.columns:
-            # pandas 3's to_numeric rejects the string "nan"; missing values go in as NaN
-            df[col] = df[col].replace({"": np.nan, "nan": np.nan, "NaN": np.nan})
-    try:
-        return normalize(df, table)
-    except SchemaError as exc:
-        raise SchemaError(f"{path}: {exc}") from exc
+    """Read and schema-check a results CSV; a clear error names the file, line and column.
+
+    Strict (``bench.table_file.read_table``): a truncated or corrupt row is an error
+    naming its line; a file of an older schema version is migrated (its settings
+    unknown) or refused with a message that says how to regenerate it.
+    """
+    from bench.table_file import read_table
+
+    return read_table(Path(path), table).frame

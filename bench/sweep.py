@@ -10,7 +10,9 @@ After each finished cell, :func:`run_sweep` merges its rows into the CSV and
 rewrites the whole file atomically (temp file + ``os.replace``, sorted by the
 row key; a row key already present is replaced, never duplicated). An
 interrupt therefore loses at most the cells in flight, and running the same
-sweep again skips every cell whose key is already in the file (resume).
+sweep again skips every cell already in the file with all its rows and the same
+settings (resume, :mod:`bench.resume`: checked before any work; a file holding
+rows made with other settings is refused unless ``force``).
 
 A cell that raises is not dropped silently: its key, message and traceback go
 to a sidecar ``<table>.errors.json`` next to the CSV (rewritten atomically;
@@ -22,11 +24,15 @@ uses joblib's loky process pool; ``dask=ADDRESS`` submits the cells to a
 running ``dask.distributed`` scheduler and ``dask="local"`` starts a
 ``LocalCluster`` with ``jobs`` worker processes of one thread each. Timing
 sweeps should keep ``jobs=1``: concurrent cells share cores, caches and memory
-bandwidth, and distort each other's timings.
+bandwidth, and distort each other's timings. Worker processes see the
+controllers registered in this one (``controllers.register`` in a script): the
+classes of the cells' controllers go with each cell and are registered there;
+a class the workers cannot load gives an error that says so.
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -36,9 +42,11 @@ from typing import Any, Protocol
 
 import pandas as pd
 
-from bench import io, schema
+from bench import io, resume, schema
 from bench.environment import cores_available, utc_timestamp
+from bench.errors import UsageError
 from bench.schema import NA, Table
+from bench.settings import to_columns
 
 
 class Cell(Protocol):
@@ -100,7 +108,7 @@ def _key_text(key: dict[str, Any]) -> str:
 
 
 def done_keys(out_csv: Path, table: Table) -> set[str]:
-    """Cell keys already in ``out_csv`` (empty if the file does not exist)."""
+    """Cell keys in ``out_csv`` (empty if the file does not exist), whatever their settings."""
     if not out_csv.exists():
         return set()
     df = schema.read(out_csv, table)
@@ -196,9 +204,29 @@ class ErrorLog:
 # -- execution ---------------------------------------------------------------------
 
 
-def _guarded(worker: Worker, index: int, cell: Any) -> tuple[int, bool, Any]:
-    """Run ``worker(cell)`` and return (index, ok, rows | (message, traceback))."""
+def _plugins(cells: list[Any]) -> dict[str, type]:
+    """The classes of the cells' controllers (``cell.controller``), to register in workers."""
+    import controllers
+
+    names = {str(c.controller) for c in cells if isinstance(getattr(c, "controller", None), str)}
+    out: dict[str, type] = {}
+    for name in sorted(names):
+        with contextlib.suppress(controllers.ControllerError):  # the cell reports it
+            out[name] = controllers.get_class(name)
+    return out
+
+
+def _guarded(
+    worker: Worker, index: int, cell: Any, plugins: dict[str, type] | None = None
+) -> tuple[int, bool, Any]:
+    """Run ``worker(cell)`` and return (index, ok, rows | (message, traceback)); first
+    register ``plugins`` (name -> controller class) in this process."""
     try:
+        if plugins:
+            import controllers
+
+            for name, cls in plugins.items():
+                controllers.register(name, cls)
         return index, True, list(worker(cell))
     except Exception as exc:  # a failed cell is reported, never lost; interrupts propagate
         return index, False, (f"{type(exc).__name__}: {exc}", traceback.format_exc())
@@ -209,13 +237,34 @@ def _serial(worker: Worker, todo: list[tuple[int, Any]]) -> Iterator[tuple[int, 
         yield _guarded(worker, index, cell)
 
 
+def _not_sent(exc: BaseException, plugins: dict[str, type]) -> UsageError:
+    """The error when cells could not be sent to (or loaded by) the worker processes."""
+    own = [n for n, cls in plugins.items() if not cls.__module__.startswith("controllers.")]
+    where = f"; controllers {', '.join(own)} are registered in this process" if own else ""
+    return UsageError(
+        f"the cells could not be run in worker processes ({type(exc).__name__}: {exc}){where}: "
+        "workers load a registered class from its module, so define it in an importable "
+        "module (or register it through the tubebench.controllers entry point), or run "
+        "with --jobs 1"
+    )
+
+
 def _joblib(
     worker: Worker, todo: list[tuple[int, Any]], jobs: int
 ) -> Iterator[tuple[int, bool, Any]]:
     from joblib import Parallel, delayed
 
+    plugins = _plugins([cell for _, cell in todo])
     parallel = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
-    yield from parallel(delayed(_guarded)(worker, index, cell) for index, cell in todo)
+    results = parallel(delayed(_guarded)(worker, index, cell, plugins) for index, cell in todo)
+    try:
+        yield from results
+    except (ImportError, AttributeError, TypeError, EOFError, OSError) as exc:
+        raise _not_sent(exc, plugins) from exc
+    except Exception as exc:
+        if type(exc).__module__.startswith(("joblib", "loky", "pickle", "_pickle")):
+            raise _not_sent(exc, plugins) from exc
+        raise
 
 
 def _dask(
@@ -240,9 +289,11 @@ def _dask(
         client = Client(cluster)
     else:
         client = Client(address)
+    plugins = _plugins([cell for _, cell in todo])
     try:
         futures = {
-            client.submit(_guarded, worker, index, cell, pure=False): index for index, cell in todo
+            client.submit(_guarded, worker, index, cell, plugins, pure=False): index
+            for index, cell in todo
         }
         for future in as_completed(list(futures)):
             try:
@@ -277,6 +328,28 @@ def _first_of_each(texts: list[str]) -> list[int]:
     return first
 
 
+def check_resume(
+    cells: Sequence[Any], table: Table, out_csv: str | Path, *, force: bool = False
+) -> resume.Resume:
+    """:func:`bench.resume.prepare` for ``cells`` (duplicates once), its notes printed on
+    stderr: what ``out_csv`` already holds, refused or repaired before any work."""
+    out_csv = Path(out_csv)
+    keys = [c.key() for c in cells]
+    texts = schema.cell_key_strings(keys, table)
+    unique = _first_of_each(texts)
+    found = resume.prepare(
+        [cells[i] for i in unique],
+        [keys[i] for i in unique],
+        [texts[i] for i in unique],
+        table,
+        out_csv,
+        force=force,
+    )
+    for note in found.notes:
+        print(f"tubebench: {note}", file=sys.stderr)
+    return found
+
+
 def run_sweep(
     cells: Iterable[Any],
     table: Table,
@@ -287,15 +360,21 @@ def run_sweep(
     progress: bool = True,
     worker: Worker | None = None,
     desc: str | None = None,
+    force: bool = False,
 ) -> SweepResult:
     """Run the cells not yet in ``out_csv``, merging each one's rows into it as it finishes.
 
-    cells: objects with ``key()`` (the table's cell-key columns); duplicates run once.
+    cells: objects with ``key()`` (the table's cell-key columns) and optionally
+    ``settings()`` and ``expected_rows()`` (:mod:`bench.resume`); duplicates run once.
     jobs: worker processes (1: in this process, in order; > 1: joblib loky;
         with ``dask="local"``: LocalCluster workers). ``jobs <= 0`` means all cores.
     dask: a scheduler address, or ``"local"`` for a LocalCluster.
     worker: cell -> rows; default ``cell.run()``. It must be picklable for jobs > 1
-        or dask (a module-level function).
+        or dask (a module-level function). The sweep writes the cell's settings
+        columns (``bench.settings.to_columns``) into its rows.
+    force: replace rows made with other settings, and repair a damaged file, after
+        backing it up (:func:`bench.resume.prepare`); without it such a file is an error
+        before any work.
     Returns a :class:`SweepResult`; failed cells are also in ``<table>.errors.json``.
     """
     from tqdm import tqdm
@@ -309,7 +388,7 @@ def run_sweep(
     keys = [c.key() for c in cells]
     texts = schema.cell_key_strings(keys, table)
     unique = _first_of_each(texts)
-    done = done_keys(out_csv, table)
+    done = check_resume(cells, table, out_csv, force=force).done
     todo = [(i, cells[i]) for i in unique if texts[i] not in done]
     skipped = len(unique) - len(todo)
     errors = ErrorLog(out_csv)
@@ -330,6 +409,8 @@ def run_sweep(
     try:
         for index, ok, payload in results:
             if ok:
+                stamp = to_columns(resume.cell_settings(cells[index]), table)
+                payload = [{**row, **stamp} for row in payload]
                 ok, payload = _merge(out_csv, table, payload, keys[index], texts[index])
             if ok:
                 finished += 1

@@ -97,7 +97,7 @@ def test_perturbed_is_seeded_bounded_and_valid(tiny):
 def test_perturbed_gives_up_when_no_jitter_fits(tiny):
     sc = tiny()  # a 6 m x 3 m channel: a jitter of up to 1 km almost never lands inside
     with pytest.raises(ScenarioError, match="no jitter of amplitude 1000.0 m"):
-        sc.perturbed(0, amplitude_m=1000.0)
+        sc.perturbed(1, amplitude_m=1000.0)
 
 
 # -- controller parameters ------------------------------------------------------
@@ -234,7 +234,7 @@ def test_toml_with_explicit_positions(tmp_path):
     path.write_text(text)
     sc = scenarios.get(str(path))
     assert sc.positions.tolist() == [[1.0, 0.5], [1.0, -0.5], [2.5, 0.0]]
-    assert sc.v_max.tolist() == [1.0, 1.0, 1.0] and sc.options == {"file": str(path)}
+    assert sc.v_max.tolist() == [1.0, 1.0, 1.0] and sc.options["file"] == str(path)
     path.write_text(text.replace("positions =", "s = [1.0]\npositions =", 1))
     with pytest.raises(ScenarioError, match="not both"):
         scenarios.load(path)

@@ -51,9 +51,8 @@ def demo_worker(cell: DemoCell) -> list[dict[str, Any]]:
     if cell.fail:
         raise ValueError(f"cell {cell.seed} is broken on purpose")
     row: dict[str, Any] = dict(cell.key())
-    for col, dtype in SAFETY.columns.items():
-        if col in row:
-            continue
+    for col in (*SAFETY.measures, *schema.META_COLUMNS):
+        dtype = SAFETY.columns[col]
         if dtype == "float":
             row[col] = 0.1 * cell.seed + 1 / 3
         elif dtype == "int":

@@ -10,16 +10,20 @@ in its own module:
 4. safety (``safety.csv``), all cores, against a deadline (``budget_min``,
    ``--budget-min``: default ``DEFAULT_BUDGET_MIN`` from the start, minus
    ``REPORT_RESERVE_S`` for the report): :mod:`bench.job.safety_phase`;
-5. the report (``bench.report.document.write_report``), and unless ``reference`` is
-   None (``--no-reference``; and never for ``quick``) a copy of the report, tables and
-   timing figures into ``reference`` (:mod:`bench.job.reference`).
+5. the report (``bench.report.document.write_report``), and when ``reference`` is
+   given (``--reference DIR``, what ``make reference`` does; never for ``quick``) a
+   copy of the report, tables and timing figures into it (:mod:`bench.job.reference`).
 
 What runs is the plan (:mod:`bench.job.plan`: ``DEFAULT``, or ``QUICK`` for
 ``--quick``). ``bench.json`` records the plan, the wall time and load average of
 each phase, where the QP scaling stopped and which safety seeds were left out; the
 report shows it. Every sweep resumes: running the command again skips the cells
 already in the CSV files (and figures already drawn), so a second run adds the
-seeds a first one left out; ``bench.json`` keeps the earlier invocations.
+seeds a first one left out; ``bench.json`` keeps the earlier invocations. Before any
+work, both tables of ``out`` are checked against the whole plan (``bench.sweep
+.check_resume``): a folder holding results made with other settings (a ``--quick``
+folder reused by a default run) is refused, or with ``force`` backed up and cleared
+of them.
 
 The CLI (options, help text) is :mod:`bench.commands.bench`.
 """
@@ -107,6 +111,40 @@ class BenchRecord:
         return [f for ph in phases for f in self.data.get(ph, {}).get("failed", [])]
 
 
+def check_folder(plan: BenchPlan, out: Path, force: bool) -> None:
+    """``out`` against the plan, before any work: both tables against every cell the plan
+    may run (``bench.sweep.check_resume``), and the simulation figures against the plan
+    recorded in ``bench.json`` (figures drawn with another horizon are moved aside with
+    ``force``, else refused)."""
+    from bench import io, schema, settings, sweep
+    from bench.errors import UsageError
+    from bench.job.safety_phase import safety_plan_cells
+    from bench.job.timing_phase import timing_phase_cells
+
+    cells = timing_phase_cells(plan, out)
+    timing = [*cells.apf, *(c for qp in cells.qp.values() for c in qp), *cells.density]
+    sweep.check_resume([*timing, *cells.solver], schema.TIMING, out / "timing.csv", force=force)
+    sweep.check_resume(safety_plan_cells(plan), schema.SAFETY, out / "safety.csv", force=force)
+    sim = out / "figures" / "sim"
+    if not (out / "bench.json").exists() or not sim.exists():
+        return
+    try:
+        before = io.read_json(out / "bench.json").get("plan", {}).get("sim_t_max")
+    except (OSError, ValueError, AttributeError):
+        before = "not recorded"
+    if settings.canonical(before) == settings.canonical(plan.sim_t_max):
+        return
+    if not force:
+        raise UsageError(
+            f"{sim} holds figures of runs with another horizon (sim_t_max "
+            f"{settings.show(before)} in {out / 'bench.json'}, {settings.show(plan.sim_t_max)} "
+            "now); run into a new --out, or add --force to move them aside"
+        )
+    aside = sim.with_name(f"sim.bak-{io.file_stamp()}")
+    sim.rename(aside)
+    print(f"tubebench: --force: moved the figures of {sim} to {aside}", file=sys.stderr)
+
+
 def run_bench(
     out: Path,
     quick: bool = False,
@@ -114,6 +152,7 @@ def run_bench(
     reference: Path | None = None,
     budget_min: float | None = None,
     progress: bool = True,
+    force: bool = False,
 ) -> int:
     """Run the whole benchmark into ``out`` and write its report; the exit code.
 
@@ -125,7 +164,8 @@ def run_bench(
     the report, tables and timing figures (None: no copy). budget_min: wall-time
     target of the whole run [min] (None: ``DEFAULT_BUDGET_MIN``, or none with
     ``quick``); safety batches predicted to end after it, minus
-    ``REPORT_RESERVE_S``, are left out. progress: progress bars on stderr.
+    ``REPORT_RESERVE_S``, are left out. progress: progress bars on stderr. force:
+    replace results made with other settings (after a backup) instead of refusing.
 
     Prints the report path, the reference copy and the phase times; returns 1 if
     any timing, figure or safety cell failed (see ``*.errors.json``), else 0.
@@ -134,6 +174,7 @@ def run_bench(
     from bench.report.document import write_report
 
     plan = QUICK if quick else DEFAULT
+    check_folder(plan, out, force)
     out.mkdir(parents=True, exist_ok=True)
     environment.pin_threads()
     io.write_json(out / "environment.json", environment.fingerprint())

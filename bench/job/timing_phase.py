@@ -11,7 +11,8 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   ``plan.density_robots`` with ``plan.densities``;
 - the solver comparison at ``plan.solver_robots``: every solver of
   :func:`bench.job.plan.plan_solvers` for both QP controllers, warm and cold
-  starts, replay view only.
+  starts, replay view only (a cell that is also a scaling cell, the default
+  solver at that M, is that cell: one cell key has one set of settings).
 """
 
 from __future__ import annotations
@@ -93,28 +94,39 @@ def timing_phase_cells(plan: BenchPlan, out: Path) -> TimingPhaseCells:
         states_dir=str(out / "states"),
     )
     solver_names = plan_solvers(plan)
+    qp = {
+        c: [timing_cells(robots=[m], controllers_=[c], **common)[0] for m in plan.robots]
+        for c in defaults.QP_CONTROLLERS
+    }
+    # a solver cell that is a scaling cell (the default solver at that M) is that cell,
+    # with its settings: one cell key, one set of settings (bench.resume)
+    scaling = {_key_text(c): c for cells in qp.values() for c in cells}
+    solver = timing_cells(
+        robots=list(plan.solver_robots),
+        controllers_=list(defaults.QP_CONTROLLERS),
+        solvers=solver_names,
+        cold=True,
+        **{**common, "budget_s": plan.solver_budget_s},
+        closed_loop=False,
+    )
     return TimingPhaseCells(
         apf=timing_cells(robots=list(plan.robots), controllers_=["apf"], **common),
-        qp={
-            c: [timing_cells(robots=[m], controllers_=[c], **common)[0] for m in plan.robots]
-            for c in defaults.QP_CONTROLLERS
-        },
+        qp=qp,
         density=timing_cells(
             robots=[plan.density_robots],
             controllers_=["apf", "cbf-distributed"],
             densities=list(plan.densities),
             **common,
         ),
-        solver=timing_cells(
-            robots=list(plan.solver_robots),
-            controllers_=list(defaults.QP_CONTROLLERS),
-            solvers=solver_names,
-            cold=True,
-            **{**common, "budget_s": plan.solver_budget_s},
-            closed_loop=False,
-        ),
+        solver=[scaling.get(_key_text(c), c) for c in solver],
         solver_names=solver_names,
     )
+
+
+def _key_text(cell: Any) -> str:
+    from bench import schema
+
+    return schema.cell_key_strings([cell.key()], schema.TIMING)[0]
 
 
 @dataclass

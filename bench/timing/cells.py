@@ -27,6 +27,13 @@ import controllers
 from bench import defaults
 from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
 from bench.schema import NA, TIMING, UNITS, controller_key
+from bench.settings import (
+    NOT_A_SETTING,
+    controller_settings,
+    field_settings,
+    scenario_hash,
+    to_columns,
+)
 from bench.timing.protocol import (
     CENTRALIZED,
     DEFAULT_WARMUP,
@@ -102,6 +109,10 @@ class TimingCell:
     those whose describe() names a solver, skip the closed-loop view above this M;
     such rows have calls = 0 and budget_hit), states_dir (folder caching the
     reference states as .npz, shared by every controller and by a resumed sweep).
+
+    :meth:`settings` is everything that changes the rows (``bench.settings``; states
+    and the protocol fields included, a field added here joins it by itself);
+    closed_loop and closed_loop_max_robots instead decide :meth:`expected_rows`.
     """
 
     scenario: str = defaults.SCALING_SCENARIO
@@ -115,14 +126,18 @@ class TimingCell:
     gamma_t: float | None = None
     tol: float | None = None
     states: int = DEFAULT_STATES
-    params: dict[str, Any] = field(default_factory=dict)
+    # recorded one by one through the controller's settings (bench.settings)
+    params: dict[str, Any] = field(default_factory=dict, metadata=NOT_A_SETTING)
     warmup: int = DEFAULT_WARMUP
     budget_s: float | None = None
     horizon_s: float | None = None
-    closed_loop: bool = True
-    closed_loop_max_robots: int | None = None
-    states_dir: str | None = None
+    # which rows the cell makes (expected_rows), not how they are measured
+    closed_loop: bool = field(default=True, metadata=NOT_A_SETTING)
+    closed_loop_max_robots: int | None = field(default=None, metadata=NOT_A_SETTING)
+    states_dir: str | None = field(default=None, metadata=NOT_A_SETTING)
     _key: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
+    _settings: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
+    _modes: tuple[str, ...] = field(default=(), init=False, repr=False, compare=False)
 
     def controller_params(self) -> dict[str, Any]:
         """Parameters for ``scenario.controller``: the given key fields, then ``params``."""
@@ -143,22 +158,59 @@ class TimingCell:
     def horizon(self) -> float | None:
         return self.horizon_s if self.horizon_s is not None else default_horizon_s(self.scenario)
 
+    def _resolve(self) -> None:
+        sc = self.build_scenario()
+        ctrl = self.make_controller(sc)
+        density = sc.options.get("density", self.density)
+        key = {
+            "scenario": self.scenario,
+            "density": math.nan if density is None else float(density),
+            "controller": self.controller,
+            **controller_key(ctrl.describe(), TIMING),
+            "robots": sc.robots,
+        }
+        self._key = {c: key[c] for c in TIMING.cell_key}
+        horizon = self.horizon()
+        resolved = {
+            **self._key,
+            "states": int(self.states),
+            "dt": float(sc.dt),
+            "horizon_s": float(sc.t_max if horizon is None else horizon),
+            "budget_s": math.nan if self.budget_s is None else float(self.budget_s),
+            "scenario_hash": scenario_hash(sc),
+        }
+        resolved |= {
+            k: v
+            for k, v in controller_settings(ctrl, self.controller_params()).items()
+            if k not in resolved
+        }
+        self._settings = {**resolved, **field_settings(self, resolved)}
+        self._modes = tuple(ctrl.modes)
+
     def key(self) -> dict[str, Any]:
         """The cell key, resolved from the scenario and the controller's ``describe()``."""
         if self._key is None:
-            sc = self.build_scenario()
-            desc = self.make_controller(sc).describe()
-            density = sc.options.get("density", self.density)
-            key = {
-                "scenario": self.scenario,
-                "density": math.nan if density is None else float(density),
-                "controller": self.controller,
-                **controller_key(desc, TIMING),
-                "robots": sc.robots,
-                "states": int(self.states),
-            }
-            self._key = {c: key[c] for c in TIMING.cell_key}
-        return dict(self._key)
+            self._resolve()
+        return dict(self._key or {})
+
+    def settings(self) -> dict[str, Any]:
+        """Every setting of the cell (``bench.settings``): key, states, dt, horizon,
+        budget, scenario hash, the controller's settings and the other fields."""
+        if self._settings is None:
+            self._resolve()
+        return dict(self._settings or {})
+
+    def expected_rows(self) -> list[dict[str, str]]:
+        """The (mode, unit, view) of every row :func:`run_timing_cell` makes: replay rows
+        per call mode; closed-loop rows (possibly skipped, calls = 0) unless closed_loop
+        is off. A stored cell lacking one of them is unfinished (redone on resume)."""
+        if self._settings is None:
+            self._resolve()
+        modes = [m for m in (CENTRALIZED, DISTRIBUTED) if m in self._modes]
+        views = [("replay", m) for m in modes]
+        if self.closed_loop and modes:
+            views.append(("closed_loop", CENTRALIZED if CENTRALIZED in modes else DISTRIBUTED))
+        return [{"mode": m, "unit": u, "view": v} for v, m in views for u in UNITS]
 
     def run(self) -> list[dict[str, Any]]:
         return run_timing_cell(self)
@@ -237,7 +289,12 @@ def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
     states = reference_states(cell, sc)
     ctrl = cell.make_controller(sc)
     is_qp = key.get("solver", NA) != NA
-    meta = {"commit": git_commit(), "host": hostname(), "timestamp": utc_timestamp()}
+    meta = {
+        **to_columns(cell.settings(), TIMING),
+        "commit": git_commit(),
+        "host": hostname(),
+        "timestamp": utc_timestamp(),
+    }
     rows: list[dict[str, Any]] = []
     replays = []
     for mode in (CENTRALIZED, DISTRIBUTED):

@@ -1,0 +1,93 @@
+"""The memory a run of the ``dense`` family needs, estimated before any work (METHODS.md 3).
+
+``dense`` with M robots lays a lattice along a tube whose length grows with M
+(``bench.scenarios.dense_layout``), and building that tube dominates the memory:
+the walls are sampled every 2.5 cm and the curve is held piece by piece for the
+per-robot path. Measured (peak RSS after ``scenarios.get("dense", robots=M)`` and a
+short run, 2-core development machine): 103 MB at M = 1,000 (a 403 m tube), 889 MB
+at 10,000 (3.8 km) and 2.42 GB at 30,000 (11.2 km), i.e. 0.21-0.26 MB per metre of
+tube. :data:`TUBE_BYTES_PER_M` takes the upper end; the runner, neighbour search
+and metrics add about :data:`ROBOT_BYTES` per robot, and a recorded trajectory 16
+bytes per robot and step, twice (the list of states, then the stacked array).
+
+:func:`check` refuses, with the figure, a run whose estimate exceeds the memory
+the machine has available (``MemAvailable``); M = 100,000 needs about 10 GB, M =
+1,000,000 about 100 GB.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+from bench.errors import UsageError
+
+TUBE_BYTES_PER_M = 2.6e5  # dense tube, per metre of length (see above)
+ROBOT_BYTES = 2.0e3  # runner, neighbour search and metrics, per robot
+STATE_BYTES = 16.0  # one robot's position in one recorded state (2 float64)
+BASE_BYTES = 2.0e8  # the interpreter with numpy, scipy, pandas and the solvers loaded
+
+
+def available_bytes() -> float | None:
+    """Memory available to a new process [bytes] (``MemAvailable``); None if unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return float(line.split()[1]) * 1024.0
+    except OSError:
+        pass
+    try:
+        return float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def estimate_bytes(robots: int, density: float = 1.0, recorded_states: int = 0) -> float:
+    """Memory of a ``dense`` run with ``robots`` robots [bytes]: its tube, the per-robot
+    work, and ``recorded_states`` states of the whole swarm kept (a trajectory)."""
+    from bench.scenarios import dense_layout
+
+    length = dense_layout(int(robots), float(density)).length
+    return (
+        BASE_BYTES
+        + TUBE_BYTES_PER_M * length
+        + ROBOT_BYTES * robots
+        + 2.0 * STATE_BYTES * robots * recorded_states
+    )
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.1f} GB"
+
+
+def check(
+    scenario: str,
+    robots: list[int] | None,
+    densities: list[float] | None = None,
+    recorded_states: int = 0,
+    what: str = "",
+) -> None:
+    """UsageError, with the estimate and what fits, if a ``dense`` run of any of the swarm
+    sizes (and densities) would need more memory than is available. Other scenarios
+    have fixed, small tubes and are not checked. what: how the trajectory is kept
+    (for the message)."""
+    from bench import defaults
+
+    if scenario != defaults.SCALING_SCENARIO or not robots:
+        return
+    free = available_bytes()
+    if free is None:
+        return
+    for density in densities or [1.0]:
+        for m in robots:
+            need = estimate_bytes(m, density, recorded_states)
+            if need <= free:
+                continue
+            fit = max(1, math.floor(m * (free - BASE_BYTES) / (need - BASE_BYTES)))
+            kept = f", {what}" if what else ""
+            raise UsageError(
+                f"--robots {m}: a {scenario} swarm of {m:,} robots (density {density:g}) "
+                f"needs about {_gb(need)} of memory{kept}, more than the {_gb(free)} "
+                f"available; at most about {fit:,} robots fit"
+            )

@@ -1,0 +1,197 @@
+"""Result CSV files read strictly (METHODS.md section 6): :func:`read_table`.
+
+Every line is checked: a row with the wrong number of fields, a value that does not
+parse as its column's type, or a last row the file ends inside of (a file written
+by ``bench.io`` always ends with a newline) is a *bad line*. By default a bad line
+is an error naming the file and the line; with ``lenient`` the bad lines are left
+out and listed, which is what a repair (``--force``) does after ``bench.io.backup``.
+
+Files carry their schema version in the ``schema_version`` column (a file without
+it is version 1). An older file is migrated in memory by ``MIGRATIONS`` (its
+settings are then unknown: NaN, ``-``) so that reports can still read it; a file
+of a newer version, or one lacking columns that no migration supplies, is refused
+with a message that says how to regenerate it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io as _io
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from bench.schema import (
+    VERSION,
+    VERSION_COLUMN,
+    SchemaError,
+    Table,
+    normalize,
+    unknown_settings,
+)
+
+REGENERATE = "regenerate it: run the command into a new --out, or again with --force"
+
+
+@dataclass(frozen=True)
+class BadLine:
+    """A line of a results file that does not parse: its number (1 = the header) and why."""
+
+    line: int
+    reason: str
+
+    def __str__(self) -> str:
+        return f"line {self.line}: {self.reason}"
+
+
+@dataclass
+class TableFile:
+    """A results file as read: its rows (schema-normalized), version and bad lines."""
+
+    path: Path
+    frame: pd.DataFrame
+    version: int = VERSION
+    bad: list[BadLine] = field(default_factory=list)
+
+
+def _v1_to_v2(df: pd.DataFrame, table: Table) -> pd.DataFrame:
+    """Version 1 recorded no settings: they are added as not recorded (NaN, ``-``)."""
+    fill = {c: str(v) for c, v in unknown_settings(table).items() if c not in df.columns}
+    return df.assign(**fill).assign(**{VERSION_COLUMN: "1"})
+
+
+# version N -> the function that turns a frame of version N (strings) into version N + 1
+MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {1: _v1_to_v2}
+
+
+def _value_error(value: str, dtype: str) -> str | None:
+    """Why ``value`` is not a ``dtype`` value of a results file (None: it is)."""
+    text = value.strip()
+    if dtype == "str":
+        return None
+    if dtype == "float":
+        if text.lower() in ("", "nan"):
+            return None
+        try:
+            float(text)
+        except ValueError:
+            return f"{value!r} is not a number"
+        return None
+    if dtype == "int":
+        try:
+            int(text)
+        except ValueError:
+            return f"{value!r} is not an integer"
+        return None
+    if text.lower() in ("true", "false", "1", "0"):
+        return None
+    return f"{value!r} is not true or false"
+
+
+def _records(
+    path: Path, text: str, table: Table
+) -> tuple[list[str], list[list[str]], list[BadLine]]:
+    """Header, good records and bad lines of the CSV ``text``."""
+    reader = csv.reader(_io.StringIO(text))
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise SchemaError(f"{path} is empty; {REGENERATE}") from None
+    except csv.Error as exc:
+        raise SchemaError(f"{path} line 1: not a CSV header ({exc}); {REGENERATE}") from None
+    unknown = [c for c in header if c not in table.columns]
+    if unknown:
+        raise SchemaError(
+            f"{path}: {table.name} table has unknown columns {', '.join(unknown)} (written by "
+            f"another version of tubebench?); {REGENERATE}"
+        )
+    dtypes = [table.columns[c] for c in header]
+    good: list[tuple[int, list[str]]] = []
+    bad: list[BadLine] = []
+    truncated = not text.endswith("\n")
+    while True:
+        try:
+            record = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as exc:
+            bad.append(BadLine(reader.line_num, f"not a CSV row ({exc})"))
+            continue
+        line = reader.line_num
+        if not record:
+            continue
+        if len(record) != len(header):
+            bad.append(BadLine(line, f"{len(record)} fields, the header has {len(header)}"))
+            continue
+        reason = next(
+            (
+                f"{col}: {err}"
+                for col, dtype, value in zip(header, dtypes, record, strict=True)
+                if (err := _value_error(value, dtype)) is not None
+            ),
+            None,
+        )
+        if reason is not None:
+            bad.append(BadLine(line, reason))
+            continue
+        good.append((line, record))
+    if truncated and good and good[-1][0] == reader.line_num:
+        good.pop()  # the file ends inside its last row: never accept a cut-off field
+        bad.append(BadLine(reader.line_num, "the file ends inside this row (truncated)"))
+    return header, [record for _, record in good], bad
+
+
+def _version(df: pd.DataFrame, path: Path) -> int:
+    if VERSION_COLUMN not in df.columns:
+        return 1
+    versions = sorted({int(v) for v in df[VERSION_COLUMN]})
+    if len(versions) > 1:
+        raise SchemaError(
+            f"{path} mixes rows of schema versions {', '.join(map(str, versions))}; {REGENERATE}"
+        )
+    return versions[0] if versions else VERSION
+
+
+def read_table(path: Path, table: Table, *, lenient: bool = False) -> TableFile:
+    """Read the results file ``path`` of ``table``, strictly.
+
+    lenient: leave out bad lines (listed in ``TableFile.bad``) instead of raising.
+    Raises SchemaError naming the file (and line) for a damaged, newer or
+    unmigratable file.
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SchemaError(f"cannot read {table.name} table {path}: {exc}") from exc
+    header, records, bad = _records(path, text, table)
+    if bad and not lenient:
+        raise SchemaError(
+            f"{path} {bad[0]}: the file is truncated or corrupt ({len(bad)} bad line(s)); "
+            "rerun the command with --force to back it up and drop the rows that do not parse"
+        )
+    df = pd.DataFrame(records, columns=header, dtype=object)
+    version = _version(df, path)
+    if version > VERSION:
+        raise SchemaError(
+            f"{path} has schema version {version}, this tubebench reads up to {VERSION}: "
+            f"update tubebench, or {REGENERATE}"
+        )
+    for v in range(version, VERSION):
+        df = MIGRATIONS[v](df, table)
+    for col, dtype in table.columns.items():
+        if dtype != "str" and col in df.columns:
+            df[col] = df[col].replace({"": np.nan, "nan": np.nan, "NaN": np.nan})
+    missing = [c for c in table.columns if c not in df.columns]
+    if missing:
+        raise SchemaError(
+            f"{path}: {table.name} table lacks columns {', '.join(missing)} (schema version "
+            f"{version}, written by another version of tubebench); {REGENERATE}"
+        )
+    try:
+        frame = normalize(df, table)
+    except SchemaError as exc:
+        raise SchemaError(f"{path}: {exc}") from exc
+    return TableFile(path=path, frame=frame, version=version, bad=bad)
