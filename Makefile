@@ -8,7 +8,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: all setup test lint pytest bench bench-quick perf-check perf-baseline clean
+.PHONY: all setup test lint pytest bench reference perf-check perf-check-against perf-baseline clean
 
 all: test
 
@@ -34,10 +34,19 @@ test: lint pytest
 bench: $(STAMP)
 	$(BIN)/tubebench bench --out results/latest
 
+# Overwrites the committed results/reference/ (README "Reference results": when to regenerate).
+reference: $(STAMP)
+	$(BIN)/tubebench bench --out results/latest --reference results/reference
+
 # PERF_FACTOR: allowed slowdown of a normalized timing metric (see bench/perf_check.py).
 PERF_FACTOR ?= 1.5
 perf-check: $(STAMP)
 	$(BIN)/tubebench perf-check --quick --factor $(PERF_FACTOR) --save results/perf-check.json
+
+# REV: the revision to compare the working tree with, both measured now (pull requests: their base).
+REV ?= origin/main
+perf-check-against: $(STAMP)
+	$(BIN)/tubebench perf-check --quick --factor $(PERF_FACTOR) --against $(REV) --save results/perf-check.json
 
 perf-baseline: $(STAMP)
 	$(BIN)/tubebench perf-check --write-baseline results/baseline/perf.json

@@ -11,7 +11,18 @@ from collections.abc import Sequence
 from bench.commands.common_args import HelpFormatter
 
 # Subcommands in the order ``--help`` lists them; each is bench/commands/<module>.py.
-COMMANDS = ["list", "simulate", "animate", "timing", "safety", "report", "bench", "perf_check"]
+COMMANDS = [
+    "list",
+    "validate",
+    "simulate",
+    "animate",
+    "timing",
+    "safety",
+    "report",
+    "compare",
+    "bench",
+    "perf_check",
+]
 
 DESCRIPTION = """\
 tubebench: compare swarm controllers in curve virtual tubes (Quan, Gao, Bai).
@@ -24,9 +35,11 @@ figures and a REPORT.md under results/.
 EPILOG = """\
 examples:
   tubebench list
+  tubebench validate examples/scenario.toml
   tubebench simulate --scenario paper-sine --controller apf --out results/sim
   tubebench timing --scenario dense --robots 5,10,20,50 --controllers apf,cbf-central
   tubebench bench --out results/latest      (what `make bench` runs)
+  tubebench compare results/reference results/latest
 """
 
 
@@ -50,10 +63,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     input_errors = _input_errors()
     try:
         return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print(
-            "interrupted; finished cells are saved, run the same command to resume", file=sys.stderr
-        )
+    except KeyboardInterrupt:  # each command says what an interrupt leaves behind
+        print(f"tubebench: {getattr(args, 'interrupted', 'interrupted')}", file=sys.stderr)
         return 130
     except BrokenPipeError:  # output piped into `head` and the like: not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -41,6 +41,7 @@ PAPER_APF = {"k2": 1.0, "k3": 1.0, "eps_m": 1e-6, "eps_t": 1e-6, "eps_s": 1e-6}
 PAPER_SPEEDS = (0.9, 1.6, 2.3, 3.0)  # v_m of paper-sine's columns, front to back [m/s]
 
 # The dense family (see dense()).
+DENSE_ROBOTS = 100  # swarm size when none is given
 DENSE_SPACING_M = 1.25  # lattice spacing at density 1, as paper-sine [m]
 DENSE_BACK_S_M = 1.0  # arc length of the back column, as paper-sine [m]
 DENSE_AHEAD_M = 30.0  # tube length beyond the lattice length [m]
@@ -364,7 +365,7 @@ def dense_layout(robots: int, density: float = 1.0) -> DenseLayout:
     return DenseLayout(a, lam, mu, ds, cols, (cols - 1) * ds + DENSE_AHEAD_M)
 
 
-def dense(robots: int = 100, density: float = 1.0) -> Scenario:
+def dense(robots: int = DENSE_ROBOTS, density: float = 1.0) -> Scenario:
     """The scaling family: paper-sine's crowding at any M (METHODS.md 2, preset 4).
 
     Construction. The tube is ``tube.presets.dense_tube(L)``: paper-sine's centre

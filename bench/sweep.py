@@ -361,6 +361,7 @@ def run_sweep(
     worker: Worker | None = None,
     desc: str | None = None,
     force: bool = False,
+    resumed: resume.Resume | None = None,
 ) -> SweepResult:
     """Run the cells not yet in ``out_csv``, merging each one's rows into it as it finishes.
 
@@ -374,7 +375,8 @@ def run_sweep(
         columns (``bench.settings.to_columns``) into its rows.
     force: replace rows made with other settings, and repair a damaged file, after
         backing it up (:func:`bench.resume.prepare`); without it such a file is an error
-        before any work.
+        before any work. resumed: the result of :func:`check_resume` for these cells, if
+        the caller checked already.
     Returns a :class:`SweepResult`; failed cells are also in ``<table>.errors.json``.
     """
     from tqdm import tqdm
@@ -388,7 +390,7 @@ def run_sweep(
     keys = [c.key() for c in cells]
     texts = schema.cell_key_strings(keys, table)
     unique = _first_of_each(texts)
-    done = check_resume(cells, table, out_csv, force=force).done
+    done = (resumed or check_resume(cells, table, out_csv, force=force)).done
     todo = [(i, cells[i]) for i in unique if texts[i] not in done]
     skipped = len(unique) - len(todo)
     errors = ErrorLog(out_csv)

@@ -62,9 +62,9 @@ def _description() -> str:
         _phase(
             "4. report",
             "REPORT.md with the speed and safety tables, the solver comparison, the "
-            "paper's claims checked on the data, the environment; then a copy of "
-            "REPORT.md, the CSV files and the timing figures into --reference (not with "
-            "--no-reference or --quick).",
+            "paper's claims checked on the data, the environment; with --reference DIR "
+            f"(make reference: {defaults.REFERENCE}) also a copy of REPORT.md, the CSV "
+            "files and the timing figures into DIR (never with --quick).",
         ),
     ]
     return (
@@ -73,7 +73,9 @@ def _description() -> str:
         + "\n\n"
         + textwrap.fill(
             "Finished cells are saved as they complete; running the command again "
-            f"resumes. The whole default run keeps within {DEFAULT_BUDGET_MIN:g} minutes "
+            "resumes. A folder holding results made with other settings (a --quick run, "
+            "say) is refused before any work; --force backs its tables up and replaces "
+            f"those results. The whole default run keeps within {DEFAULT_BUDGET_MIN:g} minutes "
             f"on 2 cores (--budget-min); --quick takes well under a minute (M = "
             f"{_and(QUICK.robots)}; {QUICK.seeds} seeds; {QUICK.t_max:g} s horizons: a "
             "smoke test, not a benchmark).",
@@ -85,11 +87,12 @@ def _description() -> str:
 
 DESCRIPTION = _description()
 
-EPILOG = """\
+EPILOG = f"""\
 examples:
   tubebench bench                          (= make bench: results/latest)
+  tubebench bench --reference {defaults.REFERENCE}   (= make reference)
   tubebench bench --out results/today --jobs 2
-  tubebench bench --quick --out /tmp/b --no-reference
+  tubebench bench --quick --out /tmp/b
   tubebench report results/latest          (rewrite the report only)
 """
 
@@ -115,16 +118,19 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "at a time",
     )
     p.add_argument(
-        "--no-reference",
-        action="store_true",
-        help="do not copy the report, tables and timing figures into --reference",
-    )
-    p.add_argument(
         "--reference",
         type=Path,
-        default=defaults.REFERENCE,
+        default=None,
         metavar="DIR",
-        help=f"where the reference copy goes (default {defaults.REFERENCE})",
+        help="also copy the report, tables and timing figures into DIR, overwriting it "
+        f"(make reference: {defaults.REFERENCE}; default: no copy)",
+    )
+    p.add_argument(
+        "--no-reference",
+        action=_NoReference,
+        nargs=0,
+        default=argparse.SUPPRESS,
+        help=argparse.SUPPRESS,
     )
     p.add_argument(
         "--budget-min",
@@ -134,19 +140,35 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help=f"wall-time target of the whole run [min] (default {DEFAULT_BUDGET_MIN:g}; "
         "--quick: none): safety seeds beyond the first two are run while they fit",
     )
+    ca.add_force(p)
     ca.add_progress(p, True)
+    ca.add_interrupted(p, ca.SWEEP_INTERRUPTED)
     p.set_defaults(func=run)
     return p
+
+
+class _NoReference(argparse.Action):
+    """The former --no-reference: no copy is now the default; warns and does nothing."""
+
+    def __call__(self, parser: Any, namespace: Any, values: Any, option: Any = None) -> None:
+        ca.warn(
+            "--no-reference is deprecated and goes in the next release: no copy is made "
+            "unless --reference DIR is given"
+        )
 
 
 def run(args: argparse.Namespace) -> int:
     from bench.job.run import run_bench
 
+    ca.check_out(args.out)
+    if args.reference is not None:
+        ca.check_out(args.reference, "--reference")
     return run_bench(
         args.out,
         quick=args.quick,
         jobs=args.jobs,
-        reference=None if args.no_reference else args.reference,
+        reference=args.reference,
         budget_min=args.budget_min,
         progress=args.progress,
+        force=args.force,
     )

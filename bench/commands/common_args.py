@@ -12,6 +12,9 @@ modules are imported here, so that ``tubebench --help`` stays fast.
 from __future__ import annotations
 
 import argparse
+import os
+import re
+import socket
 import sys
 import textwrap
 from collections.abc import Callable, Sequence
@@ -32,6 +35,7 @@ from bench.commands.parsers import (
     warn,
 )
 from bench.defaults import CONTROLLERS, OUT, SCALING_SCENARIO
+from bench.errors import UsageError
 from controllers.defaults import CBF, RELAX_MODES
 
 # an ArgumentParser or an argument group: what has add_argument
@@ -261,18 +265,48 @@ def add_jobs(p: Options, default: int, what: str) -> None:
     )
 
 
-def add_progress(p: Options, default: bool) -> None:
-    """--progress / --no-progress."""
+def add_progress(p: Options, default: bool | None) -> None:
+    """--progress / --no-progress; default None: on when stderr is a terminal."""
+    shown = "on when stderr is a terminal" if default is None else "on" if default else "off"
     p.add_argument(
         "--progress",
         action=argparse.BooleanOptionalAction,
-        default=default,
-        help=f"progress bars on stderr (default {'on' if default else 'off'})",
+        default=sys.stderr.isatty() if default is None else default,
+        help=f"progress bars on stderr (default {shown})",
     )
 
 
+def add_force(p: Options) -> None:
+    """--force: replace results made with other settings, after a backup."""
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="when --out holds results made with other settings, or a damaged table, back "
+        "the file up (<name>.bak-<time>), drop those rows (listed) and go on; without it "
+        "such a folder is an error before any work",
+    )
+
+
+def add_allow_large_dt(p: Options) -> None:
+    """--allow-large-dt: run although v_m dt exceeds r_s (``scenarios.check_step``)."""
+    p.add_argument(
+        "--allow-large-dt",
+        action="store_true",
+        help="run although the fastest robot moves more than r_s per step (then a warning); "
+        "without it such a step is an error",
+    )
+
+
+def add_interrupted(p: argparse.ArgumentParser, message: str) -> None:
+    """What ``tubebench`` prints when the command is interrupted (Ctrl-C)."""
+    p.set_defaults(interrupted=message)
+
+
+SWEEP_INTERRUPTED = "interrupted; finished cells are saved, run the same command to resume"
+
+
 def add_sweep_options(p: argparse.ArgumentParser, *, jobs: int) -> None:
-    """--jobs, --dask, --out, --progress of the sweeps."""
+    """--jobs, --dask, --out, --force, --progress of the sweeps."""
     g = p.add_argument_group("running the sweep")
     add_jobs(
         g,
@@ -289,25 +323,108 @@ def add_sweep_options(p: argparse.ArgumentParser, *, jobs: int) -> None:
         "(needs the dask extra)",
     )
     add_out(g, OUT)
+    add_force(g)
+    add_allow_large_dt(g)
     add_progress(g, True)
+    add_interrupted(p, SWEEP_INTERRUPTED)
+
+
+# -- checks before any work -------------------------------------------------------------
+
+
+def check_out(path: Path, option: str = "--out", folder: bool = True) -> None:
+    """UsageError unless ``path`` is (or can be made) a writable folder, or with ``folder``
+    False a writable file; checked before any work, so that no result is lost."""
+    kind = "folder" if folder else "file"
+    if path.exists() and path.is_dir() != folder:
+        actual = "a folder" if path.is_dir() else "a file"
+        raise UsageError(f"{option} {path}: is {actual}, not a {kind}")
+    parent = path if path.exists() and folder else path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UsageError(f"{option} {path}: {parent} is a file, so the {kind} cannot be made")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {path}: {parent} is not writable")
+
+
+_ADDRESS = re.compile(
+    r"(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9a-fA-F:]+\]|[^:/\s]+):(?P<port>\d+)"
+)
+
+
+def check_dask(address: str | None, timeout_s: float = 5.0) -> None:
+    """UsageError unless ``--dask`` can work: the extra installed, and ``local`` or the
+    address of a scheduler that accepts a connection within ``timeout_s``."""
+    if not address:
+        return
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise UsageError(
+            "--dask needs the dask extra: pip install 'tubebench[dask]' (dask, distributed)"
+        ) from None
+    if address == "local":
+        return
+    m = _ADDRESS.fullmatch(address)
+    if m is None:
+        raise UsageError(
+            f"--dask {address!r}: expected a scheduler address such as tcp://10.0.0.5:8786, "
+            "or 'local'"
+        )
+    host, port = m["host"].strip("[]"), int(m["port"])
+    if (m["scheme"] or "tcp") not in ("tcp", "tls", "ws", "wss"):
+        return  # a transport we cannot probe with a socket; the client reports it
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise UsageError(
+            f"--dask {address}: no scheduler answers at {host}:{port} "
+            f"({exc.strerror or type(exc).__name__})"
+        ) from None
+
+
+def check_step(args: argparse.Namespace, sc: Any, dt: float | None = None) -> None:
+    """``bench.scenarios.check_step`` of ``sc``: an error, or with --allow-large-dt a warning."""
+    from bench.scenarios import check_step as step_problem
+
+    problem = step_problem(sc, dt)
+    if problem is None:
+        return
+    where = f"scenario {sc.name!r}: " if dt is None else "--dt: "
+    if getattr(args, "allow_large_dt", False):
+        warn(where + problem)
+        return
+    raise UsageError(f"{where}{problem}; add --allow-large-dt to run anyway")
+
+
+def check_sweep(args: argparse.Namespace) -> None:
+    """The options of a sweep that can be checked before building its cells."""
+    check_out(args.out)
+    check_dask(args.dask)
 
 
 def run_sweep(args: argparse.Namespace, cells: list[Any], table: Any, name_: str) -> int:
     """Run ``cells`` into ``--out``/<name_>.csv with the sweep options; 1 if cells failed.
 
-    Writes ``environment.json`` next to the table and prints the sweep's summary.
+    First checks the folder against the cells (``bench.sweep.check_resume``, refusing
+    results made with other settings unless --force), then writes ``environment.json``
+    next to the table, runs, and prints the sweep's summary.
     """
     from bench import environment, io, sweep
 
+    csv = args.out / f"{name_}.csv"
+    found = sweep.check_resume(cells, table, csv, force=args.force)
     io.write_json(args.out / "environment.json", environment.fingerprint())
     result = sweep.run_sweep(
         cells,
         table,
-        args.out / f"{name_}.csv",
+        csv,
         jobs=args.jobs,
         dask=args.dask,
         progress=args.progress,
         desc=name_,
+        resumed=found,
     )
     print(result.summary(), file=sys.stderr if result.failed else sys.stdout)
     return 0 if result.ok else 1

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from bench.commands import common_args as ca
-from bench.commands.parsers import integer, name, positive_float
+from bench.commands.parsers import name, positive_float, positive_int
 from bench.defaults import PERF_BASELINE
 from bench.perf.compare import DEFAULT_FACTOR
 
@@ -24,10 +24,17 @@ controller check that safety figures did not change: exactly (1e-9) on the
 baseline's environment, with tolerances elsewhere (distances 0.05 m, last
 arrival 0.5 s, arrived exact, violation steps 10 %, zero stays zero).
 
+With --against REV the baseline is not a file but revision REV, measured here
+in the same job: REV is checked out into a temporary git worktree and both
+trees are measured by their own code in fresh processes, in interleaved rounds
+(REV, tree, tree, REV, ...; 2 rounds each with --quick, else 4), as asv
+compares commits. This is what pull requests use (against their base): the
+committed baseline holds only for the machine it was made on.
+
 Exit status: 0 pass; 1 a timing metric is slower than FACTOR x the baseline, a
 safety figure changed or a baseline metric was not measured (metrics the
 baseline lacks are reported as "new" and pass); 2 a missing or corrupt
-baseline file or bad arguments.
+baseline file, an unknown revision or bad arguments.
 """
 
 EPILOG = """\
@@ -35,6 +42,7 @@ examples:
   tubebench perf-check --quick                    (what `make perf-check` and CI run)
   tubebench perf-check --write-baseline results/baseline/perf.json   (`make perf-baseline`)
   tubebench perf-check --quick --controller-override apf=my-apf
+  tubebench perf-check --quick --against origin/main      (what CI runs on a pull request)
 """
 
 
@@ -77,9 +85,18 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument(
         "--repeats",
         metavar="N",
-        type=integer,
+        type=positive_int,
         default=None,
-        help="interleaved repeats of every timing metric (default 25, --quick 11)",
+        help="interleaved repeats of every timing metric (default 25, --quick 11; with "
+        "--against, per side, split over its rounds)",
+    )
+    p.add_argument(
+        "--against",
+        metavar="REV",
+        type=name,
+        default=None,
+        help="compare with git revision REV measured now on this machine (a temporary "
+        "worktree, interleaved rounds) instead of --baseline",
     )
     p.add_argument(
         "--write-baseline",
@@ -104,18 +121,39 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="measure the controller registered as REGISTERED_NAME wherever the "
         "benchmark uses NAME (metric names keep NAME); repeatable",
     )
+    ca.add_interrupted(p, "interrupted; nothing was compared")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from bench.errors import UsageError
     from bench.perf import check as perf_check
 
     plan = perf_check.default_plan(quick=args.quick, repeats=args.repeats)
     overrides = dict(args.controller_override)
+    for option in ("write_baseline", "save"):
+        if getattr(args, option) is not None:
+            ca.check_out(getattr(args, option), f"--{option.replace('_', '-')}", folder=False)
+    if not args.factor > 1.0:
+        raise UsageError(f"--factor must exceed 1, got {args.factor}")
 
     def log(msg: str) -> None:
         print(f"perf-check: {msg}", file=sys.stderr, flush=True)
 
+    if args.against is not None:
+        if args.write_baseline:
+            raise UsageError("--against and --write-baseline: give one")
+        from bench.perf.against import run_against
+
+        return run_against(
+            args.against,
+            repeats=plan.repeats,
+            quick=args.quick,
+            factor=args.factor,
+            overrides=overrides,
+            save=args.save,
+            log=log,
+        )
     if args.write_baseline:
         perf_check.write_baseline(plan, args.write_baseline, overrides, log=log)
         return 0

@@ -46,8 +46,14 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from bench.errors import UsageError
     from bench.report.document import write_report
 
+    if args.dir.is_file():
+        raise UsageError(
+            f"{args.dir} is a file, not a results folder: give the folder that holds "
+            f"timing.csv and safety.csv (here {args.dir.parent})"
+        )
     path = write_report(args.dir)
     print(path)
     return 0

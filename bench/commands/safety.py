@@ -74,11 +74,15 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import safety, schema
+    from bench import safety, scenarios, schema
 
+    ca.check_sweep(args)
+    names = args.scenarios or list(defaults.SAFETY_SCENARIOS)
+    for name in dict.fromkeys(names):
+        ca.check_step(args, scenarios.get(name))
     controllers = args.controllers or list(defaults.CONTROLLERS)
     cells = safety.safety_cells(
-        scenarios_=args.scenarios or list(defaults.SAFETY_SCENARIOS),
+        scenarios_=names,
         controllers_=controllers,
         seeds=args.seeds,
         solvers=args.solver,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import Any
 
@@ -80,8 +81,12 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="also write animation.mp4 (10 frames per simulated second; see `tubebench animate`)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the two PNG figures")
-    ca.add_progress(p, False)
+    ca.add_allow_large_dt(p)
+    ca.add_progress(p, None)
     ca.add_controller_options(p, sweep=False)
+    ca.add_interrupted(
+        p, "interrupted; nothing was written (simulate writes its files when the run ends)"
+    )
     p.set_defaults(func=run)
     return p
 
@@ -93,18 +98,39 @@ def controller_params(args: argparse.Namespace) -> dict[str, Any]:
     return {**params, **{key: getattr(args, key) for key in named}}
 
 
+def recorded_states(args: argparse.Namespace) -> int:
+    """States of the whole swarm the run keeps: every step when it records a trajectory
+    (figures, --save-trajectory, --animate), with a preset's defaults where none is given."""
+    from dataclasses import fields
+
+    from bench.scenarios import Scenario
+
+    if args.no_figures and not args.save_trajectory and not args.animate:
+        return 0
+    default: dict[str, Any] = {f.name: f.default for f in fields(Scenario)}
+    dt = args.dt or default["dt"]
+    t_max = args.t_max or default["t_max"]
+    return math.ceil(float(t_max) / float(dt)) + 1
+
+
 def run(args: argparse.Namespace) -> int:
-    from bench import io, runner, scenarios, trajectories
+    from bench import io, memory, runner, scenarios, trajectories
     from bench.report import animation, sim_figures
 
+    if args.out is not None:
+        ca.check_out(args.out)
+    steps = recorded_states(args)
+    kept = "keeping every step for the figures (see --no-figures, --t-max)" if steps else ""
+    robots = [args.robots or scenarios.DENSE_ROBOTS]
+    memory.check(args.scenario, robots, [args.density or 1.0], steps, kept)
     options = {
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
     }
-    sc = scenarios.get(args.scenario, **options)
-    if args.seed:
-        sc = sc.perturbed(args.seed)
+    sc = scenarios.get(args.scenario, **options).perturbed(args.seed or 0)
     ctrl = sc.controller(args.controller, **controller_params(args))
+    ca.check_step(args, sc, args.dt)
     out = args.out or defaults.SIM_OUT / f"{sc.name}-{args.controller}"
+    ca.check_out(out)
     figures = not args.no_figures
     try:
         res = runner.run(
@@ -140,10 +166,13 @@ def summary(m: dict[str, Any]) -> str:
         value = m.get(key)
         return "-" if value is None or value != value else format(value, fmt)
 
-    status = "stalled" if m["stalled"] else "timeout" if m["timeout"] else "all arrived"
+    status = {"arrived": "all arrived", "left_tube": "the rest left the tube"}.get(
+        m["status"], m["status"]
+    )
+    left = f"; {m['left_tube']} left the tube" if m.get("left_tube") else ""
     rows = [
         ("scenario / controller", f"{m['scenario']} / {m['controller']}"),
-        ("arrived", f"{m['arrived']} of {m['robots']} ({status})"),
+        ("arrived", f"{m['arrived']} of {m['robots']} ({status}{left})"),
         ("last arrival [s]", num("last_arrival_s", ".2f")),
         (
             "min pair distance [m]",

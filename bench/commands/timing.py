@@ -120,13 +120,19 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import schema
+    from bench import memory, schema
     from bench.timing import cells as timing_cells
 
+    ca.check_sweep(args)
     robots = args.robots
     if robots is None and args.scenario == defaults.SCALING_SCENARIO:
         robots = list(defaults.TIMING_ROBOTS)
+    memory.check(args.scenario, robots, args.density)
     controllers = args.controllers or list(defaults.CONTROLLERS)
+    probe = timing_cells.build_scenario(
+        args.scenario, min(robots) if robots else None, args.density[0] if args.density else None
+    )
+    ca.check_step(args, probe)
     cells = timing_cells.timing_cells(
         scenario=args.scenario,
         robots=robots,
