@@ -117,8 +117,11 @@ class Scenario:
         (a plug-in whose ``__init__`` has no ``**params`` would raise a TypeError).
         """
         params = {**self.params.get(name, {}), **overrides}
-        check_controller_params(name, params)
-        return controllers.create(name, tube=self.tube, r_s=self.r_s, r_a=self.r_a, **params)
+        try:
+            return controllers.create(name, tube=self.tube, r_s=self.r_s, r_a=self.r_a, **params)
+        except TypeError:
+            check_controller_params(name, params)  # names a parameter the class lacks
+            raise
 
     def perturbed(self, seed: int, amplitude_m: float = 0.05) -> Scenario:
         """The same scenario with each start jittered uniformly in a disc of ``amplitude_m`` [m].

@@ -138,8 +138,10 @@ def _records(
             bad.append(BadLine(line, reason))
             continue
         good.append((line, record))
-    if truncated and good and good[-1][0] == reader.line_num:
-        good.pop()  # the file ends inside its last row: never accept a cut-off field
+    if truncated:  # the file ends inside its last row: never accept a cut-off field
+        if good and good[-1][0] == reader.line_num:
+            good.pop()
+        bad = [b for b in bad if b.line != reader.line_num]
         bad.append(BadLine(reader.line_num, "the file ends inside this row (truncated)"))
     return header, [record for _, record in good], bad
 
