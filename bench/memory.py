@@ -1,4 +1,4 @@
-"""The memory a run of the ``dense`` family needs, estimated before any work (METHODS.md 3).
+"""The memory a run of the ``dense`` family needs, estimated before any work (METHODS.md 6.1).
 
 ``dense`` with M robots lays a lattice along a tube whose length grows with M
 (``bench.scenarios.dense_layout``), and building that tube dominates the memory:

@@ -1,4 +1,4 @@
-"""Resume (METHODS.md section 6, "Resume"): what a results file already holds, checked
+"""Resume (METHODS.md 6.1): what a results file already holds, checked
 against the planned cells before any work, :func:`prepare`.
 
 A planned cell is *done* when the file holds its cell key with every row the cell

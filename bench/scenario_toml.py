@@ -57,20 +57,19 @@ def _non_finite(value: Any, where: str) -> str | None:
     return None
 
 
-def _check_params(params: dict[str, Any], where: str) -> None:
-    """Every ``[params.X]`` names a registered controller that takes its keys."""
+def _check_params(sc: Scenario, where: str) -> None:
+    """Every ``[params.X]`` names a registered controller that is built with its values."""
     import controllers
-    from bench.scenarios import check_controller_params
 
     known = controllers.available()
-    for name, table in params.items():
+    for name in sc.params:
         if name not in known:
             raise ScenarioError(
                 f"{where} [params.{name}]: unknown controller {name!r}; available: "
                 f"{', '.join(known)}"
             )
         try:
-            check_controller_params(name, dict(table))
+            sc.controller(name)
         except controllers.ControllerError as exc:
             raise ScenarioError(f"{where} [params.{name}]: {exc}") from None
 
@@ -118,9 +117,8 @@ def load(path: str | Path) -> Scenario:
     params = doc.get("params", {})
     if not (isinstance(params, dict) and all(isinstance(v, dict) for v in params.values())):
         raise ScenarioError(f"{where}: [params] must hold one table per controller")
-    _check_params(params, where)
     extra = {k: doc[k] for k in ("dt", "t_max", "eps_0") if k in doc}
-    return Scenario(
+    sc = Scenario(
         str(doc.get("name", path.stem)),
         t,
         positions,
@@ -132,3 +130,5 @@ def load(path: str | Path) -> Scenario:
         options={"file": str(path), "content_hash": content_hash(doc)},
         **extra,
     )
+    _check_params(sc, where)
+    return sc

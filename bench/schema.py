@@ -14,7 +14,7 @@ Columns that do not apply to a controller (the APF has no solver) hold ``-``
 for strings and NaN for numbers. Times are microseconds (``*_us``), distances
 metres (``*_m``).
 
-Every row also records the *settings* of its cell (METHODS.md section 6, "Resume"):
+Every row also records the *settings* of its cell (METHODS.md 6.1):
 the table's :attr:`Table.settings` columns (dt, horizons, budgets, the scenario's
 content hash) and, in the ``settings`` column, every other setting as JSON
 (``bench.settings``); resume compares them. ``schema_version`` is

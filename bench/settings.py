@@ -1,4 +1,4 @@
-"""The settings of a result cell: everything that changes its rows (METHODS.md 6, "Resume").
+"""The settings of a result cell: everything that changes its rows (METHODS.md 6.1).
 
 A cell's settings are one flat dict, name -> value, made of
 

@@ -1,4 +1,4 @@
-"""Result CSV files read strictly (METHODS.md section 6): :func:`read_table`.
+"""Result CSV files read strictly (METHODS.md 6.1): :func:`read_table`.
 
 Every line is checked: a row with the wrong number of fields, a value that does not
 parse as its column's type, or a last row the file ends inside of (a file written

@@ -25,8 +25,11 @@ def test_help_lists_options() -> None:
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
     text = sub.choices["bench"].format_help()  # type: ignore[attr-defined]
-    for opt in ("--out", "--quick", "--jobs", "--no-reference", "--reference"):
+    for opt in ("--out", "--quick", "--jobs", "--reference", "--force"):
         assert opt in text
+    assert "--no-reference" not in text  # deprecated: no copy is the default
+    args = parser.parse_args(["bench"])
+    assert args.reference is None  # make bench leaves results/reference alone
 
 
 def test_qp_scaling_rule() -> None:

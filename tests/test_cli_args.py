@@ -20,7 +20,18 @@ from bench.commands import parsers, simulate
 from bench.commands.parsers import Param, controller_params, list_of, param
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMANDS = ("list", "simulate", "animate", "timing", "safety", "report", "bench", "perf-check")
+COMMANDS = (
+    "list",
+    "validate",
+    "simulate",
+    "animate",
+    "timing",
+    "safety",
+    "report",
+    "compare",
+    "bench",
+    "perf-check",
+)
 SIM = ["simulate", "--scenario", "tello-lab", "--controller", "cbf-central"]
 
 
@@ -124,6 +135,12 @@ BAD_VALUES = [
     (["timing", "--robots", "5,-10"], "--robots", "positive integer"),
     (["timing", "--density", "0"], "--density", "number > 0"),
     (["timing", "--t-max", "0"], "--t-max", "number > 0"),
+    (["timing", "--budget-s", "-1"], "--budget-s", "number >= 0"),
+    (["timing", "--jobs", "-5"], "--jobs", "integer >= 0"),
+    (["safety", "--t-max", "-1"], "--t-max", "number > 0"),
+    (["safety", "--seeds", "-1"], "--seeds", "positive integer"),
+    (["perf-check", "--repeats", "0"], "--repeats", "positive integer"),
+    (["compare", "a", "b", "--tables", ""], "--tables", "empty entry"),
     (["safety", "--seeds", "0"], "--seeds", "positive integer"),
     (["safety", "--relax", "none,hard"], "--relax", "one of none, quadratic, l1"),
     (["safety", "--gamma-m", "1,x"], "--gamma-m", "expected a number"),
@@ -266,3 +283,33 @@ def test_building_the_parser_imports_no_numpy_and_no_controller():
     )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]"
+
+
+def readme_synopses() -> dict[str, str]:
+    """``tubebench COMMAND ...`` lines of the README's "Command line" block, by command."""
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("## Command line") : text.index("## Outputs")]
+    block = section.split("```")[1]
+    out: dict[str, str] = {}
+    current = ""
+    for line in block.splitlines():
+        if line.startswith("tubebench "):
+            current = line.split()[1]
+            out[current] = line
+        elif line.startswith(" ") and current:
+            out[current] += " " + line.strip()
+    return out
+
+
+def test_the_readme_synopses_list_every_option_help_shows():
+    synopses = readme_synopses()
+    assert set(synopses) == set(COMMANDS)
+    for command, sub in subparsers().items():
+        words = set(re.split(r"[\s\[\]|]+", synopses[command]))
+        for action in sub._actions:
+            if action.help == argparse.SUPPRESS or "-h" in action.option_strings:
+                continue
+            if not action.option_strings:  # a positional argument, by its metavar
+                assert str(action.metavar) in synopses[command], (command, action.metavar)
+            for shown in (o for o in action.option_strings if o.startswith("--")):
+                assert shown in words, f"README synopsis of {command} lacks {shown}"
