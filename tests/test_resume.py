@@ -274,3 +274,20 @@ def test_settings_columns_round_trip(tmp_path):
         assert recorded["backend_settings"]["eps_abs"] == 1e-6  # the solver's settings
     frame = pd.DataFrame(rows)
     assert set(frame["schema_version"]) == {schema.VERSION}
+
+
+def test_outputs_of_another_plan_are_refused_or_moved_aside(tmp_path, capsys):
+    from dataclasses import asdict
+
+    (tmp_path / "figures" / "sim").mkdir(parents=True)
+    (tmp_path / "apf_forms.csv").write_text("x\n")
+    io.write_json(tmp_path / "bench.json", {"plan": asdict(replace(QUICK, extra={}))})
+    check_folder(QUICK, tmp_path, force=False)  # the same plan: kept
+    longer = replace(QUICK, sim_t_max=None)
+    with pytest.raises(ValueError, match=r"figures/sim was made with another plan \(sim_t_max 1"):
+        check_folder(longer, tmp_path, force=False)
+    check_folder(longer, tmp_path, force=True)
+    err = capsys.readouterr().err
+    assert "--force: moved" in err and not (tmp_path / "apf_forms.csv").exists()
+    assert len(list(tmp_path.glob("apf_forms.csv.bak-*"))) == 1
+    assert len(list((tmp_path / "figures").glob("sim.bak-*"))) == 1

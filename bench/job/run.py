@@ -111,11 +111,22 @@ class BenchRecord:
         return [f for ph in phases for f in self.data.get(ph, {}).get("failed", [])]
 
 
+# Outputs kept whole by a resumed run (not cell by cell), and the plan fields they depend on.
+PLAN_OUTPUTS = {
+    "figures/sim": ("sim_t_max",),
+    "figures/animation.mp4": ("sim_t_max",),
+    "figures/animation.gif": ("sim_t_max",),
+    "apf_forms.csv": ("sim_t_max", "scenarios"),
+}
+
+
 def check_folder(plan: BenchPlan, out: Path, force: bool) -> None:
     """``out`` against the plan, before any work: both tables against every cell the plan
-    may run (``bench.sweep.check_resume``), and the simulation figures against the plan
-    recorded in ``bench.json`` (figures drawn with another horizon are moved aside with
-    ``force``, else refused)."""
+    may run (``bench.sweep.check_resume``), and the outputs a resumed run keeps whole
+    (``PLAN_OUTPUTS``) against the plan recorded in ``bench.json``: made with another
+    plan, they are refused, or with ``force`` moved aside (``<name>.bak-<time>``)."""
+    from dataclasses import asdict
+
     from bench import io, schema, settings, sweep
     from bench.errors import UsageError
     from bench.job.safety_phase import safety_plan_cells
@@ -125,24 +136,28 @@ def check_folder(plan: BenchPlan, out: Path, force: bool) -> None:
     timing = [*cells.apf, *(c for qp in cells.qp.values() for c in qp), *cells.density]
     sweep.check_resume([*timing, *cells.solver], schema.TIMING, out / "timing.csv", force=force)
     sweep.check_resume(safety_plan_cells(plan), schema.SAFETY, out / "safety.csv", force=force)
-    sim = out / "figures" / "sim"
-    if not (out / "bench.json").exists() or not sim.exists():
+    if not (out / "bench.json").exists():
         return
     try:
-        before = io.read_json(out / "bench.json").get("plan", {}).get("sim_t_max")
-    except (OSError, ValueError, AttributeError):
-        before = "not recorded"
-    if settings.canonical(before) == settings.canonical(plan.sim_t_max):
-        return
-    if not force:
-        raise UsageError(
-            f"{sim} holds figures of runs with another horizon (sim_t_max "
-            f"{settings.show(before)} in {out / 'bench.json'}, {settings.show(plan.sim_t_max)} "
-            "now); run into a new --out, or add --force to move them aside"
-        )
-    aside = sim.with_name(f"sim.bak-{io.file_stamp()}")
-    sim.rename(aside)
-    print(f"tubebench: --force: moved the figures of {sim} to {aside}", file=sys.stderr)
+        before = dict(io.read_json(out / "bench.json").get("plan", {}))
+    except (OSError, ValueError, AttributeError, TypeError):
+        before = {}
+    now = asdict(plan)
+    for name, fields in PLAN_OUTPUTS.items():
+        path = out / name
+        diffs = settings.differences(before, now, ()) if path.exists() else []
+        diffs = [d for d in diffs if d[0] in fields]
+        if not diffs:
+            continue
+        what = settings.describe_differences(diffs, f"in {out / 'bench.json'}", "now")
+        if not force:
+            raise UsageError(
+                f"{path} was made with another plan ({what}); run into a new --out, or add "
+                "--force to move it aside"
+            )
+        aside = path.with_name(f"{path.name}.bak-{io.file_stamp()}")
+        path.rename(aside)
+        print(f"tubebench: --force: moved {path} ({what}) to {aside}", file=sys.stderr)
 
 
 def run_bench(
