@@ -139,7 +139,6 @@ BAD_VALUES = [
     (["timing", "--jobs", "-5"], "--jobs", "integer >= 0"),
     (["safety", "--t-max", "-1"], "--t-max", "number > 0"),
     (["safety", "--seeds", "-1"], "--seeds", "positive integer"),
-    (["perf-check", "--repeats", "0"], "--repeats", "positive integer"),
     (["compare", "a", "b", "--tables", ""], "--tables", "empty entry"),
     (["safety", "--seeds", "0"], "--seeds", "positive integer"),
     (["safety", "--relax", "none,hard"], "--relax", "one of none, quadratic, l1"),

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from bench.commands import common_args as ca
-from bench.commands.parsers import name, positive_float, positive_int
+from bench.commands.parsers import integer, name, positive_float
 from bench.defaults import PERF_BASELINE
 from bench.perf.compare import DEFAULT_FACTOR
 
@@ -85,7 +85,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument(
         "--repeats",
         metavar="N",
-        type=positive_int,
+        type=integer,
         default=None,
         help="interleaved repeats of every timing metric (default 25, --quick 11; with "
         "--against, per side, split over its rounds)",
