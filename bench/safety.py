@@ -28,8 +28,7 @@ from bench.environment import git_commit, hostname, utc_timestamp
 from bench.schema import NA, SAFETY, controller_key
 from bench.settings import (
     NOT_A_SETTING,
-    controller_settings,
-    field_settings,
+    cell_settings,
     scenario_hash,
     to_columns,
 )
@@ -97,12 +96,7 @@ class SafetyCell:
             "t_max": float(sc.t_max if self.t_max is None else self.t_max),
             "scenario_hash": scenario_hash(sc),
         }
-        resolved |= {
-            k: v
-            for k, v in controller_settings(ctrl, self.controller_params()).items()
-            if k not in resolved
-        }
-        self._settings = {**resolved, **field_settings(self, resolved)}
+        self._settings = cell_settings(self, resolved, ctrl, self.controller_params())
 
     def key(self) -> dict[str, Any]:
         if self._key is None:

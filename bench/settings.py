@@ -65,6 +65,16 @@ def controller_settings(ctrl: Controller, given: Mapping[str, Any]) -> dict[str,
     return out
 
 
+def cell_settings(
+    cell: Any, resolved: Mapping[str, Any], ctrl: Controller, given: Mapping[str, Any]
+) -> dict[str, Any]:
+    """A cell's settings: ``resolved`` (its key and what it resolved from the scenario),
+    then :func:`controller_settings` and :func:`field_settings` not already there."""
+    out = dict(resolved)
+    out |= {k: v for k, v in controller_settings(ctrl, given).items() if k not in out}
+    return {**out, **field_settings(cell, out)}
+
+
 def field_settings(cell: Any, skip: Mapping[str, Any]) -> dict[str, Any]:
     """The dataclass fields of ``cell`` that are settings and not in ``skip``."""
     return {

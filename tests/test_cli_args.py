@@ -20,18 +20,7 @@ from bench.commands import parsers, simulate
 from bench.commands.parsers import Param, controller_params, list_of, param
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMANDS = (
-    "list",
-    "validate",
-    "simulate",
-    "animate",
-    "timing",
-    "safety",
-    "report",
-    "compare",
-    "bench",
-    "perf-check",
-)
+COMMANDS = tuple(name.replace("_", "-") for name in cli.COMMANDS)
 SIM = ["simulate", "--scenario", "tello-lab", "--controller", "cbf-central"]
 
 

@@ -29,8 +29,7 @@ from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
 from bench.schema import NA, TIMING, UNITS, controller_key
 from bench.settings import (
     NOT_A_SETTING,
-    controller_settings,
-    field_settings,
+    cell_settings,
     scenario_hash,
     to_columns,
 )
@@ -179,12 +178,7 @@ class TimingCell:
             "budget_s": math.nan if self.budget_s is None else float(self.budget_s),
             "scenario_hash": scenario_hash(sc),
         }
-        resolved |= {
-            k: v
-            for k, v in controller_settings(ctrl, self.controller_params()).items()
-            if k not in resolved
-        }
-        self._settings = {**resolved, **field_settings(self, resolved)}
+        self._settings = cell_settings(self, resolved, ctrl, self.controller_params())
         self._modes = tuple(ctrl.modes)
 
     def key(self) -> dict[str, Any]:
