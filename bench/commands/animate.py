@@ -91,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     from bench import scenarios, trajectories
     from bench.report import animation
 
+    ca.check_out(args.out or args.runs)
     names = list(args.controllers or defaults.CONTROLLERS)
     if len(set(names)) != len(names):
         raise UsageError(f"--controllers lists a controller twice: {','.join(names)}")
@@ -99,9 +100,7 @@ def run(args: argparse.Namespace) -> int:
     options = {
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
     }
-    sc = scenarios.get(args.scenario, **options)
-    if args.seed:
-        sc = sc.perturbed(args.seed)
+    sc = scenarios.get(args.scenario, **options).perturbed(args.seed or 0)
     tracks = trajectories.collect(
         sc, names, args.runs, simulate_missing=not args.no_simulate, progress=args.progress
     )

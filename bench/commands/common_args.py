@@ -227,7 +227,7 @@ def add_controller_options(
         action="append",
         default=[],
         metavar=PARAM_SYNTAX,
-        help=PARAM_HELP + ("; not part of the cell key" if sweep else ""),
+        help=PARAM_HELP + ("; recorded with each cell's settings" if sweep else ""),
     )
 
 

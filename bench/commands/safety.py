@@ -27,7 +27,10 @@ break. The closed loop is chaotic, so one run's minimum distance is one
 sample; REPORT.md gives the mean and a 95 % t interval over the seeds.
 
 Finished runs are written as they complete (atomically); running the same
-command again resumes. Failed runs are listed in DIR/safety.errors.json and
+command again resumes; a folder holding runs made with other settings (t_max,
+dt, a controller parameter, an edited TOML scenario) is refused before any
+work, or with --force backed up and replaced. Failed runs are listed in
+DIR/safety.errors.json and
 make the command exit 1. Runs are independent of timing, so they use all
 cores by default.
 """

@@ -37,7 +37,11 @@ call) and robot (centralized: step / M; distributed: each robot's call).
 A pass that exceeds --budget-s stops early and its rows say budget_hit; it
 is never dropped. Finished cells are written to DIR/timing.csv as they
 complete (atomically); running the same command again resumes, skipping
-cells already there. Failed cells are listed in DIR/timing.errors.json and
+cells already there with all their rows. Every row records its cell's
+settings (K, warm-up, horizon, budget, dt, every controller and solver
+parameter, the content of a TOML scenario); a folder holding rows made with
+other settings is refused before any work (--force: back the file up, then
+replace them). Failed cells are listed in DIR/timing.errors.json and
 make the command exit 1. DIR/environment.json records the machine.
 
 Timings are honest only one cell at a time: the default --jobs {JOBS} keeps it
