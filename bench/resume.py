@@ -36,7 +36,7 @@ from bench.table_file import REGENERATE, TableFile, read_table
 OFFER = "run into a new --out, or add --force to back the file up and replace those rows"
 
 
-def cell_settings(cell: Any) -> dict[str, Any]:
+def planned_settings(cell: Any) -> dict[str, Any]:
     """``cell.settings()``, or for a cell without that method its key."""
     get: Callable[[], dict[str, Any]] | None = getattr(cell, "settings", None)
     return dict(get()) if get is not None else dict(cell.key())
@@ -80,7 +80,7 @@ def _planned_series(
     texts = _series_text(schema.cell_key_frame(keys, table), table)
     out: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
     for cell, key, text in zip(cells, keys, texts, strict=True):
-        mine = cell_settings(cell)
+        mine = planned_settings(cell)
         if text not in out:
             out[text] = (key, mine)
             continue

@@ -240,12 +240,15 @@ def _serial(worker: Worker, todo: list[tuple[int, Any]]) -> Iterator[tuple[int, 
 def _not_sent(exc: BaseException, plugins: dict[str, type]) -> UsageError:
     """The error when cells could not be sent to (or loaded by) the worker processes."""
     own = [n for n, cls in plugins.items() if not cls.__module__.startswith("controllers.")]
-    where = f"; controllers {', '.join(own)} are registered in this process" if own else ""
+    advice = (
+        f"; the controllers {', '.join(own)} are registered in this process and the workers "
+        "load their classes from their modules: define them in an importable module (or "
+        "register them through the tubebench.controllers entry point), or run with --jobs 1"
+        if own
+        else "; run with --jobs 1 to see the error in this process"
+    )
     return UsageError(
-        f"the cells could not be run in worker processes ({type(exc).__name__}: {exc}){where}: "
-        "workers load a registered class from its module, so define it in an importable "
-        "module (or register it through the tubebench.controllers entry point), or run "
-        "with --jobs 1"
+        f"the cells could not be run in worker processes ({type(exc).__name__}: {exc}){advice}"
     )
 
 
@@ -411,7 +414,7 @@ def run_sweep(
     try:
         for index, ok, payload in results:
             if ok:
-                stamp = to_columns(resume.cell_settings(cells[index]), table)
+                stamp = to_columns(resume.planned_settings(cells[index]), table)
                 payload = [{**row, **stamp} for row in payload]
                 ok, payload = _merge(out_csv, table, payload, keys[index], texts[index])
             if ok:
