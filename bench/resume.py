@@ -107,7 +107,7 @@ def _conflicts(
         if text not in planned:
             continue
         recorded = settings.from_row(row, table)
-        marker = (text, str(row.get(schema.SETTINGS_COLUMN)) + repr(settings.canonical(recorded)))
+        marker = (text, repr(settings.canonical(recorded)))
         if marker not in seen:
             want = planned[text][1]
             if recorded is None:
