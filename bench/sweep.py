@@ -259,9 +259,8 @@ def _joblib(
 
     plugins = _plugins([cell for _, cell in todo])
     parallel = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
-    results = parallel(delayed(_guarded)(worker, index, cell, plugins) for index, cell in todo)
-    try:
-        yield from results
+    try:  # a task that cannot be sent fails at dispatch, which starts in the call
+        yield from parallel(delayed(_guarded)(worker, index, cell, plugins) for index, cell in todo)
     except (ImportError, AttributeError, TypeError, EOFError, OSError) as exc:
         raise _not_sent(exc, plugins) from exc
     except Exception as exc:
