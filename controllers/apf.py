@@ -60,6 +60,7 @@ from controllers.base import (
     ControllerError,
     checked_r_s_prime,
 )
+from controllers.compiled import IMPLS, check_impl
 from controllers.neighbours import Neighbours
 from controllers.pair_term import PairTerm
 from controllers.params import numbers
@@ -83,13 +84,19 @@ class APF(Controller):
     tube: the virtual tube; r_s, r_a: safety and avoidance radii [m];
     params: k2, k3 [m^3/s], eps_m, eps_t, eps_s [-] (defaults: ``controllers.defaults.APF``).
     r_s' = tube.modified_safety_radius(r_s) (eq. rvs1) is computed once here.
+    impl: ``python`` (default) or ``compiled`` (``controllers.compiled.apf_kernel``: the
+    same operations in numba, bit for bit between its two calls).
     """
 
     name: ClassVar[str] = "apf"
     modes: ClassVar[tuple[str, ...]] = (CENTRALIZED, DISTRIBUTED)
+    impls: ClassVar[tuple[str, ...]] = IMPLS
 
-    def __init__(self, tube: TubeLike, r_s: float, r_a: float, **params: Any) -> None:
+    def __init__(
+        self, tube: TubeLike, r_s: float, r_a: float, impl: str = defaults.IMPL, **params: Any
+    ) -> None:
         super().__init__(tube, r_s, r_a)
+        self.impl = check_impl(self.name, impl, self.impls)
         p = numbers(self.name, params, defaults.APF, _RANGES)
         self.k2, self.k3 = float(p["k2"]), float(p["k3"])
         self.eps_m, self.eps_t, self.eps_s = float(p["eps_m"]), float(p["eps_t"]), float(p["eps_s"])
@@ -103,11 +110,17 @@ class APF(Controller):
         x1 = sat_knots(self.eps_s)[0]
         if not (self._x_cap < self.pairs.r_m * x1 and self._d_cap < self.r_s_mod * x1):
             raise ControllerError("apf: r_s or r_s' is too small for these k2, k3, eps_m, eps_t")
+        self.compiled: Any = None  # the compiled calls (impl=compiled)
+        if self.impl == "compiled":
+            from controllers.compiled.apf_kernel import CompiledAPF
+
+            self.compiled = CompiledAPF(self)
 
     def describe(self) -> dict[str, Any]:
-        """Controller name and its five parameters."""
+        """Controller name, implementation and its five parameters."""
         return {
             "controller": self.name,
+            "impl": self.impl,
             "k2": self.k2,
             "k3": self.k3,
             "eps_m": self.eps_m,
@@ -123,6 +136,10 @@ class APF(Controller):
         neighbours: Neighbours,
     ) -> NDArray[np.float64]:
         """All robots [m/s], (M, 2): one ``tube.project``, then numpy over robots and pairs."""
+        if self.compiled is not None:
+            v, geometry_ns, build_ns = self.compiled.velocities(positions, v_max, neighbours)
+            self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
+            return v
         t0 = perf_counter_ns()
         f = self.tube.project(positions)
         t1 = perf_counter_ns()
@@ -156,6 +173,16 @@ class APF(Controller):
         neighbour_indices: NDArray[np.intp] | None = None,
     ) -> NDArray[np.float64]:
         """One robot [m/s], (2,): one ``tube.project_one``, then floats over its neighbours."""
+        if self.compiled is not None:
+            ids = neighbour_indices
+            lower = np.ones(len(neighbour_positions), dtype=bool)
+            if index is not None and ids is not None:
+                lower = index < np.asarray(ids)
+            v, geometry_ns, build_ns = self.compiled.velocity_one(
+                position, v_max, neighbour_positions, lower
+            )
+            self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
+            return v
         t0 = perf_counter_ns()
         px, py = position.tolist()
         fp = self.tube.project_one(px, py)

@@ -81,6 +81,7 @@ class Controller(abc.ABC):
 
     name: ClassVar[str] = ""
     modes: ClassVar[tuple[str, ...]] = ()
+    impls: ClassVar[tuple[str, ...]] = ("python",)  # implementations (``impl=``) it has
 
     def __init__(self, tube: TubeLike, r_s: float, r_a: float) -> None:
         if not (np.isfinite(r_s) and r_s > 0):

@@ -16,12 +16,17 @@ the centralized row) holds for the hard rows only.
 The default solver is DAQP called directly (``daqp.solve``, dense, ~3 us per
 call). A failed solve is counted, re-solved with the l1 relaxation, and only if
 that fails too does the robot brake (v = 0): ``controllers.cbf_base``.
+
+``impl="compiled"`` runs the same rows, the same DAQP routine and the same
+solve -> recover -> brake path in numba (``controllers.compiled.cbf_kernel``), DAQP as
+solver and recovery solver.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +34,8 @@ from numpy.typing import NDArray
 from controllers import defaults
 from controllers.base import DISTRIBUTED, CallInfo
 from controllers.cbf_base import CBFBase
+from controllers.compiled import IMPLS, check_impl
+from controllers.defaults import IMPL as DEFAULT_IMPL
 from controllers.neighbours import Neighbours
 from controllers.qp_rows import OneBuilder
 
@@ -42,11 +49,30 @@ class CBFDistributed(CBFBase):
     modes = (DISTRIBUTED,)
     defaults = defaults.CBF_DISTRIBUTED
     builder_class = OneBuilder
+    impls = IMPLS
+
+    def __init__(
+        self, tube: Any, r_s: float, r_a: float, impl: str = DEFAULT_IMPL, **params: Any
+    ) -> None:
+        super().__init__(tube, r_s, r_a, **params)
+        self.impl = check_impl(self.name, impl, self.impls)
+        self.compiled: Any = None  # the compiled calls (impl=compiled)
+        if self.impl == "compiled":
+            from controllers.compiled.cbf_kernel import CompiledCBF
+
+            self.compiled = CompiledCBF(self)
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "impl": self.impl}
 
     def _velocity_one(
         self, position: FloatArray, v_max: float, neighbour_positions: FloatArray
     ) -> FloatArray:
         """Robot velocity [m/s] (2,) from its position (2,) [m] and neighbours (k, 2) [m]."""
+        if self.compiled is not None:
+            v, stats, slack = self.compiled.velocity_one(position, v_max, neighbour_positions)
+            self.last = _info(stats, slack)
+            return v  # type: ignore[no-any-return]
         info = CallInfo()
         t0 = time.perf_counter_ns()
         fp = self.tube.project_one(float(position[0]), float(position[1]))
@@ -69,6 +95,11 @@ class CBFDistributed(CBFBase):
         """Each robot's own call in turn; ``last`` sums them, ``extra["robot_ns"]`` has
         each call's wall time [ns] (the per-step figure of METHODS.md 5 is their max)."""
         m = len(positions)
+        if self.compiled is not None:
+            v, stats, slack = self.compiled.velocities(positions, v_max, neighbours)
+            self.last = _info(stats.sum(axis=0), float(slack.max(initial=0.0)))
+            self.last.extra["robot_ns"] = stats[:, 0].copy()
+            return v  # type: ignore[no-any-return]
         out = np.empty((m, 2))
         total = CallInfo()
         robot_ns = np.empty(m, dtype=np.int64)
@@ -82,3 +113,22 @@ class CBFDistributed(CBFBase):
         total.extra["robot_ns"] = robot_ns
         self.last = total
         return out
+
+
+def _info(stats: NDArray[np.int64], max_slack: float) -> CallInfo:
+    """CallInfo from compiled figures (``cbf_kernel.STATS`` order; DAQP sets up every solve)."""
+    _, geometry, build, solve, iterations, solves, infeasible, recoveries, brakes = (
+        int(x) for x in stats
+    )
+    return CallInfo(
+        geometry_ns=geometry,
+        build_ns=build,
+        solve_ns=solve,
+        iterations=iterations,
+        setup=True,
+        solves=solves,
+        infeasible=infeasible,
+        recoveries=recoveries,
+        brakes=brakes,
+        max_slack=max_slack,
+    )

@@ -1,0 +1,98 @@
+"""Compiled per-robot kernels (numba): ``impl="compiled"`` of ``apf`` and ``cbf-distributed``.
+
+>>> ctrl = controllers.create("apf", tube=tube, r_s=0.4, r_a=0.8, impl="compiled")
+
+The python implementations stay the default and the reference. The compiled ones run
+the same algorithms with no Python between robots (METHODS.md 4.1, 4.4 and the compiled
+section of METHODS.md 5): the foot point (``geometry``, the operations of
+``Tube.project_one``), the APF velocity (``apf_kernel``), the CBF rows of one robot and
+its QP solve by DAQP's own C routine (``cbf_kernel``, ``native``). A compiled call needs
+a ``tube.Tube`` (its projection tables are compiled), and cbf-distributed needs DAQP as
+its solver and recovery solver.
+
+numba is imported only when a compiled controller is built: the python path does not
+pay its import. Kernels are cached on disk (``cache=True``; numba's ``__pycache__``
+next to the sources, or ``NUMBA_CACHE_DIR``); :func:`warm_up` compiles or loads every
+kernel and says how long that took (``python -m controllers.compiled`` prints it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers.base import ControllerError
+
+PYTHON, COMPILED = "python", "compiled"
+IMPLS = (PYTHON, COMPILED)
+
+
+def check_impl(controller: str, impl: Any, supported: tuple[str, ...]) -> str:
+    """``impl`` if ``controller`` has it; else a one-line error listing what it has."""
+    if impl not in supported:
+        raise ControllerError(
+            f"{controller}: impl must be one of {', '.join(supported)}, got {impl!r}"
+        )
+    if impl == COMPILED:
+        try:
+            import numba  # noqa: F401
+        except ImportError as exc:
+            raise ControllerError(
+                f"{controller}: impl=compiled needs numba (pip install numba)"
+            ) from exc
+    return str(impl)
+
+
+def _i64(m: int) -> NDArray[np.int64]:
+    return np.zeros(m, dtype=np.int64)
+
+
+@dataclass
+class RobotTimes:
+    """Per-robot figures of the distributed calls at one state, timed inside compiled code.
+
+    total_ns, geometry_ns, build_ns, solve_ns: each robot's call and its split [ns]
+    (solve_ns: the solver's own clock, as ``CallInfo.solve_ns``); iterations, infeasible:
+    as in ``CallInfo``; setup: the solver set a workspace up (every cold DAQP call).
+    """
+
+    total_ns: NDArray[np.int64]
+    geometry_ns: NDArray[np.int64]
+    build_ns: NDArray[np.int64]
+    solve_ns: NDArray[np.int64] = field(default_factory=lambda: _i64(0))
+    iterations: NDArray[np.int64] = field(default_factory=lambda: _i64(0))
+    infeasible: NDArray[np.int64] = field(default_factory=lambda: _i64(0))
+    setup: bool = False
+
+    def __post_init__(self) -> None:
+        m = len(self.total_ns)
+        for name in ("solve_ns", "iterations", "infeasible"):
+            if len(getattr(self, name)) == 0:
+                setattr(self, name, _i64(m))
+
+
+def warm_up() -> dict[str, float]:
+    """Compile (or load from the cache) every kernel on a small case; seconds per controller."""
+    import time
+
+    import controllers
+    from controllers.neighbours import find_neighbours
+    from tube import presets
+
+    tube = presets.get("paper-sine")
+    s, lam = np.meshgrid(np.linspace(1.0, 4.0, 4), np.linspace(-1.0, 1.0, 3))
+    p = tube.point_at(s.ravel(), lam.ravel())
+    v = np.ones(len(p))
+    out: dict[str, float] = {}
+    for name in ("apf", "cbf-distributed"):
+        t0 = time.perf_counter()
+        ctrl = controllers.create(name, tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
+        nb = find_neighbours(p, ctrl.sense_radius)
+        ctrl.velocities(p, v, nb)
+        ctrl.velocity_one(p[0], v[0], p[nb.of(0)])
+        ctrl.compiled.timed_distributed(p, v, nb)  # type: ignore[attr-defined]
+        out[name] = time.perf_counter() - t0
+    return out

@@ -1,0 +1,349 @@
+"""Compiled foot points: ``Tube.project_one`` (tube/projection.py) in numba, step for step.
+
+The tube's own scalar tables go in unchanged (:func:`tube_tables`): the curve's rows
+(per piece: lo, hi, origin and the 30 Horner coefficients of c, c', c''), its O(1)
+piece lookup, the seed grid (a linear model of s per cell and the *single* flags), the
+fallback's curve samples, and the cross-section profile. :func:`frame_one` then runs
+the same floating-point operations in the same order as ``Projector.frame_one``: the
+grid seed, safeguarded Newton on f(s) = (c(s) - p)^T c'(s) (Proposition 1) with its
+last step applied by Taylor, the acceptance test, and else the fallback from the
+nearest sample of every arc of samples within reach of p, the root of largest d_t kept
+(METHODS.md 2). The fallback's ball query is a scan of the samples in index order (the
+python path asks a KD-tree for the same set); it runs for few points (off the seed
+grid, near two arcs of the curve, or when the seeded Newton did not converge).
+
+Layout. All tables are one float64 array ``F`` and a NamedTuple of scalars ``T``
+(offsets into F, sizes and constants): a tuple of arrays passed between numba functions
+costs a reference-count update per array and call (~0.2 us here), one array does not.
+Newton's tolerances travel in ``T`` rather than as compiled-in globals, so a cached
+compilation cannot go stale. A frame is a 16-tuple in ``tube.FramePoint`` order (the
+``S`` ... ``UY`` indices). Small functions are ``inline="always"`` with a single exit.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from typing import Any, NamedTuple
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from controllers.base import ControllerError
+from tube import projection
+from tube.width import ConstantWidth, CosineWidth, SampledWidth
+
+FloatArray = NDArray[np.float64]
+
+# FramePoint fields, in order
+S, TX, TY, NX, NY, LAM, KAPPA, RT, MU, MX, MY, DT, GX, GY, UX, UY = range(16)
+CONSTANT, COSINE, SAMPLED = 0, 1, 2  # width kinds
+ROW = 33  # a curve row: lo, hi, origin, x5 y5 ... x0 y0, dx4 dy4 ... dx0 dy0, ddx3 ... ddy0
+_NO_FRAME = (0.0,) * 16
+
+
+class TubeTables(NamedTuple):
+    """Offsets into the flat table ``F`` and the scalars of a tube's projection."""
+
+    rows: int  # (N + 2) x ROW curve rows
+    upper: int  # (N + 2) upper end of each row's interval [m]
+    bin_row: int  # first row of each lookup bin (as floats)
+    seed_a: int  # per cell: s ~ a + b_x x + b_y y
+    seed_bx: int
+    seed_by: int
+    single: int  # per cell: 1.0 when one arc is within reach
+    samples: int  # n_samples x, then n_samples y [m], then their s [m]
+    n_samples: int
+    width_breaks: int  # sampled width: n_breaks PCHIP breaks [m], then (n_breaks - 1) x 8 rows
+    n_breaks: int
+    x0: float  # seed grid origin [m] and 1 / cell size [1/m]
+    y0: float
+    inv: float
+    nx: int
+    ny: int
+    bin_scale: float  # lookup bins per metre of s
+    last_bin: float
+    passes: int  # steps up from a bin's first row
+    reach: float  # fallback search radius [m]
+    step_tol: float  # Newton (tube.projection)
+    step_max: float
+    fprime_min: float
+    denom_min: float
+    fast_iter: int
+    fallback_iter: int
+    width_kind: int  # CONSTANT, COSINE or SAMPLED
+    w0: float  # constant: mu, r; cosine: a, b, L, mu, w, r_end; sampled: L
+    w1: float
+    w2: float
+    w3: float
+    w4: float
+    w5: float
+
+
+_CACHE: weakref.WeakKeyDictionary[Any, tuple[FloatArray, TubeTables]] = weakref.WeakKeyDictionary()
+
+
+def tube_tables(tube: Any) -> tuple[FloatArray, TubeTables]:
+    """(F, T) of a ``tube.Tube``, cached per tube; a clear error for anything else."""
+    try:
+        return _CACHE[tube]
+    except (KeyError, TypeError):
+        pass
+    proj = getattr(tube, "_projector", None)
+    if not isinstance(proj, projection.Projector):
+        raise ControllerError(
+            f"impl=compiled needs a tube.Tube (its projection tables are compiled); got "
+            f"{type(tube).__name__}"
+        )
+    width, curve = proj.width, proj.curve
+    breaks, wrows = np.zeros(0), np.zeros((0, 8))
+    if isinstance(width, ConstantWidth):
+        kind, par = CONSTANT, [width._mu, width._r]
+    elif isinstance(width, CosineWidth):
+        kind = COSINE
+        par = [width.a, width.b, width.length, width.mu, width._w, width._r_end]
+    elif isinstance(width, SampledWidth):
+        kind, par = SAMPLED, [width.length]
+        breaks = np.asarray(width._breaks_py, dtype=float)
+        wrows = np.asarray(width._rows_py, dtype=float).reshape(-1, 8)
+    else:
+        raise ControllerError(
+            f"impl=compiled knows the ConstantWidth, CosineWidth and SampledWidth profiles; "
+            f"tube {getattr(tube, 'name', '?')!r} has a {type(width).__name__}"
+        )
+    par = [float(v) for v in par] + [0.0] * (6 - len(par))
+    x0, y0, inv, nx, ny = proj._grid
+    samples = np.asarray(proj._samples, dtype=float)
+    parts = {
+        "rows": np.asarray(proj._rows, dtype=float),
+        "upper": np.asarray(curve._upper, dtype=float),
+        "bin_row": np.asarray(curve._bin_row, dtype=float),
+        "seed_a": np.asarray(proj._seed_py[0], dtype=float),
+        "seed_bx": np.asarray(proj._seed_py[1], dtype=float),
+        "seed_by": np.asarray(proj._seed_py[2], dtype=float),
+        "single": np.frombuffer(proj._single_py, dtype=np.uint8).astype(float),
+        "samples": np.concatenate([samples[:, 0], samples[:, 1], proj._sample_s]),
+        "width_breaks": np.concatenate([breaks, wrows.ravel()]),
+    }
+    offsets, start = {}, 0
+    for name, arr in parts.items():
+        offsets[name] = start
+        start += arr.size
+    F = np.concatenate([a.ravel() for a in parts.values()])
+    T = TubeTables(
+        **offsets,
+        n_samples=len(samples),
+        n_breaks=len(breaks),
+        x0=float(x0),
+        y0=float(y0),
+        inv=float(inv),
+        nx=int(nx),
+        ny=int(ny),
+        bin_scale=float(curve._bin_scale),
+        last_bin=float(curve._last_bin),
+        passes=int(curve._passes),
+        reach=float(proj.reach),
+        step_tol=projection.STEP_TOL,
+        step_max=projection.STEP_MAX,
+        fprime_min=projection.FPRIME_MIN,
+        denom_min=projection.DENOM_MIN,
+        fast_iter=projection.FAST_ITER,
+        fallback_iter=projection.FALLBACK_ITER,
+        width_kind=kind,
+        w0=par[0],
+        w1=par[1],
+        w2=par[2],
+        w3=par[3],
+        w4=par[4],
+        w5=par[5],
+    )
+    _CACHE[tube] = (F, T)
+    return F, T
+
+
+@njit(cache=True, inline="always")
+def bisect_right(F: FloatArray, start: int, n: int, x: float) -> int:
+    """``bisect.bisect_right`` on the sorted F[start:start + n]."""
+    lo, hi = 0, n
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if x < F[start + mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@njit(cache=True, inline="always")
+def section_one(F: FloatArray, T: TubeTables, s: float) -> tuple[float, float, float, float]:
+    """mu, r_t, dmu/ds, dr_t/ds at s, as the profile's ``section_one`` (same operations)."""
+    mu, r, dmu, dr = 0.0, 0.0, 0.0, 0.0
+    if T.width_kind == CONSTANT:
+        mu, r = T.w0, T.w1
+    elif T.width_kind == COSINE:  # a, b, L, mu, w, r_end
+        a, b, length, w = T.w0, T.w1, T.w2, T.w4
+        mu, r = T.w3, T.w5
+        if 0.0 <= s <= length:
+            arg = w * s
+            r, dr = a + b * math.cos(arg), (-b * w) * math.sin(arg)
+    else:  # sampled: PCHIP pieces, held beyond the ends
+        length, nb, o = T.w0, T.n_breaks, T.width_breaks
+        sc = min(max(s, 0.0), length)
+        k = min(bisect_right(F, o, nb, sc), nb - 1) - 1
+        c = o + nb + 8 * k  # mu c3..c0, r_t c3..c0
+        t = sc - F[o + k]
+        mu = ((F[c] * t + F[c + 1]) * t + F[c + 2]) * t + F[c + 3]
+        r = ((F[c + 4] * t + F[c + 5]) * t + F[c + 6]) * t + F[c + 7]
+        if 0.0 <= s <= length:
+            dmu = (3.0 * F[c] * t + 2.0 * F[c + 1]) * t + F[c + 2]
+            dr = (3.0 * F[c + 4] * t + 2.0 * F[c + 5]) * t + F[c + 6]
+    return mu, r, dmu, dr
+
+
+@njit(cache=True, inline="always")
+def piece(F: FloatArray, T: TubeTables, s: float) -> int:
+    """Offset in F of the curve row holding arc length s [m], as ``Curve.rows``."""
+    b = min(max(s * T.bin_scale, 0.0), T.last_bin)
+    row = int(F[T.bin_row + int(b)])
+    for _ in range(T.passes):
+        if s >= F[T.upper + row]:
+            row += 1
+    if s < 0.0:
+        row = 0
+    return T.rows + ROW * row
+
+
+@njit(cache=True, inline="always")
+def _eval_one(F: FloatArray, T: TubeTables, s: float) -> tuple[float, ...]:
+    """(x, y, dx/ds, dy/ds, d2x/ds2, d2y/ds2) of the curve at s [m], as ``Curve.eval_one``."""
+    k = piece(F, T, s)
+    t = s - F[k + 2]
+    px, py, dx, dy, ddx, ddy = F[k + 3], F[k + 4], F[k + 15], F[k + 16], F[k + 25], F[k + 26]
+    for j in range(5, 15, 2):
+        px, py = px * t + F[k + j], py * t + F[k + j + 1]
+    for j in range(17, 25, 2):
+        dx, dy = dx * t + F[k + j], dy * t + F[k + j + 1]
+    for j in range(27, 33, 2):
+        ddx, ddy = ddx * t + F[k + j], ddy * t + F[k + j + 1]
+    return px, py, dx, dy, ddx, ddy
+
+
+@njit(cache=True, inline="always")
+def solve_one(F: FloatArray, T: TubeTables, x: float, y: float, s: float, iters: int) -> Any:
+    """Newton from seed s and the frame there: (converged, 16-tuple), as ``_solve_one``."""
+    lo = hi = 0.0
+    k = 0
+    ex = ey = dx = dy = ddx = ddy = 0.0
+    converged = False
+    for _ in range(iters):
+        if not lo <= s < hi:  # another piece: fetch its coefficients
+            k = piece(F, T, s)
+            lo, hi = F[k], F[k + 1]
+        t = s - F[k + 2]
+        ex = (
+            ((((F[k + 3] * t + F[k + 5]) * t + F[k + 7]) * t + F[k + 9]) * t + F[k + 11]) * t
+            + F[k + 13]
+            - x
+        )
+        ey = (
+            ((((F[k + 4] * t + F[k + 6]) * t + F[k + 8]) * t + F[k + 10]) * t + F[k + 12]) * t
+            + F[k + 14]
+            - y
+        )
+        dx = (((F[k + 15] * t + F[k + 17]) * t + F[k + 19]) * t + F[k + 21]) * t + F[k + 23]
+        dy = (((F[k + 16] * t + F[k + 18]) * t + F[k + 20]) * t + F[k + 22]) * t + F[k + 24]
+        ddx = ((F[k + 25] * t + F[k + 27]) * t + F[k + 29]) * t + F[k + 31]
+        ddy = ((F[k + 26] * t + F[k + 28]) * t + F[k + 30]) * t + F[k + 32]
+        fp = dx * dx + dy * dy + (ex * ddx + ey * ddy)
+        step = -(ex * dx + ey * dy) / (fp if fp > T.fprime_min else T.fprime_min)
+        bound = T.step_max + abs(ex) + abs(ey)
+        step = bound if step > bound else (-bound if step < -bound else step)
+        s += step
+        if -T.step_tol < step < T.step_tol:  # converged: apply the last step by Taylor
+            half = 0.5 * step
+            ex += (dx + half * ddx) * step
+            ey += (dy + half * ddy) * step
+            dx += ddx * step
+            dy += ddy * step
+            converged = True
+            break
+    if not converged:  # the frame at the last iterate
+        px, py, dx, dy, ddx, ddy = _eval_one(F, T, s)
+        ex, ey = px - x, py - y
+    sp = math.sqrt(dx * dx + dy * dy)
+    tx, ty = dx / sp, dy / sp
+    lam = ex * ty - ey * tx
+    kappa = (dx * ddy - dy * ddx) / (sp * sp * sp)
+    mu, r, dmu, dr = section_one(F, T, s)
+    off = lam - mu
+    sig = 1.0 if off >= 0.0 else -1.0
+    den = 1.0 - kappa * lam
+    w = (dr + sig * dmu) / (den if den > T.denom_min else T.denom_min)
+    us = 0.0 if off == 0.0 else sig
+    frame = (
+        s, tx, ty, -ty, tx, lam, kappa, r, mu, (x + ex) + mu * -ty, (y + ey) + mu * tx,
+        r - abs(off), w * tx - sig * -ty, w * ty - sig * tx, us * -ty, us * tx,
+    )  # fmt: skip
+    return converged, frame
+
+
+@njit(cache=True)
+def fallback_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
+    """Newton from every arc of samples within reach; the largest d_t wins (lowest s on ties).
+
+    The samples within reach, scanned in index order, form runs of consecutive indices
+    (the arcs); each run seeds Newton from its nearest sample (the first on ties).
+    Nothing within reach: the nearest sample of all.
+    """
+    n, ox = T.n_samples, T.samples
+    oy, os = ox + n, ox + 2 * n
+    r2 = T.reach * T.reach
+    best, found = _NO_FRAME, False
+    run_best, run_d2, in_run = 0, 0.0, False
+    nearest, nearest_d2 = 0, np.inf
+    for k in range(n + 1):
+        d2 = np.inf
+        if k < n:
+            ux, uy = F[ox + k] - x, F[oy + k] - y
+            d2 = ux * ux + uy * uy
+            if d2 < nearest_d2:
+                nearest, nearest_d2 = k, d2
+        if d2 <= r2:  # within reach: extend the current run
+            if not in_run or d2 < run_d2:
+                run_best, run_d2 = k, d2
+            in_run = True
+        elif in_run:  # a run ended: Newton from its nearest sample
+            fp = solve_one(F, T, x, y, F[os + run_best], T.fallback_iter)[1]
+            if not found or fp[DT] > best[DT] or (fp[DT] == best[DT] and fp[S] < best[S]):
+                best = fp
+            found, in_run = True, False
+    if not found:
+        best = solve_one(F, T, x, y, F[os + nearest], T.fallback_iter)[1]
+    return best
+
+
+@njit(cache=True, inline="always")
+def frame_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
+    """The frame of point (x, y) [m], as ``Projector.frame_one`` (a 16-tuple)."""
+    gu, gv = (x - T.x0) * T.inv, (y - T.y0) * T.inv
+    on_grid = 0.0 <= gu < T.nx and 0.0 <= gv < T.ny
+    cell, seed, iters = 0, 0.0, 0
+    if on_grid:
+        cell = int(gv) * T.nx + int(gu)
+        seed = F[T.seed_a + cell] + F[T.seed_bx + cell] * x + F[T.seed_by + cell] * y
+        iters = T.fast_iter
+    conv, fp = solve_one(F, T, x, y, seed, iters)  # off the grid: no step, fallback below
+    keep = fp[DT] >= 0.0 or (F[T.single + cell] != 0.0 and abs(fp[LAM]) <= T.reach)
+    if not (on_grid and conv and keep):
+        fp = fallback_one(F, T, x, y)
+    return fp
+
+
+@njit(cache=True)
+def frames(F: FloatArray, T: TubeTables, positions: FloatArray, out: FloatArray) -> None:
+    """Frames of every row of ``positions`` (M, 2) into ``out`` (M, 16)."""
+    for i in range(len(positions)):
+        fp = frame_one(F, T, positions[i, 0], positions[i, 1])
+        for c in range(16):
+            out[i, c] = fp[c]
