@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from controllers.compiled import RobotTimes
 from controllers.compiled.geometry import (
     DT,
     NX,
@@ -310,11 +311,11 @@ class CompiledAPF:
         return out, int(t[1] - t[0]), int(t[2] - t[1])
 
     def timed_distributed(self, positions: FloatArray, v_max: FloatArray, nb: Any) -> Any:
-        """Every robot's distributed call at one state: (velocities, geometry_ns, total_ns)."""
+        """Every robot's distributed call at one state: (velocities, ``RobotTimes``)."""
         m = len(positions)
         out = np.empty((m, 2))
         geo, total = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
         timed_distributed(
             self.F, self.T, self.P, positions, v_max, nb.indptr, nb.indices, out, geo, total
         )
-        return out, geo, total
+        return out, RobotTimes(total_ns=total, geometry_ns=geo, build_ns=total - geo)

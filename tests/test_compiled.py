@@ -1,0 +1,147 @@
+"""impl="compiled" (controllers.compiled): the same numbers as the python paths.
+
+The foot point is held to ``Tube.project_one`` bit for bit; the compiled APF's two calls
+to each other bit for bit; compiled and python velocities to 1e-9 m/s on seeded states of
+every preset scenario and of ``dense``, singular cases included (coincident robots,
+robots on or outside the wall). Kernels compile once per test session (numba's disk
+cache makes later sessions load them).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from conftest import StraightTube
+
+import controllers
+from bench import scenarios
+from controllers import ControllerError
+from controllers.compiled import geometry
+from controllers.neighbours import find_neighbours
+from tube import presets
+
+V_TOL = 1e-9  # compiled vs python velocities [m/s]
+SCENARIOS = [*scenarios.names()]
+
+
+def scenario(name: str) -> Any:
+    return scenarios.get(name, robots=300) if name == "dense" else scenarios.get(name)
+
+
+def seeded_state(name: str, seed: int = 0) -> tuple[Any, np.ndarray, np.ndarray]:
+    """A scenario's start, jittered, with singular cases: two coincident robots, one robot
+    on the wall (d_t = 0) and one outside the tube (d_t < 0)."""
+    sc = scenario(name)
+    rng = np.random.default_rng(seed)
+    p = sc.positions + rng.normal(scale=0.25, size=sc.positions.shape)
+    p[1] = p[0]
+    f = sc.tube.project(p[2:4])
+    p[2] = f.m[0] + (f.r_t[0] + 0.3) * f.n[0]  # outside
+    p[3] = f.m[1] - f.r_t[1] * f.n[1]  # on the wall (to rounding)
+    return sc, p, np.asarray(sc.v_max, dtype=float)
+
+
+# -- the foot point ----------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["paper-sine", "gazebo-waypoints", "tello-lab", "dense"])
+def test_frames_equal_project_one_bit_for_bit(name: str) -> None:
+    tube = presets.get(name)
+    F, T = geometry.tube_tables(tube)
+    rng = np.random.default_rng(3)
+    s = rng.uniform(-2.0, tube.length + 2.0, 1500)
+    lam = rng.uniform(-1.5, 1.5, len(s)) * tube.project(tube.point_at(s, 0.0 * s)).r_t
+    pts = np.vstack([tube.point_at(s, lam), rng.uniform(-15.0, 45.0, (300, 2))])  # far ones
+    out = np.empty((len(pts), 16))
+    geometry.frames(F, T, pts, out)
+    ref = np.array([tube.project_one(x, y) for x, y in pts.tolist()])
+    np.testing.assert_array_equal(out, ref)
+
+
+def test_needs_a_real_tube() -> None:
+    with pytest.raises(ControllerError, match="needs a tube.Tube"):
+        controllers.create("apf", tube=StraightTube(), r_s=0.2, r_a=0.4, impl="compiled")
+
+
+def test_unknown_impl_lists_the_choices() -> None:
+    tube = presets.get("tello-lab")
+    with pytest.raises(ControllerError, match="impl must be one of python, compiled"):
+        controllers.create("apf", tube=tube, r_s=0.2, r_a=0.4, impl="fast")
+    with pytest.raises(ControllerError, match="unknown parameter"):  # no compiled cbf-central
+        controllers.create("cbf-central", tube=tube, r_s=0.2, r_a=0.4, impl="compiled")
+    with pytest.raises(ControllerError, match="solves with DAQP"):
+        controllers.create(
+            "cbf-distributed", tube=tube, r_s=0.2, r_a=0.4, impl="compiled", solver="osqp"
+        )
+
+
+# -- apf ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_apf_compiled_matches_python(name: str) -> None:
+    sc, p, v = seeded_state(name)
+    py = sc.controller("apf")
+    cc = sc.controller("apf", impl="compiled")
+    assert cc.describe() == {**py.describe(), "impl": "compiled"}
+    nb = find_neighbours(p, py.sense_radius)
+    got = cc.velocities(p, v, nb)
+    np.testing.assert_allclose(got, py.velocities(p, v, nb), rtol=0, atol=V_TOL)
+    ids = [
+        cc.velocity_one(p[i], v[i], p[nb.of(i)], index=i, neighbour_indices=nb.of(i))
+        for i in range(len(p))
+    ]
+    np.testing.assert_array_equal(np.array(ids), got)  # the two compiled calls: bit for bit
+    first = min(8, len(p))
+    py_one = [py.velocity_one(p[i], v[i], p[nb.of(i)]) for i in range(first)]
+    cc_one = [cc.velocity_one(p[i], v[i], p[nb.of(i)]) for i in range(first)]  # without ids
+    np.testing.assert_allclose(cc_one, py_one, rtol=0, atol=V_TOL)
+    assert cc.last.geometry_ns > 0 and cc.last.build_ns > 0
+    # the singular robots: coincident ones split along n_c, outside ones head inward
+    f = sc.tube.project(p[:3])
+    np.testing.assert_allclose(got[0], v[0] * f.n[0], atol=1e-9)
+    np.testing.assert_allclose(got[1], -v[1] * f.n[1], atol=1e-9)
+    np.testing.assert_allclose(got[2], -v[2] * f.u[2], atol=1e-9)
+    timed_v, times = cc.compiled.timed_distributed(p, v, nb)
+    np.testing.assert_allclose(timed_v[:first], py_one, rtol=0, atol=V_TOL)  # without ids
+    assert np.all(times.total_ns >= times.geometry_ns) and np.all(times.geometry_ns > 0)
+
+
+# -- cbf-distributed ----------------------------------------------------------------------
+@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("relax", ["quadratic", "none", "l1"])
+def test_cbf_distributed_compiled_matches_python(name: str, relax: str) -> None:
+    sc, p, v = seeded_state(name, seed=1)
+    py = sc.controller("cbf-distributed", relax=relax)
+    cc = sc.controller("cbf-distributed", relax=relax, impl="compiled")
+    assert cc.describe() == {**py.describe(), "impl": "compiled"}
+    nb = find_neighbours(p, py.sense_radius)
+    got = cc.velocities(p, v, nb)
+    np.testing.assert_allclose(got, py.velocities(p, v, nb), rtol=0, atol=V_TOL)
+    a, b = cc.last, py.last
+    assert (a.solves, a.infeasible, a.recoveries, a.brakes) == (
+        b.solves,
+        b.infeasible,
+        b.recoveries,
+        b.brakes,
+    )
+    assert a.iterations == b.iterations and a.max_slack == pytest.approx(b.max_slack, abs=1e-9)
+    assert len(a.extra["robot_ns"]) == len(p) and a.solve_ns > 0
+    for i in range(0, len(p), max(1, len(p) // 10)):  # the distributed call, robot by robot
+        one = cc.velocity_one(p[i], v[i], p[nb.of(i)])
+        np.testing.assert_array_equal(one, got[i])
+        ref = py.velocity_one(p[i], v[i], p[nb.of(i)])
+        assert (cc.last.solves, cc.last.iterations) == (py.last.solves, py.last.iterations)
+        np.testing.assert_allclose(one, ref, rtol=0, atol=V_TOL)
+
+
+def test_cbf_infeasible_state_recovered_by_l1() -> None:
+    sc = scenarios.get("tello-lab")
+    p = sc.positions[:3].copy()
+    p[1] = p[0] + [0.05, 0.02]  # within 2 r_s: the hard rows have no solution
+    v = np.ones(3)
+    cc = sc.controller("cbf-distributed", relax="none", impl="compiled")
+    py = sc.controller("cbf-distributed", relax="none")
+    got = cc.velocities(p, v)
+    np.testing.assert_allclose(got, py.velocities(p, v), rtol=0, atol=V_TOL)
+    info = cc.last
+    assert (info.infeasible, info.recoveries, info.brakes) == (2, 2, 0)
+    assert info.max_slack > 0.01 and info.max_slack == pytest.approx(py.last.max_slack)
