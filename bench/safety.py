@@ -26,6 +26,7 @@ import pandas as pd
 from bench import defaults
 from bench.environment import git_commit, hostname, utc_timestamp
 from bench.schema import NA, SAFETY, controller_key
+from bench.timing.cells import with_impls
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario
@@ -47,7 +48,7 @@ def seed_scenario(name: str, seed: int) -> Scenario:
 
 @dataclass
 class SafetyCell:
-    """One closed-loop run: scenario, controller (with solver, relax, gammas), seed.
+    """One closed-loop run: scenario, controller (with impl, solver, relax, gammas), seed.
 
     None means the controller's default (resolved by :meth:`key` from
     ``controller.describe()``); params: further controller parameters (not in the
@@ -57,6 +58,7 @@ class SafetyCell:
     scenario: str
     controller: str
     seed: int = 0
+    impl: str | None = None
     solver: str | None = None
     relax: str | None = None
     gamma_m: float | None = None
@@ -118,11 +120,14 @@ def safety_cells(
     gamma_t: list[float] | None = None,
     t_max: float | None = None,
     params: dict[str, dict[str, Any]] | None = None,
+    impls: list[str] | None = None,
 ) -> list[SafetyCell]:
     """The cells of ``tubebench safety``: scenarios x controllers x variants x seeds 0..N-1.
 
     solvers, relax, gamma_m, gamma_t apply to the controllers whose describe() has
-    that parameter (the CBF-QPs); None keeps each controller's default.
+    that parameter (the CBF-QPs), impls to the controllers that have that impl
+    (``timing.cells.with_impls``: a controller with none of them is left out); None
+    keeps each controller's default.
     """
     from bench import scenarios
 
@@ -130,10 +135,17 @@ def safety_cells(
     probe = scenarios.get(scenarios_[0])
     cells: list[SafetyCell] = []
     for name in controllers_:
+        impl_axis = [impl for _, impl in with_impls([name], impls)]
+        if not impl_axis:
+            continue
         extra = dict(params.get(name, {}))
         desc = probe.controller(name, **extra).describe()
-        given = dict(zip(SAFETY.config, (solvers, relax, gamma_m, gamma_t), strict=True))
-        axes = [list(v) if (v and col in desc) else [None] for col, v in given.items()]
+        given = {"solver": solvers, "relax": relax, "gamma_m": gamma_m, "gamma_t": gamma_t}
+        axes: list[list[Any]] = [
+            impl_axis if col == "impl" else list(given[col] or []) if col in desc else []
+            for col in SAFETY.config
+        ]
+        axes = [axis or [None] for axis in axes]
         for sc_name in scenarios_:
             for variant in itertools.product(*axes):
                 config: dict[str, Any] = dict(zip(SAFETY.config, variant, strict=True))

@@ -3,12 +3,15 @@
 Two tables, one row per measured unit (qpbenchmark style):
 
 - ``timing.csv``: one row per (cell, mode, unit, view). A *cell* is one
-  (scenario, density, controller, solver, warm, relax, gamma_m, gamma_t, tol,
+  (scenario, density, controller, impl, solver, warm, relax, gamma_m, gamma_t, tol,
   robots, states) configuration; it yields rows for each call mode it has
   (centralized, distributed), each unit (step, robot) and each view (replay on
   the shared recorded states, closed_loop on the controller's own run).
-- ``safety.csv``: one row per (scenario, controller, solver, relax, gamma_m,
+- ``safety.csv``: one row per (scenario, controller, impl, solver, relax, gamma_m,
   gamma_t, seed) closed-loop run.
+
+``impl`` is the controller's implementation (python, or compiled where it has one); a
+file written before the column existed reads as python (``Table.fill``).
 
 Columns that do not apply to a controller (the APF has no solver) hold ``-``
 for strings and NaN for numbers. Times are microseconds (``*_us``), distances
@@ -25,6 +28,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from controllers.defaults import IMPL as DEFAULT_IMPL
 
 NA = "-"  # string placeholder for a column that does not apply
 
@@ -47,6 +52,7 @@ class Table:
     row_key: tuple[str, ...]
     config: tuple[str, ...]
     columns: dict[str, str]
+    fill: tuple[tuple[str, str], ...] = ()  # (column, value) for files without that column
 
     @property
     def measures(self) -> tuple[str, ...]:
@@ -65,7 +71,7 @@ def _cols(spec: str) -> dict[str, str]:
     return out
 
 
-_TIMING_CONFIG = ("solver", "warm", "relax", "gamma_m", "gamma_t", "tol")
+_TIMING_CONFIG = ("impl", "solver", "warm", "relax", "gamma_m", "gamma_t", "tol")
 _TIMING_CELL = ("scenario", "density", "controller", *_TIMING_CONFIG, "robots", "states")
 TIMING = Table(
     name="timing",
@@ -73,7 +79,7 @@ TIMING = Table(
     row_key=(*_TIMING_CELL, "mode", "unit", "view"),
     config=_TIMING_CONFIG,
     columns=_cols(
-        "scenario:str density:float controller:str mode:str unit:str view:str "
+        "scenario:str density:float controller:str impl:str mode:str unit:str view:str "
         "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float "
         "robots:int states:int calls:int "
         "median_us:float mean_us:float p5_us:float p95_us:float max_us:float "
@@ -82,9 +88,10 @@ TIMING = Table(
         "iterations_median:float setups:int infeasible:int budget_hit:bool "
         "commit:str host:str timestamp:str"
     ),
+    fill=(("impl", "python"),),
 )
 
-_SAFETY_CONFIG = ("solver", "relax", "gamma_m", "gamma_t")
+_SAFETY_CONFIG = ("impl", "solver", "relax", "gamma_m", "gamma_t")
 _SAFETY_CELL = ("scenario", "controller", *_SAFETY_CONFIG, "seed")
 SAFETY = Table(
     name="safety",
@@ -92,7 +99,7 @@ SAFETY = Table(
     row_key=_SAFETY_CELL,
     config=_SAFETY_CONFIG,
     columns=_cols(
-        "scenario:str controller:str solver:str relax:str gamma_m:float gamma_t:float "
+        "scenario:str controller:str impl:str solver:str relax:str gamma_m:float gamma_t:float "
         "seed:int arrived:int total:int last_arrival_s:float "
         "min_pair_margin_m:float min_boundary_margin_m:float violation_steps:int "
         "max_penetration_m:float infeasible:int recoveries:int brakes:int max_slack:float "
@@ -100,6 +107,7 @@ SAFETY = Table(
         "mean_speed_mps:float "
         "commit:str host:str timestamp:str"
     ),
+    fill=(("impl", "python"),),
 )
 
 TABLES = {t.name: t for t in (TIMING, SAFETY)}
@@ -114,13 +122,15 @@ def controller_key(describe: dict[str, Any], table: Table) -> dict[str, Any]:
     """The ``table.config`` columns of a controller's ``describe()``, in their table form.
 
     warm: ``"warm"`` / ``"cold"``; a parameter the controller lacks (the APF has no
-    solver): NA for a string column, NaN for a number.
+    solver): NA for a string column, NaN for a number; no impl: python (the only one).
     """
     out: dict[str, Any] = {}
     for col in table.config:
         value = describe.get(col)
         if col == "warm" and isinstance(value, bool | np.bool_):
             value = "warm" if value else "cold"
+        elif value is None and col == "impl":
+            value = DEFAULT_IMPL
         elif value is None:
             value = math.nan if table.columns[col] == "float" else NA
         out[col] = value
@@ -133,6 +143,9 @@ class SchemaError(ValueError):
 
 def normalize(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     """Columns in schema order with schema dtypes; missing strings become ``-``."""
+    fill = {c: v for c, v in table.fill if c not in df.columns}
+    if fill:
+        df = df.assign(**fill)
     missing = [c for c in table.columns if c not in df.columns]
     if missing:
         raise SchemaError(f"{table.name} table lacks columns: {', '.join(missing)}")

@@ -72,7 +72,7 @@ class CBFDistributed(CBFBase):
         if self.compiled is not None:
             v, stats, slack = self.compiled.velocity_one(position, v_max, neighbour_positions)
             self.last = _info(stats, slack)
-            return v  # type: ignore[no-any-return]
+            return v
         info = CallInfo()
         t0 = time.perf_counter_ns()
         fp = self.tube.project_one(float(position[0]), float(position[1]))
@@ -99,7 +99,7 @@ class CBFDistributed(CBFBase):
             v, stats, slack = self.compiled.velocities(positions, v_max, neighbours)
             self.last = _info(stats.sum(axis=0), float(slack.max(initial=0.0)))
             self.last.extra["robot_ns"] = stats[:, 0].copy()
-            return v  # type: ignore[no-any-return]
+            return v
         out = np.empty((m, 2))
         total = CallInfo()
         robot_ns = np.empty(m, dtype=np.int64)

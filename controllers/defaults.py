@@ -6,7 +6,8 @@ Scenario definitions may override any of these; code paths never hard-code them.
 from __future__ import annotations
 
 RELAX_MODES = ("none", "quadratic", "l1")  # CBF slack forms, METHODS.md 4.3
-IMPL = "python"  # implementation: python, or compiled where a controller has it (METHODS.md 5)
+IMPLS = ("python", "compiled")  # implementations; compiled: controllers.compiled (numba)
+IMPL = "python"  # the default implementation (METHODS.md 4.6)
 
 # APF, eq. modifiedcontroller with eqs. Vmij and Vti (paper section V-A values).
 APF = {

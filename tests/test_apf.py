@@ -304,6 +304,7 @@ def test_tiny_wall_margin_stays_finite(apf, tube, d):
 def test_describe_callinfo_and_neighbours(apf, tube):
     assert apf.describe() == {
         "controller": "apf",
+        "impl": "python",
         "k2": 1.3,
         "k3": 0.7,
         "eps_m": 1e-3,
@@ -325,7 +326,7 @@ def test_describe_callinfo_and_neighbours(apf, tube):
 def test_defaults_and_create(tube):
     ctrl = controllers.create("apf", tube=tube, r_s=R_S, r_a=R_A)
     assert isinstance(ctrl, APF)
-    assert ctrl.describe() == {"controller": "apf", **controllers.defaults.APF}
+    assert ctrl.describe() == {"controller": "apf", "impl": "python", **controllers.defaults.APF}
     assert ctrl.r_s_mod == R_S
 
 

@@ -35,6 +35,7 @@ class DemoCell:
         return {
             "scenario": "demo",
             "controller": self.controller,
+            "impl": "python",
             "solver": NA,
             "relax": NA,
             "gamma_m": float("nan"),

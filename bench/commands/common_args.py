@@ -22,6 +22,7 @@ from bench.commands.parsers import (
     BOOLEAN_WORDS,
     PARAM_SYNTAX,
     count,
+    impl_name,
     list_of,
     name,
     names,
@@ -32,7 +33,7 @@ from bench.commands.parsers import (
     warn,
 )
 from bench.defaults import CONTROLLERS, OUT, SCALING_SCENARIO
-from controllers.defaults import CBF, RELAX_MODES
+from controllers.defaults import CBF, IMPLS, RELAX_MODES
 
 # an ArgumentParser or an argument group: what has add_argument
 Options = argparse._ActionsContainer
@@ -163,6 +164,13 @@ def add_controllers(p: Options, what: str) -> None:
 
 # Named controller options: parameter -> (option, value parser, metavar, help).
 CONTROLLER_OPTIONS: dict[str, tuple[str, Callable[[str], Any], str, str]] = {
+    "impl": (
+        "--impl",
+        impl_name,
+        "IMPL",
+        f"implementation: {', '.join(IMPLS)} (compiled: apf and cbf-distributed, numba; "
+        "the others run python only; default python)",
+    ),
     "solver": (
         "--solver",
         name,

@@ -20,7 +20,7 @@ from typing import Any, Generic, TypeVar
 
 from bench.errors import UsageError
 from controllers import defaults as controller_defaults
-from controllers.defaults import RELAX_MODES
+from controllers.defaults import IMPLS, RELAX_MODES
 
 T = TypeVar("T")
 
@@ -101,6 +101,14 @@ def name(text: str) -> str:
     value = text.strip()
     if not value or "," in value:
         raise _fail("one name", text)
+    return value
+
+
+def impl_name(text: str) -> str:
+    """An implementation, one of ``controllers.defaults.IMPLS``."""
+    value = text.strip()
+    if value not in IMPLS:
+        raise _fail(f"one of {', '.join(IMPLS)}", text)
     return value
 
 

@@ -67,7 +67,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help=f"seeds 0..N-1 per cell (default {defaults.SAFETY_SEEDS})",
     )
     ca.add_t_max(p, "the scenario's")
-    ca.add_controller_options(p, sweep=True, options=("solver", "relax", "gamma_m", "gamma_t"))
+    ca.add_controller_options(
+        p, sweep=True, options=("impl", "solver", "relax", "gamma_m", "gamma_t")
+    )
     ca.add_sweep_options(p, jobs=0)
     p.set_defaults(func=run)
     return p
@@ -81,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         scenarios_=args.scenarios or list(defaults.SAFETY_SCENARIOS),
         controllers_=controllers,
         seeds=args.seeds,
+        impls=args.impl,
         solvers=args.solver,
         relax=args.relax,
         gamma_m=args.gamma_m,

@@ -27,7 +27,9 @@ solver, warm/cold) is then timed
                own call), as the controller has them (apf: both);
   closed_loop  on the controller's own run over the same horizon.
 
-time.perf_counter_ns around each call, threads pinned to 1, warm-up states
+time.perf_counter_ns around each call (compiled distributed calls, --impl
+compiled: a clock read inside the compiled loop over a state's robots), threads
+pinned to 1, warm-up states
 untimed (then controller.reset(), so the timed pass starts like a run),
 neighbour search timed apart (sense), each call split into geometry, build,
 solve (the solver's own time) and overhead. Rows per cell x mode x unit x
@@ -54,6 +56,7 @@ examples:
   tubebench timing --robots 200,500,1000 --controllers cbf-central --budget-s 60
   tubebench timing --robots 5,10 --controllers apf --states 3 --out /tmp/t
   tubebench timing --robots 50 --controllers apf,cbf-central --param cbf-central.tol=1e-8
+  tubebench timing --robots 1000,10000 --controllers apf,cbf-distributed --impl python,compiled
 """
 
 
@@ -108,7 +111,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="skip the closed-loop view of QP cells above M robots (rows marked budget_hit)",
     )
     p.add_argument("--no-closed-loop", action="store_true", help="time the replay view only")
-    ca.add_controller_options(p, sweep=True, options=("solver",))
+    ca.add_controller_options(p, sweep=True, options=("impl", "solver"))
     p.add_argument(
         "--cold",
         action="store_true",
@@ -142,5 +145,6 @@ def run(args: argparse.Namespace) -> int:
         closed_loop_max_robots=args.closed_loop_max_robots,
         states_dir=str(args.out / "states"),
         params=controller_params(args.param, controllers, ca.named_given(args)),
+        impls=args.impl,
     )
     return ca.run_sweep(args, cells, schema.TIMING, "timing")

@@ -87,10 +87,10 @@ def build_scenario(name: str, robots: int | None = None, density: float | None =
 class TimingCell:
     """One timing cell: a swarm (scenario, robots, density), a controller, K states.
 
-    Key fields (the ``timing.csv`` cell key): scenario, density, controller, solver,
-    warm, relax, gamma_m, gamma_t, tol, robots, states. None means "the default":
-    robots and density the scenario's (``dense`` takes both), solver ... tol the
-    controller's; :meth:`key` resolves them from the scenario and
+    Key fields (the ``timing.csv`` cell key): scenario, density, controller, impl,
+    solver, warm, relax, gamma_m, gamma_t, tol, robots, states. None means "the
+    default": robots and density the scenario's (``dense`` takes both), impl ... tol
+    the controller's; :meth:`key` resolves them from the scenario and
     ``controller.describe()``. params: any further controller parameters (given to
     ``scenario.controller``; they do not enter the key, so cells that differ only
     there overwrite each other's rows).
@@ -108,6 +108,7 @@ class TimingCell:
     controller: str = REFERENCE_CONTROLLER
     robots: int | None = None
     density: float | None = None
+    impl: str | None = None
     solver: str | None = None
     warm: bool | None = None
     relax: str | None = None
@@ -315,10 +316,13 @@ def timing_cells(
     closed_loop_max_robots: int | None = None,
     states_dir: str | None = None,
     params: dict[str, dict[str, Any]] | None = None,
+    impls: list[str] | None = None,
 ) -> list[TimingCell]:
     """The cells of a timing sweep, what ``tubebench timing`` runs.
 
-    For each density x robots x controller: one cell per solver in ``solvers`` for
+    For each density x robots x controller x impl in ``impls`` (default: the
+    controller's own; an impl a controller does not have is skipped for it, see
+    ``Controller.impls``): one cell per solver in ``solvers`` for
     controllers that have a solver (describe() names one; default: the controller's
     own), and for controllers that warm-start by default, with ``cold`` a cold-start
     cell (warm=False) next to each warm one. ``params`` gives extra parameters per
@@ -343,7 +347,7 @@ def timing_cells(
     cells: list[TimingCell] = []
     for density in dens:
         for m in sizes:
-            for name in names:
+            for name, impl in with_impls(names, impls):
                 extra = dict(params.get(name, {}))
                 desc = probe.controller(name, **extra).describe()
                 has_solver = "solver" in desc
@@ -361,8 +365,23 @@ def timing_cells(
                             robots=m,
                             density=density,
                             params=extra,
+                            impl=impl,
                             **v,
                             **common,  # type: ignore[arg-type]
                         )
                     )
     return cells
+
+
+def with_impls(names: list[str], impls: list[str] | None) -> list[tuple[str, str | None]]:
+    """(controller, impl) pairs: every impl of ``impls`` the controller has (None: its own)."""
+    if not impls:
+        return [(name, None) for name in names]
+    pairs: list[tuple[str, str | None]] = []
+    for name in names:
+        have = controllers.get_class(name).impls
+        if len(have) == 1:  # one impl, no impl parameter: its cell as before
+            pairs += [(name, None)] if have[0] in impls else []
+        else:
+            pairs += [(name, impl) for impl in impls if impl in have]
+    return pairs

@@ -13,6 +13,8 @@ Measurement. ``time.perf_counter_ns`` around each call, BLAS/OpenMP pinned to
 one thread (``bench/__init__`` sets the environment before numpy loads;
 :func:`bench.environment.pin_threads` also limits pools already loaded).
 Neighbour search is timed separately (``sense``) and never mixed into a call.
+Compiled distributed calls (``impl="compiled"``) are timed by a clock read inside
+compiled code instead, one sample per robot as here (:mod:`bench.timing.compiled`).
 After each call the controller's ``last`` (``CallInfo``) gives the split:
 geometry (tube queries), build (rows, matrices, APF terms), solve (the solver's
 own reported time); overhead = total - geometry - build - solve (validation,
@@ -56,6 +58,7 @@ from typing import TYPE_CHECKING
 
 import controllers
 from bench import defaults
+from bench.timing import compiled
 from bench.timing.samples import SampleRecorder, Samples
 from bench.timing.states import State, record_states
 
@@ -83,10 +86,13 @@ def _warm_up(
 ) -> None:
     """Untimed calls on ``states``, then ``reset()``: the timed pass starts as a run does."""
     controller.reset()
+    timer = compiled.robot_timer(controller) if mode == DISTRIBUTED else None
     for st in states:
         nb = controllers.find_neighbours(st.positions, radius)
         if mode == CENTRALIZED:
             controller.velocities(st.positions, st.v_max, nb)
+        elif timer is not None:  # compiled: the in-kernel clock (bench.timing.compiled)
+            timer(st.positions, st.v_max, nb)
         else:
             for i in range(st.robots):
                 controller.velocity_one(st.positions[i], st.v_max[i], st.positions[nb.of(i)])
@@ -126,6 +132,7 @@ def time_replay(
     budget_hit = False
     note = ""
     clock = time.perf_counter_ns
+    timer = compiled.robot_timer(controller) if mode == DISTRIBUTED else None
     for k, st in enumerate(states):
         t0 = clock()
         nb = controllers.find_neighbours(st.positions, radius)
@@ -133,6 +140,8 @@ def time_replay(
         if mode == CENTRALIZED:
             total = _call_centralized(controller, st, nb)
             acc.call(total, controller.last, st.robots, k)
+        elif timer is not None:
+            compiled.time_state(acc, timer, st, nb, k)
         else:
             p, v = st.positions, st.v_max
             for i in range(st.robots):

@@ -25,9 +25,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers.base import ControllerError
+from controllers.defaults import IMPLS
 
-PYTHON, COMPILED = "python", "compiled"
-IMPLS = (PYTHON, COMPILED)
+PYTHON, COMPILED = IMPLS
 
 
 def check_impl(controller: str, impl: Any, supported: tuple[str, ...]) -> str:

@@ -23,7 +23,7 @@ from typing import Any, cast
 
 import numpy as np
 from llvmlite import ir
-from numba import types
+from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 from numpy.typing import NDArray
@@ -117,3 +117,12 @@ class DAQP:
         address = ctypes.cast(lib.daqp_quadprog, ctypes.c_void_p).value
         assert address is not None
         return cls(int(address), settings)
+
+
+@njit(cache=True)
+def clock_reads(n: int) -> NDArray[np.int64]:
+    """n consecutive reads of :func:`monotonic_ns` [ns] (its cost is their spacing)."""
+    out = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        out[i] = monotonic_ns()
+    return out
