@@ -1,0 +1,76 @@
+"""impl="compiled" in the harness: seeded closed loops, the in-kernel timing, the CLI.
+
+Closed loops: the compiled run repeats bit for bit, and matches the python run's safety
+figures within the chaos tolerance (a 1e-12 m change moves minimum distances by about
+0.01 m; compiled and python velocities differ by ~1e-15 m/s). No assertion depends on
+how fast anything runs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bench import cli, runner, scenarios, schema
+from bench.timing import compiled as timing_compiled
+from bench.timing import protocol
+
+CHAOS_M = 0.02  # [m], minimum distances of compiled vs python closed loops
+T_MAX = 8.0  # [s] of the 17 s tello-lab run: the robots meet and pass the narrow part
+SAFETY_KEYS = ("arrived", "violation_steps", "infeasible", "recoveries", "brakes", "stalled")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["apf", "cbf-distributed"])
+def test_closed_loop_compiled_matches_python_and_repeats(name: str) -> None:
+    sc = scenarios.get("tello-lab").perturbed(1)
+    py = runner.run(sc, sc.controller(name), t_max=T_MAX)
+    runs = [runner.run(sc, sc.controller(name, impl="compiled"), t_max=T_MAX) for _ in range(2)]
+    a, b = (  # NaN (no arrival yet) compares equal to NaN here
+        {k: v if v == v else "nan" for k, v in r.metrics.items() if k not in runner.TIMING_KEYS}
+        for r in runs
+    )
+    assert a == b and a["impl"] == "compiled"
+    pd.testing.assert_frame_equal(runs[0].steps, runs[1].steps)
+    for key in SAFETY_KEYS:
+        assert a[key] == py.metrics[key], key
+    for key in ("min_pair_distance_m", "min_boundary_distance_m"):
+        assert abs(a[key] - py.metrics[key]) <= CHAOS_M, key
+
+
+def test_in_kernel_timing_one_sample_per_robot() -> None:
+    sc = scenarios.get("tello-lab")
+    states = protocol.record_states(sc, k=3, horizon_s=1.0)
+    for name in ("apf", "cbf-distributed"):
+        ctrl = sc.controller(name, impl="compiled")
+        assert timing_compiled.robot_timer(ctrl) is not None
+        s = protocol.time_replay(ctrl, states, protocol.DISTRIBUTED, warmup=1)
+        assert s.per == "robot" and s.calls == sum(st.robots for st in states)
+        assert np.all(s.total_ns >= s.geometry_ns + s.build_ns) and np.all(s.geometry_ns > 0)
+        assert (s.solve_ns > 0).all() == (name == "cbf-distributed")
+        assert s.per_step().calls == len(states)
+    assert timing_compiled.robot_timer(sc.controller("apf")) is None
+    assert 0 < timing_compiled.clock_read_ns(1000) < 10_000
+
+
+def test_timing_cli_impl_column(tmp_path: Path) -> None:
+    out = tmp_path / "t"
+    argv = ["timing", "--scenario", "tello-lab", "--controllers", "apf,cbf-central"]
+    argv += ["--impl", "python,compiled", "--steps", "2", "--warmup", "0", "--no-closed-loop"]
+    assert cli.main([*argv, "--out", str(out), "--no-progress"]) == 0
+    df = schema.read(out / "timing.csv", schema.TIMING)
+    cells = set(zip(df["controller"], df["impl"], df["mode"], strict=True))
+    assert cells == {
+        ("apf", "python", "centralized"),
+        ("apf", "python", "distributed"),
+        ("apf", "compiled", "centralized"),
+        ("apf", "compiled", "distributed"),
+        ("cbf-central", "python", "centralized"),  # it has no compiled impl
+    }
+    # a file written before the impl column existed reads as python
+    old = pd.read_csv(out / "timing.csv").drop(columns=["impl"])
+    old.to_csv(tmp_path / "old.csv", index=False)
+    assert set(schema.read(tmp_path / "old.csv", schema.TIMING)["impl"]) == {"python"}
