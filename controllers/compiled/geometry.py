@@ -49,10 +49,8 @@ class TubeTables(NamedTuple):
     rows: int  # (N + 2) x ROW curve rows
     upper: int  # (N + 2) upper end of each row's interval [m]
     bin_row: int  # first row of each lookup bin (as floats)
-    seed_a: int  # per cell: s ~ a + b_x x + b_y y
-    seed_bx: int
-    seed_by: int
-    single: int  # per cell: 1.0 when one arc is within reach
+    seeds: int  # per cell, side by side (one cache line): a, b_x, b_y (s ~ a + b_x x + b_y y)
+    # and 1.0 when the cell is single (one arc within reach)
     samples: int  # n_samples x, then n_samples y [m], then their s [m]
     n_samples: int
     width_breaks: int  # sampled width: n_breaks PCHIP breaks [m], then (n_breaks - 1) x 8 rows
@@ -119,10 +117,9 @@ def tube_tables(tube: Any) -> tuple[FloatArray, TubeTables]:
         "rows": np.asarray(proj._rows, dtype=float),
         "upper": np.asarray(curve._upper, dtype=float),
         "bin_row": np.asarray(curve._bin_row, dtype=float),
-        "seed_a": np.asarray(proj._seed_py[0], dtype=float),
-        "seed_bx": np.asarray(proj._seed_py[1], dtype=float),
-        "seed_by": np.asarray(proj._seed_py[2], dtype=float),
-        "single": np.frombuffer(proj._single_py, dtype=np.uint8).astype(float),
+        "seeds": np.column_stack(
+            [*proj._seed_py, np.frombuffer(proj._single_py, dtype=np.uint8).astype(float)]
+        ),
         "samples": np.concatenate([samples[:, 0], samples[:, 1], proj._sample_s]),
         "width_breaks": np.concatenate([breaks, wrows.ravel()]),
     }
@@ -328,13 +325,13 @@ def frame_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
     """The frame of point (x, y) [m], as ``Projector.frame_one`` (a 16-tuple)."""
     gu, gv = (x - T.x0) * T.inv, (y - T.y0) * T.inv
     on_grid = 0.0 <= gu < T.nx and 0.0 <= gv < T.ny
-    cell, seed, iters = 0, 0.0, 0
+    c, seed, iters = T.seeds, 0.0, 0
     if on_grid:
-        cell = int(gv) * T.nx + int(gu)
-        seed = F[T.seed_a + cell] + F[T.seed_bx + cell] * x + F[T.seed_by + cell] * y
+        c += 4 * (int(gv) * T.nx + int(gu))
+        seed = F[c] + F[c + 1] * x + F[c + 2] * y
         iters = T.fast_iter
     conv, fp = solve_one(F, T, x, y, seed, iters)  # off the grid: no step, fallback below
-    keep = fp[DT] >= 0.0 or (F[T.single + cell] != 0.0 and abs(fp[LAM]) <= T.reach)
+    keep = fp[DT] >= 0.0 or (F[c + 3] != 0.0 and abs(fp[LAM]) <= T.reach)
     if not (on_grid and conv and keep):
         fp = fallback_one(F, T, x, y)
     return fp
