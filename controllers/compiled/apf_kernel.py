@@ -36,6 +36,7 @@ from controllers.compiled.geometry import (
     TubeTables,
     frame_one,
 )
+from controllers.compiled.geometry import frames as frames_of
 from controllers.compiled.native import monotonic_ns
 from controllers.smooth import _COT_67_5, _SIN_45
 
@@ -197,10 +198,7 @@ def velocities(
     """
     m = len(positions)
     t0 = monotonic_ns()
-    for i in range(m):
-        fp = frame_one(F, T, positions[i, 0], positions[i, 1])
-        for c in range(16):
-            frames[i, c] = fp[c]
+    frames_of(F, T, positions, frames)
     t1 = monotonic_ns()
     width = 0
     for i in range(m):

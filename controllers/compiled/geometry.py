@@ -17,7 +17,8 @@ Layout. All tables are one float64 array ``F`` and a NamedTuple of scalars ``T``
 costs a reference-count update per array and call (~0.2 us here), one array does not.
 Newton's tolerances travel in ``T`` rather than as compiled-in globals, so a cached
 compilation cannot go stale. A frame is a 16-tuple in ``tube.FramePoint`` order (the
-``S`` ... ``UY`` indices). Small functions are ``inline="always"`` with a single exit.
+``S`` ... ``UY`` indices). Small functions are ``inline="always"`` with a single exit
+(numba prunes their reference counting then).
 """
 
 from __future__ import annotations
@@ -321,7 +322,7 @@ def fallback_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
 
 
 @njit(cache=True, inline="always")
-def frame_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
+def _frame(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
     """The frame of point (x, y) [m], as ``Projector.frame_one`` (a 16-tuple)."""
     gu, gv = (x - T.x0) * T.inv, (y - T.y0) * T.inv
     on_grid = 0.0 <= gu < T.nx and 0.0 <= gv < T.ny
@@ -338,9 +339,19 @@ def frame_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
 
 
 @njit(cache=True)
+def frame_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
+    """The frame of point (x, y) [m], as ``Projector.frame_one`` (a 16-tuple).
+
+    A compiled function of its own (called, not inlined, by the per-robot kernels: one
+    copy to compile, ~20 ns a call); :func:`frames` inlines it for many points.
+    """
+    return _frame(F, T, x, y)
+
+
+@njit(cache=True)
 def frames(F: FloatArray, T: TubeTables, positions: FloatArray, out: FloatArray) -> None:
     """Frames of every row of ``positions`` (M, 2) into ``out`` (M, 16)."""
     for i in range(len(positions)):
-        fp = frame_one(F, T, positions[i, 0], positions[i, 1])
+        fp = _frame(F, T, positions[i, 0], positions[i, 1])
         for c in range(16):
             out[i, c] = fp[c]
