@@ -50,6 +50,7 @@ FAST_ITER, FALLBACK_ITER = 8, 60
 _new_tuple = tuple.__new__  # FramePoint without NamedTuple's Python-level __new__
 SAMPLE_DS = 0.05  # spacing of the curve samples of the fallback KD-tree [m]
 SEED_STRIDE = 5  # the grid build seeds from every 5th sample
+SEED_CHUNK = 1 << 16  # cell centres per Newton batch of the grid build
 CELL_MIN, CELL_MAX, MAX_CELLS = 0.05, 0.25, 1 << 16  # seed-grid cell size [m] and count
 BLOCK = 1.0  # size of the blocks over which cells are flagged single [m]
 SPLIT_MIN = 64  # from this many points on, Newton's few stragglers go on on their own
@@ -164,10 +165,18 @@ class Projector:
         return out.reshape(by, bx)
 
     def _seed_centres(self, pts: FloatArray) -> FloatArray:
-        """Foot-point s of the grid's cell centres: Newton from the nearest coarse sample."""
+        """Foot-point s of the grid's cell centres: Newton from the nearest coarse sample.
+
+        In chunks of SEED_CHUNK centres (each point's Newton is independent of the
+        others, so the result is the same), which bounds the memory of a long tube's grid.
+        """
         coarse = slice(None, None, SEED_STRIDE)
         seed = self._sample_s[coarse][cKDTree(self._samples[coarse]).query(pts)[1]]
-        return self._newton(np.ascontiguousarray(pts.T), seed, FALLBACK_ITER)[1]
+        out = np.empty(len(pts))
+        for a in range(0, len(pts), SEED_CHUNK):
+            xy = np.ascontiguousarray(pts[a : a + SEED_CHUNK].T)
+            out[a : a + SEED_CHUNK] = self._newton(xy, seed[a : a + SEED_CHUNK], FALLBACK_ITER)[1]
+        return out
 
     # -- vectorized path -----------------------------------------------------------------
     def _newton(
