@@ -160,6 +160,15 @@ def velocity_one(
 
 
 @njit(cache=True, inline="always")
+def _scratch(indptr: IntArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Buffers for the neighbours of the robot with the most: positions and ``lower``."""
+    width = 0
+    for i in range(len(indptr) - 1):
+        width = max(width, indptr[i + 1] - indptr[i])
+    return np.empty((width, 2)), np.empty(width, dtype=np.bool_)
+
+
+@njit(cache=True, inline="always")
 def _gather(
     positions: FloatArray,
     indptr: IntArray,
@@ -200,11 +209,7 @@ def velocities(
     t0 = monotonic_ns()
     frames_of(F, T, positions, frames)
     t1 = monotonic_ns()
-    width = 0
-    for i in range(m):
-        width = max(width, indptr[i + 1] - indptr[i])
-    npos = np.empty((width, 2))
-    lower = np.empty(width, dtype=np.bool_)
+    npos, lower = _scratch(indptr)
     for i in range(m):
         k = _gather(positions, indptr, indices, i, True, npos, lower)
         fr = frames[i]
@@ -238,11 +243,7 @@ def timed_distributed(
     after its projection and at its end: total_ns[i] and geometry_ns[i] [ns].
     """
     m = len(positions)
-    width = 0
-    for i in range(m):
-        width = max(width, indptr[i + 1] - indptr[i])
-    npos = np.empty((width, 2))
-    lower = np.empty(width, dtype=np.bool_)
+    npos, lower = _scratch(indptr)
     for i in range(m):
         k = _gather(positions, indptr, indices, i, False, npos, lower)
         t0 = monotonic_ns()
