@@ -233,30 +233,6 @@ def robot(
 
 
 @njit(cache=True)
-def velocity_one(
-    F: FloatArray,
-    T: TubeTables,
-    C: CBFParams,
-    L: Layout,
-    W: FloatArray,
-    I: NDArray[np.int64],
-    sense: NDArray[np.int32],
-    base: FloatArray,
-    position: FloatArray,
-    v_max: float,
-    npos: FloatArray,
-    out: FloatArray,
-    stats: NDArray[np.int64],
-) -> float:
-    """One robot's distributed call into out (2,) and stats; returns its max_slack."""
-    vx, vy, slack = robot(
-        F, T, C, L, W, I, sense, base, position[0], position[1], v_max, npos, len(npos), stats
-    )
-    out[0], out[1] = vx, vy
-    return slack
-
-
-@njit(cache=True)
 def velocities(
     F: FloatArray,
     T: TubeTables,
@@ -274,16 +250,17 @@ def velocities(
     stats: NDArray[np.int64],
     slack: FloatArray,
 ) -> None:
-    """Each robot's own call in turn (the all-robots call), per-robot figures in stats (M, 9).
+    """The calls of the first len(out) robots in turn, per-robot figures in stats (., 9).
 
     A robot's neighbours' positions are gathered before its clock starts (its sensed
-    input); its call is then timed inside compiled code.
+    input); its call is then timed inside compiled code. One robot's distributed call is
+    this with its neighbours as the other rows.
     """
     width = 0
-    for i in range(len(positions)):
+    for i in range(len(out)):
         width = max(width, indptr[i + 1] - indptr[i])
     npos = np.empty((width, 2))
-    for i in range(len(positions)):
+    for i in range(len(out)):
         k = 0
         for c in range(indptr[i], indptr[i + 1]):
             j = indices[c]
@@ -328,7 +305,6 @@ class CompiledCBF:
             settings=int(self.daqp.settings.ctypes.data),
         )
         self.I = np.zeros(PROBLEM_WORDS + RESULT_WORDS, dtype=np.int64)
-        self.stats = np.zeros(STATS, dtype=np.int64)
         self._grow(16)
 
     def _grow(self, neighbours: int) -> None:
@@ -344,13 +320,16 @@ class CompiledCBF:
 
     def velocity_one(self, position: FloatArray, v_max: float, npos: FloatArray) -> Any:
         """One robot's call: (velocity (2,), stats (9,), max_slack)."""
-        npos = np.ascontiguousarray(npos, dtype=float).reshape(-1, 2)
-        self._fit(len(npos))
-        out = np.empty(2)
-        pos = np.ascontiguousarray(position, dtype=float)
+        npos = np.asarray(npos, dtype=float).reshape(-1, 2)
+        k = len(npos)
+        self._fit(k)
+        rows = np.vstack([np.asarray(position, dtype=float).reshape(1, 2), npos])
+        out, stats, slack = np.empty((1, 2)), np.empty((1, STATS), dtype=np.int64), np.empty(1)
         args = (self.F, self.T, self.C, self.L, self.W, self.I, self.sense, self.base)
-        slack = velocity_one(*args, pos, float(v_max), npos, out, self.stats)
-        return out, self.stats.copy(), slack
+        indptr = np.array([0, k], dtype=np.intp)
+        indices = np.arange(1, k + 1, dtype=np.intp)
+        velocities(*args, rows, np.array([float(v_max)]), indptr, indices, out, stats, slack)
+        return out[0], stats[0], float(slack[0])
 
     def velocities(self, positions: FloatArray, v_max: FloatArray, nb: Any) -> Any:
         """Every robot's call: (velocities (M, 2), stats (M, 9), max_slack (M,))."""
