@@ -23,8 +23,10 @@ active robot advanced ``STALL_PROGRESS_M`` of arc length within
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -38,6 +40,7 @@ from bench.errors import UsageError
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario
+    from tube import Frame
 
 SPEED_RTOL = 1e-9  # |v_i| <= v_m,i (1 + SPEED_RTOL)
 STALL_WINDOW_S = 5.0  # METHODS.md 3: no active robot advanced 1 cm of s in 5 s -> stalled
@@ -107,7 +110,12 @@ class _ClosedLoop:
         self.arrival = np.full(m, np.nan)
         self.log = metrics.StepLog.empty()
         self.motion = metrics.MotionLog(m)
-        frame = self.tube.project(self.p)
+        self.project: Callable[[Any], Frame] = self.tube.project
+        if getattr(ctrl, "compiled", None) is not None:  # its kernels are loaded: the same
+            from controllers.compiled.geometry import project  # frames, compiled
+
+            self.project = functools.partial(project, self.tube)
+        frame = self.project(self.p)
         self.log.record(0.0, self.tube, self.p, frame)
         self.traj = [self.p.copy()] if record else None
         self.call_ns: list[int] = []
@@ -134,7 +142,7 @@ class _ClosedLoop:
         self.p[idx] = pos
         self.motion.record(idx, v, dt)
         t = k * dt
-        frame = tube.project(pos)  # once per step: metrics and arrivals
+        frame = self.project(pos)  # once per step: metrics and arrivals
         self.log.record(t, tube, pos, frame)
         if self.traj is not None:
             self.traj.append(np.where(np.isnan(self.arrival)[:, None], self.p, np.nan))

@@ -20,7 +20,7 @@ from bench import scenarios
 from controllers import ControllerError
 from controllers.compiled import geometry
 from controllers.neighbours import find_neighbours
-from tube import presets
+from tube import Frame, presets
 
 V_TOL = 1e-9  # compiled vs python velocities [m/s]
 SCENARIOS = [*scenarios.names()]
@@ -56,6 +56,9 @@ def test_frames_equal_project_one_bit_for_bit(name: str) -> None:
     geometry.frames(F, T, pts, out)
     ref = np.array([tube.project_one(x, y) for x, y in pts.tolist()])
     np.testing.assert_array_equal(out, ref)
+    f, g = geometry.project(tube, pts), tube.project(pts)  # the runner's per-step frames
+    for name in Frame.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(f, name), getattr(g, name), err_msg=name)
 
 
 def test_needs_a_real_tube() -> None:

@@ -32,7 +32,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from controllers.base import ControllerError
-from tube import projection
+from tube import Frame, projection
 from tube.width import ConstantWidth, CosineWidth, SampledWidth
 
 FloatArray = NDArray[np.float64]
@@ -355,3 +355,21 @@ def frames(F: FloatArray, T: TubeTables, positions: FloatArray, out: FloatArray)
         fp = _frame(F, T, positions[i, 0], positions[i, 1])
         for c in range(16):
             out[i, c] = fp[c]
+
+
+def project(tube: Any, points: FloatArray) -> Frame:
+    """``tube.project(points)`` (M, 2) [m] by the compiled kernel: the same ``Frame``, bit for
+    bit (tested), for the closed loop's per-step projection of a compiled controller's run."""
+    F, T = tube_tables(tube)
+    pts = np.ascontiguousarray(points, dtype=float)
+    out = np.empty((len(pts), 16))
+    frames(F, T, pts, out)
+    col = out.T.copy()  # one contiguous row per field
+
+    def pair(i: int) -> FloatArray:
+        return np.ascontiguousarray(col[i : i + 2].T)
+
+    return Frame(
+        s=col[S], t=pair(TX), n=pair(NX), lam=col[LAM], kappa=col[KAPPA], r_t=col[RT],
+        mu=col[MU], m=pair(MX), d_t=col[DT], grad_d_t=pair(GX), u=pair(UX),
+    )  # fmt: skip
