@@ -3,12 +3,15 @@
 Two tables, one row per measured unit (qpbenchmark style):
 
 - ``timing.csv``: one row per (cell, mode, unit, view). A *cell* is one
-  (scenario, density, controller, solver, warm, relax, gamma_m, gamma_t, tol,
+  (scenario, density, controller, impl, solver, warm, relax, gamma_m, gamma_t, tol,
   robots, states) configuration; it yields rows for each call mode it has
   (centralized, distributed), each unit (step, robot) and each view (replay on
   the shared recorded states, closed_loop on the controller's own run).
-- ``safety.csv``: one row per (scenario, controller, solver, relax, gamma_m,
+- ``safety.csv``: one row per (scenario, controller, impl, solver, relax, gamma_m,
   gamma_t, seed) closed-loop run.
+
+``impl`` is the controller's implementation (python, or compiled where it has one); a
+file written before the column existed reads as python (``Table.fill``).
 
 Columns that do not apply to a controller (the APF has no solver) hold ``-``
 for strings and NaN for numbers. Times are microseconds (``*_us``), distances
@@ -32,6 +35,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from controllers.defaults import IMPL as DEFAULT_IMPL
 
 NA = "-"  # string placeholder for a column that does not apply
 
@@ -64,6 +69,7 @@ class Table:
     columns: dict[str, str]
     settings: tuple[str, ...] = ()
     axes: tuple[str, ...] = ()
+    fill: tuple[tuple[str, str], ...] = ()  # (column, value) for files without that column
 
     @property
     def measures(self) -> tuple[str, ...]:
@@ -95,7 +101,7 @@ _TIMING_SETTINGS = _cols(
 )
 _SAFETY_SETTINGS = _cols(f"dt:float t_max:float scenario_hash:str {_SETTINGS_END}")
 
-_TIMING_CONFIG = ("solver", "warm", "relax", "gamma_m", "gamma_t", "tol")
+_TIMING_CONFIG = ("impl", "solver", "warm", "relax", "gamma_m", "gamma_t", "tol")
 _TIMING_CELL = ("scenario", "density", "controller", *_TIMING_CONFIG, "robots")
 TIMING = Table(
     name="timing",
@@ -105,7 +111,7 @@ TIMING = Table(
     settings=("states", *list(_TIMING_SETTINGS)[:-2]),
     axes=("density", "robots"),
     columns=_cols(
-        "scenario:str density:float controller:str mode:str unit:str view:str "
+        "scenario:str density:float controller:str impl:str mode:str unit:str view:str "
         "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float "
         "robots:int states:int calls:int "
         "median_us:float mean_us:float p5_us:float p95_us:float max_us:float "
@@ -115,9 +121,10 @@ TIMING = Table(
         "commit:str host:str timestamp:str"
     )
     | _TIMING_SETTINGS,
+    fill=(("impl", "python"),),
 )
 
-_SAFETY_CONFIG = ("solver", "relax", "gamma_m", "gamma_t")
+_SAFETY_CONFIG = ("impl", "solver", "relax", "gamma_m", "gamma_t")
 _SAFETY_CELL = ("scenario", "controller", *_SAFETY_CONFIG, "seed")
 SAFETY = Table(
     name="safety",
@@ -127,7 +134,7 @@ SAFETY = Table(
     settings=tuple(_SAFETY_SETTINGS)[:-2],
     axes=("seed",),
     columns=_cols(
-        "scenario:str controller:str solver:str relax:str gamma_m:float gamma_t:float "
+        "scenario:str controller:str impl:str solver:str relax:str gamma_m:float gamma_t:float "
         "seed:int arrived:int total:int last_arrival_s:float "
         "min_pair_margin_m:float min_boundary_margin_m:float violation_steps:int "
         "max_penetration_m:float infeasible:int recoveries:int brakes:int max_slack:float "
@@ -136,6 +143,7 @@ SAFETY = Table(
         "commit:str host:str timestamp:str"
     )
     | _SAFETY_SETTINGS,
+    fill=(("impl", "python"),),
 )
 
 TABLES = {t.name: t for t in (TIMING, SAFETY)}
@@ -150,13 +158,15 @@ def controller_key(describe: dict[str, Any], table: Table) -> dict[str, Any]:
     """The ``table.config`` columns of a controller's ``describe()``, in their table form.
 
     warm: ``"warm"`` / ``"cold"``; a parameter the controller lacks (the APF has no
-    solver): NA for a string column, NaN for a number.
+    solver): NA for a string column, NaN for a number; no impl: python (the only one).
     """
     out: dict[str, Any] = {}
     for col in table.config:
         value = describe.get(col)
         if col == "warm" and isinstance(value, bool | np.bool_):
             value = "warm" if value else "cold"
+        elif value is None and col == "impl":
+            value = DEFAULT_IMPL
         elif value is None:
             value = math.nan if table.columns[col] == "float" else NA
         out[col] = value
@@ -181,9 +191,11 @@ def unknown_settings(table: Table) -> dict[str, Any]:
 def normalize(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     """Columns in schema order with schema dtypes; missing strings become ``-``.
 
-    Settings columns that ``df`` lacks are filled with :func:`unknown_settings`.
+    Settings columns that ``df`` lacks are filled with :func:`unknown_settings`, and the
+    columns of ``table.fill`` with their value (files written before the column existed).
     """
-    fill = {c: v for c, v in unknown_settings(table).items() if c not in df.columns}
+    known = {**unknown_settings(table), **dict(table.fill)}
+    fill = {c: v for c, v in known.items() if c not in df.columns}
     if fill:
         df = df.assign(**fill)
     missing = [c for c in table.columns if c not in df.columns]
