@@ -138,13 +138,21 @@ def test_barrier_reading():
     np.testing.assert_allclose(ratios[2:], math.sqrt(10), rtol=0.02)
 
 
+# Subnormal inputs are left out: a panel direction of 1e-309 rad puts a point on the wall
+# line at a subnormal distance h, where 1 / h overflows in both calls alike (both give
+# inf); no geometry of the presets comes near it.
+NORMAL = {"allow_subnormal": False}
+
+
 @settings(max_examples=300, deadline=None)
 @given(
-    xi=st.floats(-8, 3),
-    eta=st.one_of(st.floats(-3, 3), st.floats(0.399, 0.401), st.floats(-1e-9, 1e-9)),
+    xi=st.floats(-8, 3, **NORMAL),
+    eta=st.one_of(
+        st.floats(-3, 3, **NORMAL), st.floats(0.399, 0.401), st.floats(-1e-9, 1e-9, **NORMAL)
+    ),
     back=st.floats(0.05, 8),
     front=st.floats(0.01, 2),
-    angle=st.floats(0, 6.3),
+    angle=st.floats(0, 6.3, **NORMAL),
 )
 def test_both_calls_agree(xi, eta, back, front, angle):
     pan = panel(angle, (1.5, -0.5), back, front)
