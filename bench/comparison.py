@@ -33,7 +33,11 @@ def _read(path: Path, table: Table) -> tuple[pd.DataFrame | None, int]:
 
 def _name(row: dict[str, Any], table: Table) -> str:
     """``cbf-central [osqp, warm] M=100`` / ``cbf-central [osqp, none] on tello-lab seed 3``."""
-    config = [str(row[c]) for c in table.config if settings.canonical(row.get(c)) is not None]
+    config = [
+        str(row[c])
+        for c in table.config
+        if settings.canonical(row.get(c)) is not None and (c, str(row[c])) not in table.fill
+    ]
     config = [c for c in config if c != NA]
     text = row["controller"] + (f" [{', '.join(config[:2])}]" if config else "")
     if table is schema.TIMING:

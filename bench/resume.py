@@ -51,7 +51,9 @@ def _label(key: dict[str, Any], table: Table) -> str:
     rest = [
         f"{c}={key[c]}"
         for c in table.series_key
-        if c not in ("scenario", "controller") and settings.canonical(key.get(c)) is not None
+        if c not in ("scenario", "controller")
+        and settings.canonical(key.get(c)) is not None
+        and (c, str(key[c])) not in table.fill
     ]
     where = f"{key.get('controller', '?')} on {key.get('scenario', '?')}"
     return where + (f" ({', '.join(rest)})" if rest else "")

@@ -45,7 +45,7 @@ META_COLUMNS = ("commit", "host", "timestamp")  # where and when a row was measu
 SETTINGS_COLUMN = "settings"  # the cell's settings not in a column of their own, as JSON
 VERSION_COLUMN = "schema_version"
 # 1: no settings recorded (timing cells keyed on states); 2: settings columns, states a setting.
-VERSION = 2
+VERSION = 3  # 2: settings recorded; 3: the impl column
 
 
 @dataclass(frozen=True)

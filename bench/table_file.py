@@ -63,8 +63,18 @@ def _v1_to_v2(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     return df.assign(**fill).assign(**{VERSION_COLUMN: "1"})
 
 
+def _add_filled_columns(df: pd.DataFrame, table: Table) -> pd.DataFrame:
+    """Columns added later with a value that holds for every older row (``Table.fill``:
+    ``impl`` is ``python`` in a file written before the compiled path existed)."""
+    fill = {c: str(v) for c, v in table.fill if c not in df.columns}
+    return df.assign(**fill)
+
+
 # version N -> the function that turns a frame of version N (strings) into version N + 1
-MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {1: _v1_to_v2}
+MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
+    1: _v1_to_v2,
+    2: _add_filled_columns,
+}
 
 
 def _value_error(value: str, dtype: str) -> str | None:

@@ -71,6 +71,6 @@ def test_timing_cli_impl_column(tmp_path: Path) -> None:
         ("cbf-central", "python", "centralized"),  # it has no compiled impl
     }
     # a file written before the impl column existed reads as python
-    old = pd.read_csv(out / "timing.csv").drop(columns=["impl"])
+    old = pd.read_csv(out / "timing.csv").drop(columns=["impl"]).assign(schema_version=2)
     old.to_csv(tmp_path / "old.csv", index=False)
     assert set(schema.read(tmp_path / "old.csv", schema.TIMING)["impl"]) == {"python"}

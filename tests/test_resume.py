@@ -258,9 +258,10 @@ def test_old_and_newer_schema_versions(tmp_path, capsys):
     assert code == 0 and f"moved its {len(df)} row(s)" in err
     assert backups(out, "safety.csv")[0].read_bytes() == v1.read_bytes()
     csv = out / "safety.csv"
-    csv.write_text(csv.read_text().replace(",2\n", ",99\n"))
+    csv.write_text(csv.read_text().replace(f",{schema.VERSION}\n", ",99\n"))
     code, _, err = run(argv, capsys)
-    assert code == 2 and "schema version 99, this tubebench reads up to 2" in one_error_line(err)
+    newer = f"schema version 99, this tubebench reads up to {schema.VERSION}"
+    assert code == 2 and newer in one_error_line(err)
 
 
 def test_settings_columns_round_trip(tmp_path):
