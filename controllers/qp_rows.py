@@ -165,6 +165,11 @@ class CentralQP:
     def slack(self, x: FloatArray) -> FloatArray:
         return x[self.n_v :]
 
+    @property
+    def slack_columns(self) -> slice:
+        """The columns of x that are slack variables (empty when not relaxed)."""
+        return slice(self.n_v, len(self.q))
+
 
 @dataclass
 class _Pattern:
@@ -353,6 +358,11 @@ class DenseQP:
             "tube": slice(r, p),
             "pair": slice(p, len(self.h)),
         }
+
+    @property
+    def slack_columns(self) -> slice:
+        """The column of x that is the slack delta (empty when not relaxed)."""
+        return slice(2, len(self.q))
 
     def objective(self, x: FloatArray) -> float:
         return float(0.5 * x @ (self.P @ x) + self.q @ x + self.const)

@@ -216,7 +216,55 @@ def test_infeasible_qp_reported_not_raised() -> None:
     )
     for name in SOLVERS:
         res = solvers.create(name).solve(qp)
-        assert not res.found, name
+        assert not res.found and res.infeasible, name  # certified, not merely failed
+
+
+def test_iteration_limit_is_a_failure_not_infeasibility() -> None:
+    backend = solvers.create("osqp")
+    backend.settings = {**backend.settings, "max_iter": 1, "polishing": False}
+    res = backend.solve(central_qp(0, "none"))
+    assert not res.found and not res.infeasible and "maximum iterations" in res.status
+
+
+# A paper-sine state of cbf-central with relax=l1 (positions rounded to 1e-6 m) where OSQP,
+# given the slack in its own units (linear cost w1 = 1e4), needed 19,225 ADMM iterations.
+L1_STATE = [
+    (5.179252, -0.179305),
+    (4.786992, 1.039669),
+    (4.62766, 2.057564),
+    (4.170751, 2.791838),
+    (3.977083, 4.201915),
+    (5.820632, -0.657784),
+    (5.45001, 0.590697),
+    (5.349426, 1.711934),
+    (4.970231, 2.822294),
+    (4.448846, 3.554623),
+    (6.081813, 0.09844),
+    (5.967301, 1.201037),
+    (5.677458, 2.441657),
+    (5.267462, 3.565154),
+    (4.861154, 4.266754),
+    (6.778064, -0.295605),
+    (6.599145, 0.710282),
+    (6.295228, 1.933234),
+    (5.973656, 3.189025),
+    (5.661289, 4.268301),
+]
+
+
+def test_osqp_solves_the_l1_qp_with_the_slack_in_cost_units() -> None:
+    """The slack scaled by 1 / w1 (osqp_direct.slack_scale): OSQP converges in < 2000
+    iterations and agrees with the cvxpy reference on the unscaled QP."""
+    from bench import scenarios
+
+    sc = scenarios.get("paper-sine")
+    ctrl = sc.controller("cbf-central", relax="l1", warm=False)
+    ctrl.velocities(np.array(L1_STATE), sc.v_max)
+    assert ctrl.last.failed == ctrl.last.infeasible == 0
+    assert 0 < ctrl.last.iterations < 2000
+    qp = ctrl.qp
+    assert qp.q[qp.slack_columns].min() == 1e4  # w1: the scaling is the back end's only
+    check_against_reference("osqp", qp)
 
 
 def test_osqp_silent_without_active_set(capfd: pytest.CaptureFixture[str]) -> None:

@@ -33,6 +33,8 @@ from controllers.solvers.via_qpsolvers import (
     extra_iterations,
     extra_time,
     info_run_time,
+    quadprog_inconsistent,
+    status_is,
 )
 
 __all__ = ["REGISTRY", "Backend", "SolveResult", "Solver", "create", "installed"]
@@ -51,9 +53,12 @@ _SOLVERS = (
         # adaptive_rho_interval: OSQP's default 0 picks the rho-update interval from the
         # measured setup time, so iterates (and closed-loop runs) would depend on machine
         # load; a fixed interval keeps runs bit-for-bit repeatable.
+        # eps_prim_inf: OSQP's default 1e-4 certified warm-started l1 QPs, which are
+        # feasible by construction, as infeasible; tol / 10 certifies only what is.
         settings=lambda tol: {
             "eps_abs": tol,
             "eps_rel": tol,
+            "eps_prim_inf": tol / 10,
             "polishing": True,
             "max_iter": 20000,
             "adaptive_rho_interval": 25,
@@ -76,6 +81,7 @@ _SOLVERS = (
         settings=_clarabel_tols,
         solve_time="clarabel result.solve_time",
         read_stats=extra_time("solve_time"),
+        read_infeasible=status_is("status", "PrimalInfeasible"),
     ),
     Solver(
         name="proxqp",
@@ -93,6 +99,7 @@ _SOLVERS = (
         },
         solve_time="proxqp info.run_time (compute_timings)",
         read_stats=info_run_time(1e-6),  # proxsuite times are in us
+        read_infeasible=status_is("info", "PROXQP_PRIMAL_INFEASIBLE"),
     ),
     Solver(
         name="quadprog",
@@ -101,6 +108,7 @@ _SOLVERS = (
         settings=lambda tol: {},  # dual active set, no tolerance to set
         solve_time="qpsolvers wall clock around quadprog.solve_qp",
         read_stats=extra_iterations,
+        read_infeasible=quadprog_inconsistent,
     ),
     Solver(
         name="piqp",
@@ -109,6 +117,7 @@ _SOLVERS = (
         settings=lambda tol: {"eps_abs": tol, "eps_rel": tol, "compute_timings": True},
         solve_time="piqp info.run_time (compute_timings)",
         read_stats=info_run_time(1.0),
+        read_infeasible=status_is("info", "PIQP_PRIMAL_INFEASIBLE"),
     ),
     Solver(
         name="cvxpy",

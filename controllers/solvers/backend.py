@@ -2,7 +2,10 @@
 
 A back end solves  min 0.5 x^T P x + q^T x  s.t.  G x <= h  for a built QP (anything
 with ``P, q, G, h``: ``qp_rows.CentralQP`` or ``qp_rows.DenseQP``) and returns a
-:class:`SolveResult`; it never raises for a failed solve (``found`` is False).
+:class:`SolveResult`; it never raises for a failed solve (``found`` is False). A solve
+that did not find x is *infeasible* when the solver certified primal infeasibility
+(``SolveResult.infeasible``), else it *failed* (iteration limit, inaccurate, numerical
+trouble): METHODS.md 4.5.
 """
 
 from __future__ import annotations
@@ -20,6 +23,9 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 StatsReader = Callable[[dict[str, Any], float], tuple[float, int]]
 """(extras, wall [s]) -> (solve time [s], iterations), from a qpsolvers Solution's extras."""
+InfeasibleReader = Callable[[dict[str, Any], list[str]], bool]
+"""(extras, warnings) -> whether the solver certified primal infeasibility, from a qpsolvers
+Solution's extras and the warnings qpsolvers gave while solving."""
 
 
 @dataclass(frozen=True)
@@ -31,7 +37,9 @@ class Solver:
     settings: its options for a tolerance tol (what ``Backend.settings`` records);
     solve_time: where ``SolveResult.solve_ns`` comes from; read_stats: for the
     qpsolvers back end, how solve time and iterations are read from the solution
-    (default: qpsolvers' wall clock around the bare solver call, 0 iterations).
+    (default: qpsolvers' wall clock around the bare solver call, 0 iterations);
+    read_infeasible: for the qpsolvers back end, how its certificate of primal
+    infeasibility is read (default: never certified, every miss is a failure).
     """
 
     name: str
@@ -40,6 +48,7 @@ class Solver:
     settings: Callable[[float], dict[str, Any]]
     solve_time: str
     read_stats: StatsReader | None = None
+    read_infeasible: InfeasibleReader | None = None
 
 
 @dataclass
@@ -52,6 +61,7 @@ class SolveResult:
     solve_ns: int = 0  # solver's own time [ns], see Solver.solve_time
     iterations: int = 0
     setup: bool = True  # workspace set up anew (always, for cold back ends)
+    infeasible: bool = False  # not found, and the solver certified primal infeasibility
     extra: dict[str, Any] = field(default_factory=dict)
 
 

@@ -39,6 +39,7 @@ class CvxpyBackend(Backend):
             x=np.asarray(x.value) if ok else None,
             found=ok,
             status=str(prob.status),
+            infeasible=prob.status == cp.INFEASIBLE,
             solve_ns=int(1e9 * (stats.solve_time or 0.0)),
             iterations=int(stats.num_iters or 0),
         )

@@ -9,9 +9,14 @@ from numpy.typing import NDArray
 
 from controllers.solvers.backend import Backend, FloatArray, Solver, SolveResult, dense
 
+DAQP_INFEASIBLE = -1  # DAQP's exit flag EXIT_INFEASIBLE (found, 1 and 2, are positive)
+
 
 class DAQPBackend(Backend):
-    """Direct ``daqp.solve(H, f, A, bupper, blower, sense)`` on dense arrays (cold)."""
+    """Direct ``daqp.solve(H, f, A, bupper, blower, sense)`` on dense arrays (cold).
+
+    ``infeasible``: exit flag -1, DAQP's primal infeasibility (its active set certifies it).
+    """
 
     module = "daqp"
 
@@ -40,6 +45,7 @@ class DAQPBackend(Backend):
             x=x if ok else None,
             found=ok,
             status=f"exitflag {flag}",
+            infeasible=flag == DAQP_INFEASIBLE,
             solve_ns=int(1e9 * (info["setup_time"] + info["solve_time"])),
             iterations=int(info["iterations"]),
         )

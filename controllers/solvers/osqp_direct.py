@@ -19,6 +19,12 @@ class OSQPBackend(Backend):
     OSQP 1.1 prints "Polishing not needed" on stdout whenever polishing finds no active
     set, whatever ``verbose`` says (osqp/osqp#785), and a free-flying swarm has none.
     e leaves the solution of the rest unchanged and is dropped from x.
+
+    Slack columns with a linear cost (relax=l1: w1 = 1e4) are measured in units of that
+    cost (:func:`slack_scale`): OSQP scales its cost by 1 / max |q|, which w1 would make
+    1e-4, flattening the velocities' curvature until ADMM stalls (METHODS.md 4.5).
+    ``infeasible``: OSQP's status is primal infeasible (its certificate, at
+    eps_prim_inf); "primal infeasible inaccurate" counts as a failure.
     """
 
     module = "osqp"
@@ -44,7 +50,13 @@ class OSQPBackend(Backend):
         G = csc(qp.G)
         m, n = G.shape
         setup = not (reuse and self._solver is not None and self._shape == G.shape)
-        q, u = np.append(qp.q, 0.0), np.append(qp.h, 1.0)
+        d = slack_scale(qp)
+        P0, q0 = csc(qp.P), qp.q
+        if d is not None:  # OSQP solves for z = x / d: G D, D P D, D q
+            G, P0, q0 = _scale(G, None, d), _scale(P0, d, d), q0 * d
+            if warm_x is not None and len(warm_x) == n:
+                warm_x = warm_x / d
+        q, u = np.append(q0, 0.0), np.append(qp.h, 1.0)
         if setup:
             self._solver = None  # a failed setup must not leave a stale workspace
             A = sp.csc_matrix(
@@ -55,7 +67,6 @@ class OSQPBackend(Backend):
                 ),
                 shape=(m + 1, n + 1),
             )
-            P0 = csc(qp.P)
             P = sp.csc_matrix(
                 (
                     np.append(P0.data, 1.0),
@@ -74,14 +85,46 @@ class OSQPBackend(Backend):
             self._solver.update(q=q, u=u, Ax=np.append(G.data, 1.0))
         res = self._solver.solve(raise_error=False)
         info = res.info
-        ok = info.status_val == self._osqp.SolverStatus.OSQP_SOLVED
+        status = self._osqp.SolverStatus
+        ok = info.status_val == status.OSQP_SOLVED
         prep = info.setup_time if setup else info.update_time
+        x = None
+        if ok:
+            x = np.array(res.x[:n]) if d is None else res.x[:n] * d
         return SolveResult(
-            x=np.array(res.x[:n]) if ok else None,
+            x=x,
             found=bool(ok),
             status=str(info.status),
+            infeasible=info.status_val == status.OSQP_PRIMAL_INFEASIBLE,
             solve_ns=int(1e9 * (prep + info.solve_time + info.polish_time)),
             iterations=int(info.iter),
             setup=setup,
             extra={"status_polish": int(info.status_polish)},
         )
+
+
+def _scale(m: sp.csc_matrix, rows: FloatArray | None, cols: FloatArray) -> sp.csc_matrix:
+    """diag(rows) m diag(cols) with m's sparsity pattern and entry order (rows None: 1)."""
+    data = m.data * np.repeat(cols, np.diff(m.indptr))
+    if rows is not None:
+        data = data * rows[m.indices]
+    return sp.csc_matrix((data, m.indices, m.indptr), shape=m.shape)
+
+
+def slack_scale(qp: Any) -> FloatArray | None:
+    """Column scale d of the QP that OSQP is given (x = d z), or None for no scaling.
+
+    d is 1 except on the QP's slack columns (``qp.slack_columns``) with a linear cost
+    q_j > 1 (relax=l1), where d_j = 1 / q_j: the slack in units of its cost [cost], so
+    that q is of the order of the velocities' 2 v_m. Without a linear slack cost
+    (relax none, quadratic) OSQP gets the QP unchanged.
+    """
+    cols = getattr(qp, "slack_columns", None)
+    if cols is None:
+        return None
+    cost = np.asarray(qp.q[cols], dtype=float)
+    if not (cost > 1.0).any():
+        return None
+    d = np.ones(len(qp.q))
+    d[cols] = np.where(cost > 1.0, 1.0 / np.maximum(cost, 1.0), 1.0)
+    return d

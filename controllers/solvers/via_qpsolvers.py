@@ -1,7 +1,9 @@
 """Solvers called through ``qpsolvers.solve_problem`` (METHODS.md 4.5): one back end for all.
 
 A registry entry with ``backend=QpsolversBackend`` names the solver as qpsolvers does;
-its ``read_stats`` (for example :func:`info_run_time`) reads the solver's own time.
+its ``read_stats`` (for example :func:`info_run_time`) reads the solver's own time and
+its ``read_infeasible`` (:func:`status_is`, :func:`quadprog_inconsistent`) its certificate of primal
+infeasibility.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 from controllers.solvers.backend import (
     Backend,
     FloatArray,
+    InfeasibleReader,
     Solver,
     SolveResult,
     StatsReader,
@@ -44,20 +47,27 @@ class QpsolversBackend(Backend):
         if self.name not in self._qps.sparse_solvers:  # e.g. quadprog: dense arrays only
             P, G = dense(P), dense(G)
         problem = self._qps.Problem(P, qp.q, G, qp.h)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # qpsolvers warns on failures; we report them
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")  # qpsolvers warns on failures; we report them
             sol = self._qps.solve_problem(problem, solver=self.name, **self.settings)
         ok = bool(sol.found) and sol.x is not None
+        read = self.solver.read_infeasible
+        infeasible = not ok and read is not None and read(sol.extras or {}, _texts(caught))
         wall = sol.solve_time or 0.0
-        read = self.solver.read_stats
-        seconds, iters = (wall, 0) if read is None else read(sol.extras or {}, wall)
+        stats = self.solver.read_stats
+        seconds, iters = (wall, 0) if stats is None else stats(sol.extras or {}, wall)
         return SolveResult(
             x=np.asarray(sol.x) if ok else None,
             found=ok,
-            status="found" if ok else "not found",
+            status="found" if ok else "primal infeasible" if infeasible else "not found",
+            infeasible=infeasible,
             solve_ns=int(1e9 * seconds),
             iterations=int(iters),
         )
+
+
+def _texts(caught: list[warnings.WarningMessage]) -> list[str]:
+    return [str(w.message) for w in caught]
 
 
 def info_run_time(unit_s: float) -> StatsReader:
@@ -83,3 +93,22 @@ def extra_time(key: str) -> StatsReader:
 def extra_iterations(extras: dict[str, Any], wall: float) -> tuple[float, int]:
     """The wall clock and the ``iterations`` that a dual active-set solver reports (quadprog)."""
     return wall, int(np.ravel(extras["iterations"])[0]) if "iterations" in extras else 0
+
+
+def status_is(key: str, status: str) -> InfeasibleReader:
+    """Infeasibility read from ``extras[key]``: its status (or, for an ``info`` object, its
+    ``status``) is named ``status`` (Clarabel: "PrimalInfeasible" in ``status``; ProxQP
+    and PIQP: "PROXQP_PRIMAL_INFEASIBLE", "PIQP_PRIMAL_INFEASIBLE" in ``info.status``)."""
+
+    def read(extras: dict[str, Any], messages: list[str]) -> bool:
+        value = extras.get(key)
+        value = getattr(value, "status", value)
+        return str(value).rsplit(".", 1)[-1] == status
+
+    return read
+
+
+def quadprog_inconsistent(extras: dict[str, Any], messages: list[str]) -> bool:
+    """quadprog's "constraints are inconsistent, no solution": qpsolvers catches that
+    ValueError, returns no extras and, for that error alone, gives no warning."""
+    return not extras and not any("quadprog raised" in m for m in messages)
