@@ -50,9 +50,11 @@ class CallInfo:
     solve_ns: int = 0  # the solver's own reported time (0 for APF)
     iterations: int = 0  # solver iterations (summed over robots for a batch)
     setup: bool = False  # solver workspace set up anew in this call
-    solves: int = 0  # QP solves attempted (robots for distributed)
-    infeasible: int = 0  # solves that failed, were infeasible or returned NaN
-    recoveries: int = 0  # failed solves recovered by the l1 relaxation
+    solves: int = 0  # QP solves attempted, first and recovery (robots for distributed)
+    infeasible: int = 0  # first solves the solver certified primal infeasible
+    infeasible_pair: int = 0  # of those, QPs with a pair barrier already negative
+    failed: int = 0  # first solves that failed otherwise (iteration limit, inaccurate, NaN)
+    recoveries: int = 0  # infeasible or failed solves recovered by the l1 relaxation
     brakes: int = 0  # robots commanded v = 0 after recovery failed too
     max_slack: float = 0.0  # largest relaxation variable used [m/s-ish units of the row]
     extra: dict[str, Any] = field(default_factory=dict)
@@ -66,6 +68,8 @@ class CallInfo:
         self.setup = self.setup or other.setup
         self.solves += other.solves
         self.infeasible += other.infeasible
+        self.infeasible_pair += other.infeasible_pair
+        self.failed += other.failed
         self.recoveries += other.recoveries
         self.brakes += other.brakes
         self.max_slack = max(self.max_slack, other.max_slack)

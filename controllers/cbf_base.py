@@ -4,13 +4,13 @@ Options and their checks, the rows' parameters, the solver back ends, and the on
 path every call of both takes (:meth:`CBFBase._solve`):
 
 1. solve: the QP of this call's rows with ``solver``;
-2. recover: if that failed (infeasible, solver error, NaN, or rows violated beyond
-   ``row_check_tol``), count it and re-solve the same rows with the l1 exact-penalty
-   relaxation (relax=l1) with ``recovery_solver``, in its own workspace;
+2. recover: if that gave no usable x, count it as *infeasible* or *failed*
+   (:func:`outcome`) and re-solve the same rows with the l1 exact-penalty relaxation
+   (relax=l1) with ``recovery_solver``, in its own workspace;
 3. brake: if that failed too, the call's robots are commanded v = 0.
 
 A failed solve never raises: the closed loop goes on, and ``CallInfo`` counts
-infeasible solves, recoveries and brakes.
+infeasible and failed first solves, recoveries and brakes (METHODS.md 4.3).
 """
 
 from __future__ import annotations
@@ -160,7 +160,7 @@ class CBFBase(Controller):
             if self.backend.reuses_workspace:
                 self.backend.reset()
         if x is None:
-            info.infeasible += 1
+            _count(info, qp)
             t0 = clock()
             qp = self.recovery_builder.build(*rows)
             info.build_ns += clock() - t0
@@ -179,7 +179,9 @@ class CBFBase(Controller):
         """Solve ``qp``; x if it is usable (found, finite, rows hold to row_check_tol), else None.
 
         Any exception from the solver is caught (the closed loop must go on) and the
-        back end's workspace dropped. Solver time and iterations accumulate into ``info``.
+        back end's workspace dropped. Solver time and iterations accumulate into ``info``;
+        ``info.extra["outcome"]`` is this attempt's :func:`outcome` and ``"status"`` the
+        solver's word for it.
         """
         info.solves += 1
         try:
@@ -187,10 +189,12 @@ class CBFBase(Controller):
         except Exception as exc:  # noqa: BLE001 - a solver error is a failed solve, counted
             backend.reset()
             info.extra.setdefault("errors", []).append(f"{type(exc).__name__}: {exc}")
+            info.extra["outcome"] = FAILED
             return None
         info.solve_ns += res.solve_ns
         info.iterations += res.iterations
         info.setup = info.setup or res.setup
+        info.extra["outcome"] = outcome(res, qp)
         if res.x is None or not res.found:
             backend.reset()
             info.extra["status"] = res.status
@@ -199,8 +203,48 @@ class CBFBase(Controller):
         if excess > self.options["row_check_tol"]:
             backend.reset()
             info.extra["status"] = f"{res.status}; rows violated by {excess:.3g}"
+            info.extra["outcome"] = FAILED
             return None
         return res.x
+
+
+SOLVED, INFEASIBLE, FAILED = "solved", "infeasible", "failed"
+
+
+def feasible_by_construction(qp: Any) -> bool:
+    """Whether ``qp`` has a known feasible point: relaxed rows, or every barrier h >= 0.
+
+    A relaxed QP is feasible with v = 0 and slack max(0, -h) (the speed rows, the only
+    ones without slack, hold at v = 0); a hard QP with h >= 0 on every row is feasible
+    with x = 0 (METHODS.md 4.3). Only a hard QP with a negative right-hand side, a state
+    already past a barrier, can be infeasible.
+    """
+    return qp.relax != "none" or float(qp.h.min(initial=0.0)) >= 0.0
+
+
+def outcome(res: solvers.SolveResult, qp: Any) -> str:
+    """SOLVED (x found; the row check comes after), INFEASIBLE or FAILED.
+
+    INFEASIBLE: the solver certified primal infeasibility (``res.infeasible``) of a QP
+    that has no known feasible point; a certificate for a QP feasible by construction
+    (:func:`feasible_by_construction`) is the solver's error, FAILED. FAILED: anything
+    else (iteration limit, inaccurate, numerical trouble, NaN).
+    """
+    if res.x is not None and res.found:
+        return SOLVED
+    if res.infeasible and not feasible_by_construction(qp):
+        return INFEASIBLE
+    return FAILED
+
+
+def _count(info: CallInfo, qp: Any) -> None:
+    """Count a first solve that gave no usable x: infeasible (with ``infeasible_pair`` when a
+    pair row was already negative) or failed, by ``info.extra["outcome"]``."""
+    if info.extra.get("outcome") == INFEASIBLE:
+        info.infeasible += 1
+        info.infeasible_pair += int(bool((qp.h[qp.rows["pair"]] < 0.0).any()))
+    else:
+        info.failed += 1
 
 
 def _positive(name: str, key: str, value: Any) -> float:

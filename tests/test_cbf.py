@@ -192,13 +192,15 @@ def test_infeasible_state_recovered_by_l1(make: Make) -> None:
     central = make("cbf-central", relax="none")
     v = central.velocities(OVERLAP, OVERLAP_VM)
     info = central.last
-    assert (info.infeasible, info.recoveries, info.brakes, info.solves) == (1, 1, 0, 2)
+    assert (info.infeasible, info.failed, info.recoveries, info.brakes) == (1, 0, 1, 0)
+    assert info.infeasible_pair == 1 and info.solves == 2  # the overlapping pair's h < 0
     assert info.max_slack > 0.1
     assert np.all(np.hypot(*v.T) <= OVERLAP_VM)
     dist = make("cbf-distributed", relax="none")
     dist.velocities(OVERLAP, OVERLAP_VM)
     info = dist.last
-    assert (info.infeasible, info.recoveries, info.brakes) == (2, 2, 0)  # robots 0 and 1
+    assert (info.infeasible, info.failed, info.recoveries) == (2, 0, 2)  # robots 0 and 1
+    assert info.infeasible_pair == 2 and info.brakes == 0
     # the default quadratic relaxation is feasible there, using slack
     dist = make("cbf-distributed")
     dist.velocities(OVERLAP, OVERLAP_VM)
@@ -223,8 +225,27 @@ def test_failing_solver_recovered(
     monkeypatch.setattr(ctrl.backend, "solve", failure)
     v = ctrl.velocities(p, vm)
     robots = 1 if name == "cbf-central" else len(p)
-    assert (ctrl.last.infeasible, ctrl.last.recoveries, ctrl.last.brakes) == (robots, robots, 0)
+    info = ctrl.last
+    assert (info.failed, info.recoveries, info.brakes) == (robots, robots, 0)
+    assert info.infeasible == 0  # a solver error or NaN is a failure, not infeasibility
     assert np.all(np.isfinite(v)) and np.all(np.hypot(*v.T) <= vm)
+
+
+def _false_certificate(qp: Any, **_: Any) -> SolveResult:
+    return SolveResult(None, False, "primal infeasible", infeasible=True)
+
+
+@pytest.mark.parametrize("relax", ["none", "l1"])
+def test_certificate_for_a_feasible_qp_is_a_failure(
+    make: Make, relax: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every h >= 0 (or slack): x = 0 is feasible, so a certificate is the solver's error."""
+    ctrl: Any = make("cbf-central", relax=relax)
+    p, vm = swarm(1, m=6)
+    monkeypatch.setattr(ctrl.backend, "solve", _false_certificate)
+    ctrl.velocities(p, vm)
+    assert (ctrl.last.infeasible, ctrl.last.failed, ctrl.last.recoveries) == (0, 1, 1)
+    assert ctrl.last.extra["outcome"] == "solved"  # the recovery's
 
 
 @pytest.mark.parametrize("name", ["cbf-central", "cbf-distributed"])
@@ -238,11 +259,11 @@ def test_brake_when_recovery_fails_too(
     v = ctrl.velocities(p, vm)
     assert np.all(v == 0.0)
     calls = 1 if name == "cbf-central" else len(p)
-    assert (ctrl.last.infeasible, ctrl.last.recoveries, ctrl.last.brakes) == (calls, 0, len(p))
+    assert (ctrl.last.failed, ctrl.last.recoveries, ctrl.last.brakes) == (calls, 0, len(p))
     assert "solver exploded" in ctrl.last.extra.get("errors", ["solver exploded"])[0]
     monkeypatch.undo()  # the next step solves again: no sticky failure
     ctrl.velocities(p, vm)
-    assert ctrl.last.infeasible == 0
+    assert ctrl.last.infeasible == ctrl.last.failed == 0
 
 
 def test_call_info_split_filled(make: Make) -> None:

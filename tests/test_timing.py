@@ -124,6 +124,7 @@ def _central_samples(totals_ns: list[int], robots: list[int]) -> Samples:
         iterations=list(range(n)),
         setup=[True] + [False] * (n - 1),
         infeasible=[0, 1] + [0] * (n - 2),
+        failed=[0, 0, 1] + [0] * (n - 3),
         robots=robots,
         step=list(range(n)),
         sense_ns=[500] * n,
@@ -148,7 +149,7 @@ def test_summarize_step_unit_percentiles_and_split():
     assert out["overhead_median_us"] == pytest.approx(np.median(overhead) / 1e3)
     assert out["sense_median_us"] == pytest.approx(0.5)
     assert out["iterations_median"] == pytest.approx(9.5)
-    assert out["setups"] == 1 and out["infeasible"] == 1
+    assert out["setups"] == 1 and out["infeasible"] == 1 and out["failed"] == 1
     assert set(out) == set(SUMMARY_KEYS)
 
 
@@ -175,6 +176,7 @@ def _distributed_samples() -> Samples:
         iterations=[1, 2, 3, 4, 5],
         setup=[False] * 5,
         infeasible=[0, 0, 1, 0, 0],
+        failed=[0, 0, 0, 0, 0],
         robots=[3, 3, 3, 2, 2],
         step=[0, 0, 0, 1, 1],
         sense_ns=[3000, 4000],

@@ -4,7 +4,7 @@ A pass is one call mode (centralized or distributed) of one view (replay of the
 recorded states, or the controller's own closed loop) of the timing protocol
 (METHODS.md 5, :mod:`bench.timing.protocol`). Per call the samples keep the wall time
 and the controller's own split (``CallInfo``: geometry, build, solve, iterations,
-setup, infeasible); per state the neighbour search (sensing), timed apart.
+setup, infeasible, failed); per state the neighbour search (sensing), timed apart.
 """
 
 from __future__ import annotations
@@ -26,10 +26,19 @@ CALL_FIELDS = (
     "iterations",
     "setup",
     "infeasible",
+    "failed",
     "robots",
     "step",
 )
-CALL_INFO_FIELDS = ("geometry_ns", "build_ns", "solve_ns", "iterations", "setup", "infeasible")
+CALL_INFO_FIELDS = (
+    "geometry_ns",
+    "build_ns",
+    "solve_ns",
+    "iterations",
+    "setup",
+    "infeasible",
+    "failed",
+)
 
 
 def _i64(values: Any) -> NDArray[np.int64]:
@@ -51,7 +60,7 @@ class Samples:
     calls, and the runner's all-robots call of a distributed controller) or
     ``"robot"`` when each is one robot's distributed call. Per call
     (:data:`CALL_FIELDS`): total_ns, geometry_ns, build_ns, solve_ns, iterations,
-    setup, infeasible, robots (robots in the swarm at that state), step (index of
+    setup, infeasible, failed, robots (robots in the swarm at that state), step (index of
     the state / step the call belongs to, 0-based in the pass). Per state / step:
     sense_ns (the neighbour search) and state_robots. budget_hit: the pass stopped
     early or was skipped to keep within its budget; note says why a pass was cut or
@@ -68,6 +77,7 @@ class Samples:
     iterations: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
     setup: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     infeasible: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    failed: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
     robots: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
     step: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
     sense_ns: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
@@ -100,7 +110,7 @@ class Samples:
         """One sample per step. For per-robot calls: the slowest robot's call at each step.
 
         The slowest robot's split (geometry, build, solve) is kept with its total so
-        that the parts still add up; iterations, setup and infeasible are those of the
+        that the parts still add up; iterations, setup, infeasible and failed are those of the
         same call.
         """
         if self.per == "step":

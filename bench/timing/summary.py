@@ -24,7 +24,7 @@ def summarize_pass(samples: Samples, unit: str) -> dict[str, Any]:
     numpy's linear ones. The split medians (geometry, build, solve, overhead) are
     medians of each part, so they need not add up to the median total. Sensing is
     per state, divided by M in the robot unit (each robot's share). iterations_median,
-    setups and infeasible count the calls as made (one solve per centralized call, one
+    setups, infeasible and failed count the calls as made (one solve per centralized call, one
     per robot call), whatever the unit. ``calls`` is the number of values summarized.
     """
     if unit not in UNITS:
@@ -61,4 +61,5 @@ def summarize_pass(samples: Samples, unit: str) -> dict[str, Any]:
     out["iterations_median"] = float(np.median(samples.iterations)) if samples.calls else math.nan
     out["setups"] = int(samples.setup.sum())
     out["infeasible"] = int(samples.infeasible.sum())
+    out["failed"] = int(samples.failed.sum())
     return out
