@@ -21,6 +21,7 @@ distance) [m].
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -158,17 +159,22 @@ def median_us(ns: NDArray[Any]) -> float:
 
 
 class MotionLog:
-    """Path length, speed and chatter of the commanded velocities, accumulated per step.
+    """Path length, speed, chatter and progress of the commanded velocities, per step.
 
-    chatter = mean over robots and steps of |v_i(t) - v_i(t - dt)| [m/s] (METHODS.md 3), over
-    the steps where robot i was commanded at both times.
+    Over the robot-steps where robot i was commanded at both t - dt and t (METHODS.md 3):
+    chatter rate = mean |v_i(t) - v_i(t - dt)| / dt [m/s^2], reversal share = the share
+    with v_i(t) . v_i(t - dt) < 0 (more than 90 deg between consecutive commands; a zero
+    velocity reverses nothing). Progress speed = arc length gained along the tube per
+    robot-second (mean ds/dt over robot-steps, s of the foot point) [m/s].
     """
 
     def __init__(self, robots: int) -> None:
         self.path_m = np.zeros(robots)
         self._prev = np.full((robots, 2), np.nan)
-        self._speed = [0.0, 0]
-        self._chatter = [0.0, 0]
+        self._s = np.full(robots, np.nan)  # arc length at each robot's last recorded state
+        self._speed = [0.0, 0]  # sum |v|, robot-steps
+        self._change = [0.0, 0, 0]  # sum |dv| / dt, reversals, robot-steps with a previous v
+        self._progress = [0.0, 0.0]  # arc length gained [m], robot-time [s]
 
     def record(self, idx: NDArray[np.intp], v: NDArray[np.float64], dt: float) -> None:
         """Add the velocities ``v`` [m/s] commanded to robots ``idx`` for one step of ``dt`` [s]."""
@@ -178,17 +184,36 @@ class MotionLog:
         self._speed[1] += len(idx)
         prev = self._prev[idx]
         seen = ~np.isnan(prev[:, 0])
-        dv = v[seen] - prev[seen]
-        self._chatter[0] += float(np.hypot(dv[:, 0], dv[:, 1]).sum())
-        self._chatter[1] += int(seen.sum())
+        now, before = v[seen], prev[seen]
+        dv = now - before
+        self._change[0] += float(np.hypot(dv[:, 0], dv[:, 1]).sum()) / dt
+        self._change[1] += int(((now * before).sum(axis=1) < 0.0).sum())
+        self._change[2] += int(seen.sum())
         self._prev[idx] = v
 
+    def arc(self, idx: NDArray[np.intp], s: NDArray[np.float64], dt: float) -> None:
+        """The arc lengths s [m] (any common offset, e.g. s - L) of robots ``idx`` at a
+        recorded state, ``dt`` [s] after the previous one; progress is counted from each
+        robot's previous recorded state (the start state is recorded with any dt)."""
+        prev = self._s[idx]
+        seen = ~np.isnan(prev)
+        self._progress[0] += float((s[seen] - prev[seen]).sum())
+        self._progress[1] += float(seen.sum()) * dt
+        self._s[idx] = s
+
     def summary(self) -> dict[str, float]:
-        """``path_length_m`` (mean over all robots), ``mean_speed_mps``, ``chatter_mps``."""
+        """``path_length_m`` (mean over all robots), ``mean_speed_mps``, ``chatter_mps2``,
+        ``reversal_share``, ``progress_speed_mps``; NaN where no robot-step counts."""
+        total, reversals, steps = self._change
+        gained, robot_s = self._progress
         return {
-            "path_length_m": float(self.path_m.mean()) if self.path_m.size else float("nan"),
-            "mean_speed_mps": self._speed[0] / self._speed[1] if self._speed[1] else float("nan"),
-            "chatter_mps": (
-                self._chatter[0] / self._chatter[1] if self._chatter[1] else float("nan")
-            ),
+            "path_length_m": float(self.path_m.mean()) if self.path_m.size else math.nan,
+            "mean_speed_mps": _ratio(self._speed[0], self._speed[1]),
+            "chatter_mps2": _ratio(total, steps),
+            "reversal_share": _ratio(reversals, steps),
+            "progress_speed_mps": _ratio(gained, robot_s),
         }
+
+
+def _ratio(num: float, den: float) -> float:
+    return num / den if den else math.nan

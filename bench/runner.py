@@ -127,6 +127,7 @@ class _ClosedLoop:
         # stall detection: arc length to go at the last progress, and its time
         self.s_ref = np.array(self.tube.length_to_finish(self.p, frame), dtype=float)
         self.t_ref = 0.0
+        self.motion.arc(self.idx, self.s_ref, 0.0)
 
     def step(self, k: int, dt: float) -> None:
         """Step k (time k dt): sense, control, integrate, measure, remove the arrived."""
@@ -152,6 +153,7 @@ class _ClosedLoop:
             self.traj.append(np.where(here[:, None], self.p, np.nan))
 
         ell = np.asarray(tube.length_to_finish(pos, frame), dtype=float)
+        self.motion.arc(idx, ell, dt)
         if np.any(ell - self.s_ref[idx] >= STALL_PROGRESS_M):
             self.s_ref[idx], self.t_ref = ell, t
         left = _outside(tube, pos, frame)
@@ -187,9 +189,9 @@ def run(
     "stalled" or "left_tube": the run ended with robots outside) and its flags
     ``timeout`` and ``stalled``, steps, dt_s, t_max_s, safety figures
     (``bench.metrics.safety_summary``), motion (``MotionLog.summary``), CallInfo
-    totals (solves, infeasible, recoveries, brakes summed; max_slack maxed) and the
-    wall-clock medians ``TIMING_KEYS``, the only entries that differ between
-    identical runs.
+    totals (solves, infeasible, infeasible_pair, failed, recoveries, brakes summed;
+    max_slack maxed) and the wall-clock medians ``TIMING_KEYS``, the only entries that
+    differ between identical runs.
     """
     ctrl = scenario.controller(controller) if isinstance(controller, str) else controller
     dt = float(scenario.dt if dt is None else dt)
@@ -287,6 +289,8 @@ def _call_totals(infos: list[controllers.CallInfo]) -> dict[str, Any]:
     return {
         "solves": sum(i.solves for i in infos),
         "infeasible": sum(i.infeasible for i in infos),
+        "infeasible_pair": sum(i.infeasible_pair for i in infos),
+        "failed": sum(i.failed for i in infos),
         "recoveries": sum(i.recoveries for i in infos),
         "brakes": sum(i.brakes for i in infos),
         "max_slack": max((i.max_slack for i in infos), default=0.0),

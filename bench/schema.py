@@ -117,7 +117,7 @@ TIMING = Table(
         "median_us:float mean_us:float p5_us:float p95_us:float max_us:float "
         "geometry_median_us:float build_median_us:float solve_median_us:float "
         "overhead_median_us:float sense_median_us:float "
-        "iterations_median:float setups:int infeasible:int budget_hit:bool "
+        "iterations_median:float setups:int infeasible:int failed:int budget_hit:bool "
         "commit:str host:str timestamp:str"
     )
     | _TIMING_SETTINGS,
@@ -137,9 +137,10 @@ SAFETY = Table(
         "scenario:str controller:str impl:str solver:str relax:str gamma_m:float gamma_t:float "
         "seed:int arrived:int total:int last_arrival_s:float "
         "min_pair_margin_m:float min_boundary_margin_m:float violation_steps:int "
-        "max_penetration_m:float infeasible:int recoveries:int brakes:int max_slack:float "
-        "chatter_mps:float throughput_robots_per_s:float stalled:bool timeout:bool "
-        "mean_speed_mps:float "
+        "max_penetration_m:float solves:int infeasible:int infeasible_pair:int failed:int "
+        "recoveries:int brakes:int max_slack:float chatter_mps2:float reversal_share:float "
+        "throughput_robots_per_s:float stalled:bool timeout:bool mean_speed_mps:float "
+        "progress_speed_mps:float path_length_m:float "
         "commit:str host:str timestamp:str"
     )
     | _SAFETY_SETTINGS,

@@ -24,7 +24,7 @@ def row(controller, arrived=20, violations=0, **kw):
         "min_boundary_margin_m": -0.011,
         "violation_steps": violations,
         "max_penetration_m": 0.011 if violations else 0.0,
-        "chatter_mps": 2.05,
+        "chatter_mps2": 2.05,
         "call_median_us": 1061.6,
         "distributed_call_us": math.nan,
         "promise": arrived == 20 and violations == 0,

@@ -100,7 +100,7 @@ def test_simulate_writes_metrics_steps_figures_and_trajectory(tmp_path):
     assert m["min_pair_distance_m"] == pytest.approx(steps["min_pair_distance_m"].min(), abs=0)
     assert m["min_boundary_distance_m"] == steps["min_boundary_distance_m"].min()
     assert m["violation_steps"] == 0
-    for key in ("call_median_us", "sense_median_us", "chatter_mps", "path_length_m"):
+    for key in ("call_median_us", "sense_median_us", "chatter_mps2", "path_length_m"):
         assert m[key] > 0
     with np.load(out / "trajectory.npz") as z:
         assert z["positions"].shape == (301, 6, 2) and z["times_s"][-1] == pytest.approx(3.0)

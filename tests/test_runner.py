@@ -76,7 +76,9 @@ def test_arrival_removes_robots_at_the_finishing_line(tiny):
     assert not np.isnan(traj[k, 1]).any() and np.isnan(traj[k + 1 :, 1]).all()
     assert list(res.steps["active"][[0, 250, 251, 500, 501]]) == [3, 3, 2, 2, 1]
     assert m["path_length_m"] == pytest.approx(np.mean([5.0, 5.0, 4.0]), abs=1e-9)
-    assert m["chatter_mps"] == 0.0 and m["mean_speed_mps"] > 0
+    assert m["chatter_mps2"] == 0.0 and m["reversal_share"] == 0.0 and m["mean_speed_mps"] > 0
+    # every robot gains 5, 5, 4 m of arc length in 5, 2.5, 8 s of being commanded
+    assert m["progress_speed_mps"] == pytest.approx(14.0 / 15.5, abs=1e-9)
     assert len(res.call_ns) == len(res.sense_ns) == len(res.call_infos) == 800
 
 

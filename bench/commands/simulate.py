@@ -187,7 +187,11 @@ def summary(m: dict[str, Any]) -> str:
             f"{m['violation_steps']} (deepest {num('max_penetration_m', '.4f')} m)",
         ),
         ("throughput [robots/s]", num("throughput_robots_per_s")),
-        ("chatter [m/s]", num("chatter_mps", ".4f")),
+        (
+            "chatter [m/s^2] / reversals",
+            f"{num('chatter_mps2', '.4g')} / {num('reversal_share', '.3g')} of robot-steps",
+        ),
+        ("progress speed ds/dt [m/s]", num("progress_speed_mps", ".4g")),
         ("controller call, median [us]", num("call_median_us", ".1f")),
         ("steps / wall time [s]", f"{m['steps']} / {num('wall_s', '.2f')}"),
     ]

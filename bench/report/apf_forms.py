@@ -76,7 +76,7 @@ def measure(scenario_name: str, controller: str, t_max: float | None = None) -> 
             "min_boundary_margin_m",
             "violation_steps",
             "max_penetration_m",
-            "chatter_mps",
+            "chatter_mps2",
             "call_median_us",
         )
     }
@@ -102,7 +102,7 @@ HEADERS = (
     "min pair margin [m]",
     "min boundary margin [m]",
     "violation steps (deepest [m])",
-    "chatter [m/s]",
+    "chatter [m/s²]",
     "centralized call [us]",
     "distributed call [us/robot]",
     "all arrive, no violation",
@@ -125,7 +125,7 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
                 fmt(r["min_pair_margin_m"]),
                 fmt(r["min_boundary_margin_m"]),
                 f"{r['violation_steps']} ({fmt(r['max_penetration_m'])})",
-                fmt(r["chatter_mps"]),
+                fmt(r["chatter_mps2"]),
                 fmt(r["call_median_us"]),
                 fmt(r["distributed_call_us"]),
                 "yes" if r["promise"] else "no",
