@@ -21,6 +21,9 @@ ANIMATION = "animation.mp4"  # under figures/; .gif beside it when no H.264 enco
 SCALING_SCENARIO = "dense"  # the scaling family (any M and density): what timing sweeps run
 SAFETY_SCENARIOS = ("paper-sine", "gazebo-waypoints", "tello-lab")  # the paper's three
 SAFETY_SEEDS = 10  # seeds 0..N-1 of each safety cell
+# Where the hard CBF-QP could contradict (claim (d), METHODS.md 9): dense's density limit, a
+# tube narrowing to single file; the safety sweep runs the QP controllers there with relax=none.
+STRESS_SCENARIOS = ("crowd", "squeeze")
 TIMING_ROBOTS = (5, 10, 20, 50, 100, 200, 500, 1000)  # swarm sizes of a timing sweep
 
 OUT = Path("results/latest")  # where commands write when --out is not given

@@ -51,6 +51,12 @@ DENSE_R_S, DENSE_R_A = 0.4, 0.8  # as paper-sine [m]
 
 PERTURB_ROUNDS = 100  # redraw rounds of perturbed() before giving up
 
+# The stress scenarios of claim (d) (METHODS.md 9): where the hard CBF-QP could contradict.
+CROWD_ROBOTS, CROWD_DENSITY = 40, 2.4  # dense's limit: spacing 0.807 m against 2 r_s = 0.8 m
+SQUEEZE_WIDE_M, SQUEEZE_NARROW_M = 3.0, 0.7  # half widths [m]: 5 abreast, then single file
+SQUEEZE_TAPER_S = (8.0, 14.0)  # the tube narrows between these arc lengths [m]
+SQUEEZE_LENGTH_M = 30.0
+
 
 class ScenarioError(ValueError):
     """A scenario that cannot be built; the message names the robots or parameter at fault."""
@@ -416,11 +422,46 @@ def dense(robots: int = DENSE_ROBOTS, density: float = 1.0) -> Scenario:
     )
 
 
+def crowd() -> Scenario:
+    """``dense`` at its density limit: 40 robots 0.807 m apart (2 r_s = 0.8 m), 5 abreast."""
+    sc = dense(CROWD_ROBOTS, CROWD_DENSITY)
+    return replace(
+        sc, name="crowd", description=f"dense at density {CROWD_DENSITY}: " + sc.description
+    )
+
+
+def squeeze() -> Scenario:
+    """paper-sine's 20 robots (5 abreast, its speeds and radii) in a straight 30 m tube whose
+    half width narrows from 3.0 m to 0.7 m between s = 8 and 14 m (monotone cubic): there
+    one robot fits abreast (d_t >= r_s' = 0.46 m needs |lam| <= 0.24 m), two do not (each
+    needs |lam| >= r_s = 0.4 m)."""
+    x = SQUEEZE_LENGTH_M
+    curve = tube_pkg.Curve.from_waypoints([(0.0, 0.0), (x / 2, 0.0), (x, 0.0)])
+    r = [SQUEEZE_WIDE_M, SQUEEZE_WIDE_M, SQUEEZE_NARROW_M, SQUEEZE_NARROW_M]
+    s = [0.0, *SQUEEZE_TAPER_S, curve.length]
+    width = tube_pkg.SampledWidth(s, [-v for v in r], r)
+    t = tube_pkg.Tube(curve, width, name="squeeze")
+    p, col = lattice(t, (1.0, 2.25, 3.5, 4.75), (-2.5, -1.25, 0.0, 1.25, 2.5))
+    return Scenario(
+        "squeeze",
+        t,
+        p,
+        np.asarray(PAPER_SPEEDS[::-1])[col],
+        r_s=0.4,
+        r_a=0.8,
+        params={"apf": dict(PAPER_APF)},
+        t_max=60.0,
+        description="paper-sine's swarm, 5 abreast, into a tube that narrows to single file",
+    )
+
+
 _PRESETS: dict[str, Callable[..., Scenario]] = {
     "paper-sine": paper_sine,
     "gazebo-waypoints": gazebo_waypoints,
     "tello-lab": tello_lab,
     "dense": dense,
+    "crowd": crowd,
+    "squeeze": squeeze,
 }
 
 

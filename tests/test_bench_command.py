@@ -50,10 +50,18 @@ def test_safety_plan_has_defaults_and_variants() -> None:
     cells = safety_plan_cells(QUICK)
     keys = [c.key() for c in cells]
     plan = QUICK
-    default = {(k["scenario"], k["controller"]) for k in keys}
+    default = {(k["scenario"], k["controller"]) for k in keys if k["scenario"] in plan.scenarios}
     assert len(default) == len(plan.scenarios) * 3
     relax = {k["relax"] for k in keys if k["controller"] == "cbf-central"}
     assert relax == {"none", "quadratic", "l1"}
+    stress = {(k["scenario"], k["controller"], k["relax"]) for k in keys} - {
+        (k["scenario"], k["controller"], k["relax"])
+        for k in keys
+        if k["scenario"] in plan.scenarios
+    }
+    assert stress == {
+        (s, c, "none") for s in plan.stress_scenarios for c in ("cbf-central", "cbf-distributed")
+    }
 
 
 def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
@@ -115,7 +123,7 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
     assert (timing["median_us"].dropna() > 0).all()
 
     safety = schema.read(out / "safety.csv", schema.SAFETY)
-    assert set(safety["scenario"]) == set(QUICK.scenarios)
+    assert set(safety["scenario"]) == set(QUICK.scenarios) | set(QUICK.stress_scenarios)
     assert set(safety["controller"]) == {"apf", "cbf-central", "cbf-distributed"}
     assert set(safety.loc[safety["controller"] == "cbf-distributed", "relax"]) == {
         "none",
@@ -130,7 +138,7 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
         "## 2. Solver comparison",
         "## 3. Safety margins",
         "## 4. The paper's claims",
-        "always feasible",
+        "### Feasibility of the hard CBF-QP",
         "## 5. Tolerances",
         "## 6. Safety figures",
         "## 7. Environment",

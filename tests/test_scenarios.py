@@ -66,7 +66,14 @@ def test_errors_are_value_errors():
 def test_unknown_name_lists_known_ones():
     with pytest.raises(ScenarioError, match=r"unknown scenario 'nope'; known: paper-sine, "):
         scenarios.get("nope")
-    assert scenarios.names() == ["paper-sine", "gazebo-waypoints", "tello-lab", "dense"]
+    assert scenarios.names() == [
+        "paper-sine",
+        "gazebo-waypoints",
+        "tello-lab",
+        "dense",
+        "crowd",
+        "squeeze",
+    ]
 
 
 def test_unknown_parameter_names_the_accepted_ones():

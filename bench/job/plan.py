@@ -50,6 +50,7 @@ class BenchPlan:
     t_max: float | None  # safety horizon [s] (None: the scenario's)
     sim_t_max: float | None  # horizon of the figure runs [s] (None: the scenario's)
     solvers: tuple[str, ...] | None = None  # None: every installed one but cvxpy
+    stress_scenarios: tuple[str, ...] = defaults.STRESS_SCENARIOS  # claim (d), hard CBFs only
     extra: dict[str, Any] = field(default_factory=dict)
 
 

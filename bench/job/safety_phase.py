@@ -3,7 +3,9 @@
 All cores: the plan's scenarios for every controller of ``bench.defaults.CONTROLLERS``
 with each one's default relaxation (``plan.seeds`` seeds), plus every relaxation
 (``controllers.defaults.RELAX_MODES``) of the QP controllers with ``plan.variant_seeds``
-seeds. The cells run in batches of two seeds (0-1, 2-3, ...), the costliest first
+seeds, and the QP controllers with hard rows (relax=none) on the stress scenarios
+(``bench.defaults.STRESS_SCENARIOS``, claim (d)) with ``plan.variant_seeds`` seeds. The
+cells run in batches of two seeds (0-1, 2-3, ...), the costliest first
 within a batch; a batch predicted to end after the deadline is left out (the first
 batch always runs), and running the command again resumes and adds it.
 """
@@ -20,11 +22,18 @@ from controllers.defaults import RELAX_MODES
 
 # Rough relative cost of a closed-loop run, to start the longest first (better packing).
 _COST = {"apf": 1.0, "cbf-central": 4.0, "cbf-distributed": 6.0}
-_SCENARIO_COST = {"paper-sine": 3.0, "gazebo-waypoints": 1.0, "tello-lab": 1.5}
+_SCENARIO_COST = {
+    "paper-sine": 3.0,
+    "gazebo-waypoints": 1.0,
+    "tello-lab": 1.5,
+    "crowd": 6.0,
+    "squeeze": 3.0,
+}
 
 
 def safety_plan_cells(plan: BenchPlan) -> list[Any]:
-    """The safety cells: defaults x seeds, and the other relaxations of the CBFs."""
+    """The safety cells: defaults x seeds, the other relaxations of the CBFs, and the hard
+    CBFs on the stress scenarios."""
     from bench import safety
 
     scen = list(plan.scenarios)
@@ -40,6 +49,13 @@ def safety_plan_cells(plan: BenchPlan) -> list[Any]:
             controllers_=[ctrl],
             seeds=plan.variant_seeds,
             relax=list(RELAX_MODES),
+            t_max=plan.t_max,
+        )
+        cells += safety.safety_cells(
+            scenarios_=list(plan.stress_scenarios),
+            controllers_=[ctrl],
+            seeds=plan.variant_seeds,
+            relax=["none"],
             t_max=plan.t_max,
         )
 
