@@ -7,6 +7,7 @@ no timing is measured here.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -178,42 +179,127 @@ def test_claim_c_insufficient_without_distributed_cbf(synthetic_timing: Factory)
 # -- claim (d) -----------------------------------------------------------------------
 
 
+def _timed(res: claims.ClaimResult) -> pd.DataFrame:
+    assert res.table is not None
+    return res.table[res.table["source"].str.startswith("timing")]
+
+
 def test_claim_d_fails_without_infeasibility(
     synthetic_timing: Factory, synthetic_safety: Factory
 ) -> None:
     res = claims.claim_infeasibility(synthetic_timing(), synthetic_safety())
     assert res.verdict == claims.FAILS
     assert res.numbers["timed_infeasible"] == 0
-    # 6 centralized replay cells x 40 steps + 8 distributed replay cells x 40 M robot calls
+    timed = _timed(res)
+    assert sorted(set(timed["source"])) == ["timing, closed_loop", "timing, replay"]
+    # cbf-central per view: 6 centralized cells x 40 steps; 8 distributed cells x 40 M robot calls
     robots = [5, 10, 20, 50, 100, 200]
-    expected = 40 * len(robots) + 40 * (sum(robots) + 2 * 100)
-    assert res.numbers["timed_solves"] == expected
+    central = timed[timed["controller"] == "cbf-central"]
+    distributed = timed[timed["controller"] == "cbf-distributed"]
+    assert list(central["solves"]) == [40 * len(robots)] * 2
+    # its closed-loop rows count steps, not the robots' solves: left out
+    assert list(distributed["source"]) == ["timing, replay"]
+    assert list(distributed["solves"]) == [40 * (sum(robots) + 2 * 100)]
+    assert (timed["share_lo"] == 0.0).all() and (timed["share_hi"] < 0.1).all()
 
 
-def test_claim_d_holds_with_many_infeasible_solves(
-    synthetic_timing: Factory, synthetic_safety: Factory
+def _known_share(df: pd.DataFrame, share: float, calls: int, seed: int | None) -> pd.DataFrame:
+    """The CBF rows of a timing table with ``calls`` calls each and infeasible solves at a
+    known ``share``: exactly (seed None) or drawn binomially."""
+    rng = np.random.default_rng(seed)
+    cbf = df["controller"].str.startswith("cbf")
+    df = df.copy()
+    df.loc[cbf, "calls"] = calls
+    draws = rng.binomial(calls, share, int(cbf.sum())) if seed is not None else None
+    df.loc[cbf, "infeasible"] = draws if draws is not None else round(share * calls)
+    return df
+
+
+@pytest.mark.parametrize(
+    ("share", "calls", "verdict"),
+    [
+        (0.25, 40, claims.HOLDS),  # 0.25 over thousands of solves: far above 10 %
+        (0.02, 40, claims.FAILS),
+        (0.3, 2000, claims.HOLDS),
+        (0.03, 2000, claims.FAILS),
+    ],
+)
+def test_claim_d_verdict_is_the_known_truth(
+    synthetic_timing: Factory, share: float, calls: int, verdict: str
 ) -> None:
-    df = synthetic_timing(methods=("apf-central", "cbf-central"), infeasible=10)
-    res = claims.claim_infeasibility(df, synthetic_safety(infeasible_runs=2))
-    assert res.verdict == claims.HOLDS
-    assert res.numbers["timed_infeasible_share"] == pytest.approx(0.25)
-    # the infeasible safety runs had no violation, no slack and clear margins
-    assert res.numbers["safety_infeasible_runs"] == {"violation": 0, "on_limit": 0, "clear": 2}
-    assert "2 stayed clear of both limits (solver failures" in res.explanation
+    for seed in (None, 1, 2):
+        df = _known_share(synthetic_timing(), share, calls, seed)
+        res = claims.claim_infeasibility(df, None)
+        assert res.verdict == verdict, (share, calls, seed)
+        if seed is None:  # the exact share lies inside its interval
+            timed = _timed(res)
+            assert ((timed["share_lo"] <= share) & (share <= timed["share_hi"])).all()
 
 
-def test_claim_d_classifies_infeasible_runs(
-    synthetic_timing: Factory, synthetic_safety: Factory
-) -> None:
-    safety = synthetic_safety(infeasible_runs=3)
+def test_claim_d_inconclusive_when_the_interval_straddles(synthetic_timing: Factory) -> None:
+    """A share at the threshold, or too few solves to tell: inconclusive."""
+    df = synthetic_timing(methods=("apf-central", "cbf-central"), robots=(5,))
+    df = _known_share(df, 0.1, 30, None)  # 3 of 30 per view: interval about [2 %, 27 %]
+    res = claims.claim_infeasibility(df, None)
+    assert res.verdict == claims.FEASIBILITY_INCONCLUSIVE
+    timed = _timed(res)
+    assert (timed["share_lo"] < 0.1).all() and (timed["share_hi"] > 0.1).all()
+
+
+def test_claim_d_mixed_when_sources_differ(synthetic_timing: Factory) -> None:
+    df = synthetic_timing(methods=("apf-central", "cbf-central"))
+    replay = df["view"] == "replay"
+    df.loc[~replay & (df["controller"] == "cbf-central"), "infeasible"] = 20  # of 40
+    res = claims.claim_infeasibility(df, None)
+    assert res.verdict == claims.FEASIBILITY_MIXED
+    assert res.numbers["verdicts"] == {
+        "cbf-central (timing, closed_loop)": claims.HOLDS,
+        "cbf-central (timing, replay)": claims.FAILS,
+    }
+
+
+def test_clopper_pearson_covers_a_known_share() -> None:
+    """Seeded binomial draws: the 95 % interval covers the true share at least 95 % of the
+    time (exact intervals are conservative), and matches closed forms at k = 0 and k = n."""
+    from bench.claims.feasibility import clopper_pearson
+
+    rng = np.random.default_rng(0)
+    for share, n in ((0.1, 50), (0.01, 400), (0.5, 20)):
+        ks = rng.binomial(n, share, 400)
+        covered = [lo <= share <= hi for lo, hi in (clopper_pearson(int(k), n) for k in ks)]
+        assert np.mean(covered) >= 0.95, (share, n)
+    assert clopper_pearson(0, 100)[0] == 0.0
+    assert clopper_pearson(0, 100)[1] == pytest.approx(1 - 0.025 ** (1 / 100), rel=1e-9)
+    assert clopper_pearson(100, 100) == (pytest.approx(0.025 ** (1 / 100), rel=1e-9), 1.0)
+    assert all(math.isnan(b) for b in clopper_pearson(0, 0))
+    with pytest.raises(ValueError, match="0 <= k <= n"):
+        clopper_pearson(5, 3)
+
+
+def test_claim_d_closed_loop_rows(synthetic_timing: Factory, synthetic_safety: Factory) -> None:
+    safety = synthetic_safety(infeasible_runs=2)
     central = safety["controller"] == "cbf-central"
-    safety.loc[central & (safety["seed"] == 0), "violation_steps"] = 4
-    safety.loc[central & (safety["seed"] == 1), "min_pair_margin_m"] = -5e-9
-    res = claims.claim_infeasibility(synthetic_timing(), safety)
-    assert res.numbers["safety_infeasible_runs"] == {"violation": 1, "on_limit": 1, "clear": 1}
+    safety.loc[central & (safety["seed"] == 0), ["infeasible_pair", "failed", "brakes"]] = (
+        1,
+        3,
+        20,
+    )
+    stress = safety[central].assign(scenario="squeeze", stalled=True)
+    res = claims.claim_infeasibility(synthetic_timing(), pd.concat([safety, stress]))
     assert res.table is not None
-    row = res.table[res.table["source"] == "safety (relax=none)"].iloc[0]
-    assert row["infeasible_runs"] == "3 (1/1/1)"
+    loops = res.table[res.table["source"].str.startswith("closed loop")]
+    row = loops[
+        (loops["source"] == "closed loop, the paper's scenarios")
+        & (loops["controller"] == "cbf-central")
+    ].iloc[0]
+    # first solves: 6,002 solves less one re-solve per infeasible (2) or failed (3) one
+    assert (row["runs"], row["solves"], row["infeasible"]) == (3, 5997, 2)
+    assert (row["infeasible_pair"], row["failed"], row["brakes"]) == (1, 3, 20)
+    squeeze = loops[loops["source"] == "closed loop, squeeze"].iloc[0]
+    assert squeeze["stalled_or_timeout"] == 3
+    assert res.numbers["closed_loop_infeasible"] == 4 and res.numbers["closed_loop_failed"] == 6
+    assert "1 with a pair barrier already negative" in res.explanation
+    assert res.verdict == claims.FAILS  # judged on the timed solves only
 
 
 def test_claim_d_insufficient_without_cbf(synthetic_timing: Factory) -> None:

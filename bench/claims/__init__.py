@@ -49,7 +49,8 @@ Thresholds (module constants, stated in the report):
 - ``MIN_POINTS`` = 3: a slope is fitted on at least three robot counts.
 - ``INFEASIBLE_SHARE`` = 0.1: the infeasibility explanation of (d) could
   account for the CBF's cost only if at least 10 % of its timed solves were
-  infeasible (each one costs a second, relaxed solve).
+  infeasible (each one costs a second, relaxed solve); judged on the share's 95 %
+  Clopper-Pearson interval (``bench.claims.feasibility``).
 
 Layout: :mod:`bench.claims.common` (verdicts, thresholds, methods, :class:`ClaimResult`,
 row selection), :mod:`bench.claims.factors` (a), :mod:`bench.claims.slopes` (b, c) and
@@ -77,7 +78,6 @@ from bench.claims.common import (
     METHODS,
     MIN_POINTS,
     MUCH_FASTER_SLOPE,
-    ON_LIMIT_M,
     SCENARIO,
     SLACK_USED,
     VIEW,
@@ -92,7 +92,10 @@ from bench.claims.common import (
     series,
 )
 from bench.claims.factors import PRIMARY_UNIT, claim_apf_faster
+from bench.claims.feasibility import CONFIDENCE as FEASIBILITY_CONFIDENCE
 from bench.claims.feasibility import FEASIBILITY_NOTE, claim_infeasibility
+from bench.claims.feasibility import INCONCLUSIVE as FEASIBILITY_INCONCLUSIVE
+from bench.claims.feasibility import MIXED as FEASIBILITY_MIXED
 from bench.claims.slopes import (
     claim_central_growth,
     claim_distributed_flat,
@@ -109,6 +112,9 @@ __all__ = [
     "CBF_DISTRIBUTED",
     "CONFIG_COLUMNS",
     "FAILS",
+    "FEASIBILITY_CONFIDENCE",
+    "FEASIBILITY_INCONCLUSIVE",
+    "FEASIBILITY_MIXED",
     "FEASIBILITY_NOTE",
     "FLAT_SLOPE",
     "FLOOR_FACTOR",
@@ -118,7 +124,6 @@ __all__ = [
     "METHODS",
     "MIN_POINTS",
     "MUCH_FASTER_SLOPE",
-    "ON_LIMIT_M",
     "PRIMARY_UNIT",
     "SCENARIO",
     "SLACK_USED",

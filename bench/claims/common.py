@@ -25,8 +25,9 @@ MUCH_FASTER_SLOPE = 0.3
 FLAT_SLOPE = 0.15
 MIN_POINTS = 3
 INFEASIBLE_SHARE = 0.1
-SLACK_USED = 1e-9  # a run "used slack" when its max slack exceeds this (solver round-off)
-ON_LIMIT_M = 1e-6  # a run "rode a limit" when a min margin is below this (bench.metrics tolerance)
+# a run "used slack" when its max slack exceeds the solver tolerance (METHODS.md 9): a slack
+# at its bound 0 is known only to the solver's feasibility tolerance (seen: up to 8e-8)
+SLACK_USED = 1e-6
 
 SCENARIO = "dense"
 VIEW = "replay"

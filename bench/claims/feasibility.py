@@ -1,173 +1,270 @@
 """Claim (d): the paper's explanation of the CBF's cost, contradictory constraints.
 
-Counts infeasible CBF solves in the timing and safety tables and classifies the
-safety runs with infeasible solves (``FEASIBILITY_NOTE``).
+The measurement (METHODS.md 9, claim (d)): the share of infeasible solves among the
+timed CBF solves (``timing.csv``: ``infeasible`` / ``calls`` where each call is one
+first solve: cbf-central per step, cbf-distributed per robot call in the replay; its
+closed-loop rows count steps, not solves, and are left out), per source of states, with a
+two-sided ``CONFIDENCE`` Clopper-Pearson interval. The explanation holds when the
+interval lies above ``INFEASIBLE_SHARE``, does not hold when it lies below, and is
+inconclusive when it straddles it; the claim's verdict is the sources' common
+verdict (``MIXED`` when they differ). "Infeasible" is a solver's certificate for a QP
+without a known feasible point (``controllers.cbf_base.outcome``); solver failures
+(iteration limit, inaccurate) are counted apart, as ``failed``.
+
+Beside the verdict, the closed-loop runs of ``safety.csv`` (the paper's scenarios and
+the stress scenarios ``bench.defaults.STRESS_SCENARIOS``) give the same share per
+controller and relaxation, with the infeasible solves whose QP had a pair barrier
+already negative (``infeasible_pair``), the failures, and what followed (recoveries,
+brakes, stalls, violations).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
+from bench import defaults
 from bench.claims.common import (
     FAILS,
     HOLDS,
     INFEASIBLE_SHARE,
     INSUFFICIENT,
-    ON_LIMIT_M,
     SLACK_USED,
-    VIEW,
     ClaimResult,
     fmt_g,
 )
 
-FEASIBILITY_NOTE = (
-    "With every barrier value h >= 0 the hard CBF-QP is always feasible: v = 0 satisfies "
-    "every row (pair rows -2 p_ij^T (v_i - v_j) <= gamma_m h_ij, tube rows "
-    "-grad d_t^T v_i <= gamma_t h_t, and the speed polygon, which contains the origin). "
-    "Infeasibility can therefore only follow a state that already violates a barrier "
-    "(h < 0): the forward-Euler step overshooting a boundary the continuous-time "
-    "controller would keep, or slack used by a relaxed controller. A solve counted as "
-    "infeasible while every h >= 0 is a solver failure (iteration limit, tolerance), not a "
-    "contradiction between constraints."
+CONFIDENCE = 0.95  # two-sided level of the Clopper-Pearson interval of a share
+INCONCLUSIVE = "inconclusive"  # the interval straddles the threshold
+MIXED = "mixed"  # sources with different verdicts (the table says which)
+# (controller, unit, views) whose timing.csv calls are one first solve each (METHODS.md 5)
+CBF_UNITS = (
+    ("cbf-central", "step", ("replay", "closed_loop")),
+    ("cbf-distributed", "robot", ("replay",)),
 )
+PAPER = "the paper's scenarios"  # the label of the safety rows on defaults.SAFETY_SCENARIOS
+
+FEASIBILITY_NOTE = (
+    "Why the hard CBF-QP can seldom be infeasible. With every barrier value h >= 0, v = 0 "
+    "satisfies every row (pair rows -2 p_ij^T (v_i - v_j) <= gamma_m h_ij, tube rows "
+    "-grad d_t^T v_i <= gamma_t h_t, and the speed polygon, which contains the origin), and "
+    "a relaxed QP is feasible with v = 0 and enough slack: only a hard QP with a negative "
+    "barrier can be infeasible. Under forward Euler a pair barrier stays nonnegative while "
+    "its row holds, since h_ij(t + dt) = h_ij + 2 p_ij^T (v_i - v_j) dt + |v_i - v_j|^2 "
+    "dt^2 >= (1 - gamma_m dt) h_ij. The tube barrier h_t = d_t - r_s' is not quadratic in "
+    "p: on a curved or narrowing wall an Euler step along the chord lowers d_t by a "
+    "second-order term e, so a CBF riding its tube limit settles near h_t = -e / "
+    "(gamma_t dt) < 0. Contradiction then needs a tube row with h_t < 0 whose inward "
+    "motion the pair rows block, or a state already past a pair limit (after slack or a "
+    "brake): a squeeze is expected to stall the swarm, not to make its QP infeasible. "
+    "A solver that stops at its iteration limit or inaccurately is counted as failed, "
+    "not infeasible; a certificate for a QP with a known feasible point counts as failed."
+)
+
+
+def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Two-sided exact binomial interval [lo, hi] of a share k / n; (NaN, NaN) for n = 0.
+
+    lo = Beta^-1(a/2; k, n - k + 1) (0 when k = 0), hi = Beta^-1(1 - a/2; k + 1, n - k)
+    (1 when k = n), a = 1 - confidence: at least ``confidence`` coverage for any share.
+    """
+    from scipy import stats
+
+    if n <= 0:
+        return math.nan, math.nan
+    if not 0 <= k <= n:
+        raise ValueError(f"a share needs 0 <= k <= n, got k={k}, n={n}")
+    a = 1.0 - confidence
+    lo = 0.0 if k == 0 else float(stats.beta.ppf(a / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(stats.beta.ppf(1 - a / 2, k + 1, n - k))
+    return lo, hi
+
+
+def share_verdict(lo: float, hi: float, threshold: float = INFEASIBLE_SHARE) -> str:
+    """HOLDS when [lo, hi] lies above ``threshold``, FAILS when below, else INCONCLUSIVE;
+    INSUFFICIENT without an interval (no solves)."""
+    if math.isnan(lo) or math.isnan(hi):
+        return INSUFFICIENT
+    if lo > threshold:
+        return HOLDS
+    if hi < threshold:
+        return FAILS
+    return INCONCLUSIVE
+
+
+def _share_row(source: str, controller: str, k: int, n: int, **more: Any) -> dict[str, Any]:
+    lo, hi = clopper_pearson(k, n)
+    return {
+        "source": source,
+        "controller": controller,
+        "solves": n,
+        "infeasible": k,
+        "share": k / n if n else math.nan,
+        "share_lo": lo,
+        "share_hi": hi,
+        **more,
+    }
+
+
+def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
+    """One row per CBF controller and source of timed states (the view, and the state family
+    where the table has one): timed solves, infeasible, failed, share and its interval."""
+    rows: list[dict[str, Any]] = []
+    if timing is None or timing.empty:
+        return pd.DataFrame(rows)
+    keys = [c for c in ("states_from", "view") if c in timing.columns]
+    for ctrl, unit, views in CBF_UNITS:
+        sub = timing[
+            (timing["controller"] == ctrl) & (timing["unit"] == unit) & timing["view"].isin(views)
+        ]
+        for key, grp in sub.groupby(keys, sort=True):
+            parts = key if isinstance(key, tuple) else (key,)
+            source = "timing, " + ", ".join(str(p) for p in parts)
+            n, k = int(grp["calls"].sum()), int(grp["infeasible"].sum())
+            if n:
+                rows.append(
+                    _share_row(source, ctrl, k, n, failed=int(grp["failed"].sum()), runs=len(grp))
+                )
+    return pd.DataFrame(rows)
+
+
+def closed_loop_shares(safety: pd.DataFrame | None) -> pd.DataFrame:
+    """One row per CBF controller, relaxation and scenario group of ``safety.csv`` (the
+    paper's scenarios together, each other scenario apart): first solves (``solves``
+    less the re-solves, one per infeasible or failed first solve), infeasible (with a
+    negative pair barrier), failed, recoveries, brakes, runs stalled or timed out, runs
+    with a violation or with slack above ``SLACK_USED``."""
+    rows: list[dict[str, Any]] = []
+    if safety is None or safety.empty:
+        return pd.DataFrame(rows)
+    df = safety[safety["controller"] != "apf"]
+    group = df["scenario"].where(~df["scenario"].isin(defaults.SAFETY_SCENARIOS), PAPER)
+    for (scen, ctrl, relax), grp in df.groupby([group, "controller", "relax"], sort=True):
+        k, failed = int(grp["infeasible"].sum()), int(grp["failed"].sum())
+        rows.append(
+            _share_row(
+                f"closed loop, {scen}",
+                ctrl,
+                k,
+                int(grp["solves"].sum()) - k - failed,
+                relax=relax,
+                runs=len(grp),
+                infeasible_pair=int(grp["infeasible_pair"].sum()),
+                failed=failed,
+                recoveries=int(grp["recoveries"].sum()),
+                brakes=int(grp["brakes"].sum()),
+                stalled_or_timeout=int((grp["stalled"] | grp["timeout"]).sum()),
+                violation_runs=int((grp["violation_steps"] > 0).sum()),
+                slack_runs=int((grp["max_slack"].fillna(0.0) > SLACK_USED).sum()),
+            )
+        )
+    return pd.DataFrame(rows)
+
+
+def _total(df: pd.DataFrame, col: str) -> int:
+    return int(df[col].sum()) if not df.empty else 0
+
+
+def _combine(verdicts: list[str]) -> str:
+    kinds = set(verdicts)
+    if not kinds:
+        return INSUFFICIENT
+    return verdicts[0] if len(kinds) == 1 else MIXED
+
+
+def _pct(x: float) -> str:
+    return f"{fmt_g(100 * x, 2)} %" if math.isfinite(x) else "n/a"
+
+
+def _interval(r: pd.Series) -> str:
+    return f"{_pct(r['share'])} [{_pct(r['share_lo'])}, {_pct(r['share_hi'])}]"
 
 
 def claim_infeasibility(timing: pd.DataFrame | None, safety: pd.DataFrame | None) -> ClaimResult:
     """(d) The paper's explanation of CBF slowness: contradictory constraints, no solution.
 
-    Counts infeasible solves of the CBF controllers in the timing table (per view;
-    centralized cells count per step, distributed cells per robot call, from the
-    rows of that unit, so a cell is not counted twice) and infeasible solves,
-    recoveries, violation steps and slack in the safety runs. The explanation holds
-    only if at least ``INFEASIBLE_SHARE`` of the timed CBF solves were infeasible;
-    safety runs with infeasible solves are classified by what preceded them (see
-    ``FEASIBILITY_NOTE``): a violation or slack; a margin within ``ON_LIMIT_M`` of
-    the limit or below it (a barrier value a hair below zero, within the violation
-    tolerance, already makes the hard QP infeasible); or both margins clear (a
-    solver failure, or a tube row: h_t = d_t - r_s' can be negative while the wall
-    is still r_s away).
+    Verdict per source of timed states (:func:`timed_shares`, :func:`share_verdict`),
+    combined; the closed-loop runs (:func:`closed_loop_shares`) are reported beside it.
+    ``numbers``: threshold, confidence, the timed totals and, per source, its verdict.
     """
     title = "CBF slowness comes from contradictory constraints (no QP solution)"
     paper = (
         "for a dense and complex environment, inequality constraints of the CBF method may "
         "become contradictory, which leads to no solution to the QP problem"
     )
-    rows: list[dict[str, Any]] = []
-    numbers: dict[str, Any] = {"threshold_share": INFEASIBLE_SHARE}
-    timed_calls = timed_infeasible = 0
-    if timing is not None and not timing.empty:
-        for ctrl, unit in (("cbf-central", "step"), ("cbf-distributed", "robot")):
-            sub = timing[(timing["controller"] == ctrl) & (timing["unit"] == unit)]
-            for view, grp in sub.groupby("view", sort=True):
-                calls = int(grp["calls"].sum())
-                inf = int(grp["infeasible"].sum())
-                rows.append(
-                    {
-                        "source": f"timing ({view})",
-                        "controller": ctrl,
-                        "cells_or_runs": len(grp),
-                        "solves": calls,
-                        "infeasible": inf,
-                        "recoveries": np.nan,
-                        "runs_with_violation": np.nan,
-                        "infeasible_runs": "",
-                        "max_slack": np.nan,
-                    }
-                )
-                if view == VIEW:
-                    timed_calls += calls
-                    timed_infeasible += inf
-    inf_kinds = {"violation": 0, "on_limit": 0, "clear": 0}
-    safety_infeasible = 0
-    if safety is not None and not safety.empty:
-        for (ctrl, relax), grp in safety[safety["controller"] != "apf"].groupby(
-            ["controller", "relax"], sort=True
-        ):
-            viol = grp["violation_steps"] > 0
-            slack = grp["max_slack"].fillna(0.0) > SLACK_USED
-            has_inf = grp["infeasible"] > 0
-            margin = grp[["min_pair_margin_m", "min_boundary_margin_m"]].min(axis=1)
-            on_limit = margin.fillna(np.inf) < ON_LIMIT_M
-            kinds = {
-                "violation": int((has_inf & (viol | slack)).sum()),
-                "on_limit": int((has_inf & ~viol & ~slack & on_limit).sum()),
-                "clear": int((has_inf & ~viol & ~slack & ~on_limit).sum()),
-            }
-            for k, v in kinds.items():
-                inf_kinds[k] += v
-            safety_infeasible += int(grp["infeasible"].sum())
-            rows.append(
-                {
-                    "source": f"safety (relax={relax})",
-                    "controller": ctrl,
-                    "cells_or_runs": len(grp),
-                    "solves": np.nan,
-                    "infeasible": int(grp["infeasible"].sum()),
-                    "recoveries": int(grp["recoveries"].sum()),
-                    "runs_with_violation": int(viol.sum()),
-                    "infeasible_runs": (
-                        f"{int(has_inf.sum())} ({kinds['violation']}/{kinds['on_limit']}/"
-                        f"{kinds['clear']})"
-                    ),
-                    "max_slack": float(grp["max_slack"].max()),
-                }
-            )
-    table = pd.DataFrame(
-        rows,
-        columns=[
-            "source", "controller", "cells_or_runs", "solves", "infeasible",
-            "recoveries", "runs_with_violation", "infeasible_runs", "max_slack",
-        ],
-    )  # fmt: skip
-    numbers.update(
-        {
-            "timed_solves": timed_calls,
-            "timed_infeasible": timed_infeasible,
-            "safety_infeasible": safety_infeasible,
-            "safety_infeasible_runs": dict(inf_kinds),
-        }
+    timed = timed_shares(timing)
+    loops = closed_loop_shares(safety)
+    if not timed.empty:
+        timed["verdict"] = [
+            share_verdict(lo, hi)
+            for lo, hi in zip(timed["share_lo"], timed["share_hi"], strict=True)
+        ]
+    parts = [t for t in (timed, loops) if not t.empty]
+    table = pd.concat(parts, ignore_index=True) if parts else None
+    numbers: dict[str, Any] = {
+        "threshold_share": INFEASIBLE_SHARE,
+        "confidence": CONFIDENCE,
+        "timed_solves": _total(timed, "solves"),
+        "timed_infeasible": _total(timed, "infeasible"),
+        "timed_failed": _total(timed, "failed"),
+        "closed_loop_infeasible": _total(loops, "infeasible"),
+        "closed_loop_failed": _total(loops, "failed"),
+    }
+    verdicts = list(timed["verdict"]) if not timed.empty else []
+    numbers["verdicts"] = (
+        {f"{r['controller']} ({r['source']})": r["verdict"] for _, r in timed.iterrows()}
+        if not timed.empty
+        else {}
     )
-    if table.empty:
-        return ClaimResult(
-            "d", title, paper, INSUFFICIENT,
-            "No CBF timing cells or CBF safety runs were measured. " + FEASIBILITY_NOTE,
-            numbers, table,
-        )  # fmt: skip
-    share = timed_infeasible / timed_calls if timed_calls else float("nan")
-    numbers["timed_infeasible_share"] = share
-    n_inf_runs = sum(inf_kinds.values())
-    failures = ""
-    if n_inf_runs:
-        failures = (
-            f" Of the {n_inf_runs} safety run(s) with infeasible solves, {inf_kinds['violation']} "
-            f"had a violation or used slack, {inf_kinds['on_limit']} rode a limit (a min margin "
-            f"below {fmt_g(ON_LIMIT_M)} m: a barrier value at or a hair below zero, within the "
-            f"violation tolerance, already makes the hard QP infeasible) and "
-            f"{inf_kinds['clear']} stayed clear of both limits (solver failures, or tube rows, "
-            "whose h_t = d_t - r_s' can be negative while the wall is still r_s away)."
-        )
-    counts = (
-        f"{timed_infeasible:,} of {timed_calls:,} timed CBF solves (replay view) were infeasible "
-        f"({fmt_g(100 * share, 2) if timed_calls else 'n/a'} %), and the safety runs counted "
-        f"{safety_infeasible:,} infeasible solves in total."
+    verdict = _combine(verdicts)
+    rule = (
+        f"Statistic: the share of infeasible solves among the timed CBF solves, with its "
+        f"{CONFIDENCE:.0%} Clopper-Pearson interval; it holds if the interval lies above "
+        f"{INFEASIBLE_SHARE:.0%} (enough for recovery re-solves to explain part of the cost), "
+        "does not hold below, and is inconclusive across it."
     )
-    if timed_calls and share >= INFEASIBLE_SHARE:
-        verdict = HOLDS
-        explanation = (
-            f"{counts} At least {INFEASIBLE_SHARE:.0%} of the timed solves were infeasible, "
-            "so recovery re-solves can account for part of the CBF's cost; by the "
-            "feasibility argument below each of them follows a state on or past a limit." + failures
-        )
-    elif not timed_calls:
-        verdict = INSUFFICIENT
-        explanation = f"{counts} No CBF solves were timed, so the cost cannot be attributed."
+    if timed.empty:
+        explanation = f"{rule} No CBF solves were timed, so the cost cannot be attributed."
     else:
-        verdict = FAILS
-        explanation = (
-            f"{counts} Infeasibility is too rare to explain the CBF's calculation time: its "
-            "cost is that of building and solving a feasible QP at every step." + failures
-        )
+        parts = [
+            f"{r['controller']} on {r['source'].removeprefix('timing, ')}: "
+            f"{r['infeasible']:,} of {r['solves']:,} ({_interval(r)}), {r['verdict']}"
+            for _, r in timed.iterrows()
+        ]
+        explanation = f"{rule} Timed: " + "; ".join(parts) + "."
+        if numbers["timed_failed"]:
+            explanation += f" {numbers['timed_failed']:,} timed solves failed (counted apart)."
+    explanation += _closed_loop_text(loops)
     return ClaimResult("d", title, paper, verdict, explanation, numbers, table)
+
+
+def _closed_loop_text(loops: pd.DataFrame) -> str:
+    """Where the closed loops met infeasibility, of which kind, and what followed."""
+    if loops.empty:
+        return ""
+    hit = loops[loops["infeasible"] > 0]
+    total = int(loops["solves"].sum())
+    if hit.empty:
+        text = (
+            f" In the closed loops ({total:,} CBF solves over {int(loops['runs'].sum())} runs, "
+            "the stress scenarios included) no solve was infeasible."
+        )
+    else:
+        where = "; ".join(
+            f"{r['controller']} relax={r['relax']} on {r['source'].removeprefix('closed loop, ')}: "
+            f"{r['infeasible']:,} ({_interval(r)}; {r['infeasible_pair']:,} with a pair "
+            f"barrier already negative, the rest only tube rows with h_t < 0)"
+            for _, r in hit.iterrows()
+        )
+        text = f" In the closed loops ({total:,} CBF solves) infeasible solves occurred: {where}."
+    failed = int(loops["failed"].sum())
+    brakes, stuck = int(loops["brakes"].sum()), int(loops["stalled_or_timeout"].sum())
+    runs = int(loops["runs"].sum())
+    text += (
+        f" Solver failures: {failed:,}; robot brakes: {brakes:,}; runs that stalled or timed "
+        f"out: {stuck} of {runs}; runs with violation steps: {int(loops['violation_runs'].sum())}"
+        f"; runs that used slack (above {fmt_g(SLACK_USED)}): {int(loops['slack_runs'].sum())}."
+    )
+    return text

@@ -9,7 +9,7 @@ from typing import Any
 import pandas as pd
 
 from bench import claims
-from bench.report.markdown import DASH, fmt, fmt_floor, is_nan, md_table
+from bench.report.markdown import DASH, fmt, is_nan, md_table
 
 
 def _text(v: Any) -> str:
@@ -37,17 +37,6 @@ _CLAIM_COLUMNS: dict[str, list[tuple[str, str, Callable[[Any], str]]]] = {
         ("robots", "M", lambda v: str(int(v))),
         ("apf_us", "APF per robot [µs]", fmt),
         ("cbf_us", "CBF per robot [µs]", fmt),
-    ],
-    "d": [
-        ("source", "source", str),
-        ("controller", "controller", str),
-        ("cells_or_runs", "cells/runs", fmt),
-        ("solves", "timed solves", fmt),
-        ("infeasible", "infeasible", fmt),
-        ("recoveries", "recoveries", fmt),
-        ("runs_with_violation", "runs with violation", fmt),
-        ("infeasible_runs", "runs with infeasible (viol./limit/clear)", _text),
-        ("max_slack", "max slack", lambda v: fmt_floor(v, claims.SLACK_USED)),
     ],
 }
 
@@ -91,11 +80,59 @@ def _claim_a_table(t: pd.DataFrame) -> str:
     )
 
 
+def _claim_d_table(t: pd.DataFrame) -> str:
+    """One row per source: solves, infeasible share with its interval, what followed."""
+
+    def count(r: pd.Series, col: str) -> str:
+        v = r.get(col, math.nan)
+        return DASH if is_nan(v) else fmt(int(v))
+
+    def pct(x: float) -> str:
+        return fmt(100.0 * x, 2)
+
+    rows = [
+        [
+            str(r["source"]),
+            str(r["controller"]),
+            _text(r.get("relax")) if not is_nan(r.get("relax")) else DASH,
+            count(r, "runs"),
+            count(r, "solves"),
+            count(r, "infeasible"),
+            f"{pct(r['share'])} [{pct(r['share_lo'])}, {pct(r['share_hi'])}]",
+            count(r, "infeasible_pair"),
+            count(r, "failed"),
+            count(r, "recoveries"),
+            count(r, "brakes"),
+            count(r, "stalled_or_timeout"),
+            _text(r.get("verdict")) if not is_nan(r.get("verdict")) else DASH,
+        ]
+        for _, r in t.iterrows()
+    ]
+    headers = [
+        "source",
+        "controller",
+        "relax",
+        "cells/runs",
+        "solves",
+        "infeasible",
+        f"share [%] ({claims.FEASIBILITY_CONFIDENCE:.0%} interval)",
+        "with h_ij < 0",
+        "failed",
+        "recoveries",
+        "brakes",
+        "stalled/timeout",
+        "verdict",
+    ]
+    return md_table(headers, rows, align="lll" + "r" * 9 + "l") + "\n"
+
+
 def _claim_table(c: claims.ClaimResult) -> str:
     if c.table is None or c.table.empty:
         return ""
     if c.key == "a":
         return _claim_a_table(c.table)
+    if c.key == "d":
+        return _claim_d_table(c.table)
     cols = _CLAIM_COLUMNS[c.key]
     rows = []
     for _, r in c.table.iterrows():
@@ -123,6 +160,8 @@ def _slope_line(c: claims.ClaimResult) -> str:
 BADGE = {
     claims.HOLDS: "✅ holds",
     claims.FAILS: "❌ does not hold",
+    claims.FEASIBILITY_INCONCLUSIVE: "❔ inconclusive",
+    claims.FEASIBILITY_MIXED: "◐ mixed (see the table)",
     claims.INSUFFICIENT: "⚠️ insufficient data",
 }
 
@@ -149,8 +188,8 @@ def claims_section(results: list[claims.ClaimResult]) -> str:
         "slopes are fitted over the common M above the later floor (at least "
         f"{claims.MIN_POINTS} points); 'much faster' = slope difference > "
         f"{claims.MUCH_FASTER_SLOPE}; 'nearly flat' = |slope| < {claims.FLAT_SLOPE}; the "
-        f"infeasibility explanation needs >= {claims.INFEASIBLE_SHARE:.0%} infeasible timed "
-        "solves.\n"
+        f"infeasibility explanation needs the {claims.FEASIBILITY_CONFIDENCE:.0%} interval of "
+        f"the infeasible share of the timed solves above {claims.INFEASIBLE_SHARE:.0%}.\n"
     )
     out.append("### Feasibility of the hard CBF-QP\n")
     out.append(claims.FEASIBILITY_NOTE + "\n")
