@@ -117,7 +117,7 @@ def test_report_has_every_section(full_run: Path) -> None:
     ):
         assert title in text, title
     assert "Not run" not in text
-    assert "always feasible" in text and "v = 0 satisfies every row" in text
+    assert "can seldom be infeasible" in text and "v = 0 satisfies every row" in text
 
 
 def test_speed_tables_numbers(full_run: Path) -> None:
@@ -187,8 +187,12 @@ def test_safety_table(full_run: Path) -> None:
     # min pair margin 0.05..0.08: mean 0.065, worst 0.05
     assert row[6].startswith("0.065 ± ") and row[6].endswith("(0.05)")
     diag = _row(text, ["paper-sine", "cbf-central", "osqp", "none"])
-    assert diag[4] == "1 (max 1)"  # one infeasible solve over the seeds
-    assert _row(text, ["paper-sine", "cbf-distributed", "daqp", "quadratic"])[7] == "0.02"
+    assert diag[4] == "8,001 (max 2,001)" and diag[5] == "1 (max 1)"  # solves; infeasible
+    assert diag[6] == "0"  # failed
+    assert _row(text, ["paper-sine", "cbf-distributed", "daqp", "quadratic"])[9] == "0.02"
+    motion = _row(text, ["paper-sine", "apf", "-", "1"])  # chatter 1 m/s^2, reversals 1 %
+    assert motion[4] == "1" and motion[5] == "1.5" and motion[6] == "1.2" and motion[7] == "35"
+    assert "paper-sine 0.01 s" in text  # the step the motion figures belong to
 
 
 def test_claims_section(full_run: Path) -> None:

@@ -17,9 +17,11 @@ DESCRIPTION = """\
 Run each controller in the closed loop on each scenario for N seeds and
 write one row per run to DIR/safety.csv: arrived / total, last arrival [s],
 min pair distance - 2 r_s and min boundary distance - r_s [m] (margins,
-positive = safe), violation steps and deepest penetration, infeasible
-solves, recoveries, brakes, max slack, chatter, throughput, stalled,
-timeout, mean speed.
+positive = safe), violation steps and deepest penetration, QP solves,
+infeasible solves (certified; with a pair barrier already negative) and
+failed ones (solver limits), recoveries, brakes, max slack, chatter rate
+[m/s^2] and direction reversals, throughput, stalled, timeout, mean speed,
+progress speed along the tube, path length.
 
 Seeds: 0 is the preset's own start; n > 0 jitters every start uniformly
 within 5 cm (numpy default_rng(n)), redrawn where Assumptions 2-3 would

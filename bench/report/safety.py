@@ -17,17 +17,23 @@ MARGIN_FLOOR_M = 1e-6  # margins below the violation tolerance (bench.metrics) p
 
 
 def _mean_ci(
-    row: pd.Series, col: str, sig: int = 3, worst: str | None = None, floor: float | None = None
+    row: pd.Series,
+    col: str,
+    sig: int = 3,
+    worst: str | None = None,
+    floor: float | None = None,
+    scale: float = 1.0,
 ) -> str:
-    """'mean ± half width (worst)'; values below ``floor`` in magnitude print as 0."""
-    mean, ci = row.get(f"{col}_mean", np.nan), row.get(f"{col}_ci", np.nan)
+    """'mean ± half width (worst)', all times ``scale``; magnitudes below ``floor`` print as 0."""
+    mean = scale * row.get(f"{col}_mean", np.nan)
+    ci = scale * row.get(f"{col}_ci", np.nan)
     text = fmt_floor(mean, floor, sig)
     if text == DASH:
         return DASH
     if isinstance(ci, float) and math.isfinite(ci) and ci > 0 and fmt_floor(ci, floor) != "0":
         text += f" ± {fmt(ci, 2)}"
     if worst is not None:
-        w = row.get(f"{col}_{worst}", np.nan)
+        w = scale * row.get(f"{col}_{worst}", np.nan)
         text += f" ({fmt_floor(w, floor, sig)})"
     return text
 
@@ -86,19 +92,51 @@ def _margin_columns(variant: Callable[[pd.Series], str]) -> list[Column]:
 
 
 def _diagnostics_columns(variant: Callable[[pd.Series], str]) -> list[Column]:
+    def infeasible(r: pd.Series) -> str:
+        text = _counts(r, "infeasible")
+        pair = int(round(r.get("infeasible_pair_mean", 0.0) * r["seeds"]))
+        return f"{text}, {pair} with h_ij < 0" if pair else text
+
     return [
         ("scenario", "l", lambda r: r["scenario"]),
         ("controller", "l", lambda r: r["controller"]),
         ("solver", "l", lambda r: r["solver"]),
         ("relax", "l", variant),
-        ("infeasible", "r", lambda r: _counts(r, "infeasible")),
+        ("solves", "r", lambda r: _counts(r, "solves")),
+        ("infeasible", "r", infeasible),
+        ("failed", "r", lambda r: _counts(r, "failed")),
         ("recoveries", "r", lambda r: _counts(r, "recoveries")),
         ("brakes", "r", lambda r: _counts(r, "brakes")),
         ("max slack", "r", lambda r: fmt_floor(r["max_slack_max"], claims.SLACK_USED)),
-        ("chatter [m/s]", "r", lambda r: _mean_ci(r, "chatter_mps")),
-        ("throughput [robots/s]", "r", lambda r: _mean_ci(r, "throughput_robots_per_s")),
-        ("mean speed [m/s]", "r", lambda r: _mean_ci(r, "mean_speed_mps")),
     ]
+
+
+def _motion_columns(variant: Callable[[pd.Series], str]) -> list[Column]:
+    return [
+        ("scenario", "l", lambda r: r["scenario"]),
+        ("controller", "l", lambda r: r["controller"]),
+        ("relax", "l", variant),
+        ("chatter [m/s²]", "r", lambda r: _mean_ci(r, "chatter_mps2")),
+        ("reversals [%]", "r", lambda r: _mean_ci(r, "reversal_share", scale=100.0)),
+        ("mean speed [m/s]", "r", lambda r: _mean_ci(r, "mean_speed_mps")),
+        ("progress ds/dt [m/s]", "r", lambda r: _mean_ci(r, "progress_speed_mps")),
+        ("path length [m]", "r", lambda r: _mean_ci(r, "path_length_m")),
+        ("throughput [robots/s]", "r", lambda r: _mean_ci(r, "throughput_robots_per_s")),
+    ]
+
+
+def step_sizes(scenario_names: list[str]) -> str:
+    """'paper-sine 0.01 s, ...': each scenario's integration step dt (a dash if unknown)."""
+    from bench import scenarios
+
+    parts = []
+    for name in scenario_names:
+        try:
+            dt = fmt(scenarios.get(name).dt)
+        except ValueError:
+            dt = DASH
+        parts.append(f"{name} {dt} s")
+    return ", ".join(parts)
 
 
 def safety_section(safety: pd.DataFrame | None) -> str:
@@ -133,9 +171,28 @@ def safety_section(safety: pd.DataFrame | None) -> str:
         "`arrived`: mean over seeds / robots; `violation steps`: total over seeds (largest "
         "of one run); `stalled/timeout`: runs that ended so.\n"
     )
-    out.append("### QP diagnostics and flow\n")
-    out.append(_table(summ, _diagnostics_columns(variant)))
+    qp = summ[summ["controller"] != "apf"]
+    if not qp.empty:
+        out.append("### QP diagnostics\n")
+        out.append(_table(qp, _diagnostics_columns(variant)))
+        out.append(
+            "Counts are totals over seeds (largest of one run). `solves`: QP solves, first "
+            "and recovery; `infeasible`: first solves the solver certified primal infeasible "
+            "(a QP with no known feasible point), with how many had a pair barrier already "
+            "negative; `failed`: first solves that failed otherwise (iteration limit, "
+            "inaccurate, numerical trouble); both are re-solved with relax = l1 "
+            "(`recoveries`), else the robots brake. Max slack: the largest over seeds; below "
+            f"the solver tolerance ({fmt(claims.SLACK_USED)}) it prints as 0.\n"
+        )
+    out.append("### Motion\n")
+    out.append(_table(summ, _motion_columns(variant)))
     out.append(
-        "Counts are totals over seeds (largest of one run); max slack is the largest over seeds.\n"
+        "Per commanded robot-step, over robots commanded at both t - dt and t: chatter = "
+        "mean |v(t) - v(t - dt)| / dt; reversals = share with more than 90 deg between "
+        "consecutive velocities. Progress = arc length gained along the tube per "
+        "robot-second (mean ds/dt); mean speed = mean |v|, which chatter inflates above "
+        "the progress speed. Here the control period equals the integration step dt of "
+        f"each scenario: {step_sizes(sorted(summ['scenario'].unique()))}; chatter per step "
+        "scales with dt, so the figures belong to that dt.\n"
     )
     return "\n".join(out)
