@@ -207,6 +207,26 @@ def test_infeasible_state_recovered_by_l1(make: Make) -> None:
     assert dist.last.infeasible == 0 and dist.last.max_slack > 0.1
 
 
+def test_euler_keeps_pair_barriers_nonnegative(make: Make) -> None:
+    """METHODS.md 9.d: with the pair rows held, h_ij(t + dt) >= (1 - gamma_m dt) h_ij, so a
+    hard closed loop from h >= 0 keeps every pair barrier >= 0 and every QP feasible."""
+    ctrl: Any = make("cbf-central", relax="none")
+    dt = 0.05  # coarse: gamma_m dt = 0.25
+    for seed in range(2):
+        p, vm = swarm(seed, m=12)
+        for _ in range(20):
+            v = ctrl.velocities(p, vm)
+            assert ctrl.last.infeasible == ctrl.last.failed == 0
+            pairs = find_neighbours(p, ctrl.sense_radius).pairs
+            i, j = pairs[:, 0], pairs[:, 1]
+            h0 = ((p[i] - p[j]) ** 2).sum(axis=1) - 4 * R_S**2
+            p = p + v * dt
+            h1 = ((p[i] - p[j]) ** 2).sum(axis=1) - 4 * R_S**2
+            # the rows hold to solver tolerance 1e-6 [m^2/s]: dt times that of slack
+            assert np.all(h1 >= (1 - 5.0 * dt) * h0 - 1e-6 * dt)
+            assert np.all(h1 >= -1e-6 * dt)
+
+
 def _raise(*_: Any, **__: Any) -> SolveResult:
     raise RuntimeError("solver exploded")
 

@@ -30,15 +30,7 @@ CALL_FIELDS = (
     "robots",
     "step",
 )
-CALL_INFO_FIELDS = (
-    "geometry_ns",
-    "build_ns",
-    "solve_ns",
-    "iterations",
-    "setup",
-    "infeasible",
-    "failed",
-)
+CALL_INFO_FIELDS = tuple(f for f in CALL_FIELDS if f not in ("total_ns", "robots", "step"))
 
 
 def _i64(values: Any) -> NDArray[np.int64]:
