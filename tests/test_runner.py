@@ -136,6 +136,28 @@ def test_boundary_violation_and_tolerance(tiny):
     assert depth[1] == pytest.approx(2e-6)
 
 
+def test_motion_log_chatter_rate_reversals_and_progress():
+    """Closed forms: a robot whose command flips (1, 0) <-> (-1, 0) every step, one turning by
+    60 deg per step, one commanded at one step only, and arc lengths given per state."""
+    dt = 0.01
+    log = metrics.MotionLog(3)
+    log.arc(np.arange(3), np.array([0.0, 0.0, 5.0]), 0.0)
+    for k in range(4):
+        flip = np.array([[1.0 if k % 2 == 0 else -1.0, 0.0]])
+        turn = 2.0 * np.array([[np.cos(np.pi / 3 * k), np.sin(np.pi / 3 * k)]])
+        idx = np.array([0, 1, 2]) if k == 0 else np.array([0, 1])
+        v = np.vstack([flip, turn, [[0.0, 0.5]]])[: len(idx)]
+        log.record(idx, v, dt)
+        log.arc(idx, np.array([0.0, 0.02 * (k + 1), 5.001])[: len(idx)], dt)
+    out = log.summary()
+    # 3 step pairs per moving robot: |dv| = 2 (flip) and 2 (chord of 60 deg on |v| = 2)
+    assert out["chatter_mps2"] == pytest.approx(2.0 / dt)
+    assert out["reversal_share"] == pytest.approx(3 / 6)  # the flips reverse, the turns do not
+    # arc gained: 0 + 0.08 + 0.001 m over 4 + 4 + 1 robot-steps of dt
+    assert out["progress_speed_mps"] == pytest.approx(0.081 / (9 * dt))
+    assert out["mean_speed_mps"] == pytest.approx((4 * 1.0 + 4 * 2.0 + 0.5) / 9)
+
+
 def test_velocity_bound_violation_names_controller_step_and_robot(tiny):
     sc = tiny()
     with pytest.raises(runner.VelocityBoundError, match=r"'test-overspeed' at step 1 .*robot 2"):
