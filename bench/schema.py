@@ -44,8 +44,10 @@ NA = "-"  # string placeholder for a column that does not apply
 META_COLUMNS = ("commit", "host", "timestamp")  # where and when a row was measured
 SETTINGS_COLUMN = "settings"  # the cell's settings not in a column of their own, as JSON
 VERSION_COLUMN = "schema_version"
-# 1: no settings recorded (timing cells keyed on states); 2: settings columns, states a setting.
-VERSION = 3  # 2: settings recorded; 3: the impl column
+# 1: no settings recorded (timing cells keyed on states); 2: settings columns, states a setting;
+# 3: the impl column; 4: solver outcomes split (infeasible / failed), motion metrics
+# (chatter_mps2, reversal_share, progress_speed_mps, path_length_m).
+VERSION = 4
 
 
 @dataclass(frozen=True)

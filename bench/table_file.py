@@ -70,10 +70,21 @@ def _add_filled_columns(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     return df.assign(**fill)
 
 
+def _v3_to_v4(df: pd.DataFrame, table: Table) -> pd.DataFrame:
+    """Up to version 3, solver failures counted as infeasible and chatter per step: refused."""
+    version = df[VERSION_COLUMN].iloc[0] if len(df) else "3"
+    raise SchemaError(
+        f"{table.name} table of schema version {version} was written before solver failures "
+        "were counted apart from infeasible solves (and chatter became a rate), so its "
+        f"counts cannot be read as today's; {REGENERATE}"
+    )
+
+
 # version N -> the function that turns a frame of version N (strings) into version N + 1
 MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     1: _v1_to_v2,
     2: _add_filled_columns,
+    3: _v3_to_v4,
 }
 
 
@@ -192,7 +203,10 @@ def read_table(path: Path, table: Table, *, lenient: bool = False) -> TableFile:
             f"update tubebench, or {REGENERATE}"
         )
     for v in range(version, VERSION):
-        df = MIGRATIONS[v](df, table)
+        try:
+            df = MIGRATIONS[v](df, table)
+        except SchemaError as exc:
+            raise SchemaError(f"{path}: {exc}") from None
     for col, dtype in table.columns.items():
         if dtype != "str" and col in df.columns:
             df[col] = df[col].replace({"": np.nan, "nan": np.nan, "NaN": np.nan})

@@ -118,7 +118,7 @@ class CBFDistributed(CBFBase):
 def _info(stats: NDArray[np.int64], max_slack: float) -> CallInfo:
     """CallInfo from compiled figures (``cbf_kernel.STATS`` order; DAQP sets up every solve)."""
     _, geometry, build, solve, iterations, solves, infeasible, recoveries, brakes = (
-        int(x) for x in stats
+        int(x) for x in stats[:9]
     )
     return CallInfo(
         geometry_ns=geometry,
@@ -128,6 +128,8 @@ def _info(stats: NDArray[np.int64], max_slack: float) -> CallInfo:
         setup=True,
         solves=solves,
         infeasible=infeasible,
+        infeasible_pair=int(stats[10]),
+        failed=int(stats[9]),
         recoveries=recoveries,
         brakes=brakes,
         max_slack=max_slack,

@@ -45,9 +45,7 @@ def compiled_solve(H: np.ndarray, f: np.ndarray, A: np.ndarray, b: np.ndarray) -
     W[L.H : L.H + n * n] = H.ravel()
     W[L.f : L.f + n] = f
     I = np.zeros(18, dtype=np.int64)
-    ok, iterations, solve_ns = _solve(_params(daqp_c), L, W, I, np.zeros(m, np.int32), n, m)
-    flag = int(I[14] & 0xFFFFFFFF)
-    flag = flag - (1 << 32) if flag >= 1 << 31 else flag
+    ok, iterations, solve_ns, flag = _solve(_params(daqp_c), L, W, I, np.zeros(m, np.int32), n, m)
     return W[L.x : L.x + n].copy(), flag, iterations, solve_ns
 
 

@@ -84,7 +84,7 @@ APF_FORMS_ROW = {
     "min_boundary_margin_m": -0.0098,
     "violation_steps": 231,
     "max_penetration_m": 0.0098,
-    "chatter_mps": 2.06,
+    "chatter_mps2": 206.0,
     "call_median_us": 1190.0,
     "distributed_call_us": 310.0,
     "promise": False,

@@ -61,7 +61,8 @@ def test_safety_t_max_change_is_refused_then_forced(tmp_path, capsys):
     assert code == 0
     copy = backups(out, "safety.csv")
     assert len(copy) == 1 and copy[0].read_bytes() == before
-    assert "removed 2 row(s): apf on tello-lab seed 0-1" in err and str(copy[0]) in err
+    assert "removed 2 row(s): apf on tello-lab (impl=python) seed 0-1" in err
+    assert str(copy[0]) in err
     assert schema.read(out / "safety.csv", SAFETY)["t_max"].tolist() == [0.1, 0.1]
 
 
@@ -133,7 +134,8 @@ def test_a_quick_bench_folder_is_refused_by_a_default_run(tmp_path):
     # the quick plan's cells with the default plan's protocol (listing the default plan's
     # cells takes seconds): what a default run finds in a --quick folder
     full = replace(QUICK, states=DEFAULT.states, budget_s=DEFAULT.budget_s)
-    with pytest.raises(ValueError, match=r"apf on dense: .*states 5 in the file, 40 now"):
+    refused = r"apf on dense \(impl=python\): .*states 5 in the file, 40 now"
+    with pytest.raises(ValueError, match=refused):
         check_folder(full, tmp_path, force=False)
     check_folder(QUICK, tmp_path, force=False)  # the same plan resumes
 
@@ -248,14 +250,15 @@ def test_old_and_newer_schema_versions(tmp_path, capsys):
     out.mkdir()
     v1 = Path("results/reference/safety.csv")  # written before settings were recorded
     (out / "safety.csv").write_bytes(v1.read_bytes())
-    df = schema.read(out / "safety.csv", SAFETY)  # migrated for reading
-    assert len(df) > 0 and df["t_max"].isna().all() and (df["schema_version"] == 1).all()
+    # and before failures were counted apart from infeasible solves: refused, not migrated
+    with pytest.raises(schema.SchemaError, match=r"another version of tubebench.*regenerate it"):
+        schema.read(out / "safety.csv", SAFETY)
     argv = [*SAFE, "--t-max", "0.05", "--out", str(out)]
     code, _, err = run(argv, capsys)
     line = one_error_line(err)
-    assert code == 2 and "older tubebench (schema version 1)" in line and "--force" in line
+    assert code == 2 and "regenerate it" in line and "--force" in line
     code, _, err = run([*argv, "--force"], capsys)
-    assert code == 0 and f"moved its {len(df)} row(s)" in err
+    assert code == 0 and "cannot be read" in err and "moved it to" in err
     assert backups(out, "safety.csv")[0].read_bytes() == v1.read_bytes()
     csv = out / "safety.csv"
     csv.write_text(csv.read_text().replace(f",{schema.VERSION}\n", ",99\n"))

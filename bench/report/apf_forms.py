@@ -125,7 +125,7 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
                 fmt(r["min_pair_margin_m"]),
                 fmt(r["min_boundary_margin_m"]),
                 f"{r['violation_steps']} ({fmt(r['max_penetration_m'])})",
-                fmt(r["chatter_mps2"]),
+                fmt(r.get("chatter_mps2")),  # absent in a file written before it
                 fmt(r["call_median_us"]),
                 fmt(r["distributed_call_us"]),
                 "yes" if r["promise"] else "no",

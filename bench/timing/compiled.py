@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from bench.timing.samples import CALL_INFO_FIELDS
+
 RobotTimer = Callable[[Any, Any, Any], Any]
 
 
@@ -38,8 +40,10 @@ def time_state(acc: Any, timer: RobotTimer, state: Any, neighbours: Any, step: i
     _, t = timer(state.positions, state.v_max, neighbours)
     m = len(t.total_ns)
     c = acc.calls
-    for name in ("total_ns", "geometry_ns", "build_ns", "solve_ns", "iterations", "infeasible"):
-        c[name].extend(getattr(t, name).tolist())
+    for name in CALL_INFO_FIELDS:
+        if name != "setup":
+            c[name].extend(getattr(t, name).tolist())
+    c["total_ns"].extend(t.total_ns.tolist())
     c["setup"].extend([bool(t.setup)] * m)
     c["robots"].extend([state.robots] * m)
     c["step"].extend([step] * m)

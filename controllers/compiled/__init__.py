@@ -55,8 +55,8 @@ class RobotTimes:
     """Per-robot figures of the distributed calls at one state, timed inside compiled code.
 
     total_ns, geometry_ns, build_ns, solve_ns: each robot's call and its split [ns]
-    (solve_ns: the solver's own clock, as ``CallInfo.solve_ns``); iterations, infeasible:
-    as in ``CallInfo``; setup: the solver set a workspace up (every cold DAQP call).
+    (solve_ns: the solver's own clock, as ``CallInfo.solve_ns``); iterations, infeasible,
+    failed: as in ``CallInfo``; setup: the solver set a workspace up (every cold DAQP call).
     """
 
     total_ns: NDArray[np.int64]
@@ -65,11 +65,12 @@ class RobotTimes:
     solve_ns: NDArray[np.int64] = field(default_factory=lambda: _i64(0))
     iterations: NDArray[np.int64] = field(default_factory=lambda: _i64(0))
     infeasible: NDArray[np.int64] = field(default_factory=lambda: _i64(0))
+    failed: NDArray[np.int64] = field(default_factory=lambda: _i64(0))
     setup: bool = False
 
     def __post_init__(self) -> None:
         m = len(self.total_ns)
-        for name in ("solve_ns", "iterations", "infeasible"):
+        for name in ("solve_ns", "iterations", "infeasible", "failed"):
             if len(getattr(self, name)) == 0:
                 setattr(self, name, _i64(m))
 

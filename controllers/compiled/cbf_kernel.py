@@ -35,11 +35,14 @@ from controllers.compiled.native import (
     call_void3,
     monotonic_ns,
 )
+from controllers.solvers.daqp_direct import DAQP_INFEASIBLE
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 LOWER = -1e30  # the lower bounds the python path gives daqp.solve (controllers.solvers)
-STATS = 9  # total, geometry, build, solve [ns], iterations, solves, infeasible, recoveries, brakes
+# total, geometry, build, solve [ns], iterations, solves, infeasible, recoveries, brakes,
+# failed, infeasible_pair (the outcomes of METHODS.md 4.3)
+STATS = 11
 
 
 class CBFParams(NamedTuple):
@@ -151,8 +154,8 @@ def solve(
     sense: NDArray[np.int32],
     n: int,
     m: int,
-) -> tuple[bool, int, int]:
-    """DAQP on the rows in W, then the row check: (usable, iterations, solve_ns)."""
+) -> tuple[bool, int, int, int]:
+    """DAQP on the rows in W, then the row check: (usable, iterations, solve_ns, exit flag)."""
     base = W.ctypes.data
     I[0] = n | (m << 32)  # DAQPProblem: n, m; ms = 0; H, f, A, bupper, blower, sense
     I[1] = 0
@@ -181,7 +184,22 @@ def solve(
             if not excess <= worst:
                 worst = excess if excess == excess else math.inf
         ok = worst <= C.row_check_tol
-    return ok, iterations, solve_ns
+    return ok, iterations, solve_ns, flag
+
+
+@njit(cache=True, inline="always")
+def outcome(L: Layout, W: FloatArray, n: int, m: int, k: int, flag: int) -> tuple[int, int]:
+    """(infeasible, infeasible_pair) of a first solve that gave no usable x
+    (``cbf_base.outcome``): infeasible when DAQP certified it (exit flag -1) for a hard QP
+    with a negative right-hand side, pair when one of the last k rows (the pairs) is."""
+    if flag != DAQP_INFEASIBLE or n == 3:  # relaxed: feasible by construction
+        return 0, 0
+    negative = pair = False
+    for r in range(m):
+        if W[L.h + r] < 0.0:
+            negative = True
+            pair = pair or r >= m - k
+    return (1, int(pair)) if negative else (0, 0)
 
 
 @njit(cache=True, inline="always")
@@ -207,14 +225,16 @@ def robot(
     t1 = monotonic_ns()
     n, m = build(C, L, W, base, C.relax, px, py, v_max, fp, npos, k)
     t2 = monotonic_ns()
-    ok, iterations, solve_ns = solve(C, L, W, I, sense, n, m)
+    ok, iterations, solve_ns, flag = solve(C, L, W, I, sense, n, m)
     solves, infeasible, recoveries, brakes, build_ns = 1, 0, 0, 0, t2 - t1
+    failed = pair = 0
     if not ok:  # count it, re-solve with the l1 relaxation, else brake
-        infeasible = 1
+        infeasible, pair = outcome(L, W, n, m, k, flag)
+        failed = 1 - infeasible
         t3 = monotonic_ns()
         n, m = build(C, L, W, base, 2, px, py, v_max, fp, npos, k)
         build_ns += monotonic_ns() - t3
-        ok, it2, ns2 = solve(C, L, W, I, sense, n, m)
+        ok, it2, ns2, _ = solve(C, L, W, I, sense, n, m)
         solves, iterations, solve_ns = 2, iterations + it2, solve_ns + ns2
         recoveries, brakes = (1, 0) if ok else (0, 1)
     vx = vy = slack = 0.0
@@ -229,6 +249,7 @@ def robot(
     stats[4], stats[5], stats[6], stats[7], stats[8] = (
         iterations, solves, infeasible, recoveries, brakes,
     )  # fmt: skip
+    stats[9], stats[10] = failed, pair
     return vx, vy, slack
 
 
@@ -350,5 +371,6 @@ class CompiledCBF:
             solve_ns=stats[:, 3].copy(),
             iterations=stats[:, 4].copy(),
             infeasible=stats[:, 6].copy(),
+            failed=stats[:, 9].copy(),
             setup=True,
         )
