@@ -61,8 +61,7 @@ def test_safety_t_max_change_is_refused_then_forced(tmp_path, capsys):
     assert code == 0
     copy = backups(out, "safety.csv")
     assert len(copy) == 1 and copy[0].read_bytes() == before
-    assert "removed 2 row(s): apf on tello-lab (impl=python) seed 0-1" in err
-    assert str(copy[0]) in err
+    assert "removed 2 row(s): apf on tello-lab seed 0-1" in err and str(copy[0]) in err
     assert schema.read(out / "safety.csv", SAFETY)["t_max"].tolist() == [0.1, 0.1]
 
 
@@ -134,8 +133,7 @@ def test_a_quick_bench_folder_is_refused_by_a_default_run(tmp_path):
     # the quick plan's cells with the default plan's protocol (listing the default plan's
     # cells takes seconds): what a default run finds in a --quick folder
     full = replace(QUICK, states=DEFAULT.states, budget_s=DEFAULT.budget_s)
-    refused = r"apf on dense \(impl=python\): .*states 5 in the file, 40 now"
-    with pytest.raises(ValueError, match=refused):
+    with pytest.raises(ValueError, match=r"apf on dense: .*states 5 in the file, 40 now"):
         check_folder(full, tmp_path, force=False)
     check_folder(QUICK, tmp_path, force=False)  # the same plan resumes
 
