@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench import cli, runner, scenarios, schema
+from bench import cli, runner, scenarios, schema, table_file
 from bench.timing import compiled as timing_compiled
 from bench.timing import protocol
 
@@ -70,7 +70,11 @@ def test_timing_cli_impl_column(tmp_path: Path) -> None:
         ("apf", "compiled", "distributed"),
         ("cbf-central", "python", "centralized"),  # it has no compiled impl
     }
-    # a file written before the impl column existed reads as python
-    old = pd.read_csv(out / "timing.csv").drop(columns=["impl"]).assign(schema_version=2)
-    old.to_csv(tmp_path / "old.csv", index=False)
-    assert set(schema.read(tmp_path / "old.csv", schema.TIMING)["impl"]) == {"python"}
+    # a file written before the impl column existed migrates to impl = python (version 2
+    # to 3; such a file is then refused as a whole, as every file before version 4)
+    old = pd.read_csv(out / "timing.csv", dtype=str).drop(columns=["impl"])
+    migrated = table_file.MIGRATIONS[2](old.assign(schema_version="2"), schema.TIMING)
+    assert set(migrated["impl"]) == {"python"}
+    old.assign(schema_version=2).to_csv(tmp_path / "old.csv", index=False)
+    with pytest.raises(schema.SchemaError, match="schema version 2 was written before"):
+        schema.read(tmp_path / "old.csv", schema.TIMING)
