@@ -35,3 +35,21 @@ PERF_BASELINE = Path("results/baseline/perf.json")  # the committed perf-check b
 REFERENCE_CONTROLLER = "apf"  # the reference run whose states everyone is timed on
 STATES = 40  # recorded states per swarm, evenly spaced over the reference run
 WARMUP = 2  # untimed warm-up states before each timed pass
+
+# Robot and sensing models (docs/METHODS.md 3.1): the words of --noise-model, --robot-model.
+NOISE_MODELS = ("shared", "per-observer")
+ROBOT_MODELS = ("single", "first-order", "double")
+
+# The robustness sweep (docs/METHODS.md 3.2): its default grid, one axis at a time.
+ROBUSTNESS_SCENARIOS = SAFETY_SCENARIOS
+ROBUSTNESS_SEEDS = 10
+ROBUSTNESS_LEVELS = {
+    "sensing-noise": (0.005, 0.01, 0.02, 0.05),  # sigma [m]
+    "latency": (0.02, 0.05, 0.1, 0.2),  # tau_d [s]
+    "dropout": (0.1, 0.3, 0.5),  # p [-]
+    "control-period": (0.001, 0.005, 0.01, 0.02, 0.05),  # T_c [s], at dt = ROBUSTNESS_FINE_DT
+    "tau": (0.05, 0.1, 0.2, 0.5),  # first-order lag [s]
+    "a-max": (20.0, 10.0, 5.0, 2.0),  # double integrator, tau = 0 [m/s^2]
+}
+ROBUSTNESS_FINE_DT = 0.001  # integration step of the control-period axis [s]
+MARGIN_GRID = (0.01, 0.02, 0.04, 0.08)  # robust margins delta tried after delta = 0 [m]

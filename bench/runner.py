@@ -17,6 +17,10 @@ robots still in the tube (the *active* ones):
    *left the tube*: it is removed too, counted in ``left_tube`` and never as arrived
    (a coarse step can carry a robot far outside, where l(p) means nothing).
 
+Under a non-ideal ``bench.robots.RobotModel`` (noise, latency, dropouts, a control
+period, actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1); with the
+ideal model (the default) it is the loop above, bit for bit.
+
 The run ends when every robot has arrived, at t_max (``timeout``), or when no
 active robot advanced ``STALL_PROGRESS_M`` of arc length within
 ``STALL_WINDOW_S`` (``stalled``; measured from the last time one did).
@@ -37,8 +41,9 @@ import pandas as pd
 from numpy.typing import NDArray
 
 import controllers
-from bench import metrics
+from bench import metrics, robots, sensing
 from bench.errors import UsageError
+from bench.robots import RobotModel
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario
@@ -131,7 +136,7 @@ class _ClosedLoop:
 
     def step(self, k: int, dt: float) -> None:
         """Step k (time k dt): sense, control, integrate, measure, remove the arrived."""
-        ctrl, tube, idx = self.ctrl, self.tube, self.idx
+        ctrl, idx = self.ctrl, self.idx
         pos, vmax = self.p[idx], self.scenario.v_max[idx]
         t0 = time.perf_counter_ns()
         nb = controllers.find_neighbours(pos, ctrl.sense_radius)
@@ -143,6 +148,14 @@ class _ClosedLoop:
         self.infos.append(copy.copy(ctrl.last))
         v = _check_velocities(ctrl, v, vmax, idx, k)
         pos = pos + v * dt
+        self.advance(k, dt, idx, pos, v)
+
+    def advance(
+        self, k: int, dt: float, idx: NDArray[np.intp], pos: NDArray[np.float64], v: Any
+    ) -> NDArray[np.intp]:
+        """Robots ``idx`` moved to ``pos`` at velocity ``v`` in step k: record, measure,
+        remove the arrived and those that left the tube; returns the ids removed."""
+        tube = self.tube
         self.p[idx] = pos
         self.motion.record(idx, v, dt)
         t = k * dt
@@ -165,10 +178,92 @@ class _ClosedLoop:
             self.left[idx[left]] = t
         if done.any() or left.any():
             self.idx = idx[~(done | left)]
+        return idx[done | left]
 
     def stalled(self, t: float) -> bool:
         """No active robot advanced ``STALL_PROGRESS_M`` within ``STALL_WINDOW_S`` up to t."""
         return t - self.t_ref >= STALL_WINDOW_S - 1e-9
+
+
+class _DisturbedLoop(_ClosedLoop):
+    """A run under a non-ideal :class:`bench.robots.RobotModel` (METHODS.md 3.1).
+
+    The controller runs every T_c / dt steps on the perceived swarm (``bench.sensing``)
+    and its command is held between calls (zero-order hold, by robot id); the robots
+    follow it through ``bench.robots.Actuator``. Directed views (per-observer noise,
+    dropouts) run each robot's own distributed call; a controller without one
+    (cbf-central) gets the pairs whose two links both survived. Metrics, arrivals and
+    violations use the true positions, as in the ideal loop.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        ctrl: controllers.Controller,
+        record: bool,
+        model: RobotModel,
+        dt: float,
+    ) -> None:
+        super().__init__(scenario, ctrl, record)
+        self.model = model
+        self.every = model.control_steps(dt)
+        self.seeing = sensing.Perception(
+            model, self.p, ctrl.sense_radius, int(scenario.seed or 0), model.latency_steps(dt)
+        )
+        self.actuator = robots.Actuator(model, scenario.robots)
+        self.v_cmd = np.zeros((scenario.robots, 2))  # the held command, by robot id
+
+    def step(self, k: int, dt: float) -> None:
+        """Step k: (at a control step) perceive and control, then actuate and measure."""
+        idx = self.idx
+        if (k - 1) % self.every == 0:
+            self.v_cmd[idx] = self._control(k)
+        pos, v = self.actuator.advance(idx, self.p[idx], self.v_cmd[idx], dt)
+        removed = self.advance(k, dt, idx, pos, v)
+        self.seeing.record(k, self.p, removed)
+
+    def _control(self, k: int) -> NDArray[np.float64]:
+        """Commands of the robots in the tube from the state perceived at time (k - 1) dt."""
+        ctrl, idx = self.ctrl, self.idx
+        t0 = time.perf_counter_ns()
+        view = self.seeing.view(k - 1)
+        vmax = self.scenario.v_max[view.ids]
+        mine = np.searchsorted(view.ids, idx)  # the robots commanded, within the view
+        distributed = controllers.DISTRIBUTED in ctrl.modes
+        if view.directed and not distributed:
+            view.neighbours = view.mutual_pairs()
+        t1 = time.perf_counter_ns()
+        if view.neighbours is not None:
+            v = np.asarray(ctrl.velocities(view.positions, vmax, view.neighbours))[mine]
+        else:
+            v = self._each_robot(view, vmax, mine)
+        t2 = time.perf_counter_ns()
+        self.sense_ns.append(t1 - t0)
+        self.call_ns.append(t2 - t1)
+        self.infos.append(copy.copy(ctrl.last))
+        return _check_velocities(ctrl, v, self.scenario.v_max[idx], idx, k)
+
+    def _each_robot(
+        self, view: sensing.View, vmax: NDArray[np.float64], mine: NDArray[np.intp]
+    ) -> NDArray[np.float64]:
+        """Each commanded robot's own distributed call on its own view; CallInfo summed."""
+        ctrl = self.ctrl
+        ptr, to, seen = view.links_ptr, view.links_to, view.links_pos
+        assert ptr is not None and to is not None and seen is not None
+        out = np.empty((len(mine), 2))
+        total = controllers.CallInfo()
+        for row, a in enumerate(mine.tolist()):
+            lo, hi = ptr[a], ptr[a + 1]
+            out[row] = ctrl.velocity_one(
+                view.positions[a],
+                float(vmax[a]),
+                seen[lo:hi],
+                index=int(view.ids[a]),
+                neighbour_indices=view.ids[to[lo:hi]],
+            )
+            total.add(ctrl.last)
+        ctrl.last = total
+        return out
 
 
 def run(
@@ -179,6 +274,7 @@ def run(
     t_max: float | None = None,
     record_trajectory: bool = False,
     progress: bool = False,
+    robot: RobotModel | None = None,
 ) -> RunResult:
     """Run ``controller`` (an instance, or a name built by ``scenario.controller``) on ``scenario``.
 
@@ -187,11 +283,17 @@ def run(
     ``controller.describe()``), robots, arrivals (``bench.metrics.arrival_summary``),
     ``left_tube`` (robots that left the tube), ``status`` ("arrived", "timeout",
     "stalled" or "left_tube": the run ended with robots outside) and its flags
-    ``timeout`` and ``stalled``, steps, dt_s, t_max_s, safety figures
+    ``timeout`` and ``stalled``, steps, dt_s, t_max_s, the robot model's settings
+    (``RobotModel.settings``), safety figures
     (``bench.metrics.safety_summary``), motion (``MotionLog.summary``), CallInfo
     totals (solves, infeasible, infeasible_pair, failed, recoveries, brakes summed;
     max_slack maxed) and the wall-clock medians ``TIMING_KEYS``, the only entries that
     differ between identical runs.
+
+    robot: the robot and sensing model (``bench.robots``; None: the ideal robot, run
+    by the loop below unchanged). Its noise is seeded by ``scenario.seed`` (0 for the
+    preset's start). Under a model with T_c > dt, ``call_ns``, ``sense_ns`` and
+    ``call_infos`` have one entry per controller call, not per step.
     """
     ctrl = scenario.controller(controller) if isinstance(controller, str) else controller
     dt = float(scenario.dt if dt is None else dt)
@@ -199,7 +301,13 @@ def run(
     if not (math.isfinite(dt) and dt > 0 and math.isfinite(t_max) and t_max > 0):
         raise UsageError(f"dt and t_max must be positive seconds, got dt={dt!r}, t_max={t_max!r}")
     n_max = max(1, math.ceil(t_max / dt - 1e-9))
-    loop = _ClosedLoop(scenario, ctrl, record_trajectory)
+    model = robots.IDEAL if robot is None else robot
+    model.check(dt, ctrl)
+    loop = (
+        _ClosedLoop(scenario, ctrl, record_trajectory)
+        if model.ideal
+        else _DisturbedLoop(scenario, ctrl, record_trajectory, model, dt)
+    )
     stalled = False
     bar = _progress_bar(t_max) if progress else None
     wall0 = time.perf_counter()
@@ -238,6 +346,7 @@ def run(
         "steps": k,
         "dt_s": dt,
         "t_max_s": t_max,
+        **model.settings(dt),
         **metrics.safety_summary(
             steps["min_pair_distance_m"].to_numpy(),
             steps["min_boundary_distance_m"].to_numpy(),
