@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from numbers import Real
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -47,7 +48,9 @@ class CBFBase(Controller):
     QP with relax=l1, in its own workspace); tol (solver tolerance); row_check_tol (a solution
     must satisfy its rows to this, else the solve counts as failed); cbf_sense
     (neighbour radius [m], default r_a + r_s); warm (centralized only; effective with a
-    back end that keeps a workspace, i.e. OSQP; describe() reports whether it is).
+    back end that keeps a workspace, i.e. OSQP; describe() reports whether it is);
+    margin (delta >= 0 [m]: the pair and tube barriers are built on the radius
+    r_s + delta, the tube's with r_s'(r_s + delta) of eq. rvs1; METHODS.md 4.3).
 
     Subclasses set ``defaults`` and ``builder_class`` (the rows' builder of
     ``controllers.qp_rows``) and call :meth:`_solve` with their builder's inputs.
@@ -86,9 +89,19 @@ class CBFBase(Controller):
                     f"got {o['cbf_sense']}"
                 )
         self.options = o
+        checked_r_s_prime(self.name, tube, self.r_s, self.r_a)  # the robots' own radius
+        r_b = self.r_s + _margin(self.name, o["margin"])  # the radius the barriers use
+        r_b_prime = float(tube.modified_safety_radius(r_b))
+        if not (2 * r_b < self.sense_radius and r_b_prime < self.r_a):
+            raise ControllerError(
+                f"{self.name}: margin {o['margin']!r} m is too large: the barriers need "
+                f"2 (r_s + margin) = {2 * r_b:g} m below the neighbour radius "
+                f"{self.sense_radius:g} m and r_s'(r_s + margin) = {r_b_prime:g} m below "
+                f"r_a = {self.r_a:g} m, where their rows switch on"
+            )
         self.rows = RowParams(
-            r_s=self.r_s,
-            r_s_prime=checked_r_s_prime(self.name, tube, self.r_s, self.r_a),
+            r_s=r_b,
+            r_s_prime=r_b_prime,
             r_a=self.r_a,
             gamma_m=o["gamma_m"],
             gamma_t=o["gamma_t"],
@@ -128,6 +141,7 @@ class CBFBase(Controller):
             "cbf_sense": self.sense_radius,
             "speed_sides": self.rows.speed_sides,
             "recovery_solver": self.recovery_backend.name,
+            "margin": float(o["margin"]),
         }
 
     def reset(self) -> None:
@@ -245,6 +259,14 @@ def _count(info: CallInfo, qp: Any) -> None:
         info.infeasible_pair += int(bool((qp.h[qp.rows["pair"]] < 0.0).any()))
     else:
         info.failed += 1
+
+
+def _margin(name: str, value: Any) -> float:
+    """The robust margin delta [m]: a finite number >= 0."""
+    ok = isinstance(value, Real) and not isinstance(value, bool)
+    if not (ok and math.isfinite(float(value)) and float(value) >= 0):
+        raise ControllerError(f"{name}: margin must be a number >= 0 m, got {value!r}")
+    return float(value)
 
 
 def _positive(name: str, key: str, value: Any) -> float:

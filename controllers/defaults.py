@@ -37,6 +37,7 @@ CBF = {
     "w1": 1e4,  # linear (exact-penalty) slack weight of relax=l1
     "tol": 1e-6,  # absolute and relative solver tolerance
     "row_check_tol": 1e-5,  # a returned velocity must satisfy its rows to this
+    "margin": 0.0,  # robust margin delta: the barriers are built on r_s + delta [m]
 }
 # recovery_solver re-solves a failed QP with relax=l1 (METHODS.md 4.3). Clarabel for the
 # centralized QP: OSQP needs thousands of ADMM iterations on the l1 QP at tol 1e-6
