@@ -47,13 +47,15 @@ def _series_text(frame: pd.DataFrame, table: Table) -> list[str]:
 
 
 def _label(key: dict[str, Any], table: Table) -> str:
-    """A series as messages name it: ``cbf-central on tello-lab (solver=osqp, ...)``."""
+    """A series as messages name it: ``cbf-central on tello-lab (solver=osqp, ...)``;
+    a column at the value ``table.fill`` gives older files is left out."""
+    fill = dict(table.fill)
     rest = [
         f"{c}={key[c]}"
         for c in table.series_key
         if c not in ("scenario", "controller")
         and settings.canonical(key.get(c)) is not None
-        and (c, str(key[c])) not in table.fill
+        and settings.canonical(key[c]) != settings.canonical(fill.get(c))
     ]
     where = f"{key.get('controller', '?')} on {key.get('scenario', '?')}"
     return where + (f" ({', '.join(rest)})" if rest else "")

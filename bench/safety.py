@@ -15,17 +15,19 @@ min boundary distance - r_s [m], over the whole run (``bench.metrics``).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import pandas as pd
 
-from bench import defaults
+from bench import defaults, robots
 from bench.environment import git_commit, hostname, utc_timestamp
-from bench.schema import NA, SAFETY, controller_key
+from bench.robots import RobotModel
+from bench.schema import NA, SAFETY, Table, controller_key
 from bench.settings import (
     NOT_A_SETTING,
     cell_settings,
@@ -53,12 +55,15 @@ def seed_scenario(name: str, seed: int) -> Scenario:
 
 @dataclass
 class SafetyCell:
-    """One closed-loop run: scenario, controller (with impl, solver, relax, gammas), seed.
+    """One closed-loop run: scenario, controller (with impl, solver, relax, gammas,
+    margin), robot and sensing model, seed.
 
     None means the controller's default (resolved by :meth:`key` from
     ``controller.describe()``); params: further controller parameters. t_max:
-    horizon [s], default the scenario's. :meth:`settings` is everything that changes
-    the row (``bench.settings``): a field added here joins it by itself.
+    horizon [s], default the scenario's. robot: the robot and sensing model
+    (``bench.robots``; the ideal robot by default), whose settings are key columns.
+    :meth:`settings` is everything that changes the row (``bench.settings``): a field
+    added here joins it by itself.
     """
 
     scenario: str
@@ -69,9 +74,13 @@ class SafetyCell:
     relax: str | None = None
     gamma_m: float | None = None
     gamma_t: float | None = None
+    margin: float | None = None
     # recorded one by one through the controller's settings (bench.settings)
     params: dict[str, Any] = field(default_factory=dict, metadata=NOT_A_SETTING)
     t_max: float | None = None
+    dt: float | None = None  # integration step [s]; None: the scenario's
+    # its settings are key columns (RobotModel.settings)
+    robot: RobotModel = field(default=robots.IDEAL, metadata=NOT_A_SETTING)
     _key: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
     _settings: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
 
@@ -79,22 +88,24 @@ class SafetyCell:
         out = {c: getattr(self, c) for c in SAFETY.config if getattr(self, c) is not None}
         return {**out, **self.params}
 
-    def _resolve(self) -> None:
-        from bench import scenarios
+    table: ClassVar[Table] = SAFETY  # the result table of the cell's rows
 
-        sc = scenarios.get(self.scenario)
-        ctrl = sc.controller(self.controller, **self.controller_params())
-        desc = ctrl.describe()
+    def _resolve(self) -> None:
+        params = tuple(sorted(self.controller_params().items()))
+        sc, ctrl = _probe(self.scenario, self.controller, params)
+        dt = float(sc.dt if self.dt is None else self.dt)
         key = {
             "scenario": self.scenario,
             "controller": self.controller,
-            **controller_key(desc, SAFETY),
+            **controller_key(ctrl.describe(), self.table),
+            **self.robot.settings(dt),
+            "dt": dt,
             "seed": int(self.seed),
         }
-        self._key = {c: key[c] for c in SAFETY.cell_key}
+        self._key = {c: key[c] for c in self.table.cell_key}
         resolved = {
             **self._key,
-            "dt": float(sc.dt),
+            "dt": dt,
             "t_max": float(sc.t_max if self.t_max is None else self.t_max),
             "scenario_hash": scenario_hash(sc),
         }
@@ -120,16 +131,43 @@ def run_safety_cell(cell: SafetyCell) -> list[dict[str, Any]]:
     """One ``safety.csv`` row: ``runner.run`` on the seeded scenario."""
     from bench import runner
 
-    key = cell.key()
     sc = seed_scenario(cell.scenario, cell.seed)
     ctrl = sc.controller(cell.controller, **cell.controller_params())
-    res = runner.run(sc, ctrl, t_max=cell.t_max)
-    m = res.metrics
-    row: dict[str, Any] = {**key, **to_columns(cell.settings(), SAFETY)}
-    for col in MEASURES:
-        row[col] = m[METRIC_OF.get(col, col)]
+    res = runner.run(sc, ctrl, dt=cell.dt, t_max=cell.t_max, robot=cell.robot)
+    return [measured_row(cell, res.metrics)]
+
+
+def _probe(scenario: str, controller: str, params: tuple[tuple[str, Any], ...]) -> tuple[Any, Any]:
+    """The scenario and the controller with ``params`` that a cell's key and settings are
+    read from; cached for presets (a sweep keys thousands of cells on a few
+    configurations), read anew for a TOML file (it may change between calls)."""
+    from bench import scenarios
+
+    if str(scenario).endswith(".toml"):
+        sc = scenarios.get(scenario)
+        return sc, sc.controller(controller, **dict(params))
+    return _preset_probe(scenario, controller, params)
+
+
+@functools.lru_cache(maxsize=256)
+def _preset_probe(
+    scenario: str, controller: str, params: tuple[tuple[str, Any], ...]
+) -> tuple[Any, Any]:
+    from bench import scenarios
+
+    sc = scenarios.get(scenario)
+    return sc, sc.controller(controller, **dict(params))
+
+
+def measured_row(cell: SafetyCell, metrics: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    """A result row of ``cell.table``: the cell's key and settings, each measure from the
+    run's metrics.json content (``extra`` where given), where and when it was measured."""
+    table = cell.table
+    row: dict[str, Any] = {**cell.key(), **to_columns(cell.settings(), table)}
+    for col in table.measures:
+        row[col] = extra[col] if col in extra else metrics[METRIC_OF.get(col, col)]
     row.update(commit=git_commit(), host=hostname(), timestamp=utc_timestamp())
-    return [row]
+    return row
 
 
 def safety_cells(
@@ -144,13 +182,15 @@ def safety_cells(
     t_max: float | None = None,
     params: dict[str, dict[str, Any]] | None = None,
     impls: list[str] | None = None,
+    robot: RobotModel = robots.IDEAL,
+    margin: list[float] | None = None,
 ) -> list[SafetyCell]:
     """The cells of ``tubebench safety``: scenarios x controllers x variants x seeds 0..N-1.
 
     solvers, relax, gamma_m, gamma_t apply to the controllers whose describe() has
-    that parameter (the CBF-QPs), impls to the controllers that have that impl
-    (``timing.cells.with_impls``: a controller with none of them is left out); None
-    keeps each controller's default.
+    that parameter (the CBF-QPs; margin too), impls to the controllers that have that
+    impl (``timing.cells.with_impls``: a controller with none of them is left out); None
+    keeps each controller's default. robot: the robot and sensing model of every cell.
     """
     from bench import scenarios
 
@@ -163,7 +203,13 @@ def safety_cells(
             continue
         extra = dict(params.get(name, {}))
         desc = probe.controller(name, **extra).describe()
-        given = {"solver": solvers, "relax": relax, "gamma_m": gamma_m, "gamma_t": gamma_t}
+        given = {
+            "solver": solvers,
+            "relax": relax,
+            "gamma_m": gamma_m,
+            "gamma_t": gamma_t,
+            "margin": margin,
+        }
         axes: list[list[Any]] = [
             impl_axis if col == "impl" else list(given[col] or []) if col in desc else []
             for col in SAFETY.config
@@ -173,10 +219,23 @@ def safety_cells(
             for variant in itertools.product(*axes):
                 config: dict[str, Any] = dict(zip(SAFETY.config, variant, strict=True))
                 cells += [
-                    SafetyCell(sc_name, name, seed, params=extra, t_max=t_max, **config)
+                    SafetyCell(
+                        sc_name, name, seed, params=extra, t_max=t_max, robot=robot, **config
+                    )
                     for seed in range(int(seeds))
                 ]
     return cells
+
+
+def check_robot_model(model: RobotModel, scenarios_: list[str], controllers_: list[str]) -> None:
+    """Raise UsageError before any run if ``model`` does not fit a scenario's dt (T_c, tau_d
+    multiples) or a controller (per-observer noise needs a distributed call)."""
+    from bench import scenarios
+
+    for sc_name in scenarios_:
+        sc = scenarios.get(sc_name)
+        for name in controllers_:
+            model.check(sc.dt, sc.controller(name))
 
 
 def t_interval(values: Any, confidence: float = CONFIDENCE) -> tuple[float, float, float, int]:

@@ -8,7 +8,9 @@ Two tables, one row per measured unit (qpbenchmark style):
   (centralized, distributed), each unit (step, robot) and each view (replay on
   the shared recorded states, closed_loop on the controller's own run).
 - ``safety.csv``: one row per (scenario, controller, impl, solver, relax, gamma_m,
-  gamma_t, seed) closed-loop run.
+  gamma_t, margin, robot and sensing model, seed) closed-loop run;
+- ``robustness.csv``: the same with the integration step dt in the key and the
+  progress speed (METHODS.md 3.2).
 
 ``impl`` is the controller's implementation (python, or compiled where it has one); a
 file written before the column existed reads as python (``Table.fill``).
@@ -71,7 +73,7 @@ class Table:
     columns: dict[str, str]
     settings: tuple[str, ...] = ()
     axes: tuple[str, ...] = ()
-    fill: tuple[tuple[str, str], ...] = ()  # (column, value) for files without that column
+    fill: tuple[tuple[str, Any], ...] = ()  # (column, value) for files without that column
 
     @property
     def measures(self) -> tuple[str, ...]:
@@ -126,8 +128,28 @@ TIMING = Table(
     fill=(("impl", "python"),),
 )
 
-_SAFETY_CONFIG = ("impl", "solver", "relax", "gamma_m", "gamma_t")
-_SAFETY_CELL = ("scenario", "controller", *_SAFETY_CONFIG, "seed")
+_SAFETY_CONFIG = ("impl", "solver", "relax", "gamma_m", "gamma_t", "margin")
+# The robot and sensing model of a run (bench.robots.RobotModel.settings, METHODS.md 3.1).
+_ROBOT_SPEC = (
+    "sensing_noise_m:float noise_model:str latency_s:float dropout:float "
+    "control_period_s:float robot_model:str tau_s:float a_max_mps2:float"
+)
+ROBOT_COLUMNS = tuple(_cols(_ROBOT_SPEC))
+# Files written before the robot models and the CBF margin were made with the ideal
+# robot (its control period, the scenario's dt, not recorded: NaN); their margin is not
+# recorded either (NaN).
+_ROBOT_FILL = (
+    ("sensing_noise_m", 0.0),
+    ("noise_model", "shared"),
+    ("latency_s", 0.0),
+    ("dropout", 0.0),
+    ("control_period_s", math.nan),
+    ("robot_model", "single"),
+    ("tau_s", 0.0),
+    ("a_max_mps2", math.inf),
+    ("margin", math.nan),
+)
+_SAFETY_CELL = ("scenario", "controller", *_SAFETY_CONFIG, *ROBOT_COLUMNS, "seed")
 SAFETY = Table(
     name="safety",
     cell_key=_SAFETY_CELL,
@@ -137,6 +159,7 @@ SAFETY = Table(
     axes=("seed",),
     columns=_cols(
         "scenario:str controller:str impl:str solver:str relax:str gamma_m:float gamma_t:float "
+        f"margin:float {_ROBOT_SPEC} "
         "seed:int arrived:int total:int last_arrival_s:float "
         "min_pair_margin_m:float min_boundary_margin_m:float violation_steps:int "
         "max_penetration_m:float solves:int infeasible:int infeasible_pair:int failed:int "
@@ -146,10 +169,40 @@ SAFETY = Table(
         "commit:str host:str timestamp:str"
     )
     | _SAFETY_SETTINGS,
-    fill=(("impl", "python"),),
+    fill=(("impl", "python"), *_ROBOT_FILL),
 )
 
-TABLES = {t.name: t for t in (TIMING, SAFETY)}
+
+def _robustness_columns() -> dict[str, str]:
+    """safety.csv's columns with the integration step ``dt`` [s] moved into the key,
+    before the seed, and the progress speed along the tube after the mean speed."""
+    out: dict[str, str] = {}
+    for col, dtype in SAFETY.columns.items():
+        if col == "dt":
+            continue
+        if col == "seed":
+            out["dt"] = "float"
+        out[col] = dtype
+        if col == "mean_speed_mps":
+            out["progress_speed_mps"] = "float"
+    return out
+
+
+# robustness.csv (METHODS.md 3.2): safety.csv's runs, one disturbance axis at a time,
+# keyed also on dt (the control-period axis runs at a fine step).
+_ROBUSTNESS_CELL = (*_SAFETY_CELL[:-1], "dt", "seed")
+ROBUSTNESS = Table(
+    name="robustness",
+    cell_key=_ROBUSTNESS_CELL,
+    row_key=_ROBUSTNESS_CELL,
+    config=_SAFETY_CONFIG,
+    settings=tuple(c for c in SAFETY.settings if c != "dt"),
+    axes=("seed",),
+    columns=_robustness_columns(),
+    fill=SAFETY.fill,
+)
+
+TABLES = {t.name: t for t in (TIMING, SAFETY, ROBUSTNESS)}
 
 # warm is a string ("warm", "cold" or NA) so the APF, which has no solver, fits the same key.
 MODES = ("centralized", "distributed")

@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from bench import schema, sweep
+from bench.robots import IDEAL
 from bench.schema import NA, SAFETY
 
 HERE = Path(__file__).resolve().parent
@@ -40,6 +41,8 @@ class DemoCell:
             "relax": NA,
             "gamma_m": float("nan"),
             "gamma_t": 5.0,
+            "margin": 0.0,
+            **IDEAL.settings(0.01),
             "seed": self.seed,
         }
 

@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
+from bench.defaults import NOISE_MODELS, ROBOT_MODELS
 from bench.errors import UsageError
 from controllers import defaults as controller_defaults
 from controllers.defaults import IMPLS, RELAX_MODES
@@ -86,6 +87,27 @@ positive_float = _bounded(
 non_negative_float = _bounded(
     number, lambda v: v >= 0, "a number >= 0", "A finite number >= 0 (wall-time budgets)."
 )
+
+probability = _bounded(
+    number, lambda v: 0 <= v <= 1, "a probability in [0, 1]", "A number in [0, 1] (dropouts)."
+)
+
+
+class one_of:  # noqa: N801 (used like a function: type=one_of(("a", "b")))
+    """The parser of one word among ``choices`` (exact, surrounding spaces ignored)."""
+
+    def __init__(self, choices: Sequence[str]) -> None:
+        self.choices = tuple(choices)
+
+    def __call__(self, text: str) -> str:
+        value = text.strip()
+        if value not in self.choices:
+            raise _fail(f"one of {', '.join(self.choices)}", text)
+        return value
+
+
+noise_model = one_of(NOISE_MODELS)
+robot_model_name = one_of(ROBOT_MODELS)
 
 
 def boolean(text: str) -> bool:

@@ -7,9 +7,7 @@ from typing import Any
 
 from bench import defaults
 from bench.commands import common_args as ca
-from bench.commands.parsers import controller_params, names, positive_int
-
-SCENARIOS = ",".join(defaults.SAFETY_SCENARIOS)
+from bench.commands.parsers import controller_params
 
 HELP = "closed-loop safety margins over seeded starts (safety.csv)"
 
@@ -21,7 +19,8 @@ positive = safe), violation steps and deepest penetration, QP solves,
 infeasible solves (certified; with a pair barrier already negative) and
 failed ones (solver limits), recoveries, brakes, max slack, chatter rate
 [m/s^2] and direction reversals, throughput, stalled, timeout, mean speed,
-progress speed along the tube, path length.
+progress speed along the tube, path length, and the robot and sensing model
+of the run.
 
 Seeds: 0 is the preset's own start; n > 0 jitters every start uniformly
 within 5 cm (numpy default_rng(n)), redrawn where Assumptions 2-3 would
@@ -45,6 +44,7 @@ examples:
   tubebench safety --controllers cbf-central --gamma-m 1,5,20 --jobs 2
   tubebench safety --controllers apf,cbf-central --param apf.k2=2 --param cbf-central.warm=off
   tubebench safety --dask local --jobs 2
+  tubebench safety --scenarios tello-lab --sensing-noise 0.02 --latency 0.05 --seeds 20
 """
 
 
@@ -56,25 +56,14 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=ca.HelpFormatter,
     )
-    p.add_argument(
-        "--scenarios",
-        type=names,
-        action="extend",
-        metavar="NAME[,NAME...]",
-        help=f"presets or scenario TOML files (default {SCENARIOS}); comma-listed or repeatable",
-    )
+    ca.add_scenarios(p, defaults.SAFETY_SCENARIOS)
     ca.add_controllers(p, "controllers")
-    p.add_argument(
-        "--seeds",
-        type=positive_int,
-        default=defaults.SAFETY_SEEDS,
-        metavar="N",
-        help=f"seeds 0..N-1 per cell (default {defaults.SAFETY_SEEDS})",
-    )
+    ca.add_seeds(p, defaults.SAFETY_SEEDS)
     ca.add_t_max(p, "the scenario's")
     ca.add_controller_options(
         p, sweep=True, options=("impl", "solver", "relax", "gamma_m", "gamma_t")
     )
+    ca.add_robot_options(p)
     ca.add_sweep_options(p, jobs=0)
     p.set_defaults(func=run)
     return p
@@ -88,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
     for name in dict.fromkeys(names):
         ca.check_step(args, scenarios.get(name))
     controllers = args.controllers or list(defaults.CONTROLLERS)
+    model = ca.robot_model(args)
+    safety.check_robot_model(model, names, controllers)
     cells = safety.safety_cells(
         scenarios_=names,
         controllers_=controllers,
@@ -99,5 +90,6 @@ def run(args: argparse.Namespace) -> int:
         gamma_t=args.gamma_t,
         t_max=args.t_max,
         params=controller_params(args.param, controllers, ca.named_given(args)),
+        robot=model,
     )
     return ca.run_sweep(args, cells, schema.SAFETY, "safety")

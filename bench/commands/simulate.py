@@ -17,7 +17,9 @@ HELP = "run one controller on one scenario and write its metrics and figures"
 DESCRIPTION = """\
 Run one controller on one scenario in the closed loop (single integrators,
 forward Euler) until every robot has crossed the finishing line, the horizon
-is reached, or the swarm stalls. Writes into --out:
+is reached, or the swarm stalls. The robot and sensing options make the robots
+non-ideal: noisy, late or missing perceptions, a slower control rate, velocity
+or acceleration lag (docs/METHODS.md 3.1). Writes into --out:
 
   metrics.json           per-run figures: arrivals, min distances, violations,
                          throughput, chatter, solver counts, step-time medians
@@ -36,6 +38,9 @@ examples:
   tubebench simulate --scenario examples/scenario.toml --controller apf --seed 3
   tubebench simulate --scenario dense --robots 200 --controller apf --t-max 20
   tubebench simulate --scenario paper-sine --controller apf --param k2=2 --param k3=0.5
+  tubebench simulate --scenario paper-sine --controller cbf-central --sensing-noise 0.02 --seed 1
+  tubebench simulate --scenario tello-lab --controller apf --latency 0.1 --control-period 0.05 \\
+      --robot-model double --tau 0.1 --a-max 4
 """
 
 
@@ -87,6 +92,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     ca.add_interrupted(
         p, "interrupted; nothing was written (simulate writes its files when the run ends)"
     )
+    ca.add_robot_options(p)
     p.set_defaults(func=run)
     return p
 
@@ -129,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
     sc = scenarios.get(args.scenario, **options).perturbed(args.seed or 0)
     ctrl = sc.controller(args.controller, **controller_params(args))
     ca.check_step(args, sc, args.dt)
+    model = ca.robot_model(args)
+    model.check(sc.dt if args.dt is None else args.dt, ctrl)
     out = args.out or defaults.SIM_OUT / f"{sc.name}-{args.controller}"
     ca.check_out(out)
     figures = not args.no_figures
@@ -140,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
             t_max=args.t_max,
             progress=args.progress,
             record_trajectory=figures or args.save_trajectory or args.animate,
+            robot=model,
         )
     except runner.VelocityBoundError as exc:
         print(f"tubebench: controller error: {exc}", file=sys.stderr)
@@ -186,6 +195,7 @@ def summary(m: dict[str, Any]) -> str:
             "violation steps",
             f"{m['violation_steps']} (deepest {num('max_penetration_m', '.4f')} m)",
         ),
+        ("robot model", robot_text(m)),
         ("throughput [robots/s]", num("throughput_robots_per_s")),
         (
             "chatter [m/s^2] / reversals",
@@ -197,3 +207,29 @@ def summary(m: dict[str, Any]) -> str:
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def robot_text(m: dict[str, Any]) -> str:
+    """The robot and sensing model of a run's metrics, "ideal" for the ideal robot."""
+    from bench.robots import RobotModel
+
+    model = RobotModel.from_settings(m)
+    if model.ideal:
+        return "ideal"
+    shown = {
+        "sensing_noise_m": "sigma {:g} m",
+        "latency_s": "latency {:g} s",
+        "dropout": "dropout {:g}",
+        "tau_s": "tau {:g} s",
+        "a_max_mps2": "a_max {:g} m/s^2",
+    }
+    parts = [
+        text.format(getattr(model, key))
+        for key, text in shown.items()
+        if getattr(model, key) not in (0.0, math.inf)
+    ]
+    if model.sensing_noise_m > 0:
+        parts[0] += f" ({model.noise_model})"
+    if model.control_period_s is not None:
+        parts.append(f"T_c {model.control_period_s:g} s")
+    return ", ".join([model.robot_model, *parts])
