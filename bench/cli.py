@@ -18,6 +18,7 @@ COMMANDS = [
     "animate",
     "timing",
     "safety",
+    "robustness",
     "report",
     "compare",
     "bench",
