@@ -8,7 +8,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: all setup test lint pytest bench reference perf-check perf-check-against perf-baseline clean
+.PHONY: all setup test lint pytest bench bench-full reference perf-check perf-check-against perf-baseline clean
 
 all: test
 
@@ -37,6 +37,11 @@ bench: $(STAMP)
 # Overwrites the committed results/reference/ (README "Reference results": when to regenerate).
 reference: $(STAMP)
 	$(BIN)/tubebench bench --out results/latest --reference results/reference
+
+# The full robustness grid and the margin search (docs/METHODS.md 3.2): hours on 2 cores;
+# resumable, so an interrupted run continues where it stopped.
+bench-full: $(STAMP)
+	$(BIN)/tubebench robustness --out results/full --margin-search
 
 # PERF_FACTOR: allowed slowdown of a normalized timing metric (see bench/perf_check.py).
 PERF_FACTOR ?= 1.5

@@ -17,7 +17,7 @@ from scipy.integrate import IntegrationWarning, quad
 from scipy.interpolate import CubicSpline
 
 from bench.scenarios import Scenario
-from bench.schema import NA, SAFETY, TIMING, normalize
+from bench.schema import NA, ROBUSTNESS, SAFETY, TIMING, normalize
 from tube import Frame
 from tube.frame import FramePoint
 
@@ -312,6 +312,54 @@ def _synthetic_safety(infeasible_runs: int = 0, seeds: int = 3) -> pd.DataFrame:
                 }
             )
     return normalize(pd.DataFrame(rows), SAFETY)
+
+
+def _synthetic_robustness(seeds: int = 2) -> pd.DataFrame:
+    """A ROBUSTNESS table on tello-lab: apf and cbf-central, the ideal robot and a latency
+    of 0.05 s; the CBF's latency runs violate."""
+    from bench.robots import IDEAL, RobotModel
+
+    rows = []
+    for model in (IDEAL, RobotModel(latency_s=0.05)):
+        for ctrl, solver, relax in (("apf", NA, NA), ("cbf-central", "osqp", "none")):
+            cbf = ctrl != "apf"
+            for seed in range(seeds):
+                bad = cbf and model.latency_s > 0
+                row = {c: 0 for c in ROBUSTNESS.measures}
+                row.update(
+                    scenario="tello-lab",
+                    controller=ctrl,
+                    solver=solver,
+                    relax=relax,
+                    gamma_m=5.0 if cbf else math.nan,
+                    gamma_t=5.0 if cbf else math.nan,
+                    margin=0.0 if cbf else math.nan,
+                    **model.settings(0.01),
+                    dt=0.01,
+                    seed=seed,
+                    arrived=6,
+                    total=6,
+                    last_arrival_s=16.0 + seed,
+                    min_pair_margin_m=-0.01 if bad else 0.05 + 0.01 * seed,
+                    min_boundary_margin_m=0.01,
+                    violation_steps=7 if bad else 0,
+                    max_penetration_m=0.01 if bad else 0.0,
+                    chatter_mps=0.02,
+                    progress_speed_mps=0.5,
+                    stalled=False,
+                    timeout=False,
+                    commit="abc1234",
+                    host="testhost",
+                    timestamp="2025-01-01T00:00:00",
+                )
+                rows.append(row)
+    return normalize(pd.DataFrame(rows), ROBUSTNESS)
+
+
+@pytest.fixture(scope="session")
+def synthetic_robustness() -> Callable[..., pd.DataFrame]:
+    """Factory: a ROBUSTNESS table (``_synthetic_robustness``)."""
+    return _synthetic_robustness
 
 
 @pytest.fixture(scope="session")

@@ -143,6 +143,7 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
         "## 6. Safety figures",
         "## 7. Environment",
         "## 8. Benchmark run",
+        "## 9. Robustness",
     ):
         assert title in text, title
     assert "_Not run" not in text
@@ -159,5 +160,10 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
     ]
     assert "### The paper's two APF forms" in text
     record = io.read_json(out / "bench.json")
-    assert set(record["phases_s"]) == {"timing", "figures", "apf_forms", "safety", "report"}
+    phases = {"timing", "figures", "apf_forms", "robustness", "safety", "report"}
+    assert set(record["phases_s"]) == phases
     assert record["figures"]["animation"]["frames"] >= 10
+    robust = schema.read(out / "robustness.csv", schema.ROBUSTNESS)
+    assert set(robust["scenario"]) == {"paper-sine", "tello-lab"}
+    assert set(robust["robot_model"]) == {"single", "first-order", "double"}
+    assert (out / "figures" / "robustness.png").stat().st_size > 10_000

@@ -38,7 +38,10 @@ ENV = {
 
 @pytest.fixture(scope="module")
 def full_run(
-    tmp_path_factory: pytest.TempPathFactory, synthetic_timing: Factory, synthetic_safety: Factory
+    tmp_path_factory: pytest.TempPathFactory,
+    synthetic_timing: Factory,
+    synthetic_safety: Factory,
+    synthetic_robustness: Factory,
 ) -> Path:
     """A run folder with every input, and its report written once."""
     run = tmp_path_factory.mktemp("run")
@@ -52,6 +55,7 @@ def full_run(
         io.write_bytes(run / "figures" / "sim" / ctrl / "distances.png", PNG)
     io.write_bytes(run / "figures" / "animation.mp4", b"mp4")
     io.write_csv(run / "apf_forms.csv", pd.DataFrame([APF_FORMS_ROW]))
+    io.write_csv(run / "robustness.csv", synthetic_robustness())
     report.write_report(run)
     return run
 
@@ -114,6 +118,7 @@ def test_report_has_every_section(full_run: Path) -> None:
         "## 5. Tolerances",
         "## 6. Safety figures",
         "## 7. Environment",
+        "## 9. Robustness",
     ):
         assert title in text, title
     assert "Not run" not in text
@@ -283,3 +288,13 @@ def test_machine_line(synthetic_timing: Factory) -> None:
     df = synthetic_timing(robots=(5, 10))
     assert report_figures.machine_line(None, df) == "testhost, 2025-01-01"
     assert report_figures.machine_line(None, pd.DataFrame()) == ""
+
+
+def test_robustness_section_says_where_each_configuration_fails(full_run: Path) -> None:
+    text = _section((full_run / "REPORT.md").read_text(encoding="utf-8"), "## 9. Robustness")
+    fails = _section(text, "### Where each configuration first fails")
+    assert _row(fails, ["tello-lab", "apf"])[2:4] == ["2/2", "holds to 0.05"]
+    assert _row(fails, ["tello-lab", "cbf-central none"])[3] == "**fails at 0.05** (0/2)"
+    latency = _section(text, "### latency tau_d [s]")
+    row = _row(latency, ["tello-lab", "cbf-central none"])
+    assert row[3] == "**0/2 [0, 0.84]**" and row[6] == "0.01"

@@ -16,6 +16,8 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   (:func:`bench.job.timing_phase.should_continue`); the solver-comparison cells
   time the replay view only, with ``solver_budget_s``.
 - figures: one run per controller (horizon ``sim_t_max``), in parallel.
+- robustness (all cores): 42 closed-loop runs, one seed (``robustness_seeds``): two
+  seeds cost about twice the phase's ~60 s share of the target;
 - safety (all cores): the costliest runs start first; the seeds beyond the first
   two run only while they are predicted to end before the deadline
   (:func:`bench.job.safety_phase.run_safety`), so a slower machine leaves seeds
@@ -49,6 +51,7 @@ class BenchPlan:
     variant_seeds: int  # seeds of the relaxation variants
     t_max: float | None  # safety horizon [s] (None: the scenario's)
     sim_t_max: float | None  # horizon of the figure runs [s] (None: the scenario's)
+    robustness_seeds: int = 1  # seeds of the robustness set (bench.job.robustness_phase)
     solvers: tuple[str, ...] | None = None  # None: every installed one but cvxpy
     stress_scenarios: tuple[str, ...] = defaults.STRESS_SCENARIOS  # claim (d), hard CBFs only
     extra: dict[str, Any] = field(default_factory=dict)

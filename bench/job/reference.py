@@ -10,11 +10,13 @@ REFERENCE_FILES = (
     "REPORT.md",
     "timing.csv",
     "safety.csv",
+    "robustness.csv",
     "environment.json",
     "bench.json",
     "apf_forms.csv",
     "figures/timing.png",
     "figures/timing_breakdown.png",
+    "figures/robustness.png",
 )
 
 

@@ -7,10 +7,11 @@ in its own module:
 2. simulation figures (``figures/sim/<controller>/``) and the side-by-side animation
    (``figures/animation.mp4``): :mod:`bench.job.figures_phase`;
 3. the two APF forms compared (``apf_forms.csv``): :mod:`bench.job.apf_forms_phase`;
-4. safety (``safety.csv``), all cores, against a deadline (``budget_min``,
+4. the robustness set (``robustness.csv``), all cores: :mod:`bench.job.robustness_phase`;
+5. safety (``safety.csv``), all cores, against a deadline (``budget_min``,
    ``--budget-min``: default ``DEFAULT_BUDGET_MIN`` from the start, minus
    ``REPORT_RESERVE_S`` for the report): :mod:`bench.job.safety_phase`;
-5. the report (``bench.report.document.write_report``), and when ``reference`` is
+6. the report (``bench.report.document.write_report``), and when ``reference`` is
    given (``--reference DIR``, what ``make reference`` does; never for ``quick``) a
    copy of the report, tables and timing figures into it (:mod:`bench.job.reference`).
 
@@ -42,6 +43,7 @@ from bench.job.apf_forms_phase import run_apf_forms
 from bench.job.figures_phase import run_sim_figures
 from bench.job.plan import DEFAULT, QUICK, BenchPlan
 from bench.job.reference import copy_reference
+from bench.job.robustness_phase import run_robustness
 from bench.job.safety_phase import run_safety
 from bench.job.timing_phase import run_timing
 
@@ -107,7 +109,7 @@ class BenchRecord:
 
     @property
     def failures(self) -> list[str]:
-        phases = ("timing", "figures", "apf_forms", "safety")
+        phases = ("timing", "figures", "apf_forms", "robustness", "safety")
         return [f for ph in phases for f in self.data.get(ph, {}).get("failed", [])]
 
 
@@ -201,6 +203,7 @@ def run_bench(
     record.phase("timing", run_timing, plan, out, progress)
     record.phase("figures", run_sim_figures, plan, out, jobs, progress)
     record.phase("apf_forms", run_apf_forms, plan, out)
+    record.phase("robustness", run_robustness, plan, out, jobs, progress)
     record.phase("safety", run_safety, plan, out, jobs, progress, deadline)
     record.data["total_s"] = round(time.perf_counter() - start, 1)  # before the report
     record.data["finished"] = environment.utc_timestamp()

@@ -35,6 +35,7 @@ from bench import claims, defaults, io, schema
 from bench.errors import UsageError
 from bench.report.claims import claims_section
 from bench.report.markdown import DASH, fmt, md_table, not_run
+from bench.report.robustness import robustness_section
 from bench.report.safety import safety_section
 from bench.report.speed import solver_section, speed_section
 from bench.schema import NA
@@ -342,6 +343,7 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
         sim_section(run_dir),
         environment_section(env, e_err),
         run_section(bench),
+        robustness_section(run_dir),
     ]
     return "\n".join(s.rstrip() + "\n" for s in sections if s)
 

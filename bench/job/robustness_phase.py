@@ -1,0 +1,67 @@
+"""Phase 4 of ``tubebench bench``: the robustness set (``robustness.csv``), :func:`run_robustness`.
+
+A small, fixed set of the robustness sweep (``bench.robustness``, METHODS.md 3.2):
+``SCENARIOS`` (paper-sine and tello-lab), every controller of
+``bench.defaults.CONTROLLERS`` with its default relaxation, one level per
+disturbance axis (``LEVELS``; the control period at the scenario's dt, not the fine
+step of the step-size study) and the ideal reference, for ``plan.robustness_seeds``
+seeds, on all cores. The full grid, every relaxation form and the margin search are
+``tubebench robustness`` (``make bench-full``). Then ``robustness_summary.csv`` and
+``figures/robustness.png``; REPORT.md's section is ``bench.report.robustness``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from bench import defaults
+from bench.job.plan import BenchPlan
+
+SCENARIOS = ("paper-sine", "tello-lab")
+LEVELS = {
+    "sensing-noise": (0.02,),  # sigma [m]: where a probe saw both CBFs cross 2 r_s
+    "latency": (0.05,),  # tau_d [s]
+    "dropout": (0.3,),  # p
+    "control-period": (0.05,),  # T_c [s] = 5 dt: a 20 Hz controller
+    "tau": (0.1,),  # first-order lag [s]
+    "a-max": (5.0,),  # double integrator, tau = 0 [m/s^2]
+}
+SCENARIO_DT = 0.01  # the dt of both scenarios: the control-period axis runs at it
+
+
+def bench_set(plan: BenchPlan) -> Any:
+    """The ``bench.robustness.Plan`` of the bench's robustness set."""
+    from bench import robustness
+
+    return robustness.Plan(
+        scenarios=SCENARIOS,
+        controllers=defaults.CONTROLLERS,
+        relax=(),
+        levels=dict(LEVELS),
+        fine_dt=SCENARIO_DT,
+        seeds=plan.robustness_seeds,
+        t_max=plan.t_max,
+    )
+
+
+def run_robustness(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> dict[str, Any]:
+    """Phase 4; returns what ``bench.json`` records of it."""
+    from bench import robustness, schema, sweep
+    from bench.commands.robustness import write_outputs
+
+    rplan = bench_set(plan)
+    robustness.check_plan(rplan)
+    cells = robustness.robustness_cells(rplan)
+    res = sweep.run_sweep(
+        cells, schema.ROBUSTNESS, out / "robustness.csv", jobs=jobs, progress=progress
+    )
+    written = write_outputs(out) if (out / "robustness.csv").exists() else []
+    return {
+        "cells": res.total,
+        "cells_run": res.done,
+        "cells_skipped": res.skipped,
+        "seeds": rplan.seeds,
+        "written": [str(p) for p in written],
+        "failed": [f"{f.key}: {f.error}" for f in res.failed],
+    }

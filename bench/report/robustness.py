@@ -1,0 +1,217 @@
+"""``REPORT.md`` section 9: robustness, robots that are not ideal (METHODS.md 3.1-3.2).
+
+From ``robustness.csv`` (``bench.robustness_summary``): where each configuration first
+fails under each disturbance axis, the ideal reference, one table per axis (success
+k/n with its Clopper-Pearson interval, margins, penetration, progress, arrival, stalls,
+chatter rate), the margin search when it was run, and ``figures/robustness.png``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pandas as pd
+
+from bench import io, schema
+from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
+from bench.robustness import AXES, config_text
+from bench.robustness_summary import PER_OBSERVER, breaking_points, margin_table, summarize
+
+TITLE = "## 9. Robustness: robots that are not ideal\n"
+FLOOR_M = 1e-6  # margins within the violation tolerance print as 0 (bench.metrics)
+
+
+def _axis_name(axis: str) -> str:
+    if axis == PER_OBSERVER:
+        return "sensing noise (per-observer) [m]"
+    return AXES[axis].label if axis in AXES else axis
+
+
+def _k_of_n(r: pd.Series, interval: bool = True) -> str:
+    text = f"{int(r['successes'])}/{int(r['seeds'])}"
+    if interval:
+        text += f" [{fmt(r['success_low'], 2)}, {fmt(r['success_high'], 2)}]"
+    return text if r["successes"] == r["seeds"] else f"**{text}**"
+
+
+def _mean_worst(r: pd.Series, col: str) -> str:
+    mean = fmt_floor(r[f"{col}_mean"], FLOOR_M)
+    if mean == DASH:
+        return DASH
+    lo, hi = r[f"{col}_low"], r[f"{col}_high"]
+    half = (hi - lo) / 2 if math.isfinite(lo) and math.isfinite(hi) else math.nan
+    ci = f" ± {fmt_floor(half, FLOOR_M, 2)}" if math.isfinite(half) and half > 0 else ""
+    return f"{mean}{ci} ({fmt_floor(r[f'{col}_worst'], FLOOR_M)})"
+
+
+def _detail_rows(part: pd.DataFrame) -> list[list[str]]:
+    rows = []
+    for _, r in part.iterrows():
+        rows.append(
+            [
+                r["scenario"],
+                config_text(r["controller"], r["relax"]),
+                fmt(r["level"]),
+                _k_of_n(r),
+                _mean_worst(r, "min_pair_margin_m"),
+                _mean_worst(r, "min_boundary_margin_m"),
+                fmt_floor(r["max_penetration_m"], FLOOR_M),
+                fmt(r["progress_speed_mps_mean"]),
+                fmt(r["last_arrival_s_mean"]),
+                f"{int(r['stalled'])}/{int(r['timeout'])}",
+                fmt(r["chatter_rate_mps2"]),
+            ]
+        )
+    return rows
+
+
+DETAIL_HEADERS = [
+    "scenario",
+    "configuration",
+    "level",
+    "success",
+    "min pair margin [m]",
+    "min boundary margin [m]",
+    "deepest penetration [m]",
+    "progress [m/s]",
+    "last arrival [s]",
+    "stalled/timeout",
+    "chatter rate [m/s^2]",
+]
+
+
+def _breaks_table(summary: pd.DataFrame) -> str:
+    points = breaking_points(summary)
+    if points.empty:
+        return ""
+    axes = list(dict.fromkeys(points["axis"]))
+    ref = summary[summary["axis"] == "ideal"].set_index(["scenario", "controller", "relax"])
+    rows = []
+    for (scenario, ctrl, relax), part in points.groupby(
+        ["scenario", "controller", "relax"], sort=False
+    ):
+        cells = {r["axis"]: r for _, r in part.iterrows()}
+        key = (scenario, ctrl, relax)
+        ideal = _k_of_n(ref.loc[key], interval=False) if key in ref.index else DASH
+        row = [scenario, config_text(ctrl, relax), ideal]
+        for axis in axes:
+            r = cells.get(axis)
+            if r is None:
+                row.append(DASH)
+            elif math.isnan(r["breaks_at"]):
+                row.append(f"holds to {fmt(r['harshest'])}")
+            else:
+                row.append(f"**fails at {fmt(r['breaks_at'])}** ({r['successes']}/{r['seeds']})")
+        rows.append(row)
+    headers = ["scenario", "configuration", "ideal robot", *(_axis_name(a) for a in axes)]
+    text = md_table(headers, rows, align="ll" + "r" * (len(axes) + 1)) + "\n"
+    return (
+        text
+        + "\n"
+        + (
+            "`ideal robot`: success of the reference (k/n). `holds to X`: success n/n at every "
+            "level run up to the harshest, X; `fails at X`: the mildest level with a failure, "
+            "and its k/n. Where the ideal robot already fails, a failure under a disturbance "
+            "is no news: compare the margins with the reference below.\n"
+        )
+    )
+
+
+def _margin_section(summary: pd.DataFrame) -> list[str]:
+    table = margin_table(summary)
+    if table.empty or not (summary["margin"].fillna(0.0) > 0).any():
+        return []
+    rows = []
+    for _, r in table.iterrows():
+        star = r["delta_star"]
+        rows.append(
+            [
+                r["scenario"],
+                config_text(r["controller"], r["relax"]),
+                f"{_axis_name(r['axis'])} {fmt(r['level'])}" if r["axis"] != "ideal" else "ideal",
+                r["margins_run"],
+                f"{fmt(star)}" if math.isfinite(star) else "**none of the grid**",
+                f"{r['all_arrived']}/{r['seeds']}" if r["all_arrived"] >= 0 else DASH,
+                fmt(r["last_arrival_s"]),
+                fmt(r["cost_s"]),
+                f"{r['apf_successes']}/{r['seeds']}" if r["apf_successes"] >= 0 else DASH,
+                fmt(r["apf_last_arrival_s"]),
+            ]
+        )
+    headers = [
+        "scenario",
+        "configuration",
+        "point",
+        "margins run [m]",
+        "delta* [m]",
+        "all arrived at delta*",
+        "last arrival at delta* [s]",
+        "cost vs delta = 0 [s]",
+        "APF success",
+        "APF last arrival [s]",
+    ]
+    return [
+        "### Robust margin\n",
+        "Barriers on r_s + delta (the `margin` parameter of the CBFs). delta* is the "
+        "smallest margin of the grid that kept every seed free of violations, tried in "
+        "increasing order (margins run: the ones needed). Its cost is the change of the "
+        "mean last arrival against delta = 0 (runs where everyone arrived). A margin "
+        "with stalls is still listed: arrivals show it.\n",
+        md_table(headers, rows, align="lll" + "r" * 7) + "\n",
+    ]
+
+
+def robustness_section(run_dir: Path) -> str:
+    """The section for ``run_dir`` (a "not run" note without ``robustness.csv``)."""
+    path = run_dir / "robustness.csv"
+    out = [TITLE]
+    if not path.exists():
+        out.append(not_run("robustness.csv", "tubebench robustness"))
+        return "\n".join(out)
+    try:
+        df = schema.read(path, schema.ROBUSTNESS)
+    except schema.SchemaError as exc:
+        out.append(f"_Could not read robustness.csv: {exc}._\n")
+        return "\n".join(out)
+    if df.empty:
+        out.append("_robustness.csv has no rows._\n")
+        return "\n".join(out)
+    summary = summarize(df)
+    seeds = sorted({int(s) for s in summary["seeds"]})
+    out.append(
+        "Closed-loop runs with one disturbance at a time, every other at zero (METHODS.md "
+        "3.1-3.2); metrics on the true positions. No controller knows the disturbance (no "
+        f"higher-order CBF). Seeds per point: {'/'.join(map(str, seeds))} (the seed also "
+        "draws the noise and dropouts). *Success*: every robot arrived and no violation "
+        "step, k of n seeds with the Clopper-Pearson 95 % interval (3/3 still allows a "
+        "failure rate of 71 %, 10/10 of 31 %). Margins: mean ± half width of the 95 % t "
+        "interval (worst seed); below 0 is a violation, within 1e-6 m prints as 0.\n"
+    )
+    out.append("### Where each configuration first fails\n")
+    out.append(_breaks_table(summary))
+    ref = summary[summary["axis"] == "ideal"]
+    if len(ref):
+        out.append("### Reference: the ideal robot\n")
+        out.append(md_table(DETAIL_HEADERS, _detail_rows(ref), align="ll" + "r" * 9) + "\n")
+    base = summary[summary["margin"].fillna(0.0) == 0.0]
+    for axis in dict.fromkeys(base["axis"]):
+        if axis == "ideal":
+            continue
+        part = base[base["axis"] == axis]
+        out.append(f"### {_axis_name(axis)}\n")
+        headers = [*DETAIL_HEADERS[:2], _axis_name(axis), *DETAIL_HEADERS[3:]]
+        out.append(md_table(headers, _detail_rows(part), align="ll" + "r" * 9) + "\n")
+    out.append(
+        "`chatter rate`: mean |v(t) - v(t - dt)| / dt of the velocity flown, a total "
+        "variation per second, comparable across dt (METHODS.md 3.2). `stalled/timeout`: "
+        "runs that ended so.\n"
+    )
+    out += _margin_section(summary)
+    if (run_dir / "figures" / "robustness.png").exists():
+        out.append("![robustness](figures/robustness.png)\n")
+    errors = run_dir / "robustness.errors.json"
+    if errors.exists():
+        failed = io.read_json(errors)
+        out.append(f"**{len(failed)} run(s) failed**; see `robustness.errors.json`.\n")
+    return "\n".join(out)
