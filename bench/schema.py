@@ -48,8 +48,9 @@ SETTINGS_COLUMN = "settings"  # the cell's settings not in a column of their own
 VERSION_COLUMN = "schema_version"
 # 1: no settings recorded (timing cells keyed on states); 2: settings columns, states a setting;
 # 3: the impl column; 4: solver outcomes split (infeasible / failed), motion metrics
-# (chatter_mps2, reversal_share, progress_speed_mps, path_length_m).
-VERSION = 4
+# (chatter_mps2, reversal_share, progress_speed_mps, path_length_m); 5: the robot and
+# sensing model and the CBF margin (METHODS.md 3.1).
+VERSION = 5
 
 
 @dataclass(frozen=True)

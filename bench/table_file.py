@@ -65,7 +65,8 @@ def _v1_to_v2(df: pd.DataFrame, table: Table) -> pd.DataFrame:
 
 def _add_filled_columns(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     """Columns added later with a value that holds for every older row (``Table.fill``:
-    ``impl`` is ``python`` in a file written before the compiled path existed)."""
+    ``impl`` is ``python`` in a file written before the compiled path existed, the robot
+    model the ideal one before the robot models)."""
     fill = {c: str(v) for c, v in table.fill if c not in df.columns}
     return df.assign(**fill)
 
@@ -85,6 +86,7 @@ MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     1: _v1_to_v2,
     2: _add_filled_columns,
     3: _v3_to_v4,
+    4: _add_filled_columns,  # the robot-model and margin columns (METHODS.md 3.1)
 }
 
 

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
 
+import pandas as pd
 import pytest
 
 from bench import cli, schema
@@ -88,3 +90,22 @@ def test_simulate_and_safety_record_the_model(tmp_path, capsys):
     df = schema.read(tmp_path / "s" / "safety.csv", schema.SAFETY)
     assert code == 0 and df["sensing_noise_m"].tolist() == [0.01]
     assert df["control_period_s"].isna().all() and df["robot_model"].tolist() == ["single"]
+
+
+def test_a_file_from_before_the_robot_models_reads_as_the_ideal_robot(tmp_path):
+    assert (
+        cli.main(
+            ["safety", "--scenarios", "tello-lab", "--controllers", "apf,cbf-central"]
+            + ["--seeds", "1", "--t-max", "0.2", "--jobs", "1", "--no-progress"]
+            + ["--out", str(tmp_path)]
+        )
+        == 0
+    )
+    csv = tmp_path / "safety.csv"
+    old = pd.read_csv(csv, dtype=str, keep_default_na=False)
+    old = old.drop(columns=[*schema.ROBOT_COLUMNS, "margin"]).assign(schema_version="4")
+    old.to_csv(csv, index=False)
+    df = schema.read(csv, schema.SAFETY)
+    assert (df["robot_model"] == "single").all() and (df["sensing_noise_m"] == 0).all()
+    assert df["control_period_s"].isna().all() and df["margin"].isna().all()
+    assert (df["a_max_mps2"] == math.inf).all()
