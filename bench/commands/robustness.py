@@ -60,7 +60,7 @@ Resumable like every sweep (finished runs are skipped); failed runs are in
 DIR/robustness.errors.json and make the command exit 1. Cost: a run is one
 closed-loop simulation, about 3 CPU-s at dt = 0.01 s on the presets (2-core
 dev machine), ten times that at dt = 1 ms. The default grid is 25 points x 7
-configurations x 3 scenarios x 10 seeds, about 5,000 runs: some 6 hours on 2
+configurations x 3 scenarios x 10 seeds, about 5,000 runs: 6-8 hours on 2
 cores, plus the margin search's rounds.
 """
 
