@@ -7,7 +7,8 @@ first-order lag tau, and the acceleration limit a_max of the double integrator (
 = 0). Every controller runs with every relaxation form it has, over seeds 0..N-1
 (seed 0 the preset's start; the seed also draws the noise and dropouts). The ideal
 robot at the scenario's dt is every axis's reference (level 0). Rows go to
-``robustness.csv`` (``bench.schema.ROBUSTNESS``), resumable like every sweep.
+``robustness.csv`` (``bench.schema.ROBUSTNESS``: safety.csv's columns with dt in the
+key), resumable like every sweep.
 
 The margin search (:func:`margin_cells`): for each CBF configuration and disturbance
 level, the robust margins delta of a grid are tried in increasing order, a round at
@@ -24,12 +25,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
-import numpy as np
 import pandas as pd
 
 from bench import defaults
 from bench.robots import RobotModel
-from bench.safety import SafetyCell, measured_row, seed_scenario
+from bench.safety import SafetyCell
 from bench.schema import NA, ROBUSTNESS, Table
 from controllers import ControllerError
 from controllers.base import DISTRIBUTED
@@ -75,44 +75,9 @@ AXES = {
 
 @dataclass
 class RobustnessCell(SafetyCell):
-    """A :class:`bench.safety.SafetyCell` into ``robustness.csv`` (``dt`` in its key): its
-    rows also carry the progress speed."""
+    """A :class:`bench.safety.SafetyCell` into ``robustness.csv``, with ``dt`` in its key."""
 
     table: ClassVar[Table] = ROBUSTNESS
-
-    def run(self) -> list[dict[str, Any]]:
-        return run_robustness_cell(self)
-
-
-def run_robustness_cell(cell: RobustnessCell) -> list[dict[str, Any]]:
-    """One ``robustness.csv`` row: ``runner.run`` with the cell's model and dt."""
-    from bench import runner
-
-    sc = seed_scenario(cell.scenario, cell.seed)
-    ctrl = sc.controller(cell.controller, **cell.controller_params())
-    res = runner.run(
-        sc, ctrl, dt=cell.dt, t_max=cell.t_max, robot=cell.robot, record_trajectory=True
-    )
-    progress = progress_speed(sc, res.trajectory, res.arrival_s, res.metrics["duration_s"])
-    return [measured_row(cell, res.metrics, progress_speed_mps=progress)]
-
-
-def progress_speed(sc: Any, trajectory: Any, arrival_s: Any, duration_s: float) -> float:
-    """Mean speed along the tube over robot-time [m/s]: sum_i (s_i,end - s_i,0) / sum_i t_i.
-
-    s: the foot-point arc length (METHODS.md 2.3) of each robot's start and of its last
-    recorded position (at its arrival, or the end of the run); t_i: its arrival time,
-    or the run's duration for a robot that did not arrive. Sideways motion (chatter)
-    does not count, unlike the mean speed.
-    """
-    valid = ~np.isnan(trajectory[:, :, 0])
-    last = valid.shape[0] - 1 - np.argmax(valid[::-1], axis=0)
-    robots = np.arange(trajectory.shape[1])
-    s0 = sc.tube.project(trajectory[0]).s
-    s1 = sc.tube.project(trajectory[last, robots]).s
-    time_in = np.where(np.isnan(arrival_s), duration_s, arrival_s)
-    total = float(time_in.sum())
-    return float((s1 - s0).sum()) / total if total > 0 else float("nan")
 
 
 # -- what a sweep runs ------------------------------------------------------------------

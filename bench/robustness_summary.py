@@ -10,7 +10,7 @@ margin, axis, level), :func:`summarize` gives:
 - min pair and boundary margins: mean, 95 % t interval, worst seed;
 - deepest penetration (worst seed), progress speed along the tube and last arrival
   (mean and t interval; last arrival over the runs where everyone arrived), runs that
-  stalled or timed out, the chatter rate (chatter per step / dt) [m/s^2], infeasible
+  stalled or timed out, the chatter rate (``chatter_mps2``) [m/s^2], infeasible
   solves and brakes (totals).
 
 :func:`margin_table` reads the margin search: per CBF configuration and point, the
@@ -118,7 +118,7 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
         rec["max_penetration_m"] = float(part["max_penetration_m"].max())
         rec["stalled"] = int(part["stalled"].sum())
         rec["timeout"] = int(part["timeout"].sum())
-        rec["chatter_rate_mps2"] = float((part["chatter_mps"] / part["dt"]).mean())
+        rec["chatter_rate_mps2"] = float(part["chatter_mps2"].mean())
         rec["infeasible"] = int(part["infeasible"].sum())
         rec["brakes"] = int(part["brakes"].sum())
         rows.append(rec)

@@ -9,8 +9,7 @@ Two tables, one row per measured unit (qpbenchmark style):
   the shared recorded states, closed_loop on the controller's own run).
 - ``safety.csv``: one row per (scenario, controller, impl, solver, relax, gamma_m,
   gamma_t, margin, robot and sensing model, seed) closed-loop run;
-- ``robustness.csv``: the same with the integration step dt in the key and the
-  progress speed (METHODS.md 3.2).
+- ``robustness.csv``: the same with the integration step dt in the key (METHODS.md 3.2).
 
 ``impl`` is the controller's implementation (python, or compiled where it has one); a
 file written before the column existed reads as python (``Table.fill``).
@@ -176,7 +175,7 @@ SAFETY = Table(
 
 def _robustness_columns() -> dict[str, str]:
     """safety.csv's columns with the integration step ``dt`` [s] moved into the key,
-    before the seed, and the progress speed along the tube after the mean speed."""
+    before the seed."""
     out: dict[str, str] = {}
     for col, dtype in SAFETY.columns.items():
         if col == "dt":
@@ -184,8 +183,6 @@ def _robustness_columns() -> dict[str, str]:
         if col == "seed":
             out["dt"] = "float"
         out[col] = dtype
-        if col == "mean_speed_mps":
-            out["progress_speed_mps"] = "float"
     return out
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pandas as pd
 import pytest
 from scipy import stats
@@ -40,7 +39,7 @@ def _row(model: RobotModel, dt: float = 0.01, **measures) -> dict:
     }
     for col in schema.ROBUSTNESS.measures:
         row[col] = 0
-    row.update(arrived=6, total=6, last_arrival_s=16.0, chatter_mps=0.01)
+    row.update(arrived=6, total=6, last_arrival_s=16.0, chatter_mps2=1.0)
     row.update(min_pair_margin_m=0.05, min_boundary_margin_m=0.01, progress_speed_mps=0.5)
     row.update(stalled=False, timeout=False, commit="c", host="h", timestamp="t")
     row.update(measures)
@@ -157,15 +156,6 @@ def test_margins_a_scenario_refuses_end_the_search():
     done = _done(cells, violating={0.0})
     done = pd.concat([done, _done(robustness.margin_cells(plan, done), violating={0.01})])
     assert robustness.margin_cells(plan, done) == []
-
-
-def test_progress_speed_is_arc_length_over_robot_time(tiny):
-    sc = tiny(positions=[(1.0, 0.0), (2.0, 0.5)])
-    traj = np.full((4, 2, 2), np.nan)
-    traj[:, 0] = [(1.0, 0.0), (2.0, 0.0), (3.0, 0.4), (4.0, 0.0)]  # 3 m in 3 s, no arrival
-    traj[:2, 1] = [(2.0, 0.5), (6.0, 0.5)]  # arrives at t = 1 s after 4 m
-    speed = robustness.progress_speed(sc, traj, np.array([np.nan, 1.0]), 3.0)
-    assert speed == pytest.approx((3.0 + 4.0) / (3.0 + 1.0))
 
 
 def test_robustness_command_end_to_end_and_resume(tmp_path, capsys):

@@ -29,8 +29,8 @@ def _grid(axis: str) -> str:
 DESCRIPTION = f"""\
 Run each controller, with each relaxation form it has, on each scenario for
 N seeds under one disturbance at a time (every other one at zero), and write
-one row per run to DIR/robustness.csv: the safety.csv figures plus the
-integration step dt and the progress speed along the tube. Axes (levels are
+one row per run to DIR/robustness.csv: the safety.csv figures, with the
+integration step dt in the key. Axes (levels are
 comma lists; giving any axis runs only the axes given, else all with the
 default grid):
 
