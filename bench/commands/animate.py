@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from bench import defaults
+from bench.commands import checks
 from bench.commands import common_args as ca
 from bench.commands.parsers import count, positive_float, positive_int
 from bench.errors import UsageError
@@ -91,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     from bench import scenarios, trajectories
     from bench.report import animation
 
-    ca.check_out(args.out or args.runs)
+    checks.check_out(args.out or args.runs)
     names = list(args.controllers or defaults.CONTROLLERS)
     if len(set(names)) != len(names):
         raise UsageError(f"--controllers lists a controller twice: {','.join(names)}")

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from bench import defaults
+from bench.commands import checks
 from bench.commands import common_args as ca
 from bench.commands.parsers import non_negative_float
 from bench.job.plan import DEFAULT, QUICK
@@ -162,9 +163,9 @@ class _NoReference(argparse.Action):
 def run(args: argparse.Namespace) -> int:
     from bench.job.run import run_bench
 
-    ca.check_out(args.out)
+    checks.check_out(args.out)
     if args.reference is not None:
-        ca.check_out(args.reference, "--reference")
+        checks.check_out(args.reference, "--reference")
     return run_bench(
         args.out,
         quick=args.quick,

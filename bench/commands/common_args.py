@@ -12,9 +12,6 @@ modules are imported here, so that ``tubebench --help`` stays fast.
 from __future__ import annotations
 
 import argparse
-import os
-import re
-import socket
 import sys
 import textwrap
 from collections.abc import Callable, Sequence
@@ -29,18 +26,13 @@ from bench.commands.parsers import (
     list_of,
     name,
     names,
-    noise_model,
-    non_negative_float,
     param,
     positive_float,
     positive_int,
-    probability,
     relax_mode,
-    robot_model_name,
     warn,
 )
-from bench.defaults import CONTROLLERS, NOISE_MODELS, OUT, ROBOT_MODELS, SCALING_SCENARIO
-from bench.errors import UsageError
+from bench.defaults import CONTROLLERS, OUT, SCALING_SCENARIO
 from controllers.defaults import CBF, IMPLS, RELAX_MODES
 
 # an ArgumentParser or an argument group: what has add_argument
@@ -275,79 +267,6 @@ def named_given(args: argparse.Namespace) -> dict[str, str]:
     }
 
 
-# -- robot and sensing model (docs/METHODS.md 3.1) ----------------------------------------
-
-# Named robot-model options: RobotModel field -> (option, value parser, metavar, help).
-ROBOT_OPTIONS: dict[str, tuple[str, Callable[[str], Any], str, str]] = {
-    "sensing_noise_m": (
-        "--sensing-noise",
-        non_negative_float,
-        "M",
-        "standard deviation sigma of the Gaussian error of perceived positions [m] (default 0)",
-    ),
-    "noise_model": (
-        "--noise-model",
-        noise_model,
-        "|".join(NOISE_MODELS),
-        "shared: one measurement per robot per control step, as motion capture gives; "
-        "per-observer: each robot's own error for each robot it sees (default shared)",
-    ),
-    "latency_s": (
-        "--latency",
-        non_negative_float,
-        "S",
-        "age tau_d of the perceived state [s], a multiple of dt (default 0)",
-    ),
-    "dropout": (
-        "--dropout",
-        probability,
-        "P",
-        "probability that a robot misses a neighbour in a control step (default 0)",
-    ),
-    "control_period_s": (
-        "--control-period",
-        positive_float,
-        "S",
-        "controller period T_c [s], a multiple of dt; the command is held between calls "
-        "(default dt)",
-    ),
-    "robot_model": (
-        "--robot-model",
-        robot_model_name,
-        "|".join(ROBOT_MODELS),
-        "single: velocity applied at once; first-order: velocity lag of time constant --tau; "
-        "double: acceleration clip((v_cmd - v) / tau, --a-max) from rest (default single)",
-    ),
-    "tau_s": ("--tau", non_negative_float, "S", "time constant of the lag [s] (default 0)"),
-    "a_max_mps2": (
-        "--a-max",
-        positive_float,
-        "M_PER_S2",
-        "acceleration limit of --robot-model double [m/s^2] (default none)",
-    ),
-}
-
-
-def add_robot_options(p: argparse.ArgumentParser) -> None:
-    """The robot and sensing model of a run (every option of ``ROBOT_OPTIONS``), one group."""
-    g = p.add_argument_group(
-        "robot and sensing model",
-        "How the controller perceives the swarm and how the robots follow its commands "
-        "(docs/METHODS.md 3.1); the defaults are the ideal robot. Metrics use the true "
-        "positions; the noise is seeded by --seed.",
-    )
-    for key, (option, parse, metavar, text) in ROBOT_OPTIONS.items():
-        g.add_argument(option, dest=key, type=parse, metavar=metavar, help=text)
-
-
-def robot_model(args: argparse.Namespace) -> Any:
-    """The ``bench.robots.RobotModel`` of the options given; UsageError naming a bad one."""
-    from bench.robots import RobotModel
-
-    given = {key: getattr(args, key) for key in ROBOT_OPTIONS if getattr(args, key) is not None}
-    return RobotModel(**given)
-
-
 # -- output and running ---------------------------------------------------------------
 
 
@@ -435,81 +354,6 @@ def add_sweep_options(p: argparse.ArgumentParser, *, jobs: int) -> None:
     add_allow_large_dt(g)
     add_progress(g, True)
     add_interrupted(p, SWEEP_INTERRUPTED)
-
-
-# -- checks before any work -------------------------------------------------------------
-
-
-def check_out(path: Path, option: str = "--out", folder: bool = True) -> None:
-    """UsageError unless ``path`` is (or can be made) a writable folder, or with ``folder``
-    False a writable file; checked before any work, so that no result is lost."""
-    kind = "folder" if folder else "file"
-    if path.exists() and path.is_dir() != folder:
-        actual = "a folder" if path.is_dir() else "a file"
-        raise UsageError(f"{option} {path}: is {actual}, not a {kind}")
-    parent = path if path.exists() and folder else path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise UsageError(f"{option} {path}: {parent} is a file, so the {kind} cannot be made")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise UsageError(f"{option} {path}: {parent} is not writable")
-
-
-_ADDRESS = re.compile(
-    r"(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9a-fA-F:]+\]|[^:/\s]+):(?P<port>\d+)"
-)
-
-
-def check_dask(address: str | None, timeout_s: float = 5.0) -> None:
-    """UsageError unless ``--dask`` can work: the extra installed, and ``local`` or the
-    address of a scheduler that accepts a connection within ``timeout_s``."""
-    if not address:
-        return
-    try:
-        import distributed  # noqa: F401
-    except ImportError:
-        raise UsageError(
-            "--dask needs the dask extra: pip install 'tubebench[dask]' (dask, distributed)"
-        ) from None
-    if address == "local":
-        return
-    m = _ADDRESS.fullmatch(address)
-    if m is None:
-        raise UsageError(
-            f"--dask {address!r}: expected a scheduler address such as tcp://10.0.0.5:8786, "
-            "or 'local'"
-        )
-    host, port = m["host"].strip("[]"), int(m["port"])
-    if (m["scheme"] or "tcp") not in ("tcp", "tls", "ws", "wss"):
-        return  # a transport we cannot probe with a socket; the client reports it
-    try:
-        socket.create_connection((host, port), timeout=timeout_s).close()
-    except OSError as exc:
-        raise UsageError(
-            f"--dask {address}: no scheduler answers at {host}:{port} "
-            f"({exc.strerror or type(exc).__name__})"
-        ) from None
-
-
-def check_step(args: argparse.Namespace, sc: Any, dt: float | None = None) -> None:
-    """``bench.scenarios.check_step`` of ``sc``: an error, or with --allow-large-dt a warning."""
-    from bench.scenarios import check_step as step_problem
-
-    problem = step_problem(sc, dt)
-    if problem is None:
-        return
-    where = f"scenario {sc.name!r}: " if dt is None else "--dt: "
-    if getattr(args, "allow_large_dt", False):
-        warn(where + problem)
-        return
-    raise UsageError(f"{where}{problem}; add --allow-large-dt to run anyway")
-
-
-def check_sweep(args: argparse.Namespace) -> None:
-    """The options of a sweep that can be checked before building its cells."""
-    check_out(args.out)
-    check_dask(args.dask)
 
 
 def run_sweep(args: argparse.Namespace, cells: list[Any], table: Any, name_: str) -> int:

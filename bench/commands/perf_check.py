@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from bench.commands import checks
 from bench.commands import common_args as ca
 from bench.commands.parsers import integer, name, positive_float
 from bench.defaults import PERF_BASELINE
@@ -133,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     overrides = dict(args.controller_override)
     for option in ("write_baseline", "save"):
         if getattr(args, option) is not None:
-            ca.check_out(getattr(args, option), f"--{option.replace('_', '-')}", folder=False)
+            checks.check_out(getattr(args, option), f"--{option.replace('_', '-')}", folder=False)
     if not args.factor > 1.0:
         raise UsageError(f"--factor must exceed 1, got {args.factor}")
 

@@ -7,6 +7,7 @@ import sys
 from typing import Any
 
 from bench import defaults
+from bench.commands import checks
 from bench.commands import common_args as ca
 from bench.commands.parsers import (
     list_of,
@@ -178,10 +179,10 @@ def plan_of(args: argparse.Namespace) -> Any:
 def run(args: argparse.Namespace) -> int:
     from bench import robustness, scenarios, schema, sweep
 
-    ca.check_sweep(args)
+    checks.check_sweep(args)
     plan = plan_of(args)
     for name in plan.scenarios:
-        ca.check_step(args, scenarios.get(name))
+        checks.check_step(args, scenarios.get(name))
     csv = args.out / "robustness.csv"
     for note in robustness.left_out(plan):
         print(f"left out: {note} (per-observer noise needs a distributed call)", file=sys.stderr)

@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from bench import defaults
+from bench.commands import checks, robot_args
 from bench.commands import common_args as ca
 from bench.commands.parsers import controller_params
 
@@ -63,7 +64,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     ca.add_controller_options(
         p, sweep=True, options=("impl", "solver", "relax", "gamma_m", "gamma_t")
     )
-    ca.add_robot_options(p)
+    robot_args.add_robot_options(p)
     ca.add_sweep_options(p, jobs=0)
     p.set_defaults(func=run)
     return p
@@ -72,12 +73,12 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from bench import safety, scenarios, schema
 
-    ca.check_sweep(args)
+    checks.check_sweep(args)
     names = args.scenarios or list(defaults.SAFETY_SCENARIOS)
     for name in dict.fromkeys(names):
-        ca.check_step(args, scenarios.get(name))
+        checks.check_step(args, scenarios.get(name))
     controllers = args.controllers or list(defaults.CONTROLLERS)
-    model = ca.robot_model(args)
+    model = robot_args.robot_model(args)
     safety.check_robot_model(model, names, controllers)
     cells = safety.safety_cells(
         scenarios_=names,

@@ -8,8 +8,8 @@ import sys
 from typing import Any
 
 from bench import defaults
+from bench.commands import checks, parsers, robot_args
 from bench.commands import common_args as ca
-from bench.commands import parsers
 from bench.commands.parsers import count, name, positive_float
 
 HELP = "run one controller on one scenario and write its metrics and figures"
@@ -92,7 +92,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     ca.add_interrupted(
         p, "interrupted; nothing was written (simulate writes its files when the run ends)"
     )
-    ca.add_robot_options(p)
+    robot_args.add_robot_options(p)
     p.set_defaults(func=run)
     return p
 
@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     from bench.report import animation, sim_figures
 
     if args.out is not None:
-        ca.check_out(args.out)
+        checks.check_out(args.out)
     steps = recorded_states(args)
     kept = "keeping every step for the figures (see --no-figures, --t-max)" if steps else ""
     robots = [args.robots or scenarios.DENSE_ROBOTS]
@@ -134,11 +134,11 @@ def run(args: argparse.Namespace) -> int:
     }
     sc = scenarios.get(args.scenario, **options).perturbed(args.seed or 0)
     ctrl = sc.controller(args.controller, **controller_params(args))
-    ca.check_step(args, sc, args.dt)
-    model = ca.robot_model(args)
+    checks.check_step(args, sc, args.dt)
+    model = robot_args.robot_model(args)
     model.check(sc.dt if args.dt is None else args.dt, ctrl)
     out = args.out or defaults.SIM_OUT / f"{sc.name}-{args.controller}"
-    ca.check_out(out)
+    checks.check_out(out)
     figures = not args.no_figures
     try:
         res = runner.run(

@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from bench import defaults
+from bench.commands import checks
 from bench.commands import common_args as ca
 from bench.commands.parsers import controller_params, count, non_negative_float, positive_int
 
@@ -130,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     from bench import memory, schema
     from bench.timing import cells as timing_cells
 
-    ca.check_sweep(args)
+    checks.check_sweep(args)
     robots = args.robots
     if robots is None and args.scenario == defaults.SCALING_SCENARIO:
         robots = list(defaults.TIMING_ROBOTS)
@@ -139,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     probe = timing_cells.build_scenario(
         args.scenario, min(robots) if robots else None, args.density[0] if args.density else None
     )
-    ca.check_step(args, probe)
+    checks.check_step(args, probe)
     cells = timing_cells.timing_cells(
         scenario=args.scenario,
         robots=robots,

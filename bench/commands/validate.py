@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from bench.commands import checks
 from bench.commands import common_args as ca
 from bench.commands.parsers import name, positive_float, positive_int
 
@@ -101,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     sc = scenarios.get(args.scenario, **options)
     for ctrl in sc.params:
         sc.controller(ctrl)  # the values too: a controller checks its parameters when built
-    ca.check_step(args, sc)
+    checks.check_step(args, sc)
     rows = report(sc)
     width = max(len(label) for label, _ in rows)
     print(f"{args.scenario}: a valid scenario")

@@ -1,0 +1,86 @@
+"""Checks of command-line options that need more than parsing, made before any work:
+output folders, the Dask scheduler, the integration step (docs/METHODS.md 6.1)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import socket
+from pathlib import Path
+from typing import Any
+
+from bench.commands.parsers import warn
+from bench.errors import UsageError
+
+
+def check_out(path: Path, option: str = "--out", folder: bool = True) -> None:
+    """UsageError unless ``path`` is (or can be made) a writable folder, or with ``folder``
+    False a writable file; checked before any work, so that no result is lost."""
+    kind = "folder" if folder else "file"
+    if path.exists() and path.is_dir() != folder:
+        actual = "a folder" if path.is_dir() else "a file"
+        raise UsageError(f"{option} {path}: is {actual}, not a {kind}")
+    parent = path if path.exists() and folder else path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UsageError(f"{option} {path}: {parent} is a file, so the {kind} cannot be made")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {path}: {parent} is not writable")
+
+
+_ADDRESS = re.compile(
+    r"(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9a-fA-F:]+\]|[^:/\s]+):(?P<port>\d+)"
+)
+
+
+def check_dask(address: str | None, timeout_s: float = 5.0) -> None:
+    """UsageError unless ``--dask`` can work: the extra installed, and ``local`` or the
+    address of a scheduler that accepts a connection within ``timeout_s``."""
+    if not address:
+        return
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise UsageError(
+            "--dask needs the dask extra: pip install 'tubebench[dask]' (dask, distributed)"
+        ) from None
+    if address == "local":
+        return
+    m = _ADDRESS.fullmatch(address)
+    if m is None:
+        raise UsageError(
+            f"--dask {address!r}: expected a scheduler address such as tcp://10.0.0.5:8786, "
+            "or 'local'"
+        )
+    host, port = m["host"].strip("[]"), int(m["port"])
+    if (m["scheme"] or "tcp") not in ("tcp", "tls", "ws", "wss"):
+        return  # a transport we cannot probe with a socket; the client reports it
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise UsageError(
+            f"--dask {address}: no scheduler answers at {host}:{port} "
+            f"({exc.strerror or type(exc).__name__})"
+        ) from None
+
+
+def check_step(args: argparse.Namespace, sc: Any, dt: float | None = None) -> None:
+    """``bench.scenarios.check_step`` of ``sc``: an error, or with --allow-large-dt a warning."""
+    from bench.scenarios import check_step as step_problem
+
+    problem = step_problem(sc, dt)
+    if problem is None:
+        return
+    where = f"scenario {sc.name!r}: " if dt is None else "--dt: "
+    if getattr(args, "allow_large_dt", False):
+        warn(where + problem)
+        return
+    raise UsageError(f"{where}{problem}; add --allow-large-dt to run anyway")
+
+
+def check_sweep(args: argparse.Namespace) -> None:
+    """The options of a sweep that can be checked before building its cells."""
+    check_out(args.out)
+    check_dask(args.dask)
