@@ -84,7 +84,7 @@ class RobustnessCell(SafetyCell):
 
 
 @dataclass(frozen=True)
-class Plan:
+class RobustnessPlan:
     """A robustness sweep: scenarios, controllers with their relaxation forms, levels per
     axis, noise model, fine step of the control-period axis [s], seeds 0..N-1, horizon
     (None: the scenario's) and the margins of the margin search (empty: none)."""
@@ -102,7 +102,7 @@ class Plan:
     margins: tuple[float, ...] = ()
 
 
-def variants(plan: Plan) -> list[tuple[str, str | None]]:
+def variants(plan: RobustnessPlan) -> list[tuple[str, str | None]]:
     """(controller, relax) of every configuration run: each relaxation of ``plan.relax``
     (empty: its default only) of the controllers that have one; None for a controller
     without a relax parameter (the APF)."""
@@ -117,7 +117,7 @@ def variants(plan: Plan) -> list[tuple[str, str | None]]:
     return out
 
 
-def axis_points(plan: Plan) -> list[tuple[RobotModel, float | None]]:
+def axis_points(plan: RobustnessPlan) -> list[tuple[RobotModel, float | None]]:
     """(robot model, dt) of every point: the ideal reference, then each axis's levels."""
     points: list[tuple[RobotModel, float | None]] = [(RobotModel(), None)]
     for name, levels in plan.levels.items():
@@ -132,7 +132,7 @@ def axis_points(plan: Plan) -> list[tuple[RobotModel, float | None]]:
     return points
 
 
-def check_plan(plan: Plan) -> None:
+def check_plan(plan: RobustnessPlan) -> None:
     """UsageError naming the option before any run: a latency that is not a multiple of a
     scenario's dt, a control period not a multiple of the fine step."""
     from bench import scenarios
@@ -156,7 +156,7 @@ def _modes(controller: str) -> tuple[str, ...]:
     return tuple(controllers.get_class(controller).modes)
 
 
-def robustness_cells(plan: Plan, margin: float | None = None) -> list[RobustnessCell]:
+def robustness_cells(plan: RobustnessPlan, margin: float | None = None) -> list[RobustnessCell]:
     """Every cell of the axis sweep (margin None: each controller's default), costliest
     first; a controller that cannot take a model (cbf-central with per-observer noise)
     is left out of that point."""
@@ -190,7 +190,7 @@ def _cost(cell: RobustnessCell) -> float:
     return _COST.get(cell.controller, 2.0) * fine * (2.0 if cell.scenario == "paper-sine" else 1.0)
 
 
-def left_out(plan: Plan) -> list[str]:
+def left_out(plan: RobustnessPlan) -> list[str]:
     """Points left out because a controller cannot take them, as text (for the output)."""
     out = []
     for model, _ in axis_points(plan):
@@ -203,7 +203,7 @@ def left_out(plan: Plan) -> list[str]:
 # -- the margin search ----------------------------------------------------------------------
 
 
-def margin_cells(plan: Plan, done: pd.DataFrame) -> list[RobustnessCell]:
+def margin_cells(plan: RobustnessPlan, done: pd.DataFrame) -> list[RobustnessCell]:
     """The next round of the margin search, given the rows in ``robustness.csv``.
 
     For each CBF configuration at each point of the axis sweep, the margins

@@ -11,7 +11,7 @@ from scipy import stats
 from bench import cli, robustness, schema
 from bench.report.robustness import robustness_section
 from bench.robots import IDEAL, RobotModel
-from bench.robustness import Plan, RobustnessCell
+from bench.robustness import RobustnessCell, RobustnessPlan
 from bench.robustness_summary import classify, clopper_pearson, margin_table, summarize
 
 AXIS_OF = {
@@ -116,7 +116,7 @@ def _done(cells: list[RobustnessCell], violating: set[float]) -> pd.DataFrame:
 
 
 def test_margin_search_rounds_try_margins_in_order_and_stop_at_a_clean_one():
-    plan = Plan(
+    plan = RobustnessPlan(
         scenarios=("tello-lab",),
         controllers=("apf", "cbf-central"),
         relax=("none",),
@@ -144,7 +144,7 @@ def test_margin_search_rounds_try_margins_in_order_and_stop_at_a_clean_one():
 
 
 def test_margins_a_scenario_refuses_end_the_search():
-    plan = Plan(
+    plan = RobustnessPlan(
         scenarios=("tello-lab",),
         controllers=("cbf-central",),
         relax=("none",),
@@ -205,7 +205,7 @@ def test_robustness_checks_multiples_of_dt_before_any_run(extra, option, tmp_pat
 
 
 def test_per_observer_noise_leaves_cbf_central_out():
-    plan = Plan(
+    plan = RobustnessPlan(
         scenarios=("tello-lab",),
         controllers=("apf", "cbf-central"),
         relax=("none",),

@@ -150,14 +150,14 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def plan_of(args: argparse.Namespace) -> Any:
-    """The ``bench.robustness.Plan`` of the options; UsageError before any run if a level
+    """The ``bench.robustness.RobustnessPlan`` of the options; UsageError before any run if a level
     does not fit a scenario's dt (latency) or the fine step (control period)."""
     from bench import robustness
     from bench.errors import UsageError
     from controllers.defaults import RELAX_MODES
 
     given = {axis: getattr(args, axis.replace("-", "_")) for axis in AXIS_OPTIONS}
-    plan = robustness.Plan(
+    plan = robustness.RobustnessPlan(
         scenarios=tuple(args.scenarios or defaults.ROBUSTNESS_SCENARIOS),
         controllers=tuple(args.controllers or defaults.CONTROLLERS),
         relax=tuple(dict.fromkeys(args.relax or RELAX_MODES)),

@@ -31,10 +31,10 @@ SCENARIO_DT = 0.01  # the dt of both scenarios: the control-period axis runs at 
 
 
 def bench_set(plan: BenchPlan) -> Any:
-    """The ``bench.robustness.Plan`` of the bench's robustness set."""
+    """The ``bench.robustness.RobustnessPlan`` of the bench's robustness set."""
     from bench import robustness
 
-    return robustness.Plan(
+    return robustness.RobustnessPlan(
         scenarios=SCENARIOS,
         controllers=defaults.CONTROLLERS,
         relax=(),
