@@ -246,7 +246,8 @@ def test_a_value_of_the_wrong_type_names_its_line_and_column(tmp_path):
 def test_old_and_newer_schema_versions(tmp_path, capsys):
     out = tmp_path / "run"
     out.mkdir()
-    v1 = Path("results/reference/safety.csv")  # written before settings were recorded
+    # five rows of a safety.csv of schema version 1 (written before settings were recorded)
+    v1 = Path(__file__).parent / "data" / "safety_v1.csv"
     (out / "safety.csv").write_bytes(v1.read_bytes())
     # and before failures were counted apart from infeasible solves: refused, not migrated
     with pytest.raises(schema.SchemaError, match=r"another version of tubebench.*regenerate it"):
