@@ -33,6 +33,9 @@ PERF_BASELINE = Path("results/baseline/perf.json")  # the committed perf-check b
 
 # Timing protocol (docs/METHODS.md section 5).
 REFERENCE_CONTROLLER = "apf"  # the reference run whose states everyone is timed on
+# The state families of a bench: every controller is timed on the states of each of these
+# controllers' own closed loops (the APF's wide margins; cbf-central riding its limits).
+STATE_FAMILIES = (REFERENCE_CONTROLLER, "cbf-central")
 STATES = 40  # recorded states per swarm, evenly spaced over the reference run
 WARMUP = 2  # untimed warm-up states before each timed pass
 

@@ -4,9 +4,12 @@ Two tables, one row per measured unit (qpbenchmark style):
 
 - ``timing.csv``: one row per (cell, mode, unit, view). A *cell* is one
   (scenario, density, controller, impl, solver, warm, relax, gamma_m, gamma_t, tol,
-  robots, states) configuration; it yields rows for each call mode it has
-  (centralized, distributed), each unit (step, robot) and each view (replay on
-  the shared recorded states, closed_loop on the controller's own run).
+  pairs, robots, states_from, repeat) configuration; it yields rows for each call
+  mode it has (centralized, distributed), each unit (step, robot) and each view
+  (replay on the shared recorded states, closed_loop on the controller's own run).
+  ``states_from`` names the controller whose closed loop gave the recorded states
+  (the state family), ``repeat`` the pass of a sweep repeated to measure run-to-run
+  drift (0 for a single pass).
 - ``safety.csv``: one row per (scenario, controller, impl, solver, relax, gamma_m,
   gamma_t, margin, robot and sensing model, seed) closed-loop run;
 - ``robustness.csv``: the same with the integration step dt in the key (METHODS.md 3.2).
@@ -49,7 +52,10 @@ VERSION_COLUMN = "schema_version"
 # 3: the impl column; 4: solver outcomes split (infeasible / failed), motion metrics
 # (chatter_mps2, reversal_share, progress_speed_mps, path_length_m); 5: the robot and
 # sensing model and the CBF margin (METHODS.md 3.1).
-VERSION = 5
+# 6: timing cells keyed on cbf-central's pairs form, the state family (states_from) and
+# the pass (repeat); an older file is one pass on the APF's states (pairs "-": the
+# neighbour form, the only one there was).
+VERSION = 6
 
 
 @dataclass(frozen=True)
@@ -105,8 +111,16 @@ _TIMING_SETTINGS = _cols(
 )
 _SAFETY_SETTINGS = _cols(f"dt:float t_max:float scenario_hash:str {_SETTINGS_END}")
 
-_TIMING_CONFIG = ("impl", "solver", "warm", "relax", "gamma_m", "gamma_t", "tol")
-_TIMING_CELL = ("scenario", "density", "controller", *_TIMING_CONFIG, "robots")
+_TIMING_CONFIG = ("impl", "solver", "warm", "relax", "gamma_m", "gamma_t", "tol", "pairs")
+_TIMING_CELL = (
+    "scenario",
+    "density",
+    "controller",
+    *_TIMING_CONFIG,
+    "robots",
+    "states_from",
+    "repeat",
+)
 TIMING = Table(
     name="timing",
     cell_key=_TIMING_CELL,
@@ -116,8 +130,8 @@ TIMING = Table(
     axes=("density", "robots"),
     columns=_cols(
         "scenario:str density:float controller:str impl:str mode:str unit:str view:str "
-        "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float "
-        "robots:int states:int calls:int "
+        "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float pairs:str "
+        "robots:int states:int states_from:str repeat:int calls:int "
         "median_us:float mean_us:float p5_us:float p95_us:float max_us:float "
         "geometry_median_us:float build_median_us:float solve_median_us:float "
         "overhead_median_us:float sense_median_us:float "
@@ -125,7 +139,7 @@ TIMING = Table(
         "commit:str host:str timestamp:str"
     )
     | _TIMING_SETTINGS,
-    fill=(("impl", "python"),),
+    fill=(("impl", "python"), ("pairs", NA), ("states_from", "apf"), ("repeat", 0)),
 )
 
 _SAFETY_CONFIG = ("impl", "solver", "relax", "gamma_m", "gamma_t", "margin")

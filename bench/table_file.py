@@ -87,6 +87,7 @@ MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     2: _add_filled_columns,
     3: _v3_to_v4,
     4: _add_filled_columns,  # the robot-model and margin columns (METHODS.md 3.1)
+    5: _add_filled_columns,  # timing: pairs, states_from, repeat (one pass, the APF's states)
 }
 
 

@@ -376,6 +376,87 @@ def test_run_timing_cell_apf_rows_and_shared_states(tmp_path):
     assert len(list((tmp_path / "states").glob("*.npz"))) == 1
 
 
+def test_cell_key_state_family_repeat_and_raw_samples(tmp_path):
+    from bench import claims
+    from bench.timing.store import SampleStore, samples_file
+
+    cell = timing_cells.TimingCell(
+        controller="apf",
+        robots=5,
+        states=3,
+        warmup=1,
+        horizon_s=0.3,
+        states_from="cbf-central",
+        repeat=2,
+        closed_loop=False,
+        states_dir=str(tmp_path / "states"),
+        samples_dir=str(tmp_path / "samples"),
+    )
+    key = cell.key()
+    assert (key["states_from"], key["repeat"], key["pairs"]) == ("cbf-central", 2, "-")
+    rows = normalize(pd.DataFrame(timing_cells.run_timing_cell(cell)), TIMING)
+    assert set(rows["states_from"]) == {"cbf-central"} and set(rows["repeat"]) == {2}
+    (states_file,) = (tmp_path / "states").glob("*.npz")
+    assert "-cbf-central-" in states_file.name  # recorded from cbf-central's own run
+    text = schema.key_strings(rows, TIMING.cell_key)[0]
+    assert samples_file(tmp_path / "samples", text).exists()
+    store = SampleStore(tmp_path / "samples")
+    central = store.get(text, CENTRALIZED, "replay")
+    assert central is not None and central.calls == 3 and (central.state_pairs >= 0).all()
+    distributed = store.get(text, DISTRIBUTED, "replay")
+    assert distributed is not None and distributed.calls == 15
+    # the row's summary is the samples' summary
+    row = rows[(rows["mode"] == DISTRIBUTED) & (rows["unit"] == "robot")].iloc[0]
+    assert row["median_us"] == pytest.approx(np.median(distributed.total_ns) / 1e3)
+    data = claims.TimingData(rows, store, draws=50)
+    point = data.point(claims.APF_DISTRIBUTED, 5, "robot", states_from="cbf-central")
+    assert point is not None and point.raw and point.draws is not None
+
+
+class FakeDistributed(FakeController):
+    """Distributed only: its all-robots call reports each robot's wall time, as
+    cbf-distributed does (``extra["robot_ns"]``)."""
+
+    name = FAKE + "-d"
+    modes = (DISTRIBUTED,)
+
+    def _velocities(self, positions: Any, v_max: Any, neighbours: Any) -> Any:
+        total = CallInfo(infeasible=1)
+        robot_ns = np.array([1000 * (i + 1) for i in range(len(positions))], dtype=np.int64)
+        total.extra["robot_ns"] = robot_ns
+        self.last = total
+        return np.zeros((len(positions), 2))
+
+
+def test_closed_loop_of_a_distributed_controller_is_per_robot_like_the_replay(tiny):
+    controllers.register(FakeDistributed.name, FakeDistributed)
+    try:
+        sc = tiny()
+        ctrl = controllers.create(FakeDistributed.name, tube=sc.tube, r_s=0.2, r_a=0.4)
+        cl = protocol.time_closed_loop(sc, ctrl, horizon_s=0.05, warmup=1)
+    finally:
+        controllers.unregister(FakeDistributed.name)
+    assert cl.per == "robot" and not cl.split and cl.calls == 3 * 4
+    step = summarize_pass(cl, "step")
+    assert step["median_us"] == pytest.approx(3.0)  # the slowest of the 3 robots, not the sum
+    assert math.isnan(step["geometry_median_us"]) and math.isnan(step["iterations_median"])
+    assert step["infeasible"] == 4  # one per step, counted once
+    assert summarize_pass(cl, "robot")["median_us"] == pytest.approx(2.0)
+
+
+def test_samples_npz_round_trip(tmp_path):
+    from bench.timing.store import load_cell_samples, save_cell_samples
+
+    s = _central_samples([1000, 2000, 3000], [4, 4, 5])
+    key = {c: 0 for c in TIMING.cell_key} | {"scenario": "dense", "controller": "apf"}
+    path = save_cell_samples(tmp_path, key, [s])
+    text, (back,) = load_cell_samples(path)
+    assert text == schema.cell_key_strings([key], TIMING)[0]
+    for name in ("total_ns", "geometry_ns", "robots", "step", "sense_ns", "state_pairs"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(s, name))
+    assert (back.mode, back.per, back.split) == (s.mode, s.per, True)
+
+
 # -- the CLI ----------------------------------------------------------------------------
 
 ROOT = Path(__file__).resolve().parent.parent

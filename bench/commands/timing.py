@@ -5,10 +5,18 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+import controllers as controllers_
 from bench import defaults
 from bench.commands import checks
 from bench.commands import common_args as ca
-from bench.commands.parsers import controller_params, count, non_negative_float, positive_int
+from bench.commands.parsers import (
+    controller_params,
+    count,
+    names,
+    non_negative_float,
+    positive_int,
+)
+from bench.errors import UsageError
 
 ROBOTS = ",".join(map(str, defaults.TIMING_ROBOTS))
 REFERENCE = defaults.REFERENCE_CONTROLLER
@@ -45,7 +53,9 @@ settings (K, warm-up, horizon, budget, dt, every controller and solver
 parameter, the content of a TOML scenario); a folder holding rows made with
 other settings is refused before any work (--force: back the file up, then
 replace them). Failed cells are listed in DIR/timing.errors.json and
-make the command exit 1. DIR/environment.json records the machine.
+make the command exit 1. DIR/environment.json records the machine; the raw
+calls of every pass are kept in DIR/samples/ (the report's claims bootstrap
+their intervals from them).
 
 Timings are honest only one cell at a time: the default --jobs {JOBS} keeps it
 so; parallel jobs (--jobs N, --dask) share cores, caches and memory
@@ -116,6 +126,15 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="skip the closed-loop view of QP cells above M robots (rows marked budget_hit)",
     )
     p.add_argument("--no-closed-loop", action="store_true", help="time the replay view only")
+    p.add_argument(
+        "--states-from",
+        type=names,
+        action="extend",
+        metavar="NAME[,NAME...]",
+        help=f"state families: whose closed loop gives the recorded states (default {REFERENCE}; "
+        f"the bench times {','.join(defaults.STATE_FAMILIES)}); the closed-loop view is timed "
+        "with the first only",
+    )
     ca.add_controller_options(p, sweep=True, options=("impl", "solver"))
     p.add_argument(
         "--cold",
@@ -141,7 +160,29 @@ def run(args: argparse.Namespace) -> int:
         args.scenario, min(robots) if robots else None, args.density[0] if args.density else None
     )
     checks.check_step(args, probe)
-    cells = timing_cells.timing_cells(
+    families = args.states_from or [REFERENCE]
+    known = controllers_.available()
+    for family in families:
+        if family not in known:
+            raise UsageError(
+                f"--states-from: unknown controller {family!r}; known: {', '.join(known)}"
+            )
+    cells = [
+        cell
+        for i, family in enumerate(families)
+        for cell in _cells(args, robots, controllers, family, closed_loop=i == 0)
+    ]
+    return ca.run_sweep(args, cells, schema.TIMING, "timing")
+
+
+def _cells(
+    args: argparse.Namespace, robots: Any, controllers: list[str], family: str, closed_loop: bool
+) -> list[Any]:
+    from bench.timing import cells as timing_cells
+
+    return timing_cells.timing_cells(
+        states_from=family,
+        samples_dir=str(args.out / "samples"),
         scenario=args.scenario,
         robots=robots,
         controllers_=controllers,
@@ -152,10 +193,9 @@ def run(args: argparse.Namespace) -> int:
         warmup=args.warmup,
         budget_s=args.budget_s,
         horizon_s=args.t_max,
-        closed_loop=not args.no_closed_loop,
+        closed_loop=closed_loop and not args.no_closed_loop,
         closed_loop_max_robots=args.closed_loop_max_robots,
         states_dir=str(args.out / "states"),
         params=controller_params(args.param, controllers, ca.named_given(args)),
         impls=args.impl,
     )
-    return ca.run_sweep(args, cells, schema.TIMING, "timing")

@@ -1,24 +1,23 @@
 """Timing cells: one swarm x controller of the calculation-speed sweep (METHODS.md section 5).
 
 A :class:`TimingCell` names a swarm (scenario, robots, density), a controller
-(with its solver / warm start / relaxation / gains) and the protocol settings;
-:meth:`TimingCell.key` resolves its ``timing.csv`` cell key from the scenario and
-``controller.describe()``. :func:`run_timing_cell` times it with the protocol of
-:mod:`bench.timing.protocol` on the swarm's reference states, which
-:func:`reference_states` records once and caches (per process, and as ``.npz``
-in the cell's ``states_dir`` so that every controller and a resumed sweep share
-them). :func:`timing_cells` builds the cell list of a sweep (what
-``tubebench timing`` and ``tubebench bench`` run).
+(with its solver / warm start / relaxation / gains / pair form), the state family
+(``states_from``: whose closed loop gave the states), the pass of a repeated sweep
+(``repeat``) and the protocol settings; :meth:`TimingCell.key` resolves its
+``timing.csv`` cell key from the scenario and ``controller.describe()``.
+:func:`run_timing_cell` times it with the protocol of :mod:`bench.timing.protocol`
+on the swarm's reference states, which :func:`reference_states` records once and
+caches (per process, and as ``.npz`` in the cell's ``states_dir`` so that every
+controller and a resumed sweep share them), and keeps the raw samples of its passes
+in ``samples_dir`` (:mod:`bench.timing.store`). :func:`timing_cells` builds the cell
+list of a sweep (what ``tubebench timing`` and ``tubebench bench`` run).
 """
 
 from __future__ import annotations
 
 import functools
-import hashlib
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -41,14 +40,8 @@ from bench.timing.protocol import (
     time_replay,
 )
 from bench.timing.samples import Samples
-from bench.timing.states import (
-    DEFAULT_STATES,
-    REFERENCE_CONTROLLER,
-    State,
-    load_states,
-    record_states,
-    save_states,
-)
+from bench.timing.states import DEFAULT_STATES, REFERENCE_CONTROLLER, State, cached_states
+from bench.timing.store import save_cell_samples
 from bench.timing.summary import summarize_pass
 
 if TYPE_CHECKING:
@@ -94,12 +87,14 @@ class TimingCell:
     """One timing cell: a swarm (scenario, robots, density), a controller, K states.
 
     Key fields (the ``timing.csv`` cell key): scenario, density, controller, impl,
-    solver, warm, relax, gamma_m, gamma_t, tol, robots, states. None means "the
-    default": robots and density the scenario's (``dense`` takes both), impl ... tol
-    the controller's; :meth:`key` resolves them from the scenario and
-    ``controller.describe()``. params: any further controller parameters (given to
-    ``scenario.controller``; they do not enter the key, so cells that differ only
-    there overwrite each other's rows).
+    solver, warm, relax, gamma_m, gamma_t, tol, pairs, robots, states_from, repeat.
+    None means "the default": robots and density the scenario's (``dense`` takes
+    both), impl ... pairs the controller's; :meth:`key` resolves them from the
+    scenario and ``controller.describe()``. states_from: the controller whose closed
+    loop gives the recorded states (its default configuration); repeat: the pass of a
+    repeated sweep (METHODS.md 5; 0 for one pass). params: any further controller
+    parameters (given to ``scenario.controller``; they do not enter the key, so cells
+    that differ only there overwrite each other's rows).
 
     Protocol fields: warmup (untimed states), budget_s (wall time of each timed pass,
     None: unlimited), horizon_s (simulated time of the reference run and the closed
@@ -107,7 +102,9 @@ class TimingCell:
     closed_loop (time the closed-loop view), closed_loop_max_robots (QP controllers,
     those whose describe() names a solver, skip the closed-loop view above this M;
     such rows have calls = 0 and budget_hit), states_dir (folder caching the
-    reference states as .npz, shared by every controller and by a resumed sweep).
+    reference states as .npz, shared by every controller and by a resumed sweep),
+    samples_dir (folder for the raw samples of every pass, ``bench.timing.store``;
+    None: not kept).
 
     :meth:`settings` is everything that changes the rows (``bench.settings``; states
     and the protocol fields included, a field added here joins it by itself);
@@ -125,7 +122,10 @@ class TimingCell:
     gamma_m: float | None = None
     gamma_t: float | None = None
     tol: float | None = None
+    pairs: str | None = None
     states: int = DEFAULT_STATES
+    states_from: str = REFERENCE_CONTROLLER
+    repeat: int = 0
     # recorded one by one through the controller's settings (bench.settings)
     params: dict[str, Any] = field(default_factory=dict, metadata=NOT_A_SETTING)
     warmup: int = DEFAULT_WARMUP
@@ -135,6 +135,7 @@ class TimingCell:
     closed_loop: bool = field(default=True, metadata=NOT_A_SETTING)
     closed_loop_max_robots: int | None = field(default=None, metadata=NOT_A_SETTING)
     states_dir: str | None = field(default=None, metadata=NOT_A_SETTING)
+    samples_dir: str | None = field(default=None, metadata=NOT_A_SETTING)
     _key: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
     _settings: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
     _modes: tuple[str, ...] = field(default=(), init=False, repr=False, compare=False)
@@ -168,6 +169,8 @@ class TimingCell:
             "controller": self.controller,
             **controller_key(ctrl.describe(), TIMING),
             "robots": sc.robots,
+            "states_from": self.states_from,
+            "repeat": int(self.repeat),
         }
         self._key = {c: key[c] for c in TIMING.cell_key}
         horizon = self.horizon()
@@ -211,47 +214,12 @@ class TimingCell:
         return run_timing_cell(self)
 
 
-_STATES_CACHE: dict[str, list[State]] = {}
-
-
-def _states_meta(cell: TimingCell, sc: Scenario) -> dict[str, Any]:
-    return {
-        "scenario": cell.scenario,
-        "robots": sc.robots,
-        "density": sc.options.get("density"),
-        "states": int(cell.states),
-        "horizon_s": cell.horizon(),
-        "dt": sc.dt,
-        "reference": REFERENCE_CONTROLLER,
-    }
-
-
 def reference_states(cell: TimingCell, sc: Scenario | None = None) -> list[State]:
-    """The K reference states of the cell's swarm: from this process's cache, the cell's
-    ``states_dir`` (``.npz``), or a new reference run (then saved to both)."""
+    """The K reference states of the cell's swarm and state family (``cached_states``)."""
     sc = sc or cell.build_scenario()
-    meta = _states_meta(cell, sc)
-    text = json.dumps(meta, sort_keys=True)
-    if text in _STATES_CACHE:
-        return _STATES_CACHE[text]
-    path = None
-    if cell.states_dir:
-        digest = hashlib.sha1(text.encode()).hexdigest()[:12]
-        stem = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in cell.scenario)[-40:]
-        path = Path(cell.states_dir) / f"{stem}-M{sc.robots}-K{cell.states}-{digest}.npz"
-        if path.exists():
-            try:
-                states, saved = load_states(path)
-                if json.dumps(saved, sort_keys=True) == text:
-                    _STATES_CACHE[text] = states
-                    return states
-            except (OSError, ValueError, KeyError):
-                pass  # unreadable: record anew
-    states = record_states(sc, cell.states, cell.horizon())
-    if path is not None:
-        save_states(path, states, meta)
-    _STATES_CACHE[text] = states
-    return states
+    return cached_states(
+        sc, cell.scenario, cell.states, cell.horizon(), cell.states_from, cell.states_dir
+    )
 
 
 def _rows(key: dict[str, Any], samples: Samples, meta: dict[str, Any]) -> list[dict[str, Any]]:
@@ -322,6 +290,9 @@ def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
                 step_estimate_s=est,
             )
         rows += _rows(key, cl, meta)
+        replays.append(cl)
+    if cell.samples_dir:
+        save_cell_samples(cell.samples_dir, key, replays)
     return rows
 
 
@@ -366,8 +337,11 @@ def timing_cells(
     closed_loop: bool = True,
     closed_loop_max_robots: int | None = None,
     states_dir: str | None = None,
+    samples_dir: str | None = None,
     params: dict[str, dict[str, Any]] | None = None,
     impls: list[str] | None = None,
+    states_from: str = REFERENCE_CONTROLLER,
+    repeat: int = 0,
 ) -> list[TimingCell]:
     """The cells of a timing sweep, what ``tubebench timing`` runs.
 
@@ -377,7 +351,8 @@ def timing_cells(
     controllers that have a solver (describe() names one; default: the controller's
     own), and for controllers that warm-start by default, with ``cold`` a cold-start
     cell (warm=False) next to each warm one. ``params`` gives extra parameters per
-    controller name. Controllers are inspected on the smallest swarm, so a
+    controller name (``pairs`` among them enters the key as a column); every cell
+    takes ``states_from`` and ``repeat``. Controllers are inspected on the smallest swarm, so a
     controller registered later runs without changes here.
     """
     names = controllers_ or list(defaults.CONTROLLERS)
@@ -394,6 +369,9 @@ def timing_cells(
         closed_loop=closed_loop,
         closed_loop_max_robots=closed_loop_max_robots,
         states_dir=states_dir,
+        samples_dir=samples_dir,
+        states_from=states_from,
+        repeat=repeat,
     )
     cells: list[TimingCell] = []
     for density in dens:

@@ -136,7 +136,7 @@ def time_replay(
     for k, st in enumerate(states):
         t0 = clock()
         nb = controllers.find_neighbours(st.positions, radius)
-        acc.state(clock() - t0, st.robots)
+        acc.state(clock() - t0, st.robots, len(nb.pairs))
         if mode == CENTRALIZED:
             total = _call_centralized(controller, st, nb)
             acc.call(total, controller.last, st.robots, k)
@@ -173,10 +173,13 @@ def time_closed_loop(
     """Time the controller's own closed-loop run (``runner.run`` up to ``horizon_s``).
 
     The runner makes one all-robots call per step (``controller.velocities``); its
-    ``call_ns``, ``call_infos`` and ``sense_ns`` are the samples (per = "step"), the
-    first ``warmup`` steps left out. For a distributed controller that call runs each
-    robot's call in turn, so a step is the *sum* over robots (one processor for
-    all), not the max of :func:`time_replay`; its robot unit is that sum / M.
+    ``call_ns``, ``call_infos`` and ``sense_ns`` are the samples, the first ``warmup``
+    steps left out. For a controller without a centralized call, that call runs each
+    robot's call in turn and reports each one's wall time (``CallInfo.extra
+    ["robot_ns"]``): those are the samples (per = "robot"), so the units are the
+    replay's (a step is the slowest robot's call, METHODS.md 5), not a sum over
+    robots. Only the wall time of each robot's call is known there, not its split
+    (``Samples.split`` False); the step's solver counts go with its first robot.
 
     Budget: with ``budget_s`` and ``step_estimate_s`` (the expected wall time of one
     step, e.g. from the replay), the horizon is shortened beforehand so that the
@@ -199,11 +202,24 @@ def time_closed_loop(
                 f"at an estimated {step_estimate_s * 1e3:.3g} ms per step"
             )
     res = runner.run(scenario, controller, t_max=horizon)
-    mode = CENTRALIZED if CENTRALIZED in controller.modes else DISTRIBUTED
+    central = CENTRALIZED in controller.modes
+    if not central and any("robot_ns" not in info.extra for info in res.call_infos):
+        raise ValueError(
+            f"the closed-loop view of {controller.name!r} needs each robot's call time "
+            "(CallInfo.extra['robot_ns'] of its all-robots call); time its replay view only "
+            "(closed_loop off)"
+        )
     active = res.steps["active"].to_numpy()[1:]  # robots commanded at each call
     acc = SampleRecorder()
     for k in range(max(0, warmup), len(res.call_ns)):
-        step = k - max(0, warmup)
-        acc.state(int(res.sense_ns[k]), int(active[k]))
-        acc.call(int(res.call_ns[k]), res.call_infos[k], int(active[k]), step)
-    return acc.samples(mode, "step", "closed_loop", budget_hit, note)
+        step, info, m = k - max(0, warmup), res.call_infos[k], int(active[k])
+        acc.state(int(res.sense_ns[k]), m)
+        if central:
+            acc.call(int(res.call_ns[k]), info, m, step)
+            continue
+        counts = controllers.CallInfo(setup=info.setup, infeasible=info.infeasible)
+        for i, ns in enumerate(info.extra["robot_ns"]):
+            acc.call(int(ns), counts if i == 0 else None, m, step)
+    if central:
+        return acc.samples(CENTRALIZED, "step", "closed_loop", budget_hit, note)
+    return acc.samples(DISTRIBUTED, "robot", "closed_loop", budget_hit, note, split=False)

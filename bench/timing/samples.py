@@ -9,6 +9,7 @@ setup, infeasible, failed); per state the neighbour search (sensing), timed apar
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -30,6 +31,7 @@ CALL_FIELDS = (
     "robots",
     "step",
 )
+STATE_FIELDS = ("sense_ns", "state_robots", "state_pairs")  # one entry per state
 CALL_INFO_FIELDS = tuple(f for f in CALL_FIELDS if f not in ("total_ns", "robots", "step"))
 
 
@@ -74,20 +76,25 @@ class Samples:
     step: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
     sense_ns: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
     state_robots: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    state_pairs: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
     budget_hit: bool = False
     note: str = ""
+    split: bool = True
 
     def __post_init__(self) -> None:
         if self.per not in ("step", "robot"):
             raise ValueError(f"per must be 'step' or 'robot', got {self.per!r}")
-        for name in (*CALL_FIELDS, "sense_ns", "state_robots"):
+        for name in (*CALL_FIELDS, *STATE_FIELDS):
             setattr(self, name, _array(name, getattr(self, name)))
+        if len(self.state_pairs) == 0 and len(self.sense_ns):
+            self.state_pairs = np.full(len(self.sense_ns), -1, dtype=np.int64)
         n = len(self.total_ns)
         for name in CALL_FIELDS:
             if len(getattr(self, name)) != n:
                 raise ValueError(f"Samples.{name} has {len(getattr(self, name))} entries, not {n}")
-        if len(self.state_robots) != len(self.sense_ns):
-            raise ValueError("Samples.state_robots must have one entry per sense_ns entry")
+        for name in STATE_FIELDS[1:]:
+            if len(getattr(self, name)) != len(self.sense_ns):
+                raise ValueError(f"Samples.{name} must have one entry per sense_ns entry")
 
     @property
     def calls(self) -> int:
@@ -120,6 +127,29 @@ class Samples:
         """Per-step time [ns]: the call (centralized) or the max over robots (distributed)."""
         return self.per_step().total_ns
 
+    def to_arrays(self, prefix: str) -> dict[str, Any]:
+        """The pass as ``prefix + name`` arrays, for an ``.npz`` (:meth:`from_arrays`)."""
+        out: dict[str, Any] = {
+            f"{prefix}{name}": getattr(self, name) for name in (*CALL_FIELDS, *STATE_FIELDS)
+        }
+        meta = {
+            "mode": self.mode,
+            "per": self.per,
+            "view": self.view,
+            "budget_hit": self.budget_hit,
+            "note": self.note,
+            "split": self.split,
+        }
+        out[f"{prefix}meta"] = np.asarray(json.dumps(meta, sort_keys=True))
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: Any, prefix: str) -> Samples:
+        """A pass written by :meth:`to_arrays` (``arrays``: a mapping such as an open npz)."""
+        meta = json.loads(str(arrays[f"{prefix}meta"]))
+        fields = {name: arrays[f"{prefix}{name}"] for name in (*CALL_FIELDS, *STATE_FIELDS)}
+        return cls(**fields, **meta)
+
 
 class SampleRecorder:
     """Collects the calls and states of a pass as they are timed; :meth:`samples` ends it."""
@@ -128,22 +158,29 @@ class SampleRecorder:
         self.calls: dict[str, list[Any]] = {k: [] for k in CALL_FIELDS}
         self.sense_ns: list[int] = []
         self.state_robots: list[int] = []
+        self.state_pairs: list[int] = []
 
-    def call(self, total: int, info: controllers.CallInfo, robots: int, step: int) -> None:
-        """One timed call: its wall time [ns], the controller's ``last`` and where it was."""
+    def call(self, total: int, info: controllers.CallInfo | None, robots: int, step: int) -> None:
+        """One timed call: its wall time [ns], the controller's ``last`` and where it was.
+
+        info None: a call whose split is not known (zeros recorded; see ``Samples.split``).
+        """
         c = self.calls
         c["total_ns"].append(total)
         for name in CALL_INFO_FIELDS:
-            c[name].append(getattr(info, name))
+            c[name].append(getattr(info, name) if info is not None else 0)
         c["robots"].append(robots)
         c["step"].append(step)
 
-    def state(self, sense_ns: int, robots: int) -> None:
-        """One state (step): its neighbour search [ns] and its robots."""
+    def state(self, sense_ns: int, robots: int, pairs: int = -1) -> None:
+        """One state (step): its neighbour search [ns], its robots and neighbour pairs."""
         self.sense_ns.append(sense_ns)
         self.state_robots.append(robots)
+        self.state_pairs.append(pairs)
 
-    def samples(self, mode: str, per: str, view: str, budget_hit: bool, note: str) -> Samples:
+    def samples(
+        self, mode: str, per: str, view: str, budget_hit: bool, note: str, split: bool = True
+    ) -> Samples:
         return Samples(
             mode=mode,
             per=per,
@@ -151,6 +188,8 @@ class SampleRecorder:
             **{k: _array(k, v) for k, v in self.calls.items()},
             sense_ns=_i64(self.sense_ns),
             state_robots=_i64(self.state_robots),
+            state_pairs=_i64(self.state_pairs),
             budget_hit=budget_hit,
             note=note,
+            split=split,
         )

@@ -1,15 +1,19 @@
 """Recorded swarm states: what every controller of a swarm size is timed on (METHODS.md 5).
 
-:func:`record_states` runs the reference controller (``bench.defaults.REFERENCE_CONTROLLER``,
-the APF) in closed loop on the scenario and keeps K states evenly spaced over the run,
-so the easy early steps, when the swarm has not met yet, do not dominate. A
-:class:`State` is the active robots at one step. :func:`save_states` and
-:func:`load_states` keep them in an ``.npz`` file, so that every controller and a
+:func:`record_states` runs a reference controller in closed loop on the scenario and
+keeps K states evenly spaced over the run, so the easy early steps, when the swarm
+has not met yet, do not dominate. The reference controller names the *state family*
+(``states_from``): the APF's own run (``bench.defaults.REFERENCE_CONTROLLER``, wide
+margins, few binding CBF rows) or cbf-central's (robots riding their limits, the
+states a CBF meets in its own run); ``bench.defaults.STATE_FAMILIES`` lists those a
+bench times. A :class:`State` is the active robots at one step. :func:`save_states`
+and :func:`load_states` keep them in an ``.npz`` file, so that every controller and a
 resumed sweep share them.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,21 +60,25 @@ def _pick_even(n: int, k: int) -> NDArray[np.intp]:
 
 
 def record_states(
-    scenario: Scenario, k: int = DEFAULT_STATES, horizon_s: float | None = None
+    scenario: Scenario,
+    k: int = DEFAULT_STATES,
+    horizon_s: float | None = None,
+    states_from: str = REFERENCE_CONTROLLER,
 ) -> list[State]:
-    """K states evenly spaced over a reference closed-loop run of ``apf`` on ``scenario``.
+    """K states evenly spaced over a closed-loop run of ``states_from`` on ``scenario``.
 
-    The run lasts t_max = min(scenario.t_max, horizon_s) [s] (or until every robot
-    has arrived). A state is a step at which the controller was called, with the
-    robots active then (arrived ones removed). Steps with fewer than two robots are
-    skipped unless no step has two. Deterministic: the runner is.
+    states_from: the reference controller (its default configuration). The run lasts
+    t_max = min(scenario.t_max, horizon_s) [s] (or until every robot has arrived). A
+    state is a step at which the controller was called, with the robots active then
+    (arrived ones removed). Steps with fewer than two robots are skipped unless no
+    step has two. Deterministic: the runner is.
     """
     from bench import runner
 
     if k < 1:
         raise ValueError(f"the number of states must be at least 1, got {k}")
     t_max = scenario.t_max if horizon_s is None else min(scenario.t_max, float(horizon_s))
-    ctrl = scenario.controller(REFERENCE_CONTROLLER)
+    ctrl = scenario.controller(states_from)
     res = runner.run(scenario, ctrl, t_max=t_max, record_trajectory=True)
     assert res.trajectory is not None
     dt = float(res.times_s[1] - res.times_s[0]) if len(res.times_s) > 1 else scenario.dt
@@ -129,3 +137,49 @@ def load_states(path: str | Path) -> tuple[list[State], dict[str, Any]]:
         ]
         meta = json.loads(str(z["meta"]))
     return states, meta
+
+
+_CACHE: dict[str, list[State]] = {}
+
+
+def cached_states(
+    sc: Scenario,
+    scenario_name: str,
+    k: int,
+    horizon_s: float | None,
+    states_from: str,
+    folder: str | None,
+) -> list[State]:
+    """:func:`record_states` once per swarm, state family, K and horizon: from this
+    process's cache, an ``.npz`` in ``folder`` (metadata checked), or a new run (then
+    saved to both)."""
+    meta = {
+        "scenario": scenario_name,
+        "robots": sc.robots,
+        "density": sc.options.get("density"),
+        "states": int(k),
+        "horizon_s": horizon_s,
+        "dt": sc.dt,
+        "reference": states_from,
+    }
+    text = json.dumps(meta, sort_keys=True)
+    if text in _CACHE:
+        return _CACHE[text]
+    path = None
+    if folder:
+        digest = hashlib.sha1(text.encode()).hexdigest()[:12]
+        stem = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in scenario_name)[-40:]
+        path = Path(folder) / f"{stem}-M{sc.robots}-K{k}-{states_from}-{digest}.npz"
+        if path.exists():
+            try:
+                states, saved = load_states(path)
+                if json.dumps(saved, sort_keys=True) == text:
+                    _CACHE[text] = states
+                    return states
+            except (OSError, ValueError, KeyError):
+                pass  # unreadable: record anew
+    states = record_states(sc, k, horizon_s, states_from)
+    if path is not None:
+        save_states(path, states, meta)
+    _CACHE[text] = states
+    return states

@@ -1,4 +1,14 @@
-"""Statistics of one timed pass in a unit (METHODS.md 5): what a ``timing.csv`` row holds."""
+"""Statistics of one timed pass in a unit (METHODS.md 5): what a ``timing.csv`` row holds.
+
+The units, defined once here (:func:`unit_values`) for the rows, the claims' bootstrap
+and every table:
+
+- ``step``: the time one control step takes. Centralized: the call for all robots.
+  Distributed: the slowest robot's call at that step (each robot on its own
+  processor), in the replay and in the closed loop alike.
+- ``robot``: one robot's share. Centralized: the step's call divided by the robots
+  in it. Distributed: one robot's own call.
+"""
 
 from __future__ import annotations
 
@@ -6,59 +16,88 @@ import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from bench.metrics import median_us
 from bench.schema import TIMING, UNITS
 from bench.timing.samples import Samples
 
 # The measures of a timing.csv row a pass gives (budget_hit comes from the pass itself).
 SUMMARY_KEYS = tuple(c for c in TIMING.measures if c != "budget_hit")
+# What a value of a call can be: its wall time, one part of its split, or the timed
+# sections (geometry + build + solve, the work the controller times itself).
+PARTS = ("total", "geometry", "build", "solve", "overhead", "sections")
+
+
+def _part_ns(s: Samples, part: str) -> NDArray[np.float64]:
+    if part == "total":
+        return s.total_ns.astype(float)
+    if not s.split:
+        return np.full(s.calls, math.nan)
+    if part == "sections":
+        return (s.geometry_ns + s.build_ns + s.solve_ns).astype(float)
+    if part == "overhead":
+        return s.overhead_ns.astype(float)
+    return np.asarray(getattr(s, f"{part}_ns"), dtype=float)
+
+
+def unit_values(
+    samples: Samples, unit: str, part: str = "total"
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The pass's values in ``unit`` [us] and the state (step) index of each.
+
+    step: one value per state (distributed per-robot calls: the slowest call at the
+    state, ``Samples.per_step``, whose split goes with it). robot: one value per
+    call (calls for all robots: divided by the robots of that call). part: one of
+    :data:`PARTS`; NaN where the pass has no split (``Samples.split``).
+    """
+    if unit not in UNITS:
+        raise ValueError(f"unit must be one of {UNITS}, got {unit!r}")
+    if part not in PARTS:
+        raise ValueError(f"part must be one of {PARTS}, got {part!r}")
+    s = samples.per_step() if unit == "step" else samples
+    values = _part_ns(s, part)
+    if unit == "robot" and samples.per == "step":
+        values = values / np.maximum(samples.robots, 1)
+    return values / 1e3, s.step
+
+
+def _median(values: NDArray[np.float64]) -> float:
+    return float(np.median(values)) if len(values) else math.nan
 
 
 def summarize_pass(samples: Samples, unit: str) -> dict[str, Any]:
     """Statistics of a pass in ``unit`` (``"step"`` or ``"robot"``), times in microseconds.
 
-    step: per-step values (centralized: the call; distributed per-robot calls: the
-    slowest robot's call at each step). robot: per-robot values (calls for all
-    robots: each divided by its M; per-robot calls: each call). Percentiles are
-    numpy's linear ones. The split medians (geometry, build, solve, overhead) are
-    medians of each part, so they need not add up to the median total. Sensing is
-    per state, divided by M in the robot unit (each robot's share). iterations_median,
-    setups, infeasible and failed count the calls as made (one solve per centralized call, one
-    per robot call), whatever the unit. ``calls`` is the number of values summarized.
+    Values as :func:`unit_values`. Percentiles are numpy's linear ones. The split
+    medians (geometry, build, solve, overhead) are medians of each part, so they need
+    not add up to the median total. Sensing is per state, divided by M in the robot
+    unit (each robot's share). iterations_median, setups, infeasible and failed
+    count the calls as made (one solve per centralized call, one per robot call), whatever the
+    unit. ``calls`` is the number of values summarized.
     """
-    if unit not in UNITS:
-        raise ValueError(f"unit must be one of {UNITS}, got {unit!r}")
+    total, _ = unit_values(samples, unit)
     if unit == "step":
-        s = samples.per_step()
-        scale = np.ones(s.calls)
         sense = samples.sense_ns.astype(float)
     else:
-        s = samples
-        if samples.per == "step":
-            scale = 1.0 / np.maximum(samples.robots, 1)
-        else:
-            scale = np.ones(samples.calls)
         sense = samples.sense_ns / np.maximum(samples.state_robots, 1)
-    total = s.total_ns * scale
     out: dict[str, Any] = {"calls": int(len(total))}
     if len(total):
         out.update(
-            median_us=float(np.median(total)) / 1e3,
-            mean_us=float(np.mean(total)) / 1e3,
-            p5_us=float(np.percentile(total, 5)) / 1e3,
-            p95_us=float(np.percentile(total, 95)) / 1e3,
-            max_us=float(np.max(total)) / 1e3,
+            median_us=float(np.median(total)),
+            mean_us=float(np.mean(total)),
+            p5_us=float(np.percentile(total, 5)),
+            p95_us=float(np.percentile(total, 95)),
+            max_us=float(np.max(total)),
         )
     else:
         out.update(median_us=math.nan, mean_us=math.nan, p5_us=math.nan, p95_us=math.nan)
         out["max_us"] = math.nan
-    out["geometry_median_us"] = median_us(s.geometry_ns * scale)
-    out["build_median_us"] = median_us(s.build_ns * scale)
-    out["solve_median_us"] = median_us(s.solve_ns * scale)
-    out["overhead_median_us"] = median_us(s.overhead_ns * scale)
-    out["sense_median_us"] = median_us(sense)
-    out["iterations_median"] = float(np.median(samples.iterations)) if samples.calls else math.nan
+    for part in ("geometry", "build", "solve", "overhead"):
+        values, _ = unit_values(samples, unit, part)
+        out[f"{part}_median_us"] = _median(values)
+    out["sense_median_us"] = _median(sense / 1e3)
+    split = samples.calls and samples.split
+    out["iterations_median"] = float(np.median(samples.iterations)) if split else math.nan
     out["setups"] = int(samples.setup.sum())
     out["infeasible"] = int(samples.infeasible.sum())
     out["failed"] = int(samples.failed.sum())
