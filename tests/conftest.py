@@ -17,7 +17,8 @@ from scipy.integrate import IntegrationWarning, quad
 from scipy.interpolate import CubicSpline
 
 from bench.scenarios import Scenario
-from bench.schema import NA, ROBUSTNESS, SAFETY, TIMING, normalize
+from bench.schema import NA, ROBUSTNESS, SAFETY, TIMING, cell_key_strings, normalize
+from bench.timing.store import SampleStore
 from tube import Frame
 from tube.frame import FramePoint
 
@@ -196,8 +197,11 @@ def _row(
         "gamma_m": math.nan if controller == "apf" else 5.0,
         "gamma_t": math.nan if controller == "apf" else 5.0,
         "tol": math.nan if controller == "apf" else 1e-6,
+        "pairs": "neighbours" if controller == "cbf-central" else NA,
         "robots": m,
         "states": 40,
+        "states_from": "apf",
+        "repeat": 0,
         "calls": 40 if unit == "step" else 40 * m,
         "median_us": t,
         "mean_us": 1.1 * t,
@@ -360,6 +364,90 @@ def _synthetic_robustness(seeds: int = 2) -> pd.DataFrame:
 def synthetic_robustness() -> Callable[..., pd.DataFrame]:
     """Factory: a ROBUSTNESS table (``_synthetic_robustness``)."""
     return _synthetic_robustness
+
+
+def _synthetic_run(
+    models: dict[str, Model],
+    robots: Sequence[int] = (5, 10, 20, 50, 100, 200, 500, 1000),
+    *,
+    noise: float = 0.05,
+    passes: int = 3,
+    states: int = 20,
+    calls_per_state: int = 4,
+    drift: float = 0.0,
+    densities: Sequence[float] = (),
+    density_m: int = 100,
+    families: Sequence[str] = ("apf",),
+    budget_hit: Callable[[str, int], bool] | None = None,
+    seed: int = 0,
+) -> tuple[pd.DataFrame, SampleStore]:
+    """A TIMING table with the raw samples behind it, from closed-form models (us).
+
+    models: method key (``bench.claims`` Method keys, e.g. ``cbf-central-all``) ->
+    (M, density) -> median per step (centralized) or per robot call (distributed).
+    Each value is the model times lognormal noise (sigma ``noise``) times a per-pass
+    factor exp(drift * normal); distributed states hold ``calls_per_state`` robot
+    calls (a stand-in for M). Rows are ``summarize_pass`` of the samples, so table
+    and samples agree. Split: SPLIT fractions of each call.
+    """
+    from bench import claims
+    from bench.timing.samples import Samples
+    from bench.timing.summary import summarize_pass
+
+    methods = {m.key: m for m in claims.METHODS}
+    rng = np.random.default_rng(seed)
+    store = SampleStore()
+    rows: list[dict[str, object]] = []
+    cells = [(key, m, 1.0) for key in models for m in robots]
+    cells += [
+        (key, density_m, d) for key in models if key.endswith("distributed") for d in densities
+    ]
+    for family in families:
+        for rep in range(passes):
+            factor = float(np.exp(drift * rng.normal()))
+            for key, m, d in cells:
+                method = methods[key]
+                central = method.mode == "centralized"
+                per_state = 1 if central else calls_per_state
+                t = models[key](float(m), d) * factor
+                values = t * np.exp(noise * rng.normal(size=states * per_state))
+                geo, build, solve, _ = SPLIT["apf" if method.controller == "apf" else "cbf"]
+                ns = np.round(values * 1e3).astype(np.int64)
+                s = Samples(
+                    mode=method.mode,
+                    per="step" if central else "robot",
+                    total_ns=ns,
+                    geometry_ns=np.round(ns * geo).astype(np.int64),
+                    build_ns=np.round(ns * build).astype(np.int64),
+                    solve_ns=np.round(ns * np.nan_to_num(solve)).astype(np.int64),
+                    iterations=np.zeros(len(ns)),
+                    setup=np.zeros(len(ns), dtype=bool),
+                    infeasible=np.zeros(len(ns)),
+                    robots=np.full(len(ns), m),
+                    step=np.repeat(np.arange(states), per_state),
+                    sense_ns=np.full(states, 1000),
+                    state_robots=np.full(states, m),
+                    state_pairs=np.full(states, int(m * 2 * d)),
+                    budget_hit=bool(budget_hit and budget_hit(key, m)),
+                )
+                base = _row(key.split("-all")[0].split("-certified")[0], "step", "replay", m, d, t)
+                cell = {c: base[c] for c in TIMING.cell_key}
+                cell.update(
+                    pairs=method.pairs, states_from=family, repeat=rep, states=states, density=d
+                )
+                store.add(cell_key_strings([cell], TIMING)[0], [s])
+                for unit in ("step", "robot"):
+                    rows.append(
+                        {**base, **cell, "mode": method.mode, "unit": unit,
+                         **summarize_pass(s, unit), "budget_hit": s.budget_hit}
+                    )  # fmt: skip
+    return normalize(pd.DataFrame(rows), TIMING), store
+
+
+@pytest.fixture(scope="session")
+def synthetic_run() -> Callable[..., tuple[pd.DataFrame, SampleStore]]:
+    """Factory: a TIMING table and its raw samples from closed-form models (``_synthetic_run``)."""
+    return _synthetic_run
 
 
 @pytest.fixture(scope="session")

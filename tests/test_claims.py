@@ -1,182 +1,272 @@
-"""The paper's calculation-speed claims (bench.claims) on synthetic timing tables.
+"""The paper's calculation-speed claims (bench.claims) on synthetic data with a known truth.
 
-The tables are generated from closed-form time models (the ``synthetic_timing`` and
-``synthetic_safety`` fixtures of tests/conftest.py), so every slope and factor is known;
-no timing is measured here.
+The tables and their raw samples come from closed-form time models with seeded noise
+(the ``synthetic_run`` fixture of tests/conftest.py: every statistic's true value is
+known); ``synthetic_timing`` gives rows without samples. No timing is measured here.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from bench import claims
+from bench.claims import bootstrap
 from bench.schema import TIMING
 
-Factory = Callable[..., pd.DataFrame]  # a synthetic table factory fixture (tests/conftest.py)
+Factory = Callable[..., Any]  # a synthetic table factory fixture (tests/conftest.py)
+ROBOTS = (5, 20, 100, 500)
+DRAWS = 400  # enough for the tests' intervals, cheap
 
-# -- selection -----------------------------------------------------------------------
+
+def flat(t: float) -> Callable[[float, float], float]:
+    return lambda m, d: t
 
 
-def test_series_picks_default_configuration_and_main_density(synthetic_timing: Factory) -> None:
+def linear(a: float, b: float) -> Callable[[float, float], float]:
+    return lambda m, d: a + b * m
+
+
+BASE = {  # the reference models: APF cheap, CBF dearer, distributed flat
+    "apf-central": linear(200.0, 0.5),
+    "cbf-central": linear(2000.0, 8.0),
+    "apf-distributed": flat(8.0),
+    "cbf-distributed": flat(27.0),
+}
+
+
+def data(synthetic_run: Factory, models: dict[str, Any] | None = None, **kw: Any) -> Any:
+    kw.setdefault("robots", ROBOTS)
+    kw.setdefault("states", 12)
+    kw.setdefault("calls_per_state", 3)
+    df, store = synthetic_run({**BASE, **(models or {})}, **kw)
+    return claims.TimingData(df, store, draws=DRAWS)
+
+
+def only(result: claims.ClaimResult, **where: str) -> claims.Judgement:
+    hits = [j for j in result.judgements if all(getattr(j, k) == v for k, v in where.items())]
+    assert len(hits) == 1, [(j.method, j.scope, j.states_from) for j in result.judgements]
+    return hits[0]
+
+
+# -- selection and resampling -------------------------------------------------------------
+
+
+def test_rows_pick_default_configuration_and_main_density(synthetic_timing: Factory) -> None:
     df = synthetic_timing(extra_solvers={"cbf-central": ["clarabel"]})
-    s = claims.series(df, claims.CBF_CENTRAL, "step")
-    assert set(s["solver"]) == {"osqp"}
-    assert set(s["warm"]) == {"warm"}
+    s = claims.method_rows(df, claims.CBF_CENTRAL, "step")
+    assert set(s["solver"]) == {"osqp"} and set(s["warm"]) == {"warm"}
     assert set(s["density"]) == {1.0}
     assert list(s["robots"]) == [5, 10, 20, 50, 100, 200]
     assert s.loc[s["robots"] == 100, "median_us"].item() == pytest.approx(400 + 2 * 100**1.5)
 
 
-def test_fit_slope_recovers_power_law() -> None:
-    m = np.array([10, 20, 50, 100, 200])
-    slope, se = claims.fit_slope(m, 3.0 * m**1.7)
-    assert slope == pytest.approx(1.7)
-    assert se == pytest.approx(0.0, abs=1e-9)
+def test_pair_forms_and_families_are_separate_series(synthetic_run: Factory) -> None:
+    d = data(
+        synthetic_run,
+        {"cbf-central-all": linear(500.0, 50.0)},
+        families=("apf", "cbf-central"),
+        passes=2,
+    )
+    assert d.families() == ["apf", "cbf-central"]
+    allp = d.series(claims.CBF_CENTRAL_ALL, "step", states_from="cbf-central")
+    assert list(allp["robots"]) == list(ROBOTS)
+    assert allp.loc[allp["robots"] == 100, "median_us"].item() == pytest.approx(5500, rel=0.05)
+    assert set(allp["passes"]) == {2}  # one row per M, pooled over the passes
+    neigh = d.series(claims.CBF_CENTRAL, "step")
+    assert neigh.loc[neigh["robots"] == 100, "median_us"].item() == pytest.approx(2800, rel=0.05)
 
 
-def test_fit_range_floor_rule() -> None:
-    idx = [5, 10, 20, 50, 100, 200]
-    flat = pd.Series([100, 101, 102, 104, 110, 120], index=idx, dtype=float)
-    grow = pd.Series([100, 150, 250, 600, 1500, 4000], index=idx, dtype=float)
-    rng, floors = claims.fit_range({"apf": flat, "cbf": grow})
-    assert floors == {"apf": None, "cbf": 20}
-    assert rng == [20, 50, 100, 200]
-    # both leave the floor: the later one sets the start; too few points extends it down
-    late = pd.Series([100, 100, 100, 100, 150, 250], index=idx, dtype=float)
-    rng, floors = claims.fit_range({"apf": late, "cbf": grow})
-    assert floors == {"apf": 200, "cbf": 20}
-    assert rng == [50, 100, 200]
-    # one noisy point above 2x does not end the floor
-    blip = pd.Series([100, 100, 250, 100, 150, 250], index=idx, dtype=float)
-    assert claims.fit_range({"apf": blip, "cbf": grow})[1]["apf"] == 200
+def test_weighted_median_with_unit_weights_is_the_lower_median() -> None:
+    rng = np.random.default_rng(3)
+    clusters = [np.sort(rng.normal(size=3)) for _ in range(5)]
+    got = bootstrap.weighted_medians(clusters, np.ones((1, 5)))
+    pooled = np.sort(np.concatenate(clusters))
+    assert got[0] == pooled[(len(pooled) - 1) // 2]
+    # many values: the quantile grid, interpolated, is within a grid step of the median
+    big = [np.sort(rng.normal(size=2000)) for _ in range(4)]
+    got = bootstrap.weighted_medians(big, np.array([[1.0, 1.0, 1.0, 1.0], [2.0, 0, 0, 2.0]]))
+    assert got[0] == pytest.approx(np.median(np.concatenate(big)), abs=0.01)
+    assert got[1] == pytest.approx(np.median(np.concatenate([big[0], big[3]])), abs=0.01)
 
 
-# -- claim (a) -----------------------------------------------------------------------
+def test_pass_draws_are_shared_and_intervals_cover_drift() -> None:
+    r = bootstrap.Resampler(passes=3, draws=500)
+    assert (r.pass_draws(3) == r.pass_draws(3)).all()
+    assert r.pass_draws(1).max() == 0  # a one-pass point resamples its states only
+    rng = np.random.default_rng(0)
+    steady = [(100 + rng.normal(size=20), np.arange(20)) for _ in range(3)]
+    drifting = [(100 * f + rng.normal(size=20), np.arange(20)) for f in (0.9, 1.0, 1.1)]
+    width = {}
+    for name, passes in (("steady", steady), ("drift", drifting)):
+        lo, hi = bootstrap.interval(r.medians(passes, name))
+        width[name] = hi - lo
+    assert width["drift"] > 5 * width["steady"]
 
 
-def test_claim_a_holds(synthetic_timing: Factory) -> None:
-    res = claims.claim_apf_faster(synthetic_timing())
+def test_ratio_orders_a_zero_denominator() -> None:
+    out = bootstrap.ratio(np.array([4.0, 1.0, -1.0, np.nan]), np.array([2.0, 0.0, -3.0, 1.0]))
+    assert out[0] == 2.0 and out[1] == math.inf and out[2] == -math.inf and math.isnan(out[3])
+
+
+# -- claim (a) -------------------------------------------------------------------------
+
+
+def test_claim_a_holds_with_its_factors(synthetic_run: Factory) -> None:
+    res = claims.claim_apf_faster(data(synthetic_run))
     assert res.verdict == claims.HOLDS
+    central = only(res, method="CBF centralized", scope="centralized per step, wall time")
+    assert central.estimate == pytest.approx(2040 / 202.5, rel=0.05)  # smallest at M = 5
+    assert central.lo < 2040 / 202.5 < central.hi
+    dist = only(res, method="CBF distributed", scope="distributed per robot, wall time")
+    assert dist.estimate == pytest.approx(27 / 8, rel=0.05)
+    # timed sections: APF geometry + build = 0.8 t, CBF geometry + build + solve = 0.9 t
+    sections = only(res, method="CBF distributed", scope="distributed per robot, timed sections")
+    assert sections.estimate == pytest.approx(27 / 8 * 0.9 / 0.8, rel=0.05)
+
+
+def test_claim_a_fails_when_cbf_is_faster_and_is_inconclusive_when_equal(
+    synthetic_run: Factory,
+) -> None:
+    res = claims.claim_apf_faster(data(synthetic_run, {"cbf-distributed": flat(5.0)}))
+    assert only(res, scope="distributed per robot, wall time").verdict == claims.FAILS
+    assert res.verdict == claims.MIXED
+    res = claims.claim_apf_faster(data(synthetic_run, {"cbf-distributed": flat(8.0)}))
+    assert only(res, scope="distributed per robot, wall time").verdict == claims.INCONCLUSIVE
+
+
+def test_claim_a_on_trimmed_data_is_inconclusive_trimmed(synthetic_run: Factory) -> None:
+    d = data(synthetic_run, budget_hit=lambda key, m: key == "cbf-central" and m == 500)
+    res = claims.claim_apf_faster(d)
+    assert only(res, method="CBF centralized", scope="centralized per step, wall time").verdict == (
+        claims.TRIMMED
+    )
+    cut = claims.TimingData(d.table.drop(columns="_cell"), d.samples, {"cbf-distributed": "x"})
+    res = claims.claim_apf_faster(cut)
+    assert only(res, scope="distributed per robot, wall time").verdict == claims.TRIMMED
+
+
+def test_claim_a_insufficient_without_data() -> None:
+    res = claims.claim_apf_faster(claims.TimingData(TIMING.empty()))
+    assert res.verdict == claims.INSUFFICIENT
+
+
+def test_claims_without_raw_samples_have_no_interval(synthetic_timing: Factory) -> None:
+    res = claims.claim_apf_faster(claims.TimingData(synthetic_timing()))
+    j = only(res, method="CBF centralized", scope="centralized per step, wall time")
+    assert math.isnan(j.lo) and j.verdict == claims.INCONCLUSIVE
+    assert "no interval" in j.basis
+
+
+# -- claim (b) -------------------------------------------------------------------------
+
+
+def test_claim_b_the_cbf_adds_sixteen_times_more_per_robot(synthetic_run: Factory) -> None:
+    res = claims.claim_central_growth(data(synthetic_run))
+    j = only(res, method="CBF centralized")
+    assert j.estimate == pytest.approx(16.0, rel=0.05)
+    assert j.lo < 16.0 < j.hi
+    assert j.verdict == claims.HOLDS == res.verdict
+    assert "M = 5..500" in j.statistic
     t = res.table
-    assert t is not None
-    row = t[(t["mode"] == "centralized") & (t["unit"] == "step") & (t["robots"] == 100)].iloc[0]
-    assert row["factor"] == pytest.approx((400 + 2 * 100**1.5) / (80 + 50))
-    # algorithmic: APF geometry + build = 0.8 t, CBF geometry + build + solve = 0.9 t
-    assert row["factor_alg"] == pytest.approx(row["factor"] * 0.9 / 0.8)
-    dist = t[(t["mode"] == "distributed") & (t["unit"] == "robot")]
-    assert dist["factor"].to_numpy() == pytest.approx(5.0)
-    assert sorted(dist["robots"]) == [5, 10, 20, 50, 100, 200]  # common M only
-    assert res.numbers["distributed_factor_min"] == pytest.approx(5.0)
+    assert t is not None and list(t["robots"]) == [20, 100, 500]  # local increments
+    assert t["cbf_added_us"].to_numpy() == pytest.approx(8.0, rel=0.15)
 
 
-def test_claim_a_fails_when_cbf_faster_somewhere(synthetic_timing: Factory) -> None:
-    # the distributed CBF is faster than the APF at small M
-    df = synthetic_timing(models={"cbf-distributed": lambda m, d: 10.0 + 0.5 * m})
-    res = claims.claim_apf_faster(df)
-    assert res.verdict == claims.FAILS
-    assert "distributed" in res.explanation and "M = 5" in res.explanation
+def test_claim_b_superlinear_growth_and_a_flat_apf(synthetic_run: Factory) -> None:
+    models = {"cbf-central": lambda m, d: 400.0 + 2.0 * m**1.5, "apf-central": flat(300.0)}
+    j = only(claims.claim_central_growth(data(synthetic_run, models)), method="CBF centralized")
+    assert j.verdict == claims.HOLDS
+    assert j.hi == math.inf or j.estimate > 100  # the APF adds (almost) nothing
 
 
-def test_claim_a_insufficient_without_a_mode(synthetic_timing: Factory) -> None:
-    df = synthetic_timing(methods=("apf-central", "apf-distributed", "cbf-central"))
-    res = claims.claim_apf_faster(df)
-    assert res.verdict == claims.INSUFFICIENT
-    assert "distributed" in res.explanation
+@pytest.mark.parametrize(
+    ("slope", "noise", "verdict"),
+    [
+        (1.0, 0.02, claims.FAILS),  # adds 2x the APF's time per robot: below 3
+        (1.5, 0.02, claims.INCONCLUSIVE),  # exactly at the threshold
+        (2.0, 0.6, claims.INCONCLUSIVE),  # 4x, but too noisy to tell
+    ],
+)
+def test_claim_b_fails_or_is_inconclusive(
+    synthetic_run: Factory, slope: float, noise: float, verdict: str
+) -> None:
+    d = data(synthetic_run, {"cbf-central": linear(2000.0, slope)}, noise=noise)
+    assert only(claims.claim_central_growth(d), method="CBF centralized").verdict == verdict
 
 
-# -- claim (b) -----------------------------------------------------------------------
+def test_claim_b_never_contradicts_the_truth_over_seeded_runs(synthetic_run: Factory) -> None:
+    """Slightly above the threshold (3.3 vs 3) with noise and drift between passes: across
+    runs the verdict is holds or inconclusive, never does not hold."""
+    seen = set()
+    for seed in range(6):
+        d = data(
+            synthetic_run,
+            {"cbf-central": linear(2000.0, 1.65)},
+            noise=0.15,
+            drift=0.05,
+            seed=seed,
+        )
+        seen.add(only(claims.claim_central_growth(d), method="CBF centralized").verdict)
+    assert claims.FAILS not in seen and seen
 
 
-def test_claim_b_holds(synthetic_timing: Factory) -> None:
-    res = claims.claim_central_growth(synthetic_timing())
-    assert res.verdict == claims.HOLDS
-    n = res.numbers
-    # APF 80 + 0.5 M first reaches 2 x 82.5 us at M = 200, CBF 400 + 2 M^1.5 2 x 422.4 at
-    # M = 50; the range from 200 has one point, so it extends down to three common counts
-    assert n["floor_apf"] == 200
-    assert n["floor_cbf"] == 50
-    assert n["robots"] == [50, 100, 200]
-    assert n["slope_cbf"] > 1.0 and n["slope_apf"] < 0.4
-    assert n["slope_difference"] > claims.MUCH_FASTER_SLOPE
+def test_claim_b_on_each_pair_form_and_family(synthetic_run: Factory) -> None:
+    models = {
+        "cbf-central-all": lambda m, d: 100.0 + 0.05 * m**2,
+        "cbf-central-certified": linear(2100.0, 8.5),
+    }
+    d = data(synthetic_run, models, families=("apf", "cbf-central"), passes=2)
+    res = claims.claim_central_growth(d)
+    assert len(res.judgements) == 6
+    for j in res.judgements:
+        assert j.verdict == claims.HOLDS, j
 
 
-def test_claim_b_fails_when_growth_is_similar(synthetic_timing: Factory) -> None:
-    df = synthetic_timing(models={"cbf-central": lambda m, d: 5.0 * (80.0 + 0.5 * m)})
-    res = claims.claim_central_growth(df)
-    assert res.verdict == claims.FAILS
-    assert abs(res.numbers["slope_difference"]) < 1e-9
-
-
-def test_claim_b_fails_when_the_apf_is_only_hidden_by_its_floor(synthetic_timing: Factory) -> None:
-    # APF: a 300 us floor, then linear; CBF: a power law of the same local slope
-    df = synthetic_timing(
-        robots=(5, 10, 20, 50, 100, 200, 500, 1000),
-        qp_max_robots=None,
-        models={
-            "apf-central": lambda m, d: 300.0 + 0.7 * m,
-            "cbf-central": lambda m, d: 40.0 * m**0.62,
-        },
-    )
-    res = claims.claim_central_growth(df)
-    assert res.verdict == claims.FAILS
-    assert res.numbers["floor_apf"] == 500
-    assert res.numbers["robots"] == [200, 500, 1000]
-    assert res.numbers["slope_cbf_all"] - res.numbers["slope_apf_all"] > 0.3
-    assert "fixed-overhead floor, as METHODS.md 5 asks" in res.explanation
-
-
-def test_claim_b_flags_a_verdict_within_noise(synthetic_timing: Factory) -> None:
-    rng = np.random.default_rng(0)  # slope difference 0.34 +- 0.19 against 0.3
-    noise = {m: float(np.exp(rng.normal(0.0, 0.3))) for m in (5, 10, 20, 50, 100, 200)}
-    df = synthetic_timing(
-        models={
-            "apf-central": lambda m, d: 100.0 * m**0.2,
-            "cbf-central": lambda m, d: 100.0 * m**0.48 * noise[int(m)],
-        },
-    )
-    res = claims.claim_central_growth(df)
-    assert res.numbers["fragile"]
-    assert "could flip with measurement noise" in res.explanation
-
-
-def test_claim_b_insufficient_with_two_robot_counts(synthetic_timing: Factory) -> None:
-    res = claims.claim_central_growth(synthetic_timing(robots=(5, 10)))
+def test_claim_b_insufficient_with_one_robot_count(synthetic_run: Factory) -> None:
+    res = claims.claim_central_growth(data(synthetic_run, robots=(50,)))
     assert res.verdict == claims.INSUFFICIENT
 
 
-# -- claim (c) -----------------------------------------------------------------------
+# -- claim (c) -------------------------------------------------------------------------
 
 
-def test_claim_c_holds_and_reports_density(synthetic_timing: Factory) -> None:
-    res = claims.claim_distributed_flat(synthetic_timing())
+def test_claim_c_holds_along_m_and_density(synthetic_run: Factory) -> None:
+    res = claims.claim_distributed_flat(data(synthetic_run, densities=(0.5, 2.0)))
     assert res.verdict == claims.HOLDS
-    assert res.numbers["slope_apf"] == pytest.approx(0.0, abs=1e-12)
-    dens = res.numbers["density"]["cbf"]
-    assert dens["robots"] == 100
-    assert dens["densities"] == [0.5, 1.0, 2.0]
-    assert dens["ratio"] == pytest.approx(4.0)
-    assert "x4 from density 0.5 to 2" in res.explanation
+    j = only(res, method="CBF distributed", scope="along density, per robot")
+    assert j.estimate == pytest.approx(1.0, rel=0.05)
+    assert "0.5: 2, 1: 4, 2: 8" in j.basis  # neighbours per robot, from the samples
 
 
-def test_claim_c_fails_when_per_robot_time_grows(synthetic_timing: Factory) -> None:
-    df = synthetic_timing(models={"cbf-distributed": lambda m, d: 20.0 * m**0.5})
-    res = claims.claim_distributed_flat(df)
-    assert res.verdict == claims.FAILS
-    assert res.numbers["slope_cbf"] == pytest.approx(0.5)
-    assert "CBF" in res.explanation
+def test_claim_c_growth_in_m_fails(synthetic_run: Factory) -> None:
+    d = data(synthetic_run, {"cbf-distributed": lambda m, d: 20.0 * m**0.5})
+    j = only(claims.claim_distributed_flat(d), method="CBF distributed")
+    assert j.verdict == claims.FAILS
+    assert j.estimate == pytest.approx(10.0, rel=0.1)  # sqrt(500 / 5)
 
 
-def test_claim_c_insufficient_without_distributed_cbf(synthetic_timing: Factory) -> None:
-    df = synthetic_timing(methods=("apf-central", "apf-distributed", "cbf-central"))
-    assert claims.claim_distributed_flat(df).verdict == claims.INSUFFICIENT
+def test_claim_c_density_dependence_fails_and_near_two_is_inconclusive(
+    synthetic_run: Factory,
+) -> None:
+    d = data(synthetic_run, {"cbf-distributed": lambda m, d: 27.0 * d}, densities=(0.5, 2.0))
+    res = claims.claim_distributed_flat(d)
+    assert only(res, method="CBF distributed", scope="along density, per robot").verdict == (
+        claims.FAILS
+    )
+    assert only(res, method="CBF distributed", scope="along M, per robot").verdict == claims.HOLDS
+    assert res.verdict == claims.MIXED
+    d = data(synthetic_run, {"apf-distributed": lambda m, d: 8.0 * (m / 5) ** math.log(2, 100)})
+    j = only(claims.claim_distributed_flat(d), method="APF distributed")
+    assert j.estimate == pytest.approx(2.0, rel=0.05) and j.verdict == claims.INCONCLUSIVE
 
 
-# -- claim (d) -----------------------------------------------------------------------
+# -- claim (d) -------------------------------------------------------------------------
 
 
 def _timed(res: claims.ClaimResult) -> pd.DataFrame:
@@ -312,3 +402,4 @@ def test_evaluate_on_empty_table() -> None:
     results = claims.evaluate(TIMING.empty(), None)
     assert [r.key for r in results] == ["a", "b", "c", "d"]
     assert all(r.verdict == claims.INSUFFICIENT for r in results)
+    assert isinstance(results[0].table, pd.DataFrame | type(None))

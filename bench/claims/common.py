@@ -1,8 +1,8 @@
-"""What the claims share (``bench.claims``): verdicts, thresholds, methods, the result type
-and the selection of the timing rows every claim compares.
+"""What the claims share (``bench.claims``): verdicts, thresholds, methods, the result
+types and the selection of the timing rows every claim compares.
 
-The rules (which scenario, density and configuration; the thresholds) are stated in
-the ``bench.claims`` docstring.
+The rules (which scenario, density and configuration; the thresholds and why) are
+stated in the ``bench.claims`` docstring and in docs/METHODS.md section 9.
 """
 
 from __future__ import annotations
@@ -14,42 +14,88 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from bench import defaults
 from bench.schema import NA
 
 HOLDS = "holds"
 FAILS = "does not hold"
+INCONCLUSIVE = "inconclusive"  # the interval straddles the threshold
+TRIMMED = "inconclusive (trimmed)"  # judged on a pass or a range cut to fit a budget
 INSUFFICIENT = "insufficient data"
+MIXED = "mixed"  # a claim whose judgements differ (the table says where)
 
-FLOOR_FACTOR = 2.0
-MUCH_FASTER_SLOPE = 0.3
-FLAT_SLOPE = 0.15
-MIN_POINTS = 3
-INFEASIBLE_SHARE = 0.1
+# Thresholds, each named once (METHODS.md 9 says why these values).
+FASTER_FACTOR = 1.0  # (a): CBF time / APF time above this at every common M
+ADDED_TIME_RATIO = 3.0  # (b): CBF adds more than this times the APF's time per added robot
+FLAT_FACTOR = 2.0  # (c): per-robot time changes by less than this factor over the range
+INFEASIBLE_SHARE = 0.1  # (d)
 # a run "used slack" when its max slack exceeds the solver tolerance (METHODS.md 9): a slack
 # at its bound 0 is known only to the solver's feasibility tolerance (seen: up to 8e-8)
 SLACK_USED = 1e-6
 
-SCENARIO = "dense"
+SCENARIO = defaults.SCALING_SCENARIO
 VIEW = "replay"
 CONFIG_COLUMNS = ("solver", "warm", "relax", "gamma_m", "gamma_t", "tol")
-ALGORITHMIC_COLUMNS = ("geometry_median_us", "build_median_us", "solve_median_us")
+SECTION_COLUMNS = ("geometry_median_us", "build_median_us", "solve_median_us")
+STATE_FAMILIES = defaults.STATE_FAMILIES
 
 
 @dataclass(frozen=True)
 class Method:
-    """One curve of Fig. TimeCompare: a controller in one call mode."""
+    """One curve of Fig. TimeCompare: a controller in one call mode (and pair form)."""
 
     key: str
     label: str
     controller: str
     mode: str
+    pairs: str = NA  # cbf-central's pair form (neighbours, all, certified); NA otherwise
 
 
 APF_CENTRAL = Method("apf-central", "APF centralized", "apf", "centralized")
 APF_DISTRIBUTED = Method("apf-distributed", "APF distributed", "apf", "distributed")
-CBF_CENTRAL = Method("cbf-central", "CBF centralized", "cbf-central", "centralized")
+CBF_CENTRAL = Method("cbf-central", "CBF centralized", "cbf-central", "centralized", "neighbours")
+CBF_CENTRAL_ALL = Method(
+    "cbf-central-all", "CBF centralized, all pairs", "cbf-central", "centralized", "all"
+)
+CBF_CENTRAL_CERTIFIED = Method(
+    "cbf-central-certified",
+    "CBF centralized, all pairs (R*-sparse)",
+    "cbf-central",
+    "centralized",
+    "certified",
+)
 CBF_DISTRIBUTED = Method("cbf-distributed", "CBF distributed", "cbf-distributed", "distributed")
-METHODS = (APF_CENTRAL, APF_DISTRIBUTED, CBF_CENTRAL, CBF_DISTRIBUTED)
+METHODS = (
+    APF_CENTRAL,
+    APF_DISTRIBUTED,
+    CBF_CENTRAL,
+    CBF_CENTRAL_ALL,
+    CBF_CENTRAL_CERTIFIED,
+    CBF_DISTRIBUTED,
+)
+CBF_CENTRAL_FORMS = (CBF_CENTRAL, CBF_CENTRAL_ALL, CBF_CENTRAL_CERTIFIED)
+
+
+@dataclass
+class Judgement:
+    """One verdict of a claim on one variant (state family, pair form, mode or axis).
+
+    statistic: what was computed, in words; estimate and [lo, hi]: its value and
+    two-sided bootstrap interval (NaN when it has none); threshold: the condition
+    for "holds", in words; basis: the range and the samples it rests on.
+    """
+
+    claim: str
+    scope: str
+    states_from: str
+    method: str
+    statistic: str
+    estimate: float
+    lo: float
+    hi: float
+    threshold: str
+    verdict: str
+    basis: str = ""
 
 
 @dataclass
@@ -59,10 +105,45 @@ class ClaimResult:
     key: str  # "a", "b", "c", "d"
     title: str  # the claim in a line
     paper: str  # the paper's own words
-    verdict: str  # HOLDS, FAILS or INSUFFICIENT
+    verdict: str  # HOLDS, FAILS, INCONCLUSIVE, TRIMMED, MIXED or INSUFFICIENT
     explanation: str
     numbers: dict[str, Any] = field(default_factory=dict)
     table: pd.DataFrame | None = None  # per-M (or per-controller) figures behind the verdict
+    judgements: list[Judgement] = field(default_factory=list)
+
+
+def combine(verdicts: list[str]) -> str:
+    """One verdict for a claim from its judgements: theirs if they agree, else MIXED."""
+    kinds = set(verdicts)
+    if not kinds:
+        return INSUFFICIENT
+    if len(kinds) == 1:
+        return verdicts[0]
+    return MIXED
+
+
+def three_way(lo: float, hi: float, holds_above: float) -> str:
+    """HOLDS when the interval lies above ``holds_above``, FAILS when below, else
+    INCONCLUSIVE (it straddles the threshold, or there is no interval)."""
+    if math.isnan(lo) or math.isnan(hi):
+        return INCONCLUSIVE
+    if lo > holds_above:
+        return HOLDS
+    if hi < holds_above:
+        return FAILS
+    return INCONCLUSIVE
+
+
+def within(lo: float, hi: float, factor: float) -> str:
+    """HOLDS when [lo, hi] lies inside (1/factor, factor), FAILS when it lies wholly
+    outside [1/factor, factor], else INCONCLUSIVE."""
+    if math.isnan(lo) or math.isnan(hi):
+        return INCONCLUSIVE
+    if lo > 1.0 / factor and hi < factor:
+        return HOLDS
+    if lo > factor or hi < 1.0 / factor:
+        return FAILS
+    return INCONCLUSIVE
 
 
 # -- row selection -------------------------------------------------------------------
@@ -70,22 +151,14 @@ class ClaimResult:
 
 def _defaults() -> dict[str, dict[str, Any]]:
     """Default configuration per controller (``controllers.defaults``), as table values."""
-    try:
-        from controllers import defaults
-    except ImportError:  # pragma: no cover - the package is always there in practice
-        return {}
+    from controllers import defaults as ctrl_defaults
+
     out: dict[str, dict[str, Any]] = {}
     for name, params in (
-        ("cbf-central", getattr(defaults, "CBF_CENTRAL", {})),
-        ("cbf-distributed", getattr(defaults, "CBF_DISTRIBUTED", {})),
+        ("cbf-central", ctrl_defaults.CBF_CENTRAL),
+        ("cbf-distributed", ctrl_defaults.CBF_DISTRIBUTED),
     ):
-        out[name] = {
-            "solver": params.get("solver"),
-            "relax": params.get("relax"),
-            "gamma_m": params.get("gamma_m"),
-            "gamma_t": params.get("gamma_t"),
-            "tol": params.get("tol"),
-        }
+        out[name] = {c: params.get(c) for c in ("solver", "relax", "gamma_m", "gamma_t", "tol")}
     return out
 
 
@@ -114,18 +187,18 @@ def main_density(df: pd.DataFrame) -> float | None:
     return float("nan") if d == -1.0 else d
 
 
-def _config_rank(cfg: pd.Series, defaults: dict[str, Any], n_m: int) -> tuple[Any, ...]:
+def _config_rank(cfg: pd.Series, want: dict[str, Any], n_m: int) -> tuple[Any, ...]:
     def match(col: str) -> int:
-        want = defaults.get(col)
-        if want is None:
+        value = want.get(col)
+        if value is None:
             return 0
         have = cfg[col]
-        if isinstance(want, float | int) and not isinstance(want, bool):
+        if isinstance(value, float | int) and not isinstance(value, bool):
             try:
-                return int(math.isclose(float(have), float(want), rel_tol=1e-9))
+                return int(math.isclose(float(have), float(value), rel_tol=1e-9))
             except (TypeError, ValueError):
                 return 0
-        return int(str(have) == str(want))
+        return int(str(have) == str(value))
 
     warm_rank = {"warm": 2, NA: 1, "cold": 0}.get(str(cfg["warm"]), 0)
     return (
@@ -144,21 +217,18 @@ def default_rows(df: pd.DataFrame, controller: str) -> pd.DataFrame:
     rows = df[df["controller"] == controller]
     if rows.empty:
         return rows
-    defaults = _defaults().get(controller, {})
-    cfg_cols = list(CONFIG_COLUMNS)
-    keyed = rows.assign(**{f"_k_{c}": rows[c].astype(object).map(str) for c in cfg_cols})
-    kcols = [f"_k_{c}" for c in cfg_cols]
+    want = _defaults().get(controller, {})
+    keys = np.array(["|".join(map(str, k)) for k in rows[list(CONFIG_COLUMNS)].to_numpy()])
+    robots = rows["robots"].to_numpy()
     best: tuple[Any, ...] | None = None
-    best_keys: tuple[str, ...] | None = None
-    for keys, grp in keyed.groupby(kcols, sort=True):
-        rank = _config_rank(grp.iloc[0], defaults, int(grp["robots"].nunique()))
+    best_key = ""
+    for key in np.unique(keys):
+        mask = keys == key
+        first = rows.iloc[int(np.argmax(mask))]
+        rank = _config_rank(first, want, len(np.unique(robots[mask])))
         if best is None or rank > best:
-            best, best_keys = rank, tuple(str(k) for k in keys)
-    assert best_keys is not None
-    mask = np.ones(len(keyed), dtype=bool)
-    for col, k in zip(kcols, best_keys, strict=True):
-        mask &= (keyed[col] == k).to_numpy()
-    return rows[mask]
+            best, best_key = rank, str(key)
+    return rows[keys == best_key]
 
 
 def config_of(rows: pd.DataFrame) -> dict[str, Any]:
@@ -169,33 +239,42 @@ def config_of(rows: pd.DataFrame) -> dict[str, Any]:
     return {c: first[c] for c in CONFIG_COLUMNS}
 
 
-def series(
-    df: pd.DataFrame,
+def method_rows(
+    df: pd.DataFrame | None,
     method: Method,
     unit: str,
     *,
     view: str = VIEW,
     density: float | None | str = "main",
+    states_from: str = defaults.REFERENCE_CONTROLLER,
 ) -> pd.DataFrame:
-    """One method's rows for one unit and view, one row per robot count, sorted by M.
+    """Every row (all repeats) of one method in one unit, view and state family.
 
-    ``density="main"`` selects the main density (:func:`main_density`) of the main
-    scenario; ``None`` keeps every density (then several rows may share an M).
+    Main scenario; ``density="main"`` selects its main density (:func:`main_density`),
+    ``None`` keeps every density. The method's pair form selects among cbf-central's
+    rows (a table without that column's values: ``neighbours`` is the only form).
     """
     if df is None or df.empty:
         return empty_like(df)
     scen = main_scenario(df)
-    base = df[df["scenario"] == scen]
     if isinstance(density, str) and density == "main":
-        density = main_density(base)
-    rows = default_rows(base, method.controller)
-    rows = rows[(rows["mode"] == method.mode) & (rows["unit"] == unit) & (rows["view"] == view)]
+        density = main_density(df[df["scenario"] == scen])
+    rows = df[
+        (df["controller"] == method.controller)
+        & (df["scenario"] == scen)
+        & (df["mode"] == method.mode)
+        & (df["unit"] == unit)
+        & (df["view"] == view)
+        & (df["states_from"] == states_from)
+    ]
+    if method.pairs != NA:
+        rows = rows[rows["pairs"].replace({NA: "neighbours"}) == method.pairs]
+    rows = default_rows(rows, method.controller)
     if density is not None:
         dk = density_key(rows["density"])
         target = -1.0 if (isinstance(density, float) and math.isnan(density)) else float(density)
         rows = rows[np.isclose(dk.to_numpy(dtype=float), target)]
-        rows = rows.drop_duplicates(subset=["robots"], keep="last")
-    return rows.sort_values(["robots", "density"]).reset_index(drop=True)
+    return rows.sort_values(["robots", "density", "repeat"]).reset_index(drop=True)
 
 
 def empty_like(df: pd.DataFrame | None) -> pd.DataFrame:
@@ -205,22 +284,8 @@ def empty_like(df: pd.DataFrame | None) -> pd.DataFrame:
     return TIMING.empty() if df is None else df.iloc[0:0]
 
 
-def algorithmic_us(rows: pd.DataFrame) -> pd.Series:
-    """Geometry + build + solve medians [us] per row: the call without interpreter overhead.
-
-    This is the work each controller reports itself (``CallInfo``): tube queries,
-    rows or APF terms, and the solver's own time; ``overhead`` (argument checks,
-    glue, allocation outside the timed sections) is left out. It is a sum of
-    medians, not the median of sums; a missing part (the APF has no solve) counts 0.
-    """
-    parts = rows[list(ALGORITHMIC_COLUMNS)].to_numpy(dtype=float)
-    total = np.nansum(parts, axis=1)
-    total[np.all(np.isnan(parts), axis=1)] = np.nan
-    return pd.Series(total, index=rows.index)
-
-
 def fmt_g(x: float, digits: int = 3) -> str:
     """``x`` to ``digits`` significant digits, ``n/a`` when not finite."""
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "n/a"
+        return "n/a" if x is None or math.isnan(x) else ("inf" if x > 0 else "-inf")
     return f"{x:.{digits}g}"

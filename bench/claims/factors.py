@@ -1,157 +1,146 @@
 """Claim (a): the APF is faster than the CBF, centralized and distributed (CBF/APF factors).
 
-See the ``bench.claims`` docstring for the rows compared and the units.
+Statistic, per state family, CBF form and mode: the smallest CBF/APF factor over the
+robot counts measured for both, in the mode's own unit (centralized per step,
+distributed per robot), on the call's wall time and on its timed sections. Holds
+when its interval lies above ``FASTER_FACTOR`` (= 1). See docs/METHODS.md 9.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
+from bench.claims.bootstrap import interval, ratio
 from bench.claims.common import (
     APF_CENTRAL,
     APF_DISTRIBUTED,
-    CBF_CENTRAL,
+    CBF_CENTRAL_FORMS,
     CBF_DISTRIBUTED,
-    FAILS,
-    HOLDS,
+    FASTER_FACTOR,
     INSUFFICIENT,
     ClaimResult,
-    algorithmic_us,
+    Judgement,
+    Method,
+    combine,
     fmt_g,
-    series,
+    three_way,
 )
+from bench.claims.judging import draws_of, judge
+from bench.claims.points import TimingData
 
-_PAIRS = (
-    ("centralized", APF_CENTRAL, CBF_CENTRAL),
-    ("distributed", APF_DISTRIBUTED, CBF_DISTRIBUTED),
-)
 PRIMARY_UNIT = {"centralized": "step", "distributed": "robot"}
+# The parts of a call judged: its wall time, and the sections the controller times itself
+# (geometry and build are Python/numpy code, solve the solver's own clock).
+PARTS = {"total": "wall time", "sections": "timed sections"}
+TITLE = "APF is faster than CBF, both centralized and distributed"
+PAPER = (
+    "our method possesses a much higher calculation speed than the CBF method "
+    "whether centralized or distributed"
+)
 
 
-def _span(lo: float, hi: float) -> str:
-    """'5x' or '5.12-69x'."""
-    a, b = fmt_g(lo), fmt_g(hi)
-    return f"{a}x" if a == b else f"{a}-{b}x"
+def _pairs() -> list[tuple[str, Method, Method]]:
+    out = [("centralized", APF_CENTRAL, cbf) for cbf in CBF_CENTRAL_FORMS]
+    return [*out, ("distributed", APF_DISTRIBUTED, CBF_DISTRIBUTED)]
 
 
-def claim_apf_faster(df: pd.DataFrame) -> ClaimResult:
+def _judge_pair(
+    data: TimingData, family: str, mode: str, apf: Method, cbf: Method, part: str
+) -> tuple[Judgement | None, list[dict[str, Any]]]:
+    unit = PRIMARY_UNIT[mode]
+    where = {"states_from": family}
+    common = sorted(set(data.robots(apf, unit, **where)) & set(data.robots(cbf, unit, **where)))
+    rows: list[dict[str, Any]] = []
+    pts = []
+    for m in common:
+        a = data.point(apf, m, unit, part, **where)
+        c = data.point(cbf, m, unit, part, **where)
+        if a is None or c is None:
+            continue
+        pts.append((m, a, c))
+    if not pts:
+        return None, rows
+    factors = np.array([c.estimate / a.estimate for _, a, c in pts])
+    draws = draws_of([p for _, a, c in pts for p in (a, c)])
+    per_m = None
+    if draws is not None:
+        per_m = np.stack(
+            [ratio(d_c, d_a) for d_a, d_c in zip(draws[::2], draws[1::2], strict=True)]
+        )
+    for i, (m, a, c) in enumerate(pts):
+        lo, hi = interval(per_m[i]) if per_m is not None else (np.nan, np.nan)
+        rows.append(
+            {
+                "states_from": family,
+                "mode": mode,
+                "method": cbf.label,
+                "part": part,
+                "robots": m,
+                "apf_us": a.estimate,
+                "cbf_us": c.estimate,
+                "factor": float(factors[i]),
+                "factor_lo": lo,
+                "factor_hi": hi,
+            }
+        )
+    ms = [m for m, _, _ in pts]
+    j = judge(
+        claim="a",
+        scope=f"{mode} per {unit}, {PARTS[part]}",
+        states_from=family,
+        method=cbf.label,
+        statistic=f"smallest CBF/APF factor over M = {ms[0]}..{ms[-1]} ({len(ms)} values)",
+        estimate=float(factors.min()),
+        draws=None if per_m is None else per_m.min(axis=0),
+        threshold=f"> {FASTER_FACTOR:g}",
+        decide=lambda lo, hi: three_way(lo, hi, FASTER_FACTOR),
+        points=[p for _, a, c in pts for p in (a, c)],
+        basis=f"M = {', '.join(map(str, ms))}",
+    )
+    return j, rows
+
+
+def claim_apf_faster(data: TimingData) -> ClaimResult:
     """(a) APF is faster than CBF, centralized and distributed, at every common M.
 
-    Factor = CBF time / APF time at each robot count measured for both, for both
-    units (per step and per robot), on the total median and on the algorithmic
-    part (:func:`algorithmic_us`). The verdict uses each mode's own unit
-    (``PRIMARY_UNIT``): per step for centralized (the one call; per robot is the
-    same ratio), per robot for distributed (what each robot's processor computes).
-    The distributed per-step figure, the slowest of M robot calls at a state, is
-    in the table but not in the verdict: a maximum over M calls picks up every
-    scheduler preemption (a time slice of milliseconds on a shared machine), so it
-    measures the machine's load more than the controller. Holds when every
-    verdict factor exceeds 1 in both modes; does not hold when any is <= 1;
-    insufficient data when a mode has no common M (and no mode fails).
+    One judgement per state family x CBF form (centralized: neighbours, all pairs,
+    R*-sparse; distributed) x part (wall time; timed sections). The distributed
+    per-step figure (the slowest of M robot calls) is not judged: a maximum over M
+    calls collects scheduler preemptions on a shared machine.
     """
-    title = "APF is faster than CBF, both centralized and distributed"
-    paper = (
-        "our method possesses a much higher calculation speed than the CBF method "
-        "whether centralized or distributed"
-    )
+    judgements: list[Judgement] = []
     rows: list[dict[str, Any]] = []
-    missing: list[str] = []
-    for mode, apf_m, cbf_m in _PAIRS:
-        found = False
-        for unit in ("step", "robot"):
-            primary = unit == PRIMARY_UNIT[mode]
-            a = series(df, apf_m, unit).set_index("robots")
-            c = series(df, cbf_m, unit).set_index("robots")
-            common = sorted(set(a.index) & set(c.index))
-            if not common:
-                continue
-            found = found or primary
-            a_alg, c_alg = algorithmic_us(a), algorithmic_us(c)
-            for m in common:
-                rows.append(
-                    {
-                        "mode": mode,
-                        "unit": unit,
-                        "robots": int(m),
-                        "apf_us": float(a.at[m, "median_us"]),
-                        "cbf_us": float(c.at[m, "median_us"]),
-                        "factor": float(c.at[m, "median_us"] / a.at[m, "median_us"]),
-                        "apf_alg_us": float(a_alg.at[m]),
-                        "cbf_alg_us": float(c_alg.at[m]),
-                        "factor_alg": float(c_alg.at[m] / a_alg.at[m]),
-                        "primary": primary,
-                    }
-                )
-        if not found:
-            missing.append(mode)
-    table = pd.DataFrame(
-        rows,
-        columns=[
-            "mode", "unit", "robots", "apf_us", "cbf_us", "factor",
-            "apf_alg_us", "cbf_alg_us", "factor_alg", "primary",
-        ],
-    )  # fmt: skip
-    numbers: dict[str, Any] = {"units": dict(PRIMARY_UNIT)}
-    verdict_rows = table[table["primary"].astype(bool)]
-    for mode in ("centralized", "distributed"):
-        sub = verdict_rows[verdict_rows["mode"] == mode]
-        if sub.empty:
-            continue
-        numbers[f"{mode}_factor_min"] = float(sub["factor"].min())
-        numbers[f"{mode}_factor_max"] = float(sub["factor"].max())
-        numbers[f"{mode}_factor_alg_min"] = float(sub["factor_alg"].min())
-        numbers[f"{mode}_factor_alg_max"] = float(sub["factor_alg"].max())
-        numbers[f"{mode}_robots"] = sorted(int(m) for m in sub["robots"].unique())
-    failing_total = verdict_rows[~(verdict_rows["factor"] > 1.0)]
-    failing_alg = verdict_rows[
-        verdict_rows["factor_alg"].notna() & ~(verdict_rows["factor_alg"] > 1.0)
+    for family in data.families():
+        for mode, apf, cbf in _pairs():
+            for part in PARTS:
+                j, r = _judge_pair(data, family, mode, apf, cbf, part)
+                rows += r
+                if j is not None:
+                    judgements.append(j)
+    table = pd.DataFrame(rows)
+    if not judgements:
+        return ClaimResult(
+            "a", TITLE, PAPER, INSUFFICIENT,
+            "No robot count was measured for both an APF and a CBF method in the same mode.",
+        )  # fmt: skip
+    verdict = combine([j.verdict for j in judgements])
+    worst = min(judgements, key=lambda j: j.estimate)
+    explanation = (
+        f"Smallest factor over all judgements: {fmt_g(worst.estimate)} ({worst.method}, "
+        f"{worst.scope}, states of {worst.states_from}). The timed sections are the work the "
+        "controller times itself (tube geometry, rows or APF terms, the solver's own clock); "
+        "two of the three are Python and numpy code, so this is not a comparison free of "
+        "interpreter overhead: it only leaves out argument checks and glue around the call."
+    )
+    missing = [
+        f"{mode} ({cbf.label})"
+        for mode, _, cbf in _pairs()
+        if not any(j.method == cbf.label and j.scope.startswith(mode) for j in judgements)
     ]
-    parts = []
-    for mode in ("centralized", "distributed"):
-        if f"{mode}_factor_min" in numbers:
-            ms = numbers[f"{mode}_robots"]
-            total = _span(numbers[f"{mode}_factor_min"], numbers[f"{mode}_factor_max"])
-            alg = _span(numbers[f"{mode}_factor_alg_min"], numbers[f"{mode}_factor_alg_max"])
-            parts.append(
-                f"{mode} (per {PRIMARY_UNIT[mode]}), CBF/APF = {total} on the total median and "
-                f"{alg} on the algorithmic part over M = {ms[0]}..{ms[-1]}"
-            )
-    summary = "; ".join(parts)
-    if not failing_total.empty or not failing_alg.empty:
-        verdict = FAILS
-        bad = pd.concat([failing_total, failing_alg]).drop_duplicates()
-        where = ", ".join(
-            f"{r.mode} per {r.unit} at M = {r.robots} (total {fmt_g(r.factor)}x, "
-            f"algorithmic {fmt_g(r.factor_alg)}x)"
-            for r in bad.itertuples()
-        )
-        explanation = (
-            f"Does not hold: the CBF is as fast as or faster than the APF at {where}. "
-            f"Over all common robot counts, {summary}."
-        )
-    elif missing:
-        verdict = INSUFFICIENT
-        explanation = (
-            f"No robot count was measured for both APF and CBF in the {' and '.join(missing)} "
-            "mode, so the claim cannot be checked there."
-        )
-        if summary:
-            explanation += f" Where it can: {summary}."
-    else:
-        verdict = HOLDS
-        explanation = (
-            f"The APF is faster at every robot count measured for both, on the total time and "
-            f"on the algorithmic part alone (geometry + build + solve, without interpreter "
-            f"overhead): {summary}."
-        )
-    other = table[(table["mode"] == "distributed") & ~table["primary"].astype(bool)]
-    if not other.empty:
-        explanation += (
-            f" The distributed per-step factor (slowest of M robot calls at a state; "
-            f"{_span(float(other['factor'].min()), float(other['factor'].max()))}) is in the "
-            "table but not in the verdict: a maximum over M calls picks up scheduler "
-            "preemptions on a shared machine."
-        )
-    return ClaimResult("a", title, paper, verdict, explanation, numbers, table)
+    if missing:
+        explanation += f" Not measured: {', '.join(missing)}."
+    numbers = {"threshold": FASTER_FACTOR, "units": dict(PRIMARY_UNIT)}
+    return ClaimResult("a", TITLE, PAPER, verdict, explanation, numbers, table, judgements)

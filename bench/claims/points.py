@@ -1,0 +1,245 @@
+"""The measured points the claims judge: a method at one M, pooled over the sweep's passes.
+
+:class:`TimingData` joins ``timing.csv`` with the raw samples of its cells
+(``bench.timing.store``). A :class:`Point` is one method at one M in one unit and
+state family: the median of all its values over every pass (``repeat``) and its
+bootstrap draws (``bench.claims.bootstrap``). Without raw samples a point falls back
+on its rows: with two passes or more the draws resample the passes' medians; with
+one, it has no interval. :meth:`TimingData.series` pools the passes into one row
+per M for the report's tables and figures (exact statistics from the samples, else
+the median over passes of each row figure).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from bench import defaults, schema
+from bench.claims.bootstrap import DRAWS, Resampler
+from bench.claims.common import (
+    SECTION_COLUMNS,
+    VIEW,
+    Method,
+    empty_like,
+    main_density,
+    main_scenario,
+    method_rows,
+)
+from bench.timing.samples import Samples
+from bench.timing.store import SampleStore
+from bench.timing.summary import unit_values
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class Point:
+    """One method at one M in one unit: the median of its pooled values and its draws.
+
+    part: ``total`` (the call's wall time) or ``sections`` (geometry + build + solve);
+    estimate [us]; draws: bootstrap draws of it (None: no interval); passes and
+    states: what it rests on; trimmed: a pass stopped at its budget, or the method's
+    series was cut short (``TimingData.cut``); raw: from the raw samples.
+    """
+
+    method: Method
+    robots: int
+    unit: str
+    part: str
+    estimate: float
+    draws: FloatArray | None
+    passes: int
+    states: int
+    trimmed: bool
+    raw: bool
+
+
+class TimingData:
+    """``timing.csv`` (``table``) with its raw samples and the series a plan cut short.
+
+    cut: method key -> why its series stops before the planned M (``bench.json``).
+    """
+
+    def __init__(
+        self,
+        table: pd.DataFrame | None,
+        samples: SampleStore | None = None,
+        cut: dict[str, str] | None = None,
+        draws: int = DRAWS,
+    ) -> None:
+        table = table if table is not None else empty_like(None)
+        # each row's cell-key text, once: it names the row's samples file
+        self.table = table.assign(_cell=schema.key_strings(table, schema.TIMING.cell_key))
+        self._rows: dict[tuple[Any, ...], pd.DataFrame] = {}
+        scen = main_scenario(self.table)
+        base = self.table[self.table["scenario"] == scen]
+        self._main_density = main_density(base)
+        self._by_controller = {str(c): g for c, g in base.groupby("controller", sort=False)}
+        self.samples = samples if samples is not None else SampleStore()
+        self.cut = dict(cut or {})
+        passes = int(self.table["repeat"].nunique()) if len(self.table) else 1
+        self.resampler = Resampler(passes, draws)
+        self._points: dict[tuple[Any, ...], Point | None] = {}
+
+    @property
+    def passes(self) -> int:
+        return self.resampler.passes
+
+    def rows(self, method: Method, unit: str, **where: Any) -> pd.DataFrame:
+        """``method_rows`` of the table (cached; a ``_cell`` column holds the key text)."""
+        memo = (method.key, unit, *sorted((k, str(v)) for k, v in where.items()))
+        if memo not in self._rows:
+            if where.get("density", "main") == "main":
+                where = {**where, "density": self._main_density}
+            part = self._by_controller.get(method.controller, self.table.iloc[0:0])
+            self._rows[memo] = method_rows(part, method, unit, **where)
+        return self._rows[memo]
+
+    def robots(self, method: Method, unit: str, **where: Any) -> list[int]:
+        """The robot counts measured for ``method`` (ascending)."""
+        return sorted(int(m) for m in self.rows(method, unit, **where)["robots"].unique())
+
+    def families(self) -> list[str]:
+        """The state families in the table, the default first."""
+        have = set(self.table["states_from"]) if len(self.table) else set()
+        order = [f for f in defaults.STATE_FAMILIES if f in have]
+        return order + sorted(have - set(order))
+
+    def point(
+        self,
+        method: Method,
+        robots: int,
+        unit: str,
+        part: str = "total",
+        *,
+        states_from: str = defaults.REFERENCE_CONTROLLER,
+        density: float | str | None = "main",
+        view: str = VIEW,
+    ) -> Point | None:
+        """The method at ``robots`` (None if not measured); cached."""
+        memo = (method.key, robots, unit, part, states_from, str(density), view)
+        if memo not in self._points:
+            rows = self.rows(method, unit, view=view, density=density, states_from=states_from)
+            rows = rows[rows["robots"] == robots]
+            self._points[memo] = self._point(method, robots, unit, part, rows, memo)
+        return self._points[memo]
+
+    def _point(
+        self,
+        method: Method,
+        robots: int,
+        unit: str,
+        part: str,
+        rows: pd.DataFrame,
+        memo: tuple[Any, ...],
+    ) -> Point | None:
+        rows = rows[rows["calls"] > 0]
+        if rows.empty:
+            return None
+        trimmed = bool(rows["budget_hit"].any()) or method.key in self.cut
+        passes = self._passes(rows, unit, part)
+        label = "|".join(map(str, memo))
+        if passes is not None:
+            values = np.concatenate([v for v, _ in passes])
+            values = values[np.isfinite(values)]
+            if not len(values):
+                return None
+            states = sum(len(np.unique(s)) for _, s in passes)
+            draws = self.resampler.medians(passes, label)
+            est = float(np.median(values))
+            return Point(method, robots, unit, part, est, draws, len(passes), states, trimmed, True)
+        per_pass = _row_values(rows, part)
+        if not np.isfinite(per_pass).any():
+            return None
+        one = [(np.array([v]), np.array([0])) for v in per_pass]
+        fallback = self.resampler.medians(one, label) if len(per_pass) >= 2 else None
+        est = float(np.nanmedian(per_pass))
+        states = int(rows["states"].max())
+        n = len(per_pass)
+        return Point(method, robots, unit, part, est, fallback, n, states, trimmed, False)
+
+    def _samples(self, rows: pd.DataFrame) -> list[Samples] | None:
+        """The raw pass of each row (None if any is missing)."""
+        out = []
+        for text, mode, view in zip(rows["_cell"], rows["mode"], rows["view"], strict=True):
+            s = self.samples.get(text, str(mode), str(view))
+            if s is None or s.calls == 0:
+                return None
+            out.append(s)
+        return out
+
+    def _passes(
+        self, rows: pd.DataFrame, unit: str, part: str
+    ) -> list[tuple[FloatArray, NDArray[np.int64]]] | None:
+        """Per repeat, the raw values in ``unit`` and their states (None if any is missing)."""
+        passes = self._samples(rows)
+        return None if passes is None else [unit_values(s, unit, part) for s in passes]
+
+    def neighbours(
+        self, method: Method, robots: int, states_from: str, density: float | str | None
+    ) -> float:
+        """Mean neighbours per robot over the recorded states the method was timed on
+        (2 x pairs / robots per state, from the raw samples; NaN without them)."""
+        rows = self.rows(method, "robot", density=density, states_from=states_from)
+        rows = rows[rows["robots"] == robots]
+        for text, mode, view in zip(rows["_cell"], rows["mode"], rows["view"], strict=True):
+            s = self.samples.get(text, str(mode), str(view))
+            if s is not None and len(s.state_pairs) and (s.state_pairs >= 0).all():
+                return float(np.mean(2.0 * s.state_pairs / np.maximum(s.state_robots, 1)))
+        return math.nan
+
+    def series(self, method: Method, unit: str, **where: Any) -> pd.DataFrame:
+        """One row per M, pooled over the passes (see the module docstring)."""
+        rows = self.rows(method, unit, **where)
+        if rows.empty:
+            return rows
+        out = [self._pooled_row(grp) for _, grp in rows.groupby("robots", sort=True)]
+        return pd.DataFrame(out).reset_index(drop=True)
+
+    def _pooled_row(self, grp: pd.DataFrame) -> dict[str, Any]:
+        row = grp.iloc[0].to_dict()
+        floats = [c for c in schema.TIMING.measures if schema.TIMING.columns[c] == "float"]
+        row.update(grp[floats].median(skipna=True).to_dict())
+        row.update(
+            calls=int(grp["calls"].sum()),
+            setups=int(grp["setups"].sum()),
+            infeasible=int(grp["infeasible"].sum()),
+            budget_hit=bool(grp["budget_hit"].any()),
+            passes=len(grp),
+        )
+        timed = grp[grp["calls"] > 0]
+        passes = self._samples(timed) if len(timed) else None
+        if not passes:
+            return row
+        unit = str(row["unit"])
+        total = np.concatenate([unit_values(s, unit)[0] for s in passes])
+        row.update(
+            median_us=float(np.median(total)),
+            mean_us=float(np.mean(total)),
+            p5_us=float(np.percentile(total, 5)),
+            p95_us=float(np.percentile(total, 95)),
+            max_us=float(np.max(total)),
+        )
+        for part in ("geometry", "build", "solve", "overhead"):
+            values = np.concatenate([unit_values(s, unit, part)[0] for s in passes])
+            finite = values[np.isfinite(values)]
+            row[f"{part}_median_us"] = float(np.median(finite)) if len(finite) else math.nan
+        return row
+
+
+def _row_values(rows: pd.DataFrame, part: str) -> FloatArray:
+    """Per row (pass), its median of ``part`` from the row's own figures."""
+    if part == "total":
+        return rows["median_us"].to_numpy(dtype=float)
+    if part == "sections":
+        parts = rows[list(SECTION_COLUMNS)].to_numpy(dtype=float)
+        total = np.nansum(parts, axis=1)
+        total[np.all(np.isnan(parts), axis=1)] = np.nan
+        return total
+    return rows[f"{part}_median_us"].to_numpy(dtype=float)
