@@ -8,6 +8,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import pytest
@@ -200,14 +201,62 @@ def test_safety_table(full_run: Path) -> None:
     assert "paper-sine 0.01 s" in text  # the step the motion figures belong to
 
 
-def test_claims_section(full_run: Path) -> None:
+@pytest.fixture(scope="module")
+def sampled_run(
+    tmp_path_factory: pytest.TempPathFactory, synthetic_run: Callable[..., Any]
+) -> Path:
+    """A run folder whose timing rows have their raw samples (two state families)."""
+    run = tmp_path_factory.mktemp("sampled")
+    models = {
+        "apf-central": lambda m, d: 200.0 + 0.5 * m,
+        "cbf-central": lambda m, d: 2000.0 + 8.0 * m,
+        "cbf-central-certified": lambda m, d: 2100.0 + 8.5 * m,
+        "apf-distributed": lambda m, d: 8.0,
+        "cbf-distributed": lambda m, d: 27.0 * d**0.1,
+    }
+    timing, store = synthetic_run(
+        models, robots=(5, 500), families=("apf", "cbf-central"), densities=(0.5, 2.0), states=10
+    )
+    io.write_csv(run / "timing.csv", timing)
+    store.save(run / "samples")
+    report.write_report(run)
+    return run
+
+
+def test_claims_section_without_samples(full_run: Path) -> None:
     text = _section((full_run / "REPORT.md").read_text(encoding="utf-8"), "## 4. The paper")
-    assert "### (a) APF is faster than CBF, both centralized and distributed: holds" in text
-    assert "### (b) Centralized CBF time grows much faster" in text
-    assert "### (c) Distributed per-robot times are nearly flat in M: holds" in text
+    assert "### (a) APF is faster than CBF, both centralized and distributed: inconclusive" in text
+    assert "no interval (one pass, no raw samples)" in text
     assert ": does not hold" in text  # (d): no timed solve was infeasible
-    row = _row(text, ["100"])  # claim (a): CBF/APF centralized at M = 100
-    assert row[3] == "18.5"  # 2400 / 130
+    row = _row(text, ["100"])  # claim (a): CBF/APF centralized at M = 100, no interval
+    assert row[1] == "18.5 –"  # 2400 / 130
+
+
+def test_claims_section_with_samples(sampled_run: Path) -> None:
+    text = _section((sampled_run / "REPORT.md").read_text(encoding="utf-8"), "## 4. The paper")
+    assert "### (a) APF is faster than CBF, both centralized and distributed: holds" in text
+    assert "### (b) Centralized CBF time grows rapidly with M" in text and ": holds" in text
+    # (b) on each state family and both measured CBF forms, with its interval and threshold
+    for family in ("apf", "cbf-central"):
+        for form, ratio in (
+            ("CBF centralized", 16),
+            ("CBF centralized, all pairs (R*-sparse)", 17),
+        ):
+            row = _row(text, [family, form, "centralized per step"])
+            assert row[3] == "added time CBF / APF over M = 5..500"
+            assert float(row[4]) == pytest.approx(ratio, rel=0.1)
+            assert row[5].startswith("[") and row[6] == "> 3" and row[7] == "✅ holds"
+    assert "Holds for: CBF centralized, CBF centralized, all pairs (R*-sparse)" in text
+    row = _row(text, ["apf", "CBF distributed", "along density, per robot"])
+    assert row[6] == "in (1/2, 2)" and row[7] == "✅ holds"
+    assert "resampling the 3 pass(es)" in text
+
+
+def test_speed_tables_per_family_with_samples(sampled_run: Path) -> None:
+    text = (sampled_run / "REPORT.md").read_text(encoding="utf-8")
+    step = _section(text, "### Per step [µs], states of `cbf-central`")
+    assert "CBF centralized, all pairs (R*-sparse)" in step.splitlines()[2]
+    assert float(_row(step, ["500"])[1].split(" (")[0]) == pytest.approx(450, rel=0.05)
 
 
 def test_environment_and_tolerances(full_run: Path) -> None:

@@ -1,4 +1,9 @@
-"""``REPORT.md`` section 4: the paper's claims (``bench.claims``) with verdicts and numbers."""
+"""``REPORT.md`` section 4: the paper's claims (``bench.claims``), judged per variant.
+
+Per claim: the paper's words, one row per judgement (state family, CBF form, mode or
+axis: the statistic, its value and bootstrap interval, the threshold, the verdict,
+what it rests on), a paragraph, and the figures behind it.
+"""
 
 from __future__ import annotations
 
@@ -16,68 +21,102 @@ def _text(v: Any) -> str:
     return str(v) if v not in ("", None) else DASH
 
 
-_CLAIM_COLUMNS: dict[str, list[tuple[str, str, Callable[[Any], str]]]] = {
-    "a": [
-        ("mode", "mode", str),
-        ("unit", "per", str),
-        ("robots", "M", lambda v: str(int(v))),
-        ("apf_us", "APF [µs]", fmt),
-        ("cbf_us", "CBF [µs]", fmt),
-        ("factor", "CBF/APF", fmt),
-        ("apf_alg_us", "APF alg. [µs]", fmt),
-        ("cbf_alg_us", "CBF alg. [µs]", fmt),
-        ("factor_alg", "CBF/APF alg.", fmt),
-    ],
-    "b": [
-        ("robots", "M", lambda v: str(int(v))),
-        ("apf_us", "APF per step [µs]", fmt),
-        ("cbf_us", "CBF per step [µs]", fmt),
-    ],
-    "c": [
-        ("robots", "M", lambda v: str(int(v))),
-        ("apf_us", "APF per robot [µs]", fmt),
-        ("cbf_us", "CBF per robot [µs]", fmt),
-    ],
+def _bound(x: float) -> str:
+    if math.isinf(x):
+        return "∞" if x > 0 else "-∞"
+    return fmt(x)
+
+
+def interval_text(lo: float, hi: float) -> str:
+    """'[9.6, 10.2]', or a dash without an interval."""
+    if math.isnan(lo) or math.isnan(hi):
+        return DASH
+    return f"[{_bound(lo)}, {_bound(hi)}]"
+
+
+BADGE = {
+    claims.HOLDS: "✅ holds",
+    claims.FAILS: "❌ does not hold",
+    claims.INCONCLUSIVE: "❔ inconclusive",
+    claims.TRIMMED: "❔ inconclusive (trimmed)",
+    claims.MIXED: "◐ mixed (see the table)",
+    claims.INSUFFICIENT: "⚠️ insufficient data",
 }
 
 
-def _claim_a_table(t: pd.DataFrame) -> str:
-    """One row per M: centralized per step, distributed per robot, distributed per step."""
-    blocks = (("centralized", "step"), ("distributed", "robot"), ("distributed", "step"))
-    sub = {b: t[(t["mode"] == b[0]) & (t["unit"] == b[1])].set_index("robots") for b in blocks}
-    robots = sorted(set().union(*(set(s.index) for s in sub.values())))
-    rows = []
-    for m in robots:
-        row = [str(m)]
-        for b in blocks:
-            s = sub[b]
-            if m not in s.index:
-                row += [DASH] * (2 if b == blocks[2] else 4)
-                continue
-            r = s.loc[m]
-            if b == blocks[2]:
-                row += [fmt(r["factor"]), fmt(r["factor_alg"])]
-            else:
-                row += [fmt(r["apf_us"]), fmt(r["cbf_us"]), fmt(r["factor"]), fmt(r["factor_alg"])]
-        rows.append(row)
+def judgement_table(judgements: list[claims.Judgement]) -> str:
     headers = [
-        "M",
-        "centr. APF [µs/step]",
-        "centr. CBF [µs/step]",
-        "CBF/APF",
-        "alg.",
-        "distr. APF [µs/robot]",
-        "distr. CBF [µs/robot]",
-        "CBF/APF",
-        "alg.",
-        "distr. per step CBF/APF",
-        "alg.",
+        "states from",
+        "method",
+        "what",
+        "statistic",
+        "value",
+        f"{claims.LEVEL:.0%} interval",
+        "threshold",
+        "verdict",
+        "rests on",
     ]
-    return (
-        md_table(headers, rows)
-        + "\n\n`alg.`: the same factor on the algorithmic part (geometry + build + solve "
-        "medians). Centralized per robot is per step / M, so its factors equal per step.\n"
-    )
+    rows = [
+        [
+            j.states_from,
+            j.method,
+            j.scope,
+            j.statistic,
+            _bound(j.estimate),
+            interval_text(j.lo, j.hi),
+            j.threshold,
+            BADGE.get(j.verdict, j.verdict),
+            j.basis,
+        ]
+        for j in judgements
+    ]
+    return md_table(headers, rows, align="llllrrlll") + "\n"
+
+
+def _factor_cell(r: pd.Series) -> str:
+    return f"{fmt(r['factor'])} {interval_text(r['factor_lo'], r['factor_hi'])}"
+
+
+def _claim_a_tables(t: pd.DataFrame) -> str:
+    """Per state family: the CBF/APF factor at each M (wall time), every CBF method."""
+    out = []
+    t = t[t["part"] == "total"]
+    for family, grp in t.groupby("states_from", sort=False):
+        methods = list(dict.fromkeys(grp["method"]))
+        robots = sorted(grp["robots"].unique())
+        rows = []
+        for m in robots:
+            row = [str(int(m))]
+            for name in methods:
+                hit = grp[(grp["method"] == name) & (grp["robots"] == m)]
+                row.append(_factor_cell(hit.iloc[0]) if len(hit) else DASH)
+            rows.append(row)
+        out.append(f"CBF/APF factor of the wall time, states of `{family}` (centralized per "
+                   "step, distributed per robot):\n")  # fmt: skip
+        out.append(md_table(["M", *methods], rows) + "\n")
+    return "\n".join(out)
+
+
+_COLUMNS: dict[str, list[tuple[str, str, Callable[[Any], str]]]] = {
+    "b": [
+        ("states_from", "states from", str),
+        ("method", "method", str),
+        ("from_robots", "from M", lambda v: str(int(v))),
+        ("robots", "to M", lambda v: str(int(v))),
+        ("apf_added_us", "APF adds [µs/robot]", fmt),
+        ("cbf_added_us", "CBF adds [µs/robot]", fmt),
+        ("ratio", "CBF/APF", _bound),
+    ],
+    "c": [
+        ("states_from", "states from", str),
+        ("method", "method", str),
+        ("axis", "along", str),
+        ("robots", "M", lambda v: str(int(v))),
+        ("density", "density", fmt),
+        ("neighbours", "neighbours per robot", fmt),
+        ("us", "per robot [µs]", fmt),
+    ],
+}
 
 
 def _claim_d_table(t: pd.DataFrame) -> str:
@@ -130,67 +169,57 @@ def _claim_table(c: claims.ClaimResult) -> str:
     if c.table is None or c.table.empty:
         return ""
     if c.key == "a":
-        return _claim_a_table(c.table)
+        return _claim_a_tables(c.table)
     if c.key == "d":
         return _claim_d_table(c.table)
-    cols = _CLAIM_COLUMNS[c.key]
+    cols = _COLUMNS[c.key]
     rows = []
     for _, r in c.table.iterrows():
-        rows.append([f(r[col]) if not is_nan(r[col]) else DASH for col, _, f in cols])
-    align = "".join("l" if f is str else "r" for _, _, f in cols)
-    return md_table([h for _, h, _ in cols], rows, align=align) + "\n"
+        row = [f(r[col]) if not is_nan(r[col]) else DASH for col, _, f in cols]
+        if c.key == "b":
+            row.append(interval_text(r["ratio_lo"], r["ratio_hi"]))
+        rows.append(row)
+    headers = [h for _, h, _ in cols] + ([f"{claims.LEVEL:.0%} interval"] if c.key == "b" else [])
+    align = "".join("l" if f is str else "r" for _, _, f in cols) + "r"
+    lead = {
+        "b": "Local increments between consecutive M (per step):\n",
+        "c": "The per-robot medians behind (c):\n",
+    }.get(c.key, "")
+    return lead + md_table(headers, rows, align=align) + "\n"
 
 
-def _slope_line(c: claims.ClaimResult) -> str:
-    n = c.numbers
-    if c.key in ("b", "c") and "slope_apf" in n:
-
-        def s(name: str) -> str:
-            se = n.get(f"{name}_se", float("nan"))
-            return f"{n[name] + 0.0:.2f}" + (f" ± {se:.2f}" if math.isfinite(se) else "")
-
-        rng = n.get("robots", [])
-        return (
-            f"Slopes of log time vs log M over M = {rng[0]}..{rng[-1]}: APF {s('slope_apf')}, "
-            f"CBF {s('slope_cbf')} (± one standard error).\n"
-        )
-    return ""
-
-
-BADGE = {
-    claims.HOLDS: "✅ holds",
-    claims.FAILS: "❌ does not hold",
-    claims.FEASIBILITY_INCONCLUSIVE: "❔ inconclusive",
-    claims.FEASIBILITY_MIXED: "◐ mixed (see the table)",
-    claims.INSUFFICIENT: "⚠️ insufficient data",
-}
+def thresholds_text(passes: int) -> str:
+    return (
+        "Statistics, thresholds and intervals (`bench/claims/`, docs/METHODS.md 9): (a) the "
+        f"smallest CBF/APF factor over the common M, holds above {claims.FASTER_FACTOR:g}; "
+        "(b) the time the CBF adds per step over the time the APF adds, between the smallest "
+        f"and the largest common M, holds above {claims.ADDED_TIME_RATIO:g}; (c) the change "
+        f"factor of the per-robot time over the range of M or of density, holds inside "
+        f"(1/{claims.FLAT_FACTOR:g}, {claims.FLAT_FACTOR:g}); (d) needs the "
+        f"{claims.FEASIBILITY_CONFIDENCE:.0%} interval of the infeasible share of the timed "
+        f"solves above {claims.INFEASIBLE_SHARE:.0%}. Intervals of (a)-(c): {claims.LEVEL:.0%} "
+        f"percentile bootstrap, {claims.DRAWS} draws, resampling the {passes} pass(es) of the "
+        "sweep (shared by the methods of one statistic) and the states within each. A verdict "
+        "is 'inconclusive' when its interval straddles the threshold and 'inconclusive "
+        "(trimmed)' when a point it rests on stopped at a time budget or its series was cut "
+        "short.\n"
+    )
 
 
-def claims_section(results: list[claims.ClaimResult]) -> str:
+def claims_section(results: list[claims.ClaimResult], passes: int = 1) -> str:
     out = ["## 4. The paper's claims (section V-C, Fig. TimeCompare)\n"]
     summary = [[f"({c.key})", c.title, BADGE.get(c.verdict, c.verdict)] for c in results]
     out.append(md_table(["", "claim", "verdict"], summary, align="lll") + "\n")
+    out.append(thresholds_text(passes))
     for c in results:
         out.append(f"### ({c.key}) {c.title}: {c.verdict}\n")
         out.append(f'> Paper: "{c.paper}".\n')
+        if c.judgements:
+            out.append(judgement_table(c.judgements))
         out.append(c.explanation + "\n")
-        line = _slope_line(c)
-        if line:
-            out.append(line)
         table = _claim_table(c)
         if table:
             out.append(table)
-    out.append(
-        "Definitions and thresholds (`bench/claims.py`): the algorithmic part is geometry + "
-        "build + solve (the controller's own timed sections, without interpreter overhead); "
-        "the fixed-overhead floor of a method ends at the first M from which its median per "
-        f"step stays at least {claims.FLOOR_FACTOR:g}x its time at the smallest common M, and "
-        "slopes are fitted over the common M above the later floor (at least "
-        f"{claims.MIN_POINTS} points); 'much faster' = slope difference > "
-        f"{claims.MUCH_FASTER_SLOPE}; 'nearly flat' = |slope| < {claims.FLAT_SLOPE}; the "
-        f"infeasibility explanation needs the {claims.FEASIBILITY_CONFIDENCE:.0%} interval of "
-        f"the infeasible share of the timed solves above {claims.INFEASIBLE_SHARE:.0%}.\n"
-    )
     out.append("### Feasibility of the hard CBF-QP\n")
     out.append(claims.FEASIBILITY_NOTE + "\n")
     return "\n".join(out)

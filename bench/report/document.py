@@ -307,12 +307,16 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
     env, e_err = _read_env(run_dir / "environment.json")
     bench, _ = _read_env(run_dir / "bench.json")
     from bench.report import figures as report_figures
+    from bench.timing.store import SAMPLES_DIR, SampleStore
 
+    samples = SampleStore(run_dir / SAMPLES_DIR)
+    cut = ((bench or {}).get("timing") or {}).get("cut") or {}
+    data = claims.TimingData(timing, samples, cut)
     written: list[str] = []
     if figures and timing is not None and not timing.empty:
-        paths = report_figures.write_timing_figures(timing, run_dir / "figures", env)
+        paths = report_figures.write_timing_figures(data, run_dir / "figures", env)
         written = [p.name for p in paths]
-    results = claims.evaluate(timing, safety)
+    results = claims.evaluate(data, safety)
 
     where = report_figures.machine_line(env, timing)
     commit = (env or {}).get("commit") or (
@@ -335,10 +339,10 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
     head.append(f"\nClaims: {verdicts} (section 4).\n")
     sections = [
         "\n".join(head),
-        speed_section(timing, written),
+        speed_section(timing, written, data),
         solver_section(timing),
         safety_section(safety),
-        claims_section(results),
+        claims_section(results, data.passes),
         tolerances_section(timing, safety),
         sim_section(run_dir),
         environment_section(env, e_err),

@@ -111,8 +111,9 @@ def _draw_method(ax: Any, s: pd.DataFrame, key: str, label: str) -> None:
 
 
 @styled
-def timing_figure(timing: pd.DataFrame, env: dict[str, Any] | None = None) -> Figure:
+def timing_figure(data: claims.TimingData, env: dict[str, Any] | None = None) -> Figure:
     """Median time vs M with p5-p95 bands; left per step, right per robot."""
+    timing = data.table
     fig = new_figure(12.0, 5.2)
     axes = fig.subplots(1, 2)
     robots: set[int] = set()
@@ -121,7 +122,9 @@ def timing_figure(timing: pd.DataFrame, env: dict[str, Any] | None = None) -> Fi
         (axes[1], "robot", "(b) per robot: one robot's share or own call"),
     ):
         for method in claims.METHODS:
-            s = claims.series(timing, method, unit)
+            s = data.series(method, unit)
+            if s.empty:
+                continue
             s = s[s["median_us"] > 0]
             if s.empty:
                 continue
@@ -143,7 +146,7 @@ def timing_figure(timing: pd.DataFrame, env: dict[str, Any] | None = None) -> Fi
         "distributed per step = the slowest robot's call at a state (a max over M calls: "
         "it catches every preemption on a busy machine)"
     ]
-    if any(s["budget_hit"].any() for s in _all_series(timing)):
+    if any(len(s) and s["budget_hit"].any() for s in _all_series(data)):
         notes.append("hollow marker: the pass stopped at its time budget")
     if handles:
         leg = fig.legend(
@@ -158,24 +161,25 @@ def timing_figure(timing: pd.DataFrame, env: dict[str, Any] | None = None) -> Fi
         leg.get_title().set_color("0.35")
     where = machine_line(env, timing)
     fig.suptitle(
-        "Calculation speed, dense scenario, same recorded states (replay), default solvers"
+        "Calculation speed, dense scenario, the APF's recorded states (replay), default solvers"
         + (f"\n{where}" if where else "")
     )
     return fig
 
 
-def _all_series(timing: pd.DataFrame) -> list[pd.DataFrame]:
-    return [claims.series(timing, m, u) for m in claims.METHODS for u in ("step", "robot")]
+def _all_series(data: claims.TimingData) -> list[pd.DataFrame]:
+    return [data.series(m, u) for m in claims.METHODS for u in ("step", "robot")]
 
 
-def _call_rows(timing: pd.DataFrame, method: claims.Method) -> pd.DataFrame:
-    unit = "step" if method.mode == "centralized" else "robot"
-    return claims.series(timing, method, unit).set_index("robots")
+def _call_rows(data: claims.TimingData, method: claims.Method) -> pd.DataFrame:
+    unit = claims.PRIMARY_UNIT[method.mode]
+    rows = data.series(method, unit)
+    return rows.set_index("robots") if not rows.empty else rows
 
 
-def breakdown_robots(timing: pd.DataFrame) -> list[int]:
+def breakdown_robots(data: claims.TimingData) -> list[int]:
     """M = 100 (if measured for every method present) and the largest M common to them."""
-    present = [s for s in (_call_rows(timing, m) for m in claims.METHODS) if not s.empty]
+    present = [s for s in (_call_rows(data, m) for m in claims.METHODS) if not s.empty]
     if not present:
         return []
     common = sorted(set.intersection(*(set(s.index) for s in present)))
@@ -221,10 +225,11 @@ def _draw_call_shares(ax: Any, y: float, r: pd.DataFrame, m: int, call: str) -> 
 
 
 @styled
-def breakdown_figure(timing: pd.DataFrame, env: dict[str, Any] | None = None) -> Figure:
+def breakdown_figure(data: claims.TimingData, env: dict[str, Any] | None = None) -> Figure:
     """Shares of geometry, build, solve and overhead in one call, per method, at 1-2 M values."""
-    ms = breakdown_robots(timing)
-    rows = {m.key: _call_rows(timing, m) for m in claims.METHODS}
+    timing = data.table
+    ms = breakdown_robots(data)
+    rows = {m.key: _call_rows(data, m) for m in claims.METHODS}
     methods = [m for m in claims.METHODS if not rows[m.key].empty]
     n = max(len(ms), 1)
     fig = new_figure(6.2 * n, 1.0 + 0.75 * max(len(methods), 1) + 1.2)
@@ -256,13 +261,13 @@ def breakdown_figure(timing: pd.DataFrame, env: dict[str, Any] | None = None) ->
 
 
 def write_timing_figures(
-    timing: pd.DataFrame | None, folder: str | Path, env: dict[str, Any] | None = None
+    data: claims.TimingData, folder: str | Path, env: dict[str, Any] | None = None
 ) -> list[Path]:
     """Write ``timing.png`` and ``timing_breakdown.png`` into ``folder`` (none without data)."""
     folder = Path(folder)
-    if timing is None or timing.empty:
+    if data.table.empty:
         return []
-    out = [io.savefig(timing_figure(timing, env), folder / "timing.png")]
-    if breakdown_robots(timing):
-        out.append(io.savefig(breakdown_figure(timing, env), folder / "timing_breakdown.png"))
+    out = [io.savefig(timing_figure(data, env), folder / "timing.png")]
+    if breakdown_robots(data):
+        out.append(io.savefig(breakdown_figure(data, env), folder / "timing_breakdown.png"))
     return out

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from bench import claims
+from bench import claims, defaults
 from bench.report.markdown import DASH, fmt, md_table, not_run
 from bench.schema import NA
 
@@ -16,24 +16,36 @@ from bench.schema import NA
 COMPARED = ("solver", "warm", "relax")
 
 
-def speed_table(timing: pd.DataFrame, unit: str, view: str = claims.VIEW) -> str:
-    """Median (p95) [µs] per method and M for one unit and view; † marks a budget stop."""
-    data = {
-        m.key: claims.series(timing, m, unit, view=view).set_index("robots") for m in claims.METHODS
-    }
-    robots = sorted(set().union(*(set(s.index) for s in data.values())))
+# The units, stated in every table header (the definitions of METHODS.md 5).
+UNIT_TEXT = {
+    "step": "Per step [µs] (centralized: the call for all robots; distributed: the slowest "
+    "robot's call at the step, each robot on its own processor)",
+    "robot": "Per robot [µs] (centralized: the step's call / M; distributed: one robot's call)",
+}
+
+
+def speed_table(
+    data: claims.TimingData, unit: str, view: str = claims.VIEW, states_from: str = "apf"
+) -> str:
+    """Median (p95) [µs] per method and M for one unit, view and state family, pooled over
+    the sweep's passes; † marks a budget stop. Methods without rows are left out."""
+    where = {"view": view, "states_from": states_from}
+    data_by = {m.key: data.series(m, unit, **where) for m in claims.METHODS}
+    methods = [m for m in claims.METHODS if not data_by[m.key].empty]
+    indexed = {k: v.set_index("robots") for k, v in data_by.items() if not v.empty}
+    robots = sorted(set().union(*(set(s.index) for s in indexed.values())))
     if not robots:
         return "_No rows for this view._\n"
-    headers = ["M"] + [m.label for m in claims.METHODS]
-    sense = claims.series(timing, claims.APF_CENTRAL, "step", view=view).set_index("robots")
-    with_sense = unit == "step" and not sense.empty and sense["sense_median_us"].notna().any()
+    headers = ["M"] + [m.label for m in methods]
+    sense = indexed.get(claims.APF_CENTRAL.key)
+    with_sense = unit == "step" and sense is not None and sense["sense_median_us"].notna().any()
     if with_sense:
         headers.append("sensing")
     rows = []
     for m in robots:
         row: list[str] = [str(m)]
-        for method in claims.METHODS:
-            s = data[method.key]
+        for method in methods:
+            s = indexed[method.key]
             if m not in s.index:
                 row.append(DASH)
                 continue
@@ -44,6 +56,7 @@ def speed_table(timing: pd.DataFrame, unit: str, view: str = claims.VIEW) -> str
             else:
                 row.append(f"{fmt(r['median_us'])} ({fmt(r['p95_us'])}){mark}")
         if with_sense:
+            assert sense is not None
             row.append(fmt(sense.at[m, "sense_median_us"]) if m in sense.index else DASH)
         rows.append(row)
     return md_table(headers, rows) + "\n"
@@ -62,36 +75,48 @@ def _config_caption(timing: pd.DataFrame) -> str:
     return "; ".join(parts)
 
 
-def speed_section(timing: pd.DataFrame | None, figures: Sequence[str]) -> str:
+def speed_section(
+    timing: pd.DataFrame | None, figures: Sequence[str], data: claims.TimingData | None = None
+) -> str:
     out = ["## 1. Calculation speed\n"]
     if timing is None:
         out.append(not_run("timing.csv", "tubebench timing"))
         return "\n".join(out)
+    data = data or claims.TimingData(timing)
     scen = claims.main_scenario(timing)
     base = timing[timing["scenario"] == scen] if scen else timing
     dens = claims.main_density(base)
     states = sorted({int(s) for s in base["states"]}) if not base.empty else []
+    families = data.families()
     out.append(
         f"Scenario `{scen}` at density {fmt(dens)}; every controller is timed on the same "
-        f"{', '.join(map(str, states)) or '?'} recorded states of an APF reference run "
-        "(replay view, METHODS.md 5), warm-up calls excluded, BLAS threads pinned to 1. "
-        "**Per step**: centralized, the call for all robots; distributed, the slowest robot's "
-        "call (each robot on its own processor). **Per robot**: centralized, per-step time / M; "
-        "distributed, one robot's call. Cells: median (p95) in microseconds; † = the pass "
-        "stopped at its time budget (fewer calls timed) or, if `not timed`, was skipped to "
-        "keep within it. Sensing (neighbour search, per step) "
-        "is timed apart and not included."
+        f"{', '.join(map(str, states)) or '?'} recorded states of a closed-loop run (replay "
+        f"view, METHODS.md 5), for each state family: the states of "
+        f"{' and of '.join(f'`{f}`' for f in families)}'s own run. Warm-up calls excluded, "
+        f"BLAS threads pinned to 1; {data.passes} pass(es) of the sweep pooled (medians over "
+        "all their calls). **Per step**: centralized, the call for all robots; distributed, "
+        "the slowest robot's call (each robot on its own processor). **Per robot**: "
+        "centralized, per-step time / M; distributed, one robot's call. Cells: median (p95) "
+        "in microseconds; † = the pass stopped at its time budget (fewer calls timed) or, if "
+        "`not timed`, was skipped to keep within it. Sensing (neighbour search, per step) is "
+        "timed apart and not included. The CBF centralized forms: neighbours (pair rows "
+        "within r_a + r_s, the default), all pairs (every pair a row, the paper's CBF), "
+        "R*-sparse (every pair that can bind, the same QP optimum as all pairs; METHODS.md "
+        "4.3)."
     )
     cap = _config_caption(timing)
     if cap:
         out.append(f"\nConfigurations: {cap}.\n")
-    out.append("### Per step [µs]\n")
-    out.append(speed_table(timing, "step"))
-    out.append("### Per robot [µs]\n")
-    out.append(speed_table(timing, "robot"))
+    for family in families:
+        for unit in ("step", "robot"):
+            head, _, definition = UNIT_TEXT[unit].partition(" (")
+            out.append(f"### {head}, states of `{family}` ({definition}\n")
+            out.append(speed_table(data, unit, states_from=family))
     if (timing["view"] == "closed_loop").any():
-        out.append("### Closed-loop view: each controller on its own run, per step [µs]\n")
-        out.append(speed_table(timing, "step", view="closed_loop"))
+        out.append(
+            f"### Closed-loop view: each controller on its own run, {UNIT_TEXT['step']} [µs]\n"
+        )
+        out.append(speed_table(data, "step", view="closed_loop", states_from=families[0]))
     for name, caption in (
         ("timing.png", "Calculation speed vs M (log-log), p5-p95 bands"),
         ("timing_breakdown.png", "Geometry, build, solve and overhead per call"),
@@ -111,6 +136,12 @@ def solver_rows(timing: pd.DataFrame) -> pd.DataFrame:
     """
     scen = claims.main_scenario(timing)
     base = timing[(timing["scenario"] == scen) & (timing["view"] == claims.VIEW)]
+    # one pass, the default state family and pair form: a solver sweep's own cells
+    base = base[
+        (base["repeat"] == 0)
+        & (base["states_from"] == defaults.REFERENCE_CONTROLLER)
+        & base["pairs"].isin([NA, claims.CBF_CENTRAL.pairs])
+    ]
     dens = claims.main_density(base)
     if dens is not None and not math.isnan(dens):
         base = base[np.isclose(base["density"].to_numpy(dtype=float), dens)]

@@ -49,6 +49,8 @@ METHOD_STYLES = {
     "apf-central": MethodStyle("#1f77b4", "o", "-"),
     "apf-distributed": MethodStyle("#17becf", "s", "--"),
     "cbf-central": MethodStyle("#d62728", "^", "-"),
+    "cbf-central-all": MethodStyle("#8c564b", "v", ":"),
+    "cbf-central-certified": MethodStyle("#9467bd", "P", "-."),
     "cbf-distributed": MethodStyle("#ff7f0e", "D", "--"),
 }
 PART_COLORS = {  # the parts of a call (timing_breakdown.png)
