@@ -38,9 +38,13 @@ bench: $(STAMP)
 reference: $(STAMP)
 	$(BIN)/tubebench bench --out results/latest --reference results/reference
 
-# The full robustness grid and the margin search (docs/METHODS.md 3.2): hours on 2 cores;
+# The heavy parts: the bench's full plan (docs/METHODS.md 5, 9: more passes of the scaling
+# series, cbf-central's naive all-pairs form and its own states at every M; resumes
+# results/latest, so its report shows the default run and these together), then the full
+# robustness grid and the margin search (docs/METHODS.md 3.2): hours on 2 cores;
 # resumable, so an interrupted run continues where it stopped.
 bench-full: $(STAMP)
+	$(BIN)/tubebench bench --full --out results/latest
 	$(BIN)/tubebench robustness --out results/full --margin-search
 
 # PERF_FACTOR: allowed slowdown of a normalized timing metric (see bench/perf_check.py).

@@ -16,7 +16,7 @@ from bench import defaults
 from bench.commands import checks
 from bench.commands import common_args as ca
 from bench.commands.parsers import non_negative_float
-from bench.job.plan import DEFAULT, QUICK
+from bench.job.plan import DEFAULT, FULL, QUICK
 from bench.job.run import DEFAULT_BUDGET_MIN
 from controllers.defaults import RELAX_MODES
 
@@ -40,12 +40,16 @@ def _description() -> str:
     phases = [
         _phase(
             "1. timing",
-            f"{defaults.SCALING_SCENARIO} family: {defaults.REFERENCE_CONTROLLER} at M = "
-            f"{DEFAULT.robots[0]}..{DEFAULT.robots[-1]}; {qp} up to M = "
-            f"{DEFAULT.qp_min_robots} and beyond while a cell fits its time budget; density "
-            f"{_and(DEFAULT.densities)} at M = {DEFAULT.density_robots}; every installed "
-            f"solver at M = {_and(DEFAULT.solver_robots)}, warm and cold. Serial: one cell "
-            "at a time, so timings are not distorted.",
+            f"{defaults.SCALING_SCENARIO} family, on the recorded states of each of "
+            f"{_and(DEFAULT.families)}'s own closed loops: {defaults.REFERENCE_CONTROLLER} at "
+            f"M = {DEFAULT.robots[0]}..{DEFAULT.robots[-1]}; {qp} up to M = "
+            f"{DEFAULT.qp_min_robots} and beyond while a cell fits its time budget "
+            "(cbf-central in its pair forms "
+            + ", ".join(f"{p}{f' up to M = {m}' if m else ''}" for p, m in DEFAULT.central_forms)
+            + f"); density {_and(DEFAULT.densities)} at M = {DEFAULT.density_robots}; the "
+            f"whole series in {DEFAULT.repeats} passes (for the claims' intervals); every "
+            f"installed solver at M = {_and(DEFAULT.solver_robots)}, warm and cold. Serial: "
+            "one cell at a time, so timings are not distorted.",
         ),
         _phase(
             "2. figures",
@@ -109,7 +113,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         formatter_class=ca.HelpFormatter,
     )
     ca.add_out(p, defaults.OUT)
-    p.add_argument(
+    size = p.add_mutually_exclusive_group()
+    size.add_argument(
         "--quick",
         action="store_true",
         help="a tiny version to check the pipeline (see above)",
@@ -119,6 +124,14 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         0,
         "processes for the safety runs and figures; the timing sweep always runs one cell "
         "at a time",
+    )
+    size.add_argument(
+        "--full",
+        action="store_true",
+        help=f"the default plan and its heavy parts ({FULL.repeats} passes of the scaling "
+        "series; cbf-central's naive all-pairs form up to M = "
+        f"{max((m for _, m in FULL.heavy), default=0)}); no time budget; resumes a default "
+        "run in the same --out, so the report shows both (make bench-full)",
     )
     p.add_argument(
         "--reference",
@@ -174,4 +187,5 @@ def run(args: argparse.Namespace) -> int:
         budget_min=args.budget_min,
         progress=args.progress,
         force=args.force,
+        full=args.full,
     )

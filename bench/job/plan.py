@@ -1,20 +1,28 @@
-"""What ``tubebench bench`` runs: :class:`BenchPlan`, the ``DEFAULT`` plan (``make bench``)
-and the ``QUICK`` smoke test (``--quick``).
+"""What ``tubebench bench`` runs: :class:`BenchPlan`, the ``DEFAULT`` plan (``make bench``),
+the ``FULL`` plan (``--full``, ``make bench-full``: the heavy parts) and the ``QUICK``
+smoke test (``--quick``).
 
 How the default plan keeps within its wall-time target (``bench.job.run.DEFAULT_BUDGET_MIN``
 on 2 cores). The wall time and load average of each phase of a run are in its
 ``bench.json`` and REPORT.md section 8 (the reference run's in
 ``results/reference/bench.json``); they depend on the machine, so none is stated here.
 
-- timing (serial): each timed pass (a replay mode or the closed-loop view) stops
-  after ``budget_s`` and is marked ``budget_hit``; a cell's fixed cost is its
+- timing (serial): the scaling series (every method at every M, on each state
+  family) runs ``repeats`` times, in passes that alternate the order of M, so the
+  claims' intervals see the drift between passes; only the first pass of the
+  default state family times the closed-loop view. Each timed pass (a replay mode
+  or the closed-loop view) stops after ``budget_s`` and is marked ``budget_hit``
+  (the claims then say "inconclusive (trimmed)"); a cell's fixed cost is its
   reference run and closed-loop view over the scenario's timing horizon
   (``bench.timing.cells.DEFAULT_HORIZON_S``); QP cells time the closed-loop view
   only up to ``closed_loop_max_robots``, as beyond it one pass costs a QP solve per
   robot at every step of the horizon; the QP controllers go beyond
   ``qp_min_robots`` only while the next cell is predicted to fit its budget
   (:func:`bench.job.timing_phase.should_continue`); the solver-comparison cells
-  time the replay view only, with ``solver_budget_s``.
+  time the replay view only, with ``solver_budget_s``; the naive all-pairs form of
+  cbf-central stops at its ``central_forms`` limit (M = 200 by default: 12 s a call
+  at M = 1000), and ``FULL`` adds the larger M as ``heavy`` cells (one pass, the
+  APF's states, no budget).
 - figures: one run per controller (horizon ``sim_t_max``), in parallel.
 - robustness (all cores): 42 closed-loop runs, one seed (``robustness_seeds``): two
   seeds cost about twice the phase's ~60 s share of the target;
@@ -26,7 +34,7 @@ on 2 cores). The wall time and load average of each phase of a run are in its
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from bench import defaults
@@ -54,6 +62,15 @@ class BenchPlan:
     robustness_seeds: int = 1  # seeds of the robustness set (bench.job.robustness_phase)
     solvers: tuple[str, ...] | None = None  # None: every installed one but cvxpy
     stress_scenarios: tuple[str, ...] = defaults.STRESS_SCENARIOS  # claim (d), hard CBFs only
+    repeats: int = 1  # passes of the scaling series (METHODS.md 5)
+    families: tuple[str, ...] = defaults.STATE_FAMILIES  # states_from of the series
+    # cbf-central's pair forms in the series and the largest M of each (None: all of robots)
+    central_forms: tuple[tuple[str, int | None], ...] = (
+        ("neighbours", None),
+        ("certified", None),
+        ("all", 200),
+    )
+    heavy: tuple[tuple[str, int], ...] = ()  # (pair form, largest M): one-pass extra cells
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -73,7 +90,10 @@ DEFAULT = BenchPlan(
     variant_seeds=3,
     t_max=None,
     sim_t_max=None,
+    repeats=3,
 )
+
+FULL = replace(DEFAULT, repeats=6, heavy=(("all", 1000),))
 
 QUICK = BenchPlan(
     robots=(5, 10, 20),
@@ -92,6 +112,8 @@ QUICK = BenchPlan(
     t_max=1.0,
     sim_t_max=1.0,
     solvers=("osqp", "daqp"),
+    repeats=2,
+    central_forms=(("neighbours", None), ("certified", None), ("all", 10)),
     extra={"figure_jobs": 1},  # three runs of 1 simulated s: no worker processes
 )
 

@@ -41,7 +41,7 @@ from typing import Any
 
 from bench.job.apf_forms_phase import run_apf_forms
 from bench.job.figures_phase import run_sim_figures
-from bench.job.plan import DEFAULT, QUICK, BenchPlan
+from bench.job.plan import DEFAULT, FULL, QUICK, BenchPlan
 from bench.job.reference import copy_reference
 from bench.job.robustness_phase import run_robustness
 from bench.job.safety_phase import run_safety
@@ -170,6 +170,7 @@ def run_bench(
     budget_min: float | None = None,
     progress: bool = True,
     force: bool = False,
+    full: bool = False,
 ) -> int:
     """Run the whole benchmark into ``out`` and write its report; the exit code.
 
@@ -183,6 +184,8 @@ def run_bench(
     ``quick``); safety batches predicted to end after it, minus
     ``REPORT_RESERVE_S``, are left out. progress: progress bars on stderr. force:
     replace results made with other settings (after a backup) instead of refusing.
+    full: the ``FULL`` plan (the default one and its heavy parts; no budget unless
+    given).
 
     Prints the report path, the reference copy and the phase times; returns 1 if
     any timing, figure or safety cell failed (see ``*.errors.json``), else 0.
@@ -190,12 +193,12 @@ def run_bench(
     from bench import environment, io
     from bench.report.document import write_report
 
-    plan = QUICK if quick else DEFAULT
+    plan = QUICK if quick else FULL if full else DEFAULT
     check_folder(plan, out, force)
     out.mkdir(parents=True, exist_ok=True)
     environment.pin_threads()
     io.write_json(out / "environment.json", environment.fingerprint())
-    if budget_min is None and not quick:
+    if budget_min is None and not quick and not full:
         budget_min = DEFAULT_BUDGET_MIN
     record = BenchRecord(out, plan, quick, budget_min)
     start = time.perf_counter()
@@ -214,8 +217,9 @@ def run_bench(
     record.data["total_s"] = round(time.perf_counter() - start, 1)
     record.save()
     print(path)
-    if quick and reference is not None:
-        print("--quick: not copied to the reference folder", file=sys.stderr)
+    if (quick or full) and reference is not None:
+        flag = "--quick" if quick else "--full"
+        print(f"{flag}: not copied to the reference folder", file=sys.stderr)
     elif reference is not None:
         copied = copy_reference(out, reference)
         print(f"copied {len(copied)} files to {reference}/")

@@ -1,24 +1,33 @@
 """Phase 1 of ``tubebench bench``: the timing sweep (``timing.csv``), :func:`run_timing`.
 
 Serial, one cell at a time (parallel cells distort each other's timings), on the
-``dense`` family at density 1:
+``dense`` family at density 1, in sub-phases whose wall times go to ``bench.json``:
 
-- ``apf`` at every M of ``plan.robots``, both calls;
-- ``cbf-central`` and ``cbf-distributed`` at increasing M: always up to
-  ``plan.qp_min_robots``, beyond that only while the next cell is predicted to fit
-  its per-pass budget and the last one did not hit it (:func:`should_continue`);
-- the density variation of claim (c): ``apf`` and ``cbf-distributed`` at
-  ``plan.density_robots`` with ``plan.densities``;
-- the solver comparison at ``plan.solver_robots``: every solver of
-  :func:`bench.job.plan.plan_solvers` for both QP controllers, warm and cold
-  starts, replay view only (a cell that is also a scaling cell, the default
-  solver at that M, is that cell: one cell key has one set of settings).
+- ``states``: the recorded states of every swarm, for each state family of the plan
+  (the APF's closed loop, cbf-central's: METHODS.md 5), recorded once and cached;
+- ``pass r`` (r < ``plan.repeats``): the scaling series, every method at every M on
+  each state family: ``apf`` (both calls), ``cbf-central`` in each pair form of
+  ``plan.central_forms`` (up to its largest M), ``cbf-distributed``, and the
+  density variation of claim (c) (``apf`` and ``cbf-distributed`` at
+  ``plan.density_robots`` with ``plan.densities``). The methods at one M run back to
+  back; pass 0 goes up in M, pass 1 down, and so on, so that a drift in the
+  machine's speed hits every method alike and shows up as pass-to-pass variation.
+  Only pass 0 on the default family times the closed-loop view. The QP methods go
+  beyond ``plan.qp_min_robots`` only while the next cell is predicted to fit its
+  per-pass budget (:func:`should_continue`, decided in pass 0); a method stopped so
+  is listed in ``cut`` (its claims say "inconclusive (trimmed)");
+- ``solvers``: the solver comparison at ``plan.solver_robots``, every solver of
+  :func:`bench.job.plan.plan_solvers` for both QP controllers, warm and cold, replay
+  view only, on the APF's states;
+- ``heavy`` (``plan.heavy``, the full plan): cbf-central's naive all-pairs form
+  above its default limit, one pass on the APF's states, no budget.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -65,85 +74,56 @@ def should_continue(
     return True, ""
 
 
-@dataclass
-class TimingPhaseCells:
-    """The cells of the timing phase, in the order they run."""
+@dataclass(frozen=True)
+class SeriesMethod:
+    """One curve of the scaling series: a controller (with its pair form) up to an M."""
 
-    apf: list[Any]
-    qp: dict[str, list[Any]]  # per QP controller, by increasing M (cut by should_continue)
-    density: list[Any]
-    solver: list[Any]
-    solver_names: list[str]
-
-    @property
-    def planned(self) -> int:
-        return (
-            len(self.apf) + sum(map(len, self.qp.values())) + len(self.density) + len(self.solver)
-        )
+    key: str  # a bench.claims Method key
+    controller: str
+    pairs: str | None = None  # cbf-central's pair form
+    max_robots: int | None = None  # None: every M of the plan
+    qp: bool = False
 
 
-def timing_phase_cells(plan: BenchPlan, out: Path) -> TimingPhaseCells:
-    """Every cell the plan may time (the QP scaling may stop before the last ones)."""
-    from bench.timing.cells import timing_cells
-
-    common: dict[str, Any] = dict(
-        states=plan.states,
-        budget_s=plan.budget_s,
-        horizon_s=plan.horizon_s,
-        closed_loop_max_robots=plan.closed_loop_max_robots,
-        states_dir=str(out / "states"),
-    )
-    solver_names = plan_solvers(plan)
-    qp = {
-        c: [timing_cells(robots=[m], controllers_=[c], **common)[0] for m in plan.robots]
-        for c in defaults.QP_CONTROLLERS
-    }
-    # a solver cell that is a scaling cell (the default solver at that M) is that cell,
-    # with its settings: one cell key, one set of settings (bench.resume)
-    scaling = {_key_text(c): c for cells in qp.values() for c in cells}
-    solver = timing_cells(
-        robots=list(plan.solver_robots),
-        controllers_=list(defaults.QP_CONTROLLERS),
-        solvers=solver_names,
-        cold=True,
-        **{**common, "budget_s": plan.solver_budget_s},
-        closed_loop=False,
-    )
-    return TimingPhaseCells(
-        apf=timing_cells(robots=list(plan.robots), controllers_=["apf"], **common),
-        qp=qp,
-        density=timing_cells(
-            robots=[plan.density_robots],
-            controllers_=["apf", "cbf-distributed"],
-            densities=list(plan.densities),
-            **common,
-        ),
-        solver=[scaling.get(_key_text(c), c) for c in solver],
-        solver_names=solver_names,
-    )
-
-
-def _key_text(cell: Any) -> str:
-    from bench import schema
-
-    return schema.cell_key_strings([cell.key()], schema.TIMING)[0]
+def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
+    """apf, cbf-central in each pair form of the plan, cbf-distributed."""
+    out = [SeriesMethod("apf-central", "apf")]
+    for pairs, top in plan.central_forms:
+        key = "cbf-central" if pairs == "neighbours" else f"cbf-central-{pairs}"
+        out.append(SeriesMethod(key, "cbf-central", pairs, top, qp=True))
+    out.append(SeriesMethod("cbf-distributed", "cbf-distributed", qp=True))
+    return out
 
 
 @dataclass
 class TimingSweep:
-    """Runs groups of cells into ``timing.csv`` under one progress bar; counts what it did."""
+    """Runs cells into ``timing.csv`` one at a time under one progress bar; keeps each
+    finished cell's rows (for the QP scaling rule) and counts what it did."""
 
     csv: Path
     bar: Any
     done: int = 0
     skipped: int = 0
     failed: list[str] = field(default_factory=list)
+    rows: dict[str, Any] = field(default_factory=dict)  # cell-key text -> its rows
+
+    def _worker(self, cell: Any) -> list[dict[str, Any]]:
+        from bench import schema
+
+        rows = list(cell.run())
+        self.rows[schema.cell_key_strings([cell.key()], schema.TIMING)[0]] = rows
+        return rows
 
     def run(self, cells: list[Any], label: str) -> None:
         from bench import schema, sweep
 
+        if not cells:
+            return
+        self.bar.total += len(cells)
         self.bar.set_postfix_str(label)
-        res = sweep.run_sweep(cells, schema.TIMING, self.csv, jobs=1, progress=False)
+        res = sweep.run_sweep(
+            cells, schema.TIMING, self.csv, jobs=1, progress=False, worker=self._worker
+        )
         self.failed.extend(f"{f.key}: {f.error}" for f in res.failed)
         for f in res.failed:
             self.bar.write(f"timing cell failed: {f.error}", file=sys.stderr)
@@ -151,76 +131,190 @@ class TimingSweep:
         self.skipped += res.skipped
         self.bar.update(len(cells))
 
-    def unplan(self, cells: int) -> None:
-        """``cells`` planned cells will not run (the QP scaling stopped)."""
-        self.bar.total -= cells
-        self.bar.refresh()
-
     def rows_of(self, cell: Any) -> Any:
-        """The rows of ``cell`` in ``timing.csv`` (None before the file exists)."""
+        """The rows of ``cell``: from this run, else from ``timing.csv`` (a resumed run)."""
+        import pandas as pd
+
         from bench import schema
 
+        text = schema.cell_key_strings([cell.key()], schema.TIMING)[0]
+        if text in self.rows:
+            return schema.normalize(pd.DataFrame(self.rows[text]), schema.TIMING)
         if not self.csv.exists():
             return None
         df = schema.read(self.csv, schema.TIMING)
-        text = schema.cell_key_strings([cell.key()], schema.TIMING)[0]
         return df[[k == text for k in schema.key_strings(df, schema.TIMING.cell_key)]]
 
 
-def scale_qp(
-    controller: str, cells: list[Any], plan: BenchPlan, phase: TimingSweep
-) -> dict[str, Any]:
-    """Time ``controller`` at increasing M while :func:`should_continue`; where it stopped."""
-    history: list[tuple[int, float, bool]] = []
-    reason = ""
-    for i, cell in enumerate(cells):
-        m = int(cell.key()["robots"])
-        if history:
-            ok, reason = should_continue(history, m, plan)
+class TimingPhase:
+    """The cells of the timing phase (module docstring) and where the QP scaling stopped."""
+
+    def __init__(self, plan: BenchPlan, out: Path, sweep: TimingSweep) -> None:
+        self.plan, self.out, self.sweep = plan, out, sweep
+        self.methods = series_methods(plan)
+        self.history: dict[tuple[str, str], list[tuple[int, float, bool]]] = {}
+        self.stops: dict[tuple[str, str], str] = {}
+        self.timed: dict[tuple[str, str], list[int]] = {}
+
+    def cell(self, controller: str, m: int, **kw: Any) -> Any:
+        from bench.timing.cells import TimingCell
+
+        p = self.plan
+        return TimingCell(
+            controller=controller,
+            robots=m,
+            density=kw.pop("density", None),
+            states=p.states,
+            budget_s=kw.pop("budget_s", p.budget_s),
+            horizon_s=p.horizon_s,
+            closed_loop_max_robots=p.closed_loop_max_robots,
+            states_dir=str(self.out / "states"),
+            samples_dir=str(self.out / "samples"),
+            **kw,
+        )
+
+    def record_states(self) -> None:
+        """Every swarm's states, each family, before any timing (their cost apart)."""
+        from bench.timing.cells import reference_states
+
+        p = self.plan
+        swarms = [(m, None) for m in p.robots] + [(p.density_robots, d) for d in p.densities]
+        for family in p.families:
+            for m, d in swarms:
+                self.sweep.bar.set_postfix_str(f"states of {family} M={m}")
+                reference_states(self.cell("apf", m, density=d, states_from=family))
+
+    def _method_cell(self, sm: SeriesMethod, m: int, family: str, repeat: int) -> Any:
+        first = repeat == 0 and family == self.plan.families[0]
+        kw: dict[str, Any] = {"pairs": sm.pairs} if sm.pairs else {}
+        return self.cell(
+            sm.controller, m, states_from=family, repeat=repeat, closed_loop=first, **kw
+        )
+
+    def _scaled(self, sm: SeriesMethod, family: str, m: int, repeat: int) -> bool:
+        """Whether ``sm`` runs at ``m``: its limit, and in pass 0 the QP scaling rule."""
+        track = (sm.key, family)
+        if sm.max_robots is not None and m > sm.max_robots:
+            return False
+        if repeat > 0:
+            return m in self.timed.get(track, [])
+        if track in self.stops:
+            return False
+        hist = self.history.setdefault(track, [])
+        if sm.qp and hist:
+            ok, why = should_continue(hist, m, self.plan)
             if not ok:
-                phase.unplan(len(cells) - i)
-                break
-        phase.run([cell], f"{controller} M={m}")
-        rows = phase.rows_of(cell)
+                self.stops[track] = why
+                return False
+        return True
+
+    def run_pass(self, repeat: int) -> None:
+        p = self.plan
+        order = sorted(p.robots, reverse=bool(repeat % 2))
+        for family in p.families:
+            for m in order:
+                for sm in self.methods:
+                    if not self._scaled(sm, family, m, repeat):
+                        continue
+                    cell = self._method_cell(sm, m, family, repeat)
+                    self.sweep.run([cell], f"pass {repeat} {family} {sm.key} M={m}")
+                    if repeat == 0:
+                        self._note(sm, family, m, cell)
+            first = repeat == 0 and family == p.families[0]
+            where = {"states_from": family, "repeat": repeat, "closed_loop": first}
+            density = [
+                self.cell(c, p.density_robots, density=d, **where)
+                for d in p.densities
+                for c in ("apf", "cbf-distributed")
+            ]
+            self.sweep.run(density, f"pass {repeat} {family} density")
+
+    def _note(self, sm: SeriesMethod, family: str, m: int, cell: Any) -> None:
+        rows = self.sweep.rows_of(cell)
+        track = (sm.key, family)
         if rows is None or rows.empty:
-            reason = f"the cell at M = {m} failed"
-            phase.unplan(len(cells) - i - 1)
-            break
+            self.stops[track] = f"the cell at M = {m} failed"
+            return
+        self.timed.setdefault(track, []).append(m)
         hit = bool(rows[rows["view"] == "replay"]["budget_hit"].any())
-        history.append((m, replay_pass_s(rows), hit))
-    return {
-        "max_robots": history[-1][0] if history else None,
-        "reason": reason or "every planned M was timed",
-        "passes_s": {str(m): round(t, 3) for m, t, _ in history},
-    }
+        self.history.setdefault(track, []).append((m, replay_pass_s(rows), hit))
+
+    def solver_cells(self) -> tuple[list[Any], list[str]]:
+        from bench.timing.cells import timing_cells
+
+        p = self.plan
+        names = plan_solvers(p)
+        cells = timing_cells(
+            robots=list(p.solver_robots),
+            controllers_=list(defaults.QP_CONTROLLERS),
+            solvers=names,
+            cold=True,
+            states=p.states,
+            budget_s=p.solver_budget_s,
+            horizon_s=p.horizon_s,
+            closed_loop=False,
+            states_dir=str(self.out / "states"),
+            samples_dir=str(self.out / "samples"),
+        )
+        return cells, names
+
+    def heavy_cells(self) -> list[Any]:
+        p = self.plan
+        out = []
+        for pairs, top in p.heavy:
+            limit = dict(p.central_forms).get(pairs) or 0
+            for m in (m for m in p.robots if limit < m <= top):
+                kw = {"pairs": pairs, "budget_s": None, "closed_loop": False}
+                out.append(self.cell("cbf-central", m, **kw))
+        return out
+
+    def scaling(self) -> dict[str, Any]:
+        """What bench.json records of the QP scaling: per method and family."""
+        out: dict[str, Any] = {}
+        for (key, family), hist in self.history.items():
+            out[f"{key}, states of {family}"] = {
+                "max_robots": hist[-1][0] if hist else None,
+                "reason": self.stops.get((key, family), "every planned M was timed"),
+                "passes_s": {str(m): round(t, 3) for m, t, _ in hist},
+            }
+        return out
+
+    def cut(self) -> dict[str, str]:
+        """Method key -> why its series stops before the plan's M (any family)."""
+        return {key: f"states of {family}: {why}" for (key, family), why in self.stops.items()}
 
 
 def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
-    """Phase 1; returns what ``bench.json`` records of it."""
+    """Phase 1; returns what ``bench.json`` records of it (with each sub-phase's cost)."""
     from tqdm import tqdm
 
-    cells = timing_phase_cells(plan, out)
-    bar = tqdm(
-        total=cells.planned,
-        desc="timing",
-        unit="cell",
-        disable=not progress,
-        file=sys.stderr,
-        dynamic_ncols=True,
-    )
-    phase = TimingSweep(out / "timing.csv", bar)
+    opts = {"desc": "timing", "unit": "cell", "file": sys.stderr, "dynamic_ncols": True}
+    bar = tqdm(total=0, disable=not progress, **opts)
+    sweep = TimingSweep(out / "timing.csv", bar)
+    phase = TimingPhase(plan, out, sweep)
+    costs: dict[str, float] = {}
+
+    def timed(name: str, fn: Any, *args: Any) -> Any:
+        t0 = time.perf_counter()
+        result = fn(*args)
+        costs[name] = round(time.perf_counter() - t0, 1)
+        return result
+
     try:
-        for cell in cells.apf:
-            phase.run([cell], f"apf M={cell.robots}")
-        stops = {ctrl: scale_qp(ctrl, qp, plan, phase) for ctrl, qp in cells.qp.items()}
-        phase.run(cells.density, "density")
-        phase.run(cells.solver, "solvers")
+        timed("states", phase.record_states)
+        for r in range(plan.repeats):
+            timed(f"pass {r}", phase.run_pass, r)
+        solver, names = phase.solver_cells()
+        timed("solvers", sweep.run, solver, "solvers")
+        timed("heavy", sweep.run, phase.heavy_cells(), "heavy")
     finally:
         bar.close()
     return {
-        "cells_run": phase.done,
-        "cells_skipped": phase.skipped,
-        "failed": phase.failed,
-        "qp_scaling": stops,
-        "solvers": cells.solver_names,
+        "cells_run": sweep.done,
+        "cells_skipped": sweep.skipped,
+        "failed": sweep.failed,
+        "qp_scaling": phase.scaling(),
+        "cut": phase.cut(),
+        "costs_s": costs,
+        "solvers": names,
     }
