@@ -42,11 +42,15 @@ CBF = {
 # recovery_solver re-solves a failed QP with relax=l1 (METHODS.md 4.3). Clarabel for the
 # centralized QP: OSQP needs thousands of ADMM iterations on the l1 QP at tol 1e-6
 # (w1 = 1e4 dominates its residuals), an interior-point method about 20.
+# pairs: which pairs get a row (METHODS.md 4.3): "neighbours" (within the sensing radius),
+# "all" (every pair, the paper's CBF), "certified" (every pair that can bind: as "all").
+PAIR_FORMS = ("neighbours", "all", "certified")
 CBF_CENTRAL = {
     **CBF,
     "relax": "none",
     "solver": "osqp",
     "warm": True,
     "recovery_solver": "clarabel",
+    "pairs": "neighbours",
 }
 CBF_DISTRIBUTED = {**CBF, "relax": "quadratic", "solver": "daqp", "recovery_solver": "daqp"}

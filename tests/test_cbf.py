@@ -81,6 +81,7 @@ def test_describe(make: Make) -> None:
         "speed_sides": 8,
         "recovery_solver": "clarabel",
         "margin": 0.0,
+        "pairs": "neighbours",
     }
     d = make("cbf-distributed", cbf_sense=2.0, gamma_m=2.0).describe()
     assert (d["solver"], d["relax"], d["warm"], d["cbf_sense"], d["gamma_m"]) == (

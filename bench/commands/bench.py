@@ -16,7 +16,7 @@ from bench import defaults
 from bench.commands import checks
 from bench.commands import common_args as ca
 from bench.commands.parsers import non_negative_float
-from bench.job.plan import DEFAULT, FULL, QUICK
+from bench.job.plan import DEFAULT, FULL, QUICK, PairForm
 from bench.job.run import DEFAULT_BUDGET_MIN
 from controllers.defaults import RELAX_MODES
 
@@ -26,6 +26,12 @@ HELP = "the whole benchmark: timing + safety sweeps, figures, REPORT.md (make be
 def _and(items: Any) -> str:
     words = [f"{x:g}" if isinstance(x, float) else str(x) for x in items]
     return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} and {words[-1]}"
+
+
+def _form(form: PairForm) -> str:
+    limit = f" up to M = {form.max_robots}" if form.max_robots else ""
+    passes = f" in {form.passes} pass" + ("es" if form.passes > 1 else "") if form.passes else ""
+    return f"{form.pairs}{limit}{passes}"
 
 
 def _phase(label: str, text: str) -> str:
@@ -45,7 +51,7 @@ def _description() -> str:
             f"M = {DEFAULT.robots[0]}..{DEFAULT.robots[-1]}; {qp} up to M = "
             f"{DEFAULT.qp_min_robots} and beyond while a cell fits its time budget "
             "(cbf-central in its pair forms "
-            + ", ".join(f"{p}{f' up to M = {m}' if m else ''}" for p, m in DEFAULT.central_forms)
+            + ", ".join(_form(f) for f in DEFAULT.central_forms)
             + f"); density {_and(DEFAULT.densities)} at M = {DEFAULT.density_robots}; the "
             f"whole series in {DEFAULT.repeats} passes (for the claims' intervals); every "
             f"installed solver at M = {_and(DEFAULT.solver_robots)}, warm and cold. Serial: "
@@ -129,9 +135,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--full",
         action="store_true",
         help=f"the default plan and its heavy parts ({FULL.repeats} passes of the scaling "
-        "series; cbf-central's naive all-pairs form up to M = "
-        f"{max((m for _, m in FULL.heavy), default=0)}); no time budget; resumes a default "
-        "run in the same --out, so the report shows both (make bench-full)",
+        "series; cbf-central's naive all-pairs form at every M); no time budget; resumes a "
+        "default run in the same --out, so the report shows both (make bench-full)",
     )
     p.add_argument(
         "--reference",

@@ -19,10 +19,9 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   robot at every step of the horizon; the QP controllers go beyond
   ``qp_min_robots`` only while the next cell is predicted to fit its budget
   (:func:`bench.job.timing_phase.should_continue`); the solver-comparison cells
-  time the replay view only, with ``solver_budget_s``; the naive all-pairs form of
-  cbf-central stops at its ``central_forms`` limit (M = 200 by default: 12 s a call
-  at M = 1000), and ``FULL`` adds the larger M as ``heavy`` cells (one pass, the
-  APF's states, no budget).
+  time the replay view only, with ``solver_budget_s``; cbf-central's pair forms are
+  :class:`PairForm` s: the naive all-pairs form runs one pass up to M = 200 without a
+  per-pass budget (its cost is bounded by its M), and ``FULL`` runs it at every M.
 - figures: one run per controller (horizon ``sim_t_max``), in parallel.
 - robustness (all cores): 42 closed-loop runs, one seed (``robustness_seeds``): two
   seeds cost about twice the phase's ~60 s share of the target;
@@ -38,6 +37,27 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from bench import defaults
+
+
+@dataclass(frozen=True)
+class PairForm:
+    """One pair form of cbf-central in the scaling series (``controllers.pair_forms``).
+
+    max_robots: its largest M (None: every M of the plan); passes: how many passes of
+    the series time it (None: all of them); unbudgeted: its passes run to the end
+    (no ``budget_s``, no QP scaling rule: ``max_robots`` bounds it instead).
+    """
+
+    pairs: str
+    max_robots: int | None = None
+    passes: int | None = None
+    unbudgeted: bool = False
+
+
+# The naive all-pairs form costs about 0.1-0.2 s a call at M = 200 on 2 shared cores
+# (M (M - 1) / 2 rows; OSQP needs ~300 iterations), 12 s at M = 1000: one pass, M <= 200.
+FORMS = (PairForm("neighbours"), PairForm("certified"))
+ALL_PAIRS = PairForm("all", max_robots=200, passes=1, unbudgeted=True)
 
 
 @dataclass(frozen=True)
@@ -64,13 +84,11 @@ class BenchPlan:
     stress_scenarios: tuple[str, ...] = defaults.STRESS_SCENARIOS  # claim (d), hard CBFs only
     repeats: int = 1  # passes of the scaling series (METHODS.md 5)
     families: tuple[str, ...] = defaults.STATE_FAMILIES  # states_from of the series
-    # cbf-central's pair forms in the series and the largest M of each (None: all of robots)
-    central_forms: tuple[tuple[str, int | None], ...] = (
-        ("neighbours", None),
-        ("certified", None),
-        ("all", 200),
-    )
-    heavy: tuple[tuple[str, int], ...] = ()  # (pair form, largest M): one-pass extra cells
+    # (family, largest M) of the state families recorded only up to an M: cbf-central's own
+    # closed loop rides its limits and OSQP needs hundreds to thousands of iterations a step
+    # (about 1 min for 1000 steps at M = 200, 6 min at M = 500 on 2 shared cores)
+    family_max_robots: tuple[tuple[str, int], ...] = ()
+    central_forms: tuple[PairForm, ...] = ()  # cbf-central's pair forms in the series
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -91,9 +109,17 @@ DEFAULT = BenchPlan(
     t_max=None,
     sim_t_max=None,
     repeats=3,
+    central_forms=(*FORMS, ALL_PAIRS),
+    family_max_robots=(("cbf-central", 200),),
 )
 
-FULL = replace(DEFAULT, repeats=6, heavy=(("all", 1000),))
+# The heavy parts: more passes, the naive all-pairs form and cbf-central's states at every M.
+FULL = replace(
+    DEFAULT,
+    repeats=6,
+    central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=None)),
+    family_max_robots=(),
+)
 
 QUICK = BenchPlan(
     robots=(5, 10, 20),
@@ -113,7 +139,7 @@ QUICK = BenchPlan(
     sim_t_max=1.0,
     solvers=("osqp", "daqp"),
     repeats=2,
-    central_forms=(("neighbours", None), ("certified", None), ("all", 10)),
+    central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=10)),
     extra={"figure_jobs": 1},  # three runs of 1 simulated s: no worker processes
 )
 

@@ -7,20 +7,19 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   (the APF's closed loop, cbf-central's: METHODS.md 5), recorded once and cached;
 - ``pass r`` (r < ``plan.repeats``): the scaling series, every method at every M on
   each state family: ``apf`` (both calls), ``cbf-central`` in each pair form of
-  ``plan.central_forms`` (up to its largest M), ``cbf-distributed``, and the
+  ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed``, and the
   density variation of claim (c) (``apf`` and ``cbf-distributed`` at
   ``plan.density_robots`` with ``plan.densities``). The methods at one M run back to
   back; pass 0 goes up in M, pass 1 down, and so on, so that a drift in the
   machine's speed hits every method alike and shows up as pass-to-pass variation.
   Only pass 0 on the default family times the closed-loop view. The QP methods go
   beyond ``plan.qp_min_robots`` only while the next cell is predicted to fit its
-  per-pass budget (:func:`should_continue`, decided in pass 0); a method stopped so
-  is listed in ``cut`` (its claims say "inconclusive (trimmed)");
+  per-pass budget (:func:`should_continue`, decided in pass 0; an ``unbudgeted``
+  pair form runs to its largest M without a budget); a method stopped so is listed
+  in ``cut`` (its claims say "inconclusive (trimmed)");
 - ``solvers``: the solver comparison at ``plan.solver_robots``, every solver of
   :func:`bench.job.plan.plan_solvers` for both QP controllers, warm and cold, replay
-  view only, on the APF's states;
-- ``heavy`` (``plan.heavy``, the full plan): cbf-central's naive all-pairs form
-  above its default limit, one pass on the APF's states, no budget.
+  view only, on the APF's states.
 """
 
 from __future__ import annotations
@@ -82,15 +81,21 @@ class SeriesMethod:
     controller: str
     pairs: str | None = None  # cbf-central's pair form
     max_robots: int | None = None  # None: every M of the plan
+    passes: int | None = None  # None: every pass
     qp: bool = False
+    unbudgeted: bool = False
 
 
 def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
     """apf, cbf-central in each pair form of the plan, cbf-distributed."""
     out = [SeriesMethod("apf-central", "apf")]
-    for pairs, top in plan.central_forms:
-        key = "cbf-central" if pairs == "neighbours" else f"cbf-central-{pairs}"
-        out.append(SeriesMethod(key, "cbf-central", pairs, top, qp=True))
+    for form in plan.central_forms:
+        key = "cbf-central" if form.pairs == "neighbours" else f"cbf-central-{form.pairs}"
+        out.append(
+            SeriesMethod(
+                key, "cbf-central", form.pairs, form.max_robots, form.passes, True, form.unbudgeted
+            )
+        )
     out.append(SeriesMethod("cbf-distributed", "cbf-distributed", qp=True))
     return out
 
@@ -173,13 +178,19 @@ class TimingPhase:
             **kw,
         )
 
+    def robots(self, family: str) -> list[int]:
+        """The plan's M on a state family (``plan.family_max_robots`` bounds some)."""
+        top = dict(self.plan.family_max_robots).get(family)
+        return [m for m in self.plan.robots if top is None or m <= top]
+
     def record_states(self) -> None:
         """Every swarm's states, each family, before any timing (their cost apart)."""
         from bench.timing.cells import reference_states
 
         p = self.plan
-        swarms = [(m, None) for m in p.robots] + [(p.density_robots, d) for d in p.densities]
         for family in p.families:
+            swarms: list[tuple[int, float | None]] = [(m, None) for m in self.robots(family)]
+            swarms += [(p.density_robots, d) for d in p.densities]
             for m, d in swarms:
                 self.sweep.bar.set_postfix_str(f"states of {family} M={m}")
                 reference_states(self.cell("apf", m, density=d, states_from=family))
@@ -187,21 +198,25 @@ class TimingPhase:
     def _method_cell(self, sm: SeriesMethod, m: int, family: str, repeat: int) -> Any:
         first = repeat == 0 and family == self.plan.families[0]
         kw: dict[str, Any] = {"pairs": sm.pairs} if sm.pairs else {}
+        if sm.unbudgeted:
+            kw["budget_s"] = None
         return self.cell(
             sm.controller, m, states_from=family, repeat=repeat, closed_loop=first, **kw
         )
 
     def _scaled(self, sm: SeriesMethod, family: str, m: int, repeat: int) -> bool:
-        """Whether ``sm`` runs at ``m``: its limit, and in pass 0 the QP scaling rule."""
+        """Whether ``sm`` runs at ``m``: its limits, and in pass 0 the QP scaling rule."""
         track = (sm.key, family)
         if sm.max_robots is not None and m > sm.max_robots:
+            return False
+        if sm.passes is not None and repeat >= sm.passes:
             return False
         if repeat > 0:
             return m in self.timed.get(track, [])
         if track in self.stops:
             return False
         hist = self.history.setdefault(track, [])
-        if sm.qp and hist:
+        if sm.qp and hist and not sm.unbudgeted:
             ok, why = should_continue(hist, m, self.plan)
             if not ok:
                 self.stops[track] = why
@@ -210,9 +225,8 @@ class TimingPhase:
 
     def run_pass(self, repeat: int) -> None:
         p = self.plan
-        order = sorted(p.robots, reverse=bool(repeat % 2))
         for family in p.families:
-            for m in order:
+            for m in sorted(self.robots(family), reverse=bool(repeat % 2)):
                 for sm in self.methods:
                     if not self._scaled(sm, family, m, repeat):
                         continue
@@ -258,16 +272,6 @@ class TimingPhase:
         )
         return cells, names
 
-    def heavy_cells(self) -> list[Any]:
-        p = self.plan
-        out = []
-        for pairs, top in p.heavy:
-            limit = dict(p.central_forms).get(pairs) or 0
-            for m in (m for m in p.robots if limit < m <= top):
-                kw = {"pairs": pairs, "budget_s": None, "closed_loop": False}
-                out.append(self.cell("cbf-central", m, **kw))
-        return out
-
     def scaling(self) -> dict[str, Any]:
         """What bench.json records of the QP scaling: per method and family."""
         out: dict[str, Any] = {}
@@ -306,7 +310,6 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
             timed(f"pass {r}", phase.run_pass, r)
         solver, names = phase.solver_cells()
         timed("solvers", sweep.run, solver, "solvers")
-        timed("heavy", sweep.run, phase.heavy_cells(), "heavy")
     finally:
         bar.close()
     return {
