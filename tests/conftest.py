@@ -437,10 +437,9 @@ def _synthetic_run(
                 )
                 store.add(cell_key_strings([cell], TIMING)[0], [s])
                 for unit in ("step", "robot"):
-                    rows.append(
-                        {**base, **cell, "mode": method.mode, "unit": unit,
-                         **summarize_pass(s, unit), "budget_hit": s.budget_hit}
-                    )  # fmt: skip
+                    row = {**base, **cell, "mode": method.mode, "unit": unit}
+                    row.update(summarize_pass(s, unit), budget_hit=s.budget_hit)
+                    rows.append(row)
     return normalize(pd.DataFrame(rows), TIMING), store
 
 

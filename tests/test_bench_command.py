@@ -7,6 +7,8 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 import pandas as pd
 import pytest
@@ -16,7 +18,7 @@ from bench.cli import build_parser
 from bench.job.plan import DEFAULT, QUICK
 from bench.job.reference import copy_reference
 from bench.job.safety_phase import safety_plan_cells
-from bench.job.timing_phase import should_continue
+from bench.job.timing_phase import TimingPhase, should_continue
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -44,6 +46,71 @@ def test_qp_scaling_rule() -> None:
     assert ok  # 1.0 x 2.5 = 2.5 s < 4 s
     ok, why = should_continue([(100, 0.25, False), (200, 1.0, False)], 500, plan)
     assert not ok and "predicted" in why  # slope 2: 1.0 x 6.25 s > 4 s
+
+
+class FakeSweep:
+    """Records the cells a timing phase runs; each cell's replay pass 'takes' 1 s, 6 s for
+    cbf-distributed at M >= 500 (over the 4 s budget: the scaling rule stops it)."""
+
+    def __init__(self) -> None:
+        self.cells: list[Any] = []
+        self.bar = SimpleNamespace(set_postfix_str=lambda text: None)
+
+    def run(self, cells: list[Any], label: str, account: str = "") -> None:
+        self.cells += cells
+
+    def rows_of(self, cell: Any) -> Any:
+        slow = cell.controller == "cbf-distributed" and (cell.robots or 0) >= 200
+        return pd.DataFrame(
+            {
+                "view": ["replay"],
+                "mode": ["centralized"],
+                "unit": ["step"],
+                "mean_us": [6e4 if slow else 2.5e4],
+                "calls": [100],
+                "budget_hit": [False],
+            }
+        )
+
+
+def test_timing_phase_schedule(tmp_path: Path) -> None:
+    sweep = FakeSweep()
+    phase = TimingPhase(DEFAULT, tmp_path, sweep)  # type: ignore[arg-type]
+    for r in range(DEFAULT.repeats):
+        phase.run_pass(r)
+    cells = sweep.cells
+
+    def ms(controller: str, family: str, repeat: int, pairs: str | None = None) -> list[int]:
+        return [
+            int(c.robots)
+            for c in cells
+            if c.controller == controller
+            and c.states_from == family
+            and c.repeat == repeat
+            and c.density is None
+            and (pairs is None or c.pairs == pairs)
+        ]
+
+    assert ms("apf", "apf", 0) == list(DEFAULT.robots)
+    assert ms("apf", "apf", 1) == sorted(DEFAULT.robots, reverse=True)  # alternating order
+    assert ms("cbf-central", "apf", 0, "all") == [5, 10, 20, 50, 100, 200]
+    assert ms("cbf-central", "cbf-central", 0, "all") == [5, 10, 20, 50]
+    assert ms("cbf-central", "apf", 1, "all") == []  # one pass only
+    assert ms("cbf-central", "cbf-central", 2, "certified") == [5, 10, 20, 50, 100]
+    # cbf-distributed: 6 s predicted beyond M = 200 (> 4 s): stopped in pass 0, and after
+    assert ms("cbf-distributed", "apf", 0) == [5, 10, 20, 50, 100, 200]
+    assert ms("cbf-distributed", "apf", 1) == [200, 100, 50, 20, 10, 5]
+    assert "cbf-distributed" in phase.cut() and "predicted" in phase.cut()["cbf-distributed"]
+    closed = {(c.controller, c.pairs, c.states_from, c.repeat) for c in cells if c.closed_loop}
+    assert closed == {
+        ("apf", None, "apf", 0),
+        ("cbf-central", "neighbours", "apf", 0),
+        ("cbf-distributed", None, "apf", 0),
+    }
+    dens = {(c.states_from, c.density) for c in cells if c.density is not None}
+    assert dens == {("apf", 0.5), ("apf", 2.0)}
+    all_pairs = [c for c in cells if c.pairs == "all"]
+    assert {c.budget_s for c in all_pairs} == {30.0}
 
 
 def test_safety_plan_has_defaults_and_variants() -> None:

@@ -246,7 +246,7 @@ def test_claims_section_with_samples(sampled_run: Path) -> None:
             assert row[3] == "added time CBF / APF over M = 5..500"
             assert float(row[4]) == pytest.approx(ratio, rel=0.1)
             assert row[5].startswith("[") and row[6] == "> 3" and row[7] == "✅ holds"
-    assert "Holds for: CBF centralized, CBF centralized, all pairs (R*-sparse)" in text
+    assert "Holds for: CBF centralized; CBF centralized, all pairs (R*-sparse)" in text
     row = _row(text, ["apf", "CBF distributed", "along density, per robot"])
     assert row[6] == "in (1/2, 2)" and row[7] == "✅ holds"
     assert "resampling the 3 pass(es)" in text

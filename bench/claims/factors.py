@@ -123,9 +123,12 @@ def claim_apf_faster(data: TimingData) -> ClaimResult:
     table = pd.DataFrame(rows)
     if not judgements:
         return ClaimResult(
-            "a", TITLE, PAPER, INSUFFICIENT,
+            "a",
+            TITLE,
+            PAPER,
+            INSUFFICIENT,
             "No robot count was measured for both an APF and a CBF method in the same mode.",
-        )  # fmt: skip
+        )
     verdict = combine([j.verdict for j in judgements])
     worst = min(judgements, key=lambda j: j.estimate)
     explanation = (

@@ -45,10 +45,38 @@ UNIT = "robot"
 THRESHOLD = f"in (1/{FLAT_FACTOR:g}, {FLAT_FACTOR:g})"
 
 
-def _change(lo_pt: Point, hi_pt: Point) -> tuple[float, np.ndarray | None]:
-    est = hi_pt.estimate / lo_pt.estimate
-    d = draws_of([lo_pt, hi_pt])
-    return est, None if d is None else ratio(d[1], d[0])
+def _judgement(
+    family: str, method: Method, scope: str, statistic: str, lo: Point, hi: Point, basis: str
+) -> Judgement:
+    """The change factor hi / lo judged against (1 / FLAT_FACTOR, FLAT_FACTOR)."""
+    d = draws_of([lo, hi])
+    return judge(
+        claim="c",
+        scope=scope,
+        states_from=family,
+        method=method.label,
+        statistic=statistic,
+        estimate=hi.estimate / lo.estimate,
+        draws=None if d is None else ratio(d[1], d[0]),
+        threshold=THRESHOLD,
+        decide=lambda a, b: within(a, b, FLAT_FACTOR),
+        points=[lo, hi],
+        basis=basis,
+    )
+
+
+def _row(
+    family: str, method: Method, axis: str, m: int, density: float, nb: float, us: float
+) -> dict[str, Any]:
+    return {
+        "states_from": family,
+        "method": method.label,
+        "axis": axis,
+        "robots": m,
+        "density": density,
+        "neighbours": nb,
+        "us": us,
+    }
 
 
 def _along_m(data: TimingData, family: str) -> tuple[list[Judgement], list[dict[str, Any]]]:
@@ -62,30 +90,20 @@ def _along_m(data: TimingData, family: str) -> tuple[list[Judgement], list[dict[
     m0, m1 = common[0], common[-1]
     for method in methods:
         pts = [data.point(method, m, UNIT, **where) for m in common]
-        if any(p is None for p in pts):
+        points = [p for p in pts if p is not None]
+        if len(points) < len(pts):
             continue
-        points: list[Point] = [p for p in pts if p is not None]
-        est, draws = _change(points[0], points[-1])
+        statistic = f"per-robot time at M = {m1} / at M = {m0}"
+        basis = f"M = {', '.join(map(str, common))}"
         out.append(
-            judge(
-                claim="c",
-                scope="along M, per robot",
-                states_from=family,
-                method=method.label,
-                statistic=f"per-robot time at M = {m1} / at M = {m0}",
-                estimate=est,
-                draws=draws,
-                threshold=THRESHOLD,
-                decide=lambda lo, hi: within(lo, hi, FLAT_FACTOR),
-                points=[points[0], points[-1]],
-                basis=f"M = {', '.join(map(str, common))}",
+            _judgement(
+                family, method, "along M, per robot", statistic, points[0], points[-1], basis
             )
         )
         rows += [
-            {"states_from": family, "method": method.label, "axis": "M", "robots": m,
-             "density": np.nan, "neighbours": np.nan, "us": p.estimate}
+            _row(family, method, "M", m, np.nan, np.nan, p.estimate)
             for m, p in zip(common, points, strict=True)
-        ]  # fmt: skip
+        ]
     return out, rows
 
 
@@ -116,28 +134,12 @@ def _along_density(data: TimingData, family: str) -> tuple[list[Judgement], list
         m, pts = found
         nb = {d: data.neighbours(method, m, family, d) for d, _ in pts}
         (d0, p0), (d1, p1) = pts[0], pts[-1]
-        est, draws = _change(p0, p1)
-        nb_text = ", ".join(f"{fmt_g(d)}: {fmt_g(nb[d])}" for d, _ in pts)
-        out.append(
-            judge(
-                claim="c",
-                scope="along density, per robot",
-                states_from=family,
-                method=method.label,
-                statistic=f"per-robot time at density {fmt_g(d1)} / at {fmt_g(d0)}, M = {m}",
-                estimate=est,
-                draws=draws,
-                threshold=THRESHOLD,
-                decide=lambda lo, hi: within(lo, hi, FLAT_FACTOR),
-                points=[p0, p1],
-                basis=f"neighbours per robot by density: {nb_text}",
-            )
+        statistic = f"per-robot time at density {fmt_g(d1)} / at {fmt_g(d0)}, M = {m}"
+        basis = "neighbours per robot by density: " + ", ".join(
+            f"{fmt_g(d)}: {fmt_g(nb[d])}" for d, _ in pts
         )
-        rows += [
-            {"states_from": family, "method": method.label, "axis": "density", "robots": m,
-             "density": d, "neighbours": nb[d], "us": p.estimate}
-            for d, p in pts
-        ]  # fmt: skip
+        out.append(_judgement(family, method, "along density, per robot", statistic, p0, p1, basis))
+        rows += [_row(family, method, "density", m, d, nb[d], p.estimate) for d, p in pts]
     return out, rows
 
 
@@ -152,10 +154,13 @@ def claim_distributed_flat(data: TimingData) -> ClaimResult:
             rows += r
     if not judgements:
         return ClaimResult(
-            "c", TITLE, PAPER, INSUFFICIENT,
+            "c",
+            TITLE,
+            PAPER,
+            INSUFFICIENT,
             "The table lacks distributed APF or distributed CBF per-robot timings at two "
             "robot counts or two densities.",
-        )  # fmt: skip
+        )
     explanation = (
         f"'Limitedly affected' is read as a change of less than {FLAT_FACTOR:g}x either way "
         "over the range. Along M the dense family keeps neighbours per robot about constant, "

@@ -127,15 +127,18 @@ def claim_central_growth(data: TimingData) -> ClaimResult:
                 judgements.append(j)
     if not judgements:
         return ClaimResult(
-            "b", TITLE, PAPER, INSUFFICIENT,
+            "b",
+            TITLE,
+            PAPER,
+            INSUFFICIENT,
             "No two robot counts were measured for both centralized APF and a centralized CBF "
             "(per step, replay view): an added time needs two.",
-        )  # fmt: skip
+        )
     held = sorted({j.method for j in judgements if j.verdict == "holds"})
     explanation = (
         f"The ratio of the time the CBF adds to the time the APF adds, per step, over the "
         f"range of M both were measured at; 'rapidly ... just a little' is read as more than "
-        f"{ADDED_TIME_RATIO:g}x. Holds for: {', '.join(held) if held else 'none'}. The table "
+        f"{ADDED_TIME_RATIO:g}x. Holds for: {'; '.join(held) if held else 'none'}. The table "
         "gives the local increments between consecutive M."
     )
     numbers = {"threshold": ADDED_TIME_RATIO}

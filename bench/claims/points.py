@@ -33,7 +33,7 @@ from bench.claims.common import (
 )
 from bench.timing.samples import Samples
 from bench.timing.store import SampleStore
-from bench.timing.summary import unit_values
+from bench.timing.summary import time_statistics, unit_values
 
 FloatArray = NDArray[np.float64]
 
@@ -218,14 +218,7 @@ class TimingData:
         if not passes:
             return row
         unit = str(row["unit"])
-        total = np.concatenate([unit_values(s, unit)[0] for s in passes])
-        row.update(
-            median_us=float(np.median(total)),
-            mean_us=float(np.mean(total)),
-            p5_us=float(np.percentile(total, 5)),
-            p95_us=float(np.percentile(total, 95)),
-            max_us=float(np.max(total)),
-        )
+        row.update(time_statistics(np.concatenate([unit_values(s, unit)[0] for s in passes])))
         for part in ("geometry", "build", "solve", "overhead"):
             values = np.concatenate([unit_values(s, unit, part)[0] for s in passes])
             finite = values[np.isfinite(values)]

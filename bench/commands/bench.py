@@ -29,7 +29,8 @@ def _and(items: Any) -> str:
 
 
 def _form(form: PairForm) -> str:
-    limit = f" up to M = {form.max_robots}" if form.max_robots else ""
+    limit = "/".join(str(m) for _, m in form.max_robots)
+    limit = f" up to M = {limit}" if limit else ""
     passes = f" in {form.passes} pass" + ("es" if form.passes > 1 else "") if form.passes else ""
     return f"{form.pairs}{limit}{passes}"
 

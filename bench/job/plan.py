@@ -20,8 +20,10 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   ``qp_min_robots`` only while the next cell is predicted to fit its budget
   (:func:`bench.job.timing_phase.should_continue`); the solver-comparison cells
   time the replay view only, with ``solver_budget_s``; cbf-central's pair forms are
-  :class:`PairForm` s: the naive all-pairs form runs one pass up to M = 200 without a
-  per-pass budget (its cost is bounded by its M), and ``FULL`` runs it at every M.
+  :class:`PairForm` s: the naive all-pairs form runs one pass up to M = 200 (50 on
+  cbf-central's states) with its own 30 s pass budget, and ``FULL`` runs it at every
+  M without a budget; the state families other than the APF's stop at
+  ``family_max_robots`` (cbf-central's at M = 100; ``FULL``: none).
 - figures: one run per controller (horizon ``sim_t_max``), in parallel.
 - robustness (all cores): 42 closed-loop runs, one seed (``robustness_seeds``): two
   seeds cost about twice the phase's ~60 s share of the target;
@@ -43,21 +45,33 @@ from bench import defaults
 class PairForm:
     """One pair form of cbf-central in the scaling series (``controllers.pair_forms``).
 
-    max_robots: its largest M (None: every M of the plan); passes: how many passes of
-    the series time it (None: all of them); unbudgeted: its passes run to the end
-    (no ``budget_s``, no QP scaling rule: ``max_robots`` bounds it instead).
+    max_robots: (state family, largest M) of the families on which it stops early (the
+    others: every M of the plan); passes: how many passes of the series time it
+    (None: all of them); own_budget: it runs with its own per-pass ``budget_s`` [s]
+    (None: none) and without the QP scaling rule (``max_robots`` bounds it instead),
+    else with the plan's budget and rule. Only the default form (``neighbours``)
+    times the closed-loop view.
     """
 
     pairs: str
-    max_robots: int | None = None
+    max_robots: tuple[tuple[str, int], ...] = ()
     passes: int | None = None
-    unbudgeted: bool = False
+    own_budget: bool = False
+    budget_s: float | None = None
+
+    def top(self, family: str) -> int | None:
+        """Its largest M on ``family`` (None: no limit of its own)."""
+        return dict(self.max_robots).get(family)
 
 
-# The naive all-pairs form costs about 0.1-0.2 s a call at M = 200 on 2 shared cores
-# (M (M - 1) / 2 rows; OSQP needs ~300 iterations), 12 s at M = 1000: one pass, M <= 200.
+# The naive all-pairs form: M (M - 1) / 2 rows, and OSQP needs more iterations the more
+# rows there are (~300 at M = 200 on the APF's states, thousands on cbf-central's): about
+# 0.2-0.35 s a call at M = 200 on the APF's states and 1.1 s at M = 100 on cbf-central's (2
+# shared cores), 12 s at M = 1000. One pass, to M = 200 and 50, with a 30 s pass budget.
 FORMS = (PairForm("neighbours"), PairForm("certified"))
-ALL_PAIRS = PairForm("all", max_robots=200, passes=1, unbudgeted=True)
+ALL_PAIRS = PairForm(
+    "all", max_robots=(("apf", 200), ("cbf-central", 50)), passes=1, own_budget=True, budget_s=30.0
+)
 
 
 @dataclass(frozen=True)
@@ -86,8 +100,11 @@ class BenchPlan:
     families: tuple[str, ...] = defaults.STATE_FAMILIES  # states_from of the series
     # (family, largest M) of the state families recorded only up to an M: cbf-central's own
     # closed loop rides its limits and OSQP needs hundreds to thousands of iterations a step
-    # (about 1 min for 1000 steps at M = 200, 6 min at M = 500 on 2 shared cores)
+    # (about 15 s for 1000 steps at M = 100, 1 min at M = 200, 6 min at M = 500 on 2
+    # shared cores), and every controller is slower on those states (cbf-central 47 ms a
+    # call at M = 100 against 1.8 ms on the APF's)
     family_max_robots: tuple[tuple[str, int], ...] = ()
+    density_families: tuple[str, ...] = (defaults.REFERENCE_CONTROLLER,)  # density variation
     central_forms: tuple[PairForm, ...] = ()  # cbf-central's pair forms in the series
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -110,15 +127,16 @@ DEFAULT = BenchPlan(
     sim_t_max=None,
     repeats=3,
     central_forms=(*FORMS, ALL_PAIRS),
-    family_max_robots=(("cbf-central", 200),),
+    family_max_robots=(("cbf-central", 100),),
 )
 
 # The heavy parts: more passes, the naive all-pairs form and cbf-central's states at every M.
 FULL = replace(
     DEFAULT,
     repeats=6,
-    central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=None)),
+    central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=(), budget_s=None)),
     family_max_robots=(),
+    density_families=defaults.STATE_FAMILIES,
 )
 
 QUICK = BenchPlan(
@@ -139,7 +157,7 @@ QUICK = BenchPlan(
     sim_t_max=1.0,
     solvers=("osqp", "daqp"),
     repeats=2,
-    central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=10)),
+    central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=(("apf", 10), ("cbf-central", 10)))),
     extra={"figure_jobs": 1},  # three runs of 1 simulated s: no worker processes
 )
 

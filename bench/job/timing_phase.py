@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from bench import defaults
-from bench.job.plan import BenchPlan, plan_solvers
+from bench.job.plan import BenchPlan, PairForm, plan_solvers
 
 
 def replay_pass_s(rows: Any) -> float:
@@ -75,15 +75,17 @@ def should_continue(
 
 @dataclass(frozen=True)
 class SeriesMethod:
-    """One curve of the scaling series: a controller (with its pair form) up to an M."""
+    """One curve of the scaling series: a controller (with its pair form) and its limits."""
 
     key: str  # a bench.claims Method key
     controller: str
-    pairs: str | None = None  # cbf-central's pair form
-    max_robots: int | None = None  # None: every M of the plan
-    passes: int | None = None  # None: every pass
+    form: PairForm | None = None  # cbf-central's pair form
     qp: bool = False
-    unbudgeted: bool = False
+
+    @property
+    def closed_loop(self) -> bool:
+        """Only the default pair form times the closed-loop view."""
+        return self.form is None or self.form.pairs == "neighbours"
 
 
 def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
@@ -91,11 +93,7 @@ def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
     out = [SeriesMethod("apf-central", "apf")]
     for form in plan.central_forms:
         key = "cbf-central" if form.pairs == "neighbours" else f"cbf-central-{form.pairs}"
-        out.append(
-            SeriesMethod(
-                key, "cbf-central", form.pairs, form.max_robots, form.passes, True, form.unbudgeted
-            )
-        )
+        out.append(SeriesMethod(key, "cbf-central", form, qp=True))
     out.append(SeriesMethod("cbf-distributed", "cbf-distributed", qp=True))
     return out
 
@@ -111,6 +109,7 @@ class TimingSweep:
     skipped: int = 0
     failed: list[str] = field(default_factory=list)
     rows: dict[str, Any] = field(default_factory=dict)  # cell-key text -> its rows
+    spent: dict[str, float] = field(default_factory=dict)  # account -> wall time [s]
 
     def _worker(self, cell: Any) -> list[dict[str, Any]]:
         from bench import schema
@@ -119,11 +118,13 @@ class TimingSweep:
         self.rows[schema.cell_key_strings([cell.key()], schema.TIMING)[0]] = rows
         return rows
 
-    def run(self, cells: list[Any], label: str) -> None:
+    def run(self, cells: list[Any], label: str, account: str = "") -> None:
+        """Run ``cells``; their wall time adds to ``spent[account]`` (default: ``label``)."""
         from bench import schema, sweep
 
         if not cells:
             return
+        t0 = time.perf_counter()
         self.bar.total += len(cells)
         self.bar.set_postfix_str(label)
         res = sweep.run_sweep(
@@ -135,6 +136,8 @@ class TimingSweep:
         self.done += res.done
         self.skipped += res.skipped
         self.bar.update(len(cells))
+        key = account or label
+        self.spent[key] = self.spent.get(key, 0.0) + time.perf_counter() - t0
 
     def rows_of(self, cell: Any) -> Any:
         """The rows of ``cell``: from this run, else from ``timing.csv`` (a resumed run)."""
@@ -190,33 +193,40 @@ class TimingPhase:
         p = self.plan
         for family in p.families:
             swarms: list[tuple[int, float | None]] = [(m, None) for m in self.robots(family)]
-            swarms += [(p.density_robots, d) for d in p.densities]
+            if family in p.density_families:
+                swarms += [(p.density_robots, d) for d in p.densities]
             for m, d in swarms:
                 self.sweep.bar.set_postfix_str(f"states of {family} M={m}")
                 reference_states(self.cell("apf", m, density=d, states_from=family))
 
     def _method_cell(self, sm: SeriesMethod, m: int, family: str, repeat: int) -> Any:
-        first = repeat == 0 and family == self.plan.families[0]
-        kw: dict[str, Any] = {"pairs": sm.pairs} if sm.pairs else {}
-        if sm.unbudgeted:
-            kw["budget_s"] = None
+        first = repeat == 0 and family == self.plan.families[0] and sm.closed_loop
+        kw: dict[str, Any] = {}
+        if sm.form is not None:
+            kw["pairs"] = sm.form.pairs
+            if sm.form.own_budget:
+                kw["budget_s"] = sm.form.budget_s
         return self.cell(
             sm.controller, m, states_from=family, repeat=repeat, closed_loop=first, **kw
         )
 
     def _scaled(self, sm: SeriesMethod, family: str, m: int, repeat: int) -> bool:
-        """Whether ``sm`` runs at ``m``: its limits, and in pass 0 the QP scaling rule."""
+        """Whether ``sm`` runs at ``m``: its form's limits, and in pass 0 the QP scaling
+        rule (not for a form with limits of its own)."""
         track = (sm.key, family)
-        if sm.max_robots is not None and m > sm.max_robots:
-            return False
-        if sm.passes is not None and repeat >= sm.passes:
-            return False
+        form = sm.form
+        if form is not None:
+            top = form.top(family)
+            if top is not None and m > top:
+                return False
+            if form.passes is not None and repeat >= form.passes:
+                return False
         if repeat > 0:
             return m in self.timed.get(track, [])
         if track in self.stops:
             return False
         hist = self.history.setdefault(track, [])
-        if sm.qp and hist and not sm.unbudgeted:
+        if sm.qp and hist and not (form is not None and form.own_budget):
             ok, why = should_continue(hist, m, self.plan)
             if not ok:
                 self.stops[track] = why
@@ -231,9 +241,12 @@ class TimingPhase:
                     if not self._scaled(sm, family, m, repeat):
                         continue
                     cell = self._method_cell(sm, m, family, repeat)
-                    self.sweep.run([cell], f"pass {repeat} {family} {sm.key} M={m}")
+                    label = f"pass {repeat} {family} {sm.key} M={m}"
+                    self.sweep.run([cell], label, f"{sm.key}, states of {family}")
                     if repeat == 0:
                         self._note(sm, family, m, cell)
+            if family not in p.density_families:
+                continue
             first = repeat == 0 and family == p.families[0]
             where = {"states_from": family, "repeat": repeat, "closed_loop": first}
             density = [
@@ -241,7 +254,9 @@ class TimingPhase:
                 for d in p.densities
                 for c in ("apf", "cbf-distributed")
             ]
-            self.sweep.run(density, f"pass {repeat} {family} density")
+            self.sweep.run(
+                density, f"pass {repeat} {family} density", f"density, states of {family}"
+            )
 
     def _note(self, sm: SeriesMethod, family: str, m: int, cell: Any) -> None:
         rows = self.sweep.rows_of(cell)
@@ -319,5 +334,6 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
         "qp_scaling": phase.scaling(),
         "cut": phase.cut(),
         "costs_s": costs,
+        "costs_by_method_s": {k: round(v, 1) for k, v in sorted(sweep.spent.items())},
         "solvers": names,
     }

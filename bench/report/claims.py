@@ -91,8 +91,8 @@ def _claim_a_tables(t: pd.DataFrame) -> str:
                 hit = grp[(grp["method"] == name) & (grp["robots"] == m)]
                 row.append(_factor_cell(hit.iloc[0]) if len(hit) else DASH)
             rows.append(row)
-        out.append(f"CBF/APF factor of the wall time, states of `{family}` (centralized per "
-                   "step, distributed per robot):\n")  # fmt: skip
+        lead = f"CBF/APF factor of the wall time, states of `{family}` (centralized per step, "
+        out.append(lead + "distributed per robot):\n")
         out.append(md_table(["M", *methods], rows) + "\n")
     return "\n".join(out)
 
@@ -182,8 +182,8 @@ def _claim_table(c: claims.ClaimResult) -> str:
     headers = [h for _, h, _ in cols] + ([f"{claims.LEVEL:.0%} interval"] if c.key == "b" else [])
     align = "".join("l" if f is str else "r" for _, _, f in cols) + "r"
     lead = {
-        "b": "Local increments between consecutive M (per step):\n",
-        "c": "The per-robot medians behind (c):\n",
+        "b": "Local increments between consecutive M (per step):\n\n",
+        "c": "The per-robot medians behind (c):\n\n",
     }.get(c.key, "")
     return lead + md_table(headers, rows, align=align) + "\n"
 

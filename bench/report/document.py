@@ -269,7 +269,14 @@ def run_section(bench: dict[str, Any] | None) -> str:
     if not bench:
         return ""
     out = ["## 8. Benchmark run (`tubebench bench`)\n", *_phases_text(bench)]
-    scaling = (bench.get("timing") or {}).get("qp_scaling") or {}
+    timing = bench.get("timing") or {}
+    costs = timing.get("costs_s") or {}
+    if costs:
+        parts = ", ".join(f"{name} {fmt(float(sec))} s" for name, sec in costs.items())
+        out.append(f"Timing phase by sub-phase (METHODS.md 5): {parts}.\n")
+    for method, why in (timing.get("cut") or {}).items():
+        out.append(f"Cut short (its claims say inconclusive (trimmed)): {method}: {why}.\n")
+    scaling = timing.get("qp_scaling") or {}
     if scaling:
         out.append("QP scaling (timing phase):\n")
         srows = [

@@ -61,6 +61,19 @@ def unit_values(
     return values / 1e3, s.step
 
 
+def time_statistics(values: NDArray[np.float64]) -> dict[str, float]:
+    """median, mean, p5, p95, max of ``values`` [us] (numpy's linear percentiles; NaN if none)."""
+    if not len(values):
+        return {k: math.nan for k in ("median_us", "mean_us", "p5_us", "p95_us", "max_us")}
+    return {
+        "median_us": float(np.median(values)),
+        "mean_us": float(np.mean(values)),
+        "p5_us": float(np.percentile(values, 5)),
+        "p95_us": float(np.percentile(values, 95)),
+        "max_us": float(np.max(values)),
+    }
+
+
 def _median(values: NDArray[np.float64]) -> float:
     return float(np.median(values)) if len(values) else math.nan
 
@@ -80,18 +93,7 @@ def summarize_pass(samples: Samples, unit: str) -> dict[str, Any]:
         sense = samples.sense_ns.astype(float)
     else:
         sense = samples.sense_ns / np.maximum(samples.state_robots, 1)
-    out: dict[str, Any] = {"calls": int(len(total))}
-    if len(total):
-        out.update(
-            median_us=float(np.median(total)),
-            mean_us=float(np.mean(total)),
-            p5_us=float(np.percentile(total, 5)),
-            p95_us=float(np.percentile(total, 95)),
-            max_us=float(np.max(total)),
-        )
-    else:
-        out.update(median_us=math.nan, mean_us=math.nan, p5_us=math.nan, p95_us=math.nan)
-        out["max_us"] = math.nan
+    out: dict[str, Any] = {"calls": int(len(total)), **time_statistics(total)}
     for part in ("geometry", "build", "solve", "overhead"):
         values, _ = unit_values(samples, unit, part)
         out[f"{part}_median_us"] = _median(values)
