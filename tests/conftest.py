@@ -188,6 +188,7 @@ def _row(
         "scenario": "dense",
         "density": d,
         "controller": controller,
+        "impl": "python",
         "mode": mode,
         "unit": unit,
         "view": view,
@@ -432,12 +433,10 @@ def _synthetic_run(
                 )
                 base = _row(key.split("-all")[0].split("-certified")[0], "step", "replay", m, d, t)
                 cell = {c: base[c] for c in TIMING.cell_key}
-                cell.update(
-                    pairs=method.pairs, states_from=family, repeat=rep, states=states, density=d
-                )
+                cell.update(pairs=method.pairs, states_from=family, repeat=rep, density=d)
                 store.add(cell_key_strings([cell], TIMING)[0], [s])
                 for unit in ("step", "robot"):
-                    row = {**base, **cell, "mode": method.mode, "unit": unit}
+                    row = {**base, **cell, "mode": method.mode, "unit": unit, "states": states}
                     row.update(summarize_pass(s, unit), budget_hit=s.budget_hit)
                     rows.append(row)
     return normalize(pd.DataFrame(rows), TIMING), store

@@ -132,11 +132,9 @@ def check_folder(plan: BenchPlan, out: Path, force: bool) -> None:
     from bench import io, schema, settings, sweep
     from bench.errors import UsageError
     from bench.job.safety_phase import safety_plan_cells
-    from bench.job.timing_phase import timing_phase_cells
+    from bench.job.timing_phase import planned_cells
 
-    cells = timing_phase_cells(plan, out)
-    timing = [*cells.apf, *(c for qp in cells.qp.values() for c in qp), *cells.density]
-    sweep.check_resume([*timing, *cells.solver], schema.TIMING, out / "timing.csv", force=force)
+    sweep.check_resume(planned_cells(plan, out), schema.TIMING, out / "timing.csv", force=force)
     sweep.check_resume(safety_plan_cells(plan), schema.SAFETY, out / "safety.csv", force=force)
     if not (out / "bench.json").exists():
         return

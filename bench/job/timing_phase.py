@@ -19,7 +19,11 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   in ``cut`` (its claims say "inconclusive (trimmed)");
 - ``solvers``: the solver comparison at ``plan.solver_robots``, every solver of
   :func:`bench.job.plan.plan_solvers` for both QP controllers, warm and cold, replay
-  view only, on the APF's states.
+  view only, on the APF's states (the default solver's warm cell at that M is the
+  scaling cell, already timed).
+
+:meth:`TimingPhase.plan_cells` lists every cell the plan may time, for the resume
+check before any work (``bench.job.run.check_folder``).
 """
 
 from __future__ import annotations
@@ -210,28 +214,57 @@ class TimingPhase:
             sm.controller, m, states_from=family, repeat=repeat, closed_loop=first, **kw
         )
 
-    def _scaled(self, sm: SeriesMethod, family: str, m: int, repeat: int) -> bool:
-        """Whether ``sm`` runs at ``m``: its form's limits, and in pass 0 the QP scaling
-        rule (not for a form with limits of its own)."""
-        track = (sm.key, family)
+    def _in_plan(self, sm: SeriesMethod, family: str, m: int, repeat: int) -> bool:
+        """Whether the plan times ``sm`` at ``m`` in pass ``repeat`` (its form's limits)."""
         form = sm.form
-        if form is not None:
-            top = form.top(family)
-            if top is not None and m > top:
-                return False
-            if form.passes is not None and repeat >= form.passes:
-                return False
+        if form is None:
+            return True
+        top = form.top(family)
+        return (top is None or m <= top) and (form.passes is None or repeat < form.passes)
+
+    def _scaled(self, sm: SeriesMethod, family: str, m: int, repeat: int) -> bool:
+        """Whether ``sm`` runs at ``m``: the plan, and in pass 0 the QP scaling rule (not
+        for a form with its own budget); later passes time what pass 0 timed."""
+        track = (sm.key, family)
+        if not self._in_plan(sm, family, m, repeat):
+            return False
         if repeat > 0:
             return m in self.timed.get(track, [])
         if track in self.stops:
             return False
         hist = self.history.setdefault(track, [])
-        if sm.qp and hist and not (form is not None and form.own_budget):
+        if sm.qp and hist and not (sm.form is not None and sm.form.own_budget):
             ok, why = should_continue(hist, m, self.plan)
             if not ok:
                 self.stops[track] = why
                 return False
         return True
+
+    def density_cells(self, family: str, repeat: int) -> list[Any]:
+        p = self.plan
+        if family not in p.density_families:
+            return []
+        first = repeat == 0 and family == p.families[0]
+        where = {"states_from": family, "repeat": repeat, "closed_loop": first}
+        return [
+            self.cell(c, p.density_robots, density=d, **where)
+            for d in p.densities
+            for c in ("apf", "cbf-distributed")
+        ]
+
+    def plan_cells(self) -> list[Any]:
+        """Every cell the plan may time (the QP scaling rule may stop a series earlier)."""
+        out = []
+        for repeat in range(self.plan.repeats):
+            for family in self.plan.families:
+                for m in self.robots(family):
+                    out += [
+                        self._method_cell(sm, m, family, repeat)
+                        for sm in self.methods
+                        if self._in_plan(sm, family, m, repeat)
+                    ]
+                out += self.density_cells(family, repeat)
+        return out + self.solver_cells()[0]
 
     def run_pass(self, repeat: int) -> None:
         p = self.plan
@@ -245,15 +278,7 @@ class TimingPhase:
                     self.sweep.run([cell], label, f"{sm.key}, states of {family}")
                     if repeat == 0:
                         self._note(sm, family, m, cell)
-            if family not in p.density_families:
-                continue
-            first = repeat == 0 and family == p.families[0]
-            where = {"states_from": family, "repeat": repeat, "closed_loop": first}
-            density = [
-                self.cell(c, p.density_robots, density=d, **where)
-                for d in p.densities
-                for c in ("apf", "cbf-distributed")
-            ]
+            density = self.density_cells(family, repeat)
             self.sweep.run(
                 density, f"pass {repeat} {family} density", f"density, states of {family}"
             )
@@ -269,6 +294,10 @@ class TimingPhase:
         self.history.setdefault(track, []).append((m, replay_pass_s(rows), hit))
 
     def solver_cells(self) -> tuple[list[Any], list[str]]:
+        """The solver comparison's cells and solvers. A cell whose key is a scaling cell's
+        (the default solver, warm, at that M, pass 0 on the APF's states) is that cell,
+        already timed: one cell key has one set of settings (``bench.sweep``)."""
+        from bench import schema
         from bench.timing.cells import timing_cells
 
         p = self.plan
@@ -285,7 +314,15 @@ class TimingPhase:
             states_dir=str(self.out / "states"),
             samples_dir=str(self.out / "samples"),
         )
-        return cells, names
+        family = p.families[0]
+        scaling = {
+            schema.cell_key_strings([self._method_cell(sm, m, family, 0).key()], schema.TIMING)[0]
+            for m in p.solver_robots
+            for sm in self.methods
+            if sm.qp and self._in_plan(sm, family, m, 0)
+        }
+        texts = schema.cell_key_strings([c.key() for c in cells], schema.TIMING)
+        return [c for c, t in zip(cells, texts, strict=True) if t not in scaling], names
 
     def scaling(self) -> dict[str, Any]:
         """What bench.json records of the QP scaling: per method and family."""
@@ -301,6 +338,11 @@ class TimingPhase:
     def cut(self) -> dict[str, str]:
         """Method key -> why its series stops before the plan's M (any family)."""
         return {key: f"states of {family}: {why}" for (key, family), why in self.stops.items()}
+
+
+def planned_cells(plan: BenchPlan, out: Path) -> list[Any]:
+    """Every timing cell ``plan`` may run into ``out`` (:meth:`TimingPhase.plan_cells`)."""
+    return TimingPhase(plan, out, TimingSweep(out / "timing.csv", None)).plan_cells()
 
 
 def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
