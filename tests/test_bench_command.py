@@ -110,7 +110,7 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
     dens = {(c.states_from, c.density) for c in cells if c.density is not None}
     assert dens == {("apf", 0.5), ("apf", 2.0)}
     all_pairs = [c for c in cells if c.pairs == "all"]
-    assert {c.budget_s for c in all_pairs} == {30.0}
+    assert {c.budget_s for c in all_pairs} == {None}  # bounded by its M, not a budget
 
 
 def test_safety_plan_has_defaults_and_variants() -> None:

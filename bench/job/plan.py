@@ -21,8 +21,8 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   (:func:`bench.job.timing_phase.should_continue`); the solver-comparison cells
   time the replay view only, with ``solver_budget_s``; cbf-central's pair forms are
   :class:`PairForm` s: the naive all-pairs form runs one pass up to M = 200 (50 on
-  cbf-central's states) with its own 30 s pass budget, and ``FULL`` runs it at every
-  M without a budget; the state families other than the APF's stop at
+  cbf-central's states) without a pass budget (its M bounds it), and ``FULL`` runs
+  it at every M; the state families other than the APF's stop at
   ``family_max_robots`` (cbf-central's at M = 100; ``FULL``: none).
 - figures: one run per controller (horizon ``sim_t_max``), in parallel.
 - robustness (all cores): 42 closed-loop runs, one seed (``robustness_seeds``): two
@@ -66,11 +66,12 @@ class PairForm:
 
 # The naive all-pairs form: M (M - 1) / 2 rows, and OSQP needs more iterations the more
 # rows there are (~300 at M = 200 on the APF's states, thousands on cbf-central's): about
-# 0.2-0.35 s a call at M = 200 on the APF's states and 1.1 s at M = 100 on cbf-central's (2
-# shared cores), 12 s at M = 1000. One pass, to M = 200 and 50, with a 30 s pass budget.
+# 0.15-0.35 s a call at M = 200 on the APF's states and 1.1 s at M = 100 on cbf-central's (2
+# shared cores), 12 s at M = 1000. One pass, to M = 200 and 50, bounded by its M instead of
+# a pass budget, so that FULL's larger M share its settings (one series, one budget).
 FORMS = (PairForm("neighbours"), PairForm("certified"))
 ALL_PAIRS = PairForm(
-    "all", max_robots=(("apf", 200), ("cbf-central", 50)), passes=1, own_budget=True, budget_s=30.0
+    "all", max_robots=(("apf", 200), ("cbf-central", 50)), passes=1, own_budget=True
 )
 
 
@@ -134,7 +135,7 @@ DEFAULT = BenchPlan(
 FULL = replace(
     DEFAULT,
     repeats=6,
-    central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=(), budget_s=None)),
+    central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=())),
     family_max_robots=(),
     density_families=defaults.STATE_FAMILIES,
 )

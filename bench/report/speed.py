@@ -113,9 +113,9 @@ def speed_section(
             out.append(f"### {head}, states of `{family}` ({definition}\n")
             out.append(speed_table(data, unit, states_from=family))
     if (timing["view"] == "closed_loop").any():
-        out.append(
-            f"### Closed-loop view: each controller on its own run, {UNIT_TEXT['step']} [µs]\n"
-        )
+        head, _, definition = UNIT_TEXT["step"].partition(" (")
+        own = "each controller on its own run"
+        out.append(f"### Closed-loop view, {head.lower()}: {own} ({definition}\n")
         out.append(speed_table(data, "step", view="closed_loop", states_from=families[0]))
     for name, caption in (
         ("timing.png", "Calculation speed vs M (log-log), p5-p95 bands"),
