@@ -424,6 +424,7 @@ def _synthetic_run(
                     iterations=np.zeros(len(ns)),
                     setup=np.zeros(len(ns), dtype=bool),
                     infeasible=np.zeros(len(ns)),
+                    failed=np.zeros(len(ns)),
                     robots=np.full(len(ns), m),
                     step=np.repeat(np.arange(states), per_state),
                     sense_ns=np.full(states, 1000),

@@ -281,14 +281,15 @@ def test_claim_d_fails_without_infeasibility(
     assert res.verdict == claims.FAILS
     assert res.numbers["timed_infeasible"] == 0
     timed = _timed(res)
-    assert sorted(set(timed["source"])) == ["timing, closed_loop", "timing, replay"]
+    # sources by view and state family (the synthetic rows: the APF's states)
+    assert sorted(set(timed["source"])) == ["timing, apf, closed_loop", "timing, apf, replay"]
     # cbf-central per view: 6 centralized cells x 40 steps; 8 distributed cells x 40 M robot calls
     robots = [5, 10, 20, 50, 100, 200]
     central = timed[timed["controller"] == "cbf-central"]
     distributed = timed[timed["controller"] == "cbf-distributed"]
     assert list(central["solves"]) == [40 * len(robots)] * 2
     # its closed-loop rows count steps, not the robots' solves: left out
-    assert list(distributed["source"]) == ["timing, replay"]
+    assert list(distributed["source"]) == ["timing, apf, replay"]
     assert list(distributed["solves"]) == [40 * (sum(robots) + 2 * 100)]
     assert (timed["share_lo"] == 0.0).all() and (timed["share_hi"] < 0.1).all()
 
@@ -343,8 +344,8 @@ def test_claim_d_mixed_when_sources_differ(synthetic_timing: Factory) -> None:
     res = claims.claim_infeasibility(df, None)
     assert res.verdict == claims.FEASIBILITY_MIXED
     assert res.numbers["verdicts"] == {
-        "cbf-central (timing, closed_loop)": claims.HOLDS,
-        "cbf-central (timing, replay)": claims.FAILS,
+        "cbf-central (timing, apf, closed_loop)": claims.HOLDS,
+        "cbf-central (timing, apf, replay)": claims.FAILS,
     }
 
 

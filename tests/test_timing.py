@@ -500,13 +500,15 @@ def test_timing_cli_tiny_end_to_end(tmp_path):
     pd.testing.assert_frame_equal(schema.read(out / "timing.csv", TIMING), df)
 
 
-def test_a_version_2_table_reads_as_one_pass_on_the_apf_states(tmp_path, synthetic_timing):
-    """Schema version 2 had no pairs, states_from or repeat: one pass, the APF's states,
-    cbf-central in its neighbour form (the only one there was)."""
+def test_a_version_5_table_reads_as_one_pass_on_the_apf_states(tmp_path, synthetic_timing):
+    """Schema version 5 had no pairs, states_from or repeat: one pass on the APF's states,
+    cbf-central in its neighbour form (the only one there was; pairs "-" selects it)."""
+    from bench import claims
+
     old = synthetic_timing(robots=(5, 10)).drop(columns=["pairs", "states_from", "repeat"])
-    old["schema_version"] = 2
+    old["schema_version"] = 5
     old.to_csv(tmp_path / "timing.csv", index=False)
     df = schema.read(tmp_path / "timing.csv", TIMING)
     assert set(df["states_from"]) == {"apf"} and set(df["repeat"]) == {0}
-    assert set(df.loc[df["controller"] == "cbf-central", "pairs"]) == {"neighbours"}
-    assert set(df.loc[df["controller"] != "cbf-central", "pairs"]) == {"-"}
+    assert set(df["pairs"]) == {"-"}
+    assert list(claims.method_rows(df, claims.CBF_CENTRAL, "step")["robots"]) == [5, 10]

@@ -217,7 +217,9 @@ def time_closed_loop(
         if central:
             acc.call(int(res.call_ns[k]), info, m, step)
             continue
-        counts = controllers.CallInfo(setup=info.setup, infeasible=info.infeasible)
+        counts = controllers.CallInfo(
+            setup=info.setup, infeasible=info.infeasible, failed=info.failed
+        )
         for i, ns in enumerate(info.extra["robot_ns"]):
             acc.call(int(ns), counts if i == 0 else None, m, step)
     if central:

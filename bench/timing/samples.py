@@ -147,7 +147,13 @@ class Samples:
     def from_arrays(cls, arrays: Any, prefix: str) -> Samples:
         """A pass written by :meth:`to_arrays` (``arrays``: a mapping such as an open npz)."""
         meta = json.loads(str(arrays[f"{prefix}meta"]))
-        fields = {name: arrays[f"{prefix}{name}"] for name in (*CALL_FIELDS, *STATE_FIELDS)}
+        names = set(getattr(arrays, "files", arrays))
+        total = arrays[f"{prefix}total_ns"]
+        fields: dict[str, Any] = {
+            name: arrays[key] if key in names else np.zeros(len(total), dtype=np.int64)
+            for name in (*CALL_FIELDS, *STATE_FIELDS)
+            if (key := f"{prefix}{name}") in names or name in CALL_FIELDS
+        }  # a count written before it existed (failed) reads as 0
         return cls(**fields, **meta)
 
 
