@@ -90,6 +90,7 @@ class APF(Controller):
 
     name: ClassVar[str] = "apf"
     modes: ClassVar[tuple[str, ...]] = (CENTRALIZED, DISTRIBUTED)
+    uses_ids: ClassVar[bool] = True
     impls: ClassVar[tuple[str, ...]] = IMPLS
 
     def __init__(
@@ -204,14 +205,3 @@ class APF(Controller):
         v = np.array((vx, vy))
         self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
         return v
-
-    def _velocity_one_ids(
-        self,
-        position: NDArray[np.float64],
-        v_max: float,
-        neighbour_positions: NDArray[np.float64],
-        index: int,
-        neighbour_indices: NDArray[np.intp],
-    ) -> NDArray[np.float64]:
-        """One robot given robot ids, which settle coincident pairs as the centralized call."""
-        return self._velocity_one(position, v_max, neighbour_positions, index, neighbour_indices)

@@ -59,6 +59,7 @@ class APFPanel(Controller):
 
     name: ClassVar[str] = "apf-panel"
     modes: ClassVar[tuple[str, ...]] = (CENTRALIZED, DISTRIBUTED)
+    uses_ids: ClassVar[bool] = True
 
     def __init__(self, tube: Tube, r_s: float, r_a: float, **params: Any) -> None:
         super().__init__(tube, r_s, r_a)
@@ -193,14 +194,3 @@ class APFPanel(Controller):
             vx, vy = vx * (v_max / n), vy * (v_max / n)
         self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
         return np.array((vx, vy))
-
-    def _velocity_one_ids(
-        self,
-        position: NDArray[np.float64],
-        v_max: float,
-        neighbour_positions: NDArray[np.float64],
-        index: int,
-        neighbour_indices: NDArray[np.intp],
-    ) -> NDArray[np.float64]:
-        """One robot given robot ids, which settle coincident pairs as the centralized call."""
-        return self._velocity_one(position, v_max, neighbour_positions, index, neighbour_indices)

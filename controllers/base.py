@@ -85,6 +85,7 @@ class Controller(abc.ABC):
 
     name: ClassVar[str] = ""
     modes: ClassVar[tuple[str, ...]] = ()
+    uses_ids: ClassVar[bool] = False  # _velocity_one takes (index, neighbour_indices) too
     impls: ClassVar[tuple[str, ...]] = ("python",)  # implementations (``impl=``) it has
 
     def __init__(self, tube: TubeLike, r_s: float, r_a: float) -> None:
@@ -182,7 +183,12 @@ class Controller(abc.ABC):
         index: int,
         neighbour_indices: NDArray[np.intp],
     ) -> NDArray[np.float64]:
-        """The distributed call given robot ids; by default the ids are not used."""
+        """The distributed call given robot ids; passed on where ``uses_ids`` (the APF
+        controllers settle coincident pairs by id), else not used."""
+        if self.uses_ids:
+            return self._velocity_one(  # type: ignore[call-arg]
+                position, v_max, neighbour_positions, index, neighbour_indices
+            )
         return self._velocity_one(position, v_max, neighbour_positions)
 
 
