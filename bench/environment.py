@@ -21,8 +21,15 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-# Solver packages whose version changes QP results bit for bit.
-SOLVER_PACKAGES = ("osqp", "qpsolvers", "clarabel", "daqp", "proxsuite", "quadprog", "piqp")
+from controllers import solvers as _solvers
+
+# Packages whose version changes QP results bit for bit: every registered solver's but the
+# test reference's (cvxpy), and qpsolvers, which calls several of them.
+SOLVER_PACKAGES = tuple(
+    dict.fromkeys(
+        [*(s.package for s in _solvers.REGISTRY.values() if s.name != "cvxpy"), "qpsolvers"]
+    )
+)
 # Distributions whose versions a result depends on (names as pip knows them).
 PACKAGES = (
     "numpy",
@@ -30,6 +37,8 @@ PACKAGES = (
     "pandas",
     *SOLVER_PACKAGES,
     "cvxpy",
+    "numba",  # the compiled kernels (controllers.compiled)
+    "llvmlite",
     "joblib",
     "dask",
     "distributed",

@@ -206,6 +206,27 @@ def test_osqp_shape_change_sets_up_anew() -> None:
     assert res.setup and res.found
 
 
+@pytest.mark.solver
+@pytest.mark.parametrize("name", ["osqp", "clarabel", "proxqp", "piqp"])
+def test_iterative_solvers_report_their_iterations(name: str) -> None:
+    """An interior-point or ADMM solve takes at least one iteration: 0 would be a count
+    that was never read."""
+    res = solvers.create(name).solve(central_qp(1, "quadratic"))
+    assert res.found and res.iterations >= 1, (name, res.iterations)
+
+
+def test_clarabel_direct_equals_clarabel_through_qpsolvers() -> None:
+    """The direct call gives Clarabel the same problem qpsolvers does (upper triangle of
+    a symmetric P is all Clarabel reads): the same x to round-off."""
+    entry = solvers.REGISTRY["clarabel"]
+    via = QpsolversBackend(replace(entry, backend=QpsolversBackend), tol=1e-6)
+    for relax in RELAX:
+        qp = central_qp(2, relax)
+        a, b = solvers.create("clarabel").solve(qp), via.solve(qp)
+        assert a.found and b.found
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12)
+
+
 def test_infeasible_qp_reported_not_raised() -> None:
     """Two coincident robots: 0 <= gamma h < 0 cannot hold."""
     p = np.array([[0.0, 0.0], [0.0, 0.0]])

@@ -7,8 +7,9 @@ back end class that calls it (one per module of this package):
 - ``osqp``: direct OSQP with a reused workspace (``osqp_direct``): set up once,
   then, while the sparsity pattern is unchanged, ``update(q, u, Ax)`` and warm start.
 - ``daqp``: direct ``daqp.solve`` on dense arrays (``daqp_direct``; tiny per-robot QPs).
-- ``clarabel``, ``proxqp``, ``quadprog``, ``piqp``: through ``qpsolvers.solve_problem``
-  (``via_qpsolvers``).
+- ``clarabel``: direct Clarabel on sparse matrices (``clarabel_direct``), which reports
+  its iterations.
+- ``proxqp``, ``quadprog``, ``piqp``: through ``qpsolvers.solve_problem`` (``via_qpsolvers``).
 - ``cvxpy``: the independent reference formulation (``cvxpy_reference``; cvxpy +
   Clarabel at 1e-10).
 
@@ -25,13 +26,13 @@ from typing import Any
 
 from controllers.base import ControllerError
 from controllers.solvers.backend import Backend, Solver, SolveResult
+from controllers.solvers.clarabel_direct import ClarabelBackend
 from controllers.solvers.cvxpy_reference import CvxpyBackend
 from controllers.solvers.daqp_direct import DAQPBackend
 from controllers.solvers.osqp_direct import OSQPBackend
 from controllers.solvers.via_qpsolvers import (
     QpsolversBackend,
     extra_iterations,
-    extra_time,
     info_run_time,
     quadprog_inconsistent,
     status_is,
@@ -77,11 +78,9 @@ _SOLVERS = (
     Solver(
         name="clarabel",
         package="clarabel",
-        backend=QpsolversBackend,
+        backend=ClarabelBackend,
         settings=_clarabel_tols,
         solve_time="clarabel result.solve_time",
-        read_stats=extra_time("solve_time"),
-        read_infeasible=status_is("status", "PrimalInfeasible"),
     ),
     Solver(
         name="proxqp",

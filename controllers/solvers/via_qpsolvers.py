@@ -81,15 +81,6 @@ def info_run_time(unit_s: float) -> StatsReader:
     return read
 
 
-def extra_time(key: str) -> StatsReader:
-    """Stats of a solver that puts its own time [s] in ``extras[key]`` (Clarabel)."""
-
-    def read(extras: dict[str, Any], wall: float) -> tuple[float, int]:
-        return extras.get(key, wall), 0
-
-    return read
-
-
 def extra_iterations(extras: dict[str, Any], wall: float) -> tuple[float, int]:
     """The wall clock and the ``iterations`` that a dual active-set solver reports (quadprog)."""
     return wall, int(np.ravel(extras["iterations"])[0]) if "iterations" in extras else 0
@@ -97,8 +88,8 @@ def extra_iterations(extras: dict[str, Any], wall: float) -> tuple[float, int]:
 
 def status_is(key: str, status: str) -> InfeasibleReader:
     """Infeasibility read from ``extras[key]``: its status (or, for an ``info`` object, its
-    ``status``) is named ``status`` (Clarabel: "PrimalInfeasible" in ``status``; ProxQP
-    and PIQP: "PROXQP_PRIMAL_INFEASIBLE", "PIQP_PRIMAL_INFEASIBLE" in ``info.status``)."""
+    ``status``) is named ``status`` (ProxQP and PIQP: "PROXQP_PRIMAL_INFEASIBLE",
+    "PIQP_PRIMAL_INFEASIBLE" in ``info.status``)."""
 
     def read(extras: dict[str, Any], messages: list[str]) -> bool:
         value = extras.get(key)
