@@ -384,7 +384,8 @@ def _synthetic_run(
 ) -> tuple[pd.DataFrame, SampleStore]:
     """A TIMING table with the raw samples behind it, from closed-form models (us).
 
-    models: method key (``bench.claims`` Method keys, e.g. ``cbf-central-all``) ->
+    models: method key (``bench.claims`` Method keys, e.g. ``cbf-central-all``,
+    ``cbf-distributed-compiled``) ->
     (M, density) -> median per step (centralized) or per robot call (distributed).
     Each value is the model times lognormal noise (sigma ``noise``) times a per-pass
     factor exp(drift * normal); distributed states hold ``calls_per_state`` robot
@@ -395,7 +396,7 @@ def _synthetic_run(
     from bench.timing.samples import Samples
     from bench.timing.summary import summarize_pass
 
-    methods = {m.key: m for m in claims.METHODS}
+    methods = {m.key: m for m in claims.ALL_METHODS}
     rng = np.random.default_rng(seed)
     store = SampleStore()
     rows: list[dict[str, object]] = []
@@ -432,9 +433,11 @@ def _synthetic_run(
                     state_pairs=np.full(states, int(m * 2 * d)),
                     budget_hit=bool(budget_hit and budget_hit(key, m)),
                 )
-                base = _row(key.split("-all")[0].split("-certified")[0], "step", "replay", m, d, t)
+                name = key.removesuffix("-compiled").removesuffix("-all").removesuffix("-certified")
+                base = _row(name, "step", "replay", m, d, t)
                 cell = {c: base[c] for c in TIMING.cell_key}
                 cell.update(pairs=method.pairs, states_from=family, repeat=rep, density=d)
+                cell.update(impl=method.impl)
                 store.add(cell_key_strings([cell], TIMING)[0], [s])
                 for unit in ("step", "robot"):
                     row = {**base, **cell, "mode": method.mode, "unit": unit, "states": states}

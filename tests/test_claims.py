@@ -125,9 +125,67 @@ def test_claim_a_holds_with_its_factors(synthetic_run: Factory) -> None:
     assert central.lo < 2040 / 202.5 < central.hi
     dist = only(res, method="CBF distributed", scope="distributed per robot, wall time")
     assert dist.estimate == pytest.approx(27 / 8, rel=0.05)
-    # timed sections: APF geometry + build = 0.8 t, CBF geometry + build + solve = 0.9 t
-    sections = only(res, method="CBF distributed", scope="distributed per robot, timed sections")
+    # APF geometry + build = 0.8 t, CBF geometry + build + solve = 0.9 t
+    scope = "distributed per robot, geometry + build + solve"
+    sections = only(res, method="CBF distributed", scope=scope)
     assert sections.estimate == pytest.approx(27 / 8 * 0.9 / 0.8, rel=0.05)
+
+
+COMPILED = {  # the compiled kernels: the APF 0.5 us, the CBF 1.2 us a robot call
+    "apf-central-compiled": linear(20.0, 0.3),
+    "apf-distributed-compiled": flat(0.5),
+    "cbf-distributed-compiled": flat(1.2),
+}
+
+
+def test_claim_a_on_the_compiled_rows_is_the_algorithmic_factor(synthetic_run: Factory) -> None:
+    d = data(synthetic_run, COMPILED)
+    # the python and compiled series are apart: neither pollutes the other's medians
+    py = d.series(claims.CBF_DISTRIBUTED, "robot")
+    assert set(py["impl"]) == {"python"} and py["median_us"].median() == pytest.approx(27, rel=0.05)
+    comp = d.series(claims.CBF_DISTRIBUTED_COMPILED, "robot")
+    assert set(comp["impl"]) == {"compiled"}
+    res = claims.claim_apf_faster(d)
+    assert res.verdict == claims.HOLDS
+    dist = only(
+        res, method="CBF distributed, compiled", scope="distributed per robot, wall time, compiled"
+    )
+    assert dist.estimate == pytest.approx(1.2 / 0.5, rel=0.05) and dist.lo < 2.4 < dist.hi
+    # centralized: the compiled APF against cbf-central (python only), every pair form
+    cent = only(
+        res,
+        method="CBF centralized / APF compiled",
+        scope="centralized per step, wall time, compiled APF",
+    )
+    assert cent.estimate == pytest.approx(6000 / 170, rel=0.05)  # smallest at M = 500
+    factors = res.numbers["distributed_factor"]["apf"]
+    assert factors["compiled"][100] == pytest.approx(2.4, rel=0.05)
+    assert factors["python"][100] == pytest.approx(27 / 8, rel=0.05)
+    assert "the compiled one compares the algorithms" in res.explanation
+    assert "No compiled rows" not in res.explanation
+
+
+def test_claim_a_compiled_can_contradict_the_python_verdict(synthetic_run: Factory) -> None:
+    # python CBF 27 us against APF 8 us, but compiled the CBF is the faster: mixed
+    d = data(synthetic_run, {**COMPILED, "cbf-distributed-compiled": flat(0.3)})
+    res = claims.claim_apf_faster(d)
+    assert only(res, scope="distributed per robot, wall time").verdict == claims.HOLDS
+    compiled = only(res, scope="distributed per robot, wall time, compiled")
+    assert compiled.verdict == claims.FAILS and compiled.hi < 1
+    assert res.verdict == claims.MIXED
+    # equal compiled calls: inconclusive
+    d = data(synthetic_run, {**COMPILED, "cbf-distributed-compiled": flat(0.5)})
+    res = claims.claim_apf_faster(d)
+    assert only(res, scope="distributed per robot, wall time, compiled").verdict == (
+        claims.INCONCLUSIVE
+    )
+
+
+def test_claim_a_without_compiled_rows_says_so(synthetic_run: Factory) -> None:
+    res = claims.claim_apf_faster(data(synthetic_run))
+    assert not any("compiled" in j.scope for j in res.judgements)
+    assert "No compiled rows" in res.explanation
+    assert set(res.numbers["distributed_factor"]["apf"]) == {"python"}
 
 
 def test_claim_a_fails_when_cbf_is_faster_and_is_inconclusive_when_equal(

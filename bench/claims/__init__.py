@@ -15,7 +15,8 @@ The paper states, around Fig. TimeCompare:
 Claims (a)-(c) take a :class:`TimingData` (``timing.csv`` with the raw samples of
 its cells) and return a :class:`ClaimResult` holding one :class:`Judgement` per
 variant: state family (the APF's closed-loop states, cbf-central's), pair form of
-cbf-central (neighbours, all pairs, R*-sparse) and mode or axis. Each judgement
+cbf-central (neighbours, all pairs, R*-sparse), implementation ((a): python, and the
+compiled kernels where measured, METHODS.md 4.6) and mode or axis. Each judgement
 states a dimensionless statistic, its bootstrap interval (over the passes of a
 repeated sweep and the states within each, ``bench.claims.bootstrap``), the
 threshold and a three-way verdict: holds, does not hold, inconclusive (the interval
@@ -46,13 +47,18 @@ import pandas as pd
 from bench.claims.bootstrap import DRAWS, LEVEL
 from bench.claims.common import (
     ADDED_TIME_RATIO,
+    ALL_METHODS,
     APF_CENTRAL,
+    APF_CENTRAL_COMPILED,
     APF_DISTRIBUTED,
+    APF_DISTRIBUTED_COMPILED,
     CBF_CENTRAL,
     CBF_CENTRAL_ALL,
     CBF_CENTRAL_CERTIFIED,
     CBF_CENTRAL_FORMS,
     CBF_DISTRIBUTED,
+    CBF_DISTRIBUTED_COMPILED,
+    COMPILED_METHODS,
     CONFIG_COLUMNS,
     FAILS,
     FASTER_FACTOR,
@@ -76,7 +82,7 @@ from bench.claims.common import (
     main_scenario,
     method_rows,
 )
-from bench.claims.factors import PRIMARY_UNIT, claim_apf_faster
+from bench.claims.factors import PRIMARY_UNIT, claim_apf_faster, distributed_factors
 from bench.claims.feasibility import CONFIDENCE as FEASIBILITY_CONFIDENCE
 from bench.claims.feasibility import FEASIBILITY_NOTE, claim_infeasibility
 from bench.claims.feasibility import INCONCLUSIVE as FEASIBILITY_INCONCLUSIVE
@@ -88,13 +94,18 @@ from bench.timing.store import SampleStore
 
 __all__ = [
     "ADDED_TIME_RATIO",
+    "ALL_METHODS",
     "APF_CENTRAL",
+    "APF_CENTRAL_COMPILED",
     "APF_DISTRIBUTED",
+    "APF_DISTRIBUTED_COMPILED",
     "CBF_CENTRAL",
     "CBF_CENTRAL_ALL",
     "CBF_CENTRAL_CERTIFIED",
     "CBF_CENTRAL_FORMS",
     "CBF_DISTRIBUTED",
+    "CBF_DISTRIBUTED_COMPILED",
+    "COMPILED_METHODS",
     "CONFIG_COLUMNS",
     "DRAWS",
     "FAILS",
@@ -125,6 +136,7 @@ __all__ = [
     "claim_central_growth",
     "claim_distributed_flat",
     "claim_infeasibility",
+    "distributed_factors",
     "config_of",
     "default_rows",
     "evaluate",

@@ -42,13 +42,15 @@ STATE_FAMILIES = defaults.STATE_FAMILIES
 
 @dataclass(frozen=True)
 class Method:
-    """One curve of Fig. TimeCompare: a controller in one call mode (and pair form)."""
+    """One curve of Fig. TimeCompare: a controller in one call mode (and pair form), in
+    one implementation (``impl``: python, or compiled; METHODS.md 4.6)."""
 
     key: str
     label: str
     controller: str
     mode: str
     pairs: str = NA  # cbf-central's pair form (neighbours, all, certified); NA otherwise
+    impl: str = "python"
 
 
 APF_CENTRAL = Method("apf-central", "APF centralized", "apf", "centralized")
@@ -74,6 +76,22 @@ METHODS = (
     CBF_DISTRIBUTED,
 )
 CBF_CENTRAL_FORMS = (CBF_CENTRAL, CBF_CENTRAL_ALL, CBF_CENTRAL_CERTIFIED)
+# The compiled implementations (cbf-central has none: its cost is the sparse QP solve).
+APF_CENTRAL_COMPILED = Method(
+    "apf-central-compiled", "APF centralized, compiled", "apf", "centralized", impl="compiled"
+)
+APF_DISTRIBUTED_COMPILED = Method(
+    "apf-distributed-compiled", "APF distributed, compiled", "apf", "distributed", impl="compiled"
+)
+CBF_DISTRIBUTED_COMPILED = Method(
+    "cbf-distributed-compiled",
+    "CBF distributed, compiled",
+    "cbf-distributed",
+    "distributed",
+    impl="compiled",
+)
+COMPILED_METHODS = (APF_CENTRAL_COMPILED, APF_DISTRIBUTED_COMPILED, CBF_DISTRIBUTED_COMPILED)
+ALL_METHODS = (*METHODS, *COMPILED_METHODS)
 
 
 @dataclass
@@ -252,7 +270,8 @@ def method_rows(
 
     Main scenario; ``density="main"`` selects its main density (:func:`main_density`),
     ``None`` keeps every density. The method's pair form selects among cbf-central's
-    rows (a table without that column's values: ``neighbours`` is the only form).
+    rows (a table without that column's values: ``neighbours`` is the only form), its
+    impl among the implementations (a table without the column: python only).
     """
     if df is None or df.empty:
         return empty_like(df)
@@ -269,6 +288,10 @@ def method_rows(
     ]
     if method.pairs != NA:
         rows = rows[rows["pairs"].replace({NA: "neighbours"}) == method.pairs]
+    if "impl" in rows:
+        rows = rows[rows["impl"].replace({NA: "python"}) == method.impl]
+    elif method.impl != "python":
+        rows = rows.iloc[0:0]
     rows = default_rows(rows, method.controller)
     if density is not None:
         dk = density_key(rows["density"])

@@ -1,13 +1,18 @@
 """Claim (a): the APF is faster than the CBF, centralized and distributed (CBF/APF factors).
 
-Statistic, per state family, CBF form and mode: the smallest CBF/APF factor over the
-robot counts measured for both, in the mode's own unit (centralized per step,
-distributed per robot), on the call's wall time and on its timed sections. Holds
-when its interval lies above ``FASTER_FACTOR`` (= 1). See docs/METHODS.md 9.
+Statistic, per state family, CBF form, mode and implementation: the smallest CBF/APF
+factor over the robot counts measured for both, in the mode's own unit (centralized
+per step, distributed per robot), on the call's wall time and on its geometry + build
++ solve (the sections the controller times itself). Holds when its interval lies
+above ``FASTER_FACTOR`` (= 1). Judged on the python rows and, where they were
+measured, the compiled ones (METHODS.md 4.6): distributed, both compiled (the
+algorithmic comparison); centralized, the compiled APF against cbf-central (python
+only: its cost is the sparse QP solve). See docs/METHODS.md 9.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -16,9 +21,12 @@ import pandas as pd
 from bench.claims.bootstrap import interval, ratio
 from bench.claims.common import (
     APF_CENTRAL,
+    APF_CENTRAL_COMPILED,
     APF_DISTRIBUTED,
+    APF_DISTRIBUTED_COMPILED,
     CBF_CENTRAL_FORMS,
     CBF_DISTRIBUTED,
+    CBF_DISTRIBUTED_COMPILED,
     FASTER_FACTOR,
     INSUFFICIENT,
     ClaimResult,
@@ -33,8 +41,9 @@ from bench.claims.points import TimingData
 
 PRIMARY_UNIT = {"centralized": "step", "distributed": "robot"}
 # The parts of a call judged: its wall time, and the sections the controller times itself
-# (geometry and build are Python/numpy code, solve the solver's own clock).
-PARTS = {"total": "wall time", "sections": "timed sections"}
+# (geometry and build: Python and numpy code in the python implementation, compiled code
+# in the compiled one; solve: the solver's own clock).
+PARTS = {"total": "wall time", "sections": "geometry + build + solve"}
 TITLE = "APF is faster than CBF, both centralized and distributed"
 PAPER = (
     "our method possesses a much higher calculation speed than the CBF method "
@@ -42,14 +51,40 @@ PAPER = (
 )
 
 
-def _pairs() -> list[tuple[str, Method, Method]]:
-    out = [("centralized", APF_CENTRAL, cbf) for cbf in CBF_CENTRAL_FORMS]
-    return [*out, ("distributed", APF_DISTRIBUTED, CBF_DISTRIBUTED)]
+@dataclass(frozen=True)
+class Pair:
+    """One comparison of (a): an APF method against a CBF method in one mode."""
+
+    mode: str
+    apf: Method
+    cbf: Method
+
+    @property
+    def impl(self) -> str:
+        """'python', 'compiled' (both) or 'compiled APF' (cbf-central has no compiled impl)."""
+        if self.apf.impl == self.cbf.impl:
+            return self.apf.impl
+        return f"{self.apf.impl} APF"
+
+    @property
+    def label(self) -> str:
+        """The CBF method's label, naming the APF's impl when it differs."""
+        if self.apf.impl == self.cbf.impl:
+            return self.cbf.label
+        return f"{self.cbf.label} / APF {self.apf.impl}"
+
+
+def _pairs() -> list[Pair]:
+    out = [Pair("centralized", APF_CENTRAL, cbf) for cbf in CBF_CENTRAL_FORMS]
+    out.append(Pair("distributed", APF_DISTRIBUTED, CBF_DISTRIBUTED))
+    out += [Pair("centralized", APF_CENTRAL_COMPILED, cbf) for cbf in CBF_CENTRAL_FORMS]
+    return [*out, Pair("distributed", APF_DISTRIBUTED_COMPILED, CBF_DISTRIBUTED_COMPILED)]
 
 
 def _judge_pair(
-    data: TimingData, family: str, mode: str, apf: Method, cbf: Method, part: str
+    data: TimingData, family: str, pair: Pair, part: str
 ) -> tuple[Judgement | None, list[dict[str, Any]]]:
+    mode, apf, cbf = pair.mode, pair.apf, pair.cbf
     unit = PRIMARY_UNIT[mode]
     where = {"states_from": family}
     common = sorted(set(data.robots(apf, unit, **where)) & set(data.robots(cbf, unit, **where)))
@@ -76,7 +111,8 @@ def _judge_pair(
             {
                 "states_from": family,
                 "mode": mode,
-                "method": cbf.label,
+                "method": pair.label,
+                "impl": pair.impl,
                 "part": part,
                 "robots": m,
                 "apf_us": a.estimate,
@@ -87,11 +123,12 @@ def _judge_pair(
             }
         )
     ms = [m for m, _, _ in pts]
+    impl = "" if pair.impl == "python" else f", {pair.impl}"
     j = judge(
         claim="a",
-        scope=f"{mode} per {unit}, {PARTS[part]}",
+        scope=f"{mode} per {unit}, {PARTS[part]}{impl}",
         states_from=family,
-        method=cbf.label,
+        method=pair.label,
         statistic=f"smallest CBF/APF factor over M = {ms[0]}..{ms[-1]} ({len(ms)} values)",
         estimate=float(factors.min()),
         draws=None if per_m is None else per_m.min(axis=0),
@@ -103,20 +140,58 @@ def _judge_pair(
     return j, rows
 
 
+def distributed_factors(table: pd.DataFrame) -> dict[str, dict[str, dict[int, float]]]:
+    """The distributed factor, CBF / APF per robot call (wall time): family -> impl ->
+    M -> factor. The compiled one compares the algorithms (METHODS.md 4.6), the python
+    one the same algorithms as interpreted code."""
+    out: dict[str, dict[str, dict[int, float]]] = {}
+    if table.empty:
+        return out
+    rows = table[(table["mode"] == "distributed") & (table["part"] == "total")]
+    for (family, impl), grp in rows.groupby(["states_from", "impl"], sort=False):
+        out.setdefault(str(family), {})[str(impl)] = {
+            int(m): float(f) for m, f in zip(grp["robots"], grp["factor"], strict=True)
+        }
+    return out
+
+
+def _range_text(factors: dict[int, float]) -> str:
+    values = list(factors.values())
+    lo, hi = min(values), max(values)
+    span = fmt_g(lo) if fmt_g(lo) == fmt_g(hi) else f"{fmt_g(lo)}-{fmt_g(hi)}"
+    return f"{span} (M = {min(factors)}..{max(factors)})"
+
+
+def factor_text(factors: dict[str, dict[str, dict[int, float]]]) -> str:
+    """'Distributed factor ...: compiled 6.1-7.0 (M = ...), python 3.4-4.6 (...)'."""
+    parts = []
+    for family, by_impl in factors.items():
+        impls = [i for i in ("compiled", "python") if i in by_impl]
+        text = ", ".join(f"{i} {_range_text(by_impl[i])}" for i in impls)
+        parts.append(f"states of {family}: {text}")
+    if not parts:
+        return ""
+    lead = "Distributed factor, CBF / APF per robot call (wall time)"
+    if any("compiled" in f for f in factors.values()):
+        lead += " -- the compiled one compares the algorithms, the python one beside it"
+    return f"{lead}: {'; '.join(parts)}."
+
+
 def claim_apf_faster(data: TimingData) -> ClaimResult:
     """(a) APF is faster than CBF, centralized and distributed, at every common M.
 
-    One judgement per state family x CBF form (centralized: neighbours, all pairs,
-    R*-sparse; distributed) x part (wall time; timed sections). The distributed
-    per-step figure (the slowest of M robot calls) is not judged: a maximum over M
-    calls collects scheduler preemptions on a shared machine.
+    One judgement per state family x comparison (centralized: each CBF form against
+    the APF, python and compiled APF; distributed: python, and both compiled) x part
+    (wall time; geometry + build + solve). The distributed per-step figure (the
+    slowest of M robot calls) is not judged: a maximum over M calls collects
+    scheduler preemptions on a shared machine.
     """
     judgements: list[Judgement] = []
     rows: list[dict[str, Any]] = []
     for family in data.families():
-        for mode, apf, cbf in _pairs():
+        for pair in _pairs():
             for part in PARTS:
-                j, r = _judge_pair(data, family, mode, apf, cbf, part)
+                j, r = _judge_pair(data, family, pair, part)
                 rows += r
                 if j is not None:
                     judgements.append(j)
@@ -131,19 +206,33 @@ def claim_apf_faster(data: TimingData) -> ClaimResult:
         )
     verdict = combine([j.verdict for j in judgements])
     worst = min(judgements, key=lambda j: j.estimate)
+    factors = distributed_factors(table)
     explanation = (
         f"Smallest factor over all judgements: {fmt_g(worst.estimate)} ({worst.method}, "
-        f"{worst.scope}, states of {worst.states_from}). The timed sections are the work the "
-        "controller times itself (tube geometry, rows or APF terms, the solver's own clock); "
-        "two of the three are Python and numpy code, so this is not a comparison free of "
-        "interpreter overhead: it only leaves out argument checks and glue around the call."
+        f"{worst.scope}, states of {worst.states_from}). Geometry + build + solve are the "
+        "sections the controller times itself (tube geometry, rows or APF terms, the "
+        "solver's own clock). In the python implementation geometry and build are Python "
+        "and numpy code, so its figure is not free of interpreter overhead (it only leaves "
+        "out argument checks and glue around the call); in the compiled one (apf and "
+        "cbf-distributed, METHODS.md 4.6) all three are compiled code and the C solver, "
+        "the comparison of the algorithms."
     )
+    text = factor_text(factors)
+    if text:
+        explanation += f" {text}"
+    measured = {(j.method, j.scope.split(" per ")[0]) for j in judgements}
     missing = [
-        f"{mode} ({cbf.label})"
-        for mode, _, cbf in _pairs()
-        if not any(j.method == cbf.label and j.scope.startswith(mode) for j in judgements)
+        f"{p.mode} ({p.label})"
+        for p in _pairs()
+        if p.impl == "python" and (p.label, p.mode) not in measured
     ]
     if missing:
         explanation += f" Not measured: {', '.join(missing)}."
-    numbers = {"threshold": FASTER_FACTOR, "units": dict(PRIMARY_UNIT)}
+    if not any(p.impl != "python" and (p.label, p.mode) in measured for p in _pairs()):
+        explanation += " No compiled rows: judged on the python implementation only."
+    numbers = {
+        "threshold": FASTER_FACTOR,
+        "units": dict(PRIMARY_UNIT),
+        "distributed_factor": factors,
+    }
     return ClaimResult("a", TITLE, PAPER, verdict, explanation, numbers, table, judgements)
