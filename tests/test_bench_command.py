@@ -37,20 +37,26 @@ def test_help_lists_options() -> None:
 def test_qp_scaling_rule() -> None:
     plan = DEFAULT
     # below qp_min_robots: always on, whatever the cost
-    assert should_continue([(100, 100.0, True)], 200, plan) == (True, "")
+    assert should_continue([(100, 100.0, True, 40)], 200, plan) == (True, "")
     # beyond: stop after a budget hit
-    ok, why = should_continue([(200, 3.9, True)], 500, plan)
+    ok, why = should_continue([(200, 3.9, True, 40)], 500, plan)
     assert not ok and "hit its" in why
     # beyond: extrapolate with the last slope (at least 1)
-    ok, why = should_continue([(100, 0.5, False), (200, 1.0, False)], 500, plan)
+    ok, why = should_continue([(100, 0.5, False, 40), (200, 1.0, False, 40)], 500, plan)
     assert ok  # 1.0 x 2.5 = 2.5 s < 4 s
-    ok, why = should_continue([(100, 0.25, False), (200, 1.0, False)], 500, plan)
+    ok, why = should_continue([(100, 0.25, False, 40), (200, 1.0, False, 40)], 500, plan)
     assert not ok and "predicted" in why  # slope 2: 1.0 x 6.25 s > 4 s
+    # the largest swarm: K = 10 instead of 40 and its own 10 s budget
+    assert plan.large is not None and plan.states_at(10_000) == plan.large.states == 10
+    hist = [(500, 1.0, False, 40), (1000, 2.0, False, 40)]
+    assert should_continue(hist, 10_000, plan) == (True, "")  # 2 s x 10 / 4 = 5 s < 10 s
+    ok, why = should_continue([(500, 1.0, False, 40), (1000, 3.0, False, 40)], 10_000, plan)
+    assert not ok and "with 10 states" in why  # slope 1.58: 3 s x 38 / 4 = 28 s > 10 s
 
 
 class FakeSweep:
-    """Records the cells a timing phase runs; each cell's replay pass 'takes' 1 s, 6 s for
-    cbf-distributed at M >= 500 (over the 4 s budget: the scaling rule stops it)."""
+    """Records the cells a timing phase runs; each cell's replay pass 'takes' 2.5 s, 6 s for
+    cbf-distributed at M >= 200 (the scaling rule stops it beyond), 1 ms compiled."""
 
     def __init__(self) -> None:
         self.cells: list[Any] = []
@@ -66,7 +72,7 @@ class FakeSweep:
                 "view": ["replay"],
                 "mode": ["centralized"],
                 "unit": ["step"],
-                "mean_us": [6e4 if slow else 2.5e4],
+                "mean_us": [10.0 if cell.impl else 6e4 if slow else 2.5e4],
                 "calls": [100],
                 "budget_hit": [False],
             }
@@ -80,7 +86,13 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
         phase.run_pass(r)
     cells = sweep.cells
 
-    def ms(controller: str, family: str, repeat: int, pairs: str | None = None) -> list[int]:
+    def ms(
+        controller: str,
+        family: str,
+        repeat: int,
+        pairs: str | None = None,
+        impl: str | None = None,
+    ) -> list[int]:
         return [
             int(c.robots)
             for c in cells
@@ -88,11 +100,18 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
             and c.states_from == family
             and c.repeat == repeat
             and c.density is None
+            and c.impl == impl
             and (pairs is None or c.pairs == pairs)
         ]
 
-    assert ms("apf", "apf", 0) == list(DEFAULT.robots)
+    small = [m for m in DEFAULT.robots if m < 10_000]
+    assert ms("apf", "apf", 0) == list(DEFAULT.robots) and DEFAULT.robots[-1] == 10_000
     assert ms("apf", "apf", 1) == sorted(DEFAULT.robots, reverse=True)  # alternating order
+    assert ms("apf", "apf", 2) == small  # the largest swarm: passes 0 and 1 only
+    for impl in (None, "compiled"):
+        assert ms("apf", "cbf-central", 2, impl=impl) == [5, 10, 20, 50, 100]
+    assert ms("apf", "apf", 1, impl="compiled") == sorted(DEFAULT.robots, reverse=True)
+    assert ms("cbf-distributed", "apf", 0, impl="compiled") == list(DEFAULT.robots)
     assert ms("cbf-central", "apf", 0, "all") == [5, 10, 20, 50, 100, 200]
     assert ms("cbf-central", "cbf-central", 0, "all") == [5, 10, 20, 50]
     assert ms("cbf-central", "apf", 1, "all") == []  # one pass only
@@ -101,16 +120,24 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
     assert ms("cbf-distributed", "apf", 0) == [5, 10, 20, 50, 100, 200]
     assert ms("cbf-distributed", "apf", 1) == [200, 100, 50, 20, 10, 5]
     assert "cbf-distributed" in phase.cut() and "predicted" in phase.cut()["cbf-distributed"]
+    assert "cbf-distributed-compiled" not in phase.cut()
     closed = {(c.controller, c.pairs, c.states_from, c.repeat) for c in cells if c.closed_loop}
     assert closed == {
         ("apf", None, "apf", 0),
         ("cbf-central", "neighbours", "apf", 0),
         ("cbf-distributed", None, "apf", 0),
     }
+    assert not any(c.closed_loop for c in cells if c.impl == "compiled" or c.robots == 10_000)
+    large = [c for c in cells if c.robots == 10_000]
+    assert {(c.states, c.budget_s) for c in large} == {(10, 10.0)}
+    assert {c.states for c in cells if c.robots != 10_000} == {DEFAULT.states}
     dens = {(c.states_from, c.density) for c in cells if c.density is not None}
     assert dens == {("apf", 0.5), ("apf", 2.0)}
     all_pairs = [c for c in cells if c.pairs == "all"]
     assert {c.budget_s for c in all_pairs} == {None}  # bounded by its M, not a budget
+    planned = {(c.controller, c.impl, c.robots, c.repeat) for c in phase.plan_cells()}
+    assert ("apf", "compiled", 10_000, 1) in planned
+    assert ("apf", None, 10_000, 2) not in planned
 
 
 def test_safety_plan_has_defaults_and_variants() -> None:

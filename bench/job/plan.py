@@ -22,8 +22,15 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   time the replay view only, with ``solver_budget_s``; cbf-central's pair forms are
   :class:`PairForm` s: the naive all-pairs form runs one pass up to M = 200 (50 on
   cbf-central's states) without a pass budget (its M bounds it), and ``FULL`` runs
-  it at every M; the state families other than the APF's stop at
-  ``family_max_robots`` (cbf-central's at M = 100; ``FULL``: none).
+  it up to M = 1000; the state families other than the APF's stop at
+  ``family_max_robots`` (cbf-central's at M = 100; ``FULL``: 1000). The series has
+  each impl of ``impls``: apf and cbf-distributed also compiled (replay view only:
+  their closed loop is mostly the runner's own cost). The largest swarms
+  (:class:`LargeSwarms`, M = 10,000 on the APF's states) reach every curve to
+  10^4 robots at a fraction of the cost: K = 10 states instead of 40, in passes 0
+  and 1 only, a 10 s per-pass budget, no closed-loop view; the QP scaling rule
+  predicts their pass from the last pass time per state, so it stops a QP curve
+  there only if that pass would exceed its 10 s.
 - figures: one run per controller (horizon ``sim_t_max``), in parallel.
 - robustness (all cores): 42 closed-loop runs, one seed (``robustness_seeds``): two
   seeds cost about twice the phase's ~60 s share of the target;
@@ -63,6 +70,33 @@ class PairForm:
         """Its largest M on ``family`` (None: no limit of its own)."""
         return dict(self.max_robots).get(family)
 
+
+@dataclass(frozen=True)
+class LargeSwarms:
+    """The largest swarms of the scaling series (M >= ``robots``): every method there is
+    timed on fewer recorded states, in fewer passes, with a larger per-pass budget, and
+    without the closed-loop view (METHODS.md 5).
+
+    robots: smallest M it applies to; states: K recorded states of such a swarm (every
+    method of that swarm sees the same K; the cells record it as their ``states``
+    setting); passes: the first ``passes`` passes of the series time them (at least two,
+    so the claims' bootstrap still resamples passes); budget_s: per-pass budget [s].
+    """
+
+    robots: int
+    states: int
+    passes: int
+    budget_s: float
+
+    def covers(self, m: int) -> bool:
+        return m >= self.robots
+
+
+# M = 10,000 on 2 shared cores (pass costs at K = 40): python cbf-distributed 31 us a robot
+# call, 0.45 s a state with the gathering of neighbours (18 s a pass); python apf
+# distributed 0.2 s a state; cbf-central 0.1 s a call; recording the states (1000 runner
+# steps) about 40 s. K = 10 in two passes keeps the swarm's timing at about 25 s.
+LARGE = LargeSwarms(robots=10_000, states=10, passes=2, budget_s=10.0)
 
 # The naive all-pairs form: M (M - 1) / 2 rows, and OSQP needs more iterations the more
 # rows there are (~300 at M = 200 on the APF's states, thousands on cbf-central's): about
@@ -107,11 +141,33 @@ class BenchPlan:
     family_max_robots: tuple[tuple[str, int], ...] = ()
     density_families: tuple[str, ...] = (defaults.REFERENCE_CONTROLLER,)  # density variation
     central_forms: tuple[PairForm, ...] = ()  # cbf-central's pair forms in the series
+    # implementations in the series: apf (both calls) and cbf-distributed also run
+    # compiled (METHODS.md 4.6; cbf-central has python only), replay view only
+    impls: tuple[str, ...] = ("python",)
+    large: LargeSwarms | None = None  # the largest swarms' own K, passes and budget
     extra: dict[str, Any] = field(default_factory=dict)
+
+    def is_large(self, m: int) -> bool:
+        """Whether M = ``m`` is one of the largest swarms (``large``)."""
+        return self.large is not None and self.large.covers(m)
+
+    def states_at(self, m: int) -> int:
+        """K recorded states of a swarm of ``m`` robots."""
+        return self.large.states if self.large is not None and self.is_large(m) else self.states
+
+    def budget_at(self, m: int) -> float:
+        """Per-pass budget [s] of a scaling cell with ``m`` robots."""
+        return self.large.budget_s if self.large is not None and self.is_large(m) else self.budget_s
+
+    def passes_at(self, m: int) -> int:
+        """How many passes of the series time a swarm of ``m`` robots."""
+        if self.large is not None and self.is_large(m):
+            return min(self.large.passes, self.repeats)
+        return self.repeats
 
 
 DEFAULT = BenchPlan(
-    robots=defaults.TIMING_ROBOTS,
+    robots=(*defaults.TIMING_ROBOTS, LARGE.robots),
     qp_min_robots=200,
     states=defaults.STATES,
     budget_s=4.0,
@@ -129,14 +185,19 @@ DEFAULT = BenchPlan(
     repeats=3,
     central_forms=(*FORMS, ALL_PAIRS),
     family_max_robots=(("cbf-central", 100),),
+    impls=("python", "compiled"),
+    large=LARGE,
 )
 
-# The heavy parts: more passes, the naive all-pairs form and cbf-central's states at every M.
+# The heavy parts: more passes, the naive all-pairs form and cbf-central's states up to
+# M = 1000 (every M of the paper's range; at 10,000 the all-pairs QP has 5e7 rows and
+# cbf-central's own closed loop would take hours).
+FULL_TOP = (("apf", 1000), ("cbf-central", 1000))
 FULL = replace(
     DEFAULT,
     repeats=6,
-    central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=())),
-    family_max_robots=(),
+    central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=FULL_TOP)),
+    family_max_robots=(("cbf-central", 1000),),
     density_families=defaults.STATE_FAMILIES,
 )
 
@@ -159,6 +220,8 @@ QUICK = BenchPlan(
     solvers=("osqp", "daqp"),
     repeats=2,
     central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=(("apf", 10), ("cbf-central", 10)))),
+    impls=("python", "compiled"),
+    large=LargeSwarms(robots=20, states=3, passes=2, budget_s=1.0),
     extra={"figure_jobs": 1},  # three runs of 1 simulated s: no worker processes
 )
 

@@ -7,16 +7,19 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   (the APF's closed loop, cbf-central's: METHODS.md 5), recorded once and cached;
 - ``pass r`` (r < ``plan.repeats``): the scaling series, every method at every M on
   each state family: ``apf`` (both calls), ``cbf-central`` in each pair form of
-  ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed``, and the
-  density variation of claim (c) (``apf`` and ``cbf-distributed`` at
-  ``plan.density_robots`` with ``plan.densities``). The methods at one M run back to
-  back; pass 0 goes up in M, pass 1 down, and so on, so that a drift in the
-  machine's speed hits every method alike and shows up as pass-to-pass variation.
-  Only pass 0 on the default family times the closed-loop view. The QP methods go
-  beyond ``plan.qp_min_robots`` only while the next cell is predicted to fit its
-  per-pass budget (:func:`should_continue`, decided in pass 0; an ``unbudgeted``
-  pair form runs to its largest M without a budget); a method stopped so is listed
-  in ``cut`` (its claims say "inconclusive (trimmed)");
+  ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed``, then
+  for each further impl of ``plan.impls`` (compiled) ``apf`` and ``cbf-distributed``
+  in it (replay view only), and the density variation of claim (c) (python ``apf``
+  and ``cbf-distributed`` at ``plan.density_robots`` with ``plan.densities``). The
+  methods at one M run back to back; pass 0 goes up in M, pass 1 down, and so on, so
+  that a drift in the machine's speed hits every method alike and shows up as
+  pass-to-pass variation. The largest swarms (``plan.large``) have their own K,
+  passes and budget (``plan.states_at``, ``passes_at``, ``budget_at``) and no
+  closed-loop view. Only pass 0 on the default family times the closed-loop view.
+  The QP methods go beyond ``plan.qp_min_robots`` only while the next cell is
+  predicted to fit its per-pass budget (:func:`should_continue`, decided in pass 0;
+  an ``unbudgeted`` pair form runs to its largest M without a budget); a method
+  stopped so is listed in ``cut`` (its claims say "inconclusive (trimmed)");
 - ``solvers``: the solver comparison at ``plan.solver_robots``, every solver of
   :func:`bench.job.plan.plan_solvers` for both QP controllers, warm and cold, replay
   view only, on the APF's states (the default solver's warm cell at that M is the
@@ -51,54 +54,67 @@ def replay_pass_s(rows: Any) -> float:
 
 
 def should_continue(
-    history: list[tuple[int, float, bool]], next_m: int, plan: BenchPlan
+    history: list[tuple[int, float, bool, int]], next_m: int, plan: BenchPlan
 ) -> tuple[bool, str]:
-    """Whether a QP controller goes on to ``next_m`` given its (M, pass time, budget hit).
+    """Whether a QP controller goes on to ``next_m`` given its (M, pass time [s], budget
+    hit, K states) so far.
 
-    Always up to ``plan.qp_min_robots``; beyond, not after a budget hit, and only if
-    the pass time extrapolated with the last log-log slope (at least 1) fits the budget.
+    Always up to ``plan.qp_min_robots``; beyond, not after a budget hit, and only if the
+    pass time per state extrapolated with the last log-log slope (at least 1), times the
+    next swarm's K (``plan.states_at``), fits the next cell's budget (``plan.budget_at``).
     """
     if next_m <= plan.qp_min_robots:
         return True, ""
-    m, t, hit = history[-1]
+    m, t, hit, k = history[-1]
     if hit:
-        return False, f"the cell at M = {m} hit its {plan.budget_s:g} s budget"
+        return False, f"the cell at M = {m} hit its {plan.budget_at(m):g} s budget"
     g = 1.0
     if len(history) >= 2:
-        m0, t0, _ = history[-2]
+        m0, t0, _, k0 = history[-2]
         if t0 > 0 and t > 0 and m > m0:
-            g = max(1.0, math.log(t / t0) / math.log(m / m0))
-    predicted = t * (next_m / m) ** g
-    if predicted > plan.budget_s:
+            g = max(1.0, math.log((t / k) / (t0 / k0)) / math.log(m / m0))
+    k_next, budget = plan.states_at(next_m), plan.budget_at(next_m)
+    predicted = t / k * (next_m / m) ** g * k_next
+    if predicted > budget:
+        per_k = "" if k_next == k else f" with {k_next} states"
         return False, (
-            f"a pass at M = {next_m} is predicted to take {predicted:.1f} s "
-            f"(> the {plan.budget_s:g} s budget; M = {m} took {t:.2f} s, slope {g:.2f})"
+            f"a pass at M = {next_m}{per_k} is predicted to take {predicted:.1f} s "
+            f"(> the {budget:g} s budget; M = {m} took {t:.2f} s, slope {g:.2f})"
         )
     return True, ""
 
 
 @dataclass(frozen=True)
 class SeriesMethod:
-    """One curve of the scaling series: a controller (with its pair form) and its limits."""
+    """One curve of the scaling series: a controller (with its pair form and impl) and its
+    limits."""
 
     key: str  # a bench.claims Method key
     controller: str
     form: PairForm | None = None  # cbf-central's pair form
     qp: bool = False
+    impl: str = "python"
 
     @property
     def closed_loop(self) -> bool:
-        """Only the default pair form times the closed-loop view."""
-        return self.form is None or self.form.pairs == "neighbours"
+        """Only the default pair form of the python impl times the closed-loop view."""
+        return self.impl == "python" and (self.form is None or self.form.pairs == "neighbours")
 
 
 def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
-    """apf, cbf-central in each pair form of the plan, cbf-distributed."""
+    """apf, cbf-central in each pair form of the plan, cbf-distributed; then, for each
+    further impl of ``plan.impls`` (compiled), apf and cbf-distributed in it."""
     out = [SeriesMethod("apf-central", "apf")]
     for form in plan.central_forms:
         key = "cbf-central" if form.pairs == "neighbours" else f"cbf-central-{form.pairs}"
         out.append(SeriesMethod(key, "cbf-central", form, qp=True))
     out.append(SeriesMethod("cbf-distributed", "cbf-distributed", qp=True))
+    for impl in plan.impls:
+        if impl != "python":
+            out.append(SeriesMethod(f"apf-central-{impl}", "apf", impl=impl))
+            out.append(
+                SeriesMethod(f"cbf-distributed-{impl}", "cbf-distributed", qp=True, impl=impl)
+            )
     return out
 
 
@@ -164,7 +180,7 @@ class TimingPhase:
     def __init__(self, plan: BenchPlan, out: Path, sweep: TimingSweep) -> None:
         self.plan, self.out, self.sweep = plan, out, sweep
         self.methods = series_methods(plan)
-        self.history: dict[tuple[str, str], list[tuple[int, float, bool]]] = {}
+        self.history: dict[tuple[str, str], list[tuple[int, float, bool, int]]] = {}
         self.stops: dict[tuple[str, str], str] = {}
         self.timed: dict[tuple[str, str], list[int]] = {}
 
@@ -176,8 +192,8 @@ class TimingPhase:
             controller=controller,
             robots=m,
             density=kw.pop("density", None),
-            states=p.states,
-            budget_s=kw.pop("budget_s", p.budget_s),
+            states=p.states_at(m),
+            budget_s=kw.pop("budget_s", p.budget_at(m)),
             horizon_s=p.horizon_s,
             closed_loop_max_robots=p.closed_loop_max_robots,
             states_dir=str(self.out / "states"),
@@ -204,8 +220,11 @@ class TimingPhase:
                 reference_states(self.cell("apf", m, density=d, states_from=family))
 
     def _method_cell(self, sm: SeriesMethod, m: int, family: str, repeat: int) -> Any:
-        first = repeat == 0 and family == self.plan.families[0] and sm.closed_loop
+        p = self.plan
+        first = repeat == 0 and family == p.families[0] and sm.closed_loop and not p.is_large(m)
         kw: dict[str, Any] = {}
+        if sm.impl != "python":
+            kw["impl"] = sm.impl
         if sm.form is not None:
             kw["pairs"] = sm.form.pairs
             if sm.form.own_budget:
@@ -215,8 +234,11 @@ class TimingPhase:
         )
 
     def _in_plan(self, sm: SeriesMethod, family: str, m: int, repeat: int) -> bool:
-        """Whether the plan times ``sm`` at ``m`` in pass ``repeat`` (its form's limits)."""
+        """Whether the plan times ``sm`` at ``m`` in pass ``repeat`` (the passes of the
+        swarm, its form's limits)."""
         form = sm.form
+        if repeat >= self.plan.passes_at(m):
+            return False
         if form is None:
             return True
         top = form.top(family)
@@ -291,7 +313,7 @@ class TimingPhase:
             return
         self.timed.setdefault(track, []).append(m)
         hit = bool(rows[rows["view"] == "replay"]["budget_hit"].any())
-        self.history.setdefault(track, []).append((m, replay_pass_s(rows), hit))
+        self.history.setdefault(track, []).append((m, replay_pass_s(rows), hit, cell.states))
 
     def solver_cells(self) -> tuple[list[Any], list[str]]:
         """The solver comparison's cells and solvers. A cell whose key is a scaling cell's
@@ -331,7 +353,8 @@ class TimingPhase:
             out[f"{key}, states of {family}"] = {
                 "max_robots": hist[-1][0] if hist else None,
                 "reason": self.stops.get((key, family), "every planned M was timed"),
-                "passes_s": {str(m): round(t, 3) for m, t, _ in hist},
+                "passes_s": {str(m): round(t, 3) for m, t, _, _ in hist},
+                "states": {str(m): k for m, _, _, k in hist},
             }
         return out
 
