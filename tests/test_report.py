@@ -213,6 +213,9 @@ def sampled_run(
         "cbf-central-certified": lambda m, d: 2100.0 + 8.5 * m,
         "apf-distributed": lambda m, d: 8.0,
         "cbf-distributed": lambda m, d: 27.0 * d**0.1,
+        "apf-central-compiled": lambda m, d: 20.0 + 0.3 * m,
+        "apf-distributed-compiled": lambda m, d: 0.5,
+        "cbf-distributed-compiled": lambda m, d: 1.2,
     }
     timing, store = synthetic_run(
         models, robots=(5, 500), families=("apf", "cbf-central"), densities=(0.5, 2.0), states=10
@@ -257,6 +260,48 @@ def test_speed_tables_per_family_with_samples(sampled_run: Path) -> None:
     step = _section(text, "### Per step [µs], states of `cbf-central`")
     assert "CBF centralized, all pairs (R*-sparse)" in step.splitlines()[2]
     assert float(_row(step, ["500"])[1].split(" (")[0]) == pytest.approx(450, rel=0.05)
+
+
+def test_compiled_columns_and_the_distributed_factor(sampled_run: Path) -> None:
+    text = (sampled_run / "REPORT.md").read_text(encoding="utf-8")
+    robot = _section(text, "### Per robot [µs], states of `apf`")
+    head = robot.splitlines()[2]
+    assert "CBF distributed | APF centralized, compiled" in head  # compiled after python
+    factor = _section(text, "### Distributed factor, states of `apf`")
+    head = [c.strip() for c in factor.splitlines()[4].strip("|").split("|")]
+    assert head == [
+        "M",
+        "APF compiled",
+        "CBF compiled",
+        "factor, compiled",
+        "APF python",
+        "CBF python",
+        "factor, python",
+    ]
+    row = _row(factor, ["500"])
+    assert float(row[3].strip("*")) == pytest.approx(1.2 / 0.5, rel=0.05)
+    assert float(row[6]) == pytest.approx(27 / 8, rel=0.05)
+    claim_a = _section(text, "### (a)")
+    assert "CBF distributed, compiled" in claim_a and "the compiled one compares" in claim_a
+
+
+def test_timing_figure_has_a_compiled_row(sampled_run: Path) -> None:
+    from bench import claims, schema
+
+    data = claims.TimingData(schema.read(sampled_run / "timing.csv", schema.TIMING))
+    fig = report_figures.timing_figure(data)
+    titles = [ax.get_title(loc="left") for ax in fig.axes]
+    assert len(titles) == 4 and titles[2].startswith("(c) compiled, per step")
+    compiled = fig.axes[3].get_legend_handles_labels()[1]
+    assert compiled == [
+        "APF centralized, compiled",
+        "APF distributed, compiled",
+        "CBF distributed, compiled",
+        "CBF centralized (python only)",
+    ]
+    python_only = data.table[data.table["impl"] == "python"].drop(columns="_cell")
+    fig = report_figures.timing_figure(claims.TimingData(python_only))
+    assert len(fig.axes) == 2  # no compiled rows: the python panels only
 
 
 def test_environment_and_tolerances(full_run: Path) -> None:

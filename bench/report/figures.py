@@ -4,6 +4,9 @@
   four methods (APF centralized, APF distributed, CBF centralized, CBF
   distributed) with p5-p95 bands, in two panels: per step and per robot
   (METHODS.md 5); replay view, default solver configuration (``bench.claims.series``).
+  When the compiled implementation was timed (METHODS.md 4.6), a second row of
+  panels shows it (compiled APF both calls, compiled CBF distributed, and cbf-central,
+  which is python only), in the same colours per algorithm and on the same time axis.
   Cells that stopped at their time budget are drawn hollow.
 - :func:`breakdown_figure` (``figures/timing_breakdown.png``): where one call's
   time goes (geometry, build, solve, overhead), per method, at M = 100 and at the
@@ -78,9 +81,14 @@ def _style_loglog(ax: Any) -> None:
     ax.grid(True, which="minor", alpha=0.12)
 
 
-def _draw_method(ax: Any, s: pd.DataFrame, key: str, label: str) -> None:
+def _style_key(method: claims.Method) -> str:
+    """The style of a method: its python counterpart's (one colour per algorithm)."""
+    return method.key.removesuffix(f"-{method.impl}") if method.impl != "python" else method.key
+
+
+def _draw_method(ax: Any, s: pd.DataFrame, method: claims.Method, label: str) -> None:
     """One method's median curve vs M with its p5-p95 band; budget stops drawn hollow."""
-    style = METHOD_STYLES[key]
+    style = METHOD_STYLES[_style_key(method)]
     m = s["robots"].to_numpy(dtype=float)
     median = s["median_us"].to_numpy()
     ax.fill_between(
@@ -110,45 +118,75 @@ def _draw_method(ax: Any, s: pd.DataFrame, key: str, label: str) -> None:
         )
 
 
+# The panels of timing.png: (impl, the methods drawn, title of the row). The compiled row
+# draws cbf-central too (python only: its cost is the sparse QP solve), so that the
+# centralized comparison is on the panel.
+PANEL_ROWS = (
+    ("python", claims.METHODS, "python"),
+    ("compiled", (*claims.COMPILED_METHODS, claims.CBF_CENTRAL), "compiled"),
+)
+
+
+def _series(data: claims.TimingData, method: claims.Method, unit: str) -> pd.DataFrame:
+    s = data.series(method, unit)
+    return s[s["median_us"] > 0] if not s.empty else s
+
+
+def _has_compiled(data: claims.TimingData) -> bool:
+    return any(not data.series(m, "robot").empty for m in claims.COMPILED_METHODS)
+
+
 @styled
 def timing_figure(data: claims.TimingData, env: dict[str, Any] | None = None) -> Figure:
-    """Median time vs M with p5-p95 bands; left per step, right per robot."""
+    """Median time vs M with p5-p95 bands; left per step, right per robot; a second row
+    of panels with the compiled implementation when it was timed."""
     timing = data.table
-    fig = new_figure(12.0, 5.2)
-    axes = fig.subplots(1, 2)
+    rows = PANEL_ROWS if _has_compiled(data) else PANEL_ROWS[:1]
+    fig = new_figure(12.0, 1.2 + 4.0 * len(rows))
+    axes = np.atleast_2d(fig.subplots(len(rows), 2, sharey="col", squeeze=False))
     robots: set[int] = set()
-    for ax, unit, title in (
-        (axes[0], "step", "(a) per step: one control step of the whole swarm"),
-        (axes[1], "robot", "(b) per robot: one robot's share or own call"),
-    ):
-        for method in claims.METHODS:
-            s = data.series(method, unit)
-            if s.empty:
-                continue
-            s = s[s["median_us"] > 0]
-            if s.empty:
-                continue
-            robots.update(int(v) for v in s["robots"])
-            _draw_method(ax, s, method.key, method.label)
-        _style_loglog(ax)
-        ax.set_title(title, loc="left")
-        ax.set_xlabel("robots M")
-        ax.set_ylabel(f"median time per {unit} (band: p5-p95)")
+    letters = iter("abcd")
+    for row_axes, (impl, methods, row_title) in zip(axes, rows, strict=True):
+        for ax, unit, title in (
+            (row_axes[0], "step", "per step: one control step of the whole swarm"),
+            (row_axes[1], "robot", "per robot: one robot's share or own call"),
+        ):
+            for method in methods:
+                s = _series(data, method, unit)
+                if s.empty:
+                    continue
+                robots.update(int(v) for v in s["robots"])
+                label = method.label
+                if impl != "python" and method.impl == "python":
+                    label += " (python only)"
+                _draw_method(ax, s, method, label)
+            _style_loglog(ax)
+            ax.set_title(f"({next(letters)}) {row_title}, {title}", loc="left", fontsize=10)
+            ax.set_xlabel("robots M")
+            ax.set_ylabel(f"median time per {unit} (band: p5-p95)")
+        handles, labels = row_axes[0].get_legend_handles_labels()
+        if not handles:
+            handles, labels = row_axes[1].get_legend_handles_labels()
+        if handles and len(rows) > 1:
+            row_axes[1].legend(handles, labels, fontsize=NOTE_FONTSIZE, loc="upper left")
     if robots:
         ticks = sorted(robots)
-        for ax in axes:
+        for ax in axes.ravel():
             ax.set_xticks(ticks)
             ax.set_xlim(min(ticks) / 1.25, max(ticks) * 1.25)
-    handles, labels = axes[0].get_legend_handles_labels()
+            ax.tick_params(axis="x", labelrotation=45 if len(ticks) > 8 else 0)
+    handles, labels = axes[0][0].get_legend_handles_labels()
     if not handles:
-        handles, labels = axes[1].get_legend_handles_labels()
+        handles, labels = axes[0][1].get_legend_handles_labels()
+    if len(rows) > 1:  # each row has its legend
+        handles, labels = [], []
     notes = [
         "distributed per step = the slowest robot's call at a state (a max over M calls: "
         "it catches every preemption on a busy machine)"
     ]
     if any(len(s) and s["budget_hit"].any() for s in _all_series(data)):
         notes.append("hollow marker: the pass stopped at its time budget")
-    if handles:
+    if handles or len(rows) > 1:
         leg = fig.legend(
             handles,
             labels,
@@ -168,7 +206,7 @@ def timing_figure(data: claims.TimingData, env: dict[str, Any] | None = None) ->
 
 
 def _all_series(data: claims.TimingData) -> list[pd.DataFrame]:
-    return [data.series(m, u) for m in claims.METHODS for u in ("step", "robot")]
+    return [data.series(m, u) for m in claims.ALL_METHODS for u in ("step", "robot")]
 
 
 def _call_rows(data: claims.TimingData, method: claims.Method) -> pd.DataFrame:

@@ -28,10 +28,11 @@ def speed_table(
     data: claims.TimingData, unit: str, view: str = claims.VIEW, states_from: str = "apf"
 ) -> str:
     """Median (p95) [µs] per method and M for one unit, view and state family, pooled over
-    the sweep's passes; † marks a budget stop. Methods without rows are left out."""
+    the sweep's passes; † marks a budget stop. Methods without rows are left out (the
+    compiled ones follow the python ones)."""
     where = {"view": view, "states_from": states_from}
-    data_by = {m.key: data.series(m, unit, **where) for m in claims.METHODS}
-    methods = [m for m in claims.METHODS if not data_by[m.key].empty]
+    data_by = {m.key: data.series(m, unit, **where) for m in claims.ALL_METHODS}
+    methods = [m for m in claims.ALL_METHODS if not data_by[m.key].empty]
     indexed = {k: v.set_index("robots") for k, v in data_by.items() if not v.empty}
     robots = sorted(set().union(*(set(s.index) for s in indexed.values())))
     if not robots:
@@ -58,6 +59,46 @@ def speed_table(
         if with_sense:
             assert sense is not None
             row.append(fmt(sense.at[m, "sense_median_us"]) if m in sense.index else DASH)
+        rows.append(row)
+    return md_table(headers, rows) + "\n"
+
+
+# The distributed factor: (impl, APF method, CBF method); the compiled pair first.
+FACTOR_PAIRS = (
+    ("compiled", claims.APF_DISTRIBUTED_COMPILED, claims.CBF_DISTRIBUTED_COMPILED),
+    ("python", claims.APF_DISTRIBUTED, claims.CBF_DISTRIBUTED),
+)
+
+
+def distributed_factor_table(data: claims.TimingData, states_from: str = "apf") -> str:
+    """Per M: the APF's and the CBF's median robot call [µs] and their factor CBF / APF,
+    compiled (the algorithmic comparison) beside python; empty without compiled rows."""
+    medians: dict[str, dict[int, tuple[float, float]]] = {}
+    for impl, apf, cbf in FACTOR_PAIRS:
+        a = data.series(apf, "robot", states_from=states_from)
+        c = data.series(cbf, "robot", states_from=states_from)
+        if a.empty or c.empty:
+            continue
+        a_at = dict(zip(a["robots"], a["median_us"], strict=True))
+        c_at = dict(zip(c["robots"], c["median_us"], strict=True))
+        medians[impl] = {int(m): (a_at[m], c_at[m]) for m in sorted(set(a_at) & set(c_at))}
+    if "compiled" not in medians:
+        return ""
+    impls = [i for i, _, _ in FACTOR_PAIRS if i in medians]
+    robots = sorted(set().union(*(set(v) for v in medians.values())))
+    headers = ["M"]
+    for impl in impls:
+        headers += [f"APF {impl}", f"CBF {impl}", f"factor, {impl}"]
+    rows = []
+    for m in robots:
+        row = [str(m)]
+        for impl in impls:
+            if m not in medians[impl]:
+                row += [DASH] * 3
+                continue
+            a, c = medians[impl][m]
+            factor = c / a if a > 0 else math.nan
+            row += [fmt(a), fmt(c), f"**{fmt(factor)}**" if impl == "compiled" else fmt(factor)]
         rows.append(row)
     return md_table(headers, rows) + "\n"
 
@@ -102,7 +143,10 @@ def speed_section(
         "timed apart and not included. The CBF centralized forms: neighbours (pair rows "
         "within r_a + r_s, the default), all pairs (every pair a row, the paper's CBF), "
         "R*-sparse (every pair that can bind, the same QP optimum as all pairs; METHODS.md "
-        "4.3)."
+        "4.3). Columns marked *compiled*: the compiled implementation (METHODS.md 4.6; its "
+        "per-robot calls timed by a clock inside compiled code, METHODS.md 5.1). The "
+        "largest swarms may rest on fewer states and passes (the `states` of their cells; "
+        "METHODS.md 5)."
     )
     cap = _config_caption(timing)
     if cap:
@@ -112,6 +156,20 @@ def speed_section(
             head, _, definition = UNIT_TEXT[unit].partition(" (")
             out.append(f"### {head}, states of `{family}` ({definition}\n")
             out.append(speed_table(data, unit, states_from=family))
+    factor = distributed_factor_table(data, families[0]) if families else ""
+    if factor:
+        out.append(
+            f"### Distributed factor, states of `{families[0]}`: CBF / APF per robot call "
+            "[µs, medians]\n"
+        )
+        out.append(
+            "The compiled kernels (METHODS.md 4.6: the APF's terms, the CBF's rows and "
+            "DAQP's C solve, no interpreter) compare the algorithms; the python "
+            "implementation, beside it, compares the same algorithms as interpreted code, "
+            "where numpy calls on 8 x 2 arrays and the solver wrapper dominate. Their "
+            "intervals and verdicts: section 4, claim (a).\n"
+        )
+        out.append(factor)
     if (timing["view"] == "closed_loop").any():
         head, _, definition = UNIT_TEXT["step"].partition(" (")
         own = "each controller on its own run"
