@@ -6,8 +6,10 @@ makes (``cell.expected_rows()``, if it has that method), made with the same
 settings (``cell.settings()``; ``bench.settings``). The check is per *series*: the
 rows of one cell key but for the table's axes (robots and density of a timing
 series, the seed of a safety cell) must share every other setting, since reports
-compare and average along a series. When the file holds rows of a planned series
-made with other settings, :func:`prepare` refuses with one line naming the setting
+compare and average along a series; the table's ``per_cell`` settings (a timing
+cell's states and budget, which a plan sets per M) are compared cell by cell
+instead. When the file holds rows of a planned series or cell made with other
+settings, :func:`prepare` refuses with one line naming the setting
 and offering ``--force`` or a new ``--out``; results are never mixed.
 
 With ``force``, nothing is lost either: the file is first copied to
@@ -77,6 +79,19 @@ def _expected(cell: Any, text: str, extra: tuple[str, ...]) -> set[tuple[str, ..
     return {(text, *(str(row[c]) for c in extra)) for row in get()}
 
 
+def _along(table: Table) -> tuple[str, ...]:
+    """What a series need not share: its axes and the per-cell settings."""
+    return (*table.axes, *table.per_cell)
+
+
+def _per_cell(
+    recorded: dict[str, Any], want: dict[str, Any], table: Table
+) -> list[tuple[str, Any, Any]]:
+    """The per-cell settings (``table.per_cell``) in which a stored cell differs."""
+    other = tuple(k for k in set(recorded) | set(want) if k not in table.per_cell)
+    return settings.differences(recorded, want, other)
+
+
 def _planned_series(
     cells: Sequence[Any], keys: Sequence[dict[str, Any]], table: Table
 ) -> dict[str, tuple[dict[str, Any], dict[str, Any]]]:
@@ -88,7 +103,7 @@ def _planned_series(
         if text not in out:
             out[text] = (key, mine)
             continue
-        diffs = settings.differences(out[text][1], mine, table.axes)
+        diffs = settings.differences(out[text][1], mine, _along(table))
         if diffs:
             raise ValueError(
                 f"the cells of one sweep disagree within the series {_label(key, table)}: "
@@ -99,25 +114,35 @@ def _planned_series(
 
 
 def _conflicts(
-    stored: pd.DataFrame, planned: dict[str, tuple[dict[str, Any], dict[str, Any]]], table: Table
+    stored: pd.DataFrame,
+    planned: dict[str, tuple[dict[str, Any], dict[str, Any]]],
+    table: Table,
+    cells: dict[str, dict[str, Any]],
 ) -> tuple[list[bool], list[str]]:
-    """Per stored row: made with other settings than its planned series? And one line
-    per conflicting series saying how."""
+    """Per stored row: made with other settings than its planned series (or, for the
+    per-cell settings, than its planned cell in ``cells``: cell-key text -> settings)?
+    And one line per conflicting series saying how."""
     series = _series_text(stored, table)
+    texts = schema.key_strings(stored, table.cell_key) if table.per_cell else series
     bad = [False] * len(stored)
     lines: dict[str, str] = {}
-    seen: dict[tuple[str, str], list[tuple[str, Any, Any]] | None] = {}
-    for i, (text, row) in enumerate(zip(series, stored.to_dict("records"), strict=True)):
+    seen: dict[tuple[str, str, str], list[tuple[str, Any, Any]] | None] = {}
+    rows = stored.to_dict("records")
+    for i, (text, cell, row) in enumerate(zip(series, texts, rows, strict=True)):
         if text not in planned:
             continue
         recorded = settings.from_row(row, table)
-        marker = (text, repr(settings.canonical(recorded)))
+        own = cell if table.per_cell and cell in cells else ""
+        marker = (text, own, repr(settings.canonical(recorded)))
         if marker not in seen:
             want = planned[text][1]
             if recorded is None:
                 seen[marker] = [("settings", "not recorded", "recorded")]
             else:
-                seen[marker] = settings.differences(recorded, want, table.axes) or None
+                found = settings.differences(recorded, want, _along(table))
+                if own:
+                    found += _per_cell(recorded, cells[own], table)
+                seen[marker] = found or None
         diffs = seen[marker]
         if diffs:
             bad[i] = True
@@ -201,7 +226,12 @@ def prepare(
             f"{len(stored)} row(s) to {copy}"
         )
         return res
-    bad, lines = _conflicts(stored, planned, table)
+    own = (
+        {t: planned_settings(c) for c, t in zip(cells, texts, strict=True)}
+        if table.per_cell
+        else {}
+    )
+    bad, lines = _conflicts(stored, planned, table, own)
     if lines:
         more = f" (and {len(lines) - 1} more series)" if len(lines) > 1 else ""
         if not force:

@@ -68,7 +68,10 @@ class Table:
     settings: the columns holding a setting of the cell besides its key (the rest of
     its settings go to the ``settings`` column as JSON); axes: the cell-key columns a
     sweep varies along one series (robots, seeds). Resume requires the rows of one
-    *series* (same cell key but for the axes) to share every other setting.
+    *series* (same cell key but for the axes) to share every other setting but the
+    ``per_cell`` ones: settings a plan sets per cell along a series by a stated rule
+    (the largest swarms' states and budget, METHODS.md 5), which each stored cell
+    must share with its own planned cell instead.
     The rest are :attr:`measures`, then the :data:`META_COLUMNS`.
     """
 
@@ -79,6 +82,7 @@ class Table:
     columns: dict[str, str]
     settings: tuple[str, ...] = ()
     axes: tuple[str, ...] = ()
+    per_cell: tuple[str, ...] = ()
     fill: tuple[tuple[str, Any], ...] = ()  # (column, value) for files without that column
 
     @property
@@ -128,6 +132,7 @@ TIMING = Table(
     config=_TIMING_CONFIG,
     settings=("states", *list(_TIMING_SETTINGS)[:-2]),
     axes=("density", "robots"),
+    per_cell=("states", "budget_s"),
     columns=_cols(
         "scenario:str density:float controller:str impl:str mode:str unit:str view:str "
         "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float pairs:str "

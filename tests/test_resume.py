@@ -108,6 +108,21 @@ def test_timing_horizon_and_states_changes_are_refused(tmp_path, capsys):
     assert code == 0 and "1 cells run, 1 already there" in out_text
 
 
+def test_states_and_budget_are_compared_cell_by_cell(tmp_path, capsys):
+    # a plan may set K and the budget per M (the largest swarms: METHODS.md 5)
+    out = tmp_path / "t"
+    argv = [*TIME, "--controllers", "apf", "--out", str(out)]
+    assert run(argv, capsys)[0] == 0
+    base = [a for a in argv if a not in ("--robots", "5")]
+    more = [*base, "--robots", "10", "--states", "3", "--budget-s", "5"]
+    code, out_text, _ = run(more, capsys)
+    assert code == 0 and "1 cells run" in out_text
+    df = schema.read(out / "timing.csv", TIMING)
+    assert dict(zip(df["robots"], df["states"], strict=True)) == {5: 2, 10: 3}
+    code, _, err = run([*base, "--robots", "5,10", "--states", "3"], capsys)
+    assert code == 2 and "states 2 in the file, 3 now" in one_error_line(err)
+
+
 def fake_timing_rows(cell: Any) -> list[dict[str, Any]]:
     """Rows for every expected (mode, unit, view) of a timing cell, without timing."""
     rows = []
