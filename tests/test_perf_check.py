@@ -294,6 +294,50 @@ def test_default_plan() -> None:
         perf_check.default_plan(repeats=0)
 
 
+def test_default_plan_covers_the_compiled_paths() -> None:
+    plan = perf_check.default_plan()
+    compiled = {b.name: b for b in plan.timing if ("impl", "compiled") in b.params}
+    assert set(compiled) == {
+        "apf[compiled]/centralized/dense-1000/step",
+        "apf[compiled]/distributed/dense-200/robot",
+        "cbf-distributed[daqp,compiled]/distributed/dense-100/robot",
+    }
+    assert {b.kind for b in compiled.values()} == {"numpy"}  # no interpreter in the call
+    runs = [r.name for r in plan.safety]
+    assert len(set(runs)) == len(runs)
+    assert "paper-sine/seed-1/cbf-distributed[compiled]" in runs
+
+
+def test_add_missing_keeps_the_baseline_and_adds_the_new_entries() -> None:
+    plan = perf_check.default_plan()
+    base = synthetic(**{b.name: 1.0 for b in plan.timing if "compiled" not in b.name})
+    base["plan"] = {"timing": {}, "safety": {}}
+    base["safety"] = {r.name: dict(FIGURES) for r in plan.safety if "compiled" not in r.name}
+    todo = perf_check.missing_plan(plan, base)
+    assert all("compiled" in b.name for b in todo.timing) and len(todo.timing) == 3
+    assert [r.label for r in todo.safety] == ["compiled", "compiled"]
+    added = synthetic(**{b.name: 0.002 for b in todo.timing})
+    added["safety"] = {r.name: dict(FIGURES, arrived=19) for r in todo.safety}
+    added.update(created="2026-01-01T00:00:00+00:00", plan=todo.describe())
+    added["environment"] = {"commit": "abc"}
+    added["calibration"] = {"python_ns": 1.0, "numpy_ns": 1.0, "mixed_ns": 1.0}
+    merged = perf_baseline.merge_missing(base, added)
+    assert merged["calibration"] == base["calibration"]  # the old entries' own
+    assert {k: v for k, v in merged["timing"].items() if k in base["timing"]} == base["timing"]
+    assert merged["timing"]["apf[compiled]/distributed/dense-200/robot"] == 0.002
+    assert merged["safety"]["paper-sine/seed-1/apf[compiled]"]["arrived"] == 19
+    assert set(merged["added_entries"]) == set(todo.describe()["timing"]) | {
+        r.name for r in todo.safety
+    }
+    assert not perf_check.missing_plan(plan, merged).timing
+    perf_baseline.validate(merged, "merged")
+
+
+def test_cli_add_missing_needs_write_baseline(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["perf-check", "--quick", "--add-missing"]) == 2
+    assert "--add-missing needs --write-baseline" in capsys.readouterr().err
+
+
 def test_run_to_run_spread() -> None:
     runs = [synthetic(), scaled(synthetic(), METRIC, 1.2), scaled(synthetic(), METRIC, 0.9)]
     table = perf_table.run_to_run_spread(runs)

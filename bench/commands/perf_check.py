@@ -17,7 +17,8 @@ HELP = "compare a short fixed benchmark with the committed baseline (CI)"
 DESCRIPTION = """\
 Time a short fixed benchmark (apf centralized on dense M = 200 and 1000, apf
 distributed per robot at M = 200, cbf-central with warm OSQP at M = 50 and 100,
-cbf-distributed with DAQP per robot at M = 100) on recorded states, divide each
+cbf-distributed with DAQP per robot at M = 100; compiled: apf centralized at
+1000, apf distributed at 200, cbf-distributed at 100) on recorded states, divide each
 median call time by a calibration workload timed next to it in the same process
 (a fixed pure-Python loop and a fixed numpy workload), and compare these
 machine-independent ratios with the baseline. Seeded paper-sine runs of each
@@ -42,6 +43,8 @@ EPILOG = """\
 examples:
   tubebench perf-check --quick                    (what `make perf-check` and CI run)
   tubebench perf-check --write-baseline results/baseline/perf.json   (`make perf-baseline`)
+  tubebench perf-check --write-baseline results/baseline/perf.json --add-missing
+                                                  (only the metrics the file lacks)
   tubebench perf-check --quick --controller-override apf=my-apf
   tubebench perf-check --quick --against origin/main      (what CI runs on a pull request)
 """
@@ -107,6 +110,12 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="measure and write a new baseline to FILE instead of comparing",
     )
     p.add_argument(
+        "--add-missing",
+        action="store_true",
+        help="with --write-baseline FILE: measure only the metrics and safety runs FILE "
+        "lacks and add them to it, keeping the entries already there",
+    )
+    p.add_argument(
         "--save",
         type=Path,
         metavar="FILE",
@@ -155,7 +164,11 @@ def run(args: argparse.Namespace) -> int:
             save=args.save,
             log=log,
         )
+    if args.add_missing and not args.write_baseline:
+        raise UsageError("--add-missing needs --write-baseline FILE")
     if args.write_baseline:
-        perf_check.write_baseline(plan, args.write_baseline, overrides, log=log)
+        perf_check.write_baseline(
+            plan, args.write_baseline, overrides, add_missing=args.add_missing, log=log
+        )
         return 0
     return perf_check.run(plan, args.baseline, args.factor, overrides, save=args.save, log=log)

@@ -1,4 +1,5 @@
-"""The perf check's baseline file (METHODS.md 7): its format, reading it, writing one.
+"""The perf check's baseline file (METHODS.md 7): its format, reading it, writing one,
+adding the entries of a later measurement (:func:`merge_missing`).
 
 A baseline is one measurement (:func:`bench.perf.check.measure`) written as JSON,
 by default ``results/baseline/perf.json`` (``make perf-baseline``). Reading checks
@@ -102,6 +103,23 @@ def load_baseline(path: str | Path) -> dict[str, Any]:
             f"{exc.msg}); rewrite it with `make perf-baseline`"
         ) from None
     return validate(data, str(path))
+
+
+def merge_missing(base: dict[str, Any], added: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with the metrics and runs of the measurement ``added`` (of a plan of
+    only what ``base`` lacks, ``bench.perf.check.missing_plan``), each normalized by
+    its own calibration; ``added_entries`` records when and at which commit each came."""
+    out = {**base}
+    for key in ("timing", "raw_median_us", "spread", "safety"):
+        out[key] = {**base.get(key, {}), **added.get(key, {})}
+    plan = dict(base.get("plan", {}))
+    for key in ("timing", "safety"):
+        plan[key] = {**plan.get(key, {}), **added["plan"][key]}
+    out["plan"] = plan
+    note = {"created": added["created"], "commit": added["environment"].get("commit")}
+    names = [*added["plan"]["timing"], *added["plan"]["safety"]]
+    out["added_entries"] = {**base.get("added_entries", {}), **dict.fromkeys(names, note)}
+    return out
 
 
 def write_measurement(path: str | Path, measurement: Mapping[str, Any]) -> Path:

@@ -64,6 +64,7 @@ from bench.perf.baseline import (
     VERSION,
     as_number,
     load_baseline,
+    merge_missing,
     spread_stats,
     write_measurement,
 )
@@ -111,11 +112,13 @@ class SafetyRun:
     seed: int | None = None  # None: the scenario's own start; else ``Scenario.perturbed(seed)``
     params: tuple[tuple[str, Any], ...] = ()
     t_max: float | None = None  # None: the scenario's
+    label: str = ""  # tells apart runs of one controller (e.g. its compiled impl)
 
     @property
     def name(self) -> str:
         seed = "" if self.seed is None else f"/seed-{self.seed}"
-        return f"{self.scenario}{seed}/{self.controller}"
+        ctrl = f"{self.controller}[{self.label}]" if self.label else self.controller
+        return f"{self.scenario}{seed}/{ctrl}"
 
 
 @dataclass(frozen=True)
@@ -167,10 +170,14 @@ def _run_dict(r: SafetyRun) -> dict[str, Any]:
 _OSQP_WARM = (("solver", "osqp"), ("warm", True))
 SAFETY_SEED = 1  # paper-sine with its start jittered by Scenario.perturbed(1)
 _DAQP = (("solver", "daqp"),)
+_COMPILED = (("impl", "compiled"),)
 
-# The default benchmark. Centralized calls are normalized by the mixed yardstick
-# (numpy kernels + Python glue + scipy.sparse + C solver), per-robot calls by the
-# Python one (interpreter-bound: plain floats, small rows, one solver call).
+# The default benchmark. Centralized python calls are normalized by the mixed yardstick
+# (numpy kernels + Python glue + scipy.sparse + C solver), per-robot python calls by the
+# Python one (interpreter-bound: plain floats, small rows, one solver call), and the
+# compiled implementation (METHODS.md 4.6; no interpreter inside the timed call) by the
+# numpy one (compiled loops over cached floats, what a compiled kernel does). The
+# compiled per-robot calls are timed by the in-kernel clock (METHODS.md 5.1).
 PLAN = PerfPlan(
     timing=(
         TimingBench("apf", "centralized", 200, "step", "mixed"),
@@ -179,11 +186,26 @@ PLAN = PerfPlan(
         TimingBench("cbf-central", "centralized", 50, "step", "mixed", _OSQP_WARM, "osqp,warm"),
         TimingBench("cbf-central", "centralized", 100, "step", "mixed", _OSQP_WARM, "osqp,warm"),
         TimingBench("cbf-distributed", "distributed", 100, "robot", "python", _DAQP, "daqp"),
+        TimingBench("apf", "centralized", 1000, "step", "numpy", _COMPILED, "compiled"),
+        TimingBench("apf", "distributed", 200, "robot", "numpy", _COMPILED, "compiled"),
+        TimingBench(
+            "cbf-distributed",
+            "distributed",
+            100,
+            "robot",
+            "numpy",
+            (*_DAQP, *_COMPILED),
+            "daqp,compiled",
+        ),
     ),
     safety=(
         SafetyRun("apf", seed=SAFETY_SEED),
         SafetyRun("cbf-central", seed=SAFETY_SEED, params=_OSQP_WARM),
         SafetyRun("cbf-distributed", seed=SAFETY_SEED, params=_DAQP),
+        SafetyRun("apf", seed=SAFETY_SEED, params=_COMPILED, label="compiled"),
+        SafetyRun(
+            "cbf-distributed", seed=SAFETY_SEED, params=(*_DAQP, *_COMPILED), label="compiled"
+        ),
     ),
 )
 QUICK_REPEATS = 11
@@ -346,21 +368,44 @@ def run(
     return 0 if cmp.passed else 1
 
 
+def missing_plan(plan: PerfPlan, base: Mapping[str, Any]) -> PerfPlan:
+    """``plan`` reduced to the timing metrics and safety runs the baseline ``base`` lacks."""
+    timing = tuple(b for b in plan.timing if b.name not in base["timing"])
+    safety = tuple(r for r in plan.safety if r.name not in base["safety"])
+    return replace(plan, timing=timing, safety=safety)
+
+
 def write_baseline(
     plan: PerfPlan,
     path: str | Path,
     overrides: Mapping[str, str] | None = None,
     *,
+    add_missing: bool = False,
     out: IO[str] | None = None,
     log: Log | None = None,
 ) -> dict[str, Any]:
-    """Measure ``plan`` and write it as the baseline ``path``; prints what it wrote."""
+    """Measure ``plan`` and write it as the baseline ``path``; prints what it wrote.
+
+    add_missing: measure only what the baseline ``path`` lacks of ``plan`` and add it to
+    the file; the entries already there (and the calibration and environment they were
+    recorded with) stay as they are.
+    """
     out = out or sys.stdout
-    current = measure(plan, overrides, log or _quiet)
-    write_measurement(path, current)
+    base = load_baseline(path) if add_missing else None
+    todo = missing_plan(plan, base) if base is not None else plan
+    if base is not None and not todo.timing and not todo.safety:
+        out.write(f"baseline {path} already has every metric of the plan\n")
+        return base
+    current = measure(todo, overrides, log or _quiet)
+    written = merge_missing(base, current) if base is not None else current
+    write_measurement(path, written)
     out.write(format_measurement(current))
-    out.write(f"wrote baseline {path}\n")
-    return current
+    if base is None:
+        out.write(f"wrote baseline {path}\n")
+    else:
+        names = [b.name for b in todo.timing] + [r.name for r in todo.safety]
+        out.write(f"added {len(names)} entries to baseline {path}: {', '.join(names)}\n")
+    return written
 
 
 # -- python -m bench.perf.check spread FILE... (choosing the factor) ---------------
