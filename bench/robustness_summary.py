@@ -26,11 +26,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from bench.intervals import clopper_pearson, t_interval
 from bench.robustness import AXES
-from bench.safety import t_interval
 from bench.schema import NA
 
-CONFIDENCE = 0.95
 CONFIG = ("scenario", "controller", "solver", "relax", "gamma_m", "gamma_t")
 GROUP = (*CONFIG, "margin", "axis", "level")
 LEVEL_OF = {
@@ -43,18 +42,6 @@ LEVEL_OF = {
 }
 PER_OBSERVER = "sensing-noise/per-observer"  # the noise axis with per-observer noise
 AXIS_ORDER = ("ideal", *AXES, PER_OBSERVER, "combined")
-
-
-def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
-    """Exact two-sided interval of a binomial rate from k successes in n trials."""
-    from scipy import stats
-
-    if n == 0:
-        return math.nan, math.nan
-    alpha = 1.0 - confidence
-    low = float(stats.beta.ppf(alpha / 2, k, n - k + 1)) if k > 0 else 0.0
-    high = float(stats.beta.ppf(1 - alpha / 2, k + 1, n - k)) if k < n else 1.0
-    return low, high
 
 
 @functools.lru_cache(maxsize=64)

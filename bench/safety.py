@@ -17,15 +17,14 @@ from __future__ import annotations
 
 import functools
 import itertools
-import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
-import numpy as np
 import pandas as pd
 
 from bench import defaults, robots
 from bench.environment import git_commit, hostname, utc_timestamp
+from bench.intervals import CONFIDENCE, t_interval
 from bench.robots import RobotModel
 from bench.schema import NA, SAFETY, Table, controller_key
 from bench.settings import (
@@ -43,7 +42,6 @@ GROUP_COLUMNS = tuple(c for c in SAFETY.cell_key if c != "seed")
 MEASURES = SAFETY.measures
 # metrics.json entry of each safety column (runner.run); "total" is the swarm size.
 METRIC_OF = {"total": "robots"}
-CONFIDENCE = 0.95
 
 
 def seed_scenario(name: str, seed: int) -> Scenario:
@@ -238,33 +236,12 @@ def check_robot_model(model: RobotModel, scenarios_: list[str], controllers_: li
             model.check(sc.dt, sc.controller(name))
 
 
-def t_interval(values: Any, confidence: float = CONFIDENCE) -> tuple[float, float, float, int]:
-    """Mean and two-sided t interval of the mean: (mean, low, high, n), NaNs ignored.
-
-    low = mean - t_{(1+c)/2, n-1} s / sqrt(n) with s the sample standard deviation
-    (ddof 1): the interval for the mean over seeds if the per-seed figures are
-    independent draws. NaN bounds for fewer than two values.
-    """
-    from scipy import stats
-
-    x = np.asarray(values, dtype=float)
-    x = x[~np.isnan(x)]
-    n = int(x.size)
-    if n == 0:
-        return math.nan, math.nan, math.nan, 0
-    mean = float(x.mean())
-    if n < 2:
-        return mean, math.nan, math.nan, n
-    half = float(stats.t.ppf(0.5 + confidence / 2, n - 1)) * float(x.std(ddof=1)) / math.sqrt(n)
-    return mean, mean - half, mean + half, n
-
-
 def summarize_safety(df: pd.DataFrame, confidence: float = CONFIDENCE) -> pd.DataFrame:
     """Statistics over seeds per (scenario, controller, solver, relax, gammas).
 
     One row per group: the group columns, ``seeds`` (runs in the group) and, for each
     measure M of ``safety.csv`` (booleans as fractions of runs): ``M_mean``,
-    ``M_ci_low`` and ``M_ci_high`` (the 95 % t interval of :func:`t_interval`, NaN
+    ``M_ci_low`` and ``M_ci_high`` (the 95 % t interval of :func:`bench.intervals.t_interval`, NaN
     bounds with one seed), ``M_ci`` (its half width) and ``M_min``, ``M_max`` (the
     worst and best seed). NaN values, e.g. the last arrival of a run where none
     arrived, are left out of that measure. Sorted by the group columns.

@@ -390,7 +390,7 @@ def test_claim_d_inconclusive_when_the_interval_straddles(synthetic_timing: Fact
     df = synthetic_timing(methods=("apf-central", "cbf-central"), robots=(5,))
     df = _known_share(df, 0.1, 30, None)  # 3 of 30 per view: interval about [2 %, 27 %]
     res = claims.claim_infeasibility(df, None)
-    assert res.verdict == claims.FEASIBILITY_INCONCLUSIVE
+    assert res.verdict == claims.INCONCLUSIVE
     timed = _timed(res)
     assert (timed["share_lo"] < 0.1).all() and (timed["share_hi"] > 0.1).all()
 
@@ -400,29 +400,11 @@ def test_claim_d_mixed_when_sources_differ(synthetic_timing: Factory) -> None:
     replay = df["view"] == "replay"
     df.loc[~replay & (df["controller"] == "cbf-central"), "infeasible"] = 20  # of 40
     res = claims.claim_infeasibility(df, None)
-    assert res.verdict == claims.FEASIBILITY_MIXED
+    assert res.verdict == claims.MIXED
     assert res.numbers["verdicts"] == {
         "cbf-central (timing, apf, closed_loop)": claims.HOLDS,
         "cbf-central (timing, apf, replay)": claims.FAILS,
     }
-
-
-def test_clopper_pearson_covers_a_known_share() -> None:
-    """Seeded binomial draws: the 95 % interval covers the true share at least 95 % of the
-    time (exact intervals are conservative), and matches closed forms at k = 0 and k = n."""
-    from bench.claims.feasibility import clopper_pearson
-
-    rng = np.random.default_rng(0)
-    for share, n in ((0.1, 50), (0.01, 400), (0.5, 20)):
-        ks = rng.binomial(n, share, 400)
-        covered = [lo <= share <= hi for lo, hi in (clopper_pearson(int(k), n) for k in ks)]
-        assert np.mean(covered) >= 0.95, (share, n)
-    assert clopper_pearson(0, 100)[0] == 0.0
-    assert clopper_pearson(0, 100)[1] == pytest.approx(1 - 0.025 ** (1 / 100), rel=1e-9)
-    assert clopper_pearson(100, 100) == (pytest.approx(0.025 ** (1 / 100), rel=1e-9), 1.0)
-    assert all(math.isnan(b) for b in clopper_pearson(0, 0))
-    with pytest.raises(ValueError, match="0 <= k <= n"):
-        clopper_pearson(5, 3)
 
 
 def test_claim_d_closed_loop_rows(synthetic_timing: Factory, synthetic_safety: Factory) -> None:

@@ -6,13 +6,13 @@ import math
 
 import pandas as pd
 import pytest
-from scipy import stats
 
 from bench import cli, robustness, schema
+from bench.intervals import clopper_pearson
 from bench.report.robustness import robustness_section
 from bench.robots import IDEAL, RobotModel
 from bench.robustness import RobustnessCell, RobustnessPlan
-from bench.robustness_summary import classify, clopper_pearson, margin_table, summarize
+from bench.robustness_summary import classify, margin_table, summarize
 
 AXIS_OF = {
     "sensing-noise": RobotModel(sensing_noise_m=0.02),
@@ -66,13 +66,6 @@ def test_each_row_belongs_to_the_axis_of_its_one_disturbance():
     ]
     assert out["level"].tolist()[:9] == [0.0, 0.05, 0.001, 0.01, 0.02, 0.01, 0.05, 0.3, 0.1]
     assert out["level"].iloc[9] == 5.0 and math.isnan(out["level"].iloc[10])
-
-
-@pytest.mark.parametrize(("k", "n"), [(0, 10), (10, 10), (3, 7), (1, 2), (0, 1)])
-def test_clopper_pearson_matches_scipy(k, n):
-    ci = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact")
-    assert clopper_pearson(k, n) == pytest.approx((ci.low, ci.high), abs=1e-12)
-    assert clopper_pearson(10, 10)[0] == pytest.approx(0.025 ** (1 / 10), rel=1e-12)
 
 
 def test_success_needs_every_arrival_and_no_violation():

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from scipy import stats
 
 from bench import safety, schema
+from bench.intervals import t_interval
 from bench.schema import NA, SAFETY
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -44,25 +44,13 @@ def _rows(values: dict[str, list[float]]) -> pd.DataFrame:
     return schema.normalize(pd.DataFrame(rows), SAFETY)
 
 
-def test_t_interval_closed_form():
-    x = [0.1, 0.3, 0.2, 0.5]
-    mean, lo, hi, n = safety.t_interval(x)
-    half = stats.t.ppf(0.975, 3) * np.std(x, ddof=1) / 2.0
-    assert n == 4 and mean == pytest.approx(0.275)
-    assert (lo, hi) == (pytest.approx(0.275 - half), pytest.approx(0.275 + half))
-    assert safety.t_interval([2.0, 2.0, 2.0])[1:3] == (2.0, 2.0)
-    one = safety.t_interval([1.0, math.nan])
-    assert one[0] == 1.0 and math.isnan(one[1]) and one[3] == 1
-    assert math.isnan(safety.t_interval([])[0])
-
-
 def test_summarize_safety_groups_over_seeds_with_nan_keys():
     df = _rows({"apf": [0.1, 0.3, 0.2, 0.5], "cbf-central": [0.0, 0.0]})
     out = safety.summarize_safety(df)
     assert list(out["controller"]) == ["apf", "cbf-central"]
     apf = out.iloc[0]
     assert apf["seeds"] == 4 and apf["solver"] == NA and math.isnan(apf["gamma_m"])
-    mean, lo, hi, _ = safety.t_interval([0.1, 0.3, 0.2, 0.5])
+    mean, lo, hi, _ = t_interval([0.1, 0.3, 0.2, 0.5])
     assert apf["min_pair_margin_m_mean"] == pytest.approx(mean)
     assert apf["min_pair_margin_m_ci_low"] == pytest.approx(lo)
     assert apf["min_pair_margin_m_ci_high"] == pytest.approx(hi)

@@ -85,8 +85,6 @@ from bench.claims.common import (
 from bench.claims.factors import PRIMARY_UNIT, claim_apf_faster, distributed_factors
 from bench.claims.feasibility import CONFIDENCE as FEASIBILITY_CONFIDENCE
 from bench.claims.feasibility import FEASIBILITY_NOTE, claim_infeasibility
-from bench.claims.feasibility import INCONCLUSIVE as FEASIBILITY_INCONCLUSIVE
-from bench.claims.feasibility import MIXED as FEASIBILITY_MIXED
 from bench.claims.flatness import claim_distributed_flat
 from bench.claims.increments import claim_central_growth
 from bench.claims.points import Point, TimingData
@@ -111,8 +109,6 @@ __all__ = [
     "FAILS",
     "FASTER_FACTOR",
     "FEASIBILITY_CONFIDENCE",
-    "FEASIBILITY_INCONCLUSIVE",
-    "FEASIBILITY_MIXED",
     "FEASIBILITY_NOTE",
     "FLAT_FACTOR",
     "HOLDS",

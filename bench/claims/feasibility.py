@@ -27,18 +27,16 @@ import pandas as pd
 
 from bench import defaults
 from bench.claims.common import (
-    FAILS,
-    HOLDS,
     INFEASIBLE_SHARE,
     INSUFFICIENT,
     SLACK_USED,
     ClaimResult,
+    combine,
     fmt_g,
+    three_way,
 )
+from bench.intervals import CONFIDENCE, clopper_pearson
 
-CONFIDENCE = 0.95  # two-sided level of the Clopper-Pearson interval of a share
-INCONCLUSIVE = "inconclusive"  # the interval straddles the threshold
-MIXED = "mixed"  # sources with different verdicts (the table says which)
 # (controller, unit, views) whose timing.csv calls are one first solve each (METHODS.md 5)
 CBF_UNITS = (
     ("cbf-central", "step", ("replay", "closed_loop")),
@@ -64,34 +62,12 @@ FEASIBILITY_NOTE = (
 )
 
 
-def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
-    """Two-sided exact binomial interval [lo, hi] of a share k / n; (NaN, NaN) for n = 0.
-
-    lo = Beta^-1(a/2; k, n - k + 1) (0 when k = 0), hi = Beta^-1(1 - a/2; k + 1, n - k)
-    (1 when k = n), a = 1 - confidence: at least ``confidence`` coverage for any share.
-    """
-    from scipy import stats
-
-    if n <= 0:
-        return math.nan, math.nan
-    if not 0 <= k <= n:
-        raise ValueError(f"a share needs 0 <= k <= n, got k={k}, n={n}")
-    a = 1.0 - confidence
-    lo = 0.0 if k == 0 else float(stats.beta.ppf(a / 2, k, n - k + 1))
-    hi = 1.0 if k == n else float(stats.beta.ppf(1 - a / 2, k + 1, n - k))
-    return lo, hi
-
-
 def share_verdict(lo: float, hi: float, threshold: float = INFEASIBLE_SHARE) -> str:
-    """HOLDS when [lo, hi] lies above ``threshold``, FAILS when below, else INCONCLUSIVE;
+    """:func:`bench.claims.common.three_way` of the share's interval against ``threshold``;
     INSUFFICIENT without an interval (no solves)."""
     if math.isnan(lo) or math.isnan(hi):
         return INSUFFICIENT
-    if lo > threshold:
-        return HOLDS
-    if hi < threshold:
-        return FAILS
-    return INCONCLUSIVE
+    return three_way(lo, hi, threshold)
 
 
 def _share_row(source: str, controller: str, k: int, n: int, **more: Any) -> dict[str, Any]:
@@ -167,13 +143,6 @@ def _total(df: pd.DataFrame, col: str) -> int:
     return int(df[col].sum()) if not df.empty else 0
 
 
-def _combine(verdicts: list[str]) -> str:
-    kinds = set(verdicts)
-    if not kinds:
-        return INSUFFICIENT
-    return verdicts[0] if len(kinds) == 1 else MIXED
-
-
 def _pct(x: float) -> str:
     return f"{fmt_g(100 * x, 2)} %" if math.isfinite(x) else "n/a"
 
@@ -218,7 +187,7 @@ def claim_infeasibility(timing: pd.DataFrame | None, safety: pd.DataFrame | None
         if not timed.empty
         else {}
     )
-    verdict = _combine(verdicts)
+    verdict = combine(verdicts)
     rule = (
         f"Statistic: the share of infeasible solves among the timed CBF solves, with its "
         f"{CONFIDENCE:.0%} Clopper-Pearson interval; it holds if the interval lies above "
