@@ -234,7 +234,7 @@ def margin_cells(plan: RobustnessPlan, done: pd.DataFrame) -> list[RobustnessCel
 
 
 def _group(c: RobustnessCell) -> tuple[Any, ...]:
-    return (c.scenario, c.controller, c.relax, c.robot, c.dt)
+    return (c.scenario, c.controller, c.relax, c.pairs, c.robot, c.dt)
 
 
 def _text(cell: RobustnessCell) -> str:

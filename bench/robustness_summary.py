@@ -30,7 +30,7 @@ from bench.intervals import clopper_pearson, t_interval
 from bench.robustness import AXES
 from bench.schema import NA
 
-CONFIG = ("scenario", "controller", "solver", "relax", "gamma_m", "gamma_t")
+CONFIG = ("scenario", "controller", "solver", "relax", "gamma_m", "gamma_t", "pairs")
 GROUP = (*CONFIG, "margin", "axis", "level")
 LEVEL_OF = {
     "sensing-noise": "sensing_noise_m",

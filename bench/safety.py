@@ -24,6 +24,7 @@ import pandas as pd
 
 from bench import defaults, robots
 from bench.environment import git_commit, hostname, utc_timestamp
+from bench.errors import UsageError
 from bench.intervals import CONFIDENCE, t_interval
 from bench.robots import RobotModel
 from bench.schema import NA, SAFETY, Table, controller_key
@@ -54,7 +55,7 @@ def seed_scenario(name: str, seed: int) -> Scenario:
 @dataclass
 class SafetyCell:
     """One closed-loop run: scenario, controller (with impl, solver, relax, gammas,
-    margin), robot and sensing model, seed.
+    margin, pairs), robot and sensing model, seed.
 
     None means the controller's default (resolved by :meth:`key` from
     ``controller.describe()``); params: further controller parameters. t_max:
@@ -73,6 +74,7 @@ class SafetyCell:
     gamma_m: float | None = None
     gamma_t: float | None = None
     margin: float | None = None
+    pairs: str | None = None  # cbf-central's pair form (METHODS.md 4.3)
     # recorded one by one through the controller's settings (bench.settings)
     params: dict[str, Any] = field(default_factory=dict, metadata=NOT_A_SETTING)
     t_max: float | None = None
@@ -182,13 +184,15 @@ def safety_cells(
     impls: list[str] | None = None,
     robot: RobotModel = robots.IDEAL,
     margin: list[float] | None = None,
+    pairs: list[str] | None = None,
 ) -> list[SafetyCell]:
     """The cells of ``tubebench safety``: scenarios x controllers x variants x seeds 0..N-1.
 
     solvers, relax, gamma_m, gamma_t apply to the controllers whose describe() has
     that parameter (the CBF-QPs; margin too), impls to the controllers that have that
     impl (``timing.cells.with_impls``: a controller with none of them is left out); None
-    keeps each controller's default. robot: the robot and sensing model of every cell.
+    keeps each controller's default. pairs: cbf-central's pair forms (METHODS.md 4.3); a
+    controller without one is a UsageError. robot: the robot and sensing model of every cell.
     """
     from bench import scenarios
 
@@ -201,12 +205,19 @@ def safety_cells(
             continue
         extra = dict(params.get(name, {}))
         desc = probe.controller(name, **extra).describe()
+        if pairs and "pairs" not in desc:
+            raise UsageError(
+                f"pairs {','.join(pairs)}: controller {name} has no pair form (only "
+                "cbf-central has one, METHODS.md 4.3): run the pair forms on cbf-central "
+                "alone (--controllers cbf-central)"
+            )
         given = {
             "solver": solvers,
             "relax": relax,
             "gamma_m": gamma_m,
             "gamma_t": gamma_t,
             "margin": margin,
+            "pairs": pairs,
         }
         axes: list[list[Any]] = [
             impl_axis if col == "impl" else list(given[col] or []) if col in desc else []

@@ -11,7 +11,7 @@ Two tables, one row per measured unit (qpbenchmark style):
   (the state family), ``repeat`` the pass of a sweep repeated to measure run-to-run
   drift (0 for a single pass).
 - ``safety.csv``: one row per (scenario, controller, impl, solver, relax, gamma_m,
-  gamma_t, margin, robot and sensing model, seed) closed-loop run;
+  gamma_t, margin, pairs, robot and sensing model, seed) closed-loop run;
 - ``robustness.csv``: the same with the integration step dt in the key (METHODS.md 3.2).
 
 ``impl`` is the controller's implementation (python, or compiled where it has one); a
@@ -55,7 +55,9 @@ VERSION_COLUMN = "schema_version"
 # 6: timing cells keyed on cbf-central's pairs form, the state family (states_from) and
 # the pass (repeat); an older file is one pass on the APF's states (pairs "-": the
 # neighbour form, the only one there was).
-VERSION = 6
+# 7: safety and robustness cells keyed on cbf-central's pairs form too (an older file's
+# cbf-central rows: the form in their settings, else neighbours; other controllers "-").
+VERSION = 7
 
 
 @dataclass(frozen=True)
@@ -147,7 +149,7 @@ TIMING = Table(
     fill=(("impl", "python"), ("pairs", NA), ("states_from", "apf"), ("repeat", 0)),
 )
 
-_SAFETY_CONFIG = ("impl", "solver", "relax", "gamma_m", "gamma_t", "margin")
+_SAFETY_CONFIG = ("impl", "solver", "relax", "gamma_m", "gamma_t", "margin", "pairs")
 # The robot and sensing model of a run (bench.robots.RobotModel.settings, METHODS.md 3.1).
 _ROBOT_SPEC = (
     "sensing_noise_m:float noise_model:str latency_s:float dropout:float "
@@ -178,7 +180,7 @@ SAFETY = Table(
     axes=("seed",),
     columns=_cols(
         "scenario:str controller:str impl:str solver:str relax:str gamma_m:float gamma_t:float "
-        f"margin:float {_ROBOT_SPEC} "
+        f"margin:float pairs:str {_ROBOT_SPEC} "
         "seed:int arrived:int total:int last_arrival_s:float "
         "min_pair_margin_m:float min_boundary_margin_m:float violation_steps:int "
         "max_penetration_m:float solves:int infeasible:int infeasible_pair:int failed:int "

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import io as _io
+import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +26,8 @@ import numpy as np
 import pandas as pd
 
 from bench.schema import (
+    NA,
+    SETTINGS_COLUMN,
     VERSION,
     VERSION_COLUMN,
     SchemaError,
@@ -81,6 +84,30 @@ def _v3_to_v4(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     )
 
 
+def _pairs_column(df: pd.DataFrame, table: Table) -> pd.DataFrame:
+    """Up to version 6 a safety or robustness run kept cbf-central's pair form only in its
+    settings JSON (``neighbours`` unless a parameter chose another; before version 6 there
+    was no other): it becomes the key column ``pairs``, ``-`` for a controller without
+    one. A timing file has the column already."""
+    if "pairs" not in table.columns or "pairs" in df.columns:
+        return df
+    texts = df[SETTINGS_COLUMN] if SETTINGS_COLUMN in df.columns else [NA] * len(df)
+    pairs = [
+        _recorded_pairs(text) or ("neighbours" if ctrl == "cbf-central" else NA)
+        for text, ctrl in zip(texts, df["controller"], strict=True)
+    ]
+    return df.assign(pairs=pairs)
+
+
+def _recorded_pairs(text: str) -> str | None:
+    """The ``pairs`` entry of a row's settings JSON (None: none, or no JSON)."""
+    try:
+        value = json.loads(text).get("pairs")
+    except (ValueError, AttributeError):
+        return None
+    return value if isinstance(value, str) else None
+
+
 # version N -> the function that turns a frame of version N (strings) into version N + 1
 MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     1: _v1_to_v2,
@@ -88,6 +115,7 @@ MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     3: _v3_to_v4,
     4: _add_filled_columns,  # the robot-model and margin columns (METHODS.md 3.1)
     5: _add_filled_columns,  # timing: pairs, states_from, repeat (one pass, the APF's states)
+    6: _pairs_column,  # safety, robustness: pairs
 }
 
 

@@ -33,6 +33,7 @@ def _row(model: RobotModel, dt: float = 0.01, **measures) -> dict:
         "gamma_m": 5.0,
         "gamma_t": 5.0,
         "margin": 0.0,
+        "pairs": "neighbours",
         **model.settings(dt),
         "dt": dt,
         "seed": 0,

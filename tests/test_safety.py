@@ -101,3 +101,48 @@ def test_safety_cli_tiny(tmp_path):
     df = schema.read(out / "safety.csv", SAFETY)
     assert df["seed"].tolist() == [0, 1] and (df["controller"] == "apf").all()
     assert (out / "environment.json").exists()
+
+
+# -- cbf-central's pair forms -------------------------------------------------------------
+
+DATA = Path(__file__).parent / "data"
+OWN_FORM = {"apf": NA, "cbf-central": "neighbours", "cbf-distributed": NA}
+
+
+@pytest.mark.parametrize("table", [SAFETY, schema.ROBUSTNESS], ids=lambda t: t.name)
+@pytest.mark.parametrize("name", ["safety_v5.csv", "safety_v6.csv"])
+def test_an_older_file_gets_the_pair_form_it_ran(name, table):
+    """Files of schema versions 5 (the reference run) and 6 (made by that code): pairs is
+    cbf-central's neighbour form and '-' for the others."""
+    df = schema.read(DATA / name, table)
+    assert dict(zip(df["controller"], df["pairs"], strict=True)) == OWN_FORM
+
+
+def test_an_older_file_keeps_a_pair_form_given_as_a_parameter(tmp_path):
+    text = (DATA / "safety_v6.csv").read_text()
+    recorded = '""pairs"":""neighbours""'  # cbf-central's settings JSON, CSV-quoted
+    assert text.count(recorded) == 1
+    csv = tmp_path / "safety.csv"
+    csv.write_text(text.replace(recorded, '""pairs"":""all""'))
+    df = schema.read(csv, SAFETY)
+    assert df.loc[df["controller"] == "cbf-central", "pairs"].tolist() == ["all"]
+
+
+def test_safety_cli_pair_forms(tmp_path, capsys):
+    from bench import cli
+
+    out = tmp_path / "run"
+    base = ["safety", "--scenarios", "tello-lab", "--seeds", "1", "--t-max", "0.1"]
+    base += ["--jobs", "1", "--no-progress", "--out", str(out)]
+    code = cli.main([*base, "--controllers", "cbf-central", "--pairs", "neighbours,all"])
+    assert code == 0, capsys.readouterr().err
+    df = schema.read(out / "safety.csv", SAFETY)
+    assert sorted(df["pairs"]) == ["all", "neighbours"]
+    assert safety.summarize_safety(df)["pairs"].tolist() == ["all", "neighbours"]
+    capsys.readouterr()
+    assert cli.main([*base, "--pairs", "all"]) == 2  # apf, cbf-distributed: no pair form
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "error" in ln]
+    assert len(err) == 1 and "controller apf has no pair form" in err[0]
+    both = ["--controllers", "cbf-central", "--pairs", "all", "--param", "pairs=all"]
+    assert cli.main([*base, *both]) == 2
+    assert "--pairs both set pairs" in capsys.readouterr().err

@@ -42,6 +42,7 @@ class DemoCell:
             "gamma_m": float("nan"),
             "gamma_t": 5.0,
             "margin": 0.0,
+            "pairs": NA,
             **IDEAL.settings(0.01),
             "seed": self.seed,
         }

@@ -26,6 +26,7 @@ from bench.commands.parsers import (
     list_of,
     name,
     names,
+    pair_form,
     param,
     positive_float,
     positive_int,
@@ -33,7 +34,7 @@ from bench.commands.parsers import (
     warn,
 )
 from bench.defaults import CONTROLLERS, OUT, SCALING_SCENARIO
-from controllers.defaults import CBF, IMPLS, RELAX_MODES
+from controllers.defaults import CBF, IMPLS, PAIR_FORMS, RELAX_MODES
 
 # an ArgumentParser or an argument group: what has add_argument
 Options = argparse._ActionsContainer
@@ -218,6 +219,13 @@ CONTROLLER_OPTIONS: dict[str, tuple[str, Callable[[str], Any], str, str]] = {
         positive_float,
         "G",
         f"class-K gain of the tube barrier [1/s] (default {CBF['gamma_t']:g})",
+    ),
+    "pairs": (
+        "--pairs",
+        pair_form,
+        "FORM",
+        f"cbf-central's pair form: {', '.join(PAIR_FORMS)} (default neighbours; an error with "
+        "a controller that has none)",
     ),
     "cbf_sense": (
         "--cbf-sense",

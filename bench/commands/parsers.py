@@ -21,7 +21,7 @@ from typing import Any, Generic, TypeVar
 from bench.defaults import NOISE_MODELS, ROBOT_MODELS
 from bench.errors import UsageError
 from controllers import defaults as controller_defaults
-from controllers.defaults import IMPLS, RELAX_MODES
+from controllers.defaults import IMPLS, PAIR_FORMS, RELAX_MODES
 
 T = TypeVar("T")
 
@@ -108,6 +108,7 @@ class one_of:  # noqa: N801 (used like a function: type=one_of(("a", "b")))
 
 noise_model = one_of(NOISE_MODELS)
 robot_model_name = one_of(ROBOT_MODELS)
+pair_form = one_of(PAIR_FORMS)  # cbf-central's pairs (METHODS.md 4.3)
 
 
 def boolean(text: str) -> bool:

@@ -21,7 +21,9 @@ infeasible solves (certified; with a pair barrier already negative) and
 failed ones (solver limits), recoveries, brakes, max slack, chatter rate
 [m/s^2] and direction reversals, throughput, stalled, timeout, mean speed,
 progress speed along the tube, path length, and the robot and sensing model
-of the run.
+of the run. --pairs chooses cbf-central's pair form (neighbours, the
+default; all, every pair, the paper's CBF; certified, all pairs written
+sparsely): a key column of the table, so the forms sit side by side.
 
 Seeds: 0 is the preset's own start; n > 0 jitters every start uniformly
 within 5 cm (numpy default_rng(n)), redrawn where Assumptions 2-3 would
@@ -43,6 +45,7 @@ examples:
   tubebench safety --scenarios paper-sine --controllers cbf-central,cbf-distributed \\
       --relax none,quadratic,l1 --seeds 20
   tubebench safety --controllers cbf-central --gamma-m 1,5,20 --jobs 2
+  tubebench safety --controllers cbf-central --pairs neighbours,all --seeds 3
   tubebench safety --controllers apf,cbf-central --param apf.k2=2 --param cbf-central.warm=off
   tubebench safety --dask local --jobs 2
   tubebench safety --scenarios tello-lab --sensing-noise 0.02 --latency 0.05 --seeds 20
@@ -62,7 +65,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     ca.add_seeds(p, defaults.SAFETY_SEEDS)
     ca.add_t_max(p, "the scenario's")
     ca.add_controller_options(
-        p, sweep=True, options=("impl", "solver", "relax", "gamma_m", "gamma_t")
+        p, sweep=True, options=("impl", "solver", "relax", "gamma_m", "gamma_t", "pairs")
     )
     robot_args.add_robot_options(p)
     ca.add_sweep_options(p, jobs=0)
@@ -89,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
         relax=args.relax,
         gamma_m=args.gamma_m,
         gamma_t=args.gamma_t,
+        pairs=args.pairs,
         t_max=args.t_max,
         params=controller_params(args.param, controllers, ca.named_given(args)),
         robot=model,
