@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -27,7 +28,7 @@ from bench.environment import git_commit, hostname, utc_timestamp
 from bench.errors import UsageError
 from bench.intervals import CONFIDENCE, t_interval
 from bench.robots import RobotModel
-from bench.schema import NA, SAFETY, Table, controller_key
+from bench.schema import NA, SAFETY, Table, cell_key_frame, controller_key, key_strings
 from bench.settings import (
     NOT_A_SETTING,
     cell_settings,
@@ -192,11 +193,14 @@ def safety_cells(
     that parameter (the CBF-QPs; margin too), impls to the controllers that have that
     impl (``timing.cells.with_impls``: a controller with none of them is left out); None
     keeps each controller's default. pairs: cbf-central's pair forms (METHODS.md 4.3); a
-    controller without one is a UsageError. robot: the robot and sensing model of every cell.
+    controller without one is a UsageError. robot: the robot and sensing model of every
+    cell.
     """
     from bench import scenarios
 
     params = params or {}
+    if not scenarios_:
+        return []
     probe = scenarios.get(scenarios_[0])
     cells: list[SafetyCell] = []
     for name in controllers_:
@@ -247,18 +251,51 @@ def check_robot_model(model: RobotModel, scenarios_: list[str], controllers_: li
             model.check(sc.dt, sc.controller(name))
 
 
-def summarize_safety(df: pd.DataFrame, confidence: float = CONFIDENCE) -> pd.DataFrame:
-    """Statistics over seeds per (scenario, controller, solver, relax, gammas).
+def series_texts(df: pd.DataFrame) -> list[str]:
+    """The series of each row, its cell key but the seed, as text (``schema.key_strings``):
+    for the rows of ``safety.csv`` and of :func:`summarize_safety` alike."""
+    return key_strings(df, GROUP_COLUMNS)
 
-    One row per group: the group columns, ``seeds`` (runs in the group) and, for each
-    measure M of ``safety.csv`` (booleans as fractions of runs): ``M_mean``,
-    ``M_ci_low`` and ``M_ci_high`` (the 95 % t interval of :func:`bench.intervals.t_interval`, NaN
-    bounds with one seed), ``M_ci`` (its half width) and ``M_min``, ``M_max`` (the
+
+def planned_seeds(cells: Sequence[SafetyCell]) -> dict[str, int]:
+    """How many seeds ``cells`` plan per series (:func:`series_texts`)."""
+    frame = cell_key_frame([c.key() for c in cells], SAFETY)
+    seeds: dict[str, set[int]] = {}
+    for text, seed in zip(series_texts(frame), frame["seed"], strict=True):
+        seeds.setdefault(text, set()).add(int(seed))
+    return {text: len(s) for text, s in seeds.items()}
+
+
+def series_label(row: Any) -> str:
+    """'paper-sine cbf-central relax=none pairs=all': a series as tables and notes name it
+    (``row``: a row of ``safety.csv`` or of :func:`summarize_safety`)."""
+    parts = [str(row["scenario"]), str(row["controller"])]
+    parts += [f"{c}={row[c]}" for c in ("relax", "pairs") if str(row[c]) != NA]
+    return " ".join(parts)
+
+
+def summarize_safety(
+    df: pd.DataFrame, confidence: float = CONFIDENCE, planned: Mapping[str, int] | None = None
+) -> pd.DataFrame:
+    """Statistics over seeds per (scenario, controller, solver, relax, gammas, ...).
+
+    One row per group: the group columns, ``seeds`` (runs in the group),
+    ``planned_seeds`` (the seeds ``planned`` for its series, :func:`planned_seeds`; a
+    series it lacks, or with None: ``seeds``; fewer seeds than planned is a trimmed set)
+    and, for each measure M of ``safety.csv`` (booleans as fractions of runs):
+    ``M_mean``, ``M_ci_low`` and ``M_ci_high`` (the 95 % t interval of
+    ``bench.intervals.t_interval``, NaN bounds with one seed), ``M_ci`` (its half
+    width) and ``M_min``, ``M_max`` (the
     worst and best seed). NaN values, e.g. the last arrival of a run where none
     arrived, are left out of that measure. Sorted by the group columns.
     """
     stats = ("mean", "ci_low", "ci_high", "ci", "min", "max")
-    out_cols = [*GROUP_COLUMNS, "seeds", *(f"{m}_{s}" for m in MEASURES for s in stats)]
+    out_cols = [
+        *GROUP_COLUMNS,
+        "seeds",
+        "planned_seeds",
+        *(f"{m}_{s}" for m in MEASURES for s in stats),
+    ]
     if df.empty:
         return pd.DataFrame(columns=out_cols)
     records = []
@@ -276,4 +313,8 @@ def summarize_safety(df: pd.DataFrame, confidence: float = CONFIDENCE) -> pd.Dat
     for col in GROUP_COLUMNS:
         if SAFETY.columns[col] == "str":
             out[col] = out[col].fillna(NA)
+    plan = planned or {}
+    out["planned_seeds"] = [
+        int(plan.get(text, n)) for text, n in zip(series_texts(out), out["seeds"], strict=True)
+    ]
     return out.reset_index(drop=True)

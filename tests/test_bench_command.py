@@ -4,6 +4,7 @@ to end."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -156,6 +157,69 @@ def test_safety_plan_has_defaults_and_variants() -> None:
     assert stress == {
         (s, c, "none") for s in plan.stress_scenarios for c in ("cbf-central", "cbf-distributed")
     }
+    # cbf-central's all-pairs form on the safety scenarios, default relaxation, pair_seeds
+    forms = {(k["scenario"], k["pairs"], k["seed"]) for k in keys if k["pairs"] == "all"}
+    assert forms == {(s, "all", n) for s in plan.scenarios for n in range(plan.pair_seeds)}
+    assert {k["relax"] for k in keys if k["pairs"] == "all"} == {"none"}
+    assert {k["pairs"] for k in keys if k["controller"] != "cbf-central"} == {schema.NA}
+
+
+def fake_safety_row(cell: Any) -> list[dict[str, Any]]:
+    """A safety row without a run: everyone arrives, a CBF makes 100 feasible solves."""
+    row = {**cell.key(), **{c: 0 for c in schema.SAFETY.measures}}
+    solves = 0 if cell.controller == "apf" else 100
+    row.update(arrived=6, total=6, last_arrival_s=10.0, solves=solves, stalled=False)
+    row.update(timeout=False, commit="c", host="h", timestamp="t")
+    return [row]
+
+
+class FakeClock:
+    """A clock that moves ``step`` seconds at every reading."""
+
+    def __init__(self, step: float) -> None:
+        self.now, self.step = 0.0, step
+
+    def __call__(self) -> float:
+        self.now += self.step
+        return self.now
+
+
+def test_safety_seeds_left_out_at_the_deadline_are_recorded_and_reported(tmp_path: Path) -> None:
+    """A fake clock puts the deadline after the first batch (seeds 0-1): bench.json names
+    the series run on fewer seeds, section 3 reads 'N of K', claim (d)'s closed-loop rows
+    say inconclusive (trimmed); a second run without a deadline adds the seeds and clears it."""
+    from dataclasses import replace
+
+    from bench import claims
+    from bench.job.safety_phase import run_safety
+    from bench.report.document import build_report
+
+    plan = replace(QUICK, scenarios=("tello-lab",), stress_scenarios=(), seeds=6, pair_seeds=3)
+    rec = run_safety(plan, tmp_path, 1, False, 25.0, clock=FakeClock(10.0), worker=fake_safety_row)
+    assert rec["cells_run"] < rec["cells"] and len(rec["left_out"]) == 2  # seeds 2-3, 4-5
+    assert list(rec["batches_s"]) == ["seeds 0-1"]
+    assert set(rec["trimmed"]) == {
+        "tello-lab apf: 2 of 6 seeds run",
+        "tello-lab cbf-central relax=none pairs=neighbours: 2 of 6 seeds run",
+        "tello-lab cbf-central relax=none pairs=all: 2 of 3 seeds run",
+        "tello-lab cbf-distributed relax=quadratic: 2 of 6 seeds run",
+    }
+    io.write_json(tmp_path / "bench.json", {"safety": rec})
+    text = build_report(tmp_path, figures=False)
+    section = text.split("## 3.")[1].split("## 4.")[0]
+    assert "**Trimmed**" in section and "| 2 of 6 |" in section and "| 2 of 3 |" in section
+    assert re.search(r"\| l1 +\| +1 \|", section)  # a relaxation variant: 1 seed of 1
+    claim_d = text.split("### (d)")[1].split("### Feasibility")[0]
+    rows = [line for line in claim_d.splitlines() if line.startswith("| closed loop")]
+    trimmed = [line for line in rows if claims.TRIMMED in line]
+    assert len(trimmed) == 3 and all(" 2 of 6 |" in r or " 2 of 3 |" in r for r in trimmed)
+    assert "Inconclusive (trimmed)" in claim_d and "pairs=all on the paper's scenarios" in claim_d
+
+    rec = run_safety(plan, tmp_path, 1, False, None, worker=fake_safety_row)
+    assert rec["trimmed"] == [] and rec["left_out"] == [] and rec["cells_skipped"] > 0
+    io.write_json(tmp_path / "bench.json", {"safety": rec})
+    text = build_report(tmp_path, figures=False)
+    assert "Trimmed" not in text and claims.TRIMMED not in text.split("### (d)")[1]
 
 
 def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
@@ -254,8 +318,12 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
     ]
     assert "### The paper's two APF forms" in text
     record = io.read_json(out / "bench.json")
-    phases = {"timing", "figures", "apf_forms", "robustness", "safety", "report"}
+    phases = {"setup", "timing", "figures", "apf_forms", "robustness", "safety", "report"}
     assert set(record["phases_s"]) == phases
+    unaccounted = record["total_s"] - sum(record["phases_s"].values())
+    assert -0.5 <= unaccounted < 2.0  # every phase's cost is recorded (rounded to 0.1 s)
+    assert record["safety"]["trimmed"] == [] and list(record["safety"]["batches_s"])
+    assert set(safety["pairs"]) == {schema.NA, "neighbours", "all"}
     assert record["figures"]["animation"]["frames"] >= 10
     robust = schema.read(out / "robustness.csv", schema.ROBUSTNESS)
     assert set(robust["scenario"]) == {"paper-sine", "tello-lab"}

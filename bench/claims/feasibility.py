@@ -21,6 +21,7 @@ brakes, stalls, violations).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import pandas as pd
@@ -30,12 +31,14 @@ from bench.claims.common import (
     INFEASIBLE_SHARE,
     INSUFFICIENT,
     SLACK_USED,
+    TRIMMED,
     ClaimResult,
     combine,
     fmt_g,
     three_way,
 )
 from bench.intervals import CONFIDENCE, clopper_pearson
+from bench.schema import NA
 
 # (controller, unit, views) whose timing.csv calls are one first solve each (METHODS.md 5)
 CBF_UNITS = (
@@ -106,19 +109,33 @@ def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def closed_loop_shares(safety: pd.DataFrame | None) -> pd.DataFrame:
-    """One row per CBF controller, relaxation and scenario group of ``safety.csv`` (the
-    paper's scenarios together, each other scenario apart): first solves (``solves``
-    less the re-solves, one per infeasible or failed first solve), infeasible (with a
-    negative pair barrier), failed, recoveries, brakes, runs stalled or timed out, runs
-    with a violation or with slack above ``SLACK_USED``."""
+def closed_loop_shares(
+    safety: pd.DataFrame | None, planned: Mapping[str, int] | None = None
+) -> pd.DataFrame:
+    """One row per CBF controller, relaxation, pair form and scenario group of
+    ``safety.csv`` (the paper's scenarios together, each other scenario apart): first
+    solves (``solves`` less the re-solves, one per infeasible or failed first solve),
+    infeasible (with a negative pair barrier), failed, recoveries, brakes, runs stalled or
+    timed out, runs with a violation or with slack above ``SLACK_USED``.
+
+    planned: the seeds planned per series (``bench.safety.planned_seeds``, from
+    ``bench.json``): ``planned_runs`` sums them over the row's series, and a row with
+    fewer runs rests on a trimmed set: its verdict is TRIMMED (the others have none; they
+    are reported beside the claim's verdict).
+    """
+    from bench.safety import series_texts
+
     rows: list[dict[str, Any]] = []
     if safety is None or safety.empty:
         return pd.DataFrame(rows)
     df = safety[safety["controller"] != "apf"]
+    df = df.assign(_series=series_texts(df))
     group = df["scenario"].where(~df["scenario"].isin(defaults.SAFETY_SCENARIOS), PAPER)
-    for (scen, ctrl, relax), grp in df.groupby([group, "controller", "relax"], sort=True):
+    keys = [group, "controller", "relax", "pairs"]
+    for (scen, ctrl, relax, pairs), grp in df.groupby(keys, sort=True):
         k, failed = int(grp["infeasible"].sum()), int(grp["failed"].sum())
+        runs = grp.groupby("_series")["seed"].nunique()
+        planned_runs = sum(int((planned or {}).get(t, n)) for t, n in runs.items())
         rows.append(
             _share_row(
                 f"closed loop, {scen}",
@@ -126,7 +143,10 @@ def closed_loop_shares(safety: pd.DataFrame | None) -> pd.DataFrame:
                 k,
                 int(grp["solves"].sum()) - k - failed,
                 relax=relax,
+                pairs=pairs,
                 runs=len(grp),
+                planned_runs=max(planned_runs, len(grp)),
+                verdict=TRIMMED if len(grp) < planned_runs else math.nan,
                 infeasible_pair=int(grp["infeasible_pair"].sum()),
                 failed=failed,
                 recoveries=int(grp["recoveries"].sum()),
@@ -151,11 +171,16 @@ def _interval(r: pd.Series) -> str:
     return f"{_pct(r['share'])} [{_pct(r['share_lo'])}, {_pct(r['share_hi'])}]"
 
 
-def claim_infeasibility(timing: pd.DataFrame | None, safety: pd.DataFrame | None) -> ClaimResult:
+def claim_infeasibility(
+    timing: pd.DataFrame | None,
+    safety: pd.DataFrame | None,
+    planned: Mapping[str, int] | None = None,
+) -> ClaimResult:
     """(d) The paper's explanation of CBF slowness: contradictory constraints, no solution.
 
     Verdict per source of timed states (:func:`timed_shares`, :func:`share_verdict`),
-    combined; the closed-loop runs (:func:`closed_loop_shares`) are reported beside it.
+    combined; the closed-loop runs (:func:`closed_loop_shares`, with the seeds
+    ``planned`` per series) are reported beside it, marked where trimmed.
     ``numbers``: threshold, confidence, the timed totals and, per source, its verdict.
     """
     title = "CBF slowness comes from contradictory constraints (no QP solution)"
@@ -164,7 +189,7 @@ def claim_infeasibility(timing: pd.DataFrame | None, safety: pd.DataFrame | None
         "become contradictory, which leads to no solution to the QP problem"
     )
     timed = timed_shares(timing)
-    loops = closed_loop_shares(safety)
+    loops = closed_loop_shares(safety, planned)
     if not timed.empty:
         timed["verdict"] = [
             share_verdict(lo, hi)
@@ -180,6 +205,11 @@ def claim_infeasibility(timing: pd.DataFrame | None, safety: pd.DataFrame | None
         "timed_failed": _total(timed, "failed"),
         "closed_loop_infeasible": _total(loops, "infeasible"),
         "closed_loop_failed": _total(loops, "failed"),
+        "closed_loop_trimmed": (
+            [_config(r) for _, r in loops.iterrows() if r["verdict"] == TRIMMED]
+            if not loops.empty
+            else []
+        ),
     }
     verdicts = list(timed["verdict"]) if not timed.empty else []
     numbers["verdicts"] = (
@@ -222,9 +252,8 @@ def _closed_loop_text(loops: pd.DataFrame) -> str:
         )
     else:
         where = "; ".join(
-            f"{r['controller']} relax={r['relax']} on {r['source'].removeprefix('closed loop, ')}: "
-            f"{r['infeasible']:,} ({_interval(r)}; {r['infeasible_pair']:,} with a pair "
-            f"barrier already negative, the rest only tube rows with h_t < 0)"
+            f"{_config(r)}: {r['infeasible']:,} ({_interval(r)}; {r['infeasible_pair']:,} "
+            "with a pair barrier already negative, the rest only tube rows with h_t < 0)"
             for _, r in hit.iterrows()
         )
         text = f" In the closed loops ({total:,} CBF solves) infeasible solves occurred: {where}."
@@ -236,4 +265,22 @@ def _closed_loop_text(loops: pd.DataFrame) -> str:
         f"out: {stuck} of {runs}; runs with violation steps: {int(loops['violation_runs'].sum())}"
         f"; runs that used slack (above {fmt_g(SLACK_USED)}): {int(loops['slack_runs'].sum())}."
     )
+    trimmed = loops[loops["verdict"] == TRIMMED]
+    if len(trimmed):
+        text += (
+            " Inconclusive (trimmed): the bench's safety phase left seeds out at its deadline, "
+            "so these closed-loop rows rest on fewer runs than planned: "
+            + "; ".join(
+                f"{_config(r)}: {r['runs']} of {r['planned_runs']} runs"
+                for _, r in trimmed.iterrows()
+            )
+            + "."
+        )
     return text
+
+
+def _config(r: pd.Series) -> str:
+    """'cbf-central relax=none pairs=all on squeeze': a closed-loop row's configuration."""
+    pairs = f" pairs={r['pairs']}" if r["pairs"] not in (NA, "neighbours") else ""
+    where = r["source"].removeprefix("closed loop, ")
+    return f"{r['controller']} relax={r['relax']}{pairs} on {where}"

@@ -37,7 +37,11 @@ on 2 cores). The wall time and load average of each phase of a run are in its
 - safety (all cores): the costliest runs start first; the seeds beyond the first
   two run only while they are predicted to end before the deadline
   (:func:`bench.job.safety_phase.run_safety`), so a slower machine leaves seeds
-  out instead of overrunning, and running the command again adds them.
+  out instead of overrunning (``bench.json`` records them, and every table and
+  verdict resting on fewer seeds than planned says so), and running the command
+  again adds them. cbf-central's all-pairs form runs ``pair_seeds`` seeds on the
+  paper's scenarios (M <= 20: about as costly as its neighbour form there);
+  ``FULL`` runs as many seeds as the default configurations.
 """
 
 from __future__ import annotations
@@ -129,6 +133,10 @@ class BenchPlan:
     t_max: float | None  # safety horizon [s] (None: the scenario's)
     sim_t_max: float | None  # horizon of the figure runs [s] (None: the scenario's)
     robustness_seeds: int = 1  # seeds of the robustness set (bench.job.robustness_phase)
+    # cbf-central's pair forms besides its default in the safety sweep (METHODS.md 4.3, 9.d),
+    # on the safety scenarios with its default relaxation, and their seeds
+    safety_pair_forms: tuple[str, ...] = ("all",)
+    pair_seeds: int = 3
     solvers: tuple[str, ...] | None = None  # None: every installed one but cvxpy
     stress_scenarios: tuple[str, ...] = defaults.STRESS_SCENARIOS  # claim (d), hard CBFs only
     repeats: int = 1  # passes of the scaling series (METHODS.md 5)
@@ -195,6 +203,7 @@ DEFAULT = BenchPlan(
 FULL_TOP = (("apf", 1000), ("cbf-central", 1000))
 FULL = replace(
     DEFAULT,
+    pair_seeds=defaults.SAFETY_SEEDS,
     repeats=6,
     central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=FULL_TOP)),
     family_max_robots=(("cbf-central", 1000),),
@@ -215,6 +224,7 @@ QUICK = BenchPlan(
     scenarios=("paper-sine", "tello-lab"),
     seeds=2,
     variant_seeds=1,
+    pair_seeds=1,
     t_max=1.0,
     sim_t_max=1.0,
     solvers=("osqp", "daqp"),

@@ -17,8 +17,9 @@ in its own module:
 
 What runs is the plan (:mod:`bench.job.plan`: ``DEFAULT``, or ``QUICK`` for
 ``--quick``). ``bench.json`` records the plan, the wall time and load average of
-each phase, where the QP scaling stopped and which safety seeds were left out; the
-report shows it. Every sweep resumes: running the command again skips the cells
+each phase (``setup``: the folder check and environment before the first), where the
+QP scaling stopped, which safety seeds were left out and which series they trimmed;
+the report shows it. Every sweep resumes: running the command again skips the cells
 already in the CSV files (and figures already drawn), so a second run adds the
 seeds a first one left out; ``bench.json`` keeps the earlier invocations. Before any
 work, both tables of ``out`` are checked against the whole plan (``bench.sweep
@@ -191,6 +192,7 @@ def run_bench(
     from bench import environment, io
     from bench.report.document import write_report
 
+    start = time.perf_counter()  # the setup (folder check, environment) counts too
     plan = QUICK if quick else FULL if full else DEFAULT
     check_folder(plan, out, force)
     out.mkdir(parents=True, exist_ok=True)
@@ -199,7 +201,7 @@ def run_bench(
     if budget_min is None and not quick and not full:
         budget_min = DEFAULT_BUDGET_MIN
     record = BenchRecord(out, plan, quick, budget_min)
-    start = time.perf_counter()
+    record.data["phases_s"]["setup"] = round(time.perf_counter() - start, 1)
     deadline = None if budget_min is None else start + 60.0 * budget_min - REPORT_RESERVE_S
     record.phase("timing", run_timing, plan, out, progress)
     record.phase("figures", run_sim_figures, plan, out, jobs, progress)

@@ -1,18 +1,23 @@
-"""Phase 4 of ``tubebench bench``: the safety sweep (``safety.csv``), :func:`run_safety`.
+"""Phase 5 of ``tubebench bench``: the safety sweep (``safety.csv``), :func:`run_safety`.
 
 All cores: the plan's scenarios for every controller of ``bench.defaults.CONTROLLERS``
 with each one's default relaxation (``plan.seeds`` seeds), plus every relaxation
 (``controllers.defaults.RELAX_MODES``) of the QP controllers with ``plan.variant_seeds``
-seeds, and the QP controllers with hard rows (relax=none) on the stress scenarios
-(``bench.defaults.STRESS_SCENARIOS``, claim (d)) with ``plan.variant_seeds`` seeds. The
-cells run in batches of two seeds (0-1, 2-3, ...), the costliest first
-within a batch; a batch predicted to end after the deadline is left out (the first
-batch always runs), and running the command again resumes and adds it.
+seeds, cbf-central's other pair forms (``plan.safety_pair_forms``: all pairs, the
+paper's CBF) with ``plan.pair_seeds`` seeds, and the QP controllers with hard rows
+(relax=none) on the stress scenarios (``bench.defaults.STRESS_SCENARIOS``, claim (d))
+with ``plan.variant_seeds`` seeds. The cells run in batches of two seeds (0-1, 2-3,
+...), the costliest first within a batch; a batch predicted to end after the deadline
+is left out (the first batch always runs), and running the command again resumes and
+adds it. Nothing is left out silently: ``bench.json`` records the seeds planned per
+series and the series run on fewer (``trimmed``), and the report marks every table
+row and claim (d)'s closed-loop rows that rest on them.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +27,7 @@ from controllers.defaults import RELAX_MODES
 
 # Rough relative cost of a closed-loop run, to start the longest first (better packing).
 _COST = {"apf": 1.0, "cbf-central": 4.0, "cbf-distributed": 6.0}
+_PAIRS_COST = {"all": 1.2}  # cbf-central's all pairs at M <= 20: 1.0-1.3 x its neighbours
 _SCENARIO_COST = {
     "paper-sine": 3.0,
     "gazebo-waypoints": 1.0,
@@ -58,10 +64,19 @@ def safety_plan_cells(plan: BenchPlan) -> list[Any]:
             relax=["none"],
             t_max=plan.t_max,
         )
+    if plan.safety_pair_forms:
+        cells += safety.safety_cells(
+            scenarios_=scen,
+            controllers_=["cbf-central"],
+            seeds=plan.pair_seeds,
+            pairs=list(plan.safety_pair_forms),
+            t_max=plan.t_max,
+        )
 
     def cost(c: Any) -> float:
         relax_cost = 2.0 if c.relax == "none" else 1.0  # hard QPs may stall to the horizon
-        return _COST.get(c.controller, 2.0) * _SCENARIO_COST.get(c.scenario, 2.0) * relax_cost
+        ctrl_cost = _COST.get(c.controller, 2.0) * _PAIRS_COST.get(c.pairs, 1.0)
+        return ctrl_cost * _SCENARIO_COST.get(c.scenario, 2.0) * relax_cost
 
     return sorted(cells, key=cost, reverse=True)
 
@@ -82,51 +97,78 @@ def _cells_to_run(batch: list[Any], csv: Path) -> int:
     return len(batch) - len(sweep.done_keys(csv, schema.SAFETY) & keys)
 
 
-def _seeds_done(csv: Path) -> dict[str, int]:
-    """Seeds in ``csv`` per "controller relax"."""
-    from bench import schema
+def seeds_record(csv: Path, planned: dict[str, int]) -> dict[str, Any]:
+    """What ``bench.json`` records of the seeds: ``planned`` (series text -> seeds,
+    ``bench.safety.planned_seeds``), ``seeds`` (per series label, the seeds in ``csv``)
+    and ``trimmed`` ('paper-sine apf: 2 of 10 seeds run', per series with fewer seeds
+    in ``csv`` than planned, none at all included)."""
+    from bench import safety, schema
 
-    if not csv.exists():
-        return {}
-    df = schema.read(csv, schema.SAFETY)
-    return {
-        f"{ctrl} {relax}": int(grp["seed"].nunique())
-        for (ctrl, relax), grp in df.groupby(["controller", "relax"], sort=True)
-    }
+    df = schema.read(csv, schema.SAFETY) if csv.exists() else schema.SAFETY.empty()
+    texts = safety.series_texts(df)
+    have = df.assign(_series=texts).groupby("_series")["seed"].nunique().to_dict()
+    labels = {t: safety.series_label(r) for t, (_, r) in zip(texts, df.iterrows(), strict=True)}
+    trimmed = [
+        f"{labels.get(text, text)}: {int(have.get(text, 0))} of {k} seeds run"
+        for text, k in sorted(planned.items())
+        if int(have.get(text, 0)) < k
+    ]
+    seeds = {labels[t]: int(n) for t, n in sorted(have.items()) if t in planned}
+    return {"planned": dict(sorted(planned.items())), "seeds": seeds, "trimmed": trimmed}
 
 
 def run_safety(
-    plan: BenchPlan, out: Path, jobs: int, progress: bool, deadline: float | None = None
+    plan: BenchPlan,
+    out: Path,
+    jobs: int,
+    progress: bool,
+    deadline: float | None = None,
+    *,
+    clock: Callable[[], float] = time.perf_counter,
+    worker: Any = None,
 ) -> dict[str, Any]:
-    """Phase 3, in batches of two seeds; a batch that would end after ``deadline``
-    (``time.perf_counter()`` value) is not started, except the first (seeds 0-1).
+    """Phase 5, in batches of two seeds; a batch that would end after ``deadline`` (a
+    ``clock()`` value) is not started, except the first (seeds 0-1).
 
     A batch's duration is predicted from the previous one's, scaled by the number of
-    cells; running the command again resumes and adds the seeds left out.
+    cells; running the command again resumes and adds the seeds left out. Returns what
+    ``bench.json`` records: cells run, skipped, failed, the batches left out, each
+    batch's wall time [s] (``batches_s``) and :func:`seeds_record`. worker: the sweep's
+    (``bench.sweep.run_sweep``; None: each cell's run).
     """
-    from bench import schema, sweep
+    from bench import safety, schema, sweep
 
     csv = out / "safety.csv"
-    batches = seed_batches(safety_plan_cells(plan))
-    total = len(set(schema.cell_key_strings([c.key() for b in batches for c in b], schema.SAFETY)))
+    cells = safety_plan_cells(plan)
+    batches = seed_batches(cells)
+    total = len(set(schema.cell_key_strings([c.key() for c in cells], schema.SAFETY)))
     done = skipped = 0
     failed: list[str] = []
     left_out: list[str] = []
+    batches_s: dict[str, float] = {}
     per_cell_s: float | None = None
     for i, batch in enumerate(batches):
         seeds = sorted({int(c.seed) for c in batch})
         label = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seeds[0]}"
         if i > 0 and deadline is not None and per_cell_s is not None:
             predicted = _cells_to_run(batch, csv) * per_cell_s
-            if time.perf_counter() + predicted > deadline:
+            if clock() + predicted > deadline:
                 left_out.append(f"{label} ({len(batch)} runs, ~{predicted:.0f} s predicted)")
                 continue
-        t0 = time.perf_counter()
+        t0 = clock()
         res = sweep.run_sweep(
-            batch, schema.SAFETY, csv, jobs=jobs, progress=progress, desc=f"safety {label}"
+            batch,
+            schema.SAFETY,
+            csv,
+            jobs=jobs,
+            progress=progress,
+            desc=f"safety {label}",
+            worker=worker,
         )
+        elapsed = clock() - t0
+        batches_s[label] = round(elapsed, 1)
         if res.done:
-            per_cell_s = (time.perf_counter() - t0) / res.done
+            per_cell_s = elapsed / res.done
         done += res.done
         skipped += res.skipped
         failed += [f"{f.key}: {f.error}" for f in res.failed]
@@ -135,6 +177,7 @@ def run_safety(
         "cells_run": done,
         "cells_skipped": skipped,
         "left_out": left_out,
-        "seeds": _seeds_done(csv),
+        "batches_s": batches_s,
+        **seeds_record(csv, safety.planned_seeds(cells)),
         "failed": failed,
     }

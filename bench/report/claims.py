@@ -129,12 +129,28 @@ def _claim_d_table(t: pd.DataFrame) -> str:
     def pct(x: float) -> str:
         return fmt(100.0 * x, 2)
 
+    def config(r: pd.Series) -> str:
+        relax = _text(r.get("relax")) if not is_nan(r.get("relax")) else DASH
+        pairs = r.get("pairs")
+        shown = isinstance(pairs, str) and pairs not in (DASH, "-", "neighbours")
+        return f"{relax}, {pairs} pairs" if shown else relax
+
+    def runs(r: pd.Series) -> str:
+        planned = r.get("planned_runs", math.nan)
+        if is_nan(planned) or int(planned) <= int(r["runs"]):
+            return count(r, "runs")
+        return f"{fmt(int(r['runs']))} of {fmt(int(planned))}"
+
+    def verdict(r: pd.Series) -> str:
+        v = r.get("verdict")
+        return v if isinstance(v, str) and v else DASH
+
     rows = [
         [
             str(r["source"]),
             str(r["controller"]),
-            _text(r.get("relax")) if not is_nan(r.get("relax")) else DASH,
-            count(r, "runs"),
+            config(r),
+            runs(r),
             count(r, "solves"),
             count(r, "infeasible"),
             f"{pct(r['share'])} [{pct(r['share_lo'])}, {pct(r['share_hi'])}]",
@@ -143,7 +159,7 @@ def _claim_d_table(t: pd.DataFrame) -> str:
             count(r, "recoveries"),
             count(r, "brakes"),
             count(r, "stalled_or_timeout"),
-            _text(r.get("verdict")) if not is_nan(r.get("verdict")) else DASH,
+            verdict(r),
         ]
         for _, r in t.iterrows()
     ]
@@ -151,7 +167,7 @@ def _claim_d_table(t: pd.DataFrame) -> str:
         "source",
         "controller",
         "relax",
-        "cells/runs",
+        "cells/runs (of planned)",
         "solves",
         "infeasible",
         f"share [%] ({claims.FEASIBILITY_CONFIDENCE:.0%} interval)",

@@ -227,6 +227,7 @@ PLAN_SHOWN = (
     "solver_robots",
     "seeds",
     "variant_seeds",
+    "pair_seeds",
     "t_max",
 )
 
@@ -289,6 +290,15 @@ def run_section(bench: dict[str, Any] | None) -> str:
             "Safety seeds left out to keep within the time budget (run the command again to "
             "add them): " + "; ".join(safety["left_out"]) + ".\n"
         )
+    batches = safety.get("batches_s") or {}
+    if batches:
+        parts = ", ".join(f"{name} {fmt(float(sec))} s" for name, sec in batches.items())
+        out.append(f"Safety phase by batch of seeds: {parts}.\n")
+    if safety.get("trimmed"):
+        out.append(
+            "Safety series run on fewer seeds than planned (their rows in section 3 and "
+            "claim (d)'s closed-loop rows say so): " + "; ".join(safety["trimmed"]) + ".\n"
+        )
     plan = bench.get("plan") or {}
     if plan:
         prow = [[k, json.dumps(plan[k])] for k in PLAN_SHOWN if k in plan]
@@ -323,7 +333,8 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
     if figures and timing is not None and not timing.empty:
         paths = report_figures.write_timing_figures(data, run_dir / "figures", env)
         written = [p.name for p in paths]
-    results = claims.evaluate(data, safety)
+    safety_run = (bench or {}).get("safety") or {}
+    results = claims.evaluate(data, safety, safety_planned=safety_run.get("planned"))
 
     where = report_figures.machine_line(env, timing)
     commit = (env or {}).get("commit") or (
@@ -348,7 +359,7 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
         "\n".join(head),
         speed_section(timing, written, data),
         solver_section(timing),
-        safety_section(safety),
+        safety_section(safety, safety_run),
         claims_section(results, data.passes),
         tolerances_section(timing, safety),
         sim_section(run_dir),

@@ -1,16 +1,18 @@
-"""``REPORT.md`` section 3: safety margins and QP diagnostics over seeds."""
+"""``REPORT.md`` section 3: safety margins and QP diagnostics over seeds, cbf-central's
+pair forms side by side, and which rows rest on fewer seeds than the bench planned."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from bench import claims
 from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
-from bench.safety import summarize_safety
+from bench.safety import GROUP_COLUMNS, summarize_safety
 from bench.schema import NA
 
 MARGIN_FLOOR_M = 1e-6  # margins below the violation tolerance (bench.metrics) print as 0
@@ -49,6 +51,12 @@ def _counts(row: pd.Series, col: str) -> str:
     return f"{fmt(total)} (max {fmt(int(row.get(f'{col}_max', 0)))})"
 
 
+def seeds_text(row: pd.Series) -> str:
+    """'10', or '2 of 10' for a trimmed set (fewer seeds than planned)."""
+    n, planned = int(row["seeds"]), int(row.get("planned_seeds", row["seeds"]))
+    return f"{n} of {planned}" if n < planned else str(n)
+
+
 def _arrived(row: pd.Series) -> str:
     """Mean arrived / total robots per run ('20/20' when every seed arrived fully)."""
     return f"{fmt(row['arrived_mean'])}/{fmt(row['total_mean'])}"
@@ -76,7 +84,7 @@ def _margin_columns(variant: Callable[[pd.Series], str]) -> list[Column]:
         ("scenario", "l", lambda r: r["scenario"]),
         ("controller", "l", lambda r: r["controller"]),
         ("relax", "l", variant),
-        ("seeds", "r", lambda r: str(int(r["seeds"]))),
+        ("seeds", "r", seeds_text),
         ("arrived", "r", _arrived),
         ("last arrival [s]", "r", lambda r: _mean_ci(r, "last_arrival_s")),
         ("min pair margin [m]", "r", margin("min_pair_margin_m")),
@@ -139,7 +147,31 @@ def step_sizes(scenario_names: list[str]) -> str:
     return ", ".join(parts)
 
 
-def safety_section(safety: pd.DataFrame | None) -> str:
+def _trimmed_note(summ: pd.DataFrame, run: Mapping[str, Any]) -> str:
+    """Which rows rest on fewer seeds than the bench planned (``bench.json``), or ''."""
+    trimmed = summ[summ["seeds"] < summ["planned_seeds"]]
+    if len(trimmed):
+        return (
+            f"**Trimmed**: the bench's safety phase left seeds out at its deadline "
+            f"(`bench.json`, `safety.trimmed`): {len(trimmed)} row(s) below read 'N of K' "
+            "seeds and rest on N of the K planned seeds; their intervals and everything "
+            "judged on them are inconclusive (trimmed). Running `tubebench bench` again into "
+            "the same folder adds the seeds left out.\n"
+        )
+    if run.get("left_out") and not run.get("planned"):
+        return (
+            "**Trimmed**: the bench's safety phase left seeds out at its deadline ("
+            + "; ".join(map(str, run["left_out"]))
+            + "), and its `bench.json` does not say which rows lack them: every interval "
+            "below may rest on fewer seeds than planned (inconclusive (trimmed)).\n"
+        )
+    return ""
+
+
+def safety_section(safety: pd.DataFrame | None, run: Mapping[str, Any] | None = None) -> str:
+    """Section 3 from ``safety.csv``; run: what ``bench.json`` records of the bench's
+    safety phase (``bench.job.safety_phase.run_safety``: the seeds planned per series),
+    if the table comes from one."""
     out = ["## 3. Safety margins\n"]
     if safety is None:
         out.append(not_run("safety.csv", "tubebench safety"))
@@ -147,7 +179,8 @@ def safety_section(safety: pd.DataFrame | None) -> str:
     if safety.empty:
         out.append("_safety.csv has no rows._\n")
         return "\n".join(out)
-    summ = summarize_safety(safety)
+    run = run or {}
+    summ = summarize_safety(safety, planned=run.get("planned"))
     seeds = sorted({int(s) for s in summ["seeds"]})
     out.append(
         f"Closed-loop runs, {'/'.join(map(str, seeds))} seeds per configuration (seed 0: "
@@ -157,13 +190,19 @@ def safety_section(safety: pd.DataFrame | None) -> str:
         "boundary distance - r_s [m]; negative is a violation; magnitudes below the 1e-6 m "
         "violation tolerance print as 0 (a CBF riding exactly on its limit).\n"
     )
+    note = _trimmed_note(summ, run)
+    if note:
+        out.append(note)
     gammas = summ.loc[summ["controller"] != "apf", ["gamma_m", "gamma_t"]].drop_duplicates()
     vary_gamma = len(gammas) > 1
 
     def variant(r: pd.Series) -> str:
+        text = str(r["relax"])
         if vary_gamma and r["relax"] != NA:
-            return f"{r['relax']}, gamma {fmt(r['gamma_m'])}/{fmt(r['gamma_t'])}"
-        return str(r["relax"])
+            text += f", gamma {fmt(r['gamma_m'])}/{fmt(r['gamma_t'])}"
+        if r["pairs"] not in (NA, "neighbours"):
+            text += f", {r['pairs']} pairs"
+        return text
 
     out.append("### Arrival and margins\n")
     out.append(_table(summ, _margin_columns(variant)))
@@ -184,6 +223,7 @@ def safety_section(safety: pd.DataFrame | None) -> str:
             "(`recoveries`), else the robots brake. Max slack: the largest over seeds; below "
             f"the solver tolerance ({fmt(claims.SLACK_USED)}) it prints as 0.\n"
         )
+    out.append(pair_form_section(safety, summ))
     out.append("### Motion\n")
     out.append(_table(summ, _motion_columns(variant)))
     out.append(
@@ -196,3 +236,86 @@ def safety_section(safety: pd.DataFrame | None) -> str:
         "scales with dt, so the figures belong to that dt.\n"
     )
     return "\n".join(out)
+
+
+def _both(a: str, b: str) -> str:
+    return a if a == b else f"{a} / {b}"
+
+
+def _form_row(g: pd.DataFrame, form: str, seeds: str) -> list[str]:
+    """One row of the pair-form table: ``g`` holds one configuration's runs in both forms,
+    merged on the seed (the neighbour form's columns suffixed ``_n``)."""
+
+    def both(col: str, how: str, floor: float | None = None) -> str:
+        return _both(fmt_floor(g[f"{col}_n"].agg(how), floor), fmt_floor(g[col].agg(how), floor))
+
+    def delta(col: str) -> str:
+        return fmt_floor(float((g[col] - g[f"{col}_n"]).abs().max()), MARGIN_FLOOR_M, 2)
+
+    def total(col: str) -> str:
+        return _both(str(int(g[f"{col}_n"].sum())), str(int(g[col].sum())))
+
+    ended = int((g["stalled"] | g["timeout"]).sum())
+    ended_n = int((g["stalled_n"] | g["timeout_n"]).sum())
+    return [
+        str(g["scenario"].iloc[0]),
+        f"{g['relax'].iloc[0]}, {form}",
+        seeds,
+        f"{total('arrived')} of {int(g['total'].sum())}",
+        both("last_arrival_s", "mean"),
+        both("min_pair_margin_m", "min", MARGIN_FLOOR_M),
+        delta("min_pair_margin_m"),
+        both("min_boundary_margin_m", "min", MARGIN_FLOOR_M),
+        delta("min_boundary_margin_m"),
+        total("violation_steps"),
+        _both(str(ended_n), str(ended)),
+    ]
+
+
+def pair_form_section(safety: pd.DataFrame, summ: pd.DataFrame) -> str:
+    """cbf-central's other pair forms against its neighbour form, on the seeds both ran
+    with every other key column equal; '' without another form."""
+    central = safety[safety["controller"] == "cbf-central"]
+    forms = sorted(set(central["pairs"]) - {"neighbours", NA})
+    base = central[central["pairs"] == "neighbours"]
+    if not forms or base.empty:
+        return ""
+    same = [c for c in GROUP_COLUMNS if c != "pairs"]
+    planned = {
+        tuple(str(r[c]) for c in ("scenario", "relax", "pairs")): seeds_text(r)
+        for _, r in summ.iterrows()
+    }
+    rows = []
+    for form in forms:
+        runs = central[central["pairs"] == form]
+        both = runs.merge(base, on=[*same, "seed"], suffixes=("", "_n"))
+        for _, g in both.groupby(same, dropna=False, sort=True):
+            scen, relax = str(g["scenario"].iloc[0]), str(g["relax"].iloc[0])
+            sets = [planned.get((scen, relax, p), "?") for p in ("neighbours", form)]
+            rows.append(_form_row(g, form, f"{len(g)} ({_both(*sets)})"))
+    headers = [
+        "scenario",
+        "relax, pairs",
+        "seeds (planned)",
+        "arrived",
+        "last arrival [s]",
+        "worst pair margin [m]",
+        "max Δ [m]",
+        "worst boundary margin [m]",
+        "max Δ [m]",
+        "violation steps",
+        "stalled/timeout",
+    ]
+    return (
+        "### cbf-central: all pairs against neighbours\n\n"
+        + md_table(headers, rows, align="ll" + "r" * 9)
+        + "\n\nOn the seeds both forms ran (the same starts): each cell gives the neighbour "
+        "form's figure, then the other form's when they differ (arrived and violation "
+        "steps: totals over those seeds; last arrival: their mean; margins: the worst "
+        "seed); max Δ: the largest difference of one seed's margin between the forms. "
+        "The all-pairs form (the paper's CBF, METHODS.md 4.3) adds a row for every pair, "
+        "and a pair row can bind up to R* (about 2.6 m at 3 m/s, gamma_m = 5) beyond the "
+        "neighbour radius r_a + r_s; where no such row binds, the two forms solve the same "
+        "QP and their runs differ by solver round-off, which the chaotic closed loop "
+        "amplifies. Seeds (planned): 'N of K' where a form ran fewer seeds than planned.\n"
+    )
