@@ -27,7 +27,7 @@ from controllers.defaults import RELAX_MODES
 
 # Rough relative cost of a closed-loop run, to start the longest first (better packing).
 _COST = {"apf": 1.0, "cbf-central": 4.0, "cbf-distributed": 6.0}
-_PAIRS_COST = {"all": 1.2}  # cbf-central's all pairs at M <= 20: 1.0-1.3 x its neighbours
+_PAIRS_COST = {"all": 1.4}  # cbf-central, all pairs, against its neighbour form: 1.5 x at M = 20
 _SCENARIO_COST = {
     "paper-sine": 3.0,
     "gazebo-waypoints": 1.0,
