@@ -146,3 +146,21 @@ def test_safety_cli_pair_forms(tmp_path, capsys):
     both = ["--controllers", "cbf-central", "--pairs", "all", "--param", "pairs=all"]
     assert cli.main([*base, *both]) == 2
     assert "--pairs both set pairs" in capsys.readouterr().err
+
+
+def test_report_compares_the_pair_forms_on_the_seeds_both_ran(synthetic_safety):
+    from bench.report.safety import safety_section
+
+    df = synthetic_safety(seeds=3)
+    central = df[df["controller"] == "cbf-central"]
+    other = central[central["seed"] < 2].assign(pairs="all")  # seed 2 not run in this form
+    other.loc[other["seed"] == 1, ["min_pair_margin_m", "arrived"]] = (-0.02, 19)
+    text = safety_section(pd.concat([df, other], ignore_index=True))
+    table = text.split("### cbf-central: its pair forms against neighbours")[1].split("###")[0]
+    row = next(line for line in table.splitlines() if line.startswith("| paper-sine"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    # seeds 0-1 (of 3 and 2); arrived 40 / 39 of 40; worst pair margin 0.05 / -0.02, max Δ
+    # 0.08 (seed 1)
+    assert cells[1:5] == ["none, all", "2 (3 / 2)", "40 / 39 of 40", "20.5"]
+    assert cells[5:7] == ["0.05 / -0.02", "0.08"]
+    assert "none, all pairs" in text.split("### Arrival and margins")[1]

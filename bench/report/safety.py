@@ -250,7 +250,7 @@ def _form_row(g: pd.DataFrame, form: str, seeds: str) -> list[str]:
         return _both(fmt_floor(g[f"{col}_n"].agg(how), floor), fmt_floor(g[col].agg(how), floor))
 
     def delta(col: str) -> str:
-        return fmt_floor(float((g[col] - g[f"{col}_n"]).abs().max()), MARGIN_FLOOR_M, 2)
+        return fmt(float((g[col] - g[f"{col}_n"]).abs().max()), 2)
 
     def total(col: str) -> str:
         return _both(str(int(g[f"{col}_n"].sum())), str(int(g[col].sum())))
@@ -292,11 +292,12 @@ def pair_form_section(safety: pd.DataFrame, summ: pd.DataFrame) -> str:
         for _, g in both.groupby(same, dropna=False, sort=True):
             scen, relax = str(g["scenario"].iloc[0]), str(g["relax"].iloc[0])
             sets = [planned.get((scen, relax, p), "?") for p in ("neighbours", form)]
-            rows.append(_form_row(g, form, f"{len(g)} ({_both(*sets)})"))
+            n = str(len(g))
+            rows.append(_form_row(g, form, n if sets == [n, n] else f"{n} ({_both(*sets)})"))
     headers = [
         "scenario",
         "relax, pairs",
-        "seeds (planned)",
+        "seeds",
         "arrived",
         "last arrival [s]",
         "worst pair margin [m]",
@@ -307,15 +308,17 @@ def pair_form_section(safety: pd.DataFrame, summ: pd.DataFrame) -> str:
         "stalled/timeout",
     ]
     return (
-        "### cbf-central: all pairs against neighbours\n\n"
+        "### cbf-central: its pair forms against neighbours\n\n"
         + md_table(headers, rows, align="ll" + "r" * 9)
         + "\n\nOn the seeds both forms ran (the same starts): each cell gives the neighbour "
         "form's figure, then the other form's when they differ (arrived and violation "
         "steps: totals over those seeds; last arrival: their mean; margins: the worst "
-        "seed); max Δ: the largest difference of one seed's margin between the forms. "
+        "seed); max Δ: the largest difference of one seed's margin between the forms (not "
+        "floored at the 1e-6 m tolerance). "
         "The all-pairs form (the paper's CBF, METHODS.md 4.3) adds a row for every pair, "
         "and a pair row can bind up to R* (about 2.6 m at 3 m/s, gamma_m = 5) beyond the "
         "neighbour radius r_a + r_s; where no such row binds, the two forms solve the same "
         "QP and their runs differ by solver round-off, which the chaotic closed loop "
-        "amplifies. Seeds (planned): 'N of K' where a form ran fewer seeds than planned.\n"
+        "amplifies. Seeds: those both forms ran; where a form ran others too, or fewer than "
+        "planned ('N of K'), each form's seeds follow in parentheses.\n"
     )
