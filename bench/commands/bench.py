@@ -68,10 +68,12 @@ def _description() -> str:
             f"{_and(DEFAULT.scenarios)} x {_and(defaults.CONTROLLERS)} (default relaxation, "
             f"{DEFAULT.seeds} seeds; the relaxations {'/'.join(RELAX_MODES)} of {qp}, "
             f"{DEFAULT.variant_seeds} seeds; {qp} with relax none on the stress scenarios "
-            f"{_and(DEFAULT.stress_scenarios)}, {DEFAULT.variant_seeds} seeds). Parallel over "
-            "--jobs processes (safety is not timing), in batches of two seeds; batches that "
-            "would overrun --budget-min are left out (seeds 0-1 always run; running again "
-            "adds the rest).",
+            f"{_and(DEFAULT.stress_scenarios)}, {DEFAULT.variant_seeds} seeds; cbf-central "
+            f"with {'/'.join(DEFAULT.safety_pair_forms)} pairs, {DEFAULT.pair_seeds} seeds). "
+            "Parallel over --jobs processes (safety is not timing), in batches of two seeds; "
+            "batches that would overrun --budget-min are left out (seeds 0-1 always run; "
+            "bench.json and REPORT.md say which series they trimmed; running again adds the "
+            "rest).",
         ),
         _phase(
             "4. report",
