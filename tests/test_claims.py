@@ -407,6 +407,22 @@ def test_claim_d_mixed_when_sources_differ(synthetic_timing: Factory) -> None:
     }
 
 
+def test_claim_d_trimmed_when_a_timed_pass_stopped_at_its_budget(
+    synthetic_timing: Factory,
+) -> None:
+    df = synthetic_timing(methods=("apf-central", "cbf-central"))
+    hit = (df["controller"] == "cbf-central") & (df["view"] == "replay") & (df["robots"] == 200)
+    df.loc[hit, "budget_hit"] = True
+    res = claims.claim_infeasibility(df, None)
+    assert res.numbers["verdicts"] == {
+        "cbf-central (timing, apf, closed_loop)": claims.FAILS,
+        "cbf-central (timing, apf, replay)": claims.TRIMMED,
+    }
+    assert res.verdict == claims.MIXED and "stopped at their time budget" in res.explanation
+    df.loc[hit, "calls"] = 0  # a pass skipped before any call is no trimmed set
+    assert claims.claim_infeasibility(df, None).verdict == claims.FAILS
+
+
 def test_claim_d_closed_loop_rows(synthetic_timing: Factory, synthetic_safety: Factory) -> None:
     safety = synthetic_safety(infeasible_runs=2)
     central = safety["controller"] == "cbf-central"

@@ -89,7 +89,9 @@ def _share_row(source: str, controller: str, k: int, n: int, **more: Any) -> dic
 
 def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
     """One row per CBF controller and source of timed states (the view, and the state family
-    where the table has one): timed solves, infeasible, failed, share and its interval."""
+    where the table has one): timed solves, infeasible, failed, share and its interval, and
+    ``trimmed_cells``: its rows whose pass stopped at its time budget after some calls (the
+    source's verdict is then TRIMMED)."""
     rows: list[dict[str, Any]] = []
     if timing is None or timing.empty:
         return pd.DataFrame(rows)
@@ -102,9 +104,19 @@ def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
             parts = key if isinstance(key, tuple) else (key,)
             source = "timing, " + ", ".join(str(p) for p in parts)
             n, k = int(grp["calls"].sum()), int(grp["infeasible"].sum())
+            # passes that stopped at their budget after some calls: a trimmed set
+            trimmed = int((grp["budget_hit"].astype(bool) & (grp["calls"] > 0)).sum())
             if n:
                 rows.append(
-                    _share_row(source, ctrl, k, n, failed=int(grp["failed"].sum()), runs=len(grp))
+                    _share_row(
+                        source,
+                        ctrl,
+                        k,
+                        n,
+                        failed=int(grp["failed"].sum()),
+                        runs=len(grp),
+                        trimmed_cells=trimmed,
+                    )
                 )
     return pd.DataFrame(rows)
 
@@ -192,8 +204,10 @@ def claim_infeasibility(
     loops = closed_loop_shares(safety, planned)
     if not timed.empty:
         timed["verdict"] = [
-            share_verdict(lo, hi)
-            for lo, hi in zip(timed["share_lo"], timed["share_hi"], strict=True)
+            TRIMMED if cut else share_verdict(lo, hi)
+            for lo, hi, cut in zip(
+                timed["share_lo"], timed["share_hi"], timed["trimmed_cells"], strict=True
+            )
         ]
     parts = [t for t in (timed, loops) if not t.empty]
     table = pd.concat(parts, ignore_index=True) if parts else None
@@ -230,6 +244,11 @@ def claim_infeasibility(
         parts = [
             f"{r['controller']} on {r['source'].removeprefix('timing, ')}: "
             f"{r['infeasible']:,} of {r['solves']:,} ({_interval(r)}), {r['verdict']}"
+            + (
+                f" ({r['trimmed_cells']} row(s) of passes stopped at their time budget)"
+                if r["trimmed_cells"]
+                else ""
+            )
             for _, r in timed.iterrows()
         ]
         explanation = f"{rule} Timed: " + "; ".join(parts) + "."
