@@ -329,3 +329,24 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
     assert set(robust["scenario"]) == {"paper-sine", "tello-lab"}
     assert set(robust["robot_model"]) == {"single", "first-order", "double"}
     assert (out / "figures" / "robustness.png").stat().st_size > 10_000
+
+
+def failing_l1_row(cell: Any) -> list[dict[str, Any]]:
+    """:func:`fake_safety_row`, but cbf-distributed with relax l1 fails."""
+    if cell.controller == "cbf-distributed" and cell.relax == "l1":
+        raise RuntimeError("no row")
+    return fake_safety_row(cell)
+
+
+def test_a_series_without_any_run_is_named(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from bench.job.safety_phase import run_safety
+    from bench.report.safety import safety_section
+
+    plan = replace(QUICK, scenarios=("tello-lab",), stress_scenarios=(), pair_seeds=1)
+    rec = run_safety(plan, tmp_path, 1, False, worker=failing_l1_row)
+    assert len(rec["failed"]) == 1 and rec["left_out"] == []
+    assert rec["trimmed"] == ["tello-lab cbf-distributed relax=l1: 0 of 1 seeds run"]
+    text = safety_section(schema.read(tmp_path / "safety.csv", schema.SAFETY), rec)
+    assert "1 planned series have no run at all" in text

@@ -97,24 +97,30 @@ def _cells_to_run(batch: list[Any], csv: Path) -> int:
     return len(batch) - len(sweep.done_keys(csv, schema.SAFETY) & keys)
 
 
-def seeds_record(csv: Path, planned: dict[str, int]) -> dict[str, Any]:
-    """What ``bench.json`` records of the seeds: ``planned`` (series text -> seeds,
-    ``bench.safety.planned_seeds``), ``seeds`` (per series label, the seeds in ``csv``)
-    and ``trimmed`` ('paper-sine apf: 2 of 10 seeds run', per series with fewer seeds
-    in ``csv`` than planned, none at all included)."""
+def seeds_record(csv: Path, cells: list[Any]) -> dict[str, Any]:
+    """What ``bench.json`` records of the seeds of ``cells``: ``planned`` (series text ->
+    seeds, ``bench.safety.planned_seeds``), ``seeds`` (per series label, the seeds in
+    ``csv``) and ``trimmed`` ('paper-sine apf: 2 of 10 seeds run', per series with fewer
+    seeds in ``csv`` than planned, none at all included)."""
     from bench import safety, schema
 
+    planned = safety.planned_seeds(cells)
+    keys = schema.cell_key_frame([c.key() for c in cells], schema.SAFETY)
+    labels = {
+        t: safety.series_label(r)
+        for t, (_, r) in zip(safety.series_texts(keys), keys.iterrows(), strict=True)
+    }
     df = schema.read(csv, schema.SAFETY) if csv.exists() else schema.SAFETY.empty()
-    texts = safety.series_texts(df)
-    have = df.assign(_series=texts).groupby("_series")["seed"].nunique().to_dict()
-    labels = {t: safety.series_label(r) for t, (_, r) in zip(texts, df.iterrows(), strict=True)}
+    have = df.assign(_series=safety.series_texts(df)).groupby("_series")["seed"].nunique()
+    run = {t: int(have.get(t, 0)) for t in planned}
     trimmed = [
-        f"{labels.get(text, text)}: {int(have.get(text, 0))} of {k} seeds run"
-        for text, k in sorted(planned.items())
-        if int(have.get(text, 0)) < k
+        f"{labels[t]}: {run[t]} of {k} seeds run" for t, k in sorted(planned.items()) if run[t] < k
     ]
-    seeds = {labels[t]: int(n) for t, n in sorted(have.items()) if t in planned}
-    return {"planned": dict(sorted(planned.items())), "seeds": seeds, "trimmed": trimmed}
+    return {
+        "planned": dict(sorted(planned.items())),
+        "seeds": {labels[t]: run[t] for t in sorted(planned)},
+        "trimmed": trimmed,
+    }
 
 
 def run_safety(
@@ -136,7 +142,7 @@ def run_safety(
     batch's wall time [s] (``batches_s``) and :func:`seeds_record`. worker: the sweep's
     (``bench.sweep.run_sweep``; None: each cell's run).
     """
-    from bench import safety, schema, sweep
+    from bench import schema, sweep
 
     csv = out / "safety.csv"
     cells = safety_plan_cells(plan)
@@ -178,6 +184,6 @@ def run_safety(
         "cells_skipped": skipped,
         "left_out": left_out,
         "batches_s": batches_s,
-        **seeds_record(csv, safety.planned_seeds(cells)),
+        **seeds_record(csv, cells),
         "failed": failed,
     }

@@ -12,7 +12,7 @@ import pandas as pd
 
 from bench import claims
 from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
-from bench.safety import GROUP_COLUMNS, summarize_safety
+from bench.safety import GROUP_COLUMNS, series_texts, summarize_safety
 from bench.schema import NA
 
 MARGIN_FLOOR_M = 1e-6  # margins below the violation tolerance (bench.metrics) print as 0
@@ -150,13 +150,19 @@ def step_sizes(scenario_names: list[str]) -> str:
 def _trimmed_note(summ: pd.DataFrame, run: Mapping[str, Any]) -> str:
     """Which rows rest on fewer seeds than the bench planned (``bench.json``), or ''."""
     trimmed = summ[summ["seeds"] < summ["planned_seeds"]]
-    if len(trimmed):
+    absent = set(run.get("planned") or {}) - set(series_texts(summ))
+    if len(trimmed) or absent:
+        missing = (
+            f"; {len(absent)} planned series have no run at all (section 8 names them)"
+            if absent
+            else ""
+        )
         return (
-            f"**Trimmed**: the bench's safety phase left seeds out at its deadline "
-            f"(`bench.json`, `safety.trimmed`): {len(trimmed)} row(s) below read 'N of K' "
-            "seeds and rest on N of the K planned seeds; their intervals and everything "
-            "judged on them are inconclusive (trimmed). Running `tubebench bench` again into "
-            "the same folder adds the seeds left out.\n"
+            f"**Trimmed**: the bench's safety phase left seeds out (`bench.json`, "
+            f"`safety.trimmed`): {len(trimmed)} row(s) below read 'N of K' seeds and rest on "
+            f"N of the K planned seeds{missing}; their intervals and everything judged on "
+            "them are inconclusive (trimmed). Running `tubebench bench` again into the same "
+            "folder adds the seeds left out.\n"
         )
     if run.get("left_out") and not run.get("planned"):
         return (
