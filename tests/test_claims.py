@@ -449,6 +449,36 @@ def test_claim_d_closed_loop_rows(synthetic_timing: Factory, synthetic_safety: F
     assert res.verdict == claims.FAILS  # judged on the timed solves only
 
 
+def test_claim_d_reports_the_disturbed_runs(
+    synthetic_timing: Factory, synthetic_safety: Factory
+) -> None:
+    """Robustness rows: the ideal robot is left out (safety.csv has it), each disturbance
+    level is its own row, and infeasible solves there are named in the explanation."""
+    base = synthetic_safety().assign(
+        margin=0.0,
+        sensing_noise_m=0.0,
+        noise_model="shared",
+        latency_s=0.0,
+        dropout=0.0,
+        control_period_s=math.nan,
+        robot_model="single",
+        tau_s=math.nan,
+        a_max_mps2=math.nan,
+        dt=0.01,
+    )
+    lossy = base.assign(dropout=0.3)
+    central = lossy["controller"] == "cbf-central"
+    lossy.loc[central, ["infeasible", "infeasible_pair", "recoveries"]] = 20
+    res = claims.claim_infeasibility(synthetic_timing(), None, None, pd.concat([base, lossy]))
+    assert res.table is not None
+    loops = res.table[res.table["source"].str.startswith("closed loop")]
+    assert set(loops["source"]) == {"closed loop, paper-sine, dropout 0.3"}
+    row = loops[loops["controller"] == "cbf-central"].iloc[0]
+    assert (row["runs"], row["infeasible"], row["infeasible_pair"]) == (3, 60, 60)
+    assert "dropout 0.3: 60" in res.explanation and "60 with a pair barrier" in res.explanation
+    assert res.verdict == claims.FAILS  # the verdict stays the timed solves'
+
+
 def test_claim_d_insufficient_without_cbf(synthetic_timing: Factory) -> None:
     df = synthetic_timing(methods=("apf-central", "apf-distributed"))
     assert claims.claim_infeasibility(df, None).verdict == claims.INSUFFICIENT

@@ -148,17 +148,19 @@ def evaluate(
     samples: SampleStore | None = None,
     cut: dict[str, str] | None = None,
     safety_planned: dict[str, int] | None = None,
+    robustness: pd.DataFrame | None = None,
 ) -> list[ClaimResult]:
     """All four claims, (a)-(d), from the timing table (with its raw ``samples`` and the
     series a plan cut short, ``cut``: method key -> why, from ``bench.json``; or a
     :class:`TimingData` holding all three) and the (optional) safety table with the seeds
     planned per series (``safety_planned``, from ``bench.json``: claim (d) marks its
-    closed-loop rows resting on fewer)."""
+    closed-loop rows resting on fewer) and the (optional) robustness table, whose
+    disturbed runs claim (d) reports beside the others."""
     data = timing if isinstance(timing, TimingData) else TimingData(timing, samples, cut)
     table = None if timing is None else data.table.drop(columns="_cell")
     return [
         claim_apf_faster(data),
         claim_central_growth(data),
         claim_distributed_flat(data),
-        claim_infeasibility(table, safety, safety_planned),
+        claim_infeasibility(table, safety, safety_planned, robustness),
     ]

@@ -121,14 +121,41 @@ def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _loop_row(source: str, key: tuple[Any, ...], grp: pd.DataFrame, planned_runs: int) -> dict:
+    """One closed-loop row of the table: first solves (``solves`` less the re-solves, one
+    per infeasible or failed first solve), infeasible (with a negative pair barrier),
+    failed, recoveries, brakes, runs stalled or timed out, runs with a violation or with
+    slack above ``SLACK_USED``; TRIMMED when it rests on fewer runs than ``planned_runs``."""
+    ctrl, relax, pairs = key
+    k, failed = int(grp["infeasible"].sum()), int(grp["failed"].sum())
+    return _share_row(
+        source,
+        ctrl,
+        k,
+        int(grp["solves"].sum()) - k - failed,
+        relax=relax,
+        pairs=pairs,
+        runs=len(grp),
+        planned_runs=max(planned_runs, len(grp)),
+        verdict=TRIMMED if len(grp) < planned_runs else math.nan,
+        infeasible_pair=int(grp["infeasible_pair"].sum()),
+        failed=failed,
+        recoveries=int(grp["recoveries"].sum()),
+        brakes=int(grp["brakes"].sum()),
+        stalled_or_timeout=int((grp["stalled"] | grp["timeout"]).sum()),
+        violation_runs=int((grp["violation_steps"] > 0).sum()),
+        slack_runs=int((grp["max_slack"].fillna(0.0) > SLACK_USED).sum()),
+    )
+
+
+CBF_KEY = ["controller", "relax", "pairs"]
+
+
 def closed_loop_shares(
     safety: pd.DataFrame | None, planned: Mapping[str, int] | None = None
 ) -> pd.DataFrame:
-    """One row per CBF controller, relaxation, pair form and scenario group of
-    ``safety.csv`` (the paper's scenarios together, each other scenario apart): first
-    solves (``solves`` less the re-solves, one per infeasible or failed first solve),
-    infeasible (with a negative pair barrier), failed, recoveries, brakes, runs stalled or
-    timed out, runs with a violation or with slack above ``SLACK_USED``.
+    """One row (:func:`_loop_row`) per CBF controller, relaxation, pair form and scenario
+    group of ``safety.csv`` (the paper's scenarios together, each other scenario apart).
 
     planned: the seeds planned per series (``bench.safety.planned_seeds``, from
     ``bench.json``): ``planned_runs`` sums them over the row's series, and a row with
@@ -143,31 +170,29 @@ def closed_loop_shares(
     df = safety[safety["controller"] != "apf"]
     df = df.assign(_series=series_texts(df))
     group = df["scenario"].where(~df["scenario"].isin(defaults.SAFETY_SCENARIOS), PAPER)
-    keys = [group, "controller", "relax", "pairs"]
-    for (scen, ctrl, relax, pairs), grp in df.groupby(keys, sort=True):
-        k, failed = int(grp["infeasible"].sum()), int(grp["failed"].sum())
+    for (scen, *key), grp in df.groupby([group, *CBF_KEY], sort=True):
         runs = grp.groupby("_series")["seed"].nunique()
         planned_runs = sum(int((planned or {}).get(t, n)) for t, n in runs.items())
-        rows.append(
-            _share_row(
-                f"closed loop, {scen}",
-                ctrl,
-                k,
-                int(grp["solves"].sum()) - k - failed,
-                relax=relax,
-                pairs=pairs,
-                runs=len(grp),
-                planned_runs=max(planned_runs, len(grp)),
-                verdict=TRIMMED if len(grp) < planned_runs else math.nan,
-                infeasible_pair=int(grp["infeasible_pair"].sum()),
-                failed=failed,
-                recoveries=int(grp["recoveries"].sum()),
-                brakes=int(grp["brakes"].sum()),
-                stalled_or_timeout=int((grp["stalled"] | grp["timeout"]).sum()),
-                violation_runs=int((grp["violation_steps"] > 0).sum()),
-                slack_runs=int((grp["max_slack"].fillna(0.0) > SLACK_USED).sum()),
-            )
-        )
+        rows.append(_loop_row(f"closed loop, {scen}", tuple(key), grp, planned_runs))
+    return pd.DataFrame(rows)
+
+
+def disturbed_shares(robustness: pd.DataFrame | None) -> pd.DataFrame:
+    """One row (:func:`_loop_row`) per scenario, disturbance (axis and level, METHODS.md
+    3.2), robust margin and CBF configuration of ``robustness.csv``, the ideal robot left
+    out (the safety rows have it): where sensed states, delays and lost messages can put a
+    hard QP past a barrier's limit."""
+    from bench.robustness_summary import classify
+
+    rows: list[dict[str, Any]] = []
+    if robustness is None or robustness.empty:
+        return pd.DataFrame(rows)
+    df = classify(robustness[robustness["controller"] != "apf"])
+    df = df[df["axis"] != "ideal"]
+    keys = ["scenario", "axis", "level", "margin", *CBF_KEY]
+    for (scen, axis, level, margin, *key), grp in df.groupby(keys, sort=True, dropna=False):
+        where = f"{axis} {fmt_g(float(level))}" + (f", margin {fmt_g(margin)} m" if margin else "")
+        rows.append(_loop_row(f"closed loop, {scen}, {where}", tuple(key), grp, len(grp)))
     return pd.DataFrame(rows)
 
 
@@ -187,12 +212,14 @@ def claim_infeasibility(
     timing: pd.DataFrame | None,
     safety: pd.DataFrame | None,
     planned: Mapping[str, int] | None = None,
+    robustness: pd.DataFrame | None = None,
 ) -> ClaimResult:
     """(d) The paper's explanation of CBF slowness: contradictory constraints, no solution.
 
     Verdict per source of timed states (:func:`timed_shares`, :func:`share_verdict`),
     combined; the closed-loop runs (:func:`closed_loop_shares`, with the seeds
-    ``planned`` per series) are reported beside it, marked where trimmed.
+    ``planned`` per series, and the disturbed robots' runs of ``robustness``,
+    :func:`disturbed_shares`) are reported beside it, marked where trimmed.
     ``numbers``: threshold, confidence, the timed totals and, per source, its verdict.
     """
     title = "CBF slowness comes from contradictory constraints (no QP solution)"
@@ -201,7 +228,9 @@ def claim_infeasibility(
         "become contradictory, which leads to no solution to the QP problem"
     )
     timed = timed_shares(timing)
-    loops = closed_loop_shares(safety, planned)
+    parts = [closed_loop_shares(safety, planned), disturbed_shares(robustness)]
+    parts = [t for t in parts if not t.empty]
+    loops = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
     if not timed.empty:
         timed["verdict"] = [
             TRIMMED if cut else share_verdict(lo, hi)
@@ -267,7 +296,7 @@ def _closed_loop_text(loops: pd.DataFrame) -> str:
     if hit.empty:
         text = (
             f" In the closed loops ({total:,} CBF solves over {int(loops['runs'].sum())} runs, "
-            "the stress scenarios included) no solve was infeasible."
+            "the stress scenarios and the disturbed robots included) no solve was infeasible."
         )
     else:
         where = "; ".join(

@@ -321,6 +321,7 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
     run_dir = Path(run_dir)
     timing, t_err = _read_table(run_dir / "timing.csv", schema.TIMING)
     safety, s_err = _read_table(run_dir / "safety.csv", schema.SAFETY)
+    robust, _ = _read_table(run_dir / "robustness.csv", schema.ROBUSTNESS)
     env, e_err = _read_env(run_dir / "environment.json")
     bench, _ = _read_env(run_dir / "bench.json")
     from bench.report import figures as report_figures
@@ -334,7 +335,9 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
         paths = report_figures.write_timing_figures(data, run_dir / "figures", env)
         written = [p.name for p in paths]
     safety_run = (bench or {}).get("safety") or {}
-    results = claims.evaluate(data, safety, safety_planned=safety_run.get("planned"))
+    results = claims.evaluate(
+        data, safety, safety_planned=safety_run.get("planned"), robustness=robust
+    )
 
     where = report_figures.machine_line(env, timing)
     commit = (env or {}).get("commit") or (
