@@ -31,15 +31,26 @@ def _read(path: Path, table: Table) -> tuple[pd.DataFrame | None, int]:
     return found.frame, found.version
 
 
+TAGS = {"impl": "python", "pairs": "neighbours", "states_from": "apf", "repeat": 0}
+"""Columns named in a row's label only where they differ from these defaults."""
+
+
 def _name(row: dict[str, Any], table: Table) -> str:
-    """``cbf-central [osqp, warm] M=100`` / ``cbf-central [osqp, none] on tello-lab seed 3``."""
+    """``cbf-central [osqp, warm] M=100`` / ``cbf-central [osqp, none] pairs=all on tello-lab
+    seed 3``: the first two configuration values, then any of ``TAGS`` not at its default."""
     config = [
         str(row[c])
         for c in table.config
-        if settings.canonical(row.get(c)) is not None and (c, str(row[c])) not in table.fill
+        if c not in TAGS
+        and settings.canonical(row.get(c)) is not None
+        and (c, str(row[c])) not in table.fill
     ]
     config = [c for c in config if c != NA]
     text = row["controller"] + (f" [{', '.join(config[:2])}]" if config else "")
+    for col, default in TAGS.items():
+        value = row.get(col, default)
+        if settings.canonical(value) is not None and str(value) not in (NA, str(default)):
+            text += f" {col}={value}"
     if table is schema.TIMING:
         density = row.get("density")
         dens = "" if density is None or math.isnan(density) or density == 1.0 else f" d={density:g}"

@@ -4,6 +4,8 @@ interrupt message, `report FILE`, the progress default, file modes, `validate`, 
 
 from __future__ import annotations
 
+import math
+
 import json
 import os
 import sys
@@ -331,3 +333,23 @@ def test_compare_two_folders_cell_by_cell(tmp_path, capsys):
         ["compare", str(a / "safety.csv"), str(b)], capsys
     )
     assert "neither" in error(["compare", str(a), str(b), "--tables", "timing"], capsys)
+
+
+def test_compare_labels_name_the_pair_form_impl_and_state_family():
+    """Rows that differ only in pair form, impl or state family get different labels."""
+    from bench import comparison, schema
+
+    row = {"controller": "cbf-central", "impl": "python", "solver": "osqp", "relax": "none"}
+    row |= {"gamma_m": 5.0, "gamma_t": 5.0, "margin": math.nan, "scenario": "tello-lab", "seed": 3}
+    assert comparison._name({**row, "pairs": "neighbours"}, schema.SAFETY) == (
+        "cbf-central [osqp, none] on tello-lab seed 3"
+    )
+    assert comparison._name({**row, "pairs": "all"}, schema.SAFETY) == (
+        "cbf-central [osqp, none] pairs=all on tello-lab seed 3"
+    )
+    timing = {"controller": "apf", "impl": "compiled", "solver": "-", "warm": "-", "relax": "-"}
+    timing |= {"pairs": "-", "scenario": "dense", "robots": 100, "density": 1.0}
+    timing |= {"states_from": "cbf-central", "repeat": 2}
+    assert comparison._name(timing, schema.TIMING) == (
+        "apf impl=compiled states_from=cbf-central repeat=2 dense M=100"
+    )
