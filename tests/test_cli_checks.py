@@ -4,9 +4,8 @@ interrupt message, `report FILE`, the progress default, file modes, `validate`, 
 
 from __future__ import annotations
 
-import math
-
 import json
+import math
 import os
 import sys
 from pathlib import Path
