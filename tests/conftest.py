@@ -404,7 +404,10 @@ def _synthetic_run(
     rows: list[dict[str, object]] = []
     cells = [(key, m, 1.0) for key in models for m in robots]
     cells += [
-        (key, density_m, d) for key in models if key.endswith("distributed") for d in densities
+        (key, density_m, d)
+        for key in models
+        if methods[key].mode == "distributed"
+        for d in densities
     ]
     for family in families:
         for rep in range(passes):

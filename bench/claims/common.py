@@ -94,6 +94,42 @@ COMPILED_METHODS = (APF_CENTRAL_COMPILED, APF_DISTRIBUTED_COMPILED, CBF_DISTRIBU
 ALL_METHODS = (*METHODS, *COMPILED_METHODS)
 
 
+@dataclass(frozen=True)
+class Pair:
+    """One comparison of an APF method with a CBF method in one mode (claims (a)-(c))."""
+
+    mode: str
+    apf: Method
+    cbf: Method
+
+    @property
+    def impl(self) -> str:
+        """'python', 'compiled' (both) or 'compiled APF' (cbf-central has no compiled impl)."""
+        if self.apf.impl == self.cbf.impl:
+            return self.apf.impl
+        return f"{self.apf.impl} APF"
+
+    @property
+    def label(self) -> str:
+        """The CBF method's label, naming the APF's impl when it differs."""
+        if self.apf.impl == self.cbf.impl:
+            return self.cbf.label
+        return f"{self.cbf.label} / APF {self.apf.impl}"
+
+
+# The comparisons per mode: python, then the compiled APF against each cbf-central form
+# (python only: its cost is the sparse QP solve); distributed, python and both compiled.
+CENTRAL_PAIRS = tuple(
+    Pair("centralized", apf, cbf)
+    for apf in (APF_CENTRAL, APF_CENTRAL_COMPILED)
+    for cbf in CBF_CENTRAL_FORMS
+)
+DISTRIBUTED_PAIRS = (
+    Pair("distributed", APF_DISTRIBUTED, CBF_DISTRIBUTED),
+    Pair("distributed", APF_DISTRIBUTED_COMPILED, CBF_DISTRIBUTED_COMPILED),
+)
+
+
 @dataclass
 class Judgement:
     """One verdict of a claim on one variant (state family, pair form, mode or axis).

@@ -12,7 +12,6 @@ only: its cost is the sparse QP solve). See docs/METHODS.md 9.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,18 +19,13 @@ import pandas as pd
 
 from bench.claims.bootstrap import interval, ratio
 from bench.claims.common import (
-    APF_CENTRAL,
-    APF_CENTRAL_COMPILED,
-    APF_DISTRIBUTED,
-    APF_DISTRIBUTED_COMPILED,
-    CBF_CENTRAL_FORMS,
-    CBF_DISTRIBUTED,
-    CBF_DISTRIBUTED_COMPILED,
+    CENTRAL_PAIRS,
+    DISTRIBUTED_PAIRS,
     FASTER_FACTOR,
     INSUFFICIENT,
     ClaimResult,
     Judgement,
-    Method,
+    Pair,
     combine,
     fmt_g,
     three_way,
@@ -51,34 +45,10 @@ PAPER = (
 )
 
 
-@dataclass(frozen=True)
-class Pair:
-    """One comparison of (a): an APF method against a CBF method in one mode."""
-
-    mode: str
-    apf: Method
-    cbf: Method
-
-    @property
-    def impl(self) -> str:
-        """'python', 'compiled' (both) or 'compiled APF' (cbf-central has no compiled impl)."""
-        if self.apf.impl == self.cbf.impl:
-            return self.apf.impl
-        return f"{self.apf.impl} APF"
-
-    @property
-    def label(self) -> str:
-        """The CBF method's label, naming the APF's impl when it differs."""
-        if self.apf.impl == self.cbf.impl:
-            return self.cbf.label
-        return f"{self.cbf.label} / APF {self.apf.impl}"
-
-
 def _pairs() -> list[Pair]:
-    out = [Pair("centralized", APF_CENTRAL, cbf) for cbf in CBF_CENTRAL_FORMS]
-    out.append(Pair("distributed", APF_DISTRIBUTED, CBF_DISTRIBUTED))
-    out += [Pair("centralized", APF_CENTRAL_COMPILED, cbf) for cbf in CBF_CENTRAL_FORMS]
-    return [*out, Pair("distributed", APF_DISTRIBUTED_COMPILED, CBF_DISTRIBUTED_COMPILED)]
+    """Every comparison of (a): the python ones first, then the compiled ones."""
+    pairs = (*CENTRAL_PAIRS, *DISTRIBUTED_PAIRS)
+    return sorted(pairs, key=lambda p: p.apf.impl != "python")
 
 
 def _judge_pair(

@@ -2,14 +2,16 @@
 
 Statistic, per state family and distributed method: the change factor of the
 per-robot median over the named range, t(M_n) / t(M_1), on the robot counts measured
-for both distributed methods. Holds when its interval lies inside
+for both distributed methods of one implementation (python; compiled where timed,
+METHODS.md 4.6: the compiled APF and CBF each their own judgement, over their own
+range, to M = 10,000). Holds when its interval lies inside
 (1 / ``FLAT_FACTOR``, ``FLAT_FACTOR``), fails when it lies wholly outside.
 
 The ``dense`` family keeps neighbours per robot about constant as M grows, so flat in
 M is close to true by construction. (c) is judged along density too: at the M timed
 at several densities, the change factor from the sparsest to the densest, with the
-neighbours per robot each density gives (from the recorded states). See
-docs/METHODS.md 9.
+neighbours per robot each density gives (from the recorded states), for each
+implementation timed there. See docs/METHODS.md 9.
 """
 
 from __future__ import annotations
@@ -21,8 +23,7 @@ import pandas as pd
 
 from bench.claims.bootstrap import ratio
 from bench.claims.common import (
-    APF_DISTRIBUTED,
-    CBF_DISTRIBUTED,
+    DISTRIBUTED_PAIRS,
     FLAT_FACTOR,
     INSUFFICIENT,
     ClaimResult,
@@ -52,7 +53,7 @@ def _judgement(
     d = draws_of([lo, hi])
     return judge(
         claim="c",
-        scope=scope,
+        scope=scope if method.impl == "python" else f"{scope}, {method.impl}",
         states_from=family,
         method=method.label,
         statistic=statistic,
@@ -71,6 +72,7 @@ def _row(
     return {
         "states_from": family,
         "method": method.label,
+        "impl": method.impl,
         "axis": axis,
         "robots": m,
         "density": density,
@@ -81,29 +83,30 @@ def _row(
 
 def _along_m(data: TimingData, family: str) -> tuple[list[Judgement], list[dict[str, Any]]]:
     where = {"states_from": family}
-    methods = (APF_DISTRIBUTED, CBF_DISTRIBUTED)
-    common = sorted(set.intersection(*(set(data.robots(m, UNIT, **where)) for m in methods)))
     out: list[Judgement] = []
     rows: list[dict[str, Any]] = []
-    if len(common) < 2:
-        return out, rows
-    m0, m1 = common[0], common[-1]
-    for method in methods:
-        pts = [data.point(method, m, UNIT, **where) for m in common]
-        points = [p for p in pts if p is not None]
-        if len(points) < len(pts):
+    for pair in DISTRIBUTED_PAIRS:
+        methods = (pair.apf, pair.cbf)
+        common = sorted(set.intersection(*(set(data.robots(m, UNIT, **where)) for m in methods)))
+        if len(common) < 2:
             continue
-        statistic = f"per-robot time at M = {m1} / at M = {m0}"
-        basis = f"M = {', '.join(map(str, common))}"
-        out.append(
-            _judgement(
-                family, method, "along M, per robot", statistic, points[0], points[-1], basis
+        m0, m1 = common[0], common[-1]
+        for method in methods:
+            pts = [data.point(method, m, UNIT, **where) for m in common]
+            points = [p for p in pts if p is not None]
+            if len(points) < len(pts):
+                continue
+            statistic = f"per-robot time at M = {m1} / at M = {m0}"
+            basis = f"M = {', '.join(map(str, common))}"
+            out.append(
+                _judgement(
+                    family, method, "along M, per robot", statistic, points[0], points[-1], basis
+                )
             )
-        )
-        rows += [
-            _row(family, method, "M", m, np.nan, np.nan, p.estimate)
-            for m, p in zip(common, points, strict=True)
-        ]
+            rows += [
+                _row(family, method, "M", m, np.nan, np.nan, p.estimate)
+                for m, p in zip(common, points, strict=True)
+            ]
     return out, rows
 
 
@@ -127,7 +130,7 @@ def _density_points(
 def _along_density(data: TimingData, family: str) -> tuple[list[Judgement], list[dict[str, Any]]]:
     out: list[Judgement] = []
     rows: list[dict[str, Any]] = []
-    for method in (APF_DISTRIBUTED, CBF_DISTRIBUTED):
+    for method in (m for pair in DISTRIBUTED_PAIRS for m in (pair.apf, pair.cbf)):
         found = _density_points(data, method, family)
         if found is None:
             continue
@@ -167,6 +170,13 @@ def claim_distributed_flat(data: TimingData) -> ClaimResult:
         "so a flat per-robot time there is close to true by construction; along density "
         "(the neighbours per robot change) is the test that could fail."
     )
+    if any(j.scope.endswith("compiled") for j in judgements):
+        explanation += (
+            " The compiled APF and CBF (METHODS.md 4.6) are judged apart from the python "
+            "ones, along M over their own range and along density where timed."
+        )
+    else:
+        explanation += " No compiled rows: judged on the python implementation only."
     numbers = {"threshold": FLAT_FACTOR}
     verdict = combine([j.verdict for j in judgements])
     return ClaimResult(

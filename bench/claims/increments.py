@@ -11,7 +11,11 @@ robots are added to both). It is the sum of the local increments between
 consecutive M (tabulated, each with its own ratio), so it needs no model of how time
 grows (no line forced through superlinear growth, no log-log slope). Holds when its
 interval lies above ``ADDED_TIME_RATIO``; an APF that adds no time at all gives an
-infinite ratio. See docs/METHODS.md 9.
+infinite ratio. Judged on each state family and cbf-central pair form against the
+python APF and, where it was timed, the compiled APF (METHODS.md 4.6; cbf-central is
+python only, so that judgement compares the compiled APF with the python CBF), each
+its own judgement with the same statistic, interval and threshold. See
+docs/METHODS.md 9.
 """
 
 from __future__ import annotations
@@ -24,12 +28,11 @@ import pandas as pd
 from bench.claims.bootstrap import interval, ratio
 from bench.claims.common import (
     ADDED_TIME_RATIO,
-    APF_CENTRAL,
-    CBF_CENTRAL_FORMS,
+    CENTRAL_PAIRS,
     INSUFFICIENT,
     ClaimResult,
     Judgement,
-    Method,
+    Pair,
     combine,
     fmt_g,
     three_way,
@@ -47,7 +50,7 @@ UNIT = "step"
 
 
 def _local_rows(
-    family: str, cbf: Method, pts: list[tuple[int, Point, Point]]
+    family: str, pair: Pair, pts: list[tuple[int, Point, Point]]
 ) -> list[dict[str, Any]]:
     """The local increments between consecutive M: each method's added time per added
     robot [us/robot] and their ratio with its interval."""
@@ -62,7 +65,8 @@ def _local_rows(
         rows.append(
             {
                 "states_from": family,
-                "method": cbf.label,
+                "method": pair.label,
+                "impl": pair.impl,
                 "from_robots": m0,
                 "robots": m1,
                 "apf_added_us": da,
@@ -76,15 +80,14 @@ def _local_rows(
 
 
 def _judge_form(
-    data: TimingData, family: str, cbf: Method
+    data: TimingData, family: str, pair: Pair
 ) -> tuple[Judgement | None, list[dict[str, Any]]]:
+    apf, cbf = pair.apf, pair.cbf
     where = {"states_from": family}
-    common = sorted(
-        set(data.robots(APF_CENTRAL, UNIT, **where)) & set(data.robots(cbf, UNIT, **where))
-    )
+    common = sorted(set(data.robots(apf, UNIT, **where)) & set(data.robots(cbf, UNIT, **where)))
     pts = []
     for m in common:
-        a, c = data.point(APF_CENTRAL, m, UNIT, **where), data.point(cbf, m, UNIT, **where)
+        a, c = data.point(apf, m, UNIT, **where), data.point(cbf, m, UNIT, **where)
         if a is not None and c is not None:
             pts.append((m, a, c))
     if len(pts) < 2:
@@ -99,11 +102,14 @@ def _judge_form(
         f"CBF adds {fmt_g((c1.estimate - c0.estimate) / (m1 - m0))} µs, APF "
         f"{fmt_g((a1.estimate - a0.estimate) / (m1 - m0))} µs per added robot"
     )
+    if apf.impl != cbf.impl:  # cbf-central has no compiled impl
+        only = f"{cbf.controller} is {cbf.impl} only"
+        added = f"the {apf.impl} APF against the {cbf.impl} CBF ({only}); {added}"
     j = judge(
         claim="b",
-        scope="centralized per step",
+        scope="centralized per step" + (f", {pair.impl}" if pair.impl != "python" else ""),
         states_from=family,
-        method=cbf.label,
+        method=pair.label,
         statistic=f"added time CBF / APF over M = {m0}..{m1}",
         estimate=est,
         draws=draws,
@@ -112,16 +118,17 @@ def _judge_form(
         points=[p for _, a, c in pts for p in (a, c)],
         basis=f"{added}; M = {', '.join(str(m) for m, _, _ in pts)}",
     )
-    return j, _local_rows(family, cbf, pts)
+    return j, _local_rows(family, pair, pts)
 
 
 def claim_central_growth(data: TimingData) -> ClaimResult:
-    """(b) on every state family and every pair form of cbf-central (module docstring)."""
+    """(b) on every state family and every pair form of cbf-central, against the python
+    and the compiled APF (module docstring)."""
     judgements: list[Judgement] = []
     rows: list[dict[str, Any]] = []
     for family in data.families():
-        for cbf in CBF_CENTRAL_FORMS:
-            j, r = _judge_form(data, family, cbf)
+        for pair in CENTRAL_PAIRS:
+            j, r = _judge_form(data, family, pair)
             rows += r
             if j is not None:
                 judgements.append(j)
@@ -141,6 +148,14 @@ def claim_central_growth(data: TimingData) -> ClaimResult:
         f"{ADDED_TIME_RATIO:g}x. Holds for: {'; '.join(held) if held else 'none'}. The table "
         "gives the local increments between consecutive M."
     )
+    if any(j.scope.endswith("compiled APF") for j in judgements):
+        explanation += (
+            " Judged against the python APF and against the compiled APF (METHODS.md 4.6); "
+            "cbf-central has no compiled implementation, so the compiled judgements set the "
+            "compiled APF against the python CBF."
+        )
+    else:
+        explanation += " No compiled rows: judged on the python implementation only."
     numbers = {"threshold": ADDED_TIME_RATIO}
     verdict = combine([j.verdict for j in judgements])
     return ClaimResult(

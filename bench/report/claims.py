@@ -119,6 +119,17 @@ _COLUMNS: dict[str, list[tuple[str, str, Callable[[Any], str]]]] = {
 }
 
 
+def _impl_column(
+    cols: list[tuple[str, str, Callable[[Any], str]]], t: pd.DataFrame
+) -> list[tuple[str, str, Callable[[Any], str]]]:
+    """(b), (c): ``cols`` with an impl column after the method's where ``t`` holds more
+    than one implementation (python, compiled; (b): "compiled APF" against python CBF)."""
+    if "impl" not in t or t["impl"].nunique() < 2:
+        return cols
+    at = [col for col, _, _ in cols].index("method") + 1
+    return [*cols[:at], ("impl", "impl", str), *cols[at:]]
+
+
 def _claim_d_table(t: pd.DataFrame) -> str:
     """One row per source: solves, infeasible share with its interval, what followed."""
 
@@ -188,7 +199,7 @@ def _claim_table(c: claims.ClaimResult) -> str:
         return _claim_a_tables(c.table)
     if c.key == "d":
         return _claim_d_table(c.table)
-    cols = _COLUMNS[c.key]
+    cols = _impl_column(_COLUMNS[c.key], c.table)
     rows = []
     for _, r in c.table.iterrows():
         row = [f(r[col]) if not is_nan(r[col]) else DASH for col, _, f in cols]
