@@ -134,6 +134,17 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
     assert {c.states for c in cells if c.robots != 10_000} == {DEFAULT.states}
     dens = {(c.states_from, c.density) for c in cells if c.density is not None}
     assert dens == {("apf", 0.5), ("apf", 2.0)}
+    # the density variation in both impls, every pass; compiled without the closed loop
+    varied = [c for c in cells if c.density is not None]
+    assert {(c.controller, c.impl) for c in varied} == {
+        (name, impl) for name in ("apf", "cbf-distributed") for impl in (None, "compiled")
+    }
+    assert len(varied) == DEFAULT.repeats * len(DEFAULT.densities) * 4
+    assert {(c.impl, c.repeat) for c in varied if c.closed_loop} == {(None, 0)}
+    planned_density = [c for c in phase.plan_cells() if c.density is not None]
+    assert {(c.controller, c.impl, c.density, c.repeat) for c in planned_density} == {
+        (c.controller, c.impl, c.density, c.repeat) for c in varied
+    }
     all_pairs = [c for c in cells if c.pairs == "all"]
     assert {c.budget_s for c in all_pairs} == {None}  # bounded by its M, not a budget
     planned = {(c.controller, c.impl, c.robots, c.repeat) for c in phase.plan_cells()}

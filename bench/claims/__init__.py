@@ -15,8 +15,8 @@ The paper states, around Fig. TimeCompare:
 Claims (a)-(c) take a :class:`TimingData` (``timing.csv`` with the raw samples of
 its cells) and return a :class:`ClaimResult` holding one :class:`Judgement` per
 variant: state family (the APF's closed-loop states, cbf-central's), pair form of
-cbf-central (neighbours, all pairs, R*-sparse), implementation ((a): python, and the
-compiled kernels where measured, METHODS.md 4.6) and mode or axis. Each judgement
+cbf-central (neighbours, all pairs, R*-sparse), implementation (python, and the
+compiled kernels where measured, METHODS.md 4.6; never pooled) and mode or axis. Each judgement
 states a dimensionless statistic, its bootstrap interval (over the passes of a
 repeated sweep and the states within each, ``bench.claims.bootstrap``), the
 threshold and a three-way verdict: holds, does not hold, inconclusive (the interval

@@ -25,7 +25,8 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   it up to M = 1000; the state families other than the APF's stop at
   ``family_max_robots`` (cbf-central's at M = 100; ``FULL``: 1000). The series has
   each impl of ``impls``: apf and cbf-distributed also compiled (replay view only:
-  their closed loop is mostly the runner's own cost). The largest swarms
+  their closed loop is mostly the runner's own cost), in the density variation of
+  claim (c) as well (``density_robots``, ``densities``). The largest swarms
   (:class:`LargeSwarms`, M = 10,000 on the APF's states) reach every curve to
   10^4 robots at a fraction of the cost: K = 10 states instead of 40, in passes 0
   and 1 only, a 10 s per-pass budget, no closed-loop view; the QP scaling rule
@@ -123,6 +124,8 @@ class BenchPlan:
     budget_s: float  # wall-time budget of each timed pass [s]
     horizon_s: float | None  # reference run and closed-loop view [s] (None: timing's default)
     closed_loop_max_robots: int  # QP cells above this M skip the closed-loop view
+    # the density variation of claim (c): apf and cbf-distributed in each impl of ``impls``
+    # (compiled: replay view only) on each of ``density_families``
     density_robots: int  # M of the density variation
     densities: tuple[float, ...]  # densities besides the main one (1)
     solver_robots: tuple[int, ...]  # M of the solver comparison

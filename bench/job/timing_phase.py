@@ -9,9 +9,10 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   each state family: ``apf`` (both calls), ``cbf-central`` in each pair form of
   ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed``, then
   for each further impl of ``plan.impls`` (compiled) ``apf`` and ``cbf-distributed``
-  in it (replay view only), and the density variation of claim (c) (python ``apf``
-  and ``cbf-distributed`` at ``plan.density_robots`` with ``plan.densities``). The
-  methods at one M run back to back; pass 0 goes up in M, pass 1 down, and so on, so
+  in it (replay view only), and the density variation of claim (c) (``apf`` and
+  ``cbf-distributed`` at ``plan.density_robots`` with ``plan.densities``, in each impl
+  of ``plan.impls``, each its own account of ``costs_by_method_s``). The methods at
+  one M run back to back; pass 0 goes up in M, pass 1 down, and so on, so
   that a drift in the machine's speed hits every method alike and shows up as
   pass-to-pass variation. The largest swarms (``plan.large``) have their own K,
   passes and budget (``plan.states_at``, ``passes_at``, ``budget_at``) and no
@@ -262,17 +263,25 @@ class TimingPhase:
                 return False
         return True
 
-    def density_cells(self, family: str, repeat: int) -> list[Any]:
+    def density_cells(self, family: str, repeat: int, impl: str | None = None) -> list[Any]:
+        """The density variation of claim (c): ``apf`` and ``cbf-distributed`` at
+        ``plan.density_robots`` with each of ``plan.densities``, in each impl of
+        ``plan.impls`` (or ``impl`` alone); only python times the closed-loop view (pass 0
+        on the default family), as in the scaling series."""
         p = self.plan
         if family not in p.density_families:
             return []
         first = repeat == 0 and family == p.families[0]
-        where = {"states_from": family, "repeat": repeat, "closed_loop": first}
-        return [
-            self.cell(c, p.density_robots, density=d, **where)
-            for d in p.densities
-            for c in ("apf", "cbf-distributed")
-        ]
+        out = []
+        for name in p.impls if impl is None else (impl,):
+            kw: dict[str, Any] = {} if name == "python" else {"impl": name}
+            where = {"states_from": family, "repeat": repeat, "closed_loop": first and not kw}
+            out += [
+                self.cell(c, p.density_robots, density=d, **where, **kw)
+                for d in p.densities
+                for c in ("apf", "cbf-distributed")
+            ]
+        return out
 
     def plan_cells(self) -> list[Any]:
         """Every cell the plan may time (the QP scaling rule may stop a series earlier)."""
@@ -300,10 +309,13 @@ class TimingPhase:
                     self.sweep.run([cell], label, f"{sm.key}, states of {family}")
                     if repeat == 0:
                         self._note(sm, family, m, cell)
-            density = self.density_cells(family, repeat)
-            self.sweep.run(
-                density, f"pass {repeat} {family} density", f"density, states of {family}"
-            )
+            for impl in p.impls:
+                what = "density" if impl == "python" else f"density, {impl}"
+                self.sweep.run(
+                    self.density_cells(family, repeat, impl),
+                    f"pass {repeat} {family} {what}",
+                    f"{what}, states of {family}",
+                )
 
     def _note(self, sm: SeriesMethod, family: str, m: int, cell: Any) -> None:
         rows = self.sweep.rows_of(cell)
