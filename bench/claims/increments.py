@@ -141,7 +141,8 @@ def claim_central_growth(data: TimingData) -> ClaimResult:
             "No two robot counts were measured for both centralized APF and a centralized CBF "
             "(per step, replay view): an added time needs two.",
         )
-    held = sorted({j.method for j in judgements if j.verdict == "holds"})
+    # in the judgements' order: the python APF's comparisons, then the compiled APF's
+    held = list(dict.fromkeys(j.method for j in judgements if j.verdict == "holds"))
     explanation = (
         f"The ratio of the time the CBF adds to the time the APF adds, per step, over the "
         f"range of M both were measured at; 'rapidly ... just a little' is read as more than "
