@@ -4,10 +4,12 @@ Per step, over the robots in the tube at that time (``active``; a robot that
 crosses the finishing line at a step is counted in that step's row and removed
 after it, so row k > 0 describes the robots commanded at step k):
 
-- ``min_pair_distance_m``: the smallest distance between two robots, from a
-  KD-tree nearest-neighbour query (``cKDTree.query(k=2)``, O(M log M)), or for at
-  most ``PAIR_BRUTE_MAX`` robots from all pairs (the same sqrt(dx^2 + dy^2), bit for
-  bit); NaN when fewer than two robots are in the tube. Coincident robots give 0.
+- ``min_pair_distance_m``: the smallest distance between two robots: for at most
+  ``PAIR_BRUTE_MAX`` robots from all pairs, else from a KD-tree: the nearest
+  neighbours of ``PAIR_PROBES`` robots bound it from above (any pair's distance does),
+  and the pairs within that bound (``cKDTree.query_pairs``, O(M log M + pairs)) hold
+  the minimum; sqrt(dx^2 + dy^2) either way, bit for bit the KD-tree's own distance.
+  NaN when fewer than two robots are in the tube. Coincident robots give 0.
 - ``min_boundary_distance_m``: the smallest true Euclidean distance of a robot to
   the tube walls (``Tube.boundary_distance``; negative outside the tube), seeded by
   the step's ``Tube.project`` frame when the runner has one.
@@ -37,6 +39,7 @@ BOUNDARY_TOL_M = 1e-6  # METHODS.md 3: a robot nearer the walls than r_s - 1e-6 
 
 STEP_COLUMNS = ("time_s", "active", "min_pair_distance_m", "min_boundary_distance_m")
 PAIR_BRUTE_MAX = 64  # up to this many points, all pairs beat building a KD-tree
+PAIR_PROBES = 128  # robots whose nearest neighbours bound the minimum from above
 
 
 def min_pair_distance(points: NDArray[np.float64]) -> float:
@@ -49,8 +52,14 @@ def min_pair_distance(points: NDArray[np.float64]) -> float:
         d2 = dx * dx + dy * dy
         np.fill_diagonal(d2, np.inf)
         return float(np.sqrt(d2.min()))
-    dist, _ = cKDTree(points).query(points, k=2)
-    return float(dist[:, 1].min())
+    tree = cKDTree(points)
+    probe = points[:: max(1, len(points) // PAIR_PROBES)]
+    bound = float(tree.query(probe, k=2)[0][:, 1].min())  # >= the minimum: a pair's distance
+    pairs = tree.query_pairs(bound * (1.0 + 1e-9), output_type="ndarray")
+    if not len(pairs):  # pragma: no cover - the probe's own pair lies within the bound
+        return float(tree.query(points, k=2)[0][:, 1].min())
+    d = points[pairs[:, 0]] - points[pairs[:, 1]]
+    return float(np.sqrt(np.min(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])))
 
 
 def min_boundary_distance(

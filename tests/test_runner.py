@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 import controllers
 from bench import io, metrics, runner, scenarios
@@ -170,6 +171,22 @@ def test_min_pair_distance_matches_brute_force(m):
     p = rng.uniform(0, 10, size=(m, 2))
     brute = min(np.hypot(*(p[i] - p[j])) for i in range(m) for j in range(i))
     assert metrics.min_pair_distance(p) == pytest.approx(brute, rel=1e-15)
+
+
+@pytest.mark.parametrize("case", ["uniform", "clustered", "coincident", "lattice"])
+def test_min_pair_distance_is_the_kd_tree_nearest_neighbour_bit_for_bit(case):
+    # The probe's bound and query_pairs give the all-points k = 2 query's minimum exactly,
+    # also when the probed robots are far from the closest pair (a dense cluster elsewhere).
+    rng = np.random.default_rng(3)
+    p = rng.uniform(0, 400, size=(3000, 2))
+    if case == "clustered":
+        p[1001:1011] = p[1000] + rng.uniform(0, 1e-3, size=(10, 2))
+    elif case == "coincident":
+        p[2999] = p[17]
+    elif case == "lattice":
+        p = np.stack(np.meshgrid(np.arange(60.0), np.arange(50.0)), -1).reshape(-1, 2) * 1.25
+    expected = float(cKDTree(p).query(p, k=2)[0][:, 1].min())
+    assert metrics.min_pair_distance(p) == expected
 
 
 def test_one_projection_per_step_serves_metrics_and_arrivals(tiny, monkeypatch):
