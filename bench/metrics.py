@@ -12,7 +12,9 @@ after it, so row k > 0 describes the robots commanded at step k):
   NaN when fewer than two robots are in the tube. Coincident robots give 0.
 - ``min_boundary_distance_m``: the smallest true Euclidean distance of a robot to
   the tube walls (``Tube.boundary_distance``; negative outside the tube), seeded by
-  the step's ``Tube.project`` frame when the runner has one.
+  the step's ``Tube.project`` frame when the runner has one; a compiled controller's
+  run uses the compiled twin of that search (``controllers.compiled.walls``, within
+  1e-9 m: the last bits of Newton's converged iterate).
 
 A step is a *violation* when a pair is closer than 2 r_s - ``PAIR_TOL_M`` or a
 robot is nearer the walls than r_s - ``BOUNDARY_TOL_M`` (Assumption 3 and the
@@ -24,6 +26,7 @@ distance) [m].
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -62,15 +65,26 @@ def min_pair_distance(points: NDArray[np.float64]) -> float:
     return float(np.sqrt(np.min(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])))
 
 
+# (points (M, 2), their frame) -> true wall distances (M,) [m]: Tube.boundary_distance with
+# the frame, or its compiled twin (controllers.compiled.walls, within 1e-9 m of it).
+WallDistance = Callable[[NDArray[np.float64], "Frame"], NDArray[np.float64]]
+
+
 def min_boundary_distance(
-    tube: Tube, points: NDArray[np.float64], frame: Frame | None = None
+    tube: Tube,
+    points: NDArray[np.float64],
+    frame: Frame | None = None,
+    distance: WallDistance | None = None,
 ) -> float:
     """Smallest true distance of the points to the tube walls [m]; NaN for no points.
 
-    frame: ``tube.project(points)``, if at hand (``Tube.boundary_distance``).
+    frame: ``tube.project(points)``, if at hand (``Tube.boundary_distance``); distance:
+    the wall distance of points with their frame (``frame`` is then required).
     """
     if len(points) == 0:
         return float("nan")
+    if distance is not None and frame is not None:
+        return float(np.min(distance(points, frame)))
     return float(np.min(tube.boundary_distance(points, frame=frame)))
 
 
@@ -104,14 +118,19 @@ class StepLog:
         return cls([], [], [], [])
 
     def record(
-        self, time_s: float, tube: Tube, points: NDArray[np.float64], frame: Frame | None = None
+        self,
+        time_s: float,
+        tube: Tube,
+        points: NDArray[np.float64],
+        frame: Frame | None = None,
+        distance: WallDistance | None = None,
     ) -> None:
         """Append the row of the state ``points`` (the robots in the tube) at ``time_s``;
-        frame: ``tube.project(points)``, if at hand."""
+        frame: ``tube.project(points)``, if at hand; distance: see ``min_boundary_distance``."""
         self.time_s.append(time_s)
         self.active.append(len(points))
         self.min_pair_distance_m.append(min_pair_distance(points))
-        self.min_boundary_distance_m.append(min_boundary_distance(tube, points, frame))
+        self.min_boundary_distance_m.append(min_boundary_distance(tube, points, frame, distance))
 
     def arrays(self) -> dict[str, NDArray[np.generic]]:
         """The rows as arrays, one per :data:`STEP_COLUMNS` entry (``active`` int64)."""

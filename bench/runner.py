@@ -10,8 +10,10 @@ robots still in the tube (the *active* ones):
    finite with |v_i| <= v_m,i (relative tolerance ``SPEED_RTOL``): a controller that
    breaks this is a bug, reported as :class:`VelocityBoundError`;
 3. integrate: p += v dt;
-4. measure the new state: one ``tube.project`` of the active robots, whose frame
-   serves both the metrics (``bench.metrics``) and the arrival test: a robot with
+4. measure the new state: one ``tube.project`` of the active robots (for a compiled
+   controller, its compiled twin, bit for bit; the metrics' wall distance then by
+   ``controllers.compiled.walls``), whose frame serves both the metrics
+   (``bench.metrics``) and the arrival test: a robot with
    l(p_i) = s - L >= -eps_0 has arrived and is removed (Assumption 4, eq.
    arrivialairway). A robot outside the walls (true boundary distance < 0) has
    *left the tube*: it is removed too, counted in ``left_tube`` and never as arrived
@@ -119,12 +121,15 @@ class _ClosedLoop:
         self.log = metrics.StepLog.empty()
         self.motion = metrics.MotionLog(m)
         self.project: Callable[[Any], Frame] = self.tube.project
+        self.wall_distance: metrics.WallDistance | None = None  # Tube.boundary_distance
         if getattr(ctrl, "compiled", None) is not None:  # its kernels are loaded: the same
-            from controllers.compiled.geometry import project  # frames, compiled
+            from controllers.compiled import walls  # frames, and wall distances within 1e-9 m
+            from controllers.compiled.geometry import project
 
             self.project = functools.partial(project, self.tube)
+            self.wall_distance = functools.partial(walls.boundary_distance, self.tube)
         frame = self.project(self.p)
-        self.log.record(0.0, self.tube, self.p, frame)
+        self.log.record(0.0, self.tube, self.p, frame, self.wall_distance)
         self.traj = [self.p.copy()] if record else None
         self.call_ns: list[int] = []
         self.sense_ns: list[int] = []
@@ -160,7 +165,7 @@ class _ClosedLoop:
         self.motion.record(idx, v, dt)
         t = k * dt
         frame = self.project(pos)  # once per step: metrics and arrivals
-        self.log.record(t, tube, pos, frame)
+        self.log.record(t, tube, pos, frame, self.wall_distance)
         if self.traj is not None:
             here = np.isnan(self.arrival) & np.isnan(self.left)
             self.traj.append(np.where(here[:, None], self.p, np.nan))

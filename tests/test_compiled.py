@@ -18,7 +18,7 @@ from conftest import StraightTube
 import controllers
 from bench import scenarios
 from controllers import ControllerError
-from controllers.compiled import geometry
+from controllers.compiled import geometry, walls
 from controllers.neighbours import find_neighbours
 from tube import Frame, presets
 
@@ -59,6 +59,30 @@ def test_frames_equal_project_one_bit_for_bit(name: str) -> None:
     f, g = geometry.project(tube, pts), tube.project(pts)  # the runner's per-step frames
     for name in Frame.__dataclass_fields__:
         np.testing.assert_array_equal(getattr(f, name), getattr(g, name), err_msg=name)
+
+
+WALL_TOL = 1e-9  # compiled vs python wall distance [m] (METHODS.md 2.5's accuracy)
+
+
+@pytest.mark.parametrize("name", ["paper-sine", "gazebo-waypoints", "tello-lab", "squeeze"])
+def test_wall_distance_compiled_matches_python(name: str) -> None:
+    # Points around the centre line and both walls, inside and outside; the squeeze tube
+    # has a varying width (the certificate's bend levels), tello-lab uncertified points.
+    tube = scenario(name).tube
+    rng = np.random.default_rng(5)
+    o = tube.outline(0.05)
+    pts = np.concatenate([o["center"], o["wall_min"], o["wall_max"]])
+    pts = pts[rng.integers(0, len(pts), 2000)] + rng.normal(0.0, 0.7, (2000, 2))
+    f = tube.project(pts)
+    W, C = walls.wall_tables(tube.walls)
+    dist, ok = np.empty(len(pts)), np.empty(len(pts), dtype=bool)
+    walls.near_distances(W, C, pts, f.s, dist, ok)
+    ref, ref_ok = tube.walls.distance_near(pts, f.s)
+    np.testing.assert_array_equal(ok, ref_ok)
+    np.testing.assert_allclose(dist[ok], ref[ok], rtol=0.0, atol=WALL_TOL)
+    full, ref_full = walls.boundary_distance(tube, pts, f), tube.boundary_distance(pts, f)
+    assert (f.d_t < 0).any() and (full < 0).any()  # outside points took the general search
+    np.testing.assert_allclose(full, ref_full, rtol=0.0, atol=WALL_TOL)
 
 
 def test_needs_a_real_tube() -> None:

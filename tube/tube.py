@@ -112,8 +112,16 @@ class Tube:
         f = self._projector.frames(pts) if frame is None else frame
         if len(f.s) != len(pts):
             raise TubeError(f"frame has {len(f.s)} rows for {len(pts)} points")
-        inside = f.d_t >= 0.0
         dist, ok = self.walls.distance_near(pts, f.s)
+        return self.settle_distance(pts, f, dist, ok)
+
+    def settle_distance(
+        self, pts: FloatArray, frame: Frame, dist: FloatArray, ok: NDArray[np.bool_]
+    ) -> FloatArray:
+        """``boundary_distance`` from the foot-point search's distances ``dist`` (M,) [m]
+        and certificates ``ok`` (``Walls.distance_near``): the rows outside (d_t < 0) or
+        not certified take the general search (``Walls.distance``); ``dist`` is updated."""
+        inside = frame.d_t >= 0.0
         rest = np.flatnonzero(~(ok & inside))
         if rest.size:  # outside, or not certified: the general search (tube.walls)
             far, side = self.walls.distance(pts[rest])

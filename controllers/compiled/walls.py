@@ -1,0 +1,201 @@
+"""Compiled true wall distance from foot points: ``tube.walls.Walls.distance_near`` in numba.
+
+The runner's per-step metric (METHODS.md 2.5, 3) at 10^4-10^5 robots: the same tables
+(both walls' cubic pieces in Horner form, the pieces' starts, the clean flags, the
+certificate's constants and bend levels) and the same Newton iteration and certificate,
+one point at a time instead of in lockstep: each wall's Newton stops when its own step
+is below NEAR_TOL, where the numpy path iterates every point until all have. The
+distances therefore agree with the python path to the last bits of Newton's converged
+iterate (tested within 1e-9 m, the accuracy METHODS.md 2.5 states for the walls), not
+bit for bit. Rows not certified, or outside (d_t < 0), take the python general search
+(``Tube.settle_distance``), as in ``Tube.boundary_distance``.
+
+Layout: one float array ``W`` (pieces' starts, the (2K, 25) piece rows, the clean flags,
+the bend radii and levels) and a NamedTuple ``C`` of offsets and constants.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from typing import Any, NamedTuple
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from controllers.compiled.geometry import bisect_right
+from tube import walls as walls_py
+
+FloatArray = NDArray[np.float64]
+ROW = 25  # a piece: 4 Horner levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y), s_j
+
+
+class WallTables(NamedTuple):
+    """Offsets into the flat table ``W`` and the constants of ``distance_near``."""
+
+    start: int  # n_start piece starts of one wall [m] (piece k: start_k <= s < start_k+1)
+    n_start: int
+    pieces: int  # 2K rows of ROW floats: the lam_min wall's K pieces, then the lam_max wall's
+    k: int  # pieces per wall
+    clean: int  # K flags (1.0: certifiable)
+    radii: int  # NEAR_LEVELS window radii [m]
+    n_radii: int
+    bends: int  # (NEAR_LEVELS + 1) x 2K bend bounds K [1/m]; none for a constant width
+    tilt: float
+    kappa_max: float
+    stretch_min: float
+    speed_max: float
+    iters: int
+    tol: float
+    step: float
+    slack: float
+    far: float
+
+
+_CACHE: weakref.WeakKeyDictionary[Any, tuple[FloatArray, WallTables]] = weakref.WeakKeyDictionary()
+
+
+def wall_tables(walls: walls_py.Walls) -> tuple[FloatArray, WallTables]:
+    """(W, C) of a tube's ``Walls``, cached per walls object."""
+    try:
+        return _CACHE[walls]
+    except KeyError:
+        pass
+    table = walls._near_table  # (25, 2K)
+    k = table.shape[1] // 2
+    parts = {
+        "start": np.asarray(walls._near_start, dtype=float),
+        "pieces": np.ascontiguousarray(table.T),
+        "clean": np.asarray(walls._near_clean, dtype=float),
+        "radii": np.asarray(walls._bend_radii, dtype=float),
+        "bends": np.asarray(walls._bend_levels, dtype=float),
+    }
+    offsets, at = {}, 0
+    for name, arr in parts.items():
+        offsets[name] = at
+        at += arr.size
+    W = np.concatenate([a.ravel() for a in parts.values()])
+    C = WallTables(
+        **offsets,
+        n_start=len(parts["start"]),
+        k=k,
+        n_radii=len(parts["radii"]),
+        tilt=float(walls._tilt),
+        kappa_max=float(walls._kappa_max),
+        stretch_min=float(walls._stretch_min),
+        speed_max=float(walls._speed_max),
+        iters=walls_py.NEAR_ITER,
+        tol=walls_py.NEAR_TOL,
+        step=walls_py.NEAR_STEP,
+        slack=walls_py.NEAR_SLACK,
+        far=walls_py._FAR,
+    )
+    _CACHE[walls] = (W, C)
+    return W, C
+
+
+@njit(cache=True, inline="always")
+def _bisect_left(W: FloatArray, start: int, n: int, x: float) -> int:
+    """``numpy.searchsorted(W[start:start + n], x, "left")``."""
+    lo, hi = 0, n
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if W[start + mid] < x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, inline="always")
+def _horner(W: FloatArray, r: int, u: float) -> float:
+    """One component of a piece row at u = s - s_j, the numpy path's operations in order."""
+    a = W[r] * u
+    a += W[r + 6]
+    a *= u
+    a += W[r + 12]
+    a *= u
+    return a + W[r + 18]
+
+
+@njit(cache=True, inline="always")
+def _newton(W: FloatArray, C: WallTables, x: float, y: float, s: float, wall: int) -> Any:
+    """One wall's Newton from s, as ``distance_near``: (converged, s, |w - p|, first
+    piece, |w - p| at s)."""
+    sw = s
+    ex = ey = dx = dy = ddx = ddy = ds = 0.0
+    col0, e0 = 0, 0.0
+    size = math.inf
+    for it in range(C.iters):
+        col = bisect_right(W, C.start, C.n_start, sw) + wall * C.k
+        r = C.pieces + ROW * col
+        u = sw - W[r + 24]
+        ex = _horner(W, r, u) - x
+        ey = _horner(W, r + 1, u) - y
+        dx, dy = _horner(W, r + 2, u), _horner(W, r + 3, u)
+        ddx, ddy = _horner(W, r + 4, u), _horner(W, r + 5, u)
+        if it == 0:
+            col0, e0 = col, math.hypot(ex, ey)
+        sp2 = dx * dx + dy * dy
+        gp = sp2 + (ex * ddx + ey * ddy)
+        lim = 0.05 * sp2
+        ds = -(dx * ex + dy * ey) / (gp if gp > lim else lim)
+        ds = max(min(ds, C.step), -C.step)
+        sw = sw + ds
+        size = abs(ds)
+        if size < C.tol:
+            break
+    ex += (dx + 0.5 * ds * ddx) * ds  # the last step by Taylor
+    ey += (dy + 0.5 * ds * ddy) * ds
+    conv = size < C.tol
+    return conv, sw, (math.hypot(ex, ey) if conv else C.far), col0, e0
+
+
+@njit(cache=True)
+def near_distances(
+    W: FloatArray,
+    C: WallTables,
+    pts: FloatArray,
+    s: FloatArray,
+    dist: FloatArray,
+    ok: NDArray[np.bool_],
+) -> None:
+    """Distance of points (M, 2) in their cross sections s (M,) to the walls [m] into
+    ``dist``, and whether it is certified into ``ok`` (``Walls.distance_near``)."""
+    for i in range(len(pts)):
+        x, y, si = pts[i, 0], pts[i, 1], s[i]
+        c0, s0, d0, col0, e00 = _newton(W, C, x, y, si, 0)
+        c1, s1, d1, col1, e01 = _newton(W, C, x, y, si, 1)
+        best = min(d0, d1)
+        if C.tilt == 0.0:
+            window = C.slack
+            ok0 = c0 and abs(s0 - si) <= window
+            ok1 = c1 and abs(s1 - si) <= window
+        else:
+            k, grow = C.kappa_max, best * (C.kappa_max / C.stretch_min)
+            if k:
+                window = (C.tilt / k) * math.expm1(min(grow, 50.0)) + C.slack
+            else:
+                window = best * (C.tilt / C.stretch_min) + C.slack
+            level = _bisect_left(W, C.radii, C.n_radii, window) * 2 * C.k
+            reach = 2.0 * C.speed_max * window
+            ok0 = c0 and abs(s0 - si) <= window and grow < 50.0
+            ok0 = ok0 and (d0 + reach) * W[C.bends + level + col0] < 1.0
+            ok1 = c1 and abs(s1 - si) <= window and grow < 50.0
+            ok1 = ok1 and (d1 + reach) * W[C.bends + level + col1] < 1.0
+        far = C.speed_max * window  # a wall with no certified minimum: too far anyway?
+        ok0 = ok0 or e00 - far >= best
+        ok1 = ok1 or e01 - far >= best
+        dist[i] = best
+        ok[i] = ok0 and ok1 and W[C.clean + col0] != 0.0
+
+
+def boundary_distance(tube: Any, points: FloatArray, frame: Any) -> FloatArray:
+    """``tube.boundary_distance(points, frame)`` (M,) [m] with the compiled near search;
+    within 1e-9 m of the python path (module docstring)."""
+    W, C = wall_tables(tube.walls)
+    pts = np.ascontiguousarray(points, dtype=float)
+    dist, ok = np.empty(len(pts)), np.empty(len(pts), dtype=np.bool_)
+    near_distances(W, C, pts, np.ascontiguousarray(frame.s, dtype=float), dist, ok)
+    return np.asarray(tube.settle_distance(pts, frame, dist, ok))
