@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from array import array
 from bisect import bisect_right
+from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
@@ -85,6 +86,13 @@ def _taylor(
     return done.copy(), s + h, e + (d + half * dd) * h, d + dd * h, dd
 
 
+def _doubles(values: FloatArray) -> array[float]:
+    """``array("d", values.tolist())``, without the list."""
+    out = array("d")
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
+
+
 class Projector:
     """Foot points and frames of a curve with a width profile (see the module docstring)."""
 
@@ -101,7 +109,9 @@ class Projector:
         self._section_one = width.section_one
         self._knots = curve.knots()  # piece k + 1 holds s_k <= s < s_(k+1) (searchsorted)
         self._table = _horner_table(curve)
+        self._coarse_tree: cKDTree | None = None  # every SEED_STRIDE-th sample, for the grid
         self._build_grid()
+        self._coarse_tree = None
 
     # -- seed grid -----------------------------------------------------------------------
     def _build_grid(self) -> None:
@@ -120,14 +130,15 @@ class Projector:
         self._grid = (float(x0), float(y0), 1.0 / cell, nx, ny)
         gx = x0 + (np.arange(nx) + 0.5) * cell
         gy = y0 + (np.arange(ny) + 0.5) * cell
-        centres = np.column_stack([np.tile(gx, ny), np.repeat(gy, nx)])
-        s_c = self._seed_centres(centres)
-        q, t, nrm, kappa = c.frame(s_c)
-        lam = np.sum((centres - q) * nrm, axis=1)
-        den = 1.0 - kappa * lam
-        grad = np.where((den > 0.2)[:, None], t / np.maximum(den, 0.2)[:, None], 0.0)
-        a = s_c - np.sum(grad * centres, axis=1)
-        self._seed_py = tuple(array("d", v.tolist()) for v in (a, grad[:, 0], grad[:, 1]))
+        a, bx, by = np.empty(nx * ny), np.empty(nx * ny), np.empty(nx * ny)
+        rows_per_chunk = max(1, SEED_CHUNK // nx)
+        for r0 in range(0, ny, rows_per_chunk):  # the cells row by row, in chunks
+            rows = gy[r0 : r0 + rows_per_chunk]
+            at = slice(r0 * nx, (r0 + len(rows)) * nx)
+            a[at], bx[at], by[at] = self._seed_model(
+                np.column_stack([np.tile(gx, len(rows)), np.repeat(rows, nx)])
+            )
+        self._seed_py = tuple(_doubles(v) for v in (a, bx, by))
         single = self._single_blocks(x0, y0, cell * block, nx // block, ny // block)
         cells = np.repeat(np.repeat(single, block, axis=0), block, axis=1).ravel()
         self._single_py = bytes(cells.astype(np.uint8))
@@ -137,7 +148,7 @@ class Projector:
         table[3], table[4] = np.inf, -1.0
         inner = (slice(None), slice(1, -1), slice(1, -1))
         table[inner] = np.array(
-            [a, grad[:, 0], grad[:, 1], np.zeros_like(a), np.where(cells, self.reach, -1.0)]
+            [a, bx, by, np.zeros_like(a), np.where(cells, self.reach, -1.0)]
         ).reshape(5, ny, nx)
         self._seed_table = table.reshape(5, -1)
         self._grid_origin = np.array([[x0], [y0]])
@@ -154,29 +165,41 @@ class Projector:
         radius = self.reach + SAMPLE_DS + size * math.sqrt(0.5)
         kappa = np.abs(self.curve.kappa(self._sample_s))
         curvy = float(kappa.max()) * self.reach >= 1.0
+        # The samples within radius of each block, as (block, sample) index pairs: a block
+        # is single when its samples are one run of consecutive indices (count = hi - lo + 1).
+        near = self._tree.query_ball_point(centres, radius)
+        count = np.fromiter(map(len, near), dtype=np.intp, count=len(near))
+        flat = np.fromiter(chain.from_iterable(near), dtype=np.intp, count=int(count.sum()))
         out = np.ones(len(centres), dtype=bool)
-        for i, idx in enumerate(self._tree.query_ball_point(centres, radius)):
-            if idx:
-                lo, hi = min(idx), max(idx)
-                if hi - lo + 1 != len(idx) or (
-                    curvy and float(kappa[lo : hi + 1].max()) * self.reach >= 1.0
-                ):
-                    out[i] = False
+        some = np.flatnonzero(count)
+        if some.size:
+            first = np.concatenate(([0], np.cumsum(count)[:-1]))[some]
+            lo, hi = np.minimum.reduceat(flat, first), np.maximum.reduceat(flat, first)
+            bad = hi - lo + 1 != count[some]
+            if curvy:  # and max |kappa| reach < 1 over the run (tight bends only)
+                for i in np.flatnonzero(~bad).tolist():
+                    bad[i] = float(kappa[lo[i] : hi[i] + 1].max()) * self.reach >= 1.0
+            out[some[bad]] = False
         return out.reshape(by, bx)
 
-    def _seed_centres(self, pts: FloatArray) -> FloatArray:
-        """Foot-point s of the grid's cell centres: Newton from the nearest coarse sample.
+    def _seed_model(self, centres: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The linear model s ~ a + b_x x + b_y y of cells with these centres (M, 2): the
+        foot point's s by Newton from the nearest coarse sample, b = t_c / (1 - kappa lam)
+        there (0 where 1 - kappa lam <= 0.2).
 
-        In chunks of SEED_CHUNK centres (each point's Newton is independent of the
-        others, so the result is the same), which bounds the memory of a long tube's grid.
+        Called on chunks of about SEED_CHUNK cells (each cell's numbers depend on that cell
+        alone, so the grid is the same), which bounds the memory of a long tube's grid.
         """
-        coarse = slice(None, None, SEED_STRIDE)
-        seed = self._sample_s[coarse][cKDTree(self._samples[coarse]).query(pts)[1]]
-        out = np.empty(len(pts))
-        for a in range(0, len(pts), SEED_CHUNK):
-            xy = np.ascontiguousarray(pts[a : a + SEED_CHUNK].T)
-            out[a : a + SEED_CHUNK] = self._newton(xy, seed[a : a + SEED_CHUNK], FALLBACK_ITER)[1]
-        return out
+        if self._coarse_tree is None:
+            self._coarse_tree = cKDTree(self._samples[::SEED_STRIDE])
+        seed = self._sample_s[::SEED_STRIDE][self._coarse_tree.query(centres)[1]]
+        xy = np.ascontiguousarray(centres.T)
+        s_c = self._newton(xy, seed, FALLBACK_ITER)[1]
+        q, t, nrm, kappa = self.curve.frame(s_c)
+        lam = np.sum((centres - q) * nrm, axis=1)
+        den = 1.0 - kappa * lam
+        grad = np.where((den > 0.2)[:, None], t / np.maximum(den, 0.2)[:, None], 0.0)
+        return s_c - np.sum(grad * centres, axis=1), grad[:, 0], grad[:, 1]
 
     # -- vectorized path -----------------------------------------------------------------
     def _newton(
