@@ -32,6 +32,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from controllers.base import ControllerError
+from controllers.compiled.native import prefetch
 from tube import Frame, projection
 from tube.width import ConstantWidth, CosineWidth, SampledWidth
 
@@ -42,13 +43,13 @@ S, TX, TY, NX, NY, LAM, KAPPA, RT, MU, MX, MY, DT, GX, GY, UX, UY = range(16)
 CONSTANT, COSINE, SAMPLED = 0, 1, 2  # width kinds
 ROW = 33  # a curve row: lo, hi, origin, x5 y5 ... x0 y0, dx4 dy4 ... dx0 dy0, ddx3 ... ddy0
 _NO_FRAME = (0.0,) * 16
+AHEAD = 4  # robots between the stages of the cache hints of frames()
 
 
 class TubeTables(NamedTuple):
     """Offsets into the flat table ``F`` and the scalars of a tube's projection."""
 
     rows: int  # (N + 2) x ROW curve rows
-    upper: int  # (N + 2) upper end of each row's interval [m]
     bin_row: int  # first row of each lookup bin (as floats)
     seeds: int  # per cell, side by side (one cache line): a, b_x, b_y (s ~ a + b_x x + b_y y)
     # and 1.0 when the cell is single (one arc within reach)
@@ -116,7 +117,6 @@ def tube_tables(tube: Any) -> tuple[FloatArray, TubeTables]:
     samples = np.asarray(proj._samples, dtype=float)
     parts = {
         "rows": np.asarray(proj._rows, dtype=float),
-        "upper": np.asarray(curve._upper, dtype=float),
         "bin_row": np.asarray(curve._bin_row, dtype=float),
         "seeds": np.column_stack(
             [*proj._seed_py, np.frombuffer(proj._single_py, dtype=np.uint8).astype(float)]
@@ -201,15 +201,18 @@ def section_one(F: FloatArray, T: TubeTables, s: float) -> tuple[float, float, f
 
 @njit(cache=True, inline="always")
 def piece(F: FloatArray, T: TubeTables, s: float) -> int:
-    """Offset in F of the curve row holding arc length s [m], as ``Curve.rows``."""
+    """Offset in F of the curve row holding arc length s [m], as ``Curve.rows``.
+
+    A row's upper end is read from the row itself (its hi, ``Curve._upper``'s value):
+    the row is fetched next anyway, so a step up touches no other cache line."""
     b = min(max(s * T.bin_scale, 0.0), T.last_bin)
-    row = int(F[T.bin_row + int(b)])
+    k = T.rows + ROW * int(F[T.bin_row + int(b)])
     for _ in range(T.passes):
-        if s >= F[T.upper + row]:
-            row += 1
+        if s >= F[k + 1]:
+            k += ROW
     if s < 0.0:
-        row = 0
-    return T.rows + ROW * row
+        k = T.rows
+    return k
 
 
 @njit(cache=True, inline="always")
@@ -348,10 +351,49 @@ def frame_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
     return _frame(F, T, x, y)
 
 
+@njit(cache=True, inline="always")
+def _seed_cell(T: TubeTables, x: float, y: float) -> int:
+    """Offset in F of the seed cell of (x, y), as ``_frame`` finds it; -1 off the grid."""
+    gu, gv = (x - T.x0) * T.inv, (y - T.y0) * T.inv
+    c = -1
+    if 0.0 <= gu < T.nx and 0.0 <= gv < T.ny:
+        c = T.seeds + 4 * (int(gv) * T.nx + int(gu))
+    return c
+
+
+@njit(cache=True, inline="always")
+def _prefetch_ahead(F: FloatArray, T: TubeTables, positions: FloatArray, i: int) -> None:
+    """Cache hints for the robots AHEAD, 2 AHEAD and 3 AHEAD places after robot i: the
+    seed cell of the farthest, the piece-lookup bin of the middle one (from its seed,
+    whose cell was hinted before) and the curve row of the nearest (its bin, likewise).
+    Hints change no value; they let a long swarm's table reads overlap (METHODS.md 4.6)."""
+    n = len(positions)
+    j = i + 3 * AHEAD
+    if j < n:
+        c = _seed_cell(T, positions[j, 0], positions[j, 1])
+        if c >= 0:
+            prefetch(F, c)
+    for j, row in ((i + 2 * AHEAD, False), (i + AHEAD, True)):
+        if j < n:
+            x, y = positions[j, 0], positions[j, 1]
+            c = _seed_cell(T, x, y)
+            if c >= 0:
+                s = F[c] + F[c + 1] * x + F[c + 2] * y
+                b = T.bin_row + int(min(max(s * T.bin_scale, 0.0), T.last_bin))
+                if not row:
+                    prefetch(F, b)
+                else:
+                    k = T.rows + ROW * int(F[b])
+                    for line in range(0, ROW + 8, 8):  # the row's 264 bytes
+                        prefetch(F, k + line)
+
+
 @njit(cache=True)
 def frames(F: FloatArray, T: TubeTables, positions: FloatArray, out: FloatArray) -> None:
-    """Frames of every row of ``positions`` (M, 2) into ``out`` (M, 16)."""
+    """Frames of every row of ``positions`` (M, 2) into ``out`` (M, 16), with cache hints
+    for the robots ahead (:func:`_prefetch_ahead`)."""
     for i in range(len(positions)):
+        _prefetch_ahead(F, T, positions, i)
         fp = _frame(F, T, positions[i, 0], positions[i, 1])
         for c in range(16):
             out[i, c] = fp[c]

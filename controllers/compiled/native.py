@@ -8,6 +8,7 @@ ordinary integer argument, turned into a function pointer inside the compiled co
 - :func:`monotonic_ns`: ``clock_gettime(CLOCK_MONOTONIC)`` [ns], the clock behind
   ``time.perf_counter_ns`` on Linux, read from compiled code (about 20 ns a read).
 - :func:`call_void3`: calls the C function at an address with three pointers.
+- :func:`prefetch`: a cache hint for an array element (``llvm.prefetch``).
 - :class:`DAQP`: the address of ``daqp_quadprog`` in the ``daqp`` extension module and
   its ``DAQPSettings`` as a buffer (DAQP 0.11 layouts, METHODS.md 4.5).
 """
@@ -78,9 +79,28 @@ def _call_void3(typingctx: Any, address: Any, a: Any, b: Any, c: Any) -> Any:
     return sig, codegen
 
 
+@intrinsic
+def _prefetch(typingctx: Any, ary: Any, index: Any) -> Any:
+    """Hint the CPU to fetch ``ary[index]`` into every cache level (``llvm.prefetch``, a
+    read); no effect on any value, never faults (an address past the end is harmless)."""
+    sig = types.void(ary, types.intp)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        arr = context.make_array(signature.args[0])(context, builder, args[0])
+        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+        ptr = builder.bitcast(builder.gep(arr.data, [args[1]]), i8p)
+        builder.call(fn, [ptr, ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 # the intrinsics as mypy should see them (numba resolves the same objects)
 monotonic_ns = cast(Callable[[], int], _monotonic_ns)
 call_void3 = cast(Callable[[int, int, int, int], None], _call_void3)
+prefetch = cast(Callable[[Any, int], None], _prefetch)
 
 
 @dataclass(frozen=True)
