@@ -18,6 +18,7 @@ so kappa = 0 there): queries past the ends see the end cross sections extended.
 
 from __future__ import annotations
 
+import functools
 import math
 from bisect import bisect_right
 from collections.abc import Callable
@@ -143,16 +144,20 @@ class Curve:
         last = np.searchsorted(s, np.append(bin_start[1:], np.inf), side="left")
         self._passes = int(np.max(last - self._bin_row)) + 1
         self._upper = np.append(s, np.inf)  # upper end of each row's interval
-        # The same tables as Python floats, for the scalar (per-robot) path: per row
-        # (lo, hi, origin, 30 coefficients); row k holds lo <= s < hi.
         self.breaks_py: list[float] = s.tolist()
-        bounds = zip([-math.inf, *self.breaks_py], [*self.breaks_py, math.inf], strict=True)
-        self.rows_py: list[tuple[float, ...]] = [
-            (lo, hi, o, *row)
-            for (lo, hi), o, row in zip(
-                bounds, self.origin.tolist(), self._coef.tolist(), strict=True
-            )
-        ]
+
+    def row_table(self) -> FloatArray:
+        """The rows of ``rows_py`` as one (N + 2, 33) array: lo, hi, origin, 30 coefficients."""
+        lo = np.concatenate(([-math.inf], self._breaks))
+        hi = np.concatenate((self._breaks, [math.inf]))
+        return np.column_stack([lo, hi, self.origin, self._coef])
+
+    @functools.cached_property
+    def rows_py(self) -> list[tuple[float, ...]]:
+        """The pieces as Python floats, for the scalar (per-robot) path: per row (lo, hi,
+        origin, 30 coefficients); row k holds lo <= s < hi. Built on first use (at 10^5
+        robots the list holds ~10^7 floats, which a compiled run never reads)."""
+        return [tuple(row) for row in self.row_table().tolist()]
 
     @staticmethod
     def _fit(

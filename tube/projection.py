@@ -28,6 +28,7 @@ clipped below at DENOM_MIN (reached only far outside the tube, past a centre of 
 
 from __future__ import annotations
 
+import functools
 import math
 from array import array
 from bisect import bisect_right
@@ -105,13 +106,18 @@ class Projector:
         self._sample_s = np.linspace(-ext, length + ext, n + 1)
         self._samples = curve.point(self._sample_s)
         self._tree = cKDTree(self._samples)
-        self._rows, self._breaks = curve.rows_py, curve.breaks_py
+        self._breaks = curve.breaks_py
         self._section_one = width.section_one
         self._knots = curve.knots()  # piece k + 1 holds s_k <= s < s_(k+1) (searchsorted)
         self._table = _horner_table(curve)
         self._coarse_tree: cKDTree | None = None  # every SEED_STRIDE-th sample, for the grid
         self._build_grid()
         self._coarse_tree = None
+
+    @functools.cached_property
+    def _rows(self) -> list[tuple[float, ...]]:
+        """``Curve.rows_py``, read on the scalar path's first call (then a plain attribute)."""
+        return self.curve.rows_py
 
     # -- seed grid -----------------------------------------------------------------------
     def _build_grid(self) -> None:

@@ -167,8 +167,12 @@ class Walls:
         ]
         # (25, 2K): per piece, 4 levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y),
         # then the piece's start s_j [m].
-        rows = [*(np.vstack(level) for level in horner), self.s[both]]
-        self._near_table = np.ascontiguousarray(np.vstack(rows))  # C order: fast gathers
+        table = np.empty((25, len(both)))  # C order: fast gathers; filled in place
+        for level, parts in enumerate(horner):
+            for j, part in enumerate(parts):
+                table[6 * level + 2 * j : 6 * level + 2 * j + 2] = part
+        table[24] = self.s[both]
+        self._near_table = table
         s, reach = self.s[:m], float(np.abs(np.concatenate([lo, hi])).max())
         self._near_clean = ~self._end_conflicts(p, s, s[full], s[full + 1], reach, length)
         # Certificate constants: G = max |lam'| / |w'| (sin of the wall's tilt against the

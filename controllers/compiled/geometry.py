@@ -116,7 +116,7 @@ def tube_tables(tube: Any) -> tuple[FloatArray, TubeTables]:
     x0, y0, inv, nx, ny = proj._grid
     samples = np.asarray(proj._samples, dtype=float)
     parts = {
-        "rows": np.asarray(proj._rows, dtype=float),
+        "rows": curve.row_table(),  # the values of Curve.rows_py
         "bin_row": np.asarray(curve._bin_row, dtype=float),
         "seeds": np.column_stack(
             [*proj._seed_py, np.frombuffer(proj._single_py, dtype=np.uint8).astype(float)]
