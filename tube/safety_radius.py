@@ -41,10 +41,33 @@ TRACE_ITER = 200
 ROUND = 1e-9  # r_s' is rounded up to a multiple of this [m]
 _PER_ROUND = 1e9  # 1 / ROUND, exact
 REFINE_PEAKS, REFINE_ROUNDS, REFINE_POINTS = 3, 5, 11
+SECTION_CHUNK = 1 << 16  # sections walked at once
+
+
+def _wall_distance(tube: Tube, q: FloatArray, s: FloatArray) -> FloatArray:
+    """True distance of points q (M, 2) in their cross sections s (M,) to the walls [m]:
+    the foot-point search where it is certified, else the general one (``tube.walls``)."""
+    dist, ok = tube.walls.distance_near(q, s)
+    if not ok.all():
+        rest = np.flatnonzero(~ok)
+        dist[rest] = tube.walls.distance(q[rest])[0]
+    return dist
 
 
 def section_sup(tube: Tube, r_s: float, s: FloatArray, side: FloatArray) -> FloatArray:
-    """sup of d_t over points of section s on side ``side`` (+-1) closer than r_s to a wall."""
+    """sup of d_t over points of section s on side ``side`` (+-1) closer than r_s to a wall.
+
+    In chunks of SECTION_CHUNK sections (each section's walk is its own), which bounds
+    the memory of a long tube's r_s'.
+    """
+    if len(s) > SECTION_CHUNK:
+        parts = range(0, len(s), SECTION_CHUNK)
+        return np.concatenate(
+            [
+                section_sup(tube, r_s, s[a : a + SECTION_CHUNK], side[a : a + SECTION_CHUNK])
+                for a in parts
+            ]
+        )
     p, _, n, _ = tube.curve.frame(s)
     mu, r, _, _ = tube.width.section(s)
     d = r.copy()
@@ -53,7 +76,7 @@ def section_sup(tube: Tube, r_s: float, s: FloatArray, side: FloatArray) -> Floa
     active = np.ones(len(s), dtype=bool)
     for _ in range(TRACE_ITER):
         q = base[active] + (r[active] - d[active])[:, None] * direction[active]
-        gap = tube.walls.distance(q)[0] - r_s
+        gap = _wall_distance(tube, q, s[active]) - r_s
         idx = np.flatnonzero(active)
         if _ == 0:  # the midpoint itself is within r_s of a wall: the whole section counts
             whole = gap < 0.0
