@@ -172,3 +172,18 @@ def test_cbf_infeasible_state_recovered_by_l1() -> None:
     info = cc.last
     assert (info.infeasible, info.recoveries, info.brakes) == (2, 2, 0)
     assert info.max_slack > 0.01 and info.max_slack == pytest.approx(py.last.max_slack)
+
+
+def test_cached_kernels_dropped_when_a_source_changed(tmp_path: Any) -> None:
+    # numba checks a cached kernel against its own file only; the package's hash decides.
+    from controllers.compiled import drop_stale_cache
+
+    (tmp_path / "apf_kernel.velocities-1.py311.nbi").write_text("old")
+    (tmp_path / "apf_kernel.velocities-1.py311.1.nbc").write_text("old")
+    assert drop_stale_cache(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kernels.sha256"]
+    (tmp_path / "geometry.frames-2.py311.nbi").write_text("current")
+    assert not drop_stale_cache(tmp_path)  # the same sources: the cache stays
+    (tmp_path / "kernels.sha256").write_text("another version")
+    assert drop_stale_cache(tmp_path)
+    assert not (tmp_path / "geometry.frames-2.py311.nbi").exists()

@@ -12,13 +12,18 @@ its solver and recovery solver.
 
 numba is imported only when a compiled controller is built: the python path does not
 pay its import. Kernels are cached on disk (``cache=True``; numba's ``__pycache__``
-next to the sources, or ``NUMBA_CACHE_DIR``); :func:`warm_up` compiles or loads every
+next to the sources, or ``NUMBA_CACHE_DIR``); the cache beside the sources is dropped
+when any source of this package changed (:func:`drop_stale_cache`: numba alone would
+keep a kernel whose callee in another file changed); :func:`warm_up` compiles or loads every
 kernel and says how long that took (``python -m controllers.compiled`` prints it).
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,6 +33,38 @@ from controllers.base import ControllerError
 from controllers.defaults import IMPLS
 
 PYTHON, COMPILED = IMPLS
+
+_CACHE = Path(__file__).parent / "__pycache__"  # numba's cache beside the sources (cache=True)
+_STAMP = _CACHE / "kernels.sha256"
+
+
+def drop_stale_cache(folder: Path = _CACHE) -> bool:
+    """Delete numba's cached kernels in ``folder`` if any kernel source changed since they
+    were made; True if it did. numba checks a cached kernel against its own file only,
+    but a kernel carries the code of what it calls from the other files (``frames`` of
+    geometry.py inside apf_kernel's ``velocities``): an edit there would leave it stale.
+    A hash of every source of this package, kept beside the cache, decides."""
+    digest = hashlib.sha256()
+    for source in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(source.name.encode() + b"\0" + source.read_bytes())
+    stamp = folder / _STAMP.name
+    try:
+        if stamp.read_text() == digest.hexdigest():
+            return False
+    except OSError:
+        pass
+    try:
+        for cached in [*folder.glob("*.nbi"), *folder.glob("*.nbc")]:
+            cached.unlink(missing_ok=True)
+        folder.mkdir(exist_ok=True)
+        stamp.write_text(digest.hexdigest())
+    except OSError:  # a read-only install: numba then caches elsewhere or not at all
+        return False
+    return True
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):  # a cache elsewhere is the user's to manage
+    drop_stale_cache()
 
 
 def check_impl(controller: str, impl: Any, supported: tuple[str, ...]) -> str:
