@@ -124,11 +124,7 @@ def tube_tables(tube: Any) -> tuple[FloatArray, TubeTables]:
         "samples": np.concatenate([samples[:, 0], samples[:, 1], proj._sample_s]),
         "width_breaks": np.concatenate([breaks, wrows.ravel()]),
     }
-    offsets, start = {}, 0
-    for name, arr in parts.items():
-        offsets[name] = start
-        start += arr.size
-    F = np.concatenate([a.ravel() for a in parts.values()])
+    F, offsets = pack(parts)
     T = TubeTables(
         **offsets,
         n_samples=len(samples),
@@ -158,6 +154,15 @@ def tube_tables(tube: Any) -> tuple[FloatArray, TubeTables]:
     )
     _CACHE[tube] = (F, T)
     return F, T
+
+
+def pack(parts: dict[str, FloatArray]) -> tuple[FloatArray, dict[str, int]]:
+    """The arrays one after another in one flat float64 array, and each one's offset."""
+    offsets, start = {}, 0
+    for name, arr in parts.items():
+        offsets[name] = start
+        start += arr.size
+    return np.concatenate([np.asarray(a, dtype=float).ravel() for a in parts.values()]), offsets
 
 
 @njit(cache=True, inline="always")

@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from controllers.compiled.geometry import bisect_right
+from controllers.compiled.geometry import bisect_right, pack
 from tube import walls as walls_py
 
 FloatArray = NDArray[np.float64]
@@ -71,11 +71,7 @@ def wall_tables(walls: walls_py.Walls) -> tuple[FloatArray, WallTables]:
         "radii": np.asarray(walls._bend_radii, dtype=float),
         "bends": np.asarray(walls._bend_levels, dtype=float),
     }
-    offsets, at = {}, 0
-    for name, arr in parts.items():
-        offsets[name] = at
-        at += arr.size
-    W = np.concatenate([a.ravel() for a in parts.values()])
+    W, offsets = pack(parts)
     C = WallTables(
         **offsets,
         n_start=len(parts["start"]),
@@ -93,19 +89,6 @@ def wall_tables(walls: walls_py.Walls) -> tuple[FloatArray, WallTables]:
     )
     _CACHE[walls] = (W, C)
     return W, C
-
-
-@njit(cache=True, inline="always")
-def _bisect_left(W: FloatArray, start: int, n: int, x: float) -> int:
-    """``numpy.searchsorted(W[start:start + n], x, "left")``."""
-    lo, hi = 0, n
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if W[start + mid] < x:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
 
 
 @njit(cache=True, inline="always")
@@ -178,7 +161,10 @@ def near_distances(
                 window = (C.tilt / k) * math.expm1(min(grow, 50.0)) + C.slack
             else:
                 window = best * (C.tilt / C.stretch_min) + C.slack
-            level = _bisect_left(W, C.radii, C.n_radii, window) * 2 * C.k
+            level = 0  # the first radius >= window (searchsorted "left"), of 16
+            while level < C.n_radii and W[C.radii + level] < window:
+                level += 1
+            level *= 2 * C.k
             reach = 2.0 * C.speed_max * window
             ok0 = c0 and abs(s0 - si) <= window and grow < 50.0
             ok0 = ok0 and (d0 + reach) * W[C.bends + level + col0] < 1.0
