@@ -187,3 +187,19 @@ def test_cached_kernels_dropped_when_a_source_changed(tmp_path: Any) -> None:
     (tmp_path / "kernels.sha256").write_text("another version")
     assert drop_stale_cache(tmp_path)
     assert not (tmp_path / "geometry.frames-2.py311.nbi").exists()
+
+
+def test_compiled_run_measures_the_wall_distance_within_tolerance() -> None:
+    # The runner of a compiled controller measures each step with the compiled wall
+    # search: the same per-step minima as Tube.boundary_distance on its trajectory.
+    from bench import runner
+
+    sc = scenarios.get("tello-lab").perturbed(2)
+    res = runner.run(sc, sc.controller("apf", impl="compiled"), t_max=2.0, record_trajectory=True)
+    assert res.trajectory is not None
+    ref = []
+    for p in res.trajectory:
+        here = p[~np.isnan(p[:, 0])]
+        ref.append(np.min(sc.tube.boundary_distance(here)) if len(here) else np.nan)
+    got = res.steps["min_boundary_distance_m"].to_numpy()
+    np.testing.assert_allclose(got, ref, rtol=0.0, atol=WALL_TOL)
