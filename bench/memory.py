@@ -2,17 +2,20 @@
 
 ``dense`` with M robots lays a lattice along a tube whose length grows with M
 (``bench.scenarios.dense_layout``), and building that tube dominates the memory:
-the walls are sampled every 2.5 cm and the curve is held piece by piece for the
-per-robot path. Measured (peak RSS after ``scenarios.get("dense", robots=M)`` and a
-short run, 2-core development machine): 103 MB at M = 1,000 (a 403 m tube), 889 MB
-at 10,000 (3.8 km) and 2.42 GB at 30,000 (11.2 km), i.e. 0.21-0.26 MB per metre of
-tube. :data:`TUBE_BYTES_PER_M` takes the upper end; the runner, neighbour search
-and metrics add about :data:`ROBOT_BYTES` per robot, and a recorded trajectory 16
-bytes per robot and step, twice (the list of states, then the stacked array).
+the walls are sampled every 2.5 cm and the projection keeps a seed grid of cells of
+25 cm. Measured (peak RSS after ``scenarios.get("dense", robots=M)`` and a 0.05 s
+run of the APF, 2-core development machine): python impl 477 MB at M = 10,000 (a
+3.8 km tube) and 1.14 GB at 30,000 (11.2 km); compiled impl (numba and its copies of
+the tables loaded too) 703 MB and 1.53 GB; the M = 100,000 timing command of
+METHODS.md 5 peaked at 3.4 GB (37.5 km). That is 74-134 kB per metre of tube above
+the interpreter's 200 MB; :data:`TUBE_BYTES_PER_M` takes the upper end. The runner,
+neighbour search and metrics add about :data:`ROBOT_BYTES` per robot, and a
+recorded trajectory 16 bytes per robot and step, twice (the list of states, then
+the stacked array).
 
 :func:`check` refuses, with the figure, a run whose estimate exceeds the memory
-the machine has available (``MemAvailable``); M = 100,000 needs about 10 GB, M =
-1,000,000 about 100 GB.
+the machine has available (``MemAvailable``); M = 100,000 needs about 5.5 GB, M =
+1,000,000 about 55 GB.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from pathlib import Path
 
 from bench.errors import UsageError
 
-TUBE_BYTES_PER_M = 2.6e5  # dense tube, per metre of length (see above)
+TUBE_BYTES_PER_M = 1.4e5  # dense tube, per metre of length (see above)
 ROBOT_BYTES = 2.0e3  # runner, neighbour search and metrics, per robot
 STATE_BYTES = 16.0  # one robot's position in one recorded state (2 float64)
 BASE_BYTES = 2.0e8  # the interpreter with numpy, scipy, pandas and the solvers loaded

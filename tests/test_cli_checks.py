@@ -88,7 +88,7 @@ def test_dask_bad_and_unreachable_addresses(tmp_path, capsys):
 
 def test_a_swarm_beyond_the_memory_is_refused_with_the_figure(capsys, monkeypatch, tmp_path):
     monkeypatch.setattr(memory, "available_bytes", lambda: 16e9)
-    memory.check("dense", [100_000])  # ~10 GB: runs
+    memory.check("dense", [100_000])  # ~5.5 GB: runs
     dense = ["--scenario", "dense", "--robots", "1000000"]
     line = error(["simulate", *dense, "--controller", "apf", "--no-figures"], capsys)
     assert "--robots 1000000: a dense swarm of 1,000,000 robots (density 1) needs about" in line
