@@ -86,6 +86,8 @@ class TimingData:
         passes = int(self.table["repeat"].nunique()) if len(self.table) else 1
         self.resampler = Resampler(passes, draws)
         self._points: dict[tuple[Any, ...], Point | None] = {}
+        self._series: dict[tuple[Any, ...], pd.DataFrame] = {}
+        self._values: dict[tuple[int, str, str], tuple[FloatArray, NDArray[np.int64]]] = {}
 
     @property
     def passes(self) -> int:
@@ -179,7 +181,7 @@ class TimingData:
     ) -> list[tuple[FloatArray, NDArray[np.int64]]] | None:
         """Per repeat, the raw values in ``unit`` and their states (None if any is missing)."""
         passes = self._samples(rows)
-        return None if passes is None else [unit_values(s, unit, part) for s in passes]
+        return None if passes is None else [self._unit_values(s, unit, part) for s in passes]
 
     def neighbours(
         self, method: Method, robots: int, states_from: str, density: float | str | None
@@ -195,12 +197,22 @@ class TimingData:
         return math.nan
 
     def series(self, method: Method, unit: str, **where: Any) -> pd.DataFrame:
-        """One row per M, pooled over the passes (see the module docstring)."""
-        rows = self.rows(method, unit, **where)
-        if rows.empty:
-            return rows
-        out = [self._pooled_row(grp) for _, grp in rows.groupby("robots", sort=True)]
-        return pd.DataFrame(out).reset_index(drop=True)
+        """One row per M, pooled over the passes (see the module docstring); cached, a copy."""
+        memo = (method.key, unit, *sorted((k, str(v)) for k, v in where.items()))
+        if memo not in self._series:
+            rows = self.rows(method, unit, **where)
+            out = [self._pooled_row(grp) for _, grp in rows.groupby("robots", sort=True)]
+            self._series[memo] = pd.DataFrame(out).reset_index(drop=True) if out else rows
+        return self._series[memo].copy()
+
+    def _unit_values(
+        self, s: Samples, unit: str, part: str = "total"
+    ) -> tuple[FloatArray, NDArray[np.int64]]:
+        """``unit_values(s, unit, part)``, cached per pass (the figures and claims ask again)."""
+        memo = (id(s), unit, part)
+        if memo not in self._values:
+            self._values[memo] = unit_values(s, unit, part)
+        return self._values[memo]
 
     def _pooled_row(self, grp: pd.DataFrame) -> dict[str, Any]:
         row = grp.iloc[0].to_dict()
@@ -218,9 +230,9 @@ class TimingData:
         if not passes:
             return row
         unit = str(row["unit"])
-        row.update(time_statistics(np.concatenate([unit_values(s, unit)[0] for s in passes])))
+        row.update(time_statistics(np.concatenate([self._unit_values(s, unit)[0] for s in passes])))
         for part in ("geometry", "build", "solve", "overhead"):
-            values = np.concatenate([unit_values(s, unit, part)[0] for s in passes])
+            values = np.concatenate([self._unit_values(s, unit, part)[0] for s in passes])
             finite = values[np.isfinite(values)]
             row[f"{part}_median_us"] = float(np.median(finite)) if len(finite) else math.nan
         return row
