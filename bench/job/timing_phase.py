@@ -4,7 +4,9 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
 ``dense`` family at density 1, in sub-phases whose wall times go to ``bench.json``:
 
 - ``states``: the recorded states of every swarm, for each state family of the plan
-  (the APF's closed loop, cbf-central's: METHODS.md 5), recorded once and cached;
+  (the APF's closed loop, cbf-central's: METHODS.md 5), recorded once and cached, while
+  a second process compiles the numba kernels (``bench.job.kernel_warmup``; ``kernels``:
+  the time waited for it afterwards);
 - ``pass r`` (r < ``plan.repeats``): the scaling series, every method at every M on
   each state family: ``apf`` (both calls), ``cbf-central`` in each pair form of
   ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed``, then
@@ -40,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from bench import defaults
+from bench.job.kernel_warmup import kernels_in_background
 from bench.job.plan import BenchPlan, PairForm, plan_solvers
 
 
@@ -397,7 +400,9 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
         return result
 
     try:
-        timed("states", phase.record_states)
+        with kernels_in_background("compiled" in plan.impls) as kernels:
+            timed("states", phase.record_states)
+        costs["kernels"] = round(kernels.waited_s, 1)  # waiting for the compiler, if at all
         for r in range(plan.repeats):
             timed(f"pass {r}", phase.run_pass, r)
         solver, names = phase.solver_cells()
@@ -411,6 +416,7 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
         "qp_scaling": phase.scaling(),
         "cut": phase.cut(),
         "costs_s": costs,
+        "kernels": kernels.record(),
         "costs_by_method_s": {k: round(v, 1) for k, v in sorted(sweep.spent.items())},
         "solvers": names,
     }
