@@ -42,7 +42,11 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   verdict resting on fewer seeds than planned says so), and running the command
   again adds them. cbf-central's all-pairs form runs ``pair_seeds`` seeds on the
   paper's scenarios (M <= 20: about as costly as its neighbour form there);
-  ``FULL`` runs as many seeds as the default configurations.
+  ``FULL`` runs as many seeds as the default configurations. The default
+  configurations run ``BENCH_SAFETY_SEEDS`` = 8 seeds (``tubebench safety`` and
+  ``FULL``: 10): with the compiled curves and M = 10,000 in the timing phase, a quiet
+  run took 520 s with 10 seeds (safety 209 s, 22-27 s for each pair of seeds beyond the
+  first four), over the 480 s headroom line of the 600 s target.
 """
 
 from __future__ import annotations
@@ -177,6 +181,8 @@ class BenchPlan:
         return self.repeats
 
 
+BENCH_SAFETY_SEEDS = 8  # seeds of the default safety configurations in the default plan
+
 DEFAULT = BenchPlan(
     robots=(*defaults.TIMING_ROBOTS, LARGE.robots),
     qp_min_robots=200,
@@ -189,7 +195,7 @@ DEFAULT = BenchPlan(
     solver_robots=(20, 100),
     solver_budget_s=2.0,
     scenarios=defaults.SAFETY_SCENARIOS,
-    seeds=defaults.SAFETY_SEEDS,
+    seeds=BENCH_SAFETY_SEEDS,
     variant_seeds=3,
     t_max=None,
     sim_t_max=None,
@@ -206,6 +212,7 @@ DEFAULT = BenchPlan(
 FULL_TOP = (("apf", 1000), ("cbf-central", 1000))
 FULL = replace(
     DEFAULT,
+    seeds=defaults.SAFETY_SEEDS,
     pair_seeds=defaults.SAFETY_SEEDS,
     repeats=6,
     central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=FULL_TOP)),
