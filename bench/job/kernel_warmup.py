@@ -4,8 +4,10 @@ Recording states is serial and untimed, so the machine's other core is idle then
 cold numba cache (a fresh clone, or a kernel source changed) costs about 20 s of
 compilation, which the first compiled cell would otherwise pay inside the timing
 phase. ``python -m controllers.compiled`` fills numba's disk cache, and the timing
-process then loads the kernels from it. Compilation never enters a sample either way
-(the warm-up states absorb it, METHODS.md 5.1); this only moves it off the critical path.
+process then loads the kernels from it before its first cell (or compiles them itself
+if the child failed). Compilation never enters a sample (the warm-up states would absorb
+it, METHODS.md 5.1), but inside a cell it would count against the cell's pass budget
+and cut its pass short; this keeps it outside every cell and off the critical path.
 """
 
 from __future__ import annotations
@@ -23,26 +25,29 @@ COMMAND = (sys.executable, "-m", "controllers.compiled")  # prints "NAME: SECOND
 
 @dataclass
 class Warmup:
-    """What ``bench.json`` records: how it ended, the child's own compile (or load) time
-    [s] and the part of it the timing phase waited for after its states [s]."""
+    """What ``bench.json`` records: how the child ended, its own compile (or load) time
+    [s], and what the timing phase spent after its states [s]: waiting for the child,
+    then loading the kernels into its own process."""
 
     outcome: str = "not needed"
     seconds: float = 0.0
     waited_s: float = 0.0
+    load_s: float = 0.0
 
     def record(self) -> dict[str, object]:
         return {
             "outcome": self.outcome,
             "seconds": round(self.seconds, 1),
             "waited_s": round(self.waited_s, 1),
+            "load_s": round(self.load_s, 1),
         }
 
 
 @contextlib.contextmanager
-def kernels_in_background(needed: bool) -> Iterator[Warmup]:
+def kernels_in_background(needed: bool, load: bool = True) -> Iterator[Warmup]:
     """Compile (or load) every kernel in a child process for the duration of the block,
-    then wait for it (``WAIT_S`` at most). A failure is recorded, not raised: the timing
-    process then compiles the kernels itself at the first compiled cell."""
+    wait for it (``WAIT_S`` at most), then load the kernels here (``load``; compiling
+    them if the child failed, which is recorded, not raised)."""
     warm = Warmup()
     if not needed:
         yield warm
@@ -67,6 +72,12 @@ def kernels_in_background(needed: bool) -> Iterator[Warmup]:
             child.communicate()
             warm.outcome = f"stopped after {WAIT_S:g} s"
         warm.waited_s = time.perf_counter() - t0
+        if load:
+            from controllers.compiled import warm_up
+
+            t1 = time.perf_counter()
+            warm_up()
+            warm.load_s = time.perf_counter() - t1
 
 
 def _seconds(line: str) -> float:

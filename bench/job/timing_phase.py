@@ -6,7 +6,8 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
 - ``states``: the recorded states of every swarm, for each state family of the plan
   (the APF's closed loop, cbf-central's: METHODS.md 5), recorded once and cached, while
   a second process compiles the numba kernels (``bench.job.kernel_warmup``; ``kernels``:
-  the time waited for it afterwards);
+  the time waited for it afterwards and the kernels' load into this process, so that no
+  timed cell pays for compiling);
 - ``pass r`` (r < ``plan.repeats``): the scaling series, every method at every M on
   each state family: ``apf`` (both calls), ``cbf-central`` in each pair form of
   ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed``, then
@@ -402,7 +403,7 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
     try:
         with kernels_in_background("compiled" in plan.impls) as kernels:
             timed("states", phase.record_states)
-        costs["kernels"] = round(kernels.waited_s, 1)  # waiting for the compiler, if at all
+        costs["kernels"] = round(kernels.waited_s + kernels.load_s, 1)  # after the states
         for r in range(plan.repeats):
             timed(f"pass {r}", phase.run_pass, r)
         solver, names = phase.solver_cells()
