@@ -44,9 +44,10 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   paper's scenarios (M <= 20: about as costly as its neighbour form there);
   ``FULL`` runs as many seeds as the default configurations. The default
   configurations run ``BENCH_SAFETY_SEEDS`` = 8 seeds (``tubebench safety`` and
-  ``FULL``: 10): with the compiled curves and M = 10,000 in the timing phase, a quiet
-  run took 520 s with 10 seeds (safety 209 s, 22-27 s for each pair of seeds beyond the
-  first four), over the 480 s headroom line of the 600 s target.
+  ``FULL``: 10), the all-pairs form and the stress scenarios 2 (``FULL``: 10 and 3):
+  with the compiled curves and M = 10,000 in the timing phase, a quiet run took 520 s
+  with 10, 3 and 3 (safety 209 s, 22-27 s for each pair of seeds beyond the first four)
+  and 509 s with 8, 3 and 3, over the 480 s headroom line of the 600 s target.
 """
 
 from __future__ import annotations
@@ -146,6 +147,7 @@ class BenchPlan:
     pair_seeds: int = 3
     solvers: tuple[str, ...] | None = None  # None: every installed one but cvxpy
     stress_scenarios: tuple[str, ...] = defaults.STRESS_SCENARIOS  # claim (d), hard CBFs only
+    stress_seeds: int = 3  # seeds of the stress scenarios
     repeats: int = 1  # passes of the scaling series (METHODS.md 5)
     families: tuple[str, ...] = defaults.STATE_FAMILIES  # states_from of the series
     # (family, largest M) of the state families recorded only up to an M: cbf-central's own
@@ -197,6 +199,8 @@ DEFAULT = BenchPlan(
     scenarios=defaults.SAFETY_SCENARIOS,
     seeds=BENCH_SAFETY_SEEDS,
     variant_seeds=3,
+    pair_seeds=2,
+    stress_seeds=2,
     t_max=None,
     sim_t_max=None,
     repeats=3,
@@ -214,6 +218,7 @@ FULL = replace(
     DEFAULT,
     seeds=defaults.SAFETY_SEEDS,
     pair_seeds=defaults.SAFETY_SEEDS,
+    stress_seeds=3,
     repeats=6,
     central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=FULL_TOP)),
     family_max_robots=(("cbf-central", 1000),),
@@ -235,6 +240,7 @@ QUICK = BenchPlan(
     seeds=2,
     variant_seeds=1,
     pair_seeds=1,
+    stress_seeds=1,
     t_max=1.0,
     sim_t_max=1.0,
     solvers=("osqp", "daqp"),

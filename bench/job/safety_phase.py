@@ -6,7 +6,7 @@ with each one's default relaxation (``plan.seeds`` seeds), plus every relaxation
 seeds, cbf-central's other pair forms (``plan.safety_pair_forms``: all pairs, the
 paper's CBF) with ``plan.pair_seeds`` seeds, and the QP controllers with hard rows
 (relax=none) on the stress scenarios (``bench.defaults.STRESS_SCENARIOS``, claim (d))
-with ``plan.variant_seeds`` seeds. The cells run in batches of two seeds (0-1, 2-3,
+with ``plan.stress_seeds`` seeds. The cells run in batches of two seeds (0-1, 2-3,
 ...), the costliest first within a batch; a batch predicted to end after the deadline
 is left out (the first batch always runs), and running the command again resumes and
 adds it. Nothing is left out silently: ``bench.json`` records the seeds planned per
@@ -60,7 +60,7 @@ def safety_plan_cells(plan: BenchPlan) -> list[Any]:
         cells += safety.safety_cells(
             scenarios_=list(plan.stress_scenarios),
             controllers_=[ctrl],
-            seeds=plan.variant_seeds,
+            seeds=plan.stress_seeds,
             relax=["none"],
             t_max=plan.t_max,
         )

@@ -228,6 +228,7 @@ PLAN_SHOWN = (
     "seeds",
     "variant_seeds",
     "pair_seeds",
+    "stress_seeds",
     "t_max",
 )
 
