@@ -392,3 +392,11 @@ def test_robustness_section_says_where_each_configuration_fails(full_run: Path) 
     latency = _section(text, "### latency tau_d [s]")
     row = _row(latency, ["tello-lab", "cbf-central none"])
     assert row[3] == "**0/2 [0, 0.84]**" and row[6] == "0.01"
+
+
+def test_states_text_names_the_swarms_with_fewer_states() -> None:
+    from bench.report.speed import _states_text
+
+    df = pd.DataFrame({"robots": [5, 10, 10000, 10000], "states": [40, 40, 10, 10]})
+    assert _states_text(df) == "40 (10 at M = 10000)"
+    assert _states_text(df[df["robots"] < 100]) == "40"

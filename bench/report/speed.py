@@ -116,6 +116,17 @@ def _config_caption(timing: pd.DataFrame) -> str:
     return "; ".join(parts)
 
 
+def _states_text(base: pd.DataFrame) -> str:
+    """'40' or '40 (10 at M = 10000)': the K recorded states, by swarm size where they differ."""
+    if base.empty:
+        return "?"
+    by_m = base.groupby("robots")["states"].max().astype(int)
+    common = int(by_m.mode().iloc[0])
+    other = {k: [int(m) for m in by_m.index[by_m == k]] for k in sorted(set(by_m)) if k != common}
+    extra = "; ".join(f"{k} at M = {', '.join(map(str, ms))}" for k, ms in other.items())
+    return f"{common} ({extra})" if extra else str(common)
+
+
 def speed_section(
     timing: pd.DataFrame | None, figures: Sequence[str], data: claims.TimingData | None = None
 ) -> str:
@@ -127,11 +138,10 @@ def speed_section(
     scen = claims.main_scenario(timing)
     base = timing[timing["scenario"] == scen] if scen else timing
     dens = claims.main_density(base)
-    states = sorted({int(s) for s in base["states"]}) if not base.empty else []
     families = data.families()
     out.append(
         f"Scenario `{scen}` at density {fmt(dens)}; every controller is timed on the same "
-        f"{', '.join(map(str, states)) or '?'} recorded states of a closed-loop run (replay "
+        f"{_states_text(base)} recorded states of a closed-loop run (replay "
         f"view, METHODS.md 5), for each state family: the states of "
         f"{' and of '.join(f'`{f}`' for f in families)}'s own run. Warm-up calls excluded, "
         f"BLAS threads pinned to 1; {data.passes} pass(es) of the sweep pooled (medians over "
