@@ -6,9 +6,9 @@
 >>> sc = scenarios.get("examples/scenario.toml")
 >>> ctrl = sc.controller("apf")
 
-Every scenario is checked when it is built: robots start inside the tube with
-their safety disc and behind the finishing line (Assumption 2) and pairwise
-farther apart than 2 r_s (Assumption 3); errors name the robots.
+Every scenario is checked when it is built (``bench.scenario_checks``): robots start
+inside the tube with their safety disc and behind the finishing line (Assumption 2)
+and pairwise farther apart than 2 r_s (Assumption 3); errors name the robots.
 
 Robot order: lattices list columns from the back (smallest s) to the front and,
 within a column, rows by increasing lam. For ``paper-sine`` this follows the
@@ -27,11 +27,17 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 import controllers
 import tube as tube_pkg
-from controllers.base import check_swarm, name_robots
+from bench.scenario_checks import (
+    ScenarioError,
+    check_assumptions,
+    check_controller_params,
+    close_pairs,
+    tube_faults,
+)
+from controllers.base import check_swarm
 
 if TYPE_CHECKING:
     from tube import Tube
@@ -56,10 +62,6 @@ CROWD_ROBOTS, CROWD_DENSITY = 40, 2.4  # dense's limit: spacing 0.807 m against 
 SQUEEZE_WIDE_M, SQUEEZE_NARROW_M = 3.0, 0.7  # half widths [m]: 5 abreast, then single file
 SQUEEZE_TAPER_S = (8.0, 14.0)  # the tube narrows between these arc lengths [m]
 SQUEEZE_LENGTH_M = 30.0
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be built; the message names the robots or parameter at fault."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,120 +151,14 @@ class Scenario:
         jitter = _disc(rng, self.robots, amplitude_m)
         for _ in range(PERTURB_ROUNDS):
             cand = self.positions + jitter
-            bad = _tube_faults(self.tube, cand, self.r_s)
-            bad[_close_pairs(cand, self.r_s)[:, 1]] = True  # the higher index redraws
+            bad = tube_faults(self.tube, cand, self.r_s)
+            bad[close_pairs(cand, self.r_s)[:, 1]] = True  # the higher index redraws
             if not bad.any():
                 return replace(self, positions=cand, seed=int(seed))
             jitter[bad] = _disc(rng, int(bad.sum()), amplitude_m)
         raise ScenarioError(
             f"scenario {self.name!r}: no jitter of amplitude {amplitude_m} m keeps "
             f"Assumptions 2-3 after {PERTURB_ROUNDS} rounds (seed {seed})"
-        )
-
-
-# -- checks --------------------------------------------------------------------
-def check_controller_params(name: str, params: dict[str, Any]) -> None:
-    """ControllerError naming the parameters that controller ``name``'s class cannot take.
-
-    A class whose ``__init__`` takes ``**params`` checks them itself (the built-ins
-    list the accepted ones); otherwise its signature says what it accepts.
-    """
-    cls = controllers.get_class(name)
-    try:
-        sig = inspect.signature(cls.__init__)
-    except (TypeError, ValueError):  # pragma: no cover - a C-level __init__
-        return
-    kinds = {p.kind for p in sig.parameters.values()}
-    if inspect.Parameter.VAR_KEYWORD in kinds:
-        return
-    accepted = [
-        p
-        for p, spec in sig.parameters.items()
-        if p not in ("self", "tube", "r_s", "r_a")
-        and spec.kind in (spec.POSITIONAL_OR_KEYWORD, spec.KEYWORD_ONLY)
-    ]
-    unknown = sorted(set(params) - set(accepted))
-    if unknown:
-        takes = f"accepted: {', '.join(accepted)}" if accepted else "it takes none"
-        raise controllers.ControllerError(
-            f"controller {name!r} has no parameter {', '.join(unknown)}; {takes}"
-        )
-
-
-def check_step(sc: Scenario, dt: float | None = None) -> str | None:
-    """Why the integration step is too coarse for ``sc`` (None: it is not).
-
-    In one step of ``dt`` [s] (default the scenario's) the fastest robot moves
-    v_m dt; beyond r_s it can cross another robot's safety disc or the wall between
-    two recorded states, unseen by the metrics (METHODS.md 3).
-    """
-    dt = float(sc.dt if dt is None else dt)
-    step = float(np.max(sc.v_max)) * dt
-    if step <= sc.r_s:
-        return None
-    return (
-        f"dt = {dt:g} s lets the fastest robot (v_m = {float(np.max(sc.v_max)):g} m/s) move "
-        f"{step:.4g} m per step, more than r_s = {sc.r_s:g} m, so collisions and exits "
-        f"between steps go unseen; use dt <= {sc.r_s / float(np.max(sc.v_max)):.4g} s"
-    )
-
-
-def _tube_faults(t: Tube, p: NDArray[np.float64], r_s: float) -> NDArray[np.bool_]:
-    """Robots breaking Assumption 2: not inside with margin r_s, or l(p) >= 0."""
-    return ~np.asarray(t.contains(p, margin=r_s), dtype=bool) | (
-        np.asarray(t.length_to_finish(p)) >= 0
-    )
-
-
-def _close_pairs(p: NDArray[np.float64], r_s: float) -> NDArray[np.intp]:
-    """Pairs (i < j) with |p_i - p_j| <= 2 r_s, by KD-tree (Assumption 3 broken)."""
-    pairs = cKDTree(p).query_pairs(2.0 * r_s, output_type="ndarray")
-    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if len(pairs) else pairs
-
-
-def check_assumptions(t: Tube, p: NDArray[np.float64], r_s: float, name: str = "") -> None:
-    """Raise ScenarioError naming the robots if a start breaks Assumption 2 or 3.
-
-    Assumption 2: every robot inside the tube with its safety disc
-    (``t.contains(p, margin=r_s)``) and behind the finishing line (l(p) = s - L < 0,
-    eq. arrivialairway). Assumption 3: every pair farther apart than 2 r_s.
-    """
-    where = f"scenario {name!r}: " if name else ""
-    frame = t.project(p)
-    behind = np.flatnonzero(np.asarray(frame.s) < 0)
-    if behind.size:
-        raise ScenarioError(
-            f"{where}robots behind the start of the tube (Assumption 2): "
-            f"{name_robots(behind, p)}; {np.round(-np.asarray(frame.s)[behind[:5]], 4).tolist()} m "
-            "before its first cross section"
-        )
-    inside = np.asarray(t.contains(p, margin=r_s), dtype=bool)
-    bad = np.flatnonzero(~inside)
-    if bad.size:
-        dist = np.asarray(t.boundary_distance(p[bad]))
-        raise ScenarioError(
-            f"{where}robots not inside the tube with their safety disc r_s = {r_s} m "
-            f"(Assumption 2): {name_robots(bad, p)}; boundary distances "
-            f"{np.round(dist[:5], 4).tolist()} m"
-        )
-    ell = np.asarray(t.length_to_finish(p))
-    bad = np.flatnonzero(ell >= 0)
-    if bad.size:
-        raise ScenarioError(
-            f"{where}robots on or beyond the finishing line (l = s - L >= 0, Assumption 2): "
-            f"{name_robots(bad, p)}; l = {np.round(ell[bad[:5]], 4).tolist()} m"
-        )
-    pairs = _close_pairs(p, r_s)
-    if len(pairs):
-        d = np.hypot(*(p[pairs[:, 0]] - p[pairs[:, 1]]).T)
-        listed = ", ".join(
-            f"robots {i} and {j} at {d_ij:.4g} m"
-            for (i, j), d_ij in zip(pairs[:5], d, strict=False)
-        )
-        more = f" and {len(pairs) - 5} more pairs" if len(pairs) > 5 else ""
-        raise ScenarioError(
-            f"{where}robots not farther apart than 2 r_s = {2 * r_s} m (Assumption 3): "
-            f"{listed}{more}"
         )
 
 
