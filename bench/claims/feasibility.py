@@ -45,6 +45,7 @@ CBF_UNITS = (
     ("cbf-central", "step", ("replay", "closed_loop")),
     ("cbf-distributed", "robot", ("replay",)),
 )
+CBF_KEY = ["controller", "relax", "pairs"]  # a closed-loop row's configuration columns
 PAPER = "the paper's scenarios"  # the label of the safety rows on defaults.SAFETY_SCENARIOS
 
 FEASIBILITY_NOTE = (
@@ -121,7 +122,9 @@ def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _loop_row(source: str, key: tuple[Any, ...], grp: pd.DataFrame, planned_runs: int) -> dict:
+def _loop_row(
+    source: str, key: tuple[Any, ...], grp: pd.DataFrame, planned_runs: int
+) -> dict[str, Any]:
     """One closed-loop row of the table: first solves (``solves`` less the re-solves, one
     per infeasible or failed first solve), infeasible (with a negative pair barrier),
     failed, recoveries, brakes, runs stalled or timed out, runs with a violation or with
@@ -146,9 +149,6 @@ def _loop_row(source: str, key: tuple[Any, ...], grp: pd.DataFrame, planned_runs
         violation_runs=int((grp["violation_steps"] > 0).sum()),
         slack_runs=int((grp["max_slack"].fillna(0.0) > SLACK_USED).sum()),
     )
-
-
-CBF_KEY = ["controller", "relax", "pairs"]
 
 
 def closed_loop_shares(
