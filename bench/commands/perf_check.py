@@ -11,6 +11,7 @@ from bench.commands import common_args as ca
 from bench.commands.parsers import integer, name, positive_float
 from bench.defaults import PERF_BASELINE
 from bench.perf.compare import DEFAULT_FACTOR
+from bench.perf.local_baseline import MODES
 
 HELP = "compare a short fixed benchmark with the committed baseline (CI)"
 
@@ -25,6 +26,16 @@ machine-independent ratios with the baseline. Seeded paper-sine runs of each
 controller check that safety figures did not change: exactly (1e-9) on the
 baseline's environment, with tolerances elsewhere (distances 0.05 m, last
 arrival 0.5 s, arrived exact, violation steps 10 %, zero stays zero).
+
+The committed baseline holds for the kind of machine that made it (CPU model,
+core count, Python and the numeric packages): the calibration divides out a
+uniformly faster or slower machine, not another CPU's profile. On another kind
+of machine (--baseline-mode auto, the default) the check measures the commit
+that last wrote the baseline file here first, by its own code in a temporary git
+worktree, and compares with those figures; they are cached per commit and
+machine (~/.cache/tubebench/perf, or $TUBEBENCH_PERF_CACHE), so the next check
+on that kind of machine measures only the working tree. The report's first
+line says which baseline it used.
 
 With --against REV the baseline is not a file but revision REV, measured here
 in the same job: REV is checked out into a temporary git worktree and both
@@ -95,6 +106,14 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "--against, per side, split over its rounds)",
     )
     p.add_argument(
+        "--baseline-mode",
+        choices=MODES,
+        default="auto",
+        help="auto: the baseline file on the machine kind that made it, else its commit "
+        "measured here (cached); file: always the file; commit: always measure its commit "
+        "(default auto)",
+    )
+    p.add_argument(
         "--against",
         metavar="REV",
         type=name,
@@ -153,6 +172,8 @@ def run(args: argparse.Namespace) -> int:
     if args.against is not None:
         if args.write_baseline:
             raise UsageError("--against and --write-baseline: give one")
+        if args.baseline_mode != "auto":
+            raise UsageError("--baseline-mode applies to the baseline file, not to --against")
         from bench.perf.against import run_against
 
         return run_against(
@@ -164,6 +185,8 @@ def run(args: argparse.Namespace) -> int:
             save=args.save,
             log=log,
         )
+    if args.baseline_mode != "auto" and args.write_baseline:
+        raise UsageError("--baseline-mode applies when comparing, not to --write-baseline")
     if args.add_missing and not args.write_baseline:
         raise UsageError("--add-missing needs --write-baseline FILE")
     if args.write_baseline:
@@ -171,4 +194,12 @@ def run(args: argparse.Namespace) -> int:
             plan, args.write_baseline, overrides, add_missing=args.add_missing, log=log
         )
         return 0
-    return perf_check.run(plan, args.baseline, args.factor, overrides, save=args.save, log=log)
+    return perf_check.run(
+        plan,
+        args.baseline,
+        args.factor,
+        overrides,
+        save=args.save,
+        log=log,
+        baseline_mode=args.baseline_mode,
+    )

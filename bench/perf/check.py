@@ -57,9 +57,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
-from bench import defaults
+from bench import defaults, environment
+from bench.environment import REPO_ROOT
 from bench.errors import UsageError
-from bench.perf import calibration
+from bench.perf import calibration, local_baseline
+from bench.perf.against import Measure, measure_in
 from bench.perf.baseline import (
     VERSION,
     as_number,
@@ -350,21 +352,40 @@ def run(
     save: str | Path | None = None,
     out: IO[str] | None = None,
     log: Log | None = None,
+    baseline_mode: str = "auto",
+    root: Path = REPO_ROOT,
+    measure_commit: Measure = measure_in,
 ) -> int:
-    """Measure ``plan``, compare with the baseline file, print the report; the exit code.
+    """Measure ``plan``, compare with the baseline, print the report; the exit code.
 
     0 when every metric passes, 1 on a slower, changed or missing metric. The baseline
     is read before measuring, so a bad file fails at once (:class:`BaselineError`).
+    On another kind of machine than the baseline's (``baseline_mode`` "auto"), the commit
+    that wrote the file is measured here first (:mod:`bench.perf.local_baseline`;
+    ``measure_commit`` measures it, ``root`` is its repository).
     """
     out = out or sys.stdout
+    log = log or _quiet
     if not factor > 1.0:
         raise UsageError(f"--factor must exceed 1, got {factor}")
-    base = load_baseline(baseline)
-    current = measure(plan, overrides, log or _quiet)
+    path = Path(baseline)
+    file_base = load_baseline(path)
+    chosen = local_baseline.resolve(
+        path,
+        file_base,
+        plan.repeats,
+        environment.fingerprint(),
+        mode=baseline_mode,
+        root=root,
+        measure=measure_commit,
+        log=log,
+    )
+    log(f"baseline: {chosen.source}")
+    current = measure(plan, overrides, log)
     if save is not None:
         write_measurement(save, current)
-    cmp = compare(base, current, factor)
-    out.write(format_report(cmp, str(baseline)))
+    cmp = compare(chosen.baseline, current, factor)
+    out.write(format_report(cmp, chosen.source))
     return 0 if cmp.passed else 1
 
 
