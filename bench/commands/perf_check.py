@@ -10,8 +10,8 @@ from bench.commands import checks
 from bench.commands import common_args as ca
 from bench.commands.parsers import integer, name, positive_float
 from bench.defaults import PERF_BASELINE
+from bench.perf.baseline import MODES
 from bench.perf.compare import DEFAULT_FACTOR
-from bench.perf.local_baseline import MODES
 
 HELP = "compare a short fixed benchmark with the committed baseline (CI)"
 

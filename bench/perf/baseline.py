@@ -17,6 +17,8 @@ from pathlib import Path
 from typing import Any
 
 VERSION = 1
+# where the baseline comes from (bench.perf.local_baseline): auto, the file, its commit here
+MODES = ("auto", "file", "commit")
 REQUIRED = ("version", "environment", "comparable", "calibration", "timing", "safety")
 
 

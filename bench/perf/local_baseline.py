@@ -29,9 +29,8 @@ from typing import Any
 from bench import environment
 from bench.errors import UsageError
 from bench.perf import against
-from bench.perf.baseline import BaselineError, load_baseline, write_measurement
+from bench.perf.baseline import MODES, BaselineError, load_baseline, write_measurement
 
-MODES = ("auto", "file", "commit")
 CACHE_ENV = "TUBEBENCH_PERF_CACHE"  # folder of the cached figures; default ~/.cache/tubebench/perf
 
 Log = Callable[[str], None]
