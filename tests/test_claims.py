@@ -49,7 +49,12 @@ def data(synthetic_run: Factory, models: dict[str, Any] | None = None, **kw: Any
 
 
 def only(result: claims.ClaimResult, **where: str) -> claims.Judgement:
+    """The one judgement matching ``where``; of one comparison's readings (same method,
+    scope and family) the first, the headline's (context pairings: its position), unless
+    ``reading`` or ``threshold`` is given."""
     hits = [j for j in result.judgements if all(getattr(j, k) == v for k, v in where.items())]
+    if len({(j.method, j.scope, j.states_from) for j in hits}) == 1:
+        hits = hits[:1]
     assert len(hits) == 1, [(j.method, j.scope, j.states_from) for j in result.judgements]
     return hits[0]
 

@@ -2,19 +2,32 @@
 
 A *point* is one method at one M in one unit: its timed values in one or more
 passes (``repeat``s of the sweep), each value belonging to a recorded state. Its
-statistic is the median of all its values. The resampling has two stages, so that
-an interval covers both what varies within a pass and what drifts between passes:
+statistic is the median of all its values. Every pass replays the same K recorded
+states, so a state's values over all passes are one cluster: the estimand is the
+median over the population of states the run visits, of which the K recorded ones
+are a sample. A draw is hierarchical:
 
-1. passes: draw as many passes as there are, with replacement. The draw is shared
-   by every point of one statistic (:class:`Resampler`): pass r of the APF and pass
-   r of the CBF were measured in the same sweep, so a slow pass stays slow for both;
-2. states: within each drawn pass, draw its states with replacement (a state's
-   values stay together: the M calls of one distributed step are one cluster).
+1. states: draw K states with replacement;
+2. passes: within each drawn state, draw as many of its passes as it has, with
+   replacement (a pass's values of one state stay together: the M robot calls of
+   one distributed state are one unit).
 
-A draw's median is that of the pooled values of the drawn states, weighted by how
-often each was drawn; it is computed on a grid of the pooled values' quantiles
-(:data:`GRID` points; exact when there are fewer distinct values), with linear
-interpolation of the weighted counts, so a draw costs one matrix product.
+The draws of a point are seeded by its *states key* (state family, M, density,
+view: which recorded states it was timed on), so two methods timed on the same
+states (with the same layout of states and passes) get the same draws: the APF and
+the CBF at one M are resampled as pairs, and whatever a state costs both stays in
+both. Points on different states draw independently.
+
+A draw's median is that of the pooled values of the drawn (state, pass) units,
+weighted by how often each was drawn; it is computed on a grid of the pooled
+values' quantiles (:data:`GRID` points; exact when there are fewer distinct
+values), with linear interpolation of the weighted counts, so a draw costs one
+matrix product.
+
+Without raw samples (:func:`lognormal_draws`) a point's draws come from its rows'
+figures: the log of its median is normal with the standard error of a median of K
+states, sqrt(pi / 2) sigma / sqrt(K), sigma the log spread of the calls from the
+rows' 5th and 95th percentiles; every point draws independently.
 """
 
 from __future__ import annotations
@@ -30,89 +43,148 @@ DRAWS = 2000  # bootstrap draws per statistic
 LEVEL = 0.95  # two-sided percentile interval
 GRID = 512  # quantile grid of a draw's weighted median
 SEED = 20211201  # fixed: the same data give the same interval
+CACHE = 8  # weight matrices kept (the APF and the CBF at one M ask in turn)
+Z95 = 1.6448536269514722  # the standard normal's 95th percentile (p5..p95 spread)
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+def rng_for(key: str) -> np.random.Generator:
+    """A generator seeded by ``key`` (and :data:`SEED`): draws do not depend on the order
+    in which points are evaluated."""
+    digest = hashlib.sha1(key.encode()).digest()
+    return np.random.default_rng([SEED, int.from_bytes(digest[:8], "little")])
+
+
+def picks(
+    rng: np.random.Generator, sizes: IntArray, width: int
+) -> tuple[IntArray, NDArray[np.bool_]]:
+    """Per entry of ``sizes``, ``width`` indices drawn uniformly from 0..size-1 with
+    replacement (floor(u * size), u uniform on [0, 1): every index equally likely), and
+    which of the ``width`` slots are used (the first ``size``)."""
+    sizes = np.asarray(sizes, dtype=np.int64)
+    u = rng.random((*sizes.shape, width), dtype=np.float32)
+    top = np.maximum(sizes[..., None] - 1, 0)
+    pick = np.minimum((u * sizes[..., None].astype(np.float32)).astype(np.int64), top)
+    used = np.arange(width) < sizes[..., None]
+    return pick, used
 
 
 class Resampler:
-    """Draws shared by every point of one statistic (the pass stage).
+    """The hierarchical draws of the points of a run (module docstring).
 
-    passes: the largest number of passes of any point; draws: bootstrap draws.
+    passes: the largest number of passes of any point (reported); draws: bootstrap
+    draws per point.
     """
 
     def __init__(self, passes: int, draws: int = DRAWS, seed: int = SEED) -> None:
         self.draws = int(draws)
         self.passes = max(1, int(passes))
-        rng = np.random.default_rng(seed)
-        self._pass_draws = rng.integers(0, self.passes, size=(self.draws, self.passes))
+        self.seed = int(seed)
+        self._weights: dict[tuple[str, bytes], FloatArray] = {}
 
-    def pass_draws(self, n: int) -> NDArray[np.int64]:
-        """(draws, n) indices into a point's n passes: the shared draw when n is the
-        largest number of passes, folded onto its own passes otherwise."""
-        return self._pass_draws[:, :n] % n
+    def weights(self, unit_state: IntArray, key: str) -> FloatArray:
+        """(draws, units) how often each (state, pass) unit is drawn; ``unit_state``: the
+        state of each unit. Stage 1 draws the states, stage 2 each drawn state's passes;
+        cached (the points timed on the same states ask for the same weights)."""
+        memo = (key, unit_state.tobytes())
+        if memo not in self._weights:
+            if len(self._weights) >= CACHE:
+                self._weights.pop(next(iter(self._weights)))
+            self._weights[memo] = self._draw_weights(unit_state, key)
+        return self._weights[memo]
 
-    def medians(
-        self, passes: Sequence[tuple[FloatArray, NDArray[np.int64]]], label: str
-    ) -> FloatArray:
+    def _draw_weights(self, unit_state: IntArray, key: str) -> FloatArray:
+        ids, inverse = np.unique(unit_state, return_inverse=True)
+        n_states, n_units = len(ids), len(unit_state)
+        per_state = np.bincount(inverse, minlength=n_states)
+        width = int(per_state.max())
+        table = np.zeros((n_states, width), dtype=np.int64)  # a state's units, padded
+        order = np.argsort(inverse, kind="stable")
+        starts = np.concatenate([[0], np.cumsum(per_state)[:-1]])
+        slot = np.arange(n_units) - np.repeat(starts, per_state)
+        table[inverse[order], slot] = order
+        rng = rng_for(f"{self.seed}|{key}")
+        b = self.draws
+        state, _ = picks(rng, np.full(b, n_states), n_states)  # (b, states)
+        unit_pick, used = picks(rng, per_state[state], width)  # (b, states, width)
+        unit = table[state[..., None], unit_pick]
+        cell = np.arange(b)[:, None, None] * n_units + unit
+        w = np.bincount(cell[used], minlength=b * n_units)
+        return w.reshape(b, n_units).astype(float)
+
+    def medians(self, passes: Sequence[tuple[FloatArray, IntArray]], key: str) -> FloatArray:
         """Bootstrap draws (``draws``,) of the median of a point.
 
-        passes: per pass, its values and the state each belongs to; label: names the
-        point (seeds its state stage, so draws do not depend on evaluation order).
+        passes: per pass, its values and the state each belongs to; key: the point's
+        states key (seeds its draws: points timed on the same states share them).
         """
-        clusters = []
-        counts = []
-        for values, state in passes:
-            keep = np.isfinite(values)
-            values, state = values[keep], state[keep]
-            ids, inverse = np.unique(state, return_inverse=True)
-            order = np.argsort(inverse, kind="stable")
-            bounds = np.searchsorted(inverse[order], np.arange(len(ids) + 1))
-            srt = values[order]
-            clusters.append([np.sort(srt[a:b]) for a, b in zip(bounds, bounds[1:], strict=False)])
-            counts.append(len(ids))
-        if not any(counts):
+        values, labels, unit_state = units_of(passes)
+        if not len(values):
             return np.full(self.draws, math.nan)
-        flat = [c for per_pass in clusters for c in per_pass]
-        offsets = np.cumsum([0, *counts])
-        weights = self._weights(np.asarray(counts), offsets, len(flat), label)
-        return weighted_medians(flat, weights)
+        return pooled_medians(values, labels, self.weights(unit_state, key))
 
-    def _weights(
-        self, counts: NDArray[np.int64], offsets: NDArray[np.int64], n: int, label: str
-    ) -> FloatArray:
-        """(draws, clusters) how often each state of each pass is drawn."""
-        digest = hashlib.sha1(label.encode()).digest()
-        rng = np.random.default_rng([SEED, int.from_bytes(digest[:8], "little")])
-        passes = self.pass_draws(len(counts))
-        b = self.draws
-        w = np.zeros(b * n)
-        rows = np.arange(b)
-        for slot in range(passes.shape[1]):
-            r = passes[:, slot]
-            k = counts[r]
-            kmax = int(k.max())
-            pick = np.floor(rng.random((b, kmax)) * k[:, None]).astype(np.int64)
-            valid = np.arange(kmax)[None, :] < k[:, None]
-            cell = rows[:, None] * n + offsets[r][:, None] + pick
-            w += np.bincount(cell[valid], minlength=b * n)
-        return w.reshape(b, n)
+    def lognormal(self, estimate: float, sigma: float, states: int, key: str) -> FloatArray:
+        """Draws of a point known only from its rows' figures (module docstring): its
+        median ``estimate``, the log spread ``sigma`` of its calls, ``states`` K."""
+        se = math.sqrt(math.pi / 2.0) * sigma / math.sqrt(max(int(states), 1))
+        z = rng_for(f"{self.seed}|rows|{key}").standard_normal(self.draws)
+        return estimate * np.exp(se * z)
+
+
+def log_spread(p5: float, p95: float) -> float:
+    """The log-normal sigma whose 5th and 95th percentiles are ``p5`` and ``p95``."""
+    if not (p5 > 0 and p95 >= p5):
+        return math.nan
+    return (math.log(p95) - math.log(p5)) / (2.0 * Z95)
+
+
+def units_of(
+    passes: Sequence[tuple[FloatArray, IntArray]],
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """The finite values of a point's passes, the (state, pass) unit of each (numbered
+    pass by pass, states ascending) and each unit's state."""
+    vals, labs, states = [], [], []
+    offset = 0
+    for values, state in passes:
+        values, state = np.asarray(values, dtype=float), np.asarray(state, dtype=np.int64)
+        keep = np.isfinite(values)
+        ids, inverse = np.unique(state[keep], return_inverse=True)
+        vals.append(values[keep])
+        labs.append(inverse.astype(np.int64) + offset)
+        states.append(ids.astype(np.int64))
+        offset += len(ids)
+    if not vals:
+        return np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(vals), np.concatenate(labs), np.concatenate(states)
 
 
 def weighted_medians(clusters: list[FloatArray], weights: FloatArray) -> FloatArray:
-    """Median of the pooled ``clusters`` (each sorted) under each row of ``weights``.
+    """Median of the pooled ``clusters`` under each row of ``weights`` (:func:`pooled_medians`)."""
+    labels = np.repeat(np.arange(len(clusters)), [len(c) for c in clusters])
+    return pooled_medians(np.concatenate(clusters), labels, weights)
+
+
+def pooled_medians(values: FloatArray, labels: IntArray, weights: FloatArray) -> FloatArray:
+    """Median of ``values`` (of units ``labels``) with each unit counted as often as each
+    row of ``weights`` (draws, units) says.
 
     With at most :data:`GRID` distinct values the grid is those values and the result
     is the weighted lower median; otherwise the grid is :data:`GRID` quantiles of the
     pooled values and the weighted counts are interpolated linearly between them.
     """
-    pooled = np.concatenate(clusters)
-    grid = np.unique(pooled)
+    grid = np.unique(values)
     exact = len(grid) <= GRID
     if not exact:
-        grid = np.unique(np.quantile(pooled, np.linspace(0.0, 1.0, GRID)))
-    # below[c, g]: values of cluster c at or below grid[g]
-    below = np.stack([np.searchsorted(c, grid, side="right") for c in clusters]).astype(float)
-    sizes = np.asarray([len(c) for c in clusters], dtype=float)
+        grid = np.unique(np.quantile(values, np.linspace(0.0, 1.0, GRID)))
+    n_units = weights.shape[1]
+    # below[c, g]: values of unit c at or below grid[g]
+    at = np.searchsorted(grid, values, side="left")
+    width = len(grid) + 1
+    hist = np.bincount(labels * width + at, minlength=n_units * width)
+    below = np.cumsum(hist.reshape(n_units, width)[:, :-1], axis=1).astype(float)
+    sizes = np.bincount(labels, minlength=n_units).astype(float)
     counts = weights @ below  # (draws, grid)
     half = 0.5 * (weights @ sizes)
     g = np.argmax(counts >= half[:, None] - 1e-9, axis=1)  # first grid point holding half
@@ -149,3 +221,18 @@ def ratio(num: FloatArray, den: FloatArray) -> FloatArray:
     out[bad] = np.where(num[bad] > 0, math.inf, -math.inf)
     out[np.isnan(num) | np.isnan(den)] = math.nan
     return out
+
+
+def smallest_interval(per_point: FloatArray, level: float = LEVEL) -> tuple[float, float]:
+    """A conservative interval of the smallest of n quantities from their draws
+    (``per_point``: (n, draws)): each one's percentile interval at level 1 - (1 - level) / n
+    (Bonferroni), then [min of the lower bounds, min of the upper bounds]. It covers the
+    smallest true value with probability at least ``level`` whatever the others are; the
+    percentile interval of the draws' minimum does not (METHODS.md 9, claim (a))."""
+    per_point = np.atleast_2d(np.asarray(per_point, dtype=float))
+    n = len(per_point)
+    each = 1.0 - (1.0 - level) / n
+    bounds = [interval(d, each) for d in per_point]
+    if any(math.isnan(lo) for lo, _ in bounds):
+        return math.nan, math.nan
+    return min(lo for lo, _ in bounds), min(hi for _, hi in bounds)

@@ -22,12 +22,23 @@ FAILS = "does not hold"
 INCONCLUSIVE = "inconclusive"  # the interval straddles the threshold
 TRIMMED = "inconclusive (trimmed)"  # judged on a pass or a range cut to fit a budget
 INSUFFICIENT = "insufficient data"
-MIXED = "mixed"  # a claim whose judgements differ (the table says where)
+MIXED = "mixed"  # a claim whose variants differ (the table says where)
+NOT_JUDGED = "not judged"  # a figure reported beside a verdict
 
-# Thresholds, each named once (METHODS.md 9 says why these values).
-FASTER_FACTOR = 1.0  # (a): CBF time / APF time above this at every common M
-ADDED_TIME_RATIO = 3.0  # (b): CBF adds more than this times the APF's time per added robot
-FLAT_FACTOR = 2.0  # (c): per-robot time changes by less than this factor over the range
+# The reading of a judgement: the headline decides the claim, a second reading is shown
+# beside it with its own threshold, context (a pairing of two implementations) never counts.
+HEADLINE = "headline"
+SECOND = "second reading"
+CONTEXT = "context (mixed impl)"
+
+# Thresholds, each named once (METHODS.md 9 says why these values), fixed before the data.
+MUCH_FACTOR = 2.0  # (a) headline, "much higher speed": CBF time / APF time above this at every M
+FASTER_FACTOR = 1.0  # (a) second reading, "faster": above this at every M
+GROWTH_RATIO = 3.0  # (b) headline: CBF growth factor over the range / the APF's above this
+ADDED_TIME_RATIO = 3.0  # (b) second reading: CBF adds this times the APF's time per robot
+FLAT_FACTOR = 1.25  # (c) headline: per-robot time changes within (1/1.25, 1.25) = (0.8, 1.25)
+LENIENT_FLAT_FACTOR = 2.0  # (c) second reading: within (1/2, 2)
+NEIGHBOUR_SPAN = 4.0  # (c): the density axis should move neighbours per robot this much
 INFEASIBLE_SHARE = 0.1  # (d)
 # a run "used slack" when its max slack exceeds the solver tolerance (METHODS.md 9): a slack
 # at its bound 0 is known only to the solver's feasibility tolerance (seen: up to 8e-8)
@@ -103,6 +114,11 @@ class Pair:
     cbf: Method
 
     @property
+    def like(self) -> bool:
+        """Both methods in one implementation (a verdict's pairing; else context)."""
+        return self.apf.impl == self.cbf.impl
+
+    @property
     def impl(self) -> str:
         """'python', 'compiled' (both) or 'compiled APF' (cbf-central has no compiled impl)."""
         if self.apf.impl == self.cbf.impl:
@@ -136,7 +152,9 @@ class Judgement:
 
     statistic: what was computed, in words; estimate and [lo, hi]: its value and
     two-sided bootstrap interval (NaN when it has none); threshold: the condition
-    for "holds", in words; basis: the range and the samples it rests on.
+    for "holds", in words; basis: the range and the samples it rests on; reading:
+    ``HEADLINE`` (decides the claim), ``SECOND`` or ``CONTEXT`` (shown beside); impl:
+    the implementation compared (python, compiled; a mixed pairing is context).
     """
 
     claim: str
@@ -150,6 +168,8 @@ class Judgement:
     threshold: str
     verdict: str
     basis: str = ""
+    reading: str = HEADLINE
+    impl: str = "python"
 
 
 @dataclass
@@ -167,13 +187,51 @@ class ClaimResult:
 
 
 def combine(verdicts: list[str]) -> str:
-    """One verdict for a claim from its judgements: theirs if they agree, else MIXED."""
+    """One verdict from several: theirs if they agree, else MIXED."""
     kinds = set(verdicts)
     if not kinds:
         return INSUFFICIENT
     if len(kinds) == 1:
         return verdicts[0]
     return MIXED
+
+
+def conjunction(verdicts: list[str]) -> str:
+    """The verdict of "every one of these holds": FAILS if one fails, HOLDS if all hold,
+    else TRIMMED if one rests on trimmed data, else INCONCLUSIVE."""
+    kinds = set(verdicts)
+    if not kinds:
+        return INSUFFICIENT
+    if FAILS in kinds:
+        return FAILS
+    if kinds == {HOLDS}:
+        return HOLDS
+    return TRIMMED if TRIMMED in kinds else INCONCLUSIVE
+
+
+def variant_verdicts(judgements: list[Judgement]) -> dict[tuple[str, str], str]:
+    """Per variant (state family, implementation): the conjunction of its headline
+    judgements (every mode, method, CBF form and axis the paper's sentence covers, so the
+    strongest CBF configuration decides)."""
+    groups: dict[tuple[str, str], list[str]] = {}
+    for j in judgements:
+        if j.reading == HEADLINE:
+            groups.setdefault((j.states_from, j.impl), []).append(j.verdict)
+    return {k: conjunction(v) for k, v in groups.items()}
+
+
+def claim_verdict(judgements: list[Judgement]) -> str:
+    """A claim's verdict: its variants' (:func:`variant_verdicts`) when they agree, else
+    MIXED; INSUFFICIENT without a headline judgement."""
+    return combine(list(variant_verdicts(judgements).values()))
+
+
+def variants_text(judgements: list[Judgement]) -> str:
+    """'python, states of apf: holds; compiled, states of apf: does not hold'."""
+    return "; ".join(
+        f"{impl}, states of {family}: {v}"
+        for (family, impl), v in variant_verdicts(judgements).items()
+    )
 
 
 def three_way(lo: float, hi: float, holds_above: float) -> str:
@@ -186,6 +244,11 @@ def three_way(lo: float, hi: float, holds_above: float) -> str:
     if hi < holds_above:
         return FAILS
     return INCONCLUSIVE
+
+
+def reading_of(pair: Pair, reading: str = HEADLINE) -> str:
+    """``reading``, or CONTEXT for a pairing of two implementations (METHODS.md 9)."""
+    return reading if pair.like else CONTEXT
 
 
 def within(lo: float, hi: float, factor: float) -> str:

@@ -1,13 +1,17 @@
-"""Claim (a): the APF is faster than the CBF, centralized and distributed (CBF/APF factors).
+"""Claim (a): the APF is much faster than the CBF, centralized and distributed.
 
 Statistic, per state family, CBF form, mode and implementation: the smallest CBF/APF
 factor over the robot counts measured for both, in the mode's own unit (centralized
-per step, distributed per robot), on the call's wall time and on its geometry + build
-+ solve (the sections the controller times itself). Holds when its interval lies
-above ``FASTER_FACTOR`` (= 1). Judged on the python rows and, where they were
-measured, the compiled ones (METHODS.md 4.6): distributed, both compiled (the
-algorithmic comparison); centralized, the compiled APF against cbf-central (python
-only: its cost is the sparse QP solve). See docs/METHODS.md 9.
+per step, distributed per robot). Its interval is conservative: each M's percentile
+interval at level 1 - 5 % / n (n robot counts), then the smallest lower and the
+smallest upper bound (``bench.claims.bootstrap.smallest_interval``). Headline: the
+wall time against ``MUCH_FACTOR`` (the paper's "much higher calculation speed");
+second readings: the wall time against ``FASTER_FACTOR`` and the geometry + build +
+solve (the sections the controller times itself) against ``MUCH_FACTOR``. Like with
+like: python against python, compiled against compiled (distributed; METHODS.md 4.6);
+the compiled APF against cbf-central (python only) is context, outside the verdict.
+Within a state family and implementation every mode and CBF form must hold
+(``common.claim_verdict``). See docs/METHODS.md 9.
 """
 
 from __future__ import annotations
@@ -17,21 +21,26 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from bench.claims.bootstrap import interval, ratio
+from bench.claims.bootstrap import interval, ratio, smallest_interval
 from bench.claims.common import (
     CENTRAL_PAIRS,
     DISTRIBUTED_PAIRS,
     FASTER_FACTOR,
+    HEADLINE,
     INSUFFICIENT,
+    MUCH_FACTOR,
+    SECOND,
     ClaimResult,
     Judgement,
     Pair,
-    combine,
+    claim_verdict,
     fmt_g,
+    reading_of,
     three_way,
+    variants_text,
 )
 from bench.claims.judging import draws_of, judge
-from bench.claims.points import TimingData
+from bench.claims.points import FloatArray, Point, TimingData
 
 PRIMARY_UNIT = {"centralized": "step", "distributed": "robot"}
 # The parts of a call judged: its wall time, and the sections the controller times itself
@@ -51,63 +60,100 @@ def _pairs() -> list[Pair]:
     return sorted(pairs, key=lambda p: p.apf.impl != "python")
 
 
-def _judge_pair(
+# The readings of (a) per comparison: (part, threshold, reading); the headline is the wall
+# time against MUCH_FACTOR, the paper's "much higher calculation speed".
+READINGS = (
+    ("total", MUCH_FACTOR, HEADLINE),
+    ("total", FASTER_FACTOR, SECOND),
+    ("sections", MUCH_FACTOR, SECOND),
+)
+WORDS = {MUCH_FACTOR: "much faster", FASTER_FACTOR: "faster"}
+
+
+def smallest_factor(per_m: FloatArray) -> tuple[float, float]:
+    """The interval of (a)'s statistic from the per-M factor draws (n, draws): the
+    conservative form (``bootstrap.smallest_interval``); the percentile interval of the
+    draws' minimum covers the truth too seldom when the factors are alike (METHODS.md 9)."""
+    return smallest_interval(per_m)
+
+
+def _factors(
     data: TimingData, family: str, pair: Pair, part: str
-) -> tuple[Judgement | None, list[dict[str, Any]]]:
-    mode, apf, cbf = pair.mode, pair.apf, pair.cbf
-    unit = PRIMARY_UNIT[mode]
+) -> tuple[list[tuple[int, Point, Point]], FloatArray | None]:
+    """The points of both methods at every common M, and the per-M factor draws."""
+    unit = PRIMARY_UNIT[pair.mode]
     where = {"states_from": family}
+    apf, cbf = pair.apf, pair.cbf
     common = sorted(set(data.robots(apf, unit, **where)) & set(data.robots(cbf, unit, **where)))
-    rows: list[dict[str, Any]] = []
     pts = []
     for m in common:
         a = data.point(apf, m, unit, part, **where)
         c = data.point(cbf, m, unit, part, **where)
-        if a is None or c is None:
-            continue
-        pts.append((m, a, c))
-    if not pts:
-        return None, rows
-    factors = np.array([c.estimate / a.estimate for _, a, c in pts])
+        if a is not None and c is not None:
+            pts.append((m, a, c))
     draws = draws_of([p for _, a, c in pts for p in (a, c)])
-    per_m = None
-    if draws is not None:
-        per_m = np.stack(
-            [ratio(d_c, d_a) for d_a, d_c in zip(draws[::2], draws[1::2], strict=True)]
+    if draws is None or not pts:
+        return pts, None
+    pairs = zip(draws[::2], draws[1::2], strict=True)
+    return pts, np.stack([ratio(d_c, d_a) for d_a, d_c in pairs])
+
+
+def _judge_pair(
+    data: TimingData, family: str, pair: Pair
+) -> tuple[list[Judgement], list[dict[str, Any]]]:
+    mode = pair.mode
+    unit = PRIMARY_UNIT[mode]
+    rows: list[dict[str, Any]] = []
+    out: list[Judgement] = []
+    computed = {part: _factors(data, family, pair, part) for part in PARTS}
+    for part, (pts, per_m) in computed.items():
+        for i, (m, a, c) in enumerate(pts):
+            lo, hi = interval(per_m[i]) if per_m is not None else (np.nan, np.nan)
+            rows.append(
+                {
+                    "states_from": family,
+                    "mode": mode,
+                    "method": pair.label,
+                    "impl": pair.impl,
+                    "part": part,
+                    "robots": m,
+                    "apf_us": a.estimate,
+                    "cbf_us": c.estimate,
+                    "factor": c.estimate / a.estimate,
+                    "factor_lo": lo,
+                    "factor_hi": hi,
+                }
+            )
+    for part, threshold, reading in READINGS:
+        pts, per_m = computed[part]
+        if not pts:
+            continue
+        factors = np.array([c.estimate / a.estimate for _, a, c in pts])
+        ms = [m for m, _, _ in pts]
+        impl = "" if pair.impl == "python" else f", {pair.impl}"
+        bounds = smallest_factor(per_m) if per_m is not None else (np.nan, np.nan)
+        out.append(
+            judge(
+                claim="a",
+                scope=f"{mode} per {unit}, {PARTS[part]}{impl}",
+                states_from=family,
+                method=pair.label,
+                statistic=(
+                    f"smallest CBF/APF factor over M = {ms[0]}..{ms[-1]} ({len(ms)} values): "
+                    f"{WORDS[threshold]}"
+                ),
+                estimate=float(factors.min()),
+                draws=None,
+                bounds=bounds,
+                threshold=f"> {threshold:g}",
+                decide=lambda lo, hi, t=threshold: three_way(lo, hi, t),
+                points=[p for _, a, c in pts for p in (a, c)],
+                basis=f"M = {', '.join(map(str, ms))}",
+                reading=reading_of(pair, reading),
+                impl=pair.impl,
+            )
         )
-    for i, (m, a, c) in enumerate(pts):
-        lo, hi = interval(per_m[i]) if per_m is not None else (np.nan, np.nan)
-        rows.append(
-            {
-                "states_from": family,
-                "mode": mode,
-                "method": pair.label,
-                "impl": pair.impl,
-                "part": part,
-                "robots": m,
-                "apf_us": a.estimate,
-                "cbf_us": c.estimate,
-                "factor": float(factors[i]),
-                "factor_lo": lo,
-                "factor_hi": hi,
-            }
-        )
-    ms = [m for m, _, _ in pts]
-    impl = "" if pair.impl == "python" else f", {pair.impl}"
-    j = judge(
-        claim="a",
-        scope=f"{mode} per {unit}, {PARTS[part]}{impl}",
-        states_from=family,
-        method=pair.label,
-        statistic=f"smallest CBF/APF factor over M = {ms[0]}..{ms[-1]} ({len(ms)} values)",
-        estimate=float(factors.min()),
-        draws=None if per_m is None else per_m.min(axis=0),
-        threshold=f"> {FASTER_FACTOR:g}",
-        decide=lambda lo, hi: three_way(lo, hi, FASTER_FACTOR),
-        points=[p for _, a, c in pts for p in (a, c)],
-        basis=f"M = {', '.join(map(str, ms))}",
-    )
-    return j, rows
+    return out, rows
 
 
 def distributed_factors(table: pd.DataFrame) -> dict[str, dict[str, dict[int, float]]]:
@@ -160,11 +206,9 @@ def claim_apf_faster(data: TimingData) -> ClaimResult:
     rows: list[dict[str, Any]] = []
     for family in data.families():
         for pair in _pairs():
-            for part in PARTS:
-                j, r = _judge_pair(data, family, pair, part)
-                rows += r
-                if j is not None:
-                    judgements.append(j)
+            js, r = _judge_pair(data, family, pair)
+            rows += r
+            judgements += js
     table = pd.DataFrame(rows)
     if not judgements:
         return ClaimResult(
@@ -174,13 +218,21 @@ def claim_apf_faster(data: TimingData) -> ClaimResult:
             INSUFFICIENT,
             "No robot count was measured for both an APF and a CBF method in the same mode.",
         )
-    verdict = combine([j.verdict for j in judgements])
-    worst = min(judgements, key=lambda j: j.estimate)
+    verdict = claim_verdict(judgements)
+    headline = [j for j in judgements if j.reading == HEADLINE] or judgements
+    worst = min(headline, key=lambda j: j.estimate)
     factors = distributed_factors(table)
     explanation = (
-        f"Smallest factor over all judgements: {fmt_g(worst.estimate)} ({worst.method}, "
-        f"{worst.scope}, states of {worst.states_from}). Geometry + build + solve are the "
-        "sections the controller times itself (tube geometry, rows or APF terms, the "
+        f"Headline reading: the paper's 'much higher calculation speed', read as a CBF/APF "
+        f"factor of the wall time above {MUCH_FACTOR:g} at every common M (the interval of "
+        f"the smallest factor: each M's at level 1 - 5 %/n, the smallest bounds); 'faster' "
+        f"(above {FASTER_FACTOR:g}) and the timed sections are second readings, and a "
+        "pairing of two implementations (the compiled APF against the python cbf-central) "
+        "is context: neither counts. Within a state family and implementation the claim "
+        "needs every mode and CBF form to hold (the strongest CBF decides). Verdicts: "
+        f"{variants_text(judgements)}. Smallest headline factor: {fmt_g(worst.estimate)} "
+        f"({worst.method}, {worst.scope}, states of {worst.states_from}). Geometry + build + "
+        "solve are the sections the controller times itself (tube geometry, rows or APF terms, the "
         "solver's own clock). In the python implementation geometry and build are Python "
         "and numpy code, so its figure is not free of interpreter overhead (it only leaves "
         "out argument checks and glue around the call); in the compiled one (apf and "
@@ -201,7 +253,8 @@ def claim_apf_faster(data: TimingData) -> ClaimResult:
     if not any(p.impl != "python" and (p.label, p.mode) in measured for p in _pairs()):
         explanation += " No compiled rows: judged on the python implementation only."
     numbers = {
-        "threshold": FASTER_FACTOR,
+        "threshold": MUCH_FACTOR,
+        "faster_threshold": FASTER_FACTOR,
         "units": dict(PRIMARY_UNIT),
         "distributed_factor": factors,
     }

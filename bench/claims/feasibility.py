@@ -1,15 +1,15 @@
 """Claim (d): the paper's explanation of the CBF's cost, contradictory constraints.
-
 The measurement (METHODS.md 9, claim (d)): the share of infeasible solves among the
-timed CBF solves (``timing.csv``: ``infeasible`` / ``calls`` where each call is one
-first solve: cbf-central per step, cbf-distributed per robot call in the replay; its
-closed-loop rows count steps, not solves, and are left out), per source of states, with a
-two-sided ``CONFIDENCE`` Clopper-Pearson interval. The explanation holds when the
-interval lies above ``INFEASIBLE_SHARE``, does not hold when it lies below, and is
-inconclusive when it straddles it; the claim's verdict is the sources' common
-verdict (``MIXED`` when they differ). "Infeasible" is a solver's certificate for a QP
-without a known feasible point (``controllers.cbf_base.outcome``); solver failures
-(iteration limit, inaccurate) are counted apart, as ``failed``.
+timed hard CBF solves (relax = none; a relaxed QP is feasible by construction, so its
+solves are reported apart, outside the verdict), from ``timing.csv``: ``infeasible`` /
+``calls`` where each call is one first solve (cbf-central per step, cbf-distributed per
+robot call in the replay; its closed-loop rows count steps, not solves, and are left
+out), per source of states, with a two-sided ``CONFIDENCE`` Clopper-Pearson interval.
+The explanation holds when the interval lies above ``INFEASIBLE_SHARE``, does not hold
+when it lies below, and is inconclusive when it straddles it; the claim's verdict is the
+sources' common verdict (``MIXED`` when they differ). "Infeasible" is a solver's
+certificate for a QP without a known feasible point (``controllers.cbf_base.outcome``);
+solver failures (iteration limit, inaccurate) are counted apart, as ``failed``.
 
 Beside the verdict, the closed-loop runs of ``safety.csv`` (the paper's scenarios and
 the stress scenarios ``bench.defaults.STRESS_SCENARIOS``) give the same share per
@@ -88,9 +88,14 @@ def _share_row(source: str, controller: str, k: int, n: int, **more: Any) -> dic
     }
 
 
+HARD = "none"  # the relaxation of a hard QP: the only kind that can be infeasible
+
+
 def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
-    """One row per CBF controller and source of timed states (the view, and the state family
-    where the table has one): timed solves, infeasible, failed, share and its interval, and
+    """One row per CBF controller, relaxation and source of timed states (the view, and the
+    state family where the table has one): timed solves, infeasible, failed, share and its
+    interval, ``hard`` (relax = none: the solves that can be infeasible; a relaxed QP is
+    feasible by construction, its rows are reported apart and carry no verdict) and
     ``trimmed_cells``: its rows whose pass stopped at its time budget after some calls (the
     source's verdict is then TRIMMED)."""
     rows: list[dict[str, Any]] = []
@@ -101,9 +106,10 @@ def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
         sub = timing[
             (timing["controller"] == ctrl) & (timing["unit"] == unit) & timing["view"].isin(views)
         ]
-        for key, grp in sub.groupby(keys, sort=True):
+        for key, grp in sub.groupby([*keys, "relax"], sort=True):
             parts = key if isinstance(key, tuple) else (key,)
-            source = "timing, " + ", ".join(str(p) for p in parts)
+            relax = str(parts[-1])
+            source = "timing, " + ", ".join(str(p) for p in parts[:-1])
             n, k = int(grp["calls"].sum()), int(grp["infeasible"].sum())
             # passes that stopped at their budget after some calls: a trimmed set
             trimmed = int((grp["budget_hit"].astype(bool) & (grp["calls"] > 0)).sum())
@@ -114,6 +120,8 @@ def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
                         ctrl,
                         k,
                         n,
+                        relax=relax,
+                        hard=relax == HARD,
                         failed=int(grp["failed"].sum()),
                         runs=len(grp),
                         trimmed_cells=trimmed,
@@ -233,19 +241,27 @@ def claim_infeasibility(
     loops = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
     if not timed.empty:
         timed["verdict"] = [
-            TRIMMED if cut else share_verdict(lo, hi)
-            for lo, hi, cut in zip(
-                timed["share_lo"], timed["share_hi"], timed["trimmed_cells"], strict=True
+            (TRIMMED if cut else share_verdict(lo, hi)) if hard else math.nan
+            for lo, hi, cut, hard in zip(
+                timed["share_lo"],
+                timed["share_hi"],
+                timed["trimmed_cells"],
+                timed["hard"],
+                strict=True,
             )
         ]
+    hard = timed[timed["hard"]] if not timed.empty else timed
+    relaxed = timed[~timed["hard"]] if not timed.empty else timed
     parts = [t for t in (timed, loops) if not t.empty]
     table = pd.concat(parts, ignore_index=True) if parts else None
     numbers: dict[str, Any] = {
         "threshold_share": INFEASIBLE_SHARE,
         "confidence": CONFIDENCE,
-        "timed_solves": _total(timed, "solves"),
-        "timed_infeasible": _total(timed, "infeasible"),
-        "timed_failed": _total(timed, "failed"),
+        "timed_solves": _total(hard, "solves"),
+        "timed_infeasible": _total(hard, "infeasible"),
+        "timed_failed": _total(hard, "failed"),
+        "timed_relaxed_solves": _total(relaxed, "solves"),
+        "timed_relaxed_infeasible": _total(relaxed, "infeasible"),
         "closed_loop_infeasible": _total(loops, "infeasible"),
         "closed_loop_failed": _total(loops, "failed"),
         "closed_loop_trimmed": (
@@ -254,21 +270,23 @@ def claim_infeasibility(
             else []
         ),
     }
-    verdicts = list(timed["verdict"]) if not timed.empty else []
+    verdicts = list(hard["verdict"]) if not hard.empty else []
     numbers["verdicts"] = (
-        {f"{r['controller']} ({r['source']})": r["verdict"] for _, r in timed.iterrows()}
-        if not timed.empty
+        {f"{r['controller']} ({r['source']})": r["verdict"] for _, r in hard.iterrows()}
+        if not hard.empty
         else {}
     )
     verdict = combine(verdicts)
     rule = (
-        f"Statistic: the share of infeasible solves among the timed CBF solves, with its "
-        f"{CONFIDENCE:.0%} Clopper-Pearson interval; it holds if the interval lies above "
-        f"{INFEASIBLE_SHARE:.0%} (enough for recovery re-solves to explain part of the cost), "
-        "does not hold below, and is inconclusive across it."
+        f"Statistic: the share of infeasible solves among the timed hard CBF solves (relax = "
+        f"none: the only QPs that can be infeasible), with its {CONFIDENCE:.0%} Clopper-Pearson "
+        f"interval; it holds if the interval lies above {INFEASIBLE_SHARE:.0%} (enough for "
+        "recovery re-solves to explain part of the cost), does not hold below, and is "
+        "inconclusive across it. Relaxed solves are feasible by construction: reported apart, "
+        "outside the verdict."
     )
-    if timed.empty:
-        explanation = f"{rule} No CBF solves were timed, so the cost cannot be attributed."
+    if hard.empty:
+        explanation = f"{rule} No hard CBF solves were timed, so the cost cannot be attributed."
     else:
         parts = [
             f"{r['controller']} on {r['source'].removeprefix('timing, ')}: "
@@ -278,11 +296,16 @@ def claim_infeasibility(
                 if r["trimmed_cells"]
                 else ""
             )
-            for _, r in timed.iterrows()
+            for _, r in hard.iterrows()
         ]
-        explanation = f"{rule} Timed: " + "; ".join(parts) + "."
+        explanation = f"{rule} Timed hard solves: " + "; ".join(parts) + "."
         if numbers["timed_failed"]:
             explanation += f" {numbers['timed_failed']:,} timed solves failed (counted apart)."
+    if not relaxed.empty:
+        explanation += (
+            f" Relaxed (apart): {numbers['timed_relaxed_solves']:,} timed solves, "
+            f"{numbers['timed_relaxed_infeasible']:,} infeasible."
+        )
     explanation += _closed_loop_text(loops)
     return ClaimResult("d", title, paper, verdict, explanation, numbers, table)
 

@@ -3,19 +3,23 @@
 Statistic, per state family and distributed method: the change factor of the
 per-robot median over the named range, t(M_n) / t(M_1), on the robot counts measured
 for both distributed methods of one implementation (python; compiled where timed,
-METHODS.md 4.6: the compiled APF and CBF each their own judgement, over their own
-range, to M = 10,000). Holds when its interval lies inside
-(1 / ``FLAT_FACTOR``, ``FLAT_FACTOR``), fails when it lies wholly outside.
+METHODS.md 4.6: over their own range, to M = 10,000). Headline: an equivalence margin
+fixed before the data, holds when the interval lies inside (1 / ``FLAT_FACTOR``,
+``FLAT_FACTOR``) = (0.8, 1.25), does not hold when it lies wholly outside; the lenient
+band (1 / ``LENIENT_FLAT_FACTOR``, ``LENIENT_FLAT_FACTOR``) is a second reading.
 
 The ``dense`` family keeps neighbours per robot about constant as M grows, so flat in
 M is close to true by construction. (c) is judged along density too: at the M timed
 at several densities, the change factor from the sparsest to the densest, with the
-neighbours per robot each density gives (from the recorded states), for each
-implementation timed there. See docs/METHODS.md 9.
+neighbours per robot each density gives (from the recorded states) and their ratio
+(the plan aims at ``NEIGHBOUR_SPAN``), for each implementation timed there. Within a
+state family and implementation both methods must hold on both axes
+(``common.claim_verdict``). See docs/METHODS.md 9.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -25,17 +29,22 @@ from bench.claims.bootstrap import ratio
 from bench.claims.common import (
     DISTRIBUTED_PAIRS,
     FLAT_FACTOR,
+    HEADLINE,
     INSUFFICIENT,
+    LENIENT_FLAT_FACTOR,
+    NEIGHBOUR_SPAN,
+    SECOND,
     ClaimResult,
     Judgement,
     Method,
-    combine,
+    claim_verdict,
     density_key,
     fmt_g,
+    variants_text,
     within,
 )
 from bench.claims.judging import draws_of, judge
-from bench.claims.points import Point, TimingData
+from bench.claims.points import FloatArray, Point, TimingData
 
 TITLE = "Distributed per-robot times are limitedly affected by the number of robots"
 PAPER = (
@@ -43,27 +52,39 @@ PAPER = (
     "affected by the increase of robots' number"
 )
 UNIT = "robot"
-THRESHOLD = f"in (1/{FLAT_FACTOR:g}, {FLAT_FACTOR:g})"
+
+
+def change_factor(lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """(c)'s statistic per draw: the per-robot time at the range's end over its start."""
+    return ratio(hi, lo)
 
 
 def _judgement(
     family: str, method: Method, scope: str, statistic: str, lo: Point, hi: Point, basis: str
-) -> Judgement:
-    """The change factor hi / lo judged against (1 / FLAT_FACTOR, FLAT_FACTOR)."""
+) -> list[Judgement]:
+    """The change factor hi / lo judged against the margin (1 / FLAT_FACTOR, FLAT_FACTOR),
+    the headline, and the lenient band (1 / LENIENT_FLAT_FACTOR, LENIENT_FLAT_FACTOR)."""
     d = draws_of([lo, hi])
-    return judge(
-        claim="c",
-        scope=scope if method.impl == "python" else f"{scope}, {method.impl}",
-        states_from=family,
-        method=method.label,
-        statistic=statistic,
-        estimate=hi.estimate / lo.estimate,
-        draws=None if d is None else ratio(d[1], d[0]),
-        threshold=THRESHOLD,
-        decide=lambda a, b: within(a, b, FLAT_FACTOR),
-        points=[lo, hi],
-        basis=basis,
-    )
+    out = []
+    for factor, reading in ((FLAT_FACTOR, HEADLINE), (LENIENT_FLAT_FACTOR, SECOND)):
+        out.append(
+            judge(
+                claim="c",
+                scope=scope if method.impl == "python" else f"{scope}, {method.impl}",
+                states_from=family,
+                method=method.label,
+                statistic=statistic,
+                estimate=hi.estimate / lo.estimate,
+                draws=None if d is None else change_factor(d[0], d[1]),
+                threshold=f"in ({fmt_g(1 / factor)}, {fmt_g(factor)})",
+                decide=lambda a, b, f=factor: within(a, b, f),
+                points=[lo, hi],
+                basis=basis,
+                reading=reading,
+                impl=method.impl,
+            )
+        )
+    return out
 
 
 def _row(
@@ -98,10 +119,8 @@ def _along_m(data: TimingData, family: str) -> tuple[list[Judgement], list[dict[
                 continue
             statistic = f"per-robot time at M = {m1} / at M = {m0}"
             basis = f"M = {', '.join(map(str, common))}"
-            out.append(
-                _judgement(
-                    family, method, "along M, per robot", statistic, points[0], points[-1], basis
-                )
+            out += _judgement(
+                family, method, "along M, per robot", statistic, points[0], points[-1], basis
             )
             rows += [
                 _row(family, method, "M", m, np.nan, np.nan, p.estimate)
@@ -141,7 +160,11 @@ def _along_density(data: TimingData, family: str) -> tuple[list[Judgement], list
         basis = "neighbours per robot by density: " + ", ".join(
             f"{fmt_g(d)}: {fmt_g(nb[d])}" for d, _ in pts
         )
-        out.append(_judgement(family, method, "along density, per robot", statistic, p0, p1, basis))
+        span = nb[d1] / nb[d0] if nb[d0] > 0 else math.nan
+        if math.isfinite(span):
+            basis += f" ({fmt_g(span, 2)}x"
+            basis += ")" if span >= NEIGHBOUR_SPAN else f", less than {NEIGHBOUR_SPAN:g}x)"
+        out += _judgement(family, method, "along density, per robot", statistic, p0, p1, basis)
         rows += [_row(family, method, "density", m, d, nb[d], p.estimate) for d, p in pts]
     return out, rows
 
@@ -165,20 +188,25 @@ def claim_distributed_flat(data: TimingData) -> ClaimResult:
             "robot counts or two densities.",
         )
     explanation = (
-        f"'Limitedly affected' is read as a change of less than {FLAT_FACTOR:g}x either way "
-        "over the range. Along M the dense family keeps neighbours per robot about constant, "
-        "so a flat per-robot time there is close to true by construction; along density "
-        "(the neighbours per robot change) is the test that could fail."
+        f"Headline reading: 'limitedly affected' is read as a per-robot time that changes by "
+        f"less than 25 % either way over the range, the equivalence margin "
+        f"({fmt_g(1 / FLAT_FACTOR)}, {fmt_g(FLAT_FACTOR)}), fixed before the data; the lenient "
+        f"band (1/{LENIENT_FLAT_FACTOR:g}, {LENIENT_FLAT_FACTOR:g}) is a second reading. "
+        "Within a state family and implementation both methods must hold on both axes. "
+        f"Verdicts: {variants_text(judgements) or 'none'}. Along M the dense family keeps "
+        "neighbours per robot about constant, so a flat per-robot time there is close to true "
+        "by construction; along density (the neighbours per robot change, by the factor in "
+        f"the basis column; the plan aims at {NEIGHBOUR_SPAN:g}x) is the test that could fail."
     )
-    if any(j.scope.endswith("compiled") for j in judgements):
+    if any(j.impl == "compiled" for j in judgements):
         explanation += (
             " The compiled APF and CBF (METHODS.md 4.6) are judged apart from the python "
             "ones, along M over their own range and along density where timed."
         )
     else:
         explanation += " No compiled rows: judged on the python implementation only."
-    numbers = {"threshold": FLAT_FACTOR}
-    verdict = combine([j.verdict for j in judgements])
+    numbers = {"threshold": FLAT_FACTOR, "lenient_threshold": LENIENT_FLAT_FACTOR}
+    verdict = claim_verdict(judgements)
     return ClaimResult(
         "c", TITLE, PAPER, verdict, explanation, numbers, pd.DataFrame(rows), judgements
     )

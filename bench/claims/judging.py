@@ -4,7 +4,7 @@ Every judgement of claims (a)-(c) is made here (:func:`judge`), so the rules are
 written once: the percentile interval of the statistic's bootstrap draws; the
 three-way decision of the claim (``three_way`` or ``within`` of ``common``); a
 statistic resting on a trimmed point is ``TRIMMED`` whatever its interval; one
-without an interval (no raw samples and a single pass) is ``INCONCLUSIVE``.
+without an interval (a point without values' spread) is ``INCONCLUSIVE``.
 """
 
 from __future__ import annotations
@@ -15,17 +15,17 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from bench.claims.bootstrap import LEVEL, interval
-from bench.claims.common import TRIMMED, Judgement
+from bench.claims.common import HEADLINE, TRIMMED, Judgement
 from bench.claims.points import FloatArray, Point
 
 
 def samples_text(points: Sequence[Point]) -> str:
     """'3 passes x 40 states per point' (or what the points rest on, when they differ)."""
     passes = sorted({p.passes for p in points})
-    states = sorted({round(p.states / max(p.passes, 1)) for p in points})
+    states = sorted({p.states for p in points})
     p_text = "/".join(map(str, passes)) + (" pass" if passes == [1] else " passes")
     s_text = "/".join(map(str, states)) + " states"
-    raw = "" if all(p.raw for p in points) else "; no raw samples for some points (row medians)"
+    raw = "" if all(p.raw for p in points) else "; no raw samples for some points (row figures)"
     return f"{p_text} x {s_text} per point{raw}"
 
 
@@ -42,17 +42,37 @@ def judge(
     decide: Callable[[float, float], str],
     points: Sequence[Point],
     basis: str,
+    reading: str = HEADLINE,
+    impl: str = "python",
+    bounds: tuple[float, float] | None = None,
 ) -> Judgement:
-    """The judgement of one statistic (see the module docstring)."""
-    lo, hi = interval(draws) if draws is not None else (math.nan, math.nan)
+    """The judgement of one statistic (see the module docstring); ``bounds``: its
+    interval when it is not the percentile interval of ``draws`` (claim (a)'s smallest
+    factor)."""
+    if bounds is not None:
+        lo, hi = bounds
+    else:
+        lo, hi = interval(draws) if draws is not None else (math.nan, math.nan)
     verdict = decide(lo, hi)
     if any(p.trimmed for p in points):
         verdict = TRIMMED
     text = f"{basis}; {samples_text(points)}" if points else basis
-    if draws is None:
-        text += "; no interval (one pass, no raw samples)"
+    if math.isnan(lo) or math.isnan(hi):
+        text += "; no interval"
     return Judgement(
-        claim, scope, states_from, method, statistic, estimate, lo, hi, threshold, verdict, text
+        claim,
+        scope,
+        states_from,
+        method,
+        statistic,
+        estimate,
+        lo,
+        hi,
+        threshold,
+        verdict,
+        text,
+        reading,
+        impl,
     )
 
 

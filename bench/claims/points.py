@@ -3,11 +3,12 @@
 :class:`TimingData` joins ``timing.csv`` with the raw samples of its cells
 (``bench.timing.store``). A :class:`Point` is one method at one M in one unit and
 state family: the median of all its values over every pass (``repeat``) and its
-bootstrap draws (``bench.claims.bootstrap``). Without raw samples a point falls back
-on its rows: with two passes or more the draws resample the passes' medians; with
-one, it has no interval. :meth:`TimingData.series` pools the passes into one row
-per M for the report's tables and figures (exact statistics from the samples, else
-the median over passes of each row figure).
+bootstrap draws (``bench.claims.bootstrap``: the states are the clusters). Without raw
+samples a point falls back on its rows' figures (median, 5th and 95th percentiles,
+K): its draws are log-normal with the standard error of a median of K states, so
+``timing.csv`` alone still gives every statistic an interval. :meth:`TimingData.series`
+pools the passes into one row per M for the report's tables and figures (exact
+statistics from the samples, else the median over passes of each row figure).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from bench import defaults, schema
-from bench.claims.bootstrap import DRAWS, Resampler
+from bench.claims.bootstrap import DRAWS, Resampler, log_spread
 from bench.claims.common import (
     SECTION_COLUMNS,
     VIEW,
@@ -44,8 +45,9 @@ class Point:
 
     part: ``total`` (the call's wall time) or ``sections`` (geometry + build + solve);
     estimate [us]; draws: bootstrap draws of it (None: no interval); passes and
-    states: what it rests on; trimmed: a pass stopped at its budget, or the method's
-    series was cut short (``TimingData.cut``); raw: from the raw samples.
+    states (K, distinct recorded states): what it rests on; trimmed: a pass stopped at
+    its budget, or the method's series was cut short (``TimingData.cut``); raw: from the
+    raw samples.
     """
 
     method: Method
@@ -146,25 +148,30 @@ class TimingData:
             return None
         trimmed = bool(rows["budget_hit"].any()) or method.key in self.cut
         passes = self._passes(rows, unit, part)
-        label = "|".join(map(str, memo))
+        # the states it was timed on (family, M, density, view): shared by the methods
+        # timed on them, so that their draws pair (bench.claims.bootstrap)
+        states_key = "|".join(map(str, (memo[4], robots, memo[5], memo[6])))
         if passes is not None:
             values = np.concatenate([v for v, _ in passes])
             values = values[np.isfinite(values)]
             if not len(values):
                 return None
-            states = sum(len(np.unique(s)) for _, s in passes)
-            draws = self.resampler.medians(passes, label)
+            states = len(np.unique(np.concatenate([s[np.isfinite(v)] for v, s in passes])))
+            draws = self.resampler.medians(passes, states_key)
             est = float(np.median(values))
-            return Point(method, robots, unit, part, est, draws, len(passes), states, trimmed, True)
+            n = len(passes)
+            return Point(method, robots, unit, part, est, draws, n, states, trimmed, True)
         per_pass = _row_values(rows, part)
         if not np.isfinite(per_pass).any():
             return None
-        one = [(np.array([v]), np.array([0])) for v in per_pass]
-        fallback = self.resampler.medians(one, label) if len(per_pass) >= 2 else None
         est = float(np.nanmedian(per_pass))
         states = int(rows["states"].max())
+        label = "|".join(map(str, memo))
+        draws = self.resampler.lognormal(est, _row_spread(rows, per_pass), states, label)
+        if not np.isfinite(draws).all():
+            draws = None
         n = len(per_pass)
-        return Point(method, robots, unit, part, est, fallback, n, states, trimmed, False)
+        return Point(method, robots, unit, part, est, draws, n, states, trimmed, False)
 
     def _samples(self, rows: pd.DataFrame) -> list[Samples] | None:
         """The raw pass of each row (None if any is missing)."""
@@ -236,6 +243,24 @@ class TimingData:
             finite = values[np.isfinite(values)]
             row[f"{part}_median_us"] = float(np.median(finite)) if len(finite) else math.nan
         return row
+
+
+def _row_spread(rows: pd.DataFrame, per_pass: FloatArray) -> float:
+    """The log spread of a point known only from its rows (METHODS.md 9): sigma of the
+    calls from each row's 5th and 95th percentiles (median over the rows), widened so that
+    the standard error of the log median, sqrt(pi / 2) sigma / sqrt(K), also holds the
+    variance of the passes' medians over the passes: var(log medians) / passes."""
+    sig = [log_spread(a, b) for a, b in zip(rows["p5_us"], rows["p95_us"], strict=True)]
+    finite = [x for x in sig if math.isfinite(x)]
+    if not finite:
+        return math.nan
+    sigma = float(np.median(finite))
+    logs = np.log(per_pass[np.isfinite(per_pass) & (per_pass > 0)])
+    if len(logs) < 2:
+        return sigma
+    states = max(int(rows["states"].max()), 1)
+    extra = (2.0 / math.pi) * states * float(np.var(logs, ddof=1)) / len(logs)
+    return math.sqrt(sigma**2 + extra)
 
 
 def _row_values(rows: pd.DataFrame, part: str) -> FloatArray:
