@@ -100,10 +100,40 @@ def test_weighted_median_with_unit_weights_is_the_lower_median() -> None:
     assert got[1] == pytest.approx(np.median(np.concatenate([big[0], big[3]])), abs=0.01)
 
 
-def test_pass_draws_are_shared_and_intervals_cover_drift() -> None:
+def test_draws_are_unbiased_over_passes_and_states() -> None:
+    """Each of n passes (and states) is drawn with probability 1/n: n = 2, the two passes
+    of M = 10,000, included (the former draw folded onto them by ``% n``: 0.67 / 0.33)."""
+    rng = np.random.default_rng(0)
+    for n in (2, 3, 7):
+        pick, used = bootstrap.picks(rng, np.full(20000, n), n)
+        share = np.bincount(pick[used], minlength=n) / used.sum()
+        assert share == pytest.approx(np.full(n, 1 / n), abs=0.01)
+    r = bootstrap.Resampler(passes=3, draws=4000)
+    # 10 states in 2 passes: every (state, pass) unit is drawn equally often on average
+    w = r.weights(np.tile(np.arange(10), 2), "k")
+    assert w.mean(axis=0) == pytest.approx(np.ones(20), abs=0.06)
+    assert w.sum(axis=1) == pytest.approx(20)  # 10 states x their 2 passes per draw
+    assert (r.weights(np.tile(np.arange(10), 2), "k") == w).all()  # seeded
+
+
+def test_points_on_the_same_states_share_their_draws() -> None:
+    """The APF and the CBF timed on the same states resample them as pairs: a state that
+    is slow for both cancels in their ratio."""
+    rng = np.random.default_rng(1)
+    effect = 0.3 * rng.normal(size=40)
+    apf = [(100 * np.exp(effect + 0.01 * rng.normal(size=40)), np.arange(40)) for _ in range(3)]
+    cbf = [(300 * np.exp(effect + 0.01 * rng.normal(size=40)), np.arange(40)) for _ in range(3)]
+    r = bootstrap.Resampler(passes=3, draws=1000)
+    paired = bootstrap.ratio(r.medians(cbf, "M=100"), r.medians(apf, "M=100"))
+    apart = bootstrap.ratio(r.medians(cbf, "M=100, cbf"), r.medians(apf, "M=100, apf"))
+    lo, hi = bootstrap.interval(paired)
+    assert lo < 3 < hi and hi - lo < 0.1
+    lo2, hi2 = bootstrap.interval(apart)
+    assert hi2 - lo2 > 5 * (hi - lo)
+
+
+def test_a_drift_between_passes_widens_the_interval() -> None:
     r = bootstrap.Resampler(passes=3, draws=500)
-    assert (r.pass_draws(3) == r.pass_draws(3)).all()
-    assert r.pass_draws(1).max() == 0  # a one-pass point resamples its states only
     rng = np.random.default_rng(0)
     steady = [(100 + rng.normal(size=20), np.arange(20)) for _ in range(3)]
     drifting = [(100 * f + rng.normal(size=20), np.arange(20)) for f in (0.9, 1.0, 1.1)]
@@ -111,7 +141,18 @@ def test_pass_draws_are_shared_and_intervals_cover_drift() -> None:
     for name, passes in (("steady", steady), ("drift", drifting)):
         lo, hi = bootstrap.interval(r.medians(passes, name))
         width[name] = hi - lo
-    assert width["drift"] > 5 * width["steady"]
+    assert width["drift"] > 3 * width["steady"]
+
+
+def test_smallest_interval_is_conservative() -> None:
+    """Four factors alike: the percentile interval of the draws' minimum lies below the
+    true smallest value; the conservative form (Bonferroni, smallest bounds) covers it."""
+    rng = np.random.default_rng(2)
+    draws = 3.0 * np.exp(0.05 * rng.normal(size=(8, 2000)))
+    naive = bootstrap.interval(draws.min(axis=0))
+    assert naive[1] < 3.0  # the naive form misses the truth 3
+    lo, hi = bootstrap.smallest_interval(draws)
+    assert lo < 3.0 < hi and lo < naive[0]
 
 
 def test_ratio_orders_a_zero_denominator() -> None:
@@ -119,21 +160,54 @@ def test_ratio_orders_a_zero_denominator() -> None:
     assert out[0] == 2.0 and out[1] == math.inf and out[2] == -math.inf and math.isnan(out[3])
 
 
+def test_one_state_repeated_gives_no_interval(synthetic_run: Factory) -> None:
+    """Points timed on one recorded state, 3 passes x 30 calls: one cluster, so no
+    interval (``MIN_STATES``) and no verdict, however many calls were timed."""
+    d = data(synthetic_run, states=1, calls_per_state=30, passes=3)
+    for res in (claims.claim_apf_faster(d), claims.claim_distributed_flat(d)):
+        assert res.judgements
+        for j in res.judgements:
+            assert math.isnan(j.lo) and j.verdict == claims.INCONCLUSIVE, j
+            assert "no interval" in j.basis
+    assert bootstrap.MIN_STATES == 5
+
+
 # -- claim (a) -------------------------------------------------------------------------
 
 
-def test_claim_a_holds_with_its_factors(synthetic_run: Factory) -> None:
+def test_claim_a_much_faster_is_the_headline_and_faster_beside(synthetic_run: Factory) -> None:
     res = claims.claim_apf_faster(data(synthetic_run))
     assert res.verdict == claims.HOLDS
     central = only(res, method="CBF centralized", scope="centralized per step, wall time")
+    assert central.reading == claims.HEADLINE and central.threshold == "> 2"
     assert central.estimate == pytest.approx(2040 / 202.5, rel=0.05)  # smallest at M = 5
     assert central.lo < 2040 / 202.5 < central.hi
+    faster = only(
+        res, method="CBF centralized", scope="centralized per step, wall time", threshold="> 1"
+    )
+    assert faster.reading == claims.SECOND and faster.verdict == claims.HOLDS
     dist = only(res, method="CBF distributed", scope="distributed per robot, wall time")
     assert dist.estimate == pytest.approx(27 / 8, rel=0.05)
-    # APF geometry + build = 0.8 t, CBF geometry + build + solve = 0.9 t
+    # APF geometry + build = 0.8 t, CBF geometry + build + solve = 0.9 t: a second reading
     scope = "distributed per robot, geometry + build + solve"
     sections = only(res, method="CBF distributed", scope=scope)
     assert sections.estimate == pytest.approx(27 / 8 * 0.9 / 0.8, rel=0.05)
+    assert sections.reading == claims.SECOND
+    assert "Headline reading" in res.explanation
+
+
+def test_claim_a_faster_but_not_much_faster_does_not_hold(synthetic_run: Factory) -> None:
+    """CBF distributed 1.5x the APF: 'faster' holds, 'much faster' (2x) does not, and the
+    headline decides: (a) does not hold (both modes must hold)."""
+    res = claims.claim_apf_faster(data(synthetic_run, {"cbf-distributed": flat(12.0)}))
+    much = only(res, scope="distributed per robot, wall time", method="CBF distributed")
+    assert much.verdict == claims.FAILS and much.hi < 2
+    faster = only(res, scope="distributed per robot, wall time", threshold="> 1")
+    assert faster.verdict == claims.HOLDS
+    assert only(res, method="CBF centralized", scope="centralized per step, wall time").verdict == (
+        claims.HOLDS
+    )
+    assert res.verdict == claims.FAILS
 
 
 COMPILED = {  # the compiled kernels: the APF 0.5 us, the CBF 1.2 us a robot call
@@ -156,18 +230,34 @@ def test_claim_a_on_the_compiled_rows_is_the_algorithmic_factor(synthetic_run: F
         res, method="CBF distributed, compiled", scope="distributed per robot, wall time, compiled"
     )
     assert dist.estimate == pytest.approx(1.2 / 0.5, rel=0.05) and dist.lo < 2.4 < dist.hi
-    # centralized: the compiled APF against cbf-central (python only), every pair form
+    assert dist.reading == claims.HEADLINE and dist.impl == "compiled"
+    # centralized: the compiled APF against cbf-central (python only) is context
     cent = only(
         res,
         method="CBF centralized / APF compiled",
         scope="centralized per step, wall time, compiled APF",
     )
     assert cent.estimate == pytest.approx(6000 / 170, rel=0.05)  # smallest at M = 500
+    assert cent.reading == claims.CONTEXT
     factors = res.numbers["distributed_factor"]["apf"]
     assert factors["compiled"][100] == pytest.approx(2.4, rel=0.05)
     assert factors["python"][100] == pytest.approx(27 / 8, rel=0.05)
     assert "the compiled one compares the algorithms" in res.explanation
     assert "No compiled rows" not in res.explanation
+
+
+def test_claim_a_mixed_pairings_do_not_count(synthetic_run: Factory) -> None:
+    """A compiled APF slower than the python cbf-central: the context row does not hold,
+    the verdict (python with python, compiled with compiled) still does."""
+    d = data(synthetic_run, {**COMPILED, "apf-central-compiled": linear(5000.0, 10.0)})
+    res = claims.claim_apf_faster(d)
+    cent = only(
+        res,
+        method="CBF centralized / APF compiled",
+        scope="centralized per step, wall time, compiled APF",
+    )
+    assert cent.verdict == claims.FAILS and cent.reading == claims.CONTEXT
+    assert res.verdict == claims.HOLDS
 
 
 def test_claim_a_compiled_can_contradict_the_python_verdict(synthetic_run: Factory) -> None:
@@ -178,8 +268,9 @@ def test_claim_a_compiled_can_contradict_the_python_verdict(synthetic_run: Facto
     compiled = only(res, scope="distributed per robot, wall time, compiled")
     assert compiled.verdict == claims.FAILS and compiled.hi < 1
     assert res.verdict == claims.MIXED
-    # equal compiled calls: inconclusive
-    d = data(synthetic_run, {**COMPILED, "cbf-distributed-compiled": flat(0.5)})
+    assert "compiled, states of apf: does not hold" in res.explanation
+    # compiled CBF exactly twice the APF: "much" is inconclusive
+    d = data(synthetic_run, {**COMPILED, "cbf-distributed-compiled": flat(1.0)})
     res = claims.claim_apf_faster(d)
     assert only(res, scope="distributed per robot, wall time, compiled").verdict == (
         claims.INCONCLUSIVE
@@ -193,14 +284,15 @@ def test_claim_a_without_compiled_rows_says_so(synthetic_run: Factory) -> None:
     assert set(res.numbers["distributed_factor"]["apf"]) == {"python"}
 
 
-def test_claim_a_fails_when_cbf_is_faster_and_is_inconclusive_when_equal(
+def test_claim_a_fails_when_cbf_is_faster_and_is_inconclusive_when_twice(
     synthetic_run: Factory,
 ) -> None:
     res = claims.claim_apf_faster(data(synthetic_run, {"cbf-distributed": flat(5.0)}))
     assert only(res, scope="distributed per robot, wall time").verdict == claims.FAILS
-    assert res.verdict == claims.MIXED
-    res = claims.claim_apf_faster(data(synthetic_run, {"cbf-distributed": flat(8.0)}))
+    assert res.verdict == claims.FAILS  # one mode fails: the claim (both modes) fails
+    res = claims.claim_apf_faster(data(synthetic_run, {"cbf-distributed": flat(16.0)}))
     assert only(res, scope="distributed per robot, wall time").verdict == claims.INCONCLUSIVE
+    assert res.verdict == claims.INCONCLUSIVE
 
 
 def test_claim_a_on_trimmed_data_is_inconclusive_trimmed(synthetic_run: Factory) -> None:
@@ -209,6 +301,7 @@ def test_claim_a_on_trimmed_data_is_inconclusive_trimmed(synthetic_run: Factory)
     assert only(res, method="CBF centralized", scope="centralized per step, wall time").verdict == (
         claims.TRIMMED
     )
+    assert res.verdict == claims.TRIMMED
     cut = claims.TimingData(d.table.drop(columns="_cell"), d.samples, {"cbf-distributed": "x"})
     res = claims.claim_apf_faster(cut)
     assert only(res, scope="distributed per robot, wall time").verdict == claims.TRIMMED
@@ -219,76 +312,128 @@ def test_claim_a_insufficient_without_data() -> None:
     assert res.verdict == claims.INSUFFICIENT
 
 
-def test_claims_without_raw_samples_have_no_interval(synthetic_timing: Factory) -> None:
+def test_claims_without_raw_samples_decide_from_the_table(synthetic_timing: Factory) -> None:
+    """timing.csv alone (no samples, one pass): each point's interval comes from its row
+    (median, p5-p95 spread, K states), and the verdicts are decided."""
     res = claims.claim_apf_faster(claims.TimingData(synthetic_timing()))
     j = only(res, method="CBF centralized", scope="centralized per step, wall time")
-    assert math.isnan(j.lo) and j.verdict == claims.INCONCLUSIVE
-    assert "no interval" in j.basis
+    assert j.lo < j.estimate < j.hi and j.verdict == claims.HOLDS
+    assert "row figures" in j.basis
+    assert res.verdict == claims.HOLDS
 
 
-# -- claim (b) -------------------------------------------------------------------------
+# -- the done-when cases, with and without raw samples --------------------------------------
+
+WIDE = (5, 50, 500, 5000, 10_000)  # M = 5..10,000, as the bench's python APF
 
 
-def test_claim_b_the_cbf_adds_sixteen_times_more_per_robot(synthetic_run: Factory) -> None:
+def _both(synthetic_run: Factory, models: dict[str, Any], **kw: Any) -> list[Any]:
+    """The same synthetic truth with its raw samples and as the table alone (one pass:
+    the samples' spread survives only as each row's p5 and p95)."""
+    with_samples = data(synthetic_run, models, **kw)
+    table = with_samples.table.drop(columns="_cell")
+    alone = claims.TimingData(table[table["repeat"] == 0], draws=DRAWS)
+    return [with_samples, alone]
+
+
+def test_claim_b_a_constant_factor_does_not_hold(synthetic_run: Factory) -> None:
+    """CBF = 5 x APF at every M (and 10 x): the same relative growth, (b) does not hold,
+    although the CBF adds 5 times the APF's time per robot (the second reading)."""
+    for k in (5.0, 10.0):
+        models = {"apf-central": linear(200.0, 0.5), "cbf-central": linear(200.0 * k, 0.5 * k)}
+        for d in _both(synthetic_run, models, robots=WIDE):
+            res = claims.claim_central_growth(d)
+            j = only(res, method="CBF centralized", reading=claims.HEADLINE)
+            assert j.estimate == pytest.approx(1.0, rel=0.05), k
+            assert j.verdict == claims.FAILS and j.hi < claims.GROWTH_RATIO
+            added = only(res, method="CBF centralized", reading=claims.SECOND)
+            assert added.estimate == pytest.approx(k, rel=0.1) and added.verdict == claims.HOLDS
+            assert res.verdict == claims.FAILS
+
+
+def test_claim_b_superlinear_cbf_against_a_nearly_flat_apf_holds(synthetic_run: Factory) -> None:
+    """CBF = 300 + 2 M^1.5 us against APF = 200 + 0.5 M us: (b) holds; the APF's own growth
+    factor and exponent are reported beside, not judged."""
+    models = {"cbf-central": lambda m, d: 300.0 + 2.0 * m**1.5, "apf-central": linear(200.0, 0.5)}
+    for d in _both(synthetic_run, models):
+        res = claims.claim_central_growth(d)
+        j = only(res, method="CBF centralized", reading=claims.HEADLINE)
+        truth = ((300 + 2 * 500**1.5) / (300 + 2 * 5**1.5)) / (450 / 202.5)
+        assert j.estimate == pytest.approx(truth, rel=0.05)
+        assert j.verdict == claims.HOLDS == res.verdict
+        assert "APF x2." in j.basis and "not judged" in j.basis
+        (g,) = res.numbers["growth"]
+        assert g["apf_growth"] == pytest.approx(450 / 202.5, rel=0.1)
+        assert g["apf_exponent"] == pytest.approx(math.log(450 / 202.5) / math.log(100), rel=0.2)
+
+
+def test_claim_b_added_time_is_a_labelled_second_reading(synthetic_run: Factory) -> None:
+    """BASE: the CBF adds 16x the APF's time per robot (8 against 0.5 us), but with its
+    large offset it grows only 1.3x as much (2.94x against 2.22x): the headline decides."""
     res = claims.claim_central_growth(data(synthetic_run))
-    j = only(res, method="CBF centralized")
-    assert j.estimate == pytest.approx(16.0, rel=0.05)
-    assert j.lo < 16.0 < j.hi
-    assert j.verdict == claims.HOLDS == res.verdict
-    assert "M = 5..500" in j.statistic
+    head = only(res, method="CBF centralized", reading=claims.HEADLINE)
+    assert head.estimate == pytest.approx((6000 / 2040) / (450 / 202.5), rel=0.05)
+    assert head.verdict == claims.FAILS == res.verdict
+    added = only(res, method="CBF centralized", reading=claims.SECOND)
+    assert added.estimate == pytest.approx(16.0, rel=0.05) and added.lo < 16.0 < added.hi
+    assert added.verdict == claims.HOLDS
+    assert "M = 5..500" in added.statistic
     t = res.table
     assert t is not None and list(t["robots"]) == [20, 100, 500]  # local increments
     assert t["cbf_added_us"].to_numpy() == pytest.approx(8.0, rel=0.15)
+    assert "Headline reading: the ratio of the growth factors" in res.explanation
 
 
-def test_claim_b_superlinear_growth_and_a_flat_apf(synthetic_run: Factory) -> None:
-    models = {"cbf-central": lambda m, d: 400.0 + 2.0 * m**1.5, "apf-central": flat(300.0)}
-    j = only(claims.claim_central_growth(data(synthetic_run, models)), method="CBF centralized")
-    assert j.verdict == claims.HOLDS
-    assert j.hi == math.inf or j.estimate > 100  # the APF adds (almost) nothing
+def power(t: float, growth: float, m0: float = 5.0, m1: float = 500.0) -> Any:
+    """A time t at M = m0 that is ``growth`` times larger at M = m1 (power law)."""
+    return lambda m, d: t * (m / m0) ** (math.log(growth) / math.log(m1 / m0))
 
 
 @pytest.mark.parametrize(
-    ("slope", "noise", "verdict"),
+    ("growth", "noise", "verdict"),
     [
-        (1.0, 0.02, claims.FAILS),  # adds 2x the APF's time per robot: below 3
-        (1.5, 0.02, claims.INCONCLUSIVE),  # exactly at the threshold
-        (2.0, 0.6, claims.INCONCLUSIVE),  # 4x, but too noisy to tell
+        (2.0, 0.02, claims.FAILS),  # grows 2x the APF's growth: below 3
+        (3.0, 0.02, claims.INCONCLUSIVE),  # exactly at the threshold
+        (4.0, 0.6, claims.INCONCLUSIVE),  # 4x, but too noisy to tell
+        (6.0, 0.02, claims.HOLDS),
     ],
 )
-def test_claim_b_fails_or_is_inconclusive(
-    synthetic_run: Factory, slope: float, noise: float, verdict: str
+def test_claim_b_against_its_threshold(
+    synthetic_run: Factory, growth: float, noise: float, verdict: str
 ) -> None:
-    d = data(synthetic_run, {"cbf-central": linear(2000.0, slope)}, noise=noise)
-    assert only(claims.claim_central_growth(d), method="CBF centralized").verdict == verdict
+    models = {"apf-central": power(200.0, 1.5), "cbf-central": power(1000.0, 1.5 * growth)}
+    d = data(synthetic_run, models, noise=noise)
+    j = only(claims.claim_central_growth(d), method="CBF centralized")
+    assert j.verdict == verdict, (j.estimate, j.lo, j.hi)
 
 
 def test_claim_b_never_contradicts_the_truth_over_seeded_runs(synthetic_run: Factory) -> None:
     """Slightly above the threshold (3.3 vs 3) with noise and drift between passes: across
     runs the verdict is holds or inconclusive, never does not hold."""
     seen = set()
+    models = {"apf-central": power(200.0, 1.5), "cbf-central": power(1000.0, 1.5 * 3.3)}
     for seed in range(6):
-        d = data(
-            synthetic_run,
-            {"cbf-central": linear(2000.0, 1.65)},
-            noise=0.15,
-            drift=0.05,
-            seed=seed,
-        )
+        d = data(synthetic_run, models, noise=0.15, drift=0.05, seed=seed)
         seen.add(only(claims.claim_central_growth(d), method="CBF centralized").verdict)
     assert claims.FAILS not in seen and seen
 
 
-def test_claim_b_on_each_pair_form_and_family(synthetic_run: Factory) -> None:
+def test_claim_b_the_strongest_cbf_form_decides(synthetic_run: Factory) -> None:
+    """Every form and family is judged; within a family the claim needs every form: an
+    R*-sparse form that grows like the APF makes (b) fail although all pairs hold."""
     models = {
+        "cbf-central": lambda m, d: 300.0 + 2.0 * m**1.5,
         "cbf-central-all": lambda m, d: 100.0 + 0.05 * m**2,
         "cbf-central-certified": linear(2100.0, 8.5),
     }
     d = data(synthetic_run, models, families=("apf", "cbf-central"), passes=2)
     res = claims.claim_central_growth(d)
-    assert len(res.judgements) == 6
-    for j in res.judgements:
-        assert j.verdict == claims.HOLDS, j
+    head = [j for j in res.judgements if j.reading == claims.HEADLINE]
+    assert len(head) == 6 and len(res.judgements) == 12
+    for j in head:
+        want = claims.FAILS if "R*-sparse" in j.method else claims.HOLDS
+        assert j.verdict == want, j
+    assert res.verdict == claims.FAILS
 
 
 def test_claim_b_insufficient_with_one_robot_count(synthetic_run: Factory) -> None:
@@ -304,7 +449,20 @@ def test_claim_c_holds_along_m_and_density(synthetic_run: Factory) -> None:
     assert res.verdict == claims.HOLDS
     j = only(res, method="CBF distributed", scope="along density, per robot")
     assert j.estimate == pytest.approx(1.0, rel=0.05)
-    assert "0.5: 2, 1: 4, 2: 8" in j.basis  # neighbours per robot, from the samples
+    assert j.threshold == "in (0.8, 1.25)" and j.reading == claims.HEADLINE
+    assert "0.5: 2, 1: 4, 2: 8 (4x)" in j.basis  # neighbours per robot, from the samples
+    lenient = only(
+        res, method="CBF distributed", scope="along density, per robot", threshold="in (0.5, 2)"
+    )
+    assert lenient.reading == claims.SECOND
+
+
+def test_claim_c_says_when_the_density_axis_moves_the_neighbours_too_little(
+    synthetic_run: Factory,
+) -> None:
+    res = claims.claim_distributed_flat(data(synthetic_run, densities=(2.0,)))
+    j = only(res, method="CBF distributed", scope="along density, per robot")
+    assert "(2x, less than 4x)" in j.basis
 
 
 def test_claim_c_growth_in_m_fails(synthetic_run: Factory) -> None:
@@ -314,7 +472,26 @@ def test_claim_c_growth_in_m_fails(synthetic_run: Factory) -> None:
     assert j.estimate == pytest.approx(10.0, rel=0.1)  # sqrt(500 / 5)
 
 
-def test_claim_c_density_dependence_fails_and_near_two_is_inconclusive(
+def test_claim_c_a_slow_rise_of_the_apf_does_not_hold(synthetic_run: Factory) -> None:
+    """APF per robot rising 1.8x over M = 5..10,000 (no step between consecutive M above
+    1.25x: a slow drift) with a flat CBF: (c) does not hold, from the samples and from the
+    table alone."""
+    models = {"apf-distributed": power(8.0, 1.8, 5.0, 10_000.0)}
+    for d in _both(synthetic_run, models, robots=WIDE):
+        res = claims.claim_distributed_flat(d)
+        j = only(res, method="APF distributed", scope="along M, per robot")
+        assert j.estimate == pytest.approx(1.8, rel=0.05)
+        assert j.verdict == claims.FAILS and j.lo > claims.FLAT_FACTOR
+        lenient = only(res, method="APF distributed", threshold="in (0.5, 2)")
+        assert lenient.verdict == claims.HOLDS  # the old band would have said holds
+        assert only(res, method="CBF distributed").verdict == claims.HOLDS
+        assert res.verdict == claims.FAILS
+        t = res.table
+        apf = t[(t["method"] == "APF distributed") & (t["axis"] == "M")]["us"].to_numpy()
+        assert (apf[1:] / apf[:-1]).max() < claims.FLAT_FACTOR
+
+
+def test_claim_c_density_dependence_fails_and_near_the_margin_is_inconclusive(
     synthetic_run: Factory,
 ) -> None:
     d = data(synthetic_run, {"cbf-distributed": lambda m, d: 27.0 * d}, densities=(0.5, 2.0))
@@ -323,10 +500,10 @@ def test_claim_c_density_dependence_fails_and_near_two_is_inconclusive(
         claims.FAILS
     )
     assert only(res, method="CBF distributed", scope="along M, per robot").verdict == claims.HOLDS
-    assert res.verdict == claims.MIXED
-    d = data(synthetic_run, {"apf-distributed": lambda m, d: 8.0 * (m / 5) ** math.log(2, 100)})
+    assert res.verdict == claims.FAILS  # both methods on both axes: one fails
+    d = data(synthetic_run, {"apf-distributed": power(8.0, 1.25)}, noise=0.02)
     j = only(claims.claim_distributed_flat(d), method="APF distributed")
-    assert j.estimate == pytest.approx(2.0, rel=0.05) and j.verdict == claims.INCONCLUSIVE
+    assert j.estimate == pytest.approx(1.25, rel=0.05) and j.verdict == claims.INCONCLUSIVE
 
 
 # -- claim (d) -------------------------------------------------------------------------

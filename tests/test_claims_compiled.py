@@ -1,5 +1,8 @@
 """Claims (b) and (c) on the compiled rows (bench.claims), on synthetic data with a known truth.
 
+Like with like (METHODS.md 9): compiled against compiled decides a verdict of its own;
+the compiled APF against the python cbf-central is context.
+
 The models and helpers are those of tests/test_claims.py: the python APF adds 0.5 us
 per robot per step and the CBF 8 us; the compiled APF (``COMPILED``) adds 0.3 us, its
 distributed call takes 0.5 us and the compiled CBF's 1.2 us. No timing is measured.
@@ -26,37 +29,37 @@ def grows(t: float, factor: float, m0: float = 5.0, m1: float = 500.0) -> object
 # -- claim (b) ---------------------------------------------------------------------------
 
 
-def test_claim_b_on_the_compiled_apf_against_the_python_cbf(synthetic_run: Factory) -> None:
-    res = claims.claim_central_growth(data(synthetic_run, COMPILED))
+SUPERLINEAR = {"cbf-central": lambda m, d: 300.0 + 2.0 * m**1.5}  # (b) holds on python
+
+
+def test_claim_b_on_the_compiled_apf_is_context(synthetic_run: Factory) -> None:
+    """cbf-central has no compiled implementation: the compiled APF against the python
+    CBF is shown as context, with the same statistics, and never decides."""
+    res = claims.claim_central_growth(data(synthetic_run, {**COMPILED, **SUPERLINEAR}))
     assert res.verdict == claims.HOLDS
     py = only(res, method="CBF centralized", scope="centralized per step")
-    assert py.estimate == pytest.approx(16.0, rel=0.05)
+    assert py.reading == claims.HEADLINE and py.verdict == claims.HOLDS
     comp = only(res, method="CBF centralized / APF compiled", scope=CENTRAL_COMPILED)
-    assert comp.estimate == pytest.approx(8.0 / 0.3, rel=0.05) and comp.lo < 8 / 0.3 < comp.hi
+    assert comp.reading == claims.CONTEXT and comp.impl == "compiled APF"
+    truth = ((300 + 2 * 500**1.5) / (300 + 2 * 5**1.5)) / (170 / 21.5)
+    assert comp.estimate == pytest.approx(truth, rel=0.05) and comp.lo < truth < comp.hi
     assert comp.threshold == py.threshold and comp.statistic == py.statistic
-    assert "cbf-central is python only" in comp.basis
-    assert "compiled APF against the python CBF" in res.explanation
+    context = [j for j in res.judgements if j.impl == "compiled APF"]
+    assert any("cbf-central is python only" in j.basis for j in context)
+    assert "is context, outside the verdict" in res.explanation
     t = res.table
     assert t is not None and set(t["impl"]) == {"python", "compiled APF"}
     local = t[t["impl"] == "compiled APF"]
     assert local["apf_added_us"].to_numpy() == pytest.approx(0.3, rel=0.2)
 
 
-@pytest.mark.parametrize(
-    ("slope", "verdict"),
-    [
-        (4.0, claims.FAILS),  # the compiled APF adds 4 us a robot: the CBF only 2x that
-        (8.0 / 3.0, claims.INCONCLUSIVE),  # exactly at the threshold 3
-    ],
-)
-def test_claim_b_compiled_can_differ_from_python(
-    synthetic_run: Factory, slope: float, verdict: str
-) -> None:
-    models = {**COMPILED, "apf-central-compiled": linear(20.0, slope)}
+def test_claim_b_a_failing_context_row_leaves_the_verdict(synthetic_run: Factory) -> None:
+    # the compiled APF grows like the CBF: its context row does not hold, the claim does
+    models = {**COMPILED, **SUPERLINEAR, "apf-central-compiled": lambda m, d: 3 + 0.02 * m**1.5}
     res = claims.claim_central_growth(data(synthetic_run, models, noise=0.02))
     assert only(res, scope="centralized per step").verdict == claims.HOLDS
-    assert only(res, scope=CENTRAL_COMPILED).verdict == verdict
-    assert res.verdict == claims.MIXED
+    assert only(res, scope=CENTRAL_COMPILED).verdict == claims.FAILS
+    assert res.verdict == claims.HOLDS
 
 
 def test_claim_b_without_compiled_rows_says_so(synthetic_run: Factory) -> None:
@@ -79,7 +82,9 @@ def test_claim_c_on_the_compiled_rows(synthetic_run: Factory) -> None:
     j = only(res, method="CBF distributed, compiled", scope="along M, per robot, compiled")
     assert j.estimate == pytest.approx(1.0, rel=0.05)
     assert "M = 500 / at M = 5" in j.statistic
-    assert len(res.judgements) == 8  # 2 impls x 2 methods x (along M, along density)
+    # 2 impls x 2 methods x (along M, along density) x (margin, lenient band)
+    assert len(res.judgements) == 16
+    assert sum(j.reading == claims.HEADLINE for j in res.judgements) == 8
     assert "judged apart from the python ones" in res.explanation
 
 
@@ -87,7 +92,7 @@ def test_claim_c_on_the_compiled_rows(synthetic_run: Factory) -> None:
     ("factor", "verdict"),
     [
         (4.0, claims.FAILS),  # the compiled APF's call 4x slower at M = 500 than at 5
-        (2.0, claims.INCONCLUSIVE),  # doubles: the interval straddles the threshold 2
+        (1.25, claims.INCONCLUSIVE),  # at the margin: the interval straddles 1.25
     ],
 )
 def test_claim_c_compiled_growth_in_m(synthetic_run: Factory, factor: float, verdict: str) -> None:
@@ -97,7 +102,7 @@ def test_claim_c_compiled_growth_in_m(synthetic_run: Factory, factor: float, ver
     assert j.estimate == pytest.approx(factor, rel=0.05) and j.verdict == verdict
     assert only(res, method="APF distributed").verdict == claims.HOLDS
     assert only(res, method="CBF distributed, compiled").verdict == claims.HOLDS
-    assert res.verdict == claims.MIXED
+    assert res.verdict == claims.MIXED  # python holds, compiled does not: variants differ
 
 
 def test_claim_c_compiled_along_density_and_its_own_range(synthetic_run: Factory) -> None:

@@ -31,8 +31,15 @@ counts. Units (``bench.timing.summary``): per step, the time of one control step
 (centralized: the call for all robots; distributed: the slowest robot's call); per
 robot, the per-step time / M (centralized) or one robot's call (distributed).
 
-Thresholds (``bench.claims.common``; docs/METHODS.md 9 says why): ``FASTER_FACTOR``
-(a), ``ADDED_TIME_RATIO`` (b), ``FLAT_FACTOR`` (c), ``INFEASIBLE_SHARE`` (d).
+Thresholds (``bench.claims.common``; docs/METHODS.md 9 says why), fixed before the data:
+``MUCH_FACTOR`` (a's headline) and ``FASTER_FACTOR``, ``GROWTH_RATIO`` (b's headline)
+and ``ADDED_TIME_RATIO``, ``FLAT_FACTOR`` (c's headline margin) and
+``LENIENT_FLAT_FACTOR``, ``INFEASIBLE_SHARE`` (d). Each judgement has a *reading*: the
+headline decides the claim, a second reading is shown beside it, and a pairing of two
+implementations is context. Within a variant (state family, implementation) a claim
+needs every headline judgement (every mode, method, form and axis its sentence covers:
+the strongest CBF configuration decides); across variants the verdicts agree or the
+claim is mixed (``common.claim_verdict``).
 
 Layout: :mod:`.common` (verdicts, thresholds, methods, result types, row selection),
 :mod:`.bootstrap` (resampling), :mod:`.points` (the measured points),
@@ -60,27 +67,38 @@ from bench.claims.common import (
     CBF_DISTRIBUTED_COMPILED,
     COMPILED_METHODS,
     CONFIG_COLUMNS,
+    CONTEXT,
     FAILS,
     FASTER_FACTOR,
     FLAT_FACTOR,
+    GROWTH_RATIO,
+    HEADLINE,
     HOLDS,
     INCONCLUSIVE,
     INFEASIBLE_SHARE,
     INSUFFICIENT,
+    LENIENT_FLAT_FACTOR,
     METHODS,
     MIXED,
+    MUCH_FACTOR,
+    NEIGHBOUR_SPAN,
+    NOT_JUDGED,
     SCENARIO,
+    SECOND,
     SLACK_USED,
     TRIMMED,
     VIEW,
     ClaimResult,
     Judgement,
     Method,
+    claim_verdict,
     config_of,
+    conjunction,
     default_rows,
     main_density,
     main_scenario,
     method_rows,
+    variant_verdicts,
 )
 from bench.claims.factors import PRIMARY_UNIT, claim_apf_faster, distributed_factors
 from bench.claims.feasibility import CONFIDENCE as FEASIBILITY_CONFIDENCE
@@ -92,6 +110,17 @@ from bench.timing.store import SampleStore
 
 __all__ = [
     "ADDED_TIME_RATIO",
+    "CONTEXT",
+    "GROWTH_RATIO",
+    "HEADLINE",
+    "LENIENT_FLAT_FACTOR",
+    "MUCH_FACTOR",
+    "NEIGHBOUR_SPAN",
+    "NOT_JUDGED",
+    "SECOND",
+    "claim_verdict",
+    "conjunction",
+    "variant_verdicts",
     "ALL_METHODS",
     "APF_CENTRAL",
     "APF_CENTRAL_COMPILED",

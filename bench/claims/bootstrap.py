@@ -24,7 +24,10 @@ values' quantiles (:data:`GRID` points; exact when there are fewer distinct
 values), with linear interpolation of the weighted counts, so a draw costs one
 matrix product.
 
-Without raw samples (:func:`lognormal_draws`) a point's draws come from its rows'
+A point resting on fewer than :data:`MIN_STATES` distinct states has no interval:
+repeating one state's calls, however often, says nothing of the states not recorded.
+
+Without raw samples (:meth:`Resampler.lognormal`) a point's draws come from its rows'
 figures: the log of its median is normal with the standard error of a median of K
 states, sqrt(pi / 2) sigma / sqrt(K), sigma the log spread of the calls from the
 rows' 5th and 95th percentiles; every point draws independently.
@@ -43,6 +46,7 @@ DRAWS = 2000  # bootstrap draws per statistic
 LEVEL = 0.95  # two-sided percentile interval
 GRID = 512  # quantile grid of a draw's weighted median
 SEED = 20211201  # fixed: the same data give the same interval
+MIN_STATES = 5  # fewer distinct states: no interval (one state's repeats say nothing of others)
 CACHE = 8  # weight matrices kept (the APF and the CBF at one M ask in turn)
 Z95 = 1.6448536269514722  # the standard normal's 95th percentile (p5..p95 spread)
 

@@ -1,4 +1,5 @@
 """Claim (d): the paper's explanation of the CBF's cost, contradictory constraints.
+
 The measurement (METHODS.md 9, claim (d)): the share of infeasible solves among the
 timed hard CBF solves (relax = none; a relaxed QP is feasible by construction, so its
 solves are reported apart, outside the verdict), from ``timing.csv``: ``infeasible`` /

@@ -22,7 +22,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from bench import defaults, schema
-from bench.claims.bootstrap import DRAWS, Resampler, log_spread
+from bench.claims.bootstrap import DRAWS, MIN_STATES, Resampler, log_spread
 from bench.claims.common import (
     SECTION_COLUMNS,
     VIEW,
@@ -157,7 +157,7 @@ class TimingData:
             if not len(values):
                 return None
             states = len(np.unique(np.concatenate([s[np.isfinite(v)] for v, s in passes])))
-            draws = self.resampler.medians(passes, states_key)
+            draws = self.resampler.medians(passes, states_key) if states >= MIN_STATES else None
             est = float(np.median(values))
             n = len(passes)
             return Point(method, robots, unit, part, est, draws, n, states, trimmed, True)
@@ -168,7 +168,7 @@ class TimingData:
         states = int(rows["states"].max())
         label = "|".join(map(str, memo))
         draws = self.resampler.lognormal(est, _row_spread(rows, per_pass), states, label)
-        if not np.isfinite(draws).all():
+        if not np.isfinite(draws).all() or states < MIN_STATES:
             draws = None
         n = len(per_pass)
         return Point(method, robots, unit, part, est, draws, n, states, trimmed, False)
