@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from test_claims import COMPILED, Factory, data, linear, only
+from test_claims import COMPILED, Factory, data, only
 
 from bench import claims
 from bench.report.claims import claims_section
