@@ -137,6 +137,27 @@ class Resampler:
         return estimate * np.exp(se * z)
 
 
+def row_sigma(
+    p5: Sequence[float], p95: Sequence[float], medians: Sequence[float], states: int
+) -> float:
+    """The log spread of a point known only from its rows (one per pass; METHODS.md 9):
+    sigma of the calls from each row's 5th and 95th percentiles (median over the rows),
+    widened so that the standard error of the log median, sqrt(pi / 2) sigma / sqrt(K),
+    also holds the variance of the passes' medians over the passes, var(log medians) /
+    passes; NaN without a spread."""
+    sig = [log_spread(a, b) for a, b in zip(p5, p95, strict=True)]
+    finite = [x for x in sig if math.isfinite(x)]
+    if not finite:
+        return math.nan
+    sigma = float(np.median(finite))
+    meds = np.asarray(medians, dtype=float)
+    logs = np.log(meds[np.isfinite(meds) & (meds > 0)])
+    if len(logs) < 2:
+        return sigma
+    extra = (2.0 / math.pi) * max(int(states), 1) * float(np.var(logs, ddof=1)) / len(logs)
+    return math.sqrt(sigma**2 + extra)
+
+
 def log_spread(p5: float, p95: float) -> float:
     """The log-normal sigma whose 5th and 95th percentiles are ``p5`` and ``p95``."""
     if not (p5 > 0 and p95 >= p5):

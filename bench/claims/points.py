@@ -22,7 +22,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from bench import defaults, schema
-from bench.claims.bootstrap import DRAWS, MIN_STATES, Resampler, log_spread
+from bench.claims.bootstrap import DRAWS, MIN_STATES, Resampler, row_sigma
 from bench.claims.common import (
     SECTION_COLUMNS,
     VIEW,
@@ -167,7 +167,8 @@ class TimingData:
         est = float(np.nanmedian(per_pass))
         states = int(rows["states"].max())
         label = "|".join(map(str, memo))
-        draws = self.resampler.lognormal(est, _row_spread(rows, per_pass), states, label)
+        sigma = row_sigma(rows["p5_us"], rows["p95_us"], per_pass, states)
+        draws = self.resampler.lognormal(est, sigma, states, label)
         if not np.isfinite(draws).all() or states < MIN_STATES:
             draws = None
         n = len(per_pass)
@@ -243,24 +244,6 @@ class TimingData:
             finite = values[np.isfinite(values)]
             row[f"{part}_median_us"] = float(np.median(finite)) if len(finite) else math.nan
         return row
-
-
-def _row_spread(rows: pd.DataFrame, per_pass: FloatArray) -> float:
-    """The log spread of a point known only from its rows (METHODS.md 9): sigma of the
-    calls from each row's 5th and 95th percentiles (median over the rows), widened so that
-    the standard error of the log median, sqrt(pi / 2) sigma / sqrt(K), also holds the
-    variance of the passes' medians over the passes: var(log medians) / passes."""
-    sig = [log_spread(a, b) for a, b in zip(rows["p5_us"], rows["p95_us"], strict=True)]
-    finite = [x for x in sig if math.isfinite(x)]
-    if not finite:
-        return math.nan
-    sigma = float(np.median(finite))
-    logs = np.log(per_pass[np.isfinite(per_pass) & (per_pass > 0)])
-    if len(logs) < 2:
-        return sigma
-    states = max(int(rows["states"].max()), 1)
-    extra = (2.0 / math.pi) * states * float(np.var(logs, ddof=1)) / len(logs)
-    return math.sqrt(sigma**2 + extra)
 
 
 def _row_values(rows: pd.DataFrame, part: str) -> FloatArray:
