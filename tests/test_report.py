@@ -227,32 +227,46 @@ def sampled_run(
 
 
 def test_claims_section_without_samples(full_run: Path) -> None:
+    """timing.csv alone (one pass, no samples): every statistic still has an interval,
+    from its rows' figures, and the claims are decided (METHODS.md 9)."""
     text = _section((full_run / "REPORT.md").read_text(encoding="utf-8"), "## 4. The paper")
-    assert "### (a) APF is faster than CBF, both centralized and distributed: inconclusive" in text
-    assert "no interval (one pass, no raw samples)" in text
+    assert "### (a) APF is much faster than CBF, both centralized and distributed: holds" in text
+    assert "### (b) Centralized CBF time grows rapidly with M" in text
+    assert "no raw samples for some points (row figures)" in text
     assert ": does not hold" in text  # (d): no timed solve was infeasible
-    row = _row(text, ["100"])  # claim (a): CBF/APF centralized at M = 100, no interval
-    assert row[1] == "18.5 –"  # 2400 / 130
+    row = _row(text, ["100"])  # claim (a): CBF/APF centralized at M = 100, with an interval
+    assert row[1].startswith("18.5 [")  # 2400 / 130
 
 
 def test_claims_section_with_samples(sampled_run: Path) -> None:
     text = _section((sampled_run / "REPORT.md").read_text(encoding="utf-8"), "## 4. The paper")
-    assert "### (a) APF is faster than CBF, both centralized and distributed: holds" in text
-    assert "### (b) Centralized CBF time grows rapidly with M" in text and ": holds" in text
-    # (b) on each state family and both measured CBF forms, with its interval and threshold
+    assert "### (a) APF is much faster than CBF, both centralized and distributed: holds" in text
+    # (b): a CBF linear in M with a large offset grows only 1.3x as much as the APF (the
+    # headline, does not hold) although it adds 16x the APF's time per robot (second reading)
+    assert "### (b) Centralized CBF time grows rapidly with M" in text
     for family in ("apf", "cbf-central"):
-        for form, ratio in (
-            ("CBF centralized", 16),
-            ("CBF centralized, all pairs (R*-sparse)", 17),
+        for form, growth, added in (
+            ("CBF centralized", 1.32, 16),
+            ("CBF centralized, all pairs (R*-sparse)", 1.33, 17),
         ):
-            row = _row(text, [family, form, "centralized per step"])
-            assert row[3] == "added time CBF / APF over M = 5..500"
-            assert float(row[4]) == pytest.approx(ratio, rel=0.1)
-            assert row[5].startswith("[") and row[6] == "> 3" and row[7] == "✅ holds"
-    assert "Holds for: CBF centralized; CBF centralized, all pairs (R*-sparse)" in text
+            cells = [family, form, "centralized per step"]
+            row = _row(text, [*cells, "growth factor CBF / APF over M = 5..500", "headline"])
+            assert float(row[5]) == pytest.approx(growth, rel=0.1)
+            assert row[6].startswith("[") and row[7] == "> 3" and row[8] == "❌ does not hold"
+            row = _row(text, [*cells, "added time CBF / APF over M = 5..500", "second reading"])
+            assert float(row[5]) == pytest.approx(added, rel=0.1) and row[8] == "✅ holds"
+    assert "Headline holds for: none" in text
+    assert "APF growth factor (not judged)" in text
     row = _row(text, ["apf", "CBF distributed", "along density, per robot"])
-    assert row[6] == "in (1/2, 2)" and row[7] == "✅ holds"
-    assert "resampling the 3 pass(es)" in text
+    assert row[4] == "headline" and row[7] == "in (0.8, 1.25)" and row[8] == "✅ holds"
+    assert "and, within each drawn state, its pass(es) (3 in this run)" in text
+    # every claim states its statistic, reading, interval, threshold and verdict
+    for key in "abc":
+        part = text[text.index(f"### ({key})") :]
+        head = next(ln for ln in part.splitlines() if ln.startswith("| states from"))
+        for column in ("statistic", "reading", "95% interval", "threshold", "verdict"):
+            assert column in head, (key, column)
+        assert "Headline reading" in part.split("\n### ")[0], key
 
 
 def test_speed_tables_per_family_with_samples(sampled_run: Path) -> None:

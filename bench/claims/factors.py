@@ -47,7 +47,7 @@ PRIMARY_UNIT = {"centralized": "step", "distributed": "robot"}
 # (geometry and build: Python and numpy code in the python implementation, compiled code
 # in the compiled one; solve: the solver's own clock).
 PARTS = {"total": "wall time", "sections": "geometry + build + solve"}
-TITLE = "APF is faster than CBF, both centralized and distributed"
+TITLE = "APF is much faster than CBF, both centralized and distributed"
 PAPER = (
     "our method possesses a much higher calculation speed than the CBF method "
     "whether centralized or distributed"
@@ -194,7 +194,7 @@ def factor_text(factors: dict[str, dict[str, dict[int, float]]]) -> str:
 
 
 def claim_apf_faster(data: TimingData) -> ClaimResult:
-    """(a) APF is faster than CBF, centralized and distributed, at every common M.
+    """(a) APF is much faster than CBF, centralized and distributed, at every common M.
 
     One judgement per state family x comparison (centralized: each CBF form against
     the APF, python and compiled APF; distributed: python, and both compiled) x part

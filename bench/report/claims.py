@@ -45,11 +45,14 @@ BADGE = {
 
 
 def judgement_table(judgements: list[claims.Judgement]) -> str:
+    """One row per judgement: the statistic, its reading (headline, second reading,
+    context), value, interval, threshold and verdict (METHODS.md 9)."""
     headers = [
         "states from",
         "method",
         "what",
         "statistic",
+        "reading",
         "value",
         f"{claims.LEVEL:.0%} interval",
         "threshold",
@@ -62,6 +65,7 @@ def judgement_table(judgements: list[claims.Judgement]) -> str:
             j.method,
             j.scope,
             j.statistic,
+            j.reading,
             _bound(j.estimate),
             interval_text(j.lo, j.hi),
             j.threshold,
@@ -70,7 +74,37 @@ def judgement_table(judgements: list[claims.Judgement]) -> str:
         ]
         for j in judgements
     ]
-    return md_table(headers, rows, align="llllrrlll") + "\n"
+    return md_table(headers, rows, align="lllllrrlll") + "\n"
+
+
+def _growth_table(growth: list[dict[str, Any]]) -> str:
+    """(b): each method's own growth factor over the range and its log-log exponent
+    (reported beside the verdict, not judged)."""
+    if not growth:
+        return ""
+    rows = [
+        [
+            str(g["states_from"]),
+            str(g["method"]),
+            f"{int(g['from_robots'])}..{int(g['robots'])}",
+            f"{fmt(g['cbf_growth'])} {interval_text(g['cbf_growth_lo'], g['cbf_growth_hi'])}",
+            fmt(g["cbf_exponent"]),
+            f"{fmt(g['apf_growth'])} {interval_text(g['apf_growth_lo'], g['apf_growth_hi'])}",
+            fmt(g["apf_exponent"]),
+        ]
+        for g in growth
+    ]
+    headers = [
+        "states from",
+        "method",
+        "M",
+        "CBF growth factor",
+        "CBF exponent",
+        "APF growth factor (not judged)",
+        "APF exponent",
+    ]
+    lead = "Each method's own growth over the range (per step), beside the verdict:\n\n"
+    return lead + md_table(headers, rows, align="lllrrrr") + "\n"
 
 
 def _factor_cell(r: pd.Series) -> str:
@@ -209,27 +243,40 @@ def _claim_table(c: claims.ClaimResult) -> str:
     headers = [h for _, h, _ in cols] + ([f"{claims.LEVEL:.0%} interval"] if c.key == "b" else [])
     align = "".join("l" if f is str else "r" for _, _, f in cols) + "r"
     lead = {
-        "b": "Local increments between consecutive M (per step):\n\n",
+        "b": "Local increments between consecutive M (per step; the second reading):\n\n",
         "c": "The per-robot medians behind (c):\n\n",
     }.get(c.key, "")
-    return lead + md_table(headers, rows, align=align) + "\n"
+    out = lead + md_table(headers, rows, align=align) + "\n"
+    if c.key == "b":
+        out = _growth_table(c.numbers.get("growth", [])) + "\n" + out
+    return out
 
 
 def thresholds_text(passes: int) -> str:
     return (
-        "Statistics, thresholds and intervals (`bench/claims/`, docs/METHODS.md 9): (a) the "
-        f"smallest CBF/APF factor over the common M, holds above {claims.FASTER_FACTOR:g}; "
-        "(b) the time the CBF adds per step over the time the APF adds, between the smallest "
-        f"and the largest common M, holds above {claims.ADDED_TIME_RATIO:g}; (c) the change "
-        f"factor of the per-robot time over the range of M or of density, holds inside "
-        f"(1/{claims.FLAT_FACTOR:g}, {claims.FLAT_FACTOR:g}); (d) needs the "
+        "Statistics, readings, thresholds and intervals (`bench/claims/`, docs/METHODS.md 9; "
+        "the thresholds are fixed before the data). Each judgement has a reading: the "
+        "*headline* decides the claim, a *second reading* is shown beside it, *context* (a "
+        "pairing of two implementations) never counts. (a) headline: the smallest CBF/APF "
+        f"factor of the wall time over the common M, 'much faster', above "
+        f"{claims.MUCH_FACTOR:g}; second: 'faster', above {claims.FASTER_FACTOR:g}, and the "
+        "timed sections. (b) headline: the CBF's growth factor over the range over the "
+        f"APF's, above {claims.GROWTH_RATIO:g} (a constant factor gives 1); second: the time "
+        f"the CBF adds per added robot over the APF's, above {claims.ADDED_TIME_RATIO:g}. (c) "
+        "headline: the change factor of the per-robot time over the range of M or of density "
+        f"inside ({1 / claims.FLAT_FACTOR:g}, {claims.FLAT_FACTOR:g}); second: inside "
+        f"(1/{claims.LENIENT_FLAT_FACTOR:g}, {claims.LENIENT_FLAT_FACTOR:g}). (d): the "
         f"{claims.FEASIBILITY_CONFIDENCE:.0%} interval of the infeasible share of the timed "
-        f"solves above {claims.INFEASIBLE_SHARE:.0%}. Intervals of (a)-(c): {claims.LEVEL:.0%} "
-        f"percentile bootstrap, {claims.DRAWS} draws, resampling the {passes} pass(es) of the "
-        "sweep (shared by the methods of one statistic) and the states within each. A verdict "
-        "is 'inconclusive' when its interval straddles the threshold and 'inconclusive "
-        "(trimmed)' when a point it rests on stopped at a time budget or its series was cut "
-        "short.\n"
+        f"hard solves above {claims.INFEASIBLE_SHARE:.0%} (relaxed solves apart). Within a "
+        "state family and implementation a claim needs every headline judgement; across "
+        "them the verdicts agree or the claim is mixed. Intervals of (a)-(c): "
+        f"{claims.LEVEL:.0%} percentile bootstrap, {claims.DRAWS} draws, resampling the "
+        f"recorded states and, within each drawn state, its pass(es) ({passes} in this run); "
+        "(a)'s smallest factor takes each M's interval at level 1 - 5 %/n and the smallest "
+        "bounds; without raw samples, a log-normal interval from each row's median, p5-p95 "
+        "spread and states. A verdict is 'inconclusive' when its interval straddles the "
+        "threshold and 'inconclusive (trimmed)' when a point it rests on stopped at a time "
+        "budget or its series was cut short.\n"
     )
 
 
