@@ -133,7 +133,7 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
     assert {(c.states, c.budget_s) for c in large} == {(10, 10.0)}
     assert {c.states for c in cells if c.robots != 10_000} == {DEFAULT.states}
     dens = {(c.states_from, c.density) for c in cells if c.density is not None}
-    assert dens == {("apf", 0.5), ("apf", 2.0)}
+    assert dens == {("apf", d) for d in DEFAULT.densities} and 0.2 in DEFAULT.densities
     # the density variation in both impls, every pass; compiled without the closed loop
     varied = [c for c in cells if c.density is not None]
     assert {(c.controller, c.impl) for c in varied} == {

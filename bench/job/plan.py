@@ -193,7 +193,13 @@ DEFAULT = BenchPlan(
     horizon_s=None,
     closed_loop_max_robots=50,
     density_robots=100,
-    densities=(0.5, 2.0),
+    # claim (c)'s density axis (METHODS.md 9): the neighbours per robot of the recorded
+    # states at M = 100 are 0.95, 1.62, 2.3 and 3.91 at densities 0.2, 0.5, 1 and 2, a 4.1x
+    # span (0.25 gives 0.99: 3.96x). Density 0.2 adds one swarm's states (a reference run
+    # at M = 100, as the other densities') and a third of the density cells' cost (the
+    # reference run: 4.0 + 1.3 s for two densities over 3 passes): about 5 s on the
+    # reference machine, well under 30 s on a slower one.
+    densities=(0.2, 0.5, 2.0),
     solver_robots=(20, 100),
     solver_budget_s=2.0,
     scenarios=defaults.SAFETY_SCENARIOS,
