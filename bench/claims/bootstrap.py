@@ -40,7 +40,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 DRAWS = 2000  # bootstrap draws per statistic
 LEVEL = 0.95  # two-sided percentile interval
@@ -137,15 +137,14 @@ class Resampler:
         return estimate * np.exp(se * z)
 
 
-def row_sigma(
-    p5: Sequence[float], p95: Sequence[float], medians: Sequence[float], states: int
-) -> float:
+def row_sigma(p5: ArrayLike, p95: ArrayLike, medians: ArrayLike, states: int) -> float:
     """The log spread of a point known only from its rows (one per pass; METHODS.md 9):
     sigma of the calls from each row's 5th and 95th percentiles (median over the rows),
     widened so that the standard error of the log median, sqrt(pi / 2) sigma / sqrt(K),
     also holds the variance of the passes' medians over the passes, var(log medians) /
     passes; NaN without a spread."""
-    sig = [log_spread(a, b) for a, b in zip(p5, p95, strict=True)]
+    lows, highs = np.asarray(p5, dtype=float), np.asarray(p95, dtype=float)
+    sig = [log_spread(a, b) for a, b in zip(lows, highs, strict=True)]
     finite = [x for x in sig if math.isfinite(x)]
     if not finite:
         return math.nan

@@ -16,6 +16,7 @@ Within a state family and implementation every mode and CBF form must hold
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -146,7 +147,7 @@ def _judge_pair(
                 draws=None,
                 bounds=bounds,
                 threshold=f"> {threshold:g}",
-                decide=lambda lo, hi, t=threshold: three_way(lo, hi, t),
+                decide=functools.partial(three_way, holds_above=threshold),
                 points=[p for _, a, c in pts for p in (a, c)],
                 basis=f"M = {', '.join(map(str, ms))}",
                 reading=reading_of(pair, reading),

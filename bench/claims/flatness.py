@@ -19,6 +19,7 @@ state family and implementation both methods must hold on both axes
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -77,7 +78,7 @@ def _judgement(
                 estimate=hi.estimate / lo.estimate,
                 draws=None if d is None else change_factor(d[0], d[1]),
                 threshold=f"in ({fmt_g(1 / factor)}, {fmt_g(factor)})",
-                decide=lambda a, b, f=factor: within(a, b, f),
+                decide=functools.partial(within, factor=factor),
                 points=[lo, hi],
                 basis=basis,
                 reading=reading,
