@@ -661,6 +661,31 @@ def test_claim_d_reports_the_disturbed_runs(
     assert res.verdict == claims.FAILS  # the verdict stays the timed solves'
 
 
+def test_claim_d_counts_only_the_solves_that_can_be_infeasible(
+    synthetic_timing: Factory,
+) -> None:
+    """The relaxed solves (cbf-distributed, relax = quadratic: feasible by construction)
+    are reported apart: even half of them 'infeasible' moves no verdict, and without hard
+    solves there is nothing to judge."""
+    df = synthetic_timing()
+    relaxed = df["relax"] == "quadratic"
+    df.loc[relaxed, "infeasible"] = df.loc[relaxed, "calls"] // 2
+    res = claims.claim_infeasibility(df, None)
+    assert res.verdict == claims.FAILS
+    timed = _timed(res)
+    hard = timed[timed["hard"]]
+    assert set(hard["controller"]) == {"cbf-central"} and set(hard["relax"]) == {"none"}
+    assert res.numbers["timed_solves"] == int(hard["solves"].sum())
+    assert res.numbers["timed_infeasible"] == 0
+    assert res.numbers["timed_relaxed_infeasible"] == int(
+        df.loc[relaxed & (df["unit"] == "robot") & (df["view"] == "replay"), "infeasible"].sum()
+    )
+    assert timed.loc[~timed["hard"], "verdict"].isna().all()
+    assert "Relaxed (apart)" in res.explanation
+    only_relaxed = df[~(df["controller"] == "cbf-central")]
+    assert claims.claim_infeasibility(only_relaxed, None).verdict == claims.INSUFFICIENT
+
+
 def test_claim_d_insufficient_without_cbf(synthetic_timing: Factory) -> None:
     df = synthetic_timing(methods=("apf-central", "apf-distributed"))
     assert claims.claim_infeasibility(df, None).verdict == claims.INSUFFICIENT

@@ -23,7 +23,6 @@ INCONCLUSIVE = "inconclusive"  # the interval straddles the threshold
 TRIMMED = "inconclusive (trimmed)"  # judged on a pass or a range cut to fit a budget
 INSUFFICIENT = "insufficient data"
 MIXED = "mixed"  # a claim whose variants differ (the table says where)
-NOT_JUDGED = "not judged"  # a figure reported beside a verdict
 
 # The reading of a judgement: the headline decides the claim, a second reading is shown
 # beside it with its own threshold, context (a pairing of two implementations) never counts.
