@@ -13,15 +13,17 @@ The paper states, around Fig. TimeCompare:
     contradictory, which leads to no solution to the QP problem".
 
 Claims (a)-(c) take a :class:`TimingData` (``timing.csv`` with the raw samples of
-its cells) and return a :class:`ClaimResult` holding one :class:`Judgement` per
-variant: state family (the APF's closed-loop states, cbf-central's), pair form of
-cbf-central (neighbours, all pairs, R*-sparse), implementation (python, and the
-compiled kernels where measured, METHODS.md 4.6; never pooled) and mode or axis. Each judgement
-states a dimensionless statistic, its bootstrap interval (over the passes of a
-repeated sweep and the states within each, ``bench.claims.bootstrap``), the
-threshold and a three-way verdict: holds, does not hold, inconclusive (the interval
-straddles the threshold; "inconclusive (trimmed)" when a point it rests on was cut
-to fit a time budget). (d) takes the tables (``bench.claims.feasibility``).
+its cells, or without them) and return a :class:`ClaimResult` holding one
+:class:`Judgement` per comparison and reading: state family (the APF's closed-loop
+states, cbf-central's), pair form of cbf-central (neighbours, all pairs, R*-sparse),
+implementation (python, and the compiled kernels where measured, METHODS.md 4.6; never
+pooled) and mode or axis. Each judgement states a dimensionless statistic, its
+bootstrap interval (the recorded states are the clusters, resampled with the passes
+within each, ``bench.claims.bootstrap``; from the rows' figures without raw samples),
+the threshold, its reading and a three-way verdict: holds, does not hold,
+inconclusive (the interval straddles the threshold; "inconclusive (trimmed)" when a
+point it rests on was cut to fit a time budget). (d) takes the tables
+(``bench.claims.feasibility``).
 
 Which rows are compared (``bench.claims.common.method_rows``): the ``replay`` view
 of the ``dense`` scenario at its main density (the density measured at the most

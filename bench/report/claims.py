@@ -117,6 +117,7 @@ def _claim_a_tables(t: pd.DataFrame) -> str:
     t = t[t["part"] == "total"]
     for family, grp in t.groupby("states_from", sort=False):
         methods = list(dict.fromkeys(grp["method"]))
+        impls = dict(zip(grp["method"], grp["impl"], strict=True))
         robots = sorted(grp["robots"].unique())
         rows = []
         for m in robots:
@@ -127,7 +128,9 @@ def _claim_a_tables(t: pd.DataFrame) -> str:
             rows.append(row)
         lead = f"CBF/APF factor of the wall time, states of `{family}` (centralized per step, "
         out.append(lead + "distributed per robot):\n")
-        out.append(md_table(["M", *methods], rows) + "\n")
+        # a pairing of two implementations is context, outside the verdict
+        names = [m if impls[m] in ("python", "compiled") else f"{m} (context)" for m in methods]
+        out.append(md_table(["M", *names], rows) + "\n")
     return "\n".join(out)
 
 
