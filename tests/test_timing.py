@@ -410,7 +410,8 @@ def test_cell_key_state_family_repeat_and_raw_samples(tmp_path):
     assert row["median_us"] == pytest.approx(np.median(distributed.total_ns) / 1e3)
     data = claims.TimingData(rows, store, draws=50)
     point = data.point(claims.APF_DISTRIBUTED, 5, "robot", states_from="cbf-central")
-    assert point is not None and point.raw and point.draws is not None
+    assert point is not None and point.raw and point.states == 3
+    assert point.draws is None  # 3 states, fewer than bootstrap.MIN_STATES: no interval
 
 
 class FakeDistributed(FakeController):
