@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers.neighbours import Neighbours, find_neighbours
+from tube.points import Wording, as_points
 
 if TYPE_CHECKING:
     from controllers.tube_protocol import TubeLike
@@ -214,21 +215,21 @@ def strict_bool(name: str, key: str, value: Any) -> bool:
     raise ControllerError(f"{name}: {key} must be true or false, got {value!r}")
 
 
+SWARM = Wording(  # the messages of check_swarm (tube.points)
+    numbers="{what} must be an (M, 2) array of numbers: {exc}",
+    shape="{what} must have shape (M, 2), got {shape}",
+    too_few="the swarm is empty: {what} has no rows",
+    finite="{what} are not finite: {rows}",
+)
+
+
 def check_swarm(
     positions: Any, v_max: Any, error: type[ValueError] = ControllerError
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Validate and convert a swarm state; errors (of class ``error``) name the robots at fault."""
-    try:
-        p = np.asarray(positions, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise error(f"positions must be an (M, 2) array of numbers: {exc}") from exc
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise error(f"positions must have shape (M, 2), got {p.shape}")
-    if len(p) == 0:
-        raise error("the swarm is empty: positions has no rows")
-    bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
-    if bad.size:
-        raise error(f"positions are not finite: {name_robots(bad, p)}")
+    p = as_points(
+        positions, "positions", minimum=1, wording=SWARM, error=error, name_rows=name_robots
+    )
     try:
         v = np.broadcast_to(np.asarray(v_max, dtype=float), (len(p),))
     except ValueError as exc:

@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline, make_splprep
 
 from tube.errors import TubeError
+from tube.points import PAIRS, as_points
 
 FloatArray = NDArray[np.float64]
 # A source curve: u (N,) -> c(u), dc/du, d2c/du2, each (N, 2).
@@ -38,22 +39,6 @@ KNOT_SPACING = 0.1  # target arc length between knots [m]
 MIDPOINT_TOL = 1e-10  # largest allowed interpolant-to-source distance at a piece midpoint [m]
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(10)
 _REFINEMENTS = 6
-
-
-def as_points(value: ArrayLike, what: str, minimum: int = 2) -> FloatArray:
-    """``value`` as a finite (N, 2) float array with N >= minimum, or TubeError naming ``what``."""
-    try:
-        pts = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise TubeError(f"{what}: expected a list of [x, y] pairs ({exc})") from None
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise TubeError(f"{what}: expected a list of [x, y] pairs, got shape {pts.shape}")
-    if len(pts) < minimum:
-        raise TubeError(f"{what}: need at least {minimum} points, got {len(pts)}")
-    bad = np.flatnonzero(~np.isfinite(pts).all(axis=1))
-    if bad.size:
-        raise TubeError(f"{what}: point {bad[0]} is not finite: {pts[bad[0]].tolist()}")
-    return pts
 
 
 def _chord_parameter(pts: FloatArray, what: str) -> FloatArray:
@@ -242,7 +227,7 @@ class Curve:
 
         This is scipy's ``CubicSpline(u, waypoints, bc_type="natural")`` exactly.
         """
-        pts = as_points(waypoints, "waypoints")
+        pts = as_points(waypoints, "waypoints", minimum=2, wording=PAIRS)
         u = _chord_parameter(pts, "waypoints")
         spline = CubicSpline(u, pts, bc_type="natural")
         return cls(_spline_source(spline), u, f"natural cubic spline through {len(pts)} waypoints")
@@ -254,7 +239,7 @@ class Curve:
         ``smoothing`` = 0 interpolates (a natural cubic spline, as ``from_waypoints``);
         > 0 is scipy ``make_splprep``'s bound on the summed squared residuals [m^2].
         """
-        pts = as_points(samples, "samples")
+        pts = as_points(samples, "samples", minimum=2, wording=PAIRS)
         u = _chord_parameter(pts, "samples")
         if not (math.isfinite(smoothing) and smoothing >= 0):
             raise TubeError(f"samples: smoothing must be >= 0, got {smoothing}")

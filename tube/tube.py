@@ -22,26 +22,13 @@ from tube import safety_radius
 from tube.curve import Curve
 from tube.errors import TubeError
 from tube.frame import Frame, FramePoint
+from tube.points import as_points
 from tube.projection import Projector
 from tube.validate import validate
 from tube.walls import Walls
 from tube.width import Width
 
 FloatArray = NDArray[np.float64]
-
-
-def _check_points(points: ArrayLike) -> FloatArray:
-    """``points`` as a finite (M, 2) float array, or TubeError naming the offending point."""
-    try:
-        pts = np.asarray(points, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise TubeError(f"points must be an (M, 2) array of numbers ({exc})") from None
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise TubeError(f"points must have shape (M, 2), got {pts.shape}")
-    if not np.isfinite(pts).all():
-        k = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
-        raise TubeError(f"point {k} is not finite: ({pts[k, 0]}, {pts[k, 1]})")
-    return pts
 
 
 class Tube:
@@ -72,7 +59,7 @@ class Tube:
     # -- foot points (Proposition 1) ----------------------------------------------------
     def project(self, points: ArrayLike) -> Frame:
         """Foot-point frames of points (M, 2) [m] (Proposition 1; ``tube.projection``)."""
-        return self._projector.frames(_check_points(points))
+        return self._projector.frames(as_points(points))
 
     def project_one(self, x: float, y: float) -> FramePoint:
         """Frame of one point (x, y) [m], plain floats; the same algorithm as ``project``."""
@@ -108,7 +95,7 @@ class Tube:
         ``project(points)``, if already at hand (it is not recomputed, nor checked beyond
         its length); its foot points seed the search along the walls.
         """
-        pts = _check_points(points)
+        pts = as_points(points)
         f = self._projector.frames(pts) if frame is None else frame
         if len(f.s) != len(pts):
             raise TubeError(f"frame has {len(f.s)} rows for {len(pts)} points")
@@ -131,7 +118,7 @@ class Tube:
 
     def contains(self, points: ArrayLike, margin: float = 0.0) -> NDArray[np.bool_]:
         """Inside with at least ``margin`` [m] of true clearance, and 0 <= s <= L; (M,)."""
-        pts = _check_points(points)
+        pts = as_points(points)
         f = self._projector.frames(pts)
         s = f.s
         return (self.boundary_distance(pts, f) >= margin) & (s >= 0.0) & (s <= self.length)
