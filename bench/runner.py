@@ -46,6 +46,7 @@ import controllers
 from bench import metrics, robots, sensing
 from bench.errors import UsageError
 from bench.robots import RobotModel
+from controllers.compiled import COMPILED
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario
@@ -122,8 +123,8 @@ class _ClosedLoop:
         self.motion = metrics.MotionLog(m)
         self.project: Callable[[Any], Frame] = self.tube.project
         self.wall_distance: metrics.WallDistance | None = None  # Tube.boundary_distance
-        if getattr(ctrl, "compiled", None) is not None:  # its kernels are loaded: the same
-            from controllers.compiled import walls  # frames, and wall distances within 1e-9 m
+        if ctrl.impl == COMPILED:  # the tube's compiled queries: the same frames, and wall
+            from controllers.compiled import walls  # distances within 1e-9 m
             from controllers.compiled.geometry import project
 
             self.project = functools.partial(project, self.tube)

@@ -9,7 +9,8 @@ Built-in controllers are listed in ``_BUILTIN`` as "module:Class" and imported
 on first use. External packages add theirs through the ``tubebench.controllers``
 entry-point group (``name = "package.module:Class"``); tests and scripts may
 call :func:`register` directly. A controller's tube is any :class:`TubeLike`
-(``tube.Tube``, or a test double with the same queries).
+(``tube.Tube``, or a test double with the same queries); ``impl="compiled"`` needs a
+:class:`CompiledTubeLike` (``tube.Tube``).
 
 The classes (``Controller``, ``ControllerError``, ``Neighbours``, ...) load on first
 access, so that ``import controllers.defaults`` stays light (``tubebench --help``
@@ -25,12 +26,13 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
     from controllers.neighbours import Neighbours, find_neighbours
-    from controllers.tube_protocol import TubeLike
+    from controllers.tube_protocol import CompiledTubeLike, TubeLike
 
 __all__ = [
     "CENTRALIZED",
     "DISTRIBUTED",
     "CallInfo",
+    "CompiledTubeLike",
     "Controller",
     "ControllerError",
     "Neighbours",
@@ -60,7 +62,7 @@ _LAZY = {
         "controllers.base",
     ),
     **dict.fromkeys(("Neighbours", "find_neighbours"), "controllers.neighbours"),
-    "TubeLike": "controllers.tube_protocol",
+    **dict.fromkeys(("CompiledTubeLike", "TubeLike"), "controllers.tube_protocol"),
 }
 
 

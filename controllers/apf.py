@@ -107,9 +107,9 @@ class APF(Controller):
         self._x_cap = self.pairs.x_cap
         self._near_push_one = self.pairs.near_push_one
         self.push_0 = self.pairs.push_0  # coincident robots [m/s]
-        self._d_cap = math.sqrt(self.k3 / (self.eps_t * WALL_MAX))
+        self.d_cap = math.sqrt(self.k3 / (self.eps_t * WALL_MAX))  # the tube term's clamp [m]
         x1 = sat_knots(self.eps_s)[0]
-        if not (self._x_cap < self.pairs.r_m * x1 and self._d_cap < self.r_s_mod * x1):
+        if not (self._x_cap < self.pairs.r_m * x1 and self.d_cap < self.r_s_mod * x1):
             raise ControllerError("apf: r_s or r_s' is too small for these k2, k3, eps_m, eps_t")
         self.compiled: Any = None  # the compiled calls (impl=compiled)
         if self.impl == "compiled":
@@ -154,7 +154,7 @@ class APF(Controller):
             vy += (net * self.push_0) * f.n[:, 1]
         d = f.d_t
         w = dbarrier(
-            np.maximum(d, self._d_cap), self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s
+            np.maximum(d, self.d_cap), self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s
         )
         vx += w * f.u[:, 0]  # d_t <= 0: w = -WALL_MAX, full speed to the midpoint
         vy += w * f.u[:, 1]
@@ -195,7 +195,7 @@ class APF(Controller):
             vy += (net * self.push_0) * fp.ny
         d = fp.d_t
         if d < self.r_a:  # d_t <= 0: w = -WALL_MAX, full speed to the midpoint
-            d = d if d > self._d_cap else self._d_cap
+            d = d if d > self.d_cap else self.d_cap
             w = dbarrier_one(d, self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s)
             vx += w * fp.ux
             vy += w * fp.uy

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from controllers.defaults import IMPL
 from controllers.neighbours import Neighbours, find_neighbours
 from tube.points import Wording, as_points
 
@@ -81,13 +82,17 @@ class Controller(abc.ABC):
 
     Subclasses set ``name`` and ``modes`` and implement ``_velocities`` and/or
     ``_velocity_one``; the public methods validate the input once so error
-    messages name the robot at fault.
+    messages name the robot at fault. ``impl`` says which implementation runs
+    (``python``, or ``compiled`` where ``impls`` has it, METHODS.md 4.6); who runs the
+    controller reads it (the runner then takes the compiled twins of the tube's
+    queries), never the controller's other attributes.
     """
 
     name: ClassVar[str] = ""
     modes: ClassVar[tuple[str, ...]] = ()
     uses_ids: ClassVar[bool] = False  # _velocity_one takes (index, neighbour_indices) too
     impls: ClassVar[tuple[str, ...]] = ("python",)  # implementations (``impl=``) it has
+    impl: str = IMPL  # the one this controller runs, of ``impls`` (its constructor sets it)
 
     def __init__(self, tube: TubeLike, r_s: float, r_a: float) -> None:
         if not (np.isfinite(r_s) and r_s > 0):

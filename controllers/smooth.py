@@ -28,16 +28,18 @@ from numpy.typing import ArrayLike, NDArray
 
 F64 = NDArray[np.float64]
 
-_COT_67_5 = 1.0 / math.tan(math.radians(67.5))
-_SIN_45 = math.sin(math.radians(45.0))
-EPS_S_MAX = math.tan(math.radians(67.5)) / (math.tan(math.radians(67.5)) * _SIN_45 - 1.0)
+COT_67_5 = 1.0 / math.tan(math.radians(67.5))
+"""1 / tan 67.5 deg, of the knot x2 = 1 + eps_s / tan 67.5 deg of eq. sat."""
+SIN_45 = math.sin(math.radians(45.0))
+"""sin 45 deg, of the knot x1 = x2 - eps_s sin 45 deg of eq. sat."""
+EPS_S_MAX = math.tan(math.radians(67.5)) / (math.tan(math.radians(67.5)) * SIN_45 - 1.0)
 """Upper bound of eps_s in eq. sat (x1 > 0 requires eps_s < EPS_S_MAX ~ 3.414)."""
 
 
 def sat_knots(eps_s: float) -> tuple[float, float]:
     """Knots (x1, x2) of eq. sat: x2 = 1 + eps_s / tan 67.5 deg, x1 = x2 - eps_s sin 45 deg [-]."""
-    x2 = 1.0 + eps_s * _COT_67_5
-    return x2 - _SIN_45 * eps_s, x2
+    x2 = 1.0 + eps_s * COT_67_5
+    return x2 - SIN_45 * eps_s, x2
 
 
 # -- sigma, eq. zerofunction -------------------------------------------------------------
@@ -96,8 +98,8 @@ def smooth_sat(x: ArrayLike, eps_s: float) -> F64:
 
 def smooth_sat_one(x: float, eps_s: float) -> float:
     """Scalar :func:`smooth_sat`."""
-    x2 = 1.0 + eps_s * _COT_67_5
-    if x <= x2 - _SIN_45 * eps_s:
+    x2 = 1.0 + eps_s * COT_67_5
+    if x <= x2 - SIN_45 * eps_s:
         return x
     if x >= x2:
         return 1.0
@@ -116,8 +118,8 @@ def dsmooth_sat(x: ArrayLike, eps_s: float) -> F64:
 
 def dsmooth_sat_one(x: float, eps_s: float) -> float:
     """Scalar :func:`dsmooth_sat`."""
-    x2 = 1.0 + eps_s * _COT_67_5
-    if x <= x2 - _SIN_45 * eps_s:
+    x2 = 1.0 + eps_s * COT_67_5
+    if x <= x2 - SIN_45 * eps_s:
         return 1.0
     if x >= x2:
         return 0.0
@@ -134,8 +136,8 @@ def _deficit(y: F64, eps_s: float) -> tuple[F64, F64]:
 
 def _deficit_one(y: float, eps_s: float) -> tuple[float, float]:
     """Scalar :func:`_deficit`, one branch per piece of eq. sat."""
-    x2 = 1.0 + eps_s * _COT_67_5
-    if y <= x2 - _SIN_45 * eps_s:
+    x2 = 1.0 + eps_s * COT_67_5
+    if y <= x2 - SIN_45 * eps_s:
         return 0.0, 0.0
     if y >= x2:
         return y - 1.0, 1.0

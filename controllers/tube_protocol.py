@@ -1,8 +1,19 @@
-"""What a controller needs of a tube (METHODS.md 2), as a structural type.
+"""What a controller needs of a tube (METHODS.md 2), as structural types.
 
 ``tube.Tube`` has these queries, and so may any test double or other tube model:
 an object is a :class:`TubeLike` by having the methods, not by inheriting from a
 class. The controllers call nothing else of their tube.
+
+The compiled implementation (``impl="compiled"``, ``controllers.compiled``, METHODS.md
+4.6) runs the tube's own algorithms in numba on the tube's numbers, so it needs a
+:class:`CompiledTubeLike`: a ``TubeLike`` whose ``tables()`` gives a
+``tube.TubeTables`` (the curve's quintic pieces, the width profile as a
+``tube.WidthKind`` and parameters, the seed grid and samples of the foot-point search,
+the walls' pieces and certificate), and whose ``settle_distance`` finishes a wall
+distance from the compiled search (the runner's metric). ``tube.Tube`` is one, for every
+profile with a table (``ConstantWidth``, ``CosineWidth``, ``SampledWidth``). A plug-in
+tube without ``tables()`` runs ``impl="python"``; asked for ``impl="compiled"`` it gets a
+``ControllerError`` that says so when the controller is built.
 """
 
 from __future__ import annotations
@@ -10,9 +21,11 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
+    import numpy as np
+    from numpy.typing import ArrayLike, NDArray
 
     from tube.frame import Frame, FramePoint
+    from tube.tables import TubeTables
 
 
 @runtime_checkable
@@ -29,4 +42,24 @@ class TubeLike(Protocol):
 
     def modified_safety_radius(self, r_s: float) -> float:
         """r_s' of eq. rvs1 for safety radius r_s [m]."""
+        ...
+
+
+@runtime_checkable
+class CompiledTubeLike(TubeLike, Protocol):
+    """A tube the compiled kernels can run on (module docstring)."""
+
+    def tables(self) -> TubeTables:
+        """The foot-point and wall searches as data (``tube.tables``), built once."""
+        ...
+
+    def settle_distance(
+        self,
+        pts: NDArray[np.float64],
+        frame: Frame,
+        dist: NDArray[np.float64],
+        ok: NDArray[np.bool_],
+    ) -> NDArray[np.float64]:
+        """The wall distance [m] (M,) from a foot-point search's ``dist`` and certificates
+        ``ok`` (``Tube.boundary_distance``'s last step)."""
         ...

@@ -74,7 +74,7 @@ def test_wall_distance_compiled_matches_python(name: str) -> None:
     pts = np.concatenate([o["center"], o["wall_min"], o["wall_max"]])
     pts = pts[rng.integers(0, len(pts), 2000)] + rng.normal(0.0, 0.7, (2000, 2))
     f = tube.project(pts)
-    W, C = walls.wall_tables(tube.walls)
+    W, C = walls.wall_tables(tube)
     dist, ok = np.empty(len(pts)), np.empty(len(pts), dtype=bool)
     walls.near_distances(W, C, pts, f.s, dist, ok)
     ref, ref_ok = tube.walls.distance_near(pts, f.s)

@@ -11,6 +11,7 @@ from tube import presets
 from tube.curve import Curve
 from tube.errors import TubeError
 from tube.frame import Frame, FramePoint
+from tube.tables import TubeTables, WidthKind
 from tube.toml_io import load_tube
 from tube.tube import Tube
 from tube.width import ConstantWidth, CosineWidth, SampledWidth, Width
@@ -24,7 +25,9 @@ __all__ = [
     "SampledWidth",
     "Tube",
     "TubeError",
+    "TubeTables",
     "Width",
+    "WidthKind",
     "load_tube",
     "presets",
 ]

@@ -30,6 +30,7 @@ from scipy.interpolate import CubicSpline, make_splprep
 
 from tube.errors import TubeError
 from tube.points import PAIRS, as_points
+from tube.tables import CurveTable, frozen
 
 FloatArray = NDArray[np.float64]
 # A source curve: u (N,) -> c(u), dc/du, d2c/du2, each (N, 2).
@@ -136,6 +137,16 @@ class Curve:
         lo = np.concatenate(([-math.inf], self._breaks))
         hi = np.concatenate((self._breaks, [math.inf]))
         return np.column_stack([lo, hi, self.origin, self._coef])
+
+    def table(self) -> CurveTable:
+        """The pieces and their lookup as data (``tube.tables``; what ``rows`` reads)."""
+        return CurveTable(
+            rows=frozen(self.row_table()),
+            bin_row=frozen(self._bin_row, np.intp),
+            bin_scale=float(self._bin_scale),
+            last_bin=float(self._last_bin),
+            passes=int(self._passes),
+        )
 
     @functools.cached_property
     def rows_py(self) -> list[tuple[float, ...]]:

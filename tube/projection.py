@@ -39,7 +39,9 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from tube.curve import Curve
+from tube.errors import TubeError
 from tube.frame import Frame, FramePoint
+from tube.tables import ProjectionTable, frozen
 from tube.width import Width
 
 FloatArray = NDArray[np.float64]
@@ -113,6 +115,38 @@ class Projector:
         self._coarse_tree: cKDTree | None = None  # every SEED_STRIDE-th sample, for the grid
         self._build_grid()
         self._coarse_tree = None
+
+    def table(self) -> ProjectionTable:
+        """Steps 1-4 as data (``tube.tables``): the seed grid, the samples, Newton's settings.
+
+        TubeError if the width profile has no table (``Width.table``)."""
+        width = self.width.table()
+        if width is None:
+            raise TubeError(
+                f"the {type(self.width).__name__} profile has no table (Width.table); those "
+                "of ConstantWidth, CosineWidth and SampledWidth have"
+            )
+        x0, y0, inv, nx, ny = self._grid
+        return ProjectionTable(
+            curve=self.curve.table(),
+            width=width,
+            x0=float(x0),
+            y0=float(y0),
+            inv_cell=float(inv),
+            nx=int(nx),
+            ny=int(ny),
+            seeds=frozen(np.column_stack([np.frombuffer(a) for a in self._seed_py])),
+            single=frozen(np.frombuffer(self._single_py, dtype=np.uint8), np.bool_),
+            samples=frozen(self._samples),
+            sample_s=frozen(self._sample_s),
+            reach=float(self.reach),
+            step_tol=STEP_TOL,
+            step_max=STEP_MAX,
+            fprime_min=FPRIME_MIN,
+            denom_min=DENOM_MIN,
+            fast_iter=FAST_ITER,
+            fallback_iter=FALLBACK_ITER,
+        )
 
     @functools.cached_property
     def _rows(self) -> list[tuple[float, ...]]:

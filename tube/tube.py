@@ -24,6 +24,7 @@ from tube.errors import TubeError
 from tube.frame import Frame, FramePoint
 from tube.points import as_points
 from tube.projection import Projector
+from tube.tables import TubeTables
 from tube.validate import validate
 from tube.walls import Walls
 from tube.width import Width
@@ -50,6 +51,7 @@ class Tube:
         self._projector = Projector(curve, width)
         self.walls = Walls(curve, width, extend=2.0 * self._projector.reach + 1.0)
         self._rs_cache: dict[float, float] = {}
+        self._tables: TubeTables | None = None
 
     @property
     def length(self) -> float:
@@ -122,6 +124,15 @@ class Tube:
         f = self._projector.frames(pts)
         s = f.s
         return (self.boundary_distance(pts, f) >= margin) & (s >= 0.0) & (s <= self.length)
+
+    # -- the tables of compiled code ----------------------------------------------------
+    def tables(self) -> TubeTables:
+        """The foot-point and wall searches as data (``tube.tables``), for code that runs
+        these algorithms without calling this object (the compiled kernels, METHODS.md 4.6).
+        Built on first use, then kept; TubeError if the width profile has no table."""
+        if self._tables is None:
+            self._tables = TubeTables(self._projector.table(), self.walls.table())
+        return self._tables
 
     # -- the modified safety radius (eq. rvs1) ------------------------------------------
     def modified_safety_radius(self, r_s: float) -> float:

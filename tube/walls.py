@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from tube.curve import Curve
+from tube.tables import WallTable, frozen
 from tube.width import Width
 
 FloatArray = NDArray[np.float64]
@@ -198,6 +199,25 @@ class Walls:
                 table[j, wall] = _range_max(bend[wall], first, last)
         table[-1] = np.repeat([bend[:n].max(), bend[n:].max()], n)
         self._bend_levels = table.ravel()  # level j, column c at j 2K + c
+
+    def table(self) -> WallTable:
+        """``distance_near``'s tables and constants as data (``tube.tables``)."""
+        return WallTable(
+            pieces=frozen(self._near_table),
+            start=frozen(self._near_start),
+            clean=frozen(self._near_clean, np.bool_),
+            tilt=self._tilt,
+            kappa_max=self._kappa_max,
+            stretch_min=self._stretch_min,
+            speed_max=self._speed_max,
+            bend_radii=frozen(self._bend_radii),
+            bend_levels=frozen(self._bend_levels),
+            iterations=NEAR_ITER,
+            tol=NEAR_TOL,
+            max_step=NEAR_STEP,
+            slack=NEAR_SLACK,
+            far=_FAR,
+        )
 
     @staticmethod
     def _end_conflicts(

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import PchipInterpolator
 
 from tube.errors import TubeError
+from tube.tables import WidthKind, WidthTable, frozen
 
 FloatArray = NDArray[np.float64]
 Section = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
@@ -47,6 +48,11 @@ class Width(ABC):
     def knots(self) -> FloatArray:
         """Arc lengths where the profile's derivative may jump (for validation sampling) [m]."""
         return np.array([0.0, self.length])
+
+    def table(self) -> WidthTable | None:
+        """The profile as data (``tube.tables``), or None: a profile that only its methods
+        describe (the compiled path cannot use it)."""
+        return None
 
     def bounds(self, s: ArrayLike) -> Section:
         """lam_min, lam_max, dlam_min/ds, dlam_max/ds at s (M,) [m, m, -, -]."""
@@ -90,6 +96,11 @@ class ConstantWidth(Width):
     def section_one(self, s: float) -> tuple[float, float, float, float]:
         return self._mu, self._r, 0.0, 0.0
 
+    def table(self) -> WidthTable:
+        return WidthTable(
+            WidthKind.CONSTANT, float(self.length), mu=float(self._mu), r_t=float(self._r)
+        )
+
     def __repr__(self) -> str:
         return f"ConstantWidth(lam_min={self.lam_min_value:g}, lam_max={self.lam_max_value:g})"
 
@@ -125,6 +136,17 @@ class CosineWidth(Width):
                 (-self.b * self._w) * math.sin(arg),
             )
         return self.mu, self._r_end, 0.0, 0.0
+
+    def table(self) -> WidthTable:
+        return WidthTable(
+            WidthKind.COSINE,
+            float(self.length),
+            mu=float(self.mu),
+            r_t=float(self._r_end),
+            a=float(self.a),
+            b=float(self.b),
+            omega=self._w,
+        )
 
     def __repr__(self) -> str:
         return f"CosineWidth(r_t = {self.a:g} + {self.b:g} cos(2 pi s / L), mu = {self.mu:g})"
@@ -187,6 +209,14 @@ class SampledWidth(Width):
         if not inside:
             return mu, r, 0.0, 0.0
         return mu, r, (3.0 * m3 * t + 2.0 * m2) * t + m1, (3.0 * r3 * t + 2.0 * r2) * t + r1
+
+    def table(self) -> WidthTable:
+        return WidthTable(
+            WidthKind.SAMPLED,
+            self.length,
+            breaks=frozen(self._breaks_py),
+            pieces=frozen(self._rows_py).reshape(-1, 8),
+        )
 
     def __repr__(self) -> str:
         return f"SampledWidth({len(self._s)} samples over L = {self.length:g} m)"

@@ -7,64 +7,43 @@ the same algorithms with no Python between robots (METHODS.md 4.1, 4.4 and the c
 section of METHODS.md 5): the foot point (``geometry``, the operations of
 ``Tube.project_one``), the APF velocity (``apf_kernel``), the CBF rows of one robot and
 its QP solve by DAQP's own C routine (``cbf_kernel``, ``native``). A compiled call needs
-a ``tube.Tube`` (its projection tables are compiled), and cbf-distributed needs DAQP as
-its solver and recovery solver.
+a tube with ``tables()`` (``controllers.CompiledTubeLike``: a ``tube.Tube``; its tables
+are compiled), and cbf-distributed needs DAQP as its solver and recovery solver.
 
 numba is imported only when a compiled controller is built: the python path does not
 pay its import. Kernels are cached on disk (``cache=True``; numba's ``__pycache__``
-next to the sources, or ``NUMBA_CACHE_DIR``); the cache beside the sources is dropped
-when any source of this package changed (:func:`drop_stale_cache`: numba alone would
-keep a kernel whose callee in another file changed); :func:`warm_up` compiles or loads every
-kernel and says how long that took (``python -m controllers.compiled`` prints it).
+next to the sources, or ``NUMBA_CACHE_DIR``). Importing this package does nothing else:
+the check of that cache (:func:`check_cache`, ``controllers.compiled.cache``: the cache
+beside the sources is dropped when any source of this package changed, since numba
+alone would keep a kernel whose callee in another file changed) is an explicit step,
+run once per process before the first kernel loads. :func:`warm_up` compiles or loads
+every kernel and says how long that took (``python -m controllers.compiled`` prints it).
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from controllers.base import ControllerError
+from controllers.compiled.cache import check_cache, drop_stale_cache
 from controllers.defaults import IMPLS
 
+__all__ = [
+    "COMPILED",
+    "IMPLS",
+    "PYTHON",
+    "RobotTimes",
+    "check_cache",
+    "check_impl",
+    "drop_stale_cache",
+    "warm_up",
+]
+
 PYTHON, COMPILED = IMPLS
-
-_CACHE = Path(__file__).parent / "__pycache__"  # numba's cache beside the sources (cache=True)
-_STAMP = _CACHE / "kernels.sha256"
-
-
-def drop_stale_cache(folder: Path = _CACHE) -> bool:
-    """Delete numba's cached kernels in ``folder`` if any kernel source changed since they
-    were made; True if it did. numba checks a cached kernel against its own file only,
-    but a kernel carries the code of what it calls from the other files (``frames`` of
-    geometry.py inside apf_kernel's ``velocities``): an edit there would leave it stale.
-    A hash of every source of this package, kept beside the cache, decides."""
-    digest = hashlib.sha256()
-    for source in sorted(Path(__file__).parent.glob("*.py")):
-        digest.update(source.name.encode() + b"\0" + source.read_bytes())
-    stamp = folder / _STAMP.name
-    try:
-        if stamp.read_text() == digest.hexdigest():
-            return False
-    except OSError:
-        pass
-    try:
-        for cached in [*folder.glob("*.nbi"), *folder.glob("*.nbc")]:
-            cached.unlink(missing_ok=True)
-        folder.mkdir(exist_ok=True)
-        stamp.write_text(digest.hexdigest())
-    except OSError:  # a read-only install: numba then caches elsewhere or not at all
-        return False
-    return True
-
-
-if not os.environ.get("NUMBA_CACHE_DIR"):  # a cache elsewhere is the user's to manage
-    drop_stale_cache()
 
 
 def check_impl(controller: str, impl: Any, supported: tuple[str, ...]) -> str:
@@ -113,7 +92,9 @@ class RobotTimes:
 
 
 def warm_up() -> dict[str, float]:
-    """Compile (or load from the cache) every kernel on a small case; seconds per controller."""
+    """Compile (or load from the cache) every kernel on a small case; seconds per controller.
+
+    Its first step is :func:`check_cache` (which the kernels' tables would run anyway)."""
     import time
 
     import controllers
@@ -124,6 +105,7 @@ def warm_up() -> dict[str, float]:
     s, lam = np.meshgrid(np.linspace(1.0, 4.0, 4), np.linspace(-1.0, 1.0, 3))
     p = tube.point_at(s.ravel(), lam.ravel())
     v = np.ones(len(p))
+    check_cache()
     out: dict[str, float] = {}
     for name in ("apf", "cbf-distributed"):
         t0 = time.perf_counter()

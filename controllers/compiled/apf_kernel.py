@@ -33,12 +33,12 @@ from controllers.compiled.geometry import (
     TY,
     UX,
     UY,
-    TubeTables,
+    GeometryLayout,
     frame_one,
 )
 from controllers.compiled.geometry import frames as frames_of
 from controllers.compiled.native import monotonic_ns
-from controllers.smooth import _COT_67_5, _SIN_45
+from controllers.smooth import COT_67_5, SIN_45
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -69,9 +69,9 @@ def dbarrier(x: float, r: float, d2: float, k: float, eps: float, eps_s: float) 
     out = 0.0
     if x < d2:
         y = x / r
-        x2 = 1.0 + eps_s * _COT_67_5
+        x2 = 1.0 + eps_s * COT_67_5
         e, de = 0.0, 0.0  # (y - s(y), 1 - s'(y)), eq. sat
-        if y <= x2 - _SIN_45 * eps_s:
+        if y <= x2 - SIN_45 * eps_s:
             pass
         elif y >= x2:
             e, de = y - 1.0, 1.0
@@ -141,7 +141,7 @@ def velocity(
 @njit(cache=True)
 def velocity_one(
     F: FloatArray,
-    T: TubeTables,
+    T: GeometryLayout,
     P: APFParams,
     position: FloatArray,
     v_max: float,
@@ -191,7 +191,7 @@ def _gather(
 @njit(cache=True)
 def velocities(
     F: FloatArray,
-    T: TubeTables,
+    T: GeometryLayout,
     P: APFParams,
     positions: FloatArray,
     v_max: FloatArray,
@@ -226,7 +226,7 @@ def velocities(
 @njit(cache=True)
 def timed_distributed(
     F: FloatArray,
-    T: TubeTables,
+    T: GeometryLayout,
     P: APFParams,
     positions: FloatArray,
     v_max: FloatArray,
@@ -275,7 +275,7 @@ class CompiledAPF:
             push_0=pairs.push_0,
             pair_max=PAIR_MAX,
             r_a=ctrl.r_a,
-            d_cap=ctrl._d_cap,
+            d_cap=ctrl.d_cap,
             r_s_mod=ctrl.r_s_mod,
             k3=ctrl.k3,
             eps_t=ctrl.eps_t,

@@ -24,7 +24,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from controllers.compiled import RobotTimes
-from controllers.compiled.geometry import DT, GX, GY, TX, TY, TubeTables, frame_one
+from controllers.compiled.geometry import DT, GX, GY, TX, TY, GeometryLayout, frame_one
 from controllers.compiled.native import (
     DAQP,
     PROBLEM_WORDS,
@@ -205,7 +205,7 @@ def outcome(L: Layout, W: FloatArray, n: int, m: int, k: int, flag: int) -> tupl
 @njit(cache=True, inline="always")
 def robot(
     F: FloatArray,
-    T: TubeTables,
+    T: GeometryLayout,
     C: CBFParams,
     L: Layout,
     W: FloatArray,
@@ -256,7 +256,7 @@ def robot(
 @njit(cache=True)
 def velocities(
     F: FloatArray,
-    T: TubeTables,
+    T: GeometryLayout,
     C: CBFParams,
     L: Layout,
     W: FloatArray,

@@ -1,9 +1,10 @@
 """Compiled foot points: ``Tube.project_one`` (tube/projection.py) in numba, step for step.
 
-The tube's own scalar tables go in unchanged (:func:`tube_tables`): the curve's rows
-(per piece: lo, hi, origin and the 30 Horner coefficients of c, c', c''), its O(1)
-piece lookup, the seed grid (a linear model of s per cell and the *single* flags), the
-fallback's curve samples, and the cross-section profile. :func:`frame_one` then runs
+The tube's own scalar tables go in unchanged (``Tube.tables()``, packed by
+:func:`tube_tables`): the curve's rows (per piece: lo, hi, origin and the 30 Horner
+coefficients of c, c', c''), its O(1) piece lookup, the seed grid (a linear model of s
+per cell and the *single* flags), the fallback's curve samples, and the cross-section
+profile (its ``tube.WidthKind`` and parameters). :func:`frame_one` then runs
 the same floating-point operations in the same order as ``Projector.frame_one``: the
 grid seed, safeguarded Newton on f(s) = (c(s) - p)^T c'(s) (Proposition 1) with its
 last step applied by Taylor, the acceptance test, and else the fallback from the
@@ -32,21 +33,22 @@ from numba import njit
 from numpy.typing import NDArray
 
 from controllers.base import ControllerError
+from controllers.compiled.cache import check_cache
 from controllers.compiled.native import prefetch
-from tube import Frame, projection
-from tube.width import ConstantWidth, CosineWidth, SampledWidth
+from tube import Frame, TubeError, TubeTables, WidthKind
 
 FloatArray = NDArray[np.float64]
 
 # FramePoint fields, in order
 S, TX, TY, NX, NY, LAM, KAPPA, RT, MU, MX, MY, DT, GX, GY, UX, UY = range(16)
-CONSTANT, COSINE, SAMPLED = 0, 1, 2  # width kinds
+CONSTANT, COSINE, SAMPLED = 0, 1, 2  # width kinds, compiled in (a cached kernel keeps them)
+KIND = {WidthKind.CONSTANT: CONSTANT, WidthKind.COSINE: COSINE, WidthKind.SAMPLED: SAMPLED}
 ROW = 33  # a curve row: lo, hi, origin, x5 y5 ... x0 y0, dx4 dy4 ... dx0 dy0, ddx3 ... ddy0
 _NO_FRAME = (0.0,) * 16
 AHEAD = 4  # robots between the stages of the cache hints of frames()
 
 
-class TubeTables(NamedTuple):
+class GeometryLayout(NamedTuple):
     """Offsets into the flat table ``F`` and the scalars of a tube's projection."""
 
     rows: int  # (N + 2) x ROW curve rows
@@ -72,85 +74,84 @@ class TubeTables(NamedTuple):
     denom_min: float
     fast_iter: int
     fallback_iter: int
-    width_kind: int  # CONSTANT, COSINE or SAMPLED
-    w0: float  # constant: mu, r; cosine: a, b, L, mu, w, r_end; sampled: L
-    w1: float
-    w2: float
-    w3: float
-    w4: float
-    w5: float
+    width_kind: int  # CONSTANT, COSINE or SAMPLED (the profile's tube.WidthKind)
+    width_length: float  # the profile (tube.tables.WidthTable): L [m]
+    width_mu: float
+    width_r_t: float
+    width_a: float
+    width_b: float
+    width_omega: float
 
 
-_CACHE: weakref.WeakKeyDictionary[Any, tuple[FloatArray, TubeTables]] = weakref.WeakKeyDictionary()
+_CACHE: weakref.WeakKeyDictionary[Any, tuple[FloatArray, GeometryLayout]] = (
+    weakref.WeakKeyDictionary()
+)
 
 
-def tube_tables(tube: Any) -> tuple[FloatArray, TubeTables]:
-    """(F, T) of a ``tube.Tube``, cached per tube; a clear error for anything else."""
+def tables_of(tube: Any) -> TubeTables:
+    """``tube.tables()`` (``controllers.CompiledTubeLike``); a clear error for a tube without."""
+    get = getattr(tube, "tables", None)
+    if not callable(get):
+        raise ControllerError(
+            f"impl=compiled needs a tube.Tube, or a tube whose tables() give its tube.TubeTables "
+            f"(controllers.CompiledTubeLike); got {type(tube).__name__}"
+        )
+    try:
+        tables = get()
+    except TubeError as exc:
+        raise ControllerError(f"impl=compiled: tube {getattr(tube, 'name', '?')!r}: {exc}") from exc
+    if not isinstance(tables, TubeTables):
+        raise ControllerError(
+            f"impl=compiled needs tables() to give a tube.TubeTables; {type(tube).__name__}'s "
+            f"gave a {type(tables).__name__}"
+        )
+    return tables
+
+
+def tube_tables(tube: Any) -> tuple[FloatArray, GeometryLayout]:
+    """(F, T) of a tube's projection (``Tube.tables``), cached per tube; the kernel cache
+    is checked first (``check_cache``: no kernel runs without these tables)."""
+    check_cache()
     try:
         return _CACHE[tube]
     except (KeyError, TypeError):
         pass
-    proj = getattr(tube, "_projector", None)
-    if not isinstance(proj, projection.Projector):
-        raise ControllerError(
-            f"impl=compiled needs a tube.Tube (its projection tables are compiled); got "
-            f"{type(tube).__name__}"
-        )
-    width, curve = proj.width, proj.curve
-    breaks, wrows = np.zeros(0), np.zeros((0, 8))
-    if isinstance(width, ConstantWidth):
-        kind, par = CONSTANT, [width._mu, width._r]
-    elif isinstance(width, CosineWidth):
-        kind = COSINE
-        par = [width.a, width.b, width.length, width.mu, width._w, width._r_end]
-    elif isinstance(width, SampledWidth):
-        kind, par = SAMPLED, [width.length]
-        breaks = np.asarray(width._breaks_py, dtype=float)
-        wrows = np.asarray(width._rows_py, dtype=float).reshape(-1, 8)
-    else:
-        raise ControllerError(
-            f"impl=compiled knows the ConstantWidth, CosineWidth and SampledWidth profiles; "
-            f"tube {getattr(tube, 'name', '?')!r} has a {type(width).__name__}"
-        )
-    par = [float(v) for v in par] + [0.0] * (6 - len(par))
-    x0, y0, inv, nx, ny = proj._grid
-    samples = np.asarray(proj._samples, dtype=float)
+    proj = tables_of(tube).projection
+    curve, width = proj.curve, proj.width
     parts = {
-        "rows": curve.row_table(),  # the values of Curve.rows_py
-        "bin_row": np.asarray(curve._bin_row, dtype=float),
-        "seeds": np.column_stack(
-            [*proj._seed_py, np.frombuffer(proj._single_py, dtype=np.uint8).astype(float)]
-        ),
-        "samples": np.concatenate([samples[:, 0], samples[:, 1], proj._sample_s]),
-        "width_breaks": np.concatenate([breaks, wrows.ravel()]),
+        "rows": curve.rows,
+        "bin_row": np.asarray(curve.bin_row, dtype=float),
+        "seeds": np.column_stack([proj.seeds, proj.single.astype(float)]),
+        "samples": np.concatenate([proj.samples[:, 0], proj.samples[:, 1], proj.sample_s]),
+        "width_breaks": np.concatenate([width.breaks, width.pieces.ravel()]),
     }
     F, offsets = pack(parts)
-    T = TubeTables(
+    T = GeometryLayout(
         **offsets,
-        n_samples=len(samples),
-        n_breaks=len(breaks),
-        x0=float(x0),
-        y0=float(y0),
-        inv=float(inv),
-        nx=int(nx),
-        ny=int(ny),
-        bin_scale=float(curve._bin_scale),
-        last_bin=float(curve._last_bin),
-        passes=int(curve._passes),
-        reach=float(proj.reach),
-        step_tol=projection.STEP_TOL,
-        step_max=projection.STEP_MAX,
-        fprime_min=projection.FPRIME_MIN,
-        denom_min=projection.DENOM_MIN,
-        fast_iter=projection.FAST_ITER,
-        fallback_iter=projection.FALLBACK_ITER,
-        width_kind=kind,
-        w0=par[0],
-        w1=par[1],
-        w2=par[2],
-        w3=par[3],
-        w4=par[4],
-        w5=par[5],
+        n_samples=len(proj.samples),
+        n_breaks=len(width.breaks),
+        x0=proj.x0,
+        y0=proj.y0,
+        inv=proj.inv_cell,
+        nx=proj.nx,
+        ny=proj.ny,
+        bin_scale=curve.bin_scale,
+        last_bin=curve.last_bin,
+        passes=curve.passes,
+        reach=proj.reach,
+        step_tol=proj.step_tol,
+        step_max=proj.step_max,
+        fprime_min=proj.fprime_min,
+        denom_min=proj.denom_min,
+        fast_iter=proj.fast_iter,
+        fallback_iter=proj.fallback_iter,
+        width_kind=KIND[width.kind],
+        width_length=width.length,
+        width_mu=width.mu,
+        width_r_t=width.r_t,
+        width_a=width.a,
+        width_b=width.b,
+        width_omega=width.omega,
     )
     _CACHE[tube] = (F, T)
     return F, T
@@ -179,19 +180,19 @@ def bisect_right(F: FloatArray, start: int, n: int, x: float) -> int:
 
 
 @njit(cache=True, inline="always")
-def section_one(F: FloatArray, T: TubeTables, s: float) -> tuple[float, float, float, float]:
+def section_one(F: FloatArray, T: GeometryLayout, s: float) -> tuple[float, float, float, float]:
     """mu, r_t, dmu/ds, dr_t/ds at s, as the profile's ``section_one`` (same operations)."""
     mu, r, dmu, dr = 0.0, 0.0, 0.0, 0.0
     if T.width_kind == CONSTANT:
-        mu, r = T.w0, T.w1
-    elif T.width_kind == COSINE:  # a, b, L, mu, w, r_end
-        a, b, length, w = T.w0, T.w1, T.w2, T.w4
-        mu, r = T.w3, T.w5
+        mu, r = T.width_mu, T.width_r_t
+    elif T.width_kind == COSINE:  # r_t = a + b cos(omega s) on [0, L], a + b beyond
+        a, b, length, w = T.width_a, T.width_b, T.width_length, T.width_omega
+        mu, r = T.width_mu, T.width_r_t
         if 0.0 <= s <= length:
             arg = w * s
             r, dr = a + b * math.cos(arg), (-b * w) * math.sin(arg)
     else:  # sampled: PCHIP pieces, held beyond the ends
-        length, nb, o = T.w0, T.n_breaks, T.width_breaks
+        length, nb, o = T.width_length, T.n_breaks, T.width_breaks
         sc = min(max(s, 0.0), length)
         k = min(bisect_right(F, o, nb, sc), nb - 1) - 1
         c = o + nb + 8 * k  # mu c3..c0, r_t c3..c0
@@ -205,10 +206,10 @@ def section_one(F: FloatArray, T: TubeTables, s: float) -> tuple[float, float, f
 
 
 @njit(cache=True, inline="always")
-def piece(F: FloatArray, T: TubeTables, s: float) -> int:
+def piece(F: FloatArray, T: GeometryLayout, s: float) -> int:
     """Offset in F of the curve row holding arc length s [m], as ``Curve.rows``.
 
-    A row's upper end is read from the row itself (its hi, ``Curve._upper``'s value):
+    A row's upper end is read from the row itself (its hi, which ``Curve.rows`` compares):
     the row is fetched next anyway, so a step up touches no other cache line."""
     b = min(max(s * T.bin_scale, 0.0), T.last_bin)
     k = T.rows + ROW * int(F[T.bin_row + int(b)])
@@ -221,7 +222,7 @@ def piece(F: FloatArray, T: TubeTables, s: float) -> int:
 
 
 @njit(cache=True, inline="always")
-def _eval_one(F: FloatArray, T: TubeTables, s: float) -> tuple[float, ...]:
+def _eval_one(F: FloatArray, T: GeometryLayout, s: float) -> tuple[float, ...]:
     """(x, y, dx/ds, dy/ds, d2x/ds2, d2y/ds2) of the curve at s [m], as ``Curve.eval_one``."""
     k = piece(F, T, s)
     t = s - F[k + 2]
@@ -236,7 +237,7 @@ def _eval_one(F: FloatArray, T: TubeTables, s: float) -> tuple[float, ...]:
 
 
 @njit(cache=True, inline="always")
-def solve_one(F: FloatArray, T: TubeTables, x: float, y: float, s: float, iters: int) -> Any:
+def solve_one(F: FloatArray, T: GeometryLayout, x: float, y: float, s: float, iters: int) -> Any:
     """Newton from seed s and the frame there: (converged, 16-tuple), as ``_solve_one``."""
     lo = hi = 0.0
     k = 0
@@ -295,7 +296,7 @@ def solve_one(F: FloatArray, T: TubeTables, x: float, y: float, s: float, iters:
 
 
 @njit(cache=True)
-def fallback_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
+def fallback_one(F: FloatArray, T: GeometryLayout, x: float, y: float) -> Any:
     """Newton from every arc of samples within reach; the largest d_t wins (lowest s on ties).
 
     The samples within reach, scanned in index order, form runs of consecutive indices
@@ -330,7 +331,7 @@ def fallback_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
 
 
 @njit(cache=True, inline="always")
-def _frame(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
+def _frame(F: FloatArray, T: GeometryLayout, x: float, y: float) -> Any:
     """The frame of point (x, y) [m], as ``Projector.frame_one`` (a 16-tuple)."""
     gu, gv = (x - T.x0) * T.inv, (y - T.y0) * T.inv
     on_grid = 0.0 <= gu < T.nx and 0.0 <= gv < T.ny
@@ -347,7 +348,7 @@ def _frame(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
 
 
 @njit(cache=True)
-def frame_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
+def frame_one(F: FloatArray, T: GeometryLayout, x: float, y: float) -> Any:
     """The frame of point (x, y) [m], as ``Projector.frame_one`` (a 16-tuple).
 
     A compiled function of its own (called, not inlined, by the per-robot kernels: one
@@ -357,7 +358,7 @@ def frame_one(F: FloatArray, T: TubeTables, x: float, y: float) -> Any:
 
 
 @njit(cache=True, inline="always")
-def _seed_cell(T: TubeTables, x: float, y: float) -> int:
+def _seed_cell(T: GeometryLayout, x: float, y: float) -> int:
     """Offset in F of the seed cell of (x, y), as ``_frame`` finds it; -1 off the grid."""
     gu, gv = (x - T.x0) * T.inv, (y - T.y0) * T.inv
     c = -1
@@ -367,7 +368,7 @@ def _seed_cell(T: TubeTables, x: float, y: float) -> int:
 
 
 @njit(cache=True, inline="always")
-def _prefetch_ahead(F: FloatArray, T: TubeTables, positions: FloatArray, i: int) -> None:
+def _prefetch_ahead(F: FloatArray, T: GeometryLayout, positions: FloatArray, i: int) -> None:
     """Cache hints for the robots AHEAD, 2 AHEAD and 3 AHEAD places after robot i: the
     seed cell of the farthest, the piece-lookup bin of the middle one (from its seed,
     whose cell was hinted before) and the curve row of the nearest (its bin, likewise).
@@ -394,7 +395,7 @@ def _prefetch_ahead(F: FloatArray, T: TubeTables, positions: FloatArray, i: int)
 
 
 @njit(cache=True)
-def frames(F: FloatArray, T: TubeTables, positions: FloatArray, out: FloatArray) -> None:
+def frames(F: FloatArray, T: GeometryLayout, positions: FloatArray, out: FloatArray) -> None:
     """Frames of every row of ``positions`` (M, 2) into ``out`` (M, 16), with cache hints
     for the robots ahead (:func:`_prefetch_ahead`)."""
     for i in range(len(positions)):

@@ -30,6 +30,7 @@ from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from controllers.base import ControllerError
+from controllers.compiled.cache import check_cache
 
 CLOCK_MONOTONIC = 1  # <time.h> on Linux
 DAQP_VERSION = "0.11"  # the struct layouts below are DAQP 0.11's (csrc/include/types.h, api.h)
@@ -118,6 +119,9 @@ class DAQP:
 
     @classmethod
     def load(cls, primal_tol: float) -> DAQP:
+        """The entry point and settings for ``primal_tol``, after ``check_cache`` (the
+        kernels that call it are about to load)."""
+        check_cache()
         try:
             import daqp
         except ImportError as exc:  # a project dependency; say so if it is missing
@@ -140,9 +144,15 @@ class DAQP:
 
 
 @njit(cache=True)
-def clock_reads(n: int) -> NDArray[np.int64]:
-    """n consecutive reads of :func:`monotonic_ns` [ns] (its cost is their spacing)."""
+def _read_clock(n: int) -> NDArray[np.int64]:
     out = np.empty(n, dtype=np.int64)
     for i in range(n):
         out[i] = monotonic_ns()
     return out
+
+
+def clock_reads(n: int) -> NDArray[np.int64]:
+    """n consecutive reads of :func:`monotonic_ns` [ns] (its cost is their spacing), by a
+    kernel loaded after ``check_cache``."""
+    check_cache()
+    return _read_clock(n)

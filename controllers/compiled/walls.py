@@ -1,10 +1,11 @@
 """Compiled true wall distance from foot points: ``tube.walls.Walls.distance_near`` in numba.
 
 The runner's per-step metric (METHODS.md 2.5, 3) at 10^4-10^5 robots: the same tables
-(both walls' cubic pieces in Horner form, the pieces' starts, the clean flags, the
-certificate's constants and bend levels) and the same Newton iteration and certificate,
-one point at a time instead of in lockstep: each wall's Newton stops when its own step
-is below NEAR_TOL, where the numpy path iterates every point until all have. The
+(``Tube.tables().walls``: both walls' cubic pieces in Horner form, the pieces' starts,
+the clean flags, the certificate's constants and bend levels) and the same Newton
+iteration and certificate, one point at a time instead of in lockstep: each wall's
+Newton stops when its own step is below NEAR_TOL, where the numpy path iterates every
+point until all have. The
 distances therefore agree with the python path to the last bits of Newton's converged
 iterate (tested within 1e-9 m, the accuracy METHODS.md 2.5 states for the walls), not
 bit for bit. Rows not certified, or outside (d_t < 0), take the python general search
@@ -24,14 +25,14 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from controllers.compiled.geometry import bisect_right, pack
-from tube import walls as walls_py
+from controllers.compiled.cache import check_cache
+from controllers.compiled.geometry import bisect_right, pack, tables_of
 
 FloatArray = NDArray[np.float64]
 ROW = 25  # a piece: 4 Horner levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y), s_j
 
 
-class WallTables(NamedTuple):
+class WallLayout(NamedTuple):
     """Offsets into the flat table ``W`` and the constants of ``distance_near``."""
 
     start: int  # n_start piece starts of one wall [m] (piece k: start_k <= s < start_k+1)
@@ -53,41 +54,43 @@ class WallTables(NamedTuple):
     far: float
 
 
-_CACHE: weakref.WeakKeyDictionary[Any, tuple[FloatArray, WallTables]] = weakref.WeakKeyDictionary()
+_CACHE: weakref.WeakKeyDictionary[Any, tuple[FloatArray, WallLayout]] = weakref.WeakKeyDictionary()
 
 
-def wall_tables(walls: walls_py.Walls) -> tuple[FloatArray, WallTables]:
-    """(W, C) of a tube's ``Walls``, cached per walls object."""
+def wall_tables(tube: Any) -> tuple[FloatArray, WallLayout]:
+    """(W, C) of a tube's walls (``Tube.tables().walls``), cached per tube; the kernel
+    cache is checked first (``check_cache``: no kernel runs without these tables)."""
+    check_cache()
     try:
-        return _CACHE[walls]
-    except KeyError:
+        return _CACHE[tube]
+    except (KeyError, TypeError):
         pass
-    table = walls._near_table  # (25, 2K)
-    k = table.shape[1] // 2
+    walls = tables_of(tube).walls
+    k = walls.pieces.shape[1] // 2  # (25, 2K)
     parts = {
-        "start": np.asarray(walls._near_start, dtype=float),
-        "pieces": np.ascontiguousarray(table.T),
-        "clean": np.asarray(walls._near_clean, dtype=float),
-        "radii": np.asarray(walls._bend_radii, dtype=float),
-        "bends": np.asarray(walls._bend_levels, dtype=float),
+        "start": walls.start,
+        "pieces": np.ascontiguousarray(walls.pieces.T),
+        "clean": np.asarray(walls.clean, dtype=float),
+        "radii": walls.bend_radii,
+        "bends": walls.bend_levels,
     }
     W, offsets = pack(parts)
-    C = WallTables(
+    C = WallLayout(
         **offsets,
         n_start=len(parts["start"]),
         k=k,
         n_radii=len(parts["radii"]),
-        tilt=float(walls._tilt),
-        kappa_max=float(walls._kappa_max),
-        stretch_min=float(walls._stretch_min),
-        speed_max=float(walls._speed_max),
-        iters=walls_py.NEAR_ITER,
-        tol=walls_py.NEAR_TOL,
-        step=walls_py.NEAR_STEP,
-        slack=walls_py.NEAR_SLACK,
-        far=walls_py._FAR,
+        tilt=walls.tilt,
+        kappa_max=walls.kappa_max,
+        stretch_min=walls.stretch_min,
+        speed_max=walls.speed_max,
+        iters=walls.iterations,
+        tol=walls.tol,
+        step=walls.max_step,
+        slack=walls.slack,
+        far=walls.far,
     )
-    _CACHE[walls] = (W, C)
+    _CACHE[tube] = (W, C)
     return W, C
 
 
@@ -103,7 +106,7 @@ def _horner(W: FloatArray, r: int, u: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def _newton(W: FloatArray, C: WallTables, x: float, y: float, s: float, wall: int) -> Any:
+def _newton(W: FloatArray, C: WallLayout, x: float, y: float, s: float, wall: int) -> Any:
     """One wall's Newton from s, as ``distance_near``: (converged, s, |w - p|, first
     piece, |w - p| at s)."""
     sw = s
@@ -138,7 +141,7 @@ def _newton(W: FloatArray, C: WallTables, x: float, y: float, s: float, wall: in
 @njit(cache=True)
 def near_distances(
     W: FloatArray,
-    C: WallTables,
+    C: WallLayout,
     pts: FloatArray,
     s: FloatArray,
     dist: FloatArray,
@@ -180,7 +183,7 @@ def near_distances(
 def boundary_distance(tube: Any, points: FloatArray, frame: Any) -> FloatArray:
     """``tube.boundary_distance(points, frame)`` (M,) [m] with the compiled near search;
     within 1e-9 m of the python path (module docstring)."""
-    W, C = wall_tables(tube.walls)
+    W, C = wall_tables(tube)
     pts = np.ascontiguousarray(points, dtype=float)
     dist, ok = np.empty(len(pts)), np.empty(len(pts), dtype=np.bool_)
     near_distances(W, C, pts, np.ascontiguousarray(frame.s, dtype=float), dist, ok)
