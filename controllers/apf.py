@@ -83,7 +83,7 @@ class APF(Controller):
 
     tube: the virtual tube; r_s, r_a: safety and avoidance radii [m];
     params: k2, k3 [m^3/s], eps_m, eps_t, eps_s [-] (defaults: ``controllers.defaults.APF``).
-    r_s' = tube.modified_safety_radius(r_s) (eq. rvs1) is computed once here.
+    r_s' = tube.modified_safety_radius(r_s) (eq. rvs1, ``r_s_prime``) is computed once here.
     impl: ``python`` (default) or ``compiled`` (``controllers.compiled.apf_kernel``: the
     same operations in numba, bit for bit between its two calls).
     """
@@ -101,7 +101,7 @@ class APF(Controller):
         p = numbers(self.name, params, defaults.APF, _RANGES)
         self.k2, self.k3 = float(p["k2"]), float(p["k3"])
         self.eps_m, self.eps_t, self.eps_s = float(p["eps_m"]), float(p["eps_t"]), float(p["eps_s"])
-        self.r_s_mod = checked_r_s_prime(self.name, tube, self.r_s, self.r_a)
+        self.r_s_prime = checked_r_s_prime(self.name, tube, self.r_s, self.r_a)
         self.pairs = PairTerm(self.r_s, self.r_a, self.k2, self.eps_m, self.eps_s)
         # Where k / (eps x^2) reaches the caps; both lie in the k / (eps x) piece (x < r x1).
         self._x_cap = self.pairs.x_cap
@@ -109,7 +109,7 @@ class APF(Controller):
         self.push_0 = self.pairs.push_0  # coincident robots [m/s]
         self.d_cap = math.sqrt(self.k3 / (self.eps_t * WALL_MAX))  # the tube term's clamp [m]
         x1 = sat_knots(self.eps_s)[0]
-        if not (self._x_cap < self.pairs.r_m * x1 and self.d_cap < self.r_s_mod * x1):
+        if not (self._x_cap < self.pairs.r_m * x1 and self.d_cap < self.r_s_prime * x1):
             raise ControllerError("apf: r_s or r_s' is too small for these k2, k3, eps_m, eps_t")
         self.compiled: Any = None  # the compiled calls (impl=compiled)
         if self.impl == "compiled":
@@ -154,7 +154,7 @@ class APF(Controller):
             vy += (net * self.push_0) * f.n[:, 1]
         d = f.d_t
         w = dbarrier(
-            np.maximum(d, self.d_cap), self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s
+            np.maximum(d, self.d_cap), self.r_s_prime, self.r_a, self.k3, self.eps_t, self.eps_s
         )
         vx += w * f.u[:, 0]  # d_t <= 0: w = -WALL_MAX, full speed to the midpoint
         vy += w * f.u[:, 1]
@@ -196,7 +196,7 @@ class APF(Controller):
         d = fp.d_t
         if d < self.r_a:  # d_t <= 0: w = -WALL_MAX, full speed to the midpoint
             d = d if d > self.d_cap else self.d_cap
-            w = dbarrier_one(d, self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s)
+            w = dbarrier_one(d, self.r_s_prime, self.r_a, self.k3, self.eps_t, self.eps_s)
             vx += w * fp.ux
             vy += w * fp.uy
         n = math.hypot(vx, vy)

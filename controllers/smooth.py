@@ -219,25 +219,27 @@ def dV_m_one(x: float, r_s: float, r_a: float, k2: float, eps_m: float, eps_s: f
     return dbarrier_one(x, 2.0 * r_s, r_a + r_s, k2, eps_m, eps_s)
 
 
-def V_t(d: ArrayLike, r_s_mod: float, r_a: float, k3: float, eps_t: float, eps_s: float) -> F64:
+def V_t(d: ArrayLike, r_s_prime: float, r_a: float, k3: float, eps_t: float, eps_s: float) -> F64:
     """Tube-keeping barrier V_t,i of eq. Vti [m^2/s] at margin d = d_t,i [m].
 
-    sigma_t = sigma(d, r_s', r_a), r_s_mod = r_s' < r_a [m]; k3 [m^3/s]. V_t = 0 for
+    sigma_t = sigma(d, r_s', r_a), r_s_prime = r_s' < r_a [m]; k3 [m^3/s]. V_t = 0 for
     d >= r_a, V_t = k3 / (eps_t d) for 0 < d < r_s' x1 (property (iii) with k3).
     """
-    return barrier(d, r_s_mod, r_a, k3, eps_t, eps_s)
+    return barrier(d, r_s_prime, r_a, k3, eps_t, eps_s)
 
 
-def V_t_one(d: float, r_s_mod: float, r_a: float, k3: float, eps_t: float, eps_s: float) -> float:
+def V_t_one(d: float, r_s_prime: float, r_a: float, k3: float, eps_t: float, eps_s: float) -> float:
     """Scalar :func:`V_t`."""
-    return barrier_one(d, r_s_mod, r_a, k3, eps_t, eps_s)
+    return barrier_one(d, r_s_prime, r_a, k3, eps_t, eps_s)
 
 
-def dV_t(d: ArrayLike, r_s_mod: float, r_a: float, k3: float, eps_t: float, eps_s: float) -> F64:
+def dV_t(d: ArrayLike, r_s_prime: float, r_a: float, k3: float, eps_t: float, eps_s: float) -> F64:
     """dV_t,i / dd of eq. Vti [m/s], <= 0; eq. modifiedcontroller's tube term is dV_t/dd u_i."""
-    return dbarrier(d, r_s_mod, r_a, k3, eps_t, eps_s)
+    return dbarrier(d, r_s_prime, r_a, k3, eps_t, eps_s)
 
 
-def dV_t_one(d: float, r_s_mod: float, r_a: float, k3: float, eps_t: float, eps_s: float) -> float:
+def dV_t_one(
+    d: float, r_s_prime: float, r_a: float, k3: float, eps_t: float, eps_s: float
+) -> float:
     """Scalar :func:`dV_t`."""
-    return dbarrier_one(d, r_s_mod, r_a, k3, eps_t, eps_s)
+    return dbarrier_one(d, r_s_prime, r_a, k3, eps_t, eps_s)

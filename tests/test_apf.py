@@ -24,19 +24,19 @@ class RotatedStraightTube:
 
     Curve c(s) = origin + s t, t = (cos a, sin a), n = t rotated +90 deg; the
     section spans lam_min <= lam <= lam_max; kappa = 0 and r_s' = r_s (METHODS.md 2),
-    unless ``r_s_mod`` overrides it.
+    unless ``r_s_prime`` overrides it.
     """
 
-    def __init__(self, angle=0.3, origin=(1.0, -2.0), lam_min=-2.0, lam_max=1.0, r_s_mod=None):
+    def __init__(self, angle=0.3, origin=(1.0, -2.0), lam_min=-2.0, lam_max=1.0, r_s_prime=None):
         self.t = np.array([math.cos(angle), math.sin(angle)])
         self.n = np.array([-self.t[1], self.t[0]])
         self.o = np.asarray(origin, dtype=float)
         self.r_t = (lam_max - lam_min) / 2
         self.mu = (lam_max + lam_min) / 2
-        self.r_s_mod = r_s_mod
+        self.r_s_prime = r_s_prime
 
     def modified_safety_radius(self, r_s):
-        return r_s if self.r_s_mod is None else self.r_s_mod
+        return r_s if self.r_s_prime is None else self.r_s_prime
 
     def point_at(self, s, lam):
         s, lam = np.asarray(s, dtype=float), np.asarray(lam, dtype=float)
@@ -84,7 +84,7 @@ def reference(ctrl, p, v):
     """eq. modifiedcontroller term by term, from controllers.smooth (non-singular states)."""
     f = ctrl.tube.project(p)
     args_m = (ctrl.r_s, ctrl.r_a, ctrl.k2, ctrl.eps_m, ctrl.eps_s)
-    args_t = (ctrl.r_s_mod, ctrl.r_a, ctrl.k3, ctrl.eps_t, ctrl.eps_s)
+    args_t = (ctrl.r_s_prime, ctrl.r_a, ctrl.k3, ctrl.eps_t, ctrl.eps_s)
     out = np.zeros_like(p)
     for i in range(len(p)):
         w = v[i] * f.t[i] + smooth.dV_t(f.d_t[i], *args_t) * f.u[i]
@@ -327,7 +327,7 @@ def test_defaults_and_create(tube):
     ctrl = controllers.create("apf", tube=tube, r_s=R_S, r_a=R_A)
     assert isinstance(ctrl, APF)
     assert ctrl.describe() == {"controller": "apf", "impl": "python", **controllers.defaults.APF}
-    assert ctrl.r_s_mod == R_S
+    assert ctrl.r_s_prime == R_S
 
 
 @pytest.mark.parametrize(
@@ -365,10 +365,10 @@ def test_bad_construction(tube, kwargs, match):
         APF(tube, **kw)
 
 
-@pytest.mark.parametrize("r_s_mod", [R_A, 0.9, 0.0])
-def test_modified_safety_radius_must_be_below_r_a(r_s_mod):
+@pytest.mark.parametrize("r_s_prime", [R_A, 0.9, 0.0])
+def test_modified_safety_radius_must_be_below_r_a(r_s_prime):
     with pytest.raises(controllers.ControllerError, match="modified safety radius"):
-        APF(RotatedStraightTube(r_s_mod=r_s_mod), R_S, R_A)
+        APF(RotatedStraightTube(r_s_prime=r_s_prime), R_S, R_A)
 
 
 # -- the real presets ----------------------------------------------------------------

@@ -172,8 +172,8 @@ def test_dV_m_matches_finite_differences(kw):
 
 
 # -- V_t, eq. Vti -------------------------------------------------------------------------
-R_S_MOD = 0.45
-KW_T = {"r_s_mod": R_S_MOD, "r_a": R_A, "k3": 2.3, "eps_t": 1e-3, "eps_s": 0.05}
+R_S_PRIME = 0.45
+KW_T = {"r_s_prime": R_S_PRIME, "r_a": R_A, "k3": 2.3, "eps_t": 1e-3, "eps_s": 0.05}
 
 
 def test_V_t_properties():
@@ -183,11 +183,11 @@ def test_V_t_properties():
     assert V_t(R_A, **KW_T) == 0.0 and dV_t(R_A, **KW_T) == 0.0
     assert np.all(v[d >= R_A] == 0) and np.all(v[d < R_A] > 0)
     # (iii), read k3 for the paper's k2
-    below = d < R_S_MOD * sat_knots(KW_T["eps_s"])[0]
+    below = d < R_S_PRIME * sat_knots(KW_T["eps_s"])[0]
     np.testing.assert_allclose(v[below], KW_T["k3"] / (KW_T["eps_t"] * d[below]), rtol=1e-14)
-    assert np.all(v[below] >= KW_T["k3"] / (KW_T["eps_t"] * R_S_MOD))
+    assert np.all(v[below] >= KW_T["k3"] / (KW_T["eps_t"] * R_S_PRIME))
     x1, x2 = sat_knots(KW_T["eps_s"])
-    keep, slope = fd_off_knots(lambda z: V_t(z, **KW_T), d, [R_S_MOD * x1, R_S_MOD * x2, R_A])
+    keep, slope = fd_off_knots(lambda z: V_t(z, **KW_T), d, [R_S_PRIME * x1, R_S_PRIME * x2, R_A])
     np.testing.assert_allclose(dv[keep], slope, rtol=1e-5, atol=1e-6)
 
 
@@ -218,7 +218,7 @@ PAIRS = [
 @pytest.mark.parametrize(("name", "args"), PAIRS)
 def test_scalar_equals_numpy(name, args):
     x1, x2 = sat_knots(0.05)
-    x = grid(0.8, 1.2, x1, x2, 0.8 * x1, 0.8 * x2, R_S_MOD * x1, R_S_MOD * x2, R_S_MOD)
+    x = grid(0.8, 1.2, x1, x2, 0.8 * x1, 0.8 * x2, R_S_PRIME * x1, R_S_PRIME * x2, R_S_PRIME)
     vec = getattr(smooth, name)(x, *args)
     one = np.array([getattr(smooth, name + "_one")(xi, *args) for xi in x.tolist()])
     assert vec.shape == x.shape

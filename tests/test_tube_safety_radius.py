@@ -75,17 +75,17 @@ def _brute_force(t: Tube, r_s: float) -> float:
 def test_presets_against_a_brute_force_scan(name: str) -> None:
     t = presets.get(name)
     r_s = PRESET_R_S[name]
-    r_sp = t.modified_safety_radius(r_s)
+    r_s_prime = t.modified_safety_radius(r_s)
     brute = _brute_force(t, r_s)
-    assert r_s <= brute <= r_sp + 2e-9  # r_s' bounds every scanned section from above
-    assert r_sp - brute < 1e-6  # and is tight
+    assert r_s <= brute <= r_s_prime + 2e-9  # r_s' bounds every scanned section from above
+    assert r_s_prime - brute < 1e-6  # and is tight
 
 
 def test_cached_and_checked() -> None:
     t = presets.get("paper-sine")
-    r_sp = t.modified_safety_radius(0.4)
-    assert t.modified_safety_radius(0.4) is r_sp
-    assert t.check_radii(0.4, 0.8) == r_sp
+    r_s_prime = t.modified_safety_radius(0.4)
+    assert t.modified_safety_radius(0.4) is r_s_prime
+    assert t.check_radii(0.4, 0.8) == r_s_prime
     with pytest.raises(TubeError, match=r"r_s' = 0\.41\d* m .*r_s = 0\.4 m.* r_a = 0\.41 m"):
         t.check_radii(0.4, 0.41)
     for bad in (0.0, -0.1, math.nan, math.inf, "0.4"):

@@ -146,13 +146,13 @@ class Tube:
 
     def check_radii(self, r_s: float, r_a: float) -> float:
         """r_s' for r_s [m]; TubeError unless r_s' < r_a [m] (sigma_t of eq. Vti needs it)."""
-        r_sp = self.modified_safety_radius(r_s)
-        if not (isinstance(r_a, int | float) and math.isfinite(r_a) and r_sp < r_a):
+        r_s_prime = self.modified_safety_radius(r_s)
+        if not (isinstance(r_a, int | float) and math.isfinite(r_a) and r_s_prime < r_a):
             raise TubeError(
-                f"tube {self.name!r}: the modified safety radius r_s' = {r_sp:.9g} m (eq. rvs1, "
-                f"r_s = {r_s} m) is not below the avoidance radius r_a = {r_a} m"
+                f"tube {self.name!r}: the modified safety radius r_s' = {r_s_prime:.9g} m "
+                f"(eq. rvs1, r_s = {r_s} m) is not below the avoidance radius r_a = {r_a} m"
             )
-        return r_sp
+        return r_s_prime
 
     # -- drawing --------------------------------------------------------------------------
     def point_at(self, s: ArrayLike, lam: ArrayLike) -> FloatArray:

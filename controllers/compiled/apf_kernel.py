@@ -58,7 +58,7 @@ class APFParams(NamedTuple):
     pair_max: float
     r_a: float
     d_cap: float  # the tube term's clamp [m]
-    r_s_mod: float
+    r_s_prime: float
     k3: float
     eps_t: float
 
@@ -129,7 +129,7 @@ def velocity(
     d = fp[DT]
     if d < P.r_a:  # d_t <= 0: w = -WALL_MAX, full speed to the midpoint
         d = d if d > P.d_cap else P.d_cap
-        w = dbarrier(d, P.r_s_mod, P.r_a, P.k3, P.eps_t, P.eps_s)
+        w = dbarrier(d, P.r_s_prime, P.r_a, P.k3, P.eps_t, P.eps_s)
         vx += w * fp[UX]
         vy += w * fp[UY]
     n = math.hypot(vx, vy)
@@ -276,7 +276,7 @@ class CompiledAPF:
             pair_max=PAIR_MAX,
             r_a=ctrl.r_a,
             d_cap=ctrl.d_cap,
-            r_s_mod=ctrl.r_s_mod,
+            r_s_prime=ctrl.r_s_prime,
             k3=ctrl.k3,
             eps_t=ctrl.eps_t,
         )
