@@ -20,7 +20,7 @@ from bench import scenarios
 from controllers import ControllerError
 from controllers.compiled import geometry, walls
 from controllers.neighbours import find_neighbours
-from tube import Frame, presets
+from tube import ConstantWidth, Curve, Frame, Tube, presets
 
 V_TOL = 1e-9  # compiled vs python velocities [m/s]
 SCENARIOS = [*scenarios.names()]
@@ -86,8 +86,23 @@ def test_wall_distance_compiled_matches_python(name: str) -> None:
 
 
 def test_needs_a_real_tube() -> None:
+    # A plug-in tube without tables() (controllers.CompiledTubeLike) runs python only.
+    assert not isinstance(StraightTube(), controllers.CompiledTubeLike)
+    assert isinstance(presets.get("tello-lab"), controllers.CompiledTubeLike)
     with pytest.raises(ControllerError, match="needs a tube.Tube"):
         controllers.create("apf", tube=StraightTube(), r_s=0.2, r_a=0.4, impl="compiled")
+
+
+def test_needs_a_profile_with_a_table() -> None:
+    class Plain(ConstantWidth):  # the same profile, but no table
+        def table(self) -> None:
+            return None
+
+    curve = Curve.from_waypoints([(0.0, 0.0), (10.0, 0.0)])
+    tube = Tube(curve, Plain(-1.0, 1.0, curve.length), name="plain")
+    controllers.create("apf", tube=tube, r_s=0.2, r_a=0.4)  # python: fine
+    with pytest.raises(ControllerError, match="tube 'plain': the Plain profile has no table"):
+        controllers.create("cbf-distributed", tube=tube, r_s=0.2, r_a=0.4, impl="compiled")
 
 
 def test_unknown_impl_lists_the_choices() -> None:
