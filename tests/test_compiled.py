@@ -44,9 +44,12 @@ def seeded_state(name: str, seed: int = 0) -> tuple[Any, np.ndarray, np.ndarray]
 
 
 # -- the foot point ----------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["paper-sine", "gazebo-waypoints", "tello-lab", "dense"])
+@pytest.mark.parametrize(
+    "name", ["paper-sine", "gazebo-waypoints", "tello-lab", "dense", "squeeze"]
+)
 def test_frames_equal_project_one_bit_for_bit(name: str) -> None:
-    tube = presets.get(name)
+    # every kind of width profile: cosine, constant, sampled (squeeze)
+    tube = scenarios.get(name).tube if name == "squeeze" else presets.get(name)
     F, T = geometry.tube_tables(tube)
     rng = np.random.default_rng(3)
     s = rng.uniform(-2.0, tube.length + 2.0, 1500)
@@ -57,8 +60,11 @@ def test_frames_equal_project_one_bit_for_bit(name: str) -> None:
     ref = np.array([tube.project_one(x, y) for x, y in pts.tolist()])
     np.testing.assert_array_equal(out, ref)
     f, g = geometry.project(tube, pts), tube.project(pts)  # the runner's per-step frames
-    for name in Frame.__dataclass_fields__:
-        np.testing.assert_array_equal(getattr(f, name), getattr(g, name), err_msg=name)
+    for field in Frame.__dataclass_fields__:
+        if name == "squeeze":  # tube.project evaluates scipy's PCHIP, to 1e-12 (METHODS.md 2)
+            np.testing.assert_allclose(getattr(f, field), getattr(g, field), rtol=0, atol=1e-12)
+        else:
+            np.testing.assert_array_equal(getattr(f, field), getattr(g, field), err_msg=field)
 
 
 WALL_TOL = 1e-9  # compiled vs python wall distance [m] (METHODS.md 2.5's accuracy)
