@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pickle
 from typing import Any
 
 import numpy as np
@@ -37,6 +38,18 @@ def test_tables_are_built_once_and_read_only() -> None:
     assert proj.curve.rows.shape[1] == 33 and walls.pieces.shape[0] == 25
     k = walls.pieces.shape[1] // 2
     assert walls.clean.shape == (k,) and walls.start.shape == (k - 1,)
+
+
+def test_a_pickled_tube_leaves_its_tables_behind() -> None:
+    curve = Curve.sine(1.0, 8.0, 16.0)
+    t = Tube(curve, CosineWidth(1.2, 0.3, curve.length))
+    size = len(pickle.dumps(t))
+    tables = t.tables()
+    assert len(pickle.dumps(t)) == size  # rebuilt where it is needed
+    copy = pickle.loads(pickle.dumps(t))
+    again = copy.tables()
+    assert again is not tables and again is copy.tables()
+    np.testing.assert_array_equal(again.walls.pieces, tables.walls.pieces)
 
 
 def test_curve_rows_look_up_as_the_curve() -> None:

@@ -134,6 +134,10 @@ class Tube:
             self._tables = TubeTables(self._projector.table(), self.walls.table())
         return self._tables
 
+    def __getstate__(self) -> dict[str, object]:
+        """Pickled without its tables (views of arrays pickled anyway; rebuilt on use)."""
+        return {**self.__dict__, "_tables": None}
+
     # -- the modified safety radius (eq. rvs1) ------------------------------------------
     def modified_safety_radius(self, r_s: float) -> float:
         """r_s' of eq. rvs1 for safety radius r_s [m] (``tube.safety_radius``), cached."""
