@@ -13,7 +13,8 @@ t_c^T, so c_i^T = dV_t/dd ( [r_t'(s) - u^T m'(s)] ds/dp - u^T ) and the first
 part is parallel to t_c^T. (I - t t^T) removes it, and leaves u since
 u = sign(lam - mu) n_c is normal to t_c: -(I - t t^T) c_i = dV_t/dd u_i.
 
-Singular cases (METHODS.md 2), the same in both calls; the pair sums are
+Singular cases (METHODS.md 2), the same in both calls; the pair sums and the frame of
+both calls (foot point, coincident push, saturation, CallInfo) are
 ``controllers.pair_term`` (shared with ``apf-panel``). |dV/dx| grows like k / (eps x^2)
 as x -> 0 (and d_t -> 0). Below the distance x_cap where a pair term reaches
 ``PAIR_MAX`` its magnitude continues as PAIR_MAX (1 + 2 ln(x_cap / x)): finite
@@ -45,7 +46,6 @@ gives full speed along the resulting direction.
 from __future__ import annotations
 
 import math
-from time import perf_counter_ns
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -62,12 +62,13 @@ from controllers.base import (
 )
 from controllers.compiled import IMPLS, check_impl
 from controllers.neighbours import Neighbours
-from controllers.pair_term import PairTerm
+from controllers.pair_term import APFCalls, PairTerm
 from controllers.params import numbers
 from controllers.smooth import EPS_S_MAX, dbarrier, dbarrier_one, sat_knots
 
 if TYPE_CHECKING:
     from controllers.tube_protocol import TubeLike
+    from tube.frame import Frame, FramePoint
 
 WALL_MAX = 1e50
 """Cap of the tube term's magnitude |dV_t/dd| [m/s]; above any sum of pair terms."""
@@ -78,7 +79,7 @@ _RANGES = {  # accepted [lo, hi); eps_s below EPS_S_MAX keeps x1 > 0 in eq. sat
 }
 
 
-class APF(Controller):
+class APF(APFCalls, Controller):
     """The modified APF controller of eq. modifiedcontroller; centralized and distributed.
 
     tube: the virtual tube; r_s, r_a: safety and avoidance radii [m];
@@ -136,33 +137,26 @@ class APF(Controller):
         v_max: NDArray[np.float64],
         neighbours: Neighbours,
     ) -> NDArray[np.float64]:
-        """All robots [m/s], (M, 2): one ``tube.project``, then numpy over robots and pairs."""
+        """All robots [m/s], (M, 2): one ``tube.project``, then numpy over robots and pairs
+        (``APFCalls``)."""
         if self.compiled is not None:
             v, geometry_ns, build_ns = self.compiled.velocities(positions, v_max, neighbours)
             self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
             return v
-        t0 = perf_counter_ns()
-        f = self.tube.project(positions)
-        t1 = perf_counter_ns()
-        vx = v_max * f.t[:, 0]
-        vy = v_max * f.t[:, 1]
-        sx, sy, net = self.pairs.sums(positions, neighbours)
-        vx += sx
-        vy += sy
-        if net is not None:  # coincident robots: +1 for the lower index, -1 for the higher
-            vx += (net * self.push_0) * f.n[:, 0]
-            vy += (net * self.push_0) * f.n[:, 1]
-        d = f.d_t
+        return self._apf_velocities(positions, v_max, neighbours)
+
+    def _drive(self, f: Frame, v_max: NDArray[np.float64]) -> NDArray[np.float64]:
+        """v_m,i: full speed along t_c."""
+        return v_max
+
+    def _tube_term(
+        self, positions: NDArray[np.float64], f: Frame
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """dV_t/dd(d_t,i) u_i; d_t <= 0: w = -WALL_MAX, full speed to the midpoint."""
         w = dbarrier(
-            np.maximum(d, self._d_cap), self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s
+            np.maximum(f.d_t, self._d_cap), self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s
         )
-        vx += w * f.u[:, 0]  # d_t <= 0: w = -WALL_MAX, full speed to the midpoint
-        vy += w * f.u[:, 1]
-        n = np.hypot(vx, vy)
-        scale = v_max / np.where(n > v_max, n, v_max)
-        v = np.column_stack((vx * scale, vy * scale))
-        self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
-        return v
+        return w * f.u[:, 0], w * f.u[:, 1]
 
     # -- distributed: one robot, plain floats --------------------------------------------
     def _velocity_one(
@@ -173,7 +167,8 @@ class APF(Controller):
         index: int | None = None,
         neighbour_indices: NDArray[np.intp] | None = None,
     ) -> NDArray[np.float64]:
-        """One robot [m/s], (2,): one ``tube.project_one``, then floats over its neighbours."""
+        """One robot [m/s], (2,): one ``tube.project_one``, then floats over its neighbours
+        (``APFCalls``)."""
         if self.compiled is not None:
             ids = neighbour_indices
             lower = np.ones(len(neighbour_positions), dtype=bool)
@@ -184,24 +179,17 @@ class APF(Controller):
             )
             self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
             return v
-        t0 = perf_counter_ns()
-        px, py = position.tolist()
-        fp = self.tube.project_one(px, py)
-        t1 = perf_counter_ns()
-        sx, sy, net = self.pairs.sums_one(px, py, neighbour_positions, index, neighbour_indices)
-        vx, vy = v_max * fp.tx + sx, v_max * fp.ty + sy
-        if net:
-            vx += (net * self.push_0) * fp.nx
-            vy += (net * self.push_0) * fp.ny
+        return self._apf_velocity_one(
+            position, v_max, neighbour_positions, index, neighbour_indices
+        )
+
+    def _drive_one(self, fp: FramePoint, v_max: float) -> float:
+        return v_max
+
+    def _tube_term_one(self, px: float, py: float, fp: FramePoint) -> tuple[float, float] | None:
         d = fp.d_t
-        if d < self.r_a:  # d_t <= 0: w = -WALL_MAX, full speed to the midpoint
-            d = d if d > self._d_cap else self._d_cap
-            w = dbarrier_one(d, self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s)
-            vx += w * fp.ux
-            vy += w * fp.uy
-        n = math.hypot(vx, vy)
-        if n > v_max:
-            vx, vy = vx * (v_max / n), vy * (v_max / n)
-        v = np.array((vx, vy))
-        self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
-        return v
+        if not d < self.r_a:  # beyond r_a the barrier is flat: no term
+            return None
+        d = d if d > self._d_cap else self._d_cap  # d_t <= 0: w = -WALL_MAX, as above
+        w = dbarrier_one(d, self.r_s_mod, self.r_a, self.k3, self.eps_t, self.eps_s)
+        return w * fp.ux, w * fp.uy

@@ -14,22 +14,22 @@
   sum of weight x dphi/dp_i with V_a,i held fixed (the paper's gradient of the sum).
 
 Both calls: ``_velocities`` (numpy over robots and nodes) and ``_velocity_one`` (plain
-floats); they agree to 1e-12.
+floats), around the terms here as ``controllers.pair_term.APFCalls`` (shared with ``apf``);
+they agree to 1e-12.
 """
 
 from __future__ import annotations
 
 import math
-from time import perf_counter_ns
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from controllers import defaults, panel_extents
-from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
+from controllers.base import CENTRALIZED, DISTRIBUTED, Controller, ControllerError
 from controllers.neighbours import Neighbours
-from controllers.pair_term import PairTerm
+from controllers.pair_term import APFCalls, PairTerm
 from controllers.panel_barrier import panel_push, panel_push_one
 from controllers.params import numbers
 from controllers.smooth import EPS_S_MAX, sat_knots
@@ -37,6 +37,7 @@ from tube.panels import SIDES
 
 if TYPE_CHECKING:
     from tube import Tube
+    from tube.frame import Frame, FramePoint
 
 DENOM_MIN = 1e-9  # lower clip of 1 - kappa lam in eta (as tube.projection) [-]
 _RANGES = {  # accepted parameter ranges [lo, hi)
@@ -49,7 +50,7 @@ _RANGES = {  # accepted parameter ranges [lo, hi)
 }
 
 
-class APFPanel(Controller):
+class APFPanel(APFCalls, Controller):
     """The original APF controller of eq. control_highway_dis; centralized and distributed.
 
     tube: the virtual tube; r_s, r_a: safety and avoidance radii [m]; params: k1 [1/s],
@@ -124,26 +125,19 @@ class APFPanel(Controller):
         v_max: NDArray[np.float64],
         neighbours: Neighbours,
     ) -> NDArray[np.float64]:
-        """All robots [m/s], (M, 2): one ``tube.project``, then numpy."""
-        t0 = perf_counter_ns()
-        f = self.tube.project(positions)
-        t1 = perf_counter_ns()
+        """All robots [m/s], (M, 2): one ``tube.project``, then numpy (``APFCalls``)."""
+        return self._apf_velocities(positions, v_max, neighbours)
+
+    def _drive(self, f: Frame, v_max: NDArray[np.float64]) -> NDArray[np.float64]:
+        """-sat(k1 l(p_i) eta(p_i), v_m,i): the speed along t_c (l < 0: forward)."""
         eta = 1.0 / np.maximum(1.0 - f.kappa * f.lam, DENOM_MIN)
-        g = np.clip(-self.k1 * (f.s - self.tube.length) * eta, -v_max, v_max)
-        vx, vy = g * f.t[:, 0], g * f.t[:, 1]
-        sx, sy, net = self.pairs.sums(positions, neighbours)
-        vx += sx
-        vy += sy
-        if net is not None:  # coincident robots, as apf
-            vx += (net * self.pairs.push_0) * f.n[:, 0]
-            vy += (net * self.pairs.push_0) * f.n[:, 1]
+        return np.clip(-self.k1 * (f.s - self.tube.length) * eta, -v_max, v_max)
+
+    def _tube_term(
+        self, positions: NDArray[np.float64], f: Frame
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         push = self.tube_push(positions, f.s, f.d_t)
-        vx += push[:, 0]
-        vy += push[:, 1]
-        n = np.hypot(vx, vy)
-        scale = v_max / np.where(n > v_max, n, v_max)
-        self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
-        return np.column_stack((vx * scale, vy * scale))
+        return push[:, 0], push[:, 1]
 
     # -- distributed: one robot, plain floats ----------------------------------------------
     def tube_push_one(self, px: float, py: float, s: float, d_t: float) -> tuple[float, float]:
@@ -170,27 +164,16 @@ class APFPanel(Controller):
         index: int | None = None,
         neighbour_indices: NDArray[np.intp] | None = None,
     ) -> NDArray[np.float64]:
-        """One robot [m/s], (2,): one ``tube.project_one``, then floats."""
-        t0 = perf_counter_ns()
-        px, py = position.tolist()
-        fp = self.tube.project_one(px, py)
-        t1 = perf_counter_ns()
+        """One robot [m/s], (2,): one ``tube.project_one``, then floats (``APFCalls``)."""
+        return self._apf_velocity_one(
+            position, v_max, neighbour_positions, index, neighbour_indices
+        )
+
+    def _drive_one(self, fp: FramePoint, v_max: float) -> float:
         denom = 1.0 - fp.kappa * fp.lam
         eta = 1.0 / (denom if denom > DENOM_MIN else DENOM_MIN)
         g = -self.k1 * (fp.s - self.tube.length) * eta
-        g = min(max(g, -v_max), v_max)
-        vx, vy = g * fp.tx, g * fp.ty
-        sx, sy, net = self.pairs.sums_one(px, py, neighbour_positions, index, neighbour_indices)
-        vx += sx
-        vy += sy
-        if net:
-            vx += (net * self.pairs.push_0) * fp.nx
-            vy += (net * self.pairs.push_0) * fp.ny
-        tx, ty = self.tube_push_one(px, py, fp.s, fp.d_t)
-        vx += tx
-        vy += ty
-        n = math.hypot(vx, vy)
-        if n > v_max:
-            vx, vy = vx * (v_max / n), vy * (v_max / n)
-        self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
-        return np.array((vx, vy))
+        return min(max(g, -v_max), v_max)
+
+    def _tube_term_one(self, px: float, py: float, fp: FramePoint) -> tuple[float, float] | None:
+        return self.tube_push_one(px, py, fp.s, fp.d_t)

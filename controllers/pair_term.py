@@ -12,18 +12,29 @@ continuous and still decreasing. Coincident robots (x = 0) are counted apart, as
 ``net`` per robot: +1 for each coincident neighbour with a higher index, -1 for each with a
 lower one; the caller adds net p_0 n_c (p_0 = ``push_0``, the magnitude at the smallest
 float) after the other terms.
+
+:class:`APFCalls` is the rest the two controllers' calls share around their own terms:
+the foot-point frame, the pair sums and the coincident push, the vector saturation and
+the ``CallInfo`` of the call (METHODS.md 4.1, 4.2).
 """
 
 from __future__ import annotations
 
+import abc
 import math
-from typing import cast
+from time import perf_counter_ns
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from controllers.base import CallInfo
 from controllers.neighbours import Neighbours
 from controllers.smooth import dbarrier, dbarrier_one
+
+if TYPE_CHECKING:
+    from controllers.tube_protocol import TubeLike
+    from tube.frame import Frame, FramePoint
 
 PAIR_MAX = 1e20
 """Cap of a pair term's magnitude |dV_m/dx| [m/s] ("full strength"), far above any v_m."""
@@ -111,3 +122,100 @@ class PairTerm:
 def _lower(index: int | None, neighbour_indices: NDArray[np.intp] | None, q: int) -> bool:
     """Coincident-pair tie-break: is this robot's id below neighbour q's? True without ids."""
     return index is None or neighbour_indices is None or index < int(neighbour_indices[q])
+
+
+class APFCalls(abc.ABC):
+    """The two calls of an APF controller around its own drive and tube terms.
+
+    v_i = sat( g_i t_c(p_i) + sum_{j in N_i} b_ij (p_i - p_j) + net_i p_0 n_c(p_i) + w_i , v_m,i )
+
+    with g_i the signed speed along t_c of :meth:`_drive` (``apf``: v_m,i; ``apf-panel``:
+    its saturated line approaching term), the pair sums and coincident push of
+    :class:`PairTerm` (``pairs``), w_i the tube term of :meth:`_tube_term` and sat the
+    vector saturation of section II-A (METHODS.md 4.1, 4.2). Each call makes one foot-point
+    query (timed as ``geometry_ns``), the rest is ``build_ns`` of ``last``. Mixed into a
+    ``Controller`` that sets ``pairs``; the terms are added in this order, so both
+    controllers' numbers are those of their own calls written out.
+    """
+
+    tube: TubeLike
+    pairs: PairTerm
+    last: CallInfo
+
+    @abc.abstractmethod
+    def _drive(self, f: Frame, v_max: NDArray[np.float64]) -> NDArray[np.float64]:
+        """g per robot [m/s], (M,): the speed along t_c before the other terms."""
+
+    @abc.abstractmethod
+    def _tube_term(
+        self, positions: NDArray[np.float64], f: Frame
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The tube term per robot [m/s]: its x and y components, (M,) each."""
+
+    @abc.abstractmethod
+    def _drive_one(self, fp: FramePoint, v_max: float) -> float:
+        """:meth:`_drive` of one robot, a plain float."""
+
+    @abc.abstractmethod
+    def _tube_term_one(self, px: float, py: float, fp: FramePoint) -> tuple[float, float] | None:
+        """:meth:`_tube_term` of one robot at (px, py), plain floats (None: no term)."""
+
+    def _apf_velocities(
+        self,
+        positions: NDArray[np.float64],
+        v_max: NDArray[np.float64],
+        neighbours: Neighbours,
+    ) -> NDArray[np.float64]:
+        """All robots [m/s], (M, 2): one ``tube.project``, then numpy over robots and pairs."""
+        t0 = perf_counter_ns()
+        f = self.tube.project(positions)
+        t1 = perf_counter_ns()
+        g = self._drive(f, v_max)
+        vx = g * f.t[:, 0]
+        vy = g * f.t[:, 1]
+        sx, sy, net = self.pairs.sums(positions, neighbours)
+        vx += sx
+        vy += sy
+        if net is not None:  # coincident robots: +1 for the lower index, -1 for the higher
+            vx += (net * self.pairs.push_0) * f.n[:, 0]
+            vy += (net * self.pairs.push_0) * f.n[:, 1]
+        wx, wy = self._tube_term(positions, f)
+        vx += wx
+        vy += wy
+        n = np.hypot(vx, vy)
+        scale = v_max / np.where(n > v_max, n, v_max)
+        v = np.column_stack((vx * scale, vy * scale))
+        self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
+        return v
+
+    def _apf_velocity_one(
+        self,
+        position: NDArray[np.float64],
+        v_max: float,
+        neighbour_positions: NDArray[np.float64],
+        index: int | None = None,
+        neighbour_indices: NDArray[np.intp] | None = None,
+    ) -> NDArray[np.float64]:
+        """One robot [m/s], (2,): one ``tube.project_one``, then floats over its neighbours."""
+        t0 = perf_counter_ns()
+        px, py = position.tolist()
+        fp = self.tube.project_one(px, py)
+        t1 = perf_counter_ns()
+        g = self._drive_one(fp, v_max)
+        vx, vy = g * fp.tx, g * fp.ty
+        sx, sy, net = self.pairs.sums_one(px, py, neighbour_positions, index, neighbour_indices)
+        vx += sx
+        vy += sy
+        if net:
+            vx += (net * self.pairs.push_0) * fp.nx
+            vy += (net * self.pairs.push_0) * fp.ny
+        w = self._tube_term_one(px, py, fp)
+        if w is not None:
+            vx += w[0]
+            vy += w[1]
+        n = math.hypot(vx, vy)
+        if n > v_max:
+            vx, vy = vx * (v_max / n), vy * (v_max / n)
+        v = np.array((vx, vy))
+        self.last = CallInfo(geometry_ns=t1 - t0, build_ns=perf_counter_ns() - t1)
+        return v
