@@ -19,7 +19,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from bench.claims.bootstrap import ratio
 from bench.claims.common import (
@@ -29,12 +28,11 @@ from bench.claims.common import (
     ClaimResult,
     Judgement,
     Method,
-    combine,
     density_key,
     fmt_g,
     within,
 )
-from bench.claims.judging import draws_of, judge
+from bench.claims.judging import claim_result, draws_of, judge
 from bench.claims.points import Point, TimingData
 
 TITLE = "Distributed per-robot times are limitedly affected by the number of robots"
@@ -170,15 +168,15 @@ def claim_distributed_flat(data: TimingData) -> ClaimResult:
         "so a flat per-robot time there is close to true by construction; along density "
         "(the neighbours per robot change) is the test that could fail."
     )
-    if any(j.scope.endswith("compiled") for j in judgements):
-        explanation += (
-            " The compiled APF and CBF (METHODS.md 4.6) are judged apart from the python "
-            "ones, along M over their own range and along density where timed."
-        )
-    else:
-        explanation += " No compiled rows: judged on the python implementation only."
-    numbers = {"threshold": FLAT_FACTOR}
-    verdict = combine([j.verdict for j in judgements])
-    return ClaimResult(
-        "c", TITLE, PAPER, verdict, explanation, numbers, pd.DataFrame(rows), judgements
+    return claim_result(
+        "c",
+        TITLE,
+        PAPER,
+        judgements,
+        rows,
+        explanation,
+        FLAT_FACTOR,
+        "compiled",
+        "The compiled APF and CBF (METHODS.md 4.6) are judged apart from the python ones, "
+        "along M over their own range and along density where timed.",
     )

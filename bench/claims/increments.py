@@ -23,7 +23,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from bench.claims.bootstrap import interval, ratio
 from bench.claims.common import (
@@ -33,11 +32,10 @@ from bench.claims.common import (
     ClaimResult,
     Judgement,
     Pair,
-    combine,
     fmt_g,
     three_way,
 )
-from bench.claims.judging import draws_of, judge
+from bench.claims.judging import claim_result, draws_of, judge
 from bench.claims.points import Point, TimingData
 
 TITLE = "Centralized CBF time grows rapidly with M, centralized APF time only a little"
@@ -149,16 +147,16 @@ def claim_central_growth(data: TimingData) -> ClaimResult:
         f"{ADDED_TIME_RATIO:g}x. Holds for: {'; '.join(held) if held else 'none'}. The table "
         "gives the local increments between consecutive M."
     )
-    if any(j.scope.endswith("compiled APF") for j in judgements):
-        explanation += (
-            " Judged against the python APF and against the compiled APF (METHODS.md 4.6); "
-            "cbf-central has no compiled implementation, so the compiled judgements set the "
-            "compiled APF against the python CBF."
-        )
-    else:
-        explanation += " No compiled rows: judged on the python implementation only."
-    numbers = {"threshold": ADDED_TIME_RATIO}
-    verdict = combine([j.verdict for j in judgements])
-    return ClaimResult(
-        "b", TITLE, PAPER, verdict, explanation, numbers, pd.DataFrame(rows), judgements
+    return claim_result(
+        "b",
+        TITLE,
+        PAPER,
+        judgements,
+        rows,
+        explanation,
+        ADDED_TIME_RATIO,
+        "compiled APF",
+        "Judged against the python APF and against the compiled APF (METHODS.md 4.6); "
+        "cbf-central has no compiled implementation, so the compiled judgements set the "
+        "compiled APF against the python CBF.",
     )

@@ -4,18 +4,21 @@ Every judgement of claims (a)-(c) is made here (:func:`judge`), so the rules are
 written once: the percentile interval of the statistic's bootstrap draws; the
 three-way decision of the claim (``three_way`` or ``within`` of ``common``); a
 statistic resting on a trimmed point is ``TRIMMED`` whatever its interval; one
-without an interval (no raw samples and a single pass) is ``INCONCLUSIVE``.
+without an interval (no raw samples and a single pass) is ``INCONCLUSIVE``. A claim's
+result from its judgements is :func:`claim_result`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from bench.claims.bootstrap import LEVEL, interval
-from bench.claims.common import TRIMMED, Judgement
+from bench.claims.common import TRIMMED, ClaimResult, Judgement, combine
 from bench.claims.points import FloatArray, Point
 
 
@@ -63,3 +66,34 @@ def draws_of(points: Sequence[Point]) -> list[FloatArray] | None:
 
 
 LEVEL_TEXT = f"{LEVEL:.0%}"
+NO_COMPILED = "No compiled rows: judged on the python implementation only."
+
+
+def claim_result(
+    key: str,
+    title: str,
+    paper: str,
+    judgements: list[Judgement],
+    rows: list[dict[str, Any]],
+    explanation: str,
+    threshold: float,
+    compiled_scope: str,
+    compiled_text: str,
+) -> ClaimResult:
+    """The result of a claim judged on every variant: the judgements' combined verdict,
+    the table of ``rows`` and ``explanation`` closed by ``compiled_text`` when some
+    judgement's scope ends in ``compiled_scope`` (the compiled implementation's, METHODS.md
+    4.6), else by :data:`NO_COMPILED`; its numbers are the threshold."""
+    compiled = any(j.scope.endswith(compiled_scope) for j in judgements)
+    closing = compiled_text if compiled else NO_COMPILED
+    verdict = combine([j.verdict for j in judgements])
+    return ClaimResult(
+        key,
+        title,
+        paper,
+        verdict,
+        f"{explanation} {closing}",
+        {"threshold": threshold},
+        pd.DataFrame(rows),
+        judgements,
+    )
