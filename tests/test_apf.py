@@ -13,7 +13,7 @@ import controllers
 from controllers import smooth
 from controllers.apf import APF
 from controllers.neighbours import find_neighbours
-from tube import presets
+from tube import ConstantWidth, Curve, Tube, presets
 from tube.frame import Frame, FramePoint
 
 R_S, R_A = 0.4, 0.8
@@ -123,8 +123,28 @@ def random_swarm(tube, rng, m=40, length=12.0, special=True):
 
 
 # -- the formula ------------------------------------------------------------------------
-def test_double_is_tube_like(tube):
-    assert isinstance(tube, controllers.TubeLike)
+def test_double_is_the_real_straight_tube(tube):
+    """The double stands for ``tube.Tube``: the real tube along the same line and section
+    (a ``TubeLike``) gives the same frames, r_s' and APF velocities."""
+    t = tube.t
+    real = Tube(
+        Curve.from_waypoints([tube.o, tube.o + 6.0 * t, tube.o + 12.0 * t]),
+        ConstantWidth(-2.0, 1.0, 12.0),
+    )
+    assert isinstance(real, controllers.TubeLike)
+    assert real.modified_safety_radius(R_S) == pytest.approx(R_S, abs=1e-9)
+    p, v = random_swarm(tube, np.random.default_rng(4), m=40, special=False)
+    want, got = tube.project(p), real.project(p)
+    for key in ("s", "t", "n", "lam", "kappa", "r_t", "mu", "m", "d_t", "grad_d_t", "u"):
+        np.testing.assert_allclose(getattr(got, key), getattr(want, key), atol=1e-12, err_msg=key)
+    for x, y in p[:5]:
+        np.testing.assert_allclose(real.project_one(x, y), tube.project_one(x, y), atol=1e-12)
+    inside = want.d_t > R_S
+    ours = APF(real, R_S, R_A, k2=1.3, k3=0.7, eps_m=1e-3, eps_t=2e-3, eps_s=0.05)
+    theirs = APF(tube, R_S, R_A, k2=1.3, k3=0.7, eps_m=1e-3, eps_t=2e-3, eps_s=0.05)
+    np.testing.assert_allclose(
+        ours.velocities(p, v)[inside], theirs.velocities(p, v)[inside], rtol=1e-9, atol=1e-9
+    )
 
 
 def test_matches_reference_formula(apf, tube):

@@ -489,4 +489,8 @@ def test_evaluate_on_empty_table() -> None:
     results = claims.evaluate(TIMING.empty(), None)
     assert [r.key for r in results] == ["a", "b", "c", "d"]
     assert all(r.verdict == claims.INSUFFICIENT for r in results)
-    assert isinstance(results[0].table, pd.DataFrame | type(None))
+    # nothing to show: no table, no judgement, and the explanation says what is lacking
+    assert [r.table for r in results] == [None] * 4
+    assert all(not r.judgements for r in results)
+    assert "No robot count was measured" in results[0].explanation
+    assert results[3].numbers["timed_solves"] == 0

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
 
 from bench import environment
 
@@ -39,8 +44,30 @@ def test_missing_package_and_comparable_key():
 
 def test_git_commit_outside_a_work_tree_is_unknown(tmp_path):
     assert environment.git_commit(str(tmp_path)) == environment.UNKNOWN
-    commit = environment.git_commit()
-    assert commit == environment.UNKNOWN or len(commit.split("-")[0]) == 40
+
+
+def _git(repo: Path, *args: str) -> str:
+    cmd = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@example.org"]
+    cmd += ["-c", "commit.gpgsign=false"]
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, check=True).stdout
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+def test_git_commit_of_a_work_tree_is_its_head_and_dirty_state(tmp_path):
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    _git(repo, "init", "-q")
+    (repo / "a.txt").write_text("a\n")
+    _git(repo, "add", "a.txt")
+    _git(repo, "commit", "-q", "-m", "a")
+    head = _git(repo, "rev-parse", "HEAD").strip()
+    assert len(head) == 40
+    environment.git_commit.cache_clear()
+    assert environment.git_commit(str(repo)) == head
+    (repo / "a.txt").write_text("b\n")
+    environment.git_commit.cache_clear()  # cached per root for the process
+    assert environment.git_commit(str(repo)) == head + "-dirty"
+    environment.git_commit.cache_clear()
 
 
 def test_threads_are_pinned():

@@ -354,7 +354,11 @@ def test_calibration_normalizers() -> None:
     assert cal.normalizer("python") == cal.python_ns
     with pytest.raises(ValueError, match="unknown calibration kind"):
         cal.normalizer("gpu")
-    assert calibration.python_workload() == calibration.python_workload()  # fixed work
+    # fixed work: the yardstick's own result, pinned, so that a changed workload (which
+    # would shift every normalized figure against the baselines) fails here
+    assert calibration.python_workload() == pytest.approx(527.5726260534389, rel=1e-9)
+    assert calibration.python_workload(50) == pytest.approx(2.105351231525905, rel=1e-9)
+    assert calibration.NumpyWorkload()() == pytest.approx(3175.2274065218976, rel=1e-9)
     med = calibration.median_of([cal, calibration.Calibration(1.0, 1.0), cal])
     assert med == cal
 
