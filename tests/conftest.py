@@ -401,6 +401,7 @@ def _synthetic_run(
     methods = {m.key: m for m in claims.ALL_METHODS}
     rng = np.random.default_rng(seed)
     store = SampleStore()
+    cell_passes: dict[str, list[Samples]] = {}
     rows: list[dict[str, object]] = []
     cells = [(key, m, 1.0) for key in models for m in robots]
     cells += [
@@ -443,11 +444,15 @@ def _synthetic_run(
                 cell = {c: base[c] for c in TIMING.cell_key}
                 cell.update(pairs=method.pairs, states_from=family, repeat=rep, density=d)
                 cell.update(impl=method.impl)
-                store.add(cell_key_strings([cell], TIMING)[0], [s])
+                # a cell holds both call modes of a controller (apf's centralized and
+                # distributed passes share its key): keep each, as the timing job does
+                cell_passes.setdefault(cell_key_strings([cell], TIMING)[0], []).append(s)
                 for unit in ("step", "robot"):
                     row = {**base, **cell, "mode": method.mode, "unit": unit, "states": states}
                     row.update(summarize_pass(s, unit), budget_hit=s.budget_hit)
                     rows.append(row)
+    for text, passes in cell_passes.items():
+        store.add(text, passes)
     return normalize(pd.DataFrame(rows), TIMING), store
 
 

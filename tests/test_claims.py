@@ -236,6 +236,24 @@ def test_claim_b_the_cbf_adds_sixteen_times_more_per_robot(synthetic_run: Factor
     assert t["cbf_added_us"].to_numpy() == pytest.approx(8.0, rel=0.15)
 
 
+def test_claim_b_rests_on_the_centralized_apf_raw_samples(synthetic_run: Factory) -> None:
+    """One pass: only raw samples give an interval (a single row median has none). The
+    centralized APF shares its cell with the distributed one; both keep their samples."""
+    d = data(synthetic_run, passes=1)
+    for method in (claims.APF_CENTRAL, claims.APF_DISTRIBUTED):
+        unit = "step" if method.mode == "centralized" else "robot"
+        for m in ROBOTS:
+            point = d.point(method, m, unit)
+            assert point is not None and point.raw, (method.key, m)
+            assert point.draws is not None and point.states == 12
+    apf = d.point(claims.APF_CENTRAL, 100, "step")
+    assert apf is not None and apf.estimate == pytest.approx(200.0 + 0.5 * 100, rel=0.05)
+    j = only(claims.claim_central_growth(d), method="CBF centralized")
+    assert math.isfinite(j.lo) and math.isfinite(j.hi) and j.lo < 16.0 < j.hi
+    assert "no raw samples" not in j.basis and "no interval" not in j.basis
+    assert j.verdict == claims.HOLDS
+
+
 def test_claim_b_superlinear_growth_and_a_flat_apf(synthetic_run: Factory) -> None:
     models = {"cbf-central": lambda m, d: 400.0 + 2.0 * m**1.5, "apf-central": flat(300.0)}
     j = only(claims.claim_central_growth(data(synthetic_run, models)), method="CBF centralized")
