@@ -1,12 +1,13 @@
-"""Shared fixtures: a straight-channel test double of ``tube.Tube``, a tiny scenario,
-reference curves (sine and gazebo spline arc lengths by quadrature) and synthetic result
-tables from closed-form time models (no timing is measured)."""
+"""Shared fixtures: a straight-channel test double of ``tube.Tube``, a tiny scenario, the
+controller test doubles (tests/doubles.py) registered by name, reference curves (sine and
+gazebo spline arc lengths by quadrature) and synthetic result tables from closed-form time
+models (no timing is measured)."""
 
 from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -16,6 +17,7 @@ from numpy.typing import ArrayLike
 from scipy.integrate import IntegrationWarning, quad
 from scipy.interpolate import CubicSpline
 
+import controllers
 from bench.scenarios import Scenario
 from bench.schema import NA, ROBUSTNESS, SAFETY, TIMING, cell_key_strings, normalize
 from bench.timing.store import SampleStore
@@ -114,6 +116,24 @@ def tiny() -> Callable[..., Scenario]:
         return Scenario("tiny", StraightTube(), np.asarray(positions, dtype=float), **kw)  # type: ignore[arg-type]
 
     return make
+
+
+@pytest.fixture
+def register_double() -> Iterator[Callable[..., str]]:
+    """``register_double(cls, name=cls.name)``: a controller double (tests/doubles.py)
+    registered by name for the test (``controllers.create(name, ...)``, a scenario's
+    params), unregistered after it; returns the name."""
+    names: list[str] = []
+
+    def add(cls: type[controllers.Controller], name: str | None = None) -> str:
+        key = name or cls.name
+        controllers.register(key, cls)
+        names.append(key)
+        return key
+
+    yield add
+    for key in names:
+        controllers.unregister(key)
 
 
 # -- reference curves (tests/test_tube_curve.py, tests/test_tube_geometry.py) -------------

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from doubles import NamedParams
 
 import controllers
 from bench import cli, io, memory, runner, scenarios, schema
@@ -186,37 +187,16 @@ def test_validate_reports_a_valid_scenario(capsys):
 # -- plug-in controllers ---------------------------------------------------------------------
 
 
-class Plain(controllers.Controller):
-    """A plug-in whose __init__ names its parameters (no **params)."""
-
-    name = "test-plain"
-    modes = ("centralized",)
-
-    def __init__(self, tube: Any, r_s: float, r_a: float, gain: float = 1.0) -> None:
-        super().__init__(tube, r_s, r_a)
-        self.gain = gain
-
-    def _velocities(self, positions: Any, v_max: Any, neighbours: Any) -> Any:
-        self.last = controllers.CallInfo()
-        v = np.zeros_like(positions)
-        v[:, 0] = 0.5 * v_max
-        return v
-
-    def describe(self) -> dict[str, Any]:
-        return {"controller": self.name, "gain": self.gain}
-
-
 @pytest.fixture
-def plain():
-    controllers.register("test-plain", Plain)
-    yield "test-plain"
-    controllers.unregister("test-plain")
+def plain(register_double):
+    """A registered plug-in whose __init__ names its parameters (no **params)."""
+    return register_double(NamedParams)
 
 
 def test_an_unknown_param_of_a_plugin_is_one_line(plain, tmp_path, capsys):
     argv = [*SIM[:4], plain, "--t-max", "0.05", "--out", str(tmp_path / "s"), "--no-figures"]
     line = error([*argv, "--param", "nope=1"], capsys)
-    assert "controller 'test-plain' has no parameter nope; accepted: gain" in line
+    assert f"controller {plain!r} has no parameter nope; accepted: gain" in line
     assert cli.main([*argv, "--param", "gain=2"]) == 0
 
 
@@ -236,7 +216,7 @@ def test_a_plugin_the_workers_cannot_load_is_a_precise_error(tmp_path, monkeypat
     from bench import safety, sweep
 
     module = types.ModuleType("tubebench_not_importable")
-    cls = type("Ghost", (Plain,), {"name": "test-ghost", "__module__": module.__name__})
+    cls = type("Ghost", (NamedParams,), {"name": "test-ghost", "__module__": module.__name__})
     module.Ghost = cls  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, module.__name__, module)  # in this process only
     controllers.register("test-ghost", cls)

@@ -6,20 +6,11 @@ from importlib.metadata import EntryPoint, EntryPoints
 
 import numpy as np
 import pytest
+from doubles import DOUBLES, Still
 
 import controllers
 from controllers.apf import APF
 from tube import presets
-
-
-class Dummy(controllers.Controller):
-    """An external controller: stands still."""
-
-    name = "dummy"
-    modes = (controllers.CENTRALIZED,)
-
-    def _velocities(self, positions, v_max, neighbours):
-        return np.zeros_like(positions)
 
 
 class NotAController:
@@ -72,10 +63,10 @@ def test_unknown_name_lists_known_ones(make):
 
 
 def test_entry_point_controller_listed_and_created(fake_entry_points, make):
-    fake_entry_points(**{"ext-dummy": f"{__name__}:Dummy", "ext-apf": "controllers.apf:APF"})
-    assert {"ext-dummy", "ext-apf", "apf"} <= set(controllers.available())
-    ctrl = make("ext-dummy")
-    assert type(ctrl).__name__ == "Dummy"
+    fake_entry_points(**{"ext-still": "doubles:Still", "ext-apf": "controllers.apf:APF"})
+    assert {"ext-still", "ext-apf", "apf"} <= set(controllers.available())
+    ctrl = make("ext-still")
+    assert type(ctrl) is Still
     np.testing.assert_array_equal(ctrl.velocities(np.ones((3, 2)), 1.0), np.zeros((3, 2)))
     assert isinstance(make("ext-apf", k2=2.0), APF)
 
@@ -91,13 +82,13 @@ def test_broken_entry_point_errors_clearly(fake_entry_points, make):
 
 
 def test_register_and_unregister(make):
-    controllers.register("reg-dummy", Dummy)
+    controllers.register("reg-still", Still)
     try:
-        assert "reg-dummy" in controllers.available()
-        assert isinstance(make("reg-dummy"), Dummy)
+        assert "reg-still" in controllers.available()
+        assert isinstance(make("reg-still"), Still)
     finally:
-        controllers.unregister("reg-dummy")
-    assert "reg-dummy" not in controllers.available()
+        controllers.unregister("reg-still")
+    assert "reg-still" not in controllers.available()
 
 
 def test_registered_non_controller_errors(make):
@@ -112,7 +103,7 @@ def test_registered_non_controller_errors(make):
 def test_ids_of_the_distributed_call_are_optional_for_every_controller(straight_tube):
     """controllers.base: ``index``/``neighbour_indices`` reach only ``_velocity_one_ids``."""
 
-    class OneByOne(Dummy):
+    class OneByOne(Still):
         modes = (controllers.DISTRIBUTED,)
 
         def _velocity_one(self, position, v_max, neighbour_positions):
@@ -131,3 +122,20 @@ def test_tubes_and_test_doubles_are_tube_like(straight_tube):
     assert isinstance(presets.get("tello-lab"), controllers.TubeLike)
     assert isinstance(straight_tube, controllers.TubeLike)
     assert not isinstance(object(), controllers.TubeLike)
+
+
+@pytest.mark.parametrize("cls", DOUBLES, ids=lambda c: c.name)
+def test_controller_doubles_keep_the_contract(cls, straight_tube, register_double):
+    """Every shared double (tests/doubles.py) is a controller the registry builds by name, and
+    each of its calls gives finite velocities within v_m,i, of the contract's shapes."""
+    ctrl = controllers.create(register_double(cls), tube=straight_tube, r_s=0.2, r_a=0.4)
+    assert type(ctrl) is cls and ctrl.modes
+    p = np.array([[1.0, -0.5], [1.0, 0.5], [2.0, 0.0]])
+    v_max = np.array([1.0, 0.5, 2.0])
+    checks = [ctrl.velocities(p, v_max)]  # every controller's all-robots call
+    if controllers.DISTRIBUTED in ctrl.modes:
+        checks.append(np.array([ctrl.velocity_one(p[i], v_max[i], p[:0]) for i in range(3)]))
+    for v in checks:
+        assert v.shape == (3, 2) and np.isfinite(v).all()
+        assert (np.hypot(*v.T) <= v_max * (1 + 1e-9)).all()
+        assert isinstance(ctrl.last, controllers.CallInfo)

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from doubles import Forward, ForwardCentral
 from scipy.integrate import solve_ivp
 
 import controllers
@@ -19,37 +20,6 @@ IDENTITY_T_MAX = 2.5  # s of tello-lab per controller: pair and tube terms act b
 
 def _deterministic(m: dict) -> str:
     return io.dumps_json({k: v for k, v in m.items() if k not in runner.TIMING_KEYS})
-
-
-class Recorder(controllers.Controller):
-    """v_i = v_m,i along +x; remembers every call's positions and neighbour pairs."""
-
-    name = "test-recorder"
-    modes = (controllers.CENTRALIZED, controllers.DISTRIBUTED)
-
-    def __init__(self, *args, **kw):
-        super().__init__(*args, **kw)
-        self.calls: list[np.ndarray] = []
-        self.pairs: list[np.ndarray] = []
-        self.seen: list[tuple[int, np.ndarray, np.ndarray]] = []
-
-    def _velocities(self, positions, v_max, neighbours):
-        self.calls.append(positions.copy())
-        self.pairs.append(neighbours.pairs.copy())
-        self.last = controllers.CallInfo(solves=len(positions))
-        return np.column_stack([v_max, np.zeros_like(v_max)])
-
-    def _velocity_one(self, position, v_max, neighbour_positions):
-        return np.array([v_max, 0.0])
-
-    def _velocity_one_ids(self, position, v_max, neighbour_positions, index, neighbour_indices):
-        self.seen.append((index, neighbour_positions.copy(), np.array(neighbour_indices)))
-        return self._velocity_one(position, v_max, neighbour_positions)
-
-
-class Central(Recorder):
-    name = "test-central"
-    modes = (controllers.CENTRALIZED,)
 
 
 # -- zero disturbances are today's runs ---------------------------------------------------
@@ -128,7 +98,7 @@ def test_lag_never_exceeds_the_larger_speed():
 def test_double_integrator_starts_at_rest_and_respects_a_max(tiny):
     sc = tiny(positions=[(1.0, 0.0)], v_max=2.0)
     model = RobotModel(robot_model="double", tau_s=0.0, a_max_mps2=1.0)
-    res = runner.run(sc, Recorder(sc.tube, sc.r_s, sc.r_a), robot=model, record_trajectory=True)
+    res = runner.run(sc, Forward(sc.tube, sc.r_s, sc.r_a), robot=model, record_trajectory=True)
     x = res.trajectory[:, 0, 0]
     # from rest at 1 m/s^2 up to 2 m/s: x(t) = 1 + t^2 / 2 for t <= 2 s
     assert x[100] == pytest.approx(1.0 + 0.5, abs=1e-12)
@@ -139,7 +109,7 @@ def test_double_integrator_starts_at_rest_and_respects_a_max(tiny):
 # -- perception -----------------------------------------------------------------------------
 def test_latency_perceives_the_state_tau_d_old(tiny):
     sc = tiny(v_max=[1.0, 2.0, 0.5])
-    ctrl = Recorder(sc.tube, sc.r_s, sc.r_a)
+    ctrl = Forward(sc.tube, sc.r_s, sc.r_a)
     delay = 3
     res = runner.run(
         sc, ctrl, robot=RobotModel(latency_s=delay * sc.dt), record_trajectory=True, t_max=4.0
@@ -154,7 +124,7 @@ def test_latency_perceives_the_state_tau_d_old(tiny):
 
 def test_an_arrived_robot_stays_visible_until_its_arrival_is_perceived(tiny):
     sc = tiny(positions=[(5.0, 0.0), (1.0, 0.0)], v_max=1.0)  # robot 0 arrives at 1 s
-    ctrl = Recorder(sc.tube, sc.r_s, sc.r_a)
+    ctrl = Forward(sc.tube, sc.r_s, sc.r_a)
     res = runner.run(sc, ctrl, robot=RobotModel(latency_s=0.2), t_max=1.5)
     arrival_step = round(res.arrival_s[0] / sc.dt)
     sizes = [len(c) for c in ctrl.calls]
@@ -165,7 +135,7 @@ def test_an_arrived_robot_stays_visible_until_its_arrival_is_perceived(tiny):
 
 def test_control_period_holds_the_command(tiny):
     sc = tiny(v_max=[1.0, 2.0, 0.5])
-    ctrl = Recorder(sc.tube, sc.r_s, sc.r_a)
+    ctrl = Forward(sc.tube, sc.r_s, sc.r_a)
     res = runner.run(sc, ctrl, robot=RobotModel(control_period_s=0.05), t_max=1.0)
     assert len(ctrl.calls) == 20 == len(res.call_ns) == len(res.call_infos)
     assert res.metrics["steps"] == 100 and res.metrics["control_period_s"] == 0.05
@@ -173,7 +143,7 @@ def test_control_period_holds_the_command(tiny):
 
 def test_shared_noise_is_one_gaussian_error_per_robot_per_step(tiny):
     sc = tiny(v_max=[1.0, 2.0, 0.5])
-    ctrl = Recorder(sc.tube, sc.r_s, sc.r_a)
+    ctrl = Forward(sc.tube, sc.r_s, sc.r_a)
     sigma = 0.01
     res = runner.run(
         sc, ctrl, robot=RobotModel(sensing_noise_m=sigma), record_trajectory=True, t_max=2.0
@@ -183,13 +153,13 @@ def test_shared_noise_is_one_gaussian_error_per_robot_per_step(tiny):
     assert abs(err.mean()) < 4 * sigma / math.sqrt(err.size)
     assert err.std() == pytest.approx(sigma, rel=0.1)
     # metrics use the true positions: this controller ignores them, so they equal the ideal's
-    ideal = runner.run(sc, Recorder(sc.tube, sc.r_s, sc.r_a), t_max=2.0)
+    ideal = runner.run(sc, Forward(sc.tube, sc.r_s, sc.r_a), t_max=2.0)
     assert res.steps.equals(ideal.steps)
 
 
 def test_per_observer_noise_gives_each_robot_its_own_view(tiny):
     sc = tiny(positions=[(1.0, -0.3), (1.0, 0.3), (1.45, 0.0)], v_max=0.5)  # all neighbours
-    ctrl = Recorder(sc.tube, sc.r_s, sc.r_a)
+    ctrl = Forward(sc.tube, sc.r_s, sc.r_a)
     model = RobotModel(sensing_noise_m=0.01, noise_model="per-observer")
     runner.run(sc, ctrl, robot=model, t_max=0.05)
     first = ctrl.seen[:3]  # step 1: robots 0, 1, 2 in turn
@@ -197,19 +167,19 @@ def test_per_observer_noise_gives_each_robot_its_own_view(tiny):
     pos_of_2 = [nb[list(ids).index(2)] for i, nb, ids in first if 2 in ids]
     assert len(pos_of_2) == 2 and not np.array_equal(pos_of_2[0], pos_of_2[1])
     with pytest.raises(UsageError, match="per-observer needs a distributed call"):
-        runner.run(sc, Central(sc.tube, sc.r_s, sc.r_a), robot=model, t_max=0.05)
+        runner.run(sc, ForwardCentral(sc.tube, sc.r_s, sc.r_a), robot=model, t_max=0.05)
 
 
 def test_dropouts_miss_links_and_cbf_central_keeps_mutual_pairs_only(tiny):
     sc = tiny(positions=[(1.0, -0.3), (1.0, 0.3), (1.4, 0.0)], v_max=0.5)  # all neighbours
-    ctrl = Recorder(sc.tube, sc.r_s, sc.r_a)
+    ctrl = Forward(sc.tube, sc.r_s, sc.r_a)
     runner.run(sc, ctrl, robot=RobotModel(dropout=0.5), t_max=2.0)
     links = sum(len(ids) for _, _, ids in ctrl.seen)
     assert links / (2 * len(ctrl.seen)) == pytest.approx(0.5, abs=0.06)  # 2 neighbours each
-    none = Recorder(sc.tube, sc.r_s, sc.r_a)
+    none = Forward(sc.tube, sc.r_s, sc.r_a)
     runner.run(sc, none, robot=RobotModel(dropout=1.0), t_max=0.5)
     assert all(len(ids) == 0 for _, _, ids in none.seen)
-    central = Central(sc.tube, sc.r_s, sc.r_a)
+    central = ForwardCentral(sc.tube, sc.r_s, sc.r_a)
     runner.run(sc, central, robot=RobotModel(dropout=0.5), t_max=2.0)
     kept = np.mean([len(p) for p in central.pairs]) / 3
     assert kept == pytest.approx(0.25, abs=0.06)  # both links of a pair: (1 - p)^2
@@ -256,7 +226,7 @@ def test_bad_settings_name_the_option(kw, option):
 def test_periods_must_be_multiples_of_dt(kw, option, tiny):
     sc = tiny()
     with pytest.raises(UsageError, match=f"{option} .* not a multiple of .* dt = 0.01"):
-        runner.run(sc, Recorder(sc.tube, sc.r_s, sc.r_a), robot=RobotModel(**kw))
+        runner.run(sc, Forward(sc.tube, sc.r_s, sc.r_a), robot=RobotModel(**kw))
     RobotModel(control_period_s=0.03, latency_s=0.07).check(0.01)  # rounding is not an error
 
 

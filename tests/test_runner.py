@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from doubles import Forward, Still
 from scipy.spatial import cKDTree
 
 import controllers
@@ -14,25 +15,7 @@ from bench import io, metrics, runner, scenarios
 from bench.scenarios import Scenario
 
 
-class Forward(controllers.Controller):
-    """v_i = v_m,i along +x: straight to the finishing line of the test channel."""
-
-    name = "test-forward"
-    modes = (controllers.CENTRALIZED,)
-
-    def _velocities(self, positions, v_max, neighbours):
-        self.last = controllers.CallInfo(solves=len(positions))
-        return np.column_stack([v_max, np.zeros_like(v_max)])
-
-
-class Zero(Forward):
-    name = "test-zero"
-
-    def _velocities(self, positions, v_max, neighbours):
-        return np.zeros_like(positions)
-
-
-class Collide(Forward):
+class Collide(Still):
     """Robots 0 and 1 (of the active set) head for each other at full speed, then stop."""
 
     name = "test-collide"
@@ -103,7 +86,7 @@ def test_timeout(tiny):
 
 def test_stall_detected_after_five_seconds(tiny):
     sc = tiny()
-    res = runner.run(sc, make(Zero, sc), t_max=60.0)
+    res = runner.run(sc, make(Still, sc), t_max=60.0)
     m = res.metrics
     assert m["stalled"] and not m["timeout"] and m["arrived"] == 0
     assert m["steps"] == round(runner.STALL_WINDOW_S / sc.dt)

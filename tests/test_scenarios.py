@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from doubles import Still
 from scipy.spatial import cKDTree
 
-import controllers
 import tube
 from bench import scenarios
 from bench.scenarios import ScenarioError
@@ -108,29 +108,14 @@ def test_perturbed_gives_up_when_no_jitter_fits(tiny):
 
 
 # -- controller parameters ------------------------------------------------------
-class Recorder(controllers.Controller):
-    name = "test-recorder"
-    modes = (controllers.CENTRALIZED,)
-
-    def __init__(self, tube, r_s, r_a, **params):
-        super().__init__(tube, r_s, r_a)
-        self.params = params
-
-    def _velocities(self, positions, v_max, neighbours):
-        return np.zeros_like(positions)
-
-
-def test_controller_merges_scenario_params_and_overrides(tiny):
-    controllers.register("test-recorder", Recorder)
-    try:
-        sc = tiny(params={"test-recorder": {"k2": 1.0, "k3": 2.0}})
-        ctrl = sc.controller("test-recorder", k3=5.0, solver="x")
-        assert isinstance(ctrl, Recorder)
-        assert ctrl.params == {"k2": 1.0, "k3": 5.0, "solver": "x"}
-        assert (ctrl.r_s, ctrl.r_a, ctrl.tube) == (sc.r_s, sc.r_a, sc.tube)
-        assert sc.params == {"test-recorder": {"k2": 1.0, "k3": 2.0}}  # not mutated
-    finally:
-        controllers.unregister("test-recorder")
+def test_controller_merges_scenario_params_and_overrides(tiny, register_double):
+    name = register_double(Still)
+    sc = tiny(params={name: {"k2": 1.0, "k3": 2.0}})
+    ctrl = sc.controller(name, k3=5.0, solver="x")
+    assert isinstance(ctrl, Still)
+    assert ctrl.params == {"k2": 1.0, "k3": 5.0, "solver": "x"}
+    assert (ctrl.r_s, ctrl.r_a, ctrl.tube) == (sc.r_s, sc.r_a, sc.tube)
+    assert sc.params == {name: {"k2": 1.0, "k3": 2.0}}  # not mutated
 
 
 # -- presets (need the real tube) ---------------------------------------------

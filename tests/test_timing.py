@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-import time
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -18,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from doubles import Timed, TimedDistributed, busy
 
 import controllers
 from bench import schema
@@ -27,73 +27,14 @@ from bench.timing import protocol
 from bench.timing.samples import Samples
 from bench.timing.states import State, load_states, record_states, save_states
 from bench.timing.summary import SUMMARY_KEYS, summarize_pass
-from controllers import CENTRALIZED, DISTRIBUTED, CallInfo
-
-FAKE = "fake-timing"
-
-
-def _busy(seconds: float) -> None:
-    end = time.perf_counter() + seconds
-    while time.perf_counter() < end:
-        pass
-
-
-class FakeController(controllers.Controller):
-    """Both calls; CallInfo split proportional to the robots in the call; logs its calls."""
-
-    name = FAKE
-    modes = (CENTRALIZED, DISTRIBUTED)
-
-    def __init__(
-        self,
-        tube: Any,
-        r_s: float,
-        r_a: float,
-        delay_s: float = 0.0,
-        slow_robot: int = -1,
-        slow_s: float = 0.0,
-    ) -> None:
-        super().__init__(tube, r_s, r_a)
-        self.delay_s, self.slow_robot, self.slow_s = delay_s, slow_robot, slow_s
-        self.fresh = True
-        self.log: list[tuple[str, int, float]] = []  # since the last reset
-        self.total_calls = 0
-        self.resets = 0
-
-    def reset(self) -> None:
-        super().reset()
-        self.fresh = True
-        self.log = []
-        self.resets += 1
-
-    def _info(self, n: int) -> CallInfo:
-        info = CallInfo(
-            geometry_ns=100 * n, build_ns=200 * n, solve_ns=300 * n, iterations=n, setup=self.fresh
-        )
-        self.fresh = False
-        self.total_calls += 1
-        return info
-
-    def _velocities(self, positions: Any, v_max: Any, neighbours: Any) -> Any:
-        _busy(self.delay_s)
-        self.log.append(("c", len(positions), float(positions[0, 0])))
-        self.last = self._info(len(positions))
-        return np.zeros((len(positions), 2))
-
-    def _velocity_one(self, position: Any, v_max: float, neighbour_positions: Any) -> Any:
-        index = int(round(position[1] / 10.0))  # states put robot i at y = 10 i
-        if index == self.slow_robot:
-            _busy(self.slow_s)
-        self.log.append(("d", len(neighbour_positions), float(position[0])))
-        self.last = self._info(1)
-        return np.zeros(2)
+from controllers import CENTRALIZED, DISTRIBUTED
 
 
 @pytest.fixture
-def fake():
-    controllers.register(FAKE, FakeController)
-    yield lambda **kw: controllers.create(FAKE, tube=None, r_s=0.4, r_a=0.8, **kw)
-    controllers.unregister(FAKE)
+def fake(register_double):
+    """Factory: a registered ``Timed`` double built by name with its parameters."""
+    name = register_double(Timed)
+    return lambda **kw: controllers.create(name, tube=None, r_s=0.4, r_a=0.8, **kw)
 
 
 def _states(n: int, m: int) -> list[State]:
@@ -249,7 +190,7 @@ def test_replay_times_sensing_apart(fake, monkeypatch):
     real = controllers.find_neighbours
 
     def slow_find(positions: Any, radius: float) -> Any:
-        _busy(0.04)
+        busy(0.04)
         return real(positions, radius)
 
     monkeypatch.setattr(controllers, "find_neighbours", slow_find)
@@ -267,7 +208,7 @@ def test_replay_budget_stops_early_and_marks(fake):
 
 
 def test_replay_rejects_a_mode_the_controller_lacks(fake):
-    class CentralOnly(FakeController):
+    class CentralOnly(Timed):
         modes = (CENTRALIZED,)
 
     with pytest.raises(ValueError, match="distributed"):
@@ -413,29 +354,12 @@ def test_cell_key_state_family_repeat_and_raw_samples(tmp_path):
     assert point is not None and point.raw and point.draws is not None
 
 
-class FakeDistributed(FakeController):
-    """Distributed only: its all-robots call reports each robot's wall time, as
-    cbf-distributed does (``extra["robot_ns"]``)."""
-
-    name = FAKE + "-d"
-    modes = (DISTRIBUTED,)
-
-    def _velocities(self, positions: Any, v_max: Any, neighbours: Any) -> Any:
-        total = CallInfo(infeasible=1)
-        robot_ns = np.array([1000 * (i + 1) for i in range(len(positions))], dtype=np.int64)
-        total.extra["robot_ns"] = robot_ns
-        self.last = total
-        return np.zeros((len(positions), 2))
-
-
-def test_closed_loop_of_a_distributed_controller_is_per_robot_like_the_replay(tiny):
-    controllers.register(FakeDistributed.name, FakeDistributed)
-    try:
-        sc = tiny()
-        ctrl = controllers.create(FakeDistributed.name, tube=sc.tube, r_s=0.2, r_a=0.4)
-        cl = protocol.time_closed_loop(sc, ctrl, horizon_s=0.05, warmup=1)
-    finally:
-        controllers.unregister(FakeDistributed.name)
+def test_closed_loop_of_a_distributed_controller_is_per_robot_like_the_replay(
+    tiny, register_double
+):
+    sc = tiny()
+    ctrl = controllers.create(register_double(TimedDistributed), tube=sc.tube, r_s=0.2, r_a=0.4)
+    cl = protocol.time_closed_loop(sc, ctrl, horizon_s=0.05, warmup=1)
     assert cl.per == "robot" and not cl.split and cl.calls == 3 * 4
     step = summarize_pass(cl, "step")
     assert step["median_us"] == pytest.approx(3.0)  # the slowest of the 3 robots, not the sum
