@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import copy
 import functools
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -44,8 +43,8 @@ from numpy.typing import NDArray
 
 import controllers
 from bench import metrics, robots, sensing
-from bench.errors import UsageError
 from bench.robots import RobotModel
+from bench.scenario_checks import run_steps
 
 if TYPE_CHECKING:
     from bench.scenarios import Scenario
@@ -283,9 +282,10 @@ def run(
 ) -> RunResult:
     """Run ``controller`` (an instance, or a name built by ``scenario.controller``) on ``scenario``.
 
-    dt, t_max: step and horizon [s], the scenario's by default. metrics (the
-    metrics.json content): scenario and controller identity (with
-    ``controller.describe()``), robots, arrivals (``bench.metrics.arrival_summary``),
+    dt, t_max: step and horizon [s], the scenario's by default
+    (``scenario_checks.run_steps``). metrics (the metrics.json content): scenario and
+    controller identity (with ``controller.describe()``), robots, arrivals
+    (``bench.metrics.arrival_summary``),
     ``left_tube`` (robots that left the tube), ``status`` ("arrived", "timeout",
     "stalled" or "left_tube": the run ended with robots outside) and its flags
     ``timeout`` and ``stalled``, steps, dt_s, t_max_s, the robot model's settings
@@ -301,11 +301,8 @@ def run(
     ``call_infos`` have one entry per controller call, not per step.
     """
     ctrl = scenario.controller(controller) if isinstance(controller, str) else controller
-    dt = float(scenario.dt if dt is None else dt)
-    t_max = float(scenario.t_max if t_max is None else t_max)
-    if not (math.isfinite(dt) and dt > 0 and math.isfinite(t_max) and t_max > 0):
-        raise UsageError(f"dt and t_max must be positive seconds, got dt={dt!r}, t_max={t_max!r}")
-    n_max = max(1, math.ceil(t_max / dt - 1e-9))
+    steps = run_steps(scenario, dt, t_max)
+    dt, t_max, n_max = steps.dt, steps.t_max, steps.steps
     model = robots.IDEAL if robot is None else robot
     model.check(dt, ctrl)
     loop = (

@@ -28,6 +28,7 @@ from bench.environment import git_commit, hostname, utc_timestamp
 from bench.errors import UsageError
 from bench.intervals import CONFIDENCE, t_interval
 from bench.robots import RobotModel
+from bench.scenario_checks import run_steps
 from bench.schema import NA, SAFETY, Table, cell_key_frame, controller_key, key_strings
 from bench.settings import (
     NOT_A_SETTING,
@@ -94,7 +95,7 @@ class SafetyCell:
     def _resolve(self) -> None:
         params = tuple(sorted(self.controller_params().items()))
         sc, ctrl = _probe(self.scenario, self.controller, params)
-        dt = float(sc.dt if self.dt is None else self.dt)
+        dt, t_max = run_steps(sc, self.dt, self.t_max)
         key = {
             "scenario": self.scenario,
             "controller": self.controller,
@@ -107,7 +108,7 @@ class SafetyCell:
         resolved = {
             **self._key,
             "dt": dt,
-            "t_max": float(sc.t_max if self.t_max is None else self.t_max),
+            "t_max": t_max,
             "scenario_hash": scenario_hash(sc),
         }
         self._settings = cell_settings(self, resolved, ctrl, self.controller_params())

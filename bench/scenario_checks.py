@@ -2,19 +2,23 @@
 parameters, the integration step against r_s, and Assumptions 2 and 3 for a start.
 
 Each failure is a :class:`ScenarioError` (or a ``ControllerError`` for a parameter)
-naming the robots, the parameter or the step at fault.
+naming the robots, the parameter or the step at fault; :func:`step_problem` returns its
+message instead, for the caller to raise or warn. :func:`run_steps` is the one place
+that resolves a run's dt and t_max from the scenario and the values given.
 """
 
 from __future__ import annotations
 
 import inspect
-from typing import TYPE_CHECKING, Any
+import math
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 import controllers
+from bench.errors import UsageError
 from controllers.base import name_robots
 
 if TYPE_CHECKING:
@@ -54,14 +58,43 @@ def check_controller_params(name: str, params: dict[str, Any]) -> None:
         )
 
 
-def check_step(sc: Scenario, dt: float | None = None) -> str | None:
-    """Why the integration step is too coarse for ``sc`` (None: it is not).
+class RunSteps(NamedTuple):
+    """The integration step dt and the horizon t_max of a run [s]."""
 
-    In one step of ``dt`` [s] (default the scenario's) the fastest robot moves
-    v_m dt; beyond r_s it can cross another robot's safety disc or the wall between
-    two recorded states, unseen by the metrics (METHODS.md 3).
+    dt: float
+    t_max: float
+
+    @property
+    def steps(self) -> int:
+        """The most steps the run takes: t_max / dt rounded up (a relative 1e-9 below an
+        integer counts as that integer), at least one (METHODS.md 3)."""
+        return max(1, math.ceil(self.t_max / self.dt - 1e-9))
+
+
+def run_steps(sc: Scenario, dt: float | None = None, t_max: float | None = None) -> RunSteps:
+    """dt and t_max [s] of a run of ``sc``: those given, None the scenario's (METHODS.md 2.9).
+
+    UsageError unless both are positive, finite seconds. Every caller resolves them here:
+    the runner, the safety cells' keys, the step check and ``simulate``'s memory estimate.
     """
-    dt = float(sc.dt if dt is None else dt)
+    dt_s = float(sc.dt if dt is None else dt)
+    t_max_s = float(sc.t_max if t_max is None else t_max)
+    if not (math.isfinite(dt_s) and dt_s > 0 and math.isfinite(t_max_s) and t_max_s > 0):
+        raise UsageError(
+            f"dt and t_max must be positive seconds, got dt={dt_s!r}, t_max={t_max_s!r}"
+        )
+    return RunSteps(dt_s, t_max_s)
+
+
+def step_problem(sc: Scenario, dt: float | None = None) -> str | None:
+    """Why the integration step is too coarse for ``sc``, or None if it is not.
+
+    In one step of ``dt`` [s] (None: the scenario's, ``run_steps``) the fastest robot
+    moves v_m dt; beyond r_s it can cross another robot's safety disc or the wall between
+    two recorded states, unseen by the metrics (METHODS.md 3). Returns the message, for
+    the caller to raise or warn (``bench.commands.checks.check_step`` does either).
+    """
+    dt = run_steps(sc, dt).dt
     step = float(np.max(sc.v_max)) * dt
     if step <= sc.r_s:
         return None

@@ -124,6 +124,45 @@ def test_simulate_reports_input_errors(tmp_path, capsys):
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize(
+    ("argv", "states"),
+    [
+        (["--scenario", "examples/scenario.toml"], 4001),  # the file's t_max 40 s, dt 0.01 s
+        (["--scenario", "examples/scenario.toml", "--t-max", "2", "--dt", "0.02"], 101),
+        (["--scenario", "examples/scenario.toml", "--no-figures"], 0),
+        (["--scenario", "dense", "--robots", "50"], 12001),  # the family's 120 s
+        (["--scenario", "dense", "--robots", "50", "--t-max", "20"], 2001),
+    ],
+)
+def test_the_memory_estimate_counts_the_runs_own_steps(argv, states, monkeypatch, tmp_path):
+    """simulate resolves dt and t_max once (``scenario_checks.run_steps``): the memory check
+    counts the steps of the scenario's own dt and t_max, with --dt and --t-max over them."""
+    from bench import memory, runner
+
+    seen: list[int] = []
+    runs: list[tuple[float, float]] = []
+
+    def check(scenario, robots, densities=None, recorded_states=0, what=""):
+        seen.append(recorded_states)
+
+    class RunStoppedError(Exception):
+        pass
+
+    def stop(sc, ctrl, **kw):
+        runs.append((kw["dt"], kw["t_max"]))
+        raise RunStoppedError  # the run itself is not needed
+
+    monkeypatch.setattr(memory, "check", check)
+    monkeypatch.setattr(runner, "run", stop)
+    parser = simulate.add_parser(argparse.ArgumentParser().add_subparsers())
+    args = parser.parse_args([*argv, "--controller", "apf", "--out", str(tmp_path / "s")])
+    with pytest.raises(RunStoppedError):
+        simulate.run(args)
+    assert seen == [states]
+    dt, t_max = runs[0]  # the runner is given the same resolved dt and t_max
+    assert states in (0, round(t_max / dt) + 1)
+
+
 def test_list_shows_scenarios_and_controllers(capsys):
     assert cli.main(["list"]) == 0
     lines = capsys.readouterr().out.splitlines()

@@ -67,8 +67,9 @@ def check_dask(address: str | None, timeout_s: float = 5.0) -> None:
 
 
 def check_step(args: argparse.Namespace, sc: Any, dt: float | None = None) -> None:
-    """``bench.scenarios.check_step`` of ``sc``: an error, or with --allow-large-dt a warning."""
-    from bench.scenario_checks import check_step as step_problem
+    """UsageError if the step ``dt`` (None: the scenario's) is too coarse for ``sc``
+    (``bench.scenario_checks.step_problem``); with --allow-large-dt a warning instead."""
+    from bench.scenario_checks import step_problem
 
     problem = step_problem(sc, dt)
     if problem is None:

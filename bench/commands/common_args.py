@@ -323,7 +323,7 @@ def add_force(p: Options) -> None:
 
 
 def add_allow_large_dt(p: Options) -> None:
-    """--allow-large-dt: run although v_m dt exceeds r_s (``scenario_checks.check_step``)."""
+    """--allow-large-dt: run although v_m dt exceeds r_s (``scenario_checks.step_problem``)."""
     p.add_argument(
         "--allow-large-dt",
         action="store_true",

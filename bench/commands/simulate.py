@@ -5,12 +5,16 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from bench import defaults
 from bench.commands import checks, parsers, robot_args
 from bench.commands import common_args as ca
 from bench.commands.parsers import count, name, positive_float
+
+if TYPE_CHECKING:
+    from bench.scenario_checks import RunSteps
+    from bench.scenarios import Scenario
 
 HELP = "run one controller on one scenario and write its metrics and figures"
 
@@ -104,48 +108,59 @@ def controller_params(args: argparse.Namespace) -> dict[str, Any]:
     return {**params, **{key: getattr(args, key) for key in named}}
 
 
-def recorded_states(args: argparse.Namespace) -> int:
-    """States of the whole swarm the run keeps: every step when it records a trajectory
-    (figures, --save-trajectory, --animate), with a preset's defaults where none is given."""
-    from dataclasses import fields
-
-    from bench.scenarios import Scenario
-
+def recorded_states(args: argparse.Namespace, steps: RunSteps) -> int:
+    """States of the whole swarm the run keeps: every step of ``steps`` (the run's dt and
+    t_max, ``scenario_checks.run_steps``) and the start when it records a trajectory
+    (figures, --save-trajectory, --animate), else none."""
     if args.no_figures and not args.save_trajectory and not args.animate:
         return 0
-    default: dict[str, Any] = {f.name: f.default for f in fields(Scenario)}
-    dt = args.dt or default["dt"]
-    t_max = args.t_max or default["t_max"]
-    return math.ceil(float(t_max) / float(dt)) + 1
+    return steps.steps + 1
+
+
+def scenario_and_steps(args: argparse.Namespace) -> tuple[Scenario, RunSteps]:
+    """The scenario of ``args`` and its run's dt and t_max, once the memory check passed.
+
+    The check (``bench.memory``, the ``dense`` family only) counts the recorded states at
+    the scenario's own dt and t_max with --dt and --t-max over them. A ``dense`` tube
+    grows with M, and building it is what the check guards: its dt and t_max are read
+    from the family's one-robot swarm (the same at every M) before the swarm is built.
+    """
+    from bench import memory, scenarios
+    from bench.scenario_checks import run_steps
+
+    options = {
+        k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
+    }
+    dense = args.scenario == defaults.SCALING_SCENARIO
+    probe = scenarios.get(args.scenario, **({**options, "robots": 1} if dense else options))
+    steps = run_steps(probe, args.dt, args.t_max)
+    states = recorded_states(args, steps)
+    kept = "keeping every step for the figures (see --no-figures, --t-max)" if states else ""
+    robots = [args.robots or scenarios.DENSE_ROBOTS]
+    memory.check(args.scenario, robots, [args.density or 1.0], states, kept)
+    sc = scenarios.get(args.scenario, **options) if dense else probe
+    return sc.perturbed(args.seed or 0), steps
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import io, memory, runner, scenarios, trajectories
+    from bench import io, runner, trajectories
     from bench.report import animation, sim_figures
 
     if args.out is not None:
         checks.check_out(args.out)
-    steps = recorded_states(args)
-    kept = "keeping every step for the figures (see --no-figures, --t-max)" if steps else ""
-    robots = [args.robots or scenarios.DENSE_ROBOTS]
-    memory.check(args.scenario, robots, [args.density or 1.0], steps, kept)
-    options = {
-        k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
-    }
-    sc = scenarios.get(args.scenario, **options).perturbed(args.seed or 0)
+    sc, steps = scenario_and_steps(args)
     ctrl = sc.controller(args.controller, **controller_params(args))
     checks.check_step(args, sc, args.dt)
     model = robot_args.robot_model(args)
-    model.check(sc.dt if args.dt is None else args.dt, ctrl)
     out = args.out or defaults.SIM_OUT / f"{sc.name}-{args.controller}"
     checks.check_out(out)
     figures = not args.no_figures
-    try:
+    try:  # the robot model is checked against dt and the controller before the first step
         res = runner.run(
             sc,
             ctrl,
-            dt=args.dt,
-            t_max=args.t_max,
+            dt=steps.dt,
+            t_max=steps.t_max,
             progress=args.progress,
             record_trajectory=figures or args.save_trajectory or args.animate,
             robot=model,
