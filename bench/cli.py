@@ -79,8 +79,8 @@ def _input_errors() -> tuple[type[Exception], ...]:
     """The errors that mean bad input (printed as one line, exit 2); anything else is a bug."""
     from bench.errors import UsageError
     from bench.perf.baseline import BaselineError
-    from bench.scenarios import ScenarioError
-    from bench.schema import SchemaError
+    from bench.sim.scenarios import ScenarioError
+    from bench.tables.schema import SchemaError
     from controllers import ControllerError
     from tube import TubeError
 

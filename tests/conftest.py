@@ -16,8 +16,8 @@ from numpy.typing import ArrayLike
 from scipy.integrate import IntegrationWarning, quad
 from scipy.interpolate import CubicSpline
 
-from bench.scenarios import Scenario
-from bench.schema import NA, ROBUSTNESS, SAFETY, TIMING, cell_key_strings, normalize
+from bench.sim.scenarios import Scenario
+from bench.tables.schema import NA, ROBUSTNESS, SAFETY, TIMING, cell_key_strings, normalize
 from bench.timing.store import SampleStore
 from tube import Frame
 from tube.frame import FramePoint
@@ -323,7 +323,7 @@ def _synthetic_safety(infeasible_runs: int = 0, seeds: int = 3) -> pd.DataFrame:
 def _synthetic_robustness(seeds: int = 2) -> pd.DataFrame:
     """A ROBUSTNESS table on tello-lab: apf and cbf-central, the ideal robot and a latency
     of 0.05 s; the CBF's latency runs violate."""
-    from bench.robots import IDEAL, RobotModel
+    from bench.sim.robots import IDEAL, RobotModel
 
     rows = []
     for model in (IDEAL, RobotModel(latency_s=0.05)):

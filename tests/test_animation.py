@@ -10,9 +10,9 @@ from matplotlib import colors
 from matplotlib.path import Path as PolyPath
 from PIL import Image
 
-from bench import runner, trajectories
 from bench.errors import UsageError
 from bench.report import animation
+from bench.sim import runner, trajectories
 
 
 @pytest.fixture

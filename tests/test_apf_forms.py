@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from bench import runner
 from bench.report import apf_forms
+from bench.sim import runner
 
 
 def row(controller, arrived=20, violations=0, **kw):

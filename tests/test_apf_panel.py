@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import controllers
-from bench import runner, scenarios
+from bench.sim import runner, scenarios
 from controllers import panel_extents
 from controllers.apf_panel import APFPanel
 from controllers.neighbours import find_neighbours

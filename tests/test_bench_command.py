@@ -14,12 +14,13 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from bench import io, schema
+from bench import files
 from bench.cli import build_parser
 from bench.job.plan import DEFAULT, QUICK
 from bench.job.reference import copy_reference
 from bench.job.safety_phase import safety_plan_cells
 from bench.job.timing_phase import TimingPhase, should_continue
+from bench.tables import schema
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -215,7 +216,7 @@ def test_safety_seeds_left_out_at_the_deadline_are_recorded_and_reported(tmp_pat
         "tello-lab cbf-central relax=none pairs=all: 2 of 3 seeds run",
         "tello-lab cbf-distributed relax=quadratic: 2 of 6 seeds run",
     }
-    io.write_json(tmp_path / "bench.json", {"safety": rec})
+    files.write_json(tmp_path / "bench.json", {"safety": rec})
     text = build_report(tmp_path, figures=False)
     section = text.split("## 3.")[1].split("## 4.")[0]
     assert "**Trimmed**" in section and "| 2 of 6 |" in section and "| 2 of 3 |" in section
@@ -228,21 +229,21 @@ def test_safety_seeds_left_out_at_the_deadline_are_recorded_and_reported(tmp_pat
 
     rec = run_safety(plan, tmp_path, 1, False, None, worker=fake_safety_row)
     assert rec["trimmed"] == [] and rec["left_out"] == [] and rec["cells_skipped"] > 0
-    io.write_json(tmp_path / "bench.json", {"safety": rec})
+    files.write_json(tmp_path / "bench.json", {"safety": rec})
     text = build_report(tmp_path, figures=False)
     assert "Trimmed" not in text and claims.TRIMMED not in text.split("### (d)")[1]
 
 
 def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
     out, ref = tmp_path / "latest", tmp_path / "reference"
-    io.write_text(
+    files.write_text(
         out / "REPORT.md",
         "![speed](figures/timing.png)\n![apf](figures/sim/apf/distances.png)\n"
         "[animation.mp4](figures/animation.mp4) and [a page](https://example.org/x.png)\n",
     )
-    io.write_bytes(out / "figures" / "timing.png", b"png")
-    io.write_bytes(out / "figures" / "sim" / "apf" / "distances.png", b"png")
-    io.write_text(out / "timing.csv", "x\n")
+    files.write_bytes(out / "figures" / "timing.png", b"png")
+    files.write_bytes(out / "figures" / "sim" / "apf" / "distances.png", b"png")
+    files.write_text(out / "timing.csv", "x\n")
     copied = copy_reference(out, ref)
     assert {p.relative_to(ref).as_posix() for p in copied} == {
         "REPORT.md",
@@ -328,7 +329,7 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
         (s, c) for s in QUICK.scenarios for c in ("apf", "apf-panel")
     ]
     assert "### The paper's two APF forms" in text
-    record = io.read_json(out / "bench.json")
+    record = files.read_json(out / "bench.json")
     phases = {"setup", "timing", "figures", "apf_forms", "robustness", "safety", "report"}
     assert set(record["phases_s"]) == phases
     unaccounted = record["total_s"] - sum(record["phases_s"].values())

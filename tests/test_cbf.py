@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import controllers
-from bench import runner, scenarios
+from bench.sim import runner, scenarios
 from controllers import CallInfo, ControllerError, solvers
 from controllers.neighbours import find_neighbours
 from controllers.qp_rows import row_violation

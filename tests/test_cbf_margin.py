@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import controllers
-from bench import runner, scenarios
+from bench.sim import runner, scenarios
 from controllers import ControllerError
 from controllers.neighbours import find_neighbours
 

@@ -17,7 +17,7 @@ import pytest
 
 from bench import claims
 from bench.claims import bootstrap
-from bench.schema import TIMING
+from bench.tables.schema import TIMING
 
 Factory = Callable[..., Any]  # a synthetic table factory fixture (tests/conftest.py)
 ROBOTS = (5, 20, 100, 500)

@@ -15,9 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from bench import cli, defaults, scenarios
+from bench import cli, defaults
 from bench.commands import parsers, simulate
 from bench.commands.parsers import Param, controller_params, list_of, param
+from bench.sim import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMANDS = tuple(name.replace("_", "-") for name in cli.COMMANDS)

@@ -15,8 +15,10 @@ import numpy as np
 import pytest
 
 import controllers
-from bench import cli, io, memory, runner, scenarios, schema
-from bench.scenarios import ScenarioError
+from bench import cli, files
+from bench.sim import memory, runner, scenarios
+from bench.sim.scenarios import ScenarioError
+from bench.tables import schema
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scenario.toml"
 SIM = ["simulate", "--scenario", "tello-lab", "--controller", "apf", "--t-max", "0.05"]
@@ -113,7 +115,7 @@ def test_a_coarse_step_is_refused_or_runs_and_counts_robots_that_leave(tmp_path,
     assert "more than r_s = 0.2 m" in line and "--allow-large-dt" in line
     assert cli.main([*argv, "--allow-large-dt"]) == 0
     assert "warning: --dt: dt = 100 s" in capsys.readouterr().err
-    m = io.read_json(out / "metrics.json")
+    m = files.read_json(out / "metrics.json")
     # five land outside the walls; one lands past the finishing line, inside the end
     # section's extension, and has arrived
     assert m["left_tube"] == 5 and m["arrived"] == 1 and m["status"] == "left_tube"
@@ -221,7 +223,8 @@ def test_an_unknown_param_of_a_plugin_is_one_line(plain, tmp_path, capsys):
 
 
 def test_a_registered_plugin_runs_in_a_parallel_safety_sweep(plain, tmp_path, capsys):
-    from bench import safety, sweep
+    from bench import safety
+    from bench.tables import sweep
 
     cells = safety.safety_cells(scenarios_=["tello-lab"], controllers_=[plain], seeds=2, t_max=0.05)
     result = sweep.run_sweep(cells, schema.SAFETY, tmp_path / "s.csv", jobs=2, progress=False)
@@ -233,7 +236,8 @@ def test_a_registered_plugin_runs_in_a_parallel_safety_sweep(plain, tmp_path, ca
 def test_a_plugin_the_workers_cannot_load_is_a_precise_error(tmp_path, monkeypatch):
     import types
 
-    from bench import safety, sweep
+    from bench import safety
+    from bench.tables import sweep
 
     module = types.ModuleType("tubebench_not_importable")
     cls = type("Ghost", (Plain,), {"name": "test-ghost", "__module__": module.__name__})
@@ -264,7 +268,7 @@ def test_seed_zero_is_the_preset_everywhere(tmp_path, capsys):
         out = tmp_path / f"s{len(seed)}"
         argv = [*SIM[:4], "apf", "--scenario", "paper-sine", "--t-max", "0.5", "--no-figures"]
         assert cli.main([*argv, *seed, "--out", str(out)]) == 0
-        runs.append(io.read_json(out / "metrics.json"))
+        runs.append(files.read_json(out / "metrics.json"))
     capsys.readouterr()
     for key in ("min_pair_distance_m", "min_boundary_distance_m", "path_length_m"):
         assert runs[0][key] == runs[1][key]
@@ -278,7 +282,7 @@ def test_an_interrupted_simulate_does_not_claim_saved_cells(tmp_path, capsys, mo
     assert cli.main([*SIM, "--out", str(tmp_path / "s")]) == 130
     err = capsys.readouterr().err
     assert "nothing was written" in err and "saved" not in err
-    from bench import sweep
+    from bench.tables import sweep
 
     monkeypatch.setattr(sweep, "run_sweep", interrupted)
     assert cli.main([*SAFE, "--out", str(tmp_path / "r")]) == 130
@@ -303,13 +307,13 @@ def test_simulate_shows_progress_by_default_on_a_terminal(monkeypatch):
 def test_files_are_written_with_the_umask(tmp_path):
     old = os.umask(0o022)
     try:
-        path = io.write_text(tmp_path / "a.txt", "x")
+        path = files.write_text(tmp_path / "a.txt", "x")
         assert path.stat().st_mode & 0o777 == 0o644
         os.chmod(path, 0o600)
-        io.write_text(path, "y")  # a replaced file keeps its mode
+        files.write_text(path, "y")  # a replaced file keeps its mode
         assert path.stat().st_mode & 0o777 == 0o600
         os.umask(0o077)
-        assert io.write_text(tmp_path / "b.txt", "x").stat().st_mode & 0o777 == 0o600
+        assert files.write_text(tmp_path / "b.txt", "x").stat().st_mode & 0o777 == 0o600
     finally:
         os.umask(old)
 
@@ -336,7 +340,8 @@ def test_compare_two_folders_cell_by_cell(tmp_path, capsys):
 
 def test_compare_labels_name_the_pair_form_impl_and_state_family():
     """Rows that differ only in pair form, impl or state family get different labels."""
-    from bench import comparison, schema
+    from bench.report import comparison
+    from bench.tables import schema
 
     row = {"controller": "cbf-central", "impl": "python", "solver": "osqp", "relax": "none"}
     row |= {"gamma_m": 5.0, "gamma_t": 5.0, "margin": math.nan, "scenario": "tello-lab", "seed": 3}

@@ -12,9 +12,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench import cli, io, metrics
+from bench import cli, files
 from bench.commands import simulate
 from bench.commands.parsers import controller_params, param
+from bench.sim import metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -143,10 +144,10 @@ def test_help_lists_simulate_and_list():
 
 def test_io_writes_atomically(tmp_path):
     target = tmp_path / "deep" / "m.json"
-    io.write_json(target, {"a": np.float64(1.5), "b": float("nan"), "c": np.arange(2)})
+    files.write_json(target, {"a": np.float64(1.5), "b": float("nan"), "c": np.arange(2)})
     assert json.loads(target.read_text()) == {"a": 1.5, "b": None, "c": [0, 1]}
-    io.write_csv(target.with_suffix(".csv"), pd.DataFrame({"x_m": [0.1, 1 / 3]}))
+    files.write_csv(target.with_suffix(".csv"), pd.DataFrame({"x_m": [0.1, 1 / 3]}))
     assert pd.read_csv(target.with_suffix(".csv"))["x_m"].tolist() == [0.1, 1 / 3]  # round trip
-    io.write_json(target, {"a": 2})  # replaced whole, no temporary files left behind
-    assert io.read_json(target) == {"a": 2}
+    files.write_json(target, {"a": 2})  # replaced whole, no temporary files left behind
+    assert files.read_json(target) == {"a": 2}
     assert sorted(p.name for p in target.parent.iterdir()) == ["m.csv", "m.json"]

@@ -16,7 +16,7 @@ import pytest
 from conftest import StraightTube
 
 import controllers
-from bench import scenarios
+from bench.sim import scenarios
 from controllers import ControllerError
 from controllers.compiled import geometry, walls
 from controllers.neighbours import find_neighbours
@@ -192,7 +192,7 @@ def test_cached_kernels_dropped_when_a_source_changed(tmp_path: Any) -> None:
 def test_compiled_run_measures_the_wall_distance_within_tolerance() -> None:
     # The runner of a compiled controller measures each step with the compiled wall
     # search: the same per-step minima as Tube.boundary_distance on its trajectory.
-    from bench import runner
+    from bench.sim import runner
 
     sc = scenarios.get("tello-lab").perturbed(2)
     res = runner.run(sc, sc.controller("apf", impl="compiled"), t_max=2.0, record_trajectory=True)

@@ -14,7 +14,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench import cli, runner, scenarios, schema, table_file
+from bench import cli
+from bench.sim import runner, scenarios
+from bench.tables import schema, table_file
 from bench.timing import compiled as timing_compiled
 from bench.timing import protocol
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from bench import cli, io
+from bench import cli, files
 from bench.errors import UsageError
 from bench.perf import against
 
@@ -54,7 +54,7 @@ def fake(slow: dict[str, float]) -> tuple[Any, list[tuple[str, str]]]:
         if side == against.HEAD:
             for name, factor in slow.items():
                 m["timing"][name] *= factor
-        io.write_json(out, m)
+        files.write_json(out, m)
 
     return measure, seen
 
@@ -81,7 +81,7 @@ def test_a_slower_working_tree_fails(repo, capsys, tmp_path):
         first, repeats=25, quick=False, factor=1.5, measure=measure, root=root, save=save
     )
     assert code == 1 and "SLOWER" in capsys.readouterr().out
-    saved = io.read_json(save)
+    saved = files.read_json(save)
     assert saved["rounds"] == 4 and saved["spread"][metric]["repeats"] == 4 * 25
 
 

@@ -13,7 +13,7 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from bench import io
+from bench import files
 from bench.cli import main
 from bench.report import document as report
 from bench.report import figures as report_figures
@@ -49,14 +49,14 @@ def full_run(
     timing = synthetic_timing(
         extra_solvers={"cbf-central": ["clarabel"], "cbf-distributed": ["quadprog"]}
     )
-    io.write_csv(run / "timing.csv", timing)
-    io.write_csv(run / "safety.csv", synthetic_safety(infeasible_runs=1, seeds=4))
-    io.write_json(run / "environment.json", ENV)
+    files.write_csv(run / "timing.csv", timing)
+    files.write_csv(run / "safety.csv", synthetic_safety(infeasible_runs=1, seeds=4))
+    files.write_json(run / "environment.json", ENV)
     for ctrl in ("apf", "cbf-central"):
-        io.write_bytes(run / "figures" / "sim" / ctrl / "distances.png", PNG)
-    io.write_bytes(run / "figures" / "animation.mp4", b"mp4")
-    io.write_csv(run / "apf_forms.csv", pd.DataFrame([APF_FORMS_ROW]))
-    io.write_csv(run / "robustness.csv", synthetic_robustness())
+        files.write_bytes(run / "figures" / "sim" / ctrl / "distances.png", PNG)
+    files.write_bytes(run / "figures" / "animation.mp4", b"mp4")
+    files.write_csv(run / "apf_forms.csv", pd.DataFrame([APF_FORMS_ROW]))
+    files.write_csv(run / "robustness.csv", synthetic_robustness())
     report.write_report(run)
     return run
 
@@ -220,7 +220,7 @@ def sampled_run(
     timing, store = synthetic_run(
         models, robots=(5, 500), families=("apf", "cbf-central"), densities=(0.5, 2.0), states=10
     )
-    io.write_csv(run / "timing.csv", timing)
+    files.write_csv(run / "timing.csv", timing)
     store.save(run / "samples")
     report.write_report(run)
     return run
@@ -286,7 +286,8 @@ def test_compiled_columns_and_the_distributed_factor(sampled_run: Path) -> None:
 
 
 def test_timing_figure_has_a_compiled_row(sampled_run: Path) -> None:
-    from bench import claims, schema
+    from bench import claims
+    from bench.tables import schema
 
     data = claims.TimingData(schema.read(sampled_run / "timing.csv", schema.TIMING))
     fig = report_figures.timing_figure(data)
@@ -334,7 +335,7 @@ def test_missing_tables_give_notes(tmp_path: Path) -> None:
 
 
 def test_only_safety(tmp_path: Path, synthetic_safety: Factory) -> None:
-    io.write_csv(tmp_path / "safety.csv", synthetic_safety(seeds=2))
+    files.write_csv(tmp_path / "safety.csv", synthetic_safety(seeds=2))
     text = report.write_report(tmp_path).read_text(encoding="utf-8")
     assert "_Not run: no `timing.csv`" in text
     assert "| paper-sine | cbf-central" in text.replace("  ", " ").replace("  ", " ")
@@ -349,7 +350,7 @@ def test_unreadable_table_is_a_warning(tmp_path: Path) -> None:
 def test_report_command(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], synthetic_timing: Factory
 ) -> None:
-    io.write_csv(tmp_path / "timing.csv", synthetic_timing(robots=(5, 10, 20, 50)))
+    files.write_csv(tmp_path / "timing.csv", synthetic_timing(robots=(5, 10, 20, 50)))
     assert main(["report", str(tmp_path)]) == 0
     assert (tmp_path / "REPORT.md").exists()
     assert (tmp_path / "figures" / "timing.png").exists()

@@ -14,11 +14,12 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from bench import cli, io, schema, settings, sweep
+from bench import cli, files
 from bench.job.plan import DEFAULT, QUICK
 from bench.job.run import check_folder
 from bench.safety import SafetyCell
-from bench.schema import SAFETY, TIMING
+from bench.tables import schema, settings, sweep
+from bench.tables.schema import SAFETY, TIMING
 from bench.timing.cells import timing_cells
 
 SAFE = ["safety", "--scenarios", "tello-lab", "--controllers", "apf", "--seeds", "2"]
@@ -187,7 +188,7 @@ def test_commit_differs_warns_and_reuses(tmp_path, capsys):
     cell = SafetyCell("tello-lab", "apf", t_max=0.05)
     sweep.run_sweep([cell], SAFETY, csv, worker=fake_safety_row, progress=False)
     df = schema.read(csv, SAFETY).assign(commit="0123abc")
-    io.write_csv(csv, df)
+    files.write_csv(csv, df)
     result = sweep.run_sweep([cell], SAFETY, csv, worker=fake_safety_row, progress=False)
     err = capsys.readouterr().err
     assert result.skipped == 1 and "warning:" in err and "commit 0123abc" in err
@@ -250,7 +251,7 @@ def test_a_value_of_the_wrong_type_names_its_line_and_column(tmp_path):
     )
     df = schema.read(csv, SAFETY).astype({"min_pair_margin_m": object})
     df.loc[0, "min_pair_margin_m"] = "abc"
-    io.write_csv(csv, df)
+    files.write_csv(csv, df)
     with pytest.raises(schema.SchemaError, match=r"line 2: min_pair_margin_m: 'abc' is not a"):
         schema.read(csv, SAFETY)
     csv.write_text("")
@@ -299,7 +300,7 @@ def test_outputs_of_another_plan_are_refused_or_moved_aside(tmp_path, capsys):
 
     (tmp_path / "figures" / "sim").mkdir(parents=True)
     (tmp_path / "apf_forms.csv").write_text("x\n")
-    io.write_json(tmp_path / "bench.json", {"plan": asdict(replace(QUICK, extra={}))})
+    files.write_json(tmp_path / "bench.json", {"plan": asdict(replace(QUICK, extra={}))})
     check_folder(QUICK, tmp_path, force=False)  # the same plan: kept
     longer = replace(QUICK, sim_t_max=None)
     with pytest.raises(ValueError, match=r"figures/sim was made with another plan \(sim_t_max 1"):

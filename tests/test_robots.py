@@ -10,15 +10,16 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import controllers
-from bench import io, robots, runner, scenarios, sensing
+from bench import files
 from bench.errors import UsageError
-from bench.robots import RobotModel
+from bench.sim import robots, runner, scenarios, sensing
+from bench.sim.robots import RobotModel
 
 IDENTITY_T_MAX = 2.5  # s of tello-lab per controller: pair and tube terms act by then
 
 
 def _deterministic(m: dict) -> str:
-    return io.dumps_json({k: v for k, v in m.items() if k not in runner.TIMING_KEYS})
+    return files.dumps_json({k: v for k, v in m.items() if k not in runner.TIMING_KEYS})
 
 
 class Recorder(controllers.Controller):
@@ -270,7 +271,7 @@ def test_settings_round_trip():
     slow = RobotModel(control_period_s=0.05)
     assert RobotModel.from_settings(slow.settings(0.01)) == slow
     assert math.isnan(RobotModel(control_period_s=0.01).settings(0.01)["control_period_s"])
-    json_row = json.loads(io.dumps_json(robots.IDEAL.settings(0.01)))  # a_max inf -> null
+    json_row = json.loads(files.dumps_json(robots.IDEAL.settings(0.01)))  # a_max inf -> null
     assert json_row["a_max_mps2"] is None
     assert json_row["control_period_s"] is None
     assert RobotModel.from_settings(json_row) == robots.IDEAL

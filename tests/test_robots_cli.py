@@ -8,7 +8,8 @@ import math
 import pandas as pd
 import pytest
 
-from bench import cli, schema
+from bench import cli
+from bench.tables import schema
 
 
 @pytest.mark.parametrize(

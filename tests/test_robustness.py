@@ -7,12 +7,13 @@ import math
 import pandas as pd
 import pytest
 
-from bench import cli, robustness, schema
+from bench import cli, robustness
 from bench.intervals import clopper_pearson
 from bench.report.robustness import robustness_section
-from bench.robots import IDEAL, RobotModel
 from bench.robustness import RobustnessCell, RobustnessPlan
-from bench.robustness_summary import classify, margin_table, summarize
+from bench.robustness.summary import classify, margin_table, summarize
+from bench.sim.robots import IDEAL, RobotModel
+from bench.tables import schema
 
 AXIS_OF = {
     "sensing-noise": RobotModel(sensing_noise_m=0.02),

@@ -10,8 +10,9 @@ import pytest
 from scipy.spatial import cKDTree
 
 import controllers
-from bench import io, metrics, runner, scenarios
-from bench.scenarios import Scenario
+from bench import files
+from bench.sim import metrics, runner, scenarios
+from bench.sim.scenarios import Scenario
 
 
 class Forward(controllers.Controller):
@@ -88,7 +89,7 @@ def test_single_robot_has_no_pair_distance(tiny):
     res = runner.run(sc, make(Forward, sc))
     assert np.isnan(res.steps["min_pair_distance_m"]).all()
     assert res.metrics["violation_steps"] == 0
-    assert json.loads(io.dumps_json(res.metrics))["min_pair_distance_m"] is None
+    assert json.loads(files.dumps_json(res.metrics))["min_pair_distance_m"] is None
 
 
 def test_timeout(tiny):
@@ -265,7 +266,7 @@ def test_runs_are_deterministic(tmp_path):
     for res, name in ((a, "a.json"), (b, "b.json")):
         for key in runner.TIMING_KEYS:
             res.metrics.pop(key)
-        io.write_json(tmp_path / name, res.metrics)
+        files.write_json(tmp_path / name, res.metrics)
     assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
     assert a.steps.equals(b.steps)
     assert a.metrics["seed"] == 7

@@ -11,9 +11,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench import safety, schema
+from bench import safety
 from bench.intervals import t_interval
-from bench.schema import NA, SAFETY
+from bench.tables import schema
+from bench.tables.schema import NA, SAFETY
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -64,7 +65,7 @@ def test_summarize_safety_groups_over_seeds_with_nan_keys():
 
 
 def test_seed_zero_is_the_preset_and_others_are_perturbed():
-    from bench import scenarios
+    from bench.sim import scenarios
 
     preset = scenarios.get("tello-lab")
     np.testing.assert_array_equal(safety.seed_scenario("tello-lab", 0).positions, preset.positions)

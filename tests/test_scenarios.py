@@ -12,8 +12,8 @@ from scipy.spatial import cKDTree
 
 import controllers
 import tube
-from bench import scenarios
-from bench.scenarios import ScenarioError
+from bench.sim import scenarios
+from bench.sim.scenarios import ScenarioError
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scenario.toml"
 

@@ -276,7 +276,7 @@ L1_STATE = [
 def test_osqp_solves_the_l1_qp_with_the_slack_in_cost_units() -> None:
     """The slack scaled by 1 / w1 (osqp_direct.slack_scale): OSQP converges in < 2000
     iterations and agrees with the cvxpy reference on the unscaled QP."""
-    from bench import scenarios
+    from bench.sim import scenarios
 
     sc = scenarios.get("paper-sine")
     ctrl = sc.controller("cbf-central", relax="l1", warm=False)

@@ -14,9 +14,9 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from bench import schema, sweep
-from bench.robots import IDEAL
-from bench.schema import NA, SAFETY
+from bench.sim.robots import IDEAL
+from bench.tables import schema, sweep
+from bench.tables.schema import NA, SAFETY
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -114,8 +114,8 @@ def test_resume_after_keyboard_interrupt_matches_uninterrupted_run(tmp_path):
 
 KILL_SCRIPT = """
 import sys
-from bench import sweep
-from bench.schema import SAFETY
+from bench.tables import sweep
+from bench.tables.schema import SAFETY
 from test_sweep import DemoCell, demo_worker, _cells
 sweep.run_sweep(_cells(sleep_s=0.3), SAFETY, sys.argv[1], worker=demo_worker, progress=False)
 """
@@ -163,7 +163,7 @@ def test_failed_cell_is_recorded_and_reported_then_cleared(tmp_path):
     assert [f.key["seed"] for f in result.failed] == [5]
     assert "broken on purpose" in result.failed[0].error
     assert "ValueError" in result.summary() and "seed=5" in result.summary()
-    errors = sweep.io.read_json(result.errors_path)
+    errors = sweep.files.read_json(result.errors_path)
     assert len(errors) == 1 and errors[0]["key"]["seed"] == 5
     assert "Traceback" in errors[0]["traceback"]
     assert 5 not in schema.read(out, SAFETY)["seed"].tolist()

@@ -20,8 +20,8 @@ import pandas as pd
 import pytest
 
 import controllers
-from bench import schema
-from bench.schema import TIMING, normalize
+from bench.tables import schema
+from bench.tables.schema import TIMING, normalize
 from bench.timing import cells as timing_cells
 from bench.timing import protocol
 from bench.timing.samples import Samples
@@ -296,7 +296,7 @@ def _fake_run(calls: int, m: int, arrive_at: dict[int, int]):
 
 
 def test_record_states_even_spacing_active_robots(monkeypatch):
-    from bench import runner
+    from bench.sim import runner
 
     # robot 0 is last commanded at call 29 (step 30), robot 1 at call 59: from call 60 on,
     # a single robot remains, so the states are spread over calls 0..59
@@ -333,7 +333,7 @@ def test_states_npz_round_trip(tmp_path):
 
 
 def test_record_states_real_run_is_deterministic():
-    from bench import scenarios
+    from bench.sim import scenarios
 
     sc = scenarios.get("paper-sine")
     a = record_states(sc, k=6, horizon_s=1.0)

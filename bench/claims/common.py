@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from bench import defaults
-from bench.schema import NA
+from bench.tables.schema import NA
 
 HOLDS = "holds"
 FAILS = "does not hold"
@@ -338,7 +338,7 @@ def method_rows(
 
 def empty_like(df: pd.DataFrame | None) -> pd.DataFrame:
     """An empty timing table (``df``'s columns if given)."""
-    from bench.schema import TIMING
+    from bench.tables.schema import TIMING
 
     return TIMING.empty() if df is None else df.iloc[0:0]
 

@@ -38,7 +38,7 @@ from bench.claims.common import (
     three_way,
 )
 from bench.intervals import CONFIDENCE, clopper_pearson
-from bench.schema import NA
+from bench.tables.schema import NA
 
 # (controller, unit, views) whose timing.csv calls are one first solve each (METHODS.md 5)
 CBF_UNITS = (
@@ -182,7 +182,7 @@ def disturbed_shares(robustness: pd.DataFrame | None) -> pd.DataFrame:
     3.2), robust margin and CBF configuration of ``robustness.csv``, the ideal robot left
     out (the safety rows have it): where sensed states, delays and lost messages can put a
     hard QP past a barrier's limit."""
-    from bench.robustness_summary import classify
+    from bench.robustness.summary import classify
 
     rows: list[dict[str, Any]] = []
     if robustness is None or robustness.empty:

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from bench import defaults, schema
+from bench import defaults
 from bench.claims.bootstrap import DRAWS, Resampler
 from bench.claims.common import (
     SECTION_COLUMNS,
@@ -31,6 +31,7 @@ from bench.claims.common import (
     main_scenario,
     method_rows,
 )
+from bench.tables import schema
 from bench.timing.samples import Samples
 from bench.timing.store import SampleStore
 from bench.timing.summary import time_statistics, unit_values

@@ -89,8 +89,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import scenarios, trajectories
     from bench.report import animation
+    from bench.sim import scenarios, trajectories
 
     checks.check_out(args.out or args.runs)
     names = list(args.controllers or defaults.CONTROLLERS)

@@ -371,11 +371,12 @@ def run_sweep(args: argparse.Namespace, cells: list[Any], table: Any, name_: str
     results made with other settings unless --force), then writes ``environment.json``
     next to the table, runs, and prints the sweep's summary.
     """
-    from bench import environment, io, sweep
+    from bench import environment, files
+    from bench.tables import sweep
 
     csv = args.out / f"{name_}.csv"
     found = sweep.check_resume(cells, table, csv, force=args.force)
-    io.write_json(args.out / "environment.json", environment.fingerprint())
+    files.write_json(args.out / "environment.json", environment.fingerprint())
     result = sweep.run_sweep(
         cells,
         table,

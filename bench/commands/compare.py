@@ -65,9 +65,9 @@ def _folder(path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import schema
-    from bench.comparison import compare_tables
     from bench.errors import UsageError
+    from bench.report.comparison import compare_tables
+    from bench.tables import schema
 
     unknown = [t for t in args.tables if t not in TABLES]
     if unknown:

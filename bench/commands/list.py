@@ -38,7 +38,8 @@ def _table(rows: list[tuple[str, str, str]], header: tuple[str, str, str]) -> st
 
 def run(args: argparse.Namespace) -> int:
     import controllers
-    from bench import defaults, scenarios
+    from bench import defaults
+    from bench.sim import scenarios
 
     rows = []
     for name in scenarios.names():

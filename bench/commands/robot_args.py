@@ -81,7 +81,7 @@ def add_robot_options(p: argparse.ArgumentParser) -> None:
 
 def robot_model(args: argparse.Namespace) -> Any:
     """The ``bench.robots.RobotModel`` of the options given; UsageError naming a bad one."""
-    from bench.robots import RobotModel
+    from bench.sim.robots import RobotModel
 
     given = {key: getattr(args, key) for key in ROBOT_OPTIONS if getattr(args, key) is not None}
     return RobotModel(**given)

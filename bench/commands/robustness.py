@@ -177,7 +177,9 @@ def plan_of(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import robustness, scenarios, schema, sweep
+    from bench import robustness
+    from bench.sim import scenarios
+    from bench.tables import schema, sweep
 
     checks.check_sweep(args)
     plan = plan_of(args)
@@ -217,15 +219,17 @@ def run(args: argparse.Namespace) -> int:
 def write_outputs(out: Any, figures: bool = True) -> list[Any]:
     """robustness_summary.csv, margins.csv (when margins were run) and the figures of
     ``out/robustness.csv``; the paths written."""
-    from bench import io, robustness_summary, schema
+    from bench import files
     from bench.report import robustness_figure
+    from bench.robustness import summary as robustness_summary
+    from bench.tables import schema
 
     df = schema.read(out / "robustness.csv", schema.ROBUSTNESS)
     summary = robustness_summary.summarize(df)
-    written = [io.write_csv(out / "robustness_summary.csv", summary)]
+    written = [files.write_csv(out / "robustness_summary.csv", summary)]
     if (summary["margin"].fillna(0.0) > 0).any():
         margins = robustness_summary.margin_table(summary)
-        written.append(io.write_csv(out / "margins.csv", margins))
+        written.append(files.write_csv(out / "margins.csv", margins))
     if figures:
         written += robustness_figure.write_figures(summary, out / "figures")
     return written

@@ -74,7 +74,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import safety, scenarios, schema
+    from bench import safety
+    from bench.sim import scenarios
+    from bench.tables import schema
 
     checks.check_sweep(args)
     names = args.scenarios or list(defaults.SAFETY_SCENARIOS)

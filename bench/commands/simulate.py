@@ -109,7 +109,7 @@ def recorded_states(args: argparse.Namespace) -> int:
     (figures, --save-trajectory, --animate), with a preset's defaults where none is given."""
     from dataclasses import fields
 
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
 
     if args.no_figures and not args.save_trajectory and not args.animate:
         return 0
@@ -120,8 +120,9 @@ def recorded_states(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import io, memory, runner, scenarios, trajectories
+    from bench import files
     from bench.report import animation, sim_figures
+    from bench.sim import memory, runner, scenarios, trajectories
 
     if args.out is not None:
         checks.check_out(args.out)
@@ -153,8 +154,8 @@ def run(args: argparse.Namespace) -> int:
     except runner.VelocityBoundError as exc:
         print(f"tubebench: controller error: {exc}", file=sys.stderr)
         return 1
-    io.write_json(out / "metrics.json", res.metrics)
-    io.write_csv(out / "steps.csv", res.steps)
+    files.write_json(out / "metrics.json", res.metrics)
+    files.write_csv(out / "steps.csv", res.steps)
     if args.save_trajectory:
         trajectories.save(out / trajectories.FILE, res, sc, args.controller)
     if figures:
@@ -211,7 +212,7 @@ def summary(m: dict[str, Any]) -> str:
 
 def robot_text(m: dict[str, Any]) -> str:
     """The robot and sensing model of a run's metrics, "ideal" for the ideal robot."""
-    from bench.robots import RobotModel
+    from bench.sim.robots import RobotModel
 
     model = RobotModel.from_settings(m)
     if model.ideal:

@@ -147,7 +147,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import memory, schema
+    from bench.sim import memory
+    from bench.tables import schema
     from bench.timing import cells as timing_cells
 
     checks.check_sweep(args)

@@ -62,7 +62,8 @@ def report(sc: Any) -> list[tuple[str, str]]:
     """What a valid scenario is, as (label, text) rows."""
     import numpy as np
 
-    from bench import metrics, settings
+    from bench.sim import metrics
+    from bench.tables import settings
 
     p = sc.positions
     pair = metrics.min_pair_distance(p)
@@ -94,7 +95,7 @@ def report(sc: Any) -> list[tuple[str, str]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import scenarios
+    from bench.sim import scenarios
 
     options = {
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None

@@ -20,7 +20,7 @@ def run_apf_forms(plan: BenchPlan, out: Path) -> dict[str, Any]:
     """Phase 3; returns what ``bench.json`` records of it (runs, failures)."""
     import pandas as pd
 
-    from bench import environment, io
+    from bench import environment, files
     from bench.report import apf_forms
 
     path = out / APF_FORMS_CSV
@@ -31,5 +31,5 @@ def run_apf_forms(plan: BenchPlan, out: Path) -> dict[str, Any]:
         rows = apf_forms.compare(plan.scenarios, t_max=plan.sim_t_max)
     except Exception as exc:  # reported, and the bench goes on to the safety phase
         return {"runs": 0, "failed": [f"apf forms: {type(exc).__name__}: {exc}"]}
-    io.write_csv(path, pd.DataFrame(rows))
+    files.write_csv(path, pd.DataFrame(rows))
     return {"runs": len(rows), "failed": []}

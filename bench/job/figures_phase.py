@@ -21,8 +21,9 @@ TRAJECTORY = "trajectory.npz"  # each figure run's trajectory, beside its figure
 
 def sim_figure(controller: str, folder: str, t_max: float | None) -> list[str]:
     """One run of ``controller`` on the simulation scenario and its figures in ``folder``."""
-    from bench import environment, runner, scenarios, trajectories
+    from bench import environment
     from bench.report import sim_figures
+    from bench.sim import runner, scenarios, trajectories
 
     environment.pin_threads()
     sc = scenarios.get(defaults.SIM_SCENARIO)
@@ -104,9 +105,9 @@ def render_animation(out: Path, redraw: bool) -> dict[str, Any]:
     Kept when already there, unless ``redraw`` (a figure run was redone); returns what
     ``bench.json`` records: the file, its frames and the render time [s].
     """
-    from bench import scenarios, trajectories
     from bench.report import animation
     from bench.report.document import SIM_FOLDER
+    from bench.sim import scenarios, trajectories
 
     existing = animation_path(out)
     if existing is not None and not redraw:

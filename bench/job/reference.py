@@ -27,13 +27,13 @@ def copy_reference(out: Path, reference: Path) -> list[Path]:
     the animation) become a pointer to the full results folder, so the copy has no
     broken links.
     """
-    from bench import io
+    from bench import files
 
     copied = []
     for name in REFERENCE_FILES:
         src = out / name
         if src.exists():
-            io.write_bytes(reference / name, src.read_bytes())
+            files.write_bytes(reference / name, src.read_bytes())
             copied.append(reference / name)
     report = reference / "REPORT.md"
     if report.exists():
@@ -47,5 +47,5 @@ def copy_reference(out: Path, reference: Path) -> list[Path]:
                 return f"_Figure `{target}`: in the full results folder (`{out}`)._"
             return f"`{target}` (in the full results folder, `{out}`)"
 
-        io.write_text(report, re.sub(r"(!?)\[([^\]]*)\]\(([^)]+)\)", relink, text))
+        files.write_text(report, re.sub(r"(!?)\[([^\]]*)\]\(([^)]+)\)", relink, text))
     return copied

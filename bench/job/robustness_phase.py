@@ -47,8 +47,9 @@ def bench_set(plan: BenchPlan) -> Any:
 
 def run_robustness(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> dict[str, Any]:
     """Phase 4; returns what ``bench.json`` records of it."""
-    from bench import robustness, schema, sweep
+    from bench import robustness
     from bench.commands.robustness import write_outputs
+    from bench.tables import schema, sweep
 
     rplan = bench_set(plan)
     robustness.check_plan(rplan)

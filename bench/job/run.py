@@ -62,12 +62,12 @@ def _load() -> float | None:
 
 def earlier_invocations(path: Path) -> list[dict[str, Any]]:
     """The history of an existing ``bench.json``, plus that run itself (a resumed run)."""
-    from bench import io
+    from bench import files
 
     if not path.exists():
         return []
     try:
-        old = io.read_json(path)
+        old = files.read_json(path)
         return list(old.get("history", [])) + [
             {k: old.get(k) for k in ("started", "phases_s", "total_s", "load")}
         ]
@@ -94,9 +94,9 @@ class BenchRecord:
         }
 
     def save(self) -> None:
-        from bench import io
+        from bench import files
 
-        io.write_json(self.path, self.data)
+        files.write_json(self.path, self.data)
 
     def phase(self, name: str, fn: Callable[..., dict[str, Any]], *args: Any) -> None:
         """Run one phase, record what it returns, its wall time and load; save."""
@@ -130,17 +130,18 @@ def check_folder(plan: BenchPlan, out: Path, force: bool) -> None:
     plan, they are refused, or with ``force`` moved aside (``<name>.bak-<time>``)."""
     from dataclasses import asdict
 
-    from bench import io, schema, settings, sweep
+    from bench import files
     from bench.errors import UsageError
     from bench.job.safety_phase import safety_plan_cells
     from bench.job.timing_phase import planned_cells
+    from bench.tables import schema, settings, sweep
 
     sweep.check_resume(planned_cells(plan, out), schema.TIMING, out / "timing.csv", force=force)
     sweep.check_resume(safety_plan_cells(plan), schema.SAFETY, out / "safety.csv", force=force)
     if not (out / "bench.json").exists():
         return
     try:
-        before = dict(io.read_json(out / "bench.json").get("plan", {}))
+        before = dict(files.read_json(out / "bench.json").get("plan", {}))
     except (OSError, ValueError, AttributeError, TypeError):
         before = {}
     now = asdict(plan)
@@ -156,7 +157,7 @@ def check_folder(plan: BenchPlan, out: Path, force: bool) -> None:
                 f"{path} was made with another plan ({what}); run into a new --out, or add "
                 "--force to move it aside"
             )
-        aside = path.with_name(f"{path.name}.bak-{io.file_stamp()}")
+        aside = path.with_name(f"{path.name}.bak-{files.file_stamp()}")
         path.rename(aside)
         print(f"tubebench: --force: moved {path} ({what}) to {aside}", file=sys.stderr)
 
@@ -189,7 +190,7 @@ def run_bench(
     Prints the report path, the reference copy and the phase times; returns 1 if
     any timing, figure or safety cell failed (see ``*.errors.json``), else 0.
     """
-    from bench import environment, io
+    from bench import environment, files
     from bench.report.document import write_report
 
     start = time.perf_counter()  # the setup (folder check, environment) counts too
@@ -197,7 +198,7 @@ def run_bench(
     check_folder(plan, out, force)
     out.mkdir(parents=True, exist_ok=True)
     environment.pin_threads()
-    io.write_json(out / "environment.json", environment.fingerprint())
+    files.write_json(out / "environment.json", environment.fingerprint())
     if budget_min is None and not quick and not full:
         budget_min = DEFAULT_BUDGET_MIN
     record = BenchRecord(out, plan, quick, budget_min)

@@ -91,7 +91,7 @@ def seed_batches(cells: list[Any], size: int = 2) -> list[list[Any]]:
 
 def _cells_to_run(batch: list[Any], csv: Path) -> int:
     """Cells of ``batch`` not yet in ``csv``."""
-    from bench import schema, sweep
+    from bench.tables import schema, sweep
 
     keys = set(schema.cell_key_strings([c.key() for c in batch], schema.SAFETY))
     return len(batch) - len(sweep.done_keys(csv, schema.SAFETY) & keys)
@@ -102,7 +102,8 @@ def seeds_record(csv: Path, cells: list[Any]) -> dict[str, Any]:
     seeds, ``bench.safety.planned_seeds``), ``seeds`` (per series label, the seeds in
     ``csv``) and ``trimmed`` ('paper-sine apf: 2 of 10 seeds run', per series with fewer
     seeds in ``csv`` than planned, none at all included)."""
-    from bench import safety, schema
+    from bench import safety
+    from bench.tables import schema
 
     planned = safety.planned_seeds(cells)
     keys = schema.cell_key_frame([c.key() for c in cells], schema.SAFETY)
@@ -142,7 +143,7 @@ def run_safety(
     batch's wall time [s] (``batches_s``) and :func:`seeds_record`. worker: the sweep's
     (``bench.sweep.run_sweep``; None: each cell's run).
     """
-    from bench import schema, sweep
+    from bench.tables import schema, sweep
 
     csv = out / "safety.csv"
     cells = safety_plan_cells(plan)

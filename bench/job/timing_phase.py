@@ -137,7 +137,7 @@ class TimingSweep:
     spent: dict[str, float] = field(default_factory=dict)  # account -> wall time [s]
 
     def _worker(self, cell: Any) -> list[dict[str, Any]]:
-        from bench import schema
+        from bench.tables import schema
 
         rows = list(cell.run())
         self.rows[schema.cell_key_strings([cell.key()], schema.TIMING)[0]] = rows
@@ -145,7 +145,7 @@ class TimingSweep:
 
     def run(self, cells: list[Any], label: str, account: str = "") -> None:
         """Run ``cells``; their wall time adds to ``spent[account]`` (default: ``label``)."""
-        from bench import schema, sweep
+        from bench.tables import schema, sweep
 
         if not cells:
             return
@@ -168,7 +168,7 @@ class TimingSweep:
         """The rows of ``cell``: from this run, else from ``timing.csv`` (a resumed run)."""
         import pandas as pd
 
-        from bench import schema
+        from bench.tables import schema
 
         text = schema.cell_key_strings([cell.key()], schema.TIMING)[0]
         if text in self.rows:
@@ -335,7 +335,7 @@ class TimingPhase:
         """The solver comparison's cells and solvers. A cell whose key is a scaling cell's
         (the default solver, warm, at that M, pass 0 on the APF's states) is that cell,
         already timed: one cell key has one set of settings (``bench.sweep``)."""
-        from bench import schema
+        from bench.tables import schema
         from bench.timing.cells import timing_cells
 
         p = self.plan

@@ -124,6 +124,6 @@ def merge_missing(base: dict[str, Any], added: Mapping[str, Any]) -> dict[str, A
 
 def write_measurement(path: str | Path, measurement: Mapping[str, Any]) -> Path:
     """Write a measurement (a baseline) atomically; NaN becomes null."""
-    from bench import io
+    from bench import files
 
-    return io.write_json(path, measurement)
+    return files.write_json(path, measurement)

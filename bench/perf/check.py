@@ -72,7 +72,7 @@ from bench.perf.compare import DEFAULT_FACTOR, SAFETY_METRICS, compare
 from bench.perf.table import format_measurement, format_report, run_to_run_spread
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
     from controllers import Controller
 
 DEFAULT_BASELINE = defaults.PERF_BASELINE
@@ -255,7 +255,8 @@ def measure_timing(
     plan: PerfPlan, overrides: Mapping[str, str] | None = None, log: Log = _quiet
 ) -> dict[str, Any]:
     """Run the timing benches of ``plan``: normalized medians, their spread, calibration."""
-    from bench import environment, scenarios
+    from bench import environment
+    from bench.sim import scenarios
     from bench.timing import protocol as timing
     from bench.timing.summary import summarize_pass
 
@@ -301,7 +302,7 @@ def measure_safety(
     plan: PerfPlan, overrides: Mapping[str, str] | None = None, log: Log = _quiet
 ) -> dict[str, dict[str, float]]:
     """Run the seeded closed loops of ``plan``; their :data:`SAFETY_METRICS`."""
-    from bench import runner, scenarios
+    from bench.sim import runner, scenarios
 
     overrides = dict(overrides or {})
     out: dict[str, dict[str, float]] = {}

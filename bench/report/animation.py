@@ -33,12 +33,12 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from bench import metrics
 from bench.report.style import LIMIT_COLOR, SPEED_CMAP
+from bench.sim import metrics
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
-    from bench.trajectories import Track
+    from bench.sim.scenarios import Scenario
+    from bench.sim.trajectories import Track
 
 F64 = NDArray[np.float64]
 TRAIL_S = 2.0  # trail length [s]

@@ -21,8 +21,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 import controllers
-from bench import defaults, runner, scenarios, trajectories
+from bench import defaults
 from bench.report.markdown import fmt, md_table
+from bench.sim import runner, scenarios, trajectories
 
 PAPER_SCENARIOS = defaults.SAFETY_SCENARIOS
 FORMS = defaults.APF_FORMS

@@ -16,10 +16,10 @@ from typing import Any
 
 import pandas as pd
 
-from bench import schema, settings
 from bench.report.markdown import DASH, fmt, md_table
-from bench.schema import NA, Table
-from bench.table_file import read_table
+from bench.tables import schema, settings
+from bench.tables.schema import NA, Table
+from bench.tables.table_file import read_table
 
 EXAMPLES = 2  # value pairs shown per differing setting
 

@@ -31,14 +31,15 @@ from typing import Any
 
 import pandas as pd
 
-from bench import claims, defaults, io, schema
+from bench import claims, defaults, files
 from bench.errors import UsageError
 from bench.report.claims import claims_section
 from bench.report.markdown import DASH, fmt, md_table, not_run
 from bench.report.robustness import robustness_section
 from bench.report.safety import safety_section
 from bench.report.speed import solver_section, speed_section
-from bench.schema import NA
+from bench.tables import schema
+from bench.tables.schema import NA
 
 SIM_FOLDER = "sim"  # figures/sim/<controller>/{distances,snapshots}.png
 SIM_SCENARIO = defaults.SIM_SCENARIO
@@ -60,7 +61,7 @@ def _read_env(path: Path) -> tuple[dict[str, Any] | None, str | None]:
     if not path.exists():
         return None, None
     try:
-        env = io.read_json(path)
+        env = files.read_json(path)
     except (OSError, ValueError) as exc:
         return None, f"cannot read {path}: {exc}"
     return (env if isinstance(env, dict) else None), None
@@ -73,7 +74,7 @@ SOLVER_TOL = "absolute and relative, where the solver takes them"
 
 
 def tolerances_section(timing: pd.DataFrame | None, safety: pd.DataFrame | None) -> str:
-    from bench import metrics
+    from bench.sim import metrics
     from controllers import defaults
 
     rows = []
@@ -379,4 +380,4 @@ def write_report(run_dir: str | Path) -> Path:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise UsageError(f"results folder {run_dir} does not exist")
-    return io.write_text(run_dir / "REPORT.md", build_report(run_dir))
+    return files.write_text(run_dir / "REPORT.md", build_report(run_dir))

@@ -28,7 +28,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.ticker import LogLocator, NullFormatter
 
-from bench import claims, io
+from bench import claims, files
 from bench.report.style import METHOD_STYLES, NOTE_FONTSIZE, PART_COLORS, new_figure, styled
 
 PARTS = (  # (column, part of a call)
@@ -305,7 +305,7 @@ def write_timing_figures(
     folder = Path(folder)
     if data.table.empty:
         return []
-    out = [io.savefig(timing_figure(data, env), folder / "timing.png")]
+    out = [files.savefig(timing_figure(data, env), folder / "timing.png")]
     if breakdown_robots(data):
-        out.append(io.savefig(breakdown_figure(data, env), folder / "timing_breakdown.png"))
+        out.append(files.savefig(breakdown_figure(data, env), folder / "timing_breakdown.png"))
     return out

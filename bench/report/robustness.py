@@ -13,10 +13,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from bench import io, schema
+from bench import files
 from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
-from bench.robustness import AXES, config_text
-from bench.robustness_summary import PER_OBSERVER, breaking_points, margin_table, summarize
+from bench.robustness.plan import AXES, config_text
+from bench.robustness.summary import PER_OBSERVER, breaking_points, margin_table, summarize
+from bench.tables import schema
 
 TITLE = "## 9. Robustness: robots that are not ideal\n"
 FLOOR_M = 1e-6  # margins within the violation tolerance print as 0 (bench.metrics)
@@ -212,6 +213,6 @@ def robustness_section(run_dir: Path) -> str:
         out.append("![robustness](figures/robustness.png)\n")
     errors = run_dir / "robustness.errors.json"
     if errors.exists():
-        failed = io.read_json(errors)
+        failed = files.read_json(errors)
         out.append(f"**{len(failed)} run(s) failed**; see `robustness.errors.json`.\n")
     return "\n".join(out)

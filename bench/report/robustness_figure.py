@@ -19,10 +19,10 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from bench import io
+from bench import files
 from bench.report.style import LIMIT_COLOR, new_figure, styled
-from bench.robustness import AXES, config_text
-from bench.robustness_summary import AXIS_ORDER, PER_OBSERVER
+from bench.robustness.plan import AXES, config_text
+from bench.robustness.summary import AXIS_ORDER, PER_OBSERVER
 
 # measure column prefix -> (panel title, error bar columns or None)
 MEASURES = (
@@ -131,12 +131,12 @@ def write_figures(summary: pd.DataFrame, folder: Path) -> list[Path]:
     """``robustness.png`` (every scenario) and, with several, ``robustness-<scenario>.png``."""
     if summary.empty or not (summary["axis"] != "ideal").any():
         return []
-    written = [io.savefig(robustness_figure(summary), folder / "robustness.png")]
+    written = [files.savefig(robustness_figure(summary), folder / "robustness.png")]
     scen = list(dict.fromkeys(summary["scenario"]))
     if len(scen) > 1:
         for name in scen:
             part = summary[summary["scenario"] == name]
             written.append(
-                io.savefig(robustness_figure(part), folder / f"robustness-{Path(name).stem}.png")
+                files.savefig(robustness_figure(part), folder / f"robustness-{Path(name).stem}.png")
             )
     return written

@@ -13,7 +13,7 @@ import pandas as pd
 from bench import claims
 from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
 from bench.safety import GROUP_COLUMNS, series_texts, summarize_safety
-from bench.schema import NA
+from bench.tables.schema import NA
 
 MARGIN_FLOOR_M = 1e-6  # margins below the violation tolerance (bench.metrics) print as 0
 
@@ -135,7 +135,7 @@ def _motion_columns(variant: Callable[[pd.Series], str]) -> list[Column]:
 
 def step_sizes(scenario_names: list[str]) -> str:
     """'paper-sine 0.01 s, ...': each scenario's integration step dt (a dash if unknown)."""
-    from bench import scenarios
+    from bench.sim import scenarios
 
     parts = []
     for name in scenario_names:

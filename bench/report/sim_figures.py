@@ -22,7 +22,7 @@ from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from bench import io
+from bench import files
 from bench.report.style import (
     LIMIT_COLOR,
     LINE_COLOR,
@@ -34,8 +34,8 @@ from bench.report.style import (
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from bench.runner import RunResult
-    from bench.scenarios import Scenario
+    from bench.sim.runner import RunResult
+    from bench.sim.scenarios import Scenario
 
 
 @styled
@@ -168,7 +168,7 @@ def snapshots_figure(
 def save_figures(result: RunResult, scenario: Scenario, folder: str | Path) -> list[Path]:
     """Write ``distances.png`` and (with a trajectory) ``snapshots.png`` into ``folder``."""
     folder = Path(folder)
-    paths = [io.savefig(distances_figure(result, scenario), folder / "distances.png")]
+    paths = [files.savefig(distances_figure(result, scenario), folder / "distances.png")]
     if result.trajectory is not None:
-        paths.append(io.savefig(snapshots_figure(result, scenario), folder / "snapshots.png"))
+        paths.append(files.savefig(snapshots_figure(result, scenario), folder / "snapshots.png"))
     return paths

@@ -10,7 +10,7 @@ import pandas as pd
 
 from bench import claims, defaults
 from bench.report.markdown import DASH, fmt, md_table, not_run
-from bench.schema import NA
+from bench.tables.schema import NA
 
 # The configuration columns the solver comparison tells apart.
 COMPARED = ("solver", "warm", "relax")

@@ -28,9 +28,9 @@ from typing import Any, ClassVar
 import pandas as pd
 
 from bench import defaults
-from bench.robots import RobotModel
-from bench.safety import SafetyCell
-from bench.schema import NA, ROBUSTNESS, Table
+from bench.safety.cells import SafetyCell
+from bench.sim.robots import RobotModel
+from bench.tables.schema import NA, ROBUSTNESS, Table
 from controllers import ControllerError
 from controllers.base import DISTRIBUTED
 from controllers.defaults import RELAX_MODES
@@ -106,7 +106,7 @@ def variants(plan: RobustnessPlan) -> list[tuple[str, str | None]]:
     """(controller, relax) of every configuration run: each relaxation of ``plan.relax``
     (empty: its default only) of the controllers that have one; None for a controller
     without a relax parameter (the APF)."""
-    from bench import scenarios
+    from bench.sim import scenarios
 
     probe = scenarios.get(plan.scenarios[0])
     out: list[tuple[str, str | None]] = []
@@ -135,7 +135,7 @@ def axis_points(plan: RobustnessPlan) -> list[tuple[RobotModel, float | None]]:
 def check_plan(plan: RobustnessPlan) -> None:
     """UsageError naming the option before any run: a latency that is not a multiple of a
     scenario's dt, a control period not a multiple of the fine step."""
-    from bench import scenarios
+    from bench.sim import scenarios
 
     for sc_name in plan.scenarios:
         dt = scenarios.get(sc_name).dt
@@ -238,14 +238,14 @@ def _group(c: RobustnessCell) -> tuple[Any, ...]:
 
 
 def _text(cell: RobustnessCell) -> str:
-    from bench import schema
+    from bench.tables import schema
 
     return schema.cell_key_strings([cell.key()], ROBUSTNESS)[0]
 
 
 def _violations_by_cell(df: pd.DataFrame) -> dict[str, bool]:
     """Cell-key text -> whether that run had a violation step."""
-    from bench import schema
+    from bench.tables import schema
 
     if df.empty:
         return {}

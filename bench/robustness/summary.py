@@ -27,8 +27,8 @@ import numpy as np
 import pandas as pd
 
 from bench.intervals import clopper_pearson, t_interval
-from bench.robustness import AXES
-from bench.schema import NA
+from bench.robustness.plan import AXES
+from bench.tables.schema import NA
 
 CONFIG = ("scenario", "controller", "solver", "relax", "gamma_m", "gamma_t", "pairs")
 GROUP = (*CONFIG, "margin", "axis", "level")
@@ -46,7 +46,7 @@ AXIS_ORDER = ("ideal", *AXES, PER_OBSERVER, "combined")
 
 @functools.lru_cache(maxsize=64)
 def _scenario_dt(name: str) -> float:
-    from bench import scenarios
+    from bench.sim import scenarios
 
     return float(scenarios.get(name).dt)
 

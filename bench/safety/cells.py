@@ -23,13 +23,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import pandas as pd
 
-from bench import defaults, robots
+from bench import defaults
 from bench.environment import git_commit, hostname, utc_timestamp
 from bench.errors import UsageError
 from bench.intervals import CONFIDENCE, t_interval
-from bench.robots import RobotModel
-from bench.schema import NA, SAFETY, Table, cell_key_frame, controller_key, key_strings
-from bench.settings import (
+from bench.sim import robots
+from bench.sim.robots import RobotModel
+from bench.tables.schema import NA, SAFETY, Table, cell_key_frame, controller_key, key_strings
+from bench.tables.settings import (
     NOT_A_SETTING,
     cell_settings,
     scenario_hash,
@@ -38,7 +39,7 @@ from bench.settings import (
 from bench.timing.cells import with_impls
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
 
 GROUP_COLUMNS = tuple(c for c in SAFETY.cell_key if c != "seed")
 MEASURES = SAFETY.measures
@@ -48,7 +49,7 @@ METRIC_OF = {"total": "robots"}
 
 def seed_scenario(name: str, seed: int) -> Scenario:
     """Scenario ``name`` for ``seed``: 0 the preset itself, n > 0 ``perturbed(n)``."""
-    from bench import scenarios
+    from bench.sim import scenarios
 
     return scenarios.get(name).perturbed(int(seed))
 
@@ -130,7 +131,7 @@ class SafetyCell:
 
 def run_safety_cell(cell: SafetyCell) -> list[dict[str, Any]]:
     """One ``safety.csv`` row: ``runner.run`` on the seeded scenario."""
-    from bench import runner
+    from bench.sim import runner
 
     sc = seed_scenario(cell.scenario, cell.seed)
     ctrl = sc.controller(cell.controller, **cell.controller_params())
@@ -142,7 +143,7 @@ def _probe(scenario: str, controller: str, params: tuple[tuple[str, Any], ...]) 
     """The scenario and the controller with ``params`` that a cell's key and settings are
     read from; cached for presets (a sweep keys thousands of cells on a few
     configurations), read anew for a TOML file (it may change between calls)."""
-    from bench import scenarios
+    from bench.sim import scenarios
 
     if str(scenario).endswith(".toml"):
         sc = scenarios.get(scenario)
@@ -154,7 +155,7 @@ def _probe(scenario: str, controller: str, params: tuple[tuple[str, Any], ...]) 
 def _preset_probe(
     scenario: str, controller: str, params: tuple[tuple[str, Any], ...]
 ) -> tuple[Any, Any]:
-    from bench import scenarios
+    from bench.sim import scenarios
 
     sc = scenarios.get(scenario)
     return sc, sc.controller(controller, **dict(params))
@@ -196,7 +197,7 @@ def safety_cells(
     controller without one is a UsageError. robot: the robot and sensing model of every
     cell.
     """
-    from bench import scenarios
+    from bench.sim import scenarios
 
     params = params or {}
     if not scenarios_:
@@ -243,7 +244,7 @@ def safety_cells(
 def check_robot_model(model: RobotModel, scenarios_: list[str], controllers_: list[str]) -> None:
     """Raise UsageError before any run if ``model`` does not fit a scenario's dt (T_c, tau_d
     multiples) or a controller (per-observer noise needs a distributed call)."""
-    from bench import scenarios
+    from bench.sim import scenarios
 
     for sc_name in scenarios_:
         sc = scenarios.get(sc_name)

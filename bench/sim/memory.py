@@ -49,7 +49,7 @@ def available_bytes() -> float | None:
 def estimate_bytes(robots: int, density: float = 1.0, recorded_states: int = 0) -> float:
     """Memory of a ``dense`` run with ``robots`` robots [bytes]: its tube, the per-robot
     work, and ``recorded_states`` states of the whole swarm kept (a trajectory)."""
-    from bench.scenarios import dense_layout
+    from bench.sim.scenarios import dense_layout
 
     length = dense_layout(int(robots), float(density)).length
     return (

@@ -43,12 +43,12 @@ import pandas as pd
 from numpy.typing import NDArray
 
 import controllers
-from bench import metrics, robots, sensing
 from bench.errors import UsageError
-from bench.robots import RobotModel
+from bench.sim import metrics, robots, sensing
+from bench.sim.robots import RobotModel
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
     from tube import Frame
 
 SPEED_RTOL = 1e-9  # |v_i| <= v_m,i (1 + SPEED_RTOL)

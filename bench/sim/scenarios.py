@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 import controllers
 import tube as tube_pkg
-from bench.scenario_checks import (
+from bench.sim.scenario_checks import (
     ScenarioError,
     check_assumptions,
     check_controller_params,
@@ -371,7 +371,7 @@ def get(name: str, **params: Any) -> Scenario:
     if str(name).endswith(".toml"):
         if params:
             raise ScenarioError(f"a TOML scenario takes no parameters, got {sorted(params)}")
-        from bench import scenario_toml
+        from bench.sim import scenario_toml
 
         return scenario_toml.load(name)
     if name not in _PRESETS:
@@ -389,6 +389,6 @@ def get(name: str, **params: Any) -> Scenario:
 
 def load(path: str | Path) -> Scenario:
     """A scenario from a TOML file: :func:`bench.scenario_toml.load` (kept here for callers)."""
-    from bench import scenario_toml
+    from bench.sim import scenario_toml
 
     return scenario_toml.load(path)

@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 import controllers
-from bench.robots import RobotModel
+from bench.sim.robots import RobotModel
 from controllers.neighbours import Neighbours, neighbours_from_pairs
 
 CANDIDATE_SIGMAS = 12.0  # per-observer candidates: true distance within R + 12 sigma

@@ -15,12 +15,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from bench import io
+from bench import files
 from bench.errors import UsageError
 
 if TYPE_CHECKING:
-    from bench.runner import RunResult
-    from bench.scenarios import Scenario
+    from bench.sim.runner import RunResult
+    from bench.sim.scenarios import Scenario
 
 FILE = "trajectory.npz"
 START_TOL_M = 1e-9  # a saved start must equal the scenario's to this [m]
@@ -44,7 +44,7 @@ def save(path: Path, result: RunResult, scenario: Scenario, controller: str) -> 
     """Write ``result``'s trajectory (it must have been recorded) to ``path``."""
     if result.trajectory is None:
         raise UsageError("the run kept no trajectory (runner.run(..., record_trajectory=True))")
-    return io.write_npz(
+    return files.write_npz(
         path,
         times_s=result.times_s,
         positions=result.trajectory,
@@ -100,7 +100,7 @@ def collect(
     there with its ``metrics.json``, unless ``simulate_missing`` is False (then UsageError
     names the ``tubebench simulate`` command that writes it).
     """
-    from bench import runner
+    from bench.sim import runner
 
     out = []
     for name in controllers:
@@ -113,6 +113,6 @@ def collect(
                 )
             result = runner.run(scenario, name, record_trajectory=True, progress=progress)
             save(path, result, scenario, name)
-            io.write_json(path.parent / "metrics.json", result.metrics)
+            files.write_json(path.parent / "metrics.json", result.metrics)
         out.append(load(path, scenario, label=name))
     return out

@@ -28,12 +28,13 @@ from typing import Any
 
 import pandas as pd
 
-from bench import io, schema, settings
+from bench import files
 from bench.environment import git_commit
 from bench.errors import UsageError
-from bench.io import backup
-from bench.schema import NA, VERSION, SchemaError, Table
-from bench.table_file import REGENERATE, TableFile, read_table
+from bench.files import backup
+from bench.tables import schema, settings
+from bench.tables.schema import NA, VERSION, SchemaError, Table
+from bench.tables.table_file import REGENERATE, TableFile, read_table
 
 OFFER = "run into a new --out, or add --force to back the file up and replace those rows"
 
@@ -183,7 +184,7 @@ def _read(out_csv: Path, table: Table, force: bool, notes: list[str]) -> TableFi
         return None
     lines = ", ".join(str(b.line) for b in found.bad[:10])
     more = f" and {len(found.bad) - 10} more" if len(found.bad) > 10 else ""
-    io.write_csv(out_csv, schema.sort(found.frame, table))
+    files.write_csv(out_csv, schema.sort(found.frame, table))
     notes.append(
         f"--force: backed up {out_csv} to {copy}; dropped {len(found.bad)} line(s) that do "
         f"not parse (line {lines}{more})"
@@ -245,7 +246,7 @@ def prepare(
             f"made with other settings ({lines[0]}{more})"
         )
         stored = stored[~drop].reset_index(drop=True)
-        io.write_csv(out_csv, schema.sort(stored, table))
+        files.write_csv(out_csv, schema.sort(stored, table))
     res.done = _done(cells, texts, stored, table)
     res.notes += _commit_warning(out_csv, stored, res.done, table)
     return res

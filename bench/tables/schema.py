@@ -373,6 +373,6 @@ def read(path: str | Path, table: Table) -> pd.DataFrame:
     naming its line; a file of an older schema version is migrated (its settings
     unknown) or refused with a message that says how to regenerate it.
     """
-    from bench.table_file import read_table
+    from bench.tables.table_file import read_table
 
     return read_table(Path(path), table).frame

@@ -31,11 +31,18 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from bench import io
-from bench.schema import NA, SETTINGS_COLUMN, VERSION, VERSION_COLUMN, Table, unknown_settings
+from bench import files
+from bench.tables.schema import (
+    NA,
+    SETTINGS_COLUMN,
+    VERSION,
+    VERSION_COLUMN,
+    Table,
+    unknown_settings,
+)
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
     from controllers import Controller
 
 NOT_A_SETTING = {"setting": False}  # dataclass field metadata: not recorded, not compared
@@ -43,7 +50,7 @@ NOT_A_SETTING = {"setting": False}  # dataclass field metadata: not recorded, no
 
 def content_hash(obj: Any) -> str:
     """Short SHA-256 of the canonical JSON of ``obj`` (sorted keys) [16 hex digits]."""
-    text = json.dumps(io.to_jsonable(obj), sort_keys=True, separators=(",", ":"))
+    text = json.dumps(files.to_jsonable(obj), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
@@ -111,7 +118,7 @@ def show(value: Any) -> str:
         return "none"
     if isinstance(value, float):
         return f"{value:.10g}"
-    return str(value) if isinstance(value, bool | str) else json.dumps(io.to_jsonable(value))
+    return str(value) if isinstance(value, bool | str) else json.dumps(files.to_jsonable(value))
 
 
 def differences(
@@ -151,7 +158,9 @@ def to_columns(settings: Mapping[str, Any], table: Table) -> dict[str, Any]:
         for c in table.settings
         if c in settings or c in unknown
     }
-    out[SETTINGS_COLUMN] = json.dumps(io.to_jsonable(rest), sort_keys=True, separators=(",", ":"))
+    out[SETTINGS_COLUMN] = json.dumps(
+        files.to_jsonable(rest), sort_keys=True, separators=(",", ":")
+    )
     out[VERSION_COLUMN] = VERSION
     return out
 

@@ -42,11 +42,12 @@ from typing import Any, Protocol
 
 import pandas as pd
 
-from bench import io, resume, schema
+from bench import files
 from bench.environment import cores_available, utc_timestamp
 from bench.errors import UsageError
-from bench.schema import NA, Table
-from bench.settings import to_columns
+from bench.tables import resume, schema
+from bench.tables.schema import NA, Table
+from bench.tables.settings import to_columns
 
 
 class Cell(Protocol):
@@ -140,7 +141,7 @@ def append_rows(out_csv: Path, table: Table, rows: Sequence[dict[str, Any]]) -> 
         merged = new
     dup = pd.Series(schema.key_strings(merged, table.row_key)).duplicated(keep="last")
     merged = schema.sort(merged[~dup.to_numpy()], table)
-    io.write_csv(out_csv, merged)
+    files.write_csv(out_csv, merged)
     return merged
 
 
@@ -166,7 +167,7 @@ class ErrorLog:
         self.errors: dict[str, dict[str, Any]] = {}
         if self.path.exists():
             try:
-                items = io.read_json(self.path)
+                items = files.read_json(self.path)
             except (OSError, ValueError):
                 items = []
             self.errors = {
@@ -175,7 +176,7 @@ class ErrorLog:
 
     def save(self) -> None:
         if self.errors:
-            io.write_json(self.path, [self.errors[k] for k in sorted(self.errors)])
+            files.write_json(self.path, [self.errors[k] for k in sorted(self.errors)])
         else:
             self.path.unlink(missing_ok=True)
 

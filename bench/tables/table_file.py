@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench.schema import (
+from bench.tables.schema import (
     NA,
     SETTINGS_COLUMN,
     VERSION,

@@ -25,8 +25,8 @@ import numpy as np
 import controllers
 from bench import defaults
 from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
-from bench.schema import NA, TIMING, UNITS, controller_key
-from bench.settings import (
+from bench.tables.schema import NA, TIMING, UNITS, controller_key
+from bench.tables.settings import (
     NOT_A_SETTING,
     cell_settings,
     scenario_hash,
@@ -45,7 +45,7 @@ from bench.timing.store import save_cell_samples
 from bench.timing.summary import summarize_pass
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
 
 
 # Default simulated horizon [s] of the reference run and the closed-loop view, per
@@ -67,7 +67,7 @@ def default_horizon_s(scenario_name: str) -> float | None:
 
 @functools.lru_cache(maxsize=32)
 def _scenario_cached(name: str, params: tuple[tuple[str, Any], ...]) -> Scenario:
-    from bench import scenarios
+    from bench.sim import scenarios
 
     return scenarios.get(name, **dict(params))
 

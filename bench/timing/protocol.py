@@ -63,7 +63,7 @@ from bench.timing.samples import SampleRecorder, Samples
 from bench.timing.states import State, record_states
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
 
 __all__ = ["State", "record_states", "time_closed_loop", "time_replay"]
 
@@ -185,7 +185,7 @@ def time_closed_loop(
     step, e.g. from the replay), the horizon is shortened beforehand so that the
     run fits the budget, and the samples are marked ``budget_hit``.
     """
-    from bench import runner
+    from bench.sim import runner
 
     horizon = scenario.t_max if horizon_s is None else min(float(horizon_s), scenario.t_max)
     budget_hit = False

@@ -22,10 +22,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from bench import defaults, io
+from bench import defaults, files
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
 
 REFERENCE_CONTROLLER = defaults.REFERENCE_CONTROLLER
 DEFAULT_STATES = defaults.STATES
@@ -73,7 +73,7 @@ def record_states(
     (arrived ones removed). Steps with fewer than two robots are skipped unless no
     step has two. Deterministic: the runner is.
     """
-    from bench import runner
+    from bench.sim import runner
 
     if k < 1:
         raise ValueError(f"the number of states must be at least 1, got {k}")
@@ -111,7 +111,7 @@ def record_states(
 def save_states(path: str | Path, states: list[State], meta: dict[str, Any]) -> Path:
     """Write states to an ``.npz`` atomically (positions concatenated, with offsets)."""
     offsets = np.cumsum([0] + [s.robots for s in states]).astype(np.int64)
-    return io.write_npz(
+    return files.write_npz(
         path,
         positions=np.concatenate([s.positions for s in states]) if states else np.empty((0, 2)),
         v_max=np.concatenate([s.v_max for s in states]) if states else np.empty(0),

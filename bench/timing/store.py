@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from bench import io
-from bench.schema import TIMING, cell_key_strings
+from bench import files
+from bench.tables.schema import TIMING, cell_key_strings
 from bench.timing.samples import Samples
 
 SAMPLES_DIR = "samples"  # under a results folder
@@ -40,10 +40,10 @@ def write_samples(
 ) -> Path:
     """Write passes under a cell-key text (``key``: the key itself, kept for readers)."""
     arrays: dict[str, Any] = {"key_text": np.asarray(key_text), "passes": np.asarray(len(passes))}
-    arrays["key"] = np.asarray(json.dumps(io.to_jsonable(key or {}), sort_keys=True))
+    arrays["key"] = np.asarray(json.dumps(files.to_jsonable(key or {}), sort_keys=True))
     for i, samples in enumerate(passes):
         arrays.update(samples.to_arrays(f"p{i}_"))
-    return io.write_npz(samples_file(folder, key_text), **arrays)
+    return files.write_npz(samples_file(folder, key_text), **arrays)
 
 
 def load_cell_samples(path: str | Path) -> tuple[str, list[Samples]]:

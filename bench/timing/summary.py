@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from bench.schema import TIMING, UNITS
+from bench.tables.schema import TIMING, UNITS
 from bench.timing.samples import Samples
 
 # The measures of a timing.csv row a pass gives (budget_hit comes from the pass itself).
