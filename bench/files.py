@@ -1,4 +1,5 @@
-"""Atomic file writes (METHODS.md section 6: "writes are atomic") and JSON/CSV helpers.
+"""Atomic file writes (METHODS.md section 6: "writes are atomic"), JSON/CSV helpers and
+the content hash of a JSON-able object; a leaf: the closed loop and the tables both use it.
 
 Every writer renders the whole file in memory, writes it to a temporary file in
 the target's directory and moves it into place with ``os.replace``, so a reader
@@ -10,6 +11,7 @@ Parent directories are created as needed. A new file gets the mode an ordinary
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import io
 import json
 import math
@@ -92,6 +94,12 @@ def to_jsonable(obj: Any) -> Any:
 def dumps_json(obj: Any) -> str:
     """Deterministic JSON text: keys in insertion order, 2-space indent, trailing newline."""
     return json.dumps(to_jsonable(obj), indent=2, allow_nan=False) + "\n"
+
+
+def content_hash(obj: Any) -> str:
+    """Short SHA-256 of the canonical JSON of ``obj`` (sorted keys) [16 hex digits]."""
+    text = json.dumps(to_jsonable(obj), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
 def write_json(path: str | os.PathLike[str], obj: Any) -> Path:

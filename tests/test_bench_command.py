@@ -20,7 +20,7 @@ from bench.job.plan import DEFAULT, QUICK
 from bench.job.reference import copy_reference
 from bench.job.safety_phase import safety_plan_cells
 from bench.job.timing_phase import TimingPhase, should_continue
-from bench.tables import schema
+from bench.tables import schema, table_file
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -282,7 +282,7 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert not (tmp_path / "results").exists()  # no reference copy
 
-    timing = schema.read(out / "timing.csv", schema.TIMING)
+    timing = table_file.read(out / "timing.csv", schema.TIMING)
     assert set(timing["controller"]) == {"apf", "cbf-central", "cbf-distributed"}
     assert set(timing["mode"]) == {"centralized", "distributed"}
     assert set(timing["unit"]) == {"step", "robot"}
@@ -292,7 +292,7 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
     assert (timing["density"] == QUICK.densities[0]).any()  # density variation
     assert (timing["median_us"].dropna() > 0).all()
 
-    safety = schema.read(out / "safety.csv", schema.SAFETY)
+    safety = table_file.read(out / "safety.csv", schema.SAFETY)
     assert set(safety["scenario"]) == set(QUICK.scenarios) | set(QUICK.stress_scenarios)
     assert set(safety["controller"]) == {"apf", "cbf-central", "cbf-distributed"}
     assert set(safety.loc[safety["controller"] == "cbf-distributed", "relax"]) == {
@@ -337,7 +337,7 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
     assert record["safety"]["trimmed"] == [] and list(record["safety"]["batches_s"])
     assert set(safety["pairs"]) == {schema.NA, "neighbours", "all"}
     assert record["figures"]["animation"]["frames"] >= 10
-    robust = schema.read(out / "robustness.csv", schema.ROBUSTNESS)
+    robust = table_file.read(out / "robustness.csv", schema.ROBUSTNESS)
     assert set(robust["scenario"]) == {"paper-sine", "tello-lab"}
     assert set(robust["robot_model"]) == {"single", "first-order", "double"}
     assert (out / "figures" / "robustness.png").stat().st_size > 10_000
@@ -360,5 +360,5 @@ def test_a_series_without_any_run_is_named(tmp_path: Path) -> None:
     rec = run_safety(plan, tmp_path, 1, False, worker=failing_l1_row)
     assert len(rec["failed"]) == 1 and rec["left_out"] == []
     assert rec["trimmed"] == ["tello-lab cbf-distributed relax=l1: 0 of 1 seeds run"]
-    text = safety_section(schema.read(tmp_path / "safety.csv", schema.SAFETY), rec)
+    text = safety_section(table_file.read(tmp_path / "safety.csv", schema.SAFETY), rec)
     assert "1 planned series have no run at all" in text

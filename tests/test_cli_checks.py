@@ -18,7 +18,7 @@ import controllers
 from bench import cli, files
 from bench.sim import memory, runner, scenarios
 from bench.sim.scenarios import ScenarioError
-from bench.tables import schema
+from bench.tables import schema, table_file
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scenario.toml"
 SIM = ["simulate", "--scenario", "tello-lab", "--controller", "apf", "--t-max", "0.05"]
@@ -229,7 +229,7 @@ def test_a_registered_plugin_runs_in_a_parallel_safety_sweep(plain, tmp_path, ca
     cells = safety.safety_cells(scenarios_=["tello-lab"], controllers_=[plain], seeds=2, t_max=0.05)
     result = sweep.run_sweep(cells, schema.SAFETY, tmp_path / "s.csv", jobs=2, progress=False)
     assert result.ok and result.done == 2, result.summary()
-    df = schema.read(tmp_path / "s.csv", schema.SAFETY)
+    df = table_file.read(tmp_path / "s.csv", schema.SAFETY)
     assert (df["controller"] == plain).all() and json.loads(df["settings"][0])["gain"] == 1.0
 
 

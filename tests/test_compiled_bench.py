@@ -63,7 +63,7 @@ def test_timing_cli_impl_column(tmp_path: Path) -> None:
     argv = ["timing", "--scenario", "tello-lab", "--controllers", "apf,cbf-central"]
     argv += ["--impl", "python,compiled", "--steps", "2", "--warmup", "0", "--no-closed-loop"]
     assert cli.main([*argv, "--out", str(out), "--no-progress"]) == 0
-    df = schema.read(out / "timing.csv", schema.TIMING)
+    df = table_file.read(out / "timing.csv", schema.TIMING)
     cells = set(zip(df["controller"], df["impl"], df["mode"], strict=True))
     assert cells == {
         ("apf", "python", "centralized"),
@@ -79,4 +79,4 @@ def test_timing_cli_impl_column(tmp_path: Path) -> None:
     assert set(migrated["impl"]) == {"python"}
     old.assign(schema_version=2).to_csv(tmp_path / "old.csv", index=False)
     with pytest.raises(schema.SchemaError, match="schema version 2 was written before"):
-        schema.read(tmp_path / "old.csv", schema.TIMING)
+        table_file.read(tmp_path / "old.csv", schema.TIMING)

@@ -287,9 +287,9 @@ def test_compiled_columns_and_the_distributed_factor(sampled_run: Path) -> None:
 
 def test_timing_figure_has_a_compiled_row(sampled_run: Path) -> None:
     from bench import claims
-    from bench.tables import schema
+    from bench.tables import schema, table_file
 
-    data = claims.TimingData(schema.read(sampled_run / "timing.csv", schema.TIMING))
+    data = claims.TimingData(table_file.read(sampled_run / "timing.csv", schema.TIMING))
     fig = report_figures.timing_figure(data)
     titles = [ax.get_title(loc="left") for ax in fig.axes]
     assert len(titles) == 4 and titles[2].startswith("(c) compiled, per step")

@@ -18,7 +18,7 @@ from bench import cli, files
 from bench.job.plan import DEFAULT, QUICK
 from bench.job.run import check_folder
 from bench.safety import SafetyCell
-from bench.tables import schema, settings, sweep
+from bench.tables import schema, settings, sweep, table_file
 from bench.tables.schema import SAFETY, TIMING
 from bench.timing.cells import timing_cells
 
@@ -51,7 +51,7 @@ def test_safety_t_max_change_is_refused_then_forced(tmp_path, capsys):
     out = tmp_path / "run"
     assert run([*SAFE, "--t-max", "0.05", "--out", str(out)], capsys)[0] == 0
     before = (out / "safety.csv").read_bytes()
-    df = schema.read(out / "safety.csv", SAFETY)
+    df = table_file.read(out / "safety.csv", SAFETY)
     assert df["t_max"].tolist() == [0.05, 0.05] and (df["dt"] == 0.01).all()
     code, _, err = run([*SAFE, "--t-max", "0.1", "--out", str(out)], capsys)
     line = one_error_line(err)
@@ -63,7 +63,7 @@ def test_safety_t_max_change_is_refused_then_forced(tmp_path, capsys):
     copy = backups(out, "safety.csv")
     assert len(copy) == 1 and copy[0].read_bytes() == before
     assert "removed 2 row(s): apf on tello-lab seed 0-1" in err and str(copy[0]) in err
-    assert schema.read(out / "safety.csv", SAFETY)["t_max"].tolist() == [0.1, 0.1]
+    assert table_file.read(out / "safety.csv", SAFETY)["t_max"].tolist() == [0.1, 0.1]
 
 
 def test_a_controller_parameter_change_is_refused(tmp_path, capsys):
@@ -96,7 +96,7 @@ def test_timing_horizon_and_states_changes_are_refused(tmp_path, capsys):
     out = tmp_path / "t"
     argv = [*TIME, "--controllers", "apf", "--out", str(out)]
     assert run(argv, capsys)[0] == 0
-    df = schema.read(out / "timing.csv", TIMING)
+    df = table_file.read(out / "timing.csv", TIMING)
     assert (df["horizon_s"] == 0.2).all() and (df["states"] == 2).all()
     assert math.isnan(df["budget_s"].iloc[0])
     code, _, err = run([*argv, "--t-max", "0.3"], capsys)
@@ -118,7 +118,7 @@ def test_states_and_budget_are_compared_cell_by_cell(tmp_path, capsys):
     more = [*base, "--robots", "10", "--states", "3", "--budget-s", "5"]
     code, out_text, _ = run(more, capsys)
     assert code == 0 and "1 cells run" in out_text
-    df = schema.read(out / "timing.csv", TIMING)
+    df = table_file.read(out / "timing.csv", TIMING)
     assert dict(zip(df["robots"], df["states"], strict=True)) == {5: 2, 10: 3}
     code, _, err = run([*base, "--robots", "5,10", "--states", "3"], capsys)
     assert code == 2 and "states 2 in the file, 3 now" in one_error_line(err)
@@ -171,7 +171,7 @@ def test_a_field_added_to_a_cell_joins_its_settings(tmp_path):
     cell = NoisyCell("tello-lab", "apf", sensing_noise=0.01)
     assert cell.settings()["sensing_noise"] == 0.01
     sweep.run_sweep([cell], SAFETY, csv, worker=fake_safety_row, progress=False)
-    recorded = settings.from_row(schema.read(csv, SAFETY).iloc[0].to_dict(), SAFETY)
+    recorded = settings.from_row(table_file.read(csv, SAFETY).iloc[0].to_dict(), SAFETY)
     assert recorded is not None and recorded["sensing_noise"] == 0.01
     with pytest.raises(ValueError, match="sensing_noise 0.01 in the file, 0.02 now"):
         sweep.run_sweep(
@@ -187,7 +187,7 @@ def test_commit_differs_warns_and_reuses(tmp_path, capsys):
     csv = tmp_path / "safety.csv"
     cell = SafetyCell("tello-lab", "apf", t_max=0.05)
     sweep.run_sweep([cell], SAFETY, csv, worker=fake_safety_row, progress=False)
-    df = schema.read(csv, SAFETY).assign(commit="0123abc")
+    df = table_file.read(csv, SAFETY).assign(commit="0123abc")
     files.write_csv(csv, df)
     result = sweep.run_sweep([cell], SAFETY, csv, worker=fake_safety_row, progress=False)
     err = capsys.readouterr().err
@@ -201,10 +201,10 @@ def test_a_timing_cell_missing_its_closed_loop_rows_is_redone(tmp_path, capsys):
     out = tmp_path / "t"
     argv = [*TIME, "--controllers", "apf", "--out", str(out)]
     assert run([*argv, "--no-closed-loop"], capsys)[0] == 0
-    assert set(schema.read(out / "timing.csv", TIMING)["view"]) == {"replay"}
+    assert set(table_file.read(out / "timing.csv", TIMING)["view"]) == {"replay"}
     code, text, _ = run(argv, capsys)
     assert code == 0 and "1 cells run, 0 already there" in text
-    df = schema.read(out / "timing.csv", TIMING)
+    df = table_file.read(out / "timing.csv", TIMING)
     assert sorted(df["view"].value_counts().items()) == [("closed_loop", 2), ("replay", 4)]
     assert run([*argv, "--no-closed-loop"], capsys)[1].count("0 cells run, 1 already there")
 
@@ -213,7 +213,7 @@ def test_qp_cells_above_the_closed_loop_limit_are_finished(tmp_path, capsys):
     out = tmp_path / "t"
     argv = [*TIME, "--controllers", "cbf-central", "--closed-loop-max-robots", "2"]
     assert run([*argv, "--out", str(out)], capsys)[0] == 0
-    df = schema.read(out / "timing.csv", TIMING)
+    df = table_file.read(out / "timing.csv", TIMING)
     closed = df[df["view"] == "closed_loop"]
     assert len(closed) == 2 and (closed["calls"] == 0).all() and closed["budget_hit"].all()
     assert "0 cells run, 1 already there" in run([*argv, "--out", str(out)], capsys)[1]
@@ -241,7 +241,7 @@ def test_truncated_and_corrupt_files_name_the_line_and_force_repairs(tmp_path, c
     code, _, err = run([*argv, "--force"], capsys)
     assert code == 0 and "dropped 1 line(s) that do not parse (line 3)" in err
     assert backups(out, "safety.csv")[0].read_bytes() == damaged
-    assert schema.read(csv, SAFETY)["seed"].tolist() == [0, 1, 2]
+    assert table_file.read(csv, SAFETY)["seed"].tolist() == [0, 1, 2]
 
 
 def test_a_value_of_the_wrong_type_names_its_line_and_column(tmp_path):
@@ -249,14 +249,14 @@ def test_a_value_of_the_wrong_type_names_its_line_and_column(tmp_path):
     sweep.run_sweep(
         [SafetyCell("tello-lab", "apf")], SAFETY, csv, worker=fake_safety_row, progress=False
     )
-    df = schema.read(csv, SAFETY).astype({"min_pair_margin_m": object})
+    df = table_file.read(csv, SAFETY).astype({"min_pair_margin_m": object})
     df.loc[0, "min_pair_margin_m"] = "abc"
     files.write_csv(csv, df)
     with pytest.raises(schema.SchemaError, match=r"line 2: min_pair_margin_m: 'abc' is not a"):
-        schema.read(csv, SAFETY)
+        table_file.read(csv, SAFETY)
     csv.write_text("")
     with pytest.raises(schema.SchemaError, match="is empty"):
-        schema.read(csv, SAFETY)
+        table_file.read(csv, SAFETY)
 
 
 def test_old_and_newer_schema_versions(tmp_path, capsys):
@@ -267,7 +267,7 @@ def test_old_and_newer_schema_versions(tmp_path, capsys):
     (out / "safety.csv").write_bytes(v1.read_bytes())
     # and before failures were counted apart from infeasible solves: refused, not migrated
     with pytest.raises(schema.SchemaError, match=r"another version of tubebench.*regenerate it"):
-        schema.read(out / "safety.csv", SAFETY)
+        table_file.read(out / "safety.csv", SAFETY)
     argv = [*SAFE, "--t-max", "0.05", "--out", str(out)]
     code, _, err = run(argv, capsys)
     line = one_error_line(err)
@@ -286,7 +286,7 @@ def test_settings_columns_round_trip(tmp_path):
     cells = [SafetyCell("tello-lab", "cbf-central", seed=s, t_max=0.05) for s in (0, 1)]
     csv = tmp_path / "safety.csv"
     sweep.run_sweep(cells, SAFETY, csv, worker=fake_safety_row, progress=False)
-    rows = schema.read(csv, SAFETY).to_dict("records")
+    rows = table_file.read(csv, SAFETY).to_dict("records")
     for cell, row in zip(cells, rows, strict=True):
         recorded = settings.from_row(row, SAFETY)
         assert recorded is not None and not settings.differences(recorded, cell.settings())

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from bench import cli
-from bench.tables import schema
+from bench.tables import schema, table_file
 
 
 @pytest.mark.parametrize(
@@ -88,7 +88,7 @@ def test_simulate_and_safety_record_the_model(tmp_path, capsys):
         + ["--t-max", "0.5", "--sensing-noise", "0.01", "--jobs", "1", "--no-progress"]
         + ["--out", str(tmp_path / "s")]
     )
-    df = schema.read(tmp_path / "s" / "safety.csv", schema.SAFETY)
+    df = table_file.read(tmp_path / "s" / "safety.csv", schema.SAFETY)
     assert code == 0 and df["sensing_noise_m"].tolist() == [0.01]
     assert df["control_period_s"].isna().all() and df["robot_model"].tolist() == ["single"]
 
@@ -106,7 +106,7 @@ def test_a_file_from_before_the_robot_models_reads_as_the_ideal_robot(tmp_path):
     old = pd.read_csv(csv, dtype=str, keep_default_na=False)
     old = old.drop(columns=[*schema.ROBOT_COLUMNS, "margin"]).assign(schema_version="4")
     old.to_csv(csv, index=False)
-    df = schema.read(csv, schema.SAFETY)
+    df = table_file.read(csv, schema.SAFETY)
     assert (df["robot_model"] == "single").all() and (df["sensing_noise_m"] == 0).all()
     assert df["control_period_s"].isna().all() and df["margin"].isna().all()
     assert (df["a_max_mps2"] == math.inf).all()

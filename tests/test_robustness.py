@@ -13,7 +13,7 @@ from bench.report.robustness import robustness_section
 from bench.robustness import RobustnessCell, RobustnessPlan
 from bench.robustness.summary import classify, margin_table, summarize
 from bench.sim.robots import IDEAL, RobotModel
-from bench.tables import schema
+from bench.tables import schema, table_file
 
 AXIS_OF = {
     "sensing-noise": RobotModel(sensing_noise_m=0.02),
@@ -160,7 +160,7 @@ def test_robustness_command_end_to_end_and_resume(tmp_path, capsys):
     args += ["--fine-dt", "0.01", "--seeds", "1", "--t-max", "1", "--jobs", "1"]
     args += ["--no-progress", "--out", str(out)]
     assert cli.main(args) == 0
-    df = schema.read(out / "robustness.csv", schema.ROBUSTNESS)
+    df = table_file.read(out / "robustness.csv", schema.ROBUSTNESS)
     assert len(df) == 6 and set(df["latency_s"]) == {0.0, 0.05}
     summary = pd.read_csv(out / "robustness_summary.csv")
     assert set(summary["axis"]) == {"ideal", "latency", "control-period"}

@@ -13,7 +13,7 @@ import pytest
 
 from bench import safety
 from bench.intervals import t_interval
-from bench.tables import schema
+from bench.tables import schema, table_file
 from bench.tables.schema import NA, SAFETY
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -99,7 +99,7 @@ def test_safety_cli_tiny(tmp_path):
         timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
-    df = schema.read(out / "safety.csv", SAFETY)
+    df = table_file.read(out / "safety.csv", SAFETY)
     assert df["seed"].tolist() == [0, 1] and (df["controller"] == "apf").all()
     assert (out / "environment.json").exists()
 
@@ -115,7 +115,7 @@ OWN_FORM = {"apf": NA, "cbf-central": "neighbours", "cbf-distributed": NA}
 def test_an_older_file_gets_the_pair_form_it_ran(name, table):
     """Files of schema versions 5 (the reference run) and 6 (made by that code): pairs is
     cbf-central's neighbour form and '-' for the others."""
-    df = schema.read(DATA / name, table)
+    df = table_file.read(DATA / name, table)
     assert dict(zip(df["controller"], df["pairs"], strict=True)) == OWN_FORM
 
 
@@ -125,7 +125,7 @@ def test_an_older_file_keeps_a_pair_form_given_as_a_parameter(tmp_path):
     assert text.count(recorded) == 1
     csv = tmp_path / "safety.csv"
     csv.write_text(text.replace(recorded, '""pairs"":""all""'))
-    df = schema.read(csv, SAFETY)
+    df = table_file.read(csv, SAFETY)
     assert df.loc[df["controller"] == "cbf-central", "pairs"].tolist() == ["all"]
 
 
@@ -137,7 +137,7 @@ def test_safety_cli_pair_forms(tmp_path, capsys):
     base += ["--jobs", "1", "--no-progress", "--out", str(out)]
     code = cli.main([*base, "--controllers", "cbf-central", "--pairs", "neighbours,all"])
     assert code == 0, capsys.readouterr().err
-    df = schema.read(out / "safety.csv", SAFETY)
+    df = table_file.read(out / "safety.csv", SAFETY)
     assert sorted(df["pairs"]) == ["all", "neighbours"]
     assert safety.summarize_safety(df)["pairs"].tolist() == ["all", "neighbours"]
     capsys.readouterr()

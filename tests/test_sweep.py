@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from bench.sim.robots import IDEAL
-from bench.tables import schema, sweep
+from bench.tables import schema, sweep, table_file
 from bench.tables.schema import NA, SAFETY
 
 HERE = Path(__file__).resolve().parent
@@ -78,7 +78,7 @@ def _reference(tmp_path: Path) -> pd.DataFrame:
     out = tmp_path / "ref" / "safety.csv"
     result = sweep.run_sweep(_cells(), SAFETY, out, worker=demo_worker, progress=False)
     assert result.ok and result.done == 6 and result.skipped == 0
-    return schema.read(out, SAFETY)
+    return table_file.read(out, SAFETY)
 
 
 def _no_temps(folder: Path) -> None:
@@ -101,15 +101,15 @@ def test_resume_after_keyboard_interrupt_matches_uninterrupted_run(tmp_path):
     cells[3].interrupt = True  # the 4th cell to run
     with pytest.raises(KeyboardInterrupt):
         sweep.run_sweep(cells, SAFETY, out, worker=demo_worker, progress=False)
-    partial = schema.read(out, SAFETY)
+    partial = table_file.read(out, SAFETY)
     assert sorted(partial["seed"]) == [0, 3, 5]
     _no_temps(out.parent)
     result = sweep.run_sweep(_cells(), SAFETY, out, worker=demo_worker, progress=False)
     assert result.skipped == 3 and result.done == 3
-    pd.testing.assert_frame_equal(schema.read(out, SAFETY), ref)
+    pd.testing.assert_frame_equal(table_file.read(out, SAFETY), ref)
     again = sweep.run_sweep(_cells(), SAFETY, out, worker=demo_worker, progress=False)
     assert again.skipped == 6 and again.done == 0
-    pd.testing.assert_frame_equal(schema.read(out, SAFETY), ref)
+    pd.testing.assert_frame_equal(table_file.read(out, SAFETY), ref)
 
 
 KILL_SCRIPT = """
@@ -129,18 +129,18 @@ def test_resume_after_the_process_is_killed(tmp_path):
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.poll() is None:
-            if out.exists() and len(schema.read(out, SAFETY)) >= 2:
+            if out.exists() and len(table_file.read(out, SAFETY)) >= 2:
                 break
             time.sleep(0.05)
         assert proc.poll() is None, "the sweep finished before it could be killed"
         proc.kill()
     finally:
         proc.wait(30)
-    partial = schema.read(out, SAFETY)  # a whole file, whatever the moment of the kill
+    partial = table_file.read(out, SAFETY)  # a whole file, whatever the moment of the kill
     assert 2 <= len(partial) < 6
     result = sweep.run_sweep(_cells(), SAFETY, out, worker=demo_worker, progress=False)
     assert result.skipped == len(partial) and result.done == 6 - len(partial)
-    pd.testing.assert_frame_equal(schema.read(out, SAFETY), ref)
+    pd.testing.assert_frame_equal(table_file.read(out, SAFETY), ref)
     _no_temps(out.parent)
 
 
@@ -166,7 +166,7 @@ def test_failed_cell_is_recorded_and_reported_then_cleared(tmp_path):
     errors = sweep.files.read_json(result.errors_path)
     assert len(errors) == 1 and errors[0]["key"]["seed"] == 5
     assert "Traceback" in errors[0]["traceback"]
-    assert 5 not in schema.read(out, SAFETY)["seed"].tolist()
+    assert 5 not in table_file.read(out, SAFETY)["seed"].tolist()
     fixed = sweep.run_sweep(_cells(), SAFETY, out, worker=demo_worker, progress=False)
     assert fixed.ok and fixed.done == 1 and fixed.skipped == 5
     assert not result.errors_path.exists()
@@ -189,7 +189,7 @@ def test_duplicate_cells_run_once_and_rows_are_replaced_not_duplicated(tmp_path)
     row["arrived"] = 999
     merged = sweep.append_rows(out, SAFETY, [row])
     assert len(merged) == 2
-    assert schema.read(out, SAFETY).set_index("seed").loc[3, "arrived"] == 999
+    assert table_file.read(out, SAFETY).set_index("seed").loc[3, "arrived"] == 999
 
 
 def test_key_strings_match_the_csv_for_floats_and_missing_values(tmp_path):
@@ -206,7 +206,7 @@ def test_joblib_two_jobs_gives_the_serial_table(tmp_path):
     out = tmp_path / "jobs" / "safety.csv"
     result = sweep.run_sweep(_cells(), SAFETY, out, jobs=2, worker=demo_worker, progress=False)
     assert result.ok and result.done == 6
-    pd.testing.assert_frame_equal(schema.read(out, SAFETY), ref)
+    pd.testing.assert_frame_equal(table_file.read(out, SAFETY), ref)
     _no_temps(out.parent)
 
 
@@ -223,6 +223,6 @@ def test_dask_local_cluster_gives_the_serial_table(tmp_path):
     )
     assert time.monotonic() - t0 < 30
     assert result.done == 5 and [f.key["seed"] for f in result.failed] == [0]
-    assert sorted(schema.read(out, SAFETY)["seed"]) == [1, 2, 3, 4, 5]
+    assert sorted(table_file.read(out, SAFETY)["seed"]) == [1, 2, 3, 4, 5]
     sweep.run_sweep(_cells(), SAFETY, out, worker=demo_worker, progress=False)
-    pd.testing.assert_frame_equal(schema.read(out, SAFETY), ref)
+    pd.testing.assert_frame_equal(table_file.read(out, SAFETY), ref)

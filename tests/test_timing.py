@@ -20,7 +20,7 @@ import pandas as pd
 import pytest
 
 import controllers
-from bench.tables import schema
+from bench.tables import schema, table_file
 from bench.tables.schema import TIMING, normalize
 from bench.timing import cells as timing_cells
 from bench.timing import protocol
@@ -486,7 +486,7 @@ def test_timing_cli_tiny_end_to_end(tmp_path):
     args = ("timing", *options.split(), "--out", str(out))
     proc = _cli(*args)
     assert proc.returncode == 0, proc.stderr
-    df = schema.read(out / "timing.csv", TIMING)
+    df = table_file.read(out / "timing.csv", TIMING)
     assert sorted(set(df["robots"])) == [5, 10]
     assert len(df) == 2 * 3 * 2  # robots x (replay c, replay d, closed_loop c) x units
     replay_step = df[(df["view"] == "replay") & (df["unit"] == "step")]
@@ -497,7 +497,7 @@ def test_timing_cli_tiny_end_to_end(tmp_path):
     assert len(list((out / "states").glob("*.npz"))) == 2
     again = _cli(*args)  # resume: nothing left to do, the file is unchanged
     assert again.returncode == 0, again.stderr
-    pd.testing.assert_frame_equal(schema.read(out / "timing.csv", TIMING), df)
+    pd.testing.assert_frame_equal(table_file.read(out / "timing.csv", TIMING), df)
 
 
 def test_a_version_5_table_reads_as_one_pass_on_the_apf_states(tmp_path, synthetic_timing):
@@ -508,7 +508,7 @@ def test_a_version_5_table_reads_as_one_pass_on_the_apf_states(tmp_path, synthet
     old = synthetic_timing(robots=(5, 10)).drop(columns=["pairs", "states_from", "repeat"])
     old["schema_version"] = 5
     old.to_csv(tmp_path / "timing.csv", index=False)
-    df = schema.read(tmp_path / "timing.csv", TIMING)
+    df = table_file.read(tmp_path / "timing.csv", TIMING)
     assert set(df["states_from"]) == {"apf"} and set(df["repeat"]) == {0}
     assert set(df["pairs"]) == {"-"}
     assert list(claims.method_rows(df, claims.CBF_CENTRAL, "step")["robots"]) == [5, 10]

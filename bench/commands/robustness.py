@@ -179,7 +179,7 @@ def plan_of(args: argparse.Namespace) -> Any:
 def run(args: argparse.Namespace) -> int:
     from bench import robustness
     from bench.sim import scenarios
-    from bench.tables import schema, sweep
+    from bench.tables import schema, sweep, table_file
 
     checks.check_sweep(args)
     plan = plan_of(args)
@@ -191,7 +191,7 @@ def run(args: argparse.Namespace) -> int:
     code = ca.run_sweep(args, robustness.robustness_cells(plan), schema.ROBUSTNESS, "robustness")
     rounds = 0
     while code == 0 and plan.margins:
-        cells = robustness.margin_cells(plan, schema.read(csv, schema.ROBUSTNESS))
+        cells = robustness.margin_cells(plan, table_file.read(csv, schema.ROBUSTNESS))
         if not cells:
             break
         rounds += 1
@@ -222,9 +222,9 @@ def write_outputs(out: Any, figures: bool = True) -> list[Any]:
     from bench import files
     from bench.report import robustness_figure
     from bench.robustness import summary as robustness_summary
-    from bench.tables import schema
+    from bench.tables import schema, table_file
 
-    df = schema.read(out / "robustness.csv", schema.ROBUSTNESS)
+    df = table_file.read(out / "robustness.csv", schema.ROBUSTNESS)
     summary = robustness_summary.summarize(df)
     written = [files.write_csv(out / "robustness_summary.csv", summary)]
     if (summary["margin"].fillna(0.0) > 0).any():

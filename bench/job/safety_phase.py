@@ -103,7 +103,7 @@ def seeds_record(csv: Path, cells: list[Any]) -> dict[str, Any]:
     ``csv``) and ``trimmed`` ('paper-sine apf: 2 of 10 seeds run', per series with fewer
     seeds in ``csv`` than planned, none at all included)."""
     from bench import safety
-    from bench.tables import schema
+    from bench.tables import schema, table_file
 
     planned = safety.planned_seeds(cells)
     keys = schema.cell_key_frame([c.key() for c in cells], schema.SAFETY)
@@ -111,7 +111,7 @@ def seeds_record(csv: Path, cells: list[Any]) -> dict[str, Any]:
         t: safety.series_label(r)
         for t, (_, r) in zip(safety.series_texts(keys), keys.iterrows(), strict=True)
     }
-    df = schema.read(csv, schema.SAFETY) if csv.exists() else schema.SAFETY.empty()
+    df = table_file.read(csv, schema.SAFETY) if csv.exists() else schema.SAFETY.empty()
     have = df.assign(_series=safety.series_texts(df)).groupby("_series")["seed"].nunique()
     run = {t: int(have.get(t, 0)) for t in planned}
     trimmed = [

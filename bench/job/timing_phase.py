@@ -168,14 +168,14 @@ class TimingSweep:
         """The rows of ``cell``: from this run, else from ``timing.csv`` (a resumed run)."""
         import pandas as pd
 
-        from bench.tables import schema
+        from bench.tables import schema, table_file
 
         text = schema.cell_key_strings([cell.key()], schema.TIMING)[0]
         if text in self.rows:
             return schema.normalize(pd.DataFrame(self.rows[text]), schema.TIMING)
         if not self.csv.exists():
             return None
-        df = schema.read(self.csv, schema.TIMING)
+        df = table_file.read(self.csv, schema.TIMING)
         return df[[k == text for k in schema.key_strings(df, schema.TIMING.cell_key)]]
 
 

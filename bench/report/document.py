@@ -38,7 +38,7 @@ from bench.report.markdown import DASH, fmt, md_table, not_run
 from bench.report.robustness import robustness_section
 from bench.report.safety import safety_section
 from bench.report.speed import solver_section, speed_section
-from bench.tables import schema
+from bench.tables import schema, table_file
 from bench.tables.schema import NA
 
 SIM_FOLDER = "sim"  # figures/sim/<controller>/{distances,snapshots}.png
@@ -52,7 +52,7 @@ def _read_table(path: Path, table: schema.Table) -> tuple[pd.DataFrame | None, s
     if not path.exists():
         return None, None
     try:
-        return schema.read(path, table), None
+        return table_file.read(path, table), None
     except schema.SchemaError as exc:
         return None, str(exc)
 

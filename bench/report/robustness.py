@@ -17,7 +17,7 @@ from bench import files
 from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
 from bench.robustness.plan import AXES, config_text
 from bench.robustness.summary import PER_OBSERVER, breaking_points, margin_table, summarize
-from bench.tables import schema
+from bench.tables import schema, table_file
 
 TITLE = "## 9. Robustness: robots that are not ideal\n"
 FLOOR_M = 1e-6  # margins within the violation tolerance print as 0 (bench.metrics)
@@ -171,7 +171,7 @@ def robustness_section(run_dir: Path) -> str:
         out.append(not_run("robustness.csv", "tubebench robustness"))
         return "\n".join(out)
     try:
-        df = schema.read(path, schema.ROBUSTNESS)
+        df = table_file.read(path, schema.ROBUSTNESS)
     except schema.SchemaError as exc:
         out.append(f"_Could not read robustness.csv: {exc}._\n")
         return "\n".join(out)

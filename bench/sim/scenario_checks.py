@@ -18,7 +18,7 @@ import controllers
 from controllers.base import name_robots
 
 if TYPE_CHECKING:
-    from bench.sim.scenarios import Scenario
+    from bench.sim.scenario import Scenario
     from tube import Tube
 
 

@@ -23,8 +23,9 @@ from typing import Any
 import numpy as np
 
 import tube as tube_pkg
-from bench.sim.scenarios import Scenario, ScenarioError, lattice
-from bench.tables.settings import content_hash
+from bench.files import content_hash
+from bench.sim.scenario import Scenario, lattice
+from bench.sim.scenario_checks import ScenarioError
 
 _TOML_TOP = ("name", "description", "dt", "t_max", "eps_0", "tube", "swarm", "params")
 _TOML_SWARM = ("positions", "s", "lam", "v_max", "r_s", "r_a")

@@ -34,7 +34,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -364,15 +363,3 @@ def cell_key_strings(keys: Sequence[dict[str, Any]], table: Table) -> list[str]:
     if not keys:
         return []
     return key_strings(cell_key_frame(keys, table), table.cell_key)
-
-
-def read(path: str | Path, table: Table) -> pd.DataFrame:
-    """Read and schema-check a results CSV; a clear error names the file, line and column.
-
-    Strict (``bench.table_file.read_table``): a truncated or corrupt row is an error
-    naming its line; a file of an older schema version is migrated (its settings
-    unknown) or refused with a message that says how to regenerate it.
-    """
-    from bench.tables.table_file import read_table
-
-    return read_table(Path(path), table).frame

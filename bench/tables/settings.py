@@ -23,7 +23,6 @@ compares two sets.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 from collections.abc import Mapping
@@ -46,12 +45,6 @@ if TYPE_CHECKING:
     from controllers import Controller
 
 NOT_A_SETTING = {"setting": False}  # dataclass field metadata: not recorded, not compared
-
-
-def content_hash(obj: Any) -> str:
-    """Short SHA-256 of the canonical JSON of ``obj`` (sorted keys) [16 hex digits]."""
-    text = json.dumps(files.to_jsonable(obj), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
 def scenario_hash(sc: Scenario) -> str:

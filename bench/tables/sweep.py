@@ -45,7 +45,7 @@ import pandas as pd
 from bench import files
 from bench.environment import cores_available, utc_timestamp
 from bench.errors import UsageError
-from bench.tables import resume, schema
+from bench.tables import resume, schema, table_file
 from bench.tables.schema import NA, Table
 from bench.tables.settings import to_columns
 
@@ -112,7 +112,7 @@ def done_keys(out_csv: Path, table: Table) -> set[str]:
     """Cell keys in ``out_csv`` (empty if the file does not exist), whatever their settings."""
     if not out_csv.exists():
         return set()
-    df = schema.read(out_csv, table)
+    df = table_file.read(out_csv, table)
     return set(schema.key_strings(df, table.cell_key)) if len(df) else set()
 
 
@@ -132,7 +132,7 @@ def append_rows(out_csv: Path, table: Table, rows: Sequence[dict[str, Any]]) -> 
     """
     new = schema.normalize(pd.DataFrame(list(rows)), table)
     if out_csv.exists():
-        old = schema.read(out_csv, table)
+        old = table_file.read(out_csv, table)
         new_keys = set(schema.key_strings(new, table.row_key))
         keep = [k not in new_keys for k in schema.key_strings(old, table.row_key)]
         parts = [df for df in (old[keep], new) if len(df)]

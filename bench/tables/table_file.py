@@ -252,3 +252,13 @@ def read_table(path: Path, table: Table, *, lenient: bool = False) -> TableFile:
     except SchemaError as exc:
         raise SchemaError(f"{path}: {exc}") from exc
     return TableFile(path=path, frame=frame, version=version, bad=bad)
+
+
+def read(path: str | Path, table: Table) -> pd.DataFrame:
+    """Read and schema-check a results CSV; a clear error names the file, line and column.
+
+    Strict (:func:`read_table`): a truncated or corrupt row is an error
+    naming its line; a file of an older schema version is migrated (its settings
+    unknown) or refused with a message that says how to regenerate it.
+    """
+    return read_table(Path(path), table).frame
