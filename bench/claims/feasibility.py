@@ -162,7 +162,7 @@ def closed_loop_shares(
     fewer runs rests on a trimmed set: its verdict is TRIMMED (the others have none; they
     are reported beside the claim's verdict).
     """
-    from bench.safety import series_texts
+    from bench.safety.summary import series_texts
 
     rows: list[dict[str, Any]] = []
     if safety is None or safety.empty:

@@ -178,6 +178,8 @@ def plan_of(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     from bench import robustness
+    from bench.report import robustness_figure
+    from bench.robustness import outputs
     from bench.sim import scenarios
     from bench.tables import schema, sweep, table_file
 
@@ -210,26 +212,9 @@ def run(args: argparse.Namespace) -> int:
         code = 0 if res.ok else 1
     if not csv.exists():
         return code
-    written = write_outputs(args.out, figures=not args.no_figures)
+    summary, written = outputs.write_summaries(args.out)
+    if not args.no_figures:
+        written += robustness_figure.write_figures(summary, args.out / "figures")
     for path in written:
         print(f"wrote {path}")
     return code
-
-
-def write_outputs(out: Any, figures: bool = True) -> list[Any]:
-    """robustness_summary.csv, margins.csv (when margins were run) and the figures of
-    ``out/robustness.csv``; the paths written."""
-    from bench import files
-    from bench.report import robustness_figure
-    from bench.robustness import summary as robustness_summary
-    from bench.tables import schema, table_file
-
-    df = table_file.read(out / "robustness.csv", schema.ROBUSTNESS)
-    summary = robustness_summary.summarize(df)
-    written = [files.write_csv(out / "robustness_summary.csv", summary)]
-    if (summary["margin"].fillna(0.0) > 0).any():
-        margins = robustness_summary.margin_table(summary)
-        written.append(files.write_csv(out / "margins.csv", margins))
-    if figures:
-        written += robustness_figure.write_figures(summary, out / "figures")
-    return written

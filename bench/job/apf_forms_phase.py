@@ -12,8 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.job.plan import BenchPlan
-
-APF_FORMS_CSV = "apf_forms.csv"
+from bench.report.paths import APF_FORMS_CSV
 
 
 def run_apf_forms(plan: BenchPlan, out: Path) -> dict[str, Any]:

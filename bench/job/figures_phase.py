@@ -15,6 +15,7 @@ from typing import Any
 
 from bench import defaults
 from bench.job.plan import BenchPlan
+from bench.report.paths import SIM_FOLDER, animation_path
 
 TRAJECTORY = "trajectory.npz"  # each figure run's trajectory, beside its figures
 
@@ -42,8 +43,6 @@ def _guarded_sim(controller: str, folder: str, t_max: float | None) -> tuple[str
 
 def figures_to_draw(out: Path) -> list[tuple[str, str]]:
     """(controller, folder) of every controller whose figures are not all there yet."""
-    from bench.report.document import SIM_FOLDER
-
     todo = []
     for ctrl in defaults.FIGURE_CONTROLLERS:
         folder = out / "figures" / SIM_FOLDER / ctrl
@@ -90,15 +89,6 @@ def run_sim_figures(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> di
     return record
 
 
-def animation_path(out: Path) -> Path | None:
-    """The side-by-side animation under ``out/figures`` (.mp4, or its .gif fallback), if any."""
-    mp4 = out / "figures" / defaults.ANIMATION
-    for path in (mp4, mp4.with_suffix(".gif")):
-        if path.exists():
-            return path
-    return None
-
-
 def render_animation(out: Path, redraw: bool) -> dict[str, Any]:
     """The figure runs of every controller side by side, one clock (``bench.report.animation``).
 
@@ -106,7 +96,6 @@ def render_animation(out: Path, redraw: bool) -> dict[str, Any]:
     ``bench.json`` records: the file, its frames and the render time [s].
     """
     from bench.report import animation
-    from bench.report.document import SIM_FOLDER
     from bench.sim import scenarios, trajectories
 
     existing = animation_path(out)

@@ -48,7 +48,8 @@ def bench_set(plan: BenchPlan) -> Any:
 def run_robustness(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> dict[str, Any]:
     """Phase 4; returns what ``bench.json`` records of it."""
     from bench import robustness
-    from bench.commands.robustness import write_outputs
+    from bench.report import robustness_figure
+    from bench.robustness import outputs
     from bench.tables import schema, sweep
 
     rplan = bench_set(plan)
@@ -57,7 +58,10 @@ def run_robustness(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> dic
     res = sweep.run_sweep(
         cells, schema.ROBUSTNESS, out / "robustness.csv", jobs=jobs, progress=progress
     )
-    written = write_outputs(out) if (out / "robustness.csv").exists() else []
+    written: list[Path] = []
+    if (out / "robustness.csv").exists():
+        summary, written = outputs.write_summaries(out)
+        written += robustness_figure.write_figures(summary, out / "figures")
     return {
         "cells": res.total,
         "cells_run": res.done,

@@ -35,13 +35,13 @@ from bench import claims, defaults, files
 from bench.errors import UsageError
 from bench.report.claims import claims_section
 from bench.report.markdown import DASH, fmt, md_table, not_run
+from bench.report.paths import APF_FORMS_CSV, SIM_FOLDER, animation_path
 from bench.report.robustness import robustness_section
 from bench.report.safety import safety_section
 from bench.report.speed import solver_section, speed_section
 from bench.tables import schema, table_file
 from bench.tables.schema import NA
 
-SIM_FOLDER = "sim"  # figures/sim/<controller>/{distances,snapshots}.png
 SIM_SCENARIO = defaults.SIM_SCENARIO
 
 
@@ -122,8 +122,6 @@ def sim_section(run_dir: Path) -> str:
         "Minimum distance between robots and to the tube boundary over time (the paper's Fig. "
         "simulation_diff2) and swarm snapshots (Fig. simulation_diff1).\n"
     )
-    from bench.job.figures_phase import animation_path
-
     movie = animation_path(run_dir)
     if movie is not None:
         out.append(
@@ -142,7 +140,6 @@ def sim_section(run_dir: Path) -> str:
 
 def apf_forms_section(run_dir: Path) -> str:
     """The paper's two APF forms (``apf_forms.csv``), as a subsection of section 6."""
-    from bench.job.apf_forms_phase import APF_FORMS_CSV
     from bench.report import apf_forms
 
     out = ["### The paper's two APF forms: `apf-panel` (eq. control_highway_dis) and `apf`\n"]

@@ -1,8 +1,7 @@
-"""The seeded safety sweep (METHODS.md 4.1): :mod:`.cells`, re-exported here."""
+"""The seeded safety sweep (METHODS.md 4.1): :mod:`.cells` (the cells and their runs) and
+:mod:`.summary` (series and statistics over seeds), re-exported here."""
 
 from bench.safety.cells import (
-    GROUP_COLUMNS,
-    MEASURES,
     METRIC_OF,
     SafetyCell,
     check_robot_model,
@@ -11,6 +10,10 @@ from bench.safety.cells import (
     run_safety_cell,
     safety_cells,
     seed_scenario,
+)
+from bench.safety.summary import (
+    GROUP_COLUMNS,
+    MEASURES,
     series_label,
     series_texts,
     summarize_safety,

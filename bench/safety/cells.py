@@ -6,43 +6,36 @@ one seed: seed 0 is the unperturbed preset (the paper's start), seed n > 0 is
 ``scenario.perturbed(n)``: every start jittered uniformly in a disc of 5 cm
 (``numpy.random.default_rng(n)``), redrawn where it would break Assumption 2
 (inside with its safety disc, behind the finishing line) or 3 (pairs farther
-apart than 2 r_s). :func:`summarize_safety` gives the mean, a 95 % interval and the
-worst and best seed.
-
-Margins are distance minus limit (positive = safe): min pair distance - 2 r_s and
-min boundary distance - r_s [m], over the whole run (``bench.metrics``).
+apart than 2 r_s). ``bench.safety.summary.summarize_safety`` gives the mean, a 95 %
+interval and the worst and best seed.
 """
 
 from __future__ import annotations
 
 import functools
 import itertools
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
-
-import pandas as pd
 
 from bench import defaults
 from bench.environment import git_commit, hostname, utc_timestamp
 from bench.errors import UsageError
-from bench.intervals import CONFIDENCE, t_interval
+from bench.safety.summary import series_texts
 from bench.sim import robots
 from bench.sim.robots import RobotModel
-from bench.tables.schema import NA, SAFETY, Table, cell_key_frame, controller_key, key_strings
+from bench.tables.schema import SAFETY, Table, cell_key_frame, controller_key
 from bench.tables.settings import (
     NOT_A_SETTING,
     cell_settings,
     scenario_hash,
     to_columns,
 )
-from bench.timing.cells import with_impls
+from bench.tables.sweep import with_impls
 
 if TYPE_CHECKING:
     from bench.sim.scenarios import Scenario
 
-GROUP_COLUMNS = tuple(c for c in SAFETY.cell_key if c != "seed")
-MEASURES = SAFETY.measures
 # metrics.json entry of each safety column (runner.run); "total" is the swarm size.
 METRIC_OF = {"total": "robots"}
 
@@ -192,7 +185,7 @@ def safety_cells(
 
     solvers, relax, gamma_m, gamma_t apply to the controllers whose describe() has
     that parameter (the CBF-QPs; margin too), impls to the controllers that have that
-    impl (``timing.cells.with_impls``: a controller with none of them is left out); None
+    impl (``bench.tables.sweep.with_impls``: a controller with none of them is left out); None
     keeps each controller's default. pairs: cbf-central's pair forms (METHODS.md 4.3); a
     controller without one is a UsageError. robot: the robot and sensing model of every
     cell.
@@ -252,12 +245,6 @@ def check_robot_model(model: RobotModel, scenarios_: list[str], controllers_: li
             model.check(sc.dt, sc.controller(name))
 
 
-def series_texts(df: pd.DataFrame) -> list[str]:
-    """The series of each row, its cell key but the seed, as text (``schema.key_strings``):
-    for the rows of ``safety.csv`` and of :func:`summarize_safety` alike."""
-    return key_strings(df, GROUP_COLUMNS)
-
-
 def planned_seeds(cells: Sequence[SafetyCell]) -> dict[str, int]:
     """How many seeds ``cells`` plan per series (:func:`series_texts`)."""
     frame = cell_key_frame([c.key() for c in cells], SAFETY)
@@ -265,57 +252,3 @@ def planned_seeds(cells: Sequence[SafetyCell]) -> dict[str, int]:
     for text, seed in zip(series_texts(frame), frame["seed"], strict=True):
         seeds.setdefault(text, set()).add(int(seed))
     return {text: len(s) for text, s in seeds.items()}
-
-
-def series_label(row: Any) -> str:
-    """'paper-sine cbf-central relax=none pairs=all': a series as tables and notes name it
-    (``row``: a row of ``safety.csv`` or of :func:`summarize_safety`)."""
-    parts = [str(row["scenario"]), str(row["controller"])]
-    parts += [f"{c}={row[c]}" for c in ("relax", "pairs") if str(row[c]) != NA]
-    return " ".join(parts)
-
-
-def summarize_safety(
-    df: pd.DataFrame, confidence: float = CONFIDENCE, planned: Mapping[str, int] | None = None
-) -> pd.DataFrame:
-    """Statistics over seeds per (scenario, controller, solver, relax, gammas, ...).
-
-    One row per group: the group columns, ``seeds`` (runs in the group),
-    ``planned_seeds`` (the seeds ``planned`` for its series, :func:`planned_seeds`; a
-    series it lacks, or with None: ``seeds``; fewer seeds than planned is a trimmed set)
-    and, for each measure M of ``safety.csv`` (booleans as fractions of runs):
-    ``M_mean``, ``M_ci_low`` and ``M_ci_high`` (the 95 % t interval of
-    ``bench.intervals.t_interval``, NaN bounds with one seed), ``M_ci`` (its half
-    width) and ``M_min``, ``M_max`` (the
-    worst and best seed). NaN values, e.g. the last arrival of a run where none
-    arrived, are left out of that measure. Sorted by the group columns.
-    """
-    stats = ("mean", "ci_low", "ci_high", "ci", "min", "max")
-    out_cols = [
-        *GROUP_COLUMNS,
-        "seeds",
-        "planned_seeds",
-        *(f"{m}_{s}" for m in MEASURES for s in stats),
-    ]
-    if df.empty:
-        return pd.DataFrame(columns=out_cols)
-    records = []
-    for group, part in df.groupby(list(GROUP_COLUMNS), dropna=False, sort=True):
-        rec: dict[str, Any] = dict(zip(GROUP_COLUMNS, group, strict=True))
-        rec["seeds"] = int(len(part))
-        for m in MEASURES:
-            values = part[m].astype(float)
-            mean, lo, hi, _ = t_interval(values, confidence)
-            rec[f"{m}_mean"], rec[f"{m}_ci_low"], rec[f"{m}_ci_high"] = mean, lo, hi
-            rec[f"{m}_ci"] = (hi - lo) / 2.0
-            rec[f"{m}_min"], rec[f"{m}_max"] = float(values.min()), float(values.max())
-        records.append(rec)
-    out = pd.DataFrame.from_records(records, columns=out_cols)
-    for col in GROUP_COLUMNS:
-        if SAFETY.columns[col] == "str":
-            out[col] = out[col].fillna(NA)
-    plan = planned or {}
-    out["planned_seeds"] = [
-        int(plan.get(text, n)) for text, n in zip(series_texts(out), out["seeds"], strict=True)
-    ]
-    return out.reset_index(drop=True)

@@ -59,6 +59,23 @@ class Cell(Protocol):
 Worker = Callable[[Any], list[dict[str, Any]]]
 
 
+def with_impls(names: list[str], impls: list[str] | None) -> list[tuple[str, str | None]]:
+    """(controller, impl) pairs: every impl of ``impls`` the controller has (None: its own);
+    the impl axis of the timing and safety sweeps' cells."""
+    import controllers
+
+    if not impls:
+        return [(name, None) for name in names]
+    pairs: list[tuple[str, str | None]] = []
+    for name in names:
+        have = controllers.get_class(name).impls
+        if len(have) == 1:  # one impl, no impl parameter: its cell as before
+            pairs += [(name, None)] if have[0] in impls else []
+        else:
+            pairs += [(name, impl) for impl in impls if impl in have]
+    return pairs
+
+
 def run_cell(cell: Any) -> list[dict[str, Any]]:
     """Default worker: ``cell.run()``."""
     return list(cell.run())

@@ -32,6 +32,7 @@ from bench.tables.settings import (
     scenario_hash,
     to_columns,
 )
+from bench.tables.sweep import with_impls
 from bench.timing.protocol import (
     CENTRALIZED,
     DEFAULT_WARMUP,
@@ -400,17 +401,3 @@ def timing_cells(
                         )
                     )
     return cells
-
-
-def with_impls(names: list[str], impls: list[str] | None) -> list[tuple[str, str | None]]:
-    """(controller, impl) pairs: every impl of ``impls`` the controller has (None: its own)."""
-    if not impls:
-        return [(name, None) for name in names]
-    pairs: list[tuple[str, str | None]] = []
-    for name in names:
-        have = controllers.get_class(name).impls
-        if len(have) == 1:  # one impl, no impl parameter: its cell as before
-            pairs += [(name, None)] if have[0] in impls else []
-        else:
-            pairs += [(name, impl) for impl in impls if impl in have]
-    return pairs
