@@ -14,8 +14,9 @@ from typing import Any
 import pandas as pd
 import pytest
 
+from bench import files
 from bench.sim.robots import IDEAL
-from bench.tables import schema, sweep, table_file
+from bench.tables import schema, sweep, sweep_files, table_file
 from bench.tables.schema import NA, SAFETY
 
 HERE = Path(__file__).resolve().parent
@@ -163,7 +164,7 @@ def test_failed_cell_is_recorded_and_reported_then_cleared(tmp_path):
     assert [f.key["seed"] for f in result.failed] == [5]
     assert "broken on purpose" in result.failed[0].error
     assert "ValueError" in result.summary() and "seed=5" in result.summary()
-    errors = sweep.files.read_json(result.errors_path)
+    errors = files.read_json(result.errors_path)
     assert len(errors) == 1 and errors[0]["key"]["seed"] == 5
     assert "Traceback" in errors[0]["traceback"]
     assert 5 not in table_file.read(out, SAFETY)["seed"].tolist()
@@ -187,7 +188,7 @@ def test_duplicate_cells_run_once_and_rows_are_replaced_not_duplicated(tmp_path)
     assert result.total == 2 and result.done == 2
     row = demo_worker(DemoCell(seed=3))[0]
     row["arrived"] = 999
-    merged = sweep.append_rows(out, SAFETY, [row])
+    merged = sweep_files.append_rows(out, SAFETY, [row])
     assert len(merged) == 2
     assert table_file.read(out, SAFETY).set_index("seed").loc[3, "arrived"] == 999
 
@@ -196,7 +197,7 @@ def test_key_strings_match_the_csv_for_floats_and_missing_values(tmp_path):
     cells = _cells(3)
     out = tmp_path / "safety.csv"
     sweep.run_sweep(cells, SAFETY, out, worker=demo_worker, progress=False)
-    assert sweep.done_keys(out, SAFETY) == set(
+    assert sweep_files.done_keys(out, SAFETY) == set(
         schema.cell_key_strings([c.key() for c in cells], SAFETY)
     )
 

@@ -91,10 +91,10 @@ def seed_batches(cells: list[Any], size: int = 2) -> list[list[Any]]:
 
 def _cells_to_run(batch: list[Any], csv: Path) -> int:
     """Cells of ``batch`` not yet in ``csv``."""
-    from bench.tables import schema, sweep
+    from bench.tables import schema, sweep_files
 
     keys = set(schema.cell_key_strings([c.key() for c in batch], schema.SAFETY))
-    return len(batch) - len(sweep.done_keys(csv, schema.SAFETY) & keys)
+    return len(batch) - len(sweep_files.done_keys(csv, schema.SAFETY) & keys)
 
 
 def seeds_record(csv: Path, cells: list[Any]) -> dict[str, Any]:

@@ -36,18 +36,18 @@ import contextlib
 import sys
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import pandas as pd
 
-from bench import files
-from bench.environment import cores_available, utc_timestamp
+from bench.environment import cores_available
 from bench.errors import UsageError
-from bench.tables import resume, schema, table_file
+from bench.tables import resume, schema
 from bench.tables.schema import NA, Table
 from bench.tables.settings import to_columns
+from bench.tables.sweep_files import CellFailure, ErrorLog, append_rows, remove_stale_temps
 
 
 class Cell(Protocol):
@@ -82,16 +82,6 @@ def run_cell(cell: Any) -> list[dict[str, Any]]:
 
 
 @dataclass
-class CellFailure:
-    """A cell that raised: its key, the exception's message and traceback."""
-
-    key: dict[str, Any]
-    error: str
-    traceback: str = ""
-    timestamp: str = field(default_factory=utc_timestamp)
-
-
-@dataclass
 class SweepResult:
     """What a sweep did: cells in total, skipped (already in the CSV), run, and failed."""
 
@@ -123,100 +113,6 @@ class SweepResult:
 
 def _key_text(key: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v}" for k, v in key.items() if v not in (NA, None))
-
-
-def done_keys(out_csv: Path, table: Table) -> set[str]:
-    """Cell keys in ``out_csv`` (empty if the file does not exist), whatever their settings."""
-    if not out_csv.exists():
-        return set()
-    df = table_file.read(out_csv, table)
-    return set(schema.key_strings(df, table.cell_key)) if len(df) else set()
-
-
-# -- files -----------------------------------------------------------------------
-
-
-def errors_path_for(out_csv: Path) -> Path:
-    """Sidecar file of failed cells: ``timing.csv`` -> ``timing.errors.json``."""
-    return out_csv.with_name(out_csv.stem + ".errors.json")
-
-
-def append_rows(out_csv: Path, table: Table, rows: Sequence[dict[str, Any]]) -> pd.DataFrame:
-    """Merge ``rows`` into ``out_csv`` and rewrite it atomically, sorted by the row key.
-
-    A row whose row key is already in the file replaces the old row (no duplicates).
-    Returns the table as written.
-    """
-    new = schema.normalize(pd.DataFrame(list(rows)), table)
-    if out_csv.exists():
-        old = table_file.read(out_csv, table)
-        new_keys = set(schema.key_strings(new, table.row_key))
-        keep = [k not in new_keys for k in schema.key_strings(old, table.row_key)]
-        parts = [df for df in (old[keep], new) if len(df)]
-        merged = pd.concat(parts, ignore_index=True) if parts else table.empty()
-    else:
-        merged = new
-    dup = pd.Series(schema.key_strings(merged, table.row_key)).duplicated(keep="last")
-    merged = schema.sort(merged[~dup.to_numpy()], table)
-    files.write_csv(out_csv, merged)
-    return merged
-
-
-def remove_stale_temps(out_csv: Path) -> list[Path]:
-    """Delete temp files that a killed writer of ``out_csv`` left (``.timing.csv.*.tmp``).
-
-    ``bench.io`` writes ``.<name>.<random>.tmp`` beside the target and moves it into
-    place; a process killed in between leaves it behind. One sweep writes a file at a
-    time, so any such file at the start of a sweep is stale.
-    """
-    stale = list(out_csv.parent.glob(f".{out_csv.name}.*.tmp")) if out_csv.parent.exists() else []
-    for path in stale:
-        path.unlink(missing_ok=True)
-    return stale
-
-
-class ErrorLog:
-    """The sidecar ``<table>.errors.json`` of failed cells, by cell-key text; rewritten
-    atomically on every change and removed once it is empty."""
-
-    def __init__(self, out_csv: Path) -> None:
-        self.path = errors_path_for(out_csv)
-        self.errors: dict[str, dict[str, Any]] = {}
-        if self.path.exists():
-            try:
-                items = files.read_json(self.path)
-            except (OSError, ValueError):
-                items = []
-            self.errors = {
-                str(item.get("key_text", "")): item for item in items if isinstance(item, dict)
-            }
-
-    def save(self) -> None:
-        if self.errors:
-            files.write_json(self.path, [self.errors[k] for k in sorted(self.errors)])
-        else:
-            self.path.unlink(missing_ok=True)
-
-    def forget(self, texts: Iterable[str]) -> None:
-        """Earlier failures of cells that have since succeeded (their key is in the CSV)."""
-        for text in texts:
-            self.errors.pop(text, None)
-        if self.path.exists() or self.errors:
-            self.save()
-
-    def succeeded(self, text: str) -> None:
-        if self.errors.pop(text, None) is not None:
-            self.save()
-
-    def failed(self, text: str, failure: CellFailure) -> None:
-        self.errors[text] = {
-            "key_text": text,
-            "key": failure.key,
-            "error": failure.error,
-            "traceback": failure.traceback,
-            "timestamp": failure.timestamp,
-        }
-        self.save()
 
 
 # -- execution ---------------------------------------------------------------------
