@@ -20,7 +20,7 @@ from typing import Any, Generic, TypeVar
 
 from bench.defaults import NOISE_MODELS, ROBOT_MODELS
 from bench.errors import UsageError
-from controllers import defaults as controller_defaults
+from controllers import defaults as ctrl_defaults
 from controllers.defaults import IMPLS, PAIR_FORMS, RELAX_MODES
 
 T = TypeVar("T")
@@ -203,7 +203,7 @@ def value_parser(key: str) -> Callable[[str], Any]:
         return relax_mode
     values = [
         table[key]
-        for table in vars(controller_defaults).values()
+        for table in vars(ctrl_defaults).values()
         if isinstance(table, dict) and key in table
     ]
     if not values or any(v is None for v in values):

@@ -75,7 +75,7 @@ SOLVER_TOL = "absolute and relative, where the solver takes them"
 
 def tolerances_section(timing: pd.DataFrame | None, safety: pd.DataFrame | None) -> str:
     from bench.sim import metrics
-    from controllers import defaults
+    from controllers import defaults as ctrl_defaults
 
     rows = []
     if timing is not None and not timing.empty:
@@ -85,8 +85,8 @@ def tolerances_section(timing: pd.DataFrame | None, safety: pd.DataFrame | None)
             values = ", ".join(fmt(t) for t in tols) or DASH
             rows.append([f"solver tolerance, {ctrl} / {solver}", values, SOLVER_TOL])
     if not rows:
-        rows.append(["solver tolerance (default)", fmt(defaults.CBF["tol"]), SOLVER_TOL])
-    row_check = fmt(defaults.CBF["row_check_tol"])
+        rows.append(["solver tolerance (default)", fmt(ctrl_defaults.CBF["tol"]), SOLVER_TOL])
+    row_check = fmt(ctrl_defaults.CBF["row_check_tol"])
     rows += [
         ["QP row check", row_check, "a returned velocity must satisfy its rows to this"],
         ["pair violation", f"{fmt(metrics.PAIR_TOL_M)} m", "closer than 2 r_s - this"],
