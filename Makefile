@@ -24,6 +24,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check tube controllers bench tests
 	$(BIN)/ruff format --check tube controllers bench tests
 	$(BIN)/mypy
+	$(BIN)/lint-imports
 
 # pytest exits 5 when it collects nothing; that is a failure here, as every non-zero code is.
 pytest: $(STAMP)
@@ -47,7 +48,7 @@ bench-full: $(STAMP)
 	$(BIN)/tubebench bench --full --out results/latest
 	$(BIN)/tubebench robustness --out results/full --margin-search
 
-# PERF_FACTOR: allowed slowdown of a normalized timing metric (see bench/perf_check.py).
+# PERF_FACTOR: allowed slowdown of a normalized timing metric (see bench/perf/compare.py).
 PERF_FACTOR ?= 1.5
 perf-check: $(STAMP)
 	$(BIN)/tubebench perf-check --quick --factor $(PERF_FACTOR) --save results/perf-check.json
@@ -61,4 +62,4 @@ perf-baseline: $(STAMP)
 	$(BIN)/tubebench perf-check --write-baseline results/baseline/perf.json
 
 clean:
-	rm -rf $(VENV) results/latest .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) results/latest .pytest_cache .mypy_cache .ruff_cache .import_linter_cache
