@@ -1,4 +1,4 @@
-"""bench.report.animation and bench.trajectories: a short run rendered and read back."""
+"""bench.report.animation and bench.sim.trajectories: a short run rendered and read back."""
 
 from __future__ import annotations
 

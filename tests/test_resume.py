@@ -1,4 +1,4 @@
-"""Resume keyed on every setting (bench.resume, bench.settings, bench.table_file): a folder
+"""Resume keyed on every setting (bench.tables.resume, .settings, .table_file): a folder
 holding results made with other settings is refused in one line naming the setting, --force
 backs it up first and lists what it drops, damaged and old files say so, and timing cells
 missing a row are redone. Each case runs the real command in-process on tiny cells."""

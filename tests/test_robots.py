@@ -1,4 +1,4 @@
-"""Robot and sensing models (bench.robots, bench.sensing) and the runner's disturbed loop."""
+"""Robot and sensing models (bench.sim.robots, .sensing) and the runner's disturbed loop."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The robustness sweep (bench.robustness, bench.robustness_summary, tubebench robustness)."""
+"""The robustness sweep (bench.robustness, bench.robustness.summary, tubebench robustness)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The closed loop (bench.runner) and its metrics (bench.metrics), on test doubles and presets."""
+"""The closed loop (bench.sim.runner) and its metrics (bench.sim.metrics), on doubles, presets."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Sweeps (bench.sweep): resume after an interrupt or a kill, atomic writes, failures,
+"""Sweeps (bench.tables.sweep): resume after an interrupt or a kill, atomic writes, failures,
 and the joblib and Dask execution paths, with cheap deterministic test cells."""
 
 from __future__ import annotations

@@ -67,7 +67,8 @@ def check_dask(address: str | None, timeout_s: float = 5.0) -> None:
 
 
 def check_step(args: argparse.Namespace, sc: Any, dt: float | None = None) -> None:
-    """``bench.scenarios.check_step`` of ``sc``: an error, or with --allow-large-dt a warning."""
+    """``bench.sim.scenario_checks.check_step`` of ``sc``: an error, or with
+    --allow-large-dt a warning."""
     from bench.sim.scenario_checks import check_step as step_problem
 
     problem = step_problem(sc, dt)

@@ -367,7 +367,7 @@ def add_sweep_options(p: argparse.ArgumentParser, *, jobs: int) -> None:
 def run_sweep(args: argparse.Namespace, cells: list[Any], table: Any, name_: str) -> int:
     """Run ``cells`` into ``--out``/<name_>.csv with the sweep options; 1 if cells failed.
 
-    First checks the folder against the cells (``bench.sweep.check_resume``, refusing
+    First checks the folder against the cells (``bench.tables.sweep.check_resume``, refusing
     results made with other settings unless --force), then writes ``environment.json``
     next to the table, runs, and prints the sweep's summary.
     """

@@ -1,5 +1,5 @@
 """The robot and sensing model options of ``simulate`` and ``safety`` (docs/METHODS.md 3.1):
-one option group, and the ``bench.robots.RobotModel`` they give."""
+one option group, and the ``bench.sim.robots.RobotModel`` they give."""
 
 from __future__ import annotations
 
@@ -80,7 +80,7 @@ def add_robot_options(p: argparse.ArgumentParser) -> None:
 
 
 def robot_model(args: argparse.Namespace) -> Any:
-    """The ``bench.robots.RobotModel`` of the options given; UsageError naming a bad one."""
+    """The ``bench.sim.robots.RobotModel`` of the options given; UsageError naming a bad one."""
     from bench.sim.robots import RobotModel
 
     given = {key: getattr(args, key) for key in ROBOT_OPTIONS if getattr(args, key) is not None}

@@ -22,7 +22,7 @@ QP scaling stopped, which safety seeds were left out and which series they trimm
 the report shows it. Every sweep resumes: running the command again skips the cells
 already in the CSV files (and figures already drawn), so a second run adds the
 seeds a first one left out; ``bench.json`` keeps the earlier invocations. Before any
-work, both tables of ``out`` are checked against the whole plan (``bench.sweep
+work, both tables of ``out`` are checked against the whole plan (``bench.tables.sweep
 .check_resume``): a folder holding results made with other settings (a ``--quick``
 folder reused by a default run) is refused, or with ``force`` backed up and cleared
 of them.
@@ -125,7 +125,7 @@ PLAN_OUTPUTS = {
 
 def check_folder(plan: BenchPlan, out: Path, force: bool) -> None:
     """``out`` against the plan, before any work: both tables against every cell the plan
-    may run (``bench.sweep.check_resume``), and the outputs a resumed run keeps whole
+    may run (``bench.tables.sweep.check_resume``), and the outputs a resumed run keeps whole
     (``PLAN_OUTPUTS``) against the plan recorded in ``bench.json``: made with another
     plan, they are refused, or with ``force`` moved aside (``<name>.bak-<time>``)."""
     from dataclasses import asdict

@@ -141,7 +141,7 @@ def run_safety(
     cells; running the command again resumes and adds the seeds left out. Returns what
     ``bench.json`` records: cells run, skipped, failed, the batches left out, each
     batch's wall time [s] (``batches_s``) and :func:`seeds_record`. worker: the sweep's
-    (``bench.sweep.run_sweep``; None: each cell's run).
+    (``bench.tables.sweep.run_sweep``; None: each cell's run).
     """
     from bench.tables import schema, sweep
 

@@ -334,7 +334,7 @@ class TimingPhase:
     def solver_cells(self) -> tuple[list[Any], list[str]]:
         """The solver comparison's cells and solvers. A cell whose key is a scaling cell's
         (the default solver, warm, at that M, pass 0 on the APF's states) is that cell,
-        already timed: one cell key has one set of settings (``bench.sweep``)."""
+        already timed: one cell key has one set of settings (``bench.tables.sweep``)."""
         from bench.tables import schema
         from bench.timing.cells import timing_cells
 

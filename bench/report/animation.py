@@ -4,7 +4,7 @@ Each panel shows the tube walls, the entrance (dotted) and the finishing line (g
 every robot's safety disc of radius r_s to scale filled by its v_m, trails of the last
 ``TRAIL_S`` seconds, links between robots within r_a + r_s (the neighbour sets), and the
 arrivals and violation steps so far. A robot that violates (a pair closer than 2 r_s or
-the walls nearer than r_s, with the tolerances of ``bench.metrics``) at any step since the
+the walls nearer than r_s, with the tolerances of ``bench.sim.metrics``) at any step since the
 previous frame gets a thick red edge in that frame, so a violation between two frames is
 still shown. Frames are taken every 1 / fps seconds of simulated time (default 10 per
 second) over the whole run, the longest of the runs for several; playback is ``speed``

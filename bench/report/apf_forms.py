@@ -2,7 +2,7 @@
 control_highway_dis, the controller the theorems are proved for) against ``apf`` (eq.
 modifiedcontroller, the simplification of section IV-E) on the paper's three scenarios.
 
-Per run: arrivals, safety margins, violation steps, chatter (``bench.metrics``) and the
+Per run: arrivals, safety margins, violation steps, chatter (``bench.sim.metrics``) and the
 time per call of both calls: the centralized call timed in the closed loop (median over
 steps), the distributed call timed afterwards on ``REPLAY_STATES`` states of the same run
 evenly spaced in time, each active robot from its own position and its neighbours'

@@ -1,7 +1,7 @@
 """Two result tables compared cell by cell (``tubebench compare``): :func:`compare_tables`.
 
-Rows are matched by their row key (``bench.schema``). For the matched rows the
-settings that differ (``bench.settings.from_row``, and the commit and host they
+Rows are matched by their row key (``bench.tables.schema``). For the matched rows the
+settings that differ (``bench.tables.settings.from_row``, and the commit and host they
 were made on) are listed per setting with how many rows differ; then timing rows
 give median A, median B and B / A, safety rows the arrivals, minimum margins and
 their change B - A, and violation steps. The text is markdown.

@@ -1,6 +1,6 @@
 """``REPORT.md`` section 9: robustness, robots that are not ideal (METHODS.md 3.1-3.2).
 
-From ``robustness.csv`` (``bench.robustness_summary``): where each configuration first
+From ``robustness.csv`` (``bench.robustness.summary``): where each configuration first
 fails under each disturbance axis, the ideal reference, one table per axis (success
 k/n with its Clopper-Pearson interval, margins, penetration, progress, arrival, stalls,
 chatter rate), the margin search when it was run, and ``figures/robustness.png``.
@@ -20,7 +20,7 @@ from bench.robustness.summary import PER_OBSERVER, breaking_points, margin_table
 from bench.tables import schema, table_file
 
 TITLE = "## 9. Robustness: robots that are not ideal\n"
-FLOOR_M = 1e-6  # margins within the violation tolerance print as 0 (bench.metrics)
+FLOOR_M = 1e-6  # margins within the violation tolerance print as 0 (bench.sim.metrics)
 
 
 def _axis_name(axis: str) -> str:

@@ -65,7 +65,7 @@ def _series(part: pd.DataFrame, col: str, bars: Any) -> tuple[Any, Any]:
 
 @styled
 def robustness_figure(summary: pd.DataFrame) -> Figure:
-    """The figure of a ``bench.robustness_summary.summarize`` table (module docstring)."""
+    """The figure of a ``bench.robustness.summary.summarize`` table (module docstring)."""
     rows = summary[summary["margin"].fillna(0.0) == 0.0]
     axes_run = [a for a in AXIS_ORDER if a in set(rows["axis"]) and a not in ("ideal", "combined")]
     ref = rows[rows["axis"] == "ideal"]

@@ -15,7 +15,7 @@ from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
 from bench.safety.summary import GROUP_COLUMNS, series_texts, summarize_safety
 from bench.tables.schema import NA
 
-MARGIN_FLOOR_M = 1e-6  # margins below the violation tolerance (bench.metrics) print as 0
+MARGIN_FLOOR_M = 1e-6  # margins below the violation tolerance (bench.sim.metrics) print as 0
 
 
 def _mean_ci(

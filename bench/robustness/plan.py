@@ -7,12 +7,12 @@ first-order lag tau, and the acceleration limit a_max of the double integrator (
 = 0). Every controller runs with every relaxation form it has, over seeds 0..N-1
 (seed 0 the preset's start; the seed also draws the noise and dropouts). The ideal
 robot at the scenario's dt is every axis's reference (level 0). Rows go to
-``robustness.csv`` (``bench.schema.ROBUSTNESS``: safety.csv's columns with dt in the
+``robustness.csv`` (``bench.tables.schema.ROBUSTNESS``: safety.csv's columns with dt in the
 key), resumable like every sweep.
 
 The margin search (:func:`margin_cells`): for each CBF configuration and disturbance
 level, the robust margins delta of a grid are tried in increasing order, a round at
-a time, until one keeps every seed free of violations (``bench.robustness_summary``
+a time, until one keeps every seed free of violations (``bench.robustness.summary``
 reads the answer). Each round's cells are the next delta of every group not yet
 settled, so the smallest such delta of the grid is found without assuming that a
 larger delta is safer, and a rerun resumes from the file.

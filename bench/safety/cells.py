@@ -55,8 +55,8 @@ class SafetyCell:
     None means the controller's default (resolved by :meth:`key` from
     ``controller.describe()``); params: further controller parameters. t_max:
     horizon [s], default the scenario's. robot: the robot and sensing model
-    (``bench.robots``; the ideal robot by default), whose settings are key columns.
-    :meth:`settings` is everything that changes the row (``bench.settings``): a field
+    (``bench.sim.robots``; the ideal robot by default), whose settings are key columns.
+    :meth:`settings` is everything that changes the row (``bench.tables.settings``): a field
     added here joins it by itself.
     """
 
@@ -70,7 +70,7 @@ class SafetyCell:
     gamma_t: float | None = None
     margin: float | None = None
     pairs: str | None = None  # cbf-central's pair form (METHODS.md 4.3)
-    # recorded one by one through the controller's settings (bench.settings)
+    # recorded one by one through the controller's settings (bench.tables.settings)
     params: dict[str, Any] = field(default_factory=dict, metadata=NOT_A_SETTING)
     t_max: float | None = None
     dt: float | None = None  # integration step [s]; None: the scenario's
@@ -112,7 +112,7 @@ class SafetyCell:
         return dict(self._key or {})
 
     def settings(self) -> dict[str, Any]:
-        """Every setting of the run (``bench.settings``): key, dt, t_max, scenario hash,
+        """Every setting of the run (``bench.tables.settings``): key, dt, t_max, scenario hash,
         the controller's settings and any other field."""
         if self._settings is None:
             self._resolve()

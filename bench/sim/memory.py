@@ -1,7 +1,7 @@
 """The memory a run of the ``dense`` family needs, estimated before any work (METHODS.md 6.1).
 
 ``dense`` with M robots lays a lattice along a tube whose length grows with M
-(``bench.scenarios.dense_layout``), and building that tube dominates the memory:
+(``bench.sim.scenarios.dense_layout``), and building that tube dominates the memory:
 the walls are sampled every 2.5 cm and the projection keeps a seed grid of cells of
 25 cm. Measured (peak RSS after ``scenarios.get("dense", robots=M)`` and a 0.05 s
 run of the APF, 2-core development machine): python impl 477 MB at M = 10,000 (a

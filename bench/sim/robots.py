@@ -1,10 +1,10 @@
 """Robot and sensing models of the closed loop (METHODS.md 3.1): what a run's robots are.
 
 A :class:`RobotModel` says how the controller perceives the swarm (sensing noise,
-latency, dropouts; ``bench.sensing``), how often it runs (control period T_c, the
+latency, dropouts; ``bench.sim.sensing``), how often it runs (control period T_c, the
 command held between calls) and how a robot follows its command (actuation, here).
 The default model is today's ideal robot: exact positions, no delay, a call every
-step, velocity applied at once; with it ``bench.runner`` runs its ideal loop
+step, velocity applied at once; with it ``bench.sim.runner`` runs its ideal loop
 unchanged. Safety metrics, arrivals and violations always use the true positions.
 
 Actuation (no controller knows these dynamics, METHODS.md 3.1), with the command

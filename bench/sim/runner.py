@@ -13,13 +13,13 @@ robots still in the tube (the *active* ones):
 4. measure the new state: one ``tube.project`` of the active robots (for a compiled
    controller, its compiled twin, bit for bit; the metrics' wall distance then by
    ``controllers.compiled.walls``), whose frame serves both the metrics
-   (``bench.metrics``) and the arrival test: a robot with
+   (``bench.sim.metrics``) and the arrival test: a robot with
    l(p_i) = s - L >= -eps_0 has arrived and is removed (Assumption 4, eq.
    arrivialairway). A robot outside the walls (true boundary distance < 0) has
    *left the tube*: it is removed too, counted in ``left_tube`` and never as arrived
    (a coarse step can carry a robot far outside, where l(p) means nothing).
 
-Under a non-ideal ``bench.robots.RobotModel`` (noise, latency, dropouts, a control
+Under a non-ideal ``bench.sim.robots.RobotModel`` (noise, latency, dropouts, a control
 period, actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1); with the
 ideal model (the default) it is the loop above, bit for bit.
 
@@ -68,7 +68,7 @@ class RunResult:
     """One closed-loop run. Times in seconds, positions in metres.
 
     metrics: the metrics.json content (see :func:`run`); steps: one row per
-    recorded state (``bench.metrics.STEP_COLUMNS``), t = 0 first; arrival_s: (M,)
+    recorded state (``bench.sim.metrics.STEP_COLUMNS``), t = 0 first; arrival_s: (M,)
     arrival times, NaN where not arrived; times_s: (T+1,); trajectory: (T+1, M, 2)
     with NaN after a robot arrived, or None; call_ns, sense_ns: (T,) wall time of
     each controller call and neighbour search [ns]; call_infos: the controller's
@@ -191,11 +191,11 @@ class _ClosedLoop:
 
 
 class _DisturbedLoop(_ClosedLoop):
-    """A run under a non-ideal :class:`bench.robots.RobotModel` (METHODS.md 3.1).
+    """A run under a non-ideal :class:`bench.sim.robots.RobotModel` (METHODS.md 3.1).
 
-    The controller runs every T_c / dt steps on the perceived swarm (``bench.sensing``)
+    The controller runs every T_c / dt steps on the perceived swarm (``bench.sim.sensing``)
     and its command is held between calls (zero-order hold, by robot id); the robots
-    follow it through ``bench.robots.Actuator``. Directed views (per-observer noise,
+    follow it through ``bench.sim.robots.Actuator``. Directed views (per-observer noise,
     dropouts) run each robot's own distributed call; a controller without one
     (cbf-central) gets the pairs whose two links both survived. Metrics, arrivals and
     violations use the true positions, as in the ideal loop.
@@ -285,17 +285,17 @@ def run(
 
     dt, t_max: step and horizon [s], the scenario's by default. metrics (the
     metrics.json content): scenario and controller identity (with
-    ``controller.describe()``), robots, arrivals (``bench.metrics.arrival_summary``),
+    ``controller.describe()``), robots, arrivals (``bench.sim.metrics.arrival_summary``),
     ``left_tube`` (robots that left the tube), ``status`` ("arrived", "timeout",
     "stalled" or "left_tube": the run ended with robots outside) and its flags
     ``timeout`` and ``stalled``, steps, dt_s, t_max_s, the robot model's settings
     (``RobotModel.settings``), safety figures
-    (``bench.metrics.safety_summary``), motion (``MotionLog.summary``), CallInfo
+    (``bench.sim.metrics.safety_summary``), motion (``MotionLog.summary``), CallInfo
     totals (solves, infeasible, infeasible_pair, failed, recoveries, brakes summed;
     max_slack maxed) and the wall-clock medians ``TIMING_KEYS``, the only entries that
     differ between identical runs.
 
-    robot: the robot and sensing model (``bench.robots``; None: the ideal robot, run
+    robot: the robot and sensing model (``bench.sim.robots``; None: the ideal robot, run
     by the loop below unchanged). Its noise is seeded by ``scenario.seed`` (0 for the
     preset's start). Under a model with T_c > dt, ``call_ns``, ``sense_ns`` and
     ``call_infos`` have one entry per controller call, not per step.

@@ -1,15 +1,15 @@
 """Scenarios from TOML files (see ``examples/scenario.toml``): :func:`load`.
 
-``bench.scenarios.get`` takes a path ending in ``.toml`` and builds it here; the file
+``bench.sim.scenarios.get`` takes a path ending in ``.toml`` and builds it here; the file
 gives the tube (read by ``tube.load_tube``), the swarm's start (positions, or a
-lattice built by :func:`bench.scenarios.lattice`) and the controller parameters. The
-result is an ordinary :class:`~bench.scenarios.Scenario`, checked as every scenario
+lattice built by :func:`bench.sim.scenario.lattice`) and the controller parameters. The
+result is an ordinary :class:`~bench.sim.scenario.Scenario`, checked as every scenario
 is; a file that cannot be read, holds unknown or missing keys, a number that is not
 finite, or a ``[params.X]`` table that controller X does not accept (or no
-controller X) is a :class:`~bench.scenarios.ScenarioError` naming the file and key.
+controller X) is a :class:`~bench.sim.scenarios.ScenarioError` naming the file and key.
 The scenario's ``options["content_hash"]`` is the hash of the parsed document
 (comments and layout aside), so that results made from an edited file are not
-taken for the old file's (``bench.settings``).
+taken for the old file's (``bench.tables.settings``).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@ against the planned cells before any work, :func:`prepare`.
 
 A planned cell is *done* when the file holds its cell key with every row the cell
 makes (``cell.expected_rows()``, if it has that method), made with the same
-settings (``cell.settings()``; ``bench.settings``). The check is per *series*: the
+settings (``cell.settings()``; ``bench.tables.settings``). The check is per *series*: the
 rows of one cell key but for the table's axes (robots and density of a timing
 series, the seed of a safety cell) must share every other setting, since reports
 compare and average along a series; the table's ``per_cell`` settings (a timing
@@ -13,7 +13,7 @@ settings, :func:`prepare` refuses with one line naming the setting
 and offering ``--force`` or a new ``--out``; results are never mixed.
 
 With ``force``, nothing is lost either: the file is first copied to
-``<name>.bak-<time>`` (``bench.io.backup``), then the rows made with other
+``<name>.bak-<time>`` (``bench.files.backup``), then the rows made with other
 settings are dropped (and listed), or for a damaged file the lines that do not
 parse, or for a file of an older schema the whole file, which the backup keeps.
 Rows made at another commit are reused, with a warning.
@@ -109,7 +109,7 @@ def _planned_series(
             raise ValueError(
                 f"the cells of one sweep disagree within the series {_label(key, table)}: "
                 f"{settings.describe_differences(diffs, 'in one', 'in another')}; a setting "
-                "that cells of one table vary must be a cell-key column (bench.schema)"
+                "that cells of one table vary must be a cell-key column (bench.tables.schema)"
             )
     return out
 

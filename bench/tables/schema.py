@@ -24,9 +24,9 @@ metres (``*_m``).
 Every row also records the *settings* of its cell (METHODS.md 6.1):
 the table's :attr:`Table.settings` columns (dt, horizons, budgets, the scenario's
 content hash) and, in the ``settings`` column, every other setting as JSON
-(``bench.settings``); resume compares them. ``schema_version`` is
+(``bench.tables.settings``); resume compares them. ``schema_version`` is
 :data:`VERSION`; older files are migrated when read (:data:`MIGRATIONS`, by
-``bench.table_file``) or refused with a message that says how to regenerate them.
+``bench.tables.table_file``) or refused with a message that says how to regenerate them.
 """
 
 from __future__ import annotations
@@ -149,7 +149,7 @@ TIMING = Table(
 )
 
 _SAFETY_CONFIG = ("impl", "solver", "relax", "gamma_m", "gamma_t", "margin", "pairs")
-# The robot and sensing model of a run (bench.robots.RobotModel.settings, METHODS.md 3.1).
+# The robot and sensing model of a run (bench.sim.robots.RobotModel.settings, METHODS.md 3.1).
 _ROBOT_SPEC = (
     "sensing_noise_m:float noise_model:str latency_s:float dropout:float "
     "control_period_s:float robot_model:str tau_s:float a_max_mps2:float"

@@ -2,7 +2,7 @@
 
 A cell's settings are one flat dict, name -> value, made of
 
-- its key: the table's cell-key columns, in their table form (``bench.schema``);
+- its key: the table's cell-key columns, in their table form (``bench.tables.schema``);
 - what the cell resolves from its scenario: ``dt``, the horizon, ``scenario_hash``
   (:func:`scenario_hash`: the content of a TOML scenario; a preset is its name and
   parameters, which are key columns);

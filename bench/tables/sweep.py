@@ -1,6 +1,6 @@
 """Sweeps: lists of cells run serially, on local processes (joblib) or on Dask; resumable.
 
-A *cell* is one unit of work of a result table (``bench.schema.Table.cell_key``):
+A *cell* is one unit of work of a result table (``bench.tables.schema.Table.cell_key``):
 any object with a ``key() -> dict`` giving the table's cell-key columns. A
 *worker* maps a cell to its result rows (``list[dict]`` with the table's
 columns); the default worker calls ``cell.run()`` (``TimingCell``,
@@ -11,7 +11,7 @@ rewrites the whole file atomically (temp file + ``os.replace``, sorted by the
 row key; a row key already present is replaced, never duplicated). An
 interrupt therefore loses at most the cells in flight, and running the same
 sweep again skips every cell already in the file with all its rows and the same
-settings (resume, :mod:`bench.resume`: checked before any work; a file holding
+settings (resume, :mod:`bench.tables.resume`: checked before any work; a file holding
 rows made with other settings is refused unless ``force``).
 
 A cell that raises is not dropped silently: its key, message and traceback go
@@ -247,7 +247,7 @@ def _first_of_each(texts: list[str]) -> list[int]:
 def check_resume(
     cells: Sequence[Any], table: Table, out_csv: str | Path, *, force: bool = False
 ) -> resume.Resume:
-    """:func:`bench.resume.prepare` for ``cells`` (duplicates once), its notes printed on
+    """:func:`bench.tables.resume.prepare` for ``cells`` (duplicates once), its notes printed on
     stderr: what ``out_csv`` already holds, refused or repaired before any work."""
     out_csv = Path(out_csv)
     keys = [c.key() for c in cells]
@@ -282,15 +282,15 @@ def run_sweep(
     """Run the cells not yet in ``out_csv``, merging each one's rows into it as it finishes.
 
     cells: objects with ``key()`` (the table's cell-key columns) and optionally
-    ``settings()`` and ``expected_rows()`` (:mod:`bench.resume`); duplicates run once.
+    ``settings()`` and ``expected_rows()`` (:mod:`bench.tables.resume`); duplicates run once.
     jobs: worker processes (1: in this process, in order; > 1: joblib loky;
         with ``dask="local"``: LocalCluster workers). ``jobs <= 0`` means all cores.
     dask: a scheduler address, or ``"local"`` for a LocalCluster.
     worker: cell -> rows; default ``cell.run()``. It must be picklable for jobs > 1
         or dask (a module-level function). The sweep writes the cell's settings
-        columns (``bench.settings.to_columns``) into its rows.
+        columns (``bench.tables.settings.to_columns``) into its rows.
     force: replace rows made with other settings, and repair a damaged file, after
-        backing it up (:func:`bench.resume.prepare`); without it such a file is an error
+        backing it up (:func:`bench.tables.resume.prepare`); without it such a file is an error
         before any work. resumed: the result of :func:`check_resume` for these cells, if
         the caller checked already.
     Returns a :class:`SweepResult`; failed cells are also in ``<table>.errors.json``.

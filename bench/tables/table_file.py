@@ -2,9 +2,9 @@
 
 Every line is checked: a row with the wrong number of fields, a value that does not
 parse as its column's type, or a last row the file ends inside of (a file written
-by ``bench.io`` always ends with a newline) is a *bad line*. By default a bad line
+by ``bench.files`` always ends with a newline) is a *bad line*. By default a bad line
 is an error naming the file and the line; with ``lenient`` the bad lines are left
-out and listed, which is what a repair (``--force``) does after ``bench.io.backup``.
+out and listed, which is what a repair (``--force``) does after ``bench.files.backup``.
 
 Files carry their schema version in the ``schema_version`` column (a file without
 it is version 1). An older file is migrated in memory by ``MIGRATIONS`` (its

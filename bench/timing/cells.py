@@ -107,7 +107,7 @@ class TimingCell:
     samples_dir (folder for the raw samples of every pass, ``bench.timing.store``;
     None: not kept).
 
-    :meth:`settings` is everything that changes the rows (``bench.settings``; states
+    :meth:`settings` is everything that changes the rows (``bench.tables.settings``; states
     and the protocol fields included, a field added here joins it by itself);
     closed_loop and closed_loop_max_robots instead decide :meth:`expected_rows`.
     """
@@ -127,7 +127,7 @@ class TimingCell:
     states: int = DEFAULT_STATES
     states_from: str = REFERENCE_CONTROLLER
     repeat: int = 0
-    # recorded one by one through the controller's settings (bench.settings)
+    # recorded one by one through the controller's settings (bench.tables.settings)
     params: dict[str, Any] = field(default_factory=dict, metadata=NOT_A_SETTING)
     warmup: int = DEFAULT_WARMUP
     budget_s: float | None = None
@@ -193,7 +193,7 @@ class TimingCell:
         return dict(self._key or {})
 
     def settings(self) -> dict[str, Any]:
-        """Every setting of the cell (``bench.settings``): key, states, dt, horizon,
+        """Every setting of the cell (``bench.tables.settings``): key, states, dt, horizon,
         budget, scenario hash, the controller's settings and the other fields."""
         if self._settings is None:
             self._resolve()

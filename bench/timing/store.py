@@ -3,7 +3,7 @@
 A ``timing.csv`` row summarizes a pass; the claims need the calls themselves to
 bootstrap intervals (``bench.claims.bootstrap``). Every timed pass of a cell (each
 call mode of the replay, the closed loop) is kept in ``DIR/samples/<digest>.npz``,
-where the digest is that of the cell-key text (``bench.schema.cell_key_strings``), so
+where the digest is that of the cell-key text (``bench.tables.schema.cell_key_strings``), so
 a row finds its file from its own key columns. :class:`SampleStore` reads a
 folder's files lazily.
 """
