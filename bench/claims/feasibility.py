@@ -38,6 +38,8 @@ from bench.claims.common import (
     three_way,
 )
 from bench.intervals import CONFIDENCE, clopper_pearson
+from bench.robustness.summary import classify
+from bench.safety.summary import series_texts
 from bench.tables.schema import NA
 
 # (controller, unit, views) whose timing.csv calls are one first solve each (METHODS.md 5)
@@ -162,8 +164,6 @@ def closed_loop_shares(
     fewer runs rests on a trimmed set: its verdict is TRIMMED (the others have none; they
     are reported beside the claim's verdict).
     """
-    from bench.safety.summary import series_texts
-
     rows: list[dict[str, Any]] = []
     if safety is None or safety.empty:
         return pd.DataFrame(rows)
@@ -182,8 +182,6 @@ def disturbed_shares(robustness: pd.DataFrame | None) -> pd.DataFrame:
     3.2), robust margin and CBF configuration of ``robustness.csv``, the ideal robot left
     out (the safety rows have it): where sensed states, delays and lost messages can put a
     hard QP past a barrier's limit."""
-    from bench.robustness.summary import classify
-
     rows: list[dict[str, Any]] = []
     if robustness is None or robustness.empty:
         return pd.DataFrame(rows)
