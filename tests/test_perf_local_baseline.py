@@ -18,7 +18,7 @@ from test_perf_check import TINY, slowed
 
 import controllers
 from bench import cli
-from bench import io as bench_io
+from bench import files as bench_files
 from bench.errors import UsageError
 from bench.perf import check as perf_check
 from bench.perf import local_baseline as lb
@@ -47,7 +47,7 @@ def make_repo(root: Path, baseline: dict[str, Any]) -> tuple[Path, str]:
     git(root, "config", "user.email", "t@example.org")
     git(root, "config", "user.name", "t")
     path = root / "results" / "perf.json"
-    bench_io.write_json(path, baseline)
+    bench_files.write_json(path, baseline)
     git(root, "add", ".")
     git(root, "commit", "-qm", "baseline")
     return path, git(root, "rev-parse", "HEAD")
@@ -64,7 +64,7 @@ def fake_measure(figures: dict[str, Any]) -> tuple[Any, list[Path]]:
     def measure(side: str, tree: Path, repeats: int, overrides: Any, out: Path) -> None:
         assert side == "base" and overrides == {}
         trees.append(tree)
-        bench_io.write_json(
+        bench_files.write_json(
             out, {**figures, "plan": {**figures.get("plan", {}), "repeats": repeats}}
         )
 
