@@ -20,8 +20,8 @@ import pytest
 from doubles import Timed, TimedDistributed, busy
 
 import controllers
-from bench import schema
-from bench.schema import TIMING, normalize
+from bench.tables import schema, table_file
+from bench.tables.schema import TIMING, normalize
 from bench.timing import cells as timing_cells
 from bench.timing import protocol
 from bench.timing.samples import Samples
@@ -237,7 +237,7 @@ def _fake_run(calls: int, m: int, arrive_at: dict[int, int]):
 
 
 def test_record_states_even_spacing_active_robots(monkeypatch):
-    from bench import runner
+    from bench.sim import runner
 
     # robot 0 is last commanded at call 29 (step 30), robot 1 at call 59: from call 60 on,
     # a single robot remains, so the states are spread over calls 0..59
@@ -274,7 +274,7 @@ def test_states_npz_round_trip(tmp_path):
 
 
 def test_record_states_real_run_is_deterministic():
-    from bench import scenarios
+    from bench.sim import scenarios
 
     sc = scenarios.get("paper-sine")
     a = record_states(sc, k=6, horizon_s=1.0)
@@ -410,7 +410,7 @@ def test_timing_cli_tiny_end_to_end(tmp_path):
     args = ("timing", *options.split(), "--out", str(out))
     proc = _cli(*args)
     assert proc.returncode == 0, proc.stderr
-    df = schema.read(out / "timing.csv", TIMING)
+    df = table_file.read(out / "timing.csv", TIMING)
     assert sorted(set(df["robots"])) == [5, 10]
     assert len(df) == 2 * 3 * 2  # robots x (replay c, replay d, closed_loop c) x units
     replay_step = df[(df["view"] == "replay") & (df["unit"] == "step")]
@@ -421,7 +421,7 @@ def test_timing_cli_tiny_end_to_end(tmp_path):
     assert len(list((out / "states").glob("*.npz"))) == 2
     again = _cli(*args)  # resume: nothing left to do, the file is unchanged
     assert again.returncode == 0, again.stderr
-    pd.testing.assert_frame_equal(schema.read(out / "timing.csv", TIMING), df)
+    pd.testing.assert_frame_equal(table_file.read(out / "timing.csv", TIMING), df)
 
 
 def test_a_version_5_table_reads_as_one_pass_on_the_apf_states(tmp_path, synthetic_timing):
@@ -432,7 +432,7 @@ def test_a_version_5_table_reads_as_one_pass_on_the_apf_states(tmp_path, synthet
     old = synthetic_timing(robots=(5, 10)).drop(columns=["pairs", "states_from", "repeat"])
     old["schema_version"] = 5
     old.to_csv(tmp_path / "timing.csv", index=False)
-    df = schema.read(tmp_path / "timing.csv", TIMING)
+    df = table_file.read(tmp_path / "timing.csv", TIMING)
     assert set(df["states_from"]) == {"apf"} and set(df["repeat"]) == {0}
     assert set(df["pairs"]) == {"-"}
     assert list(claims.method_rows(df, claims.CBF_CENTRAL, "step")["robots"]) == [5, 10]

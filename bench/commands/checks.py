@@ -68,8 +68,8 @@ def check_dask(address: str | None, timeout_s: float = 5.0) -> None:
 
 def check_step(args: argparse.Namespace, sc: Any, dt: float | None = None) -> None:
     """UsageError if the step ``dt`` (None: the scenario's) is too coarse for ``sc``
-    (``bench.scenario_checks.step_problem``); with --allow-large-dt a warning instead."""
-    from bench.scenario_checks import step_problem
+    (``bench.sim.scenario_checks.step_problem``); with --allow-large-dt a warning instead."""
+    from bench.sim.scenario_checks import step_problem
 
     problem = step_problem(sc, dt)
     if problem is None:

@@ -13,8 +13,8 @@ from bench.commands import common_args as ca
 from bench.commands.parsers import count, name, positive_float
 
 if TYPE_CHECKING:
-    from bench.scenario_checks import RunSteps
-    from bench.scenarios import Scenario
+    from bench.sim.scenario_checks import RunSteps
+    from bench.sim.scenarios import Scenario
 
 HELP = "run one controller on one scenario and write its metrics and figures"
 
@@ -125,8 +125,8 @@ def scenario_and_steps(args: argparse.Namespace) -> tuple[Scenario, RunSteps]:
     grows with M, and building it is what the check guards: its dt and t_max are read
     from the family's one-robot swarm (the same at every M) before the swarm is built.
     """
-    from bench import memory, scenarios
-    from bench.scenario_checks import run_steps
+    from bench.sim import memory, scenarios
+    from bench.sim.scenario_checks import run_steps
 
     options = {
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
@@ -143,8 +143,9 @@ def scenario_and_steps(args: argparse.Namespace) -> tuple[Scenario, RunSteps]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import io, runner, trajectories
+    from bench import files
     from bench.report import animation, sim_figures
+    from bench.sim import runner, trajectories
 
     if args.out is not None:
         checks.check_out(args.out)
@@ -168,8 +169,8 @@ def run(args: argparse.Namespace) -> int:
     except runner.VelocityBoundError as exc:
         print(f"tubebench: controller error: {exc}", file=sys.stderr)
         return 1
-    io.write_json(out / "metrics.json", res.metrics)
-    io.write_csv(out / "steps.csv", res.steps)
+    files.write_json(out / "metrics.json", res.metrics)
+    files.write_csv(out / "steps.csv", res.steps)
     if args.save_trajectory:
         trajectories.save(out / trajectories.FILE, res, sc, args.controller)
     if figures:
@@ -226,7 +227,7 @@ def summary(m: dict[str, Any]) -> str:
 
 def robot_text(m: dict[str, Any]) -> str:
     """The robot and sensing model of a run's metrics, "ideal" for the ideal robot."""
-    from bench.robots import RobotModel
+    from bench.sim.robots import RobotModel
 
     model = RobotModel.from_settings(m)
     if model.ideal:

@@ -1,6 +1,6 @@
 """``REPORT.md`` section 9: robustness, robots that are not ideal (METHODS.md 3.1-3.2).
 
-From ``robustness.csv`` (``bench.robustness_summary``): where each configuration first
+From ``robustness.csv`` (``bench.robustness.summary``): where each configuration first
 fails under each disturbance axis, the ideal reference, one table per axis (success
 k/n with its Clopper-Pearson interval, margins, penetration, progress, arrival, stalls,
 chatter rate), the margin search when it was run, and ``figures/robustness.png``.
@@ -13,13 +13,14 @@ from pathlib import Path
 
 import pandas as pd
 
-from bench import io, schema
+from bench import files
 from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
-from bench.robustness import AXES, config_text
-from bench.robustness_summary import PER_OBSERVER, breaking_points, margin_table, summarize
+from bench.robustness.plan import AXES, config_text
+from bench.robustness.summary import PER_OBSERVER, breaking_points, margin_table, summarize
+from bench.tables import schema, table_file
 
 TITLE = "## 9. Robustness: robots that are not ideal\n"
-FLOOR_M = 1e-6  # margins within the violation tolerance print as 0 (bench.metrics)
+FLOOR_M = 1e-6  # margins within the violation tolerance print as 0 (bench.sim.metrics)
 
 
 def _axis_name(axis: str) -> str:
@@ -170,7 +171,7 @@ def robustness_section(run_dir: Path) -> str:
         out.append(not_run("robustness.csv", "tubebench robustness"))
         return "\n".join(out)
     try:
-        df = schema.read(path, schema.ROBUSTNESS)
+        df = table_file.read(path, schema.ROBUSTNESS)
     except schema.SchemaError as exc:
         out.append(f"_Could not read robustness.csv: {exc}._\n")
         return "\n".join(out)
@@ -212,6 +213,6 @@ def robustness_section(run_dir: Path) -> str:
         out.append("![robustness](figures/robustness.png)\n")
     errors = run_dir / "robustness.errors.json"
     if errors.exists():
-        failed = io.read_json(errors)
+        failed = files.read_json(errors)
         out.append(f"**{len(failed)} run(s) failed**; see `robustness.errors.json`.\n")
     return "\n".join(out)

@@ -22,7 +22,7 @@ from bench.errors import UsageError
 from controllers.base import name_robots
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenario import Scenario
     from tube import Tube
 
 

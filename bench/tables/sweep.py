@@ -1,6 +1,6 @@
 """Sweeps: lists of cells run serially, on local processes (joblib) or on Dask; resumable.
 
-A *cell* is one unit of work of a result table (``bench.schema.Table.cell_key``):
+A *cell* is one unit of work of a result table (``bench.tables.schema.Table.cell_key``):
 any object with a ``key() -> dict`` giving the table's cell-key columns. A
 *worker* maps a cell to its result rows (``list[dict]`` with the table's
 columns); the default worker calls ``cell.run()`` (``TimingCell``,
@@ -11,7 +11,7 @@ rewrites the whole file atomically (temp file + ``os.replace``, sorted by the
 row key; a row key already present is replaced, never duplicated). An
 interrupt therefore loses at most the cells in flight, and running the same
 sweep again skips every cell already in the file with all its rows and the same
-settings (resume, :mod:`bench.resume`: checked before any work; a file holding
+settings (resume, :mod:`bench.tables.resume`: checked before any work; a file holding
 rows made with other settings is refused unless ``force``).
 
 A cell that raises is not dropped silently: its key, message and traceback go
@@ -36,17 +36,18 @@ import contextlib
 import sys
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import pandas as pd
 
-from bench import io, resume, schema
-from bench.environment import cores_available, utc_timestamp
+from bench.environment import cores_available
 from bench.errors import UsageError
-from bench.schema import NA, Table
-from bench.settings import to_columns
+from bench.tables import resume, schema
+from bench.tables.schema import NA, Table
+from bench.tables.settings import to_columns
+from bench.tables.sweep_files import CellFailure, ErrorLog, append_rows, remove_stale_temps
 
 
 class Cell(Protocol):
@@ -58,19 +59,26 @@ class Cell(Protocol):
 Worker = Callable[[Any], list[dict[str, Any]]]
 
 
+def with_impls(names: list[str], impls: list[str] | None) -> list[tuple[str, str | None]]:
+    """(controller, impl) pairs: every impl of ``impls`` the controller has (None: its own);
+    the impl axis of the timing and safety sweeps' cells."""
+    import controllers
+
+    if not impls:
+        return [(name, None) for name in names]
+    pairs: list[tuple[str, str | None]] = []
+    for name in names:
+        have = controllers.get_class(name).impls
+        if len(have) == 1:  # one impl, no impl parameter: its cell as before
+            pairs += [(name, None)] if have[0] in impls else []
+        else:
+            pairs += [(name, impl) for impl in impls if impl in have]
+    return pairs
+
+
 def run_cell(cell: Any) -> list[dict[str, Any]]:
     """Default worker: ``cell.run()``."""
     return list(cell.run())
-
-
-@dataclass
-class CellFailure:
-    """A cell that raised: its key, the exception's message and traceback."""
-
-    key: dict[str, Any]
-    error: str
-    traceback: str = ""
-    timestamp: str = field(default_factory=utc_timestamp)
 
 
 @dataclass
@@ -105,100 +113,6 @@ class SweepResult:
 
 def _key_text(key: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v}" for k, v in key.items() if v not in (NA, None))
-
-
-def done_keys(out_csv: Path, table: Table) -> set[str]:
-    """Cell keys in ``out_csv`` (empty if the file does not exist), whatever their settings."""
-    if not out_csv.exists():
-        return set()
-    df = schema.read(out_csv, table)
-    return set(schema.key_strings(df, table.cell_key)) if len(df) else set()
-
-
-# -- files -----------------------------------------------------------------------
-
-
-def errors_path_for(out_csv: Path) -> Path:
-    """Sidecar file of failed cells: ``timing.csv`` -> ``timing.errors.json``."""
-    return out_csv.with_name(out_csv.stem + ".errors.json")
-
-
-def append_rows(out_csv: Path, table: Table, rows: Sequence[dict[str, Any]]) -> pd.DataFrame:
-    """Merge ``rows`` into ``out_csv`` and rewrite it atomically, sorted by the row key.
-
-    A row whose row key is already in the file replaces the old row (no duplicates).
-    Returns the table as written.
-    """
-    new = schema.normalize(pd.DataFrame(list(rows)), table)
-    if out_csv.exists():
-        old = schema.read(out_csv, table)
-        new_keys = set(schema.key_strings(new, table.row_key))
-        keep = [k not in new_keys for k in schema.key_strings(old, table.row_key)]
-        parts = [df for df in (old[keep], new) if len(df)]
-        merged = pd.concat(parts, ignore_index=True) if parts else table.empty()
-    else:
-        merged = new
-    dup = pd.Series(schema.key_strings(merged, table.row_key)).duplicated(keep="last")
-    merged = schema.sort(merged[~dup.to_numpy()], table)
-    io.write_csv(out_csv, merged)
-    return merged
-
-
-def remove_stale_temps(out_csv: Path) -> list[Path]:
-    """Delete temp files that a killed writer of ``out_csv`` left (``.timing.csv.*.tmp``).
-
-    ``bench.io`` writes ``.<name>.<random>.tmp`` beside the target and moves it into
-    place; a process killed in between leaves it behind. One sweep writes a file at a
-    time, so any such file at the start of a sweep is stale.
-    """
-    stale = list(out_csv.parent.glob(f".{out_csv.name}.*.tmp")) if out_csv.parent.exists() else []
-    for path in stale:
-        path.unlink(missing_ok=True)
-    return stale
-
-
-class ErrorLog:
-    """The sidecar ``<table>.errors.json`` of failed cells, by cell-key text; rewritten
-    atomically on every change and removed once it is empty."""
-
-    def __init__(self, out_csv: Path) -> None:
-        self.path = errors_path_for(out_csv)
-        self.errors: dict[str, dict[str, Any]] = {}
-        if self.path.exists():
-            try:
-                items = io.read_json(self.path)
-            except (OSError, ValueError):
-                items = []
-            self.errors = {
-                str(item.get("key_text", "")): item for item in items if isinstance(item, dict)
-            }
-
-    def save(self) -> None:
-        if self.errors:
-            io.write_json(self.path, [self.errors[k] for k in sorted(self.errors)])
-        else:
-            self.path.unlink(missing_ok=True)
-
-    def forget(self, texts: Iterable[str]) -> None:
-        """Earlier failures of cells that have since succeeded (their key is in the CSV)."""
-        for text in texts:
-            self.errors.pop(text, None)
-        if self.path.exists() or self.errors:
-            self.save()
-
-    def succeeded(self, text: str) -> None:
-        if self.errors.pop(text, None) is not None:
-            self.save()
-
-    def failed(self, text: str, failure: CellFailure) -> None:
-        self.errors[text] = {
-            "key_text": text,
-            "key": failure.key,
-            "error": failure.error,
-            "traceback": failure.traceback,
-            "timestamp": failure.timestamp,
-        }
-        self.save()
 
 
 # -- execution ---------------------------------------------------------------------
@@ -333,7 +247,7 @@ def _first_of_each(texts: list[str]) -> list[int]:
 def check_resume(
     cells: Sequence[Any], table: Table, out_csv: str | Path, *, force: bool = False
 ) -> resume.Resume:
-    """:func:`bench.resume.prepare` for ``cells`` (duplicates once), its notes printed on
+    """:func:`bench.tables.resume.prepare` for ``cells`` (duplicates once), its notes printed on
     stderr: what ``out_csv`` already holds, refused or repaired before any work."""
     out_csv = Path(out_csv)
     keys = [c.key() for c in cells]
@@ -368,15 +282,15 @@ def run_sweep(
     """Run the cells not yet in ``out_csv``, merging each one's rows into it as it finishes.
 
     cells: objects with ``key()`` (the table's cell-key columns) and optionally
-    ``settings()`` and ``expected_rows()`` (:mod:`bench.resume`); duplicates run once.
+    ``settings()`` and ``expected_rows()`` (:mod:`bench.tables.resume`); duplicates run once.
     jobs: worker processes (1: in this process, in order; > 1: joblib loky;
         with ``dask="local"``: LocalCluster workers). ``jobs <= 0`` means all cores.
     dask: a scheduler address, or ``"local"`` for a LocalCluster.
     worker: cell -> rows; default ``cell.run()``. It must be picklable for jobs > 1
         or dask (a module-level function). The sweep writes the cell's settings
-        columns (``bench.settings.to_columns``) into its rows.
+        columns (``bench.tables.settings.to_columns``) into its rows.
     force: replace rows made with other settings, and repair a damaged file, after
-        backing it up (:func:`bench.resume.prepare`); without it such a file is an error
+        backing it up (:func:`bench.tables.resume.prepare`); without it such a file is an error
         before any work. resumed: the result of :func:`check_resume` for these cells, if
         the caller checked already.
     Returns a :class:`SweepResult`; failed cells are also in ``<table>.errors.json``.
