@@ -1,4 +1,4 @@
-"""The closed loop (bench.runner) and its metrics (bench.metrics), on test doubles and presets."""
+"""The closed loop (bench.sim.runner) and its metrics (bench.sim.metrics), on doubles, presets."""
 
 from __future__ import annotations
 
@@ -7,32 +7,16 @@ import math
 
 import numpy as np
 import pytest
+from doubles import Forward, Still
 from scipy.spatial import cKDTree
 
 import controllers
-from bench import io, metrics, runner, scenarios
-from bench.scenarios import Scenario
+from bench import files
+from bench.sim import metrics, runner, scenarios
+from bench.sim.scenarios import Scenario
 
 
-class Forward(controllers.Controller):
-    """v_i = v_m,i along +x: straight to the finishing line of the test channel."""
-
-    name = "test-forward"
-    modes = (controllers.CENTRALIZED,)
-
-    def _velocities(self, positions, v_max, neighbours):
-        self.last = controllers.CallInfo(solves=len(positions))
-        return np.column_stack([v_max, np.zeros_like(v_max)])
-
-
-class Zero(Forward):
-    name = "test-zero"
-
-    def _velocities(self, positions, v_max, neighbours):
-        return np.zeros_like(positions)
-
-
-class Collide(Forward):
+class Collide(Still):
     """Robots 0 and 1 (of the active set) head for each other at full speed, then stop."""
 
     name = "test-collide"
@@ -88,7 +72,7 @@ def test_single_robot_has_no_pair_distance(tiny):
     res = runner.run(sc, make(Forward, sc))
     assert np.isnan(res.steps["min_pair_distance_m"]).all()
     assert res.metrics["violation_steps"] == 0
-    assert json.loads(io.dumps_json(res.metrics))["min_pair_distance_m"] is None
+    assert json.loads(files.dumps_json(res.metrics))["min_pair_distance_m"] is None
 
 
 def test_timeout(tiny):
@@ -103,7 +87,7 @@ def test_timeout(tiny):
 
 def test_stall_detected_after_five_seconds(tiny):
     sc = tiny()
-    res = runner.run(sc, make(Zero, sc), t_max=60.0)
+    res = runner.run(sc, make(Still, sc), t_max=60.0)
     m = res.metrics
     assert m["stalled"] and not m["timeout"] and m["arrived"] == 0
     assert m["steps"] == round(runner.STALL_WINDOW_S / sc.dt)
@@ -265,7 +249,7 @@ def test_runs_are_deterministic(tmp_path):
     for res, name in ((a, "a.json"), (b, "b.json")):
         for key in runner.TIMING_KEYS:
             res.metrics.pop(key)
-        io.write_json(tmp_path / name, res.metrics)
+        files.write_json(tmp_path / name, res.metrics)
     assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
     assert a.steps.equals(b.steps)
     assert a.metrics["seed"] == 7

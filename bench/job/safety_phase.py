@@ -91,10 +91,10 @@ def seed_batches(cells: list[Any], size: int = 2) -> list[list[Any]]:
 
 def _cells_to_run(batch: list[Any], csv: Path) -> int:
     """Cells of ``batch`` not yet in ``csv``."""
-    from bench import schema, sweep
+    from bench.tables import schema, sweep_files
 
     keys = set(schema.cell_key_strings([c.key() for c in batch], schema.SAFETY))
-    return len(batch) - len(sweep.done_keys(csv, schema.SAFETY) & keys)
+    return len(batch) - len(sweep_files.done_keys(csv, schema.SAFETY) & keys)
 
 
 def seeds_record(csv: Path, cells: list[Any]) -> dict[str, Any]:
@@ -102,7 +102,8 @@ def seeds_record(csv: Path, cells: list[Any]) -> dict[str, Any]:
     seeds, ``bench.safety.planned_seeds``), ``seeds`` (per series label, the seeds in
     ``csv``) and ``trimmed`` ('paper-sine apf: 2 of 10 seeds run', per series with fewer
     seeds in ``csv`` than planned, none at all included)."""
-    from bench import safety, schema
+    from bench import safety
+    from bench.tables import schema, table_file
 
     planned = safety.planned_seeds(cells)
     keys = schema.cell_key_frame([c.key() for c in cells], schema.SAFETY)
@@ -110,7 +111,7 @@ def seeds_record(csv: Path, cells: list[Any]) -> dict[str, Any]:
         t: safety.series_label(r)
         for t, (_, r) in zip(safety.series_texts(keys), keys.iterrows(), strict=True)
     }
-    df = schema.read(csv, schema.SAFETY) if csv.exists() else schema.SAFETY.empty()
+    df = table_file.read(csv, schema.SAFETY) if csv.exists() else schema.SAFETY.empty()
     have = df.assign(_series=safety.series_texts(df)).groupby("_series")["seed"].nunique()
     run = {t: int(have.get(t, 0)) for t in planned}
     trimmed = [
@@ -140,9 +141,9 @@ def run_safety(
     cells; running the command again resumes and adds the seeds left out. Returns what
     ``bench.json`` records: cells run, skipped, failed, the batches left out, each
     batch's wall time [s] (``batches_s``) and :func:`seeds_record`. worker: the sweep's
-    (``bench.sweep.run_sweep``; None: each cell's run).
+    (``bench.tables.sweep.run_sweep``; None: each cell's run).
     """
-    from bench import schema, sweep
+    from bench.tables import schema, sweep
 
     csv = out / "safety.csv"
     cells = safety_plan_cells(plan)

@@ -17,6 +17,8 @@ from pathlib import Path
 from typing import Any
 
 VERSION = 1
+# where the baseline comes from (bench.perf.local_baseline): auto, the file, its commit here
+MODES = ("auto", "file", "commit")
 REQUIRED = ("version", "environment", "comparable", "calibration", "timing", "safety")
 
 
@@ -124,6 +126,6 @@ def merge_missing(base: dict[str, Any], added: Mapping[str, Any]) -> dict[str, A
 
 def write_measurement(path: str | Path, measurement: Mapping[str, Any]) -> Path:
     """Write a measurement (a baseline) atomically; NaN becomes null."""
-    from bench import io
+    from bench import files
 
-    return io.write_json(path, measurement)
+    return files.write_json(path, measurement)

@@ -57,9 +57,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
-from bench import defaults
+from bench import defaults, environment
+from bench.environment import REPO_ROOT
 from bench.errors import UsageError
-from bench.perf import calibration
+from bench.perf import calibration, local_baseline
+from bench.perf.against import Measure, measure_in
 from bench.perf.baseline import (
     VERSION,
     as_number,
@@ -72,7 +74,7 @@ from bench.perf.compare import DEFAULT_FACTOR, SAFETY_METRICS, compare
 from bench.perf.table import format_measurement, format_report, run_to_run_spread
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
     from controllers import Controller
 
 DEFAULT_BASELINE = defaults.PERF_BASELINE
@@ -255,7 +257,8 @@ def measure_timing(
     plan: PerfPlan, overrides: Mapping[str, str] | None = None, log: Log = _quiet
 ) -> dict[str, Any]:
     """Run the timing benches of ``plan``: normalized medians, their spread, calibration."""
-    from bench import environment, scenarios
+    from bench import environment
+    from bench.sim import scenarios
     from bench.timing import protocol as timing
     from bench.timing.summary import summarize_pass
 
@@ -301,7 +304,7 @@ def measure_safety(
     plan: PerfPlan, overrides: Mapping[str, str] | None = None, log: Log = _quiet
 ) -> dict[str, dict[str, float]]:
     """Run the seeded closed loops of ``plan``; their :data:`SAFETY_METRICS`."""
-    from bench import runner, scenarios
+    from bench.sim import runner, scenarios
 
     overrides = dict(overrides or {})
     out: dict[str, dict[str, float]] = {}
@@ -350,21 +353,40 @@ def run(
     save: str | Path | None = None,
     out: IO[str] | None = None,
     log: Log | None = None,
+    baseline_mode: str = "auto",
+    root: Path = REPO_ROOT,
+    measure_commit: Measure = measure_in,
 ) -> int:
-    """Measure ``plan``, compare with the baseline file, print the report; the exit code.
+    """Measure ``plan``, compare with the baseline, print the report; the exit code.
 
     0 when every metric passes, 1 on a slower, changed or missing metric. The baseline
     is read before measuring, so a bad file fails at once (:class:`BaselineError`).
+    On another kind of machine than the baseline's (``baseline_mode`` "auto"), the commit
+    that wrote the file is measured here first (:mod:`bench.perf.local_baseline`;
+    ``measure_commit`` measures it, ``root`` is its repository).
     """
     out = out or sys.stdout
+    log = log or _quiet
     if not factor > 1.0:
         raise UsageError(f"--factor must exceed 1, got {factor}")
-    base = load_baseline(baseline)
-    current = measure(plan, overrides, log or _quiet)
+    path = Path(baseline)
+    file_base = load_baseline(path)
+    chosen = local_baseline.resolve(
+        path,
+        file_base,
+        plan.repeats,
+        environment.fingerprint(),
+        mode=baseline_mode,
+        root=root,
+        measure=measure_commit,
+        log=log,
+    )
+    log(f"baseline: {chosen.source}")
+    current = measure(plan, overrides, log)
     if save is not None:
         write_measurement(save, current)
-    cmp = compare(base, current, factor)
-    out.write(format_report(cmp, str(baseline)))
+    cmp = compare(chosen.baseline, current, factor)
+    out.write(format_report(cmp, chosen.source))
     return 0 if cmp.passed else 1
 
 

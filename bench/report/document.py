@@ -31,16 +31,17 @@ from typing import Any
 
 import pandas as pd
 
-from bench import claims, defaults, io, schema
+from bench import claims, defaults, files
 from bench.errors import UsageError
 from bench.report.claims import claims_section
 from bench.report.markdown import DASH, fmt, md_table, not_run
+from bench.report.paths import APF_FORMS_CSV, SIM_FOLDER, animation_path
 from bench.report.robustness import robustness_section
 from bench.report.safety import safety_section
 from bench.report.speed import solver_section, speed_section
-from bench.schema import NA
+from bench.tables import schema, table_file
+from bench.tables.schema import NA
 
-SIM_FOLDER = "sim"  # figures/sim/<controller>/{distances,snapshots}.png
 SIM_SCENARIO = defaults.SIM_SCENARIO
 
 
@@ -51,7 +52,7 @@ def _read_table(path: Path, table: schema.Table) -> tuple[pd.DataFrame | None, s
     if not path.exists():
         return None, None
     try:
-        return schema.read(path, table), None
+        return table_file.read(path, table), None
     except schema.SchemaError as exc:
         return None, str(exc)
 
@@ -60,7 +61,7 @@ def _read_env(path: Path) -> tuple[dict[str, Any] | None, str | None]:
     if not path.exists():
         return None, None
     try:
-        env = io.read_json(path)
+        env = files.read_json(path)
     except (OSError, ValueError) as exc:
         return None, f"cannot read {path}: {exc}"
     return (env if isinstance(env, dict) else None), None
@@ -73,8 +74,8 @@ SOLVER_TOL = "absolute and relative, where the solver takes them"
 
 
 def tolerances_section(timing: pd.DataFrame | None, safety: pd.DataFrame | None) -> str:
-    from bench import metrics
-    from controllers import defaults
+    from bench.sim import metrics
+    from controllers import defaults as ctrl_defaults
 
     rows = []
     if timing is not None and not timing.empty:
@@ -84,8 +85,8 @@ def tolerances_section(timing: pd.DataFrame | None, safety: pd.DataFrame | None)
             values = ", ".join(fmt(t) for t in tols) or DASH
             rows.append([f"solver tolerance, {ctrl} / {solver}", values, SOLVER_TOL])
     if not rows:
-        rows.append(["solver tolerance (default)", fmt(defaults.CBF["tol"]), SOLVER_TOL])
-    row_check = fmt(defaults.CBF["row_check_tol"])
+        rows.append(["solver tolerance (default)", fmt(ctrl_defaults.CBF["tol"]), SOLVER_TOL])
+    row_check = fmt(ctrl_defaults.CBF["row_check_tol"])
     rows += [
         ["QP row check", row_check, "a returned velocity must satisfy its rows to this"],
         ["pair violation", f"{fmt(metrics.PAIR_TOL_M)} m", "closer than 2 r_s - this"],
@@ -121,8 +122,6 @@ def sim_section(run_dir: Path) -> str:
         "Minimum distance between robots and to the tube boundary over time (the paper's Fig. "
         "simulation_diff2) and swarm snapshots (Fig. simulation_diff1).\n"
     )
-    from bench.job.figures_phase import animation_path
-
     movie = animation_path(run_dir)
     if movie is not None:
         out.append(
@@ -141,7 +140,6 @@ def sim_section(run_dir: Path) -> str:
 
 def apf_forms_section(run_dir: Path) -> str:
     """The paper's two APF forms (``apf_forms.csv``), as a subsection of section 6."""
-    from bench.job.apf_forms_phase import APF_FORMS_CSV
     from bench.report import apf_forms
 
     out = ["### The paper's two APF forms: `apf-panel` (eq. control_highway_dis) and `apf`\n"]
@@ -379,4 +377,4 @@ def write_report(run_dir: str | Path) -> Path:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise UsageError(f"results folder {run_dir} does not exist")
-    return io.write_text(run_dir / "REPORT.md", build_report(run_dir))
+    return files.write_text(run_dir / "REPORT.md", build_report(run_dir))

@@ -6,49 +6,44 @@ one seed: seed 0 is the unperturbed preset (the paper's start), seed n > 0 is
 ``scenario.perturbed(n)``: every start jittered uniformly in a disc of 5 cm
 (``numpy.random.default_rng(n)``), redrawn where it would break Assumption 2
 (inside with its safety disc, behind the finishing line) or 3 (pairs farther
-apart than 2 r_s). :func:`summarize_safety` gives the mean, a 95 % interval and the
-worst and best seed.
-
-Margins are distance minus limit (positive = safe): min pair distance - 2 r_s and
-min boundary distance - r_s [m], over the whole run (``bench.metrics``).
+apart than 2 r_s). ``bench.safety.summary.summarize_safety`` gives the mean, a 95 %
+interval and the worst and best seed.
 """
 
 from __future__ import annotations
 
 import functools
 import itertools
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
-import pandas as pd
-
-from bench import defaults, robots
+from bench import defaults
 from bench.environment import git_commit, hostname, utc_timestamp
 from bench.errors import UsageError
-from bench.intervals import CONFIDENCE, t_interval
-from bench.robots import RobotModel
-from bench.schema import NA, SAFETY, Table, cell_key_frame, controller_key, key_strings
-from bench.settings import (
+from bench.safety.summary import series_texts
+from bench.sim import robots
+from bench.sim.robots import RobotModel
+from bench.sim.scenario_checks import run_steps
+from bench.tables.schema import SAFETY, Table, cell_key_frame, controller_key
+from bench.tables.settings import (
     NOT_A_SETTING,
     cell_settings,
     scenario_hash,
     to_columns,
 )
-from bench.timing.cells import with_impls
+from bench.tables.sweep import with_impls
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
 
-GROUP_COLUMNS = tuple(c for c in SAFETY.cell_key if c != "seed")
-MEASURES = SAFETY.measures
 # metrics.json entry of each safety column (runner.run); "total" is the swarm size.
 METRIC_OF = {"total": "robots"}
 
 
 def seed_scenario(name: str, seed: int) -> Scenario:
     """Scenario ``name`` for ``seed``: 0 the preset itself, n > 0 ``perturbed(n)``."""
-    from bench import scenarios
+    from bench.sim import scenarios
 
     return scenarios.get(name).perturbed(int(seed))
 
@@ -61,8 +56,8 @@ class SafetyCell:
     None means the controller's default (resolved by :meth:`key` from
     ``controller.describe()``); params: further controller parameters. t_max:
     horizon [s], default the scenario's. robot: the robot and sensing model
-    (``bench.robots``; the ideal robot by default), whose settings are key columns.
-    :meth:`settings` is everything that changes the row (``bench.settings``): a field
+    (``bench.sim.robots``; the ideal robot by default), whose settings are key columns.
+    :meth:`settings` is everything that changes the row (``bench.tables.settings``): a field
     added here joins it by itself.
     """
 
@@ -76,7 +71,7 @@ class SafetyCell:
     gamma_t: float | None = None
     margin: float | None = None
     pairs: str | None = None  # cbf-central's pair form (METHODS.md 4.3)
-    # recorded one by one through the controller's settings (bench.settings)
+    # recorded one by one through the controller's settings (bench.tables.settings)
     params: dict[str, Any] = field(default_factory=dict, metadata=NOT_A_SETTING)
     t_max: float | None = None
     dt: float | None = None  # integration step [s]; None: the scenario's
@@ -94,7 +89,7 @@ class SafetyCell:
     def _resolve(self) -> None:
         params = tuple(sorted(self.controller_params().items()))
         sc, ctrl = _probe(self.scenario, self.controller, params)
-        dt = float(sc.dt if self.dt is None else self.dt)
+        dt, t_max = run_steps(sc, self.dt, self.t_max)
         key = {
             "scenario": self.scenario,
             "controller": self.controller,
@@ -107,7 +102,7 @@ class SafetyCell:
         resolved = {
             **self._key,
             "dt": dt,
-            "t_max": float(sc.t_max if self.t_max is None else self.t_max),
+            "t_max": t_max,
             "scenario_hash": scenario_hash(sc),
         }
         self._settings = cell_settings(self, resolved, ctrl, self.controller_params())
@@ -118,7 +113,7 @@ class SafetyCell:
         return dict(self._key or {})
 
     def settings(self) -> dict[str, Any]:
-        """Every setting of the run (``bench.settings``): key, dt, t_max, scenario hash,
+        """Every setting of the run (``bench.tables.settings``): key, dt, t_max, scenario hash,
         the controller's settings and any other field."""
         if self._settings is None:
             self._resolve()
@@ -130,7 +125,7 @@ class SafetyCell:
 
 def run_safety_cell(cell: SafetyCell) -> list[dict[str, Any]]:
     """One ``safety.csv`` row: ``runner.run`` on the seeded scenario."""
-    from bench import runner
+    from bench.sim import runner
 
     sc = seed_scenario(cell.scenario, cell.seed)
     ctrl = sc.controller(cell.controller, **cell.controller_params())
@@ -142,7 +137,7 @@ def _probe(scenario: str, controller: str, params: tuple[tuple[str, Any], ...]) 
     """The scenario and the controller with ``params`` that a cell's key and settings are
     read from; cached for presets (a sweep keys thousands of cells on a few
     configurations), read anew for a TOML file (it may change between calls)."""
-    from bench import scenarios
+    from bench.sim import scenarios
 
     if str(scenario).endswith(".toml"):
         sc = scenarios.get(scenario)
@@ -154,7 +149,7 @@ def _probe(scenario: str, controller: str, params: tuple[tuple[str, Any], ...]) 
 def _preset_probe(
     scenario: str, controller: str, params: tuple[tuple[str, Any], ...]
 ) -> tuple[Any, Any]:
-    from bench import scenarios
+    from bench.sim import scenarios
 
     sc = scenarios.get(scenario)
     return sc, sc.controller(controller, **dict(params))
@@ -191,12 +186,12 @@ def safety_cells(
 
     solvers, relax, gamma_m, gamma_t apply to the controllers whose describe() has
     that parameter (the CBF-QPs; margin too), impls to the controllers that have that
-    impl (``timing.cells.with_impls``: a controller with none of them is left out); None
+    impl (``bench.tables.sweep.with_impls``: a controller with none of them is left out); None
     keeps each controller's default. pairs: cbf-central's pair forms (METHODS.md 4.3); a
     controller without one is a UsageError. robot: the robot and sensing model of every
     cell.
     """
-    from bench import scenarios
+    from bench.sim import scenarios
 
     params = params or {}
     if not scenarios_:
@@ -243,18 +238,12 @@ def safety_cells(
 def check_robot_model(model: RobotModel, scenarios_: list[str], controllers_: list[str]) -> None:
     """Raise UsageError before any run if ``model`` does not fit a scenario's dt (T_c, tau_d
     multiples) or a controller (per-observer noise needs a distributed call)."""
-    from bench import scenarios
+    from bench.sim import scenarios
 
     for sc_name in scenarios_:
         sc = scenarios.get(sc_name)
         for name in controllers_:
             model.check(sc.dt, sc.controller(name))
-
-
-def series_texts(df: pd.DataFrame) -> list[str]:
-    """The series of each row, its cell key but the seed, as text (``schema.key_strings``):
-    for the rows of ``safety.csv`` and of :func:`summarize_safety` alike."""
-    return key_strings(df, GROUP_COLUMNS)
 
 
 def planned_seeds(cells: Sequence[SafetyCell]) -> dict[str, int]:
@@ -264,57 +253,3 @@ def planned_seeds(cells: Sequence[SafetyCell]) -> dict[str, int]:
     for text, seed in zip(series_texts(frame), frame["seed"], strict=True):
         seeds.setdefault(text, set()).add(int(seed))
     return {text: len(s) for text, s in seeds.items()}
-
-
-def series_label(row: Any) -> str:
-    """'paper-sine cbf-central relax=none pairs=all': a series as tables and notes name it
-    (``row``: a row of ``safety.csv`` or of :func:`summarize_safety`)."""
-    parts = [str(row["scenario"]), str(row["controller"])]
-    parts += [f"{c}={row[c]}" for c in ("relax", "pairs") if str(row[c]) != NA]
-    return " ".join(parts)
-
-
-def summarize_safety(
-    df: pd.DataFrame, confidence: float = CONFIDENCE, planned: Mapping[str, int] | None = None
-) -> pd.DataFrame:
-    """Statistics over seeds per (scenario, controller, solver, relax, gammas, ...).
-
-    One row per group: the group columns, ``seeds`` (runs in the group),
-    ``planned_seeds`` (the seeds ``planned`` for its series, :func:`planned_seeds`; a
-    series it lacks, or with None: ``seeds``; fewer seeds than planned is a trimmed set)
-    and, for each measure M of ``safety.csv`` (booleans as fractions of runs):
-    ``M_mean``, ``M_ci_low`` and ``M_ci_high`` (the 95 % t interval of
-    ``bench.intervals.t_interval``, NaN bounds with one seed), ``M_ci`` (its half
-    width) and ``M_min``, ``M_max`` (the
-    worst and best seed). NaN values, e.g. the last arrival of a run where none
-    arrived, are left out of that measure. Sorted by the group columns.
-    """
-    stats = ("mean", "ci_low", "ci_high", "ci", "min", "max")
-    out_cols = [
-        *GROUP_COLUMNS,
-        "seeds",
-        "planned_seeds",
-        *(f"{m}_{s}" for m in MEASURES for s in stats),
-    ]
-    if df.empty:
-        return pd.DataFrame(columns=out_cols)
-    records = []
-    for group, part in df.groupby(list(GROUP_COLUMNS), dropna=False, sort=True):
-        rec: dict[str, Any] = dict(zip(GROUP_COLUMNS, group, strict=True))
-        rec["seeds"] = int(len(part))
-        for m in MEASURES:
-            values = part[m].astype(float)
-            mean, lo, hi, _ = t_interval(values, confidence)
-            rec[f"{m}_mean"], rec[f"{m}_ci_low"], rec[f"{m}_ci_high"] = mean, lo, hi
-            rec[f"{m}_ci"] = (hi - lo) / 2.0
-            rec[f"{m}_min"], rec[f"{m}_max"] = float(values.min()), float(values.max())
-        records.append(rec)
-    out = pd.DataFrame.from_records(records, columns=out_cols)
-    for col in GROUP_COLUMNS:
-        if SAFETY.columns[col] == "str":
-            out[col] = out[col].fillna(NA)
-    plan = planned or {}
-    out["planned_seeds"] = [
-        int(plan.get(text, n)) for text, n in zip(series_texts(out), out["seeds"], strict=True)
-    ]
-    return out.reset_index(drop=True)

@@ -13,13 +13,13 @@ robots still in the tube (the *active* ones):
 4. measure the new state: one ``tube.project`` of the active robots (for a compiled
    controller, its compiled twin, bit for bit; the metrics' wall distance then by
    ``controllers.compiled.walls``), whose frame serves both the metrics
-   (``bench.metrics``) and the arrival test: a robot with
+   (``bench.sim.metrics``) and the arrival test: a robot with
    l(p_i) = s - L >= -eps_0 has arrived and is removed (Assumption 4, eq.
    arrivialairway). A robot outside the walls (true boundary distance < 0) has
    *left the tube*: it is removed too, counted in ``left_tube`` and never as arrived
    (a coarse step can carry a robot far outside, where l(p) means nothing).
 
-Under a non-ideal ``bench.robots.RobotModel`` (noise, latency, dropouts, a control
+Under a non-ideal ``bench.sim.robots.RobotModel`` (noise, latency, dropouts, a control
 period, actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1); with the
 ideal model (the default) it is the loop above, bit for bit.
 
@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import copy
 import functools
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -43,13 +42,13 @@ import pandas as pd
 from numpy.typing import NDArray
 
 import controllers
-from bench import metrics, robots, sensing
-from bench.errors import UsageError
-from bench.robots import RobotModel
+from bench.sim import metrics, robots, sensing
+from bench.sim.robots import RobotModel
+from bench.sim.scenario_checks import run_steps
 from controllers.compiled import COMPILED
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
     from tube import Frame
 
 SPEED_RTOL = 1e-9  # |v_i| <= v_m,i (1 + SPEED_RTOL)
@@ -69,7 +68,7 @@ class RunResult:
     """One closed-loop run. Times in seconds, positions in metres.
 
     metrics: the metrics.json content (see :func:`run`); steps: one row per
-    recorded state (``bench.metrics.STEP_COLUMNS``), t = 0 first; arrival_s: (M,)
+    recorded state (``bench.sim.metrics.STEP_COLUMNS``), t = 0 first; arrival_s: (M,)
     arrival times, NaN where not arrived; times_s: (T+1,); trajectory: (T+1, M, 2)
     with NaN after a robot arrived, or None; call_ns, sense_ns: (T,) wall time of
     each controller call and neighbour search [ns]; call_infos: the controller's
@@ -192,11 +191,11 @@ class _ClosedLoop:
 
 
 class _DisturbedLoop(_ClosedLoop):
-    """A run under a non-ideal :class:`bench.robots.RobotModel` (METHODS.md 3.1).
+    """A run under a non-ideal :class:`bench.sim.robots.RobotModel` (METHODS.md 3.1).
 
-    The controller runs every T_c / dt steps on the perceived swarm (``bench.sensing``)
+    The controller runs every T_c / dt steps on the perceived swarm (``bench.sim.sensing``)
     and its command is held between calls (zero-order hold, by robot id); the robots
-    follow it through ``bench.robots.Actuator``. Directed views (per-observer noise,
+    follow it through ``bench.sim.robots.Actuator``. Directed views (per-observer noise,
     dropouts) run each robot's own distributed call; a controller without one
     (cbf-central) gets the pairs whose two links both survived. Metrics, arrivals and
     violations use the true positions, as in the ideal loop.
@@ -284,29 +283,27 @@ def run(
 ) -> RunResult:
     """Run ``controller`` (an instance, or a name built by ``scenario.controller``) on ``scenario``.
 
-    dt, t_max: step and horizon [s], the scenario's by default. metrics (the
-    metrics.json content): scenario and controller identity (with
-    ``controller.describe()``), robots, arrivals (``bench.metrics.arrival_summary``),
+    dt, t_max: step and horizon [s], the scenario's by default
+    (``scenario_checks.run_steps``). metrics (the metrics.json content): scenario and
+    controller identity (with ``controller.describe()``), robots, arrivals
+    (``bench.sim.metrics.arrival_summary``),
     ``left_tube`` (robots that left the tube), ``status`` ("arrived", "timeout",
     "stalled" or "left_tube": the run ended with robots outside) and its flags
     ``timeout`` and ``stalled``, steps, dt_s, t_max_s, the robot model's settings
     (``RobotModel.settings``), safety figures
-    (``bench.metrics.safety_summary``), motion (``MotionLog.summary``), CallInfo
+    (``bench.sim.metrics.safety_summary``), motion (``MotionLog.summary``), CallInfo
     totals (solves, infeasible, infeasible_pair, failed, recoveries, brakes summed;
     max_slack maxed) and the wall-clock medians ``TIMING_KEYS``, the only entries that
     differ between identical runs.
 
-    robot: the robot and sensing model (``bench.robots``; None: the ideal robot, run
+    robot: the robot and sensing model (``bench.sim.robots``; None: the ideal robot, run
     by the loop below unchanged). Its noise is seeded by ``scenario.seed`` (0 for the
     preset's start). Under a model with T_c > dt, ``call_ns``, ``sense_ns`` and
     ``call_infos`` have one entry per controller call, not per step.
     """
     ctrl = scenario.controller(controller) if isinstance(controller, str) else controller
-    dt = float(scenario.dt if dt is None else dt)
-    t_max = float(scenario.t_max if t_max is None else t_max)
-    if not (math.isfinite(dt) and dt > 0 and math.isfinite(t_max) and t_max > 0):
-        raise UsageError(f"dt and t_max must be positive seconds, got dt={dt!r}, t_max={t_max!r}")
-    n_max = max(1, math.ceil(t_max / dt - 1e-9))
+    steps = run_steps(scenario, dt, t_max)
+    dt, t_max, n_max = steps.dt, steps.t_max, steps.steps
     model = robots.IDEAL if robot is None else robot
     model.check(dt, ctrl)
     loop = (

@@ -2,9 +2,9 @@
 
 Every line is checked: a row with the wrong number of fields, a value that does not
 parse as its column's type, or a last row the file ends inside of (a file written
-by ``bench.io`` always ends with a newline) is a *bad line*. By default a bad line
+by ``bench.files`` always ends with a newline) is a *bad line*. By default a bad line
 is an error naming the file and the line; with ``lenient`` the bad lines are left
-out and listed, which is what a repair (``--force``) does after ``bench.io.backup``.
+out and listed, which is what a repair (``--force``) does after ``bench.files.backup``.
 
 Files carry their schema version in the ``schema_version`` column (a file without
 it is version 1). An older file is migrated in memory by ``MIGRATIONS`` (its
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench.schema import (
+from bench.tables.schema import (
     NA,
     SETTINGS_COLUMN,
     VERSION,
@@ -252,3 +252,13 @@ def read_table(path: Path, table: Table, *, lenient: bool = False) -> TableFile:
     except SchemaError as exc:
         raise SchemaError(f"{path}: {exc}") from exc
     return TableFile(path=path, frame=frame, version=version, bad=bad)
+
+
+def read(path: str | Path, table: Table) -> pd.DataFrame:
+    """Read and schema-check a results CSV; a clear error names the file, line and column.
+
+    Strict (:func:`read_table`): a truncated or corrupt row is an error
+    naming its line; a file of an older schema version is migrated (its settings
+    unknown) or refused with a message that says how to regenerate it.
+    """
+    return read_table(Path(path), table).frame

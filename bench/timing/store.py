@@ -3,7 +3,7 @@
 A ``timing.csv`` row summarizes a pass; the claims need the calls themselves to
 bootstrap intervals (``bench.claims.bootstrap``). Every timed pass of a cell (each
 call mode of the replay, the closed loop) is kept in ``DIR/samples/<digest>.npz``,
-where the digest is that of the cell-key text (``bench.schema.cell_key_strings``), so
+where the digest is that of the cell-key text (``bench.tables.schema.cell_key_strings``), so
 a row finds its file from its own key columns. :class:`SampleStore` reads a
 folder's files lazily.
 """
@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from bench import io
-from bench.schema import TIMING, cell_key_strings
+from bench import files
+from bench.tables.schema import TIMING, cell_key_strings
 from bench.timing.samples import Samples
 
 SAMPLES_DIR = "samples"  # under a results folder
@@ -40,10 +40,10 @@ def write_samples(
 ) -> Path:
     """Write passes under a cell-key text (``key``: the key itself, kept for readers)."""
     arrays: dict[str, Any] = {"key_text": np.asarray(key_text), "passes": np.asarray(len(passes))}
-    arrays["key"] = np.asarray(json.dumps(io.to_jsonable(key or {}), sort_keys=True))
+    arrays["key"] = np.asarray(json.dumps(files.to_jsonable(key or {}), sort_keys=True))
     for i, samples in enumerate(passes):
         arrays.update(samples.to_arrays(f"p{i}_"))
-    return io.write_npz(samples_file(folder, key_text), **arrays)
+    return files.write_npz(samples_file(folder, key_text), **arrays)
 
 
 def load_cell_samples(path: str | Path) -> tuple[str, list[Samples]]:
