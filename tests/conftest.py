@@ -1,12 +1,13 @@
-"""Shared fixtures: a straight-channel test double of ``tube.Tube``, a tiny scenario,
-reference curves (sine and gazebo spline arc lengths by quadrature) and synthetic result
-tables from closed-form time models (no timing is measured)."""
+"""Shared fixtures: a straight-channel test double of ``tube.Tube``, a tiny scenario, the
+controller test doubles (tests/doubles.py) registered by name, reference curves (sine and
+gazebo spline arc lengths by quadrature) and synthetic result tables from closed-form time
+models (no timing is measured)."""
 
 from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -16,8 +17,9 @@ from numpy.typing import ArrayLike
 from scipy.integrate import IntegrationWarning, quad
 from scipy.interpolate import CubicSpline
 
-from bench.scenarios import Scenario
-from bench.schema import NA, ROBUSTNESS, SAFETY, TIMING, cell_key_strings, normalize
+import controllers
+from bench.sim.scenarios import Scenario
+from bench.tables.schema import NA, ROBUSTNESS, SAFETY, TIMING, cell_key_strings, normalize
 from bench.timing.store import SampleStore
 from tube import Frame
 from tube.frame import FramePoint
@@ -114,6 +116,24 @@ def tiny() -> Callable[..., Scenario]:
         return Scenario("tiny", StraightTube(), np.asarray(positions, dtype=float), **kw)  # type: ignore[arg-type]
 
     return make
+
+
+@pytest.fixture
+def register_double() -> Iterator[Callable[..., str]]:
+    """``register_double(cls, name=cls.name)``: a controller double (tests/doubles.py)
+    registered by name for the test (``controllers.create(name, ...)``, a scenario's
+    params), unregistered after it; returns the name."""
+    names: list[str] = []
+
+    def add(cls: type[controllers.Controller], name: str | None = None) -> str:
+        key = name or cls.name
+        controllers.register(key, cls)
+        names.append(key)
+        return key
+
+    yield add
+    for key in names:
+        controllers.unregister(key)
 
 
 # -- reference curves (tests/test_tube_curve.py, tests/test_tube_geometry.py) -------------
@@ -323,7 +343,7 @@ def _synthetic_safety(infeasible_runs: int = 0, seeds: int = 3) -> pd.DataFrame:
 def _synthetic_robustness(seeds: int = 2) -> pd.DataFrame:
     """A ROBUSTNESS table on tello-lab: apf and cbf-central, the ideal robot and a latency
     of 0.05 s; the CBF's latency runs violate."""
-    from bench.robots import IDEAL, RobotModel
+    from bench.sim.robots import IDEAL, RobotModel
 
     rows = []
     for model in (IDEAL, RobotModel(latency_s=0.05)):
@@ -401,6 +421,7 @@ def _synthetic_run(
     methods = {m.key: m for m in claims.ALL_METHODS}
     rng = np.random.default_rng(seed)
     store = SampleStore()
+    cell_passes: dict[str, list[Samples]] = {}
     rows: list[dict[str, object]] = []
     cells = [(key, m, 1.0) for key in models for m in robots]
     cells += [
@@ -443,11 +464,15 @@ def _synthetic_run(
                 cell = {c: base[c] for c in TIMING.cell_key}
                 cell.update(pairs=method.pairs, states_from=family, repeat=rep, density=d)
                 cell.update(impl=method.impl)
-                store.add(cell_key_strings([cell], TIMING)[0], [s])
+                # a cell holds both call modes of a controller (apf's centralized and
+                # distributed passes share its key): keep each, as the timing job does
+                cell_passes.setdefault(cell_key_strings([cell], TIMING)[0], []).append(s)
                 for unit in ("step", "robot"):
                     row = {**base, **cell, "mode": method.mode, "unit": unit, "states": states}
                     row.update(summarize_pass(s, unit), budget_hit=s.budget_hit)
                     rows.append(row)
+    for text, passes in cell_passes.items():
+        store.add(text, passes)
     return normalize(pd.DataFrame(rows), TIMING), store
 
 

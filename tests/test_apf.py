@@ -13,7 +13,7 @@ import controllers
 from controllers import smooth
 from controllers.apf import APF
 from controllers.neighbours import find_neighbours
-from tube import presets
+from tube import ConstantWidth, Curve, Tube, presets
 from tube.frame import Frame, FramePoint
 
 R_S, R_A = 0.4, 0.8
@@ -24,19 +24,19 @@ class RotatedStraightTube:
 
     Curve c(s) = origin + s t, t = (cos a, sin a), n = t rotated +90 deg; the
     section spans lam_min <= lam <= lam_max; kappa = 0 and r_s' = r_s (METHODS.md 2),
-    unless ``r_s_mod`` overrides it.
+    unless ``r_s_prime`` overrides it.
     """
 
-    def __init__(self, angle=0.3, origin=(1.0, -2.0), lam_min=-2.0, lam_max=1.0, r_s_mod=None):
+    def __init__(self, angle=0.3, origin=(1.0, -2.0), lam_min=-2.0, lam_max=1.0, r_s_prime=None):
         self.t = np.array([math.cos(angle), math.sin(angle)])
         self.n = np.array([-self.t[1], self.t[0]])
         self.o = np.asarray(origin, dtype=float)
         self.r_t = (lam_max - lam_min) / 2
         self.mu = (lam_max + lam_min) / 2
-        self.r_s_mod = r_s_mod
+        self.r_s_prime = r_s_prime
 
     def modified_safety_radius(self, r_s):
-        return r_s if self.r_s_mod is None else self.r_s_mod
+        return r_s if self.r_s_prime is None else self.r_s_prime
 
     def point_at(self, s, lam):
         s, lam = np.asarray(s, dtype=float), np.asarray(lam, dtype=float)
@@ -84,7 +84,7 @@ def reference(ctrl, p, v):
     """eq. modifiedcontroller term by term, from controllers.smooth (non-singular states)."""
     f = ctrl.tube.project(p)
     args_m = (ctrl.r_s, ctrl.r_a, ctrl.k2, ctrl.eps_m, ctrl.eps_s)
-    args_t = (ctrl.r_s_mod, ctrl.r_a, ctrl.k3, ctrl.eps_t, ctrl.eps_s)
+    args_t = (ctrl.r_s_prime, ctrl.r_a, ctrl.k3, ctrl.eps_t, ctrl.eps_s)
     out = np.zeros_like(p)
     for i in range(len(p)):
         w = v[i] * f.t[i] + smooth.dV_t(f.d_t[i], *args_t) * f.u[i]
@@ -123,8 +123,28 @@ def random_swarm(tube, rng, m=40, length=12.0, special=True):
 
 
 # -- the formula ------------------------------------------------------------------------
-def test_double_is_tube_like(tube):
-    assert isinstance(tube, controllers.TubeLike)
+def test_double_is_the_real_straight_tube(tube):
+    """The double stands for ``tube.Tube``: the real tube along the same line and section
+    (a ``TubeLike``) gives the same frames, r_s' and APF velocities."""
+    t = tube.t
+    real = Tube(
+        Curve.from_waypoints([tube.o, tube.o + 6.0 * t, tube.o + 12.0 * t]),
+        ConstantWidth(-2.0, 1.0, 12.0),
+    )
+    assert isinstance(real, controllers.TubeLike)
+    assert real.modified_safety_radius(R_S) == pytest.approx(R_S, abs=1e-9)
+    p, v = random_swarm(tube, np.random.default_rng(4), m=40, special=False)
+    want, got = tube.project(p), real.project(p)
+    for key in ("s", "t", "n", "lam", "kappa", "r_t", "mu", "m", "d_t", "grad_d_t", "u"):
+        np.testing.assert_allclose(getattr(got, key), getattr(want, key), atol=1e-12, err_msg=key)
+    for x, y in p[:5]:
+        np.testing.assert_allclose(real.project_one(x, y), tube.project_one(x, y), atol=1e-12)
+    inside = want.d_t > R_S
+    ours = APF(real, R_S, R_A, k2=1.3, k3=0.7, eps_m=1e-3, eps_t=2e-3, eps_s=0.05)
+    theirs = APF(tube, R_S, R_A, k2=1.3, k3=0.7, eps_m=1e-3, eps_t=2e-3, eps_s=0.05)
+    np.testing.assert_allclose(
+        ours.velocities(p, v)[inside], theirs.velocities(p, v)[inside], rtol=1e-9, atol=1e-9
+    )
 
 
 def test_matches_reference_formula(apf, tube):
@@ -327,7 +347,7 @@ def test_defaults_and_create(tube):
     ctrl = controllers.create("apf", tube=tube, r_s=R_S, r_a=R_A)
     assert isinstance(ctrl, APF)
     assert ctrl.describe() == {"controller": "apf", "impl": "python", **controllers.defaults.APF}
-    assert ctrl.r_s_mod == R_S
+    assert ctrl.r_s_prime == R_S
 
 
 @pytest.mark.parametrize(
@@ -365,10 +385,10 @@ def test_bad_construction(tube, kwargs, match):
         APF(tube, **kw)
 
 
-@pytest.mark.parametrize("r_s_mod", [R_A, 0.9, 0.0])
-def test_modified_safety_radius_must_be_below_r_a(r_s_mod):
+@pytest.mark.parametrize("r_s_prime", [R_A, 0.9, 0.0])
+def test_modified_safety_radius_must_be_below_r_a(r_s_prime):
     with pytest.raises(controllers.ControllerError, match="modified safety radius"):
-        APF(RotatedStraightTube(r_s_mod=r_s_mod), R_S, R_A)
+        APF(RotatedStraightTube(r_s_prime=r_s_prime), R_S, R_A)
 
 
 # -- the real presets ----------------------------------------------------------------

@@ -17,7 +17,7 @@ import pytest
 
 from bench import claims
 from bench.claims import bootstrap
-from bench.schema import TIMING
+from bench.tables.schema import TIMING
 
 Factory = Callable[..., Any]  # a synthetic table factory fixture (tests/conftest.py)
 ROBOTS = (5, 20, 100, 500)
@@ -389,6 +389,24 @@ def power(t: float, growth: float, m0: float = 5.0, m1: float = 500.0) -> Any:
     return lambda m, d: t * (m / m0) ** (math.log(growth) / math.log(m1 / m0))
 
 
+def test_claim_b_rests_on_the_centralized_apf_raw_samples(synthetic_run: Factory) -> None:
+    """One pass: only raw samples give an interval (a single row median has none). The
+    centralized APF shares its cell with the distributed one; both keep their samples."""
+    d = data(synthetic_run, passes=1)
+    for method in (claims.APF_CENTRAL, claims.APF_DISTRIBUTED):
+        unit = "step" if method.mode == "centralized" else "robot"
+        for m in ROBOTS:
+            point = d.point(method, m, unit)
+            assert point is not None and point.raw, (method.key, m)
+            assert point.draws is not None and point.states == 12
+    apf = d.point(claims.APF_CENTRAL, 100, "step")
+    assert apf is not None and apf.estimate == pytest.approx(200.0 + 0.5 * 100, rel=0.05)
+    j = only(claims.claim_central_growth(d), method="CBF centralized", reading=claims.SECOND)
+    assert math.isfinite(j.lo) and math.isfinite(j.hi) and j.lo < 16.0 < j.hi
+    assert "no raw samples" not in j.basis and "no interval" not in j.basis
+    assert j.verdict == claims.HOLDS
+
+
 @pytest.mark.parametrize(
     ("growth", "noise", "verdict"),
     [
@@ -696,4 +714,8 @@ def test_evaluate_on_empty_table() -> None:
     results = claims.evaluate(TIMING.empty(), None)
     assert [r.key for r in results] == ["a", "b", "c", "d"]
     assert all(r.verdict == claims.INSUFFICIENT for r in results)
-    assert isinstance(results[0].table, pd.DataFrame | type(None))
+    # nothing to show: no table, no judgement, and the explanation says what is lacking
+    assert [r.table for r in results] == [None] * 4
+    assert all(not r.judgements for r in results)
+    assert "No robot count was measured" in results[0].explanation
+    assert results[3].numbers["timed_solves"] == 0

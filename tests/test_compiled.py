@@ -16,11 +16,11 @@ import pytest
 from conftest import StraightTube
 
 import controllers
-from bench import scenarios
+from bench.sim import scenarios
 from controllers import ControllerError
 from controllers.compiled import geometry, walls
 from controllers.neighbours import find_neighbours
-from tube import Frame, presets
+from tube import ConstantWidth, Curve, Frame, Tube, presets
 
 V_TOL = 1e-9  # compiled vs python velocities [m/s]
 SCENARIOS = [*scenarios.names()]
@@ -44,9 +44,12 @@ def seeded_state(name: str, seed: int = 0) -> tuple[Any, np.ndarray, np.ndarray]
 
 
 # -- the foot point ----------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["paper-sine", "gazebo-waypoints", "tello-lab", "dense"])
+@pytest.mark.parametrize(
+    "name", ["paper-sine", "gazebo-waypoints", "tello-lab", "dense", "squeeze"]
+)
 def test_frames_equal_project_one_bit_for_bit(name: str) -> None:
-    tube = presets.get(name)
+    # every kind of width profile: cosine, constant, sampled (squeeze)
+    tube = scenarios.get(name).tube if name == "squeeze" else presets.get(name)
     F, T = geometry.tube_tables(tube)
     rng = np.random.default_rng(3)
     s = rng.uniform(-2.0, tube.length + 2.0, 1500)
@@ -57,8 +60,11 @@ def test_frames_equal_project_one_bit_for_bit(name: str) -> None:
     ref = np.array([tube.project_one(x, y) for x, y in pts.tolist()])
     np.testing.assert_array_equal(out, ref)
     f, g = geometry.project(tube, pts), tube.project(pts)  # the runner's per-step frames
-    for name in Frame.__dataclass_fields__:
-        np.testing.assert_array_equal(getattr(f, name), getattr(g, name), err_msg=name)
+    for field in Frame.__dataclass_fields__:
+        if name == "squeeze":  # tube.project evaluates scipy's PCHIP, to 1e-12 (METHODS.md 2)
+            np.testing.assert_allclose(getattr(f, field), getattr(g, field), rtol=0, atol=1e-12)
+        else:
+            np.testing.assert_array_equal(getattr(f, field), getattr(g, field), err_msg=field)
 
 
 WALL_TOL = 1e-9  # compiled vs python wall distance [m] (METHODS.md 2.5's accuracy)
@@ -74,7 +80,7 @@ def test_wall_distance_compiled_matches_python(name: str) -> None:
     pts = np.concatenate([o["center"], o["wall_min"], o["wall_max"]])
     pts = pts[rng.integers(0, len(pts), 2000)] + rng.normal(0.0, 0.7, (2000, 2))
     f = tube.project(pts)
-    W, C = walls.wall_tables(tube.walls)
+    W, C = walls.wall_tables(tube)
     dist, ok = np.empty(len(pts)), np.empty(len(pts), dtype=bool)
     walls.near_distances(W, C, pts, f.s, dist, ok)
     ref, ref_ok = tube.walls.distance_near(pts, f.s)
@@ -86,8 +92,23 @@ def test_wall_distance_compiled_matches_python(name: str) -> None:
 
 
 def test_needs_a_real_tube() -> None:
+    # A plug-in tube without tables() (controllers.CompiledTubeLike) runs python only.
+    assert not isinstance(StraightTube(), controllers.CompiledTubeLike)
+    assert isinstance(presets.get("tello-lab"), controllers.CompiledTubeLike)
     with pytest.raises(ControllerError, match="needs a tube.Tube"):
         controllers.create("apf", tube=StraightTube(), r_s=0.2, r_a=0.4, impl="compiled")
+
+
+def test_needs_a_profile_with_a_table() -> None:
+    class Plain(ConstantWidth):  # the same profile, but no table
+        def table(self) -> None:
+            return None
+
+    curve = Curve.from_waypoints([(0.0, 0.0), (10.0, 0.0)])
+    tube = Tube(curve, Plain(-1.0, 1.0, curve.length), name="plain")
+    controllers.create("apf", tube=tube, r_s=0.2, r_a=0.4)  # python: fine
+    with pytest.raises(ControllerError, match="tube 'plain': the Plain profile has no table"):
+        controllers.create("cbf-distributed", tube=tube, r_s=0.2, r_a=0.4, impl="compiled")
 
 
 def test_unknown_impl_lists_the_choices() -> None:
@@ -192,7 +213,7 @@ def test_cached_kernels_dropped_when_a_source_changed(tmp_path: Any) -> None:
 def test_compiled_run_measures_the_wall_distance_within_tolerance() -> None:
     # The runner of a compiled controller measures each step with the compiled wall
     # search: the same per-step minima as Tube.boundary_distance on its trajectory.
-    from bench import runner
+    from bench.sim import runner
 
     sc = scenarios.get("tello-lab").perturbed(2)
     res = runner.run(sc, sc.controller("apf", impl="compiled"), t_max=2.0, record_trajectory=True)

@@ -24,7 +24,6 @@ import math
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from bench.claims.bootstrap import ratio
 from bench.claims.common import (
@@ -38,13 +37,12 @@ from bench.claims.common import (
     ClaimResult,
     Judgement,
     Method,
-    claim_verdict,
     density_key,
     fmt_g,
     variants_text,
     within,
 )
-from bench.claims.judging import draws_of, judge
+from bench.claims.judging import claim_result, draws_of, judge
 from bench.claims.points import FloatArray, Point, TimingData
 
 TITLE = "Distributed per-robot times are limitedly affected by the number of robots"
@@ -199,15 +197,17 @@ def claim_distributed_flat(data: TimingData) -> ClaimResult:
         "by construction; along density (the neighbours per robot change, by the factor in "
         f"the basis column; the plan aims at {NEIGHBOUR_SPAN:g}x) is the test that could fail."
     )
-    if any(j.impl == "compiled" for j in judgements):
-        explanation += (
-            " The compiled APF and CBF (METHODS.md 4.6) are judged apart from the python "
-            "ones, along M over their own range and along density where timed."
-        )
-    else:
-        explanation += " No compiled rows: judged on the python implementation only."
-    numbers = {"threshold": FLAT_FACTOR, "lenient_threshold": LENIENT_FLAT_FACTOR}
-    verdict = claim_verdict(judgements)
-    return ClaimResult(
-        "c", TITLE, PAPER, verdict, explanation, numbers, pd.DataFrame(rows), judgements
+    compiled = any(j.impl == "compiled" for j in judgements)
+    return claim_result(
+        "c",
+        TITLE,
+        PAPER,
+        judgements,
+        rows,
+        explanation,
+        {"threshold": FLAT_FACTOR, "lenient_threshold": LENIENT_FLAT_FACTOR},
+        "The compiled APF and CBF (METHODS.md 4.6) are judged apart from the python ones, "
+        "along M over their own range and along density where timed."
+        if compiled
+        else None,
     )

@@ -26,7 +26,6 @@ import math
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from bench.claims.bootstrap import interval, ratio
 from bench.claims.common import (
@@ -40,13 +39,12 @@ from bench.claims.common import (
     ClaimResult,
     Judgement,
     Pair,
-    claim_verdict,
     fmt_g,
     reading_of,
     three_way,
     variants_text,
 )
-from bench.claims.judging import draws_of, judge
+from bench.claims.judging import claim_result, draws_of, judge
 from bench.claims.points import FloatArray, Point, TimingData
 
 TITLE = "Centralized CBF time grows rapidly with M, centralized APF time only a little"
@@ -229,18 +227,17 @@ def claim_central_growth(data: TimingData) -> ClaimResult:
         f". Headline holds for: {'; '.join(held) if held else 'none'}. The second table "
         "gives the local increments between consecutive M."
     )
-    if any(not j.reading.startswith(("headline", "second")) for j in judgements):
-        explanation += (
-            " The compiled APF against the python cbf-central (cbf-central has no compiled "
-            "implementation) is context, outside the verdict (METHODS.md 4.6)."
-        )
-    else:
-        explanation += " No compiled rows: judged on the python implementation only."
-    numbers = {
-        "threshold": GROWTH_RATIO,
-        "added_threshold": ADDED_TIME_RATIO,
-        "growth": growth,
-    }
-    verdict = claim_verdict(judgements)
-    table = pd.DataFrame(rows)
-    return ClaimResult("b", TITLE, PAPER, verdict, explanation, numbers, table, judgements)
+    context = any(not j.reading.startswith(("headline", "second")) for j in judgements)
+    return claim_result(
+        "b",
+        TITLE,
+        PAPER,
+        judgements,
+        rows,
+        explanation,
+        {"threshold": GROWTH_RATIO, "added_threshold": ADDED_TIME_RATIO, "growth": growth},
+        "The compiled APF against the python cbf-central (cbf-central has no compiled "
+        "implementation) is context, outside the verdict (METHODS.md 4.6)."
+        if context
+        else None,
+    )

@@ -4,18 +4,21 @@ Every judgement of claims (a)-(c) is made here (:func:`judge`), so the rules are
 written once: the percentile interval of the statistic's bootstrap draws; the
 three-way decision of the claim (``three_way`` or ``within`` of ``common``); a
 statistic resting on a trimmed point is ``TRIMMED`` whatever its interval; one
-without an interval (a point without values' spread) is ``INCONCLUSIVE``.
+without an interval (a point without values' spread) is ``INCONCLUSIVE``. A claim's
+result from its judgements is :func:`claim_result`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from bench.claims.bootstrap import LEVEL, interval
-from bench.claims.common import HEADLINE, TRIMMED, Judgement
+from bench.claims.common import HEADLINE, TRIMMED, ClaimResult, Judgement, claim_verdict
 from bench.claims.points import FloatArray, Point
 
 
@@ -83,3 +86,30 @@ def draws_of(points: Sequence[Point]) -> list[FloatArray] | None:
 
 
 LEVEL_TEXT = f"{LEVEL:.0%}"
+NO_COMPILED = "No compiled rows: judged on the python implementation only."
+
+
+def claim_result(
+    key: str,
+    title: str,
+    paper: str,
+    judgements: list[Judgement],
+    rows: list[dict[str, Any]],
+    explanation: str,
+    numbers: dict[str, Any],
+    compiled_text: str | None,
+) -> ClaimResult:
+    """The result of a claim judged on every variant: its verdict (``claim_verdict``),
+    the table of ``rows`` and ``explanation`` closed by ``compiled_text`` (what the
+    compiled rows are, METHODS.md 4.6), or by :data:`NO_COMPILED` when it is None."""
+    closing = compiled_text if compiled_text is not None else NO_COMPILED
+    return ClaimResult(
+        key,
+        title,
+        paper,
+        claim_verdict(judgements),
+        f"{explanation} {closing}",
+        numbers,
+        pd.DataFrame(rows),
+        judgements,
+    )

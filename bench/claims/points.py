@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from bench import defaults, schema
+from bench import defaults
 from bench.claims.bootstrap import DRAWS, MIN_STATES, Resampler, row_sigma
 from bench.claims.common import (
     SECTION_COLUMNS,
@@ -32,6 +32,7 @@ from bench.claims.common import (
     main_scenario,
     method_rows,
 )
+from bench.tables import schema
 from bench.timing.samples import Samples
 from bench.timing.store import SampleStore
 from bench.timing.summary import time_statistics, unit_values

@@ -3,7 +3,7 @@ against the planned cells before any work, :func:`prepare`.
 
 A planned cell is *done* when the file holds its cell key with every row the cell
 makes (``cell.expected_rows()``, if it has that method), made with the same
-settings (``cell.settings()``; ``bench.settings``). The check is per *series*: the
+settings (``cell.settings()``; ``bench.tables.settings``). The check is per *series*: the
 rows of one cell key but for the table's axes (robots and density of a timing
 series, the seed of a safety cell) must share every other setting, since reports
 compare and average along a series; the table's ``per_cell`` settings (a timing
@@ -13,7 +13,7 @@ settings, :func:`prepare` refuses with one line naming the setting
 and offering ``--force`` or a new ``--out``; results are never mixed.
 
 With ``force``, nothing is lost either: the file is first copied to
-``<name>.bak-<time>`` (``bench.io.backup``), then the rows made with other
+``<name>.bak-<time>`` (``bench.files.backup``), then the rows made with other
 settings are dropped (and listed), or for a damaged file the lines that do not
 parse, or for a file of an older schema the whole file, which the backup keeps.
 Rows made at another commit are reused, with a warning.
@@ -28,12 +28,13 @@ from typing import Any
 
 import pandas as pd
 
-from bench import io, schema, settings
+from bench import files
 from bench.environment import git_commit
 from bench.errors import UsageError
-from bench.io import backup
-from bench.schema import NA, VERSION, SchemaError, Table
-from bench.table_file import REGENERATE, TableFile, read_table
+from bench.files import backup
+from bench.tables import schema, settings
+from bench.tables.schema import NA, VERSION, SchemaError, Table
+from bench.tables.table_file import REGENERATE, TableFile, read_table
 
 OFFER = "run into a new --out, or add --force to back the file up and replace those rows"
 
@@ -108,7 +109,7 @@ def _planned_series(
             raise ValueError(
                 f"the cells of one sweep disagree within the series {_label(key, table)}: "
                 f"{settings.describe_differences(diffs, 'in one', 'in another')}; a setting "
-                "that cells of one table vary must be a cell-key column (bench.schema)"
+                "that cells of one table vary must be a cell-key column (bench.tables.schema)"
             )
     return out
 
@@ -183,7 +184,7 @@ def _read(out_csv: Path, table: Table, force: bool, notes: list[str]) -> TableFi
         return None
     lines = ", ".join(str(b.line) for b in found.bad[:10])
     more = f" and {len(found.bad) - 10} more" if len(found.bad) > 10 else ""
-    io.write_csv(out_csv, schema.sort(found.frame, table))
+    files.write_csv(out_csv, schema.sort(found.frame, table))
     notes.append(
         f"--force: backed up {out_csv} to {copy}; dropped {len(found.bad)} line(s) that do "
         f"not parse (line {lines}{more})"
@@ -245,7 +246,7 @@ def prepare(
             f"made with other settings ({lines[0]}{more})"
         )
         stored = stored[~drop].reset_index(drop=True)
-        io.write_csv(out_csv, schema.sort(stored, table))
+        files.write_csv(out_csv, schema.sort(stored, table))
     res.done = _done(cells, texts, stored, table)
     res.notes += _commit_warning(out_csv, stored, res.done, table)
     return res

@@ -33,12 +33,12 @@ from controllers.compiled.geometry import (
     TY,
     UX,
     UY,
-    TubeTables,
+    GeometryLayout,
     frame_one,
 )
 from controllers.compiled.geometry import frames as frames_of
 from controllers.compiled.native import monotonic_ns
-from controllers.smooth import _COT_67_5, _SIN_45
+from controllers.smooth import COT_67_5, SIN_45
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -58,7 +58,7 @@ class APFParams(NamedTuple):
     pair_max: float
     r_a: float
     d_cap: float  # the tube term's clamp [m]
-    r_s_mod: float
+    r_s_prime: float
     k3: float
     eps_t: float
 
@@ -69,9 +69,9 @@ def dbarrier(x: float, r: float, d2: float, k: float, eps: float, eps_s: float) 
     out = 0.0
     if x < d2:
         y = x / r
-        x2 = 1.0 + eps_s * _COT_67_5
+        x2 = 1.0 + eps_s * COT_67_5
         e, de = 0.0, 0.0  # (y - s(y), 1 - s'(y)), eq. sat
-        if y <= x2 - _SIN_45 * eps_s:
+        if y <= x2 - SIN_45 * eps_s:
             pass
         elif y >= x2:
             e, de = y - 1.0, 1.0
@@ -129,7 +129,7 @@ def velocity(
     d = fp[DT]
     if d < P.r_a:  # d_t <= 0: w = -WALL_MAX, full speed to the midpoint
         d = d if d > P.d_cap else P.d_cap
-        w = dbarrier(d, P.r_s_mod, P.r_a, P.k3, P.eps_t, P.eps_s)
+        w = dbarrier(d, P.r_s_prime, P.r_a, P.k3, P.eps_t, P.eps_s)
         vx += w * fp[UX]
         vy += w * fp[UY]
     n = math.hypot(vx, vy)
@@ -141,7 +141,7 @@ def velocity(
 @njit(cache=True)
 def velocity_one(
     F: FloatArray,
-    T: TubeTables,
+    T: GeometryLayout,
     P: APFParams,
     position: FloatArray,
     v_max: float,
@@ -191,7 +191,7 @@ def _gather(
 @njit(cache=True)
 def velocities(
     F: FloatArray,
-    T: TubeTables,
+    T: GeometryLayout,
     P: APFParams,
     positions: FloatArray,
     v_max: FloatArray,
@@ -226,7 +226,7 @@ def velocities(
 @njit(cache=True)
 def timed_distributed(
     F: FloatArray,
-    T: TubeTables,
+    T: GeometryLayout,
     P: APFParams,
     positions: FloatArray,
     v_max: FloatArray,
@@ -275,8 +275,8 @@ class CompiledAPF:
             push_0=pairs.push_0,
             pair_max=PAIR_MAX,
             r_a=ctrl.r_a,
-            d_cap=ctrl._d_cap,
-            r_s_mod=ctrl.r_s_mod,
+            d_cap=ctrl.d_cap,
+            r_s_prime=ctrl.r_s_prime,
             k3=ctrl.k3,
             eps_t=ctrl.eps_t,
         )
