@@ -164,28 +164,43 @@ class CBFBase(Controller):
         t0 = clock()
         qp = self.builder.build(*rows)
         info.build_ns += clock() - t0
-        if self.warm:  # from the last solution; in the same workspace while the pattern holds
-            x = self._attempt(
-                self.backend, qp, info, reuse=not qp.pattern_changed, warm_x=self._warm_x
-            )
+        x = self._first(qp, info, self._warm_x)
+        if self.warm:  # the next first attempt starts from this one's solution
             self._warm_x = x
-        else:
-            x = self._attempt(self.backend, qp, info)
-            if self.backend.reuses_workspace:
-                self.backend.reset()
         if x is None:
-            _count(info, qp)
-            t0 = clock()
-            qp = self.recovery_builder.build(*rows)
-            info.build_ns += clock() - t0
-            x = self._attempt(self.recovery_backend, qp, info)
-            self.recovery_backend.reset()
-            if x is None:
-                info.brakes += robots
-            else:
-                info.recoveries += 1
+            qp, x = self._recover(rows, info, robots, qp)
         self.qp, self.x = qp, x
         return x
+
+    def _first(self, qp: Any, info: CallInfo, warm_x: FloatArray | None) -> FloatArray | None:
+        """The first attempt at ``qp`` with ``solver``: warm (from ``warm_x``, in the same
+        workspace while the pattern holds) or cold (the workspace dropped after it)."""
+        if self.warm:
+            return self._attempt(
+                self.backend, qp, info, reuse=not qp.pattern_changed, warm_x=warm_x
+            )
+        x = self._attempt(self.backend, qp, info)
+        if self.backend.reuses_workspace:
+            self.backend.reset()
+        return x
+
+    def _recover(
+        self, rows: tuple[Any, ...], info: CallInfo, robots: int, failed: Any
+    ) -> tuple[Any, FloatArray | None]:
+        """Recover and brake (module docstring, steps 2-3) after the first attempt at the
+        QP ``failed`` (built from ``rows``, for ``robots`` robots) gave no usable x: count
+        it, re-solve the rows with relax=l1. Returns the l1 QP and its x (None: braked)."""
+        _count(info, failed)
+        t0 = time.perf_counter_ns()
+        qp = self.recovery_builder.build(*rows)
+        info.build_ns += time.perf_counter_ns() - t0
+        x = self._attempt(self.recovery_backend, qp, info)
+        self.recovery_backend.reset()
+        if x is None:
+            info.brakes += robots
+        else:
+            info.recoveries += 1
+        return qp, x
 
     def _attempt(
         self, backend: solvers.Backend, qp: Any, info: CallInfo, **kw: Any

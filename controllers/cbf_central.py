@@ -24,12 +24,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers import defaults
-from controllers.base import CENTRALIZED, CallInfo, ControllerError
+from controllers import decompose, defaults, solvers
+from controllers.base import CENTRALIZED, CallInfo, ControllerError, strict_bool
 from controllers.cbf_base import CBFBase
 from controllers.neighbours import Neighbours
 from controllers.pair_forms import all_pairs, certified_pairs
-from controllers.qp_rows import CentralBuilder
+from controllers.qp_rows import CentralBuilder, CentralQP
 
 if TYPE_CHECKING:
     from controllers.tube_protocol import TubeLike
@@ -77,9 +77,34 @@ class CBFCentral(CBFBase):
             )
         self.pairs = str(pairs)
         self._all: tuple[int, NDArray[np.intp]] | None = None  # (M, all_pairs(M)) cached
+        self.decompose = strict_bool(self.name, "decompose", self.options["decompose"])
+        dense_max = self.options["dense_max"]
+        if (
+            isinstance(dense_max, bool)
+            or not isinstance(dense_max, int | np.integer)
+            or dense_max < 0
+        ):
+            raise ControllerError(
+                f"{self.name}: dense_max must be an integer >= 0 (robots), got {dense_max!r}"
+            )
+        self.dense_max = int(dense_max)
+        # decompose: the dense components' solver, the larger ones' builder (its own
+        # pattern, so the sparse workspace follows the rest), last call's velocities
+        self.dense_backend = solvers.create(defaults.DENSE_SOLVER, self.options["tol"])
+        self.rest_builder = self.builder_class(self.rows)
+        self._last_v: FloatArray | None = None
 
     def describe(self) -> dict[str, Any]:
-        return {**super().describe(), "pairs": self.pairs}
+        out = {**super().describe(), "pairs": self.pairs}
+        if self.decompose:  # listed only when on, so that rows made before it match
+            out |= {"decompose": True, "dense_max": self.dense_max}
+        return out
+
+    def reset(self) -> None:
+        super().reset()
+        self.dense_backend.reset()
+        self.rest_builder.reset()
+        self._last_v = None
 
     def _pairs(self, positions: FloatArray, v_max: FloatArray, sensed: Neighbours) -> Any:
         """The pairs that get a row in this call (``pairs`` form)."""
@@ -102,7 +127,10 @@ class CBFCentral(CBFBase):
         pairs = self._pairs(positions, v_max, neighbours)
         info.geometry_ns = time.perf_counter_ns() - t0
         rows = (positions, v_max, frame.t, frame.d_t, frame.grad_d_t, pairs)
-        x = self._solve(rows, info, len(positions))
+        if self.decompose:
+            x: FloatArray | None = self._solve_decomposed(rows, info)
+        else:
+            x = self._solve(rows, info, len(positions))
         self.last = info
         if x is None:
             return np.zeros_like(positions)
@@ -113,3 +141,91 @@ class CBFCentral(CBFBase):
         info.extra["clipped"] = clip_speeds(v, v_max)
         info.extra["rows"] = len(qp.h)
         return v
+
+    def _solve_decomposed(self, rows: tuple[Any, ...], info: CallInfo) -> FloatArray:
+        """The QP of ``rows`` solved component by component (``controllers.decompose``).
+
+        The full QP is built (its rows are what a solution must satisfy, and ``self.qp``);
+        free components take x0; each dense one is solved by DAQP; the rest, the larger
+        busy components, as one QP with ``solver`` in the workspace that follows its
+        pattern (warm-started on a new setup from the last call's velocities while M is
+        unchanged). Each solve that gives no usable x is recovered and, failing that,
+        braked on its own (``_recover``): only that component's robots brake. Counts sum
+        over the solves (METHODS.md 4.3); ``setup`` speaks of the sparse workspace only
+        (DAQP keeps none). When a recovery ran, ``self.qp`` is the full QP with relax=l1
+        and x carries every robot's slack (0 where the first solve needed none).
+        """
+        clock = time.perf_counter_ns
+        m = len(rows[0])
+        t0 = clock()
+        qp = self.builder.build(*rows)
+        assert isinstance(qp, CentralQP)
+        comps = decompose.components(m, rows[5])
+        part = decompose.split(qp, comps, self.dense_max, defaults.FREE_TOL)
+        info.build_ns += clock() - t0
+        x = part.x
+        v = x[: 2 * m].reshape(m, 2)
+        slack = x[2 * m :] if qp.relax != "none" else np.zeros(m)
+        recovered = False
+        setup = info.setup
+        for block in part.blocks:
+            xb = self._attempt(self.dense_backend, block, info)
+            if xb is not None:
+                x[block.columns] = xb
+                continue
+            sub = decompose.restrict(rows, _member(m, block.robots))
+            rqp, xb = self._recover(sub, info, len(block.robots), block)
+            recovered = True
+            _place(v, slack, block.robots, rqp, xb)
+        info.setup = setup
+        rest = part.rest
+        if len(rest):
+            sub = decompose.restrict(rows, _member(m, rest))
+            t0 = clock()
+            rqp = self.rest_builder.build(*sub)
+            info.build_ns += clock() - t0
+            warm_x = None
+            if self.warm and self._last_v is not None and len(self._last_v) == m:
+                warm_x = np.zeros(len(rqp.q))
+                warm_x[: 2 * len(rest)] = self._last_v[rest].ravel()
+            xr = self._first(rqp, info, warm_x)
+            if xr is None:
+                rqp, xr = self._recover(sub, info, len(rest), rqp)
+                recovered = True
+            _place(v, slack, rest, rqp, xr)
+        if self.warm:
+            self._last_v = v.copy()
+        if recovered:
+            t0 = clock()
+            qp = self.recovery_builder.build(*rows)
+            info.build_ns += clock() - t0
+            x = np.concatenate([v.ravel(), slack])
+        info.extra |= {
+            "components": comps.count,
+            "free": part.free,
+            "dense": part.dense,
+            "rest": len(rest),
+            "largest": int(comps.sizes.max(initial=0)),
+        }
+        self.qp, self.x = qp, x
+        return x
+
+
+def _member(m: int, robots: NDArray[np.intp]) -> NDArray[np.bool_]:
+    out = np.zeros(m, dtype=bool)
+    out[robots] = True
+    return out
+
+
+def _place(
+    v: FloatArray, slack: FloatArray, robots: NDArray[np.intp], qp: Any, x: FloatArray | None
+) -> None:
+    """Write a part's solution (of the QP ``qp`` on ``robots``) into v (M, 2) and slack
+    (M,); None (braked): v = 0 and no slack."""
+    if x is None:
+        v[robots] = 0.0
+        slack[robots] = 0.0
+        return
+    v[robots] = qp.velocities(x)
+    if qp.relax != "none":
+        slack[robots] = qp.slack(x)

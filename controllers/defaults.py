@@ -45,6 +45,11 @@ CBF = {
 # pairs: which pairs get a row (METHODS.md 4.3): "neighbours" (within the sensing radius),
 # "all" (every pair, the paper's CBF), "certified" (every pair that can bind: as "all").
 PAIR_FORMS = ("neighbours", "all", "certified")
+# decompose: solve the QP as independent QPs over the components of its pair-row graph
+# (METHODS.md 4.3, controllers/decompose.py), the same optimum; off by default (turning it
+# on changes seeded closed-loop runs at solver round-off and the solve counts).
+# dense_max: components of at most this many robots are solved dense by DAQP, the larger
+# ones together as one sparse QP with ``solver`` (the cut measured in METHODS.md 4.3).
 CBF_CENTRAL = {
     **CBF,
     "relax": "none",
@@ -52,5 +57,11 @@ CBF_CENTRAL = {
     "warm": True,
     "recovery_solver": "clarabel",
     "pairs": "neighbours",
+    "decompose": False,
+    "dense_max": 16,
 }
+DENSE_SOLVER = "daqp"  # the solver of decompose's dense components
+# A component is *free* when every row holds at x0 = (v_hat, 0) to this [row units]: x0 is
+# then its optimum. Far below tol, far above round-off (a speed row at its vertex: ~1e-15).
+FREE_TOL = 1e-9
 CBF_DISTRIBUTED = {**CBF, "relax": "quadratic", "solver": "daqp", "recovery_solver": "daqp"}
