@@ -58,7 +58,7 @@ CBF_CENTRAL = {
     "recovery_solver": "clarabel",
     "pairs": "neighbours",
     "decompose": False,
-    "dense_max": 16,
+    "dense_max": 32,
 }
 DENSE_SOLVER = "daqp"  # the solver of decompose's dense components
 # A component is *free* when every row holds at x0 = (v_hat, 0) to this [row units]: x0 is
