@@ -253,3 +253,28 @@ def test_runs_are_deterministic(tmp_path):
     assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
     assert a.steps.equals(b.steps)
     assert a.metrics["seed"] == 7
+
+
+@pytest.mark.parametrize("disturbed", [False, True])
+@pytest.mark.parametrize("buffer_bytes", [0.0, 1e4, 32e6])
+def test_sampler_keeps_the_trajectory_s_rows_bit_for_bit(disturbed, buffer_bytes):
+    """A StateSampler keeps the rows of its steps (and the buffer's, while within its
+    budget) exactly as the trajectory holds them, ideal and disturbed loops alike."""
+    from bench.sim.robots import RobotModel
+    from bench.sim.state_sampler import StateSampler
+
+    sc = scenarios.get("tello-lab")
+    model = RobotModel(sensing_noise_m=0.01, latency_s=0.02) if disturbed else None
+    whole = runner.run(sc, "apf", t_max=0.5, record_trajectory=True, robot=model)
+    sampler = StateSampler([0, 7, 50], buffer_bytes)
+    kept = runner.run(sc, "apf", t_max=0.5, sampler=sampler, robot=model)
+    assert kept.trajectory is None
+    assert kept.steps.equals(whole.steps)
+    rows = sc.robots * 2 * 8  # bytes of one row
+    buffered = buffer_bytes >= rows * len(whole.trajectory)
+    assert sampler.every == buffered
+    want = range(len(whole.trajectory)) if buffered else [0, 7, 50]
+    assert sorted(sampler.rows) == list(want)
+    for k, row in sampler.rows.items():
+        assert row.tobytes() == whole.trajectory[k].tobytes()
+    assert sampler.has([0, 7, 50]) and not sampler.has([51])

@@ -219,7 +219,10 @@ def test_replay_rejects_a_mode_the_controller_lacks(fake):
 
 
 def _fake_run(calls: int, m: int, arrive_at: dict[int, int]):
-    """A RunResult-like object: robot j at (step, j); robot j arrives after step arrive_at[j]."""
+    """A runner.run double: robot j at (step, j); robot j arrives after step arrive_at[j].
+
+    It offers each trajectory row to the sampler (as the runner does) and counts its runs.
+    """
     dt = 0.01
     traj = np.zeros((calls + 1, m, 2))
     traj[:, :, 0] = np.arange(calls + 1)[:, None]
@@ -228,24 +231,37 @@ def _fake_run(calls: int, m: int, arrive_at: dict[int, int]):
     for j, k in arrive_at.items():
         arrival[j] = k * dt
         traj[k + 1 :, j] = np.nan
-    return SimpleNamespace(
-        trajectory=traj,
+    res = SimpleNamespace(
+        trajectory=None,
         arrival_s=arrival,
         times_s=np.arange(calls + 1) * dt,
         call_ns=np.zeros(calls, dtype=np.int64),
     )
 
+    def run(*args, sampler, **kw):
+        run.runs += 1
+        for k, row in enumerate(traj):
+            if sampler.wants(k):
+                sampler.keep(k, row.copy())
+        return res
 
-def test_record_states_even_spacing_active_robots(monkeypatch):
+    run.runs = 0
+    return run
+
+
+@pytest.mark.parametrize("buffer_bytes", [32e6, 0.0])
+def test_record_states_even_spacing_active_robots(monkeypatch, buffer_bytes):
     from bench.sim import runner
 
     # robot 0 is last commanded at call 29 (step 30), robot 1 at call 59: from call 60 on,
     # a single robot remains, so the states are spread over calls 0..59
-    fake_res = _fake_run(100, 3, {0: 30, 1: 60})
-    monkeypatch.setattr(runner, "run", lambda *a, **kw: fake_res)
+    fake_run = _fake_run(100, 3, {0: 30, 1: 60})
+    monkeypatch.setattr(runner, "run", fake_run)
     sc = SimpleNamespace(t_max=5.0, dt=0.01, v_max=np.array([1.0, 2.0, 3.0]))
     sc.controller = lambda name, **kw: name
-    states = record_states(sc, k=5)
+    states = record_states(sc, k=5, buffer_bytes=buffer_bytes)
+    # the plan (500 steps) missed: the buffer has every step, else a second run
+    assert fake_run.runs == (1 if buffer_bytes else 2)
     steps = [st.step for st in states]
     assert steps == [0, 15, 30, 44, 59]  # round(linspace(0, 59, 5))
     assert [st.robots for st in states] == [3, 3, 2, 2, 2]
@@ -256,6 +272,20 @@ def test_record_states_even_spacing_active_robots(monkeypatch):
     assert record_states(sc, k=5)[1].positions.tolist() == states[1].positions.tolist()
     # more states asked than steps: all of them
     assert len(record_states(sc, k=500)) == 60
+
+
+def test_record_states_runs_once_over_the_whole_horizon(monkeypatch):
+    """A run over its whole horizon keeps only the K planned rows, in a single run."""
+    from bench.sim import runner
+
+    fake_run = _fake_run(100, 3, {0: 30})
+    monkeypatch.setattr(runner, "run", fake_run)
+    sc = SimpleNamespace(t_max=1.0, dt=0.01, v_max=np.array([1.0, 2.0, 3.0]))
+    sc.controller = lambda name, **kw: name
+    states = record_states(sc, k=5, buffer_bytes=0.0)
+    assert fake_run.runs == 1
+    assert [st.step for st in states] == [0, 25, 50, 74, 99]
+    assert [st.robots for st in states] == [3, 3, 2, 2, 2]
 
 
 def test_states_npz_round_trip(tmp_path):
@@ -283,6 +313,61 @@ def test_record_states_real_run_is_deterministic():
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x.positions, y.positions)
     np.testing.assert_array_equal(a[0].positions, sc.positions)
+
+
+def _states_from_trajectory(sc, k: int, horizon_s: float | None) -> list[State]:
+    """record_states as it was before the runner sampled states: from the whole trajectory
+    of the reference run (the reference the sampled states must equal bit for bit)."""
+    from bench.sim import runner
+    from bench.timing.states import _pick_even
+
+    t_max = sc.t_max if horizon_s is None else min(sc.t_max, float(horizon_s))
+    res = runner.run(sc, sc.controller("apf"), t_max=t_max, record_trajectory=True)
+    dt = float(res.times_s[1] - res.times_s[0])
+    calls = len(res.call_ns)
+    arrived_step = np.where(
+        np.isnan(res.arrival_s), np.inf, np.round(np.nan_to_num(res.arrival_s) / dt)
+    )
+    done_sorted = np.sort(arrived_step)
+    counts = len(done_sorted) - np.searchsorted(done_sorted, np.arange(calls), side="right")
+    candidates = np.flatnonzero(counts >= 2)
+    if candidates.size == 0:
+        candidates = np.arange(calls)
+    chosen = candidates[_pick_even(len(candidates), k)]
+    v_all = np.asarray(sc.v_max, dtype=float)
+    return [
+        State(
+            positions=np.ascontiguousarray(res.trajectory[c][arrived_step > c], dtype=float),
+            v_max=np.ascontiguousarray(v_all[arrived_step > c]),
+            step=int(c),
+            time_s=float(res.times_s[c]),
+        )
+        for c in chosen
+    ]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "name, options, horizon_s, buffer_bytes",
+    [
+        ("dense", {"robots": 30}, 1.5, 0.0),  # the whole horizon: the planned rows
+        ("tello-lab", {}, None, 0.0),  # ends early, no buffer: run again
+        ("tello-lab", {}, None, 32e6),  # ends early: from the buffer
+    ],
+)
+def test_record_states_equal_the_trajectory_s_bit_for_bit(name, options, horizon_s, buffer_bytes):
+    from bench.sim import scenarios
+
+    sc = scenarios.get(name, **options)
+    want = _states_from_trajectory(sc, 7, horizon_s)
+    got = record_states(sc, k=7, horizon_s=horizon_s, buffer_bytes=buffer_bytes)
+    assert [s.step for s in got] == [s.step for s in want]
+    for a, b in zip(got, want, strict=True):
+        assert a.positions.tobytes() == b.positions.tobytes()
+        assert a.v_max.tobytes() == b.v_max.tobytes()
+        assert a.time_s == b.time_s
+    if name == "tello-lab":  # the run ended before its horizon: not the planned steps
+        assert got[-1].step < round(sc.t_max / sc.dt) - 1
 
 
 def test_run_timing_cell_apf_rows_and_shared_states(tmp_path):

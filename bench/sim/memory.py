@@ -10,8 +10,13 @@ the tables loaded too) 703 MB and 1.53 GB; the M = 100,000 timing command of
 METHODS.md 5 peaked at 3.4 GB (37.5 km). That is 74-134 kB per metre of tube above
 the interpreter's 200 MB; :data:`TUBE_BYTES_PER_M` takes the upper end. The runner,
 neighbour search and metrics add about :data:`ROBOT_BYTES` per robot, and a
-recorded trajectory 16 bytes per robot and step, twice (the list of states, then
-the stacked array).
+recorded trajectory (``simulate``'s figures, ``--animate``, ``--save-trajectory``) 16
+bytes per robot and step, twice (the list of states, then the stacked array). The
+timing's reference run keeps no trajectory (``bench.sim.state_sampler``): its K states
+and a buffer of at most 32 MB, within :data:`ROBOT_BYTES` and the base; measured at M =
+10,000 (K = 10 of 1000 steps, 2-core AMD EPYC, loaded) the peak RSS of building the
+scenario and recording its states is 428 MB, the tube build's own peak (648 MB when it
+kept the whole trajectory), against an estimate of 748 MB.
 
 :func:`check` refuses, with the figure, a run whose estimate exceeds the memory
 the machine has available (``MemAvailable``); M = 100,000 needs about 5.5 GB, M =

@@ -45,6 +45,7 @@ import controllers
 from bench.sim import metrics, robots, sensing
 from bench.sim.robots import RobotModel
 from bench.sim.scenario_checks import run_steps
+from bench.sim.state_sampler import StateSampler
 from controllers.compiled import COMPILED
 
 if TYPE_CHECKING:
@@ -111,7 +112,13 @@ def _check_velocities(
 class _ClosedLoop:
     """A run in progress: positions, the active robots, the logs; :meth:`step` advances it."""
 
-    def __init__(self, scenario: Scenario, ctrl: controllers.Controller, record: bool) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        ctrl: controllers.Controller,
+        record: bool,
+        sampler: StateSampler | None = None,
+    ) -> None:
         self.scenario, self.ctrl, self.tube = scenario, ctrl, scenario.tube
         m = scenario.robots
         self.p = np.array(scenario.positions, dtype=float)
@@ -131,6 +138,9 @@ class _ClosedLoop:
         frame = self.project(self.p)
         self.log.record(0.0, self.tube, self.p, frame, self.wall_distance)
         self.traj = [self.p.copy()] if record else None
+        self.sampler = sampler  # the rows of some steps, without the whole trajectory
+        if sampler is not None and sampler.wants(0):
+            sampler.keep(0, self.p.copy())
         self.call_ns: list[int] = []
         self.sense_ns: list[int] = []
         self.infos: list[controllers.CallInfo] = []
@@ -166,9 +176,15 @@ class _ClosedLoop:
         t = k * dt
         frame = self.project(pos)  # once per step: metrics and arrivals
         self.log.record(t, tube, pos, frame, self.wall_distance)
-        if self.traj is not None:
+        keep = self.sampler is not None and self.sampler.wants(k)
+        if self.traj is not None or keep:
             here = np.isnan(self.arrival) & np.isnan(self.left)
-            self.traj.append(np.where(here[:, None], self.p, np.nan))
+            row = np.where(here[:, None], self.p, np.nan)
+            if self.traj is not None:
+                self.traj.append(row)
+            if keep:
+                assert self.sampler is not None
+                self.sampler.keep(k, row)
 
         ell = np.asarray(tube.length_to_finish(pos, frame), dtype=float)
         self.motion.arc(idx, ell, dt)
@@ -208,8 +224,9 @@ class _DisturbedLoop(_ClosedLoop):
         record: bool,
         model: RobotModel,
         dt: float,
+        sampler: StateSampler | None = None,
     ) -> None:
-        super().__init__(scenario, ctrl, record)
+        super().__init__(scenario, ctrl, record, sampler)
         self.model = model
         self.every = model.control_steps(dt)
         self.seeing = sensing.Perception(
@@ -278,6 +295,7 @@ def run(
     dt: float | None = None,
     t_max: float | None = None,
     record_trajectory: bool = False,
+    sampler: StateSampler | None = None,
     progress: bool = False,
     robot: RobotModel | None = None,
 ) -> RunResult:
@@ -296,6 +314,11 @@ def run(
     max_slack maxed) and the wall-clock medians ``TIMING_KEYS``, the only entries that
     differ between identical runs.
 
+    record_trajectory: keep the whole trajectory (``RunResult.trajectory``, 16 bytes per
+    robot and step). sampler: keeps the trajectory rows of the steps it wants while the
+    run goes, the same rows bit for bit, without the whole trajectory
+    (``bench.sim.state_sampler``); None keeps none.
+
     robot: the robot and sensing model (``bench.sim.robots``; None: the ideal robot, run
     by the loop below unchanged). Its noise is seeded by ``scenario.seed`` (0 for the
     preset's start). Under a model with T_c > dt, ``call_ns``, ``sense_ns`` and
@@ -307,9 +330,9 @@ def run(
     model = robots.IDEAL if robot is None else robot
     model.check(dt, ctrl)
     loop = (
-        _ClosedLoop(scenario, ctrl, record_trajectory)
+        _ClosedLoop(scenario, ctrl, record_trajectory, sampler)
         if model.ideal
-        else _DisturbedLoop(scenario, ctrl, record_trajectory, model, dt)
+        else _DisturbedLoop(scenario, ctrl, record_trajectory, model, dt, sampler)
     )
     stalled = False
     bar = _progress_bar(t_max) if progress else None

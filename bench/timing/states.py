@@ -23,8 +23,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bench import defaults, files
+from bench.sim import state_sampler
+from bench.sim.scenario_checks import run_steps
 
 if TYPE_CHECKING:
+    from bench.sim.runner import RunResult
     from bench.sim.scenarios import Scenario
 
 REFERENCE_CONTROLLER = defaults.REFERENCE_CONTROLLER
@@ -64,6 +67,7 @@ def record_states(
     k: int = DEFAULT_STATES,
     horizon_s: float | None = None,
     states_from: str = REFERENCE_CONTROLLER,
+    buffer_bytes: float = state_sampler.BUFFER_BYTES,
 ) -> list[State]:
     """K states evenly spaced over a closed-loop run of ``states_from`` on ``scenario``.
 
@@ -72,15 +76,18 @@ def record_states(
     state is a step at which the controller was called, with the robots active then
     (arrived ones removed). Steps with fewer than two robots are skipped unless no
     step has two. Deterministic: the runner is.
-    """
-    from bench.sim import runner
 
+    The run keeps no trajectory (METHODS.md 5): a ``StateSampler`` keeps the rows of the
+    K steps a run over the whole horizon picks, and every row while they take at most
+    ``buffer_bytes``. A run that ends early (or drops below two robots) and outgrew the
+    buffer is run again, keeping the steps then known. The states are those of the
+    whole trajectory bit for bit.
+    """
     if k < 1:
         raise ValueError(f"the number of states must be at least 1, got {k}")
     t_max = scenario.t_max if horizon_s is None else min(scenario.t_max, float(horizon_s))
-    ctrl = scenario.controller(states_from)
-    res = runner.run(scenario, ctrl, t_max=t_max, record_trajectory=True)
-    assert res.trajectory is not None
+    planned = _pick_even(run_steps(scenario, None, t_max).steps, k)
+    res, sampler = _reference_run(scenario, states_from, t_max, planned, buffer_bytes)
     dt = float(res.times_s[1] - res.times_s[0]) if len(res.times_s) > 1 else scenario.dt
     calls = len(res.call_ns)
     # robot j is active at call c (state trajectory[c]) iff it arrived after step c
@@ -93,19 +100,37 @@ def record_states(
     if candidates.size == 0:
         candidates = np.arange(calls)
     chosen = candidates[_pick_even(len(candidates), k)]
+    if not sampler.has(chosen):  # not the planned steps, and past the buffer: again
+        res, sampler = _reference_run(scenario, states_from, t_max, chosen, 0.0)
+        assert len(res.call_ns) == calls and sampler.has(chosen), "the runner is deterministic"
     v_all = np.asarray(scenario.v_max, dtype=float)
     states = []
     for c in chosen:
         mask = arrived_step > c
         states.append(
             State(
-                positions=np.ascontiguousarray(res.trajectory[c][mask], dtype=float),
+                positions=np.ascontiguousarray(sampler.rows[int(c)][mask], dtype=float),
                 v_max=np.ascontiguousarray(v_all[mask]),
                 step=int(c),
                 time_s=float(res.times_s[c]),
             )
         )
     return states
+
+
+def _reference_run(
+    scenario: Scenario,
+    states_from: str,
+    t_max: float,
+    steps: NDArray[np.intp],
+    buffer_bytes: float,
+) -> tuple[RunResult, state_sampler.StateSampler]:
+    """The reference run over t_max [s], keeping the rows of ``steps`` (and the buffer)."""
+    from bench.sim import runner
+
+    sampler = state_sampler.StateSampler(steps.tolist(), buffer_bytes)
+    ctrl = scenario.controller(states_from)
+    return runner.run(scenario, ctrl, t_max=t_max, sampler=sampler), sampler
 
 
 def save_states(path: str | Path, states: list[State], meta: dict[str, Any]) -> Path:
