@@ -93,3 +93,16 @@ def parts(tube: Tube, queries: int = 4000) -> dict[str, str]:
     digest("walls.distance", *walls.distance(pts))
     digest("r_s'", tube.modified_safety_radius(0.4))
     return out
+
+
+def platform() -> str:
+    """A digest of the numeric platform the digests above depend on: numpy's version and
+    the last bits of its elementary functions (SIMD paths differ between CPU kinds)."""
+    h = hashlib.sha256(np.__version__.encode())
+    x = np.random.default_rng(7).uniform(-40.0, 40.0, 4096)
+    for f in (np.sin, np.cos, np.sqrt, np.exp, np.log1p, np.arctan2):
+        y = f(x, x[::-1]) if f is np.arctan2 else f(np.abs(x) * 0.1 if f is not np.sin else x)
+        _feed(h, y)
+    _feed(h, np.hypot(x, x[::-1]))
+    _feed(h, np.power(np.abs(x), 3.0))
+    return h.hexdigest()[:16]

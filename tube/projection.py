@@ -32,7 +32,6 @@ import functools
 import math
 from array import array
 from bisect import bisect_right
-from itertools import chain
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,6 +56,7 @@ SEED_STRIDE = 5  # the grid build seeds from every 5th sample
 SEED_CHUNK = 1 << 16  # cell centres per Newton batch of the grid build
 CELL_MIN, CELL_MAX, MAX_CELLS = 0.05, 0.25, 1 << 16  # seed-grid cell size [m] and count
 BLOCK = 1.0  # size of the blocks over which cells are flagged single [m]
+BLOCK_CHUNK = 1 << 14  # blocks per KD-tree of the single-block search
 SPLIT_MIN = 64  # from this many points on, Newton's few stragglers go on on their own
 _ROTATE = np.array([[-1.0], [1.0]])  # (t_y, t_x) -> n_c = (-t_y, t_x)
 
@@ -170,26 +170,23 @@ class Projector:
         self._grid = (float(x0), float(y0), 1.0 / cell, nx, ny)
         gx = x0 + (np.arange(nx) + 0.5) * cell
         gy = y0 + (np.arange(ny) + 0.5) * cell
-        a, bx, by = np.empty(nx * ny), np.empty(nx * ny), np.empty(nx * ny)
+        # The cells for the vectorized path, framed by a ring of off-grid cells (seed 0, never
+        # kept): rows a, b_x, b_y, and the step-3 limits d_t >= d_min, |lam| <= lam_max. The
+        # seed models are written into it chunk by chunk (no full-grid temporaries).
+        table = np.zeros((5, ny + 2, nx + 2))
+        table[3], table[4] = np.inf, -1.0
         rows_per_chunk = max(1, SEED_CHUNK // nx)
         for r0 in range(0, ny, rows_per_chunk):  # the cells row by row, in chunks
             rows = gy[r0 : r0 + rows_per_chunk]
-            at = slice(r0 * nx, (r0 + len(rows)) * nx)
-            a[at], bx[at], by[at] = self._seed_model(
-                np.column_stack([np.tile(gx, len(rows)), np.repeat(rows, nx)])
-            )
-        self._seed_py = tuple(_doubles(v) for v in (a, bx, by))
+            model = self._seed_model(np.column_stack([np.tile(gx, len(rows)), np.repeat(rows, nx)]))
+            for k, values in enumerate(model):
+                table[k, 1 + r0 : 1 + r0 + len(rows), 1:-1] = values.reshape(len(rows), nx)
+        self._seed_py = tuple(_doubles(table[k, 1:-1, 1:-1]) for k in range(3))
         single = self._single_blocks(x0, y0, cell * block, nx // block, ny // block)
-        cells = np.repeat(np.repeat(single, block, axis=0), block, axis=1).ravel()
-        self._single_py = bytes(cells.astype(np.uint8))
-        # The same cells for the vectorized path, framed by a ring of off-grid cells (seed 0,
-        # never kept): rows a, b_x, b_y, and the step-3 limits d_t >= d_min, |lam| <= lam_max.
-        table = np.zeros((5, ny + 2, nx + 2))
-        table[3], table[4] = np.inf, -1.0
-        inner = (slice(None), slice(1, -1), slice(1, -1))
-        table[inner] = np.array(
-            [a, bx, by, np.zeros_like(a), np.where(cells, self.reach, -1.0)]
-        ).reshape(5, ny, nx)
+        cells = np.repeat(np.repeat(single, block, axis=0), block, axis=1)
+        self._single_py = bytes(cells.astype(np.uint8).ravel())
+        table[3, 1:-1, 1:-1] = 0.0
+        table[4, 1:-1, 1:-1] = np.where(cells, self.reach, -1.0)
         self._seed_table = table.reshape(5, -1)
         self._grid_origin = np.array([[x0], [y0]])
         self._grid_last = np.array([[nx], [ny]], dtype=float)  # floor(g) clipped to [-1, n]
@@ -207,14 +204,24 @@ class Projector:
         curvy = float(kappa.max()) * self.reach >= 1.0
         # The samples within radius of each block, as (block, sample) index pairs: a block
         # is single when its samples are one run of consecutive indices (count = hi - lo + 1).
-        near = self._tree.query_ball_point(centres, radius)
-        count = np.fromiter(map(len, near), dtype=np.intp, count=len(near))
-        flat = np.fromiter(chain.from_iterable(near), dtype=np.intp, count=int(count.sum()))
-        out = np.ones(len(centres), dtype=bool)
+        # The pairs come from the KD-trees of the blocks and the samples in C (no Python list
+        # per block), a chunk of blocks at a time; the same pairs as query_ball_point's.
+        n = len(centres)
+        count = np.zeros(n, dtype=np.intp)
+        lo = np.full(n, np.iinfo(np.intp).max, dtype=np.intp)
+        hi = np.full(n, -1, dtype=np.intp)
+        for b0 in range(0, n, BLOCK_CHUNK):
+            at = slice(b0, min(n, b0 + BLOCK_CHUNK))
+            part = cKDTree(centres[at])
+            pairs = part.sparse_distance_matrix(self._tree, radius, output_type="ndarray")
+            i, j = pairs["i"], pairs["j"]
+            count[at] = np.bincount(i, minlength=at.stop - at.start)
+            np.minimum.at(lo[at], i, j)
+            np.maximum.at(hi[at], i, j)
+        out = np.ones(n, dtype=bool)
         some = np.flatnonzero(count)
         if some.size:
-            first = np.concatenate(([0], np.cumsum(count)[:-1]))[some]
-            lo, hi = np.minimum.reduceat(flat, first), np.maximum.reduceat(flat, first)
+            lo, hi = lo[some], hi[some]
             bad = hi - lo + 1 != count[some]
             if curvy:  # and max |kappa| reach < 1 over the run (tight bends only)
                 for i in np.flatnonzero(~bad).tolist():
