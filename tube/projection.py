@@ -262,8 +262,18 @@ class Projector:
         knots, table = self._knots, self._table
         m = len(s)
         held: tuple[NDArray[np.bool_], FloatArray] | None = None  # stopped earlier; their h
+        rows: NDArray[np.intp] | None = None  # the pieces whose columns c holds
         for it in range(iters):
-            c = np.take(table, np.searchsorted(knots, s, "right"), axis=1)
+            k = np.searchsorted(knots, s, "right")
+            if rows is None:
+                c = np.take(table, k, axis=1)
+            else:  # the same columns, gathered again only where the piece changed
+                moved = np.flatnonzero(k != rows)
+                if 2 * moved.size > m:
+                    c = np.take(table, k, axis=1)
+                elif moved.size:
+                    c[:, moved] = np.take(table, k[moved], axis=1)
+            rows = k
             tau = s - c[36]
             coef = c[:36].reshape(6, 6, m)  # Horner levels x (c_x, c_y, c'_x, c'_y, c''_x, c''_y)
             acc = coef[0] * tau

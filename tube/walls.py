@@ -157,7 +157,8 @@ class Walls:
         both = np.concatenate([full, full + m])  # ... and the same pieces of the lam_max wall
         self._near_start = self.s[full[1:]]  # piece k: start_k <= s < start_(k+1), ends open
         self._near_wall = np.array([[0], [len(full)]])  # column offset of each wall
-        a3, a2, a1, a0 = (self._pieces[both, 2 * i : 2 * i + 2].T for i in range(4))
+        rows = np.ascontiguousarray(self._pieces[both].T)  # (8, 2K): a3x a3y ... a0x a0y
+        a3, a2, a1, a0 = (rows[2 * i : 2 * i + 2] for i in range(4))
         zero, hb = np.zeros_like(a3), h[both]
         b3, b2, b1 = a3 / hb**3, a2 / hb**2, a1 / hb  # in u = s - s_j [m] instead of tau
         horner = [  # (w, w', w'') per Horner level, u^3 first
