@@ -224,9 +224,10 @@ class Curve:
 
         def fn(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
             sin, cos = np.sin(w * x), np.cos(w * x)
-            c = np.column_stack((x, amplitude * sin))
-            c1 = np.column_stack((np.ones_like(x), amplitude * w * cos))
-            c2 = np.column_stack((np.zeros_like(x), -amplitude * w * w * sin))
+            c, c1, c2 = np.empty((len(x), 2)), np.empty((len(x), 2)), np.empty((len(x), 2))
+            c[:, 0], c[:, 1] = x, amplitude * sin  # column_stack's values, without its copies
+            c1[:, 0], c1[:, 1] = 1.0, amplitude * w * cos
+            c2[:, 0], c2[:, 1] = 0.0, -amplitude * w * w * sin
             return c, c1, c2
 
         text = f"sine y = {amplitude:g} sin(2 pi x / {period:g}), x in [{x_start:g}, {x_end:g}]"
