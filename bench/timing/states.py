@@ -102,7 +102,8 @@ def record_states(
     chosen = candidates[_pick_even(len(candidates), k)]
     if not sampler.has(chosen):  # not the planned steps, and past the buffer: again
         res, sampler = _reference_run(scenario, states_from, t_max, chosen, 0.0)
-        assert len(res.call_ns) == calls and sampler.has(chosen), "the runner is deterministic"
+        if len(res.call_ns) != calls or not sampler.has(chosen):
+            raise RuntimeError(f"the reference run of {states_from!r} did not repeat itself")
     v_all = np.asarray(scenario.v_max, dtype=float)
     states = []
     for c in chosen:
