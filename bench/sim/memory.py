@@ -13,7 +13,7 @@ neighbour search and metrics add about :data:`ROBOT_BYTES` per robot, and a
 recorded trajectory (``simulate``'s figures, ``--animate``, ``--save-trajectory``) 16
 bytes per robot and step, twice (the list of states, then the stacked array). The
 timing's reference run keeps no trajectory (``bench.sim.state_sampler``): its K states
-and a buffer of at most 32 MB, within :data:`ROBOT_BYTES` and the base; measured at M =
+and a buffer of at most 32 MiB, within :data:`ROBOT_BYTES` and the base; measured at M =
 10,000 (K = 10 of 1000 steps, 2-core AMD EPYC, loaded) the peak RSS of building the
 scenario and recording its states is 428 MB, the tube build's own peak (648 MB when it
 kept the whole trajectory), against an estimate of 748 MB.

@@ -24,8 +24,9 @@ from collections.abc import Iterable
 import numpy as np
 from numpy.typing import NDArray
 
-# Every row is kept while the rows take at most this [bytes]: 1000 steps of 2,000 robots.
-BUFFER_BYTES = 32e6
+# Every row is kept while the rows take at most this [bytes], 32 MiB: the 1001 rows of a
+# run of 1000 steps of 2,000 robots (32.0 MB).
+BUFFER_BYTES = float(1 << 25)
 
 
 class StateSampler:
