@@ -4,13 +4,17 @@ The digests below were recorded from the tube code before its build was reworked
 2-core AMD EPYC development machine: every array of ``Tube.tables()``, the build's other
 arrays, and a seeded batch of queries (``tests/tube_fingerprint.py``). They depend on
 numpy's elementary functions to the last bit, so on another numeric platform (a
-``platform()`` digest other than the one recorded) the test is skipped.
+``platform()`` digest other than the one recorded) the test is skipped. They depend on
+BLAS's thread count too (the curve's Gauss-Legendre lengths are a matrix-vector product,
+whose last bits differ between one and two OpenBLAS threads at M = 20,000): the tubes are
+built, and were recorded, with one thread, as everywhere in the harness (METHODS.md 5).
 """
 
 from __future__ import annotations
 
 import pytest
 import tube_fingerprint
+from threadpoolctl import threadpool_limits
 
 from tube import presets
 
@@ -66,11 +70,11 @@ DIGESTS = {
         "r_s'": "613f15b538235080",
     },
     "dense M=20000": {
-        "tables.projection": "1597549915f86bb4",
-        "tables.walls": "ca19cef00597efff",
-        "projector": "9ff5571b05f94643",
-        "walls": "59aa347b632b16dc",
-        "curve": "9b236ce4b917e552",
+        "tables.projection": "4cb5c4593e6f75a9",
+        "tables.walls": "1f600514f8f1b2dc",
+        "projector": "74b6b12d77b9a741",
+        "walls": "e2b825b99f678219",
+        "curve": "4792b4be4f004191",
         "project": "b9bd65ab28405515",
         "project_one": "7ddc191f4a10017d",
         "boundary_distance": "6a77b32f06910495",
@@ -95,4 +99,6 @@ def _tube(name: str):
 def test_tube_build_is_bit_for_bit_the_recorded_one(name: str) -> None:
     if tube_fingerprint.platform() != RECORDED_ON:
         pytest.skip("digests recorded on another numeric platform (numpy, CPU kind)")
-    assert tube_fingerprint.parts(_tube(name)) == DIGESTS[name]
+    with threadpool_limits(1):
+        built = _tube(name)
+    assert tube_fingerprint.parts(built) == DIGESTS[name]
