@@ -48,6 +48,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from bench.errors import UsageError
     from bench.report.document import write_report
+    from bench.report.html_page import write_html
 
     if args.dir.is_file():
         raise UsageError(
@@ -56,4 +57,5 @@ def run(args: argparse.Namespace) -> int:
         )
     path = write_report(args.dir)
     print(path)
+    print(write_html(args.dir))
     return 0

@@ -11,7 +11,8 @@ in its own module:
 5. safety (``safety.csv``), all cores, against a deadline (``budget_min``,
    ``--budget-min``: default ``DEFAULT_BUDGET_MIN`` from the start, minus
    ``REPORT_RESERVE_S`` for the report): :mod:`bench.job.safety_phase`;
-6. the report (``bench.report.document.write_report``), and when ``reference`` is
+6. the report (``bench.report.document.write_report``) and its HTML page
+   (``bench.report.html_page.write_html``), and when ``reference`` is
    given (``--reference DIR``, what ``make reference`` does; never for ``quick``) a
    copy of the report, tables and timing figures into it (:mod:`bench.job.reference`).
 
@@ -192,6 +193,7 @@ def run_bench(
     """
     from bench import environment, files
     from bench.report.document import write_report
+    from bench.report.html_page import write_html
 
     start = time.perf_counter()  # the setup (folder check, environment) counts too
     plan = QUICK if quick else FULL if full else DEFAULT
@@ -214,6 +216,7 @@ def run_bench(
     record.save()
     t0 = time.perf_counter()
     path = write_report(out)
+    write_html(out)
     record.data["phases_s"]["report"] = round(time.perf_counter() - t0, 1)
     record.data["total_s"] = round(time.perf_counter() - start, 1)
     record.save()

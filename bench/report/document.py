@@ -31,40 +31,19 @@ from typing import Any
 
 import pandas as pd
 
-from bench import claims, defaults, files
+from bench import defaults, files
 from bench.errors import UsageError
 from bench.report.claims import claims_section
+from bench.report.inputs import Inputs
+from bench.report.inputs import load as load_inputs
 from bench.report.markdown import DASH, fmt, md_table, not_run
 from bench.report.paths import APF_FORMS_CSV, SIM_FOLDER, animation_path
 from bench.report.robustness import robustness_section
 from bench.report.safety import safety_section
 from bench.report.speed import solver_section, speed_section
-from bench.tables import schema, table_file
 from bench.tables.schema import NA
 
 SIM_SCENARIO = defaults.SIM_SCENARIO
-
-
-# -- inputs --------------------------------------------------------------------------
-
-
-def _read_table(path: Path, table: schema.Table) -> tuple[pd.DataFrame | None, str | None]:
-    if not path.exists():
-        return None, None
-    try:
-        return table_file.read(path, table), None
-    except schema.SchemaError as exc:
-        return None, str(exc)
-
-
-def _read_env(path: Path) -> tuple[dict[str, Any] | None, str | None]:
-    if not path.exists():
-        return None, None
-    try:
-        env = files.read_json(path)
-    except (OSError, ValueError) as exc:
-        return None, f"cannot read {path}: {exc}"
-    return (env if isinstance(env, dict) else None), None
 
 
 # -- tolerances, figures, environment ------------------------------------------------
@@ -172,26 +151,9 @@ def _threads_text(threads: Any) -> str:
     return ", ".join(parts) or DASH
 
 
-def environment_section(env: dict[str, Any] | None, error: str | None) -> str:
-    out = ["## 7. Environment\n"]
-    if env is None:
-        if error:
-            out.append(f"_Not recorded: {error}._\n")
-        else:
-            out.append(not_run("environment.json", "tubebench timing"))
-        return "\n".join(out)
-    known = [
-        ("CPU", env.get("cpu")),
-        ("cores", f"{env.get('cores')} ({env.get('cores_available', '?')} available)"),
-        ("OS", env.get("platform")),
-        ("Python", f"{env.get('python')} ({env.get('python_implementation', '')})".strip()),
-        ("threads", _threads_text(env.get("threads"))),
-        ("git commit", f"`{env.get('commit')}`"),
-        ("host", env.get("hostname")),
-        ("date", env.get("timestamp")),
-    ]
-    rows = [[k, str(v) if v is not None else DASH] for k, v in known]
-    shown = {
+# environment.json keys shown in the first rows (the rest follow as they are)
+ENV_SHOWN = frozenset(
+    {
         "cpu",
         "cores",
         "cores_available",
@@ -204,14 +166,50 @@ def environment_section(env: dict[str, Any] | None, error: str | None) -> str:
         "timestamp",
         "packages",
     }
+)
+
+
+def environment_rows(env: dict[str, Any]) -> list[list[str]]:
+    """The rows of the environment table (what, value), packages apart: REPORT.md's
+    section 7 and the HTML page show these."""
+    known = [
+        ("CPU", env.get("cpu")),
+        ("cores", f"{env.get('cores')} ({env.get('cores_available', '?')} available)"),
+        ("OS", env.get("platform")),
+        ("Python", f"{env.get('python')} ({env.get('python_implementation', '')})".strip()),
+        ("threads", _threads_text(env.get("threads"))),
+        ("git commit", f"`{env.get('commit')}`"),
+        ("host", env.get("hostname")),
+        ("date", env.get("timestamp")),
+    ]
+    rows = [[k, str(v) if v is not None else DASH] for k, v in known]
     for k, v in env.items():
-        if k not in shown:
+        if k not in ENV_SHOWN:
             rows.append([k, json.dumps(v) if isinstance(v, dict | list) else str(v)])
-    out.append(md_table(["", "value"], rows, align="ll") + "\n")
+    return rows
+
+
+def package_rows(env: dict[str, Any]) -> list[list[str]]:
+    """(package, version) rows of environment.json, sorted."""
     packages = env.get("packages")
-    if isinstance(packages, dict) and packages:
+    if not isinstance(packages, dict):
+        return []
+    return [[str(k), str(v)] for k, v in sorted(packages.items())]
+
+
+def environment_section(env: dict[str, Any] | None, error: str | None) -> str:
+    out = ["## 7. Environment\n"]
+    if env is None:
+        if error:
+            out.append(f"_Not recorded: {error}._\n")
+        else:
+            out.append(not_run("environment.json", "tubebench timing"))
+        return "\n".join(out)
+    out.append(md_table(["", "value"], environment_rows(env), align="ll") + "\n")
+    packages = package_rows(env)
+    if packages:
         out.append("Packages:\n")
-        out.append(md_table(["package", "version"], sorted(packages.items()), align="ll") + "\n")
+        out.append(md_table(["package", "version"], packages, align="ll") + "\n")
     return "\n".join(out)
 
 
@@ -315,28 +313,20 @@ def run_section(bench: dict[str, Any] | None) -> str:
 # -- the report ------------------------------------------------------------------------
 
 
-def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
-    """The text of ``REPORT.md`` for ``run_dir`` (regenerating the timing figures)."""
+def build_report(run_dir: str | Path, *, figures: bool = True, inputs: Inputs | None = None) -> str:
+    """The text of ``REPORT.md`` for ``run_dir`` (regenerating the timing figures), from
+    ``inputs`` (``bench.report.inputs.load(run_dir)`` when not given)."""
     run_dir = Path(run_dir)
-    timing, t_err = _read_table(run_dir / "timing.csv", schema.TIMING)
-    safety, s_err = _read_table(run_dir / "safety.csv", schema.SAFETY)
-    robust, _ = _read_table(run_dir / "robustness.csv", schema.ROBUSTNESS)
-    env, e_err = _read_env(run_dir / "environment.json")
-    bench, _ = _read_env(run_dir / "bench.json")
     from bench.report import figures as report_figures
-    from bench.timing.store import SAMPLES_DIR, SampleStore
 
-    samples = SampleStore(run_dir / SAMPLES_DIR)
-    cut = ((bench or {}).get("timing") or {}).get("cut") or {}
-    data = claims.TimingData(timing, samples, cut)
+    got = inputs if inputs is not None else load_inputs(run_dir)
+    timing, safety, env, bench, data = got.timing, got.safety, got.env, got.bench, got.data
     written: list[str] = []
     if figures and timing is not None and not timing.empty:
         paths = report_figures.write_timing_figures(data, run_dir / "figures", env)
         written = [p.name for p in paths]
-    safety_run = (bench or {}).get("safety") or {}
-    results = claims.evaluate(
-        data, safety, safety_planned=safety_run.get("planned"), robustness=robust
-    )
+    safety_run = got.safety_run
+    results = got.results
 
     where = report_figures.machine_line(env, timing)
     commit = (env or {}).get("commit") or (
@@ -352,9 +342,8 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
     meta_text = "; ".join(m for m in meta if m)
     if meta_text:
         head.append(f"\n{meta_text}.\n")
-    for name, err in (("timing.csv", t_err), ("safety.csv", s_err), ("environment.json", e_err)):
-        if err:
-            head.append(f"\n**Warning**: {name} could not be read: {err}\n")
+    for name, err in got.errors.items():
+        head.append(f"\n**Warning**: {name} could not be read: {err}\n")
     verdicts = ", ".join(f"({c.key}) {c.verdict}" for c in results)
     head.append(f"\nClaims: {verdicts} (section 4).\n")
     sections = [
@@ -365,7 +354,7 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
         claims_section(results, data.passes),
         tolerances_section(timing, safety),
         sim_section(run_dir),
-        environment_section(env, e_err),
+        environment_section(env, got.errors.get("environment.json")),
         run_section(bench),
         robustness_section(run_dir),
     ]

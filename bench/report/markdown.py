@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -81,3 +82,14 @@ def fmt_floor(x: Any, floor: float | None, sig: int = 3) -> str:
 def is_nan(v: Any) -> bool:
     """True for a float NaN (not for None or a string)."""
     return isinstance(v, float) and math.isnan(v)
+
+
+@dataclass(frozen=True)
+class TextTable:
+    """A table of formatted cells: what REPORT.md prints with :func:`md_table` and the
+    HTML page shows as a sortable table (``bench.report.html_page``)."""
+
+    title: str
+    headers: list[str]
+    rows: list[list[str]]
+    align: str  # one "l" or "r" per column

@@ -11,6 +11,7 @@ from bench import defaults
 
 SIM_FOLDER = "sim"  # figures/sim/<controller>/{distances,snapshots}.png
 APF_FORMS_CSV = "apf_forms.csv"  # the paper's two APF forms compared (bench.report.apf_forms)
+HTML_REPORT = "REPORT.html"  # the interactive page beside REPORT.md (bench.report.html_page)
 
 
 def animation_path(out: Path) -> Path | None:

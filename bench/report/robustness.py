@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from bench import files
-from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
+from bench.report.markdown import DASH, TextTable, fmt, fmt_floor, md_table, not_run
 from bench.robustness.plan import AXES, config_text
 from bench.robustness.summary import PER_OBSERVER, breaking_points, margin_table, summarize
 from bench.tables import schema, table_file
@@ -82,10 +82,11 @@ DETAIL_HEADERS = [
 ]
 
 
-def _breaks_table(summary: pd.DataFrame) -> str:
+def _breaks_cells(summary: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+    """Headers and rows of "where each configuration first fails" (no rows: none)."""
     points = breaking_points(summary)
     if points.empty:
-        return ""
+        return [], []
     axes = list(dict.fromkeys(points["axis"]))
     ref = summary[summary["axis"] == "ideal"].set_index(["scenario", "controller", "relax"])
     rows = []
@@ -106,7 +107,14 @@ def _breaks_table(summary: pd.DataFrame) -> str:
                 row.append(f"**fails at {fmt(r['breaks_at'])}** ({r['successes']}/{r['seeds']})")
         rows.append(row)
     headers = ["scenario", "configuration", "ideal robot", *(_axis_name(a) for a in axes)]
-    text = md_table(headers, rows, align="ll" + "r" * (len(axes) + 1)) + "\n"
+    return headers, rows
+
+
+def _breaks_table(summary: pd.DataFrame) -> str:
+    headers, rows = _breaks_cells(summary)
+    if not rows:
+        return ""
+    text = md_table(headers, rows, align="ll" + "r" * (len(headers) - 2)) + "\n"
     return (
         text
         + "\n"
@@ -161,6 +169,26 @@ def _margin_section(summary: pd.DataFrame) -> list[str]:
         "with stalls is still listed: arrivals show it.\n",
         md_table(headers, rows, align="lll" + "r" * 7) + "\n",
     ]
+
+
+def robustness_tables(summary: pd.DataFrame) -> list[TextTable]:
+    """Section 9's tables as cells, for the HTML page: where each configuration first
+    fails, and every point of every axis (the ideal robot first; no margin search)."""
+    out = []
+    headers, rows = _breaks_cells(summary)
+    if rows:
+        align = "ll" + "r" * (len(headers) - 2)
+        out.append(TextTable("Where each configuration first fails", headers, rows, align))
+    base = summary[summary["margin"].fillna(0.0) == 0.0]
+    order = ["ideal", *(a for a in dict.fromkeys(base["axis"]) if a != "ideal")]
+    detail = []
+    for axis in order:
+        part = base[base["axis"] == axis]
+        detail += [[_axis_name(axis), *row] for row in _detail_rows(part)]
+    if detail:
+        align = "lll" + "r" * 9
+        out.append(TextTable("Every point", ["axis", *DETAIL_HEADERS], detail, align))
+    return out
 
 
 def robustness_section(run_dir: Path) -> str:

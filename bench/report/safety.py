@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from bench import claims
-from bench.report.markdown import DASH, fmt, fmt_floor, md_table, not_run
+from bench.report.markdown import DASH, TextTable, fmt, fmt_floor, md_table, not_run
 from bench.safety.summary import GROUP_COLUMNS, series_texts, summarize_safety
 from bench.tables.schema import NA
 
@@ -174,6 +174,40 @@ def _trimmed_note(summ: pd.DataFrame, run: Mapping[str, Any]) -> str:
     return ""
 
 
+def _variant(summ: pd.DataFrame) -> Callable[[pd.Series], str]:
+    """The relax column's cell: the relax mode, gammas where they vary, the pair form."""
+    gammas = summ.loc[summ["controller"] != "apf", ["gamma_m", "gamma_t"]].drop_duplicates()
+    vary_gamma = len(gammas) > 1
+
+    def variant(r: pd.Series) -> str:
+        text = str(r["relax"])
+        if vary_gamma and r["relax"] != NA:
+            text += f", gamma {fmt(r['gamma_m'])}/{fmt(r['gamma_t'])}"
+        if r["pairs"] not in (NA, "neighbours"):
+            text += f", {r['pairs']} pairs"
+        return text
+
+    return variant
+
+
+def safety_tables(safety: pd.DataFrame, run: Mapping[str, Any] | None = None) -> list[TextTable]:
+    """Section 3's tables (arrival and margins, QP diagnostics, motion) as cells."""
+    summ = summarize_safety(safety, planned=(run or {}).get("planned"))
+    variant = _variant(summ)
+    qp = summ[summ["controller"] != "apf"]
+    out = []
+    for title, part, columns in (
+        ("Arrival and margins", summ, _margin_columns(variant)),
+        ("QP diagnostics", qp, _diagnostics_columns(variant)),
+        ("Motion", summ, _motion_columns(variant)),
+    ):
+        if not part.empty:
+            rows = [[cell(r) for _, _, cell in columns] for _, r in part.iterrows()]
+            headers = [header for header, _, _ in columns]
+            out.append(TextTable(title, headers, rows, "".join(a for _, a, _ in columns)))
+    return out
+
+
 def safety_section(safety: pd.DataFrame | None, run: Mapping[str, Any] | None = None) -> str:
     """Section 3 from ``safety.csv``; run: what ``bench.json`` records of the bench's
     safety phase (``bench.job.safety_phase.run_safety``: the seeds planned per series),
@@ -199,16 +233,7 @@ def safety_section(safety: pd.DataFrame | None, run: Mapping[str, Any] | None = 
     note = _trimmed_note(summ, run)
     if note:
         out.append(note)
-    gammas = summ.loc[summ["controller"] != "apf", ["gamma_m", "gamma_t"]].drop_duplicates()
-    vary_gamma = len(gammas) > 1
-
-    def variant(r: pd.Series) -> str:
-        text = str(r["relax"])
-        if vary_gamma and r["relax"] != NA:
-            text += f", gamma {fmt(r['gamma_m'])}/{fmt(r['gamma_t'])}"
-        if r["pairs"] not in (NA, "neighbours"):
-            text += f", {r['pairs']} pairs"
-        return text
+    variant = _variant(summ)
 
     out.append("### Arrival and margins\n")
     out.append(_table(summ, _margin_columns(variant)))

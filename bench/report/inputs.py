@@ -1,0 +1,85 @@
+"""What a report reads from a results folder, read once (METHODS.md 6).
+
+:func:`load` reads ``timing.csv``, ``safety.csv``, ``robustness.csv``,
+``environment.json``, ``bench.json`` and the raw samples, and judges the claims
+(``bench.claims.evaluate``): REPORT.md (``bench.report.document``) and the HTML page
+(``bench.report.html_page``) both render one :class:`Inputs`, so the two cannot
+disagree about a number. Every input is optional; one that cannot be read is
+``None`` with its error in ``errors``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from bench import claims, files
+from bench.tables import schema, table_file
+
+
+@dataclass
+class Inputs:
+    """The tables, records and claims of one results folder."""
+
+    run_dir: Path
+    timing: pd.DataFrame | None
+    safety: pd.DataFrame | None
+    robustness: pd.DataFrame | None
+    env: dict[str, Any] | None
+    bench: dict[str, Any] | None
+    data: claims.TimingData
+    results: list[claims.ClaimResult]
+    errors: dict[str, str] = field(default_factory=dict)  # file name -> why it is unread
+
+    @property
+    def safety_run(self) -> dict[str, Any]:
+        """What ``bench.json`` records of the bench's safety phase ({} without one)."""
+        return (self.bench or {}).get("safety") or {}
+
+
+def read_table(path: Path, table: schema.Table) -> tuple[pd.DataFrame | None, str | None]:
+    """The table at ``path`` (None if absent), or None and why it cannot be read."""
+    if not path.exists():
+        return None, None
+    try:
+        return table_file.read(path, table), None
+    except schema.SchemaError as exc:
+        return None, str(exc)
+
+
+def read_json(path: Path) -> tuple[dict[str, Any] | None, str | None]:
+    """The JSON object at ``path`` (None if absent or not an object), or None and why."""
+    if not path.exists():
+        return None, None
+    try:
+        value = files.read_json(path)
+    except (OSError, ValueError) as exc:
+        return None, f"cannot read {path}: {exc}"
+    return (value if isinstance(value, dict) else None), None
+
+
+def load(run_dir: str | Path) -> Inputs:
+    """Read every input of ``run_dir`` and judge the claims on them."""
+    from bench.timing.store import SAMPLES_DIR, SampleStore
+
+    run_dir = Path(run_dir)
+    errors: dict[str, str] = {}
+    timing, err = read_table(run_dir / "timing.csv", schema.TIMING)
+    if err:
+        errors["timing.csv"] = err
+    safety, err = read_table(run_dir / "safety.csv", schema.SAFETY)
+    if err:
+        errors["safety.csv"] = err
+    robust, _ = read_table(run_dir / "robustness.csv", schema.ROBUSTNESS)
+    env, err = read_json(run_dir / "environment.json")
+    if err:
+        errors["environment.json"] = err
+    bench, _ = read_json(run_dir / "bench.json")
+    cut = ((bench or {}).get("timing") or {}).get("cut") or {}
+    data = claims.TimingData(timing, SampleStore(run_dir / SAMPLES_DIR), cut)
+    planned = ((bench or {}).get("safety") or {}).get("planned")
+    results = claims.evaluate(data, safety, safety_planned=planned, robustness=robust)
+    return Inputs(run_dir, timing, safety, robust, env, bench, data, results, errors)
