@@ -6,8 +6,10 @@ models (no timing is measured)."""
 from __future__ import annotations
 
 import math
+import shutil
 import warnings
 from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -492,3 +494,42 @@ def synthetic_timing() -> Callable[..., pd.DataFrame]:
 def synthetic_safety() -> Callable[..., pd.DataFrame]:
     """Factory: a SAFETY table (``_synthetic_safety``)."""
     return _synthetic_safety
+
+
+REFERENCE = Path(__file__).resolve().parents[1] / "results" / "reference"
+
+
+@pytest.fixture(scope="session")
+def report_folders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Two results folders for the HTML report (tests/test_html_*.py): ``reference``, a
+    copy of the committed results/reference, and ``synthetic``, a tiny folder with every
+    input (raw samples of two state families and both implementations, safety,
+    robustness, environment) and a GIF animation."""
+    from PIL import Image
+
+    from bench import files
+
+    ref = tmp_path_factory.mktemp("html") / "reference"
+    shutil.copytree(REFERENCE, ref)
+    syn = tmp_path_factory.mktemp("html") / "synthetic"
+    models: dict[str, Model] = {
+        "apf-central": lambda m, d: 200.0 + 0.5 * m,
+        "cbf-central": lambda m, d: 2000.0 + 8.0 * m,
+        "apf-distributed": lambda m, d: 8.0,
+        "cbf-distributed": lambda m, d: 27.0,
+        "apf-central-compiled": lambda m, d: 20.0 + 0.3 * m,
+        "apf-distributed-compiled": lambda m, d: 0.5,
+        "cbf-distributed-compiled": lambda m, d: 1.2,
+    }
+    timing, store = _synthetic_run(
+        models, robots=(5, 50, 500), families=("apf", "cbf-central"), states=6, passes=2
+    )
+    files.write_csv(syn / "timing.csv", timing)
+    store.save(syn / "samples")
+    files.write_csv(syn / "safety.csv", _synthetic_safety(infeasible_runs=1, seeds=3))
+    files.write_csv(syn / "robustness.csv", _synthetic_robustness())
+    files.write_json(syn / "environment.json", {"cpu": "test CPU", "cores": 2, "commit": "abc"})
+    frames = [Image.new("RGB", (40, 20), (40 * i, 80, 160)) for i in range(3)]
+    (syn / "figures").mkdir(parents=True, exist_ok=True)
+    frames[0].save(syn / "figures" / "animation.gif", save_all=True, append_images=frames[1:])
+    return {"reference": ref, "synthetic": syn}

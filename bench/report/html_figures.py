@@ -88,6 +88,7 @@ def timing_figure(data: claims.TimingData, unit: str, title: str) -> Any | None:
                     x=np.concatenate([x, x[::-1]]),
                     y=np.concatenate([hi, lo[::-1]]),
                     fill="toself",
+                    mode="lines",
                     fillcolor=rgba(color, 0.13),
                     line={"width": 0},
                     hoverinfo="skip",

@@ -18,13 +18,15 @@ import pandas as pd
 from bench import claims
 from bench.report.html_figures import VERDICT_COLORS, layout
 
-_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+_FLOAT = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_NUMBER = re.compile(rf"({_FLOAT})(?:\s*/\s*({_FLOAT}))?")  # a number, or a fraction a/b
 _READING = {claims.HEADLINE: "", claims.SECOND: "2nd, ", claims.CONTEXT: "context, "}
 
 
 def thresholds(text: str) -> list[float]:
-    """The numbers of a threshold in words: '> 2' -> [2.0], 'in (0.8, 1.25)' -> [0.8, 1.25]."""
-    return [float(v) for v in _NUMBER.findall(text)]
+    """The numbers of a threshold in words: '> 2' -> [2.0], 'in (0.8, 1.25)' -> [0.8, 1.25],
+    'in (1/2, 2)' -> [0.5, 2.0]."""
+    return [float(a) / (float(b) if b else 1.0) for a, b in _NUMBER.findall(text)]
 
 
 def _row_label(j: claims.Judgement) -> str:

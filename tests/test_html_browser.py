@@ -1,0 +1,133 @@
+"""REPORT.html in a real browser: headless Chromium (Debian's ``chromium`` package,
+/usr/bin/chromium) driven by playwright, offline.
+
+For a copy of the committed results/reference and a tiny synthetic folder: the page
+loads with no console error and no request beyond the file itself, at least four
+figures draw (plotly divs with rendered SVG), a hover over a timing point shows its
+values, a legend click hides a curve, a header click sorts a table; a full-page
+screenshot goes to results/browser/<folder>.png (git-ignored) for review.
+
+Without Chromium or playwright the test skips, saying how to run it; with
+``TUBEBENCH_REQUIRE_BROWSER=1`` (set by .ci/run, which installs Chromium) it fails instead.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from bench.report import html_page
+
+CHROMIUM = Path(os.environ.get("TUBEBENCH_CHROMIUM", "/usr/bin/chromium"))
+REQUIRED = os.environ.get("TUBEBENCH_REQUIRE_BROWSER") == "1"
+HOW = (
+    "the browser test needs Debian's chromium (apt-get install -y chromium: /usr/bin/chromium) "
+    "and playwright (make setup installs it); TUBEBENCH_REQUIRE_BROWSER=1 makes this a failure"
+)
+# As the machine notes say: no background traffic on a machine with no network.
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+SHOTS = Path(__file__).resolve().parents[1] / "results" / "browser"
+
+
+def _missing() -> str | None:
+    if not CHROMIUM.exists():
+        return f"no {CHROMIUM}"
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "playwright is not installed"
+    return None
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    why = _missing()
+    if why is not None:
+        if REQUIRED:
+            pytest.fail(f"{why}: {HOW}")
+        pytest.skip(f"{why}: {HOW}")
+    from playwright.sync_api import sync_playwright
+
+    profile = tmp_path_factory.mktemp("chromium-profile")  # a fresh profile, never reused
+    with sync_playwright() as p:
+        context = p.chromium.launch_persistent_context(
+            str(profile),
+            executable_path=str(CHROMIUM),
+            headless=True,
+            args=ARGS,
+            viewport={"width": 1400, "height": 900},
+        )
+        yield context
+        context.close()
+
+
+FIGURES_DRAWN = """() => Array.from(document.querySelectorAll('.js-plotly-plot'))
+  .filter(div => div.querySelector('svg.main-svg .scatterlayer .trace path'))
+  .map(div => div.id)"""
+
+
+@pytest.mark.parametrize("name", ["reference", "synthetic"])
+def test_the_page_in_chromium(browser: Any, report_folders: dict[str, Path], name: str) -> None:
+    page_path = html_page.write_html(report_folders[name])
+    page = browser.new_page()
+    errors: list[str] = []
+    foreign: list[str] = []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("request", lambda r: None if r.url.startswith("file:") else foreign.append(r.url))
+    page.goto(page_path.as_uri())
+    page.wait_for_function("document.querySelectorAll('.js-plotly-plot .main-svg').length >= 4")
+    drawn = page.evaluate(FIGURES_DRAWN)
+    assert len(drawn) >= 4, drawn
+    assert {"fig-timing-step", "fig-timing-robot", "fig-claim-a"} <= set(drawn)
+
+    # hover: the mouse over the first median point of the per-step curves shows its values
+    plot = "#fig-timing-step"
+    point = page.locator(f"{plot} .scatterlayer .trace:nth-child(2) .points path").first
+    point.scroll_into_view_if_needed()
+    box = point.bounding_box()
+    assert box is not None
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    label = page.locator(f"{plot} .hoverlayer .hovertext").first
+    label.wait_for(timeout=5000)
+    text = label.text_content() or ""
+    assert "median" in text and "p95" in text and "states" in text, text
+
+    # legend click: the first curve's entry hides it (and its band)
+    hidden = f"document.getElementById('{plot[1:]}').data.filter(t => t.visible === 'legendonly')"
+    before = page.evaluate(f"{hidden}.length")
+    page.locator(f"{plot} .legend .traces").first.click()
+    page.wait_for_function(f"{hidden}.length > {before}")
+    name0 = page.evaluate(f"document.getElementById('{plot[1:]}').data[1].name")
+    assert page.evaluate(f"document.getElementById('{plot[1:]}').data[1].visible") == "legendonly"
+    assert name0 in (page.locator(f"{plot} .legend .traces").first.text_content() or "")
+    page.locator(f"{plot} .legend .traces").first.click()  # back, for the screenshot
+
+    # a header click sorts a table (descending on a second click)
+    header = page.locator("#safety table.sortable th").nth(3)  # seeds
+    header.click()
+    assert header.get_attribute("aria-sort") == "ascending"
+    cells = page.locator("#safety table.sortable").first.locator("tbody tr td:nth-child(4)")
+    values = [float(v.replace(",", "").split()[0]) for v in cells.all_text_contents()]
+    assert values == sorted(values)
+
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.mouse.move(0, 0)
+    page.evaluate("window.scrollTo(0, 0)")
+    shot = SHOTS / f"{name}.png"
+    page.screenshot(path=str(shot), full_page=True)
+    assert shot.stat().st_size > 10_000
+    assert not errors, errors
+    assert not foreign, foreign  # offline: nothing but the file itself
+    page.close()
