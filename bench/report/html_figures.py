@@ -30,6 +30,7 @@ VERDICT_COLORS = {
     claims.INCONCLUSIVE: "#9e9e9e",
     claims.TRIMMED: "#f9a825",
     claims.INSUFFICIENT: "#6d4c41",
+    claims.MIXED: "#6a1b9a",
 }
 UNITS = (("step", "per step: one control step of the whole swarm"), ("robot", "per robot"))
 FONT = {"family": "system-ui, -apple-system, Segoe UI, Roboto, sans-serif", "size": 13}
@@ -175,6 +176,7 @@ def robustness_figure(summary: pd.DataFrame) -> Any | None:
     fig = make_subplots(
         rows=len(MEASURES),
         cols=len(axes),
+        shared_xaxes=True,
         shared_yaxes=True,
         column_titles=[("1 / a_max" if a == "a-max" else a) for a in axes],
         row_titles=[m[1] for m in MEASURES],

@@ -205,7 +205,7 @@ def claim_figures(results: list[claims.ClaimResult]) -> list[tuple[str, Any]]:
                 }
             )
             positive = all(r["lo"] > 0 for r in rows if math.isfinite(r["lo"]))
-            x_title = "statistic (dimensionless) with its bootstrap interval"
+            x_title = "statistic, with its interval"
             out.append((f"claim-{c.key}", forest(rows, title, x_title, lines, positive)))
         elif c.table is not None and not c.table.empty and "share" in c.table:
             rows = _share_rows(c.table)

@@ -26,7 +26,7 @@ from bench.report.inputs import load as load_inputs
 from bench.report.markdown import TextTable
 from bench.report.paths import HTML_REPORT, animation_path
 
-PLOT_CONFIG = {"displaylogo": False, "responsive": True}
+PLOT_CONFIG = {"displaylogo": False, "responsive": True, "showTips": False}
 
 STYLE = """
 body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; margin: 0;
@@ -37,7 +37,7 @@ header p { margin: 2px 0; opacity: .9; }
 nav { position: sticky; top: 0; z-index: 10; background: #fff; border-bottom: 1px solid #ddd;
   padding: 8px 32px; }
 nav a { margin-right: 18px; color: #1f4e79; text-decoration: none; font-weight: 600; }
-main { max-width: 1280px; margin: 0 auto; padding: 8px 32px 48px; }
+main { max-width: 1360px; margin: 0 auto; padding: 8px 32px 48px; }
 section { background: #fff; border: 1px solid #e2e4e8; border-radius: 8px; padding: 8px 20px 16px;
   margin: 18px 0; }
 h2 { color: #1f4e79; border-bottom: 2px solid #e2e4e8; padding-bottom: 4px; }
@@ -51,12 +51,13 @@ blockquote { margin: 6px 0; padding: 4px 12px; border-left: 4px solid #c9d6e3; c
 .scroll { overflow-x: auto; }
 table { border-collapse: collapse; font-size: .86em; margin: 6px 0 14px; }
 th, td { border: 1px solid #e0e0e0; padding: 3px 7px; }
+td { white-space: nowrap; }
 th { background: #eef2f6; }
 table.sortable th { cursor: pointer; user-select: none; }
 table.sortable th:hover { background: #dde6ef; }
 th[aria-sort=ascending]::after { content: " ▲"; }
 th[aria-sort=descending]::after { content: " ▼"; }
-td.r { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
+td.r { text-align: right; font-variant-numeric: tabular-nums; }
 tbody tr:nth-child(even) { background: #fafbfc; }
 code { background: #f0f2f4; padding: 0 3px; border-radius: 3px; }
 video { max-width: 100%; }
@@ -124,9 +125,11 @@ def figure_html(div_id: str, fig: Any) -> str:
     ).replace("<div>", '<div class="plot">', 1)
 
 
-def _badge(verdict: str) -> str:
-    color = html_figures.VERDICT_COLORS.get(verdict, "#6a1b9a")
-    return f'<span class="badge" style="background:{color}">{html.escape(verdict)}</span>'
+def _badge(verdict: str, text: str | None = None) -> str:
+    """A verdict in its colour (``text``: what the badge says, the verdict if None)."""
+    color = html_figures.VERDICT_COLORS.get(verdict, "#555")
+    shown = html.escape(verdict if text is None else text)
+    return f'<span class="badge" style="background:{color}">{shown}</span>'
 
 
 def timing_part(got: Inputs) -> str:
@@ -147,10 +150,11 @@ def claims_part(got: Inputs) -> str:
     figs = dict(html_forest.claim_figures(got.results))
     out = [
         "<p>Each claim of the paper's section V-C as a forest plot: one row per judgement "
-        "(state family, implementation, method and mode; '(2nd)' a second reading, "
-        "'(context)' a pairing of two implementations), its statistic with its interval, "
-        "the threshold (a tick on its row; dashed: the headline thresholds) and the "
-        "verdict (colour). docs/METHODS.md 9 gives the statistics and thresholds.</p>"
+        "(method and mode [state family, implementation] (reading, threshold): '2nd' a "
+        "second reading, 'context' a pairing of two implementations, neither decides), its "
+        "statistic with its interval, the threshold (a tick on its row; dashed: the "
+        "headline thresholds) and the verdict (colour; a legend click hides one). "
+        "docs/METHODS.md 9 gives the statistics and thresholds.</p>"
     ]
     for c in got.results:
         out.append(f'<div class="claim" id="claim-{c.key}-text">')
@@ -238,7 +242,7 @@ def build_page(got: Inputs) -> str:
     meta = "; ".join(p for p in (where, f"commit {commit}" if commit else "") if p)
     badges = "".join(
         f'<a href="#claim-{c.key}-text" style="text-decoration:none">'
-        f"{_badge(f'({c.key}) {c.verdict}')}</a>"
+        f"{_badge(c.verdict, f'({c.key}) {c.verdict}')}</a>"
         for c in got.results
     )
     warnings = "".join(
