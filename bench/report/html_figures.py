@@ -153,14 +153,16 @@ def timing_figures(data: claims.TimingData) -> list[tuple[str, Any]]:
 # -- robustness ------------------------------------------------------------------------
 
 MEASURES = (
-    ("success", "success rate", ("success_low", "success_high")),
-    ("min_pair_margin_m_mean", "min pair margin [m]", None),
-    ("min_boundary_margin_m_mean", "min boundary margin [m]", None),
+    ("success", "success", ("success_low", "success_high")),
+    ("min_pair_margin_m_mean", "pair margin [m]", None),
+    ("min_boundary_margin_m_mean", "boundary margin [m]", None),
 )
 
 
 def robustness_figure(summary: pd.DataFrame) -> Any | None:
-    """Each measure (row) against each axis's level (column); the ideal robot at 0."""
+    """Each measure (row: success rate with its Clopper-Pearson interval, min pair and
+    boundary margins with their t intervals, means over seeds) against each axis's level
+    (column); the ideal robot at 0."""
     from plotly.subplots import make_subplots
 
     from bench.robustness.plan import config_text
