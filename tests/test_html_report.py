@@ -103,3 +103,19 @@ def test_timing_hover_names_median_p95_and_states(report_folders: dict[str, Path
     families = {t.name.rsplit("states of ", 1)[1] for t in medians}
     assert families == {"apf", "cbf-central"}
     assert any("compiled" in t.name for t in medians)
+
+
+def test_forest_rows_sharing_a_label_name_their_statistic() -> None:
+    rows = [
+        {"label": "CBF (context, > 3)", "what": "growth factor"},
+        {"label": "CBF (context, > 3)", "what": "added time"},
+        {"label": "APF (> 3)", "what": "growth factor"},
+        {"label": "APF (> 3)", "what": "growth factor"},
+    ]
+    html_forest._distinct(rows)
+    assert [r["label"] for r in rows] == [
+        "CBF (context, > 3): growth factor",
+        "CBF (context, > 3): added time",
+        "APF (> 3): growth factor",
+        "APF (> 3): growth factor #2",
+    ]

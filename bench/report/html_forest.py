@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections import Counter
 from typing import Any
 
 import pandas as pd
@@ -39,6 +40,20 @@ def _finite(values: list[float], fallback: float) -> list[float]:
     return [v if math.isfinite(v) else fallback for v in values]
 
 
+def _distinct(rows: list[dict[str, Any]]) -> None:
+    """One category per row: rows sharing a label name their statistic (``what``), then
+    a number if that is not enough."""
+    counts = Counter(r["label"] for r in rows)
+    for r in rows:
+        if counts[r["label"]] > 1 and r.get("what"):
+            r["label"] = f"{r['label']}: {r['what']}"
+    seen: Counter[str] = Counter()
+    for r in rows:
+        seen[r["label"]] += 1
+        if seen[r["label"]] > 1:
+            r["label"] = f"{r['label']} #{seen[r['label']]}"
+
+
 def forest(
     rows: list[dict[str, Any]], title: str, x_title: str, lines: list[float], log: bool
 ) -> Any:
@@ -47,11 +62,7 @@ def forest(
     import plotly.graph_objects as go
 
     fig = go.Figure()
-    seen: dict[str, int] = {}
-    for r in rows:  # one category per row: a repeated label gets a number
-        seen[r["label"]] = seen.get(r["label"], 0) + 1
-        if seen[r["label"]] > 1:
-            r["label"] = f"{r['label']} #{seen[r['label']]}"
+    _distinct(rows)
     labels = [r["label"] for r in rows]
     values = [v for r in rows for v in (r["estimate"], r["lo"], r["hi"]) if math.isfinite(v)]
     top = max([*values, *lines, 1e-12]) * 1.5
@@ -146,6 +157,7 @@ def _judgement_rows(c: claims.ClaimResult) -> list[dict[str, Any]]:
         rows.append(
             {
                 "label": _row_label(j),
+                "what": j.statistic.split(" over ")[0],
                 "estimate": j.estimate,
                 "lo": j.lo,
                 "hi": j.hi,
