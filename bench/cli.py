@@ -50,11 +50,15 @@ def build_parser() -> argparse.ArgumentParser:
         description=DESCRIPTION,
         epilog=EPILOG,
         formatter_class=HelpFormatter,
+        allow_abbrev=False,
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMANDS:
         importlib.import_module(f"bench.commands.{name}").add_parser(sub)
+    # No abbreviated options (`--seed 2` is not `--seeds 2`): every parser, exact names.
+    for command in sub.choices.values():
+        command.allow_abbrev = False
     return parser
 
 

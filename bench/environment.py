@@ -110,6 +110,22 @@ def thread_settings() -> dict[str, Any]:
 
 
 @functools.lru_cache(maxsize=1)
+def committed_files(folder: Path) -> list[str]:
+    """The files of ``folder`` that git tracks (committed), by name; empty outside a git
+    work tree or without git. Read-only, like :func:`git_commit`."""
+    try:
+        listed = subprocess.run(
+            ["git", "--no-optional-locks", "-C", str(folder), "ls-files", "--", "."],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            check=True,
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return []
+    return [line for line in listed.splitlines() if line.strip()]
+
+
 def git_commit(root: str = str(REPO_ROOT)) -> str:
     """HEAD commit of the repository holding this file, ``-dirty`` if it has changes.
 

@@ -186,7 +186,7 @@ def _read(out_csv: Path, table: Table, force: bool, notes: list[str]) -> TableFi
     io.write_csv(out_csv, schema.sort(found.frame, table))
     notes.append(
         f"--force: backed up {out_csv} to {copy}; dropped {len(found.bad)} line(s) that do "
-        f"not parse (line {lines}{more})"
+        f"not parse or repeat a row key (line {lines}{more})"
     )
     found.bad = []
     return found

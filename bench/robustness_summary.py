@@ -2,7 +2,7 @@
 
 A row belongs to the axis of its one disturbance (:func:`classify`); the ideal robot
 at the scenario's dt is the reference, axis ``ideal``. Per (scenario, configuration,
-margin, axis, level), :func:`summarize` gives:
+margin, axis, level, and the rest of the row key: impl and dt), :func:`summarize` gives:
 
 - success = every robot arrived and no violation step, as k of n seeds with its
   Clopper-Pearson interval (exact, two-sided 95 %; 10 of 10 still allows a failure
@@ -32,6 +32,9 @@ from bench.schema import NA
 
 CONFIG = ("scenario", "controller", "solver", "relax", "gamma_m", "gamma_t", "pairs")
 GROUP = (*CONFIG, "margin", "axis", "level")
+# The rest of a row's key but for the seed and the robot model (which axis and level
+# name): rows that differ in one are other runs, never more seeds of one point.
+SPLIT = ("impl", "dt")
 LEVEL_OF = {
     "sensing-noise": "sensing_noise_m",
     "latency": "latency_s",
@@ -85,13 +88,13 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame(columns=[*GROUP, "seeds"])
     rows = []
     data = classify(df)
-    for group, part in data.groupby(list(GROUP), dropna=False, sort=False):
-        rec: dict[str, Any] = dict(zip(GROUP, group, strict=True))
+    for group, part in data.groupby([*GROUP, *SPLIT], dropna=False, sort=False):
+        rec: dict[str, Any] = dict(zip((*GROUP, *SPLIT), group, strict=True))
         n = len(part)
         arrived = part["arrived"] == part["total"]
         ok = arrived & (part["violation_steps"] == 0)
         k = int(ok.sum())
-        rec.update(dt=float(part["dt"].iloc[0]), seeds=n, successes=k, success=k / n)
+        rec.update(dt=float(rec["dt"]), seeds=n, successes=k, success=k / n)
         rec["success_low"], rec["success_high"] = clopper_pearson(k, n)
         for col in ("min_pair_margin_m", "min_boundary_margin_m", "progress_speed_mps"):
             mean, lo, hi, _ = t_interval(part[col])
@@ -115,6 +118,11 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
     return out.drop(columns="_axis").reset_index(drop=True)
 
 
+def _split(summary: pd.DataFrame) -> tuple[str, ...]:
+    """The :data:`SPLIT` columns a summary has (one made by an older tubebench may lack them)."""
+    return tuple(c for c in SPLIT if c in summary.columns)
+
+
 def breaking_points(summary: pd.DataFrame) -> pd.DataFrame:
     """Per (scenario, configuration at margin 0 or none, axis): the mildest level whose
     success is below 1 (``breaks_at``; NaN: none up to the harshest level run,
@@ -122,13 +130,13 @@ def breaking_points(summary: pd.DataFrame) -> pd.DataFrame:
     decreasing a_max."""
     base = summary[(summary["margin"].fillna(0.0) == 0.0) & (summary["axis"] != "ideal")]
     rows = []
-    for group, part in base.groupby([*CONFIG, "axis"], dropna=False, sort=False):
+    for group, part in base.groupby([*CONFIG, *_split(base), "axis"], dropna=False, sort=False):
         part = part.sort_values("level", ascending=part["axis"].iloc[0] != "a-max")
         failing = part[part["successes"] < part["seeds"]]
         first = failing.iloc[0] if len(failing) else None
         rows.append(
             {
-                **dict(zip((*CONFIG, "axis"), group, strict=True)),
+                **dict(zip((*CONFIG, *_split(base), "axis"), group, strict=True)),
                 "breaks_at": float(first["level"]) if first is not None else math.nan,
                 "successes": int(first["successes"]) if first is not None else -1,
                 "seeds": int(first["seeds"]) if first is not None else int(part["seeds"].min()),
@@ -149,12 +157,13 @@ def margin_table(summary: pd.DataFrame) -> pd.DataFrame:
     cbf = summary[summary["relax"] != NA]
     apf = summary[(summary["relax"] == NA) & (summary["margin"].isna())]
     rows = []
-    for group, part in cbf.groupby([*CONFIG, "axis", "level"], dropna=False, sort=False):
+    keys = (*CONFIG, *_split(cbf), "axis", "level")
+    for group, part in cbf.groupby(list(keys), dropna=False, sort=False):
         part = part.sort_values("margin")
         zero = part[part["margin"] == 0.0]
         clean = part[part["violation_runs"] == 0]
         star = clean.iloc[0] if len(clean) else None
-        rec: dict[str, Any] = dict(zip((*CONFIG, "axis", "level"), group, strict=True))
+        rec: dict[str, Any] = dict(zip(keys, group, strict=True))
         rec["margins_run"] = ", ".join(f"{m:g}" for m in part["margin"])
         rec["delta_star"] = float(star["margin"]) if star is not None else math.nan
         rec["seeds"] = int(star["seeds"]) if star is not None else int(part["seeds"].iloc[-1])
@@ -168,6 +177,7 @@ def margin_table(summary: pd.DataFrame) -> pd.DataFrame:
             (apf["scenario"] == rec["scenario"])
             & (apf["axis"] == rec["axis"])
             & np.isclose(apf["level"], rec["level"])
+            & (np.isclose(apf["dt"], rec["dt"]) if "dt" in rec else True)
         ]
         rec["apf_successes"] = int(same["successes"].iloc[0]) if len(same) else -1
         rec["apf_last_arrival_s"] = (

@@ -2,7 +2,8 @@
 
 Every line is checked: a row with the wrong number of fields, a value that does not
 parse as its column's type, or a last row the file ends inside of (a file written
-by ``bench.io`` always ends with a newline) is a *bad line*. By default a bad line
+by ``bench.io`` always ends with a newline) is a *bad line*; so is a row whose row key
+an earlier line holds (a duplicate, which would count twice in every mean). By default a bad line
 is an error naming the file and the line; with ``lenient`` the bad lines are left
 out and listed, which is what a repair (``--force``) does after ``bench.io.backup``.
 
@@ -32,6 +33,7 @@ from bench.schema import (
     VERSION_COLUMN,
     SchemaError,
     Table,
+    key_strings,
     normalize,
     unknown_settings,
 )
@@ -145,8 +147,8 @@ def _value_error(value: str, dtype: str) -> str | None:
 
 def _records(
     path: Path, text: str, table: Table
-) -> tuple[list[str], list[list[str]], list[BadLine]]:
-    """Header, good records and bad lines of the CSV ``text``."""
+) -> tuple[list[str], list[tuple[int, list[str]]], list[BadLine]]:
+    """Header, good records (with their line numbers) and bad lines of the CSV ``text``."""
     reader = csv.reader(_io.StringIO(text))
     try:
         header = next(reader)
@@ -195,7 +197,23 @@ def _records(
             good.pop()
         bad = [b for b in bad if b.line != reader.line_num]
         bad.append(BadLine(reader.line_num, "the file ends inside this row (truncated)"))
-    return header, [record for _, record in good], bad
+    return header, good, bad
+
+
+def _duplicates(frame: pd.DataFrame, lines: list[int], table: Table) -> list[BadLine]:
+    """The rows whose row key an earlier line of the file holds already: a row is one
+    measured unit, so a second row of the same key (a line appended twice) would count
+    twice in every mean and interval; each is a bad line naming the first."""
+    if not len(frame):
+        return []
+    first: dict[str, int] = {}
+    bad = []
+    for text, line in zip(key_strings(frame, table.row_key), lines, strict=True):
+        if text in first:
+            bad.append(BadLine(line, f"the same row key as line {first[text]} (a duplicate row)"))
+        else:
+            first[text] = line
+    return bad
 
 
 def _version(df: pd.DataFrame, path: Path) -> int:
@@ -220,13 +238,14 @@ def read_table(path: Path, table: Table, *, lenient: bool = False) -> TableFile:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise SchemaError(f"cannot read {table.name} table {path}: {exc}") from exc
-    header, records, bad = _records(path, text, table)
+    header, good, bad = _records(path, text, table)
     if bad and not lenient:
         raise SchemaError(
             f"{path} {bad[0]}: the file is truncated or corrupt ({len(bad)} bad line(s)); "
             "rerun the command with --force to back it up and drop the rows that do not parse"
         )
-    df = pd.DataFrame(records, columns=header, dtype=object)
+    lines = [line for line, _ in good]
+    df = pd.DataFrame([record for _, record in good], columns=header, dtype=object)
     version = _version(df, path)
     if version > VERSION:
         raise SchemaError(
@@ -251,4 +270,15 @@ def read_table(path: Path, table: Table, *, lenient: bool = False) -> TableFile:
         frame = normalize(df, table)
     except SchemaError as exc:
         raise SchemaError(f"{path}: {exc}") from exc
+    twice = _duplicates(frame, lines, table)
+    if twice and not lenient:
+        more = f" ({len(twice)} duplicate row(s))" if len(twice) > 1 else ""
+        raise SchemaError(
+            f"{path} {twice[0]}{more}; rerun the command with --force to back the file up "
+            "and keep the first row of each key"
+        )
+    if twice:
+        drop = {b.line for b in twice}
+        frame = frame[[line not in drop for line in lines]].reset_index(drop=True)
+        bad = sorted([*bad, *twice], key=lambda b: b.line)
     return TableFile(path=path, frame=frame, version=version, bad=bad)

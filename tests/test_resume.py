@@ -238,7 +238,7 @@ def test_truncated_and_corrupt_files_name_the_line_and_force_repairs(tmp_path, c
     assert code == 2 and "line 3: 3 fields, the header has" in one_error_line(err)
     damaged = csv.read_bytes()
     code, _, err = run([*argv, "--force"], capsys)
-    assert code == 0 and "dropped 1 line(s) that do not parse (line 3)" in err
+    assert code == 0 and "dropped 1 line(s) that do not parse or repeat a row key (line 3)" in err
     assert backups(out, "safety.csv")[0].read_bytes() == damaged
     assert schema.read(csv, SAFETY)["seed"].tolist() == [0, 1, 2]
 

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 from bench import defaults
-from bench.commands import checks
+from bench.commands import checks, parsers
 from bench.commands import common_args as ca
 from bench.commands.parsers import count, positive_float, positive_int
 from bench.errors import UsageError
@@ -56,7 +55,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--runs",
-        type=Path,
+        type=parsers.path,
         default=defaults.SIM_OUT,
         metavar="DIR",
         help=f"folder of the saved runs, DIR/<scenario>-<controller> (default {defaults.SIM_OUT})",

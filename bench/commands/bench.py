@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import argparse
 import textwrap
-from pathlib import Path
 from typing import Any
 
 from bench import defaults
-from bench.commands import checks
+from bench.commands import checks, parsers
 from bench.commands import common_args as ca
 from bench.commands.parsers import non_negative_float
 from bench.job.plan import DEFAULT, FULL, QUICK, PairForm
@@ -143,7 +142,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--reference",
-        type=Path,
+        type=parsers.path,
         default=None,
         metavar="DIR",
         help="also copy the report, tables and timing figures into DIR, overwriting it "

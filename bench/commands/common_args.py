@@ -28,6 +28,7 @@ from bench.commands.parsers import (
     names,
     pair_form,
     param,
+    path,
     positive_float,
     positive_int,
     relax_mode,
@@ -282,7 +283,7 @@ def add_out(p: Options, default: Path | None, shown: str | None = None) -> None:
     """--out DIR; shown: the default as --help states it (when it is not a fixed path)."""
     p.add_argument(
         "--out",
-        type=Path,
+        type=path,
         default=default,
         metavar="DIR",
         help=f"output folder (default {shown or default})",

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.commands import common_args as ca
+from bench.commands import parsers
 
 HELP = "speed and safety differences between two result folders, cell by cell"
 
@@ -42,8 +43,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=ca.HelpFormatter,
     )
-    p.add_argument("dir_a", type=Path, metavar="DIR_A", help="the first results folder")
-    p.add_argument("dir_b", type=Path, metavar="DIR_B", help="the second results folder")
+    p.add_argument("dir_a", type=parsers.path, metavar="DIR_A", help="the first results folder")
+    p.add_argument("dir_b", type=parsers.path, metavar="DIR_B", help="the second results folder")
     p.add_argument(
         "--tables",
         type=list_of(name),

@@ -16,6 +16,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 from bench.defaults import NOISE_MODELS, ROBOT_MODELS
@@ -125,6 +126,13 @@ def name(text: str) -> str:
     if not value or "," in value:
         raise _fail("one name", text)
     return value
+
+
+def path(text: str) -> Path:
+    """A file or folder path: not empty (``--out ""`` would mean the current folder)."""
+    if not text.strip():
+        raise _fail("a path", text)
+    return Path(text)
 
 
 def impl_name(text: str) -> str:

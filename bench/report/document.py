@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -108,7 +109,10 @@ def sim_figure_files(run_dir: Path) -> list[tuple[str, list[Path]]]:
     return out
 
 
-def sim_section(run_dir: Path) -> str:
+def sim_section(run_dir: Path, report_dir: Path | None = None) -> str:
+    """Section 6; report_dir: the folder REPORT.md goes to, which links are relative to
+    (default ``run_dir``)."""
+    base = _link_base(run_dir, report_dir)
     out = [f"## 6. Safety figures ({SIM_SCENARIO}, nominal start, one run per controller)\n"]
     figs = sim_figure_files(run_dir)
     if not figs:
@@ -127,7 +131,7 @@ def sim_section(run_dir: Path) -> str:
     if movie is not None:
         out.append(
             f"Every controller's run side by side, one clock: [{movie.name}]"
-            f"({movie.relative_to(run_dir).as_posix()}) (safety discs to scale, coloured by "
+            f"({base}{movie.relative_to(run_dir).as_posix()}) (safety discs to scale, coloured by "
             "v_m; links between neighbours; a red edge marks a violation).\n"
         )
     out.append(apf_forms_section(run_dir))
@@ -135,7 +139,7 @@ def sim_section(run_dir: Path) -> str:
         out.append(f"### {ctrl}\n")
         for p in pngs:
             rel = p.relative_to(run_dir).as_posix()
-            out.append(f"![{ctrl}: {p.stem}]({rel})\n")
+            out.append(f"![{ctrl}: {p.stem}]({base}{rel})\n")
     return "\n".join(out)
 
 
@@ -314,15 +318,61 @@ def run_section(bench: dict[str, Any] | None) -> str:
     return "\n".join(out)
 
 
+def _link_base(run_dir: Path, report_dir: Path | None) -> str:
+    """The prefix of links from ``report_dir`` to the files of ``run_dir`` ("" when the
+    report sits in ``run_dir``)."""
+    if report_dir is None or report_dir.resolve() == run_dir.resolve():
+        return ""
+    return Path(os.path.relpath(run_dir.resolve(), report_dir.resolve())).as_posix() + "/"
+
+
 # -- the report ------------------------------------------------------------------------
 
+# The files the report reads; one that exists but cannot be read is an error of `report`.
+INPUTS = (
+    ("timing.csv", schema.TIMING),
+    ("safety.csv", schema.SAFETY),
+    ("robustness.csv", schema.ROBUSTNESS),
+    ("environment.json", None),
+    ("bench.json", None),
+)
 
-def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
-    """The text of ``REPORT.md`` for ``run_dir`` (regenerating the timing figures)."""
+
+def unreadable(run_dir: str | Path) -> list[str]:
+    """Why each input of the report in ``run_dir`` that exists cannot be read (the file,
+    and for a table the line); empty when every one reads."""
     run_dir = Path(run_dir)
+    out = []
+    for name, table in INPUTS:
+        path = run_dir / name
+        err = _read_table(path, table)[1] if table is not None else _read_env(path)[1]
+        if err:
+            out.append(err)
+    return out
+
+
+def _unread_note(section: str, name: str, err: str | None) -> str:
+    """A section whose input exists but could not be read says so, not "not run"."""
+    if not err:
+        return section
+    lines = [line for line in section.splitlines() if not line.startswith("_Not run: no `")]
+    lines.append(f"_Not shown: `{name}` could not be read: {err}._\n")
+    return "\n".join(lines)
+
+
+def build_report(
+    run_dir: str | Path, *, figures: bool = True, report_dir: str | Path | None = None
+) -> str:
+    """The text of ``REPORT.md`` for ``run_dir`` (regenerating the timing figures).
+
+    report_dir: where REPORT.md and the timing figures go (default ``run_dir``); the
+    links to the figures that stay in ``run_dir`` are relative to it.
+    """
+    run_dir = Path(run_dir)
+    report_dir = run_dir if report_dir is None else Path(report_dir)
     timing, t_err = _read_table(run_dir / "timing.csv", schema.TIMING)
     safety, s_err = _read_table(run_dir / "safety.csv", schema.SAFETY)
-    robust, _ = _read_table(run_dir / "robustness.csv", schema.ROBUSTNESS)
+    robust, r_err = _read_table(run_dir / "robustness.csv", schema.ROBUSTNESS)
     env, e_err = _read_env(run_dir / "environment.json")
     bench, _ = _read_env(run_dir / "bench.json")
     from bench.report import figures as report_figures
@@ -333,7 +383,7 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
     data = claims.TimingData(timing, samples, cut)
     written: list[str] = []
     if figures and timing is not None and not timing.empty:
-        paths = report_figures.write_timing_figures(data, run_dir / "figures", env)
+        paths = report_figures.write_timing_figures(data, report_dir / "figures", env)
         written = [p.name for p in paths]
     safety_run = (bench or {}).get("safety") or {}
     results = claims.evaluate(
@@ -354,29 +404,37 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
     meta_text = "; ".join(m for m in meta if m)
     if meta_text:
         head.append(f"\n{meta_text}.\n")
-    for name, err in (("timing.csv", t_err), ("safety.csv", s_err), ("environment.json", e_err)):
+    unread = (("timing.csv", t_err), ("safety.csv", s_err), ("robustness.csv", r_err))
+    for name, err in (*unread, ("environment.json", e_err)):
         if err:
             head.append(f"\n**Warning**: {name} could not be read: {err}\n")
     verdicts = ", ".join(f"({c.key}) {c.verdict}" for c in results)
     head.append(f"\nClaims: {verdicts} (section 4).\n")
+    robust_text = robustness_section(run_dir)
+    base = _link_base(run_dir, report_dir)
+    if base:
+        robust_text = robust_text.replace("](figures/", f"]({base}figures/")
     sections = [
         "\n".join(head),
-        speed_section(timing, written, data),
-        solver_section(timing),
-        safety_section(safety, safety_run),
+        _unread_note(speed_section(timing, written, data), "timing.csv", t_err),
+        _unread_note(solver_section(timing), "timing.csv", t_err),
+        _unread_note(safety_section(safety, safety_run), "safety.csv", s_err),
         claims_section(results, data.passes),
         tolerances_section(timing, safety),
-        sim_section(run_dir),
+        sim_section(run_dir, report_dir),
         environment_section(env, e_err),
         run_section(bench),
-        robustness_section(run_dir),
+        robust_text,
     ]
     return "\n".join(s.rstrip() + "\n" for s in sections if s)
 
 
-def write_report(run_dir: str | Path) -> Path:
-    """Write ``run_dir/REPORT.md`` (and the timing figures) from the files there."""
+def write_report(run_dir: str | Path, report_dir: str | Path | None = None) -> Path:
+    """Write ``REPORT.md`` (and the timing figures) from the files in ``run_dir`` into
+    ``report_dir`` (default ``run_dir``)."""
     run_dir = Path(run_dir)
+    report_dir = run_dir if report_dir is None else Path(report_dir)
     if not run_dir.is_dir():
         raise UsageError(f"results folder {run_dir} does not exist")
-    return io.write_text(run_dir / "REPORT.md", build_report(run_dir))
+    text = build_report(run_dir, report_dir=report_dir)
+    return io.write_text(report_dir / "REPORT.md", text)

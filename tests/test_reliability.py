@@ -1,0 +1,175 @@
+"""The acceptance set of the second round of bad-input and fault probes (docs/METHODS.md
+6.1): nothing silently wrong, no traceback, no runaway. Each test names its case."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+
+from bench import cli, io, robustness_summary, schema
+
+
+def error(argv: list[str], capsys: Any, code: int = 2) -> str:
+    """Run ``argv`` in-process; its only stderr line, which must say error."""
+    assert cli.main(argv) == code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("tubebench: error: "), err
+    return err[0]
+
+
+# -- silent wrong results ---------------------------------------------------------------
+
+
+def test_robustness_summary_splits_rows_of_other_integration_steps(synthetic_robustness):
+    df = synthetic_robustness(seeds=1)
+    fine = df[df["latency_s"] == 0].assign(control_period_s=0.01, dt=0.002)
+    finer = fine.assign(dt=0.001)
+    summary = robustness_summary.summarize(pd.concat([fine, finer], ignore_index=True))
+    period = summary[summary["axis"] == "control-period"]
+    assert sorted(period["dt"]) == [0.001, 0.001, 0.002, 0.002]
+    assert set(period["seeds"]) == {1}
+
+
+def test_robustness_summary_splits_implementations(synthetic_robustness):
+    df = synthetic_robustness(seeds=1)
+    apf = df[df["controller"] == "apf"]
+    both = pd.concat([apf, apf.assign(impl="compiled")], ignore_index=True)
+    summary = robustness_summary.summarize(both)
+    assert len(summary) == 4 and set(summary["seeds"]) == {1}
+    assert sorted(summary["impl"]) == ["compiled", "compiled", "python", "python"]
+
+
+def _duplicate_last_line(path: Path) -> int:
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join([*lines, lines[-1]]))
+    return len(lines) + 1
+
+
+@pytest.mark.parametrize("name", ["safety", "timing", "robustness"])
+def test_a_duplicate_row_key_is_an_error_naming_file_and_lines(
+    name, tmp_path, synthetic_safety, synthetic_timing, synthetic_robustness
+):
+    frames = {
+        "safety": synthetic_safety,
+        "timing": synthetic_timing,
+        "robustness": synthetic_robustness,
+    }
+    table = schema.TABLES[name]
+    path = io.write_csv(tmp_path / f"{name}.csv", frames[name]())
+    n = len(path.read_text().splitlines())
+    line = _duplicate_last_line(path)
+    with pytest.raises(schema.SchemaError) as exc:
+        schema.read(path, table)
+    assert f"{path} line {line}: the same row key as line {n}" in str(exc.value)
+    from bench.table_file import read_table
+
+    found = read_table(path, table, lenient=True)
+    assert [b.line for b in found.bad] == [line] and len(found.frame) == n - 1
+
+
+def test_duplicate_rows_refused_on_resume_report_and_compare(tmp_path, capsys):
+    out = tmp_path / "r"
+    run = ["safety", "--scenarios", "tello-lab", "--controllers", "apf", "--seeds", "1"]
+    run += ["--t-max", "0.05", "--out", str(out), "--no-progress"]
+    assert cli.main(run) == 0
+    capsys.readouterr()
+    line = _duplicate_last_line(out / "safety.csv")
+    text = error(run, capsys)
+    assert f"safety.csv line {line}: the same row key as line 2" in text
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "safety.csv").write_text((out / "safety.csv").read_text())
+    text = error(["compare", str(out), str(other)], capsys)
+    assert f"safety.csv line {line}: the same row key" in text
+    text = error(["report", str(out)], capsys)
+    assert f"safety.csv line {line}: the same row key" in text
+    # --force keeps the first row of the key
+    assert cli.main([*run, "--force"]) == 0
+    assert len(schema.read(out / "safety.csv", schema.SAFETY)) == 1
+
+
+def test_abbreviated_options_are_not_taken_for_longer_ones(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["safety", "--seed", "2", "--out", str(tmp_path / "r")])
+    assert exc.value.code == 2
+    assert "unrecognized arguments: --seed 2" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+    parser = cli.build_parser()
+    assert not parser.allow_abbrev
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert all(not p.allow_abbrev for p in sub.choices.values())
+
+
+# -- report ----------------------------------------------------------------------------
+
+
+def test_report_of_a_missing_folder_is_an_error(tmp_path, capsys):
+    assert "results folder /no/such/dir does not exist" in error(["report", "/no/such/dir"], capsys)
+    text = error(["compare", "/no/such/dir", str(tmp_path)], capsys)
+    assert "results folder /no/such/dir does not exist" in text
+
+
+def test_report_of_a_corrupt_csv_names_file_and_line_unless_allow_partial(
+    tmp_path, capsys, synthetic_safety
+):
+    path = io.write_csv(tmp_path / "safety.csv", synthetic_safety())
+    lines = path.read_text().splitlines(keepends=True)
+    lines[3] = "tello-lab,apf,oops\n"
+    path.write_text("".join(lines))
+    text = error(["report", str(tmp_path)], capsys)
+    assert f"{path} line 4: 3 fields" in text and "--allow-partial" in text
+    assert not (tmp_path / "REPORT.md").exists()
+    assert cli.main(["report", str(tmp_path), "--allow-partial"]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and f"{path} line 4" in err
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "no `safety.csv` in this folder" not in report
+    assert "`safety.csv` could not be read" in report
+
+
+def test_report_into_a_read_only_folder_is_an_error(tmp_path, capsys, monkeypatch):
+    (tmp_path / "environment.json").write_text("{}")
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: Path(p) != tmp_path and real(p, mode))
+    assert f"DIR {tmp_path}: {tmp_path} is not writable" in error(["report", str(tmp_path)], capsys)
+    assert not (tmp_path / "REPORT.md").exists()
+
+
+def test_report_of_a_committed_folder_goes_elsewhere_unless_asked(tmp_path, capsys, monkeypatch):
+    from bench import environment
+
+    ref = tmp_path / "reference"
+    ref.mkdir()
+    (ref / "REPORT.md").write_text("committed\n")
+    monkeypatch.setattr(environment, "committed_files", lambda folder: ["REPORT.md"])
+    assert cli.main(["report", str(ref)]) == 0
+    captured = capsys.readouterr()
+    assert "is committed to git" in captured.err and "--in-place" in captured.err
+    assert (ref / "REPORT.md").read_text() == "committed\n"
+    assert (tmp_path / "reference-report" / "REPORT.md").exists()
+    assert cli.main(["report", str(ref), "--out", str(tmp_path / "x")]) == 0
+    assert (tmp_path / "x" / "REPORT.md").exists()
+    assert cli.main(["report", str(ref), "--in-place"]) == 0
+    assert (ref / "REPORT.md").read_text() != "committed\n"
+    assert "--out and --in-place" in error(
+        ["report", str(ref), "--in-place", "--out", str(tmp_path / "y")], capsys
+    )
+
+
+def test_committed_files_of_the_reference_folder():
+    from bench.environment import REPO_ROOT, committed_files
+
+    if not (REPO_ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    assert "REPORT.md" in committed_files(REPO_ROOT / "results" / "reference")
+
+
+def test_an_empty_out_is_refused(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["safety", "--out", ""])
+    assert exc.value.code == 2
+    assert "argument --out: expected a path, got ''" in capsys.readouterr().err
