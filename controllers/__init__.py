@@ -118,5 +118,10 @@ def create(name: str, *, tube: TubeLike, r_s: float, r_a: float, **params: Any) 
     """Build controller ``name`` for ``tube`` with safety radius r_s and avoidance radius r_a [m].
 
     Other parameters default to ``controllers.defaults``; an unknown one is an error.
+    The controller is named ``name`` everywhere (its ``describe()``, messages, tables),
+    also when it is a plug-in whose class sets another ``name``.
     """
-    return get_class(name)(tube=tube, r_s=r_s, r_a=r_a, **params)
+    ctrl = get_class(name)(tube=tube, r_s=r_s, r_a=r_a, **params)
+    if ctrl.name != name:
+        vars(ctrl)["name"] = name  # the registered (entry-point) name, as the user gives it
+    return ctrl

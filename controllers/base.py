@@ -16,7 +16,7 @@ runner read the same numbers.
 
 from __future__ import annotations
 
-import abc
+import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -75,12 +75,15 @@ class CallInfo:
         self.max_slack = max(self.max_slack, other.max_slack)
 
 
-class Controller(abc.ABC):
+class Controller:
     """Base class: validated inputs, neighbour sets, and the two calls.
 
     Subclasses set ``name`` and ``modes`` and implement ``_velocities`` and/or
     ``_velocity_one``; the public methods validate the input once so error
-    messages name the robot at fault.
+    messages name the robot at fault. A controller with ``_velocity_one`` only (a
+    distributed one) gets the centralized call as each robot's own call
+    (:meth:`_velocities`' default); one with ``_velocities`` only has no distributed
+    call. Implementing neither is a ControllerError when the class is instantiated.
     """
 
     name: ClassVar[str] = ""
@@ -99,6 +102,19 @@ class Controller(abc.ABC):
         self.r_s = float(r_s)
         self.r_a = float(r_a)
         self.last = CallInfo()
+        own = type(self)
+        if own._velocities is Controller._velocities and own._velocity_one is (
+            Controller._velocity_one
+        ):
+            raise ControllerError(
+                f"controller {self.name or own.__name__!r} implements neither _velocities "
+                "(centralized) nor _velocity_one (distributed)"
+            )
+        if DISTRIBUTED in self.modes and own._velocity_one is Controller._velocity_one:
+            raise ControllerError(
+                f"controller {self.name or own.__name__!r} lists the distributed mode but "
+                "does not implement _velocity_one"
+            )
 
     @property
     def sense_radius(self) -> float:
@@ -159,13 +175,30 @@ class Controller(abc.ABC):
         return {"controller": self.name}
 
     # -- to implement ---------------------------------------------------------
-    @abc.abstractmethod
     def _velocities(
         self,
         positions: NDArray[np.float64],
         v_max: NDArray[np.float64],
         neighbours: Neighbours,
-    ) -> NDArray[np.float64]: ...
+    ) -> NDArray[np.float64]:
+        """The centralized call of a controller that implements only ``_velocity_one``:
+        each robot's own distributed call, its CallInfo figures summed and each call's wall
+        time [ns] in ``extra["robot_ns"]`` (as ``CBFDistributed._velocities``)."""
+        m = len(positions)
+        out = np.empty((m, 2))
+        total = CallInfo()
+        robot_ns = np.empty(m, dtype=np.int64)
+        clock = time.perf_counter_ns
+        for i in range(m):
+            near = neighbours.of(i)
+            self.last = CallInfo()
+            t0 = clock()
+            out[i] = self._velocity_one_ids(positions[i], float(v_max[i]), positions[near], i, near)
+            robot_ns[i] = clock() - t0
+            total.add(self.last)
+        total.extra["robot_ns"] = robot_ns
+        self.last = total
+        return out
 
     def _velocity_one(
         self,

@@ -7,9 +7,11 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import pytest
 
+import controllers
 from bench import cli, io, robustness_summary, schema
 
 
@@ -173,3 +175,77 @@ def test_an_empty_out_is_refused(capsys):
         cli.main(["safety", "--out", ""])
     assert exc.value.code == 2
     assert "argument --out: expected a path, got ''" in capsys.readouterr().err
+
+
+# -- plug-ins: distributed-only, centralized-only, their names ------------------------------
+
+SIM = ["simulate", "--scenario", "tello-lab", "--t-max", "0.05", "--no-figures"]
+
+
+class OnlyOne(controllers.Controller):
+    """A distributed-only plug-in: _velocity_one and nothing else (README: "and/or")."""
+
+    name = "class-name"
+    modes = ("distributed",)
+
+    def _velocity_one(self, position: Any, v_max: float, neighbour_positions: Any) -> Any:
+        self.last = controllers.CallInfo(solves=1)
+        return np.array([0.5 * v_max, 0.0])
+
+
+class OnlyAll(controllers.Controller):
+    """A centralized-only plug-in."""
+
+    name = "test-central"
+    modes = ("centralized",)
+
+    def _velocities(self, positions: Any, v_max: Any, neighbours: Any) -> Any:
+        self.last = controllers.CallInfo()
+        v = np.zeros_like(positions)
+        v[:, 0] = 0.5 * v_max
+        return v
+
+
+class Neither(controllers.Controller):
+    name = "test-neither"
+    modes = ("centralized",)
+
+
+@pytest.fixture
+def plugins():
+    for name, cls in (("test-one", OnlyOne), ("test-central", OnlyAll), ("test-neither", Neither)):
+        controllers.register(name, cls)
+    yield
+    for name in ("test-one", "test-central", "test-neither"):
+        controllers.unregister(name)
+
+
+def test_a_distributed_only_plugin_runs_in_every_command(plugins, tmp_path, capsys):
+    out = tmp_path / "s"
+    assert cli.main([*SIM, "--controller", "test-one", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "test-one" in printed and "class-name" not in printed
+    assert io.read_json(out / "metrics.json")["controller"] == "test-one"
+    run = ["safety", "--scenarios", "tello-lab", "--controllers", "test-one", "--seeds", "1"]
+    assert cli.main([*run, "--t-max", "0.05", "--out", str(tmp_path / "r"), "--no-progress"]) == 0
+    df = schema.read(tmp_path / "r" / "safety.csv", schema.SAFETY)
+    assert list(df["controller"]) == ["test-one"] and "class-name" not in df["settings"][0]
+    timing = ["timing", "--robots", "5", "--controllers", "test-one", "--states", "2"]
+    timing += ["--warmup", "0", "--out", str(tmp_path / "t"), "--no-progress"]
+    assert cli.main(timing) == 0
+    rows = schema.read(tmp_path / "t" / "timing.csv", schema.TIMING)
+    assert set(rows["mode"]) == {"distributed"}
+
+
+def test_a_centralized_only_plugin_runs_and_has_no_distributed_call(plugins, tmp_path, capsys):
+    assert cli.main([*SIM, "--controller", "test-central", "--out", str(tmp_path / "s")]) == 0
+    from bench import scenarios
+
+    ctrl = scenarios.get("tello-lab").controller("test-central")
+    with pytest.raises(controllers.ControllerError, match="has no distributed call"):
+        ctrl.velocity_one(np.zeros(2), 1.0, np.zeros((0, 2)))
+
+
+def test_a_plugin_that_implements_no_call_is_one_line(plugins, tmp_path, capsys):
+    text = error([*SIM, "--controller", "test-neither", "--out", str(tmp_path / "s")], capsys)
+    assert "implements neither _velocities (centralized) nor _velocity_one" in text
