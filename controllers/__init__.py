@@ -121,7 +121,19 @@ def create(name: str, *, tube: TubeLike, r_s: float, r_a: float, **params: Any) 
     The controller is named ``name`` everywhere (its ``describe()``, messages, tables),
     also when it is a plug-in whose class sets another ``name``.
     """
-    ctrl = get_class(name)(tube=tube, r_s=r_s, r_a=r_a, **params)
+    cls = get_class(name)
+    from controllers.defaults import IMPLS
+
+    impl = params.get("impl")
+    if impl in IMPLS and impl not in cls.impls:
+        from controllers.base import ControllerError
+
+        raise ControllerError(
+            f"{name} has no {impl} implementation (it has {', '.join(cls.impls)})"
+        )
+    if impl in cls.impls and len(cls.impls) == 1:  # its only one: no impl parameter
+        params = {k: v for k, v in params.items() if k != "impl"}
+    ctrl = cls(tube=tube, r_s=r_s, r_a=r_a, **params)
     if ctrl.name != name:
         vars(ctrl)["name"] = name  # the registered (entry-point) name, as the user gives it
     return ctrl

@@ -249,3 +249,67 @@ def test_a_centralized_only_plugin_runs_and_has_no_distributed_call(plugins, tmp
 def test_a_plugin_that_implements_no_call_is_one_line(plugins, tmp_path, capsys):
     text = error([*SIM, "--controller", "test-neither", "--out", str(tmp_path / "s")], capsys)
     assert "implements neither _velocities (centralized) nor _velocity_one" in text
+
+
+# -- options that mean nothing for the controllers run: one rule ------------------------------
+
+SAFETY1 = ["safety", "--scenarios", "tello-lab", "--seeds", "1", "--t-max", "0.05"]
+TIMING1 = ["timing", "--robots", "5", "--states", "2", "--warmup", "0"]
+
+
+@pytest.mark.parametrize(
+    ("command", "extra", "expected"),
+    [
+        (SAFETY1, ["--controllers", "apf", "--solver", "osqp"], "--solver: none of the"),
+        (SAFETY1, ["--controllers", "apf", "--relax", "l1"], "--relax: none of the"),
+        (SAFETY1, ["--controllers", "apf", "--gamma-m", "2"], "--gamma-m: none of the"),
+        (TIMING1, ["--controllers", "apf", "--solver", "osqp"], "--solver: none of the"),
+        (TIMING1, ["--controllers", "apf", "--cold"], "--cold: none of the"),
+        (
+            ["robustness", "--scenarios", "tello-lab", "--seeds", "1", "--latency", "0.01"],
+            ["--controllers", "apf", "--relax", "l1"],
+            "--relax: none of the",
+        ),
+    ],
+)
+def test_an_option_no_controller_run_has_is_refused(command, extra, expected, tmp_path, capsys):
+    text = error([*command, *extra, "--out", str(tmp_path / "r")], capsys)
+    assert expected in text and "(apf)" in text and "would change nothing" in text
+    assert not (tmp_path / "r" / "safety.csv").exists()
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--controllers", "cbf-central", "--impl", "compiled"],
+        ["--controllers", "apf,cbf-central", "--impl", "compiled"],
+        ["--controllers", "cbf-central", "--impl", "python,compiled"],
+        ["--controllers", "apf-panel", "--impl", "compiled"],
+    ],
+)
+@pytest.mark.parametrize("command", [SAFETY1, TIMING1])
+def test_impl_compiled_of_a_controller_without_one(command, extra, tmp_path, capsys):
+    name = extra[1].split(",")[-1]
+    text = error([*command, *extra, "--out", str(tmp_path / "r")], capsys)
+    assert f"{name} has no compiled implementation (it has python)" in text
+
+
+def test_impl_compiled_in_simulate_of_a_controller_without_one(tmp_path, capsys):
+    argv = [*SIM, "--controller", "cbf-central", "--out", str(tmp_path / "s")]
+    text = error([*argv, "--impl", "compiled"], capsys)
+    assert "cbf-central has no compiled implementation (it has python)" in text
+    assert cli.main([*argv, "--impl", "python"]) == 0
+
+
+def test_a_param_given_twice_is_refused(tmp_path, capsys):
+    argv = [*SIM, "--controller", "apf", "--out", str(tmp_path / "s")]
+    text = error([*argv, "--param", "k2=1", "--param", "k2=2"], capsys)
+    assert "--param apf.k2 is given twice (1.0 and 2.0)" in text
+    sweep = [*SAFETY1, "--controllers", "apf", "--out", str(tmp_path / "r")]
+    assert "is given twice" in error([*sweep, "--param", "k2=1", "--param", "apf.k2=2"], capsys)
+
+
+def test_bench_quick_with_reference_is_refused(tmp_path, capsys):
+    text = error(["bench", "--quick", "--out", str(tmp_path / "b"), "--reference", "x"], capsys)
+    assert "--reference x with --quick" in text
+    assert not (tmp_path / "b").exists()

@@ -146,7 +146,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         default=None,
         metavar="DIR",
         help="also copy the report, tables and timing figures into DIR, overwriting it "
-        f"(make reference: {defaults.REFERENCE}; default: no copy)",
+        f"(make reference: {defaults.REFERENCE}; default: no copy); the default plan only, "
+        "an error with --quick or --full",
     )
     p.add_argument(
         "--no-reference",
@@ -181,9 +182,16 @@ class _NoReference(argparse.Action):
 
 
 def run(args: argparse.Namespace) -> int:
+    from bench.errors import UsageError
     from bench.job.run import run_bench
 
     checks.check_out(args.out)
+    if args.reference is not None and (args.quick or args.full):
+        flag = "--quick" if args.quick else "--full"
+        raise UsageError(
+            f"--reference {args.reference} with {flag}: the reference copy is made of the "
+            f"default plan only, so {flag} would never write it; leave one out"
+        )
     if args.reference is not None:
         checks.check_out(args.reference, "--reference")
     return run_bench(

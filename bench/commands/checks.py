@@ -84,3 +84,45 @@ def check_sweep(args: argparse.Namespace) -> None:
     """The options of a sweep that can be checked before building its cells."""
     check_out(args.out)
     check_dask(args.dask)
+
+
+def check_options_apply(
+    options: dict[str, tuple[str, Any]], names: list[str], probe: Any, params: Any = None
+) -> None:
+    """UsageError unless each controller option given means something for the controllers
+    run (one rule for ``simulate`` and the sweeps, docs/METHODS.md 6.1).
+
+    options: parameter -> (option as typed, the value(s) given), for the options given;
+    names: the controllers run; probe: a scenario to build them on (their ``describe()``
+    lists their parameters); params: the ``--param`` settings per controller. ``impl``
+    must be an implementation of every controller run (a sweep would otherwise leave
+    the cell out); any other option must be a parameter of at least one of them.
+    """
+    import controllers
+
+    if "impl" in options:
+        option, given = options["impl"]
+        wanted = given if isinstance(given, list) else [given]
+        for name in names:
+            have = controllers.get_class(name).impls
+            missing = [impl for impl in dict.fromkeys(wanted) if impl not in have]
+            if missing:
+                raise UsageError(
+                    f"{option} {','.join(wanted)}: {name} has no {missing[0]} implementation "
+                    f"(it has {', '.join(have)}); leave it out of --controllers, or "
+                    f"{missing[0]} out of {option}"
+                )
+    rest = {key: spec for key, spec in options.items() if key != "impl"}
+    if not rest:
+        return
+    params = params or {}
+    described = {
+        name: set(probe.controller(name, **dict(params.get(name, {}))).describe()) for name in names
+    }
+    for key, (option, _) in rest.items():
+        if not any(key in keys for keys in described.values()):
+            run = ", ".join(names)
+            raise UsageError(
+                f"{option}: none of the controllers run ({run}) has the parameter {key}, so "
+                "the option would change nothing; leave it out or add a controller that has it"
+            )

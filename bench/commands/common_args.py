@@ -276,6 +276,12 @@ def named_given(args: argparse.Namespace) -> dict[str, str]:
     }
 
 
+def named_values(args: argparse.Namespace) -> dict[str, tuple[str, Any]]:
+    """The named controller options given: parameter -> (option, value(s) given), for
+    ``bench.commands.checks.check_options_apply``."""
+    return {key: (option, getattr(args, key)) for key, option in named_given(args).items()}
+
+
 # -- output and running ---------------------------------------------------------------
 
 

@@ -282,5 +282,10 @@ def controller_params(
             )
         if named and p.key in named:
             raise UsageError(f"--param {p.key}=... and {named[p.key]} both set {p.key}: give one")
+        if p.key in out[target]:
+            raise UsageError(
+                f"--param {target}.{p.key} is given twice ({out[target][p.key]!r} and "
+                f"{p.value!r}): give it once"
+            )
         out[target][p.key] = p.value
     return out

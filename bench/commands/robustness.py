@@ -183,6 +183,10 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_of(args)
     for name in plan.scenarios:
         checks.check_step(args, scenarios.get(name))
+    given = {"relax": ("--relax", args.relax)} if args.relax else {}
+    if plan.margins:
+        given["margin"] = ("--margins" if args.margins else "--margin-search", plan.margins)
+    checks.check_options_apply(given, list(plan.controllers), scenarios.get(plan.scenarios[0]))
     csv = args.out / "robustness.csv"
     for note in robustness.left_out(plan):
         print(f"left out: {note} (per-observer noise needs a distributed call)", file=sys.stderr)

@@ -81,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
     for name in dict.fromkeys(names):
         checks.check_step(args, scenarios.get(name))
     controllers = args.controllers or list(defaults.CONTROLLERS)
+    params = controller_params(args.param, controllers, ca.named_given(args))
+    checks.check_options_apply(ca.named_values(args), controllers, scenarios.get(names[0]), params)
     model = robot_args.robot_model(args)
     safety.check_robot_model(model, names, controllers)
     cells = safety.safety_cells(
@@ -94,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         gamma_t=args.gamma_t,
         pairs=args.pairs,
         t_max=args.t_max,
-        params=controller_params(args.param, controllers, ca.named_given(args)),
+        params=params,
         robot=model,
     )
     return ca.run_sweep(args, cells, schema.SAFETY, "safety")

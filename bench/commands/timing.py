@@ -160,6 +160,9 @@ def run(args: argparse.Namespace) -> int:
         args.scenario, min(robots) if robots else None, args.density[0] if args.density else None
     )
     checks.check_step(args, probe)
+    params = controller_params(args.param, controllers, ca.named_given(args))
+    options = ca.named_values(args) | ({"warm": ("--cold", False)} if args.cold else {})
+    checks.check_options_apply(options, controllers, probe, params)
     families = args.states_from or [REFERENCE]
     known = controllers_.available()
     for family in families:
