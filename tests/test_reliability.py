@@ -313,3 +313,39 @@ def test_bench_quick_with_reference_is_refused(tmp_path, capsys):
     text = error(["bench", "--quick", "--out", str(tmp_path / "b"), "--reference", "x"], capsys)
     assert "--reference x with --quick" in text
     assert not (tmp_path / "b").exists()
+
+
+# -- timing --states, the safety table's settings ---------------------------------------------
+
+
+def test_timing_states_beyond_the_reference_run_are_refused(tmp_path, capsys):
+    argv = ["timing", "--robots", "5", "--controllers", "apf", "--t-max", "1"]
+    text = error([*argv, "--states", "100000", "--out", str(tmp_path / "t")], capsys)
+    assert "--states 100000: the reference run of 1 s at dt 0.01 s has 100 steps" in text
+    assert not (tmp_path / "t").exists()
+
+
+def test_a_timing_cell_with_fewer_states_than_asked_fails(monkeypatch):
+    from bench.timing import cells
+
+    cell = cells.timing_cells(scenario="dense", robots=[5], controllers_=["apf"], states=4)[0]
+    real = cells.reference_states
+    monkeypatch.setattr(cells, "reference_states", lambda c, sc=None: real(c, sc)[:2])
+    with pytest.raises(ValueError, match="has only 2 states .* not the 4 asked"):
+        cells.run_timing_cell(cell)
+
+
+def test_the_safety_table_shows_every_setting_that_differs(synthetic_safety):
+    from bench.report.safety import safety_section
+
+    df = synthetic_safety()
+    apf = df[df["controller"] == "apf"]
+    two_levels = pd.concat([apf, apf.assign(latency_s=0.05)], ignore_index=True)
+    text = safety_section(two_levels)
+    rows = [line for line in text.splitlines() if line.startswith("| tello") or "| apf" in line]
+    assert any("latency_s 0.05" in line for line in rows)
+    assert any("latency_s 0" in line and "0.05" not in line for line in rows)
+    horizons = df.assign(t_max=[20.0 if c == "apf" else 10.0 for c in df["controller"]])
+    text = safety_section(horizons)
+    assert "t_max 20 s" in text and "t_max 10 s" in text
+    assert "t_max" not in safety_section(df) and "latency_s" not in safety_section(df)

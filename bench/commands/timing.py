@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 import controllers as controllers_
@@ -160,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
         args.scenario, min(robots) if robots else None, args.density[0] if args.density else None
     )
     checks.check_step(args, probe)
+    check_states(args, probe)
     params = controller_params(args.param, controllers, ca.named_given(args))
     options = ca.named_values(args) | ({"warm": ("--cold", False)} if args.cold else {})
     checks.check_options_apply(options, controllers, probe, params)
@@ -176,6 +178,23 @@ def run(args: argparse.Namespace) -> int:
         for cell in _cells(args, robots, controllers, family, closed_loop=i == 0)
     ]
     return ca.run_sweep(args, cells, schema.TIMING, "timing")
+
+
+def check_states(args: argparse.Namespace, probe: Any) -> None:
+    """UsageError before any work if --states asks for more states than the reference
+    run's steps can give (its horizon over dt): the rows would record K states while
+    fewer were timed."""
+    from bench.timing.cells import default_horizon_s
+
+    horizon = args.t_max if args.t_max is not None else default_horizon_s(args.scenario)
+    t_max = float(probe.t_max) if horizon is None else min(float(probe.t_max), float(horizon))
+    steps = math.ceil(t_max / float(probe.dt) - 1e-9)
+    if args.states > steps:
+        raise UsageError(
+            f"--states {args.states}: the reference run of {t_max:g} s at dt {probe.dt:g} s "
+            f"has {steps} steps, so at most {steps} states; give --states {steps} or fewer, "
+            "or a longer --t-max"
+        )
 
 
 def _cells(

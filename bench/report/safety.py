@@ -201,6 +201,14 @@ def safety_section(safety: pd.DataFrame | None, run: Mapping[str, Any] | None = 
         out.append(note)
     gammas = summ.loc[summ["controller"] != "apf", ["gamma_m", "gamma_t"]].drop_duplicates()
     vary_gamma = len(gammas) > 1
+    # Every other setting that differs between rows is shown too, so that no two rows of
+    # other runs look alike: a key column (a disturbance level, the margin, impl) or the
+    # horizon t_max, a setting of each series (docs/METHODS.md 6.1).
+    shown = ("scenario", "controller", "relax", "gamma_m", "gamma_t", "pairs")
+    varying = [c for c in GROUP_COLUMNS if c not in shown and summ[c].astype(str).nunique() > 1]
+    summ = summ.assign(_series=series_texts(summ))
+    horizon = dict(zip(series_texts(safety), safety["t_max"], strict=True))
+    vary_t_max = safety["t_max"].astype(str).nunique() > 1
 
     def variant(r: pd.Series) -> str:
         text = str(r["relax"])
@@ -208,6 +216,11 @@ def safety_section(safety: pd.DataFrame | None, run: Mapping[str, Any] | None = 
             text += f", gamma {fmt(r['gamma_m'])}/{fmt(r['gamma_t'])}"
         if r["pairs"] not in (NA, "neighbours"):
             text += f", {r['pairs']} pairs"
+        for col in varying:
+            value = r[col]
+            text += f", {col} {fmt(value) if isinstance(value, float) else value}"
+        if vary_t_max:
+            text += f", t_max {fmt(horizon.get(r['_series'], math.nan))} s"
         return text
 
     out.append("### Arrival and margins\n")

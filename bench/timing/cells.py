@@ -250,6 +250,14 @@ def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
     key = cell.key()
     sc = cell.build_scenario()
     states = reference_states(cell, sc)
+    if len(states) < cell.states:  # the rows record K: never fewer states under that name
+        horizon = cell.horizon()
+        within = f"within its {horizon:g} s horizon" if horizon else "in its run"
+        raise ValueError(
+            f"the {cell.states_from} reference run of {cell.scenario} (M = {sc.robots}) has "
+            f"only {len(states)} states {within}, not the {cell.states} asked: give --states "
+            f"{len(states)} or fewer, or a longer --t-max"
+        )
     ctrl = cell.make_controller(sc)
     is_qp = key.get("solver", NA) != NA
     meta = {
