@@ -205,7 +205,8 @@ def safety_section(safety: pd.DataFrame | None, run: Mapping[str, Any] | None = 
     # other runs look alike: a key column (a disturbance level, the margin, impl) or the
     # horizon t_max, a setting of each series (docs/METHODS.md 6.1).
     shown = ("scenario", "controller", "relax", "gamma_m", "gamma_t", "pairs")
-    varying = [c for c in GROUP_COLUMNS if c not in shown and summ[c].astype(str).nunique() > 1]
+    alike = summ.astype({c: str for c in GROUP_COLUMNS}).groupby(list(shown), dropna=False)
+    varying = [c for c in GROUP_COLUMNS if c not in shown and (alike[c].nunique() > 1).any()]
     summ = summ.assign(_series=series_texts(summ))
     horizon = dict(zip(series_texts(safety), safety["t_max"], strict=True))
     vary_t_max = safety["t_max"].astype(str).nunique() > 1
