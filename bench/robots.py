@@ -163,6 +163,11 @@ def _choice(option: str, value: Any, allowed: tuple[str, ...]) -> None:
 def _multiple(option: str, value: float, dt: float) -> int:
     """value / dt as an integer; UsageError naming ``option`` when it is not one."""
     n = round(value / dt)
+    if option == "--control-period" and value < dt * (1 - MULTIPLE_RTOL):
+        raise UsageError(
+            f"{option} {value:g} s is shorter than the integration step dt = {dt:g} s: the "
+            "controller runs at most once per step; give a multiple of dt (or a smaller dt)"
+        )
     if abs(n * dt - value) > MULTIPLE_RTOL * max(value, dt):
         raise UsageError(
             f"{option} {value:g} s is not a multiple of the integration step dt = {dt:g} s"

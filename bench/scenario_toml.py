@@ -15,6 +15,7 @@ taken for the old file's (``bench.settings``).
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
@@ -86,7 +87,14 @@ def load(path: str | Path) -> Scenario:
     """
     path = Path(path)
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = path.read_bytes()
+        doc = tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise ScenarioError(
+            f"scenario file {path} line {line}: not UTF-8 text (byte 0x{data[exc.start]:02x}); "
+            "TOML files are UTF-8: save it in that encoding"
+        ) from None
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ScenarioError(f"cannot read scenario file {path}: {exc}") from exc
     where = str(path)
@@ -97,12 +105,17 @@ def load(path: str | Path) -> Scenario:
     for key in ("tube", "swarm"):
         if not isinstance(doc.get(key), dict):
             raise ScenarioError(f"{where}: missing [{key}] table")
-    t = tube_pkg.load_tube(doc["tube"])
+    try:
+        t = tube_pkg.load_tube(doc["tube"])
+    except tube_pkg.TubeError as exc:
+        text = re.sub(r"\b(\w+): \1: ", r"\1: ", str(exc))  # "waypoints: waypoints: ..."
+        raise tube_pkg.TubeError(f"{where} {text}") from None
     swarm = doc["swarm"]
     _only(swarm, _TOML_SWARM, f"{where} [swarm]")
     for key in ("r_s", "r_a", "v_max"):
         if key not in swarm:
             raise ScenarioError(f"{where} [swarm]: missing {key}")
+    _v_max_numbers(swarm["v_max"], where)
     v_max: Any = swarm["v_max"]
     if "positions" in swarm:
         if "s" in swarm or "lam" in swarm:
@@ -114,10 +127,17 @@ def load(path: str | Path) -> Scenario:
             v_max = np.asarray(v_max, dtype=float)[col]
     else:
         raise ScenarioError(f"{where} [swarm]: give positions = [[x, y], ...] or both s and lam")
+    _check_v_max(swarm, len(positions), where)
     params = doc.get("params", {})
     if not (isinstance(params, dict) and all(isinstance(v, dict) for v in params.values())):
         raise ScenarioError(f"{where}: [params] must hold one table per controller")
     extra = {k: doc[k] for k in ("dt", "t_max", "eps_0") if k in doc}
+    for key, value in [("r_s", swarm["r_s"]), ("r_a", swarm["r_a"]), *extra.items()]:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            table = "[swarm] " if key in ("r_s", "r_a") else ""
+            raise ScenarioError(
+                f"{where} {table}{key}: expected a number, got {type(value).__name__} {value!r}"
+            )
     sc = Scenario(
         str(doc.get("name", path.stem)),
         t,
@@ -132,3 +152,27 @@ def load(path: str | Path) -> Scenario:
     )
     _check_params(sc, where)
     return sc
+
+
+def _v_max_numbers(v_max: Any, where: str) -> None:
+    """ScenarioError unless ``v_max`` is a number or a list of numbers."""
+    values = v_max if isinstance(v_max, list) else [v_max]
+    bad = [v for v in values if isinstance(v, bool) or not isinstance(v, int | float)]
+    if bad:
+        raise ScenarioError(
+            f"{where} [swarm] v_max: expected numbers [m/s], got {type(bad[0]).__name__} {bad[0]!r}"
+        )
+
+
+def _check_v_max(swarm: dict[str, Any], robots: int, where: str) -> None:
+    """ScenarioError unless ``v_max`` is a number, one per robot or (a lattice) one per
+    column."""
+    v_max = swarm["v_max"]
+    columns = len(swarm["s"]) if "s" in swarm and isinstance(swarm["s"], list) else None
+    if not isinstance(v_max, list) or len(v_max) in (1, robots, columns):
+        return
+    per_column = f" or one per column ({columns})" if columns is not None else ""
+    raise ScenarioError(
+        f"{where} [swarm] v_max: {len(v_max)} values for {robots} robots; give one number, "
+        f"one per robot ({robots}){per_column}"
+    )

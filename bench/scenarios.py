@@ -95,7 +95,12 @@ class Scenario:
         p, v = p.copy(), v.copy()  # the scenario owns its start state
         for key in ("r_s", "dt", "t_max", "eps_0"):
             value = getattr(self, key)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ScenarioError(
+                    f"scenario {self.name!r}: {key} must be a number, got "
+                    f"{type(value).__name__} {value!r}"
+                )
+            if not (math.isfinite(value) and value > 0):
                 raise ScenarioError(
                     f"scenario {self.name!r}: {key} must be positive, got {value!r}"
                 )

@@ -55,10 +55,19 @@ def scenario_hash(sc: Scenario) -> str:
 
 def controller_settings(ctrl: Controller, given: Mapping[str, Any]) -> dict[str, Any]:
     """``describe()``, the ``given`` parameters it lacks, and ``<attr>_settings`` of each
-    solver back end the controller holds (``controllers.solvers.Backend``)."""
+    solver back end the controller holds (``controllers.solvers.Backend``).
+
+    A given parameter that ``describe()`` lacks and that equals the controller's own
+    default (its ``defaults`` table: the CBFs' w, w1, row_check_tol) is left out: the
+    run is the one made without it, so a folder made without it resumes.
+    """
     from controllers.solvers import Backend
 
-    out = {**dict(given), **ctrl.describe()}
+    own = getattr(ctrl, "defaults", None) or {}
+    kept = {
+        k: v for k, v in dict(given).items() if not (k in own and canonical(own[k]) == canonical(v))
+    }
+    out = {**kept, **ctrl.describe()}
     for attr, value in sorted(vars(ctrl).items()):
         if isinstance(value, Backend):
             out[f"{attr.strip('_')}_settings"] = dict(value.settings)

@@ -263,9 +263,15 @@ def check_swarm(
     if bad.size:
         raise error(f"positions are not finite: {name_robots(bad, p)}")
     try:
-        v = np.broadcast_to(np.asarray(v_max, dtype=float), (len(p),))
-    except ValueError as exc:
-        raise error(f"v_max must be a number or one per robot ({len(p)}): {exc}") from exc
+        given = np.asarray(v_max, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise error(f"v_max must be numbers [m/s]: {exc}") from exc
+    try:
+        v = np.broadcast_to(given, (len(p),))
+    except ValueError:
+        raise error(
+            f"v_max must be a number or one per robot ({len(p)} robots), got {given.size} values"
+        ) from None
     bad = np.flatnonzero(~(np.isfinite(v) & (v > 0)))
     if bad.size:
         raise error(f"v_max must be a positive speed [m/s]: robot {bad[0]} has {v[bad[0]]}")

@@ -173,13 +173,25 @@ def test_deprecated_spellings_warn_and_act_as_the_new_ones(capsys):
     assert capsys.readouterr().err == ""
 
 
-def test_progress_and_jobs_parse_alike_in_every_command():
+def test_progress_and_jobs_parse_alike_in_every_command(monkeypatch):
     sim = parse(SIM)
     assert sim.progress is False and parse([*SIM, "--progress"]).progress is True
     for command, jobs in (("timing", 1), ("safety", 0), ("bench", 0)):
         args = parse([command, "--no-progress"])
         assert args.progress is False and args.jobs == jobs
-        assert parse([command]).progress is True
+        assert parse([command, "--progress"]).progress is True
+    # one default everywhere: on when stderr is a terminal
+    for tty in (True, False):
+        monkeypatch.setattr(sys.stderr, "isatty", lambda tty=tty: tty)
+        for command in (
+            SIM,
+            ["animate", "--scenario", "tello-lab"],
+            ["timing"],
+            ["safety"],
+            ["robustness"],
+            ["bench"],
+        ):
+            assert parse(command).progress is tty, command
 
 
 def test_an_option_parses_the_same_way_in_every_command():

@@ -349,3 +349,95 @@ def test_the_safety_table_shows_every_setting_that_differs(synthetic_safety):
     text = safety_section(horizons)
     assert "t_max 20 s" in text and "t_max 10 s" in text
     assert "t_max" not in safety_section(df) and "latency_s" not in safety_section(df)
+
+
+# -- scenario files and messages to make clear --------------------------------------------------
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scenario.toml"
+
+
+def _edited(tmp_path: Path, old: str, new: str) -> str:
+    text = EXAMPLE.read_text(encoding="utf-8")
+    assert old in text
+    path = tmp_path / "s.toml"
+    path.write_text(text.replace(old, new, 1), encoding="utf-8")
+    return str(path)
+
+
+def test_a_scenario_file_that_is_not_utf8(tmp_path, capsys):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(b'# ok\nname = "caf\xe9"\n')
+    text = error(["validate", str(path)], capsys)
+    assert f"scenario file {path} line 2: not UTF-8 text (byte 0xe9)" in text
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "expected"),
+    [
+        (
+            "v_max = [1.2, 0.8] ",
+            "v_max = [1.2, 0.8, 1.0] ",
+            "[swarm] v_max: 3 values for 6 robots; give one number, one per robot (6) or one "
+            "per column (2)",
+        ),
+        ("v_max = [1.2, 0.8] ", 'v_max = ["fast", 0.8] ', "v_max: expected numbers"),
+        ("r_s = 0.3 ", 'r_s = "0.3" ', "[swarm] r_s: expected a number, got str '0.3'"),
+        ("t_max = 40.0 ", 't_max = "forty" ', "t_max: expected a number, got str 'forty'"),
+        (
+            "waypoints = [[0.0, 0.0], [6.0, 1.0]",
+            "waypoints = [[0.0, 0.0], [0.0, 0.0]",
+            "s.toml [tube]: waypoints: points 0 and 1 coincide",
+        ),
+    ],
+)
+def test_scenario_file_messages_name_the_file_and_the_problem(old, new, expected, tmp_path, capsys):
+    text = error(["validate", _edited(tmp_path, old, new)], capsys)
+    assert expected in text and "broadcast" not in text and "waypoints: waypoints" not in text
+    assert str(tmp_path / "s.toml") in text
+
+
+def test_v_max_of_the_wrong_length_in_code():
+    from bench.scenarios import Scenario, ScenarioError, get
+
+    sc = get("tello-lab")
+    with pytest.raises(ScenarioError, match=r"one per robot \(2 robots\), got 3 values"):
+        Scenario("x", sc.tube, [[0.5, 0.0], [0.5, 0.5]], [1.0, 1.0, 1.0], r_s=0.1, r_a=0.2)
+    with pytest.raises(ScenarioError, match="r_s must be a number, got str"):
+        Scenario("x", sc.tube, [[0.5, 0.0]], 1.0, r_s="0.1", r_a=0.2)  # type: ignore[arg-type]
+
+
+def test_a_control_period_below_dt_says_so(tmp_path, capsys):
+    argv = [*SIM, "--controller", "apf", "--out", str(tmp_path / "s")]
+    text = error([*argv, "--control-period", "0.001"], capsys)
+    assert "--control-period 0.001 s is shorter than the integration step dt = 0.01 s" in text
+    assert "not a multiple" in error([*argv, "--control-period", "0.015"], capsys)
+
+
+def test_a_param_at_its_default_resumes_a_folder_made_without_it(tmp_path, capsys):
+    out = tmp_path / "r"
+    run = [*SAFETY1, "--controllers", "cbf-distributed", "--out", str(out), "--no-progress"]
+    assert cli.main(run) == 0
+    capsys.readouterr()
+    for key, value in (("w", "1000"), ("w1", "1e4"), ("row_check_tol", "1e-5")):
+        assert cli.main([*run, "--param", f"cbf-distributed.{key}={value}"]) == 0
+        assert "0 cells run, 1 already there" in capsys.readouterr().out
+    text = error([*run, "--param", "cbf-distributed.w=2000"], capsys)
+    assert "made with other settings" in text and "w not recorded in the file, 2000 now" in text
+
+
+def test_help_texts_tell_the_truth(capsys):
+    from bench.claims.common import FAILS, HOLDS, INCONCLUSIVE, INSUFFICIENT, MIXED, TRIMMED
+
+    def help_of(command: str) -> str:
+        with pytest.raises(SystemExit):
+            cli.main([command, "--help"])
+        return " ".join(capsys.readouterr().out.split())
+
+    report = help_of("report")
+    for verdict in (HOLDS, FAILS, INCONCLUSIVE, TRIMMED, MIXED, INSUFFICIENT):
+        assert verdict in report
+    compare = help_of("compare")
+    for column in schema.SAFETY.row_key[:9]:
+        assert column in compare
+    for command in ("simulate", "animate", "timing", "safety", "robustness", "bench"):
+        assert "progress bars on stderr (default on when stderr is a terminal)" in help_of(command)

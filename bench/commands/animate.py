@@ -82,7 +82,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--no-simulate", action="store_true", help="fail instead of simulating a missing run"
     )
-    ca.add_progress(p, False)
+    ca.add_progress(p, None)
     p.set_defaults(func=run)
     return p
 

@@ -165,7 +165,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--quick: none): safety seeds beyond the first two are run while they fit",
     )
     ca.add_force(p)
-    ca.add_progress(p, True)
+    ca.add_progress(p, None)
     ca.add_interrupted(p, ca.SWEEP_INTERRUPTED)
     p.set_defaults(func=run)
     return p

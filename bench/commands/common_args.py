@@ -367,7 +367,7 @@ def add_sweep_options(p: argparse.ArgumentParser, *, jobs: int) -> None:
     add_out(g, OUT)
     add_force(g)
     add_allow_large_dt(g)
-    add_progress(g, True)
+    add_progress(g, None)
     add_interrupted(p, SWEEP_INTERRUPTED)
 
 

@@ -15,8 +15,9 @@ DESCRIPTION = """\
 Compare two results folders (of `tubebench timing`, `safety` or `bench`), cell
 by cell: for timing.csv every row in both (cell, mode, unit, view) with its
 median call time in A and in B and the ratio B / A; for safety.csv every run in
-both (scenario, controller, solver, relax, gammas, seed) with arrivals, the
-minimum pair and boundary margins and their change B - A, and violation steps.
+both (its row key: scenario, controller, impl, solver, relax, gamma_m, gamma_t,
+margin, pairs, the robot and sensing model, seed) with arrivals, the minimum
+pair and boundary margins and their change B - A, and violation steps.
 Cells found in one folder only are counted. For each table the settings that
 differ between the matched cells are listed first (dt, horizons, budgets,
 controller parameters, the scenario content, and where the rows were made:

@@ -23,7 +23,8 @@ Regenerate the report of a results folder from the files in it:
   figures/sim/*/    -> per-controller distance and snapshot figures (embedded)
 
 and the paper's claims (section V-C) computed from the data, each with a
-verdict (holds / does not hold / insufficient data) and the numbers behind it.
+verdict (holds / does not hold / inconclusive / inconclusive (trimmed)
+/ mixed / insufficient data) and the numbers behind it.
 Every input is optional: a missing one gives a short "not run" note. One that
 exists but cannot be read (a corrupt or truncated CSV, a duplicate row) is an
 error naming the file and line, exit 2, unless --allow-partial (then a warning
