@@ -38,6 +38,17 @@ REFERENCE_CONTROLLER = "apf"  # the reference run whose states everyone is timed
 STATE_FAMILIES = (REFERENCE_CONTROLLER, "cbf-central")
 STATES = 40  # recorded states per swarm, evenly spaced over the reference run
 WARMUP = 2  # untimed warm-up states before each timed pass
+# QP cells above this M skip the closed-loop view (its pass costs a QP solve per step of
+# a whole run: cbf-central's at M = 1,000 is far slower than its replay), in the bench's
+# default plan and in `tubebench timing` unless --closed-loop-max-robots says otherwise
+CLOSED_LOOP_MAX_ROBOTS = 50
+# Work refused before it starts unless --yes (bench.commands.checks.check_work): a run of
+# more steps, a sweep of more runs, an animation of more frames or wider frames than this
+MAX_STEPS = 10_000_000  # simulate: t_max / dt (the presets: 4,000-12,000)
+MAX_RUNS = 20_000  # safety, robustness: closed-loop runs (the full robustness grid: ~5,000)
+MAX_FRAMES = 20_000  # animate: frames (a 120 s run at 10 frames per second: 1,200)
+MAX_WIDTH_PX = 7_680  # animate: frame width (8K)
+VIDEO_FPS = (1.0, 240.0)  # animate: --fps x --speed, frames per second of the video
 
 # Robot and sensing models (docs/METHODS.md 3.1): the words of --noise-model, --robot-model.
 NOISE_MODELS = ("shared", "per-observer")

@@ -16,6 +16,14 @@ the stacked array).
 :func:`check` refuses, with the figure, a run whose estimate exceeds the memory
 the machine has available (``MemAvailable``); M = 100,000 needs about 5.5 GB, M =
 1,000,000 about 55 GB.
+
+cbf-central's all-pairs form (``pairs = "all"``, METHODS.md 4.3) holds a QP row for
+every pair, M (M - 1) / 2 of them, whatever the scenario: their pair list, the
+sparse constraint matrix and the solver's copy of it. Measured (peak RSS of a
+two-step ``simulate --scenario dense --robots 800 --controller cbf-central --pairs
+all``, OSQP, against the neighbour form): 273 MB more for 319,600 pairs, 855 bytes a
+pair; :data:`PAIR_ROW_BYTES` rounds it up. :func:`check_all_pairs` refuses, with the
+figure, a swarm whose all-pairs QP does not fit (M = 30,000: about 450 GB).
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ TUBE_BYTES_PER_M = 1.4e5  # dense tube, per metre of length (see above)
 ROBOT_BYTES = 2.0e3  # runner, neighbour search and metrics, per robot
 STATE_BYTES = 16.0  # one robot's position in one recorded state (2 float64)
 BASE_BYTES = 2.0e8  # the interpreter with numpy, scipy, pandas and the solvers loaded
+PAIR_ROW_BYTES = 1.0e3  # one pair row of the all-pairs QP, with the solver's copy (see above)
 
 
 def available_bytes() -> float | None:
@@ -94,3 +103,53 @@ def check(
                 f"needs about {_gb(need)} of memory{kept}, more than the {_gb(free)} "
                 f"available; at most about {fit:,} robots fit"
             )
+
+
+def all_pairs_bytes(robots: int) -> float:
+    """Memory of cbf-central's all-pairs QP over ``robots`` robots [bytes] (see above)."""
+    return PAIR_ROW_BYTES * robots * (robots - 1) / 2.0
+
+
+def check_all_pairs(robots: int, base: float = BASE_BYTES, option: str = "--pairs all") -> None:
+    """UsageError, with the estimate and what fits, if the all-pairs QP over ``robots``
+    robots (and ``base`` bytes for the rest of the run) needs more memory than is
+    available; checked before the swarm is built."""
+    free = available_bytes()
+    need = base + all_pairs_bytes(robots)
+    if free is None or need <= free:
+        return
+    fit = max(2, math.floor(0.5 + math.sqrt(0.25 + 2.0 * max(free - base, 0.0) / PAIR_ROW_BYTES)))
+    raise UsageError(
+        f"{option}: cbf-central's all-pairs QP over {robots:,} robots has "
+        f"{robots * (robots - 1) // 2:,} pair rows and needs about {_gb(need)} of memory, more "
+        f"than the {_gb(free)} available; at most about {fit:,} robots fit (the neighbours "
+        "or certified form has O(M) rows, METHODS.md 4.3)"
+    )
+
+
+def check_pairs_form(
+    scenario: str,
+    robots: list[int] | None,
+    pairs: object,
+    densities: list[float] | None = None,
+    option: str = "--pairs all",
+) -> None:
+    """:func:`check_all_pairs` for a run of ``scenario`` whose pair forms ``pairs`` (a
+    form, a list of them, or None) include ``all``: the ``dense`` family at each size of
+    ``robots`` (with its tube, :func:`estimate_bytes`), any other scenario at its own
+    size (presets and TOML files are small to build)."""
+    from bench import defaults
+
+    forms = pairs if isinstance(pairs, list | tuple) else [pairs]
+    if "all" not in forms:
+        return
+    if scenario == defaults.SCALING_SCENARIO:
+        from bench.scenarios import DENSE_ROBOTS
+
+        for m in robots or [DENSE_ROBOTS]:
+            for density in densities or [1.0]:
+                check_all_pairs(m, estimate_bytes(m, density), option)
+        return
+    from bench import scenarios
+
+    check_all_pairs(scenarios.get(scenario).robots, option=option)

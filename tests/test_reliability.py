@@ -441,3 +441,122 @@ def test_help_texts_tell_the_truth(capsys):
         assert column in compare
     for command in ("simulate", "animate", "timing", "safety", "robustness", "bench"):
         assert "progress bars on stderr (default on when stderr is a terminal)" in help_of(command)
+
+
+# -- runaway work and memory: estimated and refused before it starts ----------------------------
+
+
+def test_validate_refuses_a_swarm_that_does_not_fit(capsys):
+    text = error(["validate", "dense", "--robots", "10000000"], capsys)
+    assert "--robots 10000000: a dense swarm of 10,000,000 robots" in text and "GB" in text
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--scenario", "dense", "--robots", "30000", "--controller", "cbf-central"],
+        ["simulate", "--scenario", "dense", "--robots", "200000", "--controller", "cbf-central"],
+    ],
+)
+def test_the_all_pairs_qp_is_estimated_before_any_work(argv, tmp_path, capsys, monkeypatch):
+    from bench import memory
+
+    monkeypatch.setattr(memory, "available_bytes", lambda: 64e9)
+    out = ["--out", str(tmp_path / "s"), "--no-figures"]
+    text = error([*argv, "--pairs", "all", *out], capsys)
+    assert "cbf-central's all-pairs QP over" in text and "pair rows and needs about" in text
+    assert "more than the 64.0 GB available" in text
+    text = error([*argv, "--param", "pairs=all", *out], capsys)
+    assert "all-pairs QP" in text
+    assert memory.all_pairs_bytes(800) == pytest.approx(319_600 * memory.PAIR_ROW_BYTES)
+
+
+def test_timing_and_safety_estimate_the_all_pairs_qp(tmp_path, capsys, monkeypatch):
+    from bench import memory
+
+    monkeypatch.setattr(memory, "available_bytes", lambda: 1e9)
+    argv = ["timing", "--robots", "5000", "--controllers", "cbf-central", "--param", "pairs=all"]
+    assert "all-pairs QP over 5,000 robots" in error([*argv, "--out", str(tmp_path)], capsys)
+    monkeypatch.setattr(memory, "PAIR_ROW_BYTES", 1e8)  # so that tello-lab's 6 robots do not fit
+    argv = [*SAFETY1, "--controllers", "cbf-central", "--pairs", "all", "--out", str(tmp_path)]
+    assert "all-pairs QP over 6 robots" in error(argv, capsys)
+
+
+def test_timing_caps_the_qp_closed_loop_view_by_default_as_the_bench():
+    from bench import defaults
+    from bench.job.plan import DEFAULT
+
+    args = cli.build_parser().parse_args(["timing"])
+    assert args.closed_loop_max_robots == defaults.CLOSED_LOOP_MAX_ROBOTS
+    assert DEFAULT.closed_loop_max_robots == defaults.CLOSED_LOOP_MAX_ROBOTS
+    args = cli.build_parser().parse_args(["timing", "--closed-loop-max-robots", "1000"])
+    assert args.closed_loop_max_robots == 1000
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (
+            [*SIM, "--controller", "apf", "--dt", "1e-9", "--allow-large-dt"],
+            "--dt 1e-09: about 50,000,000 steps, more than the 10,000,000",
+        ),
+        (
+            ["safety", "--seeds", "10000000"],
+            "--seeds 10000000: about 90,000,000 closed-loop runs, more than the 20,000",
+        ),
+        (
+            ["robustness", "--seeds", "10000000"],
+            "--seeds 10000000: about 5,250,000,000 closed-loop runs",
+        ),
+        (
+            ["animate", "--scenario", "tello-lab", "--controllers", "apf", "--fps", "1e6"],
+            "--fps 1e+06 x --speed 1 = 1e+06 video frames per second; need 1 to 240",
+        ),
+        (
+            ["animate", "--scenario", "tello-lab", "--controllers", "apf", "--speed", "1e-6"],
+            "--fps 10 x --speed 1e-06 = 1e-05 video frames per second",
+        ),
+        (
+            ["animate", "--scenario", "tello-lab", "--controllers", "apf"]
+            + ["--fps", "1e4", "--speed", "0.01"],
+            "--fps 10000: about 1,200,001 frames (120 s at most",
+        ),
+        (
+            ["animate", "--scenario", "tello-lab", "--controllers", "apf", "--width", "100000"],
+            "--width 100000: about 100,000 pixels wide frames, more than the 7,680",
+        ),
+    ],
+)
+def test_runaway_work_is_refused_with_its_estimate_unless_yes(argv, expected, tmp_path, capsys):
+    out = ["--runs" if argv[0] == "animate" else "--out", str(tmp_path / "o")]
+    text = error([*argv, *out], capsys)
+    assert expected in text
+    assert "add --yes" in text or "video frames per second" in text
+    assert not (tmp_path / "o").exists()
+
+
+def test_yes_lets_a_large_run_start(tmp_path, capsys, monkeypatch):
+    from bench import defaults
+
+    monkeypatch.setattr(defaults, "MAX_STEPS", 2)
+    argv = [*SIM, "--controller", "apf", "--out", str(tmp_path / "s")]
+    assert "steps, more than the 2 this command" in error(argv, capsys)
+    assert cli.main([*argv, "--yes"]) == 0
+
+
+def test_a_failed_encoding_leaves_no_partial_file(tmp_path, monkeypatch):
+    from bench import scenarios, trajectories
+    from bench.report import animation
+
+    sc = scenarios.get("tello-lab")
+    runs = tmp_path / "runs"
+    tracks = trajectories.collect(sc, ["apf"], runs, simulate_missing=True, progress=False)
+
+    def broken(*args: Any, **kw: Any) -> Any:
+        raise RuntimeError("encoder died")
+        yield  # pragma: no cover
+
+    monkeypatch.setattr(animation, "_frames", broken)
+    with pytest.raises(RuntimeError, match="encoder died"):
+        animation.render(sc, tracks, tmp_path / "a.mp4")
+    assert not [p for p in tmp_path.iterdir() if "partial" in p.name]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 from bench import defaults
@@ -83,8 +84,40 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--no-simulate", action="store_true", help="fail instead of simulating a missing run"
     )
     ca.add_progress(p, None)
+    ca.add_yes(
+        p, f"{defaults.MAX_FRAMES:,} frames (t_max x --fps) or {defaults.MAX_WIDTH_PX:,} px wide"
+    )
     p.set_defaults(func=run)
     return p
+
+
+def check_frames(args: argparse.Namespace, sc: Any) -> None:
+    """UsageError before any work: a video frame rate (--fps x --speed) an encoder cannot
+    play, or (unless --yes) more frames or wider ones than the stated bounds."""
+    low, high = defaults.VIDEO_FPS
+    video = args.fps * args.speed
+    if not low <= video <= high:
+        raise UsageError(
+            f"--fps {args.fps:g} x --speed {args.speed:g} = {video:g} video frames per second; "
+            f"need {low:g} to {high:g} (for slow motion, raise --fps with --speed)"
+        )
+    frames = math.floor(float(sc.t_max) * args.fps + 1e-9) + 1
+    checks.check_work(
+        args,
+        f"--fps {args.fps:g}",
+        frames,
+        defaults.MAX_FRAMES,
+        f"frames ({sc.t_max:g} s at most, {args.fps:g} per simulated second)",
+        "give a smaller --fps",
+    )
+    checks.check_work(
+        args,
+        f"--width {args.width}",
+        args.width,
+        defaults.MAX_WIDTH_PX,
+        "pixels wide frames",
+        "give a smaller --width",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -101,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
     }
     sc = scenarios.get(args.scenario, **options).perturbed(args.seed or 0)
+    check_frames(args, sc)
     tracks = trajectories.collect(
         sc, names, args.runs, simulate_missing=not args.no_simulate, progress=args.progress
     )

@@ -126,3 +126,17 @@ def check_options_apply(
                 f"{option}: none of the controllers run ({run}) has the parameter {key}, so "
                 "the option would change nothing; leave it out or add a controller that has it"
             )
+
+
+def check_work(
+    args: argparse.Namespace, option: str, amount: float, bound: float, what: str, advice: str
+) -> None:
+    """UsageError before any work, with the estimate, if ``amount`` (of ``what``: runs,
+    steps, frames) exceeds ``bound`` and --yes was not given: a mistyped size (``--seeds
+    10000000``, ``--dt 1e-9``) is refused rather than started."""
+    if amount <= bound or getattr(args, "yes", False):
+        return
+    raise UsageError(
+        f"{option}: about {amount:,.0f} {what}, more than the {bound:,.0f} this command runs "
+        f"without asking; {advice}, or add --yes to run them"
+    )

@@ -339,6 +339,16 @@ def add_allow_large_dt(p: Options) -> None:
     )
 
 
+def add_yes(p: Options, what: str) -> None:
+    """--yes: run work beyond the command's stated bound (``checks.check_work``)."""
+    p.add_argument(
+        "--yes",
+        action="store_true",
+        help=f"run although the work exceeds {what}; without it such a run is refused "
+        "before it starts, with the estimate",
+    )
+
+
 def add_interrupted(p: argparse.ArgumentParser, message: str) -> None:
     """What ``tubebench`` prints when the command is interrupted (Ctrl-C)."""
     p.set_defaults(interrupted=message)

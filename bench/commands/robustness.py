@@ -145,6 +145,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--no-figures", action="store_true", help="skip figures/robustness.png")
     ca.add_sweep_options(p, jobs=0)
+    ca.add_yes(p, f"{defaults.MAX_RUNS:,} runs")
     p.set_defaults(func=run)
     return p
 
@@ -187,6 +188,16 @@ def run(args: argparse.Namespace) -> int:
     if plan.margins:
         given["margin"] = ("--margins" if args.margins else "--margin-search", plan.margins)
     checks.check_options_apply(given, list(plan.controllers), scenarios.get(plan.scenarios[0]))
+    points = len(robustness.axis_points(plan))
+    runs = points * len(robustness.variants(plan)) * len(plan.scenarios) * plan.seeds
+    checks.check_work(
+        args,
+        f"--seeds {plan.seeds}",
+        runs,
+        defaults.MAX_RUNS,
+        "closed-loop runs (before any margin round)",
+        "give fewer --seeds, levels, scenarios or controllers",
+    )
     csv = args.out / "robustness.csv"
     for note in robustness.left_out(plan):
         print(f"left out: {note} (per-observer noise needs a distributed call)", file=sys.stderr)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 from bench import defaults
@@ -69,12 +70,13 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     robot_args.add_robot_options(p)
     ca.add_sweep_options(p, jobs=0)
+    ca.add_yes(p, f"{defaults.MAX_RUNS:,} runs")
     p.set_defaults(func=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import safety, scenarios, schema
+    from bench import memory, safety, scenarios, schema
 
     checks.check_sweep(args)
     names = args.scenarios or list(defaults.SAFETY_SCENARIOS)
@@ -83,8 +85,21 @@ def run(args: argparse.Namespace) -> int:
     controllers = args.controllers or list(defaults.CONTROLLERS)
     params = controller_params(args.param, controllers, ca.named_given(args))
     checks.check_options_apply(ca.named_values(args), controllers, scenarios.get(names[0]), params)
+    forms = [*(args.pairs or []), params.get("cbf-central", {}).get("pairs")]
+    for name in dict.fromkeys(names):
+        memory.check_pairs_form(name, None, forms)
     model = robot_args.robot_model(args)
     safety.check_robot_model(model, names, controllers)
+    variants = math.prod(len(getattr(args, key)) for key in ca.named_given(args))
+    runs = len(dict.fromkeys(names)) * len(controllers) * variants * args.seeds
+    checks.check_work(
+        args,
+        f"--seeds {args.seeds}",
+        runs,
+        defaults.MAX_RUNS,
+        "closed-loop runs",
+        "give fewer --seeds, scenarios or controllers",
+    )
     cells = safety.safety_cells(
         scenarios_=names,
         controllers_=controllers,

@@ -87,6 +87,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--no-figures", action="store_true", help="skip the two PNG figures")
     ca.add_allow_large_dt(p)
+    ca.add_yes(p, f"{defaults.MAX_STEPS:,} steps (t_max / dt)")
     ca.add_progress(p, None)
     ca.add_controller_options(p, sweep=False)
     ca.add_interrupted(
@@ -129,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
     kept = "keeping every step for the figures (see --no-figures, --t-max)" if steps else ""
     robots = [args.robots or scenarios.DENSE_ROBOTS]
     memory.check(args.scenario, robots, [args.density or 1.0], steps, kept)
+    memory.check_pairs_form(args.scenario, robots, controller_params(args).get("pairs"))
     options = {
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
     }
@@ -139,6 +141,19 @@ def run(args: argparse.Namespace) -> int:
     model.check(sc.dt if args.dt is None else args.dt, ctrl)
     out = args.out or defaults.SIM_OUT / f"{sc.name}-{args.controller}"
     checks.check_out(out)
+    steps_run = math.ceil(float(args.t_max or sc.t_max) / float(args.dt or sc.dt) - 1e-9)
+    checks.check_work(
+        args,
+        f"--dt {args.dt:g}"
+        if args.dt
+        else f"--t-max {args.t_max:g}"
+        if args.t_max
+        else "t_max / dt",
+        steps_run,
+        defaults.MAX_STEPS,
+        "steps",
+        "give a larger --dt or a shorter --t-max",
+    )
     figures = not args.no_figures
     try:
         res = runner.run(

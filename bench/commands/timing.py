@@ -123,8 +123,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--closed-loop-max-robots",
         type=count,
+        default=defaults.CLOSED_LOOP_MAX_ROBOTS,
         metavar="M",
-        help="skip the closed-loop view of QP cells above M robots (rows marked budget_hit)",
+        help="skip the closed-loop view of QP cells above M robots (rows marked budget_hit; "
+        f"default {defaults.CLOSED_LOOP_MAX_ROBOTS}, as the bench: beyond it one pass costs a "
+        "QP solve per step of a whole run; a larger M times more)",
     )
     p.add_argument("--no-closed-loop", action="store_true", help="time the replay view only")
     p.add_argument(
@@ -165,6 +168,8 @@ def run(args: argparse.Namespace) -> int:
     params = controller_params(args.param, controllers, ca.named_given(args))
     options = ca.named_values(args) | ({"warm": ("--cold", False)} if args.cold else {})
     checks.check_options_apply(options, controllers, probe, params)
+    forms = [params.get("cbf-central", {}).get("pairs")]
+    memory.check_pairs_form(args.scenario, robots, forms, args.density, "--param pairs=all")
     families = args.states_from or [REFERENCE]
     known = controllers_.available()
     for family in families:

@@ -99,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
     options = {
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
     }
+    from bench import memory
+
+    memory.check(args.scenario, [args.robots] if args.robots else None, [args.density or 1.0])
     sc = scenarios.get(args.scenario, **options)
     for ctrl in sc.params:
         sc.controller(ctrl)  # the values too: a controller checks its parameters when built

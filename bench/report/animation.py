@@ -269,6 +269,27 @@ def render(
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f".{path.stem}.partial{path.suffix}")
     t0 = time.perf_counter()
+    try:
+        count, size, first, rings = _encode(scenario, tracks, fps, width_px, speed, partial, ffmpeg)
+    except BaseException:
+        partial.unlink(missing_ok=True)  # no hidden half-written file is left behind
+        raise
+    os.replace(partial, path)
+    wall = time.perf_counter() - t0
+    return Animation(path, count, size, fps, fps * speed, wall, first, rings)
+
+
+def _encode(
+    scenario: Scenario,
+    tracks: Sequence[Track],
+    fps: float,
+    width_px: int,
+    speed: float,
+    partial: Path,
+    ffmpeg: Any,
+) -> tuple[int, tuple[int, int], list[F64], list[F64]]:
+    """Draw and encode every frame into ``partial``: (frames, size, the first frame's
+    robot pixels and outlines)."""
     frames = _frames(scenario, tracks, fps, width_px)
     first: list[F64] = []
     rings: list[F64] = []
@@ -309,9 +330,7 @@ def render(
         images[0].save(
             partial, save_all=True, append_images=images[1:], duration=1000 / video_fps, loop=0
         )
-    os.replace(partial, path)
-    wall = time.perf_counter() - t0
-    return Animation(path, count, size, fps, video_fps, wall, first, rings)
+    return count, size, first, rings
 
 
 def _ffmpeg() -> Any:
