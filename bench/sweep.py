@@ -267,6 +267,18 @@ def _joblib(
         if type(exc).__module__.startswith(("joblib", "loky", "pickle", "_pickle")):
             raise _not_sent(exc, plugins) from exc
         raise
+    except BaseException:  # Ctrl-C, SIGTERM (bench.cli.Terminated): no worker outlives us
+        _kill_workers()
+        raise
+
+
+def _kill_workers() -> None:
+    """Stop loky's worker processes now (they are kept for reuse, and a SIGTERM sent to
+    this process alone does not reach them)."""
+    from joblib.externals.loky import get_reusable_executor
+
+    with contextlib.suppress(Exception):
+        get_reusable_executor().shutdown(wait=True, kill_workers=True)
 
 
 def _dask(

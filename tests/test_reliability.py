@@ -560,3 +560,73 @@ def test_a_failed_encoding_leaves_no_partial_file(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="encoder died"):
         animation.render(sc, tracks, tmp_path / "a.mp4")
     assert not [p for p in tmp_path.iterdir() if "partial" in p.name]
+
+
+# -- SIGTERM cleans up as Ctrl-C does ----------------------------------------------------------
+
+
+def _children(pid: int) -> set[int]:
+    psutil = pytest.importorskip("psutil")  # with the dask extra, as make setup installs
+
+    try:
+        return {p.pid for p in psutil.Process(pid).children(recursive=True)}
+    except psutil.NoSuchProcess:
+        return set()
+
+
+def test_sigterm_of_a_parallel_sweep_stops_its_workers(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    psutil = pytest.importorskip("psutil")
+    argv = [sys.executable, "-m", "bench", "safety", "--scenarios", "paper-sine"]
+    argv += ["--controllers", "apf,cbf-central", "--seeds", "8", "--jobs", "2", "--no-progress"]
+    proc = subprocess.Popen(
+        [*argv, "--out", str(tmp_path / "r")], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    workers: set[int] = set()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        workers = _children(proc.pid)
+        if len(workers) >= 2 and (tmp_path / "r" / "environment.json").exists():
+            break
+        time.sleep(0.2)
+    assert proc.poll() is None and len(workers) >= 2, "the sweep ended before it was signalled"
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143
+    assert b"interrupted; finished cells are saved" in err and b"Traceback" not in err
+    time.sleep(1.0)
+    alive = [p for p in workers if psutil.pid_exists(p) and psutil.Process(p).status() != "zombie"]
+    assert not alive, f"worker processes outlived the sweep: {alive}"
+
+
+def test_sigterm_inside_perf_check_against_removes_its_worktree(tmp_path):
+    import signal
+    import subprocess
+
+    from bench.perf import against
+
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    (repo / "f.txt").write_text("x\n")
+    subprocess.run([*git, "add", "f.txt"], check=True)
+    subprocess.run([*git, "commit", "-qm", "one"], check=True)
+    head = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True).stdout
+    previous = signal.signal(signal.SIGTERM, cli._terminate)
+    seen: list[Path] = []
+    try:
+        with pytest.raises(cli.Terminated), against.worktree(head.strip(), root=repo) as tree:
+            seen.append(tree)
+            assert (tree / "f.txt").exists()
+            os.kill(os.getpid(), signal.SIGTERM)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert seen and not seen[0].exists() and not seen[0].parent.exists()
+    listed = subprocess.run([*git, "worktree", "list"], capture_output=True, text=True).stdout
+    assert len(listed.strip().splitlines()) == 1

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -70,19 +71,26 @@ def resolve(rev: str, root: Path = REPO_ROOT) -> str:
 
 @contextmanager
 def worktree(commit: str, root: Path = REPO_ROOT) -> Iterator[Path]:
-    """A temporary detached git worktree of ``commit``, removed afterwards."""
+    """A temporary detached git worktree of ``commit``, removed afterwards: also on
+    Ctrl-C and SIGTERM (``bench.cli`` raises it as an interrupt), which are held off while
+    it is removed, so that a second one does not leave it half-removed."""
     parent = Path(tempfile.mkdtemp(prefix="tubebench-against-"))
     tree = parent / "tree"
-    _git("worktree", "add", "--detach", "--quiet", str(tree), commit, cwd=root)
     try:
+        _git("worktree", "add", "--detach", "--quiet", str(tree), commit, cwd=root)
         yield tree
     finally:
-        subprocess.run(
-            ["git", "-C", str(root), "worktree", "remove", "--force", str(tree)],
-            capture_output=True,
-            timeout=120,
-        )
-        shutil.rmtree(parent, ignore_errors=True)
+        held = {signal.SIGINT, signal.SIGTERM}
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+        try:
+            subprocess.run(
+                ["git", "-C", str(root), "worktree", "remove", "--force", str(tree)],
+                capture_output=True,
+                timeout=120,
+            )
+            shutil.rmtree(parent, ignore_errors=True)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
 def measure_in(
