@@ -194,7 +194,7 @@ CONTROLLER_OPTIONS: dict[str, tuple[str, Callable[[str], Any], str, str]] = {
         impl_name,
         "IMPL",
         f"implementation: {', '.join(IMPLS)} (compiled: apf and cbf-distributed, numba; "
-        "the others run python only; default python)",
+        "the others run python only, and compiled is an error for them; default python)",
     ),
     "solver": (
         "--solver",
@@ -253,7 +253,9 @@ def add_controller_options(
     """
     g = p.add_argument_group(
         "controller parameters",
-        "Passed only when given; the controllers check them before any run starts.",
+        "Passed only when given; the controllers check them before any run starts. In a "
+        "sweep an option applies to the controllers that have the parameter, and one that "
+        "none of them has is an error.",
     )
     for key in options:
         _add_value(g, *CONTROLLER_OPTIONS[key], sweep)
