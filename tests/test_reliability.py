@@ -630,3 +630,16 @@ def test_sigterm_inside_perf_check_against_removes_its_worktree(tmp_path):
     assert seen and not seen[0].exists() and not seen[0].parent.exists()
     listed = subprocess.run([*git, "worktree", "list"], capture_output=True, text=True).stdout
     assert len(listed.strip().splitlines()) == 1
+
+
+def test_the_robustness_section_tells_rows_of_other_steps_apart(tmp_path, synthetic_robustness):
+    from bench.report.robustness import robustness_section
+
+    df = synthetic_robustness(seeds=1)
+    ideal = df[df["latency_s"] == 0]
+    fine = ideal.assign(control_period_s=0.01, dt=0.002)
+    both = pd.concat([ideal, fine, fine.assign(dt=0.001)], ignore_index=True)
+    io.write_csv(tmp_path / "robustness.csv", schema.sort(both, schema.ROBUSTNESS))
+    text = robustness_section(tmp_path)
+    assert "0.01 at dt 0.002" in text and "0.01 at dt 0.001" in text
+    assert "at dt 0.002; " in text or "at dt 0.001; " in text

@@ -46,13 +46,18 @@ def _mean_worst(r: pd.Series, col: str) -> str:
 
 
 def _detail_rows(part: pd.DataFrame) -> list[list[str]]:
+    """One row per summary row; the integration step and the implementation are named
+    when rows of other values sit in one table, so that no two rows look alike."""
+    many_dt = "dt" in part and part["dt"].nunique() > 1
+    many_impl = "impl" in part and part["impl"].nunique() > 1
     rows = []
     for _, r in part.iterrows():
+        config = config_text(r["controller"], r["relax"])
         rows.append(
             [
                 r["scenario"],
-                config_text(r["controller"], r["relax"]),
-                fmt(r["level"]),
+                config + (f" ({r['impl']})" if many_impl else ""),
+                fmt(r["level"]) + (f" at dt {fmt(r['dt'])}" if many_dt else ""),
                 _k_of_n(r),
                 _mean_worst(r, "min_pair_margin_m"),
                 _mean_worst(r, "min_boundary_margin_m"),
@@ -86,23 +91,33 @@ def _breaks_table(summary: pd.DataFrame) -> str:
     if points.empty:
         return ""
     axes = list(dict.fromkeys(points["axis"]))
-    ref = summary[summary["axis"] == "ideal"].set_index(["scenario", "controller", "relax"])
+    ideal = summary[summary["axis"] == "ideal"]
+    ref = ideal.drop_duplicates(["scenario", "controller", "relax"]).set_index(
+        ["scenario", "controller", "relax"]
+    )
     rows = []
     for (scenario, ctrl, relax), part in points.groupby(
         ["scenario", "controller", "relax"], sort=False
     ):
-        cells = {r["axis"]: r for _, r in part.iterrows()}
+        cells: dict[str, list[pd.Series]] = {}
+        for _, r in part.iterrows():
+            cells.setdefault(r["axis"], []).append(r)
         key = (scenario, ctrl, relax)
         ideal = _k_of_n(ref.loc[key], interval=False) if key in ref.index else DASH
         row = [scenario, config_text(ctrl, relax), ideal]
         for axis in axes:
-            r = cells.get(axis)
-            if r is None:
-                row.append(DASH)
-            elif math.isnan(r["breaks_at"]):
-                row.append(f"holds to {fmt(r['harshest'])}")
-            else:
-                row.append(f"**fails at {fmt(r['breaks_at'])}** ({r['successes']}/{r['seeds']})")
+            found = cells.get(axis, [])
+            texts = []
+            for r in found:
+                text = (
+                    f"holds to {fmt(r['harshest'])}"
+                    if math.isnan(r["breaks_at"])
+                    else f"**fails at {fmt(r['breaks_at'])}** ({r['successes']}/{r['seeds']})"
+                )
+                if len(found) > 1:  # other runs of one axis: other steps or implementations
+                    text += f" at dt {fmt(r['dt'])}" if "dt" in r else ""
+                texts.append(text)
+            row.append("; ".join(texts) if texts else DASH)
         rows.append(row)
     headers = ["scenario", "configuration", "ideal robot", *(_axis_name(a) for a in axes)]
     text = md_table(headers, rows, align="ll" + "r" * (len(axes) + 1)) + "\n"
