@@ -35,7 +35,11 @@ solver, warm/cold) is then timed
   replay       on those K states, in recorded order: centralized calls (one
                call for all robots) and/or distributed calls (each robot's
                own call), as the controller has them (apf: both);
-  closed_loop  on the controller's own run over the same horizon.
+  closed_loop  on the controller's own run over the same horizon (QP cells
+               up to --closed-loop-max-robots, default {defaults.CLOSED_LOOP_MAX_ROBOTS}, as
+               the bench: above it the rows say budget_hit).
+
+K may not exceed the reference run's steps (its horizon over dt).
 
 time.perf_counter_ns around each call (compiled distributed calls, --impl
 compiled: a clock read inside the compiled loop over a state's robots), threads
