@@ -56,11 +56,16 @@ def test_in_kernel_timing_one_sample_per_robot() -> None:
     assert 0 < timing_compiled.clock_read_ns(1000) < 10_000
 
 
-def test_timing_cli_impl_column(tmp_path: Path) -> None:
+def test_timing_cli_impl_column(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "t"
-    argv = ["timing", "--scenario", "tello-lab", "--controllers", "apf,cbf-central"]
-    argv += ["--impl", "python,compiled", "--steps", "2", "--warmup", "0", "--no-closed-loop"]
-    assert cli.main([*argv, "--out", str(out), "--no-progress"]) == 0
+    argv = ["timing", "--scenario", "tello-lab", "--states", "2", "--warmup", "0"]
+    argv += ["--no-closed-loop", "--out", str(out), "--no-progress"]
+    # an impl a controller lacks is an error, never a cell left out silently
+    both = ["--controllers", "apf,cbf-central", "--impl", "python,compiled"]
+    assert cli.main([*argv, *both]) == 2
+    assert "cbf-central has no compiled implementation" in capsys.readouterr().err
+    assert cli.main([*argv, "--controllers", "apf", "--impl", "python,compiled"]) == 0
+    assert cli.main([*argv, "--controllers", "cbf-central", "--impl", "python"]) == 0
     df = schema.read(out / "timing.csv", schema.TIMING)
     cells = set(zip(df["controller"], df["impl"], df["mode"], strict=True))
     assert cells == {
