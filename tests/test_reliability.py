@@ -246,6 +246,14 @@ def test_a_centralized_only_plugin_runs_and_has_no_distributed_call(plugins, tmp
         ctrl.velocity_one(np.zeros(2), 1.0, np.zeros((0, 2)))
 
 
+def test_impl_compiled_of_a_plugin_is_one_line(plugins, tmp_path, capsys):
+    argv = [*SAFETY1, "--controllers", "apf,test-one", "--impl", "compiled"]
+    text = error([*argv, "--out", str(tmp_path / "r")], capsys)
+    assert "test-one has no compiled implementation (it has python)" in text
+    sim = [*SIM, "--controller", "test-one", "--impl", "compiled", "--out", str(tmp_path / "s")]
+    assert "test-one has no compiled implementation" in error(sim, capsys)
+
+
 def test_a_plugin_that_implements_no_call_is_one_line(plugins, tmp_path, capsys):
     text = error([*SIM, "--controller", "test-neither", "--out", str(tmp_path / "s")], capsys)
     assert "implements neither _velocities (centralized) nor _velocity_one" in text
