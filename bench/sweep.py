@@ -216,11 +216,40 @@ def _plugins(cells: list[Any]) -> dict[str, type]:
     return out
 
 
+_ORPHAN_GUARD = False  # set in a loky worker once it dies with the sweep's process
+
+
+def _die_with_parent() -> None:
+    """In a local worker process (joblib/loky): be killed when the process that started
+    it dies, also by SIGKILL, which no handler sees (Linux ``PR_SET_PDEATHSIG``; a no-op
+    elsewhere). Loky keeps its workers for reuse, so otherwise they would outlive a
+    killed sweep."""
+    global _ORPHAN_GUARD
+    if _ORPHAN_GUARD or not sys.platform.startswith("linux"):
+        return
+    _ORPHAN_GUARD = True
+    import ctypes
+    import os
+    import signal
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    if os.getppid() == 1:  # the sweep died before the guard was set
+        os._exit(1)
+
+
 def _guarded(
-    worker: Worker, index: int, cell: Any, plugins: dict[str, type] | None = None
+    worker: Worker,
+    index: int,
+    cell: Any,
+    plugins: dict[str, type] | None = None,
+    local: bool = False,
 ) -> tuple[int, bool, Any]:
     """Run ``worker(cell)`` and return (index, ok, rows | (message, traceback)); first
-    register ``plugins`` (name -> controller class) in this process."""
+    register ``plugins`` (name -> controller class) in this process. local: this is a
+    loky worker of the sweep's own process (:func:`_die_with_parent`)."""
+    if local:
+        _die_with_parent()
     try:
         if plugins:
             import controllers
@@ -260,7 +289,9 @@ def _joblib(
     plugins = _plugins([cell for _, cell in todo])
     parallel = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
     try:  # a task that cannot be sent fails at dispatch, which starts in the call
-        yield from parallel(delayed(_guarded)(worker, index, cell, plugins) for index, cell in todo)
+        yield from parallel(
+            delayed(_guarded)(worker, index, cell, plugins, True) for index, cell in todo
+        )
     except (ImportError, AttributeError, TypeError, EOFError, OSError) as exc:
         raise _not_sent(exc, plugins) from exc
     except Exception as exc:

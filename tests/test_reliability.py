@@ -582,13 +582,16 @@ def _children(pid: int) -> set[int]:
         return set()
 
 
-def test_sigterm_of_a_parallel_sweep_stops_its_workers(tmp_path):
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGKILL"])
+def test_sigterm_or_sigkill_of_a_parallel_sweep_stops_its_workers(signame, tmp_path):
     import signal
     import subprocess
     import sys
     import time
 
     psutil = pytest.importorskip("psutil")
+    if signame == "SIGKILL" and not sys.platform.startswith("linux"):
+        pytest.skip("the workers' parent-death signal is Linux's")
     argv = [sys.executable, "-m", "bench", "safety", "--scenarios", "paper-sine"]
     argv += ["--controllers", "apf,cbf-central", "--seeds", "8", "--jobs", "2", "--no-progress"]
     proc = subprocess.Popen(
@@ -603,11 +606,12 @@ def test_sigterm_of_a_parallel_sweep_stops_its_workers(tmp_path):
         time.sleep(0.2)
     assert proc.poll() is None and len(workers) >= 2, "the sweep ended before it was signalled"
     time.sleep(1.0)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(getattr(signal, signame))
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 143
-    assert b"interrupted; finished cells are saved" in err and b"Traceback" not in err
-    time.sleep(1.0)
+    if signame == "SIGTERM":
+        assert proc.returncode == 143
+        assert b"interrupted; finished cells are saved" in err and b"Traceback" not in err
+    time.sleep(2.0)
     alive = [p for p in workers if psutil.pid_exists(p) and psutil.Process(p).status() != "zombie"]
     assert not alive, f"worker processes outlived the sweep: {alive}"
 
