@@ -268,22 +268,32 @@ TIMING1 = ["timing", "--robots", "5", "--states", "2", "--warmup", "0"]
 @pytest.mark.parametrize(
     ("command", "extra", "expected"),
     [
-        (SAFETY1, ["--controllers", "apf", "--solver", "osqp"], "--solver: none of the"),
-        (SAFETY1, ["--controllers", "apf", "--relax", "l1"], "--relax: none of the"),
-        (SAFETY1, ["--controllers", "apf", "--gamma-m", "2"], "--gamma-m: none of the"),
-        (TIMING1, ["--controllers", "apf", "--solver", "osqp"], "--solver: none of the"),
-        (TIMING1, ["--controllers", "apf", "--cold"], "--cold: none of the"),
+        (SAFETY1, ["--controllers", "apf", "--solver", "osqp"], "--solver: apf has no parameter"),
+        (SAFETY1, ["--controllers", "apf", "--relax", "l1"], "--relax: apf has no parameter"),
+        (SAFETY1, ["--controllers", "apf", "--gamma-m", "2"], "--gamma-m: apf has no parameter"),
+        (
+            SAFETY1,
+            ["--controllers", "apf,apf-panel", "--solver", "osqp"],
+            "--solver: none of the controllers run (apf, apf-panel) has the parameter solver",
+        ),
+        (TIMING1, ["--controllers", "apf", "--solver", "osqp"], "--solver: apf has no parameter"),
+        (TIMING1, ["--controllers", "apf", "--cold"], "--cold: apf has no parameter warm"),
         (
             ["robustness", "--scenarios", "tello-lab", "--seeds", "1", "--latency", "0.01"],
             ["--controllers", "apf", "--relax", "l1"],
-            "--relax: none of the",
+            "--relax: apf has no parameter relax",
+        ),
+        (
+            [*SIM, "--controller", "apf"],
+            ["--solver", "osqp"],
+            "--solver: apf has no parameter solver",
         ),
     ],
 )
 def test_an_option_no_controller_run_has_is_refused(command, extra, expected, tmp_path, capsys):
     text = error([*command, *extra, "--out", str(tmp_path / "r")], capsys)
-    assert expected in text and "(apf)" in text and "would change nothing" in text
-    assert not (tmp_path / "r" / "safety.csv").exists()
+    assert expected in text and "would change nothing" in text
+    assert not (tmp_path / "r").exists()
 
 
 @pytest.mark.parametrize(

@@ -120,12 +120,18 @@ def check_options_apply(
         name: set(probe.controller(name, **dict(params.get(name, {}))).describe()) for name in names
     }
     for key, (option, _) in rest.items():
-        if not any(key in keys for keys in described.values()):
-            run = ", ".join(names)
+        if any(key in keys for keys in described.values()):
+            continue
+        if len(names) == 1:
             raise UsageError(
-                f"{option}: none of the controllers run ({run}) has the parameter {key}, so "
-                "the option would change nothing; leave it out or add a controller that has it"
+                f"{option}: {names[0]} has no parameter {key}, so the option would change "
+                "nothing; leave it out"
             )
+        raise UsageError(
+            f"{option}: none of the controllers run ({', '.join(names)}) has the parameter "
+            f"{key}, so the option would change nothing; leave it out or add a controller "
+            "that has it"
+        )
 
 
 def check_work(

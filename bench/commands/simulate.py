@@ -135,6 +135,9 @@ def run(args: argparse.Namespace) -> int:
         k: v for k, v in (("robots", args.robots), ("density", args.density)) if v is not None
     }
     sc = scenarios.get(args.scenario, **options).perturbed(args.seed or 0)
+    named = {k: v for k, v in ca.named_values(args).items() if k != "impl"}  # impl: create()
+    given = parsers.controller_params(args.param, [args.controller], ca.named_given(args))
+    checks.check_options_apply(named, [args.controller], sc, given)
     ctrl = sc.controller(args.controller, **controller_params(args))
     checks.check_step(args, sc, args.dt)
     model = robot_args.robot_model(args)
