@@ -82,7 +82,8 @@ def report_dir(args: argparse.Namespace) -> Path:
         if args.in_place:
             raise UsageError("--out and --in-place: give one (--in-place writes into DIR)")
         return Path(args.out)
-    if args.in_place or not committed_files(args.dir):
+    written = [f for f in committed_files(args.dir) if f == "REPORT.md" or f.startswith("figures/")]
+    if args.in_place or not written:  # nothing the report rewrites is committed
         return args.dir
     other = args.dir.parent / f"{args.dir.resolve().name}-report"
     print(
