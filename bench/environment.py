@@ -109,7 +109,6 @@ def thread_settings() -> dict[str, Any]:
     }
 
 
-@functools.lru_cache(maxsize=1)
 def committed_files(folder: Path) -> list[str]:
     """The files of ``folder`` that git tracks (committed), by name; empty outside a git
     work tree or without git. Read-only, like :func:`git_commit`."""
@@ -126,6 +125,7 @@ def committed_files(folder: Path) -> list[str]:
     return [line for line in listed.splitlines() if line.strip()]
 
 
+@functools.lru_cache(maxsize=1)
 def git_commit(root: str = str(REPO_ROOT)) -> str:
     """HEAD commit of the repository holding this file, ``-dirty`` if it has changes.
 

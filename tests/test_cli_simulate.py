@@ -12,9 +12,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench import cli, io, metrics
+from bench import cli, files
 from bench.commands import simulate
 from bench.commands.parsers import controller_params, param
+from bench.sim import metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -124,6 +125,45 @@ def test_simulate_reports_input_errors(tmp_path, capsys):
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize(
+    ("argv", "states"),
+    [
+        (["--scenario", "examples/scenario.toml"], 4001),  # the file's t_max 40 s, dt 0.01 s
+        (["--scenario", "examples/scenario.toml", "--t-max", "2", "--dt", "0.02"], 101),
+        (["--scenario", "examples/scenario.toml", "--no-figures"], 0),
+        (["--scenario", "dense", "--robots", "50"], 12001),  # the family's 120 s
+        (["--scenario", "dense", "--robots", "50", "--t-max", "20"], 2001),
+    ],
+)
+def test_the_memory_estimate_counts_the_runs_own_steps(argv, states, monkeypatch, tmp_path):
+    """simulate resolves dt and t_max once (``scenario_checks.run_steps``): the memory check
+    counts the steps of the scenario's own dt and t_max, with --dt and --t-max over them."""
+    from bench.sim import memory, runner
+
+    seen: list[int] = []
+    runs: list[tuple[float, float]] = []
+
+    def check(scenario, robots, densities=None, recorded_states=0, what=""):
+        seen.append(recorded_states)
+
+    class RunStoppedError(Exception):
+        pass
+
+    def stop(sc, ctrl, **kw):
+        runs.append((kw["dt"], kw["t_max"]))
+        raise RunStoppedError  # the run itself is not needed
+
+    monkeypatch.setattr(memory, "check", check)
+    monkeypatch.setattr(runner, "run", stop)
+    parser = simulate.add_parser(argparse.ArgumentParser().add_subparsers())
+    args = parser.parse_args([*argv, "--controller", "apf", "--out", str(tmp_path / "s")])
+    with pytest.raises(RunStoppedError):
+        simulate.run(args)
+    assert seen == [states]
+    dt, t_max = runs[0]  # the runner is given the same resolved dt and t_max
+    assert states in (0, round(t_max / dt) + 1)
+
+
 def test_list_shows_scenarios_and_controllers(capsys):
     assert cli.main(["list"]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -143,10 +183,10 @@ def test_help_lists_simulate_and_list():
 
 def test_io_writes_atomically(tmp_path):
     target = tmp_path / "deep" / "m.json"
-    io.write_json(target, {"a": np.float64(1.5), "b": float("nan"), "c": np.arange(2)})
+    files.write_json(target, {"a": np.float64(1.5), "b": float("nan"), "c": np.arange(2)})
     assert json.loads(target.read_text()) == {"a": 1.5, "b": None, "c": [0, 1]}
-    io.write_csv(target.with_suffix(".csv"), pd.DataFrame({"x_m": [0.1, 1 / 3]}))
+    files.write_csv(target.with_suffix(".csv"), pd.DataFrame({"x_m": [0.1, 1 / 3]}))
     assert pd.read_csv(target.with_suffix(".csv"))["x_m"].tolist() == [0.1, 1 / 3]  # round trip
-    io.write_json(target, {"a": 2})  # replaced whole, no temporary files left behind
-    assert io.read_json(target) == {"a": 2}
+    files.write_json(target, {"a": 2})  # replaced whole, no temporary files left behind
+    assert files.read_json(target) == {"a": 2}
     assert sorted(p.name for p in target.parent.iterdir()) == ["m.csv", "m.json"]

@@ -12,7 +12,9 @@ import pandas as pd
 import pytest
 
 import controllers
-from bench import cli, io, robustness_summary, schema
+from bench import cli, files
+from bench.robustness import summary as robustness_summary
+from bench.tables import schema, table_file
 
 
 def error(argv: list[str], capsys: Any, code: int = 2) -> str:
@@ -61,13 +63,13 @@ def test_a_duplicate_row_key_is_an_error_naming_file_and_lines(
         "robustness": synthetic_robustness,
     }
     table = schema.TABLES[name]
-    path = io.write_csv(tmp_path / f"{name}.csv", frames[name]())
+    path = files.write_csv(tmp_path / f"{name}.csv", frames[name]())
     n = len(path.read_text().splitlines())
     line = _duplicate_last_line(path)
     with pytest.raises(schema.SchemaError) as exc:
-        schema.read(path, table)
+        table_file.read(path, table)
     assert f"{path} line {line}: the same row key as line {n}" in str(exc.value)
-    from bench.table_file import read_table
+    from bench.tables.table_file import read_table
 
     found = read_table(path, table, lenient=True)
     assert [b.line for b in found.bad] == [line] and len(found.frame) == n - 1
@@ -91,7 +93,7 @@ def test_duplicate_rows_refused_on_resume_report_and_compare(tmp_path, capsys):
     assert f"safety.csv line {line}: the same row key" in text
     # --force keeps the first row of the key
     assert cli.main([*run, "--force"]) == 0
-    assert len(schema.read(out / "safety.csv", schema.SAFETY)) == 1
+    assert len(table_file.read(out / "safety.csv", schema.SAFETY)) == 1
 
 
 def test_abbreviated_options_are_not_taken_for_longer_ones(tmp_path, capsys):
@@ -118,7 +120,7 @@ def test_report_of_a_missing_folder_is_an_error(tmp_path, capsys):
 def test_report_of_a_corrupt_csv_names_file_and_line_unless_allow_partial(
     tmp_path, capsys, synthetic_safety
 ):
-    path = io.write_csv(tmp_path / "safety.csv", synthetic_safety())
+    path = files.write_csv(tmp_path / "safety.csv", synthetic_safety())
     lines = path.read_text().splitlines(keepends=True)
     lines[3] = "tello-lab,apf,oops\n"
     path.write_text("".join(lines))
@@ -225,15 +227,15 @@ def test_a_distributed_only_plugin_runs_in_every_command(plugins, tmp_path, caps
     assert cli.main([*SIM, "--controller", "test-one", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "test-one" in printed and "class-name" not in printed
-    assert io.read_json(out / "metrics.json")["controller"] == "test-one"
+    assert files.read_json(out / "metrics.json")["controller"] == "test-one"
     run = ["safety", "--scenarios", "tello-lab", "--controllers", "test-one", "--seeds", "1"]
     assert cli.main([*run, "--t-max", "0.05", "--out", str(tmp_path / "r"), "--no-progress"]) == 0
-    df = schema.read(tmp_path / "r" / "safety.csv", schema.SAFETY)
+    df = table_file.read(tmp_path / "r" / "safety.csv", schema.SAFETY)
     assert list(df["controller"]) == ["test-one"] and "class-name" not in df["settings"][0]
     timing = ["timing", "--robots", "5", "--controllers", "test-one", "--states", "2"]
     timing += ["--warmup", "0", "--out", str(tmp_path / "t"), "--no-progress"]
     assert cli.main(timing) == 0
-    rows = schema.read(tmp_path / "t" / "timing.csv", schema.TIMING)
+    rows = table_file.read(tmp_path / "t" / "timing.csv", schema.TIMING)
     assert set(rows["mode"]) == {"distributed"}
 
 
@@ -415,7 +417,7 @@ def test_scenario_file_messages_name_the_file_and_the_problem(old, new, expected
 
 
 def test_v_max_of_the_wrong_length_in_code():
-    from bench.scenarios import Scenario, ScenarioError, get
+    from bench.sim.scenarios import Scenario, ScenarioError, get
 
     sc = get("tello-lab")
     with pytest.raises(ScenarioError, match=r"one per robot \(2 robots\), got 3 values"):
@@ -477,7 +479,7 @@ def test_validate_refuses_a_swarm_that_does_not_fit(capsys):
     ],
 )
 def test_the_all_pairs_qp_is_estimated_before_any_work(argv, tmp_path, capsys, monkeypatch):
-    from bench import memory
+    from bench.sim import memory
 
     monkeypatch.setattr(memory, "available_bytes", lambda: 64e9)
     out = ["--out", str(tmp_path / "s"), "--no-figures"]
@@ -490,7 +492,7 @@ def test_the_all_pairs_qp_is_estimated_before_any_work(argv, tmp_path, capsys, m
 
 
 def test_timing_and_safety_estimate_the_all_pairs_qp(tmp_path, capsys, monkeypatch):
-    from bench import memory
+    from bench.sim import memory
 
     monkeypatch.setattr(memory, "available_bytes", lambda: 1e9)
     argv = ["timing", "--robots", "5000", "--controllers", "cbf-central", "--param", "pairs=all"]
@@ -563,8 +565,8 @@ def test_yes_lets_a_large_run_start(tmp_path, capsys, monkeypatch):
 
 
 def test_a_failed_encoding_leaves_no_partial_file(tmp_path, monkeypatch):
-    from bench import scenarios, trajectories
     from bench.report import animation
+    from bench.sim import scenarios, trajectories
 
     sc = scenarios.get("tello-lab")
     runs = tmp_path / "runs"
@@ -661,7 +663,7 @@ def test_the_robustness_section_tells_rows_of_other_steps_apart(tmp_path, synthe
     ideal = df[df["latency_s"] == 0]
     fine = ideal.assign(control_period_s=0.01, dt=0.002)
     both = pd.concat([ideal, fine, fine.assign(dt=0.001)], ignore_index=True)
-    io.write_csv(tmp_path / "robustness.csv", schema.sort(both, schema.ROBUSTNESS))
+    files.write_csv(tmp_path / "robustness.csv", schema.sort(both, schema.ROBUSTNESS))
     text = robustness_section(tmp_path)
     assert "0.01 at dt 0.002" in text and "0.01 at dt 0.001" in text
     assert "at dt 0.002; " in text or "at dt 0.001; " in text

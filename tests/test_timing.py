@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-import time
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -18,82 +17,24 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from doubles import Timed, TimedDistributed, busy
 
 import controllers
-from bench import schema
-from bench.schema import TIMING, normalize
+from bench.tables import schema, table_file
+from bench.tables.schema import TIMING, normalize
 from bench.timing import cells as timing_cells
 from bench.timing import protocol
 from bench.timing.samples import Samples
 from bench.timing.states import State, load_states, record_states, save_states
 from bench.timing.summary import SUMMARY_KEYS, summarize_pass
-from controllers import CENTRALIZED, DISTRIBUTED, CallInfo
-
-FAKE = "fake-timing"
-
-
-def _busy(seconds: float) -> None:
-    end = time.perf_counter() + seconds
-    while time.perf_counter() < end:
-        pass
-
-
-class FakeController(controllers.Controller):
-    """Both calls; CallInfo split proportional to the robots in the call; logs its calls."""
-
-    name = FAKE
-    modes = (CENTRALIZED, DISTRIBUTED)
-
-    def __init__(
-        self,
-        tube: Any,
-        r_s: float,
-        r_a: float,
-        delay_s: float = 0.0,
-        slow_robot: int = -1,
-        slow_s: float = 0.0,
-    ) -> None:
-        super().__init__(tube, r_s, r_a)
-        self.delay_s, self.slow_robot, self.slow_s = delay_s, slow_robot, slow_s
-        self.fresh = True
-        self.log: list[tuple[str, int, float]] = []  # since the last reset
-        self.total_calls = 0
-        self.resets = 0
-
-    def reset(self) -> None:
-        super().reset()
-        self.fresh = True
-        self.log = []
-        self.resets += 1
-
-    def _info(self, n: int) -> CallInfo:
-        info = CallInfo(
-            geometry_ns=100 * n, build_ns=200 * n, solve_ns=300 * n, iterations=n, setup=self.fresh
-        )
-        self.fresh = False
-        self.total_calls += 1
-        return info
-
-    def _velocities(self, positions: Any, v_max: Any, neighbours: Any) -> Any:
-        _busy(self.delay_s)
-        self.log.append(("c", len(positions), float(positions[0, 0])))
-        self.last = self._info(len(positions))
-        return np.zeros((len(positions), 2))
-
-    def _velocity_one(self, position: Any, v_max: float, neighbour_positions: Any) -> Any:
-        index = int(round(position[1] / 10.0))  # states put robot i at y = 10 i
-        if index == self.slow_robot:
-            _busy(self.slow_s)
-        self.log.append(("d", len(neighbour_positions), float(position[0])))
-        self.last = self._info(1)
-        return np.zeros(2)
+from controllers import CENTRALIZED, DISTRIBUTED
 
 
 @pytest.fixture
-def fake():
-    controllers.register(FAKE, FakeController)
-    yield lambda **kw: controllers.create(FAKE, tube=None, r_s=0.4, r_a=0.8, **kw)
-    controllers.unregister(FAKE)
+def fake(register_double):
+    """Factory: a registered ``Timed`` double built by name with its parameters."""
+    name = register_double(Timed)
+    return lambda **kw: controllers.create(name, tube=None, r_s=0.4, r_a=0.8, **kw)
 
 
 def _states(n: int, m: int) -> list[State]:
@@ -249,7 +190,7 @@ def test_replay_times_sensing_apart(fake, monkeypatch):
     real = controllers.find_neighbours
 
     def slow_find(positions: Any, radius: float) -> Any:
-        _busy(0.04)
+        busy(0.04)
         return real(positions, radius)
 
     monkeypatch.setattr(controllers, "find_neighbours", slow_find)
@@ -267,7 +208,7 @@ def test_replay_budget_stops_early_and_marks(fake):
 
 
 def test_replay_rejects_a_mode_the_controller_lacks(fake):
-    class CentralOnly(FakeController):
+    class CentralOnly(Timed):
         modes = (CENTRALIZED,)
 
     with pytest.raises(ValueError, match="distributed"):
@@ -296,7 +237,7 @@ def _fake_run(calls: int, m: int, arrive_at: dict[int, int]):
 
 
 def test_record_states_even_spacing_active_robots(monkeypatch):
-    from bench import runner
+    from bench.sim import runner
 
     # robot 0 is last commanded at call 29 (step 30), robot 1 at call 59: from call 60 on,
     # a single robot remains, so the states are spread over calls 0..59
@@ -333,7 +274,7 @@ def test_states_npz_round_trip(tmp_path):
 
 
 def test_record_states_real_run_is_deterministic():
-    from bench import scenarios
+    from bench.sim import scenarios
 
     sc = scenarios.get("paper-sine")
     a = record_states(sc, k=6, horizon_s=1.0)
@@ -410,32 +351,16 @@ def test_cell_key_state_family_repeat_and_raw_samples(tmp_path):
     assert row["median_us"] == pytest.approx(np.median(distributed.total_ns) / 1e3)
     data = claims.TimingData(rows, store, draws=50)
     point = data.point(claims.APF_DISTRIBUTED, 5, "robot", states_from="cbf-central")
-    assert point is not None and point.raw and point.draws is not None
+    assert point is not None and point.raw and point.states == 3
+    assert point.draws is None  # 3 states, fewer than bootstrap.MIN_STATES: no interval
 
 
-class FakeDistributed(FakeController):
-    """Distributed only: its all-robots call reports each robot's wall time, as
-    cbf-distributed does (``extra["robot_ns"]``)."""
-
-    name = FAKE + "-d"
-    modes = (DISTRIBUTED,)
-
-    def _velocities(self, positions: Any, v_max: Any, neighbours: Any) -> Any:
-        total = CallInfo(infeasible=1)
-        robot_ns = np.array([1000 * (i + 1) for i in range(len(positions))], dtype=np.int64)
-        total.extra["robot_ns"] = robot_ns
-        self.last = total
-        return np.zeros((len(positions), 2))
-
-
-def test_closed_loop_of_a_distributed_controller_is_per_robot_like_the_replay(tiny):
-    controllers.register(FakeDistributed.name, FakeDistributed)
-    try:
-        sc = tiny()
-        ctrl = controllers.create(FakeDistributed.name, tube=sc.tube, r_s=0.2, r_a=0.4)
-        cl = protocol.time_closed_loop(sc, ctrl, horizon_s=0.05, warmup=1)
-    finally:
-        controllers.unregister(FakeDistributed.name)
+def test_closed_loop_of_a_distributed_controller_is_per_robot_like_the_replay(
+    tiny, register_double
+):
+    sc = tiny()
+    ctrl = controllers.create(register_double(TimedDistributed), tube=sc.tube, r_s=0.2, r_a=0.4)
+    cl = protocol.time_closed_loop(sc, ctrl, horizon_s=0.05, warmup=1)
     assert cl.per == "robot" and not cl.split and cl.calls == 3 * 4
     step = summarize_pass(cl, "step")
     assert step["median_us"] == pytest.approx(3.0)  # the slowest of the 3 robots, not the sum
@@ -486,7 +411,7 @@ def test_timing_cli_tiny_end_to_end(tmp_path):
     args = ("timing", *options.split(), "--out", str(out))
     proc = _cli(*args)
     assert proc.returncode == 0, proc.stderr
-    df = schema.read(out / "timing.csv", TIMING)
+    df = table_file.read(out / "timing.csv", TIMING)
     assert sorted(set(df["robots"])) == [5, 10]
     assert len(df) == 2 * 3 * 2  # robots x (replay c, replay d, closed_loop c) x units
     replay_step = df[(df["view"] == "replay") & (df["unit"] == "step")]
@@ -497,7 +422,7 @@ def test_timing_cli_tiny_end_to_end(tmp_path):
     assert len(list((out / "states").glob("*.npz"))) == 2
     again = _cli(*args)  # resume: nothing left to do, the file is unchanged
     assert again.returncode == 0, again.stderr
-    pd.testing.assert_frame_equal(schema.read(out / "timing.csv", TIMING), df)
+    pd.testing.assert_frame_equal(table_file.read(out / "timing.csv", TIMING), df)
 
 
 def test_a_version_5_table_reads_as_one_pass_on_the_apf_states(tmp_path, synthetic_timing):
@@ -508,7 +433,7 @@ def test_a_version_5_table_reads_as_one_pass_on_the_apf_states(tmp_path, synthet
     old = synthetic_timing(robots=(5, 10)).drop(columns=["pairs", "states_from", "repeat"])
     old["schema_version"] = 5
     old.to_csv(tmp_path / "timing.csv", index=False)
-    df = schema.read(tmp_path / "timing.csv", TIMING)
+    df = table_file.read(tmp_path / "timing.csv", TIMING)
     assert set(df["states_from"]) == {"apf"} and set(df["repeat"]) == {0}
     assert set(df["pairs"]) == {"-"}
     assert list(claims.method_rows(df, claims.CBF_CENTRAL, "step")["robots"]) == [5, 10]

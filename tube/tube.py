@@ -22,26 +22,14 @@ from tube import safety_radius
 from tube.curve import Curve
 from tube.errors import TubeError
 from tube.frame import Frame, FramePoint
+from tube.points import as_points
 from tube.projection import Projector
+from tube.tables import TubeTables
 from tube.validate import validate
 from tube.walls import Walls
 from tube.width import Width
 
 FloatArray = NDArray[np.float64]
-
-
-def _check_points(points: ArrayLike) -> FloatArray:
-    """``points`` as a finite (M, 2) float array, or TubeError naming the offending point."""
-    try:
-        pts = np.asarray(points, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise TubeError(f"points must be an (M, 2) array of numbers ({exc})") from None
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise TubeError(f"points must have shape (M, 2), got {pts.shape}")
-    if not np.isfinite(pts).all():
-        k = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
-        raise TubeError(f"point {k} is not finite: ({pts[k, 0]}, {pts[k, 1]})")
-    return pts
 
 
 class Tube:
@@ -63,6 +51,7 @@ class Tube:
         self._projector = Projector(curve, width)
         self.walls = Walls(curve, width, extend=2.0 * self._projector.reach + 1.0)
         self._rs_cache: dict[float, float] = {}
+        self._tables: TubeTables | None = None
 
     @property
     def length(self) -> float:
@@ -72,7 +61,7 @@ class Tube:
     # -- foot points (Proposition 1) ----------------------------------------------------
     def project(self, points: ArrayLike) -> Frame:
         """Foot-point frames of points (M, 2) [m] (Proposition 1; ``tube.projection``)."""
-        return self._projector.frames(_check_points(points))
+        return self._projector.frames(as_points(points))
 
     def project_one(self, x: float, y: float) -> FramePoint:
         """Frame of one point (x, y) [m], plain floats; the same algorithm as ``project``."""
@@ -108,7 +97,7 @@ class Tube:
         ``project(points)``, if already at hand (it is not recomputed, nor checked beyond
         its length); its foot points seed the search along the walls.
         """
-        pts = _check_points(points)
+        pts = as_points(points)
         f = self._projector.frames(pts) if frame is None else frame
         if len(f.s) != len(pts):
             raise TubeError(f"frame has {len(f.s)} rows for {len(pts)} points")
@@ -131,10 +120,23 @@ class Tube:
 
     def contains(self, points: ArrayLike, margin: float = 0.0) -> NDArray[np.bool_]:
         """Inside with at least ``margin`` [m] of true clearance, and 0 <= s <= L; (M,)."""
-        pts = _check_points(points)
+        pts = as_points(points)
         f = self._projector.frames(pts)
         s = f.s
         return (self.boundary_distance(pts, f) >= margin) & (s >= 0.0) & (s <= self.length)
+
+    # -- the tables of compiled code ----------------------------------------------------
+    def tables(self) -> TubeTables:
+        """The foot-point and wall searches as data (``tube.tables``), for code that runs
+        these algorithms without calling this object (the compiled kernels, METHODS.md 4.6).
+        Built on first use, then kept; TubeError if the width profile has no table."""
+        if self._tables is None:
+            self._tables = TubeTables(self._projector.table(), self.walls.table())
+        return self._tables
+
+    def __getstate__(self) -> dict[str, object]:
+        """Pickled without its tables (views of arrays pickled anyway; rebuilt on use)."""
+        return {**self.__dict__, "_tables": None}
 
     # -- the modified safety radius (eq. rvs1) ------------------------------------------
     def modified_safety_radius(self, r_s: float) -> float:
@@ -148,13 +150,13 @@ class Tube:
 
     def check_radii(self, r_s: float, r_a: float) -> float:
         """r_s' for r_s [m]; TubeError unless r_s' < r_a [m] (sigma_t of eq. Vti needs it)."""
-        r_sp = self.modified_safety_radius(r_s)
-        if not (isinstance(r_a, int | float) and math.isfinite(r_a) and r_sp < r_a):
+        r_s_prime = self.modified_safety_radius(r_s)
+        if not (isinstance(r_a, int | float) and math.isfinite(r_a) and r_s_prime < r_a):
             raise TubeError(
-                f"tube {self.name!r}: the modified safety radius r_s' = {r_sp:.9g} m (eq. rvs1, "
-                f"r_s = {r_s} m) is not below the avoidance radius r_a = {r_a} m"
+                f"tube {self.name!r}: the modified safety radius r_s' = {r_s_prime:.9g} m "
+                f"(eq. rvs1, r_s = {r_s} m) is not below the avoidance radius r_a = {r_a} m"
             )
-        return r_sp
+        return r_s_prime
 
     # -- drawing --------------------------------------------------------------------------
     def point_at(self, s: ArrayLike, lam: ArrayLike) -> FloatArray:

@@ -13,15 +13,17 @@ The paper states, around Fig. TimeCompare:
     contradictory, which leads to no solution to the QP problem".
 
 Claims (a)-(c) take a :class:`TimingData` (``timing.csv`` with the raw samples of
-its cells) and return a :class:`ClaimResult` holding one :class:`Judgement` per
-variant: state family (the APF's closed-loop states, cbf-central's), pair form of
-cbf-central (neighbours, all pairs, R*-sparse), implementation (python, and the
-compiled kernels where measured, METHODS.md 4.6; never pooled) and mode or axis. Each judgement
-states a dimensionless statistic, its bootstrap interval (over the passes of a
-repeated sweep and the states within each, ``bench.claims.bootstrap``), the
-threshold and a three-way verdict: holds, does not hold, inconclusive (the interval
-straddles the threshold; "inconclusive (trimmed)" when a point it rests on was cut
-to fit a time budget). (d) takes the tables (``bench.claims.feasibility``).
+its cells, or without them) and return a :class:`ClaimResult` holding one
+:class:`Judgement` per comparison and reading: state family (the APF's closed-loop
+states, cbf-central's), pair form of cbf-central (neighbours, all pairs, R*-sparse),
+implementation (python, and the compiled kernels where measured, METHODS.md 4.6; never
+pooled) and mode or axis. Each judgement states a dimensionless statistic, its
+bootstrap interval (the recorded states are the clusters, resampled with the passes
+within each, ``bench.claims.bootstrap``; from the rows' figures without raw samples),
+the threshold, its reading and a three-way verdict: holds, does not hold,
+inconclusive (the interval straddles the threshold; "inconclusive (trimmed)" when a
+point it rests on was cut to fit a time budget). (d) takes the tables
+(``bench.claims.feasibility``).
 
 Which rows are compared (``bench.claims.common.method_rows``): the ``replay`` view
 of the ``dense`` scenario at its main density (the density measured at the most
@@ -31,8 +33,15 @@ counts. Units (``bench.timing.summary``): per step, the time of one control step
 (centralized: the call for all robots; distributed: the slowest robot's call); per
 robot, the per-step time / M (centralized) or one robot's call (distributed).
 
-Thresholds (``bench.claims.common``; docs/METHODS.md 9 says why): ``FASTER_FACTOR``
-(a), ``ADDED_TIME_RATIO`` (b), ``FLAT_FACTOR`` (c), ``INFEASIBLE_SHARE`` (d).
+Thresholds (``bench.claims.common``; docs/METHODS.md 9 says why), fixed before the data:
+``MUCH_FACTOR`` (a's headline) and ``FASTER_FACTOR``, ``GROWTH_RATIO`` (b's headline)
+and ``ADDED_TIME_RATIO``, ``FLAT_FACTOR`` (c's headline margin) and
+``LENIENT_FLAT_FACTOR``, ``INFEASIBLE_SHARE`` (d). Each judgement has a *reading*: the
+headline decides the claim, a second reading is shown beside it, and a pairing of two
+implementations is context. Within a variant (state family, implementation) a claim
+needs every headline judgement (every mode, method, form and axis its sentence covers:
+the strongest CBF configuration decides); across variants the verdicts agree or the
+claim is mixed (``common.claim_verdict``).
 
 Layout: :mod:`.common` (verdicts, thresholds, methods, result types, row selection),
 :mod:`.bootstrap` (resampling), :mod:`.points` (the measured points),
@@ -60,27 +69,37 @@ from bench.claims.common import (
     CBF_DISTRIBUTED_COMPILED,
     COMPILED_METHODS,
     CONFIG_COLUMNS,
+    CONTEXT,
     FAILS,
     FASTER_FACTOR,
     FLAT_FACTOR,
+    GROWTH_RATIO,
+    HEADLINE,
     HOLDS,
     INCONCLUSIVE,
     INFEASIBLE_SHARE,
     INSUFFICIENT,
+    LENIENT_FLAT_FACTOR,
     METHODS,
     MIXED,
+    MUCH_FACTOR,
+    NEIGHBOUR_SPAN,
     SCENARIO,
+    SECOND,
     SLACK_USED,
     TRIMMED,
     VIEW,
     ClaimResult,
     Judgement,
     Method,
+    claim_verdict,
     config_of,
+    conjunction,
     default_rows,
     main_density,
     main_scenario,
     method_rows,
+    variant_verdicts,
 )
 from bench.claims.factors import PRIMARY_UNIT, claim_apf_faster, distributed_factors
 from bench.claims.feasibility import CONFIDENCE as FEASIBILITY_CONFIDENCE
@@ -92,6 +111,16 @@ from bench.timing.store import SampleStore
 
 __all__ = [
     "ADDED_TIME_RATIO",
+    "CONTEXT",
+    "GROWTH_RATIO",
+    "HEADLINE",
+    "LENIENT_FLAT_FACTOR",
+    "MUCH_FACTOR",
+    "NEIGHBOUR_SPAN",
+    "SECOND",
+    "claim_verdict",
+    "conjunction",
+    "variant_verdicts",
     "ALL_METHODS",
     "APF_CENTRAL",
     "APF_CENTRAL_COMPILED",

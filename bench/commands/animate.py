@@ -121,8 +121,8 @@ def check_frames(args: argparse.Namespace, sc: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import scenarios, trajectories
     from bench.report import animation
+    from bench.sim import scenarios, trajectories
 
     checks.check_out(args.out or args.runs)
     names = list(args.controllers or defaults.CONTROLLERS)

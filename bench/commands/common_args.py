@@ -332,7 +332,7 @@ def add_force(p: Options) -> None:
 
 
 def add_allow_large_dt(p: Options) -> None:
-    """--allow-large-dt: run although v_m dt exceeds r_s (``scenario_checks.check_step``)."""
+    """--allow-large-dt: run although v_m dt exceeds r_s (``scenario_checks.step_problem``)."""
     p.add_argument(
         "--allow-large-dt",
         action="store_true",
@@ -386,15 +386,16 @@ def add_sweep_options(p: argparse.ArgumentParser, *, jobs: int) -> None:
 def run_sweep(args: argparse.Namespace, cells: list[Any], table: Any, name_: str) -> int:
     """Run ``cells`` into ``--out``/<name_>.csv with the sweep options; 1 if cells failed.
 
-    First checks the folder against the cells (``bench.sweep.check_resume``, refusing
+    First checks the folder against the cells (``bench.tables.sweep.check_resume``, refusing
     results made with other settings unless --force), then writes ``environment.json``
     next to the table, runs, and prints the sweep's summary.
     """
-    from bench import environment, io, sweep
+    from bench import environment, files
+    from bench.tables import sweep
 
     csv = args.out / f"{name_}.csv"
     found = sweep.check_resume(cells, table, csv, force=args.force)
-    io.write_json(args.out / "environment.json", environment.fingerprint())
+    files.write_json(args.out / "environment.json", environment.fingerprint())
     result = sweep.run_sweep(
         cells,
         table,

@@ -178,7 +178,11 @@ def plan_of(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import robustness, scenarios, schema, sweep
+    from bench import robustness
+    from bench.report import robustness_figure
+    from bench.robustness import outputs
+    from bench.sim import scenarios
+    from bench.tables import schema, sweep, table_file
 
     checks.check_sweep(args)
     plan = plan_of(args)
@@ -204,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
     code = ca.run_sweep(args, robustness.robustness_cells(plan), schema.ROBUSTNESS, "robustness")
     rounds = 0
     while code == 0 and plan.margins:
-        cells = robustness.margin_cells(plan, schema.read(csv, schema.ROBUSTNESS))
+        cells = robustness.margin_cells(plan, table_file.read(csv, schema.ROBUSTNESS))
         if not cells:
             break
         rounds += 1
@@ -223,24 +227,9 @@ def run(args: argparse.Namespace) -> int:
         code = 0 if res.ok else 1
     if not csv.exists():
         return code
-    written = write_outputs(args.out, figures=not args.no_figures)
+    summary, written = outputs.write_summaries(args.out)
+    if not args.no_figures:
+        written += robustness_figure.write_figures(summary, args.out / "figures")
     for path in written:
         print(f"wrote {path}")
     return code
-
-
-def write_outputs(out: Any, figures: bool = True) -> list[Any]:
-    """robustness_summary.csv, margins.csv (when margins were run) and the figures of
-    ``out/robustness.csv``; the paths written."""
-    from bench import io, robustness_summary, schema
-    from bench.report import robustness_figure
-
-    df = schema.read(out / "robustness.csv", schema.ROBUSTNESS)
-    summary = robustness_summary.summarize(df)
-    written = [io.write_csv(out / "robustness_summary.csv", summary)]
-    if (summary["margin"].fillna(0.0) > 0).any():
-        margins = robustness_summary.margin_table(summary)
-        written.append(io.write_csv(out / "margins.csv", margins))
-    if figures:
-        written += robustness_figure.write_figures(summary, out / "figures")
-    return written

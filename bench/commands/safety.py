@@ -76,7 +76,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bench import memory, safety, scenarios, schema
+    from bench import safety
+    from bench.sim import memory, scenarios
+    from bench.tables import schema
 
     checks.check_sweep(args)
     names = args.scenarios or list(defaults.SAFETY_SCENARIOS)

@@ -1,7 +1,7 @@
 """The memory a run of the ``dense`` family needs, estimated before any work (METHODS.md 6.1).
 
 ``dense`` with M robots lays a lattice along a tube whose length grows with M
-(``bench.scenarios.dense_layout``), and building that tube dominates the memory:
+(``bench.sim.scenarios.dense_layout``), and building that tube dominates the memory:
 the walls are sampled every 2.5 cm and the projection keeps a seed grid of cells of
 25 cm. Measured (peak RSS after ``scenarios.get("dense", robots=M)`` and a 0.05 s
 run of the APF, 2-core development machine): python impl 477 MB at M = 10,000 (a
@@ -58,7 +58,7 @@ def available_bytes() -> float | None:
 def estimate_bytes(robots: int, density: float = 1.0, recorded_states: int = 0) -> float:
     """Memory of a ``dense`` run with ``robots`` robots [bytes]: its tube, the per-robot
     work, and ``recorded_states`` states of the whole swarm kept (a trajectory)."""
-    from bench.scenarios import dense_layout
+    from bench.sim.scenarios import dense_layout
 
     length = dense_layout(int(robots), float(density)).length
     return (
@@ -143,13 +143,11 @@ def check_pairs_form(
     forms = pairs if isinstance(pairs, list | tuple) else [pairs]
     if "all" not in forms:
         return
-    if scenario == defaults.SCALING_SCENARIO:
-        from bench.scenarios import DENSE_ROBOTS
+    from bench.sim import scenarios
 
-        for m in robots or [DENSE_ROBOTS]:
+    if scenario == defaults.SCALING_SCENARIO:
+        for m in robots or [scenarios.DENSE_ROBOTS]:
             for density in densities or [1.0]:
                 check_all_pairs(m, estimate_bytes(m, density), option)
         return
-    from bench import scenarios
-
     check_all_pairs(scenarios.get(scenario).robots, option=option)

@@ -24,9 +24,9 @@ metres (``*_m``).
 Every row also records the *settings* of its cell (METHODS.md 6.1):
 the table's :attr:`Table.settings` columns (dt, horizons, budgets, the scenario's
 content hash) and, in the ``settings`` column, every other setting as JSON
-(``bench.settings``); resume compares them. ``schema_version`` is
+(``bench.tables.settings``); resume compares them. ``schema_version`` is
 :data:`VERSION`; older files are migrated when read (:data:`MIGRATIONS`, by
-``bench.table_file``) or refused with a message that says how to regenerate them.
+``bench.tables.table_file``) or refused with a message that says how to regenerate them.
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -150,7 +149,7 @@ TIMING = Table(
 )
 
 _SAFETY_CONFIG = ("impl", "solver", "relax", "gamma_m", "gamma_t", "margin", "pairs")
-# The robot and sensing model of a run (bench.robots.RobotModel.settings, METHODS.md 3.1).
+# The robot and sensing model of a run (bench.sim.robots.RobotModel.settings, METHODS.md 3.1).
 _ROBOT_SPEC = (
     "sensing_noise_m:float noise_model:str latency_s:float dropout:float "
     "control_period_s:float robot_model:str tau_s:float a_max_mps2:float"
@@ -364,15 +363,3 @@ def cell_key_strings(keys: Sequence[dict[str, Any]], table: Table) -> list[str]:
     if not keys:
         return []
     return key_strings(cell_key_frame(keys, table), table.cell_key)
-
-
-def read(path: str | Path, table: Table) -> pd.DataFrame:
-    """Read and schema-check a results CSV; a clear error names the file, line and column.
-
-    Strict (``bench.table_file.read_table``): a truncated or corrupt row is an error
-    naming its line; a file of an older schema version is migrated (its settings
-    unknown) or refused with a message that says how to regenerate it.
-    """
-    from bench.table_file import read_table
-
-    return read_table(Path(path), table).frame

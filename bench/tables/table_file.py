@@ -2,10 +2,10 @@
 
 Every line is checked: a row with the wrong number of fields, a value that does not
 parse as its column's type, or a last row the file ends inside of (a file written
-by ``bench.io`` always ends with a newline) is a *bad line*; so is a row whose row key
+by ``bench.files`` always ends with a newline) is a *bad line*; so is a row whose row key
 an earlier line holds (a duplicate, which would count twice in every mean). By default a bad line
 is an error naming the file and the line; with ``lenient`` the bad lines are left
-out and listed, which is what a repair (``--force``) does after ``bench.io.backup``.
+out and listed, which is what a repair (``--force``) does after ``bench.files.backup``.
 
 Files carry their schema version in the ``schema_version`` column (a file without
 it is version 1). An older file is migrated in memory by ``MIGRATIONS`` (its
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench.schema import (
+from bench.tables.schema import (
     NA,
     SETTINGS_COLUMN,
     VERSION,
@@ -282,3 +282,13 @@ def read_table(path: Path, table: Table, *, lenient: bool = False) -> TableFile:
         frame = frame[[line not in drop for line in lines]].reset_index(drop=True)
         bad = sorted([*bad, *twice], key=lambda b: b.line)
     return TableFile(path=path, frame=frame, version=version, bad=bad)
+
+
+def read(path: str | Path, table: Table) -> pd.DataFrame:
+    """Read and schema-check a results CSV; a clear error names the file, line and column.
+
+    Strict (:func:`read_table`): a truncated or corrupt row is an error
+    naming its line; a file of an older schema version is migrated (its settings
+    unknown) or refused with a message that says how to regenerate it.
+    """
+    return read_table(Path(path), table).frame

@@ -25,13 +25,14 @@ import numpy as np
 import controllers
 from bench import defaults
 from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
-from bench.schema import NA, TIMING, UNITS, controller_key
-from bench.settings import (
+from bench.tables.schema import NA, TIMING, UNITS, controller_key
+from bench.tables.settings import (
     NOT_A_SETTING,
     cell_settings,
     scenario_hash,
     to_columns,
 )
+from bench.tables.sweep import with_impls
 from bench.timing.protocol import (
     CENTRALIZED,
     DEFAULT_WARMUP,
@@ -45,7 +46,7 @@ from bench.timing.store import save_cell_samples
 from bench.timing.summary import summarize_pass
 
 if TYPE_CHECKING:
-    from bench.scenarios import Scenario
+    from bench.sim.scenarios import Scenario
 
 
 # Default simulated horizon [s] of the reference run and the closed-loop view, per
@@ -67,7 +68,7 @@ def default_horizon_s(scenario_name: str) -> float | None:
 
 @functools.lru_cache(maxsize=32)
 def _scenario_cached(name: str, params: tuple[tuple[str, Any], ...]) -> Scenario:
-    from bench import scenarios
+    from bench.sim import scenarios
 
     return scenarios.get(name, **dict(params))
 
@@ -106,7 +107,7 @@ class TimingCell:
     samples_dir (folder for the raw samples of every pass, ``bench.timing.store``;
     None: not kept).
 
-    :meth:`settings` is everything that changes the rows (``bench.settings``; states
+    :meth:`settings` is everything that changes the rows (``bench.tables.settings``; states
     and the protocol fields included, a field added here joins it by itself);
     closed_loop and closed_loop_max_robots instead decide :meth:`expected_rows`.
     """
@@ -126,7 +127,7 @@ class TimingCell:
     states: int = DEFAULT_STATES
     states_from: str = REFERENCE_CONTROLLER
     repeat: int = 0
-    # recorded one by one through the controller's settings (bench.settings)
+    # recorded one by one through the controller's settings (bench.tables.settings)
     params: dict[str, Any] = field(default_factory=dict, metadata=NOT_A_SETTING)
     warmup: int = DEFAULT_WARMUP
     budget_s: float | None = None
@@ -192,7 +193,7 @@ class TimingCell:
         return dict(self._key or {})
 
     def settings(self) -> dict[str, Any]:
-        """Every setting of the cell (``bench.settings``): key, states, dt, horizon,
+        """Every setting of the cell (``bench.tables.settings``): key, states, dt, horizon,
         budget, scenario hash, the controller's settings and the other fields."""
         if self._settings is None:
             self._resolve()
@@ -408,17 +409,3 @@ def timing_cells(
                         )
                     )
     return cells
-
-
-def with_impls(names: list[str], impls: list[str] | None) -> list[tuple[str, str | None]]:
-    """(controller, impl) pairs: every impl of ``impls`` the controller has (None: its own)."""
-    if not impls:
-        return [(name, None) for name in names]
-    pairs: list[tuple[str, str | None]] = []
-    for name in names:
-        have = controllers.get_class(name).impls
-        if len(have) == 1:  # one impl, no impl parameter: its cell as before
-            pairs += [(name, None)] if have[0] in impls else []
-        else:
-            pairs += [(name, impl) for impl in impls if impl in have]
-    return pairs
