@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import argparse
 import textwrap
-from pathlib import Path
 from typing import Any
 
 from bench import defaults
-from bench.commands import checks
+from bench.commands import checks, parsers
 from bench.commands import common_args as ca
 from bench.commands.parsers import non_negative_float
 from bench.job.plan import DEFAULT, FULL, QUICK, PairForm
@@ -143,11 +142,12 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--reference",
-        type=Path,
+        type=parsers.path,
         default=None,
         metavar="DIR",
         help="also copy the report, tables and timing figures into DIR, overwriting it "
-        f"(make reference: {defaults.REFERENCE}; default: no copy)",
+        f"(make reference: {defaults.REFERENCE}; default: no copy); the default plan only, "
+        "an error with --quick or --full",
     )
     p.add_argument(
         "--no-reference",
@@ -165,7 +165,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--quick: none): safety seeds beyond the first two are run while they fit",
     )
     ca.add_force(p)
-    ca.add_progress(p, True)
+    ca.add_progress(p, None)
     ca.add_interrupted(p, ca.SWEEP_INTERRUPTED)
     p.set_defaults(func=run)
     return p
@@ -182,9 +182,16 @@ class _NoReference(argparse.Action):
 
 
 def run(args: argparse.Namespace) -> int:
+    from bench.errors import UsageError
     from bench.job.run import run_bench
 
     checks.check_out(args.out)
+    if args.reference is not None and (args.quick or args.full):
+        flag = "--quick" if args.quick else "--full"
+        raise UsageError(
+            f"--reference {args.reference} with {flag}: the reference copy is made of the "
+            f"default plan only, so {flag} would never write it; leave one out"
+        )
     if args.reference is not None:
         checks.check_out(args.reference, "--reference")
     return run_bench(

@@ -16,6 +16,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 from bench.defaults import NOISE_MODELS, ROBOT_MODELS
@@ -125,6 +126,13 @@ def name(text: str) -> str:
     if not value or "," in value:
         raise _fail("one name", text)
     return value
+
+
+def path(text: str) -> Path:
+    """A file or folder path: not empty (``--out ""`` would mean the current folder)."""
+    if not text.strip():
+        raise _fail("a path", text)
+    return Path(text)
 
 
 def impl_name(text: str) -> str:
@@ -274,5 +282,10 @@ def controller_params(
             )
         if named and p.key in named:
             raise UsageError(f"--param {p.key}=... and {named[p.key]} both set {p.key}: give one")
+        if p.key in out[target]:
+            raise UsageError(
+                f"--param {target}.{p.key} is given twice ({out[target][p.key]!r} and "
+                f"{p.value!r}): give it once"
+            )
         out[target][p.key] = p.value
     return out

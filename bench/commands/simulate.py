@@ -91,6 +91,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--no-figures", action="store_true", help="skip the two PNG figures")
     ca.add_allow_large_dt(p)
+    ca.add_yes(p, f"{defaults.MAX_STEPS:,} steps (t_max / dt)")
     ca.add_progress(p, None)
     ca.add_controller_options(p, sweep=False)
     ca.add_interrupted(
@@ -120,7 +121,7 @@ def recorded_states(args: argparse.Namespace, steps: RunSteps) -> int:
 def scenario_and_steps(args: argparse.Namespace) -> tuple[Scenario, RunSteps]:
     """The scenario of ``args`` and its run's dt and t_max, once the memory check passed.
 
-    The check (``bench.memory``, the ``dense`` family only) counts the recorded states at
+    The check (``bench.sim.memory``, the ``dense`` family only) counts the recorded states at
     the scenario's own dt and t_max with --dt and --t-max over them. A ``dense`` tube
     grows with M, and building it is what the check guards: its dt and t_max are read
     from the family's one-robot swarm (the same at every M) before the swarm is built.
@@ -138,6 +139,7 @@ def scenario_and_steps(args: argparse.Namespace) -> tuple[Scenario, RunSteps]:
     kept = "keeping every step for the figures (see --no-figures, --t-max)" if states else ""
     robots = [args.robots or scenarios.DENSE_ROBOTS]
     memory.check(args.scenario, robots, [args.density or 1.0], states, kept)
+    memory.check_pairs_form(args.scenario, robots, controller_params(args).get("pairs"))
     sc = scenarios.get(args.scenario, **options) if dense else probe
     return sc.perturbed(args.seed or 0), steps
 
@@ -150,11 +152,26 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         checks.check_out(args.out)
     sc, steps = scenario_and_steps(args)
+    named = {k: v for k, v in ca.named_values(args).items() if k != "impl"}  # impl: create()
+    given = parsers.controller_params(args.param, [args.controller], ca.named_given(args))
+    checks.check_options_apply(named, [args.controller], sc, given)
     ctrl = sc.controller(args.controller, **controller_params(args))
     checks.check_step(args, sc, args.dt)
     model = robot_args.robot_model(args)
     out = args.out or defaults.SIM_OUT / f"{sc.name}-{args.controller}"
     checks.check_out(out)
+    checks.check_work(
+        args,
+        f"--dt {args.dt:g}"
+        if args.dt
+        else f"--t-max {args.t_max:g}"
+        if args.t_max
+        else "t_max / dt",
+        steps.steps,
+        defaults.MAX_STEPS,
+        "steps",
+        "give a larger --dt or a shorter --t-max",
+    )
     figures = not args.no_figures
     try:  # the robot model is checked against dt and the controller before the first step
         res = runner.run(

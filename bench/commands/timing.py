@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 import controllers as controllers_
@@ -34,7 +35,11 @@ solver, warm/cold) is then timed
   replay       on those K states, in recorded order: centralized calls (one
                call for all robots) and/or distributed calls (each robot's
                own call), as the controller has them (apf: both);
-  closed_loop  on the controller's own run over the same horizon.
+  closed_loop  on the controller's own run over the same horizon (QP cells
+               up to --closed-loop-max-robots, default {defaults.CLOSED_LOOP_MAX_ROBOTS}, as
+               the bench: above it the rows say budget_hit).
+
+K may not exceed the reference run's steps (its horizon over dt).
 
 time.perf_counter_ns around each call (compiled distributed calls, --impl
 compiled: a clock read inside the compiled loop over a state's robots), threads
@@ -122,8 +127,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--closed-loop-max-robots",
         type=count,
+        default=defaults.CLOSED_LOOP_MAX_ROBOTS,
         metavar="M",
-        help="skip the closed-loop view of QP cells above M robots (rows marked budget_hit)",
+        help="skip the closed-loop view of QP cells above M robots (rows marked budget_hit; "
+        f"default {defaults.CLOSED_LOOP_MAX_ROBOTS}, as the bench: beyond it one pass costs a "
+        "QP solve per step of a whole run; a larger M times more)",
     )
     p.add_argument("--no-closed-loop", action="store_true", help="time the replay view only")
     p.add_argument(
@@ -161,6 +169,12 @@ def run(args: argparse.Namespace) -> int:
         args.scenario, min(robots) if robots else None, args.density[0] if args.density else None
     )
     checks.check_step(args, probe)
+    check_states(args, probe)
+    params = controller_params(args.param, controllers, ca.named_given(args))
+    options = ca.named_values(args) | ({"warm": ("--cold", False)} if args.cold else {})
+    checks.check_options_apply(options, controllers, probe, params)
+    forms = [params.get("cbf-central", {}).get("pairs")]
+    memory.check_pairs_form(args.scenario, robots, forms, args.density, "--param pairs=all")
     families = args.states_from or [REFERENCE]
     known = controllers_.available()
     for family in families:
@@ -174,6 +188,23 @@ def run(args: argparse.Namespace) -> int:
         for cell in _cells(args, robots, controllers, family, closed_loop=i == 0)
     ]
     return ca.run_sweep(args, cells, schema.TIMING, "timing")
+
+
+def check_states(args: argparse.Namespace, probe: Any) -> None:
+    """UsageError before any work if --states asks for more states than the reference
+    run's steps can give (its horizon over dt): the rows would record K states while
+    fewer were timed."""
+    from bench.timing.cells import default_horizon_s
+
+    horizon = args.t_max if args.t_max is not None else default_horizon_s(args.scenario)
+    t_max = float(probe.t_max) if horizon is None else min(float(probe.t_max), float(horizon))
+    steps = math.ceil(t_max / float(probe.dt) - 1e-9)
+    if args.states > steps:
+        raise UsageError(
+            f"--states {args.states}: the reference run of {t_max:g} s at dt {probe.dt:g} s "
+            f"has {steps} steps, so at most {steps} states; give --states {steps} or fewer, "
+            "or a longer --t-max"
+        )
 
 
 def _cells(
