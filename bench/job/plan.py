@@ -191,7 +191,7 @@ DEFAULT = BenchPlan(
     states=defaults.STATES,
     budget_s=4.0,
     horizon_s=None,
-    closed_loop_max_robots=50,
+    closed_loop_max_robots=defaults.CLOSED_LOOP_MAX_ROBOTS,
     density_robots=100,
     # claim (c)'s density axis (METHODS.md 9): the neighbours per robot of the recorded
     # states at M = 100 are 0.95, 1.62, 2.3 and 3.91 at densities 0.2, 0.5, 1 and 2, a 4.1x

@@ -37,7 +37,7 @@ from bench.report.claims import claims_section
 from bench.report.inputs import Inputs
 from bench.report.inputs import load as load_inputs
 from bench.report.markdown import DASH, fmt, md_table, not_run
-from bench.report.paths import APF_FORMS_CSV, SIM_FOLDER, animation_path
+from bench.report.paths import APF_FORMS_CSV, SIM_FOLDER, animation_path, link_base
 from bench.report.robustness import robustness_section
 from bench.report.safety import safety_section
 from bench.report.speed import solver_section, speed_section
@@ -88,7 +88,10 @@ def sim_figure_files(run_dir: Path) -> list[tuple[str, list[Path]]]:
     return out
 
 
-def sim_section(run_dir: Path) -> str:
+def sim_section(run_dir: Path, report_dir: Path | None = None) -> str:
+    """Section 6; report_dir: the folder REPORT.md goes to, which links are relative to
+    (default ``run_dir``)."""
+    base = link_base(run_dir, report_dir)
     out = [f"## 6. Safety figures ({SIM_SCENARIO}, nominal start, one run per controller)\n"]
     figs = sim_figure_files(run_dir)
     if not figs:
@@ -105,7 +108,7 @@ def sim_section(run_dir: Path) -> str:
     if movie is not None:
         out.append(
             f"Every controller's run side by side, one clock: [{movie.name}]"
-            f"({movie.relative_to(run_dir).as_posix()}) (safety discs to scale, coloured by "
+            f"({base}{movie.relative_to(run_dir).as_posix()}) (safety discs to scale, coloured by "
             "v_m; links between neighbours; a red edge marks a violation).\n"
         )
     out.append(apf_forms_section(run_dir))
@@ -113,7 +116,7 @@ def sim_section(run_dir: Path) -> str:
         out.append(f"### {ctrl}\n")
         for p in pngs:
             rel = p.relative_to(run_dir).as_posix()
-            out.append(f"![{ctrl}: {p.stem}]({rel})\n")
+            out.append(f"![{ctrl}: {p.stem}]({base}{rel})\n")
     return "\n".join(out)
 
 
@@ -313,17 +316,38 @@ def run_section(bench: dict[str, Any] | None) -> str:
 # -- the report ------------------------------------------------------------------------
 
 
-def build_report(run_dir: str | Path, *, figures: bool = True, inputs: Inputs | None = None) -> str:
+# The files the report reads; one that exists but cannot be read is an error of `report`.
+def _unread_note(section: str, name: str, err: str | None) -> str:
+    """A section whose input exists but could not be read says so, not "not run"."""
+    if not err:
+        return section
+    lines = [line for line in section.splitlines() if not line.startswith("_Not run: no `")]
+    lines.append(f"_Not shown: `{name}` could not be read: {err}._\n")
+    return "\n".join(lines)
+
+
+def build_report(
+    run_dir: str | Path,
+    *,
+    figures: bool = True,
+    inputs: Inputs | None = None,
+    report_dir: str | Path | None = None,
+) -> str:
     """The text of ``REPORT.md`` for ``run_dir`` (regenerating the timing figures), from
-    ``inputs`` (``bench.report.inputs.load(run_dir)`` when not given)."""
+    ``inputs`` (``bench.report.inputs.load(run_dir)`` when not given).
+
+    report_dir: where REPORT.md and the timing figures go (default ``run_dir``); the
+    links to the figures that stay in ``run_dir`` are relative to it.
+    """
     run_dir = Path(run_dir)
+    report_dir = run_dir if report_dir is None else Path(report_dir)
     from bench.report import figures as report_figures
 
     got = inputs if inputs is not None else load_inputs(run_dir)
     timing, safety, env, bench, data = got.timing, got.safety, got.env, got.bench, got.data
     written: list[str] = []
     if figures and timing is not None and not timing.empty:
-        paths = report_figures.write_timing_figures(data, run_dir / "figures", env)
+        paths = report_figures.write_timing_figures(data, report_dir / "figures", env)
         written = [p.name for p in paths]
     safety_run = got.safety_run
     results = got.results
@@ -346,24 +370,36 @@ def build_report(run_dir: str | Path, *, figures: bool = True, inputs: Inputs | 
         head.append(f"\n**Warning**: {name} could not be read: {err}\n")
     verdicts = ", ".join(f"({c.key}) {c.verdict}" for c in results)
     head.append(f"\nClaims: {verdicts} (section 4).\n")
+    t_err = got.errors.get("timing.csv")
+    robust_text = robustness_section(run_dir)
+    base = link_base(run_dir, report_dir)
+    if base:
+        robust_text = robust_text.replace("](figures/", f"]({base}figures/")
     sections = [
         "\n".join(head),
-        speed_section(timing, written, data),
-        solver_section(timing),
-        safety_section(safety, safety_run),
+        _unread_note(speed_section(timing, written, data), "timing.csv", t_err),
+        _unread_note(solver_section(timing), "timing.csv", t_err),
+        _unread_note(
+            safety_section(safety, safety_run), "safety.csv", got.errors.get("safety.csv")
+        ),
         claims_section(results, data.passes),
         tolerances_section(timing, safety),
-        sim_section(run_dir),
+        sim_section(run_dir, report_dir),
         environment_section(env, got.errors.get("environment.json")),
         run_section(bench),
-        robustness_section(run_dir),
+        robust_text,
     ]
     return "\n".join(s.rstrip() + "\n" for s in sections if s)
 
 
-def write_report(run_dir: str | Path) -> Path:
-    """Write ``run_dir/REPORT.md`` (and the timing figures) from the files there."""
+def write_report(
+    run_dir: str | Path, report_dir: str | Path | None = None, inputs: Inputs | None = None
+) -> Path:
+    """Write ``REPORT.md`` (and the timing figures) from the files in ``run_dir`` (or the
+    ``inputs`` read from them) into ``report_dir`` (default ``run_dir``)."""
     run_dir = Path(run_dir)
+    report_dir = run_dir if report_dir is None else Path(report_dir)
     if not run_dir.is_dir():
         raise UsageError(f"results folder {run_dir} does not exist")
-    return files.write_text(run_dir / "REPORT.md", build_report(run_dir))
+    text = build_report(run_dir, report_dir=report_dir, inputs=inputs)
+    return files.write_text(report_dir / "REPORT.md", text)

@@ -24,7 +24,7 @@ from bench.report.figures import machine_line
 from bench.report.inputs import Inputs
 from bench.report.inputs import load as load_inputs
 from bench.report.markdown import TextTable
-from bench.report.paths import HTML_REPORT, animation_path
+from bench.report.paths import HTML_REPORT, animation_path, link_base
 
 PLOT_CONFIG = {"displaylogo": False, "responsive": True, "showTips": False}
 
@@ -191,7 +191,8 @@ def robustness_part(got: Inputs) -> str:
     return plot + tables
 
 
-def animation_part(run_dir: Path) -> str:
+def animation_part(run_dir: Path, link_base: str = "") -> str:
+    """The folder's animation, linked from the page's folder through ``link_base``."""
     movie = animation_path(run_dir)
     if movie is None:
         return (
@@ -200,7 +201,7 @@ def animation_part(run_dir: Path) -> str:
             "<code>figures/animation.mp4</code> into its output folder, and "
             "<code>tubebench animate</code> draws one; the page shows it when it is there.</p>"
         )
-    rel = html.escape(movie.relative_to(run_dir).as_posix())
+    rel = html.escape(link_base + movie.relative_to(run_dir).as_posix())
     if movie.suffix == ".gif":
         media = f'<img src="{rel}" alt="every controller side by side">'
     else:
@@ -228,13 +229,14 @@ SECTIONS = (
     ("claims", "The paper's claims", claims_part),
     ("safety", "Safety", safety_part),
     ("robustness", "Robustness", robustness_part),
-    ("animation", "Animation", lambda got: animation_part(got.run_dir)),
+    ("animation", "Animation", None),  # linked from the page's folder: build_page
     ("environment", "Environment", environment_part),
 )
 
 
-def build_page(got: Inputs) -> str:
-    """The HTML text of the page for ``got``."""
+def build_page(got: Inputs, link_base: str = "") -> str:
+    """The HTML text of the page for ``got``; ``link_base`` leads from the page's folder
+    to the results folder (``bench.report.paths.link_base``)."""
     from plotly.offline import get_plotlyjs
 
     where = machine_line(got.env, got.timing)
@@ -251,7 +253,8 @@ def build_page(got: Inputs) -> str:
     )
     nav = "".join(f'<a href="#{key}">{title}</a>' for key, title, _ in SECTIONS)
     body = "".join(
-        f'<section id="{key}"><h2>{title}</h2>{part(got)}</section>'
+        f'<section id="{key}"><h2>{title}</h2>'
+        f"{part(got) if part else animation_part(got.run_dir, link_base)}</section>"
         for key, title, part in SECTIONS
     )
     return (
@@ -268,8 +271,13 @@ def build_page(got: Inputs) -> str:
     )
 
 
-def write_html(run_dir: str | Path, inputs: Inputs | None = None) -> Path:
-    """Write ``run_dir/REPORT.html`` from ``inputs`` (read from ``run_dir`` if not given)."""
+def write_html(
+    run_dir: str | Path, inputs: Inputs | None = None, report_dir: str | Path | None = None
+) -> Path:
+    """Write ``REPORT.html`` into ``report_dir`` (default ``run_dir``) from ``inputs`` (read
+    from ``run_dir`` if not given)."""
     run_dir = Path(run_dir)
+    report_dir = run_dir if report_dir is None else Path(report_dir)
     got = inputs if inputs is not None else load_inputs(run_dir)
-    return files.write_text(run_dir / HTML_REPORT, build_page(got))
+    page = build_page(got, link_base(run_dir, report_dir))
+    return files.write_text(report_dir / HTML_REPORT, page)

@@ -61,6 +61,29 @@ def read_json(path: Path) -> tuple[dict[str, Any] | None, str | None]:
     return (value if isinstance(value, dict) else None), None
 
 
+# the files a report reads: (name, schema table or None for a JSON record)
+INPUTS: tuple[tuple[str, schema.Table | None], ...] = (
+    ("timing.csv", schema.TIMING),
+    ("safety.csv", schema.SAFETY),
+    ("robustness.csv", schema.ROBUSTNESS),
+    ("environment.json", None),
+    ("bench.json", None),
+)
+
+
+def unreadable(run_dir: str | Path) -> list[str]:
+    """Why each input of ``run_dir`` that exists cannot be read (the file, and for a table
+    the line); empty when every one reads. Reads only, judges nothing."""
+    run_dir = Path(run_dir)
+    out = []
+    for name, table in INPUTS:
+        path = run_dir / name
+        err = read_table(path, table)[1] if table is not None else read_json(path)[1]
+        if err:
+            out.append(err)
+    return out
+
+
 def load(run_dir: str | Path) -> Inputs:
     """Read every input of ``run_dir`` and judge the claims on them."""
     from bench.timing.store import SAMPLES_DIR, SampleStore
@@ -73,7 +96,9 @@ def load(run_dir: str | Path) -> Inputs:
     safety, err = read_table(run_dir / "safety.csv", schema.SAFETY)
     if err:
         errors["safety.csv"] = err
-    robust, _ = read_table(run_dir / "robustness.csv", schema.ROBUSTNESS)
+    robust, err = read_table(run_dir / "robustness.csv", schema.ROBUSTNESS)
+    if err:
+        errors["robustness.csv"] = err
     env, err = read_json(run_dir / "environment.json")
     if err:
         errors["environment.json"] = err

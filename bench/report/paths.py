@@ -5,6 +5,7 @@ imports the other's modules for them: docs/ARCHITECTURE.md, "Contracts").
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from bench import defaults
@@ -21,3 +22,11 @@ def animation_path(out: Path) -> Path | None:
         if path.exists():
             return path
     return None
+
+
+def link_base(run_dir: Path, report_dir: Path | None) -> str:
+    """The prefix of links from ``report_dir`` to the files of ``run_dir`` ("" when the
+    report sits in ``run_dir``)."""
+    if report_dir is None or report_dir.resolve() == run_dir.resolve():
+        return ""
+    return Path(os.path.relpath(run_dir.resolve(), report_dir.resolve())).as_posix() + "/"
