@@ -28,6 +28,7 @@ from bench.commands.parsers import (
     names,
     pair_form,
     param,
+    path,
     positive_float,
     positive_int,
     relax_mode,
@@ -193,7 +194,7 @@ CONTROLLER_OPTIONS: dict[str, tuple[str, Callable[[str], Any], str, str]] = {
         impl_name,
         "IMPL",
         f"implementation: {', '.join(IMPLS)} (compiled: apf and cbf-distributed, numba; "
-        "the others run python only; default python)",
+        "the others run python only, and compiled is an error for them; default python)",
     ),
     "solver": (
         "--solver",
@@ -252,7 +253,9 @@ def add_controller_options(
     """
     g = p.add_argument_group(
         "controller parameters",
-        "Passed only when given; the controllers check them before any run starts.",
+        "Passed only when given; the controllers check them before any run starts. In a "
+        "sweep an option applies to the controllers that have the parameter, and one that "
+        "none of them has is an error.",
     )
     for key in options:
         _add_value(g, *CONTROLLER_OPTIONS[key], sweep)
@@ -275,6 +278,12 @@ def named_given(args: argparse.Namespace) -> dict[str, str]:
     }
 
 
+def named_values(args: argparse.Namespace) -> dict[str, tuple[str, Any]]:
+    """The named controller options given: parameter -> (option, value(s) given), for
+    ``bench.commands.checks.check_options_apply``."""
+    return {key: (option, getattr(args, key)) for key, option in named_given(args).items()}
+
+
 # -- output and running ---------------------------------------------------------------
 
 
@@ -282,7 +291,7 @@ def add_out(p: Options, default: Path | None, shown: str | None = None) -> None:
     """--out DIR; shown: the default as --help states it (when it is not a fixed path)."""
     p.add_argument(
         "--out",
-        type=Path,
+        type=path,
         default=default,
         metavar="DIR",
         help=f"output folder (default {shown or default})",
@@ -332,6 +341,16 @@ def add_allow_large_dt(p: Options) -> None:
     )
 
 
+def add_yes(p: Options, what: str) -> None:
+    """--yes: run work beyond the command's stated bound (``checks.check_work``)."""
+    p.add_argument(
+        "--yes",
+        action="store_true",
+        help=f"run although the work exceeds {what}; without it such a run is refused "
+        "before it starts, with the estimate",
+    )
+
+
 def add_interrupted(p: argparse.ArgumentParser, message: str) -> None:
     """What ``tubebench`` prints when the command is interrupted (Ctrl-C)."""
     p.set_defaults(interrupted=message)
@@ -360,7 +379,7 @@ def add_sweep_options(p: argparse.ArgumentParser, *, jobs: int) -> None:
     add_out(g, OUT)
     add_force(g)
     add_allow_large_dt(g)
-    add_progress(g, True)
+    add_progress(g, None)
     add_interrupted(p, SWEEP_INTERRUPTED)
 
 

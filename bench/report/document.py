@@ -31,40 +31,19 @@ from typing import Any
 
 import pandas as pd
 
-from bench import claims, defaults, files
+from bench import defaults, files
 from bench.errors import UsageError
 from bench.report.claims import claims_section
+from bench.report.inputs import Inputs
+from bench.report.inputs import load as load_inputs
 from bench.report.markdown import DASH, fmt, md_table, not_run
-from bench.report.paths import APF_FORMS_CSV, SIM_FOLDER, animation_path
+from bench.report.paths import APF_FORMS_CSV, SIM_FOLDER, animation_path, link_base
 from bench.report.robustness import robustness_section
 from bench.report.safety import safety_section
 from bench.report.speed import solver_section, speed_section
-from bench.tables import schema, table_file
 from bench.tables.schema import NA
 
 SIM_SCENARIO = defaults.SIM_SCENARIO
-
-
-# -- inputs --------------------------------------------------------------------------
-
-
-def _read_table(path: Path, table: schema.Table) -> tuple[pd.DataFrame | None, str | None]:
-    if not path.exists():
-        return None, None
-    try:
-        return table_file.read(path, table), None
-    except schema.SchemaError as exc:
-        return None, str(exc)
-
-
-def _read_env(path: Path) -> tuple[dict[str, Any] | None, str | None]:
-    if not path.exists():
-        return None, None
-    try:
-        env = files.read_json(path)
-    except (OSError, ValueError) as exc:
-        return None, f"cannot read {path}: {exc}"
-    return (env if isinstance(env, dict) else None), None
 
 
 # -- tolerances, figures, environment ------------------------------------------------
@@ -109,7 +88,10 @@ def sim_figure_files(run_dir: Path) -> list[tuple[str, list[Path]]]:
     return out
 
 
-def sim_section(run_dir: Path) -> str:
+def sim_section(run_dir: Path, report_dir: Path | None = None) -> str:
+    """Section 6; report_dir: the folder REPORT.md goes to, which links are relative to
+    (default ``run_dir``)."""
+    base = link_base(run_dir, report_dir)
     out = [f"## 6. Safety figures ({SIM_SCENARIO}, nominal start, one run per controller)\n"]
     figs = sim_figure_files(run_dir)
     if not figs:
@@ -126,7 +108,7 @@ def sim_section(run_dir: Path) -> str:
     if movie is not None:
         out.append(
             f"Every controller's run side by side, one clock: [{movie.name}]"
-            f"({movie.relative_to(run_dir).as_posix()}) (safety discs to scale, coloured by "
+            f"({base}{movie.relative_to(run_dir).as_posix()}) (safety discs to scale, coloured by "
             "v_m; links between neighbours; a red edge marks a violation).\n"
         )
     out.append(apf_forms_section(run_dir))
@@ -134,7 +116,7 @@ def sim_section(run_dir: Path) -> str:
         out.append(f"### {ctrl}\n")
         for p in pngs:
             rel = p.relative_to(run_dir).as_posix()
-            out.append(f"![{ctrl}: {p.stem}]({rel})\n")
+            out.append(f"![{ctrl}: {p.stem}]({base}{rel})\n")
     return "\n".join(out)
 
 
@@ -172,26 +154,9 @@ def _threads_text(threads: Any) -> str:
     return ", ".join(parts) or DASH
 
 
-def environment_section(env: dict[str, Any] | None, error: str | None) -> str:
-    out = ["## 7. Environment\n"]
-    if env is None:
-        if error:
-            out.append(f"_Not recorded: {error}._\n")
-        else:
-            out.append(not_run("environment.json", "tubebench timing"))
-        return "\n".join(out)
-    known = [
-        ("CPU", env.get("cpu")),
-        ("cores", f"{env.get('cores')} ({env.get('cores_available', '?')} available)"),
-        ("OS", env.get("platform")),
-        ("Python", f"{env.get('python')} ({env.get('python_implementation', '')})".strip()),
-        ("threads", _threads_text(env.get("threads"))),
-        ("git commit", f"`{env.get('commit')}`"),
-        ("host", env.get("hostname")),
-        ("date", env.get("timestamp")),
-    ]
-    rows = [[k, str(v) if v is not None else DASH] for k, v in known]
-    shown = {
+# environment.json keys shown in the first rows (the rest follow as they are)
+ENV_SHOWN = frozenset(
+    {
         "cpu",
         "cores",
         "cores_available",
@@ -204,14 +169,50 @@ def environment_section(env: dict[str, Any] | None, error: str | None) -> str:
         "timestamp",
         "packages",
     }
+)
+
+
+def environment_rows(env: dict[str, Any]) -> list[list[str]]:
+    """The rows of the environment table (what, value), packages apart: REPORT.md's
+    section 7 and the HTML page show these."""
+    known = [
+        ("CPU", env.get("cpu")),
+        ("cores", f"{env.get('cores')} ({env.get('cores_available', '?')} available)"),
+        ("OS", env.get("platform")),
+        ("Python", f"{env.get('python')} ({env.get('python_implementation', '')})".strip()),
+        ("threads", _threads_text(env.get("threads"))),
+        ("git commit", f"`{env.get('commit')}`"),
+        ("host", env.get("hostname")),
+        ("date", env.get("timestamp")),
+    ]
+    rows = [[k, str(v) if v is not None else DASH] for k, v in known]
     for k, v in env.items():
-        if k not in shown:
+        if k not in ENV_SHOWN:
             rows.append([k, json.dumps(v) if isinstance(v, dict | list) else str(v)])
-    out.append(md_table(["", "value"], rows, align="ll") + "\n")
+    return rows
+
+
+def package_rows(env: dict[str, Any]) -> list[list[str]]:
+    """(package, version) rows of environment.json, sorted."""
     packages = env.get("packages")
-    if isinstance(packages, dict) and packages:
+    if not isinstance(packages, dict):
+        return []
+    return [[str(k), str(v)] for k, v in sorted(packages.items())]
+
+
+def environment_section(env: dict[str, Any] | None, error: str | None) -> str:
+    out = ["## 7. Environment\n"]
+    if env is None:
+        if error:
+            out.append(f"_Not recorded: {error}._\n")
+        else:
+            out.append(not_run("environment.json", "tubebench timing"))
+        return "\n".join(out)
+    out.append(md_table(["", "value"], environment_rows(env), align="ll") + "\n")
+    packages = package_rows(env)
+    if packages:
         out.append("Packages:\n")
-        out.append(md_table(["package", "version"], sorted(packages.items()), align="ll") + "\n")
+        out.append(md_table(["package", "version"], packages, align="ll") + "\n")
     return "\n".join(out)
 
 
@@ -315,28 +316,41 @@ def run_section(bench: dict[str, Any] | None) -> str:
 # -- the report ------------------------------------------------------------------------
 
 
-def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
-    """The text of ``REPORT.md`` for ``run_dir`` (regenerating the timing figures)."""
-    run_dir = Path(run_dir)
-    timing, t_err = _read_table(run_dir / "timing.csv", schema.TIMING)
-    safety, s_err = _read_table(run_dir / "safety.csv", schema.SAFETY)
-    robust, _ = _read_table(run_dir / "robustness.csv", schema.ROBUSTNESS)
-    env, e_err = _read_env(run_dir / "environment.json")
-    bench, _ = _read_env(run_dir / "bench.json")
-    from bench.report import figures as report_figures
-    from bench.timing.store import SAMPLES_DIR, SampleStore
+# The files the report reads; one that exists but cannot be read is an error of `report`.
+def _unread_note(section: str, name: str, err: str | None) -> str:
+    """A section whose input exists but could not be read says so, not "not run"."""
+    if not err:
+        return section
+    lines = [line for line in section.splitlines() if not line.startswith("_Not run: no `")]
+    lines.append(f"_Not shown: `{name}` could not be read: {err}._\n")
+    return "\n".join(lines)
 
-    samples = SampleStore(run_dir / SAMPLES_DIR)
-    cut = ((bench or {}).get("timing") or {}).get("cut") or {}
-    data = claims.TimingData(timing, samples, cut)
+
+def build_report(
+    run_dir: str | Path,
+    *,
+    figures: bool = True,
+    inputs: Inputs | None = None,
+    report_dir: str | Path | None = None,
+) -> str:
+    """The text of ``REPORT.md`` for ``run_dir`` (regenerating the timing figures), from
+    ``inputs`` (``bench.report.inputs.load(run_dir)`` when not given).
+
+    report_dir: where REPORT.md and the timing figures go (default ``run_dir``); the
+    links to the figures that stay in ``run_dir`` are relative to it.
+    """
+    run_dir = Path(run_dir)
+    report_dir = run_dir if report_dir is None else Path(report_dir)
+    from bench.report import figures as report_figures
+
+    got = inputs if inputs is not None else load_inputs(run_dir)
+    timing, safety, env, bench, data = got.timing, got.safety, got.env, got.bench, got.data
     written: list[str] = []
     if figures and timing is not None and not timing.empty:
-        paths = report_figures.write_timing_figures(data, run_dir / "figures", env)
+        paths = report_figures.write_timing_figures(data, report_dir / "figures", env)
         written = [p.name for p in paths]
-    safety_run = (bench or {}).get("safety") or {}
-    results = claims.evaluate(
-        data, safety, safety_planned=safety_run.get("planned"), robustness=robust
-    )
+    safety_run = got.safety_run
+    results = got.results
 
     where = report_figures.machine_line(env, timing)
     commit = (env or {}).get("commit") or (
@@ -352,29 +366,40 @@ def build_report(run_dir: str | Path, *, figures: bool = True) -> str:
     meta_text = "; ".join(m for m in meta if m)
     if meta_text:
         head.append(f"\n{meta_text}.\n")
-    for name, err in (("timing.csv", t_err), ("safety.csv", s_err), ("environment.json", e_err)):
-        if err:
-            head.append(f"\n**Warning**: {name} could not be read: {err}\n")
+    for name, err in got.errors.items():
+        head.append(f"\n**Warning**: {name} could not be read: {err}\n")
     verdicts = ", ".join(f"({c.key}) {c.verdict}" for c in results)
     head.append(f"\nClaims: {verdicts} (section 4).\n")
+    t_err = got.errors.get("timing.csv")
+    robust_text = robustness_section(run_dir)
+    base = link_base(run_dir, report_dir)
+    if base:
+        robust_text = robust_text.replace("](figures/", f"]({base}figures/")
     sections = [
         "\n".join(head),
-        speed_section(timing, written, data),
-        solver_section(timing),
-        safety_section(safety, safety_run),
+        _unread_note(speed_section(timing, written, data), "timing.csv", t_err),
+        _unread_note(solver_section(timing), "timing.csv", t_err),
+        _unread_note(
+            safety_section(safety, safety_run), "safety.csv", got.errors.get("safety.csv")
+        ),
         claims_section(results, data.passes),
         tolerances_section(timing, safety),
-        sim_section(run_dir),
-        environment_section(env, e_err),
+        sim_section(run_dir, report_dir),
+        environment_section(env, got.errors.get("environment.json")),
         run_section(bench),
-        robustness_section(run_dir),
+        robust_text,
     ]
     return "\n".join(s.rstrip() + "\n" for s in sections if s)
 
 
-def write_report(run_dir: str | Path) -> Path:
-    """Write ``run_dir/REPORT.md`` (and the timing figures) from the files there."""
+def write_report(
+    run_dir: str | Path, report_dir: str | Path | None = None, inputs: Inputs | None = None
+) -> Path:
+    """Write ``REPORT.md`` (and the timing figures) from the files in ``run_dir`` (or the
+    ``inputs`` read from them) into ``report_dir`` (default ``run_dir``)."""
     run_dir = Path(run_dir)
+    report_dir = run_dir if report_dir is None else Path(report_dir)
     if not run_dir.is_dir():
         raise UsageError(f"results folder {run_dir} does not exist")
-    return files.write_text(run_dir / "REPORT.md", build_report(run_dir))
+    text = build_report(run_dir, report_dir=report_dir, inputs=inputs)
+    return files.write_text(report_dir / "REPORT.md", text)
