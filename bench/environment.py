@@ -109,17 +109,23 @@ def thread_settings() -> dict[str, Any]:
     }
 
 
+def _git(root: str | Path, *args: str) -> str:
+    """The output of a read-only git command in ``root`` (``--no-optional-locks``: it never
+    rewrites the index); OSError or SubprocessError when git is missing or fails."""
+    return subprocess.run(
+        ["git", "--no-optional-locks", "-C", str(root), *args],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        check=True,
+    ).stdout
+
+
 def committed_files(folder: Path) -> list[str]:
     """The files of ``folder`` that git tracks (committed), by name; empty outside a git
     work tree or without git. Read-only, like :func:`git_commit`."""
     try:
-        listed = subprocess.run(
-            ["git", "--no-optional-locks", "-C", str(folder), "ls-files", "--", "."],
-            capture_output=True,
-            text=True,
-            timeout=30,
-            check=True,
-        ).stdout
+        listed = _git(folder, "ls-files", "--", ".")
     except (OSError, subprocess.SubprocessError):
         return []
     return [line for line in listed.splitlines() if line.strip()]
@@ -133,20 +139,8 @@ def git_commit(root: str = str(REPO_ROOT)) -> str:
     Returns ``"unknown"`` outside a git work tree or without git.
     """
     try:
-        head = subprocess.run(
-            ["git", "-C", root, "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        ).stdout.strip()
-        status = subprocess.run(
-            ["git", "--no-optional-locks", "-C", root, "status", "--porcelain"],
-            capture_output=True,
-            text=True,
-            timeout=30,
-            check=True,
-        ).stdout
+        head = _git(root, "rev-parse", "HEAD").strip()
+        status = _git(root, "status", "--porcelain")
     except (OSError, subprocess.SubprocessError):
         return UNKNOWN
     if not head:
