@@ -88,9 +88,12 @@ class CBFCentral(CBFBase):
                 f"{self.name}: dense_max must be an integer >= 0 (robots), got {dense_max!r}"
             )
         self.dense_max = int(dense_max)
-        # decompose: the dense components' solver, the larger ones' builder (its own
+        # decompose: the dense components' solver (held only when on: a held back end's
+        # settings are part of a run's settings), the larger ones' builder (its own
         # pattern, so the sparse workspace follows the rest), last call's velocities
-        self.dense_backend = solvers.create(defaults.DENSE_SOLVER, self.options["tol"])
+        self.dense_backend = (
+            solvers.create(defaults.DENSE_SOLVER, self.options["tol"]) if self.decompose else None
+        )
         self.rest_builder = self.builder_class(self.rows)
         self._last_v: FloatArray | None = None
 
@@ -102,7 +105,8 @@ class CBFCentral(CBFBase):
 
     def reset(self) -> None:
         super().reset()
-        self.dense_backend.reset()
+        if self.dense_backend is not None:
+            self.dense_backend.reset()
         self.rest_builder.reset()
         self._last_v = None
 
@@ -168,8 +172,10 @@ class CBFCentral(CBFBase):
         slack = x[2 * m :] if qp.relax != "none" else np.zeros(m)
         recovered = False
         setup = info.setup
+        dense = self.dense_backend
+        assert dense is not None  # held whenever decompose is on
         for block in part.blocks:
-            xb = self._attempt(self.dense_backend, block, info)
+            xb = self._attempt(dense, block, info)
             if xb is not None:
                 x[block.columns] = xb
                 continue

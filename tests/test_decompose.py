@@ -18,6 +18,7 @@ import pytest
 
 import controllers
 from bench.sim import scenarios
+from bench.tables.settings import controller_settings
 from bench.timing.states import record_states
 from controllers import ControllerError, decompose, solvers
 from controllers.neighbours import find_neighbours
@@ -292,6 +293,9 @@ def test_closed_loop_repeatable_and_equal(make: Make, relax: str) -> None:
 def test_parameters(make: Make) -> None:
     d = make().describe()
     assert "decompose" not in d and "dense_max" not in d  # off: the rows of before match
+    held = controller_settings(make(), {})  # nor a dense back end's settings
+    assert not any(k.startswith("dense") for k in held), sorted(held)
+    assert "dense_backend_settings" in controller_settings(make(decompose=True), {})
     d = make(decompose=True, dense_max=8).describe()
     assert (d["decompose"], d["dense_max"]) == (True, 8)
     for kw, match in [
