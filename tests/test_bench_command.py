@@ -142,6 +142,16 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
     }
     assert len(varied) == DEFAULT.repeats * len(DEFAULT.densities) * 4
     assert {(c.impl, c.repeat) for c in varied if c.closed_loop} == {(None, 0)}
+    # the methods at one M run in a seeded order of each pass and M: the same plan, the
+    # same orders; not one fixed order; every method first somewhere
+    keys = [sm.key for sm in phase.methods]
+    assert all(sorted(o) == sorted(keys) for o in phase.orders.values())
+    assert len({tuple(o) for o in phase.orders.values()}) > len(phase.orders) // 2
+    assert {o[0] for o in phase.orders.values()} == set(keys)
+    again = TimingPhase(DEFAULT, tmp_path, FakeSweep())  # type: ignore[arg-type]
+    assert [sm.key for sm in again.method_order(1, "apf", 20)] == phase.orders["pass 1 apf M=20"]
+    first = phase.orders["pass 0 apf M=20"][0]
+    assert cells[[c.robots for c in cells].index(20)].controller in first  # it ran first
     planned_density = [c for c in phase.plan_cells() if c.density is not None]
     assert {(c.controller, c.impl, c.density, c.repeat) for c in planned_density} == {
         (c.controller, c.impl, c.density, c.repeat) for c in varied
@@ -277,7 +287,7 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
         env=env,
         capture_output=True,
         text=True,
-        timeout=180,
+        timeout=900,  # a hang guard, not a timing: a loaded 2-core machine needs minutes
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert not (tmp_path / "results").exists()  # no reference copy

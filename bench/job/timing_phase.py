@@ -15,7 +15,9 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   in it (replay view only), and the density variation of claim (c) (``apf`` and
   ``cbf-distributed`` at ``plan.density_robots`` with ``plan.densities``, in each impl
   of ``plan.impls``, each its own account of ``costs_by_method_s``). The methods at
-  one M run back to back; pass 0 goes up in M, pass 1 down, and so on, so
+  one M run back to back, in a seeded random order drawn for each pass and M
+  (:meth:`TimingPhase.method_order`, recorded in ``bench.json`` as ``order``); pass 0
+  goes up in M, pass 1 down, and so on, so
   that a drift in the machine's speed hits every method alike and shows up as
   pass-to-pass variation. The largest swarms (``plan.large``) have their own K,
   passes and budget (``plan.states_at``, ``passes_at``, ``budget_at``) and no
@@ -45,6 +47,8 @@ from typing import Any
 from bench import defaults
 from bench.job.kernel_warmup import kernels_in_background
 from bench.job.plan import BenchPlan, PairForm, plan_solvers
+
+ORDER_SEED = 20_240_613  # the seed of the methods' order at each M of a pass
 
 
 def replay_pass_s(rows: Any) -> float:
@@ -188,6 +192,7 @@ class TimingPhase:
         self.history: dict[tuple[str, str], list[tuple[int, float, bool, int]]] = {}
         self.stops: dict[tuple[str, str], str] = {}
         self.timed: dict[tuple[str, str], list[int]] = {}
+        self.orders: dict[str, list[str]] = {}  # "pass r family M=m" -> method keys in order
 
     def cell(self, controller: str, m: int, **kw: Any) -> Any:
         from bench.timing.cells import TimingCell
@@ -301,11 +306,23 @@ class TimingPhase:
                 out += self.density_cells(family, repeat)
         return out + self.solver_cells()[0]
 
+    def method_order(self, repeat: int, family: str, m: int) -> list[SeriesMethod]:
+        """The methods at one M of a pass, in a seeded random order of their own (METHODS.md
+        5: no method is always the first timed after another swarm's, or after the states);
+        the same plan gives the same orders."""
+        import numpy as np
+
+        salt = [ORDER_SEED, repeat, self.plan.families.index(family), m]
+        picks = np.random.default_rng(salt).permutation(len(self.methods))
+        return [self.methods[int(i)] for i in picks]
+
     def run_pass(self, repeat: int) -> None:
         p = self.plan
         for family in p.families:
             for m in sorted(self.robots(family), reverse=bool(repeat % 2)):
-                for sm in self.methods:
+                order = self.method_order(repeat, family, m)
+                self.orders[f"pass {repeat} {family} M={m}"] = [sm.key for sm in order]
+                for sm in order:
                     if not self._scaled(sm, family, m, repeat):
                         continue
                     cell = self._method_cell(sm, m, family, repeat)
@@ -418,6 +435,7 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
         "cut": phase.cut(),
         "costs_s": costs,
         "kernels": kernels.record(),
+        "order": phase.orders,
         "costs_by_method_s": {k: round(v, 1) for k, v in sorted(sweep.spent.items())},
         "solvers": names,
     }

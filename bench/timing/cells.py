@@ -41,7 +41,13 @@ from bench.timing.protocol import (
     time_replay,
 )
 from bench.timing.samples import Samples
-from bench.timing.states import DEFAULT_STATES, REFERENCE_CONTROLLER, State, cached_states
+from bench.timing.states import (
+    DEFAULT_STATES,
+    REFERENCE_CONTROLLER,
+    State,
+    cached_states,
+    recording_impl,
+)
 from bench.timing.store import save_cell_samples
 from bench.timing.summary import summarize_pass
 
@@ -183,6 +189,9 @@ class TimingCell:
             "budget_s": math.nan if self.budget_s is None else float(self.budget_s),
             "scenario_hash": scenario_hash(sc),
         }
+        recorded_by = recording_impl(self.states_from, sc.robots)
+        if recorded_by is not None:  # the states' reference run was not the default impl
+            resolved["states_impl"] = recorded_by
         self._settings = cell_settings(self, resolved, ctrl, self.controller_params())
         self._modes = tuple(ctrl.modes)
 

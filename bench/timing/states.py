@@ -62,16 +62,27 @@ def _pick_even(n: int, k: int) -> NDArray[np.intp]:
     return idx
 
 
+def recording_impl(states_from: str, robots: int) -> str | None:
+    """The impl the reference run of ``states_from`` uses at M = ``robots``: "compiled" for
+    the APF family from ``defaults.COMPILED_STATES_MIN_ROBOTS`` robots on, else None (the
+    controller's default, python). METHODS.md 5: the compiled APF is the same controller,
+    but the run is chaotic, so its states are another sample of the same family."""
+    large = robots >= defaults.COMPILED_STATES_MIN_ROBOTS
+    return "compiled" if states_from == REFERENCE_CONTROLLER and large else None
+
+
 def record_states(
     scenario: Scenario,
     k: int = DEFAULT_STATES,
     horizon_s: float | None = None,
     states_from: str = REFERENCE_CONTROLLER,
     buffer_bytes: float = state_sampler.BUFFER_BYTES,
+    impl: str | None = None,
 ) -> list[State]:
     """K states evenly spaced over a closed-loop run of ``states_from`` on ``scenario``.
 
-    states_from: the reference controller (its default configuration). The run lasts
+    states_from: the reference controller (its default configuration; ``impl``, when
+    given, its implementation: :func:`recording_impl` is the bench's rule). The run lasts
     t_max = min(scenario.t_max, horizon_s) [s] (or until every robot has arrived). A
     state is a step at which the controller was called, with the robots active then
     (arrived ones removed). Steps with fewer than two robots are skipped unless no
@@ -87,7 +98,7 @@ def record_states(
         raise ValueError(f"the number of states must be at least 1, got {k}")
     t_max = scenario.t_max if horizon_s is None else min(scenario.t_max, float(horizon_s))
     planned = _pick_even(run_steps(scenario, None, t_max).steps, k)
-    res, sampler = _reference_run(scenario, states_from, t_max, planned, buffer_bytes)
+    res, sampler = _reference_run(scenario, states_from, t_max, planned, buffer_bytes, impl)
     dt = float(res.times_s[1] - res.times_s[0]) if len(res.times_s) > 1 else scenario.dt
     calls = len(res.call_ns)
     # robot j is active at call c (state trajectory[c]) iff it arrived after step c
@@ -101,7 +112,7 @@ def record_states(
         candidates = np.arange(calls)
     chosen = candidates[_pick_even(len(candidates), k)]
     if not sampler.has(chosen):  # not the planned steps, and past the buffer: again
-        res, sampler = _reference_run(scenario, states_from, t_max, chosen, 0.0)
+        res, sampler = _reference_run(scenario, states_from, t_max, chosen, 0.0, impl)
         if len(res.call_ns) != calls or not sampler.has(chosen):
             raise RuntimeError(f"the reference run of {states_from!r} did not repeat itself")
     v_all = np.asarray(scenario.v_max, dtype=float)
@@ -125,12 +136,13 @@ def _reference_run(
     t_max: float,
     steps: NDArray[np.intp],
     buffer_bytes: float,
+    impl: str | None,
 ) -> tuple[RunResult, state_sampler.StateSampler]:
     """The reference run over t_max [s], keeping the rows of ``steps`` (and the buffer)."""
     from bench.sim import runner
 
     sampler = state_sampler.StateSampler(steps.tolist(), buffer_bytes)
-    ctrl = scenario.controller(states_from)
+    ctrl = scenario.controller(states_from, **({} if impl is None else {"impl": impl}))
     return runner.run(scenario, ctrl, t_max=t_max, sampler=sampler), sampler
 
 
@@ -178,7 +190,9 @@ def cached_states(
 ) -> list[State]:
     """:func:`record_states` once per swarm, state family, K and horizon: from this
     process's cache, an ``.npz`` in ``folder`` (metadata checked), or a new run (then
-    saved to both)."""
+    saved to both). The reference run's impl is :func:`recording_impl`'s; the metadata
+    names it when it is not the default (so the python recordings keep their names)."""
+    impl = recording_impl(states_from, sc.robots)
     meta = {
         "scenario": scenario_name,
         "robots": sc.robots,
@@ -187,6 +201,7 @@ def cached_states(
         "horizon_s": horizon_s,
         "dt": sc.dt,
         "reference": states_from,
+        **({} if impl is None else {"impl": impl}),
     }
     text = json.dumps(meta, sort_keys=True)
     if text in _CACHE:
@@ -204,7 +219,7 @@ def cached_states(
                     return states
             except (OSError, ValueError, KeyError):
                 pass  # unreadable: record anew
-    states = record_states(sc, k, horizon_s, states_from)
+    states = record_states(sc, k, horizon_s, states_from, impl=impl)
     if path is not None:
         save_states(path, states, meta)
     _CACHE[text] = states
