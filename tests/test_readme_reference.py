@@ -45,3 +45,41 @@ def test_every_interval_the_readme_quotes_is_in_the_reference_report() -> None:
     text = report()
     missing = [q for q in quoted if q not in text]
     assert not missing, f"README quotes intervals REPORT.md does not hold: {missing}"
+
+
+def test_the_readme_speed_table_is_generated_from_the_reference_timing_table() -> None:
+    """The headline table is ``headline_table`` of the committed timing.csv, character for
+    character (METHODS.md 9: figures quoted in README come from the data)."""
+    from bench import claims
+    from bench.report.speed import headline_table
+    from bench.tables import schema, table_file
+
+    timing = table_file.read(ROOT / "results" / "reference" / "timing.csv", schema.TIMING)
+    table = headline_table(claims.TimingData(timing)).rstrip("\n")
+    assert table in reference_block(), f"README's table should read:\n{table}"
+
+
+def test_every_number_of_the_readme_reference_block_comes_from_the_reference_folder() -> None:
+    """Each number in the block stands in REPORT.md or the generated table, is a phase time
+    of bench.json (rounded), or is one of the sums named here with their parts."""
+    import json
+
+    from bench import claims
+    from bench.report.speed import headline_table
+    from bench.tables import schema, table_file
+
+    folder = ROOT / "results" / "reference"
+    bench = json.loads((folder / "bench.json").read_text(encoding="utf-8"))
+    timing = table_file.read(folder / "timing.csv", schema.TIMING)
+    sources = report() + headline_table(claims.TimingData(timing))
+    phases = {f"{v:.0f}" for v in bench["phases_s"].values()} | {f"{bench['total_s']:.0f}"}
+    hard = [int(n.replace(",", "")) for n in re.findall(r"0 of ([\d,]+) \(", report())]
+    sums = {f"{sum(hard):,}"}  # "0 of the 8,032 timed hard solves": the three hard counts
+    block = re.sub(r"\(results/reference/[^)]*\)|`[^`]*`|<!--.*?-->", "", reference_block())
+    numbers = re.findall(r"(?<![\w.,])\d[\d,]*(?:\.\d+)?(?![\w.]\d)", block)
+    unknown = {
+        n.rstrip(",.")
+        for n in numbers
+        if n.rstrip(",.") not in sources and n.rstrip(",.") not in phases | sums
+    }
+    assert not unknown, f"README numbers found nowhere in results/reference: {unknown}"

@@ -103,6 +103,62 @@ def distributed_factor_table(data: claims.TimingData, states_from: str = "apf") 
     return md_table(headers, rows) + "\n"
 
 
+def fmt_time(us: float) -> str:
+    """A time given in µs: "744 µs" below a millisecond, "8.32 ms" from one on (3 digits)."""
+    if not math.isfinite(us):
+        return DASH
+    return f"{fmt(us)} µs" if us < 1000 else f"{fmt(us / 1000)} ms"
+
+
+# README's headline table (its reference block): (header, unit, python method, compiled
+# method or None) per column, and the swarm sizes it shows.
+HEADLINE_COLUMNS = (
+    ("APF centralized, per step", "step", claims.APF_CENTRAL, claims.APF_CENTRAL_COMPILED),
+    ("CBF centralized (OSQP, warm), per step", "step", claims.CBF_CENTRAL, None),
+    (
+        "APF distributed, per robot",
+        "robot",
+        claims.APF_DISTRIBUTED,
+        claims.APF_DISTRIBUTED_COMPILED,
+    ),
+    (
+        "CBF distributed (DAQP), per robot",
+        "robot",
+        claims.CBF_DISTRIBUTED,
+        claims.CBF_DISTRIBUTED_COMPILED,
+    ),
+)
+HEADLINE_ROBOTS = (20, 100, 1000, 10_000)
+
+
+def headline_table(data: claims.TimingData, states_from: str = "apf") -> str:
+    """README's table of the reference run: per M of ``HEADLINE_ROBOTS`` and column of
+    ``HEADLINE_COLUMNS``, the median of the replay view on ``states_from``'s states,
+    python / compiled, the figures of :func:`speed_table` (so README and REPORT.md cannot
+    differ), times in µs or ms."""
+    medians = {}
+    for _, unit, *methods in HEADLINE_COLUMNS:
+        for method in methods:
+            if method is not None:
+                s = data.series(method, unit, view=claims.VIEW, states_from=states_from)
+                medians[method.key] = dict(zip(s["robots"], s["median_us"], strict=True))
+    headers = ["robots M"] + [h for h, *_ in HEADLINE_COLUMNS]
+    kinds = [""] + [
+        "python / compiled" if compiled is not None else "python only"
+        for _, _, _, compiled in HEADLINE_COLUMNS
+    ]
+    rows = [kinds]
+    for m in HEADLINE_ROBOTS:
+        row = [fmt(m)]
+        for _, _, python, compiled in HEADLINE_COLUMNS:
+            figures = [medians[python.key].get(m, math.nan)]
+            if compiled is not None:
+                figures.append(medians[compiled.key].get(m, math.nan))
+            row.append(" / ".join(fmt_time(float(x)) for x in figures))
+        rows.append(row)
+    return md_table(headers, rows, align="r" * len(headers)) + "\n"
+
+
 def _config_caption(timing: pd.DataFrame) -> str:
     parts = []
     base = timing[timing["scenario"] == claims.main_scenario(timing)]
