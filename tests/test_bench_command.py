@@ -184,6 +184,34 @@ def test_safety_plan_has_defaults_and_variants() -> None:
     assert forms == {(s, "all", n) for s in plan.scenarios for n in range(plan.pair_seeds)}
     assert {k["relax"] for k in keys if k["pairs"] == "all"} == {"none"}
     assert {k["pairs"] for k in keys if k["controller"] != "cbf-central"} == {schema.NA}
+    # every controller with a compiled impl runs in it (plan.loop_impl); cbf-central has none
+    impls = {(k["controller"], k["impl"]) for k in keys}
+    assert impls == {
+        ("apf", "compiled"),
+        ("cbf-distributed", "compiled"),
+        ("cbf-central", "python"),
+    }
+
+
+def test_the_robustness_set_runs_in_the_plans_loop_impl() -> None:
+    from dataclasses import replace
+
+    from bench.job import robustness_phase
+    from bench.job.plan import in_loop_impl
+    from bench.robustness import robustness_cells
+
+    base = robustness_cells(robustness_phase.bench_set(DEFAULT))
+    cells = in_loop_impl(base, DEFAULT.loop_impl)
+    assert len(cells) == len(base)
+    assert {(c.controller, c.impl) for c in cells} == {
+        ("apf", "compiled"),
+        ("cbf-distributed", "compiled"),
+        ("cbf-central", None),
+    }
+    assert {c.key()["impl"] for c in cells if c.controller == "cbf-distributed"} == {"compiled"}
+    assert in_loop_impl(base, None) == base  # None: each controller's default
+    own = [replace(base[0], impl="python")]  # a cell naming its impl keeps it
+    assert in_loop_impl(own, "compiled")[0].impl == "python"
 
 
 def fake_safety_row(cell: Any) -> list[dict[str, Any]]:

@@ -162,6 +162,10 @@ class BenchPlan:
     # compiled (METHODS.md 4.6; cbf-central has python only), replay view only
     impls: tuple[str, ...] = ("python",)
     large: LargeSwarms | None = None  # the largest swarms' own K, passes and budget
+    # the impl every controller of the safety and robustness sets takes where it has it
+    # (METHODS.md 4.6: the same control law; cbf-central keeps python); None: each one's
+    # default
+    loop_impl: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def is_large(self, m: int) -> bool:
@@ -181,6 +185,21 @@ class BenchPlan:
         if self.large is not None and self.is_large(m):
             return min(self.large.passes, self.repeats)
         return self.repeats
+
+
+def in_loop_impl(cells: list[Any], impl: str | None) -> list[Any]:
+    """``cells`` (safety or robustness cells) with ``impl`` for every controller that has
+    it and whose cell names no impl of its own; the others as they are."""
+    import controllers
+
+    if impl is None:
+        return list(cells)
+    return [
+        replace(c, impl=impl)
+        if c.impl is None and impl in controllers.get_class(c.controller).impls
+        else c
+        for c in cells
+    ]
 
 
 BENCH_SAFETY_SEEDS = 8  # seeds of the default safety configurations in the default plan
@@ -214,6 +233,7 @@ DEFAULT = BenchPlan(
     family_max_robots=(("cbf-central", 100),),
     impls=("python", "compiled"),
     large=LARGE,
+    loop_impl="compiled",
 )
 
 # The heavy parts: more passes, the naive all-pairs form and cbf-central's states up to
@@ -254,6 +274,7 @@ QUICK = BenchPlan(
     central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=(("apf", 10), ("cbf-central", 10)))),
     impls=("python", "compiled"),
     large=LargeSwarms(robots=20, states=3, passes=2, budget_s=1.0),
+    loop_impl="compiled",
     extra={"figure_jobs": 1},  # three runs of 1 simulated s: no worker processes
 )
 

@@ -5,7 +5,8 @@ A small, fixed set of the robustness sweep (``bench.robustness``, METHODS.md 3.2
 ``bench.defaults.CONTROLLERS`` with its default relaxation, one level per
 disturbance axis (``LEVELS``; the control period at the scenario's dt, not the fine
 step of the step-size study) and the ideal reference, for ``plan.robustness_seeds``
-seeds, on all cores. The full grid, every relaxation form and the margin search are
+seeds, on all cores, every controller in ``plan.loop_impl`` where it has it
+(``bench.job.plan.in_loop_impl``). The full grid, every relaxation form and the margin search are
 ``tubebench robustness`` (``make bench-full``). Then ``robustness_summary.csv`` and
 ``figures/robustness.png``; REPORT.md's section is ``bench.report.robustness``.
 """
@@ -16,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from bench import defaults
-from bench.job.plan import BenchPlan
+from bench.job.plan import BenchPlan, in_loop_impl
 
 SCENARIOS = ("paper-sine", "tello-lab")
 LEVELS = {
@@ -54,7 +55,7 @@ def run_robustness(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> dic
 
     rplan = bench_set(plan)
     robustness.check_plan(rplan)
-    cells = robustness.robustness_cells(rplan)
+    cells = in_loop_impl(robustness.robustness_cells(rplan), plan.loop_impl)
     res = sweep.run_sweep(
         cells, schema.ROBUSTNESS, out / "robustness.csv", jobs=jobs, progress=progress
     )

@@ -6,7 +6,8 @@ with each one's default relaxation (``plan.seeds`` seeds), plus every relaxation
 seeds, cbf-central's other pair forms (``plan.safety_pair_forms``: all pairs, the
 paper's CBF) with ``plan.pair_seeds`` seeds, and the QP controllers with hard rows
 (relax=none) on the stress scenarios (``bench.defaults.STRESS_SCENARIOS``, claim (d))
-with ``plan.stress_seeds`` seeds. The cells run in batches of two seeds (0-1, 2-3,
+with ``plan.stress_seeds`` seeds; every controller in ``plan.loop_impl`` where it has it
+(``bench.job.plan.in_loop_impl``). The cells run in batches of two seeds (0-1, 2-3,
 ...), the costliest first within a batch; a batch predicted to end after the deadline
 is left out (the first batch always runs), and running the command again resumes and
 adds it. Nothing is left out silently: ``bench.json`` records the seeds planned per
@@ -22,11 +23,12 @@ from pathlib import Path
 from typing import Any
 
 from bench import defaults
-from bench.job.plan import BenchPlan
+from bench.job.plan import BenchPlan, in_loop_impl
 from controllers.defaults import RELAX_MODES
 
 # Rough relative cost of a closed-loop run, to start the longest first (better packing).
 _COST = {"apf": 1.0, "cbf-central": 4.0, "cbf-distributed": 6.0}
+_COMPILED_COST = 0.25  # a compiled controller's run against its python one's (rough)
 _PAIRS_COST = {"all": 1.4}  # cbf-central, all pairs, against its neighbour form: 1.5 x at M = 20
 _SCENARIO_COST = {
     "paper-sine": 3.0,
@@ -73,9 +75,12 @@ def safety_plan_cells(plan: BenchPlan) -> list[Any]:
             t_max=plan.t_max,
         )
 
+    cells = in_loop_impl(cells, plan.loop_impl)
+
     def cost(c: Any) -> float:
         relax_cost = 2.0 if c.relax == "none" else 1.0  # hard QPs may stall to the horizon
         ctrl_cost = _COST.get(c.controller, 2.0) * _PAIRS_COST.get(c.pairs, 1.0)
+        ctrl_cost *= _COMPILED_COST if c.impl == "compiled" else 1.0
         return ctrl_cost * _SCENARIO_COST.get(c.scenario, 2.0) * relax_cost
 
     return sorted(cells, key=cost, reverse=True)
