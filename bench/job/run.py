@@ -49,7 +49,7 @@ from bench.job.robustness_phase import run_robustness
 from bench.job.safety_phase import run_safety
 from bench.job.timing_phase import run_timing
 
-DEFAULT_BUDGET_MIN = 10.0  # wall-time target of a default run [min]
+DEFAULT_BUDGET_MIN = 8.0  # wall-time target of a default run [min] (2-core AMD EPYC, METHODS.md 5)
 REPORT_RESERVE_S = 15.0  # kept back from the deadline for the report [s]
 
 
