@@ -30,6 +30,11 @@ OUT = Path("results/latest")  # where commands write when --out is not given
 SIM_OUT = Path("results/sim")  # tubebench simulate: SIM_OUT/<scenario>-<controller>
 REFERENCE = Path("results/reference")  # the committed copy of a bench run's report
 PERF_BASELINE = Path("results/baseline/perf.json")  # the committed perf-check baseline
+# tubebench compare (METHODS.md 6.2): a timing row changed when the interval of its B / A
+# lies wholly outside (1 / COMPARE_FACTOR, COMPARE_FACTOR); its page is COMPARE_PAGE
+# (A and B the two folders' names) beside B unless --html says where.
+COMPARE_FACTOR = 1.25
+COMPARE_PAGE = "compare-{a}-vs-{b}.html"
 
 # Timing protocol (docs/METHODS.md section 5).
 REFERENCE_CONTROLLER = "apf"  # the reference run whose states everyone is timed on

@@ -499,6 +499,30 @@ def synthetic_safety() -> Callable[..., pd.DataFrame]:
 REFERENCE = Path(__file__).resolve().parents[1] / "results" / "reference"
 
 
+SYNTHETIC_MODELS: dict[str, Model] = {  # the HTML tests' folders (report_folders)
+    "apf-central": lambda m, d: 200.0 + 0.5 * m,
+    "cbf-central": lambda m, d: 2000.0 + 8.0 * m,
+    "apf-distributed": lambda m, d: 8.0,
+    "cbf-distributed": lambda m, d: 27.0,
+    "apf-central-compiled": lambda m, d: 20.0 + 0.3 * m,
+    "apf-distributed-compiled": lambda m, d: 0.5,
+    "cbf-distributed-compiled": lambda m, d: 1.2,
+}
+
+
+def write_synthetic_timing(folder: Path, scale: float = 1.0, seed: int = 0) -> None:
+    """timing.csv and samples/ of the HTML tests' synthetic folder in ``folder``: every
+    model of ``SYNTHETIC_MODELS`` times ``scale``, the noise drawn from ``seed``."""
+    from bench import files
+
+    models = {k: (lambda m, d, f=f: scale * f(m, d)) for k, f in SYNTHETIC_MODELS.items()}
+    timing, store = _synthetic_run(
+        models, robots=(5, 50, 500), families=("apf", "cbf-central"), states=6, passes=2, seed=seed
+    )
+    files.write_csv(folder / "timing.csv", timing)
+    store.save(folder / "samples")
+
+
 @pytest.fixture(scope="session")
 def report_folders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """Two results folders for the HTML report (tests/test_html_*.py): ``reference``, a
@@ -512,20 +536,7 @@ def report_folders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     ref = tmp_path_factory.mktemp("html") / "reference"
     shutil.copytree(REFERENCE, ref)
     syn = tmp_path_factory.mktemp("html") / "synthetic"
-    models: dict[str, Model] = {
-        "apf-central": lambda m, d: 200.0 + 0.5 * m,
-        "cbf-central": lambda m, d: 2000.0 + 8.0 * m,
-        "apf-distributed": lambda m, d: 8.0,
-        "cbf-distributed": lambda m, d: 27.0,
-        "apf-central-compiled": lambda m, d: 20.0 + 0.3 * m,
-        "apf-distributed-compiled": lambda m, d: 0.5,
-        "cbf-distributed-compiled": lambda m, d: 1.2,
-    }
-    timing, store = _synthetic_run(
-        models, robots=(5, 50, 500), families=("apf", "cbf-central"), states=6, passes=2
-    )
-    files.write_csv(syn / "timing.csv", timing)
-    store.save(syn / "samples")
+    write_synthetic_timing(syn)
     files.write_csv(syn / "safety.csv", _synthetic_safety(infeasible_runs=1, seeds=3))
     files.write_csv(syn / "robustness.csv", _synthetic_robustness())
     files.write_json(syn / "environment.json", {"cpu": "test CPU", "cores": 2, "commit": "abc"})

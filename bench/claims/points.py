@@ -63,6 +63,18 @@ class Point:
     raw: bool
 
 
+@dataclass
+class Estimate:
+    """A median [us] pooled over passes and its bootstrap draws (None: no interval);
+    passes and states (K): what it rests on; raw: from the raw samples."""
+
+    estimate: float
+    draws: FloatArray | None
+    passes: int
+    states: int
+    raw: bool
+
+
 class TimingData:
     """``timing.csv`` (``table``) with its raw samples and the series a plan cut short.
 
@@ -148,10 +160,27 @@ class TimingData:
         if rows.empty:
             return None
         trimmed = bool(rows["budget_hit"].any()) or method.key in self.cut
-        passes = self._passes(rows, unit, part)
         # the states it was timed on (family, M, density, view): shared by the methods
         # timed on them, so that their draws pair (bench.claims.bootstrap)
         states_key = "|".join(map(str, (memo[4], robots, memo[5], memo[6])))
+        got = self.estimate(rows, unit, part, states_key, "|".join(map(str, memo)))
+        if got is None:
+            return None
+        est, draws, n, states, raw = got.estimate, got.draws, got.passes, got.states, got.raw
+        return Point(method, robots, unit, part, est, draws, n, states, trimmed, raw)
+
+    def estimate(
+        self, rows: pd.DataFrame, unit: str, part: str, states_key: str, label: str
+    ) -> Estimate | None:
+        """The median of ``rows`` (rows of :attr:`table`, one per pass) in ``unit``,
+        pooled over their passes, and its bootstrap draws (None if nothing was timed).
+
+        From the raw samples when every row has them: the two-stage draws seeded by
+        ``states_key`` (rows timed on the same states with the same key draw alike);
+        else from the rows' figures, log-normal draws seeded by ``label``. Fewer than
+        ``MIN_STATES`` states: no draws.
+        """
+        passes = self._passes(rows, unit, part)
         if passes is not None:
             values = np.concatenate([v for v, _ in passes])
             values = values[np.isfinite(values)]
@@ -159,21 +188,16 @@ class TimingData:
                 return None
             states = len(np.unique(np.concatenate([s[np.isfinite(v)] for v, s in passes])))
             draws = self.resampler.medians(passes, states_key) if states >= MIN_STATES else None
-            est = float(np.median(values))
-            n = len(passes)
-            return Point(method, robots, unit, part, est, draws, n, states, trimmed, True)
+            return Estimate(float(np.median(values)), draws, len(passes), states, True)
         per_pass = _row_values(rows, part)
         if not np.isfinite(per_pass).any():
             return None
         est = float(np.nanmedian(per_pass))
         states = int(rows["states"].max())
-        label = "|".join(map(str, memo))
         sigma = row_sigma(rows["p5_us"], rows["p95_us"], per_pass, states)
         draws = self.resampler.lognormal(est, sigma, states, label)
-        if not np.isfinite(draws).all() or states < MIN_STATES:
-            draws = None
-        n = len(per_pass)
-        return Point(method, robots, unit, part, est, draws, n, states, trimmed, False)
+        ok = bool(np.isfinite(draws).all()) and states >= MIN_STATES
+        return Estimate(est, draws if ok else None, len(per_pass), states, False)
 
     def _samples(self, rows: pd.DataFrame) -> list[Samples] | None:
         """The raw pass of each row (None if any is missing)."""

@@ -88,6 +88,9 @@ positive_float = _bounded(
 non_negative_float = _bounded(
     number, lambda v: v >= 0, "a number >= 0", "A finite number >= 0 (wall-time budgets)."
 )
+above_one = _bounded(
+    number, lambda v: v > 1, "a number > 1", "A finite number > 1 (a threshold factor)."
+)
 
 probability = _bounded(
     number, lambda v: 0 <= v <= 1, "a probability in [0, 1]", "A number in [0, 1] (dropouts)."

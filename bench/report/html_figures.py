@@ -5,7 +5,8 @@ REPORT.md prints (``bench.report.inputs``).
   robot), every method in both implementations and both state families, with p5-p95
   bands; the hover gives median, p5, p95, states and passes; a legend click hides a
   curve and its band (one legend group). The APF's states show; cbf-central's are in
-  the legend, a click away.
+  the legend, a click away. Given two folders' data (``tubebench compare``) it overlays
+  them, A pale with open markers, B full (:data:`LOOKS`).
 - the claims' forest plots are in ``bench.report.html_forest``.
 - :func:`robustness_figure`: success rate and margins against each disturbance level
   (the ideal robot at level 0), one legend entry per configuration and scenario.
@@ -16,6 +17,7 @@ Colours per method are ``bench.report.style``'s, so the page and the PNGs agree.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -66,11 +68,25 @@ def time_text(us: float) -> str:
     return f"{us:g} µs"
 
 
-def timing_figure(data: claims.TimingData, unit: str, title: str) -> Any | None:
-    """One unit's curves (module docstring); None without a curve."""
+@dataclass(frozen=True)
+class Look:
+    """How one folder's curves are drawn when two are overlaid (``tubebench compare``):
+    a prefix of each legend name, open markers, the line width, the trace opacity."""
+
+    prefix: str
+    open: bool
+    width: float
+    opacity: float
+
+
+LOOKS = (Look("A: ", True, 1.5, 0.6), Look("B: ", False, 2.5, 1.0))  # A pale, B full
+
+
+def _add_curves(fig: Any, data: claims.TimingData, unit: str, look: Look | None) -> None:
+    """One band and one median trace per method and state family with data (``look``:
+    None for the report's own look)."""
     import plotly.graph_objects as go
 
-    fig = go.Figure()
     for family in data.families():
         for method in claims.ALL_METHODS:
             s = data.series(method, unit, states_from=family)
@@ -80,7 +96,7 @@ def timing_figure(data: claims.TimingData, unit: str, title: str) -> Any | None:
             if s.empty:
                 continue
             color = METHOD_STYLES[_style_key(method)].color
-            name = f"{method.label}, states of {family}"
+            name = f"{look.prefix if look else ''}{method.label}, states of {family}"
             shown: Any = True if family == defaults.REFERENCE_CONTROLLER else "legendonly"
             x = s["robots"].to_numpy(dtype=float)
             lo, hi = s["p5_us"].to_numpy(dtype=float), s["p95_us"].to_numpy(dtype=float)
@@ -103,6 +119,16 @@ def timing_figure(data: claims.TimingData, unit: str, title: str) -> Any | None:
                 [lo, hi, s["states"].to_numpy(dtype=float), s["passes"].to_numpy(dtype=float)]
             )
             dash = "solid" if family == defaults.REFERENCE_CONTROLLER else "dot"
+            line: dict[str, Any] = {
+                "color": color,
+                "dash": dash if method.impl == "python" else "dash",
+            }
+            symbol = SYMBOLS.get(method.impl, "circle")
+            extra: dict[str, Any] = {}
+            if look is not None:
+                line["width"] = look.width
+                symbol = f"{symbol}-open" if look.open else symbol
+                extra["opacity"] = look.opacity
             fig.add_trace(
                 go.Scatter(
                     x=x,
@@ -112,15 +138,20 @@ def timing_figure(data: claims.TimingData, unit: str, title: str) -> Any | None:
                     name=name,
                     legendgroup=name,
                     visible=shown,
-                    line={"color": color, "dash": dash if method.impl == "python" else "dash"},
-                    marker={"symbol": SYMBOLS.get(method.impl, "circle"), "size": 7},
+                    line=line,
+                    marker={"symbol": symbol, "size": 7},
                     hovertemplate=(
                         "<b>%{fullData.name}</b><br>M = %{x}<br>median %{y:.4g} µs<br>"
                         "p5 %{customdata[0]:.4g} µs, p95 %{customdata[1]:.4g} µs<br>"
                         "states %{customdata[2]:.0f}, passes %{customdata[3]:.0f}<extra></extra>"
                     ),
+                    **extra,
                 )
             )
+
+
+def _finish(fig: Any, unit: str, title: str) -> Any | None:
+    """Log axes with round ticks, the layout; None without a curve."""
     if not fig.data:
         return None
     layout(fig, title, 560)
@@ -140,11 +171,38 @@ def timing_figure(data: claims.TimingData, unit: str, title: str) -> Any | None:
     return fig
 
 
-def timing_figures(data: claims.TimingData) -> list[tuple[str, Any]]:
-    """(div id, figure) per unit with data."""
+def timing_figure(data: claims.TimingData, unit: str, title: str) -> Any | None:
+    """One unit's curves (module docstring); None without a curve."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    _add_curves(fig, data, unit, None)
+    return _finish(fig, unit, title)
+
+
+def compare_timing_figure(
+    data: tuple[claims.TimingData, claims.TimingData], unit: str, title: str
+) -> Any | None:
+    """Two folders' curves of one unit overlaid, drawn in :data:`LOOKS`; None without one."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    for d, look in zip(data, LOOKS, strict=True):
+        _add_curves(fig, d, unit, look)
+    return _finish(fig, unit, title)
+
+
+def timing_figures(
+    data: claims.TimingData | tuple[claims.TimingData, claims.TimingData],
+) -> list[tuple[str, Any]]:
+    """(div id, figure) per unit with data; two folders' data overlaid in one figure."""
     out = []
     for unit, title in UNITS:
-        fig = timing_figure(data, unit, f"Calculation speed, {title} (replay view)")
+        text = f"Calculation speed, {title} (replay view)"
+        if isinstance(data, tuple):
+            fig = compare_timing_figure(data, unit, f"{text}: A pale, B full")
+        else:
+            fig = timing_figure(data, unit, text)
         if fig is not None:
             out.append((f"timing-{unit}", fig))
     return out

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import re
 from collections import Counter
+from collections.abc import Sequence
 from typing import Any
 
 import pandas as pd
@@ -55,17 +56,29 @@ def _distinct(rows: list[dict[str, Any]]) -> None:
 
 
 def forest(
-    rows: list[dict[str, Any]], title: str, x_title: str, lines: list[float], log: bool
+    rows: list[dict[str, Any]],
+    title: str,
+    x_title: str,
+    lines: list[float],
+    log: bool,
+    *,
+    colors: dict[str, str] | None = None,
+    solid: Sequence[float] = (),
+    row_height: int = 22,
 ) -> Any:
     """A forest plot: rows of {label, estimate, lo, hi, ticks, verdict, hover}, one trace
-    per verdict (a legend click hides one), threshold ticks, dashed lines at ``lines``."""
+    per verdict (a legend click hides one; ``colors``: verdict -> colour, default the
+    claims' ``VERDICT_COLORS``), threshold ticks, dashed lines at ``lines``, solid ones
+    at ``solid`` (``tubebench compare``'s no-change line), ``row_height`` px a row."""
     import plotly.graph_objects as go
+
+    colors = VERDICT_COLORS if colors is None else colors
 
     fig = go.Figure()
     _distinct(rows)
     labels = [r["label"] for r in rows]
     values = [v for r in rows for v in (r["estimate"], r["lo"], r["hi"]) if math.isfinite(v)]
-    top = max([*values, *lines, 1e-12]) * 1.5
+    top = max([*values, *lines, *solid, 1e-12]) * 1.5
     for verdict in dict.fromkeys(r["verdict"] for r in rows):
         part = [r for r in rows if r["verdict"] == verdict]
         est = _finite([r["estimate"] for r in part], math.nan)
@@ -77,7 +90,7 @@ def forest(
                 y=[r["label"] for r in part],
                 mode="markers",
                 name=verdict,
-                marker={"color": VERDICT_COLORS.get(verdict, "#555"), "size": 10},
+                marker={"color": colors.get(verdict, "#555"), "size": 10},
                 error_x={
                     "type": "data",
                     "symmetric": False,
@@ -115,14 +128,16 @@ def forest(
         )
     for value in lines:
         fig.add_vline(x=value, line={"dash": "dash", "color": "#555", "width": 1})
-    layout(fig, title, 150 + 22 * len(rows))
+    for value in solid:
+        fig.add_vline(x=value, line={"color": "#222", "width": 1.5})
+    layout(fig, title, 150 + row_height * len(rows))
     fig.update_yaxes(
         categoryorder="array", categoryarray=labels[::-1], automargin=True, tickfont={"size": 11}
     )
     fig.update_xaxes(title=x_title, type="log" if log else "linear", zeroline=False)
     if log and values:
         fig.update_xaxes(
-            tickvals=(ticks := log_ticks(min([*values, *lines]), top)),
+            tickvals=(ticks := log_ticks(min([*values, *lines, *solid]), top)),
             ticktext=[f"{t:g}" for t in ticks],
         )
     fig.update_layout(margin={"t": 50})
@@ -201,13 +216,26 @@ def _share_rows(t: pd.DataFrame) -> list[dict[str, Any]]:
     return rows
 
 
+def claim_rows(c: claims.ClaimResult) -> list[dict[str, Any]]:
+    """The forest rows of one claim ({label, estimate, lo, hi, ticks, verdict, hover},
+    labels made distinct): its judgements, or (d)'s sources; [] without numbers."""
+    if c.judgements:
+        rows = _judgement_rows(c)
+    elif c.table is not None and not c.table.empty and "share" in c.table:
+        rows = _share_rows(c.table)
+    else:
+        return []
+    _distinct(rows)
+    return rows
+
+
 def claim_figures(results: list[claims.ClaimResult]) -> list[tuple[str, Any]]:
     """(div id, forest plot) per claim with numbers."""
     out = []
     for c in results:
         title = f"({c.key}) per judgement: value, interval, threshold, verdict"
         if c.judgements:
-            rows = _judgement_rows(c)
+            rows = claim_rows(c)
             lines = sorted(
                 {
                     t
@@ -220,7 +248,7 @@ def claim_figures(results: list[claims.ClaimResult]) -> list[tuple[str, Any]]:
             x_title = "statistic, with its interval"
             out.append((f"claim-{c.key}", forest(rows, title, x_title, lines, positive)))
         elif c.table is not None and not c.table.empty and "share" in c.table:
-            rows = _share_rows(c.table)
+            rows = claim_rows(c)
             x_title = (
                 f"infeasible share of the solves [%] ({claims.FEASIBILITY_CONFIDENCE:.0%} interval)"
             )

@@ -125,9 +125,10 @@ def figure_html(div_id: str, fig: Any) -> str:
     ).replace("<div>", '<div class="plot">', 1)
 
 
-def _badge(verdict: str, text: str | None = None) -> str:
-    """A verdict in its colour (``text``: what the badge says, the verdict if None)."""
-    color = html_figures.VERDICT_COLORS.get(verdict, "#555")
+def badge(verdict: str, text: str | None = None, colors: dict[str, str] | None = None) -> str:
+    """A verdict in its colour (``text``: what the badge says, the verdict if None;
+    ``colors``: verdict -> colour, default the claims' ``VERDICT_COLORS``)."""
+    color = (html_figures.VERDICT_COLORS if colors is None else colors).get(verdict, "#555")
     shown = html.escape(verdict if text is None else text)
     return f'<span class="badge" style="background:{color}">{shown}</span>'
 
@@ -158,7 +159,7 @@ def claims_part(got: Inputs) -> str:
     ]
     for c in got.results:
         out.append(f'<div class="claim" id="claim-{c.key}-text">')
-        out.append(f"<h3>({c.key}) {inline(c.title)} {_badge(c.verdict)}</h3>")
+        out.append(f"<h3>({c.key}) {inline(c.title)} {badge(c.verdict)}</h3>")
         out.append(f"<blockquote>Paper: “{inline(c.paper)}”.</blockquote>")
         if f"claim-{c.key}" in figs:
             out.append(figure_html(f"fig-claim-{c.key}", figs[f"claim-{c.key}"]))
@@ -237,14 +238,12 @@ SECTIONS = (
 def build_page(got: Inputs, link_base: str = "") -> str:
     """The HTML text of the page for ``got``; ``link_base`` leads from the page's folder
     to the results folder (``bench.report.paths.link_base``)."""
-    from plotly.offline import get_plotlyjs
-
     where = machine_line(got.env, got.timing)
     commit = (got.env or {}).get("commit")
     meta = "; ".join(p for p in (where, f"commit {commit}" if commit else "") if p)
     badges = "".join(
         f'<a href="#claim-{c.key}-text" style="text-decoration:none">'
-        f"{_badge(c.verdict, f'({c.key}) {c.verdict}')}</a>"
+        f"{badge(c.verdict, f'({c.key}) {c.verdict}')}</a>"
         for c in got.results
     )
     warnings = "".join(
@@ -257,16 +256,27 @@ def build_page(got: Inputs, link_base: str = "") -> str:
         f"{part(got) if part else animation_part(got.run_dir, link_base)}</section>"
         for key, title, part in SECTIONS
     )
+    header = (
+        "<h1>tubebench report</h1><p>APF against centralized and distributed "
+        "CBF-QPs in curve virtual tubes: calculation speed, the paper's claims, safety "
+        f"and robustness.</p><p>{html.escape(meta)}</p>"
+        f'<div class="badges">{badges}</div>'
+    )
+    main = f'{warnings}{body}<p class="note">The same numbers as REPORT.md beside this page.</p>'
+    return document(f"tubebench report: {got.run_dir.name}", header, nav, main)
+
+
+def document(title: str, header: str, nav: str, main: str, style: str = "") -> str:
+    """An offline page: ``title`` (text), the ``header``, ``nav`` and ``main`` markup, the
+    report's style (and ``style``), plotly's JavaScript inlined, the tables' sort script."""
+    from plotly.offline import get_plotlyjs
+
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
-        f"<title>tubebench report: {html.escape(got.run_dir.name)}</title>"
-        f"<style>{STYLE}</style><script>{get_plotlyjs()}</script></head><body>"
-        "<header><h1>tubebench report</h1><p>APF against centralized and distributed "
-        "CBF-QPs in curve virtual tubes: calculation speed, the paper's claims, safety "
-        f"and robustness.</p><p>{html.escape(meta)}</p>"
-        f'<div class="badges">{badges}</div></header><nav>{nav}</nav><main>{warnings}'
-        f'{body}<p class="note">The same numbers as REPORT.md beside this page.</p>'
+        f"<title>{html.escape(title)}</title>"
+        f"<style>{STYLE}{style}</style><script>{get_plotlyjs()}</script></head><body>"
+        f"<header>{header}</header><nav>{nav}</nav><main>{main}"
         f"</main><script>{SORT_JS}</script></body></html>\n"
     )
 

@@ -84,10 +84,18 @@ def unreadable(run_dir: str | Path) -> list[str]:
     return out
 
 
-def load(run_dir: str | Path) -> Inputs:
-    """Read every input of ``run_dir`` and judge the claims on them."""
+def timing_data(
+    run_dir: Path, timing: pd.DataFrame | None, bench: dict[str, Any] | None
+) -> claims.TimingData:
+    """``timing`` with the raw samples of ``run_dir`` and the series ``bench.json`` cut."""
     from bench.timing.store import SAMPLES_DIR, SampleStore
 
+    cut = ((bench or {}).get("timing") or {}).get("cut") or {}
+    return claims.TimingData(timing, SampleStore(run_dir / SAMPLES_DIR), cut)
+
+
+def load(run_dir: str | Path) -> Inputs:
+    """Read every input of ``run_dir`` and judge the claims on them."""
     run_dir = Path(run_dir)
     errors: dict[str, str] = {}
     timing, err = read_table(run_dir / "timing.csv", schema.TIMING)
@@ -103,8 +111,7 @@ def load(run_dir: str | Path) -> Inputs:
     if err:
         errors["environment.json"] = err
     bench, _ = read_json(run_dir / "bench.json")
-    cut = ((bench or {}).get("timing") or {}).get("cut") or {}
-    data = claims.TimingData(timing, SampleStore(run_dir / SAMPLES_DIR), cut)
+    data = timing_data(run_dir, timing, bench)
     planned = ((bench or {}).get("safety") or {}).get("planned")
     results = claims.evaluate(data, safety, safety_planned=planned, robustness=robust)
     return Inputs(run_dir, timing, safety, robust, env, bench, data, results, errors)
