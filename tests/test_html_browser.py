@@ -14,6 +14,7 @@ Without Chromium or playwright the test skips, saying how to run it; with
 from __future__ import annotations
 
 import os
+import shutil
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -130,4 +131,83 @@ def test_the_page_in_chromium(browser: Any, report_folders: dict[str, Path], nam
     assert shot.stat().st_size > 10_000
     assert not errors, errors
     assert not foreign, foreign  # offline: nothing but the file itself
+    page.close()
+
+
+@pytest.fixture(scope="module")
+def compare_page(report_folders: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The page of ``tubebench compare`` for the synthetic folder (A) against a copy made
+    twice as slow, with noise of its own (B), written beside B."""
+    from conftest import write_synthetic_timing
+
+    from bench.report.compare_page import write_page
+    from bench.report.comparison import compare_folders
+
+    a = report_folders["synthetic"]
+    b = tmp_path_factory.mktemp("compare") / "slower"
+    write_synthetic_timing(b, scale=2.0, seed=1)
+    for name in ("safety.csv", "environment.json"):
+        shutil.copy(a / name, b / name)
+    got = compare_folders(a, b, ["timing", "safety"])
+    return write_page(b.parent / "compare-synthetic-vs-slower.html", got)
+
+
+def _hover(page: Any, plot: str, trace: int = 1) -> str:
+    """The hover label of the first point of ``trace`` (1-based) of the figure ``plot``."""
+    point = page.locator(f"{plot} .scatterlayer .trace:nth-child({trace}) .points path").first
+    point.scroll_into_view_if_needed()
+    box = point.bounding_box()
+    assert box is not None
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    label = page.locator(f"{plot} .hoverlayer .hovertext").first
+    label.wait_for(timeout=5000)
+    return label.text_content() or ""
+
+
+def test_the_compare_page_in_chromium(browser: Any, compare_page: Path) -> None:
+    page = browser.new_page()
+    errors: list[str] = []
+    foreign: list[str] = []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("request", lambda r: None if r.url.startswith("file:") else foreign.append(r.url))
+    page.goto(compare_page.as_uri())
+    page.wait_for_function("document.querySelectorAll('.js-plotly-plot .main-svg').length >= 4")
+    drawn = set(page.evaluate(FIGURES_DRAWN))
+    assert {"fig-change-step", "fig-change-robot", "fig-timing-step", "fig-timing-robot"} <= drawn
+
+    # hover over a forest row: its medians, B / A with its interval, the verdict
+    text = _hover(page, "#fig-change-step")
+    assert "B / A 2" in text and "µs" in text and "slower" in text, text
+    # hover over a timing curve (B's APF): median, p95, states
+    text = _hover(page, "#fig-timing-step", trace=2)
+    assert "median" in text and "p95" in text and "states" in text, text
+
+    # a legend click hides a verdict in the forest plot
+    plot = "change-step"
+    hidden = f"document.getElementById('fig-{plot}').data.filter(t => t.visible === 'legendonly')"
+    page.locator(f"#fig-{plot} .legend .traces").first.click()
+    page.wait_for_function(f"{hidden}.length > 0")
+    page.locator(f"#fig-{plot} .legend .traces").first.click()  # back, for the screenshot
+
+    # a header click sorts the timing rows by B / A
+    table = page.locator("#timing table.sortable").first
+    header = table.locator("th").nth(6)
+    assert (header.text_content() or "").strip() == "B / A"
+    header.click()
+    assert header.get_attribute("aria-sort") == "ascending"
+    values = [float(v) for v in table.locator("tbody tr td:nth-child(7)").all_text_contents()]
+    assert len(values) > 20 and values == sorted(values)
+    assert all(1.8 < v < 2.2 for v in values)
+    # the claims side by side: one row per claim
+    assert page.locator("#claim-verdicts tbody tr").count() == 4
+
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.mouse.move(0, 0)
+    page.evaluate("window.scrollTo(0, 0)")
+    shot = SHOTS / "compare.png"
+    page.screenshot(path=str(shot), full_page=True)
+    assert shot.stat().st_size > 10_000
+    assert not errors, errors
+    assert not foreign, foreign
     page.close()

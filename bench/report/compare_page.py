@@ -86,6 +86,7 @@ def forest_figures(comparison: Comparison) -> list[tuple[str, Any]]:
             solid=[1.0],
             row_height=ROW_HEIGHT,
         )
+        fig.update_layout(showlegend=True)  # the verdicts' legend, even with one verdict
         out.append((f"change-{unit}", fig))
     return out
 
