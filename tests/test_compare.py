@@ -32,11 +32,18 @@ MODELS = {
     "cbf-distributed": lambda m, d: 30.0,
 }
 
+CHEAP_CBF = {
+    **MODELS,
+    "cbf-central": MODELS["apf-central"],
+    "cbf-distributed": MODELS["apf-distributed"],
+}
 
-def _folder(path: Path, scale: float = 1.0, seed: int = 0, **kw: Any) -> Path:
-    """A results folder: timing.csv with its raw samples (every model x ``scale``, the
-    noise of ``seed``), safety.csv and an environment.json."""
-    models = {k: (lambda m, d, f=f: scale * f(m, d)) for k, f in MODELS.items()}
+
+def _folder(path: Path, scale: float = 1.0, seed: int = 0, models: Any = None, **kw: Any) -> Path:
+    """A results folder: timing.csv with its raw samples (every model of ``models``,
+    default ``MODELS``, x ``scale``, the noise of ``seed``), safety.csv and an
+    environment.json."""
+    models = {k: (lambda m, d, f=f: scale * f(m, d)) for k, f in (models or MODELS).items()}
     timing, store = _synthetic_run(models, robots=(5, 20, 80), states=12, passes=2, seed=seed, **kw)
     files.write_csv(path / "timing.csv", timing)
     store.save(path / "samples")
@@ -56,6 +63,8 @@ def folders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         "same": same,
         "double": _folder(root / "double", scale=2.0),  # the very noise of A, doubled
         "double-noise": _folder(root / "double-noise", scale=2.0, seed=7),  # noise of its own
+        # the CBF as cheap as the APF: claim (a), "APF is much faster", no longer holds
+        "cheap-cbf": _folder(root / "cheap-cbf", models=CHEAP_CBF),
     }
 
 
@@ -191,6 +200,26 @@ def test_claim_changes_match_rows_by_label():
     table = cc.row_table([got], only_changed=True)
     assert len(table.rows) == 2 and table.rows[0][1] == "3 [2.5, 3.5]"
     assert cc.headline([got]).startswith(f"1 of 1 claims changed verdict ((a) {claims.HOLDS} -> ")
+
+
+def test_a_claim_that_changed_verdict(folders, capsys):
+    got = compare_folders(folders["a"], folders["cheap-cbf"], ["timing"])
+    a = got.verdicts[0]
+    assert a.key == "a" and a.verdict_a == "holds" and a.verdict_b == "does not hold"
+    assert a.changed and a.rows_changed > 0
+    assert a.rows_changed == len(a.rows) == 6  # every judgement held in A
+    headline = [r.change for r in a.rows if "2nd" not in r.label]
+    assert headline == ["holds -> does not hold"] * 2  # factor > 2, both modes
+    cbf = [c for c in got.changes if c.row["controller"] != "apf"]
+    assert {c.verdict for c in cbf} == {ch.FASTER}  # 10 and 4 times cheaper
+    assert {c.verdict for c in got.changes if c.row["controller"] == "apf"} <= {
+        ch.UNCHANGED,
+        ch.INCONCLUSIVE,
+    }
+    assert cli.main(["compare", str(folders["a"]), str(folders["cheap-cbf"]), "--no-html"]) == 0
+    out = capsys.readouterr().out
+    assert "(a) holds -> does not hold" in out and "Claim rows whose verdict changed:" in out
+    assert "claims: 1 of 4 changed verdict" in build_page(got)
 
 
 # -- the page and the command -------------------------------------------------------------

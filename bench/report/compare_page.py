@@ -265,6 +265,13 @@ def build_page(c: Comparison) -> str:
     badges = "".join(
         badge(v, f"{n[v]} {v}", ch.COLORS) for v in ch.VERDICTS if n[v] or v in ch.CHANGED
     )
+    if c.verdicts:
+        moved = sum(v.changed for v in c.verdicts)
+        text = f"claims: {moved} of {len(c.verdicts)} changed verdict"
+        look = ch.SLOWER if moved else ch.UNCHANGED
+        badges += (
+            f'<a href="#claims" style="text-decoration:none">{badge(look, text, ch.COLORS)}</a>'
+        )
     header = (
         "<h1>tubebench compare</h1><p>B against A, cell by cell: calculation speed "
         f"(B / A, threshold x{c.factor:g}) and safety.</p>{''.join(sides)}"
