@@ -284,6 +284,11 @@ def test_bad_folders_are_one_line_errors(folders, tmp_path, capsys):
     assert exc.value.code == 2 and "expected a number > 1" in capsys.readouterr().err
     text = _error(["compare", a, a, "--html", str(folders["same"])], capsys)
     assert "--html" in text
+    blocker = tmp_path / "blocked"
+    shutil.copytree(folders["same"], blocker / "b")
+    (blocker / "compare-a-vs-b.html").mkdir()  # where the page would go is a folder
+    text = _error(["compare", a, str(blocker / "b")], capsys)
+    assert "the HTML page" in text and "--no-html leaves it out" in text
     with pytest.raises(SystemExit) as exc:
         cli.main(["compare", a, a, "--html", "x.html", "--no-html"])
     assert exc.value.code == 2

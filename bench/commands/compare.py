@@ -28,15 +28,17 @@ differ between the matched cells are listed first (dt, horizons, budgets,
 controller parameters, the scenario content, and where the rows were made:
 commit and host), since a difference in speed or safety means little when the
 settings differ. Timings compare only on one machine: see the host line.
+Last, the paper's claims judged in each folder as its REPORT.md judges them:
+each claim's verdict in A and in B, and the claim rows whose verdict changed.
 
 Beside the text tables it writes one self-contained HTML page (it works offline;
 open it in any browser): the rows that changed beyond the threshold, a forest
-plot of every row's B / A with its interval, both folders' timing curves
-overlaid, the timing and safety differences as sortable tables, the settings
-that differ and the two environments side by side. It goes to --html PATH,
-by default compare-A-vs-B.html beside DIR_B (A and B the folders' names).
-Each folder must hold at least one of the tables compared (an error
-otherwise, exit 2).
+plot of every row's B / A with its interval, the claims side by side, both
+folders' timing curves overlaid, the timing and safety differences as sortable
+tables, the settings that differ and the two environments side by side. It
+goes to --html PATH, by default compare-A-vs-B.html beside DIR_B (A and B the
+folders' names); --no-html leaves it out. Each folder must hold at least one of
+the tables compared (an error otherwise, exit 2).
 """
 
 EPILOG = """\
@@ -132,8 +134,15 @@ def run(args: argparse.Namespace) -> int:
         if not found:
             raise UsageError(f"{folder} holds no {wanted}: not a results folder to compare")
     page = page_path(args)
-    if page is not None:
-        check_out(page, "--html" if args.html is not None else "the HTML page", folder=False)
+    if page is not None and args.html is not None:
+        check_out(page, "--html", folder=False)
+    elif page is not None:
+        try:
+            check_out(page, "the HTML page", folder=False)
+        except UsageError as exc:
+            raise UsageError(
+                f"{exc} (--html PATH puts it elsewhere, --no-html leaves it out)"
+            ) from None
     comparison = compare_folders(args.dir_a, args.dir_b, args.tables, args.threshold)
     for part in text(comparison):
         print(part)
