@@ -8,6 +8,7 @@ its interval, "slower"; a copy of A must give 1, "unchanged", and no claim chang
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import shutil
@@ -237,6 +238,9 @@ def test_the_page_holds_every_part_offline(folders):
     markup = re.sub(r"<script>.*?</script>", "", text, flags=re.S)  # plotly's JS inlined
     assert "<script src" not in text and not re.search(r"""(src|href)=["']https?://""", markup)
     assert "cdn.plot.ly" not in markup
+    assert "Two machines" not in text  # one CPU named in both
+    other = dataclasses.replace(got, envs=(got.envs[0], {"cpu": "another CPU"}))
+    assert "<strong>Two machines</strong>" in build_page(other)
 
 
 def test_compare_writes_the_page_beside_b(folders, capsys):
