@@ -23,7 +23,7 @@ from bench import cli, files
 from bench.report import changes as ch
 from bench.report import claim_changes as cc
 from bench.report.compare_page import build_page
-from bench.report.comparison import compare_folders
+from bench.report.comparison import compare_folders, safety_series
 from bench.tables import schema, table_file
 
 MODELS = {
@@ -163,6 +163,36 @@ def test_trimmed_and_untimed_rows_and_too_few_states(folders, tmp_path):
     got = compare_folders(few_a, few_b, ["timing"])
     assert {c.verdict for c in got.changes} == {ch.INCONCLUSIVE}
     assert all(math.isnan(c.lo) and c.basis.startswith("no interval") for c in got.changes)
+
+
+# -- the safety runs per series ------------------------------------------------------------
+
+
+def test_safety_series_pair_the_seeds(folders, tmp_path):
+    from bench.report.safety_changes import margin_change
+
+    b = tmp_path / "b"
+    safety = _synthetic_safety(seeds=2)  # pair margins 0.05 and 0.06 m
+    safety["min_pair_margin_m"] -= [0.01, 0.03] * 3  # B - A: -0.01, -0.03 per series
+    safety.loc[safety["controller"] == "apf", "violation_steps"] = [0, 4]
+    files.write_csv(b / "safety.csv", safety)
+    got = compare_folders(folders["a"], b, ["safety"])
+    m = got.matched("safety")
+    assert m is not None
+    rows = {r[0]: r for r in safety_series(*m.rows()).rows}
+    assert set(rows) == {
+        "apf on paper-sine",
+        "cbf-central [osqp, none] on paper-sine",
+        "cbf-distributed [daqp, quadratic] on paper-sine",
+    }
+    apf = rows["apf on paper-sine"]
+    assert apf[1:6] == ["2", "2/2", "2/2", "0", "1"]
+    # mean -0.02, t(0.975, 1) = 12.706, s = 0.01414, s / sqrt(2) = 0.01: [-0.147, 0.107]
+    assert apf[6].startswith("-0.02 [-0.147, 0.107]") and apf[7] == ""
+    assert apf[8] == "0 [0, 0]" and apf[9] == ""
+    assert margin_change([-0.02, -0.03, -0.025]) == ("-0.025 [-0.0374, -0.0126]", "smaller in B")
+    assert margin_change([0.02, 0.03, 0.025])[1] == "larger in B"
+    assert margin_change([0.01]) == ("0.01", "")  # one seed: no interval
 
 
 # -- the claims side by side --------------------------------------------------------------

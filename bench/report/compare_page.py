@@ -7,8 +7,10 @@ threshold, with a table of them; per unit a forest plot of every row's B / A wit
 interval, the no-change line (solid) and the threshold lines 1/T and T (dashed),
 coloured by verdict (a legend click hides one); both folders' timing curves overlaid
 (``bench.report.html_figures``, A pale with open markers, B full; a legend click
-hides a curve); the timing and safety differences as sortable tables; the settings
-that differ; the two environments side by side.
+hides a curve); the claims' verdicts in both folders (``bench.report.claim_changes``);
+the timing and safety differences as sortable tables, the safety runs also per series
+(``bench.report.safety_changes``); the settings that differ; the two environments side
+by side.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from bench.report import changes as ch
 from bench.report import claim_changes as cc
 from bench.report import html_figures, html_forest
 from bench.report.changes import Change
-from bench.report.comparison import Comparison, safety_table, timing_table
+from bench.report.comparison import Comparison, safety_series, safety_table, timing_table
 from bench.report.document import environment_rows, package_rows
 from bench.report.figures import machine_line
 from bench.report.html_page import badge, document, figure_html, inline, table_html
@@ -151,8 +153,13 @@ def safety_part(c: Comparison) -> str:
         return '<p class="note">safety.csv is not in both folders.</p>'
     if not m.keys:
         return '<p class="note">No safety run is in both folders.</p>'
+    series = replace(
+        safety_series(*m.rows()),
+        title="Per series, paired by seed: the mean change B - A of each margin (95 % t interval)",
+    )
     lead = "<p>Each run in both folders (its seed included). Click a header to sort.</p>"
-    return lead + table_html(safety_table(*m.rows()))
+    runs = replace(safety_table(*m.rows()), title="Per run")
+    return table_html(series) + lead + table_html(runs)
 
 
 def settings_part(c: Comparison) -> str:

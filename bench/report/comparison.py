@@ -23,7 +23,7 @@ import pandas as pd
 
 from bench import claims
 from bench.report import changes as changes_
-from bench.report import claim_changes
+from bench.report import claim_changes, safety_changes
 from bench.report.changes import CHANGE_FACTOR, Change
 from bench.report.claim_changes import ClaimChange
 from bench.report.inputs import read_json, timing_data
@@ -124,6 +124,12 @@ def timing_table(changes: Sequence[Change]) -> TextTable:
         for c in changes
     ]
     return TextTable("", HEADERS["timing"], rows, "llllrrrrl")
+
+
+def safety_series(a: pd.DataFrame, b: pd.DataFrame) -> TextTable:
+    """The matched safety runs per series, paired by seed (``bench.report.safety_changes``)."""
+    labels = [_name(r, schema.SAFETY) for r in a.to_dict("records")]
+    return safety_changes.series_table(a, b, labels)
 
 
 def safety_table(a: pd.DataFrame, b: pd.DataFrame) -> TextTable:
@@ -312,6 +318,12 @@ def table_text(m: Matched, changes: Sequence[Change], factor: float) -> str:
         parts.append(changes_.headline(changes, factor) + ".\n")
         table = timing_table(changes)
     else:
+        series = safety_series(*m.rows())
+        parts.append(
+            "Per series (the runs but their seed), paired by seed: the mean per-seed "
+            "change of each margin with its 95 % t interval.\n"
+        )
+        parts.append(md_table(series.headers, series.rows, series.align) + "\n")
         table = safety_table(*m.rows())
     parts.append(md_table(table.headers, table.rows, table.align) + "\n")
     return "\n".join(parts)
