@@ -34,6 +34,7 @@ from bench.report.markdown import TextTable, fmt
 from bench.tables import schema
 
 STYLE = """
+header code { background: rgba(255, 255, 255, .18); color: #fff; }
 .tall { max-height: 85vh; overflow-y: auto; border: 1px solid #eee; }
 .warn { color: #8a4b00; }
 """
@@ -89,6 +90,7 @@ def forest_figures(comparison: Comparison) -> list[tuple[str, Any]]:
             row_height=ROW_HEIGHT,
         )
         fig.update_layout(showlegend=True)  # the verdicts' legend, even with one verdict
+        fig.update_yaxes(range=[-0.6, len(part) - 0.4])  # no padding beyond the rows
         out.append((f"change-{unit}", fig))
     return out
 
