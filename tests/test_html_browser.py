@@ -78,16 +78,23 @@ FIGURES_DRAWN = """() => Array.from(document.querySelectorAll('.js-plotly-plot')
   .map(div => div.id)"""
 
 
-@pytest.mark.parametrize("name", ["reference", "synthetic"])
-def test_the_page_in_chromium(browser: Any, report_folders: dict[str, Path], name: str) -> None:
-    page_path = html_page.write_html(report_folders[name])
+def open_page(browser: Any, path: Path) -> tuple[Any, list[str], list[str]]:
+    """A new page showing ``path``, with the console errors and uncaught exceptions it
+    gives and the requests beyond local files it makes, collected as it runs."""
     page = browser.new_page()
     errors: list[str] = []
     foreign: list[str] = []
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.on("request", lambda r: None if r.url.startswith("file:") else foreign.append(r.url))
-    page.goto(page_path.as_uri())
+    page.goto(path.as_uri())
+    return page, errors, foreign
+
+
+@pytest.mark.parametrize("name", ["reference", "synthetic"])
+def test_the_page_in_chromium(browser: Any, report_folders: dict[str, Path], name: str) -> None:
+    page_path = html_page.write_html(report_folders[name])
+    page, errors, foreign = open_page(browser, page_path)
     page.wait_for_function("document.querySelectorAll('.js-plotly-plot .main-svg').length >= 4")
     drawn = page.evaluate(FIGURES_DRAWN)
     assert len(drawn) >= 4, drawn
@@ -165,13 +172,7 @@ def _hover(page: Any, plot: str, trace: int = 1) -> str:
 
 
 def test_the_compare_page_in_chromium(browser: Any, compare_page: Path) -> None:
-    page = browser.new_page()
-    errors: list[str] = []
-    foreign: list[str] = []
-    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.on("request", lambda r: None if r.url.startswith("file:") else foreign.append(r.url))
-    page.goto(compare_page.as_uri())
+    page, errors, foreign = open_page(browser, compare_page)
     page.wait_for_function("document.querySelectorAll('.js-plotly-plot .main-svg').length >= 4")
     drawn = set(page.evaluate(FIGURES_DRAWN))
     assert {"fig-change-step", "fig-change-robot", "fig-timing-step", "fig-timing-robot"} <= drawn
