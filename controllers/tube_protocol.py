@@ -14,6 +14,11 @@ distance from the compiled search (the runner's metric). ``tube.Tube`` is one, f
 profile with a table (``ConstantWidth``, ``CosineWidth``, ``SampledWidth``). A plug-in
 tube without ``tables()`` runs ``impl="python"``; asked for ``impl="compiled"`` it gets a
 ``ControllerError`` that says so when the controller is built.
+
+Dimension: a tube's points are (M, 2) or, for a three-dimensional tube
+(``tube.Tube3D``, METHODS.md 2.10), (M, 3); its ``project_one`` then takes (x, y, z).
+``tube_dim`` reads a tube's ``dim`` attribute, 2 when it has none, so that plug-in tubes
+written before 3-D tubes existed stay ``TubeLike`` unchanged.
 """
 
 from __future__ import annotations
@@ -37,12 +42,23 @@ class TubeLike(Protocol):
         ...
 
     def project_one(self, x: float, y: float) -> FramePoint:
-        """The frame of one point (x, y) [m] as plain floats (the per-robot path)."""
+        """The frame of one point (x, y) [m] as plain floats (the per-robot path); a
+        three-dimensional tube's takes (x, y, z) (module docstring)."""
         ...
 
     def modified_safety_radius(self, r_s: float) -> float:
         """r_s' of eq. rvs1 for safety radius r_s [m]."""
         ...
+
+
+def tube_dim(tube: object) -> int:
+    """The dimension of a tube's points: its ``dim`` (2 or 3), 2 if it has none."""
+    dim = getattr(tube, "dim", 2)
+    if dim not in (2, 3) or isinstance(dim, bool):
+        from tube.errors import TubeError  # here: importing tube loads numpy (start-up time)
+
+        raise TubeError(f"a tube's dim must be 2 or 3, got {dim!r}")
+    return int(dim)
 
 
 @runtime_checkable

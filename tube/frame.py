@@ -63,3 +63,60 @@ class FramePoint(NamedTuple):
     gy: float  # grad d_t, y component
     ux: float
     uy: float
+
+
+@dataclass(frozen=True)
+class Frame3D:
+    """Foot-point frame of M points of a three-dimensional tube (``tube.tube3d``).
+
+    The cross section at s is the disc of radius r_t(s) about c(s) in the normal plane
+    (METHODS.md 2.10); every array has M rows.
+
+    s: arc length of the foot point [m] (below 0 or above L on the straight extensions).
+    t: unit tangent t_c, (M, 3).
+    n1, n2: the rotation-minimizing normals (t, n1, n2 right-handed), (M, 3).
+    offset: (p - c(s)) in (n1, n2) coordinates, (M, 2) [m].
+    rho: |p - c(s)|, the distance from the centre line [m].
+    kappa: curvature |c''(s)| at the foot point [1/m] (0 beyond the ends).
+    c2: c''(s) = kappa times the principal normal, (M, 3) [1/m].
+    r_t: radius of the cross section [m].
+    m: the section's centre c(s), (M, 3) [m].
+    d_t: r_t - |p - c(s)|, the in-section margin of eq. Vti [m].
+    grad_d_t: gradient of d_t with respect to p, (M, 3) [-].
+    u: (p - c) / |p - c|, zero where p = c, (M, 3) [-].
+    """
+
+    s: NDArray[np.float64]
+    t: NDArray[np.float64]
+    n1: NDArray[np.float64]
+    n2: NDArray[np.float64]
+    offset: NDArray[np.float64]
+    rho: NDArray[np.float64]
+    kappa: NDArray[np.float64]
+    c2: NDArray[np.float64]
+    r_t: NDArray[np.float64]
+    m: NDArray[np.float64]
+    d_t: NDArray[np.float64]
+    grad_d_t: NDArray[np.float64]
+    u: NDArray[np.float64]
+
+
+class FramePoint3D(NamedTuple):
+    """The frame of one point of a three-dimensional tube, as plain floats."""
+
+    s: float
+    tx: float
+    ty: float
+    tz: float
+    kappa: float
+    r_t: float
+    mx: float
+    my: float
+    mz: float
+    d_t: float
+    gx: float  # grad d_t, x component
+    gy: float
+    gz: float
+    ux: float
+    uy: float
+    uz: float

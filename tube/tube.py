@@ -37,7 +37,10 @@ class Tube:
 
     curve: the generating curve (``tube.curve.Curve``); width: its profile
     (``tube.width``), defined over the same length L; name: for messages and reports.
+    ``dim`` is 2 (``tube.tube3d.Tube3D`` has 3).
     """
+
+    dim = 2
 
     def __init__(self, curve: Curve, width: Width, name: str = "") -> None:
         if not math.isclose(width.length, curve.length, rel_tol=1e-9, abs_tol=1e-9):
