@@ -42,9 +42,7 @@ def _climb(u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     w, v = 2.0 * math.pi / WINDOW_X, math.pi / WINDOW_X
     half = 0.5 * WINDOW_H
     c = np.column_stack((u, WINDOW_A * np.sin(w * u), half * (1.0 - np.cos(v * u))))
-    c1 = np.column_stack(
-        (np.ones(len(u)), WINDOW_A * w * np.cos(w * u), half * v * np.sin(v * u))
-    )
+    c1 = np.column_stack((np.ones(len(u)), WINDOW_A * w * np.cos(w * u), half * v * np.sin(v * u)))
     c2 = np.column_stack(
         (np.zeros(len(u)), -WINDOW_A * w * w * np.sin(w * u), half * v * v * np.cos(v * u))
     )

@@ -33,8 +33,15 @@ from scipy.spatial import cKDTree
 
 from tube.curve3d import Curve3D, curvature
 from tube.frame import Frame3D
-from tube.projection import DENOM_MIN, FALLBACK_ITER, FAST_ITER, FPRIME_MIN, SAMPLE_DS
-from tube.projection import STEP_MAX, STEP_TOL
+from tube.projection import (
+    DENOM_MIN,
+    FALLBACK_ITER,
+    FAST_ITER,
+    FPRIME_MIN,
+    SAMPLE_DS,
+    STEP_MAX,
+    STEP_TOL,
+)
 from tube.width import Width
 
 FloatArray = NDArray[np.float64]

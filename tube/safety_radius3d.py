@@ -12,8 +12,9 @@ wall, d <- d - (distance(q(d)) - r_s), cannot step over a crossing (the distance
 1-Lipschitz) and stops within TRACE_TOL of distance = r_s on the safe side; if the centre
 is already closer than r_s, the ray counts with d = r_t. Rays: sections every
 min(5 cm, max(1 cm, L / 1000)) over [0, L] times N_PHI directions; the REFINE_PEAKS
-largest local maxima over (s, phi) are refined by REFINE_ROUNDS rounds of a REFINE_POINTS x REFINE_POINTS grid
-in (s, phi), each round 4x narrower. The maximum, rounded up to ROUND, is r_s'.
+largest local maxima over (s, phi) are refined by REFINE_ROUNDS rounds of a
+REFINE_POINTS x REFINE_POINTS grid in (s, phi), each round 4x narrower. The maximum,
+rounded up to a multiple of 1e-9 m as in 2-D, is r_s'.
 
 Special cases (the tests' closed forms): a constant radius gives r_s (the wall is the
 level set distance-to-curve = r_t, so distance(p) = d_t exactly); a straight axis is

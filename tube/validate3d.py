@@ -50,7 +50,8 @@ def validate3d(curve: Curve3D, width: Width) -> None:
         k = bad[0]
         raise TubeError(
             f"a three-dimensional tube needs sections centred on the curve (lam_min = "
-            f"-lam_max); at s = {s[k]:.6g} m the midpoint offset is mu = {mu[k]:.6g} m"
+            f"-lam_max); at s = {s[k]:.6g} m, {_where(p[k])}, the midpoint offset is "
+            f"mu = {mu[k]:.6g} m"
         )
     bad = np.flatnonzero(r <= 0.0)
     if bad.size:

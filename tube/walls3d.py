@@ -17,8 +17,11 @@ within |d_t| + r_t max + 10 cm of p (KD-tree of the same samples) are.
 
 Each local minimum of D over a point's candidate samples is refined by the Illinois
 method on g(s) = d/ds D^2 / 2 = -a - r_t' b + r_t a (q^T c'') / b + r_t r_t' between its
-two neighbours (where g changes sign there; else the sample value stands), and the
-smallest D wins. The sign is that of d_t: > 0 inside, < 0 outside.
+two neighbours (where g changes sign there; else the sample value stands). Three more
+circles bound the distance from above and close the gaps of the samples: the point's own
+section, and on each straight end extension (D convex there, least where a = 0) the
+circle of p's projection on the end line, clamped to the extension. The smallest D wins;
+the sign is that of d_t: > 0 inside, < 0 outside.
 """
 
 from __future__ import annotations
@@ -54,6 +57,10 @@ class Walls3D:
         self.c_min = float(np.min(1.0 - kappa[inside] * r[inside]))
         self.r_max = float(r.max())
         self._tree = cKDTree(p)
+        # the end tangents and c^T t_c there: p's projection on an end line is s = p^T t - a
+        ends_c, ends_t, _, _, _ = self.curve.frame([0.0, self.curve.length])
+        self._t0, self._t1 = ends_t
+        self._a0, self._a1 = float(ends_c[0] @ self._t0), float(ends_c[1] @ self._t1)
 
     def _profile(self, p: FloatArray, s: FloatArray) -> tuple[FloatArray, FloatArray]:
         """D(s) and g(s) of points p (M, 3) at arc lengths s (M,) (module docstring)."""
@@ -126,6 +133,14 @@ class Walls3D:
             ok = (g_lo <= 0.0) & (g_hi >= 0.0)
             value = self._illinois(p[ok], lo[ok], hi[ok], g_lo[ok], g_hi[ok])
             np.minimum.at(best, owner[k[ok]], value)
+        # Three more circles, each an upper bound that the samples may miss: the point's own
+        # section, and the nearest circle of each straight end extension (there D is
+        # convex, least where a = 0) for the parts of the extensions beyond the samples.
+        best = np.minimum(best, self._profile(pts, s)[0])
+        best = np.minimum(best, self._profile(pts, np.minimum(pts @ self._t0 - self._a0, 0.0))[0])
+        length = self.curve.length
+        s_hi = np.maximum(length + pts @ self._t1 - self._a1, length)
+        best = np.minimum(best, self._profile(pts, s_hi)[0])
         return np.where(d_t >= 0.0, best, -best)
 
     def _illinois(
