@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from controllers.defaults import IMPL
 from controllers.neighbours import Neighbours, find_neighbours
+from controllers.tube_protocol import tube_dim
 from tube.points import Wording, as_points
 
 if TYPE_CHECKING:
@@ -97,6 +98,8 @@ class Controller:
     uses_ids: ClassVar[bool] = False  # _velocity_one takes (index, neighbour_indices) too
     impls: ClassVar[tuple[str, ...]] = ("python",)  # implementations (``impl=``) it has
     impl: str = IMPL  # the one this controller runs, of ``impls`` (its constructor sets it)
+    dims: ClassVar[tuple[int, ...]] = (2,)  # the tube dimensions it runs on (METHODS.md 2.10)
+    dim: int = 2  # its tube's: positions and velocities are (M, dim)
 
     def __init__(self, tube: TubeLike, r_s: float, r_a: float) -> None:
         if not (np.isfinite(r_s) and r_s > 0):
@@ -110,6 +113,12 @@ class Controller:
         self.r_a = float(r_a)
         self.last = CallInfo()
         own = type(self)
+        self.dim = tube_dim(tube)
+        if self.dim not in own.dims:
+            raise ControllerError(
+                f"controller {self.name or own.__name__!r} is not yet available in 3D (the tube "
+                f"{getattr(tube, 'name', '')!r} is three-dimensional); apf (impl=python) is"
+            )
         if own._velocities is Controller._velocities and own._velocity_one is (
             Controller._velocity_one
         ):
@@ -136,7 +145,7 @@ class Controller:
         neighbours: Neighbours | None = None,
     ) -> NDArray[np.float64]:
         """Velocities of all robots [m/s], shape (M, 2); the centralized call."""
-        positions, v_max = check_swarm(positions, v_max)
+        positions, v_max = check_swarm(positions, v_max, dim=self.dim)
         if neighbours is None:
             neighbours = find_neighbours(positions, self.sense_radius)
         elif neighbours.robots != len(positions):
@@ -262,12 +271,28 @@ SWARM = Wording(  # the messages of check_swarm (tube.points)
 )
 
 
+SWARM_3D = Wording(  # check_swarm's messages for a three-dimensional tube
+    numbers="{what} must be an (M, 3) array of numbers: {exc}",
+    shape="{what} must have shape (M, 3) for a three-dimensional tube, got {shape}",
+    too_few="the swarm is empty: {what} has no rows",
+    finite="{what} are not finite: {rows}",
+)
+
+
 def check_swarm(
-    positions: Any, v_max: Any, error: type[ValueError] = ControllerError
+    positions: Any, v_max: Any, error: type[ValueError] = ControllerError, dim: int = 2
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Validate and convert a swarm state; errors (of class ``error``) name the robots at fault."""
+    """Validate and convert a swarm state; errors (of class ``error``) name the robots at fault.
+
+    dim: 2, or 3 for a three-dimensional tube (positions (M, 3))."""
     p = as_points(
-        positions, "positions", minimum=1, wording=SWARM, error=error, name_rows=name_robots
+        positions,
+        "positions",
+        minimum=1,
+        wording=SWARM if dim == 2 else SWARM_3D,
+        error=error,
+        name_rows=name_robots,
+        dim=dim,
     )
     try:
         given = np.asarray(v_max, dtype=float)
@@ -286,7 +311,11 @@ def check_swarm(
 
 
 def name_robots(idx: NDArray[np.intp], p: NDArray[np.float64], limit: int = 5) -> str:
-    """'robot 3 at (1.2, 0.5), ...' for robots ``idx`` of positions ``p`` (at most ``limit``)."""
-    parts = [f"robot {i} at ({p[i, 0]:.4g}, {p[i, 1]:.4g})" for i in idx[:limit]]
+    """'robot 3 at (1.2, 0.5), ...' for robots ``idx`` of positions ``p`` (at most ``limit``);
+    three coordinates for (M, 3) positions."""
+    if p.shape[1] == 3:
+        parts = [f"robot {i} at ({p[i, 0]:.4g}, {p[i, 1]:.4g}, {p[i, 2]:.4g})" for i in idx[:limit]]
+    else:
+        parts = [f"robot {i} at ({p[i, 0]:.4g}, {p[i, 1]:.4g})" for i in idx[:limit]]
     more = f" and {len(idx) - limit} more" if len(idx) > limit else ""
     return ", ".join(parts) + more

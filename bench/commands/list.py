@@ -48,6 +48,12 @@ def run(args: argparse.Namespace) -> int:
         if name == defaults.SCALING_SCENARIO:
             size, text = "any", f"scaling family (--robots M, --density X); default {text}"
         rows.append((name, size, text))
+    for name in scenarios.names3d():  # three-dimensional tubes (METHODS.md 2.10)
+        sc = scenarios.get(name)
+        size, text = str(sc.robots), f"3-D: {sc.description}"
+        if name == "dense-3d":
+            size, text = "any", f"3-D scaling family (--robots M, --density X); default {text}"
+        rows.append((name, size, text))
     print(_table(rows, ("scenario", "M", "description")))
     print()
     crows = []

@@ -23,6 +23,7 @@ from bench.sim.scenario_checks import (
     tube_faults,
 )
 from controllers.base import check_swarm
+from controllers.tube_protocol import tube_dim
 
 if TYPE_CHECKING:
     from tube import Tube
@@ -34,7 +35,8 @@ PERTURB_ROUNDS = 100  # redraw rounds of perturbed() before giving up
 class Scenario:
     """A tube, the robots' start and the controller parameters.
 
-    positions: start positions, (M, 2) [m]; v_max: maximum speeds v_m,i, (M,) [m/s];
+    positions: start positions, (M, 2) [m], or (M, 3) on a three-dimensional tube;
+    v_max: maximum speeds v_m,i, (M,) [m/s];
     r_s, r_a: safety and avoidance radii [m]; params: per-controller parameter
     overrides, ``{"apf": {"k2": 1.0, ...}}``; dt: integration step [s]; t_max:
     horizon [s]; eps_0: arrival tolerance of eq. arrivialairway [m]; options: the
@@ -43,7 +45,7 @@ class Scenario:
     """
 
     name: str
-    tube: Tube
+    tube: Tube  # or a Tube3D (dim 3; typed as Tube, the plane consumers refuse it at run time)
     positions: NDArray[np.float64]
     v_max: NDArray[np.float64]
     r_s: float
@@ -57,7 +59,7 @@ class Scenario:
     seed: int | None = None
 
     def __post_init__(self) -> None:
-        p, v = check_swarm(self.positions, self.v_max, ScenarioError)
+        p, v = check_swarm(self.positions, self.v_max, ScenarioError, dim=tube_dim(self.tube))
         p, v = p.copy(), v.copy()  # the scenario owns its start state
         for key in ("r_s", "dt", "t_max", "eps_0"):
             value = getattr(self, key)
@@ -103,7 +105,8 @@ class Scenario:
             raise
 
     def perturbed(self, seed: int, amplitude_m: float = 0.05) -> Scenario:
-        """The same scenario with each start jittered uniformly in a disc of ``amplitude_m`` [m].
+        """The same scenario with each start jittered uniformly in a disc of ``amplitude_m`` [m]
+        (a ball on a three-dimensional tube).
 
         Seed 0 is the scenario's own start (returned unchanged), everywhere: safety
         sweeps, ``simulate --seed``, the perf check. For seed n > 0 jitters come from
@@ -119,14 +122,15 @@ class Scenario:
         if not (math.isfinite(amplitude_m) and amplitude_m >= 0):
             raise ScenarioError(f"amplitude_m must be >= 0, got {amplitude_m!r}")
         rng = np.random.default_rng(seed)
-        jitter = _disc(rng, self.robots, amplitude_m)
+        draw = _disc if self.positions.shape[1] == 2 else _ball
+        jitter = draw(rng, self.robots, amplitude_m)
         for _ in range(PERTURB_ROUNDS):
             cand = self.positions + jitter
             bad = tube_faults(self.tube, cand, self.r_s)
             bad[close_pairs(cand, self.r_s)[:, 1]] = True  # the higher index redraws
             if not bad.any():
                 return replace(self, positions=cand, seed=int(seed))
-            jitter[bad] = _disc(rng, int(bad.sum()), amplitude_m)
+            jitter[bad] = draw(rng, int(bad.sum()), amplitude_m)
         raise ScenarioError(
             f"scenario {self.name!r}: no jitter of amplitude {amplitude_m} m keeps "
             f"Assumptions 2-3 after {PERTURB_ROUNDS} rounds (seed {seed})"
@@ -138,6 +142,15 @@ def _disc(rng: np.random.Generator, n: int, radius: float) -> NDArray[np.float64
     rho = radius * np.sqrt(rng.random(n))
     theta = 2.0 * np.pi * rng.random(n)
     return np.column_stack([rho * np.cos(theta), rho * np.sin(theta)])
+
+
+def _ball(rng: np.random.Generator, n: int, radius: float) -> NDArray[np.float64]:
+    """n points uniform in a ball of ``radius`` [m], (n, 3): a three-dimensional tube's jitter."""
+    rho = radius * np.cbrt(rng.random(n))
+    z = 2.0 * rng.random(n) - 1.0
+    theta = 2.0 * np.pi * rng.random(n)
+    ring = np.sqrt(1.0 - z * z)
+    return rho[:, None] * np.column_stack([ring * np.cos(theta), ring * np.sin(theta), z])
 
 
 def lattice(t: Tube, s: ArrayLike, lam: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.intp]]:

@@ -23,7 +23,7 @@ from controllers.base import name_robots
 
 if TYPE_CHECKING:
     from bench.sim.scenario import Scenario
-    from tube import Tube
+    from tube import Tube, Tube3D
 
 
 class ScenarioError(ValueError):
@@ -105,7 +105,7 @@ def step_problem(sc: Scenario, dt: float | None = None) -> str | None:
     )
 
 
-def tube_faults(t: Tube, p: NDArray[np.float64], r_s: float) -> NDArray[np.bool_]:
+def tube_faults(t: Tube | Tube3D, p: NDArray[np.float64], r_s: float) -> NDArray[np.bool_]:
     """Robots breaking Assumption 2: not inside with margin r_s, or l(p) >= 0."""
     return ~np.asarray(t.contains(p, margin=r_s), dtype=bool) | (
         np.asarray(t.length_to_finish(p)) >= 0
@@ -118,7 +118,7 @@ def close_pairs(p: NDArray[np.float64], r_s: float) -> NDArray[np.intp]:
     return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if len(pairs) else pairs
 
 
-def check_assumptions(t: Tube, p: NDArray[np.float64], r_s: float, name: str = "") -> None:
+def check_assumptions(t: Tube | Tube3D, p: NDArray[np.float64], r_s: float, name: str = "") -> None:
     """Raise ScenarioError naming the robots if a start breaks Assumption 2 or 3.
 
     Assumption 2: every robot inside the tube with its safety disc
@@ -152,7 +152,8 @@ def check_assumptions(t: Tube, p: NDArray[np.float64], r_s: float, name: str = "
         )
     pairs = close_pairs(p, r_s)
     if len(pairs):
-        d = np.hypot(*(p[pairs[:, 0]] - p[pairs[:, 1]]).T)
+        gap = p[pairs[:, 0]] - p[pairs[:, 1]]
+        d = np.hypot(*gap.T) if p.shape[1] == 2 else np.sqrt(np.sum(gap * gap, axis=1))
         listed = ", ".join(
             f"robots {i} and {j} at {d_ij:.4g} m"
             for (i, j), d_ij in zip(pairs[:5], d, strict=False)

@@ -4,6 +4,7 @@
 >>> sc = scenarios.get("paper-sine")           # scenarios.names()
 >>> sc = scenarios.get("dense", robots=500)    # the scaling family
 >>> sc = scenarios.get("examples/scenario.toml")
+>>> sc = scenarios.get("helix-3d")             # scenarios.names3d(): (M, 3) positions
 >>> ctrl = sc.controller("apf")
 
 The ``Scenario`` class is ``bench.sim.scenario`` (re-exported here), TOML files are read
@@ -31,17 +32,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 import tube as tube_pkg
-from bench.sim import scenario_toml
+from bench.sim import scenario_toml, scenarios3d
+
+# The paper's APF parameters (section V-A, V-B, V-D) and paper-sine's speeds (front to back).
+from bench.sim.paper_swarm import PAPER_APF as PAPER_APF
+from bench.sim.paper_swarm import PAPER_SPEEDS as PAPER_SPEEDS
 from bench.sim.scenario import PERTURB_ROUNDS as PERTURB_ROUNDS
 from bench.sim.scenario import Scenario, lattice
 from bench.sim.scenario_checks import ScenarioError
 
 if TYPE_CHECKING:
     pass
-
-# The paper's APF parameters (section V-A, V-B, V-D): k2 = k3 = 1, eps = 1e-6.
-PAPER_APF = {"k2": 1.0, "k3": 1.0, "eps_m": 1e-6, "eps_t": 1e-6, "eps_s": 1e-6}
-PAPER_SPEEDS = (0.9, 1.6, 2.3, 3.0)  # v_m of paper-sine's columns, front to back [m/s]
 
 # The dense family (see dense()).
 DENSE_ROBOTS = 100  # swarm size when none is given
@@ -241,8 +242,14 @@ _PRESETS: dict[str, Callable[..., Scenario]] = {
 
 
 def names() -> list[str]:
-    """Names of the preset scenarios (``get`` also takes a path to a .toml file)."""
+    """Names of the preset scenarios on plane tubes, those the families run (``get`` also
+    takes the three-dimensional ones of ``names3d`` and a path to a .toml file)."""
     return list(_PRESETS)
+
+
+def names3d() -> list[str]:
+    """Names of the preset scenarios on three-dimensional tubes (``bench.sim.scenarios3d``)."""
+    return list(scenarios3d.PRESETS_3D)
 
 
 def get(name: str, **params: Any) -> Scenario:
@@ -251,11 +258,12 @@ def get(name: str, **params: Any) -> Scenario:
         if params:
             raise ScenarioError(f"a TOML scenario takes no parameters, got {sorted(params)}")
         return scenario_toml.load(name)
-    if name not in _PRESETS:
+    builders = {**_PRESETS, **scenarios3d.PRESETS_3D}
+    if name not in builders:
         raise ScenarioError(
-            f"unknown scenario {name!r}; known: {', '.join(_PRESETS)} (or a path to a .toml file)"
+            f"unknown scenario {name!r}; known: {', '.join(builders)} (or a path to a .toml file)"
         )
-    builder = _PRESETS[name]
+    builder = builders[name]
     accepted = list(inspect.signature(builder).parameters)
     unknown = sorted(set(params) - set(accepted))
     if unknown:

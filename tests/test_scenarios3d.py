@@ -1,0 +1,100 @@
+"""Three-dimensional scenarios (bench.sim.scenarios3d, METHODS.md 2.10)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.distance import pdist
+
+from bench.sim import scenarios, scenarios3d
+from bench.sim.scenario import Scenario
+from bench.sim.scenario_checks import ScenarioError
+from tube import presets3d
+
+
+def test_helix_3d_is_the_specified_one() -> None:
+    sc = scenarios.get("helix-3d")
+    assert sc.positions.shape == (20, 3) and sc.robots == 20
+    assert (sc.r_s, sc.r_a) == (0.4, 0.8)
+    assert sc.tube is presets3d.get("helix-3d")
+    assert sc.tube.length == pytest.approx(2.0 * math.pi * math.sqrt(26.0), abs=1e-9)
+    # speeds by column of 5, fastest at the back, paper-sine's four
+    assert sc.v_max.tolist() == [3.0] * 5 + [2.3] * 5 + [1.6] * 5 + [0.9] * 5
+    f = sc.tube.project(sc.positions)
+    assert np.allclose(f.s, np.repeat([1.0, 2.25, 3.5, 4.75], 5), atol=1e-9)  # packed start
+    assert np.allclose(f.rho, 1.1, atol=1e-9)
+    assert pdist(sc.positions).min() > sc.r_a + sc.r_s  # off the sensing radius
+    assert sc.tube.boundary_distance(sc.positions).min() == pytest.approx(0.5, abs=1e-9)
+    assert sc.params["apf"] == scenarios.PAPER_APF
+
+
+def test_window_3d() -> None:
+    sc = scenarios.get("window-3d")
+    assert sc.positions.shape == (20, 3)
+    assert sc.tube is presets3d.get("window-3d")
+    assert sc.tube.boundary_distance(sc.positions).min() > 0.85
+
+
+def test_names() -> None:
+    assert scenarios.names3d() == ["helix-3d", "window-3d", "dense-3d"]
+    assert not set(scenarios.names3d()) & set(scenarios.names())
+    with pytest.raises(ScenarioError, match=r"known: paper-sine, .*helix-3d, window-3d, dense-3d"):
+        scenarios.get("helix")
+
+
+@pytest.mark.parametrize(("robots", "density"), [(20, 1.0), (100, 1.0), (100, 0.3), (57, 2.0)])
+def test_dense_3d_lattice(robots: int, density: float) -> None:
+    sc = scenarios.get("dense-3d", robots=robots, density=density)
+    layout = scenarios3d.dense_layout_3d(robots, density)
+    assert sc.robots == robots and sc.positions.shape == (robots, 3)
+    assert layout.a == pytest.approx(1.25 / density ** (1 / 3))
+    assert pdist(sc.positions).min() >= layout.a  # every pair at least the spacing apart
+    assert sc.tube.boundary_distance(sc.positions).min() >= 0.5 - 1e-9
+    assert sc.tube.length == pytest.approx((layout.cols - 1) * layout.ds + 30.0, abs=1e-6)
+    assert set(sc.v_max.tolist()) <= set(scenarios.PAPER_SPEEDS)
+    assert sc.v_max[-1] == 0.9  # the front column is the slowest
+
+
+def test_dense_3d_density_is_robots_per_cubic_metre() -> None:
+    """At a fixed M the lattice's robots per m^3 (robots over the swept tube volume of the
+    lattice) scale with density, within the rounding of robots per ring."""
+    per_m3 = []
+    for density in (0.5, 1.0, 2.0):
+        lay = scenarios3d.dense_layout_3d(1000, density)
+        volume = math.pi * presets3d.HELIX_RADIUS**2 * lay.cols * lay.ds
+        per_m3.append(1000 / volume)
+    assert per_m3[1] / per_m3[0] == pytest.approx(2.0, rel=0.35)
+    assert per_m3[2] / per_m3[1] == pytest.approx(2.0, rel=0.35)
+
+
+def test_dense_3d_rejects_impossible_densities() -> None:
+    with pytest.raises(ScenarioError, match=r"dense-3d: density 4 gives a spacing of 0\.7875 m"):
+        scenarios.get("dense-3d", density=4)
+    with pytest.raises(ScenarioError, match="robots must be a positive integer"):
+        scenarios.get("dense-3d", robots=0)
+
+
+def test_3d_start_checks_name_robots_in_three_coordinates() -> None:
+    sc = scenarios.get("helix-3d")
+    with pytest.raises(ScenarioError, match=r"shape \(M, 3\) for a three-dimensional tube"):
+        Scenario("x", sc.tube, sc.positions[:, :2], sc.v_max, r_s=0.4, r_a=0.8)
+    p = sc.positions.copy()
+    p[3] = sc.tube.point_at([2.0], [[1.5, 0.0]])[0]  # 0.1 m from the wall
+    with pytest.raises(ScenarioError, match=r"robot 3 at \([-\d.]+, [-\d.]+, [-\d.]+\)"):
+        Scenario("x", sc.tube, p, sc.v_max, r_s=0.4, r_a=0.8)
+    p = sc.positions.copy()
+    p[7] = p[2] + [0.3, 0.0, 0.0]
+    with pytest.raises(ScenarioError, match=r"robots 2 and 7 at 0\.3 m"):
+        Scenario("x", sc.tube, p, sc.v_max, r_s=0.4, r_a=0.8)
+
+
+def test_3d_perturbation_is_a_ball() -> None:
+    sc = scenarios.get("helix-3d")
+    assert sc.perturbed(0) is sc
+    jittered = sc.perturbed(3)
+    step = np.linalg.norm(jittered.positions - sc.positions, axis=1)
+    assert step.min() > 0 and step.max() <= 0.05
+    assert np.abs(jittered.positions - sc.positions)[:, 2].max() > 0.005  # z moves too
+    assert np.array_equal(jittered.positions, sc.perturbed(3).positions)
