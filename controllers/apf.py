@@ -13,8 +13,9 @@ t_c^T, so c_i^T = dV_t/dd ( [r_t'(s) - u^T m'(s)] ds/dp - u^T ) and the first
 part is parallel to t_c^T. (I - t t^T) removes it, and leaves u since
 u = sign(lam - mu) n_c is normal to t_c: -(I - t t^T) c_i = dV_t/dd u_i.
 
-Singular cases (METHODS.md 2), the same in both calls; the pair sums and the frame of
-both calls (foot point, coincident push, saturation, CallInfo) are
+On a three-dimensional tube (``dims``) both calls are ``controllers.apf3d``'s, the same
+terms in R^3 (impl=python only). Singular cases (METHODS.md 2), the same in both calls;
+the pair sums and the frame of both calls (foot point, coincident push, saturation, CallInfo) are
 ``controllers.pair_term`` (shared with ``apf-panel``). |dV/dx| grows like k / (eps x^2)
 as x -> 0 (and d_t -> 0). Below the distance x_cap where a pair term reaches
 ``PAIR_MAX`` its magnitude continues as PAIR_MAX (1 + 2 ln(x_cap / x)): finite
@@ -51,7 +52,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers import defaults
+from controllers import apf3d, defaults
 from controllers.base import (
     CENTRALIZED,
     DISTRIBUTED,
@@ -93,11 +94,17 @@ class APF(APFCalls, Controller):
     modes: ClassVar[tuple[str, ...]] = (CENTRALIZED, DISTRIBUTED)
     uses_ids: ClassVar[bool] = True
     impls: ClassVar[tuple[str, ...]] = IMPLS
+    dims: ClassVar[tuple[int, ...]] = (2, 3)  # in 3-D: controllers.apf3d, impl=python
 
     def __init__(
         self, tube: TubeLike, r_s: float, r_a: float, impl: str = defaults.IMPL, **params: Any
     ) -> None:
         super().__init__(tube, r_s, r_a)
+        if self.dim == 3 and impl == "compiled":
+            raise ControllerError(
+                "apf: impl=compiled is not yet available in 3D (the tube is three-dimensional); "
+                "use impl=python"
+            )
         self.impl = check_impl(self.name, impl, self.impls)
         p = numbers(self.name, params, defaults.APF, _RANGES)
         self.k2, self.k3 = float(p["k2"]), float(p["k3"])
@@ -143,6 +150,8 @@ class APF(APFCalls, Controller):
             v, geometry_ns, build_ns = self.compiled.velocities(positions, v_max, neighbours)
             self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
             return v
+        if self.dim == 3:
+            return apf3d.velocities(self, positions, v_max, neighbours)
         return self._apf_velocities(positions, v_max, neighbours)
 
     def _drive(self, f: Frame, v_max: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -179,6 +188,10 @@ class APF(APFCalls, Controller):
             )
             self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
             return v
+        if self.dim == 3:
+            return apf3d.velocity_one(
+                self, position, v_max, neighbour_positions, index, neighbour_indices
+            )
         return self._apf_velocity_one(
             position, v_max, neighbour_positions, index, neighbour_indices
         )

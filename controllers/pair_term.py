@@ -118,6 +118,63 @@ class PairTerm:
             sy += push * (dy / x)
         return sx, sy, net
 
+    def sums_3d(
+        self, positions: NDArray[np.float64], neighbours: Neighbours
+    ) -> tuple[NDArray[np.float64], NDArray[np.intp] | None]:
+        """:meth:`sums` in R^3: the sums (M, 3) [m/s] and net (None without coincident
+        pairs); the same terms, |p_i - p_j| the Euclidean norm of three components."""
+        m = len(positions)
+        pairs = neighbours.pairs
+        if not len(pairs):
+            return np.zeros((m, 3)), None
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = positions[i] - positions[j]
+        x = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+        xc = np.maximum(x, self.x_cap)
+        push = -dbarrier(xc, self.r_m, self.d2, self.k2, self.eps_m, self.eps_s)
+        near = x < self.x_cap
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if near.any():  # PAIR_MAX (1 + 2 ln(x_cap / x)), see the module docstring
+                push[near] = PAIR_MAX * (1.0 + 2.0 * (self._log_x_cap - np.log(x[near])))
+            f = (push / x)[:, None] * d
+        same = x == 0.0
+        net: NDArray[np.intp] | None = None
+        if same.any():  # counted apart: +1 for the lower index i, -1 for j
+            f[same] = 0.0
+            net = np.bincount(i[same], minlength=m) - np.bincount(j[same], minlength=m)
+        out = np.column_stack(
+            [np.bincount(i, f[:, k], m) - np.bincount(j, f[:, k], m) for k in range(3)]
+        )
+        return cast(F64, out), net
+
+    def sums_one_3d(
+        self,
+        p: tuple[float, float, float],
+        neighbour_positions: NDArray[np.float64],
+        index: int | None = None,
+        neighbour_indices: NDArray[np.intp] | None = None,
+    ) -> tuple[float, float, float, int]:
+        """:meth:`sums_one` in R^3 for one robot at p: (sum_x, sum_y, sum_z, net)."""
+        r, d2, k2, eps_m, eps_s = self.r_m, self.d2, self.k2, self.eps_m, self.eps_s
+        px, py, pz = p
+        sx = sy = sz = 0.0
+        net = 0
+        for q, (qx, qy, qz) in enumerate(neighbour_positions.tolist()):
+            dx, dy, dz = px - qx, py - qy, pz - qz
+            x = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if x >= d2:
+                continue
+            if x == 0.0:
+                net += 1 if _lower(index, neighbour_indices, q) else -1
+                continue
+            near = x < self.x_cap
+            push = self.near_push_one(x) if near else -dbarrier_one(x, r, d2, k2, eps_m, eps_s)
+            scale = push / x
+            sx += scale * dx
+            sy += scale * dy
+            sz += scale * dz
+        return sx, sy, sz, net
+
 
 def _lower(index: int | None, neighbour_indices: NDArray[np.intp] | None, q: int) -> bool:
     """Coincident-pair tie-break: is this robot's id below neighbour q's? True without ids."""

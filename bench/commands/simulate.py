@@ -31,7 +31,8 @@ or acceleration lag (docs/METHODS.md 3.1). Writes into --out:
                          min_boundary_distance_m
   figures/distances.png  minimum distances over time with the 2 r_s and r_s limits
   figures/snapshots.png  the swarm in the tube at four times
-  trajectory.npz         positions (T+1, M, 2) [m], with --save-trajectory
+  trajectory.npz         positions (T+1, M, 2) [m] ((T+1, M, 3) in 3D), with
+                         --save-trajectory
   animation.mp4          the run as a video (animation.gif without an encoder), with --animate
 """
 
@@ -41,6 +42,7 @@ examples:
   tubebench simulate --scenario tello-lab --controller cbf-central --solver clarabel --relax l1
   tubebench simulate --scenario examples/scenario.toml --controller apf --seed 3
   tubebench simulate --scenario dense --robots 200 --controller apf --t-max 20
+  tubebench simulate --scenario helix-3d --controller apf
   tubebench simulate --scenario paper-sine --controller apf --param k2=2 --param k3=0.5
   tubebench simulate --scenario paper-sine --controller cbf-central --sensing-noise 0.02 --seed 1
   tubebench simulate --scenario tello-lab --controller apf --latency 0.1 --control-period 0.05 \\
@@ -146,12 +148,18 @@ def scenario_and_steps(args: argparse.Namespace) -> tuple[Scenario, RunSteps]:
 
 def run(args: argparse.Namespace) -> int:
     from bench import files
+    from bench.errors import UsageError
     from bench.report import animation, sim_figures
     from bench.sim import runner, trajectories
 
     if args.out is not None:
         checks.check_out(args.out)
     sc, steps = scenario_and_steps(args)
+    if args.animate and sc.positions.shape[1] == 3:
+        raise UsageError(
+            f"--animate is not yet available in 3D (scenario {sc.name!r}); the snapshots "
+            "figure shows the run"
+        )
     named = {k: v for k, v in ca.named_values(args).items() if k != "impl"}  # impl: create()
     given = parsers.controller_params(args.param, [args.controller], ca.named_given(args))
     checks.check_options_apply(named, [args.controller], sc, given)

@@ -169,6 +169,11 @@ def save_figures(result: RunResult, scenario: Scenario, folder: str | Path) -> l
     """Write ``distances.png`` and (with a trajectory) ``snapshots.png`` into ``folder``."""
     folder = Path(folder)
     paths = [files.savefig(distances_figure(result, scenario), folder / "distances.png")]
-    if result.trajectory is not None:
+    if result.trajectory is not None and result.trajectory.shape[2] == 3:
+        from bench.report.sim_figures3d import snapshots_figure_3d
+
+        fig = snapshots_figure_3d(result, scenario, snapshot_times(result))
+        paths.append(files.savefig(fig, folder / "snapshots.png"))
+    elif result.trajectory is not None:
         paths.append(files.savefig(snapshots_figure(result, scenario), folder / "snapshots.png"))
     return paths

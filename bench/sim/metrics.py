@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 if TYPE_CHECKING:
-    from tube import Frame, Tube
+    from tube import Tube, Tube3D
 
 PAIR_TOL_M = 1e-6  # METHODS.md 3: a pair closer than 2 r_s - 1e-6 is a violation
 BOUNDARY_TOL_M = 1e-6  # METHODS.md 3: a robot nearer the walls than r_s - 1e-6 is a violation
@@ -45,14 +45,26 @@ PAIR_BRUTE_MAX = 64  # up to this many points, all pairs beat building a KD-tree
 PAIR_PROBES = 128  # robots whose nearest neighbours bound the minimum from above
 
 
+def row_norms(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """|v_i| of the rows of (M, 2) or (M, 3) vectors: ``np.hypot`` in 2-D (as ever), the
+    square root of the summed squares in 3-D."""
+    if v.shape[1] == 2:
+        return np.hypot(v[:, 0], v[:, 1])
+    return np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2])
+
+
 def min_pair_distance(points: NDArray[np.float64]) -> float:
-    """Smallest distance between two of the points [m]; NaN for fewer than two points."""
+    """Smallest distance between two of the points [m], (M, 2) or (M, 3); NaN for fewer
+    than two points."""
     if len(points) < 2:
         return float("nan")
     if len(points) <= PAIR_BRUTE_MAX:
         dx = points[:, 0, None] - points[None, :, 0]
         dy = points[:, 1, None] - points[None, :, 1]
         d2 = dx * dx + dy * dy
+        if points.shape[1] == 3:
+            dz = points[:, 2, None] - points[None, :, 2]
+            d2 = d2 + dz * dz
         np.fill_diagonal(d2, np.inf)
         return float(np.sqrt(d2.min()))
     tree = cKDTree(points)
@@ -62,18 +74,21 @@ def min_pair_distance(points: NDArray[np.float64]) -> float:
     if not len(pairs):  # pragma: no cover - the probe's own pair lies within the bound
         return float(tree.query(points, k=2)[0][:, 1].min())
     d = points[pairs[:, 0]] - points[pairs[:, 1]]
-    return float(np.sqrt(np.min(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])))
+    d2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    if points.shape[1] == 3:
+        d2 = d2 + d[:, 2] * d[:, 2]
+    return float(np.sqrt(np.min(d2)))
 
 
 # (points (M, 2), their frame) -> true wall distances (M,) [m]: Tube.boundary_distance with
 # the frame, or its compiled twin (controllers.compiled.walls, within 1e-9 m of it).
-WallDistance = Callable[[NDArray[np.float64], "Frame"], NDArray[np.float64]]
+WallDistance = Callable[[NDArray[np.float64], Any], NDArray[np.float64]]
 
 
 def min_boundary_distance(
-    tube: Tube,
+    tube: Tube | Tube3D,
     points: NDArray[np.float64],
-    frame: Frame | None = None,
+    frame: Any = None,
     distance: WallDistance | None = None,
 ) -> float:
     """Smallest true distance of the points to the tube walls [m]; NaN for no points.
@@ -120,9 +135,9 @@ class StepLog:
     def record(
         self,
         time_s: float,
-        tube: Tube,
+        tube: Tube | Tube3D,
         points: NDArray[np.float64],
-        frame: Frame | None = None,
+        frame: Any = None,
         distance: WallDistance | None = None,
     ) -> None:
         """Append the row of the state ``points`` (the robots in the tube) at ``time_s``;
@@ -196,9 +211,9 @@ class MotionLog:
     robot-second (mean ds/dt over robot-steps, s of the foot point) [m/s].
     """
 
-    def __init__(self, robots: int) -> None:
+    def __init__(self, robots: int, dim: int = 2) -> None:
         self.path_m = np.zeros(robots)
-        self._prev = np.full((robots, 2), np.nan)
+        self._prev = np.full((robots, dim), np.nan)
         self._s = np.full(robots, np.nan)  # arc length at each robot's last recorded state
         self._speed = [0.0, 0]  # sum |v|, robot-steps
         self._change = [0.0, 0, 0]  # sum |dv| / dt, reversals, robot-steps with a previous v
@@ -206,7 +221,7 @@ class MotionLog:
 
     def record(self, idx: NDArray[np.intp], v: NDArray[np.float64], dt: float) -> None:
         """Add the velocities ``v`` [m/s] commanded to robots ``idx`` for one step of ``dt`` [s]."""
-        speed = np.hypot(v[:, 0], v[:, 1])
+        speed = row_norms(v)
         self.path_m[idx] += speed * dt
         self._speed[0] += float(speed.sum())
         self._speed[1] += len(idx)
@@ -214,7 +229,7 @@ class MotionLog:
         seen = ~np.isnan(prev[:, 0])
         now, before = v[seen], prev[seen]
         dv = now - before
-        self._change[0] += float(np.hypot(dv[:, 0], dv[:, 1]).sum()) / dt
+        self._change[0] += float(row_norms(dv).sum()) / dt
         self._change[1] += int(((now * before).sum(axis=1) < 0.0).sum())
         self._change[2] += int(seen.sum())
         self._prev[idx] = v

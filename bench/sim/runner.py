@@ -42,6 +42,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 import controllers
+from bench.errors import UsageError
 from bench.sim import metrics, robots, sensing
 from bench.sim.robots import RobotModel
 from bench.sim.scenario_checks import run_steps
@@ -50,7 +51,6 @@ from controllers.compiled import COMPILED
 
 if TYPE_CHECKING:
     from bench.sim.scenarios import Scenario
-    from tube import Frame
 
 SPEED_RTOL = 1e-9  # |v_i| <= v_m,i (1 + SPEED_RTOL)
 STALL_WINDOW_S = 5.0  # METHODS.md 3: no active robot advanced 1 cm of s in 5 s -> stalled
@@ -92,12 +92,13 @@ def _check_velocities(
     vmax: NDArray[np.float64],
     idx: NDArray[np.intp],
     step: int,
+    dim: int = 2,
 ) -> NDArray[np.float64]:
     v = np.asarray(v, dtype=float)
     where = f"controller {ctrl.name!r} at step {step}"
-    if v.shape != (len(idx), 2):
-        raise VelocityBoundError(f"{where} returned shape {v.shape}, expected ({len(idx)}, 2)")
-    speed = np.hypot(v[:, 0], v[:, 1])
+    if v.shape != (len(idx), dim):
+        raise VelocityBoundError(f"{where} returned shape {v.shape}, expected ({len(idx)}, {dim})")
+    speed = metrics.row_norms(v)
     bad = np.flatnonzero(~np.isfinite(speed) | (speed > vmax * (1.0 + SPEED_RTOL)))
     if bad.size:
         k = bad[0]
@@ -122,12 +123,13 @@ class _ClosedLoop:
         self.scenario, self.ctrl, self.tube = scenario, ctrl, scenario.tube
         m = scenario.robots
         self.p = np.array(scenario.positions, dtype=float)
+        self.dim = self.p.shape[1]  # 2, or 3 on a three-dimensional tube
         self.idx = np.arange(m)  # the active robots
         self.arrival = np.full(m, np.nan)
         self.left = np.full(m, np.nan)  # time a robot left the tube
         self.log = metrics.StepLog.empty()
-        self.motion = metrics.MotionLog(m)
-        self.project: Callable[[Any], Frame] = self.tube.project
+        self.motion = metrics.MotionLog(m, self.dim)
+        self.project: Callable[[Any], Any] = self.tube.project
         self.wall_distance: metrics.WallDistance | None = None  # Tube.boundary_distance
         if ctrl.impl == COMPILED:  # the tube's compiled queries: the same frames, and wall
             from controllers.compiled import walls  # distances within 1e-9 m
@@ -161,7 +163,7 @@ class _ClosedLoop:
         self.sense_ns.append(t1 - t0)
         self.call_ns.append(t2 - t1)
         self.infos.append(copy.copy(ctrl.last))
-        v = _check_velocities(ctrl, v, vmax, idx, k)
+        v = _check_velocities(ctrl, v, vmax, idx, k, self.dim)
         pos = pos + v * dt
         self.advance(k, dt, idx, pos, v)
 
@@ -329,6 +331,11 @@ def run(
     dt, t_max, n_max = steps.dt, steps.t_max, steps.steps
     model = robots.IDEAL if robot is None else robot
     model.check(dt, ctrl)
+    if not model.ideal and scenario.positions.shape[1] == 3:
+        raise UsageError(
+            f"scenario {scenario.name!r}: robot and sensing models (noise, latency, dropouts, "
+            "control period, lag) are not yet available in 3D; run the ideal robot"
+        )
     loop = (
         _ClosedLoop(scenario, ctrl, record_trajectory, sampler)
         if model.ideal
