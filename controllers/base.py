@@ -116,8 +116,9 @@ class Controller:
         self.dim = tube_dim(tube)
         if self.dim not in own.dims:
             raise ControllerError(
-                f"controller {self.name or own.__name__!r} is not yet available in 3D (the tube "
-                f"{getattr(tube, 'name', '')!r} is three-dimensional); apf (impl=python) is"
+                f"controller {self.name or own.__name__!r} is not yet available in "
+                f"{self.dim}D (the tube {getattr(tube, 'name', '')!r} is {self.dim}-dimensional; "
+                f"it runs on {' and '.join(f'{d}D' for d in own.dims)} tubes)"
             )
         if own._velocities is Controller._velocities and own._velocity_one is (
             Controller._velocity_one

@@ -118,10 +118,16 @@ class RobotModel:
         return _multiple("--latency", self.latency_s, dt)
 
     def check(self, dt: float, ctrl: Controller | None = None) -> None:
-        """Raise UsageError naming the option if T_c or tau_d is not a multiple of dt, or
-        if per-observer noise meets a controller without a distributed call."""
+        """Raise UsageError naming the option if T_c or tau_d is not a multiple of dt, if
+        per-observer noise meets a controller without a distributed call, or if a non-ideal
+        model meets a three-dimensional tube (METHODS.md 2.10)."""
         self.control_steps(dt)
         self.latency_steps(dt)
+        if not self.ideal and ctrl is not None and ctrl.dim == 3:
+            raise UsageError(
+                "robot and sensing models (noise, latency, dropouts, control period, lag) are "
+                "not yet available in 3D; run the ideal robot"
+            )
         noisy = self.sensing_noise_m > 0 and self.noise_model == "per-observer"
         if noisy and ctrl is not None and DISTRIBUTED not in ctrl.modes:
             raise UsageError(

@@ -42,7 +42,6 @@ import pandas as pd
 from numpy.typing import NDArray
 
 import controllers
-from bench.errors import UsageError
 from bench.sim import metrics, robots, sensing
 from bench.sim.robots import RobotModel
 from bench.sim.scenario_checks import run_steps
@@ -331,11 +330,6 @@ def run(
     dt, t_max, n_max = steps.dt, steps.t_max, steps.steps
     model = robots.IDEAL if robot is None else robot
     model.check(dt, ctrl)
-    if not model.ideal and scenario.positions.shape[1] == 3:
-        raise UsageError(
-            f"scenario {scenario.name!r}: robot and sensing models (noise, latency, dropouts, "
-            "control period, lag) are not yet available in 3D; run the ideal robot"
-        )
     loop = (
         _ClosedLoop(scenario, ctrl, record_trajectory, sampler)
         if model.ideal
