@@ -157,3 +157,23 @@ def test_3d_closed_loop_short() -> None:
     assert res.trajectory is not None and res.trajectory.shape == (101, 20, 3)
     assert res.metrics["min_pair_distance_m"] > 2 * sc.r_s
     assert res.metrics["path_length_m"] > 0.5
+
+
+def test_simulate_command_in_3d(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from bench import cli
+
+    out = tmp_path / "run"
+    args = ["simulate", "--scenario", "helix-3d", "--controller", "apf", "--t-max", "0.5"]
+    assert cli.main([*args, "--save-trajectory", "--out", str(out)]) == 0
+    assert (out / "metrics.json").exists() and (out / "figures" / "snapshots.png").exists()
+    with np.load(out / "trajectory.npz") as z:
+        assert z["positions"].shape == (51, 20, 3)
+    base = ["simulate", "--scenario", "helix-3d", "--out", str(tmp_path / "x")]
+    for bad in (
+        ["--controller", "cbf-central"],
+        ["--controller", "apf", "--animate"],
+        ["--controller", "apf", "--param", "impl=compiled"],
+    ):
+        assert cli.main([*base, *bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "not yet available in 3D" in err[0], err
