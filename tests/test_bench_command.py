@@ -16,10 +16,11 @@ import pytest
 
 from bench import files
 from bench.cli import build_parser
-from bench.job.plan import DEFAULT, QUICK
+from bench.job.plan import DEFAULT, LARGE, QUICK
 from bench.job.reference import copy_reference
 from bench.job.safety_phase import safety_plan_cells
-from bench.job.timing_phase import TimingPhase, should_continue
+from bench.job.timing_phase import TimingPhase, planned_cells, should_continue
+from bench.report.document import write_report
 from bench.tables import schema, table_file
 
 REPO = Path(__file__).resolve().parent.parent
@@ -291,6 +292,12 @@ def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
     text = (ref / "REPORT.md").read_text(encoding="utf-8")
     assert "![speed](figures/timing.png)" in text
     assert "![apf]" not in text and "figures/sim/apf/distances.png" in text
+    # raw samples are copied; an earlier reference's samples not in the run are removed
+    files.write_bytes(out / "samples" / "a.npz", b"a")
+    files.write_bytes(ref / "samples" / "old.npz", b"old")
+    copied = copy_reference(out, ref)
+    assert "samples/a.npz" in {p.relative_to(ref).as_posix() for p in copied}
+    assert sorted(p.name for p in (ref / "samples").iterdir()) == ["a.npz"]
     assert "[animation.mp4]" not in text and "`figures/animation.mp4` (in the full" in text
     assert "[a page](https://example.org/x.png)" in text
 
@@ -380,6 +387,18 @@ def test_bench_quick_end_to_end(tmp_path: Path) -> None:
     assert set(robust["robot_model"]) == {"single", "first-order", "double"}
     assert (out / "figures" / "robustness.png").stat().st_size > 10_000
 
+    # the reference copy holds the raw samples: a report of a copy of it rebuilds the
+    # claims section (and the speed tables) of the run's own report exactly
+    ref = tmp_path / "reference"
+    copy_reference(out, ref)
+    assert len(list((ref / "samples").glob("*.npz"))) == len(list((out / "samples").glob("*.npz")))
+    rebuilt = tmp_path / "rebuilt"
+    write_report(ref, rebuilt)
+    again = (rebuilt / "REPORT.md").read_text(encoding="utf-8")
+    for start, end in (("## 1. Calculation speed", "## 2."), ("## 4. The paper's claims", "## 5.")):
+        section = text[text.index(start) : text.index(end)]
+        assert again[again.index(start) : again.index(end)] == section, start
+
 
 def failing_l1_row(cell: Any) -> list[dict[str, Any]]:
     """:func:`fake_safety_row`, but cbf-distributed with relax l1 fails."""
@@ -400,3 +419,15 @@ def test_a_series_without_any_run_is_named(tmp_path: Path) -> None:
     assert rec["trimmed"] == ["tello-lab cbf-distributed relax=l1: 0 of 1 seeds run"]
     text = safety_section(table_file.read(tmp_path / "safety.csv", schema.SAFETY), rec)
     assert "1 planned series have no run at all" in text
+
+
+def test_the_default_plan_passes_its_own_resume_check(tmp_path: Path) -> None:
+    """Every setting the default plan varies along a series is a key column or a per-cell
+    setting (the largest swarms' K, budget and states_impl), so the check before any work
+    accepts the plan itself."""
+    from bench.job.run import check_folder
+
+    cells = planned_cells(DEFAULT, tmp_path)
+    large = [c for c in cells if c.robots == LARGE.robots and c.states_from == "apf"]
+    assert large and all(c.settings()["states_impl"] == "compiled" for c in large)
+    check_folder(DEFAULT, tmp_path, False)  # raises if the plan disagrees with itself

@@ -554,3 +554,40 @@ def test_large_apf_swarms_record_their_states_with_the_compiled_apf(tmp_path, mo
     assert cell.settings()["states_impl"] == "compiled"
     monkeypatch.setattr(defaults, "COMPILED_STATES_MIN_ROBOTS", sc.robots + 1)
     assert "states_impl" not in timing_cells.TimingCell(scenario="paper-sine").settings()
+
+
+def test_samples_are_written_in_the_narrowest_integer_type_and_read_back_exactly(tmp_path):
+    """bench.timing.store: each integer column in the narrowest type that holds it (the
+    committed reference's samples stay small), read back as int64, the same numbers."""
+    from bench.timing.store import load_cell_samples, write_samples
+
+    big = [5, 2**33, 7]  # a column beyond uint32 stays int64
+    s = Samples(
+        mode=CENTRALIZED,
+        per="step",
+        total_ns=big,
+        geometry_ns=[1, 2, 3],
+        build_ns=[0, 0, 70_000],
+        solve_ns=[-1, 0, 1],
+        iterations=[3, 4, 5],
+        setup=[True, False, False],
+        infeasible=[0, 0, 0],
+        failed=[0, 0, 0],
+        robots=[20, 20, 20],
+        step=[0, 1, 2],
+        sense_ns=[10, 11, 12],
+        state_robots=[20, 20, 20],
+        state_pairs=[30, 31, 32],
+    )
+    arrays = s.to_arrays("p0_")
+    assert arrays["p0_total_ns"].dtype == np.int64
+    assert arrays["p0_geometry_ns"].dtype == np.uint8
+    assert arrays["p0_build_ns"].dtype == np.uint32
+    assert arrays["p0_solve_ns"].dtype == np.int8
+    path = write_samples(tmp_path, "key", [s])
+    _, (back,) = load_cell_samples(path)
+    for name in ("total_ns", "geometry_ns", "build_ns", "solve_ns", "sense_ns", "state_pairs"):
+        got = getattr(back, name)
+        assert got.dtype == np.int64
+        np.testing.assert_array_equal(got, getattr(s, name))
+    assert back.overhead_ns.tolist() == s.overhead_ns.tolist()  # no wrap-around in int64

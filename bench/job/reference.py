@@ -1,10 +1,13 @@
-"""The reference copy of ``tubebench bench``: the report, tables and timing figures of a
-default run, copied into ``results/reference/`` (committed), :func:`copy_reference`."""
+"""The reference copy of ``tubebench bench``: the report, tables, timing figures and raw
+timing samples of a default run, copied into ``results/reference/`` (committed),
+:func:`copy_reference`."""
 
 from __future__ import annotations
 
 import re
 from pathlib import Path
+
+from bench.timing.store import SAMPLES_DIR
 
 REFERENCE_FILES = (
     "REPORT.md",
@@ -20,8 +23,15 @@ REFERENCE_FILES = (
 )
 
 
+def samples_of(folder: Path) -> list[Path]:
+    """The raw timing samples of a results folder (``bench.timing.store``)."""
+    return sorted((folder / SAMPLES_DIR).glob("*.npz"))
+
+
 def copy_reference(out: Path, reference: Path) -> list[Path]:
-    """Copy the report, tables and timing figures into ``reference``.
+    """Copy the report, tables, timing figures and raw timing samples into ``reference``
+    (the samples so that ``tubebench report`` on a copy rebuilds the claims exactly; an
+    earlier reference's samples not in ``out`` are removed).
 
     Images and files the report links to that are not copied (the simulation figures,
     the animation) become a pointer to the full results folder, so the copy has no
@@ -30,7 +40,11 @@ def copy_reference(out: Path, reference: Path) -> list[Path]:
     from bench import files
 
     copied = []
-    for name in REFERENCE_FILES:
+    names = [*REFERENCE_FILES, *sorted(f"{SAMPLES_DIR}/{p.name}" for p in samples_of(out))]
+    stale = {p.name for p in samples_of(reference)} - {p.name for p in samples_of(out)}
+    for name in stale:  # an earlier reference's samples: the report must not read them
+        (reference / SAMPLES_DIR / name).unlink()
+    for name in names:
         src = out / name
         if src.exists():
             files.write_bytes(reference / name, src.read_bytes())

@@ -46,6 +46,22 @@ def _array(name: str, values: Any) -> NDArray[Any]:
     return _i64(values)
 
 
+NARROW_TYPES = (np.uint8, np.int8, np.uint16, np.int16, np.uint32, np.int32)
+
+
+def narrowest(values: NDArray[Any]) -> NDArray[Any]:
+    """An int64 array in the first of ``NARROW_TYPES`` that holds every value (itself if
+    none does, or if it is not int64): the same numbers in fewer bytes."""
+    if values.dtype != np.int64 or values.size == 0:
+        return values
+    lo, hi = int(values.min()), int(values.max())
+    for kind in NARROW_TYPES:
+        info = np.iinfo(kind)
+        if info.min <= lo and hi <= info.max:
+            return values.astype(kind)
+    return values
+
+
 @dataclass
 class Samples:
     """The timed calls of one pass (one mode of one view), in nanoseconds.
@@ -128,9 +144,12 @@ class Samples:
         return self.per_step().total_ns
 
     def to_arrays(self, prefix: str) -> dict[str, Any]:
-        """The pass as ``prefix + name`` arrays, for an ``.npz`` (:meth:`from_arrays`)."""
+        """The pass as ``prefix + name`` arrays, for an ``.npz`` (:meth:`from_arrays`); each
+        integer column in the narrowest integer type that holds its values (lossless:
+        :meth:`from_arrays` reads them back as int64)."""
         out: dict[str, Any] = {
-            f"{prefix}{name}": getattr(self, name) for name in (*CALL_FIELDS, *STATE_FIELDS)
+            f"{prefix}{name}": narrowest(getattr(self, name))
+            for name in (*CALL_FIELDS, *STATE_FIELDS)
         }
         meta = {
             "mode": self.mode,
