@@ -71,7 +71,7 @@ class CBFDistributed(CBFBase):
         """Robot velocity [m/s] (2,) from its position (2,) [m] and neighbours (k, 2) [m]."""
         if self.compiled is not None:
             v, stats, slack = self.compiled.velocity_one(position, v_max, neighbour_positions)
-            self.last = _info(stats, slack)
+            self.last = call_info(stats, slack)
             return v
         info = CallInfo()
         t0 = time.perf_counter_ns()
@@ -97,7 +97,7 @@ class CBFDistributed(CBFBase):
         m = len(positions)
         if self.compiled is not None:
             v, stats, slack = self.compiled.velocities(positions, v_max, neighbours)
-            self.last = _info(stats.sum(axis=0), float(slack.max(initial=0.0)))
+            self.last = call_info(stats.sum(axis=0), float(slack.max(initial=0.0)))
             self.last.extra["robot_ns"] = stats[:, 0].copy()
             return v
         out = np.empty((m, 2))
@@ -115,7 +115,7 @@ class CBFDistributed(CBFBase):
         return out
 
 
-def _info(stats: NDArray[np.int64], max_slack: float) -> CallInfo:
+def call_info(stats: NDArray[np.int64], max_slack: float) -> CallInfo:
     """CallInfo from compiled figures (``cbf_kernel.STATS`` order; DAQP sets up every solve)."""
     _, geometry, build, solve, iterations, solves, infeasible, recoveries, brakes = (
         int(x) for x in stats[:9]

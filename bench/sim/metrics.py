@@ -229,6 +229,23 @@ class MotionLog:
         self._progress[1] += float(seen.sum()) * dt
         self._s[idx] = s
 
+    def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """The per-robot arrays (path [m], last velocity (M, 2) [m/s], last arc length [m];
+        NaN: none yet), for a loop that records outside Python to update in place (the
+        compiled loop, METHODS.md 3.3)."""
+        return self.path_m, self._prev, self._s
+
+    def sums(self) -> NDArray[np.float64]:
+        """The running sums as floats: sum |v|, robot-steps, sum |dv| / dt, reversals,
+        robot-steps with a previous v, arc length gained, robot-time (:meth:`set_sums`)."""
+        return np.array([*self._speed, *self._change, *self._progress], dtype=float)
+
+    def set_sums(self, sums: NDArray[np.float64]) -> None:
+        """The running sums from :meth:`sums`' layout (counts back to integers)."""
+        self._speed = [float(sums[0]), int(sums[1])]
+        self._change = [float(sums[2]), int(sums[3]), int(sums[4])]
+        self._progress = [float(sums[5]), float(sums[6])]
+
     def summary(self) -> dict[str, float]:
         """``path_length_m`` (mean over all robots), ``mean_speed_mps``, ``chatter_mps2``,
         ``reversal_share``, ``progress_speed_mps``; NaN where no robot-step counts."""

@@ -42,26 +42,23 @@ import pandas as pd
 from numpy.typing import NDArray
 
 import controllers
-from bench.sim import metrics, robots, sensing
+from bench.sim import compiled_loop, metrics, robots, sensing
 from bench.sim.robots import RobotModel
-from bench.sim.scenario_checks import run_steps
+from bench.sim.scenario_checks import ScenarioError, run_steps
 from bench.sim.state_sampler import StateSampler
-from controllers.compiled import COMPILED
+from bench.sim.step_checks import SPEED_RTOL as SPEED_RTOL  # the runner's names, as before
+from bench.sim.step_checks import STALL_PROGRESS_M, STALL_WINDOW_S, check_velocities, outside
+from bench.sim.step_checks import VelocityBoundError as VelocityBoundError
+from controllers.compiled import COMPILED, PYTHON
 
 if TYPE_CHECKING:
     from bench.sim.scenarios import Scenario
     from tube import Frame
 
-SPEED_RTOL = 1e-9  # |v_i| <= v_m,i (1 + SPEED_RTOL)
-STALL_WINDOW_S = 5.0  # METHODS.md 3: no active robot advanced 1 cm of s in 5 s -> stalled
-STALL_PROGRESS_M = 0.01
-
 # Wall-clock entries of metrics.json; every other entry is deterministic.
 TIMING_KEYS = ("call_median_us", "sense_median_us", "wall_s")
-
-
-class VelocityBoundError(RuntimeError):
-    """A controller returned a non-finite velocity or one above v_m,i (a controller bug)."""
+AUTO = "auto"  # run(closed_loop=...): the compiled loop where it can run, else the python one
+LOOPS = (AUTO, PYTHON, COMPILED)
 
 
 @dataclass
@@ -84,29 +81,6 @@ class RunResult:
     call_ns: NDArray[np.int64]
     sense_ns: NDArray[np.int64]
     call_infos: list[controllers.CallInfo]
-
-
-def _check_velocities(
-    ctrl: controllers.Controller,
-    v: Any,
-    vmax: NDArray[np.float64],
-    idx: NDArray[np.intp],
-    step: int,
-) -> NDArray[np.float64]:
-    v = np.asarray(v, dtype=float)
-    where = f"controller {ctrl.name!r} at step {step}"
-    if v.shape != (len(idx), 2):
-        raise VelocityBoundError(f"{where} returned shape {v.shape}, expected ({len(idx)}, 2)")
-    speed = np.hypot(v[:, 0], v[:, 1])
-    bad = np.flatnonzero(~np.isfinite(speed) | (speed > vmax * (1.0 + SPEED_RTOL)))
-    if bad.size:
-        k = bad[0]
-        raise VelocityBoundError(
-            f"{where} commanded robot {idx[k]} v = {v[k].tolist()} (|v| = {speed[k]:.12g} m/s) "
-            f"beyond its v_m = {vmax[k]:.12g} m/s; every velocity must satisfy |v_i| <= v_m,i "
-            f"({len(bad)} robot(s) at fault)"
-        )
-    return v
 
 
 class _ClosedLoop:
@@ -161,7 +135,7 @@ class _ClosedLoop:
         self.sense_ns.append(t1 - t0)
         self.call_ns.append(t2 - t1)
         self.infos.append(copy.copy(ctrl.last))
-        v = _check_velocities(ctrl, v, vmax, idx, k)
+        v = check_velocities(ctrl, v, vmax, idx, k)
         pos = pos + v * dt
         self.advance(k, dt, idx, pos, v)
 
@@ -190,7 +164,7 @@ class _ClosedLoop:
         self.motion.arc(idx, ell, dt)
         if np.any(ell - self.s_ref[idx] >= STALL_PROGRESS_M):
             self.s_ref[idx], self.t_ref = ell, t
-        left = _outside(tube, pos, frame)
+        left = outside(tube, pos, frame)
         done = (ell >= -self.scenario.eps_0) & ~left
         if done.any():
             self.arrival[idx[done]] = t
@@ -263,7 +237,7 @@ class _DisturbedLoop(_ClosedLoop):
         self.sense_ns.append(t1 - t0)
         self.call_ns.append(t2 - t1)
         self.infos.append(copy.copy(ctrl.last))
-        return _check_velocities(ctrl, v, self.scenario.v_max[idx], idx, k)
+        return check_velocities(ctrl, v, self.scenario.v_max[idx], idx, k)
 
     def _each_robot(
         self, view: sensing.View, vmax: NDArray[np.float64], mine: NDArray[np.intp]
@@ -298,6 +272,7 @@ def run(
     sampler: StateSampler | None = None,
     progress: bool = False,
     robot: RobotModel | None = None,
+    closed_loop: str = AUTO,
 ) -> RunResult:
     """Run ``controller`` (an instance, or a name built by ``scenario.controller``) on ``scenario``.
 
@@ -323,6 +298,11 @@ def run(
     by the loop below unchanged). Its noise is seeded by ``scenario.seed`` (0 for the
     preset's start). Under a model with T_c > dt, ``call_ns``, ``sense_ns`` and
     ``call_infos`` have one entry per controller call, not per step.
+
+    closed_loop: ``auto`` (the compiled loop, ``bench.sim.compiled_loop``, where it can run
+    this: a compiled apf or cbf-distributed controller and the ideal robot; else this
+    module's python loop), ``python`` or ``compiled`` (a ScenarioError where it cannot
+    run). metrics.json's ``loop`` says which ran (METHODS.md 3.3).
     """
     ctrl = scenario.controller(controller) if isinstance(controller, str) else controller
     steps = run_steps(scenario, dt, t_max)
@@ -334,23 +314,15 @@ def run(
         if model.ideal
         else _DisturbedLoop(scenario, ctrl, record_trajectory, model, dt, sampler)
     )
-    stalled = False
+    use = _which_loop(closed_loop, ctrl, model)
     bar = _progress_bar(t_max) if progress else None
     wall0 = time.perf_counter()
 
     ctrl.reset()
-    k = 0
-    for k in range(1, n_max + 1):
-        loop.step(k, dt)
-        t = k * dt
-        if bar is not None and (k % 50 == 0 or not loop.idx.size):
-            bar.set_postfix(active=loop.idx.size, refresh=False)
-            bar.update(min(t, t_max) - bar.n)
-        if not loop.idx.size:
-            break
-        if loop.stalled(t):
-            stalled = True
-            break
+    if use == COMPILED:
+        k, stalled = compiled_loop.run_steps(loop, n_max, dt, t_max, bar)
+    else:
+        k, stalled = _python_steps(loop, n_max, dt, t_max, bar)
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - wall0
@@ -372,6 +344,7 @@ def run(
         "steps": k,
         "dt_s": dt,
         "t_max_s": t_max,
+        "loop": use,
         **model.settings(dt),
         **metrics.safety_summary(
             steps["min_pair_distance_m"].to_numpy(),
@@ -396,14 +369,37 @@ def run(
     )
 
 
-def _outside(tube: Any, pos: NDArray[np.float64], frame: Any) -> NDArray[np.bool_]:
-    """Robots outside the walls (true boundary distance < 0). Only those with a negative
-    in-section margin d_t can be (Assumption 1), so the distance is computed for them."""
-    out = np.asarray(frame.d_t) < 0
-    if out.any():
-        cand = np.flatnonzero(out)
-        out[cand] = np.asarray(tube.boundary_distance(pos[cand])) < 0
-    return out
+def _python_steps(
+    loop: _ClosedLoop, n_max: int, dt: float, t_max: float, bar: Any
+) -> tuple[int, bool]:
+    """Steps 1..n_max of the python loop until no robot is active or it stalls; (the last
+    step, stalled)."""
+    k = 0
+    for k in range(1, n_max + 1):
+        loop.step(k, dt)
+        t = k * dt
+        if bar is not None and (k % 50 == 0 or not loop.idx.size):
+            bar.set_postfix(active=loop.idx.size, refresh=False)
+            bar.update(min(t, t_max) - bar.n)
+        if not loop.idx.size:
+            break
+        if loop.stalled(t):
+            return k, True
+    return k, False
+
+
+def _which_loop(closed_loop: str, ctrl: controllers.Controller, model: RobotModel) -> str:
+    """``python`` or ``compiled``: the loop that runs (``run``'s ``closed_loop``)."""
+    if closed_loop not in LOOPS:
+        raise ScenarioError(f"closed_loop must be one of {', '.join(LOOPS)}, got {closed_loop!r}")
+    if closed_loop == PYTHON:
+        return PYTHON
+    reason = compiled_loop.unsupported(ctrl, model)
+    if reason is None:
+        return COMPILED
+    if closed_loop == COMPILED:
+        raise ScenarioError(f"the compiled closed loop cannot run this: {reason}")
+    return PYTHON
 
 
 def _identity(scenario: Scenario, ctrl: controllers.Controller) -> dict[str, Any]:

@@ -335,7 +335,9 @@ class CompiledCBF:
         self.W[self.L.lower : self.L.lower + cap] = LOWER
         self.sense = np.zeros(cap, dtype=np.int32)
 
-    def _fit(self, neighbours: int) -> None:
+    def fit(self, neighbours: int) -> None:
+        """Grow the workspace for robots of up to ``neighbours`` neighbours (results do not
+        depend on its size)."""
         if self.C.sides + 2 + neighbours > self.L.cap:
             self._grow(2 * neighbours)
 
@@ -343,7 +345,7 @@ class CompiledCBF:
         """One robot's call: (velocity (2,), stats (9,), max_slack)."""
         npos = np.asarray(npos, dtype=float).reshape(-1, 2)
         k = len(npos)
-        self._fit(k)
+        self.fit(k)
         rows = np.vstack([np.asarray(position, dtype=float).reshape(1, 2), npos])
         out, stats, slack = np.empty((1, 2)), np.empty((1, STATS), dtype=np.int64), np.empty(1)
         args = (self.F, self.T, self.C, self.L, self.W, self.I, self.sense, self.base)
@@ -355,7 +357,7 @@ class CompiledCBF:
     def velocities(self, positions: FloatArray, v_max: FloatArray, nb: Any) -> Any:
         """Every robot's call: (velocities (M, 2), stats (M, 9), max_slack (M,))."""
         m = len(positions)
-        self._fit(int(np.diff(nb.indptr).max(initial=0)))
+        self.fit(int(np.diff(nb.indptr).max(initial=0)))
         out, stats, slack = np.empty((m, 2)), np.empty((m, STATS), dtype=np.int64), np.empty(m)
         args = (self.F, self.T, self.C, self.L, self.W, self.I, self.sense, self.base)
         velocities(*args, positions, v_max, nb.indptr, nb.indices, out, stats, slack)

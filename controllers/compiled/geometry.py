@@ -412,6 +412,11 @@ def project(tube: Any, points: FloatArray) -> Frame:
     pts = np.ascontiguousarray(points, dtype=float)
     out = np.empty((len(pts), 16))
     frames(F, T, pts, out)
+    return frame_of(out)
+
+
+def frame_of(out: FloatArray) -> Frame:
+    """The ``Frame`` of frames (M, 16) in ``tube.FramePoint`` order (``frames``' output)."""
     col = out.T.copy()  # one contiguous row per field
 
     def pair(i: int) -> FloatArray:

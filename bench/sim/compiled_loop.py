@@ -1,0 +1,195 @@
+"""The compiled closed loop (METHODS.md 3.3): the ideal robot's steps in compiled code.
+
+``runner.run`` builds its python loop (``runner._ClosedLoop``: the start state measured,
+the logs begun) and, where the compiled loop can run the controller and robot model
+(:func:`unsupported` says why not), hands it to :func:`run_steps`. That runs blocks of
+``BLOCK_STEPS`` steps in ``controllers.compiled.loop`` (sense by cell list, control by the
+controller's own kernel, integrate, measure), updating the loop's own arrays in place,
+and returns to Python per block for the progress bar, the step table, the CallInfo of
+each step, the trajectory rows the run keeps (``StateSampler``, ``record_trajectory``)
+and, within a block, only for what needs Python: the general wall search of rows
+outside their cross section or not certified (``Tube.settle_distance``) with the
+leaving test (``step_checks.outside``), and the error of a velocity beyond its bound.
+
+Every decision and figure is the python loop's with the same compiled controller, bit
+for bit (tested: trajectories, steps, arrivals, metrics but the wall-clock ones): the
+same neighbour sets in the same order, the same kernels, the same sums in numpy's
+order. ``call_ns`` and ``sense_ns`` are read by the monotonic clock inside compiled code
+around the controller kernel and the neighbour search: the kernels' own time, without
+the Python of an all-robots call (its checks and allocations, a few us).
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import controllers
+from bench.sim.robots import RobotModel
+from bench.sim.step_checks import (
+    SPEED_RTOL,
+    STALL_PROGRESS_M,
+    STALL_WINDOW_S,
+    check_velocities,
+    outside,
+)
+from controllers.compiled import COMPILED
+
+if TYPE_CHECKING:
+    from controllers.compiled.closed_loop import LoopKernel
+    from controllers.compiled.loop import Block
+
+BLOCK_STEPS = 50  # steps per compiled call (the python loop's progress-bar period)
+BLOCK_ROW_BYTES = float(1 << 26)  # at most this many bytes of trajectory rows per block
+
+
+def unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
+    """Why the compiled loop cannot run ``ctrl`` under ``model``; None when it can."""
+    if ctrl.impl != COMPILED:
+        return f"controller {ctrl.name!r} runs impl={ctrl.impl}"
+    from controllers.compiled.closed_loop import kernel_kind
+
+    if kernel_kind(ctrl) is None:
+        return f"controller {ctrl.name!r} has no compiled kernel the loop calls"
+    if not model.ideal:
+        return "the robot model is not the ideal robot (METHODS.md 3.1 runs in the python loop)"
+    return None
+
+
+def run_steps(loop: Any, n_max: int, dt: float, t_max: float, bar: Any) -> tuple[int, bool]:
+    """Steps 1..n_max of ``loop`` (a ``runner._ClosedLoop`` just built) in compiled code,
+    until no robot is active or the run stalls; (the last step, stalled)."""
+    kern = _kernel(loop, dt)
+    m = len(loop.p)
+    wanted = loop.traj is not None or loop.sampler is not None
+    block_steps = BLOCK_STEPS
+    if wanted:
+        block_steps = max(1, min(BLOCK_STEPS, int(BLOCK_ROW_BYTES // (16 * m))))
+    from controllers.compiled import loop as kernel
+
+    status = kernel.BLOCK_END
+    while kern.done < n_max and status == kernel.BLOCK_END:
+        first = kern.done + 1
+        last = min(n_max, (kern.done // block_steps + 1) * block_steps)
+        steps = range(first, last + 1)
+        want = np.array([_wants(loop, k) for k in steps], dtype=bool)
+        block = kern.block(len(steps), want)
+        status = kern.run(block, last)
+        while status == kernel.SETTLE:
+            _settle(loop, kern)
+            status = kern.finish(block)
+            if status == kernel.CONTINUE:
+                status = kern.run(block, last)
+        _flush(loop, kern, block, first)
+        if status == kernel.BAD_VELOCITY:
+            _raise_velocity(loop, kern)
+        if bar is not None:
+            bar.set_postfix(active=kern.active, refresh=False)
+            bar.update(min(kern.done * dt, t_max) - bar.n)
+    loop.idx = kern.state.idx[: kern.active].astype(np.intp)
+    loop.t_ref = float(kern.state.t_ref[0])
+    loop.motion.set_sums(kern.state.sums)
+    if loop.infos:
+        loop.ctrl.last = copy.copy(loop.infos[-1])
+    return kern.done, status == kernel.STALLED
+
+
+def _kernel(loop: Any, dt: float) -> LoopKernel:
+    """The compiled state of ``loop``: its own arrays (updated in place) and the settings."""
+    from controllers.compiled.closed_loop import LoopKernel
+    from controllers.compiled.loop import Settings, State
+
+    sc, ctrl = loop.scenario, loop.ctrl
+    m = len(loop.p)
+    path, prev, s_last = loop.motion.arrays()
+    idx = np.zeros(m, dtype=np.int64)
+    idx[: len(loop.idx)] = loop.idx
+    state = State(
+        p=loop.p,
+        v_max=np.ascontiguousarray(sc.v_max, dtype=float),
+        idx=idx,
+        arrival=loop.arrival,
+        left=loop.left,
+        path=path,
+        prev=prev,
+        s_last=s_last,
+        s_ref=loop.s_ref,
+        sums=loop.motion.sums(),
+        ints=np.array([len(loop.idx), 0, 0, 0, 0], dtype=np.int64),
+        t_ref=np.array([loop.t_ref]),
+    )
+    settings = Settings(
+        dt=float(dt),
+        radius=float(ctrl.sense_radius),
+        length=float(loop.tube.length),
+        eps_0=float(sc.eps_0),
+        speed_factor=1.0 + SPEED_RTOL,
+        stall_limit=STALL_WINDOW_S - 1e-9,
+        stall_progress=STALL_PROGRESS_M,
+    )
+    return LoopKernel(ctrl, settings, state)
+
+
+def _wants(loop: Any, k: int) -> bool:
+    """Whether step k's trajectory row may be kept (the sampler decides again on keeping)."""
+    return loop.traj is not None or (loop.sampler is not None and loop.sampler.wants(k))
+
+
+def _settle(loop: Any, kern: LoopKernel) -> None:
+    """The python part of a step's measurement: the general wall search of the rows the
+    foot-point search did not settle, and the leaving test (as the python loop)."""
+    from controllers.compiled.geometry import frame_of
+
+    n, x = kern.active, kern.scratch
+    pos = x.pos[:n].copy()
+    frame = frame_of(x.frames[:n])
+    x.dist[:n] = loop.tube.settle_distance(pos, frame, x.dist[:n].copy(), x.ok[:n].copy())
+    x.outside[:n] = outside(loop.tube, pos, frame)
+
+
+def _flush(loop: Any, kern: LoopKernel, block: Block, first: int) -> None:
+    """The block's rows into the loop's logs: step table, timings, CallInfo, trajectory."""
+    from controllers.compiled.loop import ROWS
+
+    done = int(kern.state.ints[ROWS])  # the block's steps done
+    log = loop.log
+    log.time_s.extend(block.time[:done].tolist())
+    log.active.extend(block.active[:done].tolist())
+    log.min_pair_distance_m.extend(block.pair[:done].tolist())
+    log.min_boundary_distance_m.extend(block.bound[:done].tolist())
+    loop.call_ns.extend(block.call_ns[:done].tolist())
+    loop.sense_ns.extend(block.sense_ns[:done].tolist())
+    for b in range(done):
+        loop.infos.append(_info(kern, block, b))
+    r = 0
+    for b in range(done):
+        if not block.want[b]:
+            continue
+        row, r = block.rows[r], r + 1
+        if loop.traj is not None:
+            loop.traj.append(row)
+        if loop.sampler is not None and loop.sampler.wants(first + b):
+            loop.sampler.keep(first + b, row if loop.traj is not None else row.copy())
+
+
+def _info(kern: LoopKernel, block: Block, b: int) -> controllers.CallInfo:
+    """Step b's CallInfo, as the controller's all-robots call sets ``last``."""
+    stats = block.stats[b]
+    if kern.kind == "apf":
+        return controllers.CallInfo(geometry_ns=int(stats[1]), build_ns=int(stats[2]))
+    from controllers.cbf_distributed import call_info
+
+    info = call_info(stats, float(block.slack[b]))
+    info.extra["robot_ns"] = block.robot_ns[b, : int(block.active[b])].copy()
+    return info
+
+
+def _raise_velocity(loop: Any, kern: LoopKernel) -> None:
+    """The runner's VelocityBoundError for the step that stopped on a velocity."""
+    n, x = kern.active, kern.scratch
+    idx: NDArray[np.intp] = kern.state.idx[:n].astype(np.intp)
+    check_velocities(loop.ctrl, x.v[:n].copy(), x.vm[:n].copy(), idx, kern.done + 1)
+    raise RuntimeError("the compiled loop stopped on a velocity the bound accepts")

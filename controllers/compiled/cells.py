@@ -1,0 +1,150 @@
+"""Neighbour sets and the closest pair inside compiled code: a uniform cell list (numba).
+
+``controllers.find_neighbours`` asks scipy's KD-tree, which compiled code cannot call.
+Here the robots are binned into square cells of side h >= R (1 + 2^-20) over their
+bounding box (a counting sort by cell, robots in index order within a cell), and robot i
+looks at the 3 x 3 cells around its own: any robot within R of it lies there, since two
+coordinates less than R apart fall in cells at most one apart (the margin 2^-20 R covers
+the rounding of (x - x0) / h for boxes up to ~1e9 R across). A pair is a neighbour pair
+when dx^2 + dy^2 <= R^2, dx = x_i - x_j: the KD-tree's own arithmetic for p = 2 (its
+squared distance summed from 0 in coordinate order, compared with R * R), so the sets
+are those of ``find_neighbours``, pairs at distance exactly R included (tested on random
+states, on cell borders and at distance R). Rows come out in the CSR layout of
+``controllers.Neighbours`` (both directions, each row in increasing index order).
+
+A box with more cells than ``4 M + 64`` takes larger cells (still >= R): memory and the
+build stay O(M). :func:`closest_pair` finds the smallest squared distance from the same
+cells, doubling h until some pair lies within h (then no closer pair can lie farther
+than one cell apart, the margin again covering rounding); it is the same value as the
+all-pairs minimum of ``bench.sim.metrics.min_pair_distance``, whose pairs have the same
+dx^2 + dy^2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+MARGIN = 1.0 + 2.0**-20  # cell side over the radius (module docstring)
+
+
+def cell_capacity(robots: int) -> int:
+    """Cells a grid of ``robots`` robots may use (its ``start`` array has one more)."""
+    return 4 * robots + 64
+
+
+@njit(cache=True, inline="always")
+def bin_robots(
+    pos: FloatArray, n: int, h: float, start: IntArray, order: IntArray, cell: IntArray
+) -> tuple[float, float, float, int, int]:
+    """Bin the first n robots into cells of side >= h: ``order`` lists the robots cell by
+    cell (index order within a cell), cell c holding order[start[c]:start[c + 1]];
+    ``cell`` is each robot's cell. Returns (x0, y0, side, nx, ny)."""
+    x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(n):
+        x0, x1 = min(x0, pos[i, 0]), max(x1, pos[i, 0])
+        y0, y1 = min(y0, pos[i, 1]), max(y1, pos[i, 1])
+    cap = len(start) - 1
+    side = h
+    nx = ny = 1
+    while True:
+        nx = int((x1 - x0) / side) + 1
+        ny = int((y1 - y0) / side) + 1
+        if nx * ny <= cap:
+            break
+        side *= 1.5
+    cells = nx * ny
+    for c in range(cells + 1):
+        start[c] = 0
+    for i in range(n):
+        c = int((pos[i, 1] - y0) / side) * nx + int((pos[i, 0] - x0) / side)
+        cell[i] = c
+        start[c + 1] += 1
+    for c in range(cells):
+        start[c + 1] += start[c]
+    for c in range(cells, 0, -1):  # fill from each cell's start: shift the ends down
+        start[c] = start[c - 1]
+    for i in range(n):
+        c = cell[i]
+        order[start[c + 1]] = i
+        start[c + 1] += 1
+    start[0] = 0
+    return x0, y0, side, nx, ny
+
+
+@njit(cache=True)
+def neighbours(
+    pos: FloatArray,
+    n: int,
+    radius: float,
+    start: IntArray,
+    order: IntArray,
+    cell: IntArray,
+    indptr: IntArray,
+    indices: IntArray,
+) -> int:
+    """The neighbour sets (|p_i - p_j| <= radius) of the first n robots into the CSR
+    ``indptr`` (n + 1), ``indices``; returns the entries written, or minus the entries
+    needed when ``indices`` is too short (nothing usable is written then)."""
+    _, _, side, nx, ny = bin_robots(pos, n, radius * MARGIN, start, order, cell)
+    r2 = radius * radius
+    cap = len(indices)
+    w = 0
+    indptr[0] = 0
+    for i in range(n):
+        xi, yi = pos[i, 0], pos[i, 1]
+        cx, cy = cell[i] % nx, cell[i] // nx
+        row = w
+        for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
+            for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
+                c = gy * nx + gx
+                for q in range(start[c], start[c + 1]):
+                    j = order[q]
+                    if j != i:
+                        dx, dy = xi - pos[j, 0], yi - pos[j, 1]
+                        if dx * dx + dy * dy <= r2:
+                            if w < cap:
+                                indices[w] = j
+                            w += 1
+        if w <= cap:  # the row in increasing index order (insertion sort: rows are short)
+            for a in range(row + 1, w):
+                j = indices[a]
+                b = a - 1
+                while b >= row and indices[b] > j:
+                    indices[b + 1] = indices[b]
+                    b -= 1
+                indices[b + 1] = j
+        indptr[i + 1] = w
+    return w if w <= cap else -w
+
+
+@njit(cache=True)
+def closest_pair(
+    pos: FloatArray, n: int, h: float, start: IntArray, order: IntArray, cell: IntArray
+) -> float:
+    """The smallest dx^2 + dy^2 over pairs of the first n robots (inf below two robots)."""
+    best = np.inf
+    side = h
+    while n >= 2:
+        _, _, side, nx, ny = bin_robots(pos, n, side, start, order, cell)
+        for i in range(n):
+            xi, yi = pos[i, 0], pos[i, 1]
+            cx, cy = cell[i] % nx, cell[i] // nx
+            for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
+                for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
+                    c = gy * nx + gx
+                    for q in range(start[c], start[c + 1]):
+                        j = order[q]
+                        if j > i:
+                            dx, dy = xi - pos[j, 0], yi - pos[j, 1]
+                            d2 = dx * dx + dy * dy
+                            if d2 < best:
+                                best = d2
+        if best * (MARGIN * MARGIN) <= side * side or (nx == 1 and ny == 1):
+            break
+        best = np.inf
+        side *= 2.0
+    return best

@@ -1,0 +1,131 @@
+"""The compiled closed loop's buffers and kernels, driven from Python (METHODS.md 3.3).
+
+:class:`LoopKernel` holds a run's state by robot id (``loop.State``: the caller's own
+arrays, updated in place), one step's scratch, and the controller's compiled tables
+(``CompiledAPF`` or ``CompiledCBF``: the same objects ``impl="compiled"`` calls). It runs
+blocks of steps (:meth:`run`, which grows the neighbour list or the CBF workspace itself
+when a step asks), and hands everything else back: ``loop.SETTLE``, ``loop.BAD_VELOCITY``
+and the ends of a run. Nothing here knows the harness (``bench.sim.compiled_loop`` is
+the runner's side).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers.base import ControllerError
+from controllers.compiled import loop
+from controllers.compiled.apf_kernel import CompiledAPF
+from controllers.compiled.cbf_kernel import STATS, CompiledCBF
+from controllers.compiled.cells import cell_capacity
+from controllers.compiled.geometry import tube_tables
+from controllers.compiled.walls import wall_tables
+
+FloatArray = NDArray[np.float64]
+NEIGHBOURS_PER_ROBOT = 16  # the neighbour list's first capacity (it grows when a step asks)
+
+
+def kernel_kind(ctrl: Any) -> str | None:
+    """``apf`` or ``cbf`` when ``ctrl`` runs a compiled kernel this loop can call, else None."""
+    compiled = getattr(ctrl, "compiled", None)
+    if isinstance(compiled, CompiledAPF):
+        return "apf"
+    if isinstance(compiled, CompiledCBF):
+        return "cbf"
+    return None
+
+
+class LoopKernel:
+    """A compiled run of ``ctrl``: its state (``loop.State``), scratch and kernels.
+
+    state: the run's arrays by robot id (``loop.State`` fields), kept and updated in place;
+    settings: ``loop.Settings``.
+    """
+
+    def __init__(self, ctrl: Any, settings: loop.Settings, state: loop.State) -> None:
+        kind = kernel_kind(ctrl)
+        if kind is None:
+            raise ControllerError(
+                f"{ctrl.name}: the compiled closed loop needs a compiled apf or "
+                "cbf-distributed controller"
+            )
+        self.kind, self.ctrl, self.settings, self.state = kind, ctrl, settings, state
+        self.F, self.T = tube_tables(ctrl.tube)
+        self.Ww, self.Cw = wall_tables(ctrl.tube)
+        m = len(state.p)
+        i64 = np.int64
+        self.scratch = loop.Scratch(
+            pos=np.zeros((m, 2)),
+            vm=np.zeros(m),
+            v=np.zeros((m, 2)),
+            frames=np.zeros((m, 16)),
+            s=np.zeros(m),
+            dist=np.zeros(m),
+            ok=np.zeros(m, dtype=np.bool_),
+            outside=np.zeros(m, dtype=np.bool_),
+            vals=np.zeros(m),
+            start=np.zeros(cell_capacity(m) + 1, dtype=i64),
+            order=np.zeros(m, dtype=i64),
+            cell=np.zeros(m, dtype=i64),
+            indptr=np.zeros(m + 1, dtype=i64),
+            indices=np.zeros(NEIGHBOURS_PER_ROBOT * m + 64, dtype=i64),
+            stats=np.zeros((m if kind == "cbf" else 1, STATS), dtype=i64),
+            slack=np.zeros(m if kind == "cbf" else 1),
+        )
+
+    @property
+    def active(self) -> int:
+        """Robots in the tube."""
+        return int(self.state.ints[loop.N_ACTIVE])
+
+    @property
+    def done(self) -> int:
+        """Steps done."""
+        return int(self.state.ints[loop.K_DONE])
+
+    def block(self, steps: int, want: NDArray[np.bool_]) -> loop.Block:
+        """Empty rows for the next ``steps`` steps; ``want``: which keep a trajectory row."""
+        m = len(self.state.p)
+        self.state.ints[loop.ROWS] = self.state.ints[loop.KEPT] = 0
+        i64 = np.int64
+        return loop.Block(
+            time=np.zeros(steps),
+            active=np.zeros(steps, dtype=i64),
+            pair=np.zeros(steps),
+            bound=np.zeros(steps),
+            call_ns=np.zeros(steps, dtype=i64),
+            sense_ns=np.zeros(steps, dtype=i64),
+            stats=np.zeros((steps, STATS), dtype=i64),
+            slack=np.zeros(steps),
+            robot_ns=np.zeros((steps, m) if self.kind == "cbf" else (1, 1), dtype=i64),
+            want=np.ascontiguousarray(want, dtype=np.bool_),
+            rows=np.empty((int(np.count_nonzero(want)), m, 2)),
+        )
+
+    def run(self, block: loop.Block, k_end: int) -> int:
+        """Steps until step ``k_end``, or until Python must act; the status (``loop``)."""
+        while True:
+            status = self._call(block, k_end)
+            if status != loop.SPACE:
+                return status
+            need = int(self.state.ints[loop.NEED])
+            if need > 0:  # the neighbour list
+                grown = np.zeros(2 * need, dtype=np.int64)
+                self.scratch = self.scratch._replace(indices=grown)
+            else:  # a robot with more neighbours than the CBF workspace has rows for
+                self.ctrl.compiled.fit(-need)
+
+    def finish(self, block: loop.Block) -> int:
+        """Finish a step measured up to SETTLE (scratch ``dist`` and ``outside`` set)."""
+        return int(loop.finish_step(self.settings, self.state, self.scratch, block))
+
+    def _call(self, block: loop.Block, k_end: int) -> int:
+        args = (self.Ww, self.Cw, self.settings, self.state, self.scratch, block, k_end)
+        if self.kind == "apf":
+            c = self.ctrl.compiled
+            return int(loop.block_apf(self.F, self.T, c.P, *args))
+        c = self.ctrl.compiled
+        return int(loop.block_cbf(self.F, self.T, c.C, c.L, c.W, c.I, c.sense, c.base, *args))

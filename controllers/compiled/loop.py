@@ -1,0 +1,423 @@
+"""The closed loop of METHODS.md 3 in compiled code, a block of steps per call (METHODS.md 3.3).
+
+Each step k, for the n active robots (compact, in id order, as the python runner):
+sense (``cells.neighbours``: the sets and CSR order of ``controllers.find_neighbours``),
+control (the compiled controller's all-robots kernel: ``apf_kernel.velocities`` or
+``cbf_kernel.velocities``, the very functions ``impl="compiled"`` calls), the velocity
+bound |v_i| <= v_m,i (1 + rtol), p <- p + v dt, then the measurement of the new state:
+the frames (``geometry.frames``), the wall distances (``walls.near_distances``), the
+closest pair (``cells.closest_pair``), arrivals (s - L >= -eps_0), leaving the tube,
+the motion sums of ``bench.sim.metrics.MotionLog`` (numpy's pairwise summation,
+:func:`pairwise_sum`, so the sums are numpy's bit for bit) and the stall reference.
+Clock reads (``native.monotonic_ns``) around the search and the controller give each
+step's sense_ns and call_ns.
+
+A call runs steps until ``k_end`` and returns a status; it returns early when Python
+must act: SETTLE (step k is measured but some row is outside its cross section or not
+certified by the wall search: Python runs the general wall search, ``Tube.settle_distance``,
+and the leaving test, then :func:`finish_step`), SPACE (the neighbour list or the CBF
+workspace is too small: Python grows it and calls again; step k restarts from its
+search, nothing of it was kept), BAD_VELOCITY (a velocity broke the bound: Python raises
+the runner's error from the velocities left in the scratch). Nothing here knows the
+harness: its constants come in ``Settings``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from controllers.compiled import apf_kernel, cbf_kernel
+from controllers.compiled.cells import closest_pair, neighbours
+from controllers.compiled.geometry import DT, S, frames
+from controllers.compiled.native import monotonic_ns
+from controllers.compiled.walls import near_distances
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+# State.ints: active robots, last step done, block rows written, trajectory rows written,
+# the capacity asked for by SPACE
+N_ACTIVE, K_DONE, ROWS, KEPT, NEED = range(5)
+# State.sums: MotionLog's running sums: sum |v|, robot-steps, sum |dv| / dt, reversals,
+# robot-steps with a previous v, arc length gained [m], robot-time [s]
+SUMS = 7
+# statuses of a call
+BLOCK_END, ALL_DONE, STALLED, SETTLE, SPACE, BAD_VELOCITY = range(6)
+CONTINUE = -1  # finish_step: the run goes on
+
+
+class Settings(NamedTuple):
+    """The run's constants: dt [s], the sense radius [m], the tube length L [m], eps_0 [m],
+    the speed factor 1 + rtol, the stall limit [s] and the stall progress [m]."""
+
+    dt: float
+    radius: float
+    length: float
+    eps_0: float
+    speed_factor: float
+    stall_limit: float
+    stall_progress: float
+
+
+class State(NamedTuple):
+    """The run, by robot id (M robots), kept between calls: positions, v_m, the active
+    ids (first ``ints[N_ACTIVE]``), arrival and left times (NaN), MotionLog's path, last
+    velocity and last arc length, the stall reference s_ref, the sums, ``ints``, and
+    ``t_ref`` (1,), the time of the last progress."""
+
+    p: FloatArray
+    v_max: FloatArray
+    idx: IntArray
+    arrival: FloatArray
+    left: FloatArray
+    path: FloatArray
+    prev: FloatArray
+    s_last: FloatArray
+    s_ref: FloatArray
+    sums: FloatArray
+    ints: IntArray
+    t_ref: FloatArray
+
+
+class Scratch(NamedTuple):
+    """One step's compact arrays (M rows): positions, v_m, velocities, frames (M, 16), s,
+    wall distances and certificates, outside flags, values to sum, the cells (start,
+    order, cell), the CSR neighbours, the CBF per-robot figures and slacks."""
+
+    pos: FloatArray
+    vm: FloatArray
+    v: FloatArray
+    frames: FloatArray
+    s: FloatArray
+    dist: FloatArray
+    ok: NDArray[np.bool_]
+    outside: NDArray[np.bool_]
+    vals: FloatArray
+    start: IntArray
+    order: IntArray
+    cell: IntArray
+    indptr: IntArray
+    indices: IntArray
+    stats: IntArray
+    slack: FloatArray
+
+
+class Block(NamedTuple):
+    """One row per step of the block: time, active robots, closest pair and wall distance
+    [m], call and sense time [ns], the CallInfo figures (``cbf_kernel.STATS`` order) and
+    max slack, each robot's call time (CBF; (1, 1) else); ``want``: the steps whose
+    trajectory row goes into ``rows`` (R, M, 2), NaN for robots no longer in the tube."""
+
+    time: FloatArray
+    active: IntArray
+    pair: FloatArray
+    bound: FloatArray
+    call_ns: IntArray
+    sense_ns: IntArray
+    stats: IntArray
+    slack: FloatArray
+    robot_ns: IntArray
+    want: NDArray[np.bool_]
+    rows: FloatArray
+
+
+PAIRWISE_BLOCK = 128  # numpy's PW_BLOCKSIZE: a block summed with 8 accumulators
+PAIRWISE_DEPTH = 64  # the split's depth is log2(n / 128) + 1 < 64 for any int64 n
+
+
+@njit(cache=True, inline="always")
+def _pairwise_block(a: FloatArray, lo: int, n: int) -> float:
+    """numpy's pairwise_sum of a[lo:lo + n] for n <= 128: sequential below 8, else 8
+    accumulators combined as ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)), the rest
+    added in turn."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        j = lo + i
+        r0, r1, r2, r3 = r0 + a[j], r1 + a[j + 1], r2 + a[j + 2], r3 + a[j + 3]
+        r4, r5, r6, r7 = r4 + a[j + 4], r5 + a[j + 5], r6 + a[j + 6], r7 + a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def pairwise_sum(a: FloatArray, lo: int, n: int) -> float:
+    """a[lo:lo + n].sum() as numpy adds it, bit for bit: 0.0 + pairwise(a), where pairwise
+    splits n > 128 at n2 = n // 2 - (n // 2) % 8 and adds the halves' sums (left + right),
+    and sums a block of up to 128 by :func:`_pairwise_block`.
+
+    The split is walked with an explicit stack, not by recursion: numba's disk cache
+    cannot hold a recursive kernel (a cached recursive function crashes when loaded)."""
+    if n <= PAIRWISE_BLOCK:
+        return 0.0 + _pairwise_block(a, lo, n)
+    los = np.empty(PAIRWISE_DEPTH, dtype=np.int64)
+    ns = np.empty(PAIRWISE_DEPTH, dtype=np.int64)
+    stage = np.empty(PAIRWISE_DEPTH, dtype=np.int64)  # 0 new, 1 left pending, 2 right pending
+    left = np.empty(PAIRWISE_DEPTH)
+    top = 0
+    los[0], ns[0], stage[0] = lo, n, 0
+    val = 0.0
+    while True:
+        m = ns[top]
+        if m > PAIRWISE_BLOCK:  # a new node: its left half first
+            half = m // 2
+            half -= half % 8
+            stage[top] = 1
+            los[top + 1], ns[top + 1], stage[top + 1] = los[top], half, 0
+            top += 1
+            continue
+        val = _pairwise_block(a, los[top], m)
+        top -= 1
+        while top >= 0:  # hand val to the parents
+            if stage[top] == 1:  # the left half's sum: now the right half
+                half = ns[top] // 2
+                half -= half % 8
+                left[top], stage[top] = val, 2
+                los[top + 1], ns[top + 1], stage[top + 1] = los[top] + half, ns[top] - half, 0
+                top += 1
+                break
+            val = left[top] + val  # both halves: left + right
+            top -= 1
+        if top < 0:
+            return 0.0 + val
+
+
+@njit(cache=True, inline="always")
+def _sense(Q: Settings, St: State, X: Scratch) -> int:
+    """The active robots' compact positions and v_m, and their neighbours; the CSR entries
+    (minus those needed when the list is too short)."""
+    n = St.ints[N_ACTIVE]
+    for i in range(n):
+        r = St.idx[i]
+        X.pos[i, 0], X.pos[i, 1] = St.p[r, 0], St.p[r, 1]
+        X.vm[i] = St.v_max[r]
+    return neighbours(X.pos, n, Q.radius, X.start, X.order, X.cell, X.indptr, X.indices)
+
+
+@njit(cache=True, inline="always")
+def _advance(Q: Settings, St: State, X: Scratch) -> int:
+    """Check the velocities in X.v, record them (``MotionLog.record``) and integrate:
+    BAD_VELOCITY (nothing changed) or CONTINUE."""
+    n, dt = St.ints[N_ACTIVE], Q.dt
+    for i in range(n):
+        speed = math.hypot(X.v[i, 0], X.v[i, 1])
+        if not speed <= X.vm[i] * Q.speed_factor:  # NaN, inf or too fast
+            return BAD_VELOCITY
+        X.vals[i] = speed
+    s = St.sums
+    s[0] += pairwise_sum(X.vals, 0, n)  # MotionLog.record
+    s[1] += n
+    seen = reversals = 0
+    for i in range(n):
+        r = St.idx[i]
+        vx, vy = X.v[i, 0], X.v[i, 1]
+        St.path[r] += X.vals[i] * dt
+        px, py = St.prev[r, 0], St.prev[r, 1]
+        if not math.isnan(px):
+            X.vals[seen] = math.hypot(vx - px, vy - py)
+            seen += 1
+            if vx * px + vy * py < 0.0:
+                reversals += 1
+        St.prev[r, 0], St.prev[r, 1] = vx, vy
+        X.pos[i, 0] = X.pos[i, 0] + vx * dt  # p <- p + v dt
+        X.pos[i, 1] = X.pos[i, 1] + vy * dt
+        St.p[r, 0], St.p[r, 1] = X.pos[i, 0], X.pos[i, 1]
+    s[2] += pairwise_sum(X.vals, 0, seen) / dt
+    s[3] += reversals
+    s[4] += seen
+    return CONTINUE
+
+
+@njit(cache=True, inline="always")
+def _measure(F: FloatArray, T: Any, Ww: FloatArray, Cw: Any, St: State, X: Scratch) -> int:
+    """Frames and foot-point wall distances of the new state: SETTLE if some row is outside
+    its cross section or not certified (Python then settles), else CONTINUE."""
+    n = St.ints[N_ACTIVE]
+    frames(F, T, X.pos[:n], X.frames[:n])
+    for i in range(n):
+        X.s[i] = X.frames[i, S]
+    near_distances(Ww, Cw, X.pos[:n], X.s[:n], X.dist[:n], X.ok[:n])
+    settle = False
+    for i in range(n):
+        X.outside[i] = False
+        settle = settle or not (X.ok[i] and X.frames[i, DT] >= 0.0)
+    return SETTLE if settle else CONTINUE
+
+
+@njit(cache=True)
+def finish_step(Q: Settings, St: State, X: Scratch, B: Block) -> int:
+    """Step k = ints[K_DONE] + 1 measured (X.dist settled, X.outside set): its block row,
+    trajectory row, progress, arrivals and removals (the python runner's ``advance``);
+    ALL_DONE, STALLED or CONTINUE."""
+    n, k, b = St.ints[N_ACTIVE], St.ints[K_DONE] + 1, St.ints[ROWS]
+    t = k * Q.dt
+    B.time[b], B.active[b] = t, n
+    B.pair[b] = math.sqrt(closest_pair(X.pos, n, Q.radius, X.start, X.order, X.cell))
+    if n < 2:
+        B.pair[b] = np.nan
+    low = np.inf
+    for i in range(n):
+        low = min(low, X.dist[i])
+    B.bound[b] = low if n else np.nan
+    if B.want[b]:
+        r = St.ints[KEPT]
+        B.rows[r] = np.nan
+        for i in range(n):
+            j = St.idx[i]
+            B.rows[r, j, 0], B.rows[r, j, 1] = St.p[j, 0], St.p[j, 1]
+        St.ints[KEPT] = r + 1
+    seen, moved = 0, False  # MotionLog.arc and the stall reference
+    for i in range(n):
+        r = St.idx[i]
+        X.s[i] -= Q.length  # l(p) = s - L
+        if not math.isnan(St.s_last[r]):
+            X.vals[seen] = X.s[i] - St.s_last[r]
+            seen += 1
+        St.s_last[r] = X.s[i]
+        moved = moved or X.s[i] - St.s_ref[r] >= Q.stall_progress
+    St.sums[5] += pairwise_sum(X.vals, 0, seen)
+    St.sums[6] += float(seen) * Q.dt
+    if moved:
+        for i in range(n):
+            St.s_ref[St.idx[i]] = X.s[i]
+        St.t_ref[0] = t
+    kept = 0
+    for i in range(n):
+        r = St.idx[i]
+        if X.outside[i]:
+            St.left[r] = t
+        elif X.s[i] >= -Q.eps_0:
+            St.arrival[r] = t
+            St.t_ref[0] = t  # an arrival is progress
+        else:
+            St.idx[kept] = r
+            kept += 1
+    St.ints[N_ACTIVE], St.ints[K_DONE], St.ints[ROWS] = kept, k, b + 1
+    if kept == 0:
+        return ALL_DONE
+    if t - St.t_ref[0] >= Q.stall_limit:
+        return STALLED
+    return CONTINUE
+
+
+@njit(cache=True, inline="always")
+def _rest(
+    F: FloatArray, T: Any, Ww: FloatArray, Cw: Any, Q: Settings, St: State, X: Scratch, B: Block
+) -> int:
+    """A step after its control: advance, measure, finish (or the status that stops it)."""
+    status = _advance(Q, St, X)
+    if status == CONTINUE:
+        status = _measure(F, T, Ww, Cw, St, X)
+    if status == CONTINUE:
+        status = finish_step(Q, St, X, B)
+    return status
+
+
+@njit(cache=True, inline="always")
+def _start_row(B: Block, b: int, sense_ns: int, call_ns: int) -> None:
+    B.sense_ns[b], B.call_ns[b] = sense_ns, call_ns
+    for c in range(B.stats.shape[1]):
+        B.stats[b, c] = 0
+    B.slack[b] = 0.0
+
+
+@njit(cache=True)
+def block_apf(
+    F: FloatArray,
+    T: Any,
+    P: Any,
+    Ww: FloatArray,
+    Cw: Any,
+    Q: Settings,
+    St: State,
+    X: Scratch,
+    B: Block,
+    k_end: int,
+) -> int:
+    """Steps of a compiled ``apf`` run up to step k_end (module docstring); the status."""
+    while St.ints[K_DONE] < k_end:
+        n = St.ints[N_ACTIVE]
+        t0 = monotonic_ns()
+        w = _sense(Q, St, X)
+        t1 = monotonic_ns()
+        if w < 0:
+            St.ints[NEED] = -w
+            return SPACE
+        geo, build = apf_kernel.velocities(
+            F, T, P, X.pos[:n], X.vm[:n], X.indptr[: n + 1], X.indices, X.frames, X.v[:n]
+        )
+        b = St.ints[ROWS]
+        _start_row(B, b, t1 - t0, monotonic_ns() - t1)
+        B.stats[b, 1], B.stats[b, 2] = geo, build
+        status = _rest(F, T, Ww, Cw, Q, St, X, B)
+        if status != CONTINUE:
+            return status
+    return BLOCK_END
+
+
+@njit(cache=True)
+def block_cbf(
+    F: FloatArray,
+    T: Any,
+    C: Any,
+    L: Any,
+    W: FloatArray,
+    I: IntArray,
+    sense: NDArray[np.int32],
+    base: FloatArray,
+    Ww: FloatArray,
+    Cw: Any,
+    Q: Settings,
+    St: State,
+    X: Scratch,
+    B: Block,
+    k_end: int,
+) -> int:
+    """Steps of a compiled ``cbf-distributed`` run up to step k_end; the status. SPACE also
+    when a robot has more neighbours than the workspace has rows for (ints[NEED] < 0)."""
+    while St.ints[K_DONE] < k_end:
+        n = St.ints[N_ACTIVE]
+        t0 = monotonic_ns()
+        w = _sense(Q, St, X)
+        t1 = monotonic_ns()
+        if w < 0:
+            St.ints[NEED] = -w
+            return SPACE
+        width = 0
+        for i in range(n):
+            width = max(width, X.indptr[i + 1] - X.indptr[i])
+        if C.sides + 2 + width > L.cap:
+            St.ints[NEED] = -width
+            return SPACE
+        cbf_kernel.velocities(
+            F, T, C, L, W, I, sense, base, X.pos[:n], X.vm[:n], X.indptr[: n + 1],
+            X.indices, X.v[:n], X.stats[:n], X.slack[:n],
+        )  # fmt: skip
+        b = St.ints[ROWS]
+        _start_row(B, b, t1 - t0, monotonic_ns() - t1)
+        top = 0.0
+        for i in range(n):
+            for c in range(B.stats.shape[1]):
+                B.stats[b, c] += X.stats[i, c]
+            top = max(top, X.slack[i])
+            B.robot_ns[b, i] = X.stats[i, 0]
+        B.slack[b] = top
+        status = _rest(F, T, Ww, Cw, Q, St, X, B)
+        if status != CONTINUE:
+            return status
+    return BLOCK_END
