@@ -59,10 +59,25 @@ def unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
     return None
 
 
-def run_steps(loop: Any, n_max: int, dt: float, t_max: float, bar: Any) -> tuple[int, bool]:
-    """Steps 1..n_max of ``loop`` (a ``runner._ClosedLoop`` just built) in compiled code,
-    until no robot is active or the run stalls; (the last step, stalled)."""
+def prepare(loop: Any, dt: float) -> LoopKernel:
+    """The compiled state of ``loop`` (a ``runner._ClosedLoop`` just built), its kernel
+    loaded (compiled, or read from numba's disk cache) by a call that runs no step: the
+    start-up the runner reports apart from the loop's time (``startup_s``)."""
+    from controllers.compiled import loop as kernel
+
     kern = _kernel(loop, dt)
+    status = kern.run(kern.block(0, np.zeros(0, dtype=bool)), 0)
+    if status != kernel.BLOCK_END:  # pragma: no cover - a call of no step does nothing
+        raise RuntimeError(f"the compiled loop's load call returned status {status}")
+    return kern
+
+
+def run_steps(
+    loop: Any, kern: LoopKernel, n_max: int, dt: float, t_max: float, bar: Any
+) -> tuple[int, bool]:
+    """Steps 1..n_max of ``loop`` (a ``runner._ClosedLoop`` just built; ``kern`` from
+    :func:`prepare`) in compiled code, until no robot is active or the run stalls; (the
+    last step, stalled)."""
     m = len(loop.p)
     wanted = loop.traj is not None or loop.sampler is not None
     block_steps = BLOCK_STEPS

@@ -56,7 +56,7 @@ if TYPE_CHECKING:
     from tube import Frame
 
 # Wall-clock entries of metrics.json; every other entry is deterministic.
-TIMING_KEYS = ("call_median_us", "sense_median_us", "wall_s")
+TIMING_KEYS = ("call_median_us", "sense_median_us", "wall_s", "startup_s")
 AUTO = "auto"  # run(closed_loop=...): the compiled loop where it can run, else the python one
 LOOPS = (AUTO, PYTHON, COMPILED)
 
@@ -70,7 +70,8 @@ class RunResult:
     arrival times, NaN where not arrived; times_s: (T+1,); trajectory: (T+1, M, 2)
     with NaN after a robot arrived, or None; call_ns, sense_ns: (T,) wall time of
     each controller call and neighbour search [ns]; call_infos: the controller's
-    ``CallInfo`` of each step.
+    ``CallInfo`` of each step; loop_note: why the python loop ran a controller that has a
+    compiled kernel (``closed_loop="auto"``), "" otherwise.
     """
 
     metrics: dict[str, Any]
@@ -81,6 +82,7 @@ class RunResult:
     call_ns: NDArray[np.int64]
     sense_ns: NDArray[np.int64]
     call_infos: list[controllers.CallInfo]
+    loop_note: str = ""
 
 
 class _ClosedLoop:
@@ -304,6 +306,7 @@ def run(
     module's python loop), ``python`` or ``compiled`` (a ScenarioError where it cannot
     run). metrics.json's ``loop`` says which ran (METHODS.md 3.3).
     """
+    start = time.perf_counter()
     ctrl = scenario.controller(controller) if isinstance(controller, str) else controller
     steps = run_steps(scenario, dt, t_max)
     dt, t_max, n_max = steps.dt, steps.t_max, steps.steps
@@ -314,13 +317,15 @@ def run(
         if model.ideal
         else _DisturbedLoop(scenario, ctrl, record_trajectory, model, dt, sampler)
     )
-    use = _which_loop(closed_loop, ctrl, model)
+    use, note = _which_loop(closed_loop, ctrl, model)
+    ctrl.reset()
+    kern = compiled_loop.prepare(loop, dt) if use == COMPILED else None
+    startup = time.perf_counter() - start
     bar = _progress_bar(t_max) if progress else None
     wall0 = time.perf_counter()
 
-    ctrl.reset()
-    if use == COMPILED:
-        k, stalled = compiled_loop.run_steps(loop, n_max, dt, t_max, bar)
+    if kern is not None:
+        k, stalled = compiled_loop.run_steps(loop, kern, n_max, dt, t_max, bar)
     else:
         k, stalled = _python_steps(loop, n_max, dt, t_max, bar)
     if bar is not None:
@@ -356,6 +361,7 @@ def run(
         "call_median_us": metrics.median_us(c_ns),
         "sense_median_us": metrics.median_us(s_ns),
         "wall_s": wall,
+        "startup_s": startup,
     }
     return RunResult(
         metrics=out,
@@ -366,6 +372,7 @@ def run(
         call_ns=c_ns,
         sense_ns=s_ns,
         call_infos=loop.infos,
+        loop_note=note,
     )
 
 
@@ -388,18 +395,23 @@ def _python_steps(
     return k, False
 
 
-def _which_loop(closed_loop: str, ctrl: controllers.Controller, model: RobotModel) -> str:
-    """``python`` or ``compiled``: the loop that runs (``run``'s ``closed_loop``)."""
+def _which_loop(
+    closed_loop: str, ctrl: controllers.Controller, model: RobotModel
+) -> tuple[str, str]:
+    """The loop that runs (``run``'s ``closed_loop``), ``python`` or ``compiled``, and why
+    the python loop runs where the compiled one could not ("" otherwise)."""
     if closed_loop not in LOOPS:
         raise ScenarioError(f"closed_loop must be one of {', '.join(LOOPS)}, got {closed_loop!r}")
     if closed_loop == PYTHON:
-        return PYTHON
+        return PYTHON, ""
     reason = compiled_loop.unsupported(ctrl, model)
     if reason is None:
-        return COMPILED
+        return COMPILED, ""
     if closed_loop == COMPILED:
-        raise ScenarioError(f"the compiled closed loop cannot run this: {reason}")
-    return PYTHON
+        raise ScenarioError(f"closed_loop=compiled cannot run this: {reason}")
+    if ctrl.impl != COMPILED:  # the python loop is the only loop of a python controller
+        return PYTHON, ""
+    return PYTHON, f"the python closed loop ran: {reason}"
 
 
 def _identity(scenario: Scenario, ctrl: controllers.Controller) -> dict[str, Any]:

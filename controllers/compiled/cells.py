@@ -40,20 +40,23 @@ def cell_capacity(robots: int) -> int:
 def bin_robots(
     pos: FloatArray, n: int, h: float, start: IntArray, order: IntArray, cell: IntArray
 ) -> tuple[float, float, float, int, int]:
-    """Bin the first n robots into cells of side >= h: ``order`` lists the robots cell by
-    cell (index order within a cell), cell c holding order[start[c]:start[c + 1]];
-    ``cell`` is each robot's cell. Returns (x0, y0, side, nx, ny)."""
+    """Bin the first n robots (finite positions) into cells of side >= h: ``order`` lists
+    the robots cell by cell (index order within a cell), cell c holding
+    order[start[c]:start[c + 1]]; ``cell`` is each robot's cell. Returns (x0, y0, side,
+    nx, ny)."""
     x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
+    if n == 0:
+        x0 = y0 = x1 = y1 = 0.0
     for i in range(n):
         x0, x1 = min(x0, pos[i, 0]), max(x1, pos[i, 0])
         y0, y1 = min(y0, pos[i, 1]), max(y1, pos[i, 1])
     cap = len(start) - 1
     side = h
     nx = ny = 1
-    while True:
-        nx = int((x1 - x0) / side) + 1
-        ny = int((y1 - y0) / side) + 1
-        if nx * ny <= cap:
+    while side < np.inf:  # the cell counts in floats first: a wide box never overflows int
+        fx, fy = (x1 - x0) / side, (y1 - y0) / side
+        if (fx + 1.0) * (fy + 1.0) <= cap:  # >= nx * ny below
+            nx, ny = int(fx) + 1, int(fy) + 1
             break
         side *= 1.5
     cells = nx * ny
