@@ -264,3 +264,26 @@ def test_what_the_compiled_loop_cannot_run_is_said() -> None:
     assert res.metrics["loop"] == "python" and "not the ideal robot" in res.loop_note
     central = runner.run(sc, "cbf-central", t_max=0.1)
     assert central.metrics["loop"] == "python"
+
+
+# -- simulate --closed-loop --------------------------------------------------------------------
+def test_simulate_closed_loop_option(tmp_path, capsys) -> None:
+    from bench import cli, files
+    from bench.commands import simulate
+
+    assert simulate.CLOSED_LOOPS == runner.LOOPS
+    base = ["simulate", "--scenario", "tello-lab", "--controller", "apf", "--t-max", "0.5"]
+    base += ["--no-figures", "--no-progress"]
+    out = tmp_path / "c"
+    argv = [*base, "--param", "impl=compiled", "--closed-loop", "compiled", "--out", str(out)]
+    assert cli.main(argv) == 0
+    assert "(compiled loop; start-up" in capsys.readouterr().out
+    assert files.read_json(out / "metrics.json")["loop"] == "compiled"
+    assert cli.main([*base, "--closed-loop", "compiled", "--out", str(tmp_path / "p")]) == 2
+    err = capsys.readouterr().err
+    assert "closed_loop=compiled cannot run this: controller 'apf' runs impl=python" in err
+    noisy = [*base, "--param", "impl=compiled", "--sensing-noise", "0.01", "--seed", "1"]
+    assert cli.main([*noisy, "--out", str(tmp_path / "n")]) == 0
+    assert "note: the python closed loop ran: the robot model is not the ideal robot" in (
+        capsys.readouterr().err
+    )

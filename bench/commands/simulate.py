@@ -17,6 +17,7 @@ if TYPE_CHECKING:
     from bench.sim.scenarios import Scenario
 
 HELP = "run one controller on one scenario and write its metrics and figures"
+CLOSED_LOOPS = ("auto", "python", "compiled")  # bench.sim.runner.LOOPS
 
 DESCRIPTION = """\
 Run one controller on one scenario in the closed loop (single integrators,
@@ -90,6 +91,15 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="also write animation.mp4 (10 frames per simulated second; see `tubebench animate`)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip the two PNG figures")
+    p.add_argument(
+        "--closed-loop",
+        choices=CLOSED_LOOPS,
+        default=CLOSED_LOOPS[0],
+        help="the loop that runs the steps: auto (default) the compiled loop for a compiled "
+        "apf or cbf-distributed (--param impl=compiled) with the ideal robot, the python loop "
+        "otherwise; python; compiled (an error where it cannot run). Both give the same "
+        "bits (docs/METHODS.md 3.3)",
+    )
     ca.add_allow_large_dt(p)
     ca.add_yes(p, f"{defaults.MAX_STEPS:,} steps (t_max / dt)")
     ca.add_progress(p, None)
@@ -182,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
             progress=args.progress,
             record_trajectory=figures or args.save_trajectory or args.animate,
             robot=model,
+            closed_loop=args.closed_loop,
         )
     except runner.VelocityBoundError as exc:
         print(f"tubebench: controller error: {exc}", file=sys.stderr)
@@ -192,6 +203,8 @@ def run(args: argparse.Namespace) -> int:
         trajectories.save(out / trajectories.FILE, res, sc, args.controller)
     if figures:
         sim_figures.save_figures(res, sc, out / "figures")
+    if res.loop_note:
+        print(f"tubebench: note: {res.loop_note}", file=sys.stderr)
     print(summary(res.metrics))
     if args.animate:
         track = trajectories.track(res, args.controller)
@@ -236,10 +249,19 @@ def summary(m: dict[str, Any]) -> str:
         ),
         ("progress speed ds/dt [m/s]", num("progress_speed_mps", ".4g")),
         ("controller call, median [us]", num("call_median_us", ".1f")),
-        ("steps / wall time [s]", f"{m['steps']} / {num('wall_s', '.2f')}"),
+        ("steps / wall time [s]", f"{m['steps']} / {num('wall_s', '.2f')}{loop_text(m)}"),
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def loop_text(m: dict[str, Any]) -> str:
+    """The closed loop of a run and its start-up, e.g. " (compiled loop; start-up 1.2 s)"."""
+    if "loop" not in m:
+        return ""
+    startup = m.get("startup_s")
+    start = f"; start-up {startup:.2f} s" if isinstance(startup, float) else ""
+    return f" ({m['loop']} loop{start})"
 
 
 def robot_text(m: dict[str, Any]) -> str:

@@ -124,7 +124,7 @@ def _kernel(loop: Any, dt: float) -> LoopKernel:
     idx[: len(loop.idx)] = loop.idx
     state = State(
         p=loop.p,
-        v_max=np.ascontiguousarray(sc.v_max, dtype=float),
+        v_max=np.array(sc.v_max, dtype=float),  # a writable copy: the kernel's warm-up types
         idx=idx,
         arrival=loop.arrival,
         left=loop.left,

@@ -201,7 +201,9 @@ def time_closed_loop(
                 f"horizon cut to {horizon:g} s ({steps} steps) to fit budget {budget_s:g} s "
                 f"at an estimated {step_estimate_s * 1e3:.3g} ms per step"
             )
-    res = runner.run(scenario, controller, t_max=horizon)
+    # the python loop: its call_ns and sense_ns are the Python calls this view times
+    # (METHODS.md 5), also for a compiled controller (METHODS.md 3.3)
+    res = runner.run(scenario, controller, t_max=horizon, closed_loop="python")
     central = CENTRALIZED in controller.modes
     if not central and any("robot_ns" not in info.extra for info in res.call_infos):
         raise ValueError(

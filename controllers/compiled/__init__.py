@@ -98,6 +98,7 @@ def warm_up() -> dict[str, float]:
     import time
 
     import controllers
+    from controllers.compiled import closed_loop
     from controllers.neighbours import find_neighbours
     from tube import presets
 
@@ -114,5 +115,6 @@ def warm_up() -> dict[str, float]:
         ctrl.velocities(p, v, nb)
         ctrl.velocity_one(p[0], v[0], p[nb.of(0)])
         ctrl.compiled.timed_distributed(p, v, nb)  # type: ignore[attr-defined]
+        closed_loop.warm_up(ctrl, p, v)  # the compiled closed loop (METHODS.md 3.3)
         out[name] = time.perf_counter() - t0
     return out

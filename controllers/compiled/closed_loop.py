@@ -129,3 +129,39 @@ class LoopKernel:
             return int(loop.block_apf(self.F, self.T, c.P, *args))
         c = self.ctrl.compiled
         return int(loop.block_cbf(self.F, self.T, c.C, c.L, c.W, c.I, c.sense, c.base, *args))
+
+
+def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.01) -> int:
+    """Compile (or load from numba's cache) the loop kernel of ``ctrl`` by one step of the
+    robots at ``positions`` (a fresh state of the runner's types); the status it ended on.
+    ``controllers.compiled.warm_up`` calls it, so no run pays the compilation."""
+    m = len(positions)
+    state = loop.State(
+        p=np.array(positions, dtype=float),
+        v_max=np.array(v_max, dtype=float),
+        idx=np.arange(m, dtype=np.int64),
+        arrival=np.full(m, np.nan),
+        left=np.full(m, np.nan),
+        path=np.zeros(m),
+        prev=np.full((m, 2), np.nan),
+        s_last=np.full(m, np.nan),
+        s_ref=np.zeros(m),
+        sums=np.zeros(loop.SUMS),
+        ints=np.array([m, 0, 0, 0, 0], dtype=np.int64),
+        t_ref=np.zeros(1),
+    )
+    settings = loop.Settings(
+        dt=float(dt),
+        radius=float(ctrl.sense_radius),
+        length=float(ctrl.tube.length),
+        eps_0=0.0,
+        speed_factor=1.0 + 1e-9,
+        stall_limit=5.0,
+        stall_progress=0.01,
+    )
+    kern = LoopKernel(ctrl, settings, state)
+    block = kern.block(1, np.ones(1, dtype=np.bool_))
+    status = kern.run(block, 1)
+    if status == loop.SETTLE:  # the Python-side entry of the step's end, compiled too
+        status = kern.finish(block)
+    return status
