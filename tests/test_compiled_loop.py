@@ -287,3 +287,26 @@ def test_simulate_closed_loop_option(tmp_path, capsys) -> None:
     assert "note: the python closed loop ran: the robot model is not the ideal robot" in (
         capsys.readouterr().err
     )
+
+
+# -- the sweeps ------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", COMPILED)
+def test_a_compiled_safety_cell_s_row_does_not_depend_on_the_loop(name: str, monkeypatch) -> None:
+    """A sweep's impl=compiled cells run the compiled loop (auto) and record the python
+    loop's row: the loop is no key of safety.csv because it changes no figure of it."""
+    import functools
+
+    from bench import safety
+
+    cells = safety.safety_cells(
+        scenarios_=["tello-lab"], controllers_=[name], seeds=2, impls=["compiled"], t_max=3.0
+    )
+    cell = next(c for c in cells if c.seed == 1)
+    rows = []
+    real = runner.run
+    for loop in ("python", "compiled"):
+        monkeypatch.setattr(runner, "run", functools.partial(real, closed_loop=loop))
+        (row,) = safety.run_safety_cell(cell)
+        rows.append({k: ("nan" if v != v else v) for k, v in row.items() if k != "timestamp"})
+    monkeypatch.setattr(runner, "run", real)
+    assert rows[0] == rows[1] and rows[0]["impl"] == "compiled" and rows[0]["seed"] == 1
