@@ -99,7 +99,7 @@ def test_cell_list_on_dense_states_of_a_run() -> None:
 def test_closest_pair_is_the_metrics_minimum_bit_for_bit(m: int) -> None:
     rng = np.random.default_rng(m)
     pos = rng.uniform(0, np.sqrt(m) * 2.0, (m, 2))
-    for h in (0.05, 1.0, 100.0):  # a start cell far below and far above the minimum
+    for h in (0.0, 0.05, 1.0, 100.0):  # a start cell far below and far above the minimum
         assert cell_closest(pos, h) == metrics.min_pair_distance(pos)
     pos[m // 2] = pos[0]  # coincident robots
     assert cell_closest(pos, 1.0) == 0.0 == metrics.min_pair_distance(pos)

@@ -15,9 +15,9 @@ states, on cell borders and at distance R). Rows come out in the CSR layout of
 A box with more cells than ``4 M + 64`` takes larger cells (still >= R): memory and the
 build stay O(M). :func:`closest_pair` finds the smallest squared distance from the same
 cells, doubling h until some pair lies within h (then no closer pair can lie farther
-than one cell apart, the margin again covering rounding); it is the same value as the
-all-pairs minimum of ``bench.sim.metrics.min_pair_distance``, whose pairs have the same
-dx^2 + dy^2.
+than one cell apart, the margin again covering rounding), each pair of adjacent cells
+visited once; it is the same value as the all-pairs minimum of
+``bench.sim.metrics.min_pair_distance``, whose pairs have the same dx^2 + dy^2.
 """
 
 from __future__ import annotations
@@ -124,28 +124,57 @@ def neighbours(
     return w if w <= cap else -w
 
 
+@njit(cache=True, inline="always")
+def _pairs_min(
+    pos: FloatArray, start: IntArray, order: IntArray, a: int, b: int, best: float
+) -> float:
+    """min(best, the smallest dx^2 + dy^2 of a robot of cell a and one of cell b > a)."""
+    for p in range(start[a], start[a + 1]):
+        i = order[p]
+        xi, yi = pos[i, 0], pos[i, 1]
+        for q in range(start[b], start[b + 1]):
+            j = order[q]
+            dx, dy = xi - pos[j, 0], yi - pos[j, 1]
+            d2 = dx * dx + dy * dy
+            if d2 < best:
+                best = d2
+    return best
+
+
 @njit(cache=True)
 def closest_pair(
     pos: FloatArray, n: int, h: float, start: IntArray, order: IntArray, cell: IntArray
 ) -> float:
-    """The smallest dx^2 + dy^2 over pairs of the first n robots (inf below two robots)."""
+    """The smallest dx^2 + dy^2 over pairs of the first n robots (inf below two robots).
+
+    h > 0: the first cell side to try (any value gives the same result; one near the
+    closest distance saves passes). Each pair of robots in one cell or in two adjacent
+    cells is visited once (the cell's own pairs and its four forward neighbours); the
+    squares of dx and -dx are equal, so the minimum is that of every such pair."""
     best = np.inf
-    side = h
+    side = h if h > 0.0 else 1.0
     while n >= 2:
         _, _, side, nx, ny = bin_robots(pos, n, side, start, order, cell)
-        for i in range(n):
-            xi, yi = pos[i, 0], pos[i, 1]
-            cx, cy = cell[i] % nx, cell[i] // nx
-            for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
-                for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
-                    c = gy * nx + gx
-                    for q in range(start[c], start[c + 1]):
+        for cy in range(ny):
+            for cx in range(nx):
+                c = cy * nx + cx
+                for p in range(start[c], start[c + 1]):  # pairs within the cell
+                    i = order[p]
+                    xi, yi = pos[i, 0], pos[i, 1]
+                    for q in range(p + 1, start[c + 1]):
                         j = order[q]
-                        if j > i:
-                            dx, dy = xi - pos[j, 0], yi - pos[j, 1]
-                            d2 = dx * dx + dy * dy
-                            if d2 < best:
-                                best = d2
+                        dx, dy = xi - pos[j, 0], yi - pos[j, 1]
+                        d2 = dx * dx + dy * dy
+                        if d2 < best:
+                            best = d2
+                if cx + 1 < nx:
+                    best = _pairs_min(pos, start, order, c, c + 1, best)
+                if cy + 1 < ny:
+                    if cx > 0:
+                        best = _pairs_min(pos, start, order, c, c + nx - 1, best)
+                    best = _pairs_min(pos, start, order, c, c + nx, best)
+                    if cx + 1 < nx:
+                        best = _pairs_min(pos, start, order, c, c + nx + 1, best)
         if best * (MARGIN * MARGIN) <= side * side or (nx == 1 and ny == 1):
             break
         best = np.inf

@@ -74,6 +74,7 @@ class LoopKernel:
             indices=np.zeros(NEIGHBOURS_PER_ROBOT * m + 64, dtype=i64),
             stats=np.zeros((m if kind == "cbf" else 1, STATS), dtype=i64),
             slack=np.zeros(m if kind == "cbf" else 1),
+            pair_side=np.array([settings.radius]),
         )
 
     @property

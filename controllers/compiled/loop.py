@@ -49,6 +49,7 @@ SUMS = 7
 # statuses of a call
 BLOCK_END, ALL_DONE, STALLED, SETTLE, SPACE, BAD_VELOCITY = range(6)
 CONTINUE = -1  # finish_step: the run goes on
+PAIR_SIDE_FACTOR = 1.25  # the closest pair's next first cell side over its last distance
 
 
 class Settings(NamedTuple):
@@ -87,7 +88,10 @@ class State(NamedTuple):
 class Scratch(NamedTuple):
     """One step's compact arrays (M rows): positions, v_m, velocities, frames (M, 16), s,
     wall distances and certificates, outside flags, values to sum, the cells (start,
-    order, cell), the CSR neighbours, the CBF per-robot figures and slacks."""
+    order, cell), the CSR neighbours, the CBF per-robot figures and slacks, and (1,) the
+    closest pair's first cell side [m] (the sense radius, then the last step's closest
+    distance times ``PAIR_SIDE_FACTOR``: one pass of ``cells.closest_pair`` mostly; the
+    value never depends on it)."""
 
     pos: FloatArray
     vm: FloatArray
@@ -105,6 +109,7 @@ class Scratch(NamedTuple):
     indices: IntArray
     stats: IntArray
     slack: FloatArray
+    pair_side: FloatArray
 
 
 class Block(NamedTuple):
@@ -267,9 +272,10 @@ def finish_step(Q: Settings, St: State, X: Scratch, B: Block) -> int:
     n, k, b = St.ints[N_ACTIVE], St.ints[K_DONE] + 1, St.ints[ROWS]
     t = k * Q.dt
     B.time[b], B.active[b] = t, n
-    B.pair[b] = math.sqrt(closest_pair(X.pos, n, Q.radius, X.start, X.order, X.cell))
-    if n < 2:
-        B.pair[b] = np.nan
+    d2 = closest_pair(X.pos, n, X.pair_side[0], X.start, X.order, X.cell)
+    B.pair[b] = math.sqrt(d2) if n >= 2 else np.nan
+    if d2 > 0.0 and d2 < np.inf:  # the next first cell side: this distance and a margin
+        X.pair_side[0] = math.sqrt(d2) * PAIR_SIDE_FACTOR
     low = np.inf
     for i in range(n):
         low = min(low, X.dist[i])
