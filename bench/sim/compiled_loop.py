@@ -2,7 +2,8 @@
 
 ``runner.run`` builds its python loop (``runner._ClosedLoop``: the start state measured,
 the logs begun) and, where the compiled loop can run the controller and robot model
-(:func:`unsupported` says why not), hands it to :func:`run_steps`. That runs blocks of
+(:func:`unsupported` says why not), hands it to :func:`prepare` (the kernel loaded
+before the loop's clock starts) and :func:`run_steps`. That runs blocks of
 ``BLOCK_STEPS`` steps in ``controllers.compiled.loop`` (sense by cell list, control by the
 controller's own kernel, integrate, measure), updating the loop's own arrays in place,
 and returns to Python per block for the progress bar, the step table, the CallInfo of

@@ -21,7 +21,10 @@ robots still in the tube (the *active* ones):
 
 Under a non-ideal ``bench.sim.robots.RobotModel`` (noise, latency, dropouts, a control
 period, actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1); with the
-ideal model (the default) it is the loop above, bit for bit.
+ideal model (the default) it is the loop above, bit for bit. A compiled ``apf`` or
+``cbf-distributed`` with the ideal robot runs these steps in compiled code
+(``bench.sim.compiled_loop``, METHODS.md 3.3; ``run(closed_loop=...)``), bit for bit
+this loop's.
 
 The run ends when every robot has arrived, at t_max (``timeout``), or when no
 active robot advanced ``STALL_PROGRESS_M`` of arc length within
