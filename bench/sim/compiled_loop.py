@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 import controllers
 from bench.sim.robots import RobotModel
+from bench.sim.scenario_checks import ScenarioError
 from bench.sim.step_checks import (
     SPEED_RTOL,
     STALL_PROGRESS_M,
@@ -37,12 +38,14 @@ from bench.sim.step_checks import (
     check_velocities,
     outside,
 )
-from controllers.compiled import COMPILED
+from controllers.compiled import COMPILED, PYTHON
 
 if TYPE_CHECKING:
     from controllers.compiled.closed_loop import LoopKernel
     from controllers.compiled.loop import Block
 
+AUTO = "auto"  # runner.run(closed_loop=...): the compiled loop where it can run, else python
+LOOPS = (AUTO, PYTHON, COMPILED)
 BLOCK_STEPS = 50  # steps per compiled call (the python loop's progress-bar period)
 BLOCK_ROW_BYTES = float(1 << 26)  # at most this many bytes of trajectory rows per block
 
@@ -71,6 +74,24 @@ def prepare(loop: Any, dt: float) -> LoopKernel:
     if status != kernel.BLOCK_END:  # pragma: no cover - a call of no step does nothing
         raise RuntimeError(f"the compiled loop's load call returned status {status}")
     return kern
+
+
+def choose(closed_loop: str, ctrl: controllers.Controller, model: RobotModel) -> tuple[str, str]:
+    """The loop that runs (``runner.run``'s ``closed_loop``), ``python`` or ``compiled``, and
+    why the python loop runs a compiled controller the compiled loop cannot ("" otherwise);
+    a ScenarioError for an unknown name or ``compiled`` where it cannot run."""
+    if closed_loop not in LOOPS:
+        raise ScenarioError(f"closed_loop must be one of {', '.join(LOOPS)}, got {closed_loop!r}")
+    if closed_loop == PYTHON:
+        return PYTHON, ""
+    reason = unsupported(ctrl, model)
+    if reason is None:
+        return COMPILED, ""
+    if closed_loop == COMPILED:
+        raise ScenarioError(f"closed_loop=compiled cannot run this: {reason}")
+    if ctrl.impl != COMPILED:  # the python loop is the only loop of a python controller
+        return PYTHON, ""
+    return PYTHON, f"the python closed loop ran: {reason}"
 
 
 def run_steps(

@@ -47,12 +47,12 @@ from numpy.typing import NDArray
 import controllers
 from bench.sim import compiled_loop, metrics, robots, sensing
 from bench.sim.robots import RobotModel
-from bench.sim.scenario_checks import ScenarioError, run_steps
+from bench.sim.scenario_checks import run_steps
 from bench.sim.state_sampler import StateSampler
 from bench.sim.step_checks import SPEED_RTOL as SPEED_RTOL  # the runner's names, as before
 from bench.sim.step_checks import STALL_PROGRESS_M, STALL_WINDOW_S, check_velocities, outside
 from bench.sim.step_checks import VelocityBoundError as VelocityBoundError
-from controllers.compiled import COMPILED, PYTHON
+from controllers.compiled import COMPILED
 
 if TYPE_CHECKING:
     from bench.sim.scenarios import Scenario
@@ -60,8 +60,7 @@ if TYPE_CHECKING:
 
 # Wall-clock entries of metrics.json; every other entry is deterministic.
 TIMING_KEYS = ("call_median_us", "sense_median_us", "wall_s", "startup_s")
-AUTO = "auto"  # run(closed_loop=...): the compiled loop where it can run, else the python one
-LOOPS = (AUTO, PYTHON, COMPILED)
+AUTO, LOOPS = compiled_loop.AUTO, compiled_loop.LOOPS  # run(closed_loop=...)
 
 
 @dataclass
@@ -320,7 +319,7 @@ def run(
         if model.ideal
         else _DisturbedLoop(scenario, ctrl, record_trajectory, model, dt, sampler)
     )
-    use, note = _which_loop(closed_loop, ctrl, model)
+    use, note = compiled_loop.choose(closed_loop, ctrl, model)
     ctrl.reset()
     kern = compiled_loop.prepare(loop, dt) if use == COMPILED else None
     startup = time.perf_counter() - start
@@ -396,25 +395,6 @@ def _python_steps(
         if loop.stalled(t):
             return k, True
     return k, False
-
-
-def _which_loop(
-    closed_loop: str, ctrl: controllers.Controller, model: RobotModel
-) -> tuple[str, str]:
-    """The loop that runs (``run``'s ``closed_loop``), ``python`` or ``compiled``, and why
-    the python loop runs where the compiled one could not ("" otherwise)."""
-    if closed_loop not in LOOPS:
-        raise ScenarioError(f"closed_loop must be one of {', '.join(LOOPS)}, got {closed_loop!r}")
-    if closed_loop == PYTHON:
-        return PYTHON, ""
-    reason = compiled_loop.unsupported(ctrl, model)
-    if reason is None:
-        return COMPILED, ""
-    if closed_loop == COMPILED:
-        raise ScenarioError(f"closed_loop=compiled cannot run this: {reason}")
-    if ctrl.impl != COMPILED:  # the python loop is the only loop of a python controller
-        return PYTHON, ""
-    return PYTHON, f"the python closed loop ran: {reason}"
 
 
 def _identity(scenario: Scenario, ctrl: controllers.Controller) -> dict[str, Any]:
