@@ -20,7 +20,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 WAIT_S = 600.0  # the longest we wait for the compiler after the states are recorded [s]
-COMMAND = (sys.executable, "-m", "controllers.compiled")  # prints "NAME: SECONDS s ..." lines
+# prints "NAME: SECONDS s ..." lines; no closed-loop kernels: the bench runs no compiled
+# closed loop (its timing's closed-loop view is the python loop, METHODS.md 3.3)
+COMMAND = (sys.executable, "-m", "controllers.compiled", "--no-loop")
 
 
 @dataclass

@@ -91,14 +91,15 @@ class RobotTimes:
                 setattr(self, name, _i64(m))
 
 
-def warm_up() -> dict[str, float]:
+def warm_up(closed_loop: bool = True) -> dict[str, float]:
     """Compile (or load from the cache) every kernel on a small case; seconds per controller.
 
-    Its first step is :func:`check_cache` (which the kernels' tables would run anyway)."""
+    Its first step is :func:`check_cache` (which the kernels' tables would run anyway).
+    closed_loop: also the compiled closed loop's kernels (METHODS.md 3.3)."""
     import time
 
     import controllers
-    from controllers.compiled import closed_loop
+    from controllers.compiled import closed_loop as loop
     from controllers.neighbours import find_neighbours
     from tube import presets
 
@@ -115,6 +116,7 @@ def warm_up() -> dict[str, float]:
         ctrl.velocities(p, v, nb)
         ctrl.velocity_one(p[0], v[0], p[nb.of(0)])
         ctrl.compiled.timed_distributed(p, v, nb)  # type: ignore[attr-defined]
-        closed_loop.warm_up(ctrl, p, v)  # the compiled closed loop (METHODS.md 3.3)
+        if closed_loop:
+            loop.warm_up(ctrl, p, v)  # the compiled closed loop (METHODS.md 3.3)
         out[name] = time.perf_counter() - t0
     return out
