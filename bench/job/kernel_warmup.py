@@ -20,9 +20,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 WAIT_S = 600.0  # the longest we wait for the compiler after the states are recorded [s]
-# prints "NAME: SECONDS s ..." lines; no closed-loop kernels: the bench runs no compiled
-# closed loop (its timing's closed-loop view is the python loop, METHODS.md 3.3)
-COMMAND = (sys.executable, "-m", "controllers.compiled", "--no-loop")
+# prints "NAME: SECONDS s ..." lines; the closed-loop kernels too: the bench runs compiled
+# closed loops (the largest swarms' states, the safety and robustness sets: METHODS.md 4.6),
+# though its timing's closed-loop view is the python loop (METHODS.md 3.3)
+COMMAND = (sys.executable, "-m", "controllers.compiled")
 
 
 @dataclass
