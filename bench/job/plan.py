@@ -44,10 +44,13 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   paper's scenarios (M <= 20: about as costly as its neighbour form there);
   ``FULL`` runs as many seeds as the default configurations. The default
   configurations run ``BENCH_SAFETY_SEEDS`` = 8 seeds (``tubebench safety`` and
-  ``FULL``: 10), the all-pairs form and the stress scenarios 2 (``FULL``: 10 and 3):
-  with the compiled curves and M = 10,000 in the timing phase, a quiet run took 520 s
-  with 10, 3 and 3 (safety 209 s, 22-27 s for each pair of seeds beyond the first four)
-  and 509 s with 8, 3 and 3, over the 480 s headroom line of the 600 s target.
+  ``FULL``: 10), the all-pairs form and the stress scenarios 2 (``FULL``: 10 and 3).
+  Every controller that has a compiled impl runs in it there (``loop_impl``).
+
+The cost of a default run on each machine is in its ``bench.json``; the target is 8
+minutes on the slower 2-core kind (AMD EPYC). Where the run is slower, the safety seeds
+beyond the first two are left out at the deadline (and said so); the timing phase itself
+has no deadline.
 """
 
 from __future__ import annotations
@@ -228,7 +231,7 @@ DEFAULT = BenchPlan(
     stress_seeds=2,
     t_max=None,
     sim_t_max=None,
-    repeats=3,
+    repeats=2,
     central_forms=(*FORMS, ALL_PAIRS),
     family_max_robots=(("cbf-central", 100),),
     impls=("python", "compiled"),

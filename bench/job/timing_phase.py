@@ -7,7 +7,8 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   (the APF's closed loop, cbf-central's: METHODS.md 5), recorded once and cached, while
   a second process compiles the numba kernels (``bench.job.kernel_warmup``; ``kernels``:
   the time waited for it afterwards and the kernels' load into this process, so that no
-  timed cell pays for compiling);
+  timed cell pays for compiling); ``states, compiled``: then the states a compiled
+  controller records (the largest APF swarms), from the filled cache;
 - ``pass r`` (r < ``plan.repeats``): the scaling series, every method at every M on
   each state family: ``apf`` (both calls), ``cbf-central`` in each pair form of
   ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed``, then
@@ -216,9 +217,13 @@ class TimingPhase:
         top = dict(self.plan.family_max_robots).get(family)
         return [m for m in self.plan.robots if top is None or m <= top]
 
-    def record_states(self) -> None:
-        """Every swarm's states, each family, before any timing (their cost apart)."""
+    def record_states(self, compiled: bool) -> None:
+        """Every swarm's states, each family, before any timing (their cost apart): those
+        recorded by a python controller (``compiled`` False), or those recorded by a
+        compiled one (``bench.timing.states.recording_impl``; True), which run once the
+        background warm-up has filled numba's cache, so that no kernel compiles twice."""
         from bench.timing.cells import reference_states
+        from bench.timing.states import recording_impl
 
         p = self.plan
         for family in p.families:
@@ -226,6 +231,8 @@ class TimingPhase:
             if family in p.density_families:
                 swarms += [(p.density_robots, d) for d in p.densities]
             for m, d in swarms:
+                if (recording_impl(family, m) is not None) != compiled:
+                    continue
                 self.sweep.bar.set_postfix_str(f"states of {family} M={m}")
                 reference_states(self.cell("apf", m, density=d, states_from=family))
 
@@ -419,8 +426,9 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
 
     try:
         with kernels_in_background("compiled" in plan.impls) as kernels:
-            timed("states", phase.record_states)
+            timed("states", phase.record_states, False)
         costs["kernels"] = round(kernels.waited_s + kernels.load_s, 1)  # after the states
+        timed("states, compiled", phase.record_states, True)
         for r in range(plan.repeats):
             timed(f"pass {r}", phase.run_pass, r)
         solver, names = phase.solver_cells()
