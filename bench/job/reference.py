@@ -7,8 +7,6 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from bench.timing.store import SAMPLES_DIR
-
 REFERENCE_FILES = (
     "REPORT.md",
     "timing.csv",
@@ -25,6 +23,8 @@ REFERENCE_FILES = (
 
 def samples_of(folder: Path) -> list[Path]:
     """The raw timing samples of a results folder (``bench.timing.store``)."""
+    from bench.timing.store import SAMPLES_DIR  # numpy: not at import (the CLI's parser)
+
     return sorted((folder / SAMPLES_DIR).glob("*.npz"))
 
 
@@ -38,6 +38,7 @@ def copy_reference(out: Path, reference: Path) -> list[Path]:
     broken links.
     """
     from bench import files
+    from bench.timing.store import SAMPLES_DIR
 
     copied = []
     names = [*REFERENCE_FILES, *sorted(f"{SAMPLES_DIR}/{p.name}" for p in samples_of(out))]
