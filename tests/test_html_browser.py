@@ -102,14 +102,7 @@ def test_the_page_in_chromium(browser: Any, report_folders: dict[str, Path], nam
 
     # hover: the mouse over the first median point of the per-step curves shows its values
     plot = "#fig-timing-step"
-    point = page.locator(f"{plot} .scatterlayer .trace:nth-child(2) .points path").first
-    point.scroll_into_view_if_needed()
-    box = point.bounding_box()
-    assert box is not None
-    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
-    label = page.locator(f"{plot} .hoverlayer .hovertext").first
-    label.wait_for(timeout=5000)
-    text = label.text_content() or ""
+    text = _hover(page, plot, trace=2)
     assert "median" in text and "p95" in text and "states" in text, text
 
     # legend click: the first curve's entry hides it (and its band)
