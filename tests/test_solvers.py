@@ -9,6 +9,8 @@ Objective error is measured on the QP as the solver sees it,
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -113,8 +115,10 @@ def test_registry_entries_complete() -> None:
 def fresh_installed():
     """``installed()`` is cached: forget it around a test that edits the registry."""
     solvers._installed.cache_clear()
+    solvers.is_installed.cache_clear()
     yield
     solvers._installed.cache_clear()
+    solvers.is_installed.cache_clear()
 
 
 def test_solver_added_by_one_registry_entry(
@@ -141,6 +145,17 @@ def test_solver_added_by_one_registry_entry(
         assert abs(f - f_ref) <= OBJ_RTOL * max(1.0, abs(f_ref))
 
 
+def test_creating_a_solver_imports_no_other_solver() -> None:
+    """``create`` checks the asked solver alone: building osqp imports neither cvxpy nor
+    qpsolvers (seconds in each worker process of a sweep)."""
+    code = (
+        "import sys; from controllers import solvers; solvers.create('osqp'); "
+        "print(sorted({'cvxpy', 'qpsolvers', 'proxsuite'} & set(sys.modules)))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
 def test_unknown_solver_lists_installed() -> None:
     with pytest.raises(ControllerError, match="unknown solver 'gurobo'.*installed: osqp"):
         solvers.create("gurobo")
@@ -148,6 +163,7 @@ def test_unknown_solver_lists_installed() -> None:
 
 def test_missing_solver_names_pip_package(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(solvers, "installed", lambda: ["osqp", "daqp"])
+    monkeypatch.setattr(solvers, "is_installed", lambda name: name in ("osqp", "daqp"))
     with pytest.raises(ControllerError, match=r"pip install proxsuite.*installed: osqp, daqp"):
         solvers.create("proxqp")
 

@@ -137,7 +137,16 @@ def installed() -> list[str]:
 
 @functools.cache
 def _installed() -> tuple[str, ...]:
-    return tuple(name for name, s in REGISTRY.items() if s.backend.available(s))
+    return tuple(name for name in REGISTRY if is_installed(name))
+
+
+@functools.cache
+def is_installed(name: str) -> bool:
+    """Whether the registered solver ``name`` is usable here (its back end finds it). One
+    solver's check imports its package alone: creating ``osqp`` does not import cvxpy
+    (seconds per worker process)."""
+    solver = REGISTRY[name]
+    return solver.backend.available(solver)
 
 
 def create(name: str, tol: float = 1e-6) -> Backend:
@@ -148,7 +157,7 @@ def create(name: str, tol: float = 1e-6) -> Backend:
             f"unknown solver {name!r}; known: {', '.join(REGISTRY)}; "
             f"installed: {', '.join(installed())}"
         )
-    if name not in installed():
+    if not is_installed(name):
         import qpsolvers
 
         raise ControllerError(
