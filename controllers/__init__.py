@@ -19,6 +19,7 @@ reads it without importing numpy or scipy).
 
 from __future__ import annotations
 
+import functools
 import importlib
 from importlib.metadata import entry_points
 from typing import TYPE_CHECKING, Any
@@ -72,7 +73,10 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module 'controllers' has no attribute {name!r}")
 
 
+@functools.cache
 def _entry_points() -> dict[str, str]:
+    """The controllers packages register, read once per process (the metadata scan takes
+    about 20 ms, and a sweep resolves hundreds of cells)."""
     return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 

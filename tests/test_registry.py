@@ -41,8 +41,10 @@ def fake_entry_points(monkeypatch):
             return eps.select(group=group) if group else eps
 
         monkeypatch.setattr(controllers, "entry_points", entry_points)
+        controllers._entry_points.cache_clear()
 
-    return install
+    yield install
+    controllers._entry_points.cache_clear()
 
 
 def test_builtins_listed(make):

@@ -1,7 +1,8 @@
 """Phase 2 of ``tubebench bench``: the simulation figures, :func:`run_sim_figures`.
 
 One run of ``bench.defaults.SIM_SCENARIO`` (seed 0, the preset start) per controller
-of ``bench.defaults.FIGURE_CONTROLLERS`` with its trajectory (``trajectory.npz``), drawn by
+of ``bench.defaults.FIGURE_CONTROLLERS``, each in the plan's ``loop_impl`` where it has it
+(the safety set's, METHODS.md 4.6), with its trajectory (``trajectory.npz``), drawn by
 ``bench.report.sim_figures`` into ``figures/sim/<controller>/``, in parallel; then the
 runs side by side in one animation (``figures/animation.mp4``, ``bench.report.animation``).
 Figures already drawn are kept (a resumed run skips them).
@@ -20,22 +21,30 @@ from bench.report.paths import SIM_FOLDER, animation_path
 TRAJECTORY = "trajectory.npz"  # each figure run's trajectory, beside its figures
 
 
-def sim_figure(controller: str, folder: str, t_max: float | None) -> list[str]:
-    """One run of ``controller`` on the simulation scenario and its figures in ``folder``."""
+def sim_figure(
+    controller: str, folder: str, t_max: float | None, impl: str | None = None
+) -> list[str]:
+    """One run of ``controller`` (in ``impl`` if it has it; None: its default) on the
+    simulation scenario and its figures in ``folder``."""
+    import controllers
     from bench import environment
     from bench.report import sim_figures
     from bench.sim import runner, scenarios, trajectories
 
     environment.pin_threads()
     sc = scenarios.get(defaults.SIM_SCENARIO)
-    res = runner.run(sc, sc.controller(controller), t_max=t_max, record_trajectory=True)
+    given = {"impl": impl} if impl in controllers.get_class(controller).impls else {}
+    ctrl = sc.controller(controller, **given)
+    res = runner.run(sc, ctrl, t_max=t_max, record_trajectory=True)
     trajectories.save(Path(folder) / TRAJECTORY, res, sc, controller)
     return [str(p) for p in sim_figures.save_figures(res, sc, folder)]
 
 
-def _guarded_sim(controller: str, folder: str, t_max: float | None) -> tuple[str, str]:
+def _guarded_sim(
+    controller: str, folder: str, t_max: float | None, impl: str | None
+) -> tuple[str, str]:
     try:
-        sim_figure(controller, folder, t_max)
+        sim_figure(controller, folder, t_max, impl)
     except Exception as exc:  # reported, and the bench goes on to the report
         return controller, f"{type(exc).__name__}: {exc}"
     return controller, ""
@@ -73,7 +82,8 @@ def run_sim_figures(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> di
     )
     try:
         par = Parallel(n_jobs=n, backend="loky", return_as="generator_unordered")
-        for ctrl, err in par(delayed(_guarded_sim)(c, f, plan.sim_t_max) for c, f in todo):
+        runs = (delayed(_guarded_sim)(c, f, plan.sim_t_max, plan.loop_impl) for c, f in todo)
+        for ctrl, err in par(runs):
             if err:
                 failed.append(f"{ctrl}: {err}")
                 bar.write(f"figure run failed: {ctrl}: {err}", file=sys.stderr)

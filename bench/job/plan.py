@@ -10,8 +10,10 @@ on 2 cores). The wall time and load average of each phase of a run are in its
 - timing (serial): the scaling series (every method at every M, on each state
   family) runs ``repeats`` times, in passes that alternate the order of M, so the
   claims' intervals see the drift between passes; only the first pass of the
-  default state family times the closed-loop view. Each timed pass (a replay mode
-  or the closed-loop view) stops after ``budget_s`` and is marked ``budget_hit``
+  default state family times the closed-loop view, with a budget of its own
+  (``closed_loop_budget_s``: 1 s, a sample of about a hundred steps at M = 1000;
+  ``FULL``: ``budget_s``). Each timed pass (a replay mode or the closed-loop view)
+  stops after its budget and is marked ``budget_hit``
   (the claims then say "inconclusive (trimmed)"); a cell's fixed cost is its
   reference run and closed-loop view over the scenario's timing horizon
   (``bench.timing.cells.DEFAULT_HORIZON_S``); QP cells time the closed-loop view
@@ -20,10 +22,11 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   ``qp_min_robots`` only while the next cell is predicted to fit its budget
   (:func:`bench.job.timing_phase.should_continue`); the solver-comparison cells
   time the replay view only, with ``solver_budget_s``; cbf-central's pair forms are
-  :class:`PairForm` s: the naive all-pairs form runs one pass up to M = 200 (50 on
-  cbf-central's states) without a pass budget (its M bounds it), and ``FULL`` runs
-  it up to M = 1000; the state families other than the APF's stop at
-  ``family_max_robots`` (cbf-central's at M = 100; ``FULL``: 1000). The series has
+  :class:`PairForm` s: the default plan times the neighbour-row and the R*-certified
+  forms on the APF's states; ``FULL`` adds the naive all-pairs form (one pass up to
+  M = 1000, without a pass budget: its M bounds it) and cbf-central's own states (the
+  second state family, up to ``family_max_robots``: M = 1000), which together cost
+  about 100 s of the default run on the slow AMD EPYC. The series has
   each impl of ``impls``: apf and cbf-distributed also compiled (replay view only:
   their closed loop is mostly the runner's own cost), in the density variation of
   claim (c) as well (``density_robots``, ``densities``). The largest swarms
@@ -33,18 +36,20 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   predicts their pass from the last pass time per state, so it stops a QP curve
   there only if that pass would exceed its 10 s.
 - figures: one run per controller (horizon ``sim_t_max``), in parallel.
-- robustness (all cores): 42 closed-loop runs, one seed (``robustness_seeds``): two
-  seeds cost about twice the phase's ~60 s share of the target;
+- apf_forms (all cores): the six runs of the two APF forms;
+- robustness (all cores): 21 closed-loop runs on ``robustness_scenarios`` (tello-lab;
+  ``FULL``: paper-sine too), one seed (``robustness_seeds``);
 - safety (all cores): the costliest runs start first; the seeds beyond the first
   two run only while they are predicted to end before the deadline
   (:func:`bench.job.safety_phase.run_safety`), so a slower machine leaves seeds
   out instead of overrunning (``bench.json`` records them, and every table and
   verdict resting on fewer seeds than planned says so), and running the command
-  again adds them. cbf-central's all-pairs form runs ``pair_seeds`` seeds on the
-  paper's scenarios (M <= 20: about as costly as its neighbour form there);
-  ``FULL`` runs as many seeds as the default configurations. The default
-  configurations run ``BENCH_SAFETY_SEEDS`` = 8 seeds (``tubebench safety`` and
-  ``FULL``: 10), the all-pairs form and the stress scenarios 2 (``FULL``: 10 and 3).
+  again adds them. The default configurations run ``BENCH_SAFETY_SEEDS`` = 8 seeds
+  (``tubebench safety`` and ``FULL``: 10); the other relaxations, cbf-central's
+  all-pairs form on the paper's scenarios (M <= 20: about as costly as its neighbour
+  form there) and the stress scenarios one seed, the preset start (``FULL``: 3, 10
+  and 3), so that the first batch (seeds 0-1, which always runs) fits the default
+  run's share on the slow AMD EPYC.
   Every controller that has a compiled impl runs in it there (``loop_impl``).
 
 The cost of a default run on each machine is in its ``bench.json``; the target is 8
@@ -130,6 +135,7 @@ class BenchPlan:
     qp_min_robots: int  # QP controllers are always timed up to this M
     states: int  # K recorded states per swarm
     budget_s: float  # wall-time budget of each timed pass [s]
+    closed_loop_budget_s: float | None  # the closed-loop view's budget [s] (None: budget_s)
     horizon_s: float | None  # reference run and closed-loop view [s] (None: timing's default)
     closed_loop_max_robots: int  # QP cells above this M skip the closed-loop view
     # the density variation of claim (c): apf and cbf-distributed in each impl of ``impls``
@@ -144,6 +150,7 @@ class BenchPlan:
     t_max: float | None  # safety horizon [s] (None: the scenario's)
     sim_t_max: float | None  # horizon of the figure runs [s] (None: the scenario's)
     robustness_seeds: int = 1  # seeds of the robustness set (bench.job.robustness_phase)
+    robustness_scenarios: tuple[str, ...] = ("paper-sine", "tello-lab")  # its scenarios
     # cbf-central's pair forms besides its default in the safety sweep (METHODS.md 4.3, 9.d),
     # on the safety scenarios with its default relaxation, and their seeds
     safety_pair_forms: tuple[str, ...] = ("all",)
@@ -212,6 +219,7 @@ DEFAULT = BenchPlan(
     qp_min_robots=200,
     states=defaults.STATES,
     budget_s=4.0,
+    closed_loop_budget_s=1.0,
     horizon_s=None,
     closed_loop_max_robots=defaults.CLOSED_LOOP_MAX_ROBOTS,
     density_robots=100,
@@ -226,17 +234,19 @@ DEFAULT = BenchPlan(
     solver_budget_s=2.0,
     scenarios=defaults.SAFETY_SCENARIOS,
     seeds=BENCH_SAFETY_SEEDS,
-    variant_seeds=3,
-    pair_seeds=2,
-    stress_seeds=2,
+    variant_seeds=1,
+    pair_seeds=1,
+    stress_seeds=1,
     t_max=None,
     sim_t_max=None,
     repeats=2,
-    central_forms=(*FORMS, ALL_PAIRS),
+    families=(defaults.REFERENCE_CONTROLLER,),
+    central_forms=FORMS,
     family_max_robots=(("cbf-central", 100),),
     impls=("python", "compiled"),
     large=LARGE,
     loop_impl="compiled",
+    robustness_scenarios=("tello-lab",),
 )
 
 # The heavy parts: more passes, the naive all-pairs form and cbf-central's states up to
@@ -246,12 +256,16 @@ FULL_TOP = (("apf", 1000), ("cbf-central", 1000))
 FULL = replace(
     DEFAULT,
     seeds=defaults.SAFETY_SEEDS,
+    variant_seeds=3,
     pair_seeds=defaults.SAFETY_SEEDS,
     stress_seeds=3,
     repeats=6,
+    closed_loop_budget_s=None,
+    families=defaults.STATE_FAMILIES,
     central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=FULL_TOP)),
     family_max_robots=(("cbf-central", 1000),),
     density_families=defaults.STATE_FAMILIES,
+    robustness_scenarios=("paper-sine", "tello-lab"),
 )
 
 QUICK = BenchPlan(
@@ -259,6 +273,7 @@ QUICK = BenchPlan(
     qp_min_robots=10,
     states=5,
     budget_s=1.0,
+    closed_loop_budget_s=None,
     horizon_s=1.0,
     closed_loop_max_robots=10,
     density_robots=10,

@@ -1,10 +1,10 @@
 """Phase 4 of ``tubebench bench``: the robustness set (``robustness.csv``), :func:`run_robustness`.
 
 A small, fixed set of the robustness sweep (``bench.robustness``, METHODS.md 3.2):
-``SCENARIOS`` (paper-sine and tello-lab), every controller of
-``bench.defaults.CONTROLLERS`` with its default relaxation, one level per
-disturbance axis (``LEVELS``; the control period at the scenario's dt, not the fine
-step of the step-size study) and the ideal reference, for ``plan.robustness_seeds``
+``plan.robustness_scenarios`` (the default plan: tello-lab; ``FULL``: paper-sine too),
+every controller of ``bench.defaults.CONTROLLERS`` with its default relaxation, one
+level per disturbance axis (``LEVELS``; the control period at the scenario's dt, not the
+fine step of the step-size study) and the ideal reference, for ``plan.robustness_seeds``
 seeds, on all cores, every controller in ``plan.loop_impl`` where it has it
 (``bench.job.plan.in_loop_impl``). The full grid, every relaxation form and the margin search are
 ``tubebench robustness`` (``make bench-full``). Then ``robustness_summary.csv`` and
@@ -19,7 +19,6 @@ from typing import Any
 from bench import defaults
 from bench.job.plan import BenchPlan, in_loop_impl
 
-SCENARIOS = ("paper-sine", "tello-lab")
 LEVELS = {
     "sensing-noise": (0.02,),  # sigma [m]: where a probe saw both CBFs cross 2 r_s
     "latency": (0.05,),  # tau_d [s]
@@ -36,7 +35,7 @@ def bench_set(plan: BenchPlan) -> Any:
     from bench import robustness
 
     return robustness.RobustnessPlan(
-        scenarios=SCENARIOS,
+        scenarios=plan.robustness_scenarios,
         controllers=defaults.CONTROLLERS,
         relax=(),
         levels=dict(LEVELS),

@@ -117,9 +117,9 @@ class BenchRecord:
 
 # Outputs kept whole by a resumed run (not cell by cell), and the plan fields they depend on.
 PLAN_OUTPUTS = {
-    "figures/sim": ("sim_t_max",),
-    "figures/animation.mp4": ("sim_t_max",),
-    "figures/animation.gif": ("sim_t_max",),
+    "figures/sim": ("sim_t_max", "loop_impl"),
+    "figures/animation.mp4": ("sim_t_max", "loop_impl"),
+    "figures/animation.gif": ("sim_t_max", "loop_impl"),
     "apf_forms.csv": ("sim_t_max", "scenarios"),
 }
 
@@ -194,6 +194,7 @@ def run_bench(
     from bench import environment, files
     from bench.report.document import write_report
     from bench.report.html_page import write_html
+    from bench.report.inputs import load as load_inputs
 
     start = time.perf_counter()  # the setup (folder check, environment) counts too
     plan = QUICK if quick else FULL if full else DEFAULT
@@ -208,15 +209,16 @@ def run_bench(
     deadline = None if budget_min is None else start + 60.0 * budget_min - REPORT_RESERVE_S
     record.phase("timing", run_timing, plan, out, progress)
     record.phase("figures", run_sim_figures, plan, out, jobs, progress)
-    record.phase("apf_forms", run_apf_forms, plan, out)
+    record.phase("apf_forms", run_apf_forms, plan, out, jobs)
     record.phase("robustness", run_robustness, plan, out, jobs, progress)
     record.phase("safety", run_safety, plan, out, jobs, progress, deadline)
     record.data["total_s"] = round(time.perf_counter() - start, 1)  # before the report
     record.data["finished"] = environment.utc_timestamp()
     record.save()
     t0 = time.perf_counter()
-    path = write_report(out)
-    write_html(out)
+    inputs = load_inputs(out)  # the claims judged once, for both pages
+    path = write_report(out, inputs=inputs)
+    write_html(out, inputs)
     record.data["phases_s"]["report"] = round(time.perf_counter() - t0, 1)
     record.data["total_s"] = round(time.perf_counter() - start, 1)
     record.save()

@@ -131,10 +131,13 @@ def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
 @dataclass
 class TimingSweep:
     """Runs cells into ``timing.csv`` one at a time under one progress bar; keeps each
-    finished cell's rows (for the QP scaling rule) and counts what it did."""
+    finished cell's rows (for the QP scaling rule) and counts what it did. The file is
+    checked against the plan and read once (:meth:`start`), not at every cell."""
 
     csv: Path
     bar: Any
+    resumed: Any = None  # bench.tables.resume.Resume of the whole plan (start)
+    appender: Any = None  # bench.tables.sweep_files.TableAppender of csv (start)
     done: int = 0
     skipped: int = 0
     failed: list[str] = field(default_factory=list)
@@ -148,6 +151,13 @@ class TimingSweep:
         self.rows[schema.cell_key_strings([cell.key()], schema.TIMING)[0]] = rows
         return rows
 
+    def start(self, planned: list[Any]) -> None:
+        """Check ``csv`` once against every ``planned`` cell (what is done already)."""
+        from bench.tables import schema, sweep, sweep_files
+
+        self.resumed = sweep.check_resume(planned, schema.TIMING, self.csv)
+        self.appender = sweep_files.TableAppender(self.csv, schema.TIMING)
+
     def run(self, cells: list[Any], label: str, account: str = "") -> None:
         """Run ``cells``; their wall time adds to ``spent[account]`` (default: ``label``)."""
         from bench.tables import schema, sweep
@@ -158,7 +168,14 @@ class TimingSweep:
         self.bar.total += len(cells)
         self.bar.set_postfix_str(label)
         res = sweep.run_sweep(
-            cells, schema.TIMING, self.csv, jobs=1, progress=False, worker=self._worker
+            cells,
+            schema.TIMING,
+            self.csv,
+            jobs=1,
+            progress=False,
+            worker=self._worker,
+            resumed=self.resumed,
+            appender=self.appender,
         )
         self.failed.extend(f"{f.key}: {f.error}" for f in res.failed)
         for f in res.failed:
@@ -205,6 +222,7 @@ class TimingPhase:
             density=kw.pop("density", None),
             states=p.states_at(m),
             budget_s=kw.pop("budget_s", p.budget_at(m)),
+            closed_loop_budget_s=p.closed_loop_budget_s,
             horizon_s=p.horizon_s,
             closed_loop_max_robots=p.closed_loop_max_robots,
             states_dir=str(self.out / "states"),
@@ -416,6 +434,7 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
     bar = tqdm(total=0, disable=not progress, **opts)
     sweep = TimingSweep(out / "timing.csv", bar)
     phase = TimingPhase(plan, out, sweep)
+    sweep.start(phase.plan_cells())
     costs: dict[str, float] = {}
 
     def timed(name: str, fn: Any, *args: Any) -> Any:

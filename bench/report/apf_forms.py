@@ -90,9 +90,25 @@ def compare(
     scenario_names: Sequence[str] = PAPER_SCENARIOS,
     forms: Sequence[str] = FORMS,
     t_max: float | None = None,
+    jobs: int = 1,
 ) -> list[dict[str, Any]]:
-    """:func:`measure` for every scenario and form, in that order (horizon ``t_max`` [s])."""
-    return [measure(s, c, t_max) for s in scenario_names for c in forms]
+    """:func:`measure` for every scenario and form, in that order (horizon ``t_max`` [s]),
+    in ``jobs`` processes (each run on a core of its own; 1: in this one)."""
+    runs = [(s, c) for s in scenario_names for c in forms]
+    if jobs <= 1 or len(runs) <= 1:
+        return [measure(s, c, t_max) for s, c in runs]
+    from joblib import Parallel, delayed
+
+    par = Parallel(n_jobs=min(jobs, len(runs)), backend="loky")
+    return list(par(delayed(_pinned_measure)(s, c, t_max) for s, c in runs))
+
+
+def _pinned_measure(scenario_name: str, controller: str, t_max: float | None) -> dict[str, Any]:
+    """:func:`measure` in a worker process, its BLAS threads pinned to 1 (METHODS.md 5)."""
+    from bench import environment
+
+    environment.pin_threads()
+    return measure(scenario_name, controller, t_max)
 
 
 HEADERS = (

@@ -308,7 +308,13 @@ def _to_bool(value: object) -> bool:
 
 def sort(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     """Rows sorted by the row key (files are written sorted)."""
-    return df.sort_values(list(table.row_key), kind="stable").reset_index(drop=True)
+    return df.iloc[sort_order(df, table)].reset_index(drop=True)
+
+
+def sort_order(df: pd.DataFrame, table: Table) -> list[int]:
+    """Positions of ``df``'s rows in the order :func:`sort` gives (stable)."""
+    flat = df.reset_index(drop=True)
+    return [int(i) for i in flat.sort_values(list(table.row_key), kind="stable").index]
 
 
 def key_strings(df: pd.DataFrame, columns: tuple[str, ...]) -> list[str]:

@@ -47,7 +47,7 @@ from bench.errors import UsageError
 from bench.tables import resume, schema
 from bench.tables.schema import NA, Table
 from bench.tables.settings import to_columns
-from bench.tables.sweep_files import CellFailure, ErrorLog, append_rows, remove_stale_temps
+from bench.tables.sweep_files import CellFailure, ErrorLog, TableAppender, remove_stale_temps
 
 
 class Cell(Protocol):
@@ -321,6 +321,7 @@ def run_sweep(
     desc: str | None = None,
     force: bool = False,
     resumed: resume.Resume | None = None,
+    appender: TableAppender | None = None,
 ) -> SweepResult:
     """Run the cells not yet in ``out_csv``, merging each one's rows into it as it finishes.
 
@@ -335,7 +336,9 @@ def run_sweep(
     force: replace rows made with other settings, and repair a damaged file, after
         backing it up (:func:`bench.tables.resume.prepare`); without it such a file is an error
         before any work. resumed: the result of :func:`check_resume` for these cells, if
-        the caller checked already.
+        the caller checked already. appender: the writer of ``out_csv`` (a caller that
+        runs several sweeps into one file keeps one, so the file is read once; None: one
+        for this sweep).
     Returns a :class:`SweepResult`; failed cells are also in ``<table>.errors.json``.
     """
     from tqdm import tqdm
@@ -354,6 +357,7 @@ def run_sweep(
     skipped = len(unique) - len(todo)
     errors = ErrorLog(out_csv)
     errors.forget(done & set(texts))
+    store = appender or TableAppender(out_csv, table)
 
     failures: list[CellFailure] = []
     finished = 0
@@ -372,7 +376,7 @@ def run_sweep(
             if ok:
                 stamp = to_columns(resume.planned_settings(cells[index]), table)
                 payload = [{**row, **stamp} for row in payload]
-                ok, payload = _merge(out_csv, table, payload, keys[index], texts[index])
+                ok, payload = _merge(store, payload, keys[index], texts[index])
             if ok:
                 finished += 1
                 errors.succeeded(texts[index])
@@ -400,12 +404,12 @@ def run_sweep(
 
 
 def _merge(
-    out_csv: Path, table: Table, rows: list[dict[str, Any]], key: dict[str, Any], text: str
+    store: TableAppender, rows: list[dict[str, Any]], key: dict[str, Any], text: str
 ) -> tuple[bool, Any]:
-    """Check a finished cell's rows and merge them into ``out_csv``; (ok, rows or error)."""
+    """Check a finished cell's rows and merge them into the table; (ok, rows or error)."""
     try:
-        _check_rows(rows, key, text, table)
-        append_rows(out_csv, table, rows)
+        _check_rows(rows, key, text, store.table)
+        store.append(rows)
     except (schema.SchemaError, ValueError) as exc:
         return False, (f"{type(exc).__name__}: {exc}", traceback.format_exc())
     return True, rows

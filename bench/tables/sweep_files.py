@@ -48,19 +48,50 @@ def append_rows(out_csv: Path, table: Table, rows: Sequence[dict[str, Any]]) -> 
     A row whose row key is already in the file replaces the old row (no duplicates).
     Returns the table as written.
     """
-    new = schema.normalize(pd.DataFrame(list(rows)), table)
-    if out_csv.exists():
-        old = table_file.read(out_csv, table)
-        new_keys = set(schema.key_strings(new, table.row_key))
-        keep = [k not in new_keys for k in schema.key_strings(old, table.row_key)]
-        parts = [df for df in (old[keep], new) if len(df)]
+    return TableAppender(out_csv, table).append(rows)
+
+
+class TableAppender:
+    """The rows of ``out_csv`` as one writer merges into it, cell after cell: the file is
+    read once (at the first :meth:`append`), then each append merges in memory and
+    rewrites the file atomically, sorted by the row key, so a sweep of n cells reads it
+    once instead of n times. Only for a file nobody else writes meanwhile (a sweep's
+    own table)."""
+
+    def __init__(self, out_csv: Path, table: Table) -> None:
+        self.out_csv, self.table = out_csv, table
+        self._frame: pd.DataFrame | None = None
+        self._keys: list[str] = []
+
+    def _load(self) -> None:
+        if self._frame is not None:
+            return
+        if self.out_csv.exists():
+            self._frame = table_file.read(self.out_csv, self.table)
+        else:
+            self._frame = self.table.empty()
+        self._keys = schema.key_strings(self._frame, self.table.row_key) if len(self._frame) else []
+
+    def append(self, rows: Sequence[dict[str, Any]]) -> pd.DataFrame:
+        """Merge ``rows`` (a row whose row key is there replaces the old one) and rewrite
+        the file; the table as written."""
+        self._load()
+        assert self._frame is not None
+        table = self.table
+        new = schema.normalize(pd.DataFrame(list(rows)), table)
+        new_keys = schema.key_strings(new, table.row_key) if len(new) else []
+        last = {k: i for i, k in enumerate(new_keys)}  # a key given twice: its last row
+        keep_new = [last[k] == i for i, k in enumerate(new_keys)]
+        new, new_keys = new[keep_new], [k for k, ok in zip(new_keys, keep_new, strict=True) if ok]
+        keep_old = [k not in last for k in self._keys]
+        parts = [df for df in (self._frame[keep_old], new) if len(df)]
         merged = pd.concat(parts, ignore_index=True) if parts else table.empty()
-    else:
-        merged = new
-    dup = pd.Series(schema.key_strings(merged, table.row_key)).duplicated(keep="last")
-    merged = schema.sort(merged[~dup.to_numpy()], table)
-    files.write_csv(out_csv, merged)
-    return merged
+        keys = [k for k, ok in zip(self._keys, keep_old, strict=True) if ok] + new_keys
+        order = schema.sort_order(merged, table)
+        self._frame = merged.iloc[order].reset_index(drop=True)
+        self._keys = [keys[i] for i in order]
+        files.write_csv(self.out_csv, self._frame)
+        return self._frame
 
 
 def remove_stale_temps(out_csv: Path) -> list[Path]:

@@ -104,14 +104,14 @@ class TimingCell:
     that differ only there overwrite each other's rows).
 
     Protocol fields: warmup (untimed states), budget_s (wall time of each timed pass,
-    None: unlimited), horizon_s (simulated time of the reference run and the closed
-    loop; None: ``DEFAULT_HORIZON_S`` of the scenario, else its whole run),
-    closed_loop (time the closed-loop view), closed_loop_max_robots (QP controllers,
-    those whose describe() names a solver, skip the closed-loop view above this M;
-    such rows have calls = 0 and budget_hit), states_dir (folder caching the
-    reference states as .npz, shared by every controller and by a resumed sweep),
-    samples_dir (folder for the raw samples of every pass, ``bench.timing.store``;
-    None: not kept).
+    None: unlimited), closed_loop_budget_s (the closed-loop view's, None: budget_s),
+    horizon_s (simulated time of the reference run and the closed loop; None:
+    ``DEFAULT_HORIZON_S`` of the scenario, else its whole run), closed_loop (time the
+    closed-loop view), closed_loop_max_robots (QP controllers, those whose describe()
+    names a solver, skip the closed-loop view above this M; such rows have calls = 0 and
+    budget_hit), states_dir (folder caching the reference states as .npz, shared by
+    every controller and by a resumed sweep), samples_dir (folder for the raw samples of
+    every pass, ``bench.timing.store``; None: not kept).
 
     :meth:`settings` is everything that changes the rows (``bench.tables.settings``; states
     and the protocol fields included, a field added here joins it by itself);
@@ -137,6 +137,8 @@ class TimingCell:
     params: dict[str, Any] = field(default_factory=dict, metadata=NOT_A_SETTING)
     warmup: int = DEFAULT_WARMUP
     budget_s: float | None = None
+    # the closed-loop view's own budget (None: budget_s); a setting only when given
+    closed_loop_budget_s: float | None = field(default=None, metadata=NOT_A_SETTING)
     horizon_s: float | None = None
     # which rows the cell makes (expected_rows), not how they are measured
     closed_loop: bool = field(default=True, metadata=NOT_A_SETTING)
@@ -189,6 +191,8 @@ class TimingCell:
             "budget_s": math.nan if self.budget_s is None else float(self.budget_s),
             "scenario_hash": scenario_hash(sc),
         }
+        if self.closed_loop_budget_s is not None:
+            resolved["closed_loop_budget_s"] = float(self.closed_loop_budget_s)
         recorded_by = recording_impl(self.states_from, sc.robots)
         if recorded_by is not None:  # the states' reference run was not the default impl
             resolved["states_impl"] = recorded_by
@@ -303,7 +307,9 @@ def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
                 sc,
                 ctrl,
                 horizon_s=cell.horizon(),
-                budget_s=cell.budget_s,
+                budget_s=cell.budget_s
+                if cell.closed_loop_budget_s is None
+                else cell.closed_loop_budget_s,
                 warmup=cell.warmup,
                 step_estimate_s=est,
             )
