@@ -7,6 +7,7 @@ import os
 import re
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -14,9 +15,9 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from bench import files
+from bench import defaults, files
 from bench.cli import build_parser
-from bench.job.plan import DEFAULT, LARGE, QUICK
+from bench.job.plan import ALL_PAIRS, DEFAULT, FORMS, FULL, LARGE, QUICK
 from bench.job.reference import copy_reference
 from bench.job.safety_phase import safety_plan_cells
 from bench.job.timing_phase import TimingPhase, planned_cells, should_continue
@@ -82,10 +83,34 @@ class FakeSweep:
         )
 
 
+# The schedule on both state families with every pair form (what FULL adds to DEFAULT), in
+# DEFAULT's passes and budgets: every rule of the phase has a case here.
+TWO_FAMILIES = replace(DEFAULT, families=defaults.STATE_FAMILIES, central_forms=(*FORMS, ALL_PAIRS))
+
+
+def test_default_and_full_plans_differ_in_the_heavy_parts() -> None:
+    """make bench: the APF's states, the neighbour and certified forms, a closed-loop view
+    of its own 1 s budget, one seed of the variants, no robustness set; make bench-full
+    adds cbf-central's states, the naive all-pairs form, the robustness set and the rest."""
+    assert DEFAULT.families == (defaults.REFERENCE_CONTROLLER,)
+    assert [f.pairs for f in DEFAULT.central_forms] == ["neighbours", "certified"]
+    assert DEFAULT.closed_loop_budget_s == 1.0 and DEFAULT.budget_s == 4.0
+    assert (DEFAULT.variant_seeds, DEFAULT.pair_seeds, DEFAULT.stress_seeds) == (1, 1, 1)
+    assert DEFAULT.robustness_scenarios == ()
+    assert FULL.families == defaults.STATE_FAMILIES and FULL.closed_loop_budget_s is None
+    assert [f.pairs for f in FULL.central_forms] == ["neighbours", "certified", "all"]
+    assert set(FULL.robustness_scenarios) == {"paper-sine", "tello-lab"}
+    assert FULL.variant_seeds == 3 and FULL.repeats == 6
+    phase = TimingPhase(DEFAULT, Path("unused"), FakeSweep())  # type: ignore[arg-type]
+    cells = phase.plan_cells()
+    assert {c.states_from for c in cells} == {"apf"}
+    assert {c.closed_loop_budget_s for c in cells if c.closed_loop} == {1.0}
+
+
 def test_timing_phase_schedule(tmp_path: Path) -> None:
     sweep = FakeSweep()
-    phase = TimingPhase(DEFAULT, tmp_path, sweep)  # type: ignore[arg-type]
-    for r in range(DEFAULT.repeats):
+    phase = TimingPhase(TWO_FAMILIES, tmp_path, sweep)  # type: ignore[arg-type]
+    for r in range(TWO_FAMILIES.repeats):
         phase.run_pass(r)
     cells = sweep.cells
 
@@ -150,7 +175,7 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
     assert all(sorted(o) == sorted(keys) for o in phase.orders.values())
     assert len({tuple(o) for o in phase.orders.values()}) > len(phase.orders) // 2
     assert {o[0] for o in phase.orders.values()} == set(keys)
-    again = TimingPhase(DEFAULT, tmp_path, FakeSweep())  # type: ignore[arg-type]
+    again = TimingPhase(TWO_FAMILIES, tmp_path, FakeSweep())  # type: ignore[arg-type]
     assert [sm.key for sm in again.method_order(1, "apf", 20)] == phase.orders["pass 1 apf M=20"]
     first = phase.orders["pass 0 apf M=20"][0]
     assert cells[[c.robots for c in cells].index(20)].controller in first  # it ran first
@@ -202,8 +227,8 @@ def test_the_robustness_set_runs_in_the_plans_loop_impl() -> None:
     from bench.job.plan import in_loop_impl
     from bench.robustness import robustness_cells
 
-    base = robustness_cells(robustness_phase.bench_set(DEFAULT))
-    cells = in_loop_impl(base, DEFAULT.loop_impl)
+    base = robustness_cells(robustness_phase.bench_set(FULL))
+    cells = in_loop_impl(base, FULL.loop_impl)
     assert len(cells) == len(base)
     assert {(c.controller, c.impl) for c in cells} == {
         ("apf", "compiled"),

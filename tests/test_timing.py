@@ -402,6 +402,36 @@ def test_run_timing_cell_apf_rows_and_shared_states(tmp_path):
     assert len(list((tmp_path / "states").glob("*.npz"))) == 1
 
 
+def test_closed_loop_view_has_a_budget_of_its_own(tmp_path):
+    """``closed_loop_budget_s`` shortens the closed-loop view alone (marked budget_hit),
+    not the replay, and is a setting of the cell only when given (METHODS.md 5)."""
+    from dataclasses import replace
+
+    base = timing_cells.TimingCell(
+        scenario="dense",
+        controller="apf",
+        robots=5,
+        states=3,
+        warmup=1,
+        budget_s=30.0,
+        horizon_s=2.0,
+        states_dir=str(tmp_path / "states"),
+    )
+    short = replace(base, closed_loop_budget_s=1e-3)
+    assert "closed_loop_budget_s" not in base.settings()
+    assert short.settings()["closed_loop_budget_s"] == 1e-3 and short.key() == base.key()
+    views = {}
+    for cell in (base, short):
+        df = normalize(pd.DataFrame(timing_cells.run_timing_cell(cell)), TIMING)
+        steps = df[(df["unit"] == "step") & (df["mode"] == CENTRALIZED)]
+        views[cell.closed_loop_budget_s] = steps.set_index("view")[["calls", "budget_hit"]]
+    full, cut = views[None], views[1e-3]
+    assert full.loc["replay", "calls"] == cut.loc["replay", "calls"] == 3
+    assert not full["budget_hit"].any() and full.loc["closed_loop", "calls"] > 100
+    assert cut.loc["closed_loop", "budget_hit"] and not cut.loc["replay", "budget_hit"]
+    assert cut.loc["closed_loop", "calls"] < full.loc["closed_loop", "calls"]
+
+
 def test_cell_key_state_family_repeat_and_raw_samples(tmp_path):
     from bench import claims
     from bench.timing.store import SampleStore, samples_file

@@ -37,8 +37,9 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   there only if that pass would exceed its 10 s.
 - figures: one run per controller (horizon ``sim_t_max``), in parallel.
 - apf_forms (all cores): the six runs of the two APF forms;
-- robustness (all cores): 21 closed-loop runs on ``robustness_scenarios`` (tello-lab;
-  ``FULL``: paper-sine too), one seed (``robustness_seeds``);
+- robustness (all cores): 42 closed-loop runs on ``robustness_scenarios``, one seed
+  (``robustness_seeds``), in ``FULL`` only (the default plan has none: 170 s on the
+  slow AMD EPYC, its disturbed loops in python);
 - safety (all cores): the costliest runs start first; the seeds beyond the first
   two run only while they are predicted to end before the deadline
   (:func:`bench.job.safety_phase.run_safety`), so a slower machine leaves seeds
@@ -246,7 +247,7 @@ DEFAULT = BenchPlan(
     impls=("python", "compiled"),
     large=LARGE,
     loop_impl="compiled",
-    robustness_scenarios=("tello-lab",),
+    robustness_scenarios=(),
 )
 
 # The heavy parts: more passes, the naive all-pairs form and cbf-central's states up to

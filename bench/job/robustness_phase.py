@@ -1,7 +1,9 @@
 """Phase 4 of ``tubebench bench``: the robustness set (``robustness.csv``), :func:`run_robustness`.
 
 A small, fixed set of the robustness sweep (``bench.robustness``, METHODS.md 3.2):
-``plan.robustness_scenarios`` (the default plan: tello-lab; ``FULL``: paper-sine too),
+``plan.robustness_scenarios`` (``FULL``: paper-sine and tello-lab; none in the default
+plan, where the phase is skipped and REPORT.md says so: on the 2-core AMD EPYC the set
+cost 170 s of the 8-minute target, its disturbed loops running in python),
 every controller of ``bench.defaults.CONTROLLERS`` with its default relaxation, one
 level per disturbance axis (``LEVELS``; the control period at the scenario's dt, not the
 fine step of the step-size study) and the ideal reference, for ``plan.robustness_seeds``
@@ -52,6 +54,8 @@ def run_robustness(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> dic
     from bench.robustness import outputs
     from bench.tables import schema, sweep
 
+    if not plan.robustness_scenarios:  # the default plan: make bench-full runs it
+        return {"cells": 0, "cells_run": 0, "skipped": "not in this plan", "failed": []}
     rplan = bench_set(plan)
     robustness.check_plan(rplan)
     cells = in_loop_impl(robustness.robustness_cells(rplan), plan.loop_impl)

@@ -211,7 +211,7 @@ def robustness_section(run_dir: Path) -> str:
     path = run_dir / "robustness.csv"
     out = [TITLE]
     if not path.exists():
-        out.append(not_run("robustness.csv", "tubebench robustness"))
+        out.append(not_run("robustness.csv", "make bench-full or tubebench robustness"))
         return "\n".join(out)
     try:
         df = table_file.read(path, schema.ROBUSTNESS)
