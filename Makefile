@@ -8,7 +8,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: all setup test lint pytest bench bench-full reference perf-check perf-check-against perf-baseline clean
+.PHONY: all setup kernels test lint pytest bench bench-full reference perf-check perf-check-against perf-baseline clean
 
 all: test
 
@@ -16,7 +16,14 @@ $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,dask]'
+	$(MAKE) --no-print-directory kernels
 	touch $(STAMP)
+
+# The numba kernels compiled into numba's on-disk cache, as a build step of the set-up
+# (docs/METHODS.md 4.6: about 80 s on the slow 2-core AMD EPYC, once per clone); a
+# changed kernel source recompiles on its first use, so this only moves the cost.
+kernels:
+	$(BIN)/python -m controllers.compiled >/dev/null
 
 setup: $(STAMP)
 
