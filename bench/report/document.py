@@ -377,7 +377,7 @@ def build_report(
         robust_text = robust_text.replace("](figures/", f"]({base}figures/")
     sections = [
         "\n".join(head),
-        _unread_note(speed_section(timing, written, data), "timing.csv", t_err),
+        _unread_note(speed_section(timing, written, data, bench), "timing.csv", t_err),
         _unread_note(solver_section(timing), "timing.csv", t_err),
         _unread_note(
             safety_section(safety, safety_run), "safety.csv", got.errors.get("safety.csv")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -184,7 +185,10 @@ def _states_text(base: pd.DataFrame) -> str:
 
 
 def speed_section(
-    timing: pd.DataFrame | None, figures: Sequence[str], data: claims.TimingData | None = None
+    timing: pd.DataFrame | None,
+    figures: Sequence[str],
+    data: claims.TimingData | None = None,
+    bench: dict[str, Any] | None = None,
 ) -> str:
     out = ["## 1. Calculation speed\n"]
     if timing is None:
@@ -241,6 +245,10 @@ def speed_section(
         own = "each controller on its own run"
         out.append(f"### Closed-loop view, {head.lower()}: {own} ({definition}\n")
         out.append(speed_table(data, "step", view="closed_loop", states_from=families[0]))
+    if ((bench or {}).get("timing") or {}).get("order"):  # the order the run recorded
+        from bench.claims import first_timed
+
+        out.append(first_timed.from_bench(timing, bench).sentence() + "\n")
     for name, caption in (
         ("timing.png", "Calculation speed vs M (log-log), p5-p95 bands"),
         ("timing_breakdown.png", "Geometry, build, solve and overhead per call"),
