@@ -97,7 +97,8 @@ def test_default_and_full_plans_differ_in_the_heavy_parts() -> None:
     assert DEFAULT.closed_loop_budget_s == 1.0 and DEFAULT.budget_s == 4.0
     assert (DEFAULT.variant_seeds, DEFAULT.pair_seeds, DEFAULT.stress_seeds) == (1, 1, 1)
     assert DEFAULT.robustness_scenarios == ()
-    assert FULL.families == defaults.STATE_FAMILIES and FULL.closed_loop_budget_s is None
+    assert FULL.families == defaults.STATE_FAMILIES
+    assert FULL.closed_loop_budget_s == DEFAULT.closed_loop_budget_s  # it resumes DEFAULT
     assert [f.pairs for f in FULL.central_forms] == ["neighbours", "certified", "all"]
     assert set(FULL.robustness_scenarios) == {"paper-sine", "tello-lab"}
     assert FULL.variant_seeds == 3 and FULL.repeats == 6
@@ -445,6 +446,22 @@ def test_a_series_without_any_run_is_named(tmp_path: Path) -> None:
     assert rec["trimmed"] == ["tello-lab cbf-distributed relax=l1: 0 of 1 seeds run"]
     text = safety_section(table_file.read(tmp_path / "safety.csv", schema.SAFETY), rec)
     assert "1 planned series have no run at all" in text
+
+
+def test_the_full_plan_resumes_a_default_run(tmp_path: Path) -> None:
+    """make bench-full resumes make bench's folder: a cell both plans time has the same
+    settings in both (pass 0 on the APF's states: the cells both plans share)."""
+
+    def first_pass(plan: Any) -> dict[str, Any]:
+        cells = [c for c in planned_cells(plan, tmp_path) if c.repeat == 0]
+        cells = [c for c in cells if c.states_from == "apf" and c.solver is None]
+        texts = schema.cell_key_strings([c.key() for c in cells], schema.TIMING)
+        return dict(zip(texts, cells, strict=True))
+
+    default, full = first_pass(DEFAULT), first_pass(FULL)
+    assert set(default) <= set(full)
+    for text, cell in default.items():
+        assert cell.settings() == full[text].settings(), text
 
 
 def test_the_default_plan_passes_its_own_resume_check(tmp_path: Path) -> None:

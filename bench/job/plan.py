@@ -12,8 +12,9 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   claims' intervals see the drift between passes; only the first pass of the
   default state family times the closed-loop view, with a budget of its own
   (``closed_loop_budget_s``: 1 s, a sample of about a hundred steps at M = 1000;
-  ``FULL``: ``budget_s``). Each timed pass (a replay mode or the closed-loop view)
-  stops after its budget and is marked ``budget_hit``
+  ``FULL`` keeps it, as it resumes the default run's folder). Each timed pass (a
+  replay mode or the closed-loop view) stops after its budget and is marked
+  ``budget_hit``
   (the claims then say "inconclusive (trimmed)"); a cell's fixed cost is its
   reference run and closed-loop view over the scenario's timing horizon
   (``bench.timing.cells.DEFAULT_HORIZON_S``); QP cells time the closed-loop view
@@ -261,7 +262,6 @@ FULL = replace(
     pair_seeds=defaults.SAFETY_SEEDS,
     stress_seeds=3,
     repeats=6,
-    closed_loop_budget_s=None,
     families=defaults.STATE_FAMILIES,
     central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=FULL_TOP)),
     family_max_robots=(("cbf-central", 1000),),
