@@ -34,20 +34,34 @@ def _form(form: PairForm) -> str:
     return f"{form.pairs}{limit}{passes}"
 
 
+def _seeds(n: int) -> str:
+    return f"{n} seed" + ("" if n == 1 else "s")
+
+
 def _phase(label: str, text: str) -> str:
     return textwrap.fill(
-        text, width=78, initial_indent=f"  {label:<12}", subsequent_indent=" " * 14
+        text, width=78, initial_indent=f"  {label:<15}", subsequent_indent=" " * 17
     )
 
 
 def _description() -> str:
     """What the bench runs, from its plan (``bench.job.run.DEFAULT``) and the defaults."""
     qp = _and(defaults.QP_CONTROLLERS)
+    robust = (
+        _and(DEFAULT.robustness_scenarios)
+        if DEFAULT.robustness_scenarios
+        else f"{_and(FULL.robustness_scenarios)}, with --full only (make bench-full)"
+    )
     phases = [
         _phase(
             "1. timing",
-            f"{defaults.SCALING_SCENARIO} family, on the recorded states of each of "
-            f"{_and(DEFAULT.families)}'s own closed loops: {defaults.REFERENCE_CONTROLLER} at "
+            f"{defaults.SCALING_SCENARIO} family, on the recorded states of "
+            + (
+                f"{DEFAULT.families[0]}'s own closed loop"
+                if len(DEFAULT.families) == 1
+                else f"each of {_and(DEFAULT.families)}'s own closed loops"
+            )
+            + f": {defaults.REFERENCE_CONTROLLER} at "
             f"M = {DEFAULT.robots[0]}..{DEFAULT.robots[-1]}; {qp} up to M = "
             f"{DEFAULT.qp_min_robots} and beyond while a cell fits its time budget "
             "(cbf-central in its pair forms "
@@ -60,22 +74,28 @@ def _description() -> str:
         _phase(
             "2. figures",
             f"one {defaults.SIM_SCENARIO} run per controller: distances over time and swarm "
-            "snapshots (figures/sim/<controller>/).",
+            "snapshots (figures/sim/<controller>/), and the runs side by side "
+            f"(figures/{defaults.ANIMATION}).",
         ),
         _phase(
-            "3. safety",
+            "3. APF forms",
+            f"apf-panel against apf on {_and(DEFAULT.scenarios)}, one run each (apf_forms.csv).",
+        ),
+        _phase("4. robustness", f"one disturbance at a time on {robust} (robustness.csv)."),
+        _phase(
+            "5. safety",
             f"{_and(DEFAULT.scenarios)} x {_and(defaults.CONTROLLERS)} (default relaxation, "
-            f"{DEFAULT.seeds} seeds; the relaxations {'/'.join(RELAX_MODES)} of {qp}, "
-            f"{DEFAULT.variant_seeds} seeds; {qp} with relax none on the stress scenarios "
-            f"{_and(DEFAULT.stress_scenarios)}, {DEFAULT.variant_seeds} seeds; cbf-central "
-            f"with {'/'.join(DEFAULT.safety_pair_forms)} pairs, {DEFAULT.pair_seeds} seeds). "
+            f"{_seeds(DEFAULT.seeds)}; the relaxations {'/'.join(RELAX_MODES)} of {qp}, "
+            f"{_seeds(DEFAULT.variant_seeds)}; {qp} with relax none on the stress scenarios "
+            f"{_and(DEFAULT.stress_scenarios)}, {_seeds(DEFAULT.stress_seeds)}; cbf-central "
+            f"with {'/'.join(DEFAULT.safety_pair_forms)} pairs, {_seeds(DEFAULT.pair_seeds)}). "
             "Parallel over --jobs processes (safety is not timing), in batches of two seeds; "
             "batches that would overrun --budget-min are left out (seeds 0-1 always run; "
             "bench.json and REPORT.md say which series they trimmed; running again adds the "
             "rest).",
         ),
         _phase(
-            "4. report",
+            "6. report",
             "REPORT.md with the speed and safety tables, the solver comparison, the "
             "paper's claims checked on the data, the environment; with --reference DIR "
             f"(make reference: {defaults.REFERENCE}) also a copy of REPORT.md, the CSV "
@@ -137,8 +157,10 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--full",
         action="store_true",
         help=f"the default plan and its heavy parts ({FULL.repeats} passes of the scaling "
-        "series; cbf-central's naive all-pairs form at every M); no time budget; resumes a "
-        "default run in the same --out, so the report shows both (make bench-full)",
+        "series; cbf-central's own states and its naive all-pairs form up to M = 1000; the "
+        f"robustness set; {_seeds(FULL.seeds)} and more of the variants); no time budget; "
+        "resumes a default run in the same --out, so the report shows both (make "
+        "bench-full)",
     )
     p.add_argument(
         "--reference",
