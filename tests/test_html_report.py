@@ -3,6 +3,7 @@ what the file holds. tests/test_html_browser.py renders it in Chromium."""
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -90,6 +91,17 @@ def test_thresholds_and_ticks() -> None:
     assert html_forest.thresholds("in (1/2, 2)") == [0.5, 2.0]
     assert html_forest.log_ticks(1.0, 10.0) == [0.5, 1.0, 2.0, 5.0, 10.0, 20.0]
     assert html_figures.time_text(1000.0) == "1 ms" and html_figures.time_text(10.0) == "10 µs"
+
+
+def test_a_forest_with_a_negative_estimate_draws_on_a_linear_axis() -> None:
+    """A noisy run's added time can be negative with an open interval (lo = -inf): no log
+    axis then (its ticks need positive values); with all values positive, a log axis."""
+    row = {"label": "CBF / APF (context, > 3)", "ticks": [], "verdict": "inconclusive"}
+    bad = [{**row, "estimate": -2234.7, "lo": -math.inf, "hi": 92.5, "hover": "x"}]
+    fig = html_forest.forest(bad, "t", "x", [3.0], True)
+    assert fig.layout.xaxis.type == "linear"
+    good = [{**row, "estimate": 5.0, "lo": 4.0, "hi": 6.0, "hover": "x"}]
+    assert html_forest.forest(good, "t", "x", [3.0], True).layout.xaxis.type == "log"
 
 
 def test_timing_hover_names_median_p95_and_states(report_folders: dict[str, Path]) -> None:

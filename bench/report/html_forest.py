@@ -79,6 +79,9 @@ def forest(
     labels = [r["label"] for r in rows]
     values = [v for r in rows for v in (r["estimate"], r["lo"], r["hi"]) if math.isfinite(v)]
     top = max([*values, *lines, *solid, 1e-12]) * 1.5
+    # a log axis only when every value drawn is positive: a noisy run's estimate can be
+    # negative with an open interval (claim (b)'s added time, lo = -inf)
+    log = log and all(v > 0 for v in [*values, *lines, *solid])
     for verdict in dict.fromkeys(r["verdict"] for r in rows):
         part = [r for r in rows if r["verdict"] == verdict]
         est = _finite([r["estimate"] for r in part], math.nan)
