@@ -27,8 +27,12 @@ lint: $(STAMP)
 	$(BIN)/lint-imports
 
 # pytest exits 5 when it collects nothing; that is a failure here, as every non-zero code is.
+# In parallel on every core (pytest-xdist; PYTEST_WORKERS=0 runs serially): tests sharing an
+# expensive fixture run on one worker (--dist loadgroup, groups made in tests/conftest.py),
+# and the order of the groups and tests is the one conftest gives (--no-loadscope-reorder).
+PYTEST_WORKERS ?= logical
 pytest: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 test: lint pytest
 

@@ -1,12 +1,21 @@
 """Shared fixtures: a straight-channel test double of ``tube.Tube``, a tiny scenario, the
 controller test doubles (tests/doubles.py) registered by name, reference curves (sine and
 gazebo spline arc lengths by quadrature) and synthetic result tables from closed-form time
-models (no timing is measured)."""
+models (no timing is measured). Also the plumbing of the parallel run (pytest-xdist, the
+Makefile's ``-n logical --dist loadgroup``): which tests share a worker, which start first,
+and numba's kernels compiled once, before any worker needs them."""
 
 from __future__ import annotations
 
+import fcntl
 import math
+import os
 import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -544,3 +553,141 @@ def report_folders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     (syn / "figures").mkdir(parents=True, exist_ok=True)
     frames[0].save(syn / "figures" / "animation.gif", save_all=True, append_images=frames[1:])
     return {"reference": ref, "synthetic": syn}
+
+
+# -- the parallel run (pytest-xdist: the Makefile's -n logical --dist loadgroup) ----------
+# Shared fixtures: a module's tests share a worker when any of them uses a module-scoped
+# fixture (built once, not once per worker), and so do the users of the expensive session
+# fixtures named here (by group name). Order, in the workers: the bench's end-to-end run
+# first (minutes: it must not become the tail), then the other slow-marked tests, then
+# the groups, then the rest, each in collection order.
+SHARED_SESSION_FIXTURES = {"report_folders": "report-folders"}
+FIRST = ("tests/test_bench_command.py::test_bench_quick_end_to_end",)
+# numba's kernels: the controller process compiles them (``python -m controllers.compiled``,
+# as the bench's own warm-up) while the workers start on other tests; a worker's first
+# kernel load waits for it (the cache check, ``controllers.compiled.cache``, is the step
+# before every kernel load), so no two processes compile the same kernels at once, and
+# the stale-cache drop has run before any worker loads a kernel.
+KERNELS_READY = "TUBEBENCH_TEST_KERNELS_READY"  # env: the file written when that is done
+KERNELS_WAIT_S = 900.0  # the longest a worker waits for it [s]; then it compiles itself
+_WARMUP = pytest.StashKey[subprocess.Popen[bytes]]()  # the controller's compiling child
+
+
+def _module_group(items: list[pytest.Item]) -> str | None:
+    """The xdist group of one module's tests, or None when nothing they use is shared."""
+    shared = None
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        for name in info.names_closure:
+            if name in SHARED_SESSION_FIXTURES:
+                return SHARED_SESSION_FIXTURES[name]
+        if any(defs and defs[-1].scope == "module" for defs in info.name2fixturedefs.values()):
+            shared = items[0].nodeid.split("::")[0]
+    return shared
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if not config.pluginmanager.hasplugin("xdist"):  # -p no:xdist: no groups to make
+        return
+    modules: dict[str, list[pytest.Item]] = {}
+    for item in items:
+        modules.setdefault(item.nodeid.split("::")[0], []).append(item)
+    for its in modules.values():
+        group = _module_group(its)
+        if group is not None:
+            for item in its:
+                item.add_marker(pytest.mark.xdist_group(group))
+    if hasattr(config, "workerinput"):  # a serial run keeps the collection order
+
+        def rank(item: pytest.Item) -> int:
+            if item.nodeid.startswith(FIRST):
+                return 0
+            if item.get_closest_marker("slow"):
+                return 1
+            return 2 if item.get_closest_marker("xdist_group") else 3
+
+        items.sort(key=rank)
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """In the controller of a parallel run: compile the kernels in a child process."""
+    config = session.config
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    ready = Path(tempfile.mkdtemp(prefix="tubebench-kernels-")) / "ready"
+    os.environ[KERNELS_READY] = str(ready)  # the workers start after this hook
+    child = subprocess.Popen(
+        [sys.executable, "-m", "controllers.compiled"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+    def done() -> None:
+        ready.write_text(str(child.wait()))
+
+    threading.Thread(target=done, daemon=True).start()
+    config.stash[_WARMUP] = child
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    child = session.config.stash.get(_WARMUP, None)
+    if child is not None and child.poll() is None:  # an interrupted run
+        child.kill()
+        child.wait()
+
+
+def wait_for_kernels() -> None:
+    """Wait until the controller's kernel compile is done (at once outside a parallel run)."""
+    path = os.environ.get(KERNELS_READY)
+    if not path:
+        return
+    deadline = time.monotonic() + KERNELS_WAIT_S
+    while not os.path.exists(path) and time.monotonic() < deadline:
+        time.sleep(0.2)
+
+
+def _lock_numba_cache_saves(lock: Path) -> None:
+    """numba saves a kernel by reading its cache index, adding the entry and writing index
+    and data file, with no lock between processes: two workers saving two signatures of
+    one kernel at once could pair one's index entry with the other's data file. One lock
+    file around every save of this worker (and of the others, which take the same)."""
+    from numba.core import caching
+
+    save = caching.IndexDataCacheFile.save
+
+    def locked(self: Any, key: Any, data: Any) -> None:
+        with open(lock, "a") as f:
+            fcntl.flock(f, fcntl.LOCK_EX)
+            save(self, key, data)
+
+    caching.IndexDataCacheFile.save = locked  # type: ignore[method-assign]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In a worker of a parallel run: its first kernel load waits for the compile."""
+    path = os.environ.get(KERNELS_READY)
+    if not hasattr(config, "workerinput") or not path:
+        return
+    from controllers.compiled import cache
+
+    drop = cache.drop_stale_cache
+    first = threading.Lock()
+    pending = [True]
+
+    def gated(folder: Path = cache.FOLDER) -> bool:
+        with first:
+            if pending:
+                wait_for_kernels()
+                _lock_numba_cache_saves(Path(path).with_name("numba-save.lock"))
+                pending.clear()
+        return drop(folder)
+
+    cache.drop_stale_cache = gated  # type: ignore[assignment]
+
+
+@pytest.fixture
+def kernels_ready() -> None:
+    """For a test whose child processes load kernels: the parallel run's compile is done."""
+    wait_for_kernels()

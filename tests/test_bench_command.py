@@ -304,7 +304,7 @@ def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_bench_quick_end_to_end(tmp_path: Path) -> None:
+def test_bench_quick_end_to_end(tmp_path: Path, kernels_ready: None) -> None:
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.run(

@@ -61,7 +61,7 @@ print(len(touched) > 0, cache.checked())
 """
 
 
-def test_importing_touches_no_cache_and_the_first_load_checks_it() -> None:
+def test_importing_touches_no_cache_and_the_first_load_checks_it(kernels_ready: None) -> None:
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     out = subprocess.run(
         [sys.executable, "-c", PROBE, *MODULES],
