@@ -558,10 +558,11 @@ def report_folders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 # -- the parallel run (pytest-xdist: the Makefile's -n logical --dist loadgroup) ----------
 # Shared fixtures: a module's tests share a worker when any of them uses a module-scoped
 # fixture (built once, not once per worker), and so do the users of the expensive session
-# fixtures named here (by group name). Order, in the workers: the bench's end-to-end run
-# first (minutes: it must not become the tail), then the other slow-marked tests, then
-# the groups, then the rest, each in collection order.
+# fixtures named here (by group name) and the modules named here. Order, in the workers:
+# the bench's end-to-end run first (minutes: it must not become the tail), then the other
+# slow-marked tests, then the groups, then the rest, each in collection order.
 SHARED_SESSION_FIXTURES = {"report_folders": "report-folders"}
+SHARED_MODULES = ("tests/test_claims_coverage.py",)  # their tests share a functools.cache
 FIRST = ("tests/test_bench_command.py::test_bench_quick_end_to_end",)
 # numba's kernels: the controller process compiles them (``python -m controllers.compiled``,
 # as the bench's own warm-up) while the workers start on other tests; a worker's first
@@ -575,7 +576,8 @@ _WARMUP = pytest.StashKey[subprocess.Popen[bytes]]()  # the controller's compili
 
 def _module_group(items: list[pytest.Item]) -> str | None:
     """The xdist group of one module's tests, or None when nothing they use is shared."""
-    shared = None
+    module = items[0].nodeid.split("::")[0]
+    shared = module if module in SHARED_MODULES else None
     for item in items:
         info = getattr(item, "_fixtureinfo", None)
         if info is None:
@@ -584,7 +586,7 @@ def _module_group(items: list[pytest.Item]) -> str | None:
             if name in SHARED_SESSION_FIXTURES:
                 return SHARED_SESSION_FIXTURES[name]
         if any(defs and defs[-1].scope == "module" for defs in info.name2fixturedefs.values()):
-            shared = items[0].nodeid.split("::")[0]
+            shared = module
     return shared
 
 

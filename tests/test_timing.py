@@ -348,26 +348,27 @@ def _states_from_trajectory(sc, k: int, horizon_s: float | None) -> list[State]:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "name, options, horizon_s, buffer_bytes",
+    "name, options, horizon_s, buffers",
     [
-        ("dense", {"robots": 30}, 1.5, 0.0),  # the whole horizon: the planned rows
-        ("tello-lab", {}, None, 0.0),  # ends early, no buffer: run again
-        ("tello-lab", {}, None, 32e6),  # ends early: from the buffer
+        ("dense", {"robots": 30}, 1.5, (0.0,)),  # the whole horizon: the planned rows
+        # ends early: with no buffer, run again; with one, from the buffer (one reference run)
+        ("tello-lab", {}, None, (0.0, 32e6)),
     ],
 )
-def test_record_states_equal_the_trajectory_s_bit_for_bit(name, options, horizon_s, buffer_bytes):
+def test_record_states_equal_the_trajectory_s_bit_for_bit(name, options, horizon_s, buffers):
     from bench.sim import scenarios
 
     sc = scenarios.get(name, **options)
     want = _states_from_trajectory(sc, 7, horizon_s)
-    got = record_states(sc, k=7, horizon_s=horizon_s, buffer_bytes=buffer_bytes)
-    assert [s.step for s in got] == [s.step for s in want]
-    for a, b in zip(got, want, strict=True):
-        assert a.positions.tobytes() == b.positions.tobytes()
-        assert a.v_max.tobytes() == b.v_max.tobytes()
-        assert a.time_s == b.time_s
-    if name == "tello-lab":  # the run ended before its horizon: not the planned steps
-        assert got[-1].step < round(sc.t_max / sc.dt) - 1
+    for buffer_bytes in buffers:
+        got = record_states(sc, k=7, horizon_s=horizon_s, buffer_bytes=buffer_bytes)
+        assert [s.step for s in got] == [s.step for s in want], buffer_bytes
+        for a, b in zip(got, want, strict=True):
+            assert a.positions.tobytes() == b.positions.tobytes()
+            assert a.v_max.tobytes() == b.v_max.tobytes()
+            assert a.time_s == b.time_s
+        if name == "tello-lab":  # the run ended before its horizon: not the planned steps
+            assert got[-1].step < round(sc.t_max / sc.dt) - 1
 
 
 def test_run_timing_cell_apf_rows_and_shared_states(tmp_path):
