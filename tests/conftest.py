@@ -7,6 +7,7 @@ and numba's kernels compiled once, before any worker needs them."""
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import math
 import os
@@ -627,7 +628,9 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     )
 
     def done() -> None:
-        ready.write_text(str(child.wait()))
+        code = child.wait()
+        with contextlib.suppress(OSError):  # the folder is gone after an interrupted run
+            ready.write_text(str(code))
 
     threading.Thread(target=done, daemon=True).start()
     config.stash[_WARMUP] = child
@@ -635,9 +638,12 @@ def pytest_sessionstart(session: pytest.Session) -> None:
 
 def pytest_sessionfinish(session: pytest.Session) -> None:
     child = session.config.stash.get(_WARMUP, None)
-    if child is not None and child.poll() is None:  # an interrupted run
+    if child is None:
+        return
+    if child.poll() is None:  # an interrupted run
         child.kill()
         child.wait()
+    shutil.rmtree(Path(os.environ[KERNELS_READY]).parent, ignore_errors=True)
 
 
 def wait_for_kernels() -> None:
