@@ -327,6 +327,12 @@ def test_copy_reference_relinks_missing_figures(tmp_path: Path) -> None:
     assert sorted(p.name for p in (ref / "samples").iterdir()) == ["a.npz"]
     assert "[animation.mp4]" not in text and "`figures/animation.mp4` (in the full" in text
     assert "[a page](https://example.org/x.png)" in text
+    # a reference file the run has not (a phase its plan leaves out) is removed
+    files.write_text(ref / "robustness.csv", "old\n")
+    files.write_bytes(ref / "figures" / "robustness.png", b"old")
+    copy_reference(out, ref)
+    assert not (ref / "robustness.csv").exists()
+    assert not (ref / "figures" / "robustness.png").exists()
 
 
 @pytest.mark.slow

@@ -31,7 +31,8 @@ def samples_of(folder: Path) -> list[Path]:
 def copy_reference(out: Path, reference: Path) -> list[Path]:
     """Copy the report, tables, timing figures and raw timing samples into ``reference``
     (the samples so that ``tubebench report`` on a copy rebuilds the claims exactly; an
-    earlier reference's samples not in ``out`` are removed).
+    earlier reference's samples and files not in ``out`` are removed: a report must not
+    read a table of another run).
 
     Images and files the report links to that are not copied (the simulation figures,
     the animation) become a pointer to the full results folder, so the copy has no
@@ -50,6 +51,8 @@ def copy_reference(out: Path, reference: Path) -> list[Path]:
         if src.exists():
             files.write_bytes(reference / name, src.read_bytes())
             copied.append(reference / name)
+        else:  # an earlier reference's file the run has not (a phase its plan leaves out)
+            (reference / name).unlink(missing_ok=True)
     report = reference / "REPORT.md"
     if report.exists():
         text = report.read_text(encoding="utf-8")
