@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from bench import defaults
-from bench.job.plan import BenchPlan
+from bench.job.plan import BenchPlan, loop_impl_of
 from bench.report.paths import SIM_FOLDER, animation_path
 
 TRAJECTORY = "trajectory.npz"  # each figure run's trajectory, beside its figures
@@ -26,15 +26,14 @@ def sim_figure(
 ) -> list[str]:
     """One run of ``controller`` (in ``impl`` if it has it; None: its default) on the
     simulation scenario and its figures in ``folder``."""
-    import controllers
     from bench import environment
     from bench.report import sim_figures
     from bench.sim import runner, scenarios, trajectories
 
     environment.pin_threads()
     sc = scenarios.get(defaults.SIM_SCENARIO)
-    given = {"impl": impl} if impl in controllers.get_class(controller).impls else {}
-    ctrl = sc.controller(controller, **given)
+    own = loop_impl_of(controller, impl)
+    ctrl = sc.controller(controller, **({"impl": own} if own else {}))
     res = runner.run(sc, ctrl, t_max=t_max, record_trajectory=True)
     trajectories.save(Path(folder) / TRAJECTORY, res, sc, controller)
     return [str(p) for p in sim_figures.save_figures(res, sc, folder)]

@@ -199,17 +199,20 @@ class BenchPlan:
         return self.repeats
 
 
+def loop_impl_of(controller: str, impl: str | None) -> str | None:
+    """``impl`` if ``controller`` has it, else None (its default)."""
+    import controllers
+
+    return impl if impl is not None and impl in controllers.get_class(controller).impls else None
+
+
 def in_loop_impl(cells: list[Any], impl: str | None) -> list[Any]:
     """``cells`` (safety or robustness cells) with ``impl`` for every controller that has
     it and whose cell names no impl of its own; the others as they are."""
-    import controllers
-
     if impl is None:
         return list(cells)
     return [
-        replace(c, impl=impl)
-        if c.impl is None and impl in controllers.get_class(c.controller).impls
-        else c
+        replace(c, impl=impl) if c.impl is None and loop_impl_of(c.controller, impl) else c
         for c in cells
     ]
 

@@ -124,11 +124,13 @@ PLAN_OUTPUTS = {
 }
 
 
-def check_folder(plan: BenchPlan, out: Path, force: bool) -> None:
+def check_folder(plan: BenchPlan, out: Path, force: bool) -> Any:
     """``out`` against the plan, before any work: both tables against every cell the plan
     may run (``bench.tables.sweep.check_resume``), and the outputs a resumed run keeps whole
     (``PLAN_OUTPUTS``) against the plan recorded in ``bench.json``: made with another
-    plan, they are refused, or with ``force`` moved aside (``<name>.bak-<time>``)."""
+    plan, they are refused, or with ``force`` moved aside (``<name>.bak-<time>``). Returns
+    the timing table's ``bench.tables.resume.Resume`` (the cells done), for the timing
+    phase."""
     from dataclasses import asdict
 
     from bench import files
@@ -137,10 +139,12 @@ def check_folder(plan: BenchPlan, out: Path, force: bool) -> None:
     from bench.job.timing_phase import planned_cells
     from bench.tables import schema, settings, sweep
 
-    sweep.check_resume(planned_cells(plan, out), schema.TIMING, out / "timing.csv", force=force)
+    timing = sweep.check_resume(
+        planned_cells(plan, out), schema.TIMING, out / "timing.csv", force=force
+    )
     sweep.check_resume(safety_plan_cells(plan), schema.SAFETY, out / "safety.csv", force=force)
     if not (out / "bench.json").exists():
-        return
+        return timing
     try:
         before = dict(files.read_json(out / "bench.json").get("plan", {}))
     except (OSError, ValueError, AttributeError, TypeError):
@@ -161,6 +165,7 @@ def check_folder(plan: BenchPlan, out: Path, force: bool) -> None:
         aside = path.with_name(f"{path.name}.bak-{files.file_stamp()}")
         path.rename(aside)
         print(f"tubebench: --force: moved {path} ({what}) to {aside}", file=sys.stderr)
+    return timing
 
 
 def run_bench(
@@ -198,7 +203,7 @@ def run_bench(
 
     start = time.perf_counter()  # the setup (folder check, environment) counts too
     plan = QUICK if quick else FULL if full else DEFAULT
-    check_folder(plan, out, force)
+    resumed = check_folder(plan, out, force)
     out.mkdir(parents=True, exist_ok=True)
     environment.pin_threads()
     files.write_json(out / "environment.json", environment.fingerprint())
@@ -207,7 +212,7 @@ def run_bench(
     record = BenchRecord(out, plan, quick, budget_min)
     record.data["phases_s"]["setup"] = round(time.perf_counter() - start, 1)
     deadline = None if budget_min is None else start + 60.0 * budget_min - REPORT_RESERVE_S
-    record.phase("timing", run_timing, plan, out, progress)
+    record.phase("timing", run_timing, plan, out, progress, resumed)
     record.phase("figures", run_sim_figures, plan, out, jobs, progress)
     record.phase("apf_forms", run_apf_forms, plan, out, jobs)
     record.phase("robustness", run_robustness, plan, out, jobs, progress)

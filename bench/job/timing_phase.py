@@ -354,15 +354,17 @@ def planned_cells(plan: BenchPlan, out: Path) -> list[Any]:
     return TimingPhase(plan, out, TimingSweep(out / "timing.csv", None)).plan_cells()
 
 
-def run_timing(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
-    """Phase 1; returns what ``bench.json`` records of it (with each sub-phase's cost)."""
+def run_timing(plan: BenchPlan, out: Path, progress: bool, resumed: Any = None) -> dict[str, Any]:
+    """Phase 1; returns what ``bench.json`` records of it (with each sub-phase's cost).
+    resumed: the check of ``timing.csv`` against the plan, if done before any work
+    (``bench.job.run.check_folder``); None: checked here."""
     from tqdm import tqdm
 
     opts = {"desc": "timing", "unit": "cell", "file": sys.stderr, "dynamic_ncols": True}
     bar = tqdm(total=0, disable=not progress, **opts)
     sweep = TimingSweep(out / "timing.csv", bar)
     phase = TimingPhase(plan, out, sweep)
-    sweep.start(phase.plan_cells())
+    sweep.start([] if resumed is not None else phase.plan_cells(), resumed)
     costs: dict[str, float] = {}
 
     def timed(name: str, fn: Any, *args: Any) -> Any:

@@ -33,11 +33,14 @@ class TimingSweep:
         self.rows[schema.cell_key_strings([cell.key()], schema.TIMING)[0]] = rows
         return rows
 
-    def start(self, planned: list[Any]) -> None:
-        """Check ``csv`` once against every ``planned`` cell (what is done already)."""
+    def start(self, planned: list[Any], resumed: Any = None) -> None:
+        """Check ``csv`` once against every ``planned`` cell (what is done already), unless
+        the caller checked it already (``resumed``: ``bench.tables.sweep.check_resume``'s)."""
         from bench.tables import schema, sweep, sweep_files
 
-        self.resumed = sweep.check_resume(planned, schema.TIMING, self.csv)
+        if resumed is None:
+            resumed = sweep.check_resume(planned, schema.TIMING, self.csv)
+        self.resumed = resumed
         self.appender = sweep_files.TableAppender(self.csv, schema.TIMING)
 
     def run(self, cells: list[Any], label: str, account: str = "") -> None:
