@@ -16,6 +16,10 @@ SIM_SCENARIO = "paper-sine"  # the scenario of the report's simulation figures
 # The paper's two APF forms, compared on the safety scenarios (METHODS.md 4.2), and the
 # controllers of the simulation figures and of the side-by-side animation.
 APF_FORMS = ("apf", "apf-panel")
+# apf-panel's grid over the choices the paper leaves open (METHODS.md 4.2): caps on a node's
+# panel back extent [m] (1, 2, 4, 8 x (r_a + r_s) on paper-sine) and panel gains k3 [1/s]
+PANEL_BACK_CAPS = (1.2, 2.4, 4.8, 9.6)
+PANEL_GAINS = (0.1, 1.0, 10.0)
 FIGURE_CONTROLLERS = (*CONTROLLERS, "apf-panel")
 ANIMATION = "animation.mp4"  # under figures/; .gif beside it when no H.264 encoder is found
 SCALING_SCENARIO = "dense"  # the scaling family (any M and density): what timing sweeps run

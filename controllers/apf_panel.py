@@ -15,7 +15,9 @@
 
 Both calls: ``_velocities`` (numpy over robots and nodes) and ``_velocity_one`` (plain
 floats), around the terms here as ``controllers.pair_term.APFCalls`` (shared with ``apf``);
-they agree to 1e-12.
+they agree to 1e-12. ``impl="compiled"``: both calls in numba
+(``controllers.compiled.panel_kernel``, the operations of ``_velocity_one``), which the
+compiled closed loop runs too (METHODS.md 3.3, 4.6).
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers import defaults, panel_extents
-from controllers.base import CENTRALIZED, DISTRIBUTED, Controller, ControllerError
+from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
+from controllers.compiled import IMPLS, check_impl
 from controllers.neighbours import Neighbours
 from controllers.pair_term import APFCalls, PairTerm
 from controllers.panel_barrier import panel_push, panel_push_one
@@ -55,16 +58,25 @@ class APFPanel(APFCalls, Controller):
 
     tube: the virtual tube; r_s, r_a: safety and avoidance radii [m]; params: k1 [1/s],
     k2 [m^3/s], k3 [1/s], eps_m, eps_s [-], ds: Riemann spacing of the sums over V_a,i [m]
-    (defaults: ``controllers.defaults.APF_PANEL``; ds at most r_a / 2).
+    (defaults: ``controllers.defaults.APF_PANEL``; ds at most r_a / 2); back_cap: the
+    longest back extent a node's panel may take [m] (default: none, so the longest
+    candidate, 8 (r_a + r_s); ``controllers.panel_extents.back_candidates``).
+    impl: ``python`` (default) or ``compiled`` (``controllers.compiled.panel_kernel``).
     """
 
     name: ClassVar[str] = "apf-panel"
     modes: ClassVar[tuple[str, ...]] = (CENTRALIZED, DISTRIBUTED)
     uses_ids: ClassVar[bool] = True
+    impls: ClassVar[tuple[str, ...]] = IMPLS
+    denom_min: ClassVar[float] = DENOM_MIN
 
-    def __init__(self, tube: Tube, r_s: float, r_a: float, **params: Any) -> None:
+    def __init__(
+        self, tube: Tube, r_s: float, r_a: float, impl: str = defaults.IMPL, **params: Any
+    ) -> None:
         super().__init__(tube, r_s, r_a)
         self.tube: Tube = tube  # the whole tube.Tube, not only the queries of TubeLike
+        self.impl = check_impl(self.name, impl, self.impls)
+        self.back_cap = _back_cap(params.pop("back_cap", None))
         p = numbers(self.name, params, defaults.APF_PANEL, _RANGES)
         self.k1, self.k2, self.k3 = float(p["k1"]), float(p["k2"]), float(p["k3"])
         self.eps_m, self.eps_s, self.ds = float(p["eps_m"]), float(p["eps_s"]), float(p["ds"])
@@ -81,7 +93,8 @@ class APFPanel(APFCalls, Controller):
         if not self.pairs.x_cap < 2.0 * self.r_s * sat_knots(self.eps_s)[0]:
             raise ControllerError("apf-panel: r_s is too small for these k2, eps_m")
         self.grid = panel_extents.panel_grid(tube, self.ds)
-        extents = panel_extents.choose(tube, self.r_s, self.r_a, self.ds)
+        cap = math.inf if self.back_cap is None else self.back_cap
+        extents = panel_extents.choose(tube, self.r_s, self.r_a, self.ds, cap)
         back_max = max(float(b.max()) for b, _ in extents.values())
         self.log_d = panel_extents.log_bound(tube, self.r_s, self.r_a, back_max)
         self._reach = math.ceil(1.25 * self.r_a / self.grid.h) + 1
@@ -93,17 +106,29 @@ class APFPanel(APFCalls, Controller):
             self._panels[side] = np.ascontiguousarray(cols.T)  # (8, N) for gathers
         self._both = np.ascontiguousarray(np.stack([self._panels[side] for side in SIDES], axis=1))
         self._panels_py = [list(zip(*(self._panels[side].tolist()), strict=True)) for side in SIDES]
+        self.compiled: Any = None  # the compiled calls (impl=compiled)
+        if self.impl == "compiled":
+            from controllers.compiled.panel_kernel import CompiledPanel
+
+            self.compiled = CompiledPanel(self)
+
+    def panel_table(self, side: str) -> NDArray[np.float64]:
+        """The panels of the ``side`` wall (``tube.panels.SIDES``), (8, N): anchor w, t_w,
+        n_in, back and front extents [m] of each node."""
+        return self._panels[side]
 
     def describe(self) -> dict[str, Any]:
         """Controller name and its parameters."""
         return {
             "controller": self.name,
+            "impl": self.impl,
             "k1": self.k1,
             "k2": self.k2,
             "k3": self.k3,
             "eps_m": self.eps_m,
             "eps_s": self.eps_s,
             "ds": self.ds,
+            "back_cap": self.back_cap,
         }
 
     # -- centralized: numpy over robots, pairs and nodes ------------------------------------
@@ -126,6 +151,10 @@ class APFPanel(APFCalls, Controller):
         neighbours: Neighbours,
     ) -> NDArray[np.float64]:
         """All robots [m/s], (M, 2): one ``tube.project``, then numpy (``APFCalls``)."""
+        if self.compiled is not None:
+            v, geometry_ns, build_ns = self.compiled.velocities(positions, v_max, neighbours)
+            self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
+            return v
         return self._apf_velocities(positions, v_max, neighbours)
 
     def _drive(self, f: Frame, v_max: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -165,6 +194,15 @@ class APFPanel(APFCalls, Controller):
         neighbour_indices: NDArray[np.intp] | None = None,
     ) -> NDArray[np.float64]:
         """One robot [m/s], (2,): one ``tube.project_one``, then floats (``APFCalls``)."""
+        if self.compiled is not None:
+            lower = np.ones(len(neighbour_positions), dtype=bool)
+            if index is not None and neighbour_indices is not None:
+                lower = index < np.asarray(neighbour_indices)
+            v, geometry_ns, build_ns = self.compiled.velocity_one(
+                position, v_max, neighbour_positions, lower
+            )
+            self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
+            return v
         return self._apf_velocity_one(
             position, v_max, neighbour_positions, index, neighbour_indices
         )
@@ -177,3 +215,15 @@ class APFPanel(APFCalls, Controller):
 
     def _tube_term_one(self, px: float, py: float, fp: FramePoint) -> tuple[float, float] | None:
         return self.tube_push_one(px, py, fp.s, fp.d_t)
+
+
+def _back_cap(value: Any) -> float | None:
+    """The ``back_cap`` parameter [m]: None (no cap) or a positive finite length."""
+    if value is None:
+        return None
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    if not (ok and math.isfinite(value) and value > 0.0):
+        raise ControllerError(
+            f"apf-panel parameter back_cap must be a positive length [m], got {value!r}"
+        )
+    return float(value)

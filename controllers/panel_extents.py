@@ -108,9 +108,20 @@ def _worst(m: F64) -> F64:
     )
 
 
-@lru_cache(maxsize=16)
-def choose(tube: Tube, r_s: float, r_a: float, ds: float) -> dict[str, tuple[F64, float]]:
-    """Per wall side: (back extent per node (N,) [m], front extent [m]); cached per tube."""
+def back_candidates(r_s: float, r_a: float, back_cap: float = math.inf) -> tuple[float, ...]:
+    """The back extents a node may take [m]: ``BACK`` x (r_a + r_s) up to ``back_cap`` [m]
+    (the apf-panel parameter, METHODS.md 4.2), or the cap itself when it is below them all."""
+    unit = r_a + r_s
+    out = tuple(factor * unit for factor in BACK if factor * unit <= back_cap * (1.0 + 1e-12))
+    return out or (float(back_cap),)
+
+
+@lru_cache(maxsize=64)
+def choose(
+    tube: Tube, r_s: float, r_a: float, ds: float, back_cap: float = math.inf
+) -> dict[str, tuple[F64, float]]:
+    """Per wall side: (back extent per node (N,) [m], front extent [m]), each node's back
+    from :func:`back_candidates`; cached per tube and cap."""
     grid = panel_grid(tube, ds)
     smp = samples(tube, grid, r_s, r_a)
     front = FRONT * r_s
@@ -118,8 +129,8 @@ def choose(tube: Tube, r_s: float, r_a: float, ds: float) -> dict[str, tuple[F64
     for side in SIDES:
         best_m = np.full(grid.n, -np.inf)
         best_b = np.zeros(grid.n)
-        for factor in BACK:  # ascending: a longer panel must do strictly better
-            back = np.full(grid.n, factor * (r_a + r_s))
+        for length in back_candidates(r_s, r_a, back_cap):  # ascending: longer must do better
+            back = np.full(grid.n, length)
             m = _worst(dir_margin(grid, side, smp, back, front, r_s))
             better = m > best_m + 1e-12
             best_m, best_b = np.where(better, m, best_m), np.where(better, back, best_b)
@@ -187,11 +198,12 @@ class Check:
         return "\n".join(lines)
 
 
-def check(tube: Tube, r_s: float, r_a: float, ds: float) -> Check:
-    """DirL / DirR margins and panel clearance of the chosen extents on ``tube``."""
+def check(tube: Tube, r_s: float, r_a: float, ds: float, back_cap: float = math.inf) -> Check:
+    """DirL / DirR margins and panel clearance of the chosen extents on ``tube`` (the back
+    extents capped at ``back_cap`` [m])."""
     grid = panel_grid(tube, ds)
     smp = samples(tube, grid, r_s, r_a)
-    chosen = choose(tube, r_s, r_a, ds)
+    chosen = choose(tube, r_s, r_a, ds, back_cap)
     margin, gap, back = {}, {}, {}
     for side in SIDES:
         b, front = chosen[side]

@@ -180,13 +180,64 @@ def test_registered_and_described():
     assert isinstance(c, APFPanel) and "apf-panel" in controllers.available()
     assert c.describe() == {
         "controller": "apf-panel",
+        "impl": "python",
         "k1": 2.0,
         "k2": 1.0,
         "k3": 1.0,
         "eps_m": 1e-6,
         "eps_s": 1e-6,
         "ds": 0.05,
+        "back_cap": None,
     }
+
+
+@pytest.mark.parametrize("cap", [0.0, -1.0, math.inf, math.nan, True, "2"])
+def test_bad_back_cap(cap):
+    with pytest.raises(controllers.ControllerError, match="back_cap must be a positive length"):
+        controllers.create("apf-panel", tube=straight(), r_s=R_S, r_a=R_A, back_cap=cap)
+
+
+def test_back_cap_bounds_the_chosen_extents():
+    """No cap and a cap at the longest candidate choose the same extents; a cap keeps every
+    node's back extent at or below it, and a cap below every candidate is taken itself."""
+    tube = presets.get("paper-sine")
+    unit = R_S + R_A
+    assert panel_extents.back_candidates(R_S, R_A) == tuple(f * unit for f in panel_extents.BACK)
+    assert panel_extents.back_candidates(R_S, R_A, 2.5 * unit) == (unit, 2 * unit)
+    assert panel_extents.back_candidates(R_S, R_A, 0.5) == (0.5,)
+    free = panel_extents.choose(tube, R_S, R_A, 0.05)
+    top = panel_extents.choose(tube, R_S, R_A, 0.05, 8 * unit)
+    short = panel_extents.choose(tube, R_S, R_A, 0.05, unit)
+    for side in SIDES:
+        np.testing.assert_array_equal(free[side][0], top[side][0])
+        np.testing.assert_array_equal(short[side][0], np.full(len(short[side][0]), unit))
+    a = APFPanel(tube, R_S, R_A)
+    b = APFPanel(tube, R_S, R_A, back_cap=8 * unit)
+    p, v = swarm(tube, np.random.default_rng(4))
+    np.testing.assert_array_equal(a.velocities(p, v), b.velocities(p, v))
+    # the short panels fail DirL / DirR at more nodes (METHODS.md 4.2)
+    c_free = panel_extents.check(tube, R_S, R_A, 0.05)
+    c_short = panel_extents.check(tube, R_S, R_A, 0.05, unit)
+    assert np.mean(c_short.margin["min"] < 0) > np.mean(c_free.margin["min"] < 0)
+
+
+# -- impl=compiled: the same operations in numba --------------------------------------------
+@pytest.mark.parametrize("name", ["straight", "paper-sine", "tello-lab"])
+def test_compiled_calls_agree_with_the_python_calls(name):
+    tube = straight() if name == "straight" else presets.get(name)
+    r_s, r_a = (0.2, 0.4) if name == "tello-lab" else (R_S, R_A)
+    kw = {"k1": 0.7, "k3": 0.9, "back_cap": 2.0} if name == "straight" else {}
+    py = APFPanel(tube, r_s, r_a, **kw)
+    cc = APFPanel(tube, r_s, r_a, impl="compiled", **kw)
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        p, v = swarm(tube, rng)
+        central = cc.velocities(p, v)
+        np.testing.assert_allclose(central, py.velocities(p, v), rtol=0, atol=1e-12)
+        one = distributed(cc, p, v)
+        np.testing.assert_allclose(one, distributed(py, p, v), rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(one, central)  # a robot's own call, bit for bit
+    assert cc.describe()["impl"] == "compiled"
 
 
 # -- DirL / DirR ----------------------------------------------------------------------------

@@ -22,7 +22,7 @@ from controllers.compiled import closed_loop
 from controllers.compiled.cells import cell_capacity, closest_pair, neighbours
 from controllers.compiled.loop import pairwise_sum
 
-COMPILED = ("apf", "cbf-distributed")
+COMPILED = ("apf", "apf-panel", "cbf-distributed")
 
 
 # -- the cell list ---------------------------------------------------------------------------

@@ -99,9 +99,10 @@ APF_FORMS_ROW = {
 def test_report_shows_the_animation_and_the_apf_forms(full_run: Path) -> None:
     text = _section((full_run / "REPORT.md").read_text(encoding="utf-8"), "## 6. Safety figures")
     assert "[animation.mp4](figures/animation.mp4)" in text
-    row = _row(text, ["paper-sine", "apf-panel"])
-    assert row[2] == "19/20" and row[-1] == "no"
-    assert "231" in row[6]
+    row = _row(text, ["paper-sine", "apf-panel", "python"])  # a file without an impl column
+    assert row[3] == "1" and row[4] == "0/1" and row[-1] == "0/1"
+    assert row[5] == "231" and row[6] == "1/1"
+    assert "chaotic" in text and "make bench-full" in text  # one seed, and no grid
 
 
 def test_report_has_every_section(full_run: Path) -> None:

@@ -79,7 +79,11 @@ def _description() -> str:
         ),
         _phase(
             "3. APF forms",
-            f"apf-panel against apf on {_and(DEFAULT.scenarios)}, one run each (apf_forms.csv).",
+            f"apf-panel against apf on {_and(DEFAULT.scenarios)}, "
+            f"{_seeds(DEFAULT.apf_form_seeds)} each; --full adds apf-panel over its back-extent "
+            f"cap ({_and([f'{c:g}' for c in FULL.panel_caps])} m) x k3 "
+            f"({_and([f'{k:g}' for k in FULL.panel_gains])}), "
+            f"{_seeds(FULL.panel_grid_seeds)} (apf_forms.csv).",
         ),
         _phase("4. robustness", f"one disturbance at a time on {robust} (robustness.csv)."),
         _phase(

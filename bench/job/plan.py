@@ -37,7 +37,10 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   predicts their pass from the last pass time per state, so it stops a QP curve
   there only if that pass would exceed its 10 s.
 - figures: one run per controller (horizon ``sim_t_max``), in parallel.
-- apf_forms (all cores): the six runs of the two APF forms;
+- apf_forms (all cores): the two APF forms on the safety scenarios over
+  ``apf_form_seeds`` seeds (8) in ``loop_impl`` (compiled closed loops: about 1 s a
+  ``apf-panel`` run on paper-sine); ``FULL`` adds ``apf-panel``'s grid over
+  ``panel_caps`` x ``panel_gains`` (4 x 3) for ``panel_grid_seeds`` seeds (8);
 - robustness (all cores): 42 closed-loop runs on ``robustness_scenarios``, one seed
   (``robustness_seeds``), in ``FULL`` only (the default plan has none: 170 s on the
   slow AMD EPYC, its disturbed loops in python);
@@ -178,6 +181,13 @@ class BenchPlan:
     # (METHODS.md 4.6: the same control law; cbf-central keeps python); None: each one's
     # default
     loop_impl: str | None = None
+    # the two APF forms (bench.safety.apf_forms, METHODS.md 4.2): seeds of each form at its
+    # default settings; apf-panel's grid over back-extent caps [m] x k3 gains [1/s], and
+    # its seeds (0: no grid)
+    apf_form_seeds: int = 1
+    panel_caps: tuple[float, ...] = ()
+    panel_gains: tuple[float, ...] = ()
+    panel_grid_seeds: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
 
     def is_large(self, m: int) -> bool:
@@ -252,6 +262,7 @@ DEFAULT = BenchPlan(
     large=LARGE,
     loop_impl="compiled",
     robustness_scenarios=(),
+    apf_form_seeds=BENCH_SAFETY_SEEDS,
 )
 
 # The heavy parts: more passes, the naive all-pairs form and cbf-central's states up to
@@ -270,6 +281,9 @@ FULL = replace(
     family_max_robots=(("cbf-central", 1000),),
     density_families=defaults.STATE_FAMILIES,
     robustness_scenarios=("paper-sine", "tello-lab"),
+    panel_caps=defaults.PANEL_BACK_CAPS,
+    panel_gains=defaults.PANEL_GAINS,
+    panel_grid_seeds=BENCH_SAFETY_SEEDS,
 )
 
 QUICK = BenchPlan(

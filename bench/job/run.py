@@ -120,7 +120,7 @@ PLAN_OUTPUTS = {
     "figures/sim": ("sim_t_max", "loop_impl"),
     "figures/animation.mp4": ("sim_t_max", "loop_impl"),
     "figures/animation.gif": ("sim_t_max", "loop_impl"),
-    "apf_forms.csv": ("sim_t_max", "scenarios"),
+    "apf_forms.csv": ("sim_t_max",),
 }
 
 

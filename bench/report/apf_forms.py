@@ -1,151 +1,157 @@
-"""The paper's two APF forms compared (METHODS.md 4.2): ``apf-panel`` (eq.
-control_highway_dis, the controller the theorems are proved for) against ``apf`` (eq.
-modifiedcontroller, the simplification of section IV-E) on the paper's three scenarios.
+"""The paper's two APF forms in the report (METHODS.md 4.2): ``apf_forms.csv``
+(``bench.safety.apf_forms``) as two tables read over seeds.
 
-Per run: arrivals, safety margins, violation steps, chatter (``bench.sim.metrics``) and the
-time per call of both calls: the centralized call timed in the closed loop (median over
-steps), the distributed call timed afterwards on ``REPLAY_STATES`` states of the same run
-evenly spaced in time, each active robot from its own position and its neighbours'
-(median over robot calls). Lemma 2 and Theorem 1 promise, for eq. control_highway_dis,
-that every robot arrives with no collision and stays inside: the ``promise`` column
-says whether the run shows it (all arrived and no violation step).
+- :func:`table`: each form on each scenario at its default settings, per impl: the runs'
+  arrivals, violations (the mean count with its 95 % t interval over seeds, and the share
+  of runs with one), the worst margins, chatter and call times.
+- :func:`grid_table`: ``apf-panel`` per (back-extent cap, k3): the shares of panel nodes
+  where DirL / DirR fail, and the same figures over seeds.
+
+The exact count of one run is chaotic and differs between CPUs and impls; the mean over
+seeds and its interval are what a reader can compare (:data:`CHAOS_NOTE`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from time import perf_counter_ns
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
+import pandas as pd
 
-import controllers
-from bench import defaults
+from bench.intervals import t_interval
 from bench.report.markdown import fmt, md_table
-from bench.sim import runner, scenarios, trajectories
 
-PAPER_SCENARIOS = defaults.SAFETY_SCENARIOS
-FORMS = defaults.APF_FORMS
-REPLAY_STATES = 20
-
-
-def distributed_call_us(
-    ctrl: controllers.Controller,
-    trajectory: NDArray[np.float64],
-    v_max: NDArray[np.float64],
-    states: int = REPLAY_STATES,
-) -> float:
-    """Median time of one robot's ``velocity_one`` [us] over ``states`` recorded states."""
-    times = []
-    rows = np.unique(np.linspace(0, len(trajectory) - 2, states).round().astype(int))
-    for k in rows:
-        here = np.flatnonzero(~np.isnan(trajectory[k, :, 0]))
-        pos = trajectory[k, here]
-        nb = controllers.find_neighbours(pos, ctrl.sense_radius)
-        for i in range(len(pos)):
-            ids = nb.of(i)
-            nbr = pos[ids]
-            t0 = perf_counter_ns()
-            ctrl.velocity_one(pos[i], float(v_max[here[i]]), nbr, index=i, neighbour_indices=ids)
-            times.append(perf_counter_ns() - t0)
-    return float(np.median(times)) / 1e3 if times else float("nan")
-
-
-def measure(scenario_name: str, controller: str, t_max: float | None = None) -> dict[str, Any]:
-    """One closed-loop run of ``controller`` on the scenario, and its timing (module doc).
-
-    t_max: horizon [s] (None: the scenario's).
-    """
-    sc = scenarios.get(scenario_name)
-    ctrl = sc.controller(controller)
-    res = runner.run(sc, ctrl, t_max=t_max, record_trajectory=True)
-    m = res.metrics
-    positions = trajectories.track(res, controller).positions
-    row = {
-        key: m[key]
-        for key in (
-            "scenario",
-            "controller",
-            "robots",
-            "arrived",
-            "status",
-            "first_arrival_s",
-            "mean_arrival_s",
-            "last_arrival_s",
-            "min_pair_margin_m",
-            "min_boundary_margin_m",
-            "violation_steps",
-            "max_penetration_m",
-            "chatter_mps2",
-            "call_median_us",
-        )
-    }
-    row["distributed_call_us"] = distributed_call_us(ctrl, positions, sc.v_max)
-    row["promise"] = bool(m["arrived"] == m["robots"] and m["violation_steps"] == 0)
-    return row
-
-
-def compare(
-    scenario_names: Sequence[str] = PAPER_SCENARIOS,
-    forms: Sequence[str] = FORMS,
-    t_max: float | None = None,
-    jobs: int = 1,
-) -> list[dict[str, Any]]:
-    """:func:`measure` for every scenario and form, in that order (horizon ``t_max`` [s]),
-    in ``jobs`` processes (each run on a core of its own; 1: in this one)."""
-    runs = [(s, c) for s in scenario_names for c in forms]
-    if jobs <= 1 or len(runs) <= 1:
-        return [measure(s, c, t_max) for s, c in runs]
-    from joblib import Parallel, delayed
-
-    par = Parallel(n_jobs=min(jobs, len(runs)), backend="loky")
-    return list(par(delayed(_pinned_measure)(s, c, t_max) for s, c in runs))
-
-
-def _pinned_measure(scenario_name: str, controller: str, t_max: float | None) -> dict[str, Any]:
-    """:func:`measure` in a worker process, its BLAS threads pinned to 1 (METHODS.md 5)."""
-    from bench import environment
-
-    environment.pin_threads()
-    return measure(scenario_name, controller, t_max)
-
+CHAOS_NOTE = (
+    "The closed loop is chaotic: the violation count of a single run moves with the last "
+    "bits of the arithmetic (another CPU, the python or the compiled impl, a start moved "
+    "by 1e-12 m), so it is not a property of the controller; read the mean over seeds and "
+    "its interval."
+)
 
 HEADERS = (
     "scenario",
     "controller",
-    "arrived",
-    "first / mean / last arrival [s]",
+    "impl",
+    "seeds",
+    "all arrived (runs)",
+    "violation steps: mean [95 % CI]",
+    "runs with a violation",
+    "deepest [m]",
     "min pair margin [m]",
     "min boundary margin [m]",
-    "violation steps (deepest [m])",
     "chatter [m/s²]",
     "centralized call [us]",
     "distributed call [us/robot]",
-    "all arrive, no violation",
+    "all arrive, no violation (runs)",
+)
+
+GRID_HEADERS = (
+    "scenario",
+    "back cap [m]",
+    "k3 [1/s]",
+    "DirL fails [% of nodes]",
+    "DirR fails [% of nodes]",
+    "seeds",
+    "violation steps: mean [95 % CI]",
+    "deepest [m]: mean [95 % CI]",
+    "runs with a violation",
+    "all arrived (runs)",
+    "min pair margin [m]",
 )
 
 
+def mean_ci(values: Any) -> str:
+    """``mean [lo, hi]`` of a t interval over seeds (the mean alone for one seed)."""
+    mean, lo, hi, n = t_interval(values)
+    if n == 0:
+        return fmt(None)
+    if n < 2 or not math.isfinite(lo):
+        return fmt(mean)
+    return f"{fmt(mean)} [{fmt(lo)}, {fmt(hi)}]"
+
+
+def _runs(flags: pd.Series) -> str:
+    return f"{int(flags.sum())}/{len(flags)}"
+
+
+def _frame(rows: Sequence[dict[str, Any]]) -> pd.DataFrame:
+    df = pd.DataFrame(list(rows))
+    if "impl" not in df:  # a file written before the impl column: python runs
+        df["impl"] = "python"
+    for col in ("back_cap", "seed", "dirl_fail", "dirr_fail"):
+        if col not in df:
+            df[col] = math.nan if col != "seed" else 0
+    return df
+
+
+def _order(df: pd.DataFrame, by: list[str]) -> list[tuple[Any, pd.DataFrame]]:
+    """Groups of ``df`` by ``by`` in order of first appearance."""
+    return list(df.groupby(by, sort=False, dropna=False))
+
+
 def table(rows: Sequence[dict[str, Any]]) -> str:
-    """The comparison as a markdown table (one row per run, in the given order)."""
+    """The forms at their default settings (rows without a back-extent cap), a row per
+    (scenario, controller, impl) in file order."""
+    df = _frame(rows)
+    df = df[df["back_cap"].isna()]
     body = []
-    for r in rows:
-        arrivals = " / ".join(
-            fmt(r[k]) for k in ("first_arrival_s", "mean_arrival_s", "last_arrival_s")
-        )
+    for (scenario, controller, impl), g in _order(df, ["scenario", "controller", "impl"]):
+        steps = g["violation_steps"].astype(float)
+        first = g.sort_values("seed").iloc[0]
         body.append(
             (
-                r["scenario"],
-                r["controller"],
-                f"{r['arrived']}/{r['robots']}",
-                arrivals,
-                fmt(r["min_pair_margin_m"]),
-                fmt(r["min_boundary_margin_m"]),
-                f"{r['violation_steps']} ({fmt(r['max_penetration_m'])})",
-                fmt(r.get("chatter_mps2")),  # absent in a file written before it
-                fmt(r["call_median_us"]),
-                fmt(r["distributed_call_us"]),
-                "yes" if r["promise"] else "no",
+                scenario,
+                controller,
+                impl,
+                len(g),
+                _runs(g["arrived"] == g["robots"]),
+                mean_ci(steps),
+                _runs(steps > 0),
+                fmt(float(g["max_penetration_m"].max())),
+                fmt(float(g["min_pair_margin_m"].min())),
+                fmt(float(g["min_boundary_margin_m"].min())),
+                fmt(float(g["chatter_mps2"].mean())) if "chatter_mps2" in g else fmt(None),
+                fmt(float(g["call_median_us"].median())),
+                fmt(first.get("distributed_call_us")),
+                _runs(g["promise"].astype(bool)),
             )
         )
-    return md_table(HEADERS, body, align="ll" + "r" * (len(HEADERS) - 2))
+    return md_table(HEADERS, body, align="lll" + "r" * (len(HEADERS) - 3))
+
+
+def grid_table(rows: Sequence[dict[str, Any]]) -> str | None:
+    """``apf-panel`` per (scenario, back cap, k3) over seeds; None without grid rows."""
+    df = _frame(rows)
+    df = df[(df["controller"] == "apf-panel") & df["back_cap"].notna()]
+    if df.empty:
+        return None
+    df = df.sort_values(["scenario", "back_cap", "k3", "seed"], kind="stable")
+    body = []
+    for (scenario, cap, k3), g in _order(df, ["scenario", "back_cap", "k3"]):
+        steps = g["violation_steps"].astype(float)
+        body.append(
+            (
+                scenario,
+                fmt(float(cap)),
+                fmt(float(k3)),
+                fmt(100.0 * float(g["dirl_fail"].iloc[0])),
+                fmt(100.0 * float(g["dirr_fail"].iloc[0])),
+                len(g),
+                mean_ci(steps),
+                mean_ci(g["max_penetration_m"].astype(float)),
+                _runs(steps > 0),
+                _runs(g["arrived"] == g["robots"]),
+                fmt(float(g["min_pair_margin_m"].min())),
+            )
+        )
+    return md_table(GRID_HEADERS, body, align="l" + "r" * (len(GRID_HEADERS) - 1))
+
+
+def seeds_of(rows: Sequence[dict[str, Any]]) -> int:
+    """The most seeds any default-settings group has (for the section's text)."""
+    df = _frame(rows)
+    df = df[df["back_cap"].isna()]
+    if df.empty:
+        return 0
+    return int(df.groupby(["scenario", "controller", "impl"])["seed"].nunique().max())

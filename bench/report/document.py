@@ -123,6 +123,7 @@ def sim_section(run_dir: Path, report_dir: Path | None = None) -> str:
 def apf_forms_section(run_dir: Path) -> str:
     """The paper's two APF forms (``apf_forms.csv``), as a subsection of section 6."""
     from bench.report import apf_forms
+    from bench.safety.apf_forms import REPLAY_STATES
 
     out = ["### The paper's two APF forms: `apf-panel` (eq. control_highway_dis) and `apf`\n"]
     path = run_dir / APF_FORMS_CSV
@@ -131,13 +132,31 @@ def apf_forms_section(run_dir: Path) -> str:
         return "\n".join(out)
     rows = pd.read_csv(path).to_dict("records")
     out.append(
-        "One run of each form per scenario from the preset start (METHODS.md 4.2). Lemma 2 "
-        "and Theorem 1 promise, for `apf-panel`, that every robot arrives with no collision "
-        "and stays inside; the last column says whether the run shows it. The centralized "
-        "call is timed in the closed loop (median over steps), the distributed call on "
-        f"{apf_forms.REPLAY_STATES} states of the same run (median over robot calls).\n"
+        f"Each form on each scenario from {apf_forms.seeds_of(rows)} seeded starts (seed 0 "
+        "the preset's own, METHODS.md 4.2), at the default panel extents. Lemma 2 and "
+        "Theorem 1 promise, for `apf-panel`, that every robot arrives with no collision and "
+        "stays inside; the last column counts the runs that show it. Violation steps: "
+        "steps at which some robot's safety disc leaves the tube, mean over seeds with its "
+        "95 % t interval; deepest and the margins: the worst over seeds. The centralized "
+        "call is timed in the closed loop (median over steps, median over seeds), the "
+        f"distributed call on {REPLAY_STATES} states of the seed-0 run (median over robot "
+        f"calls). {apf_forms.CHAOS_NOTE}\n"
     )
     out.append(apf_forms.table(rows))
+    grid = apf_forms.grid_table(rows)
+    if grid is None:
+        out.append(
+            "\n_The grid of `apf-panel` over its back-extent cap and k3 is not in this "
+            "run (`make bench-full` runs it)._\n"
+        )
+    else:
+        out.append(
+            "\n`apf-panel` over the two choices the paper leaves open (METHODS.md 4.2): the "
+            "cap on each node's panel back extent (`back_cap`) and the panel gain k3. DirL / "
+            "DirR: the share of panel nodes where the condition fails for that cap (a "
+            "property of the tube, no run needed).\n"
+        )
+        out.append(grid)
     return "\n".join(out)
 
 

@@ -215,7 +215,7 @@ def _flush(loop: Any, kern: LoopKernel, block: Block, first: int) -> None:
 def _info(kern: LoopKernel, block: Block, b: int) -> controllers.CallInfo:
     """Step b's CallInfo, as the controller's all-robots call sets ``last``."""
     stats = block.stats[b]
-    if kern.kind == "apf":
+    if kern.kind in ("apf", "panel"):
         return controllers.CallInfo(geometry_ns=int(stats[1]), build_ns=int(stats[2]))
     from controllers.cbf_distributed import call_info
 

@@ -109,13 +109,16 @@ def warm_up(closed_loop: bool = True) -> dict[str, float]:
     v = np.ones(len(p))
     check_cache()
     out: dict[str, float] = {}
-    for name in ("apf", "cbf-distributed"):
+    for name in ("apf", "apf-panel", "cbf-distributed"):
         t0 = time.perf_counter()
         ctrl = controllers.create(name, tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
         nb = find_neighbours(p, ctrl.sense_radius)
         ctrl.velocities(p, v, nb)
         ctrl.velocity_one(p[0], v[0], p[nb.of(0)])
-        ctrl.compiled.timed_distributed(p, v, nb)  # type: ignore[attr-defined]
+        compiled = getattr(ctrl, "compiled", None)
+        timed = getattr(compiled, "timed_distributed", None)  # apf-panel is not timed
+        if timed is not None:
+            timed(p, v, nb)
         if closed_loop:
             loop.warm_up(ctrl, p, v)  # the compiled closed loop (METHODS.md 3.3)
         out[name] = time.perf_counter() - t0

@@ -96,19 +96,15 @@ def dbarrier(x: float, r: float, d2: float, k: float, eps: float, eps_s: float) 
 
 
 @njit(cache=True, inline="always")
-def velocity(
-    P: APFParams,
-    px: float,
-    py: float,
-    v_max: float,
-    fp: Any,
-    npos: FloatArray,
-    lower: NDArray[np.bool_],
-    k: int,
-) -> tuple[float, float]:
-    """One robot's velocity [m/s] from its frame fp and its first k neighbours npos[:k]."""
+def pair_sums(
+    P: Any, px: float, py: float, npos: FloatArray, lower: NDArray[np.bool_], k: int
+) -> tuple[float, float, int]:
+    """``PairTerm.sums_one`` of eq. Vmij for the robot at (px, py) and its first k
+    neighbours npos[:k]: (sum_x, sum_y [m/s], net), net the coincident neighbours (+1 for
+    each higher id, -1 for each lower one). P: any parameter tuple with the fields of
+    ``APFParams``' pair part (``apf-panel``'s too)."""
     sx = sy = 0.0  # the pair sum apart, as the python calls
-    net = 0  # coincident neighbours: +1 for each higher id, -1 for each lower one
+    net = 0
     for q in range(k):
         dx, dy = px - npos[q, 0], py - npos[q, 1]
         x = math.hypot(dx, dy)
@@ -122,6 +118,22 @@ def velocity(
                     push = -dbarrier(x, P.r_m, P.d2_m, P.k2, P.eps_m, P.eps_s)
                 sx += push * (dx / x)
                 sy += push * (dy / x)
+    return sx, sy, net
+
+
+@njit(cache=True, inline="always")
+def velocity(
+    P: APFParams,
+    px: float,
+    py: float,
+    v_max: float,
+    fp: Any,
+    npos: FloatArray,
+    lower: NDArray[np.bool_],
+    k: int,
+) -> tuple[float, float]:
+    """One robot's velocity [m/s] from its frame fp and its first k neighbours npos[:k]."""
+    sx, sy, net = pair_sums(P, px, py, npos, lower, k)
     vx, vy = v_max * fp[TX] + sx, v_max * fp[TY] + sy
     if net:
         vx += (net * P.push_0) * fp[NX]

@@ -2,7 +2,8 @@
 
 :class:`LoopKernel` holds a run's state by robot id (``loop.State``: the caller's own
 arrays, updated in place), one step's scratch, and the controller's compiled tables
-(``CompiledAPF`` or ``CompiledCBF``: the same objects ``impl="compiled"`` calls). It runs
+(``CompiledAPF``, ``CompiledPanel`` or ``CompiledCBF``: the same objects ``impl="compiled"``
+calls). It runs
 blocks of steps (:meth:`run`, which grows the neighbour list or the CBF workspace itself
 when a step asks), and hands everything else back: ``loop.SETTLE``, ``loop.BAD_VELOCITY``
 and the ends of a run. Nothing here knows the harness (``bench.sim.compiled_loop`` is
@@ -22,6 +23,7 @@ from controllers.compiled.apf_kernel import CompiledAPF
 from controllers.compiled.cbf_kernel import STATS, CompiledCBF
 from controllers.compiled.cells import cell_capacity
 from controllers.compiled.geometry import tube_tables
+from controllers.compiled.panel_kernel import CompiledPanel
 from controllers.compiled.walls import wall_tables
 
 FloatArray = NDArray[np.float64]
@@ -29,10 +31,13 @@ NEIGHBOURS_PER_ROBOT = 16  # the neighbour list's first capacity (it grows when 
 
 
 def kernel_kind(ctrl: Any) -> str | None:
-    """``apf`` or ``cbf`` when ``ctrl`` runs a compiled kernel this loop can call, else None."""
+    """``apf``, ``panel`` (``apf-panel``) or ``cbf`` when ``ctrl`` runs a compiled kernel this
+    loop can call, else None."""
     compiled = getattr(ctrl, "compiled", None)
     if isinstance(compiled, CompiledAPF):
         return "apf"
+    if isinstance(compiled, CompiledPanel):
+        return "panel"
     if isinstance(compiled, CompiledCBF):
         return "cbf"
     return None
@@ -49,7 +54,7 @@ class LoopKernel:
         kind = kernel_kind(ctrl)
         if kind is None:
             raise ControllerError(
-                f"{ctrl.name}: the compiled closed loop needs a compiled apf or "
+                f"{ctrl.name}: the compiled closed loop needs a compiled apf, apf-panel or "
                 "cbf-distributed controller"
             )
         self.kind, self.ctrl, self.settings, self.state = kind, ctrl, settings, state
@@ -128,6 +133,9 @@ class LoopKernel:
         if self.kind == "apf":
             c = self.ctrl.compiled
             return int(loop.block_apf(self.F, self.T, c.P, *args))
+        if self.kind == "panel":
+            c = self.ctrl.compiled
+            return int(loop.block_panel(self.F, self.T, c.P, *args))
         c = self.ctrl.compiled
         return int(loop.block_cbf(self.F, self.T, c.C, c.L, c.W, c.I, c.sense, c.base, *args))
 

@@ -2,8 +2,9 @@
 
 Each step k, for the n active robots (compact, in id order, as the python runner):
 sense (``cells.neighbours``: the sets and CSR order of ``controllers.find_neighbours``),
-control (the compiled controller's all-robots kernel: ``apf_kernel.velocities`` or
-``cbf_kernel.velocities``, the very functions ``impl="compiled"`` calls), the velocity
+control (the compiled controller's all-robots kernel: ``apf_kernel.velocities``,
+``panel_kernel.velocities`` or ``cbf_kernel.velocities``, the very functions
+``impl="compiled"`` calls), the velocity
 bound |v_i| <= v_m,i (1 + rtol), p <- p + v dt, then the measurement of the new state:
 the frames (``geometry.frames``), the wall distances (``walls.near_distances``), the
 closest pair (``cells.closest_pair``), arrivals (s - L >= -eps_0), leaving the tube,
@@ -31,7 +32,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from controllers.compiled import apf_kernel, cbf_kernel
+from controllers.compiled import apf_kernel, cbf_kernel, panel_kernel
 from controllers.compiled.cells import closest_pair, neighbours
 from controllers.compiled.geometry import DT, S, frames
 from controllers.compiled.native import monotonic_ns
@@ -342,6 +343,29 @@ def _start_row(B: Block, b: int, sense_ns: int, call_ns: int) -> None:
     B.slack[b] = 0.0
 
 
+@njit(cache=True, inline="always")
+def _end_apf_step(
+    F: FloatArray,
+    T: Any,
+    Ww: FloatArray,
+    Cw: Any,
+    Q: Settings,
+    St: State,
+    X: Scratch,
+    B: Block,
+    t0: int,
+    t1: int,
+    geo: int,
+    build: int,
+) -> int:
+    """An APF form's step after its controller call (sensed from t0 to t1 [ns], the call's
+    geometry / build split): its row, then :func:`_rest`."""
+    b = St.ints[ROWS]
+    _start_row(B, b, t1 - t0, monotonic_ns() - t1)
+    B.stats[b, 1], B.stats[b, 2] = geo, build
+    return _rest(F, T, Ww, Cw, Q, St, X, B)
+
+
 @njit(cache=True)
 def block_apf(
     F: FloatArray,
@@ -367,10 +391,38 @@ def block_apf(
         geo, build = apf_kernel.velocities(
             F, T, P, X.pos[:n], X.vm[:n], X.indptr[: n + 1], X.indices, X.frames, X.v[:n]
         )
-        b = St.ints[ROWS]
-        _start_row(B, b, t1 - t0, monotonic_ns() - t1)
-        B.stats[b, 1], B.stats[b, 2] = geo, build
-        status = _rest(F, T, Ww, Cw, Q, St, X, B)
+        status = _end_apf_step(F, T, Ww, Cw, Q, St, X, B, t0, t1, geo, build)
+        if status != CONTINUE:
+            return status
+    return BLOCK_END
+
+
+@njit(cache=True)
+def block_panel(
+    F: FloatArray,
+    T: Any,
+    P: Any,
+    Ww: FloatArray,
+    Cw: Any,
+    Q: Settings,
+    St: State,
+    X: Scratch,
+    B: Block,
+    k_end: int,
+) -> int:
+    """Steps of a compiled ``apf-panel`` run up to step k_end (as :func:`block_apf`)."""
+    while St.ints[K_DONE] < k_end:
+        n = St.ints[N_ACTIVE]
+        t0 = monotonic_ns()
+        w = _sense(Q, St, X)
+        t1 = monotonic_ns()
+        if w < 0:
+            St.ints[NEED] = -w
+            return SPACE
+        geo, build = panel_kernel.velocities(
+            F, T, P, X.pos[:n], X.vm[:n], X.indptr[: n + 1], X.indices, X.frames, X.v[:n]
+        )
+        status = _end_apf_step(F, T, Ww, Cw, Q, St, X, B, t0, t1, geo, build)
         if status != CONTINUE:
             return status
     return BLOCK_END
