@@ -8,7 +8,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: all setup kernels test lint pytest bench bench-full reference perf-check perf-check-against perf-baseline clean
+.PHONY: all setup kernels test lint pytest bench bench-full reference docs-figures perf-check perf-check-against perf-baseline clean
 
 all: test
 
@@ -46,9 +46,16 @@ test: lint pytest
 bench: $(STAMP)
 	$(BIN)/tubebench bench --out results/latest
 
-# Overwrites the committed results/reference/ (README "Reference results": when to regenerate).
+# Overwrites the committed results/reference/ (README "Reference results": when to regenerate),
+# then rewrites the figures docs/METHODS.md and README.md quote from it (docs-figures).
 reference: $(STAMP)
 	$(BIN)/tubebench bench --out results/latest --reference results/reference
+	$(MAKE) --no-print-directory docs-figures
+
+# The generated blocks of docs/METHODS.md and README.md (<!-- generated:NAME:begin -->)
+# written from results/reference/ (docs/METHODS.md 9); --check, as the tests do, only compares.
+docs-figures: $(STAMP)
+	$(BIN)/python -m bench.report.doc_figures
 
 # The heavy parts: the bench's full plan (docs/METHODS.md 5, 9: more passes of the scaling
 # series, cbf-central's naive all-pairs form and its own states at every M; resumes
