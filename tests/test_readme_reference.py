@@ -60,8 +60,9 @@ def test_the_readme_speed_table_is_generated_from_the_reference_timing_table() -
 
 
 def test_every_number_of_the_readme_reference_block_comes_from_the_reference_folder() -> None:
-    """Each number in the block stands in REPORT.md or the generated table, is a phase time
-    of bench.json (rounded), or is one of the sums named here with their parts."""
+    """Each number in the block is a number of REPORT.md or the generated table (as a whole
+    number, not a part of a longer one), is a phase time of bench.json (rounded) or its
+    budget in seconds, or is one of the sums named here with their parts."""
     import json
 
     from bench import claims
@@ -71,15 +72,14 @@ def test_every_number_of_the_readme_reference_block_comes_from_the_reference_fol
     folder = ROOT / "results" / "reference"
     bench = json.loads((folder / "bench.json").read_text(encoding="utf-8"))
     timing = table_file.read(folder / "timing.csv", schema.TIMING)
+    number = r"(?<![\w.,])\d[\d,]*(?:\.\d+)?(?![\w.]\d)"
     sources = report() + headline_table(claims.TimingData(timing))
+    known = {n.rstrip(",.") for n in re.findall(number, sources)}
     phases = {f"{v:.0f}" for v in bench["phases_s"].values()} | {f"{bench['total_s']:.0f}"}
+    phases |= {f"{bench['budget_min'] * 60:.0f}"}  # "of its 480 s target"
     hard = [int(n.replace(",", "")) for n in re.findall(r"0 of ([\d,]+) \(", report())]
     sums = {f"{sum(hard):,}"}  # "0 of the 8,032 timed hard solves": the three hard counts
     block = re.sub(r"\(results/reference/[^)]*\)|`[^`]*`|<!--.*?-->", "", reference_block())
-    numbers = re.findall(r"(?<![\w.,])\d[\d,]*(?:\.\d+)?(?![\w.]\d)", block)
-    unknown = {
-        n.rstrip(",.")
-        for n in numbers
-        if n.rstrip(",.") not in sources and n.rstrip(",.") not in phases | sums
-    }
+    numbers = re.findall(number, block)
+    unknown = {n.rstrip(",.") for n in numbers} - known - phases - sums
     assert not unknown, f"README numbers found nowhere in results/reference: {unknown}"
