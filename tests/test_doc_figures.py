@@ -155,5 +155,7 @@ def test_documents_whose_blocks_are_emptied_are_rewritten_to_the_generated_ones(
             if d == doc:
                 b = new.index(doc_figures.BEGIN.format(name)) + len(doc_figures.BEGIN.format(name))
                 body = new[b : new.index(doc_figures.END.format(name), b)].strip()
-                texts[name] = " ".join(body.split())
+                lines = [line.strip() for line in body.splitlines()]
+                table = all(line.startswith("|") for line in lines)
+                texts[name] = "\n".join(lines) if table else " ".join(body.split())
         assert doc_figures.render(emptied, texts) == new

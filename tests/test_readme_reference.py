@@ -48,14 +48,19 @@ def test_every_interval_the_readme_quotes_is_in_the_reference_report() -> None:
 
 
 def test_the_readme_speed_table_is_generated_from_the_reference_timing_table() -> None:
-    """The headline table is ``headline_table`` of the committed timing.csv, character for
-    character (METHODS.md 9: figures quoted in README come from the data)."""
-    from bench import claims
+    """The headline table is ``headline_table`` of the committed timing.csv with its raw
+    samples (the medians over all calls of REPORT.md section 1), character for character
+    (METHODS.md 9: figures quoted in README come from the data)."""
+    import json
+
+    from bench.report.inputs import timing_data
     from bench.report.speed import headline_table
     from bench.tables import schema, table_file
 
-    timing = table_file.read(ROOT / "results" / "reference" / "timing.csv", schema.TIMING)
-    table = headline_table(claims.TimingData(timing)).rstrip("\n")
+    folder = ROOT / "results" / "reference"
+    timing = table_file.read(folder / "timing.csv", schema.TIMING)
+    bench = json.loads((folder / "bench.json").read_text(encoding="utf-8"))
+    table = headline_table(timing_data(folder, timing, bench)).rstrip("\n")
     assert table in reference_block(), f"README's table should read:\n{table}"
 
 
@@ -65,7 +70,7 @@ def test_every_number_of_the_readme_reference_block_comes_from_the_reference_fol
     budget in seconds, or is one of the sums named here with their parts."""
     import json
 
-    from bench import claims
+    from bench.report.inputs import timing_data
     from bench.report.speed import headline_table
     from bench.tables import schema, table_file
 
@@ -73,7 +78,7 @@ def test_every_number_of_the_readme_reference_block_comes_from_the_reference_fol
     bench = json.loads((folder / "bench.json").read_text(encoding="utf-8"))
     timing = table_file.read(folder / "timing.csv", schema.TIMING)
     number = r"(?<![\w.,])\d[\d,]*(?:\.\d+)?(?![\w.]\d)"
-    sources = report() + headline_table(claims.TimingData(timing))
+    sources = report() + headline_table(timing_data(folder, timing, bench))
     known = {n.rstrip(",.") for n in re.findall(number, sources)}
     phases = {f"{v:.0f}" for v in bench["phases_s"].values()} | {f"{bench['total_s']:.0f}"}
     phases |= {f"{bench['budget_min'] * 60:.0f}"}  # "of its 480 s target"

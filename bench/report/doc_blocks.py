@@ -345,6 +345,13 @@ def bench_cost(ref: Reference) -> str:
     return text + "."
 
 
+def headline_table(ref: Reference) -> str:
+    """README's reference block: the headline speed table (``bench.report.speed``)."""
+    from bench.report.speed import headline_table as table
+
+    return table(ref.inputs.data)
+
+
 # name -> (document, writer)
 BLOCKS: dict[str, tuple[str, Callable[[Reference], str]]] = {
     "pair-forms": ("docs/METHODS.md", pair_forms),
@@ -357,4 +364,5 @@ BLOCKS: dict[str, tuple[str, Callable[[Reference], str]]] = {
     "feasibility": ("docs/METHODS.md", feasibility),
     "slack": ("docs/METHODS.md", slack),
     "bench-cost": ("README.md", bench_cost),
+    "headline-table": ("README.md", headline_table),
 }

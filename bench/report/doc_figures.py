@@ -44,7 +44,10 @@ MARKER = re.compile(r"^([ \t]*)<!-- generated:([a-z0-9-]+):begin -->[ \t]*$", re
 
 def fill(text: str, indent: str) -> str:
     """``text`` wrapped to :data:`WIDTH` with ``indent`` before every line; words are
-    never broken, and a code span or path stays on one line."""
+    never broken, and a code span or path stays on one line. A text of several lines (a
+    table) keeps its lines as they are, each indented."""
+    if "\n" in text.strip("\n"):
+        return "\n".join(indent + line if line else line for line in text.strip("\n").split("\n"))
     return textwrap.fill(
         text,
         width=WIDTH,
