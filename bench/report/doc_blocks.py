@@ -42,6 +42,14 @@ def words(items: Sequence[str]) -> str:
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
 
+def load_span(ref: Reference, phase: str | None = None) -> str:
+    """'1.1-2.08': the 1-minute load averages ``bench.json`` recorded at the start and end
+    of one phase, or of every phase."""
+    load = ref.bench.get("load") or {}
+    values = [float(x) for k, v in load.items() if phase in (None, k) for x in v]
+    return span(values) if values else "not recorded"
+
+
 def interval(est: float, lo: float, hi: float) -> str:
     return f"{fmt(est)} [{fmt(lo)}, {fmt(hi)}]"
 
@@ -154,7 +162,8 @@ def first_timed(ref: Reference) -> str:
         label, m, r = f.largest
         worst = f" (the largest single ratio {fmt(r)}, {label} at M = {m:,})"
     return (
-        f"In the reference run ({ref.machine}, idle but for the job) it reads "
+        f"In the reference run ({ref.machine}; load average {load_span(ref, 'timing')} over "
+        "its timing phase) it reads "
         f"{interval(f.ratio, f.low, f.high)} over {f.comparisons} comparisons: "
         f"{f.verdict}{worst}."
     )
@@ -332,9 +341,10 @@ def bench_cost(ref: Reference) -> str:
     safety = ref.bench.get("safety") or {}
     runs = [int(n) for n in (safety.get("seeds") or {}).values()]
     planned = [int(n) for n in (safety.get("planned") or {}).values()]
+    cpu = str(ref.env.get("cpu", "?"))
     text = (
-        f"On that AMD EPYC, idle, the default set took {fmt(total)} s (the reference run "
-        "below, one run)"
+        f"On that {cpu} the default set took {fmt(total)} s (the reference run below, one "
+        f"run; load average {load_span(ref)} over its phases)"
     )
     if runs and planned and max(runs) < max(planned):
         text += (
