@@ -48,38 +48,43 @@ def test_every_interval_the_readme_quotes_is_in_the_reference_report() -> None:
 
 
 def test_the_readme_speed_table_is_generated_from_the_reference_timing_table() -> None:
-    """The headline table is ``headline_table`` of the committed timing.csv, character for
-    character (METHODS.md 9: figures quoted in README come from the data)."""
-    from bench import claims
+    """The headline table is ``headline_table`` of the committed timing.csv with its raw
+    samples (the medians over all calls of REPORT.md section 1), character for character
+    (METHODS.md 9: figures quoted in README come from the data)."""
+    import json
+
+    from bench.report.inputs import timing_data
     from bench.report.speed import headline_table
     from bench.tables import schema, table_file
 
-    timing = table_file.read(ROOT / "results" / "reference" / "timing.csv", schema.TIMING)
-    table = headline_table(claims.TimingData(timing)).rstrip("\n")
+    folder = ROOT / "results" / "reference"
+    timing = table_file.read(folder / "timing.csv", schema.TIMING)
+    bench = json.loads((folder / "bench.json").read_text(encoding="utf-8"))
+    table = headline_table(timing_data(folder, timing, bench)).rstrip("\n")
     assert table in reference_block(), f"README's table should read:\n{table}"
 
 
 def test_every_number_of_the_readme_reference_block_comes_from_the_reference_folder() -> None:
-    """Each number in the block stands in REPORT.md or the generated table, is a phase time
-    of bench.json (rounded), or is one of the sums named here with their parts."""
+    """Each number in the block is a number of REPORT.md or the generated table (as a whole
+    number, not a part of a longer one), is a phase time of bench.json (rounded) or its
+    budget in seconds, or is one of the sums named here with their parts."""
     import json
 
-    from bench import claims
+    from bench.report.inputs import timing_data
     from bench.report.speed import headline_table
     from bench.tables import schema, table_file
 
     folder = ROOT / "results" / "reference"
     bench = json.loads((folder / "bench.json").read_text(encoding="utf-8"))
     timing = table_file.read(folder / "timing.csv", schema.TIMING)
-    sources = report() + headline_table(claims.TimingData(timing))
+    number = r"(?<![\w.,])\d[\d,]*(?:\.\d+)?(?![\w.]\d)"
+    sources = report() + headline_table(timing_data(folder, timing, bench))
+    known = {n.rstrip(",.") for n in re.findall(number, sources)}
     phases = {f"{v:.0f}" for v in bench["phases_s"].values()} | {f"{bench['total_s']:.0f}"}
+    phases |= {f"{bench['budget_min'] * 60:.0f}"}  # "of its 480 s target"
     hard = [int(n.replace(",", "")) for n in re.findall(r"0 of ([\d,]+) \(", report())]
     sums = {f"{sum(hard):,}"}  # "0 of the 8,032 timed hard solves": the three hard counts
     block = re.sub(r"\(results/reference/[^)]*\)|`[^`]*`|<!--.*?-->", "", reference_block())
-    numbers = re.findall(r"(?<![\w.,])\d[\d,]*(?:\.\d+)?(?![\w.]\d)", block)
-    unknown = {
-        n.rstrip(",.")
-        for n in numbers
-        if n.rstrip(",.") not in sources and n.rstrip(",.") not in phases | sums
-    }
+    numbers = re.findall(number, block)
+    unknown = {n.rstrip(",.") for n in numbers} - known - phases - sums
     assert not unknown, f"README numbers found nowhere in results/reference: {unknown}"
