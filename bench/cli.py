@@ -22,6 +22,7 @@ COMMANDS = [
     "timing",
     "safety",
     "robustness",
+    "apf_forms",
     "report",
     "compare",
     "bench",

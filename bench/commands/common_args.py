@@ -193,7 +193,7 @@ CONTROLLER_OPTIONS: dict[str, tuple[str, Callable[[str], Any], str, str]] = {
         "--impl",
         impl_name,
         "IMPL",
-        f"implementation: {', '.join(IMPLS)} (compiled: apf and cbf-distributed, numba; "
+        f"implementation: {', '.join(IMPLS)} (compiled: apf, apf-panel and cbf-distributed, numba; "
         "the others run python only, and compiled is an error for them; default python)",
     ),
     "solver": (

@@ -362,6 +362,58 @@ def headline_table(ref: Reference) -> str:
     return table(ref.inputs.data)
 
 
+def _apf_forms(ref: Reference) -> list[dict[str, object]]:
+    import pandas as pd
+
+    path = ref.folder / "apf_forms.csv"
+    if not path.is_file():
+        raise DocFiguresError(f"{path}: no such file")
+    return list(pd.read_csv(path).to_dict("records"))
+
+
+def apf_forms_table(ref: Reference) -> str:
+    """METHODS.md 4.2: the two APF forms over seeds (``bench.report.apf_forms.table``)."""
+    from bench.report.apf_forms import table
+
+    return table(_apf_forms(ref))
+
+
+def apf_forms_reading(ref: Reference) -> str:
+    """METHODS.md 4.2: which runs leave the tube, and the call-time factors of the forms."""
+    import pandas as pd
+
+    from bench.report.apf_forms import mean_ci
+
+    df = pd.DataFrame(_apf_forms(ref))
+    df = df[df["back_cap"].isna()]
+    parts = []
+    for scenario, g in df[df["controller"] == "apf-panel"].groupby("scenario", sort=False):
+        steps = g["violation_steps"].astype(float)
+        bad = int((steps > 0).sum())
+        if bad:
+            parts.append(
+                f"on {scenario} {bad} of {len(g)} seeds' runs leave the tube (violation steps "
+                f"{mean_ci(steps)}, deepest {fmt(float(g['max_penetration_m'].max()))} m)"
+            )
+        else:
+            parts.append(f"on {scenario} none of {len(g)} leaves it")
+    apf = df[df["controller"] == "apf"]
+    clean = int((apf["violation_steps"] == 0).sum())
+    central, distributed = [], []
+    for _, g in df.groupby("scenario", sort=False):
+        med = g.groupby("controller")["call_median_us"].median()
+        first = g[g["seed"] == 0].set_index("controller")["distributed_call_us"]
+        central.append(float(med["apf-panel"] / med["apf"]))
+        distributed.append(float(first["apf-panel"] / first["apf"]))
+    impls = words(sorted(set(df["impl"].astype(str))))
+    return (
+        f"In the reference run the original form's runs: {'; '.join(parts)}. The modified "
+        f"form keeps every robot inside in {clean} of {len(apf)} runs. The original form's "
+        f"call costs {span(central)}x the modified one's centralized and "
+        f"{span(distributed)}x distributed ({impls}, medians as in the table)."
+    )
+
+
 # name -> (document, writer)
 BLOCKS: dict[str, tuple[str, Callable[[Reference], str]]] = {
     "pair-forms": ("docs/METHODS.md", pair_forms),
@@ -373,6 +425,8 @@ BLOCKS: dict[str, tuple[str, Callable[[Reference], str]]] = {
     "neighbours": ("docs/METHODS.md", neighbours),
     "feasibility": ("docs/METHODS.md", feasibility),
     "slack": ("docs/METHODS.md", slack),
+    "apf-forms-table": ("docs/METHODS.md", apf_forms_table),
+    "apf-forms-reading": ("docs/METHODS.md", apf_forms_reading),
     "bench-cost": ("README.md", bench_cost),
     "headline-table": ("README.md", headline_table),
 }
