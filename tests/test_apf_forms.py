@@ -62,7 +62,8 @@ def test_the_forms_table_reads_over_seeds():
     mean, lo, hi, n = t_interval(steps)
     panel = cells(text, ["paper-sine", "apf-panel", "compiled"])
     assert panel[3] == "4" and panel[4] == "4/4"  # the grid row is not a default-settings run
-    assert panel[5] == f"{fmt(mean)} [{fmt(lo)}, {fmt(hi)}]" and lo < mean < hi
+    assert lo < 0  # the t interval of these counts reaches below 0; the table clips it
+    assert panel[5] == f"{fmt(mean)} [0, {fmt(hi)}]" and mean < hi
     assert panel[6] == "4/4" and panel[-1] == "0/4" and panel[-2] == "35"
     apf = cells(text, ["paper-sine", "apf", "compiled"])
     assert apf[5] == "0 [0, 0]" and apf[6] == "0/4" and apf[-1] == "4/4"
@@ -95,7 +96,15 @@ def test_the_grid_table_per_cap_and_gain():
     first = cells(text, ["paper-sine", "1.2", "1"])
     assert first[3] == "98" and first[5] == "3" and first[8] == "2/3"
     mean, lo, hi, _ = t_interval([0, 2, 4])
-    assert first[6] == f"{fmt(mean)} [{fmt(lo)}, {fmt(hi)}]"
+    assert first[6] == f"{fmt(mean)} [0, {fmt(hi)}]"
+
+
+def test_mean_ci_clips_at_the_figure_s_floor_only():
+    one_in_eight = [0, 0, 0, 1, 0, 0, 0, 0]
+    assert report.mean_ci(one_in_eight) == "0.125 [0, 0.421]"
+    mean, lo, hi, _ = t_interval([-1.0, 1.0, 2.0])
+    assert report.mean_ci([-1.0, 1.0, 2.0], floor=None) == f"{fmt(mean)} [{fmt(lo)}, {fmt(hi)}]"
+    assert report.mean_ci([5.0, 6.0, 7.0]) == "6 [3.52, 8.48]"  # away from 0: unchanged
 
 
 def test_planned_runs_and_their_keys():

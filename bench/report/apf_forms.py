@@ -2,8 +2,9 @@
 (``bench.safety.apf_forms``) as two tables read over seeds.
 
 - :func:`table`: each form on each scenario at its default settings, per impl: the runs'
-  arrivals, violations (the mean count with its 95 % t interval over seeds, and the share
-  of runs with one), the worst margins, chatter and call times.
+  arrivals, violations (the mean count with its 95 % t interval over seeds, clipped at 0,
+  and the share of runs with one), the worst margins, chatter and call times (the
+  centralized call in the impl that ran, the distributed call in python).
 - :func:`grid_table`: ``apf-panel`` per (back-extent cap, k3): the shares of panel nodes
   where DirL / DirR fail, and the same figures over seeds.
 
@@ -42,7 +43,7 @@ HEADERS = (
     "min boundary margin [m]",
     "chatter [m/s²]",
     "centralized call [us]",
-    "distributed call [us/robot]",
+    "distributed call, python [us/robot]",
     "all arrive, no violation (runs)",
 )
 
@@ -61,13 +62,17 @@ GRID_HEADERS = (
 )
 
 
-def mean_ci(values: Any) -> str:
-    """``mean [lo, hi]`` of a t interval over seeds (the mean alone for one seed)."""
+def mean_ci(values: Any, floor: float | None = 0.0) -> str:
+    """``mean [lo, hi]`` of a t interval over seeds (the mean alone for one seed), its
+    bounds clipped at ``floor``, the figure's own lower limit (a count or a depth is never
+    below 0; None: no limit)."""
     mean, lo, hi, n = t_interval(values)
     if n == 0:
         return fmt(None)
     if n < 2 or not math.isfinite(lo):
         return fmt(mean)
+    if floor is not None:
+        lo, hi = max(lo, floor), max(hi, floor)
     return f"{fmt(mean)} [{fmt(lo)}, {fmt(hi)}]"
 
 

@@ -137,10 +137,11 @@ def apf_forms_section(run_dir: Path) -> str:
         "Theorem 1 promise, for `apf-panel`, that every robot arrives with no collision and "
         "stays inside; the last column counts the runs that show it. Violation steps: "
         "steps at which some robot's safety disc leaves the tube, mean over seeds with its "
-        "95 % t interval; deepest and the margins: the worst over seeds. The centralized "
-        "call is timed in the closed loop (median over steps, median over seeds), the "
-        f"distributed call on {REPLAY_STATES} states of the seed-0 run (median over robot "
-        f"calls). {apf_forms.CHAOS_NOTE}\n"
+        "95 % t interval (clipped at 0); deepest and the margins: the worst over seeds. The "
+        "centralized call is timed in the closed loop, in the impl that ran (median over "
+        "steps, median over seeds); the distributed call is the python one, timed on "
+        f"{REPLAY_STATES} states of the seed-0 run (median over robot calls). "
+        f"{apf_forms.CHAOS_NOTE}\n"
     )
     out.append(apf_forms.table(rows))
     grid = apf_forms.grid_table(rows)

@@ -13,7 +13,8 @@ Per run (:func:`measure`): arrivals, safety margins, violation steps, chatter
 (``bench.sim.metrics``), the time per centralized call in the closed loop (median over
 steps), the share of panel nodes where DirL / DirR fail for that cap
 (``panel_extents.check``; NaN for ``apf``), and for the runs that ask it
-(``FormRun.time_distributed``) the distributed call timed afterwards on
+(``FormRun.time_distributed``) the python distributed call (whatever impl ran the loop:
+a compiled call timed from Python would time the call's wrapper) timed afterwards on
 ``REPLAY_STATES`` states of the run evenly spaced in time, each active robot from its own
 position and its neighbours' (median over robot calls). :func:`run_all` runs what a
 folder's ``apf_forms.csv`` lacks, on all cores, and writes the file after every run, so a
@@ -157,9 +158,10 @@ def measure(run: FormRun, t_max: float | None = None) -> dict[str, Any]:
     row.update({key: res.metrics[key] for key in METRICS})
     row["dirl_fail"], row["dirr_fail"] = dir_failures(ctrl)
     row["distributed_call_us"] = math.nan
-    if run.time_distributed:
+    if run.time_distributed:  # the python calls of both forms: like with like, whatever impl ran
         positions = trajectories.track(res, run.controller).positions
-        row["distributed_call_us"] = distributed_call_us(ctrl, positions, sc.v_max)
+        python = sc.controller(run.controller, **{**run.params(), "impl": "python"})
+        row["distributed_call_us"] = distributed_call_us(python, positions, sc.v_max)
     row["promise"] = bool(res.metrics["arrived"] == res.metrics["robots"]) and (
         res.metrics["violation_steps"] == 0
     )
