@@ -56,7 +56,6 @@ from controllers import apf3d, defaults
 from controllers.base import (
     CENTRALIZED,
     DISTRIBUTED,
-    CallInfo,
     Controller,
     ControllerError,
     checked_r_s_prime,
@@ -147,9 +146,7 @@ class APF(APFCalls, Controller):
         """All robots [m/s], (M, 2): one ``tube.project``, then numpy over robots and pairs
         (``APFCalls``)."""
         if self.compiled is not None:
-            v, geometry_ns, build_ns = self.compiled.velocities(positions, v_max, neighbours)
-            self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
-            return v
+            return self._compiled_velocities(positions, v_max, neighbours)
         if self.dim == 3:
             return apf3d.velocities(self, positions, v_max, neighbours)
         return self._apf_velocities(positions, v_max, neighbours)
@@ -179,15 +176,9 @@ class APF(APFCalls, Controller):
         """One robot [m/s], (2,): one ``tube.project_one``, then floats over its neighbours
         (``APFCalls``)."""
         if self.compiled is not None:
-            ids = neighbour_indices
-            lower = np.ones(len(neighbour_positions), dtype=bool)
-            if index is not None and ids is not None:
-                lower = index < np.asarray(ids)
-            v, geometry_ns, build_ns = self.compiled.velocity_one(
-                position, v_max, neighbour_positions, lower
+            return self._compiled_velocity_one(
+                position, v_max, neighbour_positions, index, neighbour_indices
             )
-            self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
-            return v
         if self.dim == 3:
             return apf3d.velocity_one(
                 self, position, v_max, neighbour_positions, index, neighbour_indices

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers import defaults, panel_extents
-from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
+from controllers.base import CENTRALIZED, DISTRIBUTED, Controller, ControllerError
 from controllers.compiled import IMPLS, check_impl
 from controllers.neighbours import Neighbours
 from controllers.pair_term import APFCalls, PairTerm
@@ -152,9 +152,7 @@ class APFPanel(APFCalls, Controller):
     ) -> NDArray[np.float64]:
         """All robots [m/s], (M, 2): one ``tube.project``, then numpy (``APFCalls``)."""
         if self.compiled is not None:
-            v, geometry_ns, build_ns = self.compiled.velocities(positions, v_max, neighbours)
-            self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
-            return v
+            return self._compiled_velocities(positions, v_max, neighbours)
         return self._apf_velocities(positions, v_max, neighbours)
 
     def _drive(self, f: Frame, v_max: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -195,14 +193,9 @@ class APFPanel(APFCalls, Controller):
     ) -> NDArray[np.float64]:
         """One robot [m/s], (2,): one ``tube.project_one``, then floats (``APFCalls``)."""
         if self.compiled is not None:
-            lower = np.ones(len(neighbour_positions), dtype=bool)
-            if index is not None and neighbour_indices is not None:
-                lower = index < np.asarray(neighbour_indices)
-            v, geometry_ns, build_ns = self.compiled.velocity_one(
-                position, v_max, neighbour_positions, lower
+            return self._compiled_velocity_one(
+                position, v_max, neighbour_positions, index, neighbour_indices
             )
-            self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
-            return v
         return self._apf_velocity_one(
             position, v_max, neighbour_positions, index, neighbour_indices
         )

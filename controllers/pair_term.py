@@ -23,7 +23,7 @@ from __future__ import annotations
 import abc
 import math
 from time import perf_counter_ns
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -198,6 +198,34 @@ class APFCalls(abc.ABC):
     tube: TubeLike
     pairs: PairTerm
     last: CallInfo
+    compiled: Any  # the compiled calls (impl=compiled, ``controllers.compiled``), else None
+
+    def _compiled_velocities(
+        self, positions: NDArray[np.float64], v_max: NDArray[np.float64], neighbours: Neighbours
+    ) -> NDArray[np.float64]:
+        """The centralized call through ``compiled`` (its geometry / build split in ``last``)."""
+        v, geometry_ns, build_ns = self.compiled.velocities(positions, v_max, neighbours)
+        self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
+        return cast("NDArray[np.float64]", v)
+
+    def _compiled_velocity_one(
+        self,
+        position: NDArray[np.float64],
+        v_max: float,
+        neighbour_positions: NDArray[np.float64],
+        index: int | None,
+        neighbour_indices: NDArray[np.intp] | None,
+    ) -> NDArray[np.float64]:
+        """One robot's call through ``compiled``; the coincident-pair tie-break from the ids
+        (all lower without them, as :func:`_lower`)."""
+        lower = np.ones(len(neighbour_positions), dtype=bool)
+        if index is not None and neighbour_indices is not None:
+            lower = index < np.asarray(neighbour_indices)
+        v, geometry_ns, build_ns = self.compiled.velocity_one(
+            position, v_max, neighbour_positions, lower
+        )
+        self.last = CallInfo(geometry_ns=geometry_ns, build_ns=build_ns)
+        return cast("NDArray[np.float64]", v)
 
     @abc.abstractmethod
     def _drive(self, f: Frame, v_max: NDArray[np.float64]) -> NDArray[np.float64]:

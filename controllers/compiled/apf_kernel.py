@@ -172,7 +172,7 @@ def velocity_one(
 
 
 @njit(cache=True, inline="always")
-def _scratch(indptr: IntArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+def neighbour_scratch(indptr: IntArray) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Buffers for the neighbours of the robot with the most: positions and ``lower``."""
     width = 0
     for i in range(len(indptr) - 1):
@@ -181,7 +181,7 @@ def _scratch(indptr: IntArray) -> tuple[FloatArray, NDArray[np.bool_]]:
 
 
 @njit(cache=True, inline="always")
-def _gather(
+def gather_neighbours(
     positions: FloatArray,
     indptr: IntArray,
     indices: IntArray,
@@ -221,9 +221,9 @@ def velocities(
     t0 = monotonic_ns()
     frames_of(F, T, positions, frames)
     t1 = monotonic_ns()
-    npos, lower = _scratch(indptr)
+    npos, lower = neighbour_scratch(indptr)
     for i in range(m):
-        k = _gather(positions, indptr, indices, i, True, npos, lower)
+        k = gather_neighbours(positions, indptr, indices, i, True, npos, lower)
         fr = frames[i]
         fp = (
             fr[0], fr[1], fr[2], fr[3], fr[4], fr[5], fr[6], fr[7],
@@ -255,9 +255,9 @@ def timed_distributed(
     after its projection and at its end: total_ns[i] and geometry_ns[i] [ns].
     """
     m = len(positions)
-    npos, lower = _scratch(indptr)
+    npos, lower = neighbour_scratch(indptr)
     for i in range(m):
-        k = _gather(positions, indptr, indices, i, False, npos, lower)
+        k = gather_neighbours(positions, indptr, indices, i, False, npos, lower)
         t0 = monotonic_ns()
         px, py = positions[i, 0], positions[i, 1]
         fp = frame_one(F, T, px, py)
@@ -267,31 +267,36 @@ def timed_distributed(
         geometry_ns[i], total_ns[i] = t1 - t0, t2 - t0
 
 
-class CompiledAPF:
-    """The compiled calls of one ``APF`` controller (its tube tables and parameters)."""
+def pair_fields(pairs: Any) -> dict[str, float]:
+    """The pair part of a parameter tuple (``APFParams``' first nine fields) from a
+    ``controllers.pair_term.PairTerm``."""
+    from controllers.pair_term import PAIR_MAX
 
-    def __init__(self, ctrl: Any) -> None:
-        from controllers.compiled.geometry import tube_tables
-        from controllers.pair_term import PAIR_MAX
+    return {
+        "r_m": pairs.r_m,
+        "d2_m": pairs.d2,
+        "k2": pairs.k2,
+        "eps_m": pairs.eps_m,
+        "eps_s": pairs.eps_s,
+        "x_cap": pairs.x_cap,
+        "log_x_cap": math.log(pairs.x_cap),
+        "push_0": pairs.push_0,
+        "pair_max": PAIR_MAX,
+    }
 
-        self.F, self.T = tube_tables(ctrl.tube)
-        pairs = ctrl.pairs  # controllers.pair_term.PairTerm
-        self.P = APFParams(
-            r_m=pairs.r_m,
-            d2_m=pairs.d2,
-            k2=pairs.k2,
-            eps_m=pairs.eps_m,
-            eps_s=pairs.eps_s,
-            x_cap=pairs.x_cap,
-            log_x_cap=math.log(pairs.x_cap),
-            push_0=pairs.push_0,
-            pair_max=PAIR_MAX,
-            r_a=ctrl.r_a,
-            d_cap=ctrl.d_cap,
-            r_s_prime=ctrl.r_s_prime,
-            k3=ctrl.k3,
-            eps_t=ctrl.eps_t,
-        )
+
+class KernelCalls:
+    """The Python side of an APF form's compiled calls: ``F``, ``T`` (the tube tables), ``P``
+    (its parameter tuple) set by the subclass, and its module's ``velocities`` and
+    ``velocity_one`` kernels as ``_central`` and ``_one``."""
+
+    F: FloatArray
+    T: GeometryLayout
+    P: Any
+    _central: Any
+    _one: Any
+
+    def __init__(self) -> None:
         self._times = np.zeros(3, dtype=np.int64)
         self._frames = np.empty((0, 16))
 
@@ -301,7 +306,7 @@ class CompiledAPF:
         if len(self._frames) < m:
             self._frames = np.empty((m, 16))
         out = np.empty((m, 2))
-        geo, build = velocities(
+        geo, build = self._central(
             self.F, self.T, self.P, positions, v_max, nb.indptr, nb.indices, self._frames, out
         )
         return out, geo, build
@@ -318,8 +323,29 @@ class CompiledAPF:
         t = self._times
         npos = np.ascontiguousarray(neighbour_positions, dtype=float).reshape(-1, 2)
         pos = np.ascontiguousarray(position, dtype=float)
-        velocity_one(self.F, self.T, self.P, pos, float(v_max), npos, lower, out, t)
+        self._one(self.F, self.T, self.P, pos, float(v_max), npos, lower, out, t)
         return out, int(t[1] - t[0]), int(t[2] - t[1])
+
+
+class CompiledAPF(KernelCalls):
+    """The compiled calls of one ``APF`` controller (its tube tables and parameters)."""
+
+    _central = staticmethod(velocities)
+    _one = staticmethod(velocity_one)
+
+    def __init__(self, ctrl: Any) -> None:
+        super().__init__()
+        from controllers.compiled.geometry import tube_tables
+
+        self.F, self.T = tube_tables(ctrl.tube)
+        self.P = APFParams(
+            **pair_fields(ctrl.pairs),
+            r_a=ctrl.r_a,
+            d_cap=ctrl.d_cap,
+            r_s_prime=ctrl.r_s_prime,
+            k3=ctrl.k3,
+            eps_t=ctrl.eps_t,
+        )
 
     def timed_distributed(self, positions: FloatArray, v_max: FloatArray, nb: Any) -> Any:
         """Every robot's distributed call at one state: (velocities, ``RobotTimes``)."""

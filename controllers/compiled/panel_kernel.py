@@ -25,7 +25,13 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from controllers.compiled.apf_kernel import pair_sums
+from controllers.compiled.apf_kernel import (
+    KernelCalls,
+    gather_neighbours,
+    neighbour_scratch,
+    pair_fields,
+    pair_sums,
+)
 from controllers.compiled.geometry import DT, KAPPA, LAM, NX, NY, TX, TY, S, frame_one
 from controllers.compiled.geometry import frames as frames_of
 from controllers.compiled.native import monotonic_ns
@@ -256,17 +262,9 @@ def velocities(
     t0 = monotonic_ns()
     frames_of(F, T, positions, frames)
     t1 = monotonic_ns()
-    width = 0
+    npos, lower = neighbour_scratch(indptr)
     for i in range(m):
-        width = max(width, indptr[i + 1] - indptr[i])
-    npos, lower = np.empty((width, 2)), np.empty(width, dtype=np.bool_)
-    for i in range(m):
-        k = 0
-        for c in range(indptr[i], indptr[i + 1]):
-            j = indices[c]
-            npos[k, 0], npos[k, 1] = positions[j, 0], positions[j, 1]
-            lower[k] = i < j
-            k += 1
+        k = gather_neighbours(positions, indptr, indices, i, True, npos, lower)
         fr = frames[i]
         fp = (
             fr[0], fr[1], fr[2], fr[3], fr[4], fr[5], fr[6], fr[7],
@@ -278,30 +276,25 @@ def velocities(
     return t1 - t0, monotonic_ns() - t1
 
 
-class CompiledPanel:
+class CompiledPanel(KernelCalls):
     """The compiled calls of one ``APFPanel`` controller (its tube tables, parameters and
     the panel tables it built)."""
 
+    _central = staticmethod(velocities)
+    _one = staticmethod(velocity_one)
+
     def __init__(self, ctrl: Any) -> None:
+        super().__init__()
         from controllers.compiled.geometry import tube_tables
-        from controllers.pair_term import PAIR_MAX
         from controllers.panel_barrier import GAP
         from tube.panels import SIDES
 
         self.F, self.T = tube_tables(ctrl.tube)
-        pairs, grid = ctrl.pairs, ctrl.grid
+        grid = ctrl.grid
         sections = np.column_stack((grid.c, grid.t, grid.nrm, grid.lo, grid.hi))
         panels = np.stack([ctrl.panel_table(side).T for side in SIDES])
         self.P = PanelParams(
-            r_m=pairs.r_m,
-            d2_m=pairs.d2,
-            k2=pairs.k2,
-            eps_m=pairs.eps_m,
-            eps_s=pairs.eps_s,
-            x_cap=pairs.x_cap,
-            log_x_cap=math.log(pairs.x_cap),
-            push_0=pairs.push_0,
-            pair_max=PAIR_MAX,
+            **pair_fields(ctrl.pairs),
             k1=ctrl.k1,
             length=float(ctrl.tube.length),
             denom_min=ctrl.denom_min,
@@ -315,31 +308,3 @@ class CompiledPanel:
             sections=np.ascontiguousarray(sections, dtype=float),
             panels=np.ascontiguousarray(panels, dtype=float),
         )
-        self._times = np.zeros(3, dtype=np.int64)
-        self._frames = np.empty((0, 16))
-
-    def velocities(self, positions: FloatArray, v_max: FloatArray, nb: Any) -> Any:
-        """The centralized call: (velocities (M, 2), geometry_ns, build_ns)."""
-        m = len(positions)
-        if len(self._frames) < m:
-            self._frames = np.empty((m, 16))
-        out = np.empty((m, 2))
-        geo, build = velocities(
-            self.F, self.T, self.P, positions, v_max, nb.indptr, nb.indices, self._frames, out
-        )
-        return out, geo, build
-
-    def velocity_one(
-        self,
-        position: FloatArray,
-        v_max: float,
-        neighbour_positions: FloatArray,
-        lower: NDArray[np.bool_],
-    ) -> Any:
-        """One robot's call: (velocity (2,), geometry_ns, build_ns)."""
-        out = np.empty(2)
-        t = self._times
-        npos = np.ascontiguousarray(neighbour_positions, dtype=float).reshape(-1, 2)
-        pos = np.ascontiguousarray(position, dtype=float)
-        velocity_one(self.F, self.T, self.P, pos, float(v_max), npos, lower, out, t)
-        return out, int(t[1] - t[0]), int(t[2] - t[1])
