@@ -52,12 +52,16 @@ class CBFBase(Controller):
     margin (delta >= 0 [m]: the pair and tube barriers are built on the radius
     r_s + delta, the tube's with r_s'(r_s + delta) of eq. rvs1; METHODS.md 4.3).
 
-    Subclasses set ``defaults`` and ``builder_class`` (the rows' builder of
-    ``controllers.qp_rows``) and call :meth:`_solve` with their builder's inputs.
+    Subclasses set ``defaults``, ``builder_class`` (the rows' builder of
+    ``controllers.qp_rows``) and ``builder_class_3d`` (its twin of ``controllers.qp_rows3d``,
+    three velocity components and the speed polytope, built on a three-dimensional tube:
+    METHODS.md 4.7) and call :meth:`_solve` with their builder's inputs.
     """
 
     defaults: ClassVar[dict[str, Any]] = {}
     builder_class: ClassVar[type[CentralBuilder] | type[OneBuilder]]
+    builder_class_3d: ClassVar[type[CentralBuilder] | type[OneBuilder]]
+    dims: ClassVar[tuple[int, ...]] = (2, 3)
 
     def __init__(self, tube: TubeLike, r_s: float, r_a: float, **params: Any) -> None:
         super().__init__(tube, r_s, r_a)
@@ -75,6 +79,11 @@ class CBFBase(Controller):
         if isinstance(sides, bool) or not isinstance(sides, int | np.integer) or sides < 3:
             raise ControllerError(
                 f"{self.name}: speed_sides must be an integer >= 3, got {sides!r}"
+            )
+        if self.dim == 3 and sides % 2:
+            raise ControllerError(
+                f"{self.name}: speed_sides must be even in 3D (the meridians of the speed "
+                f"polytope, METHODS.md 4.7), got {sides!r}"
             )
         if o["relax"] not in defaults.RELAX_MODES:
             raise ControllerError(
@@ -110,8 +119,9 @@ class CBFBase(Controller):
             w=o["w"],
             w1=o["w1"],
         )
-        self.builder = self.builder_class(self.rows)
-        self.recovery_builder = self.builder_class(self.rows.with_relax("l1"))
+        builder = self.builder_class if self.dim == 2 else self.builder_class_3d
+        self.builder = builder(self.rows)
+        self.recovery_builder = builder(self.rows.with_relax("l1"))
         self.backend = solvers.create(str(o["solver"]), o["tol"])
         self.recovery_backend = solvers.create(str(o["recovery_solver"]), o["tol"])
         # warm start only where the back end keeps a workspace (OSQP); elsewhere every

@@ -30,6 +30,7 @@ from controllers.cbf_base import CBFBase
 from controllers.neighbours import Neighbours
 from controllers.pair_forms import all_pairs, certified_pairs
 from controllers.qp_rows import CentralBuilder, CentralQP
+from controllers.qp_rows3d import CentralBuilder3D
 
 if TYPE_CHECKING:
     from controllers.tube_protocol import TubeLike
@@ -38,10 +39,12 @@ FloatArray = NDArray[np.float64]
 
 
 def clip_speeds(v: FloatArray, v_max: FloatArray) -> int:
-    """Scale rows of v (M, 2) [m/s] down to |v_i| <= v_m,i in place; returns how many.
+    """Scale rows of v (M, 2) or (M, 3) [m/s] down to |v_i| <= v_m,i in place; returns how
+    many.
 
     The speed polygon is inscribed in the disc, so an accepted solution (rows hold to
-    row_check_tol) exceeds v_m by at most row_check_tol / cos(pi/K): solver tolerance.
+    row_check_tol) exceeds v_m by at most row_check_tol / cos(pi/K): solver tolerance (in
+    3-D: the polytope in the ball, row_check_tol / its inscribed ratio, METHODS.md 4.7).
     """
     speed = np.sqrt((v * v).sum(axis=1))
     over = speed > v_max
@@ -62,6 +65,7 @@ class CBFCentral(CBFBase):
     modes = (CENTRALIZED,)
     defaults = defaults.CBF_CENTRAL
     builder_class = CentralBuilder
+    builder_class_3d = CentralBuilder3D
 
     def __init__(self, tube: TubeLike, r_s: float, r_a: float, **params: Any) -> None:
         super().__init__(tube, r_s, r_a, **params)
@@ -94,7 +98,7 @@ class CBFCentral(CBFBase):
         self.dense_backend = (
             solvers.create(defaults.DENSE_SOLVER, self.options["tol"]) if self.decompose else None
         )
-        self.rest_builder = self.builder_class(self.rows)
+        self.rest_builder = type(self.builder)(self.rows)
         self._last_v: FloatArray | None = None
 
     def describe(self) -> dict[str, Any]:
@@ -124,7 +128,8 @@ class CBFCentral(CBFBase):
     def _velocities(
         self, positions: FloatArray, v_max: FloatArray, neighbours: Neighbours
     ) -> FloatArray:
-        """All velocities [m/s] (M, 2) from one QP; fills ``self.last``."""
+        """All velocities [m/s] (M, 2), or (M, 3) on a 3-D tube, from one QP; fills
+        ``self.last``."""
         info = CallInfo()
         t0 = time.perf_counter_ns()
         frame = self.tube.project(positions)
@@ -160,7 +165,7 @@ class CBFCentral(CBFBase):
         and x carries every robot's slack (0 where the first solve needed none).
         """
         clock = time.perf_counter_ns
-        m = len(rows[0])
+        m, d = len(rows[0]), self.dim
         t0 = clock()
         qp = self.builder.build(*rows)
         assert isinstance(qp, CentralQP)
@@ -168,8 +173,8 @@ class CBFCentral(CBFBase):
         part = decompose.split(qp, comps, self.dense_max, defaults.FREE_TOL)
         info.build_ns += clock() - t0
         x = part.x
-        v = x[: 2 * m].reshape(m, 2)
-        slack = x[2 * m :] if qp.relax != "none" else np.zeros(m)
+        v = x[: d * m].reshape(m, d)
+        slack = x[d * m :] if qp.relax != "none" else np.zeros(m)
         recovered = False
         setup = info.setup
         dense = self.dense_backend
@@ -193,7 +198,7 @@ class CBFCentral(CBFBase):
             warm_x = None
             if self.warm and self._last_v is not None and len(self._last_v) == m:
                 warm_x = np.zeros(len(rqp.q))
-                warm_x[: 2 * len(rest)] = self._last_v[rest].ravel()
+                warm_x[: d * len(rest)] = self._last_v[rest].ravel()
             xr = self._first(rqp, info, warm_x)
             if xr is None:
                 rqp, xr = self._recover(sub, info, len(rest), rqp)
@@ -226,7 +231,7 @@ def _member(m: int, robots: NDArray[np.intp]) -> NDArray[np.bool_]:
 def _place(
     v: FloatArray, slack: FloatArray, robots: NDArray[np.intp], qp: Any, x: FloatArray | None
 ) -> None:
-    """Write a part's solution (of the QP ``qp`` on ``robots``) into v (M, 2) and slack
+    """Write a part's solution (of the QP ``qp`` on ``robots``) into v (M, dim) and slack
     (M,); None (braked): v = 0 and no slack."""
     if x is None:
         v[robots] = 0.0

@@ -32,12 +32,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers import defaults
-from controllers.base import DISTRIBUTED, CallInfo
+from controllers.base import DISTRIBUTED, CallInfo, ControllerError
 from controllers.cbf_base import CBFBase
 from controllers.compiled import IMPLS, check_impl
 from controllers.defaults import IMPL as DEFAULT_IMPL
 from controllers.neighbours import Neighbours
 from controllers.qp_rows import OneBuilder
+from controllers.qp_rows3d import OneBuilder3D
 
 FloatArray = NDArray[np.float64]
 
@@ -49,12 +50,18 @@ class CBFDistributed(CBFBase):
     modes = (DISTRIBUTED,)
     defaults = defaults.CBF_DISTRIBUTED
     builder_class = OneBuilder
+    builder_class_3d = OneBuilder3D
     impls = IMPLS
 
     def __init__(
         self, tube: Any, r_s: float, r_a: float, impl: str = DEFAULT_IMPL, **params: Any
     ) -> None:
         super().__init__(tube, r_s, r_a, **params)
+        if self.dim == 3 and impl == "compiled":
+            raise ControllerError(
+                f"{self.name}: impl=compiled is not yet available in 3D (the tube is "
+                "three-dimensional); use impl=python"
+            )
         self.impl = check_impl(self.name, impl, self.impls)
         self.compiled: Any = None  # the compiled calls (impl=compiled)
         if self.impl == "compiled":
@@ -68,7 +75,10 @@ class CBFDistributed(CBFBase):
     def _velocity_one(
         self, position: FloatArray, v_max: float, neighbour_positions: FloatArray
     ) -> FloatArray:
-        """Robot velocity [m/s] (2,) from its position (2,) [m] and neighbours (k, 2) [m]."""
+        """Robot velocity [m/s] (2,) from its position (2,) [m] and neighbours (k, 2) [m];
+        (3,) and (k, 3) on a three-dimensional tube (:meth:`_velocity_one_3d`)."""
+        if self.dim == 3:
+            return self._velocity_one_3d(position, v_max, neighbour_positions)
         if self.compiled is not None:
             v, stats, slack = self.compiled.velocity_one(position, v_max, neighbour_positions)
             self.last = call_info(stats, slack)
@@ -89,6 +99,28 @@ class CBFDistributed(CBFBase):
             vx, vy = vx * v_max / speed, vy * v_max / speed
         return np.array((vx, vy))
 
+    def _velocity_one_3d(
+        self, position: FloatArray, v_max: float, neighbour_positions: FloatArray
+    ) -> FloatArray:
+        """``_velocity_one`` on a three-dimensional tube (METHODS.md 4.7): the frame of
+        ``project_one(x, y, z)``, the rows of ``qp_rows3d.OneBuilder3D``."""
+        info = CallInfo()
+        t0 = time.perf_counter_ns()
+        px, py, pz = position.tolist()
+        fp = self.tube.project_one(px, py, pz)  # type: ignore[call-arg]
+        info.geometry_ns = time.perf_counter_ns() - t0
+        x = self._solve((position, fp, v_max, neighbour_positions), info, 1)
+        self.last = info
+        if x is None:
+            return np.zeros(3)
+        vx, vy, vz, *slack = x.tolist()
+        if slack:
+            info.max_slack = max(slack[0], 0.0)
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if speed > v_max:  # solver tolerance only: see cbf_central.clip_speeds
+            vx, vy, vz = vx * v_max / speed, vy * v_max / speed, vz * v_max / speed
+        return np.array((vx, vy, vz))
+
     def _velocities(
         self, positions: FloatArray, v_max: FloatArray, neighbours: Neighbours
     ) -> FloatArray:
@@ -100,7 +132,7 @@ class CBFDistributed(CBFBase):
             self.last = call_info(stats.sum(axis=0), float(slack.max(initial=0.0)))
             self.last.extra["robot_ns"] = stats[:, 0].copy()
             return v
-        out = np.empty((m, 2))
+        out = np.empty((m, self.dim))
         total = CallInfo()
         robot_ns = np.empty(m, dtype=np.int64)
         clock = time.perf_counter_ns

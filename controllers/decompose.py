@@ -78,7 +78,7 @@ def components(robots: int, pairs: IntArray) -> Components:
 def size_distribution(states: Sequence[FloatArray], pairs_of: Any) -> dict[str, float]:
     """Component sizes over several states, pooled: what a decomposed call meets.
 
-    states: positions (m, 2) [m] of each state; pairs_of: positions -> pairs (P, 2) (for
+    states: positions (m, 2) or (m, 3) [m] of each state; pairs_of: positions -> pairs (P, 2) (for
     ``pairs="neighbours"``, ``find_neighbours(p, r_a + r_s).pairs``). Returns the mean
     robots per state, mean components per state, the share of robots alone (singletons)
     and in components of at most 4 and 16 robots, the median and 90th percentile of the
@@ -125,10 +125,11 @@ class DenseBlock:
     robots: IntArray  # the component's robots, increasing
     columns: IntArray
     const: float = 0.0
+    dim: int = 2  # velocity components per robot
 
     @property
     def slack_columns(self) -> slice:
-        return slice(2 * len(self.robots), len(self.q))
+        return slice(self.dim * len(self.robots), len(self.q))
 
     def objective(self, x: FloatArray) -> float:
         return float(0.5 * x @ (self.P @ x) + self.q @ x + self.const)
@@ -153,7 +154,7 @@ class Split:
 
 def split(qp: CentralQP, comps: Components, dense_max: int, free_tol: float) -> Split:
     """Sort the components of ``qp`` (built on the pairs ``comps`` was found from)."""
-    m, relaxed = qp.robots, qp.relax != "none"
+    m, relaxed, d = qp.robots, qp.relax != "none", qp.dim
     labels, sizes = comps.labels, comps.sizes
     rows = qp.rows
     k = (rows["speed"].stop - rows["speed"].start) // max(m, 1)
@@ -163,7 +164,7 @@ def split(qp: CentralQP, comps: Components, dense_max: int, free_tol: float) -> 
     )
     row_comp = labels[row_robot]
     x = np.zeros(len(qp.q))
-    x[: 2 * m] = -0.5 * qp.q[: 2 * m]  # v_hat (q = -2 v_hat); slack 0
+    x[: d * m] = -0.5 * qp.q[: d * m]  # v_hat (q = -2 v_hat); slack 0
     busy = np.zeros(comps.count, dtype=bool)
     busy[row_comp[qp.G @ x - qp.h > free_tol]] = True
     small = sizes <= dense_max
@@ -171,7 +172,7 @@ def split(qp: CentralQP, comps: Components, dense_max: int, free_tol: float) -> 
     dense_ids = np.flatnonzero(is_dense)
     rest = np.flatnonzero((busy & ~small)[labels])
     busy_robot = busy[labels]
-    x[: 2 * m].reshape(m, 2)[busy_robot] = 0.0  # filled by the solves
+    x[: d * m].reshape(m, d)[busy_robot] = 0.0  # filled by the solves
 
     blocks = (
         _dense_blocks(qp, comps, is_dense, dense_ids, row_comp, relaxed) if len(dense_ids) else []
@@ -188,9 +189,9 @@ def _dense_blocks(
     relaxed: bool,
 ) -> list[DenseBlock]:
     """The dense components' blocks, scattered from the full QP's CSC G in one pass."""
-    m = qp.robots
+    m, d = qp.robots, qp.dim
     labels, sizes = comps.labels, comps.sizes
-    per = 3 if relaxed else 2
+    per = d + 1 if relaxed else d
     # each robot's rank within its component (robots of a component in increasing order)
     order = np.argsort(labels, kind="stable")
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
@@ -199,10 +200,10 @@ def _dense_blocks(
     # columns: robot, component, local column (velocities first, then slacks)
     n_cols = len(qp.q)
     col = np.arange(n_cols)
-    col_robot = np.where(col < 2 * m, col // 2, col - 2 * m)
+    col_robot = np.where(col < d * m, col // d, col - d * m)
     col_comp = labels[col_robot]
     local_col = np.where(
-        col < 2 * m, 2 * rank[col_robot] + col % 2, 2 * sizes[col_comp] + rank[col_robot]
+        col < d * m, d * rank[col_robot] + col % d, d * sizes[col_comp] + rank[col_robot]
     )
     # rows: local row = rank of the row within its component, in the full QP's order
     row_order = np.argsort(row_comp, kind="stable")
@@ -257,6 +258,7 @@ def _dense_blocks(
                 },
                 robots=order[starts[c] : starts[c] + s],
                 columns=cols_flat[c0:c1],
+                dim=d,
             )
         )
     return out

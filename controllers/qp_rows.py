@@ -73,7 +73,8 @@ def pair_rows(
 ) -> tuple[FloatArray, FloatArray]:
     """Pair rows a^T (v_i - v_j) <= b: a = -2 p_ij (P, 2) [m], b = gamma h_ij (P,) [m^2/s].
 
-    ``p_i`` broadcasts against ``p_j`` ((2,) against (k, 2) for one robot's neighbours).
+    ``p_i`` broadcasts against ``p_j`` ((2,) against (k, 2) for one robot's neighbours);
+    (P, 3) positions give (P, 3) rows (a three-dimensional tube, METHODS.md 4.7).
     The distributed QP passes gamma_m / 2 (each robot takes half, METHODS.md 4.4).
     """
     d = p_i - p_j
@@ -85,7 +86,8 @@ def tube_rows(
 ) -> tuple[FloatArray, FloatArray | float]:
     """Tube rows a^T v_i <= b: a = -grad d_t [-], b = gamma_t (d_t - r_s') [m/s] (eq. Vti).
 
-    grad_d_t: (M, 2) with d_t (M,), or a (gx, gy) pair with a float d_t (one robot).
+    grad_d_t: (M, 2) with d_t (M,), or a (gx, gy) pair with a float d_t (one robot);
+    (M, 3) or (gx, gy, gz) on a three-dimensional tube.
     """
     return np.negative(grad_d_t), gamma_t * (d_t - r_s_prime)
 
@@ -150,17 +152,18 @@ class CentralQP:
     relax: str
     rows: dict[str, slice]
     pattern_changed: bool = True
+    dim: int = 2  # velocity components per robot (3 on a three-dimensional tube)
 
     @property
     def n_v(self) -> int:
-        return 2 * self.robots
+        return self.dim * self.robots
 
     def objective(self, x: FloatArray) -> float:
         """0.5 x^T P x + q^T x + const: sum |v_i - v_hat_i|^2 plus slack cost."""
         return float(0.5 * x @ (self.P @ x) + self.q @ x + self.const)
 
     def velocities(self, x: FloatArray) -> FloatArray:
-        return x[: self.n_v].reshape(self.robots, 2)
+        return x[: self.n_v].reshape(self.robots, self.dim)
 
     def slack(self, x: FloatArray) -> FloatArray:
         return x[self.n_v :]
@@ -192,16 +195,28 @@ class CentralBuilder:
 
     The sparsity pattern (COO coordinates, their CSC permutation, P) is cached and
     reused while M, the pairs, the tube set and ``relax`` are unchanged; each build
-    then only recomputes values.
+    then only recomputes values. ``dim`` velocity components per robot; the speed rows
+    are :meth:`_speed`'s (``controllers.qp_rows3d.CentralBuilder3D``: dim 3, the polytope).
     """
+
+    dim: ClassVar[int] = 2
 
     def __init__(self, params: RowParams) -> None:
         self.params = params
-        self.base = speed_base(params.speed_sides)
+        self.base = self._base(params.speed_sides)
         self._pattern: _Pattern | None = None
+
+    def _base(self, sides: int) -> FloatArray:
+        """The speed rows' unit normals before turning onto the heading, (K, dim)."""
+        return speed_base(sides)
 
     def reset(self) -> None:
         self._pattern = None
+
+    def _speed(self, t: FloatArray, v_max: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The speed rows' normals (M, K, dim) and right-hand sides (M K,), robot-major."""
+        normals, b_s = speed_rows(t, v_max, self.base)
+        return normals, np.repeat(b_s, len(self.base))
 
     def build(
         self,
@@ -213,8 +228,9 @@ class CentralBuilder:
         pairs: IntArray,
     ) -> CentralQP:
         """The QP for M robots at ``positions`` [m] with headings t_c, margins d_t [m]
-        and gradients grad d_t (all (M,) or (M, 2)), pairs (P, 2) with i < j."""
+        and gradients grad d_t (all (M,) or (M, dim)), pairs (P, 2) with i < j."""
         pr = self.params
+        d = self.dim
         m = len(positions)
         tube_idx = np.flatnonzero(tube_active(d_t, pr.r_a))
         pat = self._pattern
@@ -225,31 +241,30 @@ class CentralBuilder:
             and np.array_equal(pat.tube_idx, tube_idx)
         )
         if changed:
-            pat = self._pattern = _make_pattern(m, pairs, tube_idx, len(self.base), pr)
+            pat = self._pattern = _make_pattern(m, pairs, tube_idx, len(self.base), pr, d)
         assert pat is not None
         i, j = pairs[:, 0], pairs[:, 1]
         a_p, b_p = pair_rows(positions[i], positions[j], pr.r_s, pr.gamma_m)
         a_t, b_t = tube_rows(d_t[tube_idx], grad_d_t[tube_idx], pr.r_s_prime, pr.gamma_t)
-        normals, b_s = speed_rows(t, v_max, self.base)
+        normals, h_s = self._speed(t, v_max)
         vals = np.empty(len(pat.perm))
         nb = pat.nnz_blocks
         vals[nb["pair_v"]] = np.concatenate([a_p, -a_p], axis=1).ravel()
         vals[nb["tube_v"]] = a_t.ravel()
         vals[nb["speed_v"]] = normals.ravel()
         vals[nb["minus_one"]] = -1.0
-        k = len(self.base)
         rows = pat.rows
         h = np.empty(pat.shape[0])
         h[rows["pair"]] = b_p
         h[rows["tube"]] = b_t
-        h[rows["speed"]] = np.repeat(b_s, k)
+        h[rows["speed"]] = h_s
         h[rows["slack"]] = 0.0
         G = sp.csc_matrix((vals[pat.perm], pat.indices, pat.indptr), shape=pat.shape)
         v_hat = v_max[:, None] * t
         q = np.zeros(pat.shape[1])
-        q[: 2 * m] = -2.0 * v_hat.ravel()
+        q[: d * m] = -2.0 * v_hat.ravel()
         if pr.relax == "l1":
-            q[2 * m :] = pr.w1
+            q[d * m :] = pr.w1
         return CentralQP(
             P=pat.P,
             q=q,
@@ -262,11 +277,15 @@ class CentralBuilder:
             relax=pr.relax,
             rows=rows,
             pattern_changed=changed,
+            dim=d,
         )
 
 
-def _make_pattern(m: int, pairs: IntArray, tube_idx: IntArray, k: int, pr: RowParams) -> _Pattern:
-    """COO coordinates of every block, in the value order ``CentralBuilder.build`` fills."""
+def _make_pattern(
+    m: int, pairs: IntArray, tube_idx: IntArray, k: int, pr: RowParams, d: int = 2
+) -> _Pattern:
+    """COO coordinates of every block, in the value order ``CentralBuilder.build`` fills;
+    d velocity components per robot (columns d i .. d i + d - 1 are robot i's)."""
     n_p, n_t = len(pairs), len(tube_idx)
     relaxed = pr.relaxed
     n_slack = m if relaxed else 0
@@ -274,24 +293,25 @@ def _make_pattern(m: int, pairs: IntArray, tube_idx: IntArray, k: int, pr: RowPa
     r_speed = n_p + n_t
     r_slack = r_speed + m * k
     n_rows = r_slack + n_slack
-    n_cols = 2 * m + n_slack
+    n_cols = d * m + n_slack
     i, j = pairs[:, 0], pairs[:, 1]
-    # pair rows: [a_x, a_y] on v_i, [-a_x, -a_y] on v_j
-    pr_rows = np.repeat(np.arange(n_p), 4)
-    pr_cols = np.stack([2 * i, 2 * i + 1, 2 * j, 2 * j + 1], axis=1).ravel()
-    tb_rows = np.repeat(r_tube + np.arange(n_t), 2)
-    tb_cols = np.stack([2 * tube_idx, 2 * tube_idx + 1], axis=1).ravel()
+    comp = np.arange(d)  # (in 2-D: [2 i, 2 i + 1] of robot i)
+    # pair rows: [a_x, a_y(, a_z)] on v_i, [-a_x, -a_y(, -a_z)] on v_j
+    pr_rows = np.repeat(np.arange(n_p), 2 * d)
+    pr_cols = np.concatenate([d * i[:, None] + comp, d * j[:, None] + comp], axis=1).ravel()
+    tb_rows = np.repeat(r_tube + np.arange(n_t), d)
+    tb_cols = (d * tube_idx[:, None] + comp).ravel()
     robot = np.repeat(np.arange(m), k)
-    sp_rows = np.repeat(r_speed + np.arange(m * k), 2)
-    sp_cols = np.stack([2 * robot, 2 * robot + 1], axis=1).ravel()
+    sp_rows = np.repeat(r_speed + np.arange(m * k), d)
+    sp_cols = (d * robot[:, None] + comp).ravel()
     blocks_r = [pr_rows, tb_rows, sp_rows]
     blocks_c = [pr_cols, tb_cols, sp_cols]
     if relaxed:  # -delta_i (- delta_j) on pair rows, -delta_i on tube rows, -delta_i <= 0
         blocks_r += [np.repeat(np.arange(n_p), 2), r_tube + np.arange(n_t), r_slack + np.arange(m)]
         blocks_c += [
-            2 * m + np.stack([i, j], axis=1).ravel(),
-            2 * m + tube_idx,
-            2 * m + np.arange(m),
+            d * m + np.stack([i, j], axis=1).ravel(),
+            d * m + tube_idx,
+            d * m + np.arange(m),
         ]
     rows = np.concatenate(blocks_r).astype(np.intp)
     cols = np.concatenate(blocks_c).astype(np.intp)
@@ -301,14 +321,14 @@ def _make_pattern(m: int, pairs: IntArray, tube_idx: IntArray, k: int, pr: RowPa
     perm = np.argsort(cols, kind="stable")
     indptr = np.zeros(n_cols + 1, dtype=np.intp)
     np.cumsum(np.bincount(cols, minlength=n_cols), out=indptr[1:])
-    e_p, e_t, e_s = 4 * n_p, 2 * n_t, 2 * m * k
+    e_p, e_t, e_s = 2 * d * n_p, d * n_t, d * m * k
     nnz_blocks = {
         "pair_v": slice(0, e_p),
         "tube_v": slice(e_p, e_p + e_t),
         "speed_v": slice(e_p + e_t, e_p + e_t + e_s),
         "minus_one": slice(e_p + e_t + e_s, len(rows)),
     }
-    diag = np.concatenate([np.full(2 * m, 2.0), np.full(n_slack, 2.0 * pr.w)])
+    diag = np.concatenate([np.full(d * m, 2.0), np.full(n_slack, 2.0 * pr.w)])
     return _Pattern(
         key=(m, pr.relax, n_p, n_t),
         pairs=pairs.copy(),
@@ -347,6 +367,7 @@ class DenseQP:
     tube_row: int  # index of the tube row (absent when the pair rows start there)
     n_tube: int
     pattern_changed: ClassVar[bool] = True  # dense: no workspace to update between builds
+    n_v: int = 2  # velocity components (3 on a three-dimensional tube)
 
     @property
     def rows(self) -> dict[str, slice]:
@@ -362,7 +383,7 @@ class DenseQP:
     @property
     def slack_columns(self) -> slice:
         """The column of x that is the slack delta (empty when not relaxed)."""
-        return slice(2, len(self.q))
+        return slice(self.n_v, len(self.q))
 
     def objective(self, x: FloatArray) -> float:
         return float(0.5 * x @ (self.P @ x) + self.q @ x + self.const)
@@ -376,21 +397,28 @@ class OneBuilder:
 
     Written for speed (one call per robot per step): the rows live in buffers kept
     between calls whose constant entries (slack column, slack row) are written once;
-    every call recomputes all its own values from its own inputs.
+    every call recomputes all its own values from its own inputs. ``dim`` velocity
+    components (``controllers.qp_rows3d.OneBuilder3D``: 3, the speed polytope).
     """
+
+    dim: ClassVar[int] = 2
 
     def __init__(self, params: RowParams) -> None:
         self.params = params
-        self.base = speed_base(params.speed_sides)
-        k = len(self.base)
-        self.n = 3 if params.relaxed else 2
-        self.P = np.diag([2.0, 2.0, 2.0 * params.w][: self.n])
+        self.base = self._base(params.speed_sides)
+        k, d = len(self.base), self.dim
+        self.n = d + 1 if params.relaxed else d
+        self.P = np.diag(([2.0] * d + [2.0 * params.w])[: self.n])
         self._half_gamma = 0.5 * params.gamma_m
         self._r_tube = k + (1 if params.relaxed else 0)  # first row after speed (and slack)
         self._q = np.zeros(self.n)
         if params.relax == "l1":
-            self._q[2] = params.w1
+            self._q[d] = params.w1
         self._grow(8)
+
+    def _base(self, sides: int) -> FloatArray:
+        """The speed rows' unit normals before turning onto the heading, (K, dim)."""
+        return speed_base(sides)
 
     def reset(self) -> None:
         """Nothing to forget: every build writes all of its values anew."""
@@ -400,7 +428,7 @@ class OneBuilder:
         self._G = np.zeros((cap, self.n))
         self._h = np.zeros(cap)
         if self.params.relaxed:  # -delta on the slack row and on every tube and pair row
-            self._G[len(self.base) :, 2] = -1.0
+            self._G[len(self.base) :, self.dim] = -1.0
         self._cap = neighbours
 
     def build(

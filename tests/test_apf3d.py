@@ -120,7 +120,7 @@ def test_normal_of_is_a_unit_normal() -> None:
     assert np.abs(np.linalg.norm(n, axis=1) - 1.0).max() < 1e-15
 
 
-@pytest.mark.parametrize("name", ["cbf-central", "cbf-distributed", "apf-panel"])
+@pytest.mark.parametrize("name", ["apf-panel"])  # the CBFs run in 3D: tests/test_cbf3d.py
 def test_other_controllers_refuse_a_3d_tube(name: str) -> None:
     with pytest.raises(ControllerError, match=r"is not yet available in 3D") as info:
         scenarios.get("helix-3d").controller(name)
@@ -170,7 +170,7 @@ def test_simulate_command_in_3d(tmp_path, capsys) -> None:  # type: ignore[no-un
         assert z["positions"].shape == (51, 20, 3)
     base = ["simulate", "--scenario", "helix-3d", "--out", str(tmp_path / "x")]
     for bad in (
-        ["--controller", "cbf-central"],
+        ["--controller", "apf-panel"],
         ["--controller", "apf", "--animate"],
         ["--controller", "apf", "--param", "impl=compiled"],
     ):
