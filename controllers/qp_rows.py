@@ -73,8 +73,7 @@ def pair_rows(
 ) -> tuple[FloatArray, FloatArray]:
     """Pair rows a^T (v_i - v_j) <= b: a = -2 p_ij (P, 2) [m], b = gamma h_ij (P,) [m^2/s].
 
-    ``p_i`` broadcasts against ``p_j`` ((2,) against (k, 2) for one robot's neighbours);
-    (P, 3) positions give (P, 3) rows (a three-dimensional tube, METHODS.md 4.7).
+    ``p_i`` broadcasts against ``p_j`` ((2,) against (k, 2) for one robot; (3,), (k, 3) in 3-D).
     The distributed QP passes gamma_m / 2 (each robot takes half, METHODS.md 4.4).
     """
     d = p_i - p_j
@@ -86,8 +85,7 @@ def tube_rows(
 ) -> tuple[FloatArray, FloatArray | float]:
     """Tube rows a^T v_i <= b: a = -grad d_t [-], b = gamma_t (d_t - r_s') [m/s] (eq. Vti).
 
-    grad_d_t: (M, 2) with d_t (M,), or a (gx, gy) pair with a float d_t (one robot);
-    (M, 3) or (gx, gy, gz) on a three-dimensional tube.
+    grad_d_t: (M, 2) with d_t (M,), or a (gx, gy) pair with a float d_t (one robot).
     """
     return np.negative(grad_d_t), gamma_t * (d_t - r_s_prime)
 
@@ -195,8 +193,8 @@ class CentralBuilder:
 
     The sparsity pattern (COO coordinates, their CSC permutation, P) is cached and
     reused while M, the pairs, the tube set and ``relax`` are unchanged; each build
-    then only recomputes values. ``dim`` velocity components per robot; the speed rows
-    are :meth:`_speed`'s (``controllers.qp_rows3d.CentralBuilder3D``: dim 3, the polytope).
+    then only recomputes values. ``dim`` velocity components per robot, speed rows of
+    :meth:`_speed` (3 and the polytope: ``controllers.qp_rows3d.CentralBuilder3D``).
     """
 
     dim: ClassVar[int] = 2
@@ -206,9 +204,7 @@ class CentralBuilder:
         self.base = self._base(params.speed_sides)
         self._pattern: _Pattern | None = None
 
-    def _base(self, sides: int) -> FloatArray:
-        """The speed rows' unit normals before turning onto the heading, (K, dim)."""
-        return speed_base(sides)
+    _base = staticmethod(speed_base)  # the speed rows' normals before turning, (K, dim)
 
     def reset(self) -> None:
         self._pattern = None
@@ -229,8 +225,7 @@ class CentralBuilder:
     ) -> CentralQP:
         """The QP for M robots at ``positions`` [m] with headings t_c, margins d_t [m]
         and gradients grad d_t (all (M,) or (M, dim)), pairs (P, 2) with i < j."""
-        pr = self.params
-        d = self.dim
+        pr, d = self.params, self.dim
         m = len(positions)
         tube_idx = np.flatnonzero(tube_active(d_t, pr.r_a))
         pat = self._pattern
@@ -284,8 +279,7 @@ class CentralBuilder:
 def _make_pattern(
     m: int, pairs: IntArray, tube_idx: IntArray, k: int, pr: RowParams, d: int = 2
 ) -> _Pattern:
-    """COO coordinates of every block, in the value order ``CentralBuilder.build`` fills;
-    d velocity components per robot (columns d i .. d i + d - 1 are robot i's)."""
+    """COO coordinates of every block, in the value order ``CentralBuilder.build`` fills."""
     n_p, n_t = len(pairs), len(tube_idx)
     relaxed = pr.relaxed
     n_slack = m if relaxed else 0
@@ -397,8 +391,7 @@ class OneBuilder:
 
     Written for speed (one call per robot per step): the rows live in buffers kept
     between calls whose constant entries (slack column, slack row) are written once;
-    every call recomputes all its own values from its own inputs. ``dim`` velocity
-    components (``controllers.qp_rows3d.OneBuilder3D``: 3, the speed polytope).
+    every call recomputes all its own values from its own inputs (``dim``: as above).
     """
 
     dim: ClassVar[int] = 2
@@ -416,9 +409,7 @@ class OneBuilder:
             self._q[d] = params.w1
         self._grow(8)
 
-    def _base(self, sides: int) -> FloatArray:
-        """The speed rows' unit normals before turning onto the heading, (K, dim)."""
-        return speed_base(sides)
+    _base = staticmethod(speed_base)  # the speed rows' normals before turning, (K, dim)
 
     def reset(self) -> None:
         """Nothing to forget: every build writes all of its values anew."""
