@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -11,7 +13,7 @@ from scipy.spatial.distance import pdist
 from bench.sim import scenarios, scenarios3d
 from bench.sim.scenario import Scenario
 from bench.sim.scenario_checks import ScenarioError
-from tube import presets3d
+from tube import Tube3D, TubeError, presets3d
 
 
 def test_helix_3d_is_the_specified_one() -> None:
@@ -98,3 +100,86 @@ def test_3d_perturbation_is_a_ball() -> None:
     assert step.min() > 0 and step.max() <= 0.05
     assert np.abs(jittered.positions - sc.positions)[:, 2].max() > 0.005  # z moves too
     assert np.array_equal(jittered.positions, sc.perturbed(3).positions)
+
+
+# -- TOML with three-component points ---------------------------------------------------
+EXAMPLE_3D = Path(__file__).resolve().parents[1] / "examples" / "scenario3d.toml"
+
+
+def test_example_3d_toml_loads() -> None:
+    sc = scenarios.get(str(EXAMPLE_3D))
+    assert isinstance(sc.tube, Tube3D) and sc.name == "example-climb-3d"
+    assert sc.positions.shape == (10, 3) and sc.v_max.tolist() == [2.0] * 5 + [1.2] * 5
+    f = sc.tube.project(sc.positions)
+    np.testing.assert_allclose(f.s, np.repeat([1.0, 2.4], 5), atol=1e-9)
+    np.testing.assert_allclose(f.rho, 1.0, atol=1e-9)
+    r = sc.tube.width.section(np.array([0.0, sc.tube.length / 2, sc.tube.length]))[1]
+    np.testing.assert_allclose(r, [1.8, 1.5, 1.8], atol=1e-12)  # radius sampled over [0, L]
+
+
+def test_toml_3d_tube_in_closed_form(tmp_path: Path) -> None:
+    """A straight tube along x of radius 1: d_t = 1 - sqrt(y^2 + z^2), l(p) = x - L."""
+    path = tmp_path / "straight.toml"
+    path.write_text(
+        "[tube]\nwaypoints = [[0, 0, 0], [10, 0, 0]]\nradius = 1.0\n"
+        "[swarm]\nr_s = 0.3\nr_a = 0.6\nv_max = 1.0\n"
+        "positions = [[1, 0.3, 0.4], [2, -0.2, 0.0], [3, 0.0, 0.0]]\n"
+    )
+    sc = scenarios.load(path)
+    assert sc.tube.dim == 3 and sc.positions.shape == (3, 3)
+    p = sc.positions
+    np.testing.assert_allclose(sc.tube.d_t(p), [0.5, 0.8, 1.0], atol=1e-9)
+    np.testing.assert_allclose(sc.tube.length_to_finish(p), p[:, 0] - 10.0, atol=1e-9)
+    sc.controller("cbf-central")  # the 3-D controllers build on it
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (("radius = [1.8, 1.5, 1.8]", "half_width = 1.8"), r"half_width is a plane tube's width"),
+        (("radius = [1.8, 1.5, 1.8]", ""), r"missing the radius"),
+        (("[20.0, 0.0, 4.0]", "[20.0, 0.0]"), r"give every point as \[x, y\]"),
+        (("rho = 1.0", "lam = [0.0, 1.0]"), r"lam: the plane lattice's row offsets"),
+        (("count = 5", "count = 2.5"), r"count: expected a whole number"),
+        (("rho = 1.0", "rho = 1.0\npositions = [[1, 0, 0]]"), r"positions or rings"),
+        (("rho = 1.0", "# no rho"), r"or rings: s, rho and count"),
+        (("radius = [1.8, 1.5, 1.8]", "radius = [1.8, 1.5]\ns = [0.0, 3.0]"), r"s must end"),
+    ],
+)
+def test_bad_3d_toml_is_rejected(tmp_path: Path, edit: tuple[str, str], match: str) -> None:
+    text = EXAMPLE_3D.read_text()
+    assert edit[0] in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(*edit, 1))
+    with pytest.raises((ScenarioError, TubeError), match=match) as info:
+        scenarios.load(path)
+    assert "\n" not in str(info.value)
+
+
+def test_plane_toml_refuses_the_3d_keys(tmp_path: Path) -> None:
+    plane = Path(__file__).resolve().parents[1] / "examples" / "scenario.toml"
+    path = tmp_path / "bad.toml"
+    for edit, match in [
+        (
+            ("lam = [-0.9, 0.0, 0.9]", "lam = [-0.9, 0.0, 0.9]\nrho = 1.0"),
+            r"rho: a key of the rings",
+        ),
+        (
+            ("lam_min = [-2.0, -1.6, -2.0]", "radius = 2.0\nlam_min = [-2.0, -1.6, -2.0]"),
+            r"radius applies",
+        ),
+    ]:
+        path.write_text(plane.read_text().replace(*edit, 1))
+        with pytest.raises((ScenarioError, TubeError), match=match):
+            scenarios.load(path)
+
+
+def test_validate_and_simulate_a_3d_toml(tmp_path: Path, capsys: Any) -> None:
+    from bench import cli
+
+    assert cli.main(["validate", str(EXAMPLE_3D)]) == 0
+    assert "a valid scenario" in capsys.readouterr().out
+    out = tmp_path / "run"
+    args = ["simulate", "--scenario", str(EXAMPLE_3D), "--controller", "cbf-distributed"]
+    assert cli.main([*args, "--t-max", "0.3", "--no-figures", "--out", str(out)]) == 0
+    assert (out / "metrics.json").exists()

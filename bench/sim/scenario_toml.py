@@ -19,7 +19,7 @@ import re
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -29,7 +29,8 @@ from bench.sim.scenario import Scenario, lattice
 from bench.sim.scenario_checks import ScenarioError
 
 _TOML_TOP = ("name", "description", "dt", "t_max", "eps_0", "tube", "swarm", "params")
-_TOML_SWARM = ("positions", "s", "lam", "v_max", "r_s", "r_a")
+_TOML_SWARM = ("positions", "s", "lam", "rho", "count", "twist", "v_max", "r_s", "r_a")
+_RINGS = ("rho", "count", "twist")  # the lattice of a three-dimensional tube
 
 
 def _only(table: dict[str, Any], accepted: Sequence[str], where: str) -> None:
@@ -85,6 +86,12 @@ def load(path: str | Path) -> Scenario:
     (column arc lengths, back to front) and ``lam = [...]`` (row offsets along n_c)
     [m]; ``v_max`` [m/s], a number, one per robot, or for a lattice one per column.
     ``[params.<controller>]``: controller parameters, e.g. ``[params.apf] k2 = 1.0``.
+
+    A three-dimensional tube (``[tube]`` points [x, y, z], METHODS.md 2.10) takes
+    ``positions = [[x, y, z], ...]`` or a lattice of rings: ``s = [...]`` (columns),
+    ``rho`` (their distance from the centre line [m]), ``count`` (robots per ring) and
+    ``twist`` (each column turned against the one behind [rad], default pi / count),
+    built by ``bench.sim.scenarios3d.ring_lattice``.
     """
     path = Path(path)
     try:
@@ -113,6 +120,8 @@ def load(path: str | Path) -> Scenario:
         raise tube_pkg.TubeError(f"{where} {text}") from None
     swarm = doc["swarm"]
     _only(swarm, _TOML_SWARM, f"{where} [swarm]")
+    dim = getattr(t, "dim", 2)
+    _lattice_keys(swarm, dim, where)
     for key in ("r_s", "r_a", "v_max"):
         if key not in swarm:
             raise ScenarioError(f"{where} [swarm]: missing {key}")
@@ -122,10 +131,18 @@ def load(path: str | Path) -> Scenario:
         if "s" in swarm or "lam" in swarm:
             raise ScenarioError(f"{where} [swarm]: give positions or a lattice (s, lam), not both")
         positions: Any = swarm["positions"]
-    elif "s" in swarm and "lam" in swarm:
-        positions, col = lattice(t, swarm["s"], swarm["lam"])
+    elif dim == 2 and "s" in swarm and "lam" in swarm:
+        positions, col = lattice(cast(Any, t), swarm["s"], swarm["lam"])
         if isinstance(v_max, list) and len(v_max) == len(swarm["s"]):
             v_max = np.asarray(v_max, dtype=float)[col]
+    elif dim == 3 and {"s", "rho", "count"} <= set(swarm):
+        positions, col = _rings(t, swarm, where)
+        if isinstance(v_max, list) and len(v_max) == len(swarm["s"]):
+            v_max = np.asarray(v_max, dtype=float)[col]
+    elif dim == 3:
+        raise ScenarioError(
+            f"{where} [swarm]: give positions = [[x, y, z], ...] or rings: s, rho and count"
+        )
     else:
         raise ScenarioError(f"{where} [swarm]: give positions = [[x, y], ...] or both s and lam")
     _check_v_max(swarm, len(positions), where)
@@ -141,7 +158,7 @@ def load(path: str | Path) -> Scenario:
             )
     sc = Scenario(
         str(doc.get("name", path.stem)),
-        t,
+        cast(Any, t),  # a Tube, or a Tube3D (Scenario.tube is typed as the plane Tube)
         positions,
         v_max,
         r_s=swarm["r_s"],
@@ -153,6 +170,44 @@ def load(path: str | Path) -> Scenario:
     )
     _check_params(sc, where)
     return sc
+
+
+def _lattice_keys(swarm: dict[str, Any], dim: int, where: str) -> None:
+    """ScenarioError for a lattice key of the other dimension, or positions with one."""
+    if dim == 3 and "lam" in swarm:
+        raise ScenarioError(
+            f"{where} [swarm] lam: the plane lattice's row offsets; a three-dimensional tube "
+            "takes rings: s, rho, count (and twist)"
+        )
+    ring = [k for k in _RINGS if k in swarm]
+    if dim == 2 and ring:
+        raise ScenarioError(
+            f"{where} [swarm] {ring[0]}: a key of the rings of a three-dimensional tube; a "
+            "plane tube takes s and lam"
+        )
+    if "positions" in swarm and ring:
+        raise ScenarioError(f"{where} [swarm]: give positions or rings (s, rho, count), not both")
+
+
+def _rings(t: Any, swarm: dict[str, Any], where: str) -> tuple[Any, Any]:
+    """The ring lattice of a three-dimensional tube's [swarm] (``scenarios3d.ring_lattice``)."""
+    from bench.sim.scenarios3d import ring_lattice
+
+    s, rho, count = swarm["s"], swarm["rho"], swarm["count"]
+    if not (isinstance(s, list) and s and all(_is_number(x) for x in s)):
+        raise ScenarioError(f"{where} [swarm] s: expected a list of arc lengths [m], got {s!r}")
+    if not (_is_number(rho) and rho >= 0):
+        raise ScenarioError(f"{where} [swarm] rho: expected a distance >= 0 [m], got {rho!r}")
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ScenarioError(f"{where} [swarm] count: expected a whole number >= 1, got {count!r}")
+    twist = swarm.get("twist", math.pi / count)
+    if not _is_number(twist):
+        raise ScenarioError(f"{where} [swarm] twist: expected an angle [rad], got {twist!r}")
+    return ring_lattice(t, s, float(rho), count, float(twist))
+
+
+def _is_number(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int | float)
 
 
 def _v_max_numbers(v_max: Any, where: str) -> None:
