@@ -165,3 +165,13 @@ def test_a_measured_run_has_its_dir_shares_and_seed():
     assert math.isnan(got["distributed_call_us"]) and got["loop"] == "compiled"
     apf = apf_forms.measure(apf_forms.FormRun("paper-sine", "apf", 0, "python"), t_max=0.2)
     assert math.isnan(apf["dirl_fail"]) and math.isnan(apf["k3"])
+
+
+def test_run_all_moves_a_file_of_the_one_run_format_aside(tmp_path, monkeypatch):
+    out = tmp_path / "apf_forms.csv"
+    old = {k: v for k, v in row("apf").items() if k not in ("impl", "seed", "back_cap", "k3")}
+    pd.DataFrame([old]).to_csv(out, index=False)
+    monkeypatch.setattr(apf_forms, "measure", lambda run, t_max=None: row(run.controller))
+    runs = apf_forms.planned_runs(["paper-sine"], 1, "compiled")
+    assert apf_forms.run_all(runs, out) == {"runs": 2, "kept": 0, "failed": []}
+    assert len(list(tmp_path.glob("apf_forms.csv.bak-*"))) == 1 and len(pd.read_csv(out)) == 2

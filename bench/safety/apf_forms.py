@@ -24,6 +24,7 @@ stopped run keeps what it did and a new one adds the rest.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -209,7 +210,16 @@ def run_all(
 
     rows: list[dict[str, Any]] = []
     if out_csv.exists():
-        rows = pd.read_csv(out_csv).to_dict("records")
+        frame = pd.read_csv(out_csv)
+        if set(KEY) <= set(frame.columns):
+            rows = frame.to_dict("records")
+        else:  # a file of the one-run-per-form format: its rows name no seed or impl
+            aside = out_csv.with_name(f"{out_csv.name}.bak-{files.file_stamp()}")
+            out_csv.rename(aside)
+            print(
+                f"tubebench: {out_csv} has no seed and impl columns: moved to {aside}",
+                file=sys.stderr,
+            )
     done = {key_of(r) for r in rows}
     todo = cost_order([r for r in runs if r.key() not in done])
     failed: list[str] = []
