@@ -304,7 +304,7 @@ def test_an_option_no_controller_run_has_is_refused(command, extra, expected, tm
         ["--controllers", "cbf-central", "--impl", "compiled"],
         ["--controllers", "apf,cbf-central", "--impl", "compiled"],
         ["--controllers", "cbf-central", "--impl", "python,compiled"],
-        ["--controllers", "apf-panel", "--impl", "compiled"],
+        ["--controllers", "apf-panel,cbf-central", "--impl", "compiled"],
     ],
 )
 @pytest.mark.parametrize("command", [SAFETY1, TIMING1])

@@ -80,7 +80,9 @@ def _runs(flags: pd.Series) -> str:
     return f"{int(flags.sum())}/{len(flags)}"
 
 
-def _frame(rows: Sequence[dict[str, Any]]) -> pd.DataFrame:
+def frame_of(rows: Sequence[dict[str, Any]]) -> pd.DataFrame:
+    """``rows`` as a frame with every column the tables read (a file from before the seed
+    columns: one python run of seed 0 per form)."""
     df = pd.DataFrame(list(rows))
     if "impl" not in df:  # a file written before the impl column: python runs
         df["impl"] = "python"
@@ -98,7 +100,7 @@ def _order(df: pd.DataFrame, by: list[str]) -> list[tuple[Any, pd.DataFrame]]:
 def table(rows: Sequence[dict[str, Any]]) -> str:
     """The forms at their default settings (rows without a back-extent cap), a row per
     (scenario, controller, impl) in file order."""
-    df = _frame(rows)
+    df = frame_of(rows)
     df = df[df["back_cap"].isna()]
     body = []
     for (scenario, controller, impl), g in _order(df, ["scenario", "controller", "impl"]):
@@ -127,7 +129,7 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
 
 def grid_table(rows: Sequence[dict[str, Any]]) -> str | None:
     """``apf-panel`` per (scenario, back cap, k3) over seeds; None without grid rows."""
-    df = _frame(rows)
+    df = frame_of(rows)
     df = df[(df["controller"] == "apf-panel") & df["back_cap"].notna()]
     if df.empty:
         return None
@@ -155,7 +157,7 @@ def grid_table(rows: Sequence[dict[str, Any]]) -> str | None:
 
 def seeds_of(rows: Sequence[dict[str, Any]]) -> int:
     """The most seeds any default-settings group has (for the section's text)."""
-    df = _frame(rows)
+    df = frame_of(rows)
     df = df[df["back_cap"].isna()]
     if df.empty:
         return 0

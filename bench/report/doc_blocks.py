@@ -380,11 +380,9 @@ def apf_forms_table(ref: Reference) -> str:
 
 def apf_forms_reading(ref: Reference) -> str:
     """METHODS.md 4.2: which runs leave the tube, and the call-time factors of the forms."""
-    import pandas as pd
+    from bench.report.apf_forms import frame_of, mean_ci
 
-    from bench.report.apf_forms import mean_ci
-
-    df = pd.DataFrame(_apf_forms(ref))
+    df = frame_of(_apf_forms(ref))
     df = df[df["back_cap"].isna()]
     parts = []
     for scenario, g in df[df["controller"] == "apf-panel"].groupby("scenario", sort=False):

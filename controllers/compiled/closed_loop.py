@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers.base import ControllerError
-from controllers.compiled import loop
+from controllers.compiled import blocks, loop
 from controllers.compiled.apf_kernel import CompiledAPF
 from controllers.compiled.cbf_kernel import STATS, CompiledCBF
 from controllers.compiled.cells import cell_capacity
@@ -132,12 +132,12 @@ class LoopKernel:
         args = (self.Ww, self.Cw, self.settings, self.state, self.scratch, block, k_end)
         if self.kind == "apf":
             c = self.ctrl.compiled
-            return int(loop.block_apf(self.F, self.T, c.P, *args))
+            return int(blocks.block_apf(self.F, self.T, c.P, *args))
         if self.kind == "panel":
             c = self.ctrl.compiled
-            return int(loop.block_panel(self.F, self.T, c.P, *args))
+            return int(blocks.block_panel(self.F, self.T, c.P, *args))
         c = self.ctrl.compiled
-        return int(loop.block_cbf(self.F, self.T, c.C, c.L, c.W, c.I, c.sense, c.base, *args))
+        return int(blocks.block_cbf(self.F, self.T, c.C, c.L, c.W, c.I, c.sense, c.base, *args))
 
 
 def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.01) -> int:
