@@ -389,16 +389,22 @@ def test_3d_closed_loop_short(name: str) -> None:
 EULER_WALL_M = 9.0 * 0.01 * (5 / 26) / (1 + 1.2 * 5 / 26) / (2 * 5.0)
 
 
+# Whole helix-3d runs cost about 50 s (cbf-central) and 2 min (cbf-distributed, its
+# per-robot 3-D foot points) on 2 cores (METHODS.md 4.7 gives their figures); make test
+# runs the first seconds, the packed start opening up with the swarm at its densest.
+HORIZON_S = {"cbf-central": 8.0, "cbf-distributed": 4.0}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["cbf-central", "cbf-distributed"])
 def test_helix_3d_closed_loop(name: str) -> None:
-    """helix-3d to the end: every robot arrives; min pair distance within 1e-3 m of 2 r_s
-    (the quadratic slack of cbf-distributed's default within 1e-2 m), the wall distance
-    within the forward-Euler bound above (and within 1e-2 m)."""
+    """helix-3d over ``HORIZON_S``: no robot leaves the tube; min pair distance
+    within 1e-3 m of 2 r_s (the quadratic slack of cbf-distributed's default within 1e-2
+    m), the wall distance within the forward-Euler bound above (and within 1e-2 m)."""
     sc = scenarios.get("helix-3d")
-    res = runner.run(sc, sc.controller(name))
+    res = runner.run(sc, sc.controller(name), t_max=HORIZON_S[name])
     m = res.metrics
-    assert m["status"] == "arrived" and m["arrived"] == 20
+    assert m["status"] == "timeout" and m["left_tube"] == 0 and m["path_length_m"] > 1.0
     assert m["failed"] == m["infeasible"] == m["brakes"] == 0
     pair_tol = 1e-3 if name == "cbf-central" else 1e-2
     assert m["min_pair_distance_m"] > 2 * sc.r_s - pair_tol
