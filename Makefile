@@ -47,9 +47,11 @@ bench: $(STAMP)
 	$(BIN)/tubebench bench --out results/latest
 
 # Overwrites the committed results/reference/ (README "Reference results": when to regenerate),
-# then rewrites the figures docs/METHODS.md and README.md quote from it (docs-figures).
+# rebuilds its REPORT.md and REPORT.html from the copied files (what a reader of the folder
+# can rebuild), then rewrites the figures docs/METHODS.md and README.md quote from it.
 reference: $(STAMP)
 	$(BIN)/tubebench bench --out results/latest --reference results/reference
+	$(BIN)/tubebench report results/reference --in-place
 	$(MAKE) --no-print-directory docs-figures
 
 # The generated blocks of docs/METHODS.md and README.md (<!-- generated:NAME:begin -->)

@@ -407,8 +407,8 @@ def apf_forms_reading(ref: Reference) -> str:
     return (
         f"In the reference run the original form's runs: {'; '.join(parts)}. The modified "
         f"form keeps every robot inside in {clean} of {len(apf)} runs. The original form's "
-        f"call costs {span(central)}x the modified one's centralized and "
-        f"{span(distributed)}x distributed ({impls}, medians as in the table)."
+        f"call costs {span(central)}x the modified one's centralized ({impls}) and "
+        f"{span(distributed)}x distributed (python), medians as in the table."
     )
 
 

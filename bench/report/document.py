@@ -99,6 +99,7 @@ def sim_section(run_dir: Path, report_dir: Path | None = None) -> str:
             "_Not run: no figures under `figures/sim/` (`tubebench bench` runs one "
             f"{SIM_SCENARIO} simulation per controller and draws them)._\n"
         )
+        out.append(apf_forms_section(run_dir))  # its own table, figures or not
         return "\n".join(out)
     out.append(
         "Minimum distance between robots and to the tube boundary over time (the paper's Fig. "
