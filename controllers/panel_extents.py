@@ -123,7 +123,7 @@ def choose(
     """Per wall side: (back extent per node (N,) [m], front extent [m]), each node's back
     from :func:`back_candidates`; cached per tube and cap."""
     grid = panel_grid(tube, ds)
-    smp = samples(tube, grid, r_s, r_a)
+    smp = node_samples(tube, r_s, r_a, ds)
     front = FRONT * r_s
     out = {}
     for side in SIDES:
@@ -136,6 +136,13 @@ def choose(
             best_m, best_b = np.where(better, m, best_m), np.where(better, back, best_b)
         out[side] = (best_b, front)
     return out
+
+
+@lru_cache(maxsize=16)
+def node_samples(tube: Tube, r_s: float, r_a: float, ds: float) -> Samples:
+    """:func:`samples` of the node grid at spacing ds [m], cached (``choose`` and ``check``
+    read the same)."""
+    return samples(tube, panel_grid(tube, ds), r_s, r_a)
 
 
 @lru_cache(maxsize=16)
@@ -198,11 +205,12 @@ class Check:
         return "\n".join(lines)
 
 
+@lru_cache(maxsize=64)
 def check(tube: Tube, r_s: float, r_a: float, ds: float, back_cap: float = math.inf) -> Check:
     """DirL / DirR margins and panel clearance of the chosen extents on ``tube`` (the back
-    extents capped at ``back_cap`` [m])."""
+    extents capped at ``back_cap`` [m]); cached per tube and cap (read only)."""
     grid = panel_grid(tube, ds)
-    smp = samples(tube, grid, r_s, r_a)
+    smp = node_samples(tube, r_s, r_a, ds)
     chosen = choose(tube, r_s, r_a, ds, back_cap)
     margin, gap, back = {}, {}, {}
     for side in SIDES:
