@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+KERNELS := $(VENV)/.kernels
 # BLAS/OpenMP threads pinned to 1 (METHODS.md 5); bench/__init__ sets them too.
 export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
@@ -16,16 +17,18 @@ $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,dask]'
-	$(MAKE) --no-print-directory kernels
 	touch $(STAMP)
 
 # The numba kernels compiled into numba's on-disk cache, as a build step of the set-up
 # (docs/METHODS.md 4.6: about 80 s on the slow 2-core AMD EPYC, once per clone); a
 # changed kernel source recompiles on its first use, so this only moves the cost.
-kernels:
+$(KERNELS): $(STAMP) $(wildcard controllers/compiled/*.py)
 	$(BIN)/python -m controllers.compiled >/dev/null
+	touch $(KERNELS)
 
-setup: $(STAMP)
+kernels: $(KERNELS)
+
+setup: $(STAMP) $(KERNELS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check tube controllers bench tests
@@ -41,15 +44,18 @@ PYTEST_WORKERS ?= logical
 pytest: $(STAMP)
 	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
-test: lint pytest
+# lint (one core: mypy) beside the kernel compile (one core), then the tests on every core
+test: $(STAMP)
+	$(MAKE) --no-print-directory -j2 lint kernels
+	$(MAKE) --no-print-directory pytest
 
-bench: $(STAMP)
+bench: $(STAMP) $(KERNELS)
 	$(BIN)/tubebench bench --out results/latest
 
 # Overwrites the committed results/reference/ (README "Reference results": when to regenerate),
 # rebuilds its REPORT.md and REPORT.html from the copied files (what a reader of the folder
 # can rebuild), then rewrites the figures docs/METHODS.md and README.md quote from it.
-reference: $(STAMP)
+reference: $(STAMP) $(KERNELS)
 	$(BIN)/tubebench bench --out results/latest --reference results/reference
 	$(BIN)/tubebench report results/reference --in-place
 	$(MAKE) --no-print-directory docs-figures
@@ -64,21 +70,21 @@ docs-figures: $(STAMP)
 # results/latest, so its report shows the default run and these together), then the full
 # robustness grid and the margin search (docs/METHODS.md 3.2): hours on 2 cores;
 # resumable, so an interrupted run continues where it stopped.
-bench-full: $(STAMP)
+bench-full: $(STAMP) $(KERNELS)
 	$(BIN)/tubebench bench --full --out results/latest
 	$(BIN)/tubebench robustness --out results/full --margin-search
 
 # PERF_FACTOR: allowed slowdown of a normalized timing metric (see bench/perf/compare.py).
 PERF_FACTOR ?= 1.5
-perf-check: $(STAMP)
+perf-check: $(STAMP) $(KERNELS)
 	$(BIN)/tubebench perf-check --quick --factor $(PERF_FACTOR) --save results/perf-check.json
 
 # REV: the revision to compare the working tree with, both measured now (pull requests: their base).
 REV ?= origin/main
-perf-check-against: $(STAMP)
+perf-check-against: $(STAMP) $(KERNELS)
 	$(BIN)/tubebench perf-check --quick --factor $(PERF_FACTOR) --against $(REV) --save results/perf-check.json
 
-perf-baseline: $(STAMP)
+perf-baseline: $(STAMP) $(KERNELS)
 	$(BIN)/tubebench perf-check --write-baseline results/baseline/perf.json
 
 clean:

@@ -51,6 +51,11 @@ STATES = 40  # recorded states per swarm, evenly spaced over the reference run
 # steps in the python projection. Below it the python APF, as ever.
 COMPILED_STATES_MIN_ROBOTS = 10_000
 WARMUP = 2  # untimed warm-up states before each timed pass
+# Above this M a distributed replay times this many robots of each state, a seeded draw
+# that is the same for every controller and impl (METHODS.md 5, "Robot sample"): 8,000
+# calls of K = 40 states (2,000 at the largest swarms' K = 10) for the median and p95,
+# where timing every robot of M = 10,000 took most of the python CBF's budget.
+ROBOT_SAMPLE = 200
 # QP cells above this M skip the closed-loop view (its pass costs a QP solve per step of
 # a whole run: cbf-central's at M = 1,000 is far slower than its replay), in the bench's
 # default plan and in `tubebench timing` unless --closed-loop-max-robots says otherwise

@@ -58,6 +58,22 @@ def test_in_kernel_timing_one_sample_per_robot() -> None:
     assert 0 < timing_compiled.clock_read_ns(1000) < 10_000
 
 
+def test_in_kernel_timing_keeps_the_robot_sample() -> None:
+    """A compiled pass with a robot sample keeps the calls of the sampled robots: each
+    one's DAQP iterations are its own in the pass over every robot."""
+    sc = scenarios.get("tello-lab")
+    states = protocol.record_states(sc, k=3, horizon_s=1.0)
+    ctrl = sc.controller("cbf-distributed", impl="compiled")
+    every = protocol.time_replay(ctrl, states, protocol.DISTRIBUTED, warmup=0)
+    part = protocol.time_replay(ctrl, states, protocol.DISTRIBUTED, warmup=0, robot_sample=4)
+    assert part.calls == 4 * len(states)
+    for k, st in enumerate(states):
+        pick = protocol.sampled_robots(st.robots, 4, k)
+        assert pick is not None
+        mine, all_k = part.step == k, every.step == k
+        np.testing.assert_array_equal(part.iterations[mine], every.iterations[all_k][pick])
+
+
 def test_timing_cli_impl_column(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "t"
     argv = ["timing", "--scenario", "tello-lab", "--states", "2", "--warmup", "0"]

@@ -186,6 +186,73 @@ def test_replay_distributed_per_robot_calls_and_max_per_step(fake):
     assert s.setup.sum() == 1
 
 
+def test_robot_sample_is_a_seeded_draw_of_distinct_robots():
+    assert protocol.sampled_robots(200, 200, 0) is None  # a swarm no larger: every robot
+    assert protocol.sampled_robots(5000, None, 0) is None
+    a = protocol.sampled_robots(5000, 200, 3)
+    assert a is not None and len(a) == 200 and len(set(a.tolist())) == 200
+    assert (np.diff(a) > 0).all() and a[0] >= 0 and a[-1] < 5000  # index order
+    np.testing.assert_array_equal(a, protocol.sampled_robots(5000, 200, 3))  # reproducible
+    assert not np.array_equal(a, protocol.sampled_robots(5000, 200, 4))  # a new draw a state
+    # over many states every robot is about equally likely (no part of the swarm left out)
+    hits = np.bincount(
+        np.concatenate([protocol.sampled_robots(1000, 100, k) for k in range(400)]),
+        minlength=1000,
+    )
+    assert hits.min() > 0 and abs(hits.mean() - 40.0) < 1e-9 and hits.std() < 12.0
+
+
+def test_replay_distributed_times_the_sampled_robots_only(fake):
+    ctrl = fake()
+    seen: list[tuple[float, int]] = []
+    inner = ctrl._velocity_one
+
+    def spy(position: Any, v_max: float, neighbour_positions: Any) -> Any:
+        seen.append((float(position[0]), int(round(position[1] / 10.0))))
+        return inner(position, v_max, neighbour_positions)
+
+    ctrl._velocity_one = spy
+    states = _states(4, 50)
+    s = protocol.time_replay(ctrl, states, DISTRIBUTED, warmup=1, robot_sample=7)
+    assert s.calls == 4 * 7
+    np.testing.assert_array_equal(s.robots, [50] * 28)  # the swarm's M, not the sample's
+    timed = seen[7:]  # after the warm-up state's sampled calls
+    for k in range(4):
+        got = [i for x, i in timed if x == float(k)]
+        assert got == protocol.sampled_robots(50, 7, k).tolist()
+    assert [i for x, i in seen[:7]] == protocol.sampled_robots(50, 7, 0).tolist()
+    full = protocol.time_replay(ctrl, states, DISTRIBUTED, warmup=0, robot_sample=50)
+    assert full.calls == 4 * 50  # a sample as large as the swarm: every robot
+
+
+def test_a_cell_records_its_robot_sample_where_it_applies():
+    apf = timing_cells.TimingCell(controller="apf", robots=300, states=3, robot_sample=200)
+    assert apf.settings()["robot_sample"] == 200
+    assert "robot_sample" not in timing_cells.TimingCell(robots=200, states=3).settings()
+    central = timing_cells.TimingCell(controller="cbf-central", robots=300, states=3)
+    assert "robot_sample" not in central.settings()  # no distributed call to sample
+    every = timing_cells.TimingCell(controller="apf", robots=300, states=3, robot_sample=None)
+    assert "robot_sample" not in every.settings()
+
+
+def test_the_step_estimate_scales_a_robot_sample_to_the_swarm():
+    zeros = {f: [0] * 4 for f in ("geometry_ns", "build_ns", "solve_ns", "iterations")}
+    sampled = Samples(
+        mode=DISTRIBUTED,
+        per="robot",
+        total_ns=[1000] * 4,
+        **zeros,
+        setup=[False] * 4,
+        infeasible=[0] * 4,
+        failed=[0] * 4,
+        robots=[40] * 4,
+        step=[0, 0, 1, 1],
+        sense_ns=[0, 0],
+        state_robots=[40, 40],
+    )
+    assert timing_cells._step_estimate_s(sampled) == pytest.approx(40 * 1000 / 1e9)
+
+
 def test_replay_times_sensing_apart(fake, monkeypatch):
     real = controllers.find_neighbours
 

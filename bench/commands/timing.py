@@ -135,6 +135,14 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--no-closed-loop", action="store_true", help="time the replay view only")
     p.add_argument(
+        "--robot-sample",
+        type=count,
+        default=defaults.ROBOT_SAMPLE,
+        metavar="N",
+        help="distributed calls: time N robots of each state of a larger swarm, the same "
+        f"seeded draw for every controller (default {defaults.ROBOT_SAMPLE}; 0: every robot)",
+    )
+    p.add_argument(
         "--states-from",
         type=names,
         action="extend",
@@ -230,4 +238,5 @@ def _cells(
         states_dir=str(args.out / "states"),
         params=controller_params(args.param, controllers, ca.named_given(args)),
         impls=args.impl,
+        robot_sample=args.robot_sample or None,
     )

@@ -133,7 +133,7 @@ TIMING = Table(
     config=_TIMING_CONFIG,
     settings=("states", *list(_TIMING_SETTINGS)[:-2]),
     axes=("density", "robots"),
-    per_cell=("states", "budget_s", "states_impl"),
+    per_cell=("states", "budget_s", "states_impl", "robot_sample"),
     columns=_cols(
         "scenario:str density:float controller:str impl:str mode:str unit:str view:str "
         "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float pairs:str "

@@ -140,6 +140,9 @@ class TimingCell:
     # the closed-loop view's own budget (None: budget_s); a setting only when given
     closed_loop_budget_s: float | None = field(default=None, metadata=NOT_A_SETTING)
     horizon_s: float | None = None
+    # the distributed replay times this many robots of a larger state (METHODS.md 5,
+    # "Robot sample"); a setting only where it applies (M above it, a distributed call)
+    robot_sample: int | None = field(default=defaults.ROBOT_SAMPLE, metadata=NOT_A_SETTING)
     # which rows the cell makes (expected_rows), not how they are measured
     closed_loop: bool = field(default=True, metadata=NOT_A_SETTING)
     closed_loop_max_robots: int | None = field(default=None, metadata=NOT_A_SETTING)
@@ -193,11 +196,17 @@ class TimingCell:
         }
         if self.closed_loop_budget_s is not None:
             resolved["closed_loop_budget_s"] = float(self.closed_loop_budget_s)
+        if self.sampled(sc.robots, ctrl.modes):
+            resolved["robot_sample"] = int(self.robot_sample or 0)
         recorded_by = recording_impl(self.states_from, sc.robots)
         if recorded_by is not None:  # the states' reference run was not the default impl
             resolved["states_impl"] = recorded_by
         self._settings = cell_settings(self, resolved, ctrl, self.controller_params())
         self._modes = tuple(ctrl.modes)
+
+    def sampled(self, robots: int, modes: tuple[str, ...] | list[str]) -> bool:
+        """Whether the distributed replay of a swarm of ``robots`` times a sample of them."""
+        return DISTRIBUTED in modes and self.robot_sample is not None and robots > self.robot_sample
 
     def key(self) -> dict[str, Any]:
         """The cell key, resolved from the scenario and the controller's ``describe()``."""
@@ -284,7 +293,14 @@ def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
     replays = []
     for mode in (CENTRALIZED, DISTRIBUTED):
         if mode in ctrl.modes:
-            s = time_replay(ctrl, states, mode, warmup=cell.warmup, budget_s=cell.budget_s)
+            s = time_replay(
+                ctrl,
+                states,
+                mode,
+                warmup=cell.warmup,
+                budget_s=cell.budget_s,
+                robot_sample=cell.robot_sample,
+            )
             replays.append(s)
             rows += _rows(key, s, meta)
     if cell.closed_loop:
@@ -324,7 +340,7 @@ def _step_estimate_s(replay: Samples) -> float | None:
     """Wall time of one closed-loop step [s] estimated from a replay pass.
 
     The runner's step = sensing + the all-robots call (for per-robot samples, the sum
-    over robots at a state); median over the states.
+    over robots at a state, scaled up from a robot sample); median over the states.
     """
     if replay.calls == 0:
         return None
@@ -332,6 +348,9 @@ def _step_estimate_s(replay: Samples) -> float | None:
     n = min(len(per_state), len(replay.sense_ns))
     if n == 0:
         return None
+    if replay.per == "robot":
+        timed = np.maximum(np.bincount(replay.step, minlength=n)[:n], 1).astype(float)
+        per_state = per_state[:n] * (replay.state_robots[:n] / timed)
     return float(np.median(per_state[:n] + replay.sense_ns[:n])) / 1e9
 
 
@@ -366,6 +385,7 @@ def timing_cells(
     impls: list[str] | None = None,
     states_from: str = REFERENCE_CONTROLLER,
     repeat: int = 0,
+    robot_sample: int | None = defaults.ROBOT_SAMPLE,
 ) -> list[TimingCell]:
     """The cells of a timing sweep, what ``tubebench timing`` runs.
 
@@ -376,8 +396,8 @@ def timing_cells(
     own), and for controllers that warm-start by default, with ``cold`` a cold-start
     cell (warm=False) next to each warm one. ``params`` gives extra parameters per
     controller name (``pairs`` among them enters the key as a column); every cell
-    takes ``states_from`` and ``repeat``. Controllers are inspected on the smallest swarm, so a
-    controller registered later runs without changes here.
+    takes ``states_from``, ``repeat`` and ``robot_sample``. Controllers are inspected on
+    the smallest swarm, so a controller registered later runs without changes here.
     """
     names = controllers_ or list(defaults.CONTROLLERS)
     sizes: list[int | None] = list(robots) if robots else [None]
@@ -396,6 +416,7 @@ def timing_cells(
         samples_dir=samples_dir,
         states_from=states_from,
         repeat=repeat,
+        robot_sample=robot_sample,
     )
     cells: list[TimingCell] = []
     for density in dens:

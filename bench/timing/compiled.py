@@ -34,16 +34,20 @@ def robot_timer(controller: Any) -> RobotTimer | None:
     return getattr(compiled, "timed_distributed", None) if compiled is not None else None
 
 
-def time_state(acc: Any, timer: RobotTimer, state: Any, neighbours: Any, step: int) -> None:
+def time_state(
+    acc: Any, timer: RobotTimer, state: Any, neighbours: Any, step: int, robots: Any = None
+) -> None:
     """Time every robot's call at ``state`` in compiled code; one sample per robot into
-    ``acc`` (the protocol's ``SampleRecorder``), with its geometry / build / solve split."""
+    ``acc`` (the protocol's ``SampleRecorder``), with its geometry / build / solve split.
+    robots: the indices whose samples are kept (the protocol's robot sample; None: all)."""
     _, t = timer(state.positions, state.v_max, neighbours)
-    m = len(t.total_ns)
+    pick = slice(None) if robots is None else np.asarray(robots)
+    m = len(t.total_ns[pick])
     c = acc.calls
     for name in CALL_INFO_FIELDS:
         if name != "setup":
-            c[name].extend(getattr(t, name).tolist())
-    c["total_ns"].extend(t.total_ns.tolist())
+            c[name].extend(getattr(t, name)[pick].tolist())
+    c["total_ns"].extend(t.total_ns[pick].tolist())
     c["setup"].extend([bool(t.setup)] * m)
     c["robots"].extend([state.robots] * m)
     c["step"].extend([step] * m)

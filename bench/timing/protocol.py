@@ -54,7 +54,10 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
 
 import controllers
 from bench import defaults
@@ -70,9 +73,27 @@ __all__ = ["State", "record_states", "time_closed_loop", "time_replay"]
 CENTRALIZED = controllers.CENTRALIZED
 DISTRIBUTED = controllers.DISTRIBUTED
 DEFAULT_WARMUP = defaults.WARMUP
+SAMPLE_SEED = 20_261_224  # the seed of the robot sample's draws (sampled_robots)
 
 
 # -- replay ----------------------------------------------------------------------
+
+
+def sampled_robots(m: int, sample: int | None, state: int) -> NDArray[np.intp] | None:
+    """The robots whose distributed calls a replay times at state ``state`` of a swarm of
+    ``m``: None (all of them) when ``sample`` is None or ``m <= sample``; else ``sample``
+    of them, drawn without replacement by a generator seeded with (``SAMPLE_SEED``, m,
+    state), in index order. The draw depends on nothing else, so every controller and
+    impl is timed on the same robots of a state (METHODS.md 5, "Robot sample")."""
+    if sample is None or m <= sample:
+        return None
+    rng = np.random.default_rng([SAMPLE_SEED, m, state])
+    return np.sort(rng.choice(m, size=sample, replace=False))
+
+
+def _robots(st: State, sample: int | None, state: int) -> Any:
+    idx = sampled_robots(st.robots, sample, state)
+    return range(st.robots) if idx is None else idx.tolist()
 
 
 def _call_centralized(ctrl: controllers.Controller, st: State, nb: controllers.Neighbours) -> int:
@@ -82,19 +103,23 @@ def _call_centralized(ctrl: controllers.Controller, st: State, nb: controllers.N
 
 
 def _warm_up(
-    controller: controllers.Controller, states: list[State], mode: str, radius: float
+    controller: controllers.Controller,
+    states: list[State],
+    mode: str,
+    radius: float,
+    robot_sample: int | None = None,
 ) -> None:
     """Untimed calls on ``states``, then ``reset()``: the timed pass starts as a run does."""
     controller.reset()
     timer = compiled.robot_timer(controller) if mode == DISTRIBUTED else None
-    for st in states:
+    for k, st in enumerate(states):
         nb = controllers.find_neighbours(st.positions, radius)
         if mode == CENTRALIZED:
             controller.velocities(st.positions, st.v_max, nb)
         elif timer is not None:  # compiled: the in-kernel clock (bench.timing.compiled)
             timer(st.positions, st.v_max, nb)
         else:
-            for i in range(st.robots):
+            for i in _robots(st, robot_sample, k):
                 controller.velocity_one(st.positions[i], st.v_max[i], st.positions[nb.of(i)])
     controller.reset()
 
@@ -107,15 +132,18 @@ def time_replay(
     warmup: int = DEFAULT_WARMUP,
     budget_s: float | None = None,
     sense_radius: float | None = None,
+    robot_sample: int | None = None,
 ) -> Samples:
     """Time ``controller`` on the recorded ``states``, in order, in call ``mode``.
 
     centralized: one timed ``velocities(positions, v_max, neighbours)`` per state.
     distributed: per state, one timed ``velocity_one(p_i, v_m,i, p[N_i])`` per robot
     (the neighbour positions are gathered before the clock starts: they are the
-    robot's sensed input). Neighbours come from ``controllers.find_neighbours``
-    with ``sense_radius`` (default ``controller.sense_radius``), timed apart as
-    sensing. Warm-up and budget: see the module docstring.
+    robot's sensed input), or per robot of :func:`sampled_robots` when
+    ``robot_sample`` is given and a state has more robots. Neighbours come from
+    ``controllers.find_neighbours`` with ``sense_radius`` (default
+    ``controller.sense_radius``), timed apart as sensing. Warm-up and budget: see the
+    module docstring.
     """
     if mode not in controller.modes:
         raise ValueError(
@@ -126,7 +154,7 @@ def time_replay(
     radius = float(controller.sense_radius if sense_radius is None else sense_radius)
     wall0 = time.perf_counter()
 
-    _warm_up(controller, states[: max(0, warmup)], mode, radius)
+    _warm_up(controller, states[: max(0, warmup)], mode, radius, robot_sample)
 
     acc = SampleRecorder()
     budget_hit = False
@@ -141,10 +169,10 @@ def time_replay(
             total = _call_centralized(controller, st, nb)
             acc.call(total, controller.last, st.robots, k)
         elif timer is not None:
-            compiled.time_state(acc, timer, st, nb, k)
+            compiled.time_state(acc, timer, st, nb, k, sampled_robots(st.robots, robot_sample, k))
         else:
             p, v = st.positions, st.v_max
-            for i in range(st.robots):
+            for i in _robots(st, robot_sample, k):
                 p_i, v_i, p_n = p[i], v[i], p[nb.of(i)]
                 t0 = clock()
                 controller.velocity_one(p_i, v_i, p_n)
