@@ -56,6 +56,21 @@ def test_qp_scaling_rule() -> None:
     assert should_continue(hist, 10_000, plan) == (True, "")  # 2 s x 10 / 4 = 5 s < 10 s
     ok, why = should_continue([(500, 1.0, False, 40), (1000, 3.0, False, 40)], 10_000, plan)
     assert not ok and "with 10 states" in why  # slope 1.58: 3 s x 38 / 4 = 28 s > 10 s
+    # a robot sample of 200 caps the calls a state times: beyond it a pass costs the same
+    sample = lambda m: min(m, 200)  # noqa: E731
+    hist = [(100, 0.5, False, 40), (200, 1.0, False, 40)]
+    assert should_continue(hist, 500, plan, sample) == (True, "")  # 1.0 s, not 2.5 s
+    hist = [(200, 1.0, False, 40), (500, 3.9, False, 40)]
+    ok, why = should_continue(hist, 1000, plan, sample)
+    assert ok  # the same 200 calls a state: 3.9 s < 4 s (every robot timed: 7.8 s, stop)
+    assert not should_continue(hist, 1000, plan)[0]
+    ok, why = should_continue([(500, 1.0, False, 40), (1000, 1.1, False, 40)], 10_000, plan, sample)
+    assert ok  # K = 10 at 10,000: 1.1 x 10 / 40 s
+    phase = TimingPhase(plan, Path("unused"), FakeSweep())  # type: ignore[arg-type]
+    by_key = {sm.key: sm for sm in phase.methods}
+    assert phase._calls_of(by_key["cbf-distributed"]) is not None
+    for key in ("cbf-central", "cbf-distributed-compiled", "apf-central"):
+        assert phase._calls_of(by_key[key]) is None, key
 
 
 class FakeSweep:

@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -65,27 +66,33 @@ def replay_pass_s(rows: Any) -> float:
 
 
 def should_continue(
-    history: list[tuple[int, float, bool, int]], next_m: int, plan: BenchPlan
+    history: list[tuple[int, float, bool, int]],
+    next_m: int,
+    plan: BenchPlan,
+    calls: Callable[[int], int] | None = None,
 ) -> tuple[bool, str]:
     """Whether a QP controller goes on to ``next_m`` given its (M, pass time [s], budget
     hit, K states) so far.
 
     Always up to ``plan.qp_min_robots``; beyond, not after a budget hit, and only if the
-    pass time per state extrapolated with the last log-log slope (at least 1), times the
-    next swarm's K (``plan.states_at``), fits the next cell's budget (``plan.budget_at``).
+    pass time per state extrapolated with the last log-log slope (at least 1) in the
+    calls a state times, times the next swarm's K (``plan.states_at``), fits the next
+    cell's budget (``plan.budget_at``). calls: the timed calls per state of a swarm of M
+    (default M: every robot, or one call for all of them; a robot sample caps it).
     """
     if next_m <= plan.qp_min_robots:
         return True, ""
+    size = calls or (lambda m: m)
     m, t, hit, k = history[-1]
     if hit:
         return False, f"the cell at M = {m} hit its {plan.budget_at(m):g} s budget"
     g = 1.0
     if len(history) >= 2:
         m0, t0, _, k0 = history[-2]
-        if t0 > 0 and t > 0 and m > m0:
-            g = max(1.0, math.log((t / k) / (t0 / k0)) / math.log(m / m0))
+        if t0 > 0 and t > 0 and size(m) > size(m0):
+            g = max(1.0, math.log((t / k) / (t0 / k0)) / math.log(size(m) / size(m0)))
     k_next, budget = plan.states_at(next_m), plan.budget_at(next_m)
-    predicted = t / k * (next_m / m) ** g * k_next
+    predicted = t / k * (size(next_m) / size(m)) ** g * k_next
     if predicted > budget:
         per_k = "" if k_next == k else f" with {k_next} states"
         return False, (
@@ -219,11 +226,26 @@ class TimingPhase:
             return False
         hist = self.history.setdefault(track, [])
         if sm.qp and hist and not (sm.form is not None and sm.form.own_budget):
-            ok, why = should_continue(hist, m, self.plan)
+            ok, why = should_continue(hist, m, self.plan, self._calls_of(sm))
             if not ok:
                 self.stops[track] = why
                 return False
         return True
+
+    @staticmethod
+    def _calls_of(sm: SeriesMethod) -> Callable[[int], int] | None:
+        """Calls per state a python distributed-only method times at M (its robot sample
+        caps them; METHODS.md 5); None for the others (their work grows with M: a call
+        for all robots, or a compiled kernel that runs every robot)."""
+        import controllers
+
+        if (
+            sm.impl != "python"
+            or controllers.CENTRALIZED in controllers.get_class(sm.controller).modes
+        ):
+            return None
+        sample = defaults.ROBOT_SAMPLE
+        return lambda m: min(m, sample)
 
     def density_cells(self, family: str, repeat: int, impl: str | None = None) -> list[Any]:
         """The density variation of claim (c): ``apf`` and ``cbf-distributed`` at
