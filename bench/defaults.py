@@ -23,6 +23,10 @@ PANEL_GAINS = (0.1, 1.0, 10.0)
 FIGURE_CONTROLLERS = (*CONTROLLERS, "apf-panel")
 ANIMATION = "animation.mp4"  # under figures/; .gif beside it when no H.264 encoder is found
 SCALING_SCENARIO = "dense"  # the scaling family (any M and density): what timing sweeps run
+# The three-dimensional set of the bench (METHODS.md 5, "Three-dimensional tubes"): the 3-D
+# scaling family and the safety scenario of multicopter swarms.
+SCALING_SCENARIO_3D = "dense-3d"
+SAFETY_SCENARIOS_3D = ("helix-3d",)
 SAFETY_SCENARIOS = ("paper-sine", "gazebo-waypoints", "tello-lab")  # the paper's three
 SAFETY_SEEDS = 10  # seeds 0..N-1 of each safety cell
 # Where the hard CBF-QP could contradict (claim (d), METHODS.md 9): dense's density limit, a

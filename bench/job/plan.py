@@ -133,6 +133,27 @@ ALL_PAIRS = PairForm(
 
 
 @dataclass(frozen=True)
+class ThreeD:
+    """The three-dimensional set (METHODS.md 5, "Three-dimensional tubes"): a timing series
+    on ``bench.defaults.SCALING_SCENARIO_3D`` and closed loops on ``safety_scenarios``.
+
+    robots: M of the series; states: K per swarm; budget_s: per-pass budget [s]; impls:
+    the implementations timed (each controller in those it has); qp_min_robots: the QP
+    controllers are always timed up to this M, beyond it by the QP scaling rule; seeds:
+    of apf and cbf-distributed on each safety scenario, central_seeds: of cbf-central
+    (python: a helix-3d run costs it tens of seconds)."""
+
+    robots: tuple[int, ...]
+    states: int
+    budget_s: float
+    impls: tuple[str, ...]
+    qp_min_robots: int
+    safety_scenarios: tuple[str, ...]
+    seeds: int
+    central_seeds: int
+
+
+@dataclass(frozen=True)
 class BenchPlan:
     """What the bench runs; ``DEFAULT`` and ``QUICK`` below."""
 
@@ -188,6 +209,9 @@ class BenchPlan:
     panel_caps: tuple[float, ...] = ()
     panel_gains: tuple[float, ...] = ()
     panel_grid_seeds: int = 0
+    timing_scenario: str = defaults.SCALING_SCENARIO  # the scaling series' scenario family
+    closed_loop_view: bool = True  # pass 0 times the closed-loop view (see closed_loop_budget_s)
+    three_d: ThreeD | None = None  # the three-dimensional set (None: none)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def is_large(self, m: int) -> bool:
@@ -207,6 +231,36 @@ class BenchPlan:
         if self.large is not None and self.is_large(m):
             return min(self.large.passes, self.repeats)
         return self.repeats
+
+
+def timing_plan_3d(plan: BenchPlan) -> BenchPlan | None:
+    """The plan of the three-dimensional timing series (None without ``plan.three_d``): one
+    pass on the APF's states of ``SCALING_SCENARIO_3D`` at density 1, every method of the
+    series (cbf-central in its neighbour form), the replay view only, no density variation,
+    solver comparison or largest swarms."""
+    td = plan.three_d
+    if td is None:
+        return None
+    return replace(
+        plan,
+        robots=td.robots,
+        qp_min_robots=td.qp_min_robots,
+        states=td.states,
+        budget_s=td.budget_s,
+        closed_loop_budget_s=None,
+        densities=(),
+        solver_robots=(),
+        repeats=1,
+        families=(defaults.REFERENCE_CONTROLLER,),
+        family_max_robots=(),
+        density_families=(),
+        central_forms=(PairForm("neighbours"),),
+        impls=td.impls,
+        large=None,
+        timing_scenario=defaults.SCALING_SCENARIO_3D,
+        closed_loop_view=False,
+        three_d=None,
+    )
 
 
 def loop_impl_of(controller: str, impl: str | None) -> str | None:
@@ -263,6 +317,16 @@ DEFAULT = BenchPlan(
     loop_impl="compiled",
     robustness_scenarios=(),
     apf_form_seeds=BENCH_SAFETY_SEEDS,
+    three_d=ThreeD(
+        robots=(5, 10, 20, 50, 100, 200, 500, 1000),
+        states=10,
+        budget_s=2.0,
+        impls=("python", "compiled"),
+        qp_min_robots=50,
+        safety_scenarios=defaults.SAFETY_SCENARIOS_3D,
+        seeds=2,
+        central_seeds=1,
+    ),
 )
 
 # The heavy parts: more passes, the naive all-pairs form and cbf-central's states up to
@@ -284,6 +348,11 @@ FULL = replace(
     panel_caps=defaults.PANEL_BACK_CAPS,
     panel_gains=defaults.PANEL_GAINS,
     panel_grid_seeds=BENCH_SAFETY_SEEDS,
+    three_d=replace(
+        DEFAULT.three_d,  # type: ignore[type-var]
+        seeds=defaults.SAFETY_SEEDS,
+        central_seeds=3,
+    ),
 )
 
 QUICK = BenchPlan(
@@ -311,6 +380,16 @@ QUICK = BenchPlan(
     impls=("python", "compiled"),
     large=LargeSwarms(robots=20, states=3, passes=2, budget_s=1.0),
     loop_impl="compiled",
+    three_d=ThreeD(
+        robots=(5, 10),
+        states=3,
+        budget_s=0.5,
+        impls=("python", "compiled"),
+        qp_min_robots=10,
+        safety_scenarios=defaults.SAFETY_SCENARIOS_3D,
+        seeds=1,
+        central_seeds=1,
+    ),
     extra={"figure_jobs": 1},  # three runs of 1 simulated s: no worker processes
 )
 

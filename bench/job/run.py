@@ -3,7 +3,8 @@
 Phases, into ``out`` (``tubebench bench --out``, default ``bench.defaults.OUT``), each
 in its own module:
 
-1. timing (``timing.csv``), serial: :mod:`bench.job.timing_phase`;
+1. timing (``timing.csv``), serial: :mod:`bench.job.timing_phase`; then its
+   three-dimensional series (``timing_3d``, the plan's ``three_d``), serial too;
 2. simulation figures (``figures/sim/<controller>/``) and the side-by-side animation
    (``figures/animation.mp4``): :mod:`bench.job.figures_phase`;
 3. the two APF forms compared (``apf_forms.csv``): :mod:`bench.job.apf_forms_phase`;
@@ -47,7 +48,7 @@ from bench.job.plan import DEFAULT, FULL, QUICK, BenchPlan
 from bench.job.reference import copy_reference
 from bench.job.robustness_phase import run_robustness
 from bench.job.safety_phase import run_safety
-from bench.job.timing_phase import run_timing
+from bench.job.timing_phase import run_timing, run_timing_3d
 
 DEFAULT_BUDGET_MIN = 8.0  # wall-time target of a default run [min] (2-core AMD EPYC, METHODS.md 5)
 REPORT_RESERVE_S = 15.0  # kept back from the deadline for the report [s]
@@ -111,7 +112,7 @@ class BenchRecord:
 
     @property
     def failures(self) -> list[str]:
-        phases = ("timing", "figures", "apf_forms", "robustness", "safety")
+        phases = ("timing", "timing_3d", "figures", "apf_forms", "robustness", "safety")
         return [f for ph in phases for f in self.data.get(ph, {}).get("failed", [])]
 
 
@@ -213,6 +214,7 @@ def run_bench(
     record.data["phases_s"]["setup"] = round(time.perf_counter() - start, 1)
     deadline = None if budget_min is None else start + 60.0 * budget_min - REPORT_RESERVE_S
     record.phase("timing", run_timing, plan, out, progress, resumed)
+    record.phase("timing_3d", run_timing_3d, plan, out, progress)
     record.phase("figures", run_sim_figures, plan, out, jobs, progress)
     record.phase("apf_forms", run_apf_forms, plan, out, jobs)
     record.phase("robustness", run_robustness, plan, out, jobs, progress)

@@ -6,7 +6,9 @@ with each one's default relaxation (``plan.seeds`` seeds), plus every relaxation
 seeds, cbf-central's other pair forms (``plan.safety_pair_forms``: all pairs, the
 paper's CBF) with ``plan.pair_seeds`` seeds, and the QP controllers with hard rows
 (relax=none) on the stress scenarios (``bench.defaults.STRESS_SCENARIOS``, claim (d))
-with ``plan.stress_seeds`` seeds; every controller in ``plan.loop_impl`` where it has it
+with ``plan.stress_seeds`` seeds, and every controller on the three-dimensional safety
+scenarios of ``plan.three_d`` (its ``seeds``, cbf-central its ``central_seeds``); every
+controller in ``plan.loop_impl`` where it has it
 (``bench.job.plan.in_loop_impl``). The cells run in batches of two seeds (0-1, 2-3,
 ...), the costliest first within a batch; a batch predicted to end after the deadline
 is left out (the first batch always runs), and running the command again resumes and
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +39,7 @@ _SCENARIO_COST = {
     "tello-lab": 1.5,
     "crowd": 6.0,
     "squeeze": 3.0,
+    "helix-3d": 4.0,
 }
 
 
@@ -74,6 +78,19 @@ def safety_plan_cells(plan: BenchPlan) -> list[Any]:
             pairs=list(plan.safety_pair_forms),
             t_max=plan.t_max,
         )
+
+    td = plan.three_d
+    if td is not None and td.safety_scenarios:  # the 3-D set: cbf-central python, fewer seeds
+        for ctrl in defaults.CONTROLLERS:
+            three_d = safety.safety_cells(
+                scenarios_=list(td.safety_scenarios),
+                controllers_=[ctrl],
+                seeds=td.central_seeds if ctrl == "cbf-central" else td.seeds,
+                t_max=plan.t_max,
+            )
+            cells += (
+                [replace(c, impl="python") for c in three_d] if ctrl == "cbf-central" else three_d
+            )
 
     cells = in_loop_impl(cells, plan.loop_impl)
 

@@ -48,7 +48,7 @@ from typing import Any
 
 from bench import defaults
 from bench.job.kernel_warmup import kernels_in_background
-from bench.job.plan import BenchPlan, PairForm, plan_solvers
+from bench.job.plan import BenchPlan, PairForm, plan_solvers, timing_plan_3d
 from bench.job.timing_sweep import TimingSweep
 
 ORDER_SEED = 20_240_613  # the seed of the methods' order at each M of a pass
@@ -152,6 +152,7 @@ class TimingPhase:
 
         p = self.plan
         return TimingCell(
+            scenario=p.timing_scenario,
             controller=controller,
             robots=m,
             density=kw.pop("density", None),
@@ -192,6 +193,7 @@ class TimingPhase:
     def _method_cell(self, sm: SeriesMethod, m: int, family: str, repeat: int) -> Any:
         p = self.plan
         first = repeat == 0 and family == p.families[0] and sm.closed_loop and not p.is_large(m)
+        first = first and p.closed_loop_view
         kw: dict[str, Any] = {}
         if sm.impl != "python":
             kw["impl"] = sm.impl
@@ -331,6 +333,8 @@ class TimingPhase:
         from bench.timing.cells import timing_cells
 
         p = self.plan
+        if not p.solver_robots:
+            return [], []
         names = plan_solvers(p)
         cells = timing_cells(
             robots=list(p.solver_robots),
@@ -372,8 +376,48 @@ class TimingPhase:
 
 
 def planned_cells(plan: BenchPlan, out: Path) -> list[Any]:
-    """Every timing cell ``plan`` may run into ``out`` (:meth:`TimingPhase.plan_cells`)."""
-    return TimingPhase(plan, out, TimingSweep(out / "timing.csv", None)).plan_cells()
+    """Every timing cell ``plan`` may run into ``out`` (:meth:`TimingPhase.plan_cells`),
+    its three-dimensional series' included."""
+    plans = [plan, timing_plan_3d(plan)]
+    sweep = TimingSweep(out / "timing.csv", None)
+    return [c for p in plans if p is not None for c in TimingPhase(p, out, sweep).plan_cells()]
+
+
+def run_timing_3d(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
+    """The three-dimensional series (``bench.job.plan.timing_plan_3d``) into ``timing.csv``:
+    its states, then its one pass; what ``bench.json`` records of it (as :func:`run_timing`,
+    without the solvers). Runs after :func:`run_timing`, whose warm-up filled numba's cache."""
+    from tqdm import tqdm
+
+    plan3d = timing_plan_3d(plan)
+    if plan3d is None:
+        return {"cells_run": 0, "skipped": "no three-dimensional set in the plan"}
+    opts = {"desc": "timing 3-D", "unit": "cell", "file": sys.stderr, "dynamic_ncols": True}
+    bar = tqdm(total=0, disable=not progress, **opts)
+    sweep = TimingSweep(out / "timing.csv", bar)
+    phase = TimingPhase(plan3d, out, sweep)
+    sweep.start(phase.plan_cells())
+    costs: dict[str, float] = {}
+    try:
+        t0 = time.perf_counter()
+        phase.record_states(False)
+        costs["states"] = round(time.perf_counter() - t0, 1)
+        t0 = time.perf_counter()
+        phase.run_pass(0)
+        costs["pass 0"] = round(time.perf_counter() - t0, 1)
+    finally:
+        bar.close()
+    return {
+        "scenario": plan3d.timing_scenario,
+        "cells_run": sweep.done,
+        "cells_skipped": sweep.skipped,
+        "failed": sweep.failed,
+        "qp_scaling": phase.scaling(),
+        "cut": phase.cut(),
+        "costs_s": costs,
+        "order": phase.orders,
+        "costs_by_method_s": {k: round(v, 1) for k, v in sorted(sweep.spent.items())},
+    }
 
 
 def run_timing(plan: BenchPlan, out: Path, progress: bool, resumed: Any = None) -> dict[str, Any]:

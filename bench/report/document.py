@@ -33,6 +33,7 @@ import pandas as pd
 
 from bench import defaults, files
 from bench.errors import UsageError
+from bench.report import three_d
 from bench.report.claims import claims_section
 from bench.report.inputs import Inputs
 from bench.report.inputs import load as load_inputs
@@ -370,6 +371,9 @@ def build_report(
     if figures and timing is not None and not timing.empty:
         paths = report_figures.write_timing_figures(data, report_dir / "figures", env)
         written = [p.name for p in paths]
+    if figures:
+        written.append(three_d.write_figure(got.timing3d, report_dir / "figures", env))
+        written = [w for w in written if w]
     safety_run = got.safety_run
     results = got.results
 
@@ -409,6 +413,7 @@ def build_report(
         environment_section(env, got.errors.get("environment.json")),
         run_section(bench),
         robust_text,
+        three_d.three_d_section(got.timing3d, three_d.split(safety)[1], written),
     ]
     return "\n".join(s.rstrip() + "\n" for s in sections if s)
 

@@ -137,9 +137,12 @@ def _has_compiled(data: claims.TimingData) -> bool:
 
 
 @styled
-def timing_figure(data: claims.TimingData, env: dict[str, Any] | None = None) -> Figure:
+def timing_figure(
+    data: claims.TimingData, env: dict[str, Any] | None = None, title: str | None = None
+) -> Figure:
     """Median time vs M with p5-p95 bands; left per step, right per robot; a second row
-    of panels with the compiled implementation when it was timed."""
+    of panels with the compiled implementation when it was timed. title: the figure's
+    first line (default: the dense scenario's)."""
     timing = data.table
     rows = PANEL_ROWS if _has_compiled(data) else PANEL_ROWS[:1]
     fig = new_figure(12.0, 1.2 + 4.0 * len(rows))
@@ -198,10 +201,10 @@ def timing_figure(data: claims.TimingData, env: dict[str, Any] | None = None) ->
         )
         leg.get_title().set_color("0.35")
     where = machine_line(env, timing)
-    fig.suptitle(
+    first = title or (
         "Calculation speed, dense scenario, the APF's recorded states (replay), default solvers"
-        + (f"\n{where}" if where else "")
     )
+    fig.suptitle(first + (f"\n{where}" if where else ""))
     return fig
 
 

@@ -17,6 +17,7 @@ from typing import Any
 import pandas as pd
 
 from bench import claims, files
+from bench.report import three_d
 from bench.tables import schema, table_file
 
 
@@ -33,6 +34,9 @@ class Inputs:
     data: claims.TimingData
     results: list[claims.ClaimResult]
     errors: dict[str, str] = field(default_factory=dict)  # file name -> why it is unread
+    # timing.csv's rows on three-dimensional tubes (section 10), apart from ``timing``,
+    # which holds the others (sections 1-2 and the claims)
+    timing3d: pd.DataFrame | None = None
 
     @property
     def safety_run(self) -> dict[str, Any]:
@@ -101,6 +105,7 @@ def load(run_dir: str | Path) -> Inputs:
     timing, err = read_table(run_dir / "timing.csv", schema.TIMING)
     if err:
         errors["timing.csv"] = err
+    timing, timing3d = three_d.split(timing)
     safety, err = read_table(run_dir / "safety.csv", schema.SAFETY)
     if err:
         errors["safety.csv"] = err
@@ -114,4 +119,4 @@ def load(run_dir: str | Path) -> Inputs:
     data = timing_data(run_dir, timing, bench)
     planned = ((bench or {}).get("safety") or {}).get("planned")
     results = claims.evaluate(data, safety, safety_planned=planned, robustness=robust)
-    return Inputs(run_dir, timing, safety, robust, env, bench, data, results, errors)
+    return Inputs(run_dir, timing, safety, robust, env, bench, data, results, errors, timing3d)
