@@ -14,9 +14,10 @@ part is parallel to t_c^T. (I - t t^T) removes it, and leaves u since
 u = sign(lam - mu) n_c is normal to t_c: -(I - t t^T) c_i = dV_t/dd u_i.
 
 On a three-dimensional tube (``dims``) both calls are ``controllers.apf3d``'s, the same
-terms in R^3 (impl=python only). Singular cases (METHODS.md 2), the same in both calls;
-the pair sums and the frame of both calls (foot point, coincident push, saturation, CallInfo) are
-``controllers.pair_term`` (shared with ``apf-panel``). |dV/dx| grows like k / (eps x^2)
+terms in R^3 (impl=compiled: ``controllers.compiled.apf3d_kernel``). Singular cases
+(METHODS.md 2), the same in both calls; the pair sums and the frame of both calls (foot
+point, coincident push, saturation, CallInfo) are ``controllers.pair_term`` (shared with
+``apf-panel``). |dV/dx| grows like k / (eps x^2)
 as x -> 0 (and d_t -> 0). Below the distance x_cap where a pair term reaches
 ``PAIR_MAX`` its magnitude continues as PAIR_MAX (1 + 2 ln(x_cap / x)): finite
 (below 1500 PAIR_MAX down to the smallest float), continuous and still
@@ -85,25 +86,20 @@ class APF(APFCalls, Controller):
     tube: the virtual tube; r_s, r_a: safety and avoidance radii [m];
     params: k2, k3 [m^3/s], eps_m, eps_t, eps_s [-] (defaults: ``controllers.defaults.APF``).
     r_s' = tube.modified_safety_radius(r_s) (eq. rvs1, ``r_s_prime``) is computed once here.
-    impl: ``python`` (default) or ``compiled`` (``controllers.compiled.apf_kernel``: the
-    same operations in numba, bit for bit between its two calls).
+    impl: ``python`` (default) or ``compiled`` (``controllers.compiled.apf_kernel``, in 3-D
+    ``apf3d_kernel``: the same operations in numba, bit for bit between its two calls).
     """
 
     name: ClassVar[str] = "apf"
     modes: ClassVar[tuple[str, ...]] = (CENTRALIZED, DISTRIBUTED)
     uses_ids: ClassVar[bool] = True
     impls: ClassVar[tuple[str, ...]] = IMPLS
-    dims: ClassVar[tuple[int, ...]] = (2, 3)  # in 3-D: controllers.apf3d, impl=python
+    dims: ClassVar[tuple[int, ...]] = (2, 3)  # in 3-D: controllers.apf3d (compiled: apf3d_kernel)
 
     def __init__(
         self, tube: TubeLike, r_s: float, r_a: float, impl: str = defaults.IMPL, **params: Any
     ) -> None:
         super().__init__(tube, r_s, r_a)
-        if self.dim == 3 and impl == "compiled":
-            raise ControllerError(
-                "apf: impl=compiled is not yet available in 3D (the tube is three-dimensional); "
-                "use impl=python"
-            )
         self.impl = check_impl(self.name, impl, self.impls)
         p = numbers(self.name, params, defaults.APF, _RANGES)
         self.k2, self.k3 = float(p["k2"]), float(p["k3"])
@@ -119,7 +115,11 @@ class APF(APFCalls, Controller):
         if not (self._x_cap < self.pairs.r_m * x1 and self.d_cap < self.r_s_prime * x1):
             raise ControllerError("apf: r_s or r_s' is too small for these k2, k3, eps_m, eps_t")
         self.compiled: Any = None  # the compiled calls (impl=compiled)
-        if self.impl == "compiled":
+        if self.impl == "compiled" and self.dim == 3:
+            from controllers.compiled.apf3d_kernel import CompiledAPF3D
+
+            self.compiled = CompiledAPF3D(self)
+        elif self.impl == "compiled":
             from controllers.compiled.apf_kernel import CompiledAPF
 
             self.compiled = CompiledAPF(self)

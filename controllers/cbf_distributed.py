@@ -18,8 +18,8 @@ call). A failed solve is counted, re-solved with the l1 relaxation, and only if
 that fails too does the robot brake (v = 0): ``controllers.cbf_base``.
 
 ``impl="compiled"`` runs the same rows, the same DAQP routine and the same
-solve -> recover -> brake path in numba (``controllers.compiled.cbf_kernel``), DAQP as
-solver and recovery solver.
+solve -> recover -> brake path in numba (``controllers.compiled.cbf_kernel``; on a
+three-dimensional tube ``cbf3d_kernel``), DAQP as solver and recovery solver.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers import defaults
-from controllers.base import DISTRIBUTED, CallInfo, ControllerError
+from controllers.base import DISTRIBUTED, CallInfo
 from controllers.cbf_base import CBFBase
 from controllers.compiled import IMPLS, check_impl
 from controllers.defaults import IMPL as DEFAULT_IMPL
@@ -57,14 +57,13 @@ class CBFDistributed(CBFBase):
         self, tube: Any, r_s: float, r_a: float, impl: str = DEFAULT_IMPL, **params: Any
     ) -> None:
         super().__init__(tube, r_s, r_a, **params)
-        if self.dim == 3 and impl == "compiled":
-            raise ControllerError(
-                f"{self.name}: impl=compiled is not yet available in 3D (the tube is "
-                "three-dimensional); use impl=python"
-            )
         self.impl = check_impl(self.name, impl, self.impls)
         self.compiled: Any = None  # the compiled calls (impl=compiled)
-        if self.impl == "compiled":
+        if self.impl == "compiled" and self.dim == 3:
+            from controllers.compiled.cbf3d_kernel import CompiledCBF3D
+
+            self.compiled = CompiledCBF3D(self)
+        elif self.impl == "compiled":
             from controllers.compiled.cbf_kernel import CompiledCBF
 
             self.compiled = CompiledCBF(self)
@@ -77,12 +76,12 @@ class CBFDistributed(CBFBase):
     ) -> FloatArray:
         """Robot velocity [m/s] (2,) from its position (2,) [m] and neighbours (k, 2) [m];
         (3,) and (k, 3) on a three-dimensional tube (:meth:`_velocity_one_3d`)."""
-        if self.dim == 3:
-            return self._velocity_one_3d(position, v_max, neighbour_positions)
         if self.compiled is not None:
             v, stats, slack = self.compiled.velocity_one(position, v_max, neighbour_positions)
             self.last = call_info(stats, slack)
             return v
+        if self.dim == 3:
+            return self._velocity_one_3d(position, v_max, neighbour_positions)
         info = CallInfo()
         t0 = time.perf_counter_ns()
         fp = self.tube.project_one(float(position[0]), float(position[1]))

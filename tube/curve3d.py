@@ -27,6 +27,8 @@ from tube import rmf
 from tube.curve import _GL_W, _GL_X, _REFINEMENTS, KNOT_SPACING, MIDPOINT_TOL, _quintic_rows
 from tube.errors import TubeError
 from tube.points import TRIPLES, as_points
+from tube.tables import frozen
+from tube.tables3d import CurveTable3D
 
 FloatArray = NDArray[np.float64]
 # A source curve: u (N,) -> c(u), dc/du, d2c/du2, each (N, 3).
@@ -261,6 +263,16 @@ class Curve3D:
         """Curvature |c' x c''| / |c'|^3 at s [1/m], 0 beyond the ends."""
         _, d, dd = self.evaluate(s)
         return curvature(d.T, dd.T)
+
+    def table(self) -> CurveTable3D:
+        """The pieces, knots and piece frames as data (``tube.tables3d``; what
+        ``evaluate_t`` and ``frame_rows`` read)."""
+        return CurveTable3D(
+            columns=frozen(self._table),
+            knots=frozen(self._knots),
+            frame_t=frozen(self._frame_t),
+            frame_n=frozen(self._frame_n),
+        )
 
     def breaks(self) -> FloatArray:
         """Arc lengths of the source's break points (spline knots), 0 and L included [m]."""

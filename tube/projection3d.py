@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from tube.curve3d import Curve3D, curvature
+from tube.errors import TubeError
 from tube.frame import Frame3D
 from tube.projection import (
     DENOM_MIN,
@@ -42,6 +43,8 @@ from tube.projection import (
     STEP_MAX,
     STEP_TOL,
 )
+from tube.tables import frozen
+from tube.tables3d import ProjectionTable3D
 from tube.width import Width
 
 FloatArray = NDArray[np.float64]
@@ -58,6 +61,29 @@ class Projector3D:
         self.sample_s = np.linspace(-ext, curve.length + ext, n + 1)
         self.samples = curve.point(self.sample_s)
         self.tree = cKDTree(self.samples)
+
+    def table(self) -> ProjectionTable3D:
+        """Steps 1-4 as data (``tube.tables3d``): the curve, the profile, the samples and
+        Newton's settings. TubeError if the width profile has no table (``Width.table``)."""
+        width = self.width.table()
+        if width is None:
+            raise TubeError(
+                f"the {type(self.width).__name__} profile has no table (Width.table); those "
+                "of ConstantWidth, CosineWidth and SampledWidth have"
+            )
+        return ProjectionTable3D(
+            curve=self.curve.table(),
+            width=width,
+            samples=frozen(self.samples),
+            sample_s=frozen(self.sample_s),
+            reach=float(self.reach),
+            step_tol=STEP_TOL,
+            step_max=STEP_MAX,
+            fprime_min=FPRIME_MIN,
+            denom_min=DENOM_MIN,
+            fast_iter=FAST_ITER,
+            fallback_iter=FALLBACK_ITER,
+        )
 
     def newton(self, p: FloatArray, s: FloatArray, iters: int) -> tuple[FloatArray, NDArray]:
         """Step 2 for points p (3, M) from seeds s (M,): the roots s and whether each

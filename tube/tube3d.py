@@ -9,8 +9,8 @@ r_t(s(p)) - |p - c(s(p))| (eq. Vti) and its gradient, the true wall distance
 Assumption 1 in 3-D (``tube.validate3d``); it is immutable, its r_s' values cached.
 
 ``dim`` is 3 (``tube.Tube.dim`` is 2). The width profile is any ``tube.width.Width`` whose
-sections are centred (mu = 0): r_t(s) is its half width. Compiled kernels do not run on
-a Tube3D (it has no ``tables()``).
+sections are centred (mu = 0): r_t(s) is its half width. ``tables()`` gives the foot-point
+search as data (``tube.tables3d``) for the compiled kernels (``controllers.compiled``).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from tube.errors import TubeError
 from tube.frame import Frame3D, FramePoint3D
 from tube.points import QUERY_3D, as_points
 from tube.projection3d import Projector3D
+from tube.tables3d import TubeTables3D
 from tube.validate3d import validate3d
 from tube.walls3d import Walls3D
 from tube.width import Width
@@ -60,6 +61,7 @@ class Tube3D:
         self._projector = Projector3D(curve, width)
         self.walls = Walls3D(self._projector)
         self._rs_cache: dict[float, float] = {}
+        self._tables: TubeTables3D | None = None
 
     @property
     def length(self) -> float:
@@ -96,6 +98,18 @@ class Tube3D:
     def grad_d_t(self, points: ArrayLike) -> FloatArray:
         """Gradient of d_t with respect to p (``tube.projection3d``), (M, 3) [-]."""
         return self.project(points).grad_d_t
+
+    def tables(self) -> TubeTables3D:
+        """The foot-point search as data (``tube.tables3d``), for the compiled kernels
+        (METHODS.md 4.6); built on first use, then kept. TubeError for a profile without
+        a table."""
+        if self._tables is None:
+            self._tables = TubeTables3D(self._projector.table())
+        return self._tables
+
+    def __getstate__(self) -> dict[str, object]:
+        """Pickled without its tables (rebuilt on use)."""
+        return {**self.__dict__, "_tables": None}
 
     # -- the boundary ---------------------------------------------------------------------
     def boundary_distance(self, points: ArrayLike, frame: Frame3D | None = None) -> FloatArray:

@@ -54,6 +54,8 @@ def unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
     """Why the compiled loop cannot run ``ctrl`` under ``model``; None when it can."""
     if ctrl.impl != COMPILED:
         return f"controller {ctrl.name!r} runs impl={ctrl.impl}"
+    if ctrl.dim != 2:
+        return "the compiled closed loop runs two-dimensional tubes (the tube is three-dimensional)"
     from controllers.compiled.closed_loop import kernel_kind
 
     if kernel_kind(ctrl) is None:

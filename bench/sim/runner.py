@@ -22,9 +22,10 @@ robots still in the tube (the *active* ones):
 Under a non-ideal ``bench.sim.robots.RobotModel`` (noise, latency, dropouts, a control
 period, actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1); with the
 ideal model (the default) it is the loop above, bit for bit. A compiled ``apf`` or
-``cbf-distributed`` with the ideal robot runs these steps in compiled code
-(``bench.sim.compiled_loop``, METHODS.md 3.3; ``run(closed_loop=...)``), bit for bit
-this loop's.
+``cbf-distributed`` with the ideal robot on a two-dimensional tube runs these steps in
+compiled code (``bench.sim.compiled_loop``, METHODS.md 3.3; ``run(closed_loop=...)``),
+bit for bit this loop's; on a three-dimensional tube this loop calls the compiled
+controller and measures with the compiled 3-D frames.
 
 The run ends when every robot has arrived, at t_max (``timeout``), or when no
 active robot advanced ``STALL_PROGRESS_M`` of arc length within
@@ -107,13 +108,17 @@ class _ClosedLoop:
         self.motion = metrics.MotionLog(m, self.dim)
         self.project: Callable[[Any], Any] = self.tube.project
         self.wall_distance: metrics.WallDistance | None = None  # Tube.boundary_distance
-        if ctrl.impl == COMPILED:  # the tube's compiled queries: the same frames, and wall
+        if ctrl.impl == COMPILED and self.dim == 3:  # the compiled 3-D frames (the same,
+            from controllers.compiled.geometry3d import project as project3d  # tested)
+
+            self.project = functools.partial(project3d, self.tube)  # walls: Tube3D's own
+        elif ctrl.impl == COMPILED:  # the tube's compiled queries: the same frames, and wall
             from controllers.compiled import walls  # distances within 1e-9 m
             from controllers.compiled.geometry import project
 
             self.project = functools.partial(project, self.tube)
             self.wall_distance = functools.partial(walls.boundary_distance, self.tube)
-        frame = self.project(self.p)
+        frame: Any = self.project(self.p)
         self.log.record(0.0, self.tube, self.p, frame, self.wall_distance)
         self.traj = [self.p.copy()] if record else None
         self.sampler = sampler  # the rows of some steps, without the whole trajectory
