@@ -127,11 +127,6 @@ def test_other_controllers_refuse_a_3d_tube(name: str) -> None:
     assert "\n" not in str(info.value)
 
 
-def test_compiled_apf_refuses_a_3d_tube() -> None:
-    with pytest.raises(ControllerError, match=r"impl=compiled is not yet available in 3D"):
-        scenarios.get("helix-3d").controller("apf", impl="compiled")
-
-
 def test_swarm_shape_is_checked() -> None:
     ctrl = scenarios.get("helix-3d").controller("apf")
     with pytest.raises(ControllerError, match=r"shape \(M, 3\) for a three-dimensional tube"):
@@ -172,7 +167,6 @@ def test_simulate_command_in_3d(tmp_path, capsys) -> None:  # type: ignore[no-un
     for bad in (
         ["--controller", "apf-panel"],
         ["--controller", "apf", "--animate"],
-        ["--controller", "apf", "--param", "impl=compiled"],
     ):
         assert cli.main([*base, *bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()

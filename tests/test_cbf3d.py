@@ -13,7 +13,6 @@ import pytest
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
 import controllers
-from bench import cli
 from bench.sim import runner, scenarios
 from controllers import ControllerError
 from controllers.apf3d import normal_of
@@ -346,7 +345,6 @@ def test_free_flight_reaches_full_speed_along_the_tangent() -> None:
 def test_unsupported_combinations_are_one_line_errors() -> None:
     t = presets3d.get("helix-3d")
     cases = [
-        ("cbf-distributed", {"impl": "compiled"}, r"cbf-distributed: impl=compiled is not yet"),
         ("cbf-central", {"impl": "compiled"}, r"cbf-central has no compiled implementation"),
         ("cbf-central", {"speed_sides": 7}, r"speed_sides must be even in 3D"),
         ("cbf-distributed", {"speed_sides": 3}, r"speed_sides must be even in 3D"),
@@ -358,13 +356,6 @@ def test_unsupported_combinations_are_one_line_errors() -> None:
     ctrl = controllers.create("cbf-central", tube=t, r_s=R_S, r_a=R_A)
     with pytest.raises(ControllerError, match=r"shape \(M, 3\) for a three-dimensional tube"):
         ctrl.velocities(np.zeros((3, 2)), 1.0)
-
-
-def test_simulate_refuses_compiled_cbf_in_3d(tmp_path: Any, capsys: Any) -> None:
-    base = ["simulate", "--scenario", "helix-3d", "--out", str(tmp_path / "x")]
-    assert cli.main([*base, "--controller", "cbf-distributed", "--impl", "compiled"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "impl=compiled is not yet available in 3D" in err[0], err
 
 
 # -- closed loops -----------------------------------------------------------------------------
