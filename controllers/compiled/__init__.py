@@ -95,7 +95,8 @@ def warm_up(closed_loop: bool = True) -> dict[str, float]:
     """Compile (or load from the cache) every kernel on a small case; seconds per controller.
 
     Its first step is :func:`check_cache` (which the kernels' tables would run anyway).
-    closed_loop: also the compiled closed loop's kernels (METHODS.md 3.3)."""
+    closed_loop: also the compiled closed loop's kernels (METHODS.md 3.3). The 3-D
+    kernels (a three-dimensional tube's apf and cbf-distributed) come last."""
     import time
 
     import controllers
@@ -122,4 +123,28 @@ def warm_up(closed_loop: bool = True) -> dict[str, float]:
         if closed_loop:
             loop.warm_up(ctrl, p, v)  # the compiled closed loop (METHODS.md 3.3)
         out[name] = time.perf_counter() - t0
+    out.update(_warm_up_3d(s.ravel(), lam.ravel(), v))
+    return out
+
+
+def _warm_up_3d(s: NDArray[np.float64], lam: NDArray[np.float64], v: Any) -> dict[str, float]:
+    """:func:`warm_up`'s step for the 3-D kernels (``geometry3d``, ``apf3d_kernel``,
+    ``cbf3d_kernel``) on helix-3d; seconds per controller ("apf 3d", ...)."""
+    import time
+
+    import controllers
+    from controllers.neighbours import find_neighbours
+    from tube import presets3d
+
+    tube = presets3d.get("helix-3d")
+    p = tube.point_at(s, np.column_stack((lam, 0.5 * lam)))
+    out: dict[str, float] = {}
+    for name in ("apf", "cbf-distributed"):
+        t0 = time.perf_counter()
+        ctrl = controllers.create(name, tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
+        nb = find_neighbours(p, ctrl.sense_radius)
+        ctrl.velocities(p, v, nb)
+        ctrl.velocity_one(p[0], v[0], p[nb.of(0)])
+        ctrl.compiled.timed_distributed(p, v, nb)
+        out[f"{name} 3d"] = time.perf_counter() - t0
     return out
