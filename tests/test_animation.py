@@ -50,6 +50,28 @@ def test_mp4_frames_size_and_first_frame(short_run, tmp_path):
             assert np.abs(got - rgb).max() < 0.12  # its disc, in its v_m colour
 
 
+def test_a_three_dimensional_run_draws_top_and_side_views(tmp_path):
+    """A 3-D run: two panels per run (x-y and x-z); every robot, a sphere of radius r_s,
+    is drawn inside the projected tube (the convex hull of its cross sections there)."""
+    from bench.sim import scenarios
+
+    sc = scenarios.get("helix-3d")
+    res = runner.run(sc, "apf", t_max=0.5, record_trajectory=True)
+    track = trajectories.track(res, "apf")
+    assert [v.coords for v in animation.views(sc)] == [(0, 1), (0, 2)]
+    anim = animation.render(sc, [track, track], tmp_path / "h.mp4", width_px=640)
+    assert anim.frames == 6 and len(anim.first_frame_px) == len(anim.outline_px) == 4
+    for px, ring in zip(anim.first_frame_px, anim.outline_px, strict=True):
+        assert np.isfinite(px).all() and len(px) == sc.robots
+        assert PolyPath(ring).contains_points(px).all()
+    top, side = anim.first_frame_px[:2]
+    assert np.ptp(top[:, 1]) > 0 and np.ptp(side[:, 1]) > 0  # two different views
+    start = sc.positions
+    # the side view's vertical pixel order is the robots' height order (z up, y down)
+    order = np.argsort(-start[:, 2], kind="stable")
+    assert (np.diff(side[order, 1]) >= -1e-6).all()
+
+
 def test_gif_fallback(short_run, tmp_path, monkeypatch):
     sc, track = short_run
     anim = animation.render(sc, [track], tmp_path / "a.gif", fps=20, width_px=480)

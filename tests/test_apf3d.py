@@ -164,10 +164,7 @@ def test_simulate_command_in_3d(tmp_path, capsys) -> None:  # type: ignore[no-un
     with np.load(out / "trajectory.npz") as z:
         assert z["positions"].shape == (51, 20, 3)
     base = ["simulate", "--scenario", "helix-3d", "--out", str(tmp_path / "x")]
-    for bad in (
-        ["--controller", "apf-panel"],
-        ["--controller", "apf", "--animate"],
-    ):
+    for bad in (["--controller", "apf-panel"],):
         assert cli.main([*base, *bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "not yet available in 3D" in err[0], err

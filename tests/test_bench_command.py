@@ -377,6 +377,18 @@ def test_bench_quick_end_to_end(tmp_path: Path, kernels_ready: None) -> None:
 
     timing = table_file.read(out / "timing.csv", schema.TIMING)
     assert set(timing["controller"]) == {"apf", "cbf-central", "cbf-distributed"}
+    assert QUICK.three_d is not None
+    three = timing[timing["scenario"] == defaults.SCALING_SCENARIO_3D]  # the 3-D series
+    assert set(zip(three["controller"], three["impl"], strict=True)) == {
+        ("apf", "python"),
+        ("apf", "compiled"),
+        ("cbf-central", "python"),
+        ("cbf-distributed", "python"),
+        ("cbf-distributed", "compiled"),
+    }
+    assert sorted(three["robots"].unique()) == list(QUICK.three_d.robots)
+    assert set(three["view"]) == {"replay"}
+    timing = timing[timing["scenario"] == defaults.SCALING_SCENARIO]
     assert set(timing["mode"]) == {"centralized", "distributed"}
     assert set(timing["unit"]) == {"step", "robot"}
     assert set(timing["view"]) == {"replay", "closed_loop"}
@@ -386,7 +398,9 @@ def test_bench_quick_end_to_end(tmp_path: Path, kernels_ready: None) -> None:
     assert (timing["median_us"].dropna() > 0).all()
 
     safety = table_file.read(out / "safety.csv", schema.SAFETY)
-    assert set(safety["scenario"]) == set(QUICK.scenarios) | set(QUICK.stress_scenarios)
+    assert set(safety["scenario"]) == (
+        set(QUICK.scenarios) | set(QUICK.stress_scenarios) | set(QUICK.three_d.safety_scenarios)
+    )
     assert set(safety["controller"]) == {"apf", "cbf-central", "cbf-distributed"}
     assert set(safety.loc[safety["controller"] == "cbf-distributed", "relax"]) == {
         "none",
@@ -407,10 +421,11 @@ def test_bench_quick_end_to_end(tmp_path: Path, kernels_ready: None) -> None:
         "## 7. Environment",
         "## 8. Benchmark run",
         "## 9. Robustness",
+        "## 10. Three-dimensional tubes",
     ):
         assert title in text, title
     assert "_Not run" not in text
-    for name in ("timing.png", "timing_breakdown.png"):
+    for name in ("timing.png", "timing_breakdown.png", "timing3d.png"):
         assert (out / "figures" / name).stat().st_size > 10_000
     for ctrl in ("apf", "apf-panel", "cbf-central", "cbf-distributed"):
         assert (out / "figures" / "sim" / ctrl / "distances.png").exists()
@@ -423,7 +438,8 @@ def test_bench_quick_end_to_end(tmp_path: Path, kernels_ready: None) -> None:
     ]
     assert "### The paper's two APF forms" in text
     record = files.read_json(out / "bench.json")
-    phases = {"setup", "timing", "figures", "apf_forms", "robustness", "safety", "report"}
+    phases = {"setup", "timing", "timing_3d", "figures", "apf_forms", "robustness", "safety"}
+    phases.add("report")
     assert set(record["phases_s"]) == phases
     unaccounted = record["total_s"] - sum(record["phases_s"].values())
     assert -0.5 <= unaccounted < 2.0  # every phase's cost is recorded (rounded to 0.1 s)

@@ -158,18 +158,12 @@ def scenario_and_steps(args: argparse.Namespace) -> tuple[Scenario, RunSteps]:
 
 def run(args: argparse.Namespace) -> int:
     from bench import files
-    from bench.errors import UsageError
     from bench.report import animation, sim_figures
     from bench.sim import runner, trajectories
 
     if args.out is not None:
         checks.check_out(args.out)
     sc, steps = scenario_and_steps(args)
-    if args.animate and sc.positions.shape[1] == 3:
-        raise UsageError(
-            f"--animate is not yet available in 3D (scenario {sc.name!r}); the snapshots "
-            "figure shows the run"
-        )
     named = {k: v for k, v in ca.named_values(args).items() if k != "impl"}  # impl: create()
     given = parsers.controller_params(args.param, [args.controller], ca.named_given(args))
     checks.check_options_apply(named, [args.controller], sc, given)

@@ -1,7 +1,9 @@
-"""Animations of closed-loop runs (METHODS.md 6): one panel per run, one clock.
+"""Animations of closed-loop runs (METHODS.md 6): one panel per run (on a 3-D tube two,
+its top and side views: :func:`views`), one clock.
 
-Each panel shows the tube walls, the entrance (dotted) and the finishing line (green),
-every robot's safety disc of radius r_s to scale filled by its v_m, trails of the last
+Each panel shows the tube walls (a 3-D tube: its cross-section rings, projected), the
+entrance (dotted) and the finishing line (green), every robot's safety disc of radius r_s
+(a 3-D robot's safety sphere projects to it) to scale filled by its v_m, trails of the last
 ``TRAIL_S`` seconds, links between robots within r_a + r_s (the neighbour sets), and the
 arrivals and violation steps so far. A robot that violates (a pair closer than 2 r_s or
 the walls nearer than r_s, with the tolerances of ``bench.sim.metrics``) at any step since the
@@ -45,6 +47,8 @@ TRAIL_S = 2.0  # trail length [s]
 FINISH_COLOR = "#1e8449"
 EDGE_COLOR = "0.2"
 DPI = 100
+RING_DS_M = 0.5  # a 3-D tube's cross-section rings every 0.5 m of arc length
+RING_SIDES = 24
 
 
 @dataclass(frozen=True)
@@ -84,50 +88,114 @@ def violation_flags(scenario: Scenario, track: Track) -> NDArray[np.bool_]:
     return flags
 
 
-def _layout(scenario: Scenario, panels: int, width_px: int) -> tuple[int, int, F64, F64]:
-    """(rows, columns, lower-left, upper-right) of the panels; wide tubes stack in rows."""
-    out = scenario.tube.outline()
-    pts = np.concatenate([out["wall_min"], out["wall_max"]])
-    lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
+@dataclass(frozen=True)
+class View:
+    """What a panel shows of the run: the two coordinates it draws (a 2-D tube: x-y; a
+    3-D one: the top view x-y and the side view x-z, spheres of radius r_s projecting to
+    discs of radius r_s in both) and its name in the panel title."""
+
+    name: str
+    coords: tuple[int, int]
+
+    def project(self, points: F64) -> F64:
+        """(..., d) points as (..., 2) in this view."""
+        return points[..., list(self.coords)]
+
+
+def views(scenario: Scenario) -> list[View]:
+    """The views of each run: one on a 2-D tube, two (top, side) on a 3-D one."""
+    if scenario.positions.shape[1] == 2:
+        return [View("", (0, 1))]
+    return [View("top, x-y", (0, 1)), View("side, x-z", (0, 2))]
+
+
+def tube_lines(scenario: Scenario, view: View) -> tuple[list[tuple[str, F64]], F64]:
+    """The tube as drawn in ``view``: (style, (N, 2) polyline) pairs (styles of
+    ``LINE_STYLES``) and the outline polygon that holds every point of the tube (a 2-D
+    tube's walls; a 3-D tube's projected cross sections: their convex hull)."""
+    tube: Any = scenario.tube
+    if scenario.positions.shape[1] == 2:
+        out = tube.outline()
+        lo, hi = out["wall_min"], out["wall_max"]
+        lines = [("wall", lo), ("wall", hi), ("center", out["center"])]
+        lines += [("entrance", np.array([lo[0], hi[0]])), ("finish", np.array([lo[-1], hi[-1]]))]
+        return lines, np.concatenate([lo, hi[::-1]])
+    from scipy.spatial import ConvexHull
+
+    surf = tube.surface(ds=RING_DS_M, sides=RING_SIDES)
+    rings = [view.project(np.vstack([r, r[:1]])) for r in surf["wall"]]
+    lines = [("ring", r) for r in rings] + [("center", view.project(surf["center"]))]
+    lines += [("entrance", rings[0]), ("finish", rings[-1])]
+    pts = view.project(surf["wall"].reshape(-1, 3))
+    return lines, pts[ConvexHull(pts).vertices]
+
+
+LINE_STYLES: dict[str, dict[str, Any]] = {
+    "wall": dict(color="0.15", lw=1.4),
+    "ring": dict(color="0.78", lw=0.5),
+    "center": dict(color="0.6", lw=0.7, ls="-."),
+    "entrance": dict(color="0.3", lw=1.0, ls=":"),
+    "finish": dict(color=FINISH_COLOR, lw=2.5),
+}
+
+
+def _bounds(lines: list[tuple[str, F64]]) -> tuple[F64, F64]:
+    pts = np.concatenate([p for _, p in lines])
+    return pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
+
+
+def _layout(scenario: Scenario, panels: int) -> tuple[int, int]:
+    """(rows, columns) of the runs' panels on a 2-D tube: wide tubes stack in rows; on a
+    3-D tube a row per run, its views side by side."""
+    shown = views(scenario)
+    if len(shown) > 1:
+        return panels, len(shown)
+    lo, hi = _bounds(tube_lines(scenario, shown[0])[0])
     aspect = (hi[0] - lo[0]) / max(hi[1] - lo[1], 1e-9)
     cols = 1 if aspect > 2.2 or panels == 1 else min(panels, 3)
-    return -(-panels // cols), cols, lo, hi
+    return -(-panels // cols), cols
 
 
 def _figure(
     scenario: Scenario, tracks: Sequence[Track], width_px: int
-) -> tuple[Figure, FigureCanvasAgg, list[Any]]:
-    rows, cols, lo, hi = _layout(scenario, len(tracks), width_px)
-    aspect = (hi[1] - lo[1]) / (hi[0] - lo[0])
-    panel_w = width_px / cols
+) -> tuple[Figure, FigureCanvasAgg, list[tuple[Any, Track, View]], list[F64]]:
+    """The figure with the tube drawn in every panel; the panels as (axes, run, view) and
+    each panel's outline polygon in data coordinates."""
+    shown = views(scenario)
+    drawn = [tube_lines(scenario, v) for v in shown]
+    bounds = [_bounds(lines) for lines, _ in drawn]
+    rows, cols = _layout(scenario, len(tracks))
+    per_row = len(shown) if len(shown) > 1 else cols
+    aspect = max((hi[1] - lo[1]) / (hi[0] - lo[0]) for lo, hi in bounds)
+    panel_w = width_px / per_row
     height = rows * (panel_w * aspect + 34) + 40
     height_px = int(16 * round(height / 16))
     fig = Figure(figsize=(width_px / DPI, height_px / DPI), dpi=DPI)
     canvas = FigureCanvasAgg(fig)
-    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    axes = fig.subplots(rows, per_row, squeeze=False).ravel()
     fig.subplots_adjust(
         left=0.01, right=0.99, bottom=0.01, top=1 - 34 / height_px, hspace=0.12, wspace=0.02
     )
-    out = scenario.tube.outline()
-    for ax, track in zip(axes, tracks, strict=False):
-        for key in ("wall_min", "wall_max"):
-            ax.plot(out[key][:, 0], out[key][:, 1], color="0.15", lw=1.4)
-        ax.plot(out["center"][:, 0], out["center"][:, 1], color="0.6", lw=0.7, ls="-.")
-        for end, style in (
-            (0, dict(color="0.3", lw=1.0, ls=":")),
-            (-1, dict(color=FINISH_COLOR, lw=2.5)),
-        ):
-            ends = np.array([out["wall_min"][end], out["wall_max"][end]])
-            ax.plot(ends[:, 0], ends[:, 1], **style)
+    panels = [(track, k) for track in tracks for k in range(len(shown))]
+    out: list[tuple[Any, Track, View]] = []
+    outlines: list[F64] = []
+    for ax, (track, k) in zip(axes, panels, strict=False):
+        lines, outline = drawn[k]
+        for style, line in lines:
+            ax.plot(line[:, 0], line[:, 1], **LINE_STYLES[style])
+        lo, hi = bounds[k]
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal", adjustable="box")
         ax.set_xticks([])
         ax.set_yticks([])
-        ax.set_title(track.label, loc="left", fontsize=10, pad=3)
-    for ax in axes[len(tracks) :]:
+        title = f"{track.label}, {shown[k].name}" if shown[k].name else track.label
+        ax.set_title(title, loc="left", fontsize=10, pad=3)
+        out.append((ax, track, shown[k]))
+        outlines.append(outline)
+    for ax in axes[len(panels) :]:
         ax.set_visible(False)
-    return fig, canvas, list(axes[: len(tracks)])
+    return fig, canvas, out, outlines
 
 
 def _state_index(times: F64, t: float) -> int:
@@ -138,8 +206,9 @@ def _state_index(times: F64, t: float) -> int:
 def _frames(
     scenario: Scenario, tracks: Sequence[Track], fps: float, width_px: int
 ) -> Iterator[tuple[NDArray[np.uint8], list[F64], list[F64]]]:
-    """RGBA frames (H, W, 4), the robots' pixel positions in each, the tube outlines [px]."""
-    fig, canvas, axes = _figure(scenario, tracks, width_px)
+    """RGBA frames (H, W, 4), the robots' pixel positions in each panel, the panels' tube
+    outlines [px]."""
+    fig, canvas, panels, outlines_xy = _figure(scenario, tracks, width_px)
     t_end = max(float(tr.times_s[-1]) for tr in tracks)
     n_frames = int(np.floor(t_end * fps + 1e-9)) + 1
     frame_t = np.arange(n_frames) / fps
@@ -150,8 +219,8 @@ def _frames(
     face = matplotlib.colormaps[SPEED_CMAP](norm(scenario.v_max))
     sense = scenario.r_a + scenario.r_s
     trail_n = int(round(TRAIL_S * fps))
-    per_track = []
-    for ax, tr in zip(axes, tracks, strict=True):
+    runs: dict[int, tuple[Any, Any, Any]] = {}  # per run: frame states, violations seen, steps
+    for tr in tracks:
         idx = np.array([_state_index(tr.times_s, t) for t in frame_t])
         flags = violation_flags(scenario, tr)
         steps_bad = np.cumsum(flags.any(axis=1))  # violation steps up to each state
@@ -160,6 +229,9 @@ def _frames(
         prev = np.concatenate(([-1], idx[:-1]))
         seen = (cum[idx + 1] - cum[prev + 1]) > 0
         seen[0] = flags[idx[0]]
+        runs[id(tr)] = (idx, seen, steps_bad)
+    per_panel = []
+    for ax, tr, view in panels:
         links = LineCollection([], colors="0.45", linewidths=0.6, alpha=0.7, animated=True)
         trails = LineCollection([], colors="0.5", linewidths=0.8, alpha=0.6, animated=True)
         discs = EllipseCollection(
@@ -183,7 +255,7 @@ def _frames(
         )
         for artist in (links, trails, discs):
             ax.add_collection(artist)
-        per_track.append((ax, tr, idx, seen, steps_bad, links, trails, discs, text))
+        per_panel.append((ax, tr, view, *runs[id(tr)], links, trails, discs, text))
     top = 1 - 5 / fig.bbox.height
     clock = fig.text(0.01, top, "", ha="left", va="top", fontsize=12, animated=True)
     fill = (
@@ -191,33 +263,32 @@ def _frames(
         if len(speeds) == 1
         else f"colour v_m {speeds[0]:g}-{speeds[-1]:g} m/s ({SPEED_CMAP})"
     )
+    shape = "spheres" if scenario.positions.shape[1] == 3 else "discs"
     legend = (
-        f"discs: r_s = {scenario.r_s:g} m to scale, {fill}; red edge: violation; "
+        f"{shape}: r_s = {scenario.r_s:g} m to scale, {fill}; red edge: violation; "
         "lines: within r_a + r_s; green: finishing line"
     )
     fig.text(0.99, top, legend, ha="right", va="top", fontsize=7, color="0.3", wrap=True)
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
     height = int(fig.bbox.height)
-    out = scenario.tube.outline()
-    ring = np.concatenate([out["wall_min"], out["wall_max"][::-1]])
     outlines = []
-    for ax in axes:
+    for (ax, _, _), ring in zip(panels, outlines_xy, strict=True):
         disp = ax.transData.transform(ring)
         outlines.append(np.column_stack((disp[:, 0], height - disp[:, 1])))
     for k, t in enumerate(frame_t):
         canvas.restore_region(background)
         pixels = []
-        for ax, tr, idx, seen, steps_bad, links, trails, discs, text in per_track:
+        for ax, tr, view, idx, seen, steps_bad, links, trails, discs, text in per_panel:
             pos = tr.positions[idx[k]]
             here = np.flatnonzero(~np.isnan(pos[:, 0]))
-            p = pos[here]
+            p = view.project(pos[here])
             if len(here) > 1:
-                pairs = cKDTree(p).query_pairs(sense, output_type="ndarray")
+                pairs = cKDTree(pos[here]).query_pairs(sense, output_type="ndarray")
                 links.set_segments(p[pairs] if len(pairs) else [])
             else:
                 links.set_segments([])
-            hist = tr.positions[idx[max(0, k - trail_n) : k + 1]][:, here]
+            hist = view.project(tr.positions[idx[max(0, k - trail_n) : k + 1]][:, here])
             trails.set_segments([hist[:, j][~np.isnan(hist[:, j, 0])] for j in range(len(here))])
             bad = seen[k, here]
             discs.set_offsets(p)

@@ -28,7 +28,8 @@ START_TOL_M = 1e-9  # a saved start must equal the scenario's to this [m]
 
 @dataclass(frozen=True)
 class Track:
-    """One run to draw: its label, times_s (T+1,) [s] and positions (T+1, M, 2) [m]."""
+    """One run to draw: its label, times_s (T+1,) [s] and positions (T+1, M, 2) [m]
+    ((T+1, M, 3) on a 3-D tube)."""
 
     label: str
     times_s: NDArray[np.float64]
