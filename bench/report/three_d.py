@@ -80,6 +80,17 @@ def _safety_rows(safety: pd.DataFrame) -> list[list[str]]:
     return rows
 
 
+def _span(safety: pd.DataFrame) -> str:
+    """'whole runs', or 'the first T s' where a run's horizon is shorter than its scenario's."""
+    from bench.sim import scenarios
+
+    cut = set()
+    for (name, t_max), _ in safety.groupby(["scenario", "t_max"], dropna=False):
+        if t_max == t_max and float(t_max) < scenarios.get(str(name)).t_max - 1e-9:
+            cut.add(float(t_max))
+    return f"the first {', '.join(fmt(t) for t in sorted(cut))} s" if cut else "whole runs"
+
+
 def three_d_section(
     timing3d: pd.DataFrame | None, safety3d: pd.DataFrame | None, figures: Sequence[str]
 ) -> str:
@@ -111,9 +122,10 @@ def three_d_section(
         if FIGURE in figures:
             out.append(f"\n![timing, three-dimensional](figures/{FIGURE})\n")
     if safety3d is not None and not safety3d.empty:
+        span = _span(safety3d)
         out.append(
             "\n**Closed loops** on the three-dimensional safety scenarios (each run from its "
-            "seed's start, whole runs): robots arrived of those started, and the smallest "
+            f"seed's start, {span}): robots arrived of those started, and the smallest "
             "margins over every seed (pair: distance - 2 r_s; wall: distance - r_s; negative "
             "is a violation). Section 3 has every figure of these runs.\n"
         )
