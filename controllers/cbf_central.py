@@ -14,6 +14,10 @@ bind: the same optimum with O(M) rows). With every h >= 0 the hard QP is feasibl
 present (Euler error, a relaxed step). A failed solve is counted, re-solved with
 the l1 exact-penalty relaxation, and only if that fails too do all robots brake
 (v = 0): ``controllers.cbf_base``.
+
+``impl="compiled"`` (2-D only) runs the decomposed call (``decompose``, which it implies)
+with its rows, components and dense solves in numba (``controllers.compiled.central_kernel``,
+METHODS.md 4.6); ``decompose=false`` with it is an error.
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ from numpy.typing import NDArray
 from controllers import decompose, defaults, solvers
 from controllers.base import CENTRALIZED, CallInfo, ControllerError, strict_bool
 from controllers.cbf_base import CBFBase
+from controllers.compiled import IMPLS, check_impl
+from controllers.defaults import IMPL as DEFAULT_IMPL
 from controllers.neighbours import Neighbours
 from controllers.pair_forms import all_pairs, certified_pairs
 from controllers.qp_rows import CentralBuilder, CentralQP
@@ -66,9 +72,25 @@ class CBFCentral(CBFBase):
     defaults = defaults.CBF_CENTRAL
     builder_class = CentralBuilder
     builder_class_3d = CentralBuilder3D
+    impls = IMPLS
 
-    def __init__(self, tube: TubeLike, r_s: float, r_a: float, **params: Any) -> None:
+    def __init__(
+        self, tube: TubeLike, r_s: float, r_a: float, impl: str = DEFAULT_IMPL, **params: Any
+    ) -> None:
+        if impl == "compiled":  # implies the decomposition; refuses it off
+            if not strict_bool(self.name, "decompose", params.get("decompose", True)):
+                raise ControllerError(
+                    f"{self.name}: impl=compiled solves the decomposed QP; decompose=false "
+                    "needs impl=python"
+                )
+            params = {**params, "decompose": True}
         super().__init__(tube, r_s, r_a, **params)
+        if self.dim == 3 and impl == "compiled":
+            raise ControllerError(
+                f"{self.name}: impl=compiled is not yet available in 3D (the tube is "
+                "three-dimensional); use impl=python"
+            )
+        self.impl = check_impl(self.name, impl, self.impls)
         pairs = self.options["pairs"]
         if pairs not in defaults.PAIR_FORMS:
             raise ControllerError(
@@ -100,11 +122,18 @@ class CBFCentral(CBFBase):
         )
         self.rest_builder = type(self.builder)(self.rows)
         self._last_v: FloatArray | None = None
+        self.compiled: Any = None  # the compiled calls (impl=compiled)
+        if self.impl == "compiled":
+            from controllers.compiled.central_kernel import CompiledCentral
+
+            self.compiled = CompiledCentral(self)
 
     def describe(self) -> dict[str, Any]:
         out = {**super().describe(), "pairs": self.pairs}
         if self.decompose:  # listed only when on, so that rows made before it match
             out |= {"decompose": True, "dense_max": self.dense_max}
+        if self.impl != DEFAULT_IMPL:  # likewise (the table's impl is python without it)
+            out["impl"] = self.impl
         return out
 
     def reset(self) -> None:
@@ -130,6 +159,8 @@ class CBFCentral(CBFBase):
     ) -> FloatArray:
         """All velocities [m/s] (M, 2), or (M, 3) on a 3-D tube, from one QP; fills
         ``self.last``."""
+        if self.compiled is not None:
+            return self.compiled.velocities(self, positions, v_max, neighbours)
         info = CallInfo()
         t0 = time.perf_counter_ns()
         frame = self.tube.project(positions)
