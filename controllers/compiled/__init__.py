@@ -1,4 +1,5 @@
-"""Compiled per-robot kernels (numba): ``impl="compiled"`` of ``apf`` and ``cbf-distributed``.
+"""Compiled kernels (numba): ``impl="compiled"`` of ``apf``, ``apf-panel``, ``cbf-distributed``
+and ``cbf-central``.
 
 >>> ctrl = controllers.create("apf", tube=tube, r_s=0.4, r_a=0.8, impl="compiled")
 
@@ -6,7 +7,9 @@ The python implementations stay the default and the reference. The compiled ones
 the same algorithms with no Python between robots (METHODS.md 4.1, 4.4 and the compiled
 section of METHODS.md 5): the foot point (``geometry``, the operations of
 ``Tube.project_one``), the APF velocity (``apf_kernel``), the CBF rows of one robot and
-its QP solve by DAQP's own C routine (``cbf_kernel``, ``native``). A compiled call needs
+its QP solve by DAQP's own C routine (``cbf_kernel``, ``native``), the centralized QP's
+decomposed call (``central_kernel``: rows, components and the dense components' DAQP
+solves; the larger components through the sparse solver from Python). A compiled call needs
 a tube with ``tables()`` (``controllers.CompiledTubeLike``: a ``tube.Tube``; its tables
 are compiled), and cbf-distributed needs DAQP as its solver and recovery solver.
 
@@ -122,4 +125,8 @@ def warm_up(closed_loop: bool = True) -> dict[str, float]:
         if closed_loop:
             loop.warm_up(ctrl, p, v)  # the compiled closed loop (METHODS.md 3.3)
         out[name] = time.perf_counter() - t0
+    t0 = time.perf_counter()  # cbf-central: its decomposed call (the dense solves compile with it)
+    ctrl = controllers.create("cbf-central", tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
+    ctrl.velocities(p, 3.0 * v, find_neighbours(p, ctrl.sense_radius))
+    out["cbf-central"] = time.perf_counter() - t0
     return out
