@@ -37,6 +37,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from controllers import decompose
+from controllers.base import CallInfo
 from controllers.compiled.geometry import DT, GX, GY, TX, TY, GeometryLayout, frames
 from controllers.compiled.native import (
     DAQP,
@@ -489,8 +491,6 @@ class CompiledCentral:
     def velocities(self, ctrl: Any, positions: FloatArray, v_max: FloatArray, sensed: Any) -> Any:
         """``CBFCentral._velocities`` decomposed (module docstring): velocities (M, 2); fills
         ``ctrl.last`` and ``ctrl.x``."""
-        from controllers.base import CallInfo
-
         clock = time.perf_counter_ns
         t0 = clock()
         pairs = np.ascontiguousarray(ctrl._pairs(positions, v_max, sensed), dtype=np.intp)
@@ -504,36 +504,34 @@ class CompiledCentral:
         v, slack, st = np.empty((m, 2)), np.empty(m), self.stats
         decomposed(self.F, self.T, self.C, self.base, self.I, p, vm, pairs.reshape(-1, 2), fr,
                    v, slack, labels, kind, self.recover, st)  # fmt: skip
+        s = st.tolist()
         info = CallInfo(
-            geometry_ns=pair_ns + int(st[S_GEOMETRY]),
-            build_ns=int(st[S_BUILD]),
-            solve_ns=int(st[S_SOLVE]),
-            iterations=int(st[S_ITER]),
-            solves=int(st[S_SOLVES]),
-            infeasible=int(st[S_INFEASIBLE]),
-            infeasible_pair=int(st[S_PAIR]),
-            failed=int(st[S_FAILED]),
+            geometry_ns=pair_ns + s[S_GEOMETRY],
+            build_ns=s[S_BUILD],
+            solve_ns=s[S_SOLVE],
+            iterations=s[S_ITER],
+            solves=s[S_SOLVES],
+            infeasible=s[S_INFEASIBLE],
+            infeasible_pair=s[S_PAIR],
+            failed=s[S_FAILED],
         )
         rows = (p, vm, fr[:, TX : TY + 1], fr[:, DT], fr[:, GX : GY + 1], pairs)
-        recovered = self._python_parts(ctrl, rows, v, slack, kind, labels, info)
+        recovered = False
+        if s[S_REST] or s[S_RECOVER]:
+            recovered = self._python_parts(ctrl, rows, v, slack, kind, labels, info)
         if ctrl.warm:
             ctrl._last_v = v.copy()
         relax = "l1" if recovered else ctrl.rows.relax
-        info.extra |= {
-            "components": int(st[S_COMPONENTS]),
-            "free": int(st[S_FREE]),
-            "dense": int(st[S_DENSE]),
-            "rest": int(st[S_REST]),
-            "largest": int(st[S_LARGEST]),
-        }
+        extra = info.extra
+        extra["components"], extra["free"], extra["dense"] = s[S_COMPONENTS], s[S_FREE], s[S_DENSE]
+        extra["rest"], extra["largest"] = s[S_REST], s[S_LARGEST]
         if relax != "none":
             info.max_slack = max(float(slack.max(initial=0.0)), 0.0)
             ctrl.x = np.concatenate([v.ravel(), slack])
         else:
             ctrl.x = v.ravel().copy()
-        info.extra["clipped"] = int(clip(v, vm))
-        n_rows = len(pairs) + int(st[S_TUBE]) + self.C.sides * m + (m if relax != "none" else 0)
-        info.extra["rows"] = n_rows
+        extra["clipped"] = clip(v, vm)
+        extra["rows"] = len(pairs) + s[S_TUBE] + self.C.sides * m + (m if relax != "none" else 0)
         self.last_rows, self.last_relax = rows, relax
         ctrl.qp, ctrl.last = None, info
         return v
@@ -551,8 +549,6 @@ class CompiledCentral:
         """The recoveries of the dense components whose solve gave no usable x (counted by
         the kernel), then the rest: ``CBFCentral._solve_decomposed``'s steps. Returns whether
         a recovery ran."""
-        from controllers import decompose
-
         clock = time.perf_counter_ns
         recovered = False
         for c in self.recover[: int(self.stats[S_RECOVER])].tolist():
