@@ -347,7 +347,7 @@ def test_unsupported_combinations_are_one_line_errors() -> None:
     t = presets3d.get("helix-3d")
     cases = [
         ("cbf-distributed", {"impl": "compiled"}, r"cbf-distributed: impl=compiled is not yet"),
-        ("cbf-central", {"impl": "compiled"}, r"cbf-central has no compiled implementation"),
+        ("cbf-central", {"impl": "compiled"}, r"cbf-central: impl=compiled is not yet"),
         ("cbf-central", {"speed_sides": 7}, r"speed_sides must be even in 3D"),
         ("cbf-distributed", {"speed_sides": 3}, r"speed_sides must be even in 3D"),
     ]

@@ -196,3 +196,22 @@ def test_timing_impl_axis_and_replay() -> None:
     ctrl = sc.controller("cbf-central", impl="compiled")
     samples = time_replay(ctrl, states, controllers.CENTRALIZED, warmup=1)
     assert len(samples.total_ns) == 3 and samples.total_ns.min() > 0
+
+
+def test_simulate_runs_it_in_the_python_loop(tmp_path: Any) -> None:
+    """``simulate --impl compiled``: the python runner calls the compiled controller (the
+    compiled closed loop has no cbf-central kernel) and says so."""
+    from bench import cli, files
+
+    out = tmp_path / "s"
+    argv = ["simulate", "--scenario", "tello-lab", "--t-max", "0.3", "--no-figures"]
+    assert (
+        cli.main([*argv, "--controller", "cbf-central", "--impl", "compiled", "--out", str(out)])
+        == 0
+    )
+    metrics = files.read_json(out / "metrics.json")
+    assert (metrics["controller"], metrics["impl"], metrics["loop"]) == (
+        "cbf-central",
+        "compiled",
+        "python",
+    )

@@ -115,8 +115,10 @@ def test_unknown_impl_lists_the_choices() -> None:
     tube = presets.get("tello-lab")
     with pytest.raises(ControllerError, match="impl must be one of python, compiled"):
         controllers.create("apf", tube=tube, r_s=0.2, r_a=0.4, impl="fast")
-    with pytest.raises(ControllerError, match="cbf-central has no compiled implementation"):
-        controllers.create("cbf-central", tube=tube, r_s=0.2, r_a=0.4, impl="compiled")
+    with pytest.raises(ControllerError, match="impl=compiled solves the decomposed QP"):
+        controllers.create(
+            "cbf-central", tube=tube, r_s=0.2, r_a=0.4, impl="compiled", decompose=False
+        )
     with pytest.raises(ControllerError, match="solves with DAQP"):
         controllers.create(
             "cbf-distributed", tube=tube, r_s=0.2, r_a=0.4, impl="compiled", solver="osqp"

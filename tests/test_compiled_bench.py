@@ -62,12 +62,9 @@ def test_timing_cli_impl_column(tmp_path: Path, capsys: pytest.CaptureFixture[st
     out = tmp_path / "t"
     argv = ["timing", "--scenario", "tello-lab", "--states", "2", "--warmup", "0"]
     argv += ["--no-closed-loop", "--out", str(out), "--no-progress"]
-    # an impl a controller lacks is an error, never a cell left out silently
+    # (an impl a controller lacks is an error: tests/test_reliability.py, with a plug-in)
     both = ["--controllers", "apf,cbf-central", "--impl", "python,compiled"]
-    assert cli.main([*argv, *both]) == 2
-    assert "cbf-central has no compiled implementation" in capsys.readouterr().err
-    assert cli.main([*argv, "--controllers", "apf", "--impl", "python,compiled"]) == 0
-    assert cli.main([*argv, "--controllers", "cbf-central", "--impl", "python"]) == 0
+    assert cli.main([*argv, *both]) == 0
     df = table_file.read(out / "timing.csv", schema.TIMING)
     cells = set(zip(df["controller"], df["impl"], df["mode"], strict=True))
     assert cells == {
@@ -75,7 +72,8 @@ def test_timing_cli_impl_column(tmp_path: Path, capsys: pytest.CaptureFixture[st
         ("apf", "python", "distributed"),
         ("apf", "compiled", "centralized"),
         ("apf", "compiled", "distributed"),
-        ("cbf-central", "python", "centralized"),  # it has no compiled impl
+        ("cbf-central", "python", "centralized"),
+        ("cbf-central", "compiled", "centralized"),  # the decomposed call (METHODS.md 4.3)
     }
     # a file written before the impl column existed migrates to impl = python (version 2
     # to 3; such a file is then refused as a whole, as every file before version 4)

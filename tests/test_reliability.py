@@ -301,23 +301,23 @@ def test_an_option_no_controller_run_has_is_refused(command, extra, expected, tm
 @pytest.mark.parametrize(
     "extra",
     [
-        ["--controllers", "cbf-central", "--impl", "compiled"],
-        ["--controllers", "apf,cbf-central", "--impl", "compiled"],
-        ["--controllers", "cbf-central", "--impl", "python,compiled"],
-        ["--controllers", "apf-panel,cbf-central", "--impl", "compiled"],
+        ["--controllers", "test-one", "--impl", "compiled"],
+        ["--controllers", "apf,test-one", "--impl", "compiled"],
+        ["--controllers", "test-one", "--impl", "python,compiled"],
+        ["--controllers", "apf-panel,test-one", "--impl", "compiled"],
     ],
 )
 @pytest.mark.parametrize("command", [SAFETY1, TIMING1])
-def test_impl_compiled_of_a_controller_without_one(command, extra, tmp_path, capsys):
+def test_impl_compiled_of_a_controller_without_one(plugins, command, extra, tmp_path, capsys):
     name = extra[1].split(",")[-1]
     text = error([*command, *extra, "--out", str(tmp_path / "r")], capsys)
     assert f"{name} has no compiled implementation (it has python)" in text
 
 
-def test_impl_compiled_in_simulate_of_a_controller_without_one(tmp_path, capsys):
-    argv = [*SIM, "--controller", "cbf-central", "--out", str(tmp_path / "s")]
+def test_impl_compiled_in_simulate_of_a_controller_without_one(plugins, tmp_path, capsys):
+    argv = [*SIM, "--controller", "test-one", "--out", str(tmp_path / "s")]
     text = error([*argv, "--impl", "compiled"], capsys)
-    assert "cbf-central has no compiled implementation (it has python)" in text
+    assert "test-one has no compiled implementation (it has python)" in text
     assert cli.main([*argv, "--impl", "python"]) == 0
 
 
