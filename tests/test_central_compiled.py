@@ -111,6 +111,16 @@ def test_recorded_dense_states(robots: int, density: float) -> None:
         assert co.last.extra["largest"] > co.dense_max and co.last.extra["rest"] > 0
 
 
+@pytest.mark.parametrize("pairs", ["certified", "all"])
+def test_pair_forms(channel: Tube, pairs: str) -> None:
+    """The call's own pairs (R*-certified, every pair): found in Python, passed in."""
+    py, co = pair(channel, pairs=pairs)
+    p, v_max = STATES["mixed"](3)
+    info = check(py, co, p[:40], v_max[:40])
+    if pairs == "all":
+        assert info.extra["components"] == 1
+
+
 # -- failures, per component -----------------------------------------------------------------
 @pytest.mark.parametrize("dense_max", [0, 16])
 def test_infeasible_component_recovered_alone(channel: Tube, dense_max: int) -> None:
