@@ -513,3 +513,25 @@ def test_drawing() -> None:
     assert np.abs(t.project(p).offset - [[0.5, 0.0], [0.5, 0.0]]).max() < 1e-9
     with pytest.raises(TubeError, match="surface: need ds > 0"):
         t.surface(ds=0.0)
+
+
+def test_constant_radius_wall_distance_is_d_t_inside() -> None:
+    """helix-3d has a constant radius: inside, the wall distance is d_t (tube.walls3d), and
+    the candidate search that a varying radius needs gives the same to 1e-12 m; outside,
+    the search runs as before."""
+    t = presets3d.get("helix-3d")
+    walls = t.walls
+    assert walls.constant
+    rng = np.random.default_rng(11)
+    s = rng.uniform(0.0, t.length, 2000)
+    ab = rng.uniform(-1.0, 1.0, (2000, 2)) * rng.uniform(0.0, 2.2, (2000, 1))  # in and out
+    pts = t.point_at(s, ab)
+    f = t.project(pts)
+    fast = t.boundary_distance(pts, f)
+    searched = walls._search(pts, f.s, f.d_t)
+    inside = f.d_t >= 0.0
+    assert inside.any() and (~inside).any()
+    assert np.abs(fast - searched).max() < 1e-12
+    np.testing.assert_array_equal(fast[inside], f.d_t[inside])
+    np.testing.assert_array_equal(fast[~inside], searched[~inside])
+    assert not presets3d.get("window-3d").walls.constant  # its radius narrows

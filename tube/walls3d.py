@@ -22,6 +22,14 @@ circles bound the distance from above and close the gaps of the samples: the poi
 section, and on each straight end extension (D convex there, least where a = 0) the
 circle of p's projection on the end line, clamped to the extension. The smallest D wins;
 the sign is that of d_t: > 0 inside, < 0 outside.
+
+Constant radius (``ConstantWidth``: r_t' = 0). Then the wall is the set of points at
+distance r_t from the (extended) curve, Assumption 1 making every section disc disjoint;
+a point p inside its section s_p is at distance rho = |p - c(s_p)| from the curve (its
+nearest curve point q has p in the disc of q's section, which is s_p's), and since the
+distance to the curve is 1-Lipschitz every wall point is at least r_t - rho = d_t from p,
+which the point of C(s_p) along u attains. So d_t is the distance, and the search runs only
+for the points outside (tests/test_tube3d.py holds the two to 1e-12 m).
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from tube.projection3d import Projector3D
+from tube.width import ConstantWidth
 
 FloatArray = NDArray[np.float64]
 
@@ -56,6 +65,7 @@ class Walls3D:
         inside = (s >= 0.0) & (s <= self.curve.length)
         self.c_min = float(np.min(1.0 - kappa[inside] * r[inside]))
         self.r_max = float(r.max())
+        self.constant = isinstance(self.width, ConstantWidth)  # r_t' = 0: d_t inside
         self._tree = cKDTree(p)
         # the end tangents and c^T t_c there: p's projection on an end line is s = p^T t - a
         ends_c, ends_t, _, _, _ = self.curve.frame([0.0, self.curve.length])
@@ -77,6 +87,15 @@ class Walls3D:
 
     def distance(self, pts: FloatArray, s: FloatArray, d_t: FloatArray) -> FloatArray:
         """Signed distance [m] of checked points (M, 3) with foot points s and margins d_t."""
+        if self.constant:  # d_t is the distance inside (module docstring)
+            out = np.array(d_t, dtype=float)
+            away = np.flatnonzero(d_t < 0.0)
+            if away.size:
+                out[away] = self._search(pts[away], s[away], d_t[away])
+            return out
+        return self._search(pts, s, d_t)
+
+    def _search(self, pts: FloatArray, s: FloatArray, d_t: FloatArray) -> FloatArray:
         out = np.empty(len(pts))
         for a in range(0, len(pts), CHUNK):
             z = slice(a, a + CHUNK)
