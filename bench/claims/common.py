@@ -86,7 +86,7 @@ METHODS = (
     CBF_DISTRIBUTED,
 )
 CBF_CENTRAL_FORMS = (CBF_CENTRAL, CBF_CENTRAL_ALL, CBF_CENTRAL_CERTIFIED)
-# The compiled implementations (cbf-central has none: its cost is the sparse QP solve).
+# The compiled implementations (cbf-central's: its decomposed call, METHODS.md 4.3).
 APF_CENTRAL_COMPILED = Method(
     "apf-central-compiled", "APF centralized, compiled", "apf", "centralized", impl="compiled"
 )
@@ -100,7 +100,20 @@ CBF_DISTRIBUTED_COMPILED = Method(
     "distributed",
     impl="compiled",
 )
-COMPILED_METHODS = (APF_CENTRAL_COMPILED, APF_DISTRIBUTED_COMPILED, CBF_DISTRIBUTED_COMPILED)
+CBF_CENTRAL_COMPILED = Method(
+    "cbf-central-compiled",
+    "CBF centralized, compiled",
+    "cbf-central",
+    "centralized",
+    "neighbours",
+    impl="compiled",
+)
+COMPILED_METHODS = (
+    APF_CENTRAL_COMPILED,
+    APF_DISTRIBUTED_COMPILED,
+    CBF_CENTRAL_COMPILED,
+    CBF_DISTRIBUTED_COMPILED,
+)
 ALL_METHODS = (*METHODS, *COMPILED_METHODS)
 
 
@@ -119,7 +132,7 @@ class Pair:
 
     @property
     def impl(self) -> str:
-        """'python', 'compiled' (both) or 'compiled APF' (cbf-central has no compiled impl)."""
+        """'python', 'compiled' (both) or 'compiled APF' (a CBF form with no compiled impl)."""
         if self.apf.impl == self.cbf.impl:
             return self.apf.impl
         return f"{self.apf.impl} APF"
@@ -132,12 +145,13 @@ class Pair:
         return f"{self.cbf.label} / APF {self.apf.impl}"
 
 
-# The comparisons per mode: python, then the compiled APF against each cbf-central form
-# (python only: its cost is the sparse QP solve); distributed, python and both compiled.
-CENTRAL_PAIRS = tuple(
-    Pair("centralized", apf, cbf)
-    for apf in (APF_CENTRAL, APF_CENTRAL_COMPILED)
-    for cbf in CBF_CENTRAL_FORMS
+# The comparisons per mode: python; both compiled (cbf-central's neighbour form, its
+# decomposed call); the compiled APF against each python cbf-central form (context: a
+# mixed pairing); distributed, python and both compiled.
+CENTRAL_PAIRS = (
+    *(Pair("centralized", APF_CENTRAL, cbf) for cbf in CBF_CENTRAL_FORMS),
+    Pair("centralized", APF_CENTRAL_COMPILED, CBF_CENTRAL_COMPILED),
+    *(Pair("centralized", APF_CENTRAL_COMPILED, cbf) for cbf in CBF_CENTRAL_FORMS),
 )
 DISTRIBUTED_PAIRS = (
     Pair("distributed", APF_DISTRIBUTED, CBF_DISTRIBUTED),

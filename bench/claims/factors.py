@@ -8,8 +8,8 @@ smallest upper bound (``bench.claims.bootstrap.smallest_interval``). Headline: t
 wall time against ``MUCH_FACTOR`` (the paper's "much higher calculation speed");
 second readings: the wall time against ``FASTER_FACTOR`` and the geometry + build +
 solve (the sections the controller times itself) against ``MUCH_FACTOR``. Like with
-like: python against python, compiled against compiled (distributed; METHODS.md 4.6);
-the compiled APF against cbf-central (python only) is context, outside the verdict.
+like: python against python, compiled against compiled (METHODS.md 4.6); the compiled
+APF against a python cbf-central form is context, outside the verdict.
 Within a state family and implementation every mode and CBF form must hold
 (``common.claim_verdict``). See docs/METHODS.md 9.
 """

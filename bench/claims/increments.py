@@ -16,8 +16,9 @@ beside (not judged). Second reading, labelled and not deciding: the added-time r
 
 against ``ADDED_TIME_RATIO``, with its local increments between consecutive M
 tabulated. Judged on each state family and cbf-central pair form against the python
-APF; the compiled APF against the python cbf-central (which has no compiled
-implementation) is context (METHODS.md 4.6). See docs/METHODS.md 9.
+APF, and the compiled cbf-central (its decomposed call) against the compiled APF; the
+compiled APF against a python cbf-central form (a mixed pairing) is context
+(METHODS.md 4.6). See docs/METHODS.md 9.
 """
 
 from __future__ import annotations
@@ -133,7 +134,7 @@ def _judge_form(
         f"CBF adds {fmt_g((c1.estimate - c0.estimate) / (m1 - m0))} µs, APF "
         f"{fmt_g((a1.estimate - a0.estimate) / (m1 - m0))} µs per added robot"
     )
-    if not pair.like:  # cbf-central has no compiled impl
+    if not pair.like:  # a mixed pairing: context
         only = f"{cbf.controller} is {cbf.impl} only"
         added = f"the {apf.impl} APF against the {cbf.impl} CBF ({only}); {added}"
     ms = f"M = {', '.join(str(m) for m, _, _ in pts)}"
@@ -236,8 +237,8 @@ def claim_central_growth(data: TimingData) -> ClaimResult:
         rows,
         explanation,
         {"threshold": GROWTH_RATIO, "added_threshold": ADDED_TIME_RATIO, "growth": growth},
-        "The compiled APF against the python cbf-central (cbf-central has no compiled "
-        "implementation) is context, outside the verdict (METHODS.md 4.6)."
+        "The compiled APF against a python cbf-central form is context, outside the verdict "
+        "(METHODS.md 4.6)."
         if context
         else None,
     )

@@ -195,12 +195,12 @@ class BenchPlan:
     density_families: tuple[str, ...] = (defaults.REFERENCE_CONTROLLER,)  # density variation
     central_forms: tuple[PairForm, ...] = ()  # cbf-central's pair forms in the series
     # implementations in the series: apf (both calls) and cbf-distributed also run
-    # compiled (METHODS.md 4.6; cbf-central has python only), replay view only
+    # compiled, and cbf-central compiled in its neighbour form (METHODS.md 4.6), replay view only
     impls: tuple[str, ...] = ("python",)
     large: LargeSwarms | None = None  # the largest swarms' own K, passes and budget
     # the impl every controller of the safety and robustness sets takes where it has it
-    # (METHODS.md 4.6: the same control law; cbf-central keeps python); None: each one's
-    # default
+    # (METHODS.md 4.6: the same control law; cbf-central keeps python, KEEP_DEFAULT_IN_LOOPS);
+    # None: each one's default
     loop_impl: str | None = None
     # the two APF forms (bench.safety.apf_forms, METHODS.md 4.2): seeds of each form at its
     # default settings; apf-panel's grid over back-extent caps [m] x k3 gains [1/s], and
@@ -210,6 +210,7 @@ class BenchPlan:
     panel_gains: tuple[float, ...] = ()
     panel_grid_seeds: int = 0
     timing_scenario: str = defaults.SCALING_SCENARIO  # the scaling series' scenario family
+    compiled_central: bool = True  # the series times cbf-central compiled too (2-D only)
     closed_loop_view: bool = True  # pass 0 times the closed-loop view (see closed_loop_budget_s)
     three_d: ThreeD | None = None  # the three-dimensional set (None: none)
     extra: dict[str, Any] = field(default_factory=dict)
@@ -258,16 +259,26 @@ def timing_plan_3d(plan: BenchPlan) -> BenchPlan | None:
         impls=td.impls,
         large=None,
         timing_scenario=defaults.SCALING_SCENARIO_3D,
+        compiled_central=False,  # its compiled call is 2-D only (METHODS.md 4.6)
         closed_loop_view=False,
         three_d=None,
     )
 
 
+# Controllers whose compiled impl is another algorithm than their default, so the bench's
+# closed loops keep their default: cbf-central's compiled call is the decomposed QP
+# (METHODS.md 4.3; the same optimum, but its counts are per part, which claim (d) reads).
+KEEP_DEFAULT_IN_LOOPS = ("cbf-central",)
+
+
 def loop_impl_of(controller: str, impl: str | None) -> str | None:
-    """``impl`` if ``controller`` has it, else None (its default)."""
+    """``impl`` if ``controller`` has it (and is not in ``KEEP_DEFAULT_IN_LOOPS``), else
+    None (its default)."""
     import controllers
 
-    return impl if impl is not None and impl in controllers.get_class(controller).impls else None
+    if impl is None or controller in KEEP_DEFAULT_IN_LOOPS:
+        return None
+    return impl if impl in controllers.get_class(controller).impls else None
 
 
 def in_loop_impl(cells: list[Any], impl: str | None) -> list[Any]:

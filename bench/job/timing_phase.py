@@ -121,7 +121,8 @@ class SeriesMethod:
 
 def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
     """apf, cbf-central in each pair form of the plan, cbf-distributed; then, for each
-    further impl of ``plan.impls`` (compiled), apf and cbf-distributed in it."""
+    further impl of ``plan.impls`` (compiled), apf, cbf-central (its neighbour form, where
+    ``plan.compiled_central``) and cbf-distributed in it."""
     out = [SeriesMethod("apf-central", "apf")]
     for form in plan.central_forms:
         key = "cbf-central" if form.pairs == "neighbours" else f"cbf-central-{form.pairs}"
@@ -130,6 +131,11 @@ def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
     for impl in plan.impls:
         if impl != "python":
             out.append(SeriesMethod(f"apf-central-{impl}", "apf", impl=impl))
+            if plan.compiled_central:  # its decomposed call, neighbour form (METHODS.md 4.3)
+                neighbours = PairForm("neighbours")
+                out.append(
+                    SeriesMethod(f"cbf-central-{impl}", "cbf-central", neighbours, True, impl)
+                )
             out.append(
                 SeriesMethod(f"cbf-distributed-{impl}", "cbf-distributed", qp=True, impl=impl)
             )

@@ -5,8 +5,9 @@
   distributed) with p5-p95 bands, in two panels: per step and per robot
   (METHODS.md 5); replay view, default solver configuration (``bench.claims.series``).
   When the compiled implementation was timed (METHODS.md 4.6), a second row of
-  panels shows it (compiled APF both calls, compiled CBF distributed, and cbf-central,
-  which is python only), in the same colours per algorithm and on the same time axis.
+  panels shows it (compiled APF both calls, compiled CBF centralized and distributed;
+  the python cbf-central where its compiled impl was not timed), in the same colours per
+  algorithm and on the same time axis.
   Cells that stopped at their time budget are drawn hollow.
 - :func:`breakdown_figure` (``figures/timing_breakdown.png``): where one call's
   time goes (geometry, build, solve, overhead), per method, at M = 100 and at the
@@ -119,8 +120,8 @@ def _draw_method(ax: Any, s: pd.DataFrame, method: claims.Method, label: str) ->
 
 
 # The panels of timing.png: (impl, the methods drawn, title of the row). The compiled row
-# draws cbf-central too (python only: its cost is the sparse QP solve), so that the
-# centralized comparison is on the panel.
+# draws the python cbf-central where its compiled impl has no rows (older folders), so that
+# the centralized comparison is on the panel.
 PANEL_ROWS = (
     ("python", claims.METHODS, "python"),
     ("compiled", (*claims.COMPILED_METHODS, claims.CBF_CENTRAL), "compiled"),
@@ -156,12 +157,15 @@ def timing_figure(
         ):
             for method in methods:
                 s = _series(data, method, unit)
-                if s.empty:
+                stand_in = method == claims.CBF_CENTRAL and impl != "python"
+                if s.empty or (
+                    stand_in and not _series(data, claims.CBF_CENTRAL_COMPILED, unit).empty
+                ):
                     continue
                 robots.update(int(v) for v in s["robots"])
                 label = method.label
                 if impl != "python" and method.impl == "python":
-                    label += " (python only)"
+                    label += " (python)"
                 _draw_method(ax, s, method, label)
             _style_loglog(ax)
             ax.set_title(f"({next(letters)}) {row_title}, {title}", loc="left", fontsize=10)

@@ -143,7 +143,7 @@ def _warm_up_3d(s: NDArray[np.float64], lam: NDArray[np.float64], v: Any) -> dic
     from controllers.neighbours import find_neighbours
     from tube import presets3d
 
-    tube = presets3d.get("helix-3d")
+    tube: Any = presets3d.get("helix-3d")  # a Tube3D: the controllers take it (METHODS.md 2.10)
     p = tube.point_at(s, np.column_stack((lam, 0.5 * lam)))
     out: dict[str, float] = {}
     for name in ("apf", "cbf-distributed"):
@@ -152,6 +152,7 @@ def _warm_up_3d(s: NDArray[np.float64], lam: NDArray[np.float64], v: Any) -> dic
         nb = find_neighbours(p, ctrl.sense_radius)
         ctrl.velocities(p, v, nb)
         ctrl.velocity_one(p[0], v[0], p[nb.of(0)])
-        ctrl.compiled.timed_distributed(p, v, nb)
+        ctrl_any: Any = ctrl  # the compiled apf and cbf-distributed have .compiled
+        ctrl_any.compiled.timed_distributed(p, v, nb)
         out[f"{name} 3d"] = time.perf_counter() - t0
     return out
