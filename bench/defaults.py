@@ -65,7 +65,12 @@ VIDEO_FPS = (1.0, 240.0)  # animate: --fps x --speed, frames per second of the v
 
 # Robot and sensing models (docs/METHODS.md 3.1): the words of --noise-model, --robot-model.
 NOISE_MODELS = ("shared", "per-observer")
-ROBOT_MODELS = ("single", "first-order", "double")
+ROBOT_MODELS = ("single", "first-order", "double", "acceleration")
+# ``acceleration`` robots (p_dot = v, v_dot = a, |a| <= a_max): the inner velocity loop
+# a = k_v (v_cmd - v), clipped to a_max, through which velocity-commanding controllers drive
+# them (METHODS.md 3.1); k_v = 1 / tau, so --tau defaults to 1 / ACCEL_INNER_KV there.
+ACCEL_INNER_KV = 10.0  # [1/s]
+ACCEL_MODEL = "acceleration"
 
 # The robustness sweep (docs/METHODS.md 3.2): its default grid, one axis at a time.
 ROBUSTNESS_SCENARIOS = SAFETY_SCENARIOS

@@ -25,13 +25,23 @@ from importlib.metadata import entry_points
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from controllers.base import CENTRALIZED, DISTRIBUTED, CallInfo, Controller, ControllerError
+    from controllers.base import (
+        ACCELERATION,
+        CENTRALIZED,
+        DISTRIBUTED,
+        VELOCITY,
+        CallInfo,
+        Controller,
+        ControllerError,
+    )
     from controllers.neighbours import Neighbours, find_neighbours
     from controllers.tube_protocol import CompiledTubeLike, TubeLike
 
 __all__ = [
+    "ACCELERATION",
     "CENTRALIZED",
     "DISTRIBUTED",
+    "VELOCITY",
     "CallInfo",
     "CompiledTubeLike",
     "Controller",
@@ -59,7 +69,15 @@ _registered: dict[str, type[Controller] | str] = {}
 # name -> module of the classes loaded on first access (module __getattr__, PEP 562)
 _LAZY = {
     **dict.fromkeys(
-        ("CENTRALIZED", "DISTRIBUTED", "CallInfo", "Controller", "ControllerError"),
+        (
+            "ACCELERATION",
+            "CENTRALIZED",
+            "DISTRIBUTED",
+            "VELOCITY",
+            "CallInfo",
+            "Controller",
+            "ControllerError",
+        ),
         "controllers.base",
     ),
     **dict.fromkeys(("Neighbours", "find_neighbours"), "controllers.neighbours"),

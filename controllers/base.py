@@ -9,6 +9,16 @@ It has up to two calls:
   position, its neighbours' positions and the tube only, the *distributed*
   call; returns a (2,) array [m/s]. It must not use work done for other robots.
 
+A controller that needs the robots' velocities declares it (``needs_velocities``, a
+class or instance attribute) and then receives them: ``velocities(..., robot_velocities=V)``
+and ``velocity_one(..., velocity=v_i, neighbour_velocities=V_N)``, passed on to its
+``_velocities`` / ``_velocity_one`` as the keywords ``robot_velocities`` and ``velocity``,
+``neighbour_velocities``. A controller that does not declare it is called as before (the
+keywords are not passed on). A controller whose calls return accelerations [m/s^2] instead
+of velocities says so in ``command`` (``ACCELERATION``; the order-2 CBF-QPs, METHODS.md
+4.8); the runner then integrates them on an acceleration-commanded robot and binds the
+robot's limits to it (:meth:`Controller.bind_robot`).
+
 After each call ``last`` holds a :class:`CallInfo` with the split of its time
 (geometry, build, solve) and its QP diagnostics, so that timing harnesses and the
 runner read the same numbers.
@@ -33,6 +43,7 @@ if TYPE_CHECKING:
 
 CENTRALIZED = "centralized"
 DISTRIBUTED = "distributed"
+VELOCITY, ACCELERATION = "velocity", "acceleration"  # what a controller's calls command
 
 
 class ControllerError(ValueError):
@@ -100,6 +111,8 @@ class Controller:
     impl: str = IMPL  # the one this controller runs, of ``impls`` (its constructor sets it)
     dims: ClassVar[tuple[int, ...]] = (2,)  # the tube dimensions it runs on (METHODS.md 2.10)
     dim: int = 2  # its tube's: positions and velocities are (M, dim)
+    needs_velocities: bool = False  # its calls take the robots' velocities (module docstring)
+    command: str = VELOCITY  # what its calls return: VELOCITY [m/s] or ACCELERATION [m/s^2]
 
     def __init__(self, tube: TubeLike, r_s: float, r_a: float) -> None:
         if not (np.isfinite(r_s) and r_s > 0):
@@ -138,14 +151,25 @@ class Controller:
         """Neighbour radius r_a + r_s [m]: N_i = {j : |p_i - p_j| <= r_a + r_s} (section II-C)."""
         return self.r_a + self.r_s
 
+    def bind_robot(self, a_max: float, period_s: float) -> None:
+        """The robot's acceleration limit a_max [m/s^2] and the control period T_c [s], told
+        by the runner before a run on an acceleration-commanded robot; no-op here (the
+        order-2 CBF-QPs take them where not given as parameters)."""
+
     # -- public calls -------------------------------------------------------
     def velocities(
         self,
         positions: NDArray[np.float64],
         v_max: NDArray[np.float64],
         neighbours: Neighbours | None = None,
+        *,
+        robot_velocities: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
-        """Velocities of all robots [m/s], shape (M, 2); the centralized call."""
+        """Velocities of all robots [m/s], shape (M, 2); the centralized call (accelerations
+        [m/s^2] where ``command`` is ACCELERATION).
+
+        robot_velocities: the robots' velocities (M, 2) [m/s], required where
+        ``needs_velocities`` (and passed on), ignored elsewhere."""
         positions, v_max = check_swarm(positions, v_max, dim=self.dim)
         if neighbours is None:
             neighbours = find_neighbours(positions, self.sense_radius)
@@ -153,6 +177,11 @@ class Controller:
             raise ControllerError(
                 f"neighbours were found for {neighbours.robots} robots but {len(positions)} "
                 "positions were given"
+            )
+        if self.needs_velocities:
+            rv = check_robot_velocities(self.name, robot_velocities, positions.shape)
+            return self._velocities(  # type: ignore[call-arg]
+                positions, v_max, neighbours, robot_velocities=rv
             )
         return self._velocities(positions, v_max, neighbours)
 
@@ -164,18 +193,37 @@ class Controller:
         *,
         index: int | None = None,
         neighbour_indices: NDArray[np.intp] | None = None,
+        velocity: NDArray[np.float64] | None = None,
+        neighbour_velocities: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
-        """Velocity of one robot [m/s], shape (2,); the distributed call.
+        """Velocity of one robot [m/s], shape (2,); the distributed call (an acceleration
+        [m/s^2] where ``command`` is ACCELERATION).
 
         Inputs are not re-validated here (the call is timed per robot); the runner
         and ``velocities`` validate the whole swarm once. ``index`` and
         ``neighbour_indices`` (optional, row by row with ``neighbour_positions``)
         are the robot ids a real robot knows; they only break exact ties, for
         controllers that override ``_velocity_one_ids`` (apf: coincident robots).
+        ``velocity`` (2,) and ``neighbour_velocities`` (k, 2) [m/s]: the robot's own and
+        its neighbours' velocities, required where ``needs_velocities`` (and passed on to
+        ``_velocity_one``), ignored elsewhere.
         """
         if DISTRIBUTED not in self.modes:
             raise ControllerError(
                 f"controller {self.name!r} has no distributed call; its modes: {self.modes}"
+            )
+        if self.needs_velocities:
+            if velocity is None or neighbour_velocities is None:
+                raise ControllerError(
+                    f"controller {self.name!r} needs the robots' velocities: give velocity= "
+                    "and neighbour_velocities="
+                )
+            return self._velocity_one(  # type: ignore[call-arg]
+                position,
+                float(v_max),
+                neighbour_positions,
+                velocity=velocity,
+                neighbour_velocities=neighbour_velocities,
             )
         if index is not None and neighbour_indices is not None:
             return self._velocity_one_ids(
@@ -240,6 +288,25 @@ class Controller:
                 position, v_max, neighbour_positions, index, neighbour_indices
             )
         return self._velocity_one(position, v_max, neighbour_positions)
+
+
+def check_robot_velocities(name: str, given: Any, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """The robots' velocities as a float array of ``shape`` [m/s]; ControllerError naming
+    the controller when missing, misshapen or not finite."""
+    if given is None:
+        raise ControllerError(
+            f"controller {name!r} needs the robots' velocities: give robot_velocities= "
+            "(an (M, 2) array [m/s])"
+        )
+    v = np.ascontiguousarray(given, dtype=float)
+    if v.shape != shape:
+        raise ControllerError(
+            f"{name}: robot_velocities must have shape {shape} (as the positions), got {v.shape}"
+        )
+    bad = np.flatnonzero(~np.isfinite(v).all(axis=1))
+    if bad.size:
+        raise ControllerError(f"{name}: robot_velocities are not finite: robot {bad[0]}")
+    return v
 
 
 def checked_r_s_prime(name: str, tube: Any, r_s: float, r_a: float) -> float:

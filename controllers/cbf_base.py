@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers import defaults, solvers
+from controllers import cbf_order2, defaults, solvers
 from controllers.base import (
     CallInfo,
     Controller,
@@ -65,7 +65,7 @@ class CBFBase(Controller):
 
     def __init__(self, tube: TubeLike, r_s: float, r_a: float, **params: Any) -> None:
         super().__init__(tube, r_s, r_a)
-        known = {**self.defaults, "cbf_sense": None}
+        known = {**self.defaults, **defaults.CBF_ORDER2, "cbf_sense": None}
         unknown = sorted(set(params) - set(known))
         if unknown:
             raise ControllerError(
@@ -131,12 +131,26 @@ class CBFBase(Controller):
         self._warm_x: FloatArray | None = None  # the last first-attempt solution (warm)
         self.qp: Any = None  # the last QP tried and its solution (None: braked), to inspect
         self.x: FloatArray | None = None
+        # order=2 (METHODS.md 4.8): the acceleration-level rows and calls
+        self.order = 1
+        self.o2: Any = None
+        cbf_order2.setup(self)
+
+    def bind_robot(self, a_max: float, period_s: float) -> None:
+        """order=2: the robot's a_max and control period, where not given (METHODS.md 4.8)."""
+        cbf_order2.bind(self, a_max, period_s)
 
     @property
     def sense_radius(self) -> float:
-        """Neighbour radius [m]: ``cbf_sense`` if given, else r_a + r_s (section II-C)."""
+        """Neighbour radius [m]: ``cbf_sense`` if given, else r_a + r_s (section II-C); at
+        order=2 at least the radius that covers the closing speed ``v_close``
+        (``cbf_order2.sense_radius``, METHODS.md 4.8)."""
         sense = self.options["cbf_sense"]
-        return float(sense) if sense is not None else self.r_a + self.r_s
+        if sense is not None:
+            return float(sense)
+        if getattr(self, "order", 1) == 2:
+            return max(self.r_a + self.r_s, cbf_order2.sense_radius(self))
+        return self.r_a + self.r_s
 
     def describe(self) -> dict[str, Any]:
         o = self.options
@@ -152,6 +166,7 @@ class CBFBase(Controller):
             "speed_sides": self.rows.speed_sides,
             "recovery_solver": self.recovery_backend.name,
             "margin": float(o["margin"]),
+            **cbf_order2.describe(self),
         }
 
     def reset(self) -> None:
@@ -256,7 +271,9 @@ def feasible_by_construction(qp: Any) -> bool:
     A relaxed QP is feasible with v = 0 and slack max(0, -h) (the speed rows, the only
     ones without slack, hold at v = 0); a hard QP with h >= 0 on every row is feasible
     with x = 0 (METHODS.md 4.3). Only a hard QP with a negative right-hand side, a state
-    already past a barrier, can be infeasible.
+    already past a barrier, can be infeasible. The same holds for the order-2 rows, whose
+    speed and acceleration rows hold at a = 0 (METHODS.md 4.8): there a negative
+    right-hand side comes from the motion as well (closing in), not only from h < 0.
     """
     return qp.relax != "none" or float(qp.h.min(initial=0.0)) >= 0.0
 
@@ -281,7 +298,9 @@ def _count(info: CallInfo, qp: Any) -> None:
     pair row was already negative) or failed, by ``info.extra["outcome"]``."""
     if info.extra.get("outcome") == INFEASIBLE:
         info.infeasible += 1
-        info.infeasible_pair += int(bool((qp.h[qp.rows["pair"]] < 0.0).any()))
+        pair_h = getattr(qp, "pair_h", None)  # order 2: the barriers, not the right-hand sides
+        negative = qp.h[qp.rows["pair"]] if pair_h is None else pair_h
+        info.infeasible_pair += int(bool((negative < 0.0).any()))
     else:
         info.failed += 1
 

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers import decompose, defaults, solvers
+from controllers import cbf_order2, decompose, defaults, solvers
 from controllers.base import CENTRALIZED, CallInfo, ControllerError, strict_bool
 from controllers.cbf_base import CBFBase
 from controllers.neighbours import Neighbours
@@ -126,10 +126,17 @@ class CBFCentral(CBFBase):
         return self._all[1]
 
     def _velocities(
-        self, positions: FloatArray, v_max: FloatArray, neighbours: Neighbours
+        self,
+        positions: FloatArray,
+        v_max: FloatArray,
+        neighbours: Neighbours,
+        robot_velocities: FloatArray | None = None,
     ) -> FloatArray:
         """All velocities [m/s] (M, 2), or (M, 3) on a 3-D tube, from one QP; fills
-        ``self.last``."""
+        ``self.last``. order=2: the accelerations [m/s^2] (``controllers.cbf_order2``)."""
+        if self.order == 2:
+            assert robot_velocities is not None  # needs_velocities: Controller.velocities
+            return cbf_order2.central(self, positions, robot_velocities, v_max, neighbours)
         info = CallInfo()
         t0 = time.perf_counter_ns()
         frame = self.tube.project(positions)

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers import defaults
+from controllers import cbf_order2, defaults
 from controllers.base import DISTRIBUTED, CallInfo, ControllerError
 from controllers.cbf_base import CBFBase
 from controllers.compiled import IMPLS, check_impl
@@ -63,6 +63,8 @@ class CBFDistributed(CBFBase):
                 "three-dimensional); use impl=python"
             )
         self.impl = check_impl(self.name, impl, self.impls)
+        if self.order == 2 and self.impl != "python":
+            raise ControllerError(f"{self.name}: order=2 runs impl=python only")
         self.compiled: Any = None  # the compiled calls (impl=compiled)
         if self.impl == "compiled":
             from controllers.compiled.cbf_kernel import CompiledCBF
@@ -73,10 +75,22 @@ class CBFDistributed(CBFBase):
         return {**super().describe(), "impl": self.impl}
 
     def _velocity_one(
-        self, position: FloatArray, v_max: float, neighbour_positions: FloatArray
+        self,
+        position: FloatArray,
+        v_max: float,
+        neighbour_positions: FloatArray,
+        velocity: FloatArray | None = None,
+        neighbour_velocities: FloatArray | None = None,
     ) -> FloatArray:
         """Robot velocity [m/s] (2,) from its position (2,) [m] and neighbours (k, 2) [m];
-        (3,) and (k, 3) on a three-dimensional tube (:meth:`_velocity_one_3d`)."""
+        (3,) and (k, 3) on a three-dimensional tube (:meth:`_velocity_one_3d`). order=2: its
+        acceleration [m/s^2] from its and its neighbours' velocities too
+        (``controllers.cbf_order2``)."""
+        if self.order == 2:
+            assert velocity is not None and neighbour_velocities is not None
+            return cbf_order2.one(
+                self, position, velocity, v_max, neighbour_positions, neighbour_velocities
+            )
         if self.dim == 3:
             return self._velocity_one_3d(position, v_max, neighbour_positions)
         if self.compiled is not None:
@@ -122,10 +136,17 @@ class CBFDistributed(CBFBase):
         return np.array((vx, vy, vz))
 
     def _velocities(
-        self, positions: FloatArray, v_max: FloatArray, neighbours: Neighbours
+        self,
+        positions: FloatArray,
+        v_max: FloatArray,
+        neighbours: Neighbours,
+        robot_velocities: FloatArray | None = None,
     ) -> FloatArray:
         """Each robot's own call in turn; ``last`` sums them, ``extra["robot_ns"]`` has
         each call's wall time [ns] (the per-step figure of METHODS.md 5 is their max)."""
+        if self.order == 2:
+            assert robot_velocities is not None  # needs_velocities: Controller.velocities
+            return cbf_order2.distributed(self, positions, robot_velocities, v_max, neighbours)
         m = len(positions)
         if self.compiled is not None:
             v, stats, slack = self.compiled.velocities(positions, v_max, neighbours)

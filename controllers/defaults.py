@@ -64,4 +64,18 @@ DENSE_SOLVER = "daqp"  # the solver of decompose's dense components
 # A component is *free* when every row holds at x0 = (v_hat, 0) to this [row units]: x0 is
 # then its optimum. Far below tol, far above round-off (a speed row at its vertex: ~1e-15).
 FREE_TOL = 1e-9
+# The acceleration-level CBF-QPs (``order=2``, METHODS.md 4.8) of both CBF controllers:
+# h_ddot + k1 h_dot + k0 h >= 0, k1 = alpha_1 + alpha_2, k0 = alpha_1 alpha_2 (here
+# alpha_1 = alpha_2 = 2 / s), the nominal a_hat = k_v (v_m t_c - v); a_max [m/s^2] and
+# period (the control period T_c [s] the speed rows look ahead over) default to the robot
+# model's (``Controller.bind_robot``). Gains chosen in METHODS.md 4.8.
+CBF_ORDER2 = {
+    "order": 1,  # 1: the velocity-level QPs; 2: the acceleration-level ones
+    "k0": 4.0,  # [1/s^2]
+    "k1": 4.0,  # [1/s]
+    "k_v": 2.0,  # [1/s]
+    "v_close": 2.0,  # closing speed the default neighbour radius covers [m/s]
+    "a_max": None,
+    "period": None,
+}
 CBF_DISTRIBUTED = {**CBF, "relax": "quadratic", "solver": "daqp", "recovery_solver": "daqp"}

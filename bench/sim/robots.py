@@ -17,6 +17,13 @@ v_c held over a step of dt and e = v_c - v the velocity error:
   a_max when longer) on a double integrator; tau = 0 gives a pure acceleration
   limit (a = a_max along e until v = v_c).
 
+- ``acceleration``: an acceleration-commanded robot, p_dot = v, v_dot = a, |a| <= a_max
+  (a_max required). A controller that commands accelerations (``command ==
+  "acceleration"``, the order-2 CBF-QPs) sets a, held over the step, integrated exactly:
+  v += a dt, p += v dt + a dt^2 / 2 (:func:`accel_step`); a velocity-commanding controller
+  drives it through the inner loop a = k_v (v_c - v), clipped to a_max, k_v = 1 / tau
+  (tau defaults to 1 / ``bench.defaults.ACCEL_INNER_KV``): the ``double`` model's dynamics.
+
 Both lags start at rest (v = 0). With v_c held, e keeps its direction and its length
 E obeys dE/dt = -min(E / tau, a_max): a linear phase down to the knee tau a_max,
 then exponential decay. Both phases and the position, p += v_c dt - e/E * int E dt,
@@ -32,9 +39,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from bench.defaults import NOISE_MODELS, ROBOT_MODELS
+from bench.defaults import ACCEL_INNER_KV, ACCEL_MODEL, NOISE_MODELS, ROBOT_MODELS
 from bench.errors import UsageError
-from controllers.base import DISTRIBUTED
+from controllers.base import ACCELERATION, DISTRIBUTED
 
 if TYPE_CHECKING:
     from controllers import Controller
@@ -53,9 +60,10 @@ class RobotModel:
     ``per-observer`` (each robot's own error for each robot it sees); latency_s: age
     tau_d of the perceived state [s], a multiple of dt; dropout: probability p that a
     robot misses a neighbour in a control step [-]; control_period_s: T_c [s], a
-    multiple of dt (None: dt); robot_model: ``single``, ``first-order`` or ``double``;
-    tau_s: time constant of the lag [s]; a_max_mps2: acceleration limit of ``double``
-    [m/s^2] (inf: none).
+    multiple of dt (None: dt); robot_model: ``single``, ``first-order``, ``double`` or
+    ``acceleration``; tau_s: time constant of the lag [s] (of ``acceleration``: 1 / k_v of
+    its inner velocity loop, 0 giving 1 / ``ACCEL_INNER_KV``); a_max_mps2: acceleration
+    limit of ``double`` and ``acceleration`` [m/s^2] (inf: none; ``acceleration`` needs one).
     """
 
     sensing_noise_m: float = 0.0
@@ -81,9 +89,18 @@ class RobotModel:
         if not (isinstance(a_max, int | float) and a_max > 0 and not math.isnan(a_max)):
             raise UsageError(f"--a-max must be an acceleration > 0 m/s^2, got {a_max!r}")
         if self.robot_model == "single" and self.tau_s > 0:
-            raise UsageError("--tau applies to --robot-model first-order or double, not single")
-        if self.robot_model != "double" and math.isfinite(a_max):
-            raise UsageError(f"--a-max applies to --robot-model double, not {self.robot_model}")
+            raise UsageError(
+                "--tau applies to --robot-model first-order, double or acceleration, not single"
+            )
+        if self.robot_model not in ("double", ACCEL_MODEL) and math.isfinite(a_max):
+            raise UsageError(
+                f"--a-max applies to --robot-model double or acceleration, not {self.robot_model}"
+            )
+        if self.robot_model == ACCEL_MODEL:
+            if not math.isfinite(a_max):
+                raise UsageError("--robot-model acceleration needs --a-max (its bound on |a|)")
+            if self.tau_s == 0:  # the inner velocity loop's default gain k_v = 1 / tau
+                object.__setattr__(self, "tau_s", 1.0 / ACCEL_INNER_KV)
 
     @property
     def ideal(self) -> bool:
@@ -100,6 +117,17 @@ class RobotModel:
     def instant(self) -> bool:
         """The velocity follows the command at once (``single``, or a lag of tau 0 unlimited)."""
         return self.tau_s == 0 and math.isinf(self.a_max_mps2)
+
+    @property
+    def has_velocities(self) -> bool:
+        """The robots carry a velocity state (every model but ``single``): a controller that
+        needs velocities (``needs_velocities``) can run, and recorded states carry them."""
+        return self.robot_model != "single"
+
+    @property
+    def accelerations(self) -> bool:
+        """The robots take acceleration commands (``acceleration``)."""
+        return self.robot_model == ACCEL_MODEL
 
     @property
     def per_observer(self) -> bool:
@@ -120,9 +148,21 @@ class RobotModel:
     def check(self, dt: float, ctrl: Controller | None = None) -> None:
         """Raise UsageError naming the option if T_c or tau_d is not a multiple of dt, if
         per-observer noise meets a controller without a distributed call, or if a non-ideal
-        model meets a three-dimensional tube (METHODS.md 2.10)."""
+        model meets a three-dimensional tube (METHODS.md 2.10); if a controller that commands
+        accelerations meets a robot that takes none, or one that needs velocities a robot
+        that has none."""
         self.control_steps(dt)
         self.latency_steps(dt)
+        if ctrl is not None and ctrl.command == ACCELERATION and not self.accelerations:
+            raise UsageError(
+                f"controller {ctrl.name!r} commands accelerations (order=2): it needs "
+                f"--robot-model acceleration with --a-max, got --robot-model {self.robot_model}"
+            )
+        if ctrl is not None and ctrl.needs_velocities and not self.has_velocities:
+            raise UsageError(
+                f"controller {ctrl.name!r} needs the robots' velocities: --robot-model "
+                f"{self.robot_model} has none (use first-order, double or acceleration)"
+            )
         if not self.ideal and ctrl is not None and ctrl.dim == 3:
             raise UsageError(
                 "robot and sensing models (noise, latency, dropouts, control period, lag) are "
@@ -223,6 +263,24 @@ def lag_step(
     return v_cmd - unit * e_end[:, None], v_cmd - unit * (integral / dt)[:, None]
 
 
+def accel_step(
+    v: FloatArray, a: FloatArray, dt: float, a_max: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """One step of p_dot = v, v_dot = a with a held: (v(dt), mean v, the a applied).
+
+    v, a: (n, 2) [m/s], [m/s^2]; a is first scaled to length a_max [m/s^2] where longer (a
+    controller's polygon lies inside the disc, so this only takes up solver tolerance).
+    Exact for piecewise-constant a: v(dt) = v + a dt, mean v = v + a dt / 2, so the
+    position advances by v dt + a dt^2 / 2.
+    """
+    length = np.hypot(a[:, 0], a[:, 1])
+    over = length > a_max
+    if over.any():
+        a = a.copy()
+        a[over] *= (a_max / length[over])[:, None]
+    return v + a * dt, v + a * (0.5 * dt), a
+
+
 class Actuator:
     """The robots' velocity state under a model, by robot id; :meth:`advance` moves them."""
 
@@ -231,12 +289,28 @@ class Actuator:
         self.v = np.zeros((robots, 2))  # at rest
 
     def advance(
-        self, idx: NDArray[np.intp], p: FloatArray, v_cmd: FloatArray, dt: float
+        self,
+        idx: NDArray[np.intp],
+        p: FloatArray,
+        cmd: FloatArray,
+        dt: float,
+        acceleration: bool = False,
     ) -> tuple[FloatArray, FloatArray]:
-        """New positions (n, 2) [m] of robots ``idx`` at ``p`` under the held ``v_cmd``, and
-        their mean velocity over the step [m/s] (the command itself when instant)."""
-        if self.model.instant:
-            return p + v_cmd * dt, v_cmd
-        v_end, v_mean = lag_step(self.v[idx], v_cmd, dt, self.model.tau_s, self.model.a_max_mps2)
+        """New positions (n, 2) [m] of robots ``idx`` at ``p`` under the held command, and
+        their mean velocity over the step [m/s] (the command itself when instant).
+
+        cmd: velocities v_c [m/s], or accelerations a [m/s^2] when ``acceleration`` (an
+        ``acceleration`` robot commanded by an acceleration-level controller: :func:`accel_step`).
+        """
+        model = self.model
+        if acceleration:
+            v_end, v_mean, _ = accel_step(self.v[idx], cmd, dt, model.a_max_mps2)
+            self.v[idx] = v_end
+            return p + v_mean * dt, v_mean
+        if model.instant:
+            if model.has_velocities:  # first-order with tau 0: v = v_c
+                self.v[idx] = cmd
+            return p + cmd * dt, cmd
+        v_end, v_mean = lag_step(self.v[idx], cmd, dt, model.tau_s, model.a_max_mps2)
         self.v[idx] = v_end
         return p + v_mean * dt, v_mean

@@ -50,7 +50,13 @@ from bench.sim.robots import RobotModel
 from bench.sim.scenario_checks import run_steps
 from bench.sim.state_sampler import StateSampler
 from bench.sim.step_checks import SPEED_RTOL as SPEED_RTOL  # the runner's names, as before
-from bench.sim.step_checks import STALL_PROGRESS_M, STALL_WINDOW_S, check_velocities, outside
+from bench.sim.step_checks import (
+    STALL_PROGRESS_M,
+    STALL_WINDOW_S,
+    check_accelerations,
+    check_velocities,
+    outside,
+)
 from bench.sim.step_checks import VelocityBoundError as VelocityBoundError
 from controllers.compiled import COMPILED
 
@@ -212,21 +218,24 @@ class _DisturbedLoop(_ClosedLoop):
         )
         self.actuator = robots.Actuator(model, scenario.robots)
         self.v_cmd = np.zeros((scenario.robots, 2))  # the held command, by robot id
+        # an acceleration-level controller (its commands are accelerations, METHODS.md 4.8)
+        self.accelerations = ctrl.command == controllers.ACCELERATION
+        self.velocities = ctrl.needs_velocities  # the views carry the robots' velocities
 
     def step(self, k: int, dt: float) -> None:
         """Step k: (at a control step) perceive and control, then actuate and measure."""
         idx = self.idx
         if (k - 1) % self.every == 0:
             self.v_cmd[idx] = self._control(k)
-        pos, v = self.actuator.advance(idx, self.p[idx], self.v_cmd[idx], dt)
+        pos, v = self.actuator.advance(idx, self.p[idx], self.v_cmd[idx], dt, self.accelerations)
         removed = self.advance(k, dt, idx, pos, v)
-        self.seeing.record(k, self.p, removed)
+        self.seeing.record(k, self.p, removed, self.actuator.v if self.velocities else None)
 
     def _control(self, k: int) -> NDArray[np.float64]:
         """Commands of the robots in the tube from the state perceived at time (k - 1) dt."""
         ctrl, idx = self.ctrl, self.idx
         t0 = time.perf_counter_ns()
-        view = self.seeing.view(k - 1)
+        view = self.seeing.view(k - 1, self.velocities)
         vmax = self.scenario.v_max[view.ids]
         mine = np.searchsorted(view.ids, idx)  # the robots commanded, within the view
         distributed = controllers.DISTRIBUTED in ctrl.modes
@@ -234,13 +243,16 @@ class _DisturbedLoop(_ClosedLoop):
             view.neighbours = view.mutual_pairs()
         t1 = time.perf_counter_ns()
         if view.neighbours is not None:
-            v = np.asarray(ctrl.velocities(view.positions, vmax, view.neighbours))[mine]
+            kw = {"robot_velocities": view.velocities} if self.velocities else {}
+            v = np.asarray(ctrl.velocities(view.positions, vmax, view.neighbours, **kw))[mine]
         else:
             v = self._each_robot(view, vmax, mine)
         t2 = time.perf_counter_ns()
         self.sense_ns.append(t1 - t0)
         self.call_ns.append(t2 - t1)
         self.infos.append(copy.copy(ctrl.last))
+        if self.accelerations:
+            return check_accelerations(ctrl, v, self.model.a_max_mps2, idx, k)
         return check_velocities(ctrl, v, self.scenario.v_max[idx], idx, k)
 
     def _each_robot(
@@ -254,12 +266,17 @@ class _DisturbedLoop(_ClosedLoop):
         total = controllers.CallInfo()
         for row, a in enumerate(mine.tolist()):
             lo, hi = ptr[a], ptr[a + 1]
+            kw = {}
+            if self.velocities:  # the robot's own velocity and its neighbours' as it sees them
+                assert view.velocities is not None and view.links_vel is not None
+                kw = {"velocity": view.velocities[a], "neighbour_velocities": view.links_vel[lo:hi]}
             out[row] = ctrl.velocity_one(
                 view.positions[a],
                 float(vmax[a]),
                 seen[lo:hi],
                 index=int(view.ids[a]),
                 neighbour_indices=view.ids[to[lo:hi]],
+                **kw,
             )
             total.add(ctrl.last)
         ctrl.last = total
@@ -314,6 +331,8 @@ def run(
     dt, t_max, n_max = steps.dt, steps.t_max, steps.steps
     model = robots.IDEAL if robot is None else robot
     model.check(dt, ctrl)
+    if model.accelerations:  # the robot's limit and the control period (METHODS.md 4.8)
+        ctrl.bind_robot(model.a_max_mps2, model.control_steps(dt) * dt)
     loop = (
         _ClosedLoop(scenario, ctrl, record_trajectory, sampler)
         if model.ideal

@@ -18,6 +18,9 @@ dropouts, and neighbour sets computed from what is perceived:
   so a pair farther apart is missed with probability below exp(-36) ~ 2e-16.
 - dropouts: each directed neighbour link i -> j is missed with probability p, per
   control step; a robot always knows its own position.
+- velocities (robot models with a velocity state, for controllers that need them): the
+  true velocities at t - tau_d, kept in a ring beside the positions, without noise; a
+  directed view gives each observer its neighbours' as ``links_vel``.
 
 Random streams: ``numpy.random.default_rng(SeedSequence(seed, spawn_key=(k,)))``, one
 per purpose (k = 1 noise, 2 dropouts), so turning dropouts on leaves the noise draws
@@ -60,6 +63,8 @@ class View:
     links_ptr: IntArray | None = None
     links_to: IntArray | None = None
     links_pos: FloatArray | None = None
+    velocities: FloatArray | None = None  # (n, 2) [m/s], with ``velocities=True``
+    links_vel: FloatArray | None = None  # directed views: the neighbours' velocities
 
     @property
     def directed(self) -> bool:
@@ -97,20 +102,40 @@ class Perception:
         m = len(start)
         self.delay = int(latency_steps)
         self.ring = np.repeat(np.asarray(start, dtype=float)[None], self.delay + 1, axis=0)
+        self.v_ring = np.zeros_like(self.ring)  # velocities, at rest at the start
         self.removed_step = np.full(m, -1, dtype=np.int64)  # step of each removal, -1: none
         self.noise = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(NOISE_STREAM,)))
         self.drops = np.random.default_rng(
             np.random.SeedSequence(seed, spawn_key=(DROPOUT_STREAM,))
         )
 
-    def record(self, k: int, positions: FloatArray, removed: IntArray) -> None:
+    def record(
+        self,
+        k: int,
+        positions: FloatArray,
+        removed: IntArray,
+        velocities: FloatArray | None = None,
+    ) -> None:
         """The true state after step k: all positions (M, 2) by id; ids removed at k
-        (arrived, or left the tube)."""
+        (arrived, or left the tube); the velocities (M, 2) [m/s] where the model has them."""
         self.ring[k % (self.delay + 1)] = positions
+        if velocities is not None:
+            self.v_ring[k % (self.delay + 1)] = velocities
         self.removed_step[removed] = k
 
-    def view(self, k: int) -> View:
-        """What a controller call at time k dt perceives (the state recorded at k - tau_d/dt)."""
+    def view(self, k: int, velocities: bool = False) -> View:
+        """What a controller call at time k dt perceives (the state recorded at k - tau_d/dt);
+        with ``velocities``, the robots' velocities too (module docstring)."""
+        out = self._view(k)
+        if velocities:
+            j = max(k - self.delay, 0)
+            vel = self.v_ring[j % (self.delay + 1)]
+            out.velocities = vel[out.ids]
+            if out.links_to is not None:
+                out.links_vel = out.velocities[out.links_to]
+        return out
+
+    def _view(self, k: int) -> View:
         j = max(k - self.delay, 0)
         true = self.ring[j % (self.delay + 1)]
         arr = self.removed_step

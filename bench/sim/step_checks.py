@@ -49,6 +49,31 @@ def check_velocities(
     return v
 
 
+def check_accelerations(
+    ctrl: controllers.Controller,
+    a: Any,
+    a_max: float,
+    idx: NDArray[np.intp],
+    step: int,
+) -> NDArray[np.float64]:
+    """``a`` as an (M, 2) float array of accelerations [m/s^2] from a controller that commands
+    them (METHODS.md 4.8); :class:`VelocityBoundError` naming the controller, the step and the
+    robot unless every one is finite with |a_i| <= a_max (1 + rtol)."""
+    a = np.asarray(a, dtype=float)
+    where = f"controller {ctrl.name!r} at step {step}"
+    if a.shape != (len(idx), 2):
+        raise VelocityBoundError(f"{where} returned shape {a.shape}, expected ({len(idx)}, 2)")
+    norm = metrics.row_norms(a)
+    bad = np.flatnonzero(~np.isfinite(norm) | (norm > a_max * (1.0 + SPEED_RTOL)))
+    if bad.size:
+        k = bad[0]
+        raise VelocityBoundError(
+            f"{where} commanded robot {idx[k]} a = {a[k].tolist()} (|a| = {norm[k]:.12g} "
+            f"m/s^2) beyond a_max = {a_max:.12g} m/s^2 ({len(bad)} robot(s) at fault)"
+        )
+    return a
+
+
 def outside(tube: Any, pos: NDArray[np.float64], frame: Any) -> NDArray[np.bool_]:
     """Robots outside the walls (true boundary distance < 0). Only those with a negative
     in-section margin d_t can be (Assumption 1), so the distance is computed for them."""
