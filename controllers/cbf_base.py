@@ -73,6 +73,8 @@ class CBFBase(Controller):
                 f"known: {', '.join(sorted(known))}"
             )
         o = {**known, **params}
+        if o["order"] == 2 and "relax" not in params:  # hard rows at order 2 (METHODS.md 4.8)
+            o["relax"] = defaults.ORDER2_RELAX
         for key in ("gamma_m", "gamma_t", "w", "w1", "tol", "row_check_tol"):
             o[key] = _positive(self.name, key, o[key])
         sides = o["speed_sides"]

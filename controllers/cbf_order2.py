@@ -26,7 +26,7 @@ from controllers import defaults
 from controllers.barrier2 import tube_curvature, tube_curvature_one
 from controllers.base import ACCELERATION, CallInfo, ControllerError
 from controllers.qp_rows import CentralBuilder, tube_active
-from controllers.qp_rows2 import CentralBuilder2, OneBuilder2, Order2Params
+from controllers.qp_rows2 import SPLITS, CentralBuilder2, OneBuilder2, Order2Params
 
 if TYPE_CHECKING:
     from controllers.cbf_base import CBFBase
@@ -65,6 +65,12 @@ def setup(ctrl: CBFBase) -> None:
     for key in ("a_max", "period"):
         if o[key] is not None:
             o[key] = _positive(ctrl.name, key, o[key])
+    if o["split"] not in SPLITS:
+        raise ControllerError(
+            f"{ctrl.name}: split must be one of {', '.join(SPLITS)}, got {o['split']!r}"
+        )
+    if o["split"] != "half" and issubclass(ctrl.builder_class, CentralBuilder):
+        raise ControllerError(f"{ctrl.name}: split applies to the distributed pair rows only")
     if ctrl.dim != 2:
         raise ControllerError(f"{ctrl.name}: order=2 is not yet available in 3D")
     if not (hasattr(ctrl.tube, "width") and hasattr(ctrl.tube, "curve")):
@@ -115,7 +121,12 @@ def _make_builders(ctrl: CBFBase) -> None:
     so that the order-1 builders the constructors copy stay what they were)."""
     o = ctrl.options
     ctrl.o2 = Order2Params(
-        k0=o["k0"], k1=o["k1"], k_v=o["k_v"], a_max=o["a_max"], period=o["period"]
+        k0=o["k0"],
+        k1=o["k1"],
+        k_v=o["k_v"],
+        a_max=o["a_max"],
+        period=o["period"],
+        split=o["split"],
     )
     builder = CentralBuilder2 if issubclass(ctrl.builder_class, CentralBuilder) else OneBuilder2
     ctrl.builder = builder(ctrl.rows, ctrl.o2)
@@ -148,6 +159,7 @@ def describe(ctrl: CBFBase) -> dict[str, Any]:
         "k1": o["k1"],
         "k_v": o["k_v"],
         "v_close": o["v_close"],
+        **({"split": o["split"]} if not issubclass(ctrl.builder_class, CentralBuilder) else {}),
         "a_max": o["a_max"],
         "period": o["period"],
     }

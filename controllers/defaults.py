@@ -75,7 +75,13 @@ CBF_ORDER2 = {
     "k1": 4.0,  # [1/s]
     "k_v": 2.0,  # [1/s]
     "v_close": 2.0,  # closing speed the default neighbour radius covers [m/s]
+    "split": "half",  # cbf-distributed's pair-row shares: half | closing (qp_rows2)
     "a_max": None,
     "period": None,
 }
+# order=2's default relax, for both controllers: a slack that acts at every active row (the
+# distributed QP's quadratic default) relaxes the second-order condition, and h, integrated
+# twice, does not come back (METHODS.md 4.8 measures it). Infeasible solves are recovered by
+# relax=l1 and, failing that, braked.
+ORDER2_RELAX = "none"
 CBF_DISTRIBUTED = {**CBF, "relax": "quadratic", "solver": "daqp", "recovery_solver": "daqp"}

@@ -61,6 +61,7 @@ class Order2Params:
     k_v: float  # gain of the nominal a_hat = k_v (v_m t_c - v) [1/s]
     a_max: float  # bound on |a_i| [m/s^2]
     period: float  # T, the control period the speed rows look ahead over [s]
+    split: str = "half"  # the distributed pair rows' shares: half | closing (OneBuilder2)
 
 
 @dataclass
@@ -92,6 +93,21 @@ def _headings(a_hat: FloatArray, t: FloatArray) -> FloatArray:
     small = norm < HEADING_MIN
     out = np.where(small[:, None], t, a_hat / np.where(small, 1.0, norm)[:, None])
     return np.ascontiguousarray(out)
+
+
+SPLIT_EPS = 0.05  # [m/s]: split=closing shares a pair at rest (or parting) in halves
+SPLITS = ("half", "closing")
+
+
+def shares(split: str, d: FloatArray, v_i: FloatArray, v_j: FloatArray) -> Any:
+    """Robot i's shares sigma_ij of its pair rows (OneBuilder2), d = p_i - p_j (k, 2)."""
+    if split == "half":
+        return 0.5
+    dist = np.sqrt((d * d).sum(axis=1))
+    dist = np.where(dist > 0.0, dist, 1.0)
+    c_i = np.maximum(-(d @ v_i) / dist, 0.0)
+    c_j = np.maximum((d * v_j).sum(axis=1) / dist, 0.0)
+    return (c_i + SPLIT_EPS) / (c_i + c_j + 2.0 * SPLIT_EPS)
 
 
 class CentralBuilder2(CentralBuilder):
@@ -192,10 +208,15 @@ class CentralBuilder2(CentralBuilder):
 class OneBuilder2(OneBuilder):
     """Robot i's order-2 QP (module docstring) from its own state and its neighbours'.
 
-    Pair rows take half the right-hand side, -2 p_ij^T a_i <= (2 |v_ij|^2 + k1 h_dot + k0 h)
-    / 2 (+ delta): if both robots of a pair satisfy their hard halves, the centralized row
-    holds (p_ji = -p_ij), as in METHODS.md 4.4. Rows: the speed block (K speed, K
-    acceleration), the slack row when relaxed, the tube row, the pair rows.
+    Pair rows take a share sigma_ij of the right-hand side, -2 p_ij^T a_i <= sigma_ij
+    (2 |v_ij|^2 + k1 h_dot + k0 h) (+ delta) with sigma_ij + sigma_ji = 1: if both robots of
+    a pair satisfy their hard shares, the centralized row holds (p_ji = -p_ij), as in
+    METHODS.md 4.4. ``split``: ``half`` (sigma = 1/2, METHODS.md 4.4's halves) or ``closing``
+    (sigma_ij = (c_i + eps) / (c_i + c_j + 2 eps), c_i = max(0, -p_ij^T v_i / |p_ij|) the
+    speed at which robot i closes in, c_j = max(0, p_ij^T v_j / |p_ij|) robot j's, eps =
+    ``SPLIT_EPS``: the robot that closes in takes the larger share; both robots compute the
+    same two numbers from the same positions and velocities). Rows: the speed block (K speed,
+    K acceleration), the slack row when relaxed, the tube row, the pair rows.
     """
 
     def __init__(self, params: RowParams, o2: Order2Params) -> None:
@@ -248,9 +269,8 @@ class OneBuilder2(OneBuilder):
             w = velocity - neighbour_velocities
             h_pair = (d * d).sum(axis=1) - 4.0 * pr.r_s * pr.r_s
             G[r_p:end, :2] = -2.0 * d
-            hh[r_p:end] = 0.5 * (
-                2.0 * (w * w).sum(axis=1) + o2.k1 * 2.0 * (d * w).sum(axis=1) + o2.k0 * h_pair
-            )
+            rhs = 2.0 * (w * w).sum(axis=1) + o2.k1 * 2.0 * (d * w).sum(axis=1) + o2.k0 * h_pair
+            hh[r_p:end] = rhs * shares(o2.split, d, velocity, neighbour_velocities)
         q = self._q
         q[0] = -2.0 * ax_hat
         q[1] = -2.0 * ay_hat

@@ -172,14 +172,24 @@ def _reference_one(ctrl, p, v, vmax, pairs):
     return prob.status, prob.value, a.value
 
 
-def test_half_rows_imply_the_central_row():
+@pytest.mark.parametrize("split", ["half", "closing"])
+def test_shared_rows_imply_the_central_row(split):
+    from controllers.qp_rows2 import shares
+
     sc = scenarios.get("paper-sine")
     rng = np.random.default_rng(7)
     p = sc.positions
     _, v = _state(sc, rng, near_walls=False, speed=0.5)
-    ctrl = sc.controller("cbf-distributed", order=2, a_max=A_MAX, period=PERIOD, relax="none")
+    ctrl = sc.controller(
+        "cbf-distributed", order=2, a_max=A_MAX, period=PERIOD, relax="none", split=split
+    )
     a = ctrl.velocities(p, sc.v_max, robot_velocities=v)
     assert ctrl.last.infeasible == 0 and ctrl.last.solves == len(p)
+    d = p[:5] - p[5:10]
+    for i in range(5):  # robot i against j = 5 + i: sigma_ij + sigma_ji = 1
+        one = shares(split, d[i : i + 1], v[i], v[5 + i : 6 + i])
+        two = shares(split, -d[i : i + 1], v[5 + i], v[i : i + 1])
+        assert float(np.asarray(one + two).ravel()[0]) == pytest.approx(1.0)
     from controllers import find_neighbours
 
     for i, j in find_neighbours(p, ctrl.sense_radius).pairs:
@@ -273,6 +283,8 @@ def test_order_options_are_checked_and_order1_is_unchanged():
         ({"order": 2, "k1": -1.0}, "k1 must be a positive"),
         ({"order": 2, "decompose": True}, "decompose"),
         ({"order": 2, "pairs": "certified"}, "certified"),
+        ({"order": 2, "split": "closing"}, "distributed pair rows only"),
+        ({"order": 2, "k0": 5.0, "k1": 4.0}, "k1\\^2 >= 4 k0"),
     ):
         with pytest.raises(ControllerError, match=word):
             sc.controller("cbf-central", **bad)
@@ -361,3 +373,30 @@ def test_order2_closed_loop_keeps_its_bounds(name):
     # velocity-level controllers drive the same robot through the inner loop
     res = runner.run(sc, "apf", t_max=1.5, robot=model)
     assert res.metrics["robot_model"] == "acceleration"
+
+
+# -- recorded timing states carry velocities -----------------------------------------------------
+def test_recorded_states_carry_velocities_and_time_the_order2_calls(tmp_path):
+    from bench.timing import protocol, states
+
+    sc = scenarios.get("tello-lab")
+    model = RobotModel(robot_model="acceleration", a_max_mps2=5.0)
+    got = states.record_states(sc, k=4, horizon_s=1.0, robot=model)
+    assert all(
+        st.velocities is not None and st.velocities.shape == st.positions.shape for st in got
+    )
+    assert np.abs(got[-1].velocities).max() > 0  # the robots moved
+    plain = states.record_states(sc, k=4, horizon_s=1.0)
+    assert all(st.velocities is None for st in plain)
+    path = states.save_states(tmp_path / "s.npz", got, {"x": 1})
+    back, _ = states.load_states(path)
+    for a, b in zip(got, back, strict=True):
+        assert np.array_equal(a.velocities, b.velocities) and np.array_equal(
+            a.positions, b.positions
+        )
+    for name, mode in (("cbf-central", "centralized"), ("cbf-distributed", "distributed")):
+        ctrl = sc.controller(name, order=2, a_max=5.0, period=sc.dt)
+        samples = protocol.time_replay(ctrl, got, mode, warmup=1)
+        assert samples is not None
+        with pytest.raises(ValueError, match="needs the robots' velocities"):
+            protocol.time_replay(ctrl, plain, mode, warmup=0)

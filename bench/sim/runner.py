@@ -168,7 +168,10 @@ class _ClosedLoop:
                 self.traj.append(row)
             if keep:
                 assert self.sampler is not None
-                self.sampler.keep(k, row)
+                vel = self.state_velocities()
+                if vel is not None:
+                    vel = np.where(here[:, None], vel, np.nan)
+                self.sampler.keep(k, row, vel)
 
         ell = np.asarray(tube.length_to_finish(pos, frame), dtype=float)
         self.motion.arc(idx, ell, dt)
@@ -184,6 +187,11 @@ class _ClosedLoop:
         if done.any() or left.any():
             self.idx = idx[~(done | left)]
         return idx[done | left]
+
+    def state_velocities(self) -> NDArray[np.float64] | None:
+        """The robots' velocity state by id (M, 2) [m/s], None where the model has none
+        (the ideal robot: the sampler keeps positions only)."""
+        return None
 
     def stalled(self, t: float) -> bool:
         """No active robot advanced ``STALL_PROGRESS_M`` within ``STALL_WINDOW_S`` up to t."""
@@ -221,6 +229,11 @@ class _DisturbedLoop(_ClosedLoop):
         # an acceleration-level controller (its commands are accelerations, METHODS.md 4.8)
         self.accelerations = ctrl.command == controllers.ACCELERATION
         self.velocities = ctrl.needs_velocities  # the views carry the robots' velocities
+        if sampler is not None and 0 in sampler.rows and model.has_velocities:
+            sampler.velocity_rows[0] = np.zeros_like(sampler.rows[0])  # at rest
+
+    def state_velocities(self) -> NDArray[np.float64] | None:
+        return self.actuator.v.copy() if self.model.has_velocities else None
 
     def step(self, k: int, dt: float) -> None:
         """Step k: (at a control step) perceive and control, then actuate and measure."""

@@ -14,7 +14,8 @@ offers it each step's trajectory row (built only for the steps it wants), and it
   only.
 
 Its rows are the trajectory's rows bit for bit (the same array the runner would append
-to the trajectory).
+to the trajectory). Under a robot model with a velocity state (METHODS.md 3.1) the runner
+hands it each kept step's velocities too (``velocity_rows``, (M, 2) [m/s], NaN alike).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ class StateSampler:
         self.steps = frozenset(int(s) for s in steps)
         self.buffer_bytes = float(buffer_bytes)
         self.rows: dict[int, NDArray[np.float64]] = {}
+        self.velocity_rows: dict[int, NDArray[np.float64]] = {}  # when the runner gives them
         self.every = True  # every step offered so far has its row in ``rows``
         self._bytes = 0
 
@@ -48,14 +50,25 @@ class StateSampler:
         """Whether the row of ``step`` is to be kept (build it only then)."""
         return self.every or step in self.steps
 
-    def keep(self, step: int, row: NDArray[np.float64]) -> None:
-        """Keep the row of ``step`` (asked by :meth:`wants`); past the budget, drop the buffer."""
+    def keep(
+        self,
+        step: int,
+        row: NDArray[np.float64],
+        velocities: NDArray[np.float64] | None = None,
+    ) -> None:
+        """Keep the row of ``step`` (asked by :meth:`wants`), and its velocities when given;
+        past the budget, drop the buffer."""
         self.rows[step] = row
         self._bytes += row.nbytes
+        if velocities is not None:
+            self.velocity_rows[step] = velocities
+            self._bytes += velocities.nbytes
         if self.every and self._bytes > self.buffer_bytes:
             self.every = False
             self.rows = {k: v for k, v in self.rows.items() if k in self.steps}
-            self._bytes = sum(v.nbytes for v in self.rows.values())
+            self.velocity_rows = {k: v for k, v in self.velocity_rows.items() if k in self.steps}
+            kept = [*self.rows.values(), *self.velocity_rows.values()]
+            self._bytes = sum(v.nbytes for v in kept)
 
     def has(self, steps: Iterable[int]) -> bool:
         """Whether the rows of all ``steps`` were kept."""

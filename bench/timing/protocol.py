@@ -54,7 +54,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import controllers
 from bench import defaults
@@ -75,9 +75,31 @@ DEFAULT_WARMUP = defaults.WARMUP
 # -- replay ----------------------------------------------------------------------
 
 
+def _velocity_kw(ctrl: controllers.Controller, st: State) -> dict[str, Any]:
+    """``robot_velocities=`` for a controller that needs velocities (METHODS.md 4.8), else
+    nothing; ValueError when the state has none (recorded under the ideal robot)."""
+    if not ctrl.needs_velocities:
+        return {}
+    if st.velocities is None:
+        raise ValueError(
+            f"controller {ctrl.name!r} needs the robots' velocities: record the states under a "
+            "robot model with a velocity state (record_states(..., robot=...))"
+        )
+    return {"robot_velocities": st.velocities}
+
+
+def _one_kw(kw: dict[str, Any], i: int, near: Any) -> dict[str, Any]:
+    """``velocity=``, ``neighbour_velocities=`` of robot i from :func:`_velocity_kw`'s."""
+    if not kw:
+        return {}
+    v = kw["robot_velocities"]
+    return {"velocity": v[i], "neighbour_velocities": v[near]}
+
+
 def _call_centralized(ctrl: controllers.Controller, st: State, nb: controllers.Neighbours) -> int:
+    kw = _velocity_kw(ctrl, st)
     t0 = time.perf_counter_ns()
-    ctrl.velocities(st.positions, st.v_max, nb)
+    ctrl.velocities(st.positions, st.v_max, nb, **kw)
     return time.perf_counter_ns() - t0
 
 
@@ -89,13 +111,17 @@ def _warm_up(
     timer = compiled.robot_timer(controller) if mode == DISTRIBUTED else None
     for st in states:
         nb = controllers.find_neighbours(st.positions, radius)
+        kw = _velocity_kw(controller, st)
         if mode == CENTRALIZED:
-            controller.velocities(st.positions, st.v_max, nb)
+            controller.velocities(st.positions, st.v_max, nb, **kw)
         elif timer is not None:  # compiled: the in-kernel clock (bench.timing.compiled)
             timer(st.positions, st.v_max, nb)
         else:
             for i in range(st.robots):
-                controller.velocity_one(st.positions[i], st.v_max[i], st.positions[nb.of(i)])
+                near = nb.of(i)
+                controller.velocity_one(
+                    st.positions[i], st.v_max[i], st.positions[near], **_one_kw(kw, i, near)
+                )
     controller.reset()
 
 
@@ -144,10 +170,12 @@ def time_replay(
             compiled.time_state(acc, timer, st, nb, k)
         else:
             p, v = st.positions, st.v_max
+            kw = _velocity_kw(controller, st)
             for i in range(st.robots):
-                p_i, v_i, p_n = p[i], v[i], p[nb.of(i)]
+                near = nb.of(i)
+                p_i, v_i, p_n, one = p[i], v[i], p[near], _one_kw(kw, i, near)
                 t0 = clock()
-                controller.velocity_one(p_i, v_i, p_n)
+                controller.velocity_one(p_i, v_i, p_n, **one)
                 total = clock() - t0
                 acc.call(total, controller.last, st.robots, k)
         over = budget_s is not None and time.perf_counter() - wall0 > budget_s

@@ -39,13 +39,16 @@ class State:
     """One recorded swarm state: the active robots at a step of the reference run.
 
     positions: (m, 2) [m]; v_max: (m,) [m/s]; step: index of the controller call in
-    the reference run (0 = the start); time_s: its time [s].
+    the reference run (0 = the start); time_s: its time [s]; velocities: (m, 2) [m/s], the
+    robots' velocity state where the reference run's robot model has one (METHODS.md 3.1),
+    else None.
     """
 
     positions: NDArray[np.float64]
     v_max: NDArray[np.float64]
     step: int
     time_s: float
+    velocities: NDArray[np.float64] | None = None
 
     @property
     def robots(self) -> int:
@@ -78,6 +81,7 @@ def record_states(
     states_from: str = REFERENCE_CONTROLLER,
     buffer_bytes: float = state_sampler.BUFFER_BYTES,
     impl: str | None = None,
+    robot: Any = None,
 ) -> list[State]:
     """K states evenly spaced over a closed-loop run of ``states_from`` on ``scenario``.
 
@@ -92,13 +96,15 @@ def record_states(
     K steps a run over the whole horizon picks, and every row while they take at most
     ``buffer_bytes``. A run that ends early (or drops below two robots) and outgrew the
     buffer is run again, keeping the steps then known. The states are those of the
-    whole trajectory bit for bit.
+    whole trajectory bit for bit. robot: the reference run's robot model
+    (``bench.sim.robots.RobotModel``; None: the ideal robot); a model with a velocity state
+    gives the states their velocities.
     """
     if k < 1:
         raise ValueError(f"the number of states must be at least 1, got {k}")
     t_max = scenario.t_max if horizon_s is None else min(scenario.t_max, float(horizon_s))
     planned = _pick_even(run_steps(scenario, None, t_max).steps, k)
-    res, sampler = _reference_run(scenario, states_from, t_max, planned, buffer_bytes, impl)
+    res, sampler = _reference_run(scenario, states_from, t_max, planned, buffer_bytes, impl, robot)
     dt = float(res.times_s[1] - res.times_s[0]) if len(res.times_s) > 1 else scenario.dt
     calls = len(res.call_ns)
     # robot j is active at call c (state trajectory[c]) iff it arrived after step c
@@ -112,7 +118,7 @@ def record_states(
         candidates = np.arange(calls)
     chosen = candidates[_pick_even(len(candidates), k)]
     if not sampler.has(chosen):  # not the planned steps, and past the buffer: again
-        res, sampler = _reference_run(scenario, states_from, t_max, chosen, 0.0, impl)
+        res, sampler = _reference_run(scenario, states_from, t_max, chosen, 0.0, impl, robot)
         if len(res.call_ns) != calls or not sampler.has(chosen):
             raise RuntimeError(f"the reference run of {states_from!r} did not repeat itself")
     v_all = np.asarray(scenario.v_max, dtype=float)
@@ -125,6 +131,11 @@ def record_states(
                 v_max=np.ascontiguousarray(v_all[mask]),
                 step=int(c),
                 time_s=float(res.times_s[c]),
+                velocities=(
+                    np.ascontiguousarray(sampler.velocity_rows[int(c)][mask], dtype=float)
+                    if int(c) in sampler.velocity_rows
+                    else None
+                ),
             )
         )
     return states
@@ -137,20 +148,25 @@ def _reference_run(
     steps: NDArray[np.intp],
     buffer_bytes: float,
     impl: str | None,
+    robot: Any = None,
 ) -> tuple[RunResult, state_sampler.StateSampler]:
     """The reference run over t_max [s], keeping the rows of ``steps`` (and the buffer)."""
     from bench.sim import runner
 
     sampler = state_sampler.StateSampler(steps.tolist(), buffer_bytes)
     ctrl = scenario.controller(states_from, **({} if impl is None else {"impl": impl}))
-    return runner.run(scenario, ctrl, t_max=t_max, sampler=sampler), sampler
+    return runner.run(scenario, ctrl, t_max=t_max, sampler=sampler, robot=robot), sampler
 
 
 def save_states(path: str | Path, states: list[State], meta: dict[str, Any]) -> Path:
     """Write states to an ``.npz`` atomically (positions concatenated, with offsets)."""
     offsets = np.cumsum([0] + [s.robots for s in states]).astype(np.int64)
+    extra = {}
+    if states and all(s.velocities is not None for s in states):  # METHODS.md 3.1
+        extra["velocities"] = np.concatenate([s.velocities for s in states])
     return files.write_npz(
         path,
+        **extra,
         positions=np.concatenate([s.positions for s in states]) if states else np.empty((0, 2)),
         v_max=np.concatenate([s.v_max for s in states]) if states else np.empty(0),
         offsets=offsets,
@@ -164,12 +180,14 @@ def load_states(path: str | Path) -> tuple[list[State], dict[str, Any]]:
     """States and metadata written by :func:`save_states`."""
     with np.load(path, allow_pickle=False) as z:
         off = z["offsets"]
+        vel = z["velocities"] if "velocities" in z.files else None
         states = [
             State(
                 positions=np.ascontiguousarray(z["positions"][off[i] : off[i + 1]]),
                 v_max=np.ascontiguousarray(z["v_max"][off[i] : off[i + 1]]),
                 step=int(z["step"][i]),
                 time_s=float(z["time_s"][i]),
+                velocities=None if vel is None else np.ascontiguousarray(vel[off[i] : off[i + 1]]),
             )
             for i in range(len(off) - 1)
         ]
