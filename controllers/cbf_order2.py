@@ -65,12 +65,15 @@ def setup(ctrl: CBFBase) -> None:
     for key in ("a_max", "period"):
         if o[key] is not None:
             o[key] = _positive(ctrl.name, key, o[key])
-    if o["split"] not in SPLITS:
-        raise ControllerError(
-            f"{ctrl.name}: split must be one of {', '.join(SPLITS)}, got {o['split']!r}"
-        )
-    if o["split"] != "half" and issubclass(ctrl.builder_class, CentralBuilder):
+    central = issubclass(ctrl.builder_class, CentralBuilder)
+    if central and o["split"] is not None:
         raise ControllerError(f"{ctrl.name}: split applies to the distributed pair rows only")
+    if not central:
+        o["split"] = defaults.ORDER2_SPLIT if o["split"] is None else o["split"]
+        if o["split"] not in SPLITS:
+            raise ControllerError(
+                f"{ctrl.name}: split must be one of {', '.join(SPLITS)}, got {o['split']!r}"
+            )
     if ctrl.dim != 2:
         raise ControllerError(f"{ctrl.name}: order=2 is not yet available in 3D")
     if not (hasattr(ctrl.tube, "width") and hasattr(ctrl.tube, "curve")):
@@ -126,7 +129,7 @@ def _make_builders(ctrl: CBFBase) -> None:
         k_v=o["k_v"],
         a_max=o["a_max"],
         period=o["period"],
-        split=o["split"],
+        split=o["split"] or "half",
     )
     builder = CentralBuilder2 if issubclass(ctrl.builder_class, CentralBuilder) else OneBuilder2
     ctrl.builder = builder(ctrl.rows, ctrl.o2)

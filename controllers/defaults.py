@@ -75,7 +75,7 @@ CBF_ORDER2 = {
     "k1": 4.0,  # [1/s]
     "k_v": 2.0,  # [1/s]
     "v_close": 2.0,  # closing speed the default neighbour radius covers [m/s]
-    "split": "half",  # cbf-distributed's pair-row shares: half | closing (qp_rows2)
+    "split": None,  # cbf-distributed's pair-row shares: half | closing (None: ORDER2_SPLIT)
     "a_max": None,
     "period": None,
 }
@@ -84,4 +84,8 @@ CBF_ORDER2 = {
 # twice, does not come back (METHODS.md 4.8 measures it). Infeasible solves are recovered by
 # relax=l1 and, failing that, braked.
 ORDER2_RELAX = "none"
+# cbf-distributed's default shares of the order-2 pair rows (controllers/qp_rows2.py): the
+# robot that closes in takes the larger share; halves let a robot at its speed limit be
+# asked to run away from one closing in from behind (METHODS.md 4.8 measures both).
+ORDER2_SPLIT = "closing"
 CBF_DISTRIBUTED = {**CBF, "relax": "quadratic", "solver": "daqp", "recovery_solver": "daqp"}

@@ -116,13 +116,16 @@ def test_central_order2_qp_matches_its_cvxpy_formulation(scenario, seed):
     assert ctrl.describe()["order"] == 2
 
 
+@pytest.mark.parametrize("split", ["closing", "half"])
 @pytest.mark.parametrize("scenario", ["paper-sine", "squeeze"])
-@pytest.mark.parametrize("seed", range(3))
-def test_distributed_order2_qp_matches_its_cvxpy_formulation(scenario, seed):
+@pytest.mark.parametrize("seed", range(2))
+def test_distributed_order2_qp_matches_its_cvxpy_formulation(scenario, seed, split):
     sc = scenarios.get(scenario)
     rng = np.random.default_rng(100 + seed)
     p, v = _state(sc, rng)
-    ctrl = sc.controller("cbf-distributed", order=2, a_max=A_MAX, period=PERIOD, relax="none")
+    ctrl = sc.controller(
+        "cbf-distributed", order=2, a_max=A_MAX, period=PERIOD, relax="none", split=split
+    )
     nb = ctrl.velocities(p, sc.v_max, robot_velocities=v)  # noqa: F841 - fills last
     from controllers import find_neighbours
 
@@ -157,7 +160,12 @@ def _reference_one(ctrl, p, v, vmax, pairs):
     for _, j in pairs:
         d, w = p[0] - p[j], v[0] - v[j]
         rhs = 2 * w @ w + k1 * 2 * d @ w + k0 * (d @ d - 4 * rows.r_s**2)
-        cons.append(-2 * d @ a <= rhs / 2)
+        share = 0.5
+        if o["split"] == "closing":  # the robot closing in takes the larger share
+            u = d / np.linalg.norm(d)
+            c_i, c_j = max(0.0, -u @ v[0]), max(0.0, u @ v[j])
+            share = (c_i + 0.05) / (c_i + c_j + 0.1)
+        cons.append(-2 * d @ a <= share * rhs)
     if f.d_t[0] < rows.r_a:
         g = f.grad_d_t[0]
         cons.append(hv + g @ a + k1 * g @ v[0] + k0 * (f.d_t[0] - rows.r_s_prime) >= 0)
