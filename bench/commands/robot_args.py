@@ -14,7 +14,7 @@ from bench.commands.parsers import (
     probability,
     robot_model_name,
 )
-from bench.defaults import NOISE_MODELS, ROBOT_MODELS
+from bench.defaults import ACCEL_INNER_KV, NOISE_MODELS, ROBOT_MODELS
 
 # Named robot-model options: RobotModel field -> (option, value parser, metavar, help).
 ROBOT_OPTIONS: dict[str, tuple[str, Callable[[str], Any], str, str]] = {
@@ -55,14 +55,18 @@ ROBOT_OPTIONS: dict[str, tuple[str, Callable[[str], Any], str, str]] = {
         robot_model_name,
         "|".join(ROBOT_MODELS),
         "single: velocity applied at once; first-order: velocity lag of time constant --tau; "
-        "double: acceleration clip((v_cmd - v) / tau, --a-max) from rest (default single)",
+        "double: acceleration clip((v_cmd - v) / tau, --a-max) from rest; acceleration: "
+        "acceleration-commanded robots, |a| <= --a-max (order=2 CBFs command a; velocity "
+        f"controllers through a = (v_cmd - v) / tau clipped, tau default {1 / ACCEL_INNER_KV:g} s) "
+        "(default single)",
     ),
     "tau_s": ("--tau", non_negative_float, "S", "time constant of the lag [s] (default 0)"),
     "a_max_mps2": (
         "--a-max",
         positive_float,
         "M_PER_S2",
-        "acceleration limit of --robot-model double [m/s^2] (default none)",
+        "acceleration limit of --robot-model double or acceleration (which needs it) "
+        "[m/s^2] (default none)",
     ),
 }
 

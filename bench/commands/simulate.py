@@ -48,6 +48,8 @@ examples:
   tubebench simulate --scenario paper-sine --controller cbf-central --sensing-noise 0.02 --seed 1
   tubebench simulate --scenario tello-lab --controller apf --latency 0.1 --control-period 0.05 \\
       --robot-model double --tau 0.1 --a-max 4
+  tubebench simulate --scenario paper-sine --controller cbf-central --param order=2 \\
+      --robot-model acceleration --a-max 5
 """
 
 
