@@ -277,3 +277,17 @@ class MotionLog:
 
 def _ratio(num: float, den: float) -> float:
     return num / den if den else math.nan
+
+
+def call_totals(infos: list[Any]) -> dict[str, Any]:
+    """Solver diagnostics over a run's ``CallInfo`` list (metrics.json): counts summed,
+    max_slack maxed."""
+    return {
+        "solves": sum(i.solves for i in infos),
+        "infeasible": sum(i.infeasible for i in infos),
+        "infeasible_pair": sum(i.infeasible_pair for i in infos),
+        "failed": sum(i.failed for i in infos),
+        "recoveries": sum(i.recoveries for i in infos),
+        "brakes": sum(i.brakes for i in infos),
+        "max_slack": max((i.max_slack for i in infos), default=0.0),
+    }

@@ -45,18 +45,12 @@ import pandas as pd
 from numpy.typing import NDArray
 
 import controllers
-from bench.sim import compiled_loop, metrics, robots, sensing
+from bench.sim import compiled_loop, metrics, robots, sensing, step_checks
 from bench.sim.robots import RobotModel
 from bench.sim.scenario_checks import run_steps
 from bench.sim.state_sampler import StateSampler
 from bench.sim.step_checks import SPEED_RTOL as SPEED_RTOL  # the runner's names, as before
-from bench.sim.step_checks import (
-    STALL_PROGRESS_M,
-    STALL_WINDOW_S,
-    check_accelerations,
-    check_velocities,
-    outside,
-)
+from bench.sim.step_checks import STALL_PROGRESS_M, STALL_WINDOW_S, check_velocities, outside
 from bench.sim.step_checks import VelocityBoundError as VelocityBoundError
 from controllers.compiled import COMPILED
 
@@ -265,7 +259,7 @@ class _DisturbedLoop(_ClosedLoop):
         self.call_ns.append(t2 - t1)
         self.infos.append(copy.copy(ctrl.last))
         if self.accelerations:
-            return check_accelerations(ctrl, v, self.model.a_max_mps2, idx, k)
+            return step_checks.check_accelerations(ctrl, v, self.model.a_max_mps2, idx, k)
         return check_velocities(ctrl, v, self.scenario.v_max[idx], idx, k)
 
     def _each_robot(
@@ -391,7 +385,7 @@ def run(
             scenario.r_s,
         ),
         **loop.motion.summary(),
-        **_call_totals(loop.infos),
+        **metrics.call_totals(loop.infos),
         "call_median_us": metrics.median_us(c_ns),
         "sense_median_us": metrics.median_us(s_ns),
         "wall_s": wall,
@@ -439,19 +433,6 @@ def _identity(scenario: Scenario, ctrl: controllers.Controller) -> dict[str, Any
         "robots": scenario.robots,
         "r_s_m": scenario.r_s,
         "r_a_m": scenario.r_a,
-    }
-
-
-def _call_totals(infos: list[controllers.CallInfo]) -> dict[str, Any]:
-    """Solver diagnostics over the run: counts summed, max_slack maxed."""
-    return {
-        "solves": sum(i.solves for i in infos),
-        "infeasible": sum(i.infeasible for i in infos),
-        "infeasible_pair": sum(i.infeasible_pair for i in infos),
-        "failed": sum(i.failed for i in infos),
-        "recoveries": sum(i.recoveries for i in infos),
-        "brakes": sum(i.brakes for i in infos),
-        "max_slack": max((i.max_slack for i in infos), default=0.0),
     }
 
 
