@@ -64,4 +64,28 @@ DENSE_SOLVER = "daqp"  # the solver of decompose's dense components
 # A component is *free* when every row holds at x0 = (v_hat, 0) to this [row units]: x0 is
 # then its optimum. Far below tol, far above round-off (a speed row at its vertex: ~1e-15).
 FREE_TOL = 1e-9
+# The acceleration-level CBF-QPs (``order=2``, METHODS.md 4.8) of both CBF controllers:
+# h_ddot + k1 h_dot + k0 h >= 0, k1 = alpha_1 + alpha_2, k0 = alpha_1 alpha_2 (here
+# alpha_1 = alpha_2 = 2 / s), the nominal a_hat = k_v (v_m t_c - v); a_max [m/s^2] and
+# period (the control period T_c [s] the speed rows look ahead over) default to the robot
+# model's (``Controller.bind_robot``). Gains chosen in METHODS.md 4.8.
+CBF_ORDER2 = {
+    "order": 1,  # 1: the velocity-level QPs; 2: the acceleration-level ones
+    "k0": 4.0,  # [1/s^2]
+    "k1": 4.0,  # [1/s]
+    "k_v": 2.0,  # [1/s]
+    "v_close": 2.0,  # closing speed the default neighbour radius covers [m/s]
+    "split": None,  # cbf-distributed's pair-row shares: half | closing (None: ORDER2_SPLIT)
+    "a_max": None,
+    "period": None,
+}
+# order=2's default relax, for both controllers: a slack that acts at every active row (the
+# distributed QP's quadratic default) relaxes the second-order condition, and h, integrated
+# twice, does not come back (METHODS.md 4.8 measures it). Infeasible solves are recovered by
+# relax=l1 and, failing that, braked.
+ORDER2_RELAX = "none"
+# cbf-distributed's default shares of the order-2 pair rows (controllers/qp_rows2.py): the
+# robot that closes in takes the larger share; halves let a robot at its speed limit be
+# asked to run away from one closing in from behind (METHODS.md 4.8 measures both).
+ORDER2_SPLIT = "closing"
 CBF_DISTRIBUTED = {**CBF, "relax": "quadratic", "solver": "daqp", "recovery_solver": "daqp"}

@@ -46,7 +46,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 import controllers
-from bench.sim import compiled_loop, metrics, robots, sensing
+from bench.sim import compiled_loop, metrics, robots, sensing, step_checks
 from bench.sim.robots import RobotModel
 from bench.sim.scenario_checks import run_steps
 from bench.sim.state_sampler import StateSampler
@@ -167,7 +167,10 @@ class _ClosedLoop:
                 self.traj.append(row)
             if keep:
                 assert self.sampler is not None
-                self.sampler.keep(k, row)
+                vel = self.state_velocities()
+                if vel is not None:
+                    vel = np.where(here[:, None], vel, np.nan)
+                self.sampler.keep(k, row, vel)
 
         ell = np.asarray(tube.length_to_finish(pos, frame), dtype=float)
         self.motion.arc(idx, ell, dt)
@@ -183,6 +186,11 @@ class _ClosedLoop:
         if done.any() or left.any():
             self.idx = idx[~(done | left)]
         return idx[done | left]
+
+    def state_velocities(self) -> NDArray[np.float64] | None:
+        """The robots' velocity state by id (M, 2) [m/s], None where the model has none
+        (the ideal robot: the sampler keeps positions only)."""
+        return None
 
     def stalled(self, t: float) -> bool:
         """No active robot advanced ``STALL_PROGRESS_M`` within ``STALL_WINDOW_S`` up to t."""
@@ -217,21 +225,29 @@ class _DisturbedLoop(_ClosedLoop):
         )
         self.actuator = robots.Actuator(model, scenario.robots)
         self.v_cmd = np.zeros((scenario.robots, 2))  # the held command, by robot id
+        # an acceleration-level controller (its commands are accelerations, METHODS.md 4.8)
+        self.accelerations = ctrl.command == controllers.ACCELERATION
+        self.velocities = ctrl.needs_velocities  # the views carry the robots' velocities
+        if sampler is not None and 0 in sampler.rows and model.has_velocities:
+            sampler.velocity_rows[0] = np.zeros_like(sampler.rows[0])  # at rest
+
+    def state_velocities(self) -> NDArray[np.float64] | None:
+        return self.actuator.v.copy() if self.model.has_velocities else None
 
     def step(self, k: int, dt: float) -> None:
         """Step k: (at a control step) perceive and control, then actuate and measure."""
         idx = self.idx
         if (k - 1) % self.every == 0:
             self.v_cmd[idx] = self._control(k)
-        pos, v = self.actuator.advance(idx, self.p[idx], self.v_cmd[idx], dt)
+        pos, v = self.actuator.advance(idx, self.p[idx], self.v_cmd[idx], dt, self.accelerations)
         removed = self.advance(k, dt, idx, pos, v)
-        self.seeing.record(k, self.p, removed)
+        self.seeing.record(k, self.p, removed, self.actuator.v if self.velocities else None)
 
     def _control(self, k: int) -> NDArray[np.float64]:
         """Commands of the robots in the tube from the state perceived at time (k - 1) dt."""
         ctrl, idx = self.ctrl, self.idx
         t0 = time.perf_counter_ns()
-        view = self.seeing.view(k - 1)
+        view = self.seeing.view(k - 1, self.velocities)
         vmax = self.scenario.v_max[view.ids]
         mine = np.searchsorted(view.ids, idx)  # the robots commanded, within the view
         distributed = controllers.DISTRIBUTED in ctrl.modes
@@ -239,13 +255,16 @@ class _DisturbedLoop(_ClosedLoop):
             view.neighbours = view.mutual_pairs()
         t1 = time.perf_counter_ns()
         if view.neighbours is not None:
-            v = np.asarray(ctrl.velocities(view.positions, vmax, view.neighbours))[mine]
+            kw = {"robot_velocities": view.velocities} if self.velocities else {}
+            v = np.asarray(ctrl.velocities(view.positions, vmax, view.neighbours, **kw))[mine]
         else:
             v = self._each_robot(view, vmax, mine)
         t2 = time.perf_counter_ns()
         self.sense_ns.append(t1 - t0)
         self.call_ns.append(t2 - t1)
         self.infos.append(copy.copy(ctrl.last))
+        if self.accelerations:
+            return step_checks.check_accelerations(ctrl, v, self.model.a_max_mps2, idx, k)
         return check_velocities(ctrl, v, self.scenario.v_max[idx], idx, k)
 
     def _each_robot(
@@ -259,12 +278,17 @@ class _DisturbedLoop(_ClosedLoop):
         total = controllers.CallInfo()
         for row, a in enumerate(mine.tolist()):
             lo, hi = ptr[a], ptr[a + 1]
+            kw = {}
+            if self.velocities:  # the robot's own velocity and its neighbours' as it sees them
+                assert view.velocities is not None and view.links_vel is not None
+                kw = {"velocity": view.velocities[a], "neighbour_velocities": view.links_vel[lo:hi]}
             out[row] = ctrl.velocity_one(
                 view.positions[a],
                 float(vmax[a]),
                 seen[lo:hi],
                 index=int(view.ids[a]),
                 neighbour_indices=view.ids[to[lo:hi]],
+                **kw,
             )
             total.add(ctrl.last)
         ctrl.last = total
@@ -319,6 +343,8 @@ def run(
     dt, t_max, n_max = steps.dt, steps.t_max, steps.steps
     model = robots.IDEAL if robot is None else robot
     model.check(dt, ctrl)
+    if model.accelerations:  # the robot's limit and the control period (METHODS.md 4.8)
+        ctrl.bind_robot(model.a_max_mps2, model.control_steps(dt) * dt)
     loop = (
         _ClosedLoop(scenario, ctrl, record_trajectory, sampler)
         if model.ideal
@@ -364,7 +390,7 @@ def run(
             scenario.r_s,
         ),
         **loop.motion.summary(),
-        **_call_totals(loop.infos),
+        **metrics.call_totals(loop.infos),
         "call_median_us": metrics.median_us(c_ns),
         "sense_median_us": metrics.median_us(s_ns),
         "wall_s": wall,
@@ -412,19 +438,6 @@ def _identity(scenario: Scenario, ctrl: controllers.Controller) -> dict[str, Any
         "robots": scenario.robots,
         "r_s_m": scenario.r_s,
         "r_a_m": scenario.r_a,
-    }
-
-
-def _call_totals(infos: list[controllers.CallInfo]) -> dict[str, Any]:
-    """Solver diagnostics over the run: counts summed, max_slack maxed."""
-    return {
-        "solves": sum(i.solves for i in infos),
-        "infeasible": sum(i.infeasible for i in infos),
-        "infeasible_pair": sum(i.infeasible_pair for i in infos),
-        "failed": sum(i.failed for i in infos),
-        "recoveries": sum(i.recoveries for i in infos),
-        "brakes": sum(i.brakes for i in infos),
-        "max_slack": max((i.max_slack for i in infos), default=0.0),
     }
 
 
