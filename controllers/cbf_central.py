@@ -77,6 +77,8 @@ class CBFCentral(CBFBase):
     def __init__(
         self, tube: TubeLike, r_s: float, r_a: float, impl: str = DEFAULT_IMPL, **params: Any
     ) -> None:
+        if impl == "compiled" and params.get("order", 1) == 2:
+            raise ControllerError(f"{self.name}: order=2 runs impl=python only")
         if impl == "compiled":  # implies the decomposition; refuses it off
             if not strict_bool(self.name, "decompose", params.get("decompose", True)):
                 raise ControllerError(

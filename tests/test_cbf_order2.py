@@ -296,8 +296,9 @@ def test_order_options_are_checked_and_order1_is_unchanged():
     ):
         with pytest.raises(ControllerError, match=word):
             sc.controller("cbf-central", **bad)
-    with pytest.raises(ControllerError, match="impl=python only"):
-        sc.controller("cbf-distributed", order=2, impl="compiled")
+    for name in ("cbf-distributed", "cbf-central"):
+        with pytest.raises(ControllerError, match="order=2 runs impl=python only"):
+            sc.controller(name, order=2, impl="compiled")
     ctrl = sc.controller("cbf-central", order=2)
     with pytest.raises(ControllerError, match="needs the robots' velocities"):
         ctrl.velocities(sc.positions, sc.v_max)
