@@ -24,6 +24,7 @@ $(STAMP): pyproject.toml constraints.txt
 # changed kernel source recompiles on its first use, so this only moves the cost.
 kernels:
 	$(BIN)/python -m controllers.compiled >/dev/null
+	$(BIN)/python -m tube.seed_grid
 
 setup: $(STAMP)
 

@@ -32,6 +32,7 @@ import functools
 import math
 from array import array
 from bisect import bisect_right
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,6 +60,17 @@ BLOCK = 1.0  # size of the blocks over which cells are flagged single [m]
 BLOCK_CHUNK = 1 << 14  # blocks per KD-tree of the single-block search
 SPLIT_MIN = 64  # from this many points on, Newton's few stragglers go on on their own
 _ROTATE = np.array([[-1.0], [1.0]])  # (t_y, t_x) -> n_c = (-t_y, t_x)
+COMPILED_CELLS = 1 << 18  # from this many cells on, the seed grid is compiled (if numba is)
+
+
+@functools.cache
+def _compiled_seed_grid() -> Any:
+    """``tube.seed_grid`` if numba can be imported, else None (the numpy path then)."""
+    try:
+        from tube import seed_grid
+    except ImportError:  # no numba
+        return None
+    return seed_grid
 
 
 def _horner_table(curve: Curve) -> FloatArray:
@@ -175,12 +187,16 @@ class Projector:
         # seed models are written into it chunk by chunk (no full-grid temporaries).
         table = np.zeros((5, ny + 2, nx + 2))
         table[3], table[4] = np.inf, -1.0
-        rows_per_chunk = max(1, SEED_CHUNK // nx)
-        for r0 in range(0, ny, rows_per_chunk):  # the cells row by row, in chunks
-            rows = gy[r0 : r0 + rows_per_chunk]
-            model = self._seed_model(np.column_stack([np.tile(gx, len(rows)), np.repeat(rows, nx)]))
-            for k, values in enumerate(model):
-                table[k, 1 + r0 : 1 + r0 + len(rows), 1:-1] = values.reshape(len(rows), nx)
+        if nx * ny >= COMPILED_CELLS and _compiled_seed_grid() is not None:
+            self._seed_grid_compiled(gx, gy, table)
+        else:
+            rows_per_chunk = max(1, SEED_CHUNK // nx)
+            for r0 in range(0, ny, rows_per_chunk):  # the cells row by row, in chunks
+                rows = gy[r0 : r0 + rows_per_chunk]
+                centres = np.column_stack([np.tile(gx, len(rows)), np.repeat(rows, nx)])
+                model = self._seed_model(centres)
+                for k, values in enumerate(model):
+                    table[k, 1 + r0 : 1 + r0 + len(rows), 1:-1] = values.reshape(len(rows), nx)
         self._seed_py = tuple(_doubles(table[k, 1:-1, 1:-1]) for k in range(3))
         single = self._single_blocks(x0, y0, cell * block, nx // block, ny // block)
         cells = np.repeat(np.repeat(single, block, axis=0), block, axis=1)
@@ -190,6 +206,23 @@ class Projector:
         self._seed_table = table.reshape(5, -1)
         self._grid_origin = np.array([[x0], [y0]])
         self._grid_last = np.array([[nx], [ny]], dtype=float)  # floor(g) clipped to [-1, n]
+
+    def _seed_grid_compiled(self, gx: FloatArray, gy: FloatArray, table: FloatArray) -> None:
+        """The seed models of the cells gx x gy into ``table`` by ``tube.seed_grid`` (the
+        same bits as ``_seed_model``); the cells whose nearest coarse sample is tied take
+        ``_seed_model`` (the KD-tree's choice)."""
+        kernel = _compiled_seed_grid()
+        assert kernel is not None
+        settings = (STEP_TOL, STEP_MAX, FPRIME_MIN, FALLBACK_ITER)
+        samples, sample_s = self._samples[::SEED_STRIDE], self._sample_s[::SEED_STRIDE]
+        tie = kernel.seed_models(
+            gx, gy, samples, sample_s, self._knots, self._table, settings, table
+        )
+        rows, cols = np.nonzero(tie)
+        if rows.size:
+            model = self._seed_model(np.column_stack([gx[cols], gy[rows]]))
+            for k, values in enumerate(model):
+                table[k, 1 + rows, 1 + cols] = values
 
     def _single_blocks(self, x0: float, y0: float, size: float, bx: int, by: int) -> NDArray:
         """(by, bx) bool: the samples near each block form one run with max|kappa| reach < 1."""

@@ -1,0 +1,93 @@
+"""The compiled seed grid (``tube.seed_grid``) against the numpy one (METHODS.md 2.8).
+
+Every preset's projector, and a 200 m ``dense`` tube, built with the grid in compiled code
+(``projection.COMPILED_CELLS`` lowered to 0) holds the same seed table, to the bit, as
+with the numpy path (the default below that many cells); cells whose nearest coarse
+sample is tied go to the numpy path; the tie test itself flags equidistant samples.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
+
+from tube import presets, projection
+from tube.projection import Projector
+
+pytest.importorskip("numba")
+from tube import seed_grid  # noqa: E402  (needs numba)
+
+CASES = [*(n for n in presets.names() if n != "dense"), "dense 200 m"]
+
+
+def _curve_width(name: str) -> tuple[Any, Any]:
+    t = presets.dense_tube(200.0) if name == "dense 200 m" else presets.get(name)
+    return t.curve, t.width
+
+
+def _grid(p: Projector) -> tuple[np.ndarray, list[bytes], bytes]:
+    return p._seed_table, [bytes(a) for a in p._seed_py], p._single_py
+
+
+def _build(name: str, monkeypatch: pytest.MonkeyPatch, cells: int) -> Projector:
+    curve, width = _curve_width(name)
+    with monkeypatch.context() as m, threadpool_limits(1):
+        m.setattr(projection, "COMPILED_CELLS", cells)
+        return Projector(curve, width)
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_compiled_grid_is_the_numpy_grid_to_the_bit(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    numpy_path = _build(name, monkeypatch, 1 << 62)
+    compiled = _build(name, monkeypatch, 0)
+    a, b = _grid(numpy_path), _grid(compiled)
+    assert a[0].tobytes() == b[0].tobytes()
+    assert a[1:] == b[1:]
+
+
+def test_tied_cells_take_the_numpy_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Cells flagged tied are recomputed by ``_seed_model``, whatever the kernel wrote."""
+    real = seed_grid.seed_models
+    flagged: list[int] = []
+
+    def tie_some(*args: Any) -> np.ndarray:
+        tie = real(*args)
+        out = args[-1]
+        rng = np.random.default_rng(3)
+        pick = rng.random(tie.shape) < 0.05
+        out[:3, 1:-1, 1:-1][:, pick] = np.nan  # what the fix-up must overwrite
+        flagged.append(int(pick.sum()))
+        return tie | pick
+
+    monkeypatch.setattr(seed_grid, "seed_models", tie_some)
+    numpy_path = _build("tello-lab", monkeypatch, 1 << 62)
+    compiled = _build("tello-lab", monkeypatch, 0)
+    assert flagged and flagged[0] > 100
+    assert numpy_path._seed_table.tobytes() == compiled._seed_table.tobytes()
+
+
+def test_equidistant_samples_are_flagged() -> None:
+    """Two samples at exactly the same distance from a cell centre: the cell is tied."""
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    gx, gy = np.array([0.5, 0.75, 1.5]), np.array([0.0])
+    out = np.zeros((3, 3, 5))
+    table = np.zeros((37, 3))
+    table[24, :] = table[32, :] = 1.0  # c(s) = (s, 0): the curve along x
+    tie = seed_grid.seed_models(
+        gx, gy, pts, np.arange(3.0), np.array([0.0, 2.0]), table, (1e-7, 0.5, 0.05, 8), out
+    )
+    assert tie.tolist() == [[True, False, True]]
+
+
+def test_bad_output_array_is_rejected() -> None:
+    line = np.linspace(0.0, 1.0, 4)
+    with pytest.raises(ValueError, match="out has shape"):
+        seed_grid.seed_models(
+            line, line, np.column_stack([line, line]), line, np.array([0.0]),
+            np.zeros((37, 3)), (1e-7, 0.5, 0.05, 8), np.zeros((3, 4, 4)),
+        )  # fmt: skip

@@ -1,0 +1,260 @@
+"""The seed grid of ``tube.projection`` (step 1) in compiled code (numba), for long tubes.
+
+``Projector._seed_model`` computes, per grid cell, the foot point's s by Newton from the
+nearest coarse curve sample (a KD-tree query) and the linear model s ~ a + b_x x + b_y y
+there, as numpy arrays (METHODS.md 2.8). :func:`seed_models` runs the same operations, in
+the same order, one cell at a time, with the same bits:
+
+- the nearest coarse sample: a bucket grid of the samples (side :data:`BUCKET` [m]); from
+  the previous cell's nearest sample, a walk along the samples to a local minimum of the
+  distance bounds the search, then every bucket within that distance is scanned. The
+  squared distances are the KD-tree's (dx^2 + dy^2), so the minimum is the same sample;
+  a cell with two samples at exactly the minimum is flagged, and its seed is left to the
+  KD-tree (which breaks the tie its own way);
+- Newton (``Projector._newton``'s iteration per point: the fused Horner table, f' clipped
+  at FPRIME_MIN, the trust region, the stop below STEP_TOL with its last step applied, at
+  most FALLBACK_ITER iterations), then the frame at the root (``Curve.frame``: hypot,
+  pow(speed, 3)) and the model, each a scalar expression of the numpy one.
+
+``tube.projection`` imports this module (and with it numba) only for a grid of at least
+``projection.COMPILED_CELLS`` cells, and only if numba can be imported (else the numpy path
+runs). The kernel is cached on disk (``cache=True``: numba's ``__pycache__`` beside this
+file, keyed on this file, which calls nothing compiled elsewhere); ``python -m
+tube.seed_grid`` compiles it (``make kernels``). tests/test_seed_grid.py holds it to the
+numpy path bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+BUCKET = 0.5  # side of the buckets of the nearest-sample search [m]
+
+
+@njit(cache=True, error_model="numpy")  # IEEE division (inf, nan), as numpy
+def _kernel(
+    gx: FloatArray,
+    gy: FloatArray,
+    pts: FloatArray,
+    pts_s: FloatArray,
+    order: NDArray[np.int64],
+    start: NDArray[np.int64],
+    bx0: float,
+    by0: float,
+    inv_bucket: float,
+    nbx: int,
+    nby: int,
+    knots: FloatArray,
+    table: FloatArray,
+    step_tol: float,
+    step_max: float,
+    fprime_min: float,
+    iters: int,
+    out: FloatArray,
+    tie: NDArray[np.bool_],
+) -> None:
+    nx, ny, n = len(gx), len(gy), len(pts)
+    nk = len(knots)
+    near = row_near = k = 0
+    for r in range(ny):
+        y = gy[r]
+        near = row_near  # the nearest sample of the row above's first cell
+        for c in range(nx):
+            x = gx[c]
+            # -- the nearest sample: a local minimum along the samples bounds the scan
+            ux = x - pts[near, 0]
+            uy = y - pts[near, 1]
+            best = ux * ux + uy * uy
+            moved = True
+            while moved:
+                moved = False
+                for j in (near - 1, near + 1):
+                    if 0 <= j < n:
+                        ux = x - pts[j, 0]
+                        uy = y - pts[j, 1]
+                        dj = ux * ux + uy * uy
+                        if dj < best:
+                            best, near, moved = dj, j, True
+                            break
+            reach = math.sqrt(best) * (1.0 + 1e-9) + 1e-12
+            lo_x = max(int(math.floor((x - reach - bx0) * inv_bucket)), 0)
+            hi_x = min(int(math.floor((x + reach - bx0) * inv_bucket)), nbx - 1)
+            lo_y = max(int(math.floor((y - reach - by0) * inv_bucket)), 0)
+            hi_y = min(int(math.floor((y + reach - by0) * inv_bucket)), nby - 1)
+            best = math.inf
+            count = 0
+            if lo_x <= hi_x:
+                for by in range(lo_y, hi_y + 1):
+                    for q in range(start[by * nbx + lo_x], start[by * nbx + hi_x + 1]):
+                        j = order[q]
+                        ux = x - pts[j, 0]
+                        uy = y - pts[j, 1]
+                        dj = ux * ux + uy * uy
+                        if dj < best:
+                            best, near, count = dj, j, 1
+                        elif dj == best:
+                            count += 1
+            tie[r, c] = count != 1
+            if c == 0:
+                row_near = near
+            # -- Newton from the sample's s (Projector._newton, one point)
+            s = pts_s[near]
+            if c == 0:  # searchsorted(knots, s, "right"): by bisection, then by walks
+                lo, hi = 0, nk
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    if knots[mid] <= s:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                k = lo
+            for it in range(iters):
+                while k < nk and knots[k] <= s:  # searchsorted(knots, s, "right")
+                    k += 1
+                while k > 0 and knots[k - 1] > s:
+                    k -= 1
+                tau = s - table[k, 36]
+                a0 = table[k, 0] * tau
+                a1 = table[k, 1] * tau
+                a2 = table[k, 2] * tau
+                a3 = table[k, 3] * tau
+                a4 = table[k, 4] * tau
+                a5 = table[k, 5] * tau
+                for level in range(1, 6):
+                    b = 6 * level
+                    a0 += table[k, b]
+                    a1 += table[k, b + 1]
+                    a2 += table[k, b + 2]
+                    a3 += table[k, b + 3]
+                    a4 += table[k, b + 4]
+                    a5 += table[k, b + 5]
+                    if level < 5:
+                        a0 *= tau
+                        a1 *= tau
+                        a2 *= tau
+                        a3 *= tau
+                        a4 *= tau
+                        a5 *= tau
+                ex, ey = a0 - x, a1 - y
+                fp = (a2 * a2 + a3 * a3) + (ex * a4 + ey * a5)
+                h = -(ex * a2 + ey * a3) / max(fp, fprime_min)
+                if abs(h) > step_max:
+                    bound = (step_max + abs(ex)) + abs(ey)
+                    h = max(min(h, bound), -bound)
+                if abs(h) < step_tol or it + 1 == iters:
+                    s = s + h
+                    break
+                s = s + h
+            # -- the frame at the root (Curve.frame) and the model
+            while k < nk and knots[k] <= s:
+                k += 1
+            while k > 0 and knots[k - 1] > s:
+                k -= 1
+            tau = s - table[k, 36]
+            px = table[k, 0] * tau + table[k, 6]
+            py = table[k, 1] * tau + table[k, 7]
+            for level in range(2, 6):
+                px = px * tau + table[k, 6 * level]
+                py = py * tau + table[k, 6 * level + 1]
+            dx = table[k, 8] * tau + table[k, 14]
+            dy = table[k, 9] * tau + table[k, 15]
+            for level in range(3, 6):
+                dx = dx * tau + table[k, 6 * level + 2]
+                dy = dy * tau + table[k, 6 * level + 3]
+            ddx = table[k, 16] * tau + table[k, 22]
+            ddy = table[k, 17] * tau + table[k, 23]
+            for level in range(4, 6):
+                ddx = ddx * tau + table[k, 6 * level + 4]
+                ddy = ddy * tau + table[k, 6 * level + 5]
+            speed = math.hypot(dx, dy)
+            tx, ty = dx / speed, dy / speed
+            kappa = (dx * ddy - dy * ddx) / math.pow(speed, 3.0)
+            lam = (x - px) * -ty + (y - py) * tx
+            den = 1.0 - kappa * lam
+            if den > 0.2:
+                gxc, gyc = tx / max(den, 0.2), ty / max(den, 0.2)
+            else:
+                gxc, gyc = 0.0, 0.0
+            out[0, r + 1, c + 1] = s - (gxc * x + gyc * y)
+            out[1, r + 1, c + 1] = gxc
+            out[2, r + 1, c + 1] = gyc
+
+
+class Buckets:
+    """The coarse samples (n, 2) [m] sorted into square buckets of side BUCKET: per bucket
+    (row-major over the samples' bounding box) a run of ``order``; ``start`` (nbx nby + 1)."""
+
+    def __init__(self, pts: FloatArray) -> None:
+        self.x0, self.y0 = (float(v) for v in pts.min(axis=0))
+        self.inv = 1.0 / BUCKET
+        span = pts.max(axis=0) - pts.min(axis=0)
+        self.nbx, self.nby = (int(v) + 1 for v in np.floor(span * self.inv))
+        ix = np.floor((pts[:, 0] - self.x0) * self.inv).astype(np.int64)
+        iy = np.floor((pts[:, 1] - self.y0) * self.inv).astype(np.int64)
+        ix, iy = np.minimum(ix, self.nbx - 1), np.minimum(iy, self.nby - 1)
+        key = iy * self.nbx + ix
+        self.order = np.argsort(key, kind="stable").astype(np.int64)
+        counts = np.bincount(key, minlength=self.nbx * self.nby)
+        self.start = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+
+
+def seed_models(
+    gx: FloatArray,
+    gy: FloatArray,
+    pts: FloatArray,
+    pts_s: FloatArray,
+    knots: FloatArray,
+    table: FloatArray,
+    settings: tuple[float, float, float, int],
+    out: FloatArray,
+) -> NDArray[np.bool_]:
+    """The models a, b_x, b_y of the cells with centres gx (nx,) x gy (ny,), written to
+    ``out[0:3, 1 + row, 1 + column]`` (out: (>= 3, ny + 2, nx + 2), C order), seeded from
+    the nearest of the samples pts (n, 2) at arc lengths pts_s (n,) [m], with Newton on the
+    fused Horner table (37, N + 2) of the pieces after ``knots``. Returns the cells (ny, nx)
+    whose nearest sample is tied: their models are for the caller to compute.
+    settings: STEP_TOL, STEP_MAX, FPRIME_MIN, the iterations."""
+    if out.ndim != 3 or out.shape[0] < 3 or out.shape[1:] != (len(gy) + 2, len(gx) + 2):
+        raise ValueError(f"seed_models: out has shape {out.shape}, not (3+, ny + 2, nx + 2)")
+    if not out.flags.c_contiguous:
+        raise ValueError("seed_models: out must be C-contiguous")
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    b = Buckets(pts)
+    tie = np.zeros((len(gy), len(gx)), dtype=np.bool_)
+    step_tol, step_max, fprime_min, iters = settings
+    _kernel(
+        np.ascontiguousarray(gx, dtype=np.float64),
+        np.ascontiguousarray(gy, dtype=np.float64),
+        pts,
+        np.ascontiguousarray(pts_s, dtype=np.float64),
+        b.order,
+        b.start,
+        b.x0,
+        b.y0,
+        b.inv,
+        b.nbx,
+        b.nby,
+        np.ascontiguousarray(knots, dtype=np.float64),
+        np.ascontiguousarray(table.T, dtype=np.float64),
+        float(step_tol),
+        float(step_max),
+        float(fprime_min),
+        int(iters),
+        out,
+        tie,
+    )
+    return tie
+
+
+if __name__ == "__main__":  # compile (or load) the kernel: `make kernels`
+    line = np.linspace(0.0, 1.0, 11)
+    flat = np.zeros((37, 3))
+    grid = np.zeros((3, 13, 13))
+    seed_models(line, line, np.column_stack([line, line]), line, np.array([0.0]), flat,
+                (1e-7, 0.5, 0.05, 8), grid)  # fmt: skip
