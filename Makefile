@@ -25,6 +25,7 @@ $(STAMP): pyproject.toml constraints.txt
 kernels:
 	$(BIN)/python -m controllers.compiled >/dev/null
 	$(BIN)/python -m tube.seed_grid
+	$(BIN)/python -m tube.curve_kernel
 
 setup: $(STAMP)
 

@@ -42,6 +42,24 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(10)
 _REFINEMENTS = 6
 
 
+COMPILED_POINTS = 1 << 17  # from this many points on, eval and frame run compiled (numba)
+
+
+@functools.cache
+def _kernel_module() -> Any:
+    """``tube.curve_kernel`` if numba can be imported, else None."""
+    try:
+        from tube import curve_kernel
+    except ImportError:  # no numba: the numpy path
+        return None
+    return curve_kernel
+
+
+def _compiled(points: int) -> Any:
+    """The compiled evaluation for a batch of this many points, or None (numpy then)."""
+    return _kernel_module() if points >= COMPILED_POINTS else None
+
+
 def _chord_parameter(pts: FloatArray, what: str) -> FloatArray:
     """Cumulative chord length of the polyline ``pts`` [m]; consecutive duplicates rejected."""
     chord = np.hypot(*np.diff(pts, axis=0).T)
@@ -285,7 +303,13 @@ class Curve:
 
     def eval(self, s: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """c(s), dc/ds, d2c/ds2 at arc lengths s (M,) [m]; each (M, 2)."""
-        p, d, dd = self.eval_t(np.asarray(s, dtype=float).reshape(-1))
+        s_arr = np.asarray(s, dtype=float).reshape(-1)
+        kernel = _compiled(len(s_arr))
+        if kernel is not None:  # the same bits (tube.curve_kernel)
+            return kernel.evaluate(
+                np.ascontiguousarray(s_arr), self._breaks, self.origin, self._coef
+            )
+        p, d, dd = self.eval_t(s_arr)
         return p.T, d.T, dd.T
 
     def eval_one(self, s: float) -> tuple[float, float, float, float, float, float]:
@@ -307,7 +331,11 @@ class Curve:
 
     def frame(self, s: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """c(s), unit tangent t_c, left normal n_c (each (M, 2)) and signed curvature [1/m]."""
-        p, d, dd = self.eval(s)
+        s_arr = np.asarray(s, dtype=float).reshape(-1)
+        kernel = _compiled(len(s_arr))
+        if kernel is not None:  # the same bits (tube.curve_kernel)
+            return kernel.frame(np.ascontiguousarray(s_arr), self._breaks, self.origin, self._coef)
+        p, d, dd = self.eval(s_arr)
         speed = np.hypot(d[:, 0], d[:, 1])
         t = d / speed[:, None]
         kappa = (d[:, 0] * dd[:, 1] - d[:, 1] * dd[:, 0]) / speed**3

@@ -20,7 +20,7 @@ the same order, one cell at a time, with the same bits:
 ``projection.COMPILED_CELLS`` cells, and only if numba can be imported (else the numpy path
 runs). The kernel is cached on disk (``cache=True``: numba's ``__pycache__`` beside this
 file, keyed on this file, which calls nothing compiled elsewhere); ``python -m
-tube.seed_grid`` compiles it (``make kernels``). tests/test_seed_grid.py holds it to the
+tube.seed_grid`` compiles it (``make kernels``). tests/test_tube_kernels.py holds it to the
 numpy path bit for bit.
 """
 

@@ -1,5 +1,10 @@
-"""The compiled seed grid (``tube.seed_grid``) against the numpy one (METHODS.md 2.8).
+"""The tube build's compiled kernels against the numpy paths, to the bit (METHODS.md 2.8).
 
+``tube.curve_kernel``: ``Curve.eval`` and ``Curve.frame`` of every preset curve and a long
+``dense`` one, at arc lengths across the pieces, at the knots themselves, before the start
+and past the end, equal the numpy path's in values and array layouts.
+
+``tube.seed_grid``:
 Every preset's projector, and a 200 m ``dense`` tube, built with the grid in compiled code
 (``projection.COMPILED_CELLS`` lowered to 0) holds the same seed table, to the bit, as
 with the numpy path (the default below that many cells); cells whose nearest coarse
@@ -14,7 +19,7 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from tube import presets, projection
+from tube import curve, presets, projection
 from tube.projection import Projector
 
 pytest.importorskip("numba")
@@ -91,3 +96,32 @@ def test_bad_output_array_is_rejected() -> None:
             line, line, np.column_stack([line, line]), line, np.array([0.0]),
             np.zeros((37, 3)), (1e-7, 0.5, 0.05, 8), np.zeros((3, 4, 4)),
         )  # fmt: skip
+
+
+@pytest.mark.parametrize("name", [*(n for n in presets.names() if n != "dense"), "dense 2 km"])
+def test_compiled_curve_eval_and_frame_are_numpy_s(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    t = presets.dense_tube(2000.0) if name == "dense 2 km" else presets.get(name)
+    c = t.curve
+    rng = np.random.default_rng(11)
+    knots = c.knots()
+    s = np.concatenate(
+        [
+            rng.uniform(-3.0, c.length + 3.0, 20_000),
+            knots,
+            np.nextafter(knots, -np.inf),
+            [-0.0, 0.0, -1e-300, c.length, -50.0, c.length + 50.0],
+            np.sort(rng.uniform(0.0, c.length, 5_000)),  # walks from piece to piece
+        ]
+    )
+    with monkeypatch.context() as m:
+        m.setattr(curve, "COMPILED_POINTS", 1 << 62)
+        want_eval, want_frame = c.eval(s), c.frame(s)
+    with monkeypatch.context() as m:
+        m.setattr(curve, "COMPILED_POINTS", 0)
+        got_eval, got_frame = c.eval(s), c.frame(s)
+    for want, got in zip([*want_eval, *want_frame], [*got_eval, *got_frame], strict=True):
+        assert want.shape == got.shape
+        assert want.flags.c_contiguous == got.flags.c_contiguous
+        assert want.tobytes(order="A") == got.tobytes(order="A")
