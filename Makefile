@@ -26,6 +26,7 @@ kernels:
 	$(BIN)/python -m controllers.compiled >/dev/null
 	$(BIN)/python -m tube.seed_grid
 	$(BIN)/python -m tube.curve_kernel
+	$(BIN)/python -m tube.walls_kernel
 
 setup: $(STAMP)
 

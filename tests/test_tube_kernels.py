@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from tube import curve, presets, projection
+from tube import curve, presets, projection, walls
 from tube.projection import Projector
 
 pytest.importorskip("numba")
@@ -125,3 +125,44 @@ def test_compiled_curve_eval_and_frame_are_numpy_s(
         assert want.shape == got.shape
         assert want.flags.c_contiguous == got.flags.c_contiguous
         assert want.tobytes(order="A") == got.tobytes(order="A")
+
+
+@pytest.mark.parametrize("name", [*(n for n in presets.names() if n != "dense"), "dense 2 km"])
+def test_compiled_near_table_is_numpy_s(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``tube.walls_kernel``: the walls' near table, to the bit (and the KD-tree of the
+    general search, built on first use, answers as before)."""
+    t = presets.dense_tube(2000.0) if name == "dense 2 km" else presets.get(name)
+    built = {}
+    for cells in (1 << 62, 0):
+        with monkeypatch.context() as m:
+            m.setattr(walls, "COMPILED_PIECES", cells)
+            built[cells] = walls.Walls(t.curve, t.width, extend=2.0 * t._projector.reach + 1.0)
+    a, b = built[1 << 62], built[0]
+    assert a._near_table.shape == b._near_table.shape
+    assert a._near_table.tobytes() == b._near_table.tobytes()
+    assert a._bend_levels.tobytes() == b._bend_levels.tobytes()
+    assert "_tree" not in b.__dict__  # not built yet
+    pts = t.point_at(np.linspace(0.0, t.length, 50), np.full(50, 3.0))
+    assert [x.tobytes() for x in a.distance(pts)] == [x.tobytes() for x in t.walls.distance(pts)]
+
+
+def test_blocks_at_the_radius_take_the_kd_tree(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``seed_grid.block_runs``: a sample at the radius flags its block; flagged blocks are
+    recounted from the KD-trees' pairs, whatever the kernel counted."""
+    pts = np.array([[0.0, 0.0], [0.3, 0.0], [0.6, 0.0]])
+    count, lo, hi, unsure = seed_grid.block_runs(np.array([0.0, 0.6]), np.array([0.4]), 0.5, pts)
+    assert count.tolist() == [1, 1] and lo.tolist() == [0, 2] and hi.tolist() == [0, 2]
+    assert unsure.tolist() == [True, True]  # (0.3, 0) lies 0.5 m from both centres
+
+    real = seed_grid.block_runs
+
+    def unsure_some(*args: Any) -> tuple[np.ndarray, ...]:
+        count, lo, hi, unsure = real(*args)
+        pick = np.random.default_rng(5).random(len(count)) < 0.2
+        count[pick], lo[pick], hi[pick] = 7, 3, 1  # what the KD-trees must overwrite
+        return count, lo, hi, unsure | pick
+
+    monkeypatch.setattr(seed_grid, "block_runs", unsure_some)
+    numpy_path = _build("gazebo-waypoints", monkeypatch, 1 << 62)
+    compiled = _build("gazebo-waypoints", monkeypatch, 0)
+    assert numpy_path._single_py == compiled._single_py

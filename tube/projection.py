@@ -238,7 +238,36 @@ class Projector:
         # The samples within radius of each block, as (block, sample) index pairs: a block
         # is single when its samples are one run of consecutive indices (count = hi - lo + 1).
         # The pairs come from the KD-trees of the blocks and the samples in C (no Python list
-        # per block), a chunk of blocks at a time; the same pairs as query_ball_point's.
+        # per block), a chunk of blocks at a time; the same pairs as query_ball_point's. On
+        # a large grid, a compiled bucket scan counts them (a sample within a relative 1e-9
+        # of the radius leaves its block to the KD-trees).
+        n, cells = len(centres), self._grid[3] * self._grid[4]
+        kernel = _compiled_seed_grid() if cells >= COMPILED_CELLS else None
+        if kernel is not None:  # the same runs by a bucket scan (tube.seed_grid)
+            cx, cy = centres[:bx, 0], centres[::bx, 1]
+            count, lo, hi, unsure = kernel.block_runs(cx, cy, radius, self._samples)
+            redo = np.flatnonzero(unsure)  # a sample at the radius: the KD-tree's pairs
+            if redo.size:
+                c, lo_r, hi_r = self._block_pairs(centres[redo], radius)
+                count[redo], lo[redo], hi[redo] = c, lo_r, hi_r
+        else:
+            count, lo, hi = self._block_pairs(centres, radius)
+        out = np.ones(n, dtype=bool)
+        some = np.flatnonzero(count)
+        if some.size:
+            lo, hi = lo[some], hi[some]
+            bad = hi - lo + 1 != count[some]
+            if curvy:  # and max |kappa| reach < 1 over the run (tight bends only)
+                for i in np.flatnonzero(~bad).tolist():
+                    bad[i] = float(kappa[lo[i] : hi[i] + 1].max()) * self.reach >= 1.0
+            out[some[bad]] = False
+        return out.reshape(by, bx)
+
+    def _block_pairs(
+        self, centres: FloatArray, radius: float
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+        """Per centre (B, 2): the number of samples within radius [m], their lowest and
+        highest index (-1 and the largest intp if none), from the KD-trees' pairs."""
         n = len(centres)
         count = np.zeros(n, dtype=np.intp)
         lo = np.full(n, np.iinfo(np.intp).max, dtype=np.intp)
@@ -251,16 +280,7 @@ class Projector:
             count[at] = np.bincount(i, minlength=at.stop - at.start)
             np.minimum.at(lo[at], i, j)
             np.maximum.at(hi[at], i, j)
-        out = np.ones(n, dtype=bool)
-        some = np.flatnonzero(count)
-        if some.size:
-            lo, hi = lo[some], hi[some]
-            bad = hi - lo + 1 != count[some]
-            if curvy:  # and max |kappa| reach < 1 over the run (tight bends only)
-                for i in np.flatnonzero(~bad).tolist():
-                    bad[i] = float(kappa[lo[i] : hi[i] + 1].max()) * self.reach >= 1.0
-            out[some[bad]] = False
-        return out.reshape(by, bx)
+        return count, lo, hi
 
     def _seed_model(self, centres: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The linear model s ~ a + b_x x + b_y y of cells with these centres (M, 2): the

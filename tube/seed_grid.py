@@ -186,8 +186,88 @@ def _kernel(
             out[2, r + 1, c + 1] = gyc
 
 
+@njit(cache=True, error_model="numpy")
+def _block_runs(
+    cx: FloatArray,
+    cy: FloatArray,
+    radius: float,
+    pts: FloatArray,
+    order: NDArray[np.int64],
+    start: NDArray[np.int64],
+    bx0: float,
+    by0: float,
+    inv_bucket: float,
+    nbx: int,
+    nby: int,
+    count: NDArray[np.int64],
+    lo: NDArray[np.int64],
+    hi: NDArray[np.int64],
+    unsure: NDArray[np.bool_],
+) -> None:
+    r2 = radius * radius
+    inside, outside = r2 * (1.0 - 1e-9), r2 * (1.0 + 1e-9)
+    reach = radius * (1.0 + 1e-8)
+    for r in range(len(cy)):
+        y = cy[r]
+        lo_y = max(int(math.floor((y - reach - by0) * inv_bucket)), 0)
+        hi_y = min(int(math.floor((y + reach - by0) * inv_bucket)), nby - 1)
+        for c in range(len(cx)):
+            x = cx[c]
+            b = r * len(cx) + c
+            lo_x = max(int(math.floor((x - reach - bx0) * inv_bucket)), 0)
+            hi_x = min(int(math.floor((x + reach - bx0) * inv_bucket)), nbx - 1)
+            if lo_x > hi_x:
+                continue
+            for row in range(lo_y, hi_y + 1):
+                for q in range(start[row * nbx + lo_x], start[row * nbx + hi_x + 1]):
+                    j = order[q]
+                    ux = x - pts[j, 0]
+                    uy = y - pts[j, 1]
+                    d2 = ux * ux + uy * uy
+                    if d2 < inside:
+                        count[b] += 1
+                        lo[b] = min(lo[b], j)
+                        hi[b] = max(hi[b], j)
+                    elif d2 <= outside:
+                        unsure[b] = True
+
+
+def block_runs(
+    cx: FloatArray, cy: FloatArray, radius: float, pts: FloatArray
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
+    """Per block centre (cx (bx,) x cy (by,), row-major): how many of the samples pts (n, 2)
+    lie within ``radius`` [m], and their lowest and highest index (``Projector._single_blocks``
+    from KD-tree pairs; -1 and the largest intp if none), and whether a sample lies within
+    a relative 1e-9 of the radius (there the KD-tree decides: the caller recomputes)."""
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    b = Buckets(pts)
+    n = len(cx) * len(cy)
+    count = np.zeros(n, dtype=np.int64)
+    lo = np.full(n, np.iinfo(np.intp).max, dtype=np.int64)
+    hi = np.full(n, -1, dtype=np.int64)
+    unsure = np.zeros(n, dtype=np.bool_)
+    _block_runs(
+        np.ascontiguousarray(cx, dtype=np.float64),
+        np.ascontiguousarray(cy, dtype=np.float64),
+        float(radius),
+        pts,
+        b.order,
+        b.start,
+        b.x0,
+        b.y0,
+        b.inv,
+        b.nbx,
+        b.nby,
+        count,
+        lo,
+        hi,
+        unsure,
+    )
+    return count.astype(np.intp), lo.astype(np.intp), hi.astype(np.intp), unsure
+
+
 class Buckets:
-    """The coarse samples (n, 2) [m] sorted into square buckets of side BUCKET: per bucket
+    """The samples (n, 2) [m] sorted into square buckets of side BUCKET: per bucket
     (row-major over the samples' bounding box) a run of ``order``; ``start`` (nbx nby + 1)."""
 
     def __init__(self, pts: FloatArray) -> None:
@@ -258,3 +338,4 @@ if __name__ == "__main__":  # compile (or load) the kernel: `make kernels`
     grid = np.zeros((3, 13, 13))
     seed_models(line, line, np.column_stack([line, line]), line, np.array([0.0]), flat,
                 (1e-7, 0.5, 0.05, 8), grid)  # fmt: skip
+    block_runs(line, line, 0.3, np.column_stack([line, line]))

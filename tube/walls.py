@@ -39,6 +39,9 @@ tello-lab's (central points of its tight bends, where the bound is loose); the o
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -89,6 +92,47 @@ def _bends(a3: FloatArray, a2: FloatArray, a1: FloatArray, h: FloatArray, n: int
     return bend
 
 
+COMPILED_PIECES = 1 << 17  # from this many pieces on, the near table is filled compiled
+
+
+@functools.cache
+def _kernel_module() -> Any:
+    """``tube.walls_kernel`` if numba can be imported, else None."""
+    try:
+        from tube import walls_kernel
+    except ImportError:  # no numba: the numpy path
+        return None
+    return walls_kernel
+
+
+def _compiled_near(pieces: int) -> Any:
+    """The compiled near table for this many pieces, or None (numpy then)."""
+    return _kernel_module() if pieces >= COMPILED_PIECES else None
+
+
+def _near_table(
+    pieces: FloatArray, h: FloatArray, s: FloatArray, both: NDArray[np.intp]
+) -> FloatArray:
+    """The table of ``distance_near`` for the pieces ``both``: (25, 2K), per piece 4 Horner
+    levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y), then its start s_j [m]."""
+    rows = np.ascontiguousarray(pieces[both].T)  # (8, 2K): a3x a3y ... a0x a0y
+    a3, a2, a1, a0 = (rows[2 * i : 2 * i + 2] for i in range(4))
+    zero, hb = np.zeros_like(a3), h[both]
+    b3, b2, b1 = a3 / hb**3, a2 / hb**2, a1 / hb  # in u = s - s_j [m] instead of tau
+    horner = [  # (w, w', w'') per Horner level, u^3 first
+        (b3, zero, zero),
+        (b2, 3.0 * b3, zero),
+        (b1, 2.0 * b2, 6.0 * b3),
+        (a0, b1, 2.0 * b2),
+    ]
+    table = np.empty((25, len(both)))  # C order: fast gathers; filled in place
+    for level, parts in enumerate(horner):
+        for j, part in enumerate(parts):
+            table[6 * level + 2 * j : 6 * level + 2 * j + 2] = part
+    table[24] = s[both]
+    return table
+
+
 class Walls:
     """Both walls of a tube, sampled over s in [-extend, L + extend] [m]."""
 
@@ -135,7 +179,6 @@ class Walls:
         self._hi = np.ones(n_pieces)
         self._lo[[0, m]] = -np.inf
         self._hi[[m - 2, 2 * m - 2]] = np.inf
-        self._tree = cKDTree(self.points)
         self._build_near(p, h[:, 0], kappa, dw, lo, hi, dlo, dhi, length)
 
     def _build_near(
@@ -157,24 +200,11 @@ class Walls:
         both = np.concatenate([full, full + m])  # ... and the same pieces of the lam_max wall
         self._near_start = self.s[full[1:]]  # piece k: start_k <= s < start_(k+1), ends open
         self._near_wall = np.array([[0], [len(full)]])  # column offset of each wall
-        rows = np.ascontiguousarray(self._pieces[both].T)  # (8, 2K): a3x a3y ... a0x a0y
-        a3, a2, a1, a0 = (rows[2 * i : 2 * i + 2] for i in range(4))
-        zero, hb = np.zeros_like(a3), h[both]
-        b3, b2, b1 = a3 / hb**3, a2 / hb**2, a1 / hb  # in u = s - s_j [m] instead of tau
-        horner = [  # (w, w', w'') per Horner level, u^3 first
-            (b3, zero, zero),
-            (b2, 3.0 * b3, zero),
-            (b1, 2.0 * b2, 6.0 * b3),
-            (a0, b1, 2.0 * b2),
-        ]
-        # (25, 2K): per piece, 4 levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y),
-        # then the piece's start s_j [m].
-        table = np.empty((25, len(both)))  # C order: fast gathers; filled in place
-        for level, parts in enumerate(horner):
-            for j, part in enumerate(parts):
-                table[6 * level + 2 * j : 6 * level + 2 * j + 2] = part
-        table[24] = self.s[both]
-        self._near_table = table
+        kernel = _compiled_near(len(both))
+        if kernel is not None:  # the same table, in one compiled pass (tube.walls_kernel)
+            self._near_table = kernel.near_table(self._pieces, h, self.s, both)
+        else:
+            self._near_table = _near_table(self._pieces, h, self.s, both)
         s, reach = self.s[:m], float(np.abs(np.concatenate([lo, hi])).max())
         self._near_clean = ~self._end_conflicts(p, s, s[full], s[full + 1], reach, length)
         # Certificate constants: G = max |lam'| / |w'| (sin of the wall's tilt against the
@@ -190,7 +220,9 @@ class Walls:
         if self._tilt == 0.0:  # constant width: no convexity bound needed
             self._bend_levels = np.zeros(0)
             return
-        bend, n = _bends(a3, a2, a1, hb, len(full)), len(full)
+        rows = np.ascontiguousarray(self._pieces[both].T)  # (8, 2K): a3x a3y ... a0x a0y
+        a3, a2, a1 = (rows[2 * i : 2 * i + 2] for i in range(3))
+        bend, n = _bends(a3, a2, a1, h[both], len(full)), len(full)
         lo_s, hi_s = s[full], s[full + 1]
         table = np.empty((NEAR_LEVELS + 1, 2 * n))
         for j, r in enumerate(self._bend_radii):
@@ -311,6 +343,12 @@ class Walls:
         if not ok.all():  # a wall with no certified minimum: is it too far anyway?
             ok |= np.hypot(e0[0], e0[1]) - self._speed_max * window >= best
         return best, ok[0] & ok[1] & self._near_clean[cols0[0]]
+
+    @functools.cached_property
+    def _tree(self) -> cKDTree:
+        """KD-tree of the wall samples, for ``distance``; built on its first call (a
+        tube whose queries all stay certified never builds it)."""
+        return cKDTree(self.points)
 
     def distance(self, pts: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Distance of each point (M, 2) to the nearest wall [m], and +-1: + on its inner side."""

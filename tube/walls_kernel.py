@@ -1,0 +1,68 @@
+"""The walls' ``distance_near`` table (``tube.walls``) filled in compiled code (numba).
+
+``Walls._build_near`` gathers the non-empty pieces of both walls and rewrites each cubic
+in u = s - s_j (b3 = a3 / h^3, b2 = a2 / h^2, b1 = a1 / h) with its derivatives' Horner
+rows, some twenty whole-array passes; :func:`near_table` writes the same (25, 2K) table
+in one pass per piece, each entry the same expression (h^3 as pow(h, 3), h^2 as h h, as
+numpy's power) and so the same bits (METHODS.md 2.5). ``Walls`` calls it from
+``walls.COMPILED_PIECES`` pieces on when numba can be imported; tests/test_tube_kernels.py
+holds it to the numpy path. Cached on disk as ``tube.seed_grid`` (``make kernels``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@njit(cache=True, error_model="numpy")
+def _fill(
+    pieces: FloatArray, h: FloatArray, s: FloatArray, both: NDArray[np.intp], table: FloatArray
+) -> None:
+    for c in range(len(both)):
+        j = both[c]
+        hb = h[j]
+        h2, h3 = hb * hb, math.pow(hb, 3.0)
+        for axis in range(2):
+            a3, a2, a1, a0 = (pieces[j, axis], pieces[j, 2 + axis], pieces[j, 4 + axis],
+                              pieces[j, 6 + axis])  # fmt: skip
+            b3, b2, b1 = a3 / h3, a2 / h2, a1 / hb
+            table[0 + axis, c] = b3  # level u^3: (w, w', w'')
+            table[2 + axis, c] = 0.0
+            table[4 + axis, c] = 0.0
+            table[6 + axis, c] = b2  # level u^2
+            table[8 + axis, c] = 3.0 * b3
+            table[10 + axis, c] = 0.0
+            table[12 + axis, c] = b1  # level u
+            table[14 + axis, c] = 2.0 * b2
+            table[16 + axis, c] = 6.0 * b3
+            table[18 + axis, c] = a0  # level 1
+            table[20 + axis, c] = b1
+            table[22 + axis, c] = 2.0 * b2
+        table[24, c] = s[j]
+
+
+def near_table(
+    pieces: FloatArray, h: FloatArray, s: FloatArray, both: NDArray[np.intp]
+) -> FloatArray:
+    """The (25, 2K) table of ``Walls._build_near`` for the pieces ``both`` (2K,) of the
+    Hermite pieces (N - 1, 8) (a3x a3y a2x a2y a1x a1y a0x a0y), their lengths h (N - 1,)
+    and starts s (N,) [m]."""
+    table = np.empty((25, len(both)))
+    _fill(
+        np.ascontiguousarray(pieces),
+        np.ascontiguousarray(h),
+        np.ascontiguousarray(s),
+        np.ascontiguousarray(both, dtype=np.intp),
+        table,
+    )
+    return table
+
+
+if __name__ == "__main__":  # compile (or load) the kernel: `make kernels`
+    near_table(np.ones((3, 8)), np.ones(3), np.arange(4.0), np.arange(3))
