@@ -27,6 +27,7 @@ kernels:
 	$(BIN)/python -m tube.seed_grid
 	$(BIN)/python -m tube.curve_kernel
 	$(BIN)/python -m tube.walls_kernel
+	$(BIN)/python -m tube.crossings_kernel
 
 setup: $(STAMP)
 

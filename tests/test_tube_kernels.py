@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from tube import curve, presets, projection, walls
+from tube import ConstantWidth, Curve, TubeError, curve, presets, projection, validate, walls
 from tube.projection import Projector
 
 pytest.importorskip("numba")
-from tube import seed_grid  # noqa: E402  (needs numba)
+from tube import crossings_kernel, seed_grid  # noqa: E402  (need numba)
 
 CASES = [*(n for n in presets.names() if n != "dense"), "dense 200 m"]
 
@@ -166,3 +166,54 @@ def test_blocks_at_the_radius_take_the_kd_tree(monkeypatch: pytest.MonkeyPatch) 
     numpy_path = _build("gazebo-waypoints", monkeypatch, 1 << 62)
     compiled = _build("gazebo-waypoints", monkeypatch, 0)
     assert numpy_path._single_py == compiled._single_py
+
+
+def _validation_error(curve_: Any, width: Any) -> str:
+    try:
+        validate.validate(curve_, width)
+    except TubeError as exc:
+        return str(exc)
+    return ""
+
+
+@pytest.mark.parametrize(
+    "case", ["self-intersecting", "u-turn overlap", "u-turn proper", "paper-sine", "gazebo"]
+)
+def test_compiled_crossing_check_decides_as_the_numpy_one(
+    case: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``tube.crossings_kernel``: the same tubes pass, the same errors name the same place."""
+    u_turn = [(0, 0), (10, 0), (16, 5), (10, 10), (5, 8), (0, 2.0)]
+    curve_, half = {
+        "self-intersecting": (Curve.from_waypoints([(0, 0), (10, 0), (10, 5), (5, -3)]), 0.1),
+        "u-turn overlap": (Curve.from_waypoints(u_turn), 1.5),
+        "u-turn proper": (Curve.from_waypoints(u_turn), 0.5),
+        "paper-sine": (presets.get("paper-sine").curve, 2.5),
+        "gazebo": (presets.get("gazebo-waypoints").curve, 2.2),
+    }[case]
+    width = ConstantWidth.symmetric(half, curve_.length)
+    calls: list[bool] = []
+    real = crossings_kernel.any_crossing
+
+    def counted(*args: Any) -> bool:
+        calls.append(real(*args))
+        return calls[-1]
+
+    monkeypatch.setattr(crossings_kernel, "any_crossing", counted)
+    with monkeypatch.context() as m:
+        m.setattr(validate, "COMPILED_SEGMENTS", 1 << 62)
+        want = _validation_error(curve_, width)
+    assert not calls
+    with monkeypatch.context() as m:
+        m.setattr(validate, "COMPILED_SEGMENTS", 0)
+        got = _validation_error(curve_, width)
+    assert calls and got == want
+    assert bool(want) == ("proper" not in case and case in ("self-intersecting", "u-turn overlap"))
+
+
+def test_crossing_kernel_finds_a_crossing_of_two_segments() -> None:
+    a = np.array([[0.0, 0.0], [0.0, 1.0]])
+    b = np.array([[1.0, 1.0], [1.0, 0.0]])
+    args = (np.array([0, 1]), np.array([0, 0]), np.hypot(*(b - a).T))
+    assert crossings_kernel.any_crossing(a, b, *args, 1.5)
+    assert not crossings_kernel.any_crossing(a, b + [[0.0, -2.0], [0.0, 2.0]], *args, 1.5)

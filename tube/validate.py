@@ -20,6 +20,9 @@ without crossing, within a relative 1e-9, is not counted); checks 2 and 3 on sam
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -33,6 +36,7 @@ FloatArray = NDArray[np.float64]
 CHECK_DS = 0.02  # sampling of the local checks [m]
 CROSS_DS = 0.05  # sampling of the polylines of the crossing checks [m]
 LOCAL_TOL = 1e-9  # kappa lam must stay below 1 - LOCAL_TOL
+COMPILED_SEGMENTS = 1 << 17  # from this many segments on, a compiled check goes first
 
 
 def _where(p: FloatArray) -> str:
@@ -51,7 +55,7 @@ def validate(curve: Curve, width: Width) -> None:
     """Raise TubeError unless curve and width form a proper tube (Assumption 1)."""
     s = _grid(curve, width, CROSS_DS)
     p, _, n, _ = curve.frame(s)
-    _check_crossings([("the generating curve", p, s)])
+    _crossings([("the generating curve", p, s)])
     s_fine = _grid(curve, width, CHECK_DS)
     q, _, _, kappa = curve.frame(s_fine)
     lo, hi, _, _ = width.bounds(s_fine)
@@ -78,7 +82,7 @@ def validate(curve: Curve, width: Width) -> None:
     k = int(np.ceil(2.0 * float(np.max(r_t)) / CROSS_DS)) + 1
     frac = np.linspace(0.0, 1.0, k)[:, None]
     start, finish = (w_lo[e] + frac * (w_hi[e] - w_lo[e]) for e in (0, -1))
-    _check_crossings(
+    _crossings(
         [
             ("the generating curve", p, s),
             ("wall lam_min", w_lo, s),
@@ -89,14 +93,43 @@ def validate(curve: Curve, width: Width) -> None:
     )
 
 
-def _check_crossings(lines: list[tuple[str, FloatArray, FloatArray]]) -> None:
-    """Raise on the first proper crossing among the polylines (name, points, arc lengths)."""
+Lines = list[tuple[str, FloatArray, FloatArray]]
+
+
+@functools.cache
+def _kernel_module() -> Any:
+    """``tube.crossings_kernel`` if numba can be imported, else None."""
+    try:
+        from tube import crossings_kernel
+    except ImportError:  # no numba: the numpy check alone
+        return None
+    return crossings_kernel
+
+
+def _segments(lines: Lines) -> tuple[FloatArray, ...]:
+    """The polylines' segments: starts, ends (S, 2), polyline, index on it, s, length."""
     a = np.vstack([pts[:-1] for _, pts, _ in lines])
     b = np.vstack([pts[1:] for _, pts, _ in lines])
     line = np.concatenate([np.full(len(pts) - 1, k) for k, (_, pts, _) in enumerate(lines)])
     seg = np.concatenate([np.arange(len(pts) - 1) for _, pts, _ in lines])
     s_seg = np.concatenate([s[:-1] for _, _, s in lines])
-    length = np.hypot(*(b - a).T)
+    return a, b, line, seg, s_seg, np.hypot(*(b - a).T)
+
+
+def _crossings(lines: Lines) -> None:
+    """``_check_crossings``; from COMPILED_SEGMENTS segments on, only if the compiled check
+    (``tube.crossings_kernel``: the same pairs and more, the same test) finds one."""
+    kernel = _kernel_module() if sum(len(p) - 1 for _, p, _ in lines) >= COMPILED_SEGMENTS else None
+    if kernel is not None:
+        a, b, line, seg, _, length = _segments(lines)
+        if not kernel.any_crossing(a, b, line, seg, length, 1.0001 * float(length.max())):
+            return
+    _check_crossings(lines)
+
+
+def _check_crossings(lines: Lines) -> None:
+    """Raise on the first proper crossing among the polylines (name, points, arc lengths)."""
+    a, b, line, seg, s_seg, length = _segments(lines)
     tree = cKDTree(0.5 * (a + b))
     pairs = tree.query_pairs(1.0001 * float(length.max()), output_type="ndarray")
     if not len(pairs):
