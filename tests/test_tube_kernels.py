@@ -129,7 +129,7 @@ def test_compiled_curve_eval_and_frame_are_numpy_s(
 
 @pytest.mark.parametrize("name", [*(n for n in presets.names() if n != "dense"), "dense 2 km"])
 def test_compiled_near_table_is_numpy_s(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    """``tube.walls_kernel``: the walls' near table, to the bit (and the KD-tree of the
+    """``tube.walls_kernel``: the walls' pieces and near table, to the bit (and the KD-tree of the
     general search, built on first use, answers as before)."""
     t = presets.dense_tube(2000.0) if name == "dense 2 km" else presets.get(name)
     built = {}
@@ -138,6 +138,7 @@ def test_compiled_near_table_is_numpy_s(name: str, monkeypatch: pytest.MonkeyPat
             m.setattr(walls, "COMPILED_PIECES", cells)
             built[cells] = walls.Walls(t.curve, t.width, extend=2.0 * t._projector.reach + 1.0)
     a, b = built[1 << 62], built[0]
+    assert a._pieces.tobytes() == b._pieces.tobytes()
     assert a._near_table.shape == b._near_table.shape
     assert a._near_table.tobytes() == b._near_table.tobytes()
     assert a._bend_levels.tobytes() == b._bend_levels.tobytes()

@@ -102,9 +102,9 @@ def _taylor(
 
 
 def _doubles(values: FloatArray) -> array[float]:
-    """``array("d", values.tolist())``, without the list."""
+    """``array("d", values.tolist())``, without the list (nor a bytes copy)."""
     out = array("d")
-    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).data.cast("B"))
     return out
 
 
@@ -119,7 +119,6 @@ class Projector:
         n = int(math.ceil((length + 2 * ext) / SAMPLE_DS))
         self._sample_s = np.linspace(-ext, length + ext, n + 1)
         self._samples = curve.point(self._sample_s)
-        self._tree = cKDTree(self._samples)
         self._breaks = curve.breaks_py
         self._section_one = width.section_one
         self._knots = curve.knots()  # piece k + 1 holds s_k <= s < s_(k+1) (searchsorted)
@@ -159,6 +158,11 @@ class Projector:
             fast_iter=FAST_ITER,
             fallback_iter=FALLBACK_ITER,
         )
+
+    @functools.cached_property
+    def _tree(self) -> cKDTree:
+        """KD-tree of the curve samples (step 4's candidates), built on first use."""
+        return cKDTree(self._samples)
 
     @functools.cached_property
     def _rows(self) -> list[tuple[float, ...]]:

@@ -157,10 +157,14 @@ class Walls:
         w, dw = self.points, np.vstack(der)
         h = np.diff(self.s)[:, None]
         # Cubic Hermite of piece j (samples j, j + 1), tau in [0, 1]: a3 tau^3 + ... + a0.
-        a1 = h * dw[:-1]
-        a2 = 3.0 * (w[1:] - w[:-1]) - h * (2.0 * dw[:-1] + dw[1:])
-        a3 = 2.0 * (w[:-1] - w[1:]) + h * (dw[:-1] + dw[1:])
-        self._pieces = np.hstack([a3, a2, a1, w[:-1]])  # (N - 1, 8)
+        kernel = _compiled_near(len(h))
+        if kernel is not None:  # the same pieces, in one compiled pass (tube.walls_kernel)
+            self._pieces = kernel.hermite_pieces(w, dw, h[:, 0])
+        else:
+            a1 = h * dw[:-1]
+            a2 = 3.0 * (w[1:] - w[:-1]) - h * (2.0 * dw[:-1] + dw[1:])
+            a3 = 2.0 * (w[:-1] - w[1:]) + h * (dw[:-1] + dw[1:])
+            self._pieces = np.hstack([a3, a2, a1, w[:-1]])  # (N - 1, 8)
         m = len(s)
         # The pieces either side of each sample (-1: none). No piece joins the two walls;
         # a one-sided pair at 0 or L spans no length, so both of its samples share the

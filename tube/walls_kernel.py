@@ -1,4 +1,8 @@
-"""The walls' ``distance_near`` table (``tube.walls``) filled in compiled code (numba).
+"""The walls' pieces and ``distance_near`` table (``tube.walls``) in compiled code (numba).
+
+:func:`hermite_pieces` writes the cubic Hermite pieces through the wall samples (a3, a2,
+a1, a0 per axis, each numpy's expression) in one pass instead of a dozen array passes and
+an ``hstack``.
 
 ``Walls._build_near`` gathers the non-empty pieces of both walls and rewrites each cubic
 in u = s - s_j (b3 = a3 / h^3, b2 = a2 / h^2, b1 = a1 / h) with its derivatives' Horner
@@ -47,6 +51,31 @@ def _fill(
         table[24, c] = s[j]
 
 
+@njit(cache=True, error_model="numpy")
+def _hermite(w: FloatArray, dw: FloatArray, h: FloatArray, pieces: FloatArray) -> None:
+    for j in range(len(h)):
+        hj = h[j]
+        for axis in range(2):
+            w0, w1, d0, d1 = w[j, axis], w[j + 1, axis], dw[j, axis], dw[j + 1, axis]
+            pieces[j, axis] = 2.0 * (w0 - w1) + hj * (d0 + d1)  # a3
+            pieces[j, 2 + axis] = 3.0 * (w1 - w0) - hj * (2.0 * d0 + d1)  # a2
+            pieces[j, 4 + axis] = hj * d0  # a1
+            pieces[j, 6 + axis] = w0  # a0
+
+
+def hermite_pieces(w: FloatArray, dw: FloatArray, h: FloatArray) -> FloatArray:
+    """``Walls``' cubic Hermite pieces (N - 1, 8) (a3x a3y a2x a2y a1x a1y a0x a0y) through
+    the samples w (N, 2) with derivatives dw (N, 2), h (N - 1,) apart [m]."""
+    pieces = np.empty((len(h), 8))
+    _hermite(
+        np.ascontiguousarray(w, dtype=np.float64),
+        np.ascontiguousarray(dw, dtype=np.float64),
+        np.ascontiguousarray(h, dtype=np.float64),
+        pieces,
+    )
+    return pieces
+
+
 def near_table(
     pieces: FloatArray, h: FloatArray, s: FloatArray, both: NDArray[np.intp]
 ) -> FloatArray:
@@ -66,3 +95,4 @@ def near_table(
 
 if __name__ == "__main__":  # compile (or load) the kernel: `make kernels`
     near_table(np.ones((3, 8)), np.ones(3), np.arange(4.0), np.arange(3))
+    hermite_pieces(np.ones((3, 2)), np.ones((3, 2)), np.ones(2))
