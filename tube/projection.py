@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from tube import blocks
 from tube.curve import Curve
 from tube.errors import TubeError
 from tube.frame import Frame, FramePoint
@@ -57,7 +58,6 @@ SEED_STRIDE = 5  # the grid build seeds from every 5th sample
 SEED_CHUNK = 1 << 16  # cell centres per Newton batch of the grid build
 CELL_MIN, CELL_MAX, MAX_CELLS = 0.05, 0.25, 1 << 16  # seed-grid cell size [m] and count
 BLOCK = 1.0  # size of the blocks over which cells are flagged single [m]
-BLOCK_CHUNK = 1 << 14  # blocks per KD-tree of the single-block search
 SPLIT_MIN = 64  # from this many points on, Newton's few stragglers go on on their own
 _ROTATE = np.array([[-1.0], [1.0]])  # (t_y, t_x) -> n_c = (-t_y, t_x)
 COMPILED_CELLS = 1 << 18  # from this many cells on, the seed grid is compiled (if numba is)
@@ -213,13 +213,10 @@ class Projector:
 
     def _seed_grid_compiled(self, gx: FloatArray, gy: FloatArray, table: FloatArray) -> None:
         """The seed models of the cells gx x gy into ``table`` by ``tube.seed_grid`` (the
-        same bits as ``_seed_model``); the cells whose nearest coarse sample is tied take
-        ``_seed_model`` (the KD-tree's choice)."""
-        kernel = _compiled_seed_grid()
-        assert kernel is not None
+        same bits as ``_seed_model``, which takes the cells whose nearest sample is tied)."""
         settings = (STEP_TOL, STEP_MAX, FPRIME_MIN, FALLBACK_ITER)
         samples, sample_s = self._samples[::SEED_STRIDE], self._sample_s[::SEED_STRIDE]
-        tie = kernel.seed_models(
+        tie = _compiled_seed_grid().seed_models(
             gx, gy, samples, sample_s, self._knots, self._table, settings, table
         )
         rows, cols = np.nonzero(tie)
@@ -229,62 +226,15 @@ class Projector:
                 table[k, 1 + rows, 1 + cols] = values
 
     def _single_blocks(self, x0: float, y0: float, size: float, bx: int, by: int) -> NDArray:
-        """(by, bx) bool: the samples near each block form one run with max|kappa| reach < 1."""
-        centres = np.column_stack(
-            [
-                np.tile(x0 + (np.arange(bx) + 0.5) * size, by),
-                np.repeat(y0 + (np.arange(by) + 0.5) * size, bx),
-            ]
-        )
+        """(by, bx) bool: the samples near each block form one run with max|kappa| reach < 1
+        (``tube.blocks``; on a large grid its runs counted by ``tube.seed_grid``)."""
+        cells = self._grid[3] * self._grid[4]
+        kernel = _compiled_seed_grid() if cells >= COMPILED_CELLS else None
         radius = self.reach + SAMPLE_DS + size * math.sqrt(0.5)
         kappa = np.abs(self.curve.kappa(self._sample_s))
-        curvy = float(kappa.max()) * self.reach >= 1.0
-        # The samples within radius of each block, as (block, sample) index pairs: a block
-        # is single when its samples are one run of consecutive indices (count = hi - lo + 1).
-        # The pairs come from the KD-trees of the blocks and the samples in C (no Python list
-        # per block), a chunk of blocks at a time; the same pairs as query_ball_point's. On
-        # a large grid, a compiled bucket scan counts them (a sample within a relative 1e-9
-        # of the radius leaves its block to the KD-trees).
-        n, cells = len(centres), self._grid[3] * self._grid[4]
-        kernel = _compiled_seed_grid() if cells >= COMPILED_CELLS else None
-        if kernel is not None:  # the same runs by a bucket scan (tube.seed_grid)
-            cx, cy = centres[:bx, 0], centres[::bx, 1]
-            count, lo, hi, unsure = kernel.block_runs(cx, cy, radius, self._samples)
-            redo = np.flatnonzero(unsure)  # a sample at the radius: the KD-tree's pairs
-            if redo.size:
-                c, lo_r, hi_r = self._block_pairs(centres[redo], radius)
-                count[redo], lo[redo], hi[redo] = c, lo_r, hi_r
-        else:
-            count, lo, hi = self._block_pairs(centres, radius)
-        out = np.ones(n, dtype=bool)
-        some = np.flatnonzero(count)
-        if some.size:
-            lo, hi = lo[some], hi[some]
-            bad = hi - lo + 1 != count[some]
-            if curvy:  # and max |kappa| reach < 1 over the run (tight bends only)
-                for i in np.flatnonzero(~bad).tolist():
-                    bad[i] = float(kappa[lo[i] : hi[i] + 1].max()) * self.reach >= 1.0
-            out[some[bad]] = False
-        return out.reshape(by, bx)
-
-    def _block_pairs(
-        self, centres: FloatArray, radius: float
-    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
-        """Per centre (B, 2): the number of samples within radius [m], their lowest and
-        highest index (-1 and the largest intp if none), from the KD-trees' pairs."""
-        n = len(centres)
-        count = np.zeros(n, dtype=np.intp)
-        lo = np.full(n, np.iinfo(np.intp).max, dtype=np.intp)
-        hi = np.full(n, -1, dtype=np.intp)
-        for b0 in range(0, n, BLOCK_CHUNK):
-            at = slice(b0, min(n, b0 + BLOCK_CHUNK))
-            part = cKDTree(centres[at])
-            pairs = part.sparse_distance_matrix(self._tree, radius, output_type="ndarray")
-            i, j = pairs["i"], pairs["j"]
-            count[at] = np.bincount(i, minlength=at.stop - at.start)
-            np.minimum.at(lo[at], i, j)
-            np.maximum.at(hi[at], i, j)
-        return count, lo, hi
+        return blocks.single_blocks(
+            (x0, y0, size, bx, by), radius, self.reach, self._samples, kappa, self._tree, kernel
+        )
 
     def _seed_model(self, centres: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The linear model s ~ a + b_x x + b_y y of cells with these centres (M, 2): the
