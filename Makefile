@@ -22,8 +22,12 @@ $(STAMP): pyproject.toml constraints.txt
 # The numba kernels compiled into numba's on-disk cache, as a build step of the set-up
 # (docs/METHODS.md 4.6: about 80 s on the slow 2-core AMD EPYC, once per clone); a
 # changed kernel source recompiles on its first use, so this only moves the cost.
-$(KERNELS): $(STAMP) $(wildcard controllers/compiled/*.py)
+$(KERNELS): $(STAMP) $(wildcard controllers/compiled/*.py tube/*_kernel.py tube/seed_grid.py)
 	$(BIN)/python -m controllers.compiled >/dev/null
+	$(BIN)/python -m tube.seed_grid
+	$(BIN)/python -m tube.curve_kernel
+	$(BIN)/python -m tube.walls_kernel
+	$(BIN)/python -m tube.crossings_kernel
 	touch $(KERNELS)
 
 kernels: $(KERNELS)

@@ -32,11 +32,13 @@ import functools
 import math
 from array import array
 from bisect import bisect_right
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from tube import blocks
 from tube.curve import Curve
 from tube.errors import TubeError
 from tube.frame import Frame, FramePoint
@@ -56,9 +58,19 @@ SEED_STRIDE = 5  # the grid build seeds from every 5th sample
 SEED_CHUNK = 1 << 16  # cell centres per Newton batch of the grid build
 CELL_MIN, CELL_MAX, MAX_CELLS = 0.05, 0.25, 1 << 16  # seed-grid cell size [m] and count
 BLOCK = 1.0  # size of the blocks over which cells are flagged single [m]
-BLOCK_CHUNK = 1 << 14  # blocks per KD-tree of the single-block search
 SPLIT_MIN = 64  # from this many points on, Newton's few stragglers go on on their own
 _ROTATE = np.array([[-1.0], [1.0]])  # (t_y, t_x) -> n_c = (-t_y, t_x)
+COMPILED_CELLS = 1 << 18  # from this many cells on, the seed grid is compiled (if numba is)
+
+
+@functools.cache
+def _compiled_seed_grid() -> Any:
+    """``tube.seed_grid`` if numba can be imported, else None (the numpy path then)."""
+    try:
+        from tube import seed_grid
+    except ImportError:  # no numba
+        return None
+    return seed_grid
 
 
 def _horner_table(curve: Curve) -> FloatArray:
@@ -90,9 +102,9 @@ def _taylor(
 
 
 def _doubles(values: FloatArray) -> array[float]:
-    """``array("d", values.tolist())``, without the list."""
+    """``array("d", values.tolist())``, without the list (nor a bytes copy)."""
     out = array("d")
-    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).data.cast("B"))
     return out
 
 
@@ -107,7 +119,6 @@ class Projector:
         n = int(math.ceil((length + 2 * ext) / SAMPLE_DS))
         self._sample_s = np.linspace(-ext, length + ext, n + 1)
         self._samples = curve.point(self._sample_s)
-        self._tree = cKDTree(self._samples)
         self._breaks = curve.breaks_py
         self._section_one = width.section_one
         self._knots = curve.knots()  # piece k + 1 holds s_k <= s < s_(k+1) (searchsorted)
@@ -149,6 +160,11 @@ class Projector:
         )
 
     @functools.cached_property
+    def _tree(self) -> cKDTree:
+        """KD-tree of the curve samples (step 4's candidates), built on first use."""
+        return cKDTree(self._samples)
+
+    @functools.cached_property
     def _rows(self) -> list[tuple[float, ...]]:
         """``Curve.rows_py``, read on the scalar path's first call (then a plain attribute)."""
         return self.curve.rows_py
@@ -175,12 +191,16 @@ class Projector:
         # seed models are written into it chunk by chunk (no full-grid temporaries).
         table = np.zeros((5, ny + 2, nx + 2))
         table[3], table[4] = np.inf, -1.0
-        rows_per_chunk = max(1, SEED_CHUNK // nx)
-        for r0 in range(0, ny, rows_per_chunk):  # the cells row by row, in chunks
-            rows = gy[r0 : r0 + rows_per_chunk]
-            model = self._seed_model(np.column_stack([np.tile(gx, len(rows)), np.repeat(rows, nx)]))
-            for k, values in enumerate(model):
-                table[k, 1 + r0 : 1 + r0 + len(rows), 1:-1] = values.reshape(len(rows), nx)
+        if nx * ny >= COMPILED_CELLS and _compiled_seed_grid() is not None:
+            self._seed_grid_compiled(gx, gy, table)
+        else:
+            rows_per_chunk = max(1, SEED_CHUNK // nx)
+            for r0 in range(0, ny, rows_per_chunk):  # the cells row by row, in chunks
+                rows = gy[r0 : r0 + rows_per_chunk]
+                centres = np.column_stack([np.tile(gx, len(rows)), np.repeat(rows, nx)])
+                model = self._seed_model(centres)
+                for k, values in enumerate(model):
+                    table[k, 1 + r0 : 1 + r0 + len(rows), 1:-1] = values.reshape(len(rows), nx)
         self._seed_py = tuple(_doubles(table[k, 1:-1, 1:-1]) for k in range(3))
         single = self._single_blocks(x0, y0, cell * block, nx // block, ny // block)
         cells = np.repeat(np.repeat(single, block, axis=0), block, axis=1)
@@ -191,43 +211,30 @@ class Projector:
         self._grid_origin = np.array([[x0], [y0]])
         self._grid_last = np.array([[nx], [ny]], dtype=float)  # floor(g) clipped to [-1, n]
 
-    def _single_blocks(self, x0: float, y0: float, size: float, bx: int, by: int) -> NDArray:
-        """(by, bx) bool: the samples near each block form one run with max|kappa| reach < 1."""
-        centres = np.column_stack(
-            [
-                np.tile(x0 + (np.arange(bx) + 0.5) * size, by),
-                np.repeat(y0 + (np.arange(by) + 0.5) * size, bx),
-            ]
+    def _seed_grid_compiled(self, gx: FloatArray, gy: FloatArray, table: FloatArray) -> None:
+        """The seed models of the cells gx x gy into ``table`` by ``tube.seed_grid`` (the
+        same bits as ``_seed_model``, which takes the cells whose nearest sample is tied)."""
+        settings = (STEP_TOL, STEP_MAX, FPRIME_MIN, FALLBACK_ITER)
+        samples, sample_s = self._samples[::SEED_STRIDE], self._sample_s[::SEED_STRIDE]
+        tie = _compiled_seed_grid().seed_models(
+            gx, gy, samples, sample_s, self._knots, self._table, settings, table
         )
+        rows, cols = np.nonzero(tie)
+        if rows.size:
+            model = self._seed_model(np.column_stack([gx[cols], gy[rows]]))
+            for k, values in enumerate(model):
+                table[k, 1 + rows, 1 + cols] = values
+
+    def _single_blocks(self, x0: float, y0: float, size: float, bx: int, by: int) -> NDArray:
+        """(by, bx) bool: the samples near each block form one run with max|kappa| reach < 1
+        (``tube.blocks``; on a large grid its runs counted by ``tube.seed_grid``)."""
+        cells = self._grid[3] * self._grid[4]
+        kernel = _compiled_seed_grid() if cells >= COMPILED_CELLS else None
         radius = self.reach + SAMPLE_DS + size * math.sqrt(0.5)
         kappa = np.abs(self.curve.kappa(self._sample_s))
-        curvy = float(kappa.max()) * self.reach >= 1.0
-        # The samples within radius of each block, as (block, sample) index pairs: a block
-        # is single when its samples are one run of consecutive indices (count = hi - lo + 1).
-        # The pairs come from the KD-trees of the blocks and the samples in C (no Python list
-        # per block), a chunk of blocks at a time; the same pairs as query_ball_point's.
-        n = len(centres)
-        count = np.zeros(n, dtype=np.intp)
-        lo = np.full(n, np.iinfo(np.intp).max, dtype=np.intp)
-        hi = np.full(n, -1, dtype=np.intp)
-        for b0 in range(0, n, BLOCK_CHUNK):
-            at = slice(b0, min(n, b0 + BLOCK_CHUNK))
-            part = cKDTree(centres[at])
-            pairs = part.sparse_distance_matrix(self._tree, radius, output_type="ndarray")
-            i, j = pairs["i"], pairs["j"]
-            count[at] = np.bincount(i, minlength=at.stop - at.start)
-            np.minimum.at(lo[at], i, j)
-            np.maximum.at(hi[at], i, j)
-        out = np.ones(n, dtype=bool)
-        some = np.flatnonzero(count)
-        if some.size:
-            lo, hi = lo[some], hi[some]
-            bad = hi - lo + 1 != count[some]
-            if curvy:  # and max |kappa| reach < 1 over the run (tight bends only)
-                for i in np.flatnonzero(~bad).tolist():
-                    bad[i] = float(kappa[lo[i] : hi[i] + 1].max()) * self.reach >= 1.0
-            out[some[bad]] = False
-        return out.reshape(by, bx)
+        return blocks.single_blocks(
+            (x0, y0, size, bx, by), radius, self.reach, self._samples, kappa, self._tree, kernel
+        )
 
     def _seed_model(self, centres: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The linear model s ~ a + b_x x + b_y y of cells with these centres (M, 2): the
