@@ -11,10 +11,10 @@ terms left to right, as numpy reduces them):
    cubic cells over the samples lists, per cell, the runs of sample indices that can be
    nearest to some point of the cell (:func:`seed_runs`: by the triangle inequality, the
    samples within d0 + 2 h of the cell's centre, d0 the centre's nearest-sample distance
-   and h the cell's half diagonal, kept where their distance to the cell is at most the
-   smallest distance from any sample to the cell's farthest corner), so the nearest
-   sample is the nearest one of those runs, exactly; a point off the grid, or in a cell
-   no point of which has a sample within reach, scans every sample;
+   and h the cell's half diagonal: for p in the cell the nearest sample lies within
+   d0 + h of p), so the nearest sample is the nearest one of those runs, exactly; a point
+   off the grid, or in a cell no point of which has a sample within reach, scans every
+   sample;
 2. Newton on f(s) = (c(s) - p)^T c'(s) with the safeguards of ``tube.projection``;
 3. acceptance: converged with d_t >= 0;
 4. else the fallback: Newton from the nearest sample of every run of consecutive samples
@@ -136,33 +136,26 @@ def seed_runs(
     edge = max(CELL_MIN, float(np.prod(span) / CELLS_MAX) ** (1.0 / 3.0))
     n = np.maximum(1, np.ceil(span / edge).astype(int))
     k = np.indices(n[::-1]).reshape(3, -1)[::-1].T  # (kx, ky, kz), cell order
-    lower = lo + edge * k
-    centre = lower + 0.5 * edge
+    centre = lo + edge * k + 0.5 * edge
     half = 0.5 * math.sqrt(3.0) * edge
     tree = cKDTree(samples)
     d0 = tree.query(centre)[0]
     near = np.flatnonzero(d0 - half <= reach)  # some point of the cell may be within reach
-    lists = tree.query_ball_point(centre[near], d0[near] + 2.0 * half + 1e-9, return_sorted=True)
-    counts = np.array([len(x) for x in lists], dtype=np.intp)
-    owner = np.repeat(np.arange(len(near)), counts)
-    idx = np.concatenate([np.asarray(x, dtype=np.intp) for x in lists]) if len(near) else owner
-    q = samples[idx]
-    box_lo, box_hi = lower[near][owner], lower[near][owner] + edge
-    gap = np.maximum(np.maximum(box_lo - q, q - box_hi), 0.0)
-    mind = np.sqrt(np.sum(gap * gap, axis=1))  # distance from the sample to the cell
-    far = np.maximum(np.abs(q - box_lo), np.abs(q - box_hi))
-    maxd = np.sqrt(np.sum(far * far, axis=1))  # to the cell's farthest corner
-    bound = np.full(len(near), np.inf)
-    np.minimum.at(bound, owner, maxd)
-    keep = mind <= bound[owner] * (1.0 + 1e-12) + 1e-12  # rounding: keep the boundary
+    radius = d0[near] + 2.0 * half + 1e-9  # (rounding: keep the boundary)
+    pairs = cKDTree(centre[near]).sparse_distance_matrix(
+        tree, float(radius.max(initial=0.0)), output_type="ndarray"
+    )
+    owner, idx = pairs["i"].astype(np.intp), pairs["j"].astype(np.intp)
+    keep = pairs["v"] <= radius[owner]
     owner, idx = owner[keep], idx[keep]
+    order = np.lexsort((idx, owner))
+    owner, idx = owner[order], idx[order]
     start = np.ones(len(idx), dtype=bool)
     start[1:] = (owner[1:] != owner[:-1]) | (idx[1:] - idx[:-1] != 1)
     first = np.flatnonzero(start)
     end = np.append(first[1:], len(idx))
     runs = np.column_stack((idx[first], idx[end - 1] + 1)).astype(float)
-    per_cell = np.zeros(int(np.prod(n)), dtype=np.intp)
-    np.add.at(per_cell, near[owner[first]], 1)
+    per_cell = np.bincount(near[owner[first]], minlength=int(np.prod(n)))
     cells = np.concatenate(([0], np.cumsum(per_cell))).astype(float)
     grid = (float(lo[0]), float(lo[1]), float(lo[2]), 1.0 / edge, int(n[0]), int(n[1]), int(n[2]))
     return grid, cells, runs.ravel()
