@@ -20,8 +20,9 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 # The numba kernels compiled into numba's on-disk cache, as a build step of the set-up
-# (docs/METHODS.md 4.6: about 80 s on the slow 2-core AMD EPYC, once per clone); a
-# changed kernel source recompiles on its first use, so this only moves the cost.
+# (docs/METHODS.md 4.6: about 80 s on the slow 2-core AMD EPYC, the 3-D kernels about a
+# third more, once per clone); a changed kernel source recompiles on its first use, so
+# this only moves the cost.
 kernels:
 	$(BIN)/python -m controllers.compiled >/dev/null
 

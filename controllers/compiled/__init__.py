@@ -136,12 +136,12 @@ def _warm_up_3d(s: NDArray[np.float64], lam: NDArray[np.float64], v: Any) -> dic
     from controllers.neighbours import find_neighbours
     from tube import presets3d
 
-    tube = presets3d.get("helix-3d")
+    tube: Any = presets3d.get("helix-3d")
     p = tube.point_at(s, np.column_stack((lam, 0.5 * lam)))
     out: dict[str, float] = {}
     for name in ("apf", "cbf-distributed"):
         t0 = time.perf_counter()
-        ctrl = controllers.create(name, tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
+        ctrl: Any = controllers.create(name, tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
         nb = find_neighbours(p, ctrl.sense_radius)
         ctrl.velocities(p, v, nb)
         ctrl.velocity_one(p[0], v[0], p[nb.of(0)])

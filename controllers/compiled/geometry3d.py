@@ -297,7 +297,7 @@ def newton(
     return s, converged
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def margin(F: FloatArray, T: Geometry3DLayout, px: float, py: float, pz: float, s: float) -> float:
     """d_t = r_t(s) - |p - c(s)| [m] (``Projector3D.margin``)."""
     k = piece(F, T, s)
@@ -434,10 +434,10 @@ def frame_one(F: FloatArray, T: Geometry3DLayout, x: float, y: float, z: float) 
 
 @njit(cache=True)
 def frames(F: FloatArray, T: Geometry3DLayout, positions: FloatArray, out: FloatArray) -> None:
-    """Frames of every row of ``positions`` (M, 3) into ``out`` (M, 28)."""
+    """Frames of every row of ``positions`` (M, 3) into ``out`` (M, 28), one
+    :func:`frame_one` call each (a call, not a second inlined copy: compile time)."""
     for i in range(len(positions)):
-        px, py, pz = positions[i, 0], positions[i, 1], positions[i, 2]
-        fp = assemble(F, T, px, py, pz, foot_point(F, T, px, py, pz))
+        fp = frame_one(F, T, positions[i, 0], positions[i, 1], positions[i, 2])
         for c in range(FIELDS):
             out[i, c] = fp[c]
 
