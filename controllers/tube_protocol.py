@@ -13,7 +13,9 @@ the walls' pieces and certificate), and whose ``settle_distance`` finishes a wal
 distance from the compiled search (the runner's metric). ``tube.Tube`` is one, for every
 profile with a table (``ConstantWidth``, ``CosineWidth``, ``SampledWidth``). A plug-in
 tube without ``tables()`` runs ``impl="python"``; asked for ``impl="compiled"`` it gets a
-``ControllerError`` that says so when the controller is built.
+``ControllerError`` that says so when the controller is built. On a three-dimensional tube
+the compiled kernels (``controllers.compiled.geometry3d``) read ``tables()`` as a
+``tube.tables3d.TubeTables3D`` (``tube.Tube3D``'s), and the wall distance stays the tube's.
 
 Dimension: a tube's points are (M, 2) or, for a three-dimensional tube
 (``tube.Tube3D``, METHODS.md 2.10), (M, 3); its ``project_one`` then takes (x, y, z).
