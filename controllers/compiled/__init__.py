@@ -148,11 +148,10 @@ def _warm_up_3d(s: NDArray[np.float64], lam: NDArray[np.float64], v: Any) -> dic
     out: dict[str, float] = {}
     for name in ("apf", "cbf-distributed"):
         t0 = time.perf_counter()
-        ctrl = controllers.create(name, tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
+        ctrl: Any = controllers.create(name, tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
         nb = find_neighbours(p, ctrl.sense_radius)
         ctrl.velocities(p, v, nb)
         ctrl.velocity_one(p[0], v[0], p[nb.of(0)])
-        ctrl_any: Any = ctrl  # the compiled apf and cbf-distributed have .compiled
-        ctrl_any.compiled.timed_distributed(p, v, nb)
+        ctrl.compiled.timed_distributed(p, v, nb)
         out[f"{name} 3d"] = time.perf_counter() - t0
     return out
