@@ -9,7 +9,7 @@ terms left to right, as numpy reduces them):
 
 1. the seed: the nearest curve sample (the python path asks its KD-tree). Here a grid of
    cubic cells over the samples lists, per cell, the runs of sample indices that can be
-   nearest to some point of the cell (:func:`seed_runs`: by the triangle inequality, the
+   nearest to some point of the cell (``seed_grid3d.seed_runs``: by the triangle inequality, the
    samples within d0 + 2 h of the cell's centre, d0 the centre's nearest-sample distance
    and h the cell's half diagonal: for p in the cell the nearest sample lies within
    d0 + h of p), so the nearest sample is the nearest one of those runs, exactly; a point
@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 from controllers.base import ControllerError
 from controllers.compiled.cache import check_cache
 from controllers.compiled.geometry import bisect_right, pack
+from controllers.compiled.seed_grid3d import seed_runs
 from tube import Frame3D, TubeError, WidthKind
 
 FloatArray = NDArray[np.float64]
@@ -55,8 +56,6 @@ CONSTANT, COSINE, SAMPLED = 0, 1, 2  # width kinds (as geometry's)
 KIND = {WidthKind.CONSTANT: CONSTANT, WidthKind.COSINE: COSINE, WidthKind.SAMPLED: SAMPLED}
 ROW = 61  # a piece: 54 Horner coefficients (level-major, 9 per level), origin, t0 xyz, n0 xyz
 ORIGIN, FRAME_T, FRAME_N = 54, 55, 58
-CELL_MIN = 0.4  # the seed grid's smallest cell edge [m]
-CELLS_MAX = 2_000_000  # its most cells (the edge grows beyond)
 
 
 class Geometry3DLayout(NamedTuple):
@@ -120,45 +119,6 @@ def tables_of3d(tube: Any) -> Any:
             f"{type(tube).__name__}'s gave a {type(tables).__name__}"
         )
     return tables
-
-
-def seed_runs(
-    samples: FloatArray, reach: float
-) -> tuple[tuple[float, float, float, float, int, int, int], FloatArray, FloatArray]:
-    """The seed grid of step 1 (module docstring): ((x0, y0, z0, inv, nx, ny, nz), cells,
-    runs). cells (n_cells + 1,): cell c's runs are runs[2 cells[c] : 2 cells[c + 1]]
-    (none: scan every sample); runs: (first, end) pairs of sample indices, in index order.
-    Cell c = (k z * ny + k y) * nx + k x."""
-    from scipy.spatial import cKDTree
-
-    lo = samples.min(axis=0) - reach
-    span = samples.max(axis=0) + reach - lo
-    edge = max(CELL_MIN, float(np.prod(span) / CELLS_MAX) ** (1.0 / 3.0))
-    n = np.maximum(1, np.ceil(span / edge).astype(int))
-    k = np.indices(n[::-1]).reshape(3, -1)[::-1].T  # (kx, ky, kz), cell order
-    centre = lo + edge * k + 0.5 * edge
-    half = 0.5 * math.sqrt(3.0) * edge
-    tree = cKDTree(samples)
-    d0 = tree.query(centre)[0]
-    near = np.flatnonzero(d0 - half <= reach)  # some point of the cell may be within reach
-    radius = d0[near] + 2.0 * half + 1e-9  # (rounding: keep the boundary)
-    pairs = cKDTree(centre[near]).sparse_distance_matrix(
-        tree, float(radius.max(initial=0.0)), output_type="ndarray"
-    )
-    owner, idx = pairs["i"].astype(np.intp), pairs["j"].astype(np.intp)
-    keep = pairs["v"] <= radius[owner]
-    owner, idx = owner[keep], idx[keep]
-    order = np.lexsort((idx, owner))
-    owner, idx = owner[order], idx[order]
-    start = np.ones(len(idx), dtype=bool)
-    start[1:] = (owner[1:] != owner[:-1]) | (idx[1:] - idx[:-1] != 1)
-    first = np.flatnonzero(start)
-    end = np.append(first[1:], len(idx))
-    runs = np.column_stack((idx[first], idx[end - 1] + 1)).astype(float)
-    per_cell = np.bincount(near[owner[first]], minlength=int(np.prod(n)))
-    cells = np.concatenate(([0], np.cumsum(per_cell))).astype(float)
-    grid = (float(lo[0]), float(lo[1]), float(lo[2]), 1.0 / edge, int(n[0]), int(n[1]), int(n[2]))
-    return grid, cells, runs.ravel()
 
 
 def tube_tables3d(tube: Any) -> tuple[FloatArray, Geometry3DLayout]:
