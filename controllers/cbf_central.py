@@ -126,7 +126,7 @@ class CBFCentral(CBFBase):
         self._last_v: FloatArray | None = None
         self.compiled: Any = None  # the compiled calls (impl=compiled)
         if self.impl == "compiled":
-            from controllers.compiled.central_kernel import CompiledCentral
+            from controllers.compiled.central import CompiledCentral
 
             self.compiled = CompiledCentral(self)
 

@@ -214,10 +214,11 @@ def test_safety_plan_has_defaults_and_variants() -> None:
     assert len(default) == len(plan.scenarios) * 3
     relax = {k["relax"] for k in keys if k["controller"] == "cbf-central"}
     assert relax == {"none", "quadratic", "l1"}
+    assert plan.three_d is not None
     stress = {(k["scenario"], k["controller"], k["relax"]) for k in keys} - {
         (k["scenario"], k["controller"], k["relax"])
         for k in keys
-        if k["scenario"] in plan.scenarios
+        if k["scenario"] in plan.scenarios + plan.three_d.safety_scenarios
     }
     assert stress == {
         (s, c, "none") for s in plan.stress_scenarios for c in ("cbf-central", "cbf-distributed")
@@ -227,7 +228,14 @@ def test_safety_plan_has_defaults_and_variants() -> None:
     assert forms == {(s, "all", n) for s in plan.scenarios for n in range(plan.pair_seeds)}
     assert {k["relax"] for k in keys if k["pairs"] == "all"} == {"none"}
     assert {k["pairs"] for k in keys if k["controller"] != "cbf-central"} == {schema.NA}
-    # every controller with a compiled impl runs in it (plan.loop_impl); cbf-central has none
+    # the 3-D set: every controller on helix-3d, cbf-central its own seeds
+    helix = [k for k in keys if k["scenario"] in plan.three_d.safety_scenarios]
+    assert {k["controller"] for k in helix} == set(defaults.CONTROLLERS)
+    seeds = {c: {k["seed"] for k in helix if k["controller"] == c} for c in defaults.CONTROLLERS}
+    assert seeds["apf"] == set(range(plan.three_d.seeds))
+    assert seeds["cbf-central"] == set(range(plan.three_d.central_seeds))
+    # every controller with a compiled impl runs in it (plan.loop_impl), cbf-central keeps
+    # python (its compiled call is the decomposed QP: KEEP_DEFAULT_IN_LOOPS)
     impls = {(k["controller"], k["impl"]) for k in keys}
     assert impls == {
         ("apf", "compiled"),

@@ -313,7 +313,7 @@ def test_timing_figure_has_a_compiled_row(sampled_run: Path) -> None:
         "APF centralized, compiled",
         "APF distributed, compiled",
         "CBF distributed, compiled",
-        "CBF centralized (python only)",
+        "CBF centralized (python)",  # a stand-in: this folder has no compiled cbf-central
     ]
     python_only = data.table[data.table["impl"] == "python"].drop(columns="_cell")
     fig = report_figures.timing_figure(claims.TimingData(python_only))

@@ -4,7 +4,8 @@ Phases, into ``out`` (``tubebench bench --out``, default ``bench.defaults.OUT``)
 in its own module:
 
 1. timing (``timing.csv``), serial: :mod:`bench.job.timing_phase`; then its
-   three-dimensional series (``timing_3d``, the plan's ``three_d``), serial too;
+   three-dimensional series (``timing_3d``, the plan's ``three_d``), serial too:
+   :mod:`bench.job.timing3d_phase`;
 2. simulation figures (``figures/sim/<controller>/``) and the side-by-side animation
    (``figures/animation.mp4``): :mod:`bench.job.figures_phase`;
 3. the two APF forms compared (``apf_forms.csv``): :mod:`bench.job.apf_forms_phase`;
@@ -48,7 +49,8 @@ from bench.job.plan import DEFAULT, FULL, QUICK, BenchPlan
 from bench.job.reference import copy_reference
 from bench.job.robustness_phase import run_robustness
 from bench.job.safety_phase import run_safety
-from bench.job.timing_phase import run_timing, run_timing_3d
+from bench.job.timing3d_phase import run_timing_3d
+from bench.job.timing_phase import run_timing
 
 DEFAULT_BUDGET_MIN = 8.0  # wall-time target of a default run [min] (2-core AMD EPYC, METHODS.md 5)
 REPORT_RESERVE_S = 15.0  # kept back from the deadline for the report [s]

@@ -19,13 +19,11 @@ robots still in the tube (the *active* ones):
    *left the tube*: it is removed too, counted in ``left_tube`` and never as arrived
    (a coarse step can carry a robot far outside, where l(p) means nothing).
 
-Under a non-ideal ``bench.sim.robots.RobotModel`` (noise, latency, dropouts, a control
-period, actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1); with the
-ideal model (the default) it is the loop above, bit for bit. A compiled ``apf`` or
-``cbf-distributed`` with the ideal robot on a two-dimensional tube runs these steps in
-compiled code (``bench.sim.compiled_loop``, METHODS.md 3.3; ``run(closed_loop=...)``),
-bit for bit this loop's; on a three-dimensional tube this loop calls the compiled
-controller and measures with the compiled 3-D frames.
+Under a non-ideal ``bench.sim.robots.RobotModel`` (noise, latency, dropouts, a control period,
+actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1); with the ideal model (the
+default) it is the loop above, bit for bit. Where a compiled loop kernel runs the controller
+(``bench.sim.compiled_loop``: the ideal robot on a 2-D tube; METHODS.md 3.3) the steps run in
+compiled code, bit for bit; else this loop calls a compiled controller (3-D: its frames too).
 
 The run ends when every robot has arrived, at t_max (``timeout``), or when no
 active robot advanced ``STALL_PROGRESS_M`` of arc length within
@@ -188,8 +186,7 @@ class _ClosedLoop:
         return idx[done | left]
 
     def state_velocities(self) -> NDArray[np.float64] | None:
-        """The robots' velocity state by id (M, 2) [m/s], None where the model has none
-        (the ideal robot: the sampler keeps positions only)."""
+        """The robots' velocity state by id (M, 2) [m/s]; None: the ideal robot has none."""
         return None
 
     def stalled(self, t: float) -> bool:

@@ -61,12 +61,9 @@ if TYPE_CHECKING:
 # once: the lattice spacing 1.25 m exceeds the sensing radius r_a + r_s = 1.2 m only
 # barely, so robots of different speeds are within range after about 0.1 s. Ten
 # seconds (1000 steps) cover the crowded phase at every M.
-# dense: 1000 steps cover the crowded phase at every M; dense-3d (a 120 s run of a long
-# helix): its first 5 s, the packed start meeting and spreading (METHODS.md 5)
-DEFAULT_HORIZON_S: dict[str, float] = {
-    defaults.SCALING_SCENARIO: 10.0,
-    defaults.SCALING_SCENARIO_3D: 5.0,
-}
+# dense: 1000 steps cover its crowded phase at every M; dense-3d (a 120 s run): its first
+# 5 s, the packed start meeting and spreading (METHODS.md 5)
+DEFAULT_HORIZON_S = {defaults.SCALING_SCENARIO: 10.0, defaults.SCALING_SCENARIO_3D: 5.0}
 
 
 def default_horizon_s(scenario_name: str) -> float | None:
