@@ -336,7 +336,9 @@ DEFAULT = BenchPlan(
         qp_min_robots=50,
         safety_scenarios=defaults.SAFETY_SCENARIOS_3D,
         seeds=2,
-        central_seeds=1,
+        # cbf-central on helix-3d is python (its compiled call is 2-D): a whole run took
+        # about 70 s of one core on the idle AMD, the first safety batch's length; FULL: 3
+        central_seeds=0,
     ),
 )
 
