@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -80,16 +79,13 @@ def safety_plan_cells(plan: BenchPlan) -> list[Any]:
         )
 
     td = plan.three_d
-    if td is not None and td.safety_scenarios:  # the 3-D set: cbf-central python, fewer seeds
+    if td is not None and td.safety_scenarios:  # the 3-D set: cbf-central its own seeds
         for ctrl in defaults.CONTROLLERS:
-            three_d = safety.safety_cells(
+            cells += safety.safety_cells(
                 scenarios_=list(td.safety_scenarios),
                 controllers_=[ctrl],
                 seeds=td.central_seeds if ctrl == "cbf-central" else td.seeds,
                 t_max=plan.t_max,
-            )
-            cells += (
-                [replace(c, impl="python") for c in three_d] if ctrl == "cbf-central" else three_d
             )
 
     cells = in_loop_impl(cells, plan.loop_impl)

@@ -279,15 +279,21 @@ def _frames(
     for k, t in enumerate(frame_t):
         canvas.restore_region(background)
         pixels = []
+        near: dict[
+            int, Any
+        ] = {}  # per run: its robots within r_a + r_s (a 3-D run's views share it)
         for ax, tr, view, idx, seen, steps_bad, links, trails, discs, text in per_panel:
             pos = tr.positions[idx[k]]
             here = np.flatnonzero(~np.isnan(pos[:, 0]))
             p = view.project(pos[here])
-            if len(here) > 1:
-                pairs = cKDTree(pos[here]).query_pairs(sense, output_type="ndarray")
-                links.set_segments(p[pairs] if len(pairs) else [])
-            else:
-                links.set_segments([])
+            if id(tr) not in near:
+                near[id(tr)] = (
+                    cKDTree(pos[here]).query_pairs(sense, output_type="ndarray")
+                    if len(here) > 1
+                    else np.zeros((0, 2), dtype=np.intp)
+                )
+            pairs = near[id(tr)]
+            links.set_segments(p[pairs] if len(pairs) else [])
             hist = view.project(tr.positions[idx[max(0, k - trail_n) : k + 1]][:, here])
             trails.set_segments([hist[:, j][~np.isnan(hist[:, j, 0])] for j in range(len(here))])
             bad = seen[k, here]
