@@ -1,7 +1,8 @@
 """Claims (b) and (c) on the compiled rows (bench.claims), on synthetic data with a known truth.
 
-Like with like (METHODS.md 9): compiled against compiled decides a verdict of its own;
-the compiled APF against the python cbf-central is context.
+Like with like (METHODS.md 9): compiled against compiled decides a verdict of its own (the
+compiled cbf-central, its decomposed call, against the compiled APF); the compiled APF
+against a python cbf-central form is context.
 
 The models and helpers are those of tests/test_claims.py: the python APF adds 0.5 us
 per robot per step and the CBF 8 us; the compiled APF (``COMPILED``) adds 0.3 us, its
@@ -33,8 +34,8 @@ SUPERLINEAR = {"cbf-central": lambda m, d: 300.0 + 2.0 * m**1.5}  # (b) holds on
 
 
 def test_claim_b_on_the_compiled_apf_is_context(synthetic_run: Factory) -> None:
-    """cbf-central has no compiled implementation: the compiled APF against the python
-    CBF is shown as context, with the same statistics, and never decides."""
+    """The compiled APF against the python CBF (a mixed pairing) is shown as context, with
+    the same statistics, and never decides."""
     res = claims.claim_central_growth(data(synthetic_run, {**COMPILED, **SUPERLINEAR}))
     assert res.verdict == claims.HOLDS
     py = only(res, method="CBF centralized", scope="centralized per step")
@@ -147,3 +148,27 @@ def test_report_shows_the_impl_column_only_where_both_are_present(synthetic_run:
     python = headers({})
     assert python["b"][1:3] == ["method", "from M"] and "impl" not in python["b"]
     assert python["c"][1:3] == ["method", "along"] and "impl" not in python["c"]
+
+
+def test_a_compiled_cbf_central_a_constant_factor_slower_does_not_grow(
+    synthetic_run: Factory,
+) -> None:
+    """The compiled cbf-central (its decomposed call) is judged against the compiled APF.
+    A truth built to fool (b): a CBF 3x the compiled APF at every M grows exactly as the APF
+    does, so its growth ratio is 1, not "rapidly" (does not hold), while (a) reads the
+    factor 3 (much faster: holds)."""
+    apf = COMPILED["apf-central-compiled"]
+    models = {**COMPILED, **SUPERLINEAR, "cbf-central-compiled": lambda m, d: 3.0 * apf(m, d)}
+    d = data(synthetic_run, models)
+    where = {"method": "CBF centralized, compiled", "scope": "centralized per step, compiled"}
+    growth = only(claims.claim_central_growth(d), **where)
+    assert growth.reading == claims.HEADLINE and growth.impl == "compiled"
+    assert growth.estimate == pytest.approx(1.0, rel=0.05) and growth.lo < 1.0 < growth.hi
+    assert growth.verdict == claims.FAILS
+    faster = [
+        j
+        for j in claims.claim_apf_faster(d).judgements
+        if j.method == where["method"] and j.reading == claims.HEADLINE
+    ]
+    assert len(faster) == 1 and faster[0].impl == "compiled"
+    assert faster[0].estimate == pytest.approx(3.0, rel=0.1) and faster[0].verdict == claims.HOLDS
