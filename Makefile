@@ -9,7 +9,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: all setup kernels test lint pytest bench bench-full reference docs-figures perf-check perf-check-against perf-baseline clean
+.PHONY: all setup kernels kernel-parts test lint pytest bench bench-full reference docs-figures perf-check perf-check-against perf-baseline clean
 
 all: test
 
@@ -20,15 +20,27 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 # The numba kernels compiled into numba's on-disk cache, as a build step of the set-up
-# (docs/METHODS.md 4.6: about 80 s on the slow 2-core AMD EPYC, the 3-D kernels about a
-# third more, once per clone); a changed kernel source recompiles on its first use, so
-# this only moves the cost.
-$(KERNELS): $(STAMP) $(wildcard controllers/compiled/*.py tube/*_kernel.py tube/seed_grid.py)
-	$(BIN)/python -m controllers.compiled >/dev/null
+# (docs/METHODS.md 4.6: about 3.5 min of one core on the slow 2-core AMD EPYC, once per
+# clone); a changed kernel source recompiles on its first use, so this only moves the cost.
+# Two processes compile disjoint kernel groups side by side (make -j: each its own numba
+# cache files), after one check of the cache (a stale cache is dropped once, not by both).
+KERNEL_SOURCES := $(wildcard controllers/compiled/*.py tube/*_kernel.py tube/seed_grid.py)
+$(VENV)/.kernel-cache: $(STAMP) $(KERNEL_SOURCES)
+	$(BIN)/python -c 'from controllers.compiled import check_cache; check_cache()'
+	touch $@
+$(VENV)/.kernels-a: $(VENV)/.kernel-cache
+	$(BIN)/python -m controllers.compiled --only=apf,cbf-distributed,cbf-central >/dev/null
 	$(BIN)/python -m tube.seed_grid
 	$(BIN)/python -m tube.curve_kernel
 	$(BIN)/python -m tube.walls_kernel
 	$(BIN)/python -m tube.crossings_kernel
+	touch $@
+$(VENV)/.kernels-b: $(VENV)/.kernel-cache
+	$(BIN)/python -m controllers.compiled --only=apf-panel,3d >/dev/null
+	touch $@
+kernel-parts: $(VENV)/.kernels-a $(VENV)/.kernels-b
+$(KERNELS): $(STAMP) $(KERNEL_SOURCES)
+	$(MAKE) --no-print-directory -j2 kernel-parts
 	touch $(KERNELS)
 
 kernels: $(KERNELS)
@@ -49,9 +61,10 @@ PYTEST_WORKERS ?= logical
 pytest: $(STAMP)
 	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
-# lint (one core: mypy) beside the kernel compile (one core), then the tests on every core
+# lint (mypy) beside the kernel compile's two processes, then the tests on every core
 test: $(STAMP)
-	$(MAKE) --no-print-directory -j2 lint kernels
+	$(MAKE) --no-print-directory -j3 lint kernel-parts
+	$(MAKE) --no-print-directory kernels
 	$(MAKE) --no-print-directory pytest
 
 bench: $(STAMP) $(KERNELS)

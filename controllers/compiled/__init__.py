@@ -38,6 +38,7 @@ from controllers.defaults import IMPLS
 __all__ = [
     "COMPILED",
     "IMPLS",
+    "KERNEL_GROUPS",
     "PYTHON",
     "RobotTimes",
     "check_cache",
@@ -94,12 +95,23 @@ class RobotTimes:
                 setattr(self, name, _i64(m))
 
 
-def warm_up(closed_loop: bool = True) -> dict[str, float]:
+KERNEL_GROUPS: tuple[str, ...] = (
+    "apf",
+    "apf-panel",
+    "cbf-distributed",
+    "cbf-central",
+    "3d",
+)  # warm_up's parts
+
+
+def warm_up(closed_loop: bool = True, only: tuple[str, ...] = KERNEL_GROUPS) -> dict[str, float]:
     """Compile (or load from the cache) every kernel on a small case; seconds per controller.
 
     Its first step is :func:`check_cache` (which the kernels' tables would run anyway).
-    closed_loop: also the compiled closed loop's kernels (METHODS.md 3.3). The 3-D
-    kernels (a three-dimensional tube's apf and cbf-distributed) come last."""
+    closed_loop: also the compiled closed loop's kernels (METHODS.md 3.3); only: the
+    groups of :data:`KERNEL_GROUPS` to compile (the set-up runs two processes on disjoint
+    groups side by side, METHODS.md 4.6). The 3-D kernels (a three-dimensional tube's apf
+    and cbf-distributed, group ``3d``) come last."""
     import time
 
     import controllers
@@ -107,6 +119,11 @@ def warm_up(closed_loop: bool = True) -> dict[str, float]:
     from controllers.neighbours import find_neighbours
     from tube import presets
 
+    unknown = sorted(set(only) - set(KERNEL_GROUPS))
+    if unknown:
+        raise ControllerError(
+            f"unknown kernel group {unknown[0]!r}: the groups are {', '.join(KERNEL_GROUPS)}"
+        )
     tube = presets.get("paper-sine")
     s, lam = np.meshgrid(np.linspace(1.0, 4.0, 4), np.linspace(-1.0, 1.0, 3))
     p = tube.point_at(s.ravel(), lam.ravel())
@@ -114,6 +131,8 @@ def warm_up(closed_loop: bool = True) -> dict[str, float]:
     check_cache()
     out: dict[str, float] = {}
     for name in ("apf", "apf-panel", "cbf-distributed"):
+        if name not in only:
+            continue
         t0 = time.perf_counter()
         ctrl = controllers.create(name, tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
         nb = find_neighbours(p, ctrl.sense_radius)
@@ -126,11 +145,13 @@ def warm_up(closed_loop: bool = True) -> dict[str, float]:
         if closed_loop:
             loop.warm_up(ctrl, p, v)  # the compiled closed loop (METHODS.md 3.3)
         out[name] = time.perf_counter() - t0
-    t0 = time.perf_counter()  # cbf-central: its decomposed call (the dense solves compile with it)
-    ctrl = controllers.create("cbf-central", tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
-    ctrl.velocities(p, 3.0 * v, find_neighbours(p, ctrl.sense_radius))
-    out["cbf-central"] = time.perf_counter() - t0
-    out.update(_warm_up_3d(s.ravel(), lam.ravel(), v))
+    if "cbf-central" in only:  # its decomposed call (the dense solves compile with it)
+        t0 = time.perf_counter()
+        ctrl = controllers.create("cbf-central", tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
+        ctrl.velocities(p, 3.0 * v, find_neighbours(p, ctrl.sense_radius))
+        out["cbf-central"] = time.perf_counter() - t0
+    if "3d" in only:
+        out.update(_warm_up_3d(s.ravel(), lam.ravel(), v))
     return out
 
 
