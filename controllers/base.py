@@ -110,6 +110,8 @@ class Controller:
     impls: ClassVar[tuple[str, ...]] = ("python",)  # implementations (``impl=``) it has
     impl: str = IMPL  # the one this controller runs, of ``impls`` (its constructor sets it)
     dims: ClassVar[tuple[int, ...]] = (2,)  # the tube dimensions it runs on (METHODS.md 2.10)
+    # the tube dimensions its impl=compiled runs on (None: every one of ``dims``)
+    compiled_dims: ClassVar[tuple[int, ...] | None] = None
     dim: int = 2  # its tube's: positions and velocities are (M, dim)
     needs_velocities: bool = False  # its calls take the robots' velocities (module docstring)
     command: str = VELOCITY  # what its calls return: VELOCITY [m/s] or ACCELERATION [m/s^2]

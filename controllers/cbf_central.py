@@ -73,6 +73,7 @@ class CBFCentral(CBFBase):
     builder_class = CentralBuilder
     builder_class_3d = CentralBuilder3D
     impls = IMPLS
+    compiled_dims = (2,)  # the decomposed call's kernels are 2-D (METHODS.md 4.6)
 
     def __init__(
         self, tube: TubeLike, r_s: float, r_a: float, impl: str = DEFAULT_IMPL, **params: Any

@@ -229,15 +229,22 @@ def test_safety_plan_has_defaults_and_variants() -> None:
     assert {k["relax"] for k in keys if k["pairs"] == "all"} == {"none"}
     assert {k["pairs"] for k in keys if k["controller"] != "cbf-central"} == {schema.NA}
     # the 3-D set: every controller on helix-3d, cbf-central its own seeds
-    helix = [k for k in keys if k["scenario"] in plan.three_d.safety_scenarios]
+    helix_names = plan.three_d.safety_scenarios
+    helix = [k for k in keys if k["scenario"] in helix_names]
     assert {k["controller"] for k in helix} == set(defaults.CONTROLLERS)
     seeds = {c: {k["seed"] for k in helix if k["controller"] == c} for c in defaults.CONTROLLERS}
     assert seeds["apf"] == set(range(plan.three_d.seeds))
     assert seeds["cbf-central"] == set(range(plan.three_d.central_seeds))
-    # every controller with a compiled impl runs in it (plan.loop_impl), cbf-central keeps
-    # python (its compiled call is the decomposed QP: KEEP_DEFAULT_IN_LOOPS)
-    impls = {(k["controller"], k["impl"]) for k in keys}
-    assert impls == {
+    # every controller with a compiled impl runs in it where it can (plan.loop_impl):
+    # cbf-central's compiled call (the decomposed QP) on 2-D tubes only, python on helix-3d
+    flat = {(k["controller"], k["impl"]) for k in keys if k["scenario"] not in helix_names}
+    assert flat == {
+        ("apf", "compiled"),
+        ("cbf-distributed", "compiled"),
+        ("cbf-central", "compiled"),
+    }
+    solid = {(k["controller"], k["impl"]) for k in helix}
+    assert solid == {
         ("apf", "compiled"),
         ("cbf-distributed", "compiled"),
         ("cbf-central", "python"),
@@ -257,7 +264,7 @@ def test_the_robustness_set_runs_in_the_plans_loop_impl() -> None:
     assert {(c.controller, c.impl) for c in cells} == {
         ("apf", "compiled"),
         ("cbf-distributed", "compiled"),
-        ("cbf-central", None),
+        ("cbf-central", "compiled"),
     }
     assert {c.key()["impl"] for c in cells if c.controller == "cbf-distributed"} == {"compiled"}
     assert in_loop_impl(base, None) == base  # None: each controller's default

@@ -199,7 +199,7 @@ class BenchPlan:
     impls: tuple[str, ...] = ("python",)
     large: LargeSwarms | None = None  # the largest swarms' own K, passes and budget
     # the impl every controller of the safety and robustness sets takes where it has it
-    # (METHODS.md 4.6: the same control law; cbf-central keeps python, KEEP_DEFAULT_IN_LOOPS);
+    # and tube dimension (METHODS.md 4.6: the same control law; loop_impl_of);
     # None: each one's default
     loop_impl: str | None = None
     # the two APF forms (bench.safety.apf_forms, METHODS.md 4.2): seeds of each form at its
@@ -265,20 +265,21 @@ def timing_plan_3d(plan: BenchPlan) -> BenchPlan | None:
     )
 
 
-# Controllers whose compiled impl is another algorithm than their default, so the bench's
-# closed loops keep their default: cbf-central's compiled call is the decomposed QP
-# (METHODS.md 4.3; the same optimum, but its counts are per part, which claim (d) reads).
-KEEP_DEFAULT_IN_LOOPS = ("cbf-central",)
-
-
-def loop_impl_of(controller: str, impl: str | None) -> str | None:
-    """``impl`` if ``controller`` has it (and is not in ``KEEP_DEFAULT_IN_LOOPS``), else
-    None (its default)."""
+def loop_impl_of(controller: str, impl: str | None, dim: int = 2) -> str | None:
+    """``impl`` if ``controller`` has it on a ``dim``-dimensional tube, else None (its
+    default). cbf-central's compiled call is its decomposed QP (METHODS.md 4.3: the same
+    optimum; its counts are per component QP) and runs on 2-D tubes only."""
     import controllers
+    from controllers.compiled import COMPILED
 
-    if impl is None or controller in KEEP_DEFAULT_IN_LOOPS:
+    if impl is None:
         return None
-    return impl if impl in controllers.get_class(controller).impls else None
+    cls = controllers.get_class(controller)
+    if impl not in cls.impls:
+        return None
+    if impl == COMPILED and dim not in (cls.compiled_dims or cls.dims):
+        return None
+    return impl
 
 
 def in_loop_impl(cells: list[Any], impl: str | None) -> list[Any]:
@@ -286,8 +287,13 @@ def in_loop_impl(cells: list[Any], impl: str | None) -> list[Any]:
     it and whose cell names no impl of its own; the others as they are."""
     if impl is None:
         return list(cells)
+    from bench.sim import scenarios
+
+    three_d = set(scenarios.names3d())
     return [
-        replace(c, impl=impl) if c.impl is None and loop_impl_of(c.controller, impl) else c
+        replace(c, impl=impl)
+        if c.impl is None and loop_impl_of(c.controller, impl, 3 if c.scenario in three_d else 2)
+        else c
         for c in cells
     ]
 
