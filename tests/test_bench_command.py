@@ -105,17 +105,22 @@ TWO_FAMILIES = replace(DEFAULT, families=defaults.STATE_FAMILIES, central_forms=
 
 def test_default_and_full_plans_differ_in_the_heavy_parts() -> None:
     """make bench: the APF's states, the neighbour and certified forms, a closed-loop view
-    of its own 1 s budget, one seed of the variants, no robustness set; make bench-full
-    adds cbf-central's states, the naive all-pairs form, the robustness set and the rest."""
+    of its own 1 s budget, one seed of the variants, the robustness set of the two
+    controllers with a compiled loop on one scenario; make bench-full adds cbf-central's
+    states, the naive all-pairs form, cbf-central and paper-sine to the robustness set and
+    the rest."""
     assert DEFAULT.families == (defaults.REFERENCE_CONTROLLER,)
     assert [f.pairs for f in DEFAULT.central_forms] == ["neighbours", "certified"]
     assert DEFAULT.closed_loop_budget_s == 1.0 and DEFAULT.budget_s == 4.0
     assert (DEFAULT.variant_seeds, DEFAULT.pair_seeds, DEFAULT.stress_seeds) == (1, 1, 1)
-    assert DEFAULT.robustness_scenarios == ()
+    assert DEFAULT.robustness_scenarios == ("gazebo-waypoints",)
+    assert DEFAULT.robustness_controllers == ("apf", "cbf-distributed")
+    assert DEFAULT.robustness_seeds == FULL.robustness_seeds == 10
     assert FULL.families == defaults.STATE_FAMILIES
     assert FULL.closed_loop_budget_s == DEFAULT.closed_loop_budget_s  # it resumes DEFAULT
     assert [f.pairs for f in FULL.central_forms] == ["neighbours", "certified", "all"]
-    assert set(FULL.robustness_scenarios) == {"paper-sine", "tello-lab"}
+    assert set(FULL.robustness_scenarios) == {"gazebo-waypoints", "paper-sine"}
+    assert FULL.robustness_controllers == defaults.CONTROLLERS
     assert FULL.variant_seeds == 3 and FULL.repeats == 6
     phase = TimingPhase(DEFAULT, Path("unused"), FakeSweep())  # type: ignore[arg-type]
     cells = phase.plan_cells()
@@ -526,3 +531,19 @@ def test_the_default_plan_passes_its_own_resume_check(tmp_path: Path) -> None:
     large = [c for c in cells if c.robots == LARGE.robots and c.states_from == "apf"]
     assert large and all(c.settings()["states_impl"] == "compiled" for c in large)
     check_folder(DEFAULT, tmp_path, False)  # raises if the plan disagrees with itself
+
+
+def test_the_default_robustness_set_has_ten_seeds_at_four_levels_per_axis() -> None:
+    from bench.job import robustness_phase
+    from bench.robustness import AXES, check_plan, robustness_cells
+
+    rplan = robustness_phase.bench_set(DEFAULT)
+    check_plan(rplan)  # every latency and control period a multiple of the scenario's dt
+    assert set(rplan.levels) == set(AXES)
+    assert all(len(set(levels)) >= 4 for levels in rplan.levels.values())
+    cells = robustness_cells(rplan)
+    per_point: dict[tuple[Any, ...], set[int]] = {}
+    for c in cells:
+        per_point.setdefault((c.controller, c.robot, c.dt), set()).add(int(c.seed))
+    assert len(per_point) == 2 * (1 + 4 * len(AXES))  # the ideal robot and each level
+    assert all(seeds == set(range(10)) for seeds in per_point.values())

@@ -41,9 +41,11 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   ``apf_form_seeds`` seeds (8) in ``loop_impl`` (compiled closed loops: about 1 s a
   ``apf-panel`` run on paper-sine); ``FULL`` adds ``apf-panel``'s grid over
   ``panel_caps`` x ``panel_gains`` (4 x 3) for ``panel_grid_seeds`` seeds (8);
-- robustness (all cores): 42 closed-loop runs on ``robustness_scenarios``, one seed
-  (``robustness_seeds``), in ``FULL`` only (the default plan has none: 170 s on the
-  slow AMD EPYC, its disturbed loops in python);
+- robustness (all cores): ``robustness_controllers`` on ``robustness_scenarios`` at the
+  ideal robot and four levels of each of the six disturbance axes, ``robustness_seeds``
+  (10) seeds each (:mod:`bench.job.robustness_phase`): the default plan runs apf and
+  cbf-distributed on gazebo-waypoints (500 compiled closed loops), ``FULL`` every
+  controller on gazebo-waypoints and paper-sine;
 - safety (all cores): the costliest runs start first; the seeds beyond the first
   two run only while they are predicted to end before the deadline
   (:func:`bench.job.safety_phase.run_safety`), so a slower machine leaves seeds
@@ -177,6 +179,7 @@ class BenchPlan:
     sim_t_max: float | None  # horizon of the figure runs [s] (None: the scenario's)
     robustness_seeds: int = 1  # seeds of the robustness set (bench.job.robustness_phase)
     robustness_scenarios: tuple[str, ...] = ("paper-sine", "tello-lab")  # its scenarios
+    robustness_controllers: tuple[str, ...] = defaults.CONTROLLERS  # and its controllers
     # cbf-central's pair forms besides its default in the safety sweep (METHODS.md 4.3, 9.d),
     # on the safety scenarios with its default relaxation, and their seeds
     safety_pair_forms: tuple[str, ...] = ("all",)
@@ -332,7 +335,9 @@ DEFAULT = BenchPlan(
     impls=("python", "compiled"),
     large=LARGE,
     loop_impl="compiled",
-    robustness_scenarios=(),
+    robustness_scenarios=("gazebo-waypoints",),
+    robustness_controllers=("apf", "cbf-distributed"),
+    robustness_seeds=defaults.ROBUSTNESS_SEEDS,
     apf_form_seeds=BENCH_SAFETY_SEEDS,
     three_d=ThreeD(
         robots=(10, 30, 100, 300, 1000),
@@ -363,7 +368,8 @@ FULL = replace(
     central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=FULL_TOP)),
     family_max_robots=(("cbf-central", 1000),),
     density_families=defaults.STATE_FAMILIES,
-    robustness_scenarios=("paper-sine", "tello-lab"),
+    robustness_scenarios=("gazebo-waypoints", "paper-sine"),
+    robustness_controllers=defaults.CONTROLLERS,
     panel_caps=defaults.PANEL_BACK_CAPS,
     panel_gains=defaults.PANEL_GAINS,
     panel_grid_seeds=BENCH_SAFETY_SEEDS,
@@ -399,6 +405,7 @@ QUICK = BenchPlan(
     impls=("python", "compiled"),
     large=LargeSwarms(robots=20, states=3, passes=2, budget_s=1.0),
     loop_impl="compiled",
+    robustness_scenarios=("tello-lab",),
     three_d=ThreeD(
         robots=(5, 10),
         states=3,

@@ -1,16 +1,16 @@
 """Phase 4 of ``tubebench bench``: the robustness set (``robustness.csv``), :func:`run_robustness`.
 
-A small, fixed set of the robustness sweep (``bench.robustness``, METHODS.md 3.2):
-``plan.robustness_scenarios`` (``FULL``: paper-sine and tello-lab; none in the default
-plan, where the phase is skipped and REPORT.md says so: on the 2-core AMD EPYC the set
-cost 170 s of the 8-minute target, its disturbed loops running in python),
-every controller of ``bench.defaults.CONTROLLERS`` with its default relaxation, one
-level per disturbance axis (``LEVELS``; the control period at the scenario's dt, not the
-fine step of the step-size study) and the ideal reference, for ``plan.robustness_seeds``
-seeds, on all cores, every controller in ``plan.loop_impl`` where it has it
-(``bench.job.plan.in_loop_impl``). The full grid, every relaxation form and the margin search are
-``tubebench robustness`` (``make bench-full``). Then ``robustness_summary.csv`` and
-``figures/robustness.png``; REPORT.md's section is ``bench.report.robustness``.
+A fixed set of the robustness sweep (``bench.robustness``, METHODS.md 3.2):
+``plan.robustness_scenarios`` (the default plan: gazebo-waypoints, the paper's cheapest
+closed loop, 8 robots), the controllers ``plan.robustness_controllers`` (the default plan:
+the two with a compiled closed loop, apf and cbf-distributed; cbf-central's loops run
+in Python, ``FULL`` adds it) with their default relaxation, four levels per disturbance
+axis (``LEVELS``; the control period at the scenario's dt, not the fine step of the
+step-size study) and the ideal reference, for ``plan.robustness_seeds`` seeds (10), on
+all cores, every controller in ``plan.loop_impl`` where it has it
+(``bench.job.plan.in_loop_impl``). The full grid, every relaxation form and the margin
+search are ``tubebench robustness`` (``make bench-full``). Then ``robustness_summary.csv``
+and ``figures/robustness.png``; REPORT.md's section is ``bench.report.robustness``.
 """
 
 from __future__ import annotations
@@ -18,16 +18,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from bench import defaults
 from bench.job.plan import BenchPlan, in_loop_impl
 
-LEVELS = {
-    "sensing-noise": (0.02,),  # sigma [m]: where a probe saw both CBFs cross 2 r_s
-    "latency": (0.05,),  # tau_d [s]
-    "dropout": (0.3,),  # p
-    "control-period": (0.05,),  # T_c [s] = 5 dt: a 20 Hz controller
-    "tau": (0.1,),  # first-order lag [s]
-    "a-max": (5.0,),  # double integrator, tau = 0 [m/s^2]
+LEVELS = {  # four levels per axis, each a multiple of the scenarios' dt where it must be
+    "sensing-noise": (0.005, 0.01, 0.02, 0.05),  # sigma [m]
+    "latency": (0.02, 0.05, 0.1, 0.2),  # tau_d [s]
+    "dropout": (0.1, 0.2, 0.3, 0.5),  # p
+    "control-period": (0.02, 0.03, 0.05, 0.1),  # T_c [s] = 2, 3, 5 and 10 dt
+    "tau": (0.05, 0.1, 0.2, 0.5),  # first-order lag [s]
+    "a-max": (20.0, 10.0, 5.0, 2.0),  # double integrator, tau = 0 [m/s^2]
 }
 SCENARIO_DT = 0.01  # the dt of both scenarios: the control-period axis runs at it
 
@@ -38,7 +37,7 @@ def bench_set(plan: BenchPlan) -> Any:
 
     return robustness.RobustnessPlan(
         scenarios=plan.robustness_scenarios,
-        controllers=defaults.CONTROLLERS,
+        controllers=plan.robustness_controllers,
         relax=(),
         levels=dict(LEVELS),
         fine_dt=SCENARIO_DT,
