@@ -124,18 +124,18 @@ def fresh_installed():
 def test_solver_added_by_one_registry_entry(
     monkeypatch: pytest.MonkeyPatch, fresh_installed: None
 ) -> None:
-    """HiGHS (a cvxpy dependency, known to qpsolvers): one entry makes it a solver here."""
+    """SCS (a cvxpy dependency, known to qpsolvers): one entry makes it a solver here."""
     entry = Solver(
-        name="highs",
-        package="highspy",
+        name="scs",
+        package="scs",
         backend=QpsolversBackend,
-        settings=lambda tol: {"primal_feasibility_tolerance": tol},
-        solve_time="qpsolvers wall clock around highspy",
+        settings=lambda tol: {"eps_abs": tol, "eps_rel": tol},
+        solve_time="qpsolvers wall clock around scs",
     )
-    monkeypatch.setitem(solvers.REGISTRY, "highs", entry)
-    assert "highs" in solvers.installed()
-    backend = solvers.create("highs", tol=1e-8)
-    assert backend.settings == {"primal_feasibility_tolerance": 1e-8}
+    monkeypatch.setitem(solvers.REGISTRY, "scs", entry)
+    assert "scs" in solvers.installed()
+    backend = solvers.create("scs", tol=1e-9)
+    assert backend.settings == {"eps_abs": 1e-9, "eps_rel": 1e-9}
     for relax in RELAX:
         qp = central_qp(0, relax)
         res, ref = backend.solve(qp), solvers.create("cvxpy").solve(qp)
@@ -143,6 +143,23 @@ def test_solver_added_by_one_registry_entry(
         assert row_violation(qp.G, qp.h, res.x) <= 1e-6 and res.solve_ns > 0
         f, f_ref = solver_objective(qp, res.x), solver_objective(qp, ref.x)
         assert abs(f - f_ref) <= OBJ_RTOL * max(1.0, abs(f_ref))
+
+
+def test_highs_direct_equals_highs_through_qpsolvers(capfd: pytest.CaptureFixture[str]) -> None:
+    """The direct call gives HiGHS the problem qpsolvers does (the lower triangle of a
+    symmetric P is all HiGHS reads): the same x to round-off; and it prints nothing."""
+    entry = solvers.REGISTRY["highs"]
+    direct = solvers.create("highs")
+    via = QpsolversBackend(replace(entry, backend=QpsolversBackend), tol=1e-6)
+    capfd.readouterr()
+    for relax in RELAX:
+        qp = central_qp(2, relax)
+        a = direct.solve(qp)
+        assert a.found and a.status.endswith("kOptimal")
+        assert capfd.readouterr().out == ""
+        b = via.solve(qp)
+        assert b.found
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-9)
 
 
 def test_creating_a_solver_imports_no_other_solver() -> None:
@@ -223,7 +240,7 @@ def test_osqp_shape_change_sets_up_anew() -> None:
 
 
 @pytest.mark.solver
-@pytest.mark.parametrize("name", ["osqp", "clarabel", "proxqp", "piqp"])
+@pytest.mark.parametrize("name", ["osqp", "clarabel", "proxqp", "piqp", "highs"])
 def test_iterative_solvers_report_their_iterations(name: str) -> None:
     """An interior-point or ADMM solve takes at least one iteration: 0 would be a count
     that was never read."""

@@ -9,6 +9,8 @@ back end class that calls it (one per module of this package):
 - ``daqp``: direct ``daqp.solve`` on dense arrays (``daqp_direct``; tiny per-robot QPs).
 - ``clarabel``: direct Clarabel on sparse matrices (``clarabel_direct``), which reports
   its iterations.
+- ``highs``: direct HiGHS (``highs_direct``) on sparse matrices, which reports its
+  iterations and its certificate of infeasibility.
 - ``proxqp``, ``quadprog``, ``piqp``: through ``qpsolvers.solve_problem`` (``via_qpsolvers``).
 - ``cvxpy``: the independent reference formulation (``cvxpy_reference``; cvxpy +
   Clarabel at 1e-10).
@@ -29,6 +31,7 @@ from controllers.solvers.backend import Backend, Solver, SolveResult
 from controllers.solvers.clarabel_direct import ClarabelBackend
 from controllers.solvers.cvxpy_reference import CvxpyBackend
 from controllers.solvers.daqp_direct import DAQPBackend
+from controllers.solvers.highs_direct import HiGHSBackend
 from controllers.solvers.osqp_direct import OSQPBackend
 from controllers.solvers.via_qpsolvers import (
     QpsolversBackend,
@@ -117,6 +120,16 @@ _SOLVERS = (
         solve_time="piqp info.run_time (compute_timings)",
         read_stats=info_run_time(1.0),
         read_infeasible=status_is("info", "PIQP_PRIMAL_INFEASIBLE"),
+    ),
+    Solver(
+        name="highs",
+        package="highspy",
+        backend=HiGHSBackend,
+        settings=lambda tol: {
+            "primal_feasibility_tolerance": tol,
+            "dual_feasibility_tolerance": tol,
+        },
+        solve_time="wall clock around Highs.run",
     ),
     Solver(
         name="cvxpy",
