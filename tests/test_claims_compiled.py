@@ -17,6 +17,8 @@ import pytest
 from test_claims import COMPILED, Factory, data, only
 
 from bench import claims
+from bench.claims import increments
+from bench.claims.common import Pair
 from bench.report.claims import claims_section
 
 CENTRAL_COMPILED = "centralized per step, compiled APF"
@@ -46,7 +48,12 @@ def test_claim_b_on_the_compiled_apf_is_context(synthetic_run: Factory) -> None:
     assert comp.estimate == pytest.approx(truth, rel=0.05) and comp.lo < truth < comp.hi
     assert comp.threshold == py.threshold and comp.statistic == py.statistic
     context = [j for j in res.judgements if j.impl == "compiled APF"]
-    assert any("cbf-central is python only" in j.basis for j in context)
+    # the neighbour form has a compiled impl (judged apart); the R*-sparse form has none
+    basis = {j.method: j.basis for j in context}
+    assert "the compiled CBF centralized is judged against it apart" in basis[comp.method]
+    assert not any("python only" in b for b in basis.values())
+    pair = Pair("centralized", claims.APF_CENTRAL_COMPILED, claims.CBF_CENTRAL_CERTIFIED)
+    assert "has no compiled implementation" in increments._pairing_text(pair)
     assert "is context, outside the verdict" in res.explanation
     t = res.table
     assert t is not None and set(t["impl"]) == {"python", "compiled APF"}

@@ -32,6 +32,7 @@ from bench.claims.bootstrap import interval, ratio
 from bench.claims.common import (
     ADDED_TIME_RATIO,
     CENTRAL_PAIRS,
+    COMPILED_METHODS,
     GROWTH_RATIO,
     HEADLINE,
     HOLDS,
@@ -98,6 +99,17 @@ def exponent(growth: float, m0: int, m1: int) -> float:
     return math.log(growth) / math.log(m1 / m0) if growth > 0 else math.nan
 
 
+def _pairing_text(pair: Pair) -> str:
+    """Why a mixed pairing is context: the CBF form has no implementation of the APF's, or
+    it has one, judged against that APF apart (the like pairing)."""
+    apf, cbf = pair.apf, pair.cbf
+    want = (cbf.controller, cbf.mode, cbf.pairs, apf.impl)
+    like = [m for m in COMPILED_METHODS if (m.controller, m.mode, m.pairs, m.impl) == want]
+    if like:
+        return f"a mixed pairing; the {apf.impl} {cbf.label} is judged against it apart"
+    return f"this form of {cbf.controller} has no {apf.impl} implementation"
+
+
 def _growth_text(name: str, g: float, lo: float, hi: float, m0: int, m1: int) -> str:
     return (
         f"{name} x{fmt_g(g)} [{fmt_g(lo)}, {fmt_g(hi)}] (exponent {fmt_g(exponent(g, m0, m1), 2)})"
@@ -135,8 +147,7 @@ def _judge_form(
         f"{fmt_g((a1.estimate - a0.estimate) / (m1 - m0))} µs per added robot"
     )
     if not pair.like:  # a mixed pairing: context
-        only = f"{cbf.controller} is {cbf.impl} only"
-        added = f"the {apf.impl} APF against the {cbf.impl} CBF ({only}); {added}"
+        added = f"the {apf.impl} APF against the {cbf.impl} CBF ({_pairing_text(pair)}); {added}"
     ms = f"M = {', '.join(str(m) for m, _, _ in pts)}"
     scope = "centralized per step" + (f", {pair.impl}" if pair.impl != "python" else "")
     common_kw: dict[str, Any] = {
