@@ -235,6 +235,7 @@ def _row(
         "states": 40,
         "states_from": "apf",
         "repeat": 0,
+        "decompose": NA,
         "calls": 40 if unit == "step" else 40 * m,
         "median_us": t,
         "mean_us": 1.1 * t,
@@ -472,10 +473,11 @@ def _synthetic_run(
                     budget_hit=bool(budget_hit and budget_hit(key, m)),
                 )
                 name = key.removesuffix("-compiled").removesuffix("-all").removesuffix("-certified")
+                name = name.removesuffix("-decomposed")
                 base = _row(name, "step", "replay", m, d, t)
                 cell = {c: base[c] for c in TIMING.cell_key}
                 cell.update(pairs=method.pairs, states_from=family, repeat=rep, density=d)
-                cell.update(impl=method.impl)
+                cell.update(impl=method.impl, decompose=method.decompose)
                 # a cell holds both call modes of a controller (apf's centralized and
                 # distributed passes share its key): keep each, as the timing job does
                 cell_passes.setdefault(cell_key_strings([cell], TIMING)[0], []).append(s)

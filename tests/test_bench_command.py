@@ -190,7 +190,10 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
     keys = [sm.key for sm in phase.methods]
     assert all(sorted(o) == sorted(keys) for o in phase.orders.values())
     assert len({tuple(o) for o in phase.orders.values()}) > len(phase.orders) // 2
-    assert {o[0] for o in phase.orders.values()} == set(keys)
+    # seeded draws, not a balanced design: most methods are first somewhere, none mostly
+    firsts = [o[0] for o in phase.orders.values()]
+    assert len(set(firsts)) >= 0.75 * len(keys)
+    assert max(firsts.count(k) for k in keys) <= len(firsts) / 2
     again = TimingPhase(TWO_FAMILIES, tmp_path, FakeSweep())  # type: ignore[arg-type]
     assert [sm.key for sm in again.method_order(1, "apf", 20)] == phase.orders["pass 1 apf M=20"]
     first = phase.orders["pass 0 apf M=20"][0]

@@ -61,6 +61,11 @@ class Method:
     mode: str
     pairs: str = NA  # cbf-central's pair form (neighbours, all, certified); NA otherwise
     impl: str = "python"
+    decompose: str = NA  # "on": cbf-central's python decomposed call (METHODS.md 4.3)
+    # one configuration named outright (the strongest single one, bench.claims.strongest):
+    # (solver, warm) and the first pass it is measured on; None: the default configuration
+    config: tuple[str, str] | None = None
+    from_pass: int = 0
 
 
 APF_CENTRAL = Method("apf-central", "APF centralized", "apf", "centralized")
@@ -77,15 +82,25 @@ CBF_CENTRAL_CERTIFIED = Method(
     "certified",
 )
 CBF_DISTRIBUTED = Method("cbf-distributed", "CBF distributed", "cbf-distributed", "distributed")
+# the python path of the compiled call's algorithm: the decomposed QP (METHODS.md 4.3)
+CBF_CENTRAL_DECOMPOSED = Method(
+    "cbf-central-decomposed",
+    "CBF centralized, decomposed",
+    "cbf-central",
+    "centralized",
+    "neighbours",
+    decompose="on",
+)
 METHODS = (
     APF_CENTRAL,
     APF_DISTRIBUTED,
     CBF_CENTRAL,
     CBF_CENTRAL_ALL,
     CBF_CENTRAL_CERTIFIED,
+    CBF_CENTRAL_DECOMPOSED,
     CBF_DISTRIBUTED,
 )
-CBF_CENTRAL_FORMS = (CBF_CENTRAL, CBF_CENTRAL_ALL, CBF_CENTRAL_CERTIFIED)
+CBF_CENTRAL_FORMS = (CBF_CENTRAL, CBF_CENTRAL_ALL, CBF_CENTRAL_CERTIFIED, CBF_CENTRAL_DECOMPOSED)
 # The compiled implementations (cbf-central's: its decomposed call, METHODS.md 4.3).
 APF_CENTRAL_COMPILED = Method(
     "apf-central-compiled", "APF centralized, compiled", "apf", "centralized", impl="compiled"
@@ -404,6 +419,14 @@ def method_rows(
         rows = rows[rows["impl"].replace({NA: "python"}) == method.impl]
     elif method.impl != "python":
         rows = rows.iloc[0:0]
+    if "decompose" in rows:
+        rows = rows[rows["decompose"] == method.decompose]
+    elif method.decompose != NA:
+        rows = rows.iloc[0:0]
+    if method.config is not None:
+        solver, warm = method.config
+        rows = rows[(rows["solver"] == solver) & (rows["warm"] == warm)]
+        rows = rows[rows["repeat"] >= method.from_pass]
     rows = default_rows(rows, method.controller)
     if density is not None:
         dk = density_key(rows["density"])

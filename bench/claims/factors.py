@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from bench.claims import strongest
 from bench.claims.bootstrap import interval, ratio, smallest_interval
 from bench.claims.common import (
     CENTRAL_PAIRS,
@@ -55,9 +56,12 @@ PAPER = (
 )
 
 
-def _pairs() -> list[Pair]:
-    """Every comparison of (a): the python ones first, then the compiled ones."""
-    pairs = (*CENTRAL_PAIRS, *DISTRIBUTED_PAIRS)
+def _pairs(data: TimingData | None = None) -> list[Pair]:
+    """Every comparison of (a): the python ones first, then the compiled ones; with
+    ``data``, the strongest single configuration too where it is outside the series
+    (``bench.claims.strongest``)."""
+    extra = strongest.extra_pairs(data.table) if data is not None else []
+    pairs = (*CENTRAL_PAIRS, *extra, *DISTRIBUTED_PAIRS)
     return sorted(pairs, key=lambda p: p.apf.impl != "python")
 
 
@@ -205,8 +209,9 @@ def claim_apf_faster(data: TimingData) -> ClaimResult:
     """
     judgements: list[Judgement] = []
     rows: list[dict[str, Any]] = []
+    pairs = _pairs(data)
     for family in data.families():
-        for pair in _pairs():
+        for pair in pairs:
             js, r = _judge_pair(data, family, pair)
             rows += r
             judgements += js
@@ -246,12 +251,12 @@ def claim_apf_faster(data: TimingData) -> ClaimResult:
     measured = {(j.method, j.scope.split(" per ")[0]) for j in judgements}
     missing = [
         f"{p.mode} ({p.label})"
-        for p in _pairs()
+        for p in pairs
         if p.impl == "python" and (p.label, p.mode) not in measured
     ]
     if missing:
         explanation += f" Not measured: {', '.join(missing)}."
-    if not any(p.impl != "python" and (p.label, p.mode) in measured for p in _pairs()):
+    if not any(p.impl != "python" and (p.label, p.mode) in measured for p in pairs):
         explanation += " No compiled rows: judged on the python implementation only."
     numbers = {
         "threshold": MUCH_FACTOR,

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.claims import strongest
 from bench.claims.bootstrap import interval, ratio
 from bench.claims.common import (
     ADDED_TIME_RATIO,
@@ -207,8 +208,9 @@ def claim_central_growth(data: TimingData) -> ClaimResult:
     judgements: list[Judgement] = []
     rows: list[dict[str, Any]] = []
     growth: list[dict[str, Any]] = []
+    pairs = (*CENTRAL_PAIRS, *strongest.extra_pairs(data.table))
     for family in data.families():
-        for pair in CENTRAL_PAIRS:
+        for pair in pairs:
             js, r, g = _judge_form(data, family, pair)
             rows += r
             judgements += js

@@ -182,6 +182,8 @@ class BenchPlan:
     safety_pair_forms: tuple[str, ...] = ("all",)
     pair_seeds: int = 3
     solvers: tuple[str, ...] | None = None  # None: every installed one but cvxpy
+    # M of cbf-central's solver comparison (None: solver_robots; bench.job.solver_phase)
+    central_solver_robots: tuple[int, ...] | None = None
     stress_scenarios: tuple[str, ...] = defaults.STRESS_SCENARIOS  # claim (d), hard CBFs only
     stress_seeds: int = 3  # seeds of the stress scenarios
     repeats: int = 1  # passes of the scaling series (METHODS.md 5)
@@ -211,6 +213,11 @@ class BenchPlan:
     panel_grid_seeds: int = 0
     timing_scenario: str = defaults.SCALING_SCENARIO  # the scaling series' scenario family
     compiled_central: bool = True  # the series times cbf-central compiled too (2-D only)
+    # the series times cbf-central's python decomposed call too (neighbour form, METHODS.md
+    # 4.3: the compiled call's algorithm), and checks every cbf-central cell's answers in
+    # pass 0 (bench.timing.answers: the strongest-CBF candidates, METHODS.md 4.5)
+    central_decomposed: bool = True
+    check_answers: bool = True
     closed_loop_view: bool = True  # pass 0 times the closed-loop view (see closed_loop_budget_s)
     three_d: ThreeD | None = None  # the three-dimensional set (None: none)
     extra: dict[str, Any] = field(default_factory=dict)
@@ -260,6 +267,8 @@ def timing_plan_3d(plan: BenchPlan) -> BenchPlan | None:
         large=None,
         timing_scenario=defaults.SCALING_SCENARIO_3D,
         compiled_central=False,  # its compiled call is 2-D only (METHODS.md 4.6)
+        central_decomposed=False,
+        check_answers=False,
         closed_loop_view=False,
         three_d=None,
     )
@@ -355,6 +364,8 @@ FULL = replace(
     repeats=6,
     families=defaults.STATE_FAMILIES,
     central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=FULL_TOP)),
+    # cbf-central's solver comparison at every M of the series, to 10^4 (METHODS.md 4.5)
+    central_solver_robots=DEFAULT.robots,
     family_max_robots=(("cbf-central", 1000),),
     density_families=defaults.STATE_FAMILIES,
     robustness_scenarios=("paper-sine", "tello-lab"),

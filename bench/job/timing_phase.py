@@ -27,10 +27,11 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   predicted to fit its per-pass budget (:func:`should_continue`, decided in pass 0;
   an ``unbudgeted`` pair form runs to its largest M without a budget); a method
   stopped so is listed in ``cut`` (its claims say "inconclusive (trimmed)");
-- ``solvers``: the solver comparison at ``plan.solver_robots``, every solver of
-  :func:`bench.job.plan.plan_solvers` for both QP controllers, warm and cold, replay
-  view only, on the APF's states (the default solver's warm cell at that M is the
-  scaling cell, already timed).
+- ``solvers`` and ``solvers, measured``: the solver comparison (``bench.job.solver_phase``):
+  every solver of :func:`bench.job.plan.plan_solvers` for both QP controllers, warm and
+  cold, replay view only, on the APF's states (the default solver's warm cell at that M
+  is the scaling cell, already timed), cbf-central's answers checked; then the strongest
+  CBF selected on it, timed again as pass 1.
 
 :meth:`TimingPhase.plan_cells` lists every cell the plan may time, for the resume
 check before any work (``bench.job.run.check_folder``).
@@ -48,7 +49,7 @@ from typing import Any
 
 from bench import defaults
 from bench.job.kernel_warmup import kernels_in_background
-from bench.job.plan import BenchPlan, PairForm, plan_solvers, timing_plan_3d
+from bench.job.plan import BenchPlan, PairForm, timing_plan_3d
 from bench.job.timing_sweep import TimingSweep
 
 ORDER_SEED = 20_240_613  # the seed of the methods' order at each M of a pass
@@ -112,21 +113,33 @@ class SeriesMethod:
     form: PairForm | None = None  # cbf-central's pair form
     qp: bool = False
     impl: str = "python"
+    params: tuple[tuple[str, Any], ...] = ()  # further controller parameters (decompose)
 
     @property
     def closed_loop(self) -> bool:
-        """Only the default pair form of the python impl times the closed-loop view."""
-        return self.impl == "python" and (self.form is None or self.form.pairs == "neighbours")
+        """Only the default pair form of the python impl, in its default configuration,
+        times the closed-loop view."""
+        default = self.form is None or self.form.pairs == "neighbours"
+        return self.impl == "python" and default and not self.params
 
 
 def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
-    """apf, cbf-central in each pair form of the plan, cbf-distributed; then, for each
+    """apf, cbf-central in each pair form of the plan (and decomposed, where
+    ``plan.central_decomposed``), cbf-distributed; then, for each
     further impl of ``plan.impls`` (compiled), apf, cbf-central (its neighbour form, where
     ``plan.compiled_central``) and cbf-distributed in it."""
     out = [SeriesMethod("apf-central", "apf")]
     for form in plan.central_forms:
         key = "cbf-central" if form.pairs == "neighbours" else f"cbf-central-{form.pairs}"
         out.append(SeriesMethod(key, "cbf-central", form, qp=True))
+    if plan.central_decomposed:  # the python path of the compiled call's algorithm
+        neighbours = PairForm("neighbours")
+        decomposed = (("decompose", True),)
+        out.append(
+            SeriesMethod(
+                "cbf-central-decomposed", "cbf-central", neighbours, True, params=decomposed
+            )
+        )
     out.append(SeriesMethod("cbf-distributed", "cbf-distributed", qp=True))
     for impl in plan.impls:
         if impl != "python":
@@ -144,6 +157,10 @@ def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
 
 class TimingPhase:
     """The cells of the timing phase (module docstring) and where the QP scaling stopped."""
+
+    # the QP scaling rule and a cell's pass time, for the solver comparison's own series
+    should_continue = staticmethod(should_continue)
+    replay_pass_s = staticmethod(replay_pass_s)
 
     def __init__(self, plan: BenchPlan, out: Path, sweep: TimingSweep) -> None:
         self.plan, self.out, self.sweep = plan, out, sweep
@@ -203,6 +220,11 @@ class TimingPhase:
         kw: dict[str, Any] = {}
         if sm.impl != "python":
             kw["impl"] = sm.impl
+        if sm.params:
+            kw["params"] = dict(sm.params)
+        neighbours = sm.form is None or sm.form.pairs == "neighbours"
+        if sm.controller == "cbf-central" and neighbours and repeat == 0:  # strongest-CBF
+            kw["check_answers"] = p.check_answers  # candidates (bench.job.solver_phase)
         if sm.form is not None:
             kw["pairs"] = sm.form.pairs
             if sm.form.own_budget:
@@ -332,37 +354,13 @@ class TimingPhase:
         self.history.setdefault(track, []).append((m, replay_pass_s(rows), hit, cell.states))
 
     def solver_cells(self) -> tuple[list[Any], list[str]]:
-        """The solver comparison's cells and solvers. A cell whose key is a scaling cell's
-        (the default solver, warm, at that M, pass 0 on the APF's states) is that cell,
-        already timed: one cell key has one set of settings (``bench.tables.sweep``)."""
-        from bench.tables import schema
-        from bench.timing.cells import timing_cells
+        """The solver comparison's cells (every cell it may time, ``bench.job.solver_phase``)
+        and solvers. A cell whose key is a scaling cell's is that cell, already timed: one
+        cell key has one set of settings (``bench.tables.sweep``)."""
+        from bench.job.solver_phase import SolverPhase
 
-        p = self.plan
-        if not p.solver_robots:
-            return [], []
-        names = plan_solvers(p)
-        cells = timing_cells(
-            robots=list(p.solver_robots),
-            controllers_=list(defaults.QP_CONTROLLERS),
-            solvers=names,
-            cold=True,
-            states=p.states,
-            budget_s=p.solver_budget_s,
-            horizon_s=p.horizon_s,
-            closed_loop=False,
-            states_dir=str(self.out / "states"),
-            samples_dir=str(self.out / "samples"),
-        )
-        family = p.families[0]
-        scaling = {
-            schema.cell_key_strings([self._method_cell(sm, m, family, 0).key()], schema.TIMING)[0]
-            for m in p.solver_robots
-            for sm in self.methods
-            if sm.qp and self._in_plan(sm, family, m, 0)
-        }
-        texts = schema.cell_key_strings([c.key() for c in cells], schema.TIMING)
-        return [c for c, t in zip(cells, texts, strict=True) if t not in scaling], names
+        solver = SolverPhase(self)
+        return solver.planned(), solver.names
 
     def scaling(self) -> dict[str, Any]:
         """What bench.json records of the QP scaling: per method and family."""
@@ -415,8 +413,11 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool, resumed: Any = None) 
         timed("states, compiled", phase.record_states, True)
         for r in range(plan.repeats):
             timed(f"pass {r}", phase.run_pass, r)
-        solver, names = phase.solver_cells()
-        timed("solvers", sweep.run, solver, "solvers")
+        from bench.job.solver_phase import SolverPhase
+
+        solver = SolverPhase(phase)
+        timed("solvers", solver.run_pass0)
+        timed("solvers, measured", solver.run_pass1)
     finally:
         bar.close()
     return {
@@ -429,5 +430,6 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool, resumed: Any = None) 
         "kernels": kernels.record(),
         "order": phase.orders,
         "costs_by_method_s": {k: round(v, 1) for k, v in sorted(sweep.spent.items())},
-        "solvers": names,
+        "solvers": solver.names,
+        "solver_comparison": solver.record(),
     }

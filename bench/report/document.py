@@ -403,7 +403,7 @@ def build_report(
     sections = [
         "\n".join(head),
         _unread_note(speed_section(timing, written, data, bench), "timing.csv", t_err),
-        _unread_note(solver_section(timing), "timing.csv", t_err),
+        _unread_note(solver_section(timing, bench), "timing.csv", t_err),
         _unread_note(
             safety_section(safety, safety_run), "safety.csv", got.errors.get("safety.csv")
         ),

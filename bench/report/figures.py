@@ -119,6 +119,40 @@ def _draw_method(ax: Any, s: pd.DataFrame, method: claims.Method, label: str) ->
         )
 
 
+def _draw_strongest(ax: Any, timing: pd.DataFrame, impl: str) -> list[int]:
+    """The strongest CBF centralized of ``impl`` stitched per M (selected on pass 0, its
+    later passes' median; ``bench.report.strongest``), each point labelled with its
+    configuration; returns its M."""
+    from bench.report.strongest import curve
+
+    points = curve(timing, impl)
+    if not points:
+        return []
+    style = METHOD_STYLES["cbf-central-strongest"]
+    m = [p[0] for p in points]
+    ax.plot(
+        m,
+        [p[1] for p in points],
+        color=style.color,
+        ls=style.linestyle,
+        marker=style.marker,
+        ms=7,
+        lw=1.2,
+        label="CBF centralized, strongest per M (selected on pass 0, later passes shown)",
+    )
+    for robots, us, text in points:
+        ax.annotate(
+            text,
+            (robots, us),
+            textcoords="offset points",
+            xytext=(0, -11),
+            ha="center",
+            fontsize=6,
+            color=style.color,
+        )
+    return m
+
+
 # The panels of timing.png: (impl, the methods drawn, title of the row). The compiled row
 # draws the python cbf-central where its compiled impl has no rows (older folders), so that
 # the centralized comparison is on the panel.
@@ -167,6 +201,8 @@ def timing_figure(
                 if impl != "python" and method.impl == "python":
                     label += " (python)"
                 _draw_method(ax, s, method, label)
+            if unit == "step":
+                robots.update(_draw_strongest(ax, timing, impl))
             _style_loglog(ax)
             ax.set_title(f"({next(letters)}) {row_title}, {title}", loc="left", fontsize=10)
             ax.set_xlabel("robots M")

@@ -11,6 +11,7 @@ import pandas as pd
 
 from bench import claims, defaults
 from bench.report.markdown import DASH, fmt, md_table, not_run
+from bench.report.strongest import strongest_section
 from bench.tables.schema import NA
 
 # The configuration columns the solver comparison tells apart.
@@ -277,7 +278,7 @@ def solver_rows(timing: pd.DataFrame) -> pd.DataFrame:
     dens = claims.main_density(base)
     if dens is not None and not math.isnan(dens):
         base = base[np.isclose(base["density"].to_numpy(dtype=float), dens)]
-    qp = base[base["solver"] != NA]
+    qp = base[(base["solver"] != NA) & (base["decompose"] == NA)]  # decomposed: its own table
     where = ["controller", "robots"]
     configs = qp.drop_duplicates([*where, *COMPARED]).groupby(where).size()
     compared = set(configs[configs > 1].index)
@@ -285,21 +286,31 @@ def solver_rows(timing: pd.DataFrame) -> pd.DataFrame:
     return qp[keep]
 
 
-def solver_section(timing: pd.DataFrame | None) -> str:
+def _answers_text(grp: pd.DataFrame) -> str:
+    """'ok (3)', 'failed (3)' or '-' (not checked): the answer check of a cell's rows."""
+    checked = int(grp["answers_checked"].max())
+    if checked == 0:
+        return DASH
+    return f"{'ok' if bool(grp['answers_ok'].all()) else 'failed'} ({checked})"
+
+
+def solver_section(timing: pd.DataFrame | None, bench: dict[str, Any] | None = None) -> str:
     out = ["## 2. Solver comparison\n"]
     if timing is None:
         out.append(not_run("timing.csv", "tubebench timing"))
         return "\n".join(out)
     sub = solver_rows(timing)
+    best = strongest_section(timing, bench)
     if sub.empty:
         out.append(
             "_No solver comparison: no controller was timed in more than one solver "
             "configuration at the same M (`tubebench timing --solver A,B --cold` adds them)._\n"
         )
-        return "\n".join(out)
+        return "\n".join([*out, best] if best else out)
     out.append(
         "Replay view, median and p95 per step and median per robot call [µs]; every solver "
-        "installed and measured, warm and cold starts separately.\n"
+        "installed and measured, warm and cold starts separately; answers: the check of "
+        "cbf-central's answers against cvxpy (states checked; METHODS.md 4.5).\n"
     )
     key = ["controller", "relax", "solver", "warm", "robots"]
     rows = []
@@ -325,6 +336,7 @@ def solver_section(timing: pd.DataFrame | None) -> str:
                 fmt(s["iterations_median"]) if s is not None else DASH,
                 fmt(int(grp["infeasible"].max())),
                 "yes" if bool(grp["budget_hit"].any()) else "no",
+                _answers_text(grp),
             ]
         )
     rows.sort(key=lambda r: r[0])  # fastest solver first within (controller, relax, M)
@@ -342,6 +354,9 @@ def solver_section(timing: pd.DataFrame | None) -> str:
         "iterations",
         "infeasible",
         "budget hit",
+        "answers",
     ]
-    out.append(md_table(headers, rows, align="lllll" + "r" * 7) + "\n")
+    out.append(md_table(headers, rows, align="lllll" + "r" * 7 + "l") + "\n")
+    if best:
+        out.append(best)
     return "\n".join(out)

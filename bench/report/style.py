@@ -51,6 +51,9 @@ METHOD_STYLES = {
     "cbf-central": MethodStyle("#d62728", "^", "-"),
     "cbf-central-all": MethodStyle("#8c564b", "v", ":"),
     "cbf-central-certified": MethodStyle("#9467bd", "P", "-."),
+    "cbf-central-decomposed": MethodStyle("#e377c2", "<", "-"),
+    # the strongest CBF centralized stitched per M (bench.report.strongest), not a method
+    "cbf-central-strongest": MethodStyle("#222222", "*", ":"),
     "cbf-distributed": MethodStyle("#ff7f0e", "D", "--"),
 }
 PART_COLORS = {  # the parts of a call (timing_breakdown.png)

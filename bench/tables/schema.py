@@ -56,7 +56,16 @@ VERSION_COLUMN = "schema_version"
 # neighbour form, the only one there was).
 # 7: safety and robustness cells keyed on cbf-central's pairs form too (an older file's
 # cbf-central rows: the form in their settings, else neighbours; other controllers "-").
-VERSION = 7
+# 8: timing cells keyed also on ``decompose`` ("on": cbf-central's python decomposed call,
+# METHODS.md 4.3; "-" otherwise, the compiled call's decomposition implied by its impl), and
+# the answer check of a centralized QP cell (answers_* columns, METHODS.md 4.5); an older
+# file's rows: "-", not checked.
+VERSION = 8
+
+# Key columns added after raw samples were stored under their cell-key text: a value "-"
+# adds nothing to the text (:func:`key_strings`), so the cells made before keep their text
+# and their samples' file names.
+OPTIONAL_KEY = ("decompose",)
 
 
 @dataclass(frozen=True)
@@ -125,6 +134,7 @@ _TIMING_CELL = (
     "robots",
     "states_from",
     "repeat",
+    "decompose",
 )
 TIMING = Table(
     name="timing",
@@ -137,15 +147,28 @@ TIMING = Table(
     columns=_cols(
         "scenario:str density:float controller:str impl:str mode:str unit:str view:str "
         "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float pairs:str "
-        "robots:int states:int states_from:str repeat:int calls:int "
+        "robots:int states:int states_from:str repeat:int decompose:str calls:int "
         "median_us:float mean_us:float p5_us:float p95_us:float max_us:float "
         "geometry_median_us:float build_median_us:float solve_median_us:float "
         "overhead_median_us:float sense_median_us:float "
         "iterations_median:float setups:int infeasible:int failed:int budget_hit:bool "
+        "answers_checked:int answer_row_violation:float answer_objective_gap:float "
+        "answer_velocity_gap:float answers_ok:bool "
         "commit:str host:str timestamp:str"
     )
     | _TIMING_SETTINGS,
-    fill=(("impl", "python"), ("pairs", NA), ("states_from", "apf"), ("repeat", 0)),
+    fill=(
+        ("impl", "python"),
+        ("pairs", NA),
+        ("states_from", "apf"),
+        ("repeat", 0),
+        ("decompose", NA),
+        ("answers_checked", 0),
+        ("answer_row_violation", math.nan),
+        ("answer_objective_gap", math.nan),
+        ("answer_velocity_gap", math.nan),
+        ("answers_ok", False),
+    ),
 )
 
 _SAFETY_CONFIG = ("impl", "solver", "relax", "gamma_m", "gamma_t", "margin", "pairs")
@@ -318,11 +341,15 @@ def sort_order(df: pd.DataFrame, table: Table) -> list[int]:
 
 
 def key_strings(df: pd.DataFrame, columns: tuple[str, ...]) -> list[str]:
-    """Stable text form of each row's key (floats by repr, so 5.0 and 5 match)."""
+    """Stable text form of each row's key (floats by repr, so 5.0 and 5 match); a column of
+    :data:`OPTIONAL_KEY` adds "|value" only where its value is not "-"."""
     parts = []
+    optional = []
     for col in columns:
         s = df[col]
-        if pd.api.types.is_float_dtype(s):
+        if col in OPTIONAL_KEY:
+            optional.append(s.astype(str).map(lambda v: "" if v == NA else "|" + v))
+        elif pd.api.types.is_float_dtype(s):
             parts.append(s.map(lambda x: "nan" if pd.isna(x) else repr(float(x))))
         else:
             parts.append(s.astype(str))
@@ -331,7 +358,17 @@ def key_strings(df: pd.DataFrame, columns: tuple[str, ...]) -> list[str]:
     joined = parts[0]
     for p in parts[1:]:
         joined = joined + "|" + p
+    for p in optional:
+        joined = joined + p
     return list(joined)
+
+
+def decompose_key(describe: dict[str, Any]) -> str:
+    """The ``decompose`` key value of a controller's ``describe()``: "on" for a python call
+    that decomposes its QP (cbf-central, METHODS.md 4.3), else "-" (the compiled call is
+    always decomposed: its impl says so)."""
+    python = describe.get("impl") in (None, DEFAULT_IMPL)
+    return "on" if python and describe.get("decompose") is True else NA
 
 
 def _cast_value(value: Any, dtype: str) -> Any:

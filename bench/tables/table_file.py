@@ -110,6 +110,30 @@ def _recorded_pairs(text: str) -> str | None:
     return value if isinstance(value, str) else None
 
 
+def _decompose_column(df: pd.DataFrame, table: Table) -> pd.DataFrame:
+    """Up to version 7 a timing row kept cbf-central's ``decompose`` only in its settings
+    JSON: a python row that says true becomes ``on`` (a folder could hold one form only,
+    both sharing one key), every other ``-``; the answer check columns: not checked. A
+    safety or robustness file has no new columns."""
+    if "decompose" not in table.columns or "decompose" in df.columns:
+        return _add_filled_columns(df, table)
+    texts = df[SETTINGS_COLUMN] if SETTINGS_COLUMN in df.columns else [NA] * len(df)
+    impls = df["impl"] if "impl" in df.columns else ["python"] * len(df)
+    values = [
+        "on" if impl == "python" and _recorded(text, "decompose") is True else NA
+        for text, impl in zip(texts, impls, strict=True)
+    ]
+    return _add_filled_columns(df.assign(decompose=values), table)
+
+
+def _recorded(text: str, name: str) -> object:
+    """The ``name`` entry of a row's settings JSON (None: none, or no JSON)."""
+    try:
+        return json.loads(text).get(name)
+    except (ValueError, AttributeError):
+        return None
+
+
 # version N -> the function that turns a frame of version N (strings) into version N + 1
 MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     1: _v1_to_v2,
@@ -118,6 +142,7 @@ MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     4: _add_filled_columns,  # the robot-model and margin columns (METHODS.md 3.1)
     5: _add_filled_columns,  # timing: pairs, states_from, repeat (one pass, the APF's states)
     6: _pairs_column,  # safety, robustness: pairs
+    7: _decompose_column,  # timing: decompose, the answer check (not checked)
 }
 
 

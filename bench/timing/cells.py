@@ -25,7 +25,7 @@ import numpy as np
 import controllers
 from bench import defaults
 from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
-from bench.tables.schema import NA, TIMING, UNITS, controller_key
+from bench.tables.schema import NA, TIMING, UNITS, controller_key, decompose_key
 from bench.tables.settings import (
     NOT_A_SETTING,
     cell_settings,
@@ -33,10 +33,12 @@ from bench.tables.settings import (
     to_columns,
 )
 from bench.tables.sweep import with_impls
+from bench.timing import answers
 from bench.timing.protocol import (
     CENTRALIZED,
     DEFAULT_WARMUP,
     DISTRIBUTED,
+    call_centralized,
     time_closed_loop,
     time_replay,
 )
@@ -147,6 +149,8 @@ class TimingCell:
     robot_sample: int | None = field(default=defaults.ROBOT_SAMPLE, metadata=NOT_A_SETTING)
     # which rows the cell makes (expected_rows), not how they are measured
     closed_loop: bool = field(default=True, metadata=NOT_A_SETTING)
+    # check a centralized QP's answers after the timed passes (bench.timing.answers)
+    check_answers: bool = field(default=False, metadata=NOT_A_SETTING)
     closed_loop_max_robots: int | None = field(default=None, metadata=NOT_A_SETTING)
     states_dir: str | None = field(default=None, metadata=NOT_A_SETTING)
     samples_dir: str | None = field(default=None, metadata=NOT_A_SETTING)
@@ -185,6 +189,7 @@ class TimingCell:
             "robots": sc.robots,
             "states_from": self.states_from,
             "repeat": int(self.repeat),
+            "decompose": decompose_key(ctrl.describe()),
         }
         self._key = {c: key[c] for c in TIMING.cell_key}
         horizon = self.horizon()
@@ -335,7 +340,16 @@ def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
         replays.append(cl)
     if cell.samples_dir:
         save_cell_samples(cell.samples_dir, key, replays)
-    return rows
+    checked = answers.NOT_CHECKED
+    if cell.check_answers and CENTRALIZED in ctrl.modes and hasattr(ctrl, "qp"):
+        checked = answers.check_answers(ctrl, states, answer_call).columns()
+    return [{**row, **checked} for row in rows]
+
+
+def answer_call(controller: controllers.Controller, state: State) -> None:
+    """One untimed all-robots call on ``state``, as the replay makes it (its sensed pairs)."""
+    nb = controllers.find_neighbours(state.positions, float(controller.sense_radius))
+    call_centralized(controller, state, nb)
 
 
 def _step_estimate_s(replay: Samples) -> float | None:

@@ -117,7 +117,7 @@ def _one_kw(kw: dict[str, Any], i: int, near: Any) -> dict[str, Any]:
     return {"velocity": v[i], "neighbour_velocities": v[near]}
 
 
-def _call_centralized(ctrl: controllers.Controller, st: State, nb: controllers.Neighbours) -> int:
+def call_centralized(ctrl: controllers.Controller, st: State, nb: controllers.Neighbours) -> int:
     kw = _velocity_kw(ctrl, st)
     t0 = time.perf_counter_ns()
     ctrl.velocities(st.positions, st.v_max, nb, **kw)
@@ -192,7 +192,7 @@ def time_replay(
         nb = controllers.find_neighbours(st.positions, radius)
         acc.state(clock() - t0, st.robots, len(nb.pairs))
         if mode == CENTRALIZED:
-            total = _call_centralized(controller, st, nb)
+            total = call_centralized(controller, st, nb)
             acc.call(total, controller.last, st.robots, k)
         elif timer is not None:
             compiled.time_state(acc, timer, st, nb, k, sampled_robots(st.robots, robot_sample, k))

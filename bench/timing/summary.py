@@ -21,8 +21,9 @@ from numpy.typing import NDArray
 from bench.tables.schema import TIMING, UNITS
 from bench.timing.samples import Samples
 
-# The measures of a timing.csv row a pass gives (budget_hit comes from the pass itself).
-SUMMARY_KEYS = tuple(c for c in TIMING.measures if c != "budget_hit")
+# The measures of a timing.csv row a pass gives (budget_hit comes from the pass itself, the
+# answer check's columns from bench.timing.answers).
+SUMMARY_KEYS = tuple(c for c in TIMING.measures if c != "budget_hit" and not c.startswith("answer"))
 # What a value of a call can be: its wall time, one part of its split, or the timed
 # sections (geometry + build + solve, the work the controller times itself).
 PARTS = ("total", "geometry", "build", "solve", "overhead", "sections")
