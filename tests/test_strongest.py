@@ -4,6 +4,7 @@ timing rows whose truth is known: selected on pass 0, measured on the later pass
 from __future__ import annotations
 
 import math
+import re
 
 import pandas as pd
 import pytest
@@ -170,3 +171,29 @@ def test_claims_a_and_b_judge_the_strongest_single_configuration() -> None:
 def test_no_checked_rows_no_strongest() -> None:
     rows = [row("osqp", m, r, 10.0 * m, answers_ok=False) for m in ROBOTS for r in (0, 1)]
     assert strongest.strongest(table(rows), "python") is None
+
+
+def test_the_report_shows_the_picks_the_single_one_and_the_refusals() -> None:
+    from bench.report.strongest import curve, strongest_section
+
+    apf = [
+        row(NA, m, r, 2.0 * m, controller="apf", warm=NA, relax=NA, tol=math.nan, pairs=NA)
+        for m in ROBOTS
+        for r in (0, 1)
+    ]
+    rows = apf + base_rows() + [row("clarabel", 100, 0, 600.0), row("clarabel", 100, 1, 1500.0)]
+    t = table(rows)
+    bench = {"timing": {"solver_comparison": {"refused": {"cbf-central daqp cold M=10000": "x"}}}}
+    text = strongest_section(t, bench)
+    # selected on its pass-0 600 us, shown at its pass-1 1,500 us: 1.5x the default, 7.5x the APF
+    assert re.search(
+        r"\| 100 +\| clarabel, cold +\| +2 \| +600 \| +1,500 \| +1,000 \| +1.5 \| +7.5 \|", text
+    )
+    assert "Strongest single configuration over M = 20, 100, 1,000: **osqp, warm**" in text
+    assert "cbf-central daqp cold M=10000" in text
+    assert curve(t, "python") == [
+        (20, 200.0, "osqp"),
+        (100, 1500.0, "clarabel"),
+        (1000, 1e4, "osqp"),
+    ]
+    assert strongest_section(table(apf), None) == ""

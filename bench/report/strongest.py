@@ -13,6 +13,7 @@ from typing import Any
 
 import pandas as pd
 
+from bench import claims
 from bench.claims import strongest
 from bench.report.markdown import DASH, fmt, md_table
 
@@ -22,16 +23,27 @@ def _measured_default(rows: pd.DataFrame, impl: str, m: int) -> float:
     return strongest.measured(rows, cfg, m) if cfg is not None else math.nan
 
 
+def _apf_medians(timing: pd.DataFrame, impl: str) -> dict[int, float]:
+    """The APF's centralized call per step [µs] at each M in ``impl`` (median of its rows'
+    medians over the passes)."""
+    method = claims.APF_CENTRAL if impl == "python" else claims.APF_CENTRAL_COMPILED
+    rows = claims.method_rows(timing, method, "step")
+    rows = rows[rows["calls"] > 0]
+    return {int(m): float(g["median_us"].median()) for m, g in rows.groupby("robots")}
+
+
 def strongest_table(timing: pd.DataFrame, impl: str) -> str:
     """The per-M picks of ``impl`` and the default's measured median ('' without picks)."""
     s = strongest.strongest(timing, impl)
     if s is None:
         return ""
     rows = strongest.candidate_rows(timing)
+    apf = _apf_medians(timing, impl)
     out = []
     for p in s.picks:
         default = _measured_default(rows, impl, p.robots)
         ratio = p.measured_us / default if default > 0 else math.nan
+        factor = p.measured_us / apf[p.robots] if apf.get(p.robots, 0) > 0 else math.nan
         out.append(
             [
                 fmt(p.robots),
@@ -41,6 +53,7 @@ def strongest_table(timing: pd.DataFrame, impl: str) -> str:
                 fmt(p.measured_us) if math.isfinite(p.measured_us) else "not measured",
                 fmt(default) if math.isfinite(default) else DASH,
                 fmt(ratio) if math.isfinite(ratio) else DASH,
+                fmt(factor) if math.isfinite(factor) else DASH,
             ]
         )
     headers = [
@@ -51,8 +64,9 @@ def strongest_table(timing: pd.DataFrame, impl: str) -> str:
         "measured [µs]",
         "default, measured [µs]",
         "measured / default",
+        f"measured / APF {impl}",
     ]
-    text = md_table(headers, out, align="ll" + "r" * 5) + "\n"
+    text = md_table(headers, out, align="ll" + "r" * 6) + "\n"
     if s.single is not None:
         span = ", ".join(fmt(m) for m in s.robots)
         figures = ", ".join(
@@ -86,7 +100,8 @@ def strongest_section(timing: pd.DataFrame, bench: dict[str, Any] | None = None)
         "three recorded states (rows within 1e-5, objective within 1e-5 relative of the "
         "cvxpy reference; METHODS.md 4.5). At each M the fastest candidate on pass 0 is "
         "selected and read on the later passes only (no winner's curse). The curve stitched "
-        "from these picks is shown here and in `timing.png`, not judged; claims (a) and (b) "
+        "from these picks is shown here and in `timing.png` with its factor over the APF's "
+        "centralized call (medians, no interval: it is read, not judged); claims (a) and (b) "
         "judge single configurations: the default, the decomposed call, the compiled call, "
         "and the strongest single configuration across M below.\n"
     )
