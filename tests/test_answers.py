@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from bench.timing import answers
-from bench.timing.cells import TimingCell, answer_call, reference_states, run_timing_cell
+from bench.timing.answers import answer_call
+from bench.timing.cells import TimingCell, reference_states, run_timing_cell
 
 
 def small_cell(**kw: object) -> TimingCell:

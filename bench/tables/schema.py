@@ -255,7 +255,8 @@ def controller_key(describe: dict[str, Any], table: Table) -> dict[str, Any]:
     """The ``table.config`` columns of a controller's ``describe()``, in their table form.
 
     warm: ``"warm"`` / ``"cold"``; a parameter the controller lacks (the APF has no
-    solver): NA for a string column, NaN for a number; no impl: python (the only one).
+    solver): NA for a string column, NaN for a number; no impl: python (the only one);
+    and where the table's key has it, ``decompose`` (:func:`decompose_key`).
     """
     out: dict[str, Any] = {}
     for col in table.config:
@@ -267,6 +268,8 @@ def controller_key(describe: dict[str, Any], table: Table) -> dict[str, Any]:
         elif value is None:
             value = math.nan if table.columns[col] == "float" else NA
         out[col] = value
+    if "decompose" in table.cell_key:  # not a parameter's value: decompose_key
+        out["decompose"] = decompose_key(describe)
     return out
 
 

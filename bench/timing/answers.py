@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.timing.protocol import call_centralized
 from bench.timing.states import State
 
 CHECK_STATES = 3  # states checked per cell: the first, middle and last recorded one
@@ -106,6 +107,28 @@ def solved_qp(controller: Any) -> tuple[Any, np.ndarray | None]:
     compiled = getattr(controller, "compiled", None)
     qp = compiled.full_qp() if compiled is not None else controller.qp
     return qp, controller.x
+
+
+def with_check(
+    rows: list[dict[str, Any]], controller: Any, states: list[State], check: bool
+) -> list[dict[str, Any]]:
+    """A timing cell's rows with the check columns: :func:`check_answers` with the replay's
+    call where ``check`` is asked and the controller has a centralized QP, else
+    :data:`NOT_CHECKED`."""
+    from bench.timing.protocol import CENTRALIZED
+
+    checked = dict(NOT_CHECKED)
+    if check and CENTRALIZED in controller.modes and hasattr(controller, "qp"):
+        checked = check_answers(controller, states, answer_call).columns()
+    return [{**row, **checked} for row in rows]
+
+
+def answer_call(controller: Any, state: State) -> None:
+    """One untimed all-robots call on ``state``, as the replay makes it (its sensed pairs)."""
+    import controllers
+
+    nb = controllers.find_neighbours(state.positions, float(controller.sense_radius))
+    call_centralized(controller, state, nb)
 
 
 def check_answers(controller: Any, states: list[State], call: Any) -> AnswerCheck:

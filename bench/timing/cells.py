@@ -25,7 +25,7 @@ import numpy as np
 import controllers
 from bench import defaults
 from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
-from bench.tables.schema import NA, TIMING, UNITS, controller_key, decompose_key
+from bench.tables.schema import NA, TIMING, UNITS, controller_key
 from bench.tables.settings import (
     NOT_A_SETTING,
     cell_settings,
@@ -38,7 +38,6 @@ from bench.timing.protocol import (
     CENTRALIZED,
     DEFAULT_WARMUP,
     DISTRIBUTED,
-    call_centralized,
     time_closed_loop,
     time_replay,
 )
@@ -149,8 +148,7 @@ class TimingCell:
     robot_sample: int | None = field(default=defaults.ROBOT_SAMPLE, metadata=NOT_A_SETTING)
     # which rows the cell makes (expected_rows), not how they are measured
     closed_loop: bool = field(default=True, metadata=NOT_A_SETTING)
-    # check a centralized QP's answers after the timed passes (bench.timing.answers)
-    check_answers: bool = field(default=False, metadata=NOT_A_SETTING)
+    check_answers: bool = field(default=False, metadata=NOT_A_SETTING)  # bench.timing.answers
     closed_loop_max_robots: int | None = field(default=None, metadata=NOT_A_SETTING)
     states_dir: str | None = field(default=None, metadata=NOT_A_SETTING)
     samples_dir: str | None = field(default=None, metadata=NOT_A_SETTING)
@@ -189,7 +187,6 @@ class TimingCell:
             "robots": sc.robots,
             "states_from": self.states_from,
             "repeat": int(self.repeat),
-            "decompose": decompose_key(ctrl.describe()),
         }
         self._key = {c: key[c] for c in TIMING.cell_key}
         horizon = self.horizon()
@@ -270,12 +267,11 @@ def _rows(key: dict[str, Any], samples: Samples, meta: dict[str, Any]) -> list[d
 def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
     """Time one cell; ``timing.csv`` rows for each mode x unit x view it has.
 
-    Replay rows for every call mode of the controller (apf: centralized and
-    distributed), closed-loop rows for the runner's all-robots call (mode
-    centralized if the controller has that call, else distributed). A closed-loop
-    view that is skipped (a replay pass hit its budget, or a QP cell above
-    ``closed_loop_max_robots``) gives rows with calls = 0, NaN times and budget_hit.
-    """
+    Replay rows for every call mode of the controller (apf: centralized and distributed),
+    closed-loop rows for the runner's all-robots call (mode centralized if the controller
+    has that call, else distributed). A closed-loop view that is skipped (a replay pass hit
+    its budget, or a QP cell above ``closed_loop_max_robots``) gives rows with calls = 0,
+    NaN times and budget_hit. Every row carries the answer check (``check_answers``)."""
     pin_threads()
     key = cell.key()
     sc = cell.build_scenario()
@@ -340,16 +336,7 @@ def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
         replays.append(cl)
     if cell.samples_dir:
         save_cell_samples(cell.samples_dir, key, replays)
-    checked = answers.NOT_CHECKED
-    if cell.check_answers and CENTRALIZED in ctrl.modes and hasattr(ctrl, "qp"):
-        checked = answers.check_answers(ctrl, states, answer_call).columns()
-    return [{**row, **checked} for row in rows]
-
-
-def answer_call(controller: controllers.Controller, state: State) -> None:
-    """One untimed all-robots call on ``state``, as the replay makes it (its sensed pairs)."""
-    nb = controllers.find_neighbours(state.positions, float(controller.sense_radius))
-    call_centralized(controller, state, nb)
+    return answers.with_check(rows, ctrl, states, cell.check_answers)
 
 
 def _step_estimate_s(replay: Samples) -> float | None:
