@@ -185,7 +185,7 @@ def timing_figure(
     robots: set[int] = set()
     letters = iter("abcd")
     for row_axes, (impl, methods, row_title) in zip(axes, rows, strict=True):
-        for ax, unit, title in (
+        for ax, unit, panel in (
             (row_axes[0], "step", "per step: one control step of the whole swarm"),
             (row_axes[1], "robot", "per robot: one robot's share or own call"),
         ):
@@ -204,7 +204,7 @@ def timing_figure(
             if unit == "step":
                 robots.update(_draw_strongest(ax, timing, impl))
             _style_loglog(ax)
-            ax.set_title(f"({next(letters)}) {row_title}, {title}", loc="left", fontsize=10)
+            ax.set_title(f"({next(letters)}) {row_title}, {panel}", loc="left", fontsize=10)
             ax.set_xlabel("robots M")
             ax.set_ylabel(f"median time per {unit} (band: p5-p95)")
         handles, labels = row_axes[0].get_legend_handles_labels()

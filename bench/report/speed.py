@@ -278,7 +278,8 @@ def solver_rows(timing: pd.DataFrame) -> pd.DataFrame:
     dens = claims.main_density(base)
     if dens is not None and not math.isnan(dens):
         base = base[np.isclose(base["density"].to_numpy(dtype=float), dens)]
-    qp = base[(base["solver"] != NA) & (base["decompose"] == NA)]  # decomposed: its own table
+    # the python solvers; the decomposed and the compiled calls: the strongest-CBF tables
+    qp = base[(base["solver"] != NA) & (base["decompose"] == NA) & (base["impl"] == "python")]
     where = ["controller", "robots"]
     configs = qp.drop_duplicates([*where, *COMPARED]).groupby(where).size()
     compared = set(configs[configs > 1].index)
