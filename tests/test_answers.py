@@ -61,3 +61,10 @@ def test_a_wrong_answer_fails() -> None:
 def test_an_unchecked_cell_says_so() -> None:
     rows = run_timing_cell(small_cell(check_answers=False))
     assert all(r["answers_checked"] == 0 and not r["answers_ok"] for r in rows)
+
+
+def test_a_cell_over_its_budget_is_not_checked() -> None:
+    """A configuration whose pass did not fit its budget is no candidate: not checked."""
+    rows = run_timing_cell(small_cell(budget_s=1e-9))
+    assert all(r["budget_hit"] for r in rows)
+    assert all(r["answers_checked"] == 0 and not r["answers_ok"] for r in rows)

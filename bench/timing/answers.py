@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -110,15 +111,21 @@ def solved_qp(controller: Any) -> tuple[Any, np.ndarray | None]:
 
 
 def with_check(
-    rows: list[dict[str, Any]], controller: Any, states: list[State], check: bool
+    rows: list[dict[str, Any]],
+    controller: Any,
+    states: list[State],
+    check: bool,
+    passes: Sequence[Any] = (),
 ) -> list[dict[str, Any]]:
     """A timing cell's rows with the check columns: :func:`check_answers` with the replay's
-    call where ``check`` is asked and the controller has a centralized QP, else
-    :data:`NOT_CHECKED`."""
+    call where ``check`` is asked, the controller has a centralized QP and none of the
+    cell's timed ``passes`` (``Samples``) hit its budget, else :data:`NOT_CHECKED` (a
+    configuration too slow for its budget is no candidate: its check would cost as much)."""
     from bench.timing.protocol import CENTRALIZED
 
     checked = dict(NOT_CHECKED)
-    if check and CENTRALIZED in controller.modes and hasattr(controller, "qp"):
+    fits = not any(p.budget_hit for p in passes)
+    if check and fits and CENTRALIZED in controller.modes and hasattr(controller, "qp"):
         checked = check_answers(controller, states, answer_call).columns()
     return [{**row, **checked} for row in rows]
 

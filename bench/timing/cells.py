@@ -336,7 +336,7 @@ def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
         replays.append(cl)
     if cell.samples_dir:
         save_cell_samples(cell.samples_dir, key, replays)
-    return answers.with_check(rows, ctrl, states, cell.check_answers)
+    return answers.with_check(rows, ctrl, states, cell.check_answers, replays)
 
 
 def _step_estimate_s(replay: Samples) -> float | None:
