@@ -29,7 +29,10 @@ Which rows are compared (``bench.claims.common.method_rows``): the ``replay`` vi
 of the ``dense`` scenario at its main density (the density measured at the most
 robot counts); per controller the default configuration of ``controllers.defaults``
 (warm-started where both exist), else the configuration measured at the most robot
-counts. Units (``bench.timing.summary``): per step, the time of one control step
+counts; cbf-central's python decomposed call is a method of its own, and the strongest
+single configuration of ``bench.claims.strongest`` joins (a) and (b) where it is none of
+the series' methods (measured on the passes after the one that selected it).
+Units (``bench.timing.summary``): per step, the time of one control step
 (centralized: the call for all robots; distributed: the slowest robot's call); per
 robot, the per-step time / M (centralized) or one robot's call (distributed).
 
