@@ -33,6 +33,7 @@ from bench.tables.settings import (
     to_columns,
 )
 from bench.tables.sweep import with_impls
+from bench.timing import answers
 from bench.timing.protocol import (
     CENTRALIZED,
     DEFAULT_WARMUP,
@@ -147,6 +148,7 @@ class TimingCell:
     robot_sample: int | None = field(default=defaults.ROBOT_SAMPLE, metadata=NOT_A_SETTING)
     # which rows the cell makes (expected_rows), not how they are measured
     closed_loop: bool = field(default=True, metadata=NOT_A_SETTING)
+    check_answers: bool = field(default=False, metadata=NOT_A_SETTING)  # bench.timing.answers
     closed_loop_max_robots: int | None = field(default=None, metadata=NOT_A_SETTING)
     states_dir: str | None = field(default=None, metadata=NOT_A_SETTING)
     samples_dir: str | None = field(default=None, metadata=NOT_A_SETTING)
@@ -265,12 +267,11 @@ def _rows(key: dict[str, Any], samples: Samples, meta: dict[str, Any]) -> list[d
 def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
     """Time one cell; ``timing.csv`` rows for each mode x unit x view it has.
 
-    Replay rows for every call mode of the controller (apf: centralized and
-    distributed), closed-loop rows for the runner's all-robots call (mode
-    centralized if the controller has that call, else distributed). A closed-loop
-    view that is skipped (a replay pass hit its budget, or a QP cell above
-    ``closed_loop_max_robots``) gives rows with calls = 0, NaN times and budget_hit.
-    """
+    Replay rows for every call mode of the controller (apf: centralized and distributed),
+    closed-loop rows for the runner's all-robots call (mode centralized if the controller
+    has that call, else distributed). A closed-loop view that is skipped (a replay pass hit
+    its budget, or a QP cell above ``closed_loop_max_robots``) gives rows with calls = 0,
+    NaN times and budget_hit. Every row carries the answer check (``check_answers``)."""
     pin_threads()
     key = cell.key()
     sc = cell.build_scenario()
@@ -335,7 +336,7 @@ def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
         replays.append(cl)
     if cell.samples_dir:
         save_cell_samples(cell.samples_dir, key, replays)
-    return rows
+    return answers.with_check(rows, ctrl, states, cell.check_answers, replays)
 
 
 def _step_estimate_s(replay: Samples) -> float | None:
