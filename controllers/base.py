@@ -70,6 +70,7 @@ class CallInfo:
     failed: int = 0  # first solves that failed otherwise (iteration limit, inaccurate, NaN)
     recoveries: int = 0  # infeasible or failed solves recovered by the l1 relaxation
     brakes: int = 0  # robots commanded v = 0 after recovery failed too
+    free: int = 0  # robots answered by x0 without a solve (cbf-distributed free_check)
     max_slack: float = 0.0  # largest relaxation variable used [m/s-ish units of the row]
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -86,6 +87,7 @@ class CallInfo:
         self.failed += other.failed
         self.recoveries += other.recoveries
         self.brakes += other.brakes
+        self.free += other.free
         self.max_slack = max(self.max_slack, other.max_slack)
 
 

@@ -179,18 +179,22 @@ class CBFBase(Controller):
         self.recovery_builder.reset()
         self._warm_x = None
 
-    def _solve(self, rows: tuple[Any, ...], info: CallInfo, robots: int) -> FloatArray | None:
+    def _solve(
+        self, rows: tuple[Any, ...], info: CallInfo, robots: int, qp: Any = None
+    ) -> FloatArray | None:
         """Solve -> recover -> brake (module docstring) for the rows built from ``rows``.
 
-        rows: the builder's inputs; robots: how many robots this call commands. Returns
+        rows: the builder's inputs; robots: how many robots this call commands; qp: the
+        QP of ``rows`` if already built (its build time already counted). Returns
         the solution x, or None when both solves failed: the caller commands v = 0, and
         ``info.brakes`` counts ``robots``. Build and solver times accumulate into ``info``;
         ``self.qp`` and ``self.x`` keep the last QP tried and its solution.
         """
         clock = time.perf_counter_ns
-        t0 = clock()
-        qp = self.builder.build(*rows)
-        info.build_ns += clock() - t0
+        if qp is None:
+            t0 = clock()
+            qp = self.builder.build(*rows)
+            info.build_ns += clock() - t0
         x = self._first(qp, info, self._warm_x)
         if self.warm:  # the next first attempt starts from this one's solution
             self._warm_x = x

@@ -17,9 +17,16 @@ The default solver is DAQP called directly (``daqp.solve``, dense, ~3 us per
 call). A failed solve is counted, re-solved with the l1 relaxation, and only if
 that fails too does the robot brake (v = 0): ``controllers.cbf_base``.
 
+``free_check=true`` (off by default; METHODS.md 4.4): a robot whose rows all hold at
+x0 = (v_hat_i, 0) to ``controllers.defaults.FREE_TOL`` takes x0 without a solve. x0
+minimizes the objective over every v and delta >= 0, so where it is feasible it is the
+exact optimum (for order=2 the nominal acceleration a_hat_i, the order-2 rows checked).
+``CallInfo.free`` counts such robots; they make no solve.
+
 ``impl="compiled"`` runs the same rows, the same DAQP routine and the same
 solve -> recover -> brake path in numba (``controllers.compiled.cbf_kernel``; on a
-three-dimensional tube ``cbf3d_kernel``), DAQP as solver and recovery solver.
+three-dimensional tube ``cbf3d_kernel``), DAQP as solver and recovery solver, the free
+check included.
 """
 
 from __future__ import annotations
@@ -32,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers import cbf_order2, defaults
-from controllers.base import DISTRIBUTED, CallInfo, ControllerError
+from controllers.base import DISTRIBUTED, CallInfo, ControllerError, strict_bool
 from controllers.cbf_base import CBFBase
 from controllers.compiled import IMPLS, check_impl
 from controllers.defaults import IMPL as DEFAULT_IMPL
@@ -58,6 +65,7 @@ class CBFDistributed(CBFBase):
     ) -> None:
         super().__init__(tube, r_s, r_a, **params)
         self.impl = check_impl(self.name, impl, self.impls)
+        self.free_check = strict_bool(self.name, "free_check", self.options["free_check"])
         if self.order == 2 and self.impl != "python":
             raise ControllerError(f"{self.name}: order=2 runs impl=python only")
         self.compiled: Any = None  # the compiled calls (impl=compiled)
@@ -71,7 +79,26 @@ class CBFDistributed(CBFBase):
             self.compiled = CompiledCBF(self)
 
     def describe(self) -> dict[str, Any]:
-        return {**super().describe(), "impl": self.impl}
+        out = {**super().describe(), "impl": self.impl}
+        if self.free_check:  # listed only when on, so that rows made before it match
+            out["free_check"] = True
+        return out
+
+    def _solve_one(self, rows: tuple[Any, ...], info: CallInfo) -> FloatArray | None:
+        """One robot's solve -> recover -> brake (``CBFBase._solve``) for the rows built from
+        ``rows``; with ``free_check``, x0 = (v_hat, 0) where it satisfies every row
+        (:func:`free_point`): no solve, ``info.free`` = 1."""
+        if not self.free_check:
+            return self._solve(rows, info, 1)
+        t0 = time.perf_counter_ns()
+        qp = self.builder.build(*rows)
+        x0 = free_point(qp, defaults.FREE_TOL)
+        info.build_ns += time.perf_counter_ns() - t0
+        if x0 is None:
+            return self._solve(rows, info, 1, qp)
+        info.free = 1
+        self.qp, self.x = qp, x0
+        return x0
 
     def _velocity_one(
         self,
@@ -100,7 +127,7 @@ class CBFDistributed(CBFBase):
         t0 = time.perf_counter_ns()
         fp = self.tube.project_one(float(position[0]), float(position[1]))
         info.geometry_ns = time.perf_counter_ns() - t0
-        x = self._solve((position, fp, v_max, neighbour_positions), info, 1)
+        x = self._solve_one((position, fp, v_max, neighbour_positions), info)
         self.last = info
         if x is None:
             return np.zeros(2)
@@ -122,7 +149,7 @@ class CBFDistributed(CBFBase):
         px, py, pz = position.tolist()
         fp = self.tube.project_one(px, py, pz)  # type: ignore[call-arg]
         info.geometry_ns = time.perf_counter_ns() - t0
-        x = self._solve((position, fp, v_max, neighbour_positions), info, 1)
+        x = self._solve_one((position, fp, v_max, neighbour_positions), info)
         self.last = info
         if x is None:
             return np.zeros(3)
@@ -167,8 +194,21 @@ class CBFDistributed(CBFBase):
         return out
 
 
+def free_point(qp: Any, tol: float) -> FloatArray | None:
+    """x0 = (v_hat, 0) of a robot's QP (``qp_rows.DenseQP``; order 2: a_hat) if every row
+    holds there to ``tol`` [row units], else None. The objective is |v - v_hat|^2 (+ the
+    slack's cost, least at delta = 0), q = -2 v_hat: x0 is its unconstrained minimizer
+    over delta >= 0, so a feasible x0 is the QP's exact optimum (METHODS.md 4.4)."""
+    x0 = np.zeros(len(qp.q))
+    n_v = qp.n_v
+    x0[:n_v] = -0.5 * qp.q[:n_v]
+    excess = qp.G @ x0 - qp.h
+    return x0 if bool((excess <= tol).all()) else None
+
+
 def call_info(stats: NDArray[np.int64], max_slack: float) -> CallInfo:
-    """CallInfo from compiled figures (``cbf_kernel.STATS`` order; DAQP sets up every solve)."""
+    """CallInfo from compiled figures (``cbf_kernel.STATS`` order; DAQP sets up every solve,
+    a free robot makes none)."""
     _, geometry, build, solve, iterations, solves, infeasible, recoveries, brakes = (
         int(x) for x in stats[:9]
     )
@@ -177,12 +217,13 @@ def call_info(stats: NDArray[np.int64], max_slack: float) -> CallInfo:
         build_ns=build,
         solve_ns=solve,
         iterations=iterations,
-        setup=True,
+        setup=not (solves == 0 and stats[11] > 0),  # a call of free robots only: none
         solves=solves,
         infeasible=infeasible,
         infeasible_pair=int(stats[10]),
         failed=int(stats[9]),
         recoveries=recoveries,
         brakes=brakes,
+        free=int(stats[11]),
         max_slack=max_slack,
     )

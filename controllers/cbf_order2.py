@@ -235,7 +235,7 @@ def one(
     curv = tube_curvature_one(ctrl.tube, fp, vx, vy) if fp.d_t < ctrl.rows.r_a else 0.0
     info.geometry_ns = time.perf_counter_ns() - t0
     rows = (position, velocity, fp, v_max, neighbour_positions, neighbour_velocities, curv)
-    x = ctrl._solve(rows, info, 1)
+    x = ctrl._solve_one(rows, info)
     ctrl.last = info
     if x is None:
         return brake(np.array([[vx, vy]]), o2.period, o2.a_max)[0]

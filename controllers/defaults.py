@@ -88,4 +88,13 @@ ORDER2_RELAX = "none"
 # robot that closes in takes the larger share; halves let a robot at its speed limit be
 # asked to run away from one closing in from behind (METHODS.md 4.8 measures both).
 ORDER2_SPLIT = "closing"
-CBF_DISTRIBUTED = {**CBF, "relax": "quadratic", "solver": "daqp", "recovery_solver": "daqp"}
+# free_check: a robot whose rows all hold at x0 = (v_hat, 0) to FREE_TOL takes x0, its QP's
+# exact optimum, without a solve (METHODS.md 4.4); off by default (turning it on changes
+# seeded closed-loop runs at solver round-off and the solve counts).
+CBF_DISTRIBUTED = {
+    **CBF,
+    "relax": "quadratic",
+    "solver": "daqp",
+    "recovery_solver": "daqp",
+    "free_check": False,
+}

@@ -48,7 +48,7 @@ def time_state(
         if name != "setup":
             c[name].extend(getattr(t, name)[pick].tolist())
     c["total_ns"].extend(t.total_ns[pick].tolist())
-    c["setup"].extend([bool(t.setup)] * m)
+    c["setup"].extend((bool(t.setup) & (t.free[pick] == 0)).tolist())  # a free robot: no solve
     c["robots"].extend([state.robots] * m)
     c["step"].extend([step] * m)
 

@@ -276,7 +276,7 @@ def time_closed_loop(
             acc.call(int(res.call_ns[k]), info, m, step)
             continue
         counts = controllers.CallInfo(
-            setup=info.setup, infeasible=info.infeasible, failed=info.failed
+            setup=info.setup, infeasible=info.infeasible, failed=info.failed, free=info.free
         )
         for i, ns in enumerate(info.extra["robot_ns"]):
             acc.call(int(ns), counts if i == 0 else None, m, step)

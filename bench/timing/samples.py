@@ -28,6 +28,7 @@ CALL_FIELDS = (
     "setup",
     "infeasible",
     "failed",
+    "free",
     "robots",
     "step",
 )
@@ -70,7 +71,8 @@ class Samples:
     calls, and the runner's all-robots call of a distributed controller) or
     ``"robot"`` when each is one robot's distributed call. Per call
     (:data:`CALL_FIELDS`): total_ns, geometry_ns, build_ns, solve_ns, iterations,
-    setup, infeasible, failed, robots (robots in the swarm at that state), step (index of
+    setup, infeasible, failed, free (answered without a solve, ``CallInfo.free``),
+    robots (robots in the swarm at that state), step (index of
     the state / step the call belongs to, 0-based in the pass). Per state / step:
     sense_ns (the neighbour search) and state_robots. budget_hit: the pass stopped
     early or was skipped to keep within its budget; note says why a pass was cut or
@@ -88,6 +90,7 @@ class Samples:
     setup: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     infeasible: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
     failed: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
+    free: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
     robots: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
     step: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
     sense_ns: NDArray[np.int64] = field(default_factory=lambda: _i64([]))
@@ -105,6 +108,8 @@ class Samples:
         if len(self.state_pairs) == 0 and len(self.sense_ns):
             self.state_pairs = np.full(len(self.sense_ns), -1, dtype=np.int64)
         n = len(self.total_ns)
+        if len(self.free) == 0:  # a pass of a controller without the free check: none
+            self.free = np.zeros(n, dtype=np.int64)
         for name in CALL_FIELDS:
             if len(getattr(self, name)) != n:
                 raise ValueError(f"Samples.{name} has {len(getattr(self, name))} entries, not {n}")
@@ -172,7 +177,7 @@ class Samples:
             name: arrays[key] if key in names else np.zeros(len(total), dtype=np.int64)
             for name in (*CALL_FIELDS, *STATE_FIELDS)
             if (key := f"{prefix}{name}") in names or name in CALL_FIELDS
-        }  # a count written before it existed (failed) reads as 0
+        }  # a count written before it existed (failed, free) reads as 0
         return cls(**fields, **meta)
 
 

@@ -75,7 +75,8 @@ class RobotTimes:
 
     total_ns, geometry_ns, build_ns, solve_ns: each robot's call and its split [ns]
     (solve_ns: the solver's own clock, as ``CallInfo.solve_ns``); iterations, infeasible,
-    failed: as in ``CallInfo``; setup: the solver set a workspace up (every cold DAQP call).
+    failed, free: as in ``CallInfo``; setup: the solver set a workspace up (every cold DAQP
+    call).
     """
 
     total_ns: NDArray[np.int64]
@@ -86,10 +87,11 @@ class RobotTimes:
     infeasible: NDArray[np.int64] = field(default_factory=lambda: _i64(0))
     failed: NDArray[np.int64] = field(default_factory=lambda: _i64(0))
     setup: bool = False
+    free: NDArray[np.int64] = field(default_factory=lambda: _i64(0))  # took x0, no solve
 
     def __post_init__(self) -> None:
         m = len(self.total_ns)
-        for name in ("solve_ns", "iterations", "infeasible", "failed"):
+        for name in ("solve_ns", "iterations", "infeasible", "failed", "free"):
             if len(getattr(self, name)) == 0:
                 setattr(self, name, _i64(m))
 

@@ -9,7 +9,8 @@ when relaxed; the tube row -grad d_t^T v <= gamma_t (d_t - r_s') when d_t < r_a;
 row -2 p_ij^T v <= (gamma_m / 2) h_ij per neighbour (each relaxed by delta); P =
 diag(2, 2, 2, 2 w), q = (-2 v_m t_c, w1 for l1). Then DAQP's ``daqp_quadprog`` with
 ``cbf_kernel.solve`` (the row check included), the l1 re-solve of a failed QP, the brake
-and the clip of solver tolerance beyond v_m, as in 2-D.
+and the clip of solver tolerance beyond v_m, as in 2-D; with ``free_check``, ``cbf_kernel.is_free``
+first (x0 = (v_m t_c, 0) where every row holds there: no solve).
 
 The rows are the python path's but for the turned face normals: numpy's ``matmul``
 (the python rows) goes through BLAS, whose kernels may fuse multiply-adds, while here
@@ -28,9 +29,10 @@ from numpy.typing import NDArray
 
 from controllers.compiled import RobotTimes
 from controllers.compiled.apf3d_kernel import normal_of
-from controllers.compiled.cbf_kernel import LOWER, STATS, CBFParams, Layout, solve
+from controllers.compiled.cbf_kernel import LOWER, STATS, CBFParams, Layout, is_free, solve
 from controllers.compiled.geometry3d import DT, GX, GY, GZ, TX, TY, TZ, Geometry3DLayout, frame_one
 from controllers.compiled.native import DAQP, PROBLEM_WORDS, RESULT_WORDS, monotonic_ns
+from controllers.defaults import FREE_TOL
 from controllers.solvers.daqp_direct import DAQP_INFEASIBLE
 
 FloatArray = NDArray[np.float64]
@@ -148,9 +150,14 @@ def robot(
     fp = frame_one(F, T, px, py, pz)
     t1 = monotonic_ns()
     n, m = build(C, L, W, poly, C.relax, px, py, pz, v_max, fp, npos, k)
+    free = C.free_check != 0 and is_free(L, W, n, m, 3, C.free_tol)
     t2 = monotonic_ns()
-    ok, iterations, solve_ns, flag = solve(C, L, W, I, sense, n, m)
-    solves, infeasible, recoveries, brakes, build_ns = 1, 0, 0, 0, t2 - t1
+    if free:  # x0 is the optimum (in W's x): no solve
+        ok, iterations, solve_ns, flag, solves = True, 0, 0, 1, 0
+    else:
+        ok, iterations, solve_ns, flag = solve(C, L, W, I, sense, n, m)
+        solves = 1
+    infeasible, recoveries, brakes, build_ns = 0, 0, 0, t2 - t1
     failed = pair = 0
     if not ok:  # count it, re-solve with the l1 relaxation, else brake
         infeasible, pair = outcome(L, W, n, m, k, flag)
@@ -173,7 +180,7 @@ def robot(
     stats[4], stats[5], stats[6], stats[7], stats[8] = (
         iterations, solves, infeasible, recoveries, brakes,
     )  # fmt: skip
-    stats[9], stats[10] = failed, pair
+    stats[9], stats[10], stats[11] = failed, pair, int(free)
     return vx, vy, vz, slack
 
 
@@ -244,6 +251,8 @@ class CompiledCBF3D:
             row_check_tol=float(o["row_check_tol"]),
             quadprog=self.daqp.quadprog,
             settings=int(self.daqp.settings.ctypes.data),
+            free_check=int(ctrl.free_check),
+            free_tol=float(FREE_TOL),
         )
         self.I = np.zeros(PROBLEM_WORDS + RESULT_WORDS, dtype=np.int64)
         self._grow(16)
@@ -296,4 +305,5 @@ class CompiledCBF3D:
             infeasible=stats[:, 6].copy(),
             failed=stats[:, 9].copy(),
             setup=True,
+            free=stats[:, 11].copy(),
         )

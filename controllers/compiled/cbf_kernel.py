@@ -7,7 +7,10 @@ d_t < r_a, a pair row -2 p_ij^T v <= (gamma_m / 2) h_ij per neighbour (each rela
 delta), P = diag(2, 2, 2 w), q = (-2 v_m t_c, w1 for l1); then DAQP's ``daqp_quadprog``
 (``native.DAQP``) on exactly the arrays ``daqp.solve`` receives on the python path, the
 row check (max(G x - h) <= row_check_tol), the l1 re-solve of a failed QP, the brake
-(v = 0) if that fails too, and the clip of solver tolerance beyond v_m.
+(v = 0) if that fails too, and the clip of solver tolerance beyond v_m. With
+``free_check`` (``CBFParams.free_check``), :func:`is_free` first: a robot whose rows all
+hold at x0 = (v_m t_c, 0) to ``FREE_TOL`` takes x0 without a solve
+(``cbf_distributed.free_point``, METHODS.md 4.4).
 
 Workspace: one float64 array ``W`` (G rows of width n, h, the lower bounds -1e30, x,
 lam, H, f), an int64 array ``I`` (the DAQPProblem and DAQPResult structs) and the int32
@@ -35,14 +38,15 @@ from controllers.compiled.native import (
     call_void3,
     monotonic_ns,
 )
+from controllers.defaults import FREE_TOL
 from controllers.solvers.daqp_direct import DAQP_INFEASIBLE
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 LOWER = -1e30  # the lower bounds the python path gives daqp.solve (controllers.solvers)
 # total, geometry, build, solve [ns], iterations, solves, infeasible, recoveries, brakes,
-# failed, infeasible_pair (the outcomes of METHODS.md 4.3)
-STATS = 11
+# failed, infeasible_pair (the outcomes of METHODS.md 4.3), free (the robot took x0, no solve)
+STATS = 12
 
 
 class CBFParams(NamedTuple):
@@ -61,6 +65,8 @@ class CBFParams(NamedTuple):
     row_check_tol: float
     quadprog: int  # address of daqp_quadprog
     settings: int  # address of the DAQPSettings buffer
+    free_check: int = 0  # 1: a robot whose rows hold at x0 takes it (``is_free``)
+    free_tol: float = 0.0  # ``controllers.defaults.FREE_TOL`` [row units]
 
 
 class Layout(NamedTuple):
@@ -146,6 +152,22 @@ def build(
 
 
 @njit(cache=True, inline="always")
+def is_free(L: Layout, W: FloatArray, n: int, m: int, n_v: int, tol: float) -> bool:
+    """Whether every row in W holds to ``tol`` at x0 = (-f / 2 of the n_v velocity columns,
+    slack 0), the objective's minimizer (``cbf_distributed.free_point``); x0 then goes to
+    the solution's place in W. NaN is not free."""
+    for r in range(m):
+        excess = -W[L.h + r]
+        for c in range(n_v):
+            excess += W[L.G + n * r + c] * (-0.5 * W[L.f + c])
+        if not excess <= tol:
+            return False
+    for c in range(n):
+        W[L.x + c] = -0.5 * W[L.f + c] if c < n_v else 0.0
+    return True
+
+
+@njit(cache=True, inline="always")
 def solve(
     C: CBFParams,
     L: Layout,
@@ -224,9 +246,14 @@ def robot(
     fp = frame_one(F, T, px, py)
     t1 = monotonic_ns()
     n, m = build(C, L, W, base, C.relax, px, py, v_max, fp, npos, k)
+    free = C.free_check != 0 and is_free(L, W, n, m, 2, C.free_tol)
     t2 = monotonic_ns()
-    ok, iterations, solve_ns, flag = solve(C, L, W, I, sense, n, m)
-    solves, infeasible, recoveries, brakes, build_ns = 1, 0, 0, 0, t2 - t1
+    if free:  # x0 is the optimum (in W's x): no solve
+        ok, iterations, solve_ns, flag, solves = True, 0, 0, 1, 0
+    else:
+        ok, iterations, solve_ns, flag = solve(C, L, W, I, sense, n, m)
+        solves = 1
+    infeasible, recoveries, brakes, build_ns = 0, 0, 0, t2 - t1
     failed = pair = 0
     if not ok:  # count it, re-solve with the l1 relaxation, else brake
         infeasible, pair = outcome(L, W, n, m, k, flag)
@@ -249,7 +276,7 @@ def robot(
     stats[4], stats[5], stats[6], stats[7], stats[8] = (
         iterations, solves, infeasible, recoveries, brakes,
     )  # fmt: skip
-    stats[9], stats[10] = failed, pair
+    stats[9], stats[10], stats[11] = failed, pair, int(free)
     return vx, vy, slack
 
 
@@ -271,7 +298,7 @@ def velocities(
     stats: NDArray[np.int64],
     slack: FloatArray,
 ) -> None:
-    """The calls of the first len(out) robots in turn, per-robot figures in stats (., 9).
+    """The calls of the first len(out) robots in turn, per-robot figures in stats (., STATS).
 
     A robot's neighbours' positions are gathered before its clock starts (its sensed
     input); its call is then timed inside compiled code. One robot's distributed call is
@@ -324,6 +351,8 @@ class CompiledCBF:
             row_check_tol=float(o["row_check_tol"]),
             quadprog=self.daqp.quadprog,
             settings=int(self.daqp.settings.ctypes.data),
+            free_check=int(ctrl.free_check),
+            free_tol=float(FREE_TOL),
         )
         self.I = np.zeros(PROBLEM_WORDS + RESULT_WORDS, dtype=np.int64)
         self._grow(16)
@@ -342,7 +371,7 @@ class CompiledCBF:
             self._grow(2 * neighbours)
 
     def velocity_one(self, position: FloatArray, v_max: float, npos: FloatArray) -> Any:
-        """One robot's call: (velocity (2,), stats (9,), max_slack)."""
+        """One robot's call: (velocity (2,), stats (STATS,), max_slack)."""
         npos = np.asarray(npos, dtype=float).reshape(-1, 2)
         k = len(npos)
         self.fit(k)
@@ -355,7 +384,7 @@ class CompiledCBF:
         return out[0], stats[0], float(slack[0])
 
     def velocities(self, positions: FloatArray, v_max: FloatArray, nb: Any) -> Any:
-        """Every robot's call: (velocities (M, 2), stats (M, 9), max_slack (M,))."""
+        """Every robot's call: (velocities (M, 2), stats (M, STATS), max_slack (M,))."""
         m = len(positions)
         self.fit(int(np.diff(nb.indptr).max(initial=0)))
         out, stats, slack = np.empty((m, 2)), np.empty((m, STATS), dtype=np.int64), np.empty(m)
@@ -375,4 +404,5 @@ class CompiledCBF:
             infeasible=stats[:, 6].copy(),
             failed=stats[:, 9].copy(),
             setup=True,
+            free=stats[:, 11].copy(),
         )
