@@ -61,6 +61,7 @@ class Method:
     mode: str
     pairs: str = NA  # cbf-central's pair form (neighbours, all, certified); NA otherwise
     impl: str = "python"
+    free_check: str = NA  # cbf-distributed's free check: "on" (METHODS.md 4.4); NA: off
 
 
 APF_CENTRAL = Method("apf-central", "APF centralized", "apf", "centralized")
@@ -77,6 +78,14 @@ CBF_CENTRAL_CERTIFIED = Method(
     "certified",
 )
 CBF_DISTRIBUTED = Method("cbf-distributed", "CBF distributed", "cbf-distributed", "distributed")
+# The strongest distributed CBF: a robot whose rows hold at v_hat takes it without a solve.
+CBF_DISTRIBUTED_FREE = Method(
+    "cbf-distributed-free",
+    "CBF distributed, free check",
+    "cbf-distributed",
+    "distributed",
+    free_check="on",
+)
 METHODS = (
     APF_CENTRAL,
     APF_DISTRIBUTED,
@@ -84,6 +93,7 @@ METHODS = (
     CBF_CENTRAL_ALL,
     CBF_CENTRAL_CERTIFIED,
     CBF_DISTRIBUTED,
+    CBF_DISTRIBUTED_FREE,
 )
 CBF_CENTRAL_FORMS = (CBF_CENTRAL, CBF_CENTRAL_ALL, CBF_CENTRAL_CERTIFIED)
 # The compiled implementations (cbf-central's: its decomposed call, METHODS.md 4.3).
@@ -108,11 +118,20 @@ CBF_CENTRAL_COMPILED = Method(
     "neighbours",
     impl="compiled",
 )
+CBF_DISTRIBUTED_FREE_COMPILED = Method(
+    "cbf-distributed-free-compiled",
+    "CBF distributed, free check, compiled",
+    "cbf-distributed",
+    "distributed",
+    impl="compiled",
+    free_check="on",
+)
 COMPILED_METHODS = (
     APF_CENTRAL_COMPILED,
     APF_DISTRIBUTED_COMPILED,
     CBF_CENTRAL_COMPILED,
     CBF_DISTRIBUTED_COMPILED,
+    CBF_DISTRIBUTED_FREE_COMPILED,
 )
 ALL_METHODS = (*METHODS, *COMPILED_METHODS)
 
@@ -147,7 +166,8 @@ class Pair:
 
 # The comparisons per mode: python; both compiled (cbf-central's neighbour form, its
 # decomposed call); the compiled APF against each python cbf-central form (context: a
-# mixed pairing); distributed, python and both compiled.
+# mixed pairing); distributed, python and both compiled, each against the default CBF and its
+# free check (the strongest distributed CBF, METHODS.md 4.4).
 CENTRAL_PAIRS = (
     *(Pair("centralized", APF_CENTRAL, cbf) for cbf in CBF_CENTRAL_FORMS),
     Pair("centralized", APF_CENTRAL_COMPILED, CBF_CENTRAL_COMPILED),
@@ -155,7 +175,9 @@ CENTRAL_PAIRS = (
 )
 DISTRIBUTED_PAIRS = (
     Pair("distributed", APF_DISTRIBUTED, CBF_DISTRIBUTED),
+    Pair("distributed", APF_DISTRIBUTED, CBF_DISTRIBUTED_FREE),
     Pair("distributed", APF_DISTRIBUTED_COMPILED, CBF_DISTRIBUTED_COMPILED),
+    Pair("distributed", APF_DISTRIBUTED_COMPILED, CBF_DISTRIBUTED_FREE_COMPILED),
 )
 
 
@@ -383,7 +405,8 @@ def method_rows(
     Main scenario; ``density="main"`` selects its main density (:func:`main_density`),
     ``None`` keeps every density. The method's pair form selects among cbf-central's
     rows (a table without that column's values: ``neighbours`` is the only form), its
-    impl among the implementations (a table without the column: python only).
+    impl among the implementations (a table without the column: python only), its
+    free check among cbf-distributed's (a table without the column: off).
     """
     if df is None or df.empty:
         return empty_like(df)
@@ -403,6 +426,10 @@ def method_rows(
     if "impl" in rows:
         rows = rows[rows["impl"].replace({NA: "python"}) == method.impl]
     elif method.impl != "python":
+        rows = rows.iloc[0:0]
+    if "free_check" in rows:  # a table without the column: the free check off
+        rows = rows[rows["free_check"] == method.free_check]
+    elif method.free_check != NA:
         rows = rows.iloc[0:0]
     rows = default_rows(rows, method.controller)
     if density is not None:

@@ -105,6 +105,7 @@ def _along_m(data: TimingData, family: str) -> tuple[list[Judgement], list[dict[
     where = {"states_from": family}
     out: list[Judgement] = []
     rows: list[dict[str, Any]] = []
+    seen: set[tuple[str, tuple[int, ...]]] = set()  # an APF method in two pairs: judged once
     for pair in DISTRIBUTED_PAIRS:
         methods = (pair.apf, pair.cbf)
         common = sorted(set.intersection(*(set(data.robots(m, UNIT, **where)) for m in methods)))
@@ -112,6 +113,9 @@ def _along_m(data: TimingData, family: str) -> tuple[list[Judgement], list[dict[
             continue
         m0, m1 = common[0], common[-1]
         for method in methods:
+            if (method.key, tuple(common)) in seen:
+                continue
+            seen.add((method.key, tuple(common)))
             pts = [data.point(method, m, UNIT, **where) for m in common]
             points = [p for p in pts if p is not None]
             if len(points) < len(pts):
@@ -148,7 +152,8 @@ def _density_points(
 def _along_density(data: TimingData, family: str) -> tuple[list[Judgement], list[dict[str, Any]]]:
     out: list[Judgement] = []
     rows: list[dict[str, Any]] = []
-    for method in (m for pair in DISTRIBUTED_PAIRS for m in (pair.apf, pair.cbf)):
+    methods = {m.key: m for pair in DISTRIBUTED_PAIRS for m in (pair.apf, pair.cbf)}
+    for method in methods.values():
         found = _density_points(data, method, family)
         if found is None:
             continue

@@ -11,11 +11,12 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   controller records (the largest APF swarms), from the filled cache;
 - ``pass r`` (r < ``plan.repeats``): the scaling series, every method at every M on
   each state family: ``apf`` (both calls), ``cbf-central`` in each pair form of
-  ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed``, then
-  for each further impl of ``plan.impls`` (compiled) ``apf`` and ``cbf-distributed``
-  in it (replay view only), and the density variation of claim (c) (``apf`` and
-  ``cbf-distributed`` at ``plan.density_robots`` with ``plan.densities``, in each impl
-  of ``plan.impls``, each its own account of ``costs_by_method_s``). The methods at
+  ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed`` and
+  its free check (``cbf-distributed-free``), then for each further impl of ``plan.impls``
+  (compiled) ``apf`` and ``cbf-distributed`` (both forms) in it (replay view only), and
+  the density variation of claim (c) (``apf`` and ``cbf-distributed`` at
+  ``plan.density_robots`` with ``plan.densities``, in each impl of ``plan.impls``, each
+  its own account of ``costs_by_method_s``). The methods at
   one M run back to back, in a seeded random order drawn for each pass and M
   (:meth:`TimingPhase.method_order`, recorded in ``bench.json`` as ``order``); pass 0
   goes up in M, pass 1 down, and so on, so
@@ -112,22 +113,28 @@ class SeriesMethod:
     form: PairForm | None = None  # cbf-central's pair form
     qp: bool = False
     impl: str = "python"
+    free_check: bool = False  # cbf-distributed's free check (METHODS.md 4.4)
 
     @property
     def closed_loop(self) -> bool:
-        """Only the default pair form of the python impl times the closed-loop view."""
+        """Only the default pair form of the python impl times the closed-loop view (not the
+        free check: its replay is what the claims judge)."""
+        if self.free_check:
+            return False
         return self.impl == "python" and (self.form is None or self.form.pairs == "neighbours")
 
 
 def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
-    """apf, cbf-central in each pair form of the plan, cbf-distributed; then, for each
+    """apf, cbf-central in each pair form of the plan, cbf-distributed and its free check
+    (``cbf-distributed-free``, the strongest distributed CBF: METHODS.md 4.4); then, for each
     further impl of ``plan.impls`` (compiled), apf, cbf-central (its neighbour form, where
-    ``plan.compiled_central``) and cbf-distributed in it."""
+    ``plan.compiled_central``), cbf-distributed and its free check in it."""
     out = [SeriesMethod("apf-central", "apf")]
     for form in plan.central_forms:
         key = "cbf-central" if form.pairs == "neighbours" else f"cbf-central-{form.pairs}"
         out.append(SeriesMethod(key, "cbf-central", form, qp=True))
     out.append(SeriesMethod("cbf-distributed", "cbf-distributed", qp=True))
+    out.append(SeriesMethod("cbf-distributed-free", "cbf-distributed", qp=True, free_check=True))
     for impl in plan.impls:
         if impl != "python":
             out.append(SeriesMethod(f"apf-central-{impl}", "apf", impl=impl))
@@ -138,6 +145,15 @@ def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
                 )
             out.append(
                 SeriesMethod(f"cbf-distributed-{impl}", "cbf-distributed", qp=True, impl=impl)
+            )
+            out.append(
+                SeriesMethod(
+                    f"cbf-distributed-free-{impl}",
+                    "cbf-distributed",
+                    qp=True,
+                    impl=impl,
+                    free_check=True,
+                )
             )
     return out
 
@@ -203,6 +219,8 @@ class TimingPhase:
         kw: dict[str, Any] = {}
         if sm.impl != "python":
             kw["impl"] = sm.impl
+        if sm.free_check:
+            kw["free_check"] = True
         if sm.form is not None:
             kw["pairs"] = sm.form.pairs
             if sm.form.own_budget:

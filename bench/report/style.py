@@ -52,6 +52,7 @@ METHOD_STYLES = {
     "cbf-central-all": MethodStyle("#8c564b", "v", ":"),
     "cbf-central-certified": MethodStyle("#9467bd", "P", "-."),
     "cbf-distributed": MethodStyle("#ff7f0e", "D", "--"),
+    "cbf-distributed-free": MethodStyle("#bcbd22", "X", ":"),  # its free check
 }
 PART_COLORS = {  # the parts of a call (timing_breakdown.png)
     "geometry": "#4c72b0",

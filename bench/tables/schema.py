@@ -4,7 +4,7 @@ Two tables, one row per measured unit (qpbenchmark style):
 
 - ``timing.csv``: one row per (cell, mode, unit, view). A *cell* is one
   (scenario, density, controller, impl, solver, warm, relax, gamma_m, gamma_t, tol,
-  pairs, robots, states_from, repeat) configuration; it yields rows for each call
+  pairs, free_check, robots, states_from, repeat) configuration; it yields rows for each call
   mode it has (centralized, distributed), each unit (step, robot) and each view
   (replay on the shared recorded states, closed_loop on the controller's own run).
   ``states_from`` names the controller whose closed loop gave the recorded states
@@ -56,7 +56,9 @@ VERSION_COLUMN = "schema_version"
 # neighbour form, the only one there was).
 # 7: safety and robustness cells keyed on cbf-central's pairs form too (an older file's
 # cbf-central rows: the form in their settings, else neighbours; other controllers "-").
-VERSION = 7
+# 8: timing cells keyed on cbf-distributed's free check (``free_check``: "on", else "-"),
+# and the robots answered without a solve counted (``free``); an older file had neither.
+VERSION = 8
 
 
 @dataclass(frozen=True)
@@ -116,7 +118,17 @@ _TIMING_SETTINGS = _cols(
 )
 _SAFETY_SETTINGS = _cols(f"dt:float t_max:float scenario_hash:str {_SETTINGS_END}")
 
-_TIMING_CONFIG = ("impl", "solver", "warm", "relax", "gamma_m", "gamma_t", "tol", "pairs")
+_TIMING_CONFIG = (
+    "impl",
+    "solver",
+    "warm",
+    "relax",
+    "gamma_m",
+    "gamma_t",
+    "tol",
+    "pairs",
+    "free_check",
+)
 _TIMING_CELL = (
     "scenario",
     "density",
@@ -137,15 +149,22 @@ TIMING = Table(
     columns=_cols(
         "scenario:str density:float controller:str impl:str mode:str unit:str view:str "
         "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float pairs:str "
-        "robots:int states:int states_from:str repeat:int calls:int "
+        "free_check:str robots:int states:int states_from:str repeat:int calls:int "
         "median_us:float mean_us:float p5_us:float p95_us:float max_us:float "
         "geometry_median_us:float build_median_us:float solve_median_us:float "
         "overhead_median_us:float sense_median_us:float "
-        "iterations_median:float setups:int infeasible:int failed:int budget_hit:bool "
-        "commit:str host:str timestamp:str"
+        "iterations_median:float setups:int infeasible:int failed:int free:int "
+        "budget_hit:bool commit:str host:str timestamp:str"
     )
     | _TIMING_SETTINGS,
-    fill=(("impl", "python"), ("pairs", NA), ("states_from", "apf"), ("repeat", 0)),
+    fill=(
+        ("impl", "python"),
+        ("pairs", NA),
+        ("states_from", "apf"),
+        ("repeat", 0),
+        ("free_check", NA),
+        ("free", 0),
+    ),
 )
 
 _SAFETY_CONFIG = ("impl", "solver", "relax", "gamma_m", "gamma_t", "margin", "pairs")
@@ -239,6 +258,8 @@ def controller_key(describe: dict[str, Any], table: Table) -> dict[str, Any]:
         value = describe.get(col)
         if col == "warm" and isinstance(value, bool | np.bool_):
             value = "warm" if value else "cold"
+        elif col == "free_check":  # cbf-distributed's, listed only when on
+            value = "on" if value is True else NA
         elif value is None and col == "impl":
             value = DEFAULT_IMPL
         elif value is None:

@@ -118,6 +118,7 @@ MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     4: _add_filled_columns,  # the robot-model and margin columns (METHODS.md 3.1)
     5: _add_filled_columns,  # timing: pairs, states_from, repeat (one pass, the APF's states)
     6: _pairs_column,  # safety, robustness: pairs
+    7: _add_filled_columns,  # timing: free_check ("-": off), free (0)
 }
 
 

@@ -96,7 +96,8 @@ class TimingCell:
     """One timing cell: a swarm (scenario, robots, density), a controller, K states.
 
     Key fields (the ``timing.csv`` cell key): scenario, density, controller, impl,
-    solver, warm, relax, gamma_m, gamma_t, tol, pairs, robots, states_from, repeat.
+    solver, warm, relax, gamma_m, gamma_t, tol, pairs, free_check, robots, states_from,
+    repeat.
     None means "the default": robots and density the scenario's (``dense`` takes
     both), impl ... pairs the controller's; :meth:`key` resolves them from the
     scenario and ``controller.describe()``. states_from: the controller whose closed
@@ -132,6 +133,7 @@ class TimingCell:
     gamma_t: float | None = None
     tol: float | None = None
     pairs: str | None = None
+    free_check: bool | None = None  # cbf-distributed's free check (None: its default, off)
     states: int = DEFAULT_STATES
     states_from: str = REFERENCE_CONTROLLER
     repeat: int = 0

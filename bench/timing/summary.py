@@ -84,8 +84,9 @@ def summarize_pass(samples: Samples, unit: str) -> dict[str, Any]:
     Values as :func:`unit_values`. Percentiles are numpy's linear ones. The split
     medians (geometry, build, solve, overhead) are medians of each part, so they need
     not add up to the median total. Sensing is per state, divided by M in the robot
-    unit (each robot's share). iterations_median, setups, infeasible and failed
-    count the calls as made (one solve per centralized call, one per robot call), whatever the
+    unit (each robot's share). iterations_median, setups, infeasible, failed and free (the
+    robots answered without a solve, cbf-distributed's free check) count the calls as made
+    (one solve per centralized call, one per robot call), whatever the
     unit. ``calls`` is the number of values summarized.
     """
     total, _ = unit_values(samples, unit)
@@ -103,4 +104,5 @@ def summarize_pass(samples: Samples, unit: str) -> dict[str, Any]:
     out["setups"] = int(samples.setup.sum())
     out["infeasible"] = int(samples.infeasible.sum())
     out["failed"] = int(samples.failed.sum())
+    out["free"] = int(samples.free.sum())
     return out
