@@ -231,6 +231,7 @@ def _row(
         "gamma_t": math.nan if controller == "apf" else 5.0,
         "tol": math.nan if controller == "apf" else 1e-6,
         "pairs": "neighbours" if controller == "cbf-central" else NA,
+        "free_check": NA,
         "robots": m,
         "states": 40,
         "states_from": "apf",
@@ -472,10 +473,10 @@ def _synthetic_run(
                     budget_hit=bool(budget_hit and budget_hit(key, m)),
                 )
                 name = key.removesuffix("-compiled").removesuffix("-all").removesuffix("-certified")
-                base = _row(name, "step", "replay", m, d, t)
+                base = _row(name.removesuffix("-free"), "step", "replay", m, d, t)
                 cell = {c: base[c] for c in TIMING.cell_key}
                 cell.update(pairs=method.pairs, states_from=family, repeat=rep, density=d)
-                cell.update(impl=method.impl)
+                cell.update(impl=method.impl, free_check=method.free_check)
                 # a cell holds both call modes of a controller (apf's centralized and
                 # distributed passes share its key): keep each, as the timing job does
                 cell_passes.setdefault(cell_key_strings([cell], TIMING)[0], []).append(s)

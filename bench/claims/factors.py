@@ -42,6 +42,7 @@ from bench.claims.common import (
 )
 from bench.claims.judging import draws_of, judge
 from bench.claims.points import FloatArray, Point, TimingData
+from bench.tables.schema import NA
 
 PRIMARY_UNIT = {"centralized": "step", "distributed": "robot"}
 # The parts of a call judged: its wall time, and the sections the controller times itself
@@ -244,10 +245,10 @@ def claim_apf_faster(data: TimingData) -> ClaimResult:
     if text:
         explanation += f" {text}"
     measured = {(j.method, j.scope.split(" per ")[0]) for j in judgements}
-    missing = [
+    missing = [  # the free check is a further configuration (older folders lack it)
         f"{p.mode} ({p.label})"
         for p in _pairs()
-        if p.impl == "python" and (p.label, p.mode) not in measured
+        if p.impl == "python" and (p.label, p.mode) not in measured and p.cbf.free_check == NA
     ]
     if missing:
         explanation += f" Not measured: {', '.join(missing)}."

@@ -338,11 +338,22 @@ def sort_order(df: pd.DataFrame, table: Table) -> list[int]:
     return [int(i) for i in flat.sort_values(list(table.row_key), kind="stable").index]
 
 
+# Key columns added after cells were stored under the key text without them (samples files
+# are named by it, ``bench.timing.store``): they enter the text only off their fill value
+# (NA), as ``|name=value``, so that a cell without them keeps its text.
+OPTIONAL_KEY = ("free_check",)
+
+
 def key_strings(df: pd.DataFrame, columns: tuple[str, ...]) -> list[str]:
-    """Stable text form of each row's key (floats by repr, so 5.0 and 5 match)."""
+    """Stable text form of each row's key (floats by repr, so 5.0 and 5 match;
+    :data:`OPTIONAL_KEY` columns only where not NA)."""
     parts = []
     for col in columns:
         s = df[col]
+        if col in OPTIONAL_KEY and parts:  # joined below with "|": on the previous part
+            text = s.astype(str)
+            parts[-1] = parts[-1] + text.map(lambda v, c=col: "" if v == NA else f"|{c}={v}")
+            continue
         if pd.api.types.is_float_dtype(s):
             parts.append(s.map(lambda x: "nan" if pd.isna(x) else repr(float(x))))
         else:
