@@ -309,13 +309,19 @@ class TimingPhase:
 
     def method_order(self, repeat: int, family: str, m: int) -> list[SeriesMethod]:
         """The methods at one M of a pass, in a seeded random order of their own (METHODS.md
-        5: no method is always the first timed after another swarm's, or after the states);
-        the same plan gives the same orders."""
+        5: no method is always the first timed after another swarm's, or after the states)
+        whose first method cycles through the methods along the passes, families and M
+        (each is first somewhere); the same plan gives the same orders."""
         import numpy as np
 
-        salt = [ORDER_SEED, repeat, self.plan.families.index(family), m]
-        picks = np.random.default_rng(salt).permutation(len(self.methods))
-        return [self.methods[int(i)] for i in picks]
+        n, fam = len(self.methods), self.plan.families.index(family)
+        salt = [ORDER_SEED, repeat, fam, m]
+        picks = [int(i) for i in np.random.default_rng(salt).permutation(n)]
+        ms = self.robots(family)
+        at = (repeat * len(self.plan.families) + fam) * len(ms) + (ms.index(m) if m in ms else 0)
+        first = at % n
+        picks.remove(first)
+        return [self.methods[i] for i in [first, *picks]]
 
     def run_pass(self, repeat: int) -> None:
         p = self.plan

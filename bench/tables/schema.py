@@ -347,7 +347,7 @@ OPTIONAL_KEY = ("free_check",)
 def key_strings(df: pd.DataFrame, columns: tuple[str, ...]) -> list[str]:
     """Stable text form of each row's key (floats by repr, so 5.0 and 5 match;
     :data:`OPTIONAL_KEY` columns only where not NA)."""
-    parts = []
+    parts: list[pd.Series] = []
     for col in columns:
         s = df[col]
         if col in OPTIONAL_KEY and parts:  # joined below with "|": on the previous part
