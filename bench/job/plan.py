@@ -212,6 +212,9 @@ class BenchPlan:
     timing_scenario: str = defaults.SCALING_SCENARIO  # the scaling series' scenario family
     compiled_central: bool = True  # the series times cbf-central compiled too (2-D only)
     closed_loop_view: bool = True  # pass 0 times the closed-loop view (see closed_loop_budget_s)
+    # the series times cbf-distributed's free check too (cbf-distributed-free, the strongest
+    # distributed CBF, METHODS.md 4.4), in each impl, replay view only
+    free_check: bool = True
     three_d: ThreeD | None = None  # the three-dimensional set (None: none)
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -261,6 +264,7 @@ def timing_plan_3d(plan: BenchPlan) -> BenchPlan | None:
         timing_scenario=defaults.SCALING_SCENARIO_3D,
         compiled_central=False,  # its compiled call is 2-D only (METHODS.md 4.6)
         closed_loop_view=False,
+        free_check=False,  # the claims read the 2-D series; its cost kept out of make bench
         three_d=None,
     )
 

@@ -125,8 +125,9 @@ class SeriesMethod:
 
 
 def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
-    """apf, cbf-central in each pair form of the plan, cbf-distributed and its free check
-    (``cbf-distributed-free``, the strongest distributed CBF: METHODS.md 4.4); then, for each
+    """apf, cbf-central in each pair form of the plan, cbf-distributed and (``plan.free_check``)
+    its free check (``cbf-distributed-free``, the strongest distributed CBF: METHODS.md 4.4);
+    then, for each
     further impl of ``plan.impls`` (compiled), apf, cbf-central (its neighbour form, where
     ``plan.compiled_central``), cbf-distributed and its free check in it."""
     out = [SeriesMethod("apf-central", "apf")]
@@ -134,7 +135,10 @@ def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
         key = "cbf-central" if form.pairs == "neighbours" else f"cbf-central-{form.pairs}"
         out.append(SeriesMethod(key, "cbf-central", form, qp=True))
     out.append(SeriesMethod("cbf-distributed", "cbf-distributed", qp=True))
-    out.append(SeriesMethod("cbf-distributed-free", "cbf-distributed", qp=True, free_check=True))
+    if plan.free_check:
+        out.append(
+            SeriesMethod("cbf-distributed-free", "cbf-distributed", qp=True, free_check=True)
+        )
     for impl in plan.impls:
         if impl != "python":
             out.append(SeriesMethod(f"apf-central-{impl}", "apf", impl=impl))
@@ -146,15 +150,11 @@ def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
             out.append(
                 SeriesMethod(f"cbf-distributed-{impl}", "cbf-distributed", qp=True, impl=impl)
             )
-            out.append(
-                SeriesMethod(
-                    f"cbf-distributed-free-{impl}",
-                    "cbf-distributed",
-                    qp=True,
-                    impl=impl,
-                    free_check=True,
+            if plan.free_check:
+                free = f"cbf-distributed-free-{impl}"
+                out.append(
+                    SeriesMethod(free, "cbf-distributed", qp=True, impl=impl, free_check=True)
                 )
-            )
     return out
 
 

@@ -104,6 +104,28 @@ def distributed_factor_table(data: claims.TimingData, states_from: str = "apf") 
     return md_table(headers, rows) + "\n"
 
 
+def free_share_text(data: claims.TimingData, states_from: str = "apf") -> str:
+    """The share of robot calls the free check answered without a solve, per M ("CBF
+    distributed, free check", METHODS.md 4.4); empty without its rows."""
+    parts = []
+    for method in (claims.CBF_DISTRIBUTED_FREE, claims.CBF_DISTRIBUTED_FREE_COMPILED):
+        rows = data.rows(method, "robot", states_from=states_from)  # every pass
+        if rows.empty:
+            continue
+        sums = rows.groupby("robots")[["free", "calls"]].sum()
+        text = ", ".join(
+            f"{int(m)}: {100 * r['free'] / max(int(r['calls']), 1):.0f} %"
+            for m, r in sums.iterrows()
+        )
+        parts.append(f"{method.label} (M: share) {text}")
+    if not parts:
+        return ""
+    return (
+        "Robot calls answered without a solve by the free check (x0 = (v_hat, 0) satisfies "
+        f"every row, METHODS.md 4.4), states of `{states_from}`: " + "; ".join(parts) + ".\n"
+    )
+
+
 def fmt_time(us: float) -> str:
     """A time given in µs: "744 µs" below a millisecond, "8.32 ms" from one on (3 digits)."""
     if not math.isfinite(us):
@@ -240,6 +262,9 @@ def speed_section(
             "intervals and verdicts: section 4, claim (a).\n"
         )
         out.append(factor)
+    free = free_share_text(data, families[0]) if families else ""
+    if free:
+        out.append(free)
     if (timing["view"] == "closed_loop").any():
         head, _, definition = UNIT_TEXT["step"].partition(" (")
         own = "each controller on its own run"
