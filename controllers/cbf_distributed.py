@@ -199,11 +199,14 @@ def free_point(qp: Any, tol: float) -> FloatArray | None:
     holds there to ``tol`` [row units], else None. The objective is |v - v_hat|^2 (+ the
     slack's cost, least at delta = 0), q = -2 v_hat: x0 is its unconstrained minimizer
     over delta >= 0, so a feasible x0 is the QP's exact optimum (METHODS.md 4.4)."""
-    x0 = np.zeros(len(qp.q))
     n_v = qp.n_v
-    x0[:n_v] = -0.5 * qp.q[:n_v]
-    excess = qp.G @ x0 - qp.h
-    return x0 if bool((excess <= tol).all()) else None
+    v_hat = -0.5 * qp.q[:n_v]
+    worst = float((qp.G[:, :n_v] @ v_hat - qp.h).max())  # the slack column meets delta = 0
+    if not worst <= tol:  # NaN is not free
+        return None
+    x0 = np.zeros(len(qp.q))
+    x0[:n_v] = v_hat
+    return x0
 
 
 def call_info(stats: NDArray[np.int64], max_slack: float) -> CallInfo:
