@@ -66,6 +66,7 @@ class Method:
     # (solver, warm) and the first pass it is measured on; None: the default configuration
     config: tuple[str, str] | None = None
     from_pass: int = 0
+    free_check: str = NA  # cbf-distributed's free check: "on" (METHODS.md 4.4); NA: off
 
 
 APF_CENTRAL = Method("apf-central", "APF centralized", "apf", "centralized")
@@ -91,6 +92,14 @@ CBF_CENTRAL_DECOMPOSED = Method(
     "neighbours",
     decompose="on",
 )
+# The strongest distributed CBF: a robot whose rows hold at v_hat takes it without a solve.
+CBF_DISTRIBUTED_FREE = Method(
+    "cbf-distributed-free",
+    "CBF distributed, free check",
+    "cbf-distributed",
+    "distributed",
+    free_check="on",
+)
 METHODS = (
     APF_CENTRAL,
     APF_DISTRIBUTED,
@@ -99,6 +108,7 @@ METHODS = (
     CBF_CENTRAL_CERTIFIED,
     CBF_CENTRAL_DECOMPOSED,
     CBF_DISTRIBUTED,
+    CBF_DISTRIBUTED_FREE,
 )
 CBF_CENTRAL_FORMS = (CBF_CENTRAL, CBF_CENTRAL_ALL, CBF_CENTRAL_CERTIFIED, CBF_CENTRAL_DECOMPOSED)
 # The compiled implementations (cbf-central's: its decomposed call, METHODS.md 4.3).
@@ -123,11 +133,20 @@ CBF_CENTRAL_COMPILED = Method(
     "neighbours",
     impl="compiled",
 )
+CBF_DISTRIBUTED_FREE_COMPILED = Method(
+    "cbf-distributed-free-compiled",
+    "CBF distributed, free check, compiled",
+    "cbf-distributed",
+    "distributed",
+    impl="compiled",
+    free_check="on",
+)
 COMPILED_METHODS = (
     APF_CENTRAL_COMPILED,
     APF_DISTRIBUTED_COMPILED,
     CBF_CENTRAL_COMPILED,
     CBF_DISTRIBUTED_COMPILED,
+    CBF_DISTRIBUTED_FREE_COMPILED,
 )
 ALL_METHODS = (*METHODS, *COMPILED_METHODS)
 
@@ -162,7 +181,8 @@ class Pair:
 
 # The comparisons per mode: python; both compiled (cbf-central's neighbour form, its
 # decomposed call); the compiled APF against each python cbf-central form (context: a
-# mixed pairing); distributed, python and both compiled.
+# mixed pairing); distributed, python and both compiled, each against the default CBF and its
+# free check (the strongest distributed CBF, METHODS.md 4.4).
 CENTRAL_PAIRS = (
     *(Pair("centralized", APF_CENTRAL, cbf) for cbf in CBF_CENTRAL_FORMS),
     Pair("centralized", APF_CENTRAL_COMPILED, CBF_CENTRAL_COMPILED),
@@ -170,7 +190,9 @@ CENTRAL_PAIRS = (
 )
 DISTRIBUTED_PAIRS = (
     Pair("distributed", APF_DISTRIBUTED, CBF_DISTRIBUTED),
+    Pair("distributed", APF_DISTRIBUTED, CBF_DISTRIBUTED_FREE),
     Pair("distributed", APF_DISTRIBUTED_COMPILED, CBF_DISTRIBUTED_COMPILED),
+    Pair("distributed", APF_DISTRIBUTED_COMPILED, CBF_DISTRIBUTED_FREE_COMPILED),
 )
 
 
@@ -398,7 +420,8 @@ def method_rows(
     Main scenario; ``density="main"`` selects its main density (:func:`main_density`),
     ``None`` keeps every density. The method's pair form selects among cbf-central's
     rows (a table without that column's values: ``neighbours`` is the only form), its
-    impl among the implementations (a table without the column: python only).
+    impl among the implementations (a table without the column: python only), its
+    free check among cbf-distributed's (a table without the column: off).
     """
     if df is None or df.empty:
         return empty_like(df)
@@ -427,6 +450,10 @@ def method_rows(
         solver, warm = method.config
         rows = rows[(rows["solver"] == solver) & (rows["warm"] == warm)]
         rows = rows[rows["repeat"] >= method.from_pass]
+    if "free_check" in rows:  # a table without the column: the free check off
+        rows = rows[rows["free_check"] == method.free_check]
+    elif method.free_check != NA:
+        rows = rows.iloc[0:0]
     rows = default_rows(rows, method.controller)
     if density is not None:
         dk = density_key(rows["density"])

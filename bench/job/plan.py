@@ -222,6 +222,9 @@ class BenchPlan:
     central_decomposed: bool = True
     check_answers: bool = True
     closed_loop_view: bool = True  # pass 0 times the closed-loop view (see closed_loop_budget_s)
+    # the series times cbf-distributed's free check too (cbf-distributed-free, the strongest
+    # distributed CBF, METHODS.md 4.4), in each impl, replay view only
+    free_check: bool = True
     three_d: ThreeD | None = None  # the three-dimensional set (None: none)
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -273,6 +276,7 @@ def timing_plan_3d(plan: BenchPlan) -> BenchPlan | None:
         central_decomposed=False,
         check_answers=False,
         closed_loop_view=False,
+        free_check=False,  # the claims read the 2-D series; its cost kept out of make bench
         three_d=None,
     )
 

@@ -11,11 +11,12 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   controller records (the largest APF swarms), from the filled cache;
 - ``pass r`` (r < ``plan.repeats``): the scaling series, every method at every M on
   each state family: ``apf`` (both calls), ``cbf-central`` in each pair form of
-  ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed``, then
-  for each further impl of ``plan.impls`` (compiled) ``apf`` and ``cbf-distributed``
-  in it (replay view only), and the density variation of claim (c) (``apf`` and
-  ``cbf-distributed`` at ``plan.density_robots`` with ``plan.densities``, in each impl
-  of ``plan.impls``, each its own account of ``costs_by_method_s``). The methods at
+  ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed`` and
+  its free check (``cbf-distributed-free``), then for each further impl of ``plan.impls``
+  (compiled) ``apf`` and ``cbf-distributed`` (both forms) in it (replay view only), and
+  the density variation of claim (c) (``apf`` and ``cbf-distributed`` at
+  ``plan.density_robots`` with ``plan.densities``, in each impl of ``plan.impls``, each
+  its own account of ``costs_by_method_s``). The methods at
   one M run back to back, in a seeded random order drawn for each pass and M
   (:meth:`TimingPhase.method_order`, recorded in ``bench.json`` as ``order``); pass 0
   goes up in M, pass 1 down, and so on, so
@@ -114,20 +115,22 @@ class SeriesMethod:
     qp: bool = False
     impl: str = "python"
     params: tuple[tuple[str, Any], ...] = ()  # further controller parameters (decompose)
+    free_check: bool = False  # cbf-distributed's free check (METHODS.md 4.4)
 
     @property
     def closed_loop(self) -> bool:
         """Only the default pair form of the python impl, in its default configuration,
-        times the closed-loop view."""
+        times the closed-loop view (not the free check: its replay is what the claims judge)."""
         default = self.form is None or self.form.pairs == "neighbours"
-        return self.impl == "python" and default and not self.params
+        return self.impl == "python" and default and not self.params and not self.free_check
 
 
 def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
     """apf, cbf-central in each pair form of the plan (and decomposed, where
-    ``plan.central_decomposed``), cbf-distributed; then, for each
+    ``plan.central_decomposed``), cbf-distributed and (``plan.free_check``) its free check
+    (``cbf-distributed-free``, the strongest distributed CBF: METHODS.md 4.4); then, for each
     further impl of ``plan.impls`` (compiled), apf, cbf-central (its neighbour form, where
-    ``plan.compiled_central``) and cbf-distributed in it."""
+    ``plan.compiled_central``), cbf-distributed and its free check in it."""
     out = [SeriesMethod("apf-central", "apf")]
     for form in plan.central_forms:
         key = "cbf-central" if form.pairs == "neighbours" else f"cbf-central-{form.pairs}"
@@ -141,6 +144,10 @@ def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
             )
         )
     out.append(SeriesMethod("cbf-distributed", "cbf-distributed", qp=True))
+    if plan.free_check:
+        out.append(
+            SeriesMethod("cbf-distributed-free", "cbf-distributed", qp=True, free_check=True)
+        )
     for impl in plan.impls:
         if impl != "python":
             out.append(SeriesMethod(f"apf-central-{impl}", "apf", impl=impl))
@@ -152,6 +159,11 @@ def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
             out.append(
                 SeriesMethod(f"cbf-distributed-{impl}", "cbf-distributed", qp=True, impl=impl)
             )
+            if plan.free_check:
+                free = f"cbf-distributed-free-{impl}"
+                out.append(
+                    SeriesMethod(free, "cbf-distributed", qp=True, impl=impl, free_check=True)
+                )
     return out
 
 
@@ -225,6 +237,8 @@ class TimingPhase:
         neighbours = sm.form is None or sm.form.pairs == "neighbours"
         if sm.controller == "cbf-central" and neighbours and repeat == 0:  # strongest-CBF
             kw["check_answers"] = p.check_answers  # candidates (bench.job.solver_phase)
+        if sm.free_check:
+            kw["free_check"] = True
         if sm.form is not None:
             kw["pairs"] = sm.form.pairs
             if sm.form.own_budget:
@@ -313,13 +327,19 @@ class TimingPhase:
 
     def method_order(self, repeat: int, family: str, m: int) -> list[SeriesMethod]:
         """The methods at one M of a pass, in a seeded random order of their own (METHODS.md
-        5: no method is always the first timed after another swarm's, or after the states);
-        the same plan gives the same orders."""
+        5: no method is always the first timed after another swarm's, or after the states)
+        whose first method cycles through the methods along the passes, families and M
+        (each is first somewhere); the same plan gives the same orders."""
         import numpy as np
 
-        salt = [ORDER_SEED, repeat, self.plan.families.index(family), m]
-        picks = np.random.default_rng(salt).permutation(len(self.methods))
-        return [self.methods[int(i)] for i in picks]
+        n, fam = len(self.methods), self.plan.families.index(family)
+        salt = [ORDER_SEED, repeat, fam, m]
+        picks = [int(i) for i in np.random.default_rng(salt).permutation(n)]
+        ms = self.robots(family)
+        at = (repeat * len(self.plan.families) + fam) * len(ms) + (ms.index(m) if m in ms else 0)
+        first = at % n
+        picks.remove(first)
+        return [self.methods[i] for i in [first, *picks]]
 
     def run_pass(self, repeat: int) -> None:
         p = self.plan

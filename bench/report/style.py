@@ -55,6 +55,7 @@ METHOD_STYLES = {
     # the strongest CBF centralized stitched per M (bench.report.strongest), not a method
     "cbf-central-strongest": MethodStyle("#222222", "*", ":"),
     "cbf-distributed": MethodStyle("#ff7f0e", "D", "--"),
+    "cbf-distributed-free": MethodStyle("#bcbd22", "X", ":"),  # its free check
 }
 PART_COLORS = {  # the parts of a call (timing_breakdown.png)
     "geometry": "#4c72b0",

@@ -4,7 +4,7 @@ Two tables, one row per measured unit (qpbenchmark style):
 
 - ``timing.csv``: one row per (cell, mode, unit, view). A *cell* is one
   (scenario, density, controller, impl, solver, warm, relax, gamma_m, gamma_t, tol,
-  pairs, robots, states_from, repeat) configuration; it yields rows for each call
+  pairs, free_check, robots, states_from, repeat) configuration; it yields rows for each call
   mode it has (centralized, distributed), each unit (step, robot) and each view
   (replay on the shared recorded states, closed_loop on the controller's own run).
   ``states_from`` names the controller whose closed loop gave the recorded states
@@ -57,15 +57,11 @@ VERSION_COLUMN = "schema_version"
 # 7: safety and robustness cells keyed on cbf-central's pairs form too (an older file's
 # cbf-central rows: the form in their settings, else neighbours; other controllers "-").
 # 8: timing cells keyed also on ``decompose`` ("on": cbf-central's python decomposed call,
-# METHODS.md 4.3; "-" otherwise, the compiled call's decomposition implied by its impl), and
-# the answer check of a centralized QP cell (answers_* columns, METHODS.md 4.5); an older
-# file's rows: "-", not checked.
+# METHODS.md 4.3; "-" otherwise, the compiled call's decomposition implied by its impl) and
+# on cbf-distributed's free check (``free_check``: "on", else "-"), the robots answered
+# without a solve counted (``free``), and the answer check of a centralized QP cell
+# (answers_* columns, METHODS.md 4.5); an older file's rows: "-", 0, not checked.
 VERSION = 8
-
-# Key columns added after raw samples were stored under their cell-key text: a value "-"
-# adds nothing to the text (:func:`key_strings`), so the cells made before keep their text
-# and their samples' file names.
-OPTIONAL_KEY = ("decompose",)
 
 
 @dataclass(frozen=True)
@@ -125,7 +121,17 @@ _TIMING_SETTINGS = _cols(
 )
 _SAFETY_SETTINGS = _cols(f"dt:float t_max:float scenario_hash:str {_SETTINGS_END}")
 
-_TIMING_CONFIG = ("impl", "solver", "warm", "relax", "gamma_m", "gamma_t", "tol", "pairs")
+_TIMING_CONFIG = (
+    "impl",
+    "solver",
+    "warm",
+    "relax",
+    "gamma_m",
+    "gamma_t",
+    "tol",
+    "pairs",
+    "free_check",
+)
 _TIMING_CELL = (
     "scenario",
     "density",
@@ -147,11 +153,11 @@ TIMING = Table(
     columns=_cols(
         "scenario:str density:float controller:str impl:str mode:str unit:str view:str "
         "solver:str warm:str relax:str gamma_m:float gamma_t:float tol:float pairs:str "
-        "robots:int states:int states_from:str repeat:int decompose:str calls:int "
+        "free_check:str robots:int states:int states_from:str repeat:int decompose:str calls:int "
         "median_us:float mean_us:float p5_us:float p95_us:float max_us:float "
         "geometry_median_us:float build_median_us:float solve_median_us:float "
         "overhead_median_us:float sense_median_us:float "
-        "iterations_median:float setups:int infeasible:int failed:int budget_hit:bool "
+        "iterations_median:float setups:int infeasible:int failed:int free:int budget_hit:bool "
         "answers_checked:int answer_row_violation:float answer_objective_gap:float "
         "answer_velocity_gap:float answers_ok:bool "
         "commit:str host:str timestamp:str"
@@ -168,6 +174,8 @@ TIMING = Table(
         ("answer_objective_gap", math.nan),
         ("answer_velocity_gap", math.nan),
         ("answers_ok", False),
+        ("free_check", NA),
+        ("free", 0),
     ),
 )
 
@@ -263,6 +271,8 @@ def controller_key(describe: dict[str, Any], table: Table) -> dict[str, Any]:
         value = describe.get(col)
         if col == "warm" and isinstance(value, bool | np.bool_):
             value = "warm" if value else "cold"
+        elif col == "free_check":  # cbf-distributed's, listed only when on
+            value = "on" if value is True else NA
         elif value is None and col == "impl":
             value = DEFAULT_IMPL
         elif value is None:
@@ -343,16 +353,23 @@ def sort_order(df: pd.DataFrame, table: Table) -> list[int]:
     return [int(i) for i in flat.sort_values(list(table.row_key), kind="stable").index]
 
 
+# Key columns added after cells were stored under the key text without them (samples files
+# are named by it, ``bench.timing.store``): they enter the text only off their fill value
+# (NA), as ``|name=value``, so that a cell without them keeps its text.
+OPTIONAL_KEY = ("free_check", "decompose")
+
+
 def key_strings(df: pd.DataFrame, columns: tuple[str, ...]) -> list[str]:
-    """Stable text form of each row's key (floats by repr, so 5.0 and 5 match); a column of
-    :data:`OPTIONAL_KEY` adds "|value" only where its value is not "-"."""
-    parts = []
-    optional = []
+    """Stable text form of each row's key (floats by repr, so 5.0 and 5 match;
+    :data:`OPTIONAL_KEY` columns only where not NA)."""
+    parts: list[pd.Series] = []
     for col in columns:
         s = df[col]
-        if col in OPTIONAL_KEY:
-            optional.append(s.astype(str).map(lambda v: "" if v == NA else "|" + v))
-        elif pd.api.types.is_float_dtype(s):
+        if col in OPTIONAL_KEY and parts:  # joined below with "|": on the previous part
+            text = s.astype(str)
+            parts[-1] = parts[-1] + text.map(lambda v, c=col: "" if v == NA else f"|{c}={v}")
+            continue
+        if pd.api.types.is_float_dtype(s):
             parts.append(s.map(lambda x: "nan" if pd.isna(x) else repr(float(x))))
         else:
             parts.append(s.astype(str))
@@ -361,8 +378,6 @@ def key_strings(df: pd.DataFrame, columns: tuple[str, ...]) -> list[str]:
     joined = parts[0]
     for p in parts[1:]:
         joined = joined + "|" + p
-    for p in optional:
-        joined = joined + p
     return list(joined)
 
 

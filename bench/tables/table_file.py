@@ -113,8 +113,8 @@ def _recorded_pairs(text: str) -> str | None:
 def _decompose_column(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     """Up to version 7 a timing row kept cbf-central's ``decompose`` only in its settings
     JSON: a python row that says true becomes ``on`` (a folder could hold one form only,
-    both sharing one key), every other ``-``; the answer check columns: not checked. A
-    safety or robustness file has no new columns."""
+    both sharing one key), every other ``-``; the answer check columns: not checked; the
+    free check off (``-``), no robot free. A safety or robustness file has no new columns."""
     if "decompose" not in table.columns or "decompose" in df.columns:
         return _add_filled_columns(df, table)
     texts = df[SETTINGS_COLUMN] if SETTINGS_COLUMN in df.columns else [NA] * len(df)
@@ -142,7 +142,7 @@ MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     4: _add_filled_columns,  # the robot-model and margin columns (METHODS.md 3.1)
     5: _add_filled_columns,  # timing: pairs, states_from, repeat (one pass, the APF's states)
     6: _pairs_column,  # safety, robustness: pairs
-    7: _decompose_column,  # timing: decompose, the answer check (not checked)
+    7: _decompose_column,  # timing: decompose, the answer check, free_check ("-"), free (0)
 }
 
 
