@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 import controllers
 from bench.sim.robots import RobotModel
 from bench.sim.scenario_checks import ScenarioError
+from bench.sim.sensing import CANDIDATE_SIGMAS
 from bench.sim.step_checks import (
     SPEED_RTOL,
     STALL_PROGRESS_M,
@@ -60,8 +61,11 @@ def unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
 
     if kernel_kind(ctrl) is None:
         return f"controller {ctrl.name!r} has no compiled kernel the loop calls"
-    if not model.ideal:
-        return "the robot model is not the ideal robot (METHODS.md 3.1 runs in the python loop)"
+    if ctrl.command == controllers.ACCELERATION or ctrl.needs_velocities:
+        return (
+            f"controller {ctrl.name!r} commands accelerations or needs the robots' velocities "
+            "(order=2 runs in the python loop)"
+        )
     return None
 
 
@@ -142,6 +146,7 @@ def _kernel(loop: Any, dt: float) -> LoopKernel:
     from controllers.compiled.loop import Settings, State
 
     sc, ctrl = loop.scenario, loop.ctrl
+    model: RobotModel | None = getattr(loop, "model", None)  # None: the ideal loop
     m = len(loop.p)
     path, prev, s_last = loop.motion.arrays()
     idx = np.zeros(m, dtype=np.int64)
@@ -169,7 +174,35 @@ def _kernel(loop: Any, dt: float) -> LoopKernel:
         stall_limit=STALL_WINDOW_S - 1e-9,
         stall_progress=STALL_PROGRESS_M,
     )
-    return LoopKernel(ctrl, settings, state)
+    if model is None:
+        return LoopKernel(ctrl, settings, state)
+    return _disturbed(loop, dt, settings, state, model)
+
+
+def _disturbed(loop: Any, dt: float, settings: Any, state: Any, model: RobotModel) -> LoopKernel:
+    """The compiled state of a ``runner._DisturbedLoop`` (METHODS.md 3.1): its perception's
+    ring, removal steps and random generators, its actuator's velocity state and its held
+    commands, the caller's own arrays."""
+    from controllers.compiled.disturbed_loop import DisturbedKernel
+    from controllers.compiled.perception import Model
+
+    sigma = float(model.sensing_noise_m)
+    consts = Model(
+        every=model.control_steps(dt),
+        delay=model.latency_steps(dt),
+        sigma=sigma,
+        observer_noise=sigma > 0 and model.noise_model == "per-observer",
+        dropout=float(model.dropout),
+        directed=model.per_observer,
+        reach=float(loop.ctrl.sense_radius) + CANDIDATE_SIGMAS * sigma,
+        lag=not model.instant,
+        has_velocity=model.has_velocities,
+        tau=float(model.tau_s),
+        a_max=float(model.a_max_mps2),
+    )
+    seeing = loop.seeing
+    arrays = (seeing.ring, seeing.removed_step, loop.actuator.v, loop.v_cmd)
+    return DisturbedKernel(loop.ctrl, settings, state, consts, arrays, seeing.noise, seeing.drops)
 
 
 def _wants(loop: Any, k: int) -> bool:
@@ -199,10 +232,12 @@ def _flush(loop: Any, kern: LoopKernel, block: Block, first: int) -> None:
     log.active.extend(block.active[:done].tolist())
     log.min_pair_distance_m.extend(block.pair[:done].tolist())
     log.min_boundary_distance_m.extend(block.bound[:done].tolist())
-    loop.call_ns.extend(block.call_ns[:done].tolist())
-    loop.sense_ns.extend(block.sense_ns[:done].tolist())
-    for b in range(done):
-        loop.infos.append(_info(kern, block, b))
+    calls = getattr(kern, "call_rows", done)  # a disturbed loop's calls, else one a step
+    loop.call_ns.extend(block.call_ns[:calls].tolist())
+    loop.sense_ns.extend(block.sense_ns[:calls].tolist())
+    for c in range(calls):
+        loop.infos.append(_info(kern, block, c))
+    vrows = getattr(getattr(kern, "calls", None), "vrows", None)
     r = 0
     for b in range(done):
         if not block.want[b]:
@@ -211,7 +246,8 @@ def _flush(loop: Any, kern: LoopKernel, block: Block, first: int) -> None:
         if loop.traj is not None:
             loop.traj.append(row)
         if loop.sampler is not None and loop.sampler.wants(first + b):
-            loop.sampler.keep(first + b, row if loop.traj is not None else row.copy())
+            vel = vrows[r - 1].copy() if vrows is not None and len(vrows) else None
+            loop.sampler.keep(first + b, row if loop.traj is not None else row.copy(), vel)
 
 
 def _info(kern: LoopKernel, block: Block, b: int) -> controllers.CallInfo:
@@ -222,7 +258,10 @@ def _info(kern: LoopKernel, block: Block, b: int) -> controllers.CallInfo:
     from controllers.cbf_distributed import call_info
 
     info = call_info(stats, float(block.slack[b]))
-    info.extra["robot_ns"] = block.robot_ns[b, : int(block.active[b])].copy()
+    calls = getattr(kern, "calls", None)  # a disturbed loop: the call's own count
+    robots = int(block.active[b]) if calls is None else int(calls.robot_ns[b])
+    if robots >= 0:  # -1: a directed view's own calls, summed (no per-robot times)
+        info.extra["robot_ns"] = block.robot_ns[b, :robots].copy()
     return info
 
 

@@ -218,12 +218,21 @@ def sense_step(Q: Settings, St: State, X: Scratch) -> int:
 def advance(Q: Settings, St: State, X: Scratch) -> int:
     """Check the velocities in X.v, record them (``MotionLog.record``) and integrate:
     BAD_VELOCITY (nothing changed) or CONTINUE."""
-    n, dt = St.ints[N_ACTIVE], Q.dt
+    n = St.ints[N_ACTIVE]
     for i in range(n):
         speed = math.hypot(X.v[i, 0], X.v[i, 1])
         if not speed <= X.vm[i] * Q.speed_factor:  # NaN, inf or too fast
             return BAD_VELOCITY
         X.vals[i] = speed
+    move(Q, St, X)
+    return CONTINUE
+
+
+@njit(cache=True, inline="always")
+def move(Q: Settings, St: State, X: Scratch) -> None:
+    """Record the velocities X.v (their lengths in X.vals; ``MotionLog.record``) and
+    integrate p <- p + v dt from X.pos (the python loop's arithmetic)."""
+    n, dt = St.ints[N_ACTIVE], Q.dt
     s = St.sums
     s[0] += pairwise_sum(X.vals, 0, n)  # MotionLog.record
     s[1] += n
@@ -245,7 +254,6 @@ def advance(Q: Settings, St: State, X: Scratch) -> int:
     s[2] += pairwise_sum(X.vals, 0, seen) / dt
     s[3] += reversals
     s[4] += seen
-    return CONTINUE
 
 
 @njit(cache=True, inline="always")
