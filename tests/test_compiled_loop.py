@@ -247,21 +247,12 @@ def test_a_velocity_beyond_its_bound_is_the_runner_s_error(monkeypatch) -> None:
 
 def test_what_the_compiled_loop_cannot_run_is_said() -> None:
     sc = scenarios.get("tello-lab")
-    noisy = RobotModel(sensing_noise_m=0.01)
     with pytest.raises(ScenarioError, match="impl=python"):
         runner.run(sc, "apf", t_max=0.1, closed_loop="compiled")
-    with pytest.raises(ScenarioError, match="not the ideal robot"):
-        runner.run(
-            sc,
-            sc.controller("apf", impl="compiled"),
-            t_max=0.1,
-            robot=noisy,
-            closed_loop="compiled",
-        )
     with pytest.raises(ScenarioError, match="closed_loop must be one of auto, python, compiled"):
         runner.run(sc, "apf", t_max=0.1, closed_loop="fast")
-    res = runner.run(sc, sc.controller("apf", impl="compiled"), t_max=0.1, robot=noisy)
-    assert res.metrics["loop"] == "python" and "not the ideal robot" in res.loop_note
+    plain = runner.run(sc, "apf", t_max=0.1, robot=RobotModel(sensing_noise_m=0.01))
+    assert plain.metrics["loop"] == "python" and plain.loop_note == ""
     central = runner.run(sc, "cbf-central", t_max=0.1)
     assert central.metrics["loop"] == "python"
 
@@ -283,10 +274,9 @@ def test_simulate_closed_loop_option(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert "closed_loop=compiled cannot run this: controller 'apf' runs impl=python" in err
     noisy = [*base, "--param", "impl=compiled", "--sensing-noise", "0.01", "--seed", "1"]
-    assert cli.main([*noisy, "--out", str(tmp_path / "n")]) == 0
-    assert "note: the python closed loop ran: the robot model is not the ideal robot" in (
-        capsys.readouterr().err
-    )
+    assert cli.main([*noisy, "--out", str(tmp_path / "n")]) == 0  # disturbed: compiled too
+    assert "note:" not in capsys.readouterr().err
+    assert files.read_json(tmp_path / "n" / "metrics.json")["loop"] == "compiled"
 
 
 # -- the sweeps ------------------------------------------------------------------------------

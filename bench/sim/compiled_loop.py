@@ -1,13 +1,15 @@
-"""The compiled closed loop (METHODS.md 3.3): the ideal robot's steps in compiled code.
+"""The compiled closed loop (METHODS.md 3.3): the runner's steps in compiled code, for the
+ideal robot and under the robot and sensing models of METHODS.md 3.1.
 
 ``runner.run`` builds its python loop (``runner._ClosedLoop``: the start state measured,
 the logs begun) and, where the compiled loop can run the controller and robot model
 (:func:`unsupported` says why not), hands it to :func:`prepare` (the kernel loaded
 before the loop's clock starts) and :func:`run_steps`. That runs blocks of
 ``BLOCK_STEPS`` steps in ``controllers.compiled.loop`` (sense by cell list, control by the
-controller's own kernel, integrate, measure), updating the loop's own arrays in place,
-and returns to Python per block for the progress bar, the step table, the CallInfo of
-each step, the trajectory rows the run keeps (``StateSampler``, ``record_trajectory``)
+controller's own kernel, integrate, measure; under a robot model
+``controllers.compiled.disturbed_loop``: perception, held commands, actuation, the python
+loop's random streams), updating the loop's own arrays in place, and returns to Python per
+block for the progress bar, the step table, the CallInfo of each call, the trajectory rows the run keeps (``StateSampler``, ``record_trajectory``)
 and, within a block, only for what needs Python: the general wall search of rows
 outside their cross section or not certified (``Tube.settle_distance``) with the
 leaving test (``step_checks.outside``), and the error of a velocity beyond its bound.

@@ -22,7 +22,7 @@ robots still in the tube (the *active* ones):
 Under a non-ideal ``bench.sim.robots.RobotModel`` (noise, latency, dropouts, a control period,
 actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1); with the ideal model (the
 default) it is the loop above, bit for bit. Where a compiled loop kernel runs the controller
-(``bench.sim.compiled_loop``: the ideal robot on a 2-D tube; METHODS.md 3.3) the steps run in
+(``bench.sim.compiled_loop``: any robot model on a 2-D tube; METHODS.md 3.3) the steps run in
 compiled code, bit for bit; else this loop calls a compiled controller (3-D: its frames too).
 
 The run ends when every robot has arrived, at t_max (``timeout``), or when no
@@ -330,7 +330,7 @@ def run(
     ``call_infos`` have one entry per controller call, not per step.
 
     closed_loop: ``auto`` (the compiled loop, ``bench.sim.compiled_loop``, where it can run
-    this: a compiled apf or cbf-distributed controller and the ideal robot; else this
+    this: a compiled apf, apf-panel or cbf-distributed on a 2-D tube, any robot model; else this
     module's python loop), ``python`` or ``compiled`` (a ScenarioError where it cannot
     run). metrics.json's ``loop`` says which ran (METHODS.md 3.3).
     """

@@ -104,6 +104,7 @@ def warm_up(closed_loop: bool = True) -> dict[str, float]:
 
     import controllers
     from controllers.compiled import closed_loop as loop
+    from controllers.compiled import disturbed_loop
     from controllers.neighbours import find_neighbours
     from tube import presets
 
@@ -125,6 +126,7 @@ def warm_up(closed_loop: bool = True) -> dict[str, float]:
             timed(p, v, nb)
         if closed_loop:
             loop.warm_up(ctrl, p, v)  # the compiled closed loop (METHODS.md 3.3)
+            disturbed_loop.warm_up(ctrl, p, v)  # its robot and sensing models (3.1)
         out[name] = time.perf_counter() - t0
     t0 = time.perf_counter()  # cbf-central: its decomposed call (the dense solves compile with it)
     ctrl = controllers.create("cbf-central", tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)

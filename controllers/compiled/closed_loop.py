@@ -144,6 +144,20 @@ def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.0
     """Compile (or load from numba's cache) the loop kernel of ``ctrl`` by one step of the
     robots at ``positions`` (a fresh state of the runner's types); the status it ended on.
     ``controllers.compiled.warm_up`` calls it, so no run pays the compilation."""
+    settings, state = fresh(ctrl, positions, v_max, dt)
+    kern = LoopKernel(ctrl, settings, state)
+    block = kern.block(1, np.ones(1, dtype=np.bool_))
+    status = kern.run(block, 1)
+    if status == loop.SETTLE:  # the Python-side entry of the step's end, compiled too
+        status = kern.finish(block)
+    return status
+
+
+def fresh(
+    ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float
+) -> tuple[loop.Settings, loop.State]:
+    """The settings and a fresh state of a run of ``ctrl`` from ``positions`` (the runner's
+    types), for the warm-up calls."""
     m = len(positions)
     state = loop.State(
         p=np.array(positions, dtype=float),
@@ -168,9 +182,4 @@ def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.0
         stall_limit=5.0,
         stall_progress=0.01,
     )
-    kern = LoopKernel(ctrl, settings, state)
-    block = kern.block(1, np.ones(1, dtype=np.bool_))
-    status = kern.run(block, 1)
-    if status == loop.SETTLE:  # the Python-side entry of the step's end, compiled too
-        status = kern.finish(block)
-    return status
+    return settings, state

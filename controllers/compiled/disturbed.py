@@ -176,6 +176,7 @@ def _commit(
         a, r = S.mine[i], St.idx[i]
         X.v[i, 0], X.v[i, 1] = S.out[a, 0], S.out[a, 1]
         X.vm[i] = St.v_max[r]
+    for i in range(n):  # every command in X.v first: Python's error counts them all
         if not math.hypot(X.v[i, 0], X.v[i, 1]) <= X.vm[i] * Q.speed_factor:
             return BAD_VELOCITY
     for i in range(n):

@@ -147,3 +147,38 @@ class DisturbedKernel(LoopKernel):
         if self.kind == "panel":
             return int(disturbed.block_panel(self.F, self.T, c.P, *args))
         return int(disturbed.block_cbf(self.F, self.T, c.C, c.L, c.W, c.I, c.sense, c.base, *args))
+
+
+def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.01) -> int:
+    """Compile (or load from numba's cache) the disturbed loop kernel of ``ctrl`` by two steps
+    of the robots at ``positions`` under a model that takes every path's types (latency,
+    noise, dropouts, a lag; the types do not depend on the values); the status it ended on.
+    ``controllers.compiled.warm_up`` calls it with the ideal loop's."""
+    from controllers.compiled.closed_loop import fresh
+
+    settings, state = fresh(ctrl, positions, v_max, dt)
+    m = len(positions)
+    model = Model(
+        every=1,
+        delay=1,
+        sigma=0.01,
+        observer_noise=False,
+        dropout=0.1,
+        directed=True,
+        reach=float(ctrl.sense_radius),
+        lag=True,
+        has_velocity=True,
+        tau=0.1,
+        a_max=5.0,
+    )
+    ring = np.repeat(np.asarray(state.p, dtype=float)[None], 2, axis=0)
+    arrays = (ring, np.full(m, -1, dtype=np.int64), np.zeros((m, 2)), np.zeros((m, 2)))
+    gens = [np.random.default_rng(np.random.SeedSequence(0, spawn_key=(k,))) for k in (1, 2)]
+    kern = DisturbedKernel(ctrl, settings, state, model, arrays, *gens)
+    block = kern.block(2, np.ones(2, dtype=np.bool_))
+    status = kern.run(block, 2)
+    while status == loop.SETTLE:  # the Python-side entry of the step's end, compiled too
+        status = kern.finish(block)
+        if status == loop.CONTINUE:
+            status = kern.run(block, 2)
+    return status
