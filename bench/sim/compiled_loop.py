@@ -9,8 +9,8 @@ before the loop's clock starts) and :func:`run_steps`. That runs blocks of
 controller's own kernel, integrate, measure; under a robot model
 ``controllers.compiled.disturbed_loop``: perception, held commands, actuation, the python
 loop's random streams), updating the loop's own arrays in place, and returns to Python per
-block for the progress bar, the step table, the CallInfo of each call, the trajectory rows the run keeps (``StateSampler``, ``record_trajectory``)
-and, within a block, only for what needs Python: the general wall search of rows
+block for the progress bar, the step table, the CallInfo of each call, the trajectory
+rows the run keeps (``StateSampler``, ``record_trajectory``) and, within a block, only for what needs Python: the general wall search of rows
 outside their cross section or not certified (``Tube.settle_distance``) with the
 leaving test (``step_checks.outside``), and the error of a velocity beyond its bound.
 
