@@ -10,9 +10,10 @@ controller's own kernel, integrate, measure; under a robot model
 ``controllers.compiled.disturbed_loop``: perception, held commands, actuation, the python
 loop's random streams), updating the loop's own arrays in place, and returns to Python per
 block for the progress bar, the step table, the CallInfo of each call, the trajectory
-rows the run keeps (``StateSampler``, ``record_trajectory``) and, within a block, only for what needs Python: the general wall search of rows
-outside their cross section or not certified (``Tube.settle_distance``) with the
-leaving test (``step_checks.outside``), and the error of a velocity beyond its bound.
+rows the run keeps (``StateSampler``, ``record_trajectory``) and, within a block, only for
+what needs Python: the general wall search of rows outside their cross section or not
+certified (``Tube.settle_distance``) with the leaving test (``step_checks.outside``), and
+the error of a velocity beyond its bound.
 
 Every decision and figure is the python loop's with the same compiled controller, bit
 for bit (tested: trajectories, steps, arrivals, metrics but the wall-clock ones): the
