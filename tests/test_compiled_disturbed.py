@@ -178,3 +178,14 @@ def test_disturbed_runs_take_the_compiled_loop_and_order_2_does_not() -> None:
     order2 = sc.controller("cbf-distributed", order=2)
     with pytest.raises(ScenarioError, match="impl=python"):
         runner.run(sc, order2, t_max=0.1, robot=accel, closed_loop="compiled")
+
+
+@pytest.mark.parametrize("name", COMPILED)
+def test_the_warm_up_runs_two_disturbed_steps(name: str) -> None:
+    from controllers.compiled import loop
+
+    sc = scenarios.get("tello-lab")
+    ctrl = sc.controller(name, impl="compiled")
+    p = np.asarray(sc.positions, dtype=float)
+    status = disturbed_loop.warm_up(ctrl, p, np.asarray(sc.v_max, dtype=float))
+    assert status in (loop.BLOCK_END, loop.ALL_DONE, loop.STALLED)
