@@ -189,3 +189,16 @@ def test_the_warm_up_runs_two_disturbed_steps(name: str) -> None:
     p = np.asarray(sc.positions, dtype=float)
     status = disturbed_loop.warm_up(ctrl, p, np.asarray(sc.v_max, dtype=float))
     assert status in (loop.BLOCK_END, loop.ALL_DONE, loop.STALLED)
+
+
+def test_leaving_the_tube_under_a_robot_model_agrees() -> None:
+    """100 s steps carry robots out of the walls (Python's general wall search, then the
+    removals the latency ring perceives one step later)."""
+    sc = scenarios.get("tello-lab")
+    for model in (
+        RobotModel(sensing_noise_m=0.05, latency_s=100.0),
+        RobotModel(robot_model="first-order", tau_s=10.0, dropout=0.5),
+    ):
+        a, b = both(sc, "apf", dt=100.0, t_max=300.0, robot=model)
+        assert b.metrics["left_tube"] > 0
+        assert_same_run(a, b)
