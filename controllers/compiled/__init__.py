@@ -118,6 +118,7 @@ def warm_up(closed_loop: bool = True, only: tuple[str, ...] = KERNEL_GROUPS) -> 
 
     import controllers
     from controllers.compiled import closed_loop as loop
+    from controllers.compiled import disturbed_loop
     from controllers.neighbours import find_neighbours
     from tube import presets
 
@@ -146,6 +147,7 @@ def warm_up(closed_loop: bool = True, only: tuple[str, ...] = KERNEL_GROUPS) -> 
             timed(p, v, nb)
         if closed_loop:
             loop.warm_up(ctrl, p, v)  # the compiled closed loop (METHODS.md 3.3)
+            disturbed_loop.warm_up(ctrl, p, v)  # its robot and sensing models (3.1)
         out[name] = time.perf_counter() - t0
     if "cbf-central" in only:  # its decomposed call (the dense solves compile with it)
         t0 = time.perf_counter()
