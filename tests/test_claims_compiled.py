@@ -18,7 +18,7 @@ from test_claims import COMPILED, Factory, data, only
 
 from bench import claims
 from bench.claims import increments
-from bench.claims.common import Pair
+from bench.claims.methods import Pair
 from bench.report.claims import claims_section
 
 CENTRAL_COMPILED = "centralized per step, compiled APF"

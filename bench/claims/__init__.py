@@ -59,6 +59,43 @@ import pandas as pd
 from bench.claims.bootstrap import DRAWS, LEVEL
 from bench.claims.common import (
     ADDED_TIME_RATIO,
+    CONFIG_COLUMNS,
+    CONTEXT,
+    FAILS,
+    FASTER_FACTOR,
+    FLAT_FACTOR,
+    GROWTH_RATIO,
+    HEADLINE,
+    HOLDS,
+    INCONCLUSIVE,
+    INFEASIBLE_SHARE,
+    INSUFFICIENT,
+    LENIENT_FLAT_FACTOR,
+    MIXED,
+    MUCH_FACTOR,
+    NEIGHBOUR_SPAN,
+    SCENARIO,
+    SECOND,
+    SLACK_USED,
+    TRIMMED,
+    VIEW,
+    ClaimResult,
+    Judgement,
+    claim_verdict,
+    config_of,
+    conjunction,
+    default_rows,
+    main_density,
+    main_scenario,
+    method_rows,
+    variant_verdicts,
+)
+from bench.claims.factors import PRIMARY_UNIT, claim_apf_faster, distributed_factors
+from bench.claims.feasibility import CONFIDENCE as FEASIBILITY_CONFIDENCE
+from bench.claims.feasibility import FEASIBILITY_NOTE, claim_infeasibility
+from bench.claims.flatness import claim_distributed_flat
+from bench.claims.increments import claim_central_growth
+from bench.claims.methods import (
     ALL_METHODS,
     APF_CENTRAL,
     APF_CENTRAL_COMPILED,
@@ -75,44 +112,9 @@ from bench.claims.common import (
     CBF_DISTRIBUTED_FREE,
     CBF_DISTRIBUTED_FREE_COMPILED,
     COMPILED_METHODS,
-    CONFIG_COLUMNS,
-    CONTEXT,
-    FAILS,
-    FASTER_FACTOR,
-    FLAT_FACTOR,
-    GROWTH_RATIO,
-    HEADLINE,
-    HOLDS,
-    INCONCLUSIVE,
-    INFEASIBLE_SHARE,
-    INSUFFICIENT,
-    LENIENT_FLAT_FACTOR,
     METHODS,
-    MIXED,
-    MUCH_FACTOR,
-    NEIGHBOUR_SPAN,
-    SCENARIO,
-    SECOND,
-    SLACK_USED,
-    TRIMMED,
-    VIEW,
-    ClaimResult,
-    Judgement,
     Method,
-    claim_verdict,
-    config_of,
-    conjunction,
-    default_rows,
-    main_density,
-    main_scenario,
-    method_rows,
-    variant_verdicts,
 )
-from bench.claims.factors import PRIMARY_UNIT, claim_apf_faster, distributed_factors
-from bench.claims.feasibility import CONFIDENCE as FEASIBILITY_CONFIDENCE
-from bench.claims.feasibility import FEASIBILITY_NOTE, claim_infeasibility
-from bench.claims.flatness import claim_distributed_flat
-from bench.claims.increments import claim_central_growth
 from bench.claims.points import Point, TimingData
 from bench.timing.store import SampleStore
 

@@ -25,8 +25,6 @@ import pandas as pd
 from bench.claims import strongest
 from bench.claims.bootstrap import interval, ratio, smallest_interval
 from bench.claims.common import (
-    CENTRAL_PAIRS,
-    DISTRIBUTED_PAIRS,
     FASTER_FACTOR,
     HEADLINE,
     INSUFFICIENT,
@@ -34,7 +32,6 @@ from bench.claims.common import (
     SECOND,
     ClaimResult,
     Judgement,
-    Pair,
     claim_verdict,
     fmt_g,
     reading_of,
@@ -42,6 +39,7 @@ from bench.claims.common import (
     variants_text,
 )
 from bench.claims.judging import draws_of, judge
+from bench.claims.methods import CENTRAL_PAIRS, DISTRIBUTED_PAIRS, Pair
 from bench.claims.points import FloatArray, Point, TimingData
 from bench.tables.schema import NA
 

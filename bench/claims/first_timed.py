@@ -23,7 +23,8 @@ import numpy as np
 import pandas as pd
 
 from bench import defaults
-from bench.claims.common import ALL_METHODS, Method, method_rows
+from bench.claims.common import method_rows
+from bench.claims.methods import ALL_METHODS, Method
 from bench.intervals import t_interval
 
 MARGIN = 1.1  # a first-timed effect below 10 % counts as none

@@ -27,7 +27,6 @@ import numpy as np
 
 from bench.claims.bootstrap import ratio
 from bench.claims.common import (
-    DISTRIBUTED_PAIRS,
     FLAT_FACTOR,
     HEADLINE,
     INSUFFICIENT,
@@ -36,13 +35,13 @@ from bench.claims.common import (
     SECOND,
     ClaimResult,
     Judgement,
-    Method,
     density_key,
     fmt_g,
     variants_text,
     within,
 )
 from bench.claims.judging import claim_result, draws_of, judge
+from bench.claims.methods import DISTRIBUTED_PAIRS, Method
 from bench.claims.points import FloatArray, Point, TimingData
 
 TITLE = "Distributed per-robot times are limitedly affected by the number of robots"

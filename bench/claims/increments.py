@@ -32,8 +32,6 @@ from bench.claims import strongest
 from bench.claims.bootstrap import interval, ratio
 from bench.claims.common import (
     ADDED_TIME_RATIO,
-    CENTRAL_PAIRS,
-    COMPILED_METHODS,
     GROWTH_RATIO,
     HEADLINE,
     HOLDS,
@@ -41,13 +39,13 @@ from bench.claims.common import (
     SECOND,
     ClaimResult,
     Judgement,
-    Pair,
     fmt_g,
     reading_of,
     three_way,
     variants_text,
 )
 from bench.claims.judging import claim_result, draws_of, judge
+from bench.claims.methods import CENTRAL_PAIRS, COMPILED_METHODS, Pair
 from bench.claims.points import FloatArray, Point, TimingData
 
 TITLE = "Centralized CBF time grows rapidly with M, centralized APF time only a little"

@@ -26,12 +26,12 @@ from bench.claims.bootstrap import DRAWS, MIN_STATES, Resampler, row_sigma
 from bench.claims.common import (
     SECTION_COLUMNS,
     VIEW,
-    Method,
     empty_like,
     main_density,
     main_scenario,
     method_rows,
 )
+from bench.claims.methods import Method
 from bench.tables import schema
 from bench.timing.samples import Samples
 from bench.timing.store import SampleStore

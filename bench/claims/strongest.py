@@ -29,17 +29,14 @@ import numpy as np
 import pandas as pd
 
 from bench import defaults
-from bench.claims.common import (
+from bench.claims.common import VIEW, default_rows, main_density, main_scenario
+from bench.claims.methods import (
     APF_CENTRAL,
     CBF_CENTRAL,
     CBF_CENTRAL_COMPILED,
     CBF_CENTRAL_DECOMPOSED,
-    VIEW,
     Method,
     Pair,
-    default_rows,
-    main_density,
-    main_scenario,
 )
 from bench.tables.schema import NA
 

@@ -15,19 +15,18 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   its free check (``cbf-distributed-free``), then for each further impl of ``plan.impls``
   (compiled) ``apf`` and ``cbf-distributed`` (both forms) in it (replay view only), and
   the density variation of claim (c) (``apf`` and ``cbf-distributed`` at
-  ``plan.density_robots`` with ``plan.densities``, in each impl of ``plan.impls``, each
-  its own account of ``costs_by_method_s``). The methods at
-  one M run back to back, in a seeded random order drawn for each pass and M
-  (:meth:`TimingPhase.method_order`, recorded in ``bench.json`` as ``order``); pass 0
-  goes up in M, pass 1 down, and so on, so
-  that a drift in the machine's speed hits every method alike and shows up as
-  pass-to-pass variation. The largest swarms (``plan.large``) have their own K,
+  ``plan.density_robots`` with ``plan.densities``, in each impl, each its own account of
+  ``costs_by_method_s``). The methods at one M run back to back, in a seeded random order
+  drawn for each pass and M (:meth:`TimingPhase.method_order`, ``order`` in
+  ``bench.json``); pass 0 goes up in M, pass 1 down, and so on, so that a drift in the
+  machine's speed hits every method alike and shows up as pass-to-pass variation.
+  The largest swarms (``plan.large``) have their own K,
   passes and budget (``plan.states_at``, ``passes_at``, ``budget_at``) and no
   closed-loop view. Only pass 0 on the default family times the closed-loop view.
   The QP methods go beyond ``plan.qp_min_robots`` only while the next cell is
   predicted to fit its per-pass budget (:func:`should_continue`, decided in pass 0;
-  an ``unbudgeted`` pair form runs to its largest M without a budget); a method
-  stopped so is listed in ``cut`` (its claims say "inconclusive (trimmed)");
+  an ``unbudgeted`` pair form runs to its largest M without a budget); a method stopped
+  so is in ``cut`` (its claims say "inconclusive (trimmed)");
 - ``solvers`` and ``solvers, measured``: the solver comparison (``bench.job.solver_phase``):
   every solver of :func:`bench.job.plan.plan_solvers` for both QP controllers, warm and
   cold, replay view only, on the APF's states (the default solver's warm cell at that M
@@ -106,8 +105,7 @@ def should_continue(
 
 @dataclass(frozen=True)
 class SeriesMethod:
-    """One curve of the scaling series: a controller (with its pair form and impl) and its
-    limits."""
+    """One curve of the scaling series: a controller, its pair form, impl and parameters."""
 
     key: str  # a bench.claims Method key
     controller: str
@@ -143,27 +141,19 @@ def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
                 "cbf-central-decomposed", "cbf-central", neighbours, True, params=decomposed
             )
         )
-    out.append(SeriesMethod("cbf-distributed", "cbf-distributed", qp=True))
-    if plan.free_check:
-        out.append(
-            SeriesMethod("cbf-distributed-free", "cbf-distributed", qp=True, free_check=True)
-        )
-    for impl in plan.impls:
+    for impl in ("python", *(i for i in plan.impls if i != "python")):
+        tail = "" if impl == "python" else f"-{impl}"
         if impl != "python":
-            out.append(SeriesMethod(f"apf-central-{impl}", "apf", impl=impl))
+            out.append(SeriesMethod(f"apf-central{tail}", "apf", impl=impl))
             if plan.compiled_central:  # its decomposed call, neighbour form (METHODS.md 4.3)
                 neighbours = PairForm("neighbours")
                 out.append(
-                    SeriesMethod(f"cbf-central-{impl}", "cbf-central", neighbours, True, impl)
+                    SeriesMethod(f"cbf-central{tail}", "cbf-central", neighbours, True, impl)
                 )
-            out.append(
-                SeriesMethod(f"cbf-distributed-{impl}", "cbf-distributed", qp=True, impl=impl)
-            )
-            if plan.free_check:
-                free = f"cbf-distributed-free-{impl}"
-                out.append(
-                    SeriesMethod(free, "cbf-distributed", qp=True, impl=impl, free_check=True)
-                )
+        out.append(SeriesMethod(f"cbf-distributed{tail}", "cbf-distributed", qp=True, impl=impl))
+        if plan.free_check:
+            free = f"cbf-distributed-free{tail}"
+            out.append(SeriesMethod(free, "cbf-distributed", qp=True, impl=impl, free_check=True))
     return out
 
 

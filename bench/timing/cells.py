@@ -26,12 +26,7 @@ import controllers
 from bench import defaults
 from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
 from bench.tables.schema import NA, TIMING, UNITS, controller_key
-from bench.tables.settings import (
-    NOT_A_SETTING,
-    cell_settings,
-    scenario_hash,
-    to_columns,
-)
+from bench.tables.settings import NOT_A_SETTING, cell_settings, scenario_hash, to_columns
 from bench.tables.sweep import with_impls
 from bench.timing import answers
 from bench.timing.protocol import (
