@@ -51,7 +51,7 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   (:func:`bench.job.safety_phase.run_safety`), so a slower machine leaves seeds
   out instead of overrunning (``bench.json`` records them, and every table and
   verdict resting on fewer seeds than planned says so), and running the command
-  again adds them. The default configurations run ``BENCH_SAFETY_SEEDS`` = 8 seeds
+  again adds them. The default configurations run ``BENCH_SAFETY_SEEDS`` = 10 seeds
   (``tubebench safety`` and ``FULL``: 10); the other relaxations, cbf-central's
   all-pairs form on the paper's scenarios (M <= 20: about as costly as its neighbour
   form there) and the stress scenarios one seed, the preset start (``FULL``: 3, 10
@@ -314,7 +314,7 @@ def in_loop_impl(cells: list[Any], impl: str | None) -> list[Any]:
     ]
 
 
-BENCH_SAFETY_SEEDS = 8  # seeds of the default safety configurations in the default plan
+BENCH_SAFETY_SEEDS = 10  # seeds of the default safety configurations in the default plan
 
 DEFAULT = BenchPlan(
     robots=(*defaults.TIMING_ROBOTS, LARGE.robots),
