@@ -118,6 +118,7 @@ import sys
 from bench.tables import sweep
 from bench.tables.schema import SAFETY
 from test_sweep import DemoCell, demo_worker, _cells
+sweep.WRITE_EVERY_S = 0.0  # a write after every cell, so that the kill falls between two
 sweep.run_sweep(_cells(sleep_s=0.3), SAFETY, sys.argv[1], worker=demo_worker, progress=False)
 """
 

@@ -216,9 +216,9 @@ def prepare(
     if found.version < VERSION:
         if not force:
             raise UsageError(
-                f"{out_csv} was written by an older tubebench (schema version {found.version}) "
-                f"that did not record the settings of its cells, so it cannot be resumed; "
-                f"{REGENERATE} (the file is backed up first)"
+                f"{out_csv} was written by an older tubebench (schema version {found.version}; "
+                f"this one writes {VERSION}), whose cells are keyed and recorded differently, so "
+                f"it cannot be resumed; {REGENERATE} (the file is backed up first)"
             )
         copy = backup(out_csv)
         out_csv.unlink()

@@ -314,7 +314,7 @@ def normalize(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     extra = [c for c in df.columns if c not in table.columns]
     if extra:
         raise SchemaError(f"{table.name} table has unknown columns: {', '.join(extra)}")
-    out = pd.DataFrame(index=df.index)
+    out: dict[str, pd.Series] = {}  # built apart and framed once (inserting is slow)
     for col, dtype in table.columns.items():
         s = df[col]
         try:
@@ -328,7 +328,7 @@ def normalize(df: pd.DataFrame, table: Table) -> pd.DataFrame:
                 out[col] = s.map(_to_bool).astype(bool)
         except (ValueError, TypeError) as exc:
             raise SchemaError(f"{table.name} column {col!r} is not {dtype}: {exc}") from exc
-    return out.reset_index(drop=True)
+    return pd.DataFrame(out, index=df.index).reset_index(drop=True)
 
 
 def _to_bool(value: object) -> bool:

@@ -49,6 +49,8 @@ from bench.tables.schema import NA, Table
 from bench.tables.settings import to_columns
 from bench.tables.sweep_files import CellFailure, ErrorLog, TableAppender, remove_stale_temps
 
+WRITE_EVERY_S = 2.0  # a sweep rewrites its table at most this often (and at its end) [s]
+
 
 class Cell(Protocol):
     """What a sweep needs of a cell: its key in the result table."""
@@ -357,7 +359,7 @@ def run_sweep(
     skipped = len(unique) - len(todo)
     errors = ErrorLog(out_csv)
     errors.forget(done & set(texts))
-    store = appender or TableAppender(out_csv, table)
+    store = appender or TableAppender(out_csv, table, write_every_s=WRITE_EVERY_S)
 
     failures: list[CellFailure] = []
     finished = 0
@@ -389,6 +391,7 @@ def run_sweep(
                 )
             bar.update(1)
     finally:
+        store.flush()
         bar.close()
         close = getattr(results, "close", None)
         if close is not None:
@@ -408,18 +411,21 @@ def _merge(
 ) -> tuple[bool, Any]:
     """Check a finished cell's rows and merge them into the table; (ok, rows or error)."""
     try:
-        _check_rows(rows, key, text, store.table)
-        store.append(rows)
+        store.append(_check_rows(rows, key, text, store.table))
     except (schema.SchemaError, ValueError) as exc:
         return False, (f"{type(exc).__name__}: {exc}", traceback.format_exc())
     return True, rows
 
 
-def _check_rows(rows: list[dict[str, Any]], key: dict[str, Any], text: str, table: Table) -> None:
-    """Every row of a cell must carry the cell's key, or resume would redo it forever."""
+def _check_rows(
+    rows: list[dict[str, Any]], key: dict[str, Any], text: str, table: Table
+) -> pd.DataFrame:
+    """The rows of a cell as a table frame (``schema.normalize``d); every row must carry the
+    cell's key, or resume would redo it forever."""
     if not rows:
         raise ValueError("the worker returned no rows for the cell")
     df = schema.normalize(pd.DataFrame(rows), table)
     bad = [k for k in schema.key_strings(df, table.cell_key) if k != text]
     if bad:
         raise ValueError(f"the worker returned rows of another cell: {bad[0]} (cell: {text})")
+    return df

@@ -6,6 +6,8 @@ a killed writer left, and the sidecar ``<table>.errors.json`` of failed cells
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,12 +58,18 @@ class TableAppender:
     read once (at the first :meth:`append`), then each append merges in memory and
     rewrites the file atomically, sorted by the row key, so a sweep of n cells reads it
     once instead of n times. Only for a file nobody else writes meanwhile (a sweep's
-    own table)."""
+    own table). write_every_s: rewrite the file at most this often [s] (0: at every
+    append), the rest at :meth:`flush`; a sweep of short cells (the robustness set's
+    closed loops take about 0.2 s) would otherwise spend more time rewriting its table than
+    running them, and a killed sweep loses at most that much of its work."""
 
-    def __init__(self, out_csv: Path, table: Table) -> None:
+    def __init__(self, out_csv: Path, table: Table, write_every_s: float = 0.0) -> None:
         self.out_csv, self.table = out_csv, table
+        self.write_every_s = write_every_s
         self._frame: pd.DataFrame | None = None
         self._keys: list[str] = []
+        self._unwritten = False
+        self._written_at = -math.inf
 
     def _load(self) -> None:
         if self._frame is not None:
@@ -72,13 +80,16 @@ class TableAppender:
             self._frame = self.table.empty()
         self._keys = schema.key_strings(self._frame, self.table.row_key) if len(self._frame) else []
 
-    def append(self, rows: Sequence[dict[str, Any]]) -> pd.DataFrame:
-        """Merge ``rows`` (a row whose row key is there replaces the old one) and rewrite
-        the file; the table as written."""
+    def append(self, rows: Sequence[dict[str, Any]] | pd.DataFrame) -> pd.DataFrame:
+        """Merge ``rows`` (dicts, or a frame ``schema.normalize`` made; a row whose row key
+        is there replaces the old one) and rewrite the file (``write_every_s``); the table."""
         self._load()
         assert self._frame is not None
         table = self.table
-        new = schema.normalize(pd.DataFrame(list(rows)), table)
+        if isinstance(rows, pd.DataFrame):
+            new = rows
+        else:
+            new = schema.normalize(pd.DataFrame(list(rows)), table)
         new_keys = schema.key_strings(new, table.row_key) if len(new) else []
         last = {k: i for i, k in enumerate(new_keys)}  # a key given twice: its last row
         keep_new = [last[k] == i for i, k in enumerate(new_keys)]
@@ -90,8 +101,17 @@ class TableAppender:
         order = schema.sort_order(merged, table)
         self._frame = merged.iloc[order].reset_index(drop=True)
         self._keys = [keys[i] for i in order]
-        files.write_csv(self.out_csv, self._frame)
+        self._unwritten = True
+        if time.monotonic() - self._written_at >= self.write_every_s:
+            self.flush()
         return self._frame
+
+    def flush(self) -> None:
+        """Write the rows merged since the last write (nothing if none)."""
+        if self._unwritten and self._frame is not None:
+            files.write_csv(self.out_csv, self._frame)
+            self._unwritten = False
+            self._written_at = time.monotonic()
 
 
 def remove_stale_temps(out_csv: Path) -> list[Path]:
