@@ -483,7 +483,8 @@ def test_bench_quick_end_to_end(tmp_path: Path, kernels_ready: None) -> None:
     assert set(safety["pairs"]) == {schema.NA, "neighbours", "all"}
     assert record["figures"]["animation"]["frames"] >= 10
     robust = table_file.read(out / "robustness.csv", schema.ROBUSTNESS)
-    assert set(robust["scenario"]) == {"paper-sine", "tello-lab"}
+    assert set(robust["scenario"]) == set(QUICK.robustness_scenarios) == {"tello-lab"}
+    assert set(robust["impl"]) == {"compiled"}  # every disturbed loop in its compiled impl
     assert set(robust["robot_model"]) == {"single", "first-order", "double"}
     assert (out / "figures" / "robustness.png").stat().st_size > 10_000
 
