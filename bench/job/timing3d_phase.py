@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.job.plan import BenchPlan, timing_plan_3d
-from bench.job.timing_phase import TimingPhase
+from bench.job.timing_phase import TimingPhase, series_record
 from bench.job.timing_sweep import TimingSweep
 
 
@@ -42,14 +42,4 @@ def run_timing_3d(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
         costs["pass 0"] = round(time.perf_counter() - t0, 1)
     finally:
         bar.close()
-    return {
-        "scenario": plan3d.timing_scenario,
-        "cells_run": sweep.done,
-        "cells_skipped": sweep.skipped,
-        "failed": sweep.failed,
-        "qp_scaling": phase.scaling(),
-        "cut": phase.cut(),
-        "costs_s": costs,
-        "order": phase.orders,
-        "costs_by_method_s": {k: round(v, 1) for k, v in sorted(sweep.spent.items())},
-    }
+    return {"scenario": plan3d.timing_scenario, **series_record(phase, sweep, costs)}

@@ -430,6 +430,12 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool, resumed: Any = None) 
         timed("solvers, measured", solver.run_pass1)
     finally:
         bar.close()
+    more = {"kernels": kernels.record(), "solvers": solver.names}
+    return {**series_record(phase, sweep, costs), **more, "solver_comparison": solver.record()}
+
+
+def series_record(phase: TimingPhase, sweep: TimingSweep, costs: dict[str, float]) -> dict:
+    """What ``bench.json`` records of a scaling series (2-D and 3-D): cells, cuts, costs."""
     return {
         "cells_run": sweep.done,
         "cells_skipped": sweep.skipped,
@@ -437,9 +443,6 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool, resumed: Any = None) 
         "qp_scaling": phase.scaling(),
         "cut": phase.cut(),
         "costs_s": costs,
-        "kernels": kernels.record(),
         "order": phase.orders,
         "costs_by_method_s": {k: round(v, 1) for k, v in sorted(sweep.spent.items())},
-        "solvers": solver.names,
-        "solver_comparison": solver.record(),
     }
