@@ -50,10 +50,6 @@ REFERENCE_CONTROLLER = "apf"  # the reference run whose states everyone is timed
 # controllers' own closed loops (the APF's wide margins; cbf-central riding its limits).
 STATE_FAMILIES = (REFERENCE_CONTROLLER, "cbf-central")
 STATES = 40  # recorded states per swarm, evenly spaced over the reference run
-# From this M on, the APF family's reference run uses the compiled APF (the same controller
-# to 1e-12 m/s a call; METHODS.md 5): at M = 10,000 the python one spends most of its 1000
-# steps in the python projection. Below it the python APF, as ever.
-COMPILED_STATES_MIN_ROBOTS = 10_000
 WARMUP = 2  # untimed warm-up states before each timed pass
 # Above this M a distributed replay times this many robots of each state, a seeded draw
 # that is the same for every controller and impl (METHODS.md 5, "Robot sample"): 8,000

@@ -545,8 +545,9 @@ def test_the_default_plan_passes_its_own_resume_check(tmp_path: Path) -> None:
     from bench.job.run import check_folder
 
     cells = planned_cells(DEFAULT, tmp_path)
-    large = [c for c in cells if c.robots == LARGE.robots and c.states_from == "apf"]
-    assert large and all(c.settings()["states_impl"] == "compiled" for c in large)
+    apf = [c for c in cells if c.states_from == "apf"]
+    assert any(c.robots == LARGE.robots for c in apf)
+    assert all(c.settings()["states_impl"] == "compiled" for c in apf)
     check_folder(DEFAULT, tmp_path, False)  # raises if the plan disagrees with itself
 
 

@@ -228,3 +228,40 @@ def test_dask_local_cluster_gives_the_serial_table(tmp_path):
     assert sorted(table_file.read(out, SAFETY)["seed"]) == [1, 2, 3, 4, 5]
     sweep.run_sweep(_cells(), SAFETY, out, worker=demo_worker, progress=False)
     pd.testing.assert_frame_equal(table_file.read(out, SAFETY), ref)
+
+
+def test_normalize_of_plain_rows_is_pandas_conversion_column_by_column():
+    """schema.normalize converts plain scalars by list (a sweep's few rows per cell); every
+    column must come out as pandas' own conversion gives it (values and dtypes): None,
+    NaN, numpy scalars, bools, whole floats in int columns, strings in a CSV's frame."""
+    import math
+
+    import numpy as np
+
+    rows = []
+    for i in range(5):
+        row: dict[str, Any] = {}
+        for col, dtype in SAFETY.columns.items():
+            if dtype == "str":
+                row[col] = [None, math.nan, "paper-sine", 3.5, True][i]
+            elif dtype == "float":
+                row[col] = [None, np.float64(2.5), 7, 1.5, math.inf][i]
+            elif dtype == "int":
+                row[col] = [np.int32(3), 4.0, 5, 2**40, np.int64(0)][i]
+            else:
+                row[col] = [True, np.bool_(False), "true", "0", 1][i]
+        rows.append(row)
+    raw = pd.DataFrame(rows)
+    want = pd.DataFrame(
+        {c: schema._pandas_column(raw[c], d).to_numpy() for c, d in SAFETY.columns.items()}
+    )
+    for c, d in SAFETY.columns.items():
+        if d == "str":
+            want[c] = want[c].astype("str")
+    got = schema.normalize(raw, SAFETY)
+    pd.testing.assert_frame_equal(got, want, check_exact=True)
+    assert got["scenario"].tolist() == [NA, NA, "paper-sine", "3.5", "True"]
+    csv = schema.normalize(raw.astype(str).replace({"None": ""}), SAFETY)  # a CSV's strings
+    assert csv["seed"].tolist() == got["seed"].tolist()
+    with pytest.raises(schema.SchemaError, match="column 'seed' is not int"):
+        schema.normalize(raw.assign(seed=[None, 1, 2, 3, 4]), SAFETY)

@@ -622,26 +622,25 @@ def test_a_version_5_table_reads_as_one_pass_on_the_apf_states(tmp_path, synthet
     assert list(claims.method_rows(df, claims.CBF_CENTRAL, "step")["robots"]) == [5, 10]
 
 
-def test_large_apf_swarms_record_their_states_with_the_compiled_apf(tmp_path, monkeypatch):
-    """METHODS.md 5: from ``COMPILED_STATES_MIN_ROBOTS`` on, the APF family's reference run is
-    the compiled APF's; the cache names the impl, the cell's settings say so, and the states
-    are the compiled run's (close to the python run's over a short horizon, not equal)."""
-    from bench import defaults
+def test_apf_family_records_its_states_with_the_compiled_apf(tmp_path, monkeypatch):
+    """METHODS.md 5: wherever the compiled APF runs the tube, the APF family's reference run
+    is the compiled APF's; the cache names the impl, the cell's settings say so, and the
+    states are the compiled run's (close to the python run's over a short horizon, not
+    equal). Elsewhere (no compiled path, or a tube without tables) the python run's."""
     from bench.sim import scenarios
     from bench.timing import states as timing_states
-
-    assert timing_states.recording_impl("apf", defaults.COMPILED_STATES_MIN_ROBOTS) == "compiled"
-    assert timing_states.recording_impl("apf", defaults.COMPILED_STATES_MIN_ROBOTS - 1) is None
-    assert timing_states.recording_impl("cbf-central", 10**6) is None  # no compiled path
+    from tube import TubeError
 
     sc = scenarios.get("paper-sine")
+    assert timing_states.recording_impl("apf", sc) == "compiled"
+    assert timing_states.recording_impl("cbf-central", sc) is None  # not the APF family
+
     python = record_states(sc, k=4, horizon_s=1.0)
     compiled = record_states(sc, k=4, horizon_s=1.0, impl="compiled")
     assert [s.step for s in compiled] == [s.step for s in python]
     for a, b in zip(python, compiled, strict=True):
         np.testing.assert_allclose(b.positions, a.positions, rtol=0, atol=1e-9)
 
-    monkeypatch.setattr(defaults, "COMPILED_STATES_MIN_ROBOTS", sc.robots)
     monkeypatch.setattr(timing_states, "_CACHE", {})
     got = timing_states.cached_states(sc, "paper-sine", 4, 1.0, "apf", str(tmp_path))
     (saved,) = tmp_path.glob("*.npz")
@@ -650,7 +649,12 @@ def test_large_apf_swarms_record_their_states_with_the_compiled_apf(tmp_path, mo
         np.testing.assert_array_equal(a.positions, b.positions)
     cell = timing_cells.TimingCell(scenario="paper-sine", controller="apf", states=4)
     assert cell.settings()["states_impl"] == "compiled"
-    monkeypatch.setattr(defaults, "COMPILED_STATES_MIN_ROBOTS", sc.robots + 1)
+
+    def no_tables(self):
+        raise TubeError("no table for this width profile")
+
+    monkeypatch.setattr(type(sc.tube), "tables", no_tables)
+    assert timing_states.recording_impl("apf", sc) is None
     assert "states_impl" not in timing_cells.TimingCell(scenario="paper-sine").settings()
 
 

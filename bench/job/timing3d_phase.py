@@ -36,10 +36,12 @@ def run_timing_3d(plan: BenchPlan, out: Path, progress: bool) -> dict[str, Any]:
     try:
         t0 = time.perf_counter()
         phase.record_states(False)
+        phase.record_states(True)  # the compiled APF's (the warm-up filled numba's cache)
         costs["states"] = round(time.perf_counter() - t0, 1)
         t0 = time.perf_counter()
         phase.run_pass(0)
         costs["pass 0"] = round(time.perf_counter() - t0, 1)
     finally:
+        sweep.close()
         bar.close()
     return {"scenario": plan3d.timing_scenario, **series_record(phase, sweep, costs)}

@@ -8,7 +8,8 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   a second process compiles the numba kernels (``bench.job.kernel_warmup``; ``kernels``:
   the time waited for it afterwards and the kernels' load into this process, so that no
   timed cell pays for compiling); ``states, compiled``: then the states a compiled
-  controller records (the largest APF swarms), from the filled cache;
+  controller records (the APF family's, wherever its tube has a compiled path), from the
+  filled cache;
 - ``pass r`` (r < ``plan.repeats``): the scaling series, every method at every M on
   each state family: ``apf`` (both calls), ``cbf-central`` in each pair form of
   ``plan.central_forms`` (up to its largest M, in its passes), ``cbf-distributed`` and
@@ -210,10 +211,11 @@ class TimingPhase:
             if family in p.density_families:
                 swarms += [(p.density_robots, d) for d in p.densities]
             for m, d in swarms:
-                if (recording_impl(family, m) is not None) != compiled:
+                cell = self.cell("apf", m, density=d, states_from=family)
+                if (recording_impl(family, cell.build_scenario()) is not None) != compiled:
                     continue
                 self.sweep.bar.set_postfix_str(f"states of {family} M={m}")
-                reference_states(self.cell("apf", m, density=d, states_from=family))
+                reference_states(cell)
 
     def _method_cell(self, sm: SeriesMethod, m: int, family: str, repeat: int) -> Any:
         p = self.plan
@@ -429,6 +431,7 @@ def run_timing(plan: BenchPlan, out: Path, progress: bool, resumed: Any = None) 
         timed("solvers", solver.run_pass0)
         timed("solvers, measured", solver.run_pass1)
     finally:
+        sweep.close()
         bar.close()
     more = {"kernels": kernels.record(), "solvers": solver.names}
     return {**series_record(phase, sweep, costs), **more, "solver_comparison": solver.record()}

@@ -41,7 +41,15 @@ class TimingSweep:
         if resumed is None:
             resumed = sweep.check_resume(planned, schema.TIMING, self.csv)
         self.resumed = resumed
-        self.appender = sweep_files.TableAppender(self.csv, schema.TIMING)
+        self.appender = sweep_files.TableAppender(
+            self.csv, schema.TIMING, write_every_s=sweep.WRITE_EVERY_S
+        )
+
+    def close(self) -> None:
+        """Write what the cells merged since the table's last write (at most
+        ``bench.tables.sweep.WRITE_EVERY_S`` old: the cells share one appender)."""
+        if self.appender is not None:
+            self.appender.flush()
 
     def run(self, cells: list[Any], label: str, account: str = "") -> None:
         """Run ``cells``; their wall time adds to ``spent[account]`` (default: ``label``)."""
@@ -52,7 +60,7 @@ class TimingSweep:
         t0 = time.perf_counter()
         self.bar.total += len(cells)
         self.bar.set_postfix_str(label)
-        res = sweep.run_sweep(
+        res = sweep.run_sweep(  # the shared appender writes every 2 s and at close()
             cells,
             schema.TIMING,
             self.csv,
@@ -72,14 +80,15 @@ class TimingSweep:
         self.spent[key] = self.spent.get(key, 0.0) + time.perf_counter() - t0
 
     def rows_of(self, cell: Any) -> Any:
-        """The rows of ``cell``: from this run, else from ``timing.csv`` (a resumed run)."""
+        """The rows of ``cell``: from this run (as the worker returned them: the columns the
+        scaling rule reads need no normalizing), else from ``timing.csv`` (a resumed run)."""
         import pandas as pd
 
         from bench.tables import schema, table_file
 
         text = schema.cell_key_strings([cell.key()], schema.TIMING)[0]
         if text in self.rows:
-            return schema.normalize(pd.DataFrame(self.rows[text]), schema.TIMING)
+            return pd.DataFrame(self.rows[text])
         if not self.csv.exists():
             return None
         df = table_file.read(self.csv, schema.TIMING)

@@ -314,21 +314,53 @@ def normalize(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     extra = [c for c in df.columns if c not in table.columns]
     if extra:
         raise SchemaError(f"{table.name} table has unknown columns: {', '.join(extra)}")
-    out: dict[str, pd.Series] = {}  # built apart and framed once (inserting is slow)
+    out: dict[str, Any] = {}  # built apart and framed once (inserting is slow)
     for col, dtype in table.columns.items():
         s = df[col]
         try:
-            if dtype == "str":
-                out[col] = s.astype(object).where(s.notna(), NA).astype(str)
-            elif dtype == "float":
-                out[col] = pd.to_numeric(s, errors="raise").astype(float)
-            elif dtype == "int":
-                out[col] = pd.to_numeric(s, errors="raise").astype(np.int64)
-            elif dtype == "bool":
-                out[col] = s.map(_to_bool).astype(bool)
-        except (ValueError, TypeError) as exc:
-            raise SchemaError(f"{table.name} column {col!r} is not {dtype}: {exc}") from exc
-    return pd.DataFrame(out, index=df.index).reset_index(drop=True)
+            out[col] = _plain_column(s.tolist(), dtype)
+        except (ValueError, TypeError, OverflowError):  # not plain scalars: pandas converts
+            try:
+                out[col] = _pandas_column(s, dtype).to_numpy()
+            except (ValueError, TypeError) as exc:
+                raise SchemaError(f"{table.name} column {col!r} is not {dtype}: {exc}") from exc
+    return pd.DataFrame(
+        {c: pd.array(v, dtype="str") if table.columns[c] == "str" else v for c, v in out.items()}
+    )
+
+
+_PLAIN = (int, float, np.integer, np.floating)  # bool is an int
+
+
+def _plain_column(values: list[Any], dtype: str) -> Any:
+    """A column of plain Python / numpy scalars in the schema dtype, as :func:`_pandas_column`
+    gives it (tested on every committed table and on worker rows); TypeError where a value
+    is not such a scalar (then pandas converts it). A sweep normalizes every cell's few
+    rows: pandas' per-column work cost about 1 ms a column there."""
+    if dtype == "str":
+        return [NA if value is None or value != value else str(value) for value in values]
+    if dtype == "bool":
+        return np.array([_to_bool(v) for v in values], dtype=bool)
+    if not all(v is None or isinstance(v, _PLAIN) for v in values):
+        raise TypeError("not plain numbers")
+    if dtype == "float":
+        return np.array(values, dtype=float)
+    if any(v is None or v != v for v in values):
+        raise TypeError("a missing integer")  # pandas says so
+    return np.array([int(v) if isinstance(v, float | np.floating) else v for v in values],
+                    dtype=np.int64)  # fmt: skip
+
+
+def _pandas_column(s: pd.Series, dtype: str) -> pd.Series:
+    if dtype == "str":
+        return s.astype(object).where(s.notna(), NA).astype(str)
+    if dtype == "float":
+        return pd.to_numeric(s, errors="raise").astype(float)
+    if dtype == "int":
+        return pd.to_numeric(s, errors="raise").astype(np.int64)
+    if dtype == "bool":
+        return s.map(_to_bool).astype(bool)
+    raise ValueError(f"unknown dtype {dtype!r}")
 
 
 def _to_bool(value: object) -> bool:
@@ -361,24 +393,25 @@ OPTIONAL_KEY = ("free_check", "decompose")
 
 def key_strings(df: pd.DataFrame, columns: tuple[str, ...]) -> list[str]:
     """Stable text form of each row's key (floats by repr, so 5.0 and 5 match;
-    :data:`OPTIONAL_KEY` columns only where not NA)."""
-    parts: list[pd.Series] = []
+    :data:`OPTIONAL_KEY` columns only where not NA). Built from plain lists: a sweep
+    calls it on every cell's few rows, where pandas' per-column string work is slow."""
+    parts: list[list[str]] = []
     for col in columns:
         s = df[col]
+        values = s.tolist()
         if col in OPTIONAL_KEY and parts:  # joined below with "|": on the previous part
-            text = s.astype(str)
-            parts[-1] = parts[-1] + text.map(lambda v, c=col: "" if v == NA else f"|{c}={v}")
+            parts[-1] = [
+                p if str(v) == NA else f"{p}|{col}={v}"
+                for p, v in zip(parts[-1], values, strict=True)
+            ]
             continue
         if pd.api.types.is_float_dtype(s):
-            parts.append(s.map(lambda x: "nan" if pd.isna(x) else repr(float(x))))
+            parts.append(["nan" if pd.isna(x) else repr(float(x)) for x in values])
         else:
-            parts.append(s.astype(str))
+            parts.append([str(v) for v in values])
     if not parts:
         return []
-    joined = parts[0]
-    for p in parts[1:]:
-        joined = joined + "|" + p
-    return list(joined)
+    return ["|".join(row) for row in zip(*parts, strict=True)]
 
 
 def decompose_key(describe: dict[str, Any]) -> str:

@@ -391,7 +391,8 @@ def run_sweep(
                 )
             bar.update(1)
     finally:
-        store.flush()
+        if appender is None:  # a given appender is its owner's to flush
+            store.flush()
         bar.close()
         close = getattr(results, "close", None)
         if close is not None:

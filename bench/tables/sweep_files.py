@@ -50,7 +50,10 @@ def append_rows(out_csv: Path, table: Table, rows: Sequence[dict[str, Any]]) -> 
     A row whose row key is already in the file replaces the old row (no duplicates).
     Returns the table as written.
     """
-    return TableAppender(out_csv, table).append(rows)
+    store = TableAppender(out_csv, table)
+    store.append(rows)
+    store.flush()
+    return store.frame()
 
 
 class TableAppender:
@@ -68,6 +71,7 @@ class TableAppender:
         self.write_every_s = write_every_s
         self._frame: pd.DataFrame | None = None
         self._keys: list[str] = []
+        self._pending: list[tuple[pd.DataFrame, list[str]]] = []  # appended, not yet merged
         self._unwritten = False
         self._written_at = -math.inf
 
@@ -80,36 +84,51 @@ class TableAppender:
             self._frame = self.table.empty()
         self._keys = schema.key_strings(self._frame, self.table.row_key) if len(self._frame) else []
 
-    def append(self, rows: Sequence[dict[str, Any]] | pd.DataFrame) -> pd.DataFrame:
-        """Merge ``rows`` (dicts, or a frame ``schema.normalize`` made; a row whose row key
-        is there replaces the old one) and rewrite the file (``write_every_s``); the table."""
+    def append(self, rows: Sequence[dict[str, Any]] | pd.DataFrame) -> None:
+        """Add ``rows`` (dicts, or a frame ``schema.normalize`` made; a row whose row key
+        is there replaces the old one) and rewrite the file (``write_every_s``). The rows
+        are merged into the table (sorted) only when it is written or asked for
+        (:meth:`frame`): merging and sorting the whole table at every cell of a sweep of
+        short cells cost more than the cells."""
         self._load()
-        assert self._frame is not None
-        table = self.table
-        if isinstance(rows, pd.DataFrame):
-            new = rows
-        else:
-            new = schema.normalize(pd.DataFrame(list(rows)), table)
-        new_keys = schema.key_strings(new, table.row_key) if len(new) else []
-        last = {k: i for i, k in enumerate(new_keys)}  # a key given twice: its last row
-        keep_new = [last[k] == i for i, k in enumerate(new_keys)]
-        new, new_keys = new[keep_new], [k for k, ok in zip(new_keys, keep_new, strict=True) if ok]
-        keep_old = [k not in last for k in self._keys]
-        parts = [df for df in (self._frame[keep_old], new) if len(df)]
-        merged = pd.concat(parts, ignore_index=True) if parts else table.empty()
-        keys = [k for k, ok in zip(self._keys, keep_old, strict=True) if ok] + new_keys
-        order = schema.sort_order(merged, table)
-        self._frame = merged.iloc[order].reset_index(drop=True)
-        self._keys = [keys[i] for i in order]
+        new = (
+            rows
+            if isinstance(rows, pd.DataFrame)
+            else schema.normalize(pd.DataFrame(list(rows)), self.table)
+        )
+        if len(new):
+            self._pending.append((new, schema.key_strings(new, self.table.row_key)))
         self._unwritten = True
         if time.monotonic() - self._written_at >= self.write_every_s:
             self.flush()
+
+    def frame(self) -> pd.DataFrame:
+        """The table: the file's rows with every appended row merged, sorted by row key."""
+        self._load()
+        if self._pending:
+            self._merge_pending()
+        assert self._frame is not None
         return self._frame
 
+    def _merge_pending(self) -> None:
+        """Merge the appended frames in order (a row key given again: its last row)."""
+        assert self._frame is not None
+        frames = [self._frame, *(f for f, _ in self._pending)]
+        keys = self._keys + [k for _, ks in self._pending for k in ks]
+        self._pending = []
+        last = {k: i for i, k in enumerate(keys)}
+        keep = [last[k] == i for i, k in enumerate(keys)]
+        merged = pd.concat([f for f in frames if len(f)], ignore_index=True)
+        merged = merged[keep].reset_index(drop=True) if len(merged) else self.table.empty()
+        keys = [k for k, ok in zip(keys, keep, strict=True) if ok]
+        order = schema.sort_order(merged, self.table)
+        self._frame = merged.iloc[order].reset_index(drop=True)
+        self._keys = [keys[i] for i in order]
+
     def flush(self) -> None:
-        """Write the rows merged since the last write (nothing if none)."""
-        if self._unwritten and self._frame is not None:
-            files.write_csv(self.out_csv, self._frame)
+        """Write the rows appended since the last write (nothing if none)."""
+        if self._unwritten:
+            files.write_csv(self.out_csv, self.frame())
             self._unwritten = False
             self._written_at = time.monotonic()
 

@@ -199,7 +199,7 @@ class TimingCell:
             resolved["closed_loop_budget_s"] = float(self.closed_loop_budget_s)
         if self.sampled(sc.robots, ctrl.modes):
             resolved["robot_sample"] = int(self.robot_sample or 0)
-        recorded_by = recording_impl(self.states_from, sc.robots)
+        recorded_by = recording_impl(self.states_from, sc)
         if recorded_by is not None:  # the states' reference run was not the default impl
             resolved["states_impl"] = recorded_by
         self._settings = cell_settings(self, resolved, ctrl, self.controller_params())

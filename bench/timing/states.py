@@ -65,13 +65,24 @@ def _pick_even(n: int, k: int) -> NDArray[np.intp]:
     return idx
 
 
-def recording_impl(states_from: str, robots: int) -> str | None:
-    """The impl the reference run of ``states_from`` uses at M = ``robots``: "compiled" for
-    the APF family from ``defaults.COMPILED_STATES_MIN_ROBOTS`` robots on, else None (the
-    controller's default, python). METHODS.md 5: the compiled APF is the same controller,
-    but the run is chaotic, so its states are another sample of the same family."""
-    large = robots >= defaults.COMPILED_STATES_MIN_ROBOTS
-    return "compiled" if states_from == REFERENCE_CONTROLLER and large else None
+def recording_impl(states_from: str, scenario: Scenario) -> str | None:
+    """The impl the reference run of ``states_from`` on ``scenario`` uses: "compiled" for
+    the APF family wherever the compiled APF runs that tube (numba installed, a tube with
+    tables: ``controllers.CompiledTubeLike``), else None (the controller's default,
+    python). METHODS.md 5: the compiled APF is the same controller, but the run is
+    chaotic, so its states are another sample of the same family."""
+    from controllers import ControllerError
+    from tube import TubeError
+
+    tables = getattr(scenario.tube, "tables", None)
+    if states_from != REFERENCE_CONTROLLER or tables is None:
+        return None
+    try:
+        tables()
+        scenario.controller(states_from, impl="compiled")
+    except (ControllerError, TubeError):
+        return None
+    return "compiled"
 
 
 def record_states(
@@ -210,7 +221,7 @@ def cached_states(
     process's cache, an ``.npz`` in ``folder`` (metadata checked), or a new run (then
     saved to both). The reference run's impl is :func:`recording_impl`'s; the metadata
     names it when it is not the default (so the python recordings keep their names)."""
-    impl = recording_impl(states_from, sc.robots)
+    impl = recording_impl(states_from, sc)
     meta = {
         "scenario": scenario_name,
         "robots": sc.robots,
