@@ -173,15 +173,14 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
     assert ms("cbf-distributed", "apf", 1) == [200, 100, 50, 20, 10, 5]
     assert "cbf-distributed" in phase.cut() and "predicted" in phase.cut()["cbf-distributed"]
     assert "cbf-distributed-compiled" not in phase.cut()
-    # its free check (the strongest distributed CBF): the same series, replay view only
-    for impl in (None, "compiled"):
-        for r in (0, 1):
-            assert ms("cbf-distributed", "apf", r, impl=impl, free=True) == ms(
-                "cbf-distributed", "apf", r, impl=impl
-            )
-    assert "cbf-distributed-free" in phase.cut() and "cbf-distributed-free-compiled" not in (
-        phase.cut()
-    )
+    # its free check, compiled (python: FULL only): the same series, replay view only
+    for r in (0, 1):
+        assert ms("cbf-distributed", "apf", r, impl="compiled", free=True) == ms(
+            "cbf-distributed", "apf", r, impl="compiled"
+        )
+        assert ms("cbf-distributed", "apf", r, free=True) == []
+    assert DEFAULT.free_check == ("compiled",) and set(FULL.free_check) == {"python", "compiled"}
+    assert "cbf-distributed-free-compiled" not in phase.cut()
     assert not any(c.closed_loop for c in cells if c.free_check)
     assert {c.key()["free_check"] for c in cells if c.free_check and c.robots == 20} == {"on"}
     closed = {(c.controller, c.pairs, c.states_from, c.repeat) for c in cells if c.closed_loop}

@@ -222,9 +222,12 @@ class BenchPlan:
     central_decomposed: bool = True
     check_answers: bool = True
     closed_loop_view: bool = True  # pass 0 times the closed-loop view (see closed_loop_budget_s)
-    # the series times cbf-distributed's free check too (cbf-distributed-free, the strongest
-    # distributed CBF, METHODS.md 4.4), in each impl, replay view only
-    free_check: bool = True
+    # the impls in which the series times cbf-distributed's free check too
+    # (cbf-distributed-free, METHODS.md 4.4), replay view only: the default plan the
+    # compiled one only (python, where it gained nothing in the 2026-12-24 reference: its
+    # factor over the APF read 3.96 against the plain call's, for 17 s of the AMD run), FULL
+    # both
+    free_check: tuple[str, ...] = ("compiled",)
     three_d: ThreeD | None = None  # the three-dimensional set (None: none)
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -276,7 +279,7 @@ def timing_plan_3d(plan: BenchPlan) -> BenchPlan | None:
         central_decomposed=False,
         check_answers=False,
         closed_loop_view=False,
-        free_check=False,  # the claims read the 2-D series; its cost kept out of make bench
+        free_check=(),  # the claims read the 2-D series; its cost kept out of make bench
         three_d=None,
     )
 
@@ -372,6 +375,7 @@ DEFAULT = BenchPlan(
 FULL_TOP = (("apf", 1000), ("cbf-central", 1000))
 FULL = replace(
     DEFAULT,
+    free_check=("python", "compiled"),
     seeds=defaults.SAFETY_SEEDS,
     variant_seeds=3,
     pair_seeds=defaults.SAFETY_SEEDS,

@@ -126,10 +126,11 @@ class SeriesMethod:
 
 def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
     """apf, cbf-central in each pair form of the plan (and decomposed, where
-    ``plan.central_decomposed``), cbf-distributed and (``plan.free_check``) its free check
-    (``cbf-distributed-free``, the strongest distributed CBF: METHODS.md 4.4); then, for each
-    further impl of ``plan.impls`` (compiled), apf, cbf-central (its neighbour form, where
-    ``plan.compiled_central``), cbf-distributed and its free check in it."""
+    ``plan.central_decomposed``), cbf-distributed and (python in ``plan.free_check``) its
+    free check (``cbf-distributed-free``: METHODS.md 4.4); then, for each further impl of
+    ``plan.impls`` (compiled), apf, cbf-central (its neighbour form, where
+    ``plan.compiled_central``), cbf-distributed and (where in ``plan.free_check``) its free
+    check in it."""
     out = [SeriesMethod("apf-central", "apf")]
     for form in plan.central_forms:
         key = "cbf-central" if form.pairs == "neighbours" else f"cbf-central-{form.pairs}"
@@ -152,7 +153,7 @@ def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
                     SeriesMethod(f"cbf-central{tail}", "cbf-central", neighbours, True, impl)
                 )
         out.append(SeriesMethod(f"cbf-distributed{tail}", "cbf-distributed", qp=True, impl=impl))
-        if plan.free_check:
+        if impl in plan.free_check:
             free = f"cbf-distributed-free{tail}"
             out.append(SeriesMethod(free, "cbf-distributed", qp=True, impl=impl, free_check=True))
     return out
