@@ -106,15 +106,29 @@ def _horner(W: FloatArray, r: int, u: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def _newton(W: FloatArray, C: WallLayout, x: float, y: float, s: float, wall: int) -> Any:
+def _piece(W: FloatArray, C: WallLayout, s: float, last: int) -> int:
+    """``bisect_right`` of s on the pieces' starts, from the piece ``last`` when s still lies
+    in it (the same index: start[last - 1] <= s < start[last]); -1: none known."""
+    n, a = C.n_start, C.start
+    if last >= 0 and (last == 0 or W[a + last - 1] <= s) and (last == n or s < W[a + last]):
+        return last
+    return bisect_right(W, a, n, s)
+
+
+@njit(cache=True, inline="always")
+def _newton(
+    W: FloatArray, C: WallLayout, x: float, y: float, s: float, wall: int, first: int
+) -> Any:
     """One wall's Newton from s, as ``distance_near``: (converged, s, |w - p|, first
-    piece, |w - p| at s)."""
+    piece, |w - p| at s). first: the piece index of s (both walls share it)."""
     sw = s
     ex = ey = dx = dy = ddx = ddy = ds = 0.0
     col0, e0 = 0, 0.0
     size = math.inf
+    local = first
     for it in range(C.iters):
-        col = bisect_right(W, C.start, C.n_start, sw) + wall * C.k
+        local = _piece(W, C, sw, local)
+        col = local + wall * C.k
         r = C.pieces + ROW * col
         u = sw - W[r + 24]
         ex = _horner(W, r, u) - x
@@ -151,8 +165,9 @@ def near_distances(
     ``dist``, and whether it is certified into ``ok`` (``Walls.distance_near``)."""
     for i in range(len(pts)):
         x, y, si = pts[i, 0], pts[i, 1], s[i]
-        c0, s0, d0, col0, e00 = _newton(W, C, x, y, si, 0)
-        c1, s1, d1, col1, e01 = _newton(W, C, x, y, si, 1)
+        first = _piece(W, C, si, -1)
+        c0, s0, d0, col0, e00 = _newton(W, C, x, y, si, 0, first)
+        c1, s1, d1, col1, e01 = _newton(W, C, x, y, si, 1, first)
         best = min(d0, d1)
         if C.tilt == 0.0:
             window = C.slack
