@@ -115,6 +115,24 @@ def test_same_machine_uses_the_file_and_measures_nothing(tmp_path: Path) -> None
     assert "made on this machine's kind" in got.source
 
 
+def test_a_machine_kind_s_own_file_beside_the_main_one_is_chosen(tmp_path: Path) -> None:
+    """``<stem>-<kind>.json`` beside the baseline: the first file whose machine key is this
+    machine's, the main file first; none: the main file (then its commit is measured);
+    an unreadable sibling is skipped."""
+    base = committed()
+    here = {**base["environment"], "cpu": OTHER_CPU}
+    main = tmp_path / "perf.json"
+    bench_files.write_json(main, base)
+    assert lb.machine_file(main, here) == main  # no file of this kind
+    (tmp_path / "perf-broken.json").write_text("{")
+    own = tmp_path / "perf-other.json"
+    bench_files.write_json(own, {**base, "environment": here})
+    assert lb.machine_files(main) == [main, tmp_path / "perf-broken.json", own]
+    assert lb.machine_file(main, here) == own
+    assert lb.machine_file(main, base["environment"]) == main  # the main file's own kind
+    assert lb.machine_file(main, {**here, "cores": 64}) == main
+
+
 def test_another_machine_measures_the_commit_once_then_reads_the_cache(
     tmp_path: Path, cache: Path
 ) -> None:

@@ -370,12 +370,16 @@ def run(
     if not factor > 1.0:
         raise UsageError(f"--factor must exceed 1, got {factor}")
     path = Path(baseline)
+    load_baseline(path)  # a bad file fails at once, whichever file is compared with
+    fingerprint = environment.fingerprint()
+    if baseline_mode == "auto":  # this machine kind's own file, where there is one
+        path = local_baseline.machine_file(path, fingerprint)
     file_base = load_baseline(path)
     chosen = local_baseline.resolve(
         path,
         file_base,
         plan.repeats,
-        environment.fingerprint(),
+        fingerprint,
         mode=baseline_mode,
         root=root,
         measure=measure_commit,

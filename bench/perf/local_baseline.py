@@ -10,8 +10,13 @@ file* here, in a temporary git worktree, by that commit's own code in a fresh pr
 compares the working tree with that. The figures are cached per (commit, machine key):
 the next check on the same kind of machine measures only the working tree.
 
-Modes (``perf-check --baseline-mode``): ``auto`` (the rule above), ``file`` (always the
-file, whatever the machine), ``commit`` (always measure the commit here).
+A machine kind can have a baseline file of its own beside the main one,
+``<stem>-<kind>.json`` (``results/baseline/perf-amd-epyc.json`` beside ``perf.json``):
+:func:`machine_file` picks the first file, the main one first, whose machine key is this
+machine's, so each CI machine kind that has its file is compared with it directly.
+
+Modes (``perf-check --baseline-mode``): ``auto`` (the rules above), ``file`` (always the
+given file, whatever the machine), ``commit`` (always measure the commit here).
 """
 
 from __future__ import annotations
@@ -59,6 +64,24 @@ def machine_differences(base_fp: Mapping[str, Any], now_fp: Mapping[str, Any]) -
     """The fields of the two machine keys that differ: {field: (baseline, now)}."""
     a, b = machine_key(base_fp), machine_key(now_fp)
     return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+
+
+def machine_files(path: Path) -> list[Path]:
+    """The baseline ``path`` and its machine kinds' files beside it (``<stem>-*.json``)."""
+    return [path, *sorted(path.parent.glob(f"{path.stem}-*.json"))]
+
+
+def machine_file(path: Path, now_fp: Mapping[str, Any]) -> Path:
+    """The first of :func:`machine_files` made on this machine's kind (no field of the
+    machine key differs), else ``path`` itself; an unreadable sibling is skipped."""
+    for candidate in machine_files(path):
+        try:
+            env = load_baseline(candidate).get("environment", {})
+        except BaselineError:
+            continue
+        if not machine_differences(env, now_fp):
+            return candidate
+    return path
 
 
 def _git(root: Path, *args: str) -> subprocess.CompletedProcess[str]:
