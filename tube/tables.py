@@ -3,11 +3,12 @@
 The compiled kernels (``controllers.compiled``, METHODS.md 4.6) run the tube's own
 algorithms, step for step, on these tables: the foot point of ``tube.projection``
 (:class:`ProjectionTable`, with the curve's pieces, :class:`CurveTable`, and the
-cross-section profile, :class:`WidthTable`) and the wall distance from a foot point of
-``tube.walls`` (:class:`WallTable`). Every array is a read-only view or copy of what the
-python path itself reads, so the same operations on them give the same numbers, bit for
-bit. Each part is built by its owner (``Curve.table``, ``Width.table``,
-``Projector.table``, ``Walls.table``); ``Tube.tables`` builds them once and keeps them.
+cross-section profile, :class:`WidthTable`), the wall distance from a foot point of
+``tube.walls`` (:class:`WallTable`) and its general search (:class:`WallSearchTable`).
+Every array is a read-only view or copy of what the python path itself reads, so the
+same operations on them give the same numbers, bit for bit. Each part is built by its
+owner (``Curve.table``, ``Width.table``, ``Projector.table``, ``Walls.table``,
+``Walls.search_table``); ``Tube.tables`` builds them once and keeps them.
 """
 
 from __future__ import annotations
@@ -142,8 +143,33 @@ class WallTable:
 
 
 @dataclass(frozen=True, eq=False)
+class WallSearchTable:
+    """The general wall search (``Walls.distance``) as data.
+
+    points (N, 2): both walls' samples [m] (the lam_min wall's, then the lam_max wall's),
+    side (N,): -1 / +1 (which wall); sides (N, 2): the pieces left and right of each
+    sample (-1: none); pieces (N - 1, 8): each cubic Hermite piece's a3x a3y a2x a2y a1x
+    a1y a0x a0y in tau in [0, 1]; lo, hi (N - 1,): its tau range (+-inf: the outermost
+    pieces, extended). nearest: the samples whose pieces are searched (WALL_K);
+    iterations: the clamped Newton's; tol: its stop on the largest tau step.
+    """
+
+    points: FloatArray
+    side: FloatArray
+    sides: IntArray
+    pieces: FloatArray
+    lo: FloatArray
+    hi: FloatArray
+    nearest: int
+    iterations: int
+    tol: float
+
+
+@dataclass(frozen=True, eq=False)
 class TubeTables:
-    """``Tube.tables()``: the foot-point search and the wall search of one tube."""
+    """``Tube.tables()``: the foot-point search, the wall search from a foot point and the
+    general wall search of one tube."""
 
     projection: ProjectionTable
     walls: WallTable
+    search: WallSearchTable

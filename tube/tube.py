@@ -134,7 +134,9 @@ class Tube:
         these algorithms without calling this object (the compiled kernels, METHODS.md 4.6).
         Built on first use, then kept; TubeError if the width profile has no table."""
         if self._tables is None:
-            self._tables = TubeTables(self._projector.table(), self.walls.table())
+            self._tables = TubeTables(
+                self._projector.table(), self.walls.table(), self.walls.search_table()
+            )
         return self._tables
 
     def __getstate__(self) -> dict[str, object]:

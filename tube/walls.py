@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from tube.curve import Curve
-from tube.tables import WallTable, frozen
+from tube.tables import WallSearchTable, WallTable, frozen
 from tube.width import Width
 
 FloatArray = NDArray[np.float64]
@@ -55,6 +55,7 @@ FloatArray = NDArray[np.float64]
 WALL_DS = 0.025  # sample spacing along the curve [m]
 WALL_K = 2  # nearest samples whose pieces are searched
 _NEWTON_ITER = 12
+_NEWTON_TOL = 1e-10  # ... until no tau step is this large (tau is ~WALL_DS of arc)
 NEAR_ITER = 8  # Newton iterations of distance_near
 NEAR_TOL = 1e-7  # ... which stops below this step [m] (the last one applied by Taylor)
 NEAR_STEP = 1.0  # largest step [m]
@@ -256,6 +257,20 @@ class Walls:
             far=_FAR,
         )
 
+    def search_table(self) -> WallSearchTable:
+        """``distance``'s samples, pieces and settings as data (``tube.tables``)."""
+        return WallSearchTable(
+            points=frozen(self.points),
+            side=frozen(self.side),
+            sides=frozen(self._sides, np.intp),
+            pieces=frozen(self._pieces),
+            lo=frozen(self._lo),
+            hi=frozen(self._hi),
+            nearest=WALL_K,
+            iterations=_NEWTON_ITER,
+            tol=_NEWTON_TOL,
+        )
+
     @staticmethod
     def _end_conflicts(
         p: FloatArray,
@@ -393,7 +408,7 @@ class Walls:
             gp = speed2 + ex * ddx + ey * ddy
             step = -(ex * dx + ey * dy) / np.maximum(gp, 0.05 * speed2)
             new = np.clip(tau + step, lo, hi)
-            done = np.abs(new - tau).max(initial=0.0) < 1e-10  # tau is ~WALL_DS of arc
+            done = np.abs(new - tau).max(initial=0.0) < _NEWTON_TOL
             tau = new
             if done:
                 break

@@ -34,7 +34,8 @@ from numba import njit
 from numpy.typing import NDArray
 
 from controllers.compiled.cells import closest_pair, neighbours
-from controllers.compiled.geometry import DT, S, frames
+from controllers.compiled.geometry import S, frames
+from controllers.compiled.wall_search import settle
 from controllers.compiled.walls import near_distances
 
 FloatArray = NDArray[np.float64]
@@ -258,18 +259,17 @@ def move(Q: Settings, St: State, X: Scratch) -> None:
 
 @njit(cache=True, inline="always")
 def measure(F: FloatArray, T: Any, Ww: FloatArray, Cw: Any, St: State, X: Scratch) -> int:
-    """Frames and foot-point wall distances of the new state: SETTLE if some row is outside
-    its cross section or not certified (Python then settles), else CONTINUE."""
+    """Frames and wall distances of the new state, and the leaving test: the foot-point
+    search, then the general search (``wall_search.settle``) of the rows outside their
+    cross section or not certified; SETTLE if that search was ambiguous (Python then
+    settles the step), else CONTINUE."""
     n = St.ints[N_ACTIVE]
     frames(F, T, X.pos[:n], X.frames[:n])
     for i in range(n):
         X.s[i] = X.frames[i, S]
     near_distances(Ww, Cw, X.pos[:n], X.s[:n], X.dist[:n], X.ok[:n])
-    settle = False
-    for i in range(n):
-        X.outside[i] = False
-        settle = settle or not (X.ok[i] and X.frames[i, DT] >= 0.0)
-    return SETTLE if settle else CONTINUE
+    ambiguous = settle(Ww, Cw, X.pos[:n], X.frames[:n], X.dist[:n], X.ok[:n], X.outside[:n])
+    return SETTLE if ambiguous else CONTINUE
 
 
 @njit(cache=True)

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from controllers.compiled.cache import check_cache
 from controllers.compiled.geometry import bisect_right, pack, tables_of
+from controllers.compiled.wall_search import search, search_parts
 
 FloatArray = NDArray[np.float64]
 ROW = 25  # a piece: 4 Horner levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y), s_j
@@ -52,6 +53,24 @@ class WallLayout(NamedTuple):
     step: float
     slack: float
     far: float
+    # the general search (``wall_search``): samples (x, y), their walls (-1, +1), the pieces
+    # beside each (left, right; -1 none), the pieces (8 each) and their tau ranges, the
+    # grid's CSR starts and samples; its origin, cell side [m], cells, Newton's settings
+    g_points: int
+    g_side: int
+    g_sides: int
+    g_pieces: int
+    g_lo: int
+    g_hi: int
+    g_start: int
+    g_order: int
+    g_x0: float
+    g_y0: float
+    g_h: float
+    g_nx: int
+    g_ny: int
+    g_iters: int
+    g_tol: float
 
 
 _CACHE: weakref.WeakKeyDictionary[Any, tuple[FloatArray, WallLayout]] = weakref.WeakKeyDictionary()
@@ -74,9 +93,11 @@ def wall_tables(tube: Any) -> tuple[FloatArray, WallLayout]:
         "radii": walls.bend_radii,
         "bends": walls.bend_levels,
     }
-    W, offsets = pack(parts)
+    search, consts = search_parts(tube)
+    W, offsets = pack({**parts, **search})
     C = WallLayout(
         **offsets,
+        **consts,
         n_start=len(parts["start"]),
         k=k,
         n_radii=len(parts["radii"]),
@@ -188,3 +209,14 @@ def boundary_distance(tube: Any, points: FloatArray, frame: Any) -> FloatArray:
     dist, ok = np.empty(len(pts)), np.empty(len(pts), dtype=np.bool_)
     near_distances(W, C, pts, np.ascontiguousarray(frame.s, dtype=float), dist, ok)
     return np.asarray(tube.settle_distance(pts, frame, dist, ok))
+
+
+def general_distance(tube: Any, points: FloatArray) -> tuple[FloatArray, FloatArray, bool]:
+    """``tube.walls.distance(points)`` (M, 2) by the compiled search (``wall_search``), one
+    batch: distance [m], inner-side sign, and whether the batch was ambiguous (then the
+    two mean nothing); otherwise the python path's answers bit for bit."""
+    W, C = wall_tables(tube)
+    pts = np.ascontiguousarray(points, dtype=float)
+    far, side = np.empty(len(pts)), np.empty(len(pts))
+    amb = search(W, C, pts, np.arange(len(pts), dtype=np.int64), far, side)
+    return far, side, bool(amb)
