@@ -39,9 +39,10 @@ from controllers.compiled.geometry import DT, tables_of
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-TIE_RTOL = 1e-9  # squared distances this close count as tied (cKDTree's pruning: ulps)
+TIE_RTOL = 1e-12  # squared distances this close count as tied (cKDTree's pruning errs by ulps)
 CELL = 0.1  # grid cell side [m] (4 wall sample spacings) ...
 CELLS_PER_SAMPLE = 16  # ... grown so that the grid has at most this many cells per sample
+NEAREST = 6  # nearest samples kept: the two, and enough to see a tie group end
 
 
 def search_parts(tube: Any) -> tuple[dict[str, FloatArray], dict[str, Any]]:
@@ -93,50 +94,62 @@ def _cell_index(v: float, v0: float, h: float, n: int) -> int:
 
 
 @njit(cache=True, inline="always")
-def _scan(W: FloatArray, C: Any, c: int, x: float, y: float, best: Any) -> Any:
-    """The samples of cell c into the four nearest ``best`` (j1..j4, d1..d4)."""
-    j1, j2, j3, j4, d1, d2, d3, d4 = best
+def _scan(W: FloatArray, C: Any, c: int, x: float, y: float, jj: IntArray, dd: FloatArray) -> None:
+    """The samples of cell c into the NEAREST nearest so far (jj, dd: ascending)."""
     for q in range(int(W[C.g_start + c]), int(W[C.g_start + c + 1])):
         j = int(W[C.g_order + q])
         dx = W[C.g_points + 2 * j] - x
         dy = W[C.g_points + 2 * j + 1] - y
         d = dx * dx + dy * dy
-        if d < d4:
-            d4, j4 = d, j
-            if d4 < d3:
-                d3, j3, d4, j4 = d4, j4, d3, j3
-                if d3 < d2:
-                    d2, j2, d3, j3 = d3, j3, d2, j2
-                    if d2 < d1:
-                        d1, j1, d2, j2 = d2, j2, d1, j1
-    return j1, j2, j3, j4, d1, d2, d3, d4
+        k = NEAREST - 1
+        if d < dd[k]:
+            while k > 0 and d < dd[k - 1]:  # an earlier sample stays ahead of a tie
+                dd[k], jj[k] = dd[k - 1], jj[k - 1]
+                k -= 1
+            dd[k], jj[k] = d, j
 
 
 @njit(cache=True)
-def nearest4(W: FloatArray, C: Any, x: float, y: float) -> Any:
-    """The four nearest wall samples of (x, y): (j1, ..., j4, d1, ..., d4), squared
-    distances ascending (an earlier scan wins a tie)."""
-    inf = math.inf
-    best = (-1, -1, -1, -1, inf, inf, inf, inf)
+def nearest(W: FloatArray, C: Any, x: float, y: float, jj: IntArray, dd: FloatArray) -> None:
+    """The NEAREST nearest wall samples of (x, y) into jj, their squared distances
+    ascending into dd (an earlier scan wins a tie; -1, inf: none)."""
+    for k in range(NEAREST):
+        jj[k], dd[k] = -1, math.inf
     nx, ny, h = C.g_nx, C.g_ny, C.g_h
     cx = _cell_index(x, C.g_x0, h, nx)
     cy = _cell_index(y, C.g_y0, h, ny)
     last = max(max(cx, nx - 1 - cx), max(cy, ny - 1 - cy))
     for r in range(last + 1):  # ring r: the cells r cells away (max norm) from (cx, cy)
         lb = (r - 2) * h if r > 2 else 0.0  # below any distance from (x, y) to ring r
-        if best[3] >= 0 and lb * lb > best[7]:
+        if jj[NEAREST - 1] >= 0 and lb * lb > dd[NEAREST - 1]:
             break
         x_lo, x_hi = max(cx - r, 0), min(cx + r, nx - 1)
         for gy in range(max(cy - r, 0), min(cy + r, ny - 1) + 1):
             if gy == cy - r or gy == cy + r:  # a whole row of the ring
                 for gx in range(x_lo, x_hi + 1):
-                    best = _scan(W, C, gy * nx + gx, x, y, best)
+                    _scan(W, C, gy * nx + gx, x, y, jj, dd)
             else:  # its two ends
                 if cx - r >= 0:
-                    best = _scan(W, C, gy * nx + cx - r, x, y, best)
+                    _scan(W, C, gy * nx + cx - r, x, y, jj, dd)
                 if r > 0 and cx + r <= nx - 1:
-                    best = _scan(W, C, gy * nx + cx + r, x, y, best)
-    return best
+                    _scan(W, C, gy * nx + cx + r, x, y, jj, dd)
+
+
+@njit(cache=True, inline="always")
+def _choices(jj: IntArray, dd: FloatArray) -> Any:
+    """The ordered pairs (j1, j2) cKDTree may give as the two nearest, as the index range
+    of jj they are drawn from: (first, last, all ordered pairs of [first, last] or
+    (jj[0], one of [first, last])); last = NEAREST - 1: the group may go on (unknown)."""
+    tie = 1.0 + TIE_RTOL
+    last = 0
+    while last + 1 < NEAREST and dd[last + 1] <= dd[0] * tie:
+        last += 1
+    if last >= 1:  # tied for the first place: any two of them, in either order
+        return 0, last, True
+    last = 1
+    while last + 1 < NEAREST and dd[last + 1] <= dd[1] * tie:
+        last += 1
+    return 1, last, False
 
 
 @njit(cache=True, inline="always")
@@ -218,18 +231,32 @@ def _on_pieces(
 
 
 @njit(cache=True, inline="always")
-def _argmin(dist: FloatArray, cols: IntArray, order: Any) -> int:
-    """np.argmin over the columns in ``order`` (pair -1: inf): the first NaN, else the
-    first smallest; its pair (-1: none searched)."""
-    best, val = -1, math.inf
-    for c in order:
-        p = cols[c]
-        d = dist[p] if p >= 0 else math.inf
+def _has(piece: IntArray, f: int, e: int, c: int) -> bool:
+    """Whether piece c is among piece[f:e]."""
+    found = False
+    for p in range(f, e):
+        found = found or piece[p] == c
+    return found
+
+
+@njit(cache=True, inline="always")
+def _pick(dist: FloatArray, sign: FloatArray, f: int, e: int, piece: IntArray, cols: Any) -> Any:
+    """np.argmin over the columns ``cols`` (pieces, -1: none) of a row whose pairs are
+    f .. e - 1: the first NaN, else the first smallest; (distance, sign) (inf, 1.0: no
+    piece, as the numpy path's empty columns)."""
+    best_d, best_s, started = math.inf, 1.0, False
+    for c in cols:
+        d, sg = math.inf, 1.0
+        if c >= 0:
+            for p in range(f, e):
+                if piece[p] == c:
+                    d, sg = dist[p], sign[p]
+                    break
         if math.isnan(d):
-            return p
-        if best == -1 or d < val:
-            best, val = c, d
-    return cols[best]
+            return d, sg
+        if not started or d < best_d:
+            best_d, best_s, started = d, sg, True
+    return best_d, best_s
 
 
 @njit(cache=True)
@@ -239,40 +266,53 @@ def search(
     """``Walls.distance(pos[rows])`` into ``far`` and ``side`` (len(rows),), one batch; True
     when it is ambiguous (module docstring: the outputs then mean nothing)."""
     m = len(rows)
-    cols = np.full(4 * m, -1, dtype=np.int64)  # per row: pieces left(j1), left(j2), right...
-    swap = np.zeros(m, dtype=np.bool_)  # j1, j2 tied: argmin in the other order too
+    first = np.empty(m + 1, dtype=np.int64)  # row a's distinct pieces: first[a] ...
+    ref = np.empty((m, 4), dtype=np.int64)  # its columns (cKDTree's choice if not tied)
+    tied = np.zeros(m, dtype=np.bool_)  # more than one choice of the two nearest
     piece = np.empty(4 * m, dtype=np.int64)
     qx, qy = np.empty(4 * m), np.empty(4 * m)
+    jj, dd = np.empty(NEAREST, dtype=np.int64), np.empty(NEAREST)
     n = 0
     for a in range(m):
         x, y = pos[rows[a], 0], pos[rows[a], 1]
-        j1, j2, j3, j4, d1, d2, d3, d4 = nearest4(W, C, x, y)
-        tie = 1.0 + TIE_RTOL
-        if j4 < 0 or d4 <= d2 * tie:  # three samples tied for the second place
+        nearest(W, C, x, y, jj, dd)
+        lo, hi, both = _choices(jj, dd)
+        if hi == NEAREST - 1 or jj[hi] < 0:  # a tie group longer than seen
             return True
-        cols_a, new = _columns(W, C, j1, j2)
-        if d3 <= d2 * tie:  # j2 or j3 second: the same pieces either way?
-            if d2 <= d1 * tie or _columns(W, C, j1, j3)[0] != cols_a:
-                return True
-        elif d2 <= d1 * tie and _columns(W, C, j2, j1)[0] != cols_a:  # j1, j2 in either order
-            if not new:  # the pieces of the one or the other
-                return True
-            swap[a] = True  # the same pieces, in the order (1, 0, 3, 2)
+        tied[a] = hi > 1 or both
+        first[a] = n
+        cols = _columns(W, C, jj[0], jj[1])[0]
         for k in range(4):
-            if cols_a[k] >= 0:
-                cols[4 * a + k] = n
-                piece[n], qx[n], qy[n] = cols_a[k], x, y
+            c = cols[k]
+            ref[a, k] = c
+            if c >= 0 and not _has(piece, first[a], n, c):  # a repeated piece repeats
+                piece[n], qx[n], qy[n] = c, x, y  # the same answer: once is enough
                 n += 1
+    first[m] = n
     dist, sign = np.empty(n), np.empty(n)
     _on_pieces(W, C, qx[:n], qy[:n], piece[:n], dist, sign)
     for a in range(m):
-        c = cols[4 * a : 4 * a + 4]
-        p = _argmin(dist, c, (0, 1, 2, 3))
-        far[a], side[a] = (dist[p], sign[p]) if p >= 0 else (math.inf, 1.0)
-        if swap[a]:  # the other order of the tied j1, j2: the same sign?
-            q = _argmin(dist, c, (1, 0, 3, 2))
-            if (sign[q] if q >= 0 else 1.0) != side[a]:
-                return True
+        f, e = first[a], first[a + 1]
+        r = ref[a]
+        far[a], side[a] = _pick(dist, sign, f, e, piece, (r[0], r[1], r[2], r[3]))
+        if not tied[a]:
+            continue
+        nearest(W, C, pos[rows[a], 0], pos[rows[a], 1], jj, dd)
+        lo, hi, both = _choices(jj, dd)  # every other choice: the same pieces and answer?
+        for u in range(0, hi + 1 if both else 1):
+            for v in range(lo, hi + 1):
+                if v == u:
+                    continue
+                alt = _columns(W, C, jj[u], jj[v])[0]
+                same = True  # the same set of pieces (the numpy path's lockstep), ...
+                for c in alt:
+                    same = same and (c < 0 or _has(piece, f, e, c))
+                for p in range(f, e):
+                    c = piece[p]
+                    same = same and (alt[0] == c or alt[1] == c or alt[2] == c or alt[3] == c)
+                d, sg = _pick(dist, sign, f, e, piece, alt)  # ... and the same answer
+                if not (same and d == far[a] and sg == side[a]):
+                    return True
     return False
 
 
