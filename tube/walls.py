@@ -34,7 +34,8 @@ by Taylor). The result is *certified* when it must be the global minimum:
 
 On the presets, all inside points within [0, L] are certified except about a third of
 tello-lab's (central points of its tight bends, where the bound is loose); the others take
-``distance``. ``Tube.boundary_distance`` does the dispatch.
+``distance``. ``Tube.boundary_distance`` does the dispatch. ``table`` and ``search_table``
+give both searches' data to compiled code (``tube.tables``; METHODS.md 2.5).
 """
 
 from __future__ import annotations

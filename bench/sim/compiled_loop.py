@@ -11,9 +11,9 @@ controller's own kernel, integrate, measure; under a robot model
 loop's random streams), updating the loop's own arrays in place, and returns to Python per
 block for the progress bar, the step table, the CallInfo of each call, the trajectory
 rows the run keeps (``StateSampler``, ``record_trajectory``) and, within a block, only for
-what needs Python: the general wall search of rows outside their cross section or not
-certified (``Tube.settle_distance``) with the leaving test (``step_checks.outside``), and
-the error of a velocity beyond its bound.
+what needs Python: a step whose compiled general wall search met a tie of wall samples
+the KD-tree may break either way (``Tube.settle_distance`` with the leaving test,
+``step_checks.outside``, run here), and the error of a velocity beyond its bound.
 
 Every decision and figure is the python loop's with the same compiled controller, bit
 for bit (tested: trajectories, steps, arrivals, metrics but the wall-clock ones): the
@@ -214,8 +214,9 @@ def _wants(loop: Any, k: int) -> bool:
 
 
 def _settle(loop: Any, kern: LoopKernel) -> None:
-    """The python part of a step's measurement: the general wall search of the rows the
-    foot-point search did not settle, and the leaving test (as the python loop)."""
+    """A step's measurement the compiled search left ambiguous (``wall_search``): the
+    general wall search of the rows the foot-point search did not settle, and the leaving
+    test (as the python loop)."""
     from controllers.compiled.geometry import frame_of
 
     n, x = kern.active, kern.scratch

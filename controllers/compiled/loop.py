@@ -7,7 +7,8 @@ control (the compiled controller's all-robots kernel: ``apf_kernel.velocities``,
 ``panel_kernel.velocities`` or ``cbf_kernel.velocities``, the very functions
 ``impl="compiled"`` calls), the velocity
 bound |v_i| <= v_m,i (1 + rtol), p <- p + v dt, then the measurement of the new state:
-the frames (``geometry.frames``), the wall distances (``walls.near_distances``), the
+the frames (``geometry.frames``), the wall distances (``walls.near_distances``, then
+``wall_search.settle`` for the rows it does not certify, with the leaving test), the
 closest pair (``cells.closest_pair``), arrivals (s - L >= -eps_0), leaving the tube,
 the motion sums of ``bench.sim.metrics.MotionLog`` (numpy's pairwise summation,
 :func:`pairwise_sum`, so the sums are numpy's bit for bit) and the stall reference.
@@ -15,9 +16,10 @@ Clock reads (``native.monotonic_ns``) around the search and the controller give 
 step's sense_ns and call_ns.
 
 A call runs steps until ``k_end`` and returns a status; it returns early when Python
-must act: SETTLE (step k is measured but some row is outside its cross section or not
-certified by the wall search: Python runs the general wall search, ``Tube.settle_distance``,
-and the leaving test, then :func:`finish_step`), SPACE (the neighbour list or the CBF
+must act: SETTLE (step k is measured but the general wall search of its rows outside
+their cross section or not certified, ``wall_search.settle``, met a tie of wall samples
+the python path's KD-tree may break either way: Python runs ``Tube.settle_distance`` and
+the leaving test, then :func:`finish_step`), SPACE (the neighbour list or the CBF
 workspace is too small: Python grows it and calls again; step k restarts from its
 search, nothing of it was kept), BAD_VELOCITY (a velocity broke the bound: Python raises
 the runner's error from the velocities left in the scratch). Nothing here knows the

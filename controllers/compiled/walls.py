@@ -9,10 +9,12 @@ point until all have. The
 distances therefore agree with the python path to the last bits of Newton's converged
 iterate (tested within 1e-9 m, the accuracy METHODS.md 2.5 states for the walls), not
 bit for bit. Rows not certified, or outside (d_t < 0), take the python general search
-(``Tube.settle_distance``), as in ``Tube.boundary_distance``.
+(``Tube.settle_distance``), as in ``Tube.boundary_distance``; the compiled closed loop
+takes the compiled one (``wall_search``; :func:`general_distance` runs it on points).
 
 Layout: one float array ``W`` (pieces' starts, the (2K, 25) piece rows, the clean flags,
-the bend radii and levels) and a NamedTuple ``C`` of offsets and constants.
+the bend radii and levels, then the general search's tables, ``wall_search``) and a
+NamedTuple ``C`` of offsets and constants.
 """
 
 from __future__ import annotations
