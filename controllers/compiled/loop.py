@@ -7,7 +7,8 @@ control (the compiled controller's all-robots kernel: ``apf_kernel.velocities``,
 ``panel_kernel.velocities`` or ``cbf_kernel.velocities``, the very functions
 ``impl="compiled"`` calls), the velocity
 bound |v_i| <= v_m,i (1 + rtol), p <- p + v dt, then the measurement of the new state:
-the frames (``geometry.frames``), the wall distances (``walls.near_distances``), the
+the frames (``geometry.frames``), the wall distances (``walls.near_distances``, then
+``wall_search.settle`` for the rows it does not certify, with the leaving test), the
 closest pair (``cells.closest_pair``), arrivals (s - L >= -eps_0), leaving the tube,
 the motion sums of ``bench.sim.metrics.MotionLog`` (numpy's pairwise summation,
 :func:`pairwise_sum`, so the sums are numpy's bit for bit) and the stall reference.
@@ -15,9 +16,10 @@ Clock reads (``native.monotonic_ns``) around the search and the controller give 
 step's sense_ns and call_ns.
 
 A call runs steps until ``k_end`` and returns a status; it returns early when Python
-must act: SETTLE (step k is measured but some row is outside its cross section or not
-certified by the wall search: Python runs the general wall search, ``Tube.settle_distance``,
-and the leaving test, then :func:`finish_step`), SPACE (the neighbour list or the CBF
+must act: SETTLE (step k is measured but the general wall search of its rows outside
+their cross section or not certified, ``wall_search.settle``, met a tie of wall samples
+the python path's KD-tree may break either way: Python runs ``Tube.settle_distance`` and
+the leaving test, then :func:`finish_step`), SPACE (the neighbour list or the CBF
 workspace is too small: Python grows it and calls again; step k restarts from its
 search, nothing of it was kept), BAD_VELOCITY (a velocity broke the bound: Python raises
 the runner's error from the velocities left in the scratch). Nothing here knows the
@@ -34,7 +36,8 @@ from numba import njit
 from numpy.typing import NDArray
 
 from controllers.compiled.cells import closest_pair, neighbours
-from controllers.compiled.geometry import DT, S, frames
+from controllers.compiled.geometry import S, frames
+from controllers.compiled.wall_search import settle
 from controllers.compiled.walls import near_distances
 
 FloatArray = NDArray[np.float64]
@@ -258,18 +261,17 @@ def move(Q: Settings, St: State, X: Scratch) -> None:
 
 @njit(cache=True, inline="always")
 def measure(F: FloatArray, T: Any, Ww: FloatArray, Cw: Any, St: State, X: Scratch) -> int:
-    """Frames and foot-point wall distances of the new state: SETTLE if some row is outside
-    its cross section or not certified (Python then settles), else CONTINUE."""
+    """Frames and wall distances of the new state, and the leaving test: the foot-point
+    search, then the general search (``wall_search.settle``) of the rows outside their
+    cross section or not certified; SETTLE if that search was ambiguous (Python then
+    settles the step), else CONTINUE."""
     n = St.ints[N_ACTIVE]
     frames(F, T, X.pos[:n], X.frames[:n])
     for i in range(n):
         X.s[i] = X.frames[i, S]
     near_distances(Ww, Cw, X.pos[:n], X.s[:n], X.dist[:n], X.ok[:n])
-    settle = False
-    for i in range(n):
-        X.outside[i] = False
-        settle = settle or not (X.ok[i] and X.frames[i, DT] >= 0.0)
-    return SETTLE if settle else CONTINUE
+    ambiguous = settle(Ww, Cw, X.pos[:n], X.frames[:n], X.dist[:n], X.ok[:n], X.outside[:n])
+    return SETTLE if ambiguous else CONTINUE
 
 
 @njit(cache=True)
