@@ -69,6 +69,18 @@ def unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
             f"controller {ctrl.name!r} commands accelerations or needs the robots' velocities "
             "(order=2 runs in the python loop)"
         )
+    if kernel_kind(ctrl) == "central":
+        return _central_unsupported(ctrl, model)
+    return None
+
+
+def _central_unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
+    """Why the compiled loop cannot run a compiled ``cbf-central`` (``central_loop``)."""
+    pairs = getattr(ctrl, "pairs", None)
+    if pairs not in ("neighbours", "all"):
+        return f"cbf-central's pairs={pairs} runs in the python loop (neighbours and all: compiled)"
+    if not model.ideal:
+        return "cbf-central's compiled loop runs the ideal robot (a robot model: the python loop)"
     return None
 
 
@@ -178,7 +190,11 @@ def _kernel(loop: Any, dt: float) -> LoopKernel:
         stall_progress=STALL_PROGRESS_M,
     )
     if model is None:
-        return LoopKernel(ctrl, settings, state)
+        from controllers.compiled.central_loop import CentralKernel
+        from controllers.compiled.closed_loop import kernel_kind
+
+        kind = CentralKernel if kernel_kind(ctrl) == "central" else LoopKernel
+        return kind(ctrl, settings, state)
     return _disturbed(loop, dt, settings, state, model)
 
 
@@ -255,6 +271,8 @@ def _flush(loop: Any, kern: LoopKernel, block: Block, first: int) -> None:
 
 def _info(kern: LoopKernel, block: Block, b: int) -> controllers.CallInfo:
     """Step b's CallInfo, as the controller's all-robots call sets ``last``."""
+    if kern.kind == "central":  # its own figures (``central_loop.CentralKernel.info``)
+        return kern.info(block, b)  # type: ignore[attr-defined]
     stats = block.stats[b]
     if kern.kind in ("apf", "panel"):
         return controllers.CallInfo(geometry_ns=int(stats[1]), build_ns=int(stats[2]))

@@ -110,7 +110,24 @@ class CompiledCentral:
         v, slack, st = np.empty((m, 2)), np.empty(m), self.stats
         decomposed(self.F, self.T, self.C, self.base, self.I, p, vm, pairs.reshape(-1, 2), fr,
                    v, slack, labels, kind, self.recover, st)  # fmt: skip
-        s = st.tolist()
+        return self.finish(ctrl, (p, vm, pairs, fr), v, slack, pair_ns)
+
+    def finish(
+        self,
+        ctrl: Any,
+        call: tuple[FloatArray, FloatArray, IntArray, FloatArray],
+        v: FloatArray,
+        slack: FloatArray,
+        pair_ns: int,
+    ) -> FloatArray:
+        """A call after its kernel (``decomposed`` on ``call``: positions, v_m, pairs, the
+        frames; its outputs in v, slack and this object's buffers and ``stats``): the python
+        parts, the warm start, the clip (v in place), ``ctrl.last`` and ``ctrl.x``; v.
+        The compiled closed loop (``central_loop``) calls it for a step that needs Python."""
+        p, vm, pairs, fr = call
+        m = len(p)
+        labels, kind = self.labels[:m], self.kind[:m]
+        s = self.stats.tolist()
         info = CallInfo(
             geometry_ns=pair_ns + s[S_GEOMETRY],
             build_ns=s[S_BUILD],

@@ -22,6 +22,7 @@ from controllers.compiled import blocks, loop
 from controllers.compiled.apf_kernel import CompiledAPF
 from controllers.compiled.cbf_kernel import STATS, CompiledCBF
 from controllers.compiled.cells import cell_capacity
+from controllers.compiled.central import CompiledCentral
 from controllers.compiled.geometry import tube_tables
 from controllers.compiled.panel_kernel import CompiledPanel
 from controllers.compiled.walls import wall_tables
@@ -31,9 +32,12 @@ NEIGHBOURS_PER_ROBOT = 16  # the neighbour list's first capacity (it grows when 
 
 
 def kernel_kind(ctrl: Any) -> str | None:
-    """``apf``, ``panel`` (``apf-panel``) or ``cbf`` when ``ctrl`` runs a compiled kernel this
+    """``apf``, ``panel`` (``apf-panel``), ``cbf`` or ``central`` (``cbf-central``, whose
+    kernel ``central_loop.CentralKernel`` runs) when ``ctrl`` runs a compiled kernel this
     loop can call, else None."""
     compiled = getattr(ctrl, "compiled", None)
+    if isinstance(compiled, CompiledCentral):
+        return "central"
     if isinstance(compiled, CompiledAPF):
         return "apf"
     if isinstance(compiled, CompiledPanel):
