@@ -328,3 +328,22 @@ class CentralKernel(LoopKernel):
         sides = self.ctrl.compiled.C.sides
         extra["rows"] = s[N_PAIRS] + s[S_TUBE] + sides * m + (m if relax != "none" else 0)
         return info
+
+
+def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.01) -> int:
+    """Compile (or load from numba's cache) the loop kernels of the compiled cbf-central
+    ``ctrl`` by a step of the robots at ``positions``, then :func:`resume_central` by
+    another (a throwaway state's); the status it ended on. ``controllers.compiled.warm_up``
+    calls it."""
+    from controllers.compiled.closed_loop import fresh
+
+    settings, state = fresh(ctrl, positions, v_max, dt)
+    kern = CentralKernel(ctrl, settings, state)
+    block = kern.block(2, np.ones(2, dtype=np.bool_))
+    status = kern.run(block, 1)
+    if status == loop.SETTLE:  # the Python-side entry of the step's end, compiled too
+        status = kern.finish(block)
+    if status == loop.CONTINUE or status == BLOCK_END:  # step 2 by the resume kernel
+        status = int(resume_central(kern.F, kern.T, kern.Ww, kern.Cw, settings, state,
+                                    kern.scratch, block, kern.buf))  # fmt: skip
+    return status
