@@ -208,9 +208,9 @@ def test_timing_impl_axis_and_replay() -> None:
     assert len(samples.total_ns) == 3 and samples.total_ns.min() > 0
 
 
-def test_simulate_runs_it_in_the_python_loop(tmp_path: Any) -> None:
-    """``simulate --impl compiled``: the python runner calls the compiled controller (the
-    compiled closed loop has no cbf-central kernel) and says so."""
+def test_simulate_runs_it_in_the_compiled_loop(tmp_path: Any) -> None:
+    """``simulate --impl compiled``: the compiled closed loop runs it (METHODS.md 3.3;
+    tests/test_compiled_central_loop.py), and metrics.json says so."""
     from bench import cli, files
 
     out = tmp_path / "s"
@@ -223,5 +223,5 @@ def test_simulate_runs_it_in_the_python_loop(tmp_path: Any) -> None:
     assert (metrics["controller"], metrics["impl"], metrics["loop"]) == (
         "cbf-central",
         "compiled",
-        "python",
+        "compiled",
     )

@@ -22,8 +22,8 @@ robots still in the tube (the *active* ones):
 Under a non-ideal ``bench.sim.robots.RobotModel`` (noise, latency, dropouts, a control period,
 actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1); with the ideal model (the
 default) it is the loop above, bit for bit. Where a compiled loop kernel runs the controller
-(``bench.sim.compiled_loop``: any robot model on a 2-D tube; METHODS.md 3.3) the steps run in
-compiled code, bit for bit; else this loop calls a compiled controller (3-D: its frames too).
+(``bench.sim.compiled_loop``, 2-D, ``unsupported`` says what; METHODS.md 3.3) the steps run
+in compiled code, bit for bit; else this loop calls a compiled controller (3-D: its frames).
 
 The run ends when every robot has arrived, at t_max (``timeout``), or when no
 active robot advanced ``STALL_PROGRESS_M`` of arc length within
@@ -330,9 +330,9 @@ def run(
     ``call_infos`` have one entry per controller call, not per step.
 
     closed_loop: ``auto`` (the compiled loop, ``bench.sim.compiled_loop``, where it can run
-    this: a compiled apf, apf-panel or cbf-distributed on a 2-D tube, any robot model; else this
-    module's python loop), ``python`` or ``compiled`` (a ScenarioError where it cannot
-    run). metrics.json's ``loop`` says which ran (METHODS.md 3.3).
+    this: a compiled apf, apf-panel or cbf-distributed on a 2-D tube, any robot model, or a
+    compiled cbf-central, the ideal robot: ``compiled_loop.unsupported``; else the python
+    loop), ``python`` or ``compiled`` (else a ScenarioError); ``loop`` in metrics.json.
     """
     start = time.perf_counter()
     ctrl = scenario.controller(controller) if isinstance(controller, str) else controller
