@@ -81,8 +81,6 @@ def _central_unsupported(ctrl: controllers.Controller, model: RobotModel) -> str
     pairs = getattr(ctrl, "pairs", None)
     if pairs not in ("neighbours", "all"):
         return f"cbf-central's pairs={pairs} runs in the python loop (neighbours and all: compiled)"
-    if not model.ideal:
-        return "cbf-central's compiled loop runs the ideal robot (a robot model: the python loop)"
     return None
 
 
@@ -221,9 +219,13 @@ def _disturbed(loop: Any, dt: float, settings: Any, state: Any, model: RobotMode
         tau=float(model.tau_s),
         a_max=float(model.a_max_mps2),
     )
+    from controllers.compiled.central_disturbed import DisturbedCentralKernel
+    from controllers.compiled.closed_loop import kernel_kind
+
     seeing = loop.seeing
     arrays = (seeing.ring, seeing.removed_step, loop.actuator.v, loop.v_cmd)
-    return DisturbedKernel(loop.ctrl, settings, state, consts, arrays, seeing.noise, seeing.drops)
+    kind = DisturbedCentralKernel if kernel_kind(loop.ctrl) == "central" else DisturbedKernel
+    return kind(loop.ctrl, settings, state, consts, arrays, seeing.noise, seeing.drops)
 
 
 def _wants(loop: Any, k: int) -> bool:

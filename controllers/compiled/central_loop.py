@@ -75,9 +75,10 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 CALL = 7  # a status beside ``loop``'s (and ``perception.RANDOM``): Python finishes the call
-# a block row's stats: the kernel's STATS, then the clipped robots, the pairs, pair_ns
-CLIPPED, N_PAIRS, PAIR_NS = STATS, STATS + 1, STATS + 2
-ROW_STATS = STATS + 3
+# a block row's stats: the kernel's STATS, then the clipped robots, the pairs, pair_ns and
+# the robots of the call
+CLIPPED, N_PAIRS, PAIR_NS, N_ROBOTS = STATS, STATS + 1, STATS + 2, STATS + 3
+ROW_STATS = STATS + 4
 # Buffers.ints: pairs of the call, robots of the last call's velocities (-1: none yet), the
 # stopped call's sense time [ns] and start (monotonic ns), its pair search [ns]
 PAIRS, LAST_N, SENSE, START, PAIR_TIME = range(5)
@@ -134,6 +135,26 @@ def _rest(
     return status
 
 
+@njit(cache=True, inline="always")
+def row_stats(
+    B: Block, b: int, K: Buffers, n: int, clipped: int, n_pairs: int, pair_ns: int
+) -> None:
+    """Block row b's figures of a compiled call of n robots (``ROW_STATS``; the largest
+    slack as ``slack.max(initial=0.0)``, NaN first)."""
+    for c in range(STATS):
+        B.stats[b, c] = K.stats[c]
+    B.stats[b, CLIPPED], B.stats[b, N_PAIRS] = clipped, n_pairs
+    B.stats[b, PAIR_NS], B.stats[b, N_ROBOTS] = pair_ns, n
+    top = 0.0
+    for i in range(n):
+        x = K.slack[i]
+        if x != x:
+            top = x
+            break
+        top = max(top, x)
+    B.slack[b] = top
+
+
 @njit(cache=True)
 def block_central(
     F: FloatArray,
@@ -178,17 +199,7 @@ def block_central(
         clipped = clip(X.v[:n], X.vm[:n])
         b = St.ints[ROWS]
         B.sense_ns[b], B.call_ns[b] = t1 - t0, monotonic_ns() - t1
-        for c in range(STATS):
-            B.stats[b, c] = K.stats[c]
-        B.stats[b, CLIPPED], B.stats[b, N_PAIRS], B.stats[b, PAIR_NS] = clipped, n_pairs, t2 - t1
-        top = 0.0  # slack.max(initial=0.0), NaN first
-        for i in range(n):
-            x = K.slack[i]
-            if x != x:
-                top = x
-                break
-            top = max(top, x)
-        B.slack[b] = top
+        row_stats(B, b, K, n, clipped, n_pairs, t2 - t1)
         status = _rest(F, T, Ww, Cw, Q, St, X, B)
         if status != CONTINUE:
             return status
@@ -213,26 +224,29 @@ def resume_central(
     return _rest(F, T, Ww, Cw, Q, St, X, B)
 
 
-class CentralKernel(LoopKernel):
-    """A compiled closed-loop run of a compiled ``cbf-central`` (``LoopKernel``'s state and
-    scratch; module docstring)."""
+class CentralCalls:
+    """The Python side of a compiled cbf-central loop kernel (a mixin of ``LoopKernel`` and
+    ``DisturbedKernel``): the call's buffers, the rows, the calls Python finishes."""
 
-    def __init__(self, ctrl: Any, settings: loop.Settings, state: loop.State) -> None:
-        super().__init__(ctrl, settings, state)
+    ctrl: Any
+    buf: Buffers
+
+    def _central(self, ctrl: Any, m: int, cap: int) -> None:
+        """The buffers of a run of M = m robots (pairs for a list of ``cap`` entries)."""
         if ctrl.pairs not in ("neighbours", "all"):
             raise ValueError(f"{ctrl.name}: the compiled loop runs pairs neighbours or all")
-        m, c = len(state.p), ctrl.compiled
+        c = ctrl.compiled
         if len(c.fr) < m:
             c._grow(m)
         self.every = ctrl.pairs == "all"
-        cap = m * (m - 1) // 2 if self.every else len(self.scratch.indices) // 2 + 1
+        size = m * (m - 1) // 2 if self.every else cap // 2 + 1
         last = np.zeros((m, 2))
         ints = np.array([0, -1, 0, 0, 0], dtype=np.int64)
         if ctrl._last_v is not None and len(ctrl._last_v) <= m:  # a warm start held
             last[: len(ctrl._last_v)] = ctrl._last_v
             ints[LAST_N] = len(ctrl._last_v)
         self.buf = Buffers(
-            pairs=np.zeros((max(cap, 1), 2), dtype=np.int64),
+            pairs=np.zeros((max(size, 1), 2), dtype=np.int64),
             slack=np.zeros(m),
             labels=c.labels,
             kind=c.kind,
@@ -241,61 +255,32 @@ class CentralKernel(LoopKernel):
             last_v=last,
             ints=ints,
         )
-        self.called: dict[int, CallInfo] = {}  # block rows of the calls Python finished
+        self.called: dict[int, CallInfo] = {}  # rows of the calls Python finished
 
     def block(self, steps: int, want: NDArray[np.bool_]) -> loop.Block:
         """Empty rows for the next ``steps`` steps (``ROW_STATS`` figures a row)."""
         self.called = {}
-        out = super().block(steps, want)
+        out: loop.Block = super().block(steps, want)  # type: ignore[misc]
         return out._replace(stats=np.zeros((steps, ROW_STATS), dtype=np.int64))
 
-    def run(self, block: loop.Block, k_end: int) -> int:
-        """Steps until step ``k_end``, or until Python must act; the status (``loop``). A CALL
-        is finished here (:meth:`_python_call`, then :func:`resume_central`)."""
-        while True:
-            status = self._call(block, k_end)
-            if status == CALL:
-                self._python_call()
-                status = int(resume_central(self.F, self.T, self.Ww, self.Cw, self.settings,
-                                            self.state, self.scratch, block, self.buf))  # fmt: skip
-                if status == loop.CONTINUE:
-                    continue
-            if status != loop.SPACE:
-                self._sync()
-                return status
-            need = int(self.state.ints[loop.NEED])
-            if need > 0:  # the neighbour list, and the pairs it can hold
-                self.scratch = self.scratch._replace(indices=np.zeros(2 * need, dtype=np.int64))
-                size = max(len(self.buf.pairs), need + 1)
-            else:  # the pairs
-                size = max(-need, 2 * len(self.buf.pairs))
-            if size > len(self.buf.pairs):
-                self.buf = self.buf._replace(pairs=np.zeros((size, 2), dtype=np.int64))
+    def _grow_pairs(self, size: int) -> None:
+        if size > len(self.buf.pairs):
+            self.buf = self.buf._replace(pairs=np.zeros((size, 2), dtype=np.int64))
 
-    def finish(self, block: loop.Block) -> int:
-        status = super().finish(block)
+    def _python_call(self, pos: FloatArray, vm: FloatArray, v: FloatArray, row: int) -> None:
+        """The stopped call's Python part: ``CompiledCentral.finish`` on its arrays (the n
+        robots at ``pos``; it clips ``v`` in place: then the call's velocities), the warm
+        start kept, its CallInfo that of ``row``."""
+        ctrl, k, n = self.ctrl, self.buf, len(pos)
         self._sync()
-        return status
-
-    def _call(self, block: loop.Block, k_end: int) -> int:
-        c = self.ctrl.compiled
-        return int(block_central(self.F, self.T, c.C, c.base, c.I, self.every, self.Ww,
-                                 self.Cw, self.settings, self.state, self.scratch, block,
-                                 self.buf, k_end))  # fmt: skip
-
-    def _python_call(self) -> None:
-        """The stopped call's Python part: ``CompiledCentral.finish`` on its arrays (it clips
-        X.v in place: then the step's velocities), the warm start kept."""
-        ctrl, x, k = self.ctrl, self.scratch, self.buf
-        n, n_pairs = self.active, int(k.ints[PAIRS])
-        self._sync()
-        call = (x.pos[:n].copy(), x.vm[:n].copy(), k.pairs[:n_pairs].astype(np.intp),
-                x.frames[:n].copy())  # fmt: skip
-        ctrl.compiled.finish(ctrl, call, x.v[:n], k.slack[:n], int(k.ints[PAIR_TIME]))
+        pairs = k.pairs[: int(k.ints[PAIRS])].astype(np.intp)
+        fr = self.scratch.frames[:n].copy()  # type: ignore[attr-defined]
+        call = (pos.copy(), vm.copy(), pairs, fr)
+        ctrl.compiled.finish(ctrl, call, v, k.slack[:n], int(k.ints[PAIR_TIME]))
         if ctrl.warm:
             k.last_v[:n] = ctrl._last_v
             k.ints[LAST_N] = n
-        self.called[int(self.state.ints[loop.ROWS])] = ctrl.last
+        self.called[row] = ctrl.last
 
     def _sync(self) -> None:
         """``ctrl._last_v``: the last call's velocities (as the python loop leaves it)."""
@@ -304,7 +289,7 @@ class CentralKernel(LoopKernel):
             self.ctrl._last_v = self.buf.last_v[:n].copy()
 
     def info(self, block: loop.Block, b: int) -> CallInfo:
-        """Block row b's CallInfo, as ``CompiledCentral.velocities`` sets ``ctrl.last``."""
+        """Row b's CallInfo, as ``CompiledCentral.velocities`` sets ``ctrl.last``."""
         if b in self.called:
             return self.called[b]
         s = block.stats[b].tolist()
@@ -318,7 +303,7 @@ class CentralKernel(LoopKernel):
             infeasible_pair=s[S_PAIR],
             failed=s[S_FAILED],
         )
-        relax, m = self.ctrl.rows.relax, int(block.active[b])
+        relax, m = self.ctrl.rows.relax, s[N_ROBOTS]
         extra = info.extra
         extra["components"], extra["free"], extra["dense"] = s[S_COMPONENTS], s[S_FREE], s[S_DENSE]
         extra["rest"], extra["largest"] = s[S_REST], s[S_LARGEST]
@@ -328,6 +313,48 @@ class CentralKernel(LoopKernel):
         sides = self.ctrl.compiled.C.sides
         extra["rows"] = s[N_PAIRS] + s[S_TUBE] + sides * m + (m if relax != "none" else 0)
         return info
+
+
+class CentralKernel(CentralCalls, LoopKernel):
+    """A compiled closed-loop run of a compiled ``cbf-central``, the ideal robot
+    (``LoopKernel``'s state and scratch; module docstring)."""
+
+    def __init__(self, ctrl: Any, settings: loop.Settings, state: loop.State) -> None:
+        super().__init__(ctrl, settings, state)
+        self._central(ctrl, len(state.p), len(self.scratch.indices))
+
+    def run(self, block: loop.Block, k_end: int) -> int:
+        """Steps until step ``k_end``, or until Python must act; the status (``loop``). A CALL
+        is finished here (:meth:`_python_call`, then :func:`resume_central`)."""
+        while True:
+            status = self._call(block, k_end)
+            if status == CALL:
+                x, n = self.scratch, self.active
+                self._python_call(x.pos[:n], x.vm[:n], x.v[:n], int(self.state.ints[ROWS]))
+                status = int(resume_central(self.F, self.T, self.Ww, self.Cw, self.settings,
+                                            self.state, self.scratch, block, self.buf))  # fmt: skip
+                if status == loop.CONTINUE:
+                    continue
+            if status != loop.SPACE:
+                self._sync()
+                return status
+            need = int(self.state.ints[loop.NEED])
+            if need > 0:  # the neighbour list, and the pairs it can hold
+                self.scratch = self.scratch._replace(indices=np.zeros(2 * need, dtype=np.int64))
+                self._grow_pairs(need + 1)
+            else:  # the pairs
+                self._grow_pairs(max(-need, 2 * len(self.buf.pairs)))
+
+    def finish(self, block: loop.Block) -> int:
+        status = super().finish(block)
+        self._sync()
+        return status
+
+    def _call(self, block: loop.Block, k_end: int) -> int:
+        c = self.ctrl.compiled
+        return int(block_central(self.F, self.T, c.C, c.base, c.I, self.every, self.Ww,
+                                 self.Cw, self.settings, self.state, self.scratch, block,
+                                 self.buf, k_end))  # fmt: skip
 
 
 def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.01) -> int:
