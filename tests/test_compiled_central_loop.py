@@ -17,12 +17,16 @@ from bench.sim.scenario_checks import ScenarioError
 from controllers.compiled import closed_loop
 
 
-def both(sc: Any, t_max: float, **params: Any) -> tuple[Any, Any, list[Any]]:
+def both(
+    sc: Any, t_max: float, robot: RobotModel | None = None, **params: Any
+) -> tuple[Any, Any, list[Any]]:
     """(python loop, compiled loop) runs of the compiled cbf-central, and the controllers."""
     out, ctrls = [], []
     for loop in ("python", "compiled"):
         ctrl = sc.controller("cbf-central", impl="compiled", **params)
-        res = runner.run(sc, ctrl, closed_loop=loop, t_max=t_max, record_trajectory=True)
+        res = runner.run(
+            sc, ctrl, closed_loop=loop, t_max=t_max, record_trajectory=True, robot=robot
+        )
         assert res.metrics["loop"] == loop
         out.append(res)
         ctrls.append(ctrl)
@@ -100,8 +104,54 @@ def test_what_the_compiled_loop_does_not_run_is_said() -> None:
     assert res.metrics["loop"] == "python" and "pairs=certified" in res.loop_note
     noisy = RobotModel(sensing_noise_m=0.01)
     res = runner.run(sc, sc.controller("cbf-central", impl="compiled"), t_max=0.2, robot=noisy)
-    assert res.metrics["loop"] == "python" and "ideal robot" in res.loop_note
+    assert res.metrics["loop"] == "compiled" and res.loop_note == ""
     with pytest.raises(ScenarioError, match="cannot run this: cbf-central's pairs=certified"):
         runner.run(sc, certified, t_max=0.2, closed_loop="compiled")
     model = RobotModel()
     assert compiled_loop.unsupported(sc.controller("cbf-central", impl="compiled"), model) is None
+
+
+# -- under the robot and sensing models ------------------------------------------------------
+MODELS = {
+    "noise": RobotModel(sensing_noise_m=0.02),
+    "latency": RobotModel(latency_s=0.05),
+    "dropout": RobotModel(dropout=0.3),  # a directed view: the mutual pairs
+    "period": RobotModel(control_period_s=0.05),
+    "first-order": RobotModel(robot_model="first-order", tau_s=0.1),
+    "double": RobotModel(robot_model="double", a_max_mps2=5.0),
+    "all": RobotModel(
+        sensing_noise_m=0.01,
+        latency_s=0.03,
+        dropout=0.2,
+        control_period_s=0.02,
+        robot_model="double",
+        tau_s=0.05,
+        a_max_mps2=4.0,
+    ),
+}
+
+
+@pytest.mark.parametrize("model", sorted(MODELS))
+def test_seeded_disturbed_runs_agree_bit_for_bit(model: str) -> None:
+    sc = scenarios.get("paper-sine").perturbed(3)
+    a, b, ctrls = both(sc, 1.5, robot=MODELS[model])
+    assert_same_run(a, b)
+    np.testing.assert_array_equal(ctrls[0]._last_v, ctrls[1]._last_v)
+
+
+@pytest.mark.parametrize(
+    ("case", "model", "params", "rest"),
+    [
+        ("crowd", "all", {}, True),  # some calls' rest
+        ("squeeze", "dropout", {"dense_max": 0}, True),  # every busy call's rest, mutual pairs
+        ("squeeze", "all", {"relax": "l1"}, False),
+        ("tello-lab", "all", {"pairs": "all"}, False),
+    ],
+)
+def test_disturbed_python_calls_agree(
+    case: str, model: str, params: dict[str, Any], rest: bool
+) -> None:
+    sc = scenarios.get(case).perturbed(3)
+    a, b, _ = both(sc, 1.5, robot=MODELS[model], **params)
+    assert any(i.extra["rest"] for i in a.call_infos) == rest  # Python's calls taken
+    assert_same_run(a, b)

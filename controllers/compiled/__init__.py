@@ -154,9 +154,10 @@ def warm_up(closed_loop: bool = True, only: tuple[str, ...] = KERNEL_GROUPS) -> 
         ctrl = controllers.create("cbf-central", tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
         ctrl.velocities(p, 3.0 * v, find_neighbours(p, ctrl.sense_radius))
         if closed_loop:  # its compiled closed loop (METHODS.md 3.3)
-            from controllers.compiled import central_loop
+            from controllers.compiled import central_disturbed, central_loop
 
             central_loop.warm_up(ctrl, p, 3.0 * v)
+            central_disturbed.warm_up(ctrl, p, 3.0 * v)  # its robot and sensing models
         out["cbf-central"] = time.perf_counter() - t0
     if "3d" in only:
         out.update(_warm_up_3d(s.ravel(), lam.ravel(), v))

@@ -227,3 +227,30 @@ class DisturbedCentralKernel(CentralCalls, DisturbedKernel):
                                    self.Cw, self.settings, self.model, self.state,
                                    self.scratch, self.seen, block, self.calls, self.buf,
                                    k_end))  # fmt: skip
+
+
+def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.01) -> int:
+    """Compile (or load from numba's cache) the disturbed loop kernels of the compiled
+    cbf-central ``ctrl`` by two steps under a model that takes every path's types
+    (``disturbed_loop.warm_up``'s), then :func:`resume_disturbed` by a third (a throwaway
+    state's); the status it ended on. ``controllers.compiled.warm_up`` calls it."""
+    from controllers.compiled.closed_loop import fresh
+    from controllers.compiled.disturbed_loop import warm_up_model
+
+    settings, state = fresh(ctrl, positions, v_max, dt)
+    model, arrays, gens = warm_up_model(ctrl, state)
+    kern = DisturbedCentralKernel(ctrl, settings, state, model, arrays, *gens)
+    block = kern.block(3, np.ones(3, dtype=np.bool_))
+    status = kern.run(block, 2)
+    while status == loop.SETTLE:  # the Python-side entry of the step's end, compiled too
+        status = kern.finish(block)
+        if status == loop.CONTINUE:
+            status = kern.run(block, 2)
+    if status == BLOCK_END:  # step 3 by the resume kernel (a call of a throwaway view)
+        record(model, state, kern.seen)
+        status = perceive(settings, model, state, kern.scratch, kern.seen, 3)
+        if status == CONTINUE:
+            status = int(resume_disturbed(kern.F, kern.T, kern.Ww, kern.Cw, settings, model,
+                                          state, kern.scratch, kern.seen, block, kern.calls,
+                                          kern.buf))  # fmt: skip
+    return status

@@ -157,7 +157,22 @@ def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.0
     from controllers.compiled.closed_loop import fresh
 
     settings, state = fresh(ctrl, positions, v_max, dt)
-    m = len(positions)
+    model, arrays, gens = warm_up_model(ctrl, state)
+    kern = DisturbedKernel(ctrl, settings, state, model, arrays, *gens)
+    block = kern.block(2, np.ones(2, dtype=np.bool_))
+    status = kern.run(block, 2)
+    while status == loop.SETTLE:  # the Python-side entry of the step's end, compiled too
+        status = kern.finish(block)
+        if status == loop.CONTINUE:
+            status = kern.run(block, 2)
+    return status
+
+
+def warm_up_model(ctrl: Any, state: loop.State) -> tuple[Model, Any, list[np.random.Generator]]:
+    """The warm-up's model (latency, noise, dropouts, a lag: every path's types), its
+    arrays (ring, removal steps, velocity state, held commands) and generators, for the
+    robots of ``state``."""
+    m = len(state.p)
     model = Model(
         every=1,
         delay=1,
@@ -174,11 +189,4 @@ def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.0
     ring = np.repeat(np.asarray(state.p, dtype=float)[None], 2, axis=0)
     arrays = (ring, np.full(m, -1, dtype=np.int64), np.zeros((m, 2)), np.zeros((m, 2)))
     gens = [np.random.default_rng(np.random.SeedSequence(0, spawn_key=(k,))) for k in (1, 2)]
-    kern = DisturbedKernel(ctrl, settings, state, model, arrays, *gens)
-    block = kern.block(2, np.ones(2, dtype=np.bool_))
-    status = kern.run(block, 2)
-    while status == loop.SETTLE:  # the Python-side entry of the step's end, compiled too
-        status = kern.finish(block)
-        if status == loop.CONTINUE:
-            status = kern.run(block, 2)
-    return status
+    return model, arrays, gens
