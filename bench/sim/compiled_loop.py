@@ -7,8 +7,8 @@ the logs begun) and, where the compiled loop can run the controller and robot mo
 before the loop's clock starts) and :func:`run_steps`. That runs blocks of
 ``BLOCK_STEPS`` steps in ``controllers.compiled.loop`` (sense by cell list, control by the
 controller's own kernel, integrate, measure; a compiled cbf-central's in
-``controllers.compiled.central_loop``, its steps with a sparse rest or a recovery finished
-by Python within the block, ideal robot only; under a robot model
+``controllers.compiled.central_loop``, its calls with a sparse rest or a recovery finished
+by Python within the block, ``central_disturbed`` under a robot model; under a robot model
 ``controllers.compiled.disturbed_loop``: perception, held commands, actuation, the python
 loop's random streams), updating the loop's own arrays in place, and returns to Python per
 block for the progress bar, the step table, the CallInfo of each call, the trajectory

@@ -331,7 +331,7 @@ def run(
 
     closed_loop: ``auto`` (the compiled loop, ``bench.sim.compiled_loop``, where it can run
     this: a compiled apf, apf-panel or cbf-distributed on a 2-D tube, any robot model, or a
-    compiled cbf-central, the ideal robot: ``compiled_loop.unsupported``; else the python
+    compiled cbf-central (``compiled_loop.unsupported`` says what not); else the python
     loop), ``python`` or ``compiled`` (else a ScenarioError); ``loop`` in metrics.json.
     """
     start = time.perf_counter()
