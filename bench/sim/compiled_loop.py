@@ -6,7 +6,9 @@ the logs begun) and, where the compiled loop can run the controller and robot mo
 (:func:`unsupported` says why not), hands it to :func:`prepare` (the kernel loaded
 before the loop's clock starts) and :func:`run_steps`. That runs blocks of
 ``BLOCK_STEPS`` steps in ``controllers.compiled.loop`` (sense by cell list, control by the
-controller's own kernel, integrate, measure; under a robot model
+controller's own kernel, integrate, measure; a compiled cbf-central's in
+``controllers.compiled.central_loop``, its calls with a sparse rest or a recovery finished
+by Python within the block, ``central_disturbed`` under a robot model; under a robot model
 ``controllers.compiled.disturbed_loop``: perception, held commands, actuation, the python
 loop's random streams), updating the loop's own arrays in place, and returns to Python per
 block for the progress bar, the step table, the CallInfo of each call, the trajectory
@@ -69,6 +71,16 @@ def unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
             f"controller {ctrl.name!r} commands accelerations or needs the robots' velocities "
             "(order=2 runs in the python loop)"
         )
+    if kernel_kind(ctrl) == "central":
+        return _central_unsupported(ctrl, model)
+    return None
+
+
+def _central_unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
+    """Why the compiled loop cannot run a compiled ``cbf-central`` (``central_loop``)."""
+    pairs = getattr(ctrl, "pairs", None)
+    if pairs not in ("neighbours", "all"):
+        return f"cbf-central's pairs={pairs} runs in the python loop (neighbours and all: compiled)"
     return None
 
 
@@ -178,7 +190,11 @@ def _kernel(loop: Any, dt: float) -> LoopKernel:
         stall_progress=STALL_PROGRESS_M,
     )
     if model is None:
-        return LoopKernel(ctrl, settings, state)
+        from controllers.compiled.central_loop import CentralKernel
+        from controllers.compiled.closed_loop import kernel_kind
+
+        kind = CentralKernel if kernel_kind(ctrl) == "central" else LoopKernel
+        return kind(ctrl, settings, state)
     return _disturbed(loop, dt, settings, state, model)
 
 
@@ -203,9 +219,13 @@ def _disturbed(loop: Any, dt: float, settings: Any, state: Any, model: RobotMode
         tau=float(model.tau_s),
         a_max=float(model.a_max_mps2),
     )
+    from controllers.compiled.central_disturbed import DisturbedCentralKernel
+    from controllers.compiled.closed_loop import kernel_kind
+
     seeing = loop.seeing
     arrays = (seeing.ring, seeing.removed_step, loop.actuator.v, loop.v_cmd)
-    return DisturbedKernel(loop.ctrl, settings, state, consts, arrays, seeing.noise, seeing.drops)
+    kind = DisturbedCentralKernel if kernel_kind(loop.ctrl) == "central" else DisturbedKernel
+    return kind(loop.ctrl, settings, state, consts, arrays, seeing.noise, seeing.drops)
 
 
 def _wants(loop: Any, k: int) -> bool:
@@ -256,6 +276,8 @@ def _flush(loop: Any, kern: LoopKernel, block: Block, first: int) -> None:
 
 def _info(kern: LoopKernel, block: Block, b: int) -> controllers.CallInfo:
     """Step b's CallInfo, as the controller's all-robots call sets ``last``."""
+    if kern.kind == "central":  # its own figures (``central_loop.CentralKernel.info``)
+        return kern.info(block, b)  # type: ignore[attr-defined]
     stats = block.stats[b]
     if kern.kind in ("apf", "panel"):
         return controllers.CallInfo(geometry_ns=int(stats[1]), build_ns=int(stats[2]))
