@@ -418,14 +418,20 @@ def _states_from_trajectory(sc, k: int, horizon_s: float | None) -> list[State]:
     "name, options, horizon_s, buffers",
     [
         ("dense", {"robots": 30}, 1.5, (0.0,)),  # the whole horizon: the planned rows
-        # ends early: with no buffer, run again; with one, from the buffer (one reference run)
+        # ends early: with no buffer, run again; with one, from the buffer (one reference run);
+        # tello-lab's swarm started 5.5 m further on (all arrived in about 6 s, not 18 s)
         ("tello-lab", {}, None, (0.0, 32e6)),
     ],
 )
 def test_record_states_equal_the_trajectory_s_bit_for_bit(name, options, horizon_s, buffers):
+    from dataclasses import replace
+
     from bench.sim import scenarios
+    from bench.sim.scenario import lattice
 
     sc = scenarios.get(name, **options)
+    if name == "tello-lab":
+        sc = replace(sc, positions=lattice(sc.tube, (6.0, 6.65), (-0.65, 0.0, 0.65))[0])
     want = _states_from_trajectory(sc, 7, horizon_s)
     for buffer_bytes in buffers:
         got = record_states(sc, k=7, horizon_s=horizon_s, buffer_bytes=buffer_bytes)
