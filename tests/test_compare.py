@@ -69,6 +69,13 @@ def folders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     }
 
 
+@pytest.fixture(scope="module")
+def a_vs_double(folders: dict[str, Path]) -> Any:
+    """``compare_folders`` of A and 2 x A, timing and safety (two tests read it; it is
+    not changed by them)."""
+    return compare_folders(folders["a"], folders["double"], ["timing", "safety"])
+
+
 # -- the change of a timing row -----------------------------------------------------------
 
 
@@ -82,8 +89,8 @@ def test_verdicts_against_the_threshold():
     assert ch.verdict(1.3, 1.5, 2.0) == ch.UNCHANGED  # a wider threshold
 
 
-def test_twice_as_slow_is_two_inside_its_interval_and_slower(folders):
-    got = compare_folders(folders["a"], folders["double"], ["timing", "safety"])
+def test_twice_as_slow_is_two_inside_its_interval_and_slower(folders, a_vs_double):
+    got = a_vs_double
     assert len(got.changes) == len(got.data[0].table) > 20
     for c in got.changes:
         assert c.ratio == pytest.approx(2.0, rel=1e-3), c
@@ -256,8 +263,8 @@ def test_a_claim_that_changed_verdict(folders, capsys):
 # -- the page and the command -------------------------------------------------------------
 
 
-def test_the_page_holds_every_part_offline(folders):
-    got = compare_folders(folders["a"], folders["double"], ["timing", "safety"])
+def test_the_page_holds_every_part_offline(a_vs_double):
+    got = a_vs_double
     text = build_page(got)
     for section in ("changes", "claims", "curves", "timing", "safety", "settings", "environment"):
         assert f'<section id="{section}">' in text
