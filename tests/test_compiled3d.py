@@ -242,7 +242,9 @@ def test_the_compiled_closed_loop_refuses_3d_with_its_reason() -> None:
 
 
 def test_simulate_runs_compiled_controllers_in_3d(tmp_path: Any, capsys: Any) -> None:
+    # no figures: a 3-D run's are drawn in tests/test_apf3d.py; here the loop's choice
     base = ["simulate", "--scenario", "helix-3d", "--t-max", "0.3", "--param", "impl=compiled"]
+    base.append("--no-figures")
     for name in ("apf", "cbf-distributed"):
         assert cli.main([*base, "--controller", name, "--out", str(tmp_path / name)]) == 0
         err = capsys.readouterr().err
