@@ -359,19 +359,6 @@ def test_unsupported_combinations_are_one_line_errors() -> None:
 
 
 # -- closed loops -----------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["cbf-central", "cbf-distributed"])
-def test_3d_closed_loop_short(name: str) -> None:
-    """One second of helix-3d: (M, 3) through the runner, no failed solve, barriers kept."""
-    sc = scenarios.get("helix-3d")
-    res = runner.run(sc, sc.controller(name), t_max=1.0, record_trajectory=True)
-    m = res.metrics
-    assert res.trajectory is not None and res.trajectory.shape == (101, 20, 3)
-    assert m["failed"] == m["infeasible"] == m["brakes"] == 0
-    assert m["min_pair_distance_m"] > 2 * sc.r_s - 1e-3
-    assert m["min_boundary_distance_m"] > sc.r_s - 1e-3
-    assert m["path_length_m"] > 0.5
-
-
 # Forward Euler (dt = 0.01 s) on a curved wall: a robot riding the wall at speed v loses
 # 0.5 dt^2 v^2 kappa_w per step (kappa_w = kappa / (1 + kappa rho), the wall's curvature
 # along the tangent on the helix's outer side, rho = 1.2 m) and the barrier gains back
@@ -391,10 +378,18 @@ HORIZON_S = {"cbf-central": 8.0, "cbf-distributed": 4.0}
 def test_helix_3d_closed_loop(name: str) -> None:
     """helix-3d over ``HORIZON_S``: no robot leaves the tube; min pair distance
     within 1e-3 m of 2 r_s (the quadratic slack of cbf-distributed's default within 1e-2
-    m), the wall distance within the forward-Euler bound above (and within 1e-2 m)."""
+    m), the wall distance within the forward-Euler bound above (and within 1e-2 m).
+    Its first second (the same steps as a run of t_max = 1 s: the runner is
+    deterministic): (M, 3) through the runner, both barriers within 1e-3 m."""
     sc = scenarios.get("helix-3d")
-    res = runner.run(sc, sc.controller(name), t_max=HORIZON_S[name])
+    res = runner.run(sc, sc.controller(name), t_max=HORIZON_S[name], record_trajectory=True)
     m = res.metrics
+    first = res.steps.iloc[:101]  # t = 0 .. 1 s
+    assert res.trajectory is not None and res.trajectory.shape[1:] == (20, 3)
+    assert (first["min_pair_distance_m"].dropna() > 2 * sc.r_s - 1e-3).all()
+    assert (first["min_boundary_distance_m"] > sc.r_s - 1e-3).all()
+    moved = np.linalg.norm(np.diff(res.trajectory[:101], axis=0), axis=2).sum(axis=0)
+    assert moved.mean() > 0.5  # the path length of the first second
     assert m["status"] == "timeout" and m["left_tube"] == 0 and m["path_length_m"] > 1.0
     assert m["failed"] == m["infeasible"] == m["brakes"] == 0
     pair_tol = 1e-3 if name == "cbf-central" else 1e-2
