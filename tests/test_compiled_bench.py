@@ -78,6 +78,7 @@ def test_timing_cli_impl_column(tmp_path: Path, capsys: pytest.CaptureFixture[st
     out = tmp_path / "t"
     argv = ["timing", "--scenario", "tello-lab", "--states", "2", "--warmup", "0"]
     argv += ["--no-closed-loop", "--out", str(out), "--no-progress"]
+    argv += ["--t-max", "1"]  # the states of one simulated second: the cells are the point
     # (an impl a controller lacks is an error: tests/test_reliability.py, with a plug-in)
     both = ["--controllers", "apf,cbf-central", "--impl", "python,compiled"]
     assert cli.main([*argv, *both]) == 0
