@@ -560,6 +560,23 @@ def report_folders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {"reference": ref, "synthetic": syn}
 
 
+@pytest.fixture(scope="session")
+def report_page(report_folders: dict[str, Path]) -> Callable[[str], Path]:
+    """``report_page(name)``: REPORT.html of ``report_folders[name]``
+    (``bench.report.html_page.write_html``), written once per session and shared by
+    tests/test_html_report.py and tests/test_html_browser.py."""
+    from bench.report import html_page
+
+    pages: dict[str, Path] = {}
+
+    def get(name: str) -> Path:
+        if name not in pages:
+            pages[name] = html_page.write_html(report_folders[name])
+        return pages[name]
+
+    return get
+
+
 # -- the parallel run (pytest-xdist: the Makefile's -n logical --dist loadgroup) ----------
 # Shared fixtures: a module's tests share a worker when any of them uses a module-scoped
 # fixture (built once, not once per worker), and so do the users of the expensive session

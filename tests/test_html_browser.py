@@ -15,13 +15,11 @@ from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
-
-from bench.report import html_page
 
 CHROMIUM = Path(os.environ.get("TUBEBENCH_CHROMIUM", "/usr/bin/chromium"))
 REQUIRED = os.environ.get("TUBEBENCH_REQUIRE_BROWSER") == "1"
@@ -92,8 +90,8 @@ def open_page(browser: Any, path: Path) -> tuple[Any, list[str], list[str]]:
 
 
 @pytest.mark.parametrize("name", ["reference", "synthetic"])
-def test_the_page_in_chromium(browser: Any, report_folders: dict[str, Path], name: str) -> None:
-    page_path = html_page.write_html(report_folders[name])
+def test_the_page_in_chromium(browser: Any, report_page: Callable[[str], Path], name: str) -> None:
+    page_path = report_page(name)
     page, errors, foreign = open_page(browser, page_path)
     page.wait_for_function("document.querySelectorAll('.js-plotly-plot .main-svg').length >= 4")
     drawn = page.evaluate(FIGURES_DRAWN)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -15,9 +16,8 @@ from bench.report.markdown import TextTable
 
 
 @pytest.fixture(scope="module")
-def synthetic_page(report_folders: dict[str, Path]) -> str:
-    folder = report_folders["synthetic"]
-    return html_page.write_html(folder).read_text(encoding="utf-8")
+def synthetic_page(report_page: Callable[[str], Path]) -> str:
+    return report_page("synthetic").read_text(encoding="utf-8")
 
 
 def test_the_report_command_writes_the_page_beside_report_md(
