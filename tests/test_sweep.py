@@ -238,6 +238,8 @@ def test_normalize_of_plain_rows_is_pandas_conversion_column_by_column():
 
     import numpy as np
 
+    from bench.tables.dtypes import pandas_column
+
     rows = []
     for i in range(5):
         row: dict[str, Any] = {}
@@ -253,7 +255,7 @@ def test_normalize_of_plain_rows_is_pandas_conversion_column_by_column():
         rows.append(row)
     raw = pd.DataFrame(rows)
     want = pd.DataFrame(
-        {c: schema._pandas_column(raw[c], d).to_numpy() for c, d in SAFETY.columns.items()}
+        {c: pandas_column(raw[c], d, NA).to_numpy() for c, d in SAFETY.columns.items()}
     )
     for c, d in SAFETY.columns.items():
         if d == "str":

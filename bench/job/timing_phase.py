@@ -126,11 +126,9 @@ class SeriesMethod:
 
 def series_methods(plan: BenchPlan) -> list[SeriesMethod]:
     """apf, cbf-central in each pair form of the plan (and decomposed, where
-    ``plan.central_decomposed``), cbf-distributed and (python in ``plan.free_check``) its
-    free check (``cbf-distributed-free``: METHODS.md 4.4); then, for each further impl of
-    ``plan.impls`` (compiled), apf, cbf-central (its neighbour form, where
-    ``plan.compiled_central``), cbf-distributed and (where in ``plan.free_check``) its free
-    check in it."""
+    ``plan.central_decomposed``), cbf-distributed; then for each further impl of
+    ``plan.impls`` (compiled) apf, cbf-central (neighbour form, ``plan.compiled_central``)
+    and cbf-distributed; in the impls of ``plan.free_check`` the free check too."""
     out = [SeriesMethod("apf-central", "apf")]
     for form in plan.central_forms:
         key = "cbf-central" if form.pairs == "neighbours" else f"cbf-central-{form.pairs}"

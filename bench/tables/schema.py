@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from bench.tables.dtypes import pandas_column, plain_column
 from controllers.defaults import IMPL as DEFAULT_IMPL
 
 NA = "-"  # string placeholder for a column that does not apply
@@ -318,60 +319,15 @@ def normalize(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     for col, dtype in table.columns.items():
         s = df[col]
         try:
-            out[col] = _plain_column(s.tolist(), dtype)
+            out[col] = plain_column(s.tolist(), dtype, NA)
         except (ValueError, TypeError, OverflowError):  # not plain scalars: pandas converts
             try:
-                out[col] = _pandas_column(s, dtype).to_numpy()
+                out[col] = pandas_column(s, dtype, NA).to_numpy()
             except (ValueError, TypeError) as exc:
                 raise SchemaError(f"{table.name} column {col!r} is not {dtype}: {exc}") from exc
     return pd.DataFrame(
         {c: pd.array(v, dtype="str") if table.columns[c] == "str" else v for c, v in out.items()}
     )
-
-
-_PLAIN = (int, float, np.integer, np.floating)  # bool is an int
-
-
-def _plain_column(values: list[Any], dtype: str) -> Any:
-    """A column of plain Python / numpy scalars in the schema dtype, as :func:`_pandas_column`
-    gives it (tested on every committed table and on worker rows); TypeError where a value
-    is not such a scalar (then pandas converts it). A sweep normalizes every cell's few
-    rows: pandas' per-column work cost about 1 ms a column there."""
-    if dtype == "str":
-        return [NA if value is None or value != value else str(value) for value in values]
-    if dtype == "bool":
-        return np.array([_to_bool(v) for v in values], dtype=bool)
-    if not all(v is None or isinstance(v, _PLAIN) for v in values):
-        raise TypeError("not plain numbers")
-    if dtype == "float":
-        return np.array(values, dtype=float)
-    if any(v is None or v != v for v in values):
-        raise TypeError("a missing integer")  # pandas says so
-    return np.array([int(v) if isinstance(v, float | np.floating) else v for v in values],
-                    dtype=np.int64)  # fmt: skip
-
-
-def _pandas_column(s: pd.Series, dtype: str) -> pd.Series:
-    if dtype == "str":
-        return s.astype(object).where(s.notna(), NA).astype(str)
-    if dtype == "float":
-        return pd.to_numeric(s, errors="raise").astype(float)
-    if dtype == "int":
-        return pd.to_numeric(s, errors="raise").astype(np.int64)
-    if dtype == "bool":
-        return s.map(_to_bool).astype(bool)
-    raise ValueError(f"unknown dtype {dtype!r}")
-
-
-def _to_bool(value: object) -> bool:
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    text = str(value).strip().lower()
-    if text in ("true", "1"):
-        return True
-    if text in ("false", "0"):
-        return False
-    raise ValueError(f"not a boolean: {value!r}")
 
 
 def sort(df: pd.DataFrame, table: Table) -> pd.DataFrame:
