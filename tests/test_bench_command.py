@@ -105,14 +105,15 @@ TWO_FAMILIES = replace(DEFAULT, families=defaults.STATE_FAMILIES, central_forms=
 
 def test_default_and_full_plans_differ_in_the_heavy_parts() -> None:
     """make bench: the APF's states, the neighbour and certified forms, a closed-loop view
-    of its own 1 s budget, one seed of the variants, the robustness set of the two
+    of its own 1 s budget, 10 seeds of every safety row, the robustness set of the two
     controllers with a compiled loop on one scenario; make bench-full adds cbf-central's
     states, the naive all-pairs form, cbf-central and paper-sine to the robustness set and
     the rest."""
     assert DEFAULT.families == (defaults.REFERENCE_CONTROLLER,)
     assert [f.pairs for f in DEFAULT.central_forms] == ["neighbours", "certified"]
     assert DEFAULT.closed_loop_budget_s == 1.0 and DEFAULT.budget_s == 4.0
-    assert (DEFAULT.variant_seeds, DEFAULT.pair_seeds, DEFAULT.stress_seeds) == (1, 1, 1)
+    assert (DEFAULT.variant_seeds, DEFAULT.pair_seeds, DEFAULT.stress_seeds) == (10, 10, 10)
+    assert DEFAULT.seeds == DEFAULT.three_d.seeds == 10  # every safety row: 10 seeds
     assert DEFAULT.robustness_scenarios == ("gazebo-waypoints",)
     assert DEFAULT.robustness_controllers == ("apf", "cbf-distributed")
     assert DEFAULT.robustness_seeds == FULL.robustness_seeds == 10
@@ -121,7 +122,7 @@ def test_default_and_full_plans_differ_in_the_heavy_parts() -> None:
     assert [f.pairs for f in FULL.central_forms] == ["neighbours", "certified", "all"]
     assert set(FULL.robustness_scenarios) == {"gazebo-waypoints", "paper-sine"}
     assert FULL.robustness_controllers == defaults.CONTROLLERS
-    assert FULL.variant_seeds == 3 and FULL.repeats == 6
+    assert FULL.variant_seeds == FULL.stress_seeds == 10 and FULL.repeats == 6
     phase = TimingPhase(DEFAULT, Path("unused"), FakeSweep())  # type: ignore[arg-type]
     cells = phase.plan_cells()
     assert {c.states_from for c in cells} == {"apf"}

@@ -51,12 +51,13 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   (:func:`bench.job.safety_phase.run_safety`), so a slower machine leaves seeds
   out instead of overrunning (``bench.json`` records them, and every table and
   verdict resting on fewer seeds than planned says so), and running the command
-  again adds them. The default configurations run ``BENCH_SAFETY_SEEDS`` = 10 seeds
-  (``tubebench safety`` and ``FULL``: 10); the other relaxations, cbf-central's
-  all-pairs form on the paper's scenarios (M <= 20: about as costly as its neighbour
-  form there) and the stress scenarios one seed, the preset start (``FULL``: 3, 10
-  and 3), so that the first batch (seeds 0-1, which always runs) fits the default
-  run's share on the slow AMD EPYC.
+  again adds them. Every configuration runs ``BENCH_SAFETY_SEEDS`` = 10 seeds
+  (``tubebench safety`` and ``FULL``: 10): the defaults, the other relaxations,
+  cbf-central's all-pairs form on the paper's scenarios (M <= 20: about as costly as
+  its neighbour form there), the stress scenarios and helix-3d (apf and
+  cbf-distributed). The costliest run is crowd's hard cbf-central (relax none: its
+  large components go to the sparse solver from Python), about 13 s of one core each
+  on the idle AMD EPYC; the whole phase about 150 s there.
   Every controller that has a compiled impl runs in it there (``loop_impl``).
 
 The cost of a default run on each machine is in its ``bench.json``; the target is 8
@@ -339,9 +340,9 @@ DEFAULT = BenchPlan(
     solver_budget_s=2.0,
     scenarios=defaults.SAFETY_SCENARIOS,
     seeds=BENCH_SAFETY_SEEDS,
-    variant_seeds=1,
-    pair_seeds=1,
-    stress_seeds=1,
+    variant_seeds=BENCH_SAFETY_SEEDS,
+    pair_seeds=BENCH_SAFETY_SEEDS,
+    stress_seeds=BENCH_SAFETY_SEEDS,
     t_max=None,
     sim_t_max=None,
     repeats=2,
@@ -362,7 +363,7 @@ DEFAULT = BenchPlan(
         impls=("python", "compiled"),
         qp_min_robots=50,
         safety_scenarios=defaults.SAFETY_SCENARIOS_3D,
-        seeds=2,
+        seeds=BENCH_SAFETY_SEEDS,
         # cbf-central on helix-3d is python (its compiled call is 2-D): a whole run took
         # about 70 s of one core on the idle AMD, the first safety batch's length; FULL: 3
         central_seeds=0,
@@ -377,9 +378,9 @@ FULL = replace(
     DEFAULT,
     free_check=("python", "compiled"),
     seeds=defaults.SAFETY_SEEDS,
-    variant_seeds=3,
+    variant_seeds=defaults.SAFETY_SEEDS,
     pair_seeds=defaults.SAFETY_SEEDS,
-    stress_seeds=3,
+    stress_seeds=defaults.SAFETY_SEEDS,
     repeats=6,
     families=defaults.STATE_FAMILIES,
     central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=FULL_TOP)),
