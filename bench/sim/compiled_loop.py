@@ -202,6 +202,8 @@ def _disturbed(loop: Any, dt: float, settings: Any, state: Any, model: RobotMode
     """The compiled state of a ``runner._DisturbedLoop`` (METHODS.md 3.1): its perception's
     ring, removal steps and random generators, its actuator's velocity state and its held
     commands, the caller's own arrays."""
+    from controllers.compiled.central_disturbed import DisturbedCentralKernel
+    from controllers.compiled.closed_loop import kernel_kind
     from controllers.compiled.disturbed_loop import DisturbedKernel
     from controllers.compiled.perception import Model
 
@@ -219,9 +221,6 @@ def _disturbed(loop: Any, dt: float, settings: Any, state: Any, model: RobotMode
         tau=float(model.tau_s),
         a_max=float(model.a_max_mps2),
     )
-    from controllers.compiled.central_disturbed import DisturbedCentralKernel
-    from controllers.compiled.closed_loop import kernel_kind
-
     seeing = loop.seeing
     arrays = (seeing.ring, seeing.removed_step, loop.actuator.v, loop.v_cmd)
     kind = DisturbedCentralKernel if kernel_kind(loop.ctrl) == "central" else DisturbedKernel

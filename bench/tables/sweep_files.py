@@ -60,11 +60,12 @@ class TableAppender:
     """The rows of ``out_csv`` as one writer merges into it, cell after cell: the file is
     read once (at the first :meth:`append`); appended rows are merged into the table in
     memory when it is written (atomically, sorted by the row key) or asked for
-    (:meth:`frame`), so a sweep of n cells reads it once instead of n times. Only for a file nobody else writes meanwhile (a sweep's
-    own table). write_every_s: rewrite the file at most this often [s] (0: at every
-    append), the rest at :meth:`flush`; a sweep of short cells (the robustness set's
-    closed loops take about 0.2 s) would otherwise spend more time rewriting its table than
-    running them, and a killed sweep loses at most that much of its work."""
+    (:meth:`frame`), so a sweep of n cells reads it once instead of n times. Only for a
+    file nobody else writes meanwhile (a sweep's own table). write_every_s: rewrite the
+    file at most this often [s] (0: at every append), the rest at :meth:`flush`; a sweep
+    of short cells (the robustness set's closed loops take about 0.2 s) would otherwise
+    spend more time rewriting its table than running them, and a killed sweep loses at
+    most that much of its work."""
 
     def __init__(self, out_csv: Path, table: Table, write_every_s: float = 0.0) -> None:
         self.out_csv, self.table = out_csv, table

@@ -325,15 +325,19 @@ def settle(
     with frames (M, 16), foot-point distances ``dist`` and certificates ``ok``: ``dist``
     and ``outside`` set in place; True (nothing set) when a search was ambiguous."""
     n = len(pos)
-    rows = np.empty(n, dtype=np.int64)
     na = 0
     for i in range(n):
         outside[i] = False
         if not (ok[i] and frames[i, DT] >= 0.0):  # outside, or not certified
-            rows[na] = i
             na += 1
-    if na == 0:
+    if na == 0:  # the common step: nothing to search, nothing allocated
         return False
+    rows = np.empty(na, dtype=np.int64)
+    a = 0
+    for i in range(n):
+        if not (ok[i] and frames[i, DT] >= 0.0):
+            rows[a] = i
+            a += 1
     far, side = np.empty(na), np.empty(na)
     if search(W, C, pos, rows[:na], far, side):
         return True
