@@ -50,7 +50,9 @@ class CBFBase(Controller):
     (neighbour radius [m], default r_a + r_s); warm (centralized only; effective with a
     back end that keeps a workspace, i.e. OSQP; describe() reports whether it is);
     margin (delta >= 0 [m]: the pair and tube barriers are built on the radius
-    r_s + delta, the tube's with r_s'(r_s + delta) of eq. rvs1; METHODS.md 4.3).
+    r_s + delta, the tube's with r_s'(r_s + delta) of eq. rvs1; METHODS.md 4.3); hold_s
+    (three-dimensional tubes: the command hold [s] the tube rows guard, default
+    ``defaults.HOLD_S``, 0 to leave it out; METHODS.md 4.7).
 
     Subclasses set ``defaults``, ``builder_class`` (the rows' builder of
     ``controllers.qp_rows``) and ``builder_class_3d`` (its twin of ``controllers.qp_rows3d``,
@@ -65,7 +67,7 @@ class CBFBase(Controller):
 
     def __init__(self, tube: TubeLike, r_s: float, r_a: float, **params: Any) -> None:
         super().__init__(tube, r_s, r_a)
-        known = {**self.defaults, **defaults.CBF_ORDER2, "cbf_sense": None}
+        known = {**self.defaults, **defaults.CBF_ORDER2, "cbf_sense": None, "hold_s": None}
         unknown = sorted(set(params) - set(known))
         if unknown:
             raise ControllerError(
@@ -99,6 +101,7 @@ class CBFBase(Controller):
                     f"{self.name}: cbf_sense must exceed 2 r_s = {2 * self.r_s} m, "
                     f"got {o['cbf_sense']}"
                 )
+        o["hold_s"] = _hold(self.name, o["hold_s"], self.dim)
         self.options = o
         checked_r_s_prime(self.name, tube, self.r_s, self.r_a)  # the robots' own radius
         r_b = self.r_s + _margin(self.name, o["margin"])  # the radius the barriers use
@@ -120,6 +123,7 @@ class CBFBase(Controller):
             relax=o["relax"],
             w=o["w"],
             w1=o["w1"],
+            hold_s=o["hold_s"],
         )
         builder = self.builder_class if self.dim == 2 else self.builder_class_3d
         self.builder = builder(self.rows)
@@ -168,6 +172,7 @@ class CBFBase(Controller):
             "speed_sides": self.rows.speed_sides,
             "recovery_solver": self.recovery_backend.name,
             "margin": float(o["margin"]),
+            **({"hold_s": o["hold_s"]} if self.dim == 3 else {}),
             **cbf_order2.describe(self),
         }
 
@@ -316,6 +321,22 @@ def _margin(name: str, value: Any) -> float:
     ok = isinstance(value, Real) and not isinstance(value, bool)
     if not (ok and math.isfinite(float(value)) and float(value) >= 0):
         raise ControllerError(f"{name}: margin must be a number >= 0 m, got {value!r}")
+    return float(value)
+
+
+def _hold(name: str, value: Any, dim: int) -> float:
+    """hold_s [s]: a finite number >= 0 on a three-dimensional tube (None: ``HOLD_S``);
+    only 0 (or None) in the plane, whose rows keep their first-order form (METHODS.md 4.7)."""
+    if value is None:
+        return float(defaults.HOLD_S) if dim == 3 else 0.0
+    ok = isinstance(value, Real) and not isinstance(value, bool)
+    if not (ok and math.isfinite(float(value)) and float(value) >= 0):
+        raise ControllerError(f"{name}: hold_s must be a number >= 0 s, got {value!r}")
+    if dim == 2 and float(value) != 0.0:
+        raise ControllerError(
+            f"{name}: hold_s guards the tube rows of a three-dimensional tube (METHODS.md "
+            f"4.7); a plane tube's rows keep their first-order form, got hold_s={value!r}"
+        )
     return float(value)
 
 

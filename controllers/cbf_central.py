@@ -176,7 +176,9 @@ class CBFCentral(CBFBase):
         frame = self.tube.project(positions)
         pairs = self._pairs(positions, v_max, neighbours)
         info.geometry_ns = time.perf_counter_ns() - t0
-        rows = (positions, v_max, frame.t, frame.d_t, frame.grad_d_t, pairs)
+        rows: tuple[Any, ...] = (positions, v_max, frame.t, frame.d_t, frame.grad_d_t, pairs)
+        if self.rows.hold_s:  # rho = |p - c(s)|, for the held command's guard
+            rows += (frame.r_t - frame.d_t,)
         if self.decompose:
             x: FloatArray | None = self._solve_decomposed(rows, info)
         else:

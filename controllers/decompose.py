@@ -265,12 +265,13 @@ def _dense_blocks(
 
 
 def restrict(rows: tuple[Any, ...], member: NDArray[np.bool_]) -> tuple[Any, ...]:
-    """The builder's inputs (positions, v_max, t, d_t, grad_d_t, pairs) of the robots
-    ``member`` (M,) only, a union of components: every pair of theirs has both robots in
-    it; pairs renumbered, still sorted."""
-    positions, v_max, t, d_t, grad_d_t, pairs = rows
+    """The builder's inputs (positions, v_max, t, d_t, grad_d_t, pairs (, rho)) of the
+    robots ``member`` (M,) only, a union of components: every pair of theirs has both
+    robots in it; pairs renumbered, still sorted."""
+    positions, v_max, t, d_t, grad_d_t, pairs, *per_robot = rows
     idx = np.flatnonzero(member)
     new = np.full(len(member), -1, dtype=np.intp)
     new[idx] = np.arange(len(idx))
     sub = pairs[member[pairs[:, 0]]] if len(pairs) else pairs
-    return positions[idx], v_max[idx], t[idx], d_t[idx], grad_d_t[idx], new[sub]
+    head = (positions[idx], v_max[idx], t[idx], d_t[idx], grad_d_t[idx], new[sub])
+    return head + tuple(a[idx] for a in per_robot)

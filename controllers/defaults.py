@@ -60,6 +60,9 @@ CBF_CENTRAL = {
     "decompose": False,
     "dense_max": 32,
 }
+# hold_s: the command hold the 3-D tube rows guard (METHODS.md 4.7, "The held command"):
+# every preset's integration step dt [s]; the runner refuses a run that holds longer.
+HOLD_S = 0.01
 DENSE_SOLVER = "daqp"  # the solver of decompose's dense components
 # A component is *free* when every row holds at x0 = (v_hat, 0) to this [row units]: x0 is
 # then its optimum. Far below tol, far above round-off (a speed row at its vertex: ~1e-15).

@@ -57,6 +57,7 @@ class RowParams:
     relax: str = "none"  # none | quadratic | l1
     w: float = float(CBF["w"])  # quadratic slack weight
     w1: float = float(CBF["w1"])  # linear slack weight (relax=l1)
+    hold_s: float = 0.0  # command hold the tube rows guard (``hold_loss``; 0: none) [s]
 
     @property
     def relaxed(self) -> bool:
@@ -81,13 +82,29 @@ def pair_rows(
 
 
 def tube_rows(
-    d_t: FloatArray | float, grad_d_t: Any, r_s_prime: float, gamma_t: float
+    d_t: FloatArray | float,
+    grad_d_t: Any,
+    r_s_prime: float,
+    gamma_t: float,
+    loss: FloatArray | float = 0.0,
 ) -> tuple[FloatArray, FloatArray | float]:
-    """Tube rows a^T v_i <= b: a = -grad d_t [-], b = gamma_t (d_t - r_s') [m/s] (eq. Vti).
+    """Tube rows a^T v_i <= b: a = -grad d_t [-], b = gamma_t (d_t - r_s') - loss [m/s]
+    (eq. Vti; ``loss``: ``hold_loss``, 0 in the plane).
 
     grad_d_t: (M, 2) with d_t (M,), or a (gx, gy) pair with a float d_t (one robot).
     """
-    return np.negative(grad_d_t), gamma_t * (d_t - r_s_prime)
+    return np.negative(grad_d_t), gamma_t * (d_t - r_s_prime) - loss
+
+
+def hold_loss(hold_s: float, v_max: FloatArray | float, rho: FloatArray | float) -> Any:
+    """The tube row's guard against a command held for ``hold_s`` [s] (METHODS.md 4.7,
+    "The held command"): 0.5 hold_s v_m^2 / rho [m/s], rho = |p - c(s)| = r_t - d_t [m].
+
+    Over a step p -> p + v T, d_t loses at most 0.5 T^2 |v|^2 lambda, lambda the largest
+    curvature of |p - c(s)| inside the tube (1 / rho, across the section, for a constant
+    radius); subtracted from the row's right-hand side, it keeps d_t (t + T) - r_s' >=
+    (1 - gamma_t T) h_t whenever the row holds and |v| <= v_m."""
+    return 0.5 * hold_s * v_max * v_max / rho
 
 
 def tube_active(d_t: FloatArray, r_a: float) -> NDArray[np.bool_]:
@@ -222,9 +239,11 @@ class CentralBuilder:
         d_t: FloatArray,
         grad_d_t: FloatArray,
         pairs: IntArray,
+        rho: FloatArray | None = None,
     ) -> CentralQP:
         """The QP for M robots at ``positions`` [m] with headings t_c, margins d_t [m]
-        and gradients grad d_t (all (M,) or (M, dim)), pairs (P, 2) with i < j."""
+        and gradients grad d_t (all (M,) or (M, dim)), pairs (P, 2) with i < j; rho (M,):
+        the distances |p - c(s)| [m] where ``params.hold_s`` > 0 (``hold_loss``)."""
         pr, d = self.params, self.dim
         m = len(positions)
         tube_idx = np.flatnonzero(tube_active(d_t, pr.r_a))
@@ -240,7 +259,11 @@ class CentralBuilder:
         assert pat is not None
         i, j = pairs[:, 0], pairs[:, 1]
         a_p, b_p = pair_rows(positions[i], positions[j], pr.r_s, pr.gamma_m)
-        a_t, b_t = tube_rows(d_t[tube_idx], grad_d_t[tube_idx], pr.r_s_prime, pr.gamma_t)
+        loss = 0.0
+        if pr.hold_s:
+            assert rho is not None
+            loss = hold_loss(pr.hold_s, v_max[tube_idx], rho[tube_idx])
+        a_t, b_t = tube_rows(d_t[tube_idx], grad_d_t[tube_idx], pr.r_s_prime, pr.gamma_t, loss)
         normals, h_s = self._speed(t, v_max)
         vals = np.empty(len(pat.perm))
         nb = pat.nnz_blocks

@@ -5,7 +5,8 @@ The rows of ``controllers.qp_rows`` in R^3, term for term:
 - pair (i, j): h_ij = |p_ij|^2 - (2 r_s)^2 with the Euclidean distance in R^3; row
   -2 p_ij^T (v_i - v_j) <= gamma_m h_ij (the distributed QP: gamma_m / 2 on -2 p_ij^T v_i);
 - tube: h_t = d_t - r_s', d_t = r_t(s) - |p - c(s)| and grad d_t of the 3-D tube
-  (``tube.projection3d``); row -grad d_t(p_i)^T v_i <= gamma_t h_t, where d_t < r_a;
+  (``tube.projection3d``); row -grad d_t(p_i)^T v_i <= gamma_t h_t - ``hold_loss``,
+  where d_t < r_a (the guard of a held command, METHODS.md 4.7);
 - speed: the polytope of ``controllers.speed_polytope`` turned onto v_hat_i = v_m,i t_c(p_i),
   n_f^T v_i <= v_m,i c_f (K^2 / 2 rows for ``speed_sides`` K, in place of the K-gon's K).
 
@@ -20,7 +21,14 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.qp_rows import CentralBuilder, DenseQP, OneBuilder, pair_rows, tube_rows
+from controllers.qp_rows import (
+    CentralBuilder,
+    DenseQP,
+    OneBuilder,
+    hold_loss,
+    pair_rows,
+    tube_rows,
+)
 from controllers.speed_polytope import polytope, speed_rows3d
 
 FloatArray = NDArray[np.float64]
@@ -65,7 +73,10 @@ class OneBuilder3D(OneBuilder):
         r = self._r_tube
         n_t = 1 if fp.d_t < pr.r_a else 0
         if n_t:
-            G[r, :3], h[r] = tube_rows(fp.d_t, (fp.gx, fp.gy, fp.gz), pr.r_s_prime, pr.gamma_t)
+            loss = hold_loss(pr.hold_s, v_max, fp.r_t - fp.d_t) if pr.hold_s else 0.0
+            G[r, :3], h[r] = tube_rows(
+                fp.d_t, (fp.gx, fp.gy, fp.gz), pr.r_s_prime, pr.gamma_t, loss
+            )
         r_p = r + n_t
         end = r_p + k
         if k:

@@ -150,7 +150,8 @@ class RobotModel:
         per-observer noise meets a controller without a distributed call, or if a non-ideal
         model meets a three-dimensional tube (METHODS.md 2.10); if a controller that commands
         accelerations meets a robot that takes none, or one that needs velocities a robot
-        that has none."""
+        that has none; if a CBF's hold_s is shorter than the run's command hold (METHODS.md
+        4.7)."""
         self.control_steps(dt)
         self.latency_steps(dt)
         if ctrl is not None and ctrl.command == ACCELERATION and not self.accelerations:
@@ -173,6 +174,14 @@ class RobotModel:
             raise UsageError(
                 f"--noise-model per-observer needs a distributed call; {ctrl.name!r} has one "
                 "view of the swarm (a central computer): use --noise-model shared"
+            )
+        guard = None if ctrl is None else ctrl.describe().get("hold_s")
+        held = self.control_steps(dt) * dt  # how long each command is held [s]
+        if ctrl is not None and guard and guard < held * (1.0 - MULTIPLE_RTOL):
+            raise UsageError(
+                f"controller {ctrl.name!r} guards its tube rows for a command held hold_s = "
+                f"{guard:g} s, but this run holds each command {held:g} s (dt or the control "
+                f"period): pass --param hold_s={held:g} (METHODS.md 4.7)"
             )
 
     def settings(self, dt: float) -> dict[str, Any]:

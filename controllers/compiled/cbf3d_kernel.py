@@ -5,9 +5,9 @@ rows in R^3 and its DAQP solve in numba.
 written out on floats, x = [v_x, v_y, v_z (, delta)]: the F = K^2 / 2 faces of the speed
 polytope (``controllers.speed_polytope``) turned onto the heading t_c by the frame (a,
 t_c x a, t_c), a = ``normal_of(t_c)``, with bounds v_m c_f; the slack row -delta <= 0
-when relaxed; the tube row -grad d_t^T v <= gamma_t (d_t - r_s') when d_t < r_a; a pair
-row -2 p_ij^T v <= (gamma_m / 2) h_ij per neighbour (each relaxed by delta); P =
-diag(2, 2, 2, 2 w), q = (-2 v_m t_c, w1 for l1). Then DAQP's ``daqp_quadprog`` with
+when relaxed; the tube row -grad d_t^T v <= gamma_t (d_t - r_s') - ``qp_rows.hold_loss``
+when d_t < r_a; a pair row -2 p_ij^T v <= (gamma_m / 2) h_ij per neighbour (each relaxed
+by delta); P = diag(2, 2, 2, 2 w), q = (-2 v_m t_c, w1 for l1). Then DAQP's ``daqp_quadprog`` with
 ``cbf_kernel.solve`` (the row check included), the l1 re-solve of a failed QP, the brake
 and the clip of solver tolerance beyond v_m, as in 2-D; with ``free_check``, ``cbf_kernel.is_free``
 first (x0 = (v_m t_c, 0) where every row holds there: no solve).
@@ -30,7 +30,18 @@ from numpy.typing import NDArray
 from controllers.compiled import RobotTimes
 from controllers.compiled.apf3d_kernel import normal_of
 from controllers.compiled.cbf_kernel import LOWER, STATS, CBFParams, Layout, is_free, solve
-from controllers.compiled.geometry3d import DT, GX, GY, GZ, TX, TY, TZ, Geometry3DLayout, frame_one
+from controllers.compiled.geometry3d import (
+    DT,
+    GX,
+    GY,
+    GZ,
+    RT,
+    TX,
+    TY,
+    TZ,
+    Geometry3DLayout,
+    frame_one,
+)
 from controllers.compiled.native import DAQP, PROBLEM_WORDS, RESULT_WORDS, monotonic_ns
 from controllers.defaults import FREE_TOL
 from controllers.solvers.daqp_direct import DAQP_INFEASIBLE
@@ -91,7 +102,10 @@ def build(
         W[g], W[g + 1], W[g + 2] = -fp[GX], -fp[GY], -fp[GZ]
         if relax:
             W[g + 3] = -1.0
-        W[L.h + r] = C.gamma_t * (fp[DT] - C.r_s_prime)
+        b = C.gamma_t * (fp[DT] - C.r_s_prime)
+        if C.hold_half:  # qp_rows.hold_loss, rho = r_t - d_t
+            b -= C.hold_half * v_max * v_max / (fp[RT] - fp[DT])
+        W[L.h + r] = b
         r += 1
     for q in range(k):  # pair rows, half the gain
         dx, dy, dz = px - npos[q, 0], py - npos[q, 1], pz - npos[q, 2]
@@ -253,6 +267,7 @@ class CompiledCBF3D:
             settings=int(self.daqp.settings.ctypes.data),
             free_check=int(ctrl.free_check),
             free_tol=float(FREE_TOL),
+            hold_half=0.5 * rows.hold_s,
         )
         self.I = np.zeros(PROBLEM_WORDS + RESULT_WORDS, dtype=np.int64)
         self._grow(16)

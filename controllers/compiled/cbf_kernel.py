@@ -67,6 +67,7 @@ class CBFParams(NamedTuple):
     settings: int  # address of the DAQPSettings buffer
     free_check: int = 0  # 1: a robot whose rows hold at x0 takes it (``is_free``)
     free_tol: float = 0.0  # ``controllers.defaults.FREE_TOL`` [row units]
+    hold_half: float = 0.0  # 0.5 hold_s of ``qp_rows.hold_loss`` (3-D only) [s]
 
 
 class Layout(NamedTuple):
