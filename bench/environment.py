@@ -17,6 +17,7 @@ import os
 import platform
 import socket
 import subprocess
+from collections.abc import Mapping
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -197,6 +198,22 @@ def comparable_key(fp: dict[str, Any]) -> dict[str, str]:
     for name in ("numpy", "scipy", *SOLVER_PACKAGES):
         key[name] = str(packages.get(name, MISSING))
     return key
+
+
+def key_differences(base: Mapping[str, Any], now: Mapping[str, Any]) -> dict[str, tuple[Any, Any]]:
+    """The fields of two comparable (or machine) keys that differ: {field: (base, now)}.
+
+    A solver package that ``base`` lacks (absent from it, or MISSING) is left out: the
+    controllers take a solver by its name, never by what is installed, so a package the
+    base's machine did not have ran in none of its figures, and one installed since (a new
+    solver in the registry) cannot move them. Every other field counts, a solver that
+    ``now`` lacks too."""
+    solvers = set(SOLVER_PACKAGES)
+    return {
+        k: (base.get(k), now.get(k))
+        for k in sorted(set(base) | set(now))
+        if base.get(k) != now.get(k) and not (k in solvers and base.get(k, MISSING) == MISSING)
+    }
 
 
 def pin_threads(limit: int = 1) -> None:

@@ -13,6 +13,7 @@ import pytest
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
 import controllers
+from bench.errors import UsageError
 from bench.sim import runner, scenarios
 from controllers import ControllerError
 from controllers.apf3d import normal_of
@@ -31,6 +32,12 @@ from tube import CosineWidth, Curve3D, Tube3D, presets3d
 R_S, R_A = 0.4, 0.8
 RELAX = ["none", "quadratic", "l1"]
 W, W1 = 1e3, 1e4  # controllers.defaults.CBF's slack weights
+HOLD = 0.01  # controllers.defaults.HOLD_S: the tube rows' guard of a held command [s]
+
+
+def hold_term(t: Tube3D, p: np.ndarray, s: float, vm: float) -> float:
+    """0.5 T v_m^2 / rho of METHODS.md 4.7, rho = |p - c(s)| from the curve itself."""
+    return 0.5 * HOLD * vm**2 / float(np.linalg.norm(p - t.curve.point(np.array([s]))[0]))
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +151,7 @@ def test_central_rows_against_definitions_and_finite_differences(
     p, vm = swarm(t, 1, r_s_prime=r_sp)
     f = t.project(p)
     pairs = find_neighbours(p, ctrl.sense_radius).pairs
-    qp = CentralBuilder3D(ctrl.rows).build(p, vm, f.t, f.d_t, f.grad_d_t, pairs)
+    qp = CentralBuilder3D(ctrl.rows).build(p, vm, f.t, f.d_t, f.grad_d_t, pairs, f.r_t - f.d_t)
     G, h, m = qp.G.toarray(), qp.h, len(p)
     rows = qp.rows
     assert qp.dim == 3 and G.shape[1] == 3 * m + (m if relax != "none" else 0)
@@ -165,7 +172,8 @@ def test_central_rows_against_definitions_and_finite_differences(
     step = eps * np.eye(3)
     for r, i in zip(range(rows["tube"].start, rows["tube"].stop), qp.tube_idx, strict=True):
         assert f.d_t[i] < R_A
-        assert h[r] == pytest.approx(5.0 * (f.d_t[i] - r_sp), abs=1e-12)
+        b = 5.0 * (f.d_t[i] - r_sp) - hold_term(t, p[i], f.s[i], vm[i])
+        assert h[r] == pytest.approx(b, abs=1e-12)
         fd = (t.d_t(p[i] + step) - t.d_t(p[i] - step)) / (2 * eps)
         np.testing.assert_allclose(-G[r, 3 * i : 3 * i + 3], fd, atol=1e-6)
     # speed rows: robot i's block is the polytope turned onto t_c(p_i), bound v_m c_f
@@ -185,7 +193,7 @@ def test_one_robot_rows_match_the_centralized_ones(cosine_helix: Tube3D) -> None
     p, vm = swarm(t, 2, r_s_prime=ctrl.rows.r_s_prime)
     f = t.project(p)
     nb = find_neighbours(p, ctrl.sense_radius)
-    qp = CentralBuilder3D(ctrl.rows).build(p, vm, f.t, f.d_t, f.grad_d_t, nb.pairs)
+    qp = CentralBuilder3D(ctrl.rows).build(p, vm, f.t, f.d_t, f.grad_d_t, nb.pairs, f.r_t - f.d_t)
     G = qp.G.toarray()
     one = OneBuilder3D(ctrl.rows.with_relax("quadratic"))
     for i in range(len(p)):
@@ -207,6 +215,66 @@ def test_one_robot_rows_match_the_centralized_ones(cosine_helix: Tube3D) -> None
         np.testing.assert_allclose(
             dq.h[r["pair"]], 2.5 * (np.sum(d * d, axis=1) - 4 * R_S**2), atol=1e-12
         )
+
+
+# -- the held command's guard (METHODS.md 4.7) ------------------------------------------------
+def test_guarded_tube_row_keeps_the_discrete_barrier_condition() -> None:
+    """On helix-3d, states near the wall and velocities on the guarded row's boundary
+    (the worst it admits) anywhere in the speed ball: an Euler step of dt = hold_s keeps
+    h_t(p + v dt) >= (1 - gamma_t dt) h_t(p) to the third-order remainder; the unguarded
+    row (hold_s = 0) admits a step along the tangent at the outer wall that breaks it."""
+    t = presets3d.get("helix-3d")
+    rng = np.random.default_rng(3)
+    guarded = controllers.create("cbf-distributed", tube=t, r_s=R_S, r_a=R_A)
+    assert guarded.rows.hold_s == HOLD and guarded.describe()["hold_s"] == HOLD
+    r_sp, gamma, dt = guarded.rows.r_s_prime, 5.0, HOLD
+    s = rng.uniform(3.0, 29.0, 300)
+    phi = rng.uniform(0.0, 2 * math.pi, 300)
+    rho = rng.uniform(1.0, 1.2, 300)  # d_t in [0.4, 0.6] m: the row is on
+    p = t.point_at(s, rho[:, None] * np.column_stack((np.cos(phi), np.sin(phi))))
+    f = t.project(p)
+    worst = np.inf
+    for i in range(len(p)):
+        g, h0, vm = f.grad_d_t[i], f.d_t[i] - r_sp, 3.0
+        b = gamma * h0 - hold_term(t, p[i], f.s[i], vm)
+        for _ in range(20):  # -g^T v = b (the row tight), |v| <= v_m
+            u = rng.normal(size=3)
+            u -= (u @ g) * g / (g @ g)
+            v = -b * g / (g @ g) + u / np.linalg.norm(u) * rng.uniform(0, 1) * vm * 0.99
+            if np.linalg.norm(v) > vm:
+                continue
+            h1 = float(t.d_t((p[i] + v * dt)[None])[0]) - r_sp
+            worst = min(worst, h1 - (1 - gamma * dt) * h0)
+    assert worst > -1e-7, worst  # third order: (v dt)^3 / rho^2 ~ 2e-8 m
+    # the unguarded row: along the tangent on the outer side of the helix it loses
+    theta = 16.0 / math.sqrt(26.0)  # s = 16 m on c(theta) = (5 cos, 5 sin, theta)
+    outward = np.array([math.cos(theta), math.sin(theta), 0.0])  # away from the helix axis
+    q = t.curve.point(np.array([16.0]))[0] + 1.2 * outward  # on the limit: h_t = 0
+    fq = t.project(q[None])
+    h0 = float(fq.d_t[0]) - r_sp
+    v = 3.0 * fq.t[0]
+    assert -fq.grad_d_t[0] @ v <= gamma * h0  # the first-order row admits it
+    h1 = float(t.d_t((q + v * dt)[None])[0]) - r_sp
+    assert abs(h0) < 1e-9 and h1 < -5e-5  # 0.5 dt^2 v^2 kappa_w = 7.0e-5 m
+
+
+def test_hold_s_is_checked() -> None:
+    """hold_s: a number >= 0 in 3-D (0 gives the unguarded rows), only 0 in the plane; a
+    run that holds a command longer than hold_s is refused, naming the parameter."""
+    t = presets3d.get("helix-3d")
+    assert controllers.create("cbf-central", tube=t, r_s=R_S, r_a=R_A, hold_s=0).rows.hold_s == 0
+    for bad in (-0.01, "x", math.inf, True):
+        with pytest.raises(ControllerError, match="hold_s must be a number >= 0 s"):
+            controllers.create("cbf-central", tube=t, r_s=R_S, r_a=R_A, hold_s=bad)
+    plane = scenarios.get("paper-sine")
+    ctrl = plane.controller("cbf-distributed")
+    assert ctrl.rows.hold_s == 0.0 and "hold_s" not in ctrl.describe()  # 2-D as published
+    with pytest.raises(ControllerError, match="hold_s guards the tube rows of a three-dim"):
+        plane.controller("cbf-distributed", hold_s=0.01)
+    sc = scenarios.get("helix-3d")
+    with pytest.raises(UsageError, match=r"holds each command 0.02 s.*--param hold_s=0.02"):
+        runner.run(sc, sc.controller("cbf-central"), dt=0.02, t_max=0.1)
+    runner.run(sc, sc.controller("cbf-central", hold_s=0.02), dt=0.02, t_max=0.04)
 
 
 # -- the QPs against an independent cvxpy formulation -----------------------------------------
@@ -235,7 +303,8 @@ def reference(
         vert = vm[i] * vertices(f.t[i], 8)
         cons += [v[i] == vert.T @ lam[i], cp.sum(lam[i]) == 1]
         if f.d_t[i] < R_A:
-            cons.append(-f.grad_d_t[i] @ v[i] <= 5.0 * (f.d_t[i] - r_s_prime) + d.get(i, 0))
+            b = 5.0 * (f.d_t[i] - r_s_prime) - hold_term(t, p[i], f.s[i], vm[i])
+            cons.append(-f.grad_d_t[i] @ v[i] <= b + d.get(i, 0))
     for i, j in pairs:
         pij = p[i] - p[j]
         hij = float(pij @ pij - 4 * R_S**2)
@@ -359,12 +428,12 @@ def test_unsupported_combinations_are_one_line_errors() -> None:
 
 
 # -- closed loops -----------------------------------------------------------------------------
-# Forward Euler (dt = 0.01 s) on a curved wall: a robot riding the wall at speed v loses
-# 0.5 dt^2 v^2 kappa_w per step (kappa_w = kappa / (1 + kappa rho), the wall's curvature
-# along the tangent on the helix's outer side, rho = 1.2 m) and the barrier gains back
-# gamma_t dt |h|, so |h| settles at v^2 dt kappa_w / (2 gamma_t) = 1.41 mm for v = 3 m/s,
-# kappa = 5/26 1/m (METHODS.md 4.7): the bound the wall distance is held to.
-EULER_WALL_M = 9.0 * 0.01 * (5 / 26) / (1 + 1.2 * 5 / 26) / (2 * 5.0)
+# Forward Euler (dt = 0.01 s) on a curved wall: without the guard of a held command
+# (hold_s = 0), a robot riding the wall at speed v loses 0.5 dt^2 v^2 kappa_w per step
+# (kappa_w = kappa / (1 + kappa rho), rho = 1.2 m) and |h| settles at v^2 dt kappa_w /
+# (2 gamma_t) = 1.41 mm for v = 3 m/s (METHODS.md 4.7). With the guard (the default) the
+# step keeps h_t(t + dt) >= (1 - gamma_t dt) h_t up to its third-order remainder.
+GUARDED_WALL_M = 1e-5
 
 
 # Whole helix-3d runs cost about 50 s (cbf-central) and 2 min (cbf-distributed, its
@@ -378,7 +447,7 @@ HORIZON_S = {"cbf-central": 8.0, "cbf-distributed": 4.0}
 def test_helix_3d_closed_loop(name: str) -> None:
     """helix-3d over ``HORIZON_S``: no robot leaves the tube; min pair distance
     within 1e-3 m of 2 r_s (the quadratic slack of cbf-distributed's default within 1e-2
-    m), the wall distance within the forward-Euler bound above (and within 1e-2 m).
+    m), the wall distance within ``GUARDED_WALL_M`` of r_s (the held command's guard).
     Its first second (the same steps as a run of t_max = 1 s: the runner is
     deterministic): (M, 3) through the runner, both barriers within 1e-3 m."""
     sc = scenarios.get("helix-3d")
@@ -394,4 +463,4 @@ def test_helix_3d_closed_loop(name: str) -> None:
     assert m["failed"] == m["infeasible"] == m["brakes"] == 0
     pair_tol = 1e-3 if name == "cbf-central" else 1e-2
     assert m["min_pair_distance_m"] > 2 * sc.r_s - pair_tol
-    assert m["min_boundary_distance_m"] > sc.r_s - 1.05 * EULER_WALL_M
+    assert m["min_boundary_distance_m"] > sc.r_s - GUARDED_WALL_M

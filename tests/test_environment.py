@@ -42,6 +42,22 @@ def test_missing_package_and_comparable_key():
     assert environment.comparable_key(other) != key
 
 
+def test_key_differences_leave_out_only_a_solver_the_base_lacked():
+    base = environment.comparable_key(environment.fingerprint())
+    assert environment.key_differences(base, base) == {}
+    solver = environment.SOLVER_PACKAGES[0]
+    older = {k: v for k, v in base.items() if k != solver}  # written before it joined
+    assert environment.key_differences(older, base) == {}
+    assert environment.key_differences({**base, solver: environment.MISSING}, base) == {}
+    # the other way round it counts: the base ran with it, this machine lacks it
+    assert set(environment.key_differences(base, older)) == {solver}
+    assert set(environment.key_differences(base, {**base, solver: "0.0.1"})) == {solver}
+    for field in ("numpy", "scipy", "python", "platform"):  # never left out
+        assert set(environment.key_differences({**base, field: environment.MISSING}, base)) == {
+            field
+        }
+
+
 def test_git_commit_outside_a_work_tree_is_unknown(tmp_path):
     assert environment.git_commit(str(tmp_path)) == environment.UNKNOWN
 

@@ -81,6 +81,12 @@ def test_machine_key_takes_cpu_cores_and_the_comparable_key() -> None:
     newer = copy.deepcopy(fp)
     newer["packages"]["numpy"] = "9.9.9"
     assert set(lb.machine_differences(fp, newer)) == {"numpy"}
+    # a solver the baseline's machine did not have (the Intel file predates highspy)
+    older, with_it = copy.deepcopy(fp), copy.deepcopy(fp)
+    older["packages"].pop("highspy", None)
+    with_it["packages"]["highspy"] = "1.16.0"
+    assert lb.machine_differences(older, with_it) == {}
+    assert set(lb.machine_differences(with_it, older)) == {"highspy"}
     # the hostname, kernel release and timestamp are not part of it
     assert (
         lb.machine_differences(fp, {**fp, "hostname": "x", "release": "7", "timestamp": "t"}) == {}

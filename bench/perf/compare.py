@@ -35,6 +35,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from bench import environment
 from bench.perf.baseline import as_number
 
 DEFAULT_FACTOR = 1.5
@@ -167,14 +168,11 @@ def compare(
 def environment_differences(
     baseline: Mapping[str, Any], current: Mapping[str, Any]
 ) -> dict[str, tuple[Any, Any]]:
-    """The fields of the two ``comparable`` keys that differ: {field: (baseline, now)}."""
-    base_key = dict(baseline.get("comparable", {}))
-    now_key = dict(current.get("comparable", {}))
-    return {
-        k: (base_key.get(k), now_key.get(k))
-        for k in sorted(set(base_key) | set(now_key))
-        if base_key.get(k) != now_key.get(k)
-    }
+    """The fields of the two ``comparable`` keys that differ: {field: (baseline, now)}
+    (``environment.key_differences``: a solver the baseline lacked does not count)."""
+    return environment.key_differences(
+        dict(baseline.get("comparable", {})), dict(current.get("comparable", {}))
+    )
 
 
 def timing_row(metric: str, b: float | None, n: float | None, factor: float) -> Row:

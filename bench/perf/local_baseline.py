@@ -61,9 +61,9 @@ def machine_key(fp: Mapping[str, Any]) -> dict[str, str]:
 
 
 def machine_differences(base_fp: Mapping[str, Any], now_fp: Mapping[str, Any]) -> dict[str, Any]:
-    """The fields of the two machine keys that differ: {field: (baseline, now)}."""
-    a, b = machine_key(base_fp), machine_key(now_fp)
-    return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+    """The fields of the two machine keys that differ: {field: (baseline, now)}
+    (``environment.key_differences``: a solver the baseline lacked does not count)."""
+    return environment.key_differences(machine_key(base_fp), machine_key(now_fp))
 
 
 def machine_files(path: Path) -> list[Path]:
