@@ -416,6 +416,7 @@ def _synthetic_run(
     density_m: int = 100,
     families: Sequence[str] = ("apf",),
     budget_hit: Callable[[str, int], bool] | None = None,
+    episodes: dict[tuple[int, int], float] | None = None,
     seed: int = 0,
 ) -> tuple[pd.DataFrame, SampleStore]:
     """A TIMING table with the raw samples behind it, from closed-form models (us).
@@ -426,7 +427,8 @@ def _synthetic_run(
     Each value is the model times lognormal noise (sigma ``noise``) times a per-pass
     factor exp(drift * normal); distributed states hold ``calls_per_state`` robot
     calls (a stand-in for M). Rows are ``summarize_pass`` of the samples, so table
-    and samples agree. Split: SPLIT fractions of each call.
+    and samples agree. Split: SPLIT fractions of each call. episodes: (pass, M) -> a
+    factor on every method there (a slowdown of the machine while that pass timed M).
     """
     from bench import claims
     from bench.timing.samples import Samples
@@ -451,7 +453,7 @@ def _synthetic_run(
                 method = methods[key]
                 central = method.mode == "centralized"
                 per_state = 1 if central else calls_per_state
-                t = models[key](float(m), d) * factor
+                t = models[key](float(m), d) * factor * (episodes or {}).get((rep, m), 1.0)
                 values = t * np.exp(noise * rng.normal(size=states * per_state))
                 geo, build, solve, _ = SPLIT["apf" if method.controller == "apf" else "cbf"]
                 ns = np.round(values * 1e3).astype(np.int64)

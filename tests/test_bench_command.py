@@ -158,12 +158,13 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
 
     small = [m for m in DEFAULT.robots if m < 10_000]
     assert ms("apf", "apf", 0) == list(DEFAULT.robots) and DEFAULT.robots[-1] == 10_000
-    assert ms("apf", "apf", 1) == sorted(DEFAULT.robots, reverse=True)  # alternating order
+    # alternating order, the largest swarm's second pass last (a whole pass after its first)
+    assert ms("apf", "apf", 1) == [*sorted(small, reverse=True), 10_000]
     assert DEFAULT.repeats == 2 and ms("apf", "apf", 2) == []  # two passes, the largest too
     assert small == [m for m in ms("apf", "apf", 0) if m < 10_000]
     for impl in (None, "compiled"):
         assert ms("apf", "cbf-central", 1, impl=impl) == [100, 50, 20, 10, 5]
-    assert ms("apf", "apf", 1, impl="compiled") == sorted(DEFAULT.robots, reverse=True)
+    assert ms("apf", "apf", 1, impl="compiled") == [*sorted(small, reverse=True), 10_000]
     assert ms("cbf-distributed", "apf", 0, impl="compiled") == list(DEFAULT.robots)
     assert ms("cbf-central", "apf", 0, "all") == [5, 10, 20, 50, 100, 200]
     assert ms("cbf-central", "cbf-central", 0, "all") == [5, 10, 20, 50]

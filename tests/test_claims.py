@@ -509,6 +509,32 @@ def test_claim_c_a_slow_rise_of_the_apf_does_not_hold(synthetic_run: Factory) ->
         assert (apf[1:] / apf[:-1]).max() < claims.FLAT_FACTOR
 
 
+def test_claim_c_a_slowdown_episode_at_the_largest_m(synthetic_run: Factory) -> None:
+    """A flat truth (APF and CBF per robot constant) with the machine 1.7x slow while M =
+    10,000 was timed. Hitting both of its passes alike (the two passes back to back, as
+    the timing phase no longer schedules them), it moves the pooled median and reads "does
+    not hold": no interval over passes can see it. Hitting one of the two (the passes a
+    whole pass apart, ``TimingPhase.pass_robots``), it never reads "does not hold"."""
+    robots = (5, 100, 1_000, 10_000)
+    both = {(0, 10_000): 1.7, (1, 10_000): 1.7}
+    d = data(synthetic_run, robots=robots, passes=2, episodes=both)
+    assert only(claims.claim_distributed_flat(d), method="APF distributed").verdict == (
+        claims.FAILS
+    )
+    for seed in range(4):
+        for slow_pass in (0, 1):
+            d = data(
+                synthetic_run,
+                robots=robots,
+                passes=2,
+                episodes={(slow_pass, 10_000): 1.7},
+                seed=seed,
+            )
+            j = only(claims.claim_distributed_flat(d), method="APF distributed")
+            assert j.verdict != claims.FAILS, (seed, slow_pass, j.estimate, j.lo, j.hi)
+            assert j.lo < claims.FLAT_FACTOR < j.hi  # inconclusive: the interval sees it
+
+
 def test_claim_c_density_dependence_fails_and_near_the_margin_is_inconclusive(
     synthetic_run: Factory,
 ) -> None:

@@ -19,8 +19,9 @@ Serial, one cell at a time (parallel cells distort each other's timings), on the
   ``plan.density_robots`` with ``plan.densities``, in each impl, each its own account of
   ``costs_by_method_s``). The methods at one M run back to back, in a seeded random order
   drawn for each pass and M (:meth:`TimingPhase.method_order`, ``order`` in
-  ``bench.json``); pass 0 goes up in M, pass 1 down, and so on, so that a drift in the
-  machine's speed hits every method alike and shows up as pass-to-pass variation.
+  ``bench.json``); pass 0 goes up in M, pass 1 down (the largest swarms last:
+  :meth:`TimingPhase.pass_robots`), and so on, so that a drift in the machine's speed
+  hits every method alike and shows up as pass-to-pass variation.
   The largest swarms (``plan.large``) have their own K,
   passes and budget (``plan.states_at``, ``passes_at``, ``budget_at``) and no
   closed-loop view. Only pass 0 on the default family times the closed-loop view.
@@ -332,10 +333,22 @@ class TimingPhase:
         picks.remove(first)
         return [self.methods[i] for i in [first, *picks]]
 
+    def pass_robots(self, repeat: int, family: str) -> list[int]:
+        """The swarm sizes of pass ``repeat`` in the order it times them: up in M in even
+        passes, down in odd ones, except that an odd pass times the largest swarms
+        (``plan.large``) last, so that their two passes are a whole pass apart instead of
+        back to back (a slowdown episode there then hits one pass and widens the claims'
+        intervals rather than moving both passes alike; METHODS.md 5)."""
+        ms = sorted(self.robots(family), reverse=bool(repeat % 2))
+        if repeat % 2:
+            large = sorted(m for m in ms if self.plan.is_large(m))
+            ms = [m for m in ms if not self.plan.is_large(m)] + large
+        return ms
+
     def run_pass(self, repeat: int) -> None:
         p = self.plan
         for family in p.families:
-            for m in sorted(self.robots(family), reverse=bool(repeat % 2)):
+            for m in self.pass_robots(repeat, family):
                 order = self.method_order(repeat, family, m)
                 self.orders[f"pass {repeat} {family} M={m}"] = [sm.key for sm in order]
                 for sm in order:
