@@ -15,9 +15,9 @@ present (Euler error, a relaxed step). A failed solve is counted, re-solved with
 the l1 exact-penalty relaxation, and only if that fails too do all robots brake
 (v = 0): ``controllers.cbf_base``.
 
-``impl="compiled"`` (2-D only) runs the decomposed call (``decompose``, which it implies)
-with its rows, components and dense solves in numba (``controllers.compiled.central_kernel``,
-METHODS.md 4.6); ``decompose=false`` with it is an error.
+``impl="compiled"`` runs the decomposed call (``decompose``, which it implies) with its
+rows, components and dense solves in numba (``controllers.compiled.central_kernel``, on
+2-D and 3-D tubes; METHODS.md 4.6, 4.7); ``decompose=false`` with it is an error.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ class CBFCentral(CBFBase):
     builder_class = CentralBuilder
     builder_class_3d = CentralBuilder3D
     impls = IMPLS
-    compiled_dims = (2,)  # the decomposed call's kernels are 2-D (METHODS.md 4.6)
+    compiled_dims = None  # the decomposed call runs in 2-D and 3-D (METHODS.md 4.6, 4.7)
 
     def __init__(
         self, tube: TubeLike, r_s: float, r_a: float, impl: str = DEFAULT_IMPL, **params: Any
@@ -88,11 +88,6 @@ class CBFCentral(CBFBase):
                 )
             params = {**params, "decompose": True}
         super().__init__(tube, r_s, r_a, **params)
-        if self.dim == 3 and impl == "compiled":
-            raise ControllerError(
-                f"{self.name}: impl=compiled is not yet available in 3D (the tube is "
-                "three-dimensional); use impl=python"
-            )
         self.impl = check_impl(self.name, impl, self.impls)
         pairs = self.options["pairs"]
         if pairs not in defaults.PAIR_FORMS:

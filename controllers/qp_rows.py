@@ -36,6 +36,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from controllers.defaults import CBF
+from controllers.speed_polytope import speed_base, speed_rows
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -110,32 +111,6 @@ def hold_loss(hold_s: float, v_max: FloatArray | float, rho: FloatArray | float)
 def tube_active(d_t: FloatArray, r_a: float) -> NDArray[np.bool_]:
     """Robots that carry a tube row: d_t < r_a (where the APF's V_t is non-zero)."""
     return d_t < r_a
-
-
-def speed_base(sides: int) -> FloatArray:
-    """Unit normals (K, 2) of the K-gon with a vertex at heading 0: angles pi/K + 2 pi k/K."""
-    a = math.pi / sides + 2.0 * math.pi * np.arange(sides) / sides
-    return np.stack([np.cos(a), np.sin(a)], axis=-1)
-
-
-def speed_rows(
-    t: Any, v_max: FloatArray | float, base: FloatArray, out: FloatArray | None = None
-) -> tuple[FloatArray, FloatArray]:
-    """Speed polygon rows n_k^T v_i <= v_m,i cos(pi/K), rotated to the unit heading ``t``.
-
-    t: unit heading of v_hat_i, (M, 2), or a (tx, ty) pair (one robot); base:
-    ``speed_base(K)``; out: where to write the normals. Returns normals (M, K, 2) or
-    (K, 2) and the bound v_m cos(pi/K) [m/s], (M,) or ().
-    """
-    if isinstance(t, tuple):
-        rot = np.array(((t[0], t[1]), (-t[1], t[0])))
-    else:
-        rot = np.empty((*t.shape[:-1], 2, 2))
-        rot[..., 0, :] = t
-        rot[..., 1, 0] = -t[..., 1]
-        rot[..., 1, 1] = t[..., 0]
-    # rows [c, s] and [-s, c]: base @ rot rotates each normal by theta
-    return np.matmul(base, rot, out=out), np.asarray(v_max) * math.cos(math.pi / len(base))
 
 
 def row_violation(G: Any, h: FloatArray, x: FloatArray) -> float:

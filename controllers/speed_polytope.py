@@ -1,7 +1,8 @@
-"""The speed limit |v_i| <= v_m,i of the 3-D CBF-QPs as a polytope inside the ball (METHODS.md 4.7).
+"""The speed limit |v_i| <= v_m,i of the CBF-QPs: the plane K-gon (METHODS.md 4.3) and the
+3-D polytope inside the ball (METHODS.md 4.7).
 
 The plane QPs bound v_i by the regular K-gon inscribed in the speed disc with a vertex on
-v_hat_i (``controllers.qp_rows.speed_rows``). In R^3 the ball is replaced by the
+v_hat_i (:func:`speed_rows`). In R^3 the ball is replaced by the
 latitude/longitude polytope with its pole on v_hat_i: K meridians (longitudes
 phi_j = 2 pi j / K) and K / 2 latitude bands (polar angles theta_l = 2 pi l / K,
 l = 0 .. K / 2), K even. Its vertices are the two poles and the K (K / 2 - 1) points
@@ -30,11 +31,40 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from controllers.apf3d import normal_of
+
+
+# -- the plane: the K-gon of METHODS.md 4.3 ------------------------------------------------
+def speed_base(sides: int) -> FloatArray:
+    """Unit normals (K, 2) of the K-gon with a vertex at heading 0: angles pi/K + 2 pi k/K."""
+    a = math.pi / sides + 2.0 * math.pi * np.arange(sides) / sides
+    return np.stack([np.cos(a), np.sin(a)], axis=-1)
+
+
+def speed_rows(
+    t: Any, v_max: FloatArray | float, base: FloatArray, out: FloatArray | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """Speed polygon rows n_k^T v_i <= v_m,i cos(pi/K), rotated to the unit heading ``t``.
+
+    t: unit heading of v_hat_i, (M, 2), or a (tx, ty) pair (one robot); base:
+    ``speed_base(K)``; out: where to write the normals. Returns normals (M, K, 2) or
+    (K, 2) and the bound v_m cos(pi/K) [m/s], (M,) or ().
+    """
+    if isinstance(t, tuple):
+        rot = np.array(((t[0], t[1]), (-t[1], t[0])))
+    else:
+        rot = np.empty((*t.shape[:-1], 2, 2))
+        rot[..., 0, :] = t
+        rot[..., 1, 0] = -t[..., 1]
+        rot[..., 1, 1] = t[..., 0]
+    # rows [c, s] and [-s, c]: base @ rot rotates each normal by theta
+    return np.matmul(base, rot, out=out), np.asarray(v_max) * math.cos(math.pi / len(base))
+
 
 FloatArray = NDArray[np.float64]
 

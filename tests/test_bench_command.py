@@ -258,19 +258,11 @@ def test_safety_plan_has_defaults_and_variants() -> None:
     assert seeds["apf"] == set(range(plan.three_d.seeds))
     assert seeds["cbf-central"] == set(range(plan.three_d.central_seeds))
     # every controller with a compiled impl runs in it where it can (plan.loop_impl):
-    # cbf-central's compiled call (the decomposed QP) on 2-D tubes only, python on helix-3d
+    # cbf-central's compiled call (the decomposed QP) on 2-D and 3-D tubes alike
+    compiled = {("apf", "compiled"), ("cbf-distributed", "compiled"), ("cbf-central", "compiled")}
     flat = {(k["controller"], k["impl"]) for k in keys if k["scenario"] not in helix_names}
-    assert flat == {
-        ("apf", "compiled"),
-        ("cbf-distributed", "compiled"),
-        ("cbf-central", "compiled"),
-    }
-    solid = {(k["controller"], k["impl"]) for k in helix}
-    assert solid == {
-        ("apf", "compiled"),
-        ("cbf-distributed", "compiled"),
-        ("cbf-central", "python"),
-    }
+    assert flat == compiled
+    assert {(k["controller"], k["impl"]) for k in helix} == compiled
 
 
 def test_the_robustness_set_runs_in_the_plans_loop_impl() -> None:

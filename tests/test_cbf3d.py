@@ -414,7 +414,6 @@ def test_free_flight_reaches_full_speed_along_the_tangent() -> None:
 def test_unsupported_combinations_are_one_line_errors() -> None:
     t = presets3d.get("helix-3d")
     cases = [
-        ("cbf-central", {"impl": "compiled"}, r"cbf-central: impl=compiled is not yet"),
         ("cbf-central", {"speed_sides": 7}, r"speed_sides must be even in 3D"),
         ("cbf-distributed", {"speed_sides": 3}, r"speed_sides must be even in 3D"),
     ]

@@ -19,7 +19,7 @@ import pytest
 from test_decompose import OVERLAP, OVERLAP_VM, STATES, roll_out
 
 import controllers
-from bench.sim import scenarios
+from bench.sim import runner, scenarios
 from bench.tables.sweep import with_impls
 from bench.timing.protocol import time_replay
 from bench.timing.states import record_states
@@ -189,9 +189,44 @@ def test_parameters(channel: Tube) -> None:
         make(impl="compiled", decompose=False)
     with pytest.raises(ControllerError, match="impl must be one of python, compiled"):
         make(impl="fortran")
+    sc = scenarios.get("helix-3d")  # 3-D: the same call, the tube rows' hold guard on
+    d3 = sc.controller("cbf-central", impl="compiled").describe()
+    assert (d3["impl"], d3["decompose"], d3["hold_s"]) == ("compiled", True, 0.01)
+
+
+# -- three-dimensional tubes (METHODS.md 4.7) ------------------------------------------------
+@pytest.mark.parametrize("relax", ["none", "quadratic", "l1"])
+@pytest.mark.parametrize("dense_max", [0, 32])
+def test_3d_same_optimum_as_python_and_cvxpy(relax: str, dense_max: int) -> None:
+    """On perturbed dense-3d lattices (M = 100): the compiled 3-D call against the python
+    decomposed call and cvxpy (``check``); dense_max = 0 sends every busy component to the
+    sparse rest, 32 solves them dense with DAQP in the kernel."""
+    sc = scenarios.get("dense-3d", robots=100)
+    py, co = pair(sc.tube, relax=relax, dense_max=dense_max)
+    rng = np.random.default_rng(7)
+    busy = 0
+    for _ in range(2):
+        p = sc.positions + rng.normal(scale=0.15, size=sc.positions.shape)
+        info = check(py, co, p, sc.v_max)
+        assert co.x is not None and len(co.x) >= 3 * len(p)
+        busy += info.extra["dense"] + info.extra["rest"]
+    assert busy > 0 and info.solves > 0  # rows bind: not free flight
+
+
+def test_3d_closed_loop_agrees_with_the_python_call() -> None:
+    """helix-3d, 2 s (200 steps, the swarm at its densest), python runner: the compiled call
+    and the python decomposed call give the same trajectory to 1e-9 m and the same counts."""
     sc = scenarios.get("helix-3d")
-    with pytest.raises(ControllerError, match="not yet available in 3D"):
-        sc.controller("cbf-central", impl="compiled")
+    runs = [
+        runner.run(sc, sc.controller("cbf-central", **kw), t_max=2.0, record_trajectory=True)
+        for kw in ({"decompose": True}, {"impl": "compiled"})
+    ]
+    a, b = (r.trajectory for r in runs)
+    assert a is not None and b is not None and a.shape == b.shape == (201, 20, 3)
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-9)
+    for key in ("solves", "infeasible", "failed", "recoveries", "brakes"):
+        assert runs[0].metrics[key] == runs[1].metrics[key], key
+    assert runs[1].metrics["solves"] > 0
 
 
 def test_timing_impl_axis_and_replay() -> None:

@@ -143,8 +143,8 @@ class ThreeD:
     robots: M of the series; states: K per swarm; budget_s: per-pass budget [s]; impls:
     the implementations timed (each controller in those it has); qp_min_robots: the QP
     controllers are always timed up to this M, beyond it by the QP scaling rule; seeds:
-    of apf and cbf-distributed on each safety scenario, central_seeds: of cbf-central
-    (python: a helix-3d run costs it tens of seconds)."""
+    of apf and cbf-distributed on each safety scenario, central_seeds: of cbf-central (its
+    python call costs a helix-3d run tens of seconds; ``loop_impl`` runs the compiled one)."""
 
     robots: tuple[int, ...]
     states: int
@@ -216,7 +216,7 @@ class BenchPlan:
     panel_gains: tuple[float, ...] = ()
     panel_grid_seeds: int = 0
     timing_scenario: str = defaults.SCALING_SCENARIO  # the scaling series' scenario family
-    compiled_central: bool = True  # the series times cbf-central compiled too (2-D only)
+    compiled_central: bool = True  # the series times cbf-central compiled too
     # the series times cbf-central's python decomposed call too (neighbour form, METHODS.md
     # 4.3: the compiled call's algorithm), and checks every cbf-central cell's answers in
     # pass 0 (bench.timing.answers: the strongest-CBF candidates, METHODS.md 4.5)
@@ -276,7 +276,7 @@ def timing_plan_3d(plan: BenchPlan) -> BenchPlan | None:
         impls=td.impls,
         large=None,
         timing_scenario=defaults.SCALING_SCENARIO_3D,
-        compiled_central=False,  # its compiled call is 2-D only (METHODS.md 4.6)
+        compiled_central=True,  # its decomposed call, in 3-D too (METHODS.md 4.6, 4.7)
         central_decomposed=False,
         check_answers=False,
         closed_loop_view=False,
@@ -364,9 +364,9 @@ DEFAULT = BenchPlan(
         qp_min_robots=50,
         safety_scenarios=defaults.SAFETY_SCENARIOS_3D,
         seeds=BENCH_SAFETY_SEEDS,
-        # cbf-central on helix-3d is python (its compiled call is 2-D): a whole run took
-        # about 70 s of one core on the idle AMD, the first safety batch's length; FULL: 3
-        central_seeds=0,
+        # cbf-central on helix-3d runs its compiled call (loop_impl): a whole run takes
+        # about 4 s of loop time (python: 28 s)
+        central_seeds=BENCH_SAFETY_SEEDS,
     ),
 )
 
@@ -396,7 +396,7 @@ FULL = replace(
     three_d=replace(
         DEFAULT.three_d,  # type: ignore[type-var]
         seeds=defaults.SAFETY_SEEDS,
-        central_seeds=3,
+        central_seeds=defaults.SAFETY_SEEDS,
     ),
 )
 

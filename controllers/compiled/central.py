@@ -39,8 +39,9 @@ from controllers.compiled.central_kernel import (
     CentralParams,
     clip,
     decomposed,
+    decomposed3d,
+    params_3d,
 )
-from controllers.compiled.geometry import DT, GX, GY, TX, TY
 from controllers.compiled.native import DAQP, PROBLEM_WORDS, RESULT_WORDS
 from controllers.defaults import FREE_TOL
 
@@ -58,14 +59,13 @@ class CompiledCentral:
     """
 
     def __init__(self, ctrl: Any) -> None:
-        from controllers.compiled.geometry import tube_tables
+        from controllers.compiled import geometry, geometry3d
         from controllers.qp_rows import speed_base
 
         o, rows = ctrl.options, ctrl.rows
-        self.F, self.T = tube_tables(ctrl.tube)
+        self.dim = ctrl.dim
         self.daqp = DAQP.load(o["tol"])
-        self.base = np.ascontiguousarray(speed_base(rows.speed_sides))
-        self.C = CentralParams(
+        C = CentralParams(
             r_s=rows.r_s,
             r_s_prime=rows.r_s_prime,
             r_a=rows.r_a,
@@ -82,6 +82,19 @@ class CompiledCentral:
             quadprog=self.daqp.quadprog,
             settings=int(self.daqp.settings.ctypes.data),
         )
+        self.T: Any
+        if self.dim == 2:
+            self.F, self.T = geometry.tube_tables(ctrl.tube)
+            self.base = np.ascontiguousarray(speed_base(rows.speed_sides))
+            self.C, self.fields = C, 16
+            self.kernel: Any = decomposed
+        else:  # the polytope's normals and c_f (qp_rows3d.CentralBuilder3D's)
+            self.F, self.T = geometry3d.tube_tables3d(ctrl.tube)
+            poly = ctrl.builder.poly
+            self.base = np.ascontiguousarray(np.column_stack([poly.normals, poly.bounds]))
+            self.C = params_3d(C)._replace(hold_half=0.5 * rows.hold_s)
+            self.kernel, self.fields = decomposed3d, geometry3d.FIELDS
+        self.hold_s = rows.hold_s
         self.I = np.zeros(PROBLEM_WORDS + RESULT_WORDS, dtype=np.int64)
         self.stats = np.zeros(STATS, dtype=np.int64)
         self._grow(0)
@@ -89,14 +102,14 @@ class CompiledCentral:
         self.last_relax = rows.relax  # the last call's full QP's relax (l1 after a recovery)
 
     def _grow(self, m: int) -> None:
-        self.fr = np.empty((m, 16))
+        self.fr = np.empty((m, self.fields))
         self.labels = np.empty(m, dtype=np.intp)
         self.kind = np.empty(m, dtype=np.int8)
         self.recover = np.empty(m, dtype=np.intp)
 
     def velocities(self, ctrl: Any, positions: FloatArray, v_max: FloatArray, sensed: Any) -> Any:
-        """``CBFCentral._velocities`` decomposed (module docstring): velocities (M, 2); fills
-        ``ctrl.last`` and ``ctrl.x``."""
+        """``CBFCentral._velocities`` decomposed (module docstring): velocities (M, dim);
+        fills ``ctrl.last`` and ``ctrl.x``."""
         clock = time.perf_counter_ns
         t0 = clock()
         pairs = np.ascontiguousarray(ctrl._pairs(positions, v_max, sensed), dtype=np.intp)
@@ -107,9 +120,9 @@ class CompiledCentral:
         p = np.ascontiguousarray(positions, dtype=np.float64)
         vm = np.ascontiguousarray(v_max, dtype=np.float64)
         fr, labels, kind = self.fr[:m], self.labels[:m], self.kind[:m]
-        v, slack, st = np.empty((m, 2)), np.empty(m), self.stats
-        decomposed(self.F, self.T, self.C, self.base, self.I, p, vm, pairs.reshape(-1, 2), fr,
-                   v, slack, labels, kind, self.recover, st)  # fmt: skip
+        v, slack, st = np.empty((m, self.dim)), np.empty(m), self.stats
+        self.kernel(self.F, self.T, self.C, self.base, self.I, p, vm, pairs.reshape(-1, 2), fr,
+                    v, slack, labels, kind, self.recover, st)  # fmt: skip
         return self.finish(ctrl, (p, vm, pairs, fr), v, slack, pair_ns)
 
     def finish(
@@ -138,7 +151,7 @@ class CompiledCentral:
             infeasible_pair=s[S_PAIR],
             failed=s[S_FAILED],
         )
-        rows = (p, vm, fr[:, TX : TY + 1], fr[:, DT], fr[:, GX : GY + 1], pairs)
+        rows = self.builder_inputs(p, vm, pairs, fr)
         recovered = False
         if s[S_REST] or s[S_RECOVER]:
             recovered = self._python_parts(ctrl, rows, v, slack, kind, labels, info)
@@ -154,10 +167,22 @@ class CompiledCentral:
         else:
             ctrl.x = v.ravel().copy()
         extra["clipped"] = clip(v, vm)
-        extra["rows"] = len(pairs) + s[S_TUBE] + self.C.sides * m + (m if relax != "none" else 0)
+        extra["rows"] = len(pairs) + s[S_TUBE] + len(self.base) * m + (m if relax != "none" else 0)
         self.last_rows, self.last_relax = rows, relax
         ctrl.qp, ctrl.last = None, info
         return v
+
+    def builder_inputs(
+        self, p: FloatArray, vm: FloatArray, pairs: IntArray, fr: FloatArray
+    ) -> tuple[Any, ...]:
+        """The python builders' inputs (positions, v_max, t, d_t, grad_d_t, pairs (, rho))
+        from the kernel's frames (rho = r_t - d_t where the tube rows guard a hold)."""
+        c, d = self.C, self.dim
+        rows: tuple[Any, ...] = (p, vm, fr[:, c.t0 : c.t0 + d], fr[:, c.d0], fr[:, c.g0 : c.g0 + d])
+        rows += (pairs,)
+        if self.hold_s:
+            rows += (fr[:, c.rt] - fr[:, c.d0],)
+        return rows
 
     def _python_parts(
         self,
@@ -193,7 +218,7 @@ class CompiledCentral:
             warm_x = None
             if ctrl.warm and ctrl._last_v is not None and len(ctrl._last_v) == len(v):
                 warm_x = np.zeros(len(rqp.q))
-                warm_x[: 2 * n_rest] = ctrl._last_v[rest].ravel()
+                warm_x[: self.dim * n_rest] = ctrl._last_v[rest].ravel()
             xr = ctrl._first(rqp, info, warm_x)
             if xr is None:
                 rqp, xr = ctrl._recover(sub, info, n_rest, rqp)
@@ -205,6 +230,7 @@ class CompiledCentral:
         """The last call's full QP (``qp_rows.CentralQP``, relax=l1 after a recovery), built
         on demand by a builder of its own; None before the first call."""
         from controllers.qp_rows import CentralBuilder, RowParams
+        from controllers.qp_rows3d import CentralBuilder3D
 
         if self.last_rows is None:
             return None
@@ -219,8 +245,10 @@ class CompiledCentral:
             relax=self.last_relax,
             w=c.w,
             w1=c.w1,
+            hold_s=self.hold_s,
         )
-        return CentralBuilder(params).build(*self.last_rows)
+        builder = CentralBuilder if self.dim == 2 else CentralBuilder3D
+        return builder(params).build(*self.last_rows)
 
 
 def _relaxed(ctrl: Any, rows: tuple[Any, ...], info: Any, robots: int) -> tuple[Any, Any]:
@@ -239,7 +267,7 @@ def _relaxed(ctrl: Any, rows: tuple[Any, ...], info: Any, robots: int) -> tuple[
 
 
 def _place(v: FloatArray, slack: FloatArray, robots: IntArray, qp: Any, x: Any) -> None:
-    """A part's solution into v (M, 2) and slack (M,) (``cbf_central._place``)."""
+    """A part's solution into v (M, dim) and slack (M,) (``cbf_central._place``)."""
     if x is None:
         v[robots] = 0.0
         slack[robots] = 0.0

@@ -1,23 +1,23 @@
-"""Compiled ``cbf-central`` (METHODS.md 4.3, 4.6): the decomposed QP's rows, components and
-dense solves in numba.
+"""Compiled ``cbf-central`` (METHODS.md 4.3, 4.6, 4.7): the decomposed QP's rows, components
+and dense solves in numba, in the plane and in 3-D.
 
-:func:`decomposed` is ``CBFCentral._solve_decomposed`` of the python path up to its sparse
-part, written out on floats, in one compiled call per step:
+:func:`decomposed` (2-D) and :func:`decomposed3d` are ``CBFCentral._solve_decomposed`` of the
+python path up to its sparse part, written out on floats, in one compiled call per step:
 
-1. the frames of every robot (``geometry.frames``: ``tube.project``'s, bit for bit);
+1. the frames of every robot (``geometry.frames``: ``tube.project``'s, bit for bit; in 3-D
+   ``geometry3d.frames``);
 2. the components of the pair-row graph by union-find over the pair rows (a larger root
    is linked under a smaller one, so a root is its component's smallest robot), numbered
    by their smallest robot (``decompose.components``' order);
 3. each row's excess at x0 = (v_hat, 0) (``decompose.split``): a component with a row
    above ``FREE_TOL`` is busy; a free one takes v_hat;
-4. each busy component of at most ``dense_max`` robots: its dense QP (``decompose.DenseBlock``:
-   the full QP's rows of the component in their order, pair, tube, speed, slack, and
-   its columns, velocities of its robots in increasing order, then their slacks), solved
-   by DAQP's ``daqp_quadprog`` (``native.DAQP``) on exactly the arrays ``daqp.solve``
+4. each busy component of at most ``dense_max`` robots: its dense QP (``decompose.DenseBlock``),
+   solved by DAQP's ``daqp_quadprog`` (``native.DAQP``) on exactly the arrays ``daqp.solve``
    receives on the python path, then the row check (max(G x - h) <= row_check_tol, NaN
    fails) and, for a solve that gave no usable x, its outcome (``cbf_base.outcome``:
    infeasible when DAQP certified it, exit flag -1, for a hard QP with a negative
-   right-hand side, with ``infeasible_pair`` when a pair row's is; else failed).
+   right-hand side, with ``infeasible_pair`` when a pair row's is; else failed)
+   (``central_rows.solve_dense``, where the rows of either dimension are written).
 
 What is left to Python (``controllers.compiled.central.CompiledCentral``): the
 components above ``dense_max``
@@ -37,31 +37,40 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from controllers.compiled.geometry import DT, GX, GY, TX, TY, GeometryLayout, frames
-from controllers.compiled.native import (
-    PROBLEM_WORDS,
-    RESULT_FLAGS,
-    RESULT_SETUP_TIME,
-    RESULT_SOLVE_TIME,
-    RESULT_WORDS,
-    call_void3,
-    monotonic_ns,
+from controllers.compiled import geometry3d
+from controllers.compiled.central_rows import (  # noqa: F401 (re-exported: the kinds, stats)
+    DENSE,
+    FREE,
+    LOWER,
+    RECOVER,
+    REST,
+    S_BUILD,
+    S_COMPONENTS,
+    S_DENSE,
+    S_FAILED,
+    S_FREE,
+    S_GEOMETRY,
+    S_INFEASIBLE,
+    S_ITER,
+    S_LARGEST,
+    S_PAIR,
+    S_RECOVER,
+    S_REST,
+    S_SOLVE,
+    S_SOLVES,
+    S_TUBE,
+    STATS,
+    face,
+    heading,
+    offset,
+    solve_dense,
+    tube_bound,
 )
-from controllers.solvers.daqp_direct import DAQP_INFEASIBLE
+from controllers.compiled.geometry import DT, GX, RT, TX, GeometryLayout, frames
+from controllers.compiled.native import monotonic_ns
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
-LOWER = -1e30  # the lower bounds the python path gives daqp.solve (controllers.solvers)
-
-# robot kinds (``kind`` output): free, solved dense, in the rest, dense and to recover
-FREE, DENSE, REST, RECOVER = 0, 1, 2, 3
-# stats: geometry, build, solve [ns], iterations, solves, infeasible, infeasible_pair,
-# failed, components, free, dense, rest robots, largest, tube rows, components to recover
-(
-    S_GEOMETRY, S_BUILD, S_SOLVE, S_ITER, S_SOLVES, S_INFEASIBLE, S_PAIR, S_FAILED,
-    S_COMPONENTS, S_FREE, S_DENSE, S_REST, S_LARGEST, S_TUBE, S_RECOVER,
-) = range(15)  # fmt: skip
-STATS = 15
 
 
 class CentralParams(NamedTuple):
@@ -82,6 +91,18 @@ class CentralParams(NamedTuple):
     dense_max: int
     quadprog: int  # address of daqp_quadprog
     settings: int  # address of the DAQPSettings buffer
+    dim: int = 2  # velocity components per robot (3: a three-dimensional tube)
+    t0: int = TX  # the frame's columns (``central_rows``): t_c, grad d_t, d_t, r_t
+    g0: int = GX
+    d0: int = DT
+    rt: int = RT
+    hold_half: float = 0.0  # 0.5 hold_s of ``qp_rows.hold_loss`` (3-D) [s]
+
+
+def params_3d(C: CentralParams) -> CentralParams:
+    """``C`` for a three-dimensional tube's frames (``geometry3d``'s columns)."""
+    G = geometry3d
+    return C._replace(dim=3, t0=G.TX, g0=G.GX, d0=G.DT, rt=G.RT)
 
 
 @njit(cache=True, inline="always")
@@ -115,44 +136,6 @@ def components(m: int, pairs: IntArray, labels: IntArray) -> int:
     return count
 
 
-@njit(cache=True, inline="always")
-def _daqp(
-    C: CentralParams,
-    I: NDArray[np.int64],
-    W: FloatArray,
-    sense: NDArray[np.int32],
-    lower: FloatArray,
-    o_H: int,
-    o_f: int,
-    o_G: int,
-    o_h: int,
-    o_x: int,
-    o_lam: int,
-    n: int,
-    m: int,
-) -> tuple[int, int, int]:
-    """``daqp_quadprog`` on the QP in W at the offsets: (exit flag, iterations, solve_ns)."""
-    base = W.ctypes.data
-    I[0] = n | (m << 32)  # DAQPProblem: n, m; ms = 0; H, f, A, bupper, blower, sense
-    I[1] = 0
-    I[2], I[3], I[4] = base + 8 * o_H, base + 8 * o_f, base + 8 * o_G
-    I[5], I[6], I[7] = base + 8 * o_h, lower.ctypes.data, sense.ctypes.data
-    I[8] = I[9] = 0  # break_points, nh, problem_type
-    res = PROBLEM_WORDS  # DAQPResult: x, lam, then zeros
-    I[res], I[res + 1] = base + 8 * o_x, base + 8 * o_lam
-    for j in range(2, RESULT_WORDS):
-        I[res + j] = 0
-    call_void3(C.quadprog, I.ctypes.data + 8 * res, I.ctypes.data, C.settings)
-    times = I[res:].view(np.float64)
-    flags = I[res + RESULT_FLAGS]
-    flag = flags & 0xFFFFFFFF
-    if flag >= 0x80000000:
-        flag -= 0x100000000
-    iterations = (flags >> 32) & 0xFFFFFFFF
-    solve_ns = int(1e9 * (times[RESULT_SETUP_TIME] + times[RESULT_SOLVE_TIME]))
-    return flag, iterations, solve_ns
-
-
 @njit(cache=True)
 def decomposed(
     F: FloatArray,
@@ -178,11 +161,59 @@ def decomposed(
     components; kind (M,) FREE, DENSE, REST or RECOVER; recover[:stats[S_RECOVER]] the
     components whose dense solve gave no usable x; stats (``STATS``).
     """
-    m, n_pairs, k = len(positions), len(pairs), C.sides
-    for s in range(STATS):
-        stats[s] = 0
     t0 = monotonic_ns()
     frames(F, T, positions, fr)
+    _decide(C, base, I, positions, v_max, pairs, fr, v, slack, labels, kind, recover,
+            stats, t0)  # fmt: skip
+
+
+@njit(cache=True)
+def decomposed3d(
+    F: FloatArray,
+    T: geometry3d.Geometry3DLayout,
+    C: CentralParams,
+    base: FloatArray,
+    I: NDArray[np.int64],
+    positions: FloatArray,
+    v_max: FloatArray,
+    pairs: IntArray,
+    fr: FloatArray,
+    v: FloatArray,
+    slack: FloatArray,
+    labels: IntArray,
+    kind: NDArray[np.int8],
+    recover: IntArray,
+    stats: NDArray[np.int64],
+) -> None:
+    """:func:`decomposed` on a three-dimensional tube (C: :func:`params_3d`; base: the
+    speed polytope's (F, 4) normals and c_f): fr (M, 28), v (M, 3)."""
+    t0 = monotonic_ns()
+    geometry3d.frames(F, T, positions, fr)
+    _decide(C, base, I, positions, v_max, pairs, fr, v, slack, labels, kind, recover,
+            stats, t0)  # fmt: skip
+
+
+@njit(cache=True)
+def _decide(
+    C: CentralParams,
+    base: FloatArray,
+    I: NDArray[np.int64],
+    positions: FloatArray,
+    v_max: FloatArray,
+    pairs: IntArray,
+    fr: FloatArray,
+    v: FloatArray,
+    slack: FloatArray,
+    labels: IntArray,
+    kind: NDArray[np.int8],
+    recover: IntArray,
+    stats: NDArray[np.int64],
+    t0: int,
+) -> None:
+    """Steps 2-4 after the frames (computed from t0 [ns] on)."""
+    m, n_pairs, k, dim = len(positions), len(pairs), len(base), C.dim
+    for s in range(STATS):
+        stats[s] = 0
     t1 = monotonic_ns()
     # -- components, numbered by their smallest robot
     n_comp = components(m, pairs, labels)
@@ -194,30 +225,39 @@ def decomposed(
     four_rs2 = 4.0 * C.r_s * C.r_s
     for p in range(n_pairs):
         i, j = pairs[p, 0], pairs[p, 1]
-        dx, dy = positions[i, 0] - positions[j, 0], positions[i, 1] - positions[j, 1]
-        ax, ay = -2.0 * dx, -2.0 * dy
-        b = C.gamma_m * ((dx * dx + dy * dy) - four_rs2)
+        dx, dy, dz, sq = offset(C, positions, i, j)
+        ax, ay, az = -2.0 * dx, -2.0 * dy, -2.0 * dz
+        b = C.gamma_m * (sq - four_rs2)
         vi, vj = v_max[i], v_max[j]
-        y = ax * (vi * fr[i, TX])
-        y += ay * (vi * fr[i, TY])
-        y += -ax * (vj * fr[j, TX])
-        y += -ay * (vj * fr[j, TY])
+        y = ax * (vi * fr[i, C.t0])
+        y += ay * (vi * fr[i, C.t0 + 1])
+        if dim == 3:
+            y += az * (vi * fr[i, C.t0 + 2])
+        y += -ax * (vj * fr[j, C.t0])
+        y += -ay * (vj * fr[j, C.t0 + 1])
+        if dim == 3:
+            y += -az * (vj * fr[j, C.t0 + 2])
         if y - b > C.free_tol:
             busy[labels[i]] = True
     n_tube = 0
     for i in range(m):
-        tx, ty, vm = fr[i, TX], fr[i, TY], v_max[i]
-        vx, vy = vm * tx, vm * ty
-        if fr[i, DT] < C.r_a:
+        vm = v_max[i]
+        h = heading(C, fr, i)
+        vx, vy, vz = vm * h[0], vm * h[1], vm * h[2]
+        if fr[i, C.d0] < C.r_a:
             n_tube += 1
-            b = C.gamma_t * (fr[i, DT] - C.r_s_prime)
-            if ((-fr[i, GX]) * vx + (-fr[i, GY]) * vy) - b > C.free_tol:
+            b = tube_bound(C, fr, i, vm)
+            y = (-fr[i, C.g0]) * vx + (-fr[i, C.g0 + 1]) * vy
+            if dim == 3:
+                y += (-fr[i, C.g0 + 2]) * vz
+            if y - b > C.free_tol:
                 busy[labels[i]] = True
-        bound = vm * C.bound_factor
-        for q in range(k):  # speed polygon: base @ [[tx, ty], [-ty, tx]]
-            nx = base[q, 0] * tx + base[q, 1] * -ty
-            ny = base[q, 0] * ty + base[q, 1] * tx
-            if (nx * vx + ny * vy) - bound > C.free_tol:
+        for q in range(k):  # the speed rows (``central_rows.face``)
+            nx, ny, nz, factor = face(C, base, q, h)
+            y = nx * vx + ny * vy
+            if dim == 3:
+                y += nz * vz
+            if y - vm * factor > C.free_tol:
                 busy[labels[i]] = True
     # -- sort: free take v_hat; dense (size <= dense_max) solved below; the rest to Python
     largest = 0
@@ -233,9 +273,11 @@ def decomposed(
         slack[i] = 0.0
         if not busy[c]:
             kind[i] = FREE
-            v[i, 0], v[i, 1] = v_max[i] * fr[i, TX], v_max[i] * fr[i, TY]
+            for d in range(dim):
+                v[i, d] = v_max[i] * fr[i, C.t0 + d]
         else:
-            v[i, 0] = v[i, 1] = 0.0
+            for d in range(dim):
+                v[i, d] = 0.0
             if sizes[c] <= C.dense_max:
                 kind[i] = DENSE
             else:
@@ -244,195 +286,25 @@ def decomposed(
     stats[S_COMPONENTS], stats[S_FREE], stats[S_DENSE] = n_comp, n_free, n_dense
     stats[S_REST], stats[S_LARGEST], stats[S_TUBE] = n_rest, largest, n_tube
     if n_dense:
-        _dense(C, base, I, positions, v_max, pairs, fr, v, slack, labels, kind, sizes,
-               busy, n_comp, recover, stats)  # fmt: skip
+        solve_dense(C, base, I, positions, v_max, pairs, fr, v, slack, labels, kind, sizes,
+                    busy, n_comp, recover, stats)  # fmt: skip
     stats[S_GEOMETRY] = t1 - t0
     stats[S_BUILD] = monotonic_ns() - t1 - stats[S_SOLVE]
 
 
 @njit(cache=True)
-def _dense(
-    C: CentralParams,
-    base: FloatArray,
-    I: NDArray[np.int64],
-    positions: FloatArray,
-    v_max: FloatArray,
-    pairs: IntArray,
-    fr: FloatArray,
-    v: FloatArray,
-    slack: FloatArray,
-    labels: IntArray,
-    kind: NDArray[np.int8],
-    sizes: IntArray,
-    busy: NDArray[np.bool_],
-    n_comp: int,
-    recover: IntArray,
-    stats: NDArray[np.int64],
-) -> None:
-    """Every busy component of at most dense_max robots: its block, DAQP, the row check."""
-    m, n_pairs, k = len(positions), len(pairs), C.sides
-    relaxed = C.relax != 0
-    per = 3 if relaxed else 2
-    # robots by component (increasing within one), pairs by component (in their order)
-    start = np.zeros(n_comp + 1, dtype=np.intp)
-    for i in range(m):
-        start[labels[i] + 1] += 1
-    for c in range(n_comp):
-        start[c + 1] += start[c]
-    order = np.empty(m, dtype=np.intp)
-    rank = np.empty(m, dtype=np.intp)
-    fill = start[:-1].copy()
-    for i in range(m):
-        c = labels[i]
-        rank[i] = fill[c] - start[c]
-        order[fill[c]] = i
-        fill[c] += 1
-    pstart = np.zeros(n_comp + 1, dtype=np.intp)
-    for p in range(n_pairs):
-        pstart[labels[pairs[p, 0]] + 1] += 1
-    for c in range(n_comp):
-        pstart[c + 1] += pstart[c]
-    porder = np.empty(n_pairs, dtype=np.intp)
-    fill = pstart[:-1].copy()
-    for p in range(n_pairs):
-        c = labels[pairs[p, 0]]
-        porder[fill[c]] = p
-        fill[c] += 1
-    # the largest block: workspace G (rows x cols), h, H, f, x, lam
-    cap_r = cap_c = 0
-    for c in range(n_comp):
-        if busy[c] and sizes[c] <= C.dense_max:
-            s = sizes[c]
-            rows = (pstart[c + 1] - pstart[c]) + s + k * s + (s if relaxed else 0)
-            cap_r = max(cap_r, rows)
-            cap_c = max(cap_c, per * s)
-    o_G = 0
-    o_h = o_G + cap_r * cap_c
-    o_H = o_h + cap_r
-    o_f = o_H + cap_c * cap_c
-    o_x = o_f + cap_c
-    o_lam = o_x + cap_c
-    W = np.empty(o_lam + cap_r + cap_c)
-    sense = np.zeros(cap_r, dtype=np.int32)
-    lower = np.full(cap_r, LOWER)
-    four_rs2 = 4.0 * C.r_s * C.r_s
-    n_recover = 0
-    for c in range(n_comp):
-        if not (busy[c] and sizes[c] <= C.dense_max):
-            continue
-        s = sizes[c]
-        nv = 2 * s
-        nc = per * s
-        r0, r1 = start[c], start[c + 1]
-        # rows: pair, tube, speed, slack (the full QP's order within the component)
-        n_tube = 0
-        for a in range(r0, r1):
-            if fr[order[a], DT] < C.r_a:
-                n_tube += 1
-        n_p = pstart[c + 1] - pstart[c]
-        nr = n_p + n_tube + k * s + (s if relaxed else 0)
-        for e in range(nr * nc):
-            W[o_G + e] = 0.0
-        r = 0
-        neg = pair_neg = False
-        for e in range(pstart[c], pstart[c + 1]):
-            p = porder[e]
-            i, j = pairs[p, 0], pairs[p, 1]
-            dx, dy = positions[i, 0] - positions[j, 0], positions[i, 1] - positions[j, 1]
-            g = o_G + nc * r
-            ci, cj = 2 * rank[i], 2 * rank[j]
-            W[g + ci], W[g + ci + 1] = -2.0 * dx, -2.0 * dy
-            W[g + cj], W[g + cj + 1] = -(-2.0 * dx), -(-2.0 * dy)
-            if relaxed:
-                W[g + nv + rank[i]] = -1.0
-                W[g + nv + rank[j]] = -1.0
-            b = C.gamma_m * ((dx * dx + dy * dy) - four_rs2)
-            W[o_h + r] = b
-            if b < 0.0:
-                neg = pair_neg = True
-            r += 1
-        for a in range(r0, r1):
-            i = order[a]
-            if fr[i, DT] < C.r_a:
-                g = o_G + nc * r
-                W[g + 2 * rank[i]], W[g + 2 * rank[i] + 1] = -fr[i, GX], -fr[i, GY]
-                if relaxed:
-                    W[g + nv + rank[i]] = -1.0
-                b = C.gamma_t * (fr[i, DT] - C.r_s_prime)
-                W[o_h + r] = b
-                neg = neg or b < 0.0
-                r += 1
-        for a in range(r0, r1):
-            i = order[a]
-            tx, ty = fr[i, TX], fr[i, TY]
-            bound = v_max[i] * C.bound_factor
-            for q in range(k):
-                g = o_G + nc * r
-                W[g + 2 * rank[i]] = base[q, 0] * tx + base[q, 1] * -ty
-                W[g + 2 * rank[i] + 1] = base[q, 0] * ty + base[q, 1] * tx
-                W[o_h + r] = bound
-                r += 1
-        if relaxed:
-            for a in range(s):
-                W[o_G + nc * r + nv + a] = -1.0
-                W[o_h + r] = 0.0
-                r += 1
-        # cost: P = diag(2 .. 2, 2 w ..), q = (-2 v_hat, w1 for l1)
-        for e in range(nc * nc):
-            W[o_H + e] = 0.0
-        for a in range(nc):
-            W[o_H + a * nc + a] = 2.0 if a < nv else 2.0 * C.w
-        for a in range(r0, r1):
-            i = order[a]
-            W[o_f + 2 * rank[i]] = -2.0 * (v_max[i] * fr[i, TX])
-            W[o_f + 2 * rank[i] + 1] = -2.0 * (v_max[i] * fr[i, TY])
-        for a in range(nv, nc):
-            W[o_f + a] = C.w1 if C.relax == 2 else 0.0
-        flag, iterations, solve_ns = _daqp(C, I, W, sense, lower, o_H, o_f, o_G, o_h, o_x,
-                                           o_lam, nc, nr)  # fmt: skip
-        stats[S_SOLVES] += 1
-        stats[S_ITER] += iterations
-        stats[S_SOLVE] += solve_ns
-        ok = flag > 0
-        if ok:  # rows must hold to row_check_tol (``qp_rows.row_violation``; NaN fails)
-            worst = 0.0
-            for rr in range(nr):
-                excess = -W[o_h + rr]
-                g = o_G + nc * rr
-                for cc in range(nc):
-                    excess += W[g + cc] * W[o_x + cc]
-                if not excess <= worst:
-                    worst = excess if excess == excess else math.inf
-            ok = worst <= C.row_check_tol
-        if ok:
-            for a in range(r0, r1):
-                i = order[a]
-                v[i, 0], v[i, 1] = W[o_x + 2 * rank[i]], W[o_x + 2 * rank[i] + 1]
-                if relaxed:
-                    slack[i] = W[o_x + nv + rank[i]]
-            continue
-        # no usable x: count it (cbf_base.outcome), Python recovers it
-        if flag == DAQP_INFEASIBLE and not relaxed and neg:
-            stats[S_INFEASIBLE] += 1
-            stats[S_PAIR] += 1 if pair_neg else 0
-        else:
-            stats[S_FAILED] += 1
-        for a in range(r0, r1):
-            kind[order[a]] = RECOVER
-        recover[n_recover] = c
-        n_recover += 1
-    stats[S_RECOVER] = n_recover
-
-
-@njit(cache=True)
 def clip(v: FloatArray, v_max: FloatArray) -> int:
-    """``cbf_central.clip_speeds``: v (M, 2) scaled to |v_i| <= v_m,i in place; how many."""
+    """``cbf_central.clip_speeds``: v (M, 2) or (M, 3) scaled to |v_i| <= v_m,i in place;
+    how many."""
     count = 0
     for i in range(len(v)):
-        speed = math.sqrt(v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
+        sq = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+        if v.shape[1] == 3:
+            sq += v[i, 2] * v[i, 2]
+        speed = math.sqrt(sq)
         if speed > v_max[i]:
             f = v_max[i] / speed
-            v[i, 0] *= f
-            v[i, 1] *= f
+            for d in range(v.shape[1]):
+                v[i, d] *= f
             count += 1
     return count
