@@ -28,6 +28,11 @@ Both lags start at rest (v = 0). With v_c held, e keeps its direction and its le
 E obeys dE/dt = -min(E / tau, a_max): a linear phase down to the knee tau a_max,
 then exponential decay. Both phases and the position, p += v_c dt - e/E * int E dt,
 are integrated in closed form (:func:`lag_step`), so dt only samples the command.
+
+Dimension (METHODS.md 3.1, 2.10): every formula is one of vectors, written once for
+(n, 2) and (n, 3) arrays alike; the limits are on Euclidean lengths (``metrics.row_norms``:
+``np.hypot`` in 2-D as ever, bit for bit), so |a| <= a_max is a disc in 2-D and a ball in
+3-D, never a per-component box, and the velocity stays on the segment from v to v_c.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ from numpy.typing import NDArray
 
 from bench.defaults import ACCEL_INNER_KV, ACCEL_MODEL, NOISE_MODELS, ROBOT_MODELS
 from bench.errors import UsageError
+from bench.sim.metrics import row_norms
 from controllers.base import ACCELERATION, DISTRIBUTED
 
 if TYPE_CHECKING:
@@ -147,10 +153,10 @@ class RobotModel:
 
     def check(self, dt: float, ctrl: Controller | None = None) -> None:
         """Raise UsageError naming the option if T_c or tau_d is not a multiple of dt, if
-        per-observer noise meets a controller without a distributed call, or if a non-ideal
-        model meets a three-dimensional tube (METHODS.md 2.10); if a controller that commands
-        accelerations meets a robot that takes none, or one that needs velocities a robot
-        that has none."""
+        per-observer noise meets a controller without a distributed call, if a controller
+        that commands accelerations meets a robot that takes none, or one that needs
+        velocities a robot that has none. Every model runs on two- and three-dimensional
+        tubes alike (METHODS.md 3.1, 2.10)."""
         self.control_steps(dt)
         self.latency_steps(dt)
         if ctrl is not None and ctrl.command == ACCELERATION and not self.accelerations:
@@ -162,11 +168,6 @@ class RobotModel:
             raise UsageError(
                 f"controller {ctrl.name!r} needs the robots' velocities: --robot-model "
                 f"{self.robot_model} has none (use first-order, double or acceleration)"
-            )
-        if not self.ideal and ctrl is not None and ctrl.dim == 3:
-            raise UsageError(
-                "robot and sensing models (noise, latency, dropouts, control period, lag) are "
-                "not yet available in 3D; run the ideal robot"
             )
         noisy = self.sensing_noise_m > 0 and self.noise_model == "per-observer"
         if noisy and ctrl is not None and DISTRIBUTED not in ctrl.modes:
@@ -233,13 +234,14 @@ def lag_step(
 ) -> tuple[FloatArray, FloatArray]:
     """One step of dv/dt = clip((v_c - v) / tau, a_max) with v_c held: (v(dt), mean v).
 
-    v, v_cmd: (n, 2) [m/s]; tau >= 0 [s], a_max > 0 [m/s^2] (inf: no limit); not both
-    tau = 0 and a_max = inf. The error length E falls linearly at a_max down to the
-    knee tau a_max (time t1), then decays as exp(-t / tau); mean v = v_c - e/E int E / dt,
-    so the position advances by mean v * dt exactly (module docstring).
+    v, v_cmd: (n, d) [m/s], d = 2 or 3; tau >= 0 [s], a_max > 0 [m/s^2] (inf: no limit);
+    not both tau = 0 and a_max = inf. The error length E = |e| (Euclidean: the limit is a
+    ball) falls linearly at a_max down to the knee tau a_max (time t1), then decays as
+    exp(-t / tau); mean v = v_c - e/E int E / dt, so the position advances by mean v * dt
+    exactly (module docstring).
     """
     e = v_cmd - v
-    e0 = np.hypot(e[:, 0], e[:, 1])
+    e0 = row_norms(e)
     knee = tau * a_max if math.isfinite(a_max) else math.inf
     t1 = np.maximum(e0 - knee, 0.0) / a_max  # linear phase [s]; 0 without a limit
     in_linear = t1 >= dt
@@ -268,12 +270,13 @@ def accel_step(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """One step of p_dot = v, v_dot = a with a held: (v(dt), mean v, the a applied).
 
-    v, a: (n, 2) [m/s], [m/s^2]; a is first scaled to length a_max [m/s^2] where longer (a
-    controller's polygon lies inside the disc, so this only takes up solver tolerance).
+    v, a: (n, d) [m/s], [m/s^2], d = 2 or 3; a is first scaled to length a_max [m/s^2]
+    where longer (the ball |a| <= a_max; a controller's polygon lies inside the disc, so
+    this only takes up solver tolerance).
     Exact for piecewise-constant a: v(dt) = v + a dt, mean v = v + a dt / 2, so the
     position advances by v dt + a dt^2 / 2.
     """
-    length = np.hypot(a[:, 0], a[:, 1])
+    length = row_norms(a)
     over = length > a_max
     if over.any():
         a = a.copy()
@@ -282,11 +285,12 @@ def accel_step(
 
 
 class Actuator:
-    """The robots' velocity state under a model, by robot id; :meth:`advance` moves them."""
+    """The robots' velocity state under a model, by robot id, (robots, dim) [m/s] with dim
+    the tube's (2 or 3); :meth:`advance` moves them."""
 
-    def __init__(self, model: RobotModel, robots: int) -> None:
+    def __init__(self, model: RobotModel, robots: int, dim: int = 2) -> None:
         self.model = model
-        self.v = np.zeros((robots, 2))  # at rest
+        self.v = np.zeros((robots, dim))  # at rest
 
     def advance(
         self,
@@ -296,7 +300,7 @@ class Actuator:
         dt: float,
         acceleration: bool = False,
     ) -> tuple[FloatArray, FloatArray]:
-        """New positions (n, 2) [m] of robots ``idx`` at ``p`` under the held command, and
+        """New positions (n, dim) [m] of robots ``idx`` at ``p`` under the held command, and
         their mean velocity over the step [m/s] (the command itself when instant).
 
         cmd: velocities v_c [m/s], or accelerations a [m/s^2] when ``acceleration`` (an

@@ -20,10 +20,11 @@ robots still in the tube (the *active* ones):
    (a coarse step can carry a robot far outside, where l(p) means nothing).
 
 Under a non-ideal ``bench.sim.robots.RobotModel`` (noise, latency, dropouts, a control period,
-actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1); with the ideal model (the
-default) it is the loop above, bit for bit. Where a compiled loop kernel runs the controller
-(``bench.sim.compiled_loop``, 2-D, ``unsupported`` says what; METHODS.md 3.3) the steps run
-in compiled code, bit for bit; else this loop calls a compiled controller (3-D: its frames).
+actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1), on 2-D and 3-D tubes
+alike; with the ideal model (the default) it is the loop above, bit for bit. Where a
+compiled loop kernel runs the controller (``bench.sim.compiled_loop``, 2-D, ``unsupported``
+says what; METHODS.md 3.3) the steps run in compiled code, bit for bit; else this loop calls
+a compiled controller (3-D: its frames).
 
 The run ends when every robot has arrived, at t_max (``timeout``), or when no
 active robot advanced ``STALL_PROGRESS_M`` of arc length within
@@ -186,7 +187,7 @@ class _ClosedLoop:
         return idx[done | left]
 
     def state_velocities(self) -> NDArray[np.float64] | None:
-        """The robots' velocity state by id (M, 2) [m/s]; None: the ideal robot has none."""
+        """The robots' velocity state by id (M, dim) [m/s]; None: the ideal robot has none."""
         return None
 
     def stalled(self, t: float) -> bool:
@@ -220,8 +221,8 @@ class _DisturbedLoop(_ClosedLoop):
         self.seeing = sensing.Perception(
             model, self.p, ctrl.sense_radius, int(scenario.seed or 0), model.latency_steps(dt)
         )
-        self.actuator = robots.Actuator(model, scenario.robots)
-        self.v_cmd = np.zeros((scenario.robots, 2))  # the held command, by robot id
+        self.actuator = robots.Actuator(model, scenario.robots, self.dim)
+        self.v_cmd = np.zeros((scenario.robots, self.dim))  # the held command, by robot id
         # an acceleration-level controller (its commands are accelerations, METHODS.md 4.8)
         self.accelerations = ctrl.command == controllers.ACCELERATION
         self.velocities = ctrl.needs_velocities  # the views carry the robots' velocities
@@ -261,8 +262,8 @@ class _DisturbedLoop(_ClosedLoop):
         self.call_ns.append(t2 - t1)
         self.infos.append(copy.copy(ctrl.last))
         if self.accelerations:
-            return step_checks.check_accelerations(ctrl, v, self.model.a_max_mps2, idx, k)
-        return check_velocities(ctrl, v, self.scenario.v_max[idx], idx, k)
+            return step_checks.check_accelerations(ctrl, v, self.model.a_max_mps2, idx, k, self.dim)
+        return check_velocities(ctrl, v, self.scenario.v_max[idx], idx, k, self.dim)
 
     def _each_robot(
         self, view: sensing.View, vmax: NDArray[np.float64], mine: NDArray[np.intp]
@@ -271,7 +272,7 @@ class _DisturbedLoop(_ClosedLoop):
         ctrl = self.ctrl
         ptr, to, seen = view.links_ptr, view.links_to, view.links_pos
         assert ptr is not None and to is not None and seen is not None
-        out = np.empty((len(mine), 2))
+        out = np.empty((len(mine), self.dim))
         total = controllers.CallInfo()
         for row, a in enumerate(mine.tolist()):
             lo, hi = ptr[a], ptr[a + 1]

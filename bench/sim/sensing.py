@@ -22,6 +22,10 @@ dropouts, and neighbour sets computed from what is perceived:
   true velocities at t - tau_d, kept in a ring beside the positions, without noise; a
   directed view gives each observer its neighbours' as ``links_vel``.
 
+Dimension: everything above is of vectors, for (M, 2) and (M, 3) swarms alike (METHODS.md
+3.1, 2.10): an error N(0, sigma^2 I) has one independent component per coordinate, and the
+sensing radius is a Euclidean one (a ball in 3-D); the 2-D draws and decisions are as ever.
+
 Random streams: ``numpy.random.default_rng(SeedSequence(seed, spawn_key=(k,)))``, one
 per purpose (k = 1 noise, 2 dropouts), so turning dropouts on leaves the noise draws
 as they were, and neither repeats the start jitter of ``Scenario.perturbed(seed)``.
@@ -36,6 +40,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 import controllers
+from bench.sim.metrics import row_norms
 from bench.sim.robots import RobotModel
 from controllers.neighbours import Neighbours, neighbours_from_pairs
 
@@ -51,9 +56,9 @@ class View:
     """The swarm as perceived at one control step.
 
     ids: robot ids in view, increasing (a superset of the robots still in the tube);
-    positions: (n, 2) [m], each robot's perceived own position. Shared views
-    (``links`` None) give every observer these positions and ``neighbours``, the pairs
-    within R; directed views give observer a's neighbours as ``links_to[links_ptr[a] :
+    positions: (n, dim) [m], each robot's perceived own position (dim 2 or 3, the tube's).
+    Shared views (``links`` None) give every observer these positions and ``neighbours``,
+    the pairs within R; directed views give observer a's neighbours as ``links_to[links_ptr[a] :
     links_ptr[a + 1]]`` (view indices) perceived at ``links_pos`` (rows alike).
     """
 
@@ -63,7 +68,7 @@ class View:
     links_ptr: IntArray | None = None
     links_to: IntArray | None = None
     links_pos: FloatArray | None = None
-    velocities: FloatArray | None = None  # (n, 2) [m/s], with ``velocities=True``
+    velocities: FloatArray | None = None  # (n, dim) [m/s], with ``velocities=True``
     links_vel: FloatArray | None = None  # directed views: the neighbours' velocities
 
     @property
@@ -85,7 +90,7 @@ class View:
 class Perception:
     """The perceived swarm under ``model``: :meth:`record` each true state, :meth:`view` it.
 
-    start: (M, 2) true start positions [m]; radius: the controller's sensing radius
+    start: (M, dim) true start positions [m] (dim 2 or 3); radius: the controller's sensing radius
     [m]; seed: the run's seed (0 for the preset's start); latency_steps: tau_d / dt.
     """
 
@@ -116,8 +121,8 @@ class Perception:
         removed: IntArray,
         velocities: FloatArray | None = None,
     ) -> None:
-        """The true state after step k: all positions (M, 2) by id; ids removed at k
-        (arrived, or left the tube); the velocities (M, 2) [m/s] where the model has them."""
+        """The true state after step k: all positions (M, dim) by id; ids removed at k
+        (arrived, or left the tube); the velocities (M, dim) [m/s] where the model has them."""
         self.ring[k % (self.delay + 1)] = positions
         if velocities is not None:
             self.v_ring[k % (self.delay + 1)] = velocities
@@ -172,15 +177,15 @@ class Perception:
             src, dst = src[order], dst[order]
             return src, dst, own[dst]
         reach = self.radius + CANDIDATE_SIGMAS * self.sigma
+        dim = true.shape[1]
         if len(true) < 2:
             empty = np.empty(0, dtype=np.intp)
-            return empty, empty, np.empty((0, 2))
+            return empty, empty, np.empty((0, dim))
         cand = cKDTree(true).query_pairs(reach, output_type="ndarray").astype(np.intp)
         src = np.concatenate([cand[:, 0], cand[:, 1]])
         dst = np.concatenate([cand[:, 1], cand[:, 0]])
         order = np.lexsort((dst, src))
         src, dst = src[order], dst[order]
-        seen = true[dst] + self.sigma * self.noise.standard_normal((len(src), 2))
-        gap = own[src] - seen
-        near = np.hypot(gap[:, 0], gap[:, 1]) <= self.radius
+        seen = true[dst] + self.sigma * self.noise.standard_normal((len(src), dim))
+        near = row_norms(own[src] - seen) <= self.radius
         return src[near], dst[near], seen[near]

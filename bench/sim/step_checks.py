@@ -55,14 +55,15 @@ def check_accelerations(
     a_max: float,
     idx: NDArray[np.intp],
     step: int,
+    dim: int = 2,
 ) -> NDArray[np.float64]:
-    """``a`` as an (M, 2) float array of accelerations [m/s^2] from a controller that commands
-    them (METHODS.md 4.8); :class:`VelocityBoundError` naming the controller, the step and the
-    robot unless every one is finite with |a_i| <= a_max (1 + rtol)."""
+    """``a`` as an (M, dim) float array of accelerations [m/s^2] from a controller that
+    commands them (METHODS.md 4.8); :class:`VelocityBoundError` naming the controller, the
+    step and the robot unless every one is finite with |a_i| <= a_max (1 + rtol)."""
     a = np.asarray(a, dtype=float)
     where = f"controller {ctrl.name!r} at step {step}"
-    if a.shape != (len(idx), 2):
-        raise VelocityBoundError(f"{where} returned shape {a.shape}, expected ({len(idx)}, 2)")
+    if a.shape != (len(idx), dim):
+        raise VelocityBoundError(f"{where} returned shape {a.shape}, expected ({len(idx)}, {dim})")
     norm = metrics.row_norms(a)
     bad = np.flatnonzero(~np.isfinite(norm) | (norm > a_max * (1.0 + SPEED_RTOL)))
     if bad.size:
