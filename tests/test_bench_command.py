@@ -293,6 +293,33 @@ def test_the_robustness_set_runs_in_the_plans_loop_impl() -> None:
     assert in_loop_impl(own, "compiled")[0].impl == "python"
 
 
+def test_full_adds_helix_3d_robustness_rows_and_the_default_plan_does_not() -> None:
+    """FULL's 3-D set runs apf and cbf-distributed (compiled controllers, python loops) on
+    helix-3d at the 2-D set's levels and seeds, first (the costliest runs); DEFAULT has no
+    3-D robustness rows (a helix-3d run costs seconds: 500 would overrun its budget)."""
+    from bench.job import robustness_phase
+    from bench.job.plan import in_loop_impl
+    from bench.robustness import AXES, robustness_cells
+
+    assert robustness_phase.bench_set_3d(DEFAULT) is None
+    assert "helix-3d" not in {c.scenario for c in robustness_phase.bench_cells(DEFAULT)}
+    cells = robustness_phase.bench_cells(FULL)
+    helix = [c for c in cells if c.scenario == "helix-3d"]
+    assert FULL.three_d.robustness_scenarios == ("helix-3d",)
+    assert cells[: len(helix)] == helix  # first
+    assert {(c.controller, c.impl) for c in helix} == {
+        ("apf", "compiled"),
+        ("cbf-distributed", "compiled"),
+    }
+    points: dict[tuple[Any, ...], set[int]] = {}
+    for c in helix:
+        points.setdefault((c.controller, c.robot, c.dt), set()).add(int(c.seed))
+    assert len(points) == 2 * (1 + 4 * len(AXES))
+    assert all(seeds == set(range(FULL.robustness_seeds)) for seeds in points.values())
+    flat = in_loop_impl(robustness_cells(robustness_phase.bench_set(FULL)), FULL.loop_impl)
+    assert cells[len(helix) :] == flat  # the 2-D set as before
+
+
 def fake_safety_row(cell: Any) -> list[dict[str, Any]]:
     """A safety row without a run: everyone arrives, a CBF makes 100 feasible solves."""
     row = {**cell.key(), **{c: 0 for c in schema.SAFETY.measures}}

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
+import re
 
 import pandas as pd
 import pytest
 
-from bench import cli, robustness
+from bench import cli, files, robustness
 from bench.intervals import clopper_pearson
 from bench.report.robustness import robustness_section
 from bench.robustness import RobustnessCell, RobustnessPlan
@@ -211,3 +212,46 @@ def test_per_observer_noise_leaves_cbf_central_out():
     noisy = [c for c in robustness.robustness_cells(plan) if c.robot.sensing_noise_m > 0]
     assert {c.controller for c in noisy} == {"apf"}
     assert robustness.left_out(plan) == ["cbf-central at sensing noise 0.01 m"]
+
+
+# -- three-dimensional scenarios (METHODS.md 2.10, 3.1) ---------------------------------------
+def test_robustness_command_runs_a_3d_scenario(tmp_path, capsys):
+    """`tubebench robustness --scenarios helix-3d`: rows for every model, the summary, the
+    figure and REPORT.md's section with its 3-D note."""
+    out = tmp_path / "r3"
+    args = ["robustness", "--scenarios", "helix-3d", "--controllers", "apf"]
+    args += ["--sensing-noise", "0.01", "--dropout", "0.2", "--a-max", "5", "--tau", "0.1"]
+    args += ["--seeds", "1", "--t-max", "0.3", "--jobs", "1", "--no-progress", "--out", str(out)]
+    assert cli.main(args) == 0
+    df = table_file.read(out / "robustness.csv", schema.ROBUSTNESS)
+    assert len(df) == 5 and set(df["scenario"]) == {"helix-3d"}
+    assert set(df["robot_model"]) == {"single", "double", "first-order"}
+    assert (df["path_length_m"] > 0).all()
+    summary = pd.read_csv(out / "robustness_summary.csv")
+    assert set(summary["axis"]) == {"ideal", "sensing-noise", "dropout", "a-max", "tau"}
+    assert (out / "figures" / "robustness.png").stat().st_size > 10_000
+    text = robustness_section(out)
+    assert "| helix-3d | apf" in text and "`helix-3d` is three-dimensional" in text
+
+
+def test_report_and_figure_take_2d_and_3d_scenarios_together(tmp_path):
+    from bench.report import robustness_figure
+    from bench.report.robustness import three_d_scenarios
+
+    rows = []
+    for scen in ("tello-lab", "helix-3d"):
+        for model in (IDEAL, AXIS_OF["latency"], AXIS_OF["a-max"]):
+            rows.append({**_row(model), "scenario": scen, "controller": "apf", "relax": "-"})
+    df = _frame(rows)
+    assert three_d_scenarios(["tello-lab", "helix-3d", "no-such-scenario"]) == ["helix-3d"]
+    summary = summarize(df)
+    written = robustness_figure.write_figures(summary, tmp_path)
+    names = sorted(p.name for p in written)
+    assert names == ["robustness-helix-3d.png", "robustness-tello-lab.png", "robustness.png"]
+    fig = robustness_figure.robustness_figure(summary)
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert "apf, helix-3d (3-D)" in labels and "apf, tello-lab" in labels
+    files.write_csv(tmp_path / "robustness.csv", schema.sort(df, schema.ROBUSTNESS))
+    text = robustness_section(tmp_path)
+    assert re.search(r"\| helix-3d +\| apf", text) and re.search(r"\| tello-lab +\| apf", text)
+    assert "`helix-3d` is three-dimensional" in text and "`tello-lab`" not in text

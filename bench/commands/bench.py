@@ -162,7 +162,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         action="store_true",
         help=f"the default plan and its heavy parts ({FULL.repeats} passes of the scaling "
         "series; cbf-central's own states and its naive all-pairs form up to M = 1000; the "
-        "robustness set on paper-sine too, every controller; cbf-central on helix-3d; the "
+        "robustness set on paper-sine too, every controller, and on helix-3d (apf and "
+        "cbf-distributed); cbf-central on helix-3d; the "
         "python free check); no time budget; "
         "resumes a default run in the same --out, so the report shows both (make "
         "bench-full)",

@@ -45,7 +45,10 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   ideal robot and four levels of each of the six disturbance axes, ``robustness_seeds``
   (10) seeds each (:mod:`bench.job.robustness_phase`): the default plan runs apf and
   cbf-distributed on gazebo-waypoints (500 compiled closed loops), ``FULL`` every
-  controller on gazebo-waypoints and paper-sine;
+  controller on gazebo-waypoints and paper-sine, and apf and cbf-distributed on helix-3d
+  (``ThreeD.robustness_scenarios``: 500 python loops calling the compiled 3-D controllers,
+  3.5-8 s a run on the loaded 2-core AMD EPYC, about 20 minutes on 2 cores: kept out of
+  the default plan);
 - safety (all cores): the costliest runs start first; the seeds beyond the first
   two run only while they are predicted to end before the deadline
   (:func:`bench.job.safety_phase.run_safety`), so a slower machine leaves seeds
@@ -144,7 +147,9 @@ class ThreeD:
     the implementations timed (each controller in those it has); qp_min_robots: the QP
     controllers are always timed up to this M, beyond it by the QP scaling rule; seeds:
     of apf and cbf-distributed on each safety scenario, central_seeds: of cbf-central
-    (python: a helix-3d run costs it tens of seconds)."""
+    (python: a helix-3d run costs it tens of seconds); robustness_scenarios: the 3-D
+    scenarios of the robustness set (``bench.job.robustness_phase``; none: no 3-D rows),
+    run for ``robustness_controllers`` with the 2-D set's levels and seeds."""
 
     robots: tuple[int, ...]
     states: int
@@ -154,6 +159,9 @@ class ThreeD:
     safety_scenarios: tuple[str, ...]
     seeds: int
     central_seeds: int
+    robustness_scenarios: tuple[str, ...] = ()
+    # cbf-central's 3-D loop is python (its compiled call is 2-D): 250 runs of tens of s
+    robustness_controllers: tuple[str, ...] = ("apf", "cbf-distributed")
 
 
 @dataclass(frozen=True)
@@ -397,6 +405,7 @@ FULL = replace(
         DEFAULT.three_d,  # type: ignore[type-var]
         seeds=defaults.SAFETY_SEEDS,
         central_seeds=3,
+        robustness_scenarios=("helix-3d",),
     ),
 )
 

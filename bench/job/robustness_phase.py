@@ -8,9 +8,13 @@ in Python, ``FULL`` adds it) with their default relaxation, four levels per dist
 axis (``LEVELS``; the control period at the scenario's dt, not the fine step of the
 step-size study) and the ideal reference, for ``plan.robustness_seeds`` seeds (10), on
 all cores, every controller in ``plan.loop_impl`` where it has it
-(``bench.job.plan.in_loop_impl``). The full grid, every relaxation form and the margin
-search are ``tubebench robustness`` (``make bench-full``). Then ``robustness_summary.csv``
-and ``figures/robustness.png``; REPORT.md's section is ``bench.report.robustness``.
+(``bench.job.plan.in_loop_impl``). The three-dimensional set's
+``ThreeD.robustness_scenarios`` (``FULL``: helix-3d; the default plan none) run the same
+levels and seeds for ``ThreeD.robustness_controllers`` (apf and cbf-distributed: python
+loops calling their compiled 3-D controllers, METHODS.md 2.10), into the same table. The
+full grid, every relaxation form and the margin search are ``tubebench robustness``
+(``make bench-full``). Then ``robustness_summary.csv`` and ``figures/robustness.png``;
+REPORT.md's section is ``bench.report.robustness``.
 """
 
 from __future__ import annotations
@@ -33,11 +37,24 @@ SCENARIO_DT = 0.01  # the dt of both scenarios: the control-period axis runs at 
 
 def bench_set(plan: BenchPlan) -> Any:
     """The ``bench.robustness.RobustnessPlan`` of the bench's robustness set."""
+    return _set(plan, plan.robustness_scenarios, plan.robustness_controllers)
+
+
+def bench_set_3d(plan: BenchPlan) -> Any | None:
+    """The ``RobustnessPlan`` of the three-dimensional set's robustness scenarios (the
+    levels and seeds of :func:`bench_set`); None where the plan has none."""
+    td = plan.three_d
+    if td is None or not td.robustness_scenarios:
+        return None
+    return _set(plan, td.robustness_scenarios, td.robustness_controllers)
+
+
+def _set(plan: BenchPlan, scenarios: tuple[str, ...], controllers: tuple[str, ...]) -> Any:
     from bench import robustness
 
     return robustness.RobustnessPlan(
-        scenarios=plan.robustness_scenarios,
-        controllers=plan.robustness_controllers,
+        scenarios=scenarios,
+        controllers=controllers,
         relax=(),
         levels=dict(LEVELS),
         fine_dt=SCENARIO_DT,
@@ -46,18 +63,30 @@ def bench_set(plan: BenchPlan) -> Any:
     )
 
 
+def bench_cells(plan: BenchPlan) -> list[Any]:
+    """Every cell of the phase, in the plan's loop impl: the 3-D set's, then the 2-D set's
+    (none without ``robustness_scenarios``); UsageError before any run if a level does not
+    fit a scenario's dt."""
+    from bench import robustness
+
+    cells: list[Any] = []  # the 3-D set first: its runs are the costliest (python loops)
+    sets = [bench_set_3d(plan), bench_set(plan) if plan.robustness_scenarios else None]
+    for rplan in sets:
+        if rplan is not None:
+            robustness.check_plan(rplan)
+            cells += in_loop_impl(robustness.robustness_cells(rplan), plan.loop_impl)
+    return cells
+
+
 def run_robustness(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> dict[str, Any]:
     """Phase 4; returns what ``bench.json`` records of it."""
-    from bench import robustness
     from bench.report import robustness_figure
     from bench.robustness import outputs
     from bench.tables import schema, sweep
 
-    if not plan.robustness_scenarios:  # the default plan: make bench-full runs it
+    cells = bench_cells(plan)
+    if not cells:  # a plan without a robustness set
         return {"cells": 0, "cells_run": 0, "skipped": "not in this plan", "failed": []}
-    rplan = bench_set(plan)
-    robustness.check_plan(rplan)
-    cells = in_loop_impl(robustness.robustness_cells(rplan), plan.loop_impl)
     res = sweep.run_sweep(
         cells, schema.ROBUSTNESS, out / "robustness.csv", jobs=jobs, progress=progress
     )
@@ -69,7 +98,7 @@ def run_robustness(plan: BenchPlan, out: Path, jobs: int, progress: bool) -> dic
         "cells": res.total,
         "cells_run": res.done,
         "cells_skipped": res.skipped,
-        "seeds": rplan.seeds,
+        "seeds": plan.robustness_seeds,
         "written": [str(p) for p in written],
         "failed": [f"{f.key}: {f.error}" for f in res.failed],
     }

@@ -3,13 +3,16 @@
 From ``robustness.csv`` (``bench.robustness.summary``): where each configuration first
 fails under each disturbance axis, the ideal reference, one table per axis (success
 k/n with its Clopper-Pearson interval, margins, penetration, progress, arrival, stalls,
-chatter rate), the margin search when it was run, and ``figures/robustness.png``.
+chatter rate), the margin search when it was run, and ``figures/robustness.png``. A
+three-dimensional scenario (METHODS.md 2.10) has its rows like any other, and a note of
+what its robot models are there (METHODS.md 3.1, "Dimension").
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -27,6 +30,37 @@ def _axis_name(axis: str) -> str:
     if axis == PER_OBSERVER:
         return "sensing noise (per-observer) [m]"
     return AXES[axis].label if axis in AXES else axis
+
+
+def three_d_scenarios(names: Any) -> list[str]:
+    """The three-dimensional scenarios among ``names`` (presets and TOML files; a name no
+    longer known is left out), in their order."""
+    from bench.sim import scenarios
+    from bench.sim.scenario_checks import ScenarioError
+
+    out = []
+    for name in dict.fromkeys(names):
+        try:
+            dim = scenarios.get(name).positions.shape[1]
+        except ScenarioError:
+            continue
+        if dim == 3:
+            out.append(name)
+    return out
+
+
+def _three_d_note(summary: pd.DataFrame) -> str:
+    found = three_d_scenarios(summary["scenario"])
+    if not found:
+        return ""
+    names = ", ".join(f"`{n}`" for n in found)
+    return (
+        f"{names} {'is' if len(found) == 1 else 'are'} three-dimensional (METHODS.md 2.10): "
+        "the same robot models in 3-D, the sensing noise with three components, the "
+        "acceleration limit a ball |a| <= a_max, the sensing radius a ball; its runs are "
+        "python loops (the compiled closed loop is 2-D), calling the compiled 3-D "
+        "controllers where the row's impl is compiled (METHODS.md 3.1).\n"
+    )
 
 
 def _k_of_n(r: pd.Series, interval: bool = True) -> str:
@@ -232,6 +266,9 @@ def robustness_section(run_dir: Path) -> str:
         "failure rate of 71 %, 10/10 of 31 %). Margins: mean ± half width of the 95 % t "
         "interval (worst seed); below 0 is a violation, within 1e-6 m prints as 0.\n"
     )
+    note = _three_d_note(summary)
+    if note:
+        out.append(note)
     out.append("### Where each configuration first fails\n")
     out.append(_breaks_table(summary))
     ref = summary[summary["axis"] == "ideal"]

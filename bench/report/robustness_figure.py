@@ -6,7 +6,8 @@ and no violation) with its Clopper-Pearson interval, min pair and boundary margi
 progress speed along the tube, last arrival (runs where everyone arrived). One line
 per configuration (colour) and scenario (line style); the ideal robot at the
 scenario's dt is the hollow marker at x = 0 (control period: at T_c = dt). The
-acceleration limit is plotted as 1 / a_max, so that x = 0 is "no limit" there too.
+acceleration limit is plotted as 1 / a_max, so that x = 0 is "no limit" there too. A
+three-dimensional scenario is drawn like any other, "(3-D)" in its legend entry.
 Margin-search rows (margin > 0) are not drawn. Styles: :mod:`bench.report.style`.
 """
 
@@ -20,6 +21,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from bench import files
+from bench.report.robustness import three_d_scenarios
 from bench.report.style import LIMIT_COLOR, new_figure, styled
 from bench.robustness.plan import AXES, config_text
 from bench.robustness.summary import AXIS_ORDER, PER_OBSERVER
@@ -75,6 +77,7 @@ def robustness_figure(summary: pd.DataFrame) -> Figure:
         )
     )
     scen = list(dict.fromkeys(rows["scenario"]))
+    solid = set(three_d_scenarios(scen))  # marked "(3-D)" in the legend (METHODS.md 2.10)
     colors = {c: f"C{i % 10}" for i, c in enumerate(configs)}
     fig = new_figure(3.1 * len(MEASURES), 2.5 * max(1, len(axes_run)) + 0.8)
     grid = np.atleast_2d(fig.subplots(max(1, len(axes_run)), len(MEASURES), squeeze=False))
@@ -104,7 +107,7 @@ def robustness_figure(summary: pd.DataFrame) -> Figure:
                     ms=4,
                     lw=1.2,
                     capsize=2,
-                    label=f"{cfg}, {scenario}",
+                    label=f"{cfg}, {scenario}" + (" (3-D)" if scenario in solid else ""),
                     **style,
                 )
                 if len(base):

@@ -183,11 +183,21 @@ def robustness_cells(plan: RobustnessPlan, margin: float | None = None) -> list[
 
 
 _COST = {"apf": 1.0, "cbf-central": 2.0, "cbf-distributed": 1.5}  # rough, for packing
+# a 3-D scenario's loop runs in Python (METHODS.md 2.10): several times a 2-D run
+_COST_3D = 5.0
 
 
 def _cost(cell: RobustnessCell) -> float:
     fine = 10.0 if cell.dt is not None else 1.0
-    return _COST.get(cell.controller, 2.0) * fine * (2.0 if cell.scenario == "paper-sine" else 1.0)
+    scen = 2.0 if cell.scenario == "paper-sine" else _COST_3D if _is_3d(cell.scenario) else 1.0
+    return _COST.get(cell.controller, 2.0) * fine * scen
+
+
+@functools.lru_cache(maxsize=64)
+def _is_3d(name: str) -> bool:
+    from bench.sim import scenarios
+
+    return name in scenarios.names3d()
 
 
 def left_out(plan: RobustnessPlan) -> list[str]:
