@@ -47,8 +47,8 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   cbf-distributed on gazebo-waypoints (500 compiled closed loops), ``FULL`` every
   controller on gazebo-waypoints and paper-sine, and apf and cbf-distributed on helix-3d
   (``ThreeD.robustness_scenarios``: 500 python loops calling the compiled 3-D controllers,
-  3.5-8 s a run on the loaded 2-core AMD EPYC, about 20 minutes on 2 cores: kept out of
-  the default plan);
+  3.5-8 s a run on the loaded 2-core AMD EPYC, dropouts up to 6.5x that, some 30-35
+  minutes on 2 cores: kept out of the default plan);
 - safety (all cores): the costliest runs start first; the seeds beyond the first
   two run only while they are predicted to end before the deadline
   (:func:`bench.job.safety_phase.run_safety`), so a slower machine leaves seeds
