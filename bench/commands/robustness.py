@@ -43,9 +43,11 @@ default grid):
   --tau             first-order lag [s]                    (default {_grid("tau")})
   --a-max           double integrator, tau = 0 [m/s^2]     (default {_grid("a-max")})
 
-The ideal robot at the scenario's dt is every axis's reference. Metrics use
-the true positions; the seed draws the start (0: the preset's), the noise and
-the dropouts. Also written: robustness_summary.csv (per axis and level: success
+The ideal robot at the scenario's dt is every axis's reference. Every axis
+runs on three-dimensional scenarios too (helix-3d, 3-D TOML files: python
+loops; the acceleration limit a ball). Metrics use the true positions; the
+seed draws the start (0: the preset's), the noise and the dropouts. Also
+written: robustness_summary.csv (per axis and level: success
 = all arrived and no violation, k/n with its Clopper-Pearson 95 % interval;
 margins with t intervals; deepest penetration; progress speed; last arrival;
 stalls; chatter rate) and figures/robustness.png (one row per axis).
