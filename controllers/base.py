@@ -160,6 +160,10 @@ class Controller:
         by the runner before a run on an acceleration-commanded robot; no-op here (the
         order-2 CBF-QPs take them where not given as parameters)."""
 
+    def bind_hold(self, hold_s: float) -> None:
+        """How long the runner holds each command [s] (dt or the control period), told
+        before a run; no-op here (the 3-D CBF-QPs' tube rows guard it, METHODS.md 4.7)."""
+
     # -- public calls -------------------------------------------------------
     def velocities(
         self,

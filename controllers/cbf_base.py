@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from numbers import Real
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -101,6 +102,7 @@ class CBFBase(Controller):
                     f"{self.name}: cbf_sense must exceed 2 r_s = {2 * self.r_s} m, "
                     f"got {o['cbf_sense']}"
                 )
+        self._hold_given = o["hold_s"] is not None
         o["hold_s"] = _hold(self.name, o["hold_s"], self.dim)
         self.options = o
         checked_r_s_prime(self.name, tube, self.r_s, self.r_a)  # the robots' own radius
@@ -141,6 +143,29 @@ class CBFBase(Controller):
         self.order = 1
         self.o2: Any = None
         cbf_order2.setup(self)
+
+    def bind_hold(self, hold_s: float) -> None:
+        """On a 3-D tube the tube rows guard the run's command hold (METHODS.md 4.7): taken
+        where hold_s was not given; a given hold_s shorter than it is a ControllerError."""
+        if self.dim != 3 or hold_s == self.rows.hold_s:
+            return
+        if self._hold_given:
+            if self.rows.hold_s and self.rows.hold_s < hold_s * (1.0 - 1e-9):
+                raise ControllerError(
+                    f"{self.name}: hold_s = {self.rows.hold_s:g} s guards a shorter command "
+                    f"hold than this run's {hold_s:g} s (dt or the control period): pass "
+                    f"hold_s={hold_s:g} or leave it out (METHODS.md 4.7)"
+                )
+            return
+        self.options["hold_s"] = hold_s
+        self.rows = replace(self.rows, hold_s=hold_s)
+        for builder in (self.builder, getattr(self, "rest_builder", None)):
+            if builder is not None:
+                builder.params = self.rows
+        self.recovery_builder.params = self.rows.with_relax("l1")
+        compiled = getattr(self, "compiled", None)
+        if compiled is not None:
+            compiled.set_hold(hold_s)
 
     def bind_robot(self, a_max: float, period_s: float) -> None:
         """order=2: the robot's a_max and control period, where not given (METHODS.md 4.8)."""

@@ -61,7 +61,7 @@ CBF_CENTRAL = {
     "dense_max": 32,
 }
 # hold_s: the command hold the 3-D tube rows guard (METHODS.md 4.7, "The held command"):
-# every preset's integration step dt [s]; the runner refuses a run that holds longer.
+# every preset's integration step dt [s]; a run sets it to its own hold unless given.
 HOLD_S = 0.01
 DENSE_SOLVER = "daqp"  # the solver of decompose's dense components
 # A component is *free* when every row holds at x0 = (v_hat, 0) to this [row units]: x0 is

@@ -13,7 +13,6 @@ import pytest
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
 import controllers
-from bench.errors import UsageError
 from bench.sim import runner, scenarios
 from controllers import ControllerError
 from controllers.apf3d import normal_of
@@ -258,9 +257,10 @@ def test_guarded_tube_row_keeps_the_discrete_barrier_condition() -> None:
     assert abs(h0) < 1e-9 and h1 < -5e-5  # 0.5 dt^2 v^2 kappa_w = 7.0e-5 m
 
 
-def test_hold_s_is_checked() -> None:
-    """hold_s: a number >= 0 in 3-D (0 gives the unguarded rows), only 0 in the plane; a
-    run that holds a command longer than hold_s is refused, naming the parameter."""
+def test_hold_s_is_checked_and_bound_to_the_run() -> None:
+    """hold_s: a number >= 0 in 3-D (0 gives the unguarded rows), only 0 in the plane; not
+    given, a run binds it to its command hold (dt or the control period); given shorter
+    than that, the run is refused naming the parameter."""
     t = presets3d.get("helix-3d")
     assert controllers.create("cbf-central", tube=t, r_s=R_S, r_a=R_A, hold_s=0).rows.hold_s == 0
     for bad in (-0.01, "x", math.inf, True):
@@ -272,9 +272,19 @@ def test_hold_s_is_checked() -> None:
     with pytest.raises(ControllerError, match="hold_s guards the tube rows of a three-dim"):
         plane.controller("cbf-distributed", hold_s=0.01)
     sc = scenarios.get("helix-3d")
-    with pytest.raises(UsageError, match=r"holds each command 0.02 s.*--param hold_s=0.02"):
-        runner.run(sc, sc.controller("cbf-central"), dt=0.02, t_max=0.1)
-    runner.run(sc, sc.controller("cbf-central", hold_s=0.02), dt=0.02, t_max=0.04)
+    for name, kw in (("cbf-central", {}), ("cbf-central", {"impl": "compiled"})):
+        ctrl = sc.controller(name, **kw)
+        runner.run(sc, ctrl, dt=0.02, t_max=0.04)
+        assert ctrl.rows.hold_s == ctrl.describe()["hold_s"] == 0.02
+        assert (
+            ctrl.recovery_builder.params.hold_s == 0.02 and ctrl.rest_builder.params.hold_s == 0.02
+        )
+    ctrl = sc.controller("cbf-distributed", impl="compiled")
+    runner.run(sc, ctrl, dt=0.02, t_max=0.04)
+    assert ctrl.compiled.C.hold_half == 0.01 and ctrl.builder.params.hold_s == 0.02
+    with pytest.raises(ControllerError, match=r"hold_s = 0.01 s guards a shorter .* 0.02 s"):
+        runner.run(sc, sc.controller("cbf-central", hold_s=0.01), dt=0.02, t_max=0.1)
+    runner.run(sc, sc.controller("cbf-central", hold_s=0.03), dt=0.02, t_max=0.04)  # longer: kept
 
 
 # -- the QPs against an independent cvxpy formulation -----------------------------------------

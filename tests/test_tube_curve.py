@@ -134,3 +134,23 @@ def test_bad_widths() -> None:
         SampledWidth([0.0, 5.0], [-1.0, -1.0], [1.0, math.nan])
     with pytest.raises(TubeError, match="start at 0 and increase"):
         SampledWidth([0.0, 5.0, 4.0], [-1.0] * 3, [1.0] * 3)
+
+
+def test_sine_speed_is_the_source_s_to_the_bit() -> None:
+    """``Curve.sine`` passes its speed alone to the Gauss-Legendre lengths; the curve built
+    from the full source (no ``speed``) has the same knots and pieces, to the bit."""
+    a, period, x_end = 2.0, 30.0, 95.0
+    fast = Curve.sine(a, period, x_end)
+    w = 2.0 * math.pi / period
+
+    def fn(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        sin, cos = np.sin(w * x), np.cos(w * x)
+        c1 = np.column_stack([np.ones_like(x), a * w * cos])
+        return np.column_stack([x, a * sin]), c1, np.column_stack([0 * x, -a * w * w * sin])
+
+    slow = Curve.from_function(fn, 0.0, x_end)
+    assert fast.knots().tobytes() == slow.knots().tobytes()
+    assert fast.row_table().tobytes() == slow.row_table().tobytes()
+    u = np.linspace(-1.0, 100.0, 1001)
+    speed = np.hypot(1.0, a * w * np.cos(w * u))
+    assert speed.tobytes() == np.hypot(*fn(u)[1].T).tobytes()

@@ -35,6 +35,8 @@ from tube.tables import CurveTable, frozen
 FloatArray = NDArray[np.float64]
 # A source curve: u (N,) -> c(u), dc/du, d2c/du2, each (N, 2).
 Source = Callable[[FloatArray], tuple[FloatArray, FloatArray, FloatArray]]
+# Its speed |dc/du| alone, u (N,) -> (N,): np.hypot of the source's dc/du, the same bits.
+Speed = Callable[[FloatArray], FloatArray]
 
 KNOT_SPACING = 0.1  # target arc length between knots [m]
 MIDPOINT_TOL = 1e-10  # largest allowed interpolant-to-source distance at a piece midpoint [m]
@@ -69,11 +71,16 @@ def _chord_parameter(pts: FloatArray, what: str) -> FloatArray:
     return np.concatenate(([0.0], np.cumsum(chord)))
 
 
-def _gauss_length(source: Source, ua: FloatArray, ub: FloatArray) -> FloatArray:
+def _speed_of(source: Source) -> Speed:
+    """|dc/du| of a source from its full evaluation."""
+    return lambda u: np.hypot(*source(u)[1].T)
+
+
+def _gauss_length(speed_fn: Speed, ua: FloatArray, ub: FloatArray) -> FloatArray:
     """Arc length of the source from ua to ub, per interval, by Gauss-Legendre [m]."""
     half = 0.5 * (ub - ua)
     u = (0.5 * (ua + ub))[:, None] + half[:, None] * _GL_X
-    speed = np.hypot(*source(u.ravel())[1].T).reshape(u.shape)
+    speed = speed_fn(u.ravel()).reshape(u.shape)
     return half * (speed @ _GL_W)
 
 
@@ -123,12 +130,17 @@ class Curve:
     ``description`` says where it came from.
     """
 
-    def __init__(self, source: Source, breaks: ArrayLike, description: str) -> None:
+    def __init__(
+        self, source: Source, breaks: ArrayLike, description: str, speed: Speed | None = None
+    ) -> None:
+        """``speed``: the source's |dc/du| alone (bit for bit np.hypot of its dc/du), for the
+        Gauss-Legendre lengths; None: from ``source``."""
         self.description = description
         u_breaks = np.asarray(breaks, dtype=float)
         if u_breaks.ndim != 1 or len(u_breaks) < 2 or np.any(np.diff(u_breaks) <= 0):
             raise TubeError(f"{description}: parameter break points must increase")
-        s, coef, c, t, self._source_breaks = self._fit(source, u_breaks)
+        speed_fn = _speed_of(source) if speed is None else speed
+        s, coef, c, t, self._source_breaks = self._fit(source, speed_fn, u_breaks)
         self.length = float(s[-1])  # L [m]
         self._breaks = s
         # Extension pieces: row 0 for s < 0 (origin 0), row N + 1 for s > L (origin L):
@@ -175,7 +187,7 @@ class Curve:
 
     @staticmethod
     def _fit(
-        source: Source, u_breaks: FloatArray
+        source: Source, speed_fn: Speed, u_breaks: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
         """Knots s_k, quintic rows, c and t_c at the knots, and s of the source's breaks.
 
@@ -198,13 +210,13 @@ class Curve:
             if speed.min() <= 1e-12 * max(1.0, float(speed.max())):
                 k = int(np.argmin(speed))
                 raise TubeError(f"curve: zero speed (a cusp) at ({c[k, 0]:.6g}, {c[k, 1]:.6g})")
-            h = _gauss_length(source, u[:-1], u[1:])
+            h = _gauss_length(speed_fn, u[:-1], u[1:])
             s = np.concatenate(([0.0], np.cumsum(h)))
             tangent = c1 / speed[:, None]
             normal_acc = c2 - np.sum(c2 * tangent, axis=1)[:, None] * tangent
             coef = _quintic_rows(c, tangent, normal_acc / speed[:, None] ** 2, h)
             u_mid = 0.5 * (u[:-1] + u[1:])
-            tau = _gauss_length(source, u[:-1], u_mid)
+            tau = _gauss_length(speed_fn, u[:-1], u_mid)
             err = np.hypot(*(horner(coef.T, tau)[0] - source(u_mid)[0].T))
             bad = np.unique(piece[err > MIDPOINT_TOL + 8e-16 * float(np.abs(c).max())])
             if not bad.size:
@@ -221,16 +233,19 @@ class Curve:
         u_end: float,
         breaks: ArrayLike | None = None,
         description: str = "parametric curve",
+        speed: Speed | None = None,
     ) -> Curve:
         """Curve u -> fn(u) for u in [u_start, u_end]; fn returns c, dc/du, d2c/du2 (N, 2).
 
         ``breaks``: interior parameters where d3c/du3 may jump (keeps the fit accurate).
+        ``speed``: |dc/du| alone, the same bits as np.hypot of fn's dc/du (None: from fn).
         """
         if not (math.isfinite(u_start) and math.isfinite(u_end) and u_end > u_start):
             raise TubeError(f"{description}: need finite u_start < u_end, got {u_start}, {u_end}")
         inner = np.asarray([] if breaks is None else breaks, dtype=float)
         inner = inner[(inner > u_start) & (inner < u_end)]
-        return cls(fn, np.unique(np.concatenate(([u_start, u_end], inner))), description)
+        u_breaks = np.unique(np.concatenate(([u_start, u_end], inner)))
+        return cls(fn, u_breaks, description, speed)
 
     @classmethod
     def sine(cls, amplitude: float, period: float, x_end: float, x_start: float = 0.0) -> Curve:
@@ -248,8 +263,11 @@ class Curve:
             c2[:, 0], c2[:, 1] = 0.0, -amplitude * w * w * sin
             return c, c1, c2
 
+        def speed(x: FloatArray) -> FloatArray:  # np.hypot(*c1.T) of fn: the same bits
+            return np.hypot(1.0, amplitude * w * np.cos(w * x))
+
         text = f"sine y = {amplitude:g} sin(2 pi x / {period:g}), x in [{x_start:g}, {x_end:g}]"
-        return cls.from_function(fn, x_start, x_end, description=text)
+        return cls.from_function(fn, x_start, x_end, description=text, speed=speed)
 
     @classmethod
     def from_waypoints(cls, waypoints: ArrayLike) -> Curve:

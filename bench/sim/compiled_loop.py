@@ -145,7 +145,7 @@ def run_steps(
         if status == kernel.BAD_VELOCITY:
             _raise_velocity(loop, kern)
         if bar is not None:
-            bar.set_postfix(active=kern.active, refresh=False)
+            bar.set_postfix_str(f"active={kern.active}", refresh=False)  # not 1e+5
             bar.update(min(kern.done * dt, t_max) - bar.n)
     loop.idx = kern.state.idx[: kern.active].astype(np.intp)
     loop.t_ref = float(kern.state.t_ref[0])

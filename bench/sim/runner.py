@@ -19,11 +19,11 @@ robots still in the tube (the *active* ones):
    *left the tube*: it is removed too, counted in ``left_tube`` and never as arrived
    (a coarse step can carry a robot far outside, where l(p) means nothing).
 
-Under a non-ideal ``bench.sim.robots.RobotModel`` (noise, latency, dropouts, a control period,
-actuator lag) the loop is :class:`_DisturbedLoop` (METHODS.md 3.1); with the ideal model (the
-default) it is the loop above, bit for bit. Where a compiled loop kernel runs the controller
-(``bench.sim.compiled_loop``, 2-D, ``unsupported`` says what; METHODS.md 3.3) the steps run
-in compiled code, bit for bit; else this loop calls a compiled controller (3-D: its frames).
+A non-ideal ``bench.sim.robots.RobotModel`` (noise, latency, dropouts, a control period,
+lag) runs :class:`_DisturbedLoop` (METHODS.md 3.1; 2-D and 3-D), the ideal one the loop
+above. Where a compiled loop kernel runs the controller (``bench.sim.compiled_loop``, 2-D;
+METHODS.md 3.3) the steps run in compiled code, bit for bit; else this loop calls a
+compiled controller (3-D: its frames).
 
 The run ends when every robot has arrived, at t_max (``timeout``), or when no
 active robot advanced ``STALL_PROGRESS_M`` of arc length within
@@ -186,7 +186,7 @@ class _ClosedLoop:
         return idx[done | left]
 
     def state_velocities(self) -> NDArray[np.float64] | None:
-        """The robots' velocity state by id (M, 2) [m/s]; None: the ideal robot has none."""
+        """The robots' velocity state by id (M, dim) [m/s]; None: the ideal robot has none."""
         return None
 
     def stalled(self, t: float) -> bool:
@@ -220,8 +220,8 @@ class _DisturbedLoop(_ClosedLoop):
         self.seeing = sensing.Perception(
             model, self.p, ctrl.sense_radius, int(scenario.seed or 0), model.latency_steps(dt)
         )
-        self.actuator = robots.Actuator(model, scenario.robots)
-        self.v_cmd = np.zeros((scenario.robots, 2))  # the held command, by robot id
+        self.actuator = robots.Actuator(model, scenario.robots, self.dim)
+        self.v_cmd = np.zeros((scenario.robots, self.dim))  # the held command, by robot id
         # an acceleration-level controller (its commands are accelerations, METHODS.md 4.8)
         self.accelerations = ctrl.command == controllers.ACCELERATION
         self.velocities = ctrl.needs_velocities  # the views carry the robots' velocities
@@ -261,8 +261,8 @@ class _DisturbedLoop(_ClosedLoop):
         self.call_ns.append(t2 - t1)
         self.infos.append(copy.copy(ctrl.last))
         if self.accelerations:
-            return step_checks.check_accelerations(ctrl, v, self.model.a_max_mps2, idx, k)
-        return check_velocities(ctrl, v, self.scenario.v_max[idx], idx, k)
+            return step_checks.check_accelerations(ctrl, v, self.model.a_max_mps2, idx, k, self.dim)
+        return check_velocities(ctrl, v, self.scenario.v_max[idx], idx, k, self.dim)
 
     def _each_robot(
         self, view: sensing.View, vmax: NDArray[np.float64], mine: NDArray[np.intp]
@@ -271,7 +271,7 @@ class _DisturbedLoop(_ClosedLoop):
         ctrl = self.ctrl
         ptr, to, seen = view.links_ptr, view.links_to, view.links_pos
         assert ptr is not None and to is not None and seen is not None
-        out = np.empty((len(mine), 2))
+        out = np.empty((len(mine), self.dim))
         total = controllers.CallInfo()
         for row, a in enumerate(mine.tolist()):
             lo, hi = ptr[a], ptr[a + 1]
@@ -319,10 +319,9 @@ def run(
     max_slack maxed) and the wall-clock medians ``TIMING_KEYS``, the only entries that
     differ between identical runs.
 
-    record_trajectory: keep the whole trajectory (``RunResult.trajectory``, 16 bytes per
-    robot and step). sampler: keeps the trajectory rows of the steps it wants while the
-    run goes, the same rows bit for bit, without the whole trajectory
-    (``bench.sim.state_sampler``); None keeps none.
+    record_trajectory: keep the whole trajectory (``RunResult.trajectory``). sampler: keeps
+    the rows of the steps it wants while the run goes, bit for bit, without the whole
+    trajectory (``bench.sim.state_sampler``); None keeps none.
 
     robot: the robot and sensing model (``bench.sim.robots``; None: the ideal robot, run
     by the loop below unchanged). Its noise is seeded by ``scenario.seed`` (0 for the
@@ -340,8 +339,9 @@ def run(
     dt, t_max, n_max = steps.dt, steps.t_max, steps.steps
     model = robots.IDEAL if robot is None else robot
     model.check(dt, ctrl)
+    ctrl.bind_hold(held := model.control_steps(dt) * dt)  # the command hold (METHODS.md 4.7)
     if model.accelerations:  # the robot's limit and the control period (METHODS.md 4.8)
-        ctrl.bind_robot(model.a_max_mps2, model.control_steps(dt) * dt)
+        ctrl.bind_robot(model.a_max_mps2, held)
     loop = (
         _ClosedLoop(scenario, ctrl, record_trajectory, sampler)
         if model.ideal
@@ -416,7 +416,7 @@ def _python_steps(
         loop.step(k, dt)
         t = k * dt
         if bar is not None and (k % 50 == 0 or not loop.idx.size):
-            bar.set_postfix(active=loop.idx.size, refresh=False)
+            bar.set_postfix_str(f"active={loop.idx.size}", refresh=False)  # not 1e+5
             bar.update(min(t, t_max) - bar.n)
         if not loop.idx.size:
             break

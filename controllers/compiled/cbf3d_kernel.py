@@ -272,6 +272,10 @@ class CompiledCBF3D:
         self.I = np.zeros(PROBLEM_WORDS + RESULT_WORDS, dtype=np.int64)
         self._grow(16)
 
+    def set_hold(self, hold_s: float) -> None:
+        """The tube row's hold guard for ``hold_s`` [s] (``CBFBase.bind_hold``)."""
+        self.C = self.C._replace(hold_half=0.5 * hold_s)
+
     def _grow(self, neighbours: int) -> None:
         cap = len(self.poly) + 2 + neighbours
         self.L = layout3(cap)

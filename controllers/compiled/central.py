@@ -101,6 +101,11 @@ class CompiledCentral:
         self.last_rows: tuple[Any, ...] | None = None  # the last call's builder inputs
         self.last_relax = rows.relax  # the last call's full QP's relax (l1 after a recovery)
 
+    def set_hold(self, hold_s: float) -> None:
+        """The tube rows' hold guard for ``hold_s`` [s] (``CBFBase.bind_hold``)."""
+        self.hold_s = hold_s
+        self.C = self.C._replace(hold_half=0.5 * hold_s)
+
     def _grow(self, m: int) -> None:
         self.fr = np.empty((m, self.fields))
         self.labels = np.empty(m, dtype=np.intp)
