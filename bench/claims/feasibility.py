@@ -12,9 +12,17 @@ sources' common verdict (``MIXED`` when they differ). "Infeasible" is a solver's
 certificate for a QP without a known feasible point (``controllers.cbf_base.outcome``);
 solver failures (iteration limit, inaccurate) are counted apart, as ``failed``.
 
-Beside the verdict, the closed-loop runs of ``safety.csv`` (the paper's scenarios and
-the stress scenarios ``bench.defaults.STRESS_SCENARIOS``) give the same share per
-controller and relaxation, with the infeasible solves whose QP had a pair barrier
+Those timed sources are velocity-level (order 1) QPs, feasible whenever every barrier h >= 0
+(``FEASIBILITY_NOTE``). The acceleration-level CBFs (``order=2``, METHODS.md 4.8) can be
+infeasible with every h >= 0: their closed-loop runs in ``safety.csv`` (the acceleration
+robot, ``bench.safety.order2``) are a source of their own per controller
+(:func:`order2_shares`): the infeasible first solves of the hard runs (relax = none) over
+their first solves, judged as the timed sources (:func:`share_verdict`), with what followed
+(recoveries, brakes, failures, violations); the relaxed order-2 runs are reported apart.
+
+Beside the verdict, the velocity-level closed-loop runs of ``safety.csv`` (the paper's
+scenarios and the stress scenarios ``bench.defaults.STRESS_SCENARIOS``) give the same share
+per controller and relaxation, with the infeasible solves whose QP had a pair barrier
 already negative (``infeasible_pair``), the failures, and what followed (recoveries,
 brakes, stalls, violations).
 """
@@ -40,6 +48,7 @@ from bench.claims.common import (
 )
 from bench.intervals import CONFIDENCE, clopper_pearson
 from bench.robustness.summary import classify
+from bench.safety.order2 import is_order2
 from bench.safety.summary import series_texts
 from bench.tables.schema import NA
 
@@ -166,7 +175,8 @@ def closed_loop_shares(
     safety: pd.DataFrame | None, planned: Mapping[str, int] | None = None
 ) -> pd.DataFrame:
     """One row (:func:`_loop_row`) per CBF controller, relaxation, pair form and scenario
-    group of ``safety.csv`` (the paper's scenarios together, each other scenario apart).
+    group of ``safety.csv``'s velocity-level runs (the paper's scenarios together, each
+    other scenario apart; the order-2 runs are :func:`order2_shares`').
 
     planned: the seeds planned per series (``bench.safety.planned_seeds``, from
     ``bench.json``): ``planned_runs`` sums them over the row's series, and a row with
@@ -176,7 +186,9 @@ def closed_loop_shares(
     rows: list[dict[str, Any]] = []
     if safety is None or safety.empty:
         return pd.DataFrame(rows)
-    df = safety[safety["controller"] != "apf"]
+    df = safety[(safety["controller"] != "apf") & ~is_order2(safety)]  # order 2: order2_shares
+    if df.empty:
+        return pd.DataFrame(rows)
     df = df.assign(_series=series_texts(df))
     group = df["scenario"].where(~df["scenario"].isin(defaults.SAFETY_SCENARIOS), PAPER)
     for (scen, *key), grp in df.groupby([group, *CBF_KEY], sort=True):
@@ -184,6 +196,61 @@ def closed_loop_shares(
         planned_runs = sum(int((planned or {}).get(t, n)) for t, n in runs.items())
         rows.append(_loop_row(f"closed loop, {scen}", tuple(key), grp, planned_runs))
     return pd.DataFrame(rows)
+
+
+ORDER2_SOURCE = "closed loop, order 2"  # the order-2 source's label (one per controller)
+
+
+def _order2_where(r: pd.Series) -> str:
+    """'crowd', or 'paper-sine, noise 0.02 m (shared)': an order-2 row's scenario."""
+    sigma = float(r["sensing_noise_m"])
+    return r["scenario"] + (f", noise {fmt_g(sigma)} m ({r['noise_model']})" if sigma else "")
+
+
+def order2_shares(
+    safety: pd.DataFrame | None, planned: Mapping[str, int] | None = None
+) -> pd.DataFrame:
+    """The acceleration-level CBFs' closed-loop runs of ``safety.csv``
+    (``bench.safety.order2.is_order2``): per controller, relaxation and pair form, one row
+    (:func:`_loop_row`) per scenario (with its sensing noise) and one for them all
+    (source ``ORDER2_SOURCE``), with ``order`` 2, ``hard`` (relax = none), ``a_max``
+    [m/s^2] (the robot's bound, or the bounds joined by '/'), ``stalled_runs`` and
+    ``pooled`` (the all-scenarios row). The all-scenarios row of a hard configuration is
+    claim (d)'s order-2 source: its verdict is :func:`share_verdict` of its share, TRIMMED
+    when it rests on fewer runs than ``planned`` (seeds planned per series, as
+    :func:`closed_loop_shares`); the per-scenario rows and the relaxed ones carry none (a
+    relaxed QP is feasible by construction)."""
+    rows: list[dict[str, Any]] = []
+    if safety is None or safety.empty:
+        return pd.DataFrame(rows)
+    df = safety[(safety["controller"] != "apf") & is_order2(safety)]
+    if df.empty:
+        return pd.DataFrame(rows)
+    df = df.assign(_series=series_texts(df), _where=[_order2_where(r) for _, r in df.iterrows()])
+
+    def planned_of(grp: pd.DataFrame) -> int:
+        runs = grp.groupby("_series")["seed"].nunique()
+        return sum(int((planned or {}).get(t, n)) for t, n in runs.items())
+
+    for key, grp in df.groupby(CBF_KEY, sort=True):
+        key = tuple(key)
+        hard = key[1] == HARD
+        extra = {
+            "order": 2,
+            "stalled_runs": int(grp["stalled"].sum()),
+            "hard": hard,
+            "a_max": "/".join(fmt_g(float(a)) for a in sorted(grp["a_max_mps2"].unique())),
+        }
+        for where, part in grp.groupby("_where", sort=True):
+            row = _loop_row(f"{ORDER2_SOURCE}, {where}", key, part, planned_of(part))
+            rows.append({**row, **extra, "stalled_runs": int(part["stalled"].sum())})
+        row = _loop_row(ORDER2_SOURCE, key, grp, planned_of(grp))
+        if hard and row["verdict"] != TRIMMED:
+            row["verdict"] = share_verdict(row["share_lo"], row["share_hi"])
+        rows.append({**row, **extra, "pooled": True})
+    out = pd.DataFrame(rows)
+    out["pooled"] = out["pooled"].astype("boolean").fillna(False).astype(bool)
+    return out
 
 
 def disturbed_shares(robustness: pd.DataFrame | None) -> pd.DataFrame:
@@ -235,6 +302,10 @@ def claim_infeasibility(
         "become contradictory, which leads to no solution to the QP problem"
     )
     timed = timed_shares(timing)
+    o2 = order2_shares(safety, planned)
+    o2_pooled = o2[o2["pooled"]] if not o2.empty else o2
+    o2_hard = o2_pooled[o2_pooled["hard"]] if not o2.empty else o2
+    o2_relaxed = o2_pooled[~o2_pooled["hard"]] if not o2.empty else o2
     parts = [closed_loop_shares(safety, planned), disturbed_shares(robustness)]
     parts = [t for t in parts if not t.empty]
     loops = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
@@ -251,7 +322,7 @@ def claim_infeasibility(
         ]
     hard = timed[timed["hard"]] if not timed.empty else timed
     relaxed = timed[~timed["hard"]] if not timed.empty else timed
-    parts = [t for t in (timed, loops) if not t.empty]
+    parts = [t for t in (timed, o2, loops) if not t.empty]
     table = pd.concat(parts, ignore_index=True) if parts else None
     numbers: dict[str, Any] = {
         "threshold_share": INFEASIBLE_SHARE,
@@ -269,23 +340,35 @@ def claim_infeasibility(
             else []
         ),
     }
+    if not o2.empty:
+        numbers.update(_order2_numbers(o2_hard, o2_relaxed))
     verdicts = list(hard["verdict"]) if not hard.empty else []
-    numbers["verdicts"] = (
-        {f"{r['controller']} ({r['source']})": r["verdict"] for _, r in hard.iterrows()}
-        if not hard.empty
-        else {}
-    )
+    verdicts += list(o2_hard["verdict"]) if not o2_hard.empty else []
+    numbers["verdicts"] = {
+        f"{r['controller']} ({r['source']})": r["verdict"]
+        for part in (hard, o2_hard)
+        if not part.empty
+        for _, r in part.iterrows()
+    }
     verdict = combine(verdicts)
     rule = (
-        f"Statistic: the share of infeasible solves among the timed hard CBF solves (relax = "
-        f"none: the only QPs that can be infeasible), with its {CONFIDENCE:.0%} Clopper-Pearson "
-        f"interval; it holds if the interval lies above {INFEASIBLE_SHARE:.0%} (enough for "
-        "recovery re-solves to explain part of the cost), does not hold below, and is "
-        "inconclusive across it. Relaxed solves are feasible by construction: reported apart, "
-        "outside the verdict."
+        "Statistic: the share of infeasible solves among the hard CBF solves (relax = none: "
+        f"the only QPs that can be infeasible) of each source, with its {CONFIDENCE:.0%} "
+        f"Clopper-Pearson interval; it holds if the interval lies above {INFEASIBLE_SHARE:.0%} "
+        "(enough for recovery re-solves to explain part of the cost), does not hold below, "
+        "and is inconclusive across it. Sources: the timed solves of the velocity-level "
+        "(order 1) QPs, per view and state family, which are feasible whenever every barrier "
+        "h >= 0"
+        + (
+            "; and, per controller, the first solves of the acceleration-level (order 2) "
+            "closed loops, which can be infeasible with every h >= 0"
+            if not o2.empty
+            else ""
+        )
+        + ". Relaxed solves are feasible by construction: reported apart, outside the verdict."
     )
     if hard.empty:
-        explanation = f"{rule} No hard CBF solves were timed, so the cost cannot be attributed."
+        explanation = f"{rule} No hard velocity-level CBF solves were timed."
     else:
         parts = [
             f"{r['controller']} on {r['source'].removeprefix('timing, ')}: "
@@ -297,7 +380,7 @@ def claim_infeasibility(
             )
             for _, r in hard.iterrows()
         ]
-        explanation = f"{rule} Timed hard solves: " + "; ".join(parts) + "."
+        explanation = f"{rule} Timed hard solves (order 1): " + "; ".join(parts) + "."
         if numbers["timed_failed"]:
             explanation += f" {numbers['timed_failed']:,} timed solves failed (counted apart)."
     if not relaxed.empty:
@@ -305,8 +388,73 @@ def claim_infeasibility(
             f" Relaxed (apart): {numbers['timed_relaxed_solves']:,} timed solves, "
             f"{numbers['timed_relaxed_infeasible']:,} infeasible."
         )
+    explanation += _order2_text(o2)
     explanation += _closed_loop_text(loops)
     return ClaimResult("d", title, paper, verdict, explanation, numbers, table)
+
+
+def _order2_numbers(o2_hard: pd.DataFrame, o2_relaxed: pd.DataFrame) -> dict[str, Any]:
+    """Claim (d)'s numbers of the order-2 source: first solves, infeasible and what followed
+    over the hard runs, the relaxed runs' first solves and infeasible (apart), the trimmed."""
+    out: dict[str, Any] = {
+        f"order2_{col}": _total(o2_hard, col)
+        for col in ("solves", "infeasible", "infeasible_pair", "failed", "recoveries", "brakes")
+    }
+    out["order2_runs"] = _total(o2_hard, "runs")
+    out["order2_violation_runs"] = _total(o2_hard, "violation_runs")
+    out["order2_relaxed_solves"] = _total(o2_relaxed, "solves")
+    out["order2_relaxed_infeasible"] = _total(o2_relaxed, "infeasible")
+    pooled = pd.concat([t for t in (o2_hard, o2_relaxed) if not t.empty])
+    out["order2_trimmed"] = [
+        f"{r['controller']} relax={r['relax']}"
+        for _, r in pooled.iterrows()
+        if r["runs"] < r["planned_runs"]
+    ]
+    return out
+
+
+def _followed(r: pd.Series) -> str:
+    """'3 failed, 120 recovered ..., 0 robot brakes; 2 of 10 runs with violation steps,
+    1 stalled, 9 ended at the horizon': what followed in an order-2 row's runs."""
+    return (
+        f"{r['failed']:,} failed, {r['recoveries']:,} recovered by the l1 re-solve, "
+        f"{r['brakes']:,} robot brakes; {r['violation_runs']} of {r['runs']} runs with "
+        f"violation steps, {r['stalled_runs']} stalled, "
+        f"{r['stalled_or_timeout'] - r['stalled_runs']} ended at the horizon"
+    )
+
+
+def _order2_text(o2: pd.DataFrame) -> str:
+    """The order-2 source per controller (its verdict), its scenarios, the relaxed runs."""
+    if o2.empty:
+        return ""
+    pooled = o2[o2["pooled"]]
+    a_max = "/".join(sorted(set(o2["a_max"])))
+    where = sorted({s.removeprefix(f"{ORDER2_SOURCE}, ") for s in o2.loc[~o2["pooled"], "source"]})
+    text = (
+        f" Order 2 (acceleration-level QPs on the acceleration robot, |a| <= {a_max} m/s^2; "
+        f"closed loops on {'; '.join(where)}):"
+    )
+    parts = []
+    for _, r in pooled.iterrows():
+        scen = o2[
+            ~o2["pooled"] & (o2["controller"] == r["controller"]) & (o2["relax"] == r["relax"])
+        ]
+        each = ", ".join(
+            f"{s['source'].removeprefix(f'{ORDER2_SOURCE}, ')} {_interval(s)}"
+            for _, s in scen.iterrows()
+        )
+        head = f"{r['controller']} relax={r['relax']}: {r['infeasible']:,} of {r['solves']:,} "
+        head += f"first solves infeasible ({_interval(r)}"
+        head += f"; {r['infeasible_pair']:,} with a pair barrier already negative)"
+        if r["hard"]:
+            verdict = r["verdict"]
+            runs = f"{r['runs']} of {r['planned_runs']} runs" if verdict == TRIMMED else ""
+            head += f", {verdict}" + (f" ({runs})" if runs else "")
+        else:
+            head += ", relaxed (apart, no verdict)"
+        parts.append(f"{head}; by scenario {each}; then {_followed(r)}")
+    return text + " " + "; ".join(parts) + "."
 
 
 def _closed_loop_text(loops: pd.DataFrame) -> str:
@@ -317,7 +465,8 @@ def _closed_loop_text(loops: pd.DataFrame) -> str:
     total = int(loops["solves"].sum())
     if hit.empty:
         text = (
-            f" In the closed loops ({total:,} CBF solves over {int(loops['runs'].sum())} runs, "
+            f" In the velocity-level closed loops ({total:,} CBF solves over "
+            f"{int(loops['runs'].sum())} runs, "
             "the stress scenarios and the disturbed robots included) no solve was infeasible."
         )
     else:
@@ -326,7 +475,10 @@ def _closed_loop_text(loops: pd.DataFrame) -> str:
             "with a pair barrier already negative, the rest only tube rows with h_t < 0)"
             for _, r in hit.iterrows()
         )
-        text = f" In the closed loops ({total:,} CBF solves) infeasible solves occurred: {where}."
+        text = (
+            f" In the velocity-level closed loops ({total:,} CBF solves) infeasible solves "
+            f"occurred: {where}."
+        )
     failed = int(loops["failed"].sum())
     brakes, stuck = int(loops["brakes"].sum()), int(loops["stalled_or_timeout"].sum())
     runs = int(loops["runs"].sum())

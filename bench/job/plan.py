@@ -157,6 +157,24 @@ class ThreeD:
 
 
 @dataclass(frozen=True)
+class Order2Set:
+    """The acceleration-level CBFs in the safety sweep (``order=2``, METHODS.md 4.8): claim
+    (d)'s QPs that can be infeasible with every barrier h >= 0 (METHODS.md 9.d).
+
+    controllers x relax on each (scenario, sensing noise sigma [m], shared) of
+    ``scenarios``, on the ``acceleration`` robot with |a| <= ``a_max`` [m/s^2], ``seeds``
+    seeds each, horizon ``t_max`` [s] (None: the plan's); python closed loops (the only
+    implementation order 2 has; ``bench.safety.order2``)."""
+
+    controllers: tuple[str, ...]
+    relax: tuple[str, ...]
+    scenarios: tuple[tuple[str, float], ...]
+    a_max: float
+    seeds: int
+    t_max: float | None = None
+
+
+@dataclass(frozen=True)
 class BenchPlan:
     """What the bench runs; ``DEFAULT`` and ``QUICK`` below."""
 
@@ -230,6 +248,7 @@ class BenchPlan:
     # both
     free_check: tuple[str, ...] = ("compiled",)
     three_d: ThreeD | None = None  # the three-dimensional set (None: none)
+    order2: Order2Set | None = None  # the acceleration-level CBFs' safety rows (None: none)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def is_large(self, m: int) -> bool:
@@ -320,6 +339,33 @@ def in_loop_impl(cells: list[Any], impl: str | None) -> list[Any]:
 
 BENCH_SAFETY_SEEDS = 10  # seeds of the default safety configurations in the default plan
 
+# Claim (d) at order 2 (METHODS.md 4.8, 9.d): a_max = 5 m/s^2 (METHODS.md 4.8's runs; the
+# paper states none: from the speeds of 0.9-3 m/s it stops a robot at 3 m/s within 0.6 s
+# and 0.9 m, about 2 r_s, so the bound binds, and a_hat = k_v v_m = 6 m/s^2 from rest is
+# clipped); the first 3 s of each run: from rest at a_max the swarm is at speed within about
+# a second and contradictions start after it (none in the first second of crowd and
+# squeeze, 11-26 % of cbf-distributed's first solves by 3 s). A run of 3 s cost (python
+# closed loops, one seed, the loaded 2-core AMD EPYC): squeeze 8.2 s (cbf-distributed) and
+# 1.7 s (cbf-central), crowd 7.4 and 8.6 s, paper-sine with 2 cm of noise 5.5 and 3.2 s, the
+# relaxed runs about the same. The default plan keeps the hard runs on squeeze (10 seeds:
+# about 100 s of one core loaded, some 35 s of the 2 cores idle); FULL adds crowd, paper-sine
+# with noise and relax = quadratic (l1 is left out: its first solve is the hard QP's
+# recovery re-solve, so its runs are the hard runs' to solver round-off).
+ORDER2_DEFAULT = Order2Set(
+    controllers=("cbf-central", "cbf-distributed"),
+    relax=("none",),
+    scenarios=(("squeeze", 0.0),),
+    a_max=5.0,
+    seeds=BENCH_SAFETY_SEEDS,
+    t_max=3.0,
+)
+ORDER2_FULL = replace(
+    ORDER2_DEFAULT,
+    relax=("none", "quadratic"),
+    scenarios=(("squeeze", 0.0), ("crowd", 0.0), ("paper-sine", 0.02)),
+    seeds=defaults.SAFETY_SEEDS,
+)
+
 DEFAULT = BenchPlan(
     robots=(*defaults.TIMING_ROBOTS, LARGE.robots),
     qp_min_robots=200,
@@ -368,6 +414,7 @@ DEFAULT = BenchPlan(
         # about 70 s of one core on the idle AMD, the first safety batch's length; FULL: 3
         central_seeds=0,
     ),
+    order2=ORDER2_DEFAULT,
 )
 
 # The heavy parts: more passes, the naive all-pairs form and cbf-central's states up to
@@ -398,6 +445,7 @@ FULL = replace(
         seeds=defaults.SAFETY_SEEDS,
         central_seeds=3,
     ),
+    order2=ORDER2_FULL,
 )
 
 QUICK = BenchPlan(

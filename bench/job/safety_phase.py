@@ -7,9 +7,10 @@ seeds, cbf-central's other pair forms (``plan.safety_pair_forms``: all pairs, th
 paper's CBF) with ``plan.pair_seeds`` seeds, and the QP controllers with hard rows
 (relax=none) on the stress scenarios (``bench.defaults.STRESS_SCENARIOS``, claim (d))
 with ``plan.stress_seeds`` seeds, and every controller on the three-dimensional safety
-scenarios of ``plan.three_d`` (its ``seeds``, cbf-central its ``central_seeds``); every
-controller in ``plan.loop_impl`` where it has it
-(``bench.job.plan.in_loop_impl``). The cells run in batches of two seeds (0-1, 2-3,
+scenarios of ``plan.three_d`` (its ``seeds``, cbf-central its ``central_seeds``), and the
+acceleration-level CBFs of ``plan.order2`` (``bench.job.plan.Order2Set``: python closed
+loops on the acceleration robot, claim (d)); every other controller in ``plan.loop_impl``
+where it has it (``bench.job.plan.in_loop_impl``). The cells run in batches of two seeds (0-1, 2-3,
 ...), the costliest first within a batch; a batch predicted to end after the deadline
 is left out (the first batch always runs), and running the command again resumes and
 adds it. Nothing is left out silently: ``bench.json`` records the seeds planned per
@@ -31,6 +32,7 @@ from controllers.defaults import RELAX_MODES
 # Rough relative cost of a closed-loop run, to start the longest first (better packing).
 _COST = {"apf": 1.0, "cbf-central": 4.0, "cbf-distributed": 6.0}
 _COMPILED_COST = 0.25  # a compiled controller's run against its python one's (rough)
+_ORDER2_COST = 3.0  # an order-2 step against an order-1 python one's (rough; METHODS.md 4.8)
 _PAIRS_COST = {"all": 1.4}  # cbf-central, all pairs, against its neighbour form: 1.5 x at M = 20
 _SCENARIO_COST = {
     "paper-sine": 3.0,
@@ -88,12 +90,26 @@ def safety_plan_cells(plan: BenchPlan) -> list[Any]:
                 t_max=plan.t_max,
             )
 
+    o2 = plan.order2
+    if o2 is not None:  # python closed loops, named so: loop_impl leaves them (METHODS.md 4.8)
+        from bench.safety.order2 import order2_cells
+
+        cells += order2_cells(
+            scenarios_=o2.scenarios,
+            controllers_=o2.controllers,
+            relax=o2.relax,
+            a_max=o2.a_max,
+            seeds=o2.seeds,
+            t_max=o2.t_max if o2.t_max is not None else plan.t_max,
+        )
+
     cells = in_loop_impl(cells, plan.loop_impl)
 
     def cost(c: Any) -> float:
         relax_cost = 2.0 if c.relax == "none" else 1.0  # hard QPs may stall to the horizon
         ctrl_cost = _COST.get(c.controller, 2.0) * _PAIRS_COST.get(c.pairs, 1.0)
         ctrl_cost *= _COMPILED_COST if c.impl == "compiled" else 1.0
+        ctrl_cost *= _ORDER2_COST if c.params.get("order") == 2 else 1.0
         return ctrl_cost * _SCENARIO_COST.get(c.scenario, 2.0) * relax_cost
 
     return sorted(cells, key=cost, reverse=True)

@@ -1,5 +1,6 @@
 """``REPORT.md`` section 3: safety margins and QP diagnostics over seeds, cbf-central's
-pair forms side by side, and which rows rest on fewer seeds than the bench planned."""
+pair forms side by side, the acceleration-level CBFs' runs (order 2, a table of their
+own), and which rows rest on fewer seeds than the bench planned."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import pandas as pd
 
 from bench import claims
 from bench.report.markdown import DASH, TextTable, fmt, fmt_floor, md_table, not_run
+from bench.safety.order2 import ORDER2, is_order2, series_orders
 from bench.safety.summary import GROUP_COLUMNS, series_texts, summarize_safety
 from bench.tables.schema import NA
 
@@ -206,9 +208,70 @@ def _variant(
     return summ, variant
 
 
+def split_orders(
+    summ: pd.DataFrame, safety: pd.DataFrame
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """(summary rows of order 1, of order 2, safety rows of order 1): the acceleration-level
+    CBFs' series (``bench.safety.order2``) apart, so the other tables stay as they were."""
+    orders = series_orders(safety)
+    two = pd.Series([orders.get(t, 1) == ORDER2 for t in series_texts(summ)], index=summ.index)
+    return summ[~two], summ[two], safety[~is_order2(safety)]
+
+
+def _order2_scenario(r: pd.Series) -> str:
+    sigma = float(r["sensing_noise_m"])
+    return r["scenario"] + (f", noise {fmt(sigma)} m ({r['noise_model']})" if sigma else "")
+
+
+def _order2_columns() -> list[Column]:
+    """The order-2 table: margins and QP diagnostics in one."""
+    margins = {h: f for h, _, f in _margin_columns(lambda r: str(r["relax"]))}
+    diag = {h: f for h, _, f in _diagnostics_columns(lambda r: str(r["relax"]))}
+    return [
+        ("scenario", "l", _order2_scenario),
+        ("controller", "l", lambda r: r["controller"]),
+        ("relax", "l", lambda r: str(r["relax"])),
+        ("a_max [m/s²]", "r", lambda r: fmt(r["a_max_mps2"])),
+        ("seeds", "r", seeds_text),
+        ("arrived", "r", _arrived),
+        ("min pair margin [m]", "r", margins["min pair margin [m]"]),
+        ("min boundary margin [m]", "r", margins["min boundary margin [m]"]),
+        ("violation steps", "r", margins["violation steps"]),
+        ("stalled/timeout", "r", margins["stalled/timeout"]),
+        ("solves", "r", diag["solves"]),
+        ("infeasible", "r", diag["infeasible"]),
+        ("failed", "r", diag["failed"]),
+        ("recoveries", "r", diag["recoveries"]),
+        ("brakes", "r", diag["brakes"]),
+        ("max slack", "r", diag["max slack"]),
+    ]
+
+
+def order2_section(summ2: pd.DataFrame, safety: pd.DataFrame) -> str:
+    """The acceleration-level CBFs' runs (``summ2``: their summary rows); '' without any."""
+    if summ2.empty:
+        return ""
+    runs = safety[is_order2(safety)]
+    horizons = sorted({fmt(float(t)) for t in runs["t_max"]})
+    return (
+        "### Acceleration-level CBFs (order 2)\n\n"
+        + _table(summ2, _order2_columns())
+        + "\n`--param order=2` (docs/METHODS.md 4.8) on the `acceleration` robot (|a| <= "
+        "a_max, python closed loops), horizon "
+        + "/".join(horizons)
+        + " s: the QPs that can be infeasible with every barrier h >= 0, claim (d)'s source "
+        "of its own (section 4). Counts as in the QP diagnostics above (first solves and "
+        "recovery re-solves; `infeasible`: first solves certified primal infeasible, with "
+        "those whose pair barrier was already negative); margins as in the first table; "
+        "noise: shared Gaussian sensing noise of that sigma.\n"
+    )
+
+
 def safety_tables(safety: pd.DataFrame, run: Mapping[str, Any] | None = None) -> list[TextTable]:
-    """Section 3's tables (arrival and margins, QP diagnostics, motion) as cells."""
+    """Section 3's tables (arrival and margins, QP diagnostics, motion, and the order-2 runs
+    where there are some) as cells."""
     summ = summarize_safety(safety, planned=(run or {}).get("planned"))
+    summ, summ2, safety = split_orders(summ, safety)
     summ, variant = _variant(summ, safety)
     qp = summ[summ["controller"] != "apf"]
     out = []
@@ -216,6 +279,7 @@ def safety_tables(safety: pd.DataFrame, run: Mapping[str, Any] | None = None) ->
         ("Arrival and margins", summ, _margin_columns(variant)),
         ("QP diagnostics", qp, _diagnostics_columns(variant)),
         ("Motion", summ, _motion_columns(variant)),
+        ("Acceleration-level CBFs (order 2)", summ2, _order2_columns()),
     ):
         if not part.empty:
             rows = [[cell(r) for _, _, cell in columns] for _, r in part.iterrows()]
@@ -249,8 +313,12 @@ def safety_section(safety: pd.DataFrame | None, run: Mapping[str, Any] | None = 
     note = _trimmed_note(summ, run)
     if note:
         out.append(note)
+    full = safety
+    summ, summ2, safety = split_orders(summ, safety)  # order 2: a table of its own
     summ, variant = _variant(summ, safety)
 
+    if summ.empty:  # order-2 runs alone
+        return "\n".join([*out, order2_section(summ2, full)])
     out.append("### Arrival and margins\n")
     out.append(_table(summ, _margin_columns(variant)))
     out.append(
@@ -271,6 +339,7 @@ def safety_section(safety: pd.DataFrame | None, run: Mapping[str, Any] | None = 
             f"the solver tolerance ({fmt(claims.SLACK_USED)}) it prints as 0.\n"
         )
     out.append(pair_form_section(safety, summ))
+    out.append(order2_section(summ2, full))
     out.append("### Motion\n")
     out.append(_table(summ, _motion_columns(variant)))
     out.append(
