@@ -351,24 +351,34 @@ def claim_infeasibility(
         for _, r in part.iterrows()
     }
     verdict = combine(verdicts)
-    rule = (
-        "Statistic: the share of infeasible solves among the hard CBF solves (relax = none: "
-        f"the only QPs that can be infeasible) of each source, with its {CONFIDENCE:.0%} "
-        f"Clopper-Pearson interval; it holds if the interval lies above {INFEASIBLE_SHARE:.0%} "
-        "(enough for recovery re-solves to explain part of the cost), does not hold below, "
-        "and is inconclusive across it. Sources: the timed solves of the velocity-level "
-        "(order 1) QPs, per view and state family, which are feasible whenever every barrier "
-        "h >= 0"
-        + (
-            "; and, per controller, the first solves of the acceleration-level (order 2) "
-            "closed loops, which can be infeasible with every h >= 0"
-            if not o2.empty
-            else ""
+    if o2.empty:  # velocity-level sources only: the text of a run without order-2 rows
+        rule = (
+            f"Statistic: the share of infeasible solves among the timed hard CBF solves (relax "
+            f"= none: the only QPs that can be infeasible), with its {CONFIDENCE:.0%} "
+            f"Clopper-Pearson interval; it holds if the interval lies above "
+            f"{INFEASIBLE_SHARE:.0%} (enough for recovery re-solves to explain part of the "
+            "cost), does not hold below, and is inconclusive across it. Relaxed solves are "
+            "feasible by construction: reported apart, outside the verdict."
         )
-        + ". Relaxed solves are feasible by construction: reported apart, outside the verdict."
-    )
+        none_timed = "No hard CBF solves were timed, so the cost cannot be attributed."
+        timed_head = "Timed hard solves"
+    else:
+        rule = (
+            "Statistic: the share of infeasible solves among the hard CBF solves (relax = "
+            f"none: the only QPs that can be infeasible) of each source, with its "
+            f"{CONFIDENCE:.0%} Clopper-Pearson interval; it holds if the interval lies above "
+            f"{INFEASIBLE_SHARE:.0%} (enough for recovery re-solves to explain part of the "
+            "cost), does not hold below, and is inconclusive across it. Sources: the timed "
+            "solves of the velocity-level (order 1) QPs, per view and state family, which are "
+            "feasible whenever every barrier h >= 0; and, per controller, the first solves of "
+            "the acceleration-level (order 2) closed loops, which can be infeasible with "
+            "every h >= 0. Relaxed solves are feasible by construction: reported apart, "
+            "outside the verdict."
+        )
+        none_timed = "No hard velocity-level CBF solves were timed."
+        timed_head = "Timed hard solves (order 1)"
     if hard.empty:
-        explanation = f"{rule} No hard velocity-level CBF solves were timed."
+        explanation = f"{rule} {none_timed}"
     else:
         parts = [
             f"{r['controller']} on {r['source'].removeprefix('timing, ')}: "
@@ -380,7 +390,7 @@ def claim_infeasibility(
             )
             for _, r in hard.iterrows()
         ]
-        explanation = f"{rule} Timed hard solves (order 1): " + "; ".join(parts) + "."
+        explanation = f"{rule} {timed_head}: " + "; ".join(parts) + "."
         if numbers["timed_failed"]:
             explanation += f" {numbers['timed_failed']:,} timed solves failed (counted apart)."
     if not relaxed.empty:
@@ -389,7 +399,7 @@ def claim_infeasibility(
             f"{numbers['timed_relaxed_infeasible']:,} infeasible."
         )
     explanation += _order2_text(o2)
-    explanation += _closed_loop_text(loops)
+    explanation += _closed_loop_text(loops, "velocity-level closed loops" if len(o2) else "")
     return ClaimResult("d", title, paper, verdict, explanation, numbers, table)
 
 
@@ -457,16 +467,17 @@ def _order2_text(o2: pd.DataFrame) -> str:
     return text + " " + "; ".join(parts) + "."
 
 
-def _closed_loop_text(loops: pd.DataFrame) -> str:
-    """Where the closed loops met infeasibility, of which kind, and what followed."""
+def _closed_loop_text(loops: pd.DataFrame, name: str = "") -> str:
+    """Where the closed loops (``name``; '' the closed loops) met infeasibility, of which
+    kind, and what followed."""
+    name = name or "closed loops"
     if loops.empty:
         return ""
     hit = loops[loops["infeasible"] > 0]
     total = int(loops["solves"].sum())
     if hit.empty:
         text = (
-            f" In the velocity-level closed loops ({total:,} CBF solves over "
-            f"{int(loops['runs'].sum())} runs, "
+            f" In the {name} ({total:,} CBF solves over {int(loops['runs'].sum())} runs, "
             "the stress scenarios and the disturbed robots included) no solve was infeasible."
         )
     else:
@@ -475,10 +486,7 @@ def _closed_loop_text(loops: pd.DataFrame) -> str:
             "with a pair barrier already negative, the rest only tube rows with h_t < 0)"
             for _, r in hit.iterrows()
         )
-        text = (
-            f" In the velocity-level closed loops ({total:,} CBF solves) infeasible solves "
-            f"occurred: {where}."
-        )
+        text = f" In the {name} ({total:,} CBF solves) infeasible solves occurred: {where}."
     failed = int(loops["failed"].sum())
     brakes, stuck = int(loops["brakes"].sum()), int(loops["stalled_or_timeout"].sum())
     runs = int(loops["runs"].sum())

@@ -15,7 +15,7 @@ from bench import defaults
 from bench.commands import checks, parsers
 from bench.commands import common_args as ca
 from bench.commands.parsers import non_negative_float
-from bench.job.plan import DEFAULT, FULL, QUICK, PairForm
+from bench.job.plan import DEFAULT, FULL, QUICK, BenchPlan, PairForm
 from bench.job.run import DEFAULT_BUDGET_MIN
 from controllers.defaults import RELAX_MODES
 
@@ -36,6 +36,28 @@ def _form(form: PairForm) -> str:
 
 def _seeds(n: int) -> str:
     return f"{n} seed" + ("" if n == 1 else "s")
+
+
+def _order2(plan: BenchPlan) -> str:
+    """'cbf-central and cbf-distributed at order=2 (acceleration robot, a_max 5 m/s^2) ...'."""
+    o2, full = plan.order2, FULL.order2
+    if o2 is None or full is None:
+        return "no acceleration-level CBF"
+    scen = _and([f"{s} (noise {n:g} m)" if n else s for s, n in o2.scenarios])
+    horizon = f", the first {o2.t_max:g} s" if o2.t_max is not None else ""
+    return (
+        f"{_and(o2.controllers)} at order=2 (acceleration robot, a_max {o2.a_max:g} m/s^2, "
+        f"python{horizon}) with relax {'/'.join(o2.relax)} on {scen}, {_seeds(o2.seeds)}, "
+        "claim (d); --full adds "
+        + _and(
+            [
+                f"{s} (noise {n:g} m)" if n else s
+                for s, n in full.scenarios
+                if (s, n) not in o2.scenarios
+            ]
+            + [f"relax {r}" for r in full.relax if r not in o2.relax]
+        )
+    )
 
 
 def _phase(label: str, text: str) -> str:
@@ -92,7 +114,8 @@ def _description() -> str:
             f"{_seeds(DEFAULT.seeds)}; the relaxations {'/'.join(RELAX_MODES)} of {qp}, "
             f"{_seeds(DEFAULT.variant_seeds)}; {qp} with relax none on the stress scenarios "
             f"{_and(DEFAULT.stress_scenarios)}, {_seeds(DEFAULT.stress_seeds)}; cbf-central "
-            f"with {'/'.join(DEFAULT.safety_pair_forms)} pairs, {_seeds(DEFAULT.pair_seeds)}). "
+            f"with {'/'.join(DEFAULT.safety_pair_forms)} pairs, {_seeds(DEFAULT.pair_seeds)}; "
+            f"{_order2(DEFAULT)}). "
             "Parallel over --jobs processes (safety is not timing), in batches of two seeds; "
             "batches that would overrun --budget-min are left out (seeds 0-1 always run; "
             "bench.json and REPORT.md say which series they trimmed; running again adds the "

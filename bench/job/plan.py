@@ -58,7 +58,11 @@ on 2 cores). The wall time and load average of each phase of a run are in its
   cbf-distributed). The costliest run is crowd's hard cbf-central (relax none: its
   large components go to the sparse solver from Python), about 13 s of one core each
   on the idle AMD EPYC; the whole phase about 150 s there.
-  Every controller that has a compiled impl runs in it there (``loop_impl``).
+  Every controller that has a compiled impl runs in it there (``loop_impl``), but the
+  acceleration-level CBFs (``order2``, :class:`Order2Set`: claim (d) where a QP can be
+  contradictory), python closed loops over the first 3 s of each run: the hard runs on
+  squeeze in the default plan (about 100 s of one core on the loaded AMD), crowd,
+  paper-sine with sensing noise and relax = quadratic in ``FULL`` only (``ORDER2_DEFAULT``).
 
 The cost of a default run on each machine is in its ``bench.json``; the target is 8
 minutes on the slower 2-core kind (AMD EPYC). Where the run is slower, the safety seeds

@@ -255,7 +255,8 @@ def _claim_table(c: claims.ClaimResult) -> str:
     return out
 
 
-def thresholds_text(passes: int) -> str:
+def thresholds_text(passes: int, order2: bool = False) -> str:
+    """The statistics and thresholds of section 4; order2: claim (d) has an order-2 source."""
     return (
         "Statistics, readings, thresholds and intervals (`bench/claims/`, docs/METHODS.md 9; "
         "the thresholds are fixed before the data). Each judgement has a reading: the "
@@ -270,7 +271,13 @@ def thresholds_text(passes: int) -> str:
         f"inside ({1 / claims.FLAT_FACTOR:g}, {claims.FLAT_FACTOR:g}); second: inside "
         f"(1/{claims.LENIENT_FLAT_FACTOR:g}, {claims.LENIENT_FLAT_FACTOR:g}). (d): the "
         f"{claims.FEASIBILITY_CONFIDENCE:.0%} interval of the infeasible share of the timed "
-        f"hard solves above {claims.INFEASIBLE_SHARE:.0%} (relaxed solves apart). Within a "
+        + (
+            "hard solves (velocity-level) and of the acceleration-level (order 2) closed "
+            "loops' hard first solves"
+            if order2
+            else "hard solves"
+        )
+        + f" above {claims.INFEASIBLE_SHARE:.0%} (relaxed solves apart). Within a "
         "state family and implementation a claim needs every headline judgement; across "
         "them the verdicts agree or the claim is mixed. Intervals of (a)-(c): "
         f"{claims.LEVEL:.0%} percentile bootstrap, {claims.DRAWS} draws, resampling the "
@@ -287,7 +294,8 @@ def claims_section(results: list[claims.ClaimResult], passes: int = 1) -> str:
     out = ["## 4. The paper's claims (section V-C, Fig. TimeCompare)\n"]
     summary = [[f"({c.key})", c.title, BADGE.get(c.verdict, c.verdict)] for c in results]
     out.append(md_table(["", "claim", "verdict"], summary, align="lll") + "\n")
-    out.append(thresholds_text(passes))
+    order2 = any(c.key == "d" and "order2_solves" in c.numbers for c in results)
+    out.append(thresholds_text(passes, order2))
     for c in results:
         out.append(f"### ({c.key}) {c.title}: {c.verdict}\n")
         out.append(f'> Paper: "{c.paper}".\n')

@@ -12,6 +12,7 @@ import math
 from collections.abc import Callable, Sequence
 
 from bench.report.doc_reference import DocFiguresError, Reference
+from bench.safety.order2 import is_order2
 
 # ---------------------------------------------------------------------------- formatting
 
@@ -62,7 +63,8 @@ def pair_forms(ref: Reference) -> str:
     reference run's safety runs (the seeds both ran, every other key column equal)."""
     from bench.safety.summary import GROUP_COLUMNS
 
-    central = ref.safety[ref.safety["controller"] == "cbf-central"]
+    velocity = ref.safety[~is_order2(ref.safety)]
+    central = velocity[velocity["controller"] == "cbf-central"]
     same = [c for c in GROUP_COLUMNS if c != "pairs"]
     base = central[central["pairs"] == "neighbours"]
     both = central[central["pairs"] == "all"].merge(base, on=[*same, "seed"], suffixes=("", "_n"))
@@ -272,8 +274,9 @@ def neighbours(ref: Reference) -> str:
 
 
 def feasibility(ref: Reference) -> str:
-    """METHODS.md 9.d: what the reference run's closed loops measured of (d)."""
-    s = ref.safety
+    """METHODS.md 9.d: what the reference run's velocity-level closed loops measured of (d)
+    (the order-2 runs, ``bench.safety.order2``, are claim (d)'s own source)."""
+    s = ref.safety[~is_order2(ref.safety)]
     cbf = s[s["controller"].isin(["cbf-central", "cbf-distributed"])]
     first = int((cbf["solves"] - cbf["recoveries"]).sum())
     infeasible, failed = int(cbf["infeasible"].sum()), int(cbf["failed"].sum())
@@ -324,8 +327,9 @@ def feasibility(ref: Reference) -> str:
 
 
 def slack(ref: Reference) -> str:
-    """METHODS.md 9.d: the largest slack of the l1 runs and of the quadratic ones."""
-    s = ref.safety
+    """METHODS.md 9.d: the largest slack of the velocity-level l1 runs and of the quadratic
+    ones."""
+    s = ref.safety[~is_order2(ref.safety)]
     l1 = float(s.loc[s["relax"] == "l1", "max_slack"].max())
     quad = [float(x) for x in s.loc[s["relax"] == "quadratic", "max_slack"]]
     return (

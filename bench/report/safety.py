@@ -252,18 +252,18 @@ def order2_section(summ2: pd.DataFrame, safety: pd.DataFrame) -> str:
     if summ2.empty:
         return ""
     runs = safety[is_order2(safety)]
-    horizons = sorted({fmt(float(t)) for t in runs["t_max"]})
+    horizons = sorted({float(t) for t in runs["t_max"] if math.isfinite(float(t))})
+    horizon = f", horizon {'/'.join(fmt(t) for t in horizons)} s" if horizons else ""
     return (
         "### Acceleration-level CBFs (order 2)\n\n"
         + _table(summ2, _order2_columns())
         + "\n`--param order=2` (docs/METHODS.md 4.8) on the `acceleration` robot (|a| <= "
-        "a_max, python closed loops), horizon "
-        + "/".join(horizons)
-        + " s: the QPs that can be infeasible with every barrier h >= 0, claim (d)'s source "
-        "of its own (section 4). Counts as in the QP diagnostics above (first solves and "
-        "recovery re-solves; `infeasible`: first solves certified primal infeasible, with "
-        "those whose pair barrier was already negative); margins as in the first table; "
-        "noise: shared Gaussian sensing noise of that sigma.\n"
+        f"a_max, python closed loops){horizon}: the QPs that can be infeasible with every "
+        "barrier h >= 0, claim (d)'s source of its own (section 4). Counts as in the QP "
+        "diagnostics above (first solves and recovery re-solves; `infeasible`: first "
+        "solves certified primal infeasible, with those whose pair barrier was already "
+        "negative); margins as in the first table; noise: shared Gaussian sensing noise "
+        "of that sigma.\n"
     )
 
 
@@ -339,7 +339,8 @@ def safety_section(safety: pd.DataFrame | None, run: Mapping[str, Any] | None = 
             f"the solver tolerance ({fmt(claims.SLACK_USED)}) it prints as 0.\n"
         )
     out.append(pair_form_section(safety, summ))
-    out.append(order2_section(summ2, full))
+    if not summ2.empty:
+        out.append(order2_section(summ2, full))
     out.append("### Motion\n")
     out.append(_table(summ, _motion_columns(variant)))
     out.append(
