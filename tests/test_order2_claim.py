@@ -8,6 +8,7 @@ import json
 import math
 from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import pandas as pd
@@ -16,7 +17,7 @@ import pytest
 from bench import claims
 from bench.claims.feasibility import ORDER2_SOURCE, closed_loop_shares, order2_shares
 from bench.job.plan import DEFAULT, FULL, QUICK, BenchPlan
-from bench.job.safety_phase import safety_plan_cells
+from bench.job.safety_phase import safety_plan_cells, seeds_record
 from bench.report.claims import claims_section
 from bench.report.safety import safety_section
 from bench.safety.order2 import is_order2, order2_cells, row_orders
@@ -167,7 +168,7 @@ def test_order2_rows_in_the_report(synthetic_safety: Factory) -> None:
     ]
 
 
-def test_order2_in_the_bench_plan() -> None:
+def test_order2_in_the_bench_plan(tmp_path: Path) -> None:
     """The default plan runs both CBFs at order 2, hard, on 10 seeds each, python, on the
     acceleration robot; FULL adds scenarios and the relaxed variant with the same settings
     for the cells both have (FULL resumes the default folder)."""
@@ -191,6 +192,11 @@ def test_order2_in_the_bench_plan() -> None:
     shared = [c for c in full if str(sorted(c.key().items())) in both]
     assert len(shared) == len(cells)
     assert all(c.settings() == both[str(sorted(c.key().items()))] for c in shared)
+    # bench.json names every series apart: the order-2 ones by their robot
+    record = seeds_record(tmp_path / "safety.csv", planned)
+    assert len(record["seeds"]) == len(record["planned"])
+    assert "squeeze cbf-distributed relax=none robot=acceleration a_max=5" in record["seeds"]
+    assert "squeeze cbf-distributed relax=none" in record["seeds"]
     # the velocity-level cells are the ones the plan had without the order-2 set
     without: BenchPlan = replace(DEFAULT, order2=None)
     rest = [c.key() for c in planned if c.params.get("order") != 2]

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from bench.report.doc_reference import DocFiguresError, Reference
-from bench.safety.order2 import is_order2
 
 # ---------------------------------------------------------------------------- formatting
 
@@ -63,7 +63,7 @@ def pair_forms(ref: Reference) -> str:
     reference run's safety runs (the seeds both ran, every other key column equal)."""
     from bench.safety.summary import GROUP_COLUMNS
 
-    velocity = ref.safety[~is_order2(ref.safety)]
+    velocity = _velocity(ref)
     central = velocity[velocity["controller"] == "cbf-central"]
     same = [c for c in GROUP_COLUMNS if c != "pairs"]
     base = central[central["pairs"] == "neighbours"]
@@ -273,10 +273,19 @@ def neighbours(ref: Reference) -> str:
     )
 
 
+def _velocity(ref: Reference) -> Any:
+    """The reference run's velocity-level safety rows (the order-2 runs left out,
+    ``bench.safety.order2``: claim (d)'s own source); imported here, so the generator
+    parses without pandas."""
+    from bench.safety.order2 import is_order2
+
+    return ref.safety[~is_order2(ref.safety)]
+
+
 def feasibility(ref: Reference) -> str:
     """METHODS.md 9.d: what the reference run's velocity-level closed loops measured of (d)
     (the order-2 runs, ``bench.safety.order2``, are claim (d)'s own source)."""
-    s = ref.safety[~is_order2(ref.safety)]
+    s = _velocity(ref)
     cbf = s[s["controller"].isin(["cbf-central", "cbf-distributed"])]
     first = int((cbf["solves"] - cbf["recoveries"]).sum())
     infeasible, failed = int(cbf["infeasible"].sum()), int(cbf["failed"].sum())
@@ -329,7 +338,7 @@ def feasibility(ref: Reference) -> str:
 def slack(ref: Reference) -> str:
     """METHODS.md 9.d: the largest slack of the velocity-level l1 runs and of the quadratic
     ones."""
-    s = ref.safety[~is_order2(ref.safety)]
+    s = _velocity(ref)
     l1 = float(s.loc[s["relax"] == "l1", "max_slack"].max())
     quad = [float(x) for x in s.loc[s["relax"] == "quadratic", "max_slack"]]
     return (

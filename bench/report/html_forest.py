@@ -199,7 +199,8 @@ def _share_rows(t: pd.DataFrame) -> list[dict[str, Any]]:
             else ""
         )
         label = f"{r['source']}: {r['controller']}, relax {relax}{form}"
-        verdict = r.get("verdict") if isinstance(r.get("verdict"), str) else "context (relaxed)"
+        context = "context (relaxed)" if relax != "none" else "context"  # no verdict of its own
+        verdict = r.get("verdict") if isinstance(r.get("verdict"), str) else context
         share, lo, hi = (100.0 * float(r[c]) for c in ("share", "share_lo", "share_hi"))
         hover = (
             f"<b>{label}</b><br>{int(r['infeasible'])} infeasible of {int(r['solves'])} solves"

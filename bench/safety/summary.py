@@ -7,6 +7,7 @@ min boundary distance - r_s [m], over the whole run (``bench.sim.metrics``).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -27,9 +28,17 @@ def series_texts(df: pd.DataFrame) -> list[str]:
 
 def series_label(row: Any) -> str:
     """'paper-sine cbf-central relax=none pairs=all': a series as tables and notes name it
-    (``row``: a row of ``safety.csv`` or of :func:`summarize_safety`)."""
+    (``row``: a row of ``safety.csv`` or of :func:`summarize_safety`), with its robot model,
+    a_max and sensing noise where they are not the ideal robot's ('squeeze cbf-central
+    relax=none pairs=neighbours robot=acceleration a_max=5')."""
     parts = [str(row["scenario"]), str(row["controller"])]
     parts += [f"{c}={row[c]}" for c in ("relax", "pairs") if str(row[c]) != NA]
+    model = str(row.get("robot_model", "single"))
+    if model not in ("single", NA):  # the order-2 runs' robot (bench.safety.order2)
+        parts.append(f"robot={model}")
+        parts += [f"a_max={row['a_max_mps2']:g}"] if math.isfinite(row["a_max_mps2"]) else []
+    noise = float(row.get("sensing_noise_m", 0.0))
+    parts += [f"noise={noise:g}"] if noise > 0 else []
     return " ".join(parts)
 
 
