@@ -251,6 +251,7 @@ PLAN_SHOWN = (
     "pair_seeds",
     "stress_seeds",
     "t_max",
+    "order2",
 )
 
 
