@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from bench import claims
-from bench.claims.feasibility import ORDER2_SOURCE, closed_loop_shares, order2_shares
+from bench.claims.loop_shares import ORDER2_SOURCE, closed_loop_shares, order2_shares
 from bench.job.plan import DEFAULT, FULL, QUICK, BenchPlan
 from bench.job.safety_phase import safety_plan_cells, seeds_record
 from bench.report.claims import claims_section

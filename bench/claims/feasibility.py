@@ -35,30 +35,33 @@ from typing import Any
 
 import pandas as pd
 
-from bench import defaults
 from bench.claims.common import (
     INFEASIBLE_SHARE,
-    INSUFFICIENT,
-    SLACK_USED,
     TRIMMED,
     ClaimResult,
     combine,
-    fmt_g,
-    three_way,
 )
-from bench.intervals import CONFIDENCE, clopper_pearson
-from bench.robustness.summary import classify
-from bench.safety.order2 import is_order2
-from bench.safety.summary import series_texts
-from bench.tables.schema import NA
+from bench.claims.loop_shares import (
+    HARD,
+    closed_loop_shares,
+    closed_loop_text,
+    disturbed_shares,
+    loop_config,
+    order2_numbers,
+    order2_shares,
+    order2_text,
+    share_interval,
+    share_row,
+    share_verdict,
+    total,
+)
+from bench.intervals import CONFIDENCE
 
 # (controller, unit, views) whose timing.csv calls are one first solve each (METHODS.md 5)
 CBF_UNITS = (
     ("cbf-central", "step", ("replay", "closed_loop")),
     ("cbf-distributed", "robot", ("replay",)),
 )
-CBF_KEY = ["controller", "relax", "pairs"]  # a closed-loop row's configuration columns
-PAPER = "the paper's scenarios"  # the label of the safety rows on defaults.SAFETY_SCENARIOS
 
 FEASIBILITY_NOTE = (
     "Why the hard CBF-QP can seldom be infeasible. With every barrier value h >= 0, v = 0 "
@@ -76,31 +79,6 @@ FEASIBILITY_NOTE = (
     "A solver that stops at its iteration limit or inaccurately is counted as failed, "
     "not infeasible; a certificate for a QP with a known feasible point counts as failed."
 )
-
-
-def share_verdict(lo: float, hi: float, threshold: float = INFEASIBLE_SHARE) -> str:
-    """:func:`bench.claims.common.three_way` of the share's interval against ``threshold``;
-    INSUFFICIENT without an interval (no solves)."""
-    if math.isnan(lo) or math.isnan(hi):
-        return INSUFFICIENT
-    return three_way(lo, hi, threshold)
-
-
-def _share_row(source: str, controller: str, k: int, n: int, **more: Any) -> dict[str, Any]:
-    lo, hi = clopper_pearson(k, n)
-    return {
-        "source": source,
-        "controller": controller,
-        "solves": n,
-        "infeasible": k,
-        "share": k / n if n else math.nan,
-        "share_lo": lo,
-        "share_hi": hi,
-        **more,
-    }
-
-
-HARD = "none"  # the relaxation of a hard QP: the only kind that can be infeasible
 
 
 def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
@@ -127,7 +105,7 @@ def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
             trimmed = int((grp["budget_hit"].astype(bool) & (grp["calls"] > 0)).sum())
             if n:
                 rows.append(
-                    _share_row(
+                    share_row(
                         source,
                         ctrl,
                         k,
@@ -140,146 +118,6 @@ def timed_shares(timing: pd.DataFrame | None) -> pd.DataFrame:
                     )
                 )
     return pd.DataFrame(rows)
-
-
-def _loop_row(
-    source: str, key: tuple[Any, ...], grp: pd.DataFrame, planned_runs: int
-) -> dict[str, Any]:
-    """One closed-loop row of the table: first solves (``solves`` less the re-solves, one
-    per infeasible or failed first solve), infeasible (with a negative pair barrier),
-    failed, recoveries, brakes, runs stalled or timed out, runs with a violation or with
-    slack above ``SLACK_USED``; TRIMMED when it rests on fewer runs than ``planned_runs``."""
-    ctrl, relax, pairs = key
-    k, failed = int(grp["infeasible"].sum()), int(grp["failed"].sum())
-    return _share_row(
-        source,
-        ctrl,
-        k,
-        int(grp["solves"].sum()) - k - failed,
-        relax=relax,
-        pairs=pairs,
-        runs=len(grp),
-        planned_runs=max(planned_runs, len(grp)),
-        verdict=TRIMMED if len(grp) < planned_runs else math.nan,
-        infeasible_pair=int(grp["infeasible_pair"].sum()),
-        failed=failed,
-        recoveries=int(grp["recoveries"].sum()),
-        brakes=int(grp["brakes"].sum()),
-        stalled_or_timeout=int((grp["stalled"] | grp["timeout"]).sum()),
-        violation_runs=int((grp["violation_steps"] > 0).sum()),
-        slack_runs=int((grp["max_slack"].fillna(0.0) > SLACK_USED).sum()),
-    )
-
-
-def closed_loop_shares(
-    safety: pd.DataFrame | None, planned: Mapping[str, int] | None = None
-) -> pd.DataFrame:
-    """One row (:func:`_loop_row`) per CBF controller, relaxation, pair form and scenario
-    group of ``safety.csv``'s velocity-level runs (the paper's scenarios together, each
-    other scenario apart; the order-2 runs are :func:`order2_shares`').
-
-    planned: the seeds planned per series (``bench.safety.planned_seeds``, from
-    ``bench.json``): ``planned_runs`` sums them over the row's series, and a row with
-    fewer runs rests on a trimmed set: its verdict is TRIMMED (the others have none; they
-    are reported beside the claim's verdict).
-    """
-    rows: list[dict[str, Any]] = []
-    if safety is None or safety.empty:
-        return pd.DataFrame(rows)
-    df = safety[(safety["controller"] != "apf") & ~is_order2(safety)]  # order 2: order2_shares
-    if df.empty:
-        return pd.DataFrame(rows)
-    df = df.assign(_series=series_texts(df))
-    group = df["scenario"].where(~df["scenario"].isin(defaults.SAFETY_SCENARIOS), PAPER)
-    for (scen, *key), grp in df.groupby([group, *CBF_KEY], sort=True):
-        runs = grp.groupby("_series")["seed"].nunique()
-        planned_runs = sum(int((planned or {}).get(t, n)) for t, n in runs.items())
-        rows.append(_loop_row(f"closed loop, {scen}", tuple(key), grp, planned_runs))
-    return pd.DataFrame(rows)
-
-
-ORDER2_SOURCE = "closed loop, order 2"  # the order-2 source's label (one per controller)
-
-
-def _order2_where(r: pd.Series) -> str:
-    """'crowd', or 'paper-sine, noise 0.02 m (shared)': an order-2 row's scenario."""
-    sigma = float(r["sensing_noise_m"])
-    return r["scenario"] + (f", noise {fmt_g(sigma)} m ({r['noise_model']})" if sigma else "")
-
-
-def order2_shares(
-    safety: pd.DataFrame | None, planned: Mapping[str, int] | None = None
-) -> pd.DataFrame:
-    """The acceleration-level CBFs' closed-loop runs of ``safety.csv``
-    (``bench.safety.order2.is_order2``): per controller, relaxation and pair form, one row
-    (:func:`_loop_row`) per scenario (with its sensing noise) and one for them all
-    (source ``ORDER2_SOURCE``), with ``order`` 2, ``hard`` (relax = none), ``a_max``
-    [m/s^2] (the robot's bound, or the bounds joined by '/'), ``stalled_runs`` and
-    ``pooled`` (the all-scenarios row). The all-scenarios row of a hard configuration is
-    claim (d)'s order-2 source: its verdict is :func:`share_verdict` of its share, TRIMMED
-    when it rests on fewer runs than ``planned`` (seeds planned per series, as
-    :func:`closed_loop_shares`); the per-scenario rows and the relaxed ones carry none (a
-    relaxed QP is feasible by construction)."""
-    rows: list[dict[str, Any]] = []
-    if safety is None or safety.empty:
-        return pd.DataFrame(rows)
-    df = safety[(safety["controller"] != "apf") & is_order2(safety)]
-    if df.empty:
-        return pd.DataFrame(rows)
-    df = df.assign(_series=series_texts(df), _where=[_order2_where(r) for _, r in df.iterrows()])
-
-    def planned_of(grp: pd.DataFrame) -> int:
-        runs = grp.groupby("_series")["seed"].nunique()
-        return sum(int((planned or {}).get(t, n)) for t, n in runs.items())
-
-    for key, grp in df.groupby(CBF_KEY, sort=True):
-        key = tuple(key)
-        hard = key[1] == HARD
-        extra = {
-            "order": 2,
-            "stalled_runs": int(grp["stalled"].sum()),
-            "hard": hard,
-            "a_max": "/".join(fmt_g(float(a)) for a in sorted(grp["a_max_mps2"].unique())),
-        }
-        for where, part in grp.groupby("_where", sort=True):
-            row = _loop_row(f"{ORDER2_SOURCE}, {where}", key, part, planned_of(part))
-            rows.append({**row, **extra, "stalled_runs": int(part["stalled"].sum())})
-        row = _loop_row(ORDER2_SOURCE, key, grp, planned_of(grp))
-        if hard and row["verdict"] != TRIMMED:
-            row["verdict"] = share_verdict(row["share_lo"], row["share_hi"])
-        rows.append({**row, **extra, "pooled": True})
-    out = pd.DataFrame(rows)
-    out["pooled"] = out["pooled"].astype("boolean").fillna(False).astype(bool)
-    return out
-
-
-def disturbed_shares(robustness: pd.DataFrame | None) -> pd.DataFrame:
-    """One row (:func:`_loop_row`) per scenario, disturbance (axis and level, METHODS.md
-    3.2), robust margin and CBF configuration of ``robustness.csv``, the ideal robot left
-    out (the safety rows have it): where sensed states, delays and lost messages can put a
-    hard QP past a barrier's limit."""
-    rows: list[dict[str, Any]] = []
-    if robustness is None or robustness.empty:
-        return pd.DataFrame(rows)
-    df = classify(robustness[robustness["controller"] != "apf"])
-    df = df[df["axis"] != "ideal"]
-    keys = ["scenario", "axis", "level", "margin", *CBF_KEY]
-    for (scen, axis, level, margin, *key), grp in df.groupby(keys, sort=True, dropna=False):
-        where = f"{axis} {fmt_g(float(level))}" + (f", margin {fmt_g(margin)} m" if margin else "")
-        rows.append(_loop_row(f"closed loop, {scen}, {where}", tuple(key), grp, len(grp)))
-    return pd.DataFrame(rows)
-
-
-def _total(df: pd.DataFrame, col: str) -> int:
-    return int(df[col].sum()) if not df.empty else 0
-
-
-def _pct(x: float) -> str:
-    return f"{fmt_g(100 * x, 2)} %" if math.isfinite(x) else "n/a"
-
-
-def _interval(r: pd.Series) -> str:
-    return f"{_pct(r['share'])} [{_pct(r['share_lo'])}, {_pct(r['share_hi'])}]"
 
 
 def claim_infeasibility(
@@ -327,21 +165,21 @@ def claim_infeasibility(
     numbers: dict[str, Any] = {
         "threshold_share": INFEASIBLE_SHARE,
         "confidence": CONFIDENCE,
-        "timed_solves": _total(hard, "solves"),
-        "timed_infeasible": _total(hard, "infeasible"),
-        "timed_failed": _total(hard, "failed"),
-        "timed_relaxed_solves": _total(relaxed, "solves"),
-        "timed_relaxed_infeasible": _total(relaxed, "infeasible"),
-        "closed_loop_infeasible": _total(loops, "infeasible"),
-        "closed_loop_failed": _total(loops, "failed"),
+        "timed_solves": total(hard, "solves"),
+        "timed_infeasible": total(hard, "infeasible"),
+        "timed_failed": total(hard, "failed"),
+        "timed_relaxed_solves": total(relaxed, "solves"),
+        "timed_relaxed_infeasible": total(relaxed, "infeasible"),
+        "closed_loop_infeasible": total(loops, "infeasible"),
+        "closed_loop_failed": total(loops, "failed"),
         "closed_loop_trimmed": (
-            [_config(r) for _, r in loops.iterrows() if r["verdict"] == TRIMMED]
+            [loop_config(r) for _, r in loops.iterrows() if r["verdict"] == TRIMMED]
             if not loops.empty
             else []
         ),
     }
     if not o2.empty:
-        numbers.update(_order2_numbers(o2_hard, o2_relaxed))
+        numbers.update(order2_numbers(o2_hard, o2_relaxed))
     verdicts = list(hard["verdict"]) if not hard.empty else []
     verdicts += list(o2_hard["verdict"]) if not o2_hard.empty else []
     numbers["verdicts"] = {
@@ -382,7 +220,7 @@ def claim_infeasibility(
     else:
         parts = [
             f"{r['controller']} on {r['source'].removeprefix('timing, ')}: "
-            f"{r['infeasible']:,} of {r['solves']:,} ({_interval(r)}), {r['verdict']}"
+            f"{r['infeasible']:,} of {r['solves']:,} ({share_interval(r)}), {r['verdict']}"
             + (
                 f" ({r['trimmed_cells']} row(s) of passes stopped at their time budget)"
                 if r["trimmed_cells"]
@@ -398,119 +236,6 @@ def claim_infeasibility(
             f" Relaxed (apart): {numbers['timed_relaxed_solves']:,} timed solves, "
             f"{numbers['timed_relaxed_infeasible']:,} infeasible."
         )
-    explanation += _order2_text(o2)
-    explanation += _closed_loop_text(loops, "velocity-level closed loops" if len(o2) else "")
+    explanation += order2_text(o2)
+    explanation += closed_loop_text(loops, "velocity-level closed loops" if len(o2) else "")
     return ClaimResult("d", title, paper, verdict, explanation, numbers, table)
-
-
-def _order2_numbers(o2_hard: pd.DataFrame, o2_relaxed: pd.DataFrame) -> dict[str, Any]:
-    """Claim (d)'s numbers of the order-2 source: first solves, infeasible and what followed
-    over the hard runs, the relaxed runs' first solves and infeasible (apart), the trimmed."""
-    out: dict[str, Any] = {
-        f"order2_{col}": _total(o2_hard, col)
-        for col in ("solves", "infeasible", "infeasible_pair", "failed", "recoveries", "brakes")
-    }
-    out["order2_runs"] = _total(o2_hard, "runs")
-    out["order2_violation_runs"] = _total(o2_hard, "violation_runs")
-    out["order2_relaxed_solves"] = _total(o2_relaxed, "solves")
-    out["order2_relaxed_infeasible"] = _total(o2_relaxed, "infeasible")
-    pooled = pd.concat([t for t in (o2_hard, o2_relaxed) if not t.empty])
-    out["order2_trimmed"] = [
-        f"{r['controller']} relax={r['relax']}"
-        for _, r in pooled.iterrows()
-        if r["runs"] < r["planned_runs"]
-    ]
-    return out
-
-
-def _followed(r: pd.Series) -> str:
-    """'3 failed, 120 recovered ..., 0 robot brakes; 2 of 10 runs with violation steps,
-    1 stalled, 9 ended at the horizon': what followed in an order-2 row's runs."""
-    return (
-        f"{r['failed']:,} failed, {r['recoveries']:,} recovered by the l1 re-solve, "
-        f"{r['brakes']:,} robot brakes; {r['violation_runs']} of {r['runs']} runs with "
-        f"violation steps, {r['stalled_runs']} stalled, "
-        f"{r['stalled_or_timeout'] - r['stalled_runs']} ended at the horizon"
-    )
-
-
-def _order2_text(o2: pd.DataFrame) -> str:
-    """The order-2 source per controller (its verdict), its scenarios, the relaxed runs."""
-    if o2.empty:
-        return ""
-    pooled = o2[o2["pooled"]]
-    a_max = "/".join(sorted(set(o2["a_max"])))
-    where = sorted({s.removeprefix(f"{ORDER2_SOURCE}, ") for s in o2.loc[~o2["pooled"], "source"]})
-    text = (
-        f" Order 2 (acceleration-level QPs on the acceleration robot, |a| <= {a_max} m/s^2; "
-        f"closed loops on {'; '.join(where)}):"
-    )
-    parts = []
-    for _, r in pooled.iterrows():
-        scen = o2[
-            ~o2["pooled"] & (o2["controller"] == r["controller"]) & (o2["relax"] == r["relax"])
-        ]
-        each = ", ".join(
-            f"{s['source'].removeprefix(f'{ORDER2_SOURCE}, ')} {_interval(s)}"
-            for _, s in scen.iterrows()
-        )
-        head = f"{r['controller']} relax={r['relax']}: {r['infeasible']:,} of {r['solves']:,} "
-        head += f"first solves infeasible ({_interval(r)}"
-        head += f"; {r['infeasible_pair']:,} with a pair barrier already negative)"
-        if r["hard"]:
-            verdict = r["verdict"]
-            runs = f"{r['runs']} of {r['planned_runs']} runs" if verdict == TRIMMED else ""
-            head += f", {verdict}" + (f" ({runs})" if runs else "")
-        else:
-            head += ", relaxed (apart, no verdict)"
-        parts.append(f"{head}; by scenario {each}; then {_followed(r)}")
-    return text + " " + "; ".join(parts) + "."
-
-
-def _closed_loop_text(loops: pd.DataFrame, name: str = "") -> str:
-    """Where the closed loops (``name``; '' the closed loops) met infeasibility, of which
-    kind, and what followed."""
-    name = name or "closed loops"
-    if loops.empty:
-        return ""
-    hit = loops[loops["infeasible"] > 0]
-    total = int(loops["solves"].sum())
-    if hit.empty:
-        text = (
-            f" In the {name} ({total:,} CBF solves over {int(loops['runs'].sum())} runs, "
-            "the stress scenarios and the disturbed robots included) no solve was infeasible."
-        )
-    else:
-        where = "; ".join(
-            f"{_config(r)}: {r['infeasible']:,} ({_interval(r)}; {r['infeasible_pair']:,} "
-            "with a pair barrier already negative, the rest only tube rows with h_t < 0)"
-            for _, r in hit.iterrows()
-        )
-        text = f" In the {name} ({total:,} CBF solves) infeasible solves occurred: {where}."
-    failed = int(loops["failed"].sum())
-    brakes, stuck = int(loops["brakes"].sum()), int(loops["stalled_or_timeout"].sum())
-    runs = int(loops["runs"].sum())
-    text += (
-        f" Solver failures: {failed:,}; robot brakes: {brakes:,}; runs that stalled or timed "
-        f"out: {stuck} of {runs}; runs with violation steps: {int(loops['violation_runs'].sum())}"
-        f"; runs that used slack (above {fmt_g(SLACK_USED)}): {int(loops['slack_runs'].sum())}."
-    )
-    trimmed = loops[loops["verdict"] == TRIMMED]
-    if len(trimmed):
-        text += (
-            " Inconclusive (trimmed): the bench's safety phase left seeds out at its deadline, "
-            "so these closed-loop rows rest on fewer runs than planned: "
-            + "; ".join(
-                f"{_config(r)}: {r['runs']} of {r['planned_runs']} runs"
-                for _, r in trimmed.iterrows()
-            )
-            + "."
-        )
-    return text
-
-
-def _config(r: pd.Series) -> str:
-    """'cbf-central relax=none pairs=all on squeeze': a closed-loop row's configuration."""
-    pairs = f" pairs={r['pairs']}" if r["pairs"] not in (NA, "neighbours") else ""
-    where = r["source"].removeprefix("closed loop, ")
-    return f"{r['controller']} relax={r['relax']}{pairs} on {where}"
