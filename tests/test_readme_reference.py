@@ -66,8 +66,9 @@ def test_the_readme_speed_table_is_generated_from_the_reference_timing_table() -
 
 def test_every_number_of_the_readme_reference_block_comes_from_the_reference_folder() -> None:
     """Each number in the block is a number of REPORT.md or the generated table (as a whole
-    number, not a part of a longer one), is a phase time of bench.json (rounded) or its
-    budget in seconds, or is one of the sums named here with their parts."""
+    number, not a part of a longer one), is a phase time of bench.json (rounded; of any
+    invocation of a resumed job) or its budget in seconds, or is one of the sums named here
+    with their parts."""
     import json
 
     from bench.report.inputs import timing_data
@@ -80,7 +81,9 @@ def test_every_number_of_the_readme_reference_block_comes_from_the_reference_fol
     number = r"(?<![\w.,])\d[\d,]*(?:\.\d+)?(?![\w.]\d)"
     sources = report() + headline_table(timing_data(folder, timing, bench))
     known = {n.rstrip(",.") for n in re.findall(number, sources)}
-    phases = {f"{v:.0f}" for v in bench["phases_s"].values()} | {f"{bench['total_s']:.0f}"}
+    runs = [bench, *bench.get("history", [])]  # a resumed job: each invocation's phases
+    phases = {f"{v:.0f}" for r in runs for v in r["phases_s"].values()}
+    phases |= {f"{r['total_s']:.0f}" for r in runs}
     phases |= {f"{bench['budget_min'] * 60:.0f}"}  # "of its 480 s target"
     hard = [int(n.replace(",", "")) for n in re.findall(r"0 of ([\d,]+) \(", report())]
     sums = {f"{sum(hard):,}"}  # "0 of the 8,032 timed hard solves": the three hard counts
