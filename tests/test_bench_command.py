@@ -439,6 +439,7 @@ def test_bench_quick_end_to_end(tmp_path: Path, kernels_ready: None) -> None:
         ("apf", "python"),
         ("apf", "compiled"),
         ("cbf-central", "python"),
+        ("cbf-central", "compiled"),
         ("cbf-distributed", "python"),
         ("cbf-distributed", "compiled"),
     }

@@ -35,7 +35,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from bench import environment
 from bench.perf.baseline import as_number
 
 DEFAULT_FACTOR = 1.5
@@ -170,6 +169,8 @@ def environment_differences(
 ) -> dict[str, tuple[Any, Any]]:
     """The fields of the two ``comparable`` keys that differ: {field: (baseline, now)}
     (``environment.key_differences``: a solver the baseline lacked does not count)."""
+    from bench import environment  # here: it loads the solver registry, not for --help
+
     return environment.key_differences(
         dict(baseline.get("comparable", {})), dict(current.get("comparable", {}))
     )
