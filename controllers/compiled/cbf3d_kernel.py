@@ -29,7 +29,15 @@ from numpy.typing import NDArray
 
 from controllers.compiled import RobotTimes
 from controllers.compiled.apf3d_kernel import normal_of
-from controllers.compiled.cbf_kernel import LOWER, STATS, CBFParams, Layout, is_free, solve
+from controllers.compiled.cbf_kernel import (
+    LOWER,
+    STATS,
+    CBFParams,
+    Layout,
+    hold_loss,
+    is_free,
+    solve,
+)
 from controllers.compiled.geometry3d import (
     DT,
     GX,
@@ -104,7 +112,7 @@ def build(
             W[g + 3] = -1.0
         b = C.gamma_t * (fp[DT] - C.r_s_prime)
         if C.hold_half:  # qp_rows.hold_loss, rho = r_t - d_t
-            b -= C.hold_half * v_max * v_max / (fp[RT] - fp[DT])
+            b -= hold_loss(C.hold_half, v_max, fp[RT] - fp[DT])
         W[L.h + r] = b
         r += 1
     for q in range(k):  # pair rows, half the gain

@@ -95,6 +95,13 @@ def layout(cap: int) -> Layout:
 
 
 @njit(cache=True, inline="always")
+def hold_loss(hold_half: float, v_max: float, rho: float) -> float:
+    """``qp_rows.hold_loss`` on floats: 0.5 hold_s v_m^2 / rho [m/s] (hold_half = 0.5 hold_s),
+    what a 3-D tube row's right-hand side gives up for the held command (METHODS.md 4.7)."""
+    return hold_half * v_max * v_max / rho
+
+
+@njit(cache=True, inline="always")
 def build(
     C: CBFParams,
     L: Layout,

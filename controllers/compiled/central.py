@@ -94,16 +94,19 @@ class CompiledCentral:
             self.base = np.ascontiguousarray(np.column_stack([poly.normals, poly.bounds]))
             self.C = params_3d(C)._replace(hold_half=0.5 * rows.hold_s)
             self.kernel, self.fields = decomposed3d, geometry3d.FIELDS
-        self.hold_s = rows.hold_s
         self.I = np.zeros(PROBLEM_WORDS + RESULT_WORDS, dtype=np.int64)
         self.stats = np.zeros(STATS, dtype=np.int64)
         self._grow(0)
         self.last_rows: tuple[Any, ...] | None = None  # the last call's builder inputs
         self.last_relax = rows.relax  # the last call's full QP's relax (l1 after a recovery)
 
+    @property
+    def hold_s(self) -> float:
+        """The command hold [s] the tube rows guard (``C.hold_half`` x 2: exact)."""
+        return 2.0 * self.C.hold_half
+
     def set_hold(self, hold_s: float) -> None:
         """The tube rows' hold guard for ``hold_s`` [s] (``CBFBase.bind_hold``)."""
-        self.hold_s = hold_s
         self.C = self.C._replace(hold_half=0.5 * hold_s)
 
     def _grow(self, m: int) -> None:
@@ -183,9 +186,9 @@ class CompiledCentral:
         """The python builders' inputs (positions, v_max, t, d_t, grad_d_t, pairs (, rho))
         from the kernel's frames (rho = r_t - d_t where the tube rows guard a hold)."""
         c, d = self.C, self.dim
-        rows: tuple[Any, ...] = (p, vm, fr[:, c.t0 : c.t0 + d], fr[:, c.d0], fr[:, c.g0 : c.g0 + d])
-        rows += (pairs,)
-        if self.hold_s:
+        t, grad = fr[:, c.t0 : c.t0 + d], fr[:, c.g0 : c.g0 + d]
+        rows: tuple[Any, ...] = (p, vm, t, fr[:, c.d0], grad, pairs)
+        if c.hold_half:
             rows += (fr[:, c.rt] - fr[:, c.d0],)
         return rows
 

@@ -22,6 +22,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from controllers.compiled.apf3d_kernel import normal_of
+from controllers.compiled.cbf_kernel import hold_loss
 from controllers.compiled.native import (
     PROBLEM_WORDS,
     RESULT_FLAGS,
@@ -81,7 +82,7 @@ def tube_bound(C: Any, fr: FloatArray, i: int, vm: float) -> float:
     """The tube row's right-hand side gamma_t (d_t - r_s') - ``qp_rows.hold_loss``."""
     b = C.gamma_t * (fr[i, C.d0] - C.r_s_prime)
     if C.hold_half:
-        b -= C.hold_half * vm * vm / (fr[i, C.rt] - fr[i, C.d0])
+        b -= hold_loss(C.hold_half, vm, fr[i, C.rt] - fr[i, C.d0])
     return b
 
 
