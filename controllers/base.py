@@ -383,7 +383,10 @@ def check_swarm(
     bad = np.flatnonzero(~(np.isfinite(v) & (v > 0)))
     if bad.size:
         raise error(f"v_max must be a positive speed [m/s]: robot {bad[0]} has {v[bad[0]]}")
-    return p, np.ascontiguousarray(v)
+    # Writable C-contiguous float64 (a copy only of a read-only input, such as a scenario's
+    # frozen start): numba compiles a kernel once per array type, and read-only is a type of
+    # its own (METHODS.md 4.6), so every kernel sees one kind of array.
+    return np.require(p, np.float64, "CW"), np.require(v, np.float64, "CW")
 
 
 def name_robots(idx: NDArray[np.intp], p: NDArray[np.float64], limit: int = 5) -> str:

@@ -52,3 +52,19 @@ def test_single_robot_has_no_pairs() -> None:
 def test_check_swarm_names_the_problem(positions, v_max, message: str) -> None:
     with pytest.raises(ControllerError, match=message):
         check_swarm(positions, v_max)
+
+
+def test_check_swarm_gives_writable_contiguous_arrays() -> None:
+    """A read-only start (a scenario's frozen arrays) and a scalar v_max come back as
+    writable C-contiguous float64 copies, so the kernels see one array type; a writable
+    contiguous input is passed through without a copy."""
+    frozen = np.array([[0.0, 0.0], [1.0, 1.0]])
+    frozen.flags.writeable = False
+    for given_v in (2.0, np.array([1.0, 2.0])):
+        p, v = check_swarm(frozen, given_v)
+        for a in (p, v):
+            assert a.flags.writeable and a.flags.c_contiguous and a.dtype == np.float64
+        assert np.array_equal(p, frozen) and np.array_equal(v, np.broadcast_to(given_v, (2,)))
+    own, speeds = np.array([[0.0, 0.0], [1.0, 1.0]]), np.array([1.0, 2.0])
+    p, v = check_swarm(own, speeds)
+    assert p is own  # no copy of a writable float64 array

@@ -166,7 +166,8 @@ def warm_up(closed_loop: bool = True, only: tuple[str, ...] = KERNEL_GROUPS) -> 
 
 def _warm_up_3d(s: NDArray[np.float64], lam: NDArray[np.float64], v: Any) -> dict[str, float]:
     """:func:`warm_up`'s step for the 3-D kernels (``geometry3d``, ``apf3d_kernel``,
-    ``cbf3d_kernel``) on helix-3d; seconds per controller ("apf 3d", ...)."""
+    ``cbf3d_kernel``, ``central_kernel.decomposed3d``) on helix-3d; seconds per controller
+    ("apf 3d", ...)."""
     import time
 
     import controllers
@@ -184,4 +185,8 @@ def _warm_up_3d(s: NDArray[np.float64], lam: NDArray[np.float64], v: Any) -> dic
         ctrl.velocity_one(p[0], v[0], p[nb.of(0)])
         ctrl.compiled.timed_distributed(p, v, nb)
         out[f"{name} 3d"] = time.perf_counter() - t0
+    t0 = time.perf_counter()  # the decomposed 3-D cbf-central (its dense solves compile with it)
+    ctrl = controllers.create("cbf-central", tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
+    ctrl.velocities(p, 3.0 * v, find_neighbours(p, ctrl.sense_radius))
+    out["cbf-central 3d"] = time.perf_counter() - t0
     return out
