@@ -386,7 +386,7 @@ def check_swarm(
     # Writable C-contiguous float64 (a copy only of a read-only input, such as a scenario's
     # frozen start): numba compiles a kernel once per array type, and read-only is a type of
     # its own (METHODS.md 4.6), so every kernel sees one kind of array.
-    return np.require(p, np.float64, "CW"), np.require(v, np.float64, "CW")
+    return np.require(p, np.float64, ("C", "W")), np.require(v, np.float64, ("C", "W"))
 
 
 def name_robots(idx: NDArray[np.intp], p: NDArray[np.float64], limit: int = 5) -> str:
