@@ -58,7 +58,7 @@ CBF_CENTRAL = {
     "recovery_solver": "clarabel",
     "pairs": "neighbours",
     "decompose": False,
-    "dense_max": 32,
+    "dense_max": 48,
 }
 # hold_s: the command hold the 3-D tube rows guard (METHODS.md 4.7, "The held command"):
 # every preset's integration step dt [s]; a run sets it to its own hold unless given.

@@ -181,7 +181,7 @@ def test_closed_loop_repeatable_and_equal(channel: Tube, relax: str) -> None:
 def test_parameters(channel: Tube) -> None:
     make = lambda **o: controllers.create("cbf-central", tube=channel, r_s=R_S, r_a=R_A, **o)  # noqa: E731
     d = make(impl="compiled").describe()
-    assert (d["impl"], d["decompose"], d["dense_max"]) == ("compiled", True, 32)
+    assert (d["impl"], d["decompose"], d["dense_max"]) == ("compiled", True, 48)
     assert "impl" not in make().describe()  # python: the rows of before match
     assert "impl" not in make(impl="python").describe()
     assert make(impl="compiled", decompose=True, dense_max=4).describe()["dense_max"] == 4

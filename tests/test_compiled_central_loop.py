@@ -58,7 +58,7 @@ CASES = [
     ("squeeze", 3.0, {"relax": "none"}),  # rows fight in the narrowing
     ("squeeze", 3.0, {"relax": "quadratic"}),
     ("squeeze", 3.0, {"relax": "l1"}),
-    ("crowd", 1.0, {}),  # components above dense_max: the sparse rest on some steps
+    ("crowd", 1.0, {"dense_max": 32}),  # 40-robot components: the sparse rest on some steps
     ("tello-lab", 2.0, {"pairs": "all"}),
 ]
 
@@ -142,7 +142,7 @@ def test_seeded_disturbed_runs_agree_bit_for_bit(model: str) -> None:
 @pytest.mark.parametrize(
     ("case", "model", "params", "rest"),
     [
-        ("crowd", "all", {}, True),  # some calls' rest
+        ("crowd", "all", {"dense_max": 32}, True),  # some calls' rest (40-robot components)
         ("squeeze", "dropout", {"dense_max": 0}, True),  # every busy call's rest, mutual pairs
         ("squeeze", "all", {"relax": "l1"}, False),
         ("tello-lab", "all", {"pairs": "all"}, False),
