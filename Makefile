@@ -13,10 +13,13 @@ export MKL_NUM_THREADS := 1
 
 all: test
 
+# --no-compile: no byte-compiling of every installed module (a fresh install took 132 s with it,
+# 46 s without, on the 2-core AMD EPYC; plotly's thousands of files most); Python compiles the
+# modules it imports on first use.
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,dask]'
+	$(BIN)/python -m pip install --quiet --no-compile -c constraints.txt -e '.[dev,dask]'
 	touch $(STAMP)
 
 # The numba kernels compiled into numba's on-disk cache, as a build step of the set-up
