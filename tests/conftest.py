@@ -11,6 +11,7 @@ import contextlib
 import fcntl
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -562,18 +563,64 @@ def report_folders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {"reference": ref, "synthetic": syn}
 
 
+# REPORT.md's sections 1 and 4, which a report of a copy of its folder must give again
+REBUILT_SECTIONS = (("## 1. Calculation speed", "## 2."), ("## 4. The paper's claims", "## 5."))
+# the links section 1 ends with to the two timing figures (``bench.report.speed``)
+TIMING_FIGURE_LINKS = re.compile(r"\n\n!\[[^\]\n]*\]\(figures/timing(?:_breakdown)?\.png\)")
+
+
+def rebuilt_sections(report: str, rebuilt: str) -> list[tuple[str, str]]:
+    """(want, got) of each of ``REBUILT_SECTIONS``: from ``report`` (a REPORT.md written
+    with its figures) and ``rebuilt`` (``build_report(..., figures=False)`` of a copy of its
+    folder: the same text, but no figure is drawn, so section 1 does not end with the
+    links to the two timing figures; they are taken out of ``report``'s, which must hold
+    both)."""
+    out = []
+    for start, end in REBUILT_SECTIONS:
+        want = report[report.index(start) : report.index(end)]
+        if start.startswith("## 1."):
+            want, links = TIMING_FIGURE_LINKS.subn("", want)
+            assert links == 2, f"{start}: {links} timing figure links, not 2"
+        out.append((want, rebuilt[rebuilt.index(start) : rebuilt.index(end)]))
+    return out
+
+
 @pytest.fixture(scope="session")
-def report_page(report_folders: dict[str, Path]) -> Callable[[str], Path]:
+def reference_inputs(report_folders: dict[str, Path]) -> Callable[[], Any]:
+    """``reference_inputs()``: ``bench.report.inputs.load`` of ``report_folders["reference"]``
+    (the copy of results/reference: its tables, records and the claims judged on them),
+    read on the first call and shared for the session by the users of the reference
+    folder: its REPORT.md rebuilt (tests/test_reference_rebuild.py), the docs' generated
+    blocks (tests/test_doc_figures.py) and its REPORT.html (``report_page``). Read-only:
+    none of them may change it."""
+    from bench.report import inputs
+
+    loaded: list[Any] = []
+
+    def get() -> Any:
+        if not loaded:
+            loaded.append(inputs.load(report_folders["reference"]))
+        return loaded[0]
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def report_page(
+    report_folders: dict[str, Path], reference_inputs: Callable[[], Any]
+) -> Callable[[str], Path]:
     """``report_page(name)``: REPORT.html of ``report_folders[name]``
     (``bench.report.html_page.write_html``), written once per session and shared by
-    tests/test_html_report.py and tests/test_html_browser.py."""
+    tests/test_html_report.py and tests/test_html_browser.py; the reference folder's from
+    ``reference_inputs``."""
     from bench.report import html_page
 
     pages: dict[str, Path] = {}
 
     def get(name: str) -> Path:
         if name not in pages:
-            pages[name] = html_page.write_html(report_folders[name])
+            got = reference_inputs() if name == "reference" else None
+            pages[name] = html_page.write_html(report_folders[name], inputs=got)
         return pages[name]
 
     return get
@@ -585,6 +632,7 @@ def report_page(report_folders: dict[str, Path]) -> Callable[[str], Path]:
 # fixtures named here (by group name) and the modules named here. Order, in the workers:
 # the bench's end-to-end run first (minutes: it must not become the tail), then the other
 # slow-marked tests, then the groups, then the rest, each in collection order.
+# (a fixture built on one, as reference_inputs and report_page on report_folders, counts)
 SHARED_SESSION_FIXTURES = {"report_folders": "report-folders"}
 SHARED_MODULES = ("tests/test_claims_coverage.py",)  # their tests share a functools.cache
 FIRST = ("tests/test_bench_command.py::test_bench_quick_end_to_end",)

@@ -8,7 +8,9 @@ checked against its files with the rounding the text uses."""
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -19,9 +21,14 @@ REFERENCE = ROOT / "results" / "reference"
 
 
 @pytest.fixture(scope="module")
-def generated() -> dict[str, tuple[str, str]]:
-    """Per document: (committed text, text with every block written from the folder)."""
-    return doc_figures.documents(ROOT, doc_figures.Reference(REFERENCE))
+def generated(
+    report_folders: dict[str, Path], reference_inputs: Callable[[], Any]
+) -> dict[str, tuple[str, str]]:
+    """Per document: (committed text, text with every block written from the folder); the
+    folder is the session's copy of it and its inputs the session's (tests/conftest.py
+    ``reference_inputs``, shared with the rebuilt REPORT.md and the HTML page)."""
+    ref = doc_figures.Reference(report_folders["reference"], reference_inputs())
+    return doc_figures.documents(ROOT, ref)
 
 
 def test_every_generated_block_is_what_the_reference_folder_gives(

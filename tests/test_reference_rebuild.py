@@ -5,26 +5,30 @@ results a reader can rebuild)."""
 
 from __future__ import annotations
 
-import shutil
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-from bench.report.document import write_report
+from conftest import rebuilt_sections
+
+from bench.report.document import build_report
 
 REFERENCE = Path(__file__).resolve().parents[1] / "results" / "reference"
-SECTIONS = (("## 1. Calculation speed", "## 2."), ("## 4. The paper's claims", "## 5."))
 
 
 def test_a_copy_of_the_reference_folder_rebuilds_its_speed_and_claims_sections(
-    tmp_path: Path,
+    report_folders: dict[str, Path], reference_inputs: Callable[[], Any]
 ) -> None:
+    """The copy is the session's (tests/conftest.py ``report_folders``), and so are its
+    inputs and the claims judged on them (``reference_inputs``: read from the copy once,
+    shared with the HTML page and the docs' blocks). The report's text only: its figures
+    are drawn by every bench run's report (tests/test_report.py checks they are embedded),
+    so the two links to them are compared as present, not redrawn."""
     samples = sorted((REFERENCE / "samples").glob("*.npz"))
     assert samples, "results/reference/samples/ is empty: regenerate it with make reference"
-    copy = tmp_path / "reference"
-    shutil.copytree(REFERENCE, copy)
-    write_report(copy, tmp_path / "rebuilt")
+    copy = report_folders["reference"]
+    assert sorted((copy / "samples").glob("*.npz")) == [copy / "samples" / p.name for p in samples]
+    rebuilt = build_report(copy, figures=False, inputs=reference_inputs())
     committed = (REFERENCE / "REPORT.md").read_text(encoding="utf-8")
-    rebuilt = (tmp_path / "rebuilt" / "REPORT.md").read_text(encoding="utf-8")
-    for start, end in SECTIONS:
-        want = committed[committed.index(start) : committed.index(end)]
-        got = rebuilt[rebuilt.index(start) : rebuilt.index(end)]
-        assert got == want, f"{start}: the committed REPORT.md is not what its folder gives"
+    for want, got in rebuilt_sections(committed, rebuilt):
+        assert got == want, f"{want[:30]}: the committed REPORT.md is not what its folder gives"
