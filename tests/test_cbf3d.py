@@ -449,18 +449,27 @@ GUARDED_WALL_M = 1e-5
 # per-robot 3-D foot points) on 2 cores (METHODS.md 4.7 gives their figures); make test
 # runs the first seconds, the packed start opening up with the swarm at its densest.
 HORIZON_S = {"cbf-central": 8.0, "cbf-distributed": 4.0}
+# cbf-distributed in its compiled call (METHODS.md 4.6, 4.7: the same rows and DAQP
+# routine, its hold guard the same arithmetic), some 7x cheaper than the python call in
+# this loop: tests/test_compiled3d.py holds the two calls to 1e-12 m/s on helix-3d's
+# start (1e-11 m/s on crowded states) and the minima and path length of the first
+# second of this run to 1e-9 m (test_runner_runs_the_compiled_3d_controllers).
+# cbf-central's compiled call is its decomposed QP, not its default
+# (tests/test_central_compiled.py): the python one here.
+IMPL = {"cbf-central": None, "cbf-distributed": "compiled"}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["cbf-central", "cbf-distributed"])
 def test_helix_3d_closed_loop(name: str) -> None:
-    """helix-3d over ``HORIZON_S``: no robot leaves the tube; min pair distance
+    """helix-3d over ``HORIZON_S``, in ``IMPL``: no robot leaves the tube; min pair distance
     within 1e-3 m of 2 r_s (the quadratic slack of cbf-distributed's default within 1e-2
     m), the wall distance within ``GUARDED_WALL_M`` of r_s (the held command's guard).
     Its first second (the same steps as a run of t_max = 1 s: the runner is
     deterministic): (M, 3) through the runner, both barriers within 1e-3 m."""
     sc = scenarios.get("helix-3d")
-    res = runner.run(sc, sc.controller(name), t_max=HORIZON_S[name], record_trajectory=True)
+    ctrl = sc.controller(name) if IMPL[name] is None else sc.controller(name, impl=IMPL[name])
+    res = runner.run(sc, ctrl, t_max=HORIZON_S[name], record_trajectory=True)
     m = res.metrics
     first = res.steps.iloc[:101]  # t = 0 .. 1 s
     assert res.trajectory is not None and res.trajectory.shape[1:] == (20, 3)

@@ -324,12 +324,14 @@ def test_compiled_3d_controllers_follow_the_python_ones_under_a_model() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("name", "impl"), [("apf", "python"), ("apf", "compiled"), ("cbf-distributed", "compiled")]
-)
+@pytest.mark.parametrize(("name", "impl"), [("apf", "compiled"), ("cbf-distributed", "compiled")])
 def test_helix_3d_under_a_robot_model_with_noise_every_robot_arrives(name: str, impl: str) -> None:
     """Seeded helix-3d, a lagged acceleration-limited robot with sensing noise: every robot
-    arrives (what the disturbances cost in safety margin is the robustness sweep's)."""
+    arrives (what the disturbances cost in safety margin is the robustness sweep's). The
+    controllers' compiled 3-D calls, in the python loop that applies the model: apf's
+    python call is the same law (the disturbed loop of each within 1e-9 m,
+    ``test_compiled_3d_controllers_follow_the_python_ones_under_a_model``; its whole
+    undisturbed run, tests/test_apf3d.py), at some 4x the cost of the whole run."""
     sc = scenarios.get("helix-3d").perturbed(1)
     res = runner.run(sc, sc.controller(name, impl=impl), robot=HELIX_MODEL)
     m = res.metrics
