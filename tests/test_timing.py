@@ -595,8 +595,10 @@ def test_timing_cli_help_reads_like_the_readme():
 
 
 def test_timing_cli_tiny_end_to_end(tmp_path):
+    """The command and its resume, over a horizon of 2 s (``--t-max``: 200 steps of its
+    reference and closed-loop runs, against the 1000 of dense's default, for K = 3)."""
     out = tmp_path / "run"
-    options = "--scenario dense --robots 5,10 --controllers apf --states 3"
+    options = "--scenario dense --robots 5,10 --controllers apf --states 3 --t-max 2"
     args = ("timing", *options.split(), "--out", str(out))
     proc = _cli(*args)
     assert proc.returncode == 0, proc.stderr
