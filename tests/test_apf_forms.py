@@ -175,3 +175,15 @@ def test_run_all_moves_a_file_of_the_one_run_format_aside(tmp_path, monkeypatch)
     runs = apf_forms.planned_runs(["paper-sine"], 1, "compiled")
     assert apf_forms.run_all(runs, out) == {"runs": 2, "kept": 0, "failed": []}
     assert len(list(tmp_path.glob("apf_forms.csv.bak-*"))) == 1 and len(pd.read_csv(out)) == 2
+
+
+def test_run_all_in_two_processes_writes_the_plans_rows(tmp_path):
+    """The parallel branch (``jobs`` > 1: each run in a worker process pinned to one BLAS
+    thread), on two short python runs: both rows, in the plan's order (the bench's
+    end-to-end test runs its phases in one process)."""
+    runs = apf_forms.planned_runs(["tello-lab"], 1, "python")
+    out = tmp_path / "apf_forms.csv"
+    assert apf_forms.run_all(runs, out, t_max=0.2, jobs=2) == {"runs": 2, "kept": 0, "failed": []}
+    frame = pd.read_csv(out)
+    assert [apf_forms.key_of(r) for r in frame.to_dict("records")] == [r.key() for r in runs]
+    assert (frame["loop"] == "python").all() and set(frame["controller"]) == {"apf", "apf-panel"}

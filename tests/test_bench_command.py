@@ -14,6 +14,7 @@ from typing import Any
 
 import pandas as pd
 import pytest
+from conftest import rebuilt_sections
 
 from bench import defaults, files
 from bench.cli import build_parser
@@ -21,7 +22,7 @@ from bench.job.plan import ALL_PAIRS, DEFAULT, FORMS, FULL, LARGE, QUICK
 from bench.job.reference import copy_reference
 from bench.job.safety_phase import safety_plan_cells
 from bench.job.timing_phase import TimingPhase, planned_cells, should_continue
-from bench.report.document import write_report
+from bench.report.document import build_report
 from bench.tables import schema, table_file
 
 REPO = Path(__file__).resolve().parent.parent
@@ -421,6 +422,10 @@ def test_bench_quick_end_to_end(tmp_path: Path, kernels_ready: None) -> None:
             str(out),
             "--no-reference",
             "--no-progress",
+            # one process: each phase's pool of workers would load the kernels again (the
+            # parallel branches: tests/test_sweep.py, tests/test_apf_forms.py)
+            "--jobs",
+            "1",
         ],
         cwd=tmp_path,
         env=env,
@@ -510,16 +515,14 @@ def test_bench_quick_end_to_end(tmp_path: Path, kernels_ready: None) -> None:
     assert (out / "figures" / "robustness.png").stat().st_size > 10_000
 
     # the reference copy holds the raw samples: a report of a copy of it rebuilds the
-    # claims section (and the speed tables) of the run's own report exactly
+    # claims section (and the speed tables) of the run's own report exactly (its text: the
+    # run's report drew the figures, tests/conftest.py rebuilt_sections)
     ref = tmp_path / "reference"
     copy_reference(out, ref)
     assert len(list((ref / "samples").glob("*.npz"))) == len(list((out / "samples").glob("*.npz")))
-    rebuilt = tmp_path / "rebuilt"
-    write_report(ref, rebuilt)
-    again = (rebuilt / "REPORT.md").read_text(encoding="utf-8")
-    for start, end in (("## 1. Calculation speed", "## 2."), ("## 4. The paper's claims", "## 5.")):
-        section = text[text.index(start) : text.index(end)]
-        assert again[again.index(start) : again.index(end)] == section, start
+    again = build_report(ref, figures=False)
+    for section, rebuilt in rebuilt_sections(text, again):
+        assert rebuilt == section, section[:30]
 
 
 def failing_l1_row(cell: Any) -> list[dict[str, Any]]:

@@ -387,6 +387,9 @@ QUICK = BenchPlan(
     solvers=("osqp", "daqp"),
     repeats=2,
     central_forms=(*FORMS, replace(ALL_PAIRS, max_robots=(("apf", 10), ("cbf-central", 10)))),
+    # cbf-central's own states up to M = 10, as the default plan's up to its 100: the
+    # family's cut exercised, and its costliest reference run (M = 20) left out
+    family_max_robots=(("cbf-central", 10),),
     impls=("python", "compiled"),
     large=LargeSwarms(robots=20, states=3, passes=2, budget_s=1.0),
     loop_impl="compiled",
