@@ -375,7 +375,7 @@ def check_swarm(
     except (TypeError, ValueError) as exc:
         raise error(f"v_max must be numbers [m/s]: {exc}") from exc
     try:
-        v = np.broadcast_to(given, (len(p),))
+        v = given if given.shape == (len(p),) else np.broadcast_to(given, (len(p),))
     except ValueError:
         raise error(
             f"v_max must be a number or one per robot ({len(p)} robots), got {given.size} values"
@@ -384,8 +384,9 @@ def check_swarm(
     if bad.size:
         raise error(f"v_max must be a positive speed [m/s]: robot {bad[0]} has {v[bad[0]]}")
     # Writable C-contiguous float64 (a copy only of a read-only input, such as a scenario's
-    # frozen start): numba compiles a kernel once per array type, and read-only is a type of
-    # its own (METHODS.md 4.6), so every kernel sees one kind of array.
+    # frozen start, or of a broadcast v_max; the runner's per-step arrays pass as they
+    # are): numba compiles a kernel once per array type, and read-only is a type of its
+    # own (METHODS.md 4.6), so every kernel sees one kind of array.
     return np.require(p, np.float64, ("C", "W")), np.require(v, np.float64, ("C", "W"))
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import functools
 import math
 import os
 import re
@@ -595,14 +596,7 @@ def reference_inputs(report_folders: dict[str, Path]) -> Callable[[], Any]:
     none of them may change it."""
     from bench.report import inputs
 
-    loaded: list[Any] = []
-
-    def get() -> Any:
-        if not loaded:
-            loaded.append(inputs.load(report_folders["reference"]))
-        return loaded[0]
-
-    return get
+    return functools.cache(lambda: inputs.load(report_folders["reference"]))
 
 
 @pytest.fixture(scope="session")

@@ -456,7 +456,7 @@ HORIZON_S = {"cbf-central": 8.0, "cbf-distributed": 4.0}
 # second of this run to 1e-9 m (test_runner_runs_the_compiled_3d_controllers).
 # cbf-central's compiled call is its decomposed QP, not its default
 # (tests/test_central_compiled.py): the python one here.
-IMPL = {"cbf-central": None, "cbf-distributed": "compiled"}
+IMPL = {"cbf-central": "python", "cbf-distributed": "compiled"}
 
 
 @pytest.mark.slow
@@ -468,7 +468,7 @@ def test_helix_3d_closed_loop(name: str) -> None:
     Its first second (the same steps as a run of t_max = 1 s: the runner is
     deterministic): (M, 3) through the runner, both barriers within 1e-3 m."""
     sc = scenarios.get("helix-3d")
-    ctrl = sc.controller(name) if IMPL[name] is None else sc.controller(name, impl=IMPL[name])
+    ctrl = sc.controller(name, impl=IMPL[name])
     res = runner.run(sc, ctrl, t_max=HORIZON_S[name], record_trajectory=True)
     m = res.metrics
     first = res.steps.iloc[:101]  # t = 0 .. 1 s
