@@ -235,22 +235,17 @@ def test_a_cell_records_its_robot_sample_where_it_applies():
     assert "robot_sample" not in every.settings()
 
 
-def test_the_step_estimate_scales_a_robot_sample_to_the_swarm():
-    zeros = {f: [0] * 4 for f in ("geometry_ns", "build_ns", "solve_ns", "iterations")}
-    sampled = Samples(
-        mode=DISTRIBUTED,
-        per="robot",
-        total_ns=[1000] * 4,
-        **zeros,
-        setup=[False] * 4,
-        infeasible=[0] * 4,
-        failed=[0] * 4,
-        robots=[40] * 4,
-        step=[0, 0, 1, 1],
-        sense_ns=[0, 0],
-        state_robots=[40, 40],
-    )
-    assert timing_cells._step_estimate_s(sampled) == pytest.approx(40 * 1000 / 1e9)
+def test_the_closed_loop_stops_at_the_first_step_past_its_budget(tiny, register_double):
+    """Each call waits 0.03 s, so the wall time passes 0.05 s during step 2 whatever the
+    machine's load: the run stops there (warm-up 1, then one timed step), not at 1 s."""
+    sc = tiny()
+    name = register_double(Timed)
+    ctrl = controllers.create(name, tube=sc.tube, r_s=0.2, r_a=0.4, delay_s=0.03)
+    cl = protocol.time_closed_loop(sc, ctrl, horizon_s=1.0, budget_s=0.05, warmup=1)
+    assert cl.budget_hit and cl.calls == 1
+    assert cl.note == "budget 0.05 s hit after 2 of 100 steps"
+    free = protocol.time_closed_loop(sc, ctrl, horizon_s=0.05, budget_s=None, warmup=1)
+    assert not free.budget_hit and free.calls == 4  # steps 2-5 of 5
 
 
 def test_replay_times_sensing_apart(fake, monkeypatch):

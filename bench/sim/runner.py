@@ -303,6 +303,7 @@ def run(
     progress: bool = False,
     robot: RobotModel | None = None,
     closed_loop: str = AUTO,
+    stop: Callable[[int, float], bool] | None = None,
 ) -> RunResult:
     """Run ``controller`` (an instance, or a name built by ``scenario.controller``) on ``scenario``.
 
@@ -332,6 +333,10 @@ def run(
     this: a compiled apf, apf-panel or cbf-distributed on a 2-D tube, any robot model, or a
     compiled cbf-central (``compiled_loop.unsupported`` says what not); else the python
     loop), ``python`` or ``compiled`` (else a ScenarioError); ``loop`` in metrics.json.
+
+    stop: called after each step k of the python loop with the wall time since the loop
+    started [s]; True ends the run there, as a timeout (the timing's budget, METHODS.md 5).
+    Python loop only: with the compiled loop it is a ValueError.
     """
     start = time.perf_counter()
     ctrl = scenario.controller(controller) if isinstance(controller, str) else controller
@@ -349,6 +354,8 @@ def run(
     )
     use, note = compiled_loop.choose(closed_loop, ctrl, model)
     ctrl.reset()
+    if stop is not None and use == COMPILED:
+        raise ValueError("runner.run: stop= needs the python loop (closed_loop='python')")
     kern = compiled_loop.prepare(loop, dt) if use == COMPILED else None
     startup = time.perf_counter() - start
     bar = _progress_bar(t_max) if progress else None
@@ -357,7 +364,7 @@ def run(
     if kern is not None:
         k, stalled = compiled_loop.run_steps(loop, kern, n_max, dt, t_max, bar)
     else:
-        k, stalled = _python_steps(loop, n_max, dt, t_max, bar)
+        k, stalled = _python_steps(loop, n_max, dt, t_max, bar, stop)
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - wall0
@@ -407,11 +414,17 @@ def run(
 
 
 def _python_steps(
-    loop: _ClosedLoop, n_max: int, dt: float, t_max: float, bar: Any
+    loop: _ClosedLoop,
+    n_max: int,
+    dt: float,
+    t_max: float,
+    bar: Any,
+    stop: Callable[[int, float], bool] | None = None,
 ) -> tuple[int, bool]:
-    """Steps 1..n_max of the python loop until no robot is active or it stalls; (the last
-    step, stalled)."""
+    """Steps 1..n_max of the python loop until no robot is active, it stalls or ``stop``
+    says so; (the last step, stalled)."""
     k = 0
+    wall0 = time.perf_counter()
     for k in range(1, n_max + 1):
         loop.step(k, dt)
         t = k * dt
@@ -422,6 +435,8 @@ def _python_steps(
             break
         if loop.stalled(t):
             return k, True
+        if stop is not None and stop(k, time.perf_counter() - wall0):
+            break
     return k, False
 
 

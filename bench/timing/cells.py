@@ -20,8 +20,6 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 import controllers
 from bench import defaults
 from bench.environment import git_commit, hostname, pin_threads, utc_timestamp
@@ -317,8 +315,6 @@ def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
         if skip:
             cl = Samples(mode=cl_mode, per="step", view="closed_loop", budget_hit=True, note=skip)
         else:
-            ref = next((s for s in replays if s.mode == cl_mode), replays[0])
-            est = _step_estimate_s(ref)
             cl = time_closed_loop(
                 sc,
                 ctrl,
@@ -327,31 +323,12 @@ def run_timing_cell(cell: TimingCell) -> list[dict[str, Any]]:
                 if cell.closed_loop_budget_s is None
                 else cell.closed_loop_budget_s,
                 warmup=cell.warmup,
-                step_estimate_s=est,
             )
         rows += _rows(key, cl, meta)
         replays.append(cl)
     if cell.samples_dir:
         save_cell_samples(cell.samples_dir, key, replays)
     return answers.with_check(rows, ctrl, states, cell.check_answers, replays)
-
-
-def _step_estimate_s(replay: Samples) -> float | None:
-    """Wall time of one closed-loop step [s] estimated from a replay pass.
-
-    The runner's step = sensing + the all-robots call (for per-robot samples, the sum
-    over robots at a state, scaled up from a robot sample); median over the states.
-    """
-    if replay.calls == 0:
-        return None
-    per_state = np.bincount(replay.step, weights=replay.total_ns.astype(float))
-    n = min(len(per_state), len(replay.sense_ns))
-    if n == 0:
-        return None
-    if replay.per == "robot":
-        timed = np.maximum(np.bincount(replay.step, minlength=n)[:n], 1).astype(float)
-        per_state = per_state[:n] * (replay.state_robots[:n] / timed)
-    return float(np.median(per_state[:n] + replay.sense_ns[:n])) / 1e9
 
 
 # -- sweeps ----------------------------------------------------------------------

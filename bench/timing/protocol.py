@@ -39,8 +39,8 @@ Units (METHODS.md 5), see :func:`bench.timing.summary.summarize_pass`:
 
 Budget. ``budget_s`` bounds the wall time of each timed pass (one replay mode or
 the closed-loop view, warm-up included): the replay stops after the state at
-which it is exceeded (at least one state is timed), and the closed loop is
-shortened beforehand from the replay's step time. Such a pass is marked
+which it is exceeded (at least one state is timed), and the closed loop after the
+step at which it is (after its warm-up steps). Such a pass is marked
 ``budget_hit`` in its rows; it is never dropped.
 
 This module is the two timed views; the other parts of the protocol have a module
@@ -224,7 +224,6 @@ def time_closed_loop(
     horizon_s: float | None,
     budget_s: float | None = None,
     warmup: int = DEFAULT_WARMUP,
-    step_estimate_s: float | None = None,
 ) -> Samples:
     """Time the controller's own closed-loop run (``runner.run`` up to ``horizon_s``).
 
@@ -237,29 +236,31 @@ def time_closed_loop(
     robots. Only the wall time of each robot's call is known there, not its split
     (``Samples.split`` False); the step's solver counts go with its first robot.
 
-    Budget: with ``budget_s`` and ``step_estimate_s`` (the expected wall time of one
-    step, e.g. from the replay), the horizon is shortened beforehand so that the
-    run fits the budget, and the samples are marked ``budget_hit``.
+    Budget: with ``budget_s``, the run stops after the first step past that much wall
+    time (the runner's whole step: sensing, the call and its own bookkeeping), once more
+    than ``warmup`` steps ran; the samples are then marked ``budget_hit``.
     """
     from bench.sim import runner
 
     horizon = scenario.t_max if horizon_s is None else min(float(horizon_s), scenario.t_max)
-    budget_hit = False
-    note = ""
-    if budget_s is not None and step_estimate_s is not None and step_estimate_s > 0:
-        steps_fit = int(budget_s / step_estimate_s)
-        steps_horizon = math.ceil(horizon / scenario.dt - 1e-9)
-        if steps_fit < steps_horizon:
-            steps = max(steps_fit, warmup + 1)
-            horizon = steps * scenario.dt
-            budget_hit = True
-            note = (
-                f"horizon cut to {horizon:g} s ({steps} steps) to fit budget {budget_s:g} s "
-                f"at an estimated {step_estimate_s * 1e3:.3g} ms per step"
-            )
+    stopped: list[int] = []
+
+    def stop(k: int, wall_s: float) -> bool:
+        if budget_s is not None and k > warmup and wall_s > budget_s:
+            stopped.append(k)
+            return True
+        return False
+
     # the python loop: its call_ns and sense_ns are the Python calls this view times
     # (METHODS.md 5), also for a compiled controller (METHODS.md 3.3)
-    res = runner.run(scenario, controller, t_max=horizon, closed_loop="python")
+    res = runner.run(scenario, controller, t_max=horizon, closed_loop="python", stop=stop)
+    budget_hit = bool(stopped)
+    note = (
+        f"budget {budget_s:g} s hit after {stopped[0]} of "
+        f"{math.ceil(horizon / scenario.dt - 1e-9)} steps"
+        if stopped
+        else ""
+    )
     central = CENTRALIZED in controller.modes
     if not central and any("robot_ns" not in info.extra for info in res.call_infos):
         raise ValueError(
