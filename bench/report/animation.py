@@ -14,7 +14,8 @@ times real time.
 
 Output: H.264 MP4 through imageio-ffmpeg (the encoder binary ships in its wheel) or, when
 no encoder is available or the path ends in ``.gif``, an animated GIF at half resolution
-(Pillow). Rendering draws the static tube once and blits the moving artists on it (Agg).
+(Pillow). Rendering draws the static tube once and blits the moving artists on it (Agg);
+each panel's counts are drawn once per distinct text (``bench.report.text_stamps``).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from bench.report.style import LIMIT_COLOR, SPEED_CMAP
+from bench.report.text_stamps import TextStamps
 from bench.sim import metrics
 
 if TYPE_CHECKING:
@@ -243,19 +245,9 @@ def _frames(
             offset_transform=ax.transData,
             animated=True,
         )
-        text = ax.text(
-            0.995,
-            0.015,
-            "",
-            transform=ax.transAxes,
-            ha="right",
-            va="bottom",
-            fontsize=9,
-            animated=True,
-        )
         for artist in (links, trails, discs):
             ax.add_collection(artist)
-        per_panel.append((ax, tr, view, *runs[id(tr)], links, trails, discs, text))
+        per_panel.append((ax, tr, view, *runs[id(tr)], links, trails, discs))
     top = 1 - 5 / fig.bbox.height
     clock = fig.text(0.01, top, "", ha="left", va="top", fontsize=12, animated=True)
     fill = (
@@ -271,6 +263,10 @@ def _frames(
     fig.text(0.99, top, legend, ha="right", va="top", fontsize=7, color="0.3", wrap=True)
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
+    corner = {"ha": "right", "va": "bottom", "fontsize": 9}  # each panel's counts
+    counts = [
+        TextStamps(fig, ax.transAxes.transform((0.995, 0.015)), **corner) for ax, *_ in panels
+    ]
     height = int(fig.bbox.height)
     outlines = []
     for (ax, _, _), ring in zip(panels, outlines_xy, strict=True):
@@ -282,7 +278,9 @@ def _frames(
         near: dict[
             int, Any
         ] = {}  # per run: its robots within r_a + r_s (a 3-D run's views share it)
-        for ax, tr, view, idx, seen, steps_bad, links, trails, discs, text in per_panel:
+        for (ax, tr, view, idx, seen, steps_bad, links, trails, discs), count in zip(
+            per_panel, counts, strict=True
+        ):
             pos = tr.positions[idx[k]]
             here = np.flatnonzero(~np.isnan(pos[:, 0]))
             p = view.project(pos[here])
@@ -302,11 +300,11 @@ def _frames(
             discs.set_edgecolor([LIMIT_COLOR if b else EDGE_COLOR for b in bad])
             discs.set_linewidth([2.5 if b else 0.6 for b in bad])
             arrived = scenario.robots - len(here)
-            text.set_text(
+            for artist in (links, trails, discs):
+                ax.draw_artist(artist)
+            count.draw(
                 f"arrived {arrived}/{scenario.robots}   violation steps {int(steps_bad[idx[k]])}"
             )
-            for artist in (links, trails, discs, text):
-                ax.draw_artist(artist)
             px = np.full((scenario.robots, 2), np.nan)
             if len(here):
                 disp = ax.transData.transform(p)
