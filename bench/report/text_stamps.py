@@ -26,7 +26,8 @@ class TextStamps:
 
     def __init__(self, fig: Figure, xy: tuple[float, float], **props: Any) -> None:
         self._fig = fig
-        self._sheet = Figure(figsize=fig.get_size_inches(), dpi=fig.dpi)
+        width, height = fig.get_size_inches()
+        self._sheet = Figure(figsize=(float(width), float(height)), dpi=fig.dpi)
         self._sheet.patch.set_alpha(0.0)
         self._canvas = FigureCanvasAgg(self._sheet)
         x, y = xy[0] / fig.bbox.width, xy[1] / fig.bbox.height
