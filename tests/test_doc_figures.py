@@ -166,3 +166,22 @@ def test_documents_whose_blocks_are_emptied_are_rewritten_to_the_generated_ones(
                 table = all(line.startswith("|") for line in lines)
                 texts[name] = "\n".join(lines) if table else " ".join(body.split())
         assert doc_figures.render(emptied, texts) == new
+
+
+def test_the_bench_cost_of_a_resumed_run_gives_its_first_invocation_then_the_rest():
+    from types import SimpleNamespace
+
+    from bench.report.doc_blocks import bench_cost
+
+    first = {"total_s": 463.7, "load": {"timing": [0.65, 0.99], "safety": [1.78, 2.0]}}
+    bench = {"history": [first], "total_s": 186.0, "load": {"safety": [0.9, 1.9]}}
+    bench["safety"] = {"seeds": {"a": 10}, "planned": {"a": 10}}
+    text = bench_cost(SimpleNamespace(bench=bench, env={"cpu": "AMD EPYC"}))  # type: ignore[arg-type]
+    assert text.startswith("On that AMD EPYC the default set took 464 s (the reference run")
+    assert "load average 0.65-2 over its phases" in text
+    assert "(1 more invocation, reusing what was done) added" in text and "in 186 s." in text
+    one = bench_cost(SimpleNamespace(bench={"total_s": 400.0}, env={"cpu": "X"}))  # type: ignore[arg-type]
+    assert one == (
+        "On that X the default set took 400 s (the reference run below, one invocation; "
+        "load average not recorded over its phases)."
+    )

@@ -349,16 +349,28 @@ def slack(ref: Reference) -> str:
 
 
 def bench_cost(ref: Reference) -> str:
-    """README: what the default set of the reference run cost, and what it left out."""
-    total = float(ref.bench.get("total_s", math.nan))
+    """README: what the default set of the reference run cost, and what it left out. A run
+    resumed by more invocations (``bench.json``'s ``history``, the earlier ones first) gives
+    its first invocation's cost, then what the others added."""
+    history = list(ref.bench.get("history") or [])
+    current = {"total_s": ref.bench.get("total_s", math.nan), "load": ref.bench.get("load")}
+    first, later = (history[0], [*history[1:], current]) if history else (current, [])
+    loads = [float(x) for v in (first.get("load") or {}).values() for x in v]
     safety = ref.bench.get("safety") or {}
     runs = [int(n) for n in (safety.get("seeds") or {}).values()]
     planned = [int(n) for n in (safety.get("planned") or {}).values()]
     cpu = str(ref.env.get("cpu", "?"))
     text = (
-        f"On that {cpu} the default set took {fmt(total)} s (the reference run below, one "
-        f"run; load average {load_span(ref)} over its phases)"
+        f"On that {cpu} the default set took {fmt(float(first.get('total_s', math.nan)))} s "
+        f"(the reference run below, one invocation; load average "
+        f"{span(loads) if loads else 'not recorded'} over its phases)"
     )
+    if later:
+        added = sum(float(h.get("total_s", math.nan)) for h in later)
+        text += (
+            f"; running it again ({len(later)} more invocation{'s' if len(later) > 1 else ''}"
+            f", reusing what was done) added what its deadline had left out in {fmt(added)} s"
+        )
     if runs and planned and max(runs) < max(planned):
         text += (
             f"; its safety phase ran {max(runs)} of the {max(planned)} seeds and left the "
