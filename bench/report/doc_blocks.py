@@ -43,10 +43,10 @@ def words(items: Sequence[str]) -> str:
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
 
-def load_span(ref: Reference, phase: str | None = None) -> str:
-    """'1.1-2.08': the 1-minute load averages ``bench.json`` recorded at the start and end
-    of one phase, or of every phase."""
-    load = ref.bench.get("load") or {}
+def load_span(bench: dict[str, Any], phase: str | None = None) -> str:
+    """'1.1-2.08': the 1-minute load averages a ``bench.json`` (or an invocation of its
+    ``history``) recorded at the start and end of one phase, or of every phase."""
+    load = bench.get("load") or {}
     values = [float(x) for k, v in load.items() if phase in (None, k) for x in v]
     return span(values) if values else "not recorded"
 
@@ -164,7 +164,7 @@ def first_timed(ref: Reference) -> str:
         label, m, r = f.largest
         worst = f" (the largest single ratio {fmt(r)}, {label} at M = {m:,})"
     return (
-        f"In the reference run ({ref.machine}; load average {load_span(ref, 'timing')} over "
+        f"In the reference run ({ref.machine}; load average {load_span(ref.bench, 'timing')} over "
         "its timing phase) it reads "
         f"{interval(f.ratio, f.low, f.high)} over {f.comparisons} comparisons: "
         f"{f.verdict}{worst}."
@@ -349,27 +349,21 @@ def slack(ref: Reference) -> str:
 
 
 def bench_cost(ref: Reference) -> str:
-    """README: what the default set of the reference run cost, and what it left out. A run
-    resumed by more invocations (``bench.json``'s ``history``, the earlier ones first) gives
-    its first invocation's cost, then what the others added."""
-    history = list(ref.bench.get("history") or [])
-    current = {"total_s": ref.bench.get("total_s", math.nan), "load": ref.bench.get("load")}
-    first, later = (history[0], [*history[1:], current]) if history else (current, [])
-    loads = [float(x) for v in (first.get("load") or {}).values() for x in v]
+    """README: what the default set of the reference run cost, and what it left out; a run
+    resumed (``bench.json``'s ``history``) gives its first invocation, then what others added."""
+    calls = [*(ref.bench.get("history") or []), ref.bench]
     safety = ref.bench.get("safety") or {}
-    runs = [int(n) for n in (safety.get("seeds") or {}).values()]
-    planned = [int(n) for n in (safety.get("planned") or {}).values()]
-    cpu = str(ref.env.get("cpu", "?"))
+    runs, planned = ([int(n) for n in (safety.get(k) or {}).values()] for k in ("seeds", "planned"))
     text = (
-        f"On that {cpu} the default set took {fmt(float(first.get('total_s', math.nan)))} s "
-        f"(the reference run below, one invocation; load average "
-        f"{span(loads) if loads else 'not recorded'} over its phases)"
+        f"On that {ref.env.get('cpu', '?')} the default set took "
+        f"{fmt(float(calls[0].get('total_s', math.nan)))} s (the reference run below, one "
+        f"invocation; load average {load_span(calls[0])} over its phases)"
     )
-    if later:
-        added = sum(float(h.get("total_s", math.nan)) for h in later)
+    if len(calls) > 1:
+        added, more = sum(float(c.get("total_s", math.nan)) for c in calls[1:]), len(calls) - 1
         text += (
-            f"; running it again ({len(later)} more invocation{'s' if len(later) > 1 else ''}"
-            f", reusing what was done) added what its deadline had left out in {fmt(added)} s"
+            f"; running it again ({more} more invocation{'s' if more > 1 else ''}, reusing "
+            f"what was done) added what its deadline had left out in {fmt(added)} s"
         )
     if runs and planned and max(runs) < max(planned):
         text += (

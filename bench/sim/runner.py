@@ -44,7 +44,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 import controllers
-from bench.sim import compiled_loop, metrics, robots, sensing, step_checks
+from bench.sim import compiled_loop, metrics, robots, sensing, step_checks, stepping
 from bench.sim.robots import RobotModel
 from bench.sim.scenario_checks import run_steps
 from bench.sim.state_sampler import StateSampler
@@ -358,13 +358,13 @@ def run(
         raise ValueError("runner.run: stop= needs the python loop (closed_loop='python')")
     kern = compiled_loop.prepare(loop, dt) if use == COMPILED else None
     startup = time.perf_counter() - start
-    bar = _progress_bar(t_max) if progress else None
+    bar = stepping.progress_bar(t_max) if progress else None
     wall0 = time.perf_counter()
 
     if kern is not None:
         k, stalled = compiled_loop.run_steps(loop, kern, n_max, dt, t_max, bar)
     else:
-        k, stalled = _python_steps(loop, n_max, dt, t_max, bar, stop)
+        k, stalled = stepping.python_steps(loop, n_max, dt, t_max, bar, stop)
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - wall0
@@ -413,33 +413,6 @@ def run(
     )
 
 
-def _python_steps(
-    loop: _ClosedLoop,
-    n_max: int,
-    dt: float,
-    t_max: float,
-    bar: Any,
-    stop: Callable[[int, float], bool] | None = None,
-) -> tuple[int, bool]:
-    """Steps 1..n_max of the python loop until no robot is active, it stalls or ``stop``
-    says so; (the last step, stalled)."""
-    k = 0
-    wall0 = time.perf_counter()
-    for k in range(1, n_max + 1):
-        loop.step(k, dt)
-        t = k * dt
-        if bar is not None and (k % 50 == 0 or not loop.idx.size):
-            bar.set_postfix_str(f"active={loop.idx.size}", refresh=False)  # not 1e+5
-            bar.update(min(t, t_max) - bar.n)
-        if not loop.idx.size:
-            break
-        if loop.stalled(t):
-            return k, True
-        if stop is not None and stop(k, time.perf_counter() - wall0):
-            break
-    return k, False
-
-
 def _identity(scenario: Scenario, ctrl: controllers.Controller) -> dict[str, Any]:
     """What was run: the scenario (name, seed, options, robots, radii) and ``describe()``."""
     return {
@@ -451,15 +424,3 @@ def _identity(scenario: Scenario, ctrl: controllers.Controller) -> dict[str, Any
         "r_s_m": scenario.r_s,
         "r_a_m": scenario.r_a,
     }
-
-
-def _progress_bar(t_max: float) -> Any:
-    from tqdm import tqdm
-
-    return tqdm(
-        total=t_max,
-        unit="s",
-        desc="simulated",
-        leave=False,
-        bar_format="{desc}: {n:.1f}/{total:.1f} s |{bar}| {elapsed} {postfix}",
-    )
