@@ -79,8 +79,24 @@ def robustness_figure(summary: pd.DataFrame) -> Figure:
     scen = list(dict.fromkeys(rows["scenario"]))
     solid = set(three_d_scenarios(scen))  # marked "(3-D)" in the legend (METHODS.md 2.10)
     colors = {c: f"C{i % 10}" for i, c in enumerate(configs)}
-    fig = new_figure(3.1 * len(MEASURES), 2.5 * max(1, len(axes_run)) + 0.8)
-    grid = np.atleast_2d(fig.subplots(max(1, len(axes_run)), len(MEASURES), squeeze=False))
+    n_rows = max(1, len(axes_run))
+    lines = rows[["scenario", "controller", "relax"]].drop_duplicates()
+    legend_rows = -(-len(lines) // 4)  # the legend's 4 columns
+    width, height = 3.1 * len(MEASURES), 2.5 * n_rows + 0.8 + 0.22 * legend_rows
+    fig = new_figure(width, height)
+    # fixed margins [in] (constrained layout measured every tick label of the 36 panels:
+    # 5 of the figure's 14 s): room for the row labels, the titles and the legend rows
+    fig.set_layout_engine("none")
+    bottom = 0.55 + 0.22 * legend_rows
+    margins = {
+        "left": 0.8 / width,
+        "right": 1 - 0.15 / width,
+        "top": 1 - 0.7 / height,
+        "bottom": bottom / height,
+        "wspace": 0.32,
+        "hspace": 0.3,
+    }
+    grid = np.atleast_2d(fig.subplots(n_rows, len(MEASURES), squeeze=False, gridspec_kw=margins))
     for r, axis in enumerate(axes_run):
         data = rows[rows["axis"] == axis]
         for c, (col, title, bars) in enumerate(MEASURES):
@@ -124,9 +140,18 @@ def robustness_figure(summary: pd.DataFrame) -> Figure:
     handles, labels = grid[0, 0].get_legend_handles_labels()
     if handles:
         fig.legend(
-            handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=8
+            handles,
+            labels,
+            loc="lower center",
+            bbox_to_anchor=(0.5, 0.08 / height),
+            ncol=min(4, len(labels)),
+            fontsize=8,
         )
-    fig.suptitle("Robustness: one disturbance at a time (hollow: the ideal robot)")
+    fig.suptitle(
+        "Robustness: one disturbance at a time (hollow: the ideal robot)",
+        y=1 - 0.12 / height,
+        va="top",
+    )
     return fig
 
 
