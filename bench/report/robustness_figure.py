@@ -83,10 +83,9 @@ def robustness_figure(summary: pd.DataFrame) -> Figure:
     lines = rows[["scenario", "controller", "relax"]].drop_duplicates()
     legend_rows = -(-len(lines) // 4)  # the legend's 4 columns
     width, height = 3.1 * len(MEASURES), 2.5 * n_rows + 0.8 + 0.22 * legend_rows
-    fig = new_figure(width, height)
     # fixed margins [in] (constrained layout measured every tick label of the 36 panels:
     # 5 of the figure's 14 s): room for the row labels, the titles and the legend rows
-    fig.set_layout_engine("none")
+    fig = new_figure(width, height, layout=None)
     bottom = 0.55 + 0.22 * legend_rows
     margins = {
         "left": 0.8 / width,

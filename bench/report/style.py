@@ -13,7 +13,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -65,9 +65,12 @@ PART_COLORS = {  # the parts of a call (timing_breakdown.png)
 }
 
 
-def new_figure(width: float, height: float) -> Figure:
-    """A figure of ``width`` x ``height`` inches at :data:`DPI`, constrained layout, Agg."""
-    fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
+def new_figure(
+    width: float, height: float, layout: Literal["constrained"] | None = "constrained"
+) -> Figure:
+    """A figure of ``width`` x ``height`` inches at :data:`DPI`, constrained layout (or
+    ``layout``: None for margins the caller fixes), Agg."""
+    fig = Figure(figsize=(width, height), dpi=DPI, layout=layout)
     FigureCanvasAgg(fig)
     return fig
 
