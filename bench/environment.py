@@ -1,16 +1,17 @@
 """Machine and package fingerprint for reports and the perf check (METHODS.md sections 5 and 7).
 
-``fingerprint()`` records what a timing or safety figure depends on: CPU model,
-cores (total and available to this process), OS, Python, the versions of the
-numerical and solver packages, the BLAS/OpenMP thread settings actually in
-force, the git commit, the host and the date. ``comparable_key()`` keeps the
-fields that must match for two machines to give bit-identical closed-loop
-results (the perf check compares safety metrics exactly only then).
+``fingerprint()`` records what a timing or safety figure depends on: CPU model (and
+its family, model number, clock and threads per core), cores (total and available to
+this process), OS, Python, the versions of the numerical and solver packages, the
+BLAS/OpenMP thread settings actually in force, the git commit, the host and the date.
+``comparable_key()`` keeps the fields that must match for two machines to give
+bit-identical closed-loop results (the perf check compares safety metrics exactly only then).
 ``pin_threads()`` limits BLAS/OpenMP to one thread in a timing process.
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import functools
 import os
@@ -75,6 +76,51 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine() or UNKNOWN
+
+
+def cpu_detail(cpuinfo: str | None = None) -> dict[str, Any]:
+    """What tells two CPUs of one model name apart (``AMD EPYC`` names several generations,
+    their speed a factor of 2 apart on the same 2-core job): family, model, stepping, the
+    clock [MHz] and hardware threads per core (2: SMT, two vCPUs sharing one core), from
+    /proc/cpuinfo's first processor (``cpuinfo``: its text, for tests); {} where it is
+    not there."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text(encoding="utf-8")
+        except OSError:
+            return {}
+    fields: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        if not line.strip():
+            break  # the first processor's block only
+        key, _, value = line.partition(":")
+        fields.setdefault(key.strip(), value.strip())
+    out: dict[str, Any] = {}
+    for key, name in (("cpu family", "family"), ("model", "model"), ("stepping", "stepping")):
+        if fields.get(key, "").isdigit():
+            out[name] = int(fields[key])
+    with contextlib.suppress(KeyError, ValueError):
+        out["mhz"] = round(float(fields["cpu MHz"]))
+    siblings, cores = fields.get("siblings", ""), fields.get("cpu cores", "")
+    if siblings.isdigit() and cores.isdigit() and int(cores) > 0:
+        out["threads_per_core"] = int(siblings) // int(cores)
+    return out
+
+
+def cpu_description(env: Mapping[str, Any]) -> str:
+    """'AMD EPYC (family 26 model 2, 2.6 GHz, 1 thread per core)': environment.json's CPU
+    with its ``cpu_detail`` (the name alone for a file written before it was recorded)."""
+    name = str(env.get("cpu") or UNKNOWN)
+    detail = env.get("cpu_detail") or {}
+    parts = []
+    if "family" in detail and "model" in detail:
+        parts.append(f"family {detail['family']} model {detail['model']}")
+    if "mhz" in detail:
+        parts.append(f"{detail['mhz'] / 1000:.1f} GHz")
+    if "threads_per_core" in detail:
+        n = int(detail["threads_per_core"])
+        parts.append(f"{n} thread{'s' if n != 1 else ''} per core")
+    return f"{name} ({', '.join(parts)})" if parts else name
 
 
 def cores_available() -> int:
@@ -164,6 +210,7 @@ def fingerprint() -> dict[str, Any]:
     uname = platform.uname()
     return {
         "cpu": cpu_model(),
+        "cpu_detail": cpu_detail(),
         "cores": os.cpu_count() or 1,
         "cores_available": cores_available(),
         "platform": platform.platform(),

@@ -26,6 +26,38 @@ def test_fingerprint_has_what_a_report_states():
     json.dumps(fp)  # plain JSON
 
 
+# Two processors of a 2-core machine with SMT (siblings 2, one core): only the first counts.
+_CPUINFO = """processor\t: 0
+vendor_id\t: AuthenticAMD
+cpu family\t: 23
+model\t\t: 49
+model name\t: AMD EPYC
+stepping\t: 0
+cpu MHz\t\t: 1999.999
+siblings\t: 2
+cpu cores\t: 1
+
+processor\t: 1
+cpu family\t: 99
+cpu MHz\t\t: 3000.0
+"""
+
+
+def test_cpu_detail_tells_two_cpus_of_one_name_apart():
+    slow = environment.cpu_detail(_CPUINFO)
+    assert slow == {"family": 23, "model": 49, "stepping": 0, "mhz": 2000, "threads_per_core": 2}
+    env = {"cpu": "AMD EPYC", "cpu_detail": slow}
+    text = "AMD EPYC (family 23 model 49, 2.0 GHz, 2 threads per core)"
+    assert environment.cpu_description(env) == text
+    fast = {"family": 26, "model": 2, "mhz": 2596, "threads_per_core": 1}
+    text = "AMD EPYC (family 26 model 2, 2.6 GHz, 1 thread per core)"
+    assert environment.cpu_description({"cpu": "AMD EPYC", "cpu_detail": fast}) == text
+    # an environment.json from before the detail was recorded, and a machine without it
+    assert environment.cpu_description({"cpu": "AMD EPYC"}) == "AMD EPYC"
+    assert environment.cpu_detail("model name\t: Some ARM board\n") == {}
+    assert isinstance(environment.fingerprint()["cpu_detail"], dict)
+
+
 def test_missing_package_and_comparable_key():
     assert environment.package_versions(("no-such-package-xyz",)) == {
         "no-such-package-xyz": environment.MISSING

@@ -139,6 +139,30 @@ def test_a_machine_kind_s_own_file_beside_the_main_one_is_chosen(tmp_path: Path)
     assert lb.machine_file(main, {**here, "cores": 64}) == main
 
 
+def test_two_cpu_generations_of_one_name_each_find_their_own_file(tmp_path: Path) -> None:
+    """A file that records the CPU kind (family, model, threads per core) is chosen before
+    one that knows the CPU by name only; the name-only file stays the choice of every other
+    kind of that name."""
+    base = committed()
+    legacy = {k: v for k, v in base["environment"].items() if k != "cpu_detail"}
+    slow = {**legacy, "cpu_detail": {"family": 23, "model": 49, "threads_per_core": 2}}
+    fast = {**legacy, "cpu_detail": {"family": 26, "model": 2, "threads_per_core": 1}}
+    assert lb.cpu_kind(fast) == "26/2/1" and lb.cpu_kind(legacy) is None
+    assert lb.machine_differences(legacy, fast) == {}  # the name-only file matches by name
+    assert set(lb.machine_differences(slow, fast)) == {"cpu_kind"}
+    assert set(lb.machine_differences(fast, legacy)) == {"cpu_kind"}
+    main = tmp_path / "perf.json"
+    bench_files.write_json(main, {**base, "environment": {**legacy, "cpu": OTHER_CPU}})
+    by_name = tmp_path / "perf-amd.json"
+    bench_files.write_json(by_name, {**base, "environment": legacy})
+    assert lb.machine_file(main, fast) == by_name  # no file of its kind yet: by name
+    own = tmp_path / "perf-amd-family26.json"  # sorts after by_name, and wins all the same
+    bench_files.write_json(own, {**base, "environment": fast})
+    assert lb.machine_file(main, fast) == own
+    assert lb.machine_file(main, slow) == by_name
+    assert lb.machine_file(main, legacy) == by_name
+
+
 def test_another_machine_measures_the_commit_once_then_reads_the_cache(
     tmp_path: Path, cache: Path
 ) -> None:

@@ -50,20 +50,43 @@ class Resolved:
     source: str
 
 
+# environment.cpu_detail's fields that tell two CPUs of one name apart (the clock is left
+# out: a virtual machine may report another figure for the same part)
+CPU_KIND = ("family", "model", "threads_per_core")
+
+
+def cpu_kind(fp: Mapping[str, Any]) -> str | None:
+    """'26/2/1': the CPU's family, model number and threads per core, None where the
+    fingerprint has not all of them (a file written before they were recorded)."""
+    detail = fp.get("cpu_detail") or {}
+    if not all(k in detail for k in CPU_KIND):
+        return None
+    return "/".join(str(detail[k]) for k in CPU_KIND)
+
+
 def machine_key(fp: Mapping[str, Any]) -> dict[str, str]:
-    """What must agree for a baseline's normalized figures to hold: CPU model and core
-    count, and the comparable software key (OS and libc, Python, numpy, scipy, solvers)."""
-    return {
+    """What must agree for a baseline's normalized figures to hold: CPU model (and its
+    :func:`cpu_kind` where recorded) and core count, and the comparable software key (OS
+    and libc, Python, numpy, scipy, solvers)."""
+    key = {
         "cpu": str(fp.get("cpu", environment.UNKNOWN)),
         "cores": str(fp.get("cores", environment.UNKNOWN)),
         **environment.comparable_key(dict(fp)),
     }
+    kind = cpu_kind(fp)
+    if kind is not None:
+        key["cpu_kind"] = kind
+    return key
 
 
 def machine_differences(base_fp: Mapping[str, Any], now_fp: Mapping[str, Any]) -> dict[str, Any]:
     """The fields of the two machine keys that differ: {field: (baseline, now)}
-    (``environment.key_differences``: a solver the baseline lacked does not count)."""
-    return environment.key_differences(machine_key(base_fp), machine_key(now_fp))
+    (``environment.key_differences``: a solver the baseline lacked does not count, nor the
+    CPU kind of a baseline that did not record it: its CPU is known by name only)."""
+    base, now = machine_key(base_fp), machine_key(now_fp)
+    if "cpu_kind" not in base:
+        now.pop("cpu_kind", None)
+    return environment.key_differences(base, now)
 
 
 def machine_files(path: Path) -> list[Path]:
@@ -72,16 +95,23 @@ def machine_files(path: Path) -> list[Path]:
 
 
 def machine_file(path: Path, now_fp: Mapping[str, Any]) -> Path:
-    """The first of :func:`machine_files` made on this machine's kind (no field of the
-    machine key differs), else ``path`` itself; an unreadable sibling is skipped."""
+    """The file of :func:`machine_files` made on this machine's kind (no field of the
+    machine key differs), else ``path`` itself; an unreadable sibling is skipped. A file
+    that records the CPU kind comes before one that knows the CPU by name only, so two
+    CPU generations of one name (``AMD EPYC``) each find their own file; among equals the
+    main file first."""
+    by_name: Path | None = None
     for candidate in machine_files(path):
         try:
             env = load_baseline(candidate).get("environment", {})
         except BaselineError:
             continue
-        if not machine_differences(env, now_fp):
+        if machine_differences(env, now_fp):
+            continue
+        if cpu_kind(env) is not None or cpu_kind(now_fp) is None:
             return candidate
-    return path
+        by_name = by_name or candidate
+    return by_name or path
 
 
 def _git(root: Path, *args: str) -> subprocess.CompletedProcess[str]:

@@ -9,6 +9,8 @@ from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from bench.environment import cpu_description
+
 if TYPE_CHECKING:
     import pandas as pd
 
@@ -65,8 +67,9 @@ class Reference:
 
     @property
     def machine(self) -> str:
-        """'2-core AMD EPYC, 2026-12-24': the CPU, its cores and the run's date."""
-        cpu = str(self.env.get("cpu", "?"))
+        """'2-core AMD EPYC (family 26 model 2, 2.6 GHz, 1 thread per core), 2026-12-24': the
+        CPU, its cores and the run's date."""
+        cpu = cpu_description(self.env) if self.env.get("cpu") else "?"
         day = str(self.env.get("timestamp", "?"))[:10]
         return f"{self.env.get('cores', '?')}-core {cpu}, {day}"
 

@@ -32,6 +32,7 @@ from typing import Any
 import pandas as pd
 
 from bench import defaults, files
+from bench.environment import cpu_description
 from bench.errors import UsageError
 from bench.report import three_d
 from bench.report.claims import claims_section
@@ -180,6 +181,7 @@ def _threads_text(threads: Any) -> str:
 ENV_SHOWN = frozenset(
     {
         "cpu",
+        "cpu_detail",
         "cores",
         "cores_available",
         "platform",
@@ -198,7 +200,7 @@ def environment_rows(env: dict[str, Any]) -> list[list[str]]:
     """The rows of the environment table (what, value), packages apart: REPORT.md's
     section 7 and the HTML page show these."""
     known = [
-        ("CPU", env.get("cpu")),
+        ("CPU", cpu_description(env) if env.get("cpu") else None),
         ("cores", f"{env.get('cores')} ({env.get('cores_available', '?')} available)"),
         ("OS", env.get("platform")),
         ("Python", f"{env.get('python')} ({env.get('python_implementation', '')})".strip()),
