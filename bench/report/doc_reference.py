@@ -9,8 +9,6 @@ from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from bench.environment import cpu_description
-
 if TYPE_CHECKING:
     import pandas as pd
 
@@ -69,6 +67,8 @@ class Reference:
     def machine(self) -> str:
         """'2-core AMD EPYC (family 26 model 2, 2.6 GHz, 1 thread per core), 2026-12-24': the
         CPU, its cores and the run's date."""
+        from bench.environment import cpu_description  # numpy and scipy: not at parse time
+
         cpu = cpu_description(self.env) if self.env.get("cpu") else "?"
         day = str(self.env.get("timestamp", "?"))[:10]
         return f"{self.env.get('cores', '?')}-core {cpu}, {day}"
