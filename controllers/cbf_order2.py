@@ -252,11 +252,13 @@ def distributed(
     ctrl: Any, positions: FloatArray, velocities: FloatArray, v_max: FloatArray, nb: Neighbours
 ) -> FloatArray:
     """Each robot's own :func:`one` in turn; ``ctrl.last`` sums them, ``extra["robot_ns"]``
-    has each call's wall time [ns]."""
+    has each call's wall time [ns] and ``extra["robot_recovery"]`` whether it ran the
+    recovery path (its first solve infeasible or failed: the re-solve, or the brake)."""
     m = len(positions)
     out = np.empty((m, 2))
     total = CallInfo()
     robot_ns = np.empty(m, dtype=np.int64)
+    recovery = np.zeros(m, dtype=bool)
     clock = time.perf_counter_ns
     for i in range(m):
         near = nb.of(i)
@@ -265,8 +267,10 @@ def distributed(
             ctrl, positions[i], velocities[i], float(v_max[i]), positions[near], velocities[near]
         )
         robot_ns[i] = clock() - t0
+        recovery[i] = ctrl.last.infeasible + ctrl.last.failed > 0
         total.add(ctrl.last)
     total.extra["robot_ns"] = robot_ns
+    total.extra["robot_recovery"] = recovery
     ctrl.last = total
     return out
 

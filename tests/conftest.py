@@ -340,6 +340,8 @@ def _synthetic_safety(infeasible_runs: int = 0, seeds: int = 3) -> pd.DataFrame:
                     "recoveries": inf,
                     "brakes": 0,
                     "max_slack": 0.02 if relax == "quadratic" else 0.0,
+                    "recovery_time_share": 0.0 if not inf else 0.1,
+                    "recovery_cost_factor": math.nan if not inf else 2.0,
                     "chatter_mps2": 1.0,
                     "reversal_share": 0.01,
                     "throughput_robots_per_s": 1.0,

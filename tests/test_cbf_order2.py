@@ -269,6 +269,41 @@ def test_closing_pair_is_certified_infeasible_and_recovered():
         assert info.recoveries + info.brakes == info.infeasible
         assert np.isfinite(a).all() and (np.hypot(a[:, 0], a[:, 1]) <= A_MAX * (1 + 1e-9)).all()
         assert a[0, 0] < 0 < a[1, 0]  # both decelerate
+    # the distributed call says which robot's call ran the recovery path: both did here
+    assert ctrl.last.extra["robot_recovery"].tolist() == [True, True]
+
+
+def test_the_recovery_path_s_cost_from_known_call_times():
+    """``metrics.recovery_cost`` on call times whose truth is known: per-robot calls where
+    the CallInfo has them, whole calls elsewhere; a per-robot list without its flags is
+    clean when its call ran no recovery and cannot be told apart when it did."""
+    from bench.sim.metrics import recovery_cost
+    from controllers.base import CallInfo
+
+    def robots(ns, flags=None, infeasible=0):
+        info = CallInfo(infeasible=infeasible)
+        info.extra["robot_ns"] = np.array(ns, dtype=np.int64)
+        if flags is not None:
+            info.extra["robot_recovery"] = np.array(flags, dtype=bool)
+        return info
+
+    # clean calls of 100 ns, recovery calls of 300 ns: a factor of 3, 600 of 900 ns
+    infos = [robots([100, 300, 100], [False, True, False], 1), robots([100, 300], [0, 1], 1)]
+    got = recovery_cost(infos, np.array([500, 400]))
+    assert got == {"recovery_time_share": 600 / 900, "recovery_cost_factor": 3.0}
+    # a constant slowdown of every call moves neither figure
+    slow = [
+        robots([2 * t for t in i.extra["robot_ns"]], i.extra["robot_recovery"], 1) for i in infos
+    ]
+    assert recovery_cost(slow, np.array([1000, 800])) == got
+    # no recovery: no share, no factor; whole calls (a centralized QP) by their call_ns
+    clean = recovery_cost([robots([100, 100])], np.array([200]))
+    assert clean["recovery_time_share"] == 0.0 and math.isnan(clean["recovery_cost_factor"])
+    whole = recovery_cost([CallInfo(), CallInfo(infeasible=1), CallInfo()], np.array([10, 50, 30]))
+    assert whole == {"recovery_time_share": 50 / 90, "recovery_cost_factor": 50 / 20}
+    # a recovery in a call whose robots' flags are missing: not measured
+    unknown = recovery_cost([robots([100, 300], None, 1)], np.array([400]))
+    assert all(math.isnan(v) for v in unknown.values())
 
 
 def test_brake_stops_within_the_period_or_decelerates_at_a_max():
@@ -379,6 +414,8 @@ def test_order2_closed_loop_keeps_its_bounds(name):
     assert m["violation_steps"] == 0 and m["failed"] == 0
     for key in ("infeasible", "failed", "brakes", "recoveries"):
         assert key in m
+    share = m["recovery_time_share"]  # a run measures its recovery path's cost
+    assert share == 0.0 if m["infeasible"] + m["failed"] == 0 else 0.0 < share < 1.0
     # velocity-level controllers drive the same robot through the inner loop
     res = runner.run(sc, "apf", t_max=1.5, robot=model)
     assert res.metrics["robot_model"] == "acceleration"

@@ -11,6 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -231,3 +232,27 @@ def test_a_real_order2_run_gives_the_counted_columns() -> None:
         claims.INCONCLUSIVE,
         claims.HOLDS,
     )
+
+
+def test_the_recovery_path_s_cost_is_the_runs_median_in_claim_d(synthetic_safety: Factory) -> None:
+    """The runs' own figures (share of controller time in calls that ran the recovery path,
+    their median time over a clean call's) give the median over the runs and its range; a
+    configuration without recovery calls says nothing of it."""
+    base = synthetic_safety()
+    o2 = order2_rows(base, "squeeze", 1200, 4000)
+    dist = o2["controller"] == "cbf-distributed"
+    seeds = o2.loc[dist, "seed"].astype(int).to_numpy()
+    o2.loc[dist, "recovery_cost_factor"] = 2.0 + 0.5 * seeds  # 2.0, 2.5, 3.0: median 2.5
+    o2.loc[dist, "recovery_time_share"] = 0.2 + 0.1 * seeds  # 20, 30, 40 %
+    o2.loc[~dist, "recovery_cost_factor"] = np.nan  # no run measured a recovery call
+    res = claims.claim_infeasibility(None, pd.concat([base, o2], ignore_index=True))
+    pooled = _pooled(res).set_index("controller")
+    assert pooled.loc["cbf-distributed", "recovery_cost_factor"] == 2.5
+    assert pooled.loc["cbf-distributed", "recovery_cost_factor_runs"] == 3
+    assert math.isnan(pooled.loc["cbf-central", "recovery_cost_factor"])
+    text = (
+        "calls that ran the recovery path took 2.5 times a clean call's time (median over 3 "
+        "runs, range 2-3) and 30 % of the controller's time (20-40 %)"
+    )
+    assert text in res.explanation
+    assert res.explanation.count("calls that ran the recovery path") == 1

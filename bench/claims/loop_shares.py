@@ -163,7 +163,7 @@ def order2_shares(
         row = loop_row(ORDER2_SOURCE, key, grp, planned_of(grp))
         if hard and row["verdict"] != TRIMMED:
             row["verdict"] = share_verdict(row["share_lo"], row["share_hi"])
-        rows.append({**row, **extra, "pooled": True})
+        rows.append({**row, **extra, **recovery_figures(grp), "pooled": True})
     out = pd.DataFrame(rows)
     out["pooled"] = out["pooled"].astype("boolean").fillna(False).astype(bool)
     return out
@@ -196,6 +196,39 @@ def percent(x: float) -> str:
 
 def share_interval(r: pd.Series) -> str:
     return f"{percent(r['share'])} [{percent(r['share_lo'])}, {percent(r['share_hi'])}]"
+
+
+def recovery_figures(runs: pd.DataFrame) -> dict[str, Any]:
+    """The recovery path's cost over ``runs`` (safety rows; METHODS.md 4.8): per run, the
+    share of the controller time in calls that ran it and their median time over a clean
+    call's (``bench.sim.metrics.recovery_cost``); the median over the runs that measured it,
+    its range, and how many runs. One run's calls share one machine state, so the runs, not
+    the calls, are the samples; NaN where no run measured it."""
+    out: dict[str, Any] = {}
+    for col in ("recovery_time_share", "recovery_cost_factor"):
+        vals = pd.to_numeric(runs.get(col, pd.Series(dtype=float)), errors="coerce").dropna()
+        out[col] = float(vals.median()) if len(vals) else math.nan
+        out[f"{col}_lo"] = float(vals.min()) if len(vals) else math.nan
+        out[f"{col}_hi"] = float(vals.max()) if len(vals) else math.nan
+        out[f"{col}_runs"] = len(vals)
+    return out
+
+
+def recovery_text(r: Mapping[str, Any]) -> str:
+    """'calls that ran the recovery path took 2.1 times a clean call's time (median over 10
+    runs, range 1.9-2.4) and 38 % of the controller's time (31-44 %)', or '' when no run
+    measured a recovery call."""
+    n = int(r.get("recovery_cost_factor_runs", 0) or 0)
+    if not n:
+        return ""
+    share = 100.0 * float(r["recovery_time_share"])
+    lo, hi = 100.0 * float(r["recovery_time_share_lo"]), 100.0 * float(r["recovery_time_share_hi"])
+    return (
+        f"calls that ran the recovery path took {fmt_g(r['recovery_cost_factor'])} times a "
+        f"clean call's time (median over {n} runs, range {fmt_g(r['recovery_cost_factor_lo'])}"
+        f"-{fmt_g(r['recovery_cost_factor_hi'])}) and {share:.0f} % of the controller's time "
+        f"({lo:.0f}-{hi:.0f} %)"
+    )
 
 
 def order2_numbers(o2_hard: pd.DataFrame, o2_relaxed: pd.DataFrame) -> dict[str, Any]:
@@ -258,7 +291,10 @@ def order2_text(o2: pd.DataFrame) -> str:
             head += f", {verdict}" + (f" ({runs})" if runs else "")
         else:
             head += ", relaxed (apart, no verdict)"
-        parts.append(f"{head}; by scenario {each}; then {_followed(r)}")
+        cost = recovery_text(r)
+        parts.append(
+            f"{head}; by scenario {each}; then {_followed(r)}" + (f"; {cost}" if cost else "")
+        )
     return text + " " + "; ".join(parts) + "."
 
 

@@ -255,6 +255,17 @@ def summary(m: dict[str, Any]) -> str:
         ("controller call, median [us]", num("call_median_us", ".1f")),
         ("steps / wall time [s]", f"{m['steps']} / {num('wall_s', '.2f')}{loop_text(m)}"),
     ]
+    if m.get("infeasible", 0) + m.get("failed", 0) > 0:  # METHODS.md 4.8
+        share = m.get("recovery_time_share", math.nan)
+        rows.insert(
+            -2,
+            (
+                "recovery path",
+                f"{m['infeasible']} infeasible and {m['failed']} failed of {m['solves']} "
+                f"solves; {num('recovery_cost_factor', '.2f')} x a clean call, "
+                f"{100 * share:.0f} % of the controller time",
+            ),
+        )
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 

@@ -291,3 +291,38 @@ def call_totals(infos: list[Any]) -> dict[str, Any]:
         "brakes": sum(i.brakes for i in infos),
         "max_slack": max((i.max_slack for i in infos), default=0.0),
     }
+
+
+def recovery_cost(infos: list[Any], call_ns: NDArray[np.int64]) -> dict[str, float]:
+    """What the solver's recovery path cost a run (METHODS.md 4.8): ``recovery_time_share``,
+    the controller time of the calls that ran it (first solve infeasible or failed, then
+    the re-solve or the brake) over all calls' time, and ``recovery_cost_factor``, the
+    median time of such a call over the median of the others (NaN without both kinds).
+
+    A call is one solver call: a robot's own call where the CallInfo has them
+    (``extra["robot_ns"]``, with ``extra["robot_recovery"]``, the distributed QPs), else
+    the whole call (``call_ns``, one per CallInfo). A per-robot call list without the
+    flags is all clean when its step ran no recovery; with one it cannot be told apart,
+    and both figures are NaN."""
+    nan = {"recovery_time_share": math.nan, "recovery_cost_factor": math.nan}
+    times: list[NDArray[np.int64]] = []
+    flags: list[NDArray[np.bool_]] = []
+    for info, ns in zip(infos, call_ns, strict=False):
+        ran = info.infeasible + info.failed > 0
+        robot_ns = info.extra.get("robot_ns")
+        if robot_ns is None:
+            times.append(np.array([ns], dtype=np.int64))
+            flags.append(np.array([ran]))
+            continue
+        recovery = info.extra.get("robot_recovery")
+        if recovery is None and ran:
+            return nan
+        times.append(np.asarray(robot_ns, dtype=np.int64))
+        flags.append(np.zeros(len(robot_ns), dtype=bool) if recovery is None else recovery)
+    if not times:
+        return nan
+    t, f = np.concatenate(times).astype(float), np.concatenate(flags)
+    total = float(t.sum())
+    share = float(t[f].sum()) / total if total > 0 else math.nan
+    factor = float(np.median(t[f]) / np.median(t[~f])) if f.any() and (~f).any() else math.nan
+    return {"recovery_time_share": share, "recovery_cost_factor": factor}

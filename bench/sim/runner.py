@@ -57,7 +57,14 @@ if TYPE_CHECKING:
     from bench.sim.scenarios import Scenario
 
 # Wall-clock entries of metrics.json; every other entry is deterministic.
-TIMING_KEYS = ("call_median_us", "sense_median_us", "wall_s", "startup_s")
+TIMING_KEYS = (
+    "call_median_us",
+    "sense_median_us",
+    "wall_s",
+    "startup_s",
+    "recovery_time_share",
+    "recovery_cost_factor",
+)
 AUTO, LOOPS = compiled_loop.AUTO, compiled_loop.LOOPS  # run(closed_loop=...)
 
 
@@ -317,7 +324,8 @@ def run(
     (``RobotModel.settings``), safety figures
     (``bench.sim.metrics.safety_summary``), motion (``MotionLog.summary``), CallInfo
     totals (solves, infeasible, infeasible_pair, failed, recoveries, brakes summed;
-    max_slack maxed) and the wall-clock medians ``TIMING_KEYS``, the only entries that
+    max_slack maxed), the recovery path's cost (``metrics.recovery_cost``) and the wall-clock
+    figures ``TIMING_KEYS``, the only entries that
     differ between identical runs.
 
     record_trajectory: keep the whole trajectory (``RunResult.trajectory``). sampler: keeps
@@ -395,6 +403,7 @@ def run(
         ),
         **loop.motion.summary(),
         **metrics.call_totals(loop.infos),
+        **metrics.recovery_cost(loop.infos, c_ns),
         "call_median_us": metrics.median_us(c_ns),
         "sense_median_us": metrics.median_us(s_ns),
         "wall_s": wall,

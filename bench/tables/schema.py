@@ -62,7 +62,10 @@ VERSION_COLUMN = "schema_version"
 # on cbf-distributed's free check (``free_check``: "on", else "-"), the robots answered
 # without a solve counted (``free``), and the answer check of a centralized QP cell
 # (answers_* columns, METHODS.md 4.5); an older file's rows: "-", 0, not checked.
-VERSION = 8
+# 9: safety and robustness rows measure the solver's recovery path's cost
+# (``RECOVERY_COLUMNS``, METHODS.md 4.8); an older file's rows: not measured (NaN).
+VERSION = 9
+RECOVERY_COLUMNS = ("recovery_time_share", "recovery_cost_factor")
 
 
 @dataclass(frozen=True)
@@ -215,7 +218,8 @@ SAFETY = Table(
         "seed:int arrived:int total:int last_arrival_s:float "
         "min_pair_margin_m:float min_boundary_margin_m:float violation_steps:int "
         "max_penetration_m:float solves:int infeasible:int infeasible_pair:int failed:int "
-        "recoveries:int brakes:int max_slack:float chatter_mps2:float reversal_share:float "
+        "recoveries:int brakes:int max_slack:float recovery_time_share:float "
+        "recovery_cost_factor:float chatter_mps2:float reversal_share:float "
         "throughput_robots_per_s:float stalled:bool timeout:bool mean_speed_mps:float "
         "progress_speed_mps:float path_length_m:float "
         "commit:str host:str timestamp:str"

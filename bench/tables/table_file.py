@@ -28,6 +28,7 @@ import pandas as pd
 
 from bench.tables.schema import (
     NA,
+    RECOVERY_COLUMNS,
     SETTINGS_COLUMN,
     VERSION,
     VERSION_COLUMN,
@@ -134,6 +135,12 @@ def _recorded(text: str, name: str) -> object:
         return None
 
 
+def _recovery_columns(df: pd.DataFrame, table: Table) -> pd.DataFrame:
+    """Up to version 8 no run measured its recovery path's cost: not measured (NaN)."""
+    new = [c for c in RECOVERY_COLUMNS if c in table.columns and c not in df.columns]
+    return df.assign(**dict.fromkeys(new, "nan"))
+
+
 # version N -> the function that turns a frame of version N (strings) into version N + 1
 MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     1: _v1_to_v2,
@@ -143,6 +150,7 @@ MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     5: _add_filled_columns,  # timing: pairs, states_from, repeat (one pass, the APF's states)
     6: _pairs_column,  # safety, robustness: pairs
     7: _decompose_column,  # timing: decompose, the answer check, free_check ("-"), free (0)
+    8: _recovery_columns,  # safety, robustness: the recovery path's cost (not measured)
 }
 
 
