@@ -251,8 +251,18 @@ def test_the_recovery_path_s_cost_is_the_runs_median_in_claim_d(synthetic_safety
     assert pooled.loc["cbf-distributed", "recovery_cost_factor_runs"] == 3
     assert math.isnan(pooled.loc["cbf-central", "recovery_cost_factor"])
     text = (
-        "calls that ran the recovery path took 2.5 times a clean call's time (median over 3 "
-        "runs, range 2-3) and 30 % of the controller's time (20-40 %)"
+        "calls that ran the recovery path took 30 % of the controller's time (median over 3 "
+        "runs, range 20-40 %), each 2.5 times a clean call's (median over 3 runs with such "
+        "calls, range 2-3)"
+    )
+    assert text in res.explanation
+    # one run with recovery calls among three: the share over all three, the factor its own
+    o2.loc[dist & (o2["seed"] > 0), "recovery_cost_factor"] = np.nan
+    o2.loc[dist, "recovery_time_share"] = [0.0, 0.0, 0.1]
+    res = claims.claim_infeasibility(None, pd.concat([base, o2], ignore_index=True))
+    text = (
+        "calls that ran the recovery path took 0 % of the controller's time (median over 3 "
+        "runs, range 0-10 %), each 2 times a clean call's (1 run with such calls)"
     )
     assert text in res.explanation
     assert res.explanation.count("calls that ran the recovery path") == 1

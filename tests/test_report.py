@@ -395,6 +395,10 @@ def test_machine_line(synthetic_timing: Factory) -> None:
     assert (
         report_figures.machine_line(ENV) == "Intel Xeon E5-2680 v4 @ 2.40GHz, 2 cores, 2025-03-01"
     )
+    kind = {**ENV, "cpu": "AMD EPYC", "cpu_detail": {"family": 26, "model": 2, "mhz": 2596}}
+    kind["cpu_detail"]["threads_per_core"] = 1  # the CPU's kind: two EPYCs apart
+    line = "AMD EPYC (family 26 model 2, 2.6 GHz, 1 thread per core), 2 cores, 2025-03-01"
+    assert report_figures.machine_line(kind) == line
     df = synthetic_timing(robots=(5, 10))
     assert report_figures.machine_line(None, df) == "testhost, 2025-01-01"
     assert report_figures.machine_line(None, pd.DataFrame()) == ""

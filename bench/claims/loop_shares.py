@@ -215,20 +215,32 @@ def recovery_figures(runs: pd.DataFrame) -> dict[str, Any]:
 
 
 def recovery_text(r: Mapping[str, Any]) -> str:
-    """'calls that ran the recovery path took 2.1 times a clean call's time (median over 10
-    runs, range 1.9-2.4) and 38 % of the controller's time (31-44 %)', or '' when no run
-    measured a recovery call."""
+    """'calls that ran the recovery path took 29 % of the controller's time (median over 10
+    runs, range 25-35 %), each 1.74 times a clean call's (median over 10 runs with such
+    calls, range 1.36-2.11)', or '' when no run had such a call."""
+    n_share = int(r.get("recovery_time_share_runs", 0) or 0)
+    if not n_share or not float(r["recovery_time_share_hi"]) > 0:
+        return ""
+    pct = {k: 100.0 * float(r[f"recovery_time_share{k}"]) for k in ("", "_lo", "_hi")}
+    text = (
+        f"calls that ran the recovery path took {pct['']:.0f} % of the controller's time "
+        f"(median over {_runs(n_share)}, range {pct['_lo']:.0f}-{pct['_hi']:.0f} %)"
+    )
     n = int(r.get("recovery_cost_factor_runs", 0) or 0)
     if not n:
-        return ""
-    share = 100.0 * float(r["recovery_time_share"])
-    lo, hi = 100.0 * float(r["recovery_time_share_lo"]), 100.0 * float(r["recovery_time_share_hi"])
+        return text
+    factor = fmt_g(r["recovery_cost_factor"])
+    if n == 1:
+        return f"{text}, each {factor} times a clean call's (1 run with such calls)"
+    lo, hi = fmt_g(r["recovery_cost_factor_lo"]), fmt_g(r["recovery_cost_factor_hi"])
     return (
-        f"calls that ran the recovery path took {fmt_g(r['recovery_cost_factor'])} times a "
-        f"clean call's time (median over {n} runs, range {fmt_g(r['recovery_cost_factor_lo'])}"
-        f"-{fmt_g(r['recovery_cost_factor_hi'])}) and {share:.0f} % of the controller's time "
-        f"({lo:.0f}-{hi:.0f} %)"
+        f"{text}, each {factor} times a clean call's (median over {n} runs with such calls, "
+        f"range {lo}-{hi})"
     )
+
+
+def _runs(n: int) -> str:
+    return f"{n} run" + ("s" if n != 1 else "")
 
 
 def order2_numbers(o2_hard: pd.DataFrame, o2_relaxed: pd.DataFrame) -> dict[str, Any]:

@@ -42,8 +42,10 @@ PARTS = (  # (column, part of a call)
 
 def machine_line(env: dict[str, Any] | None, timing: pd.DataFrame | None = None) -> str:
     """'CPU, N cores, date' for figure titles, from environment.json or the table's metadata."""
+    from bench.environment import cpu_description
+
     env = env or {}
-    cpu = str(env.get("cpu") or "")
+    cpu = cpu_description(env) if env.get("cpu") else ""
     cpu = " ".join(cpu.replace("(R)", "").replace("(TM)", "").replace(" CPU", "").split())
     cores = env.get("cores_available") or env.get("cores")
     date = str(env.get("timestamp") or "")[:10]
