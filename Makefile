@@ -8,6 +8,9 @@ KERNELS := $(VENV)/.kernels
 export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
+# numpy's AVX-512 kernels off (bench/__init__ too): their exp and sin differ in the last bit
+# from the C library's that the compiled kernels call (METHODS.md 4.6)
+export NPY_DISABLE_CPU_FEATURES := X86_V4 AVX512_ICL AVX512_SPR
 
 .PHONY: all setup kernels kernel-parts test lint pytest bench bench-full reference docs-figures perf-check perf-check-against perf-baseline clean
 

@@ -123,6 +123,16 @@ def cpu_description(env: Mapping[str, Any]) -> str:
     return f"{name} ({', '.join(parts)})" if parts else name
 
 
+def numpy_simd() -> list[str]:
+    """numpy's dispatch targets in force (``X86_V3``: AVX2; ``X86_V4``: AVX-512, which the
+    bench turns off, METHODS.md 4.6); [] where numpy does not say."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:
+        return []
+    return [name for name in __cpu_dispatch__ if __cpu_features__.get(name)]
+
+
 def cores_available() -> int:
     """Cores this process may run on (CPU affinity), falling back to ``os.cpu_count()``."""
     try:
@@ -222,6 +232,7 @@ def fingerprint() -> dict[str, Any]:
         "python_implementation": platform.python_implementation(),
         "packages": package_versions(),
         "threads": thread_settings(),
+        "numpy_simd": numpy_simd(),
         "commit": git_commit(),
         "hostname": hostname(),
         "timestamp": utc_timestamp(),

@@ -58,6 +58,22 @@ def test_cpu_detail_tells_two_cpus_of_one_name_apart():
     assert isinstance(environment.fingerprint()["cpu_detail"], dict)
 
 
+def test_numpy_s_avx512_kernels_are_off():
+    """numpy's AVX-512 exp and sin differ in the last bit from the C library's, which the
+    compiled kernels call: with them on, the python and compiled paths would part by an ulp
+    (and the chaotic closed loop by centimetres). ``make`` and the bench package turn them
+    off before numpy loads; a process that imported numpy first keeps them."""
+    import subprocess
+    import sys
+
+    assert "X86_V4" not in environment.numpy_simd()
+    code = "import bench, numpy; from bench import environment as e; print(e.numpy_simd())"
+    env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert out.returncode == 0 and "X86_V4" not in out.stdout, out.stderr
+    assert isinstance(environment.fingerprint()["numpy_simd"], list)
+
+
 def test_missing_package_and_comparable_key():
     assert environment.package_versions(("no-such-package-xyz",)) == {
         "no-such-package-xyz": environment.MISSING
