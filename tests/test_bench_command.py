@@ -348,6 +348,13 @@ def test_safety_seeds_left_out_at_the_deadline_are_recorded_and_reported(tmp_pat
     rec = run_safety(plan, tmp_path, 1, False, 25.0, clock=FakeClock(10.0), worker=fake_safety_row)
     assert rec["cells_run"] < rec["cells"] and len(rec["left_out"]) == 2  # seeds 2-3, 4-5
     assert list(rec["batches_s"]) == ["seeds 0-1"]
+    # each series' run costs: the runs of this invocation, costliest first
+    costs = rec["series_s"]
+    assert set(costs) == set(rec["seeds"])  # every series ran seed 0 in this batch
+    assert all(c["runs"] >= 1 and c["total_s"] >= 0 for c in costs.values())
+    totals = [c["total_s"] for c in costs.values()]
+    assert totals == sorted(totals, reverse=True)
+    assert sum(c["runs"] for c in costs.values()) == rec["cells_run"]
     assert set(rec["trimmed"]) == {
         "tello-lab apf: 2 of 6 seeds run",
         "tello-lab cbf-central relax=none pairs=neighbours: 2 of 6 seeds run",

@@ -131,6 +131,32 @@ def _cells_to_run(batch: list[Any], csv: Path) -> int:
     return len(batch) - len(sweep_files.done_keys(csv, schema.SAFETY) & keys)
 
 
+def series_label_of(cell: Any) -> str:
+    """The series label of a safety cell ('paper-sine apf', ``bench.safety.series_label``)."""
+    from bench import safety
+    from bench.tables import schema
+
+    key = schema.cell_key_frame([cell.key()], schema.SAFETY)
+    return str(safety.series_label(key.iloc[0]))
+
+
+def series_costs(costs: dict[str, list[float]]) -> dict[str, dict[str, float]]:
+    """What ``bench.json`` records of the runs' cost per series (seconds each run took in
+    its worker; NaN for a run whose worker died): runs, total and median [s], the costliest
+    series first, so the next plan can see where the phase's time goes."""
+    import statistics
+
+    out = {}
+    for label, seconds in costs.items():
+        known = [s for s in seconds if s == s]
+        out[label] = {
+            "runs": len(seconds),
+            "total_s": round(sum(known), 2),
+            "median_s": round(statistics.median(known), 3) if known else float("nan"),
+        }
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]["total_s"]))
+
+
 def seeds_record(csv: Path, cells: list[Any]) -> dict[str, Any]:
     """What ``bench.json`` records of the seeds of ``cells``: ``planned`` (series text ->
     seeds, ``bench.safety.planned_seeds``), ``seeds`` (per series label, the seeds in
@@ -174,7 +200,8 @@ def run_safety(
     A batch's duration is predicted from the previous one's, scaled by the number of
     cells; running the command again resumes and adds the seeds left out. Returns what
     ``bench.json`` records: cells run, skipped, failed, the batches left out, each
-    batch's wall time [s] (``batches_s``) and :func:`seeds_record`. worker: the sweep's
+    batch's wall time [s] (``batches_s``), each series' run costs in this invocation
+    (``series_s``, :func:`series_costs`) and :func:`seeds_record`. worker: the sweep's
     (``bench.tables.sweep.run_sweep``; None: each cell's run).
     """
     from bench.tables import schema, sweep
@@ -188,6 +215,7 @@ def run_safety(
     left_out: list[str] = []
     batches_s: dict[str, float] = {}
     per_cell_s: float | None = None
+    costs: dict[str, list[float]] = {}
     for i, batch in enumerate(batches):
         seeds = sorted({int(c.seed) for c in batch})
         label = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seeds[0]}"
@@ -208,6 +236,8 @@ def run_safety(
         )
         elapsed = clock() - t0
         batches_s[label] = round(elapsed, 1)
+        for index, seconds in res.cell_s.items():
+            costs.setdefault(series_label_of(batch[index]), []).append(seconds)
         if res.done:
             per_cell_s = elapsed / res.done
         done += res.done
@@ -219,6 +249,7 @@ def run_safety(
         "cells_skipped": skipped,
         "left_out": left_out,
         "batches_s": batches_s,
+        "series_s": series_costs(costs),
         **seeds_record(csv, cells),
         "failed": failed,
     }

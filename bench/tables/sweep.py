@@ -33,10 +33,12 @@ a class the workers cannot load gives an error that says so.
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
+import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -59,6 +61,8 @@ class Cell(Protocol):
 
 
 Worker = Callable[[Any], list[dict[str, Any]]]
+# a cell's outcome: (its index, ok, rows | (message, traceback), seconds it ran)
+Outcome = tuple[int, bool, Any, float]
 
 
 def with_impls(names: list[str], impls: list[str] | None) -> list[tuple[str, str | None]]:
@@ -93,6 +97,9 @@ class SweepResult:
     done: int
     failed: list[CellFailure]
     errors_path: Path
+    # seconds each cell run here took in its worker, by the index of the cell in ``cells``
+    # (its run alone: not the sending, nor the wait for a free worker)
+    cell_s: dict[int, float] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -160,24 +167,26 @@ def _guarded(
     cell: Any,
     plugins: dict[str, type] | None = None,
     local: bool = False,
-) -> tuple[int, bool, Any]:
-    """Run ``worker(cell)`` and return (index, ok, rows | (message, traceback)); first
-    register ``plugins`` (name -> controller class) in this process. local: this is a
-    loky worker of the sweep's own process (:func:`_die_with_parent`)."""
+) -> Outcome:
+    """Run ``worker(cell)`` and return (index, ok, rows | (message, traceback), seconds
+    it ran); first register ``plugins`` (name -> controller class) in this process.
+    local: this is a loky worker of the sweep's own process (:func:`_die_with_parent`)."""
     if local:
         _die_with_parent()
+    if plugins:
+        import controllers
+
+        for name, cls in plugins.items():
+            controllers.register(name, cls)
+    t0 = time.perf_counter()
     try:
-        if plugins:
-            import controllers
-
-            for name, cls in plugins.items():
-                controllers.register(name, cls)
-        return index, True, list(worker(cell))
+        return index, True, list(worker(cell)), time.perf_counter() - t0
     except Exception as exc:  # a failed cell is reported, never lost; interrupts propagate
-        return index, False, (f"{type(exc).__name__}: {exc}", traceback.format_exc())
+        failure = (f"{type(exc).__name__}: {exc}", traceback.format_exc())
+        return index, False, failure, time.perf_counter() - t0
 
 
-def _serial(worker: Worker, todo: list[tuple[int, Any]]) -> Iterator[tuple[int, bool, Any]]:
+def _serial(worker: Worker, todo: list[tuple[int, Any]]) -> Iterator[Outcome]:
     for index, cell in todo:
         yield _guarded(worker, index, cell)
 
@@ -197,9 +206,7 @@ def _not_sent(exc: BaseException, plugins: dict[str, type]) -> UsageError:
     )
 
 
-def _joblib(
-    worker: Worker, todo: list[tuple[int, Any]], jobs: int
-) -> Iterator[tuple[int, bool, Any]]:
+def _joblib(worker: Worker, todo: list[tuple[int, Any]], jobs: int) -> Iterator[Outcome]:
     from joblib import Parallel, delayed
 
     plugins = _plugins([cell for _, cell in todo])
@@ -230,7 +237,7 @@ def _kill_workers() -> None:
 
 def _dask(
     worker: Worker, todo: list[tuple[int, Any]], address: str, jobs: int
-) -> Iterator[tuple[int, bool, Any]]:
+) -> Iterator[Outcome]:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:  # pragma: no cover - depends on the install
@@ -260,7 +267,7 @@ def _dask(
             try:
                 yield future.result()
             except Exception as exc:  # the worker process died (KilledWorker, ...)
-                yield futures[future], False, (f"{type(exc).__name__}: {exc}", "")
+                yield futures[future], False, (f"{type(exc).__name__}: {exc}", ""), math.nan
     finally:
         client.close()
         if cluster is not None:
@@ -269,8 +276,8 @@ def _dask(
 
 def _results(
     worker: Worker, todo: list[tuple[int, Any]], jobs: int, dask: str | None
-) -> Iterator[tuple[int, bool, Any]]:
-    """(index, ok, rows | (message, traceback)) of each cell as it finishes."""
+) -> Iterator[Outcome]:
+    """(index, ok, rows | (message, traceback), seconds) of each cell as it finishes."""
     if dask:
         return _dask(worker, todo, dask, jobs)
     if jobs > 1 and len(todo) > 1:
@@ -362,6 +369,7 @@ def run_sweep(
     store = appender or TableAppender(out_csv, table, write_every_s=WRITE_EVERY_S)
 
     failures: list[CellFailure] = []
+    cell_s: dict[int, float] = {}
     finished = 0
     results = _results(worker, todo, jobs, dask)
     bar = tqdm(
@@ -374,7 +382,8 @@ def run_sweep(
         dynamic_ncols=True,
     )
     try:
-        for index, ok, payload in results:
+        for index, ok, payload, seconds in results:
+            cell_s[index] = seconds
             if ok:
                 stamp = to_columns(resume.planned_settings(cells[index]), table)
                 payload = [{**row, **stamp} for row in payload]
@@ -404,6 +413,7 @@ def run_sweep(
         done=finished,
         failed=failures,
         errors_path=errors.path,
+        cell_s=cell_s,
     )
 
 
