@@ -165,3 +165,37 @@ def test_report_compares_the_pair_forms_on_the_seeds_both_ran(synthetic_safety):
     assert cells[1:5] == ["none, all", "2 (3 / 2)", "40 / 39 of 40", "20.5"]
     assert cells[5:7] == ["0.05 / -0.02", "0.08"]
     assert "none, all pairs" in text.split("### Arrival and margins")[1]
+
+
+@pytest.mark.parametrize("table", [SAFETY, schema.ROBUSTNESS], ids=lambda t: t.name)
+def test_an_older_file_gets_the_order_and_no_recovery_cost(table, tmp_path):
+    """A file of schema version 6 has neither the recovery path's cost (not measured: NaN)
+    nor the order column, which its settings JSON gives (1 here; 2 where it says so)."""
+    df = table_file.read(DATA / "safety_v6.csv", table)
+    assert (df["order"] == 1).all()
+    assert df["recovery_time_share"].isna().all() and df["recovery_cost_factor"].isna().all()
+    text = (DATA / "safety_v6.csv").read_text()
+    recorded = '""pairs"":""neighbours""'  # cbf-central's settings JSON, CSV-quoted
+    csv = tmp_path / "safety.csv"
+    csv.write_text(text.replace(recorded, f'{recorded},""order"":2'))
+    df = table_file.read(csv, table)
+    assert df.loc[df["controller"] == "cbf-central", "order"].tolist() == [2]
+    assert (df.loc[df["controller"] != "cbf-central", "order"] == 1).all()
+
+
+def test_a_run_names_its_cbf_s_order():
+    """An order-2 cell's row says order 2, an order-1 CBF's and the APF's 1."""
+    from bench.safety import SafetyCell
+    from bench.safety.order2 import order2_cells
+
+    cells = order2_cells(
+        scenarios_=[("tello-lab", 0.0)], controllers_=["cbf-central"], relax=["none"], a_max=5.0,
+        seeds=1, t_max=0.05,
+    )  # fmt: skip
+    cells += [SafetyCell("tello-lab", name, t_max=0.05) for name in ("apf", "cbf-central")]
+    rows = [row for c in cells for row in c.run()]
+    assert [(r["controller"], r["order"]) for r in rows] == [
+        ("cbf-central", 2),
+        ("apf", 1),
+        ("cbf-central", 1),
+    ]

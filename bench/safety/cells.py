@@ -39,6 +39,9 @@ if TYPE_CHECKING:
 
 # metrics.json entry of each safety column (runner.run); "total" is the swarm size.
 METRIC_OF = {"total": "robots"}
+# a column's value where metrics.json has no entry: a controller without ``order`` in its
+# describe() (the APFs) is velocity-level
+METRIC_DEFAULT = {"order": 1}
 
 
 def seed_scenario(name: str, seed: int) -> Scenario:
@@ -161,7 +164,11 @@ def measured_row(cell: SafetyCell, metrics: dict[str, Any], **extra: Any) -> dic
     table = cell.table
     row: dict[str, Any] = {**cell.key(), **to_columns(cell.settings(), table)}
     for col in table.measures:
-        row[col] = extra[col] if col in extra else metrics[METRIC_OF.get(col, col)]
+        name = METRIC_OF.get(col, col)
+        if col in extra:
+            row[col] = extra[col]
+        else:
+            row[col] = metrics[name] if name in metrics else METRIC_DEFAULT[col]
     row.update(commit=git_commit(), host=hostname(), timestamp=utc_timestamp())
     return row
 

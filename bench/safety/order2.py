@@ -78,8 +78,10 @@ def _order(text: object) -> int:
 
 
 def row_orders(df: pd.DataFrame) -> pd.Series:
-    """The CBF order of each row of a ``safety.csv`` frame (1 or 2; 1 where the frame has no
-    settings column), indexed as ``df``."""
+    """The CBF order of each row of a ``safety.csv`` frame (1 or 2), indexed as ``df``: its
+    ``order`` column, else its settings JSON's (a frame built without the column), else 1."""
+    if "order" in df.columns:
+        return pd.to_numeric(df["order"]).astype(int)
     if SETTINGS_COLUMN not in df.columns:
         return pd.Series(1, index=df.index, dtype=int)
     return pd.Series([_order(t) for t in df[SETTINGS_COLUMN]], index=df.index, dtype=int)

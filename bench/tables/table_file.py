@@ -141,6 +141,15 @@ def _recovery_columns(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     return df.assign(**dict.fromkeys(new, "nan"))
 
 
+def _order_column(df: pd.DataFrame, table: Table) -> pd.DataFrame:
+    """Up to version 9 a safety or robustness row kept the CBF's order only in its settings
+    JSON (2 for the acceleration-level CBFs, else 1): it becomes the column ``order``."""
+    if "order" not in table.columns or "order" in df.columns:
+        return df
+    texts = df[SETTINGS_COLUMN] if SETTINGS_COLUMN in df.columns else [NA] * len(df)
+    return df.assign(order=["2" if _recorded(t, "order") == 2 else "1" for t in texts])
+
+
 # version N -> the function that turns a frame of version N (strings) into version N + 1
 MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     1: _v1_to_v2,
@@ -151,6 +160,7 @@ MIGRATIONS: dict[int, Callable[[pd.DataFrame, Table], pd.DataFrame]] = {
     6: _pairs_column,  # safety, robustness: pairs
     7: _decompose_column,  # timing: decompose, the answer check, free_check ("-"), free (0)
     8: _recovery_columns,  # safety, robustness: the recovery path's cost (not measured)
+    9: _order_column,  # safety, robustness: the CBF's order, from the settings JSON
 }
 
 
