@@ -173,13 +173,14 @@ def _guarded(
     local: this is a loky worker of the sweep's own process (:func:`_die_with_parent`)."""
     if local:
         _die_with_parent()
-    if plugins:
-        import controllers
-
-        for name, cls in plugins.items():
-            controllers.register(name, cls)
     t0 = time.perf_counter()
     try:
+        if plugins:
+            import controllers
+
+            for name, cls in plugins.items():
+                controllers.register(name, cls)
+        t0 = time.perf_counter()  # the run alone
         return index, True, list(worker(cell)), time.perf_counter() - t0
     except Exception as exc:  # a failed cell is reported, never lost; interrupts propagate
         failure = (f"{type(exc).__name__}: {exc}", traceback.format_exc())
