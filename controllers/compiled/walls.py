@@ -185,10 +185,14 @@ def near_distances(
     ok: NDArray[np.bool_],
 ) -> None:
     """Distance of points (M, 2) in their cross sections s (M,) to the walls [m] into
-    ``dist``, and whether it is certified into ``ok`` (``Walls.distance_near``)."""
+    ``dist``, and whether it is certified into ``ok`` (``Walls.distance_near``). The piece
+    search starts from the previous point's piece (a swarm in id order lies mostly in one
+    piece after another: on ``dense`` at M = 10^4, 151,239 pieces, the search from the
+    start took 1.1 of 6.6 ms); where s is not in it, the bisection finds the same piece."""
+    first = -1
     for i in range(len(pts)):
         x, y, si = pts[i, 0], pts[i, 1], s[i]
-        first = _piece(W, C, si, -1)
+        first = _piece(W, C, si, first)
         c0, s0, d0, col0, e00 = _newton(W, C, x, y, si, 0, first)
         c1, s1, d1, col1, e01 = _newton(W, C, x, y, si, 1, first)
         best = min(d0, d1)
