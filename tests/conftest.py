@@ -329,7 +329,7 @@ def _synthetic_safety(infeasible_runs: int = 0, seeds: int = 3) -> pd.DataFrame:
                     "gamma_t": math.nan if ctrl == "apf" else 5.0,
                     "pairs": "neighbours" if ctrl == "cbf-central" else NA,
                     "seed": seed,
-                    "order": 1,
+                    "cbf_order": 1,
                     "arrived": 20,
                     "total": 20,
                     "last_arrival_s": 20.0 + seed,

@@ -42,7 +42,7 @@ def order2_rows(
         a_max_mps2=5.0,
         tau_s=0.1,
         settings=json.dumps({"order": 2, "a_max": None}),
-        order=2,
+        cbf_order=2,
         solves=solves + infeasible,
         infeasible=infeasible,
         recoveries=infeasible,

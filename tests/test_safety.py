@@ -172,15 +172,15 @@ def test_an_older_file_gets_the_order_and_no_recovery_cost(table, tmp_path):
     """A file of schema version 6 has neither the recovery path's cost (not measured: NaN)
     nor the order column, which its settings JSON gives (1 here; 2 where it says so)."""
     df = table_file.read(DATA / "safety_v6.csv", table)
-    assert (df["order"] == 1).all()
+    assert (df["cbf_order"] == 1).all()
     assert df["recovery_time_share"].isna().all() and df["recovery_cost_factor"].isna().all()
     text = (DATA / "safety_v6.csv").read_text()
     recorded = '""pairs"":""neighbours""'  # cbf-central's settings JSON, CSV-quoted
     csv = tmp_path / "safety.csv"
     csv.write_text(text.replace(recorded, f'{recorded},""order"":2'))
     df = table_file.read(csv, table)
-    assert df.loc[df["controller"] == "cbf-central", "order"].tolist() == [2]
-    assert (df.loc[df["controller"] != "cbf-central", "order"] == 1).all()
+    assert df.loc[df["controller"] == "cbf-central", "cbf_order"].tolist() == [2]
+    assert (df.loc[df["controller"] != "cbf-central", "cbf_order"] == 1).all()
 
 
 def test_a_run_names_its_cbf_s_order():
@@ -194,8 +194,26 @@ def test_a_run_names_its_cbf_s_order():
     )  # fmt: skip
     cells += [SafetyCell("tello-lab", name, t_max=0.05) for name in ("apf", "cbf-central")]
     rows = [row for c in cells for row in c.run()]
-    assert [(r["controller"], r["order"]) for r in rows] == [
+    assert [(r["controller"], r["cbf_order"]) for r in rows] == [
         ("cbf-central", 2),
         ("apf", 1),
         ("cbf-central", 1),
     ]
+
+
+def test_an_order2_sweep_resumes_on_its_own_rows(tmp_path):
+    """The rows an order-2 sweep wrote are its own on the next run: the settings JSON keeps
+    the parameter ``order`` beside the ``cbf_order`` column (a column named ``order`` took
+    it out of the JSON, and every resumed order-2 cell read as made with other settings)."""
+    from bench.safety.order2 import order2_cells
+    from bench.tables import sweep
+
+    cells = order2_cells(
+        scenarios_=[("tello-lab", 0.0)], controllers_=["cbf-distributed"], relax=["none"],
+        a_max=5.0, seeds=1, t_max=0.05,
+    )  # fmt: skip
+    csv = tmp_path / "safety.csv"
+    first = sweep.run_sweep(cells, SAFETY, csv, progress=False)
+    again = sweep.run_sweep(cells, SAFETY, csv, progress=False)
+    assert (first.done, again.done, again.skipped) == (1, 0, 1)
+    assert table_file.read(csv, SAFETY)["cbf_order"].tolist() == [2]

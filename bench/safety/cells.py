@@ -37,11 +37,13 @@ from bench.tables.sweep import with_impls
 if TYPE_CHECKING:
     from bench.sim.scenarios import Scenario
 
-# metrics.json entry of each safety column (runner.run); "total" is the swarm size.
-METRIC_OF = {"total": "robots"}
+# metrics.json entry of each safety column (runner.run); "total" is the swarm size, and
+# "cbf_order" the controller's ``order`` (a column of its own name: the settings JSON keeps
+# the parameter ``order``).
+METRIC_OF = {"total": "robots", "cbf_order": "order"}
 # a column's value where metrics.json has no entry: a controller without ``order`` in its
 # describe() (the APFs) is velocity-level
-METRIC_DEFAULT = {"order": 1}
+METRIC_DEFAULT = {"cbf_order": 1}
 
 
 def seed_scenario(name: str, seed: int) -> Scenario:

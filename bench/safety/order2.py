@@ -79,9 +79,10 @@ def _order(text: object) -> int:
 
 def row_orders(df: pd.DataFrame) -> pd.Series:
     """The CBF order of each row of a ``safety.csv`` frame (1 or 2), indexed as ``df``: its
-    ``order`` column, else its settings JSON's (a frame built without the column), else 1."""
-    if "order" in df.columns:
-        return pd.to_numeric(df["order"]).astype(int)
+    ``cbf_order`` column, else its settings JSON's ``order`` (a frame built without the
+    column), else 1."""
+    if "cbf_order" in df.columns:
+        return pd.to_numeric(df["cbf_order"]).astype(int)
     if SETTINGS_COLUMN not in df.columns:
         return pd.Series(1, index=df.index, dtype=int)
     return pd.Series([_order(t) for t in df[SETTINGS_COLUMN]], index=df.index, dtype=int)

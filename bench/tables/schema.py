@@ -64,9 +64,9 @@ VERSION_COLUMN = "schema_version"
 # (answers_* columns, METHODS.md 4.5); an older file's rows: "-", 0, not checked.
 # 9: safety and robustness rows measure the solver's recovery path's cost
 # (``RECOVERY_COLUMNS``, METHODS.md 4.8); an older file's rows: not measured (NaN).
-# 10: safety and robustness rows name the CBF's order (``order``: 1, or 2 for the
-# acceleration-level CBFs, METHODS.md 4.8); an older file's rows: the ``order`` of their
-# settings JSON, else 1.
+# 10: safety and robustness rows name the CBF's order (``cbf_order``: 1, or 2 for the
+# acceleration-level CBFs, METHODS.md 4.8; not ``order``, the controller parameter the
+# settings JSON keeps); an older file's rows: the ``order`` of their settings JSON, else 1.
 VERSION = 10
 RECOVERY_COLUMNS = ("recovery_time_share", "recovery_cost_factor")
 
@@ -218,7 +218,7 @@ SAFETY = Table(
     columns=_cols(
         "scenario:str controller:str impl:str solver:str relax:str gamma_m:float gamma_t:float "
         f"margin:float pairs:str {_ROBOT_SPEC} "
-        "seed:int order:int arrived:int total:int last_arrival_s:float "
+        "seed:int cbf_order:int arrived:int total:int last_arrival_s:float "
         "min_pair_margin_m:float min_boundary_margin_m:float violation_steps:int "
         "max_penetration_m:float solves:int infeasible:int infeasible_pair:int failed:int "
         "recoveries:int brakes:int max_slack:float recovery_time_share:float "

@@ -143,11 +143,11 @@ def _recovery_columns(df: pd.DataFrame, table: Table) -> pd.DataFrame:
 
 def _order_column(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     """Up to version 9 a safety or robustness row kept the CBF's order only in its settings
-    JSON (2 for the acceleration-level CBFs, else 1): it becomes the column ``order``."""
-    if "order" not in table.columns or "order" in df.columns:
+    JSON (2 for the acceleration-level CBFs, else 1): it becomes the column ``cbf_order``."""
+    if "cbf_order" not in table.columns or "cbf_order" in df.columns:
         return df
     texts = df[SETTINGS_COLUMN] if SETTINGS_COLUMN in df.columns else [NA] * len(df)
-    return df.assign(order=["2" if _recorded(t, "order") == 2 else "1" for t in texts])
+    return df.assign(cbf_order=["2" if _recorded(t, "order") == 2 else "1" for t in texts])
 
 
 # version N -> the function that turns a frame of version N (strings) into version N + 1
