@@ -24,9 +24,9 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-# before numpy loads, as ``make test`` and the bench package set it (METHODS.md 4.6)
-os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512_ICL AVX512_SPR")
+import bench  # noqa: F401  (first: it turns numpy's AVX-512 kernels off, METHODS.md 4.6)
 
+# isort: split
 import numpy as np
 import pandas as pd
 import pytest

@@ -131,13 +131,14 @@ def _cells_to_run(batch: list[Any], csv: Path) -> int:
     return len(batch) - len(sweep_files.done_keys(csv, schema.SAFETY) & keys)
 
 
-def series_label_of(cell: Any) -> str:
-    """The series label of a safety cell ('paper-sine apf', ``bench.safety.series_label``)."""
+def series_labels(cells: list[Any]) -> list[str]:
+    """The series label of each safety cell ('paper-sine apf', ``bench.safety.series_label``),
+    from one frame of their keys."""
     from bench import safety
     from bench.tables import schema
 
-    key = schema.cell_key_frame([cell.key()], schema.SAFETY)
-    return str(safety.series_label(key.iloc[0]))
+    keys = schema.cell_key_frame([c.key() for c in cells], schema.SAFETY)
+    return [str(safety.series_label(r)) for _, r in keys.iterrows()]
 
 
 def series_costs(costs: dict[str, list[float]]) -> dict[str, dict[str, float]]:
@@ -167,10 +168,7 @@ def seeds_record(csv: Path, cells: list[Any]) -> dict[str, Any]:
 
     planned = safety.planned_seeds(cells)
     keys = schema.cell_key_frame([c.key() for c in cells], schema.SAFETY)
-    labels = {
-        t: safety.series_label(r)
-        for t, (_, r) in zip(safety.series_texts(keys), keys.iterrows(), strict=True)
-    }
+    labels = dict(zip(safety.series_texts(keys), series_labels(cells), strict=True))
     df = table_file.read(csv, schema.SAFETY) if csv.exists() else schema.SAFETY.empty()
     have = df.assign(_series=safety.series_texts(df)).groupby("_series")["seed"].nunique()
     run = {t: int(have.get(t, 0)) for t in planned}
@@ -236,8 +234,9 @@ def run_safety(
         )
         elapsed = clock() - t0
         batches_s[label] = round(elapsed, 1)
+        labels = series_labels(batch) if res.cell_s else []
         for index, seconds in res.cell_s.items():
-            costs.setdefault(series_label_of(batch[index]), []).append(seconds)
+            costs.setdefault(labels[index], []).append(seconds)
         if res.done:
             per_cell_s = elapsed / res.done
         done += res.done

@@ -305,6 +305,8 @@ def recovery_cost(infos: list[Any], call_ns: NDArray[np.int64]) -> dict[str, flo
     flags is all clean when its step ran no recovery; with one it cannot be told apart,
     and both figures are NaN."""
     nan = {"recovery_time_share": math.nan, "recovery_cost_factor": math.nan}
+    if not any(i.infeasible + i.failed for i in infos):  # almost every run: no such call
+        return {**nan, "recovery_time_share": 0.0} if infos else nan
     times: list[NDArray[np.int64]] = []
     flags: list[NDArray[np.bool_]] = []
     for info, ns in zip(infos, call_ns, strict=False):
