@@ -161,7 +161,9 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
     assert ms("apf", "apf", 0) == list(DEFAULT.robots) and DEFAULT.robots[-1] == 10_000
     # alternating order, the largest swarm's second pass last (a whole pass after its first)
     assert ms("apf", "apf", 1) == [*sorted(small, reverse=True), 10_000]
-    assert DEFAULT.repeats == 2 and ms("apf", "apf", 2) == []  # two passes, the largest too
+    # three passes; the largest swarm's two only (a third, going up, would follow its second)
+    assert DEFAULT.repeats == 3 and ms("apf", "apf", 2) == small
+    assert ms("apf", "apf", 3) == []
     assert small == [m for m in ms("apf", "apf", 0) if m < 10_000]
     for impl in (None, "compiled"):
         assert ms("apf", "cbf-central", 1, impl=impl) == [100, 50, 20, 10, 5]

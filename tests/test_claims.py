@@ -108,12 +108,57 @@ def test_draws_are_unbiased_over_passes_and_states() -> None:
         pick, used = bootstrap.picks(rng, np.full(20000, n), n)
         share = np.bincount(pick[used], minlength=n) / used.sum()
         assert share == pytest.approx(np.full(n, 1 / n), abs=0.01)
-    r = bootstrap.Resampler(passes=3, draws=4000)
-    # 10 states in 2 passes: every (state, pass) unit is drawn equally often on average
-    w = r.weights(np.tile(np.arange(10), 2), "k")
-    assert w.mean(axis=0) == pytest.approx(np.ones(20), abs=0.06)
-    assert w.sum(axis=1) == pytest.approx(20)  # 10 states x their 2 passes per draw
-    assert (r.weights(np.tile(np.arange(10), 2), "k") == w).all()  # seeded
+    r = bootstrap.Resampler(passes=3, draws=20000)
+    # 10 states in 3 passes: every (state, pass) unit is drawn equally often on average,
+    # the states 10 times and the passes P - 1 = 2 times a draw
+    states, passes = np.tile(np.arange(10), 3), np.repeat(np.arange(3), 10)
+    w = r.weights(states, passes, "k")
+    assert w.mean(axis=0) == pytest.approx(np.full(30, 2 / 3), abs=0.04)
+    assert w.sum(axis=1) == pytest.approx(20)  # 10 states x 2 passes drawn per draw
+    assert (r.weights(states, passes, "k") == w).all()  # seeded
+    # crossed: a draw takes the same passes for every state (a unit's count is its
+    # state's count times its pass's), so a pass is in or out for all its states at once
+    by_pass = w.reshape(-1, 3, 10)  # per draw, a (pass x state) table of rank one
+    assert (np.linalg.svd(by_pass, compute_uv=False)[:, 1] < 1e-9).all()
+    same = (by_pass.sum(axis=2) == 20).any(axis=1).mean()  # both picks one pass: 1/3
+    assert same == pytest.approx(1 / 3, abs=0.02)
+
+
+def test_a_pass_slow_for_every_state_widens_the_interval() -> None:
+    """The machine slowed down while one pass ran (1.6x for every state of a point): the
+    interval must reach from the steady passes' median towards the slow one's. Drawing
+    the passes within each state, as the bootstrap once did, averaged that pass over the
+    states and gave an interval a tenth as wide, which two runs of the bench then missed
+    by far (METHODS.md 9)."""
+    rng = np.random.default_rng(4)
+    effect = 0.1 * rng.normal(size=40)
+
+    def point(factors: tuple[float, ...]) -> list:
+        values = [100 * f * np.exp(effect + 0.01 * rng.normal(size=40)) for f in factors]
+        return [(v, np.arange(40)) for v in values]
+
+    episode, steady = point((1, 1, 1.6)), point((1, 1, 1))
+    r = bootstrap.Resampler(passes=3, draws=2000)
+    lo, hi = bootstrap.interval(r.medians(episode, "episode"))
+    lo_s, hi_s = bootstrap.interval(r.medians(steady, "steady"))
+    assert hi / lo > 1.4 * (hi_s / lo_s)
+    assert hi > 1.4 * float(np.median(episode[0][0]))  # the slow pass's level is inside
+
+
+def test_a_pass_slow_for_both_methods_cancels_in_their_ratio() -> None:
+    """The APF and the CBF at one M, timed back to back in each pass, share its draws of
+    the passes as of the states: a pass slow for both leaves their ratio alone."""
+    rng = np.random.default_rng(5)
+    effect = 0.3 * rng.normal(size=40)
+    slow = (1, 1, 1.6)
+    apf = [(100 * f * np.exp(effect + 0.01 * rng.normal(size=40)), np.arange(40)) for f in slow]
+    cbf = [(300 * f * np.exp(effect + 0.01 * rng.normal(size=40)), np.arange(40)) for f in slow]
+    r = bootstrap.Resampler(passes=3, draws=1000)
+    lo, hi = bootstrap.interval(bootstrap.ratio(r.medians(cbf, "M"), r.medians(apf, "M")))
+    assert lo < 3 < hi and hi - lo < 0.2
+    apart = bootstrap.ratio(r.medians(cbf, "M, cbf"), r.medians(apf, "M, apf"))
+    lo2, hi2 = bootstrap.interval(apart)  # drawn apart, the slow pass and the states stay in
+    assert hi2 - lo2 > 4 * (hi - lo)
 
 
 def test_points_on_the_same_states_share_their_draws() -> None:

@@ -1,13 +1,17 @@
 """Do the claims' 95 % intervals cover the truth? A seeded Monte-Carlo (METHODS.md 9).
 
 Synthetic points as a bench records them: K recorded states, each replayed in every
-pass, a state effect (log sigma ``STATE``) that every pass of a state shares, and call
-noise (``CALL``). The truth of each statistic is that of the population of states
-(median of a log-normal: its median time). Each replicate draws new states and calls and
-computes the claims' own statistics and intervals (``bench.claims``: the states are the
-clusters, the APF and the CBF at one M paired on their shared states); the coverage is
-the share of replicates whose interval holds the truth. METHODS.md 9 states the figures
-of :func:`coverage_text`, and :func:`test_methods_states_the_measured_coverage` checks
+pass, a state effect (log sigma ``STATE``) that every pass of a state shares, a pass
+effect that every state of one point's pass shares (the machine's speed while that pass
+ran: log sigma ``PASS``, and with probability ``EPISODE_SHARE`` a slow episode of
+``EPISODE_FACTOR``, as five runs of the bench on one machine showed), and call noise
+(``CALL``). Every point's effects have one distribution, so a statistic's truth is that
+of the times' population medians, whatever that distribution's median is. Each replicate
+draws new states, passes and calls and computes the claims' own statistics and intervals
+(``bench.claims``: states and passes resampled crossed, the APF and the CBF at one M
+paired on their shared states and passes); the coverage is the share of replicates whose
+interval holds the truth. METHODS.md 9 states the figures of :func:`coverage_text`, and
+:func:`test_methods_states_the_measured_coverage` checks
 that it states exactly these.
 """
 
@@ -25,10 +29,12 @@ from bench.claims.factors import smallest_factor
 from bench.claims.flatness import change_factor
 from bench.claims.increments import growth_ratio
 
-REPLICATES = 200
+REPLICATES = 400
 STATES = 20  # K: half the bench's 40, the harder case for a cluster bootstrap
 PASSES = 3
 STATE, CALL, ROBOT = 0.3, 0.03, 0.1  # log sigmas: state effect, call noise, robot effect
+PASS = 0.05  # log sigma of a point's pass effect
+EPISODE_SHARE, EPISODE_FACTOR = 0.1, 1.7  # a pass of a point slowed down by 1.7x, 1 in 10
 RHO = 0.5  # correlation of a state's effect on the APF and the CBF
 CALLS = 4  # robot calls per state of the distributed points
 DRAWS = 1000
@@ -44,7 +50,11 @@ def _passes(rng: np.random.Generator, t: float, state: np.ndarray, calls: int = 
     robot = ROBOT * rng.normal(size=(len(state), calls)) if calls > 1 else 0.0
     base = (state[:, None] + robot).ravel()
     ids = np.repeat(np.arange(len(state)), calls)
-    return [(t * np.exp(base + CALL * rng.normal(size=len(base))), ids) for _ in range(PASSES)]
+    out = []
+    for _ in range(PASSES):
+        shift = PASS * rng.normal() + math.log(EPISODE_FACTOR) * (rng.random() < EPISODE_SHARE)
+        out.append((t * np.exp(base + shift + CALL * rng.normal(size=len(base))), ids))
+    return out
 
 
 def _row_draws(res: bootstrap.Resampler, passes: list, key: str) -> np.ndarray:
@@ -110,8 +120,10 @@ def coverage_text(cov: dict[str, float]) -> str:
     """The sentence METHODS.md 9 states (whitespace aside)."""
     return (
         f"Measured coverage of the nominal 95 % intervals ({REPLICATES} seeded replicates, "
-        f"K = {STATES} states x {PASSES} passes, state effect sigma {STATE:g}, call noise "
-        f"{CALL:g}, {DRAWS} draws; `tests/test_claims_coverage.py`): ratio "
+        f"K = {STATES} states x {PASSES} passes, state effect sigma {STATE:g}, pass effect "
+        f"sigma {PASS:g} with a {EPISODE_FACTOR:g}x slow pass of a point at probability "
+        f"{EPISODE_SHARE:g}, call noise {CALL:g}, {DRAWS} draws; "
+        "`tests/test_claims_coverage.py`): ratio "
         f"{_pct(cov['ratio'])}, growth factor ratio {_pct(cov['growth'])}, change factor "
         f"{_pct(cov['flatness'])}; (a)'s smallest factor over 3 tied M "
         f"{_pct(cov['smallest'])} in the conservative form, against "

@@ -260,7 +260,7 @@ def test_claims_section_with_samples(sampled_run: Path) -> None:
     assert "APF growth factor (not judged)" in text
     row = _row(text, ["apf", "CBF distributed", "along density, per robot"])
     assert row[4] == "headline" and row[7] == "in (0.8, 1.25)" and row[8] == "✅ holds"
-    assert "and, within each drawn state, its pass(es) (3 in this run)" in text
+    assert "and, crossed with them, the passes (3 in this run" in text
     # every claim states its statistic, reading, interval, threshold and verdict
     for key in "abc":
         part = text[text.index(f"### ({key})") :]

@@ -3,20 +3,31 @@
 A *point* is one method at one M in one unit: its timed values in one or more
 passes (``repeat``s of the sweep), each value belonging to a recorded state. Its
 statistic is the median of all its values. Every pass replays the same K recorded
-states, so a state's values over all passes are one cluster: the estimand is the
-median over the population of states the run visits, of which the K recorded ones
-are a sample. A draw is hierarchical:
+states, so the values fall into (state, pass) units, and states and passes are two
+*crossed* sources of variation: a state is slow or fast in every pass, and a pass,
+timed at one time, is slow or fast for every state (the machine's speed changes over
+seconds; METHODS.md 9). The estimand is the median over the population of states the
+run visits and of the machine's conditions while it runs. A draw resamples both
+factors at once, independently:
 
 1. states: draw K states with replacement;
-2. passes: within each drawn state, draw as many of its passes as it has, with
-   replacement (a pass's values of one state stay together: the M robot calls of
-   one distributed state are one unit).
+2. passes: draw P - 1 passes (one if P = 1) with replacement, the same passes for
+   every state;
+
+and counts each (state, pass) unit as often as its state was drawn times its pass was
+drawn. A unit's values stay together: the M robot calls of one distributed state in one
+pass are one unit. Drawing the passes within each state instead (once per state) would
+average a pass's effect over the states and leave it out of the interval. Why P - 1:
+with few passes the spread of P values drawn with replacement understates the
+variance of their mean by (P - 1) / P (a half at two passes); drawing P - 1
+of them makes it unbiased (the variance of a mean of P - 1 values drawn from P is
+s^2 / P, s^2 the passes' sample variance).
 
 The draws of a point are seeded by its *states key* (state family, M, density,
 view: which recorded states it was timed on), so two methods timed on the same
 states (with the same layout of states and passes) get the same draws: the APF and
-the CBF at one M are resampled as pairs, and whatever a state costs both stays in
-both. Points on different states draw independently.
+the CBF at one M are resampled as pairs, and whatever a state or a pass costs both
+stays in both. Points on different states draw independently.
 
 A draw's median is that of the pooled values of the drawn (state, pass) units,
 weighted by how often each was drawn; it is computed on a grid of the pooled
@@ -76,7 +87,7 @@ def picks(
 
 
 class Resampler:
-    """The hierarchical draws of the points of a run (module docstring).
+    """The crossed draws (states x passes) of the points of a run (module docstring).
 
     passes: the largest number of passes of any point (reported); draws: bootstrap
     draws per point.
@@ -88,35 +99,22 @@ class Resampler:
         self.seed = int(seed)
         self._weights: dict[tuple[str, bytes], FloatArray] = {}
 
-    def weights(self, unit_state: IntArray, key: str) -> FloatArray:
-        """(draws, units) how often each (state, pass) unit is drawn; ``unit_state``: the
-        state of each unit. Stage 1 draws the states, stage 2 each drawn state's passes;
-        cached (the points timed on the same states ask for the same weights)."""
-        memo = (key, unit_state.tobytes())
+    def weights(self, unit_state: IntArray, unit_pass: IntArray, key: str) -> FloatArray:
+        """(draws, units) how often each (state, pass) unit is drawn; ``unit_state`` and
+        ``unit_pass``: the state and the pass of each unit. The states and the passes are
+        drawn independently (module docstring); cached (the points timed on the same
+        states ask for the same weights)."""
+        memo = (key, unit_state.tobytes() + b"|" + unit_pass.tobytes())
         if memo not in self._weights:
             if len(self._weights) >= CACHE:
                 self._weights.pop(next(iter(self._weights)))
-            self._weights[memo] = self._draw_weights(unit_state, key)
+            self._weights[memo] = self._draw_weights(unit_state, unit_pass, key)
         return self._weights[memo]
 
-    def _draw_weights(self, unit_state: IntArray, key: str) -> FloatArray:
-        ids, inverse = np.unique(unit_state, return_inverse=True)
-        n_states, n_units = len(ids), len(unit_state)
-        per_state = np.bincount(inverse, minlength=n_states)
-        width = int(per_state.max())
-        table = np.zeros((n_states, width), dtype=np.int64)  # a state's units, padded
-        order = np.argsort(inverse, kind="stable")
-        starts = np.concatenate([[0], np.cumsum(per_state)[:-1]])
-        slot = np.arange(n_units) - np.repeat(starts, per_state)
-        table[inverse[order], slot] = order
+    def _draw_weights(self, unit_state: IntArray, unit_pass: IntArray, key: str) -> FloatArray:
         rng = rng_for(f"{self.seed}|{key}")
-        b = self.draws
-        state, _ = picks(rng, np.full(b, n_states), n_states)  # (b, states)
-        unit_pick, used = picks(rng, per_state[state], width)  # (b, states, width)
-        unit = table[state[..., None], unit_pick]
-        cell = np.arange(b)[:, None, None] * n_units + unit
-        w = np.bincount(cell[used], minlength=b * n_units)
-        return w.reshape(b, n_units).astype(float)
+        states = _counts(rng, unit_state, self.draws)
+        return states * _counts(rng, unit_pass, self.draws, fewer=1)
 
     def medians(self, passes: Sequence[tuple[FloatArray, IntArray]], key: str) -> FloatArray:
         """Bootstrap draws (``draws``,) of the median of a point.
@@ -124,10 +122,10 @@ class Resampler:
         passes: per pass, its values and the state each belongs to; key: the point's
         states key (seeds its draws: points timed on the same states share them).
         """
-        values, labels, unit_state = units_of(passes)
+        values, labels, unit_state, unit_pass = units_of(passes)
         if not len(values):
             return np.full(self.draws, math.nan)
-        return pooled_medians(values, labels, self.weights(unit_state, key))
+        return pooled_medians(values, labels, self.weights(unit_state, unit_pass, key))
 
     def lognormal(self, estimate: float, sigma: float, states: int, key: str) -> FloatArray:
         """Draws of a point known only from its rows' figures (module docstring): its
@@ -142,7 +140,9 @@ def row_sigma(p5: ArrayLike, p95: ArrayLike, medians: ArrayLike, states: int) ->
     sigma of the calls from each row's 5th and 95th percentiles (median over the rows),
     widened so that the standard error of the log median, sqrt(pi / 2) sigma / sqrt(K),
     also holds the variance of the passes' medians over the passes, var(log medians) /
-    passes; NaN without a spread."""
+    passes, scaled by (t / z)^2 (Student's t of passes - 1 degrees of freedom against the
+    normal quantile, both at the interval's level: a variance from a few passes is itself
+    uncertain); NaN without a spread."""
     lows, highs = np.asarray(p5, dtype=float), np.asarray(p95, dtype=float)
     sig = [log_spread(a, b) for a, b in zip(lows, highs, strict=True)]
     finite = [x for x in sig if math.isfinite(x)]
@@ -153,8 +153,12 @@ def row_sigma(p5: ArrayLike, p95: ArrayLike, medians: ArrayLike, states: int) ->
     logs = np.log(meds[np.isfinite(meds) & (meds > 0)])
     if len(logs) < 2:
         return sigma
+    from scipy import stats  # only here: importing it costs the CLI a third of a second
+
+    tail = 0.5 + LEVEL / 2.0
+    widen = (float(stats.t.ppf(tail, len(logs) - 1)) / float(stats.norm.ppf(tail))) ** 2
     extra = (2.0 / math.pi) * max(int(states), 1) * float(np.var(logs, ddof=1)) / len(logs)
-    return math.sqrt(sigma**2 + extra)
+    return math.sqrt(sigma**2 + widen * extra)
 
 
 def log_spread(p5: float, p95: float) -> float:
@@ -164,24 +168,44 @@ def log_spread(p5: float, p95: float) -> float:
     return (math.log(p95) - math.log(p5)) / (2.0 * Z95)
 
 
+def _counts(
+    rng: np.random.Generator, unit_level: IntArray, draws: int, fewer: int = 0
+) -> FloatArray:
+    """(draws, units): per draw, how often the level of each unit (its state, or its pass)
+    was drawn when n - ``fewer`` levels (at least one) of the n there are were drawn with
+    replacement, each with probability 1 / n."""
+    ids, level_of = np.unique(unit_level, return_inverse=True)
+    n = len(ids)
+    pick, _ = picks(rng, np.full(draws, n), max(n - fewer, 1))  # (draws, n - fewer)
+    counts = np.bincount((np.arange(draws)[:, None] * n + pick).ravel(), minlength=draws * n)
+    return counts.reshape(draws, n)[:, level_of].astype(float)
+
+
 def units_of(
     passes: Sequence[tuple[FloatArray, IntArray]],
-) -> tuple[FloatArray, IntArray, IntArray]:
+) -> tuple[FloatArray, IntArray, IntArray, IntArray]:
     """The finite values of a point's passes, the (state, pass) unit of each (numbered
-    pass by pass, states ascending) and each unit's state."""
-    vals, labs, states = [], [], []
+    pass by pass, states ascending), and each unit's state and pass."""
+    vals, labs, states, pass_of = [], [], [], []
     offset = 0
-    for values, state in passes:
+    for p, (values, state) in enumerate(passes):
         values, state = np.asarray(values, dtype=float), np.asarray(state, dtype=np.int64)
         keep = np.isfinite(values)
         ids, inverse = np.unique(state[keep], return_inverse=True)
         vals.append(values[keep])
         labs.append(inverse.astype(np.int64) + offset)
         states.append(ids.astype(np.int64))
+        pass_of.append(np.full(len(ids), p, dtype=np.int64))
         offset += len(ids)
     if not vals:
-        return np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    return np.concatenate(vals), np.concatenate(labs), np.concatenate(states)
+        empty = np.zeros(0, dtype=np.int64)
+        return np.zeros(0), empty, empty, empty
+    return (
+        np.concatenate(vals),
+        np.concatenate(labs),
+        np.concatenate(states),
+        np.concatenate(pass_of),
+    )
 
 
 def weighted_medians(clusters: list[FloatArray], weights: FloatArray) -> FloatArray:

@@ -307,7 +307,9 @@ DEFAULT = BenchPlan(
     stress_seeds=BENCH_SAFETY_SEEDS,
     t_max=None,
     sim_t_max=None,
-    repeats=2,
+    # three passes: the claims resample the passes too (METHODS.md 9), and a machine
+    # slowed down while one pass timed a point must not decide its verdict
+    repeats=3,
     families=(defaults.REFERENCE_CONTROLLER,),
     central_forms=FORMS,
     family_max_robots=(("cbf-central", 100),),
