@@ -9,6 +9,7 @@ cache makes later sessions load them).
 
 from __future__ import annotations
 
+import bisect
 from typing import Any
 
 import numpy as np
@@ -89,6 +90,29 @@ def test_wall_distance_compiled_matches_python(name: str) -> None:
     full, ref_full = walls.boundary_distance(tube, pts, f), tube.boundary_distance(pts, f)
     assert (f.d_t < 0).any() and (full < 0).any()  # outside points took the general search
     np.testing.assert_allclose(full, ref_full, rtol=0.0, atol=WALL_TOL)
+
+
+@pytest.mark.parametrize("name", ["paper-sine", "squeeze", "tello-lab"])
+def test_wall_piece_lookup_is_bisect_right(name: str) -> None:
+    """The near search's piece lookup (one bin, then a walk) gives ``bisect_right`` of s on
+    the pieces' starts exactly: at every start, half-way between, just below and above
+    each start by an ulp, beyond both ends, and at random s (the pieces are not uniform:
+    break points add starts)."""
+    W, C = walls.wall_tables(scenario(name).tube)
+    start = W[C.start : C.start + C.n_start]
+    rng = np.random.default_rng(3)
+    probes = np.concatenate(
+        [
+            start,
+            0.5 * (start[1:] + start[:-1]),
+            np.nextafter(start, -np.inf),
+            np.nextafter(start, np.inf),
+            [start[0] - 10.0, start[0] - 1e-9, start[-1] + 1e-9, start[-1] + 50.0, -1e6, 1e6],
+            rng.uniform(start[0] - 1.0, start[-1] + 1.0, 5000),
+        ]
+    )
+    got = [walls._lookup(W, C, float(x)) for x in probes]
+    assert got == [bisect.bisect_right(start.tolist(), float(x)) for x in probes]
 
 
 def test_needs_a_real_tube() -> None:

@@ -28,7 +28,8 @@ from numba import njit
 from numpy.typing import NDArray
 
 from controllers.compiled.cache import check_cache
-from controllers.compiled.geometry import bisect_right, pack, tables_of
+from controllers.compiled.geometry import AHEAD, pack, tables_of
+from controllers.compiled.native import prefetch
 from controllers.compiled.wall_search import search, search_parts
 
 FloatArray = NDArray[np.float64]
@@ -40,6 +41,10 @@ class WallLayout(NamedTuple):
 
     start: int  # n_start piece starts of one wall [m] (piece k: start_k <= s < start_k+1)
     n_start: int
+    bins: int  # n_bins lookup bins of s: bin b holds bisect_right(start, bin_lo + b / bin_scale)
+    n_bins: int
+    bin_lo: float  # [m]
+    bin_scale: float  # bins per metre: about one piece each
     pieces: int  # 2K rows of ROW floats: the lam_min wall's K pieces, then the lam_max wall's
     k: int  # pieces per wall
     clean: int  # K flags (1.0: certifiable)
@@ -88,8 +93,10 @@ def wall_tables(tube: Any) -> tuple[FloatArray, WallLayout]:
         pass
     walls = tables_of(tube).walls
     k = walls.pieces.shape[1] // 2  # (25, 2K)
+    bins, bin_lo, bin_scale = _lookup_bins(np.asarray(walls.start, dtype=float))
     parts = {
         "start": walls.start,
+        "bins": bins,
         "pieces": np.ascontiguousarray(walls.pieces.T),
         "clean": np.asarray(walls.clean, dtype=float),
         "radii": walls.bend_radii,
@@ -101,6 +108,9 @@ def wall_tables(tube: Any) -> tuple[FloatArray, WallLayout]:
         **offsets,
         **consts,
         n_start=len(parts["start"]),
+        n_bins=len(bins),
+        bin_lo=bin_lo,
+        bin_scale=bin_scale,
         k=k,
         n_radii=len(parts["radii"]),
         tilt=walls.tilt,
@@ -115,6 +125,32 @@ def wall_tables(tube: Any) -> tuple[FloatArray, WallLayout]:
     )
     _CACHE[tube] = (W, C)
     return W, C
+
+
+def _lookup_bins(start: FloatArray) -> tuple[FloatArray, float, float]:
+    """Bins of s of about one piece each over the pieces' starts, each holding the
+    ``bisect_right`` of its left edge (as floats, for the packed table), their first edge
+    and bins per metre: a piece lookup reads one bin and walks a step or two."""
+    if len(start) < 2 or not start[-1] > start[0]:
+        return np.zeros(1), float(start[0]) if len(start) else 0.0, 1.0
+    scale = (len(start) - 1) / float(start[-1] - start[0])
+    edges = start[0] + np.arange(len(start)) / scale
+    return np.searchsorted(start, edges, side="right").astype(float), float(start[0]), scale
+
+
+@njit(cache=True, inline="always")
+def _lookup(W: FloatArray, C: WallLayout, s: float) -> int:
+    """``bisect_right`` of s on the pieces' starts from its bin: the bin's count, then a
+    walk down while the start below is above s and up while the next is not (either way,
+    so a bin edge rounded across s still gives bisect_right exactly)."""
+    n, a = C.n_start, C.start
+    b = (s - C.bin_lo) * C.bin_scale
+    k = int(W[C.bins + int(min(max(b, 0.0), C.n_bins - 1.0))])
+    while k > 0 and W[a + k - 1] > s:
+        k -= 1
+    while k < n and W[a + k] <= s:
+        k += 1
+    return k
 
 
 @njit(cache=True, inline="always")
@@ -135,7 +171,7 @@ def _piece(W: FloatArray, C: WallLayout, s: float, last: int) -> int:
     n, a = C.n_start, C.start
     if last >= 0 and (last == 0 or W[a + last - 1] <= s) and (last == n or s < W[a + last]):
         return last
-    return bisect_right(W, a, n, s)
+    return _lookup(W, C, s)
 
 
 @njit(cache=True, inline="always")
@@ -185,14 +221,24 @@ def near_distances(
     ok: NDArray[np.bool_],
 ) -> None:
     """Distance of points (M, 2) in their cross sections s (M,) to the walls [m] into
-    ``dist``, and whether it is certified into ``ok`` (``Walls.distance_near``). The piece
-    search starts from the previous point's piece (a swarm in id order lies mostly in one
-    piece after another: on ``dense`` at M = 10^4, 151,239 pieces, the search from the
-    start took 1.1 of 6.6 ms); where s is not in it, the bisection finds the same piece."""
-    first = -1
-    for i in range(len(pts)):
-        x, y, si = pts[i, 0], pts[i, 1], s[i]
-        first = _piece(W, C, si, first)
+    ``dist``, and whether it is certified into ``ok`` (``Walls.distance_near``). Two passes
+    over the points: each one's piece from the lookup bins (independent reads the CPU
+    overlaps), then the distances, with a cache hint for both walls' piece rows of the
+    point 2 AHEAD places on. A long swarm's points lie in pieces far apart in a table of
+    tens of MB (on ``dense`` at M = 10^4, 151,239 pieces a wall, 60 MB of rows): without
+    them each point waited on its bisection and its rows (METHODS.md 3.3)."""
+    n = len(pts)
+    piece = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        piece[i] = _lookup(W, C, s[i])
+    for i in range(n):
+        j = i + 2 * AHEAD
+        if j < n:
+            for wall in range(2):
+                r = C.pieces + ROW * (piece[j] + wall * C.k)
+                for line in range(0, ROW + 8, 8):  # the row's 200 bytes
+                    prefetch(W, r + line)
+        x, y, si, first = pts[i, 0], pts[i, 1], s[i], piece[i]
         c0, s0, d0, col0, e00 = _newton(W, C, x, y, si, 0, first)
         c1, s1, d1, col1, e01 = _newton(W, C, x, y, si, 1, first)
         best = min(d0, d1)
