@@ -239,6 +239,9 @@ def fingerprint() -> dict[str, Any]:
     }
 
 
+RECORDED_SINCE = ("numpy_simd",)  # comparable fields older fingerprints lack
+
+
 def comparable_key(fp: dict[str, Any]) -> dict[str, str]:
     """Fields that must be equal for exact (1e-9) comparison of seeded safety results.
 
@@ -246,6 +249,8 @@ def comparable_key(fp: dict[str, Any]) -> dict[str, str]:
     CPU architecture, Python, numpy, scipy, a QP solver) moves the figures by ~0.01 m.
     ``platform`` here is the OS and C library (``Linux-glibc2.36``), not the full
     ``platform.platform()`` string: a kernel update does not change libm results.
+    ``numpy_simd``, numpy's dispatch targets in force, where the fingerprint records them:
+    numpy's AVX-512 kernels give other last bits than its AVX2 ones (METHODS.md 4.6).
     """
     packages = fp.get("packages", {})
     key = {
@@ -255,6 +260,8 @@ def comparable_key(fp: dict[str, Any]) -> dict[str, str]:
     }
     for name in ("numpy", "scipy", *SOLVER_PACKAGES):
         key[name] = str(packages.get(name, MISSING))
+    if "numpy_simd" in fp:
+        key["numpy_simd"] = " ".join(fp["numpy_simd"]) or UNKNOWN
     return key
 
 
@@ -264,13 +271,16 @@ def key_differences(base: Mapping[str, Any], now: Mapping[str, Any]) -> dict[str
     A solver package that ``base`` lacks (absent from it, or MISSING) is left out: the
     controllers take a solver by its name, never by what is installed, so a package the
     base's machine did not have ran in none of its figures, and one installed since (a new
-    solver in the registry) cannot move them. Every other field counts, a solver that
-    ``now`` lacks too."""
+    solver in the registry) cannot move them. So is a field recorded only since the base was
+    written (:data:`RECORDED_SINCE`, absent from the base): it is not known there. Every
+    other field counts, a solver that ``now`` lacks too."""
     solvers = set(SOLVER_PACKAGES)
     return {
         k: (base.get(k), now.get(k))
         for k in sorted(set(base) | set(now))
-        if base.get(k) != now.get(k) and not (k in solvers and base.get(k, MISSING) == MISSING)
+        if base.get(k) != now.get(k)
+        and not (k in solvers and base.get(k, MISSING) == MISSING)
+        and not (k in RECORDED_SINCE and k not in base)
     }
 
 

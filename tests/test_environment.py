@@ -81,13 +81,21 @@ def test_missing_package_and_comparable_key():
     fp = environment.fingerprint()
     key = environment.comparable_key(fp)
     versions = {"numpy", "scipy", *environment.SOLVER_PACKAGES}
-    assert set(key) == {"platform", "machine", "python", *versions}
+    assert set(key) == {"platform", "machine", "python", "numpy_simd", *versions}
+    assert "X86_V4" not in key["numpy_simd"]  # the bench's processes run without AVX-512
     assert key["numpy"] == fp["packages"]["numpy"]
     other = json.loads(json.dumps(fp))
     other["timestamp"], other["hostname"], other["release"] = "later", "elsewhere", "6.99"
     assert environment.comparable_key(other) == key  # date, host, kernel do not matter
     other["packages"]["osqp"] = "0.0.1"
     assert environment.comparable_key(other) != key
+    avx512 = {**fp, "numpy_simd": [*fp["numpy_simd"], "X86_V4"]}  # numpy's AVX-512 on
+    assert environment.key_differences(key, environment.comparable_key(avx512)) == {
+        "numpy_simd": (key["numpy_simd"], environment.comparable_key(avx512)["numpy_simd"])
+    }
+    older = {k: v for k, v in fp.items() if k != "numpy_simd"}  # written before it was kept
+    assert "numpy_simd" not in environment.comparable_key(older)
+    assert environment.key_differences(environment.comparable_key(older), key) == {}
 
 
 def test_key_differences_leave_out_only_a_solver_the_base_lacked():
