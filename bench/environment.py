@@ -133,6 +133,32 @@ def numpy_simd() -> list[str]:
     return [name for name in __cpu_dispatch__ if __cpu_features__.get(name)]
 
 
+def memory_settings() -> dict[str, Any]:
+    """numpy's huge-page advice for large arrays (``NUMPY_MADVISE_HUGEPAGE``, and whether it
+    is in force) and the kernel's transparent huge pages (``enabled``, ``defrag``: the mode
+    in brackets; "unknown" off Linux): together they decide whether a large array's first
+    touch waits for the kernel to compact memory (METHODS.md 5)."""
+    try:
+        from numpy._core.multiarray import _get_madvise_hugepage  # type: ignore[attr-defined]
+
+        advice: bool | str = bool(_get_madvise_hugepage())
+    except ImportError:
+        advice = UNKNOWN
+    out: dict[str, Any] = {
+        "NUMPY_MADVISE_HUGEPAGE": os.environ.get("NUMPY_MADVISE_HUGEPAGE", "unset"),
+        "numpy_hugepage_advice": advice,
+    }
+    for name in ("enabled", "defrag"):
+        try:
+            text = Path(f"/sys/kernel/mm/transparent_hugepage/{name}").read_text()
+            out[f"thp_{name}"] = (
+                text.split("[", 1)[1].split("]", 1)[0] if "[" in text else text.strip()
+            )
+        except (OSError, IndexError):
+            out[f"thp_{name}"] = UNKNOWN
+    return out
+
+
 def cores_available() -> int:
     """Cores this process may run on (CPU affinity), falling back to ``os.cpu_count()``."""
     try:
@@ -233,6 +259,7 @@ def fingerprint() -> dict[str, Any]:
         "packages": package_versions(),
         "threads": thread_settings(),
         "numpy_simd": numpy_simd(),
+        "memory": memory_settings(),
         "commit": git_commit(),
         "hostname": hostname(),
         "timestamp": utc_timestamp(),

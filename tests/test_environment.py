@@ -6,6 +6,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -63,15 +64,27 @@ def test_numpy_s_avx512_kernels_are_off():
     compiled kernels call: with them on, the python and compiled paths would part by an ulp
     (and the chaotic closed loop by centimetres). ``make`` and the bench package turn them
     off before numpy loads; a process that imported numpy first keeps them."""
-    import subprocess
-    import sys
-
     assert "X86_V4" not in environment.numpy_simd()
     code = "import bench, numpy; from bench import environment as e; print(e.numpy_simd())"
     env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert out.returncode == 0 and "X86_V4" not in out.stdout, out.stderr
     assert isinstance(environment.fingerprint()["numpy_simd"], list)
+
+
+def test_numpy_s_huge_page_advice_is_off() -> None:
+    """The bench's processes (bench/__init__, which the tests' conftest imports first) run
+    with numpy's huge-page advice off, and environment.json says so with the kernel's
+    transparent huge-page modes."""
+    memory = environment.fingerprint()["memory"]
+    assert memory["NUMPY_MADVISE_HUGEPAGE"] == "0" and memory["numpy_hugepage_advice"] is False
+    assert set(memory) == {
+        "NUMPY_MADVISE_HUGEPAGE", "numpy_hugepage_advice", "thp_enabled", "thp_defrag"
+    }  # fmt: skip
+    code = "import bench; from bench import environment as e; print(e.memory_settings())"
+    env = {k: v for k, v in os.environ.items() if k != "NUMPY_MADVISE_HUGEPAGE"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert out.returncode == 0 and "'numpy_hugepage_advice': False" in out.stdout, out.stderr
 
 
 def test_missing_package_and_comparable_key():

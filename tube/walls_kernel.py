@@ -26,7 +26,7 @@ FloatArray = NDArray[np.float64]
 
 @njit(cache=True, error_model="numpy")
 def _fill(
-    pieces: FloatArray, h: FloatArray, s: FloatArray, both: NDArray[np.intp], table: FloatArray
+    pieces: FloatArray, h: FloatArray, s: FloatArray, both: NDArray[np.intp], rows: FloatArray
 ) -> None:
     for c in range(len(both)):
         j = both[c]
@@ -36,19 +36,19 @@ def _fill(
             a3, a2, a1, a0 = (pieces[j, axis], pieces[j, 2 + axis], pieces[j, 4 + axis],
                               pieces[j, 6 + axis])  # fmt: skip
             b3, b2, b1 = a3 / h3, a2 / h2, a1 / hb
-            table[0 + axis, c] = b3  # level u^3: (w, w', w'')
-            table[2 + axis, c] = 0.0
-            table[4 + axis, c] = 0.0
-            table[6 + axis, c] = b2  # level u^2
-            table[8 + axis, c] = 3.0 * b3
-            table[10 + axis, c] = 0.0
-            table[12 + axis, c] = b1  # level u
-            table[14 + axis, c] = 2.0 * b2
-            table[16 + axis, c] = 6.0 * b3
-            table[18 + axis, c] = a0  # level 1
-            table[20 + axis, c] = b1
-            table[22 + axis, c] = 2.0 * b2
-        table[24, c] = s[j]
+            rows[c, 0 + axis] = b3  # level u^3: (w, w', w'')
+            rows[c, 2 + axis] = 0.0
+            rows[c, 4 + axis] = 0.0
+            rows[c, 6 + axis] = b2  # level u^2
+            rows[c, 8 + axis] = 3.0 * b3
+            rows[c, 10 + axis] = 0.0
+            rows[c, 12 + axis] = b1  # level u
+            rows[c, 14 + axis] = 2.0 * b2
+            rows[c, 16 + axis] = 6.0 * b3
+            rows[c, 18 + axis] = a0  # level 1
+            rows[c, 20 + axis] = b1
+            rows[c, 22 + axis] = 2.0 * b2
+        rows[c, 24] = s[j]
 
 
 @njit(cache=True, error_model="numpy")
@@ -81,16 +81,20 @@ def near_table(
 ) -> FloatArray:
     """The (25, 2K) table of ``Walls._build_near`` for the pieces ``both`` (2K,) of the
     Hermite pieces (N - 1, 8) (a3x a3y a2x a2y a1x a1y a0x a0y), their lengths h (N - 1,)
-    and starts s (N,) [m]."""
-    table = np.empty((25, len(both)))
+    and starts s (N,) [m]. Written piece by piece into a (2K, 25) array and returned as its
+    transpose (a view): one piece's 25 entries are one contiguous row, where writing the
+    (25, 2K) layout put each of them in another of 25 rows megabytes apart (2.1 s at M =
+    100,000 on ``dense``, METHODS.md 5); the values are the same, and the compiled near
+    search reads the rows as they lie."""
+    rows = np.empty((len(both), 25))
     _fill(
         np.ascontiguousarray(pieces),
         np.ascontiguousarray(h),
         np.ascontiguousarray(s),
         np.ascontiguousarray(both, dtype=np.intp),
-        table,
+        rows,
     )
-    return table
+    return rows.T
 
 
 if __name__ == "__main__":  # compile (or load) the kernel: `make kernels`
