@@ -216,6 +216,15 @@ def test_timing_phase_schedule(tmp_path: Path) -> None:
     firsts = [o[0] for o in phase.orders.values()]
     assert len(set(firsts)) >= 0.75 * len(keys)
     assert max(firsts.count(k) for k in keys) <= len(firsts) / 2
+    # the method first at one M in one pass is not first there in the next: the first-timed
+    # check has a method timed both first and later at one M (the default plan too, whose
+    # 9 M and 9 methods once gave every pass the same firsts)
+    for plan_ in (TWO_FAMILIES, DEFAULT):
+        ph = TimingPhase(plan_, tmp_path / plan_.__class__.__name__, FakeSweep())  # type: ignore[arg-type]
+        for fam in plan_.families:
+            for m in ph.robots(fam):
+                heads = [ph.method_order(r, fam, m)[0].key for r in range(plan_.passes_at(m))]
+                assert len(heads) < 2 or len(set(heads)) == len(heads), (fam, m, heads)
     again = TimingPhase(TWO_FAMILIES, tmp_path, FakeSweep())  # type: ignore[arg-type]
     assert [sm.key for sm in again.method_order(1, "apf", 20)] == phase.orders["pass 1 apf M=20"]
     first = phase.orders["pass 0 apf M=20"][0]

@@ -267,15 +267,19 @@ class TimingPhase:
     def method_order(self, repeat: int, family: str, m: int) -> list[SeriesMethod]:
         """The methods at one M of a pass, in a seeded random order of their own (METHODS.md
         5: no method is always the first timed after another swarm's, or after the states)
-        whose first method cycles through the methods along the passes, families and M
-        (each is first somewhere); the same plan gives the same orders."""
+        whose first method cycles through the methods along M, and moves on by one from
+        each pass and family to the next (so each is first somewhere, and the method first
+        at one M in one pass is not first there in the next, which the first-timed check
+        compares); the same plan gives the same orders."""
         import numpy as np
 
         n, fam = len(self.methods), self.plan.families.index(family)
         salt = [ORDER_SEED, repeat, fam, m]
         picks = [int(i) for i in np.random.default_rng(salt).permutation(n)]
         ms = self.robots(family)
-        at = (repeat * len(self.plan.families) + fam) * len(ms) + (ms.index(m) if m in ms else 0)
+        # a shift of the pass by a multiple of the M (as before) repeated every pass's firsts
+        # whenever there were as many M as methods: 9 and 9 in the default plan
+        at = (ms.index(m) if m in ms else 0) + repeat * len(self.plan.families) + fam
         first = at % n
         picks.remove(first)
         return [self.methods[i] for i in [first, *picks]]
