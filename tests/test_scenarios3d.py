@@ -183,3 +183,23 @@ def test_validate_and_simulate_a_3d_toml(tmp_path: Path, capsys: Any) -> None:
     args = ["simulate", "--scenario", str(EXAMPLE_3D), "--controller", "cbf-distributed"]
     assert cli.main([*args, "--t-max", "0.3", "--no-figures", "--out", str(out)]) == 0
     assert (out / "metrics.json").exists()
+
+
+def test_a_3d_toml_is_known_as_3d_without_being_built(tmp_path: Path) -> None:
+    """Sweeps route and cost a scenario by its dimension before building it: a TOML file
+    with three-component points is three-dimensional as the presets are (its runs cost a
+    3-D run's in the robustness order), one with two components plane, and an unreadable
+    one plane too (building it then reports what is wrong)."""
+    from bench.robustness.plan import RobustnessCell, _cost
+
+    plane = Path(__file__).resolve().parents[1] / "examples" / "scenario.toml"
+    assert scenarios.is_3d(str(EXAMPLE_3D)) and scenarios.is_3d("helix-3d")
+    assert not scenarios.is_3d(str(plane)) and not scenarios.is_3d("tello-lab")
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[tube\n", encoding="utf-8")
+    assert not scenarios.is_3d(str(broken)) and not scenarios.is_3d(str(tmp_path / "none.toml"))
+    cost = {
+        name: _cost(RobustnessCell(scenario=name, controller="apf", seed=0))
+        for name in (str(EXAMPLE_3D), "helix-3d", str(plane), "tello-lab")
+    }
+    assert cost[str(EXAMPLE_3D)] == cost["helix-3d"] > cost[str(plane)] == cost["tello-lab"]

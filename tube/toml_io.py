@@ -84,6 +84,13 @@ def _number(table: Mapping[str, Any], key: str) -> float:
     return float(value)
 
 
+def dimension(table: Mapping[str, Any]) -> int:
+    """3 for a ``[tube]`` table whose points have three components, else 2, without
+    building the tube (what ``load_tube`` would build; a malformed table gives 2, and
+    ``load_tube`` then says what is wrong)."""
+    return 3 if _three_d(table.get("waypoints", table.get("samples"))) else 2
+
+
 def _three_d(points: Any) -> bool:
     """Whether a waypoints / samples value is a list of three-component points."""
     return (

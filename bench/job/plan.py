@@ -244,10 +244,10 @@ def in_loop_impl(cells: list[Any], impl: str | None) -> list[Any]:
         return list(cells)
     from bench.sim import scenarios
 
-    three_d = set(scenarios.names3d())
     return [
         replace(c, impl=impl)
-        if c.impl is None and loop_impl_of(c.controller, impl, 3 if c.scenario in three_d else 2)
+        if c.impl is None
+        and loop_impl_of(c.controller, impl, 3 if scenarios.is_3d(c.scenario) else 2)
         else c
         for c in cells
     ]

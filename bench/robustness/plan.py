@@ -193,11 +193,10 @@ def _cost(cell: RobustnessCell) -> float:
     return _COST.get(cell.controller, 2.0) * fine * scen
 
 
-@functools.lru_cache(maxsize=64)
 def _is_3d(name: str) -> bool:
     from bench.sim import scenarios
 
-    return name in scenarios.names3d()
+    return scenarios.is_3d(name)
 
 
 def left_out(plan: RobustnessPlan) -> list[str]:

@@ -21,8 +21,10 @@ back column with v_m = 3.0 m/s, robots 15-19 the front column with 0.9 m/s.
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
+import tomllib
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -250,6 +252,21 @@ def names() -> list[str]:
 def names3d() -> list[str]:
     """Names of the preset scenarios on three-dimensional tubes (``bench.sim.scenarios3d``)."""
     return list(scenarios3d.PRESETS_3D)
+
+
+@functools.lru_cache(maxsize=256)
+def is_3d(name: str) -> bool:
+    """Whether scenario ``name`` (a preset, or a path to a ``.toml`` file) is on a
+    three-dimensional tube, without building it: a file's ``[tube]`` points decide (one
+    that cannot be read counts as plane; building it then says what is wrong)."""
+    if not str(name).endswith(".toml"):
+        return name in scenarios3d.PRESETS_3D
+    try:
+        doc = tomllib.loads(Path(name).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
+    table = doc.get("tube")
+    return isinstance(table, dict) and tube_pkg.toml_io.dimension(table) == 3
 
 
 def get(name: str, **params: Any) -> Scenario:
