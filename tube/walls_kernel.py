@@ -82,10 +82,8 @@ def near_table(
     """The (25, 2K) table of ``Walls._build_near`` for the pieces ``both`` (2K,) of the
     Hermite pieces (N - 1, 8) (a3x a3y a2x a2y a1x a1y a0x a0y), their lengths h (N - 1,)
     and starts s (N,) [m]. Written piece by piece into a (2K, 25) array and returned as its
-    transpose (a view): one piece's 25 entries are one contiguous row, where writing the
-    (25, 2K) layout put each of them in another of 25 rows megabytes apart (2.1 s at M =
-    100,000 on ``dense``, METHODS.md 5); the values are the same, and the compiled near
-    search reads the rows as they lie."""
+    transpose (a view): one piece's 25 entries are one contiguous row, as the compiled near
+    search reads them; the values are those of the (25, 2K) layout."""
     rows = np.empty((len(both), 25))
     _fill(
         np.ascontiguousarray(pieces),

@@ -277,8 +277,8 @@ class TimingPhase:
         salt = [ORDER_SEED, repeat, fam, m]
         picks = [int(i) for i in np.random.default_rng(salt).permutation(n)]
         ms = self.robots(family)
-        # a shift of the pass by a multiple of the M (as before) repeated every pass's firsts
-        # whenever there were as many M as methods: 9 and 9 in the default plan
+        # one step a pass and family: a step of a multiple of n (len(ms) = n, say) would
+        # give every pass the same firsts
         at = (ms.index(m) if m in ms else 0) + repeat * len(self.plan.families) + fam
         first = at % n
         picks.remove(first)
