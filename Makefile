@@ -11,8 +11,8 @@ export MKL_NUM_THREADS := 1
 # numpy's AVX-512 kernels off (bench/__init__ too): their exp and sin differ in the last bit
 # from the C library's that the compiled kernels call (METHODS.md 4.6)
 export NPY_DISABLE_CPU_FEATURES := X86_V4 AVX512_ICL AVX512_SPR
-# numpy's huge-page advice off (bench/__init__ too): where the kernel compacts memory to honour
-# it, a large array's first touch stalls (METHODS.md 5)
+# numpy's huge-page advice off (bench/__init__ too): on the CI's virtual machines the first
+# touch of advised memory is slow and erratic (METHODS.md 5)
 export NUMPY_MADVISE_HUGEPAGE := 0
 
 .PHONY: all setup kernels kernel-parts test lint pytest bench bench-full reference docs-figures perf-check perf-check-against perf-baseline clean

@@ -4,9 +4,9 @@ Importing this package pins BLAS/OpenMP threads to 1 before numpy loads
 (METHODS.md section 5), and turns numpy's AVX-512 kernels off (``NPY_DISABLE_CPU_FEATURES``:
 their exp, sin and friends differ in the last bit from the C library's, which the compiled
 kernels call, so the python and compiled paths would no longer agree bit for bit; METHODS.md
-4.6), and numpy's huge-page advice for large arrays off (``NUMPY_MADVISE_HUGEPAGE``: where
-the kernel compacts memory to honour it, the first touch of a large array stalls, METHODS.md
-5), unless the caller has set them already; the settings in force are recorded in every
+4.6), and numpy's huge-page advice for large arrays off (``NUMPY_MADVISE_HUGEPAGE``: on the
+CI's virtual machines the first touch of advised memory is slow and erratic, METHODS.md 5),
+unless the caller has set them already; the settings in force are recorded in every
 report (``bench.environment``).
 """
 

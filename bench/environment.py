@@ -136,8 +136,8 @@ def numpy_simd() -> list[str]:
 def memory_settings() -> dict[str, Any]:
     """numpy's huge-page advice for large arrays (``NUMPY_MADVISE_HUGEPAGE``, and whether it
     is in force) and the kernel's transparent huge pages (``enabled``, ``defrag``: the mode
-    in brackets; "unknown" off Linux): together they decide whether a large array's first
-    touch waits for the kernel to compact memory (METHODS.md 5)."""
+    in brackets; "unknown" off Linux): together they decide whether a large array is backed
+    by huge pages, whose first touch was slow and erratic on the CI's machines (METHODS.md 5)."""
     try:
         from numpy._core.multiarray import _get_madvise_hugepage  # type: ignore[attr-defined]
 
