@@ -266,7 +266,8 @@ def fingerprint() -> dict[str, Any]:
     }
 
 
-RECORDED_SINCE = ("numpy_simd",)  # comparable fields older fingerprints lack
+# fields of a comparable or machine key (``bench.perf.local_baseline``) that older files lack
+RECORDED_SINCE = ("numpy_simd", "cpu_kind")
 
 
 def comparable_key(fp: dict[str, Any]) -> dict[str, str]:

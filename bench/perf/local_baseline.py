@@ -83,10 +83,7 @@ def machine_differences(base_fp: Mapping[str, Any], now_fp: Mapping[str, Any]) -
     """The fields of the two machine keys that differ: {field: (baseline, now)}
     (``environment.key_differences``: a solver the baseline lacked does not count, nor the
     CPU kind of a baseline that did not record it: its CPU is known by name only)."""
-    base, now = machine_key(base_fp), machine_key(now_fp)
-    if "cpu_kind" not in base:
-        now.pop("cpu_kind", None)
-    return environment.key_differences(base, now)
+    return environment.key_differences(machine_key(base_fp), machine_key(now_fp))
 
 
 def machine_files(path: Path) -> list[Path]:

@@ -188,15 +188,12 @@ _COST_3D = 5.0
 
 
 def _cost(cell: RobustnessCell) -> float:
-    fine = 10.0 if cell.dt is not None else 1.0
-    scen = 2.0 if cell.scenario == "paper-sine" else _COST_3D if _is_3d(cell.scenario) else 1.0
-    return _COST.get(cell.controller, 2.0) * fine * scen
-
-
-def _is_3d(name: str) -> bool:
     from bench.sim import scenarios
 
-    return scenarios.is_3d(name)
+    fine = 10.0 if cell.dt is not None else 1.0
+    three_d = scenarios.is_3d(cell.scenario)
+    scen = 2.0 if cell.scenario == "paper-sine" else _COST_3D if three_d else 1.0
+    return _COST.get(cell.controller, 2.0) * fine * scen
 
 
 def left_out(plan: RobustnessPlan) -> list[str]:
