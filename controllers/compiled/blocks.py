@@ -5,6 +5,12 @@ all-robots kernel, then :func:`_rest`: advance, measure, finish) up to a step or
 that needs Python: ``block_apf`` (``apf_kernel.velocities``), ``block_panel``
 (``panel_kernel.velocities``) and ``block_cbf`` (``cbf_kernel.velocities``, its per-robot
 figures into the block's rows).
+
+The APF forms project the positions once a step: a call's first step runs the kernel's
+``velocities`` (the projections, then the terms), every later one its
+``velocities_framed`` from the projections the previous step measured of the same
+positions (``loop.measure``, kept in robot order by ``loop.finish_step``), the same
+floats bit for bit, so the call's geometry time is 0 there (METHODS.md 3.3).
 """
 
 from __future__ import annotations
@@ -97,6 +103,7 @@ def block_apf(
     k_end: int,
 ) -> int:
     """Steps of a compiled ``apf`` run up to step k_end (module docstring); the status."""
+    framed = False  # X.frames holds the positions' projections (a step measured them)
     while St.ints[K_DONE] < k_end:
         n = St.ints[N_ACTIVE]
         t0 = monotonic_ns()
@@ -105,12 +112,15 @@ def block_apf(
         if w < 0:
             St.ints[NEED] = -w
             return SPACE
-        geo, build = apf_kernel.velocities(
-            F, T, P, X.pos[:n], X.vm[:n], X.indptr[: n + 1], X.indices, X.frames, X.v[:n]
-        )
+        args = (X.pos[:n], X.vm[:n], X.indptr[: n + 1], X.indices, X.frames, X.v[:n])
+        if framed:
+            geo, build = 0, apf_kernel.velocities_framed(P, *args)
+        else:
+            geo, build = apf_kernel.velocities(F, T, P, *args)
         status = _end_apf_step(F, T, Ww, Cw, Q, St, X, B, t0, t1, geo, build)
         if status != CONTINUE:
             return status
+        framed = True
     return BLOCK_END
 
 
@@ -128,6 +138,7 @@ def block_panel(
     k_end: int,
 ) -> int:
     """Steps of a compiled ``apf-panel`` run up to step k_end (as :func:`block_apf`)."""
+    framed = False
     while St.ints[K_DONE] < k_end:
         n = St.ints[N_ACTIVE]
         t0 = monotonic_ns()
@@ -136,12 +147,15 @@ def block_panel(
         if w < 0:
             St.ints[NEED] = -w
             return SPACE
-        geo, build = panel_kernel.velocities(
-            F, T, P, X.pos[:n], X.vm[:n], X.indptr[: n + 1], X.indices, X.frames, X.v[:n]
-        )
+        args = (X.pos[:n], X.vm[:n], X.indptr[: n + 1], X.indices, X.frames, X.v[:n])
+        if framed:
+            geo, build = 0, panel_kernel.velocities_framed(P, *args)
+        else:
+            geo, build = panel_kernel.velocities(F, T, P, *args)
         status = _end_apf_step(F, T, Ww, Cw, Q, St, X, B, t0, t1, geo, build)
         if status != CONTINUE:
             return status
+        framed = True
     return BLOCK_END
 
 

@@ -76,6 +76,8 @@ class LoopKernel:
             ok=np.zeros(m, dtype=np.bool_),
             outside=np.zeros(m, dtype=np.bool_),
             vals=np.zeros(m),
+            rows=np.zeros(m, dtype=i64),
+            wall_low=np.full(m, -np.inf),
             start=np.zeros(cell_capacity(m) + 1, dtype=i64),
             order=np.zeros(m, dtype=i64),
             cell=np.zeros(m, dtype=i64),

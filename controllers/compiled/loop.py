@@ -7,8 +7,9 @@ control (the compiled controller's all-robots kernel: ``apf_kernel.velocities``,
 ``panel_kernel.velocities`` or ``cbf_kernel.velocities``, the very functions
 ``impl="compiled"`` calls), the velocity
 bound |v_i| <= v_m,i (1 + rtol), p <- p + v dt, then the measurement of the new state:
-the frames (``geometry.frames``), the wall distances (``walls.near_distances``, then
-``wall_search.settle`` for the rows it does not certify, with the leaving test), the
+the frames (``geometry.frames``), the wall distances (``walls.near_rows`` of the robots
+that may be the closest to a wall, :func:`wall_distances`, then ``wall_search.settle`` for
+the rows it does not certify, with the leaving test), the
 closest pair (``cells.closest_pair``), arrivals (s - L >= -eps_0), leaving the tube,
 the motion sums of ``bench.sim.metrics.MotionLog`` (numpy's pairwise summation,
 :func:`pairwise_sum`, so the sums are numpy's bit for bit) and the stall reference.
@@ -36,9 +37,9 @@ from numba import njit
 from numpy.typing import NDArray
 
 from controllers.compiled.cells import closest_pair, neighbours
-from controllers.compiled.geometry import S, frames
+from controllers.compiled.geometry import DT, S, frames
 from controllers.compiled.wall_search import settle
-from controllers.compiled.walls import near_distances
+from controllers.compiled.walls import near_distances, near_rows
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -53,6 +54,9 @@ SUMS = 7
 BLOCK_END, ALL_DONE, STALLED, SETTLE, SPACE, BAD_VELOCITY = range(6)
 CONTINUE = -1  # finish_step: the run goes on
 PAIR_SIDE_FACTOR = 1.25  # the closest pair's next first cell side over its last distance
+# [m] a robot's wall distance is computed unless its lower bound exceeds the step's
+# threshold by this much (the walls' own accuracy is 1e-9 m, METHODS.md 2.5)
+WALL_BOUND_SLACK = 1e-6
 
 
 class Settings(NamedTuple):
@@ -90,8 +94,10 @@ class State(NamedTuple):
 
 class Scratch(NamedTuple):
     """One step's compact arrays (M rows): positions, v_m, velocities, frames (M, 16), s,
-    wall distances and certificates, outside flags, values to sum, the cells (start,
-    order, cell), the CSR neighbours, the CBF per-robot figures and slacks, and (1,) the
+    wall distances and certificates, outside flags, values to sum, the rows whose wall
+    distance is computed, by robot id the lower bounds of the wall distances [m] (-inf:
+    none yet; :func:`wall_rows`), the cells (start, order, cell), the CSR neighbours,
+    the CBF per-robot figures and slacks, and (1,) the
     closest pair's first cell side [m] (the sense radius, then the last step's closest
     distance times ``PAIR_SIDE_FACTOR``: one pass of ``cells.closest_pair`` mostly; the
     value never depends on it)."""
@@ -105,6 +111,8 @@ class Scratch(NamedTuple):
     ok: NDArray[np.bool_]
     outside: NDArray[np.bool_]
     vals: FloatArray
+    rows: IntArray
+    wall_low: FloatArray
     start: IntArray
     order: IntArray
     cell: IntArray
@@ -244,6 +252,7 @@ def move(Q: Settings, St: State, X: Scratch) -> None:
         r = St.idx[i]
         vx, vy = X.v[i, 0], X.v[i, 1]
         St.path[r] += X.vals[i] * dt
+        X.wall_low[r] -= X.vals[i] * dt  # the distance to a wall is 1-Lipschitz
         px, py = St.prev[r, 0], St.prev[r, 1]
         if not math.isnan(px):
             X.vals[seen] = math.hypot(vx - px, vy - py)
@@ -260,6 +269,61 @@ def move(Q: Settings, St: State, X: Scratch) -> None:
 
 
 @njit(cache=True, inline="always")
+def wall_rows(Ww: FloatArray, Cw: Any, St: State, X: Scratch) -> int:
+    """The rows whose wall distance the step computes, into X.rows, the first of them
+    computed already; their count. The others cannot hold the step's smallest wall
+    distance: they take their lower bound as distance (certified, and above the
+    smallest). A robot's bound is its last distance less the path it has moved since
+    (``move``: the distance to the walls is 1-Lipschitz in the position). The robot of the
+    smallest bound is computed first: its distance d* bounds the smallest from above, so
+    a robot whose bound exceeds d* + ``WALL_BOUND_SLACK`` is skipped; every other one,
+    and every robot outside its cross section (d_t < 0: the leaving test's), is
+    computed (METHODS.md 3.3)."""
+    n = St.ints[N_ACTIVE]
+    first, low = 0, np.inf
+    for i in range(n):
+        b = X.wall_low[St.idx[i]]
+        if b < low:
+            first, low = i, b
+    X.rows[0] = first
+    near_rows(Ww, Cw, X.pos[:n], X.s[:n], X.rows, 1, X.dist, X.ok)
+    cut = X.dist[first] + WALL_BOUND_SLACK
+    count = 1
+    for i in range(n):
+        b = X.wall_low[St.idx[i]]
+        if i == first:
+            continue
+        if b > cut and X.frames[i, DT] >= 0.0:
+            X.dist[i], X.ok[i] = b, True
+        else:
+            X.rows[count] = i
+            count += 1
+    return count
+
+
+@njit(cache=True, inline="always")
+def wall_distances(Ww: FloatArray, Cw: Any, St: State, X: Scratch) -> None:
+    """The step's wall distances and certificates (X.dist, X.ok) before the general
+    search: those of :func:`wall_rows`, or every row's when a row the general search
+    takes (not certified, or d_t < 0) is among them. That search runs in lockstep over its
+    batch (``wall_search``), so its answers' last bits depend on the batch: with every row
+    measured it is the all-rows batch, and the smallest distance is the python loop's bit
+    for bit; without, no row of it is searched, and the smallest is a computed row's."""
+    n = St.ints[N_ACTIVE]
+    if n == 0:
+        return
+    count = wall_rows(Ww, Cw, St, X)
+    near_rows(Ww, Cw, X.pos[:n], X.s[:n], X.rows[1:], count - 1, X.dist, X.ok)
+    if count == n:
+        return
+    for a in range(count):
+        i = X.rows[a]
+        if not (X.ok[i] and X.frames[i, DT] >= 0.0):
+            near_distances(Ww, Cw, X.pos[:n], X.s[:n], X.dist[:n], X.ok[:n])
+            return
+
+
+@njit(cache=True, inline="always")
 def measure(F: FloatArray, T: Any, Ww: FloatArray, Cw: Any, St: State, X: Scratch) -> int:
     """Frames and wall distances of the new state, and the leaving test: the foot-point
     search, then the general search (``wall_search.settle``) of the rows outside their
@@ -269,7 +333,7 @@ def measure(F: FloatArray, T: Any, Ww: FloatArray, Cw: Any, St: State, X: Scratc
     frames(F, T, X.pos[:n], X.frames[:n])
     for i in range(n):
         X.s[i] = X.frames[i, S]
-    near_distances(Ww, Cw, X.pos[:n], X.s[:n], X.dist[:n], X.ok[:n])
+    wall_distances(Ww, Cw, St, X)
     ambiguous = settle(Ww, Cw, X.pos[:n], X.frames[:n], X.dist[:n], X.ok[:n], X.outside[:n])
     return SETTLE if ambiguous else CONTINUE
 
@@ -277,8 +341,9 @@ def measure(F: FloatArray, T: Any, Ww: FloatArray, Cw: Any, St: State, X: Scratc
 @njit(cache=True)
 def finish_step(Q: Settings, St: State, X: Scratch, B: Block) -> int:
     """Step k = ints[K_DONE] + 1 measured (X.dist settled, X.outside set): its block row,
-    trajectory row, progress, arrivals and removals (the python runner's ``advance``);
-    ALL_DONE, STALLED or CONTINUE."""
+    trajectory row, progress, arrivals and removals (the python runner's ``advance``; the
+    frames rows compacted as the ids, so X.frames holds the projections of the next
+    step's positions); ALL_DONE, STALLED or CONTINUE."""
     n, k, b = St.ints[N_ACTIVE], St.ints[K_DONE] + 1, St.ints[ROWS]
     t = k * Q.dt
     B.time[b], B.active[b] = t, n
@@ -305,6 +370,7 @@ def finish_step(Q: Settings, St: State, X: Scratch, B: Block) -> int:
             X.vals[seen] = X.s[i] - St.s_last[r]
             seen += 1
         St.s_last[r] = X.s[i]
+        X.wall_low[r] = X.dist[i]
         moved = moved or X.s[i] - St.s_ref[r] >= Q.stall_progress
     St.sums[5] += pairwise_sum(X.vals, 0, seen)
     St.sums[6] += float(seen) * Q.dt
@@ -322,6 +388,8 @@ def finish_step(Q: Settings, St: State, X: Scratch, B: Block) -> int:
             St.t_ref[0] = t  # an arrival is progress
         else:
             St.idx[kept] = r
+            if kept < i:  # the frames follow (the next step's projections, METHODS.md 3.3)
+                X.frames[kept] = X.frames[i]
             kept += 1
     St.ints[N_ACTIVE], St.ints[K_DONE], St.ints[ROWS] = kept, k, b + 1
     if kept == 0:

@@ -256,14 +256,31 @@ def velocities(
     frames: FloatArray,
     out: FloatArray,
 ) -> tuple[int, int]:
-    """The centralized call: every robot's velocity into ``out`` (M, 2), single thread;
-    frames (M, 16) is scratch. Returns the time of the projections and of the terms [ns]."""
-    m = len(positions)
+    """The centralized call: every robot's velocity into ``out`` (M, 2), single thread.
+
+    frames (M, 16) is scratch for the projections. Returns the time of the projections
+    and of the terms [ns] (the geometry / build split).
+    """
     t0 = monotonic_ns()
     frames_of(F, T, positions, frames)
-    t1 = monotonic_ns()
+    return monotonic_ns() - t0, velocities_framed(P, positions, v_max, indptr, indices, frames, out)
+
+
+@njit(cache=True)
+def velocities_framed(
+    P: PanelParams,
+    positions: FloatArray,
+    v_max: FloatArray,
+    indptr: IntArray,
+    indices: IntArray,
+    frames: FloatArray,
+    out: FloatArray,
+) -> int:
+    """:func:`velocities` from the positions' projections already in ``frames`` (the
+    compiled loop hands over those it measured, METHODS.md 3.3); the terms' time [ns]."""
+    t0 = monotonic_ns()
     npos, lower = neighbour_scratch(indptr)
-    for i in range(m):
+    for i in range(len(positions)):
         k = gather_neighbours(positions, indptr, indices, i, True, npos, lower)
         fr = frames[i]
         fp = (
@@ -273,7 +290,7 @@ def velocities(
         out[i, 0], out[i, 1] = velocity(
             P, positions[i, 0], positions[i, 1], v_max[i], fp, npos, lower, k
         )
-    return t1 - t0, monotonic_ns() - t1
+    return monotonic_ns() - t0
 
 
 class CompiledPanel(KernelCalls):

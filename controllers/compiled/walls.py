@@ -221,24 +221,43 @@ def near_distances(
     ok: NDArray[np.bool_],
 ) -> None:
     """Distance of points (M, 2) in their cross sections s (M,) to the walls [m] into
-    ``dist``, and whether it is certified into ``ok`` (``Walls.distance_near``). Two passes
-    over the points: each one's piece from the lookup bins (independent reads the CPU
-    overlaps), then the distances, with a cache hint for both walls' piece rows of the
-    point 2 AHEAD places on. A long swarm's points lie in pieces far apart in a table of
+    ``dist``, and whether it is certified into ``ok`` (``Walls.distance_near``): every
+    row by :func:`near_rows`."""
+    n = len(pts)
+    near_rows(W, C, pts, s, np.arange(n), n, dist, ok)
+
+
+@njit(cache=True)
+def near_rows(
+    W: FloatArray,
+    C: WallLayout,
+    pts: FloatArray,
+    s: FloatArray,
+    rows: NDArray[np.int64],
+    n_rows: int,
+    dist: FloatArray,
+    ok: NDArray[np.bool_],
+) -> None:
+    """:func:`near_distances` of the rows ``rows[:n_rows]`` of ``pts`` and ``s`` only, into
+    the same rows of ``dist`` and ``ok``; each row's figures do not depend on the others.
+    Two passes over them: each one's piece from the lookup bins (independent reads the
+    CPU overlaps), then the distances, with a cache hint for both walls' piece rows of the
+    row 2 AHEAD places on. A long swarm's points lie in pieces far apart in a table of
     tens of MB (on ``dense`` at M = 10^4, 151,239 pieces a wall, 60 MB of rows): without
     them each point waited on its bisection and its rows (METHODS.md 3.3)."""
-    n = len(pts)
+    n = n_rows
     piece = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        piece[i] = _lookup(W, C, s[i])
-    for i in range(n):
-        j = i + 2 * AHEAD
+    for a in range(n):
+        piece[a] = _lookup(W, C, s[rows[a]])
+    for a in range(n):
+        j = a + 2 * AHEAD
         if j < n:
             for wall in range(2):
                 r = C.pieces + ROW * (piece[j] + wall * C.k)
                 for line in range(0, ROW + 8, 8):  # the row's 200 bytes
                     prefetch(W, r + line)
-        x, y, si, first = pts[i, 0], pts[i, 1], s[i], piece[i]
+        i = rows[a]
+        x, y, si, first = pts[i, 0], pts[i, 1], s[i], piece[a]
         c0, s0, d0, col0, e00 = _newton(W, C, x, y, si, 0, first)
         c1, s1, d1, col1, e01 = _newton(W, C, x, y, si, 1, first)
         best = min(d0, d1)
