@@ -141,6 +141,8 @@ def test_compiled_near_table_is_numpy_s(name: str, monkeypatch: pytest.MonkeyPat
     assert a._pieces.tobytes() == b._pieces.tobytes()
     assert a._near_table.shape == b._near_table.shape
     assert a._near_table.tobytes() == b._near_table.tobytes()
+    # both the transpose of (2K, 25) rows, the layout distance_near gathers without a copy
+    assert a._near_table.T.flags.c_contiguous and b._near_table.T.flags.c_contiguous
     assert a._bend_levels.tobytes() == b._bend_levels.tobytes()
     assert "_tree" not in b.__dict__  # not built yet
     pts = t.point_at(np.linspace(0.0, t.length, 50), np.full(50, 3.0))

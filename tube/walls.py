@@ -116,7 +116,8 @@ def _near_table(
     pieces: FloatArray, h: FloatArray, s: FloatArray, both: NDArray[np.intp]
 ) -> FloatArray:
     """The table of ``distance_near`` for the pieces ``both``: (25, 2K), per piece 4 Horner
-    levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y), then its start s_j [m]."""
+    levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y), then its start s_j [m]; the
+    transpose of a (2K, 25) array, whose rows ``distance_near`` gathers."""
     rows = np.ascontiguousarray(pieces[both].T)  # (8, 2K): a3x a3y ... a0x a0y
     a3, a2, a1, a0 = (rows[2 * i : 2 * i + 2] for i in range(4))
     zero, hb = np.zeros_like(a3), h[both]
@@ -127,12 +128,12 @@ def _near_table(
         (b1, 2.0 * b2, 6.0 * b3),
         (a0, b1, 2.0 * b2),
     ]
-    table = np.empty((25, len(both)))  # C order: fast gathers; filled in place
+    table = np.empty((len(both), 25))  # a piece's entries in one row: fast gathers
     for level, parts in enumerate(horner):
         for j, part in enumerate(parts):
-            table[6 * level + 2 * j : 6 * level + 2 * j + 2] = part
-    table[24] = s[both]
-    return table
+            table[:, 6 * level + 2 * j : 6 * level + 2 * j + 2] = part.T
+    table[:, 24] = s[both]
+    return table.T  # (25, 2K), a view of the rows, as ``walls_kernel.near_table`` gives it
 
 
 class Walls:
@@ -320,7 +321,9 @@ class Walls:
         sw = s[None, :]  # (wall, point): both walls from s, then apart
         for it in range(NEAR_ITER):
             cols = np.searchsorted(start, sw, "right") + wall  # (wall, point) pieces
-            c = np.take(table, cols, axis=1)
+            # the pieces' rows (the table is the transpose of its (2K, 25) rows: a gather
+            # along its own axis 1 would first copy all of it), as (25, wall, point)
+            c = np.moveaxis(np.take(table.T, cols, axis=0), -1, 0)
             u = sw - c[24]
             coef = c[:24].reshape(4, 6, 2, m)
             acc = coef[0] * u
