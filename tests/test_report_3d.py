@@ -33,6 +33,21 @@ def test_split_keeps_each_dimension_apart(synthetic_timing) -> None:
     assert only[0] is None and only[1] is not None
 
 
+def test_a_toml_scenario_on_a_3d_tube_is_split_as_3d(synthetic_timing, tmp_path) -> None:
+    flat = synthetic_timing(robots=(5, 50))
+    example = Path(__file__).parents[1] / "examples"
+    plane, solid = flat.copy(), flat.copy()
+    plane["scenario"] = str(example / "scenario.toml")
+    solid["scenario"] = str(example / "scenario3d.toml")
+    gone = flat.copy()
+    gone["scenario"] = str(tmp_path / "moved.toml")  # not readable here: plane
+    both = normalize(pd.concat([plane, solid, gone], ignore_index=True), TIMING)
+    two, three = three_d.split(both)
+    assert two is not None and three is not None
+    assert set(three["scenario"]) == {str(example / "scenario3d.toml")}
+    assert len(two) == 2 * len(flat)
+
+
 def _helix_safety(synthetic_safety, arrived: list[int]) -> pd.DataFrame:
     """conftest's safety rows of apf as helix-3d runs: seed k has ``arrived[k]`` of 20,
     pair margins 0.05 + 0.01 k [m]."""

@@ -24,10 +24,13 @@ FIGURE = "timing3d.png"
 
 
 def is_three_d(names: pd.Series) -> pd.Series:
-    """Which scenario names of a table column are three-dimensional presets."""
+    """Which scenario names of a table column are on three-dimensional tubes: the 3-D
+    presets, and ``.toml`` paths whose ``[tube]`` has 3-D points (``scenarios.is_3d``: the
+    file read where the report is built; one that cannot be read counts as plane)."""
     from bench.sim import scenarios
 
-    return names.isin(scenarios.names3d())
+    known = {name: scenarios.is_3d(str(name)) for name in names.unique()}
+    return names.map(known).astype(bool)
 
 
 def split(table: pd.DataFrame | None) -> tuple[pd.DataFrame | None, pd.DataFrame | None]:
