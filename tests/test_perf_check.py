@@ -28,10 +28,13 @@ from bench.perf import baseline as perf_baseline
 from bench.perf import calibration
 from bench.perf import check as perf_check
 from bench.perf import compare as perf_compare
+from bench.perf import loops as perf_loops
 from bench.perf import table as perf_table
 from bench.perf.baseline import BaselineError
 from bench.perf.check import PerfPlan, SafetyRun, TimingBench
 from bench.perf.compare import compare
+from bench.perf.loops import LOOP_MODES
+from bench.sim import runner, scenarios
 
 ENV = {"platform": "Linux-glibc2.36", "machine": "x86_64", "python": "3.11.9", "numpy": "2.4.6"}
 FIGURES = {
@@ -296,7 +299,11 @@ def test_default_plan() -> None:
 
 def test_default_plan_covers_the_compiled_paths() -> None:
     plan = perf_check.default_plan()
-    compiled = {b.name: b for b in plan.timing if ("impl", "compiled") in b.params}
+    compiled = {
+        b.name: b
+        for b in plan.timing
+        if ("impl", "compiled") in b.params and b.mode not in LOOP_MODES
+    }
     assert set(compiled) == {
         "apf[compiled]/centralized/dense-1000/step",
         "apf[compiled]/distributed/dense-200/robot",
@@ -308,13 +315,47 @@ def test_default_plan_covers_the_compiled_paths() -> None:
     assert "paper-sine/seed-1/cbf-distributed[compiled]" in runs
 
 
+def test_loop_metrics_time_the_runner_s_step(monkeypatch: pytest.MonkeyPatch) -> None:
+    plan = perf_check.default_plan()
+    loops = {b.name: b for b in plan.timing if b.mode in LOOP_MODES}
+    assert {n: b.kind for n, b in loops.items()} == {
+        "apf/loop-python/dense-5000/step": "mixed",
+        "apf[compiled]/loop-compiled/dense-5000/step": "numpy",
+    }
+    sc = scenarios.get("dense", robots=30)
+    ctrl = sc.controller("apf", impl="compiled")  # both loops can run it
+    seen: list[runner.RunResult] = []
+    real = runner.run
+
+    def spy(*args: Any, **kwargs: Any) -> runner.RunResult:
+        seen.append(real(*args, **kwargs))
+        return seen[-1]
+
+    monkeypatch.setattr(runner, "run", spy)
+    for mode, loop in LOOP_MODES.items():
+        us = perf_loops.step_us(sc, ctrl, mode)
+        res = seen[-1]
+        assert res.metrics["loop"] == loop and res.metrics["steps"] == perf_loops.LOOP_STEPS
+        assert us == pytest.approx(res.metrics["wall_s"] * 1e6 / perf_loops.LOOP_STEPS)
+    # in a measurement: no states are recorded for a loop metric alone
+    tiny = PerfPlan(
+        timing=(TimingBench("apf", "loop-compiled", 30, "step", "numpy", (("impl", "compiled"),)),),
+        safety=(),
+        repeats=2,
+    )
+    lines: list[str] = []
+    got = perf_check.measure_timing(tiny, log=lines.append)
+    assert got["timing"]["apf/loop-compiled/dense-30/step"] > 0
+    assert not any(line.startswith("recording") for line in lines)
+
+
 def test_add_missing_keeps_the_baseline_and_adds_the_new_entries() -> None:
     plan = perf_check.default_plan()
     base = synthetic(**{b.name: 1.0 for b in plan.timing if "compiled" not in b.name})
     base["plan"] = {"timing": {}, "safety": {}}
     base["safety"] = {r.name: dict(FIGURES) for r in plan.safety if "compiled" not in r.name}
     todo = perf_check.missing_plan(plan, base)
-    assert all("compiled" in b.name for b in todo.timing) and len(todo.timing) == 3
+    assert all("compiled" in b.name for b in todo.timing) and len(todo.timing) == 4
     assert [r.label for r in todo.safety] == ["compiled", "compiled"]
     added = synthetic(**{b.name: 0.002 for b in todo.timing})
     added["safety"] = {r.name: dict(FIGURES, arrived=19) for r in todo.safety}

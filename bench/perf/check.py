@@ -14,7 +14,8 @@ Timing metrics
     calibration workloads (:mod:`bench.perf.calibration`) just before and just after
     the metric and divides the metric's median call time by the mean of the two
     yardsticks of its kind, giving a dimensionless ratio; the figure is the median
-    of these per-repeat ratios.
+    of these per-repeat ratios. A metric of a loop mode times the runner's whole
+    step instead (:mod:`bench.perf.loops`).
     Repeats are interleaved (round r times every metric once, starting at metric
     r mod n), so a drift in machine load hits all metrics alike and is cancelled
     by the calibration taken next to each measurement. A metric fails when
@@ -26,14 +27,9 @@ Safety metrics
     baseline's environment, else within :data:`~bench.perf.compare.SAFETY_TOLERANCE`).
 
 Factor
-    When it was chosen, 17 runs of ``--quick`` on the 2-core development machine (7
-    quiet, 5 with one and 5 with two CPU-bound processes competing) gave per-metric
-    max/min of the normalized figures of 1.06-1.18 and now/baseline ratios of
-    0.94-1.14, while the raw microsecond medians varied by 1.44-1.60x. The default
-    factor 1.5 leaves a margin of ~1.3 over that noise; CI uses it (``make
-    perf-check PERF_FACTOR=...`` changes it).
-    :func:`~bench.perf.table.run_to_run_spread` prints such a table for saved runs:
-    ``python -m bench.perf.check spread FILE...``.
+    The default 1.5 leaves a margin of about 1.3 over the run-to-run noise of the
+    normalized figures (METHODS.md 7); ``make perf-check PERF_FACTOR=...`` changes it.
+    ``python -m bench.perf.check spread FILE...`` prints the spread of saved runs.
 
 Work
     One reference run per (scenario, M) of the timing metrics for the states, then
@@ -71,6 +67,7 @@ from bench.perf.baseline import (
     write_measurement,
 )
 from bench.perf.compare import DEFAULT_FACTOR, SAFETY_METRICS, compare
+from bench.perf.loops import LOOP_MODES, step_us
 from bench.perf.table import format_measurement, format_report, run_to_run_spread
 
 if TYPE_CHECKING:
@@ -83,7 +80,8 @@ DEFAULT_BASELINE = defaults.PERF_BASELINE
 # -- the plan -------------------------------------------------------------------
 @dataclass(frozen=True)
 class TimingBench:
-    """One timing metric: a controller call mode on ``scenario`` with ``robots`` robots.
+    """One timing metric: a controller call mode on ``scenario`` with ``robots`` robots, or
+    the closed loop's step (a mode of ``bench.perf.loops.LOOP_MODES``).
 
     ``unit`` is "step" (centralized: one call for all robots) or "robot" (distributed:
     one robot's call); ``kind`` chooses the calibration yardstick
@@ -199,6 +197,10 @@ PLAN = PerfPlan(
             (*_DAQP, *_COMPILED),
             "daqp,compiled",
         ),
+        # the runner's step: the python loop of the python APF (its numpy measurements,
+        # on a table of over 2^17 wall pieces), the compiled loop of the compiled APF
+        TimingBench("apf", "loop-python", 5000, "step", "mixed"),
+        TimingBench("apf", "loop-compiled", 5000, "step", "numpy", _COMPILED, "compiled"),
     ),
     safety=(
         SafetyRun("apf", seed=SAFETY_SEED),
@@ -264,15 +266,15 @@ def measure_timing(
 
     environment.pin_threads()
     overrides = dict(overrides or {})
-    recorded: dict[tuple[str, int], tuple[Scenario, list[Any]]] = {}
+    recorded: dict[tuple[str, int], tuple[Scenario, list[Any]]] = {}  # states: replays only
     ctrls: dict[str, Controller] = {}
     for b in plan.timing:
         key = (b.scenario, b.robots)
-        if key not in recorded:
+        sc, states = recorded.setdefault(key, (scenarios.get(b.scenario, robots=b.robots), []))
+        if b.mode not in LOOP_MODES and not states:
             log(f"recording {plan.states} states of {b.scenario} with M = {b.robots}")
-            sc = scenarios.get(b.scenario, robots=b.robots)
-            recorded[key] = (sc, timing.record_states(sc, k=plan.states, horizon_s=plan.horizon_s))
-        ctrls[b.name] = build_controller(recorded[key][0], b.controller, dict(b.params), overrides)
+            states += timing.record_states(sc, k=plan.states, horizon_s=plan.horizon_s)
+        ctrls[b.name] = build_controller(sc, b.controller, dict(b.params), overrides)
 
     ratios: dict[str, list[float]] = {b.name: [] for b in plan.timing}
     raw_us: dict[str, list[float]] = {b.name: [] for b in plan.timing}
@@ -282,11 +284,12 @@ def measure_timing(
         log(f"timing round {r + 1}/{plan.repeats}")
         for i in range(n):
             b = plan.timing[(r + i) % n]
-            ctrl = ctrls[b.name]  # time_replay resets it after its warm-up
-            samples = timing.time_replay(
-                ctrl, recorded[(b.scenario, b.robots)][1], b.mode, warmup=plan.warmup
-            )
-            median_us = float(summarize_pass(samples, b.unit)["median_us"])
+            ctrl, (sc, states) = ctrls[b.name], recorded[(b.scenario, b.robots)]
+            if b.mode in LOOP_MODES:  # the runner's whole step (bench.perf.loops)
+                median_us = step_us(sc, ctrl, b.mode)
+            else:  # time_replay resets the controller after its warm-up
+                samples = timing.time_replay(ctrl, states, b.mode, warmup=plan.warmup)
+                median_us = float(summarize_pass(samples, b.unit)["median_us"])
             cals.append(calibration.measure(plan.calibration_repeats))
             # the yardstick of this pass: the calibrations just before and just after it
             yardstick = calibration.median_of(cals[-2:]).normalizer(b.kind)
