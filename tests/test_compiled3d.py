@@ -12,7 +12,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 import controllers
-from bench import cli
+from bench import cli, files
 from bench.sim import compiled_loop, runner, scenarios
 from bench.sim.robots import RobotModel
 from bench.sim.scenario_checks import ScenarioError
@@ -230,15 +230,22 @@ def test_runner_runs_the_compiled_3d_controllers(name: str) -> None:
     assert res.metrics["min_pair_distance_m"] > 2 * sc.r_s - 1e-3
 
 
-def test_the_compiled_closed_loop_refuses_3d_with_its_reason() -> None:
-    sc = scenarios.get("helix-3d")
-    ctrl = sc.controller("apf", impl="compiled")
-    model = RobotModel()
-    reason = compiled_loop.unsupported(ctrl, model)
-    assert reason is not None and "three-dimensional" in reason
-    assert compiled_loop.choose("auto", ctrl, model)[0] == "python"
-    with pytest.raises(ScenarioError, match=r"closed_loop=compiled cannot run this: .*three-dim"):
-        compiled_loop.choose("compiled", ctrl, model)
+def test_the_compiled_closed_loop_on_3d_tubes_and_what_it_refuses() -> None:
+    helix = scenarios.get("helix-3d")
+    ctrl = helix.controller("apf", impl="compiled")
+    assert compiled_loop.unsupported(ctrl, RobotModel()) is None
+    assert compiled_loop.choose("auto", ctrl, RobotModel())[0] == "compiled"
+    refused = [
+        (scenarios.get("window-3d").controller("apf", impl="compiled"), RobotModel(), "radius"),
+        (ctrl, RobotModel(sensing_noise_m=0.01), "ideal robot"),
+        (helix.controller("cbf-central", impl="compiled"), RobotModel(), "cbf-central"),
+    ]
+    for c, model, why in refused:
+        reason = compiled_loop.unsupported(c, model)
+        assert reason is not None and why in reason and "3-D tube" in reason
+        assert compiled_loop.choose("auto", c, model)[0] == "python"
+        with pytest.raises(ScenarioError, match=r"closed_loop=compiled cannot run this: .*3-D"):
+            compiled_loop.choose("compiled", c, model)
 
 
 def test_simulate_runs_compiled_controllers_in_3d(tmp_path: Any, capsys: Any) -> None:
@@ -248,7 +255,8 @@ def test_simulate_runs_compiled_controllers_in_3d(tmp_path: Any, capsys: Any) ->
     for name in ("apf", "cbf-distributed"):
         assert cli.main([*base, "--controller", name, "--out", str(tmp_path / name)]) == 0
         err = capsys.readouterr().err
-        assert "the python closed loop ran" in err and "three-dimensional" in err
+        assert "the python closed loop ran" not in err
+        assert files.read_json(tmp_path / name / "metrics.json")["loop"] == "compiled"
 
 
 @pytest.mark.slow

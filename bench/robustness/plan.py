@@ -183,7 +183,8 @@ def robustness_cells(plan: RobustnessPlan, margin: float | None = None) -> list[
 
 
 _COST = {"apf": 1.0, "cbf-central": 2.0, "cbf-distributed": 1.5}  # rough, for packing
-# a 3-D scenario's loop runs in Python (METHODS.md 2.10): several times a 2-D run
+# a 3-D scenario's disturbed runs stay in the python loop (METHODS.md 3.3): several
+# times a 2-D run
 _COST_3D = 5.0
 
 

@@ -1,5 +1,6 @@
 """The compiled closed loop (METHODS.md 3.3): the runner's steps in compiled code, for the
-ideal robot and under the robot and sensing models of METHODS.md 3.1.
+ideal robot and under the robot and sensing models of METHODS.md 3.1 (on a 3-D tube of
+constant radius, the ideal robot: ``controllers.compiled.blocks3d``).
 
 ``runner.run`` builds its python loop (``runner._ClosedLoop``: the start state measured,
 the logs begun) and, where the compiled loop can run the controller and robot model
@@ -60,9 +61,10 @@ def unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
     """Why the compiled loop cannot run ``ctrl`` under ``model``; None when it can."""
     if ctrl.impl != COMPILED:
         return f"controller {ctrl.name!r} runs impl={ctrl.impl}"
-    if ctrl.dim != 2:
-        return "the compiled closed loop runs two-dimensional tubes (the tube is three-dimensional)"
     from controllers.compiled.closed_loop import kernel_kind
+
+    if ctrl.dim == 3:
+        return _unsupported_3d(ctrl, model)
 
     if kernel_kind(ctrl) is None:
         return f"controller {ctrl.name!r} has no compiled kernel the loop calls"
@@ -73,6 +75,22 @@ def unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
         )
     if kernel_kind(ctrl) == "central":
         return _central_unsupported(ctrl, model)
+    return None
+
+
+def _unsupported_3d(ctrl: controllers.Controller, model: RobotModel) -> str | None:
+    """Why the compiled loop cannot run ``ctrl`` on its three-dimensional tube
+    (``controllers.compiled.blocks3d``: the ideal robot, a tube of constant radius, the
+    compiled apf and cbf-distributed)."""
+    from controllers.compiled.closed_loop import THREE_D, kernel_kind
+
+    if kernel_kind(ctrl) not in THREE_D:
+        return f"on a 3-D tube the compiled loop runs apf and cbf-distributed, not {ctrl.name!r}"
+    if not model.ideal:
+        return "on a 3-D tube the compiled loop runs the ideal robot only"
+    tube: Any = ctrl.tube  # a Tube3D (its walls: tube.walls3d.Walls3D)
+    if not tube.walls.constant:
+        return "on a 3-D tube the compiled loop needs a constant radius (the wall distance d_t)"
     return None
 
 
@@ -236,10 +254,19 @@ def _settle(loop: Any, kern: LoopKernel) -> None:
     """A step's measurement the compiled search left ambiguous (``wall_search``): the
     general wall search of the rows the foot-point search did not settle, and the leaving
     test (as the python loop)."""
-    from controllers.compiled.geometry import frame_of
+    from controllers.compiled.closed_loop import THREE_D
 
     n, x = kern.active, kern.scratch
     pos = x.pos[:n].copy()
+    if kern.kind in THREE_D:  # a robot outside its section: the tube's own search
+        from controllers.compiled.geometry3d import frame_of as frame_of3d
+
+        frame3d = frame_of3d(x.frames[:n])
+        x.dist[:n] = loop.tube.boundary_distance(pos, frame3d)
+        x.outside[:n] = outside(loop.tube, pos, frame3d)
+        return
+    from controllers.compiled.geometry import frame_of
+
     frame = frame_of(x.frames[:n])
     x.dist[:n] = loop.tube.settle_distance(pos, frame, x.dist[:n].copy(), x.ok[:n].copy())
     x.outside[:n] = outside(loop.tube, pos, frame)
@@ -278,7 +305,7 @@ def _info(kern: LoopKernel, block: Block, b: int) -> controllers.CallInfo:
     if kern.kind == "central":  # its own figures (``central_loop.CentralKernel.info``)
         return kern.info(block, b)  # type: ignore[attr-defined]
     stats = block.stats[b]
-    if kern.kind in ("apf", "panel"):
+    if kern.kind in ("apf", "panel", "apf3d"):
         return controllers.CallInfo(geometry_ns=int(stats[1]), build_ns=int(stats[2]))
     from controllers.cbf_distributed import call_info
 

@@ -160,17 +160,20 @@ def warm_up(closed_loop: bool = True, only: tuple[str, ...] = KERNEL_GROUPS) -> 
             central_disturbed.warm_up(ctrl, p, 3.0 * v)  # its robot and sensing models
         out["cbf-central"] = time.perf_counter() - t0
     if "3d" in only:
-        out.update(_warm_up_3d(s.ravel(), lam.ravel(), v))
+        out.update(_warm_up_3d(s.ravel(), lam.ravel(), v, closed_loop))
     return out
 
 
-def _warm_up_3d(s: NDArray[np.float64], lam: NDArray[np.float64], v: Any) -> dict[str, float]:
+def _warm_up_3d(
+    s: NDArray[np.float64], lam: NDArray[np.float64], v: Any, closed_loop: bool = True
+) -> dict[str, float]:
     """:func:`warm_up`'s step for the 3-D kernels (``geometry3d``, ``apf3d_kernel``,
-    ``cbf3d_kernel``, ``central_kernel.decomposed3d``) on helix-3d; seconds per controller
-    ("apf 3d", ...)."""
+    ``cbf3d_kernel``, ``central_kernel.decomposed3d``, and the closed loop's ``blocks3d``)
+    on helix-3d; seconds per controller ("apf 3d", ...)."""
     import time
 
     import controllers
+    from controllers.compiled import closed_loop as loop
     from controllers.neighbours import find_neighbours
     from tube import presets3d
 
@@ -184,6 +187,8 @@ def _warm_up_3d(s: NDArray[np.float64], lam: NDArray[np.float64], v: Any) -> dic
         ctrl.velocities(p, v, nb)
         ctrl.velocity_one(p[0], v[0], p[nb.of(0)])
         ctrl.compiled.timed_distributed(p, v, nb)
+        if closed_loop:
+            loop.warm_up(ctrl, p, v)  # the compiled closed loop on a 3-D tube
         out[f"{name} 3d"] = time.perf_counter() - t0
     t0 = time.perf_counter()  # the decomposed 3-D cbf-central (its dense solves compile with it)
     ctrl = controllers.create("cbf-central", tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)

@@ -59,11 +59,52 @@ def _rest(
 
 
 @njit(cache=True, inline="always")
-def _start_row(B: Block, b: int, sense_ns: int, call_ns: int) -> None:
+def sense_timed(Q: Settings, St: State, X: Scratch) -> tuple[int, int, int]:
+    """``sense_step`` between two clock reads: (t0, t1, CONTINUE), or SPACE with
+    ints[NEED] the entries the neighbour list needs."""
+    t0 = monotonic_ns()
+    w = sense_step(Q, St, X)
+    t1 = monotonic_ns()
+    if w < 0:
+        St.ints[NEED] = -w
+        return t0, t1, SPACE
+    return t0, t1, CONTINUE
+
+
+@njit(cache=True, inline="always")
+def workspace_fits(C: Any, L: Any, St: State, X: Scratch, n: int) -> bool:
+    """Whether the CBF workspace has rows for the robot with the most neighbours; if not,
+    ints[NEED] is minus that count (SPACE: Python grows the workspace)."""
+    width = 0
+    for i in range(n):
+        width = max(width, X.indptr[i + 1] - X.indptr[i])
+    if C.sides + 2 + width > L.cap:
+        St.ints[NEED] = -width
+        return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def start_row(B: Block, b: int, sense_ns: int, call_ns: int) -> None:
+    """Step row b's times [ns], its CallInfo figures and max slack zeroed."""
     B.sense_ns[b], B.call_ns[b] = sense_ns, call_ns
     for c in range(B.stats.shape[1]):
         B.stats[b, c] = 0
     B.slack[b] = 0.0
+
+
+@njit(cache=True, inline="always")
+def cbf_row(B: Block, b: int, X: Scratch, n: int, sense_ns: int, call_ns: int) -> None:
+    """Step row b of a cbf-distributed call: its times, the robots' figures summed, the
+    largest slack and each robot's call time."""
+    start_row(B, b, sense_ns, call_ns)
+    top = 0.0
+    for i in range(n):
+        for c in range(B.stats.shape[1]):
+            B.stats[b, c] += X.stats[i, c]
+        top = max(top, X.slack[i])
+        B.robot_ns[b, i] = X.stats[i, 0]
+    B.slack[b] = top
 
 
 @njit(cache=True, inline="always")
@@ -84,7 +125,7 @@ def _end_apf_step(
     """An APF form's step after its controller call (sensed from t0 to t1 [ns], the call's
     geometry / build split): its row, then :func:`_rest`."""
     b = St.ints[ROWS]
-    _start_row(B, b, t1 - t0, monotonic_ns() - t1)
+    start_row(B, b, t1 - t0, monotonic_ns() - t1)
     B.stats[b, 1], B.stats[b, 2] = geo, build
     return _rest(F, T, Ww, Cw, Q, St, X, B)
 
@@ -106,11 +147,8 @@ def block_apf(
     framed = False  # X.frames holds the positions' projections (a step measured them)
     while St.ints[K_DONE] < k_end:
         n = St.ints[N_ACTIVE]
-        t0 = monotonic_ns()
-        w = sense_step(Q, St, X)
-        t1 = monotonic_ns()
-        if w < 0:
-            St.ints[NEED] = -w
+        t0, t1, status = sense_timed(Q, St, X)
+        if status == SPACE:
             return SPACE
         args = (X.pos[:n], X.vm[:n], X.indptr[: n + 1], X.indices, X.frames, X.v[:n])
         if framed:
@@ -141,11 +179,8 @@ def block_panel(
     framed = False
     while St.ints[K_DONE] < k_end:
         n = St.ints[N_ACTIVE]
-        t0 = monotonic_ns()
-        w = sense_step(Q, St, X)
-        t1 = monotonic_ns()
-        if w < 0:
-            St.ints[NEED] = -w
+        t0, t1, status = sense_timed(Q, St, X)
+        if status == SPACE:
             return SPACE
         args = (X.pos[:n], X.vm[:n], X.indptr[: n + 1], X.indices, X.frames, X.v[:n])
         if framed:
@@ -181,31 +216,16 @@ def block_cbf(
     when a robot has more neighbours than the workspace has rows for (ints[NEED] < 0)."""
     while St.ints[K_DONE] < k_end:
         n = St.ints[N_ACTIVE]
-        t0 = monotonic_ns()
-        w = sense_step(Q, St, X)
-        t1 = monotonic_ns()
-        if w < 0:
-            St.ints[NEED] = -w
+        t0, t1, status = sense_timed(Q, St, X)
+        if status == SPACE:
             return SPACE
-        width = 0
-        for i in range(n):
-            width = max(width, X.indptr[i + 1] - X.indptr[i])
-        if C.sides + 2 + width > L.cap:
-            St.ints[NEED] = -width
+        if not workspace_fits(C, L, St, X, n):
             return SPACE
         cbf_kernel.velocities(
             F, T, C, L, W, I, sense, base, X.pos[:n], X.vm[:n], X.indptr[: n + 1],
             X.indices, X.v[:n], X.stats[:n], X.slack[:n],
         )  # fmt: skip
-        b = St.ints[ROWS]
-        _start_row(B, b, t1 - t0, monotonic_ns() - t1)
-        top = 0.0
-        for i in range(n):
-            for c in range(B.stats.shape[1]):
-                B.stats[b, c] += X.stats[i, c]
-            top = max(top, X.slack[i])
-            B.robot_ns[b, i] = X.stats[i, 0]
-        B.slack[b] = top
+        cbf_row(B, St.ints[ROWS], X, n, t1 - t0, monotonic_ns() - t1)
         status = _rest(F, T, Ww, Cw, Q, St, X, B)
         if status != CONTINUE:
             return status

@@ -6,8 +6,10 @@ bounding box (a counting sort by cell, robots in index order within a cell), and
 looks at the 3 x 3 cells around its own: any robot within R of it lies there, since two
 coordinates less than R apart fall in cells at most one apart (the margin 2^-20 R covers
 the rounding of (x - x0) / h for boxes up to ~1e9 R across). A pair is a neighbour pair
-when dx^2 + dy^2 <= R^2, dx = x_i - x_j: the KD-tree's own arithmetic for p = 2 (its
-squared distance summed from 0 in coordinate order, compared with R * R), so the sets
+when dx^2 + dy^2 <= R^2, dx = x_i - x_j (on a three-dimensional tube dx^2 + dy^2 + dz^2,
+the cells still over x and y: two robots within R are within R in x and y): the
+KD-tree's own arithmetic for p = 2 (its squared distance summed from 0 in coordinate
+order, compared with R * R), so the sets
 are those of ``find_neighbours``, pairs at distance exactly R included (tested on random
 states, on cell borders and at distance R). Rows come out in the CSR layout of
 ``controllers.Neighbours`` (both directions, each row in increasing index order).
@@ -34,6 +36,17 @@ MARGIN = 1.0 + 2.0**-20  # cell side over the radius (module docstring)
 def cell_capacity(robots: int) -> int:
     """Cells a grid of ``robots`` robots may use (its ``start`` array has one more)."""
     return 4 * robots + 64
+
+
+@njit(cache=True, inline="always")
+def squared(pos: FloatArray, i: int, j: int) -> float:
+    """|p_i - p_j|^2 summed in coordinate order (the KD-tree's), of rows of 2 or 3."""
+    dx, dy = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]
+    d2 = dx * dx + dy * dy
+    if pos.shape[1] == 3:
+        dz = pos[i, 2] - pos[j, 2]
+        d2 += dz * dz
+    return d2
 
 
 @njit(cache=True, inline="always")
@@ -98,7 +111,6 @@ def neighbours(
     w = 0
     indptr[0] = 0
     for i in range(n):
-        xi, yi = pos[i, 0], pos[i, 1]
         cx, cy = cell[i] % nx, cell[i] // nx
         row = w
         for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
@@ -106,12 +118,10 @@ def neighbours(
                 c = gy * nx + gx
                 for q in range(start[c], start[c + 1]):
                     j = order[q]
-                    if j != i:
-                        dx, dy = xi - pos[j, 0], yi - pos[j, 1]
-                        if dx * dx + dy * dy <= r2:
-                            if w < cap:
-                                indices[w] = j
-                            w += 1
+                    if j != i and squared(pos, i, j) <= r2:
+                        if w < cap:
+                            indices[w] = j
+                        w += 1
         if w <= cap:  # the row in increasing index order (insertion sort: rows are short)
             for a in range(row + 1, w):
                 j = indices[a]
@@ -128,14 +138,11 @@ def neighbours(
 def _pairs_min(
     pos: FloatArray, start: IntArray, order: IntArray, a: int, b: int, best: float
 ) -> float:
-    """min(best, the smallest dx^2 + dy^2 of a robot of cell a and one of cell b > a)."""
+    """min(best, the smallest squared distance of a robot of cell a and one of cell b > a)."""
     for p in range(start[a], start[a + 1]):
         i = order[p]
-        xi, yi = pos[i, 0], pos[i, 1]
         for q in range(start[b], start[b + 1]):
-            j = order[q]
-            dx, dy = xi - pos[j, 0], yi - pos[j, 1]
-            d2 = dx * dx + dy * dy
+            d2 = squared(pos, i, order[q])
             if d2 < best:
                 best = d2
     return best
@@ -145,7 +152,7 @@ def _pairs_min(
 def closest_pair(
     pos: FloatArray, n: int, h: float, start: IntArray, order: IntArray, cell: IntArray
 ) -> float:
-    """The smallest dx^2 + dy^2 over pairs of the first n robots (inf below two robots).
+    """The smallest squared distance over pairs of the first n robots (inf below two).
 
     h > 0: the first cell side to try (any value gives the same result; one near the
     closest distance saves passes). Each pair of robots in one cell or in two adjacent
@@ -160,11 +167,8 @@ def closest_pair(
                 c = cy * nx + cx
                 for p in range(start[c], start[c + 1]):  # pairs within the cell
                     i = order[p]
-                    xi, yi = pos[i, 0], pos[i, 1]
                     for q in range(p + 1, start[c + 1]):
-                        j = order[q]
-                        dx, dy = xi - pos[j, 0], yi - pos[j, 1]
-                        d2 = dx * dx + dy * dy
+                        d2 = squared(pos, i, order[q])
                         if d2 < best:
                             best = d2
                 if cx + 1 < nx:

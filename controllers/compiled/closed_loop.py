@@ -2,8 +2,8 @@
 
 :class:`LoopKernel` holds a run's state by robot id (``loop.State``: the caller's own
 arrays, updated in place), one step's scratch, and the controller's compiled tables
-(``CompiledAPF``, ``CompiledPanel`` or ``CompiledCBF``: the same objects ``impl="compiled"``
-calls). It runs
+(``CompiledAPF``, ``CompiledPanel`` or ``CompiledCBF``, on a 3-D tube ``CompiledAPF3D`` or
+``CompiledCBF3D``: the same objects ``impl="compiled"`` calls). It runs
 blocks of steps (:meth:`run`, which grows the neighbour list or the CBF workspace itself
 when a step asks), and hands everything else back: ``loop.SETTLE``, ``loop.BAD_VELOCITY``
 and the ends of a run. Nothing here knows the harness (``bench.sim.compiled_loop`` is
@@ -18,24 +18,34 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers.base import ControllerError
-from controllers.compiled import blocks, loop
+from controllers.compiled import blocks, blocks3d, loop
+from controllers.compiled.apf3d_kernel import CompiledAPF3D
 from controllers.compiled.apf_kernel import CompiledAPF
+from controllers.compiled.cbf3d_kernel import CompiledCBF3D
 from controllers.compiled.cbf_kernel import STATS, CompiledCBF
 from controllers.compiled.cells import cell_capacity
 from controllers.compiled.central import CompiledCentral
 from controllers.compiled.geometry import tube_tables
+from controllers.compiled.geometry3d import FIELDS as FIELDS_3D
+from controllers.compiled.geometry3d import tube_tables3d
 from controllers.compiled.panel_kernel import CompiledPanel
 from controllers.compiled.walls import wall_tables
 
 FloatArray = NDArray[np.float64]
 NEIGHBOURS_PER_ROBOT = 16  # the neighbour list's first capacity (it grows when a step asks)
+THREE_D = ("apf3d", "cbf3d")  # kinds on a three-dimensional tube (``blocks3d``)
+PER_ROBOT = ("cbf", "cbf3d")  # kinds with per-robot call figures
 
 
 def kernel_kind(ctrl: Any) -> str | None:
     """``apf``, ``panel`` (``apf-panel``), ``cbf`` or ``central`` (``cbf-central``, whose
-    kernel ``central_loop.CentralKernel`` runs) when ``ctrl`` runs a compiled kernel this
-    loop can call, else None."""
+    kernel ``central_loop.CentralKernel`` runs), on a 3-D tube ``apf3d`` or ``cbf3d``
+    (``blocks3d``), when ``ctrl`` runs a compiled kernel this loop can call, else None."""
     compiled = getattr(ctrl, "compiled", None)
+    if isinstance(compiled, CompiledAPF3D):
+        return "apf3d"
+    if isinstance(compiled, CompiledCBF3D):
+        return "cbf3d"
     if isinstance(compiled, CompiledCentral):
         return "central"
     if isinstance(compiled, CompiledAPF):
@@ -62,15 +72,21 @@ class LoopKernel:
                 "cbf-distributed controller"
             )
         self.kind, self.ctrl, self.settings, self.state = kind, ctrl, settings, state
-        self.F, self.T = tube_tables(ctrl.tube)
-        self.Ww, self.Cw = wall_tables(ctrl.tube)
-        m = len(state.p)
+        m, dim = state.p.shape
+        self.T: Any  # the tube's layout: geometry's or geometry3d's
+        if kind in THREE_D:
+            self.F, self.T = tube_tables3d(ctrl.tube)
+            fields = FIELDS_3D
+        else:
+            self.F, self.T = tube_tables(ctrl.tube)
+            self.Ww, self.Cw = wall_tables(ctrl.tube)
+            fields = 16
         i64 = np.int64
         self.scratch = loop.Scratch(
-            pos=np.zeros((m, 2)),
+            pos=np.zeros((m, dim)),
             vm=np.zeros(m),
-            v=np.zeros((m, 2)),
-            frames=np.zeros((m, 16)),
+            v=np.zeros((m, dim)),
+            frames=np.zeros((m, fields)),
             s=np.zeros(m),
             dist=np.zeros(m),
             ok=np.zeros(m, dtype=np.bool_),
@@ -83,8 +99,8 @@ class LoopKernel:
             cell=np.zeros(m, dtype=i64),
             indptr=np.zeros(m + 1, dtype=i64),
             indices=np.zeros(NEIGHBOURS_PER_ROBOT * m + 64, dtype=i64),
-            stats=np.zeros((m if kind == "cbf" else 1, STATS), dtype=i64),
-            slack=np.zeros(m if kind == "cbf" else 1),
+            stats=np.zeros((m if kind in PER_ROBOT else 1, STATS), dtype=i64),
+            slack=np.zeros(m if kind in PER_ROBOT else 1),
             pair_side=np.array([settings.radius]),
         )
 
@@ -112,9 +128,9 @@ class LoopKernel:
             sense_ns=np.zeros(steps, dtype=i64),
             stats=np.zeros((steps, STATS), dtype=i64),
             slack=np.zeros(steps),
-            robot_ns=np.zeros((steps, m) if self.kind == "cbf" else (1, 1), dtype=i64),
+            robot_ns=np.zeros((steps, m) if self.kind in PER_ROBOT else (1, 1), dtype=i64),
             want=np.ascontiguousarray(want, dtype=np.bool_),
-            rows=np.empty((int(np.count_nonzero(want)), m, 2)),
+            rows=np.empty((int(np.count_nonzero(want)), m, self.state.p.shape[1])),
         )
 
     def run(self, block: loop.Block, k_end: int) -> int:
@@ -135,14 +151,18 @@ class LoopKernel:
         return int(loop.finish_step(self.settings, self.state, self.scratch, block))
 
     def _call(self, block: loop.Block, k_end: int) -> int:
+        c = self.ctrl.compiled
+        if self.kind in THREE_D:
+            run = (self.settings, self.state, self.scratch, block, k_end)
+            if self.kind == "apf3d":
+                return int(blocks3d.block_apf3d(self.F, self.T, c.P, *run))
+            tables = (c.C, c.L, c.W, c.I, c.sense, c.poly)
+            return int(blocks3d.block_cbf3d(self.F, self.T, *tables, *run))
         args = (self.Ww, self.Cw, self.settings, self.state, self.scratch, block, k_end)
         if self.kind == "apf":
-            c = self.ctrl.compiled
             return int(blocks.block_apf(self.F, self.T, c.P, *args))
         if self.kind == "panel":
-            c = self.ctrl.compiled
             return int(blocks.block_panel(self.F, self.T, c.P, *args))
-        c = self.ctrl.compiled
         return int(blocks.block_cbf(self.F, self.T, c.C, c.L, c.W, c.I, c.sense, c.base, *args))
 
 
@@ -172,7 +192,7 @@ def fresh(
         arrival=np.full(m, np.nan),
         left=np.full(m, np.nan),
         path=np.zeros(m),
-        prev=np.full((m, 2), np.nan),
+        prev=np.full(np.shape(positions), np.nan),
         s_last=np.full(m, np.nan),
         s_ref=np.zeros(m),
         sums=np.zeros(loop.SUMS),

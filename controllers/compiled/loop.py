@@ -14,7 +14,9 @@ closest pair (``cells.closest_pair``), arrivals (s - L >= -eps_0), leaving the t
 the motion sums of ``bench.sim.metrics.MotionLog`` (numpy's pairwise summation,
 :func:`pairwise_sum`, so the sums are numpy's bit for bit) and the stall reference.
 Clock reads (``native.monotonic_ns``) around the search and the controller give each
-step's sense_ns and call_ns.
+step's sense_ns and call_ns. Positions and velocities are rows of two coordinates, or of
+three on a three-dimensional tube (``blocks3d``: its own measurement, this module's
+sensing, motion sums, closest pair and step end).
 
 A call runs steps until ``k_end`` and returns a status; it returns early when Python
 must act: SETTLE (step k is measured but the general wall search of its rows outside
@@ -220,9 +222,19 @@ def sense_step(Q: Settings, St: State, X: Scratch) -> int:
     n = St.ints[N_ACTIVE]
     for i in range(n):
         r = St.idx[i]
-        X.pos[i, 0], X.pos[i, 1] = St.p[r, 0], St.p[r, 1]
+        for c in range(X.pos.shape[1]):
+            X.pos[i, c] = St.p[r, c]
         X.vm[i] = St.v_max[r]
     return neighbours(X.pos, n, Q.radius, X.start, X.order, X.cell, X.indptr, X.indices)
+
+
+@njit(cache=True, inline="always")
+def row_norm(a: FloatArray, i: int) -> float:
+    """|a_i| as ``bench.sim.metrics.row_norms``: hypot of a row of 2, the square root of
+    the summed squares of a row of 3."""
+    if a.shape[1] == 3:
+        return math.sqrt(a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2])
+    return math.hypot(a[i, 0], a[i, 1])
 
 
 @njit(cache=True, inline="always")
@@ -231,7 +243,7 @@ def advance(Q: Settings, St: State, X: Scratch) -> int:
     BAD_VELOCITY (nothing changed) or CONTINUE."""
     n = St.ints[N_ACTIVE]
     for i in range(n):
-        speed = math.hypot(X.v[i, 0], X.v[i, 1])
+        speed = row_norm(X.v, i)
         if not speed <= X.vm[i] * Q.speed_factor:  # NaN, inf or too fast
             return BAD_VELOCITY
         X.vals[i] = speed
@@ -248,21 +260,30 @@ def move(Q: Settings, St: State, X: Scratch) -> None:
     s[0] += pairwise_sum(X.vals, 0, n)  # MotionLog.record
     s[1] += n
     seen = reversals = 0
+    three = X.v.shape[1] == 3
     for i in range(n):
         r = St.idx[i]
         vx, vy = X.v[i, 0], X.v[i, 1]
+        vz = X.v[i, 2] if three else 0.0
         St.path[r] += X.vals[i] * dt
         X.wall_low[r] -= X.vals[i] * dt  # the distance to a wall is 1-Lipschitz
         px, py = St.prev[r, 0], St.prev[r, 1]
         if not math.isnan(px):
-            X.vals[seen] = math.hypot(vx - px, vy - py)
+            if three:  # row_norms of v - v_prev, (v * v_prev).sum(axis=1)
+                pz = St.prev[r, 2]
+                dx, dy, dz = vx - px, vy - py, vz - pz
+                X.vals[seen] = math.sqrt(dx * dx + dy * dy + dz * dz)
+                dot = vx * px + vy * py + vz * pz
+            else:
+                X.vals[seen] = math.hypot(vx - px, vy - py)
+                dot = vx * px + vy * py
             seen += 1
-            if vx * px + vy * py < 0.0:
+            if dot < 0.0:
                 reversals += 1
-        St.prev[r, 0], St.prev[r, 1] = vx, vy
-        X.pos[i, 0] = X.pos[i, 0] + vx * dt  # p <- p + v dt
-        X.pos[i, 1] = X.pos[i, 1] + vy * dt
-        St.p[r, 0], St.p[r, 1] = X.pos[i, 0], X.pos[i, 1]
+        for c in range(X.v.shape[1]):  # p <- p + v dt
+            St.prev[r, c] = X.v[i, c]
+            X.pos[i, c] = X.pos[i, c] + X.v[i, c] * dt
+            St.p[r, c] = X.pos[i, c]
     s[2] += pairwise_sum(X.vals, 0, seen) / dt
     s[3] += reversals
     s[4] += seen
@@ -360,7 +381,8 @@ def finish_step(Q: Settings, St: State, X: Scratch, B: Block) -> int:
         B.rows[r] = np.nan
         for i in range(n):
             j = St.idx[i]
-            B.rows[r, j, 0], B.rows[r, j, 1] = St.p[j, 0], St.p[j, 1]
+            for c in range(St.p.shape[1]):
+                B.rows[r, j, c] = St.p[j, c]
         St.ints[KEPT] = r + 1
     seen, moved = 0, False  # MotionLog.arc and the stall reference
     for i in range(n):
