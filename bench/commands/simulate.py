@@ -99,10 +99,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--closed-loop",
         choices=CLOSED_LOOPS,
         default=CLOSED_LOOPS[0],
-        help="the loop that runs the steps: auto (default) the compiled loop for a compiled "
-        "apf or cbf-distributed (--param impl=compiled) with the ideal robot, the python loop "
-        "otherwise; python; compiled (an error where it cannot run). Both give the same "
-        "bits (docs/METHODS.md 3.3)",
+        help="the loop that runs the steps: auto (default) the compiled loop where it can "
+        "run (a compiled apf, apf-panel, cbf-distributed or cbf-central, --param "
+        "impl=compiled; on a 3-D tube of constant radius apf and cbf-distributed with the "
+        "ideal robot), else the python loop, saying why; python; compiled (an error where "
+        "it cannot run). Both give the same bits (docs/METHODS.md 3.3)",
     )
     ca.add_allow_large_dt(p)
     ca.add_yes(p, f"{defaults.MAX_STEPS:,} steps (t_max / dt)")
