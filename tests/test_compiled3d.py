@@ -238,13 +238,17 @@ def test_the_compiled_closed_loop_on_3d_tubes_and_what_it_refuses() -> None:
     refused = [
         (scenarios.get("window-3d").controller("apf", impl="compiled"), RobotModel(), "radius"),
         (ctrl, RobotModel(sensing_noise_m=0.01), "ideal robot"),
-        (helix.controller("cbf-central", impl="compiled"), RobotModel(), "cbf-central"),
+        (
+            helix.controller("cbf-central", impl="compiled", pairs="certified"),
+            RobotModel(),
+            "certified",
+        ),
     ]
     for c, model, why in refused:
         reason = compiled_loop.unsupported(c, model)
-        assert reason is not None and why in reason and "3-D tube" in reason
+        assert reason is not None and why in reason
         assert compiled_loop.choose("auto", c, model)[0] == "python"
-        with pytest.raises(ScenarioError, match=r"closed_loop=compiled cannot run this: .*3-D"):
+        with pytest.raises(ScenarioError, match=f"closed_loop=compiled cannot run this: .*{why}"):
             compiled_loop.choose("compiled", c, model)
 
 

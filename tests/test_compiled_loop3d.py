@@ -10,7 +10,7 @@ from test_compiled_loop import assert_same_neighbours, assert_same_run, both, ce
 
 from bench.sim import metrics, scenarios
 
-COMPILED_3D = ("apf", "cbf-distributed")
+COMPILED_3D = ("apf", "cbf-distributed", "cbf-central")
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -101,9 +101,10 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         default=CLOSED_LOOPS[0],
         help="the loop that runs the steps: auto (default) the compiled loop where it can "
         "run (a compiled apf, apf-panel, cbf-distributed or cbf-central, --param "
-        "impl=compiled; on a 3-D tube of constant radius apf and cbf-distributed with the "
-        "ideal robot), else the python loop, saying why; python; compiled (an error where "
-        "it cannot run). Both give the same bits (docs/METHODS.md 3.3)",
+        "impl=compiled; on a 3-D tube of constant radius apf, cbf-distributed and "
+        "cbf-central with the ideal robot), else the python loop, saying why; python; "
+        "compiled (an error where it cannot run). Both give the same bits (docs/METHODS.md "
+        "3.3)",
     )
     ca.add_allow_large_dt(p)
     ca.add_yes(p, f"{defaults.MAX_STEPS:,} steps (t_max / dt)")

@@ -81,17 +81,19 @@ def unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
 def _unsupported_3d(ctrl: controllers.Controller, model: RobotModel) -> str | None:
     """Why the compiled loop cannot run ``ctrl`` on its three-dimensional tube
     (``controllers.compiled.blocks3d``: the ideal robot, a tube of constant radius, the
-    compiled apf and cbf-distributed)."""
+    compiled apf, cbf-distributed and cbf-central)."""
     from controllers.compiled.closed_loop import THREE_D, kernel_kind
 
-    if kernel_kind(ctrl) not in THREE_D:
-        return f"on a 3-D tube the compiled loop runs apf and cbf-distributed, not {ctrl.name!r}"
+    kind = kernel_kind(ctrl)
+    if kind not in (*THREE_D, "central"):
+        runs = "apf, cbf-distributed and cbf-central"
+        return f"on a 3-D tube the compiled loop runs {runs}, not {ctrl.name!r}"
     if not model.ideal:
         return "on a 3-D tube the compiled loop runs the ideal robot only"
     tube: Any = ctrl.tube  # a Tube3D (its walls: tube.walls3d.Walls3D)
     if not tube.walls.constant:
         return "on a 3-D tube the compiled loop needs a constant radius (the wall distance d_t)"
-    return None
+    return _central_unsupported(ctrl, model) if kind == "central" else None
 
 
 def _central_unsupported(ctrl: controllers.Controller, model: RobotModel) -> str | None:
@@ -254,11 +256,9 @@ def _settle(loop: Any, kern: LoopKernel) -> None:
     """A step's measurement the compiled search left ambiguous (``wall_search``): the
     general wall search of the rows the foot-point search did not settle, and the leaving
     test (as the python loop)."""
-    from controllers.compiled.closed_loop import THREE_D
-
     n, x = kern.active, kern.scratch
     pos = x.pos[:n].copy()
-    if kern.kind in THREE_D:  # a robot outside its section: the tube's own search
+    if kern.three_d:  # a robot outside its section: the tube's own search
         from controllers.compiled.geometry3d import frame_of as frame_of3d
 
         frame3d = frame_of3d(x.frames[:n])

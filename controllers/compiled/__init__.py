@@ -193,5 +193,9 @@ def _warm_up_3d(
     t0 = time.perf_counter()  # the decomposed 3-D cbf-central (its dense solves compile with it)
     ctrl = controllers.create("cbf-central", tube=tube, r_s=0.4, r_a=0.8, impl=COMPILED)
     ctrl.velocities(p, 3.0 * v, find_neighbours(p, ctrl.sense_radius))
+    if closed_loop:
+        from controllers.compiled import central_loop
+
+        central_loop.warm_up(ctrl, p, 3.0 * v)
     out["cbf-central 3d"] = time.perf_counter() - t0
     return out

@@ -1,6 +1,7 @@
 """The compiled closed loop on a three-dimensional tube of constant radius (METHODS.md 3.3):
 the block kernels of the compiled ``apf`` and ``cbf-distributed`` (``apf3d_kernel``,
-``cbf3d_kernel``), for the ideal robot.
+``cbf3d_kernel``; the compiled ``cbf-central``'s is ``central_loop.block_central3d``), for
+the ideal robot.
 
 A step is the plane loop's (``controllers.compiled.loop``: the cell-list sensing, the
 controller's own all-robots kernel, the velocity bound, the integration and the motion
@@ -62,7 +63,7 @@ def measure3d(F: FloatArray, T: Any, St: State, X: Scratch) -> int:
 
 
 @njit(cache=True, inline="always")
-def _rest(F: FloatArray, T: Any, Q: Settings, St: State, X: Scratch, B: Block) -> int:
+def rest3d(F: FloatArray, T: Any, Q: Settings, St: State, X: Scratch, B: Block) -> int:
     """A step after its control: advance, measure, finish (or the status that stops it)."""
     status = advance(Q, St, X)
     if status == CONTINUE:
@@ -88,7 +89,7 @@ def block_apf3d(
         b = St.ints[ROWS]
         start_row(B, b, t1 - t0, monotonic_ns() - t1)
         B.stats[b, 1], B.stats[b, 2] = geo, build
-        status = _rest(F, T, Q, St, X, B)
+        status = rest3d(F, T, Q, St, X, B)
         if status != CONTINUE:
             return status
     return BLOCK_END
@@ -124,7 +125,7 @@ def block_cbf3d(
             X.indices, X.v[:n], X.stats[:n], X.slack[:n],
         )  # fmt: skip
         cbf_row(B, St.ints[ROWS], X, n, t1 - t0, monotonic_ns() - t1)
-        status = _rest(F, T, Q, St, X, B)
+        status = rest3d(F, T, Q, St, X, B)
         if status != CONTINUE:
             return status
     return BLOCK_END

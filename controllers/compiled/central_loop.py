@@ -1,5 +1,6 @@
 """The compiled closed loop of a compiled ``cbf-central`` (METHODS.md 3.3, 4.6):
-:class:`CentralKernel` and its block kernel.
+:class:`CentralKernel` and its block kernels (on a 3-D tube of constant radius
+:func:`block_central3d`: ``decomposed3d``, the step's rest ``blocks3d.rest3d``).
 
 Each step k of :func:`block_central`: sense (``loop.sense_step``: the cell list's CSR
 neighbours), the pairs that get a row (``pairs='neighbours'``: each CSR row's neighbours
@@ -30,6 +31,8 @@ from numpy.typing import NDArray
 
 from controllers.base import CallInfo
 from controllers.compiled import loop
+from controllers.compiled.blocks import sense_timed
+from controllers.compiled.blocks3d import rest3d
 from controllers.compiled.central_kernel import (
     S_BUILD,
     S_COMPONENTS,
@@ -50,6 +53,7 @@ from controllers.compiled.central_kernel import (
     CentralParams,
     clip,
     decomposed,
+    decomposed3d,
 )
 from controllers.compiled.closed_loop import LoopKernel
 from controllers.compiled.loop import (
@@ -67,7 +71,6 @@ from controllers.compiled.loop import (
     advance,
     finish_step,
     measure,
-    sense_step,
 )
 from controllers.compiled.native import monotonic_ns
 
@@ -155,6 +158,43 @@ def row_stats(
     B.slack[b] = top
 
 
+@njit(cache=True, inline="always")
+def _sense_pairs(Q: Settings, St: State, X: Scratch, every: bool, K: Buffers) -> Any:
+    """A step's sensing and pairs: (t0, t1, t2, pairs, CONTINUE), or SPACE with ints[NEED]
+    (positive: the neighbour list; negative: the pair list)."""
+    n = St.ints[N_ACTIVE]
+    t0, t1, status = sense_timed(Q, St, X)
+    if status == SPACE:
+        return t0, t1, t1, 0, SPACE
+    n_pairs = _pairs(X, n, every, K)
+    t2 = monotonic_ns()
+    if n_pairs < 0:
+        St.ints[NEED] = n_pairs
+        return t0, t1, t2, n_pairs, SPACE
+    K.ints[PAIRS] = n_pairs
+    return t0, t1, t2, n_pairs, CONTINUE
+
+
+@njit(cache=True, inline="always")
+def _called(St: State, X: Scratch, B: Block, K: Buffers, times: Any, n_pairs: int) -> bool:
+    """After the kernel's call: False (CALL) if it left a sparse rest or a recovery, else
+    True after the warm start's velocities (before the clip), the clip and the block row."""
+    t0, t1, t2 = times
+    n = St.ints[N_ACTIVE]
+    if K.stats[S_REST] > 0 or K.stats[S_RECOVER] > 0:
+        K.ints[SENSE], K.ints[START], K.ints[PAIR_TIME] = t1 - t0, t1, t2 - t1
+        return False
+    for i in range(n):
+        for c in range(X.v.shape[1]):
+            K.last_v[i, c] = X.v[i, c]
+    K.ints[LAST_N] = n
+    clipped = clip(X.v[:n], X.vm[:n])
+    b = St.ints[ROWS]
+    B.sense_ns[b], B.call_ns[b] = t1 - t0, monotonic_ns() - t1
+    row_stats(B, b, K, n, clipped, n_pairs, t2 - t1)
+    return True
+
+
 @njit(cache=True)
 def block_central(
     F: FloatArray,
@@ -176,31 +216,48 @@ def block_central(
     status: CALL when a call needs Python (K.ints says how far it got)."""
     while St.ints[K_DONE] < k_end:
         n = St.ints[N_ACTIVE]
-        t0 = monotonic_ns()
-        w = sense_step(Q, St, X)
-        t1 = monotonic_ns()
-        if w < 0:
-            St.ints[NEED] = -w
+        t0, t1, t2, n_pairs, status = _sense_pairs(Q, St, X, every, K)
+        if status == SPACE:
             return SPACE
-        n_pairs = _pairs(X, n, every, K)
-        t2 = monotonic_ns()
-        if n_pairs < 0:
-            St.ints[NEED] = n_pairs  # negative: the pair list
-            return SPACE
-        K.ints[PAIRS] = n_pairs
         decomposed(F, T, C, base, I, X.pos[:n], X.vm[:n], K.pairs[:n_pairs], X.frames[:n],
                    X.v[:n], K.slack[:n], K.labels[:n], K.kind[:n], K.recover, K.stats)  # fmt: skip
-        if K.stats[S_REST] > 0 or K.stats[S_RECOVER] > 0:
-            K.ints[SENSE], K.ints[START], K.ints[PAIR_TIME] = t1 - t0, t1, t2 - t1
+        if not _called(St, X, B, K, (t0, t1, t2), n_pairs):
             return CALL
-        for i in range(n):  # the warm start's velocities (before the clip)
-            K.last_v[i, 0], K.last_v[i, 1] = X.v[i, 0], X.v[i, 1]
-        K.ints[LAST_N] = n
-        clipped = clip(X.v[:n], X.vm[:n])
-        b = St.ints[ROWS]
-        B.sense_ns[b], B.call_ns[b] = t1 - t0, monotonic_ns() - t1
-        row_stats(B, b, K, n, clipped, n_pairs, t2 - t1)
         status = _rest(F, T, Ww, Cw, Q, St, X, B)
+        if status != CONTINUE:
+            return status
+    return BLOCK_END
+
+
+@njit(cache=True)
+def block_central3d(
+    F: FloatArray,
+    T: Any,
+    C: CentralParams,
+    base: FloatArray,
+    I: IntArray,
+    every: bool,
+    Q: Settings,
+    St: State,
+    X: Scratch,
+    B: Block,
+    K: Buffers,
+    k_end: int,
+) -> int:
+    """:func:`block_central` on a three-dimensional tube of constant radius
+    (``central_kernel.decomposed3d``; the step's rest ``blocks3d.rest3d``)."""
+    while St.ints[K_DONE] < k_end:
+        n = St.ints[N_ACTIVE]
+        t0, t1, t2, n_pairs, status = _sense_pairs(Q, St, X, every, K)
+        if status == SPACE:
+            return SPACE
+        decomposed3d(
+            F, T, C, base, I, X.pos[:n], X.vm[:n], K.pairs[:n_pairs], X.frames[:n], X.v[:n],
+            K.slack[:n], K.labels[:n], K.kind[:n], K.recover, K.stats,
+        )  # fmt: skip
+        if not _called(St, X, B, K, (t0, t1, t2), n_pairs):
+            return CALL
+        status = rest3d(F, T, Q, St, X, B)
         if status != CONTINUE:
             return status
     return BLOCK_END
@@ -224,6 +281,16 @@ def resume_central(
     return _rest(F, T, Ww, Cw, Q, St, X, B)
 
 
+@njit(cache=True)
+def resume_central3d(
+    F: FloatArray, T: Any, Q: Settings, St: State, X: Scratch, B: Block, K: Buffers
+) -> int:
+    """:func:`resume_central` on a three-dimensional tube."""
+    b = St.ints[ROWS]
+    B.sense_ns[b], B.call_ns[b] = K.ints[SENSE], monotonic_ns() - K.ints[START]
+    return rest3d(F, T, Q, St, X, B)
+
+
 class CentralCalls:
     """The Python side of a compiled cbf-central loop kernel (a mixin of ``LoopKernel`` and
     ``DisturbedKernel``): the call's buffers, the rows, the calls Python finishes."""
@@ -240,7 +307,7 @@ class CentralCalls:
             c._grow(m)
         self.every = ctrl.pairs == "all"
         size = m * (m - 1) // 2 if self.every else cap // 2 + 1
-        last = np.zeros((m, 2))
+        last = np.zeros((m, self.state.p.shape[1]))  # type: ignore[attr-defined]
         ints = np.array([0, -1, 0, 0, 0], dtype=np.int64)
         if ctrl._last_v is not None and len(ctrl._last_v) <= m:  # a warm start held
             last[: len(ctrl._last_v)] = ctrl._last_v
@@ -331,8 +398,7 @@ class CentralKernel(CentralCalls, LoopKernel):
             if status == CALL:
                 x, n = self.scratch, self.active
                 self._python_call(x.pos[:n], x.vm[:n], x.v[:n], int(self.state.ints[ROWS]))
-                status = int(resume_central(self.F, self.T, self.Ww, self.Cw, self.settings,
-                                            self.state, self.scratch, block, self.buf))  # fmt: skip
+                status = self._resume(block)
                 if status == loop.CONTINUE:
                     continue
             if status != loop.SPACE:
@@ -352,9 +418,18 @@ class CentralKernel(CentralCalls, LoopKernel):
 
     def _call(self, block: loop.Block, k_end: int) -> int:
         c = self.ctrl.compiled
+        run = (self.settings, self.state, self.scratch, block, self.buf, k_end)
+        if self.three_d:
+            return int(block_central3d(self.F, self.T, c.C, c.base, c.I, self.every, *run))
         return int(block_central(self.F, self.T, c.C, c.base, c.I, self.every, self.Ww,
-                                 self.Cw, self.settings, self.state, self.scratch, block,
-                                 self.buf, k_end))  # fmt: skip
+                                 self.Cw, *run))  # fmt: skip
+
+    def _resume(self, block: loop.Block) -> int:
+        """The rest of a step whose call Python finished (:func:`resume_central`)."""
+        rest = (self.settings, self.state, self.scratch, block, self.buf)
+        if self.three_d:
+            return int(resume_central3d(self.F, self.T, *rest))
+        return int(resume_central(self.F, self.T, self.Ww, self.Cw, *rest))
 
 
 def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.01) -> int:
@@ -371,6 +446,5 @@ def warm_up(ctrl: Any, positions: FloatArray, v_max: FloatArray, dt: float = 0.0
     if status == loop.SETTLE:  # the Python-side entry of the step's end, compiled too
         status = kern.finish(block)
     if status == loop.CONTINUE or status == BLOCK_END:  # step 2 by the resume kernel
-        status = int(resume_central(kern.F, kern.T, kern.Ww, kern.Cw, settings, state,
-                                    kern.scratch, block, kern.buf))  # fmt: skip
+        status = kern._resume(block)
     return status

@@ -33,7 +33,7 @@ from controllers.compiled.walls import wall_tables
 
 FloatArray = NDArray[np.float64]
 NEIGHBOURS_PER_ROBOT = 16  # the neighbour list's first capacity (it grows when a step asks)
-THREE_D = ("apf3d", "cbf3d")  # kinds on a three-dimensional tube (``blocks3d``)
+THREE_D = ("apf3d", "cbf3d")  # kinds on a 3-D tube only (``blocks3d``; and ``central``)
 PER_ROBOT = ("cbf", "cbf3d")  # kinds with per-robot call figures
 
 
@@ -73,8 +73,9 @@ class LoopKernel:
             )
         self.kind, self.ctrl, self.settings, self.state = kind, ctrl, settings, state
         m, dim = state.p.shape
+        self.three_d = dim == 3  # blocks3d's measurement (a tube of constant radius)
         self.T: Any  # the tube's layout: geometry's or geometry3d's
-        if kind in THREE_D:
+        if self.three_d:
             self.F, self.T = tube_tables3d(ctrl.tube)
             fields = FIELDS_3D
         else:
