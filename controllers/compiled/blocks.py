@@ -94,6 +94,14 @@ def start_row(B: Block, b: int, sense_ns: int, call_ns: int) -> None:
 
 
 @njit(cache=True, inline="always")
+def apf_row(B: Block, b: int, t0: int, t1: int, geo: int, build: int) -> None:
+    """Step row b of an APF form's call, sensed from t0 to t1 [ns] and called since: its
+    times and the call's geometry / build split."""
+    start_row(B, b, t1 - t0, monotonic_ns() - t1)
+    B.stats[b, 1], B.stats[b, 2] = geo, build
+
+
+@njit(cache=True, inline="always")
 def cbf_row(B: Block, b: int, X: Scratch, n: int, sense_ns: int, call_ns: int) -> None:
     """Step row b of a cbf-distributed call: its times, the robots' figures summed, the
     largest slack and each robot's call time."""
@@ -124,9 +132,7 @@ def _end_apf_step(
 ) -> int:
     """An APF form's step after its controller call (sensed from t0 to t1 [ns], the call's
     geometry / build split): its row, then :func:`_rest`."""
-    b = St.ints[ROWS]
-    start_row(B, b, t1 - t0, monotonic_ns() - t1)
-    B.stats[b, 1], B.stats[b, 2] = geo, build
+    apf_row(B, St.ints[ROWS], t0, t1, geo, build)
     return _rest(F, T, Ww, Cw, Q, St, X, B)
 
 

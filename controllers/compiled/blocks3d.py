@@ -23,7 +23,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from controllers.compiled import apf3d_kernel, cbf3d_kernel
-from controllers.compiled.blocks import cbf_row, sense_timed, start_row, workspace_fits
+from controllers.compiled.blocks import apf_row, cbf_row, sense_timed, workspace_fits
 from controllers.compiled.geometry3d import DT, S, frames
 from controllers.compiled.loop import (
     BLOCK_END,
@@ -86,9 +86,7 @@ def block_apf3d(
         geo, build = apf3d_kernel.velocities(
             F, T, P, X.pos[:n], X.vm[:n], X.indptr[: n + 1], X.indices, X.frames, X.v[:n]
         )
-        b = St.ints[ROWS]
-        start_row(B, b, t1 - t0, monotonic_ns() - t1)
-        B.stats[b, 1], B.stats[b, 2] = geo, build
+        apf_row(B, St.ints[ROWS], t0, t1, geo, build)
         status = rest3d(F, T, Q, St, X, B)
         if status != CONTINUE:
             return status

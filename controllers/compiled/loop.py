@@ -229,12 +229,19 @@ def sense_step(Q: Settings, St: State, X: Scratch) -> int:
 
 
 @njit(cache=True, inline="always")
+def norm(x: float, y: float, z: float, three: bool) -> float:
+    """|(x, y)| or |(x, y, z)| as ``bench.sim.metrics.row_norms``: hypot in the plane,
+    the square root of the summed squares in R^3."""
+    if three:
+        return math.sqrt(x * x + y * y + z * z)
+    return math.hypot(x, y)
+
+
+@njit(cache=True, inline="always")
 def row_norm(a: FloatArray, i: int) -> float:
-    """|a_i| as ``bench.sim.metrics.row_norms``: hypot of a row of 2, the square root of
-    the summed squares of a row of 3."""
-    if a.shape[1] == 3:
-        return math.sqrt(a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2])
-    return math.hypot(a[i, 0], a[i, 1])
+    """|a_i| of a row of 2 or 3 (:func:`norm`)."""
+    three = a.shape[1] == 3
+    return norm(a[i, 0], a[i, 1], a[i, 2] if three else 0.0, three)
 
 
 @njit(cache=True, inline="always")
@@ -269,14 +276,11 @@ def move(Q: Settings, St: State, X: Scratch) -> None:
         X.wall_low[r] -= X.vals[i] * dt  # the distance to a wall is 1-Lipschitz
         px, py = St.prev[r, 0], St.prev[r, 1]
         if not math.isnan(px):
-            if three:  # row_norms of v - v_prev, (v * v_prev).sum(axis=1)
-                pz = St.prev[r, 2]
-                dx, dy, dz = vx - px, vy - py, vz - pz
-                X.vals[seen] = math.sqrt(dx * dx + dy * dy + dz * dz)
-                dot = vx * px + vy * py + vz * pz
-            else:
-                X.vals[seen] = math.hypot(vx - px, vy - py)
-                dot = vx * px + vy * py
+            pz = St.prev[r, 2] if three else 0.0
+            X.vals[seen] = norm(vx - px, vy - py, vz - pz, three)  # row_norms of v - v_prev
+            dot = vx * px + vy * py  # (v * v_prev).sum(axis=1)
+            if three:
+                dot += vz * pz
             seen += 1
             if dot < 0.0:
                 reversals += 1
