@@ -8,7 +8,8 @@ and past the end, equal the numpy path's in values and array layouts.
 Every preset's projector, and a 200 m ``dense`` tube, built with the grid in compiled code
 (``projection.COMPILED_CELLS`` lowered to 0) holds the same seed table, to the bit, as
 with the numpy path (the default below that many cells); cells whose nearest coarse
-sample is tied go to the numpy path; the tie test itself flags equidistant samples.
+sample is tied go to the numpy path; the tie test itself flags equidistant samples. The
+grid on numba's threads is the one-thread grid, and threads run on a threadsafe layer only.
 """
 
 from __future__ import annotations
@@ -74,6 +75,58 @@ def test_tied_cells_take_the_numpy_path(monkeypatch: pytest.MonkeyPatch) -> None
     compiled = _build("tello-lab", monkeypatch, 0)
     assert flagged and flagged[0] > 100
     assert numpy_path._seed_table.tobytes() == compiled._seed_table.tobytes()
+
+
+@pytest.mark.parametrize("name", ["tello-lab", "dense 200 m"])
+def test_threaded_grid_is_the_one_thread_grid(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The grid on numba's threads (a row a task) is the one-thread grid to the bit, and
+    both kernels ran (the threaded one only where numba has two threads or more)."""
+    import numba
+
+    ran: list[str] = []
+
+    def logged(name: str) -> Any:
+        real = getattr(seed_grid, name)
+
+        def call(*args: Any) -> None:
+            ran.append(name)
+            real(*args)
+
+        return call
+
+    for kernel in ("_kernel", "_kernel_threads"):
+        monkeypatch.setattr(seed_grid, kernel, logged(kernel))
+    monkeypatch.setattr(seed_grid, "_THREADS_OK", [False])
+    one = _build(name, monkeypatch, 0)
+    monkeypatch.setattr(seed_grid, "_THREADS_OK", [True])
+    threaded = _build(name, monkeypatch, 0)
+    assert _grid(one)[0].tobytes() == _grid(threaded)[0].tobytes()
+    assert ran[0] == "_kernel"
+    assert ran[-1] == ("_kernel_threads" if numba.get_num_threads() > 1 else "_kernel")
+
+
+@pytest.mark.parametrize(
+    ("chosen", "usable"), [("default", True), ("omp", True), ("tbb", True), ("workqueue", False)]
+)
+def test_threads_only_on_a_threadsafe_layer(
+    chosen: str, usable: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The threaded kernel is used on tbb or omp only: numba's workqueue must not be entered
+    by two Python threads at once. "default" is narrowed to the threadsafe layers."""
+    import numba
+    from numba.core import config
+
+    def not_launched() -> str:
+        raise ValueError("Threading layer is not initialized.")
+
+    monkeypatch.setattr(numba, "threading_layer", not_launched)
+    monkeypatch.setattr(config, "THREADING_LAYER", chosen)
+    monkeypatch.setattr(seed_grid, "_THREADS_OK", [])
+    assert seed_grid._threads_usable() is usable
+    assert ("threadsafe" if chosen == "default" else chosen) == config.THREADING_LAYER  # type: ignore[attr-defined]
+    monkeypatch.setattr(numba, "threading_layer", lambda: "workqueue")  # launched by others
+    monkeypatch.setattr(seed_grid, "_THREADS_OK", [])
+    assert seed_grid._threads_usable() is False
 
 
 def test_equidistant_samples_are_flagged() -> None:

@@ -88,24 +88,18 @@ def _horner_table(curve: Curve) -> FloatArray:
     return np.vstack([table.reshape(36, -1), curve.origin[None, :]])
 
 
+Newton = tuple[
+    NDArray[np.bool_], FloatArray, FloatArray, FloatArray, FloatArray
+]  # conv, s, e, d, dd
+
+
 def _taylor(
-    done: NDArray[np.bool_],
-    s: FloatArray,
-    h: FloatArray,
-    e: FloatArray,
-    d: FloatArray,
-    dd: FloatArray,
-) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, FloatArray]:
+    done: NDArray[np.bool_], s: FloatArray, h: FloatArray,
+    e: FloatArray, d: FloatArray, dd: FloatArray,
+) -> Newton:  # fmt: skip
     """Newton's result after its last step h from s: c - p and c' updated by Taylor."""
     half = 0.5 * h
     return done.copy(), s + h, e + (d + half * dd) * h, d + dd * h, dd
-
-
-def _doubles(values: FloatArray) -> array[float]:
-    """``array("d", values.tolist())``, without the list (nor a bytes copy)."""
-    out = array("d")
-    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).data.cast("B"))
-    return out
 
 
 class Projector:
@@ -146,7 +140,7 @@ class Projector:
             inv_cell=float(inv),
             nx=int(nx),
             ny=int(ny),
-            seeds=frozen(np.column_stack([np.frombuffer(a) for a in self._seed_py])),
+            seeds=frozen(self._seeds().reshape(3, -1).T),
             single=frozen(np.frombuffer(self._single_py, dtype=np.uint8), np.bool_),
             samples=frozen(self._samples),
             sample_s=frozen(self._sample_s),
@@ -164,6 +158,16 @@ class Projector:
         """KD-tree of the curve samples (step 4's candidates), built on first use."""
         return cKDTree(self._samples)
 
+    def _seeds(self) -> FloatArray:
+        """(3, ny, nx): the grid's a, b_x, b_y, without the ring (a view)."""
+        return self._seed_table.reshape(5, self._grid[4] + 2, -1)[:3, 1:-1, 1:-1]
+
+    @functools.cached_property
+    def _seed_py(self) -> tuple[array[float], ...]:
+        """``_seeds`` for the scalar path (``array("d", values.tolist())`` without the list),
+        built at its first call (millions of cells)."""
+        return tuple(array("d", np.ascontiguousarray(v).tobytes()) for v in self._seeds())
+
     @functools.cached_property
     def _rows(self) -> list[tuple[float, ...]]:
         """``Curve.rows_py``, read on the scalar path's first call (then a plain attribute)."""
@@ -177,8 +181,7 @@ class Projector:
         lo, hi, _, _ = self.width.bounds(s)
         pts = np.vstack([p, p + lo[:, None] * n, p + hi[:, None] * n])
         margin = self.reach + 0.5
-        x0, y0 = pts.min(axis=0) - margin
-        x1, y1 = pts.max(axis=0) + margin
+        (x0, y0), (x1, y1) = pts.min(axis=0) - margin, pts.max(axis=0) + margin
         cell = min(max(math.sqrt((x1 - x0) * (y1 - y0) / MAX_CELLS), CELL_MIN), CELL_MAX)
         block = max(1, round(BLOCK / cell))
         nx = block * int(math.ceil((x1 - x0) / (cell * block)))
@@ -201,7 +204,6 @@ class Projector:
                 model = self._seed_model(centres)
                 for k, values in enumerate(model):
                     table[k, 1 + r0 : 1 + r0 + len(rows), 1:-1] = values.reshape(len(rows), nx)
-        self._seed_py = tuple(_doubles(table[k, 1:-1, 1:-1]) for k in range(3))
         single = self._single_blocks(x0, y0, cell * block, nx // block, ny // block)
         cells = np.repeat(np.repeat(single, block, axis=0), block, axis=1)
         self._single_py = bytes(cells.astype(np.uint8).ravel())
@@ -256,9 +258,7 @@ class Projector:
         return s_c - np.sum(grad * centres, axis=1), grad[:, 0], grad[:, 1]
 
     # -- vectorized path -----------------------------------------------------------------
-    def _newton(
-        self, xy: FloatArray, s: FloatArray, iters: int
-    ) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, FloatArray]:
+    def _newton(self, xy: FloatArray, s: FloatArray, iters: int) -> Newton:
         """Step 2 for points xy (2, M) from seeds s (M,): converged, s, and c - p, c', c''
         at the root ((2, M) each), bit for bit as ``_solve_one``.
 

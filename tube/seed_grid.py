@@ -27,9 +27,12 @@ numpy path bit for bit.
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange
+from numba.core import config
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
@@ -38,7 +41,9 @@ BUCKET = 0.5  # side of the buckets of the nearest-sample search [m]
 
 
 @njit(cache=True, error_model="numpy")  # IEEE division (inf, nan), as numpy
-def _kernel(
+def _rows(
+    r0: int,
+    r1: int,
     gx: FloatArray,
     gy: FloatArray,
     pts: FloatArray,
@@ -59,12 +64,12 @@ def _kernel(
     out: FloatArray,
     tie: NDArray[np.bool_],
 ) -> None:
-    nx, ny, n = len(gx), len(gy), len(pts)
+    """The cells of the rows r0 <= r < r1 (each cell's numbers depend on that cell alone)."""
+    nx, n = len(gx), len(pts)
     nk = len(knots)
-    near = row_near = k = 0
-    for r in range(ny):
+    near = k = 0  # the first cell's walk starts from the first sample
+    for r in range(r0, r1):
         y = gy[r]
-        near = row_near  # the nearest sample of the row above's first cell
         for c in range(nx):
             x = gx[c]
             # -- the nearest sample: a local minimum along the samples bounds the scan
@@ -101,8 +106,6 @@ def _kernel(
                         elif dj == best:
                             count += 1
             tie[r, c] = count != 1
-            if c == 0:
-                row_near = near
             # -- Newton from the sample's s (Projector._newton, one point)
             s = pts_s[near]
             if c == 0:  # searchsorted(knots, s, "right"): by bisection, then by walks
@@ -184,6 +187,19 @@ def _kernel(
             out[0, r + 1, c + 1] = s - (gxc * x + gyc * y)
             out[1, r + 1, c + 1] = gxc
             out[2, r + 1, c + 1] = gyc
+
+
+@njit(cache=True, error_model="numpy")
+def _kernel(*args: Any) -> None:
+    """Every row, on this thread."""
+    _rows(0, len(args[1]), *args)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def _kernel_threads(*args: Any) -> None:
+    """The rows on numba's threads, a row a task (the same bits as :func:`_kernel`)."""
+    for r in prange(len(args[1])):
+        _rows(r, r + 1, *args)
 
 
 @njit(cache=True, error_model="numpy")
@@ -308,7 +324,7 @@ def seed_models(
     b = Buckets(pts)
     tie = np.zeros((len(gy), len(gx)), dtype=np.bool_)
     step_tol, step_max, fprime_min, iters = settings
-    _kernel(
+    _launch(
         np.ascontiguousarray(gx, dtype=np.float64),
         np.ascontiguousarray(gy, dtype=np.float64),
         pts,
@@ -332,6 +348,38 @@ def seed_models(
     return tie
 
 
+def _launch(*args: Any) -> None:
+    """:func:`_kernel_threads` where numba has more than one thread and a threading layer
+    that several Python threads may enter at once (tbb or omp; numba's own fallback, the
+    workqueue, may not: a Dask worker's threads), else :func:`_kernel`."""
+    if _threads_usable():  # before numba's first launch of its threads, which picks the layer
+        try:
+            if numba.get_num_threads() > 1:
+                _kernel_threads(*args)
+                return
+        except ValueError:  # neither tbb nor omp could be loaded: one thread from now on
+            _THREADS_OK[:] = [False]
+    _kernel(*args)
+
+
+_THREADS_OK: list[bool] = []  # whether the threaded kernel may run, once decided
+
+
+def _threads_usable() -> bool:
+    """Decided at the first call: numba's layer if its threads run already, else its choice
+    narrowed to the threadsafe layers (tbb, omp) unless the user chose one
+    (NUMBA_THREADING_LAYER): the threaded kernel runs on tbb or omp only."""
+    if not _THREADS_OK:
+        try:
+            layer = numba.threading_layer()  # launched already (by other code): the one it has
+        except ValueError:  # not launched yet
+            if config.THREADING_LAYER == "default":  # type: ignore[attr-defined]
+                config.THREADING_LAYER = "threadsafe"  # type: ignore[attr-defined]
+            layer = config.THREADING_LAYER  # type: ignore[attr-defined]
+        _THREADS_OK.append(layer in ("threadsafe", "safe", "tbb", "omp"))
+    return _THREADS_OK[0]
+
+
 if __name__ == "__main__":  # compile (or load) the kernel: `make kernels`
     line = np.linspace(0.0, 1.0, 11)
     flat = np.zeros((37, 3))
@@ -339,3 +387,8 @@ if __name__ == "__main__":  # compile (or load) the kernel: `make kernels`
     seed_models(line, line, np.column_stack([line, line]), line, np.array([0.0]), flat,
                 (1e-7, 0.5, 0.05, 8), grid)  # fmt: skip
     block_runs(line, line, 0.3, np.column_stack([line, line]))
+    args = (line, line, np.column_stack([line, line]), line, np.zeros(1, np.int64),
+            np.zeros(2, np.int64), 0.0, 0.0, 1.0, 1, 1, np.array([0.0]), flat.T.copy(),
+            1e-7, 0.5, 0.05, 8, grid, np.zeros((11, 11), np.bool_))  # fmt: skip
+    _kernel(*args)  # both kernels, whichever seed_models picks here
+    _kernel_threads(*args)
