@@ -19,6 +19,12 @@ export NUMPY_MADVISE_HUGEPAGE := 0
 
 all: test
 
+# Python writes the bytecode of the modules it imports (__pycache__) even where the calling
+# environment says not to: with PYTHONDONTWRITEBYTECODE set (as on the development machines)
+# and the packages installed without bytecode (--no-compile below), every process compiled
+# each module it imported again, about 4 s of each start (scipy, cvxpy, pandas, numba).
+unexport PYTHONDONTWRITEBYTECODE
+
 # --no-compile: no byte-compiling of every installed module (a fresh install took 132 s with it,
 # 46 s without, on the 2-core AMD EPYC; plotly's thousands of files most); Python compiles the
 # modules it imports on first use.
