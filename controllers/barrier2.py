@@ -28,6 +28,7 @@ and kappa are held beyond the tube's ends, so there A' and kappa' are 0).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -73,27 +74,45 @@ def tube_curvature(
     m = len(s)
     a_lo, a_hi = dr[:m] + sig * dmu[:m], dr[m:] + sig * dmu[m:]
     _, _, dmu0, dr0 = tube.width.section(s)
-    a0 = dr0 + sig * dmu0
-    a1 = (a_hi - a_lo) / (2.0 * DS_M)
-    k1 = (kap[m:] - kap[:m]) / (2.0 * DS_M)
     b = np.maximum(1.0 - kappa * lam, DENOM_MIN)
-    tv = (t * v).sum(axis=-1)
-    nv = (n * v).sum(axis=-1)
-    return tv * tv * (a1 / b**2 + a0 * k1 * lam / b**3 + sig * kappa / b) + 2.0 * tv * nv * (
-        a0 * kappa / b**2
-    )
+    tv, nv = (t * v).sum(axis=-1), (n * v).sum(axis=-1)
+    return _hessian_form(tv, nv, dr0 + sig * dmu0, a_lo, a_hi, kap[:m], kap[m:], sig, lam, kappa, b)
 
 
 def tube_curvature_one(tube: Any, fp: Any, vx: float, vy: float) -> float:
-    """:func:`tube_curvature` of one robot from its ``tube.FramePoint`` ``fp`` [m/s^2]."""
-    out = tube_curvature(
-        tube,
-        np.array([fp.s]),
-        np.array([[fp.tx, fp.ty]]),
-        np.array([[fp.nx, fp.ny]]),
-        np.array([fp.lam]),
-        np.array([fp.kappa]),
-        np.array([fp.mu]),
-        np.array([[vx, vy]]),
+    """:func:`tube_curvature` of one robot from its ``tube.FramePoint`` ``fp`` [m/s^2], in
+    plain floats (the per-robot path: ``Width.section_one``, ``Curve.eval_one``); the same
+    terms as the array path, to round-off (tested)."""
+    s, lam, kappa = fp.s, fp.lam, fp.kappa
+    sig = 1.0 if lam - fp.mu >= 0.0 else -1.0
+    section = tube.width.section_one
+    _, _, dmu_lo, dr_lo = section(s - DS_M)
+    _, _, dmu_hi, dr_hi = section(s + DS_M)
+    _, _, dmu0, dr0 = section(s)
+    k_lo, k_hi = _kappa_one(tube.curve, s - DS_M), _kappa_one(tube.curve, s + DS_M)
+    b = max(1.0 - kappa * lam, DENOM_MIN)
+    tv, nv = fp.tx * vx + fp.ty * vy, fp.nx * vx + fp.ny * vy
+    a_lo, a_hi = dr_lo + sig * dmu_lo, dr_hi + sig * dmu_hi
+    return float(
+        _hessian_form(tv, nv, dr0 + sig * dmu0, a_lo, a_hi, k_lo, k_hi, sig, lam, kappa, b)
     )
-    return float(out[0])
+
+
+def _kappa_one(curve: Any, s: float) -> float:
+    """``Curve.kappa`` at one s, plain floats (0 on the straight extensions)."""
+    _, _, dx, dy, ddx, ddy = curve.eval_one(s)
+    speed = math.hypot(dx, dy)
+    return (dx * ddy - dy * ddx) / math.pow(speed, 3.0)  # as Curve.frame
+
+
+def _hessian_form(
+    tv: Any, nv: Any, a0: Any, a_lo: Any, a_hi: Any, k_lo: Any, k_hi: Any,
+    sig: Any, lam: Any, kappa: Any, b: Any,
+) -> Any:  # fmt: skip
+    """v^T Hess v (module docstring) from t.v, n.v, A at s and s -+ DS_M, kappa at s -+ DS_M,
+    sigma, lam, kappa and B (floats, or arrays of one shape)."""
+    a1 = (a_hi - a_lo) / (2.0 * DS_M)
+    k1 = (k_hi - k_lo) / (2.0 * DS_M)
+    return tv * tv * (a1 / b**2 + a0 * k1 * lam / b**3 + sig * kappa / b) + 2.0 * tv * nv * (
+        a0 * kappa / b**2
+    )

@@ -19,7 +19,7 @@ from bench.errors import UsageError
 from bench.sim import robots, runner, scenarios
 from bench.sim.robots import RobotModel
 from controllers import ControllerError
-from controllers.barrier2 import pair_terms, tube_curvature
+from controllers.barrier2 import pair_terms, tube_curvature, tube_curvature_one
 from controllers.cbf_order2 import brake
 
 cp = pytest.importorskip("cvxpy")
@@ -233,6 +233,26 @@ def test_tube_barrier_derivatives_along_a_trajectory(scenario):
     np.testing.assert_allclose(h_ddot[ok], h_ddot_fd[ok], atol=2e-3, rtol=1e-3)
     # and the curvature term itself is not trivially zero where the tube bends or narrows
     assert np.abs(curv[ok]).max() > 1e-2
+
+
+@pytest.mark.parametrize("scenario", ["paper-sine", "squeeze", "gazebo-waypoints", "tello-lab"])
+def test_one_robot_curvature_is_the_array_path_s(scenario):
+    """``tube_curvature_one`` (plain floats: ``section_one``, ``eval_one``) gives the array
+    path's v^T Hess v to round-off, at robots inside, near the walls and past the ends."""
+    sc = scenarios.get(scenario)
+    rng = np.random.default_rng(8)
+    length = sc.tube.curve.length
+    s = np.concatenate([rng.uniform(0.0, length, 40), [-0.5, 1e-5, length - 1e-5, length + 0.5]])
+    mu, r, _, _ = sc.tube.width.section(s)
+    p = sc.tube.point_at(s, mu + rng.uniform(-0.95, 0.95, len(s)) * r)
+    v = rng.normal(scale=2.0, size=p.shape)
+    f = sc.tube.project(p)
+    want = tube_curvature(sc.tube, f.s, f.t, f.n, f.lam, f.kappa, f.mu, v)
+    got = [
+        tube_curvature_one(sc.tube, sc.tube.project_one(*q), *w) for q, w in zip(p, v, strict=True)
+    ]
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    assert np.abs(want).max() > 1e-2  # the tube bends or narrows somewhere
 
 
 def test_pair_barrier_derivatives_along_a_trajectory():
