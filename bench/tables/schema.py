@@ -312,28 +312,53 @@ def normalize(df: pd.DataFrame, table: Table) -> pd.DataFrame:
     Settings columns that ``df`` lacks are filled with :func:`unknown_settings`, and the
     columns of ``table.fill`` with their value (files written before the column existed).
     """
-    known = {**unknown_settings(table), **dict(table.fill)}
-    fill = {c: v for c, v in known.items() if c not in df.columns}
+    fill = {c: v for c, v in filled(table).items() if c not in df.columns}
     if fill:
         df = df.assign(**fill)
-    missing = [c for c in table.columns if c not in df.columns]
+    check_columns(list(df.columns), table)
+    out = {  # built apart and framed once (inserting is slow)
+        col: normal_column(
+            df[col].tolist(), lambda c=col: df[c], dtype, f"{table.name} column {col!r}"
+        )
+        for col, dtype in table.columns.items()
+    }
+    return framed(out, table)
+
+
+def filled(table: Table) -> dict[str, Any]:
+    """The value of each column a frame may lack (:func:`normalize`)."""
+    return {**unknown_settings(table), **dict(table.fill)}
+
+
+def check_columns(columns: Sequence[str], table: Table) -> None:
+    """SchemaError unless ``columns`` are the table's (in any order)."""
+    missing = [c for c in table.columns if c not in columns]
     if missing:
         raise SchemaError(f"{table.name} table lacks columns: {', '.join(missing)}")
-    extra = [c for c in df.columns if c not in table.columns]
+    extra = [c for c in columns if c not in table.columns]
     if extra:
         raise SchemaError(f"{table.name} table has unknown columns: {', '.join(extra)}")
-    out: dict[str, Any] = {}  # built apart and framed once (inserting is slow)
-    for col, dtype in table.columns.items():
-        s = df[col]
+
+
+def normal_column(values: list[Any], series: Any, dtype: str, where: str) -> Any:
+    """One column's ``values`` in ``dtype`` (a list of str, or an array); pandas converts
+    what is not plain scalars, from ``series()``; SchemaError names ``where``."""
+    try:
+        return plain_column(values, dtype, NA)
+    except (ValueError, TypeError, OverflowError):  # not plain scalars: pandas converts
         try:
-            out[col] = plain_column(s.tolist(), dtype, NA)
-        except (ValueError, TypeError, OverflowError):  # not plain scalars: pandas converts
-            try:
-                out[col] = pandas_column(s, dtype, NA).to_numpy()
-            except (ValueError, TypeError) as exc:
-                raise SchemaError(f"{table.name} column {col!r} is not {dtype}: {exc}") from exc
+            return pandas_column(series(), dtype, NA).to_numpy()
+        except (ValueError, TypeError) as exc:
+            raise SchemaError(f"{where} is not {dtype}: {exc}") from exc
+
+
+def framed(columns: dict[str, Any], table: Table) -> pd.DataFrame:
+    """The frame of normalized columns (:func:`normal_column`), in their order."""
     return pd.DataFrame(
-        {c: pd.array(v, dtype="str") if table.columns[c] == "str" else v for c, v in out.items()}
+        {
+            c: pd.array(v, dtype="str") if table.columns[c] == "str" else v
+            for c, v in columns.items()
+        }
     )
 
 
@@ -358,17 +383,20 @@ def key_strings(df: pd.DataFrame, columns: tuple[str, ...]) -> list[str]:
     """Stable text form of each row's key (floats by repr, so 5.0 and 5 match;
     :data:`OPTIONAL_KEY` columns only where not NA). Built from plain lists: a sweep
     calls it on every cell's few rows, where pandas' per-column string work is slow."""
+    return key_texts([(c, df[c].tolist(), pd.api.types.is_float_dtype(df[c])) for c in columns])
+
+
+def key_texts(columns: Sequence[tuple[str, list[Any], bool]]) -> list[str]:
+    """:func:`key_strings` of (name, values, whether floats) per key column."""
     parts: list[list[str]] = []
-    for col in columns:
-        s = df[col]
-        values = s.tolist()
+    for col, values, floats in columns:
         if col in OPTIONAL_KEY and parts:  # joined below with "|": on the previous part
             parts[-1] = [
                 p if str(v) == NA else f"{p}|{col}={v}"
                 for p, v in zip(parts[-1], values, strict=True)
             ]
             continue
-        if pd.api.types.is_float_dtype(s):
+        if floats:
             parts.append(["nan" if pd.isna(x) else repr(float(x)) for x in values])
         else:
             parts.append([str(v) for v in values])

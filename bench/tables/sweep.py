@@ -42,11 +42,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-import pandas as pd
-
 from bench.environment import cores_available
 from bench.errors import UsageError
 from bench.tables import resume, schema
+from bench.tables.records import Records, records
 from bench.tables.schema import NA, Table
 from bench.tables.settings import to_columns
 from bench.tables.sweep_files import CellFailure, ErrorLog, TableAppender, remove_stale_temps
@@ -431,13 +430,13 @@ def _merge(
 
 def _check_rows(
     rows: list[dict[str, Any]], key: dict[str, Any], text: str, table: Table
-) -> pd.DataFrame:
-    """The rows of a cell as a table frame (``schema.normalize``d); every row must carry the
-    cell's key, or resume would redo it forever."""
+) -> Records:
+    """The rows of a cell normalized to the table's columns (``bench.tables.records``);
+    every row must carry the cell's key, or resume would redo it forever."""
     if not rows:
         raise ValueError("the worker returned no rows for the cell")
-    df = schema.normalize(pd.DataFrame(rows), table)
-    bad = [k for k in schema.key_strings(df, table.cell_key) if k != text]
+    df = records(rows, table)
+    bad = [k for k in df.key_texts(table.cell_key) if k != text]
     if bad:
         raise ValueError(f"the worker returned rows of another cell: {bad[0]} (cell: {text})")
     return df

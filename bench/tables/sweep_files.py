@@ -18,6 +18,8 @@ import pandas as pd
 from bench import files
 from bench.environment import utc_timestamp
 from bench.tables import schema, table_file
+from bench.tables.records import Records, records
+from bench.tables.records import frame as frame_records
 from bench.tables.schema import Table
 
 
@@ -72,7 +74,7 @@ class TableAppender:
         self.write_every_s = write_every_s
         self._frame: pd.DataFrame | None = None
         self._keys: list[str] = []
-        self._pending: list[tuple[pd.DataFrame, list[str]]] = []  # appended, not yet merged
+        self._pending: list[tuple[pd.DataFrame | Records, list[str]]] = []  # not yet merged
         self._unwritten = False
         self._written_at = -math.inf
 
@@ -85,19 +87,18 @@ class TableAppender:
             self._frame = self.table.empty()
         self._keys = schema.key_strings(self._frame, self.table.row_key) if len(self._frame) else []
 
-    def append(self, rows: Sequence[dict[str, Any]] | pd.DataFrame) -> None:
-        """Add ``rows`` (dicts, or a frame ``schema.normalize`` made; a row whose row key
-        is there replaces the old one) and rewrite the file (``write_every_s``). The rows
-        are merged into the table (sorted) only when it is written or asked for
-        (:meth:`frame`): merging and sorting the whole table at every cell of a sweep of
-        short cells cost more than the cells."""
+    def append(self, rows: Sequence[dict[str, Any]] | pd.DataFrame | Records) -> None:
+        """Add ``rows`` (dicts, :class:`Records`, or a frame ``schema.normalize`` made; a
+        row whose row key is there replaces the old one) and rewrite the file
+        (``write_every_s``). The rows are merged into the table (sorted, the records framed
+        together) only when it is written or asked for (:meth:`frame`): merging and
+        sorting the whole table at every cell of a sweep of short cells cost more than the
+        cells."""
         self._load()
-        new = (
-            rows
-            if isinstance(rows, pd.DataFrame)
-            else schema.normalize(pd.DataFrame(list(rows)), self.table)
-        )
-        if len(new):
+        new = rows if isinstance(rows, pd.DataFrame | Records) else records(rows, self.table)
+        if isinstance(new, Records) and new.n:
+            self._pending.append((new, new.key_texts(self.table.row_key)))
+        elif isinstance(new, pd.DataFrame) and len(new):
             self._pending.append((new, schema.key_strings(new, self.table.row_key)))
         self._unwritten = True
         if time.monotonic() - self._written_at >= self.write_every_s:
@@ -114,7 +115,16 @@ class TableAppender:
     def _merge_pending(self) -> None:
         """Merge the appended frames in order (a row key given again: its last row)."""
         assert self._frame is not None
-        frames = [self._frame, *(f for f, _ in self._pending)]
+        frames, run = [self._frame], []  # each run of records framed as one
+        for rows, _ in [*self._pending, (None, [])]:
+            if isinstance(rows, Records):
+                run.append(rows)
+                continue
+            if run:
+                frames.append(frame_records(run, self.table))
+                run = []
+            if rows is not None:
+                frames.append(rows)
         keys = self._keys + [k for _, ks in self._pending for k in ks]
         self._pending = []
         last = {k: i for i, k in enumerate(keys)}
