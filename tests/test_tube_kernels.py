@@ -65,7 +65,7 @@ def test_tied_cells_take_the_numpy_path(monkeypatch: pytest.MonkeyPatch) -> None
         tie = real(*args)
         out = args[-1]
         rng = np.random.default_rng(3)
-        pick = rng.random(tie.shape) < 0.05
+        pick = (rng.random(tie.shape) < 0.05) & args[2]  # seeded cells (args[2]) only
         out[:3, 1:-1, 1:-1][:, pick] = np.nan  # what the fix-up must overwrite
         flagged.append(int(pick.sum()))
         return tie | pick
@@ -136,9 +136,11 @@ def test_equidistant_samples_are_flagged() -> None:
     out = np.zeros((3, 3, 5))
     table = np.zeros((37, 3))
     table[24, :] = table[32, :] = 1.0  # c(s) = (s, 0): the curve along x
+    everywhere = np.ones((1, 3), dtype=bool)
     tie = seed_grid.seed_models(
-        gx, gy, pts, np.arange(3.0), np.array([0.0, 2.0]), table, (1e-7, 0.5, 0.05, 8), out
-    )
+        gx, gy, everywhere, pts, np.arange(3.0), np.array([0.0, 2.0]), table,
+        (1e-7, 0.5, 0.05, 8), out,
+    )  # fmt: skip
     assert tie.tolist() == [[True, False, True]]
 
 
@@ -146,7 +148,7 @@ def test_bad_output_array_is_rejected() -> None:
     line = np.linspace(0.0, 1.0, 4)
     with pytest.raises(ValueError, match="out has shape"):
         seed_grid.seed_models(
-            line, line, np.column_stack([line, line]), line, np.array([0.0]),
+            line, line, np.ones((4, 4), bool), np.column_stack([line, line]), line, np.array([0.0]),
             np.zeros((37, 3)), (1e-7, 0.5, 0.05, 8), np.zeros((3, 4, 4)),
         )  # fmt: skip
 
@@ -194,7 +196,7 @@ def test_compiled_near_table_is_numpy_s(name: str, monkeypatch: pytest.MonkeyPat
     assert a._pieces.tobytes() == b._pieces.tobytes()
     assert a._near_table.shape == b._near_table.shape
     assert a._near_table.tobytes() == b._near_table.tobytes()
-    # both the transpose of (2K, 25) rows, the layout distance_near gathers without a copy
+    # both the transpose of (2K, 9) rows, the layout distance_near gathers without a copy
     assert a._near_table.T.flags.c_contiguous and b._near_table.T.flags.c_contiguous
     assert a._bend_levels.tobytes() == b._bend_levels.tobytes()
     assert "_tree" not in b.__dict__  # not built yet

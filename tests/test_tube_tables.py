@@ -35,7 +35,7 @@ def test_tables_are_built_once_and_read_only() -> None:
     n_cells = proj.nx * proj.ny
     assert proj.seeds.shape == (n_cells, 3) and proj.single.shape == (n_cells,)
     assert proj.samples.shape == (len(proj.sample_s), 2)
-    assert proj.curve.rows.shape[1] == 33 and walls.pieces.shape[0] == 25
+    assert proj.curve.rows.shape[1] == 33 and walls.pieces.shape[0] == 9
     k = walls.pieces.shape[1] // 2
     assert walls.clean.shape == (k,) and walls.start.shape == (k - 1,)
 

@@ -39,6 +39,16 @@ def _feed(h: Any, value: Any) -> None:
         h.update(repr(value).encode())
 
 
+def recorded_near_layout(table: np.ndarray) -> np.ndarray:
+    """The walls' near table (9, 2K) in the layout the digests were recorded from (25, 2K):
+    per piece 4 Horner levels (u^3 first) x (w, w', w'') x (x, y), then s_j, the derivative
+    levels being 3 b3, 2 b2 and 6 b3 (as that table held them: the same products) or 0."""
+    b3, b2, b1, b0, s = table[0:2], table[2:4], table[4:6], table[6:8], table[8:9]
+    zero = np.zeros_like(b3)
+    levels = [(b3, zero, zero), (b2, 3.0 * b3, zero), (b1, 2.0 * b2, 6.0 * b3), (b0, b1, 2.0 * b2)]
+    return np.vstack([part for level in levels for part in level] + [s])
+
+
 def parts(tube: Tube, queries: int = 4000) -> dict[str, str]:
     """The digest of each part (tables, build arrays, queries), by name."""
     out: dict[str, str] = {}
@@ -52,7 +62,10 @@ def parts(tube: Tube, queries: int = 4000) -> dict[str, str]:
     proj, walls, curve = tube._projector, tube.walls, tube.curve
     tables = tube.tables()
     digest("tables.projection", tables.projection)
-    digest("tables.walls", tables.walls)
+    digest(
+        "tables.walls",
+        dataclasses.replace(tables.walls, pieces=recorded_near_layout(tables.walls.pieces)),
+    )
     digest(
         "projector",
         proj._seed_table,
@@ -76,7 +89,7 @@ def parts(tube: Tube, queries: int = 4000) -> dict[str, str]:
         walls._sides,
         walls._lo,
         walls._hi,
-        walls._near_table,
+        recorded_near_layout(walls._near_table),
         walls._near_start,
         walls._near_clean,
         walls._bend_levels,

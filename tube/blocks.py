@@ -7,11 +7,17 @@ of the blocks and the samples in C (no Python list per block), a chunk of blocks
 time; the same pairs as query_ball_point's. On a large grid a compiled bucket scan
 (``tube.seed_grid.block_runs``) counts them, and a block with a sample within a relative
 1e-9 of the radius is left to the KD-trees.
+
+A block is *seedless* when no point of it can keep a root Newton found from its seed
+(step 3 keeps one only with |lam| <= reach): no sample lies within the radius (reach +
+SAMPLE_DS + the block's half diagonal) and neither straight extension beyond the
+samples passes within it, so every point of the block is farther than reach from the
+whole curve. Its cells' seed models are not computed (METHODS.md 2.3).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +29,13 @@ Runs = tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]
 BLOCK_CHUNK = 1 << 14  # blocks per KD-tree of the single-block search
 
 
+class BlockFlags(NamedTuple):
+    """Per block of the seed grid, (by, bx) bool each (module docstring)."""
+
+    single: NDArray[np.bool_]
+    seedless: NDArray[np.bool_]
+
+
 def single_blocks(
     grid: tuple[float, float, float, int, int],
     radius: float,
@@ -31,10 +44,13 @@ def single_blocks(
     kappa: FloatArray,
     tree: cKDTree,
     kernel: Any = None,
-) -> NDArray[np.bool_]:
-    """(by, bx) bool for the blocks of ``grid`` = (x0, y0, size, bx, by) [m]: the samples
-    (n, 2) within ``radius`` [m] of the block's centre are one run and |kappa| (n,) reach
-    < 1 over it. ``tree``: the samples' KD-tree; ``kernel``: ``tube.seed_grid`` or None."""
+) -> BlockFlags:
+    """The flags of the blocks of ``grid`` = (x0, y0, size, bx, by) [m]. single: the
+    samples (n, 2) within ``radius`` [m] of the block's centre are one run and |kappa|
+    (n,) reach < 1 over it; seedless: none is, and neither straight extension beyond the
+    first and last sample (the curve's, from the first two and last two samples) passes
+    within ``radius``. ``tree``: the samples' KD-tree; ``kernel``: ``tube.seed_grid`` or
+    None."""
     x0, y0, size, bx, by = grid
     centres = np.column_stack(
         [
@@ -64,7 +80,21 @@ def single_blocks(
             for i in np.flatnonzero(~bad).tolist():
                 bad[i] = float(kappa[lo[i] : hi[i] + 1].max()) * reach >= 1.0
         out[some[bad]] = False
-    return out.reshape(by, bx)
+    seedless = (count == 0) & _beyond_rays(centres, samples, radius)
+    return BlockFlags(out.reshape(by, bx), seedless.reshape(by, bx))
+
+
+def _beyond_rays(centres: FloatArray, samples: FloatArray, radius: float) -> NDArray[np.bool_]:
+    """(B,) bool: the centre (B, 2) lies farther than ``radius`` [m] (less a relative 1e-9)
+    from both rays that continue the samples (n, 2) straight beyond their ends."""
+    far = np.ones(len(centres), dtype=bool)
+    for end, before in ((samples[0], samples[1]), (samples[-1], samples[-2])):
+        direction = (end - before) / np.hypot(*(end - before))
+        rel = centres - end
+        along = np.maximum(rel @ direction, 0.0)
+        gap = np.hypot(rel[:, 0] - along * direction[0], rel[:, 1] - along * direction[1])
+        far &= gap > radius * (1.0 + 1e-9)
+    return far
 
 
 def block_pairs(centres: FloatArray, radius: float, tree: cKDTree) -> Runs:

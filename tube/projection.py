@@ -191,21 +191,21 @@ class Projector:
         gy = y0 + (np.arange(ny) + 0.5) * cell
         # The cells for the vectorized path, framed by a ring of off-grid cells (seed 0, never
         # kept): rows a, b_x, b_y, and the step-3 limits d_t >= d_min, |lam| <= lam_max. The
-        # seed models are written into it chunk by chunk (no full-grid temporaries).
+        # seed models are written chunk by chunk; a seedless block's cells keep seed 0.
         table = np.zeros((5, ny + 2, nx + 2))
         table[3], table[4] = np.inf, -1.0
+        flags = self._block_flags((x0, y0, cell * block, nx // block, ny // block))
+        seeded = ~np.repeat(np.repeat(flags.seedless, block, axis=0), block, axis=1)
         if nx * ny >= COMPILED_CELLS and _compiled_seed_grid() is not None:
-            self._seed_grid_compiled(gx, gy, table)
+            self._seed_grid_compiled(gx, gy, seeded, table)
         else:
             rows_per_chunk = max(1, SEED_CHUNK // nx)
-            for r0 in range(0, ny, rows_per_chunk):  # the cells row by row, in chunks
-                rows = gy[r0 : r0 + rows_per_chunk]
-                centres = np.column_stack([np.tile(gx, len(rows)), np.repeat(rows, nx)])
-                model = self._seed_model(centres)
+            for r0 in range(0, ny, rows_per_chunk):  # the seeded cells row by row, in chunks
+                rows, cols = np.nonzero(seeded[r0 : r0 + rows_per_chunk])
+                model = self._seed_model(np.column_stack([gx[cols], gy[r0 + rows]]))
                 for k, values in enumerate(model):
-                    table[k, 1 + r0 : 1 + r0 + len(rows), 1:-1] = values.reshape(len(rows), nx)
-        single = self._single_blocks(x0, y0, cell * block, nx // block, ny // block)
-        cells = np.repeat(np.repeat(single, block, axis=0), block, axis=1)
+                    table[k, 1 + r0 + rows, 1 + cols] = values
+        cells = np.repeat(np.repeat(flags.single, block, axis=0), block, axis=1)
         self._single_py = bytes(cells.astype(np.uint8).ravel())
         table[3, 1:-1, 1:-1] = 0.0
         table[4, 1:-1, 1:-1] = np.where(cells, self.reach, -1.0)
@@ -213,13 +213,15 @@ class Projector:
         self._grid_origin = np.array([[x0], [y0]])
         self._grid_last = np.array([[nx], [ny]], dtype=float)  # floor(g) clipped to [-1, n]
 
-    def _seed_grid_compiled(self, gx: FloatArray, gy: FloatArray, table: FloatArray) -> None:
-        """The seed models of the cells gx x gy into ``table`` by ``tube.seed_grid`` (the
-        same bits as ``_seed_model``, which takes the cells whose nearest sample is tied)."""
+    def _seed_grid_compiled(
+        self, gx: FloatArray, gy: FloatArray, seeded: NDArray[np.bool_], table: FloatArray
+    ) -> None:
+        """The seed models of the ``seeded`` cells (ny, nx) of gx x gy into ``table`` by
+        ``tube.seed_grid`` (``_seed_model``'s bits; it takes the cells of a tied sample)."""
         settings = (STEP_TOL, STEP_MAX, FPRIME_MIN, FALLBACK_ITER)
         samples, sample_s = self._samples[::SEED_STRIDE], self._sample_s[::SEED_STRIDE]
         tie = _compiled_seed_grid().seed_models(
-            gx, gy, samples, sample_s, self._knots, self._table, settings, table
+            gx, gy, seeded, samples, sample_s, self._knots, self._table, settings, table
         )
         rows, cols = np.nonzero(tie)
         if rows.size:
@@ -227,15 +229,13 @@ class Projector:
             for k, values in enumerate(model):
                 table[k, 1 + rows, 1 + cols] = values
 
-    def _single_blocks(self, x0: float, y0: float, size: float, bx: int, by: int) -> NDArray:
-        """(by, bx) bool: the samples near each block form one run with max|kappa| reach < 1
-        (``tube.blocks``; on a large grid its runs counted by ``tube.seed_grid``)."""
-        cells = self._grid[3] * self._grid[4]
-        kernel = _compiled_seed_grid() if cells >= COMPILED_CELLS else None
-        radius = self.reach + SAMPLE_DS + size * math.sqrt(0.5)
+    def _block_flags(self, grid: tuple[float, float, float, int, int]) -> blocks.BlockFlags:
+        """``tube.blocks``' flags of the blocks of grid (x0, y0, size, bx, by) [m]."""
+        kernel = _compiled_seed_grid() if self._grid[3] * self._grid[4] >= COMPILED_CELLS else None
+        radius = self.reach + SAMPLE_DS + grid[2] * math.sqrt(0.5)
         kappa = np.abs(self.curve.kappa(self._sample_s))
         return blocks.single_blocks(
-            (x0, y0, size, bx, by), radius, self.reach, self._samples, kappa, self._tree, kernel
+            grid, radius, self.reach, self._samples, kappa, self._tree, kernel
         )
 
     def _seed_model(self, centres: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:

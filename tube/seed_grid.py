@@ -46,6 +46,7 @@ def _rows(
     r1: int,
     gx: FloatArray,
     gy: FloatArray,
+    seeded: NDArray[np.bool_],
     pts: FloatArray,
     pts_s: FloatArray,
     order: NDArray[np.int64],
@@ -64,13 +65,18 @@ def _rows(
     out: FloatArray,
     tie: NDArray[np.bool_],
 ) -> None:
-    """The cells of the rows r0 <= r < r1 (each cell's numbers depend on that cell alone)."""
+    """The seeded cells of the rows r0 <= r < r1 (each cell's numbers depend on that cell
+    alone); the others are left as they are."""
     nx, n = len(gx), len(pts)
     nk = len(knots)
     near = k = 0  # the first cell's walk starts from the first sample
     for r in range(r0, r1):
         y = gy[r]
+        fresh = True  # the knot index is found by bisection at the next seeded cell
         for c in range(nx):
+            if not seeded[r, c]:
+                fresh = True
+                continue
             x = gx[c]
             # -- the nearest sample: a local minimum along the samples bounds the scan
             ux = x - pts[near, 0]
@@ -108,7 +114,7 @@ def _rows(
             tie[r, c] = count != 1
             # -- Newton from the sample's s (Projector._newton, one point)
             s = pts_s[near]
-            if c == 0:  # searchsorted(knots, s, "right"): by bisection, then by walks
+            if fresh:  # searchsorted(knots, s, "right"): by bisection, then by walks
                 lo, hi = 0, nk
                 while lo < hi:
                     mid = (lo + hi) // 2
@@ -116,7 +122,7 @@ def _rows(
                         lo = mid + 1
                     else:
                         hi = mid
-                k = lo
+                k, fresh = lo, False
             for it in range(iters):
                 while k < nk and knots[k] <= s:  # searchsorted(knots, s, "right")
                     k += 1
@@ -303,6 +309,7 @@ class Buckets:
 def seed_models(
     gx: FloatArray,
     gy: FloatArray,
+    seeded: NDArray[np.bool_],
     pts: FloatArray,
     pts_s: FloatArray,
     knots: FloatArray,
@@ -310,8 +317,9 @@ def seed_models(
     settings: tuple[float, float, float, int],
     out: FloatArray,
 ) -> NDArray[np.bool_]:
-    """The models a, b_x, b_y of the cells with centres gx (nx,) x gy (ny,), written to
-    ``out[0:3, 1 + row, 1 + column]`` (out: (>= 3, ny + 2, nx + 2), C order), seeded from
+    """The models a, b_x, b_y of the ``seeded`` cells (ny, nx) of the cells with centres
+    gx (nx,) x gy (ny,), written to ``out[0:3, 1 + row, 1 + column]`` (out: (>= 3, ny + 2,
+    nx + 2), C order; the other cells left as they are), seeded from
     the nearest of the samples pts (n, 2) at arc lengths pts_s (n,) [m], with Newton on the
     fused Horner table (37, N + 2) of the pieces after ``knots``. Returns the cells (ny, nx)
     whose nearest sample is tied: their models are for the caller to compute.
@@ -327,6 +335,7 @@ def seed_models(
     _launch(
         np.ascontiguousarray(gx, dtype=np.float64),
         np.ascontiguousarray(gy, dtype=np.float64),
+        np.ascontiguousarray(seeded, dtype=np.bool_),
         pts,
         np.ascontiguousarray(pts_s, dtype=np.float64),
         b.order,
@@ -384,10 +393,11 @@ if __name__ == "__main__":  # compile (or load) the kernel: `make kernels`
     line = np.linspace(0.0, 1.0, 11)
     flat = np.zeros((37, 3))
     grid = np.zeros((3, 13, 13))
-    seed_models(line, line, np.column_stack([line, line]), line, np.array([0.0]), flat,
-                (1e-7, 0.5, 0.05, 8), grid)  # fmt: skip
+    everywhere = np.ones((11, 11), np.bool_)
+    seed_models(line, line, everywhere, np.column_stack([line, line]), line, np.array([0.0]),
+                flat, (1e-7, 0.5, 0.05, 8), grid)  # fmt: skip
     block_runs(line, line, 0.3, np.column_stack([line, line]))
-    args = (line, line, np.column_stack([line, line]), line, np.zeros(1, np.int64),
+    args = (line, line, everywhere, np.column_stack([line, line]), line, np.zeros(1, np.int64),
             np.zeros(2, np.int64), 0.0, 0.0, 1.0, 1, 1, np.array([0.0]), flat.T.copy(),
             1e-7, 0.5, 0.05, 8, grid, np.zeros((11, 11), np.bool_))  # fmt: skip
     _kernel(*args)  # both kernels, whichever seed_models picks here

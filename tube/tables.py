@@ -115,9 +115,9 @@ class ProjectionTable:
 class WallTable:
     """The wall search from a foot point (``Walls.distance_near``) as data.
 
-    pieces (25, 2K): per non-empty cubic piece (the lam_min wall's K, then the lam_max
-    wall's), 4 Horner levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y) in
-    u = s - s_j, then its start s_j [m]; start (K - 1,): the pieces' starts but the first
+    pieces (9, 2K): per non-empty cubic piece (the lam_min wall's K, then the lam_max
+    wall's), its coefficients in u = s - s_j [m], b3x b3y b2x b2y b1x b1y b0x b0y (u^3
+    first), then its start s_j [m]; start (K - 1,): the pieces' starts but the first
     (piece k holds start[k - 1] <= s < start[k], both ends open); clean (K,): pieces that
     may be certified. The certificate: tilt G, kappa_max [1/m], stretch_min, speed_max,
     the window radii bend_radii [m] and bend_levels ((len(bend_radii) + 1) x 2K bend

@@ -63,6 +63,7 @@ NEAR_STEP = 1.0  # largest step [m]
 NEAR_SLACK = WALL_DS  # room for the cubic pieces' error in the certificate's window [m]
 NEAR_LEVELS = 16  # window radii NEAR_SLACK 2^j of the local convexity bound, to ~800 m
 _FAR = 1e30  # the distance of a wall whose search did not converge [m]
+NEAR_ROW = 9  # a piece of the near table: b3x b3y b2x b2y b1x b1y b0x b0y, s_j
 
 
 def _range_max(values: FloatArray, first: NDArray[np.intp], last: NDArray[np.intp]) -> FloatArray:
@@ -115,25 +116,36 @@ def _compiled_near(pieces: int) -> Any:
 def _near_table(
     pieces: FloatArray, h: FloatArray, s: FloatArray, both: NDArray[np.intp]
 ) -> FloatArray:
-    """The table of ``distance_near`` for the pieces ``both``: (25, 2K), per piece 4 Horner
-    levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y), then its start s_j [m]; the
-    transpose of a (2K, 25) array, whose rows ``distance_near`` gathers."""
+    """The table of ``distance_near`` for the pieces ``both``: (NEAR_ROW, 2K), per piece
+    the cubic in u = s - s_j [m], b3 b2 b1 b0 (u^3 first; x, y each), then its start s_j
+    [m]; the transpose of a (2K, NEAR_ROW) array, whose rows ``distance_near`` gathers."""
     rows = np.ascontiguousarray(pieces[both].T)  # (8, 2K): a3x a3y ... a0x a0y
     a3, a2, a1, a0 = (rows[2 * i : 2 * i + 2] for i in range(4))
-    zero, hb = np.zeros_like(a3), h[both]
+    hb = h[both]
     b3, b2, b1 = a3 / hb**3, a2 / hb**2, a1 / hb  # in u = s - s_j [m] instead of tau
-    horner = [  # (w, w', w'') per Horner level, u^3 first
-        (b3, zero, zero),
-        (b2, 3.0 * b3, zero),
-        (b1, 2.0 * b2, 6.0 * b3),
-        (a0, b1, 2.0 * b2),
-    ]
-    table = np.empty((len(both), 25))  # a piece's entries in one row: fast gathers
-    for level, parts in enumerate(horner):
-        for j, part in enumerate(parts):
-            table[:, 6 * level + 2 * j : 6 * level + 2 * j + 2] = part.T
-    table[:, 24] = s[both]
-    return table.T  # (25, 2K), a view of the rows, as ``walls_kernel.near_table`` gives it
+    table = np.empty((len(both), NEAR_ROW))  # a piece's entries in one row: fast gathers
+    for level, part in enumerate((b3, b2, b1, a0)):
+        table[:, 2 * level : 2 * level + 2] = part.T
+    table[:, 8] = s[both]
+    return table.T  # (NEAR_ROW, 2K), a view of the rows, as ``walls_kernel.near_table``
+
+
+def _horner(b: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """w, w' and w'' of the cubics b (4 levels b3 b2 b1 b0, then any shape) at u [m], in the
+    operations and order of the compiled search (``controllers.compiled.walls``)."""
+    w = b[0] * u
+    w += b[1]
+    w *= u
+    w += b[2]
+    w *= u
+    w += b[3]
+    d = (3.0 * b[0]) * u
+    d += 2.0 * b[1]
+    d *= u
+    d += b[2]
+    dd = (6.0 * b[0]) * u
+    dd += 2.0 * b[1]
+    return w, d, dd
 
 
 class Walls:
@@ -321,17 +333,11 @@ class Walls:
         sw = s[None, :]  # (wall, point): both walls from s, then apart
         for it in range(NEAR_ITER):
             cols = np.searchsorted(start, sw, "right") + wall  # (wall, point) pieces
-            # the pieces' rows (the table is the transpose of its (2K, 25) rows: a gather
-            # along its own axis 1 would first copy all of it), as (25, wall, point)
+            # the pieces' rows (the table is the transpose of its (2K, NEAR_ROW) rows: a
+            # gather along its own axis 1 would first copy all of it), as (9, wall, point)
             c = np.moveaxis(np.take(table.T, cols, axis=0), -1, 0)
-            u = sw - c[24]
-            coef = c[:24].reshape(4, 6, 2, m)
-            acc = coef[0] * u
-            for level in (1, 2, 3):
-                acc += coef[level]
-                if level < 3:
-                    acc *= u
-            e, d, dd = acc[0:2] - xy, acc[2:4], acc[4:6]  # w - p, w', w'' (d/ds)
+            e, d, dd = _horner(c[:8].reshape(4, 2, 2, m), sw - c[8])  # w, w', w'' (d/ds)
+            e -= xy  # w - p
             if it == 0:
                 cols0, e0 = cols, e
             de, d2, edd = d * e, d * d, e * dd

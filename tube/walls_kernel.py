@@ -5,10 +5,10 @@ a1, a0 per axis, each numpy's expression) in one pass instead of a dozen array p
 an ``hstack``.
 
 ``Walls._build_near`` gathers the non-empty pieces of both walls and rewrites each cubic
-in u = s - s_j (b3 = a3 / h^3, b2 = a2 / h^2, b1 = a1 / h) with its derivatives' Horner
-rows, some twenty whole-array passes; :func:`near_table` writes the same (25, 2K) table
-in one pass per piece, each entry the same expression (h^3 as pow(h, 3), h^2 as h h, as
-numpy's power) and so the same bits (METHODS.md 2.5). ``Walls`` calls it from
+in u = s - s_j (b3 = a3 / h^3, b2 = a2 / h^2, b1 = a1 / h), a dozen whole-array passes;
+:func:`near_table` writes the same (9, 2K) table in one pass per piece, each entry the
+same expression (h^3 as pow(h, 3), h^2 as h h, as numpy's power) and so the same bits
+(METHODS.md 2.5). ``Walls`` calls it from
 ``walls.COMPILED_PIECES`` pieces on when numba can be imported; tests/test_tube_kernels.py
 holds it to the numpy path. Cached on disk as ``tube.seed_grid`` (``make kernels``).
 """
@@ -33,22 +33,11 @@ def _fill(
         hb = h[j]
         h2, h3 = hb * hb, math.pow(hb, 3.0)
         for axis in range(2):
-            a3, a2, a1, a0 = (pieces[j, axis], pieces[j, 2 + axis], pieces[j, 4 + axis],
-                              pieces[j, 6 + axis])  # fmt: skip
-            b3, b2, b1 = a3 / h3, a2 / h2, a1 / hb
-            rows[c, 0 + axis] = b3  # level u^3: (w, w', w'')
-            rows[c, 2 + axis] = 0.0
-            rows[c, 4 + axis] = 0.0
-            rows[c, 6 + axis] = b2  # level u^2
-            rows[c, 8 + axis] = 3.0 * b3
-            rows[c, 10 + axis] = 0.0
-            rows[c, 12 + axis] = b1  # level u
-            rows[c, 14 + axis] = 2.0 * b2
-            rows[c, 16 + axis] = 6.0 * b3
-            rows[c, 18 + axis] = a0  # level 1
-            rows[c, 20 + axis] = b1
-            rows[c, 22 + axis] = 2.0 * b2
-        rows[c, 24] = s[j]
+            rows[c, axis] = pieces[j, axis] / h3  # b3
+            rows[c, 2 + axis] = pieces[j, 2 + axis] / h2  # b2
+            rows[c, 4 + axis] = pieces[j, 4 + axis] / hb  # b1
+            rows[c, 6 + axis] = pieces[j, 6 + axis]  # b0 = a0
+        rows[c, 8] = s[j]
 
 
 @njit(cache=True, error_model="numpy")
@@ -79,12 +68,12 @@ def hermite_pieces(w: FloatArray, dw: FloatArray, h: FloatArray) -> FloatArray:
 def near_table(
     pieces: FloatArray, h: FloatArray, s: FloatArray, both: NDArray[np.intp]
 ) -> FloatArray:
-    """The (25, 2K) table of ``Walls._build_near`` for the pieces ``both`` (2K,) of the
+    """The (9, 2K) table of ``Walls._build_near`` for the pieces ``both`` (2K,) of the
     Hermite pieces (N - 1, 8) (a3x a3y a2x a2y a1x a1y a0x a0y), their lengths h (N - 1,)
-    and starts s (N,) [m]. Written piece by piece into a (2K, 25) array and returned as its
-    transpose (a view): one piece's 25 entries are one contiguous row, as the compiled near
-    search reads them; the values are those of the (25, 2K) layout."""
-    rows = np.empty((len(both), 25))
+    and starts s (N,) [m]. Written piece by piece into a (2K, 9) array and returned as its
+    transpose (a view): one piece's 9 entries are one contiguous row, as the compiled near
+    search reads them; the values are those of the (9, 2K) layout."""
+    rows = np.empty((len(both), 9))
     _fill(
         np.ascontiguousarray(pieces),
         np.ascontiguousarray(h),

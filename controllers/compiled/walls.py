@@ -12,7 +12,7 @@ bit for bit. Rows not certified, or outside (d_t < 0), take the python general s
 (``Tube.settle_distance``), as in ``Tube.boundary_distance``; the compiled closed loop
 takes the compiled one (``wall_search``; :func:`general_distance` runs it on points).
 
-Layout: one float array ``W`` (pieces' starts, the (2K, 25) piece rows, the clean flags,
+Layout: one float array ``W`` (pieces' starts, the (2K, 9) piece rows, the clean flags,
 the bend radii and levels, then the general search's tables, ``wall_search``) and a
 NamedTuple ``C`` of offsets and constants.
 """
@@ -33,7 +33,7 @@ from controllers.compiled.native import prefetch
 from controllers.compiled.wall_search import search, search_parts
 
 FloatArray = NDArray[np.float64]
-ROW = 25  # a piece: 4 Horner levels (u^3 first) x (w_x, w_y, w'_x, w'_y, w''_x, w''_y), s_j
+ROW = 9  # a piece (``WallTable.pieces``): its cubic in u = s - s_j, b3 b2 b1 b0 (x, y each), s_j
 
 
 class WallLayout(NamedTuple):
@@ -92,7 +92,7 @@ def wall_tables(tube: Any) -> tuple[FloatArray, WallLayout]:
     except (KeyError, TypeError):
         pass
     walls = tables_of(tube).walls
-    k = walls.pieces.shape[1] // 2  # (25, 2K)
+    k = walls.pieces.shape[1] // 2  # (ROW, 2K)
     bins, bin_lo, bin_scale = _lookup_bins(np.asarray(walls.start, dtype=float))
     parts = {
         "start": walls.start,
@@ -154,14 +154,13 @@ def _lookup(W: FloatArray, C: WallLayout, s: float) -> int:
 
 
 @njit(cache=True, inline="always")
-def _horner(W: FloatArray, r: int, u: float) -> float:
-    """One component of a piece row at u = s - s_j, the numpy path's operations in order."""
-    a = W[r] * u
-    a += W[r + 6]
-    a *= u
-    a += W[r + 12]
-    a *= u
-    return a + W[r + 18]
+def _horner(W: FloatArray, r: int, u: float) -> Any:
+    """w, w' and w'' of one axis of a piece row at u = s - s_j [m], the numpy path's
+    operations in order (``tube.walls._horner``)."""
+    b3, b2, b1 = W[r], W[r + 2], W[r + 4]
+    w = ((b3 * u + b2) * u + b1) * u + W[r + 6]
+    d = ((3.0 * b3) * u + 2.0 * b2) * u + b1
+    return w, d, (6.0 * b3) * u + 2.0 * b2
 
 
 @njit(cache=True, inline="always")
@@ -189,11 +188,11 @@ def _newton(
         local = _piece(W, C, sw, local)
         col = local + wall * C.k
         r = C.pieces + ROW * col
-        u = sw - W[r + 24]
-        ex = _horner(W, r, u) - x
-        ey = _horner(W, r + 1, u) - y
-        dx, dy = _horner(W, r + 2, u), _horner(W, r + 3, u)
-        ddx, ddy = _horner(W, r + 4, u), _horner(W, r + 5, u)
+        u = sw - W[r + 8]
+        ex, dx, ddx = _horner(W, r, u)
+        ey, dy, ddy = _horner(W, r + 1, u)
+        ex -= x
+        ey -= y
         if it == 0:
             col0, e0 = col, math.hypot(ex, ey)
         sp2 = dx * dx + dy * dy
@@ -243,7 +242,7 @@ def near_rows(
     Two passes over them: each one's piece from the lookup bins (independent reads the
     CPU overlaps), then the distances, with a cache hint for both walls' piece rows of the
     row 2 AHEAD places on. A long swarm's points lie in pieces far apart in a table of
-    tens of MB (on ``dense`` at M = 10^4, 151,239 pieces a wall, 60 MB of rows): without
+    tens of MB (on ``dense`` at M = 10^4, 151,239 pieces a wall, 22 MB of rows): without
     them each point waited on its bisection and its rows (METHODS.md 3.3)."""
     n = n_rows
     piece = np.empty(n, dtype=np.int64)
@@ -254,8 +253,8 @@ def near_rows(
         if j < n:
             for wall in range(2):
                 r = C.pieces + ROW * (piece[j] + wall * C.k)
-                for line in range(0, ROW + 8, 8):  # the row's 200 bytes
-                    prefetch(W, r + line)
+                prefetch(W, r)  # the row's 72 bytes: its first and last lines
+                prefetch(W, r + ROW - 1)
         i = rows[a]
         x, y, si, first = pts[i, 0], pts[i, 1], s[i], piece[a]
         c0, s0, d0, col0, e00 = _newton(W, C, x, y, si, 0, first)
