@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import weakref
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -656,6 +657,13 @@ def test_apf_family_records_its_states_with_the_compiled_apf(tmp_path, monkeypat
     def no_tables(self):
         raise TubeError("no table for this width profile")
 
+    built: list[str] = []
+    monkeypatch.setattr(type(sc), "controller", lambda self, name, **kw: built.append(name))
+    assert timing_states.recording_impl("apf", sc) == "compiled"  # known for this scenario
+    assert built == []  # ... without building the controller again
+    monkeypatch.undo()
+
+    monkeypatch.setattr(timing_states, "_COMPILED_APF_RUNS", weakref.WeakKeyDictionary())
     monkeypatch.setattr(type(sc.tube), "tables", no_tables)
     assert timing_states.recording_impl("apf", sc) is None
     assert "states_impl" not in timing_cells.TimingCell(scenario="paper-sine").settings()

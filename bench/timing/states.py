@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -77,12 +78,21 @@ def recording_impl(states_from: str, scenario: Scenario) -> str | None:
     tables = getattr(scenario.tube, "tables", None)
     if states_from != REFERENCE_CONTROLLER or tables is None:
         return None
+    if scenario in _COMPILED_APF_RUNS:  # a compiled APF was built for it before (or not)
+        return "compiled" if _COMPILED_APF_RUNS[scenario] else None
     try:
         tables()
         scenario.controller(states_from, impl="compiled")
+        runs = True
     except (ControllerError, TubeError):
-        return None
-    return "compiled"
+        runs = False
+    _COMPILED_APF_RUNS[scenario] = runs
+    return "compiled" if runs else None
+
+
+# whether the compiled APF runs a scenario, per scenario object (a sweep asks for each of
+# its cells, and building the controller to find out takes milliseconds)
+_COMPILED_APF_RUNS: weakref.WeakKeyDictionary[Any, bool] = weakref.WeakKeyDictionary()
 
 
 def record_states(
