@@ -294,20 +294,34 @@ def move(Q: Settings, St: State, X: Scratch) -> None:
 
 
 @njit(cache=True, inline="always")
+def wall_bound(moved: float, s: float, d_t: float, lo: float, hi: float) -> float:
+    """A lower bound on a robot's wall distance [m]: ``moved`` (its last distance less the
+    path since), or where the tube's wall distance is d_t (a constant width, lo <= s < hi:
+    ``WallLayout.dt_lo``, ``dt_hi``) its d_t less ``WALL_BOUND_SLACK``, whichever is larger
+    (METHODS.md 3.3)."""
+    if lo <= s < hi:
+        return max(moved, d_t - WALL_BOUND_SLACK)
+    return moved
+
+
+@njit(cache=True, inline="always")
 def wall_rows(Ww: FloatArray, Cw: Any, St: State, X: Scratch) -> int:
     """The rows whose wall distance the step computes, into X.rows, the first of them
     computed already; their count. The others cannot hold the step's smallest wall
     distance: they take their lower bound as distance (certified, and above the
     smallest). A robot's bound is its last distance less the path it has moved since
-    (``move``: the distance to the walls is 1-Lipschitz in the position). The robot of the
+    (``move``: the distance to the walls is 1-Lipschitz in the position), or its d_t where
+    that is the distance (:func:`wall_bound`; the bounds pass through X.vals). The robot of the
     smallest bound is computed first: its distance d* bounds the smallest from above, so
     a robot whose bound exceeds d* + ``WALL_BOUND_SLACK`` is skipped; every other one,
     and every robot outside its cross section (d_t < 0: the leaving test's), is
     computed (METHODS.md 3.3)."""
     n = St.ints[N_ACTIVE]
     first, low = 0, np.inf
+    lo, hi = Cw.dt_lo, Cw.dt_hi
     for i in range(n):
-        b = X.wall_low[St.idx[i]]
+        b = wall_bound(X.wall_low[St.idx[i]], X.s[i], X.frames[i, DT], lo, hi)
+        X.vals[i] = b
         if b < low:
             first, low = i, b
     X.rows[0] = first
@@ -315,7 +329,7 @@ def wall_rows(Ww: FloatArray, Cw: Any, St: State, X: Scratch) -> int:
     cut = X.dist[first] + WALL_BOUND_SLACK
     count = 1
     for i in range(n):
-        b = X.wall_low[St.idx[i]]
+        b = X.vals[i]
         if i == first:
             continue
         if b > cut and X.frames[i, DT] >= 0.0:

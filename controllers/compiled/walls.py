@@ -60,6 +60,10 @@ class WallLayout(NamedTuple):
     step: float
     slack: float
     far: float
+    # where the distance to the walls is d_t (a constant width: METHODS.md 3.3), the
+    # longest run of clean pieces, dt_lo <= s < dt_hi [m]; empty for a varying width
+    dt_lo: float
+    dt_hi: float
     # the general search (``wall_search``): samples (x, y), their walls (-1, +1), the pieces
     # beside each (left, right; -1 none), the pieces (8 each) and their tau ranges, the
     # grid's CSR starts and samples; its origin, cell side [m], cells, Newton's settings
@@ -104,6 +108,7 @@ def wall_tables(tube: Any) -> tuple[FloatArray, WallLayout]:
     }
     search, consts = search_parts(tube)
     W, offsets = pack({**parts, **search})
+    dt_lo, dt_hi = _dt_range(walls)
     C = WallLayout(
         **offsets,
         **consts,
@@ -122,9 +127,26 @@ def wall_tables(tube: Any) -> tuple[FloatArray, WallLayout]:
         step=walls.max_step,
         slack=walls.slack,
         far=walls.far,
+        dt_lo=dt_lo,
+        dt_hi=dt_hi,
     )
     _CACHE[tube] = (W, C)
     return W, C
+
+
+def _dt_range(walls: Any) -> tuple[float, float]:
+    """dt_lo, dt_hi of ``WallLayout`` from the tube's wall table: for a constant width
+    (tilt 0) the s-range of its longest run of clean pieces, else empty (inf, -inf)."""
+    clean = np.asarray(walls.clean, dtype=np.int8)
+    if walls.tilt != 0.0 or not clean.any():
+        return math.inf, -math.inf
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], clean, [0]])))
+    first, stop = edges[::2], edges[1::2]  # runs of clean pieces first..stop - 1
+    # piece k holds start[k - 1] <= s < start[k]; the outermost pieces are never clean
+    start = np.concatenate([[-math.inf], np.asarray(walls.start, dtype=float), [math.inf]])
+    lo, hi = start[first], start[stop]
+    k = int(np.argmax(hi - lo))
+    return float(lo[k]), float(hi[k])
 
 
 def _lookup_bins(start: FloatArray) -> tuple[FloatArray, float, float]:
