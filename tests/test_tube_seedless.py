@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from tube import ConstantWidth, Curve, presets
+from tube import ConstantWidth, Curve, blocks, presets
 from tube.projection import BLOCK, Projector
 
 
@@ -107,7 +107,7 @@ def _points(p: Projector, seeded_cells: np.ndarray, rng: np.random.Generator) ->
 def test_junk_in_seedless_cells_changes_no_answer(name: str) -> None:
     p = _case(name)
     grid, block = _blocks(p)
-    seedless = np.repeat(np.repeat(p._block_flags(grid).seedless, block, 0), block, 1)
+    seedless = blocks.per_cell(p._block_flags(grid).seedless, block)
     assert seedless.mean() > (0.05 if name in ("tello-lab", "hook") else 0.2)
     rng = np.random.default_rng(5)
     pts = _points(p, ~seedless, rng)

@@ -84,6 +84,12 @@ def single_blocks(
     return BlockFlags(out.reshape(by, bx), seedless.reshape(by, bx))
 
 
+def per_cell(flags: NDArray[np.bool_], block: int) -> NDArray[np.bool_]:
+    """Flags per block (by, bx) as flags per cell (by block, bx block): each block's
+    block x block cells take its flag."""
+    return np.repeat(np.repeat(flags, block, axis=0), block, axis=1)
+
+
 def _beyond_rays(centres: FloatArray, samples: FloatArray, radius: float) -> NDArray[np.bool_]:
     """(B,) bool: the centre (B, 2) lies farther than ``radius`` [m] (less a relative 1e-9)
     from both rays that continue the samples (n, 2) straight beyond their ends."""

@@ -195,7 +195,7 @@ class Projector:
         table = np.zeros((5, ny + 2, nx + 2))
         table[3], table[4] = np.inf, -1.0
         flags = self._block_flags((x0, y0, cell * block, nx // block, ny // block))
-        seeded = ~np.repeat(np.repeat(flags.seedless, block, axis=0), block, axis=1)
+        seeded = ~blocks.per_cell(flags.seedless, block)
         if nx * ny >= COMPILED_CELLS and _compiled_seed_grid() is not None:
             self._seed_grid_compiled(gx, gy, seeded, table)
         else:
@@ -205,7 +205,7 @@ class Projector:
                 model = self._seed_model(np.column_stack([gx[cols], gy[r0 + rows]]))
                 for k, values in enumerate(model):
                     table[k, 1 + r0 + rows, 1 + cols] = values
-        cells = np.repeat(np.repeat(flags.single, block, axis=0), block, axis=1)
+        cells = blocks.per_cell(flags.single, block)
         self._single_py = bytes(cells.astype(np.uint8).ravel())
         table[3, 1:-1, 1:-1] = 0.0
         table[4, 1:-1, 1:-1] = np.where(cells, self.reach, -1.0)

@@ -6,6 +6,7 @@ a killed writer left, and the sidecar ``<table>.errors.json`` of failed cells
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Iterable, Sequence
@@ -115,16 +116,11 @@ class TableAppender:
     def _merge_pending(self) -> None:
         """Merge the appended frames in order (a row key given again: its last row)."""
         assert self._frame is not None
-        frames, run = [self._frame], []  # each run of records framed as one
-        for rows, _ in [*self._pending, (None, [])]:
-            if isinstance(rows, Records):
-                run.append(rows)
-                continue
-            if run:
-                frames.append(frame_records(run, self.table))
-                run = []
-            if rows is not None:
-                frames.append(rows)
+        frames = [self._frame]
+        pending = (rows for rows, _ in self._pending)
+        for are_records, run in itertools.groupby(pending, key=lambda r: isinstance(r, Records)):
+            group = list(run)  # each run of records framed as one
+            frames.extend([frame_records(group, self.table)] if are_records else group)
         keys = self._keys + [k for _, ks in self._pending for k in ks]
         self._pending = []
         last = {k: i for i, k in enumerate(keys)}
